@@ -1,0 +1,10 @@
+//! MagOps estimator: the flight-dynamics core, pure computation with no I/O.
+//!
+//! Frames, quaternions and units follow `CONVENTIONS.md`: quaternions are scalar-last, the
+//! attitude matrix maps orbital to body axes, fields are in nT, rates in rad/s inside the code.
+pub mod error;
+pub mod geomag;
+pub mod orbit;
+pub mod time;
+
+pub use error::{Error, Result};
