@@ -2,8 +2,11 @@
 //!
 //! Frames, quaternions and units follow `CONVENTIONS.md`: quaternions are scalar-last, the
 //! attitude matrix maps orbital to body axes, fields are in nT, rates in rad/s inside the code.
+pub mod attitude;
+pub mod environment;
 pub mod error;
 pub mod geomag;
+pub mod integrate;
 pub mod orbit;
 pub mod time;
 

@@ -29,10 +29,9 @@ import json
 import math
 import sys
 from datetime import datetime, timedelta, timezone
+from importlib.metadata import version
 
 import numpy as np
-import sgp4
-import skyfield
 from skyfield.api import EarthSatellite, load, wgs84
 
 TLE = ['ISS (ZARYA)',
@@ -193,9 +192,8 @@ def main():
 
     doc = {
         'description': 'ISS passes from skyfield find_events, refined; see gen_passes.py',
-        'generator': {'skyfield': skyfield.__version__ if hasattr(skyfield, '__version__')
-                      else '.'.join(map(str, skyfield.VERSION)),
-                      'sgp4': sgp4.__version__, 'script': 'gen_passes.py'},
+        'generator': {'skyfield': version('skyfield'), 'sgp4': version('sgp4'),
+                      'numpy': version('numpy'), 'script': 'gen_passes.py'},
         'tle': TLE,
         'gravity_model': 'WGS-72 (sgp4 Satrec.twoline2rv default), opsmode i',
         'start_utc': '2018-08-19T00:00:00.000Z', 'duration_s': DURATION_S,

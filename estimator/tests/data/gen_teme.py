@@ -85,10 +85,10 @@ def main():
         ve = ve_day / 86400.0
         theta, theta_dot = theta_GMST1982(jw, jf)
         ts = t.strftime('%Y-%m-%dT%H:%M:%S.') + '%03dZ' % (t.microsecond // 1000)
-        vals = [ts, '%.1f' % jw, '%.17g' % jf]
+        vals = [ts, '%.1f' % jw, repr(float(jf))]
         vals += ['%.9f' % x for x in r] + ['%.12f' % x for x in v]
         vals += ['%.9f' % x for x in re] + ['%.12f' % x for x in ve]
-        vals += ['%.15f' % theta, '%.17g' % (theta_dot / 86400.0)]
+        vals += ['%.15f' % theta, repr(float(theta_dot / 86400.0))]
         print(','.join(vals), file=out)
 
 
