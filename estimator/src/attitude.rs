@@ -6,7 +6,7 @@
 //! Control*, eq. 2.125).
 use crate::environment::{EnvSample, Environment};
 use crate::error::{Error, Result};
-use crate::integrate::{Dopri5, Tolerance};
+use crate::integrate::{Extrapolation, Tolerance};
 use crate::orbit::MU_KM3_S2;
 use nalgebra::{Cholesky, Matrix3, SVector, Vector3, Vector4, U3};
 
@@ -184,12 +184,12 @@ pub fn kinetic_energy_j(inertia: &Inertia, omega_abs_rad_s: &Vector3<f64>) -> f6
 pub struct Propagator<'a, E: Environment> {
     pub inertia: &'a Inertia,
     pub env: &'a E,
-    ode: Dopri5,
+    ode: Extrapolation,
 }
 
 impl<'a, E: Environment> Propagator<'a, E> {
     pub fn new(inertia: &'a Inertia, env: &'a E, tolerance: Tolerance) -> Self {
-        Self { inertia, env, ode: Dopri5::new(tolerance, 0.1) }
+        Self { inertia, env, ode: Extrapolation::new(tolerance) }
     }
 
     /// Right-hand-side evaluations so far.

@@ -82,3 +82,98 @@ impl Environment for OrbitEnvironment {
         Ok(self.point(t_s)?.sample)
     }
 }
+
+/// An environment tabulated at a fixed step and interpolated by cubic Hermite polynomials with
+/// fourth-order central-difference slopes (interpolation error `O(h⁴)`: below 0.01 nT at the
+/// default 5 s step on a LEO pass). It makes one propagation of the motion cost nanoseconds per
+/// evaluation instead of an SGP4 and IGRF evaluation each.
+#[derive(Debug, Clone)]
+pub struct SampledEnvironment {
+    step_s: f64,
+    inv_step: f64,
+    /// Time of node 0 [s from the pass start]; two nodes of padding precede `t = 0`.
+    first_s: f64,
+    /// Per interval and channel (b_orb x, y, z [nT], w_orb [rad/s], r [km]): the cubic's
+    /// coefficients in `u ∈ [0, 1]`, constant term first.
+    cubics: Vec<[[f64; 4]; 5]>,
+}
+
+/// Default tabulation step [s].
+pub const DEFAULT_TABLE_STEP_S: f64 = 5.0;
+
+impl SampledEnvironment {
+    /// Tabulates `source` over `[0, duration_s]` (with two padding nodes at each end).
+    pub fn new<E: Environment>(source: &E, duration_s: f64, step_s: f64) -> Result<Self> {
+        let n = (duration_s / step_s).ceil() as usize + 5;
+        let first_s = -2.0 * step_s;
+        let mut values = Vec::with_capacity(n);
+        for i in 0..n {
+            let e = source.at(first_s + i as f64 * step_s)?;
+            values.push([e.b_orb_nt.x, e.b_orb_nt.y, e.b_orb_nt.z, e.w_orb_rad_s, e.r_km]);
+        }
+        // Slopes per node, times the step (so that they are in units of the value per u).
+        let slope = |i: usize, c: usize| -> f64 {
+            let v = |k: usize| values[k][c];
+            if i >= 2 && i + 2 < n {
+                (v(i - 2) - 8.0 * v(i - 1) + 8.0 * v(i + 1) - v(i + 2)) / 12.0
+            } else if i >= 1 && i + 1 < n {
+                (v(i + 1) - v(i - 1)) / 2.0
+            } else if i == 0 {
+                v(1) - v(0)
+            } else {
+                v(i) - v(i - 1)
+            }
+        };
+        let cubics = (0..n - 1)
+            .map(|i| {
+                let mut out = [[0.0; 4]; 5];
+                for (c, poly) in out.iter_mut().enumerate() {
+                    let (p0, p1, m0, m1) = (values[i][c], values[i + 1][c], slope(i, c), slope(i + 1, c));
+                    *poly = [p0, m0, 3.0 * (p1 - p0) - 2.0 * m0 - m1, 2.0 * (p0 - p1) + m0 + m1];
+                }
+                out
+            })
+            .collect();
+        Ok(Self { step_s, inv_step: 1.0 / step_s, first_s, cubics })
+    }
+}
+
+impl Environment for SampledEnvironment {
+    #[inline]
+    fn at(&self, t_s: f64) -> Result<EnvSample> {
+        let x = (t_s - self.first_s) * self.inv_step;
+        let intervals = self.cubics.len();
+        if !(x >= 0.0 && x <= intervals as f64) {
+            let last_s = self.first_s + intervals as f64 * self.step_s;
+            return Err(crate::Error::OutsideEnvironment { t_s, first_s: self.first_s, last_s });
+        }
+        let i = (x as usize).min(intervals - 1);
+        let u = x - i as f64;
+        let p = &self.cubics[i];
+        let f = |c: usize| p[c][0] + u * (p[c][1] + u * (p[c][2] + u * p[c][3]));
+        Ok(EnvSample { b_orb_nt: Vector3::new(f(0), f(1), f(2)), w_orb_rad_s: f(3), r_km: f(4) })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::time::parse_utc;
+
+    #[test]
+    fn sampled_environment_matches_the_full_model() {
+        let tle = Tle::parse("1 43595U 98067PG  19297.76289908 +.00016989 +00000-0 +18100-3 0  9999\n2 43595 051.6355 057.5809 0003042 242.1498 117.9189 15.64098836067869").unwrap();
+        let full = OrbitEnvironment::new(tle, parse_utc("2019-10-24T18:30:00Z").unwrap()).unwrap();
+        let table = SampledEnvironment::new(&full, 3600.0, DEFAULT_TABLE_STEP_S).unwrap();
+        let mut worst: f64 = 0.0;
+        for k in 0..=7200 {
+            let t = k as f64 * 0.5 + 0.123 * (k % 2) as f64;
+            let t = t.min(3600.0);
+            let (a, b) = (full.at(t).unwrap(), table.at(t).unwrap());
+            worst = worst.max((a.b_orb_nt - b.b_orb_nt).amax());
+            assert!((a.w_orb_rad_s - b.w_orb_rad_s).abs() < 1e-12 && (a.r_km - b.r_km).abs() < 1e-6);
+        }
+        assert!(worst < 0.01, "interpolation error {worst} nT");
+        assert!(table.at(-11.0).is_err() && table.at(3611.0).is_err());
+    }
+}

@@ -20,6 +20,8 @@ pub enum Error {
     BadInertia { min_eigenvalue_kgm2: f64 },
     #[error("integrator step fell to {step_s:e} s at t = {t_s} s (tolerance {tolerance:e})")]
     StepTooSmall { t_s: f64, step_s: f64, tolerance: f64 },
+    #[error("t = {t_s} s is outside the tabulated environment [{first_s}, {last_s}] s")]
+    OutsideEnvironment { t_s: f64, first_s: f64, last_s: f64 },
     #[error("scenario key `{key}`: {reason}")]
     BadScenario { key: &'static str, reason: String },
     #[error("telemetry row {row}, column `{column}`: {reason}")]

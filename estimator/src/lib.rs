@@ -3,11 +3,14 @@
 //! Frames, quaternions and units follow `CONVENTIONS.md`: quaternions are scalar-last, the
 //! attitude matrix maps orbital to body axes, fields are in nT, rates in rad/s inside the code.
 pub mod attitude;
+pub mod control;
 pub mod environment;
 pub mod error;
 pub mod geomag;
 pub mod integrate;
 pub mod orbit;
+pub mod sim;
+pub mod telemetry;
 pub mod time;
 
 pub use error::{Error, Result};

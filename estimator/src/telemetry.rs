@@ -1,0 +1,200 @@
+//! The pass telemetry of `CONVENTIONS.md` (CSV): parsing with errors that name the row and
+//! column, and writing. Text in, text out: no files are touched here.
+use crate::error::{Error, Result};
+use crate::time::{format_utc, parse_utc, Epoch};
+
+/// One telemetry sample. An empty cell is `None` for that sample and sensor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    pub time: Epoch,
+    /// Magnetometer reading in body axes [nT].
+    pub mag_nt: [Option<f64>; 3],
+    /// Angular velocity sensor reading in body axes [deg/s].
+    pub gyro_dps: [Option<f64>; 3],
+    /// Dipole the magnetorquers applied from this sample to the next [A·m²].
+    pub dipole_am2: [Option<f64>; 3],
+    /// Cells of the unknown columns, in the order of [`Telemetry::extra_columns`].
+    pub extra: Vec<String>,
+}
+
+/// A pass: samples in strictly increasing time.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Telemetry {
+    pub has_gyro: bool,
+    pub has_dipole: bool,
+    pub extra_columns: Vec<String>,
+    pub samples: Vec<Sample>,
+}
+
+const MAG: [&str; 3] = ["mag_x_nT", "mag_y_nT", "mag_z_nT"];
+const GYRO: [&str; 3] = ["gyro_x_dps", "gyro_y_dps", "gyro_z_dps"];
+const DIPOLE: [&str; 3] = ["dipole_x_Am2", "dipole_y_Am2", "dipole_z_Am2"];
+
+/// Most samples a pass may hold (a day at 1 Hz is 86 400).
+pub const MAX_SAMPLES: usize = 200_000;
+
+fn group(header: &[String], names: [&str; 3], required: bool) -> Result<Option<[usize; 3]>> {
+    let idx: Vec<Option<usize>> = names.iter().map(|n| header.iter().position(|h| h == n)).collect();
+    if idx.iter().all(Option::is_some) {
+        return Ok(Some([idx[0].unwrap(), idx[1].unwrap(), idx[2].unwrap()]));
+    }
+    let missing = names.iter().zip(&idx).find(|(_, i)| i.is_none()).map(|(n, _)| *n).unwrap_or_default();
+    if required || idx.iter().any(Option::is_some) {
+        // Point at a column that looks like the same quantity in another unit.
+        let stem = &missing[..missing.rfind('_').unwrap_or(missing.len())];
+        let hint = header
+            .iter()
+            .find(|h| h.starts_with(stem) && h.as_str() != missing)
+            .map(|h| format!(" (found `{h}`: the unit must be the one in `{missing}`)"))
+            .unwrap_or_default();
+        return Err(Error::BadTelemetry { row: 1, column: missing.to_string(), reason: format!("required column is missing{hint}") });
+    }
+    Ok(None)
+}
+
+fn cell(row: usize, column: &str, text: &str) -> Result<Option<f64>> {
+    let t = text.trim();
+    if t.is_empty() {
+        return Ok(None);
+    }
+    match t.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(Some(v)),
+        Ok(_) => Err(Error::BadTelemetry { row, column: column.into(), reason: format!("`{t}` is not a finite number") }),
+        Err(_) => Err(Error::BadTelemetry { row, column: column.into(), reason: format!("`{t}` is not a number") }),
+    }
+}
+
+impl Telemetry {
+    /// Parses the CSV of `CONVENTIONS.md`. Rows are numbered as in a text editor (header = 1).
+    /// Columns may come in any order; unknown columns are kept.
+    pub fn parse_csv(text: &str) -> Result<Self> {
+        let mut reader = csv::ReaderBuilder::new().has_headers(true).flexible(true).trim(csv::Trim::All).from_reader(text.as_bytes());
+        let header: Vec<String> = reader
+            .headers()
+            .map_err(|e| Error::BadTelemetry { row: 1, column: String::new(), reason: e.to_string() })?
+            .iter()
+            .map(|h| h.trim_start_matches('\u{feff}').to_string())
+            .collect();
+        if let Some((i, h)) = header.iter().enumerate().find(|(i, h)| header[..*i].contains(h)) {
+            return Err(Error::BadTelemetry { row: 1, column: h.clone(), reason: format!("column {} repeats an earlier column", i + 1) });
+        }
+        let time_col = header
+            .iter()
+            .position(|h| h == "time_utc")
+            .ok_or_else(|| Error::BadTelemetry { row: 1, column: "time_utc".into(), reason: "required column is missing".into() })?;
+        let mag = group(&header, MAG, true)?.expect("required");
+        let gyro = group(&header, GYRO, false)?;
+        let dipole = group(&header, DIPOLE, false)?;
+        let known: Vec<usize> = [time_col].into_iter().chain(mag).chain(gyro.into_iter().flatten()).chain(dipole.into_iter().flatten()).collect();
+        let extra_idx: Vec<usize> = (0..header.len()).filter(|i| !known.contains(i)).collect();
+        let mut out = Telemetry {
+            has_gyro: gyro.is_some(),
+            has_dipole: dipole.is_some(),
+            extra_columns: extra_idx.iter().map(|&i| header[i].clone()).collect(),
+            samples: Vec::new(),
+        };
+        for (k, record) in reader.records().enumerate() {
+            let row = k + 2;
+            let record = record.map_err(|e| Error::BadTelemetry { row, column: String::new(), reason: e.to_string() })?;
+            if record.len() != header.len() {
+                return Err(Error::BadTelemetry { row, column: String::new(), reason: format!("has {} cells, the header has {}", record.len(), header.len()) });
+            }
+            if out.samples.len() >= MAX_SAMPLES {
+                return Err(Error::BadTelemetry { row, column: String::new(), reason: format!("a pass holds at most {MAX_SAMPLES} samples") });
+            }
+            let time = parse_utc(&record[time_col]).map_err(|e| Error::BadTelemetry { row, column: "time_utc".into(), reason: e.to_string() })?;
+            if let Some(prev) = out.samples.last() {
+                if time <= prev.time {
+                    return Err(Error::BadTelemetry { row, column: "time_utc".into(), reason: format!("{} is not after the previous row's {}", format_utc(&time), format_utc(&prev.time)) });
+                }
+            }
+            let read = |cols: Option<[usize; 3]>, names: [&str; 3]| -> Result<[Option<f64>; 3]> {
+                let mut v = [None; 3];
+                if let Some(c) = cols {
+                    for a in 0..3 {
+                        v[a] = cell(row, names[a], &record[c[a]])?;
+                    }
+                }
+                Ok(v)
+            };
+            out.samples.push(Sample {
+                time,
+                mag_nt: read(Some(mag), MAG)?,
+                gyro_dps: read(gyro, GYRO)?,
+                dipole_am2: read(dipole, DIPOLE)?,
+                extra: extra_idx.iter().map(|&i| record[i].to_string()).collect(),
+            });
+        }
+        if out.samples.is_empty() {
+            return Err(Error::BadTelemetry { row: 2, column: String::new(), reason: "no data rows".into() });
+        }
+        Ok(out)
+    }
+
+    /// Writes the CSV: field to 0.001 nT, rates to 1e-6 deg/s, dipoles exactly.
+    pub fn to_csv(&self) -> String {
+        let mut header: Vec<&str> = vec!["time_utc"];
+        header.extend(MAG);
+        if self.has_gyro {
+            header.extend(GYRO);
+        }
+        if self.has_dipole {
+            header.extend(DIPOLE);
+        }
+        header.extend(self.extra_columns.iter().map(String::as_str));
+        let mut out = header.join(",");
+        out.push('\n');
+        let fmt = |v: &Option<f64>, decimals: Option<usize>| match (v, decimals) {
+            (None, _) => String::new(),
+            (Some(x), Some(d)) => format!("{x:.d$}"),
+            (Some(x), None) => format!("{x}"),
+        };
+        for s in &self.samples {
+            let mut cells = vec![format_utc(&s.time)];
+            cells.extend(s.mag_nt.iter().map(|v| fmt(v, Some(3))));
+            if self.has_gyro {
+                cells.extend(s.gyro_dps.iter().map(|v| fmt(v, Some(6))));
+            }
+            if self.has_dipole {
+                cells.extend(s.dipole_am2.iter().map(|v| fmt(v, None)));
+            }
+            cells.extend(s.extra.iter().cloned());
+            out.push_str(&cells.join(","));
+            out.push('\n');
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_any_order_missing_cells_and_extra_columns() {
+        let csv = "mag_z_nT,time_utc,mag_x_nT,mag_y_nT,temp_C\n3,2019-08-06T10:00:00.000Z,1,2,20\n,2019-08-06T10:00:01Z,1.5,2.5,21\n";
+        let t = Telemetry::parse_csv(csv).unwrap();
+        assert_eq!(t.samples.len(), 2);
+        assert_eq!(t.samples[0].mag_nt, [Some(1.0), Some(2.0), Some(3.0)]);
+        assert_eq!(t.samples[1].mag_nt[2], None);
+        assert!(!t.has_gyro && t.extra_columns == ["temp_C"]);
+        let back = Telemetry::parse_csv(&t.to_csv()).unwrap();
+        assert_eq!(back, t);
+    }
+
+    #[test]
+    fn errors_name_row_and_column() {
+        let e = |s: &str| match Telemetry::parse_csv(s) {
+            Err(Error::BadTelemetry { row, column, .. }) => (row, column),
+            other => panic!("{other:?}"),
+        };
+        let h = "time_utc,mag_x_nT,mag_y_nT,mag_z_nT\n";
+        assert_eq!(e(&format!("{h}2019-08-06T10:00:00Z,1,NaN,3\n")), (2, "mag_y_nT".into()));
+        assert_eq!(e(&format!("{h}2019-08-06T10:00:00Z,1,2,3\n2019-08-06T10:00:00Z,1,2,3\n")), (3, "time_utc".into()));
+        assert_eq!(e(&format!("{h}2019-08-06T10:00:00Z,1,2,x\n")), (2, "mag_z_nT".into()));
+        assert_eq!(e("time_utc,mag_x_uT,mag_y_uT,mag_z_uT\n2019-08-06T10:00:00Z,1,2,3\n"), (1, "mag_x_nT".into()));
+        assert_eq!(e(&format!("{h}2019-08-06T10:00:00Z,1,2\n")), (2, String::new()));
+        assert_eq!(e("time_utc,mag_x_nT,mag_y_nT,mag_z_nT,gyro_x_dps\n2019-08-06T10:00:00Z,1,2,3,4\n"), (1, "gyro_y_dps".into()));
+        assert_eq!(e(h), (2, String::new()));
+    }
+}
