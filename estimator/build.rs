@@ -40,15 +40,18 @@ fn main() {
     out += "/// Epochs (decimal years) of the IGRF-14 coefficient columns.\n";
     out += &format!("pub const EPOCHS: [f64; {n_epochs}] = {epochs:?};\n");
     out += "/// Schmidt semi-normalised g coefficients [nT], per epoch, index n(n+1)/2 + m - 1.\n";
-    out += &format!("pub const G_NT: [[f64; {N_COEFF}]; {n_epochs}] = {g:?};\n");
+    out += &format!("pub static G_NT: [[f64; {N_COEFF}]; {n_epochs}] = {g:?};\n");
     out += "/// Schmidt semi-normalised h coefficients [nT], same layout (h_n0 = 0).\n";
-    out += &format!("pub const H_NT: [[f64; {N_COEFF}]; {n_epochs}] = {h:?};\n");
+    out += &format!("pub static H_NT: [[f64; {N_COEFF}]; {n_epochs}] = {h:?};\n");
     let dest = PathBuf::from(env::var("OUT_DIR").unwrap()).join("igrf14_coefficients.rs");
     fs::write(dest, out).expect("write generated coefficients");
 }
 
 fn parse_row(line: &str) -> Vec<f64> {
     line.split_whitespace()
-        .map(|t| t.parse::<f64>().unwrap_or_else(|_| panic!("bad SHC number `{t}`")))
+        .map(|t| {
+            t.parse::<f64>()
+                .unwrap_or_else(|_| panic!("bad SHC number `{t}`"))
+        })
         .collect()
 }

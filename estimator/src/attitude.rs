@@ -52,24 +52,46 @@ pub fn quat_from_matrix(a: &Matrix3<f64>) -> Quat {
     let tr = a.trace();
     // Pick the largest of 4q4², 4q1², 4q2², 4q3² to divide by.
     let cand = [tr, a[(0, 0)], a[(1, 1)], a[(2, 2)]];
-    let i = (0..4).max_by(|&x, &y| cand[x].total_cmp(&cand[y])).unwrap_or(0);
+    let i = (0..4)
+        .max_by(|&x, &y| cand[x].total_cmp(&cand[y]))
+        .unwrap_or(0);
     // With A = (q4² − qᵀq)I + 2qqᵀ − 2q4[q×]: A23 − A32 = 4 q1 q4, etc.
     let q = match i {
         0 => {
             let s = 2.0 * (1.0 + tr).sqrt();
-            Quat::new((a[(1, 2)] - a[(2, 1)]) / s, (a[(2, 0)] - a[(0, 2)]) / s, (a[(0, 1)] - a[(1, 0)]) / s, s / 4.0)
+            Quat::new(
+                (a[(1, 2)] - a[(2, 1)]) / s,
+                (a[(2, 0)] - a[(0, 2)]) / s,
+                (a[(0, 1)] - a[(1, 0)]) / s,
+                s / 4.0,
+            )
         }
         1 => {
             let s = 2.0 * (1.0 + 2.0 * a[(0, 0)] - tr).sqrt();
-            Quat::new(s / 4.0, (a[(0, 1)] + a[(1, 0)]) / s, (a[(0, 2)] + a[(2, 0)]) / s, (a[(1, 2)] - a[(2, 1)]) / s)
+            Quat::new(
+                s / 4.0,
+                (a[(0, 1)] + a[(1, 0)]) / s,
+                (a[(0, 2)] + a[(2, 0)]) / s,
+                (a[(1, 2)] - a[(2, 1)]) / s,
+            )
         }
         2 => {
             let s = 2.0 * (1.0 + 2.0 * a[(1, 1)] - tr).sqrt();
-            Quat::new((a[(0, 1)] + a[(1, 0)]) / s, s / 4.0, (a[(1, 2)] + a[(2, 1)]) / s, (a[(2, 0)] - a[(0, 2)]) / s)
+            Quat::new(
+                (a[(0, 1)] + a[(1, 0)]) / s,
+                s / 4.0,
+                (a[(1, 2)] + a[(2, 1)]) / s,
+                (a[(2, 0)] - a[(0, 2)]) / s,
+            )
         }
         _ => {
             let s = 2.0 * (1.0 + 2.0 * a[(2, 2)] - tr).sqrt();
-            Quat::new((a[(0, 2)] + a[(2, 0)]) / s, (a[(1, 2)] + a[(2, 1)]) / s, s / 4.0, (a[(0, 1)] - a[(1, 0)]) / s)
+            Quat::new(
+                (a[(0, 2)] + a[(2, 0)]) / s,
+                (a[(1, 2)] + a[(2, 1)]) / s,
+                s / 4.0,
+                (a[(0, 1)] - a[(1, 0)]) / s,
+            )
         }
     };
     canonical(&q.normalize())
@@ -77,7 +99,9 @@ pub fn quat_from_matrix(a: &Matrix3<f64>) -> Quat {
 
 /// The rotation angle [rad] of `A_est·A_trueᵀ`: `2·acos(|q_est·q_true|)` for unit quaternions.
 pub fn attitude_error_rad(q_est: &Quat, q_true: &Quat) -> f64 {
-    2.0 * (q_est.dot(q_true).abs() / (q_est.norm() * q_true.norm())).min(1.0).acos()
+    2.0 * (q_est.dot(q_true).abs() / (q_est.norm() * q_true.norm()))
+        .min(1.0)
+        .acos()
 }
 
 /// Kinematics `q̇ = ½·[q4·ω + q × ω ; −ωᵀ·q]`, ω the rate of body relative to the orbital frame
@@ -102,9 +126,15 @@ impl Inertia {
         let asym = (j_kgm2 - j_kgm2.transpose()).abs().max();
         let min_eigenvalue_kgm2 = j_kgm2.symmetric_eigenvalues().min();
         if asym > 1e-9 * j_kgm2.abs().max() || !j_kgm2.iter().all(|x| x.is_finite()) {
-            return Err(Error::BadInertia { min_eigenvalue_kgm2 });
+            return Err(Error::BadInertia {
+                min_eigenvalue_kgm2,
+            });
         }
-        let chol = Cholesky::new(j_kgm2).filter(|_| min_eigenvalue_kgm2 > 0.0).ok_or(Error::BadInertia { min_eigenvalue_kgm2 })?;
+        let chol = Cholesky::new(j_kgm2)
+            .filter(|_| min_eigenvalue_kgm2 > 0.0)
+            .ok_or(Error::BadInertia {
+                min_eigenvalue_kgm2,
+            })?;
         Ok(Self { j_kgm2, chol })
     }
 
@@ -115,7 +145,12 @@ impl Inertia {
 
     /// SiriusSat-1's nominal inertia (the seed): `[[6.9, 0.3, 0], [0.3, 6.9, 0], [0, 0, 2.9]]·10⁻³`.
     pub fn siriussat() -> Self {
-        Self::from_rows(&[[6.9e-3, 0.3e-3, 0.0], [0.3e-3, 6.9e-3, 0.0], [0.0, 0.0, 2.9e-3]]).expect("SPD")
+        Self::from_rows(&[
+            [6.9e-3, 0.3e-3, 0.0],
+            [0.3e-3, 6.9e-3, 0.0],
+            [0.0, 0.0, 2.9e-3],
+        ])
+        .expect("SPD")
     }
 
     /// `J⁻¹·x` by the Cholesky factor.
@@ -137,7 +172,11 @@ impl AttitudeState {
     /// From the angular velocity relative to the orbital frame: `Ω = ω + A·w_orb`.
     pub fn from_relative(q: Quat, omega_rel_rad_s: Vector3<f64>, w_orb_rad_s: f64) -> Self {
         let q = q.normalize();
-        Self { q, omega_abs_rad_s: omega_rel_rad_s + attitude_matrix(&q) * Vector3::new(0.0, w_orb_rad_s, 0.0) }
+        Self {
+            q,
+            omega_abs_rad_s: omega_rel_rad_s
+                + attitude_matrix(&q) * Vector3::new(0.0, w_orb_rad_s, 0.0),
+        }
     }
 
     /// `ω = Ω − A·w_orb` [rad/s].
@@ -150,19 +189,31 @@ impl AttitudeState {
     }
 
     pub fn from_vector(x: &Vector7) -> Self {
-        Self { q: Quat::new(x[0], x[1], x[2], x[3]), omega_abs_rad_s: Vector3::new(x[4], x[5], x[6]) }
+        Self {
+            q: Quat::new(x[0], x[1], x[2], x[3]),
+            omega_abs_rad_s: Vector3::new(x[4], x[5], x[6]),
+        }
     }
 }
 
 /// Gravity-gradient torque `M = 3μ/|r|³·(e3_B × J·e3_B)` [N·m], `e3_B` the radial unit vector
 /// in body axes (`CONVENTIONS.md`, Dynamics).
-pub fn gravity_gradient_torque(inertia: &Inertia, e3_body: &Vector3<f64>, r_km: f64) -> Vector3<f64> {
+pub fn gravity_gradient_torque(
+    inertia: &Inertia,
+    e3_body: &Vector3<f64>,
+    r_km: f64,
+) -> Vector3<f64> {
     e3_body.cross(&(inertia.j_kgm2 * e3_body)) * (3.0 * MU_KM3_S2 / (r_km * r_km * r_km))
 }
 
 /// Right-hand side of the motion: kinematics and `J·Ω̇ + Ω × J·Ω = m × B_B + M_grav`, with
 /// `B_B = A·B_O` converted to tesla and `m` [A·m²] the applied dipole.
-pub fn state_derivative(inertia: &Inertia, env: &EnvSample, dipole_am2: &Vector3<f64>, x: &Vector7) -> Vector7 {
+pub fn state_derivative(
+    inertia: &Inertia,
+    env: &EnvSample,
+    dipole_am2: &Vector3<f64>,
+    x: &Vector7,
+) -> Vector7 {
     let s = AttitudeState::from_vector(x);
     let a = attitude_matrix(&s.q);
     let omega = s.omega_abs_rad_s;
@@ -189,7 +240,11 @@ pub struct Propagator<'a, E: Environment> {
 
 impl<'a, E: Environment> Propagator<'a, E> {
     pub fn new(inertia: &'a Inertia, env: &'a E, tolerance: Tolerance) -> Self {
-        Self { inertia, env, ode: Extrapolation::new(tolerance) }
+        Self {
+            inertia,
+            env,
+            ode: Extrapolation::new(tolerance),
+        }
     }
 
     /// Right-hand-side evaluations so far.
@@ -199,9 +254,17 @@ impl<'a, E: Environment> Propagator<'a, E> {
 
     /// Integrates from `t0_s` to `t1_s` [s from the pass start] with the dipole held constant;
     /// the quaternion is renormalised at the end (a projection that the error control makes tiny).
-    pub fn step(&mut self, state: &AttitudeState, t0_s: f64, t1_s: f64, dipole_am2: &Vector3<f64>) -> Result<AttitudeState> {
+    pub fn step(
+        &mut self,
+        state: &AttitudeState,
+        t0_s: f64,
+        t1_s: f64,
+        dipole_am2: &Vector3<f64>,
+    ) -> Result<AttitudeState> {
         let (inertia, env) = (self.inertia, self.env);
-        let mut f = |t: f64, x: &Vector7| -> Result<Vector7> { Ok(state_derivative(inertia, &env.at(t)?, dipole_am2, x)) };
+        let mut f = |t: f64, x: &Vector7| -> Result<Vector7> {
+            Ok(state_derivative(inertia, &env.at(t)?, dipole_am2, x))
+        };
         let x = self.ode.integrate(&mut f, t0_s, t1_s, &state.to_vector())?;
         let mut s = AttitudeState::from_vector(&x);
         s.q = s.q.normalize();
@@ -211,12 +274,20 @@ impl<'a, E: Environment> Propagator<'a, E> {
     /// States at every time of `times_s` (increasing), starting from `state` at `times_s[0]`,
     /// with the dipole `dipoles_am2[k]` applied from `times_s[k]` to `times_s[k+1]` (zero when
     /// the slice is shorter).
-    pub fn propagate(&mut self, state: &AttitudeState, times_s: &[f64], dipoles_am2: &[Vector3<f64>]) -> Result<Vec<AttitudeState>> {
+    pub fn propagate(
+        &mut self,
+        state: &AttitudeState,
+        times_s: &[f64],
+        dipoles_am2: &[Vector3<f64>],
+    ) -> Result<Vec<AttitudeState>> {
         let mut out = Vec::with_capacity(times_s.len());
         let mut s = *state;
         for (k, t) in times_s.iter().enumerate() {
             if k > 0 {
-                let m = dipoles_am2.get(k - 1).copied().unwrap_or_else(Vector3::zeros);
+                let m = dipoles_am2
+                    .get(k - 1)
+                    .copied()
+                    .unwrap_or_else(Vector3::zeros);
                 s = self.step(&s, times_s[k - 1], *t, &m)?;
             }
             out.push(s);
@@ -240,8 +311,14 @@ mod tests {
         let p = Quat::new(0.3, -0.5, 0.2, 0.78).normalize();
         let q = Quat::new(-0.1, 0.7, 0.4, -0.3).normalize();
         let a = attitude_matrix(&p);
-        assert!((a * a.transpose() - Matrix3::identity()).norm() < 1e-14 && (a.determinant() - 1.0).abs() < 1e-14);
-        assert!((attitude_matrix(&quat_mul(&p, &q)) - attitude_matrix(&p) * attitude_matrix(&q)).norm() < 1e-14);
+        assert!(
+            (a * a.transpose() - Matrix3::identity()).norm() < 1e-14
+                && (a.determinant() - 1.0).abs() < 1e-14
+        );
+        assert!(
+            (attitude_matrix(&quat_mul(&p, &q)) - attitude_matrix(&p) * attitude_matrix(&q)).norm()
+                < 1e-14
+        );
         assert!((quat_from_matrix(&a) - canonical(&p)).norm() < 1e-14);
         // A small rotation angle is recovered by the error metric.
         let r = q_of([1.0, 2.0, 3.0], 0.01);
@@ -249,7 +326,9 @@ mod tests {
         assert!((err - 0.01).abs() < 1e-12, "{err}");
         // A(q) is the passive form: a positive rotation of the body frame about z.
         let z = attitude_matrix(&Quat::new(0.0, 0.0, (0.25f64).sin(), (0.25f64).cos()));
-        assert!((z * Vector3::x() - Vector3::new(0.5f64.cos(), -(0.5f64.sin()), 0.0)).norm() < 1e-15);
+        assert!(
+            (z * Vector3::x() - Vector3::new(0.5f64.cos(), -(0.5f64.sin()), 0.0)).norm() < 1e-15
+        );
     }
 
     #[test]
@@ -264,7 +343,10 @@ mod tests {
 
     #[test]
     fn rejects_bad_inertia() {
-        assert!(matches!(Inertia::from_rows(&[[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]]), Err(Error::BadInertia { .. })));
+        assert!(matches!(
+            Inertia::from_rows(&[[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]]),
+            Err(Error::BadInertia { .. })
+        ));
         assert!(Inertia::from_rows(&[[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]).is_err());
     }
 
@@ -275,7 +357,8 @@ mod tests {
     fn val_symmetric_top_closed_form() {
         for rate_dps in [[2.0, -3.0, 4.0], [6.0, 5.0, -5.0]] {
             let (i, i3) = (6.9e-3, 2.9e-3);
-            let inertia = Inertia::from_rows(&[[i, 0.0, 0.0], [0.0, i, 0.0], [0.0, 0.0, i3]]).unwrap();
+            let inertia =
+                Inertia::from_rows(&[[i, 0.0, 0.0], [0.0, i, 0.0], [0.0, 0.0, i3]]).unwrap();
             let q0 = Quat::new(0.3, -0.5, 0.2, 0.78).normalize();
             let w0 = Vector3::from(rate_dps).map(f64::to_radians);
             let a0 = attitude_matrix(&q0);
@@ -285,7 +368,16 @@ mod tests {
             let env = TorqueFree;
             let mut prop = Propagator::new(&inertia, &env, Tolerance::TRUTH);
             let times: Vec<f64> = (0..=3600).map(f64::from).collect();
-            let states = prop.propagate(&AttitudeState { q: q0, omega_abs_rad_s: w0 }, &times, &[]).unwrap();
+            let states = prop
+                .propagate(
+                    &AttitudeState {
+                        q: q0,
+                        omega_abs_rad_s: w0,
+                    },
+                    &times,
+                    &[],
+                )
+                .unwrap();
             let mut worst: f64 = 0.0;
             for (t, s) in times.iter().zip(&states) {
                 let e = Rotation3::new(Vector3::z() * (lambda * t));
@@ -294,7 +386,10 @@ mod tests {
                 let q = canonical(&s.q);
                 worst = worst.max((q - q_exact).abs().max());
             }
-            assert!(worst < 1e-9, "max quaternion error {worst:e} at {rate_dps:?} deg/s");
+            assert!(
+                worst < 1e-9,
+                "max quaternion error {worst:e} at {rate_dps:?} deg/s"
+            );
         }
     }
 
@@ -303,17 +398,30 @@ mod tests {
         let inertia = Inertia::siriussat();
         let env = TorqueFree;
         let w0 = Vector3::new(5.0, -7.0, 6.0).map(f64::to_radians);
-        let s0 = AttitudeState { q: Quat::new(0.1, 0.2, 0.3, 0.9).normalize(), omega_abs_rad_s: w0 };
+        let s0 = AttitudeState {
+            q: Quat::new(0.1, 0.2, 0.3, 0.9).normalize(),
+            omega_abs_rad_s: w0,
+        };
         let times: Vec<f64> = (0..=3600).map(f64::from).collect();
-        let states = Propagator::new(&inertia, &env, Tolerance::TRUTH).propagate(&s0, &times, &[]).unwrap();
-        let (e0, h0) = (kinetic_energy_j(&inertia, &w0), (inertia.j_kgm2 * w0).norm());
+        let states = Propagator::new(&inertia, &env, Tolerance::TRUTH)
+            .propagate(&s0, &times, &[])
+            .unwrap();
+        let (e0, h0) = (
+            kinetic_energy_j(&inertia, &w0),
+            (inertia.j_kgm2 * w0).norm(),
+        );
         for s in &states {
             let e = kinetic_energy_j(&inertia, &s.omega_abs_rad_s);
             let h = (inertia.j_kgm2 * s.omega_abs_rad_s).norm();
-            assert!(((e - e0) / e0).abs() < 1e-9 && ((h - h0) / h0).abs() < 1e-9, "E {e} vs {e0}, H {h} vs {h0}");
+            assert!(
+                ((e - e0) / e0).abs() < 1e-9 && ((h - h0) / h0).abs() < 1e-9,
+                "E {e} vs {e0}, H {h} vs {h0}"
+            );
         }
         // The inertial momentum vector, not just its size, is conserved too.
-        let hi = |s: &AttitudeState| attitude_matrix(&s.q).transpose() * (inertia.j_kgm2 * s.omega_abs_rad_s);
+        let hi = |s: &AttitudeState| {
+            attitude_matrix(&s.q).transpose() * (inertia.j_kgm2 * s.omega_abs_rad_s)
+        };
         assert!((hi(&states[3600]) - hi(&states[0])).norm() / h0 < 1e-9);
     }
 }

@@ -29,7 +29,11 @@ pub struct TorqueFree;
 
 impl Environment for TorqueFree {
     fn at(&self, _t_s: f64) -> Result<EnvSample> {
-        Ok(EnvSample { b_orb_nt: Vector3::zeros(), w_orb_rad_s: 0.0, r_km: f64::INFINITY })
+        Ok(EnvSample {
+            b_orb_nt: Vector3::zeros(),
+            w_orb_rad_s: 0.0,
+            r_km: f64::INFINITY,
+        })
     }
 }
 
@@ -58,12 +62,19 @@ impl OrbitEnvironment {
     pub fn new(tle: Tle, start: Epoch) -> Result<Self> {
         let coefficients = Coefficients::at(decimal_year(&start))?;
         let start_minutes = tle.minutes_since_epoch(&start);
-        Ok(Self { tle, start, start_minutes, coefficients })
+        Ok(Self {
+            tle,
+            start,
+            start_minutes,
+            coefficients,
+        })
     }
 
     /// The orbit, frame and field `t_s` seconds after the pass start.
     pub fn point(&self, t_s: f64) -> Result<OrbitPoint> {
-        let state_teme = self.tle.propagate_minutes(self.start_minutes + t_s / 60.0)?;
+        let state_teme = self
+            .tle
+            .propagate_minutes(self.start_minutes + t_s / 60.0)?;
         let to_ecef = teme_to_ecef_matrix(&add_seconds(&self.start, t_s));
         let b_ecef = self.coefficients.field_ecef(&(to_ecef * state_teme.r_km))?;
         let b_teme_nt = to_ecef.transpose() * b_ecef;
@@ -73,7 +84,12 @@ impl OrbitEnvironment {
             w_orb_rad_s: orbital_rate_rad_s(&state_teme),
             r_km: state_teme.r_km.norm(),
         };
-        Ok(OrbitPoint { state_teme, teme_to_orbital, b_teme_nt, sample })
+        Ok(OrbitPoint {
+            state_teme,
+            teme_to_orbital,
+            b_teme_nt,
+            sample,
+        })
     }
 }
 
@@ -109,7 +125,13 @@ impl SampledEnvironment {
         let mut values = Vec::with_capacity(n);
         for i in 0..n {
             let e = source.at(first_s + i as f64 * step_s)?;
-            values.push([e.b_orb_nt.x, e.b_orb_nt.y, e.b_orb_nt.z, e.w_orb_rad_s, e.r_km]);
+            values.push([
+                e.b_orb_nt.x,
+                e.b_orb_nt.y,
+                e.b_orb_nt.z,
+                e.w_orb_rad_s,
+                e.r_km,
+            ]);
         }
         // Slopes per node, times the step (so that they are in units of the value per u).
         let slope = |i: usize, c: usize| -> f64 {
@@ -128,13 +150,24 @@ impl SampledEnvironment {
             .map(|i| {
                 let mut out = [[0.0; 4]; 5];
                 for (c, poly) in out.iter_mut().enumerate() {
-                    let (p0, p1, m0, m1) = (values[i][c], values[i + 1][c], slope(i, c), slope(i + 1, c));
-                    *poly = [p0, m0, 3.0 * (p1 - p0) - 2.0 * m0 - m1, 2.0 * (p0 - p1) + m0 + m1];
+                    let (p0, p1, m0, m1) =
+                        (values[i][c], values[i + 1][c], slope(i, c), slope(i + 1, c));
+                    *poly = [
+                        p0,
+                        m0,
+                        3.0 * (p1 - p0) - 2.0 * m0 - m1,
+                        2.0 * (p0 - p1) + m0 + m1,
+                    ];
                 }
                 out
             })
             .collect();
-        Ok(Self { step_s, inv_step: 1.0 / step_s, first_s, cubics })
+        Ok(Self {
+            step_s,
+            inv_step: 1.0 / step_s,
+            first_s,
+            cubics,
+        })
     }
 }
 
@@ -145,13 +178,21 @@ impl Environment for SampledEnvironment {
         let intervals = self.cubics.len();
         if !(x >= 0.0 && x <= intervals as f64) {
             let last_s = self.first_s + intervals as f64 * self.step_s;
-            return Err(crate::Error::OutsideEnvironment { t_s, first_s: self.first_s, last_s });
+            return Err(crate::Error::OutsideEnvironment {
+                t_s,
+                first_s: self.first_s,
+                last_s,
+            });
         }
         let i = (x as usize).min(intervals - 1);
         let u = x - i as f64;
         let p = &self.cubics[i];
         let f = |c: usize| p[c][0] + u * (p[c][1] + u * (p[c][2] + u * p[c][3]));
-        Ok(EnvSample { b_orb_nt: Vector3::new(f(0), f(1), f(2)), w_orb_rad_s: f(3), r_km: f(4) })
+        Ok(EnvSample {
+            b_orb_nt: Vector3::new(f(0), f(1), f(2)),
+            w_orb_rad_s: f(3),
+            r_km: f(4),
+        })
     }
 }
 
@@ -171,7 +212,9 @@ mod tests {
             let t = t.min(3600.0);
             let (a, b) = (full.at(t).unwrap(), table.at(t).unwrap());
             worst = worst.max((a.b_orb_nt - b.b_orb_nt).amax());
-            assert!((a.w_orb_rad_s - b.w_orb_rad_s).abs() < 1e-12 && (a.r_km - b.r_km).abs() < 1e-6);
+            assert!(
+                (a.w_orb_rad_s - b.w_orb_rad_s).abs() < 1e-12 && (a.r_km - b.r_km).abs() < 1e-6
+            );
         }
         assert!(worst < 0.01, "interpolation error {worst} nT");
         assert!(table.at(-11.0).is_err() && table.at(3611.0).is_err());

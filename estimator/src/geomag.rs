@@ -51,7 +51,11 @@ impl Coefficients {
         let epochs = &coefficients::EPOCHS;
         let (first, last) = validity();
         if !(first..=last).contains(&decimal_year) {
-            return Err(Error::DateOutOfRange { decimal_year, first, last });
+            return Err(Error::DateOutOfRange {
+                decimal_year,
+                first,
+                last,
+            });
         }
         let i = epochs
             .windows(2)
@@ -76,8 +80,17 @@ impl Coefficients {
     /// `B = −∇V`, `V = a Σₙ (a/r)ⁿ⁺¹ Σₘ (gₙᵐ cos mφ + hₙᵐ sin mφ) Pₙᵐ(cos θ)` (Alken et al. 2021,
     /// eq. 1), with Schmidt semi-normalised `Pₙᵐ`. On the polar axis, where east is undefined,
     /// θ is moved 1e-9 rad (6 µm) off it.
-    pub fn field_geocentric(&self, radius_km: f64, colat_rad: f64, lon_rad: f64) -> Result<SphericalField> {
-        if !(radius_km.is_finite() && radius_km > 1.0 && colat_rad.is_finite() && lon_rad.is_finite()) {
+    pub fn field_geocentric(
+        &self,
+        radius_km: f64,
+        colat_rad: f64,
+        lon_rad: f64,
+    ) -> Result<SphericalField> {
+        if !(radius_km.is_finite()
+            && radius_km > 1.0
+            && colat_rad.is_finite()
+            && lon_rad.is_finite())
+        {
             return Err(Error::BadPosition { radius_km });
         }
         let theta = colat_rad.clamp(1e-9, std::f64::consts::PI - 1e-9);
@@ -98,7 +111,11 @@ impl Coefficients {
                 let mf = m as f64;
                 let k1 = (nf * nf - mf * mf).sqrt();
                 let k2 = ((nf - 1.0) * (nf - 1.0) - mf * mf).max(0.0).sqrt();
-                let (p2, dp2) = if m + 2 <= n { (p[tri(n - 2, m)], dp[tri(n - 2, m)]) } else { (0.0, 0.0) };
+                let (p2, dp2) = if m + 2 <= n {
+                    (p[tri(n - 2, m)], dp[tri(n - 2, m)])
+                } else {
+                    (0.0, 0.0)
+                };
                 let (p1, dp1) = (p[tri(n - 1, m)], dp[tri(n - 1, m)]);
                 p[tri(n, m)] = ((2.0 * nf - 1.0) * c * p1 - k2 * p2) / k1;
                 dp[tri(n, m)] = ((2.0 * nf - 1.0) * (c * dp1 - s * p1) - k2 * dp2) / k1;
@@ -134,7 +151,11 @@ impl Coefficients {
             bt -= rn * st;
             bp += rn * sph;
         }
-        Ok(SphericalField { b_r_nt: br, b_theta_nt: bt, b_phi_nt: bp / s })
+        Ok(SphericalField {
+            b_r_nt: br,
+            b_theta_nt: bt,
+            b_phi_nt: bp / s,
+        })
     }
 
     /// Field at a WGS-84 geodetic point (latitude, east longitude [rad], height [km]), in
@@ -173,7 +194,11 @@ pub struct SphericalField {
 impl SphericalField {
     /// North = −B_θ, east = B_φ, down = −B_r (geocentric).
     pub fn ned(&self) -> FieldNed {
-        FieldNed { north_nt: -self.b_theta_nt, east_nt: self.b_phi_nt, down_nt: -self.b_r_nt }
+        FieldNed {
+            north_nt: -self.b_theta_nt,
+            east_nt: self.b_phi_nt,
+            down_nt: -self.b_r_nt,
+        }
     }
 }
 
@@ -217,19 +242,34 @@ mod tests {
     fn dipole_term_dominates_and_dates_are_bounded() {
         let c = Coefficients::at(2020.0).unwrap();
         // g10 = -29404.8 nT at 2020 (DGRF 2020): the equatorial field at r = a is about |g10|.
-        let f = c.field_geocentric(REFERENCE_RADIUS_KM, std::f64::consts::FRAC_PI_2, 0.0).unwrap();
+        let f = c
+            .field_geocentric(REFERENCE_RADIUS_KM, std::f64::consts::FRAC_PI_2, 0.0)
+            .unwrap();
         assert!(f.ned().north_nt > 20_000.0 && f.ned().total_nt() < 45_000.0);
-        assert!(matches!(Coefficients::at(1899.99), Err(Error::DateOutOfRange { .. })));
-        assert!(matches!(Coefficients::at(2030.01), Err(Error::DateOutOfRange { .. })));
+        assert!(matches!(
+            Coefficients::at(1899.99),
+            Err(Error::DateOutOfRange { .. })
+        ));
+        assert!(matches!(
+            Coefficients::at(2030.01),
+            Err(Error::DateOutOfRange { .. })
+        ));
         assert!(Coefficients::at(2030.0).is_ok() && Coefficients::at(1900.0).is_ok());
-        assert!(matches!(c.field_geocentric(0.0, 1.0, 0.0), Err(Error::BadPosition { .. })));
+        assert!(matches!(
+            c.field_geocentric(0.0, 1.0, 0.0),
+            Err(Error::BadPosition { .. })
+        ));
     }
 
     #[test]
     fn ecef_vector_matches_ned_components() {
         let c = Coefficients::at(2019.8).unwrap();
         let (colat, lon, r) = (0.7_f64, 1.1_f64, 6800.0);
-        let pos = Vector3::new(r * colat.sin() * lon.cos(), r * colat.sin() * lon.sin(), r * colat.cos());
+        let pos = Vector3::new(
+            r * colat.sin() * lon.cos(),
+            r * colat.sin() * lon.sin(),
+            r * colat.cos(),
+        );
         let b = c.field_ecef(&pos).unwrap();
         let f = c.field_geocentric(r, colat, lon).unwrap();
         let up = pos / r;

@@ -19,7 +19,10 @@ pub struct Tolerance {
 impl Tolerance {
     /// The truth-model setting: keeps the quaternion within 1e-9 (measured: ~1e-11) over an
     /// hour of tumbling at up to 10 deg/s.
-    pub const TRUTH: Tolerance = Tolerance { abs: 1e-10, rel: 1e-10 };
+    pub const TRUTH: Tolerance = Tolerance {
+        abs: 1e-10,
+        rel: 1e-10,
+    };
 }
 
 /// Gragg–Bulirsch–Stoer extrapolation over one output interval at a time: modified-midpoint
@@ -38,12 +41,21 @@ const KMAX: usize = 8;
 
 impl Extrapolation {
     pub fn new(tolerance: Tolerance) -> Self {
-        Self { tolerance, evaluations: 0 }
+        Self {
+            tolerance,
+            evaluations: 0,
+        }
     }
 
     /// Integrates from `t0` to `t1`, splitting the interval in halves where the extrapolation
     /// does not converge by order 16.
-    pub fn integrate<const N: usize, F>(&mut self, f: &mut F, t0: f64, t1: f64, y0: &SVector<f64, N>) -> Result<SVector<f64, N>>
+    pub fn integrate<const N: usize, F>(
+        &mut self,
+        f: &mut F,
+        t0: f64,
+        t1: f64,
+        y0: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>>
     where
         F: FnMut(f64, &SVector<f64, N>) -> Result<SVector<f64, N>>,
     {
@@ -54,13 +66,21 @@ impl Extrapolation {
             h = h.min(t1 - t);
             match self.interval(f, t, h, &y)? {
                 Some(next) => {
-                    t = if t1 - (t + h) <= 1e-12 * (t1 - t0) { t1 } else { t + h };
+                    t = if t1 - (t + h) <= 1e-12 * (t1 - t0) {
+                        t1
+                    } else {
+                        t + h
+                    };
                     y = next;
                 }
                 None => {
                     h *= 0.5;
                     if h < 1e-9 * (t1 - t0) {
-                        return Err(Error::StepTooSmall { t_s: t, step_s: h, tolerance: self.tolerance.rel });
+                        return Err(Error::StepTooSmall {
+                            t_s: t,
+                            step_s: h,
+                            tolerance: self.tolerance.rel,
+                        });
                     }
                 }
             }
@@ -68,7 +88,13 @@ impl Extrapolation {
         Ok(y)
     }
 
-    fn interval<const N: usize, F>(&mut self, f: &mut F, t0: f64, big_h: f64, y0: &SVector<f64, N>) -> Result<Option<SVector<f64, N>>>
+    fn interval<const N: usize, F>(
+        &mut self,
+        f: &mut F,
+        t0: f64,
+        big_h: f64,
+        y0: &SVector<f64, N>,
+    ) -> Result<Option<SVector<f64, N>>>
     where
         F: FnMut(f64, &SVector<f64, N>) -> Result<SVector<f64, N>>,
     {
@@ -89,13 +115,15 @@ impl Extrapolation {
             table[j][0] = z;
             for k in 1..=j {
                 let ratio = (n as f64 / (2 * (j - k + 1)) as f64).powi(2);
-                table[j][k] = table[j][k - 1] + (table[j][k - 1] - table[j - 1][k - 1]) / (ratio - 1.0);
+                table[j][k] =
+                    table[j][k - 1] + (table[j][k - 1] - table[j - 1][k - 1]) / (ratio - 1.0);
             }
             if j >= 2 {
                 let (best, lower) = (&table[j][j], &table[j][j - 1]);
                 let mut sum = 0.0;
                 for i in 0..N {
-                    let scale = self.tolerance.abs + self.tolerance.rel * y0[i].abs().max(best[i].abs());
+                    let scale =
+                        self.tolerance.abs + self.tolerance.rel * y0[i].abs().max(best[i].abs());
                     sum += ((best[i] - lower[i]) / scale).powi(2);
                 }
                 if (sum / N as f64).sqrt() <= 1.0 {
@@ -115,11 +143,17 @@ mod tests {
     #[test]
     fn extrapolation_solves_the_oscillator() {
         let mut f = |_t: f64, y: &Vector2<f64>| Ok(Vector2::new(y[1], -y[0]));
-        let mut ode = Extrapolation::new(Tolerance { abs: 1e-13, rel: 1e-13 });
+        let mut ode = Extrapolation::new(Tolerance {
+            abs: 1e-13,
+            rel: 1e-13,
+        });
         let mut y = Vector2::new(1.0, 0.0);
         for i in 0..100 {
             y = ode.integrate(&mut f, i as f64, i as f64 + 1.0, &y).unwrap();
         }
-        assert!((y[0] - 100f64.cos()).abs() < 1e-10 && (y[1] + 100f64.sin()).abs() < 1e-10, "{y}");
+        assert!(
+            (y[0] - 100f64.cos()).abs() < 1e-10 && (y[1] + 100f64.sin()).abs() < 1e-10,
+            "{y}"
+        );
     }
 }

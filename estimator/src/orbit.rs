@@ -8,7 +8,7 @@ use nalgebra::{Matrix3, Vector3};
 /// Earth rotation rate [rad/s] (Vallado, *Fundamentals of Astrodynamics*, 4th ed., p. 222).
 pub const EARTH_RATE_RAD_S: f64 = 7.292_115_146_706_979e-5;
 /// Earth gravitational parameter [km³/s²] of the dynamics (`CONVENTIONS.md`).
-pub const MU_KM3_S2: f64 = 398_600.4418;
+pub const MU_KM3_S2: f64 = 398_600.441_8;
 
 /// A position and velocity in one frame [km, km/s].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,7 +62,13 @@ const FIELDS: &[(u8, usize, usize, &str, Kind)] = &[
     (2, 1, 1, "line number", Kind::Literal(b'2')),
     (2, 3, 7, "satellite number", Kind::Catalogue),
     (2, 9, 16, "inclination", Kind::Float),
-    (2, 18, 25, "right ascension of the ascending node", Kind::Float),
+    (
+        2,
+        18,
+        25,
+        "right ascension of the ascending node",
+        Kind::Float,
+    ),
     (2, 27, 33, "eccentricity", Kind::Integer),
     (2, 35, 42, "argument of perigee", Kind::Float),
     (2, 44, 51, "mean anomaly", Kind::Float),
@@ -76,7 +82,9 @@ fn check_field(text: &str, kind: Kind) -> std::result::Result<(), String> {
         Kind::Literal(c) => text.as_bytes() == [c],
         Kind::Float => {
             let u = t.strip_prefix(['+', '-']).unwrap_or(t);
-            !u.is_empty() && u.bytes().all(|b| b.is_ascii_digit() || b == b'.') && u.bytes().filter(|&b| b == b'.').count() <= 1
+            !u.is_empty()
+                && u.bytes().all(|b| b.is_ascii_digit() || b == b'.')
+                && u.bytes().filter(|&b| b == b'.').count() <= 1
         }
         Kind::Implied => {
             let u = t.strip_prefix(['+', '-']).unwrap_or(t);
@@ -90,7 +98,11 @@ fn check_field(text: &str, kind: Kind) -> std::result::Result<(), String> {
         Kind::Integer => t.is_empty() || t.bytes().all(|b| b.is_ascii_digit()),
         Kind::Catalogue => {
             let b = t.as_bytes();
-            !b.is_empty() && (b.iter().all(u8::is_ascii_digit) || (b.len() == 5 && b[0].is_ascii_uppercase() && b[1..].iter().all(u8::is_ascii_digit)))
+            !b.is_empty()
+                && (b.iter().all(u8::is_ascii_digit)
+                    || (b.len() == 5
+                        && b[0].is_ascii_uppercase()
+                        && b[1..].iter().all(u8::is_ascii_digit)))
         }
     };
     if ok {
@@ -115,20 +127,42 @@ pub fn tle_checksum(line: &str) -> u8 {
 }
 
 fn check_line(number: u8, line: &str) -> Result<()> {
-    let bad = |first_col, last_col, field, reason: String| Error::BadTle { line: number, first_col, last_col, field, reason };
+    let bad = |first_col, last_col, field, reason: String| Error::BadTle {
+        line: number,
+        first_col,
+        last_col,
+        field,
+        reason,
+    };
     if !line.is_ascii() {
-        return Err(bad(1, line.len(), "line", "contains non-ASCII characters".into()));
+        return Err(bad(
+            1,
+            line.len(),
+            "line",
+            "contains non-ASCII characters".into(),
+        ));
     }
     if line.len() != 69 {
-        return Err(bad(1, line.len(), "line", format!("has {} characters, a TLE line has 69", line.len())));
+        return Err(bad(
+            1,
+            line.len(),
+            "line",
+            format!("has {} characters, a TLE line has 69", line.len()),
+        ));
     }
     for &(_, first, last, field, kind) in FIELDS.iter().filter(|f| f.0 == number) {
-        check_field(&line[first - 1..last], kind).map_err(|reason| bad(first, last, field, reason))?;
+        check_field(&line[first - 1..last], kind)
+            .map_err(|reason| bad(first, last, field, reason))?;
     }
     let expected = tle_checksum(line);
     let given = line.as_bytes()[68];
     if given != b'0' + expected {
-        return Err(bad(69, 69, "checksum", format!("is `{}`, the line sums to {expected}", given as char)));
+        return Err(bad(
+            69,
+            69,
+            "checksum",
+            format!("is `{}`, the line sums to {expected}", given as char),
+        ));
     }
     Ok(())
 }
@@ -137,12 +171,22 @@ impl Tle {
     /// Parses a 2-line or 3-line (name first) TLE. Lines are checked field by field (layout,
     /// number formats, checksum) so that an error names the line, columns and field.
     pub fn parse(text: &str) -> Result<Self> {
-        let lines: Vec<&str> = text.lines().map(|l| l.trim_end()).filter(|l| !l.trim().is_empty()).collect();
+        let lines: Vec<&str> = text
+            .lines()
+            .map(|l| l.trim_end())
+            .filter(|l| !l.trim().is_empty())
+            .collect();
         let (name, l1, l2) = match lines.as_slice() {
             [l1, l2] => (None, *l1, *l2),
-            [name, l1, l2] => (Some(name.trim().trim_start_matches("0 ").to_string()), *l1, *l2),
+            [name, l1, l2] => (
+                Some(name.trim().trim_start_matches("0 ").to_string()),
+                *l1,
+                *l2,
+            ),
             other => {
-                return Err(Error::BadTleText { reason: format!("expected 2 or 3 non-empty lines, found {}", other.len()) })
+                return Err(Error::BadTleText {
+                    reason: format!("expected 2 or 3 non-empty lines, found {}", other.len()),
+                })
             }
         };
         Self::from_lines(name, l1, l2)
@@ -150,14 +194,20 @@ impl Tle {
 
     /// Parses every TLE of a text holding 2-line or 3-line sets back to back.
     pub fn parse_many(text: &str) -> Result<Vec<Self>> {
-        let lines: Vec<&str> = text.lines().map(|l| l.trim_end()).filter(|l| !l.trim().is_empty()).collect();
+        let lines: Vec<&str> = text
+            .lines()
+            .map(|l| l.trim_end())
+            .filter(|l| !l.trim().is_empty())
+            .collect();
         let mut out = Vec::new();
         let mut i = 0;
         while i < lines.len() {
             let named = !lines[i].starts_with("1 ");
             let take = if named { 3 } else { 2 };
             if i + take > lines.len() {
-                return Err(Error::BadTleText { reason: format!("incomplete TLE at line {}", i + 1) });
+                return Err(Error::BadTleText {
+                    reason: format!("incomplete TLE at line {}", i + 1),
+                });
             }
             let name = named.then(|| lines[i].trim().to_string());
             let off = usize::from(named);
@@ -165,7 +215,9 @@ impl Tle {
             i += take;
         }
         if out.is_empty() {
-            return Err(Error::BadTleText { reason: "no TLE found".into() });
+            return Err(Error::BadTleText {
+                reason: "no TLE found".into(),
+            });
         }
         Ok(out)
     }
@@ -174,13 +226,33 @@ impl Tle {
         check_line(1, line1)?;
         check_line(2, line2)?;
         if line1[2..7] != line2[2..7] {
-            return Err(Error::BadTle { line: 2, first_col: 3, last_col: 7, field: "satellite number", reason: format!("`{}` differs from line 1's `{}`", &line2[2..7], &line1[2..7]) });
+            return Err(Error::BadTle {
+                line: 2,
+                first_col: 3,
+                last_col: 7,
+                field: "satellite number",
+                reason: format!(
+                    "`{}` differs from line 1's `{}`",
+                    &line2[2..7],
+                    &line1[2..7]
+                ),
+            });
         }
         let elements = sgp4::Elements::from_tle(name.clone(), line1.as_bytes(), line2.as_bytes())
-            .map_err(|e| Error::BadTleText { reason: e.to_string() })?;
+            .map_err(|e| Error::BadTleText {
+            reason: e.to_string(),
+        })?;
         let constants = sgp4::Constants::from_elements_afspc_compatibility_mode(&elements)
-            .map_err(|e| Error::BadTleText { reason: format!("elements rejected by SGP4: {e}") })?;
-        Ok(Self { name, line1: line1.to_string(), line2: line2.to_string(), elements, constants })
+            .map_err(|e| Error::BadTleText {
+                reason: format!("elements rejected by SGP4: {e}"),
+            })?;
+        Ok(Self {
+            name,
+            line1: line1.to_string(),
+            line2: line2.to_string(),
+            elements,
+            constants,
+        })
     }
 
     /// The element-set epoch.
@@ -203,8 +275,14 @@ impl Tle {
         let p = self
             .constants
             .propagate_afspc_compatibility_mode(sgp4::MinutesSinceEpoch(minutes))
-            .map_err(|e| Error::Propagation { minutes_since_epoch: minutes, reason: e.to_string() })?;
-        Ok(State { r_km: Vector3::from(p.position), v_km_s: Vector3::from(p.velocity) })
+            .map_err(|e| Error::Propagation {
+                minutes_since_epoch: minutes,
+                reason: e.to_string(),
+            })?;
+        Ok(State {
+            r_km: Vector3::from(p.position),
+            v_km_s: Vector3::from(p.velocity),
+        })
     }
 
     /// SGP4 state in TEME [km, km/s] at `t`.
@@ -214,7 +292,10 @@ impl Tle {
 
     /// The text as a three-line TLE (name line first; the NORAD id when there is no name).
     pub fn to_three_line(&self) -> String {
-        let name = self.name.clone().unwrap_or_else(|| format!("{}", self.norad_id()));
+        let name = self
+            .name
+            .clone()
+            .unwrap_or_else(|| format!("{}", self.norad_id()));
         format!("{name}\n{}\n{}\n", self.line1, self.line2)
     }
 }
@@ -230,7 +311,10 @@ pub fn teme_to_ecef(state: &State, t: &Epoch) -> State {
     let m = teme_to_ecef_matrix(t);
     let r = m * state.r_km;
     let w = Vector3::new(0.0, 0.0, EARTH_RATE_RAD_S);
-    State { r_km: r, v_km_s: m * state.v_km_s - w.cross(&r) }
+    State {
+        r_km: r,
+        v_km_s: m * state.v_km_s - w.cross(&r),
+    }
 }
 
 /// Earth-fixed position → WGS-84 geodetic (Bowring's iteration; converges to < 1 mm in 3 steps).
@@ -244,10 +328,18 @@ pub fn ecef_to_geodetic(r_km: &Vector3<f64>) -> Geodetic {
     for _ in 0..6 {
         let (s, c) = lat.sin_cos();
         let n = A / (1.0 - e2 * s * s).sqrt();
-        alt = if c.abs() > 1e-10 { p / c - n } else { r_km.z.abs() / s.abs() - n * (1.0 - e2) };
+        alt = if c.abs() > 1e-10 {
+            p / c - n
+        } else {
+            r_km.z.abs() / s.abs() - n * (1.0 - e2)
+        };
         lat = r_km.z.atan2(p * (1.0 - e2 * n / (n + alt)));
     }
-    Geodetic { lat_rad: lat, lon_rad: lon, alt_km: alt }
+    Geodetic {
+        lat_rad: lat,
+        lon_rad: lon,
+        alt_km: alt,
+    }
 }
 
 /// WGS-84 geodetic → Earth-fixed position [km] (Vallado, eq. 3-14).
@@ -257,7 +349,11 @@ pub fn geodetic_to_ecef(g: &Geodetic) -> Vector3<f64> {
     let (sl, cl) = g.lat_rad.sin_cos();
     let (so, co) = g.lon_rad.sin_cos();
     let n = A / (1.0 - e2 * sl * sl).sqrt();
-    Vector3::new((n + g.alt_km) * cl * co, (n + g.alt_km) * cl * so, (n * (1.0 - e2) + g.alt_km) * sl)
+    Vector3::new(
+        (n + g.alt_km) * cl * co,
+        (n + g.alt_km) * cl * so,
+        (n * (1.0 - e2) + g.alt_km) * sl,
+    )
 }
 
 /// Sub-satellite point of a TEME state at `t`.
@@ -269,7 +365,10 @@ pub fn subsatellite_point(state_teme: &State, t: &Epoch) -> Geodetic {
 /// so that `v_O = C·v_I`: `e3 = r/|r|`, `e2 = r×v/|r×v|`, `e1 = e2×e3`.
 pub fn orbital_frame(state_inertial: &State) -> Matrix3<f64> {
     let e3 = state_inertial.r_km.normalize();
-    let e2 = state_inertial.r_km.cross(&state_inertial.v_km_s).normalize();
+    let e2 = state_inertial
+        .r_km
+        .cross(&state_inertial.v_km_s)
+        .normalize();
     let e1 = e2.cross(&e3);
     Matrix3::from_rows(&[e1.transpose(), e2.transpose(), e3.transpose()])
 }
@@ -298,12 +397,21 @@ mod tests {
     fn errors_name_the_field() {
         let bad_sum = ISS.replace("0  9994", "0  9995");
         match Tle::parse(&bad_sum) {
-            Err(Error::BadTle { line: 1, field: "checksum", .. }) => {}
+            Err(Error::BadTle {
+                line: 1,
+                field: "checksum",
+                ..
+            }) => {}
             other => panic!("{other:?}"),
         }
         let bad_incl = ISS.replace(" 51.6447", " 51.6x47");
         match Tle::parse(&bad_incl) {
-            Err(Error::BadTle { line: 2, first_col: 9, field: "inclination", .. }) => {}
+            Err(Error::BadTle {
+                line: 2,
+                first_col: 9,
+                field: "inclination",
+                ..
+            }) => {}
             other => panic!("{other:?}"),
         }
         assert!(matches!(Tle::parse("1 2"), Err(Error::BadTleText { .. })));
@@ -312,14 +420,23 @@ mod tests {
 
     #[test]
     fn geodetic_round_trip_and_orbital_frame_is_rotation() {
-        let g = Geodetic { lat_rad: 0.9, lon_rad: -2.0, alt_km: 412.0 };
+        let g = Geodetic {
+            lat_rad: 0.9,
+            lon_rad: -2.0,
+            alt_km: 412.0,
+        };
         let back = ecef_to_geodetic(&geodetic_to_ecef(&g));
         assert!((back.lat_rad - g.lat_rad).abs() < 1e-12 && (back.alt_km - g.alt_km).abs() < 1e-9);
         let t = Tle::parse(ISS).unwrap();
         let s = t.state_teme(&t.epoch()).unwrap();
         let c = orbital_frame(&s);
-        assert!((c * c.transpose() - Matrix3::identity()).norm() < 1e-12 && (c.determinant() - 1.0).abs() < 1e-12);
+        assert!(
+            (c * c.transpose() - Matrix3::identity()).norm() < 1e-12
+                && (c.determinant() - 1.0).abs() < 1e-12
+        );
         assert!(((c * s.r_km).z - s.r_km.norm()).abs() < 1e-9);
-        assert!((orbital_rate_rad_s(&s) - 2.0 * std::f64::consts::PI * 15.538 / 86_400.0).abs() < 2e-5);
+        assert!(
+            (orbital_rate_rad_s(&s) - 2.0 * std::f64::consts::PI * 15.538 / 86_400.0).abs() < 2e-5
+        );
     }
 }

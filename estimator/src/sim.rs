@@ -46,7 +46,11 @@ pub struct Scenario {
     pub mag_noise_nt: f64,
     pub gyro_noise_dps: f64,
     pub seed: u64,
-    #[serde(default, rename = "residual_dipole_Am2", skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        rename = "residual_dipole_Am2",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub residual_dipole_am2: Option<[f64; 3]>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mag_scale_error: Option<[[f64; 3]; 3]>,
@@ -56,7 +60,11 @@ pub struct Scenario {
     pub k_omega: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k_a: Option<f64>,
-    #[serde(default, rename = "dipole_max_Am2", skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        rename = "dipole_max_Am2",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub dipole_max_am2: Option<f64>,
 }
 
@@ -86,7 +94,10 @@ fn check(ok: bool, key: &'static str, reason: &str) -> Result<()> {
     if ok {
         Ok(())
     } else {
-        Err(Error::BadScenario { key, reason: reason.to_string() })
+        Err(Error::BadScenario {
+            key,
+            reason: reason.to_string(),
+        })
     }
 }
 
@@ -98,15 +109,49 @@ impl Scenario {
     /// Checks every key for values the simulation cannot use.
     pub fn validate(&self) -> Result<()> {
         check(self.tle.len() == 2, "tle", "must hold the two TLE lines")?;
-        check(self.duration_s.is_finite() && self.duration_s >= 0.0 && self.duration_s <= 86_400.0 * 2.0, "duration_s", "must be between 0 and 172800 s")?;
-        check(self.sample_s.is_finite() && self.sample_s >= 0.01 && self.sample_s <= 600.0, "sample_s", "must be between 0.01 and 600 s")?;
-        check((self.duration_s / self.sample_s) <= 200_000.0, "sample_s", "more than 200000 samples")?;
-        check(finite(&self.q0) && Quat::from(self.q0).norm() > 1e-6, "q0", "must be a non-zero finite quaternion")?;
-        check(finite(&self.omega_rel0_dps), "omega_rel0_dps", "must be finite")?;
+        check(
+            self.duration_s.is_finite()
+                && self.duration_s >= 0.0
+                && self.duration_s <= 86_400.0 * 2.0,
+            "duration_s",
+            "must be between 0 and 172800 s",
+        )?;
+        check(
+            self.sample_s.is_finite() && self.sample_s >= 0.01 && self.sample_s <= 600.0,
+            "sample_s",
+            "must be between 0.01 and 600 s",
+        )?;
+        check(
+            (self.duration_s / self.sample_s) <= 200_000.0,
+            "sample_s",
+            "more than 200000 samples",
+        )?;
+        check(
+            finite(&self.q0) && Quat::from(self.q0).norm() > 1e-6,
+            "q0",
+            "must be a non-zero finite quaternion",
+        )?;
+        check(
+            finite(&self.omega_rel0_dps),
+            "omega_rel0_dps",
+            "must be finite",
+        )?;
         check(finite(&self.mag_bias_nt), "mag_bias_nT", "must be finite")?;
-        check(finite(&self.gyro_bias_dps), "gyro_bias_dps", "must be finite")?;
-        check(self.mag_noise_nt.is_finite() && self.mag_noise_nt >= 0.0, "mag_noise_nT", "must be ≥ 0")?;
-        check(self.gyro_noise_dps.is_finite() && self.gyro_noise_dps >= 0.0, "gyro_noise_dps", "must be ≥ 0")?;
+        check(
+            finite(&self.gyro_bias_dps),
+            "gyro_bias_dps",
+            "must be finite",
+        )?;
+        check(
+            self.mag_noise_nt.is_finite() && self.mag_noise_nt >= 0.0,
+            "mag_noise_nT",
+            "must be ≥ 0",
+        )?;
+        check(
+            self.gyro_noise_dps.is_finite() && self.gyro_noise_dps >= 0.0,
+            "gyro_noise_dps",
+            "must be ≥ 0",
+        )?;
         if let Some(m) = self.residual_dipole_am2 {
             check(finite(&m), "residual_dipole_Am2", "must be finite")?;
         }
@@ -114,16 +159,34 @@ impl Scenario {
             check(d.iter().all(finite), "mag_scale_error", "must be finite")?;
         }
         if let Some(s) = &self.mag_bias_step {
-            check(s.at_s.is_finite() && finite(&s.delta_nt), "mag_bias_step", "must be finite")?;
+            check(
+                s.at_s.is_finite() && finite(&s.delta_nt),
+                "mag_bias_step",
+                "must be finite",
+            )?;
         }
         match (self.k_omega, self.k_a, self.dipole_max_am2) {
             (None, None, _) => {}
             (Some(kw), Some(ka), Some(m)) => {
-                check(kw.is_finite() && ka.is_finite(), "k_omega", "gains must be finite")?;
+                check(
+                    kw.is_finite() && ka.is_finite(),
+                    "k_omega",
+                    "gains must be finite",
+                )?;
                 check(m.is_finite() && m > 0.0, "dipole_max_Am2", "must be > 0")?;
             }
-            (Some(_), Some(_), None) => return Err(Error::BadScenario { key: "dipole_max_Am2", reason: "is required when control runs".into() }),
-            _ => return Err(Error::BadScenario { key: "k_a", reason: "k_omega and k_a go together".into() }),
+            (Some(_), Some(_), None) => {
+                return Err(Error::BadScenario {
+                    key: "dipole_max_Am2",
+                    reason: "is required when control runs".into(),
+                })
+            }
+            _ => {
+                return Err(Error::BadScenario {
+                    key: "k_a",
+                    reason: "k_omega and k_a go together".into(),
+                })
+            }
         }
         Ok(())
     }
@@ -151,31 +214,68 @@ fn to_array3(v: &Vector3<f64>) -> [f64; 3] {
 /// magnetometer x, y, z then gyro x, y, z.
 pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
     scenario.validate()?;
-    let tle = Tle::parse(&format!("{}\n{}\n{}", scenario.name, scenario.tle[0], scenario.tle[1]))?;
-    let start = parse_utc(&scenario.start).map_err(|e| Error::BadScenario { key: "start", reason: e.to_string() })?;
-    Inertia::from_rows(&scenario.inertia_kgm2).map_err(|e| Error::BadScenario { key: "inertia_kgm2", reason: e.to_string() })?;
+    let tle = Tle::parse(&format!(
+        "{}\n{}\n{}",
+        scenario.name, scenario.tle[0], scenario.tle[1]
+    ))?;
+    let start = parse_utc(&scenario.start).map_err(|e| Error::BadScenario {
+        key: "start",
+        reason: e.to_string(),
+    })?;
+    Inertia::from_rows(&scenario.inertia_kgm2).map_err(|e| Error::BadScenario {
+        key: "inertia_kgm2",
+        reason: e.to_string(),
+    })?;
     let inertia = Inertia::from_rows(&scenario.true_inertia_kgm2.unwrap_or(scenario.inertia_kgm2))
-        .map_err(|e| Error::BadScenario { key: "true_inertia_kgm2", reason: e.to_string() })?;
+        .map_err(|e| Error::BadScenario {
+            key: "true_inertia_kgm2",
+            reason: e.to_string(),
+        })?;
     let env = OrbitEnvironment::new(tle.clone(), start)?;
     let n = (scenario.duration_s / scenario.sample_s + 1e-9).floor() as usize;
-    let scale = Matrix3::identity() + scenario.mag_scale_error.map(|d| Matrix3::from_fn(|i, j| d[i][j])).unwrap_or_else(Matrix3::zeros);
-    let residual = scenario.residual_dipole_am2.map(Vector3::from).unwrap_or_else(Vector3::zeros);
+    let scale = Matrix3::identity()
+        + scenario
+            .mag_scale_error
+            .map(|d| Matrix3::from_fn(|i, j| d[i][j]))
+            .unwrap_or_else(Matrix3::zeros);
+    let residual = scenario
+        .residual_dipole_am2
+        .map(Vector3::from)
+        .unwrap_or_else(Vector3::zeros);
     let control = match (scenario.k_omega, scenario.k_a, scenario.dipole_max_am2) {
         (Some(k_omega), Some(k_a), Some(m)) => Some((Gains { k_omega, k_a }, m)),
         _ => None,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(scenario.seed);
-    let mag_noise = Normal::new(0.0, scenario.mag_noise_nt).map_err(|e| Error::BadScenario { key: "mag_noise_nT", reason: e.to_string() })?;
-    let gyro_noise = Normal::new(0.0, scenario.gyro_noise_dps).map_err(|e| Error::BadScenario { key: "gyro_noise_dps", reason: e.to_string() })?;
+    let mag_noise = Normal::new(0.0, scenario.mag_noise_nt).map_err(|e| Error::BadScenario {
+        key: "mag_noise_nT",
+        reason: e.to_string(),
+    })?;
+    let gyro_noise = Normal::new(0.0, scenario.gyro_noise_dps).map_err(|e| Error::BadScenario {
+        key: "gyro_noise_dps",
+        reason: e.to_string(),
+    })?;
 
     let mut prop = Propagator::new(&inertia, &env, Tolerance::TRUTH);
     let first = env.point(0.0)?;
-    let mut state = AttitudeState::from_relative(Quat::from(scenario.q0), Vector3::from(scenario.omega_rel0_dps).map(f64::to_radians), first.sample.w_orb_rad_s);
-    let mut telemetry = Telemetry { has_gyro: true, has_dipole: control.is_some(), ..Default::default() };
+    let mut state = AttitudeState::from_relative(
+        Quat::from(scenario.q0),
+        Vector3::from(scenario.omega_rel0_dps).map(f64::to_radians),
+        first.sample.w_orb_rad_s,
+    );
+    let mut telemetry = Telemetry {
+        has_gyro: true,
+        has_dipole: control.is_some(),
+        ..Default::default()
+    };
     let mut truth = Vec::with_capacity(n + 1);
     for k in 0..=n {
         let t_s = k as f64 * scenario.sample_s;
-        let point = if k == 0 { first.clone() } else { env.point(t_s)? };
+        let point = if k == 0 {
+            first.clone()
+        } else {
+            env.point(t_s)?
+        };
         let a = attitude_matrix(&state.q);
         let b_body_nt = a * point.sample.b_orb_nt;
         let omega_rel = state.omega_rel_rad_s(point.sample.w_orb_rad_s);
@@ -184,11 +284,13 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
         for x in mag.iter_mut() {
             *x += mag_noise.sample(&mut rng);
         }
-        let mut gyro = state.omega_abs_rad_s.map(f64::to_degrees) + Vector3::from(scenario.gyro_bias_dps);
+        let mut gyro =
+            state.omega_abs_rad_s.map(f64::to_degrees) + Vector3::from(scenario.gyro_bias_dps);
         for x in gyro.iter_mut() {
             *x += gyro_noise.sample(&mut rng);
         }
-        let dipole = control.map(|(g, m_max)| control_dipole(&g, &(b_body_nt * 1e-9), &omega_rel, &state.q, m_max));
+        let dipole = control
+            .map(|(g, m_max)| control_dipole(&g, &(b_body_nt * 1e-9), &omega_rel, &state.q, m_max));
         telemetry.samples.push(Sample {
             time: add_seconds(&start, t_s),
             mag_nt: to_array3(&mag).map(Some),
@@ -210,7 +312,11 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
             state = prop.step(&state, t_s, t_s + scenario.sample_s, &applied)?;
         }
     }
-    Ok(Simulation { tle, telemetry, truth })
+    Ok(Simulation {
+        tle,
+        telemetry,
+        truth,
+    })
 }
 
 #[cfg(test)]
@@ -227,7 +333,11 @@ mod tests {
             start: "2019-10-24T18:30:00Z".into(),
             duration_s: 120.0,
             sample_s: 1.0,
-            inertia_kgm2: [[6.9e-3, 0.3e-3, 0.0], [0.3e-3, 6.9e-3, 0.0], [0.0, 0.0, 2.9e-3]],
+            inertia_kgm2: [
+                [6.9e-3, 0.3e-3, 0.0],
+                [0.3e-3, 6.9e-3, 0.0],
+                [0.0, 0.0, 2.9e-3],
+            ],
             true_inertia_kgm2: None,
             q0: [0.3, -0.5, 0.2, 0.78],
             omega_rel0_dps: [2.0, -3.0, 4.0],
@@ -238,7 +348,10 @@ mod tests {
             seed: 11,
             residual_dipole_am2: None,
             mag_scale_error: None,
-            mag_bias_step: Some(BiasStep { at_s: 60.0, delta_nt: [2000.0, 0.0, 0.0] }),
+            mag_bias_step: Some(BiasStep {
+                at_s: 60.0,
+                delta_nt: [2000.0, 0.0, 0.0],
+            }),
             k_omega: None,
             k_a: None,
             dipole_max_am2: None,
@@ -250,9 +363,18 @@ mod tests {
         let sim = simulate(&scenario()).unwrap();
         assert_eq!(sim.truth.len(), 121);
         for (s, t) in sim.telemetry.samples.iter().zip(&sim.truth) {
-            let model = attitude_matrix(&Quat::from(t.q)) * Vector3::from(t.b_orb_nt) + Vector3::from(t.mag_bias_nt);
-            let meas = Vector3::new(s.mag_nt[0].unwrap(), s.mag_nt[1].unwrap(), s.mag_nt[2].unwrap());
-            assert!((meas - model).norm() < 1e-6, "t={} {meas} vs {model}", t.t_s);
+            let model = attitude_matrix(&Quat::from(t.q)) * Vector3::from(t.b_orb_nt)
+                + Vector3::from(t.mag_bias_nt);
+            let meas = Vector3::new(
+                s.mag_nt[0].unwrap(),
+                s.mag_nt[1].unwrap(),
+                s.mag_nt[2].unwrap(),
+            );
+            assert!(
+                (meas - model).norm() < 1e-6,
+                "t={} {meas} vs {model}",
+                t.t_s
+            );
         }
         assert_eq!(sim.truth[61].mag_bias_nt[0], 6980.0);
         let b = Vector3::from(sim.truth[0].b_orb_nt).norm();
@@ -263,12 +385,27 @@ mod tests {
     fn rejects_bad_keys() {
         let mut s = scenario();
         s.sample_s = 0.0;
-        assert!(matches!(simulate(&s), Err(Error::BadScenario { key: "sample_s", .. })));
+        assert!(matches!(
+            simulate(&s),
+            Err(Error::BadScenario {
+                key: "sample_s",
+                ..
+            })
+        ));
         let mut s = scenario();
         s.k_omega = Some(1.0);
-        assert!(matches!(simulate(&s), Err(Error::BadScenario { key: "k_a", .. })));
+        assert!(matches!(
+            simulate(&s),
+            Err(Error::BadScenario { key: "k_a", .. })
+        ));
         let mut s = scenario();
         s.inertia_kgm2[2][2] = -1.0;
-        assert!(matches!(simulate(&s), Err(Error::BadScenario { key: "inertia_kgm2", .. })));
+        assert!(matches!(
+            simulate(&s),
+            Err(Error::BadScenario {
+                key: "inertia_kgm2",
+                ..
+            })
+        ));
     }
 }

@@ -34,11 +34,19 @@ const DIPOLE: [&str; 3] = ["dipole_x_Am2", "dipole_y_Am2", "dipole_z_Am2"];
 pub const MAX_SAMPLES: usize = 200_000;
 
 fn group(header: &[String], names: [&str; 3], required: bool) -> Result<Option<[usize; 3]>> {
-    let idx: Vec<Option<usize>> = names.iter().map(|n| header.iter().position(|h| h == n)).collect();
+    let idx: Vec<Option<usize>> = names
+        .iter()
+        .map(|n| header.iter().position(|h| h == n))
+        .collect();
     if idx.iter().all(Option::is_some) {
         return Ok(Some([idx[0].unwrap(), idx[1].unwrap(), idx[2].unwrap()]));
     }
-    let missing = names.iter().zip(&idx).find(|(_, i)| i.is_none()).map(|(n, _)| *n).unwrap_or_default();
+    let missing = names
+        .iter()
+        .zip(&idx)
+        .find(|(_, i)| i.is_none())
+        .map(|(n, _)| *n)
+        .unwrap_or_default();
     if required || idx.iter().any(Option::is_some) {
         // Point at a column that looks like the same quantity in another unit.
         let stem = &missing[..missing.rfind('_').unwrap_or(missing.len())];
@@ -47,7 +55,11 @@ fn group(header: &[String], names: [&str; 3], required: bool) -> Result<Option<[
             .find(|h| h.starts_with(stem) && h.as_str() != missing)
             .map(|h| format!(" (found `{h}`: the unit must be the one in `{missing}`)"))
             .unwrap_or_default();
-        return Err(Error::BadTelemetry { row: 1, column: missing.to_string(), reason: format!("required column is missing{hint}") });
+        return Err(Error::BadTelemetry {
+            row: 1,
+            column: missing.to_string(),
+            reason: format!("required column is missing{hint}"),
+        });
     }
     Ok(None)
 }
@@ -59,8 +71,16 @@ fn cell(row: usize, column: &str, text: &str) -> Result<Option<f64>> {
     }
     match t.parse::<f64>() {
         Ok(v) if v.is_finite() => Ok(Some(v)),
-        Ok(_) => Err(Error::BadTelemetry { row, column: column.into(), reason: format!("`{t}` is not a finite number") }),
-        Err(_) => Err(Error::BadTelemetry { row, column: column.into(), reason: format!("`{t}` is not a number") }),
+        Ok(_) => Err(Error::BadTelemetry {
+            row,
+            column: column.into(),
+            reason: format!("`{t}` is not a finite number"),
+        }),
+        Err(_) => Err(Error::BadTelemetry {
+            row,
+            column: column.into(),
+            reason: format!("`{t}` is not a number"),
+        }),
     }
 }
 
@@ -68,24 +88,50 @@ impl Telemetry {
     /// Parses the CSV of `CONVENTIONS.md`. Rows are numbered as in a text editor (header = 1).
     /// Columns may come in any order; unknown columns are kept.
     pub fn parse_csv(text: &str) -> Result<Self> {
-        let mut reader = csv::ReaderBuilder::new().has_headers(true).flexible(true).trim(csv::Trim::All).from_reader(text.as_bytes());
+        let mut reader = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .from_reader(text.as_bytes());
         let header: Vec<String> = reader
             .headers()
-            .map_err(|e| Error::BadTelemetry { row: 1, column: String::new(), reason: e.to_string() })?
+            .map_err(|e| Error::BadTelemetry {
+                row: 1,
+                column: String::new(),
+                reason: e.to_string(),
+            })?
             .iter()
             .map(|h| h.trim_start_matches('\u{feff}').to_string())
             .collect();
-        if let Some((i, h)) = header.iter().enumerate().find(|(i, h)| header[..*i].contains(h)) {
-            return Err(Error::BadTelemetry { row: 1, column: h.clone(), reason: format!("column {} repeats an earlier column", i + 1) });
-        }
-        let time_col = header
+        if let Some((i, h)) = header
             .iter()
-            .position(|h| h == "time_utc")
-            .ok_or_else(|| Error::BadTelemetry { row: 1, column: "time_utc".into(), reason: "required column is missing".into() })?;
+            .enumerate()
+            .find(|(i, h)| header[..*i].contains(h))
+        {
+            return Err(Error::BadTelemetry {
+                row: 1,
+                column: h.clone(),
+                reason: format!("column {} repeats an earlier column", i + 1),
+            });
+        }
+        let time_col =
+            header
+                .iter()
+                .position(|h| h == "time_utc")
+                .ok_or_else(|| Error::BadTelemetry {
+                    row: 1,
+                    column: "time_utc".into(),
+                    reason: "required column is missing".into(),
+                })?;
         let mag = group(&header, MAG, true)?.expect("required");
         let gyro = group(&header, GYRO, false)?;
         let dipole = group(&header, DIPOLE, false)?;
-        let known: Vec<usize> = [time_col].into_iter().chain(mag).chain(gyro.into_iter().flatten()).chain(dipole.into_iter().flatten()).collect();
+        let known: Vec<usize> = [time_col]
+            .into_iter()
+            .chain(mag)
+            .chain(gyro.into_iter().flatten())
+            .chain(dipole.into_iter().flatten())
+            .collect();
         let extra_idx: Vec<usize> = (0..header.len()).filter(|i| !known.contains(i)).collect();
         let mut out = Telemetry {
             has_gyro: gyro.is_some(),
@@ -95,17 +141,45 @@ impl Telemetry {
         };
         for (k, record) in reader.records().enumerate() {
             let row = k + 2;
-            let record = record.map_err(|e| Error::BadTelemetry { row, column: String::new(), reason: e.to_string() })?;
+            let record = record.map_err(|e| Error::BadTelemetry {
+                row,
+                column: String::new(),
+                reason: e.to_string(),
+            })?;
             if record.len() != header.len() {
-                return Err(Error::BadTelemetry { row, column: String::new(), reason: format!("has {} cells, the header has {}", record.len(), header.len()) });
+                return Err(Error::BadTelemetry {
+                    row,
+                    column: String::new(),
+                    reason: format!(
+                        "has {} cells, the header has {}",
+                        record.len(),
+                        header.len()
+                    ),
+                });
             }
             if out.samples.len() >= MAX_SAMPLES {
-                return Err(Error::BadTelemetry { row, column: String::new(), reason: format!("a pass holds at most {MAX_SAMPLES} samples") });
+                return Err(Error::BadTelemetry {
+                    row,
+                    column: String::new(),
+                    reason: format!("a pass holds at most {MAX_SAMPLES} samples"),
+                });
             }
-            let time = parse_utc(&record[time_col]).map_err(|e| Error::BadTelemetry { row, column: "time_utc".into(), reason: e.to_string() })?;
+            let time = parse_utc(&record[time_col]).map_err(|e| Error::BadTelemetry {
+                row,
+                column: "time_utc".into(),
+                reason: e.to_string(),
+            })?;
             if let Some(prev) = out.samples.last() {
                 if time <= prev.time {
-                    return Err(Error::BadTelemetry { row, column: "time_utc".into(), reason: format!("{} is not after the previous row's {}", format_utc(&time), format_utc(&prev.time)) });
+                    return Err(Error::BadTelemetry {
+                        row,
+                        column: "time_utc".into(),
+                        reason: format!(
+                            "{} is not after the previous row's {}",
+                            format_utc(&time),
+                            format_utc(&prev.time)
+                        ),
+                    });
                 }
             }
             let read = |cols: Option<[usize; 3]>, names: [&str; 3]| -> Result<[Option<f64>; 3]> {
@@ -126,7 +200,11 @@ impl Telemetry {
             });
         }
         if out.samples.is_empty() {
-            return Err(Error::BadTelemetry { row: 2, column: String::new(), reason: "no data rows".into() });
+            return Err(Error::BadTelemetry {
+                row: 2,
+                column: String::new(),
+                reason: "no data rows".into(),
+            });
         }
         Ok(out)
     }
@@ -189,12 +267,32 @@ mod tests {
             other => panic!("{other:?}"),
         };
         let h = "time_utc,mag_x_nT,mag_y_nT,mag_z_nT\n";
-        assert_eq!(e(&format!("{h}2019-08-06T10:00:00Z,1,NaN,3\n")), (2, "mag_y_nT".into()));
-        assert_eq!(e(&format!("{h}2019-08-06T10:00:00Z,1,2,3\n2019-08-06T10:00:00Z,1,2,3\n")), (3, "time_utc".into()));
-        assert_eq!(e(&format!("{h}2019-08-06T10:00:00Z,1,2,x\n")), (2, "mag_z_nT".into()));
-        assert_eq!(e("time_utc,mag_x_uT,mag_y_uT,mag_z_uT\n2019-08-06T10:00:00Z,1,2,3\n"), (1, "mag_x_nT".into()));
-        assert_eq!(e(&format!("{h}2019-08-06T10:00:00Z,1,2\n")), (2, String::new()));
-        assert_eq!(e("time_utc,mag_x_nT,mag_y_nT,mag_z_nT,gyro_x_dps\n2019-08-06T10:00:00Z,1,2,3,4\n"), (1, "gyro_y_dps".into()));
+        assert_eq!(
+            e(&format!("{h}2019-08-06T10:00:00Z,1,NaN,3\n")),
+            (2, "mag_y_nT".into())
+        );
+        assert_eq!(
+            e(&format!(
+                "{h}2019-08-06T10:00:00Z,1,2,3\n2019-08-06T10:00:00Z,1,2,3\n"
+            )),
+            (3, "time_utc".into())
+        );
+        assert_eq!(
+            e(&format!("{h}2019-08-06T10:00:00Z,1,2,x\n")),
+            (2, "mag_z_nT".into())
+        );
+        assert_eq!(
+            e("time_utc,mag_x_uT,mag_y_uT,mag_z_uT\n2019-08-06T10:00:00Z,1,2,3\n"),
+            (1, "mag_x_nT".into())
+        );
+        assert_eq!(
+            e(&format!("{h}2019-08-06T10:00:00Z,1,2\n")),
+            (2, String::new())
+        );
+        assert_eq!(
+            e("time_utc,mag_x_nT,mag_y_nT,mag_z_nT,gyro_x_dps\n2019-08-06T10:00:00Z,1,2,3,4\n"),
+            (1, "gyro_y_dps".into())
+        );
         assert_eq!(e(h), (2, String::new()));
     }
 }

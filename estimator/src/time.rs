@@ -17,7 +17,10 @@ pub const JD_J2000: f64 = 2_451_545.0;
 pub fn parse_utc(input: &str) -> Result<Epoch> {
     DateTime::parse_from_rfc3339(input.trim())
         .map(|t| t.with_timezone(&Utc))
-        .map_err(|e| Error::BadTime { input: input.to_string(), reason: e.to_string() })
+        .map_err(|e| Error::BadTime {
+            input: input.to_string(),
+            reason: e.to_string(),
+        })
 }
 
 /// Formats as RFC 3339 with milliseconds and a `Z`, the form files and the API use.
@@ -60,7 +63,7 @@ pub fn gmst_from_jd(jd_whole: f64, jd_frac: f64) -> f64 {
     let seconds = -6.2e-6 * t * t * t
         + 0.093104 * t * t
         + (876_600.0 * 3600.0 + 8_640_184.812866) * t
-        + 67_310.54841;
+        + 67_310.548_41;
     // 240 s of sidereal time per degree.
     (seconds.to_radians() / 240.0).rem_euclid(TAU)
 }
@@ -100,7 +103,13 @@ mod tests {
     fn decimal_year_mid_and_rejects_garbage() {
         let t = parse_utc("2021-07-02T12:00:00Z").unwrap();
         assert!((decimal_year(&t) - (2021.0 + 182.5 / 365.0)).abs() < 1e-12);
-        assert!(matches!(parse_utc("2021-13-02T12:00:00Z"), Err(Error::BadTime { .. })));
-        assert_eq!(format_utc(&add_seconds(&t, 1.5)), "2021-07-02T12:00:01.500Z");
+        assert!(matches!(
+            parse_utc("2021-13-02T12:00:00Z"),
+            Err(Error::BadTime { .. })
+        ));
+        assert_eq!(
+            format_utc(&add_seconds(&t, 1.5)),
+            "2021-07-02T12:00:01.500Z"
+        );
     }
 }

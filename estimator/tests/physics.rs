@@ -1,6 +1,9 @@
 //! Physics checks that can fail: equilibria, kinematics along real trajectories, simulator
 //! output consistency.
-use estimator::attitude::{attitude_error_rad, attitude_matrix, canonical, quat_from_matrix, quat_mul, skew, AttitudeState, Inertia, Propagator, Quat};
+use estimator::attitude::{
+    attitude_error_rad, attitude_matrix, canonical, quat_from_matrix, quat_mul, skew,
+    AttitudeState, Inertia, Propagator, Quat,
+};
 use estimator::environment::{Environment, OrbitEnvironment};
 use estimator::integrate::Tolerance;
 use estimator::orbit::Tle;
@@ -13,7 +16,11 @@ use proptest::prelude::*;
 const TLE: &str = "SIRIUSSAT-1\n1 43595U 98067PG  19297.76289908 +.00016989 +00000-0 +18100-3 0  9999\n2 43595 051.6355 057.5809 0003042 242.1498 117.9189 15.64098836067869\n";
 
 fn env() -> OrbitEnvironment {
-    OrbitEnvironment::new(Tle::parse(TLE).unwrap(), parse_utc("2019-10-24T18:30:00Z").unwrap()).unwrap()
+    OrbitEnvironment::new(
+        Tle::parse(TLE).unwrap(),
+        parse_utc("2019-10-24T18:30:00Z").unwrap(),
+    )
+    .unwrap()
 }
 
 fn scenario() -> Scenario {
@@ -26,22 +33,45 @@ fn scenario() -> Scenario {
 fn gg_excursion_deg(diag: [f64; 3]) -> f64 {
     let inertia = Inertia::new(Matrix3::from_diagonal(&Vector3::from(diag))).unwrap();
     let env = env();
-    let tilt = Quat::new(0.5f64.to_radians().sin() * 0.6, 0.5f64.to_radians().sin() * 0.8, 0.0, 0.5f64.to_radians().cos());
+    let tilt = Quat::new(
+        0.5f64.to_radians().sin() * 0.6,
+        0.5f64.to_radians().sin() * 0.8,
+        0.0,
+        0.5f64.to_radians().cos(),
+    );
     let s0 = AttitudeState::from_relative(tilt, Vector3::zeros(), env.at(0.0).unwrap().w_orb_rad_s);
     let times: Vec<f64> = (0..=360).map(|k| k as f64 * 10.0).collect();
-    let states = Propagator::new(&inertia, &env, Tolerance { abs: 1e-11, rel: 1e-11 }).propagate(&s0, &times, &[]).unwrap();
+    let states = Propagator::new(
+        &inertia,
+        &env,
+        Tolerance {
+            abs: 1e-11,
+            rel: 1e-11,
+        },
+    )
+    .propagate(&s0, &times, &[])
+    .unwrap();
     let identity = Quat::new(0.0, 0.0, 0.0, 1.0);
-    states.iter().map(|s| attitude_error_rad(&s.q, &identity).to_degrees()).fold(0.0, f64::max)
+    states
+        .iter()
+        .map(|s| attitude_error_rad(&s.q, &identity).to_degrees())
+        .fold(0.0, f64::max)
 }
 
 #[test]
 fn gravity_gradient_stable_inertia_stays_in_the_orbital_frame() {
     // Lagrange region: J_pitch (orbit normal, y) > J_roll (along-track, x) > J_yaw (radial, z).
     let stable = gg_excursion_deg([6.0e-3, 8.0e-3, 2.0e-3]);
-    assert!(stable < 2.0, "stable inertia drifted {stable:.3} deg from a 1 deg tilt");
+    assert!(
+        stable < 2.0,
+        "stable inertia drifted {stable:.3} deg from a 1 deg tilt"
+    );
     // The same start with the radial axis the major axis is unstable and must leave.
     let unstable = gg_excursion_deg([6.0e-3, 2.0e-3, 8.0e-3]);
-    assert!(unstable > 10.0, "unstable inertia stayed within {unstable:.3} deg");
+    assert!(
+        unstable > 10.0,
+        "unstable inertia stayed within {unstable:.3} deg"
+    );
 }
 
 #[test]
@@ -49,7 +79,11 @@ fn a_dot_equals_minus_omega_cross_a_along_a_trajectory() {
     let inertia = Inertia::siriussat();
     let env = env();
     let w = env.at(0.0).unwrap().w_orb_rad_s;
-    let s0 = AttitudeState::from_relative(Quat::new(0.3, -0.5, 0.2, 0.78), Vector3::new(2.0, -3.0, 4.0).map(f64::to_radians), w);
+    let s0 = AttitudeState::from_relative(
+        Quat::new(0.3, -0.5, 0.2, 0.78),
+        Vector3::new(2.0, -3.0, 4.0).map(f64::to_radians),
+        w,
+    );
     let mut prop = Propagator::new(&inertia, &env, Tolerance::TRUTH);
     let m = Vector3::new(0.02, -0.01, 0.015);
     let h = 1e-3;
@@ -61,7 +95,11 @@ fn a_dot_equals_minus_omega_cross_a_along_a_trajectory() {
         let a_dot = (attitude_matrix(&after.q) - attitude_matrix(&before.q)) / (2.0 * h);
         let omega = s.omega_rel_rad_s(env.at(t).unwrap().w_orb_rad_s);
         let expect = -skew(&omega) * attitude_matrix(&s.q);
-        assert!((a_dot - expect).norm() < 1e-8 * expect.norm().max(1e-3), "t={t}: {}", (a_dot - expect).norm());
+        assert!(
+            (a_dot - expect).norm() < 1e-8 * expect.norm().max(1e-3),
+            "t={t}: {}",
+            (a_dot - expect).norm()
+        );
     }
 }
 
@@ -91,7 +129,8 @@ fn simulator_round_trips_through_the_csv_reader() {
         .iter()
         .zip(&sim.truth)
         .flat_map(|(s, t)| {
-            let model = attitude_matrix(&Quat::from(t.q)) * Vector3::from(t.b_orb_nt) + Vector3::from(t.mag_bias_nt);
+            let model = attitude_matrix(&Quat::from(t.q)) * Vector3::from(t.b_orb_nt)
+                + Vector3::from(t.mag_bias_nt);
             (0..3).map(move |i| s.mag_nt[i].unwrap() - model[i])
         })
         .collect();

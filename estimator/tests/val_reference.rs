@@ -11,7 +11,10 @@ fn data(name: &str) -> String {
 }
 
 fn rows(text: &str) -> impl Iterator<Item = Vec<&str>> {
-    text.lines().filter(|l| !l.starts_with('#') && !l.trim().is_empty()).skip(1).map(|l| l.split(',').collect())
+    text.lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .skip(1)
+        .map(|l| l.split(',').collect())
 }
 
 /// IGRF-14 against `ppigrf` 2.1.0 (cross-checked with `pyigrf14`): 264 points over
@@ -25,11 +28,20 @@ fn val_igrf14_against_ppigrf() {
         let t = parse_utc(r[1]).unwrap();
         let c = Coefficients::at(decimal_year(&t)).unwrap();
         let f = match r[0] {
-            "geodetic" => c.field_geodetic(num(2).to_radians(), num(3).to_radians(), num(4)).unwrap(),
-            "geocentric" => c.field_geocentric(num(4), num(2).to_radians(), num(3).to_radians()).unwrap().ned(),
+            "geodetic" => c
+                .field_geodetic(num(2).to_radians(), num(3).to_radians(), num(4))
+                .unwrap(),
+            "geocentric" => c
+                .field_geocentric(num(4), num(2).to_radians(), num(3).to_radians())
+                .unwrap()
+                .ned(),
             other => panic!("kind {other}"),
         };
-        for (got, want) in [(f.north_nt, num(5)), (f.east_nt, num(6)), (f.down_nt, num(7))] {
+        for (got, want) in [
+            (f.north_nt, num(5)),
+            (f.east_nt, num(6)),
+            (f.down_nt, num(7)),
+        ] {
             let d = (got - want).abs();
             worst = worst.max(d);
             assert!(d <= 0.1, "{r:?}: got {got}, want {want}");
@@ -62,9 +74,16 @@ fn vectors(name: &str) -> Vectors {
 
 fn verification_tles() -> Vec<estimator::Result<Tle>> {
     let text = data("SGP4-VER.TLE");
-    let lines: Vec<&str> = text.lines().map(|l| l.trim_end_matches('\r')).filter(|l| l.starts_with('1') || l.starts_with('2')).collect();
+    let lines: Vec<&str> = text
+        .lines()
+        .map(|l| l.trim_end_matches('\r'))
+        .filter(|l| l.starts_with('1') || l.starts_with('2'))
+        .collect();
     // Columns 70+ of Vallado's line 2 hold the start/stop/step of the test, not TLE data.
-    lines.chunks(2).map(|p| Tle::parse(&format!("{}\n{}", &p[0][..69], &p[1][..69]))).collect()
+    lines
+        .chunks(2)
+        .map(|p| Tle::parse(&format!("{}\n{}", &p[0][..69], &p[1][..69])))
+        .collect()
 }
 
 /// SGP4 in the crate's AFSPC compatibility mode against Vallado's AFSPC-mode results (opsmode
@@ -79,11 +98,17 @@ fn val_sgp4_afspc_mode_against_vallado_afspc() {
         let Ok(tle) = tle else { continue };
         assert_eq!(tle.norad_id().to_string(), *sat, "block order");
         for v in rows {
-            let s = tle.propagate_minutes(v[0]).unwrap_or_else(|e| panic!("{sat} at {} min: {e}", v[0]));
+            let s = tle
+                .propagate_minutes(v[0])
+                .unwrap_or_else(|e| panic!("{sat} at {} min: {e}", v[0]));
             let dr = (s.r_km - Vector3::new(v[1], v[2], v[3])).norm();
             let dv = (s.v_km_s - Vector3::new(v[4], v[5], v[6])).norm();
             worst = worst.max(dr);
-            assert!(dr < 1e-5 && dv < 1e-8, "sat {sat} t={} min: |dr| {dr:e} km, |dv| {dv:e} km/s", v[0]);
+            assert!(
+                dr < 1e-5 && dv < 1e-8,
+                "sat {sat} t={} min: |dr| {dr:e} km, |dv| {dv:e} km/s",
+                v[0]
+            );
             n += 1;
         }
     }
@@ -103,7 +128,9 @@ fn val_sgp4_against_vallado_tcppver() {
     for ((tle, (sat, rows)), (_, arows)) in tles.iter().zip(&published).zip(&afspc) {
         let Ok(tle) = tle else { continue };
         for v in rows {
-            let Some(a) = arows.iter().find(|a| a[0] == v[0]) else { continue };
+            let Some(a) = arows.iter().find(|a| a[0] == v[0]) else {
+                continue;
+            };
             if (Vector3::new(a[1], a[2], a[3]) - Vector3::new(v[1], v[2], v[3])).norm() > 1e-5 {
                 skipped.push(sat.clone());
                 continue;
@@ -115,7 +142,10 @@ fn val_sgp4_against_vallado_tcppver() {
         }
     }
     skipped.dedup();
-    assert!(n > 500 && skipped.len() <= 1, "{n} compared, mode-dependent: {skipped:?}");
+    assert!(
+        n > 500 && skipped.len() <= 1,
+        "{n} compared, mode-dependent: {skipped:?}"
+    );
     eprintln!("SGP4 vs tcppver.out: {n} vectors within 1e-5 km; opsmode-dependent satellites skipped: {skipped:?}");
 }
 
@@ -129,16 +159,29 @@ fn val_teme_to_ecef_against_skyfield() {
         let x = |i: usize| r[i].parse::<f64>().unwrap();
         let t = parse_utc(r[0]).unwrap();
         let dg = (gmst_rad(&t) - x(15)).abs();
-        assert!(dg.min(std::f64::consts::TAU - dg) < 1e-9, "GMST at {}", r[0]);
-        let teme = State { r_km: Vector3::new(x(3), x(4), x(5)), v_km_s: Vector3::new(x(6), x(7), x(8)) };
+        assert!(
+            dg.min(std::f64::consts::TAU - dg) < 1e-9,
+            "GMST at {}",
+            r[0]
+        );
+        let teme = State {
+            r_km: Vector3::new(x(3), x(4), x(5)),
+            v_km_s: Vector3::new(x(6), x(7), x(8)),
+        };
         let e = teme_to_ecef(&teme, &t);
         let dr = (e.r_km - Vector3::new(x(9), x(10), x(11))).norm();
         let dv = (e.v_km_s - Vector3::new(x(12), x(13), x(14))).norm();
         worst_r = worst_r.max(dr);
         worst_v = worst_v.max(dv);
-        assert!(dr < 0.010 && dv < 1e-5, "{}: |dr| {dr} km |dv| {dv} km/s", r[0]);
+        assert!(
+            dr < 0.010 && dv < 1e-5,
+            "{}: |dr| {dr} km |dv| {dv} km/s",
+            r[0]
+        );
         n += 1;
     }
     assert!(n >= 50);
-    eprintln!("TEME->ECEF vs skyfield: {n} cases, worst |dr| {worst_r:.2e} km, |dv| {worst_v:.2e} km/s");
+    eprintln!(
+        "TEME->ECEF vs skyfield: {n} cases, worst |dr| {worst_r:.2e} km, |dv| {worst_v:.2e} km/s"
+    );
 }

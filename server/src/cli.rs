@@ -1,0 +1,169 @@
+//! The `magops` command line. Every command prints its result on stdout and, on bad input,
+//! one line `error: …` on stderr with a non-zero exit status.
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use estimator::geomag::Coefficients;
+use estimator::sim::{simulate, Scenario};
+use estimator::time::{decimal_year, parse_utc};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "magops",
+    version,
+    about = "MagOps: ground software for magnetically controlled satellites"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// IGRF-14 field at a point: geodetic (WGS-84) by default, geocentric with --geocentric.
+    Field(FieldArgs),
+    /// Run a simulation scenario and write STEM.csv, STEM.tle and STEM.truth.json.
+    Simulate(SimulateArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct FieldArgs {
+    /// UTC time, RFC 3339 (e.g. 2019-08-06T10:00:00Z).
+    #[arg(long)]
+    pub time: String,
+    /// Geodetic latitude [deg] (geodetic input).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        required_unless_present = "geocentric"
+    )]
+    pub lat: Option<f64>,
+    /// East longitude [deg].
+    #[arg(long, allow_negative_numbers = true)]
+    pub lon: f64,
+    /// Height above the WGS-84 ellipsoid [km] (geodetic input).
+    #[arg(
+        long = "alt-km",
+        allow_negative_numbers = true,
+        required_unless_present = "geocentric"
+    )]
+    pub alt_km: Option<f64>,
+    /// Take a geocentric point (--colat-deg, --lon, --radius-km); output is then geocentric
+    /// north (−B_θ), east (B_φ) and down (−B_r).
+    #[arg(long, conflicts_with_all = ["lat", "alt_km"])]
+    pub geocentric: bool,
+    /// Geocentric colatitude [deg].
+    #[arg(long = "colat-deg", requires = "geocentric")]
+    pub colat_deg: Option<f64>,
+    /// Geocentric radius [km].
+    #[arg(long = "radius-km", requires = "geocentric")]
+    pub radius_km: Option<f64>,
+}
+
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    /// Scenario JSON (CONVENTIONS.md, Simulation scenario file).
+    pub scenario: PathBuf,
+    /// Output stem: writes STEM.csv, STEM.tle and STEM.truth.json.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Entry point used by the binary.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+            eprintln!("error: {}", chain.join(": ").replace('\n', " "));
+            ExitCode::from(2)
+        }
+    }
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Field(a) => {
+            let out = field(&a)?;
+            println!("{out}");
+        }
+        Command::Simulate(a) => simulate_to_files(&a.scenario, &a.out)?,
+    }
+    Ok(())
+}
+
+fn check_range(name: &str, v: f64, lo: f64, hi: f64) -> Result<f64> {
+    if !(v.is_finite() && (lo..=hi).contains(&v)) {
+        bail!("--{name} {v} is outside {lo}..{hi}");
+    }
+    Ok(v)
+}
+
+/// The field as the JSON document `magops field` prints.
+pub fn field(a: &FieldArgs) -> Result<serde_json::Value> {
+    let t = parse_utc(&a.time).context("--time")?;
+    let c = Coefficients::at(decimal_year(&t))?;
+    let lon = check_range("lon", a.lon, -360.0, 360.0)?.to_radians();
+    let f = if a.geocentric {
+        let colat = check_range(
+            "colat-deg",
+            a.colat_deg
+                .context("--colat-deg is required with --geocentric")?,
+            0.0,
+            180.0,
+        )?;
+        let r = check_range(
+            "radius-km",
+            a.radius_km
+                .context("--radius-km is required with --geocentric")?,
+            1000.0,
+            1.0e6,
+        )?;
+        c.field_geocentric(r, colat.to_radians(), lon)?.ned()
+    } else {
+        let lat = check_range("lat", a.lat.context("--lat is required")?, -90.0, 90.0)?;
+        let alt = check_range(
+            "alt-km",
+            a.alt_km.context("--alt-km is required")?,
+            -100.0,
+            1.0e5,
+        )?;
+        c.field_geodetic(lat.to_radians(), lon, alt)?
+    };
+    Ok(
+        json!({"north_nT": f.north_nt, "east_nT": f.east_nt, "down_nT": f.down_nt, "total_nT": f.total_nt()}),
+    )
+}
+
+fn with_suffix(stem: &Path, suffix: &str) -> PathBuf {
+    let mut s = stem.as_os_str().to_owned();
+    s.push(suffix);
+    PathBuf::from(s)
+}
+
+/// `magops simulate`: reads a scenario, runs it, writes the three files.
+pub fn simulate_to_files(scenario_path: &Path, stem: &Path) -> Result<()> {
+    let text = std::fs::read_to_string(scenario_path)
+        .with_context(|| format!("reading {}", scenario_path.display()))?;
+    let raw: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not JSON", scenario_path.display()))?;
+    let scenario: Scenario = serde_json::from_value(raw.clone())
+        .with_context(|| format!("scenario {}", scenario_path.display()))?;
+    let sim = simulate(&scenario)?;
+    let truth = json!({"config": raw, "truth": sim.truth});
+    let files = [
+        (with_suffix(stem, ".csv"), sim.telemetry.to_csv()),
+        (with_suffix(stem, ".tle"), sim.tle.to_three_line()),
+        (
+            with_suffix(stem, ".truth.json"),
+            serde_json::to_string(&truth)?,
+        ),
+    ];
+    for (path, body) in files {
+        std::fs::write(&path, body).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,2 @@
+//! MagOps: the mission-control service and the command-line tool around the estimator.
+pub mod cli;
