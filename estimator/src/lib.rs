@@ -3,11 +3,13 @@
 //! Frames, quaternions and units follow `CONVENTIONS.md`: quaternions are scalar-last, the
 //! attitude matrix maps orbital to body axes, fields are in nT, rates in rad/s inside the code.
 pub mod attitude;
+pub mod calibration;
 pub mod control;
 pub mod environment;
 pub mod error;
 pub mod geomag;
 pub mod integrate;
+pub mod least_squares;
 pub mod orbit;
 pub mod sim;
 pub mod telemetry;
