@@ -80,7 +80,10 @@ impl Problem for Scalar<'_> {
         let mut jtr = DVector::zeros(n);
         let mut cost = 0.0;
         for k in 0..self.meas.len() {
-            let (r, g) = self.residual(x, k).ok_or(Error::NotObservable { what: "scale factors", reason: "I + D became singular".into() })?;
+            let (r, g) = self.residual(x, k).ok_or(Error::NotObservable {
+                what: "scale factors",
+                reason: "I + D became singular".into(),
+            })?;
             cost += r * r;
             for i in 0..n {
                 jtr[i] += g[i] * r;
@@ -89,18 +92,29 @@ impl Problem for Scalar<'_> {
                 }
             }
         }
-        Ok(Normal { cost, jtj, jtr, residuals: self.meas.len() })
+        Ok(Normal {
+            cost,
+            jtj,
+            jtr,
+            residuals: self.meas.len(),
+        })
     }
 
     fn cost(&mut self, x: &DVector<f64>) -> Result<f64> {
-        Ok((0..self.meas.len()).map(|k| self.residual(x, k).map_or(f64::INFINITY, |(r, _)| r * r)).sum())
+        Ok((0..self.meas.len())
+            .map(|k| self.residual(x, k).map_or(f64::INFINITY, |(r, _)| r * r))
+            .sum())
     }
 }
 
 /// Centred TWOSTEP start: `(z_k − z̄) = 2·(B_k − B̄)ᵀ·b`, solved by Cholesky.
 pub fn twostep_centered(meas_nt: &[Vector3<f64>], reference_nt: &[f64]) -> Result<Vector3<f64>> {
     let n = meas_nt.len() as f64;
-    let z: Vec<f64> = meas_nt.iter().zip(reference_nt).map(|(b, r)| b.norm_squared() - r * r).collect();
+    let z: Vec<f64> = meas_nt
+        .iter()
+        .zip(reference_nt)
+        .map(|(b, r)| b.norm_squared() - r * r)
+        .collect();
     let z_mean = z.iter().sum::<f64>() / n;
     let b_mean = meas_nt.iter().sum::<Vector3<f64>>() / n;
     let mut ata = Matrix3::zeros();
@@ -112,24 +126,52 @@ pub fn twostep_centered(meas_nt: &[Vector3<f64>], reference_nt: &[f64]) -> Resul
     }
     ata.cholesky()
         .map(|c| c.solve(&atz))
-        .ok_or(Error::NotObservable { what: "magnetometer bias", reason: "the measured field direction does not vary over the pass".into() })
+        .ok_or(Error::NotObservable {
+            what: "magnetometer bias",
+            reason: "the measured field direction does not vary over the pass".into(),
+        })
 }
 
 /// Scalar calibration from paired measured vectors and model magnitudes [nT]. With `full`, also
 /// estimates the symmetric `D`; it is refused as not observable when its information matrix is
 /// singular or its σ exceeds 10 %.
-pub fn calibrate(meas_nt: &[Vector3<f64>], reference_nt: &[f64], full: bool) -> Result<Calibration> {
+pub fn calibrate(
+    meas_nt: &[Vector3<f64>],
+    reference_nt: &[f64],
+    full: bool,
+) -> Result<Calibration> {
     let needed = if full { 30 } else { 10 };
     if meas_nt.len() < needed {
-        return Err(Error::TooFewSamples { usable: meas_nt.len(), total: meas_nt.len(), needed });
+        return Err(Error::TooFewSamples {
+            usable: meas_nt.len(),
+            total: meas_nt.len(),
+            needed,
+        });
     }
     let b0 = twostep_centered(meas_nt, reference_nt)?;
     let mut x0 = DVector::from_vec(vec![b0.x, b0.y, b0.z]);
     if full {
-        x0 = x0.push(0.0).push(0.0).push(0.0).push(0.0).push(0.0).push(0.0);
+        x0 = x0
+            .push(0.0)
+            .push(0.0)
+            .push(0.0)
+            .push(0.0)
+            .push(0.0)
+            .push(0.0);
     }
-    let mut problem = Scalar { meas: meas_nt, reference: reference_nt, full };
-    let sol = solve(&mut problem, x0, &Settings { max_iterations: 100, ..Settings::default() })?;
+    let mut problem = Scalar {
+        meas: meas_nt,
+        reference: reference_nt,
+        full,
+    };
+    let sol = solve(
+        &mut problem,
+        x0,
+        &Settings {
+            max_iterations: 100,
+            ..Settings::default()
+        },
+    )?;
     let dof = (sol.normal.residuals as f64 - sol.x.len() as f64).max(1.0);
     let sigma2 = sol.normal.cost / dof;
     let rms = (sol.normal.cost / sol.normal.residuals as f64).sqrt();
@@ -137,14 +179,24 @@ pub fn calibrate(meas_nt: &[Vector3<f64>], reference_nt: &[f64], full: bool) -> 
         return Err(not_converged(&sol, rms));
     }
     let cov = covariance(&sol.normal.jtj, sigma2).ok_or(Error::NotObservable {
-        what: if full { "scale factors" } else { "magnetometer bias" },
+        what: if full {
+            "scale factors"
+        } else {
+            "magnetometer bias"
+        },
         reason: "the information matrix is singular".into(),
     })?;
     let sd = |i: usize| cov[(i, i)].max(0.0).sqrt();
     let scale_sigma = full.then(|| [sd(3), sd(4), sd(5), sd(6), sd(7), sd(8)]);
     if let Some(s) = scale_sigma {
         if s.iter().any(|v| *v > 0.1) {
-            return Err(Error::NotObservable { what: "scale factors", reason: format!("σ up to {:.3} (> 0.1)", s.iter().cloned().fold(0.0, f64::max)) });
+            return Err(Error::NotObservable {
+                what: "scale factors",
+                reason: format!(
+                    "σ up to {:.3} (> 0.1)",
+                    s.iter().cloned().fold(0.0, f64::max)
+                ),
+            });
         }
     }
     Ok(Calibration {
@@ -174,9 +226,15 @@ mod tests {
         for k in 0..3600 {
             let t = k as f64;
             let mag = 40_000.0 + 10_000.0 * (t / 900.0).sin();
-            let dir = Vector3::new((0.05 * t).cos() * (0.013 * t).sin(), (0.05 * t).sin() * (0.013 * t).sin(), (0.013 * t).cos());
+            let dir = Vector3::new(
+                (0.05 * t).cos() * (0.013 * t).sin(),
+                (0.05 * t).sin() * (0.013 * t).sin(),
+                (0.013 * t).cos(),
+            );
             let b = dir * mag;
-            meas.push((Matrix3::identity() + d) * b + bias + Vector3::from_fn(|_, _| g.sample(&mut rng)));
+            meas.push(
+                (Matrix3::identity() + d) * b + bias + Vector3::from_fn(|_, _| g.sample(&mut rng)),
+            );
             refs.push(mag);
         }
         (meas, refs)
@@ -188,7 +246,13 @@ mod tests {
         let (meas, refs) = data(bias, Matrix3::zeros(), 300.0);
         let c = calibrate(&meas, &refs, false).unwrap();
         for i in 0..3 {
-            assert!((c.bias_nt[i] - bias[i]).abs() < 4.0 * c.bias_sigma_nt[i], "{} vs {} ± {}", c.bias_nt[i], bias[i], c.bias_sigma_nt[i]);
+            assert!(
+                (c.bias_nt[i] - bias[i]).abs() < 4.0 * c.bias_sigma_nt[i],
+                "{} vs {} ± {}",
+                c.bias_nt[i],
+                bias[i],
+                c.bias_sigma_nt[i]
+            );
             assert!(c.bias_sigma_nt[i] < 30.0);
         }
         assert!((c.residual_rms_nt - 300.0).abs() < 30.0);
@@ -197,7 +261,9 @@ mod tests {
     #[test]
     fn full_calibration_recovers_scale_factors() {
         let bias = Vector3::new(1000.0, 200.0, -700.0);
-        let d = Matrix3::new(0.01, 0.002, -0.001, 0.002, -0.008, 0.003, -0.001, 0.003, 0.005);
+        let d = Matrix3::new(
+            0.01, 0.002, -0.001, 0.002, -0.008, 0.003, -0.001, 0.003, 0.005,
+        );
         let (meas, refs) = data(bias, d, 50.0);
         let c = calibrate(&meas, &refs, true).unwrap();
         assert!((c.scale - d).amax() < 1e-3, "{}", c.scale);
@@ -208,6 +274,9 @@ mod tests {
     fn constant_direction_is_not_observable() {
         let meas = vec![Vector3::new(1e4, 2e4, 3e4); 100];
         let refs = vec![3.7e4; 100];
-        assert!(matches!(calibrate(&meas, &refs, false), Err(Error::NotObservable { .. })));
+        assert!(matches!(
+            calibrate(&meas, &refs, false),
+            Err(Error::NotObservable { .. })
+        ));
     }
 }

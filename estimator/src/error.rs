@@ -42,11 +42,19 @@ pub enum Error {
     #[error("t = {t_s} s is outside the tabulated environment [{first_s}, {last_s}] s")]
     OutsideEnvironment { t_s: f64, first_s: f64, last_s: f64 },
     #[error("did not converge after {iterations} iterations ({termination}), residual RMS {rms_nt:.1} nT")]
-    NotConverged { iterations: usize, rms_nt: f64, termination: &'static str },
+    NotConverged {
+        iterations: usize,
+        rms_nt: f64,
+        termination: &'static str,
+    },
     #[error("{what} is not observable from this pass: {reason}")]
     NotObservable { what: &'static str, reason: String },
     #[error("too few usable samples: {usable} of {total}, at least {needed} needed")]
-    TooFewSamples { usable: usize, total: usize, needed: usize },
+    TooFewSamples {
+        usable: usize,
+        total: usize,
+        needed: usize,
+    },
     #[error("scenario key `{key}`: {reason}")]
     BadScenario { key: &'static str, reason: String },
     #[error("telemetry row {row}, column `{column}`: {reason}")]

@@ -33,6 +33,9 @@ impl Tolerance {
 #[derive(Debug, Clone)]
 pub struct Extrapolation {
     pub tolerance: Tolerance,
+    /// Only the first `controlled` components enter the error estimate (all when `None`), so
+    /// that sensitivities integrated alongside a state ride along without setting the order.
+    pub controlled: Option<usize>,
     /// Number of right-hand-side evaluations so far.
     pub evaluations: usize,
 }
@@ -43,6 +46,7 @@ impl Extrapolation {
     pub fn new(tolerance: Tolerance) -> Self {
         Self {
             tolerance,
+            controlled: None,
             evaluations: 0,
         }
     }
@@ -100,7 +104,10 @@ impl Extrapolation {
     {
         let f0 = f(t0, y0)?;
         self.evaluations += 1;
-        let mut table: [[SVector<f64, N>; KMAX]; KMAX] = [[SVector::zeros(); KMAX]; KMAX];
+        let controlled = self.controlled.unwrap_or(N).min(N);
+        // Aitken–Neville needs only the previous row of the tableau.
+        let mut prev: [SVector<f64, N>; KMAX] = [SVector::zeros(); KMAX];
+        let mut row: [SVector<f64, N>; KMAX] = [SVector::zeros(); KMAX];
         for j in 0..KMAX {
             let n = 2 * (j + 1);
             let h = big_h / n as f64;
@@ -112,24 +119,24 @@ impl Extrapolation {
                 z = z_next;
             }
             self.evaluations += n - 1;
-            table[j][0] = z;
+            row[0] = z;
             for k in 1..=j {
                 let ratio = (n as f64 / (2 * (j - k + 1)) as f64).powi(2);
-                table[j][k] =
-                    table[j][k - 1] + (table[j][k - 1] - table[j - 1][k - 1]) / (ratio - 1.0);
+                row[k] = row[k - 1] + (row[k - 1] - prev[k - 1]) / (ratio - 1.0);
             }
             if j >= 2 {
-                let (best, lower) = (&table[j][j], &table[j][j - 1]);
+                let (best, lower) = (&row[j], &row[j - 1]);
                 let mut sum = 0.0;
-                for i in 0..N {
+                for i in 0..controlled {
                     let scale =
                         self.tolerance.abs + self.tolerance.rel * y0[i].abs().max(best[i].abs());
                     sum += ((best[i] - lower[i]) / scale).powi(2);
                 }
-                if (sum / N as f64).sqrt() <= 1.0 {
+                if (sum / controlled as f64).sqrt() <= 1.0 {
                     return Ok(Some(*best));
                 }
             }
+            std::mem::swap(&mut prev, &mut row);
         }
         Ok(None)
     }

@@ -49,7 +49,10 @@ pub enum Termination {
 
 impl Termination {
     pub fn converged(self) -> bool {
-        matches!(self, Self::CostConverged | Self::StepConverged | Self::GradientConverged)
+        matches!(
+            self,
+            Self::CostConverged | Self::StepConverged | Self::GradientConverged
+        )
     }
 
     pub fn as_str(self) -> &'static str {
@@ -82,7 +85,11 @@ pub struct Settings {
 
 impl Default for Settings {
     fn default() -> Self {
-        Self { max_iterations: 50, cost_tolerance: 1e-10, step_tolerance: 1e-10 }
+        Self {
+            max_iterations: 50,
+            cost_tolerance: 1e-10,
+            step_tolerance: 1e-10,
+        }
     }
 }
 
@@ -96,7 +103,11 @@ fn damped_step(n: &Normal, mu: f64) -> Option<DVector<f64>> {
 }
 
 /// Levenberg–Marquardt from `x0`.
-pub fn solve<P: Problem>(problem: &mut P, x0: DVector<f64>, settings: &Settings) -> Result<Solution> {
+pub fn solve<P: Problem>(
+    problem: &mut P,
+    x0: DVector<f64>,
+    settings: &Settings,
+) -> Result<Solution> {
     let mut x = x0;
     let mut normal = problem.linearize(&x)?;
     let mut mu = 1e-4;
@@ -104,7 +115,12 @@ pub fn solve<P: Problem>(problem: &mut P, x0: DVector<f64>, settings: &Settings)
     for iteration in 1..=settings.max_iterations {
         let grad = normal.jtr.amax();
         if grad <= 1e-14 * normal.cost.max(1e-300) {
-            return Ok(Solution { x, normal, iterations: iteration - 1, termination: Termination::GradientConverged });
+            return Ok(Solution {
+                x,
+                normal,
+                iterations: iteration - 1,
+                termination: Termination::GradientConverged,
+            });
         }
         let mut accepted = false;
         for _ in 0..30 {
@@ -119,7 +135,8 @@ pub fn solve<P: Problem>(problem: &mut P, x0: DVector<f64>, settings: &Settings)
             let predicted = -(2.0 * dx.dot(&normal.jtr) + dx.dot(&(&normal.jtj * &dx)));
             let rho = (normal.cost - cost) / predicted.max(1e-300);
             if cost.is_finite() && cost < normal.cost {
-                let step_small = dx.norm() <= settings.step_tolerance * (x.norm() + settings.step_tolerance);
+                let step_small =
+                    dx.norm() <= settings.step_tolerance * (x.norm() + settings.step_tolerance);
                 let cost_small = (normal.cost - cost) <= settings.cost_tolerance * normal.cost;
                 x = trial;
                 normal = problem.linearize(&x)?;
@@ -127,10 +144,20 @@ pub fn solve<P: Problem>(problem: &mut P, x0: DVector<f64>, settings: &Settings)
                 nu = 2.0;
                 accepted = true;
                 if cost_small {
-                    return Ok(Solution { x, normal, iterations: iteration, termination: Termination::CostConverged });
+                    return Ok(Solution {
+                        x,
+                        normal,
+                        iterations: iteration,
+                        termination: Termination::CostConverged,
+                    });
                 }
                 if step_small {
-                    return Ok(Solution { x, normal, iterations: iteration, termination: Termination::StepConverged });
+                    return Ok(Solution {
+                        x,
+                        normal,
+                        iterations: iteration,
+                        termination: Termination::StepConverged,
+                    });
                 }
                 break;
             }
@@ -138,22 +165,38 @@ pub fn solve<P: Problem>(problem: &mut P, x0: DVector<f64>, settings: &Settings)
             nu *= 2.0;
         }
         if !accepted {
-            return Ok(Solution { x, normal, iterations: iteration, termination: Termination::NoDescent });
+            return Ok(Solution {
+                x,
+                normal,
+                iterations: iteration,
+                termination: Termination::NoDescent,
+            });
         }
     }
-    Ok(Solution { x, normal, iterations: settings.max_iterations, termination: Termination::MaxIterations })
+    Ok(Solution {
+        x,
+        normal,
+        iterations: settings.max_iterations,
+        termination: Termination::MaxIterations,
+    })
 }
 
 /// Covariance `σ²·(JᵀJ)⁻¹` [parameter units²], as the solution of `JᵀJ·P = σ²·I`. `None` when
 /// the information matrix is singular (a parameter is not observable).
 pub fn covariance(jtj: &DMatrix<f64>, sigma2: f64) -> Option<DMatrix<f64>> {
     let n = jtj.nrows();
-    jtj.clone().cholesky().map(|c| c.solve(&(DMatrix::identity(n, n) * sigma2)))
+    jtj.clone()
+        .cholesky()
+        .map(|c| c.solve(&(DMatrix::identity(n, n) * sigma2)))
 }
 
 /// The error for a solver that did not converge, carrying its figures.
 pub fn not_converged(solution: &Solution, rms: f64) -> Error {
-    Error::NotConverged { iterations: solution.iterations, rms_nt: rms, termination: solution.termination.as_str() }
+    Error::NotConverged {
+        iterations: solution.iterations,
+        rms_nt: rms,
+        termination: solution.termination.as_str(),
+    }
 }
 
 #[cfg(test)]
@@ -166,7 +209,12 @@ mod tests {
         fn linearize(&mut self, x: &DVector<f64>) -> Result<Normal> {
             let r = DVector::from_vec(vec![10.0 * (x[1] - x[0] * x[0]), 1.0 - x[0]]);
             let j = DMatrix::from_row_slice(2, 2, &[-20.0 * x[0], 10.0, -1.0, 0.0]);
-            Ok(Normal { cost: r.norm_squared(), jtj: j.transpose() * &j, jtr: j.transpose() * r, residuals: 2 })
+            Ok(Normal {
+                cost: r.norm_squared(),
+                jtj: j.transpose() * &j,
+                jtr: j.transpose() * r,
+                residuals: 2,
+            })
         }
         fn cost(&mut self, x: &DVector<f64>) -> Result<f64> {
             Ok(self.linearize(x)?.cost)
@@ -175,8 +223,17 @@ mod tests {
 
     #[test]
     fn finds_the_rosenbrock_minimum() {
-        let s = solve(&mut Rosenbrock, DVector::from_vec(vec![-1.2, 1.0]), &Settings::default()).unwrap();
+        let s = solve(
+            &mut Rosenbrock,
+            DVector::from_vec(vec![-1.2, 1.0]),
+            &Settings::default(),
+        )
+        .unwrap();
         assert!(s.termination.converged(), "{:?}", s.termination);
-        assert!((s.x[0] - 1.0).abs() < 1e-6 && (s.x[1] - 1.0).abs() < 1e-6, "{}", s.x);
+        assert!(
+            (s.x[0] - 1.0).abs() < 1e-6 && (s.x[1] - 1.0).abs() < 1e-6,
+            "{}",
+            s.x
+        );
     }
 }

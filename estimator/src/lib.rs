@@ -11,6 +11,7 @@ pub mod geomag;
 pub mod integrate;
 pub mod least_squares;
 pub mod orbit;
+pub mod reconstruction;
 pub mod sim;
 pub mod telemetry;
 pub mod time;

@@ -1,0 +1,869 @@
+//! Batch reconstruction of the attitude motion over a pass (the seed's `Φ(ξ)`), with the
+//! magnetometer bias, optional model-error parameters, and the gyro bias that follows from it.
+//!
+//! Unknowns `ξ = [δθ₀, Ω₀, ΔB, m_res?, p_J?]`: the initial attitude (a rotation vector on the
+//! left of a reference, `q₀ = δq(δθ₀) ⊗ q_ref`), the initial absolute rate, the bias, and where
+//! asked the residual dipole and five inertia-shape parameters. The cost is the full vector
+//! residual `Σ |B_meas,k − (A_k·B_O,k + ΔB)|²`: unlike the unit-vector form of the seed it keeps
+//! the bias observable in the same problem and weights each sample by its true noise (the
+//! magnetometer's error is additive in nT, not in direction). The Jacobian comes from the
+//! variational equations integrated with the motion (exact to integration accuracy).
+//!
+//! No initial guess is needed: the bias starts from scalar calibration, the rate from the gyro
+//! (or from the field's rotation, `Ḃ_B ≈ B_B × ω`), and the attitude from a search over the one
+//! rotation that a single field vector leaves free, the angle about `B`. Each start is fitted on
+//! a short window; the best is carried to the full pass by growing the window.
+use crate::attitude::{
+    attitude_matrix, canonical, quat_conj, quat_mul, skew, AttitudeState, Inertia, Quat,
+};
+use crate::calibration::Calibration;
+use crate::environment::{EnvSample, Environment, SampledEnvironment, DEFAULT_TABLE_STEP_S};
+use crate::error::{Error, Result};
+use crate::integrate::{Extrapolation, Tolerance};
+use crate::least_squares::{covariance, solve, Normal, Problem, Settings, Termination};
+use crate::orbit::{Tle, MU_KM3_S2};
+use crate::telemetry::Telemetry;
+use crate::time::{seconds_between, Epoch};
+use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, Vector3};
+
+/// Sensitivity columns carried through the variational equations: δθ₀, δΩ₀, residual dipole,
+/// five inertia-shape parameters.
+pub const N_DYN: usize = 14;
+const AUG: usize = 7 + 6 * N_DYN;
+type Sens = SMatrix<f64, 6, N_DYN>;
+type Aug = SVector<f64, AUG>;
+
+/// A pass prepared for estimation: times from the first sample and the model environment.
+#[derive(Debug, Clone)]
+pub struct Pass {
+    pub start: Epoch,
+    pub t_s: Vec<f64>,
+    pub mag_nt: Vec<Option<Vector3<f64>>>,
+    pub gyro_dps: Vec<Option<Vector3<f64>>>,
+    /// Dipole applied from sample k to k+1 [A·m²] (zero where not reported).
+    pub dipole_am2: Vec<Vector3<f64>>,
+    pub env: SampledEnvironment,
+    pub samples: Vec<EnvSample>,
+}
+
+fn vec3(v: &[Option<f64>; 3]) -> Option<Vector3<f64>> {
+    Some(Vector3::new(v[0]?, v[1]?, v[2]?))
+}
+
+impl Pass {
+    /// Builds the environment along the pass from its TLE (SGP4 + IGRF-14, tabulated).
+    pub fn new(telemetry: &Telemetry, tle: &Tle) -> Result<Self> {
+        let first = telemetry.samples.first().ok_or(Error::TooFewSamples {
+            usable: 0,
+            total: 0,
+            needed: 2,
+        })?;
+        let start = first.time;
+        let t_s: Vec<f64> = telemetry
+            .samples
+            .iter()
+            .map(|s| seconds_between(&start, &s.time))
+            .collect();
+        let duration = *t_s.last().unwrap_or(&0.0);
+        let full = crate::environment::OrbitEnvironment::new(tle.clone(), start)?;
+        let env = SampledEnvironment::new(&full, duration, DEFAULT_TABLE_STEP_S)?;
+        let samples = t_s.iter().map(|t| env.at(*t)).collect::<Result<Vec<_>>>()?;
+        Ok(Self {
+            start,
+            mag_nt: telemetry.samples.iter().map(|s| vec3(&s.mag_nt)).collect(),
+            gyro_dps: telemetry
+                .samples
+                .iter()
+                .map(|s| vec3(&s.gyro_dps))
+                .collect(),
+            dipole_am2: telemetry
+                .samples
+                .iter()
+                .map(|s| vec3(&s.dipole_am2).unwrap_or_else(Vector3::zeros))
+                .collect(),
+            t_s,
+            env,
+            samples,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.t_s.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.t_s.is_empty()
+    }
+
+    /// Measured field vectors paired with the model magnitude, for scalar calibration.
+    pub fn calibration_pairs(&self) -> (Vec<Vector3<f64>>, Vec<f64>) {
+        self.mag_nt
+            .iter()
+            .zip(&self.samples)
+            .filter_map(|(m, e)| m.map(|m| (m, e.b_orb_nt.norm())))
+            .unzip()
+    }
+}
+
+/// Nominal inertia and an orthonormal basis of the shapes that change its ratios:
+/// `J(p) = J_nom + |J_nom|_F·Σ pᵢ·Eᵢ`, `Eᵢ ⟂ J_nom` (an overall scale is not observable from
+/// torque-free and gravity-gradient motion, so it stays nominal).
+#[derive(Debug, Clone)]
+pub struct InertiaModel {
+    pub nominal: Matrix3<f64>,
+    basis: [Matrix3<f64>; 5],
+}
+
+impl InertiaModel {
+    pub fn new(nominal: Matrix3<f64>) -> Self {
+        let dot = |a: &Matrix3<f64>, b: &Matrix3<f64>| a.component_mul(b).sum();
+        let norm = nominal.norm();
+        let r = std::f64::consts::FRAC_1_SQRT_2;
+        let candidates = [
+            Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+            Matrix3::new(0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0),
+            Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+            Matrix3::new(0.0, r, 0.0, r, 0.0, 0.0, 0.0, 0.0, 0.0),
+            Matrix3::new(0.0, 0.0, r, 0.0, 0.0, 0.0, r, 0.0, 0.0),
+            Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, r, 0.0, r, 0.0),
+        ];
+        let mut ortho: Vec<Matrix3<f64>> = vec![nominal / norm];
+        for c in candidates {
+            let mut v = c;
+            for o in &ortho {
+                v -= o * dot(o, &v);
+            }
+            if v.norm() > 1e-6 && ortho.len() < 6 {
+                ortho.push(v / v.norm());
+            }
+        }
+        let basis = [
+            ortho[1] * norm,
+            ortho[2] * norm,
+            ortho[3] * norm,
+            ortho[4] * norm,
+            ortho[5] * norm,
+        ];
+        Self { nominal, basis }
+    }
+
+    pub fn tensor(&self, p: &[f64; 5]) -> Matrix3<f64> {
+        self.nominal
+            + self
+                .basis
+                .iter()
+                .zip(p)
+                .map(|(e, pi)| e * *pi)
+                .sum::<Matrix3<f64>>()
+    }
+}
+
+/// Rotation vector → unit quaternion `[sin(θ/2)·θ̂, cos(θ/2)]`.
+pub fn quat_exp(theta: &Vector3<f64>) -> Quat {
+    let a = theta.norm();
+    if a < 1e-12 {
+        return Quat::new(theta.x / 2.0, theta.y / 2.0, theta.z / 2.0, 1.0).normalize();
+    }
+    let v = theta * ((a / 2.0).sin() / a);
+    Quat::new(v.x, v.y, v.z, (a / 2.0).cos())
+}
+
+/// Unit quaternion → rotation vector (the shorter rotation).
+pub fn quat_log(q: &Quat) -> Vector3<f64> {
+    let q = canonical(q);
+    let v = q.xyz();
+    let s = v.norm();
+    if s < 1e-12 {
+        return v * 2.0;
+    }
+    v * (2.0 * s.atan2(q.w) / s)
+}
+
+/// The model parameters a propagation uses.
+#[derive(Debug, Clone)]
+struct Model {
+    inertia: Inertia,
+    basis: [Matrix3<f64>; 5],
+    residual_dipole_am2: Vector3<f64>,
+}
+
+/// Motion plus sensitivities `∂[δθ, δΩ]/∂[δθ₀, δΩ₀, m_res, p_J]`:
+/// `δθ̇ = −[Ω×]δθ + δΩ`, `J·δΩ̇ = ([m×][B×] + M_gg,θ)·δθ + ([JΩ×] − [Ω×]J)·δΩ + …` with the
+/// gravity-gradient term `3μ/r³·([e₃×]J − [(Je₃)×])[e₃×]` (Markley & Crassidis §7.2 for the
+/// multiplicative error kinematics).
+fn augmented_derivative(model: &Model, env: &EnvSample, dipole_am2: &Vector3<f64>, y: &Aug) -> Aug {
+    let j = &model.inertia.j_kgm2;
+    let q = Quat::new(y[0], y[1], y[2], y[3]);
+    let omega = Vector3::new(y[4], y[5], y[6]);
+    let a = attitude_matrix(&q);
+    let omega_rel = omega - a.column(1) * env.w_orb_rad_s;
+    let qd = crate::attitude::quat_derivative(&q, &omega_rel);
+    let b_body_t = a * env.b_orb_nt * 1e-9;
+    let e3: Vector3<f64> = a.column(2).into();
+    let m = dipole_am2 + model.residual_dipole_am2;
+    let gg = 3.0 * MU_KM3_S2 / (env.r_km * env.r_km * env.r_km);
+    let torque = m.cross(&b_body_t) + e3.cross(&(j * e3)) * gg;
+    let h = j * omega;
+    let omega_dot = model.inertia.solve(&(torque - omega.cross(&h)));
+
+    let f_wt = skew(&m) * skew(&b_body_t) + (skew(&e3) * j - skew(&(j * e3))) * skew(&e3) * gg;
+    let f_ww = skew(&h) - skew(&omega) * j;
+    let s = Sens::from_column_slice(&y.as_slice()[7..]);
+    let s_t = s.fixed_rows::<3>(0);
+    let s_w = s.fixed_rows::<3>(3);
+    let mut ds = Sens::zeros();
+    ds.fixed_rows_mut::<3>(0)
+        .copy_from(&(-skew(&omega) * s_t + s_w));
+    let mut torque_sens = f_wt * s_t + f_ww * s_w;
+    // Parameter forcing: dipole columns 6..9, inertia columns 9..14.
+    let neg_b = -skew(&b_body_t);
+    for c in 0..3 {
+        let col = torque_sens.column(6 + c) + neg_b.column(c);
+        torque_sens.set_column(6 + c, &col);
+    }
+    for (i, e) in model.basis.iter().enumerate() {
+        let forcing = -(e * omega_dot) - omega.cross(&(e * omega)) + e3.cross(&(e * e3)) * gg;
+        let col = torque_sens.column(9 + i) + forcing;
+        torque_sens.set_column(9 + i, &col);
+    }
+    for c in 0..N_DYN {
+        let col = model.inertia.solve(&torque_sens.column(c).into());
+        ds.fixed_view_mut::<3, 1>(3, c).copy_from(&col);
+    }
+    let mut out = Aug::zeros();
+    out[0] = qd.x;
+    out[1] = qd.y;
+    out[2] = qd.z;
+    out[3] = qd.w;
+    out[4] = omega_dot.x;
+    out[5] = omega_dot.y;
+    out[6] = omega_dot.z;
+    out.as_mut_slice()[7..].copy_from_slice(ds.as_slice());
+    out
+}
+
+/// Integration accuracy of the estimator's propagations: far below the sensor noise.
+const ESTIMATION_TOLERANCE: Tolerance = Tolerance {
+    abs: 1e-9,
+    rel: 1e-9,
+};
+
+/// The states (and with `sensitivities`, their sensitivities) at samples `0..window`.
+fn propagate(
+    pass: &Pass,
+    model: &Model,
+    x0: &AttitudeState,
+    window: usize,
+    sensitivities: bool,
+) -> Result<(Vec<AttitudeState>, Vec<Sens>)> {
+    let mut states = Vec::with_capacity(window);
+    let mut sens = Vec::with_capacity(if sensitivities { window } else { 0 });
+    let mut ode = Extrapolation::new(ESTIMATION_TOLERANCE);
+    ode.controlled = Some(7);
+    let env = &pass.env;
+    if sensitivities {
+        let mut y = Aug::zeros();
+        y.as_mut_slice()[..7].copy_from_slice(x0.to_vector().as_slice());
+        let mut s0 = Sens::zeros();
+        s0.fixed_view_mut::<6, 6>(0, 0).fill_with_identity();
+        y.as_mut_slice()[7..].copy_from_slice(s0.as_slice());
+        for k in 0..window {
+            if k > 0 {
+                let m = pass.dipole_am2[k - 1];
+                let mut f = |t: f64, y: &Aug| -> Result<Aug> {
+                    Ok(augmented_derivative(model, &env.at(t)?, &m, y))
+                };
+                y = ode.integrate(&mut f, pass.t_s[k - 1], pass.t_s[k], &y)?;
+                let n = Quat::new(y[0], y[1], y[2], y[3]).norm();
+                for i in 0..4 {
+                    y[i] /= n;
+                }
+            }
+            states.push(AttitudeState::from_vector(&y.fixed_rows::<7>(0).into()));
+            sens.push(Sens::from_column_slice(&y.as_slice()[7..]));
+        }
+    } else {
+        let mut x = x0.to_vector();
+        for k in 0..window {
+            if k > 0 {
+                let m = pass.dipole_am2[k - 1] + model.residual_dipole_am2;
+                let inertia = &model.inertia;
+                let mut f = |t: f64, y: &SVector<f64, 7>| -> Result<SVector<f64, 7>> {
+                    Ok(crate::attitude::state_derivative(
+                        inertia,
+                        &env.at(t)?,
+                        &m,
+                        y,
+                    ))
+                };
+                x = ode.integrate(&mut f, pass.t_s[k - 1], pass.t_s[k], &x)?;
+                let n = Quat::new(x[0], x[1], x[2], x[3]).norm();
+                for i in 0..4 {
+                    x[i] /= n;
+                }
+            }
+            states.push(AttitudeState::from_vector(&x));
+        }
+    }
+    Ok((states, sens))
+}
+
+/// Which model-error parameters the batch estimates besides state and bias.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Extras {
+    pub residual_dipole: bool,
+    pub inertia: bool,
+}
+
+impl Extras {
+    fn count(&self) -> usize {
+        3 * usize::from(self.residual_dipole) + 5 * usize::from(self.inertia)
+    }
+}
+
+/// The batch least-squares problem over the first `window` samples.
+struct Batch<'a> {
+    pass: &'a Pass,
+    inertia: &'a InertiaModel,
+    q_ref: Quat,
+    window: usize,
+    extras: Extras,
+}
+
+/// Decoded parameter vector.
+struct Params {
+    q0: Quat,
+    omega0_rad_s: Vector3<f64>,
+    bias_nt: Vector3<f64>,
+    dipole_am2: Vector3<f64>,
+    inertia_p: [f64; 5],
+}
+
+impl Batch<'_> {
+    fn n_params(&self) -> usize {
+        9 + self.extras.count()
+    }
+
+    fn decode(&self, x: &DVector<f64>) -> Params {
+        let mut i = 9;
+        let mut dipole_am2 = Vector3::zeros();
+        let mut inertia_p = [0.0; 5];
+        if self.extras.residual_dipole {
+            dipole_am2 = Vector3::new(x[i], x[i + 1], x[i + 2]);
+            i += 3;
+        }
+        if self.extras.inertia {
+            for (k, p) in inertia_p.iter_mut().enumerate() {
+                *p = x[i + k];
+            }
+        }
+        Params {
+            q0: quat_mul(&quat_exp(&Vector3::new(x[0], x[1], x[2])), &self.q_ref),
+            omega0_rad_s: Vector3::new(x[3], x[4], x[5]),
+            bias_nt: Vector3::new(x[6], x[7], x[8]),
+            dipole_am2,
+            inertia_p,
+        }
+    }
+
+    fn model(&self, p: &Params) -> Result<Model> {
+        Ok(Model {
+            inertia: Inertia::new(self.inertia.tensor(&p.inertia_p))?,
+            basis: self.inertia.basis,
+            residual_dipole_am2: p.dipole_am2,
+        })
+    }
+
+    /// Column of the full parameter vector for sensitivity column `c`, if estimated.
+    fn param_of_dyn(&self, c: usize) -> Option<usize> {
+        match c {
+            0..=5 => Some(c),
+            6..=8 => self.extras.residual_dipole.then_some(9 + c - 6),
+            _ => self
+                .extras
+                .inertia
+                .then_some(9 + 3 * usize::from(self.extras.residual_dipole) + c - 9),
+        }
+    }
+
+    /// The Jacobian block of sample k's predicted field: `∂(A·B_O + ΔB)/∂ξ`.
+    fn jacobian_row(&self, b_body_nt: &Vector3<f64>, s: &Sens) -> DMatrix<f64> {
+        let n = self.n_params();
+        let mut h = DMatrix::zeros(3, n);
+        let bx = skew(b_body_nt);
+        let st = bx * s.fixed_rows::<3>(0);
+        for c in 0..N_DYN {
+            if let Some(p) = self.param_of_dyn(c) {
+                for r in 0..3 {
+                    h[(r, p)] = st[(r, c)];
+                }
+            }
+        }
+        for r in 0..3 {
+            h[(r, 6 + r)] = 1.0;
+        }
+        h
+    }
+
+    fn trajectory(
+        &self,
+        x: &DVector<f64>,
+        sensitivities: bool,
+    ) -> Result<(Params, Vec<AttitudeState>, Vec<Sens>)> {
+        let p = self.decode(x);
+        let model = self.model(&p)?;
+        let x0 = AttitudeState {
+            q: p.q0,
+            omega_abs_rad_s: p.omega0_rad_s,
+        };
+        let (states, sens) = propagate(self.pass, &model, &x0, self.window, sensitivities)?;
+        Ok((p, states, sens))
+    }
+}
+
+impl Problem for Batch<'_> {
+    fn linearize(&mut self, x: &DVector<f64>) -> Result<Normal> {
+        let (p, states, sens) = self.trajectory(x, true)?;
+        let n = self.n_params();
+        let mut jtj = DMatrix::zeros(n, n);
+        let mut jtr = DVector::zeros(n);
+        let (mut cost, mut residuals) = (0.0, 0);
+        for k in 0..self.window {
+            let Some(meas) = self.pass.mag_nt[k] else {
+                continue;
+            };
+            let b_body = attitude_matrix(&states[k].q) * self.pass.samples[k].b_orb_nt;
+            let r = meas - (b_body + p.bias_nt);
+            let h = self.jacobian_row(&b_body, &sens[k]);
+            // r = meas − h(ξ): ∂r/∂ξ = −H.
+            jtj += h.transpose() * &h;
+            jtr -= h.transpose() * r;
+            cost += r.norm_squared();
+            residuals += 3;
+        }
+        Ok(Normal {
+            cost,
+            jtj,
+            jtr,
+            residuals,
+        })
+    }
+
+    fn cost(&mut self, x: &DVector<f64>) -> Result<f64> {
+        let Ok((p, states, _)) = self.trajectory(x, false) else {
+            return Ok(f64::INFINITY);
+        };
+        Ok((0..self.window)
+            .filter_map(|k| {
+                self.pass.mag_nt[k].map(|m| {
+                    (m - attitude_matrix(&states[k].q) * self.pass.samples[k].b_orb_nt - p.bias_nt)
+                        .norm_squared()
+                })
+            })
+            .sum())
+    }
+
+    fn retract(&self, x: &DVector<f64>, dx: &DVector<f64>) -> DVector<f64> {
+        let mut out = x + dx;
+        let q = quat_mul(
+            &quat_exp(&Vector3::new(dx[0], dx[1], dx[2])),
+            &quat_exp(&Vector3::new(x[0], x[1], x[2])),
+        );
+        let theta = quat_log(&q);
+        out[0] = theta.x;
+        out[1] = theta.y;
+        out[2] = theta.z;
+        out
+    }
+}
+
+/// Settings of the batch reconstruction.
+#[derive(Debug, Clone)]
+pub struct BatchOptions {
+    /// Attitude starts of the global search (angles about the first field vector).
+    pub attitude_starts: usize,
+    /// Samples in the first window of the search.
+    pub first_window: usize,
+    /// Model-error parameters to try; kept only where observable.
+    pub extras: Extras,
+}
+
+impl Default for BatchOptions {
+    fn default() -> Self {
+        Self {
+            attitude_starts: 12,
+            first_window: 120,
+            extras: Extras::default(),
+        }
+    }
+}
+
+/// What the batch reconstruction found.
+#[derive(Debug, Clone)]
+pub struct BatchResult {
+    pub converged: bool,
+    pub termination: Termination,
+    pub iterations: usize,
+    pub q0: Quat,
+    pub omega0_abs_rad_s: Vector3<f64>,
+    pub mag_bias_nt: Vector3<f64>,
+    pub residual_dipole_am2: Option<Vector3<f64>>,
+    pub inertia_kgm2: Option<Matrix3<f64>>,
+    /// Estimated parameters, in order: `att_x…`, `omega_x…`, `bias_x…`, then the extras.
+    pub parameter_names: Vec<String>,
+    pub covariance: DMatrix<f64>,
+    pub residual_rms_nt: f64,
+    /// RMS over the pass of the attitude 1σ (√trace of each sample's attitude covariance) [rad].
+    pub attitude_sigma_rad: f64,
+    pub states: Vec<AttitudeState>,
+    /// Per sample 1σ of the attitude [rad] and of Ω [rad/s] (root of the covariance trace).
+    pub attitude_sigma_series_rad: Vec<f64>,
+    /// Covariance of Ω at each sample [rad²/s²].
+    pub omega_covariance: Vec<Matrix3<f64>>,
+    /// `∂Ω_k/∂ξ` mean over the samples with a gyro reading (for the gyro-bias σ).
+    omega_sensitivity_mean: DMatrix<f64>,
+    pub extras: Extras,
+}
+
+fn names(extras: Extras) -> Vec<String> {
+    let mut v: Vec<String> = [
+        "att_x_rad",
+        "att_y_rad",
+        "att_z_rad",
+        "omega_x_rad_s",
+        "omega_y_rad_s",
+        "omega_z_rad_s",
+        "mag_bias_x_nT",
+        "mag_bias_y_nT",
+        "mag_bias_z_nT",
+    ]
+    .map(String::from)
+    .to_vec();
+    if extras.residual_dipole {
+        v.extend(
+            [
+                "residual_dipole_x_Am2",
+                "residual_dipole_y_Am2",
+                "residual_dipole_z_Am2",
+            ]
+            .map(String::from),
+        );
+    }
+    if extras.inertia {
+        v.extend((1..=5).map(|i| format!("inertia_shape_{i}")));
+    }
+    v
+}
+
+/// Initial rate: with a gyro, `Ω ≈ ω_gyro − Δω` where `B × Δω = B × ω_gyro − Ḃ` is solved over the
+/// pass; without, `ω` from `Ḃ_B = B_B × ω` over the first samples.
+fn rate_guess(pass: &Pass, bias: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let b = |k: usize| pass.mag_nt[k].map(|m| m - bias);
+    let n = pass.len();
+    let mut ata = Matrix3::zeros();
+    let mut atz = Vector3::zeros();
+    let mut early_ata = Matrix3::zeros();
+    let mut early_atz = Vector3::zeros();
+    let mut used_early = 0;
+    for k in 1..n.saturating_sub(1) {
+        let (Some(b0), Some(b1), Some(b2)) = (b(k - 1), b(k), b(k + 1)) else {
+            continue;
+        };
+        let dt = pass.t_s[k + 1] - pass.t_s[k - 1];
+        if dt > 4.0 {
+            continue;
+        }
+        let bdot = (b2 - b0) / dt;
+        let bx = skew(&b1);
+        if let Some(g) = pass.gyro_dps[k] {
+            let rhs = bx * g.map(f64::to_radians) - bdot;
+            ata += bx.transpose() * bx;
+            atz += bx.transpose() * rhs;
+        }
+        if used_early < 6 {
+            early_ata += bx.transpose() * bx;
+            early_atz += bx.transpose() * bdot;
+            used_early += 1;
+        }
+    }
+    let with_gyro = pass
+        .gyro_dps
+        .iter()
+        .take(5)
+        .find_map(|g| *g)
+        .and_then(|g0| {
+            let bias = ata.cholesky()?.solve(&atz);
+            Some(g0.map(f64::to_radians) - bias)
+        });
+    with_gyro.or_else(|| early_ata.cholesky().map(|c| c.solve(&early_atz)))
+}
+
+/// Attitudes that map the first measured field direction onto the model one, spread over the
+/// free angle about it.
+fn attitude_starts(pass: &Pass, bias: &Vector3<f64>, count: usize) -> Option<Vec<Quat>> {
+    let k = pass.mag_nt.iter().position(Option::is_some)?;
+    let b_body = (pass.mag_nt[k]? - bias).normalize();
+    let b_orb = pass.samples[k].b_orb_nt.normalize();
+    // A_align·b_orb = b_body: the rotation of b_orb onto b_body, written as an attitude matrix.
+    let axis = b_orb.cross(&b_body);
+    let angle = axis.norm().atan2(b_orb.dot(&b_body));
+    let rot = nalgebra::Rotation3::new(if axis.norm() > 1e-12 {
+        axis.normalize() * angle
+    } else {
+        Vector3::zeros()
+    });
+    let align = *rot.matrix();
+    Some(
+        (0..count)
+            .map(|i| {
+                let psi = std::f64::consts::TAU * i as f64 / count as f64;
+                let spin = nalgebra::Rotation3::new(b_body * psi);
+                crate::attitude::quat_from_matrix(&(spin.matrix() * align))
+            })
+            .collect(),
+    )
+}
+
+/// Batch reconstruction with global search. `calibration` provides the starting bias.
+pub fn reconstruct(
+    pass: &Pass,
+    nominal_inertia: &Matrix3<f64>,
+    calibration: &Calibration,
+    options: &BatchOptions,
+) -> Result<BatchResult> {
+    let usable = pass.mag_nt.iter().filter(|m| m.is_some()).count();
+    if usable < 30 {
+        return Err(Error::TooFewSamples {
+            usable,
+            total: pass.len(),
+            needed: 30,
+        });
+    }
+    let inertia = InertiaModel::new(*nominal_inertia);
+    let bias0 = calibration.bias_nt;
+    let omega0 = rate_guess(pass, &bias0).ok_or(Error::NotObservable {
+        what: "angular velocity",
+        reason: "the field direction does not change in the first samples".into(),
+    })?;
+    let starts = attitude_starts(pass, &bias0, options.attitude_starts.max(1)).ok_or(
+        Error::TooFewSamples {
+            usable: 0,
+            total: pass.len(),
+            needed: 1,
+        },
+    )?;
+    let settings = Settings {
+        max_iterations: 40,
+        cost_tolerance: 1e-8,
+        step_tolerance: 1e-9,
+    };
+    let first_window = options.first_window.min(pass.len()).max(10);
+
+    // Short-window fits from every start; rank by cost.
+    let mut candidates: Vec<(f64, Quat, DVector<f64>)> = Vec::new();
+    for q in &starts {
+        let mut problem = Batch {
+            pass,
+            inertia: &inertia,
+            q_ref: *q,
+            window: first_window,
+            extras: Extras::default(),
+        };
+        let x0 = DVector::from_vec(vec![
+            0.0, 0.0, 0.0, omega0.x, omega0.y, omega0.z, bias0.x, bias0.y, bias0.z,
+        ]);
+        if let Ok(sol) = solve(&mut problem, x0, &settings) {
+            let q0 = problem.decode(&sol.x).q0;
+            let mut x = sol.x.clone();
+            x[0] = 0.0;
+            x[1] = 0.0;
+            x[2] = 0.0;
+            candidates.push((sol.normal.cost, q0, x));
+        }
+    }
+    candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+    candidates.dedup_by(|a, b| crate::attitude::attitude_error_rad(&a.1, &b.1) < 0.02);
+
+    let mut best: Option<(f64, Quat, DVector<f64>, crate::least_squares::Solution)> = None;
+    for (_, q, x) in candidates.into_iter().take(3) {
+        let (mut q, mut x) = (q, x);
+        let mut window = first_window;
+        let mut last = None;
+        loop {
+            window = (window * 3).min(pass.len());
+            let mut problem = Batch {
+                pass,
+                inertia: &inertia,
+                q_ref: q,
+                window,
+                extras: Extras::default(),
+            };
+            let Ok(sol) = solve(&mut problem, x.clone(), &settings) else {
+                break;
+            };
+            q = problem.decode(&sol.x).q0;
+            x = sol.x.clone();
+            x[0] = 0.0;
+            x[1] = 0.0;
+            x[2] = 0.0;
+            let done = window == pass.len();
+            last = Some(sol);
+            if done {
+                break;
+            }
+        }
+        if let Some(sol) = last {
+            let rms = (sol.normal.cost / sol.normal.residuals.max(1) as f64).sqrt();
+            let better = best.as_ref().is_none_or(|b| sol.normal.cost < b.0);
+            if better {
+                best = Some((sol.normal.cost, q, x, sol));
+            }
+            // At the noise level of the calibration residual: this is the global minimum.
+            if rms < 1.5 * calibration.residual_rms_nt.max(1.0) {
+                break;
+            }
+        }
+    }
+    let (_, mut q_ref, mut x, mut sol) = best.ok_or(Error::NotConverged {
+        iterations: 0,
+        rms_nt: f64::NAN,
+        termination: "no start converged",
+    })?;
+
+    // Model-error parameters where observable.
+    let mut extras = Extras::default();
+    if options.extras.count() > 0 {
+        let mut trial = options.extras;
+        for _ in 0..2 {
+            let mut problem = Batch {
+                pass,
+                inertia: &inertia,
+                q_ref,
+                window: pass.len(),
+                extras: trial,
+            };
+            let mut x_ext = x.clone();
+            for _ in 0..trial.count() {
+                x_ext = x_ext.push(0.0);
+            }
+            let Ok(s) = solve(&mut problem, x_ext, &settings) else {
+                break;
+            };
+            let dof = (s.normal.residuals as f64 - problem.n_params() as f64).max(1.0);
+            let Some(cov) = covariance(&s.normal.jtj, s.normal.cost / dof) else {
+                trial.inertia = false;
+                continue;
+            };
+            let inertia_ok = !trial.inertia
+                || (9 + 3 * usize::from(trial.residual_dipole)..problem.n_params())
+                    .all(|i| cov[(i, i)].sqrt() < 0.05);
+            if !inertia_ok {
+                trial.inertia = false;
+                continue;
+            }
+            let q_new = problem.decode(&s.x).q0;
+            extras = trial;
+            q_ref = q_new;
+            x = s.x.clone();
+            x[0] = 0.0;
+            x[1] = 0.0;
+            x[2] = 0.0;
+            sol = s;
+            break;
+        }
+    }
+
+    // Final linearisation at the solution for covariances and series.
+    let mut problem = Batch {
+        pass,
+        inertia: &inertia,
+        q_ref,
+        window: pass.len(),
+        extras,
+    };
+    let normal = problem.linearize(&x)?;
+    let n = problem.n_params();
+    let dof = (normal.residuals as f64 - n as f64).max(1.0);
+    let sigma2 = normal.cost / dof;
+    let cov = covariance(&normal.jtj, sigma2).ok_or(Error::NotObservable {
+        what: "attitude motion",
+        reason: "the information matrix of the batch is singular".into(),
+    })?;
+    let (p, states, sens) = problem.trajectory(&x, true)?;
+    let mut att_sigma = Vec::with_capacity(states.len());
+    let mut omega_cov = Vec::with_capacity(states.len());
+    let mut mean_sens = DMatrix::zeros(3, n);
+    let mut gyro_count = 0;
+    for (k, s) in sens.iter().enumerate() {
+        let mut m = DMatrix::zeros(6, n);
+        for c in 0..N_DYN {
+            if let Some(pi) = problem.param_of_dyn(c) {
+                for r in 0..6 {
+                    m[(r, pi)] = s[(r, c)];
+                }
+            }
+        }
+        let pk = &m * &cov * m.transpose();
+        att_sigma.push((pk[(0, 0)] + pk[(1, 1)] + pk[(2, 2)]).max(0.0).sqrt());
+        omega_cov.push(Matrix3::from_fn(|i, j| pk[(3 + i, 3 + j)]));
+        if pass.gyro_dps[k].is_some() {
+            mean_sens += m.rows(3, 3);
+            gyro_count += 1;
+        }
+    }
+    if gyro_count > 0 {
+        mean_sens /= gyro_count as f64;
+    }
+    let attitude_sigma_rad =
+        (att_sigma.iter().map(|s| s * s).sum::<f64>() / att_sigma.len() as f64).sqrt();
+    Ok(BatchResult {
+        converged: sol.termination.converged(),
+        termination: sol.termination,
+        iterations: sol.iterations,
+        q0: canonical(&p.q0),
+        omega0_abs_rad_s: p.omega0_rad_s,
+        mag_bias_nt: p.bias_nt,
+        residual_dipole_am2: extras.residual_dipole.then_some(p.dipole_am2),
+        inertia_kgm2: extras.inertia.then(|| inertia.tensor(&p.inertia_p)),
+        parameter_names: names(extras),
+        covariance: cov,
+        residual_rms_nt: (normal.cost / normal.residuals.max(1) as f64).sqrt(),
+        attitude_sigma_rad,
+        states,
+        attitude_sigma_series_rad: att_sigma,
+        omega_covariance: omega_cov,
+        omega_sensitivity_mean: mean_sens,
+        extras,
+    })
+}
+
+/// Gyro bias `Δω = mean_k(ω_meas,k − Ω_k)` [deg/s] with its 1σ: the scatter's `s/√N` combined
+/// with the uncertainty of the reconstructed rate averaged over the same samples.
+pub fn gyro_bias(pass: &Pass, batch: &BatchResult) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let diffs: Vec<Vector3<f64>> = pass
+        .gyro_dps
+        .iter()
+        .zip(&batch.states)
+        .filter_map(|(g, s)| g.map(|g| g - s.omega_abs_rad_s.map(f64::to_degrees)))
+        .collect();
+    let n = diffs.len();
+    if n < 10 {
+        return None;
+    }
+    let mean = diffs.iter().sum::<Vector3<f64>>() / n as f64;
+    let var = diffs
+        .iter()
+        .map(|d| (d - mean).component_mul(&(d - mean)))
+        .sum::<Vector3<f64>>()
+        / (n as f64 - 1.0);
+    let m = &batch.omega_sensitivity_mean;
+    let rate_cov = m * &batch.covariance * m.transpose();
+    let deg2 = (180.0 / std::f64::consts::PI).powi(2);
+    let sigma = Vector3::from_fn(|i, _| (var[i] / n as f64 + rate_cov[(i, i)] * deg2).sqrt());
+    Some((mean, sigma))
+}
+
+/// Conjugate helper for error metrics: the rotation from `a` to `b` as a rotation vector.
+pub fn rotation_between(a: &Quat, b: &Quat) -> Vector3<f64> {
+    quat_log(&quat_mul(b, &quat_conj(a)))
+}
