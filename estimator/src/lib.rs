@@ -5,6 +5,7 @@
 pub mod attitude;
 pub mod calibration;
 pub mod control;
+pub mod ekf;
 pub mod environment;
 pub mod error;
 pub mod geomag;
