@@ -101,13 +101,22 @@ impl Nominal {
             q: quat_mul(&quat_exp(&d(0)), &self.q).normalize(),
             omega: self.omega + d(3),
             bias: self.bias + d(6),
-            gyro_bias: if N > 9 { self.gyro_bias + d(9) } else { self.gyro_bias },
+            gyro_bias: if N > 9 {
+                self.gyro_bias + d(9)
+            } else {
+                self.gyro_bias
+            },
         }
     }
 
     fn minus<const N: usize>(&self, other: &Self) -> SVector<f64, N> {
         let mut v = SVector::<f64, N>::zeros();
-        let parts = [quat_log(&quat_mul(&self.q, &crate::attitude::quat_conj(&other.q))), self.omega - other.omega, self.bias - other.bias, self.gyro_bias - other.gyro_bias];
+        let parts = [
+            quat_log(&quat_mul(&self.q, &crate::attitude::quat_conj(&other.q))),
+            self.omega - other.omega,
+            self.bias - other.bias,
+            self.gyro_bias - other.gyro_bias,
+        ];
         for (b, p) in parts.iter().enumerate().take(N / 3) {
             v.fixed_rows_mut::<3>(3 * b).copy_from(p);
         }
@@ -115,7 +124,13 @@ impl Nominal {
     }
 
     fn estimate<const N: usize>(&self, p: &SMatrix<f64, N, N>) -> Estimate {
-        let sd = |i: usize| Vector3::new(p[(i, i)].max(0.0).sqrt(), p[(i + 1, i + 1)].max(0.0).sqrt(), p[(i + 2, i + 2)].max(0.0).sqrt());
+        let sd = |i: usize| {
+            Vector3::new(
+                p[(i, i)].max(0.0).sqrt(),
+                p[(i + 1, i + 1)].max(0.0).sqrt(),
+                p[(i + 2, i + 2)].max(0.0).sqrt(),
+            )
+        };
         Estimate {
             q: canonical(&self.q),
             omega_abs_rad_s: self.omega,
@@ -129,7 +144,12 @@ impl Nominal {
 }
 
 /// The error-state dynamics matrix `F` at a nominal state.
-fn dynamics_matrix<const N: usize>(inertia: &Inertia, env: &EnvSample, dipole: &Vector3<f64>, x: &Nominal) -> SMatrix<f64, N, N> {
+fn dynamics_matrix<const N: usize>(
+    inertia: &Inertia,
+    env: &EnvSample,
+    dipole: &Vector3<f64>,
+    x: &Nominal,
+) -> SMatrix<f64, N, N> {
     let j = &inertia.j_kgm2;
     let a = attitude_matrix(&x.q);
     let b_t = a * env.b_orb_nt * 1e-9;
@@ -137,10 +157,17 @@ fn dynamics_matrix<const N: usize>(inertia: &Inertia, env: &EnvSample, dipole: &
     let gg = 3.0 * MU_KM3_S2 / env.r_km.powi(3);
     let m_theta = skew(dipole) * skew(&b_t) + (skew(&e3) * j - skew(&(j * e3))) * skew(&e3) * gg;
     let m_omega = skew(&(j * x.omega)) - skew(&x.omega) * j;
-    let solve3 = |m: &Matrix3<f64>| Matrix3::from_columns(&[inertia.solve(&m.column(0).into()), inertia.solve(&m.column(1).into()), inertia.solve(&m.column(2).into())]);
+    let solve3 = |m: &Matrix3<f64>| {
+        Matrix3::from_columns(&[
+            inertia.solve(&m.column(0).into()),
+            inertia.solve(&m.column(1).into()),
+            inertia.solve(&m.column(2).into()),
+        ])
+    };
     let mut f = SMatrix::<f64, N, N>::zeros();
     f.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&x.omega)));
-    f.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+    f.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&Matrix3::identity());
     f.fixed_view_mut::<3, 3>(3, 0).copy_from(&solve3(&m_theta));
     f.fixed_view_mut::<3, 3>(3, 3).copy_from(&solve3(&m_omega));
     f
@@ -153,22 +180,45 @@ struct Step<const N: usize> {
     predicted: Option<(Nominal, SMatrix<f64, N, N>, SMatrix<f64, N, N>)>,
 }
 
-fn run<const N: usize>(pass: &Pass, inertia: &Inertia, initial: &Initial, tuning: &Tuning) -> Result<Output> {
+fn run<const N: usize>(
+    pass: &Pass,
+    inertia: &Inertia,
+    initial: &Initial,
+    tuning: &Tuning,
+) -> Result<Output> {
     let use_gyro = N > 9;
-    let mut x = Nominal { q: initial.q.normalize(), omega: initial.omega_abs_rad_s, bias: initial.mag_bias_nt, gyro_bias: initial.gyro_bias_rad_s };
+    let mut x = Nominal {
+        q: initial.q.normalize(),
+        omega: initial.omega_abs_rad_s,
+        bias: initial.mag_bias_nt,
+        gyro_bias: initial.gyro_bias_rad_s,
+    };
     let mut p = SMatrix::<f64, N, N>::zeros();
-    let sig = [initial.attitude_sigma_rad, initial.rate_sigma_rad_s, initial.bias_sigma_nt, initial.gyro_bias_sigma_rad_s];
+    let sig = [
+        initial.attitude_sigma_rad,
+        initial.rate_sigma_rad_s,
+        initial.bias_sigma_nt,
+        initial.gyro_bias_sigma_rad_s,
+    ];
     for i in 0..N {
         p[(i, i)] = sig[i / 3].powi(2);
     }
     let mut q_density = SVector::<f64, N>::zeros();
-    let dens = [tuning.attitude_walk, tuning.rate_walk, tuning.bias_walk_nt, tuning.gyro_bias_walk];
+    let dens = [
+        tuning.attitude_walk,
+        tuning.rate_walk,
+        tuning.bias_walk_nt,
+        tuning.gyro_bias_walk,
+    ];
     for i in 0..N {
         q_density[i] = dens[i / 3].powi(2);
     }
     let r_mag = tuning.mag_noise_nt.powi(2);
     let r_gyro = tuning.gyro_noise_dps.to_radians().powi(2);
-    let mut ode = Extrapolation::new(Tolerance { abs: 1e-10, rel: 1e-10 });
+    let mut ode = Extrapolation::new(Tolerance {
+        abs: 1e-10,
+        rel: 1e-10,
+    });
     let mut steps: Vec<Step<N>> = Vec::with_capacity(pass.len());
     let mut nis_window: std::collections::VecDeque<f64> = std::collections::VecDeque::new();
     let mut steps_detected = Vec::new();
@@ -178,8 +228,24 @@ fn run<const N: usize>(pass: &Pass, inertia: &Inertia, initial: &Initial, tuning
             let (t0, t1) = (pass.t_s[k - 1], pass.t_s[k]);
             let m = pass.dipole_am2[k - 1];
             let env = &pass.env;
-            let mut f = |t: f64, y: &SVector<f64, 7>| -> Result<SVector<f64, 7>> { Ok(crate::attitude::state_derivative(inertia, &env.at(t)?, &m, y)) };
-            let y = ode.integrate(&mut f, t0, t1, &AttitudeState { q: x.q, omega_abs_rad_s: x.omega }.to_vector())?;
+            let mut f = |t: f64, y: &SVector<f64, 7>| -> Result<SVector<f64, 7>> {
+                Ok(crate::attitude::state_derivative(
+                    inertia,
+                    &env.at(t)?,
+                    &m,
+                    y,
+                ))
+            };
+            let y = ode.integrate(
+                &mut f,
+                t0,
+                t1,
+                &AttitudeState {
+                    q: x.q,
+                    omega_abs_rad_s: x.omega,
+                }
+                .to_vector(),
+            )?;
             let s = AttitudeState::from_vector(&y);
             // Transition by second-order expansion over ≤ 1 s substeps.
             let subs = ((t1 - t0) / 1.0).ceil().max(1.0) as usize;
@@ -187,13 +253,25 @@ fn run<const N: usize>(pass: &Pass, inertia: &Inertia, initial: &Initial, tuning
             let mut phi = SMatrix::<f64, N, N>::identity();
             for i in 0..subs {
                 let ti = t0 + (i as f64 + 0.5) * h;
-                let xi = if i == 0 { x } else { Nominal { q: s.q, omega: s.omega_abs_rad_s, ..x } };
+                let xi = if i == 0 {
+                    x
+                } else {
+                    Nominal {
+                        q: s.q,
+                        omega: s.omega_abs_rad_s,
+                        ..x
+                    }
+                };
                 let fm = dynamics_matrix::<N>(inertia, &env.at(ti)?, &(m), &xi) * h;
                 phi = (SMatrix::<f64, N, N>::identity() + fm + fm * fm * 0.5) * phi;
             }
             let qd = SMatrix::<f64, N, N>::from_diagonal(&(q_density * (t1 - t0)));
             let p_pred = phi * p * phi.transpose() + qd;
-            let x_pred = Nominal { q: s.q.normalize(), omega: s.omega_abs_rad_s, ..x };
+            let x_pred = Nominal {
+                q: s.q.normalize(),
+                omega: s.omega_abs_rad_s,
+                ..x
+            };
             if let Some(last) = steps.last_mut() {
                 last.predicted = Some((x_pred, p_pred, phi));
             }
@@ -206,9 +284,13 @@ fn run<const N: usize>(pass: &Pass, inertia: &Inertia, initial: &Initial, tuning
             let innovation = z - (b_body + x.bias);
             let mut h = SMatrix::<f64, 3, N>::zeros();
             h.fixed_view_mut::<3, 3>(0, 0).copy_from(&skew(&b_body));
-            h.fixed_view_mut::<3, 3>(0, 6).copy_from(&Matrix3::identity());
+            h.fixed_view_mut::<3, 3>(0, 6)
+                .copy_from(&Matrix3::identity());
             let s = h * p * h.transpose() + Matrix3::identity() * r_mag;
-            let chol = s.cholesky().ok_or(Error::NotObservable { what: "EKF innovation", reason: format!("covariance not positive definite at sample {k}") })?;
+            let chol = s.cholesky().ok_or(Error::NotObservable {
+                what: "EKF innovation",
+                reason: format!("covariance not positive definite at sample {k}"),
+            })?;
             let nis = innovation.dot(&chol.solve(&innovation)) / 3.0;
             nis_window.push_back(nis);
             if nis_window.len() > tuning.step_window {
@@ -216,7 +298,8 @@ fn run<const N: usize>(pass: &Pass, inertia: &Inertia, initial: &Initial, tuning
             }
             let mean_nis = nis_window.iter().sum::<f64>() / nis_window.len() as f64;
             let settled = last_reopen.is_none_or(|r| k > r + 3 * tuning.step_window);
-            if nis_window.len() == tuning.step_window && mean_nis > tuning.step_threshold && settled {
+            if nis_window.len() == tuning.step_window && mean_nis > tuning.step_threshold && settled
+            {
                 for i in 6..9 {
                     p[(i, i)] += tuning.step_sigma_nt.powi(2);
                 }
@@ -225,7 +308,10 @@ fn run<const N: usize>(pass: &Pass, inertia: &Inertia, initial: &Initial, tuning
                 nis_window.clear();
             }
             let s = h * p * h.transpose() + Matrix3::identity() * r_mag;
-            let chol = s.cholesky().ok_or(Error::NotObservable { what: "EKF innovation", reason: format!("covariance not positive definite at sample {k}") })?;
+            let chol = s.cholesky().ok_or(Error::NotObservable {
+                what: "EKF innovation",
+                reason: format!("covariance not positive definite at sample {k}"),
+            })?;
             let k_gain = chol.solve(&(h * p)).transpose();
             update(&mut x, &mut p, &k_gain, &h, &innovation, r_mag);
         }
@@ -233,8 +319,10 @@ fn run<const N: usize>(pass: &Pass, inertia: &Inertia, initial: &Initial, tuning
             if let Some(g) = pass.gyro_dps[k] {
                 let innovation = g.map(f64::to_radians) - (x.omega + x.gyro_bias);
                 let mut h = SMatrix::<f64, 3, N>::zeros();
-                h.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
-                h.fixed_view_mut::<3, 3>(0, 9).copy_from(&Matrix3::identity());
+                h.fixed_view_mut::<3, 3>(0, 3)
+                    .copy_from(&Matrix3::identity());
+                h.fixed_view_mut::<3, 3>(0, 9)
+                    .copy_from(&Matrix3::identity());
                 let s = h * p * h.transpose() + Matrix3::identity() * r_gyro;
                 if let Some(chol) = s.cholesky() {
                     let k_gain = chol.solve(&(h * p)).transpose();
@@ -242,7 +330,11 @@ fn run<const N: usize>(pass: &Pass, inertia: &Inertia, initial: &Initial, tuning
                 }
             }
         }
-        steps.push(Step { filtered: x, p, predicted: None });
+        steps.push(Step {
+            filtered: x,
+            p,
+            predicted: None,
+        });
     }
     let filtered: Vec<Estimate> = steps.iter().map(|s| s.filtered.estimate(&s.p)).collect();
 
@@ -252,19 +344,37 @@ fn run<const N: usize>(pass: &Pass, inertia: &Inertia, initial: &Initial, tuning
     let mut ps = steps[steps.len() - 1].p;
     for k in (0..steps.len() - 1).rev() {
         let st = &steps[k];
-        let Some((x_pred, p_pred, phi)) = &st.predicted else { continue };
+        let Some((x_pred, p_pred, phi)) = &st.predicted else {
+            continue;
+        };
         // C = P_k Φᵀ P_pred⁻¹ = (P_pred⁻¹ Φ P_k)ᵀ.
-        let Some(chol) = p_pred.cholesky() else { return Err(Error::NotObservable { what: "smoother", reason: format!("predicted covariance singular at sample {k}") }) };
+        let Some(chol) = p_pred.cholesky() else {
+            return Err(Error::NotObservable {
+                what: "smoother",
+                reason: format!("predicted covariance singular at sample {k}"),
+            });
+        };
         let c = chol.solve(&(phi * st.p)).transpose();
         let dx: SVector<f64, N> = c * xs.minus::<N>(x_pred);
         xs = st.filtered.apply(&dx);
         ps = st.p + c * (ps - p_pred) * c.transpose();
         smoothed[k] = xs.estimate(&ps);
     }
-    Ok(Output { filtered, smoothed, steps_detected })
+    Ok(Output {
+        filtered,
+        smoothed,
+        steps_detected,
+    })
 }
 
-fn update<const N: usize>(x: &mut Nominal, p: &mut SMatrix<f64, N, N>, k: &SMatrix<f64, N, 3>, h: &SMatrix<f64, 3, N>, innovation: &Vector3<f64>, r: f64) {
+fn update<const N: usize>(
+    x: &mut Nominal,
+    p: &mut SMatrix<f64, N, N>,
+    k: &SMatrix<f64, N, 3>,
+    h: &SMatrix<f64, 3, N>,
+    innovation: &Vector3<f64>,
+    r: f64,
+) {
     let dx = k * innovation;
     *x = x.apply(&dx);
     // Joseph form keeps P symmetric and positive.
@@ -273,14 +383,27 @@ fn update<const N: usize>(x: &mut Nominal, p: &mut SMatrix<f64, N, N>, k: &SMatr
 }
 
 /// The magnetometer-only filter and smoother, state `[q, Ω, ΔB]` (9 error states).
-pub fn filter_magnetometer(pass: &Pass, inertia: &Inertia, initial: &Initial, tuning: &Tuning) -> Result<Output> {
+pub fn filter_magnetometer(
+    pass: &Pass,
+    inertia: &Inertia,
+    initial: &Initial,
+    tuning: &Tuning,
+) -> Result<Output> {
     run::<9>(pass, inertia, initial, tuning)
 }
 
 /// The variant that also uses the gyro, state `[q, Ω, ΔB, Δω]` (12 error states).
-pub fn filter_with_gyro(pass: &Pass, inertia: &Inertia, initial: &Initial, tuning: &Tuning) -> Result<Output> {
+pub fn filter_with_gyro(
+    pass: &Pass,
+    inertia: &Inertia,
+    initial: &Initial,
+    tuning: &Tuning,
+) -> Result<Output> {
     if pass.gyro_dps.iter().all(Option::is_none) {
-        return Err(Error::NotObservable { what: "gyro bias", reason: "the pass has no gyro readings".into() });
+        return Err(Error::NotObservable {
+            what: "gyro bias",
+            reason: "the pass has no gyro readings".into(),
+        });
     }
     run::<12>(pass, inertia, initial, tuning)
 }

@@ -867,3 +867,35 @@ pub fn gyro_bias(pass: &Pass, batch: &BatchResult) -> Option<(Vector3<f64>, Vect
 pub fn rotation_between(a: &Quat, b: &Quat) -> Vector3<f64> {
     quat_log(&quat_mul(b, &quat_conj(a)))
 }
+
+/// Fisher information `JᵀJ/σ²` of the nine state-and-bias parameters evaluated at the given
+/// (true) values: its inverse is the Cramér–Rao bound of the exact-model batch estimate.
+pub fn fisher_information(
+    pass: &Pass,
+    nominal_inertia: &Matrix3<f64>,
+    q0: &Quat,
+    omega0_abs_rad_s: &Vector3<f64>,
+    bias_nt: &Vector3<f64>,
+    sigma_nt: f64,
+) -> Result<DMatrix<f64>> {
+    let inertia = InertiaModel::new(*nominal_inertia);
+    let mut problem = Batch {
+        pass,
+        inertia: &inertia,
+        q_ref: *q0,
+        window: pass.len(),
+        extras: Extras::default(),
+    };
+    let x = DVector::from_vec(vec![
+        0.0,
+        0.0,
+        0.0,
+        omega0_abs_rad_s.x,
+        omega0_abs_rad_s.y,
+        omega0_abs_rad_s.z,
+        bias_nt.x,
+        bias_nt.y,
+        bias_nt.z,
+    ]);
+    Ok(problem.linearize(&x)?.jtj / (sigma_nt * sigma_nt))
+}

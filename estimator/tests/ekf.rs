@@ -17,13 +17,19 @@ fn rms(v: &[f64]) -> f64 {
 #[test]
 fn ekf_converges_from_30_degrees_tracks_a_step_and_the_smoother_wins() {
     let mut sc = scenario();
-    sc.mag_bias_step = Some(BiasStep { at_s: 2400.0, delta_nt: [2000.0, 0.0, 0.0] });
+    sc.mag_bias_step = Some(BiasStep {
+        at_s: 2400.0,
+        delta_nt: [2000.0, 0.0, 0.0],
+    });
     let sim = simulate(&sc).unwrap();
     let pass = Pass::new(&sim.telemetry, &sim.tle).unwrap();
     let inertia = Inertia::from_rows(&sc.inertia_kgm2).unwrap();
     let t0 = &sim.truth[0];
     let q_true = Quat::from(t0.q);
-    let q_start = estimator::attitude::quat_mul(&quat_exp(&(Vector3::new(1.0, -2.0, 0.5).normalize() * 30f64.to_radians())), &q_true);
+    let q_start = estimator::attitude::quat_mul(
+        &quat_exp(&(Vector3::new(1.0, -2.0, 0.5).normalize() * 30f64.to_radians())),
+        &q_true,
+    );
     let initial = Initial {
         q: q_start,
         omega_abs_rad_s: Vector3::from(t0.omega_abs_dps).map(|w| (w + 0.2).to_radians()),
@@ -36,26 +42,54 @@ fn ekf_converges_from_30_degrees_tracks_a_step_and_the_smoother_wins() {
     };
     for with_gyro in [false, true] {
         let t = std::time::Instant::now();
-        let out = if with_gyro { filter_with_gyro(&pass, &inertia, &initial, &Tuning::default()) } else { filter_magnetometer(&pass, &inertia, &initial, &Tuning::default()) }.unwrap();
-        eprintln!("gyro {with_gyro}: {:?}, steps detected at {:?}", t.elapsed(), out.steps_detected);
-        let att = |series: &[estimator::ekf::Estimate], k: usize| attitude_error_rad(&series[k].q, &Quat::from(sim.truth[k].q)).to_degrees();
-        let bias = |series: &[estimator::ekf::Estimate], k: usize| (series[k].mag_bias_nt - Vector3::from(sim.truth[k].mag_bias_nt)).amax();
+        let out = if with_gyro {
+            filter_with_gyro(&pass, &inertia, &initial, &Tuning::default())
+        } else {
+            filter_magnetometer(&pass, &inertia, &initial, &Tuning::default())
+        }
+        .unwrap();
+        eprintln!(
+            "gyro {with_gyro}: {:?}, steps detected at {:?}",
+            t.elapsed(),
+            out.steps_detected
+        );
+        let att = |series: &[estimator::ekf::Estimate], k: usize| {
+            attitude_error_rad(&series[k].q, &Quat::from(sim.truth[k].q)).to_degrees()
+        };
+        let bias = |series: &[estimator::ekf::Estimate], k: usize| {
+            (series[k].mag_bias_nt - Vector3::from(sim.truth[k].mag_bias_nt)).amax()
+        };
         // After 20 minutes.
         let k20 = 1200;
-        eprintln!("  at 20 min: att {:.3} deg, bias {:.0} nT", att(&out.filtered, k20), bias(&out.filtered, k20));
+        eprintln!(
+            "  at 20 min: att {:.3} deg, bias {:.0} nT",
+            att(&out.filtered, k20),
+            bias(&out.filtered, k20)
+        );
         assert!(att(&out.filtered, k20) < 2.0 && bias(&out.filtered, k20) < 300.0);
         for k in [1500, 2000, 2399] {
-            assert!(att(&out.filtered, k) < 2.0 && bias(&out.filtered, k) < 300.0, "k={k}");
+            assert!(
+                att(&out.filtered, k) < 2.0 && bias(&out.filtered, k) < 300.0,
+                "k={k}"
+            );
         }
         // 10 minutes after the 2000 nT step.
         let k_step = 2400 + 600;
-        eprintln!("  10 min after the step: bias error {:.0} nT, att {:.3}", bias(&out.filtered, k_step), att(&out.filtered, k_step));
+        eprintln!(
+            "  10 min after the step: bias error {:.0} nT, att {:.3}",
+            bias(&out.filtered, k_step),
+            att(&out.filtered, k_step)
+        );
         assert!(bias(&out.filtered, k_step) < 300.0);
         // The smoother beats the filter over the pass after convergence.
         let range = 600..3601;
         let f: Vec<f64> = range.clone().map(|k| att(&out.filtered, k)).collect();
         let s: Vec<f64> = range.map(|k| att(&out.smoothed, k)).collect();
-        eprintln!("  attitude rms filter {:.4} deg, smoother {:.4} deg", rms(&f), rms(&s));
+        eprintln!(
+            "  attitude rms filter {:.4} deg, smoother {:.4} deg",
+            rms(&f),
+            rms(&s)
+        );
         assert!(rms(&s) < rms(&f));
     }
 }

@@ -3,7 +3,10 @@
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use estimator::geomag::Coefficients;
+use estimator::orbit::Tle;
+use estimator::pipeline::{self, Options, Satellite};
 use estimator::sim::{simulate, Scenario};
+use estimator::telemetry::Telemetry;
 use estimator::time::{decimal_year, parse_utc};
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -26,6 +29,44 @@ pub enum Command {
     Field(FieldArgs),
     /// Run a simulation scenario and write STEM.csv, STEM.tle and STEM.truth.json.
     Simulate(SimulateArgs),
+    /// Reconstruct one pass: calibration, batch attitude motion, gyro bias, EKF and smoother.
+    Reconstruct(ReconstructArgs),
+    /// Measurements: `magops bench accuracy` runs the Monte Carlo accuracy harness.
+    Bench(BenchArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ReconstructArgs {
+    /// The pass's TLE (two or three lines).
+    #[arg(long)]
+    pub tle: PathBuf,
+    /// The pass's telemetry CSV (CONVENTIONS.md).
+    #[arg(long)]
+    pub telemetry: PathBuf,
+    /// Satellite parameters (SAT.json: inertia_kgm2, dipole_max_Am2, …); SiriusSat-1 by default.
+    #[arg(long)]
+    pub satellite: Option<PathBuf>,
+    /// Write the result document here instead of stdout.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Hold the residual dipole at zero instead of estimating it where observable.
+    #[arg(long)]
+    pub no_dipole: bool,
+    /// Hold the inertia at nominal instead of estimating its ratios where observable.
+    #[arg(long)]
+    pub no_inertia: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    pub what: BenchWhat,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BenchWhat {
+    /// Monte Carlo over simulated passes: accuracy against truth and the Cramér–Rao bound.
+    Accuracy(crate::bench::AccuracyArgs),
 }
 
 #[derive(Args, Debug)]
@@ -91,6 +132,10 @@ pub fn run(cli: Cli) -> Result<()> {
             println!("{out}");
         }
         Command::Simulate(a) => simulate_to_files(&a.scenario, &a.out)?,
+        Command::Reconstruct(a) => reconstruct_files(&a)?,
+        Command::Bench(b) => match b.what {
+            BenchWhat::Accuracy(a) => crate::bench::accuracy(&a)?,
+        },
     }
     Ok(())
 }
@@ -164,6 +209,43 @@ pub fn simulate_to_files(scenario_path: &Path, stem: &Path) -> Result<()> {
     ];
     for (path, body) in files {
         std::fs::write(&path, body).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Reads a `SAT.json`.
+pub fn read_satellite(path: &Path) -> Result<Satellite> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let sat: Satellite = serde_json::from_str(&text)
+        .with_context(|| format!("satellite file {}", path.display()))?;
+    sat.validate()?;
+    Ok(sat)
+}
+
+/// `magops reconstruct`.
+pub fn reconstruct_files(a: &ReconstructArgs) -> Result<()> {
+    let tle_text =
+        std::fs::read_to_string(&a.tle).with_context(|| format!("reading {}", a.tle.display()))?;
+    let tle = Tle::parse(&tle_text).with_context(|| a.tle.display().to_string())?;
+    let csv = std::fs::read_to_string(&a.telemetry)
+        .with_context(|| format!("reading {}", a.telemetry.display()))?;
+    let telemetry =
+        Telemetry::parse_csv(&csv).with_context(|| a.telemetry.display().to_string())?;
+    let satellite = match &a.satellite {
+        Some(p) => read_satellite(p)?,
+        None => Satellite::siriussat1(),
+    };
+    let options = Options {
+        estimate_residual_dipole: !a.no_dipole,
+        estimate_inertia: !a.no_inertia,
+        ..Options::default()
+    };
+    let report = pipeline::run(&telemetry, &tle, &satellite, &options, &mut |_| {})?;
+    let body = serde_json::to_string(&report)?;
+    match &a.out {
+        Some(p) => std::fs::write(p, body).with_context(|| format!("writing {}", p.display()))?,
+        None => println!("{body}"),
     }
     Ok(())
 }

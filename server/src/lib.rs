@@ -1,2 +1,3 @@
 //! MagOps: the mission-control service and the command-line tool around the estimator.
+pub mod bench;
 pub mod cli;
