@@ -300,8 +300,12 @@ fn run<const N: usize>(
             let settled = last_reopen.is_none_or(|r| k > r + 3 * tuning.step_window);
             if nis_window.len() == tuning.step_window && mean_nis > tuning.step_threshold && settled
             {
+                // As process noise of the last interval, so that the smoother sees it too.
                 for i in 6..9 {
                     p[(i, i)] += tuning.step_sigma_nt.powi(2);
+                    if let Some(Step { predicted: Some((_, p_pred, _)), .. }) = steps.last_mut() {
+                        p_pred[(i, i)] += tuning.step_sigma_nt.powi(2);
+                    }
                 }
                 steps_detected.push(k);
                 last_reopen = Some(k);

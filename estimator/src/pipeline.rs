@@ -123,6 +123,9 @@ pub struct CalibrationReport {
     #[serde(rename = "residual_rms_nT")]
     pub residual_rms_nt: f64,
     pub iterations: usize,
+    /// Whether the measurements were corrected by the 9-parameter result's `D` (significant at
+    /// 99.9 %) before the batch and the EKF.
+    pub scale_applied: bool,
     /// The 9-parameter result, when the pass observes it: `D` of `B_meas = (I + D)·B + ΔB`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub full: Option<FullCalibrationReport>,
@@ -263,70 +266,50 @@ pub fn run(
     } else {
         None
     };
-    progress(0.1);
-    let extras = Extras {
-        residual_dipole: options.estimate_residual_dipole,
-        inertia: options.estimate_inertia,
+    // Apply the 9-parameter correction only where D is significant (χ² of its six elements
+    // beyond the 99.9 % point, 22.5): otherwise it would only add its own noise.
+    let scale = full.as_ref().and_then(|f| {
+        let d = nalgebra::DVector::from_iterator(6, [f.scale[(0, 0)], f.scale[(1, 1)], f.scale[(2, 2)], f.scale[(0, 1)], f.scale[(0, 2)], f.scale[(1, 2)]]);
+        let cov = f.covariance.view((3, 3), (6, 6)).clone_owned();
+        let chi2 = cov.cholesky().map(|c| d.dot(&c.solve(&d)))?;
+        (chi2 > 22.5).then_some(f.scale)
+    });
+    let pass = match &scale {
+        Some(d) => pass.with_scale_correction(d)?,
+        None => pass,
     };
-    let batch = reconstruct(
-        &pass,
-        &inertia_nominal,
-        &cal,
-        &BatchOptions {
-            attitude_starts: options.attitude_starts,
-            extras,
-            ..BatchOptions::default()
-        },
-    )?;
-    for (flag, name) in [
-        (
-            extras.residual_dipole && !batch.extras.residual_dipole,
-            "residual_dipole",
-        ),
-        (extras.inertia && !batch.extras.inertia, "inertia"),
-    ] {
+    let m = Matrix3::identity() + scale.unwrap_or_else(Matrix3::zeros);
+    progress(0.1);
+    let extras = Extras { residual_dipole: options.estimate_residual_dipole, inertia: options.estimate_inertia };
+    let batch = reconstruct(&pass, &inertia_nominal, &cal, &BatchOptions { attitude_starts: options.attitude_starts, extras, ..BatchOptions::default() })?;
+    for (flag, name) in [(extras.residual_dipole && !batch.extras.residual_dipole, "residual_dipole"), (extras.inertia && !batch.extras.inertia, "inertia")] {
         if flag {
-            unobservable.insert(
-                name.into(),
-                "not observable from this pass (information too weak); held at nominal".into(),
-            );
+            unobservable.insert(name.into(), "not observable from this pass (posterior σ not well inside the prior); held at nominal".into());
         }
     }
     progress(0.7);
     let gyro = gyro_bias(&pass, &batch);
     if gyro.is_none() {
-        unobservable.insert(
-            "gyro_bias".into(),
-            "fewer than 10 samples with gyro readings".into(),
-        );
+        unobservable.insert("gyro_bias".into(), "fewer than 10 samples with gyro readings".into());
     }
-    let tuning = Tuning {
-        mag_noise_nt: satellite.mag_noise_nt,
-        gyro_noise_dps: satellite.gyro_noise_dps,
-        ..Tuning::default()
-    };
+    let tuning = Tuning { mag_noise_nt: satellite.mag_noise_nt, gyro_noise_dps: satellite.gyro_noise_dps, ..Tuning::default() };
     let ekf_inertia = Inertia::new(batch.inertia_kgm2.unwrap_or(inertia_nominal))?;
     let initial = Initial {
         q: batch.q0,
         omega_abs_rad_s: batch.omega0_abs_rad_s,
-        mag_bias_nt: cal.bias_nt,
-        gyro_bias_rad_s: gyro
-            .map(|g| g.0.map(f64::to_radians))
-            .unwrap_or_else(Vector3::zeros),
+        mag_bias_nt: batch.mag_bias_nt,
+        gyro_bias_rad_s: gyro.map(|g| g.0.map(f64::to_radians)).unwrap_or_else(Vector3::zeros),
         attitude_sigma_rad: 10f64.to_radians(),
         rate_sigma_rad_s: 0.5f64.to_radians(),
         bias_sigma_nt: (3.0 * cal.bias_sigma_nt.amax()).max(300.0),
         gyro_bias_sigma_rad_s: 1f64.to_radians(),
     };
     let ekf: Output = filter_magnetometer(&pass, &ekf_inertia, &initial, &tuning)?;
-    let ekf_gyro = if gyro.is_some() {
-        filter_with_gyro(&pass, &ekf_inertia, &initial, &tuning).ok()
-    } else {
-        None
-    };
+    let ekf_gyro = if gyro.is_some() { filter_with_gyro(&pass, &ekf_inertia, &initial, &tuning).ok() } else { None };
     progress(0.95);
     Ok(report(
         &pass,
+        &m,
         options,
         &cal,
         full.as_ref(),
@@ -341,6 +324,9 @@ pub fn run(
 #[allow(clippy::too_many_arguments)]
 fn report(
     pass: &Pass,
+    // I + D of the applied scale correction (identity when none): biases estimated on the
+    // corrected pass are `(I + D)⁻¹·ΔB`.
+    m: &Matrix3<f64>,
     options: &Options,
     cal: &Calibration,
     full: Option<&Calibration>,
@@ -351,6 +337,8 @@ fn report(
     unobservable: BTreeMap<String, String>,
 ) -> Report {
     let sd = |i: usize| batch.covariance[(i, i)].max(0.0).sqrt();
+    let bias_cov = m * batch.covariance.view((6, 6), (3, 3)).clone_owned() * m.transpose();
+    let scaled = |b: &Vector3<f64>| a3(&(m * b));
     let w0 = pass.samples[0].w_orb_rad_s;
     let s0 = crate::attitude::AttitudeState {
         q: batch.q0,
@@ -373,6 +361,7 @@ fn report(
             mag_bias_sigma_nt: a3(&cal.bias_sigma_nt),
             residual_rms_nt: cal.residual_rms_nt,
             iterations: cal.iterations,
+            scale_applied: *m != Matrix3::identity(),
             full: full.map(|f| FullCalibrationReport {
                 mag_bias_nt: a3(&f.bias_nt),
                 scale_matrix: m3(&f.scale),
@@ -384,8 +373,8 @@ fn report(
             converged: batch.converged,
             termination: batch.termination.as_str().into(),
             iterations: batch.iterations,
-            mag_bias_nt: a3(&batch.mag_bias_nt),
-            mag_bias_sigma_nt: [sd(6), sd(7), sd(8)],
+            mag_bias_nt: scaled(&batch.mag_bias_nt),
+            mag_bias_sigma_nt: [bias_cov[(0, 0)].sqrt(), bias_cov[(1, 1)].sqrt(), bias_cov[(2, 2)].sqrt()],
             initial_q: q4(&batch.q0),
             initial_omega_rel_dps: deg(&s0.omega_rel_rad_s(w0)),
             initial_omega_abs_dps: deg(&batch.omega0_abs_rad_s),
@@ -403,7 +392,7 @@ fn report(
         gyro_bias_dps: gyro.map(|g| a3(&g.0)),
         gyro_bias_sigma_dps: gyro.map(|g| a3(&g.1)),
         ekf: EkfReport {
-            final_mag_bias_nt: a3(&last.mag_bias_nt),
+            final_mag_bias_nt: scaled(&last.mag_bias_nt),
             final_mag_bias_sigma_nt: a3(&last.mag_bias_sigma_nt),
             bias_steps_at: ekf.steps_detected.iter().map(|k| time_of(*k)).collect(),
             final_gyro_bias_dps: ekf_gyro
@@ -435,18 +424,18 @@ fn report(
                 .states
                 .iter()
                 .zip(&pass.samples)
-                .map(|(s, e)| a3(&(attitude_matrix(&s.q) * e.b_orb_nt + batch.mag_bias_nt)))
+                .map(|(s, e)| scaled(&(attitude_matrix(&s.q) * e.b_orb_nt + batch.mag_bias_nt)))
                 .collect(),
             igrf_total_nt: pass.samples.iter().map(|e| e.b_orb_nt.norm()).collect(),
             ekf_q: ekf.filtered.iter().map(|e| q4(&e.q)).collect(),
-            ekf_mag_bias_nt: ekf.filtered.iter().map(|e| a3(&e.mag_bias_nt)).collect(),
+            ekf_mag_bias_nt: ekf.filtered.iter().map(|e| scaled(&e.mag_bias_nt)).collect(),
             ekf_mag_bias_sigma_nt: ekf
                 .filtered
                 .iter()
                 .map(|e| a3(&e.mag_bias_sigma_nt))
                 .collect(),
             smoother_q: ekf.smoothed.iter().map(|e| q4(&e.q)).collect(),
-            smoother_mag_bias_nt: ekf.smoothed.iter().map(|e| a3(&e.mag_bias_nt)).collect(),
+            smoother_mag_bias_nt: ekf.smoothed.iter().map(|e| scaled(&e.mag_bias_nt)).collect(),
             smoother_omega_abs_dps: ekf
                 .smoothed
                 .iter()

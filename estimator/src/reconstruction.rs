@@ -95,6 +95,17 @@ impl Pass {
         self.t_s.is_empty()
     }
 
+    /// The same pass with the magnetometer readings corrected for a scale/non-orthogonality
+    /// matrix: `(I + D)⁻¹·B_meas`, so that the bias estimated afterwards is `(I + D)⁻¹·ΔB`.
+    pub fn with_scale_correction(&self, d: &Matrix3<f64>) -> Result<Self> {
+        let lu = (Matrix3::identity() + d).lu();
+        let mut out = self.clone();
+        for m in out.mag_nt.iter_mut().flatten() {
+            *m = lu.solve(m).ok_or(Error::NotObservable { what: "scale factors", reason: "I + D is singular".into() })?;
+        }
+        Ok(out)
+    }
+
     /// Measured field vectors paired with the model magnitude, for scalar calibration.
     pub fn calibration_pairs(&self) -> (Vec<Vector3<f64>>, Vec<f64>) {
         self.mag_nt
@@ -308,6 +319,21 @@ fn propagate(
     Ok((states, sens))
 }
 
+/// The parameter vector with the extras' entries changed from `from` to `to` (new ones zero).
+fn resize_extras(x: &DVector<f64>, from: Extras, to: Extras) -> DVector<f64> {
+    let dipole = from.residual_dipole.then(|| x.rows(9, 3).clone_owned());
+    let inertia_at = 9 + 3 * usize::from(from.residual_dipole);
+    let inertia = from.inertia.then(|| x.rows(inertia_at, 5).clone_owned());
+    let mut v: Vec<f64> = x.rows(0, 9).iter().copied().collect();
+    if to.residual_dipole {
+        v.extend(dipole.map_or(vec![0.0; 3], |d| d.iter().copied().collect()));
+    }
+    if to.inertia {
+        v.extend(inertia.map_or(vec![0.0; 5], |d| d.iter().copied().collect()));
+    }
+    DVector::from_vec(v)
+}
+
 /// Which model-error parameters the batch estimates besides state and bias.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Extras {
@@ -328,7 +354,15 @@ struct Batch<'a> {
     q_ref: Quat,
     window: usize,
     extras: Extras,
+    /// Measurement noise [nT], to weigh the priors of the extras against the residuals.
+    noise_nt: f64,
 }
+
+/// A priori 1σ of the residual dipole [A·m²] and of the inertia-shape parameters: what is known
+/// of a CubeSat before flight. The extras are estimated as a maximum a posteriori fit so that a
+/// short window or a poor pass cannot send them wandering.
+pub const DIPOLE_PRIOR_AM2: f64 = 0.02;
+pub const INERTIA_PRIOR: f64 = 0.2;
 
 /// Decoded parameter vector.
 struct Params {
@@ -405,6 +439,20 @@ impl Batch<'_> {
         h
     }
 
+    /// Prior weights `(σ_noise/σ_prior)²` of the parameters (zero for state and bias).
+    fn prior_weight(&self, i: usize) -> f64 {
+        if i < 9 {
+            return 0.0;
+        }
+        let dipole_end = 9 + 3 * usize::from(self.extras.residual_dipole);
+        let prior = if i < dipole_end { DIPOLE_PRIOR_AM2 } else { INERTIA_PRIOR };
+        (self.noise_nt / prior).powi(2)
+    }
+
+    fn prior_cost(&self, x: &DVector<f64>) -> f64 {
+        (9..x.len()).map(|i| self.prior_weight(i) * x[i] * x[i]).sum()
+    }
+
     fn trajectory(
         &self,
         x: &DVector<f64>,
@@ -441,6 +489,12 @@ impl Problem for Batch<'_> {
             cost += r.norm_squared();
             residuals += 3;
         }
+        for i in 9..n {
+            let w = self.prior_weight(i);
+            jtj[(i, i)] += w;
+            jtr[i] += w * x[i];
+        }
+        cost += self.prior_cost(x);
         Ok(Normal {
             cost,
             jtj,
@@ -453,14 +507,15 @@ impl Problem for Batch<'_> {
         let Ok((p, states, _)) = self.trajectory(x, false) else {
             return Ok(f64::INFINITY);
         };
-        Ok((0..self.window)
+        let data: f64 = (0..self.window)
             .filter_map(|k| {
                 self.pass.mag_nt[k].map(|m| {
                     (m - attitude_matrix(&states[k].q) * self.pass.samples[k].b_orb_nt - p.bias_nt)
                         .norm_squared()
                 })
             })
-            .sum())
+            .sum();
+        Ok(data + self.prior_cost(x))
     }
 
     fn retract(&self, x: &DVector<f64>, dx: &DVector<f64>) -> DVector<f64> {
@@ -475,6 +530,16 @@ impl Problem for Batch<'_> {
         out[2] = theta.z;
         out
     }
+}
+
+/// One step of the window growth: the fit so far.
+struct Stage {
+    q: Quat,
+    x: DVector<f64>,
+    extras: Extras,
+    window: usize,
+    rms_nt: f64,
+    solution: Option<crate::least_squares::Solution>,
 }
 
 /// Settings of the batch reconstruction.
@@ -657,18 +722,15 @@ pub fn reconstruct(
         cost_tolerance: 1e-8,
         step_tolerance: 1e-9,
     };
-    let first_window = options.first_window.min(pass.len()).max(10);
+    // The first window spans about 1.5 turns of the tumble: long enough to fix the attitude,
+    // short enough that an inertia error of 10 % has not yet shifted the motion's phase.
+    let turns = (540.0 / omega0.norm().to_degrees().max(1e-3)).round() as usize;
+    let first_window = turns.clamp(40, options.first_window.max(40)).min(pass.len()).max(10);
 
     // Short-window fits from every start; rank by cost.
-    let mut candidates: Vec<(f64, Quat, DVector<f64>)> = Vec::new();
+    let mut candidates: Vec<(f64, Quat, DVector<f64>, crate::least_squares::Solution)> = Vec::new();
     for q in &starts {
-        let mut problem = Batch {
-            pass,
-            inertia: &inertia,
-            q_ref: *q,
-            window: first_window,
-            extras: Extras::default(),
-        };
+        let mut problem = Batch { pass, inertia: &inertia, q_ref: *q, window: first_window, extras: Extras::default(), noise_nt: calibration.residual_rms_nt.max(1.0) };
         let x0 = DVector::from_vec(vec![
             0.0, 0.0, 0.0, omega0.x, omega0.y, omega0.z, bias0.x, bias0.y, bias0.z,
         ]);
@@ -678,109 +740,107 @@ pub fn reconstruct(
             x[0] = 0.0;
             x[1] = 0.0;
             x[2] = 0.0;
-            candidates.push((sol.normal.cost, q0, x));
+            candidates.push((sol.normal.cost, q0, x, sol));
         }
     }
     candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
     candidates.dedup_by(|a, b| crate::attitude::attitude_error_rad(&a.1, &b.1) < 0.02);
 
-    let mut best: Option<(f64, Quat, DVector<f64>, crate::least_squares::Solution)> = None;
-    for (_, q, x) in candidates.into_iter().take(3) {
-        let (mut q, mut x) = (q, x);
-        let mut window = first_window;
-        let mut last = None;
-        loop {
-            window = (window * 3).min(pass.len());
-            let mut problem = Batch {
-                pass,
-                inertia: &inertia,
-                q_ref: q,
-                window,
-                extras: Extras::default(),
-            };
-            let Ok(sol) = solve(&mut problem, x.clone(), &settings) else {
-                break;
-            };
-            q = problem.decode(&sol.x).q0;
-            x = sol.x.clone();
-            x[0] = 0.0;
-            x[1] = 0.0;
-            x[2] = 0.0;
-            let done = window == pass.len();
-            last = Some(sol);
-            if done {
-                break;
+    // Grow the window from the best starts; the extras join once the window is long enough
+    // for the model errors to show (a few minutes), as MAP parameters with their priors.
+    let noise_nt = calibration.residual_rms_nt.max(1.0);
+    // From a short-window fit, grow the window to the whole pass. With `give_up`, stop as soon
+    // as the fit leaves the noise level: that start has lost the motion.
+    let grow = |mut stage: Stage, give_up: bool| -> Stage {
+        while stage.window < pass.len() {
+            let window = (stage.window * 2).min(pass.len());
+            let mut x = stage.x.clone();
+            let mut extras = stage.extras;
+            if pass.t_s[window - 1] >= 100.0 && extras != options.extras {
+                x = resize_extras(&x, extras, options.extras);
+                extras = options.extras;
             }
-        }
-        if let Some(sol) = last {
-            let rms = (sol.normal.cost / sol.normal.residuals.max(1) as f64).sqrt();
-            let better = best.as_ref().is_none_or(|b| sol.normal.cost < b.0);
-            if better {
-                best = Some((sol.normal.cost, q, x, sol));
-            }
-            // At the noise level of the calibration residual: this is the global minimum.
-            if rms < 1.5 * calibration.residual_rms_nt.max(1.0) {
+            let mut problem = Batch { pass, inertia: &inertia, q_ref: stage.q, window, extras, noise_nt };
+            let Ok(sol) = solve(&mut problem, x, &settings) else {
+                stage.rms_nt = f64::INFINITY;
+                return stage;
+            };
+            let q = problem.decode(&sol.x).q0;
+            let mut x = sol.x.clone();
+            x.rows_mut(0, 3).fill(0.0);
+            let rms_nt = (sol.normal.cost / sol.normal.residuals.max(1) as f64).sqrt();
+            stage = Stage { q, x, extras, window, rms_nt, solution: Some(sol) };
+            if give_up && rms_nt > 1.5 * noise_nt {
                 break;
             }
         }
-    }
-    let (_, mut q_ref, mut x, mut sol) = best.ok_or(Error::NotConverged {
-        iterations: 0,
-        rms_nt: f64::NAN,
-        termination: "no start converged",
-    })?;
-
-    // Model-error parameters where observable.
-    let mut extras = Extras::default();
-    if options.extras.count() > 0 {
-        let mut trial = options.extras;
-        for _ in 0..2 {
-            let mut problem = Batch {
-                pass,
-                inertia: &inertia,
-                q_ref,
-                window: pass.len(),
-                extras: trial,
-            };
-            let mut x_ext = x.clone();
-            for _ in 0..trial.count() {
-                x_ext = x_ext.push(0.0);
-            }
-            let Ok(s) = solve(&mut problem, x_ext, &settings) else {
-                break;
-            };
-            let dof = (s.normal.residuals as f64 - problem.n_params() as f64).max(1.0);
-            let Some(cov) = covariance(&s.normal.jtj, s.normal.cost / dof) else {
-                trial.inertia = false;
-                continue;
-            };
-            let inertia_ok = !trial.inertia
-                || (9 + 3 * usize::from(trial.residual_dipole)..problem.n_params())
-                    .all(|i| cov[(i, i)].sqrt() < 0.05);
-            if !inertia_ok {
-                trial.inertia = false;
-                continue;
-            }
-            let q_new = problem.decode(&s.x).q0;
-            extras = trial;
-            q_ref = q_new;
-            x = s.x.clone();
-            x[0] = 0.0;
-            x[1] = 0.0;
-            x[2] = 0.0;
-            sol = s;
+        stage
+    };
+    let mut complete: Option<Stage> = None;
+    let mut lost: Vec<Stage> = Vec::new();
+    for (cost, q, x, sol) in candidates.into_iter().take(3) {
+        let rms_nt = (cost / sol.normal.residuals.max(1) as f64).sqrt();
+        let start = Stage { q, x, extras: Extras::default(), window: first_window, rms_nt, solution: Some(sol) };
+        let stage = grow(start, true);
+        if stage.window < pass.len() || stage.solution.is_none() {
+            lost.push(stage);
+            continue;
+        }
+        let at_noise = stage.rms_nt < 1.5 * noise_nt;
+        if complete.as_ref().is_none_or(|c| stage.rms_nt < c.rms_nt) {
+            complete = Some(stage);
+        }
+        // At the noise level of the calibration residual: this is the global minimum.
+        if at_noise {
             break;
         }
     }
+    // No start reached the end at the noise level: carry the one that went furthest with the
+    // smallest residual to the end regardless, and report what it gives.
+    let best = match complete {
+        Some(c) if c.rms_nt < 1.5 * noise_nt => c,
+        other => {
+            lost.sort_by(|a, b| b.window.cmp(&a.window).then(a.rms_nt.total_cmp(&b.rms_nt)));
+            let carried = lost.into_iter().next().map(|s| grow(s, false));
+            match (other, carried) {
+                (Some(c), Some(l)) if l.solution.is_some() && l.rms_nt < c.rms_nt => l,
+                (Some(c), _) => c,
+                (None, Some(l)) if l.solution.is_some() => l,
+                _ => return Err(Error::NotConverged { iterations: 0, rms_nt: f64::NAN, termination: "no start converged" }),
+            }
+        }
+    };
+    let Stage { q: mut q_ref, mut x, mut extras, solution, .. } = best;
+    let mut sol = solution.expect("a grown stage has a solution");
+
+    // Keep an extra only where the pass observes it: its posterior σ well inside the prior.
+    for _ in 0..2 {
+        if extras.count() == 0 {
+            break;
+        }
+        let mut problem = Batch { pass, inertia: &inertia, q_ref, window: pass.len(), extras, noise_nt };
+        let normal = problem.linearize(&x)?;
+        let dof = (normal.residuals as f64 - problem.n_params() as f64).max(1.0);
+        let cov = covariance(&normal.jtj, normal.cost / dof);
+        let sd = |i: usize| cov.as_ref().map_or(f64::INFINITY, |c| c[(i, i)].max(0.0).sqrt());
+        let dipole_end = 9 + 3 * usize::from(extras.residual_dipole);
+        let mut keep = extras;
+        keep.residual_dipole &= (9..dipole_end).all(|i| sd(i) < 0.5 * DIPOLE_PRIOR_AM2);
+        keep.inertia &= (dipole_end..problem.n_params()).all(|i| sd(i) < 0.5 * INERTIA_PRIOR);
+        if keep == extras {
+            break;
+        }
+        x = resize_extras(&x, extras, keep);
+        extras = keep;
+        let mut problem = Batch { pass, inertia: &inertia, q_ref, window: pass.len(), extras, noise_nt };
+        sol = solve(&mut problem, x.clone(), &settings)?;
+        q_ref = problem.decode(&sol.x).q0;
+        x = sol.x.clone();
+        x.rows_mut(0, 3).fill(0.0);
+    }
 
     // Final linearisation at the solution for covariances and series.
-    let mut problem = Batch {
-        pass,
-        inertia: &inertia,
-        q_ref,
-        window: pass.len(),
-        extras,
-    };
+    let mut problem = Batch { pass, inertia: &inertia, q_ref, window: pass.len(), extras, noise_nt };
     let normal = problem.linearize(&x)?;
     let n = problem.n_params();
     let dof = (normal.residuals as f64 - n as f64).max(1.0);
@@ -879,13 +939,7 @@ pub fn fisher_information(
     sigma_nt: f64,
 ) -> Result<DMatrix<f64>> {
     let inertia = InertiaModel::new(*nominal_inertia);
-    let mut problem = Batch {
-        pass,
-        inertia: &inertia,
-        q_ref: *q0,
-        window: pass.len(),
-        extras: Extras::default(),
-    };
+    let mut problem = Batch { pass, inertia: &inertia, q_ref: *q0, window: pass.len(), extras: Extras::default(), noise_nt: sigma_nt };
     let x = DVector::from_vec(vec![
         0.0,
         0.0,

@@ -105,6 +105,9 @@ struct Run {
     nees: f64,
     estimated: Vec<String>,
     error: Option<String>,
+    /// The scenario of a run that missed the global minimum, to replay it with `magops simulate`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    scenario: Option<Scenario>,
 }
 
 fn exact_run(sc: &Scenario) -> Result<Run> {
@@ -165,6 +168,7 @@ fn exact_run(sc: &Scenario) -> Result<Run> {
         nees,
         estimated: b.parameter_names.clone(),
         error: None,
+        scenario: (b.residual_rms_nt >= 1.1 * sc.mag_noise_nt).then(|| sc.clone()),
     })
 }
 
@@ -196,6 +200,7 @@ fn model_error_run(mut sc: Scenario, rng: &mut ChaCha8Rng) -> Result<Run> {
     sc.mag_scale_error = Some(s);
     let sim = simulate(&sc)?;
     let t = Instant::now();
+    let replay = sc.clone();
     let report = pipeline::run(
         &sim.telemetry,
         &sim.tle,
@@ -227,6 +232,7 @@ fn model_error_run(mut sc: Scenario, rng: &mut ChaCha8Rng) -> Result<Run> {
         mag_bias_error_nt: [bias.x, bias.y, bias.z],
         gyro_bias_error_dps: [gyro.x, gyro.y, gyro.z],
         estimated: report.batch.estimated.clone(),
+        scenario: (report.batch.residual_rms_nt >= 1.1 * sc.mag_noise_nt).then_some(replay),
         ..Run::default()
     })
 }
