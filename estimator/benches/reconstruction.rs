@@ -18,11 +18,25 @@ fn benches(c: &mut Criterion) {
     let cal = calibrate(&meas, &refs, false).unwrap();
     let mut g = c.benchmark_group("pass_3601_samples");
     g.sample_size(10);
-    g.bench_function("scalar_calibration", |b| b.iter(|| calibrate(&meas, &refs, false).unwrap()));
-    g.bench_function("prepare_pass_sgp4_igrf_table", |b| b.iter(|| Pass::new(&sim.telemetry, &sim.tle).unwrap()));
-    g.bench_function("batch_global_search_9_params", |b| b.iter(|| reconstruct(&pass, &j, &cal, &BatchOptions::default()).unwrap()));
-    let with_extras = BatchOptions { extras: Extras { residual_dipole: true, inertia: true }, ..BatchOptions::default() };
-    g.bench_function("batch_global_search_17_params", |b| b.iter(|| reconstruct(&pass, &j, &cal, &with_extras).unwrap()));
+    g.bench_function("scalar_calibration", |b| {
+        b.iter(|| calibrate(&meas, &refs, false).unwrap())
+    });
+    g.bench_function("prepare_pass_sgp4_igrf_table", |b| {
+        b.iter(|| Pass::new(&sim.telemetry, &sim.tle).unwrap())
+    });
+    g.bench_function("batch_global_search_9_params", |b| {
+        b.iter(|| reconstruct(&pass, &j, &cal, &BatchOptions::default()).unwrap())
+    });
+    let with_extras = BatchOptions {
+        extras: Extras {
+            residual_dipole: true,
+            inertia: true,
+        },
+        ..BatchOptions::default()
+    };
+    g.bench_function("batch_global_search_17_params", |b| {
+        b.iter(|| reconstruct(&pass, &j, &cal, &with_extras).unwrap())
+    });
     let batch = reconstruct(&pass, &j, &cal, &BatchOptions::default()).unwrap();
     let initial = Initial {
         q: batch.q0,
@@ -35,7 +49,9 @@ fn benches(c: &mut Criterion) {
         gyro_bias_sigma_rad_s: 0.1,
     };
     let inertia = Inertia::new(j).unwrap();
-    g.bench_function("ekf_and_rts_smoother", |b| b.iter(|| filter_magnetometer(&pass, &inertia, &initial, &Tuning::default()).unwrap()));
+    g.bench_function("ekf_and_rts_smoother", |b| {
+        b.iter(|| filter_magnetometer(&pass, &inertia, &initial, &Tuning::default()).unwrap())
+    });
     g.finish();
 }
 

@@ -40,7 +40,7 @@ impl Default for Tuning {
         Self {
             mag_noise_nt: 300.0,
             gyro_noise_dps: 0.1,
-            rate_walk: 3e-6,
+            rate_walk: 1e-6,
             attitude_walk: 1e-6,
             bias_walk_nt: 0.5,
             gyro_bias_walk: 1e-7,
@@ -297,13 +297,21 @@ fn run<const N: usize>(
                 nis_window.pop_front();
             }
             let mean_nis = nis_window.iter().sum::<f64>() / nis_window.len() as f64;
-            let settled = last_reopen.is_none_or(|r| k > r + 3 * tuning.step_window);
+            // A step is told apart from the attitude transient only once the attitude has
+            // converged (σ below 1°), and not again right after a reopening.
+            let attitude_sigma = (p[(0, 0)] + p[(1, 1)] + p[(2, 2)]).sqrt();
+            let settled = attitude_sigma < 1f64.to_radians()
+                && last_reopen.is_none_or(|r| k > r + 3 * tuning.step_window);
             if nis_window.len() == tuning.step_window && mean_nis > tuning.step_threshold && settled
             {
                 // As process noise of the last interval, so that the smoother sees it too.
                 for i in 6..9 {
                     p[(i, i)] += tuning.step_sigma_nt.powi(2);
-                    if let Some(Step { predicted: Some((_, p_pred, _)), .. }) = steps.last_mut() {
+                    if let Some(Step {
+                        predicted: Some((_, p_pred, _)),
+                        ..
+                    }) = steps.last_mut()
+                    {
                         p_pred[(i, i)] += tuning.step_sigma_nt.powi(2);
                     }
                 }

@@ -269,7 +269,17 @@ pub fn run(
     // Apply the 9-parameter correction only where D is significant (χ² of its six elements
     // beyond the 99.9 % point, 22.5): otherwise it would only add its own noise.
     let scale = full.as_ref().and_then(|f| {
-        let d = nalgebra::DVector::from_iterator(6, [f.scale[(0, 0)], f.scale[(1, 1)], f.scale[(2, 2)], f.scale[(0, 1)], f.scale[(0, 2)], f.scale[(1, 2)]]);
+        let d = nalgebra::DVector::from_iterator(
+            6,
+            [
+                f.scale[(0, 0)],
+                f.scale[(1, 1)],
+                f.scale[(2, 2)],
+                f.scale[(0, 1)],
+                f.scale[(0, 2)],
+                f.scale[(1, 2)],
+            ],
+        );
         let cov = f.covariance.view((3, 3), (6, 6)).clone_owned();
         let chi2 = cov.cholesky().map(|c| d.dot(&c.solve(&d)))?;
         (chi2 > 22.5).then_some(f.scale)
@@ -280,9 +290,27 @@ pub fn run(
     };
     let m = Matrix3::identity() + scale.unwrap_or_else(Matrix3::zeros);
     progress(0.1);
-    let extras = Extras { residual_dipole: options.estimate_residual_dipole, inertia: options.estimate_inertia };
-    let batch = reconstruct(&pass, &inertia_nominal, &cal, &BatchOptions { attitude_starts: options.attitude_starts, extras, ..BatchOptions::default() })?;
-    for (flag, name) in [(extras.residual_dipole && !batch.extras.residual_dipole, "residual_dipole"), (extras.inertia && !batch.extras.inertia, "inertia")] {
+    let extras = Extras {
+        residual_dipole: options.estimate_residual_dipole,
+        inertia: options.estimate_inertia,
+    };
+    let batch = reconstruct(
+        &pass,
+        &inertia_nominal,
+        &cal,
+        &BatchOptions {
+            attitude_starts: options.attitude_starts,
+            extras,
+            ..BatchOptions::default()
+        },
+    )?;
+    for (flag, name) in [
+        (
+            extras.residual_dipole && !batch.extras.residual_dipole,
+            "residual_dipole",
+        ),
+        (extras.inertia && !batch.extras.inertia, "inertia"),
+    ] {
         if flag {
             unobservable.insert(name.into(), "not observable from this pass (posterior σ not well inside the prior); held at nominal".into());
         }
@@ -290,22 +318,35 @@ pub fn run(
     progress(0.7);
     let gyro = gyro_bias(&pass, &batch);
     if gyro.is_none() {
-        unobservable.insert("gyro_bias".into(), "fewer than 10 samples with gyro readings".into());
+        unobservable.insert(
+            "gyro_bias".into(),
+            "fewer than 10 samples with gyro readings".into(),
+        );
     }
-    let tuning = Tuning { mag_noise_nt: satellite.mag_noise_nt, gyro_noise_dps: satellite.gyro_noise_dps, ..Tuning::default() };
+    let tuning = Tuning {
+        mag_noise_nt: satellite.mag_noise_nt,
+        gyro_noise_dps: satellite.gyro_noise_dps,
+        ..Tuning::default()
+    };
     let ekf_inertia = Inertia::new(batch.inertia_kgm2.unwrap_or(inertia_nominal))?;
     let initial = Initial {
         q: batch.q0,
         omega_abs_rad_s: batch.omega0_abs_rad_s,
         mag_bias_nt: batch.mag_bias_nt,
-        gyro_bias_rad_s: gyro.map(|g| g.0.map(f64::to_radians)).unwrap_or_else(Vector3::zeros),
+        gyro_bias_rad_s: gyro
+            .map(|g| g.0.map(f64::to_radians))
+            .unwrap_or_else(Vector3::zeros),
         attitude_sigma_rad: 10f64.to_radians(),
         rate_sigma_rad_s: 0.5f64.to_radians(),
         bias_sigma_nt: (3.0 * cal.bias_sigma_nt.amax()).max(300.0),
         gyro_bias_sigma_rad_s: 1f64.to_radians(),
     };
     let ekf: Output = filter_magnetometer(&pass, &ekf_inertia, &initial, &tuning)?;
-    let ekf_gyro = if gyro.is_some() { filter_with_gyro(&pass, &ekf_inertia, &initial, &tuning).ok() } else { None };
+    let ekf_gyro = if gyro.is_some() {
+        filter_with_gyro(&pass, &ekf_inertia, &initial, &tuning).ok()
+    } else {
+        None
+    };
     progress(0.95);
     Ok(report(
         &pass,
@@ -374,7 +415,11 @@ fn report(
             termination: batch.termination.as_str().into(),
             iterations: batch.iterations,
             mag_bias_nt: scaled(&batch.mag_bias_nt),
-            mag_bias_sigma_nt: [bias_cov[(0, 0)].sqrt(), bias_cov[(1, 1)].sqrt(), bias_cov[(2, 2)].sqrt()],
+            mag_bias_sigma_nt: [
+                bias_cov[(0, 0)].sqrt(),
+                bias_cov[(1, 1)].sqrt(),
+                bias_cov[(2, 2)].sqrt(),
+            ],
             initial_q: q4(&batch.q0),
             initial_omega_rel_dps: deg(&s0.omega_rel_rad_s(w0)),
             initial_omega_abs_dps: deg(&batch.omega0_abs_rad_s),
@@ -428,14 +473,22 @@ fn report(
                 .collect(),
             igrf_total_nt: pass.samples.iter().map(|e| e.b_orb_nt.norm()).collect(),
             ekf_q: ekf.filtered.iter().map(|e| q4(&e.q)).collect(),
-            ekf_mag_bias_nt: ekf.filtered.iter().map(|e| scaled(&e.mag_bias_nt)).collect(),
+            ekf_mag_bias_nt: ekf
+                .filtered
+                .iter()
+                .map(|e| scaled(&e.mag_bias_nt))
+                .collect(),
             ekf_mag_bias_sigma_nt: ekf
                 .filtered
                 .iter()
                 .map(|e| a3(&e.mag_bias_sigma_nt))
                 .collect(),
             smoother_q: ekf.smoothed.iter().map(|e| q4(&e.q)).collect(),
-            smoother_mag_bias_nt: ekf.smoothed.iter().map(|e| scaled(&e.mag_bias_nt)).collect(),
+            smoother_mag_bias_nt: ekf
+                .smoothed
+                .iter()
+                .map(|e| scaled(&e.mag_bias_nt))
+                .collect(),
             smoother_omega_abs_dps: ekf
                 .smoothed
                 .iter()

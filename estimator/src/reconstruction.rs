@@ -101,7 +101,10 @@ impl Pass {
         let lu = (Matrix3::identity() + d).lu();
         let mut out = self.clone();
         for m in out.mag_nt.iter_mut().flatten() {
-            *m = lu.solve(m).ok_or(Error::NotObservable { what: "scale factors", reason: "I + D is singular".into() })?;
+            *m = lu.solve(m).ok_or(Error::NotObservable {
+                what: "scale factors",
+                reason: "I + D is singular".into(),
+            })?;
         }
         Ok(out)
     }
@@ -445,12 +448,18 @@ impl Batch<'_> {
             return 0.0;
         }
         let dipole_end = 9 + 3 * usize::from(self.extras.residual_dipole);
-        let prior = if i < dipole_end { DIPOLE_PRIOR_AM2 } else { INERTIA_PRIOR };
+        let prior = if i < dipole_end {
+            DIPOLE_PRIOR_AM2
+        } else {
+            INERTIA_PRIOR
+        };
         (self.noise_nt / prior).powi(2)
     }
 
     fn prior_cost(&self, x: &DVector<f64>) -> f64 {
-        (9..x.len()).map(|i| self.prior_weight(i) * x[i] * x[i]).sum()
+        (9..x.len())
+            .map(|i| self.prior_weight(i) * x[i] * x[i])
+            .sum()
     }
 
     fn trajectory(
@@ -725,12 +734,22 @@ pub fn reconstruct(
     // The first window spans about 1.5 turns of the tumble: long enough to fix the attitude,
     // short enough that an inertia error of 10 % has not yet shifted the motion's phase.
     let turns = (540.0 / omega0.norm().to_degrees().max(1e-3)).round() as usize;
-    let first_window = turns.clamp(40, options.first_window.max(40)).min(pass.len()).max(10);
+    let first_window = turns
+        .clamp(40, options.first_window.max(40))
+        .min(pass.len())
+        .max(10);
 
     // Short-window fits from every start; rank by cost.
     let mut candidates: Vec<(f64, Quat, DVector<f64>, crate::least_squares::Solution)> = Vec::new();
     for q in &starts {
-        let mut problem = Batch { pass, inertia: &inertia, q_ref: *q, window: first_window, extras: Extras::default(), noise_nt: calibration.residual_rms_nt.max(1.0) };
+        let mut problem = Batch {
+            pass,
+            inertia: &inertia,
+            q_ref: *q,
+            window: first_window,
+            extras: Extras::default(),
+            noise_nt: calibration.residual_rms_nt.max(1.0),
+        };
         let x0 = DVector::from_vec(vec![
             0.0, 0.0, 0.0, omega0.x, omega0.y, omega0.z, bias0.x, bias0.y, bias0.z,
         ]);
@@ -760,7 +779,14 @@ pub fn reconstruct(
                 x = resize_extras(&x, extras, options.extras);
                 extras = options.extras;
             }
-            let mut problem = Batch { pass, inertia: &inertia, q_ref: stage.q, window, extras, noise_nt };
+            let mut problem = Batch {
+                pass,
+                inertia: &inertia,
+                q_ref: stage.q,
+                window,
+                extras,
+                noise_nt,
+            };
             let Ok(sol) = solve(&mut problem, x, &settings) else {
                 stage.rms_nt = f64::INFINITY;
                 return stage;
@@ -769,7 +795,14 @@ pub fn reconstruct(
             let mut x = sol.x.clone();
             x.rows_mut(0, 3).fill(0.0);
             let rms_nt = (sol.normal.cost / sol.normal.residuals.max(1) as f64).sqrt();
-            stage = Stage { q, x, extras, window, rms_nt, solution: Some(sol) };
+            stage = Stage {
+                q,
+                x,
+                extras,
+                window,
+                rms_nt,
+                solution: Some(sol),
+            };
             if give_up && rms_nt > 1.5 * noise_nt {
                 break;
             }
@@ -780,7 +813,14 @@ pub fn reconstruct(
     let mut lost: Vec<Stage> = Vec::new();
     for (cost, q, x, sol) in candidates.into_iter().take(3) {
         let rms_nt = (cost / sol.normal.residuals.max(1) as f64).sqrt();
-        let start = Stage { q, x, extras: Extras::default(), window: first_window, rms_nt, solution: Some(sol) };
+        let start = Stage {
+            q,
+            x,
+            extras: Extras::default(),
+            window: first_window,
+            rms_nt,
+            solution: Some(sol),
+        };
         let stage = grow(start, true);
         if stage.window < pass.len() || stage.solution.is_none() {
             lost.push(stage);
@@ -806,11 +846,23 @@ pub fn reconstruct(
                 (Some(c), Some(l)) if l.solution.is_some() && l.rms_nt < c.rms_nt => l,
                 (Some(c), _) => c,
                 (None, Some(l)) if l.solution.is_some() => l,
-                _ => return Err(Error::NotConverged { iterations: 0, rms_nt: f64::NAN, termination: "no start converged" }),
+                _ => {
+                    return Err(Error::NotConverged {
+                        iterations: 0,
+                        rms_nt: f64::NAN,
+                        termination: "no start converged",
+                    })
+                }
             }
         }
     };
-    let Stage { q: mut q_ref, mut x, mut extras, solution, .. } = best;
+    let Stage {
+        q: mut q_ref,
+        mut x,
+        mut extras,
+        solution,
+        ..
+    } = best;
     let mut sol = solution.expect("a grown stage has a solution");
 
     // Keep an extra only where the pass observes it: its posterior σ well inside the prior.
@@ -818,11 +870,21 @@ pub fn reconstruct(
         if extras.count() == 0 {
             break;
         }
-        let mut problem = Batch { pass, inertia: &inertia, q_ref, window: pass.len(), extras, noise_nt };
+        let mut problem = Batch {
+            pass,
+            inertia: &inertia,
+            q_ref,
+            window: pass.len(),
+            extras,
+            noise_nt,
+        };
         let normal = problem.linearize(&x)?;
         let dof = (normal.residuals as f64 - problem.n_params() as f64).max(1.0);
         let cov = covariance(&normal.jtj, normal.cost / dof);
-        let sd = |i: usize| cov.as_ref().map_or(f64::INFINITY, |c| c[(i, i)].max(0.0).sqrt());
+        let sd = |i: usize| {
+            cov.as_ref()
+                .map_or(f64::INFINITY, |c| c[(i, i)].max(0.0).sqrt())
+        };
         let dipole_end = 9 + 3 * usize::from(extras.residual_dipole);
         let mut keep = extras;
         keep.residual_dipole &= (9..dipole_end).all(|i| sd(i) < 0.5 * DIPOLE_PRIOR_AM2);
@@ -832,7 +894,14 @@ pub fn reconstruct(
         }
         x = resize_extras(&x, extras, keep);
         extras = keep;
-        let mut problem = Batch { pass, inertia: &inertia, q_ref, window: pass.len(), extras, noise_nt };
+        let mut problem = Batch {
+            pass,
+            inertia: &inertia,
+            q_ref,
+            window: pass.len(),
+            extras,
+            noise_nt,
+        };
         sol = solve(&mut problem, x.clone(), &settings)?;
         q_ref = problem.decode(&sol.x).q0;
         x = sol.x.clone();
@@ -840,7 +909,14 @@ pub fn reconstruct(
     }
 
     // Final linearisation at the solution for covariances and series.
-    let mut problem = Batch { pass, inertia: &inertia, q_ref, window: pass.len(), extras, noise_nt };
+    let mut problem = Batch {
+        pass,
+        inertia: &inertia,
+        q_ref,
+        window: pass.len(),
+        extras,
+        noise_nt,
+    };
     let normal = problem.linearize(&x)?;
     let n = problem.n_params();
     let dof = (normal.residuals as f64 - n as f64).max(1.0);
@@ -939,7 +1015,14 @@ pub fn fisher_information(
     sigma_nt: f64,
 ) -> Result<DMatrix<f64>> {
     let inertia = InertiaModel::new(*nominal_inertia);
-    let mut problem = Batch { pass, inertia: &inertia, q_ref: *q0, window: pass.len(), extras: Extras::default(), noise_nt: sigma_nt };
+    let mut problem = Batch {
+        pass,
+        inertia: &inertia,
+        q_ref: *q0,
+        window: pass.len(),
+        extras: Extras::default(),
+        noise_nt: sigma_nt,
+    };
     let x = DVector::from_vec(vec![
         0.0,
         0.0,
