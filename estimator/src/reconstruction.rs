@@ -31,7 +31,6 @@ use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, Vector3};
 pub const N_DYN: usize = 14;
 const AUG: usize = 7 + 6 * N_DYN;
 type Sens = SMatrix<f64, 6, N_DYN>;
-type Aug = SVector<f64, AUG>;
 
 /// A pass prepared for estimation: times from the first sample and the model environment.
 #[derive(Debug, Clone)]
@@ -205,7 +204,11 @@ struct Model {
 /// `δθ̇ = −[Ω×]δθ + δΩ`, `J·δΩ̇ = ([m×][B×] + M_gg,θ)·δθ + ([JΩ×] − [Ω×]J)·δΩ + …` with the
 /// gravity-gradient term `3μ/r³·([e₃×]J − [(Je₃)×])[e₃×]` (Markley & Crassidis §7.2 for the
 /// multiplicative error kinematics).
-fn augmented_derivative(model: &Model, env: &EnvSample, dipole_am2: &Vector3<f64>, y: &Aug) -> Aug {
+///
+/// Generic over the number of sensitivity columns `C` (6: state only; 9: with the dipole; 14:
+/// with the inertia) and the state length `A = 7 + 6·C`, so that a fit without extras does not
+/// pay for their columns.
+fn augmented_derivative<const C: usize, const A: usize>(model: &Model, env: &EnvSample, dipole_am2: &Vector3<f64>, y: &SVector<f64, A>) -> SVector<f64, A> {
     let j = &model.inertia.j_kgm2;
     let q = Quat::new(y[0], y[1], y[2], y[3]);
     let omega = Vector3::new(y[4], y[5], y[6]);
@@ -222,29 +225,29 @@ fn augmented_derivative(model: &Model, env: &EnvSample, dipole_am2: &Vector3<f64
 
     let f_wt = skew(&m) * skew(&b_body_t) + (skew(&e3) * j - skew(&(j * e3))) * skew(&e3) * gg;
     let f_ww = skew(&h) - skew(&omega) * j;
-    let s = Sens::from_column_slice(&y.as_slice()[7..]);
+    let s = SMatrix::<f64, 6, C>::from_column_slice(&y.as_slice()[7..]);
     let s_t = s.fixed_rows::<3>(0);
     let s_w = s.fixed_rows::<3>(3);
-    let mut ds = Sens::zeros();
+    let mut ds = SMatrix::<f64, 6, C>::zeros();
     ds.fixed_rows_mut::<3>(0)
         .copy_from(&(-skew(&omega) * s_t + s_w));
     let mut torque_sens = f_wt * s_t + f_ww * s_w;
     // Parameter forcing: dipole columns 6..9, inertia columns 9..14.
     let neg_b = -skew(&b_body_t);
-    for c in 0..3 {
+    for c in (0..3).filter(|_| C > 6) {
         let col = torque_sens.column(6 + c) + neg_b.column(c);
         torque_sens.set_column(6 + c, &col);
     }
-    for (i, e) in model.basis.iter().enumerate() {
+    for (i, e) in model.basis.iter().enumerate().filter(|_| C > 9) {
         let forcing = -(e * omega_dot) - omega.cross(&(e * omega)) + e3.cross(&(e * e3)) * gg;
         let col = torque_sens.column(9 + i) + forcing;
         torque_sens.set_column(9 + i, &col);
     }
-    for c in 0..N_DYN {
+    for c in 0..C {
         let col = model.inertia.solve(&torque_sens.column(c).into());
         ds.fixed_view_mut::<3, 1>(3, c).copy_from(&col);
     }
-    let mut out = Aug::zeros();
+    let mut out = SVector::<f64, A>::zeros();
     out[0] = qd.x;
     out[1] = qd.y;
     out[2] = qd.z;
@@ -269,6 +272,7 @@ fn propagate(
     x0: &AttitudeState,
     window: usize,
     sensitivities: bool,
+    columns: usize,
 ) -> Result<(Vec<AttitudeState>, Vec<Sens>)> {
     let mut states = Vec::with_capacity(window);
     let mut sens = Vec::with_capacity(if sensitivities { window } else { 0 });
@@ -276,25 +280,10 @@ fn propagate(
     ode.controlled = Some(7);
     let env = &pass.env;
     if sensitivities {
-        let mut y = Aug::zeros();
-        y.as_mut_slice()[..7].copy_from_slice(x0.to_vector().as_slice());
-        let mut s0 = Sens::zeros();
-        s0.fixed_view_mut::<6, 6>(0, 0).fill_with_identity();
-        y.as_mut_slice()[7..].copy_from_slice(s0.as_slice());
-        for k in 0..window {
-            if k > 0 {
-                let m = pass.dipole_am2[k - 1];
-                let mut f = |t: f64, y: &Aug| -> Result<Aug> {
-                    Ok(augmented_derivative(model, &env.at(t)?, &m, y))
-                };
-                y = ode.integrate(&mut f, pass.t_s[k - 1], pass.t_s[k], &y)?;
-                let n = Quat::new(y[0], y[1], y[2], y[3]).norm();
-                for i in 0..4 {
-                    y[i] /= n;
-                }
-            }
-            states.push(AttitudeState::from_vector(&y.fixed_rows::<7>(0).into()));
-            sens.push(Sens::from_column_slice(&y.as_slice()[7..]));
+        match columns {
+            6 => propagate_augmented::<6, 43>(pass, model, x0, window, &mut ode, &mut states, &mut sens)?,
+            9 => propagate_augmented::<9, 61>(pass, model, x0, window, &mut ode, &mut states, &mut sens)?,
+            _ => propagate_augmented::<N_DYN, AUG>(pass, model, x0, window, &mut ode, &mut states, &mut sens)?,
         }
     } else {
         let mut x = x0.to_vector();
@@ -320,6 +309,41 @@ fn propagate(
         }
     }
     Ok((states, sens))
+}
+
+/// The motion with `C` sensitivity columns, stored padded to [`N_DYN`].
+fn propagate_augmented<const C: usize, const A: usize>(
+    pass: &Pass,
+    model: &Model,
+    x0: &AttitudeState,
+    window: usize,
+    ode: &mut Extrapolation,
+    states: &mut Vec<AttitudeState>,
+    sens: &mut Vec<Sens>,
+) -> Result<()> {
+    assert_eq!(A, 7 + 6 * C, "augmented state length");
+    let env = &pass.env;
+    let mut y = SVector::<f64, A>::zeros();
+    y.as_mut_slice()[..7].copy_from_slice(x0.to_vector().as_slice());
+    for i in 0..6 {
+        y[7 + 7 * i] = 1.0; // identity in the first six columns (column-major, 6 rows)
+    }
+    for k in 0..window {
+        if k > 0 {
+            let m = pass.dipole_am2[k - 1];
+            let mut f = |t: f64, y: &SVector<f64, A>| -> Result<SVector<f64, A>> { Ok(augmented_derivative::<C, A>(model, &env.at(t)?, &m, y)) };
+            y = ode.integrate(&mut f, pass.t_s[k - 1], pass.t_s[k], &y)?;
+            let n = Quat::new(y[0], y[1], y[2], y[3]).norm();
+            for i in 0..4 {
+                y[i] /= n;
+            }
+        }
+        states.push(AttitudeState::from_vector(&y.fixed_rows::<7>(0).into()));
+        let mut s = Sens::zeros();
+        s.as_mut_slice()[..6 * C].copy_from_slice(&y.as_slice()[7..]);
+        sens.push(s);
+    }
+    Ok(())
 }
 
 /// The parameter vector with the extras' entries changed from `from` to `to` (new ones zero).
@@ -473,7 +497,8 @@ impl Batch<'_> {
             q: p.q0,
             omega_abs_rad_s: p.omega0_rad_s,
         };
-        let (states, sens) = propagate(self.pass, &model, &x0, self.window, sensitivities)?;
+        let columns = if self.extras.inertia { N_DYN } else if self.extras.residual_dipole { 9 } else { 6 };
+        let (states, sens) = propagate(self.pass, &model, &x0, self.window, sensitivities, columns)?;
         Ok((p, states, sens))
     }
 }
