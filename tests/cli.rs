@@ -166,3 +166,127 @@ fn simulate_writes_the_three_files() {
         "{err}"
     );
 }
+
+#[test]
+fn reconstruct_writes_the_result_document() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("s.json");
+    let mut s: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../examples/tumble.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    s["duration_s"] = 900.into();
+    std::fs::write(&scenario, s.to_string()).unwrap();
+    let stem = dir.path().join("pass");
+    assert!(
+        magops(&[
+            "simulate",
+            scenario.to_str().unwrap(),
+            "--out",
+            stem.to_str().unwrap()
+        ])
+        .0
+    );
+    let sat = dir.path().join("sat.json");
+    std::fs::write(&sat, r#"{"name": "SIRIUSSAT-1", "norad_id": 43595, "inertia_kgm2": [[6.9e-3, 0.3e-3, 0], [0.3e-3, 6.9e-3, 0], [0, 0, 2.9e-3]], "dipole_max_Am2": 0.1}"#).unwrap();
+    let out = dir.path().join("r.json");
+    let (ok, _, err) = magops(&[
+        "reconstruct",
+        "--tle",
+        &format!("{}.tle", stem.display()),
+        "--telemetry",
+        &format!("{}.csv", stem.display()),
+        "--satellite",
+        sat.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(r["samples"], 901);
+    for key in ["mag_bias_nT", "mag_bias_sigma_nT", "residual_rms_nT"] {
+        assert!(
+            r["calibration"][key].is_array() || r["calibration"][key].is_number(),
+            "calibration.{key}"
+        );
+    }
+    for key in [
+        "converged",
+        "termination",
+        "iterations",
+        "mag_bias_nT",
+        "mag_bias_sigma_nT",
+        "initial_q",
+        "initial_omega_rel_dps",
+        "attitude_sigma_deg",
+        "residual_rms_nT",
+    ] {
+        assert!(!r["batch"][key].is_null(), "batch.{key}");
+    }
+    assert_eq!(r["gyro_bias_dps"].as_array().unwrap().len(), 3);
+    assert_eq!(r["gyro_bias_sigma_dps"].as_array().unwrap().len(), 3);
+    assert_eq!(r["ekf"]["final_mag_bias_nT"].as_array().unwrap().len(), 3);
+    assert_eq!(
+        r["ekf"]["final_mag_bias_sigma_nT"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3
+    );
+    for key in [
+        "time_utc",
+        "batch_q",
+        "batch_omega_abs_dps",
+        "ekf_q",
+        "ekf_mag_bias_nT",
+        "smoother_q",
+    ] {
+        assert_eq!(
+            r["series"][key].as_array().unwrap().len(),
+            901,
+            "series.{key}"
+        );
+    }
+    let q0: Vec<f64> = r["batch"]["initial_q"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let truth = s["q0"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect::<Vec<_>>();
+    let n = truth.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let dot: f64 = q0.iter().zip(&truth).map(|(a, b)| a * b / n).sum();
+    assert!(
+        2.0 * dot.abs().min(1.0).acos().to_degrees() < 0.5,
+        "initial attitude off by more than 0.5°"
+    );
+
+    // Bad input: one line naming the file and the row.
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(
+        &bad,
+        "time_utc,mag_x_nT,mag_y_nT,mag_z_nT\n2019-10-24T18:30:00Z,1,2,oops\n",
+    )
+    .unwrap();
+    let (ok, _, err) = magops(&[
+        "reconstruct",
+        "--tle",
+        &format!("{}.tle", stem.display()),
+        "--telemetry",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("row 2") && err.contains("mag_z_nT") && err.trim().lines().count() == 1,
+        "{err}"
+    );
+}

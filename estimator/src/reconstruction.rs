@@ -208,7 +208,12 @@ struct Model {
 /// Generic over the number of sensitivity columns `C` (6: state only; 9: with the dipole; 14:
 /// with the inertia) and the state length `A = 7 + 6·C`, so that a fit without extras does not
 /// pay for their columns.
-fn augmented_derivative<const C: usize, const A: usize>(model: &Model, env: &EnvSample, dipole_am2: &Vector3<f64>, y: &SVector<f64, A>) -> SVector<f64, A> {
+fn augmented_derivative<const C: usize, const A: usize>(
+    model: &Model,
+    env: &EnvSample,
+    dipole_am2: &Vector3<f64>,
+    y: &SVector<f64, A>,
+) -> SVector<f64, A> {
     let j = &model.inertia.j_kgm2;
     let q = Quat::new(y[0], y[1], y[2], y[3]);
     let omega = Vector3::new(y[4], y[5], y[6]);
@@ -281,9 +286,33 @@ fn propagate(
     let env = &pass.env;
     if sensitivities {
         match columns {
-            6 => propagate_augmented::<6, 43>(pass, model, x0, window, &mut ode, &mut states, &mut sens)?,
-            9 => propagate_augmented::<9, 61>(pass, model, x0, window, &mut ode, &mut states, &mut sens)?,
-            _ => propagate_augmented::<N_DYN, AUG>(pass, model, x0, window, &mut ode, &mut states, &mut sens)?,
+            6 => propagate_augmented::<6, 43>(
+                pass,
+                model,
+                x0,
+                window,
+                &mut ode,
+                &mut states,
+                &mut sens,
+            )?,
+            9 => propagate_augmented::<9, 61>(
+                pass,
+                model,
+                x0,
+                window,
+                &mut ode,
+                &mut states,
+                &mut sens,
+            )?,
+            _ => propagate_augmented::<N_DYN, AUG>(
+                pass,
+                model,
+                x0,
+                window,
+                &mut ode,
+                &mut states,
+                &mut sens,
+            )?,
         }
     } else {
         let mut x = x0.to_vector();
@@ -331,7 +360,9 @@ fn propagate_augmented<const C: usize, const A: usize>(
     for k in 0..window {
         if k > 0 {
             let m = pass.dipole_am2[k - 1];
-            let mut f = |t: f64, y: &SVector<f64, A>| -> Result<SVector<f64, A>> { Ok(augmented_derivative::<C, A>(model, &env.at(t)?, &m, y)) };
+            let mut f = |t: f64, y: &SVector<f64, A>| -> Result<SVector<f64, A>> {
+                Ok(augmented_derivative::<C, A>(model, &env.at(t)?, &m, y))
+            };
             y = ode.integrate(&mut f, pass.t_s[k - 1], pass.t_s[k], &y)?;
             let n = Quat::new(y[0], y[1], y[2], y[3]).norm();
             for i in 0..4 {
@@ -497,8 +528,15 @@ impl Batch<'_> {
             q: p.q0,
             omega_abs_rad_s: p.omega0_rad_s,
         };
-        let columns = if self.extras.inertia { N_DYN } else if self.extras.residual_dipole { 9 } else { 6 };
-        let (states, sens) = propagate(self.pass, &model, &x0, self.window, sensitivities, columns)?;
+        let columns = if self.extras.inertia {
+            N_DYN
+        } else if self.extras.residual_dipole {
+            9
+        } else {
+            6
+        };
+        let (states, sens) =
+            propagate(self.pass, &model, &x0, self.window, sensitivities, columns)?;
         Ok((p, states, sens))
     }
 }

@@ -52,3 +52,98 @@ fn batch_recovers_the_seed_scenario_without_a_guess() {
     assert!((b.mag_bias_nt - Vector3::from(sc.mag_bias_nt)).amax() < 60.0);
     assert!((gb - Vector3::from(sc.gyro_bias_dps)).amax() < 0.02);
 }
+
+fn run_pipeline(
+    tel: &estimator::telemetry::Telemetry,
+    tle: &estimator::orbit::Tle,
+) -> estimator::Result<estimator::pipeline::Report> {
+    estimator::pipeline::run(
+        tel,
+        tle,
+        &estimator::pipeline::Satellite::siriussat1(),
+        &estimator::pipeline::Options::default(),
+        &mut |_| {},
+    )
+}
+
+#[test]
+fn gaps_missing_cells_and_uneven_sampling_are_handled() {
+    let mut sc = scenario();
+    sc.duration_s = 1800.0;
+    let sim = simulate(&sc).unwrap();
+    let mut tel = sim.telemetry.clone();
+    let mut truth = sim.truth.clone();
+    // A 90 s gap, every 7th sample dropped (uneven spacing), and empty cells.
+    let keep: Vec<bool> = (0..tel.samples.len())
+        .map(|k| !(600..690).contains(&k) && k % 7 != 3)
+        .collect();
+    let mut it = keep.iter();
+    tel.samples.retain(|_| *it.next().unwrap());
+    let mut it = keep.iter();
+    truth.retain(|_| *it.next().unwrap());
+    for (k, s) in tel.samples.iter_mut().enumerate() {
+        if k % 11 == 5 {
+            s.mag_nt[1] = None;
+        }
+        if k % 13 == 2 {
+            s.gyro_dps = [None; 3];
+        }
+    }
+    let r = run_pipeline(&tel, &sim.tle).unwrap();
+    assert!(
+        r.batch.converged && r.batch.residual_rms_nt < 330.0,
+        "{}",
+        r.batch.residual_rms_nt
+    );
+    let errs: Vec<f64> = r
+        .series
+        .batch_q
+        .iter()
+        .zip(&truth)
+        .map(|(q, t)| attitude_error_rad(&Quat::from(*q), &Quat::from(t.q)).to_degrees())
+        .collect();
+    let rms = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
+    assert!(rms < 0.3, "{rms}");
+    assert_eq!(r.series.time_utc.len(), tel.samples.len());
+    let gb = Vector3::from(r.gyro_bias_dps.unwrap());
+    assert!((gb - Vector3::from(sc.gyro_bias_dps)).amax() < 0.02);
+}
+
+#[test]
+fn a_poor_pass_says_what_it_cannot_observe() {
+    let mut sc = scenario();
+    sc.duration_s = 600.0;
+    let sim = simulate(&sc).unwrap();
+    // Without gyro readings there is no gyro bias to give.
+    let mut tel = sim.telemetry.clone();
+    tel.has_gyro = false;
+    for s in &mut tel.samples {
+        s.gyro_dps = [None; 3];
+    }
+    let r = run_pipeline(&tel, &sim.tle).unwrap();
+    assert!(r.gyro_bias_dps.is_none() && r.unobservable.contains_key("gyro_bias"));
+    assert!(r.batch.converged);
+    // Twenty samples are too few for anything.
+    let mut short = sim.telemetry.clone();
+    short.samples.truncate(20);
+    assert!(matches!(
+        run_pipeline(&short, &sim.tle),
+        Err(estimator::Error::TooFewSamples { .. })
+    ));
+    // A satellite that does not turn shows one field direction: the bias is not observable.
+    let mut still = scenario();
+    still.duration_s = 300.0;
+    still.omega_rel0_dps = [0.0, 0.0, 0.0];
+    still.inertia_kgm2 = [[6.9e-3, 0.0, 0.0], [0.0, 6.9e-3, 0.0], [0.0, 0.0, 6.9e-3]];
+    let sim = simulate(&still).unwrap();
+    match run_pipeline(&sim.telemetry, &sim.tle) {
+        Err(estimator::Error::NotObservable { .. })
+        | Err(estimator::Error::NotConverged { .. }) => {}
+        Ok(r) => assert!(
+            r.calibration.mag_bias_sigma_nt.iter().any(|s| *s > 500.0),
+            "a still satellite gave a confident bias: {:?}",
+            r.calibration
+        ),
+        Err(e) => panic!("{e}"),
+    }
+}
