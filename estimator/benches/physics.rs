@@ -53,14 +53,14 @@ fn benches(c: &mut Criterion) {
     );
     let mut group = c.benchmark_group("propagate_1h_1hz");
     group.sample_size(20);
-    group.bench_function("truth_tolerance_1e-13_table_env", |b| {
+    group.bench_function("truth_tolerance_table_env", |b| {
         b.iter(|| {
             Propagator::new(&inertia, &table, Tolerance::TRUTH)
                 .propagate(&s0, &times, &[])
                 .unwrap()
         })
     });
-    group.bench_function("tolerance_1e-10_table_env", |b| {
+    group.bench_function("tolerance_1e-8_table_env", |b| {
         b.iter(|| {
             Propagator::new(
                 &inertia,
