@@ -66,8 +66,8 @@ fn benches(c: &mut Criterion) {
                 &inertia,
                 &table,
                 Tolerance {
-                    abs: 1e-10,
-                    rel: 1e-10,
+                    abs: 1e-8,
+                    rel: 1e-8,
                 },
             )
             .propagate(&s0, &times, &[])
