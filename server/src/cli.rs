@@ -33,6 +33,49 @@ pub enum Command {
     Reconstruct(ReconstructArgs),
     /// Measurements: `magops bench accuracy` runs the Monte Carlo accuracy harness.
     Bench(BenchArgs),
+    /// Run the mission-control service (REST API, workers, dashboard).
+    Serve(ServeArgs),
+    /// API tokens: `magops token create --db FILE --name NAME --role ROLE`.
+    Token(TokenArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ServeArgs {
+    /// Address to listen on.
+    #[arg(long, env = "MAGOPS_ADDR", default_value = "127.0.0.1:8080")]
+    pub addr: String,
+    /// SQLite database file (created if missing).
+    #[arg(long, env = "MAGOPS_DB", default_value = "magops.db")]
+    pub db: String,
+    /// Reconstruction workers.
+    #[arg(long, env = "MAGOPS_WORKERS", default_value_t = 1)]
+    pub workers: usize,
+    /// Largest request body [MiB].
+    #[arg(long, env = "MAGOPS_MAX_BODY_MIB", default_value_t = 32)]
+    pub max_body_mib: usize,
+    /// Do not seed the demo satellite, station and pass on an empty database.
+    #[arg(long, env = "MAGOPS_NO_DEMO")]
+    pub no_demo: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct TokenArgs {
+    #[command(subcommand)]
+    pub what: TokenWhat,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum TokenWhat {
+    /// Create the user if needed (or set its role) and print a new token on the last line.
+    Create {
+        #[arg(long, env = "MAGOPS_DB", default_value = "magops.db")]
+        db: String,
+        #[arg(long)]
+        name: String,
+        /// viewer, operator, approver or admin.
+        #[arg(long)]
+        role: String,
+    },
 }
 
 #[derive(Args, Debug)]
@@ -135,6 +178,23 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Reconstruct(a) => reconstruct_files(&a)?,
         Command::Bench(b) => match b.what {
             BenchWhat::Accuracy(a) => crate::bench::accuracy(&a)?,
+        },
+        Command::Serve(a) => serve(a)?,
+        Command::Token(t) => match t.what {
+            TokenWhat::Create { db, name, role } => {
+                let role: crate::db::Role = role.parse().map_err(|e: String| anyhow::anyhow!(e))?;
+                let rt = tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()?;
+                let token = rt.block_on(async {
+                    let pool = crate::db::open(&db).await?;
+                    let (user, token) = crate::db::create_token(&pool, &name, role).await?;
+                    pool.close().await;
+                    eprintln!("token for {} ({}):", user.name, user.role.as_str());
+                    anyhow::Ok(token)
+                })?;
+                println!("{token}");
+            }
         },
     }
     Ok(())
@@ -248,4 +308,50 @@ pub fn reconstruct_files(a: &ReconstructArgs) -> Result<()> {
         None => println!("{body}"),
     }
     Ok(())
+}
+
+/// `magops serve`: the service until SIGINT or SIGTERM.
+pub fn serve(a: ServeArgs) -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("MAGOPS_LOG")
+                .unwrap_or_else(|_| "info".into()),
+        )
+        .init();
+    let config = crate::Config {
+        db_path: a.db,
+        workers: a.workers.max(1),
+        max_body_bytes: a.max_body_mib.max(1) * 1024 * 1024,
+        demo: !a.no_demo,
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(&a.addr)
+            .await
+            .with_context(|| format!("binding {}", a.addr))?;
+        println!("MagOps on http://{}", listener.local_addr()?);
+        crate::run(config, listener, shutdown_signal()).await
+    })
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        if let Ok(mut s) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        {
+            s.recv().await;
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {}
+        _ = term => {}
+    }
+    tracing::info!("shutting down: finishing the run in hand");
 }

@@ -1,0 +1,164 @@
+//! The one API error type: every failure leaves as `application/problem+json` (RFC 9457) with
+//! a message that says what is wrong and where (field, row and column, frame).
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+
+/// An API error: status, a short title and the detail that names the culprit.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct ApiError {
+    #[serde(skip)]
+    pub status: StatusCode,
+    /// Short, constant description of the kind of problem.
+    pub title: String,
+    /// What exactly is wrong, naming the field, row and column, or frame.
+    pub detail: String,
+    /// The HTTP status, repeated in the body.
+    #[serde(rename = "status")]
+    pub status_code: u16,
+    /// The field, column or parameter at fault, when there is one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub field: Option<String>,
+    /// The row (1-based, header = 1) or line at fault.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub row: Option<usize>,
+    /// The frame (0-based) at fault.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frame: Option<usize>,
+    /// The byte offset at fault.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub byte: Option<usize>,
+}
+
+impl ApiError {
+    pub fn new(status: StatusCode, title: &str, detail: impl Into<String>) -> Self {
+        Self {
+            status,
+            title: title.into(),
+            detail: detail.into(),
+            status_code: status.as_u16(),
+            field: None,
+            row: None,
+            frame: None,
+            byte: None,
+        }
+    }
+    pub fn bad_request(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::BAD_REQUEST, "Bad request", detail)
+    }
+    pub fn unprocessable(detail: impl Into<String>) -> Self {
+        Self::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "Unprocessable content",
+            detail,
+        )
+    }
+    pub fn not_found(what: &str) -> Self {
+        Self::new(
+            StatusCode::NOT_FOUND,
+            "Not found",
+            format!("{what} does not exist"),
+        )
+    }
+    pub fn conflict(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::CONFLICT, "Conflict", detail)
+    }
+    pub fn unauthorized(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::UNAUTHORIZED, "Unauthorized", detail)
+    }
+    pub fn forbidden(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::FORBIDDEN, "Forbidden", detail)
+    }
+    pub fn unsupported(detail: impl Into<String>) -> Self {
+        Self::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "Unsupported media type",
+            detail,
+        )
+    }
+    pub fn too_large(limit: usize) -> Self {
+        Self::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "Payload too large",
+            format!("the body exceeds the limit of {limit} bytes"),
+        )
+    }
+    pub fn internal(detail: impl std::fmt::Display) -> Self {
+        tracing::error!("internal error: {detail}");
+        Self::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "Internal error",
+            "the server failed; the request was not applied",
+        )
+    }
+    pub fn field(mut self, field: impl Into<String>) -> Self {
+        self.field = Some(field.into());
+        self
+    }
+    pub fn row(mut self, row: usize) -> Self {
+        self.row = Some(row);
+        self
+    }
+    pub fn frame(mut self, frame: usize) -> Self {
+        self.frame = Some(frame);
+        self
+    }
+    pub fn byte(mut self, byte: usize) -> Self {
+        self.byte = Some(byte);
+        self
+    }
+
+    /// A JSON body that serde refused, with its line and column.
+    pub fn json(e: &serde_json::Error) -> Self {
+        Self::bad_request(format!(
+            "invalid JSON at line {}, column {}: {e}",
+            e.line(),
+            e.column()
+        ))
+        .row(e.line())
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let body = serde_json::to_vec(&self).unwrap_or_default();
+        (
+            self.status,
+            [(header::CONTENT_TYPE, "application/problem+json")],
+            body,
+        )
+            .into_response()
+    }
+}
+
+impl From<sqlx::Error> for ApiError {
+    fn from(e: sqlx::Error) -> Self {
+        if let sqlx::Error::Database(d) = &e {
+            if d.is_unique_violation() {
+                return Self::conflict(format!("already exists: {}", d.message()));
+            }
+            if d.is_foreign_key_violation() {
+                return Self::unprocessable(format!(
+                    "refers to something that does not exist: {}",
+                    d.message()
+                ));
+            }
+        }
+        Self::internal(e)
+    }
+}
+
+impl From<estimator::Error> for ApiError {
+    fn from(e: estimator::Error) -> Self {
+        use estimator::Error as E;
+        let base = Self::unprocessable(e.to_string());
+        match e {
+            E::BadTelemetry { row, column, .. } => base.row(row).field(column),
+            E::BadTle { line, .. } => base.row(line as usize).field("tle"),
+            E::BadScenario { key, .. } => base.field(key),
+            _ => base,
+        }
+    }
+}
+
+pub type ApiResult<T> = Result<T, ApiError>;

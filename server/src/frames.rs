@@ -1,0 +1,1887 @@
+//! SiriusSat-1/2 telemetry uploads: splitting an upload into AX.25 frames and decoding the
+//! SPUTNIX beacon (`0x4216`) and extended beacon (`0x4217`) they carry.
+//!
+//! The byte layout follows `docs/siriussat-beacons.md` ("SiriusSat-1/2 beacon frames: decoder
+//! specification", called *the spec* below; section numbers refer to it):
+//!
+//! * [`split_frames`] cuts an upload (hex text, a KISS stream, a SatNOGS `data_*` file or a
+//!   SatNOGS DB JSON export) into [`RawFrame`]s;
+//! * [`decode_frame`] validates one AX.25 frame (spec §1, §2) and decodes the beacon (§3) or
+//!   the extended beacon (§4) into a [`Decoded`];
+//! * [`encode_extended_beacon`] and [`kiss_wrap`] build frames for tests and demo data.
+//!
+//! All multi-byte values are little-endian and unaligned (spec, introduction). Every read goes
+//! through a bounds-checked slice access, so no input makes this module panic.
+
+use chrono::{DateTime, Utc};
+use serde_json::{Map, Number, Value};
+
+/// Most frames accepted in one upload.
+pub const MAX_FRAMES: usize = 100_000;
+
+/// KISS frame end.
+const FEND: u8 = 0xC0;
+/// KISS frame escape.
+const FESC: u8 = 0xDB;
+/// KISS transposed frame end (after [`FESC`]).
+const TFEND: u8 = 0xDC;
+/// KISS transposed frame escape (after [`FESC`]).
+const TFESC: u8 = 0xDD;
+/// KISS command byte of a data frame on port 0.
+const KISS_DATA_PORT0: u8 = 0x00;
+
+/// Frame offset of the source address (spec §1; the destination is at 0).
+const SOURCE_OFFSET: usize = 7;
+/// Frame offset of the AX.25 control byte (spec §1).
+const CONTROL_OFFSET: usize = 14;
+/// Frame offset of the AX.25 PID byte (spec §1).
+const PID_OFFSET: usize = 15;
+/// Frame offset of the info-field header (spec §2).
+const INFO_OFFSET: usize = 16;
+/// Frame offset of the message body: 16 AX.25 bytes + 8 info-header bytes (spec §1, §2).
+const BODY_OFFSET: usize = 24;
+/// Control byte: I-frame, N(S)=0, N(R)=0, P=0 (spec §1).
+const CONTROL_I_FRAME: u8 = 0x00;
+/// PID: no layer 3 (spec §1).
+const PID_NO_LAYER3: u8 = 0xF0;
+/// Message id of the beacon (spec §3).
+const MSG_BEACON: u16 = 0x4216;
+/// Message id of the extended beacon (spec §4).
+const MSG_EXTENDED_BEACON: u16 = 0x4217;
+/// Body length of the beacon (spec §3).
+const BEACON_BODY_LEN: usize = 66;
+/// Body length of the extended beacon (spec §4).
+const EXTENDED_BODY_LEN: usize = 81;
+/// `sender_addr` of the info header in every known frame (spec §2).
+const SENDER_ADDR: u16 = 2;
+/// `receiver_addr` of the info header in every known frame (spec §2).
+const RECEIVER_ADDR: u16 = 1;
+
+// ---------------------------------------------------------------------------------------------
+// Upload formats and errors
+// ---------------------------------------------------------------------------------------------
+
+/// How an upload carries frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameFormat {
+    /// Text, one AX.25 frame per line as hex (`"ax25-hex"`).
+    Ax25Hex,
+    /// A KISS byte stream (`"kiss"`).
+    Kiss,
+    /// A SatNOGS `data_*` file or a SatNOGS DB JSON export (`"satnogs"`).
+    Satnogs,
+}
+
+impl FrameFormat {
+    /// Parses the format name used by the API: `"ax25-hex"`, `"kiss"` or `"satnogs"`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "ax25-hex" => Some(Self::Ax25Hex),
+            "kiss" => Some(Self::Kiss),
+            "satnogs" => Some(Self::Satnogs),
+            _ => None,
+        }
+    }
+
+    /// The name [`FrameFormat::parse`] accepts.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Ax25Hex => "ax25-hex",
+            Self::Kiss => "kiss",
+            Self::Satnogs => "satnogs",
+        }
+    }
+}
+
+/// An error locating the problem in the upload: line (1-based, for text formats) and/or byte
+/// offset (0-based) in the body, and the frame index (0-based) when known.
+///
+/// `Display` prefixes the reason with the location, e.g. `"line 3, byte 17, frame 2: ..."`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}{reason}", location(.line, .byte, .frame))]
+pub struct UploadError {
+    /// 1-based line in the body (text formats).
+    pub line: Option<usize>,
+    /// 0-based byte offset in the body.
+    pub byte: Option<usize>,
+    /// 0-based index of the frame the problem belongs to.
+    pub frame: Option<usize>,
+    /// What is wrong.
+    pub reason: String,
+}
+
+/// The `"line L, byte B, frame F: "` prefix of [`UploadError`]'s `Display` (empty if unknown).
+fn location(line: &Option<usize>, byte: &Option<usize>, frame: &Option<usize>) -> String {
+    let mut parts = Vec::new();
+    if let Some(line) = line {
+        parts.push(format!("line {line}"));
+    }
+    if let Some(byte) = byte {
+        parts.push(format!("byte {byte}"));
+    }
+    if let Some(frame) = frame {
+        parts.push(format!("frame {frame}"));
+    }
+    if parts.is_empty() {
+        String::new()
+    } else {
+        format!("{}: ", parts.join(", "))
+    }
+}
+
+/// One raw frame as found in the upload, with the reception time if the upload gives one.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RawFrame {
+    /// 0-based index of the frame in the upload.
+    pub index: usize,
+    /// Reception time given by the upload (ax25-hex timestamp or SatNOGS JSON `timestamp`).
+    pub received: Option<DateTime<Utc>>,
+    /// The AX.25 frame: no HDLC flags, no FCS (spec §1).
+    pub bytes: Vec<u8>,
+    /// 0-based offset in the body where the frame starts: the first hex digit (ax25-hex), the
+    /// byte after the KISS command byte (kiss), the JSON array element or 0 (satnogs).
+    pub byte_offset: usize,
+}
+
+/// Appends a frame, enforcing [`MAX_FRAMES`].
+fn push_frame(
+    frames: &mut Vec<RawFrame>,
+    received: Option<DateTime<Utc>>,
+    bytes: Vec<u8>,
+    byte_offset: usize,
+) -> Result<(), UploadError> {
+    if frames.len() >= MAX_FRAMES {
+        return Err(UploadError {
+            line: None,
+            byte: Some(byte_offset),
+            frame: Some(frames.len()),
+            reason: format!("too many frames: at most {MAX_FRAMES} per upload"),
+        });
+    }
+    frames.push(RawFrame {
+        index: frames.len(),
+        received,
+        bytes,
+        byte_offset,
+    });
+    Ok(())
+}
+
+/// Splits an upload into frames.
+///
+/// - [`FrameFormat::Ax25Hex`]: text, one frame per line as hex (spaces or tabs allowed between
+///   bytes, not inside one; case-insensitive); an optional leading RFC 3339 timestamp followed
+///   by whitespace and/or `'|'` before the hex; blank lines and lines whose first non-blank
+///   character is `'#'` are ignored; `\r\n` line ends are accepted. A bad hex character or an
+///   odd digit count is an error naming the line and column (1-based, in bytes).
+/// - [`FrameFormat::Kiss`]: a KISS byte stream (FEND=0xC0, FESC=0xDB, TFEND=0xDC,
+///   TFESC=0xDD). Every FEND ends a frame; each frame starts with a command byte, and only
+///   `0x00` (data frame, port 0) is kept, other commands are skipped. A FESC followed by
+///   anything but TFEND/TFESC is an error at the FESC's byte offset; bytes after the last FEND
+///   are an error ("truncated KISS frame at byte N"); empty frames between consecutive FENDs
+///   are ignored.
+/// - [`FrameFormat::Satnogs`]: a SatNOGS DB JSON export if the first non-whitespace byte is
+///   `'['` (an array of objects with `"frame"`, a hex string, and optionally `"timestamp"`,
+///   RFC 3339 or null), otherwise one raw binary `data_*` file whose bytes are one AX.25 frame
+///   (spec §1). A valid AX.25 frame never starts with `'['` or whitespace, as those bytes have
+///   bit 0 set or shift to control characters. Bad JSON or a missing or bad `"frame"` is an
+///   error naming the array index.
+///
+/// At least one frame is required, at most [`MAX_FRAMES`].
+pub fn split_frames(format: FrameFormat, body: &[u8]) -> Result<Vec<RawFrame>, UploadError> {
+    let frames = match format {
+        FrameFormat::Ax25Hex => split_hex_lines(body)?,
+        FrameFormat::Kiss => split_kiss(body)?,
+        FrameFormat::Satnogs => split_satnogs(body)?,
+    };
+    if frames.is_empty() {
+        return Err(UploadError {
+            line: None,
+            byte: None,
+            frame: None,
+            reason: format!("upload holds no frames ({})", format.as_str()),
+        });
+    }
+    Ok(frames)
+}
+
+// ---------------------------------------------------------------------------------------------
+// ax25-hex
+// ---------------------------------------------------------------------------------------------
+
+/// Space or tab: the separators allowed between hex bytes.
+fn is_blank(b: u8) -> bool {
+    b == b' ' || b == b'\t'
+}
+
+/// A byte for an error message: `'x'` if printable ASCII, else `0xNN`.
+fn show_byte(b: u8) -> String {
+    if b.is_ascii_graphic() {
+        format!("'{}'", b as char)
+    } else {
+        format!("0x{b:02x}")
+    }
+}
+
+/// A hex parse failure at index `at` of the parsed text.
+struct HexError {
+    at: usize,
+    reason: String,
+}
+
+/// Parses hex digits (either case) with optional spaces or tabs between bytes.
+fn parse_hex(text: &[u8]) -> Result<Vec<u8>, HexError> {
+    let mut out = Vec::with_capacity(text.len() / 2);
+    // The high nibble seen so far and where it was.
+    let mut pending: Option<(usize, u8)> = None;
+    let odd = |at: usize| HexError {
+        at,
+        reason: "odd number of hex digits: this digit has no partner".to_string(),
+    };
+    for (i, &c) in text.iter().enumerate() {
+        if is_blank(c) {
+            if let Some((at, _)) = pending {
+                return Err(odd(at));
+            }
+            continue;
+        }
+        let Some(nibble) = hex_value(c) else {
+            return Err(HexError {
+                at: i,
+                reason: format!("bad hex character {}", show_byte(c)),
+            });
+        };
+        match pending.take() {
+            Some((_, high)) => out.push((high << 4) | nibble),
+            None => pending = Some((i, nibble)),
+        }
+    }
+    match pending {
+        Some((at, _)) => Err(odd(at)),
+        None => Ok(out),
+    }
+}
+
+/// The value of one hex digit.
+fn hex_value(c: u8) -> Option<u8> {
+    match c {
+        b'0'..=b'9' => Some(c - b'0'),
+        b'a'..=b'f' => Some(c - b'a' + 10),
+        b'A'..=b'F' => Some(c - b'A' + 10),
+        _ => None,
+    }
+}
+
+/// Parses an RFC 3339 timestamp into UTC.
+fn parse_rfc3339(text: &str) -> Option<DateTime<Utc>> {
+    DateTime::parse_from_rfc3339(text)
+        .ok()
+        .map(|t| t.with_timezone(&Utc))
+}
+
+/// A line's reception time and the index in the line where its hex starts.
+type LinePrefix = (Option<DateTime<Utc>>, usize);
+
+/// Length of the token at the start of `text`: up to a blank or `'|'`.
+fn token_len(text: &[u8]) -> usize {
+    text.iter()
+        .position(|&b| is_blank(b) || b == b'|')
+        .unwrap_or(text.len())
+}
+
+/// The optional leading timestamp of an ax25-hex line whose first non-blank byte is at
+/// `first`: RFC 3339 (`2018-08-22T13:48:22Z`; a single space may replace the `T`). Returns
+/// the timestamp and where the hex starts, or an error position in the line and a reason.
+fn line_prefix(line: &[u8], first: usize) -> Result<LinePrefix, (usize, String)> {
+    let rest = line.get(first..).unwrap_or_default();
+    let mut len = token_len(rest);
+    let token = rest.get(..len).unwrap_or_default();
+    if token.is_empty() || token.iter().all(u8::is_ascii_hexdigit) {
+        return Ok((None, first));
+    }
+    let text = |bytes: &[u8]| std::str::from_utf8(bytes).ok().map(str::to_owned);
+    let mut parsed = text(token).as_deref().and_then(parse_rfc3339);
+    if parsed.is_none() && rest.get(len) == Some(&b' ') {
+        // "date time": join the two tokens with 'T'.
+        let time = rest.get(len + 1..).unwrap_or_default();
+        let time = time.get(..token_len(time)).unwrap_or_default();
+        if let (Some(date), Some(time)) = (text(token), text(time)) {
+            parsed = parse_rfc3339(&format!("{date}T{time}"));
+            if parsed.is_some() {
+                len += 1 + time.len();
+            }
+        }
+    }
+    let Some(received) = parsed else {
+        let looks_like_time = token.first().is_some_and(u8::is_ascii_digit)
+            && token.iter().any(|&b| b == b'-' || b == b':');
+        if looks_like_time {
+            return Err((
+                first,
+                format!(
+                    "bad RFC 3339 timestamp '{}'",
+                    String::from_utf8_lossy(token)
+                ),
+            ));
+        }
+        // Not a timestamp: let the hex parser name the first bad character.
+        return Ok((None, first));
+    };
+    let skip_blanks = |mut at: usize| {
+        while line.get(at).is_some_and(|&b| is_blank(b)) {
+            at += 1;
+        }
+        at
+    };
+    let mut at = skip_blanks(first + len);
+    if line.get(at) == Some(&b'|') {
+        at = skip_blanks(at + 1);
+    }
+    Ok((Some(received), at))
+}
+
+/// Splits an ax25-hex upload (see [`split_frames`]).
+fn split_hex_lines(body: &[u8]) -> Result<Vec<RawFrame>, UploadError> {
+    let mut frames = Vec::new();
+    // A UTF-8 byte-order mark is not content.
+    let start = if body.starts_with(&[0xEF, 0xBB, 0xBF]) {
+        3
+    } else {
+        0
+    };
+    let text = body.get(start..).unwrap_or_default();
+    let mut line_start = start;
+    for (line_index, raw_line) in text.split(|&b| b == b'\n').enumerate() {
+        let line_no = line_index + 1;
+        let this_start = line_start;
+        line_start += raw_line.len() + 1;
+        let line = raw_line.strip_suffix(b"\r").unwrap_or(raw_line);
+        let Some(first) = line.iter().position(|&b| !is_blank(b)) else {
+            continue; // blank line
+        };
+        if line.get(first) == Some(&b'#') {
+            continue; // comment
+        }
+        let error = |at: usize, reason: String| UploadError {
+            line: Some(line_no),
+            byte: Some(this_start + at),
+            frame: Some(frames.len()),
+            reason: format!("{reason} at column {}", at + 1),
+        };
+        let (received, hex_start) = line_prefix(line, first).map_err(|(at, r)| error(at, r))?;
+        let hex = line.get(hex_start..).unwrap_or_default();
+        let bytes = parse_hex(hex).map_err(|e| error(hex_start + e.at, e.reason))?;
+        if bytes.is_empty() {
+            return Err(error(
+                hex_start,
+                "no hex frame after the timestamp".to_string(),
+            ));
+        }
+        push_frame(&mut frames, received, bytes, this_start + hex_start).map_err(|e| {
+            UploadError {
+                line: Some(line_no),
+                ..e
+            }
+        })?;
+    }
+    Ok(frames)
+}
+
+// ---------------------------------------------------------------------------------------------
+// KISS
+// ---------------------------------------------------------------------------------------------
+
+/// Splits a KISS stream (see [`split_frames`]).
+fn split_kiss(body: &[u8]) -> Result<Vec<RawFrame>, UploadError> {
+    let mut frames = Vec::new();
+    let mut start = 0;
+    for (i, &b) in body.iter().enumerate() {
+        if b != FEND {
+            continue;
+        }
+        let chunk = body.get(start..i).unwrap_or_default();
+        if !chunk.is_empty() {
+            kiss_chunk(chunk, start, &mut frames)?;
+        }
+        start = i + 1;
+    }
+    if start < body.len() {
+        return Err(UploadError {
+            line: None,
+            byte: Some(start),
+            frame: Some(frames.len()),
+            reason: format!("truncated KISS frame at byte {start} (no closing FEND)"),
+        });
+    }
+    Ok(frames)
+}
+
+/// Unescapes the bytes between two FENDs (starting at body offset `start`) and keeps the
+/// frame if its command byte is a port-0 data frame.
+fn kiss_chunk(chunk: &[u8], start: usize, frames: &mut Vec<RawFrame>) -> Result<(), UploadError> {
+    let mut out = Vec::with_capacity(chunk.len());
+    let mut iter = chunk.iter().enumerate();
+    while let Some((i, &b)) = iter.next() {
+        if b != FESC {
+            out.push(b);
+            continue;
+        }
+        let at = start + i;
+        let after = match iter.next() {
+            Some((_, &TFEND)) => {
+                out.push(FEND);
+                continue;
+            }
+            Some((_, &TFESC)) => {
+                out.push(FESC);
+                continue;
+            }
+            Some((_, &other)) => format!("0x{other:02x}"),
+            None => "FEND".to_string(),
+        };
+        return Err(UploadError {
+            line: None,
+            byte: Some(at),
+            frame: Some(frames.len()),
+            reason: format!(
+                "FESC at byte {at} followed by {after}, not TFEND (0xdc) or TFESC (0xdd)"
+            ),
+        });
+    }
+    match out.split_first() {
+        Some((&KISS_DATA_PORT0, data)) => push_frame(frames, None, data.to_vec(), start + 1),
+        _ => Ok(()), // another command or port: not a frame for us
+    }
+}
+
+/// KISS-wraps one frame: FEND, command byte 0x00 (data, port 0), the frame with FEND and FESC
+/// escaped, FEND.
+pub fn kiss_wrap(frame: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(frame.len() + 4);
+    out.push(FEND);
+    out.push(KISS_DATA_PORT0);
+    for &b in frame {
+        match b {
+            FEND => out.extend_from_slice(&[FESC, TFEND]),
+            FESC => out.extend_from_slice(&[FESC, TFESC]),
+            _ => out.push(b),
+        }
+    }
+    out.push(FEND);
+    out
+}
+
+// ---------------------------------------------------------------------------------------------
+// SatNOGS
+// ---------------------------------------------------------------------------------------------
+
+/// Splits a SatNOGS upload (see [`split_frames`]).
+fn split_satnogs(body: &[u8]) -> Result<Vec<RawFrame>, UploadError> {
+    let first = body.iter().position(|b| !b.is_ascii_whitespace());
+    match first {
+        Some(open) if body.get(open) == Some(&b'[') => split_satnogs_json(body, open),
+        _ if body.is_empty() => Ok(Vec::new()),
+        _ => {
+            let mut frames = Vec::new();
+            push_frame(&mut frames, None, body.to_vec(), 0)?;
+            Ok(frames)
+        }
+    }
+}
+
+/// 1-based line of byte `at` in `body`.
+fn line_of(body: &[u8], at: usize) -> usize {
+    let end = at.min(body.len());
+    body.get(..end)
+        .unwrap_or_default()
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
+/// Offset in `text` of serde_json's 1-based (line, column) error position.
+fn offset_of(text: &[u8], line: usize, column: usize) -> usize {
+    let mut line_start = 0;
+    let mut current = 1;
+    for (i, &b) in text.iter().enumerate() {
+        if current >= line {
+            break;
+        }
+        if b == b'\n' {
+            current += 1;
+            line_start = i + 1;
+        }
+    }
+    line_start
+        .saturating_add(column.saturating_sub(1))
+        .min(text.len())
+}
+
+/// First non-whitespace index at or after `at`.
+fn skip_ws(body: &[u8], mut at: usize) -> usize {
+    while body.get(at).is_some_and(u8::is_ascii_whitespace) {
+        at += 1;
+    }
+    at
+}
+
+/// Parses a SatNOGS DB JSON export whose `'['` is at `open`, one element at a time so that
+/// errors name the array index and byte.
+fn split_satnogs_json(body: &[u8], open: usize) -> Result<Vec<RawFrame>, UploadError> {
+    let mut frames = Vec::new();
+    let error = |at: usize, index: Option<usize>, reason: String| UploadError {
+        line: Some(line_of(body, at)),
+        byte: Some(at),
+        frame: index,
+        reason,
+    };
+    let mut at = skip_ws(body, open + 1);
+    if body.get(at) == Some(&b']') {
+        at += 1;
+    } else {
+        let mut index = 0;
+        loop {
+            let rest = body.get(at..).unwrap_or_default();
+            let mut stream = serde_json::Deserializer::from_slice(rest).into_iter::<Value>();
+            let element = match stream.next() {
+                Some(Ok(value)) => value,
+                Some(Err(e)) => {
+                    let message = e.to_string();
+                    let message = message
+                        .rsplit_once(" at line ")
+                        .map_or(message.as_str(), |(m, _)| m);
+                    let pos = at + offset_of(rest, e.line(), e.column());
+                    return Err(error(
+                        pos,
+                        Some(index),
+                        format!("JSON element {index}: bad JSON: {message}"),
+                    ));
+                }
+                None => {
+                    return Err(error(
+                        body.len(),
+                        Some(index),
+                        "unterminated JSON array".to_string(),
+                    ))
+                }
+            };
+            let element_start = skip_ws(body, at);
+            let end = at + stream.byte_offset();
+            let (bytes, received) = satnogs_element(&element, index)
+                .map_err(|reason| error(element_start, Some(index), reason))?;
+            push_frame(&mut frames, received, bytes, element_start).map_err(|e| UploadError {
+                line: Some(line_of(body, element_start)),
+                ..e
+            })?;
+            index += 1;
+            at = skip_ws(body, end);
+            match body.get(at) {
+                Some(b',') => at += 1,
+                Some(b']') => {
+                    at += 1;
+                    break;
+                }
+                Some(&other) => {
+                    return Err(error(
+                        at,
+                        Some(index),
+                        format!(
+                            "expected ',' or ']' after JSON element {}, found {}",
+                            index - 1,
+                            show_byte(other)
+                        ),
+                    ))
+                }
+                None => {
+                    return Err(error(
+                        at,
+                        Some(index),
+                        "unterminated JSON array".to_string(),
+                    ))
+                }
+            }
+        }
+    }
+    let trailing = skip_ws(body, at);
+    if trailing < body.len() {
+        return Err(error(
+            trailing,
+            None,
+            "unexpected data after the JSON array".to_string(),
+        ));
+    }
+    Ok(frames)
+}
+
+/// The frame bytes and reception time of one SatNOGS DB export element.
+fn satnogs_element(
+    element: &Value,
+    index: usize,
+) -> Result<(Vec<u8>, Option<DateTime<Utc>>), String> {
+    let Some(object) = element.as_object() else {
+        return Err(format!("JSON element {index} is not an object"));
+    };
+    let hex = match object.get("frame") {
+        Some(Value::String(hex)) => hex,
+        Some(_) => return Err(format!("JSON element {index}: \"frame\" is not a string")),
+        None => return Err(format!("JSON element {index}: missing \"frame\"")),
+    };
+    let bytes = parse_hex(hex.as_bytes()).map_err(|e| {
+        format!(
+            "JSON element {index}: \"frame\": {} at character {}",
+            e.reason,
+            e.at + 1
+        )
+    })?;
+    if bytes.is_empty() {
+        return Err(format!("JSON element {index}: \"frame\" is empty"));
+    }
+    let received = match object.get("timestamp") {
+        None | Some(Value::Null) => None,
+        Some(Value::String(text)) => Some(parse_rfc3339(text).ok_or_else(|| {
+            format!("JSON element {index}: \"timestamp\" {text:?} is not RFC 3339")
+        })?),
+        Some(_) => {
+            return Err(format!(
+                "JSON element {index}: \"timestamp\" is not a string"
+            ))
+        }
+    };
+    Ok((bytes, received))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Decoding
+// ---------------------------------------------------------------------------------------------
+
+/// What one frame decoded to.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Decoded {
+    /// 0x4217 with non-zero sensors: a telemetry sample (spec §4).
+    ExtendedBeacon {
+        /// Source callsign, `-SSID` appended when non-zero (e.g. `"RS13S-1"`).
+        source: String,
+        /// Destination callsign (e.g. `"R2ANF"`).
+        destination: String,
+        /// `mag_x_nT`, `mag_y_nT`, `mag_z_nT` (body frame, nT).
+        mag_nt: [f64; 3],
+        /// `ang_vel_x_dps`, `ang_vel_y_dps`, `ang_vel_z_dps` (deg/s).
+        ang_vel_dps: [f64; 3],
+        /// `telemetry_time_s`: onboard clock, Unix seconds (spec §6.7).
+        telemetry_time_s: i64,
+        /// Every body field of spec §4 by name.
+        fields: Map<String, Value>,
+    },
+    /// 0x4217 whose magnetometer and angular-velocity fields are all zero (sensors not
+    /// running, spec §6.10): reported, not a sample.
+    AllZeroSensors {
+        /// Source callsign, `-SSID` appended when non-zero.
+        source: String,
+        /// Destination callsign.
+        destination: String,
+        /// Every body field of spec §4 by name.
+        fields: Map<String, Value>,
+    },
+    /// 0x4216 housekeeping beacon (spec §3).
+    Beacon {
+        /// Source callsign, `-SSID` appended when non-zero.
+        source: String,
+        /// Destination callsign.
+        destination: String,
+        /// Every body field of spec §3 by name, plus the named flag bits of §3.1 as 0/1.
+        fields: Map<String, Value>,
+    },
+}
+
+/// Why a frame failed; `byte` is the offset within the frame.
+#[derive(Debug, Clone, PartialEq, thiserror::Error, serde::Serialize)]
+#[error("byte {byte}: {reason}")]
+pub struct FrameError {
+    /// 0-based offset in the frame of the offending byte (or the frame length if it is short).
+    pub byte: usize,
+    /// What is wrong.
+    pub reason: String,
+}
+
+impl FrameError {
+    fn new(byte: usize, reason: impl Into<String>) -> Self {
+        Self {
+            byte,
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Wire type of a body field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Ty {
+    U8,
+    I8,
+    U16,
+    I16,
+    U32,
+    I32,
+    F32,
+}
+
+impl Ty {
+    /// Size in bytes.
+    const fn size(self) -> usize {
+        match self {
+            Ty::U8 | Ty::I8 => 1,
+            Ty::U16 | Ty::I16 => 2,
+            Ty::U32 | Ty::I32 | Ty::F32 => 4,
+        }
+    }
+}
+
+/// One row of a spec field table: name, offset within the body, type.
+struct Field {
+    name: &'static str,
+    offset: usize,
+    ty: Ty,
+}
+
+/// Shorthand for a [`Field`] table row.
+const fn f(name: &'static str, offset: usize, ty: Ty) -> Field {
+    Field { name, offset, ty }
+}
+
+/// Spec §3: message 0x4216, beacon, 66-byte body. Names and units as in the spec table.
+const BEACON_FIELDS: &[Field] = &[
+    f("solar_panel1_voltage_mV", 0, Ty::U16),
+    f("solar_panel2_voltage_mV", 2, Ty::U16),
+    f("solar_panel3_voltage_mV", 4, Ty::U16),
+    f("solar_panel1_current_mA", 6, Ty::U16),
+    f("solar_panel2_current_mA", 8, Ty::U16),
+    f("solar_panel3_current_mA", 10, Ty::U16),
+    f("battery_current_mA", 12, Ty::I16),
+    f("channel1_current_mA", 14, Ty::U16),
+    f("channel2_current_mA", 16, Ty::U16),
+    f("channel3_current_mA", 18, Ty::U16),
+    f("channel4_current_mA", 20, Ty::U16),
+    f("battery_temp1_degC", 22, Ty::I16),
+    f("battery_temp2_degC", 24, Ty::I16),
+    f("battery_temp3_degC", 26, Ty::I16),
+    f("battery_temp4_degC", 28, Ty::I16),
+    f("pss_flags1", 30, Ty::U8),
+    f("pss_flags2", 31, Ty::U8),
+    f("pss_flags3", 32, Ty::U8),
+    f("reserved1", 33, Ty::U8),
+    f("battery_voltage_mV", 34, Ty::I16),
+    f("pss_telemetry_number", 36, Ty::U32),
+    f("pss_time_s", 40, Ty::I32),
+    f("pss_reset_count", 44, Ty::U8),
+    f("pss_status_flags", 45, Ty::U8),
+    f("uhf_amp_temp_degC", 46, Ty::I8),
+    f("uhf_temp_degC", 47, Ty::I8),
+    f("rssi_rx_dBm", 48, Ty::I8),
+    f("rssi_idle_dBm", 49, Ty::I8),
+    f("forward_power_dBm", 50, Ty::I8),
+    f("reflected_power_dBm", 51, Ty::I8),
+    f("uhf_reset_count", 52, Ty::U8),
+    f("uhf_status_flags", 53, Ty::U8),
+    f("uhf_time_s", 54, Ty::I32),
+    f("uptime_s", 58, Ty::U32),
+    f("uhf_current_mA", 62, Ty::U16),
+    f("uhf_voltage_mV", 64, Ty::I16),
+];
+
+/// Spec §3.1: named beacon flag bits as (name, body offset, mask), read **LSB-first** as the
+/// schema's bit offsets say. UNCONFIRMED: third-party decoders read them MSB-first; the raw
+/// bytes `pss_flags1..3` are kept as well.
+const BEACON_FLAGS: &[(&str, usize, u8)] = &[
+    ("uab_crit", 30, 0x01),
+    ("uab_min", 30, 0x02),
+    ("heater2_manual", 30, 0x04),
+    ("heater1_manual", 30, 0x08),
+    ("heater2_on", 30, 0x10),
+    ("heater1_on", 30, 0x20),
+    ("tab_max", 30, 0x40),
+    ("tab_min", 30, 0x80),
+    ("channel4_on", 31, 0x01),
+    ("channel3_on", 31, 0x02),
+    ("channel2_on", 31, 0x04),
+    ("channel1_on", 31, 0x08),
+    ("channel4_current_limit", 31, 0x10),
+    ("channel3_current_limit", 31, 0x20),
+    ("channel2_current_limit", 31, 0x40),
+    ("channel1_current_limit", 31, 0x80),
+    ("charger", 32, 0x80),
+];
+
+/// Spec §3.1: the 7 reserved bits of body byte 32 (`reserved0`).
+const BEACON_RESERVED0: (usize, u8) = (32, 0x7F);
+
+/// Spec §4: message 0x4217, extended beacon, 81-byte body. Names and units as in the spec.
+const EXTENDED_FIELDS: &[Field] = &[
+    f("board_temp_degC", 0, Ty::I16),
+    f("mag_x_nT", 2, Ty::F32),
+    f("mag_y_nT", 6, Ty::F32),
+    f("mag_z_nT", 10, Ty::F32),
+    f("ang_vel_x_dps", 14, Ty::F32),
+    f("ang_vel_y_dps", 18, Ty::F32),
+    f("ang_vel_z_dps", 22, Ty::F32),
+    f("reset_count", 26, Ty::U8),
+    f("last_reset_reason", 27, Ty::U8),
+    f("status_flags", 28, Ty::U8),
+    f("telemetry_time_s", 29, Ty::I32),
+    f("payload_flags", 33, Ty::U8),
+    f("payload_telemetry_time_s", 34, Ty::I32),
+    f("payload_board_temp_raw", 38, Ty::I16),
+    f("payload_cpu_temp_raw", 40, Ty::I16),
+    f("payload_current1_raw", 42, Ty::U16),
+    f("payload_current2_raw", 44, Ty::U16),
+    f("payload_reset_count", 46, Ty::U8),
+    f("payload_reset_time_s", 47, Ty::I32),
+    f("ch1_count_rate", 51, Ty::U16),
+    f("ch2_count_rate", 53, Ty::U16),
+    f("ch3_count_rate", 55, Ty::U16),
+    f("ch4_count_rate", 57, Ty::U16),
+    f("ch5_count_rate", 59, Ty::U16),
+    f("ch6_count_rate", 61, Ty::U16),
+    f("seg1_ptr_end", 63, Ty::U16),
+    f("seg1_ptr_write", 65, Ty::U16),
+    f("seg2_ptr_end", 67, Ty::U16),
+    f("seg2_ptr_write", 69, Ty::U16),
+    f("seg3_ptr_end", 71, Ty::U16),
+    f("seg3_ptr_write", 73, Ty::U16),
+    f("last_event_ch1_1", 75, Ty::U8),
+    f("last_event_ch1_2", 76, Ty::U8),
+    f("last_event_ch1_3", 77, Ty::U8),
+    f("last_event_ch2_1", 78, Ty::U8),
+    f("last_event_ch2_2", 79, Ty::U8),
+    f("last_event_ch2_3", 80, Ty::U8),
+];
+
+/// Extended-beacon magnetometer field names (spec §4).
+const MAG_FIELDS: [&str; 3] = ["mag_x_nT", "mag_y_nT", "mag_z_nT"];
+/// Extended-beacon angular-velocity field names (spec §4).
+const ANG_VEL_FIELDS: [&str; 3] = ["ang_vel_x_dps", "ang_vel_y_dps", "ang_vel_z_dps"];
+
+/// `N` bytes at `offset`, if the slice holds them.
+fn take<const N: usize>(bytes: &[u8], offset: usize) -> Option<[u8; N]> {
+    bytes.get(offset..offset.checked_add(N)?)?.try_into().ok()
+}
+
+/// Little-endian u16 at frame offset `offset`.
+fn frame_u16(frame: &[u8], offset: usize) -> Result<u16, FrameError> {
+    take::<2>(frame, offset)
+        .map(u16::from_le_bytes)
+        .ok_or_else(|| FrameError::new(frame.len(), "frame ends inside the info header"))
+}
+
+/// Decodes one body field (spec §3, §4) to a JSON value; floats must be finite.
+fn read_field(body: &[u8], field: &Field) -> Result<Value, FrameError> {
+    let at = BODY_OFFSET + field.offset;
+    let short = || FrameError::new(at, format!("frame ends inside field {}", field.name));
+    let raw = field
+        .offset
+        .checked_add(field.ty.size())
+        .and_then(|end| body.get(field.offset..end))
+        .ok_or_else(short)?;
+    let value = match field.ty {
+        Ty::U8 => take::<1>(raw, 0).map(|b| Value::from(u8::from_le_bytes(b))),
+        Ty::I8 => take::<1>(raw, 0).map(|b| Value::from(i8::from_le_bytes(b))),
+        Ty::U16 => take::<2>(raw, 0).map(|b| Value::from(u16::from_le_bytes(b))),
+        Ty::I16 => take::<2>(raw, 0).map(|b| Value::from(i16::from_le_bytes(b))),
+        Ty::U32 => take::<4>(raw, 0).map(|b| Value::from(u32::from_le_bytes(b))),
+        Ty::I32 => take::<4>(raw, 0).map(|b| Value::from(i32::from_le_bytes(b))),
+        Ty::F32 => {
+            let x = take::<4>(raw, 0)
+                .map(f32::from_le_bytes)
+                .ok_or_else(short)?;
+            if x.is_nan() {
+                return Err(FrameError::new(at, format!("{} is NaN", field.name)));
+            }
+            if x.is_infinite() {
+                return Err(FrameError::new(at, format!("{} is infinite", field.name)));
+            }
+            Number::from_f64(f64::from(x)).map(Value::Number)
+        }
+    };
+    value.ok_or_else(short)
+}
+
+/// Decodes every field of a spec table into a map.
+fn read_fields(body: &[u8], table: &[Field]) -> Result<Map<String, Value>, FrameError> {
+    let mut fields = Map::new();
+    for field in table {
+        fields.insert(field.name.to_string(), read_field(body, field)?);
+    }
+    Ok(fields)
+}
+
+/// A decoded numeric field as f64 (the field is always present after [`read_fields`]).
+fn field_f64(fields: &Map<String, Value>, name: &str) -> Result<f64, FrameError> {
+    fields
+        .get(name)
+        .and_then(Value::as_f64)
+        .ok_or_else(|| FrameError::new(BODY_OFFSET, format!("field {name} missing")))
+}
+
+/// Decodes one 7-byte AX.25 address at frame offset `start` (spec §1 "AX.25 address field"):
+/// callsign bytes are ASCII shifted left by one (uppercase letters and digits, padded with
+/// trailing spaces); the SSID byte holds the SSID in bits 1–4 and the extension bit in bit 0,
+/// which must be `last`. Returns `"CALL"` or `"CALL-SSID"`.
+fn decode_address(frame: &[u8], start: usize, last: bool) -> Result<String, FrameError> {
+    let what = if last { "source" } else { "destination" };
+    let bytes: [u8; 7] = take(frame, start)
+        .ok_or_else(|| FrameError::new(frame.len(), format!("frame ends inside {what}")))?;
+    let [c0, c1, c2, c3, c4, c5, ssid_byte] = bytes;
+    let mut callsign = String::with_capacity(6);
+    let mut padding = false;
+    for (i, b) in [c0, c1, c2, c3, c4, c5].into_iter().enumerate() {
+        let at = start + i;
+        let c = b >> 1;
+        if b & 1 != 0 {
+            return Err(FrameError::new(
+                at,
+                format!("{what} callsign byte 0x{b:02x} has bit 0 set"),
+            ));
+        }
+        if c == b' ' {
+            padding = true;
+        } else if c.is_ascii_uppercase() || c.is_ascii_digit() {
+            if padding {
+                return Err(FrameError::new(
+                    at,
+                    format!("{what} callsign has a space inside"),
+                ));
+            }
+            callsign.push(char::from(c));
+        } else {
+            return Err(FrameError::new(
+                at,
+                format!("{what} callsign byte 0x{b:02x} is not a letter, digit or space"),
+            ));
+        }
+    }
+    if callsign.is_empty() {
+        return Err(FrameError::new(start, format!("{what} callsign is empty")));
+    }
+    let extension = ssid_byte & 1 == 1;
+    if extension != last {
+        let reason = if last {
+            "source address extension bit is 0: digipeater addresses are not supported"
+        } else {
+            "destination address extension bit is 1: the address field needs two addresses"
+        };
+        return Err(FrameError::new(start + 6, reason));
+    }
+    let ssid = (ssid_byte >> 1) & 0x0F;
+    if ssid != 0 {
+        callsign.push('-');
+        callsign.push_str(&ssid.to_string());
+    }
+    Ok(callsign)
+}
+
+/// Decodes one AX.25 frame (no flags, no FCS) per the spec.
+///
+/// Validates, in order (spec §1, §2): length ≥ 24; destination and source address (exactly
+/// two, no digipeaters, valid callsign characters); control `0x00`; PID `0xF0`; the info
+/// header's message id (`0x4216` or `0x4217`, else "unknown message id 0x...."),
+/// `sender_addr` = 2 and `receiver_addr` = 1, body length (66 / 81 for the id); and an exact
+/// frame length of 24 + body length. NaN or infinite floats in the extended beacon are an
+/// error naming the field. `fields` holds every body field by its spec name with unit suffix
+/// (§3, §4 tables), numbers as JSON numbers, flag bytes as integers; a beacon also gets the
+/// §3.1 flag bits as 0/1 integers (LSB-first, unconfirmed) and `reserved0`.
+pub fn decode_frame(frame: &[u8]) -> Result<Decoded, FrameError> {
+    if frame.len() < BODY_OFFSET {
+        return Err(FrameError::new(
+            frame.len(),
+            format!(
+                "frame is {} bytes; the AX.25 and info headers need {BODY_OFFSET}",
+                frame.len()
+            ),
+        ));
+    }
+    let destination = decode_address(frame, 0, false)?;
+    let source = decode_address(frame, SOURCE_OFFSET, true)?;
+    match frame.get(CONTROL_OFFSET) {
+        Some(&CONTROL_I_FRAME) => {}
+        other => {
+            return Err(FrameError::new(
+                CONTROL_OFFSET,
+                format!("control byte {other:02x?}, expected 0x00"),
+            ))
+        }
+    }
+    match frame.get(PID_OFFSET) {
+        Some(&PID_NO_LAYER3) => {}
+        other => {
+            return Err(FrameError::new(
+                PID_OFFSET,
+                format!("PID {other:02x?}, expected 0xf0"),
+            ))
+        }
+    }
+    let msg_id = frame_u16(frame, INFO_OFFSET)?;
+    let (expected_body, table) = match msg_id {
+        MSG_BEACON => (BEACON_BODY_LEN, BEACON_FIELDS),
+        MSG_EXTENDED_BEACON => (EXTENDED_BODY_LEN, EXTENDED_FIELDS),
+        other => {
+            return Err(FrameError::new(
+                INFO_OFFSET,
+                format!("unknown message id 0x{other:04x}"),
+            ))
+        }
+    };
+    let sender = frame_u16(frame, INFO_OFFSET + 2)?;
+    if sender != SENDER_ADDR {
+        return Err(FrameError::new(
+            INFO_OFFSET + 2,
+            format!("sender_addr {sender}, expected {SENDER_ADDR}"),
+        ));
+    }
+    let receiver = frame_u16(frame, INFO_OFFSET + 4)?;
+    if receiver != RECEIVER_ADDR {
+        return Err(FrameError::new(
+            INFO_OFFSET + 4,
+            format!("receiver_addr {receiver}, expected {RECEIVER_ADDR}"),
+        ));
+    }
+    let body_len = usize::from(frame_u16(frame, INFO_OFFSET + 6)?);
+    if body_len != expected_body {
+        return Err(FrameError::new(
+            INFO_OFFSET + 6,
+            format!("body length {body_len}, message 0x{msg_id:04x} has {expected_body}"),
+        ));
+    }
+    let total = BODY_OFFSET + body_len;
+    if frame.len() < total {
+        return Err(FrameError::new(
+            frame.len(),
+            format!(
+                "frame truncated: {} bytes, message 0x{msg_id:04x} needs {total}",
+                frame.len()
+            ),
+        ));
+    }
+    if frame.len() > total {
+        return Err(FrameError::new(
+            total,
+            format!("{} unexpected bytes after the body", frame.len() - total),
+        ));
+    }
+    let body = frame
+        .get(BODY_OFFSET..total)
+        .ok_or_else(|| FrameError::new(frame.len(), "frame truncated"))?;
+    let mut fields = read_fields(body, table)?;
+
+    if msg_id == MSG_BEACON {
+        for &(name, offset, mask) in BEACON_FLAGS {
+            let bit = body.get(offset).map_or(0, |b| u8::from(b & mask != 0));
+            fields.insert(name.to_string(), Value::from(bit));
+        }
+        let (offset, mask) = BEACON_RESERVED0;
+        let reserved0 = body.get(offset).map_or(0, |b| b & mask);
+        fields.insert("reserved0".to_string(), Value::from(reserved0));
+        return Ok(Decoded::Beacon {
+            source,
+            destination,
+            fields,
+        });
+    }
+
+    let mut mag_nt = [0.0; 3];
+    for (slot, name) in mag_nt.iter_mut().zip(MAG_FIELDS) {
+        *slot = field_f64(&fields, name)?;
+    }
+    let mut ang_vel_dps = [0.0; 3];
+    for (slot, name) in ang_vel_dps.iter_mut().zip(ANG_VEL_FIELDS) {
+        *slot = field_f64(&fields, name)?;
+    }
+    if mag_nt.iter().chain(&ang_vel_dps).all(|&x| x == 0.0) {
+        return Ok(Decoded::AllZeroSensors {
+            source,
+            destination,
+            fields,
+        });
+    }
+    let telemetry_time_s = fields
+        .get("telemetry_time_s")
+        .and_then(Value::as_i64)
+        .ok_or_else(|| FrameError::new(BODY_OFFSET + 29, "field telemetry_time_s missing"))?;
+    Ok(Decoded::ExtendedBeacon {
+        source,
+        destination,
+        mag_nt,
+        ang_vel_dps,
+        telemetry_time_s,
+        fields,
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Encoding
+// ---------------------------------------------------------------------------------------------
+
+/// Appends a 7-byte AX.25 address (spec §1) for `"CALL"` or `"CALL-SSID"`. Best effort, never
+/// fails: the callsign is uppercased, characters other than letters and digits are dropped,
+/// it is cut to 6 characters and padded with spaces; an SSID that is not 0–15 encodes as 0.
+/// Reserved bits 5–6 are set, C/H is 0, the extension bit is `last`.
+fn encode_address(out: &mut Vec<u8>, address: &str, last: bool) {
+    let (callsign, ssid) = match address.rsplit_once('-') {
+        Some((call, ssid)) => (call, ssid.parse::<u8>().ok().filter(|&s| s <= 15)),
+        None => (address, Some(0)),
+    };
+    let ssid = ssid.unwrap_or(0);
+    let mut chars: Vec<u8> = callsign
+        .bytes()
+        .map(|b| b.to_ascii_uppercase())
+        .filter(|b| b.is_ascii_uppercase() || b.is_ascii_digit())
+        .take(6)
+        .collect();
+    chars.resize(6, b' ');
+    out.extend(chars.iter().map(|&c| c << 1));
+    out.push(0x60 | (ssid << 1) | u8::from(last));
+}
+
+/// Builds an extended-beacon frame (spec §1, §2, §4; the inverse of [`decode_frame`] for
+/// `0x4217`), used by tests and by the demo data: destination and source addresses (callsigns
+/// with optional SSIDs like `"RS13S-1"`, `"R2ANF"`; see the address rules below), control
+/// `0x00`, PID `0xF0`, info header `17 42 02 00 01 00 51 00`, and an 81-byte body with
+/// `mag_x/y/z_nT`, `ang_vel_x/y/z_dps` and `telemetry_time_s` set, every other field zero.
+///
+/// Callsigns are uppercased, stripped to letters and digits and cut to 6 characters; an SSID
+/// outside 0–15 encodes as 0. The result is always 105 bytes.
+pub fn encode_extended_beacon(
+    source: &str,
+    destination: &str,
+    mag_nt: [f32; 3],
+    ang_vel_dps: [f32; 3],
+    telemetry_time_s: i32,
+) -> Vec<u8> {
+    let mut out = Vec::with_capacity(BODY_OFFSET + EXTENDED_BODY_LEN);
+    encode_address(&mut out, destination, false);
+    encode_address(&mut out, source, true);
+    out.push(CONTROL_I_FRAME);
+    out.push(PID_NO_LAYER3);
+    for word in [
+        MSG_EXTENDED_BEACON,
+        SENDER_ADDR,
+        RECEIVER_ADDR,
+        EXTENDED_BODY_LEN as u16,
+    ] {
+        out.extend_from_slice(&word.to_le_bytes());
+    }
+    let mut body = [0u8; EXTENDED_BODY_LEN];
+    let mut put = |offset: usize, bytes: [u8; 4]| {
+        if let Some(slot) = body.get_mut(offset..offset + 4) {
+            slot.copy_from_slice(&bytes);
+        }
+    };
+    // Offsets from the spec §4 table.
+    let [mag_x, mag_y, mag_z] = mag_nt;
+    let [ang_x, ang_y, ang_z] = ang_vel_dps;
+    put(2, mag_x.to_le_bytes());
+    put(6, mag_y.to_le_bytes());
+    put(10, mag_z.to_le_bytes());
+    put(14, ang_x.to_le_bytes());
+    put(18, ang_y.to_le_bytes());
+    put(22, ang_z.to_le_bytes());
+    put(29, telemetry_time_s.to_le_bytes());
+    out.extend_from_slice(&body);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The six frames of SatNOGS observation 219992 (spec §5), in file order:
+    /// `data_219992_2018-08-22T13-46-52` … `T13-50-22`, hex from `xxd -p`.
+    const FRAME_13_46_52: &str =
+        "a464829c8c4060a4a66266a6406300f0174202000100510000000000000000000000000000000000\
+        00000000000000000000000000000000000000000000000000000000000000000000000000000000\
+        00000000000000000000000000000000000000000000000000";
+    const FRAME_13_47_22: &str =
+        "a464829c8c4060a4a66266a6406300f0174202000100510000000000000000000000000000000000\
+        00000000000000000000000000000000000000000000000000000000000000000000000000000000\
+        00000000000000000000000000000000000000000000000000";
+    const FRAME_13_48_22: &str =
+        "a464829c8c4060a4a66266a6406300f01642020001004200d914db14ea0c25000200950023000000\
+        0400000000000400040004000400002000001b1f7b2600003b0a195be80405058e811f0e680e3c0a\
+        195b702600001c00431f";
+    const FRAME_13_48_52: &str =
+        "a464829c8c4060a4a66266a6406300f016420200010042002615491252093c0002008e001b000100\
+        000002000000040004000400040000200000141f99260000590a195be804050586821f0e680e5a0a\
+        195b8e2600001c00431f";
+    const FRAME_13_49_22: &str =
+        "a464829c8c4060a4a66266a6406300f0174202000100510000000000000000000000000000000000\
+        00000000000000000000000000000000000000000000000000000000000000000000000000000000\
+        00000000000000000000000000000000000000000000000000";
+    const FRAME_13_50_22: &str =
+        "a464829c8c4060a4a66266a6406300f01642020001004200c9143814d10489000000880424000000\
+        000002000100050005000500050000200000141ff3260000b30a195be804060685821f0f680eb40a\
+        195be82600001d00481f";
+
+    const REAL_FRAMES: [&str; 6] = [
+        FRAME_13_46_52,
+        FRAME_13_47_22,
+        FRAME_13_48_22,
+        FRAME_13_48_52,
+        FRAME_13_49_22,
+        FRAME_13_50_22,
+    ];
+
+    fn hex(s: &str) -> Vec<u8> {
+        let clean: String = s.split_whitespace().collect();
+        match parse_hex(clean.as_bytes()) {
+            Ok(bytes) => bytes,
+            Err(e) => panic!("test hex: {} at {}", e.reason, e.at),
+        }
+    }
+
+    fn real_frames() -> Vec<Vec<u8>> {
+        REAL_FRAMES.iter().map(|s| hex(s)).collect()
+    }
+
+    fn fields_of(decoded: &Decoded) -> &Map<String, Value> {
+        match decoded {
+            Decoded::ExtendedBeacon { fields, .. }
+            | Decoded::AllZeroSensors { fields, .. }
+            | Decoded::Beacon { fields, .. } => fields,
+        }
+    }
+
+    fn int(fields: &Map<String, Value>, name: &str) -> i64 {
+        fields
+            .get(name)
+            .and_then(Value::as_i64)
+            .unwrap_or_else(|| panic!("no integer field {name}"))
+    }
+
+    /// Deterministic LCG (Knuth MMIX constants); no rand crate.
+    struct Lcg(u64);
+    impl Lcg {
+        fn next_u32(&mut self) -> u32 {
+            self.0 = self
+                .0
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (self.0 >> 32) as u32
+        }
+        fn below(&mut self, n: usize) -> usize {
+            self.next_u32() as usize % n.max(1)
+        }
+        fn byte(&mut self) -> u8 {
+            (self.next_u32() >> 24) as u8
+        }
+        fn bytes(&mut self, len: usize) -> Vec<u8> {
+            (0..len).map(|_| self.byte()).collect()
+        }
+        fn pick_from(&mut self, alphabet: &[u8], len: usize) -> Vec<u8> {
+            (0..len)
+                .map(|_| {
+                    alphabet
+                        .get(self.below(alphabet.len()))
+                        .copied()
+                        .unwrap_or(0)
+                })
+                .collect()
+        }
+    }
+
+    #[test]
+    fn real_frame_lengths_match_spec() {
+        let lengths: Vec<usize> = real_frames().iter().map(Vec::len).collect();
+        assert_eq!(lengths, [105, 105, 90, 90, 105, 90]);
+    }
+
+    #[test]
+    fn field_tables_are_contiguous_and_sum_to_body_length() {
+        for (table, len) in [
+            (BEACON_FIELDS, BEACON_BODY_LEN),
+            (EXTENDED_FIELDS, EXTENDED_BODY_LEN),
+        ] {
+            let mut next = 0;
+            for field in table {
+                assert_eq!(field.offset, next, "{}", field.name);
+                next += field.ty.size();
+            }
+            assert_eq!(next, len);
+        }
+    }
+
+    #[test]
+    fn real_frames_decode_to_three_beacons_and_three_all_zero() {
+        let decoded: Vec<Decoded> = real_frames()
+            .iter()
+            .map(|f| decode_frame(f).expect("real frame decodes"))
+            .collect();
+        let kinds: Vec<&str> = decoded
+            .iter()
+            .map(|d| match d {
+                Decoded::ExtendedBeacon { .. } => "extended",
+                Decoded::AllZeroSensors { .. } => "zero",
+                Decoded::Beacon { .. } => "beacon",
+            })
+            .collect();
+        assert_eq!(
+            kinds,
+            ["zero", "zero", "beacon", "beacon", "zero", "beacon"]
+        );
+        for d in &decoded {
+            let (Decoded::AllZeroSensors {
+                source,
+                destination,
+                ..
+            }
+            | Decoded::Beacon {
+                source,
+                destination,
+                ..
+            }
+            | Decoded::ExtendedBeacon {
+                source,
+                destination,
+                ..
+            }) = d;
+            assert_eq!(source, "RS13S-1");
+            assert_eq!(destination, "R2ANF");
+        }
+        // Spec §5 / §6.10: every extended-beacon field is 0 / 0.0.
+        for i in [0, 1, 4] {
+            let fields = fields_of(&decoded[i]);
+            assert_eq!(fields.len(), EXTENDED_FIELDS.len());
+            for (name, value) in fields {
+                assert_eq!(value.as_f64(), Some(0.0), "{name}");
+            }
+        }
+    }
+
+    #[test]
+    fn beacon_values_match_spec_section_5() {
+        let frames = real_frames();
+        let beacons: Vec<Decoded> = [2, 3, 5]
+            .iter()
+            .map(|&i| decode_frame(&frames[i]).expect("beacon decodes"))
+            .collect();
+        // (field, [A, B, C]) from the spec §5 table.
+        let expected: &[(&str, [i64; 3])] = &[
+            ("solar_panel1_voltage_mV", [5337, 5414, 5321]),
+            ("solar_panel2_voltage_mV", [5339, 4681, 5176]),
+            ("solar_panel3_voltage_mV", [3306, 2386, 1233]),
+            ("solar_panel1_current_mA", [37, 60, 137]),
+            ("solar_panel2_current_mA", [2, 2, 0]),
+            ("solar_panel3_current_mA", [149, 142, 1160]),
+            ("battery_current_mA", [35, 27, 36]),
+            ("channel1_current_mA", [0, 1, 0]),
+            ("channel2_current_mA", [4, 0, 0]),
+            ("channel3_current_mA", [0, 2, 2]),
+            ("channel4_current_mA", [0, 0, 1]),
+            ("battery_temp1_degC", [4, 4, 5]),
+            ("battery_temp2_degC", [4, 4, 5]),
+            ("battery_temp3_degC", [4, 4, 5]),
+            ("battery_temp4_degC", [4, 4, 5]),
+            ("pss_flags1", [0x00; 3]),
+            ("pss_flags2", [0x20; 3]),
+            ("pss_flags3", [0x00; 3]),
+            ("reserved1", [0; 3]),
+            ("battery_voltage_mV", [7963, 7956, 7956]),
+            ("pss_telemetry_number", [9851, 9881, 9971]),
+            ("pss_time_s", [1528367675, 1528367705, 1528367795]),
+            ("pss_reset_count", [232; 3]),
+            ("pss_status_flags", [4; 3]),
+            ("uhf_amp_temp_degC", [5, 5, 6]),
+            ("uhf_temp_degC", [5, 5, 6]),
+            ("rssi_rx_dBm", [-114, -122, -123]),
+            ("rssi_idle_dBm", [-127, -126, -126]),
+            ("forward_power_dBm", [31; 3]),
+            ("reflected_power_dBm", [14, 14, 15]),
+            ("uhf_reset_count", [104; 3]),
+            ("uhf_status_flags", [14; 3]),
+            ("uhf_time_s", [1528367676, 1528367706, 1528367796]),
+            ("uptime_s", [9840, 9870, 9960]),
+            ("uhf_current_mA", [28, 28, 29]),
+            ("uhf_voltage_mV", [8003, 8003, 8008]),
+        ];
+        assert_eq!(expected.len(), BEACON_FIELDS.len());
+        for (b, beacon) in beacons.iter().enumerate() {
+            let fields = fields_of(beacon);
+            for (name, values) in expected {
+                assert_eq!(int(fields, name), values[b], "beacon {b} {name}");
+            }
+            // §3.1: 0x20 in byte 31 is channel3_current_limit (LSB-first); all else false.
+            for &(name, _, _) in BEACON_FLAGS {
+                let want = i64::from(name == "channel3_current_limit");
+                assert_eq!(int(fields, name), want, "beacon {b} flag {name}");
+            }
+            assert_eq!(int(fields, "reserved0"), 0);
+            assert_eq!(
+                fields.len(),
+                BEACON_FIELDS.len() + BEACON_FLAGS.len() + 1,
+                "no other fields"
+            );
+            // §5 consistency: uhf_time_s - pss_time_s == 1.
+            assert_eq!(int(fields, "uhf_time_s") - int(fields, "pss_time_s"), 1);
+        }
+        // §5 consistency: counters grow by the reception interval (30 s, then 90 s).
+        for (from, to, dt) in [(0, 1, 30), (1, 2, 90)] {
+            for name in ["uptime_s", "pss_telemetry_number", "pss_time_s"] {
+                let a = int(fields_of(&beacons[from]), name);
+                let b = int(fields_of(&beacons[to]), name);
+                assert_eq!(b - a, dt, "{name}");
+            }
+        }
+    }
+
+    #[test]
+    fn decoded_serializes_with_kind_tag() {
+        let frames = real_frames();
+        let beacon =
+            serde_json::to_value(decode_frame(&frames[2]).expect("decodes")).expect("serializes");
+        assert_eq!(beacon["kind"], "beacon");
+        assert_eq!(beacon["source"], "RS13S-1");
+        assert_eq!(beacon["fields"]["battery_voltage_mV"], 7963);
+        let zero =
+            serde_json::to_value(decode_frame(&frames[0]).expect("decodes")).expect("serializes");
+        assert_eq!(zero["kind"], "all_zero_sensors");
+        let frame = encode_extended_beacon("RS13S-1", "R2ANF", [1.0; 3], [0.5; 3], 7);
+        let ext = serde_json::to_value(decode_frame(&frame).expect("decodes")).expect("serializes");
+        assert_eq!(ext["kind"], "extended_beacon");
+        assert_eq!(ext["mag_nt"][0], 1.0);
+        let error = serde_json::to_value(FrameError::new(3, "x")).expect("serializes");
+        assert_eq!(error, serde_json::json!({"byte": 3, "reason": "x"}));
+    }
+
+    #[test]
+    fn encoded_extended_beacon_round_trips() {
+        let mag = [12345.5_f32, -23456.25, 0.125];
+        let ang = [1.5_f32, -0.03125, 720.0];
+        let frame = encode_extended_beacon("RS14S-3", "R2ANF", mag, ang, 1_534_945_612);
+        assert_eq!(frame.len(), 105);
+        // Same AX.25 header and info header as the real frames, except the source callsign.
+        let real = hex(FRAME_13_46_52);
+        assert_eq!(frame.get(..7), real.get(..7));
+        assert_eq!(frame.get(14..24), real.get(14..24));
+        match decode_frame(&frame) {
+            Ok(Decoded::ExtendedBeacon {
+                source,
+                destination,
+                mag_nt,
+                ang_vel_dps,
+                telemetry_time_s,
+                fields,
+            }) => {
+                assert_eq!(source, "RS14S-3");
+                assert_eq!(destination, "R2ANF");
+                assert_eq!(mag_nt, mag.map(f64::from));
+                assert_eq!(ang_vel_dps, ang.map(f64::from));
+                assert_eq!(telemetry_time_s, 1_534_945_612);
+                assert_eq!(fields["mag_x_nT"].as_f64(), Some(12345.5));
+                assert_eq!(fields["ang_vel_z_dps"].as_f64(), Some(720.0));
+                assert_eq!(int(&fields, "telemetry_time_s"), 1_534_945_612);
+                assert_eq!(int(&fields, "board_temp_degC"), 0);
+                assert_eq!(int(&fields, "last_event_ch2_3"), 0);
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+        // The real source address encodes byte-for-byte like the data files.
+        let frame = encode_extended_beacon("RS13S-1", "R2ANF", [0.0; 3], [0.0; 3], 0);
+        assert_eq!(frame, real);
+        // A negative time and a lone non-zero axis still make a sample.
+        let frame = encode_extended_beacon("RS13S-1", "R2ANF", [0.0; 3], [0.0, 0.0, -1e-3], -5);
+        assert!(matches!(
+            decode_frame(&frame),
+            Ok(Decoded::ExtendedBeacon {
+                telemetry_time_s: -5,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn encode_address_is_best_effort() {
+        let frame = encode_extended_beacon("rs13s-1", "r2anf-0", [1.0; 3], [0.0; 3], 0);
+        let frame2 = encode_extended_beacon("RS13S-1", "R2ANF", [1.0; 3], [0.0; 3], 0);
+        assert_eq!(frame, frame2);
+        let frame = encode_extended_beacon("TOOLONGCALL-15", "X-99", [1.0; 3], [0.0; 3], 0);
+        match decode_frame(&frame) {
+            Ok(Decoded::ExtendedBeacon {
+                source,
+                destination,
+                ..
+            }) => {
+                assert_eq!(source, "TOOLON-15");
+                assert_eq!(destination, "X");
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+
+    #[test]
+    fn non_finite_floats_are_errors_naming_the_field() {
+        let cases = [
+            (2, f32::NAN, "mag_x_nT is NaN"),
+            (10, f32::INFINITY, "mag_z_nT is infinite"),
+            (18, f32::NEG_INFINITY, "ang_vel_y_dps is infinite"),
+        ];
+        for (offset, value, reason) in cases {
+            let mut frame = encode_extended_beacon("RS13S-1", "R2ANF", [1.0; 3], [1.0; 3], 0);
+            frame[24 + offset..24 + offset + 4].copy_from_slice(&value.to_le_bytes());
+            assert_eq!(
+                decode_frame(&frame),
+                Err(FrameError::new(24 + offset, reason))
+            );
+        }
+    }
+
+    #[test]
+    fn header_validation_errors() {
+        let good = hex(FRAME_13_48_22);
+        let patch = |at: usize, value: u8| {
+            let mut f = good.clone();
+            f[at] = value;
+            decode_frame(&f).expect_err("must fail")
+        };
+        assert_eq!(patch(16, 0x18).reason, "unknown message id 0x4218");
+        assert_eq!(patch(16, 0x18).byte, 16);
+        assert_eq!(patch(6, 0x61).byte, 6); // destination extension bit set
+        assert_eq!(patch(13, 0x62).byte, 13); // source extension bit clear (digipeaters)
+        assert_eq!(patch(14, 0x10).byte, 14); // control
+        assert_eq!(patch(15, 0xCF).byte, 15); // PID
+        assert_eq!(patch(18, 0x03).byte, 18); // sender_addr
+        assert_eq!(patch(20, 0x05).byte, 20); // receiver_addr
+        assert_eq!(patch(22, 0x51).byte, 22); // body length of the other message
+        assert_eq!(patch(2, 0x83).byte, 2); // callsign byte with bit 0 set
+        assert_eq!(patch(3, 0x40).byte, 4); // space inside the callsign
+        assert_eq!(patch(0, 0x5C).byte, 0); // '.' is not a callsign character
+        let mut long = good.clone();
+        long.push(0);
+        assert_eq!(decode_frame(&long).expect_err("too long").byte, 90);
+        let error = decode_frame(&[0; 10]).expect_err("short");
+        assert_eq!(error.byte, 10);
+        assert!(error.to_string().starts_with("byte 10: "));
+    }
+
+    #[test]
+    fn every_truncation_of_a_real_frame_is_an_error() {
+        for frame in real_frames() {
+            for len in 0..frame.len() {
+                let result = decode_frame(&frame[..len]);
+                assert!(result.is_err(), "prefix {len} decoded: {result:?}");
+            }
+            assert!(decode_frame(&frame).is_ok());
+        }
+    }
+
+    #[test]
+    fn random_garbage_never_panics() {
+        let mut rng = Lcg(0x5EED_2199_9201);
+        let formats = [
+            FrameFormat::Ax25Hex,
+            FrameFormat::Kiss,
+            FrameFormat::Satnogs,
+        ];
+        let real = real_frames();
+        for round in 0..3000 {
+            let len = rng.below(240);
+            let bytes = match round % 6 {
+                0 => rng.bytes(len),
+                1 => rng.pick_from(b"0123456789abcdefABCDEFxg #|\n\r\t-:TZ+.", len),
+                2 => rng.pick_from(&[0xC0, 0xDB, 0xDC, 0xDD, 0x00, 0x01, 0xA4], len),
+                3 => rng.pick_from(b"[]{},:\"frametsp0123456789abcdefTZnul -\n", len),
+                4 => {
+                    // A real frame with a few bytes mutated: reaches the body decoders.
+                    let mut f = real[rng.below(real.len())].clone();
+                    for _ in 0..1 + rng.below(3) {
+                        let at = rng.below(f.len());
+                        f[at] = rng.byte();
+                    }
+                    f
+                }
+                _ => {
+                    let mut f = encode_extended_beacon("RS13S-1", "R2ANF", [1.0; 3], [2.0; 3], 3);
+                    for _ in 0..1 + rng.below(8) {
+                        let at = 24 + rng.below(81);
+                        f[at] = rng.byte();
+                    }
+                    f
+                }
+            };
+            let _ = decode_frame(&bytes);
+            for format in formats {
+                if let Ok(frames) = split_frames(format, &bytes) {
+                    assert!(!frames.is_empty());
+                    for frame in frames {
+                        let _ = decode_frame(&frame.bytes);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn format_names_parse() {
+        for format in [
+            FrameFormat::Ax25Hex,
+            FrameFormat::Kiss,
+            FrameFormat::Satnogs,
+        ] {
+            assert_eq!(FrameFormat::parse(format.as_str()), Some(format));
+        }
+        assert_eq!(FrameFormat::parse("KISS"), None);
+        assert_eq!(FrameFormat::parse(""), None);
+    }
+
+    #[test]
+    fn kiss_round_trips_frames_with_fend_and_fesc() {
+        let mut frames = real_frames();
+        frames.push(encode_extended_beacon(
+            "RS13S-1",
+            "R2ANF",
+            [f32::from_le_bytes([0xC0, 0xDB, 0xC0, 0x41]), 2.0, 3.0],
+            [f32::from_le_bytes([0xDB, 0xDB, 0xDC, 0x40]), 0.0, 0.0],
+            i32::from_le_bytes([0xC0, 0xC0, 0xDD, 0x5B]),
+        ));
+        frames.push(vec![0xC0, 0xDB, 0xDC, 0xDD, 0xC0]);
+        let mut stream = Vec::new();
+        for frame in &frames {
+            stream.extend(kiss_wrap(frame));
+        }
+        let wrapped = kiss_wrap(&[0xC0, 0xDB]);
+        assert_eq!(wrapped, [0xC0, 0x00, 0xDB, 0xDC, 0xDB, 0xDD, 0xC0]);
+        let split = split_frames(FrameFormat::Kiss, &stream).expect("splits");
+        assert_eq!(split.len(), frames.len());
+        for (i, (raw, frame)) in split.iter().zip(&frames).enumerate() {
+            assert_eq!(raw.index, i);
+            assert_eq!(&raw.bytes, frame);
+            assert_eq!(raw.received, None);
+        }
+        assert_eq!(split[0].byte_offset, 2);
+        assert_eq!(split[1].byte_offset, 105 + 3 + 2); // FEND 00 frame FEND, then FEND 00
+        let decoded = decode_frame(&split[6].bytes).expect("decodes");
+        assert!(matches!(decoded, Decoded::ExtendedBeacon { .. }));
+    }
+
+    #[test]
+    fn kiss_skips_other_commands_and_empty_frames() {
+        let real = hex(FRAME_13_48_22);
+        let mut stream = vec![0xC0, 0xC0, 0xC0, 0x01, 0x32, 0xC0]; // empty frames, TXDELAY
+        stream.extend(kiss_wrap(&real));
+        stream.extend([0x10, 0xA4, 0xC0]); // data frame on port 1
+        stream.extend(kiss_wrap(&real));
+        let split = split_frames(FrameFormat::Kiss, &stream).expect("splits");
+        assert_eq!(split.len(), 2);
+        assert_eq!(split[1].index, 1);
+        assert!(split.iter().all(|f| f.bytes == real));
+        // Only non-data commands: no frames at all.
+        let error = split_frames(FrameFormat::Kiss, &[0xC0, 0x01, 0x05, 0xC0]);
+        assert!(error.is_err());
+        assert!(split_frames(FrameFormat::Kiss, &[]).is_err());
+    }
+
+    #[test]
+    fn kiss_bad_escape_names_the_byte() {
+        let mut stream = kiss_wrap(&[0x11, 0x22]);
+        let start = stream.len();
+        stream.extend([0xC0, 0x00, 0xA4, 0x64, 0xDB, 0x41, 0x82, 0xC0]);
+        let error = split_frames(FrameFormat::Kiss, &stream).expect_err("bad escape");
+        assert_eq!(error.byte, Some(start + 4));
+        assert_eq!(error.frame, Some(1));
+        assert_eq!(error.line, None);
+        assert!(error.reason.contains("0x41"), "{}", error.reason);
+        assert!(error
+            .to_string()
+            .starts_with(&format!("byte {}, frame 1: ", start + 4)));
+        // FESC right before FEND.
+        let error = split_frames(FrameFormat::Kiss, &[0xC0, 0x00, 0xDB, 0xC0]).expect_err("bad");
+        assert_eq!(error.byte, Some(2));
+    }
+
+    #[test]
+    fn kiss_truncated_last_frame() {
+        let mut stream = kiss_wrap(&[1, 2, 3]);
+        let start = stream.len();
+        stream.extend([0xC0, 0x00, 0xA4, 0x64]);
+        let error = split_frames(FrameFormat::Kiss, &stream).expect_err("truncated");
+        assert_eq!(error.byte, Some(start + 1));
+        assert!(error
+            .reason
+            .starts_with(&format!("truncated KISS frame at byte {}", start + 1)));
+        // No FEND at all.
+        let error = split_frames(FrameFormat::Kiss, &[0x00, 0x01]).expect_err("truncated");
+        assert_eq!(error.byte, Some(0));
+    }
+
+    #[test]
+    fn ax25_hex_with_timestamps_and_comments() {
+        let spaced: String = FRAME_13_48_52
+            .as_bytes()
+            .chunks(2)
+            .map(|c| String::from_utf8_lossy(c).to_uppercase())
+            .collect::<Vec<_>>()
+            .join(" ");
+        let text = format!(
+            "# SatNOGS observation 219992\n\
+             \n\
+             2018-08-22T13:48:22Z {FRAME_13_48_22}\r\n\
+             \t2018-08-22T13:48:52.250+00:00 | {spaced}\n\
+             2018-08-22T15:50:22+02:00|{FRAME_13_50_22}\n\
+             {FRAME_13_46_52}\n   \n\
+             2018-08-22 13:49:22Z {FRAME_13_49_22}\n"
+        );
+        let frames = split_frames(FrameFormat::Ax25Hex, text.as_bytes()).expect("parses");
+        assert_eq!(frames.len(), 5);
+        let times: Vec<Option<String>> = frames
+            .iter()
+            .map(|f| f.received.map(|t| t.to_rfc3339()))
+            .collect();
+        assert_eq!(
+            times,
+            [
+                Some("2018-08-22T13:48:22+00:00".to_string()),
+                Some("2018-08-22T13:48:52.250+00:00".to_string()),
+                Some("2018-08-22T13:50:22+00:00".to_string()),
+                None,
+                Some("2018-08-22T13:49:22+00:00".to_string()),
+            ]
+        );
+        let expected = [
+            FRAME_13_48_22,
+            FRAME_13_48_52,
+            FRAME_13_50_22,
+            FRAME_13_46_52,
+            FRAME_13_49_22,
+        ];
+        for (i, (frame, want)) in frames.iter().zip(expected).enumerate() {
+            assert_eq!(frame.index, i);
+            assert_eq!(frame.bytes, hex(want));
+            assert!(decode_frame(&frame.bytes).is_ok());
+        }
+        // Offsets point at the first hex digit.
+        let first = text.find(FRAME_13_48_22).expect("present");
+        assert_eq!(frames[0].byte_offset, first);
+        assert_eq!(
+            text.as_bytes()
+                .get(frames[1].byte_offset..frames[1].byte_offset + 2),
+            Some(&b"A4"[..])
+        );
+    }
+
+    #[test]
+    fn ax25_hex_errors_name_line_and_column() {
+        let error = split_frames(FrameFormat::Ax25Hex, b"a464\n\na4 6g 82\n").expect_err("bad");
+        assert_eq!(error.line, Some(3));
+        assert_eq!(error.byte, Some(6 + 4));
+        assert_eq!(error.frame, Some(1));
+        assert_eq!(error.reason, "bad hex character 'g' at column 5");
+        assert_eq!(
+            error.to_string(),
+            "line 3, byte 10, frame 1: bad hex character 'g' at column 5"
+        );
+        let error = split_frames(FrameFormat::Ax25Hex, b"a4 648\n").expect_err("odd");
+        assert_eq!((error.line, error.byte), (Some(1), Some(5)));
+        assert!(error.reason.contains("odd number of hex digits"));
+        assert!(error.reason.ends_with("column 6"));
+        let error = split_frames(FrameFormat::Ax25Hex, b"a4 6 4\n").expect_err("split byte");
+        assert!(error.reason.ends_with("column 4"), "{}", error.reason);
+        let error =
+            split_frames(FrameFormat::Ax25Hex, b"2018-13-22T00:00:00Z a464\n").expect_err("ts");
+        assert!(error.reason.starts_with("bad RFC 3339 timestamp"));
+        assert_eq!(error.line, Some(1));
+        let error = split_frames(FrameFormat::Ax25Hex, b"2018-08-22T00:00:00Z |\n").expect_err("");
+        assert!(error.reason.contains("no hex frame"));
+        assert!(split_frames(FrameFormat::Ax25Hex, b"# only a comment\n\n").is_err());
+        assert!(split_frames(FrameFormat::Ax25Hex, b"").is_err());
+    }
+
+    #[test]
+    fn satnogs_raw_data_file() {
+        for frame in real_frames() {
+            let split = split_frames(FrameFormat::Satnogs, &frame).expect("raw");
+            assert_eq!(split.len(), 1);
+            assert_eq!(split[0].bytes, frame);
+            assert_eq!((split[0].index, split[0].byte_offset), (0, 0));
+            assert_eq!(split[0].received, None);
+        }
+        assert!(split_frames(FrameFormat::Satnogs, b"").is_err());
+    }
+
+    #[test]
+    fn satnogs_json_export() {
+        let json = format!(
+            " [\n  {{\"frame\": \"{}\", \"timestamp\": \"2018-08-22T13:48:22Z\", \"norad\": 43595}},\n  {{\"frame\": \"{FRAME_13_46_52}\", \"timestamp\": null}}\n]\n",
+            FRAME_13_48_22.to_uppercase()
+        );
+        let frames = split_frames(FrameFormat::Satnogs, json.as_bytes()).expect("parses");
+        assert_eq!(frames.len(), 2);
+        assert_eq!(frames[0].bytes, hex(FRAME_13_48_22));
+        assert_eq!(
+            frames[0].received.map(|t| t.to_rfc3339()),
+            Some("2018-08-22T13:48:22+00:00".to_string())
+        );
+        assert_eq!(frames[0].byte_offset, 5);
+        assert_eq!(frames[1].bytes, hex(FRAME_13_46_52));
+        assert_eq!(frames[1].received, None);
+        assert!(split_frames(FrameFormat::Satnogs, b"[]").is_err());
+    }
+
+    #[test]
+    fn satnogs_json_errors_name_the_index() {
+        let cases: &[(&str, usize, &str)] = &[
+            (
+                r#"[{"frame":"a464"},{"timestamp":"2018-08-22T13:48:22Z"}]"#,
+                1,
+                "missing \"frame\"",
+            ),
+            (r#"[{"frame":"a464"},{"frame":12}]"#, 1, "not a string"),
+            (r#"[{"frame":"a4x4"}]"#, 0, "bad hex character 'x'"),
+            (r#"[{"frame":""}]"#, 0, "is empty"),
+            (
+                r#"[{"frame":"a4"},{"frame":"a4","timestamp":"yesterday"}]"#,
+                1,
+                "not RFC 3339",
+            ),
+            (r#"[{"frame":"a4"}, 7]"#, 1, "not an object"),
+            (r#"[{"frame":"a4"},{"frame":"a4"]"#, 1, "bad JSON"),
+            (r#"[{"frame":"a4"},,]"#, 1, "bad JSON"),
+            (
+                r#"[{"frame":"a4"} {"frame":"a4"}]"#,
+                1,
+                "expected ',' or ']'",
+            ),
+            (r#"[{"frame":"a4"},"#, 1, "unterminated"),
+            (r#"[{"frame":"a4"}"#, 1, "unterminated"),
+        ];
+        for (json, index, needle) in cases {
+            let error = split_frames(FrameFormat::Satnogs, json.as_bytes())
+                .expect_err(&format!("{json} must fail"));
+            assert_eq!(error.frame, Some(*index), "{json}: {error}");
+            assert!(error.reason.contains(needle), "{json}: {error}");
+            assert_eq!(error.line, Some(1));
+            assert!(error.byte.is_some());
+        }
+        let error = split_frames(FrameFormat::Satnogs, b"[{\"frame\":\"a4\"}] x").expect_err("");
+        assert_eq!(error.byte, Some(17));
+        // A syntax error on a later line reports that line and its byte.
+        let error = split_frames(
+            FrameFormat::Satnogs,
+            b"[\n{\"frame\":\"a4\"},\n{\"frame\" \"a4\"}]",
+        )
+        .expect_err("bad");
+        assert_eq!((error.line, error.frame), (Some(3), Some(1)));
+        assert_eq!(error.byte, Some(27));
+    }
+
+    #[test]
+    fn frame_limit_is_enforced() {
+        let one = [0xC0, 0x00, 0x01, 0xC0];
+        let stream: Vec<u8> = one.iter().copied().cycle().take(4 * MAX_FRAMES).collect();
+        assert_eq!(
+            split_frames(FrameFormat::Kiss, &stream).map(|f| f.len()),
+            Ok(MAX_FRAMES)
+        );
+        let mut over = stream;
+        over.extend(one);
+        let error = split_frames(FrameFormat::Kiss, &over).expect_err("too many");
+        assert_eq!(error.frame, Some(MAX_FRAMES));
+        assert!(error.reason.contains("too many frames"));
+    }
+}
