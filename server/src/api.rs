@@ -2,7 +2,7 @@
 //! `/api/v1/openapi.json` (Swagger UI at `/api/v1/docs`).
 use crate::auth::{Caller, SESSION_COOKIE};
 use crate::db::{self, audit, now, Role};
-use crate::error::{ApiError, ApiResult};
+use crate::error::{ApiError, ApiResult, Problem};
 use crate::ingest::{self, FrameReport};
 use crate::worker;
 use crate::AppState;
@@ -50,7 +50,7 @@ pub fn routes() -> Router<AppState> {
 #[openapi(
     info(title = "MagOps API", description = "Mission control for magnetically controlled satellites: satellites, TLEs, ground stations, pass telemetry, reconstruction runs. Every call but /healthz needs `Authorization: Bearer TOKEN` (or the dashboard's session cookie). Errors are application/problem+json."),
     paths(healthz, login, logout, me, create_user, list_users, create_satellite, create_preset, list_satellites, get_satellite, upload_tles, list_tles, upload_pass, list_passes, create_station, list_stations, get_pass, get_telemetry, get_frames, get_raw, create_run, list_runs, get_run, compare_runs, list_audit),
-    components(schemas(ApiError, SatelliteIn, SatelliteOut, StationIn, StationOut, TleOut, UploadOut, FrameReport, RunIn, RunOut, UserIn, LoginIn, db::User, db::Role)),
+    components(schemas(Problem, SatelliteIn, SatelliteOut, StationIn, StationOut, TleOut, UploadOut, FrameReport, RunIn, RunOut, UserIn, LoginIn, db::User, db::Role)),
     modifiers(&BearerAuth)
 )]
 pub struct ApiDoc;
@@ -150,7 +150,7 @@ pub struct LoginIn {
 }
 
 /// Exchanges a token for an HttpOnly, SameSite=Strict session cookie (the dashboard's login).
-#[utoipa::path(post, path = "/api/v1/login", security(()), request_body = LoginIn, responses((status = 200, body = db::User), (status = 401, body = ApiError)))]
+#[utoipa::path(post, path = "/api/v1/login", security(()), request_body = LoginIn, responses((status = 200, body = db::User), (status = 401, body = Problem)))]
 pub async fn login(
     State(s): State<AppState>,
     headers: HeaderMap,
@@ -193,7 +193,7 @@ pub async fn logout(State(s): State<AppState>, headers: HeaderMap) -> ApiResult<
 }
 
 /// The caller.
-#[utoipa::path(get, path = "/api/v1/me", responses((status = 200, body = db::User), (status = 401, body = ApiError)))]
+#[utoipa::path(get, path = "/api/v1/me", responses((status = 200, body = db::User), (status = 401, body = Problem)))]
 pub async fn me(caller: Caller) -> Json<db::User> {
     Json(caller.0)
 }
@@ -206,7 +206,7 @@ pub struct UserIn {
 }
 
 /// Creates a user (or changes its role) and issues a token, shown only in this answer (admin).
-#[utoipa::path(post, path = "/api/v1/users", request_body = UserIn, responses((status = 201, description = "{\"user\", \"token\"}"), (status = 403, body = ApiError)))]
+#[utoipa::path(post, path = "/api/v1/users", request_body = UserIn, responses((status = 201, description = "{\"user\", \"token\"}"), (status = 403, body = Problem)))]
 pub async fn create_user(
     State(s): State<AppState>,
     caller: Caller,
@@ -327,7 +327,7 @@ async fn insert_satellite(
 }
 
 /// Creates a satellite (operator).
-#[utoipa::path(post, path = "/api/v1/satellites", request_body = SatelliteIn, responses((status = 201, body = SatelliteOut), (status = 409, body = ApiError), (status = 422, body = ApiError)))]
+#[utoipa::path(post, path = "/api/v1/satellites", request_body = SatelliteIn, responses((status = 201, body = SatelliteOut), (status = 409, body = Problem), (status = 422, body = Problem)))]
 pub async fn create_satellite(
     State(s): State<AppState>,
     caller: Caller,
@@ -364,7 +364,7 @@ pub fn preset(name: &str) -> Option<(SatelliteIn, &'static str)> {
 }
 
 /// Creates SiriusSat-1 or -2 from the built-in preset, with its TLE (operator).
-#[utoipa::path(post, path = "/api/v1/satellites/presets/{preset}", params(("preset" = String, Path, description = "siriussat-1 or siriussat-2")), responses((status = 201, body = SatelliteOut), (status = 404, body = ApiError), (status = 409, body = ApiError)))]
+#[utoipa::path(post, path = "/api/v1/satellites/presets/{preset}", params(("preset" = String, Path, description = "siriussat-1 or siriussat-2")), responses((status = 201, body = SatelliteOut), (status = 404, body = Problem), (status = 409, body = Problem)))]
 pub async fn create_preset(
     State(s): State<AppState>,
     caller: Caller,
@@ -410,7 +410,7 @@ pub async fn list_satellites(
 }
 
 /// One satellite.
-#[utoipa::path(get, path = "/api/v1/satellites/{id}", params(("id" = i64, Path)), responses((status = 200, body = SatelliteOut), (status = 404, body = ApiError)))]
+#[utoipa::path(get, path = "/api/v1/satellites/{id}", params(("id" = i64, Path)), responses((status = 200, body = SatelliteOut), (status = 404, body = Problem)))]
 pub async fn get_satellite(
     State(s): State<AppState>,
     caller: Caller,
@@ -458,7 +458,7 @@ async fn insert_tle(tx: &mut db::Tx<'_>, satellite_id: i64, tle: &Tle) -> ApiRes
 
 /// Adds one or many TLEs (2- or 3-line sets back to back, text/plain); checksums verified, all
 /// or none stored, duplicates ignored (operator).
-#[utoipa::path(post, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), request_body(content = String, content_type = "text/plain"), responses((status = 201, description = "{\"added\", \"ids\"}"), (status = 422, body = ApiError)))]
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), request_body(content = String, content_type = "text/plain"), responses((status = 201, description = "{\"added\", \"ids\"}"), (status = 422, body = Problem)))]
 pub async fn upload_tles(
     State(s): State<AppState>,
     caller: Caller,
@@ -543,7 +543,7 @@ pub struct StationOut {
 }
 
 /// Creates a ground station (operator).
-#[utoipa::path(post, path = "/api/v1/stations", request_body = StationIn, responses((status = 201, body = StationOut), (status = 422, body = ApiError)))]
+#[utoipa::path(post, path = "/api/v1/stations", request_body = StationIn, responses((status = 201, body = StationOut), (status = 422, body = Problem)))]
 pub async fn create_station(
     State(s): State<AppState>,
     caller: Caller,
@@ -640,7 +640,7 @@ pub struct UploadOut {
 /// Uploads one pass's telemetry: `text/csv`, `application/json`, or `application/octet-stream`
 /// with `?format=ax25-hex|kiss|satnogs`. Stored whole in one transaction (raw body verbatim) or
 /// refused whole; a reconstruction run is queued (operator).
-#[utoipa::path(post, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path), UploadQuery), request_body(content = String, description = "telemetry"), responses((status = 201, body = UploadOut), (status = 413, body = ApiError), (status = 415, body = ApiError), (status = 422, body = ApiError)))]
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path), UploadQuery), request_body(content = String, description = "telemetry"), responses((status = 201, body = UploadOut), (status = 413, body = Problem), (status = 415, body = Problem), (status = 422, body = Problem)))]
 pub async fn upload_pass(
     State(s): State<AppState>,
     caller: Caller,
@@ -682,7 +682,7 @@ pub async fn upload_pass(
         match worker::create_run(&mut tx, pass_id, None, Options::default(), Some(user)).await {
             Ok(r) => Some(r),
             Err(e) if e.status == StatusCode::CONFLICT => {
-                warnings.push(e.detail);
+                warnings.push(e.0.detail);
                 None
             }
             Err(e) => return Err(e),
@@ -732,7 +732,7 @@ async fn pass_json(s: &AppState, id: i64) -> ApiResult<Value> {
 }
 
 /// A pass: its span, sample count, frames by kind and latest run.
-#[utoipa::path(get, path = "/api/v1/passes/{id}", params(("id" = i64, Path)), responses((status = 200, description = "the pass"), (status = 404, body = ApiError)))]
+#[utoipa::path(get, path = "/api/v1/passes/{id}", params(("id" = i64, Path)), responses((status = 200, description = "the pass"), (status = 404, body = Problem)))]
 pub async fn get_pass(
     State(s): State<AppState>,
     caller: Caller,
@@ -765,7 +765,7 @@ pub async fn list_passes(
 }
 
 /// The parsed samples: CSV (CONVENTIONS.md) with `Accept: text/csv`, otherwise the JSON format.
-#[utoipa::path(get, path = "/api/v1/passes/{id}/telemetry", params(("id" = i64, Path)), responses((status = 200, description = "text/csv or application/json"), (status = 404, body = ApiError)))]
+#[utoipa::path(get, path = "/api/v1/passes/{id}/telemetry", params(("id" = i64, Path)), responses((status = 200, description = "text/csv or application/json"), (status = 404, body = Problem)))]
 pub async fn get_telemetry(
     State(s): State<AppState>,
     caller: Caller,
@@ -889,7 +889,7 @@ pub struct RunOut {
 
 /// Queues a reconstruction run of the pass (another TLE, other options, or a rerun after an
 /// estimator upgrade) (operator).
-#[utoipa::path(post, path = "/api/v1/passes/{id}/runs", params(("id" = i64, Path)), request_body = RunIn, responses((status = 202, body = RunOut), (status = 404, body = ApiError), (status = 409, body = ApiError)))]
+#[utoipa::path(post, path = "/api/v1/passes/{id}/runs", params(("id" = i64, Path)), request_body = RunIn, responses((status = 202, body = RunOut), (status = 404, body = Problem), (status = 409, body = Problem)))]
 pub async fn create_run(
     State(s): State<AppState>,
     caller: Caller,
@@ -953,7 +953,7 @@ pub async fn run_by_id(s: &AppState, id: i64, with_result: bool) -> ApiResult<Ru
 }
 
 /// A run with its status, progress and, once it succeeded, the result document.
-#[utoipa::path(get, path = "/api/v1/runs/{id}", params(("id" = i64, Path)), responses((status = 200, body = RunOut), (status = 404, body = ApiError)))]
+#[utoipa::path(get, path = "/api/v1/runs/{id}", params(("id" = i64, Path)), responses((status = 200, body = RunOut), (status = 404, body = Problem)))]
 pub async fn get_run(
     State(s): State<AppState>,
     caller: Caller,
@@ -1001,7 +1001,7 @@ fn vec3(v: &Value) -> Option<[f64; 3]> {
 
 /// Two runs side by side: the differences of their estimates (b − a) with the combined σ and
 /// the difference in σ units.
-#[utoipa::path(get, path = "/api/v1/runs/compare", params(CompareQuery), responses((status = 200, description = "differences"), (status = 409, body = ApiError)))]
+#[utoipa::path(get, path = "/api/v1/runs/compare", params(CompareQuery), responses((status = 200, description = "differences"), (status = 409, body = Problem)))]
 pub async fn compare_runs(
     State(s): State<AppState>,
     caller: Caller,

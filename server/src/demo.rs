@@ -69,10 +69,10 @@ pub async fn seed(pool: &SqlitePool) -> anyhow::Result<Option<String>> {
         &parsed,
     )
     .await
-    .map_err(|e| anyhow::anyhow!(e.detail))?;
+    .map_err(|e| anyhow::anyhow!(e.0.detail))?;
     worker::create_run(&mut tx, pass, None, Options::default(), Some(admin.id))
         .await
-        .map_err(|e| anyhow::anyhow!(e.detail))?;
+        .map_err(|e| anyhow::anyhow!(e.0.detail))?;
     tx.commit().await?;
     Ok(Some(token))
 }

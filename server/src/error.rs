@@ -4,9 +4,9 @@ use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 
-/// An API error: status, a short title and the detail that names the culprit.
+/// The problem document (RFC 9457): status, a short title and the detail that names the culprit.
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
-pub struct ApiError {
+pub struct Problem {
     #[serde(skip)]
     pub status: StatusCode,
     /// Short, constant description of the kind of problem.
@@ -30,9 +30,20 @@ pub struct ApiError {
     pub byte: Option<usize>,
 }
 
+/// An API error: a boxed [`Problem`], so that results stay small.
+#[derive(Debug, Clone)]
+pub struct ApiError(pub Box<Problem>);
+
+impl std::ops::Deref for ApiError {
+    type Target = Problem;
+    fn deref(&self) -> &Problem {
+        &self.0
+    }
+}
+
 impl ApiError {
     pub fn new(status: StatusCode, title: &str, detail: impl Into<String>) -> Self {
-        Self {
+        Self(Box::new(Problem {
             status,
             title: title.into(),
             detail: detail.into(),
@@ -41,7 +52,7 @@ impl ApiError {
             row: None,
             frame: None,
             byte: None,
-        }
+        }))
     }
     pub fn bad_request(detail: impl Into<String>) -> Self {
         Self::new(StatusCode::BAD_REQUEST, "Bad request", detail)
@@ -92,19 +103,19 @@ impl ApiError {
         )
     }
     pub fn field(mut self, field: impl Into<String>) -> Self {
-        self.field = Some(field.into());
+        self.0.field = Some(field.into());
         self
     }
     pub fn row(mut self, row: usize) -> Self {
-        self.row = Some(row);
+        self.0.row = Some(row);
         self
     }
     pub fn frame(mut self, frame: usize) -> Self {
-        self.frame = Some(frame);
+        self.0.frame = Some(frame);
         self
     }
     pub fn byte(mut self, byte: usize) -> Self {
-        self.byte = Some(byte);
+        self.0.byte = Some(byte);
         self
     }
 
@@ -121,7 +132,7 @@ impl ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        let body = serde_json::to_vec(&self).unwrap_or_default();
+        let body = serde_json::to_vec(&*self.0).unwrap_or_default();
         (
             self.status,
             [(header::CONTENT_TYPE, "application/problem+json")],

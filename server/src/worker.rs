@@ -120,7 +120,7 @@ async fn claim(pool: &SqlitePool) -> sqlx::Result<Option<Claimed>> {
 async fn execute(pool: &SqlitePool, c: &Claimed) -> Result<serde_json::Value, String> {
     let telemetry = crate::ingest::load_telemetry(pool, c.pass_id)
         .await
-        .map_err(|e| e.detail)?;
+        .map_err(|e| e.0.detail)?;
     let tle = Tle::parse(&c.tle).map_err(|e| e.to_string())?;
     let params: RunParams = serde_json::from_str(&c.params).map_err(|e| e.to_string())?;
     let (progress_tx, mut progress_rx) = tokio::sync::mpsc::unbounded_channel::<f64>();
