@@ -552,3 +552,454 @@ async fn a_run_killed_mid_way_completes_after_restart() {
         .unwrap();
     assert_eq!(back, csv);
 }
+
+async fn counts(db: &std::path::Path) -> Vec<i64> {
+    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}?mode=ro", db.display()))
+        .await
+        .unwrap();
+    let mut out = Vec::new();
+    for t in [
+        "passes",
+        "uploads",
+        "samples",
+        "frames",
+        "runs",
+        "tles",
+        "satellites",
+        "audit",
+    ] {
+        out.push(
+            sqlx::query_scalar::<_, i64>(&format!("SELECT count(*) FROM {t}"))
+                .fetch_one(&pool)
+                .await
+                .unwrap(),
+        );
+    }
+    pool.close().await;
+    out
+}
+
+/// 200 malformed requests of varied kinds: each answered 4xx as problem+json naming the
+/// culprit, and the database is exactly as before.
+#[tokio::test(flavor = "multi_thread")]
+async fn two_hundred_malformed_uploads_change_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("m.db");
+    let admin = token(&db, "admin", "admin");
+    let s = Server::start(&db, &["--no-demo", "--max-body-mib", "1"]);
+    let c = client();
+    let sat = c
+        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
+        .bearer_auth(&admin)
+        .send()
+        .await
+        .unwrap()
+        .json::<Value>()
+        .await
+        .unwrap()["id"]
+        .as_i64()
+        .unwrap();
+    let (_, sim) = simulated(60.0);
+    let good_csv = sim.telemetry.to_csv();
+    let lines: Vec<&str> = good_csv.lines().collect();
+    let good_frame = magops::frames::encode_extended_beacon(
+        "RS13S-1",
+        "R2ANF",
+        [1.0, 2.0, 3.0],
+        [0.1, 0.2, 0.3],
+        1_571_941_800,
+    );
+    let before = counts(&db).await;
+
+    // (content type, query, body, what the detail must mention)
+    let mut cases: Vec<(&str, String, Vec<u8>, String)> = Vec::new();
+    let csv = |s: String| ("text/csv", String::new(), s.into_bytes());
+    for k in 0..60 {
+        let row = 2 + (k * 7) % 60;
+        let mut l: Vec<String> = lines.iter().map(|x| x.to_string()).collect();
+        let cols: Vec<String> = l[row - 1].split(',').map(String::from).collect();
+        let col = 1 + k % 6;
+        let mut bad = cols.clone();
+        let value = ["NaN", "12,5", "abc", "inf", "1e999"][k % 5].to_string();
+        bad[col] = value;
+        l[row - 1] = bad.join(",");
+        let (ct, q, b) = csv(l.join("\n"));
+        cases.push((ct, q, b, format!("row {row}")));
+    }
+    for k in 0..15 {
+        let row = 3 + k * 3;
+        let mut l: Vec<String> = lines.iter().map(|x| x.to_string()).collect();
+        let prev = l[row - 2].split(',').next().unwrap().to_string();
+        let rest: Vec<&str> = l[row - 1].split(',').skip(1).collect();
+        l[row - 1] = format!("{prev},{}", rest.join(","));
+        let (ct, q, b) = csv(l.join("\n"));
+        cases.push((ct, q, b, format!("row {row}")));
+    }
+    for (k, header) in [
+        "time_utc,mag_x_uT,mag_y_uT,mag_z_uT",
+        "time,mag_x_nT,mag_y_nT,mag_z_nT",
+        "time_utc,mag_x_nT,mag_y_nT",
+        "time_utc,mag_x_nT,mag_x_nT,mag_y_nT,mag_z_nT",
+        "time_utc,mag_x_nT,mag_y_nT,mag_z_nT,gyro_x_dps",
+    ]
+    .iter()
+    .enumerate()
+    {
+        for j in 0..3 {
+            let body = format!("{header}\n{}\n", lines[1 + j + k]);
+            let (ct, q, b) = csv(body);
+            cases.push((ct, q, b, "row 1".into()));
+        }
+    }
+    for bad_time in [
+        "2019-13-24T18:30:00Z",
+        "yesterday",
+        "2019-10-24 18:30:00",
+        "",
+        "2019-10-24T25:00:00Z",
+    ] {
+        let mut l: Vec<String> = lines.iter().map(|x| x.to_string()).collect();
+        let rest: Vec<&str> = l[5].split(',').skip(1).collect();
+        l[5] = format!("{bad_time},{}", rest.join(","));
+        let (ct, q, b) = csv(l.join("\n"));
+        cases.push((ct, q, b, "row 6".into()));
+    }
+    let mut non_utf8 = good_csv.clone().into_bytes();
+    non_utf8[200] = 0xff;
+    cases.push(("text/csv", String::new(), non_utf8, "byte 200".into()));
+    cases.push(("text/csv", String::new(), Vec::new(), "empty".into()));
+    cases.push((
+        "text/csv",
+        String::new(),
+        format!("{}\n", lines[0]).into_bytes(),
+        "no data rows".into(),
+    ));
+    // JSON
+    let good_json = json!({"samples": [{"time_utc": "2019-10-24T18:30:00Z", "mag_nT": [1.0, 2.0, 3.0]}, {"time_utc": "2019-10-24T18:30:01Z", "mag_nT": [1.0, 2.0, 3.0]}]}).to_string();
+    for cut in (5..good_json.len() - 1).step_by(6) {
+        cases.push((
+            "application/json",
+            String::new(),
+            good_json[..cut].as_bytes().to_vec(),
+            "line 1".into(),
+        ));
+    }
+    for (body, note) in [
+        (json!({"samples": []}), "samples"),
+        (
+            json!({"samples": [{"time_utc": "2019-10-24T18:30:00Z", "mag_nT": [1.0, 2.0]}]}),
+            "samples[0].mag_nT",
+        ),
+        (
+            json!({"samples": [{"time_utc": "2019-10-24T18:30:00Z", "mag_nT": ["a", 2.0, 3.0]}]}),
+            "samples[0].mag_nT",
+        ),
+        (
+            json!({"samples": [{"time_utc": "2019-10-24T18:30:00Z", "mag_nT": [1.0, 2.0, 3.0], "temp": 1}]}),
+            "temp",
+        ),
+        (
+            json!({"samples": [{"time_utc": "soon", "mag_nT": [1.0, 2.0, 3.0]}]}),
+            "samples[0].time_utc",
+        ),
+        (
+            json!({"samples": [{"time_utc": "2019-10-24T18:30:01Z", "mag_nT": [1.0, 2.0, 3.0]}, {"time_utc": "2019-10-24T18:30:00Z", "mag_nT": [1.0, 2.0, 3.0]}]}),
+            "samples[1].time_utc",
+        ),
+        (json!({"data": []}), "data"),
+        (json!([1, 2, 3]), "samples"),
+    ] {
+        cases.push((
+            "application/json",
+            String::new(),
+            body.to_string().into_bytes(),
+            note.into(),
+        ));
+    }
+    cases.push((
+        "application/json",
+        String::new(),
+        b"{\"samples\": [{\"time_utc\": \"2019-10-24T18:30:00Z\", \"mag_nT\": [NaN, 1, 2]}]}"
+            .to_vec(),
+        "line 1".into(),
+    ));
+    // Raw frames: truncated, bad hex, bad KISS, bad SatNOGS JSON, unknown formats.
+    for cut in (0..good_frame.len()).step_by(5) {
+        cases.push((
+            "application/octet-stream",
+            "?format=ax25-hex".into(),
+            format!("{}\n", hex::encode(&good_frame[..cut])).into_bytes(),
+            "frame".into(),
+        ));
+    }
+    for cut in (1..good_frame.len()).step_by(9) {
+        cases.push((
+            "application/octet-stream",
+            "?format=satnogs".into(),
+            good_frame[..cut].to_vec(),
+            "frame".into(),
+        ));
+    }
+    cases.push((
+        "application/octet-stream",
+        "?format=ax25-hex".into(),
+        b"zz00ff\n".to_vec(),
+        "line 1".into(),
+    ));
+    cases.push((
+        "application/octet-stream",
+        "?format=ax25-hex".into(),
+        format!("{}0\n", hex::encode(&good_frame)).into_bytes(),
+        "line 1".into(),
+    ));
+    let mut kiss = magops::frames::kiss_wrap(&good_frame);
+    kiss.pop();
+    cases.push((
+        "application/octet-stream",
+        "?format=kiss".into(),
+        kiss,
+        "truncated".into(),
+    ));
+    cases.push((
+        "application/octet-stream",
+        "?format=kiss".into(),
+        vec![0xC0, 0x00, 0xDB, 0x41, 0xC0],
+        "byte 2".into(),
+    ));
+    cases.push((
+        "application/octet-stream",
+        "?format=satnogs".into(),
+        b"[{\"frame\": \"zz\"}]".to_vec(),
+        "0".into(),
+    ));
+    cases.push((
+        "application/octet-stream",
+        "?format=satnogs".into(),
+        b"[{\"timestamp\": \"2019\"".to_vec(),
+        "".into(),
+    ));
+    cases.push((
+        "application/octet-stream",
+        "?format=morse".into(),
+        good_frame.clone(),
+        "format".into(),
+    ));
+    cases.push((
+        "application/octet-stream",
+        String::new(),
+        good_frame.clone(),
+        "format".into(),
+    ));
+    let mut garbage = 12345u64;
+    for _ in 0..10 {
+        let bytes: Vec<u8> = (0..64)
+            .map(|_| {
+                garbage = garbage
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (garbage >> 33) as u8
+            })
+            .collect();
+        cases.push((
+            "application/octet-stream",
+            "?format=satnogs".into(),
+            bytes,
+            "frame".into(),
+        ));
+    }
+    // Wrong or missing content types, and a body over the 1 MiB limit.
+    cases.push((
+        "text/plain",
+        String::new(),
+        good_csv.clone().into_bytes(),
+        "Content-Type".into(),
+    ));
+    cases.push((
+        "",
+        String::new(),
+        good_csv.clone().into_bytes(),
+        "Content-Type".into(),
+    ));
+    cases.push((
+        "image/png",
+        String::new(),
+        vec![0x89, 0x50],
+        "Content-Type".into(),
+    ));
+    let mut huge = good_csv.clone();
+    while huge.len() < 1_200_000 {
+        huge.push_str(&good_csv);
+    }
+    cases.push(("text/csv", String::new(), huge.into_bytes(), "limit".into()));
+    let n_uploads = cases.len();
+
+    let mut answered = 0;
+    for (ct, q, body, note) in &cases {
+        let mut req = c
+            .post(s.url(&format!("/api/v1/satellites/{sat}/passes{q}")))
+            .bearer_auth(&admin)
+            .body(body.clone());
+        if !ct.is_empty() {
+            req = req.header("content-type", *ct);
+        }
+        let r = req.send().await.unwrap();
+        let status = r.status().as_u16();
+        assert_eq!(
+            r.headers().get("content-type").map(|v| v.to_str().unwrap()),
+            Some("application/problem+json"),
+            "case {ct} {q} ({note})"
+        );
+        let p: Value = r.json().await.unwrap();
+        assert!(
+            (400..500).contains(&status),
+            "status {status} for {ct} {q}: {p}"
+        );
+        let detail = p["detail"].as_str().unwrap();
+        let located = format!("{detail} {} {} {}", p["field"], p["row"], p["frame"]);
+        assert!(
+            located.contains(note.as_str())
+                || (note.starts_with("row") && p["row"].as_u64() == note[4..].parse().ok()),
+            "{ct} {q}: `{note}` not in {p}"
+        );
+        answered += 1;
+    }
+    // TLEs with bad checksums or fields, and bad satellites: refused too.
+    let tle = "1 43595U 98067PG  19297.76289908 +.00016989 +00000-0 +18100-3 0  9999\n2 43595 051.6355 057.5809 0003042 242.1498 117.9189 15.64098836067869";
+    let mut more: Vec<(String, String, String)> = Vec::new();
+    for i in 0..10 {
+        more.push((
+            format!("/api/v1/satellites/{sat}/tles"),
+            "text/plain".into(),
+            tle.replace("0  9999", &format!("0  999{}", i % 9)),
+        ));
+    }
+    for i in 0..10 {
+        let mut t = tle.to_string();
+        t.replace_range(20 + i..21 + i, "x");
+        more.push((
+            format!("/api/v1/satellites/{sat}/tles"),
+            "text/plain".into(),
+            t,
+        ));
+    }
+    for body in [
+        r#"{"name": ""}"#,
+        r#"{"name": "X", "inertia_kgm2": [[1,0,0],[0,-1,0],[0,0,1]], "dipole_max_Am2": 0.1}"#,
+        r#"{"name": "X", "inertia_kgm2": [[1,0,0],[0,1,0],[0,0,1]], "dipole_max_Am2": -1}"#,
+        r#"{"name": "SIRIUSSAT-1", "inertia_kgm2": [[1,0,0],[0,1,0],[0,0,1]], "dipole_max_Am2": 1}"#,
+        "{oops",
+    ] {
+        more.push((
+            "/api/v1/satellites".into(),
+            "application/json".into(),
+            body.into(),
+        ));
+    }
+    more.push((
+        "/api/v1/satellites/9999/passes".into(),
+        "text/csv".into(),
+        good_csv.clone(),
+    ));
+    for (path, ct, body) in &more {
+        let r = c
+            .post(s.url(path))
+            .bearer_auth(&admin)
+            .header("content-type", ct)
+            .body(body.clone())
+            .send()
+            .await
+            .unwrap();
+        let status = r.status().as_u16();
+        assert!((400..500).contains(&status), "{path}: {status}");
+        assert_eq!(r.headers()["content-type"], "application/problem+json");
+        answered += 1;
+    }
+    assert!(
+        answered >= 200,
+        "only {answered} malformed cases ({n_uploads} uploads)"
+    );
+    assert_eq!(counts(&db).await, before, "the database changed");
+}
+
+/// 200 uploads at once: all accepted, all stored.
+#[tokio::test(flavor = "multi_thread")]
+async fn two_hundred_concurrent_uploads() {
+    let dir = tempfile::tempdir().unwrap();
+    let (s, admin, sat) = setup(dir.path()).await;
+    let c = client();
+    let (_, sim) = simulated(120.0);
+    let csv = sim.telemetry.to_csv();
+    let url = s.url(&format!("/api/v1/satellites/{sat}/passes"));
+    let tasks: Vec<_> = (0..200)
+        .map(|_| {
+            let (c, url, admin, csv) = (c.clone(), url.clone(), admin.clone(), csv.clone());
+            tokio::spawn(async move {
+                c.post(url)
+                    .bearer_auth(admin)
+                    .header("content-type", "text/csv")
+                    .body(csv)
+                    .send()
+                    .await
+                    .map(|r| r.status().as_u16())
+            })
+        })
+        .collect();
+    let mut ok = 0;
+    for t in tasks {
+        assert_eq!(t.await.unwrap().unwrap(), 201);
+        ok += 1;
+    }
+    assert_eq!(ok, 200);
+    let passes: Value = c
+        .get(s.url(&format!("/api/v1/satellites/{sat}/passes")))
+        .bearer_auth(&admin)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(passes.as_array().unwrap().len(), 200);
+}
+
+/// A first start on an empty database seeds SiriusSat-1, a station and a simulated pass whose
+/// run finishes, and prints an admin token.
+#[tokio::test(flavor = "multi_thread")]
+async fn first_start_seeds_the_demo() {
+    let dir = tempfile::tempdir().unwrap();
+    let (s, token) = Server::start_demo(&dir.path().join("demo.db"));
+    let c = client();
+    let sats: Value = c
+        .get(s.url("/api/v1/satellites"))
+        .bearer_auth(&token)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(sats[0]["name"], "SIRIUSSAT-1");
+    let stations: Value = c
+        .get(s.url("/api/v1/stations"))
+        .bearer_auth(&token)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(stations.as_array().unwrap().len(), 1);
+    let passes: Value = c
+        .get(s.url("/api/v1/satellites/1/passes"))
+        .bearer_auth(&token)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let run = passes[0]["latest_run"]["id"].as_i64().unwrap();
+    let done = wait_run(&c, &s, &token, run, 120).await;
+    assert_eq!(done["status"], "succeeded");
+    assert!(done["result"]["batch"]["residual_rms_nT"].as_f64().unwrap() < 330.0);
+}

@@ -94,17 +94,7 @@ fn json_body<T: DeserializeOwned>(
         )));
     }
     let bytes = body_bytes(body, limit)?;
-    let mut de = serde_json::Deserializer::from_slice(&bytes);
-    let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner();
-        if inner.is_syntax() || inner.is_eof() {
-            ApiError::json(&inner)
-        } else {
-            ApiError::unprocessable(format!("`{path}`: {inner}")).field(path)
-        }
-    })?;
-    Ok(value)
+    crate::error::from_json(&bytes)
 }
 
 fn body_bytes(body: Result<Bytes, BytesRejection>, limit: usize) -> ApiResult<Bytes> {

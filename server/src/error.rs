@@ -130,6 +130,23 @@ impl ApiError {
     }
 }
 
+/// Deserialises JSON naming where it fails: 400 with line and column for a syntax error, 422
+/// with the path (`samples[3].mag_nT`) for a value of the wrong shape.
+pub fn from_json<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> ApiResult<T> {
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        if inner.is_syntax() || inner.is_eof() {
+            ApiError::json(&inner)
+        } else {
+            ApiError::unprocessable(format!("`{path}`: {inner}")).field(path)
+        }
+    })?;
+    de.end().map_err(|e| ApiError::json(&e))?;
+    Ok(value)
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let body = serde_json::to_vec(&*self.0).unwrap_or_default();

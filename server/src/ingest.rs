@@ -64,7 +64,13 @@ fn utf8(body: &[u8]) -> ApiResult<&str> {
 
 /// Parses the JSON telemetry format.
 pub fn parse_json(body: &[u8]) -> ApiResult<Telemetry> {
-    let upload: JsonUpload = serde_json::from_slice(body).map_err(|e| ApiError::json(&e))?;
+    if body.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
+        return Err(ApiError::unprocessable(
+            "the body must be a JSON object with `samples` (docs/telemetry-json.md)",
+        )
+        .field("samples"));
+    }
+    let upload: JsonUpload = crate::error::from_json(body)?;
     if upload.samples.is_empty() {
         return Err(ApiError::unprocessable("`samples` is empty").field("samples"));
     }

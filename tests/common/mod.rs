@@ -48,6 +48,42 @@ impl Server {
         }
     }
 
+    /// Starts on a new database with the demo seed; returns the admin token it prints.
+    pub fn start_demo(db: &std::path::Path) -> (Server, String) {
+        let mut child = Command::new(BIN)
+            .args([
+                "serve",
+                "--addr",
+                "127.0.0.1:0",
+                "--db",
+                db.to_str().unwrap(),
+            ])
+            .env("MAGOPS_LOG", "warn")
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("start magops serve");
+        let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+        let (mut base, mut token) = (None, None);
+        while base.is_none() || token.is_none() {
+            let line = lines.next().expect("server output").expect("utf-8");
+            if let Some(addr) = line.strip_prefix("MagOps on ") {
+                base = Some(addr.trim().to_string());
+            }
+            if let Some(t) = line.split("admin token (shown once): ").nth(1) {
+                token = Some(t.trim().to_string());
+            }
+        }
+        std::thread::spawn(move || for _ in lines {});
+        (
+            Server {
+                child,
+                base: base.unwrap(),
+                db: db.to_path_buf(),
+            },
+            token.unwrap(),
+        )
+    }
+
     pub fn url(&self, path: &str) -> String {
         format!("{}{}", self.base, path)
     }
