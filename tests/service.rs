@@ -680,7 +680,7 @@ async fn two_hundred_malformed_uploads_change_nothing() {
         cases.push((
             "application/json",
             String::new(),
-            good_json[..cut].as_bytes().to_vec(),
+            good_json.as_bytes()[..cut].to_vec(),
             "line 1".into(),
         ));
     }
