@@ -37,6 +37,11 @@ pub enum Command {
     Serve(ServeArgs),
     /// API tokens: `magops token create --db FILE --name NAME --role ROLE`.
     Token(TokenArgs),
+    /// Exit 0 when the service at ADDR answers /healthz with 200 (for container health checks).
+    Healthcheck {
+        #[arg(long, env = "MAGOPS_ADDR", default_value = "127.0.0.1:8080")]
+        addr: String,
+    },
 }
 
 #[derive(Args, Debug)]
@@ -180,6 +185,7 @@ pub fn run(cli: Cli) -> Result<()> {
             BenchWhat::Accuracy(a) => crate::bench::accuracy(&a)?,
         },
         Command::Serve(a) => serve(a)?,
+        Command::Healthcheck { addr } => healthcheck(&addr)?,
         Command::Token(t) => match t.what {
             TokenWhat::Create { db, name, role } => {
                 let role: crate::db::Role = role.parse().map_err(|e: String| anyhow::anyhow!(e))?;
@@ -354,4 +360,23 @@ async fn shutdown_signal() {
         _ = term => {}
     }
     tracing::info!("shutting down: finishing the run in hand");
+}
+
+/// A plain HTTP/1.0 GET of /healthz, so that the container image needs no curl.
+fn healthcheck(addr: &str) -> Result<()> {
+    use std::io::{Read, Write};
+    let addr = addr.replace("0.0.0.0", "127.0.0.1");
+    let mut stream =
+        std::net::TcpStream::connect(&addr).with_context(|| format!("connecting to {addr}"))?;
+    stream.set_read_timeout(Some(std::time::Duration::from_secs(3)))?;
+    stream.write_all(format!("GET /healthz HTTP/1.0\r\nHost: {addr}\r\n\r\n").as_bytes())?;
+    let mut response = String::new();
+    stream.read_to_string(&mut response)?;
+    let status = response.lines().next().unwrap_or("");
+    if status.split_whitespace().nth(1) == Some("200") {
+        println!("healthy");
+        Ok(())
+    } else {
+        bail!("unhealthy: {status}")
+    }
 }
