@@ -1003,3 +1003,54 @@ async fn first_start_seeds_the_demo() {
     assert_eq!(done["status"], "succeeded");
     assert!(done["result"]["batch"]["residual_rms_nT"].as_f64().unwrap() < 330.0);
 }
+
+/// SIGTERM: the service stops taking requests, finishes the run in hand and exits cleanly; the
+/// Swagger UI is served from the binary.
+#[tokio::test(flavor = "multi_thread")]
+async fn sigterm_shuts_down_gracefully() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut s, admin, sat) = setup(dir.path()).await;
+    let c = client();
+    let ui = c.get(s.url("/api/v1/docs/")).send().await.unwrap();
+    assert_eq!(ui.status(), 200);
+    assert!(ui.text().await.unwrap().contains("swagger"));
+    let (_, sim) = simulated(1200.0);
+    let up: Value = c
+        .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
+        .bearer_auth(&admin)
+        .header("content-type", "text/csv")
+        .body(sim.telemetry.to_csv())
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let run = up["run_id"].as_i64().unwrap();
+    let pid = s.child.id().to_string();
+    assert!(std::process::Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let status = loop {
+        if let Some(st) = s.child.try_wait().unwrap() {
+            break st;
+        }
+        assert!(Instant::now() < deadline, "no exit after SIGTERM");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert!(status.success(), "{status:?}");
+    // The run is either done or back in the queue: never lost, never stuck as running.
+    let db = s.db.clone();
+    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}?mode=ro", db.display()))
+        .await
+        .unwrap();
+    let st: String = sqlx::query_scalar("SELECT status FROM runs WHERE id = ?")
+        .bind(run)
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert!(st == "succeeded" || st == "queued", "{st}");
+}
