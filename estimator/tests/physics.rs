@@ -166,3 +166,21 @@ proptest! {
         prop_assert!(canonical(&q).w >= 0.0);
     }
 }
+
+/// The proposed gains bring SiriusSat-1 tumbling at 5 deg/s to within 10° of the orbital frame.
+#[test]
+fn designed_gains_settle_a_5_dps_tumble() {
+    use estimator::control::{design_gains, DesignSpec};
+    use estimator::environment::SampledEnvironment;
+    let full = env();
+    let mut spec = DesignSpec::new(Inertia::siriussat().j_kgm2, 0.1);
+    spec.starts = 2;
+    spec.k_omega_grid = vec![1e4, 2e4];
+    spec.k_a_grid = vec![10.0, 20.0];
+    let table = SampledEnvironment::new(&full, spec.duration_s + 10.0, 5.0).unwrap();
+    let (best, sweep) = design_gains(&table, full.at(0.0).unwrap().w_orb_rad_s, &spec).unwrap();
+    assert_eq!(sweep.len(), 4);
+    assert_eq!(best.settled, best.starts, "{best:?}");
+    assert!(best.settle_time_s.is_some());
+    assert!(best.steady_error_deg < 10.0);
+}
