@@ -44,13 +44,29 @@ pub fn routes() -> Router<AppState> {
         .route("/runs/{id}", get(get_run))
         .route("/runs/compare", get(compare_runs))
         .route("/audit", get(list_audit))
+        .route(
+            "/satellites/{id}/uplinks",
+            post(crate::uplinks_api::create_uplink).get(crate::uplinks_api::list_uplinks),
+        )
+        .route(
+            "/satellites/{id}/gains/proposal",
+            get(crate::uplinks_api::proposal),
+        )
+        .route("/uplinks/decode", post(crate::uplinks_api::decode))
+        .route("/uplinks/{id}", get(crate::uplinks_api::get_uplink))
+        .route("/uplinks/{id}/approve", post(crate::uplinks_api::approve))
+        .route("/uplinks/{id}/sent", post(crate::uplinks_api::mark_sent))
+        .route("/uplinks/{id}/cancel", post(crate::uplinks_api::cancel))
+        .route("/uplinks/{id}/download", get(crate::uplinks_api::download))
 }
 
 #[derive(OpenApi)]
 #[openapi(
     info(title = "MagOps API", description = "Mission control for magnetically controlled satellites: satellites, TLEs, ground stations, pass telemetry, reconstruction runs. Every call but /healthz needs `Authorization: Bearer TOKEN` (or the dashboard's session cookie). Errors are application/problem+json."),
-    paths(healthz, login, logout, me, create_user, list_users, create_satellite, create_preset, list_satellites, get_satellite, upload_tles, list_tles, upload_pass, list_passes, create_station, list_stations, get_pass, get_telemetry, get_frames, get_raw, create_run, list_runs, get_run, compare_runs, list_audit),
-    components(schemas(Problem, SatelliteIn, SatelliteOut, StationIn, StationOut, TleOut, UploadOut, FrameReport, RunIn, RunOut, UserIn, LoginIn, db::User, db::Role)),
+    paths(healthz, login, logout, me, create_user, list_users, create_satellite, create_preset, list_satellites, get_satellite, upload_tles, list_tles, upload_pass, list_passes, create_station, list_stations, get_pass, get_telemetry, get_frames, get_raw, create_run, list_runs, get_run, compare_runs, list_audit,
+        crate::uplinks_api::create_uplink, crate::uplinks_api::list_uplinks, crate::uplinks_api::get_uplink, crate::uplinks_api::approve, crate::uplinks_api::mark_sent,
+        crate::uplinks_api::cancel, crate::uplinks_api::download, crate::uplinks_api::decode, crate::uplinks_api::proposal),
+    components(schemas(Problem, crate::uplinks_api::UplinkIn, crate::uplinks_api::Limits, SatelliteIn, SatelliteOut, StationIn, StationOut, TleOut, UploadOut, FrameReport, RunIn, RunOut, UserIn, LoginIn, db::User, db::Role)),
     modifiers(&BearerAuth)
 )]
 pub struct ApiDoc;
@@ -73,7 +89,7 @@ impl utoipa::Modify for BearerAuth {
 
 /// Reads a JSON body: 415 for another content type, 413 past the limit, 400 naming the line and
 /// column of a syntax error, 422 naming the field of a wrong value.
-fn json_body<T: DeserializeOwned>(
+pub fn json_body<T: DeserializeOwned>(
     headers: &HeaderMap,
     body: Result<Bytes, BytesRejection>,
     limit: usize,
@@ -247,6 +263,9 @@ pub struct SatelliteIn {
     #[serde(default)]
     #[schema(value_type = Object)]
     pub gains: Option<Value>,
+    /// What uplink packages must respect (σ and value bounds); defaults when absent.
+    #[serde(default)]
+    pub limits: Option<crate::uplinks_api::Limits>,
 }
 fn d300() -> f64 {
     300.0
@@ -288,12 +307,13 @@ async fn insert_satellite(
     };
     sat.validate()?;
     let mut tx = s.pool.begin().await?;
-    let id: i64 = sqlx::query_scalar("INSERT INTO satellites (name, norad_id, callsign, params, gains, created_at) VALUES (?, ?, ?, ?, ?, ?) RETURNING id")
+    let id: i64 = sqlx::query_scalar("INSERT INTO satellites (name, norad_id, callsign, params, gains, limits, created_at) VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id")
         .bind(input.name.trim())
         .bind(input.norad_id.map(|n| n as i64))
         .bind(&input.callsign)
         .bind(serde_json::to_string(&sat).map_err(ApiError::internal)?)
         .bind(input.gains.as_ref().map(|g| g.to_string()))
+        .bind(input.limits.as_ref().map(|l| serde_json::to_string(l).unwrap_or_default()))
         .bind(now())
         .fetch_one(&mut *tx)
         .await?;
@@ -345,6 +365,7 @@ pub fn preset(name: &str) -> Option<(SatelliteIn, &'static str)> {
         mag_noise_nt: 300.0,
         gyro_noise_dps: 0.1,
         gains: None,
+        limits: None,
     };
     match name {
         "siriussat-1" => Some((base("SIRIUSSAT-1", 43595, "RS13S"), "SIRIUSSAT-1\n1 43595U 98067PG  19297.76289908 +.00016989 +00000-0 +18100-3 0  9999\n2 43595 051.6355 057.5809 0003042 242.1498 117.9189 15.64098836067869")),

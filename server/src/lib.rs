@@ -11,6 +11,8 @@ pub mod demo;
 pub mod error;
 pub mod frames;
 pub mod ingest;
+pub mod uplink;
+pub mod uplinks_api;
 pub mod worker;
 
 use axum::extract::DefaultBodyLimit;

@@ -1,0 +1,411 @@
+//! Uplink packages end to end: two-person approval, refusals, concurrent sequence numbers,
+//! downloads decoded back.
+mod common;
+use common::*;
+use serde_json::{json, Value};
+
+struct Ctx {
+    s: Server,
+    admin: String,
+    anna: String,
+    boris: String,
+    oleg: String,
+    vera: String,
+    sat: i64,
+    run: i64,
+}
+
+async fn setup(dir: &std::path::Path) -> Ctx {
+    let db = dir.join("u.db");
+    let admin = token(&db, "admin", "admin");
+    let anna = token(&db, "anna", "approver");
+    let boris = token(&db, "boris", "approver");
+    let oleg = token(&db, "oleg", "operator");
+    let vera = token(&db, "vera", "viewer");
+    let s = Server::start(&db, &["--no-demo"]);
+    let c = client();
+    let sat = c
+        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
+        .bearer_auth(&admin)
+        .send()
+        .await
+        .unwrap()
+        .json::<Value>()
+        .await
+        .unwrap()["id"]
+        .as_i64()
+        .unwrap();
+    let r = c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).send().await.unwrap();
+    assert_eq!(r.status(), 201);
+    let (_, sim) = simulated(900.0);
+    let up: Value = c
+        .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
+        .bearer_auth(&oleg)
+        .header("content-type", "text/csv")
+        .body(sim.telemetry.to_csv())
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let run = up["run_id"].as_i64().unwrap();
+    assert_eq!(
+        wait_run(&c, &s, &admin, run, 120).await["status"],
+        "succeeded"
+    );
+    Ctx {
+        s,
+        admin,
+        anna,
+        boris,
+        oleg,
+        vera,
+        sat,
+        run,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn author_is_not_approver_and_the_bytes_decode_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let x = setup(dir.path()).await;
+    let c = client();
+    let url = x.s.url(&format!("/api/v1/satellites/{}/uplinks", x.sat));
+    // A viewer may not build one.
+    assert_eq!(
+        c.post(&url)
+            .bearer_auth(&x.vera)
+            .json(&json!({"run_id": x.run, "k_omega": 2e4, "k_a": 10.0}))
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        403
+    );
+    let r = c
+        .post(&url)
+        .bearer_auth(&x.anna)
+        .json(&json!({"run_id": x.run, "k_omega": 2e4, "k_a": 10.0}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let u: Value = r.json().await.unwrap();
+    let id = u["id"].as_i64().unwrap();
+    assert_eq!(u["state"], "draft");
+    assert_eq!(u["fields"]["norad_id"], 43595);
+    assert!((u["fields"]["mag_bias_nT"][0].as_f64().unwrap() - 4980.0).abs() < 100.0);
+    assert!((u["fields"]["gyro_bias_dps"][0].as_f64().unwrap() - 5.94).abs() < 0.02);
+    // Drafts are not for sending.
+    assert_eq!(
+        c.get(x.s.url(&format!("/api/v1/uplinks/{id}/download")))
+            .bearer_auth(&x.oleg)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        409
+    );
+    assert_eq!(
+        c.post(x.s.url(&format!("/api/v1/uplinks/{id}/sent")))
+            .bearer_auth(&x.oleg)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        409
+    );
+    // Two-person rule: the author cannot approve; an operator has no approval right; another approver can.
+    let r = c
+        .post(x.s.url(&format!("/api/v1/uplinks/{id}/approve")))
+        .bearer_auth(&x.anna)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 403);
+    assert!(r.text().await.unwrap().contains("two-person"));
+    assert_eq!(
+        c.post(x.s.url(&format!("/api/v1/uplinks/{id}/approve")))
+            .bearer_auth(&x.oleg)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        403
+    );
+    let r = c
+        .post(x.s.url(&format!("/api/v1/uplinks/{id}/approve")))
+        .bearer_auth(&x.boris)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.json::<Value>().await.unwrap()["approved_by"], "boris");
+    assert_eq!(
+        c.post(x.s.url(&format!("/api/v1/uplinks/{id}/approve")))
+            .bearer_auth(&x.admin)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        409
+    );
+    // Every download decodes back to the same fields.
+    for format in ["raw", "ax25", "kiss"] {
+        let bytes = c
+            .get(x.s.url(&format!("/api/v1/uplinks/{id}/download?format={format}")))
+            .bearer_auth(&x.oleg)
+            .send()
+            .await
+            .unwrap()
+            .bytes()
+            .await
+            .unwrap();
+        let d: Value = c
+            .post(x.s.url("/api/v1/uplinks/decode"))
+            .bearer_auth(&x.vera)
+            .header("content-type", "application/octet-stream")
+            .body(bytes.to_vec())
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        assert_eq!(d["fields"], u["fields"], "{format}");
+        let mut bad = bytes.to_vec();
+        let n = bad.len();
+        bad[n / 2] ^= 0x10;
+        let r = c
+            .post(x.s.url("/api/v1/uplinks/decode"))
+            .bearer_auth(&x.vera)
+            .header("content-type", "application/octet-stream")
+            .body(bad)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 422, "{format}");
+        let detail = r.json::<Value>().await.unwrap()["detail"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        assert!(
+            detail.contains("CRC") || detail.contains("FCS") || detail.contains("KISS"),
+            "{format}: {detail}"
+        );
+        let r = c
+            .post(x.s.url("/api/v1/uplinks/decode"))
+            .bearer_auth(&x.vera)
+            .header("content-type", "application/octet-stream")
+            .body(bytes[..n - 9].to_vec())
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 422);
+    }
+    let hex = c
+        .get(x.s.url(&format!("/api/v1/uplinks/{id}/download?format=hex")))
+        .bearer_auth(&x.oleg)
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert_eq!(hex.trim(), u["hex"].as_str().unwrap());
+    assert_eq!(
+        c.post(x.s.url(&format!("/api/v1/uplinks/{id}/sent")))
+            .bearer_auth(&x.oleg)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        200
+    );
+    assert_eq!(
+        c.post(x.s.url(&format!("/api/v1/uplinks/{id}/cancel")))
+            .bearer_auth(&x.oleg)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        409
+    );
+    // The audit trail names who did what.
+    let audit: Value = c
+        .get(x.s.url("/api/v1/audit?limit=1000"))
+        .bearer_auth(&x.vera)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let actions: Vec<(String, String)> = audit
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|a| a["object"] == format!("uplink/{id}"))
+        .map(|a| {
+            (
+                a["action"].as_str().unwrap().to_string(),
+                a["user"].as_str().unwrap_or("").to_string(),
+            )
+        })
+        .collect();
+    assert_eq!(actions[0], ("uplink.create".into(), "anna".into()));
+    assert_eq!(actions[1], ("uplink.approve".into(), "boris".into()));
+    assert_eq!(
+        actions.iter().filter(|a| a.0 == "uplink.download").count(),
+        4
+    );
+    assert_eq!(
+        actions.last().unwrap(),
+        &("uplink.sent".to_string(), "oleg".to_string())
+    );
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn refused_packages_and_fifty_concurrent_sequence_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    let x = setup(dir.path()).await;
+    let c = client();
+    let url = x.s.url(&format!("/api/v1/satellites/{}/uplinks", x.sat));
+    // Out of bounds, half a gain pair, a run of another satellite, a failed run.
+    for (body, field) in [
+        (
+            json!({"run_id": x.run, "k_omega": 1e9, "k_a": 10.0}),
+            "k_omega",
+        ),
+        (json!({"run_id": x.run, "k_omega": 2e4}), "k_a"),
+        (
+            json!({"run_id": x.run, "k_omega": -1.0, "k_a": 10.0}),
+            "k_omega",
+        ),
+        (
+            json!({"run_id": 999, "k_omega": 2e4, "k_a": 10.0}),
+            "run_id",
+        ),
+    ] {
+        let r = c
+            .post(&url)
+            .bearer_auth(&x.oleg)
+            .json(&body)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 422, "{body}");
+        assert_eq!(r.json::<Value>().await.unwrap()["field"], field);
+    }
+    let bad_csv = "time_utc,mag_x_nT,mag_y_nT,mag_z_nT\n2019-10-24T18:30:00Z,1,2,3\n2019-10-24T18:30:01Z,1,2,3\n";
+    let up: Value = c
+        .post(x.s.url(&format!("/api/v1/satellites/{}/passes", x.sat)))
+        .bearer_auth(&x.oleg)
+        .header("content-type", "text/csv")
+        .body(bad_csv)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let failed = up["run_id"].as_i64().unwrap();
+    assert_eq!(
+        wait_run(&c, &x.s, &x.admin, failed, 60).await["status"],
+        "failed"
+    );
+    let r = c
+        .post(&url)
+        .bearer_auth(&x.oleg)
+        .json(&json!({"run_id": failed, "k_omega": 2e4, "k_a": 10.0}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422);
+    assert!(r.json::<Value>().await.unwrap()["detail"]
+        .as_str()
+        .unwrap()
+        .contains("failed"));
+    // A satellite whose limit the bias σ exceeds.
+    let strict: Value = c
+        .post(x.s.url("/api/v1/satellites"))
+        .bearer_auth(&x.admin)
+        .json(&json!({"name": "STRICT", "norad_id": 43596, "callsign": "RS14S", "inertia_kgm2": [[6.9e-3, 0.3e-3, 0], [0.3e-3, 6.9e-3, 0], [0, 0, 2.9e-3]], "dipole_max_Am2": 0.1, "limits": {"max_mag_bias_sigma_nT": 0.5}}))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let sid = strict["id"].as_i64().unwrap();
+    let tle = "1 43596U 98067PH  19297.87054907  .00021399  00000-0  22784-3 0  9995\n2 43596  51.6366  57.5993 0003498 241.4371 118.6272 15.63934802 67876\n";
+    assert_eq!(
+        c.post(x.s.url(&format!("/api/v1/satellites/{sid}/tles")))
+            .bearer_auth(&x.admin)
+            .body(tle)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        201
+    );
+    let (_, sim) = simulated(600.0);
+    let up: Value = c
+        .post(x.s.url(&format!("/api/v1/satellites/{sid}/passes")))
+        .bearer_auth(&x.oleg)
+        .header("content-type", "text/csv")
+        .body(sim.telemetry.to_csv())
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let srun = up["run_id"].as_i64().unwrap();
+    wait_run(&c, &x.s, &x.admin, srun, 120).await;
+    let r = c
+        .post(x.s.url(&format!("/api/v1/satellites/{sid}/uplinks")))
+        .bearer_auth(&x.oleg)
+        .json(&json!({"run_id": srun, "k_omega": 2e4, "k_a": 10.0}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422);
+    assert!(r.json::<Value>().await.unwrap()["detail"]
+        .as_str()
+        .unwrap()
+        .contains("above the satellite's limit"));
+
+    // 50 at once: 50 distinct sequence numbers, increasing with creation order.
+    let tasks: Vec<_> = (0..50)
+        .map(|_| {
+            let (c, url, tok, run) = (c.clone(), url.clone(), x.oleg.clone(), x.run);
+            tokio::spawn(async move {
+                c.post(url)
+                    .bearer_auth(tok)
+                    .json(&json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0}))
+                    .send()
+                    .await
+                    .unwrap()
+                    .json::<Value>()
+                    .await
+                    .unwrap()
+            })
+        })
+        .collect();
+    let mut got: Vec<(i64, i64)> = Vec::new();
+    for t in tasks {
+        let u = t.await.unwrap();
+        got.push((
+            u["id"].as_i64().expect("created"),
+            u["sequence"].as_i64().unwrap(),
+        ));
+    }
+    got.sort();
+    let seqs: Vec<i64> = got.iter().map(|g| g.1).collect();
+    assert!(seqs.windows(2).all(|w| w[0] < w[1]), "{seqs:?}");
+    let mut uniq = seqs.clone();
+    uniq.dedup();
+    assert_eq!(uniq.len(), 50);
+}
