@@ -37,6 +37,29 @@ pub enum Command {
     Serve(ServeArgs),
     /// API tokens: `magops token create --db FILE --name NAME --role ROLE`.
     Token(TokenArgs),
+    /// Propose control gains k_omega, k_a by closed-loop simulation (prints the figures as JSON).
+    Gains {
+        /// Satellite parameters (SAT.json); SiriusSat-1 by default.
+        #[arg(long)]
+        satellite: Option<PathBuf>,
+        /// The orbit (TLE file).
+        #[arg(long)]
+        tle: PathBuf,
+        /// Start of the simulated arc (UTC); the TLE epoch by default.
+        #[arg(long)]
+        from: Option<String>,
+        /// 1σ of the magnetometer bias left after correction [nT].
+        #[arg(long, default_value_t = 20.0)]
+        residual_bias_nt: f64,
+        /// 1σ of the gyro bias left after correction [deg/s].
+        #[arg(long, default_value_t = 0.002)]
+        residual_gyro_bias_dps: f64,
+    },
+    /// Uplink packages: `magops uplink decode FILE` (package, AX.25 frame or KISS frame).
+    Uplink {
+        #[command(subcommand)]
+        what: UplinkWhat,
+    },
     /// Exit 0 when the service at ADDR answers /healthz with 200 (for container health checks).
     Healthcheck {
         #[arg(long, env = "MAGOPS_ADDR", default_value = "127.0.0.1:8080")]
@@ -61,6 +84,12 @@ pub struct ServeArgs {
     /// Do not seed the demo satellite, station and pass on an empty database.
     #[arg(long, env = "MAGOPS_NO_DEMO")]
     pub no_demo: bool,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum UplinkWhat {
+    /// Decode a file holding the raw bytes of a package, its AX.25 frame or its KISS frame.
+    Decode { file: PathBuf },
 }
 
 #[derive(Args, Debug)]
@@ -186,6 +215,58 @@ pub fn run(cli: Cli) -> Result<()> {
         },
         Command::Serve(a) => serve(a)?,
         Command::Healthcheck { addr } => healthcheck(&addr)?,
+        Command::Gains {
+            satellite,
+            tle,
+            from,
+            residual_bias_nt,
+            residual_gyro_bias_dps,
+        } => {
+            let sat = match satellite {
+                Some(p) => read_satellite(&p)?,
+                None => Satellite::siriussat1(),
+            };
+            let tle_text = std::fs::read_to_string(&tle)
+                .with_context(|| format!("reading {}", tle.display()))?;
+            let tle = Tle::parse(&tle_text).with_context(|| tle.display().to_string())?;
+            let start = match from {
+                Some(t) => parse_utc(&t).context("--from")?,
+                None => tle.epoch(),
+            };
+            let mut spec = estimator::control::DesignSpec::new(
+                nalgebra::Matrix3::from_fn(|i, j| sat.inertia_kgm2[i][j]),
+                sat.dipole_max_am2,
+            );
+            spec.mag_noise_nt = sat.mag_noise_nt;
+            spec.residual_bias_sigma_nt = residual_bias_nt;
+            spec.residual_gyro_bias_sigma_dps = residual_gyro_bias_dps;
+            let t0 = std::time::Instant::now();
+            let env = estimator::environment::OrbitEnvironment::new(tle, start)?;
+            let table =
+                estimator::environment::SampledEnvironment::new(&env, spec.duration_s + 10.0, 5.0)?;
+            let w = estimator::environment::Environment::at(&env, 0.0)?.w_orb_rad_s;
+            let (best, sweep) = estimator::control::design_gains(&table, w, &spec)?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(
+                    &json!({"proposal": best, "design_seconds": t0.elapsed().as_secs_f64(), "simulated_s": spec.duration_s, "starts": spec.starts, "initial_rate_dps": spec.initial_rate_dps, "sweep": sweep})
+                )?
+            );
+        }
+        Command::Uplink {
+            what: UplinkWhat::Decode { file },
+        } => {
+            let bytes =
+                std::fs::read(&file).with_context(|| format!("reading {}", file.display()))?;
+            let d =
+                crate::uplink::decode_any(&bytes).with_context(|| file.display().to_string())?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(
+                    &json!({"layer": d.layer, "source": d.source, "destination": d.destination, "fields": crate::uplinks_api::physical(&d.fields)})
+                )?
+            );
+        }
         Command::Token(t) => match t.what {
             TokenWhat::Create { db, name, role } => {
                 let role: crate::db::Role = role.parse().map_err(|e: String| anyhow::anyhow!(e))?;
