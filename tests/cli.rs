@@ -290,3 +290,59 @@ fn reconstruct_writes_the_result_document() {
         "{err}"
     );
 }
+
+/// `magops passes` against skyfield's refined AOS/LOS (estimator/tests/data/passes_skyfield.json).
+#[test]
+fn val_passes_command_matches_skyfield() {
+    let reference: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../estimator/tests/data/passes_skyfield.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let tle = dir.path().join("iss.tle");
+    let lines: Vec<&str> = reference["tle"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    std::fs::write(&tle, lines.join("\n")).unwrap();
+    let station = &reference["stations"][0];
+    let (ok, out, err) = magops(&[
+        "passes",
+        "--tle",
+        tle.to_str().unwrap(),
+        "--lat",
+        &station["lat_deg"].to_string(),
+        "--lon",
+        &station["lon_deg"].to_string(),
+        "--alt-m",
+        &station["alt_m"].to_string(),
+        "--from",
+        reference["start_utc"].as_str().unwrap(),
+        "--hours",
+        "24",
+        "--min-el",
+        "10",
+    ]);
+    assert!(ok, "{err}");
+    let ours: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let theirs = station["passes"]["min_el_10_deg"].as_array().unwrap();
+    assert_eq!(ours.as_array().unwrap().len(), theirs.len());
+    let t = |v: &serde_json::Value| estimator::time::parse_utc(v.as_str().unwrap()).unwrap();
+    for (o, r) in ours.as_array().unwrap().iter().zip(theirs) {
+        for key in ["aos_utc", "los_utc"] {
+            let d = estimator::time::seconds_between(&t(&r[key]), &t(&o[key])).abs();
+            assert!(d < 1.0, "{key}: {d} s");
+        }
+        assert!(
+            (o["max_elevation_deg"].as_f64().unwrap() - r["max_elevation_deg"].as_f64().unwrap())
+                .abs()
+                < 0.05
+        );
+    }
+}

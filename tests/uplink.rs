@@ -151,6 +151,28 @@ async fn author_is_not_approver_and_the_bytes_decode_back() {
             .status(),
         409
     );
+    // Pass prediction over the station, with a look-angle track.
+    let st: Value = c
+        .get(x.s.url("/api/v1/stations"))
+        .bearer_auth(&x.vera)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let p: Value = c.get(x.s.url(&format!("/api/v1/satellites/{}/predicted-passes?station={}&hours=24&from=2019-10-24T18:30:00Z&track_step_s=30", x.sat, st[0]["id"]))).bearer_auth(&x.vera).send().await.unwrap().json().await.unwrap();
+    let passes = p["passes"].as_array().unwrap_or_else(|| panic!("{p}"));
+    assert!(passes.len() >= 2, "{p}");
+    for q in passes {
+        assert!(q["max_elevation_deg"].as_f64().unwrap() >= 5.0);
+        assert!(
+            q["aos_utc"].as_str().unwrap() < q["tca_utc"].as_str().unwrap()
+                && q["tca_utc"].as_str().unwrap() < q["los_utc"].as_str().unwrap()
+        );
+        assert_eq!(q["aos_reference"], "mask");
+        assert!(q["track"].as_array().unwrap().len() > 2);
+    }
     // Every download decodes back to the same fields.
     for format in ["raw", "ax25", "kiss"] {
         let bytes = c

@@ -12,6 +12,7 @@ pub mod geomag;
 pub mod integrate;
 pub mod least_squares;
 pub mod orbit;
+pub mod passes;
 pub mod pipeline;
 pub mod reconstruction;
 pub mod sim;

@@ -52,6 +52,10 @@ pub fn routes() -> Router<AppState> {
             "/satellites/{id}/gains/proposal",
             get(crate::uplinks_api::proposal),
         )
+        .route(
+            "/satellites/{id}/predicted-passes",
+            get(crate::uplinks_api::predicted_passes),
+        )
         .route("/uplinks/decode", post(crate::uplinks_api::decode))
         .route("/uplinks/{id}", get(crate::uplinks_api::get_uplink))
         .route("/uplinks/{id}/approve", post(crate::uplinks_api::approve))
@@ -65,7 +69,7 @@ pub fn routes() -> Router<AppState> {
     info(title = "MagOps API", description = "Mission control for magnetically controlled satellites: satellites, TLEs, ground stations, pass telemetry, reconstruction runs. Every call but /healthz needs `Authorization: Bearer TOKEN` (or the dashboard's session cookie). Errors are application/problem+json."),
     paths(healthz, login, logout, me, create_user, list_users, create_satellite, create_preset, list_satellites, get_satellite, upload_tles, list_tles, upload_pass, list_passes, create_station, list_stations, get_pass, get_telemetry, get_frames, get_raw, create_run, list_runs, get_run, compare_runs, list_audit,
         crate::uplinks_api::create_uplink, crate::uplinks_api::list_uplinks, crate::uplinks_api::get_uplink, crate::uplinks_api::approve, crate::uplinks_api::mark_sent,
-        crate::uplinks_api::cancel, crate::uplinks_api::download, crate::uplinks_api::decode, crate::uplinks_api::proposal),
+        crate::uplinks_api::cancel, crate::uplinks_api::download, crate::uplinks_api::decode, crate::uplinks_api::proposal, crate::uplinks_api::predicted_passes),
     components(schemas(Problem, crate::uplinks_api::UplinkIn, crate::uplinks_api::Limits, SatelliteIn, SatelliteOut, StationIn, StationOut, TleOut, UploadOut, FrameReport, RunIn, RunOut, UserIn, LoginIn, db::User, db::Role)),
     modifiers(&BearerAuth)
 )]

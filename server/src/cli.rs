@@ -55,6 +55,29 @@ pub enum Command {
         #[arg(long, default_value_t = 0.002)]
         residual_gyro_bias_dps: f64,
     },
+    /// Predicted passes over a ground station (JSON).
+    Passes {
+        #[arg(long)]
+        tle: PathBuf,
+        /// Station geodetic latitude [deg].
+        #[arg(long, allow_negative_numbers = true)]
+        lat: f64,
+        /// Station east longitude [deg].
+        #[arg(long, allow_negative_numbers = true)]
+        lon: f64,
+        /// Station height [m].
+        #[arg(long = "alt-m", allow_negative_numbers = true, default_value_t = 0.0)]
+        alt_m: f64,
+        /// Window start (UTC).
+        #[arg(long)]
+        from: String,
+        /// Window length [h].
+        #[arg(long, default_value_t = 24.0)]
+        hours: f64,
+        /// Minimum elevation [deg] (AOS/LOS at this mask).
+        #[arg(long = "min-el", allow_negative_numbers = true, default_value_t = 0.0)]
+        min_el: f64,
+    },
     /// Uplink packages: `magops uplink decode FILE` (package, AX.25 frame or KISS frame).
     Uplink {
         #[command(subcommand)]
@@ -252,6 +275,28 @@ pub fn run(cli: Cli) -> Result<()> {
                     &json!({"proposal": best, "design_seconds": t0.elapsed().as_secs_f64(), "simulated_s": spec.duration_s, "starts": spec.starts, "initial_rate_dps": spec.initial_rate_dps, "sweep": sweep})
                 )?
             );
+        }
+        Command::Passes {
+            tle,
+            lat,
+            lon,
+            alt_m,
+            from,
+            hours,
+            min_el,
+        } => {
+            let text = std::fs::read_to_string(&tle)
+                .with_context(|| format!("reading {}", tle.display()))?;
+            let tle = Tle::parse(&text).with_context(|| tle.display().to_string())?;
+            let from = parse_utc(&from).context("--from")?;
+            let station = estimator::passes::Station {
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_m,
+                min_elevation_deg: min_el,
+            };
+            let passes = estimator::passes::predict_passes(&tle, &station, &from, hours)?;
+            println!("{}", serde_json::to_string_pretty(&passes)?);
         }
         Command::Uplink {
             what: UplinkWhat::Decode { file },

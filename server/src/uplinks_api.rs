@@ -660,3 +660,85 @@ pub async fn proposal(
         json!({"proposal": d, "design_seconds": t.elapsed().as_secs_f64()}),
     ))
 }
+
+#[derive(Deserialize, IntoParams)]
+pub struct PredictQuery {
+    /// Ground station id.
+    pub station: i64,
+    /// Window length from now (or `from`) [h], at most 240.
+    pub hours: Option<f64>,
+    /// Window start (UTC, RFC 3339); now by default.
+    pub from: Option<String>,
+    /// Downlink frequency [Hz] for the Doppler of the look-angle tracks (435.570 MHz by default).
+    pub downlink_hz: Option<f64>,
+    /// Include look angles every this many seconds for each pass (none by default).
+    pub track_step_s: Option<f64>,
+}
+
+/// Passes of the satellite (its newest TLE) over a station: AOS/TCA/LOS, azimuths, maximum
+/// elevation, duration, above the station's minimum elevation (AOS and LOS at the mask, as
+/// gpredict and SatNOGS report; the horizon crossings are given too).
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/predicted-passes", params(("id" = i64, Path), PredictQuery), responses((status = 200, description = "passes"), (status = 409, body = Problem)))]
+pub async fn predicted_passes(
+    State(s): State<AppState>,
+    caller: Caller,
+    Path(id): Path<i64>,
+    Query(q): Query<PredictQuery>,
+) -> ApiResult<Json<Value>> {
+    caller.require(Role::Viewer)?;
+    let t = sqlx::query("SELECT name, line1, line2 FROM tles WHERE satellite_id = ? ORDER BY epoch_utc DESC LIMIT 1")
+        .bind(id)
+        .fetch_optional(&s.pool)
+        .await?
+        .ok_or_else(|| ApiError::conflict(format!("satellite {id} has no TLE")))?;
+    let tle = estimator::orbit::Tle::parse(&format!(
+        "{}\n{}\n{}",
+        t.get::<Option<String>, _>(0).unwrap_or_default(),
+        t.get::<String, _>(1),
+        t.get::<String, _>(2)
+    ))?;
+    let st = sqlx::query(
+        "SELECT lat_deg, lon_deg, alt_m, min_elevation_deg, name FROM stations WHERE id = ?",
+    )
+    .bind(q.station)
+    .fetch_optional(&s.pool)
+    .await?
+    .ok_or_else(|| {
+        ApiError::unprocessable(format!("station {} does not exist", q.station)).field("station")
+    })?;
+    let station = estimator::passes::Station {
+        lat_deg: st.get(0),
+        lon_deg: st.get(1),
+        alt_m: st.get(2),
+        min_elevation_deg: st.get(3),
+    };
+    let from = match &q.from {
+        Some(f) => estimator::time::parse_utc(f)
+            .map_err(|e| ApiError::bad_request(e.to_string()).field("from"))?,
+        None => chrono::Utc::now(),
+    };
+    let hours = q.hours.unwrap_or(24.0);
+    let hz = q.downlink_hz.unwrap_or(435.570e6);
+    let step = q.track_step_s;
+    if let Some(st) = step {
+        if !(st.is_finite() && (1.0..=600.0).contains(&st)) {
+            return Err(ApiError::bad_request("`track_step_s` must be 1–600").field("track_step_s"));
+        }
+    }
+    let name: String = st.get(4);
+    let out = tokio::task::spawn_blocking(move || -> estimator::Result<Value> {
+        let passes = estimator::passes::predict_passes(&tle, &station, &from, hours)?;
+        let mut list = Vec::with_capacity(passes.len());
+        for p in &passes {
+            let mut v = serde_json::to_value(p).unwrap_or(Value::Null);
+            if let (Some(step), Ok(aos), Ok(los)) = (step, estimator::time::parse_utc(&p.aos_utc), estimator::time::parse_utc(&p.los_utc)) {
+                v["track"] = serde_json::to_value(estimator::passes::pass_track(&tle, &station, &aos, &los, step, hz)?).unwrap_or(Value::Null);
+            }
+            list.push(v);
+        }
+        Ok(json!({"station": name, "tle_epoch_utc": estimator::time::format_utc(&tle.epoch()), "from_utc": estimator::time::format_utc(&from), "hours": hours, "passes": list}))
+    })
+    .await
+    .map_err(ApiError::internal)??;
+    Ok(Json(out))
+}
