@@ -53,6 +53,35 @@ fn bench(c: &mut Criterion) {
         })
     });
     g.finish();
+
+    // The pass page of a 3601-sample pass, server-side: the run's JSON and every plot.
+    let sim = estimator::sim::simulate(&sc).unwrap();
+    let report = estimator::pipeline::run(
+        &sim.telemetry,
+        &sim.tle,
+        &estimator::pipeline::Satellite::siriussat1(),
+        &estimator::pipeline::Options::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let result = serde_json::to_value(&report).unwrap();
+    let mut g = c.benchmark_group("pass_page_3601_samples");
+    g.sample_size(10);
+    g.bench_function("run_json_and_all_plots", |b| {
+        b.iter(|| {
+            let body = serde_json::to_string(&result).unwrap();
+            let svgs: usize = magops::plots::NAMES
+                .iter()
+                .map(|n| {
+                    magops::plots::render(n, &result, &sim.telemetry, (None, None), (900, 420))
+                        .unwrap()
+                        .len()
+                })
+                .sum();
+            body.len() + svgs
+        })
+    });
+    g.finish();
 }
 
 criterion_group!(ingest, bench);

@@ -43,6 +43,7 @@ pub fn routes() -> Router<AppState> {
         .route("/passes/{id}/runs", post(create_run).get(list_runs))
         .route("/runs/{id}", get(get_run))
         .route("/runs/compare", get(compare_runs))
+        .route("/runs/{id}/plots/{file}", get(run_plot))
         .route("/audit", get(list_audit))
         .route(
             "/satellites/{id}/uplinks",
@@ -67,7 +68,7 @@ pub fn routes() -> Router<AppState> {
 #[derive(OpenApi)]
 #[openapi(
     info(title = "MagOps API", description = "Mission control for magnetically controlled satellites: satellites, TLEs, ground stations, pass telemetry, reconstruction runs. Every call but /healthz needs `Authorization: Bearer TOKEN` (or the dashboard's session cookie). Errors are application/problem+json."),
-    paths(healthz, login, logout, me, create_user, list_users, create_satellite, create_preset, list_satellites, get_satellite, upload_tles, list_tles, upload_pass, list_passes, create_station, list_stations, get_pass, get_telemetry, get_frames, get_raw, create_run, list_runs, get_run, compare_runs, list_audit,
+    paths(healthz, login, logout, me, create_user, list_users, create_satellite, create_preset, list_satellites, get_satellite, upload_tles, list_tles, upload_pass, list_passes, create_station, list_stations, get_pass, get_telemetry, get_frames, get_raw, create_run, list_runs, get_run, compare_runs, run_plot, list_audit,
         crate::uplinks_api::create_uplink, crate::uplinks_api::list_uplinks, crate::uplinks_api::get_uplink, crate::uplinks_api::approve, crate::uplinks_api::mark_sent,
         crate::uplinks_api::cancel, crate::uplinks_api::download, crate::uplinks_api::decode, crate::uplinks_api::proposal, crate::uplinks_api::predicted_passes),
     components(schemas(Problem, crate::uplinks_api::UplinkIn, crate::uplinks_api::Limits, SatelliteIn, SatelliteOut, StationIn, StationOut, TleOut, UploadOut, FrameReport, RunIn, RunOut, UserIn, LoginIn, db::User, db::Role)),
@@ -1142,4 +1143,60 @@ pub async fn list_audit(
         .fetch_all(&s.pool)
         .await?;
     Ok(Json(rows.iter().map(|r| json!({"id": r.get::<i64, _>(0), "at": r.get::<String, _>(1), "user": r.get::<Option<String>, _>(2), "action": r.get::<String, _>(3), "object": r.get::<String, _>(4), "detail": r.get::<Option<String>, _>(5)})).collect()))
+}
+
+#[derive(Deserialize, IntoParams)]
+pub struct PlotQuery {
+    /// Window start [s from the pass start].
+    pub from_s: Option<f64>,
+    /// Window end [s from the pass start].
+    pub to_s: Option<f64>,
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+}
+
+/// A plot of a succeeded run as SVG: `field_magnitude`, `field_components`, `unit_vectors`, `residuals`,
+/// `quaternion`, `angular_velocity`, `ekf_bias` (±3σ) or `attitude_sigma`, e.g.
+/// `/api/v1/runs/2/plots/ekf_bias.svg?from_s=600&to_s=1200`.
+#[utoipa::path(get, path = "/api/v1/runs/{id}/plots/{file}", params(("id" = i64, Path), ("file" = String, Path, description = "NAME.svg"), PlotQuery), responses((status = 200, description = "image/svg+xml"), (status = 404, body = Problem), (status = 409, body = Problem)))]
+pub async fn run_plot(
+    State(s): State<AppState>,
+    caller: Caller,
+    Path((id, file)): Path<(i64, String)>,
+    Query(q): Query<PlotQuery>,
+) -> ApiResult<Response> {
+    caller.require(Role::Viewer)?;
+    let name = file
+        .strip_suffix(".svg")
+        .ok_or_else(|| ApiError::not_found(&format!("plot `{file}` (NAME.svg)")))?
+        .to_string();
+    if !crate::plots::NAMES.contains(&name.as_str()) {
+        return Err(ApiError::not_found(&format!(
+            "plot `{name}` ({})",
+            crate::plots::NAMES.join(", ")
+        )));
+    }
+    let run = run_by_id(&s, id, true).await?;
+    let result = run.result.ok_or_else(|| {
+        ApiError::conflict(format!("run {id} is {}: no result to plot", run.status))
+    })?;
+    let telemetry = ingest::load_telemetry(&s.pool, run.pass_id).await?;
+    let size = (
+        q.width.unwrap_or(900).clamp(200, 4000),
+        q.height.unwrap_or(420).clamp(150, 3000),
+    );
+    let svg = tokio::task::spawn_blocking(move || {
+        crate::plots::render(&name, &result, &telemetry, (q.from_s, q.to_s), size)
+    })
+    .await
+    .map_err(ApiError::internal)?
+    .ok_or_else(|| ApiError::internal("plot rendering failed"))?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "image/svg+xml"),
+            (header::CACHE_CONTROL, "private, max-age=60"),
+        ],
+        svg,
+    )
+        .into_response())
 }

@@ -11,8 +11,10 @@ pub mod demo;
 pub mod error;
 pub mod frames;
 pub mod ingest;
+pub mod plots;
 pub mod uplink;
 pub mod uplinks_api;
+pub mod web;
 pub mod worker;
 
 use axum::extract::DefaultBodyLimit;
@@ -62,6 +64,9 @@ pub fn app(state: AppState) -> Router {
     let limit = state.config.max_body_bytes;
     Router::new()
         .route("/healthz", get(api::healthz))
+        .route("/", get(web::index))
+        .route("/app.js", get(web::app_js))
+        .route("/style.css", get(web::style_css))
         .nest("/api/v1", api::routes())
         .merge(
             utoipa_swagger_ui::SwaggerUi::new("/api/v1/docs")

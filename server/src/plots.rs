@@ -1,0 +1,425 @@
+//! The plots an ADCS engineer reads, rendered server-side as SVG with plotters (SVG backend
+//! only: no fonts, no browser-side library). Every plot is a function of a run's result
+//! document and its pass's telemetry, over an optional time window.
+use estimator::telemetry::Telemetry;
+use plotters::prelude::*;
+use serde_json::Value;
+
+/// The plot names of `GET /api/v1/runs/{id}/plots/{name}.svg`.
+pub const NAMES: [&str; 7] = [
+    "field_magnitude",
+    "field_components",
+    "residuals",
+    "quaternion",
+    "angular_velocity",
+    "ekf_bias",
+    "attitude_sigma",
+];
+
+/// Colours readable on the dark dashboard and on paper.
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(0x4f, 0xc3, 0xf7),
+    RGBColor(0xff, 0xb7, 0x4d),
+    RGBColor(0x81, 0xc7, 0x84),
+    RGBColor(0xe5, 0x73, 0x73),
+    RGBColor(0xba, 0x68, 0xc8),
+    RGBColor(0xcf, 0xd8, 0xdc),
+];
+
+struct Series {
+    label: String,
+    points: Vec<(f64, f64)>,
+    dashed: bool,
+    colour: usize,
+}
+
+fn arr(v: &Value, key: &str) -> Vec<Value> {
+    v.pointer(&format!("/series/{key}"))
+        .and_then(Value::as_array)
+        .cloned()
+        .unwrap_or_default()
+}
+
+fn comp(v: &Value, i: usize) -> Option<f64> {
+    v.as_array()?.get(i)?.as_f64()
+}
+
+/// A ±3σ band: (t, value, 3σ) per sample.
+type Band = Vec<(f64, f64, f64)>;
+
+/// Renders `name` as an SVG document (width × height px), limited to `[from_s, to_s]` seconds
+/// from the pass start. `None` for an unknown name.
+// One index runs over the axis name, the vector component and the colour together.
+#[allow(clippy::needless_range_loop)]
+pub fn render(
+    name: &str,
+    result: &Value,
+    telemetry: &Telemetry,
+    window: (Option<f64>, Option<f64>),
+    size: (u32, u32),
+) -> Option<String> {
+    let t0 = telemetry.samples.first()?.time;
+    let t_s: Vec<f64> = telemetry
+        .samples
+        .iter()
+        .map(|s| estimator::time::seconds_between(&t0, &s.time))
+        .collect();
+    let keep = |t: f64| window.0.is_none_or(|a| t >= a) && window.1.is_none_or(|b| t <= b);
+    let axis = ["x", "y", "z"];
+    let bias = result
+        .pointer("/batch/mag_bias_nT")
+        .cloned()
+        .unwrap_or(Value::Null);
+    let mut series: Vec<Series> = Vec::new();
+    let mut band: Vec<(usize, Band)> = Vec::new();
+    let (title, y_label) = match name {
+        "field_magnitude" => {
+            let igrf = arr(result, "igrf_total_nT");
+            let raw: Vec<(f64, f64)> = telemetry
+                .samples
+                .iter()
+                .zip(&t_s)
+                .filter_map(|(s, t)| {
+                    Some((
+                        *t,
+                        (s.mag_nt[0]?.powi(2) + s.mag_nt[1]?.powi(2) + s.mag_nt[2]?.powi(2)).sqrt(),
+                    ))
+                })
+                .collect();
+            let cal: Vec<(f64, f64)> = telemetry
+                .samples
+                .iter()
+                .zip(&t_s)
+                .filter_map(|(s, t)| {
+                    let b: Vec<f64> = (0..3)
+                        .map(|i| Some(s.mag_nt[i]? - comp(&bias, i)?))
+                        .collect::<Option<_>>()?;
+                    Some((*t, (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt()))
+                })
+                .collect();
+            series.push(Series {
+                label: "|B| measured".into(),
+                points: raw,
+                dashed: false,
+                colour: 3,
+            });
+            series.push(Series {
+                label: "|B − ΔB| calibrated".into(),
+                points: cal,
+                dashed: false,
+                colour: 0,
+            });
+            series.push(Series {
+                label: "|B| IGRF-14".into(),
+                points: igrf
+                    .iter()
+                    .zip(&t_s)
+                    .filter_map(|(v, t)| Some((*t, v.as_f64()?)))
+                    .collect(),
+                dashed: true,
+                colour: 5,
+            });
+            ("Field magnitude: measured vs IGRF-14", "nT")
+        }
+        "field_components" => {
+            let model = arr(result, "batch_mag_model_nT");
+            for i in 0..3 {
+                series.push(Series {
+                    label: format!("B{} measured", axis[i]),
+                    points: telemetry
+                        .samples
+                        .iter()
+                        .zip(&t_s)
+                        .filter_map(|(s, t)| Some((*t, s.mag_nt[i]?)))
+                        .collect(),
+                    dashed: false,
+                    colour: i,
+                });
+                series.push(Series {
+                    label: format!("B{} model", axis[i]),
+                    points: model
+                        .iter()
+                        .zip(&t_s)
+                        .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
+                        .collect(),
+                    dashed: true,
+                    colour: 5,
+                });
+            }
+            ("Field in body axes: measured vs A·B_O + ΔB (batch)", "nT")
+        }
+        "unit_vectors" => {
+            let model = arr(result, "batch_mag_model_nT");
+            let unit = |v: [f64; 3]| {
+                let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                [v[0] / n, v[1] / n, v[2] / n]
+            };
+            for i in 0..3 {
+                let meas: Vec<(f64, f64)> = telemetry
+                    .samples
+                    .iter()
+                    .zip(&t_s)
+                    .filter_map(|(s, t)| {
+                        Some((
+                            *t,
+                            unit([
+                                s.mag_nt[0]? - comp(&bias, 0)?,
+                                s.mag_nt[1]? - comp(&bias, 1)?,
+                                s.mag_nt[2]? - comp(&bias, 2)?,
+                            ])[i],
+                        ))
+                    })
+                    .collect();
+                let modl: Vec<(f64, f64)> = model
+                    .iter()
+                    .zip(&t_s)
+                    .filter_map(|(m, t)| {
+                        Some((
+                            *t,
+                            unit([
+                                comp(m, 0)? - comp(&bias, 0)?,
+                                comp(m, 1)? - comp(&bias, 1)?,
+                                comp(m, 2)? - comp(&bias, 2)?,
+                            ])[i],
+                        ))
+                    })
+                    .collect();
+                series.push(Series {
+                    label: format!("b{} measured", axis[i]),
+                    points: meas,
+                    dashed: false,
+                    colour: i,
+                });
+                series.push(Series {
+                    label: format!("b{} model", axis[i]),
+                    points: modl,
+                    dashed: true,
+                    colour: 5,
+                });
+            }
+            (
+                "Unit vector of the field in body axes: measured vs model (the seed's Φ)",
+                "",
+            )
+        }
+        "residuals" => {
+            let model = arr(result, "batch_mag_model_nT");
+            for i in 0..3 {
+                series.push(Series {
+                    label: format!("ΔB{}", axis[i]),
+                    points: telemetry
+                        .samples
+                        .iter()
+                        .zip(&model)
+                        .zip(&t_s)
+                        .filter_map(|((s, m), t)| Some((*t, s.mag_nt[i]? - comp(m, i)?)))
+                        .collect(),
+                    dashed: false,
+                    colour: i,
+                });
+            }
+            ("Residuals: measured − model", "nT")
+        }
+        "quaternion" => {
+            let (b, sm) = (arr(result, "batch_q"), arr(result, "smoother_q"));
+            for i in 0..4 {
+                series.push(Series {
+                    label: format!("q{} batch", i + 1),
+                    points: b
+                        .iter()
+                        .zip(&t_s)
+                        .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
+                        .collect(),
+                    dashed: false,
+                    colour: i,
+                });
+                series.push(Series {
+                    label: format!("q{} smoother", i + 1),
+                    points: sm
+                        .iter()
+                        .zip(&t_s)
+                        .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
+                        .collect(),
+                    dashed: true,
+                    colour: i,
+                });
+            }
+            ("Attitude quaternion (orbital → body, scalar last)", "")
+        }
+        "angular_velocity" => {
+            let w = arr(result, "batch_omega_abs_dps");
+            let gb = result.get("gyro_bias_dps").cloned().unwrap_or(Value::Null);
+            for i in 0..3 {
+                series.push(Series {
+                    label: format!("gyro {}", axis[i]),
+                    points: telemetry
+                        .samples
+                        .iter()
+                        .zip(&t_s)
+                        .filter_map(|(s, t)| Some((*t, s.gyro_dps[i]?)))
+                        .collect(),
+                    dashed: true,
+                    colour: 5,
+                });
+                series.push(Series {
+                    label: format!("gyro − Δω {}", axis[i]),
+                    points: telemetry
+                        .samples
+                        .iter()
+                        .zip(&t_s)
+                        .filter_map(|(s, t)| Some((*t, s.gyro_dps[i]? - comp(&gb, i)?)))
+                        .collect(),
+                    dashed: false,
+                    colour: 4,
+                });
+                series.push(Series {
+                    label: format!("Ω{} reconstructed", axis[i]),
+                    points: w
+                        .iter()
+                        .zip(&t_s)
+                        .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
+                        .collect(),
+                    dashed: false,
+                    colour: i,
+                });
+            }
+            (
+                "Angular velocity: reconstructed vs gyro, before and after bias removal",
+                "deg/s",
+            )
+        }
+        "ekf_bias" => {
+            let (b, s) = (
+                arr(result, "ekf_mag_bias_nT"),
+                arr(result, "ekf_mag_bias_sigma_nT"),
+            );
+            for i in 0..3 {
+                let pts: Vec<(f64, f64, f64)> = b
+                    .iter()
+                    .zip(&s)
+                    .zip(&t_s)
+                    .filter_map(|((v, sg), t)| Some((*t, comp(v, i)?, 3.0 * comp(sg, i)?)))
+                    .collect();
+                series.push(Series {
+                    label: format!("ΔB{} EKF", axis[i]),
+                    points: pts.iter().map(|p| (p.0, p.1)).collect(),
+                    dashed: false,
+                    colour: i,
+                });
+                band.push((i, pts));
+            }
+            ("Magnetometer bias: EKF estimate with ±3σ", "nT")
+        }
+        "attitude_sigma" => {
+            let s = arr(result, "batch_attitude_sigma_deg");
+            series.push(Series {
+                label: "batch attitude 1σ".into(),
+                points: s
+                    .iter()
+                    .zip(&t_s)
+                    .filter_map(|(v, t)| Some((*t, v.as_f64()?)))
+                    .collect(),
+                dashed: false,
+                colour: 0,
+            });
+            ("Attitude uncertainty (batch)", "deg")
+        }
+        _ => return None,
+    };
+    for s in &mut series {
+        s.points.retain(|p| keep(p.0) && p.1.is_finite());
+    }
+    for (_, b) in &mut band {
+        b.retain(|p| keep(p.0) && p.1.is_finite() && p.2.is_finite());
+    }
+    let all = series.iter().flat_map(|s| s.points.iter().copied()).chain(
+        band.iter()
+            .flat_map(|(_, b)| b.iter().flat_map(|p| [(p.0, p.1 - p.2), (p.0, p.1 + p.2)])),
+    );
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, y) in all {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    let pad = ((y1 - y0) * 0.05).max(1e-9);
+    let (y0, y1) = (y0 - pad, y1 + pad);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        root.fill(&RGBColor(0x12, 0x16, 0x1c)).ok()?;
+        let fg = RGBColor(0xe0, 0xe6, 0xea);
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 16).into_font().color(&fg))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(60)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .ok()?;
+        chart
+            .configure_mesh()
+            .x_desc("s from pass start")
+            .y_desc(y_label)
+            .axis_style(fg)
+            .light_line_style(RGBColor(0x26, 0x2d, 0x36))
+            .bold_line_style(RGBColor(0x33, 0x3b, 0x46))
+            .label_style(("sans-serif", 12).into_font().color(&fg))
+            .draw()
+            .ok()?;
+        for (i, b) in &band {
+            let c = PALETTE[*i % PALETTE.len()];
+            let upper: Vec<(f64, f64)> = b.iter().map(|p| (p.0, p.1 + p.2)).collect();
+            let lower: Vec<(f64, f64)> = b.iter().rev().map(|p| (p.0, p.1 - p.2)).collect();
+            let poly: Vec<(f64, f64)> = upper.into_iter().chain(lower).collect();
+            chart
+                .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.2).filled())))
+                .ok()?;
+        }
+        for s in &series {
+            // Thin long series so a one-hour pass stays a light document (≤ 1200 points a line).
+            let stride = (s.points.len() / 1200).max(1);
+            let pts: Vec<(f64, f64)> = s.points.iter().step_by(stride).copied().collect();
+            let c = PALETTE[s.colour % PALETTE.len()];
+            let style = ShapeStyle {
+                color: c.to_rgba(),
+                filled: false,
+                stroke_width: 1,
+            };
+            let drawn = if s.dashed {
+                chart.draw_series(DashedLineSeries::new(pts, 4, 3, style))
+            } else {
+                chart.draw_series(LineSeries::new(pts, style))
+            };
+            drawn
+                .ok()?
+                .label(s.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(RGBColor(0x1b, 0x21, 0x29).mix(0.9))
+            .border_style(RGBColor(0x33, 0x3b, 0x46))
+            .label_font(("sans-serif", 11).into_font().color(&fg))
+            .draw()
+            .ok()?;
+        root.present().ok()?;
+    }
+    // A viewBox lets the page scale the plot to its column.
+    Some(svg.replacen(
+        "<svg ",
+        &format!("<svg viewBox=\"0 0 {} {}\" ", size.0, size.1),
+        1,
+    ))
+}

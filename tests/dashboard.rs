@@ -1,0 +1,318 @@
+//! The dashboard: its files and plots over HTTP, then the real thing in Debian's Chromium
+//! (headless, through chromedriver): log in, upload a pass, wait for its run, see the plots,
+//! build and approve an uplink as two users, and no console error.
+mod common;
+use common::*;
+use serde_json::{json, Value};
+use std::time::{Duration, Instant};
+
+#[tokio::test(flavor = "multi_thread")]
+async fn pages_and_plots_are_served() {
+    let dir = tempfile::tempdir().unwrap();
+    let (s, token) = Server::start_demo(&dir.path().join("d.db"));
+    let c = client();
+    let html = c.get(s.url("/")).send().await.unwrap();
+    assert!(html.headers()["content-security-policy"]
+        .to_str()
+        .unwrap()
+        .contains("default-src 'self'"));
+    let html = html.text().await.unwrap();
+    assert!(
+        html.contains("/app.js")
+            && html.contains("/style.css")
+            && !html.contains("http://")
+            && !html.contains("https://")
+    );
+    for f in ["/app.js", "/style.css"] {
+        assert_eq!(c.get(s.url(f)).send().await.unwrap().status(), 200);
+    }
+    let run = wait_run(&c, &s, &token, 1, 120).await;
+    assert_eq!(run["status"], "succeeded");
+    for name in magops::plots::NAMES {
+        let r = c
+            .get(s.url(&format!("/api/v1/runs/1/plots/{name}.svg")))
+            .bearer_auth(&token)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200, "{name}");
+        assert_eq!(r.headers()["content-type"], "image/svg+xml");
+        let svg = r.text().await.unwrap();
+        assert!(svg.starts_with("<svg viewBox"), "{name}");
+        // Lines with data: a polyline with many points.
+        let longest = svg
+            .split("points=\"")
+            .skip(1)
+            .map(|p| p.split('"').next().unwrap().split(' ').count())
+            .max()
+            .unwrap_or(0);
+        assert!(longest > 100, "{name}: longest line has {longest} points");
+    }
+    let whole = c
+        .get(s.url("/api/v1/runs/1/plots/residuals.svg"))
+        .bearer_auth(&token)
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let zoom = c
+        .get(s.url("/api/v1/runs/1/plots/residuals.svg?from_s=600&to_s=900"))
+        .bearer_auth(&token)
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert_ne!(whole, zoom);
+    assert_eq!(
+        c.get(s.url("/api/v1/runs/1/plots/nonsense.svg"))
+            .bearer_auth(&token)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        404
+    );
+    assert_eq!(
+        c.get(s.url("/api/v1/runs/1/plots/residuals.svg"))
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        401
+    );
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+async fn wait_for(
+    client: &fantoccini::Client,
+    css: &str,
+    secs: u64,
+) -> fantoccini::elements::Element {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    loop {
+        if let Ok(e) = client.find(fantoccini::Locator::Css(css)).await {
+            return e;
+        }
+        assert!(Instant::now() < deadline, "`{css}` did not appear");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+async fn wait_text(client: &fantoccini::Client, css: &str, text: &str, secs: u64) {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    loop {
+        if let Ok(e) = client.find(fantoccini::Locator::Css(css)).await {
+            if e.text().await.unwrap_or_default().contains(text) {
+                return;
+            }
+        }
+        assert!(Instant::now() < deadline, "`{css}` never showed `{text}`");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+async fn login(b: &fantoccini::Client, base: &str, token: &str) {
+    b.goto(&format!("{base}/#/")).await.unwrap();
+    if let Ok(out) = b.find(fantoccini::Locator::Id("logout")).await {
+        out.click().await.unwrap();
+    }
+    let field = wait_for(b, "#token", 20).await;
+    field.send_keys(token).await.unwrap();
+    b.find(fantoccini::Locator::Css("#login button"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_for(b, "#logout", 20).await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn browser_walkthrough_in_chromium() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("b.db");
+    let (s, admin) = Server::start_demo(&db);
+    let oleg = token(&db, "oleg", "operator");
+    let boris = token(&db, "boris", "approver");
+    let c = client();
+    assert_eq!(c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Moscow", "lat_deg": 55.75, "lon_deg": 37.62, "alt_m": 150.0, "min_elevation_deg": 10.0, "callsign": "R2ANF"})).send().await.unwrap().status(), 201);
+
+    let port = free_port();
+    let mut driver = std::process::Command::new(
+        std::env::var("CHROMEDRIVER").unwrap_or_else(|_| "chromedriver".into()),
+    )
+    .arg(format!("--port={port}"))
+    .stdout(std::process::Stdio::null())
+    .stderr(std::process::Stdio::null())
+    .spawn()
+    .expect("chromedriver (apt-get install chromium chromium-driver)");
+    let profile = dir.path().join("chrome-profile");
+    let mut caps = serde_json::Map::new();
+    caps.insert(
+        "goog:chromeOptions".into(),
+        json!({"binary": std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into()), "args": ["--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--window-size=1600,2200", format!("--user-data-dir={}", profile.display())]}),
+    );
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let b = loop {
+        match fantoccini::ClientBuilder::new(
+            hyper_util::client::legacy::connect::HttpConnector::new(),
+        )
+        .capabilities(caps.clone())
+        .connect(&format!("http://127.0.0.1:{port}"))
+        .await
+        {
+            Ok(b) => break b,
+            Err(e) => {
+                assert!(Instant::now() < deadline, "chromedriver: {e}");
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+        }
+    };
+    let base = s.base.clone();
+
+    // The operator logs in, uploads a pass from a file, and waits for its run and its plots.
+    assert_eq!(
+        wait_run(&c, &s, &admin, 1, 120).await["status"],
+        "succeeded"
+    );
+    login(&b, &base, &oleg).await;
+    if let Err(e) = tokio::time::timeout(
+        Duration::from_secs(60),
+        wait_text(&b, "#runs", "succeeded", 60),
+    )
+    .await
+    {
+        let shot = b.screenshot().await.unwrap();
+        std::fs::write(dir.path().join("fail.png"), shot).unwrap();
+        panic!("overview: {e}; page: {}", b.source().await.unwrap());
+    }
+    let (_, sim) = simulated(900.0);
+    let csv_path = dir.path().join("pass.csv");
+    std::fs::write(&csv_path, sim.telemetry.to_csv()).unwrap();
+    b.goto(&format!("{base}/#/upload")).await.unwrap();
+    wait_for(&b, "#file", 20)
+        .await
+        .send_keys(csv_path.to_str().unwrap())
+        .await
+        .unwrap();
+    b.find(fantoccini::Locator::Css("#up button"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_text(&b, "#up-out", "samples", 30).await;
+    let link = wait_for(&b, "#up-out a", 10).await;
+    let pass_href = link.attr("href").await.unwrap().unwrap();
+    b.goto(&format!("{base}/{pass_href}")).await.unwrap();
+    let deadline = Instant::now() + Duration::from_secs(180);
+    loop {
+        let n: Value = b
+            .execute(
+                "return document.querySelectorAll('#plots svg polyline').length",
+                vec![],
+            )
+            .await
+            .unwrap();
+        if n.as_u64().unwrap_or(0) >= 8 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "plots never drew");
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    }
+    let points: Value = b.execute("return Math.max(...[...document.querySelectorAll('#plots svg polyline')].map(p => p.getAttribute('points').split(' ').length))", vec![]).await.unwrap();
+    assert!(points.as_u64().unwrap() > 100, "{points}");
+    // The demo pass's page for the screenshot.
+    b.goto(&format!("{base}/#/pass/1")).await.unwrap();
+    wait_text(&b, "#run", "Run 1", 60).await;
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while b
+        .execute(
+            "return document.querySelectorAll('#plots svg').length",
+            vec![],
+        )
+        .await
+        .unwrap()
+        .as_u64()
+        .unwrap_or(0)
+        < 7
+    {
+        assert!(Instant::now() < deadline);
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    let shots = std::env::var("MAGOPS_SCREENSHOTS").is_ok();
+    if shots {
+        std::fs::write(
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/pass-page.png"),
+            b.screenshot().await.unwrap(),
+        )
+        .unwrap();
+    }
+
+    // The operator builds a draft with edited gains; an approver (another user) approves it.
+    b.goto(&format!("{base}/#/uplinks")).await.unwrap();
+    wait_for(&b, "#urun", 20)
+        .await
+        .send_keys("1")
+        .await
+        .unwrap();
+    b.find(fantoccini::Locator::Id("ukw"))
+        .await
+        .unwrap()
+        .send_keys("23000")
+        .await
+        .unwrap();
+    b.find(fantoccini::Locator::Id("uka"))
+        .await
+        .unwrap()
+        .send_keys("13")
+        .await
+        .unwrap();
+    b.find(fantoccini::Locator::Css("#mk button"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_text(&b, "#state", "draft", 30).await;
+    assert!(
+        b.find(fantoccini::Locator::Id("approve")).await.is_err(),
+        "the author is offered approval"
+    );
+    let uplink_hash: String = b
+        .execute("return location.hash", vec![])
+        .await
+        .unwrap()
+        .as_str()
+        .unwrap()
+        .to_string();
+    login(&b, &base, &boris).await;
+    b.goto(&format!("{base}/{uplink_hash}")).await.unwrap();
+    wait_for(&b, "#approve", 20).await.click().await.unwrap();
+    b.goto(&format!("{base}/{uplink_hash}")).await.unwrap();
+    wait_text(&b, "#state", "approved", 20).await;
+    wait_for(&b, "#hex", 10).await;
+    if shots {
+        std::fs::write(
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/uplink-page.png"),
+            b.screenshot().await.unwrap(),
+        )
+        .unwrap();
+    }
+    let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
+    assert_eq!(errors, json!([]), "console errors");
+    b.close().await.unwrap();
+    let _ = driver.kill();
+    let _ = driver.wait();
+}
