@@ -303,6 +303,7 @@ async fn browser_walkthrough_in_chromium() {
     b.goto(&format!("{base}/{uplink_hash}")).await.unwrap();
     wait_text(&b, "#state", "approved", 20).await;
     wait_for(&b, "#hex", 10).await;
+    wait_text(&b, "#trail", "uplink.approve", 20).await;
     if shots {
         std::fs::write(
             concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/uplink-page.png"),

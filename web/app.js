@@ -77,7 +77,9 @@ const PLOTS = ["field_magnitude", "field_components", "unit_vectors", "residuals
 
 async function passPage(id) {
   const [p, runs] = await Promise.all([api(`/passes/${id}`), api(`/passes/${id}/runs`)]);
-  let html = `<section><h2>Pass ${p.id}</h2><p>${esc(p.start_utc)} – ${esc(p.end_utc)} · ${p.samples} samples · ${esc(p.format)} · gyro ${p.has_gyro ? "yes" : "no"}</p>
+  const kinds = Object.entries(p.frames || {}).map(([k, n]) => `${n} ${esc(k)}`).join(", ");
+  let html = `<section><h2>Pass ${p.id}</h2><p>${esc(p.start_utc)} – ${esc(p.end_utc)} · ${p.samples} samples · ${esc(p.format)} · gyro ${p.has_gyro ? "yes" : "no"}${kinds ? " · frames: " + kinds : ""}</p>
+    <p><a href="/api/v1/passes/${p.id}/telemetry?format=csv" download="pass-${p.id}.csv">Telemetry (CSV)</a> · <a href="/api/v1/passes/${p.id}/raw" download="pass-${p.id}-upload">Upload as received</a>${kinds ? ` · <a href="/api/v1/passes/${p.id}/frames">Frames (JSON)</a>` : ""}</p>
     <table><tr><th>Run</th><th>Status</th><th>Progress</th><th>Estimator</th><th>Created</th></tr>`;
   for (const r of runs) html += `<tr><td><a href="#/pass/${id}/run/${r.id}">${r.id}</a></td><td>${esc(r.status)}</td><td>${fmt(100 * r.progress, 0)} %</td><td>${esc(r.estimator_version)}</td><td>${esc(r.created_at)}</td></tr>`;
   html += `</table>`;
@@ -206,8 +208,12 @@ async function uplinkDetail(id) {
   if ((u.state === "approved" || u.state === "sent") && can("operator")) html += ["kiss", "ax25", "raw", "hex"].map((x) => `<a href="/api/v1/uplinks/${u.id}/download?format=${x}" download>Download ${x}</a>`).join(" ");
   if (u.state === "approved" && can("operator")) html += `<button id="sent">Mark sent</button>`;
   if ((u.state === "draft" || u.state === "approved") && can("operator")) html += `<button id="cancel">Cancel</button>`;
-  html += `</div><div id="act-out"></div></section>`;
+  html += `</div><div id="act-out"></div><h3>Audit trail</h3><table id="trail"><tr><th>When</th><th>Who</th><th>Action</th><th>Detail</th></tr></table></section>`;
   document.getElementById("detail").innerHTML = html;
+  api(`/audit?object=uplink/${u.id}`).then((rows) => {
+    const t = document.getElementById("trail");
+    for (const a of rows) t.insertAdjacentHTML("beforeend", `<tr><td>${esc(a.at)}</td><td>${esc(a.user || "system")}</td><td>${esc(a.action)}</td><td>${esc(a.detail || "")}</td></tr>`);
+  }).catch(() => {});
   for (const a of ["approve", "sent", "cancel"]) {
     const b = document.getElementById(a);
     if (b) b.onclick = async () => { try { await post(`/uplinks/${u.id}/${a}`); uplinks(); } catch (e) { document.getElementById("act-out").innerHTML = problem(e); } };

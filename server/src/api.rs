@@ -780,12 +780,20 @@ pub async fn list_passes(
     Ok(Json(out))
 }
 
-/// The parsed samples: CSV (CONVENTIONS.md) with `Accept: text/csv`, otherwise the JSON format.
-#[utoipa::path(get, path = "/api/v1/passes/{id}/telemetry", params(("id" = i64, Path)), responses((status = 200, description = "text/csv or application/json"), (status = 404, body = Problem)))]
+#[derive(Deserialize, IntoParams)]
+pub struct TelemetryQuery {
+    /// `csv` for the CSV without an Accept header (links in a browser).
+    pub format: Option<String>,
+}
+
+/// The parsed samples: CSV (CONVENTIONS.md) with `Accept: text/csv` or `?format=csv`, otherwise
+/// the JSON format.
+#[utoipa::path(get, path = "/api/v1/passes/{id}/telemetry", params(("id" = i64, Path), TelemetryQuery), responses((status = 200, description = "text/csv or application/json"), (status = 404, body = Problem)))]
 pub async fn get_telemetry(
     State(s): State<AppState>,
     caller: Caller,
     Path(id): Path<i64>,
+    Query(q): Query<TelemetryQuery>,
     headers: HeaderMap,
 ) -> ApiResult<Response> {
     caller.require(Role::Viewer)?;
@@ -794,7 +802,7 @@ pub async fn get_telemetry(
         .get(header::ACCEPT)
         .and_then(|v| v.to_str().ok())
         .unwrap_or("");
-    if accept.contains("text/csv") {
+    if accept.contains("text/csv") || q.format.as_deref() == Some("csv") {
         return Ok((
             [(header::CONTENT_TYPE, "text/csv; charset=utf-8")],
             t.to_csv(),
@@ -1127,6 +1135,8 @@ pub struct AuditQuery {
     /// Only entries after this id (for paging).
     pub after: Option<i64>,
     pub limit: Option<i64>,
+    /// Only entries about this object, e.g. `uplink/3`.
+    pub object: Option<String>,
 }
 
 /// The audit log: who did what, when.
@@ -1137,8 +1147,9 @@ pub async fn list_audit(
     Query(q): Query<AuditQuery>,
 ) -> ApiResult<Json<Vec<Value>>> {
     caller.require(Role::Viewer)?;
-    let rows = sqlx::query("SELECT a.id, a.at, u.name, a.action, a.object, a.detail FROM audit a LEFT JOIN users u ON u.id = a.user_id WHERE a.id > ? ORDER BY a.id LIMIT ?")
+    let rows = sqlx::query("SELECT a.id, a.at, u.name, a.action, a.object, a.detail FROM audit a LEFT JOIN users u ON u.id = a.user_id WHERE a.id > ? AND (?2 IS NULL OR a.object = ?2) ORDER BY a.id LIMIT ?3")
         .bind(q.after.unwrap_or(0))
+        .bind(q.object.clone())
         .bind(q.limit.unwrap_or(200).clamp(1, 1000))
         .fetch_all(&s.pool)
         .await?;
