@@ -928,19 +928,22 @@ pub fn reconstruct(
     } = best;
     let mut sol = solution.expect("a grown stage has a solution");
 
+    // The problem over the whole pass.
+    let full = |q_ref: Quat, extras: Extras| Batch {
+        pass,
+        inertia: &inertia,
+        q_ref,
+        window: pass.len(),
+        extras,
+        noise_nt,
+    };
+
     // Keep an extra only where the pass observes it: its posterior σ well inside the prior.
     for _ in 0..2 {
         if extras.count() == 0 {
             break;
         }
-        let mut problem = Batch {
-            pass,
-            inertia: &inertia,
-            q_ref,
-            window: pass.len(),
-            extras,
-            noise_nt,
-        };
+        let mut problem = full(q_ref, extras);
         let normal = problem.linearize(&x)?;
         let dof = (normal.residuals as f64 - problem.n_params() as f64).max(1.0);
         let cov = covariance(&normal.jtj, normal.cost / dof);
@@ -957,14 +960,7 @@ pub fn reconstruct(
         }
         x = resize_extras(&x, extras, keep);
         extras = keep;
-        let mut problem = Batch {
-            pass,
-            inertia: &inertia,
-            q_ref,
-            window: pass.len(),
-            extras,
-            noise_nt,
-        };
+        let mut problem = full(q_ref, extras);
         sol = solve(&mut problem, x.clone(), &settings)?;
         q_ref = problem.decode(&sol.x).q0;
         x = sol.x.clone();
@@ -972,14 +968,7 @@ pub fn reconstruct(
     }
 
     // Final linearisation at the solution for covariances and series.
-    let mut problem = Batch {
-        pass,
-        inertia: &inertia,
-        q_ref,
-        window: pass.len(),
-        extras,
-        noise_nt,
-    };
+    let mut problem = full(q_ref, extras);
     let normal = problem.linearize(&x)?;
     let n = problem.n_params();
     let dof = (normal.residuals as f64 - n as f64).max(1.0);
