@@ -292,26 +292,33 @@ pub struct SatelliteOut {
     pub created_at: String,
 }
 
-async fn insert_satellite(
-    s: &AppState,
+impl SatelliteIn {
+    /// The estimator's view of the satellite (what runs are told).
+    pub fn params(&self) -> Satellite {
+        Satellite {
+            name: Some(self.name.clone()),
+            norad_id: self.norad_id,
+            callsign: self.callsign.clone(),
+            inertia_kgm2: self.inertia_kgm2,
+            dipole_max_am2: self.dipole_max_am2,
+            mag_noise_nt: self.mag_noise_nt,
+            gyro_noise_dps: self.gyro_noise_dps,
+        }
+    }
+}
+
+/// Validates and stores a satellite with its TLEs in the caller's transaction; returns its id.
+pub async fn store_satellite(
+    tx: &mut db::Tx<'_>,
     user: i64,
-    input: SatelliteIn,
+    input: &SatelliteIn,
     tles: &[&str],
-) -> ApiResult<Response> {
+) -> ApiResult<i64> {
     if input.name.trim().is_empty() {
         return Err(ApiError::unprocessable("`name` is empty").field("name"));
     }
-    let sat = Satellite {
-        name: Some(input.name.clone()),
-        norad_id: input.norad_id,
-        callsign: input.callsign.clone(),
-        inertia_kgm2: input.inertia_kgm2,
-        dipole_max_am2: input.dipole_max_am2,
-        mag_noise_nt: input.mag_noise_nt,
-        gyro_noise_dps: input.gyro_noise_dps,
-    };
+    let sat = input.params();
     sat.validate()?;
-    let mut tx = s.pool.begin().await?;
     let id: i64 = sqlx::query_scalar("INSERT INTO satellites (name, norad_id, callsign, params, gains, limits, created_at) VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id")
         .bind(input.name.trim())
         .bind(input.norad_id.map(|n| n as i64))
@@ -320,19 +327,30 @@ async fn insert_satellite(
         .bind(input.gains.as_ref().map(|g| g.to_string()))
         .bind(input.limits.as_ref().map(|l| serde_json::to_string(l).unwrap_or_default()))
         .bind(now())
-        .fetch_one(&mut *tx)
+        .fetch_one(&mut **tx)
         .await?;
     for t in tles {
-        insert_tle(&mut tx, id, &Tle::parse(t)?).await?;
+        insert_tle(tx, id, &Tle::parse(t)?).await?;
     }
     audit(
-        &mut tx,
+        tx,
         Some(user),
         "satellite.create",
         &format!("satellite/{id}"),
         Some(input.name.trim()),
     )
     .await?;
+    Ok(id)
+}
+
+async fn insert_satellite(
+    s: &AppState,
+    user: i64,
+    input: SatelliteIn,
+    tles: &[&str],
+) -> ApiResult<Response> {
+    let mut tx = s.pool.begin().await?;
+    let id = store_satellite(&mut tx, user, &input, tles).await?;
     tx.commit().await?;
     let out = satellite_by_id(s, id).await?;
     Ok(created(
@@ -483,10 +501,7 @@ pub async fn upload_tles(
 ) -> ApiResult<Response> {
     let user = caller.require(Role::Operator)?.id;
     let bytes = body_bytes(body, s.config.max_body_bytes)?;
-    let text = std::str::from_utf8(&bytes).map_err(|e| {
-        ApiError::bad_request(format!("the body is not UTF-8 at byte {}", e.valid_up_to()))
-            .byte(e.valid_up_to())
-    })?;
+    let text = ingest::utf8(&bytes)?;
     let tles = Tle::parse_many(text)?;
     let mut tx = s.pool.begin().await?;
     let mut ids = Vec::new();
@@ -1014,7 +1029,8 @@ pub struct CompareQuery {
     pub b: i64,
 }
 
-fn vec3(v: &Value) -> Option<[f64; 3]> {
+/// A JSON array of three numbers.
+pub(crate) fn vec3(v: &Value) -> Option<[f64; 3]> {
     let a = v.as_array()?;
     Some([
         a.first()?.as_f64()?,

@@ -27,34 +27,10 @@ pub async fn seed(pool: &SqlitePool) -> anyhow::Result<Option<String>> {
         telemetry: sim.telemetry,
         frames: Vec::new(),
     };
-    let params = estimator::pipeline::Satellite {
-        name: Some(sat.name.clone()),
-        norad_id: sat.norad_id,
-        callsign: sat.callsign.clone(),
-        inertia_kgm2: sat.inertia_kgm2,
-        dipole_max_am2: sat.dipole_max_am2,
-        mag_noise_nt: sat.mag_noise_nt,
-        gyro_noise_dps: sat.gyro_noise_dps,
-    };
-    let t = estimator::orbit::Tle::parse(tle)?;
     let mut tx = pool.begin().await?;
-    let sat_id: i64 = sqlx::query_scalar("INSERT INTO satellites (name, norad_id, callsign, params, gains, created_at) VALUES (?, ?, ?, ?, NULL, ?) RETURNING id")
-        .bind(&sat.name)
-        .bind(sat.norad_id.map(|n| n as i64))
-        .bind(&sat.callsign)
-        .bind(serde_json::to_string(&params)?)
-        .bind(db::now())
-        .fetch_one(&mut *tx)
-        .await?;
-    sqlx::query("INSERT INTO tles (satellite_id, name, line1, line2, epoch_utc, created_at) VALUES (?, ?, ?, ?, ?, ?)")
-        .bind(sat_id)
-        .bind(&t.name)
-        .bind(&t.line1)
-        .bind(&t.line2)
-        .bind(estimator::time::format_utc(&t.epoch()))
-        .bind(db::now())
-        .execute(&mut *tx)
-        .await?;
+    let sat_id = crate::api::store_satellite(&mut tx, admin.id, &sat, &[tle])
+        .await
+        .map_err(|e| anyhow::anyhow!(e.0.detail))?;
     let station: i64 = sqlx::query_scalar("INSERT INTO stations (name, lat_deg, lon_deg, alt_m, min_elevation_deg, callsign, created_at) VALUES ('Sirius, Sochi', 43.4139, 39.9508, 30.0, 5.0, 'R2ANF', ?) RETURNING id")
         .bind(db::now())
         .fetch_one(&mut *tx)

@@ -55,7 +55,8 @@ struct JsonSample {
     extra: Vec<String>,
 }
 
-fn utf8(body: &[u8]) -> ApiResult<&str> {
+/// The body as UTF-8 text, or a 400 naming the first bad byte.
+pub fn utf8(body: &[u8]) -> ApiResult<&str> {
     std::str::from_utf8(body).map_err(|e| {
         ApiError::bad_request(format!("the body is not UTF-8 at byte {}", e.valid_up_to()))
             .byte(e.valid_up_to())

@@ -1,5 +1,6 @@
 //! Uplink packages over the API: build from a run (proposed or edited gains), two-person
 //! approval, sending, cancelling, downloads, decoding — every action in the audit log.
+use crate::api::vec3;
 use crate::auth::Caller;
 use crate::db::{audit, now, Role};
 use crate::error::{ApiError, ApiResult, Problem};
@@ -73,15 +74,6 @@ pub struct UplinkIn {
     /// The station whose callsign sends it (default: the first with a callsign).
     #[serde(default)]
     pub station_id: Option<i64>,
-}
-
-fn vec3(v: &Value) -> Option<[f64; 3]> {
-    let a = v.as_array()?;
-    Some([
-        a.first()?.as_f64()?,
-        a.get(1)?.as_f64()?,
-        a.get(2)?.as_f64()?,
-    ])
 }
 
 fn utc(unix: u32) -> String {
