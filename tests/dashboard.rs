@@ -24,7 +24,7 @@ async fn pages_and_plots_are_served() {
             && !html.contains("https://")
     );
     for f in ["/app.js", "/style.css"] {
-        assert_eq!(c.get(s.url(f)).send().await.unwrap().status(), 200);
+        assert_eq!(c.get(s.url(f)).status_code().await, 200);
     }
     let run = wait_run(&c, &s, &token, 1, 120).await;
     assert_eq!(run["status"], "succeeded");
@@ -70,18 +70,14 @@ async fn pages_and_plots_are_served() {
     assert_eq!(
         c.get(s.url("/api/v1/runs/1/plots/nonsense.svg"))
             .bearer_auth(&token)
-            .send()
-            .await
-            .unwrap()
-            .status(),
+            .status_code()
+            .await,
         404
     );
     assert_eq!(
         c.get(s.url("/api/v1/runs/1/plots/residuals.svg"))
-            .send()
-            .await
-            .unwrap()
-            .status(),
+            .status_code()
+            .await,
         401
     );
 }
@@ -146,7 +142,7 @@ async fn browser_walkthrough_in_chromium() {
     let oleg = token(&db, "oleg", "operator");
     let boris = token(&db, "boris", "approver");
     let c = client();
-    assert_eq!(c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Moscow", "lat_deg": 55.75, "lon_deg": 37.62, "alt_m": 150.0, "min_elevation_deg": 10.0, "callsign": "R2ANF"})).send().await.unwrap().status(), 201);
+    assert_eq!(c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Moscow", "lat_deg": 55.75, "lon_deg": 37.62, "alt_m": 150.0, "min_elevation_deg": 10.0, "callsign": "R2ANF"})).status_code().await, 201);
 
     let port = free_port();
     let mut driver = std::process::Command::new(

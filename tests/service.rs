@@ -74,12 +74,8 @@ async fn csv_and_json_uploads_reconstruct_to_the_truth() {
     let as_json: Value = c
         .get(s.url(&format!("/api/v1/passes/{pass}/telemetry")))
         .bearer_auth(&admin)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     assert_eq!(as_json["samples"].as_array().unwrap().len(), 901);
 
     // The JSON format, uploaded: a second pass and run.
@@ -110,12 +106,8 @@ async fn csv_and_json_uploads_reconstruct_to_the_truth() {
     let cmp: Value = c
         .get(s.url(&format!("/api/v1/runs/compare?a={}&b={rerun}", run["id"])))
         .bearer_auth(&admin)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     let d = &cmp["differences"]["batch.mag_bias_nT"];
     for i in 0..3 {
         assert!(d["z"][i].as_f64().unwrap().abs() < 3.0, "{cmp}");
@@ -266,12 +258,8 @@ async fn the_six_real_satnogs_frames_are_reported_frame_by_frame() {
     let frames: Value = c
         .get(s.url(&format!("/api/v1/passes/{}/frames", up["id"])))
         .bearer_auth(&admin)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     let beacons: Vec<&Value> = frames
         .as_array()
         .unwrap()
@@ -307,12 +295,8 @@ async fn every_role_boundary_is_refused() {
             c.post(s)
                 .bearer_auth(admin)
                 .json(&json!({"name": name, "role": role}))
-                .send()
-                .await
-                .unwrap()
-                .json::<Value>()
-                .await
-                .unwrap()["token"]
+                .json_value()
+                .await["token"]
                 .as_str()
                 .unwrap()
                 .to_string()
@@ -321,52 +305,36 @@ async fn every_role_boundary_is_refused() {
     let viewer = mk("vera", "viewer").await;
     let operator = mk("oleg", "operator").await;
     let approver = mk("anna", "approver").await;
-    let status = |r: reqwest::Response| r.status().as_u16();
     // No or bad credentials: 401 everywhere but /healthz.
-    assert_eq!(status(c.get(s.url("/healthz")).send().await.unwrap()), 200);
+    assert_eq!(c.get(s.url("/healthz")).status_code().await, 200);
+    assert_eq!(c.get(s.url("/api/v1/satellites")).status_code().await, 401);
     assert_eq!(
-        status(c.get(s.url("/api/v1/satellites")).send().await.unwrap()),
+        c.get(s.url("/api/v1/satellites"))
+            .bearer_auth("mgo_forged")
+            .status_code()
+            .await,
         401
     );
     assert_eq!(
-        status(
-            c.get(s.url("/api/v1/satellites"))
-                .bearer_auth("mgo_forged")
-                .send()
-                .await
-                .unwrap()
-        ),
-        401
-    );
-    assert_eq!(
-        status(
-            c.get(s.url("/api/v1/satellites"))
-                .header("authorization", "Basic abc")
-                .send()
-                .await
-                .unwrap()
-        ),
+        c.get(s.url("/api/v1/satellites"))
+            .header("authorization", "Basic abc")
+            .status_code()
+            .await,
         401
     );
     // Viewer reads, does not write.
     assert_eq!(
-        status(
-            c.get(s.url("/api/v1/satellites"))
-                .bearer_auth(&viewer)
-                .send()
-                .await
-                .unwrap()
-        ),
+        c.get(s.url("/api/v1/satellites"))
+            .bearer_auth(&viewer)
+            .status_code()
+            .await,
         200
     );
     assert_eq!(
-        status(
-            c.get(s.url("/api/v1/audit"))
-                .bearer_auth(&viewer)
-                .send()
-                .await
-                .unwrap()
-        ),
+        c.get(s.url("/api/v1/audit"))
+            .bearer_auth(&viewer)
+            .status_code()
+            .await,
         200
     );
     let csv = "time_utc,mag_x_nT,mag_y_nT,mag_z_nT\n2019-10-24T18:30:00Z,1,2,3\n";
@@ -375,65 +343,47 @@ async fn every_role_boundary_is_refused() {
             .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
             .bearer_auth(tok)
             .header("content-type", "text/csv")
-            .body(csv)
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(status(r), want);
+            .body(csv);
+        assert_eq!(r.status_code().await, want);
     }
     assert_eq!(
-        status(
-            c.post(s.url("/api/v1/stations"))
-                .bearer_auth(&viewer)
-                .json(&json!({"name": "x", "lat_deg": 1.0, "lon_deg": 2.0}))
-                .send()
-                .await
-                .unwrap()
-        ),
+        c.post(s.url("/api/v1/stations"))
+            .bearer_auth(&viewer)
+            .json(&json!({"name": "x", "lat_deg": 1.0, "lon_deg": 2.0}))
+            .status_code()
+            .await,
         403
     );
     assert_eq!(
-        status(
-            c.post(s.url("/api/v1/satellites/presets/siriussat-2"))
-                .bearer_auth(&viewer)
-                .send()
-                .await
-                .unwrap()
-        ),
+        c.post(s.url("/api/v1/satellites/presets/siriussat-2"))
+            .bearer_auth(&viewer)
+            .status_code()
+            .await,
         403
     );
     // Operators and approvers do not manage users; admins do.
     for tok in [&viewer, &operator, &approver] {
         assert_eq!(
-            status(
-                c.post(s.url("/api/v1/users"))
-                    .bearer_auth(tok)
-                    .json(&json!({"name": "eve", "role": "admin"}))
-                    .send()
-                    .await
-                    .unwrap()
-            ),
+            c.post(s.url("/api/v1/users"))
+                .bearer_auth(tok)
+                .json(&json!({"name": "eve", "role": "admin"}))
+                .status_code()
+                .await,
             403
         );
         assert_eq!(
-            status(
-                c.get(s.url("/api/v1/users"))
-                    .bearer_auth(tok)
-                    .send()
-                    .await
-                    .unwrap()
-            ),
+            c.get(s.url("/api/v1/users"))
+                .bearer_auth(tok)
+                .status_code()
+                .await,
             403
         );
     }
     assert_eq!(
-        status(
-            c.get(s.url("/api/v1/users"))
-                .bearer_auth(&admin)
-                .send()
-                .await
-                .unwrap()
-        ),
+        c.get(s.url("/api/v1/users"))
+            .bearer_auth(&admin)
+            .status_code()
+            .await,
         200
     );
     // The session cookie: HttpOnly, SameSite, and it stands for the token.
@@ -447,38 +397,25 @@ async fn every_role_boundary_is_refused() {
     assert!(cookie.contains("HttpOnly") && cookie.contains("SameSite=Strict"));
     let pair = cookie.split(';').next().unwrap().to_string();
     assert_eq!(
-        status(
-            c.get(s.url("/api/v1/me"))
-                .header("cookie", &pair)
-                .send()
-                .await
-                .unwrap()
-        ),
+        c.get(s.url("/api/v1/me"))
+            .header("cookie", &pair)
+            .status_code()
+            .await,
         200
     );
     assert_eq!(
-        status(
-            c.post(s.url("/api/v1/stations"))
-                .header("cookie", &pair)
-                .json(&json!({"name": "x", "lat_deg": 1.0, "lon_deg": 2.0}))
-                .send()
-                .await
-                .unwrap()
-        ),
+        c.post(s.url("/api/v1/stations"))
+            .header("cookie", &pair)
+            .json(&json!({"name": "x", "lat_deg": 1.0, "lon_deg": 2.0}))
+            .status_code()
+            .await,
         403
     );
     // Problems are problem+json.
     let r = c.get(s.url("/api/v1/satellites")).send().await.unwrap();
     assert_eq!(r.headers()["content-type"], "application/problem+json");
     // The OpenAPI document lists every route.
-    let doc: Value = c
-        .get(s.url("/api/v1/openapi.json"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let doc: Value = c.get(s.url("/api/v1/openapi.json")).json_value().await;
     for p in [
         "/api/v1/satellites",
         "/api/v1/satellites/{id}/passes",
@@ -502,12 +439,8 @@ async fn a_run_killed_mid_way_completes_after_restart() {
         .bearer_auth(&admin)
         .header("content-type", "text/csv")
         .body(csv.clone())
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     let run = up["run_id"].as_i64().unwrap();
     // Wait until the worker has claimed it, then SIGKILL the process.
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -515,12 +448,8 @@ async fn a_run_killed_mid_way_completes_after_restart() {
         let r: Value = c
             .get(s.url(&format!("/api/v1/runs/{run}")))
             .bearer_auth(&admin)
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+            .json_value()
+            .await;
         if r["status"] == "running" {
             break;
         }
@@ -591,12 +520,8 @@ async fn two_hundred_malformed_uploads_change_nothing() {
     let sat = c
         .post(s.url("/api/v1/satellites/presets/siriussat-1"))
         .bearer_auth(&admin)
-        .send()
-        .await
-        .unwrap()
-        .json::<Value>()
-        .await
-        .unwrap()["id"]
+        .json_value()
+        .await["id"]
         .as_i64()
         .unwrap();
     let (_, sim) = simulated(60.0);
@@ -953,12 +878,8 @@ async fn two_hundred_concurrent_uploads() {
     let passes: Value = c
         .get(s.url(&format!("/api/v1/satellites/{sat}/passes")))
         .bearer_auth(&admin)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     assert_eq!(passes.as_array().unwrap().len(), 200);
 }
 
@@ -972,32 +893,20 @@ async fn first_start_seeds_the_demo() {
     let sats: Value = c
         .get(s.url("/api/v1/satellites"))
         .bearer_auth(&token)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     assert_eq!(sats[0]["name"], "SIRIUSSAT-1");
     let stations: Value = c
         .get(s.url("/api/v1/stations"))
         .bearer_auth(&token)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     assert_eq!(stations.as_array().unwrap().len(), 1);
     let passes: Value = c
         .get(s.url("/api/v1/satellites/1/passes"))
         .bearer_auth(&token)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     let run = passes[0]["latest_run"]["id"].as_i64().unwrap();
     let done = wait_run(&c, &s, &token, run, 120).await;
     assert_eq!(done["status"], "succeeded");
@@ -1020,12 +929,8 @@ async fn sigterm_shuts_down_gracefully() {
         .bearer_auth(&admin)
         .header("content-type", "text/csv")
         .body(sim.telemetry.to_csv())
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     let run = up["run_id"].as_i64().unwrap();
     let pid = s.child.id().to_string();
     assert!(std::process::Command::new("kill")

@@ -27,12 +27,8 @@ async fn setup(dir: &std::path::Path) -> Ctx {
     let sat = c
         .post(s.url("/api/v1/satellites/presets/siriussat-1"))
         .bearer_auth(&admin)
-        .send()
-        .await
-        .unwrap()
-        .json::<Value>()
-        .await
-        .unwrap()["id"]
+        .json_value()
+        .await["id"]
         .as_i64()
         .unwrap();
     let r = c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).send().await.unwrap();
@@ -43,12 +39,8 @@ async fn setup(dir: &std::path::Path) -> Ctx {
         .bearer_auth(&oleg)
         .header("content-type", "text/csv")
         .body(sim.telemetry.to_csv())
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     let run = up["run_id"].as_i64().unwrap();
     assert_eq!(
         wait_run(&c, &s, &admin, run, 120).await["status"],
@@ -77,10 +69,8 @@ async fn author_is_not_approver_and_the_bytes_decode_back() {
         c.post(&url)
             .bearer_auth(&x.vera)
             .json(&json!({"run_id": x.run, "k_omega": 2e4, "k_a": 10.0}))
-            .send()
-            .await
-            .unwrap()
-            .status(),
+            .status_code()
+            .await,
         403
     );
     let r = c
@@ -101,19 +91,15 @@ async fn author_is_not_approver_and_the_bytes_decode_back() {
     assert_eq!(
         c.get(x.s.url(&format!("/api/v1/uplinks/{id}/download")))
             .bearer_auth(&x.oleg)
-            .send()
-            .await
-            .unwrap()
-            .status(),
+            .status_code()
+            .await,
         409
     );
     assert_eq!(
         c.post(x.s.url(&format!("/api/v1/uplinks/{id}/sent")))
             .bearer_auth(&x.oleg)
-            .send()
-            .await
-            .unwrap()
-            .status(),
+            .status_code()
+            .await,
         409
     );
     // Two-person rule: the author cannot approve; an operator has no approval right; another approver can.
@@ -128,10 +114,8 @@ async fn author_is_not_approver_and_the_bytes_decode_back() {
     assert_eq!(
         c.post(x.s.url(&format!("/api/v1/uplinks/{id}/approve")))
             .bearer_auth(&x.oleg)
-            .send()
-            .await
-            .unwrap()
-            .status(),
+            .status_code()
+            .await,
         403
     );
     let r = c
@@ -145,23 +129,17 @@ async fn author_is_not_approver_and_the_bytes_decode_back() {
     assert_eq!(
         c.post(x.s.url(&format!("/api/v1/uplinks/{id}/approve")))
             .bearer_auth(&x.admin)
-            .send()
-            .await
-            .unwrap()
-            .status(),
+            .status_code()
+            .await,
         409
     );
     // Pass prediction over the station, with a look-angle track.
     let st: Value = c
         .get(x.s.url("/api/v1/stations"))
         .bearer_auth(&x.vera)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
-    let p: Value = c.get(x.s.url(&format!("/api/v1/satellites/{}/predicted-passes?station={}&hours=24&from=2019-10-24T18:30:00Z&track_step_s=30", x.sat, st[0]["id"]))).bearer_auth(&x.vera).send().await.unwrap().json().await.unwrap();
+        .json_value()
+        .await;
+    let p: Value = c.get(x.s.url(&format!("/api/v1/satellites/{}/predicted-passes?station={}&hours=24&from=2019-10-24T18:30:00Z&track_step_s=30", x.sat, st[0]["id"]))).bearer_auth(&x.vera).json_value().await;
     let passes = p["passes"].as_array().unwrap_or_else(|| panic!("{p}"));
     assert!(passes.len() >= 2, "{p}");
     for q in passes {
@@ -189,12 +167,8 @@ async fn author_is_not_approver_and_the_bytes_decode_back() {
             .bearer_auth(&x.vera)
             .header("content-type", "application/octet-stream")
             .body(bytes.to_vec())
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+            .json_value()
+            .await;
         assert_eq!(d["fields"], u["fields"], "{format}");
         let mut bad = bytes.to_vec();
         let n = bad.len();
@@ -239,31 +213,23 @@ async fn author_is_not_approver_and_the_bytes_decode_back() {
     assert_eq!(
         c.post(x.s.url(&format!("/api/v1/uplinks/{id}/sent")))
             .bearer_auth(&x.oleg)
-            .send()
-            .await
-            .unwrap()
-            .status(),
+            .status_code()
+            .await,
         200
     );
     assert_eq!(
         c.post(x.s.url(&format!("/api/v1/uplinks/{id}/cancel")))
             .bearer_auth(&x.oleg)
-            .send()
-            .await
-            .unwrap()
-            .status(),
+            .status_code()
+            .await,
         409
     );
     // The audit trail names who did what.
     let audit: Value = c
         .get(x.s.url("/api/v1/audit?limit=1000"))
         .bearer_auth(&x.vera)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     let actions: Vec<(String, String)> = audit
         .as_array()
         .unwrap()
@@ -326,12 +292,8 @@ async fn refused_packages_and_fifty_concurrent_sequence_numbers() {
         .bearer_auth(&x.oleg)
         .header("content-type", "text/csv")
         .body(bad_csv)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     let failed = up["run_id"].as_i64().unwrap();
     assert_eq!(
         wait_run(&c, &x.s, &x.admin, failed, 60).await["status"],
@@ -354,22 +316,15 @@ async fn refused_packages_and_fifty_concurrent_sequence_numbers() {
         .post(x.s.url("/api/v1/satellites"))
         .bearer_auth(&x.admin)
         .json(&json!({"name": "STRICT", "norad_id": 43596, "callsign": "RS14S", "inertia_kgm2": [[6.9e-3, 0.3e-3, 0], [0.3e-3, 6.9e-3, 0], [0, 0, 2.9e-3]], "dipole_max_Am2": 0.1, "limits": {"max_mag_bias_sigma_nT": 0.5}}))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value().await;
     let sid = strict["id"].as_i64().unwrap();
     let tle = "1 43596U 98067PH  19297.87054907  .00021399  00000-0  22784-3 0  9995\n2 43596  51.6366  57.5993 0003498 241.4371 118.6272 15.63934802 67876\n";
     assert_eq!(
         c.post(x.s.url(&format!("/api/v1/satellites/{sid}/tles")))
             .bearer_auth(&x.admin)
             .body(tle)
-            .send()
-            .await
-            .unwrap()
-            .status(),
+            .status_code()
+            .await,
         201
     );
     let (_, sim) = simulated(600.0);
@@ -378,12 +333,8 @@ async fn refused_packages_and_fifty_concurrent_sequence_numbers() {
         .bearer_auth(&x.oleg)
         .header("content-type", "text/csv")
         .body(sim.telemetry.to_csv())
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_value()
+        .await;
     let srun = up["run_id"].as_i64().unwrap();
     wait_run(&c, &x.s, &x.admin, srun, 120).await;
     let r = c
@@ -407,12 +358,8 @@ async fn refused_packages_and_fifty_concurrent_sequence_numbers() {
                 c.post(url)
                     .bearer_auth(tok)
                     .json(&json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0}))
-                    .send()
+                    .json_value()
                     .await
-                    .unwrap()
-                    .json::<Value>()
-                    .await
-                    .unwrap()
             })
         })
         .collect();

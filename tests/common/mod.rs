@@ -4,6 +4,26 @@ use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// The tail of every request in these tests: send, and take the status or the JSON body.
+pub trait Fetch {
+    fn status_code(self) -> impl std::future::Future<Output = u16>;
+    fn json_value(self) -> impl std::future::Future<Output = serde_json::Value>;
+}
+
+impl Fetch for reqwest::RequestBuilder {
+    async fn status_code(self) -> u16 {
+        self.send().await.expect("request").status().as_u16()
+    }
+    async fn json_value(self) -> serde_json::Value {
+        self.send()
+            .await
+            .expect("request")
+            .json()
+            .await
+            .expect("a JSON body")
+    }
+}
+
 pub const BIN: &str = env!("CARGO_BIN_EXE_magops");
 
 pub struct Server {
