@@ -23,41 +23,83 @@ pub struct Calibration {
     pub scale: Matrix3<f64>,
     /// 1σ of the six independent elements of `D` (D11, D22, D33, D12, D13, D23), if estimated.
     pub scale_sigma: Option<[f64; 6]>,
-    /// Full parameter covariance (bias first, then D's elements) [nT², –].
+    /// `C` of the torquers' field `C·m` [nT per A·m²], when dipoles were given.
+    pub coupling: Option<Matrix3<f64>>,
+    /// Full parameter covariance (bias, then D's elements, then C row by row).
     pub covariance: DMatrix<f64>,
-    /// RMS of `|B_meas − ΔB| − |B_IGRF|` [nT].
+    /// RMS of `|B_meas − ΔB| − |B_IGRF|` over the readings kept [nT].
     pub residual_rms_nt: f64,
     pub iterations: usize,
     pub samples: usize,
+    /// Readings rejected as outliers (indices into the input).
+    pub outliers: Vec<usize>,
 }
+
+/// Rejection threshold of the scalar residual, in robust σ (1.4826·MAD).
+pub const OUTLIER_SIGMA: f64 = 5.0;
 
 struct Scalar<'a> {
     meas: &'a [Vector3<f64>],
     reference: &'a [f64],
+    dipole: Option<&'a [Vector3<f64>]>,
+    used: &'a [bool],
     full: bool,
+    /// Prior weight `(σ_noise/σ_prior)²` of each element of `C`: the scalar residual cannot see
+    /// every direction of `C` (with `m ⟂ B`, as the B-cross control law commands, its isotropic
+    /// part changes |B| only to second order), so the prior holds what the data leave free.
+    coupling_weight: f64,
+    /// Positions (in `meas`) from which the bias has stepped; 3 parameters each, last.
+    steps: &'a [usize],
 }
 
-fn d_of(x: &DVector<f64>) -> Matrix3<f64> {
-    if x.len() < 9 {
+fn d_of(x: &DVector<f64>, full: bool) -> Matrix3<f64> {
+    if !full {
         return Matrix3::zeros();
     }
     Matrix3::new(x[3], x[6], x[7], x[6], x[4], x[8], x[7], x[8], x[5])
 }
 
 impl Scalar<'_> {
-    /// Residual and its gradient for sample k: `r = |(I + D)⁻¹(B − b)| − R`.
-    fn residual(&self, x: &DVector<f64>, k: usize) -> Option<(f64, [f64; 9])> {
-        let b = Vector3::new(x[0], x[1], x[2]);
-        let m = Matrix3::identity() + d_of(x);
+    fn coupling_at(&self) -> usize {
+        if self.full {
+            9
+        } else {
+            3
+        }
+    }
+
+    fn steps_at(&self) -> usize {
+        self.coupling_at() + if self.dipole.is_some() { 9 } else { 0 }
+    }
+
+    fn coupling(&self, x: &DVector<f64>) -> Matrix3<f64> {
+        let c = self.coupling_at();
+        if self.dipole.is_none() {
+            return Matrix3::zeros();
+        }
+        Matrix3::from_fn(|r, j| x[c + 3 * r + j])
+    }
+
+    /// Residual and its gradient for sample k: `r = |(I + D)⁻¹(B − b − C·m)| − R`.
+    fn residual(&self, x: &DVector<f64>, k: usize) -> Option<(f64, [f64; 24])> {
+        let st = self.steps_at();
+        let mut b = Vector3::new(x[0], x[1], x[2]);
+        for (j, at) in self.steps.iter().enumerate() {
+            if k >= *at {
+                b += Vector3::new(x[st + 3 * j], x[st + 3 * j + 1], x[st + 3 * j + 2]);
+            }
+        }
+        let m = Matrix3::identity() + d_of(x, self.full);
+        let dip = self.dipole.map_or(Vector3::zeros(), |d| d[k]);
         let lu = m.lu();
-        let y = self.meas[k] - b;
+        let y = self.meas[k] - b - self.coupling(x) * dip;
         let c = lu.solve(&y)?; // corrected field
         let n = c.norm();
         let r = n - self.reference[k];
         let u = c / n;
-        // ∂r/∂b = −uᵀ(I+D)⁻¹; ∂r/∂D_ij = −uᵀ(I+D)⁻¹ E_ij c.
+        // ∂r/∂b = −uᵀ(I+D)⁻¹; ∂r/∂D_ij = −uᵀ(I+D)⁻¹ E_ij c; ∂r/∂C_ij = −[(I+D)⁻ᵀu]_i m_j.
         let w = m.transpose().lu().solve(&u)?; // (I+D)⁻ᵀ·u
-        let mut g = [0.0; 9];
+        let mut g = [0.0; 24];
         g[0] = -w.x;
         g[1] = -w.y;
         g[2] = -w.z;
@@ -69,6 +111,21 @@ impl Scalar<'_> {
             g[7] = -(w.x * c.z + w.z * c.x);
             g[8] = -(w.y * c.z + w.z * c.y);
         }
+        if self.dipole.is_some() {
+            let at = self.coupling_at();
+            for i in 0..3 {
+                for j in 0..3 {
+                    g[at + 3 * i + j] = -w[i] * dip[j];
+                }
+            }
+        }
+        for (j, at) in self.steps.iter().enumerate() {
+            if k >= *at {
+                g[st + 3 * j] = -w.x;
+                g[st + 3 * j + 1] = -w.y;
+                g[st + 3 * j + 2] = -w.z;
+            }
+        }
         Some((r, g))
     }
 }
@@ -79,12 +136,14 @@ impl Problem for Scalar<'_> {
         let mut jtj = DMatrix::zeros(n, n);
         let mut jtr = DVector::zeros(n);
         let mut cost = 0.0;
-        for k in 0..self.meas.len() {
+        let mut residuals = 0;
+        for k in (0..self.meas.len()).filter(|k| self.used[*k]) {
             let (r, g) = self.residual(x, k).ok_or(Error::NotObservable {
                 what: "scale factors",
                 reason: "I + D became singular".into(),
             })?;
             cost += r * r;
+            residuals += 1;
             for i in 0..n {
                 jtr[i] += g[i] * r;
                 for j in 0..n {
@@ -92,18 +151,34 @@ impl Problem for Scalar<'_> {
                 }
             }
         }
+        if self.dipole.is_some() {
+            for i in self.coupling_at()..self.steps_at() {
+                jtj[(i, i)] += self.coupling_weight;
+                jtr[i] += self.coupling_weight * x[i];
+                cost += self.coupling_weight * x[i] * x[i];
+            }
+        }
         Ok(Normal {
             cost,
             jtj,
             jtr,
-            residuals: self.meas.len(),
+            residuals,
         })
     }
 
     fn cost(&mut self, x: &DVector<f64>) -> Result<f64> {
+        let prior: f64 = if self.dipole.is_some() {
+            (self.coupling_at()..self.steps_at())
+                .map(|i| self.coupling_weight * x[i] * x[i])
+                .sum()
+        } else {
+            0.0
+        };
         Ok((0..self.meas.len())
+            .filter(|k| self.used[*k])
             .map(|k| self.residual(x, k).map_or(f64::INFINITY, |(r, _)| r * r))
-            .sum())
+            .sum::<f64>()
+            + prior)
     }
 }
 
@@ -140,7 +215,24 @@ pub fn calibrate(
     reference_nt: &[f64],
     full: bool,
 ) -> Result<Calibration> {
-    let needed = if full { 30 } else { 10 };
+    calibrate_robust(meas_nt, reference_nt, None, &[], full)
+}
+
+/// Scalar calibration that also estimates the torquers' coupling `C` when the dipole during
+/// each reading is given, and rejects outliers: after each fit, readings whose residual is
+/// beyond [`OUTLIER_SIGMA`] robust σ (1.4826·MAD of the residuals) are dropped and the fit is
+/// repeated, until the set no longer changes (at most four rounds). Spikes of tens of µT
+/// would otherwise pull the bias by hundreds of nT.
+pub fn calibrate_robust(
+    meas_nt: &[Vector3<f64>],
+    reference_nt: &[f64],
+    dipole_am2: Option<&[Vector3<f64>]>,
+    bias_steps_at: &[usize],
+    full: bool,
+) -> Result<Calibration> {
+    // At most two steps fit the gradient's fixed size; more are left to the batch.
+    let steps = &bias_steps_at[..bias_steps_at.len().min(2)];
+    let needed = if full { 30 } else { 10 } + if dipole_am2.is_some() { 20 } else { 0 };
     if meas_nt.len() < needed {
         return Err(Error::TooFewSamples {
             usable: meas_nt.len(),
@@ -148,33 +240,76 @@ pub fn calibrate(
             needed,
         });
     }
-    let b0 = twostep_centered(meas_nt, reference_nt)?;
-    let mut x0 = DVector::from_vec(vec![b0.x, b0.y, b0.z]);
-    if full {
-        x0 = x0
-            .push(0.0)
-            .push(0.0)
-            .push(0.0)
-            .push(0.0)
-            .push(0.0)
-            .push(0.0);
-    }
-    let mut problem = Scalar {
-        meas: meas_nt,
-        reference: reference_nt,
-        full,
+    let mut used = vec![true; meas_nt.len()];
+    // The linear start is thrown by spikes: start from the readings whose magnitude is
+    // plausible against the model (within 25 %), then let the rejection loop decide.
+    let (m0, r0): (Vec<Vector3<f64>>, Vec<f64>) = meas_nt
+        .iter()
+        .zip(reference_nt)
+        .filter(|(m, r)| (m.norm() / **r - 1.0).abs() < 0.25)
+        .map(|(m, r)| (*m, *r))
+        .unzip();
+    let b0 = if m0.len() >= needed {
+        twostep_centered(&m0, &r0)?
+    } else {
+        twostep_centered(meas_nt, reference_nt)?
     };
-    let sol = solve(
-        &mut problem,
-        x0,
-        &Settings {
-            max_iterations: 100,
-            ..Settings::default()
-        },
-    )?;
+    let n_params = 3
+        + if full { 6 } else { 0 }
+        + if dipole_am2.is_some() { 9 } else { 0 }
+        + 3 * steps.len();
+    let mut x = DVector::zeros(n_params);
+    x[0] = b0.x;
+    x[1] = b0.y;
+    x[2] = b0.z;
+    let mut sol = None;
+    let mut sigma_nt: f64 = 1000.0;
+    let weight = |sigma_nt: f64| (sigma_nt / crate::reconstruction::COUPLING_PRIOR_NT_PER_AM2).powi(2);
+    for _round in 0..4 {
+        let mut problem = Scalar {
+            meas: meas_nt,
+            reference: reference_nt,
+            dipole: dipole_am2,
+            used: &used,
+            full,
+            coupling_weight: weight(sigma_nt),
+            steps,
+        };
+        let s = solve(
+            &mut problem,
+            x.clone(),
+            &Settings {
+                max_iterations: 100,
+                ..Settings::default()
+            },
+        )?;
+        x = s.x.clone();
+        let res: Vec<f64> = (0..meas_nt.len())
+            .map(|k| problem.residual(&x, k).map_or(f64::INFINITY, |(r, _)| r))
+            .collect();
+        let mut abs: Vec<f64> = res
+            .iter()
+            .zip(&used)
+            .filter(|(_, u)| **u)
+            .map(|(r, _)| r.abs())
+            .collect();
+        abs.sort_by(f64::total_cmp);
+        let robust_sigma = 1.4826 * abs[abs.len() / 2];
+        sigma_nt = robust_sigma.max(1.0);
+        let next: Vec<bool> = res
+            .iter()
+            .map(|r| r.abs() <= OUTLIER_SIGMA * robust_sigma)
+            .collect();
+        sol = Some(s);
+        if next == used || next.iter().filter(|u| **u).count() < needed {
+            break;
+        }
+        used = next;
+    }
+    let sol = sol.expect("at least one round");
     let dof = (sol.normal.residuals as f64 - sol.x.len() as f64).max(1.0);
     let sigma2 = sol.normal.cost / dof;
-    let rms = (sol.normal.cost / sol.normal.residuals as f64).sqrt();
+    let rms = (sol.normal.cost / sol.normal.residuals.max(1) as f64).sqrt();
     if !sol.termination.converged() {
         return Err(not_converged(&sol, rms));
     }
@@ -199,15 +334,26 @@ pub fn calibrate(
             });
         }
     }
+    let problem = Scalar {
+        meas: meas_nt,
+        reference: reference_nt,
+        dipole: dipole_am2,
+        used: &used,
+        full,
+        coupling_weight: weight(sigma_nt),
+        steps,
+    };
     Ok(Calibration {
         bias_nt: Vector3::new(sol.x[0], sol.x[1], sol.x[2]),
         bias_sigma_nt: Vector3::new(sd(0), sd(1), sd(2)),
-        scale: d_of(&sol.x),
+        scale: d_of(&sol.x, full),
         scale_sigma,
+        coupling: dipole_am2.map(|_| problem.coupling(&sol.x)),
         covariance: cov,
         residual_rms_nt: rms,
         iterations: sol.iterations,
-        samples: meas_nt.len(),
+        samples: sol.normal.residuals,
+        outliers: (0..used.len()).filter(|k| !used[*k]).collect(),
     })
 }
 

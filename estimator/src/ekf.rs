@@ -33,6 +33,11 @@ pub struct Tuning {
     pub step_threshold: f64,
     pub step_window: usize,
     pub step_sigma_nt: f64,
+    /// Innovation gate per magnetometer axis [σ]: a reading further than this from the
+    /// prediction is an outlier and not used, unless the same axis is gated
+    /// `persistent_gate` times in a row, which is a bias step, not a spike.
+    pub gate_sigma: f64,
+    pub persistent_gate: usize,
 }
 
 impl Default for Tuning {
@@ -47,6 +52,35 @@ impl Default for Tuning {
             step_threshold: 3.0,
             step_window: 30,
             step_sigma_nt: 1500.0,
+            gate_sigma: 5.0,
+            persistent_gate: 3,
+        }
+    }
+}
+
+/// The dynamics and sensor model the filter runs on: the batch's calibrated model, and what
+/// remains uncertain in it.
+#[derive(Debug, Clone)]
+pub struct FilterModel {
+    pub inertia: Inertia,
+    /// The satellite's own constant dipole, added to the commanded one [A·m²].
+    pub residual_dipole_am2: Vector3<f64>,
+    /// `C` of the torquers' field on the magnetometer, `B_meas += C·m_prev` [nT per A·m²].
+    pub coupling_nt_per_am2: Matrix3<f64>,
+    /// Extra rate random-walk density per body axis [rad²/s³], the white-noise equivalent of
+    /// the torque uncertainty left by the batch's model (see
+    /// [`crate::reconstruction::BatchResult::torque_noise_density`]).
+    pub model_rate_density: Vector3<f64>,
+}
+
+impl FilterModel {
+    /// The nominal model: no residual dipole, no coupling, no extra model noise.
+    pub fn nominal(inertia: Inertia) -> Self {
+        Self {
+            inertia,
+            residual_dipole_am2: Vector3::zeros(),
+            coupling_nt_per_am2: Matrix3::zeros(),
+            model_rate_density: Vector3::zeros(),
         }
     }
 }
@@ -84,6 +118,11 @@ pub struct Output {
     pub smoothed: Vec<Estimate>,
     /// Samples at which a bias step was detected.
     pub steps_detected: Vec<usize>,
+    /// Magnetometer readings rejected by the innovation gate: (sample, axis).
+    pub outliers: Vec<(usize, usize)>,
+    /// Mean normalised innovation squared per used magnetometer axis (≈ 1 when the filter's
+    /// covariance is honest).
+    pub mean_nis: f64,
 }
 
 #[derive(Clone, Copy)]
@@ -182,10 +221,11 @@ struct Step<const N: usize> {
 
 fn run<const N: usize>(
     pass: &Pass,
-    inertia: &Inertia,
+    model: &FilterModel,
     initial: &Initial,
     tuning: &Tuning,
 ) -> Result<Output> {
+    let inertia = &model.inertia;
     let use_gyro = N > 9;
     let mut x = Nominal {
         q: initial.q.normalize(),
@@ -213,6 +253,9 @@ fn run<const N: usize>(
     for i in 0..N {
         q_density[i] = dens[i / 3].powi(2);
     }
+    for i in 0..3 {
+        q_density[3 + i] += model.model_rate_density[i];
+    }
     let r_mag = tuning.mag_noise_nt.powi(2);
     let r_gyro = tuning.gyro_noise_dps.to_radians().powi(2);
     let mut ode = Extrapolation::new(Tolerance {
@@ -223,10 +266,18 @@ fn run<const N: usize>(
     let mut nis_window: std::collections::VecDeque<f64> = std::collections::VecDeque::new();
     let mut steps_detected = Vec::new();
     let mut last_reopen: Option<usize> = None;
-    for k in 0..pass.len() {
+    let mut outliers = Vec::new();
+    let mut gated_in_a_row = [0usize; 3];
+    let mut nis_log: Vec<(usize, f64)> = Vec::new();
+    let gate2 = tuning.gate_sigma.powi(2);
+    // Where a detected step is replayed from: its bias covariance is reopened as process noise
+    // of the interval ending at that sample.
+    let mut reopen_at: Option<usize> = None;
+    let mut k = 0;
+    while k < pass.len() {
         if k > 0 {
             let (t0, t1) = (pass.t_s[k - 1], pass.t_s[k]);
-            let m = pass.dipole_am2[k - 1];
+            let m = pass.dipole_am2[k - 1] + model.residual_dipole_am2;
             let env = &pass.env;
             let mut f = |t: f64, y: &SVector<f64, 7>| -> Result<SVector<f64, 7>> {
                 Ok(crate::attitude::state_derivative(
@@ -266,7 +317,13 @@ fn run<const N: usize>(
                 phi = (SMatrix::<f64, N, N>::identity() + fm + fm * fm * 0.5) * phi;
             }
             let qd = SMatrix::<f64, N, N>::from_diagonal(&(q_density * (t1 - t0)));
-            let p_pred = phi * p * phi.transpose() + qd;
+            let mut p_pred = phi * p * phi.transpose() + qd;
+            if reopen_at == Some(k) {
+                for i in 6..9 {
+                    p_pred[(i, i)] += tuning.step_sigma_nt.powi(2);
+                }
+                reopen_at = None;
+            }
             let x_pred = Nominal {
                 q: s.q.normalize(),
                 omega: s.omega_abs_rad_s,
@@ -278,20 +335,31 @@ fn run<const N: usize>(
             x = x_pred;
             p = p_pred;
         }
-        // Magnetometer update.
+        // Magnetometer update, one axis at a time (R is diagonal, so this equals the vector
+        // update) so that a spike on one axis is gated without losing the other two.
         if let Some(z) = pass.mag_nt[k] {
+            let m_prev = if k > 0 {
+                pass.dipole_am2[k - 1]
+            } else {
+                Vector3::zeros()
+            };
             let b_body = attitude_matrix(&x.q) * pass.samples[k].b_orb_nt;
-            let innovation = z - (b_body + x.bias);
+            let innovation = z - (b_body + x.bias + model.coupling_nt_per_am2 * m_prev);
             let mut h = SMatrix::<f64, 3, N>::zeros();
             h.fixed_view_mut::<3, 3>(0, 0).copy_from(&skew(&b_body));
             h.fixed_view_mut::<3, 3>(0, 6)
                 .copy_from(&Matrix3::identity());
-            let s = h * p * h.transpose() + Matrix3::identity() * r_mag;
-            let chol = s.cholesky().ok_or(Error::NotObservable {
-                what: "EKF innovation",
-                reason: format!("covariance not positive definite at sample {k}"),
-            })?;
-            let nis = innovation.dot(&chol.solve(&innovation)) / 3.0;
+            // Bias-step test on the normalised innovations, each capped at the gate so that a
+            // spike cannot trigger it alone.
+            let s_diag = |p: &SMatrix<f64, N, N>, i: usize| {
+                (h.row(i) * p * h.row(i).transpose())[(0, 0)] + r_mag
+            };
+            let used: Vec<usize> = (0..3).filter(|i| pass.mag_inlier[k][*i]).collect();
+            let nis = used
+                .iter()
+                .map(|&i| (innovation[i].powi(2) / s_diag(&p, i)).min(gate2))
+                .sum::<f64>()
+                / used.len().max(1) as f64;
             nis_window.push_back(nis);
             if nis_window.len() > tuning.step_window {
                 nis_window.pop_front();
@@ -302,30 +370,69 @@ fn run<const N: usize>(
             let attitude_sigma = (p[(0, 0)] + p[(1, 1)] + p[(2, 2)]).sqrt();
             let settled = attitude_sigma < 1f64.to_radians()
                 && last_reopen.is_none_or(|r| k > r + 3 * tuning.step_window);
-            if nis_window.len() == tuning.step_window && mean_nis > tuning.step_threshold && settled
-            {
-                // As process noise of the last interval, so that the smoother sees it too.
-                for i in 6..9 {
-                    p[(i, i)] += tuning.step_sigma_nt.powi(2);
-                    if let Some(Step {
-                        predicted: Some((_, p_pred, _)),
-                        ..
-                    }) = steps.last_mut()
-                    {
-                        p_pred[(i, i)] += tuning.step_sigma_nt.powi(2);
-                    }
-                }
+            let windowed_step = nis_window.len() == tuning.step_window
+                && mean_nis > tuning.step_threshold
+                && settled;
+            // The same axis gated several samples in a row is a step too large for the window
+            // test to wait for (a spike is a single sample).
+            let persistent = used.iter().any(|&i| {
+                gated_in_a_row[i] + 1 >= tuning.persistent_gate
+                    && innovation[i].powi(2) / s_diag(&p, i) > gate2
+            }) && last_reopen.is_none_or(|r| k > r + tuning.step_window);
+            if windowed_step || persistent {
+                // The step began before the test could see it, and the filter has since put
+                // part of it into the attitude: go back to where the evidence starts and replay
+                // from there with the bias covariance reopened as process noise of that
+                // interval (so that the smoother sees it too).
+                let lookback = if windowed_step {
+                    tuning.step_window
+                } else {
+                    tuning.persistent_gate
+                };
+                let onset = k
+                    .saturating_sub(lookback)
+                    .max(last_reopen.map_or(1, |r| r + 1))
+                    .max(1);
                 steps_detected.push(k);
                 last_reopen = Some(k);
                 nis_window.clear();
+                gated_in_a_row = [0; 3];
+                steps.truncate(onset);
+                let back = steps.last_mut().expect("onset ≥ 1 leaves a sample");
+                back.predicted = None;
+                x = back.filtered;
+                p = back.p;
+                outliers.retain(|(j, _)| *j < onset);
+                nis_log.retain(|(j, _)| *j < onset);
+                reopen_at = Some(onset);
+                k = onset;
+                continue;
             }
-            let s = h * p * h.transpose() + Matrix3::identity() * r_mag;
-            let chol = s.cholesky().ok_or(Error::NotObservable {
-                what: "EKF innovation",
-                reason: format!("covariance not positive definite at sample {k}"),
-            })?;
-            let k_gain = chol.solve(&(h * p)).transpose();
-            update(&mut x, &mut p, &k_gain, &h, &innovation, r_mag);
+            let mut dx = SVector::<f64, N>::zeros();
+            for i in (0..3).filter(|i| pass.mag_inlier[k][*i]) {
+                let hi = h.row(i).clone_owned();
+                let si = (hi * p * hi.transpose())[(0, 0)] + r_mag;
+                if !(si.is_finite() && si > 0.0) {
+                    return Err(Error::NotObservable {
+                        what: "EKF innovation",
+                        reason: format!("variance not positive at sample {k}"),
+                    });
+                }
+                let nu = innovation[i] - (hi * dx)[(0, 0)];
+                if nu * nu / si > gate2 {
+                    gated_in_a_row[i] += 1;
+                    outliers.push((k, i));
+                    continue;
+                }
+                gated_in_a_row[i] = 0;
+                nis_log.push((k, nu * nu / si));
+                let k_gain: SVector<f64, N> = p * hi.transpose() / si;
+                dx += k_gain * nu;
+                // Joseph form keeps P symmetric and positive.
+                let ikh = SMatrix::<f64, N, N>::identity() - k_gain * hi;
+                p = ikh * p * ikh.transpose() + k_gain * k_gain.transpose() * r_mag;
+            }
+            x = x.apply(&dx);
         }
         if use_gyro {
             if let Some(g) = pass.gyro_dps[k] {
@@ -347,6 +454,7 @@ fn run<const N: usize>(
             p,
             predicted: None,
         });
+        k += 1;
     }
     let filtered: Vec<Estimate> = steps.iter().map(|s| s.filtered.estimate(&s.p)).collect();
 
@@ -376,6 +484,8 @@ fn run<const N: usize>(
         filtered,
         smoothed,
         steps_detected,
+        outliers,
+        mean_nis: nis_log.iter().map(|(_, v)| v).sum::<f64>() / nis_log.len().max(1) as f64,
     })
 }
 
@@ -397,17 +507,17 @@ fn update<const N: usize>(
 /// The magnetometer-only filter and smoother, state `[q, Ω, ΔB]` (9 error states).
 pub fn filter_magnetometer(
     pass: &Pass,
-    inertia: &Inertia,
+    model: &FilterModel,
     initial: &Initial,
     tuning: &Tuning,
 ) -> Result<Output> {
-    run::<9>(pass, inertia, initial, tuning)
+    run::<9>(pass, model, initial, tuning)
 }
 
 /// The variant that also uses the gyro, state `[q, Ω, ΔB, Δω]` (12 error states).
 pub fn filter_with_gyro(
     pass: &Pass,
-    inertia: &Inertia,
+    model: &FilterModel,
     initial: &Initial,
     tuning: &Tuning,
 ) -> Result<Output> {
@@ -417,5 +527,5 @@ pub fn filter_with_gyro(
             reason: "the pass has no gyro readings".into(),
         });
     }
-    run::<12>(pass, inertia, initial, tuning)
+    run::<12>(pass, model, initial, tuning)
 }

@@ -1,11 +1,13 @@
 //! One pass, end to end: scalar calibration → batch reconstruction → gyro bias → EKF and
 //! smoother, gathered in the result document that the CLI writes and the server stores.
 use crate::attitude::{attitude_matrix, Inertia};
-use crate::calibration::{calibrate, Calibration};
-use crate::ekf::{filter_magnetometer, filter_with_gyro, Initial, Output, Tuning};
+use crate::calibration::{calibrate_robust, Calibration};
+use crate::ekf::{filter_magnetometer, filter_with_gyro, FilterModel, Initial, Output, Tuning};
 use crate::error::{Error, Result};
 use crate::orbit::Tle;
-use crate::reconstruction::{gyro_bias, reconstruct, BatchOptions, BatchResult, Extras, Pass};
+use crate::reconstruction::{
+    gyro_bias, reconstruct, refit_with_bias_steps, BatchOptions, BatchResult, Extras, Pass,
+};
 use crate::telemetry::Telemetry;
 use crate::time::{add_seconds, format_utc};
 use nalgebra::{Matrix3, Vector3};
@@ -94,7 +96,14 @@ pub struct Options {
     /// Attitude starts of the global search.
     #[serde(default = "default_starts")]
     pub attitude_starts: usize,
+    /// Estimate the torquers' field on the magnetometer where the telemetry has the dipole.
+    #[serde(default = "yes")]
+    pub estimate_coupling: bool,
 }
+
+/// Most attitude starts a run may ask for: each costs a short fit, and the search needs far
+/// fewer (the free angle is one-dimensional).
+pub const MAX_ATTITUDE_STARTS: usize = 72;
 
 fn yes() -> bool {
     true
@@ -110,7 +119,23 @@ impl Default for Options {
             estimate_residual_dipole: true,
             estimate_inertia: true,
             attitude_starts: 12,
+            estimate_coupling: true,
         }
+    }
+}
+
+impl Options {
+    pub fn validate(&self) -> Result<()> {
+        if self.attitude_starts == 0 || self.attitude_starts > MAX_ATTITUDE_STARTS {
+            return Err(Error::BadScenario {
+                key: "attitude_starts",
+                reason: format!(
+                    "{} is outside 1..={MAX_ATTITUDE_STARTS}",
+                    self.attitude_starts
+                ),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -129,6 +154,13 @@ pub struct CalibrationReport {
     /// The 9-parameter result, when the pass observes it: `D` of `B_meas = (I + D)·B + ΔB`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub full: Option<FullCalibrationReport>,
+    /// The torquer coupling `C` [nT per A·m²] the calibration fitted with the bias, when the
+    /// telemetry has the dipole.
+    #[serde(
+        rename = "coupling_nT_per_Am2",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub coupling_nt_per_am2: Option<[[f64; 3]; 3]>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -173,6 +205,37 @@ pub struct BatchReport {
     pub residual_dipole_sigma_am2: Option<[f64; 3]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub inertia_kgm2: Option<[[f64; 3]; 3]>,
+    /// The torquers' field on the magnetometer, `B_meas += C·m` with `m` the dipole flowing
+    /// during the reading [nT per A·m²], with its 1σ, where the pass observes it.
+    #[serde(
+        rename = "coupling_nT_per_Am2",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub coupling_nt_per_am2: Option<[[f64; 3]; 3]>,
+    #[serde(
+        rename = "coupling_sigma_nT_per_Am2",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub coupling_sigma_nt_per_am2: Option<[[f64; 3]; 3]>,
+    /// The rate random-walk density the filters add for this model's torque uncertainty
+    /// [rad²/s³ per body axis].
+    pub model_rate_density: [f64; 3],
+    /// The bias at the end of the pass: `mag_bias_nT` plus every step below.
+    #[serde(rename = "final_mag_bias_nT")]
+    pub final_mag_bias_nt: [f64; 3],
+    #[serde(rename = "final_mag_bias_sigma_nT")]
+    pub final_mag_bias_sigma_nt: [f64; 3],
+    /// Bias steps the batch modelled (where a filter found one), each from `time_utc` on.
+    pub bias_steps: Vec<BiasStepReport>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct BiasStepReport {
+    pub time_utc: String,
+    #[serde(rename = "delta_nT")]
+    pub delta_nt: [f64; 3],
+    #[serde(rename = "delta_sigma_nT")]
+    pub delta_sigma_nt: [f64; 3],
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -187,6 +250,81 @@ pub struct EkfReport {
     pub final_gyro_bias_dps: Option<[f64; 3]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub final_gyro_bias_sigma_dps: Option<[f64; 3]>,
+    /// Bias steps found by the gyro variant.
+    #[serde(default)]
+    pub gyro_variant_bias_steps_at: Vec<String>,
+    /// The smoother's bias at the first sample, with its 1σ.
+    #[serde(rename = "smoother_initial_mag_bias_nT")]
+    pub smoother_initial_mag_bias_nt: [f64; 3],
+    #[serde(rename = "smoother_initial_mag_bias_sigma_nT")]
+    pub smoother_initial_mag_bias_sigma_nt: [f64; 3],
+    /// Mean normalised innovation squared per axis (≈ 1 when the filter is honest).
+    pub mean_nis: f64,
+    /// Magnetometer noise σ the filters assumed (the satellite's) [nT].
+    #[serde(rename = "mag_noise_nT")]
+    pub mag_noise_nt: f64,
+}
+
+/// Readings set aside as outliers, by the stage that found them.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+pub struct OutlierReport {
+    /// Distinct readings (sample, axis) set aside by any stage.
+    pub count: usize,
+    /// Samples the scalar calibration rejected (all three axes).
+    pub calibration: usize,
+    /// Axis readings the batch excluded beyond its 5σ residual test.
+    pub batch: usize,
+    /// Axis readings the filter's innovation gate rejected (beyond those above).
+    pub filter: usize,
+    /// Time and axis of each, in time order.
+    pub readings: Vec<OutlierReading>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct OutlierReading {
+    pub time_utc: String,
+    pub axis: String,
+    pub stage: String,
+}
+
+/// One pair of bias estimates compared against their combined σ.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ConsistencyPair {
+    pub a: String,
+    pub b: String,
+    /// `b − a` [nT].
+    #[serde(rename = "difference_nT")]
+    pub difference_nt: [f64; 3],
+    /// `√(σ_a² + σ_b²)` [nT].
+    #[serde(rename = "sigma_nT")]
+    pub sigma_nt: [f64; 3],
+    pub max_z: f64,
+    pub consistent: bool,
+}
+
+/// Whether the bias estimates agree: `verdict` is `consistent`, or `inconsistent` with the
+/// pairs that differ beyond 3σ in `disagreeing`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Consistency {
+    pub verdict: String,
+    pub disagreeing: Vec<String>,
+    pub pairs: Vec<ConsistencyPair>,
+}
+
+/// The bias an uplink should carry, and what stands against sending it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct UplinkBias {
+    /// The estimator chosen: `batch` (whole-pass fit, smallest honest σ) when no filter found
+    /// a bias step, else `ekf_final` (the bias at the end of the pass).
+    pub source: String,
+    #[serde(rename = "mag_bias_nT")]
+    pub mag_bias_nt: [f64; 3],
+    #[serde(rename = "mag_bias_sigma_nT")]
+    pub mag_bias_sigma_nt: [f64; 3],
+    /// Steps either filter found in the last 10 minutes of the pass.
+    pub steps_in_last_10_min: Vec<String>,
+    /// Why a package must not be built from this run (empty when it may).
+    pub refusals: Vec<String>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -225,6 +363,9 @@ pub struct Report {
     pub ekf: EkfReport,
     /// What this pass could not observe, and why (instead of a number).
     pub unobservable: BTreeMap<String, String>,
+    pub outliers: OutlierReport,
+    pub consistency: Consistency,
+    pub uplink: UplinkBias,
     pub series: Series,
 }
 
@@ -241,6 +382,10 @@ fn m3(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
 }
 
 /// Runs the whole chain on one pass. `progress` is told the fraction done (0–1) between stages.
+///
+/// When a filter finds a bias step, the chain runs again with the step in every model
+/// (calibration, batch and its search), since a constant-bias fit bends the scale factors,
+/// attitude, dipole and inertia to absorb it; each step's time is then refined by the batch.
 pub fn run(
     telemetry: &Telemetry,
     tle: &Tle,
@@ -249,14 +394,87 @@ pub fn run(
     progress: &mut dyn FnMut(f64),
 ) -> Result<Report> {
     satellite.validate()?;
-    let inertia_nominal = Matrix3::from_fn(|i, j| satellite.inertia_kgm2[i][j]);
+    options.validate()?;
     let pass = Pass::new(telemetry, tle)?;
     progress(0.05);
+    let mut c = chain(&pass, satellite, options, &[])?;
+    progress(0.6);
+    if !c.ekf.steps_detected.is_empty() {
+        // The detection comes a little after the step: start the time search half a
+        // window earlier.
+        let at: Vec<usize> = c
+            .ekf
+            .steps_detected
+            .iter()
+            .map(|k| k.saturating_sub(Tuning::default().step_window / 2))
+            .collect();
+        if let Ok(with_steps) = chain(&pass, satellite, options, &at) {
+            c = with_steps;
+        }
+    }
+    progress(0.95);
+    Ok(report(
+        &c.pass,
+        &c.m,
+        options,
+        satellite,
+        &c.cal,
+        c.full.as_ref(),
+        c.scale_applied,
+        &c.batch,
+        c.gyro,
+        &c.ekf,
+        c.ekf_gyro.as_ref(),
+        &c.calibration_outliers,
+        c.mag_noise_nt,
+        c.unobservable,
+    ))
+}
+
+/// Everything one run of the chain produced.
+struct Chain {
+    pass: Pass,
+    m: Matrix3<f64>,
+    cal: Calibration,
+    full: Option<Calibration>,
+    scale_applied: bool,
+    batch: BatchResult,
+    gyro: Option<(Vector3<f64>, Vector3<f64>)>,
+    ekf: Output,
+    ekf_gyro: Option<Output>,
+    calibration_outliers: Vec<usize>,
+    mag_noise_nt: f64,
+    unobservable: BTreeMap<String, String>,
+}
+
+/// Calibration → batch → gyro bias → filters, with the bias stepping at `steps_at`.
+fn chain(
+    pass: &Pass,
+    satellite: &Satellite,
+    options: &Options,
+    steps_at: &[usize],
+) -> Result<Chain> {
+    let inertia_nominal = Matrix3::from_fn(|i, j| satellite.inertia_kgm2[i][j]);
+    let mut pass = pass.clone();
     let mut unobservable = BTreeMap::new();
     let (meas, refs) = pass.calibration_pairs();
-    let cal = calibrate(&meas, &refs, false)?;
+    let (cal_index, cal_dipoles) = pass.calibration_samples();
+    let coupling_wanted = options.estimate_coupling && pass.has_dipole();
+    let dipoles = coupling_wanted.then_some(cal_dipoles.as_slice());
+    if options.estimate_coupling && !pass.has_dipole() {
+        unobservable.insert(
+            "torquer_coupling".into(),
+            "the telemetry reports no dipole (dipole_Am2), so the torquers' field cannot be told apart".into(),
+        );
+    }
+    // The steps as positions in the calibration's list of readings.
+    let cal_steps: Vec<usize> = steps_at
+        .iter()
+        .map(|k| cal_index.partition_point(|i| i < k))
+        .collect();
+    let cal = calibrate_robust(&meas, &refs, dipoles, &cal_steps, false)?;
     let full = if options.full_calibration {
-        match calibrate(&meas, &refs, true) {
+        match calibrate_robust(&meas, &refs, dipoles, &cal_steps, true) {
             Ok(c) => Some(c),
             Err(e) => {
                 unobservable.insert("scale_factors".into(), e.to_string());
@@ -266,6 +484,12 @@ pub fn run(
     } else {
         None
     };
+    // Samples the calibration rejected stay out of the batch's search (the batch then judges
+    // every reading again, axis by axis, against its final model).
+    let calibration_outliers: Vec<usize> = cal.outliers.iter().map(|i| cal_index[*i]).collect();
+    for k in &calibration_outliers {
+        pass.mag_inlier[*k] = [false; 3];
+    }
     // Apply the 9-parameter correction only where D is significant (χ² of its six elements
     // beyond the 99.9 % point, 22.5): otherwise it would only add its own noise.
     let scale = full.as_ref().and_then(|f| {
@@ -289,33 +513,38 @@ pub fn run(
         None => pass,
     };
     let m = Matrix3::identity() + scale.unwrap_or_else(Matrix3::zeros);
-    progress(0.1);
     let extras = Extras {
         residual_dipole: options.estimate_residual_dipole,
         inertia: options.estimate_inertia,
+        coupling: coupling_wanted,
+        bias_steps: 0,
     };
-    let batch = reconstruct(
+    let mut batch = reconstruct(
         &pass,
         &inertia_nominal,
         &cal,
         &BatchOptions {
             attitude_starts: options.attitude_starts,
             extras,
+            bias_steps_at: steps_at.to_vec(),
             ..BatchOptions::default()
         },
     )?;
+    if !steps_at.is_empty() {
+        batch = refit_with_bias_steps(&pass, &inertia_nominal, &batch, steps_at)?;
+    }
     for (flag, name) in [
         (
             extras.residual_dipole && !batch.extras.residual_dipole,
             "residual_dipole",
         ),
         (extras.inertia && !batch.extras.inertia, "inertia"),
+        (extras.coupling && !batch.extras.coupling, "torquer_coupling"),
     ] {
         if flag {
             unobservable.insert(name.into(), "not observable from this pass (posterior σ not well inside the prior); held at nominal".into());
         }
     }
-    progress(0.7);
     let gyro = gyro_bias(&pass, &batch);
     if gyro.is_none() {
         unobservable.insert(
@@ -323,12 +552,26 @@ pub fn run(
             "fewer than 10 samples with gyro readings".into(),
         );
     }
+    // The filters run on the batch's model; what it leaves uncertain enters as rate process
+    // noise. R is the sensor's noise, not the batch residual: a bias step inflates the
+    // latter, and a filter told the larger noise would not see the step.
+    let mag_noise_nt = satellite.mag_noise_nt;
     let tuning = Tuning {
-        mag_noise_nt: satellite.mag_noise_nt,
+        mag_noise_nt,
         gyro_noise_dps: satellite.gyro_noise_dps,
         ..Tuning::default()
     };
-    let ekf_inertia = Inertia::new(batch.inertia_kgm2.unwrap_or(inertia_nominal))?;
+    let model = FilterModel {
+        inertia: Inertia::new(batch.inertia_kgm2.unwrap_or(inertia_nominal))?,
+        residual_dipole_am2: batch.residual_dipole_am2.unwrap_or_else(Vector3::zeros),
+        coupling_nt_per_am2: batch.coupling_nt_per_am2.unwrap_or_else(Matrix3::zeros),
+        model_rate_density: batch.torque_noise_density,
+    };
+    // Readings the batch set aside stay out of the filters too (ground processing).
+    let mut filter_pass = pass.clone();
+    for (k, a) in &batch.outliers {
+        filter_pass.mag_inlier[*k][*a] = false;
+    }
     let initial = Initial {
         q: batch.q0,
         omega_abs_rad_s: batch.omega0_abs_rad_s,
@@ -341,25 +584,67 @@ pub fn run(
         bias_sigma_nt: (3.0 * cal.bias_sigma_nt.amax()).max(300.0),
         gyro_bias_sigma_rad_s: 1f64.to_radians(),
     };
-    let ekf: Output = filter_magnetometer(&pass, &ekf_inertia, &initial, &tuning)?;
-    let ekf_gyro = if gyro.is_some() {
-        filter_with_gyro(&pass, &ekf_inertia, &initial, &tuning).ok()
-    } else {
-        None
-    };
-    progress(0.95);
-    Ok(report(
-        &pass,
-        &m,
-        options,
-        &cal,
-        full.as_ref(),
-        &batch,
+    // The two filter variants are independent: one thread each.
+    let (ekf, ekf_gyro) = std::thread::scope(|s| {
+        let with_gyro = gyro
+            .is_some()
+            .then(|| s.spawn(|| filter_with_gyro(&filter_pass, &model, &initial, &tuning).ok()));
+        let ekf = filter_magnetometer(&filter_pass, &model, &initial, &tuning);
+        let g = with_gyro.and_then(|h| h.join().ok().flatten());
+        (ekf, g)
+    });
+    Ok(Chain {
+        pass,
+        m,
+        cal,
+        full,
+        scale_applied: scale.is_some(),
+        batch,
         gyro,
-        &ekf,
-        ekf_gyro.as_ref(),
+        ekf: ekf?,
+        ekf_gyro,
+        calibration_outliers,
+        mag_noise_nt,
         unobservable,
-    ))
+    })
+}
+
+/// Compares bias estimates pairwise: `|b − a| ≤ 3·√(σ_a² + σ_b²)` on every axis. The
+/// estimates share data, so the combined σ of independent errors is conservative for the
+/// batch–filter pairs; a disagreement beyond it is real.
+pub fn consistency(groups: &[&[(&str, Vector3<f64>, Vector3<f64>)]]) -> Consistency {
+    let mut pairs = Vec::new();
+    for group in groups {
+        for (i, (na, a, sa)) in group.iter().enumerate() {
+            for (nb, b, sb) in &group[i + 1..] {
+                let d = b - a;
+                let sigma = Vector3::from_fn(|k, _| (sa[k].powi(2) + sb[k].powi(2)).sqrt());
+                let max_z = (0..3).map(|k| d[k].abs() / sigma[k]).fold(0.0, f64::max);
+                pairs.push(ConsistencyPair {
+                    a: (*na).into(),
+                    b: (*nb).into(),
+                    difference_nt: a3(&d),
+                    sigma_nt: a3(&sigma),
+                    max_z,
+                    consistent: max_z <= 3.0,
+                });
+            }
+        }
+    }
+    let disagreeing: Vec<String> = pairs
+        .iter()
+        .filter(|p| !p.consistent)
+        .map(|p| format!("{} vs {} ({:.1}σ)", p.a, p.b, p.max_z))
+        .collect();
+    Consistency {
+        verdict: if disagreeing.is_empty() {
+            "consistent".into()
+        } else {
+            "inconsistent".into()
+        },
+        disagreeing,
+        pairs,
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -369,12 +654,16 @@ fn report(
     // corrected pass are `(I + D)⁻¹·ΔB`.
     m: &Matrix3<f64>,
     options: &Options,
+    satellite: &Satellite,
     cal: &Calibration,
     full: Option<&Calibration>,
+    scale_applied: bool,
     batch: &BatchResult,
     gyro: Option<(Vector3<f64>, Vector3<f64>)>,
     ekf: &Output,
     ekf_gyro: Option<&Output>,
+    calibration_outliers: &[usize],
+    mag_noise_nt: f64,
     unobservable: BTreeMap<String, String>,
 ) -> Report {
     let sd = |i: usize| batch.covariance[(i, i)].max(0.0).sqrt();
@@ -393,6 +682,133 @@ fn report(
     let q4 = |q: &crate::attitude::Quat| [q.x, q.y, q.z, q.w];
     let deg = |v: &Vector3<f64>| a3(&v.map(f64::to_degrees));
     let time_of = |k: usize| format_utc(&add_seconds(&pass.start, pass.t_s[k]));
+    let coupling_idx = batch
+        .parameter_names
+        .iter()
+        .position(|n| n == "coupling_xx_nT_per_Am2");
+    // Outliers, each reading once, by the first stage that set it aside.
+    let mut seen = std::collections::BTreeMap::<(usize, usize), &str>::new();
+    for k in calibration_outliers {
+        for a in 0..3 {
+            seen.entry((*k, a)).or_insert("calibration");
+        }
+    }
+    for r in &batch.outliers {
+        seen.entry(*r).or_insert("batch");
+    }
+    for r in &ekf.outliers {
+        seen.entry(*r).or_insert("filter");
+    }
+    let count_of = |stage: &str| seen.values().filter(|s| **s == stage).count();
+    let outliers = OutlierReport {
+        count: seen.len(),
+        calibration: calibration_outliers.len(),
+        batch: count_of("batch"),
+        filter: count_of("filter"),
+        readings: seen
+            .iter()
+            .map(|((k, a), stage)| OutlierReading {
+                time_utc: time_of(*k),
+                axis: ["x", "y", "z"][*a].into(),
+                stage: (*stage).into(),
+            })
+            .collect(),
+    };
+    // The bias estimates in the raw magnetometer frame (scale correction undone), with 1σ.
+    let batch_bias = m * batch.mag_bias_nt;
+    let batch_sigma = Vector3::from_fn(|i, _| bias_cov[(i, i)].max(0.0).sqrt());
+    let (cal_bias, cal_sigma) = match full.filter(|_| scale_applied) {
+        Some(f) => (
+            f.bias_nt,
+            Vector3::from_fn(|i, _| f.covariance[(i, i)].max(0.0).sqrt()),
+        ),
+        None => (cal.bias_nt, cal.bias_sigma_nt),
+    };
+    let ekf_bias = m * last.mag_bias_nt;
+    let first_s = &ekf.smoothed[0];
+    let smoother_bias = m * first_s.mag_bias_nt;
+    let final_cov = m * batch.final_mag_bias_covariance * m.transpose();
+    let batch_final = m * batch.final_mag_bias_nt;
+    let batch_final_sigma = Vector3::from_fn(|i, _| final_cov[(i, i)].max(0.0).sqrt());
+    // With the bias constant, all four estimate the same thing; with steps, the start of the
+    // pass (batch before the first step, smoother at the first sample) and its end (batch
+    // after the last step, filter at the last sample) are compared separately, and the
+    // scalar calibration (a constant bias) is left out.
+    let consistency = if batch.bias_steps.is_empty() {
+        consistency(&[&[
+            ("calibration", cal_bias, cal_sigma),
+            ("batch", batch_bias, batch_sigma),
+            ("ekf_final", ekf_bias, last.mag_bias_sigma_nt),
+            ("smoother_initial", smoother_bias, first_s.mag_bias_sigma_nt),
+        ]])
+    } else {
+        consistency(&[
+            &[
+                ("batch_initial", batch_bias, batch_sigma),
+                ("smoother_initial", smoother_bias, first_s.mag_bias_sigma_nt),
+            ],
+            &[
+                ("batch_final", batch_final, batch_final_sigma),
+                ("ekf_final", ekf_bias, last.mag_bias_sigma_nt),
+            ],
+        ])
+    };
+    let end_s = *pass.t_s.last().unwrap_or(&0.0);
+    let mut steps: Vec<usize> = ekf.steps_detected.clone();
+    if let Some(g) = ekf_gyro {
+        steps.extend(&g.steps_detected);
+    }
+    let steps_late: Vec<String> = steps
+        .iter()
+        .filter(|k| pass.t_s[**k] > end_s - 600.0)
+        .map(|k| time_of(*k))
+        .collect();
+    let mut refusals = Vec::new();
+    if consistency.verdict != "consistent" {
+        refusals.push(format!(
+            "the bias estimates disagree: {}",
+            consistency.disagreeing.join(", ")
+        ));
+    }
+    if !steps_late.is_empty() {
+        refusals.push(format!(
+            "a bias step was detected in the last 10 minutes of the pass (at {})",
+            steps_late.join(", ")
+        ));
+    }
+    if batch.residual_rms_nt > 1.5 * satellite.mag_noise_nt {
+        refusals.push(format!(
+            "the batch residual RMS {:.0} nT is above 1.5 × the magnetometer noise ({:.0} nT): the model does not explain the data",
+            batch.residual_rms_nt, satellite.mag_noise_nt
+        ));
+    }
+    if !batch.converged {
+        refusals.push(format!(
+            "the batch did not converge ({})",
+            batch.termination.as_str()
+        ));
+    }
+    let uplink = if steps.is_empty() || !batch.bias_steps.is_empty() {
+        UplinkBias {
+            source: if batch.bias_steps.is_empty() {
+                "batch".into()
+            } else {
+                "batch_final".into()
+            },
+            mag_bias_nt: a3(&batch_final),
+            mag_bias_sigma_nt: a3(&batch_final_sigma),
+            steps_in_last_10_min: steps_late,
+            refusals,
+        }
+    } else {
+        UplinkBias {
+            source: "ekf_final".into(),
+            mag_bias_nt: a3(&ekf_bias),
+            mag_bias_sigma_nt: a3(&last.mag_bias_sigma_nt),
+            steps_in_last_10_min: steps_late,
+            refusals,
+        }
+    };
     Report {
         estimator_version: ESTIMATOR_VERSION.into(),
         samples: pass.len(),
@@ -402,13 +818,14 @@ fn report(
             mag_bias_sigma_nt: a3(&cal.bias_sigma_nt),
             residual_rms_nt: cal.residual_rms_nt,
             iterations: cal.iterations,
-            scale_applied: *m != Matrix3::identity(),
+            scale_applied,
             full: full.map(|f| FullCalibrationReport {
                 mag_bias_nt: a3(&f.bias_nt),
                 scale_matrix: m3(&f.scale),
                 scale_sigma: f.scale_sigma.unwrap_or_default(),
                 residual_rms_nt: f.residual_rms_nt,
             }),
+            coupling_nt_per_am2: cal.coupling.map(|c| m3(&c)),
         },
         batch: BatchReport {
             converged: batch.converged,
@@ -433,6 +850,22 @@ fn report(
             residual_dipole_am2: batch.residual_dipole_am2.map(|d| a3(&d)),
             residual_dipole_sigma_am2: dipole_idx.map(|i| [sd(i), sd(i + 1), sd(i + 2)]),
             inertia_kgm2: batch.inertia_kgm2.map(|j| m3(&j)),
+            coupling_nt_per_am2: batch.coupling_nt_per_am2.map(|c| m3(&(m * c))),
+            coupling_sigma_nt_per_am2: coupling_idx.map(|i| {
+                std::array::from_fn(|r| std::array::from_fn(|c| sd(i + 3 * r + c)))
+            }),
+            model_rate_density: a3(&batch.torque_noise_density),
+            final_mag_bias_nt: a3(&batch_final),
+            final_mag_bias_sigma_nt: a3(&batch_final_sigma),
+            bias_steps: batch
+                .bias_steps
+                .iter()
+                .map(|st| BiasStepReport {
+                    time_utc: time_of(st.at_sample),
+                    delta_nt: a3(&(m * st.delta_nt)),
+                    delta_sigma_nt: a3(&st.delta_sigma_nt),
+                })
+                .collect(),
         },
         gyro_bias_dps: gyro.map(|g| a3(&g.0)),
         gyro_bias_sigma_dps: gyro.map(|g| a3(&g.1)),
@@ -446,8 +879,18 @@ fn report(
             final_gyro_bias_sigma_dps: ekf_gyro
                 .and_then(|o| o.filtered.last())
                 .map(|e| deg(&e.gyro_bias_sigma_rad_s)),
+            gyro_variant_bias_steps_at: ekf_gyro
+                .map(|o| o.steps_detected.iter().map(|k| time_of(*k)).collect())
+                .unwrap_or_default(),
+            smoother_initial_mag_bias_nt: a3(&smoother_bias),
+            smoother_initial_mag_bias_sigma_nt: a3(&first_s.mag_bias_sigma_nt),
+            mean_nis: ekf.mean_nis,
+            mag_noise_nt,
         },
         unobservable,
+        outliers,
+        consistency,
+        uplink,
         series: Series {
             time_utc: (0..pass.len()).map(time_of).collect(),
             batch_q: batch

@@ -43,6 +43,9 @@ pub struct Pass {
     pub dipole_am2: Vec<Vector3<f64>>,
     pub env: SampledEnvironment,
     pub samples: Vec<EnvSample>,
+    /// Per sample and axis: whether the magnetometer reading may be used (false for readings
+    /// rejected as outliers upstream).
+    pub mag_inlier: Vec<[bool; 3]>,
 }
 
 fn vec3(v: &[Option<f64>; 3]) -> Option<Vector3<f64>> {
@@ -69,6 +72,7 @@ impl Pass {
         let samples = t_s.iter().map(|t| env.at(*t)).collect::<Result<Vec<_>>>()?;
         Ok(Self {
             start,
+            mag_inlier: vec![[true; 3]; telemetry.samples.len()],
             mag_nt: telemetry.samples.iter().map(|s| vec3(&s.mag_nt)).collect(),
             gyro_dps: telemetry
                 .samples
@@ -88,6 +92,21 @@ impl Pass {
 
     pub fn len(&self) -> usize {
         self.t_s.len()
+    }
+
+    /// The dipole that flowed while sample `k` was read: the previous row's (the new dipole
+    /// is applied after the reading); zero for the first sample.
+    pub fn dipole_during_am2(&self, k: usize) -> Vector3<f64> {
+        if k == 0 {
+            Vector3::zeros()
+        } else {
+            self.dipole_am2[k - 1]
+        }
+    }
+
+    /// Whether the telemetry reports a dipole anywhere in the pass.
+    pub fn has_dipole(&self) -> bool {
+        self.dipole_am2.iter().any(|m| m.norm() > 0.0)
     }
 
     pub fn is_empty(&self) -> bool {
@@ -114,6 +133,14 @@ impl Pass {
             .iter()
             .zip(&self.samples)
             .filter_map(|(m, e)| m.map(|m| (m, e.b_orb_nt.norm())))
+            .unzip()
+    }
+
+    /// Sample indices of [`Pass::calibration_pairs`] and the dipole during each of them.
+    pub fn calibration_samples(&self) -> (Vec<usize>, Vec<Vector3<f64>>) {
+        (0..self.len())
+            .filter(|k| self.mag_nt[*k].is_some())
+            .map(|k| (k, self.dipole_during_am2(k)))
             .unzip()
     }
 }
@@ -380,14 +407,28 @@ fn propagate_augmented<const C: usize, const A: usize>(
 /// The parameter vector with the extras' entries changed from `from` to `to` (new ones zero).
 fn resize_extras(x: &DVector<f64>, from: Extras, to: Extras) -> DVector<f64> {
     let dipole = from.residual_dipole.then(|| x.rows(9, 3).clone_owned());
-    let inertia_at = 9 + 3 * usize::from(from.residual_dipole);
-    let inertia = from.inertia.then(|| x.rows(inertia_at, 5).clone_owned());
+    let inertia = from
+        .inertia
+        .then(|| x.rows(from.inertia_at(), 5).clone_owned());
+    let coupling = from
+        .coupling
+        .then(|| x.rows(from.coupling_at(), 9).clone_owned());
     let mut v: Vec<f64> = x.rows(0, 9).iter().copied().collect();
     if to.residual_dipole {
         v.extend(dipole.map_or(vec![0.0; 3], |d| d.iter().copied().collect()));
     }
     if to.inertia {
         v.extend(inertia.map_or(vec![0.0; 5], |d| d.iter().copied().collect()));
+    }
+    if to.coupling {
+        v.extend(coupling.map_or(vec![0.0; 9], |d| d.iter().copied().collect()));
+    }
+    for j in 0..to.bias_steps {
+        if j < from.bias_steps {
+            v.extend(x.rows(from.steps_at() + 3 * j, 3).iter());
+        } else {
+            v.extend([0.0; 3]);
+        }
     }
     DVector::from_vec(v)
 }
@@ -397,11 +438,31 @@ fn resize_extras(x: &DVector<f64>, from: Extras, to: Extras) -> DVector<f64> {
 pub struct Extras {
     pub residual_dipole: bool,
     pub inertia: bool,
+    /// The torquers' field on the magnetometer, `C` (9 parameters), where the telemetry
+    /// reports the dipole.
+    pub coupling: bool,
+    /// Steps in the magnetometer bias (3 parameters each) at the samples of `Batch::step_at`.
+    pub bias_steps: usize,
 }
 
 impl Extras {
     fn count(&self) -> usize {
-        3 * usize::from(self.residual_dipole) + 5 * usize::from(self.inertia)
+        3 * usize::from(self.residual_dipole)
+            + 5 * usize::from(self.inertia)
+            + 9 * usize::from(self.coupling)
+            + 3 * self.bias_steps
+    }
+
+    fn steps_at(&self) -> usize {
+        self.coupling_at() + 9 * usize::from(self.coupling)
+    }
+
+    fn inertia_at(&self) -> usize {
+        9 + 3 * usize::from(self.residual_dipole)
+    }
+
+    fn coupling_at(&self) -> usize {
+        self.inertia_at() + 5 * usize::from(self.inertia)
     }
 }
 
@@ -414,6 +475,12 @@ struct Batch<'a> {
     extras: Extras,
     /// Measurement noise [nT], to weigh the priors of the extras against the residuals.
     noise_nt: f64,
+    /// Readings that may be used, per sample and axis (outliers excluded).
+    mask: &'a [[bool; 3]],
+    /// Huber threshold [σ] of the per-axis loss; infinite for plain least squares.
+    huber_k: f64,
+    /// First sample of each bias step (`extras.bias_steps` of them, ascending).
+    step_at: &'a [usize],
 }
 
 /// A priori 1σ of the residual dipole [A·m²] and of the inertia-shape parameters: what is known
@@ -421,6 +488,13 @@ struct Batch<'a> {
 /// short window or a poor pass cannot send them wandering.
 pub const DIPOLE_PRIOR_AM2: f64 = 0.02;
 pub const INERTIA_PRIOR: f64 = 0.2;
+/// A priori 1σ of each element of the torquer coupling `C` [nT per A·m²]: weak (an air-core
+/// coil a few cm from the magnetometer gives 10⁴–10⁵).
+pub const COUPLING_PRIOR_NT_PER_AM2: f64 = 3e5;
+/// Huber threshold of the robust loss, and the residual beyond which a reading is an outlier
+/// and excluded from the final fit [σ].
+pub const HUBER_K: f64 = 3.0;
+pub const OUTLIER_SIGMA: f64 = 5.0;
 
 /// Decoded parameter vector.
 struct Params {
@@ -429,6 +503,8 @@ struct Params {
     bias_nt: Vector3<f64>,
     dipole_am2: Vector3<f64>,
     inertia_p: [f64; 5],
+    coupling: Matrix3<f64>,
+    bias_steps_nt: Vec<Vector3<f64>>,
 }
 
 impl Batch<'_> {
@@ -449,7 +525,18 @@ impl Batch<'_> {
                 *p = x[i + k];
             }
         }
+        let mut coupling = Matrix3::zeros();
+        if self.extras.coupling {
+            let c = self.extras.coupling_at();
+            coupling = Matrix3::from_fn(|r, j| x[c + 3 * r + j]);
+        }
+        let st = self.extras.steps_at();
+        let bias_steps_nt = (0..self.extras.bias_steps)
+            .map(|j| Vector3::new(x[st + 3 * j], x[st + 3 * j + 1], x[st + 3 * j + 2]))
+            .collect();
         Params {
+            coupling,
+            bias_steps_nt,
             q0: quat_mul(&quat_exp(&Vector3::new(x[0], x[1], x[2])), &self.q_ref),
             omega0_rad_s: Vector3::new(x[3], x[4], x[5]),
             bias_nt: Vector3::new(x[6], x[7], x[8]),
@@ -474,12 +561,18 @@ impl Batch<'_> {
             _ => self
                 .extras
                 .inertia
-                .then_some(9 + 3 * usize::from(self.extras.residual_dipole) + c - 9),
+                .then_some(self.extras.inertia_at() + c - 9),
         }
     }
 
     /// The Jacobian block of sample k's predicted field: `∂(A·B_O + ΔB)/∂ξ`.
-    fn jacobian_row(&self, b_body_nt: &Vector3<f64>, s: &Sens) -> DMatrix<f64> {
+    fn jacobian_row(
+        &self,
+        k: usize,
+        b_body_nt: &Vector3<f64>,
+        s: &Sens,
+        m_prev: &Vector3<f64>,
+    ) -> DMatrix<f64> {
         let n = self.n_params();
         let mut h = DMatrix::zeros(3, n);
         let bx = skew(b_body_nt);
@@ -494,7 +587,46 @@ impl Batch<'_> {
         for r in 0..3 {
             h[(r, 6 + r)] = 1.0;
         }
+        if self.extras.coupling {
+            let c = self.extras.coupling_at();
+            for r in 0..3 {
+                for j in 0..3 {
+                    h[(r, c + 3 * r + j)] = m_prev[j];
+                }
+            }
+        }
+        let st = self.extras.steps_at();
+        for (j, _) in self.step_at.iter().enumerate().filter(|(_, at)| k >= **at) {
+            for r in 0..3 {
+                h[(r, st + 3 * j + r)] = 1.0;
+            }
+        }
         h
+    }
+
+    /// Per-axis weight and cost of a residual under the Huber loss.
+    fn robust(&self, r: f64) -> (f64, f64) {
+        let u = r.abs() / self.noise_nt;
+        if u <= self.huber_k {
+            (1.0, r * r)
+        } else {
+            let k = self.huber_k;
+            (k / u, self.noise_nt.powi(2) * (2.0 * k * u - k * k))
+        }
+    }
+
+    /// The model of sample k's reading.
+    fn predicted(&self, p: &Params, state: &AttitudeState, k: usize) -> Vector3<f64> {
+        attitude_matrix(&state.q) * self.pass.samples[k].b_orb_nt
+            + p.bias_nt
+            + p.coupling * self.pass.dipole_during_am2(k)
+            + self
+                .step_at
+                .iter()
+                .zip(&p.bias_steps_nt)
+                .filter(|(at, _)| k >= **at)
+                .map(|(_, d)| d)
+                .sum::<Vector3<f64>>()
     }
 
     /// Prior weights `(σ_noise/σ_prior)²` of the parameters (zero for state and bias).
@@ -502,11 +634,15 @@ impl Batch<'_> {
         if i < 9 {
             return 0.0;
         }
-        let dipole_end = 9 + 3 * usize::from(self.extras.residual_dipole);
-        let prior = if i < dipole_end {
+        if i >= self.extras.steps_at() {
+            return 0.0;
+        }
+        let prior = if i < self.extras.inertia_at() {
             DIPOLE_PRIOR_AM2
-        } else {
+        } else if i < self.extras.coupling_at() {
             INERTIA_PRIOR
+        } else {
+            COUPLING_PRIOR_NT_PER_AM2
         };
         (self.noise_nt / prior).powi(2)
     }
@@ -515,6 +651,38 @@ impl Batch<'_> {
         (9..x.len())
             .map(|i| self.prior_weight(i) * x[i] * x[i])
             .sum()
+    }
+
+    /// Residuals of every reading at `x` [nT] (None where the sample has none).
+    fn residuals(&self, x: &DVector<f64>) -> Result<Vec<Option<Vector3<f64>>>> {
+        let (p, states, _) = self.trajectory(x, false)?;
+        Ok((0..self.window)
+            .map(|k| {
+                self.pass.mag_nt[k].map(|m| m - self.predicted(&p, &states[k], k))
+            })
+            .collect())
+    }
+
+    /// RMS of the used residuals within [`OUTLIER_SIGMA`]·σ: the fit's noise level, which
+    /// spikes cannot inflate.
+    fn inlier_rms(&self, x: &DVector<f64>) -> f64 {
+        let Ok(res) = self.residuals(x) else {
+            return f64::INFINITY;
+        };
+        let limit = OUTLIER_SIGMA * self.noise_nt;
+        let (mut sum, mut n) = (0.0, 0usize);
+        for (k, r) in res.iter().enumerate() {
+            let Some(r) = r else { continue };
+            for a in (0..3).filter(|a| self.mask[k][*a] && r[*a].abs() < limit) {
+                sum += r[a] * r[a];
+                n += 1;
+            }
+        }
+        if n == 0 {
+            f64::INFINITY
+        } else {
+            (sum / n as f64).sqrt()
+        }
     }
 
     fn trajectory(
@@ -553,13 +721,17 @@ impl Problem for Batch<'_> {
                 continue;
             };
             let b_body = attitude_matrix(&states[k].q) * self.pass.samples[k].b_orb_nt;
-            let r = meas - (b_body + p.bias_nt);
-            let h = self.jacobian_row(&b_body, &sens[k]);
-            // r = meas − h(ξ): ∂r/∂ξ = −H.
-            jtj += h.transpose() * &h;
-            jtr -= h.transpose() * r;
-            cost += r.norm_squared();
-            residuals += 3;
+            let r = meas - self.predicted(&p, &states[k], k);
+            let h = self.jacobian_row(k, &b_body, &sens[k], &self.pass.dipole_during_am2(k));
+            // r = meas − h(ξ): ∂r/∂ξ = −H; each axis weighted by its Huber weight.
+            for axis in (0..3).filter(|a| self.mask[k][*a]) {
+                let (w, c) = self.robust(r[axis]);
+                let row = h.row(axis);
+                jtj += row.transpose() * row * w;
+                jtr -= row.transpose() * (w * r[axis]);
+                cost += c;
+                residuals += 1;
+            }
         }
         for i in 9..n {
             let w = self.prior_weight(i);
@@ -582,8 +754,11 @@ impl Problem for Batch<'_> {
         let data: f64 = (0..self.window)
             .filter_map(|k| {
                 self.pass.mag_nt[k].map(|m| {
-                    (m - attitude_matrix(&states[k].q) * self.pass.samples[k].b_orb_nt - p.bias_nt)
-                        .norm_squared()
+                    let r = m - self.predicted(&p, &states[k], k);
+                    (0..3)
+                        .filter(|a| self.mask[k][*a])
+                        .map(|a| self.robust(r[a]).1)
+                        .sum::<f64>()
                 })
             })
             .sum();
@@ -623,6 +798,9 @@ pub struct BatchOptions {
     pub first_window: usize,
     /// Model-error parameters to try; kept only where observable.
     pub extras: Extras,
+    /// Samples from which the magnetometer bias is known to have stepped (ascending): each
+    /// step's three parameters join the fit once the window has 30 samples past it.
+    pub bias_steps_at: Vec<usize>,
 }
 
 impl Default for BatchOptions {
@@ -631,6 +809,7 @@ impl Default for BatchOptions {
             attitude_starts: 12,
             first_window: 120,
             extras: Extras::default(),
+            bias_steps_at: Vec::new(),
         }
     }
 }
@@ -660,9 +839,32 @@ pub struct BatchResult {
     /// `∂Ω_k/∂ξ` mean over the samples with a gyro reading (for the gyro-bias σ).
     omega_sensitivity_mean: DMatrix<f64>,
     pub extras: Extras,
+    /// `C` of the torquers' field on the magnetometer [nT per A·m²], where estimated.
+    pub coupling_nt_per_am2: Option<Matrix3<f64>>,
+    /// Readings excluded as outliers: (sample, axis).
+    pub outliers: Vec<(usize, usize)>,
+    /// White-noise equivalent of the torque uncertainty this model leaves, per body axis, as a
+    /// rate random-walk density [rad²/s³] (see [`torque_noise_density`]).
+    pub torque_noise_density: Vector3<f64>,
+    /// The bias at the end of the pass (after the last step) and its covariance [nT, nT²].
+    pub final_mag_bias_nt: Vector3<f64>,
+    pub final_mag_bias_covariance: Matrix3<f64>,
+    pub bias_steps: Vec<BiasStepEstimate>,
+    solution: DVector<f64>,
+    noise_nt: f64,
 }
 
 fn names(extras: Extras) -> Vec<String> {
+    let mut v = names_without_steps(extras);
+    for j in 1..=extras.bias_steps {
+        for a in ["x", "y", "z"] {
+            v.push(format!("bias_step{j}_{a}_nT"));
+        }
+    }
+    v
+}
+
+fn names_without_steps(extras: Extras) -> Vec<String> {
     let mut v: Vec<String> = [
         "att_x_rad",
         "att_y_rad",
@@ -689,7 +891,68 @@ fn names(extras: Extras) -> Vec<String> {
     if extras.inertia {
         v.extend((1..=5).map(|i| format!("inertia_shape_{i}")));
     }
+    if extras.coupling {
+        for r in ["x", "y", "z"] {
+            for c in ["x", "y", "z"] {
+                v.push(format!("coupling_{r}{c}_nT_per_Am2"));
+            }
+        }
+    }
     v
+}
+
+/// The rate process noise that stands for what the batch's model leaves uncertain: the
+/// residual dipole (its posterior covariance, or its prior where it was not estimated) and the
+/// inertia shape (likewise). Their angular-acceleration error, `J⁻¹·[B×]·δm` and
+/// `−J⁻¹·Ω×(δJ·Ω)`, is a constant-parameter error seen through the tumble, so it decorrelates
+/// over `τ = 1/|Ω_rel|`; a first-order Gauss–Markov process of variance `σ²` and time constant
+/// `τ` has the low-frequency density `2σ²τ`, which is what the filter gets per axis
+/// (Maybeck, *Stochastic Models, Estimation and Control* I, §4.11; Gelb, *Applied Optimal
+/// Estimation*, Table 3.9-1).
+fn torque_noise_density(
+    pass: &Pass,
+    inertia: &InertiaModel,
+    j: &Inertia,
+    states: &[AttitudeState],
+    extras: Extras,
+    covariance: &DMatrix<f64>,
+) -> Vector3<f64> {
+    let dipole_cov = if extras.residual_dipole {
+        Matrix3::from_fn(|r, c| covariance[(9 + r, 9 + c)])
+    } else {
+        Matrix3::identity() * DIPOLE_PRIOR_AM2.powi(2)
+    };
+    let inertia_cov = if extras.inertia {
+        let at = extras.inertia_at();
+        SMatrix::<f64, 5, 5>::from_fn(|r, c| covariance[(at + r, at + c)])
+    } else {
+        SMatrix::<f64, 5, 5>::identity() * INERTIA_PRIOR.powi(2)
+    };
+    let solve3 = |m: &Matrix3<f64>| {
+        Matrix3::from_columns(&[
+            j.solve(&m.column(0).into()),
+            j.solve(&m.column(1).into()),
+            j.solve(&m.column(2).into()),
+        ])
+    };
+    let (mut acc, mut tau, mut n) = (Matrix3::zeros(), 0.0, 0usize);
+    for k in (0..states.len()).step_by(10) {
+        let s = &states[k];
+        let e = &pass.samples[k];
+        let b_t = attitude_matrix(&s.q) * e.b_orb_nt * 1e-9;
+        let g_m = solve3(&skew(&b_t));
+        let mut g_j = SMatrix::<f64, 3, 5>::zeros();
+        for (i, ei) in inertia.basis.iter().enumerate() {
+            let col = j.solve(&-s.omega_abs_rad_s.cross(&(ei * s.omega_abs_rad_s)));
+            g_j.set_column(i, &col);
+        }
+        acc += g_m * dipole_cov * g_m.transpose() + g_j * inertia_cov * g_j.transpose();
+        tau += 1.0 / s.omega_rel_rad_s(e.w_orb_rad_s).norm().max(1e-3);
+        n += 1;
+    }
+    let n = n.max(1) as f64;
+    let tau = (tau / n).clamp(1.0, 300.0);
+    Vector3::from_fn(|i, _| 2.0 * acc[(i, i)] / n * tau)
 }
 
 /// Initial rate: with a gyro, `Ω ≈ ω_gyro − Δω` where `B × Δω = B × ω_gyro − Ḃ` is solved over the
@@ -782,6 +1045,16 @@ pub fn reconstruct(
         what: "angular velocity",
         reason: "the field direction does not change in the first samples".into(),
     })?;
+    let mask = pass.mag_inlier.clone();
+    let mut steps_at: Vec<usize> = options
+        .bias_steps_at
+        .iter()
+        .copied()
+        .filter(|k| *k > 0 && *k < pass.len())
+        .collect();
+    steps_at.sort_unstable();
+    steps_at.dedup();
+    let steps_at = steps_at;
     let starts = attitude_starts(pass, &bias0, options.attitude_starts.max(1)).ok_or(
         Error::TooFewSamples {
             usable: 0,
@@ -803,26 +1076,50 @@ pub fn reconstruct(
         .max(10);
 
     // Short-window fits from every start; rank by cost.
-    let mut candidates: Vec<(f64, Quat, DVector<f64>, crate::least_squares::Solution)> = Vec::new();
+    type Candidate = (f64, Quat, DVector<f64>, crate::least_squares::Solution, f64);
+    let mut candidates: Vec<Candidate> = Vec::new();
+    // The coupling is in the fit from the first window: the torquers' field (thousands of nT
+    // while the dipole saturates) would otherwise throw the attitude search.
+    let start_extras = Extras {
+        coupling: options.extras.coupling,
+        ..Extras::default()
+    };
+    let coupling0: Vec<f64> = match calibration.coupling.filter(|_| start_extras.coupling) {
+        Some(c) => c.iter().copied().collect::<Vec<_>>(),
+        None if start_extras.coupling => vec![0.0; 9],
+        None => Vec::new(),
+    };
+    // Row-major, as the parameter vector holds C.
+    let coupling0: Vec<f64> = if coupling0.len() == 9 {
+        (0..9).map(|i| coupling0[(i % 3) * 3 + i / 3]).collect()
+    } else {
+        coupling0
+    };
     for q in &starts {
         let mut problem = Batch {
             pass,
             inertia: &inertia,
             q_ref: *q,
             window: first_window,
-            extras: Extras::default(),
+            extras: start_extras,
             noise_nt: calibration.residual_rms_nt.max(1.0),
+            mask: &mask,
+            huber_k: HUBER_K,
+            step_at: &[],
         };
-        let x0 = DVector::from_vec(vec![
+        let mut x0 = vec![
             0.0, 0.0, 0.0, omega0.x, omega0.y, omega0.z, bias0.x, bias0.y, bias0.z,
-        ]);
+        ];
+        x0.extend(&coupling0);
+        let x0 = DVector::from_vec(x0);
         if let Ok(sol) = solve(&mut problem, x0, &settings) {
             let q0 = problem.decode(&sol.x).q0;
+            let rms = problem.inlier_rms(&sol.x);
             let mut x = sol.x.clone();
             x[0] = 0.0;
             x[1] = 0.0;
             x[2] = 0.0;
-            candidates.push((sol.normal.cost, q0, x, sol));
+            candidates.push((sol.normal.cost, q0, x, sol, rms));
         }
     }
     candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -838,9 +1135,26 @@ pub fn reconstruct(
             let window = (stage.window * 2).min(pass.len());
             let mut x = stage.x.clone();
             let mut extras = stage.extras;
-            if pass.t_s[window - 1] >= 100.0 && extras != options.extras {
-                x = resize_extras(&x, extras, options.extras);
-                extras = options.extras;
+            let without_steps = Extras {
+                bias_steps: 0,
+                ..extras
+            };
+            if pass.t_s[window - 1] >= 100.0 && without_steps != options.extras {
+                let to = Extras {
+                    bias_steps: extras.bias_steps,
+                    ..options.extras
+                };
+                x = resize_extras(&x, extras, to);
+                extras = to;
+            }
+            let n_steps = steps_at.iter().filter(|a| **a + 30 < window).count();
+            if n_steps != extras.bias_steps {
+                let to = Extras {
+                    bias_steps: n_steps,
+                    ..extras
+                };
+                x = resize_extras(&x, extras, to);
+                extras = to;
             }
             let mut problem = Batch {
                 pass,
@@ -849,6 +1163,9 @@ pub fn reconstruct(
                 window,
                 extras,
                 noise_nt,
+                mask: &mask,
+                huber_k: HUBER_K,
+                step_at: &steps_at[..extras.bias_steps],
             };
             let Ok(sol) = solve(&mut problem, x, &settings) else {
                 stage.rms_nt = f64::INFINITY;
@@ -857,7 +1174,7 @@ pub fn reconstruct(
             let q = problem.decode(&sol.x).q0;
             let mut x = sol.x.clone();
             x.rows_mut(0, 3).fill(0.0);
-            let rms_nt = (sol.normal.cost / sol.normal.residuals.max(1) as f64).sqrt();
+            let rms_nt = problem.inlier_rms(&sol.x);
             stage = Stage {
                 q,
                 x,
@@ -874,12 +1191,11 @@ pub fn reconstruct(
     };
     let mut complete: Option<Stage> = None;
     let mut lost: Vec<Stage> = Vec::new();
-    for (cost, q, x, sol) in candidates.into_iter().take(3) {
-        let rms_nt = (cost / sol.normal.residuals.max(1) as f64).sqrt();
+    for (_, q, x, sol, rms_nt) in candidates.into_iter().take(3) {
         let start = Stage {
             q,
             x,
-            extras: Extras::default(),
+            extras: start_extras,
             window: first_window,
             rms_nt,
             solution: Some(sol),
@@ -889,7 +1205,9 @@ pub fn reconstruct(
             lost.push(stage);
             continue;
         }
-        let at_noise = stage.rms_nt < 1.5 * noise_nt;
+        // Clearly at the noise: no other start can do better. Between 1.1σ and 1.5σ the next
+        // starts are tried too (a model error or a step can leave a near miss there).
+        let at_noise = stage.rms_nt < 1.1 * noise_nt;
         if complete.as_ref().is_none_or(|c| stage.rms_nt < c.rms_nt) {
             complete = Some(stage);
         }
@@ -923,12 +1241,10 @@ pub fn reconstruct(
         q: mut q_ref,
         mut x,
         mut extras,
-        solution,
         ..
     } = best;
-    let mut sol = solution.expect("a grown stage has a solution");
 
-    // The problem over the whole pass.
+    // The problem over the whole pass, robust while the extras are decided.
     let full = |q_ref: Quat, extras: Extras| Batch {
         pass,
         inertia: &inertia,
@@ -936,6 +1252,9 @@ pub fn reconstruct(
         window: pass.len(),
         extras,
         noise_nt,
+        mask: &mask,
+        huber_k: HUBER_K,
+        step_at: &steps_at[..extras.bias_steps],
     };
 
     // Keep an extra only where the pass observes it: its posterior σ well inside the prior.
@@ -951,24 +1270,109 @@ pub fn reconstruct(
             cov.as_ref()
                 .map_or(f64::INFINITY, |c| c[(i, i)].max(0.0).sqrt())
         };
-        let dipole_end = 9 + 3 * usize::from(extras.residual_dipole);
         let mut keep = extras;
-        keep.residual_dipole &= (9..dipole_end).all(|i| sd(i) < 0.5 * DIPOLE_PRIOR_AM2);
-        keep.inertia &= (dipole_end..problem.n_params()).all(|i| sd(i) < 0.5 * INERTIA_PRIOR);
+        keep.residual_dipole &= (9..extras.inertia_at()).all(|i| sd(i) < 0.5 * DIPOLE_PRIOR_AM2);
+        keep.inertia &=
+            (extras.inertia_at()..extras.coupling_at()).all(|i| sd(i) < 0.5 * INERTIA_PRIOR);
+        keep.coupling &= (extras.coupling_at()..extras.steps_at())
+            .all(|i| sd(i) < 0.5 * COUPLING_PRIOR_NT_PER_AM2);
         if keep == extras {
             break;
         }
         x = resize_extras(&x, extras, keep);
         extras = keep;
         let mut problem = full(q_ref, extras);
-        sol = solve(&mut problem, x.clone(), &settings)?;
+        let sol = solve(&mut problem, x.clone(), &settings)?;
         q_ref = problem.decode(&sol.x).q0;
         x = sol.x.clone();
         x.rows_mut(0, 3).fill(0.0);
     }
 
+    let sigma_fit = full(q_ref, extras).inlier_rms(&x).min(noise_nt * 2.0);
+    finish(
+        &Context {
+            pass,
+            inertia: &inertia,
+            noise_nt,
+            settings,
+        },
+        mask,
+        q_ref,
+        x,
+        extras,
+        &steps_at[..extras.bias_steps],
+        sigma_fit,
+    )
+}
+
+/// What every fit over the whole pass shares.
+struct Context<'a> {
+    pass: &'a Pass,
+    inertia: &'a InertiaModel,
+    noise_nt: f64,
+    settings: Settings,
+}
+
+/// The last stages over the whole pass: outlier screening, the plain least-squares fit on the
+/// inliers, covariances and series.
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    ctx: &Context,
+    mut mask: Vec<[bool; 3]>,
+    mut q_ref: Quat,
+    mut x: DVector<f64>,
+    extras: Extras,
+    step_at: &[usize],
+    sigma_fit: f64,
+) -> Result<BatchResult> {
+    let (pass, inertia, noise_nt, settings) = (ctx.pass, ctx.inertia, ctx.noise_nt, ctx.settings);
+    // Outliers: readings beyond OUTLIER_SIGMA·σ of the robust fit are excluded, and the
+    // final fit is plain least squares on the rest, so that its covariance is the Gaussian one.
+    let mut outliers = Vec::new();
+    let residuals = Batch {
+        pass,
+        inertia,
+        q_ref,
+        window: pass.len(),
+        extras,
+        noise_nt,
+        mask: &mask,
+        huber_k: HUBER_K,
+        step_at,
+    }
+    .residuals(&x)?;
+    // Every reading is judged again against the final model, axis by axis, including those
+    // set aside upstream (a scalar test cannot tell which axis was hit).
+    for (k, r) in residuals.iter().enumerate() {
+        let Some(r) = r else { continue };
+        for a in 0..3 {
+            mask[k][a] = r[a].abs() <= OUTLIER_SIGMA * sigma_fit;
+            if !mask[k][a] {
+                outliers.push((k, a));
+            }
+        }
+    }
+    let plain = |q_ref: Quat| Batch {
+        pass,
+        inertia,
+        q_ref,
+        window: pass.len(),
+        extras,
+        noise_nt,
+        mask: &mask,
+        huber_k: f64::INFINITY,
+        step_at,
+    };
+    let sol = {
+        let mut problem = plain(q_ref);
+        let sol = solve(&mut problem, x.clone(), &settings)?;
+        q_ref = problem.decode(&sol.x).q0;
+        x = sol.x.clone();
+        x.rows_mut(0, 3).fill(0.0);
+        sol
+    };
     // Final linearisation at the solution for covariances and series.
-    let mut problem = full(q_ref, extras);
+    let mut problem = plain(q_ref);
     let normal = problem.linearize(&x)?;
     let n = problem.n_params();
     let dof = (normal.residuals as f64 - n as f64).max(1.0);
@@ -1004,6 +1408,32 @@ pub fn reconstruct(
     }
     let attitude_sigma_rad =
         (att_sigma.iter().map(|s| s * s).sum::<f64>() / att_sigma.len() as f64).sqrt();
+    let final_inertia = Inertia::new(inertia.tensor(&p.inertia_p))?;
+    let torque_noise_density =
+        torque_noise_density(pass, inertia, &final_inertia, &states, extras, &cov);
+    let st = extras.steps_at();
+    let bias_steps = step_at
+        .iter()
+        .zip(&p.bias_steps_nt)
+        .enumerate()
+        .map(|(j, (at, d))| BiasStepEstimate {
+            at_sample: *at,
+            delta_nt: *d,
+            delta_sigma_nt: Vector3::from_fn(|r, _| {
+                cov[(st + 3 * j + r, st + 3 * j + r)].max(0.0).sqrt()
+            }),
+        })
+        .collect();
+    // The bias after the last step, `ΔB + Σ δ_j`, with its covariance.
+    let mut sel = DMatrix::zeros(3, n);
+    for r in 0..3 {
+        sel[(r, 6 + r)] = 1.0;
+        for j in 0..extras.bias_steps {
+            sel[(r, st + 3 * j + r)] = 1.0;
+        }
+    }
+    let final_cov = &sel * &cov * sel.transpose();
+
     Ok(BatchResult {
         converged: sol.termination.converged(),
         termination: sol.termination,
@@ -1022,7 +1452,156 @@ pub fn reconstruct(
         omega_covariance: omega_cov,
         omega_sensitivity_mean: mean_sens,
         extras,
+        coupling_nt_per_am2: extras.coupling.then_some(p.coupling),
+        outliers,
+        torque_noise_density,
+        final_mag_bias_nt: p.bias_nt + p.bias_steps_nt.iter().sum::<Vector3<f64>>(),
+        final_mag_bias_covariance: Matrix3::from_fn(|r, c| final_cov[(r, c)]),
+        bias_steps,
+        solution: x,
+        noise_nt,
     })
+}
+
+/// Refits a batch result with bias steps at the given samples (for instance where a filter
+/// found them): the bias becomes piecewise constant, `ΔB + Σ_{t ≥ t_j} δ_j`. Each step's time
+/// is then refined to the sample that minimises the cost (within 90 s before and 30 s after
+/// the given one), and the fit repeated once at the refined times.
+pub fn refit_with_bias_steps(
+    pass: &Pass,
+    nominal_inertia: &Matrix3<f64>,
+    previous: &BatchResult,
+    steps_at: &[usize],
+) -> Result<BatchResult> {
+    let inertia = InertiaModel::new(*nominal_inertia);
+    let mut at: Vec<usize> = steps_at
+        .iter()
+        .copied()
+        .filter(|k| *k > 0 && *k < pass.len())
+        .collect();
+    at.sort_unstable();
+    at.dedup();
+    let base = Extras {
+        bias_steps: 0,
+        ..previous.extras
+    };
+    let extras = Extras {
+        bias_steps: at.len(),
+        ..base
+    };
+    let mut x = if previous.extras == extras {
+        previous.solution.clone()
+    } else {
+        resize_extras(
+            &resize_extras(&previous.solution, previous.extras, base),
+            base,
+            extras,
+        )
+    };
+    let settings = Settings {
+        max_iterations: 40,
+        cost_tolerance: 1e-8,
+        step_tolerance: 1e-9,
+    };
+    let mask = pass.mag_inlier.clone();
+    let mut q_ref = previous.q0;
+    for round in 0..2 {
+        let mut problem = Batch {
+            pass,
+            inertia: &inertia,
+            q_ref,
+            window: pass.len(),
+            extras,
+            noise_nt: previous.noise_nt,
+            mask: &mask,
+            huber_k: HUBER_K,
+            step_at: &at,
+        };
+        let sol = solve(&mut problem, x.clone(), &settings)?;
+        q_ref = problem.decode(&sol.x).q0;
+        x = sol.x.clone();
+        x.rows_mut(0, 3).fill(0.0);
+        if round == 1 {
+            break;
+        }
+        // Moving step j from t_j to t changes only the samples between them by ∓δ_j.
+        let problem = Batch { q_ref, ..problem };
+        let res = problem.residuals(&x)?;
+        let deltas = problem.decode(&x).bias_steps_nt;
+        let limit = OUTLIER_SIGMA * previous.noise_nt;
+        let cost_of = |r: &Vector3<f64>, k: usize| {
+            (0..3)
+                .filter(|a| mask[k][*a])
+                .map(|a| r[a].abs().min(limit).powi(2))
+                .sum::<f64>()
+        };
+        let mut moved = false;
+        for j in 0..at.len() {
+            let lo = if j == 0 { 1 } else { at[j - 1] + 1 };
+            let hi = if j + 1 < at.len() {
+                at[j + 1] - 1
+            } else {
+                pass.len() - 1
+            };
+            let (from, to) = (at[j].saturating_sub(90).max(lo), (at[j] + 30).min(hi));
+            let d = deltas[j];
+            let change = |t: usize| -> f64 {
+                let (a, b, sign) = if t < at[j] {
+                    (t, at[j], -1.0)
+                } else {
+                    (at[j], t, 1.0)
+                };
+                (a..b)
+                    .filter_map(|k| res[k].map(|r| cost_of(&(r + d * sign), k) - cost_of(&r, k)))
+                    .sum()
+            };
+            let best = (from..=to)
+                .map(|t| (t, change(t)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .map_or(at[j], |(t, _)| t);
+            if best != at[j] {
+                at[j] = best;
+                moved = true;
+            }
+        }
+        if !moved {
+            break;
+        }
+    }
+    let problem = Batch {
+        pass,
+        inertia: &inertia,
+        q_ref,
+        window: pass.len(),
+        extras,
+        noise_nt: previous.noise_nt,
+        mask: &mask,
+        huber_k: HUBER_K,
+        step_at: &at,
+    };
+    let sigma_fit = problem.inlier_rms(&x).min(previous.noise_nt * 2.0);
+    finish(
+        &Context {
+            pass,
+            inertia: &inertia,
+            noise_nt: previous.noise_nt,
+            settings,
+        },
+        mask,
+        q_ref,
+        x,
+        extras,
+        &at,
+        sigma_fit,
+    )
+}
+
+/// A bias step the batch estimated.
+#[derive(Debug, Clone)]
+pub struct BiasStepEstimate {
+    pub at_sample: usize,
+    pub delta_nt: Vector3<f64>,
+    pub delta_sigma_nt: Vector3<f64>,
 }
 
 /// Gyro bias `Δω = mean_k(ω_meas,k − Ω_k)` [deg/s] with its 1σ: the scatter's `s/√N` combined
@@ -1074,6 +1653,9 @@ pub fn fisher_information(
         window: pass.len(),
         extras: Extras::default(),
         noise_nt: sigma_nt,
+        mask: &pass.mag_inlier,
+        huber_k: f64::INFINITY,
+        step_at: &[],
     };
     let x = DVector::from_vec(vec![
         0.0,

@@ -13,7 +13,7 @@ use crate::orbit::Tle;
 use crate::telemetry::{Sample, Telemetry};
 use crate::time::{add_seconds, parse_utc};
 use nalgebra::{Matrix3, Vector3};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
@@ -66,6 +66,36 @@ pub struct Scenario {
         skip_serializing_if = "Option::is_none"
     )]
     pub dipole_max_am2: Option<f64>,
+    /// Optional: single-axis spikes (telemetry bit errors, interference) in a fraction of the
+    /// magnetometer samples.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mag_spikes: Option<Spikes>,
+    /// Optional 3×3 `C` [nT per A·m²]: the torquers' own field seen by the magnetometer,
+    /// `C·m` with `m` the dipole that flowed while the sample was read (the previous row's).
+    #[serde(
+        default,
+        rename = "torquer_coupling_nT_per_Am2",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub torquer_coupling_nt_per_am2: Option<[[f64; 3]; 3]>,
+    /// Optional: each sample is taken up to ± this many seconds (uniform) off its nominal
+    /// time; the time tag records the real instant (to the millisecond).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_jitter_s: Option<f64>,
+    /// Optional: samples in `[from_s, to_s)` are not downlinked (a gap).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gap_s: Option<[f64; 2]>,
+}
+
+/// Spikes: in a `fraction` of the samples one axis (chosen at random) is off by a magnitude
+/// uniform in `[min_nT, max_nT]` with a random sign.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Spikes {
+    pub fraction: f64,
+    #[serde(rename = "min_nT")]
+    pub min_nt: f64,
+    #[serde(rename = "max_nT")]
+    pub max_nt: f64,
 }
 
 /// The true state at one sample, as `STEM.truth.json` writes it.
@@ -165,6 +195,38 @@ impl Scenario {
                 "must be finite",
             )?;
         }
+        if let Some(sp) = &self.mag_spikes {
+            check(
+                (0.0..=0.5).contains(&sp.fraction)
+                    && sp.min_nt.is_finite()
+                    && sp.max_nt.is_finite()
+                    && 0.0 <= sp.min_nt
+                    && sp.min_nt <= sp.max_nt,
+                "mag_spikes",
+                "needs 0 ≤ fraction ≤ 0.5 and 0 ≤ min_nT ≤ max_nT",
+            )?;
+        }
+        if let Some(c) = self.torquer_coupling_nt_per_am2 {
+            check(
+                c.iter().all(finite),
+                "torquer_coupling_nT_per_Am2",
+                "must be finite",
+            )?;
+        }
+        if let Some(j) = self.time_jitter_s {
+            check(
+                j.is_finite() && j >= 0.0 && j < 0.5 * self.sample_s,
+                "time_jitter_s",
+                "must be ≥ 0 and below half the sampling interval",
+            )?;
+        }
+        if let Some([a, b]) = self.gap_s {
+            check(
+                a.is_finite() && b.is_finite() && a < b,
+                "gap_s",
+                "must be [from_s, to_s] with from_s < to_s",
+            )?;
+        }
         match (self.k_omega, self.k_a, self.dipole_max_am2) {
             (None, None, _) => {}
             (Some(kw), Some(ka), Some(m)) => {
@@ -256,6 +318,27 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
         reason: e.to_string(),
     })?;
 
+    let coupling = scenario
+        .torquer_coupling_nt_per_am2
+        .map(|c| Matrix3::from_fn(|i, j| c[i][j]))
+        .unwrap_or_else(Matrix3::zeros);
+    // Extra random streams get their own generators so that adding spikes or jitter leaves
+    // the noise of an existing scenario unchanged.
+    let mut spike_rng = ChaCha8Rng::seed_from_u64(scenario.seed ^ 0x5eed_5b1e);
+    let mut jitter_rng = ChaCha8Rng::seed_from_u64(scenario.seed ^ 0x0717_7e42);
+    let jitter = scenario.time_jitter_s.unwrap_or(0.0);
+    let times: Vec<f64> = (0..=n)
+        .map(|k| {
+            let t = k as f64 * scenario.sample_s;
+            if jitter > 0.0 && k > 0 {
+                // Whole milliseconds, as a time tag carries them.
+                ((t + jitter_rng.random_range(-jitter..jitter)) * 1e3).round() / 1e3
+            } else {
+                t
+            }
+        })
+        .collect();
+    let mut previous_dipole = Vector3::zeros();
     let mut prop = Propagator::new(&inertia, &env, Tolerance::TRUTH);
     let first = env.point(0.0)?;
     let mut state = AttitudeState::from_relative(
@@ -270,7 +353,7 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
     };
     let mut truth = Vec::with_capacity(n + 1);
     for k in 0..=n {
-        let t_s = k as f64 * scenario.sample_s;
+        let t_s = times[k];
         let point = if k == 0 {
             first.clone()
         } else {
@@ -280,9 +363,20 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
         let b_body_nt = a * point.sample.b_orb_nt;
         let omega_rel = state.omega_rel_rad_s(point.sample.w_orb_rad_s);
         let bias = scenario.mag_bias_at(t_s);
-        let mut mag = scale * b_body_nt + bias;
+        let mut mag = scale * b_body_nt + bias + coupling * previous_dipole;
         for x in mag.iter_mut() {
             *x += mag_noise.sample(&mut rng);
+        }
+        if let Some(sp) = &scenario.mag_spikes {
+            if spike_rng.random_bool(sp.fraction) {
+                let axis = spike_rng.random_range(0..3);
+                let size = if sp.max_nt > sp.min_nt {
+                    spike_rng.random_range(sp.min_nt..sp.max_nt)
+                } else {
+                    sp.min_nt
+                };
+                mag[axis] += if spike_rng.random_bool(0.5) { size } else { -size };
+            }
         }
         let mut gyro =
             state.omega_abs_rad_s.map(f64::to_degrees) + Vector3::from(scenario.gyro_bias_dps);
@@ -291,25 +385,31 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
         }
         let dipole = control
             .map(|(g, m_max)| control_dipole(&g, &(b_body_nt * 1e-9), &omega_rel, &state.q, m_max));
-        telemetry.samples.push(Sample {
+        let in_gap = scenario
+            .gap_s
+            .is_some_and(|[a, b]| (a..b).contains(&t_s));
+        if !in_gap {
+            telemetry.samples.push(Sample {
             time: add_seconds(&start, t_s),
             mag_nt: to_array3(&mag).map(Some),
             gyro_dps: to_array3(&gyro).map(Some),
             dipole_am2: dipole.map(|d| to_array3(&d).map(Some)).unwrap_or([None; 3]),
             extra: Vec::new(),
-        });
-        let q = canonical(&state.q);
-        truth.push(TruthSample {
-            t_s,
-            q: [q.x, q.y, q.z, q.w],
-            omega_abs_dps: to_array3(&state.omega_abs_rad_s.map(f64::to_degrees)),
-            omega_rel_dps: to_array3(&omega_rel.map(f64::to_degrees)),
-            mag_bias_nt: to_array3(&bias),
-            b_orb_nt: to_array3(&point.sample.b_orb_nt),
-        });
+            });
+            let q = canonical(&state.q);
+            truth.push(TruthSample {
+                t_s,
+                q: [q.x, q.y, q.z, q.w],
+                omega_abs_dps: to_array3(&state.omega_abs_rad_s.map(f64::to_degrees)),
+                omega_rel_dps: to_array3(&omega_rel.map(f64::to_degrees)),
+                mag_bias_nt: to_array3(&bias),
+                b_orb_nt: to_array3(&point.sample.b_orb_nt),
+            });
+        }
+        previous_dipole = dipole.unwrap_or_else(Vector3::zeros);
         if k < n {
-            let applied = dipole.unwrap_or_else(Vector3::zeros) + residual;
-            state = prop.step(&state, t_s, t_s + scenario.sample_s, &applied)?;
+            let applied = previous_dipole + residual;
+            state = prop.step(&state, t_s, times[k + 1], &applied)?;
         }
     }
     Ok(Simulation {
@@ -355,6 +455,10 @@ mod tests {
             k_omega: None,
             k_a: None,
             dipole_max_am2: None,
+            mag_spikes: None,
+            torquer_coupling_nt_per_am2: None,
+            time_jitter_s: None,
+            gap_s: None,
         }
     }
 

@@ -1,6 +1,6 @@
 //! EKF and smoother on simulated passes against the truth.
 use estimator::attitude::{attitude_error_rad, Inertia, Quat};
-use estimator::ekf::{filter_magnetometer, filter_with_gyro, Initial, Tuning};
+use estimator::ekf::{filter_magnetometer, filter_with_gyro, FilterModel, Initial, Tuning};
 use estimator::reconstruction::{quat_exp, Pass};
 use estimator::sim::{simulate, BiasStep, Scenario};
 use nalgebra::Vector3;
@@ -23,7 +23,7 @@ fn ekf_converges_from_30_degrees_tracks_a_step_and_the_smoother_wins() {
     });
     let sim = simulate(&sc).unwrap();
     let pass = Pass::new(&sim.telemetry, &sim.tle).unwrap();
-    let inertia = Inertia::from_rows(&sc.inertia_kgm2).unwrap();
+    let inertia = FilterModel::nominal(Inertia::from_rows(&sc.inertia_kgm2).unwrap());
     let t0 = &sim.truth[0];
     let q_true = Quat::from(t0.q);
     let q_start = estimator::attitude::quat_mul(
