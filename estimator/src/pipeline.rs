@@ -105,6 +105,9 @@ pub struct Options {
 /// fewer (the free angle is one-dimensional).
 pub const MAX_ATTITUDE_STARTS: usize = 72;
 
+/// Most bias steps the chain models in one pass.
+pub const MAX_BIAS_STEPS: usize = 2;
+
 fn yes() -> bool {
     true
 }
@@ -399,7 +402,9 @@ pub fn run(
     progress(0.05);
     let mut c = chain(&pass, satellite, options, &[])?;
     progress(0.6);
-    if !c.ekf.steps_detected.is_empty() {
+    // More than a few "steps" in one pass are a model failure, not steps: that run is
+    // reported as it is (the gate refuses it) rather than fitted with a staircase.
+    if (1..=MAX_BIAS_STEPS).contains(&c.ekf.steps_detected.len()) {
         // The detection comes a little after the step: start the time search half a
         // window earlier.
         let at: Vec<usize> = c
@@ -516,6 +521,7 @@ fn chain(
     let extras = Extras {
         residual_dipole: options.estimate_residual_dipole,
         inertia: options.estimate_inertia,
+        inertia_scale: options.estimate_inertia && pass.has_dipole(),
         coupling: coupling_wanted,
         bias_steps: 0,
     };
@@ -539,6 +545,10 @@ fn chain(
             "residual_dipole",
         ),
         (extras.inertia && !batch.extras.inertia, "inertia"),
+        (
+            extras.inertia_scale && batch.extras.inertia && !batch.extras.inertia_scale,
+            "inertia_scale",
+        ),
         (extras.coupling && !batch.extras.coupling, "torquer_coupling"),
     ] {
         if flag {
@@ -564,7 +574,7 @@ fn chain(
     let model = FilterModel {
         inertia: Inertia::new(batch.inertia_kgm2.unwrap_or(inertia_nominal))?,
         residual_dipole_am2: batch.residual_dipole_am2.unwrap_or_else(Vector3::zeros),
-        coupling_nt_per_am2: batch.coupling_nt_per_am2.unwrap_or_else(Matrix3::zeros),
+        coupling_nt_per_am2: batch.coupling_nt_per_am2.unwrap_or(batch.coupling_fixed),
         model_rate_density: batch.torque_noise_density,
     };
     // Readings the batch set aside stay out of the filters too (ground processing).

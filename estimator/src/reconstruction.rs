@@ -27,8 +27,8 @@ use crate::time::{seconds_between, Epoch};
 use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, Vector3};
 
 /// Sensitivity columns carried through the variational equations: δθ₀, δΩ₀, residual dipole,
-/// five inertia-shape parameters.
-pub const N_DYN: usize = 14;
+/// five inertia-shape parameters and the inertia scale.
+pub const N_DYN: usize = 15;
 const AUG: usize = 7 + 6 * N_DYN;
 type Sens = SMatrix<f64, 6, N_DYN>;
 
@@ -146,12 +146,13 @@ impl Pass {
 }
 
 /// Nominal inertia and an orthonormal basis of the shapes that change its ratios:
-/// `J(p) = J_nom + |J_nom|_F·Σ pᵢ·Eᵢ`, `Eᵢ ⟂ J_nom` (an overall scale is not observable from
-/// torque-free and gravity-gradient motion, so it stays nominal).
+/// `J(p) = J_nom + |J_nom|_F·Σ pᵢ·Eᵢ`, `Eᵢ ⟂ J_nom`, plus the overall scale `E₆ = J_nom`. The
+/// scale is not observable from torque-free and gravity-gradient motion (both are invariant
+/// under it), only where the torquers act: it is estimated only on passes with a dipole.
 #[derive(Debug, Clone)]
 pub struct InertiaModel {
     pub nominal: Matrix3<f64>,
-    basis: [Matrix3<f64>; 5],
+    basis: [Matrix3<f64>; 6],
 }
 
 impl InertiaModel {
@@ -183,11 +184,12 @@ impl InertiaModel {
             ortho[3] * norm,
             ortho[4] * norm,
             ortho[5] * norm,
+            nominal,
         ];
         Self { nominal, basis }
     }
 
-    pub fn tensor(&self, p: &[f64; 5]) -> Matrix3<f64> {
+    pub fn tensor(&self, p: &[f64; 6]) -> Matrix3<f64> {
         self.nominal
             + self
                 .basis
@@ -223,7 +225,7 @@ pub fn quat_log(q: &Quat) -> Vector3<f64> {
 #[derive(Debug, Clone)]
 struct Model {
     inertia: Inertia,
-    basis: [Matrix3<f64>; 5],
+    basis: [Matrix3<f64>; 6],
     residual_dipole_am2: Vector3<f64>,
 }
 
@@ -270,7 +272,7 @@ fn augmented_derivative<const C: usize, const A: usize>(
         let col = torque_sens.column(6 + c) + neg_b.column(c);
         torque_sens.set_column(6 + c, &col);
     }
-    for (i, e) in model.basis.iter().enumerate().filter(|_| C > 9) {
+    for (i, e) in model.basis.iter().enumerate().filter(|(i, _)| C > 9 + i) {
         let forcing = -(e * omega_dot) - omega.cross(&(e * omega)) + e3.cross(&(e * e3)) * gg;
         let col = torque_sens.column(9 + i) + forcing;
         torque_sens.set_column(9 + i, &col);
@@ -323,6 +325,15 @@ fn propagate(
                 &mut sens,
             )?,
             9 => propagate_augmented::<9, 61>(
+                pass,
+                model,
+                x0,
+                window,
+                &mut ode,
+                &mut states,
+                &mut sens,
+            )?,
+            14 => propagate_augmented::<14, 91>(
                 pass,
                 model,
                 x0,
@@ -413,12 +424,16 @@ fn resize_extras(x: &DVector<f64>, from: Extras, to: Extras) -> DVector<f64> {
     let coupling = from
         .coupling
         .then(|| x.rows(from.coupling_at(), 9).clone_owned());
+    let scale = from.has_scale().then(|| x[from.scale_at()]);
     let mut v: Vec<f64> = x.rows(0, 9).iter().copied().collect();
     if to.residual_dipole {
         v.extend(dipole.map_or(vec![0.0; 3], |d| d.iter().copied().collect()));
     }
     if to.inertia {
         v.extend(inertia.map_or(vec![0.0; 5], |d| d.iter().copied().collect()));
+    }
+    if to.has_scale() {
+        v.push(scale.unwrap_or(0.0));
     }
     if to.coupling {
         v.extend(coupling.map_or(vec![0.0; 9], |d| d.iter().copied().collect()));
@@ -438,6 +453,8 @@ fn resize_extras(x: &DVector<f64>, from: Extras, to: Extras) -> DVector<f64> {
 pub struct Extras {
     pub residual_dipole: bool,
     pub inertia: bool,
+    /// The inertia's overall scale (with `inertia`), where the torquers act.
+    pub inertia_scale: bool,
     /// The torquers' field on the magnetometer, `C` (9 parameters), where the telemetry
     /// reports the dipole.
     pub coupling: bool,
@@ -449,6 +466,7 @@ impl Extras {
     fn count(&self) -> usize {
         3 * usize::from(self.residual_dipole)
             + 5 * usize::from(self.inertia)
+            + usize::from(self.inertia && self.inertia_scale)
             + 9 * usize::from(self.coupling)
             + 3 * self.bias_steps
     }
@@ -461,8 +479,16 @@ impl Extras {
         9 + 3 * usize::from(self.residual_dipole)
     }
 
-    fn coupling_at(&self) -> usize {
+    fn scale_at(&self) -> usize {
         self.inertia_at() + 5 * usize::from(self.inertia)
+    }
+
+    fn has_scale(&self) -> bool {
+        self.inertia && self.inertia_scale
+    }
+
+    fn coupling_at(&self) -> usize {
+        self.scale_at() + usize::from(self.has_scale())
     }
 }
 
@@ -481,6 +507,8 @@ struct Batch<'a> {
     huber_k: f64,
     /// First sample of each bias step (`extras.bias_steps` of them, ascending).
     step_at: &'a [usize],
+    /// The coupling used while `extras.coupling` is off (the calibration's, in the search).
+    coupling_fixed: Matrix3<f64>,
 }
 
 /// A priori 1σ of the residual dipole [A·m²] and of the inertia-shape parameters: what is known
@@ -502,7 +530,7 @@ struct Params {
     omega0_rad_s: Vector3<f64>,
     bias_nt: Vector3<f64>,
     dipole_am2: Vector3<f64>,
-    inertia_p: [f64; 5],
+    inertia_p: [f64; 6],
     coupling: Matrix3<f64>,
     bias_steps_nt: Vec<Vector3<f64>>,
 }
@@ -515,15 +543,18 @@ impl Batch<'_> {
     fn decode(&self, x: &DVector<f64>) -> Params {
         let mut i = 9;
         let mut dipole_am2 = Vector3::zeros();
-        let mut inertia_p = [0.0; 5];
+        let mut inertia_p = [0.0; 6];
         if self.extras.residual_dipole {
             dipole_am2 = Vector3::new(x[i], x[i + 1], x[i + 2]);
             i += 3;
         }
         if self.extras.inertia {
-            for (k, p) in inertia_p.iter_mut().enumerate() {
+            for (k, p) in inertia_p.iter_mut().take(5).enumerate() {
                 *p = x[i + k];
             }
+        }
+        if self.extras.has_scale() {
+            inertia_p[5] = x[self.extras.scale_at()];
         }
         let mut coupling = Matrix3::zeros();
         if self.extras.coupling {
@@ -558,10 +589,11 @@ impl Batch<'_> {
         match c {
             0..=5 => Some(c),
             6..=8 => self.extras.residual_dipole.then_some(9 + c - 6),
-            _ => self
+            9..=13 => self
                 .extras
                 .inertia
                 .then_some(self.extras.inertia_at() + c - 9),
+            _ => self.extras.has_scale().then_some(self.extras.scale_at()),
         }
     }
 
@@ -619,7 +651,11 @@ impl Batch<'_> {
     fn predicted(&self, p: &Params, state: &AttitudeState, k: usize) -> Vector3<f64> {
         attitude_matrix(&state.q) * self.pass.samples[k].b_orb_nt
             + p.bias_nt
-            + p.coupling * self.pass.dipole_during_am2(k)
+            + if self.extras.coupling {
+                p.coupling
+            } else {
+                self.coupling_fixed
+            } * self.pass.dipole_during_am2(k)
             + self
                 .step_at
                 .iter()
@@ -696,8 +732,10 @@ impl Batch<'_> {
             q: p.q0,
             omega_abs_rad_s: p.omega0_rad_s,
         };
-        let columns = if self.extras.inertia {
+        let columns = if self.extras.has_scale() {
             N_DYN
+        } else if self.extras.inertia {
+            14
         } else if self.extras.residual_dipole {
             9
         } else {
@@ -852,6 +890,8 @@ pub struct BatchResult {
     pub bias_steps: Vec<BiasStepEstimate>,
     solution: DVector<f64>,
     noise_nt: f64,
+    /// The coupling the model holds when it does not estimate one (the calibration's).
+    pub coupling_fixed: Matrix3<f64>,
 }
 
 fn names(extras: Extras) -> Vec<String> {
@@ -891,6 +931,9 @@ fn names_without_steps(extras: Extras) -> Vec<String> {
     if extras.inertia {
         v.extend((1..=5).map(|i| format!("inertia_shape_{i}")));
     }
+    if extras.has_scale() {
+        v.push("inertia_scale".into());
+    }
     if extras.coupling {
         for r in ["x", "y", "z"] {
             for c in ["x", "y", "z"] {
@@ -922,12 +965,17 @@ fn torque_noise_density(
     } else {
         Matrix3::identity() * DIPOLE_PRIOR_AM2.powi(2)
     };
-    let inertia_cov = if extras.inertia {
+    // Shape (5) and scale (1): the posterior where estimated, else the prior.
+    let mut inertia_cov = SMatrix::<f64, 6, 6>::identity() * INERTIA_PRIOR.powi(2);
+    if extras.inertia {
         let at = extras.inertia_at();
-        SMatrix::<f64, 5, 5>::from_fn(|r, c| covariance[(at + r, at + c)])
-    } else {
-        SMatrix::<f64, 5, 5>::identity() * INERTIA_PRIOR.powi(2)
-    };
+        inertia_cov
+            .fixed_view_mut::<5, 5>(0, 0)
+            .copy_from(&SMatrix::<f64, 5, 5>::from_fn(|r, c| covariance[(at + r, at + c)]));
+    }
+    if extras.has_scale() {
+        inertia_cov[(5, 5)] = covariance[(extras.scale_at(), extras.scale_at())];
+    }
     let solve3 = |m: &Matrix3<f64>| {
         Matrix3::from_columns(&[
             j.solve(&m.column(0).into()),
@@ -941,10 +989,18 @@ fn torque_noise_density(
         let e = &pass.samples[k];
         let b_t = attitude_matrix(&s.q) * e.b_orb_nt * 1e-9;
         let g_m = solve3(&skew(&b_t));
-        let mut g_j = SMatrix::<f64, 3, 5>::zeros();
+        // ∂Ω̇/∂p = −J⁻¹(E·Ω̇ + Ω×(E·Ω)), with Ω̇ ≈ J⁻¹(m×B) where the torquers act.
+        let omega = s.omega_abs_rad_s;
+        let omega_dot = j.solve(&pass.dipole_am2[k].cross(&b_t));
+        let mut g_j = SMatrix::<f64, 3, 6>::zeros();
         for (i, ei) in inertia.basis.iter().enumerate() {
-            let col = j.solve(&-s.omega_abs_rad_s.cross(&(ei * s.omega_abs_rad_s)));
-            g_j.set_column(i, &col);
+            let forcing = if i == 5 {
+                // The scale leaves torque-free and gravity-gradient motion unchanged.
+                ei * omega_dot
+            } else {
+                ei * omega_dot + omega.cross(&(ei * omega))
+            };
+            g_j.set_column(i, &j.solve(&-forcing));
         }
         acc += g_m * dipole_cov * g_m.transpose() + g_j * inertia_cov * g_j.transpose();
         tau += 1.0 / s.omega_rel_rad_s(e.w_orb_rad_s).norm().max(1e-3);
@@ -1078,23 +1134,14 @@ pub fn reconstruct(
     // Short-window fits from every start; rank by cost.
     type Candidate = (f64, Quat, DVector<f64>, crate::least_squares::Solution, f64);
     let mut candidates: Vec<Candidate> = Vec::new();
-    // The coupling is in the fit from the first window: the torquers' field (thousands of nT
-    // while the dipole saturates) would otherwise throw the attitude search.
-    let start_extras = Extras {
-        coupling: options.extras.coupling,
-        ..Extras::default()
-    };
-    let coupling0: Vec<f64> = match calibration.coupling.filter(|_| start_extras.coupling) {
-        Some(c) => c.iter().copied().collect::<Vec<_>>(),
-        None if start_extras.coupling => vec![0.0; 9],
-        None => Vec::new(),
-    };
-    // Row-major, as the parameter vector holds C.
-    let coupling0: Vec<f64> = if coupling0.len() == 9 {
-        (0..9).map(|i| coupling0[(i % 3) * 3 + i / 3]).collect()
-    } else {
-        coupling0
-    };
+    // The search holds the calibration's coupling (its isotropic part, which the scalar test
+    // cannot see, is zero); the batch's own `C` joins with the other extras after 100 s,
+    // starting from it.
+    let start_extras = Extras::default();
+    let c0 = calibration
+        .coupling
+        .filter(|_| options.extras.coupling)
+        .unwrap_or_else(Matrix3::zeros);
     for q in &starts {
         let mut problem = Batch {
             pass,
@@ -1106,13 +1153,12 @@ pub fn reconstruct(
             mask: &mask,
             huber_k: HUBER_K,
             step_at: &[],
+            coupling_fixed: c0,
         };
-        let mut x0 = vec![
+        let x0 = vec![
             0.0, 0.0, 0.0, omega0.x, omega0.y, omega0.z, bias0.x, bias0.y, bias0.z,
         ];
-        x0.extend(&coupling0);
-        let x0 = DVector::from_vec(x0);
-        if let Ok(sol) = solve(&mut problem, x0, &settings) {
+        if let Ok(sol) = solve(&mut problem, DVector::from_vec(x0), &settings) {
             let q0 = problem.decode(&sol.x).q0;
             let rms = problem.inlier_rms(&sol.x);
             let mut x = sol.x.clone();
@@ -1130,60 +1176,98 @@ pub fn reconstruct(
     let noise_nt = calibration.residual_rms_nt.max(1.0);
     // From a short-window fit, grow the window to the whole pass. With `give_up`, stop as soon
     // as the fit leaves the noise level: that start has lost the motion.
-    let grow = |mut stage: Stage, give_up: bool| -> Stage {
-        while stage.window < pass.len() {
-            let window = (stage.window * 2).min(pass.len());
-            let mut x = stage.x.clone();
-            let mut extras = stage.extras;
-            let without_steps = Extras {
-                bias_steps: 0,
+    // One step of the growth: the fit over `window` samples from the stage before.
+    let attempt = |stage: &Stage, window: usize| -> Stage {
+        let mut x = stage.x.clone();
+        let mut extras = stage.extras;
+        let without_steps = Extras {
+            bias_steps: 0,
+            ..extras
+        };
+        if pass.t_s[window - 1] >= 100.0 && without_steps != options.extras {
+            let to = Extras {
+                bias_steps: extras.bias_steps,
+                ..options.extras
+            };
+            let adds_coupling = to.coupling && !extras.coupling;
+            x = resize_extras(&x, extras, to);
+            if adds_coupling {
+                for r in 0..3 {
+                    for c in 0..3 {
+                        x[to.coupling_at() + 3 * r + c] = c0[(r, c)];
+                    }
+                }
+            }
+            extras = to;
+        }
+        let n_steps = steps_at.iter().filter(|a| **a + 30 < window).count();
+        if n_steps != extras.bias_steps {
+            let to = Extras {
+                bias_steps: n_steps,
                 ..extras
             };
-            if pass.t_s[window - 1] >= 100.0 && without_steps != options.extras {
-                let to = Extras {
-                    bias_steps: extras.bias_steps,
-                    ..options.extras
-                };
-                x = resize_extras(&x, extras, to);
-                extras = to;
-            }
-            let n_steps = steps_at.iter().filter(|a| **a + 30 < window).count();
-            if n_steps != extras.bias_steps {
-                let to = Extras {
-                    bias_steps: n_steps,
-                    ..extras
-                };
-                x = resize_extras(&x, extras, to);
-                extras = to;
-            }
-            let mut problem = Batch {
-                pass,
-                inertia: &inertia,
-                q_ref: stage.q,
-                window,
-                extras,
-                noise_nt,
-                mask: &mask,
-                huber_k: HUBER_K,
-                step_at: &steps_at[..extras.bias_steps],
-            };
-            let Ok(sol) = solve(&mut problem, x, &settings) else {
-                stage.rms_nt = f64::INFINITY;
-                return stage;
-            };
-            let q = problem.decode(&sol.x).q0;
-            let mut x = sol.x.clone();
-            x.rows_mut(0, 3).fill(0.0);
-            let rms_nt = problem.inlier_rms(&sol.x);
-            stage = Stage {
-                q,
+            x = resize_extras(&x, extras, to);
+            extras = to;
+        }
+        let mut problem = Batch {
+            pass,
+            inertia: &inertia,
+            q_ref: stage.q,
+            window,
+            extras,
+            noise_nt,
+            mask: &mask,
+            huber_k: HUBER_K,
+            step_at: &steps_at[..extras.bias_steps],
+            coupling_fixed: c0,
+        };
+        let Ok(sol) = solve(&mut problem, x.clone(), &settings) else {
+            return Stage {
+                q: stage.q,
                 x,
                 extras,
                 window,
-                rms_nt,
-                solution: Some(sol),
+                rms_nt: f64::INFINITY,
+                solution: None,
             };
-            if give_up && rms_nt > 1.5 * noise_nt {
+        };
+        let q = problem.decode(&sol.x).q0;
+        let mut x = sol.x.clone();
+        x.rows_mut(0, 3).fill(0.0);
+        let rms_nt = problem.inlier_rms(&sol.x);
+        Stage {
+            q,
+            x,
+            extras,
+            window,
+            rms_nt,
+            solution: Some(sol),
+        }
+    };
+    // From a short-window fit, grow the window to the whole pass, doubling it while the fit
+    // stays at the noise level and taking shorter steps (down to ×1.2) where it does not: a
+    // model error that a short window cannot pin down may need the intermediate data. With
+    // `give_up`, stop when even the shortest step leaves the noise level: that start has lost
+    // the motion.
+    let grow = |mut stage: Stage, give_up: bool| -> Stage {
+        let mut factor: f64 = 2.0;
+        while stage.window < pass.len() {
+            let window = ((stage.window as f64 * factor) as usize)
+                .max(stage.window + 1)
+                .min(pass.len());
+            let next = attempt(&stage, window);
+            let ok = next.solution.is_some() && next.rms_nt <= 1.5 * noise_nt;
+            if !ok && factor > 1.25 {
+                factor = factor.sqrt();
+                continue;
+            }
+            factor = 2.0;
+            if next.solution.is_none() {
+                stage.rms_nt = f64::INFINITY;
+                return stage;
+            }
+            stage = next;
+            if give_up && !ok {
                 break;
             }
         }
@@ -1255,6 +1339,7 @@ pub fn reconstruct(
         mask: &mask,
         huber_k: HUBER_K,
         step_at: &steps_at[..extras.bias_steps],
+        coupling_fixed: c0,
     };
 
     // Keep an extra only where the pass observes it: its posterior σ well inside the prior.
@@ -1273,7 +1358,8 @@ pub fn reconstruct(
         let mut keep = extras;
         keep.residual_dipole &= (9..extras.inertia_at()).all(|i| sd(i) < 0.5 * DIPOLE_PRIOR_AM2);
         keep.inertia &=
-            (extras.inertia_at()..extras.coupling_at()).all(|i| sd(i) < 0.5 * INERTIA_PRIOR);
+            (extras.inertia_at()..extras.scale_at()).all(|i| sd(i) < 0.5 * INERTIA_PRIOR);
+        keep.inertia_scale &= extras.has_scale() && sd(extras.scale_at()) < 0.5 * INERTIA_PRIOR;
         keep.coupling &= (extras.coupling_at()..extras.steps_at())
             .all(|i| sd(i) < 0.5 * COUPLING_PRIOR_NT_PER_AM2);
         if keep == extras {
@@ -1295,6 +1381,7 @@ pub fn reconstruct(
             inertia: &inertia,
             noise_nt,
             settings,
+            coupling_fixed: c0,
         },
         mask,
         q_ref,
@@ -1311,6 +1398,7 @@ struct Context<'a> {
     inertia: &'a InertiaModel,
     noise_nt: f64,
     settings: Settings,
+    coupling_fixed: Matrix3<f64>,
 }
 
 /// The last stages over the whole pass: outlier screening, the plain least-squares fit on the
@@ -1339,6 +1427,7 @@ fn finish(
         mask: &mask,
         huber_k: HUBER_K,
         step_at,
+        coupling_fixed: ctx.coupling_fixed,
     }
     .residuals(&x)?;
     // Every reading is judged again against the final model, axis by axis, including those
@@ -1362,6 +1451,7 @@ fn finish(
         mask: &mask,
         huber_k: f64::INFINITY,
         step_at,
+        coupling_fixed: ctx.coupling_fixed,
     };
     let sol = {
         let mut problem = plain(q_ref);
@@ -1460,6 +1550,7 @@ fn finish(
         bias_steps,
         solution: x,
         noise_nt,
+        coupling_fixed: ctx.coupling_fixed,
     })
 }
 
@@ -1516,6 +1607,7 @@ pub fn refit_with_bias_steps(
             mask: &mask,
             huber_k: HUBER_K,
             step_at: &at,
+            coupling_fixed: previous.coupling_fixed,
         };
         let sol = solve(&mut problem, x.clone(), &settings)?;
         q_ref = problem.decode(&sol.x).q0;
@@ -1578,6 +1670,7 @@ pub fn refit_with_bias_steps(
         mask: &mask,
         huber_k: HUBER_K,
         step_at: &at,
+        coupling_fixed: previous.coupling_fixed,
     };
     let sigma_fit = problem.inlier_rms(&x).min(previous.noise_nt * 2.0);
     finish(
@@ -1586,6 +1679,7 @@ pub fn refit_with_bias_steps(
             inertia: &inertia,
             noise_nt: previous.noise_nt,
             settings,
+            coupling_fixed: previous.coupling_fixed,
         },
         mask,
         q_ref,
@@ -1656,6 +1750,7 @@ pub fn fisher_information(
         mask: &pass.mag_inlier,
         huber_k: f64::INFINITY,
         step_at: &[],
+        coupling_fixed: Matrix3::zeros(),
     };
     let x = DVector::from_vec(vec![
         0.0,
