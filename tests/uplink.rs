@@ -327,7 +327,12 @@ async fn refused_packages_and_fifty_concurrent_sequence_numbers() {
             .await,
         201
     );
-    let (_, sim) = simulated(600.0);
+    // The pass is simulated on STRICT's own orbit: a pass whose orbit is not its TLE's is
+    // refused by the gate for its residual before any σ limit is looked at.
+    let (mut sc, _) = simulated(1.0);
+    sc.tle = tle.lines().map(String::from).collect();
+    sc.duration_s = 600.0;
+    let sim = estimator::sim::simulate(&sc).unwrap();
     let up: Value = c
         .post(x.s.url(&format!("/api/v1/satellites/{sid}/passes")))
         .bearer_auth(&x.oleg)
@@ -345,10 +350,14 @@ async fn refused_packages_and_fifty_concurrent_sequence_numbers() {
         .await
         .unwrap();
     assert_eq!(r.status(), 422);
-    assert!(r.json::<Value>().await.unwrap()["detail"]
-        .as_str()
-        .unwrap()
-        .contains("above the satellite's limit"));
+    let detail = r.json::<Value>().await.unwrap()["detail"].clone();
+    assert!(
+        detail
+            .as_str()
+            .unwrap()
+            .contains("above the satellite's limit"),
+        "{detail}"
+    );
 
     // 50 at once: 50 distinct sequence numbers, increasing with creation order.
     let tasks: Vec<_> = (0..50)

@@ -21,7 +21,24 @@ async function api(path, opts = {}) {
 const post = (path, json) => api(path, { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(json ?? {}) });
 
 function show(html) { main.innerHTML = html; main.focus(); }
-function problem(e) { return `<p class="error" role="alert">${esc(e.message)}${e.problem && e.problem.row ? " (row " + e.problem.row + ")" : ""}${e.problem && e.problem.field ? " [" + esc(e.problem.field) + "]" : ""}</p>`; }
+function problem(e) {
+  const reasons = e.problem && e.problem.reasons && e.problem.reasons.length ? `<ul class="reasons">${e.problem.reasons.map((r) => `<li>${esc(r)}</li>`).join("")}</ul>` : "";
+  return `<div class="error" role="alert"><p>${esc(e.message)}${e.problem && e.problem.row ? " (row " + e.problem.row + ")" : ""}${e.problem && e.problem.field ? " [" + esc(e.problem.field) + "]" : ""}</p>${reasons}</div>`;
+}
+
+// The run's consistency verdict, what an uplink would carry, and the readings set aside.
+function consistencyHtml(res) {
+  const c = res.consistency, u = res.uplink, o = res.outliers;
+  if (!c || !u) return `<p class="warn" id="consistency">This run predates the consistency checks: rerun it before building an uplink.</p>`;
+  const pairs = c.pairs.map((p) => `<tr><td>${esc(p.a)} → ${esc(p.b)}</td><td>${fmt(p.difference_nT, 0)}</td><td>${fmt(p.sigma_nT, 0)}</td><td class="${p.consistent ? "ok" : "bad"}">${fmt(p.max_z, 1)}σ</td></tr>`).join("");
+  const refusals = u.refusals.length ? `<ul class="bad">${u.refusals.map((r) => `<li>${esc(r)}</li>`).join("")}</ul>` : `<p class="ok">An uplink may be built from this run.</p>`;
+  const steps = (res.batch.bias_steps || []).map((s) => `<li>from ${esc(s.time_utc)}: ${fmt(s.delta_nT, 0)} ± ${fmt(s.delta_sigma_nT, 0)} nT</li>`).join("");
+  return `<div id="consistency"><h3>Consistency: <span class="${c.verdict === "consistent" ? "ok" : "bad"}">${esc(c.verdict)}</span></h3>
+    <table><tr><th>Pair</th><th>Difference [nT]</th><th>Combined σ [nT]</th><th>Worst axis</th></tr>${pairs}</table>
+    <h3>For the uplink</h3><p>ΔB ${fmt(u.mag_bias_nT, 0)} ± ${fmt(u.mag_bias_sigma_nT, 1)} nT from <b>${esc(u.source)}</b></p>${refusals}
+    ${steps ? `<h3>Bias steps</h3><ul>${steps}</ul>` : ""}
+    ${o ? `<p>Outliers set aside: ${o.count} readings (calibration ${o.calibration} samples, batch ${o.batch}, filter ${o.filter})</p>` : ""}</div>`;
+}
 
 function loginPage(message) {
   show(`<section><h2>Log in</h2>${message ? `<p class="warn">${esc(message)}</p>` : ""}
@@ -123,7 +140,8 @@ async function runView(passId, runId) {
     <tr><th>Batch ΔB</th><td>${fmt(b.mag_bias_nT, 0)} ± ${fmt(b.mag_bias_sigma_nT, 0)} nT</td><th>converged</th><td>${b.converged ? '<span class="ok">yes</span>' : '<span class="bad">no</span>'} (${esc(b.termination)}, ${b.iterations} it.)</td></tr>
     <tr><th>Attitude σ</th><td>${fmt(b.attitude_sigma_deg, 3)}°</td><th>residual</th><td>${fmt(b.residual_rms_nT)} nT</td></tr>
     <tr><th>Gyro bias Δω</th><td>${fmt(res.gyro_bias_dps, 3)} ± ${fmt(res.gyro_bias_sigma_dps, 3)} deg/s</td><th>EKF final ΔB</th><td>${fmt(res.ekf.final_mag_bias_nT, 0)} ± ${fmt(res.ekf.final_mag_bias_sigma_nT, 0)} nT</td></tr>
-    <tr><th>Estimated</th><td colspan="3">${esc(b.estimated.join(", "))}</td></tr></table>${un ? `<h3>Not observable</h3><ul>${un}</ul>` : ""}
+    ${b.coupling_nT_per_Am2 ? `<tr><th>Torquer coupling C</th><td colspan="3">${b.coupling_nT_per_Am2.map((row, i) => `${fmt(row, 0)} ± ${fmt(b.coupling_sigma_nT_per_Am2[i], 0)}`).join(" ")} nT/(A·m²)</td></tr>` : ""}
+    <tr><th>Estimated</th><td colspan="3">${esc(b.estimated.join(", "))}</td></tr></table>${consistencyHtml(res)}${un ? `<h3>Not observable</h3><ul>${un}</ul>` : ""}
     <form id="zoom" class="row"><label>From [s] <input id="z0" type="number" step="any" size="8"></label><label>To [s] <input id="z1" type="number" step="any" size="8"></label><button>Zoom</button><button type="button" id="zr">Whole pass</button></form></section>
     <div class="grid" id="plots"></div>`;
   const draw = (a, z) => {

@@ -254,17 +254,16 @@ pub fn calibrate_robust(
     } else {
         twostep_centered(meas_nt, reference_nt)?
     };
-    let n_params = 3
-        + if full { 6 } else { 0 }
-        + if dipole_am2.is_some() { 9 } else { 0 }
-        + 3 * steps.len();
+    let n_params =
+        3 + if full { 6 } else { 0 } + if dipole_am2.is_some() { 9 } else { 0 } + 3 * steps.len();
     let mut x = DVector::zeros(n_params);
     x[0] = b0.x;
     x[1] = b0.y;
     x[2] = b0.z;
     let mut sol = None;
     let mut sigma_nt: f64 = 1000.0;
-    let weight = |sigma_nt: f64| (sigma_nt / crate::reconstruction::COUPLING_PRIOR_NT_PER_AM2).powi(2);
+    let weight =
+        |sigma_nt: f64| (sigma_nt / crate::reconstruction::COUPLING_PRIOR_NT_PER_AM2).powi(2);
     for _round in 0..4 {
         let mut problem = Scalar {
             meas: meas_nt,

@@ -384,10 +384,11 @@ fn run<const N: usize>(
                 // part of it into the attitude: go back to where the evidence starts and replay
                 // from there with the bias covariance reopened as process noise of that
                 // interval (so that the smoother sees it too).
+                // The first sample of the evidence: the window's, or the first gated reading.
                 let lookback = if windowed_step {
-                    tuning.step_window
+                    tuning.step_window - 1
                 } else {
-                    tuning.persistent_gate
+                    tuning.persistent_gate - 1
                 };
                 let onset = k
                     .saturating_sub(lookback)

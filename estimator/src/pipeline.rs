@@ -351,6 +351,9 @@ pub struct Series {
     #[serde(rename = "smoother_mag_bias_nT")]
     pub smoother_mag_bias_nt: Vec<[f64; 3]>,
     pub smoother_omega_abs_dps: Vec<[f64; 3]>,
+    /// The smoother's attitude 1σ per body axis [deg].
+    #[serde(default)]
+    pub smoother_attitude_sigma_deg: Vec<[f64; 3]>,
 }
 
 /// The result document (the reconstruction issue's format; more keys may be added).
@@ -549,7 +552,10 @@ fn chain(
             extras.inertia_scale && batch.extras.inertia && !batch.extras.inertia_scale,
             "inertia_scale",
         ),
-        (extras.coupling && !batch.extras.coupling, "torquer_coupling"),
+        (
+            extras.coupling && !batch.extras.coupling,
+            "torquer_coupling",
+        ),
     ] {
         if flag {
             unobservable.insert(name.into(), "not observable from this pass (posterior σ not well inside the prior); held at nominal".into());
@@ -861,9 +867,8 @@ fn report(
             residual_dipole_sigma_am2: dipole_idx.map(|i| [sd(i), sd(i + 1), sd(i + 2)]),
             inertia_kgm2: batch.inertia_kgm2.map(|j| m3(&j)),
             coupling_nt_per_am2: batch.coupling_nt_per_am2.map(|c| m3(&(m * c))),
-            coupling_sigma_nt_per_am2: coupling_idx.map(|i| {
-                std::array::from_fn(|r| std::array::from_fn(|c| sd(i + 3 * r + c)))
-            }),
+            coupling_sigma_nt_per_am2: coupling_idx
+                .map(|i| std::array::from_fn(|r| std::array::from_fn(|c| sd(i + 3 * r + c)))),
             model_rate_density: a3(&batch.torque_noise_density),
             final_mag_bias_nt: a3(&batch_final),
             final_mag_bias_sigma_nt: a3(&batch_final_sigma),
@@ -922,7 +927,15 @@ fn report(
                 .states
                 .iter()
                 .zip(&pass.samples)
-                .map(|(s, e)| scaled(&(attitude_matrix(&s.q) * e.b_orb_nt + batch.mag_bias_nt)))
+                .enumerate()
+                .map(|(k, (s, e))| {
+                    scaled(
+                        &(attitude_matrix(&s.q) * e.b_orb_nt
+                            + batch.bias_at_nt(k)
+                            + batch.coupling_nt_per_am2.unwrap_or(batch.coupling_fixed)
+                                * pass.dipole_during_am2(k)),
+                    )
+                })
                 .collect(),
             igrf_total_nt: pass.samples.iter().map(|e| e.b_orb_nt.norm()).collect(),
             ekf_q: ekf.filtered.iter().map(|e| q4(&e.q)).collect(),
@@ -946,6 +959,11 @@ fn report(
                 .smoothed
                 .iter()
                 .map(|e| deg(&e.omega_abs_rad_s))
+                .collect(),
+            smoother_attitude_sigma_deg: ekf
+                .smoothed
+                .iter()
+                .map(|e| deg(&e.attitude_sigma_rad))
                 .collect(),
         },
     }

@@ -693,9 +693,7 @@ impl Batch<'_> {
     fn residuals(&self, x: &DVector<f64>) -> Result<Vec<Option<Vector3<f64>>>> {
         let (p, states, _) = self.trajectory(x, false)?;
         Ok((0..self.window)
-            .map(|k| {
-                self.pass.mag_nt[k].map(|m| m - self.predicted(&p, &states[k], k))
-            })
+            .map(|k| self.pass.mag_nt[k].map(|m| m - self.predicted(&p, &states[k], k)))
             .collect())
     }
 
@@ -971,7 +969,9 @@ fn torque_noise_density(
         let at = extras.inertia_at();
         inertia_cov
             .fixed_view_mut::<5, 5>(0, 0)
-            .copy_from(&SMatrix::<f64, 5, 5>::from_fn(|r, c| covariance[(at + r, at + c)]));
+            .copy_from(&SMatrix::<f64, 5, 5>::from_fn(|r, c| {
+                covariance[(at + r, at + c)]
+            }));
     }
     if extras.has_scale() {
         inertia_cov[(5, 5)] = covariance[(extras.scale_at(), extras.scale_at())];
@@ -1688,6 +1688,19 @@ pub fn refit_with_bias_steps(
         &at,
         sigma_fit,
     )
+}
+
+impl BatchResult {
+    /// The bias at sample `k`: `ΔB` plus the steps at or before it [nT].
+    pub fn bias_at_nt(&self, k: usize) -> Vector3<f64> {
+        self.mag_bias_nt
+            + self
+                .bias_steps
+                .iter()
+                .filter(|s| k >= s.at_sample)
+                .map(|s| s.delta_nt)
+                .sum::<Vector3<f64>>()
+    }
 }
 
 /// A bias step the batch estimated.

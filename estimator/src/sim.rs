@@ -375,7 +375,11 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
                 } else {
                     sp.min_nt
                 };
-                mag[axis] += if spike_rng.random_bool(0.5) { size } else { -size };
+                mag[axis] += if spike_rng.random_bool(0.5) {
+                    size
+                } else {
+                    -size
+                };
             }
         }
         let mut gyro =
@@ -385,16 +389,14 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
         }
         let dipole = control
             .map(|(g, m_max)| control_dipole(&g, &(b_body_nt * 1e-9), &omega_rel, &state.q, m_max));
-        let in_gap = scenario
-            .gap_s
-            .is_some_and(|[a, b]| (a..b).contains(&t_s));
+        let in_gap = scenario.gap_s.is_some_and(|[a, b]| (a..b).contains(&t_s));
         if !in_gap {
             telemetry.samples.push(Sample {
-            time: add_seconds(&start, t_s),
-            mag_nt: to_array3(&mag).map(Some),
-            gyro_dps: to_array3(&gyro).map(Some),
-            dipole_am2: dipole.map(|d| to_array3(&d).map(Some)).unwrap_or([None; 3]),
-            extra: Vec::new(),
+                time: add_seconds(&start, t_s),
+                mag_nt: to_array3(&mag).map(Some),
+                gyro_dps: to_array3(&gyro).map(Some),
+                dipole_am2: dipole.map(|d| to_array3(&d).map(Some)).unwrap_or([None; 3]),
+                extra: Vec::new(),
             });
             let q = canonical(&state.q);
             truth.push(TruthSample {

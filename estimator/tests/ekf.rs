@@ -68,6 +68,11 @@ fn ekf_converges_from_30_degrees_tracks_a_step_and_the_smoother_wins() {
         );
         assert!(att(&out.filtered, k20) < 2.0 && bias(&out.filtered, k20) < 300.0);
         for k in [1500, 2000, 2399] {
+            eprintln!(
+                "  k={k}: att {:.3} deg, bias {:.0} nT",
+                att(&out.filtered, k),
+                bias(&out.filtered, k)
+            );
             assert!(
                 att(&out.filtered, k) < 2.0 && bias(&out.filtered, k) < 300.0,
                 "k={k}"

@@ -897,7 +897,8 @@ pub struct RunIn {
     /// The TLE to use; by default the satellite's TLE nearest the pass start.
     #[serde(default)]
     pub tle_id: Option<i64>,
-    /// Estimator options (full_calibration, estimate_residual_dipole, estimate_inertia, attitude_starts).
+    /// Estimator options (full_calibration, estimate_residual_dipole, estimate_inertia,
+    /// estimate_coupling, attitude_starts in 1..=72).
     #[serde(default)]
     #[schema(value_type = Object)]
     pub options: Option<Options>,
@@ -943,6 +944,10 @@ pub async fn create_run(
     } else {
         json_body(&headers, Ok(bytes), 65_536)?
     };
+    if let Some(o) = &input.options {
+        o.validate()
+            .map_err(|e| ApiError::unprocessable(e.to_string()).field("options.attitude_starts"))?;
+    }
     let mut tx = s.pool.begin().await?;
     let run = worker::create_run(
         &mut tx,

@@ -28,6 +28,9 @@ pub struct Problem {
     /// The byte offset at fault.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub byte: Option<usize>,
+    /// Every reason, when a gate refuses for several.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub reasons: Vec<String>,
 }
 
 /// An API error: a boxed [`Problem`], so that results stay small.
@@ -52,6 +55,7 @@ impl ApiError {
             row: None,
             frame: None,
             byte: None,
+            reasons: Vec::new(),
         }))
     }
     pub fn bad_request(detail: impl Into<String>) -> Self {
@@ -101,6 +105,10 @@ impl ApiError {
             "Internal error",
             "the server failed; the request was not applied",
         )
+    }
+    pub fn reasons(mut self, reasons: Vec<String>) -> Self {
+        self.0.reasons = reasons;
+        self
     }
     pub fn field(mut self, field: impl Into<String>) -> Self {
         self.0.field = Some(field.into());

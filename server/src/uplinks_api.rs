@@ -150,7 +150,8 @@ async fn design(
     );
     spec.mag_noise_nt = sat.mag_noise_nt;
     if let Some(sig) = result
-        .pointer("/ekf/final_mag_bias_sigma_nT")
+        .pointer("/uplink/mag_bias_sigma_nT")
+        .or_else(|| result.pointer("/ekf/final_mag_bias_sigma_nT"))
         .and_then(vec3)
     {
         spec.residual_bias_sigma_nt = sig.iter().cloned().fold(0.0, f64::max);
@@ -172,9 +173,11 @@ async fn design(
     .map_err(ApiError::from)
 }
 
-/// Builds a draft uplink package from a succeeded, converged run (operator). Refused (422) when
-/// the run did not converge, a bias σ is above the satellite's limit, or a value is out of
-/// bounds. Without gains, the gain design's proposal is used (a few seconds).
+/// Builds a draft uplink package from a succeeded, converged run (operator). The bias is the
+/// run's `uplink` choice (the batch's, or the filter's after a bias step). Refused (422, with
+/// every reason in `reasons`) when the run did not converge, its bias estimates disagree, a
+/// bias step was found in the last 10 minutes, its residual is above 1.5× the magnetometer
+/// noise, a bias σ is above the satellite's limit, or a value is out of bounds. Without gains, the gain design's proposal is used (a few seconds).
 #[utoipa::path(post, path = "/api/v1/satellites/{id}/uplinks", params(("id" = i64, Path)), request_body = UplinkIn, responses((status = 201, description = "the draft"), (status = 422, body = Problem)))]
 pub async fn create_uplink(
     State(s): State<AppState>,
@@ -230,12 +233,51 @@ pub async fn create_uplink(
         ))
         .field("run_id"));
     }
-    let bias = result
-        .pointer("/ekf/final_mag_bias_nT")
+    // The gate: the estimates must agree, no bias step may be fresh, and the model must
+    // explain the data; the estimator says which of these fail (docs/result.md, `uplink`).
+    let Some(gate) = result
+        .get("uplink")
+        .filter(|_| result.get("consistency").is_some())
+    else {
+        return Err(ApiError::unprocessable(format!(
+            "run {} predates the consistency checks ({}); rerun it",
+            input.run_id,
+            result
+                .pointer("/estimator_version")
+                .and_then(Value::as_str)
+                .unwrap_or("?")
+        ))
+        .field("run_id"));
+    };
+    let refusals: Vec<String> = gate
+        .get("refusals")
+        .and_then(Value::as_array)
+        .map(|a| {
+            a.iter()
+                .filter_map(|v| v.as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default();
+    if !refusals.is_empty() {
+        return Err(ApiError::unprocessable(format!(
+            "run {} cannot give an uplink: {}",
+            input.run_id,
+            refusals.join("; ")
+        ))
+        .field("run_id")
+        .reasons(refusals));
+    }
+    let bias_source = gate
+        .get("source")
+        .and_then(Value::as_str)
+        .unwrap_or("?")
+        .to_string();
+    let bias = gate
+        .get("mag_bias_nT")
         .and_then(vec3)
         .ok_or_else(|| ApiError::unprocessable("the run has no magnetometer bias"))?;
-    let bias_sigma = result
-        .pointer("/ekf/final_mag_bias_sigma_nT")
+    let bias_sigma = gate
+        .get("mag_bias_sigma_nT")
         .and_then(vec3)
         .unwrap_or([f64::INFINITY; 3]);
     let gyro = result
@@ -379,8 +421,8 @@ pub async fn create_uplink(
         "uplink.create",
         &format!("uplink/{id}"),
         Some(&format!(
-            "satellite {sat_id}, sequence {seq}, run {}",
-            input.run_id
+            "satellite {sat_id}, sequence {seq}, run {}, magnetometer bias from {bias_source} ({:.0}, {:.0}, {:.0}) ± ({:.1}, {:.1}, {:.1}) nT",
+            input.run_id, bias[0], bias[1], bias[2], bias_sigma[0], bias_sigma[1], bias_sigma[2]
         )),
     )
     .await?;
