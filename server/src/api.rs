@@ -349,7 +349,7 @@ async fn insert_satellite(
     input: SatelliteIn,
     tles: &[&str],
 ) -> ApiResult<Response> {
-    let mut tx = s.pool.begin().await?;
+    let mut tx = db::begin_write(&s.pool).await?;
     let id = store_satellite(&mut tx, user, &input, tles).await?;
     tx.commit().await?;
     let out = satellite_by_id(s, id).await?;
@@ -503,7 +503,7 @@ pub async fn upload_tles(
     let bytes = body_bytes(body, s.config.max_body_bytes)?;
     let text = ingest::utf8(&bytes)?;
     let tles = Tle::parse_many(text)?;
-    let mut tx = s.pool.begin().await?;
+    let mut tx = db::begin_write(&s.pool).await?;
     let mut ids = Vec::new();
     for t in &tles {
         if let Some(i) = insert_tle(&mut tx, id, t).await? {
@@ -599,7 +599,7 @@ pub async fn create_station(
     if i.name.trim().is_empty() {
         return Err(ApiError::unprocessable("`name` is empty").field("name"));
     }
-    let mut tx = s.pool.begin().await?;
+    let mut tx = db::begin_write(&s.pool).await?;
     let id: i64 = sqlx::query_scalar("INSERT INTO stations (name, lat_deg, lon_deg, alt_m, min_elevation_deg, callsign, created_at) VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id")
         .bind(i.name.trim())
         .bind(i.lat_deg)
@@ -694,7 +694,7 @@ pub async fn upload_pass(
         tokio::task::spawn_blocking(move || ingest::parse_upload(&ct, fmt.as_deref(), &body_copy))
             .await
             .map_err(ApiError::internal)??;
-    let mut tx = s.pool.begin().await?;
+    let mut tx = db::begin_write(&s.pool).await?;
     let pass_id = ingest::store_pass(
         &mut tx,
         id,
@@ -943,7 +943,7 @@ pub async fn create_run(
     } else {
         json_body(&headers, Ok(bytes), 65_536)?
     };
-    let mut tx = s.pool.begin().await?;
+    let mut tx = db::begin_write(&s.pool).await?;
     let run = worker::create_run(
         &mut tx,
         id,

@@ -31,7 +31,8 @@ pub enum Command {
     Simulate(SimulateArgs),
     /// Reconstruct one pass: calibration, batch attitude motion, gyro bias, EKF and smoother.
     Reconstruct(ReconstructArgs),
-    /// Measurements: `magops bench accuracy` runs the Monte Carlo accuracy harness.
+    /// Measurements: `magops bench accuracy` (Monte Carlo accuracy), `magops bench load` (mixed
+    /// HTTP load).
     Bench(BenchArgs),
     /// Run the mission-control service (REST API, workers, dashboard).
     Serve(ServeArgs),
@@ -167,6 +168,9 @@ pub struct BenchArgs {
 pub enum BenchWhat {
     /// Monte Carlo over simulated passes: accuracy against truth and the Cramér–Rao bound.
     Accuracy(crate::bench::AccuracyArgs),
+    /// Mixed load against one `magops serve` (uploads, reruns, reads, plots, uplinks, approvals,
+    /// audit): fails on any 5xx, prints requests per second and p50/p99 per route.
+    Load(crate::load::LoadArgs),
 }
 
 #[derive(Args, Debug)]
@@ -235,6 +239,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Reconstruct(a) => reconstruct_files(&a)?,
         Command::Bench(b) => match b.what {
             BenchWhat::Accuracy(a) => crate::bench::accuracy(&a)?,
+            BenchWhat::Load(a) => crate::load::load(&a)?,
         },
         Command::Serve(a) => serve(a)?,
         Command::Healthcheck { addr } => healthcheck(&addr)?,

@@ -27,7 +27,7 @@ pub async fn seed(pool: &SqlitePool) -> anyhow::Result<Option<String>> {
         telemetry: sim.telemetry,
         frames: Vec::new(),
     };
-    let mut tx = pool.begin().await?;
+    let mut tx = crate::db::begin_write(pool).await?;
     let sat_id = crate::api::store_satellite(&mut tx, admin.id, &sat, &[tle])
         .await
         .map_err(|e| anyhow::anyhow!(e.0.detail))?;

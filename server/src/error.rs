@@ -102,6 +102,19 @@ impl ApiError {
             "the server failed; the request was not applied",
         )
     }
+    /// 503: SQLite's write lock could not be had within the busy timeout (or no connection was
+    /// free in time). Nothing was applied; the client may retry after `Retry-After` seconds.
+    pub fn busy(e: &sqlx::Error) -> Self {
+        tracing::debug!("database busy: {e}");
+        Self::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "Service busy",
+            format!(
+                "the database stayed busy for longer than {} s; the request was not applied, retry in {RETRY_AFTER_S} s",
+                crate::db::BUSY_TIMEOUT.as_secs()
+            ),
+        )
+    }
     pub fn field(mut self, field: impl Into<String>) -> Self {
         self.0.field = Some(field.into());
         self
@@ -147,20 +160,47 @@ pub fn from_json<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> ApiResult<T> {
     Ok(value)
 }
 
+/// Seconds a client is asked to wait before retrying a 503.
+pub const RETRY_AFTER_S: u64 = 2;
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let body = serde_json::to_vec(&*self.0).unwrap_or_default();
-        (
+        let mut response = (
             self.status,
             [(header::CONTENT_TYPE, "application/problem+json")],
             body,
         )
-            .into_response()
+            .into_response();
+        if self.status == StatusCode::SERVICE_UNAVAILABLE {
+            response
+                .headers_mut()
+                .insert(header::RETRY_AFTER, RETRY_AFTER_S.into());
+        }
+        response
     }
+}
+
+/// Logs every 503 with its route (method and path), so that a busy database shows in
+/// the log with where it hurt. Installed on the whole router.
+pub async fn log_unavailable(
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let method = request.method().clone();
+    let route = request.uri().path().to_string();
+    let response = next.run(request).await;
+    if response.status() == StatusCode::SERVICE_UNAVAILABLE {
+        tracing::warn!(%method, %route, "503: database busy beyond the busy timeout");
+    }
+    response
 }
 
 impl From<sqlx::Error> for ApiError {
     fn from(e: sqlx::Error) -> Self {
+        if crate::db::is_busy(&e) {
+            return Self::busy(&e);
+        }
         if let sqlx::Error::Database(d) = &e {
             if d.is_unique_violation() {
                 return Self::conflict(format!("already exists: {}", d.message()));

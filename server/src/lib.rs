@@ -11,6 +11,7 @@ pub mod demo;
 pub mod error;
 pub mod frames;
 pub mod ingest;
+pub mod load;
 pub mod plots;
 pub mod uplink;
 pub mod uplinks_api;
@@ -73,6 +74,7 @@ pub fn app(state: AppState) -> Router {
                 .url("/api/v1/openapi.json", api::ApiDoc::openapi()),
         )
         .fallback(|| async { error::ApiError::not_found("this path") })
+        .layer(axum::middleware::from_fn(error::log_unavailable))
         .layer(DefaultBodyLimit::max(limit))
         .with_state(state)
 }

@@ -339,7 +339,7 @@ pub async fn create_uplink(
     })?;
     let now_s = chrono::Utc::now().timestamp() as u32;
     let until = now_s.saturating_add((hours * 3600.0) as u32);
-    let mut tx = s.pool.begin().await?;
+    let mut tx = crate::db::begin_write(&s.pool).await?;
     // The write comes first so that concurrent requests queue on SQLite's write lock.
     let seq: i64 = sqlx::query_scalar(
         "UPDATE satellites SET uplink_seq = uplink_seq + 1 WHERE id = ? RETURNING uplink_seq",
@@ -457,7 +457,7 @@ async fn transition(
         ),
     };
     let user = caller.require(role)?;
-    let mut tx = s.pool.begin().await?;
+    let mut tx = crate::db::begin_write(&s.pool).await?;
     let row = sqlx::query("SELECT state, created_by FROM uplinks WHERE id = ?")
         .bind(id)
         .fetch_optional(&mut *tx)
@@ -576,7 +576,7 @@ pub async fn download(
             .field("format"))
         }
     };
-    let mut tx = s.pool.begin().await?;
+    let mut tx = crate::db::begin_write(&s.pool).await?;
     audit(
         &mut tx,
         Some(user),

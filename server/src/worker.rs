@@ -9,6 +9,9 @@ use sqlx::{Row, SqlitePool};
 use std::sync::Arc;
 use tokio::sync::{watch, Notify};
 
+/// The least time between two progress writes of one run.
+pub const PROGRESS_INTERVAL: std::time::Duration = std::time::Duration::from_millis(500);
+
 /// What a run was asked to do, stored with it.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct RunParams {
@@ -125,13 +128,19 @@ async fn execute(pool: &SqlitePool, c: &Claimed) -> Result<serde_json::Value, St
     let params: RunParams = serde_json::from_str(&c.params).map_err(|e| e.to_string())?;
     let (progress_tx, mut progress_rx) = tokio::sync::mpsc::unbounded_channel::<f64>();
     let job = tokio::task::spawn_blocking(move || {
+        // Progress goes to the database at most every PROGRESS_INTERVAL: each report is a write,
+        // and a worker that wrote on every callback would crowd API writes out of the lock.
+        let mut last: Option<std::time::Instant> = None;
         pipeline::run(
             &telemetry,
             &tle,
             &params.satellite,
             &params.options,
             &mut |p| {
-                let _ = progress_tx.send(p);
+                if last.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL) {
+                    last = Some(std::time::Instant::now());
+                    let _ = progress_tx.send(p);
+                }
             },
         )
     });
@@ -139,6 +148,7 @@ async fn execute(pool: &SqlitePool, c: &Claimed) -> Result<serde_json::Value, St
     let id = c.id;
     let reporter = tokio::spawn(async move {
         while let Some(p) = progress_rx.recv().await {
+            // One autocommit UPDATE: it holds the write lock only for itself.
             let _ = sqlx::query("UPDATE runs SET progress = ? WHERE id = ? AND status = 'running'")
                 .bind(p)
                 .bind(id)
@@ -160,40 +170,45 @@ pub async fn run_next(pool: &SqlitePool) -> sqlx::Result<bool> {
         return Ok(false);
     };
     let outcome = execute(pool, &c).await;
-    let mut tx = pool.begin().await?;
+    // A finished reconstruction is not thrown away on a busy database: when the write lock stays
+    // taken beyond the busy timeout, try again rather than leave the run `running`.
+    let mut attempt = 0;
+    loop {
+        match finish(pool, c.id, &outcome).await {
+            Err(e) if crate::db::is_busy(&e) && attempt < 5 => {
+                attempt += 1;
+                tracing::warn!("worker: storing run {} waits for the database: {e}", c.id);
+            }
+            other => return other.map(|()| true),
+        }
+    }
+}
+
+/// Stores a run's outcome and its audit entry in one write transaction.
+async fn finish(
+    pool: &SqlitePool,
+    id: i64,
+    outcome: &Result<serde_json::Value, String>,
+) -> sqlx::Result<()> {
+    let mut tx = crate::db::begin_write(pool).await?;
     match outcome {
         Ok(result) => {
-            sqlx::query("UPDATE runs SET status = 'succeeded', progress = 1, result = ?, error = NULL, finished_at = ? WHERE id = ?").bind(result.to_string()).bind(now()).bind(c.id).execute(&mut *tx).await?;
-            audit(
-                &mut tx,
-                None,
-                "run.succeeded",
-                &format!("run/{}", c.id),
-                None,
-            )
-            .await?;
+            sqlx::query("UPDATE runs SET status = 'succeeded', progress = 1, result = ?, error = NULL, finished_at = ? WHERE id = ?").bind(result.to_string()).bind(now()).bind(id).execute(&mut *tx).await?;
+            audit(&mut tx, None, "run.succeeded", &format!("run/{}", id), None).await?;
         }
         Err(e) => {
             sqlx::query(
                 "UPDATE runs SET status = 'failed', error = ?, finished_at = ? WHERE id = ?",
             )
-            .bind(&e)
+            .bind(e)
             .bind(now())
-            .bind(c.id)
+            .bind(id)
             .execute(&mut *tx)
             .await?;
-            audit(
-                &mut tx,
-                None,
-                "run.failed",
-                &format!("run/{}", c.id),
-                Some(&e),
-            )
-            .await?;
+            audit(&mut tx, None, "run.failed", &format!("run/{}", id), Some(e)).await?;
         }
     }
-    tx.commit().await?;
-    Ok(true)
+    tx.commit().await
 }
 
 /// Starts `n` workers. They wake on `notify` (new runs) or every few seconds, and stop when
