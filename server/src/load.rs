@@ -71,6 +71,10 @@ struct RouteStats {
     refused: u64,
 }
 
+fn fresh_stats() -> Vec<RouteStats> {
+    (0..ROUTES.len()).map(|_| RouteStats::default()).collect()
+}
+
 #[derive(Default)]
 struct Book {
     /// Accepted runs not yet seen finished.
@@ -528,7 +532,7 @@ async fn load_in(a: &LoadArgs, dir: &std::path::Path) -> Result<()> {
         csv,
         max_pending: a.max_pending_runs.max(1),
         book: Mutex::new(Book::default()),
-        stats: Mutex::new((0..ROUTES.len()).map(|_| RouteStats::default()).collect()),
+        stats: Mutex::new(fresh_stats()),
         failures: Mutex::new(Vec::new()),
         audit_after: AtomicU64::new(0),
     });
@@ -546,7 +550,7 @@ async fn load_in(a: &LoadArgs, dir: &std::path::Path) -> Result<()> {
         b.passes.push(setup_pass);
         b.succeeded.push(setup_run);
     }
-    *shared.stats.lock().unwrap() = (0..ROUTES.len()).map(|_| RouteStats::default()).collect();
+    *shared.stats.lock().unwrap() = fresh_stats();
 
     // The load.
     eprintln!(
@@ -563,7 +567,7 @@ async fn load_in(a: &LoadArgs, dir: &std::path::Path) -> Result<()> {
     }
     let elapsed = start.elapsed().as_secs_f64();
     // The figures are of the load alone, not of the drain's polling.
-    let stats = std::mem::take(&mut *shared.stats.lock().unwrap());
+    let stats = std::mem::replace(&mut *shared.stats.lock().unwrap(), fresh_stats());
 
     // Every accepted run finishes.
     let drain = Instant::now();
