@@ -110,7 +110,7 @@ impl ApiError {
             StatusCode::SERVICE_UNAVAILABLE,
             "Service busy",
             format!(
-                "the database stayed busy for longer than {} s; the request was not applied, retry in {RETRY_AFTER_S} s",
+                "the database is busy: the write lock could not be had in time (busy timeout {} s); nothing was applied, retry in {RETRY_AFTER_S} s",
                 crate::db::BUSY_TIMEOUT.as_secs()
             ),
         )

@@ -34,7 +34,7 @@ pub struct LoadArgs {
     pub pass_seconds: f64,
     /// Most accepted runs not yet seen finished; beyond it clients poll runs instead of queueing
     /// more, so that two workers can keep up and the drain stays short.
-    #[arg(long, default_value_t = 12)]
+    #[arg(long, default_value_t = 20)]
     pub max_pending_runs: usize,
     /// Deadline for the accepted runs to finish once the load stops [s].
     #[arg(long, default_value_t = 300)]
