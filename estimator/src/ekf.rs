@@ -38,6 +38,12 @@ pub struct Tuning {
     /// `persistent_gate` times in a row, which is a bias step, not a spike.
     pub gate_sigma: f64,
     pub persistent_gate: usize,
+    /// Mean-shift test: `T = Σ_axes n·ū²` of the normalised innovations `ν_i/√S_ii` over
+    /// `step_window` samples, χ²(3) for a white sequence; above this it is a bias step (a
+    /// constant offset in body axes, which an attitude error seen through the tumble is not).
+    /// It finds steps too small for the mean-NIS test when the attitude σ is a few tenths of
+    /// a degree.
+    pub shift_threshold: f64,
 }
 
 impl Default for Tuning {
@@ -54,6 +60,8 @@ impl Default for Tuning {
             step_sigma_nt: 1500.0,
             gate_sigma: 5.0,
             persistent_gate: 3,
+            // χ²(3) exceeds 35 with probability 1.1e-7.
+            shift_threshold: 35.0,
         }
     }
 }
@@ -118,6 +126,9 @@ pub struct Output {
     pub smoothed: Vec<Estimate>,
     /// Samples at which a bias step was detected.
     pub steps_detected: Vec<usize>,
+    /// The evidence of each: the mean-shift statistic `T` (infinite for a run of gated
+    /// readings).
+    pub step_scores: Vec<f64>,
     /// Magnetometer readings rejected by the innovation gate: (sample, axis).
     pub outliers: Vec<(usize, usize)>,
     /// Mean normalised innovation squared per used magnetometer axis (≈ 1 when the filter's
@@ -264,7 +275,10 @@ fn run<const N: usize>(
     });
     let mut steps: Vec<Step<N>> = Vec::with_capacity(pass.len());
     let mut nis_window: std::collections::VecDeque<f64> = std::collections::VecDeque::new();
+    let mut shift_window: std::collections::VecDeque<[Option<f64>; 3]> =
+        std::collections::VecDeque::new();
     let mut steps_detected = Vec::new();
+    let mut step_scores = Vec::new();
     let mut last_reopen: Option<usize> = None;
     let mut outliers = Vec::new();
     let mut gated_in_a_row = [0usize; 3];
@@ -364,6 +378,28 @@ fn run<const N: usize>(
             if nis_window.len() > tuning.step_window {
                 nis_window.pop_front();
             }
+            let mut u = [None; 3];
+            for &i in &used {
+                let g = tuning.gate_sigma;
+                u[i] = Some((innovation[i] / s_diag(&p, i).sqrt()).clamp(-g, g));
+            }
+            shift_window.push_back(u);
+            if shift_window.len() > tuning.step_window {
+                shift_window.pop_front();
+            }
+            let shift: f64 = (0..3)
+                .map(|i| {
+                    let (sum, n) = shift_window
+                        .iter()
+                        .filter_map(|w| w[i])
+                        .fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+                    if n == 0 {
+                        0.0
+                    } else {
+                        sum * sum / n as f64
+                    }
+                })
+                .sum();
             let mean_nis = nis_window.iter().sum::<f64>() / nis_window.len() as f64;
             // A step is told apart from the attitude transient only once the attitude has
             // converged (σ below 1°), and not again right after a reopening.
@@ -371,7 +407,7 @@ fn run<const N: usize>(
             let settled = attitude_sigma < 1f64.to_radians()
                 && last_reopen.is_none_or(|r| k > r + 3 * tuning.step_window);
             let windowed_step = nis_window.len() == tuning.step_window
-                && mean_nis > tuning.step_threshold
+                && (mean_nis > tuning.step_threshold || shift > tuning.shift_threshold)
                 && settled;
             // The same axis gated several samples in a row is a step too large for the window
             // test to wait for (a spike is a single sample).
@@ -395,8 +431,10 @@ fn run<const N: usize>(
                     .max(last_reopen.map_or(1, |r| r + 1))
                     .max(1);
                 steps_detected.push(k);
+                step_scores.push(if persistent { f64::INFINITY } else { shift });
                 last_reopen = Some(k);
                 nis_window.clear();
+                shift_window.clear();
                 gated_in_a_row = [0; 3];
                 steps.truncate(onset);
                 let back = steps.last_mut().expect("onset ≥ 1 leaves a sample");
@@ -485,6 +523,7 @@ fn run<const N: usize>(
         filtered,
         smoothed,
         steps_detected,
+        step_scores,
         outliers,
         mean_nis: nis_log.iter().map(|(_, v)| v).sum::<f64>() / nis_log.len().max(1) as f64,
     })

@@ -271,9 +271,10 @@ pub struct EkfReport {
 /// Readings set aside as outliers, by the stage that found them.
 #[derive(Debug, Clone, Serialize, Deserialize, Default)]
 pub struct OutlierReport {
-    /// Distinct readings (sample, axis) set aside by any stage.
+    /// Distinct readings (sample, axis) left out of the final estimates.
     pub count: usize,
-    /// Samples the scalar calibration rejected (all three axes).
+    /// Samples the scalar calibration rejected (kept out of the batch's search only; the
+    /// batch then judges each of their axes again).
     pub calibration: usize,
     /// Axis readings the batch excluded beyond its 5σ residual test.
     pub batch: usize,
@@ -405,20 +406,35 @@ pub fn run(
     progress(0.05);
     let mut c = chain(&pass, satellite, options, &[])?;
     progress(0.6);
-    // More than a few "steps" in one pass are a model failure, not steps: that run is
-    // reported as it is (the gate refuses it) rather than fitted with a staircase.
-    if (1..=MAX_BIAS_STEPS).contains(&c.ekf.steps_detected.len()) {
-        // The detection comes a little after the step: start the time search half a
-        // window earlier.
-        let at: Vec<usize> = c
+    // A step the filter found is not in the first chain's model (a constant bias), which bends
+    // to absorb it and then shows false steps of its own: add the strongest new detection,
+    // run the chain again with it, and repeat while new ones appear (at most
+    // MAX_BIAS_STEPS). The detection comes a little after the step: the time search starts
+    // half a window earlier.
+    let mut steps: Vec<usize> = Vec::new();
+    for _ in 0..MAX_BIAS_STEPS {
+        let strongest = c
             .ekf
             .steps_detected
             .iter()
-            .map(|k| k.saturating_sub(Tuning::default().step_window / 2))
+            .zip(&c.ekf.step_scores)
+            .map(|(k, score)| (k.saturating_sub(Tuning::default().step_window / 2), *score))
+            .filter(|(k, _)| steps.iter().all(|s| s.abs_diff(*k) > 120))
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        let Some((k, _)) = strongest else { break };
+        let mut next = steps.clone();
+        next.push(k);
+        next.sort_unstable();
+        let Ok(with_step) = chain(&pass, satellite, options, &next) else {
+            break;
+        };
+        steps = with_step
+            .batch
+            .bias_steps
+            .iter()
+            .map(|s| s.at_sample)
             .collect();
-        if let Ok(with_steps) = chain(&pass, satellite, options, &at) {
-            c = with_steps;
-        }
+        c = with_step;
     }
     progress(0.95);
     Ok(report(
@@ -702,13 +718,10 @@ fn report(
         .parameter_names
         .iter()
         .position(|n| n == "coupling_xx_nT_per_Am2");
-    // Outliers, each reading once, by the first stage that set it aside.
+    // Outliers: the batch judges every reading again against its final model (including the
+    // samples the scalar calibration set aside), so what stays out is the batch's set plus
+    // what the filters' gate rejected besides.
     let mut seen = std::collections::BTreeMap::<(usize, usize), &str>::new();
-    for k in calibration_outliers {
-        for a in 0..3 {
-            seen.entry((*k, a)).or_insert("calibration");
-        }
-    }
     for r in &batch.outliers {
         seen.entry(*r).or_insert("batch");
     }

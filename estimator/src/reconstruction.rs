@@ -745,9 +745,24 @@ impl Batch<'_> {
     }
 }
 
-impl Problem for Batch<'_> {
-    fn linearize(&mut self, x: &DVector<f64>) -> Result<Normal> {
+impl Batch<'_> {
+    /// The normal equations at `x`, with the trajectory and sensitivities they came from.
+    fn linearize_with_trajectory(
+        &self,
+        x: &DVector<f64>,
+    ) -> Result<(Normal, Params, Vec<AttitudeState>, Vec<Sens>)> {
         let (p, states, sens) = self.trajectory(x, true)?;
+        let normal = self.normal_from(x, &p, &states, &sens);
+        Ok((normal, p, states, sens))
+    }
+
+    fn normal_from(
+        &self,
+        x: &DVector<f64>,
+        p: &Params,
+        states: &[AttitudeState],
+        sens: &[Sens],
+    ) -> Normal {
         let n = self.n_params();
         let mut jtj = DMatrix::zeros(n, n);
         let mut jtr = DVector::zeros(n);
@@ -757,17 +772,26 @@ impl Problem for Batch<'_> {
                 continue;
             };
             let b_body = attitude_matrix(&states[k].q) * self.pass.samples[k].b_orb_nt;
-            let r = meas - self.predicted(&p, &states[k], k);
+            let r = meas - self.predicted(p, &states[k], k);
             let h = self.jacobian_row(k, &b_body, &sens[k], &self.pass.dipole_during_am2(k));
-            // r = meas − h(ξ): ∂r/∂ξ = −H; each axis weighted by its Huber weight.
-            for axis in (0..3).filter(|a| self.mask[k][*a]) {
-                let (w, c) = self.robust(r[axis]);
-                let row = h.row(axis);
-                jtj += row.transpose() * row * w;
-                jtr -= row.transpose() * (w * r[axis]);
-                cost += c;
-                residuals += 1;
+            // r = meas − h(ξ): ∂r/∂ξ = −H; each axis weighted by its Huber weight (zero where
+            // masked), accumulated in place as JᵀWJ and JᵀWr.
+            let mut hw = h.clone();
+            let mut rw = Vector3::zeros();
+            for axis in 0..3 {
+                let w = if self.mask[k][axis] {
+                    let (w, c) = self.robust(r[axis]);
+                    cost += c;
+                    residuals += 1;
+                    w
+                } else {
+                    0.0
+                };
+                hw.row_mut(axis).scale_mut(w);
+                rw[axis] = r[axis];
             }
+            jtj.gemm_tr(1.0, &hw, &h, 1.0);
+            jtr.gemv_tr(-1.0, &hw, &rw, 1.0);
         }
         for i in 9..n {
             let w = self.prior_weight(i);
@@ -775,12 +799,18 @@ impl Problem for Batch<'_> {
             jtr[i] += w * x[i];
         }
         cost += self.prior_cost(x);
-        Ok(Normal {
+        Normal {
             cost,
             jtj,
             jtr,
             residuals,
-        })
+        }
+    }
+}
+
+impl Problem for Batch<'_> {
+    fn linearize(&mut self, x: &DVector<f64>) -> Result<Normal> {
+        Ok(self.linearize_with_trajectory(x)?.0)
     }
 
     fn cost(&mut self, x: &DVector<f64>) -> Result<f64> {
@@ -1221,7 +1251,13 @@ pub fn reconstruct(
             step_at: &steps_at[..extras.bias_steps],
             coupling_fixed: c0,
         };
-        let Ok(sol) = solve(&mut problem, x.clone(), &settings) else {
+        // A start that needs more than this many iterations to follow a longer window has lost
+        // the motion; the whole-pass fit gets the full budget.
+        let budget = Settings {
+            max_iterations: if window == pass.len() { 40 } else { 15 },
+            ..settings
+        };
+        let Ok(sol) = solve(&mut problem, x.clone(), &budget) else {
             return Stage {
                 q: stage.q,
                 x,
@@ -1275,16 +1311,36 @@ pub fn reconstruct(
     };
     let mut complete: Option<Stage> = None;
     let mut lost: Vec<Stage> = Vec::new();
-    for (_, q, x, sol, rms_nt) in candidates.into_iter().take(3) {
-        let start = Stage {
+    let starts: Vec<Stage> = candidates
+        .into_iter()
+        .take(3)
+        .map(|(_, q, x, sol, rms_nt)| Stage {
             q,
             x,
             extras: start_extras,
             window: first_window,
             rms_nt,
             solution: Some(sol),
-        };
-        let stage = grow(start, true);
+        })
+        .collect();
+    // The two best starts grow side by side (one core each): when the first has lost the
+    // motion the second is ready; the third only if neither reaches the end.
+    let mut grown: Vec<Stage> = Vec::new();
+    let mut rest = starts.into_iter();
+    let pair: Vec<Stage> = rest.by_ref().take(2).collect();
+    std::thread::scope(|s| {
+        let handles: Vec<_> = pair
+            .into_iter()
+            .map(|st| s.spawn(|| grow(st, true)))
+            .collect();
+        for h in handles {
+            if let Ok(st) = h.join() {
+                grown.push(st);
+            }
+        }
+    });
+    let mut pending = grown.into_iter().chain(std::iter::from_fn(|| rest.next().map(|st| grow(st, true))));
+    for stage in pending.by_ref() {
         if stage.window < pass.len() || stage.solution.is_none() {
             lost.push(stage);
             continue;
@@ -1300,6 +1356,7 @@ pub fn reconstruct(
             break;
         }
     }
+    drop(pending);
     // No start reached the end at the noise level: carry the one that went furthest with the
     // smallest residual to the end regardless, and report what it gives.
     let best = match complete {
@@ -1325,8 +1382,13 @@ pub fn reconstruct(
         q: mut q_ref,
         mut x,
         mut extras,
+        window,
+        solution,
         ..
     } = best;
+    let mut full_fit = solution
+        .filter(|_| window == pass.len())
+        .map(|s| (s.termination, s.iterations));
 
     // The problem over the whole pass, robust while the extras are decided.
     let full = |q_ref: Quat, extras: Extras| Batch {
@@ -1369,6 +1431,7 @@ pub fn reconstruct(
         extras = keep;
         let mut problem = full(q_ref, extras);
         let sol = solve(&mut problem, x.clone(), &settings)?;
+        full_fit = Some((sol.termination, sol.iterations));
         q_ref = problem.decode(&sol.x).q0;
         x = sol.x.clone();
         x.rows_mut(0, 3).fill(0.0);
@@ -1382,6 +1445,7 @@ pub fn reconstruct(
             noise_nt,
             settings,
             coupling_fixed: c0,
+            converged: full_fit,
         },
         mask,
         q_ref,
@@ -1399,6 +1463,8 @@ struct Context<'a> {
     noise_nt: f64,
     settings: Settings,
     coupling_fixed: Matrix3<f64>,
+    /// How the robust fit over the whole pass ended, when it did.
+    converged: Option<(Termination, usize)>,
 }
 
 /// The last stages over the whole pass: outlier screening, the plain least-squares fit on the
@@ -1432,6 +1498,7 @@ fn finish(
     .residuals(&x)?;
     // Every reading is judged again against the final model, axis by axis, including those
     // set aside upstream (a scalar test cannot tell which axis was hit).
+    let searched = mask.clone();
     for (k, r) in residuals.iter().enumerate() {
         let Some(r) = r else { continue };
         for a in 0..3 {
@@ -1453,17 +1520,22 @@ fn finish(
         step_at,
         coupling_fixed: ctx.coupling_fixed,
     };
-    let sol = {
+    // Plain least squares on the inliers. Where the screen changed nothing the robust
+    // solution is already it (Huber only reweights the few readings beyond 3σ, well inside
+    // the noise of the estimate), so the refit is skipped.
+    let (termination, iterations) = if mask == searched && ctx.converged.is_some() {
+        ctx.converged.expect("checked")
+    } else {
         let mut problem = plain(q_ref);
         let sol = solve(&mut problem, x.clone(), &settings)?;
         q_ref = problem.decode(&sol.x).q0;
         x = sol.x.clone();
         x.rows_mut(0, 3).fill(0.0);
-        sol
+        (sol.termination, sol.iterations)
     };
     // Final linearisation at the solution for covariances and series.
-    let mut problem = plain(q_ref);
-    let normal = problem.linearize(&x)?;
+    let problem = plain(q_ref);
+    let (normal, p, states, sens) = problem.linearize_with_trajectory(&x)?;
     let n = problem.n_params();
     let dof = (normal.residuals as f64 - n as f64).max(1.0);
     let sigma2 = normal.cost / dof;
@@ -1471,7 +1543,6 @@ fn finish(
         what: "attitude motion",
         reason: "the information matrix of the batch is singular".into(),
     })?;
-    let (p, states, sens) = problem.trajectory(&x, true)?;
     let mut att_sigma = Vec::with_capacity(states.len());
     let mut omega_cov = Vec::with_capacity(states.len());
     let mut mean_sens = DMatrix::zeros(3, n);
@@ -1525,9 +1596,9 @@ fn finish(
     let final_cov = &sel * &cov * sel.transpose();
 
     Ok(BatchResult {
-        converged: sol.termination.converged(),
-        termination: sol.termination,
-        iterations: sol.iterations,
+        converged: termination.converged(),
+        termination,
+        iterations,
         q0: canonical(&p.q0),
         omega0_abs_rad_s: p.omega0_rad_s,
         mag_bias_nt: p.bias_nt,
@@ -1596,6 +1667,7 @@ pub fn refit_with_bias_steps(
     };
     let mask = pass.mag_inlier.clone();
     let mut q_ref = previous.q0;
+    let mut last_fit = None;
     for round in 0..2 {
         let mut problem = Batch {
             pass,
@@ -1610,6 +1682,7 @@ pub fn refit_with_bias_steps(
             coupling_fixed: previous.coupling_fixed,
         };
         let sol = solve(&mut problem, x.clone(), &settings)?;
+        last_fit = Some((sol.termination, sol.iterations));
         q_ref = problem.decode(&sol.x).q0;
         x = sol.x.clone();
         x.rows_mut(0, 3).fill(0.0);
@@ -1680,6 +1753,7 @@ pub fn refit_with_bias_steps(
             noise_nt: previous.noise_nt,
             settings,
             coupling_fixed: previous.coupling_fixed,
+            converged: last_fit,
         },
         mask,
         q_ref,
