@@ -108,6 +108,9 @@ pub const MAX_ATTITUDE_STARTS: usize = 72;
 /// Most bias steps the chain models in one pass.
 pub const MAX_BIAS_STEPS: usize = 2;
 
+/// A modelled step must exceed this many σ on some axis, or it is dropped as a false alarm.
+pub const STEP_SIGNIFICANCE: f64 = 5.0;
+
 fn yes() -> bool {
     true
 }
@@ -412,7 +415,14 @@ pub fn run(
     // MAX_BIAS_STEPS). The detection comes a little after the step: the time search starts
     // half a window earlier.
     let mut steps: Vec<usize> = Vec::new();
-    for _ in 0..MAX_BIAS_STEPS {
+    // A batch far from the noise has lost the motion (the gate refuses it); its "steps" are
+    // that failure, not the bias.
+    let rounds = if c.batch.residual_rms_nt < 2.0 * satellite.mag_noise_nt {
+        MAX_BIAS_STEPS
+    } else {
+        0
+    };
+    for _ in 0..rounds {
         let strongest = c
             .ekf
             .steps_detected
@@ -428,6 +438,17 @@ pub fn run(
         let Ok(with_step) = chain(&pass, satellite, options, &next) else {
             break;
         };
+        // A step the batch finds no bigger than its noise was a false alarm of the first
+        // model: keep the chain without it.
+        let spurious = with_step.batch.bias_steps.iter().any(|st| {
+            (0..3)
+                .map(|i| st.delta_nt[i].abs() / st.delta_sigma_nt[i].max(1e-9))
+                .fold(0.0, f64::max)
+                < STEP_SIGNIFICANCE
+        });
+        if spurious {
+            break;
+        }
         steps = with_step
             .batch
             .bias_steps

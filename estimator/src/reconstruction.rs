@@ -523,6 +523,8 @@ pub const COUPLING_PRIOR_NT_PER_AM2: f64 = 3e5;
 /// and excluded from the final fit [σ].
 pub const HUBER_K: f64 = 3.0;
 pub const OUTLIER_SIGMA: f64 = 5.0;
+/// The extras join the search once the window reaches this long [s].
+const EXTRAS_FROM_S: f64 = 50.0;
 
 /// Decoded parameter vector.
 struct Params {
@@ -1043,7 +1045,7 @@ fn torque_noise_density(
 
 /// Initial rate: with a gyro, `Ω ≈ ω_gyro − Δω` where `B × Δω = B × ω_gyro − Ḃ` is solved over the
 /// pass; without, `ω` from `Ḃ_B = B_B × ω` over the first samples.
-fn rate_guess(pass: &Pass, bias: &Vector3<f64>) -> Option<Vector3<f64>> {
+fn rate_guess(pass: &Pass, bias: &Vector3<f64>) -> Option<(Vector3<f64>, Option<Vector3<f64>>)> {
     let b = |k: usize| pass.mag_nt[k].map(|m| m - bias);
     let n = pass.len();
     let mut ata = Matrix3::zeros();
@@ -1072,16 +1074,91 @@ fn rate_guess(pass: &Pass, bias: &Vector3<f64>) -> Option<Vector3<f64>> {
             used_early += 1;
         }
     }
+    let gyro_bias = pass
+        .gyro_dps
+        .iter()
+        .any(Option::is_some)
+        .then(|| ata.cholesky().map(|c| c.solve(&atz)))
+        .flatten();
     let with_gyro = pass
         .gyro_dps
         .iter()
         .take(5)
         .find_map(|g| *g)
-        .and_then(|g0| {
-            let bias = ata.cholesky()?.solve(&atz);
-            Some(g0.map(f64::to_radians) - bias)
+        .and_then(|g0| Some(g0.map(f64::to_radians) - gyro_bias?));
+    with_gyro
+        .or_else(|| early_ata.cholesky().map(|c| c.solve(&early_atz)))
+        .map(|w| (w, gyro_bias))
+}
+
+/// A first inertia estimate from the gyro, for where the inertia joins the search: Euler's
+/// equations `J·Ω̇ + Ω×(J·Ω) = m×B` are linear in the shape (and, with a dipole, scale)
+/// parameters `p` of `J(p)`, so `Σ_k |J(p)·Ω̇_k + Ω_k×(J(p)·Ω_k) − m_k×B_k|²` is minimised by
+/// one linear solve. `Ω = ω_gyro − Δω` smoothed over ±5 s, `Ω̇` by central differences over
+/// ±5 s. Near-axisymmetric nominal inertias need it: there a 10 % error in the transverse
+/// ratio changes the motion's character within minutes, and the search from `p = 0` can
+/// settle in the wrong basin.
+fn inertia_guess(
+    pass: &Pass,
+    model: &InertiaModel,
+    gyro_bias_rad_s: &Vector3<f64>,
+    mag_bias_nt: &Vector3<f64>,
+    with_scale: bool,
+) -> Option<[f64; 6]> {
+    let omega: Vec<Option<Vector3<f64>>> = pass
+        .gyro_dps
+        .iter()
+        .map(|g| g.map(|g| g.map(f64::to_radians) - gyro_bias_rad_s))
+        .collect();
+    let n = pass.len();
+    let half = 5usize;
+    let smooth = |k: usize| -> Option<Vector3<f64>> {
+        let (a, b) = (k.checked_sub(half)?, k + half);
+        if b >= n || pass.t_s[b] - pass.t_s[a] > 2.5 * half as f64 {
+            return None;
+        }
+        let mut sum = Vector3::zeros();
+        for w in &omega[a..=b] {
+            sum += (*w)?;
+        }
+        Some(sum / (2 * half + 1) as f64)
+    };
+    let cols = if with_scale { 6 } else { 5 };
+    let mut ata = nalgebra::DMatrix::<f64>::zeros(cols, cols);
+    let mut atb = nalgebra::DVector::<f64>::zeros(cols);
+    let mut used = 0;
+    let j0 = model.nominal;
+    for k in (2 * half..n.saturating_sub(2 * half)).step_by(3) {
+        let (Some(w0), Some(wm), Some(wp)) = (smooth(k), smooth(k - half), smooth(k + half)) else {
+            continue;
+        };
+        let wdot = (wp - wm) / (pass.t_s[k + half] - pass.t_s[k - half]);
+        let torque = match pass.mag_nt[k] {
+            Some(b) => pass.dipole_during_am2(k).cross(&((b - mag_bias_nt) * 1e-9)),
+            None => Vector3::zeros(),
+        };
+        let e0 = j0 * wdot + w0.cross(&(j0 * w0)) - torque;
+        let g = nalgebra::DMatrix::<f64>::from_fn(3, cols, |r, c| {
+            let e = &model.basis[c];
+            (e * wdot + w0.cross(&(e * w0)))[r]
         });
-    with_gyro.or_else(|| early_ata.cholesky().map(|c| c.solve(&early_atz)))
+        ata += g.transpose() * &g;
+        atb -= g.transpose() * nalgebra::DVector::from_column_slice(e0.as_slice());
+        used += 1;
+    }
+    if used < 100 {
+        return None;
+    }
+    let p = ata.cholesky()?.solve(&atb);
+    let mut out = [0.0; 6];
+    for (i, v) in p.iter().enumerate() {
+        // Far outside the prior is a failed guess, not an inertia.
+        if !(v.is_finite() && v.abs() < 2.0 * INERTIA_PRIOR) {
+            return None;
+        }
+        out[i] = *v;
+    }
+    Some(out)
 }
 
 /// Attitudes that map the first measured field direction onto the model one, spread over the
@@ -1127,10 +1204,24 @@ pub fn reconstruct(
     }
     let inertia = InertiaModel::new(*nominal_inertia);
     let bias0 = calibration.bias_nt;
-    let omega0 = rate_guess(pass, &bias0).ok_or(Error::NotObservable {
+    let (omega0, gyro_bias0) = rate_guess(pass, &bias0).ok_or(Error::NotObservable {
         what: "angular velocity",
         reason: "the field direction does not change in the first samples".into(),
     })?;
+    let p_guess = gyro_bias0
+        .filter(|_| options.extras.inertia)
+        .and_then(|b| inertia_guess(pass, &inertia, &b, &bias0, options.extras.has_scale()))
+        .unwrap_or([0.0; 6]);
+    // The search runs on the gyro's inertia estimate where there is one (the prior of the
+    // inertia parameters is then centred on it).
+    let inertia = if p_guess == [0.0; 6] {
+        inertia
+    } else {
+        match Inertia::new(inertia.tensor(&p_guess)) {
+            Ok(j) => InertiaModel::new(j.j_kgm2),
+            Err(_) => inertia,
+        }
+    };
     let mask = pass.mag_inlier.clone();
     let mut steps_at: Vec<usize> = options
         .bias_steps_at
@@ -1214,7 +1305,7 @@ pub fn reconstruct(
             bias_steps: 0,
             ..extras
         };
-        if pass.t_s[window - 1] >= 100.0 && without_steps != options.extras {
+        if pass.t_s[window - 1] >= EXTRAS_FROM_S && without_steps != options.extras {
             let to = Extras {
                 bias_steps: extras.bias_steps,
                 ..options.extras
@@ -1293,7 +1384,9 @@ pub fn reconstruct(
                 .min(pass.len());
             let next = attempt(&stage, window);
             let ok = next.solution.is_some() && next.rms_nt <= 1.5 * noise_nt;
-            if !ok && factor > 1.25 {
+            // Shorter steps only while the start may still be on the motion; a start carried to
+            // the end regardless takes plain doublings.
+            if !ok && give_up && factor > 1.25 {
                 factor = factor.sqrt();
                 continue;
             }
@@ -1339,7 +1432,9 @@ pub fn reconstruct(
             }
         }
     });
-    let mut pending = grown.into_iter().chain(std::iter::from_fn(|| rest.next().map(|st| grow(st, true))));
+    let mut pending = grown
+        .into_iter()
+        .chain(std::iter::from_fn(|| rest.next().map(|st| grow(st, true))));
     for stage in pending.by_ref() {
         if stage.window < pass.len() || stage.solution.is_none() {
             lost.push(stage);

@@ -421,6 +421,44 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
     })
 }
 
+/// Puts the model errors a real CubeSat has into a scenario, drawn from `rng`: the true
+/// inertia off by 5–10 % per axis (`D·J·D`, `D` diagonal) with products of inertia up to
+/// 0.1e-3 kg·m² besides the nominal one, a residual dipole of 2–5 mA·m² in a random direction,
+/// and magnetometer scale errors up to 1 % with non-orthogonality up to 0.5 %. The ranges are
+/// those of the project's accuracy targets (`docs/accuracy.md`).
+pub fn add_model_errors(sc: &mut Scenario, rng: &mut impl Rng) {
+    let j = Matrix3::from_fn(|i, k| sc.inertia_kgm2[i][k]);
+    let d = Matrix3::from_diagonal(&Vector3::from_fn(|_, _| {
+        let sign: f64 = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        (1.0 + sign * rng.random_range(0.05..0.10)).sqrt()
+    }));
+    let mut jt = d * j * d;
+    for (r, c) in [(0, 2), (1, 2)] {
+        let v = rng.random_range(-0.1e-3..0.1e-3);
+        jt[(r, c)] += v;
+        jt[(c, r)] += v;
+    }
+    sc.true_inertia_kgm2 = Some(std::array::from_fn(|r| std::array::from_fn(|c| jt[(r, c)])));
+    let dir = Vector3::new(
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+    )
+    .normalize();
+    let m = dir * rng.random_range(0.002..0.005);
+    sc.residual_dipole_am2 = Some([m.x, m.y, m.z]);
+    let mut s = [[0.0; 3]; 3];
+    for (r, row) in s.iter_mut().enumerate() {
+        row[r] = rng.random_range(-0.01..0.01);
+    }
+    for (r, c) in [(0, 1), (0, 2), (1, 2)] {
+        let v = rng.random_range(-0.005..0.005);
+        s[r][c] = v;
+        s[c][r] = v;
+    }
+    sc.mag_scale_error = Some(s);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -184,31 +184,7 @@ fn exact_run(sc: &Scenario) -> Result<Run> {
 }
 
 fn model_error_run(mut sc: Scenario, rng: &mut ChaCha8Rng) -> Result<Run> {
-    let j = Matrix3::from_fn(|i, k| sc.inertia_kgm2[i][k]);
-    let d = Matrix3::from_diagonal(&Vector3::from_fn(|_, _| {
-        let sign: f64 = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-        (1.0 + sign * rng.random_range(0.05..0.10)).sqrt()
-    }));
-    let jt = d * j * d;
-    sc.true_inertia_kgm2 = Some(std::array::from_fn(|r| std::array::from_fn(|c| jt[(r, c)])));
-    let dir = Vector3::new(
-        rng.random_range(-1.0..1.0),
-        rng.random_range(-1.0..1.0),
-        rng.random_range(-1.0..1.0),
-    )
-    .normalize();
-    let m = dir * rng.random_range(0.002..0.005);
-    sc.residual_dipole_am2 = Some([m.x, m.y, m.z]);
-    let mut s = [[0.0; 3]; 3];
-    for (r, row) in s.iter_mut().enumerate() {
-        row[r] = rng.random_range(-0.01..0.01);
-    }
-    for (r, c) in [(0, 1), (0, 2), (1, 2)] {
-        let v = rng.random_range(-0.005..0.005);
-        s[r][c] = v;
-        s[c][r] = v;
-    }
-    sc.mag_scale_error = Some(s);
+    estimator::sim::add_model_errors(&mut sc, rng);
     let sim = simulate(&sc)?;
     let t = Instant::now();
     let replay = sc.clone();
@@ -579,40 +555,6 @@ struct TrustRun {
     error: Option<String>,
 }
 
-fn model_errors(sc: &mut Scenario, rng: &mut ChaCha8Rng) {
-    let j = Matrix3::from_fn(|i, k| sc.inertia_kgm2[i][k]);
-    let d = Matrix3::from_diagonal(&Vector3::from_fn(|_, _| {
-        let sign: f64 = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-        (1.0 + sign * rng.random_range(0.05..0.10)).sqrt()
-    }));
-    let mut jt = d * j * d;
-    // Small products of inertia besides the nominal one.
-    for (r, c) in [(0, 2), (1, 2)] {
-        let v = rng.random_range(-0.1e-3..0.1e-3);
-        jt[(r, c)] += v;
-        jt[(c, r)] += v;
-    }
-    sc.true_inertia_kgm2 = Some(std::array::from_fn(|r| std::array::from_fn(|c| jt[(r, c)])));
-    let dir = Vector3::new(
-        rng.random_range(-1.0..1.0),
-        rng.random_range(-1.0..1.0),
-        rng.random_range(-1.0..1.0),
-    )
-    .normalize();
-    let m = dir * rng.random_range(0.002..0.005);
-    sc.residual_dipole_am2 = Some([m.x, m.y, m.z]);
-    let mut s = [[0.0; 3]; 3];
-    for (r, row) in s.iter_mut().enumerate() {
-        row[r] = rng.random_range(-0.01..0.01);
-    }
-    for (r, c) in [(0, 1), (0, 2), (1, 2)] {
-        let v = rng.random_range(-0.005..0.005);
-        s[r][c] = v;
-        s[c][r] = v;
-    }
-    sc.mag_scale_error = Some(s);
-}
-
 fn run_chain(sc: &Scenario) -> Result<(estimator::sim::Simulation, pipeline::Report)> {
     let sim = simulate(sc)?;
     let report = pipeline::run(
@@ -639,7 +581,7 @@ fn bias_error(b: [f64; 3], sim: &estimator::sim::Simulation, k: usize) -> f64 {
 
 fn trust_run(sc: Scenario, rng: &mut ChaCha8Rng) -> Result<TrustRun> {
     let mut sc = sc;
-    model_errors(&mut sc, rng);
+    estimator::sim::add_model_errors(&mut sc, rng);
     let mut out = TrustRun {
         rate_dps: Vector3::from(sc.omega_rel0_dps).norm(),
         ..TrustRun::default()
