@@ -126,8 +126,7 @@ pub struct Output {
     pub smoothed: Vec<Estimate>,
     /// Samples at which a bias step was detected.
     pub steps_detected: Vec<usize>,
-    /// The evidence of each: the mean-shift statistic `T` (infinite for a run of gated
-    /// readings).
+    /// The evidence of each: the mean-shift statistic `T` at the detection.
     pub step_scores: Vec<f64>,
     /// Magnetometer readings rejected by the innovation gate: (sample, axis).
     pub outliers: Vec<(usize, usize)>,
@@ -431,7 +430,7 @@ fn run<const N: usize>(
                     .max(last_reopen.map_or(1, |r| r + 1))
                     .max(1);
                 steps_detected.push(k);
-                step_scores.push(if persistent { f64::INFINITY } else { shift });
+                step_scores.push(shift);
                 last_reopen = Some(k);
                 nis_window.clear();
                 shift_window.clear();

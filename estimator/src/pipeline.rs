@@ -435,19 +435,28 @@ pub fn run(
         let mut next = steps.clone();
         next.push(k);
         next.sort_unstable();
-        let Ok(with_step) = chain(&pass, satellite, options, &next) else {
+        let Ok(mut with_step) = chain(&pass, satellite, options, &next) else {
             break;
         };
-        // A step the batch finds no bigger than its noise was a false alarm of the first
-        // model: keep the chain without it.
-        let spurious = with_step.batch.bias_steps.iter().any(|st| {
-            (0..3)
-                .map(|i| st.delta_nt[i].abs() / st.delta_sigma_nt[i].max(1e-9))
-                .fold(0.0, f64::max)
-                < STEP_SIGNIFICANCE
-        });
-        if spurious {
-            break;
+        // A step the batch finds no bigger than its noise was a false alarm of an earlier,
+        // bent model: drop it and run the chain once more without it.
+        let significant: Vec<usize> = with_step
+            .batch
+            .bias_steps
+            .iter()
+            .filter(|st| {
+                (0..3)
+                    .map(|i| st.delta_nt[i].abs() / st.delta_sigma_nt[i].max(1e-9))
+                    .fold(0.0, f64::max)
+                    >= STEP_SIGNIFICANCE
+            })
+            .map(|st| st.at_sample)
+            .collect();
+        if significant.len() < with_step.batch.bias_steps.len() {
+            match chain(&pass, satellite, options, &significant) {
+                Ok(pruned) => with_step = pruned,
+                Err(_) => break,
+            }
         }
         steps = with_step
             .batch
