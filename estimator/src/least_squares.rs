@@ -48,10 +48,14 @@ pub enum Termination {
 }
 
 impl Termination {
+    /// Whether `x` is a minimum. `NoDescent` counts: after 30 damping increases the step is a
+    /// vanishing steepest-descent step, which lowers the cost at any non-stationary point, so
+    /// failing to is a minimum to the cost's numerical precision (a refit started at the
+    /// solution, or the propagation's own tolerance, ends this way).
     pub fn converged(self) -> bool {
         matches!(
             self,
-            Self::CostConverged | Self::StepConverged | Self::GradientConverged
+            Self::CostConverged | Self::StepConverged | Self::GradientConverged | Self::NoDescent
         )
     }
 

@@ -407,7 +407,7 @@ pub fn run(
     options.validate()?;
     let pass = Pass::new(telemetry, tle)?;
     progress(0.05);
-    let mut c = chain(&pass, satellite, options, &[])?;
+    let mut c = chain(&pass, satellite, options, &[], None)?;
     progress(0.6);
     // A step the filter found is not in the first chain's model (a constant bias), which bends
     // to absorb it and then shows false steps of its own: add the strongest new detection,
@@ -435,7 +435,37 @@ pub fn run(
         let mut next = steps.clone();
         next.push(k);
         next.sort_unstable();
-        let Ok(mut with_step) = chain(&pass, satellite, options, &next) else {
+        // The whole search again with the step in the model; where that loses the motion, a
+        // refit from the chain before. The rerun must explain the data better than it.
+        let mut why = Vec::new();
+        let mut better = |what: &str, r: Result<Chain>| match r {
+            Ok(n) if n.batch.residual_rms_nt < c.batch.residual_rms_nt => Some(n),
+            Ok(n) => {
+                why.push(format!(
+                    "{what}: residual {:.0} nT, not below {:.0} nT",
+                    n.batch.residual_rms_nt, c.batch.residual_rms_nt
+                ));
+                None
+            }
+            Err(e) => {
+                why.push(format!("{what}: {e}"));
+                None
+            }
+        };
+        let searched = chain(&pass, satellite, options, &next, None);
+        let found = better("search", searched).or_else(|| {
+            let refit = chain(&pass, satellite, options, &next, Some(&c.batch));
+            better("refit", refit)
+        });
+        let Some(mut with_step) = found else {
+            c.unobservable.insert(
+                "bias_step_model".into(),
+                format!(
+                    "the bias step found near {} could not be modelled ({}); the estimates are those of a constant bias",
+                    format_utc(&add_seconds(&pass.start, pass.t_s[k])),
+                    why.join("; ")
+                ),
+            );
             break;
         };
         // A step the batch finds no bigger than its noise was a false alarm of an earlier,
@@ -453,9 +483,11 @@ pub fn run(
             .map(|st| st.at_sample)
             .collect();
         if significant.len() < with_step.batch.bias_steps.len() {
-            match chain(&pass, satellite, options, &significant) {
-                Ok(pruned) => with_step = pruned,
-                Err(_) => break,
+            match chain(&pass, satellite, options, &significant, None) {
+                Ok(pruned) if pruned.batch.residual_rms_nt <= c.batch.residual_rms_nt => {
+                    with_step = pruned
+                }
+                _ => break,
             }
         }
         steps = with_step
@@ -501,12 +533,14 @@ struct Chain {
     unobservable: BTreeMap<String, String>,
 }
 
-/// Calibration → batch → gyro bias → filters, with the bias stepping at `steps_at`.
+/// Calibration → batch → gyro bias → filters, with the bias stepping at `steps_at`. With
+/// `from`, the batch is not searched for but refitted from that earlier solution.
 fn chain(
     pass: &Pass,
     satellite: &Satellite,
     options: &Options,
     steps_at: &[usize],
+    from: Option<&BatchResult>,
 ) -> Result<Chain> {
     let inertia_nominal = Matrix3::from_fn(|i, j| satellite.inertia_kgm2[i][j]);
     let mut pass = pass.clone();
@@ -574,20 +608,27 @@ fn chain(
         coupling: coupling_wanted,
         bias_steps: 0,
     };
-    let mut batch = reconstruct(
-        &pass,
-        &inertia_nominal,
-        &cal,
-        &BatchOptions {
-            attitude_starts: options.attitude_starts,
-            extras,
-            bias_steps_at: steps_at.to_vec(),
-            ..BatchOptions::default()
-        },
-    )?;
-    if !steps_at.is_empty() {
-        batch = refit_with_bias_steps(&pass, &inertia_nominal, &batch, steps_at)?;
-    }
+    let batch = match from {
+        Some(previous) => refit_with_bias_steps(&pass, previous, steps_at)?,
+        None => {
+            let searched = reconstruct(
+                &pass,
+                &inertia_nominal,
+                &cal,
+                &BatchOptions {
+                    attitude_starts: options.attitude_starts,
+                    extras,
+                    bias_steps_at: steps_at.to_vec(),
+                    ..BatchOptions::default()
+                },
+            )?;
+            if steps_at.is_empty() {
+                searched
+            } else {
+                refit_with_bias_steps(&pass, &searched, steps_at)?
+            }
+        }
+    };
     for (flag, name) in [
         (
             extras.residual_dipole && !batch.extras.residual_dipole,

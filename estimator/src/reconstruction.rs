@@ -922,6 +922,8 @@ pub struct BatchResult {
     noise_nt: f64,
     /// The coupling the model holds when it does not estimate one (the calibration's).
     pub coupling_fixed: Matrix3<f64>,
+    /// The inertia the inertia parameters are relative to (the gyro's estimate, or nominal).
+    pub search_inertia_kgm2: Matrix3<f64>,
 }
 
 fn names(extras: Extras) -> Vec<String> {
@@ -1717,6 +1719,7 @@ fn finish(
         solution: x,
         noise_nt,
         coupling_fixed: ctx.coupling_fixed,
+        search_inertia_kgm2: inertia.nominal,
     })
 }
 
@@ -1726,11 +1729,11 @@ fn finish(
 /// the given one), and the fit repeated once at the refined times.
 pub fn refit_with_bias_steps(
     pass: &Pass,
-    nominal_inertia: &Matrix3<f64>,
     previous: &BatchResult,
     steps_at: &[usize],
 ) -> Result<BatchResult> {
-    let inertia = InertiaModel::new(*nominal_inertia);
+    // The previous solution's inertia parameters are relative to its own reference.
+    let inertia = InertiaModel::new(previous.search_inertia_kgm2);
     let mut at: Vec<usize> = steps_at
         .iter()
         .copied()

@@ -542,6 +542,8 @@ struct TrustRun {
     step_ekf_final_bias_error_nt: f64,
     step_uplink_bias_error_nt: f64,
     step_verdict: String,
+    /// Why a found step could not be modelled, if it could not.
+    step_model_failure: Option<String>,
     /// With 30 ms jitter and a 180 s gap.
     jitter_batch_bias_error_nt: f64,
     jitter_batch_attitude_rms_deg: f64,
@@ -692,6 +694,7 @@ fn trust_run(sc: Scenario, rng: &mut ChaCha8Rng) -> Result<TrustRun> {
     out.step_ekf_final_bias_error_nt = bias_error(rb.ekf.final_mag_bias_nt, &sim_b, last);
     out.step_uplink_bias_error_nt = bias_error(rb.uplink.mag_bias_nt, &sim_b, last);
     out.step_verdict = rb.consistency.verdict.clone();
+    out.step_model_failure = rb.unobservable.get("bias_step_model").cloned();
 
     let mut jittery = sc.clone();
     jittery.time_jitter_s = Some(0.03);
