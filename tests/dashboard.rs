@@ -28,7 +28,8 @@ async fn pages_and_plots_are_served() {
     }
     let run = wait_run(&c, &s, &token, 1, 120).await;
     assert_eq!(run["status"], "succeeded");
-    for name in magops::plots::NAMES {
+    for plot in magops::plots::PlotName::ALL {
+        let name = plot.as_str();
         let r = c
             .get(s.url(&format!("/api/v1/runs/1/plots/{name}.svg")))
             .bearer_auth(&token)

@@ -138,7 +138,7 @@ async fn raw_frame_uploads_decode_and_reconstruct() {
                     v[2].unwrap() as f32,
                 ]
             };
-            magops::frames::encode_extended_beacon(
+            magops::beacons::encode_extended_beacon(
                 "RS13S-1",
                 "R2ANF",
                 f(&x.mag_nt),
@@ -153,7 +153,7 @@ async fn raw_frame_uploads_decode_and_reconstruct() {
         .collect();
     let kiss: Vec<u8> = frames
         .iter()
-        .flat_map(|f| magops::frames::kiss_wrap(f))
+        .flat_map(|f| magops::radio::kiss::wrap(f))
         .collect();
     let satnogs = Value::Array(
         frames
@@ -527,7 +527,7 @@ async fn two_hundred_malformed_uploads_change_nothing() {
     let (_, sim) = simulated(60.0);
     let good_csv = sim.telemetry.to_csv();
     let lines: Vec<&str> = good_csv.lines().collect();
-    let good_frame = magops::frames::encode_extended_beacon(
+    let good_frame = magops::beacons::encode_extended_beacon(
         "RS13S-1",
         "R2ANF",
         [1.0, 2.0, 3.0],
@@ -677,7 +677,7 @@ async fn two_hundred_malformed_uploads_change_nothing() {
         format!("{}0\n", hex::encode(&good_frame)).into_bytes(),
         "line 1".into(),
     ));
-    let mut kiss = magops::frames::kiss_wrap(&good_frame);
+    let mut kiss = magops::radio::kiss::wrap(&good_frame);
     kiss.pop();
     cases.push((
         "application/octet-stream",

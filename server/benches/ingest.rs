@@ -70,8 +70,8 @@ fn bench(c: &mut Criterion) {
     g.bench_function("run_json_and_all_plots", |b| {
         b.iter(|| {
             let body = serde_json::to_string(&result).unwrap();
-            let svgs: usize = magops::plots::NAMES
-                .iter()
+            let svgs: usize = magops::plots::PlotName::ALL
+                .into_iter()
                 .map(|n| {
                     magops::plots::render(n, &result, &sim.telemetry, (None, None), (900, 420))
                         .unwrap()

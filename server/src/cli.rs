@@ -91,24 +91,7 @@ pub enum Command {
     },
 }
 
-#[derive(Args, Debug)]
-pub struct ServeArgs {
-    /// Address to listen on.
-    #[arg(long, env = "MAGOPS_ADDR", default_value = "127.0.0.1:8080")]
-    pub addr: String,
-    /// SQLite database file (created if missing).
-    #[arg(long, env = "MAGOPS_DB", default_value = "magops.db")]
-    pub db: String,
-    /// Reconstruction workers.
-    #[arg(long, env = "MAGOPS_WORKERS", default_value_t = 1)]
-    pub workers: usize,
-    /// Largest request body [MiB].
-    #[arg(long, env = "MAGOPS_MAX_BODY_MIB", default_value_t = 32)]
-    pub max_body_mib: usize,
-    /// Do not seed the demo satellite, station and pass on an empty database.
-    #[arg(long, env = "MAGOPS_NO_DEMO")]
-    pub no_demo: bool,
-}
+pub use crate::config::ServeArgs;
 
 #[derive(Subcommand, Debug)]
 pub enum UplinkWhat {
@@ -126,13 +109,12 @@ pub struct TokenArgs {
 pub enum TokenWhat {
     /// Create the user if needed (or set its role) and print a new token on the last line.
     Create {
-        #[arg(long, env = "MAGOPS_DB", default_value = "magops.db")]
+        #[arg(long, env = "MAGOPS_DB", default_value = crate::config::DEFAULT_DB)]
         db: String,
         #[arg(long)]
         name: String,
-        /// viewer, operator, approver or admin.
-        #[arg(long)]
-        role: String,
+        #[arg(long, value_enum)]
+        role: crate::db::Role,
     },
 }
 
@@ -261,19 +243,11 @@ pub fn run(cli: Cli) -> Result<()> {
                 Some(t) => parse_utc(&t).context("--from")?,
                 None => tle.epoch(),
             };
-            let mut spec = estimator::control::DesignSpec::new(
-                nalgebra::Matrix3::from_fn(|i, j| sat.inertia_kgm2[i][j]),
-                sat.dipole_max_am2,
-            );
-            spec.mag_noise_nt = sat.mag_noise_nt;
+            let mut spec = crate::domain::gains::spec(&sat);
             spec.residual_bias_sigma_nt = residual_bias_nt;
             spec.residual_gyro_bias_sigma_dps = residual_gyro_bias_dps;
             let t0 = std::time::Instant::now();
-            let env = estimator::environment::OrbitEnvironment::new(tle, start)?;
-            let table =
-                estimator::environment::SampledEnvironment::new(&env, spec.duration_s + 10.0, 5.0)?;
-            let w = estimator::environment::Environment::at(&env, 0.0)?.w_orb_rad_s;
-            let (best, sweep) = estimator::control::design_gains(&table, w, &spec)?;
+            let (best, sweep) = crate::domain::gains::design(tle, start, &spec)?;
             println!(
                 "{}",
                 serde_json::to_string_pretty(
@@ -308,18 +282,17 @@ pub fn run(cli: Cli) -> Result<()> {
         } => {
             let bytes =
                 std::fs::read(&file).with_context(|| format!("reading {}", file.display()))?;
-            let d =
-                crate::uplink::decode_any(&bytes).with_context(|| file.display().to_string())?;
+            let d = crate::radio::package::decode_any(&bytes)
+                .with_context(|| file.display().to_string())?;
             println!(
                 "{}",
                 serde_json::to_string_pretty(
-                    &json!({"layer": d.layer, "source": d.source, "destination": d.destination, "fields": crate::uplinks_api::physical(&d.fields)})
+                    &json!({"layer": d.layer, "source": d.source, "destination": d.destination, "fields": crate::domain::uplinks::physical(&d.fields)})
                 )?
             );
         }
         Command::Token(t) => match t.what {
             TokenWhat::Create { db, name, role } => {
-                let role: crate::db::Role = role.parse().map_err(|e: String| anyhow::anyhow!(e))?;
                 let rt = tokio::runtime::Builder::new_current_thread()
                     .enable_all()
                     .build()?;
@@ -449,18 +422,8 @@ pub fn reconstruct_files(a: &ReconstructArgs) -> Result<()> {
 
 /// `magops serve`: the service until SIGINT or SIGTERM.
 pub fn serve(a: ServeArgs) -> Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("MAGOPS_LOG")
-                .unwrap_or_else(|_| "info".into()),
-        )
-        .init();
-    let config = crate::Config {
-        db_path: a.db,
-        workers: a.workers.max(1),
-        max_body_bytes: a.max_body_mib.max(1) * 1024 * 1024,
-        demo: !a.no_demo,
-    };
+    crate::telemetry::init();
+    let config = a.config();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
@@ -469,28 +432,8 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             .await
             .with_context(|| format!("binding {}", a.addr))?;
         println!("MagOps on http://{}", listener.local_addr()?);
-        crate::run(config, listener, shutdown_signal()).await
+        crate::run(config, listener, crate::startup::shutdown_signal()).await
     })
-}
-
-async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let term = async {
-        if let Ok(mut s) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-        {
-            s.recv().await;
-        }
-    };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        _ = ctrl_c => {}
-        _ = term => {}
-    }
-    tracing::info!("shutting down: finishing the run in hand");
 }
 
 /// A plain HTTP/1.0 GET of /healthz, so that the container image needs no curl.

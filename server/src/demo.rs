@@ -1,24 +1,34 @@
 //! The embedded default: on an empty database, SiriusSat-1 (preset), a ground station, one
 //! simulated pass with its run queued, and an admin user whose token is printed once.
 use crate::db::{self, Role};
-use crate::ingest;
-use crate::worker;
+use crate::domain::satellites::preset;
+use crate::domain::stations::StationIn;
+use crate::{ingest, jobs, service};
 use estimator::pipeline::Options;
 use estimator::sim::{simulate, Scenario};
 use sqlx::SqlitePool;
 
 const SCENARIO: &str = include_str!("../../examples/tumble.json");
 
+/// The demo's ground station.
+fn station() -> StationIn {
+    StationIn {
+        name: "Sirius, Sochi".into(),
+        lat_deg: 43.4139,
+        lon_deg: 39.9508,
+        alt_m: 30.0,
+        min_elevation_deg: 5.0,
+        callsign: Some("R2ANF".into()),
+    }
+}
+
 /// Seeds the demo when the database has no satellite; returns the admin token then.
 pub async fn seed(pool: &SqlitePool) -> anyhow::Result<Option<String>> {
-    let satellites: i64 = sqlx::query_scalar("SELECT count(*) FROM satellites")
-        .fetch_one(pool)
-        .await?;
-    if satellites > 0 {
+    if db::satellites::count(pool).await? > 0 {
         return Ok(None);
     }
     let (admin, token) = db::create_token(pool, "admin", Role::Admin).await?;
-    let (sat, tle) = crate::api::preset("siriussat-1").expect("built-in preset");
+    let (sat, tle) = preset("siriussat-1").expect("built-in preset");
     let scenario: Scenario = serde_json::from_str(SCENARIO)?;
     let sim = tokio::task::spawn_blocking(move || simulate(&scenario)).await??;
     let csv = sim.telemetry.to_csv();
@@ -27,28 +37,23 @@ pub async fn seed(pool: &SqlitePool) -> anyhow::Result<Option<String>> {
         telemetry: sim.telemetry,
         frames: Vec::new(),
     };
-    let mut tx = crate::db::begin_write(pool).await?;
-    let sat_id = crate::api::store_satellite(&mut tx, admin.id, &sat, &[tle])
-        .await
-        .map_err(|e| anyhow::anyhow!(e.0.detail))?;
-    let station: i64 = sqlx::query_scalar("INSERT INTO stations (name, lat_deg, lon_deg, alt_m, min_elevation_deg, callsign, created_at) VALUES ('Sirius, Sochi', 43.4139, 39.9508, 30.0, 5.0, 'R2ANF', ?) RETURNING id")
-        .bind(db::now())
-        .fetch_one(&mut *tx)
-        .await?;
+    let mut tx = db::begin_write(pool).await?;
+    let sat_id = service::store_satellite(&mut tx, admin.id, sat, &[tle]).await?;
+    let station = station().validated()?;
+    // As seeded before: the demo station is not in the audit log.
+    let station = db::stations::insert(&mut tx, &station).await?;
+    let (user, body) = (admin.id, csv.as_bytes());
     let pass = ingest::store_pass(
         &mut tx,
         sat_id,
         Some(station),
-        admin.id,
+        user,
         "text/csv",
-        csv.as_bytes(),
+        body,
         &parsed,
     )
-    .await
-    .map_err(|e| anyhow::anyhow!(e.0.detail))?;
-    worker::create_run(&mut tx, pass, None, Options::default(), Some(admin.id))
-        .await
-        .map_err(|e| anyhow::anyhow!(e.0.detail))?;
+    .await?;
+    jobs::create_run(&mut tx, pass, None, Options::default(), Some(admin.id)).await?;
     tx.commit().await?;
     Ok(Some(token))
 }

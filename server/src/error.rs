@@ -1,7 +1,7 @@
-//! The one API error type: every failure leaves as `application/problem+json` (RFC 9457) with
-//! a message that says what is wrong and where (field, row and column, frame).
-use axum::http::{header, StatusCode};
-use axum::response::{IntoResponse, Response};
+//! The one application error: a problem (RFC 9457) with a status and a message that says what
+//! is wrong and where (field, row and column, frame). Domain rules, ingestion and the HTTP layer
+//! all speak it; `crate::http::error` turns it into the `application/problem+json` response.
+use axum::http::StatusCode;
 use serde::Serialize;
 
 /// The problem document (RFC 9457): status, a short title and the detail that names the culprit.
@@ -119,7 +119,7 @@ impl ApiError {
             "Service busy",
             format!(
                 "the database is busy: the write lock could not be had in time (busy timeout {} s); nothing was applied, retry in {RETRY_AFTER_S} s",
-                crate::db::BUSY_TIMEOUT.as_secs()
+                crate::config::BUSY_TIMEOUT.as_secs()
             ),
         )
     }
@@ -168,45 +168,9 @@ pub fn from_json<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> ApiResult<T> {
     Ok(value)
 }
 
-/// Seconds a client is asked to wait before retrying a 503.
-pub const RETRY_AFTER_S: u64 = 2;
-
-impl IntoResponse for ApiError {
-    fn into_response(self) -> Response {
-        let body = serde_json::to_vec(&*self.0).unwrap_or_default();
-        let mut response = (
-            self.status,
-            [(header::CONTENT_TYPE, "application/problem+json")],
-            body,
-        )
-            .into_response();
-        if self.status == StatusCode::SERVICE_UNAVAILABLE {
-            response
-                .headers_mut()
-                .insert(header::RETRY_AFTER, RETRY_AFTER_S.into());
-        }
-        response
-    }
-}
-
-/// Logs every 503 with its route (method and path), so that a busy database shows in
-/// the log with where it hurt. Installed on the whole router.
-pub async fn log_unavailable(
-    request: axum::extract::Request,
-    next: axum::middleware::Next,
-) -> Response {
-    let method = request.method().clone();
-    let route = request.uri().path().to_string();
-    let response = next.run(request).await;
-    if response.status() == StatusCode::SERVICE_UNAVAILABLE {
-        tracing::warn!(%method, %route, "503: database busy beyond the busy timeout");
-    }
-    response
-}
-
 impl From<sqlx::Error> for ApiError {
     fn from(e: sqlx::Error) -> Self {
-        if crate::db::is_busy(&e) {
+        if is_busy(&e) {
             return Self::busy(&e);
         }
         if let sqlx::Error::Database(d) = &e {
@@ -237,4 +201,30 @@ impl From<estimator::Error> for ApiError {
     }
 }
 
+/// Seconds a client is asked to wait before retrying a 503.
+pub const RETRY_AFTER_S: u64 = 2;
+
 pub type ApiResult<T> = Result<T, ApiError>;
+
+impl std::fmt::Display for ApiError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.status_code, self.detail)
+    }
+}
+
+impl std::error::Error for ApiError {}
+
+/// Whether an error is SQLite's "database is busy / locked" (`SQLITE_BUSY` = 5 or
+/// `SQLITE_LOCKED` = 6, with any extended code such as 517 `SQLITE_BUSY_SNAPSHOT` or 261
+/// `SQLITE_BUSY_RECOVERY`), or the pool had no connection free in time: the request may succeed
+/// if retried.
+pub fn is_busy(e: &sqlx::Error) -> bool {
+    match e {
+        sqlx::Error::Database(d) => d
+            .code()
+            .and_then(|c| c.parse::<i32>().ok())
+            .is_some_and(|c| matches!(c & 0xff, 5 | 6)),
+        sqlx::Error::PoolTimedOut => true,
+        _ => false,
+    }
+}

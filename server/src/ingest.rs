@@ -1,9 +1,10 @@
 //! Telemetry uploads: CSV (CONVENTIONS.md), JSON (docs/telemetry-json.md) and SiriusSat raw
 //! frames (AX.25 hex lines, KISS, SatNOGS), parsed whole or refused whole, then stored in one
 //! transaction with the raw body kept verbatim.
-use crate::db::{audit, now, Tx};
+use crate::beacons::{decode_frame, Decoded};
+use crate::db::{self, audit, Tx};
 use crate::error::{ApiError, ApiResult};
-use crate::frames::{decode_frame, split_frames, Decoded, FrameFormat};
+use crate::radio::containers::{split_frames, FrameFormat};
 use estimator::telemetry::{Sample, Telemetry, MAX_SAMPLES};
 use estimator::time::{format_utc, parse_utc};
 use serde::Deserialize;
@@ -249,12 +250,7 @@ pub fn parse_upload(content_type: &str, format: Option<&str>, body: &[u8]) -> Ap
             let f = format.ok_or_else(|| ApiError::bad_request("raw frames need ?format=ax25-hex|kiss|satnogs").field("format"))?;
             let ff = FrameFormat::parse(f).ok_or_else(|| ApiError::bad_request(format!("unknown format `{f}` (ax25-hex, kiss, satnogs)")).field("format"))?;
             let (telemetry, frames) = parse_frames(ff, body)?;
-            let name = match ff {
-                FrameFormat::Ax25Hex => "ax25-hex",
-                FrameFormat::Kiss => "kiss",
-                FrameFormat::Satnogs => "satnogs",
-            };
-            Ok(Parsed { format: name, telemetry, frames })
+            Ok(Parsed { format: ff.as_str(), telemetry, frames })
         }
         "" => Err(ApiError::unsupported("Content-Type is missing: text/csv, application/json or application/octet-stream")),
         other => Err(ApiError::unsupported(format!("Content-Type `{other}` is not accepted: text/csv, application/json or application/octet-stream"))),
@@ -272,111 +268,48 @@ pub async fn store_pass(
     parsed: &Parsed,
 ) -> ApiResult<i64> {
     let t = &parsed.telemetry;
-    let start = t.samples.first().map(|s| format_utc(&s.time));
-    let end = t.samples.last().map(|s| format_utc(&s.time));
-    let extra = serde_json::to_string(&t.extra_columns).map_err(ApiError::internal)?;
-    let pass_id: i64 = sqlx::query_scalar(
-        "INSERT INTO passes (satellite_id, station_id, format, start_utc, end_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
-    )
-    .bind(satellite_id)
-    .bind(station_id)
-    .bind(parsed.format)
-    .bind(start)
-    .bind(end)
-    .bind(t.samples.len() as i64)
-    .bind(t.has_gyro)
-    .bind(t.has_dipole)
-    .bind(extra)
-    .bind(user_id)
-    .bind(now())
-    .fetch_one(&mut **tx)
-    .await?;
-    sqlx::query("INSERT INTO uploads (pass_id, content_type, sha256, body) VALUES (?, ?, ?, ?)")
-        .bind(pass_id)
-        .bind(content_type)
-        .bind(hex::encode(Sha256::digest(body)))
-        .bind(body)
-        .execute(&mut **tx)
-        .await?;
-    // Multi-row inserts: 12 values a row, 500 rows a statement, well inside SQLite's limit.
-    for (chunk_no, chunk) in t.samples.chunks(500).enumerate() {
-        let mut q = String::from("INSERT INTO samples (pass_id, idx, time_utc, mag_x_nt, mag_y_nt, mag_z_nt, gyro_x_dps, gyro_y_dps, gyro_z_dps, dipole_x_am2, dipole_y_am2, dipole_z_am2, extra) VALUES ");
-        q.push_str(&vec!["(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"; chunk.len()].join(", "));
-        let mut query = sqlx::query(&q);
-        for (i, s) in chunk.iter().enumerate() {
-            query = query
-                .bind(pass_id)
-                .bind((chunk_no * 500 + i) as i64)
-                .bind(format_utc(&s.time));
-            for v in s.mag_nt.iter().chain(&s.gyro_dps).chain(&s.dipole_am2) {
-                query = query.bind(*v);
-            }
-            query = query.bind(if s.extra.is_empty() {
-                None
-            } else {
-                serde_json::to_string(&s.extra).ok()
-            });
-        }
-        query.execute(&mut **tx).await?;
-    }
+    let pass = db::passes::NewPass {
+        satellite_id,
+        station_id,
+        user_id,
+        format: parsed.format,
+        telemetry: t,
+    };
+    let pass_id = db::passes::insert(tx, &pass).await?;
+    let sha = hex::encode(Sha256::digest(body));
+    db::passes::insert_upload(tx, pass_id, content_type, &sha, body).await?;
+    db::passes::insert_samples(tx, pass_id, &t.samples).await?;
     for f in &parsed.frames {
-        sqlx::query("INSERT INTO frames (pass_id, idx, received_utc, kind, error, decoded, raw) VALUES (?, ?, ?, ?, ?, ?, ?)")
-            .bind(pass_id)
-            .bind(f.index as i64)
-            .bind(&f.received_utc)
-            .bind(&f.kind)
-            .bind(&f.error)
-            .bind(f.decoded.as_ref().map(|d| d.to_string()))
-            .bind(&f.raw)
-            .execute(&mut **tx)
-            .await?;
+        let row = db::passes::FrameRow {
+            idx: f.index as i64,
+            received_utc: f.received_utc.clone(),
+            kind: f.kind.clone(),
+            error: f.error.clone(),
+            decoded: f.decoded.as_ref().map(|d| d.to_string()),
+            raw: f.raw.clone(),
+        };
+        db::passes::insert_frame(tx, pass_id, &row).await?;
     }
+    let detail = format!(
+        "{} samples, {} frames, {}",
+        t.samples.len(),
+        parsed.frames.len(),
+        parsed.format
+    );
     audit(
         tx,
         Some(user_id),
         "pass.upload",
         &format!("pass/{pass_id}"),
-        Some(&format!(
-            "{} samples, {} frames, {}",
-            t.samples.len(),
-            parsed.frames.len(),
-            parsed.format
-        )),
+        Some(&detail),
     )
     .await?;
     Ok(pass_id)
 }
 
-/// The stored samples of a pass, as telemetry.
+/// The stored samples of a pass, as telemetry (404 if there is no such pass).
 pub async fn load_telemetry(pool: &sqlx::SqlitePool, pass_id: i64) -> ApiResult<Telemetry> {
-    use sqlx::Row;
-    let pass = sqlx::query("SELECT has_gyro, has_dipole, extra_columns FROM passes WHERE id = ?")
-        .bind(pass_id)
-        .fetch_optional(pool)
+    db::passes::telemetry(pool, pass_id)
         .await?
-        .ok_or_else(|| ApiError::not_found(&format!("pass {pass_id}")))?;
-    let extra_columns: Vec<String> =
-        serde_json::from_str(&pass.try_get::<String, _>("extra_columns")?).unwrap_or_default();
-    let rows = sqlx::query("SELECT time_utc, mag_x_nt, mag_y_nt, mag_z_nt, gyro_x_dps, gyro_y_dps, gyro_z_dps, dipole_x_am2, dipole_y_am2, dipole_z_am2, extra FROM samples WHERE pass_id = ? ORDER BY idx").bind(pass_id).fetch_all(pool).await?;
-    let mut samples = Vec::with_capacity(rows.len());
-    for r in rows {
-        let v = |i: usize| -> ApiResult<Option<f64>> { Ok(r.try_get(i)?) };
-        let time: String = r.try_get(0)?;
-        let extra: Option<String> = r.try_get(10)?;
-        samples.push(Sample {
-            time: parse_utc(&time).map_err(ApiError::internal)?,
-            mag_nt: [v(1)?, v(2)?, v(3)?],
-            gyro_dps: [v(4)?, v(5)?, v(6)?],
-            dipole_am2: [v(7)?, v(8)?, v(9)?],
-            extra: extra
-                .and_then(|e| serde_json::from_str(&e).ok())
-                .unwrap_or_else(|| vec![String::new(); extra_columns.len()]),
-        });
-    }
-    Ok(Telemetry {
-        has_gyro: pass.try_get("has_gyro")?,
-        has_dipole: pass.try_get("has_dipole")?,
-        extra_columns,
-        samples,
-    })
+        .ok_or_else(|| ApiError::not_found(&format!("pass {pass_id}")))
 }

@@ -1,8 +1,9 @@
 //! The uplink package (format version 1, `docs/uplink.md`): the control gains and the sensor-bias
-//! corrections for the UHF link, its CRC-32, the AX.25 UI frame that carries it (FCS
-//! CRC-16/X.25) and the KISS framing for a TNC; and the decoder that says what is wrong with a
-//! bad one.
-use crc::{Crc, CRC_16_IBM_SDLC, CRC_32_ISO_HDLC};
+//! corrections for the UHF link and its CRC-32; and the decoder that says what is wrong with a
+//! bad package, AX.25 frame or KISS frame (framing from [`super::ax25`] and [`super::kiss`]).
+use super::ax25::{Callsign, CONTROL_UI, FCS, PID_NO_LAYER3};
+use super::kiss::{self, FEND};
+use crc::{Crc, CRC_32_ISO_HDLC};
 use serde::Serialize;
 
 /// `MGUP`: MagOps uplink package.
@@ -11,12 +12,6 @@ pub const VERSION: u8 = 1;
 /// Package length [bytes].
 pub const LEN: usize = 50;
 const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
-/// CRC-16/X.25 (= IBM-SDLC), the AX.25 frame check sequence.
-const FCS: Crc<u16> = Crc::<u16>::new(&CRC_16_IBM_SDLC);
-const FEND: u8 = 0xC0;
-const FESC: u8 = 0xDB;
-const TFEND: u8 = 0xDC;
-const TFESC: u8 = 0xDD;
 
 /// What a package carries, in physical units.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize, utoipa::ToSchema)]
@@ -223,129 +218,20 @@ impl Fields {
     }
 }
 
-/// An AX.25 address (6 characters shifted left, then the SSID byte).
-fn address(call: &str, last: bool) -> [u8; 7] {
-    let (name, ssid) = call
-        .split_once('-')
-        .map_or((call, 0u8), |(n, s)| (n, s.parse().unwrap_or(0)));
-    let mut out = [b' ' << 1; 7];
-    for (o, c) in out.iter_mut().zip(
-        name.to_ascii_uppercase()
-            .bytes()
-            .filter(u8::is_ascii_alphanumeric)
-            .take(6),
-    ) {
-        *o = c << 1;
-    }
-    out[6] = 0x60 | ((ssid & 0x0F) << 1) | u8::from(last);
-    out
-}
-
-fn callsign(a: &[u8]) -> String {
-    let name: String = a[..6]
-        .iter()
-        .map(|b| (b >> 1) as char)
-        .collect::<String>()
-        .trim_end()
-        .to_string();
-    let ssid = (a[6] >> 1) & 0x0F;
-    if ssid == 0 {
-        name
-    } else {
-        format!("{name}-{ssid}")
-    }
-}
-
-/// The AX.25 UI frame from `source` (the station) to `destination` (the satellite), without FCS:
-/// addresses, control 0x03, PID 0xF0, the package.
-pub fn ax25_frame(destination: &str, source: &str, package: &[u8]) -> Vec<u8> {
-    let mut f = Vec::with_capacity(16 + package.len() + 2);
-    f.extend_from_slice(&address(destination, false));
-    f.extend_from_slice(&address(source, true));
-    f.push(0x03);
-    f.push(0xF0);
-    f.extend_from_slice(package);
-    f
-}
-
-/// The frame with its FCS (CRC-16/X.25, low byte first), as sent on the air.
-pub fn with_fcs(frame: &[u8]) -> Vec<u8> {
-    let mut f = frame.to_vec();
-    f.extend_from_slice(&FCS.checksum(frame).to_le_bytes());
-    f
-}
-
-/// KISS data frame on port 0 (FEND, 0x00, escaped frame, FEND). KISS carries frames without
-/// FCS: the TNC computes it.
-pub fn kiss(frame: &[u8]) -> Vec<u8> {
-    let mut out = vec![FEND, 0x00];
-    for &b in frame {
-        match b {
-            FEND => out.extend_from_slice(&[FESC, TFEND]),
-            FESC => out.extend_from_slice(&[FESC, TFESC]),
-            b => out.push(b),
-        }
-    }
-    out.push(FEND);
-    out
-}
-
-fn unkiss(bytes: &[u8]) -> Result<Vec<u8>, DecodeError> {
-    let end = bytes
-        .iter()
-        .skip(1)
-        .position(|&b| b == FEND)
-        .map(|p| p + 1)
-        .ok_or(DecodeError::BadKiss {
-            byte: bytes.len(),
-            reason: "no closing FEND (truncated)".into(),
-        })?;
-    if end < 2 || bytes[1] != 0x00 {
-        return Err(DecodeError::BadKiss {
-            byte: 1,
-            reason: format!(
-                "command byte {:#04x}, expected 0x00 (data, port 0)",
-                bytes.get(1).copied().unwrap_or(0)
-            ),
-        });
-    }
-    let mut out = Vec::with_capacity(end);
-    let mut i = 2;
-    while i < end {
-        match bytes[i] {
-            FESC => {
-                out.push(match bytes.get(i + 1) {
-                    Some(&TFEND) => FEND,
-                    Some(&TFESC) => FESC,
-                    _ => {
-                        return Err(DecodeError::BadKiss {
-                            byte: i,
-                            reason: "FESC not followed by TFEND or TFESC".into(),
-                        })
-                    }
-                });
-                i += 2;
-            }
-            b => {
-                out.push(b);
-                i += 1;
-            }
-        }
-    }
-    if end + 1 != bytes.len() {
-        return Err(DecodeError::BadKiss {
-            byte: end + 1,
-            reason: "bytes after the closing FEND".into(),
-        });
-    }
-    Ok(out)
+/// The wrapping a package came in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Layer {
+    Package,
+    Ax25,
+    Kiss,
 }
 
 /// What was decoded, and from which wrapping.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Decoded {
     /// `package`, `ax25` (with FCS) or `kiss`.
-    pub layer: &'static str,
+    pub layer: Layer,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub source: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -366,27 +252,33 @@ fn parse_frame(frame: &[u8]) -> Result<(String, String, &[u8]), DecodeError> {
             reason: "expected exactly two addresses (no digipeaters)".into(),
         });
     }
-    if frame[14] != 0x03 {
+    if frame[14] != CONTROL_UI {
         return Err(DecodeError::BadFrame {
             reason: format!("control byte {:#04x}, a UI frame has 0x03", frame[14]),
         });
     }
-    if frame[15] != 0xF0 {
+    if frame[15] != PID_NO_LAYER3 {
         return Err(DecodeError::BadFrame {
             reason: format!("PID {:#04x}, expected 0xF0", frame[15]),
         });
     }
-    Ok((callsign(&frame[7..14]), callsign(&frame[..7]), &frame[16..]))
+    let address = |start, last| {
+        Callsign::decode(frame, start, last)
+            .map(|c| c.to_string())
+            .map_err(|(_, reason)| DecodeError::BadFrame { reason })
+    };
+    Ok((address(7, true)?, address(0, false)?, &frame[16..]))
 }
 
 /// Decodes a package, its AX.25 frame (with FCS) or its KISS frame (without FCS), by what the
 /// bytes start with: FEND for KISS, `MGUP` for a bare package, else an AX.25 frame.
 pub fn decode_any(bytes: &[u8]) -> Result<Decoded, DecodeError> {
     if bytes.first() == Some(&FEND) {
-        let frame = unkiss(bytes)?;
+        let frame = kiss::unwrap_one(bytes)
+            .map_err(|(byte, reason)| DecodeError::BadKiss { byte, reason })?;
         let (source, destination, info) = parse_frame(&frame)?;
         return Ok(Decoded {
-            layer: "kiss",
+            layer: Layer::Kiss,
             source: Some(source),
             destination: Some(destination),
             fields: Fields::decode(info)?,
@@ -394,7 +286,7 @@ pub fn decode_any(bytes: &[u8]) -> Result<Decoded, DecodeError> {
     }
     if bytes.starts_with(&MAGIC) || bytes.len() < 18 {
         return Ok(Decoded {
-            layer: "package",
+            layer: Layer::Package,
             source: None,
             destination: None,
             fields: Fields::decode(bytes)?,
@@ -408,7 +300,7 @@ pub fn decode_any(bytes: &[u8]) -> Result<Decoded, DecodeError> {
     }
     let (source, destination, info) = parse_frame(body)?;
     Ok(Decoded {
-        layer: "ax25",
+        layer: Layer::Ax25,
         source: Some(source),
         destination: Some(destination),
         fields: Fields::decode(info)?,
@@ -418,7 +310,21 @@ pub fn decode_any(bytes: &[u8]) -> Result<Decoded, DecodeError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::radio::ax25::with_fcs;
+    use crate::radio::kiss::wrap as kiss;
     use proptest::prelude::*;
+
+    fn ax25_frame(destination: &str, source: &str, package: &[u8]) -> Vec<u8> {
+        crate::radio::ax25::ui_frame(
+            &Callsign::parse(destination).unwrap(),
+            &Callsign::parse(source).unwrap(),
+            package,
+        )
+    }
+
+    fn unkiss(bytes: &[u8]) -> Result<Vec<u8>, (usize, String)> {
+        kiss::unwrap_one(bytes)
+    }
 
     fn sample() -> Fields {
         Fields::new(
@@ -481,7 +387,7 @@ mod tests {
         let d = decode_any(&frame).unwrap();
         assert_eq!(
             (d.layer, d.source.as_deref(), d.destination.as_deref()),
-            ("ax25", Some("R2ANF"), Some("RS13S"))
+            (Layer::Ax25, Some("R2ANF"), Some("RS13S"))
         );
         let mut k = kiss(&ax25_frame("RS13S", "R2ANF", &p));
         assert_eq!(decode_any(&k).unwrap().fields, sample());

@@ -1,16 +1,32 @@
 //! The SQLite database: opening (WAL, foreign keys, full sync so that an accepted upload
-//! survives a crash), migrations, and the queries. Functions take the pool or a transaction.
-use crate::error::{ApiError, ApiResult};
+//! survives a crash), migrations, and the queries, one function per query on the pool or a
+//! transaction, reading rows into `FromRow` structs by column name. No HTTP here: functions give
+//! `sqlx::Error`, which `crate::error` maps.
+pub mod audit;
+pub mod passes;
+pub mod runs;
+pub mod satellites;
+pub mod stations;
+pub mod tles;
+pub mod uplinks;
+pub mod users;
+
+pub use crate::config::BUSY_TIMEOUT;
+pub use crate::domain::roles::Role;
+pub use audit::insert as audit;
+pub use users::{
+    create_session, create_token, delete_session, user_by_session, user_by_token, User,
+};
+
 use sha2::{Digest, Sha256};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::{Row, SqlitePool};
+use sqlx::SqlitePool;
 use std::str::FromStr;
-use std::time::Duration;
 
 pub type Tx<'a> = sqlx::Transaction<'a, sqlx::Sqlite>;
 
-/// How long a connection waits for SQLite's write lock before the request gives up with 503.
-pub const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
+/// Connections in the pool.
+const POOL_CONNECTIONS: u32 = 8;
 
 /// Begins a transaction that may write. Every write path uses this instead of `pool.begin()`.
 ///
@@ -27,21 +43,6 @@ pub async fn begin_write(pool: &SqlitePool) -> Result<Tx<'static>, sqlx::Error> 
     pool.begin_with("BEGIN IMMEDIATE").await
 }
 
-/// Whether an error is SQLite's "database is busy / locked" (`SQLITE_BUSY` = 5 or
-/// `SQLITE_LOCKED` = 6, with any extended code such as 517 `SQLITE_BUSY_SNAPSHOT` or 261
-/// `SQLITE_BUSY_RECOVERY`), or the pool had no connection free in time: the request may succeed
-/// if retried.
-pub fn is_busy(e: &sqlx::Error) -> bool {
-    match e {
-        sqlx::Error::Database(d) => d
-            .code()
-            .and_then(|c| c.parse::<i32>().ok())
-            .is_some_and(|c| matches!(c & 0xff, 5 | 6)),
-        sqlx::Error::PoolTimedOut => true,
-        _ => false,
-    }
-}
-
 /// Opens (creating if needed) the database file and applies the migrations.
 pub async fn open(path: &str) -> anyhow::Result<SqlitePool> {
     let options = SqliteConnectOptions::from_str(&format!("sqlite://{path}"))?
@@ -51,7 +52,7 @@ pub async fn open(path: &str) -> anyhow::Result<SqlitePool> {
         .foreign_keys(true)
         .busy_timeout(BUSY_TIMEOUT);
     let pool = SqlitePoolOptions::new()
-        .max_connections(8)
+        .max_connections(POOL_CONNECTIONS)
         .connect_with(options)
         .await?;
     sqlx::migrate!("../migrations").run(&pool).await?;
@@ -75,173 +76,11 @@ pub fn new_secret(prefix: &str) -> anyhow::Result<String> {
     Ok(format!("{prefix}{}", hex::encode(bytes)))
 }
 
-/// Roles, each with the rights of those before it.
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    PartialOrd,
-    Ord,
-    serde::Serialize,
-    serde::Deserialize,
-    utoipa::ToSchema,
-)]
-#[serde(rename_all = "lowercase")]
-pub enum Role {
-    Viewer,
-    Operator,
-    Approver,
-    Admin,
-}
-
-impl Role {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Role::Viewer => "viewer",
-            Role::Operator => "operator",
-            Role::Approver => "approver",
-            Role::Admin => "admin",
-        }
-    }
-}
-
-impl FromStr for Role {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "viewer" => Ok(Role::Viewer),
-            "operator" => Ok(Role::Operator),
-            "approver" => Ok(Role::Approver),
-            "admin" => Ok(Role::Admin),
-            other => Err(format!(
-                "unknown role `{other}` (viewer, operator, approver, admin)"
-            )),
-        }
-    }
-}
-
-/// The authenticated caller.
-#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
-pub struct User {
-    pub id: i64,
-    pub name: String,
-    pub role: Role,
-}
-
-/// Creates the user if missing (or sets its role) and issues a new token for it.
-pub async fn create_token(
-    pool: &SqlitePool,
-    name: &str,
-    role: Role,
-) -> anyhow::Result<(User, String)> {
-    let mut tx = begin_write(pool).await?;
-    let id: i64 = sqlx::query_scalar("INSERT INTO users (name, role, created_at) VALUES (?, ?, ?) ON CONFLICT(name) DO UPDATE SET role = excluded.role RETURNING id")
-        .bind(name)
-        .bind(role.as_str())
-        .bind(now())
-        .fetch_one(&mut *tx)
-        .await?;
-    let token = new_secret("mgo_")?;
-    sqlx::query("INSERT INTO tokens (user_id, hash, created_at) VALUES (?, ?, ?)")
-        .bind(id)
-        .bind(hash_secret(&token))
-        .bind(now())
-        .execute(&mut *tx)
-        .await?;
-    audit(
-        &mut tx,
-        Some(id),
-        "token.create",
-        &format!("user/{id}"),
-        None,
-    )
-    .await?;
-    tx.commit().await?;
-    Ok((
-        User {
-            id,
-            name: name.into(),
-            role,
-        },
-        token,
-    ))
-}
-
-fn user_of(row: &sqlx::sqlite::SqliteRow) -> ApiResult<User> {
-    let role: String = row.try_get("role")?;
-    Ok(User {
-        id: row.try_get("id")?,
-        name: row.try_get("name")?,
-        role: role.parse().map_err(ApiError::internal)?,
-    })
-}
-
-/// The user behind a bearer token, if it is valid.
-pub async fn user_by_token(pool: &SqlitePool, token: &str) -> ApiResult<Option<User>> {
-    let row = sqlx::query("SELECT u.id, u.name, u.role FROM tokens t JOIN users u ON u.id = t.user_id WHERE t.hash = ? AND t.revoked_at IS NULL")
-        .bind(hash_secret(token))
-        .fetch_optional(pool)
-        .await?;
-    row.as_ref().map(user_of).transpose()
-}
-
-/// The user behind a session cookie, if it is valid and not expired.
-pub async fn user_by_session(pool: &SqlitePool, cookie: &str) -> ApiResult<Option<User>> {
-    let row = sqlx::query("SELECT u.id, u.name, u.role FROM sessions s JOIN users u ON u.id = s.user_id WHERE s.hash = ? AND s.expires_at > ?")
-        .bind(hash_secret(cookie))
-        .bind(now())
-        .fetch_optional(pool)
-        .await?;
-    row.as_ref().map(user_of).transpose()
-}
-
-/// Opens a browser session for a user; returns the cookie value.
-pub async fn create_session(pool: &SqlitePool, user: &User, hours: i64) -> ApiResult<String> {
-    let secret = new_secret("mgs_").map_err(ApiError::internal)?;
-    let expires =
-        estimator::time::format_utc(&(chrono::Utc::now() + chrono::Duration::hours(hours)));
-    sqlx::query("INSERT INTO sessions (hash, user_id, created_at, expires_at) VALUES (?, ?, ?, ?)")
-        .bind(hash_secret(&secret))
-        .bind(user.id)
-        .bind(now())
-        .bind(expires)
-        .execute(pool)
-        .await?;
-    Ok(secret)
-}
-
-pub async fn delete_session(pool: &SqlitePool, cookie: &str) -> ApiResult<()> {
-    sqlx::query("DELETE FROM sessions WHERE hash = ?")
-        .bind(hash_secret(cookie))
-        .execute(pool)
-        .await?;
-    Ok(())
-}
-
-/// Appends to the audit log.
-pub async fn audit(
-    tx: &mut Tx<'_>,
-    user_id: Option<i64>,
-    action: &str,
-    object: &str,
-    detail: Option<&str>,
-) -> Result<(), sqlx::Error> {
-    sqlx::query("INSERT INTO audit (at, user_id, action, object, detail) VALUES (?, ?, ?, ?, ?)")
-        .bind(now())
-        .bind(user_id)
-        .bind(action)
-        .bind(object)
-        .bind(detail)
-        .execute(&mut **tx)
-        .await?;
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::{is_busy, ApiError};
+    use std::time::Duration;
     use std::time::Instant;
 
     async fn count(tx: &mut Tx<'_>) -> i64 {

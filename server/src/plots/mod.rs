@@ -5,16 +5,60 @@ use estimator::telemetry::Telemetry;
 use plotters::prelude::*;
 use serde_json::Value;
 
-/// The plot names of `GET /api/v1/runs/{id}/plots/{name}.svg`.
-pub const NAMES: [&str; 7] = [
-    "field_magnitude",
-    "field_components",
-    "residuals",
-    "quaternion",
-    "angular_velocity",
-    "ekf_bias",
-    "attitude_sigma",
-];
+/// The plots of `GET /api/v1/runs/{id}/plots/{name}.svg`, in the dashboard's order. The one
+/// list: the route, the renderer and the dashboard (through `/api/v1/meta`) all take it from here.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum PlotName {
+    FieldMagnitude,
+    FieldComponents,
+    UnitVectors,
+    Residuals,
+    Quaternion,
+    AngularVelocity,
+    EkfBias,
+    AttitudeSigma,
+}
+
+impl PlotName {
+    /// Every plot, in the dashboard's order.
+    pub const ALL: [PlotName; 8] = [
+        PlotName::FieldMagnitude,
+        PlotName::FieldComponents,
+        PlotName::UnitVectors,
+        PlotName::Residuals,
+        PlotName::Quaternion,
+        PlotName::AngularVelocity,
+        PlotName::EkfBias,
+        PlotName::AttitudeSigma,
+    ];
+
+    /// The name in URLs (`field_magnitude`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlotName::FieldMagnitude => "field_magnitude",
+            PlotName::FieldComponents => "field_components",
+            PlotName::UnitVectors => "unit_vectors",
+            PlotName::Residuals => "residuals",
+            PlotName::Quaternion => "quaternion",
+            PlotName::AngularVelocity => "angular_velocity",
+            PlotName::EkfBias => "ekf_bias",
+            PlotName::AttitudeSigma => "attitude_sigma",
+        }
+    }
+
+    /// The plot of a URL name, if there is one.
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.as_str() == name)
+    }
+
+    /// Every name, comma-separated (for error messages).
+    pub fn list() -> String {
+        Self::ALL.map(Self::as_str).join(", ")
+    }
+}
 
 /// Colours readable on the dark dashboard and on paper.
 const PALETTE: [RGBColor; 6] = [
@@ -48,11 +92,11 @@ fn comp(v: &Value, i: usize) -> Option<f64> {
 type Band = Vec<(f64, f64, f64)>;
 
 /// Renders `name` as an SVG document (width × height px), limited to `[from_s, to_s]` seconds
-/// from the pass start. `None` for an unknown name.
+/// from the pass start. `None` when the telemetry is empty or drawing fails.
 // One index runs over the axis name, the vector component and the colour together.
 #[allow(clippy::needless_range_loop)]
 pub fn render(
-    name: &str,
+    name: PlotName,
     result: &Value,
     telemetry: &Telemetry,
     window: (Option<f64>, Option<f64>),
@@ -73,7 +117,7 @@ pub fn render(
     let mut series: Vec<Series> = Vec::new();
     let mut band: Vec<(usize, Band)> = Vec::new();
     let (title, y_label) = match name {
-        "field_magnitude" => {
+        PlotName::FieldMagnitude => {
             let igrf = arr(result, "igrf_total_nT");
             let raw: Vec<(f64, f64)> = telemetry
                 .samples
@@ -121,7 +165,7 @@ pub fn render(
             });
             ("Field magnitude: measured vs IGRF-14", "nT")
         }
-        "field_components" => {
+        PlotName::FieldComponents => {
             let model = arr(result, "batch_mag_model_nT");
             for i in 0..3 {
                 series.push(Series {
@@ -148,7 +192,7 @@ pub fn render(
             }
             ("Field in body axes: measured vs A·B_O + ΔB (batch)", "nT")
         }
-        "unit_vectors" => {
+        PlotName::UnitVectors => {
             let model = arr(result, "batch_mag_model_nT");
             let unit = |v: [f64; 3]| {
                 let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
@@ -202,7 +246,7 @@ pub fn render(
                 "",
             )
         }
-        "residuals" => {
+        PlotName::Residuals => {
             let model = arr(result, "batch_mag_model_nT");
             for i in 0..3 {
                 series.push(Series {
@@ -220,7 +264,7 @@ pub fn render(
             }
             ("Residuals: measured − model", "nT")
         }
-        "quaternion" => {
+        PlotName::Quaternion => {
             let (b, sm) = (arr(result, "batch_q"), arr(result, "smoother_q"));
             for i in 0..4 {
                 series.push(Series {
@@ -246,7 +290,7 @@ pub fn render(
             }
             ("Attitude quaternion (orbital → body, scalar last)", "")
         }
-        "angular_velocity" => {
+        PlotName::AngularVelocity => {
             let w = arr(result, "batch_omega_abs_dps");
             let gb = result.get("gyro_bias_dps").cloned().unwrap_or(Value::Null);
             for i in 0..3 {
@@ -288,7 +332,7 @@ pub fn render(
                 "deg/s",
             )
         }
-        "ekf_bias" => {
+        PlotName::EkfBias => {
             let (b, s) = (
                 arr(result, "ekf_mag_bias_nT"),
                 arr(result, "ekf_mag_bias_sigma_nT"),
@@ -310,7 +354,7 @@ pub fn render(
             }
             ("Magnetometer bias: EKF estimate with ±3σ", "nT")
         }
-        "attitude_sigma" => {
+        PlotName::AttitudeSigma => {
             let s = arr(result, "batch_attitude_sigma_deg");
             series.push(Series {
                 label: "batch attitude 1σ".into(),
@@ -324,7 +368,6 @@ pub fn render(
             });
             ("Attitude uncertainty (batch)", "deg")
         }
-        _ => return None,
     };
     for s in &mut series {
         s.points.retain(|p| keep(p.0) && p.1.is_finite());

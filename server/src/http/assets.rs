@@ -3,9 +3,9 @@
 use axum::http::header;
 use axum::response::IntoResponse;
 
-const INDEX: &str = include_str!("../../web/index.html");
-const APP: &str = include_str!("../../web/app.js");
-const STYLE: &str = include_str!("../../web/style.css");
+const INDEX: &str = include_str!("../../../web/index.html");
+const APP: &str = include_str!("../../../web/app.js");
+const STYLE: &str = include_str!("../../../web/style.css");
 /// Everything the page loads comes from this origin.
 const CSP: &str = "default-src 'self'; img-src 'self'; style-src 'self'; script-src 'self'; frame-ancestors 'none'";
 

@@ -1,0 +1,77 @@
+//! The service's configuration: one struct, its defaults written once, read from the flags and
+//! `MAGOPS_*` variables of `magops serve`.
+use clap::Args;
+use std::time::Duration;
+
+/// Default database file.
+pub const DEFAULT_DB: &str = "magops.db";
+/// Default listening address (loopback only).
+pub const DEFAULT_ADDR: &str = "127.0.0.1:8080";
+/// Default largest request body [MiB].
+pub const DEFAULT_MAX_BODY_MIB: usize = 32;
+/// Default longest time a request may take before it is answered 408 [s].
+pub const DEFAULT_REQUEST_TIMEOUT_S: u64 = 120;
+/// How long a connection waits for SQLite's write lock before the request gives up with 503.
+pub const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Service configuration (flags and `MAGOPS_*` variables of `magops serve`).
+#[derive(Debug, Clone)]
+pub struct Config {
+    pub db_path: String,
+    /// Reconstruction workers (each runs one pass at a time on a blocking thread).
+    pub workers: usize,
+    /// Largest request body [bytes].
+    pub max_body_bytes: usize,
+    /// Seed SiriusSat-1, a station and a simulated pass on an empty database.
+    pub demo: bool,
+    /// Longest a request may take; the service answers 408 after it.
+    pub request_timeout: Duration,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            db_path: DEFAULT_DB.into(),
+            workers: 1,
+            max_body_bytes: DEFAULT_MAX_BODY_MIB * 1024 * 1024,
+            demo: true,
+            request_timeout: Duration::from_secs(DEFAULT_REQUEST_TIMEOUT_S),
+        }
+    }
+}
+
+/// The flags of `magops serve`.
+#[derive(Args, Debug)]
+pub struct ServeArgs {
+    /// Address to listen on.
+    #[arg(long, env = "MAGOPS_ADDR", default_value = DEFAULT_ADDR)]
+    pub addr: String,
+    /// SQLite database file (created if missing).
+    #[arg(long, env = "MAGOPS_DB", default_value = DEFAULT_DB)]
+    pub db: String,
+    /// Reconstruction workers.
+    #[arg(long, env = "MAGOPS_WORKERS", default_value_t = 1)]
+    pub workers: usize,
+    /// Largest request body [MiB].
+    #[arg(long, env = "MAGOPS_MAX_BODY_MIB", default_value_t = DEFAULT_MAX_BODY_MIB)]
+    pub max_body_mib: usize,
+    /// Longest a request may take [s] (408 after it).
+    #[arg(long, env = "MAGOPS_REQUEST_TIMEOUT_S", default_value_t = DEFAULT_REQUEST_TIMEOUT_S)]
+    pub request_timeout_s: u64,
+    /// Do not seed the demo satellite, station and pass on an empty database.
+    #[arg(long, env = "MAGOPS_NO_DEMO")]
+    pub no_demo: bool,
+}
+
+impl ServeArgs {
+    /// The configuration these flags give.
+    pub fn config(&self) -> Config {
+        Config {
+            db_path: self.db.clone(),
+            workers: self.workers.max(1),
+            max_body_bytes: self.max_body_mib.max(1) * 1024 * 1024,
+            demo: !self.no_demo,
+            request_timeout: Duration::from_secs(self.request_timeout_s.max(1)),
+        }
+    }
+}

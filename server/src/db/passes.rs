@@ -1,0 +1,245 @@
+//! Passes: their uploads kept verbatim, their samples and frames.
+use super::{now, Tx};
+use crate::domain::runs::RunStatus;
+use estimator::telemetry::{Sample, Telemetry};
+use estimator::time::{format_utc, parse_utc};
+use sqlx::SqlitePool;
+
+/// A pass with its frame counts by kind (JSON object text) and its latest run, in one row.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct PassRow {
+    pub id: i64,
+    pub satellite_id: i64,
+    pub station_id: Option<i64>,
+    pub format: String,
+    pub start_utc: Option<String>,
+    pub end_utc: Option<String>,
+    pub samples: i64,
+    pub has_gyro: bool,
+    pub has_dipole: bool,
+    pub extra_columns: String,
+    pub created_at: String,
+    /// `{"kind": count, …}`.
+    pub frame_kinds: String,
+    pub latest_run_id: Option<i64>,
+    pub latest_run_status: Option<RunStatus>,
+}
+
+/// The pass columns, the frame counts and the latest run: correlated subqueries of one
+/// statement, so that a list of passes is one query.
+const PASS_SELECT: &str = "SELECT p.id, p.satellite_id, p.station_id, p.format, p.start_utc, p.end_utc, p.samples, p.has_gyro, p.has_dipole, p.extra_columns, p.created_at,
+    (SELECT json_group_object(kind, n) FROM (SELECT kind, count(*) AS n FROM frames f WHERE f.pass_id = p.id GROUP BY kind)) AS frame_kinds,
+    r.id AS latest_run_id, r.status AS latest_run_status
+    FROM passes p LEFT JOIN runs r ON r.id = (SELECT max(id) FROM runs WHERE pass_id = p.id)";
+
+/// Most passes a list gives.
+pub const LIST_LIMIT: i64 = 500;
+
+pub async fn by_id(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<PassRow>> {
+    sqlx::query_as(&format!("{PASS_SELECT} WHERE p.id = ?"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+}
+
+pub async fn exists(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+    let n: i64 = sqlx::query_scalar("SELECT count(*) FROM passes WHERE id = ?")
+        .bind(id)
+        .fetch_one(pool)
+        .await?;
+    Ok(n > 0)
+}
+
+/// The satellite's passes, newest first, at most [`LIST_LIMIT`] (one query).
+pub async fn list(pool: &SqlitePool, satellite_id: i64) -> sqlx::Result<Vec<PassRow>> {
+    sqlx::query_as(&format!(
+        "{PASS_SELECT} WHERE p.satellite_id = ? ORDER BY p.id DESC LIMIT ?"
+    ))
+    .bind(satellite_id)
+    .bind(LIST_LIMIT)
+    .fetch_all(pool)
+    .await
+}
+
+/// What a new pass row holds.
+pub struct NewPass<'a> {
+    pub satellite_id: i64,
+    pub station_id: Option<i64>,
+    pub user_id: i64,
+    pub format: &'a str,
+    pub telemetry: &'a Telemetry,
+}
+
+pub async fn insert(tx: &mut Tx<'_>, p: &NewPass<'_>) -> sqlx::Result<i64> {
+    let t = p.telemetry;
+    let extra = serde_json::Value::from(t.extra_columns.clone()).to_string();
+    sqlx::query_scalar(
+        "INSERT INTO passes (satellite_id, station_id, format, start_utc, end_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+    )
+    .bind(p.satellite_id)
+    .bind(p.station_id)
+    .bind(p.format)
+    .bind(t.samples.first().map(|s| format_utc(&s.time)))
+    .bind(t.samples.last().map(|s| format_utc(&s.time)))
+    .bind(t.samples.len() as i64)
+    .bind(t.has_gyro)
+    .bind(t.has_dipole)
+    .bind(extra)
+    .bind(p.user_id)
+    .bind(now())
+    .fetch_one(&mut **tx)
+    .await
+}
+
+/// Keeps the upload verbatim with its SHA-256.
+pub async fn insert_upload(
+    tx: &mut Tx<'_>,
+    pass_id: i64,
+    content_type: &str,
+    sha256_hex: &str,
+    body: &[u8],
+) -> sqlx::Result<()> {
+    sqlx::query("INSERT INTO uploads (pass_id, content_type, sha256, body) VALUES (?, ?, ?, ?)")
+        .bind(pass_id)
+        .bind(content_type)
+        .bind(sha256_hex)
+        .bind(body)
+        .execute(&mut **tx)
+        .await?;
+    Ok(())
+}
+
+/// Sample rows a statement: 13 values a row, well inside SQLite's variable limit.
+const SAMPLES_PER_STATEMENT: usize = 500;
+
+/// Stores the samples with multi-row inserts.
+pub async fn insert_samples(tx: &mut Tx<'_>, pass_id: i64, samples: &[Sample]) -> sqlx::Result<()> {
+    for (chunk_no, chunk) in samples.chunks(SAMPLES_PER_STATEMENT).enumerate() {
+        let mut q = String::from("INSERT INTO samples (pass_id, idx, time_utc, mag_x_nt, mag_y_nt, mag_z_nt, gyro_x_dps, gyro_y_dps, gyro_z_dps, dipole_x_am2, dipole_y_am2, dipole_z_am2, extra) VALUES ");
+        q.push_str(&vec!["(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"; chunk.len()].join(", "));
+        let mut query = sqlx::query(&q);
+        for (i, s) in chunk.iter().enumerate() {
+            query = query
+                .bind(pass_id)
+                .bind((chunk_no * SAMPLES_PER_STATEMENT + i) as i64)
+                .bind(format_utc(&s.time));
+            for v in s.mag_nt.iter().chain(&s.gyro_dps).chain(&s.dipole_am2) {
+                query = query.bind(*v);
+            }
+            query = query.bind(if s.extra.is_empty() {
+                None
+            } else {
+                Some(serde_json::Value::from(s.extra.clone()).to_string())
+            });
+        }
+        query.execute(&mut **tx).await?;
+    }
+    Ok(())
+}
+
+/// One frame of a raw-frame upload, as stored.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct FrameRow {
+    pub idx: i64,
+    pub received_utc: Option<String>,
+    pub kind: String,
+    pub error: Option<String>,
+    /// The decoded fields (JSON text).
+    pub decoded: Option<String>,
+    pub raw: Vec<u8>,
+}
+
+pub async fn insert_frame(tx: &mut Tx<'_>, pass_id: i64, f: &FrameRow) -> sqlx::Result<()> {
+    sqlx::query("INSERT INTO frames (pass_id, idx, received_utc, kind, error, decoded, raw) VALUES (?, ?, ?, ?, ?, ?, ?)")
+        .bind(pass_id)
+        .bind(f.idx)
+        .bind(&f.received_utc)
+        .bind(&f.kind)
+        .bind(&f.error)
+        .bind(&f.decoded)
+        .bind(&f.raw)
+        .execute(&mut **tx)
+        .await?;
+    Ok(())
+}
+
+pub async fn frames(pool: &SqlitePool, pass_id: i64) -> sqlx::Result<Vec<FrameRow>> {
+    sqlx::query_as("SELECT idx, received_utc, kind, error, decoded, raw FROM frames WHERE pass_id = ? ORDER BY idx")
+        .bind(pass_id)
+        .fetch_all(pool)
+        .await
+}
+
+/// The upload as received.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct UploadRow {
+    pub content_type: String,
+    pub body: Vec<u8>,
+    pub sha256: String,
+}
+
+pub async fn upload(pool: &SqlitePool, pass_id: i64) -> sqlx::Result<Option<UploadRow>> {
+    sqlx::query_as("SELECT content_type, body, sha256 FROM uploads WHERE pass_id = ?")
+        .bind(pass_id)
+        .fetch_optional(pool)
+        .await
+}
+
+#[derive(sqlx::FromRow)]
+struct TelemetryHead {
+    has_gyro: bool,
+    has_dipole: bool,
+    extra_columns: String,
+}
+
+#[derive(sqlx::FromRow)]
+struct SampleRow {
+    time_utc: String,
+    mag_x_nt: Option<f64>,
+    mag_y_nt: Option<f64>,
+    mag_z_nt: Option<f64>,
+    gyro_x_dps: Option<f64>,
+    gyro_y_dps: Option<f64>,
+    gyro_z_dps: Option<f64>,
+    dipole_x_am2: Option<f64>,
+    dipole_y_am2: Option<f64>,
+    dipole_z_am2: Option<f64>,
+    extra: Option<String>,
+}
+
+/// The stored samples of a pass, as telemetry; `None` if there is no such pass.
+pub async fn telemetry(pool: &SqlitePool, pass_id: i64) -> sqlx::Result<Option<Telemetry>> {
+    let Some(head) = sqlx::query_as::<_, TelemetryHead>(
+        "SELECT has_gyro, has_dipole, extra_columns FROM passes WHERE id = ?",
+    )
+    .bind(pass_id)
+    .fetch_optional(pool)
+    .await?
+    else {
+        return Ok(None);
+    };
+    let extra_columns: Vec<String> = serde_json::from_str(&head.extra_columns).unwrap_or_default();
+    let rows: Vec<SampleRow> = sqlx::query_as("SELECT time_utc, mag_x_nt, mag_y_nt, mag_z_nt, gyro_x_dps, gyro_y_dps, gyro_z_dps, dipole_x_am2, dipole_y_am2, dipole_z_am2, extra FROM samples WHERE pass_id = ? ORDER BY idx")
+        .bind(pass_id)
+        .fetch_all(pool)
+        .await?;
+    let mut samples = Vec::with_capacity(rows.len());
+    for r in rows {
+        samples.push(Sample {
+            time: parse_utc(&r.time_utc).map_err(|e| sqlx::Error::Decode(Box::new(e)))?,
+            mag_nt: [r.mag_x_nt, r.mag_y_nt, r.mag_z_nt],
+            gyro_dps: [r.gyro_x_dps, r.gyro_y_dps, r.gyro_z_dps],
+            dipole_am2: [r.dipole_x_am2, r.dipole_y_am2, r.dipole_z_am2],
+            extra: r
+                .extra
+                .and_then(|e| serde_json::from_str(&e).ok())
+                .unwrap_or_else(|| vec![String::new(); extra_columns.len()]),
+        });
+    }
+    Ok(Some(Telemetry {
+        has_gyro: head.has_gyro,
+        has_dipole: head.has_dipole,
+        extra_columns,
+        samples,
+    }))
+}

@@ -1,0 +1,174 @@
+//! Reconstruction runs: the durable queue and its results.
+use super::{now, Tx};
+use crate::domain::runs::RunStatus;
+use sqlx::SqlitePool;
+
+/// A run as stored (`params` and `result` are JSON text).
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct RunRow {
+    pub id: i64,
+    pub pass_id: i64,
+    pub tle_id: i64,
+    pub status: RunStatus,
+    pub progress: f64,
+    pub attempts: i64,
+    pub error: Option<String>,
+    pub result: Option<String>,
+    pub params: String,
+    pub estimator_version: String,
+    pub created_at: String,
+    pub started_at: Option<String>,
+    pub finished_at: Option<String>,
+}
+
+const COLUMNS: &str = "id, pass_id, tle_id, status, progress, attempts, error, result, params, estimator_version, created_at, started_at, finished_at";
+/// The same without the result document (lists).
+const COLUMNS_NO_RESULT: &str = "id, pass_id, tle_id, status, progress, attempts, error, NULL AS result, params, estimator_version, created_at, started_at, finished_at";
+
+pub async fn by_id(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<RunRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM runs WHERE id = ?"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+}
+
+/// The pass's runs, newest first, without their results (one query).
+pub async fn list(pool: &SqlitePool, pass_id: i64) -> sqlx::Result<Vec<RunRow>> {
+    sqlx::query_as(&format!(
+        "SELECT {COLUMNS_NO_RESULT} FROM runs WHERE pass_id = ? ORDER BY id DESC"
+    ))
+    .bind(pass_id)
+    .fetch_all(pool)
+    .await
+}
+
+/// What a new run needs from its pass.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct PassForRun {
+    pub satellite_id: i64,
+    pub start_utc: Option<String>,
+    pub samples: i64,
+    /// The satellite's parameters (JSON text).
+    pub params: String,
+}
+
+pub async fn pass_for_run(tx: &mut Tx<'_>, pass_id: i64) -> sqlx::Result<Option<PassForRun>> {
+    sqlx::query_as("SELECT p.satellite_id, p.start_utc, p.samples, s.params FROM passes p JOIN satellites s ON s.id = p.satellite_id WHERE p.id = ?")
+        .bind(pass_id)
+        .fetch_optional(&mut **tx)
+        .await
+}
+
+/// Queues a run.
+pub async fn insert(
+    tx: &mut Tx<'_>,
+    pass_id: i64,
+    tle_id: i64,
+    params: &str,
+    estimator_version: &str,
+    user_id: Option<i64>,
+) -> sqlx::Result<i64> {
+    sqlx::query_scalar("INSERT INTO runs (pass_id, tle_id, status, params, estimator_version, requested_by, created_at) VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id")
+        .bind(pass_id)
+        .bind(tle_id)
+        .bind(RunStatus::Queued)
+        .bind(params)
+        .bind(estimator_version)
+        .bind(user_id)
+        .bind(now())
+        .fetch_one(&mut **tx)
+        .await
+}
+
+/// Puts back in the queue every run left running by a process that died.
+pub async fn requeue_running(pool: &SqlitePool) -> sqlx::Result<u64> {
+    Ok(
+        sqlx::query("UPDATE runs SET status = ?, progress = 0, started_at = NULL WHERE status = ?")
+            .bind(RunStatus::Queued)
+            .bind(RunStatus::Running)
+            .execute(pool)
+            .await?
+            .rows_affected(),
+    )
+}
+
+/// A claimed run.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct ClaimedRow {
+    pub id: i64,
+    pub pass_id: i64,
+    pub tle_id: i64,
+    pub params: String,
+}
+
+/// Claims the oldest queued run (one UPDATE, so two workers never take the same run).
+pub async fn claim(pool: &SqlitePool) -> sqlx::Result<Option<ClaimedRow>> {
+    sqlx::query_as(
+        "UPDATE runs SET status = ?1, started_at = ?2, attempts = attempts + 1 WHERE id = (SELECT id FROM runs WHERE status = ?3 ORDER BY id LIMIT 1) AND status = ?3 RETURNING id, pass_id, tle_id, params",
+    )
+    .bind(RunStatus::Running)
+    .bind(now())
+    .bind(RunStatus::Queued)
+    .fetch_optional(pool)
+    .await
+}
+
+/// Records a running run's progress (one autocommit UPDATE: it holds the write lock only for
+/// itself).
+pub async fn set_progress(pool: &SqlitePool, id: i64, progress: f64) -> sqlx::Result<()> {
+    sqlx::query("UPDATE runs SET progress = ? WHERE id = ? AND status = ?")
+        .bind(progress)
+        .bind(id)
+        .bind(RunStatus::Running)
+        .execute(pool)
+        .await?;
+    Ok(())
+}
+
+pub async fn succeed(tx: &mut Tx<'_>, id: i64, result: &str) -> sqlx::Result<()> {
+    sqlx::query("UPDATE runs SET status = ?, progress = 1, result = ?, error = NULL, finished_at = ? WHERE id = ?")
+        .bind(RunStatus::Succeeded)
+        .bind(result)
+        .bind(now())
+        .bind(id)
+        .execute(&mut **tx)
+        .await?;
+    Ok(())
+}
+
+pub async fn fail(tx: &mut Tx<'_>, id: i64, error: &str) -> sqlx::Result<()> {
+    sqlx::query("UPDATE runs SET status = ?, error = ?, finished_at = ? WHERE id = ?")
+        .bind(RunStatus::Failed)
+        .bind(error)
+        .bind(now())
+        .bind(id)
+        .execute(&mut **tx)
+        .await?;
+    Ok(())
+}
+
+/// What the gain design needs from a run of a satellite.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct DesignInputs {
+    pub status: RunStatus,
+    pub result: Option<String>,
+    pub tle_name: Option<String>,
+    pub line1: String,
+    pub line2: String,
+    pub start_utc: Option<String>,
+    /// The satellite's parameters (JSON text).
+    pub params: String,
+}
+
+/// The run, its TLE, its pass start and its satellite, if the run belongs to the satellite.
+pub async fn design_inputs(
+    pool: &SqlitePool,
+    run_id: i64,
+    satellite_id: i64,
+) -> sqlx::Result<Option<DesignInputs>> {
+    sqlx::query_as("SELECT r.status, r.result, t.name AS tle_name, t.line1, t.line2, p.start_utc, sat.params FROM runs r JOIN tles t ON t.id = r.tle_id JOIN passes p ON p.id = r.pass_id JOIN satellites sat ON sat.id = p.satellite_id WHERE r.id = ? AND p.satellite_id = ?")
+        .bind(run_id)
+        .bind(satellite_id)
+        .fetch_optional(pool)
+        .await
+}

@@ -1,0 +1,87 @@
+//! Satellites.
+use super::{now, Tx};
+use sqlx::SqlitePool;
+
+/// A satellite as stored (`params`, `gains` and `limits` are JSON text).
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct SatelliteRow {
+    pub id: i64,
+    pub name: String,
+    pub norad_id: Option<i64>,
+    pub callsign: Option<String>,
+    pub params: String,
+    pub gains: Option<String>,
+    pub limits: Option<String>,
+    pub created_at: String,
+}
+
+const COLUMNS: &str = "id, name, norad_id, callsign, params, gains, limits, created_at";
+
+/// What a new satellite row holds.
+pub struct NewSatellite<'a> {
+    pub name: &'a str,
+    pub norad_id: Option<i64>,
+    pub callsign: Option<&'a str>,
+    pub params: String,
+    pub gains: Option<String>,
+    pub limits: Option<String>,
+}
+
+pub async fn insert(tx: &mut Tx<'_>, s: &NewSatellite<'_>) -> sqlx::Result<i64> {
+    sqlx::query_scalar("INSERT INTO satellites (name, norad_id, callsign, params, gains, limits, created_at) VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id")
+        .bind(s.name)
+        .bind(s.norad_id)
+        .bind(s.callsign)
+        .bind(&s.params)
+        .bind(&s.gains)
+        .bind(&s.limits)
+        .bind(now())
+        .fetch_one(&mut **tx)
+        .await
+}
+
+pub async fn by_id(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<SatelliteRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites WHERE id = ?"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+}
+
+pub async fn exists(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+    let n: i64 = sqlx::query_scalar("SELECT count(*) FROM satellites WHERE id = ?")
+        .bind(id)
+        .fetch_one(pool)
+        .await?;
+    Ok(n > 0)
+}
+
+/// Every satellite, by id (one query).
+pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<SatelliteRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites ORDER BY id"))
+        .fetch_all(pool)
+        .await
+}
+
+pub async fn count(pool: &SqlitePool) -> sqlx::Result<i64> {
+    sqlx::query_scalar("SELECT count(*) FROM satellites")
+        .fetch_one(pool)
+        .await
+}
+
+/// The NORAD id of a satellite: `None` if there is no such satellite, `Some(None)` if it has none.
+pub async fn norad_of(tx: &mut Tx<'_>, id: i64) -> sqlx::Result<Option<Option<i64>>> {
+    sqlx::query_scalar("SELECT norad_id FROM satellites WHERE id = ?")
+        .bind(id)
+        .fetch_optional(&mut **tx)
+        .await
+}
+
+/// The next uplink sequence number of a satellite (a write: it takes the write lock first).
+pub async fn next_uplink_seq(tx: &mut Tx<'_>, id: i64) -> sqlx::Result<i64> {
+    sqlx::query_scalar(
+        "UPDATE satellites SET uplink_seq = uplink_seq + 1 WHERE id = ? RETURNING uplink_seq",
+    )
+    .bind(id)
+    .fetch_one(&mut **tx)
+    .await
+}

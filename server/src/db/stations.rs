@@ -1,0 +1,53 @@
+//! Ground stations.
+use super::{now, Tx};
+use crate::domain::stations::StationIn;
+use serde::Serialize;
+use sqlx::SqlitePool;
+
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct StationRow {
+    pub id: i64,
+    pub name: String,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    pub alt_m: f64,
+    pub min_elevation_deg: f64,
+    pub callsign: Option<String>,
+}
+
+const COLUMNS: &str = "id, name, lat_deg, lon_deg, alt_m, min_elevation_deg, callsign";
+
+pub async fn insert(tx: &mut Tx<'_>, s: &StationIn) -> sqlx::Result<i64> {
+    sqlx::query_scalar("INSERT INTO stations (name, lat_deg, lon_deg, alt_m, min_elevation_deg, callsign, created_at) VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id")
+        .bind(&s.name)
+        .bind(s.lat_deg)
+        .bind(s.lon_deg)
+        .bind(s.alt_m)
+        .bind(s.min_elevation_deg)
+        .bind(&s.callsign)
+        .bind(now())
+        .fetch_one(&mut **tx)
+        .await
+}
+
+pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<StationRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations ORDER BY id"))
+        .fetch_all(pool)
+        .await
+}
+
+pub async fn by_id(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<StationRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations WHERE id = ?"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+}
+
+/// The first station (by id) with a callsign.
+pub async fn first_with_callsign(pool: &SqlitePool) -> sqlx::Result<Option<StationRow>> {
+    sqlx::query_as(&format!(
+        "SELECT {COLUMNS} FROM stations WHERE callsign IS NOT NULL ORDER BY id LIMIT 1"
+    ))
+    .fetch_optional(pool)
+    .await
+}

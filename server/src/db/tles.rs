@@ -1,0 +1,88 @@
+//! TLEs of the satellites.
+use super::{now, Tx};
+use estimator::orbit::Tle;
+use serde::Serialize;
+use sqlx::SqlitePool;
+
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct TleRow {
+    pub id: i64,
+    pub name: Option<String>,
+    pub line1: String,
+    pub line2: String,
+    pub epoch_utc: String,
+}
+
+impl TleRow {
+    /// The TLE, parsed (the one place a stored TLE becomes a [`Tle`]).
+    pub fn parse(&self) -> estimator::Result<Tle> {
+        tle_of(self.name.as_deref(), &self.line1, &self.line2)
+    }
+}
+
+/// A TLE from stored columns (a name line of `SAT` when none was stored).
+pub fn tle_of(name: Option<&str>, line1: &str, line2: &str) -> estimator::Result<Tle> {
+    Tle::parse(&format!("{}\n{line1}\n{line2}", name.unwrap_or("SAT")))
+}
+
+/// Stores a TLE unless the satellite has it already; its id when it was new.
+pub async fn insert(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> sqlx::Result<Option<i64>> {
+    sqlx::query_scalar("INSERT INTO tles (satellite_id, name, line1, line2, epoch_utc, created_at) VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (satellite_id, line1, line2) DO NOTHING RETURNING id")
+        .bind(satellite_id)
+        .bind(&tle.name)
+        .bind(&tle.line1)
+        .bind(&tle.line2)
+        .bind(estimator::time::format_utc(&tle.epoch()))
+        .bind(now())
+        .fetch_optional(&mut **tx)
+        .await
+}
+
+/// The satellite's TLEs, newest epoch first.
+pub async fn list(pool: &SqlitePool, satellite_id: i64) -> sqlx::Result<Vec<TleRow>> {
+    sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE satellite_id = ? ORDER BY epoch_utc DESC")
+        .bind(satellite_id)
+        .fetch_all(pool)
+        .await
+}
+
+pub async fn by_id(pool: &SqlitePool, id: i64) -> sqlx::Result<TleRow> {
+    sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE id = ?")
+        .bind(id)
+        .fetch_one(pool)
+        .await
+}
+
+/// The satellite's newest TLE.
+pub async fn newest(pool: &SqlitePool, satellite_id: i64) -> sqlx::Result<Option<TleRow>> {
+    sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE satellite_id = ? ORDER BY epoch_utc DESC LIMIT 1")
+        .bind(satellite_id)
+        .fetch_optional(pool)
+        .await
+}
+
+/// `id` if it is a TLE of the satellite.
+pub async fn of_satellite(
+    tx: &mut Tx<'_>,
+    id: i64,
+    satellite_id: i64,
+) -> sqlx::Result<Option<i64>> {
+    sqlx::query_scalar("SELECT id FROM tles WHERE id = ? AND satellite_id = ?")
+        .bind(id)
+        .bind(satellite_id)
+        .fetch_optional(&mut **tx)
+        .await
+}
+
+/// The satellite's TLE whose epoch is nearest `at`.
+pub async fn nearest(
+    tx: &mut Tx<'_>,
+    satellite_id: i64,
+    at: Option<&str>,
+) -> sqlx::Result<Option<i64>> {
+    sqlx::query_scalar("SELECT id FROM tles WHERE satellite_id = ? ORDER BY abs(julianday(epoch_utc) - julianday(?)) LIMIT 1")
+        .bind(satellite_id)
+        .bind(at)
+        .fetch_optional(&mut **tx)
+        .await
+}

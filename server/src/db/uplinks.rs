@@ -1,0 +1,122 @@
+//! Uplink packages and their state.
+use super::{now, Tx};
+use crate::domain::uplinks::{Transition, UplinkState};
+use sqlx::SqlitePool;
+
+/// An uplink with the names of who built, approved and sent it.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct UplinkRow {
+    pub id: i64,
+    pub satellite_id: i64,
+    pub run_id: i64,
+    pub sequence: i64,
+    pub state: UplinkState,
+    pub package: Vec<u8>,
+    pub station_call: String,
+    pub satellite_call: String,
+    /// The gain design's figures (JSON text), when the gains were the proposal.
+    pub design: Option<String>,
+    pub created_by: String,
+    pub created_at: String,
+    pub approved_by: Option<String>,
+    pub approved_at: Option<String>,
+    pub sent_by: Option<String>,
+    pub sent_at: Option<String>,
+    pub cancelled_at: Option<String>,
+}
+
+const SELECT: &str = "SELECT u.id, u.satellite_id, u.run_id, u.sequence, u.state, u.package, u.station_call, u.satellite_call, u.design, c.name AS created_by, u.created_at, a.name AS approved_by, u.approved_at, x.name AS sent_by, u.sent_at, u.cancelled_at
+    FROM uplinks u JOIN users c ON c.id = u.created_by LEFT JOIN users a ON a.id = u.approved_by LEFT JOIN users x ON x.id = u.sent_by";
+
+/// Most uplinks a list gives.
+pub const LIST_LIMIT: i64 = 200;
+
+pub async fn by_id(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<UplinkRow>> {
+    sqlx::query_as(&format!("{SELECT} WHERE u.id = ?"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+}
+
+/// The satellite's uplinks, newest first (one query).
+pub async fn list(pool: &SqlitePool, satellite_id: i64) -> sqlx::Result<Vec<UplinkRow>> {
+    sqlx::query_as(&format!(
+        "{SELECT} WHERE u.satellite_id = ? ORDER BY u.id DESC LIMIT ?"
+    ))
+    .bind(satellite_id)
+    .bind(LIST_LIMIT)
+    .fetch_all(pool)
+    .await
+}
+
+/// What a new uplink row holds.
+pub struct NewUplink<'a> {
+    pub satellite_id: i64,
+    pub run_id: i64,
+    pub sequence: i64,
+    /// The encoded fields (JSON text).
+    pub fields: String,
+    pub design: Option<String>,
+    pub package: &'a [u8],
+    pub station_call: &'a str,
+    pub satellite_call: &'a str,
+    pub created_by: i64,
+}
+
+pub async fn insert(tx: &mut Tx<'_>, u: &NewUplink<'_>) -> sqlx::Result<i64> {
+    sqlx::query_scalar("INSERT INTO uplinks (satellite_id, run_id, sequence, state, fields, design, package, station_call, satellite_call, created_by, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id")
+        .bind(u.satellite_id)
+        .bind(u.run_id)
+        .bind(u.sequence)
+        .bind(UplinkState::Draft)
+        .bind(&u.fields)
+        .bind(&u.design)
+        .bind(u.package)
+        .bind(u.station_call)
+        .bind(u.satellite_call)
+        .bind(u.created_by)
+        .bind(now())
+        .fetch_one(&mut **tx)
+        .await
+}
+
+/// The state and author of an uplink.
+#[derive(Debug, Clone, Copy, sqlx::FromRow)]
+pub struct StateRow {
+    pub state: UplinkState,
+    pub created_by: i64,
+}
+
+pub async fn state(tx: &mut Tx<'_>, id: i64) -> sqlx::Result<Option<StateRow>> {
+    sqlx::query_as("SELECT state, created_by FROM uplinks WHERE id = ?")
+        .bind(id)
+        .fetch_optional(&mut **tx)
+        .await
+}
+
+/// Moves an uplink from `from` to the transition's state, recording who and when; whether a
+/// row was changed.
+pub async fn set_state(
+    tx: &mut Tx<'_>,
+    id: i64,
+    t: Transition,
+    from: UplinkState,
+    user_id: i64,
+) -> sqlx::Result<bool> {
+    let (who, when) = match t {
+        Transition::Approve => ("approved_by", "approved_at"),
+        Transition::Send => ("sent_by", "sent_at"),
+        Transition::Cancel => ("cancelled_by", "cancelled_at"),
+    };
+    let done = sqlx::query(&format!(
+        "UPDATE uplinks SET state = ?, {who} = ?, {when} = ? WHERE id = ? AND state = ?"
+    ))
+    .bind(t.to())
+    .bind(user_id)
+    .bind(now())
+    .bind(id)
+    .bind(from)
+    .execute(&mut **tx)
+    .await?;
+    Ok(done.rows_affected() == 1)
+}

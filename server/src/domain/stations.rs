@@ -1,0 +1,50 @@
+//! Ground stations as the API accepts them.
+use crate::error::{ApiError, ApiResult};
+use crate::radio::Callsign;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+#[derive(Deserialize, Serialize, ToSchema, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct StationIn {
+    pub name: String,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    #[serde(default)]
+    pub alt_m: f64,
+    #[serde(default)]
+    pub min_elevation_deg: f64,
+    /// AX.25 callsign the station sends uplinks from (1–6 letters or digits, optional -SSID).
+    #[serde(default)]
+    pub callsign: Option<String>,
+}
+
+impl StationIn {
+    /// Checks the ranges and the callsign; returns the station with its name trimmed and its
+    /// callsign normalised.
+    pub fn validated(mut self) -> ApiResult<Self> {
+        for (field, v, lo, hi) in [
+            ("lat_deg", self.lat_deg, -90.0, 90.0),
+            ("lon_deg", self.lon_deg, -180.0, 360.0),
+            ("alt_m", self.alt_m, -500.0, 10_000.0),
+            ("min_elevation_deg", self.min_elevation_deg, -5.0, 90.0),
+        ] {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(ApiError::unprocessable(format!(
+                    "`{field}` {v} is outside {lo}..{hi}"
+                ))
+                .field(field));
+            }
+        }
+        self.name = self.name.trim().to_string();
+        if self.name.is_empty() {
+            return Err(ApiError::unprocessable("`name` is empty").field("name"));
+        }
+        if let Some(c) = &self.callsign {
+            let call =
+                Callsign::parse(c).map_err(|e| ApiError::unprocessable(e).field("callsign"))?;
+            self.callsign = Some(call.to_string());
+        }
+        Ok(self)
+    }
+}

@@ -1,0 +1,457 @@
+//! Uplinks: the limits a satellite sets, the gate a run must pass before its estimates may go up,
+//! the state machine (draft → approved → sent, or cancelled), and the download formats.
+use super::roles::Role;
+use super::runs::{vec3, RunStatus};
+use crate::error::{ApiError, ApiResult};
+use crate::radio::package::Fields;
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use utoipa::ToSchema;
+
+/// What an uplink must respect for a satellite (`limits` of the satellite; these defaults
+/// otherwise).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    #[serde(default = "d100", rename = "max_mag_bias_sigma_nT")]
+    pub max_mag_bias_sigma_nt: f64,
+    #[serde(default = "d005")]
+    pub max_gyro_bias_sigma_dps: f64,
+    #[serde(default = "d1e6")]
+    pub max_k_omega: f64,
+    #[serde(default = "d1e4")]
+    pub max_k_a: f64,
+    #[serde(default = "d2e4", rename = "max_mag_bias_nT")]
+    pub max_mag_bias_nt: f64,
+    #[serde(default = "d20")]
+    pub max_gyro_bias_dps: f64,
+}
+fn d100() -> f64 {
+    100.0
+}
+fn d005() -> f64 {
+    0.05
+}
+fn d1e6() -> f64 {
+    1e6
+}
+fn d1e4() -> f64 {
+    1e4
+}
+fn d2e4() -> f64 {
+    2e4
+}
+fn d20() -> f64 {
+    20.0
+}
+impl Default for Limits {
+    fn default() -> Self {
+        serde_json::from_str("{}").expect("defaults")
+    }
+}
+
+/// Default validity window of a package [h].
+pub const DEFAULT_VALID_HOURS: f64 = 24.0;
+/// Longest validity window of a package [h] (30 days).
+pub const MAX_VALID_HOURS: f64 = 24.0 * 30.0;
+
+/// Where an uplink is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema, sqlx::Type)]
+#[serde(rename_all = "lowercase")]
+#[sqlx(rename_all = "lowercase")]
+pub enum UplinkState {
+    Draft,
+    Approved,
+    Sent,
+    Cancelled,
+}
+
+impl UplinkState {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            UplinkState::Draft => "draft",
+            UplinkState::Approved => "approved",
+            UplinkState::Sent => "sent",
+            UplinkState::Cancelled => "cancelled",
+        }
+    }
+
+    /// Whether the package may be downloaded for sending.
+    pub fn downloadable(self) -> bool {
+        matches!(self, UplinkState::Approved | UplinkState::Sent)
+    }
+}
+
+impl std::fmt::Display for UplinkState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The moves between states. There is no other: an action that is not one of these is refused
+/// where it is parsed, never taken for another.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Transition {
+    Approve,
+    Send,
+    Cancel,
+}
+
+impl Transition {
+    /// The action's name in URLs and in the audit log (`uplink.approve`, `uplink.sent`, …).
+    pub fn action(self) -> &'static str {
+        match self {
+            Transition::Approve => "approve",
+            Transition::Send => "sent",
+            Transition::Cancel => "cancel",
+        }
+    }
+
+    /// The action of a name, or an error naming the known ones.
+    pub fn parse(action: &str) -> ApiResult<Self> {
+        [Transition::Approve, Transition::Send, Transition::Cancel]
+            .into_iter()
+            .find(|t| t.action() == action)
+            .ok_or_else(|| {
+                ApiError::not_found(&format!("uplink action `{action}` (approve, sent, cancel)"))
+            })
+    }
+
+    /// The least role that may take it.
+    pub fn role(self) -> Role {
+        match self {
+            Transition::Approve => Role::Approver,
+            Transition::Send | Transition::Cancel => Role::Operator,
+        }
+    }
+
+    /// The states it leaves from.
+    pub fn from(self) -> &'static [UplinkState] {
+        match self {
+            Transition::Approve => &[UplinkState::Draft],
+            Transition::Send => &[UplinkState::Approved],
+            Transition::Cancel => &[UplinkState::Draft, UplinkState::Approved],
+        }
+    }
+
+    /// The state it leads to.
+    pub fn to(self) -> UplinkState {
+        match self {
+            Transition::Approve => UplinkState::Approved,
+            Transition::Send => UplinkState::Sent,
+            Transition::Cancel => UplinkState::Cancelled,
+        }
+    }
+
+    /// The state after taking it from `state`, or 409 saying which states it needs.
+    pub fn apply(self, id: i64, state: UplinkState) -> ApiResult<UplinkState> {
+        if self.from().contains(&state) {
+            return Ok(self.to());
+        }
+        let needs: Vec<&str> = self.from().iter().map(|s| s.as_str()).collect();
+        Err(ApiError::conflict(format!(
+            "uplink {id} is {state}; `{}` needs it {}",
+            self.action(),
+            needs.join(" or ")
+        )))
+    }
+
+    /// The two-person rule: nobody approves their own package.
+    pub fn check_actor(self, id: i64, author: i64, user_id: i64, user_name: &str) -> ApiResult<()> {
+        if self == Transition::Approve && author == user_id {
+            return Err(ApiError::forbidden(format!(
+                "two-person rule: {user_name} built uplink {id} and cannot approve it"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// The bytes a download gives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum DownloadFormat {
+    /// The package.
+    Raw,
+    /// The AX.25 frame with FCS.
+    Ax25,
+    /// The KISS frame for a TNC (the default).
+    Kiss,
+    /// The package as hex text.
+    Hex,
+}
+
+impl DownloadFormat {
+    pub const ALL: [DownloadFormat; 4] = [
+        DownloadFormat::Raw,
+        DownloadFormat::Ax25,
+        DownloadFormat::Kiss,
+        DownloadFormat::Hex,
+    ];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DownloadFormat::Raw => "raw",
+            DownloadFormat::Ax25 => "ax25",
+            DownloadFormat::Kiss => "kiss",
+            DownloadFormat::Hex => "hex",
+        }
+    }
+
+    /// The format of `?format=` (KISS when absent), or 400 naming the known ones.
+    pub fn parse(format: Option<&str>) -> ApiResult<Self> {
+        let Some(f) = format else {
+            return Ok(DownloadFormat::Kiss);
+        };
+        Self::ALL
+            .into_iter()
+            .find(|d| d.as_str() == f)
+            .ok_or_else(|| {
+                ApiError::bad_request(format!("unknown format `{f}` (raw, ax25, kiss, hex)"))
+                    .field("format")
+            })
+    }
+
+    /// Content type and file extension.
+    pub fn media(self) -> (&'static str, &'static str) {
+        match self {
+            DownloadFormat::Raw => ("application/octet-stream", "bin"),
+            DownloadFormat::Ax25 => ("application/octet-stream", "ax25"),
+            DownloadFormat::Kiss => ("application/octet-stream", "kiss"),
+            DownloadFormat::Hex => ("text/plain; charset=utf-8", "hex"),
+        }
+    }
+}
+
+fn utc(unix: u32) -> String {
+    chrono::DateTime::from_timestamp(i64::from(unix), 0)
+        .map(|t| estimator::time::format_utc(&t))
+        .unwrap_or_default()
+}
+
+/// The fields in physical units, for people.
+pub fn physical(f: &Fields) -> Value {
+    json!({
+        "version": f.version, "norad_id": f.norad_id, "sequence": f.sequence,
+        "created_utc": utc(f.created_unix_s), "valid_from_utc": utc(f.valid_from_unix_s), "valid_until_utc": utc(f.valid_until_unix_s),
+        "k_omega": f.k_omega, "k_a": f.k_a,
+        "mag_bias_nT": f.mag_bias_nt, "gyro_bias_dps": f.gyro_bias_mdps.map(|v| f64::from(v) / 1000.0),
+    })
+}
+
+/// The estimates a run may send up, once it passed the gate.
+#[derive(Debug, Clone)]
+pub struct Estimates {
+    /// Which estimate gives the magnetometer bias (the batch's, or the filter's after a step).
+    pub bias_source: String,
+    pub mag_bias_nt: [f64; 3],
+    pub mag_bias_sigma_nt: [f64; 3],
+    pub gyro_bias_dps: [f64; 3],
+    pub gyro_bias_sigma_dps: [f64; 3],
+}
+
+/// The reasons a run's result gives not to send its estimates (the estimator's `uplink` gate,
+/// docs/result.md), or the estimates it may send.
+pub fn gate(run_id: i64, status: RunStatus, result: Option<&Value>) -> ApiResult<Estimates> {
+    let refuse = |detail: String| ApiError::unprocessable(detail).field("run_id");
+    if status != RunStatus::Succeeded {
+        return Err(refuse(format!("run {run_id} is {status}, not succeeded")));
+    }
+    let result = result.ok_or_else(|| ApiError::internal("succeeded run without result"))?;
+    if result.pointer("/batch/converged") != Some(&Value::Bool(true)) {
+        let termination = result.pointer("/batch/termination").and_then(Value::as_str);
+        return Err(refuse(format!(
+            "run {run_id} did not converge ({})",
+            termination.unwrap_or("?")
+        )));
+    }
+    // The gate: the estimates must agree, no bias step may be fresh, and the model must
+    // explain the data; the estimator says which of these fail (docs/result.md, `uplink`).
+    let Some(gate) = result
+        .get("uplink")
+        .filter(|_| result.get("consistency").is_some())
+    else {
+        let version = result.pointer("/estimator_version").and_then(Value::as_str);
+        return Err(refuse(format!(
+            "run {run_id} predates the consistency checks ({}); rerun it",
+            version.unwrap_or("?")
+        )));
+    };
+    let refusals: Vec<String> = gate
+        .get("refusals")
+        .and_then(Value::as_array)
+        .map(|a| {
+            a.iter()
+                .filter_map(|v| v.as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default();
+    if !refusals.is_empty() {
+        let detail = format!(
+            "run {run_id} cannot give an uplink: {}",
+            refusals.join("; ")
+        );
+        return Err(refuse(detail).reasons(refusals));
+    }
+    estimates(gate, result)
+}
+
+/// The bias estimates and their σ; a missing σ is an error, never an infinity.
+fn estimates(gate: &Value, result: &Value) -> ApiResult<Estimates> {
+    let missing = |what: &str, field: &str| {
+        ApiError::unprocessable(format!("the run has no {what}")).field(field.to_string())
+    };
+    let mag_bias_nt = gate
+        .get("mag_bias_nT")
+        .and_then(vec3)
+        .ok_or_else(|| ApiError::unprocessable("the run has no magnetometer bias"))?;
+    let mag_bias_sigma_nt = gate
+        .get("mag_bias_sigma_nT")
+        .and_then(vec3)
+        .ok_or_else(|| missing("magnetometer bias σ", "mag_bias_sigma_nT"))?;
+    let gyro_bias_dps = result
+        .pointer("/gyro_bias_dps")
+        .and_then(vec3)
+        .ok_or_else(|| {
+            ApiError::unprocessable("the run could not observe the gyro bias (no gyro data)")
+                .field("gyro_bias_dps")
+        })?;
+    let gyro_bias_sigma_dps = result
+        .pointer("/gyro_bias_sigma_dps")
+        .and_then(vec3)
+        .ok_or_else(|| missing("gyro bias σ", "gyro_bias_sigma_dps"))?;
+    let bias_source = gate.get("source").and_then(Value::as_str).unwrap_or("?");
+    Ok(Estimates {
+        bias_source: bias_source.to_string(),
+        mag_bias_nt,
+        mag_bias_sigma_nt,
+        gyro_bias_dps,
+        gyro_bias_sigma_dps,
+    })
+}
+
+impl Estimates {
+    /// Refuses estimates outside the satellite's limits, naming the axis.
+    pub fn check(&self, limits: &Limits) -> ApiResult<()> {
+        for (i, axis) in ["x", "y", "z"].into_iter().enumerate() {
+            let (b, bs) = (self.mag_bias_nt[i], self.mag_bias_sigma_nt[i]);
+            let (g, gs) = (self.gyro_bias_dps[i], self.gyro_bias_sigma_dps[i]);
+            let mag = || format!("mag_bias_{axis}_nT");
+            let gyro = || format!("gyro_bias_{axis}_dps");
+            if bs > limits.max_mag_bias_sigma_nt {
+                return Err(ApiError::unprocessable(format!(
+                    "magnetometer bias σ on {axis} is {bs:.1} nT, above the satellite's limit of {} nT",
+                    limits.max_mag_bias_sigma_nt
+                ))
+                .field(mag()));
+            }
+            if gs > limits.max_gyro_bias_sigma_dps {
+                return Err(ApiError::unprocessable(format!(
+                    "gyro bias σ on {axis} is {gs:.4} deg/s, above the satellite's limit of {} deg/s",
+                    limits.max_gyro_bias_sigma_dps
+                ))
+                .field(gyro()));
+            }
+            if b.abs() > limits.max_mag_bias_nt {
+                return Err(ApiError::unprocessable(format!(
+                    "magnetometer bias on {axis} is {b:.0} nT, outside ±{} nT",
+                    limits.max_mag_bias_nt
+                ))
+                .field(mag()));
+            }
+            if g.abs() > limits.max_gyro_bias_dps {
+                return Err(ApiError::unprocessable(format!(
+                    "gyro bias on {axis} is {g:.3} deg/s, outside ±{} deg/s",
+                    limits.max_gyro_bias_dps
+                ))
+                .field(gyro()));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Refuses gains outside the satellite's bounds.
+pub fn check_gains(k_omega: f64, k_a: f64, limits: &Limits) -> ApiResult<()> {
+    for (field, v, max) in [
+        ("k_omega", k_omega, limits.max_k_omega),
+        ("k_a", k_a, limits.max_k_a),
+    ] {
+        if !(v.is_finite() && v >= 0.0 && v <= max) {
+            return Err(ApiError::unprocessable(format!(
+                "`{field}` = {v} is outside the satellite's bounds 0..{max}"
+            ))
+            .field(field));
+        }
+    }
+    Ok(())
+}
+
+/// The validity window [h]: the default when absent, else in (0, 720].
+pub fn valid_hours(hours: Option<f64>) -> ApiResult<f64> {
+    let hours = hours.unwrap_or(DEFAULT_VALID_HOURS);
+    if !(hours.is_finite() && hours > 0.0 && hours <= MAX_VALID_HOURS) {
+        return Err(
+            ApiError::unprocessable("`valid_hours` must be in (0, 720]").field("valid_hours")
+        );
+    }
+    Ok(hours)
+}
+
+/// A satellite's limits as stored: the defaults when none were given; stored limits that no
+/// longer parse are an error (fail closed), not the permissive defaults.
+pub fn stored_limits(text: Option<&str>) -> ApiResult<Limits> {
+    match text {
+        None => Ok(Limits::default()),
+        Some(t) => serde_json::from_str(t).map_err(ApiError::internal),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_transition_is_explicit_and_unknown_ones_are_refused() {
+        assert_eq!(
+            Transition::Approve.apply(1, UplinkState::Draft).unwrap(),
+            UplinkState::Approved
+        );
+        assert_eq!(
+            Transition::Send.apply(1, UplinkState::Approved).unwrap(),
+            UplinkState::Sent
+        );
+        assert_eq!(
+            Transition::Cancel.apply(1, UplinkState::Approved).unwrap(),
+            UplinkState::Cancelled
+        );
+        assert_eq!(
+            Transition::Send
+                .apply(1, UplinkState::Draft)
+                .unwrap_err()
+                .status_code,
+            409
+        );
+        assert_eq!(
+            Transition::Cancel
+                .apply(1, UplinkState::Sent)
+                .unwrap_err()
+                .status_code,
+            409
+        );
+        // A typo is an error, never a cancel.
+        assert!(Transition::parse("aprove").is_err());
+        assert!(Transition::parse("").is_err());
+        assert_eq!(Transition::parse("sent").unwrap(), Transition::Send);
+    }
+
+    #[test]
+    fn a_missing_sigma_is_an_error_not_an_infinity() {
+        let gate = json!({"source": "batch", "mag_bias_nT": [1.0, 2.0, 3.0]});
+        let result =
+            json!({"gyro_bias_dps": [0.0, 0.0, 0.0], "gyro_bias_sigma_dps": [0.01, 0.01, 0.01]});
+        let e = estimates(&gate, &result).unwrap_err();
+        assert_eq!(e.status_code, 422);
+        assert_eq!(e.field.as_deref(), Some("mag_bias_sigma_nT"));
+    }
+}

@@ -1,0 +1,39 @@
+//! The HTTP face of [`ApiError`]: every failure leaves as `application/problem+json` (RFC 9457),
+//! a 503 with `Retry-After`.
+use crate::error::RETRY_AFTER_S;
+pub use crate::error::{ApiError, ApiResult, Problem};
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let body = serde_json::to_vec(&*self.0).unwrap_or_default();
+        let mut response = (
+            self.status,
+            [(header::CONTENT_TYPE, "application/problem+json")],
+            body,
+        )
+            .into_response();
+        if self.status == StatusCode::SERVICE_UNAVAILABLE {
+            response
+                .headers_mut()
+                .insert(header::RETRY_AFTER, RETRY_AFTER_S.into());
+        }
+        response
+    }
+}
+
+/// Logs every 503 with its route (method and path), so that a busy database shows in
+/// the log with where it hurt. Installed on the whole router.
+pub async fn log_unavailable(
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let method = request.method().clone();
+    let route = request.uri().path().to_string();
+    let response = next.run(request).await;
+    if response.status() == StatusCode::SERVICE_UNAVAILABLE {
+        tracing::warn!(%method, %route, "503: database busy beyond the busy timeout");
+    }
+    response
+}

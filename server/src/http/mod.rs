@@ -1,0 +1,137 @@
+//! The HTTP surface: the one route table, the OpenAPI document (`/api/v1/openapi.json`, Swagger
+//! UI at `/api/v1/docs`), the layers, and the state every handler shares.
+pub mod assets;
+pub mod error;
+pub mod extract;
+pub mod routes;
+
+use crate::config::Config;
+use crate::error::{ApiError, Problem};
+use axum::extract::DefaultBodyLimit;
+use axum::routing::{get, post};
+use axum::Router;
+use routes::{
+    audit, health, passes, plots, predictions, runs, satellites, session, stations, uplinks, users,
+};
+use sqlx::SqlitePool;
+use std::sync::Arc;
+use tokio::sync::Notify;
+use utoipa::OpenApi;
+
+/// Shared by every request.
+#[derive(Clone)]
+pub struct AppState {
+    pub pool: SqlitePool,
+    /// Wakes the workers when a run is queued.
+    pub notify: Arc<Notify>,
+    pub config: Arc<Config>,
+}
+
+/// The `/api/v1` routes: the one table.
+pub fn routes() -> Router<AppState> {
+    Router::new()
+        .route("/login", post(session::login))
+        .route("/logout", post(session::logout))
+        .route("/me", get(session::me))
+        .route("/meta", get(session::meta))
+        .route("/users", post(users::create_user).get(users::list_users))
+        .route(
+            "/satellites",
+            post(satellites::create_satellite).get(satellites::list_satellites),
+        )
+        .route(
+            "/satellites/presets/{preset}",
+            post(satellites::create_preset),
+        )
+        .route("/satellites/{id}", get(satellites::get_satellite))
+        .route(
+            "/satellites/{id}/tles",
+            post(satellites::upload_tles).get(satellites::list_tles),
+        )
+        .route(
+            "/satellites/{id}/passes",
+            post(passes::upload_pass).get(passes::list_passes),
+        )
+        .route(
+            "/satellites/{id}/uplinks",
+            post(uplinks::create_uplink).get(uplinks::list_uplinks),
+        )
+        .route("/satellites/{id}/gains/proposal", get(uplinks::proposal))
+        .route(
+            "/satellites/{id}/predicted-passes",
+            get(predictions::predicted_passes),
+        )
+        .route(
+            "/stations",
+            post(stations::create_station).get(stations::list_stations),
+        )
+        .route("/passes/{id}", get(passes::get_pass))
+        .route("/passes/{id}/telemetry", get(passes::get_telemetry))
+        .route("/passes/{id}/frames", get(passes::get_frames))
+        .route("/passes/{id}/raw", get(passes::get_raw))
+        .route(
+            "/passes/{id}/runs",
+            post(runs::create_run).get(runs::list_runs),
+        )
+        .route("/runs/{id}", get(runs::get_run))
+        .route("/runs/compare", get(runs::compare_runs))
+        .route("/runs/{id}/plots/{file}", get(plots::run_plot))
+        .route("/audit", get(audit::list_audit))
+        .route("/uplinks/decode", post(uplinks::decode))
+        .route("/uplinks/{id}", get(uplinks::get_uplink))
+        .route("/uplinks/{id}/approve", post(uplinks::approve))
+        .route("/uplinks/{id}/sent", post(uplinks::mark_sent))
+        .route("/uplinks/{id}/cancel", post(uplinks::cancel))
+        .route("/uplinks/{id}/download", get(uplinks::download))
+}
+
+#[derive(OpenApi)]
+#[openapi(
+    info(title = "MagOps API", description = "Mission control for magnetically controlled satellites: satellites, TLEs, ground stations, pass telemetry, reconstruction runs. Every call but /healthz needs `Authorization: Bearer TOKEN` (or the dashboard's session cookie). Errors are application/problem+json."),
+    paths(health::healthz, session::login, session::logout, session::me, session::meta, users::create_user, users::list_users,
+        satellites::create_satellite, satellites::create_preset, satellites::list_satellites, satellites::get_satellite, satellites::upload_tles, satellites::list_tles,
+        passes::upload_pass, passes::list_passes, stations::create_station, stations::list_stations, passes::get_pass, passes::get_telemetry, passes::get_frames, passes::get_raw,
+        runs::create_run, runs::list_runs, runs::get_run, runs::compare_runs, plots::run_plot, audit::list_audit,
+        uplinks::create_uplink, uplinks::list_uplinks, uplinks::get_uplink, uplinks::approve, uplinks::mark_sent,
+        uplinks::cancel, uplinks::download, uplinks::decode, uplinks::proposal, predictions::predicted_passes),
+    components(schemas(Problem, crate::service::UplinkIn, crate::domain::uplinks::Limits, crate::domain::satellites::SatelliteIn, satellites::SatelliteOut,
+        crate::domain::stations::StationIn, crate::db::stations::StationRow, crate::db::tles::TleRow, passes::UploadOut, crate::ingest::FrameReport, runs::RunIn, runs::RunOut,
+        users::UserIn, session::LoginIn, crate::db::User, crate::db::Role)),
+    modifiers(&BearerAuth)
+)]
+pub struct ApiDoc;
+
+struct BearerAuth;
+impl utoipa::Modify for BearerAuth {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme(
+            "bearer",
+            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
+        );
+        openapi.security = Some(vec![utoipa::openapi::security::SecurityRequirement::new(
+            "bearer",
+            Vec::<String>::new(),
+        )]);
+    }
+}
+
+/// The whole HTTP surface.
+pub fn app(state: AppState) -> Router {
+    let limit = state.config.max_body_bytes;
+    Router::new()
+        .route("/healthz", get(health::healthz))
+        .route("/", get(assets::index))
+        .route("/app.js", get(assets::app_js))
+        .route("/style.css", get(assets::style_css))
+        .nest("/api/v1", routes())
+        .merge(
+            utoipa_swagger_ui::SwaggerUi::new("/api/v1/docs")
+                .url("/api/v1/openapi.json", ApiDoc::openapi()),
+        )
+        .fallback(|| async { ApiError::not_found("this path") })
+        .layer(axum::middleware::from_fn(error::log_unavailable))
+        .layer(DefaultBodyLimit::max(limit))
+        .with_state(state)
+}

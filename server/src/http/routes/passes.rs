@@ -1,0 +1,294 @@
+//! Passes: uploads, their samples, frames and original bodies.
+use super::{created, json_column};
+use crate::db::{self, passes::PassRow};
+use crate::domain::runs::RunStatus;
+use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::extract::{Operator, RawBody, Require, Viewer};
+use crate::http::routes::satellites::require_satellite;
+use crate::http::AppState;
+use crate::ingest::{self, FrameReport, Parsed};
+use crate::jobs;
+use axum::extract::{Path, Query, State};
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use estimator::pipeline::Options;
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Map, Value};
+use utoipa::{IntoParams, ToSchema};
+
+#[derive(Deserialize, IntoParams)]
+pub struct UploadQuery {
+    /// For application/octet-stream: ax25-hex, kiss or satnogs.
+    pub format: Option<String>,
+    /// The receiving ground station.
+    pub station_id: Option<i64>,
+}
+
+#[derive(Serialize, ToSchema)]
+pub struct UploadOut {
+    pub id: i64,
+    pub samples: usize,
+    pub format: String,
+    /// Per-frame outcome of a raw-frame upload.
+    pub frames: Vec<FrameReport>,
+    /// The run queued for the pass, if it has samples and the satellite has a TLE.
+    pub run_id: Option<i64>,
+    pub warnings: Vec<String>,
+}
+
+/// Queues the first run of a new pass, or says why there is none.
+async fn first_run(
+    tx: &mut db::Tx<'_>,
+    pass_id: i64,
+    parsed: &Parsed,
+    user: i64,
+    warnings: &mut Vec<String>,
+) -> ApiResult<Option<i64>> {
+    if parsed.telemetry.samples.is_empty() {
+        warnings.push("no magnetometer samples: nothing to reconstruct".to_string());
+        return Ok(None);
+    }
+    match jobs::create_run(tx, pass_id, None, Options::default(), Some(user)).await {
+        Ok(r) => Ok(Some(r)),
+        Err(e) if e.status == StatusCode::CONFLICT => {
+            warnings.push(e.0.detail);
+            Ok(None)
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// Uploads one pass's telemetry: `text/csv`, `application/json`, or `application/octet-stream`
+/// with `?format=ax25-hex|kiss|satnogs`. Stored whole in one transaction (raw body verbatim) or
+/// refused whole; a reconstruction run is queued (operator).
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path), UploadQuery), request_body(content = String, description = "telemetry"), responses((status = 201, body = UploadOut), (status = 413, body = Problem), (status = 415, body = Problem), (status = 422, body = Problem)))]
+pub async fn upload_pass(
+    State(s): State<AppState>,
+    user: Require<Operator>,
+    Path(id): Path<i64>,
+    Query(q): Query<UploadQuery>,
+    headers: HeaderMap,
+    RawBody(bytes): RawBody,
+) -> ApiResult<Response> {
+    let content_type = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_string();
+    require_satellite(&s, id).await?;
+    // Parsing is CPU work: off the async runtime.
+    let (ct, fmt, body) = (content_type.clone(), q.format.clone(), bytes.clone());
+    let parsed =
+        tokio::task::spawn_blocking(move || ingest::parse_upload(&ct, fmt.as_deref(), &body))
+            .await
+            .map_err(ApiError::internal)??;
+    let mut tx = db::begin_write(&s.pool).await?;
+    let pass_id = ingest::store_pass(
+        &mut tx,
+        id,
+        q.station_id,
+        user.id,
+        &content_type,
+        &bytes,
+        &parsed,
+    )
+    .await?;
+    let mut warnings = Vec::new();
+    let run_id = first_run(&mut tx, pass_id, &parsed, user.id, &mut warnings).await?;
+    tx.commit().await?;
+    if run_id.is_some() {
+        s.notify.notify_waiters();
+    }
+    let out = UploadOut {
+        id: pass_id,
+        samples: parsed.telemetry.samples.len(),
+        format: parsed.format.into(),
+        frames: parsed.frames,
+        run_id,
+        warnings,
+    };
+    Ok(created(format!("/api/v1/passes/{pass_id}"), out))
+}
+
+/// The latest run of a pass.
+#[derive(Serialize, ToSchema)]
+pub struct LatestRun {
+    pub id: i64,
+    pub status: RunStatus,
+}
+
+/// A pass: its span, sample count, frames by kind and latest run.
+#[derive(Serialize, ToSchema)]
+pub struct PassOut {
+    pub id: i64,
+    pub satellite_id: i64,
+    pub station_id: Option<i64>,
+    pub format: String,
+    pub start_utc: Option<String>,
+    pub end_utc: Option<String>,
+    pub samples: i64,
+    pub has_gyro: bool,
+    pub has_dipole: bool,
+    #[schema(value_type = Object)]
+    pub extra_columns: Value,
+    pub created_at: String,
+    /// Frames by kind: `{"extended_beacon": 120, "beacon": 3}`.
+    #[schema(value_type = Object)]
+    pub frames: Map<String, Value>,
+    pub latest_run: Option<LatestRun>,
+}
+
+impl From<PassRow> for PassOut {
+    fn from(r: PassRow) -> Self {
+        let latest_run = match (r.latest_run_id, r.latest_run_status) {
+            (Some(id), Some(status)) => Some(LatestRun { id, status }),
+            _ => None,
+        };
+        Self {
+            id: r.id,
+            satellite_id: r.satellite_id,
+            station_id: r.station_id,
+            format: r.format,
+            start_utc: r.start_utc,
+            end_utc: r.end_utc,
+            samples: r.samples,
+            has_gyro: r.has_gyro,
+            has_dipole: r.has_dipole,
+            extra_columns: json_column(Some(&r.extra_columns)),
+            created_at: r.created_at,
+            frames: serde_json::from_str(&r.frame_kinds).unwrap_or_default(),
+            latest_run,
+        }
+    }
+}
+
+/// 404 unless the pass exists.
+pub async fn require_pass(s: &AppState, id: i64) -> ApiResult<()> {
+    if db::passes::exists(&s.pool, id).await? {
+        Ok(())
+    } else {
+        Err(ApiError::not_found(&format!("pass {id}")))
+    }
+}
+
+/// A pass: its span, sample count, frames by kind and latest run.
+#[utoipa::path(get, path = "/api/v1/passes/{id}", params(("id" = i64, Path)), responses((status = 200, body = PassOut), (status = 404, body = Problem)))]
+pub async fn get_pass(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+) -> ApiResult<Json<PassOut>> {
+    let row = db::passes::by_id(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("pass {id}")))?;
+    Ok(Json(row.into()))
+}
+
+/// The satellite's passes, newest first (one query, at most 500).
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path)), responses((status = 200, body = [PassOut])))]
+pub async fn list_passes(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+) -> ApiResult<Json<Vec<PassOut>>> {
+    require_satellite(&s, id).await?;
+    let rows = db::passes::list(&s.pool, id).await?;
+    Ok(Json(rows.into_iter().map(PassOut::from).collect()))
+}
+
+#[derive(Deserialize, IntoParams)]
+pub struct TelemetryQuery {
+    /// `csv` for the CSV without an Accept header (links in a browser).
+    pub format: Option<String>,
+}
+
+/// One sample in the JSON format (docs/telemetry-json.md).
+fn sample_json(x: &estimator::telemetry::Sample, t: &estimator::telemetry::Telemetry) -> Value {
+    let mut o = json!({"time_utc": estimator::time::format_utc(&x.time), "mag_nT": x.mag_nt});
+    if t.has_gyro {
+        o["gyro_dps"] = json!(x.gyro_dps);
+    }
+    if t.has_dipole {
+        o["dipole_Am2"] = json!(x.dipole_am2);
+    }
+    if !t.extra_columns.is_empty() {
+        o["extra"] = json!(x.extra);
+    }
+    o
+}
+
+/// The parsed samples: CSV (CONVENTIONS.md) with `Accept: text/csv` or `?format=csv`, otherwise
+/// the JSON format.
+#[utoipa::path(get, path = "/api/v1/passes/{id}/telemetry", params(("id" = i64, Path), TelemetryQuery), responses((status = 200, description = "text/csv or application/json"), (status = 404, body = Problem)))]
+pub async fn get_telemetry(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+    Query(q): Query<TelemetryQuery>,
+    headers: HeaderMap,
+) -> ApiResult<Response> {
+    let t = ingest::load_telemetry(&s.pool, id).await?;
+    let accept = headers
+        .get(header::ACCEPT)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("");
+    if accept.contains("text/csv") || q.format.as_deref() == Some("csv") {
+        let csv_type = [(header::CONTENT_TYPE, "text/csv; charset=utf-8")];
+        return Ok((csv_type, t.to_csv()).into_response());
+    }
+    let samples: Vec<Value> = t.samples.iter().map(|x| sample_json(x, &t)).collect();
+    Ok(Json(json!({"extra_columns": t.extra_columns, "samples": samples})).into_response())
+}
+
+/// One frame of a raw-frame upload with its decoded fields or error.
+#[derive(Serialize, ToSchema)]
+pub struct FrameOut {
+    pub index: i64,
+    pub received_utc: Option<String>,
+    pub kind: String,
+    pub error: Option<String>,
+    #[schema(value_type = Object)]
+    pub decoded: Option<Value>,
+    pub hex: String,
+}
+
+/// Every frame of a raw-frame upload with its decoded fields (housekeeping included) or error.
+#[utoipa::path(get, path = "/api/v1/passes/{id}/frames", params(("id" = i64, Path)), responses((status = 200, body = [FrameOut])))]
+pub async fn get_frames(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+) -> ApiResult<Json<Vec<FrameOut>>> {
+    require_pass(&s, id).await?;
+    let rows = db::passes::frames(&s.pool, id).await?;
+    let out = rows
+        .into_iter()
+        .map(|r| FrameOut {
+            index: r.idx,
+            received_utc: r.received_utc,
+            kind: r.kind,
+            error: r.error,
+            decoded: r.decoded.and_then(|d| serde_json::from_str(&d).ok()),
+            hex: hex::encode(r.raw),
+        })
+        .collect();
+    Ok(Json(out))
+}
+
+/// The upload exactly as it was received.
+#[utoipa::path(get, path = "/api/v1/passes/{id}/raw", params(("id" = i64, Path)), responses((status = 200, description = "the original body")))]
+pub async fn get_raw(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+) -> ApiResult<Response> {
+    let r = db::passes::upload(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("pass {id}")))?;
+    let headers = [
+        (header::CONTENT_TYPE, r.content_type),
+        (header::ETAG, format!("\"{}\"", r.sha256)),
+    ];
+    Ok((headers, r.body).into_response())
+}

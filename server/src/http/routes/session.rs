@@ -1,0 +1,90 @@
+//! Logging in and out, and who the caller is with what they may do.
+use crate::db::{self, Role, User};
+use crate::domain::roles::Permissions;
+use crate::domain::uplinks::DownloadFormat;
+use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::extract::{session_cookie, Caller, JsonBody, SESSION_COOKIE};
+use crate::http::AppState;
+use crate::plots::PlotName;
+use axum::extract::State;
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// How long a dashboard session lasts [h].
+pub const SESSION_HOURS: i64 = 12;
+
+#[derive(Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LoginIn {
+    /// An API token; the session cookie then stands for it.
+    pub token: String,
+}
+
+/// Exchanges a token for an HttpOnly, SameSite=Strict session cookie (the dashboard's login).
+#[utoipa::path(post, path = "/api/v1/login", security(()), request_body = LoginIn, responses((status = 200, body = User), (status = 401, body = Problem)))]
+pub async fn login(
+    State(s): State<AppState>,
+    JsonBody(input): JsonBody<LoginIn>,
+) -> ApiResult<Response> {
+    let user = db::user_by_token(&s.pool, input.token.trim())
+        .await?
+        .ok_or_else(|| ApiError::unauthorized("the token is not valid"))?;
+    let lifetime = chrono::Duration::hours(SESSION_HOURS);
+    let cookie = db::create_session(&s.pool, &user, lifetime)
+        .await
+        .map_err(ApiError::internal)?;
+    let max_age = lifetime.num_seconds();
+    let set =
+        format!("{SESSION_COOKIE}={cookie}; HttpOnly; SameSite=Strict; Path=/; Max-Age={max_age}");
+    Ok(([(header::SET_COOKIE, set)], Json(user)).into_response())
+}
+
+/// Ends the session of the cookie sent.
+#[utoipa::path(post, path = "/api/v1/logout", responses((status = 204)))]
+pub async fn logout(State(s): State<AppState>, headers: HeaderMap) -> ApiResult<Response> {
+    if let Some(c) = session_cookie(&headers) {
+        db::delete_session(&s.pool, &c).await?;
+    }
+    let clear = format!("{SESSION_COOKIE}=; HttpOnly; SameSite=Strict; Path=/; Max-Age=0");
+    Ok((StatusCode::NO_CONTENT, [(header::SET_COOKIE, clear)]).into_response())
+}
+
+/// The caller.
+#[utoipa::path(get, path = "/api/v1/me", responses((status = 200, body = User), (status = 401, body = Problem)))]
+pub async fn me(caller: Caller) -> Json<User> {
+    Json(caller.0)
+}
+
+/// What the dashboard needs to know of the server instead of keeping its own copy.
+#[derive(Serialize, ToSchema)]
+pub struct MetaOut {
+    /// The caller.
+    pub me: User,
+    /// What the caller's role may do.
+    pub permissions: Permissions,
+    /// Every role, lowest first.
+    pub roles: Vec<Role>,
+    /// The plots of `/api/v1/runs/{id}/plots/{name}.svg`, in display order.
+    pub plots: Vec<PlotName>,
+    /// The formats of `/api/v1/uplinks/{id}/download`.
+    pub download_formats: Vec<DownloadFormat>,
+    /// The default number of attitude starts of a run.
+    pub default_attitude_starts: usize,
+}
+
+/// The caller with its permissions, and the server's lists (plots, roles, download formats).
+#[utoipa::path(get, path = "/api/v1/meta", responses((status = 200, body = MetaOut), (status = 401, body = Problem)))]
+pub async fn meta(caller: Caller) -> Json<MetaOut> {
+    let me = caller.0;
+    Json(MetaOut {
+        permissions: me.role.permissions(),
+        me,
+        roles: Role::ALL.to_vec(),
+        plots: PlotName::ALL.to_vec(),
+        download_formats: DownloadFormat::ALL.to_vec(),
+        default_attitude_starts: estimator::pipeline::Options::default().attitude_starts,
+    })
+}

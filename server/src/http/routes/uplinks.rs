@@ -1,0 +1,302 @@
+//! Uplink packages over the API: build from a run (proposed or edited gains), two-person
+//! approval, sending, cancelling, downloads, decoding — every action in the audit log.
+use super::created;
+use crate::db::{self, uplinks::UplinkRow};
+use crate::domain::uplinks::{physical, DownloadFormat, Transition, UplinkState};
+use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::extract::{
+    Approver, JsonBody, NeedsRole, Operator, RawBody, Require, Viewer, DOCUMENT_JSON,
+};
+use crate::http::AppState;
+use crate::radio::package::{decode_any, Fields, Layer};
+use crate::radio::{ax25, kiss, Callsign};
+use crate::service::{self, UplinkIn};
+use axum::extract::{Path, Query, State};
+use axum::http::{header, HeaderMap};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use utoipa::{IntoParams, ToSchema};
+
+/// An uplink: state, decoded fields, and the bytes (package, AX.25 with FCS, KISS).
+#[derive(Serialize, ToSchema)]
+pub struct UplinkOut {
+    pub id: i64,
+    pub satellite_id: i64,
+    pub run_id: i64,
+    pub sequence: i64,
+    pub state: UplinkState,
+    /// The fields in physical units.
+    #[schema(value_type = Object)]
+    pub fields: Value,
+    /// The fields as encoded.
+    pub encoded: Fields,
+    pub hex: String,
+    pub ax25_hex: String,
+    pub kiss_hex: String,
+    pub source: String,
+    pub destination: String,
+    #[schema(value_type = Object)]
+    pub design: Option<Value>,
+    pub created_by: String,
+    pub created_at: String,
+    pub approved_by: Option<String>,
+    pub approved_at: Option<String>,
+    pub sent_by: Option<String>,
+    pub sent_at: Option<String>,
+    pub cancelled_at: Option<String>,
+}
+
+/// The AX.25 frame (no FCS) of a stored uplink; stored callsigns were validated on the way in.
+fn frame_of(r: &UplinkRow) -> Vec<u8> {
+    let (dest, src) = (
+        Callsign::lenient(&r.satellite_call),
+        Callsign::lenient(&r.station_call),
+    );
+    ax25::ui_frame(&dest, &src, &r.package)
+}
+
+impl TryFrom<UplinkRow> for UplinkOut {
+    type Error = ApiError;
+    fn try_from(r: UplinkRow) -> ApiResult<Self> {
+        let fields = Fields::decode(&r.package).map_err(ApiError::internal)?;
+        let frame = frame_of(&r);
+        Ok(Self {
+            id: r.id,
+            satellite_id: r.satellite_id,
+            run_id: r.run_id,
+            sequence: r.sequence,
+            state: r.state,
+            fields: physical(&fields),
+            encoded: fields,
+            hex: hex::encode_upper(&r.package),
+            ax25_hex: hex::encode_upper(ax25::with_fcs(&frame)),
+            kiss_hex: hex::encode_upper(kiss::wrap(&frame)),
+            source: r.station_call,
+            destination: r.satellite_call,
+            design: r.design.and_then(|d| serde_json::from_str(&d).ok()),
+            created_by: r.created_by,
+            created_at: r.created_at,
+            approved_by: r.approved_by,
+            approved_at: r.approved_at,
+            sent_by: r.sent_by,
+            sent_at: r.sent_at,
+            cancelled_at: r.cancelled_at,
+        })
+    }
+}
+
+async fn uplink(s: &AppState, id: i64) -> ApiResult<UplinkOut> {
+    db::uplinks::by_id(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("uplink {id}")))?
+        .try_into()
+}
+
+/// Builds a draft uplink package from a succeeded, converged run (operator). The bias is the
+/// run's `uplink` choice (the batch's, or the filter's after a bias step). Refused (422, with
+/// every reason in `reasons`) when the run did not converge, its bias estimates disagree, a
+/// bias step was found in the last 10 minutes, its residual is above 1.5× the magnetometer
+/// noise, a bias σ is missing or above the satellite's limit, or a value is out of bounds.
+/// Without gains, the gain design's proposal is used (a few seconds).
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/uplinks", params(("id" = i64, Path)), request_body = UplinkIn, responses((status = 201, body = UplinkOut), (status = 422, body = Problem)))]
+pub async fn create_uplink(
+    State(s): State<AppState>,
+    user: Require<Operator>,
+    Path(sat_id): Path<i64>,
+    JsonBody(input): JsonBody<UplinkIn, DOCUMENT_JSON>,
+) -> ApiResult<Response> {
+    let id = service::draft_uplink(&s.pool, user.id, sat_id, &input).await?;
+    Ok(created(
+        format!("/api/v1/uplinks/{id}"),
+        uplink(&s, id).await?,
+    ))
+}
+
+/// One uplink: state, decoded fields, and the bytes (package, AX.25 with FCS, KISS).
+#[utoipa::path(get, path = "/api/v1/uplinks/{id}", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 404, body = Problem)))]
+pub async fn get_uplink(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+) -> ApiResult<Json<UplinkOut>> {
+    Ok(Json(uplink(&s, id).await?))
+}
+
+/// The satellite's uplinks, newest first (one query, at most 200).
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/uplinks", params(("id" = i64, Path)), responses((status = 200, body = [UplinkOut])))]
+pub async fn list_uplinks(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+) -> ApiResult<Json<Vec<UplinkOut>>> {
+    let rows = db::uplinks::list(&s.pool, id).await?;
+    let out = rows
+        .into_iter()
+        .map(UplinkOut::try_from)
+        .collect::<ApiResult<_>>()?;
+    Ok(Json(out))
+}
+
+/// Takes a transition for a caller who has its role.
+async fn take<R: NeedsRole>(
+    s: &AppState,
+    user: Require<R>,
+    id: i64,
+    t: Transition,
+) -> ApiResult<Json<UplinkOut>> {
+    debug_assert_eq!(R::ROLE, t.role());
+    service::transition(&s.pool, &user, id, t).await?;
+    Ok(Json(uplink(s, id).await?))
+}
+
+/// Approves a draft (approver, and not its author: two-person rule).
+#[utoipa::path(post, path = "/api/v1/uplinks/{id}/approve", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 403, body = Problem), (status = 409, body = Problem)))]
+pub async fn approve(
+    State(s): State<AppState>,
+    user: Require<Approver>,
+    Path(id): Path<i64>,
+) -> ApiResult<Json<UplinkOut>> {
+    take(&s, user, id, Transition::Approve).await
+}
+
+/// Marks an approved uplink as sent (operator).
+#[utoipa::path(post, path = "/api/v1/uplinks/{id}/sent", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 409, body = Problem)))]
+pub async fn mark_sent(
+    State(s): State<AppState>,
+    user: Require<Operator>,
+    Path(id): Path<i64>,
+) -> ApiResult<Json<UplinkOut>> {
+    take(&s, user, id, Transition::Send).await
+}
+
+/// Cancels a draft or approved uplink (operator).
+#[utoipa::path(post, path = "/api/v1/uplinks/{id}/cancel", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 409, body = Problem)))]
+pub async fn cancel(
+    State(s): State<AppState>,
+    user: Require<Operator>,
+    Path(id): Path<i64>,
+) -> ApiResult<Json<UplinkOut>> {
+    take(&s, user, id, Transition::Cancel).await
+}
+
+#[derive(Deserialize, IntoParams)]
+pub struct DownloadQuery {
+    /// raw (the package), ax25 (the frame with FCS), kiss (for a TNC) or hex (the package as hex).
+    pub format: Option<String>,
+}
+
+/// The bytes of a download.
+fn download_bytes(r: &UplinkRow, format: DownloadFormat) -> Vec<u8> {
+    match format {
+        DownloadFormat::Raw => r.package.clone(),
+        DownloadFormat::Ax25 => ax25::with_fcs(&frame_of(r)),
+        DownloadFormat::Kiss => kiss::wrap(&frame_of(r)),
+        DownloadFormat::Hex => format!("{}\n", hex::encode_upper(&r.package)).into_bytes(),
+    }
+}
+
+/// Downloads an approved or sent uplink's bytes (operator); recorded in the audit log.
+#[utoipa::path(get, path = "/api/v1/uplinks/{id}/download", params(("id" = i64, Path), DownloadQuery), responses((status = 200, description = "bytes"), (status = 409, body = Problem)))]
+pub async fn download(
+    State(s): State<AppState>,
+    user: Require<Operator>,
+    Path(id): Path<i64>,
+    Query(q): Query<DownloadQuery>,
+) -> ApiResult<Response> {
+    let r = db::uplinks::by_id(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("uplink {id}")))?;
+    if !r.state.downloadable() {
+        return Err(ApiError::conflict(format!(
+            "uplink {id} is {}: only an approved package can be downloaded for sending",
+            r.state
+        )));
+    }
+    let format = DownloadFormat::parse(q.format.as_deref())?;
+    let bytes = download_bytes(&r, format);
+    let mut tx = db::begin_write(&s.pool).await?;
+    let object = format!("uplink/{id}");
+    db::audit(
+        &mut tx,
+        Some(user.id),
+        "uplink.download",
+        &object,
+        Some(format.as_str()),
+    )
+    .await?;
+    tx.commit().await?;
+    let (ct, ext) = format.media();
+    let name = format!("attachment; filename=\"uplink-{id}-{}.{ext}\"", r.sequence);
+    let headers = [
+        (header::CONTENT_TYPE, ct.to_string()),
+        (header::CONTENT_DISPOSITION, name),
+    ];
+    Ok((headers, bytes).into_response())
+}
+
+/// A decoded package, frame or KISS frame.
+#[derive(Serialize, ToSchema)]
+pub struct DecodedOut {
+    #[schema(value_type = String)]
+    pub layer: Layer,
+    pub source: Option<String>,
+    pub destination: Option<String>,
+    #[schema(value_type = Object)]
+    pub fields: Value,
+    pub encoded: Fields,
+}
+
+/// Decodes the raw bytes of a package, of its AX.25 frame (with FCS) or of its KISS frame, and
+/// says exactly what is wrong with bad ones (bad CRC, bad FCS, wrong version, truncated). A
+/// `text/plain` body is read as hex.
+#[utoipa::path(post, path = "/api/v1/uplinks/decode", request_body(content = String, content_type = "application/octet-stream"), responses((status = 200, body = DecodedOut), (status = 422, body = Problem)))]
+pub async fn decode(
+    _user: Require<Viewer>,
+    headers: HeaderMap,
+    RawBody(bytes): RawBody,
+) -> ApiResult<Json<DecodedOut>> {
+    let ct = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("");
+    let raw = if ct.starts_with("text/plain") {
+        let text: String = String::from_utf8_lossy(&bytes)
+            .chars()
+            .filter(|c| !c.is_whitespace())
+            .collect();
+        hex::decode(&text).map_err(|e| ApiError::bad_request(format!("not hex: {e}")))?
+    } else {
+        bytes.to_vec()
+    };
+    let d = decode_any(&raw).map_err(|e| ApiError::unprocessable(e.to_string()))?;
+    Ok(Json(DecodedOut {
+        layer: d.layer,
+        source: d.source,
+        destination: d.destination,
+        fields: physical(&d.fields),
+        encoded: d.fields,
+    }))
+}
+
+#[derive(Deserialize, IntoParams)]
+pub struct ProposalQuery {
+    pub run_id: i64,
+}
+
+/// The gain design's proposal for a satellite from a run's bias uncertainty: closed-loop
+/// simulations over a grid of `k_ω`, `k_a` (operator; a few seconds).
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/gains/proposal", params(("id" = i64, Path), ProposalQuery), responses((status = 200, description = "figures")))]
+pub async fn proposal(
+    State(s): State<AppState>,
+    _user: Require<Operator>,
+    Path(id): Path<i64>,
+    Query(q): Query<ProposalQuery>,
+) -> ApiResult<Json<Value>> {
+    let t = std::time::Instant::now();
+    let d = service::design(&s.pool, id, q.run_id).await?;
+    Ok(Json(
+        json!({"proposal": d, "design_seconds": t.elapsed().as_secs_f64()}),
+    ))
+}

@@ -1,0 +1,7 @@
+//! Reconstruction runs: a durable queue in the `runs` table ([`queue`]) and the pool of workers
+//! that claim and complete them ([`worker`]).
+pub mod queue;
+pub mod worker;
+
+pub use queue::create_run;
+pub use worker::{requeue_interrupted, run_next, spawn};

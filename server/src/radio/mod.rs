@@ -1,0 +1,9 @@
+//! Bytes on the air, with no knowledge of the database or HTTP: AX.25 addresses and frames,
+//! KISS, the upload containers (hex lines, KISS streams, SatNOGS files), and the MagOps command
+//! package that goes up.
+pub mod ax25;
+pub mod containers;
+pub mod kiss;
+pub mod package;
+
+pub use ax25::Callsign;

@@ -1,0 +1,305 @@
+//! The write paths that the HTTP handlers, the demo seed and the CLI share: each checks the
+//! domain rules, writes through `db` in one `BEGIN IMMEDIATE` transaction and audits.
+use crate::db::{self, audit, Tx, User};
+use crate::domain::gains;
+use crate::domain::runs::vec3;
+use crate::domain::satellites::SatelliteIn;
+use crate::domain::stations::StationIn;
+use crate::domain::uplinks::{self, Transition};
+use crate::error::{ApiError, ApiResult};
+use crate::radio::package::Fields;
+use crate::radio::Callsign;
+use estimator::control::GainFigures;
+use estimator::orbit::Tle;
+use serde::Deserialize;
+use serde_json::Value;
+use sqlx::SqlitePool;
+
+/// Validates and stores a satellite with its TLEs in the caller's transaction; returns its id.
+pub async fn store_satellite(
+    tx: &mut Tx<'_>,
+    user: i64,
+    input: SatelliteIn,
+    tles: &[&str],
+) -> ApiResult<i64> {
+    let input = input.validated()?;
+    let new = db::satellites::NewSatellite {
+        name: &input.name,
+        norad_id: input.norad_id.map(|n| n as i64),
+        callsign: input.callsign.as_deref(),
+        params: serde_json::to_string(&input.params()).map_err(ApiError::internal)?,
+        gains: input.gains.as_ref().map(Value::to_string),
+        limits: input
+            .limits
+            .as_ref()
+            .map(serde_json::to_string)
+            .transpose()
+            .map_err(ApiError::internal)?,
+    };
+    let id = db::satellites::insert(tx, &new).await?;
+    for t in tles {
+        add_tle(tx, id, &Tle::parse(t)?).await?;
+    }
+    let object = format!("satellite/{id}");
+    audit(
+        tx,
+        Some(user),
+        "satellite.create",
+        &object,
+        Some(&input.name),
+    )
+    .await?;
+    Ok(id)
+}
+
+/// Adds a TLE to a satellite after checking its NORAD id; its id when it was new.
+pub async fn add_tle(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> ApiResult<Option<i64>> {
+    let norad = db::satellites::norad_of(tx, satellite_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("satellite {satellite_id}")))?;
+    if let Some(n) = norad {
+        if n as u64 != tle.norad_id() {
+            return Err(ApiError::unprocessable(format!(
+                "the TLE is for NORAD {}, the satellite is NORAD {n}",
+                tle.norad_id()
+            ))
+            .field("tle"));
+        }
+    }
+    Ok(db::tles::insert(tx, satellite_id, tle).await?)
+}
+
+/// Validates and stores a ground station in the caller's transaction.
+pub async fn store_station(tx: &mut Tx<'_>, user: i64, input: &StationIn) -> ApiResult<i64> {
+    let id = db::stations::insert(tx, input).await?;
+    let object = format!("station/{id}");
+    audit(tx, Some(user), "station.create", &object, Some(&input.name)).await?;
+    Ok(id)
+}
+
+/// Runs the gain design for a satellite and run (CPU work, off the runtime).
+pub async fn design(pool: &SqlitePool, sat_id: i64, run_id: i64) -> ApiResult<GainFigures> {
+    let r = db::runs::design_inputs(pool, run_id, sat_id)
+        .await?
+        .ok_or_else(|| {
+            ApiError::unprocessable(format!("run {run_id} is not a run of satellite {sat_id}"))
+                .field("run_id")
+        })?;
+    let result: Value = r
+        .result
+        .as_deref()
+        .and_then(|x| serde_json::from_str(x).ok())
+        .ok_or_else(|| {
+            ApiError::unprocessable(format!("run {run_id} has no result")).field("run_id")
+        })?;
+    let tle = db::tles::tle_of(r.tle_name.as_deref(), &r.line1, &r.line2)?;
+    let start = estimator::time::parse_utc(r.start_utc.as_deref().unwrap_or(""))
+        .map_err(ApiError::internal)?;
+    let sat: estimator::pipeline::Satellite =
+        serde_json::from_str(&r.params).map_err(ApiError::internal)?;
+    let mut spec = gains::spec(&sat);
+    let largest = |v: [f64; 3]| v.iter().copied().fold(0.0, f64::max);
+    if let Some(sig) = result
+        .pointer("/uplink/mag_bias_sigma_nT")
+        .or_else(|| result.pointer("/ekf/final_mag_bias_sigma_nT"))
+        .and_then(vec3)
+    {
+        spec.residual_bias_sigma_nt = largest(sig);
+    }
+    if let Some(sig) = result.pointer("/gyro_bias_sigma_dps").and_then(vec3) {
+        spec.residual_gyro_bias_sigma_dps = largest(sig);
+    }
+    tokio::task::spawn_blocking(move || gains::design(tle, start, &spec).map(|(best, _)| best))
+        .await
+        .map_err(ApiError::internal)?
+        .map_err(ApiError::from)
+}
+
+/// A draft request.
+#[derive(Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct UplinkIn {
+    pub run_id: i64,
+    /// Gains to send; both absent: the gain design's proposal.
+    #[serde(default)]
+    pub k_omega: Option<f64>,
+    #[serde(default)]
+    pub k_a: Option<f64>,
+    /// Validity window from now [h] (default 24).
+    #[serde(default)]
+    pub valid_hours: Option<f64>,
+    /// The station whose callsign sends it (default: the first with a callsign).
+    #[serde(default)]
+    pub station_id: Option<i64>,
+}
+
+/// The satellite end of an uplink: NORAD id, callsign, limits.
+struct Target {
+    norad: u32,
+    callsign: Callsign,
+    limits: uplinks::Limits,
+}
+
+async fn target(pool: &SqlitePool, sat_id: i64) -> ApiResult<Target> {
+    let sat = db::satellites::by_id(pool, sat_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("satellite {sat_id}")))?;
+    let norad = sat.norad_id.ok_or_else(|| {
+        ApiError::unprocessable("the satellite has no NORAD id").field("norad_id")
+    })?;
+    let call = sat.callsign.ok_or_else(|| {
+        ApiError::unprocessable("the satellite has no callsign to address").field("callsign")
+    })?;
+    Ok(Target {
+        // NORAD ids are five digits (TLE columns 3–7), checked against the TLEs.
+        norad: u32::try_from(norad).map_err(ApiError::internal)?,
+        callsign: stored_callsign(&call, "callsign")?,
+        limits: uplinks::stored_limits(sat.limits.as_deref())?,
+    })
+}
+
+/// A stored callsign (validated when it was stored).
+fn stored_callsign(call: &str, field: &str) -> ApiResult<Callsign> {
+    Callsign::parse(call).map_err(|e| ApiError::unprocessable(e).field(field.to_string()))
+}
+
+/// The callsign of the station named, or of the first station with one.
+async fn station_call(pool: &SqlitePool, station_id: Option<i64>) -> ApiResult<Callsign> {
+    let call = match station_id {
+        Some(id) => {
+            db::stations::by_id(pool, id)
+                .await?
+                .ok_or_else(|| {
+                    ApiError::unprocessable(format!("station {id} does not exist"))
+                        .field("station_id")
+                })?
+                .callsign
+        }
+        None => db::stations::first_with_callsign(pool)
+            .await?
+            .and_then(|s| s.callsign),
+    };
+    let call = call.ok_or_else(|| {
+        ApiError::unprocessable("no ground station with a callsign to send from")
+            .field("station_id")
+    })?;
+    stored_callsign(&call, "station_id")
+}
+
+/// The gains to send: both given, or neither for the design's proposal (with its figures).
+async fn gains_for(
+    pool: &SqlitePool,
+    sat_id: i64,
+    input: &UplinkIn,
+) -> ApiResult<(f64, f64, Option<String>)> {
+    match (input.k_omega, input.k_a) {
+        (Some(kw), Some(ka)) => Ok((kw, ka, None)),
+        (None, None) => {
+            let d = design(pool, sat_id, input.run_id).await?;
+            let figures = serde_json::to_string(&d).map_err(ApiError::internal)?;
+            Ok((d.k_omega, d.k_a, Some(figures)))
+        }
+        _ => Err(
+            ApiError::unprocessable("give both k_omega and k_a, or neither for the proposal")
+                .field("k_a"),
+        ),
+    }
+}
+
+/// Builds and stores a draft uplink package from a run that passes the gate; its id.
+pub async fn draft_uplink(
+    pool: &SqlitePool,
+    user: i64,
+    sat_id: i64,
+    input: &UplinkIn,
+) -> ApiResult<i64> {
+    let target = target(pool, sat_id).await?;
+    let run = db::runs::design_inputs(pool, input.run_id, sat_id)
+        .await?
+        .ok_or_else(|| {
+            let id = input.run_id;
+            ApiError::unprocessable(format!("run {id} is not a run of satellite {sat_id}"))
+                .field("run_id")
+        })?;
+    let result: Option<Value> = run
+        .result
+        .as_deref()
+        .and_then(|x| serde_json::from_str(x).ok());
+    let est = uplinks::gate(input.run_id, run.status, result.as_ref())?;
+    est.check(&target.limits)?;
+    let (k_omega, k_a, design) = gains_for(pool, sat_id, input).await?;
+    uplinks::check_gains(k_omega, k_a, &target.limits)?;
+    let hours = uplinks::valid_hours(input.valid_hours)?;
+    let station = station_call(pool, input.station_id).await?;
+    let now_s = chrono::Utc::now().timestamp() as u32;
+    let until = now_s.saturating_add((hours * 3600.0) as u32);
+    let mut tx = db::begin_write(pool).await?;
+    // The write comes first so that concurrent requests queue on SQLite's write lock.
+    let seq = db::satellites::next_uplink_seq(&mut tx, sat_id).await?;
+    let fields = Fields::new(
+        target.norad,
+        u32::try_from(seq).map_err(ApiError::internal)?,
+        now_s,
+        now_s,
+        until,
+        k_omega,
+        k_a,
+        est.mag_bias_nt,
+        est.gyro_bias_dps,
+    )
+    .map_err(|e| ApiError::unprocessable(e.to_string()).field(e.field))?;
+    let package = fields.encode();
+    let (station, satellite) = (station.to_string(), target.callsign.to_string());
+    let new = db::uplinks::NewUplink {
+        satellite_id: sat_id,
+        run_id: input.run_id,
+        sequence: seq,
+        fields: serde_json::to_string(&fields).map_err(ApiError::internal)?,
+        design,
+        package: &package,
+        station_call: &station,
+        satellite_call: &satellite,
+        created_by: user,
+    };
+    let id = db::uplinks::insert(&mut tx, &new).await?;
+    let (b, s) = (est.mag_bias_nt, est.mag_bias_sigma_nt);
+    let detail = format!(
+        "satellite {sat_id}, sequence {seq}, run {}, magnetometer bias from {} ({:.0}, {:.0}, {:.0}) ± ({:.1}, {:.1}, {:.1}) nT",
+        input.run_id, est.bias_source, b[0], b[1], b[2], s[0], s[1], s[2]
+    );
+    audit(
+        &mut tx,
+        Some(user),
+        "uplink.create",
+        &format!("uplink/{id}"),
+        Some(&detail),
+    )
+    .await?;
+    tx.commit().await?;
+    Ok(id)
+}
+
+/// Moves an uplink from one state to the next under the rules, in one write transaction.
+pub async fn transition(pool: &SqlitePool, user: &User, id: i64, t: Transition) -> ApiResult<()> {
+    let mut tx = db::begin_write(pool).await?;
+    let row = db::uplinks::state(&mut tx, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("uplink {id}")))?;
+    t.check_actor(id, row.created_by, user.id, &user.name)?;
+    let to = t.apply(id, row.state)?;
+    if !db::uplinks::set_state(&mut tx, id, t, row.state, user.id).await? {
+        return Err(ApiError::conflict(format!("uplink {id} changed meanwhile")));
+    }
+    let detail = format!("{} → {to}", row.state);
+    let action = format!("uplink.{}", t.action());
+    audit(
+        &mut tx,
+        Some(user.id),
+        &action,
+        &format!("uplink/{id}"),
+        Some(&detail),
+    )
+    .await?;
+    tx.commit().await?;
+    Ok(())
+}
