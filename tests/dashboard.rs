@@ -28,6 +28,26 @@ async fn pages_and_plots_are_served() {
     }
     let run = wait_run(&c, &s, &token, 1, 120).await;
     assert_eq!(run["status"], "succeeded");
+    // The dashboard's lists come from the server.
+    let meta = get_json(&c, &s, &token, "/api/v1/meta").await;
+    let plots: Vec<&str> = meta["plots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p.as_str().unwrap())
+        .collect();
+    let names: Vec<&str> = magops::plots::PlotName::ALL
+        .iter()
+        .map(|p| p.as_str())
+        .collect();
+    assert_eq!(plots, names);
+    assert!(plots.contains(&"unit_vectors"));
+    assert_eq!(meta["me"]["role"], "admin");
+    assert_eq!(meta["permissions"]["administer"], true);
+    assert_eq!(
+        meta["acts_as"],
+        serde_json::json!(["viewer", "operator", "approver", "admin"])
+    );
     for plot in magops::plots::PlotName::ALL {
         let name = plot.as_str();
         let r = c
@@ -243,11 +263,36 @@ async fn browser_walkthrough_in_chromium() {
         .unwrap()
         .as_u64()
         .unwrap_or(0)
-        < 7
+        < magops::plots::PlotName::ALL.len() as u64
     {
         assert!(Instant::now() < deadline);
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
+    // Every plot the server names draws (unit_vectors answered 404 once): no error box.
+    let errors: Value = b
+        .execute(
+            "return [...document.querySelectorAll('#plots .error')].map(e => e.textContent)",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        errors,
+        serde_json::json!([]),
+        "plot errors on the pass page"
+    );
+    let unit: Value = b
+        .execute(
+            "return document.querySelectorAll('#plot-unit_vectors svg').length",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        unit.as_u64(),
+        Some(1),
+        "the unit-vectors plot is on the page"
+    );
     let shots = std::env::var("MAGOPS_SCREENSHOTS").is_ok();
     if shots {
         std::fs::write(

@@ -5,9 +5,11 @@ window.__errors = [];
 window.addEventListener("error", (e) => window.__errors.push(String(e.message)));
 window.addEventListener("unhandledrejection", (e) => window.__errors.push(String(e.reason)));
 const main = document.getElementById("main");
-let me = null;
-const ROLES = ["viewer", "operator", "approver", "admin"];
-const can = (role) => me && ROLES.indexOf(me.role) >= ROLES.indexOf(role);
+// What the server says about the caller and itself (GET /api/v1/meta): the caller, its role's
+// permissions, the roles in order, the plot names, the default run options. No copies here.
+let me = null, meta = null;
+const can = (role) => Boolean(me && meta && meta.acts_as.includes(role));
+async function loadMeta() { meta = await api("/meta"); me = meta.me; }
 const esc = (s) => String(s ?? "").replace(/[&<>"']/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]);
 const fmt = (x, d = 1) => (x === null || x === undefined ? "—" : Array.isArray(x) ? "[" + x.map((v) => fmt(v, d)).join(", ") + "]" : Number(x).toFixed(d));
 
@@ -45,7 +47,7 @@ function loginPage(message) {
     <form id="login" class="row"><label>API token <input id="token" type="password" autocomplete="current-password" size="50" required></label><button type="submit">Log in</button></form></section>`);
   document.getElementById("login").onsubmit = async (ev) => {
     ev.preventDefault();
-    try { me = await post("/login", { token: document.getElementById("token").value.trim() }); renderWho(); route(); }
+    try { await post("/login", { token: document.getElementById("token").value.trim() }); await loadMeta(); renderWho(); route(); }
     catch (e) { loginPage(e.message); }
   };
   document.getElementById("token").focus();
@@ -54,7 +56,7 @@ function loginPage(message) {
 function renderWho() {
   document.getElementById("who").innerHTML = me ? `${esc(me.name)} (${esc(me.role)}) <button id="logout">Log out</button>` : "";
   document.querySelectorAll("[data-role]").forEach((a) => { a.hidden = !can(a.dataset.role); });
-  if (me) document.getElementById("logout").onclick = async () => { await api("/logout", { method: "POST" }); me = null; renderWho(); loginPage(); };
+  if (me) document.getElementById("logout").onclick = async () => { await api("/logout", { method: "POST" }); me = null; meta = null; renderWho(); loginPage(); };
 }
 
 function countdown(t) {
@@ -90,8 +92,6 @@ async function overview() {
   }
 }
 
-const PLOTS = ["field_magnitude", "field_components", "unit_vectors", "residuals", "quaternion", "angular_velocity", "ekf_bias", "attitude_sigma"];
-
 async function passPage(id) {
   const [p, runs] = await Promise.all([api(`/passes/${id}`), api(`/passes/${id}/runs`)]);
   const kinds = Object.entries(p.frames || {}).map(([k, n]) => `${n} ${esc(k)}`).join(", ");
@@ -107,7 +107,7 @@ async function passPage(id) {
   const rerun = document.getElementById("rerun");
   if (rerun) rerun.onsubmit = async (ev) => {
     ev.preventDefault();
-    try { const r = await post(`/passes/${id}/runs`, { options: { estimate_residual_dipole: document.getElementById("o-dipole").checked, estimate_inertia: document.getElementById("o-inertia").checked, full_calibration: document.getElementById("o-full").checked, attitude_starts: 12 } }); location.hash = `#/pass/${id}/run/${r.id}`; }
+    try { const r = await post(`/passes/${id}/runs`, { options: { estimate_residual_dipole: document.getElementById("o-dipole").checked, estimate_inertia: document.getElementById("o-inertia").checked, full_calibration: document.getElementById("o-full").checked, attitude_starts: meta.default_attitude_starts } }); location.hash = `#/pass/${id}/run/${r.id}`; }
     catch (e) { document.getElementById("rerun-msg").innerHTML = problem(e); }
   };
   const cmp = document.getElementById("cmp");
@@ -147,9 +147,9 @@ async function runView(passId, runId) {
   const draw = (a, z) => {
     const q = [a !== "" && a !== undefined ? `from_s=${a}` : "", z !== "" && z !== undefined ? `to_s=${z}` : ""].filter(Boolean).join("&");
     const grid = document.getElementById("plots");
-    grid.innerHTML = PLOTS.map((p) => `<figure class="plot" id="plot-${p}" role="img" aria-label="${p.replace(/_/g, " ")} plot of run ${r.id}"><p class="dim">loading ${p.replace(/_/g, " ")}…</p></figure>`).join("");
+    grid.innerHTML = meta.plots.map((p) => `<figure class="plot" id="plot-${p}" role="img" aria-label="${p.replace(/_/g, " ")} plot of run ${r.id}"><p class="dim">loading ${p.replace(/_/g, " ")}…</p></figure>`).join("");
     // Inline SVG (served by MagOps, drawn server-side) so the plots scale and stay crisp.
-    for (const p of PLOTS) {
+    for (const p of meta.plots) {
       api(`/runs/${r.id}/plots/${p}.svg${q ? "?" + q : ""}`).then((svg) => { const f = document.getElementById(`plot-${p}`); if (f) f.innerHTML = svg; })
         .catch((e) => { const f = document.getElementById(`plot-${p}`); if (f) f.innerHTML = problem(e); });
     }
@@ -244,7 +244,7 @@ async function audit() {
 }
 
 async function route() {
-  if (!me) { try { me = await api("/me"); renderWho(); } catch { return loginPage(); } }
+  if (!me) { try { await loadMeta(); renderWho(); } catch { return loginPage(); } }
   const h = location.hash || "#/";
   try {
     if (h.startsWith("#/pass/")) await passPage(h.split("/")[2]);
@@ -253,7 +253,7 @@ async function route() {
     else if (h.startsWith("#/audit")) await audit();
     else await overview();
   } catch (e) {
-    if (e.status === 401) { me = null; renderWho(); loginPage("Your session has ended."); } else show(problem(e));
+    if (e.status === 401) { me = null; meta = null; renderWho(); loginPage("Your session has ended."); } else show(problem(e));
   }
 }
 window.addEventListener("hashchange", route);

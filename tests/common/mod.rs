@@ -157,6 +157,23 @@ pub fn client() -> reqwest::Client {
 }
 
 /// Polls a run until it is finished, with a deadline.
+/// GET `path` as JSON with the token.
+pub async fn get_json(
+    c: &reqwest::Client,
+    s: &Server,
+    token: &str,
+    path: &str,
+) -> serde_json::Value {
+    c.get(s.url(path))
+        .bearer_auth(token)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap()
+}
+
 pub async fn wait_run(
     c: &reqwest::Client,
     s: &Server,
@@ -166,15 +183,7 @@ pub async fn wait_run(
 ) -> serde_json::Value {
     let deadline = Instant::now() + Duration::from_secs(secs);
     loop {
-        let r: serde_json::Value = c
-            .get(s.url(&format!("/api/v1/runs/{run}")))
-            .bearer_auth(token)
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let r = get_json(c, s, token, &format!("/api/v1/runs/{run}")).await;
         let status = r["status"].as_str().unwrap_or("").to_string();
         if status == "succeeded" || status == "failed" {
             return r;

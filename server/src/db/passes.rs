@@ -243,3 +243,122 @@ pub async fn telemetry(pool: &SqlitePool, pass_id: i64) -> sqlx::Result<Option<T
         samples,
     }))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::{Mutex, OnceLock};
+    use tracing_subscriber::layer::{Context, SubscriberExt};
+    use tracing_subscriber::Layer;
+
+    /// The SQL statements sqlx ran while counting (sqlx logs each one as a `sqlx::query` event).
+    static STATEMENTS: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    static COUNTING: AtomicBool = AtomicBool::new(false);
+
+    struct Statements;
+    struct Text(String);
+    impl tracing::field::Visit for Text {
+        fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn std::fmt::Debug) {
+            if field.name() == "db.statement" || field.name() == "summary" {
+                self.0.push_str(&format!("{value:?} "));
+            }
+        }
+        fn record_str(&mut self, field: &tracing::field::Field, value: &str) {
+            if field.name() == "db.statement" || field.name() == "summary" {
+                self.0.push_str(value);
+                self.0.push(' ');
+            }
+        }
+    }
+    impl<S: tracing::Subscriber> Layer<S> for Statements {
+        fn on_event(&self, event: &tracing::Event<'_>, _: Context<'_, S>) {
+            if event.metadata().target() == "sqlx::query" && COUNTING.load(Ordering::SeqCst) {
+                let mut text = Text(String::new());
+                event.record(&mut text);
+                STATEMENTS.lock().unwrap().push(text.0);
+            }
+        }
+    }
+
+    fn count_statements() {
+        static INSTALLED: OnceLock<()> = OnceLock::new();
+        INSTALLED.get_or_init(|| {
+            let subscriber = tracing_subscriber::registry().with(Statements);
+            tracing::subscriber::set_global_default(subscriber).expect("one global subscriber");
+        });
+    }
+
+    /// The pass list answered 1 + 3 queries a pass (1 501 for 500 passes); now it is one query
+    /// however many passes there are, and quick with 2 000 of them.
+    #[tokio::test]
+    async fn listing_two_thousand_passes_is_one_query() {
+        count_statements();
+        let dir = tempfile::tempdir().unwrap();
+        let pool = super::super::open(dir.path().join("t.db").to_str().unwrap())
+            .await
+            .unwrap();
+        let mut tx = super::super::begin_write(&pool).await.unwrap();
+        let sat = super::super::satellites::NewSatellite {
+            name: "SAT",
+            norad_id: Some(43595),
+            callsign: None,
+            params: "{}".into(),
+            gains: None,
+            limits: None,
+        };
+        let sat = super::super::satellites::insert(&mut tx, &sat)
+            .await
+            .unwrap();
+        let (_, tle) = crate::domain::satellites::preset("siriussat-1").unwrap();
+        let tle = estimator::orbit::Tle::parse(tle).unwrap();
+        let tle = super::super::tles::insert(&mut tx, sat, &tle)
+            .await
+            .unwrap()
+            .unwrap();
+        // 2 000 passes; every third has two frames of kind `beacon` and one `error`, every
+        // other has two runs (the newest succeeded).
+        sqlx::query("WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < 2000) INSERT INTO passes (id, satellite_id, format, samples, has_gyro, has_dipole, extra_columns, created_at) SELECT i, ?, 'csv', i, 1, 0, '[]', '2026-01-01T00:00:00.000Z' FROM n")
+            .bind(sat)
+            .execute(&mut *tx)
+            .await
+            .unwrap();
+        sqlx::query("INSERT INTO frames (pass_id, idx, kind, raw) SELECT id, k.idx, k.kind, x'00' FROM passes, (SELECT 0 AS idx, 'beacon' AS kind UNION ALL SELECT 1, 'beacon' UNION ALL SELECT 2, 'error') k WHERE id % 3 = 0")
+            .execute(&mut *tx)
+            .await
+            .unwrap();
+        sqlx::query("INSERT INTO runs (pass_id, tle_id, status, params, estimator_version, created_at) SELECT id, ?, s.status, '{}', 'test', '2026-01-01T00:00:00.000Z' FROM passes, (SELECT 1 AS o, 'failed' AS status UNION ALL SELECT 2, 'succeeded') s WHERE id % 2 = 0 ORDER BY id, s.o")
+            .bind(tle)
+            .execute(&mut *tx)
+            .await
+            .unwrap();
+        tx.commit().await.unwrap();
+
+        STATEMENTS.lock().unwrap().clear();
+        COUNTING.store(true, Ordering::SeqCst);
+        let t = std::time::Instant::now();
+        let list = list(&pool, sat).await.unwrap();
+        let elapsed = t.elapsed();
+        COUNTING.store(false, Ordering::SeqCst);
+        let statements: Vec<String> = STATEMENTS
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|s| s.contains("passes") || s.contains("frames") || s.contains("runs"))
+            .cloned()
+            .collect();
+        assert_eq!(statements.len(), 1, "one query: {statements:#?}");
+        assert!(elapsed.as_secs_f64() < 2.0, "{elapsed:?}");
+
+        assert_eq!(list.len(), LIST_LIMIT as usize);
+        assert_eq!(list[0].id, 2000, "newest first");
+        let p1998 = &list[2];
+        assert_eq!(p1998.id, 1998);
+        let kinds: serde_json::Value = serde_json::from_str(&p1998.frame_kinds).unwrap();
+        assert_eq!(kinds, serde_json::json!({"beacon": 2, "error": 1}));
+        assert_eq!(p1998.latest_run_status, Some(RunStatus::Succeeded));
+        let p1999 = &list[1];
+        assert_eq!(p1999.frame_kinds, "{}");
+        assert_eq!(p1999.latest_run_id, None);
+    }
+}

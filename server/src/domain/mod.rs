@@ -7,3 +7,17 @@ pub mod runs;
 pub mod satellites;
 pub mod stations;
 pub mod uplinks;
+
+use crate::error::{ApiError, ApiResult};
+use crate::radio::Callsign;
+
+/// An optional callsign field, validated and normalised (`rs13s-1` → `RS13S-1`); 422 naming
+/// the field otherwise.
+pub fn callsign_field(call: Option<String>) -> ApiResult<Option<String>> {
+    call.map(|c| {
+        Callsign::parse(&c)
+            .map(|c| c.to_string())
+            .map_err(|e| ApiError::unprocessable(e).field("callsign"))
+    })
+    .transpose()
+}

@@ -1,7 +1,6 @@
 //! Satellites as the API accepts them, and the built-in presets.
 use super::uplinks::Limits;
 use crate::error::{ApiError, ApiResult};
-use crate::radio::Callsign;
 use estimator::pipeline::Satellite;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -59,11 +58,7 @@ impl SatelliteIn {
         if self.name.is_empty() {
             return Err(ApiError::unprocessable("`name` is empty").field("name"));
         }
-        if let Some(c) = &self.callsign {
-            let call =
-                Callsign::parse(c).map_err(|e| ApiError::unprocessable(e).field("callsign"))?;
-            self.callsign = Some(call.to_string());
-        }
+        self.callsign = super::callsign_field(self.callsign.take())?;
         self.params().validate()?;
         Ok(self)
     }

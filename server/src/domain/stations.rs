@@ -1,6 +1,5 @@
 //! Ground stations as the API accepts them.
 use crate::error::{ApiError, ApiResult};
-use crate::radio::Callsign;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -40,11 +39,7 @@ impl StationIn {
         if self.name.is_empty() {
             return Err(ApiError::unprocessable("`name` is empty").field("name"));
         }
-        if let Some(c) = &self.callsign {
-            let call =
-                Callsign::parse(c).map_err(|e| ApiError::unprocessable(e).field("callsign"))?;
-            self.callsign = Some(call.to_string());
-        }
+        self.callsign = super::callsign_field(self.callsign.take())?;
         Ok(self)
     }
 }

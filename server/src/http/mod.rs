@@ -7,7 +7,9 @@ pub mod routes;
 
 use crate::config::Config;
 use crate::error::{ApiError, Problem};
-use axum::extract::DefaultBodyLimit;
+use axum::extract::{DefaultBodyLimit, MatchedPath, Request};
+use axum::http::{header, HeaderValue, StatusCode};
+use axum::response::Response;
 use axum::routing::{get, post};
 use axum::Router;
 use routes::{
@@ -15,7 +17,12 @@ use routes::{
 };
 use sqlx::SqlitePool;
 use std::sync::Arc;
+use std::time::Duration;
 use tokio::sync::Notify;
+use tower_http::set_header::SetResponseHeaderLayer;
+use tower_http::timeout::TimeoutLayer;
+use tower_http::trace::TraceLayer;
+use tracing::Span;
 use utoipa::OpenApi;
 
 /// Shared by every request.
@@ -117,9 +124,31 @@ impl utoipa::Modify for BearerAuth {
     }
 }
 
-/// The whole HTTP surface.
+/// The request's span: method, the matched route (`/api/v1/runs/{id}`, so that logs group by
+/// route, not by id) and, once answered, the status.
+fn request_span(req: &Request) -> Span {
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map_or("(unmatched)", MatchedPath::as_str);
+    tracing::info_span!("request", method = %req.method(), route, status = tracing::field::Empty)
+}
+
+/// One line per answered request, with its status and latency.
+fn log_response(res: &Response, latency: Duration, span: &Span) {
+    let status = res.status().as_u16();
+    span.record("status", status);
+    tracing::info!(status, latency_ms = latency.as_secs_f64() * 1e3, "answered");
+}
+
+/// The whole HTTP surface, with its layers: request tracing, a request timeout (408), the body
+/// limit, `X-Content-Type-Options: nosniff` on every response, and the 503 log.
 pub fn app(state: AppState) -> Router {
     let limit = state.config.max_body_bytes;
+    let timeout = state.config.request_timeout;
+    let trace = TraceLayer::new_for_http()
+        .make_span_with(request_span)
+        .on_response(log_response);
     Router::new()
         .route("/healthz", get(health::healthz))
         .route("/", get(assets::index))
@@ -133,5 +162,55 @@ pub fn app(state: AppState) -> Router {
         .fallback(|| async { ApiError::not_found("this path") })
         .layer(axum::middleware::from_fn(error::log_unavailable))
         .layer(DefaultBodyLimit::max(limit))
+        .layer(TimeoutLayer::with_status_code(
+            StatusCode::REQUEST_TIMEOUT,
+            timeout,
+        ))
+        .layer(SetResponseHeaderLayer::overriding(
+            header::X_CONTENT_TYPE_OPTIONS,
+            HeaderValue::from_static("nosniff"),
+        ))
+        .layer(trace)
         .with_state(state)
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::config::Config;
+
+    /// In-process, through `run()` on port 0: every answer carries `nosniff`, whatever route
+    /// (or none) it came from, and problems stay problem+json.
+    #[tokio::test]
+    async fn every_response_says_nosniff() {
+        let dir = tempfile::tempdir().unwrap();
+        let config = Config {
+            db_path: dir.path().join("t.db").to_str().unwrap().into(),
+            demo: false,
+            ..Config::default()
+        };
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let base = format!("http://{}", listener.local_addr().unwrap());
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(crate::run(config, listener, async {
+            let _ = stopped.await;
+        }));
+        let client = reqwest::Client::new();
+        for (path, status) in [
+            ("/healthz", 200),
+            ("/", 200),
+            ("/app.js", 200),
+            ("/api/v1/meta", 401),
+            ("/api/v1/runs/1", 401),
+            ("/no/such/path", 404),
+        ] {
+            let r = client.get(format!("{base}{path}")).send().await.unwrap();
+            assert_eq!(r.status().as_u16(), status, "{path}");
+            assert_eq!(r.headers()["x-content-type-options"], "nosniff", "{path}");
+            if status >= 400 {
+                assert_eq!(r.headers()["content-type"], "application/problem+json");
+            }
+        }
+        stop.send(()).unwrap();
+        server.await.unwrap().unwrap();
+    }
 }

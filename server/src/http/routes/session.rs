@@ -67,6 +67,8 @@ pub struct MetaOut {
     pub permissions: Permissions,
     /// Every role, lowest first.
     pub roles: Vec<Role>,
+    /// The roles whose rights the caller has (its own and those below it).
+    pub acts_as: Vec<Role>,
     /// The plots of `/api/v1/runs/{id}/plots/{name}.svg`, in display order.
     pub plots: Vec<PlotName>,
     /// The formats of `/api/v1/uplinks/{id}/download`.
@@ -81,10 +83,11 @@ pub async fn meta(caller: Caller) -> Json<MetaOut> {
     let me = caller.0;
     Json(MetaOut {
         permissions: me.role.permissions(),
-        me,
         roles: Role::ALL.to_vec(),
+        acts_as: Role::ALL.into_iter().filter(|r| *r <= me.role).collect(),
         plots: PlotName::ALL.to_vec(),
         download_formats: DownloadFormat::ALL.to_vec(),
         default_attitude_starts: estimator::pipeline::Options::default().attitude_starts,
+        me,
     })
 }
