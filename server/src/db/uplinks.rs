@@ -17,6 +17,7 @@ pub struct UplinkRow {
     /// The gain design's figures (JSON text), when the gains were the proposal.
     pub design: Option<String>,
     pub created_by: String,
+    pub created_by_id: i64,
     pub created_at: String,
     pub approved_by: Option<String>,
     pub approved_at: Option<String>,
@@ -25,7 +26,7 @@ pub struct UplinkRow {
     pub cancelled_at: Option<String>,
 }
 
-const SELECT: &str = "SELECT u.id, u.satellite_id, u.run_id, u.sequence, u.state, u.package, u.station_call, u.satellite_call, u.design, c.name AS created_by, u.created_at, a.name AS approved_by, u.approved_at, x.name AS sent_by, u.sent_at, u.cancelled_at
+const SELECT: &str = "SELECT u.id, u.satellite_id, u.run_id, u.sequence, u.state, u.package, u.station_call, u.satellite_call, u.design, c.name AS created_by, u.created_by AS created_by_id, u.created_at, a.name AS approved_by, u.approved_at, x.name AS sent_by, u.sent_at, u.cancelled_at
     FROM uplinks u JOIN users c ON c.id = u.created_by LEFT JOIN users a ON a.id = u.approved_by LEFT JOIN users x ON x.id = u.sent_by";
 
 /// Most uplinks a list gives.

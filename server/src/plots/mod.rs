@@ -5,6 +5,34 @@ use estimator::telemetry::Telemetry;
 use plotters::prelude::*;
 use serde_json::Value;
 
+mod attitude;
+mod bias;
+mod field;
+
+/// The axis names, in component order.
+const AXIS: [&str; 3] = ["x", "y", "z"];
+
+/// What every plot is drawn from.
+#[derive(Clone, Copy)]
+struct Inputs<'a> {
+    result: &'a Value,
+    telemetry: &'a Telemetry,
+    /// Seconds from the pass start of each sample.
+    t_s: &'a [f64],
+    /// The batch magnetometer bias (`null` when absent).
+    bias: &'a Value,
+}
+
+/// The lines and ±3σ bands of a plot.
+#[derive(Default)]
+struct Figure {
+    series: Vec<Series>,
+    band: Vec<(usize, Band)>,
+}
+
+/// A plot's title and y-axis label.
+type Labels = (&'static str, &'static str);
+
 /// The plots of `GET /api/v1/runs/{id}/plots/{name}.svg`, in the dashboard's order. The one
 /// list: the route, the renderer and the dashboard (through `/api/v1/meta`) all take it from here.
 #[derive(
@@ -109,266 +137,31 @@ pub fn render(
         .map(|s| estimator::time::seconds_between(&t0, &s.time))
         .collect();
     let keep = |t: f64| window.0.is_none_or(|a| t >= a) && window.1.is_none_or(|b| t <= b);
-    let axis = ["x", "y", "z"];
     let bias = result
         .pointer("/batch/mag_bias_nT")
         .cloned()
         .unwrap_or(Value::Null);
-    let mut series: Vec<Series> = Vec::new();
-    let mut band: Vec<(usize, Band)> = Vec::new();
-    let (title, y_label) = match name {
-        PlotName::FieldMagnitude => {
-            let igrf = arr(result, "igrf_total_nT");
-            let raw: Vec<(f64, f64)> = telemetry
-                .samples
-                .iter()
-                .zip(&t_s)
-                .filter_map(|(s, t)| {
-                    Some((
-                        *t,
-                        (s.mag_nt[0]?.powi(2) + s.mag_nt[1]?.powi(2) + s.mag_nt[2]?.powi(2)).sqrt(),
-                    ))
-                })
-                .collect();
-            let cal: Vec<(f64, f64)> = telemetry
-                .samples
-                .iter()
-                .zip(&t_s)
-                .filter_map(|(s, t)| {
-                    let b: Vec<f64> = (0..3)
-                        .map(|i| Some(s.mag_nt[i]? - comp(&bias, i)?))
-                        .collect::<Option<_>>()?;
-                    Some((*t, (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt()))
-                })
-                .collect();
-            series.push(Series {
-                label: "|B| measured".into(),
-                points: raw,
-                dashed: false,
-                colour: 3,
-            });
-            series.push(Series {
-                label: "|B − ΔB| calibrated".into(),
-                points: cal,
-                dashed: false,
-                colour: 0,
-            });
-            series.push(Series {
-                label: "|B| IGRF-14".into(),
-                points: igrf
-                    .iter()
-                    .zip(&t_s)
-                    .filter_map(|(v, t)| Some((*t, v.as_f64()?)))
-                    .collect(),
-                dashed: true,
-                colour: 5,
-            });
-            ("Field magnitude: measured vs IGRF-14", "nT")
-        }
-        PlotName::FieldComponents => {
-            let model = arr(result, "batch_mag_model_nT");
-            for i in 0..3 {
-                series.push(Series {
-                    label: format!("B{} measured", axis[i]),
-                    points: telemetry
-                        .samples
-                        .iter()
-                        .zip(&t_s)
-                        .filter_map(|(s, t)| Some((*t, s.mag_nt[i]?)))
-                        .collect(),
-                    dashed: false,
-                    colour: i,
-                });
-                series.push(Series {
-                    label: format!("B{} model", axis[i]),
-                    points: model
-                        .iter()
-                        .zip(&t_s)
-                        .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
-                        .collect(),
-                    dashed: true,
-                    colour: 5,
-                });
-            }
-            ("Field in body axes: measured vs A·B_O + ΔB (batch)", "nT")
-        }
-        PlotName::UnitVectors => {
-            let model = arr(result, "batch_mag_model_nT");
-            let unit = |v: [f64; 3]| {
-                let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-                [v[0] / n, v[1] / n, v[2] / n]
-            };
-            for i in 0..3 {
-                let meas: Vec<(f64, f64)> = telemetry
-                    .samples
-                    .iter()
-                    .zip(&t_s)
-                    .filter_map(|(s, t)| {
-                        Some((
-                            *t,
-                            unit([
-                                s.mag_nt[0]? - comp(&bias, 0)?,
-                                s.mag_nt[1]? - comp(&bias, 1)?,
-                                s.mag_nt[2]? - comp(&bias, 2)?,
-                            ])[i],
-                        ))
-                    })
-                    .collect();
-                let modl: Vec<(f64, f64)> = model
-                    .iter()
-                    .zip(&t_s)
-                    .filter_map(|(m, t)| {
-                        Some((
-                            *t,
-                            unit([
-                                comp(m, 0)? - comp(&bias, 0)?,
-                                comp(m, 1)? - comp(&bias, 1)?,
-                                comp(m, 2)? - comp(&bias, 2)?,
-                            ])[i],
-                        ))
-                    })
-                    .collect();
-                series.push(Series {
-                    label: format!("b{} measured", axis[i]),
-                    points: meas,
-                    dashed: false,
-                    colour: i,
-                });
-                series.push(Series {
-                    label: format!("b{} model", axis[i]),
-                    points: modl,
-                    dashed: true,
-                    colour: 5,
-                });
-            }
-            (
-                "Unit vector of the field in body axes: measured vs model (the seed's Φ)",
-                "",
-            )
-        }
-        PlotName::Residuals => {
-            let model = arr(result, "batch_mag_model_nT");
-            for i in 0..3 {
-                series.push(Series {
-                    label: format!("ΔB{}", axis[i]),
-                    points: telemetry
-                        .samples
-                        .iter()
-                        .zip(&model)
-                        .zip(&t_s)
-                        .filter_map(|((s, m), t)| Some((*t, s.mag_nt[i]? - comp(m, i)?)))
-                        .collect(),
-                    dashed: false,
-                    colour: i,
-                });
-            }
-            ("Residuals: measured − model", "nT")
-        }
-        PlotName::Quaternion => {
-            let (b, sm) = (arr(result, "batch_q"), arr(result, "smoother_q"));
-            for i in 0..4 {
-                series.push(Series {
-                    label: format!("q{} batch", i + 1),
-                    points: b
-                        .iter()
-                        .zip(&t_s)
-                        .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
-                        .collect(),
-                    dashed: false,
-                    colour: i,
-                });
-                series.push(Series {
-                    label: format!("q{} smoother", i + 1),
-                    points: sm
-                        .iter()
-                        .zip(&t_s)
-                        .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
-                        .collect(),
-                    dashed: true,
-                    colour: i,
-                });
-            }
-            ("Attitude quaternion (orbital → body, scalar last)", "")
-        }
-        PlotName::AngularVelocity => {
-            let w = arr(result, "batch_omega_abs_dps");
-            let gb = result.get("gyro_bias_dps").cloned().unwrap_or(Value::Null);
-            for i in 0..3 {
-                series.push(Series {
-                    label: format!("gyro {}", axis[i]),
-                    points: telemetry
-                        .samples
-                        .iter()
-                        .zip(&t_s)
-                        .filter_map(|(s, t)| Some((*t, s.gyro_dps[i]?)))
-                        .collect(),
-                    dashed: true,
-                    colour: 5,
-                });
-                series.push(Series {
-                    label: format!("gyro − Δω {}", axis[i]),
-                    points: telemetry
-                        .samples
-                        .iter()
-                        .zip(&t_s)
-                        .filter_map(|(s, t)| Some((*t, s.gyro_dps[i]? - comp(&gb, i)?)))
-                        .collect(),
-                    dashed: false,
-                    colour: 4,
-                });
-                series.push(Series {
-                    label: format!("Ω{} reconstructed", axis[i]),
-                    points: w
-                        .iter()
-                        .zip(&t_s)
-                        .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
-                        .collect(),
-                    dashed: false,
-                    colour: i,
-                });
-            }
-            (
-                "Angular velocity: reconstructed vs gyro, before and after bias removal",
-                "deg/s",
-            )
-        }
-        PlotName::EkfBias => {
-            let (b, s) = (
-                arr(result, "ekf_mag_bias_nT"),
-                arr(result, "ekf_mag_bias_sigma_nT"),
-            );
-            for i in 0..3 {
-                let pts: Vec<(f64, f64, f64)> = b
-                    .iter()
-                    .zip(&s)
-                    .zip(&t_s)
-                    .filter_map(|((v, sg), t)| Some((*t, comp(v, i)?, 3.0 * comp(sg, i)?)))
-                    .collect();
-                series.push(Series {
-                    label: format!("ΔB{} EKF", axis[i]),
-                    points: pts.iter().map(|p| (p.0, p.1)).collect(),
-                    dashed: false,
-                    colour: i,
-                });
-                band.push((i, pts));
-            }
-            ("Magnetometer bias: EKF estimate with ±3σ", "nT")
-        }
-        PlotName::AttitudeSigma => {
-            let s = arr(result, "batch_attitude_sigma_deg");
-            series.push(Series {
-                label: "batch attitude 1σ".into(),
-                points: s
-                    .iter()
-                    .zip(&t_s)
-                    .filter_map(|(v, t)| Some((*t, v.as_f64()?)))
-                    .collect(),
-                dashed: false,
-                colour: 0,
-            });
-            ("Attitude uncertainty (batch)", "deg")
-        }
+    let mut fig = Figure::default();
+    let inputs = Inputs {
+        result,
+        telemetry,
+        t_s: &t_s,
+        bias: &bias,
     };
+    let (title, y_label) = match name {
+        PlotName::FieldMagnitude => field::field_magnitude(&inputs, &mut fig),
+        PlotName::FieldComponents => field::field_components(&inputs, &mut fig),
+        PlotName::UnitVectors => field::unit_vectors(&inputs, &mut fig),
+        PlotName::Residuals => field::residuals(&inputs, &mut fig),
+        PlotName::Quaternion => attitude::quaternion(&inputs, &mut fig),
+        PlotName::AngularVelocity => attitude::angular_velocity(&inputs, &mut fig),
+        PlotName::EkfBias => bias::ekf_bias(&inputs, &mut fig),
+        PlotName::AttitudeSigma => attitude::attitude_sigma(&inputs, &mut fig),
+    };
+    let Figure {
+        mut series,
+        mut band,
+    } = fig;
     for s in &mut series {
         s.points.retain(|p| keep(p.0) && p.1.is_finite());
     }

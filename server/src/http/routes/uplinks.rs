@@ -40,6 +40,8 @@ pub struct UplinkOut {
     #[schema(value_type = Object)]
     pub design: Option<Value>,
     pub created_by: String,
+    /// The author's user id (the two-person rule compares ids).
+    pub created_by_id: i64,
     pub created_at: String,
     pub approved_by: Option<String>,
     pub approved_at: Option<String>,
@@ -77,6 +79,7 @@ impl TryFrom<UplinkRow> for UplinkOut {
             destination: r.satellite_call,
             design: r.design.and_then(|d| serde_json::from_str(&d).ok()),
             created_by: r.created_by,
+            created_by_id: r.created_by_id,
             created_at: r.created_at,
             approved_by: r.approved_by,
             approved_at: r.approved_at,

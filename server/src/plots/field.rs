@@ -1,0 +1,186 @@
+//! The field plots: magnitude vs IGRF, components and unit vectors vs the model, residuals.
+use super::{arr, comp, Figure, Inputs, Labels, Series, AXIS};
+
+/// The `field_magnitude` plot.
+pub(super) fn field_magnitude(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
+    let Inputs {
+        result,
+        telemetry,
+        t_s,
+        bias,
+        ..
+    } = *c;
+    let igrf = arr(result, "igrf_total_nT");
+    let raw: Vec<(f64, f64)> = telemetry
+        .samples
+        .iter()
+        .zip(t_s)
+        .filter_map(|(s, t)| {
+            Some((
+                *t,
+                (s.mag_nt[0]?.powi(2) + s.mag_nt[1]?.powi(2) + s.mag_nt[2]?.powi(2)).sqrt(),
+            ))
+        })
+        .collect();
+    let cal: Vec<(f64, f64)> = telemetry
+        .samples
+        .iter()
+        .zip(t_s)
+        .filter_map(|(s, t)| {
+            let b: Vec<f64> = (0..3)
+                .map(|i| Some(s.mag_nt[i]? - comp(bias, i)?))
+                .collect::<Option<_>>()?;
+            Some((*t, (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt()))
+        })
+        .collect();
+    fig.series.push(Series {
+        label: "|B| measured".into(),
+        points: raw,
+        dashed: false,
+        colour: 3,
+    });
+    fig.series.push(Series {
+        label: "|B − ΔB| calibrated".into(),
+        points: cal,
+        dashed: false,
+        colour: 0,
+    });
+    fig.series.push(Series {
+        label: "|B| IGRF-14".into(),
+        points: igrf
+            .iter()
+            .zip(t_s)
+            .filter_map(|(v, t)| Some((*t, v.as_f64()?)))
+            .collect(),
+        dashed: true,
+        colour: 5,
+    });
+    ("Field magnitude: measured vs IGRF-14", "nT")
+}
+
+/// The `field_components` plot.
+#[allow(clippy::needless_range_loop)]
+pub(super) fn field_components(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
+    let Inputs {
+        result,
+        telemetry,
+        t_s,
+        ..
+    } = *c;
+    let model = arr(result, "batch_mag_model_nT");
+    for i in 0..3 {
+        fig.series.push(Series {
+            label: format!("B{} measured", AXIS[i]),
+            points: telemetry
+                .samples
+                .iter()
+                .zip(t_s)
+                .filter_map(|(s, t)| Some((*t, s.mag_nt[i]?)))
+                .collect(),
+            dashed: false,
+            colour: i,
+        });
+        fig.series.push(Series {
+            label: format!("B{} model", AXIS[i]),
+            points: model
+                .iter()
+                .zip(t_s)
+                .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
+                .collect(),
+            dashed: true,
+            colour: 5,
+        });
+    }
+    ("Field in body axes: measured vs A·B_O + ΔB (batch)", "nT")
+}
+
+/// The `unit_vectors` plot.
+#[allow(clippy::needless_range_loop)]
+pub(super) fn unit_vectors(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
+    let Inputs {
+        result,
+        telemetry,
+        t_s,
+        bias,
+        ..
+    } = *c;
+    let model = arr(result, "batch_mag_model_nT");
+    let unit = |v: [f64; 3]| {
+        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        [v[0] / n, v[1] / n, v[2] / n]
+    };
+    for i in 0..3 {
+        let meas: Vec<(f64, f64)> = telemetry
+            .samples
+            .iter()
+            .zip(t_s)
+            .filter_map(|(s, t)| {
+                Some((
+                    *t,
+                    unit([
+                        s.mag_nt[0]? - comp(bias, 0)?,
+                        s.mag_nt[1]? - comp(bias, 1)?,
+                        s.mag_nt[2]? - comp(bias, 2)?,
+                    ])[i],
+                ))
+            })
+            .collect();
+        let modl: Vec<(f64, f64)> = model
+            .iter()
+            .zip(t_s)
+            .filter_map(|(m, t)| {
+                Some((
+                    *t,
+                    unit([
+                        comp(m, 0)? - comp(bias, 0)?,
+                        comp(m, 1)? - comp(bias, 1)?,
+                        comp(m, 2)? - comp(bias, 2)?,
+                    ])[i],
+                ))
+            })
+            .collect();
+        fig.series.push(Series {
+            label: format!("b{} measured", AXIS[i]),
+            points: meas,
+            dashed: false,
+            colour: i,
+        });
+        fig.series.push(Series {
+            label: format!("b{} model", AXIS[i]),
+            points: modl,
+            dashed: true,
+            colour: 5,
+        });
+    }
+    (
+        "Unit vector of the field in body axes: measured vs model (the seed's Φ)",
+        "",
+    )
+}
+
+/// The `residuals` plot.
+#[allow(clippy::needless_range_loop)]
+pub(super) fn residuals(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
+    let Inputs {
+        result,
+        telemetry,
+        t_s,
+        ..
+    } = *c;
+    let model = arr(result, "batch_mag_model_nT");
+    for i in 0..3 {
+        fig.series.push(Series {
+            label: format!("ΔB{}", AXIS[i]),
+            points: telemetry
+                .samples
+                .iter()
+                .zip(&model)
+                .zip(t_s)
+                .filter_map(|((s, m), t)| Some((*t, s.mag_nt[i]? - comp(m, i)?)))
+                .collect(),
+            dashed: false,
+            colour: i,
+        });
+    }
+    ("Residuals: measured − model", "nT")
+}
