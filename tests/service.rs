@@ -1,13 +1,23 @@
-//! The service end to end through real HTTP against a real `magops serve` process.
+//! The service end to end through real HTTP: in-process (`magops::run` on port 0) for most
+//! tests, a real `magops serve` process for SIGKILL and resume, SIGTERM and the demo seed.
 mod common;
 use common::*;
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
 
+/// A service (in-process, or a process) with an admin and SiriusSat-1.
 async fn setup(dir: &std::path::Path) -> (Server, String, i64) {
+    setup_on(dir, false).await
+}
+
+async fn setup_on(dir: &std::path::Path, process: bool) -> (Server, String, i64) {
     let db = dir.join("m.db");
     let admin = token(&db, "admin", "admin");
-    let s = Server::start(&db, &["--no-demo"]);
+    let s = if process {
+        Server::start(&db, &["--no-demo"])
+    } else {
+        Server::in_process(&db, None)
+    };
     let c = client();
     let r = c
         .post(s.url("/api/v1/satellites/presets/siriussat-1"))
@@ -430,7 +440,7 @@ async fn every_role_boundary_is_refused() {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_run_killed_mid_way_completes_after_restart() {
     let dir = tempfile::tempdir().unwrap();
-    let (mut s, admin, sat) = setup(dir.path()).await;
+    let (mut s, admin, sat) = setup_on(dir.path(), true).await;
     let c = client();
     let (_, sim) = simulated(3600.0);
     let csv = sim.telemetry.to_csv();
@@ -515,7 +525,7 @@ async fn two_hundred_malformed_uploads_change_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("m.db");
     let admin = token(&db, "admin", "admin");
-    let s = Server::start(&db, &["--no-demo", "--max-body-mib", "1"]);
+    let s = Server::in_process(&db, Some(1));
     let c = client();
     let sat = c
         .post(s.url("/api/v1/satellites/presets/siriussat-1"))
@@ -918,7 +928,7 @@ async fn first_start_seeds_the_demo() {
 #[tokio::test(flavor = "multi_thread")]
 async fn sigterm_shuts_down_gracefully() {
     let dir = tempfile::tempdir().unwrap();
-    let (mut s, admin, sat) = setup(dir.path()).await;
+    let (mut s, admin, sat) = setup_on(dir.path(), true).await;
     let c = client();
     let ui = c.get(s.url("/api/v1/docs/")).send().await.unwrap();
     assert_eq!(ui.status(), 200);
@@ -932,7 +942,7 @@ async fn sigterm_shuts_down_gracefully() {
         .json_value()
         .await;
     let run = up["run_id"].as_i64().unwrap();
-    let pid = s.child.id().to_string();
+    let pid = s.child.as_ref().unwrap().id().to_string();
     assert!(std::process::Command::new("kill")
         .args(["-TERM", &pid])
         .status()
@@ -940,7 +950,7 @@ async fn sigterm_shuts_down_gracefully() {
         .success());
     let deadline = Instant::now() + Duration::from_secs(120);
     let status = loop {
-        if let Some(st) = s.child.try_wait().unwrap() {
+        if let Some(st) = s.child.as_mut().unwrap().try_wait().unwrap() {
             break st;
         }
         assert!(Instant::now() < deadline, "no exit after SIGTERM");

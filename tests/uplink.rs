@@ -22,7 +22,7 @@ async fn setup(dir: &std::path::Path) -> Ctx {
     let boris = token(&db, "boris", "approver");
     let oleg = token(&db, "oleg", "operator");
     let vera = token(&db, "vera", "viewer");
-    let s = Server::start(&db, &["--no-demo"]);
+    let s = Server::in_process(&db, None);
     let c = client();
     let sat = c
         .post(s.url("/api/v1/satellites/presets/siriussat-1"))

@@ -1,4 +1,6 @@
-//! A real `magops serve` child process on port 0 with its own database, for end-to-end tests.
+//! The service for end-to-end tests, on port 0 with its own database: in-process through
+//! `magops::run` (most tests), or a real `magops serve` child process where the process matters
+//! (SIGKILL and resume, SIGTERM, the demo seed, the browser).
 #![allow(dead_code)]
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -27,9 +29,12 @@ impl Fetch for reqwest::RequestBuilder {
 pub const BIN: &str = env!("CARGO_BIN_EXE_magops");
 
 pub struct Server {
-    pub child: Child,
+    /// The `magops serve` process, for process-level tests.
+    pub child: Option<Child>,
     pub base: String,
     pub db: std::path::PathBuf,
+    /// Stops the in-process service.
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
 }
 
 impl Server {
@@ -62,9 +67,47 @@ impl Server {
         // Keep draining stdout so the child never blocks on a full pipe.
         std::thread::spawn(move || for _ in lines {});
         Server {
-            child,
+            child: Some(child),
             base,
             db: db.to_path_buf(),
+            stop: None,
+        }
+    }
+
+    /// Starts the service in this process (`magops::run` on its own runtime thread) on an
+    /// existing or new database, without the demo; `max_body_mib` as `--max-body-mib`.
+    pub fn in_process(db: &std::path::Path, max_body_mib: Option<usize>) -> Server {
+        let defaults = magops::Config::default();
+        let config = magops::Config {
+            db_path: db.to_str().unwrap().into(),
+            demo: false,
+            max_body_bytes: max_body_mib.map_or(defaults.max_body_bytes, |m| m * 1024 * 1024),
+            ..defaults
+        };
+        let (addr_tx, addr_rx) = std::sync::mpsc::channel();
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        std::thread::spawn(move || {
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .enable_all()
+                .build()
+                .unwrap();
+            rt.block_on(async move {
+                let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+                addr_tx.send(listener.local_addr().unwrap()).unwrap();
+                let shutdown = async {
+                    let _ = stopped.await;
+                };
+                magops::run(config, listener, shutdown).await.unwrap();
+            });
+        });
+        let addr = addr_rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("the in-process service started");
+        Server {
+            child: None,
+            base: format!("http://{addr}"),
+            db: db.to_path_buf(),
+            stop: Some(stop),
         }
     }
 
@@ -96,9 +139,10 @@ impl Server {
         std::thread::spawn(move || for _ in lines {});
         (
             Server {
-                child,
+                child: Some(child),
                 base: base.unwrap(),
                 db: db.to_path_buf(),
+                stop: None,
             },
             token.unwrap(),
         )
@@ -108,9 +152,16 @@ impl Server {
         format!("{}{}", self.base, path)
     }
 
+    /// SIGKILL for a process; for an in-process service, the shutdown (it finishes the run in
+    /// hand on its own thread).
     pub fn kill(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        if let Some(child) = &mut self.child {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
     }
 }
 
