@@ -37,3 +37,21 @@ pub async fn log_unavailable(
     }
     response
 }
+
+/// The request timeout's bare 408 as a problem document, like every other failure.
+pub async fn timeout_problem(
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let response = next.run(request).await;
+    if response.status() == StatusCode::REQUEST_TIMEOUT {
+        tracing::warn!("408: the request took longer than the timeout");
+        return ApiError::new(
+            StatusCode::REQUEST_TIMEOUT,
+            "Request timeout",
+            "the request took longer than the service's request timeout; nothing was applied unless a later read shows it",
+        )
+        .into_response();
+    }
+    response
+}

@@ -166,6 +166,7 @@ pub fn app(state: AppState) -> Router {
             StatusCode::REQUEST_TIMEOUT,
             timeout,
         ))
+        .layer(axum::middleware::from_fn(error::timeout_problem))
         .layer(SetResponseHeaderLayer::overriding(
             header::X_CONTENT_TYPE_OPTIONS,
             HeaderValue::from_static("nosniff"),
@@ -212,5 +213,33 @@ mod tests {
         }
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
+    }
+
+    /// A request past the timeout is answered 408 as a problem document.
+    #[tokio::test]
+    async fn a_slow_request_is_a_408_problem() {
+        use axum::http::StatusCode;
+        use std::time::Duration;
+        let slow = axum::Router::new()
+            .route(
+                "/slow",
+                axum::routing::get(|| async {
+                    tokio::time::sleep(Duration::from_secs(5)).await;
+                    "late"
+                }),
+            )
+            .layer(super::TimeoutLayer::with_status_code(
+                StatusCode::REQUEST_TIMEOUT,
+                Duration::from_millis(50),
+            ))
+            .layer(axum::middleware::from_fn(super::error::timeout_problem));
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let url = format!("http://{}/slow", listener.local_addr().unwrap());
+        tokio::spawn(async move { axum::serve(listener, slow).await });
+        let r = reqwest::get(url).await.unwrap();
+        assert_eq!(r.status(), 408);
+        assert_eq!(r.headers()["content-type"], "application/problem+json");
+        let body: serde_json::Value = r.json().await.unwrap();
+        assert_eq!(body["status"], 408);
     }
 }
