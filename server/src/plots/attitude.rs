@@ -1,5 +1,5 @@
 //! The attitude plots: quaternion, angular velocity, attitude σ.
-use super::{arr, comp, Figure, Inputs, Labels, Series, AXIS};
+use super::{arr, comp, per_reading, per_sample, Figure, Inputs, Labels, Series, AXIS};
 use serde_json::Value;
 
 /// The `quaternion` plot.
@@ -10,21 +10,13 @@ pub(super) fn quaternion(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
     for i in 0..4 {
         fig.series.push(Series {
             label: format!("q{} batch", i + 1),
-            points: b
-                .iter()
-                .zip(t_s)
-                .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
-                .collect(),
+            points: per_sample(&b, t_s, |v| comp(v, i)),
             dashed: false,
             colour: i,
         });
         fig.series.push(Series {
             label: format!("q{} smoother", i + 1),
-            points: sm
-                .iter()
-                .zip(t_s)
-                .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
-                .collect(),
+            points: per_sample(&sm, t_s, |v| comp(v, i)),
             dashed: true,
             colour: i,
         });
@@ -46,33 +38,19 @@ pub(super) fn angular_velocity(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
     for i in 0..3 {
         fig.series.push(Series {
             label: format!("gyro {}", AXIS[i]),
-            points: telemetry
-                .samples
-                .iter()
-                .zip(t_s)
-                .filter_map(|(s, t)| Some((*t, s.gyro_dps[i]?)))
-                .collect(),
+            points: per_reading(telemetry, t_s, |s| s.gyro_dps[i]),
             dashed: true,
             colour: 5,
         });
         fig.series.push(Series {
             label: format!("gyro − Δω {}", AXIS[i]),
-            points: telemetry
-                .samples
-                .iter()
-                .zip(t_s)
-                .filter_map(|(s, t)| Some((*t, s.gyro_dps[i]? - comp(&gb, i)?)))
-                .collect(),
+            points: per_reading(telemetry, t_s, |s| Some(s.gyro_dps[i]? - comp(&gb, i)?)),
             dashed: false,
             colour: 4,
         });
         fig.series.push(Series {
             label: format!("Ω{} reconstructed", AXIS[i]),
-            points: w
-                .iter()
-                .zip(t_s)
-                .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
-                .collect(),
+            points: per_sample(&w, t_s, |v| comp(v, i)),
             dashed: false,
             colour: i,
         });
@@ -89,11 +67,7 @@ pub(super) fn attitude_sigma(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
     let s = arr(result, "batch_attitude_sigma_deg");
     fig.series.push(Series {
         label: "batch attitude 1σ".into(),
-        points: s
-            .iter()
-            .zip(t_s)
-            .filter_map(|(v, t)| Some((*t, v.as_f64()?)))
-            .collect(),
+        points: per_sample(&s, t_s, |v| v.as_f64()),
         dashed: false,
         colour: 0,
     });

@@ -1,5 +1,5 @@
 //! The field plots: magnitude vs IGRF, components and unit vectors vs the model, residuals.
-use super::{arr, comp, Figure, Inputs, Labels, Series, AXIS};
+use super::{arr, comp, per_reading, per_sample, Figure, Inputs, Labels, Series, AXIS};
 
 /// The `field_magnitude` plot.
 pub(super) fn field_magnitude(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
@@ -47,11 +47,7 @@ pub(super) fn field_magnitude(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
     });
     fig.series.push(Series {
         label: "|B| IGRF-14".into(),
-        points: igrf
-            .iter()
-            .zip(t_s)
-            .filter_map(|(v, t)| Some((*t, v.as_f64()?)))
-            .collect(),
+        points: per_sample(&igrf, t_s, |v| v.as_f64()),
         dashed: true,
         colour: 5,
     });
@@ -71,22 +67,13 @@ pub(super) fn field_components(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
     for i in 0..3 {
         fig.series.push(Series {
             label: format!("B{} measured", AXIS[i]),
-            points: telemetry
-                .samples
-                .iter()
-                .zip(t_s)
-                .filter_map(|(s, t)| Some((*t, s.mag_nt[i]?)))
-                .collect(),
+            points: per_reading(telemetry, t_s, |s| s.mag_nt[i]),
             dashed: false,
             colour: i,
         });
         fig.series.push(Series {
             label: format!("B{} model", AXIS[i]),
-            points: model
-                .iter()
-                .zip(t_s)
-                .filter_map(|(v, t)| Some((*t, comp(v, i)?)))
-                .collect(),
+            points: per_sample(&model, t_s, |v| comp(v, i)),
             dashed: true,
             colour: 5,
         });

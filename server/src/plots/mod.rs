@@ -116,6 +116,29 @@ fn comp(v: &Value, i: usize) -> Option<f64> {
     v.as_array()?.get(i)?.as_f64()
 }
 
+/// `f` of each element of a result series, against its sample's time (where it gives a value).
+fn per_sample(values: &[Value], t_s: &[f64], f: impl Fn(&Value) -> Option<f64>) -> Vec<(f64, f64)> {
+    values
+        .iter()
+        .zip(t_s)
+        .filter_map(|(v, t)| Some((*t, f(v)?)))
+        .collect()
+}
+
+/// `f` of each telemetry sample, against its time (where it gives a value).
+fn per_reading(
+    telemetry: &Telemetry,
+    t_s: &[f64],
+    f: impl Fn(&estimator::telemetry::Sample) -> Option<f64>,
+) -> Vec<(f64, f64)> {
+    telemetry
+        .samples
+        .iter()
+        .zip(t_s)
+        .filter_map(|(s, t)| Some((*t, f(s)?)))
+        .collect()
+}
+
 /// A ±3σ band: (t, value, 3σ) per sample.
 type Band = Vec<(f64, f64, f64)>;
 
