@@ -712,10 +712,13 @@ fn chain(
     })
 }
 
+/// A named bias estimate and its per-axis 1σ [nT].
+pub type BiasEstimate<'a> = (&'a str, Vector3<f64>, Vector3<f64>);
+
 /// Compares bias estimates pairwise: `|b − a| ≤ 3·√(σ_a² + σ_b²)` on every axis. The
 /// estimates share data, so the combined σ of independent errors is conservative for the
 /// batch–filter pairs; a disagreement beyond it is real.
-pub fn consistency(groups: &[&[(&str, Vector3<f64>, Vector3<f64>)]]) -> Consistency {
+pub fn consistency(groups: &[&[BiasEstimate]]) -> Consistency {
     let mut pairs = Vec::new();
     for group in groups {
         for (i, (na, a, sa)) in group.iter().enumerate() {

@@ -1620,8 +1620,8 @@ fn finish(
     // Plain least squares on the inliers. Where the screen changed nothing the robust
     // solution is already it (Huber only reweights the few readings beyond 3σ, well inside
     // the noise of the estimate), so the refit is skipped.
-    let (termination, iterations) = if mask == searched && ctx.converged.is_some() {
-        ctx.converged.expect("checked")
+    let (termination, iterations) = if let Some(fit) = ctx.converged.filter(|_| mask == searched) {
+        fit
     } else {
         let mut problem = plain(q_ref);
         let sol = solve(&mut problem, x.clone(), &settings)?;
