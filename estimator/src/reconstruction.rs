@@ -1265,7 +1265,8 @@ pub fn reconstruct(
         .coupling
         .filter(|_| options.extras.coupling)
         .unwrap_or_else(Matrix3::zeros);
-    for q in &starts {
+    // Each start is fitted on the first window; two threads share the starts.
+    let fit_start = |q: &Quat| -> Option<Candidate> {
         let mut problem = Batch {
             pass,
             inertia: &inertia,
@@ -1281,16 +1282,26 @@ pub fn reconstruct(
         let x0 = vec![
             0.0, 0.0, 0.0, omega0.x, omega0.y, omega0.z, bias0.x, bias0.y, bias0.z,
         ];
-        if let Ok(sol) = solve(&mut problem, DVector::from_vec(x0), &settings) {
-            let q0 = problem.decode(&sol.x).q0;
-            let rms = problem.inlier_rms(&sol.x);
-            let mut x = sol.x.clone();
-            x[0] = 0.0;
-            x[1] = 0.0;
-            x[2] = 0.0;
-            candidates.push((sol.normal.cost, q0, x, sol, rms));
+        let sol = solve(&mut problem, DVector::from_vec(x0), &settings).ok()?;
+        let q0 = problem.decode(&sol.x).q0;
+        let rms = problem.inlier_rms(&sol.x);
+        let mut x = sol.x.clone();
+        x.rows_mut(0, 3).fill(0.0);
+        Some((sol.normal.cost, q0, x, sol, rms))
+    };
+    let (odd, even): (Vec<(usize, &Quat)>, Vec<(usize, &Quat)>) =
+        starts.iter().enumerate().partition(|(i, _)| i % 2 == 1);
+    std::thread::scope(|s| {
+        let other = s.spawn(|| {
+            odd.iter()
+                .filter_map(|(_, q)| fit_start(q))
+                .collect::<Vec<_>>()
+        });
+        candidates.extend(even.iter().filter_map(|(_, q)| fit_start(q)));
+        if let Ok(more) = other.join() {
+            candidates.extend(more);
         }
-    }
+    });
     candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
     candidates.dedup_by(|a, b| crate::attitude::attitude_error_rad(&a.1, &b.1) < 0.02);
 
@@ -1346,9 +1357,15 @@ pub fn reconstruct(
         };
         // A start that needs more than this many iterations to follow a longer window has lost
         // the motion; the whole-pass fit gets the full budget.
-        let budget = Settings {
-            max_iterations: if window == pass.len() { 40 } else { 15 },
-            ..settings
+        let budget = if window == pass.len() {
+            settings
+        } else {
+            // Intermediate windows only need to be near their minimum for the next to start.
+            Settings {
+                max_iterations: 15,
+                cost_tolerance: 1e-6,
+                ..settings
+            }
         };
         let Ok(sol) = solve(&mut problem, x.clone(), &budget) else {
             return Stage {
@@ -1381,9 +1398,14 @@ pub fn reconstruct(
     let grow = |mut stage: Stage, give_up: bool| -> Stage {
         let mut factor: f64 = 2.0;
         while stage.window < pass.len() {
-            let window = ((stage.window as f64 * factor) as usize)
+            let mut window = ((stage.window as f64 * factor) as usize)
                 .max(stage.window + 1)
                 .min(pass.len());
+            // A last step that would leave a short remainder takes the whole pass at once: a
+            // fit over 90 % of the pass costs as much as the whole and teaches little more.
+            if window as f64 >= 0.7 * pass.len() as f64 {
+                window = pass.len();
+            }
             let next = attempt(&stage, window);
             let ok = next.solution.is_some() && next.rms_nt <= 1.5 * noise_nt;
             // Shorter steps only while the start may still be on the motion; a start carried to
@@ -1483,9 +1505,11 @@ pub fn reconstruct(
         solution,
         ..
     } = best;
-    let mut full_fit = solution
-        .filter(|_| window == pass.len())
-        .map(|s| (s.termination, s.iterations));
+    let whole = solution.filter(|_| window == pass.len());
+    let mut full_fit = whole.as_ref().map(|s| (s.termination, s.iterations));
+    // The growth's last linearisation is at this very point: the first decision on the extras
+    // uses it instead of linearising again.
+    let mut last_normal = whole.map(|s| s.normal);
 
     // The problem over the whole pass, robust while the extras are decided.
     let full = |q_ref: Quat, extras: Extras| Batch {
@@ -1507,7 +1531,10 @@ pub fn reconstruct(
             break;
         }
         let mut problem = full(q_ref, extras);
-        let normal = problem.linearize(&x)?;
+        let normal = match last_normal.take() {
+            Some(n) => n,
+            None => problem.linearize(&x)?,
+        };
         let dof = (normal.residuals as f64 - problem.n_params() as f64).max(1.0);
         let cov = covariance(&normal.jtj, normal.cost / dof);
         let sd = |i: usize| {
