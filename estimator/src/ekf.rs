@@ -464,11 +464,12 @@ fn run<const N: usize>(
                 }
                 gated_in_a_row[i] = 0;
                 nis_log.push((k, nu * nu / si));
-                let k_gain: SVector<f64, N> = p * hi.transpose() / si;
-                dx += k_gain * nu;
-                // Joseph form keeps P symmetric and positive.
-                let ikh = SMatrix::<f64, N, N>::identity() - k_gain * hi;
-                p = ikh * p * ikh.transpose() + k_gain * k_gain.transpose() * r_mag;
+                // A scalar update with the optimal gain: `P − P·hᵀ·h·P / s` is the Joseph form
+                // exactly, symmetric by construction, at O(N²) instead of O(N³); the noise
+                // `r ≥ σ²` keeps `s` well away from zero.
+                let ph: SVector<f64, N> = p * hi.transpose();
+                dx += ph * (nu / si);
+                p -= ph * ph.transpose() / si;
             }
             x = x.apply(&dx);
         }
