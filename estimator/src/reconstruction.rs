@@ -1289,8 +1289,7 @@ pub fn reconstruct(
         x.rows_mut(0, 3).fill(0.0);
         Some((sol.normal.cost, q0, x, sol, rms))
     };
-    let (odd, even): (Vec<(usize, &Quat)>, Vec<(usize, &Quat)>) =
-        starts.iter().enumerate().partition(|(i, _)| i % 2 == 1);
+    let (odd, even): (Vec<_>, Vec<_>) = starts.iter().enumerate().partition(|(i, _)| i % 2 == 1);
     std::thread::scope(|s| {
         let other = s.spawn(|| {
             odd.iter()
