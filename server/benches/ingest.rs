@@ -73,7 +73,7 @@ fn bench(c: &mut Criterion) {
             let svgs: usize = magops::plots::PlotName::ALL
                 .into_iter()
                 .map(|n| {
-                    magops::plots::render(n, &result, &sim.telemetry, (None, None), (900, 420))
+                    magops::plots::render(n, &report, &sim.telemetry, (None, None), (900, 420))
                         .unwrap()
                         .len()
                 })

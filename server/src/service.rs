@@ -2,7 +2,7 @@
 //! domain rules, writes through `db` in one `BEGIN IMMEDIATE` transaction and audits.
 use crate::db::{self, audit, Tx, User};
 use crate::domain::gains;
-use crate::domain::runs::vec3;
+use crate::domain::runs::stored_report;
 use crate::domain::satellites::SatelliteIn;
 use crate::domain::stations::StationIn;
 use crate::domain::uplinks::{self, Transition};
@@ -92,6 +92,7 @@ pub async fn design(pool: &SqlitePool, sat_id: i64, run_id: i64) -> ApiResult<Ga
         .ok_or_else(|| {
             ApiError::unprocessable(format!("run {run_id} has no result")).field("run_id")
         })?;
+    let report = stored_report(run_id, &result)?;
     let tle = db::tles::tle_of(r.tle_name.as_deref(), &r.line1, &r.line2)?;
     let start = estimator::time::parse_utc(r.start_utc.as_deref().unwrap_or(""))
         .map_err(ApiError::internal)?;
@@ -99,14 +100,9 @@ pub async fn design(pool: &SqlitePool, sat_id: i64, run_id: i64) -> ApiResult<Ga
         serde_json::from_str(&r.params).map_err(ApiError::internal)?;
     let mut spec = gains::spec(&sat);
     let largest = |v: [f64; 3]| v.iter().copied().fold(0.0, f64::max);
-    if let Some(sig) = result
-        .pointer("/uplink/mag_bias_sigma_nT")
-        .or_else(|| result.pointer("/ekf/final_mag_bias_sigma_nT"))
-        .and_then(vec3)
-    {
-        spec.residual_bias_sigma_nt = largest(sig);
-    }
-    if let Some(sig) = result.pointer("/gyro_bias_sigma_dps").and_then(vec3) {
+    spec.residual_bias_sigma_nt = largest(report.uplink.mag_bias_sigma_nt);
+    // Without gyro data the design keeps its default residual gyro bias.
+    if let Some(sig) = report.gyro_bias_sigma_dps {
         spec.residual_gyro_bias_sigma_dps = largest(sig);
     }
     tokio::task::spawn_blocking(move || gains::design(tle, start, &spec).map(|(best, _)| best))
@@ -224,7 +220,9 @@ pub async fn draft_uplink(
     let result: Option<Value> = run
         .result
         .as_deref()
-        .and_then(|x| serde_json::from_str(x).ok());
+        .map(serde_json::from_str)
+        .transpose()
+        .map_err(ApiError::internal)?;
     let est = uplinks::gate(input.run_id, run.status, result.as_ref())?;
     est.check(&target.limits)?;
     let (k_omega, k_a, design) = gains_for(pool, sat_id, input).await?;

@@ -1,6 +1,7 @@
 //! Reconstruction runs: their states, what they were asked to do, and the comparison of two
 //! results (differences in σ units, and the attitude difference from quaternion algebra).
-use estimator::pipeline::{Options, Satellite};
+use crate::error::{ApiError, ApiResult};
+use estimator::pipeline::{Options, Report, Satellite};
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
 
@@ -41,45 +42,59 @@ pub struct RunParams {
     pub options: Options,
 }
 
-/// A JSON array of three numbers.
-pub fn vec3(v: &Value) -> Option<[f64; 3]> {
-    let a = v.as_array()?;
-    Some([
-        a.first()?.as_f64()?,
-        a.get(1)?.as_f64()?,
-        a.get(2)?.as_f64()?,
-    ])
+/// A run's stored result document read through the estimator's type. A document this
+/// estimator cannot read (an older version's, or a σ that was not a finite number and so was
+/// stored as `null`) is refused, naming the run, and asks for a rerun; never a default.
+pub fn stored_report(run_id: i64, result: &Value) -> ApiResult<Report> {
+    let refuse = |detail: String| ApiError::unprocessable(detail).field("run_id");
+    let version = result
+        .get("estimator_version")
+        .and_then(Value::as_str)
+        .unwrap_or("?");
+    if result.get("uplink").is_none() || result.get("consistency").is_none() {
+        return Err(refuse(format!(
+            "run {run_id} predates the consistency checks ({version}); rerun it"
+        )));
+    }
+    Report::deserialize(result).map_err(|e| {
+        refuse(format!(
+            "run {run_id}'s stored result is not one this estimator reads ({version}: {e}); rerun it"
+        ))
+    })
 }
 
-/// Estimates compared with their σ: (name in the answer, value pointer, σ pointer).
-const VECTOR_ESTIMATES: [(&str, &str, &str); 5] = [
-    (
-        "calibration.mag_bias_nT",
-        "/calibration/mag_bias_nT",
-        "/calibration/mag_bias_sigma_nT",
-    ),
-    (
-        "batch.mag_bias_nT",
-        "/batch/mag_bias_nT",
-        "/batch/mag_bias_sigma_nT",
-    ),
-    (
-        "batch.initial_omega_abs_dps",
-        "/batch/initial_omega_abs_dps",
-        "/batch/initial_omega_sigma_dps",
-    ),
-    ("gyro_bias_dps", "/gyro_bias_dps", "/gyro_bias_sigma_dps"),
-    (
-        "ekf.final_mag_bias_nT",
-        "/ekf/final_mag_bias_nT",
-        "/ekf/final_mag_bias_sigma_nT",
-    ),
+/// A value and its σ in a result.
+type Estimate = fn(&Report) -> Option<([f64; 3], [f64; 3])>;
+
+/// Estimates compared with their σ: (name in the answer, value and σ).
+const VECTOR_ESTIMATES: [(&str, Estimate); 5] = [
+    ("calibration.mag_bias_nT", |r| {
+        Some((r.calibration.mag_bias_nt, r.calibration.mag_bias_sigma_nt))
+    }),
+    ("batch.mag_bias_nT", |r| {
+        Some((r.batch.mag_bias_nt, r.batch.mag_bias_sigma_nt))
+    }),
+    ("batch.initial_omega_abs_dps", |r| {
+        Some((
+            r.batch.initial_omega_abs_dps,
+            r.batch.initial_omega_sigma_dps,
+        ))
+    }),
+    ("gyro_bias_dps", |r| {
+        Some((r.gyro_bias_dps?, r.gyro_bias_sigma_dps?))
+    }),
+    ("ekf.final_mag_bias_nT", |r| {
+        Some((r.ekf.final_mag_bias_nt, r.ekf.final_mag_bias_sigma_nt))
+    }),
 ];
 
+/// A figure of a result.
+type Figure = fn(&Report) -> f64;
+
 /// Scalar figures compared without σ.
-const SCALAR_FIGURES: [(&str, &str); 2] = [
-    ("batch.residual_rms_nT", "/batch/residual_rms_nT"),
-    ("batch.attitude_sigma_deg", "/batch/attitude_sigma_deg"),
+const SCALAR_FIGURES: [(&str, Figure); 2] = [
+    ("batch.residual_rms_nT", |r| r.batch.residual_rms_nt),
+    ("batch.attitude_sigma_deg", |r| r.batch.attitude_sigma_deg),
 ];
 
 /// b − a per axis with the combined σ and the difference in σ units (NaN where σ is 0).
@@ -108,14 +123,11 @@ pub fn attitude_angle_deg(qa: &[f64], qb: &[f64]) -> f64 {
 }
 
 /// RMS and largest attitude difference over the samples both series have, if any.
-pub fn attitude_difference_deg(qa: &[Value], qb: &[Value]) -> Option<(f64, f64)> {
-    let numbers = |q: &Value| -> Option<Vec<f64>> {
-        Some(q.as_array()?.iter().filter_map(Value::as_f64).collect())
-    };
+pub fn attitude_difference_deg(qa: &[[f64; 4]], qb: &[[f64; 4]]) -> Option<(f64, f64)> {
     let angles: Vec<f64> = qa
         .iter()
         .zip(qb)
-        .filter_map(|(x, y)| Some(attitude_angle_deg(&numbers(x)?, &numbers(y)?)))
+        .map(|(x, y)| attitude_angle_deg(x, y))
         .collect();
     if angles.is_empty() {
         return None;
@@ -124,40 +136,24 @@ pub fn attitude_difference_deg(qa: &[Value], qb: &[Value]) -> Option<(f64, f64)>
     Some((rms, angles.iter().copied().fold(0.0, f64::max)))
 }
 
-/// The differences of two result documents (b − a): every estimate both have, with σ.
-pub fn compare(ra: &Value, rb: &Value) -> Map<String, Value> {
+/// The differences of two results (b − a): every estimate both have, with σ.
+pub fn compare(ra: &Report, rb: &Report) -> Map<String, Value> {
     let mut out = Map::new();
-    let get = |r: &Value, p: &str| r.pointer(p).and_then(vec3);
-    for (name, value, sigma) in VECTOR_ESTIMATES {
-        if let (Some(va), Some(vb), Some(sa), Some(sb)) = (
-            get(ra, value),
-            get(rb, value),
-            get(ra, sigma),
-            get(rb, sigma),
-        ) {
+    for (name, estimate) in VECTOR_ESTIMATES {
+        if let (Some((va, sa)), Some((vb, sb))) = (estimate(ra), estimate(rb)) {
             out.insert(name.into(), vector_difference(va, vb, sa, sb));
         }
     }
-    for (name, p) in SCALAR_FIGURES {
-        if let (Some(x), Some(y)) = (
-            ra.pointer(p).and_then(Value::as_f64),
-            rb.pointer(p).and_then(Value::as_f64),
-        ) {
-            out.insert(name.into(), json!({"a": x, "b": y, "difference": y - x}));
-        }
+    for (name, figure) in SCALAR_FIGURES {
+        let (x, y) = (figure(ra), figure(rb));
+        out.insert(name.into(), json!({"a": x, "b": y, "difference": y - x}));
     }
-    let series = |r: &'_ Value| {
-        r.pointer("/series/batch_q")
-            .and_then(Value::as_array)
-            .cloned()
-    };
-    if let (Some(qa), Some(qb)) = (series(ra), series(rb)) {
-        if let Some((rms, max)) = attitude_difference_deg(&qa, &qb) {
-            out.insert(
-                "batch.attitude_difference_deg".into(),
-                json!({"rms": rms, "max": max}),
-            );
-        }
+    let (qa, qb) = (&ra.series.batch_q, &rb.series.batch_q);
+    if let Some((rms, max)) = attitude_difference_deg(qa, qb) {
+        out.insert(
+            "batch.attitude_difference_deg".into(),
+            json!({"rms": rms, "max": max}),
+        );
     }
     out
 }

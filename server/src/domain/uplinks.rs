@@ -1,7 +1,7 @@
 //! Uplinks: the limits a satellite sets, the gate a run must pass before its estimates may go up,
 //! the state machine (draft → approved → sent, or cancelled), and the download formats.
 use super::roles::Role;
-use super::runs::{vec3, RunStatus};
+use super::runs::{stored_report, RunStatus};
 use crate::error::{ApiError, ApiResult};
 use crate::radio::package::Fields;
 use serde::{Deserialize, Serialize};
@@ -258,34 +258,16 @@ pub fn gate(run_id: i64, status: RunStatus, result: Option<&Value>) -> ApiResult
         return Err(refuse(format!("run {run_id} is {status}, not succeeded")));
     }
     let result = result.ok_or_else(|| ApiError::internal("succeeded run without result"))?;
-    if result.pointer("/batch/converged") != Some(&Value::Bool(true)) {
-        let termination = result.pointer("/batch/termination").and_then(Value::as_str);
-        return Err(refuse(format!(
-            "run {run_id} did not converge ({})",
-            termination.unwrap_or("?")
-        )));
-    }
     // The gate: the estimates must agree, no bias step may be fresh, and the model must
     // explain the data; the estimator says which of these fail (docs/result.md, `uplink`).
-    let Some(gate) = result
-        .get("uplink")
-        .filter(|_| result.get("consistency").is_some())
-    else {
-        let version = result.pointer("/estimator_version").and_then(Value::as_str);
+    let report = stored_report(run_id, result)?;
+    if !report.batch.converged {
         return Err(refuse(format!(
-            "run {run_id} predates the consistency checks ({}); rerun it",
-            version.unwrap_or("?")
+            "run {run_id} did not converge ({})",
+            report.batch.termination
         )));
-    };
-    let refusals: Vec<String> = gate
-        .get("refusals")
-        .and_then(Value::as_array)
-        .map(|a| {
-            a.iter()
-                .filter_map(|v| v.as_str().map(String::from))
-                .collect()
-        })
-        .unwrap_or_default();
+    }
+    let refusals = report.uplink.refusals;
     if !refusals.is_empty() {
         let detail = format!(
             "run {run_id} cannot give an uplink: {}",
@@ -293,38 +275,20 @@ pub fn gate(run_id: i64, status: RunStatus, result: Option<&Value>) -> ApiResult
         );
         return Err(refuse(detail).reasons(refusals));
     }
-    estimates(gate, result)
-}
-
-/// The bias estimates and their σ; a missing σ is an error, never an infinity.
-fn estimates(gate: &Value, result: &Value) -> ApiResult<Estimates> {
-    let missing = |what: &str, field: &str| {
-        ApiError::unprocessable(format!("the run has no {what}")).field(field.to_string())
+    // A σ that was not a finite number does not deserialize (`null`): `stored_report` refused
+    // it above, so every σ here is a number the limits can judge.
+    let (Some(gyro_bias_dps), Some(gyro_bias_sigma_dps)) =
+        (report.gyro_bias_dps, report.gyro_bias_sigma_dps)
+    else {
+        return Err(ApiError::unprocessable(
+            "the run could not observe the gyro bias (no gyro data)",
+        )
+        .field("gyro_bias_dps"));
     };
-    let mag_bias_nt = gate
-        .get("mag_bias_nT")
-        .and_then(vec3)
-        .ok_or_else(|| ApiError::unprocessable("the run has no magnetometer bias"))?;
-    let mag_bias_sigma_nt = gate
-        .get("mag_bias_sigma_nT")
-        .and_then(vec3)
-        .ok_or_else(|| missing("magnetometer bias σ", "mag_bias_sigma_nT"))?;
-    let gyro_bias_dps = result
-        .pointer("/gyro_bias_dps")
-        .and_then(vec3)
-        .ok_or_else(|| {
-            ApiError::unprocessable("the run could not observe the gyro bias (no gyro data)")
-                .field("gyro_bias_dps")
-        })?;
-    let gyro_bias_sigma_dps = result
-        .pointer("/gyro_bias_sigma_dps")
-        .and_then(vec3)
-        .ok_or_else(|| missing("gyro bias σ", "gyro_bias_sigma_dps"))?;
-    let bias_source = gate.get("source").and_then(Value::as_str).unwrap_or("?");
     Ok(Estimates {
-        bias_source: bias_source.to_string(),
-        mag_bias_nt,
-        mag_bias_sigma_nt,
+        bias_source: report.uplink.source,
+        mag_bias_nt: report.uplink.mag_bias_nt,
+        mag_bias_sigma_nt: report.uplink.mag_bias_sigma_nt,
         gyro_bias_dps,
         gyro_bias_sigma_dps,
     })
@@ -447,11 +411,24 @@ mod tests {
 
     #[test]
     fn a_missing_sigma_is_an_error_not_an_infinity() {
-        let gate = json!({"source": "batch", "mag_bias_nT": [1.0, 2.0, 3.0]});
-        let result =
-            json!({"gyro_bias_dps": [0.0, 0.0, 0.0], "gyro_bias_sigma_dps": [0.01, 0.01, 0.01]});
-        let e = estimates(&gate, &result).unwrap_err();
+        // An infinite σ is stored as `null`: the typed read refuses it and asks for a rerun.
+        let result = json!({
+            "estimator_version": "0.1.0", "consistency": {},
+            "uplink": {"source": "batch", "mag_bias_nT": [1.0, 2.0, 3.0], "mag_bias_sigma_nT": [null, 1.0, 1.0]},
+        });
+        let e = gate(7, RunStatus::Succeeded, Some(&result)).unwrap_err();
         assert_eq!(e.status_code, 422);
-        assert_eq!(e.field.as_deref(), Some("mag_bias_sigma_nT"));
+        assert_eq!(e.field.as_deref(), Some("run_id"));
+        assert!(
+            e.detail.contains("run 7") && e.detail.ends_with("rerun it"),
+            "{}",
+            e.detail
+        );
+        let old = json!({"estimator_version": "0.0.9", "batch": {"converged": true}});
+        let e = gate(8, RunStatus::Succeeded, Some(&old)).unwrap_err();
+        assert_eq!(
+            e.detail,
+            "run 8 predates the consistency checks (0.0.9); rerun it"
+        );
     }
 }

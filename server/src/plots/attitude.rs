@@ -1,22 +1,21 @@
 //! The attitude plots: quaternion, angular velocity, attitude σ.
-use super::{arr, comp, per_reading, per_sample, Figure, Inputs, Labels, Series, AXIS};
-use serde_json::Value;
+use super::{per_reading, per_sample, Figure, Inputs, Labels, Series, AXIS};
 
 /// The `quaternion` plot.
 #[allow(clippy::needless_range_loop)]
 pub(super) fn quaternion(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
     let Inputs { result, t_s, .. } = *c;
-    let (b, sm) = (arr(result, "batch_q"), arr(result, "smoother_q"));
+    let (b, sm) = (&result.series.batch_q, &result.series.smoother_q);
     for i in 0..4 {
         fig.series.push(Series {
             label: format!("q{} batch", i + 1),
-            points: per_sample(&b, t_s, |v| comp(v, i)),
+            points: per_sample(b, t_s, |v| v[i]),
             dashed: false,
             colour: i,
         });
         fig.series.push(Series {
             label: format!("q{} smoother", i + 1),
-            points: per_sample(&sm, t_s, |v| comp(v, i)),
+            points: per_sample(sm, t_s, |v| v[i]),
             dashed: true,
             colour: i,
         });
@@ -33,8 +32,8 @@ pub(super) fn angular_velocity(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
         t_s,
         ..
     } = *c;
-    let w = arr(result, "batch_omega_abs_dps");
-    let gb = result.get("gyro_bias_dps").cloned().unwrap_or(Value::Null);
+    let w = &result.series.batch_omega_abs_dps;
+    let gb = result.gyro_bias_dps;
     for i in 0..3 {
         fig.series.push(Series {
             label: format!("gyro {}", AXIS[i]),
@@ -44,13 +43,13 @@ pub(super) fn angular_velocity(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
         });
         fig.series.push(Series {
             label: format!("gyro − Δω {}", AXIS[i]),
-            points: per_reading(telemetry, t_s, |s| Some(s.gyro_dps[i]? - comp(&gb, i)?)),
+            points: per_reading(telemetry, t_s, |s| Some(s.gyro_dps[i]? - gb?[i])),
             dashed: false,
             colour: 4,
         });
         fig.series.push(Series {
             label: format!("Ω{} reconstructed", AXIS[i]),
-            points: per_sample(&w, t_s, |v| comp(v, i)),
+            points: per_sample(w, t_s, |v| v[i]),
             dashed: false,
             colour: i,
         });
@@ -64,10 +63,10 @@ pub(super) fn angular_velocity(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
 /// The `attitude_sigma` plot.
 pub(super) fn attitude_sigma(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
     let Inputs { result, t_s, .. } = *c;
-    let s = arr(result, "batch_attitude_sigma_deg");
+    let s = &result.series.batch_attitude_sigma_deg;
     fig.series.push(Series {
         label: "batch attitude 1σ".into(),
-        points: per_sample(&s, t_s, |v| v.as_f64()),
+        points: per_sample(s, t_s, |v| *v),
         dashed: false,
         colour: 0,
     });

@@ -1,20 +1,20 @@
 //! The bias plot: the EKF magnetometer bias with ±3σ.
-use super::{arr, comp, Figure, Inputs, Labels, Series, AXIS};
+use super::{Figure, Inputs, Labels, Series, AXIS};
 
 /// The `ekf_bias` plot.
 #[allow(clippy::needless_range_loop)]
 pub(super) fn ekf_bias(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
     let Inputs { result, t_s, .. } = *c;
     let (b, s) = (
-        arr(result, "ekf_mag_bias_nT"),
-        arr(result, "ekf_mag_bias_sigma_nT"),
+        &result.series.ekf_mag_bias_nt,
+        &result.series.ekf_mag_bias_sigma_nt,
     );
     for i in 0..3 {
         let pts: Vec<(f64, f64, f64)> = b
             .iter()
-            .zip(&s)
+            .zip(s)
             .zip(t_s)
-            .filter_map(|((v, sg), t)| Some((*t, comp(v, i)?, 3.0 * comp(sg, i)?)))
+            .map(|((v, sg), t)| (*t, v[i], 3.0 * sg[i]))
             .collect();
         fig.series.push(Series {
             label: format!("ΔB{} EKF", AXIS[i]),

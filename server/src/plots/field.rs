@@ -1,5 +1,5 @@
 //! The field plots: magnitude vs IGRF, components and unit vectors vs the model, residuals.
-use super::{arr, comp, per_reading, per_sample, Figure, Inputs, Labels, Series, AXIS};
+use super::{per_reading, per_sample, Figure, Inputs, Labels, Series, AXIS};
 
 /// The `field_magnitude` plot.
 pub(super) fn field_magnitude(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
@@ -10,7 +10,7 @@ pub(super) fn field_magnitude(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
         bias,
         ..
     } = *c;
-    let igrf = arr(result, "igrf_total_nT");
+    let igrf = &result.series.igrf_total_nt;
     let raw: Vec<(f64, f64)> = telemetry
         .samples
         .iter()
@@ -28,7 +28,7 @@ pub(super) fn field_magnitude(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
         .zip(t_s)
         .filter_map(|(s, t)| {
             let b: Vec<f64> = (0..3)
-                .map(|i| Some(s.mag_nt[i]? - comp(bias, i)?))
+                .map(|i| Some(s.mag_nt[i]? - bias[i]))
                 .collect::<Option<_>>()?;
             Some((*t, (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt()))
         })
@@ -47,7 +47,7 @@ pub(super) fn field_magnitude(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
     });
     fig.series.push(Series {
         label: "|B| IGRF-14".into(),
-        points: per_sample(&igrf, t_s, |v| v.as_f64()),
+        points: per_sample(igrf, t_s, |v| *v),
         dashed: true,
         colour: 5,
     });
@@ -63,7 +63,7 @@ pub(super) fn field_components(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
         t_s,
         ..
     } = *c;
-    let model = arr(result, "batch_mag_model_nT");
+    let model = &result.series.batch_mag_model_nt;
     for i in 0..3 {
         fig.series.push(Series {
             label: format!("B{} measured", AXIS[i]),
@@ -73,7 +73,7 @@ pub(super) fn field_components(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
         });
         fig.series.push(Series {
             label: format!("B{} model", AXIS[i]),
-            points: per_sample(&model, t_s, |v| comp(v, i)),
+            points: per_sample(model, t_s, |v| v[i]),
             dashed: true,
             colour: 5,
         });
@@ -91,7 +91,7 @@ pub(super) fn unit_vectors(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
         bias,
         ..
     } = *c;
-    let model = arr(result, "batch_mag_model_nT");
+    let model = &result.series.batch_mag_model_nt;
     let unit = |v: [f64; 3]| {
         let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         [v[0] / n, v[1] / n, v[2] / n]
@@ -105,27 +105,16 @@ pub(super) fn unit_vectors(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
                 Some((
                     *t,
                     unit([
-                        s.mag_nt[0]? - comp(bias, 0)?,
-                        s.mag_nt[1]? - comp(bias, 1)?,
-                        s.mag_nt[2]? - comp(bias, 2)?,
+                        s.mag_nt[0]? - bias[0],
+                        s.mag_nt[1]? - bias[1],
+                        s.mag_nt[2]? - bias[2],
                     ])[i],
                 ))
             })
             .collect();
-        let modl: Vec<(f64, f64)> = model
-            .iter()
-            .zip(t_s)
-            .filter_map(|(m, t)| {
-                Some((
-                    *t,
-                    unit([
-                        comp(m, 0)? - comp(bias, 0)?,
-                        comp(m, 1)? - comp(bias, 1)?,
-                        comp(m, 2)? - comp(bias, 2)?,
-                    ])[i],
-                ))
-            })
-            .collect();
+        let modl = per_sample(model, t_s, |m| {
+            unit([m[0] - bias[0], m[1] - bias[1], m[2] - bias[2]])[i]
+        });
         fig.series.push(Series {
             label: format!("b{} measured", AXIS[i]),
             points: meas,
@@ -154,16 +143,16 @@ pub(super) fn residuals(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
         t_s,
         ..
     } = *c;
-    let model = arr(result, "batch_mag_model_nT");
+    let model = &result.series.batch_mag_model_nt;
     for i in 0..3 {
         fig.series.push(Series {
             label: format!("ΔB{}", AXIS[i]),
             points: telemetry
                 .samples
                 .iter()
-                .zip(&model)
+                .zip(model)
                 .zip(t_s)
-                .filter_map(|((s, m), t)| Some((*t, s.mag_nt[i]? - comp(m, i)?)))
+                .filter_map(|((s, m), t)| Some((*t, s.mag_nt[i]? - m[i])))
                 .collect(),
             dashed: false,
             colour: i,

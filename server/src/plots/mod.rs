@@ -1,9 +1,9 @@
 //! The plots an ADCS engineer reads, rendered server-side as SVG with plotters (SVG backend
 //! only: no fonts, no browser-side library). Every plot is a function of a run's result
 //! document and its pass's telemetry, over an optional time window.
+use estimator::pipeline::Report;
 use estimator::telemetry::Telemetry;
 use plotters::prelude::*;
-use serde_json::Value;
 
 mod attitude;
 mod bias;
@@ -15,12 +15,12 @@ const AXIS: [&str; 3] = ["x", "y", "z"];
 /// What every plot is drawn from.
 #[derive(Clone, Copy)]
 struct Inputs<'a> {
-    result: &'a Value,
+    result: &'a Report,
     telemetry: &'a Telemetry,
     /// Seconds from the pass start of each sample.
     t_s: &'a [f64],
-    /// The batch magnetometer bias (`null` when absent).
-    bias: &'a Value,
+    /// The batch magnetometer bias.
+    bias: [f64; 3],
 }
 
 /// The lines and ±3σ bands of a plot.
@@ -105,24 +105,9 @@ struct Series {
     colour: usize,
 }
 
-fn arr(v: &Value, key: &str) -> Vec<Value> {
-    v.pointer(&format!("/series/{key}"))
-        .and_then(Value::as_array)
-        .cloned()
-        .unwrap_or_default()
-}
-
-fn comp(v: &Value, i: usize) -> Option<f64> {
-    v.as_array()?.get(i)?.as_f64()
-}
-
-/// `f` of each element of a result series, against its sample's time (where it gives a value).
-fn per_sample(values: &[Value], t_s: &[f64], f: impl Fn(&Value) -> Option<f64>) -> Vec<(f64, f64)> {
-    values
-        .iter()
-        .zip(t_s)
-        .filter_map(|(v, t)| Some((*t, f(v)?)))
-        .collect()
+/// `f` of each element of a result series, against its sample's time.
+fn per_sample<T>(values: &[T], t_s: &[f64], f: impl Fn(&T) -> f64) -> Vec<(f64, f64)> {
+    values.iter().zip(t_s).map(|(v, t)| (*t, f(v))).collect()
 }
 
 /// `f` of each telemetry sample, against its time (where it gives a value).
@@ -148,7 +133,7 @@ type Band = Vec<(f64, f64, f64)>;
 #[allow(clippy::needless_range_loop)]
 pub fn render(
     name: PlotName,
-    result: &Value,
+    result: &Report,
     telemetry: &Telemetry,
     window: (Option<f64>, Option<f64>),
     size: (u32, u32),
@@ -160,16 +145,12 @@ pub fn render(
         .map(|s| estimator::time::seconds_between(&t0, &s.time))
         .collect();
     let keep = |t: f64| window.0.is_none_or(|a| t >= a) && window.1.is_none_or(|b| t <= b);
-    let bias = result
-        .pointer("/batch/mag_bias_nT")
-        .cloned()
-        .unwrap_or(Value::Null);
     let mut fig = Figure::default();
     let inputs = Inputs {
         result,
         telemetry,
         t_s: &t_s,
-        bias: &bias,
+        bias: result.batch.mag_bias_nt,
     };
     let (title, y_label) = match name {
         PlotName::FieldMagnitude => field::field_magnitude(&inputs, &mut fig),

@@ -1,4 +1,5 @@
 //! Plots of a run as SVG.
+use crate::domain::runs::stored_report;
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Require, Viewer};
 use crate::http::routes::runs::run;
@@ -50,6 +51,7 @@ pub async fn run_plot(
     let result = run.result.ok_or_else(|| {
         ApiError::conflict(format!("run {id} is {}: no result to plot", run.status))
     })?;
+    let result = stored_report(id, &result)?;
     let telemetry = ingest::load_telemetry(&s.pool, run.pass_id).await?;
     let size = (
         q.width.unwrap_or(DEFAULT_SIZE.0).clamp(WIDTH.0, WIDTH.1),

@@ -1,7 +1,7 @@
 //! Reconstruction runs: queueing, status and results, comparison.
 use super::json_column;
 use crate::db::{self, runs::RunRow};
-use crate::domain::runs::{compare, RunStatus};
+use crate::domain::runs::{compare, stored_report, RunStatus};
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Operator, OptionalJsonBody, Require, Viewer, DOCUMENT_JSON};
 use crate::http::routes::passes::require_pass;
@@ -146,8 +146,9 @@ pub async fn compare_runs(
             "both runs must have succeeded to be compared",
         ));
     };
+    let (ra, rb) = (stored_report(a.id, ra)?, stored_report(b.id, rb)?);
     let side = |r: &RunOut| json!({"id": r.id, "params": r.params, "estimator_version": r.estimator_version});
     Ok(Json(
-        json!({"a": side(&a), "b": side(&b), "differences": compare(ra, rb)}),
+        json!({"a": side(&a), "b": side(&b), "differences": compare(&ra, &rb)}),
     ))
 }
