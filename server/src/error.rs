@@ -1,6 +1,7 @@
 //! The one application error: a problem (RFC 9457) with a status and a message that says what
 //! is wrong and where (field, row and column, frame). Domain rules, ingestion and the HTTP layer
 //! all speak it; `crate::http::error` turns it into the `application/problem+json` response.
+use crate::db::DbError;
 use axum::http::StatusCode;
 use serde::Serialize;
 
@@ -112,7 +113,7 @@ impl ApiError {
     }
     /// 503: SQLite's write lock could not be had within the busy timeout (or no connection was
     /// free in time). Nothing was applied; the client may retry after `Retry-After` seconds.
-    pub fn busy(e: &sqlx::Error) -> Self {
+    pub fn busy(e: &crate::db::DbError) -> Self {
         tracing::debug!("database busy: {e}");
         Self::new(
             StatusCode::SERVICE_UNAVAILABLE,
@@ -168,23 +169,25 @@ pub fn from_json<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> ApiResult<T> {
     Ok(value)
 }
 
+/// The one mapping of database errors to the API's answer.
+impl From<DbError> for ApiError {
+    fn from(e: DbError) -> Self {
+        match e {
+            DbError::Busy(_) => Self::busy(&e),
+            DbError::NotFound => Self::not_found("the row"),
+            DbError::Duplicate(what) => Self::conflict(format!("already exists: {what}")),
+            DbError::MissingReference(what) => {
+                Self::unprocessable(format!("refers to something that does not exist: {what}"))
+            }
+            DbError::Other(e) => Self::internal(e),
+        }
+    }
+}
+
+/// sqlx errors outside `db` (a transaction's commit) take the same mapping.
 impl From<sqlx::Error> for ApiError {
     fn from(e: sqlx::Error) -> Self {
-        if is_busy(&e) {
-            return Self::busy(&e);
-        }
-        if let sqlx::Error::Database(d) = &e {
-            if d.is_unique_violation() {
-                return Self::conflict(format!("already exists: {}", d.message()));
-            }
-            if d.is_foreign_key_violation() {
-                return Self::unprocessable(format!(
-                    "refers to something that does not exist: {}",
-                    d.message()
-                ));
-            }
-        }
-        Self::internal(e)
+        DbError::from(e).into()
     }
 }
 
@@ -213,18 +216,3 @@ impl std::fmt::Display for ApiError {
 }
 
 impl std::error::Error for ApiError {}
-
-/// Whether an error is SQLite's "database is busy / locked" (`SQLITE_BUSY` = 5 or
-/// `SQLITE_LOCKED` = 6, with any extended code such as 517 `SQLITE_BUSY_SNAPSHOT` or 261
-/// `SQLITE_BUSY_RECOVERY`), or the pool had no connection free in time: the request may succeed
-/// if retried.
-pub fn is_busy(e: &sqlx::Error) -> bool {
-    match e {
-        sqlx::Error::Database(d) => d
-            .code()
-            .and_then(|c| c.parse::<i32>().ok())
-            .is_some_and(|c| matches!(c & 0xff, 5 | 6)),
-        sqlx::Error::PoolTimedOut => true,
-        _ => false,
-    }
-}

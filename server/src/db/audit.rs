@@ -1,5 +1,5 @@
 //! The audit log: who did what, when.
-use super::{now, Tx};
+use super::{now, DbResult, Tx};
 use serde::Serialize;
 use sqlx::SqlitePool;
 
@@ -10,7 +10,7 @@ pub async fn insert(
     action: &str,
     object: &str,
     detail: Option<&str>,
-) -> Result<(), sqlx::Error> {
+) -> DbResult<()> {
     sqlx::query("INSERT INTO audit (at, user_id, action, object, detail) VALUES (?, ?, ?, ?, ?)")
         .bind(now())
         .bind(user_id)
@@ -39,11 +39,12 @@ pub async fn list(
     after: i64,
     object: Option<&str>,
     limit: i64,
-) -> sqlx::Result<Vec<AuditRow>> {
+) -> DbResult<Vec<AuditRow>> {
     sqlx::query_as("SELECT a.id, a.at, u.name AS user, a.action, a.object, a.detail FROM audit a LEFT JOIN users u ON u.id = a.user_id WHERE a.id > ?1 AND (?2 IS NULL OR a.object = ?2) ORDER BY a.id LIMIT ?3")
         .bind(after)
         .bind(object)
         .bind(limit)
         .fetch_all(pool)
         .await
+        .map_err(Into::into)
 }

@@ -1,8 +1,9 @@
 //! The SQLite database: opening (WAL, foreign keys, full sync so that an accepted upload
 //! survives a crash), migrations, and the queries, one function per query on the pool or a
 //! transaction, reading rows into `FromRow` structs by column name. No HTTP here: functions give
-//! `sqlx::Error`, which `crate::error` maps.
+//! [`DbError`], which `crate::error` maps.
 pub mod audit;
+mod error;
 pub mod passes;
 pub mod runs;
 pub mod satellites;
@@ -14,6 +15,7 @@ pub mod users;
 pub use crate::config::BUSY_TIMEOUT;
 pub use crate::domain::roles::Role;
 pub use audit::insert as audit;
+pub use error::{DbError, DbResult};
 pub use users::{
     create_session, create_token, delete_session, user_by_session, user_by_token, User,
 };
@@ -39,8 +41,8 @@ const POOL_CONNECTIONS: u32 = 8;
 /// taken waits in the busy handler for up to [`BUSY_TIMEOUT`], in turn. Readers are unaffected:
 /// under WAL they keep reading their snapshot while one writer writes. Single autocommit
 /// statements need no helper: SQLite takes the write lock when such a statement starts.
-pub async fn begin_write(pool: &SqlitePool) -> Result<Tx<'static>, sqlx::Error> {
-    pool.begin_with("BEGIN IMMEDIATE").await
+pub async fn begin_write(pool: &SqlitePool) -> DbResult<Tx<'static>> {
+    Ok(pool.begin_with("BEGIN IMMEDIATE").await?)
 }
 
 /// Opens (creating if needed) the database file and applies the migrations.
@@ -79,7 +81,7 @@ pub fn new_secret(prefix: &str) -> anyhow::Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::error::{is_busy, ApiError};
+    use crate::error::ApiError;
     use std::time::Duration;
     use std::time::Instant;
 
@@ -118,11 +120,11 @@ mod tests {
             "refused at once, without the busy handler"
         );
         let code = match &e {
-            sqlx::Error::Database(d) => d.code().unwrap().parse::<i32>().unwrap(),
-            other => panic!("not a database error: {other}"),
+            DbError::Busy(sqlx::Error::Database(d)) => d.code().unwrap().parse::<i32>().unwrap(),
+            other => panic!("not a busy database error: {other}"),
         };
         assert_eq!(code & 0xff, 5, "SQLITE_BUSY (extended code {code})");
-        assert!(is_busy(&e));
+        assert!(e.is_busy());
         // The API answers it 503 with Retry-After, not 500.
         let response = axum::response::IntoResponse::into_response(ApiError::from(e));
         assert_eq!(response.status(), 503);
@@ -140,7 +142,7 @@ mod tests {
             let seen = count(&mut tx).await;
             audit(&mut tx, None, "test.second", "t/2", None).await?;
             tx.commit().await?;
-            Ok::<_, sqlx::Error>((t.elapsed(), seen))
+            Ok::<_, DbError>((t.elapsed(), seen))
         });
         // Hold the write lock for a while, as a slow request or the worker would.
         tokio::time::sleep(Duration::from_millis(300)).await;

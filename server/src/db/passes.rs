@@ -1,5 +1,5 @@
 //! Passes: their uploads kept verbatim, their samples and frames.
-use super::{now, Tx};
+use super::{now, DbResult, Tx};
 use crate::domain::runs::RunStatus;
 use estimator::telemetry::{Sample, Telemetry};
 use estimator::time::{format_utc, parse_utc};
@@ -35,14 +35,15 @@ const PASS_SELECT: &str = "SELECT p.id, p.satellite_id, p.station_id, p.format, 
 /// Most passes a list gives.
 pub const LIST_LIMIT: i64 = 500;
 
-pub async fn by_id(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<PassRow>> {
+pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<PassRow>> {
     sqlx::query_as(&format!("{PASS_SELECT} WHERE p.id = ?"))
         .bind(id)
         .fetch_optional(pool)
         .await
+        .map_err(Into::into)
 }
 
-pub async fn exists(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+pub async fn exists(pool: &SqlitePool, id: i64) -> DbResult<bool> {
     let n: i64 = sqlx::query_scalar("SELECT count(*) FROM passes WHERE id = ?")
         .bind(id)
         .fetch_one(pool)
@@ -51,7 +52,7 @@ pub async fn exists(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
 }
 
 /// The satellite's passes, newest first, at most [`LIST_LIMIT`] (one query).
-pub async fn list(pool: &SqlitePool, satellite_id: i64) -> sqlx::Result<Vec<PassRow>> {
+pub async fn list(pool: &SqlitePool, satellite_id: i64) -> DbResult<Vec<PassRow>> {
     sqlx::query_as(&format!(
         "{PASS_SELECT} WHERE p.satellite_id = ? ORDER BY p.id DESC LIMIT ?"
     ))
@@ -59,6 +60,7 @@ pub async fn list(pool: &SqlitePool, satellite_id: i64) -> sqlx::Result<Vec<Pass
     .bind(LIST_LIMIT)
     .fetch_all(pool)
     .await
+    .map_err(Into::into)
 }
 
 /// What a new pass row holds.
@@ -70,7 +72,7 @@ pub struct NewPass<'a> {
     pub telemetry: &'a Telemetry,
 }
 
-pub async fn insert(tx: &mut Tx<'_>, p: &NewPass<'_>) -> sqlx::Result<i64> {
+pub async fn insert(tx: &mut Tx<'_>, p: &NewPass<'_>) -> DbResult<i64> {
     let t = p.telemetry;
     let extra = serde_json::Value::from(t.extra_columns.clone()).to_string();
     sqlx::query_scalar(
@@ -89,6 +91,7 @@ pub async fn insert(tx: &mut Tx<'_>, p: &NewPass<'_>) -> sqlx::Result<i64> {
     .bind(now())
     .fetch_one(&mut **tx)
     .await
+    .map_err(Into::into)
 }
 
 /// Keeps the upload verbatim with its SHA-256.
@@ -98,7 +101,7 @@ pub async fn insert_upload(
     content_type: &str,
     sha256_hex: &str,
     body: &[u8],
-) -> sqlx::Result<()> {
+) -> DbResult<()> {
     sqlx::query("INSERT INTO uploads (pass_id, content_type, sha256, body) VALUES (?, ?, ?, ?)")
         .bind(pass_id)
         .bind(content_type)
@@ -113,7 +116,7 @@ pub async fn insert_upload(
 const SAMPLES_PER_STATEMENT: usize = 500;
 
 /// Stores the samples with multi-row inserts.
-pub async fn insert_samples(tx: &mut Tx<'_>, pass_id: i64, samples: &[Sample]) -> sqlx::Result<()> {
+pub async fn insert_samples(tx: &mut Tx<'_>, pass_id: i64, samples: &[Sample]) -> DbResult<()> {
     for (chunk_no, chunk) in samples.chunks(SAMPLES_PER_STATEMENT).enumerate() {
         let mut q = String::from("INSERT INTO samples (pass_id, idx, time_utc, mag_x_nt, mag_y_nt, mag_z_nt, gyro_x_dps, gyro_y_dps, gyro_z_dps, dipole_x_am2, dipole_y_am2, dipole_z_am2, extra) VALUES ");
         q.push_str(&vec!["(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"; chunk.len()].join(", "));
@@ -149,7 +152,7 @@ pub struct FrameRow {
     pub raw: Vec<u8>,
 }
 
-pub async fn insert_frame(tx: &mut Tx<'_>, pass_id: i64, f: &FrameRow) -> sqlx::Result<()> {
+pub async fn insert_frame(tx: &mut Tx<'_>, pass_id: i64, f: &FrameRow) -> DbResult<()> {
     sqlx::query("INSERT INTO frames (pass_id, idx, received_utc, kind, error, decoded, raw) VALUES (?, ?, ?, ?, ?, ?, ?)")
         .bind(pass_id)
         .bind(f.idx)
@@ -163,11 +166,12 @@ pub async fn insert_frame(tx: &mut Tx<'_>, pass_id: i64, f: &FrameRow) -> sqlx::
     Ok(())
 }
 
-pub async fn frames(pool: &SqlitePool, pass_id: i64) -> sqlx::Result<Vec<FrameRow>> {
+pub async fn frames(pool: &SqlitePool, pass_id: i64) -> DbResult<Vec<FrameRow>> {
     sqlx::query_as("SELECT idx, received_utc, kind, error, decoded, raw FROM frames WHERE pass_id = ? ORDER BY idx")
         .bind(pass_id)
         .fetch_all(pool)
         .await
+        .map_err(Into::into)
 }
 
 /// The upload as received.
@@ -178,11 +182,12 @@ pub struct UploadRow {
     pub sha256: String,
 }
 
-pub async fn upload(pool: &SqlitePool, pass_id: i64) -> sqlx::Result<Option<UploadRow>> {
+pub async fn upload(pool: &SqlitePool, pass_id: i64) -> DbResult<Option<UploadRow>> {
     sqlx::query_as("SELECT content_type, body, sha256 FROM uploads WHERE pass_id = ?")
         .bind(pass_id)
         .fetch_optional(pool)
         .await
+        .map_err(Into::into)
 }
 
 #[derive(sqlx::FromRow)]
@@ -208,7 +213,7 @@ struct SampleRow {
 }
 
 /// The stored samples of a pass, as telemetry; `None` if there is no such pass.
-pub async fn telemetry(pool: &SqlitePool, pass_id: i64) -> sqlx::Result<Option<Telemetry>> {
+pub async fn telemetry(pool: &SqlitePool, pass_id: i64) -> DbResult<Option<Telemetry>> {
     let Some(head) = sqlx::query_as::<_, TelemetryHead>(
         "SELECT has_gyro, has_dipole, extra_columns FROM passes WHERE id = ?",
     )
@@ -344,6 +349,8 @@ mod tests {
             .lock()
             .unwrap()
             .iter()
+            // Other tests migrate their databases meanwhile: their schema scripts are not ours.
+            .filter(|s| !s.trim_start().starts_with("--"))
             .filter(|s| s.contains("passes") || s.contains("frames") || s.contains("runs"))
             .cloned()
             .collect();

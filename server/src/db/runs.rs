@@ -1,5 +1,5 @@
 //! Reconstruction runs: the durable queue and its results.
-use super::{now, Tx};
+use super::{now, DbResult, Tx};
 use crate::domain::runs::RunStatus;
 use sqlx::SqlitePool;
 
@@ -25,21 +25,23 @@ const COLUMNS: &str = "id, pass_id, tle_id, status, progress, attempts, error, r
 /// The same without the result document (lists).
 const COLUMNS_NO_RESULT: &str = "id, pass_id, tle_id, status, progress, attempts, error, NULL AS result, params, estimator_version, created_at, started_at, finished_at";
 
-pub async fn by_id(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<RunRow>> {
+pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<RunRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM runs WHERE id = ?"))
         .bind(id)
         .fetch_optional(pool)
         .await
+        .map_err(Into::into)
 }
 
 /// The pass's runs, newest first, without their results (one query).
-pub async fn list(pool: &SqlitePool, pass_id: i64) -> sqlx::Result<Vec<RunRow>> {
+pub async fn list(pool: &SqlitePool, pass_id: i64) -> DbResult<Vec<RunRow>> {
     sqlx::query_as(&format!(
         "SELECT {COLUMNS_NO_RESULT} FROM runs WHERE pass_id = ? ORDER BY id DESC"
     ))
     .bind(pass_id)
     .fetch_all(pool)
     .await
+    .map_err(Into::into)
 }
 
 /// What a new run needs from its pass.
@@ -52,11 +54,12 @@ pub struct PassForRun {
     pub params: String,
 }
 
-pub async fn pass_for_run(tx: &mut Tx<'_>, pass_id: i64) -> sqlx::Result<Option<PassForRun>> {
+pub async fn pass_for_run(tx: &mut Tx<'_>, pass_id: i64) -> DbResult<Option<PassForRun>> {
     sqlx::query_as("SELECT p.satellite_id, p.start_utc, p.samples, s.params FROM passes p JOIN satellites s ON s.id = p.satellite_id WHERE p.id = ?")
         .bind(pass_id)
         .fetch_optional(&mut **tx)
         .await
+        .map_err(Into::into)
 }
 
 /// Queues a run.
@@ -67,7 +70,7 @@ pub async fn insert(
     params: &str,
     estimator_version: &str,
     user_id: Option<i64>,
-) -> sqlx::Result<i64> {
+) -> DbResult<i64> {
     sqlx::query_scalar("INSERT INTO runs (pass_id, tle_id, status, params, estimator_version, requested_by, created_at) VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id")
         .bind(pass_id)
         .bind(tle_id)
@@ -78,10 +81,11 @@ pub async fn insert(
         .bind(now())
         .fetch_one(&mut **tx)
         .await
+        .map_err(Into::into)
 }
 
 /// Puts back in the queue every run left running by a process that died.
-pub async fn requeue_running(pool: &SqlitePool) -> sqlx::Result<u64> {
+pub async fn requeue_running(pool: &SqlitePool) -> DbResult<u64> {
     Ok(
         sqlx::query("UPDATE runs SET status = ?, progress = 0, started_at = NULL WHERE status = ?")
             .bind(RunStatus::Queued)
@@ -102,7 +106,7 @@ pub struct ClaimedRow {
 }
 
 /// Claims the oldest queued run (one UPDATE, so two workers never take the same run).
-pub async fn claim(pool: &SqlitePool) -> sqlx::Result<Option<ClaimedRow>> {
+pub async fn claim(pool: &SqlitePool) -> DbResult<Option<ClaimedRow>> {
     sqlx::query_as(
         "UPDATE runs SET status = ?1, started_at = ?2, attempts = attempts + 1 WHERE id = (SELECT id FROM runs WHERE status = ?3 ORDER BY id LIMIT 1) AND status = ?3 RETURNING id, pass_id, tle_id, params",
     )
@@ -111,11 +115,12 @@ pub async fn claim(pool: &SqlitePool) -> sqlx::Result<Option<ClaimedRow>> {
     .bind(RunStatus::Queued)
     .fetch_optional(pool)
     .await
+    .map_err(Into::into)
 }
 
 /// Records a running run's progress (one autocommit UPDATE: it holds the write lock only for
 /// itself).
-pub async fn set_progress(pool: &SqlitePool, id: i64, progress: f64) -> sqlx::Result<()> {
+pub async fn set_progress(pool: &SqlitePool, id: i64, progress: f64) -> DbResult<()> {
     sqlx::query("UPDATE runs SET progress = ? WHERE id = ? AND status = ?")
         .bind(progress)
         .bind(id)
@@ -125,7 +130,7 @@ pub async fn set_progress(pool: &SqlitePool, id: i64, progress: f64) -> sqlx::Re
     Ok(())
 }
 
-pub async fn succeed(tx: &mut Tx<'_>, id: i64, result: &str) -> sqlx::Result<()> {
+pub async fn succeed(tx: &mut Tx<'_>, id: i64, result: &str) -> DbResult<()> {
     sqlx::query("UPDATE runs SET status = ?, progress = 1, result = ?, error = NULL, finished_at = ? WHERE id = ?")
         .bind(RunStatus::Succeeded)
         .bind(result)
@@ -136,7 +141,7 @@ pub async fn succeed(tx: &mut Tx<'_>, id: i64, result: &str) -> sqlx::Result<()>
     Ok(())
 }
 
-pub async fn fail(tx: &mut Tx<'_>, id: i64, error: &str) -> sqlx::Result<()> {
+pub async fn fail(tx: &mut Tx<'_>, id: i64, error: &str) -> DbResult<()> {
     sqlx::query("UPDATE runs SET status = ?, error = ?, finished_at = ? WHERE id = ?")
         .bind(RunStatus::Failed)
         .bind(error)
@@ -165,10 +170,11 @@ pub async fn design_inputs(
     pool: &SqlitePool,
     run_id: i64,
     satellite_id: i64,
-) -> sqlx::Result<Option<DesignInputs>> {
+) -> DbResult<Option<DesignInputs>> {
     sqlx::query_as("SELECT r.status, r.result, t.name AS tle_name, t.line1, t.line2, p.start_utc, sat.params FROM runs r JOIN tles t ON t.id = r.tle_id JOIN passes p ON p.id = r.pass_id JOIN satellites sat ON sat.id = p.satellite_id WHERE r.id = ? AND p.satellite_id = ?")
         .bind(run_id)
         .bind(satellite_id)
         .fetch_optional(pool)
         .await
+        .map_err(Into::into)
 }

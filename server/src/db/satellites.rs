@@ -1,5 +1,5 @@
 //! Satellites.
-use super::{now, Tx};
+use super::{now, DbResult, Tx};
 use sqlx::SqlitePool;
 
 /// A satellite as stored (`params`, `gains` and `limits` are JSON text).
@@ -27,7 +27,7 @@ pub struct NewSatellite<'a> {
     pub limits: Option<String>,
 }
 
-pub async fn insert(tx: &mut Tx<'_>, s: &NewSatellite<'_>) -> sqlx::Result<i64> {
+pub async fn insert(tx: &mut Tx<'_>, s: &NewSatellite<'_>) -> DbResult<i64> {
     sqlx::query_scalar("INSERT INTO satellites (name, norad_id, callsign, params, gains, limits, created_at) VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id")
         .bind(s.name)
         .bind(s.norad_id)
@@ -38,16 +38,18 @@ pub async fn insert(tx: &mut Tx<'_>, s: &NewSatellite<'_>) -> sqlx::Result<i64> 
         .bind(now())
         .fetch_one(&mut **tx)
         .await
+        .map_err(Into::into)
 }
 
-pub async fn by_id(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<SatelliteRow>> {
+pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<SatelliteRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites WHERE id = ?"))
         .bind(id)
         .fetch_optional(pool)
         .await
+        .map_err(Into::into)
 }
 
-pub async fn exists(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+pub async fn exists(pool: &SqlitePool, id: i64) -> DbResult<bool> {
     let n: i64 = sqlx::query_scalar("SELECT count(*) FROM satellites WHERE id = ?")
         .bind(id)
         .fetch_one(pool)
@@ -56,32 +58,36 @@ pub async fn exists(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
 }
 
 /// Every satellite, by id (one query).
-pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<SatelliteRow>> {
+pub async fn list(pool: &SqlitePool) -> DbResult<Vec<SatelliteRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites ORDER BY id"))
         .fetch_all(pool)
         .await
+        .map_err(Into::into)
 }
 
-pub async fn count(pool: &SqlitePool) -> sqlx::Result<i64> {
+pub async fn count(pool: &SqlitePool) -> DbResult<i64> {
     sqlx::query_scalar("SELECT count(*) FROM satellites")
         .fetch_one(pool)
         .await
+        .map_err(Into::into)
 }
 
 /// The NORAD id of a satellite: `None` if there is no such satellite, `Some(None)` if it has none.
-pub async fn norad_of(tx: &mut Tx<'_>, id: i64) -> sqlx::Result<Option<Option<i64>>> {
+pub async fn norad_of(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<Option<i64>>> {
     sqlx::query_scalar("SELECT norad_id FROM satellites WHERE id = ?")
         .bind(id)
         .fetch_optional(&mut **tx)
         .await
+        .map_err(Into::into)
 }
 
 /// The next uplink sequence number of a satellite (a write: it takes the write lock first).
-pub async fn next_uplink_seq(tx: &mut Tx<'_>, id: i64) -> sqlx::Result<i64> {
+pub async fn next_uplink_seq(tx: &mut Tx<'_>, id: i64) -> DbResult<i64> {
     sqlx::query_scalar(
         "UPDATE satellites SET uplink_seq = uplink_seq + 1 WHERE id = ? RETURNING uplink_seq",
     )
     .bind(id)
     .fetch_one(&mut **tx)
     .await
+    .map_err(Into::into)
 }

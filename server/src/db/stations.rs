@@ -1,5 +1,5 @@
 //! Ground stations.
-use super::{now, Tx};
+use super::{now, DbResult, Tx};
 use crate::domain::stations::StationIn;
 use serde::Serialize;
 use sqlx::SqlitePool;
@@ -17,7 +17,7 @@ pub struct StationRow {
 
 const COLUMNS: &str = "id, name, lat_deg, lon_deg, alt_m, min_elevation_deg, callsign";
 
-pub async fn insert(tx: &mut Tx<'_>, s: &StationIn) -> sqlx::Result<i64> {
+pub async fn insert(tx: &mut Tx<'_>, s: &StationIn) -> DbResult<i64> {
     sqlx::query_scalar("INSERT INTO stations (name, lat_deg, lon_deg, alt_m, min_elevation_deg, callsign, created_at) VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id")
         .bind(&s.name)
         .bind(s.lat_deg)
@@ -28,26 +28,30 @@ pub async fn insert(tx: &mut Tx<'_>, s: &StationIn) -> sqlx::Result<i64> {
         .bind(now())
         .fetch_one(&mut **tx)
         .await
+        .map_err(Into::into)
 }
 
-pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<StationRow>> {
+pub async fn list(pool: &SqlitePool) -> DbResult<Vec<StationRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations ORDER BY id"))
         .fetch_all(pool)
         .await
+        .map_err(Into::into)
 }
 
-pub async fn by_id(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<StationRow>> {
+pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<StationRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations WHERE id = ?"))
         .bind(id)
         .fetch_optional(pool)
         .await
+        .map_err(Into::into)
 }
 
 /// The first station (by id) with a callsign.
-pub async fn first_with_callsign(pool: &SqlitePool) -> sqlx::Result<Option<StationRow>> {
+pub async fn first_with_callsign(pool: &SqlitePool) -> DbResult<Option<StationRow>> {
     sqlx::query_as(&format!(
         "SELECT {COLUMNS} FROM stations WHERE callsign IS NOT NULL ORDER BY id LIMIT 1"
     ))
     .fetch_optional(pool)
     .await
+    .map_err(Into::into)
 }

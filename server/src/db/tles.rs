@@ -1,5 +1,5 @@
 //! TLEs of the satellites.
-use super::{now, Tx};
+use super::{now, DbResult, Tx};
 use estimator::orbit::Tle;
 use serde::Serialize;
 use sqlx::SqlitePool;
@@ -26,7 +26,7 @@ pub fn tle_of(name: Option<&str>, line1: &str, line2: &str) -> estimator::Result
 }
 
 /// Stores a TLE unless the satellite has it already; its id when it was new.
-pub async fn insert(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> sqlx::Result<Option<i64>> {
+pub async fn insert(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> DbResult<Option<i64>> {
     sqlx::query_scalar("INSERT INTO tles (satellite_id, name, line1, line2, epoch_utc, created_at) VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (satellite_id, line1, line2) DO NOTHING RETURNING id")
         .bind(satellite_id)
         .bind(&tle.name)
@@ -36,42 +36,43 @@ pub async fn insert(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> sqlx::Resu
         .bind(now())
         .fetch_optional(&mut **tx)
         .await
+        .map_err(Into::into)
 }
 
 /// The satellite's TLEs, newest epoch first.
-pub async fn list(pool: &SqlitePool, satellite_id: i64) -> sqlx::Result<Vec<TleRow>> {
+pub async fn list(pool: &SqlitePool, satellite_id: i64) -> DbResult<Vec<TleRow>> {
     sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE satellite_id = ? ORDER BY epoch_utc DESC")
         .bind(satellite_id)
         .fetch_all(pool)
         .await
+        .map_err(Into::into)
 }
 
-pub async fn by_id(pool: &SqlitePool, id: i64) -> sqlx::Result<TleRow> {
+pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<TleRow> {
     sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE id = ?")
         .bind(id)
         .fetch_one(pool)
         .await
+        .map_err(Into::into)
 }
 
 /// The satellite's newest TLE.
-pub async fn newest(pool: &SqlitePool, satellite_id: i64) -> sqlx::Result<Option<TleRow>> {
+pub async fn newest(pool: &SqlitePool, satellite_id: i64) -> DbResult<Option<TleRow>> {
     sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE satellite_id = ? ORDER BY epoch_utc DESC LIMIT 1")
         .bind(satellite_id)
         .fetch_optional(pool)
         .await
+        .map_err(Into::into)
 }
 
 /// `id` if it is a TLE of the satellite.
-pub async fn of_satellite(
-    tx: &mut Tx<'_>,
-    id: i64,
-    satellite_id: i64,
-) -> sqlx::Result<Option<i64>> {
+pub async fn of_satellite(tx: &mut Tx<'_>, id: i64, satellite_id: i64) -> DbResult<Option<i64>> {
     sqlx::query_scalar("SELECT id FROM tles WHERE id = ? AND satellite_id = ?")
         .bind(id)
         .bind(satellite_id)
         .fetch_optional(&mut **tx)
         .await
+        .map_err(Into::into)
 }
 
 /// The satellite's TLE whose epoch is nearest `at`.
@@ -79,10 +80,11 @@ pub async fn nearest(
     tx: &mut Tx<'_>,
     satellite_id: i64,
     at: Option<&str>,
-) -> sqlx::Result<Option<i64>> {
+) -> DbResult<Option<i64>> {
     sqlx::query_scalar("SELECT id FROM tles WHERE satellite_id = ? ORDER BY abs(julianday(epoch_utc) - julianday(?)) LIMIT 1")
         .bind(satellite_id)
         .bind(at)
         .fetch_optional(&mut **tx)
         .await
+        .map_err(Into::into)
 }

@@ -1,5 +1,5 @@
 //! Uplink packages and their state.
-use super::{now, Tx};
+use super::{now, DbResult, Tx};
 use crate::domain::uplinks::{Transition, UplinkState};
 use sqlx::SqlitePool;
 
@@ -32,15 +32,16 @@ const SELECT: &str = "SELECT u.id, u.satellite_id, u.run_id, u.sequence, u.state
 /// Most uplinks a list gives.
 pub const LIST_LIMIT: i64 = 200;
 
-pub async fn by_id(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<UplinkRow>> {
+pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<UplinkRow>> {
     sqlx::query_as(&format!("{SELECT} WHERE u.id = ?"))
         .bind(id)
         .fetch_optional(pool)
         .await
+        .map_err(Into::into)
 }
 
 /// The satellite's uplinks, newest first (one query).
-pub async fn list(pool: &SqlitePool, satellite_id: i64) -> sqlx::Result<Vec<UplinkRow>> {
+pub async fn list(pool: &SqlitePool, satellite_id: i64) -> DbResult<Vec<UplinkRow>> {
     sqlx::query_as(&format!(
         "{SELECT} WHERE u.satellite_id = ? ORDER BY u.id DESC LIMIT ?"
     ))
@@ -48,6 +49,7 @@ pub async fn list(pool: &SqlitePool, satellite_id: i64) -> sqlx::Result<Vec<Upli
     .bind(LIST_LIMIT)
     .fetch_all(pool)
     .await
+    .map_err(Into::into)
 }
 
 /// What a new uplink row holds.
@@ -64,7 +66,7 @@ pub struct NewUplink<'a> {
     pub created_by: i64,
 }
 
-pub async fn insert(tx: &mut Tx<'_>, u: &NewUplink<'_>) -> sqlx::Result<i64> {
+pub async fn insert(tx: &mut Tx<'_>, u: &NewUplink<'_>) -> DbResult<i64> {
     sqlx::query_scalar("INSERT INTO uplinks (satellite_id, run_id, sequence, state, fields, design, package, station_call, satellite_call, created_by, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id")
         .bind(u.satellite_id)
         .bind(u.run_id)
@@ -79,6 +81,7 @@ pub async fn insert(tx: &mut Tx<'_>, u: &NewUplink<'_>) -> sqlx::Result<i64> {
         .bind(now())
         .fetch_one(&mut **tx)
         .await
+        .map_err(Into::into)
 }
 
 /// The state and author of an uplink.
@@ -88,11 +91,12 @@ pub struct StateRow {
     pub created_by: i64,
 }
 
-pub async fn state(tx: &mut Tx<'_>, id: i64) -> sqlx::Result<Option<StateRow>> {
+pub async fn state(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<StateRow>> {
     sqlx::query_as("SELECT state, created_by FROM uplinks WHERE id = ?")
         .bind(id)
         .fetch_optional(&mut **tx)
         .await
+        .map_err(Into::into)
 }
 
 /// Moves an uplink from `from` to the transition's state, recording who and when; whether a
@@ -103,7 +107,7 @@ pub async fn set_state(
     t: Transition,
     from: UplinkState,
     user_id: i64,
-) -> sqlx::Result<bool> {
+) -> DbResult<bool> {
     let (who, when) = match t {
         Transition::Approve => ("approved_by", "approved_at"),
         Transition::Send => ("sent_by", "sent_at"),

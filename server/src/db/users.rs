@@ -1,5 +1,5 @@
 //! Users, their tokens and their dashboard sessions (secrets are stored only as SHA-256).
-use super::{audit, begin_write, hash_secret, new_secret, now, Role};
+use super::{audit, begin_write, hash_secret, new_secret, now, DbResult, Role};
 use serde::Serialize;
 use sqlx::SqlitePool;
 
@@ -58,20 +58,22 @@ pub async fn create_token(
 }
 
 /// The user behind a bearer token, if it is valid.
-pub async fn user_by_token(pool: &SqlitePool, token: &str) -> sqlx::Result<Option<User>> {
+pub async fn user_by_token(pool: &SqlitePool, token: &str) -> DbResult<Option<User>> {
     sqlx::query_as("SELECT u.id, u.name, u.role FROM tokens t JOIN users u ON u.id = t.user_id WHERE t.hash = ? AND t.revoked_at IS NULL")
         .bind(hash_secret(token))
         .fetch_optional(pool)
         .await
+        .map_err(Into::into)
 }
 
 /// The user behind a session cookie, if it is valid and not expired.
-pub async fn user_by_session(pool: &SqlitePool, cookie: &str) -> sqlx::Result<Option<User>> {
+pub async fn user_by_session(pool: &SqlitePool, cookie: &str) -> DbResult<Option<User>> {
     sqlx::query_as("SELECT u.id, u.name, u.role FROM sessions s JOIN users u ON u.id = s.user_id WHERE s.hash = ? AND s.expires_at > ?")
         .bind(hash_secret(cookie))
         .bind(now())
         .fetch_optional(pool)
         .await
+        .map_err(Into::into)
 }
 
 /// Opens a browser session for a user for `lifetime`; returns the cookie value.
@@ -92,7 +94,7 @@ pub async fn create_session(
     Ok(secret)
 }
 
-pub async fn delete_session(pool: &SqlitePool, cookie: &str) -> sqlx::Result<()> {
+pub async fn delete_session(pool: &SqlitePool, cookie: &str) -> DbResult<()> {
     sqlx::query("DELETE FROM sessions WHERE hash = ?")
         .bind(hash_secret(cookie))
         .execute(pool)
@@ -101,8 +103,9 @@ pub async fn delete_session(pool: &SqlitePool, cookie: &str) -> sqlx::Result<()>
 }
 
 /// Every user, by id.
-pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<UserRow>> {
+pub async fn list(pool: &SqlitePool) -> DbResult<Vec<UserRow>> {
     sqlx::query_as("SELECT id, name, role, created_at FROM users ORDER BY id")
         .fetch_all(pool)
         .await
+        .map_err(Into::into)
 }

@@ -1,9 +1,8 @@
 //! The workers: they claim runs from the queue and do the CPU work on blocking threads so that
 //! the async runtime stays free. A run that was `running` when the process died is queued again
 //! at start-up.
-use crate::db::{self, audit};
+use crate::db::{self, audit, DbResult};
 use crate::domain::runs::RunParams;
-use crate::error::is_busy;
 use estimator::pipeline;
 use sqlx::SqlitePool;
 use std::sync::Arc;
@@ -17,7 +16,7 @@ pub const IDLE_POLL: std::time::Duration = std::time::Duration::from_secs(5);
 const FINISH_RETRIES: u32 = 5;
 
 /// Puts back in the queue every run left `running` by a process that died.
-pub async fn requeue_interrupted(pool: &SqlitePool) -> sqlx::Result<u64> {
+pub async fn requeue_interrupted(pool: &SqlitePool) -> DbResult<u64> {
     db::runs::requeue_running(pool).await
 }
 
@@ -29,7 +28,7 @@ struct Claimed {
 }
 
 /// Claims the oldest queued run with its TLE.
-async fn claim(pool: &SqlitePool) -> sqlx::Result<Option<Claimed>> {
+async fn claim(pool: &SqlitePool) -> DbResult<Option<Claimed>> {
     let Some(row) = db::runs::claim(pool).await? else {
         return Ok(None);
     };
@@ -83,7 +82,7 @@ async fn execute(pool: &SqlitePool, c: &Claimed) -> Result<serde_json::Value, St
 }
 
 /// Claims and completes one run; `false` when the queue was empty.
-pub async fn run_next(pool: &SqlitePool) -> sqlx::Result<bool> {
+pub async fn run_next(pool: &SqlitePool) -> DbResult<bool> {
     let Some(c) = claim(pool).await? else {
         return Ok(false);
     };
@@ -93,7 +92,7 @@ pub async fn run_next(pool: &SqlitePool) -> sqlx::Result<bool> {
     let mut attempt = 0;
     loop {
         match finish(pool, c.id, &outcome).await {
-            Err(e) if is_busy(&e) && attempt < FINISH_RETRIES => {
+            Err(e) if e.is_busy() && attempt < FINISH_RETRIES => {
                 attempt += 1;
                 tracing::warn!("worker: storing run {} waits for the database: {e}", c.id);
             }
@@ -107,7 +106,7 @@ async fn finish(
     pool: &SqlitePool,
     id: i64,
     outcome: &Result<serde_json::Value, String>,
-) -> sqlx::Result<()> {
+) -> DbResult<()> {
     let mut tx = db::begin_write(pool).await?;
     match outcome {
         Ok(result) => {
@@ -119,7 +118,7 @@ async fn finish(
             audit(&mut tx, None, "run.failed", &format!("run/{}", id), Some(e)).await?;
         }
     }
-    tx.commit().await
+    Ok(tx.commit().await?)
 }
 
 /// Starts `n` workers. They wake on `notify` (new runs) or every few seconds, and stop when

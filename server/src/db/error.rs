@@ -1,0 +1,58 @@
+//! The one error the database functions give, classified once from sqlx's; `crate::error` maps
+//! it to the API's answer (busy → 503, not found → 404, a constraint → 409 or 422).
+use sqlx::error::DatabaseError;
+
+/// What went wrong in the database.
+#[derive(Debug, thiserror::Error)]
+pub enum DbError {
+    /// SQLite's write lock could not be had within the busy timeout (`SQLITE_BUSY`/`SQLITE_LOCKED`
+    /// with any extended code), or no pool connection was free in time: a retry may succeed.
+    #[error("the database is busy: {0}")]
+    Busy(#[source] sqlx::Error),
+    /// A query that must find a row found none.
+    #[error("no such row")]
+    NotFound,
+    /// A unique constraint: the thing already exists.
+    #[error("already exists: {0}")]
+    Duplicate(String),
+    /// A foreign key: the row refers to something that does not exist.
+    #[error("refers to something that does not exist: {0}")]
+    MissingReference(String),
+    /// Anything else (I/O, a column that does not decode, a broken migration).
+    #[error(transparent)]
+    Other(sqlx::Error),
+}
+
+/// The result of a database function.
+pub type DbResult<T> = Result<T, DbError>;
+
+impl DbError {
+    /// Whether the request may succeed if retried.
+    pub fn is_busy(&self) -> bool {
+        matches!(self, DbError::Busy(_))
+    }
+}
+
+/// SQLite's primary result code of a database error (the low byte of the extended code).
+fn primary_code(d: &dyn DatabaseError) -> Option<i32> {
+    d.code()?.parse::<i32>().ok().map(|c| c & 0xff)
+}
+
+impl From<sqlx::Error> for DbError {
+    fn from(e: sqlx::Error) -> Self {
+        match &e {
+            sqlx::Error::PoolTimedOut => DbError::Busy(e),
+            sqlx::Error::RowNotFound => DbError::NotFound,
+            sqlx::Error::Database(d) if matches!(primary_code(d.as_ref()), Some(5 | 6)) => {
+                DbError::Busy(e)
+            }
+            sqlx::Error::Database(d) if d.is_unique_violation() => {
+                DbError::Duplicate(d.message().to_string())
+            }
+            sqlx::Error::Database(d) if d.is_foreign_key_violation() => {
+                DbError::MissingReference(d.message().to_string())
+            }
+            _ => DbError::Other(e),
+        }
+    }
+}
