@@ -1,0 +1,93 @@
+//! Regression tests for what MagOps stores and publishes: the result document keeps every key
+//! docs/result.md documents and reads back through the estimator's type, and the accuracy runs
+//! file the accuracy report is built from parses with no failed trust run.
+mod common;
+use common::*;
+use magops::domain::runs::stored_report;
+use serde_json::Value;
+
+/// The keys of docs/result.md's table (its first column), with whether the meaning says the
+/// key is there only in some passes ("present when estimated", …).
+fn documented_keys() -> Vec<(String, bool)> {
+    let doc = include_str!("../docs/result.md");
+    let conditional = [
+        "present when",
+        "when the pass observes it",
+        "where estimated",
+        "when there is gyro data",
+        "when the telemetry has",
+    ];
+    let mut keys = Vec::new();
+    for line in doc.lines().filter(|l| l.starts_with("| `")) {
+        let cells: Vec<&str> = line.split(" | ").collect();
+        let optional = conditional.iter().any(|c| cells[1].contains(c));
+        // `batch.mag_bias_nT`, `.mag_bias_sigma_nT`: the later ones share the first one's parent.
+        let mut parent = String::new();
+        for key in cells[0].trim_start_matches("| ").split(", ") {
+            let key = key.trim_matches('`');
+            let full = match key.strip_prefix('.') {
+                Some(rest) => format!("{parent}.{rest}"),
+                None => key.to_string(),
+            };
+            parent = full.rsplit_once('.').map_or("", |(p, _)| p).to_string();
+            keys.push((full, optional));
+        }
+    }
+    keys
+}
+
+#[test]
+fn regress_result_document_keys() {
+    let (_, sim) = simulated(900.0);
+    let report = estimator::pipeline::run(
+        &sim.telemetry,
+        &sim.tle,
+        &estimator::pipeline::Satellite::siriussat1(),
+        &estimator::pipeline::Options::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let doc = serde_json::to_value(&report).unwrap();
+    let keys = documented_keys();
+    assert!(keys.len() >= 50, "the table was read: {} keys", keys.len());
+    let missing: Vec<&str> = keys
+        .iter()
+        .filter(|(key, optional)| {
+            let pointer = format!("/{}", key.replace('.', "/"));
+            !optional && doc.pointer(&pointer).is_none()
+        })
+        .map(|(key, _)| key.as_str())
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "documented but not written: {missing:?}"
+    );
+
+    // What is stored reads back through the estimator's type; a σ that was not a number
+    // (stored as null) is a 422 naming the run, never a default that passes a gate.
+    stored_report(1, &doc).expect("the document reads back");
+    let mut broken = doc.clone();
+    broken["uplink"]["mag_bias_sigma_nT"][0] = Value::Null;
+    let e = stored_report(5, &broken).unwrap_err();
+    assert_eq!(e.status_code, 422);
+    assert!(
+        e.detail.contains("run 5") && e.detail.ends_with("rerun it"),
+        "{}",
+        e.detail
+    );
+}
+
+#[test]
+fn regress_accuracy_runs_file_parses() {
+    let runs: Value = serde_json::from_str(include_str!("../docs/accuracy-runs.json"))
+        .expect("docs/accuracy-runs.json is JSON");
+    let trust = runs["trust"].as_array().expect("a `trust` list");
+    assert!(!trust.is_empty(), "trust runs recorded");
+    for (i, run) in trust.iter().enumerate() {
+        assert!(
+            run["error"].is_null(),
+            "trust run {i} failed: {}",
+            run["error"]
+        );
+    }
+}
