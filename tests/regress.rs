@@ -38,16 +38,22 @@ fn documented_keys() -> Vec<(String, bool)> {
 
 #[test]
 fn regress_result_document_keys() {
+    // The document as `magops reconstruct` writes it, for the example pass.
     let (_, sim) = simulated(900.0);
-    let report = estimator::pipeline::run(
-        &sim.telemetry,
-        &sim.tle,
-        &estimator::pipeline::Satellite::siriussat1(),
-        &estimator::pipeline::Options::default(),
-        &mut |_| {},
-    )
+    let dir = tempfile::tempdir().unwrap();
+    let [csv, tle, out] = ["p.csv", "p.tle", "result.json"].map(|f| dir.path().join(f));
+    std::fs::write(&csv, sim.telemetry.to_csv()).unwrap();
+    std::fs::write(&tle, sim.tle.to_three_line()).unwrap();
+    magops::cli::reconstruct_files(&magops::cli::ReconstructArgs {
+        tle,
+        telemetry: csv,
+        satellite: None,
+        out: Some(out.clone()),
+        no_dipole: false,
+        no_inertia: false,
+    })
     .unwrap();
-    let doc = serde_json::to_value(&report).unwrap();
+    let doc: Value = serde_json::from_str(&std::fs::read_to_string(out).unwrap()).unwrap();
     let keys = documented_keys();
     assert!(keys.len() >= 50, "the table was read: {} keys", keys.len());
     let missing: Vec<&str> = keys
