@@ -253,6 +253,16 @@ async fn browser_walkthrough_in_chromium() {
     // The demo pass's page for the screenshot.
     b.goto(&format!("{base}/#/pass/1")).await.unwrap();
     wait_text(&b, "#run", "Run 1", 60).await;
+    // The run summary says whether the bias estimates agree and what an uplink would carry.
+    wait_text(&b, "#consistency", "Consistency: consistent", 60).await;
+    wait_text(
+        &b,
+        "#consistency",
+        "An uplink may be built from this run.",
+        10,
+    )
+    .await;
+    wait_text(&b, "#consistency", "from batch", 10).await;
     let deadline = Instant::now() + Duration::from_secs(60);
     while b
         .execute(
