@@ -702,9 +702,14 @@ impl Batch<'_> {
     /// RMS of the used residuals within [`OUTLIER_SIGMA`]·σ: the fit's noise level, which
     /// spikes cannot inflate.
     fn inlier_rms(&self, x: &DVector<f64>) -> f64 {
-        let Ok(res) = self.residuals(x) else {
-            return f64::INFINITY;
-        };
+        match self.residuals(x) {
+            Ok(res) => self.inlier_rms_of(&res),
+            Err(_) => f64::INFINITY,
+        }
+    }
+
+    /// [`Batch::inlier_rms`] of residuals already computed.
+    fn inlier_rms_of(&self, res: &[Option<Vector3<f64>>]) -> f64 {
         let limit = OUTLIER_SIGMA * self.noise_nt;
         let (mut sum, mut n) = (0.0, 0usize);
         for (k, r) in res.iter().enumerate() {
@@ -1560,7 +1565,6 @@ pub fn reconstruct(
         x.rows_mut(0, 3).fill(0.0);
     }
 
-    let sigma_fit = full(q_ref, extras).inlier_rms(&x).min(noise_nt * 2.0);
     finish(
         &Context {
             pass,
@@ -1575,7 +1579,6 @@ pub fn reconstruct(
         x,
         extras,
         &steps_at[..extras.bias_steps],
-        sigma_fit,
     )
 }
 
@@ -1600,13 +1603,12 @@ fn finish(
     mut x: DVector<f64>,
     extras: Extras,
     step_at: &[usize],
-    sigma_fit: f64,
 ) -> Result<BatchResult> {
     let (pass, inertia, noise_nt, settings) = (ctx.pass, ctx.inertia, ctx.noise_nt, ctx.settings);
     // Outliers: readings beyond OUTLIER_SIGMA·σ of the robust fit are excluded, and the
     // final fit is plain least squares on the rest, so that its covariance is the Gaussian one.
     let mut outliers = Vec::new();
-    let residuals = Batch {
+    let robust = Batch {
         pass,
         inertia,
         q_ref,
@@ -1617,8 +1619,9 @@ fn finish(
         huber_k: HUBER_K,
         step_at,
         coupling_fixed: ctx.coupling_fixed,
-    }
-    .residuals(&x)?;
+    };
+    let residuals = robust.residuals(&x)?;
+    let sigma_fit = robust.inlier_rms_of(&residuals).min(noise_nt * 2.0);
     // Every reading is judged again against the final model, axis by axis, including those
     // set aside upstream (a scalar test cannot tell which axis was hit).
     let searched = mask.clone();
@@ -1857,19 +1860,6 @@ pub fn refit_with_bias_steps(
             break;
         }
     }
-    let problem = Batch {
-        pass,
-        inertia: &inertia,
-        q_ref,
-        window: pass.len(),
-        extras,
-        noise_nt: previous.noise_nt,
-        mask: &mask,
-        huber_k: HUBER_K,
-        step_at: &at,
-        coupling_fixed: previous.coupling_fixed,
-    };
-    let sigma_fit = problem.inlier_rms(&x).min(previous.noise_nt * 2.0);
     finish(
         &Context {
             pass,
@@ -1884,7 +1874,6 @@ pub fn refit_with_bias_steps(
         x,
         extras,
         &at,
-        sigma_fit,
     )
 }
 
