@@ -696,6 +696,22 @@ fn chain(
         let g = with_gyro.and_then(|h| h.join().ok().flatten());
         (ekf, g)
     });
+    // A filter that diverges on a batch far from the noise says little by itself: name
+    // the cause the operator can act on.
+    let ekf = ekf.map_err(|e| {
+        if batch.residual_rms_nt > 1.5 * satellite.mag_noise_nt {
+            Error::NotObservable {
+                what: "attitude motion",
+                reason: format!(
+                    "the batch residual is {:.0} nT, {:.1}× the magnetometer noise: the orbit (TLE) or the model does not explain the data ({e})",
+                    batch.residual_rms_nt,
+                    batch.residual_rms_nt / satellite.mag_noise_nt
+                ),
+            }
+        } else {
+            e
+        }
+    })?;
     Ok(Chain {
         pass,
         m,
@@ -704,7 +720,7 @@ fn chain(
         scale_applied: scale.is_some(),
         batch,
         gyro,
-        ekf: ekf?,
+        ekf,
         ekf_gyro,
         calibration_outliers,
         mag_noise_nt,

@@ -224,13 +224,15 @@ fn the_gate_refuses_a_late_step_and_a_model_that_does_not_fit() {
         &Options::default(),
         &mut |_| {},
     );
-    if let Ok(r) = wrong {
-        assert!(!r.uplink.refusals.is_empty());
-        assert!(
+    // Either a document whose uplink is refused, or a failed run naming the residual: never a
+    // package, and never an unexplained filter error.
+    match wrong {
+        Ok(r) => assert!(
             r.uplink.refusals.iter().any(|x| x.contains("residual")),
             "{:?}",
             r.uplink.refusals
-        );
+        ),
+        Err(e) => assert!(e.to_string().contains("batch residual"), "{e}"),
     }
 }
 
