@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 #[tokio::test(flavor = "multi_thread")]
 async fn pages_and_plots_are_served() {
     let dir = tempfile::tempdir().unwrap();
-    let (s, token) = Server::start_demo(&dir.path().join("d.db"));
+    let (mut s, token) = Server::start_demo(&dir.path().join("d.db"));
     let c = client();
     let html = c.get(s.url("/")).send().await.unwrap();
     assert!(html.headers()["content-security-policy"]
@@ -26,7 +26,7 @@ async fn pages_and_plots_are_served() {
     for f in ["/app.js", "/style.css"] {
         assert_eq!(c.get(s.url(f)).status_code().await, 200);
     }
-    let run = wait_run(&c, &s, &token, 1, 120).await;
+    let run = wait_run(&c, &mut s, &token, 1, 120).await;
     assert_eq!(run["status"], "succeeded");
     // The dashboard's lists come from the server.
     let meta = get_json(&c, &s, &token, "/api/v1/meta").await;
@@ -159,7 +159,7 @@ async fn login(b: &fantoccini::Client, base: &str, token: &str) {
 async fn browser_walkthrough_in_chromium() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("b.db");
-    let (s, admin) = Server::start_demo(&db);
+    let (mut s, admin) = Server::start_demo(&db);
     let oleg = token(&db, "oleg", "operator");
     let boris = token(&db, "boris", "approver");
     let c = client();
@@ -200,7 +200,7 @@ async fn browser_walkthrough_in_chromium() {
 
     // The operator logs in, uploads a pass from a file, and waits for its run and its plots.
     assert_eq!(
-        wait_run(&c, &s, &admin, 1, 120).await["status"],
+        wait_run(&c, &mut s, &admin, 1, 120).await["status"],
         "succeeded"
     );
     login(&b, &base, &oleg).await;

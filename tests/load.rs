@@ -14,7 +14,7 @@ async fn concurrent_reruns_while_reconstructing_are_all_accepted() {
     let db = dir.path().join("r.db");
     let admin = token(&db, "admin", "admin");
     let oleg = token(&db, "oleg", "operator");
-    let s = Server::start(&db, &["--no-demo", "--workers", "2"]);
+    let mut s = Server::start(&db, &["--no-demo", "--workers", "2"]);
     let c = client();
     let sat = c
         .post(s.url("/api/v1/satellites/presets/siriussat-1"))
@@ -96,7 +96,7 @@ async fn concurrent_reruns_while_reconstructing_are_all_accepted() {
     assert_eq!(runs.as_array().unwrap().len(), n + 1);
     // And they all get done.
     for id in ids {
-        let r = wait_run(&c, &s, &oleg, id, 600).await;
+        let r = wait_run(&c, &mut s, &oleg, id, 600).await;
         assert_eq!(r["status"], "succeeded", "{r}");
     }
 }

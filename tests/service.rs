@@ -33,7 +33,7 @@ async fn setup_on(dir: &std::path::Path, process: bool) -> (Server, String, i64)
 #[tokio::test(flavor = "multi_thread")]
 async fn csv_and_json_uploads_reconstruct_to_the_truth() {
     let dir = tempfile::tempdir().unwrap();
-    let (s, admin, sat) = setup(dir.path()).await;
+    let (mut s, admin, sat) = setup(dir.path()).await;
     let c = client();
     let (sc, sim) = simulated(900.0);
     let csv = sim.telemetry.to_csv();
@@ -48,7 +48,7 @@ async fn csv_and_json_uploads_reconstruct_to_the_truth() {
     assert_eq!(r.status(), 201);
     let up: Value = r.json().await.unwrap();
     assert_eq!(up["samples"], 901);
-    let run = wait_run(&c, &s, &admin, up["run_id"].as_i64().unwrap(), 120).await;
+    let run = wait_run(&c, &mut s, &admin, up["run_id"].as_i64().unwrap(), 120).await;
     assert_eq!(run["status"], "succeeded", "{run}");
     let res = &run["result"];
     assert!(attitude_rms_deg(res, &sim.truth) < 0.3);
@@ -98,7 +98,7 @@ async fn csv_and_json_uploads_reconstruct_to_the_truth() {
         .unwrap();
     assert_eq!(r.status(), 201);
     let up2: Value = r.json().await.unwrap();
-    let run2 = wait_run(&c, &s, &admin, up2["run_id"].as_i64().unwrap(), 120).await;
+    let run2 = wait_run(&c, &mut s, &admin, up2["run_id"].as_i64().unwrap(), 120).await;
     assert_eq!(run2["status"], "succeeded");
     assert!(attitude_rms_deg(&run2["result"], &sim.truth) < 0.3);
 
@@ -112,7 +112,7 @@ async fn csv_and_json_uploads_reconstruct_to_the_truth() {
         .unwrap();
     assert_eq!(r.status(), 202);
     let rerun = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
-    wait_run(&c, &s, &admin, rerun, 120).await;
+    wait_run(&c, &mut s, &admin, rerun, 120).await;
     let cmp: Value = c
         .get(s.url(&format!("/api/v1/runs/compare?a={}&b={rerun}", run["id"])))
         .bearer_auth(&admin)
@@ -133,7 +133,7 @@ async fn csv_and_json_uploads_reconstruct_to_the_truth() {
 #[tokio::test(flavor = "multi_thread")]
 async fn raw_frame_uploads_decode_and_reconstruct() {
     let dir = tempfile::tempdir().unwrap();
-    let (s, admin, sat) = setup(dir.path()).await;
+    let (mut s, admin, sat) = setup(dir.path()).await;
     let c = client();
     let (sc, sim) = simulated(600.0);
     let frames: Vec<Vec<u8>> = sim
@@ -194,7 +194,7 @@ async fn raw_frame_uploads_decode_and_reconstruct() {
             .unwrap()
             .iter()
             .all(|f| f["kind"] == "extended_beacon"));
-        let run = wait_run(&c, &s, &admin, up["run_id"].as_i64().unwrap(), 120).await;
+        let run = wait_run(&c, &mut s, &admin, up["run_id"].as_i64().unwrap(), 120).await;
         assert_eq!(run["status"], "succeeded", "{format}: {run}");
         assert!(
             attitude_rms_deg(&run["result"], &sim.truth) < 0.5,
@@ -473,8 +473,8 @@ async fn a_run_killed_mid_way_completes_after_restart() {
     s.kill();
     let db = s.db.clone();
     drop(s);
-    let s = Server::start(&db, &["--no-demo"]);
-    let done = wait_run(&c, &s, &admin, run, 180).await;
+    let mut s = Server::start(&db, &["--no-demo"]);
+    let done = wait_run(&c, &mut s, &admin, run, 180).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     assert_eq!(done["attempts"], 2);
     assert!(attitude_rms_deg(&done["result"], &sim.truth) < 0.3);
@@ -898,7 +898,7 @@ async fn two_hundred_concurrent_uploads() {
 #[tokio::test(flavor = "multi_thread")]
 async fn first_start_seeds_the_demo() {
     let dir = tempfile::tempdir().unwrap();
-    let (s, token) = Server::start_demo(&dir.path().join("demo.db"));
+    let (mut s, token) = Server::start_demo(&dir.path().join("demo.db"));
     let c = client();
     let sats: Value = c
         .get(s.url("/api/v1/satellites"))
@@ -918,7 +918,7 @@ async fn first_start_seeds_the_demo() {
         .json_value()
         .await;
     let run = passes[0]["latest_run"]["id"].as_i64().unwrap();
-    let done = wait_run(&c, &s, &token, run, 120).await;
+    let done = wait_run(&c, &mut s, &token, run, 120).await;
     assert_eq!(done["status"], "succeeded");
     assert!(done["result"]["batch"]["residual_rms_nT"].as_f64().unwrap() < 330.0);
 }

@@ -22,7 +22,7 @@ async fn setup(dir: &std::path::Path) -> Ctx {
     let boris = token(&db, "boris", "approver");
     let oleg = token(&db, "oleg", "operator");
     let vera = token(&db, "vera", "viewer");
-    let s = Server::in_process(&db, None);
+    let mut s = Server::in_process(&db, None);
     let c = client();
     let sat = c
         .post(s.url("/api/v1/satellites/presets/siriussat-1"))
@@ -43,7 +43,7 @@ async fn setup(dir: &std::path::Path) -> Ctx {
         .await;
     let run = up["run_id"].as_i64().unwrap();
     assert_eq!(
-        wait_run(&c, &s, &admin, run, 120).await["status"],
+        wait_run(&c, &mut s, &admin, run, 120).await["status"],
         "succeeded"
     );
     Ctx {
@@ -257,7 +257,7 @@ async fn author_is_not_approver_and_the_bytes_decode_back() {
 #[tokio::test(flavor = "multi_thread")]
 async fn refused_packages_and_fifty_concurrent_sequence_numbers() {
     let dir = tempfile::tempdir().unwrap();
-    let x = setup(dir.path()).await;
+    let mut x = setup(dir.path()).await;
     let c = client();
     let url = x.s.url(&format!("/api/v1/satellites/{}/uplinks", x.sat));
     // Out of bounds, half a gain pair, a run of another satellite, a failed run.
@@ -296,7 +296,7 @@ async fn refused_packages_and_fifty_concurrent_sequence_numbers() {
         .await;
     let failed = up["run_id"].as_i64().unwrap();
     assert_eq!(
-        wait_run(&c, &x.s, &x.admin, failed, 60).await["status"],
+        wait_run(&c, &mut x.s, &x.admin, failed, 60).await["status"],
         "failed"
     );
     let r = c
@@ -341,7 +341,7 @@ async fn refused_packages_and_fifty_concurrent_sequence_numbers() {
         .json_value()
         .await;
     let srun = up["run_id"].as_i64().unwrap();
-    wait_run(&c, &x.s, &x.admin, srun, 120).await;
+    wait_run(&c, &mut x.s, &x.admin, srun, 120).await;
     let r = c
         .post(x.s.url(&format!("/api/v1/satellites/{sid}/uplinks")))
         .bearer_auth(&x.oleg)

@@ -18,7 +18,9 @@ pub const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
 #[derive(Debug, Clone)]
 pub struct Config {
     pub db_path: String,
-    /// Reconstruction workers (each runs one pass at a time on a blocking thread).
+    /// Reconstruction workers (each runs one pass at a time on a blocking thread). 0: this
+    /// instance only serves the API and queues runs; whoever calls `jobs::run_next` on the same
+    /// database (another instance, or a test) does them.
     pub workers: usize,
     /// Largest request body [bytes].
     pub max_body_bytes: usize,
@@ -49,7 +51,7 @@ pub struct ServeArgs {
     /// SQLite database file (created if missing).
     #[arg(long, env = "MAGOPS_DB", default_value = DEFAULT_DB)]
     pub db: String,
-    /// Reconstruction workers.
+    /// Reconstruction workers; 0 serves the API only and leaves the queue to another instance.
     #[arg(long, env = "MAGOPS_WORKERS", default_value_t = 1)]
     pub workers: usize,
     /// Largest request body [MiB].
@@ -68,7 +70,7 @@ impl ServeArgs {
     pub fn config(&self) -> Config {
         Config {
             db_path: self.db.clone(),
-            workers: self.workers.max(1),
+            workers: self.workers,
             max_body_bytes: self.max_body_mib.max(1) * 1024 * 1024,
             demo: !self.no_demo,
             request_timeout: Duration::from_secs(self.request_timeout_s.max(1)),

@@ -35,6 +35,9 @@ pub struct Server {
     pub db: std::path::PathBuf,
     /// Stops the in-process service.
     stop: Option<tokio::sync::oneshot::Sender<()>>,
+    /// The in-process service has no workers: the test does the queued runs itself through
+    /// this pool on the same database ([`Server::drive`]), so no test waits on a worker.
+    queue: Option<sqlx::SqlitePool>,
 }
 
 impl Server {
@@ -71,16 +74,19 @@ impl Server {
             base,
             db: db.to_path_buf(),
             stop: None,
+            queue: None,
         }
     }
 
     /// Starts the service in this process (`magops::run` on its own runtime thread) on an
-    /// existing or new database, without the demo; `max_body_mib` as `--max-body-mib`.
+    /// existing or new database, without the demo and without workers (see [`Server::drive`]);
+    /// `max_body_mib` as `--max-body-mib`.
     pub fn in_process(db: &std::path::Path, max_body_mib: Option<usize>) -> Server {
         let defaults = magops::Config::default();
         let config = magops::Config {
             db_path: db.to_str().unwrap().into(),
             demo: false,
+            workers: 0,
             max_body_bytes: max_body_mib.map_or(defaults.max_body_bytes, |m| m * 1024 * 1024),
             ..defaults
         };
@@ -108,7 +114,23 @@ impl Server {
             base: format!("http://{addr}"),
             db: db.to_path_buf(),
             stop: Some(stop),
+            queue: None,
         }
+    }
+
+    /// Does every queued run now, in this task, as a worker would (`magops::jobs::run_next`);
+    /// `false` for a process, whose own workers do them.
+    pub async fn drive(&mut self) -> bool {
+        if self.child.is_some() {
+            return false;
+        }
+        if self.queue.is_none() {
+            let pool = magops::db::open(self.db.to_str().unwrap()).await.unwrap();
+            self.queue = Some(pool);
+        }
+        let pool = self.queue.as_ref().unwrap();
+        while magops::jobs::run_next(pool).await.expect("run_next") {}
+        true
     }
 
     /// Starts on a new database with the demo seed; returns the admin token it prints.
@@ -143,6 +165,7 @@ impl Server {
                 base: base.unwrap(),
                 db: db.to_path_buf(),
                 stop: None,
+                queue: None,
             },
             token.unwrap(),
         )
@@ -207,7 +230,6 @@ pub fn client() -> reqwest::Client {
         .unwrap()
 }
 
-/// Polls a run until it is finished, with a deadline.
 /// GET `path` as JSON with the token.
 pub async fn get_json(
     c: &reqwest::Client,
@@ -225,13 +247,24 @@ pub async fn get_json(
         .unwrap()
 }
 
+/// A run once finished: an in-process service's queue is driven here ([`Server::drive`]); a
+/// process's run is polled until it is done, with a deadline.
 pub async fn wait_run(
     c: &reqwest::Client,
-    s: &Server,
+    s: &mut Server,
     token: &str,
     run: i64,
     secs: u64,
 ) -> serde_json::Value {
+    if s.drive().await {
+        let r = get_json(c, s, token, &format!("/api/v1/runs/{run}")).await;
+        let status = r["status"].as_str().unwrap_or("");
+        assert!(
+            status == "succeeded" || status == "failed",
+            "run {run} is {status} with the queue empty"
+        );
+        return r;
+    }
     let deadline = Instant::now() + Duration::from_secs(secs);
     loop {
         let r = get_json(c, s, token, &format!("/api/v1/runs/{run}")).await;

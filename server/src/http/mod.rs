@@ -10,7 +10,7 @@ use crate::error::{ApiError, Problem};
 use axum::extract::{DefaultBodyLimit, MatchedPath, Request};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::Response;
-use axum::routing::{get, post};
+use axum::routing::get;
 use axum::Router;
 use routes::{
     audit, health, passes, plots, predictions, runs, satellites, session, stations, uplinks, users,
@@ -24,6 +24,7 @@ use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 use tracing::Span;
 use utoipa::OpenApi;
+use utoipa_axum::{router::OpenApiRouter, routes};
 
 /// Shared by every request.
 #[derive(Clone)]
@@ -34,73 +35,49 @@ pub struct AppState {
     pub config: Arc<Config>,
 }
 
-/// The `/api/v1` routes: the one table.
-pub fn routes() -> Router<AppState> {
-    Router::new()
-        .route("/login", post(session::login))
-        .route("/logout", post(session::logout))
-        .route("/me", get(session::me))
-        .route("/meta", get(session::meta))
-        .route("/users", post(users::create_user).get(users::list_users))
-        .route(
-            "/satellites",
-            post(satellites::create_satellite).get(satellites::list_satellites),
-        )
-        .route(
-            "/satellites/presets/{preset}",
-            post(satellites::create_preset),
-        )
-        .route("/satellites/{id}", get(satellites::get_satellite))
-        .route(
-            "/satellites/{id}/tles",
-            post(satellites::upload_tles).get(satellites::list_tles),
-        )
-        .route(
-            "/satellites/{id}/passes",
-            post(passes::upload_pass).get(passes::list_passes),
-        )
-        .route(
-            "/satellites/{id}/uplinks",
-            post(uplinks::create_uplink).get(uplinks::list_uplinks),
-        )
-        .route("/satellites/{id}/gains/proposal", get(uplinks::proposal))
-        .route(
-            "/satellites/{id}/predicted-passes",
-            get(predictions::predicted_passes),
-        )
-        .route(
-            "/stations",
-            post(stations::create_station).get(stations::list_stations),
-        )
-        .route("/passes/{id}", get(passes::get_pass))
-        .route("/passes/{id}/telemetry", get(passes::get_telemetry))
-        .route("/passes/{id}/frames", get(passes::get_frames))
-        .route("/passes/{id}/raw", get(passes::get_raw))
-        .route(
-            "/passes/{id}/runs",
-            post(runs::create_run).get(runs::list_runs),
-        )
-        .route("/runs/{id}", get(runs::get_run))
-        .route("/runs/compare", get(runs::compare_runs))
-        .route("/runs/{id}/plots/{file}", get(plots::run_plot))
-        .route("/audit", get(audit::list_audit))
-        .route("/uplinks/decode", post(uplinks::decode))
-        .route("/uplinks/{id}", get(uplinks::get_uplink))
-        .route("/uplinks/{id}/approve", post(uplinks::approve))
-        .route("/uplinks/{id}/sent", post(uplinks::mark_sent))
-        .route("/uplinks/{id}/cancel", post(uplinks::cancel))
-        .route("/uplinks/{id}/download", get(uplinks::download))
+/// The one route table: every endpoint with its OpenAPI operation, generated together from the
+/// handlers' `#[utoipa::path]` (so the document cannot miss or misplace a route). Handlers of
+/// one path share a `routes!`.
+pub fn api() -> OpenApiRouter<AppState> {
+    OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .routes(routes!(health::healthz))
+        .routes(routes!(session::login))
+        .routes(routes!(session::logout))
+        .routes(routes!(session::me))
+        .routes(routes!(session::meta))
+        .routes(routes!(users::create_user, users::list_users))
+        .routes(routes!(
+            satellites::create_satellite,
+            satellites::list_satellites
+        ))
+        .routes(routes!(satellites::create_preset))
+        .routes(routes!(satellites::get_satellite))
+        .routes(routes!(satellites::upload_tles, satellites::list_tles))
+        .routes(routes!(passes::upload_pass, passes::list_passes))
+        .routes(routes!(uplinks::create_uplink, uplinks::list_uplinks))
+        .routes(routes!(uplinks::proposal))
+        .routes(routes!(predictions::predicted_passes))
+        .routes(routes!(stations::create_station, stations::list_stations))
+        .routes(routes!(passes::get_pass))
+        .routes(routes!(passes::get_telemetry))
+        .routes(routes!(passes::get_frames))
+        .routes(routes!(passes::get_raw))
+        .routes(routes!(runs::create_run, runs::list_runs))
+        .routes(routes!(runs::get_run))
+        .routes(routes!(runs::compare_runs))
+        .routes(routes!(plots::run_plot))
+        .routes(routes!(audit::list_audit))
+        .routes(routes!(uplinks::decode))
+        .routes(routes!(uplinks::get_uplink))
+        .routes(routes!(uplinks::approve))
+        .routes(routes!(uplinks::mark_sent))
+        .routes(routes!(uplinks::cancel))
+        .routes(routes!(uplinks::download))
 }
 
 #[derive(OpenApi)]
 #[openapi(
     info(title = "MagOps API", description = "Mission control for magnetically controlled satellites: satellites, TLEs, ground stations, pass telemetry, reconstruction runs. Every call but /healthz needs `Authorization: Bearer TOKEN` (or the dashboard's session cookie). Errors are application/problem+json."),
-    paths(health::healthz, session::login, session::logout, session::me, session::meta, users::create_user, users::list_users,
-        satellites::create_satellite, satellites::create_preset, satellites::list_satellites, satellites::get_satellite, satellites::upload_tles, satellites::list_tles,
-        passes::upload_pass, passes::list_passes, stations::create_station, stations::list_stations, passes::get_pass, passes::get_telemetry, passes::get_frames, passes::get_raw,
-        runs::create_run, runs::list_runs, runs::get_run, runs::compare_runs, plots::run_plot, audit::list_audit,
-        uplinks::create_uplink, uplinks::list_uplinks, uplinks::get_uplink, uplinks::approve, uplinks::mark_sent,
-        uplinks::cancel, uplinks::download, uplinks::decode, uplinks::proposal, predictions::predicted_passes),
     components(schemas(Problem, crate::service::UplinkIn, crate::domain::uplinks::Limits, crate::domain::satellites::SatelliteIn, satellites::SatelliteOut,
         crate::domain::stations::StationIn, crate::db::stations::StationRow, crate::db::tles::TleRow, passes::UploadOut, crate::ingest::FrameReport, runs::RunIn, runs::RunOut,
         users::UserIn, session::LoginIn, crate::db::User, crate::db::Role)),
@@ -144,20 +121,19 @@ fn log_response(res: &Response, latency: Duration, span: &Span) {
 /// The whole HTTP surface, with its layers: request tracing, a request timeout (408), the body
 /// limit, `X-Content-Type-Options: nosniff` on every response, and the 503 log.
 pub fn app(state: AppState) -> Router {
+    let (api, openapi) = api().split_for_parts();
     let limit = state.config.max_body_bytes;
     let timeout = state.config.request_timeout;
     let trace = TraceLayer::new_for_http()
         .make_span_with(request_span)
         .on_response(log_response);
     Router::new()
-        .route("/healthz", get(health::healthz))
+        .merge(api)
         .route("/", get(assets::index))
         .route("/app.js", get(assets::app_js))
         .route("/style.css", get(assets::style_css))
-        .nest("/api/v1", routes())
         .merge(
-            utoipa_swagger_ui::SwaggerUi::new("/api/v1/docs")
-                .url("/api/v1/openapi.json", ApiDoc::openapi()),
+            utoipa_swagger_ui::SwaggerUi::new("/api/v1/docs").url("/api/v1/openapi.json", openapi),
         )
         .fallback(|| async { ApiError::not_found("this path") })
         .layer(axum::middleware::from_fn(error::log_unavailable))
@@ -211,6 +187,64 @@ mod tests {
                 assert_eq!(r.headers()["content-type"], "application/problem+json");
             }
         }
+        stop.send(()).unwrap();
+        server.await.unwrap().unwrap();
+    }
+
+    /// The document and the routes come from one table: every operation in the document is
+    /// served (an unauthenticated call is refused 401, or answered, never 404/405), each has a
+    /// response and an id, and the count is the endpoints'.
+    #[tokio::test]
+    async fn every_documented_operation_is_routed() {
+        let (_, doc) = super::api().split_for_parts();
+        let dir = tempfile::tempdir().unwrap();
+        let config = Config {
+            db_path: dir.path().join("t.db").to_str().unwrap().into(),
+            demo: false,
+            workers: 0,
+            ..Config::default()
+        };
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let base = format!("http://{}", listener.local_addr().unwrap());
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(crate::run(config, listener, async {
+            let _ = stopped.await;
+        }));
+        let client = reqwest::Client::new();
+        let mut operations = 0;
+        for (path, item) in &doc.paths.paths {
+            let concrete = path
+                .replace("{id}", "1")
+                .replace("{preset}", "siriussat-1")
+                .replace("{file}", "field.svg");
+            for (method, op) in [
+                (reqwest::Method::GET, &item.get),
+                (reqwest::Method::POST, &item.post),
+            ] {
+                let Some(op) = op else { continue };
+                operations += 1;
+                assert!(
+                    op.operation_id.is_some(),
+                    "{method} {path}: no operation id"
+                );
+                assert!(
+                    !op.responses.responses.is_empty(),
+                    "{method} {path}: no responses"
+                );
+                let status = client
+                    .request(method.clone(), format!("{base}{concrete}"))
+                    .send()
+                    .await
+                    .unwrap()
+                    .status()
+                    .as_u16();
+                assert!(
+                    status != 404 && status != 405,
+                    "{method} {path} is documented but answers {status}"
+                );
+            }
+        }
+        assert_eq!(operations, 37, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

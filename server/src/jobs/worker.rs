@@ -121,7 +121,7 @@ async fn finish(
     Ok(tx.commit().await?)
 }
 
-/// Starts `n` workers. They wake on `notify` (new runs) or every few seconds, and stop when
+/// Starts `n` workers (none for 0). They wake on `notify` (new runs) or every few seconds, and stop when
 /// `shutdown` turns true, after finishing the run in hand.
 pub fn spawn(
     pool: SqlitePool,
@@ -129,7 +129,7 @@ pub fn spawn(
     notify: Arc<Notify>,
     shutdown: watch::Receiver<bool>,
 ) -> Vec<tokio::task::JoinHandle<()>> {
-    (0..n.max(1))
+    (0..n)
         .map(|_| {
             let (pool, notify, mut shutdown) = (pool.clone(), notify.clone(), shutdown.clone());
             tokio::spawn(async move {
