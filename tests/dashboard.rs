@@ -15,7 +15,7 @@ async fn pages_and_plots_are_served() {
     assert!(html.headers()["content-security-policy"]
         .to_str()
         .unwrap()
-        .contains("default-src 'self'"));
+        .contains("script-src 'self'; style-src 'self'"));
     let html = html.text().await.unwrap();
     assert!(
         html.contains("/app.js")
@@ -354,7 +354,9 @@ async fn browser_walkthrough_in_chromium() {
     wait_for(&b, "#approve", 20).await.click().await.unwrap();
     b.goto(&format!("{base}/{uplink_hash}")).await.unwrap();
     wait_text(&b, "#state", "approved", 20).await;
-    wait_for(&b, "#hex", 10).await;
+    // Approved: the audited downloads appear (never bytes on the page).
+    wait_text(&b, "#bytes", "Approved", 10).await;
+    wait_for(&b, "#actions a[href*='download?format=kiss']", 10).await;
     wait_text(&b, "#trail", "uplink.approve", 20).await;
     if shots {
         std::fs::write(

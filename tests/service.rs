@@ -302,9 +302,17 @@ async fn every_role_boundary_is_refused() {
         let (c, s, admin) = (c.clone(), s.url("/api/v1/users"), admin.clone());
         let (name, role) = (name.to_string(), role.to_string());
         async move {
-            c.post(s)
+            let code = c
+                .post(s.clone())
                 .bearer_auth(admin)
                 .json(&json!({"name": name, "role": role}))
+                .json_value()
+                .await["enrolment_code"]
+                .as_str()
+                .unwrap()
+                .to_string();
+            c.post(s.replace("/users", "/enrol"))
+                .json(&json!({"code": code}))
                 .json_value()
                 .await["token"]
                 .as_str()

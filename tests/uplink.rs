@@ -209,7 +209,16 @@ async fn author_is_not_approver_and_the_bytes_decode_back() {
         .text()
         .await
         .unwrap();
-    assert_eq!(hex.trim(), u["hex"].as_str().unwrap());
+    let package = hex::decode(hex.trim()).unwrap();
+    let decoded: Value = c
+        .post(x.s.url("/api/v1/uplinks/decode"))
+        .bearer_auth(&x.vera)
+        .header("content-type", "application/octet-stream")
+        .body(package)
+        .json_value()
+        .await;
+    assert_eq!(decoded["encoded"], u["encoded"]);
+    assert!(u.get("hex").is_none() && u.get("kiss_hex").is_none());
     assert_eq!(
         c.post(x.s.url(&format!("/api/v1/uplinks/{id}/sent")))
             .bearer_auth(&x.oleg)

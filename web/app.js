@@ -221,9 +221,9 @@ async function uplinkDetail(id) {
     <tr><th>ΔB</th><td>${fmt(f.mag_bias_nT, 0)} nT</td><th>Δω</th><td>${fmt(f.gyro_bias_dps, 3)} deg/s</td></tr>
     <tr><th>From → to</th><td>${esc(u.source)} → ${esc(u.destination)}</td><th>Author / approver</th><td>${esc(u.created_by)} / ${esc(u.approved_by || "—")}</td></tr></table>
     ${u.design ? `<p class="dim">Proposed by the gain design: settles ${u.design.settled}/${u.design.starts} starts, reaches 10° in ${fmt(u.design.settle_time_s / 3600)} h, steady error ${fmt(u.design.steady_error_deg)}°, peak dipole ${fmt(u.design.peak_dipole_am2, 3)} A·m².</p>` : ""}
-    <h3>Bytes</h3><p>Package</p><p class="mono" id="hex">${esc(u.hex)}</p><p>AX.25 (with FCS)</p><p class="mono">${esc(u.ax25_hex)}</p><p>KISS</p><p class="mono">${esc(u.kiss_hex)}</p><div class="row" id="actions">`;
+    <h3>Bytes</h3><p class="dim" id="bytes">${u.downloadable ? "Approved: operators download the transmit-ready bytes below (each download is audited)." : u.state === "approved" ? "Expired: past valid_until, the package can no longer be downloaded; build a new one." : "Transmit-ready bytes are given only once the package is approved, and only as an audited download."}</p><div class="row" id="actions">`;
   if (u.state === "draft" && can("approver") && me.id !== u.created_by_id) html += `<button id="approve">Approve</button>`;
-  if ((u.state === "approved" || u.state === "sent") && can("operator")) html += ["kiss", "ax25", "raw", "hex"].map((x) => `<a href="/api/v1/uplinks/${u.id}/download?format=${x}" download>Download ${x}</a>`).join(" ");
+  if (u.downloadable && can("operator")) html += ["kiss", "ax25", "raw", "hex"].map((x) => `<a href="/api/v1/uplinks/${u.id}/download?format=${x}" download>Download ${x}</a>`).join(" ");
   if (u.state === "approved" && can("operator")) html += `<button id="sent">Mark sent</button>`;
   if ((u.state === "draft" || u.state === "approved") && can("operator")) html += `<button id="cancel">Cancel</button>`;
   html += `</div><div id="act-out"></div><h3>Audit trail</h3><table id="trail"><tr><th>When</th><th>Who</th><th>Action</th><th>Detail</th></tr></table></section>`;

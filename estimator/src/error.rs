@@ -55,6 +55,8 @@ pub enum Error {
         total: usize,
         needed: usize,
     },
+    #[error("stopped by the caller after the {stage} stage")]
+    Stopped { stage: &'static str },
     #[error("scenario key `{key}`: {reason}")]
     BadScenario { key: &'static str, reason: String },
     #[error("telemetry row {row}, column `{column}`: {reason}")]

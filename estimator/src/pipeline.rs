@@ -103,7 +103,7 @@ pub struct Options {
 
 /// Most attitude starts a run may ask for: each costs a short fit, and the search needs far
 /// fewer (the free angle is one-dimensional).
-pub const MAX_ATTITUDE_STARTS: usize = 72;
+pub const MAX_ATTITUDE_STARTS: usize = 64;
 
 /// Most bias steps the chain models in one pass.
 pub const MAX_BIAS_STEPS: usize = 2;
@@ -403,12 +403,29 @@ pub fn run(
     options: &Options,
     progress: &mut dyn FnMut(f64),
 ) -> Result<Report> {
+    run_until(telemetry, tle, satellite, options, progress, &|| false)
+}
+
+/// [`run`], which gives up with [`Error::Stopped`] as soon as `stop` says so (it is asked
+/// between the chain's stages and inside the batch search), so that a caller can bound a run's
+/// time or cancel it.
+pub fn run_until(
+    telemetry: &Telemetry,
+    tle: &Tle,
+    satellite: &Satellite,
+    options: &Options,
+    progress: &mut dyn FnMut(f64),
+    stop: &dyn Fn() -> bool,
+) -> Result<Report> {
+    let check = |stage: &'static str| if stop() { Err(Error::Stopped { stage }) } else { Ok(()) };
     satellite.validate()?;
     options.validate()?;
     let pass = Pass::new(telemetry, tle)?;
     progress(0.05);
+    check("environment")?;
     let mut c = chain(&pass, satellite, options, &[], None)?;
     progress(0.6);
+    check("first chain")?;
     // A step the filter found is not in the first chain's model (a constant bias), which bends
     // to absorb it and then shows false steps of its own: add the strongest new detection,
     // run the chain again with it, and repeat while new ones appear (at most
@@ -423,6 +440,7 @@ pub fn run(
         0
     };
     for _ in 0..rounds {
+        check("bias-step rerun")?;
         let strongest = c
             .ekf
             .steps_detected

@@ -32,6 +32,23 @@ const DIPOLE: [&str; 3] = ["dipole_x_Am2", "dipole_y_Am2", "dipole_z_Am2"];
 
 /// Most samples a pass may hold (a day at 1 Hz is 86 400).
 pub const MAX_SAMPLES: usize = 200_000;
+/// Most columns a CSV may have (the 10 known ones and room for a beacon's housekeeping).
+pub const MAX_COLUMNS: usize = 64;
+/// Largest field component a magnetometer in orbit can read [nT]: the geomagnetic field is
+/// below 70 000 nT even at the surface, so anything past this is a broken reading.
+pub const MAX_FIELD_NT: f64 = 200_000.0;
+/// Largest angular rate component a reading may have [deg/s] (a turn per second).
+pub const MAX_RATE_DPS: f64 = 360.0;
+/// Largest dipole component a 1U–6U magnetorquer gives [A·m²].
+pub const MAX_DIPOLE_AM2: f64 = 10.0;
+
+/// Per quantity (field, rate, dipole): its CSV columns, the largest magnitude a component may
+/// have, and its unit.
+const BOUNDS: [([&str; 3], f64, &str); 3] = [
+    (MAG, MAX_FIELD_NT, "nT"),
+    (GYRO, MAX_RATE_DPS, "deg/s"),
+    (DIPOLE, MAX_DIPOLE_AM2, "A·m²"),
+];
 
 fn group(header: &[String], names: [&str; 3], required: bool) -> Result<Option<[usize; 3]>> {
     let idx: Vec<Option<usize>> = names
@@ -103,10 +120,21 @@ impl Telemetry {
             .iter()
             .map(|h| h.trim_start_matches('\u{feff}').to_string())
             .collect();
+        if header.len() > MAX_COLUMNS {
+            return Err(Error::BadTelemetry {
+                row: 1,
+                column: header[MAX_COLUMNS].clone(),
+                reason: format!(
+                    "the header has {} columns; at most {MAX_COLUMNS}",
+                    header.len()
+                ),
+            });
+        }
+        let mut seen = std::collections::HashSet::with_capacity(header.len());
         if let Some((i, h)) = header
             .iter()
             .enumerate()
-            .find(|(i, h)| header[..*i].contains(h))
+            .find(|(_, h)| !seen.insert(h.as_str()))
         {
             return Err(Error::BadTelemetry {
                 row: 1,
@@ -206,7 +234,41 @@ impl Telemetry {
                 reason: "no data rows".into(),
             });
         }
+        if let Some((i, column, reason)) = out.first_unphysical() {
+            return Err(Error::BadTelemetry {
+                row: i + 2,
+                column: column.into(),
+                reason,
+            });
+        }
         Ok(out)
+    }
+
+    /// The first reading no sensor gives ([`MAX_FIELD_NT`], [`MAX_RATE_DPS`],
+    /// [`MAX_DIPOLE_AM2`] per component): (sample index, CSV column, reason).
+    pub fn first_unphysical(&self) -> Option<(usize, &'static str, String)> {
+        self.samples.iter().enumerate().find_map(|(i, s)| {
+            [s.mag_nt, s.gyro_dps, s.dipole_am2]
+                .iter()
+                .zip(BOUNDS)
+                .find_map(|(values, (names, bound, unit))| {
+                    let a = (0..3).find(|&a| values[a].is_some_and(|v| v.abs() > bound))?;
+                    let v = values[a]?;
+                    Some((
+                        i,
+                        names[a],
+                        format!("{v} {unit} is beyond ±{bound} {unit}, which no sensor reads"),
+                    ))
+                })
+        })
+    }
+
+    /// The time from the first sample to the last [s] (0 for fewer than two).
+    pub fn span_s(&self) -> f64 {
+        match (self.samples.first(), self.samples.last()) {
+            (Some(a), Some(b)) => (b.time - a.time).num_milliseconds() as f64 / 1e3,
+            _ => 0.0,
+        }
     }
 
     /// Writes the CSV: field to 0.001 nT, rates to 1e-6 deg/s, dipoles exactly.

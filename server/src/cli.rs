@@ -107,7 +107,8 @@ pub struct TokenArgs {
 
 #[derive(Subcommand, Debug)]
 pub enum TokenWhat {
-    /// Create the user if needed (or set its role) and print a new token on the last line.
+    /// Create a new user (the first admin, or a script's) and print its token on the last line.
+    /// Other users are created in the API and enrol with a one-time code.
     Create {
         #[arg(long, env = "MAGOPS_DB", default_value = crate::config::DEFAULT_DB)]
         db: String,
@@ -115,6 +116,9 @@ pub enum TokenWhat {
         name: String,
         #[arg(long, value_enum)]
         role: crate::db::Role,
+        /// Lifetime of the token [days].
+        #[arg(long, default_value_t = crate::config::DEFAULT_TOKEN_DAYS)]
+        days: u32,
     },
 }
 
@@ -292,13 +296,23 @@ pub fn run(cli: Cli) -> Result<()> {
             );
         }
         Command::Token(t) => match t.what {
-            TokenWhat::Create { db, name, role } => {
+            TokenWhat::Create {
+                db,
+                name,
+                role,
+                days,
+            } => {
                 let rt = tokio::runtime::Builder::new_current_thread()
                     .enable_all()
                     .build()?;
                 let token = rt.block_on(async {
                     let pool = crate::db::open(&db).await?;
-                    let (user, token) = crate::db::create_token(&pool, &name, role).await?;
+                    let (user, token) = match crate::db::create_token(&pool, &name, role, days.max(1)).await {
+                        Err(crate::db::DbError::Duplicate(_)) => bail!(
+                            "user `{name}` exists: its owner revokes or enrols for tokens, nobody else gets one"
+                        ),
+                        other => other?,
+                    };
                     pool.close().await;
                     eprintln!("token for {} ({}):", user.name, user.role.as_str());
                     anyhow::Ok(token)

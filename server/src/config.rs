@@ -11,6 +11,16 @@ pub const DEFAULT_ADDR: &str = "127.0.0.1:8080";
 pub const DEFAULT_MAX_BODY_MIB: usize = 32;
 /// Default longest time a request may take before it is answered 408 [s].
 pub const DEFAULT_REQUEST_TIMEOUT_S: u64 = 120;
+/// Default lifetime of a new API token [days].
+pub const DEFAULT_TOKEN_DAYS: u32 = 90;
+/// Lifetime of an enrolment code [h].
+pub const ENROLMENT_HOURS: u32 = 72;
+/// Default longest span of one pass's telemetry [h].
+pub const DEFAULT_MAX_PASS_HOURS: f64 = 24.0;
+/// Default most runs one user may have queued or running.
+pub const DEFAULT_MAX_QUEUED_RUNS: i64 = 32;
+/// Default wall-clock limit of one reconstruction run [s].
+pub const DEFAULT_RUN_TIMEOUT_S: u64 = 120;
 /// How long a connection waits for SQLite's write lock before the request gives up with 503.
 pub const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
 
@@ -28,6 +38,17 @@ pub struct Config {
     pub demo: bool,
     /// Longest a request may take; the service answers 408 after it.
     pub request_timeout: Duration,
+    /// Lifetime of a new API token [days].
+    pub token_days: u32,
+    /// Longest span of one pass's telemetry [s]; a longer upload is refused with 422.
+    pub max_pass_span_s: f64,
+    /// Wall-clock limit of one run; past it the run ends `failed`.
+    pub run_timeout: Duration,
+    /// Most runs one user may have queued or running; more are refused with 429.
+    pub max_queued_runs: i64,
+    /// Where the demo seed writes the first admin token (mode 0600); `None`: next to the
+    /// database, as `DB.admin-token`.
+    pub admin_token_file: Option<String>,
 }
 
 impl Default for Config {
@@ -38,7 +59,21 @@ impl Default for Config {
             max_body_bytes: DEFAULT_MAX_BODY_MIB * 1024 * 1024,
             demo: true,
             request_timeout: Duration::from_secs(DEFAULT_REQUEST_TIMEOUT_S),
+            token_days: DEFAULT_TOKEN_DAYS,
+            max_pass_span_s: DEFAULT_MAX_PASS_HOURS * 3600.0,
+            run_timeout: Duration::from_secs(DEFAULT_RUN_TIMEOUT_S),
+            max_queued_runs: DEFAULT_MAX_QUEUED_RUNS,
+            admin_token_file: None,
         }
+    }
+}
+
+impl Config {
+    /// The file the demo seed writes the first admin token to.
+    pub fn admin_token_path(&self) -> String {
+        self.admin_token_file
+            .clone()
+            .unwrap_or_else(|| format!("{}.admin-token", self.db_path))
     }
 }
 
@@ -63,6 +98,21 @@ pub struct ServeArgs {
     /// Do not seed the demo satellite, station and pass on an empty database.
     #[arg(long, env = "MAGOPS_NO_DEMO")]
     pub no_demo: bool,
+    /// Lifetime of a new API token [days].
+    #[arg(long, env = "MAGOPS_TOKEN_DAYS", default_value_t = DEFAULT_TOKEN_DAYS)]
+    pub token_days: u32,
+    /// Longest span of one pass [h]; a longer upload is refused.
+    #[arg(long, env = "MAGOPS_MAX_PASS_HOURS", default_value_t = DEFAULT_MAX_PASS_HOURS)]
+    pub max_pass_hours: f64,
+    /// Wall-clock limit of one reconstruction run [s].
+    #[arg(long, env = "MAGOPS_RUN_TIMEOUT_S", default_value_t = DEFAULT_RUN_TIMEOUT_S)]
+    pub run_timeout_s: u64,
+    /// Most runs one user may have queued or running.
+    #[arg(long, env = "MAGOPS_MAX_QUEUED_RUNS", default_value_t = DEFAULT_MAX_QUEUED_RUNS)]
+    pub max_queued_runs: i64,
+    /// Where the demo seed writes the first admin token (default: DB.admin-token, mode 0600).
+    #[arg(long, env = "MAGOPS_ADMIN_TOKEN_FILE")]
+    pub admin_token_file: Option<String>,
 }
 
 impl ServeArgs {
@@ -74,6 +124,11 @@ impl ServeArgs {
             max_body_bytes: self.max_body_mib.max(1) * 1024 * 1024,
             demo: !self.no_demo,
             request_timeout: Duration::from_secs(self.request_timeout_s.max(1)),
+            token_days: self.token_days.max(1),
+            max_pass_span_s: self.max_pass_hours.max(0.0) * 3600.0,
+            run_timeout: Duration::from_secs(self.run_timeout_s.max(1)),
+            max_queued_runs: self.max_queued_runs.max(1),
+            admin_token_file: self.admin_token_file.clone(),
         }
     }
 }

@@ -1,5 +1,5 @@
 //! The embedded default: on an empty database, SiriusSat-1 (preset), a ground station, one
-//! simulated pass with its run queued, and an admin user whose token is printed once.
+//! simulated pass with its run queued, and an admin user whose token goes to a file only its owner can read.
 use crate::db::{self, Role};
 use crate::domain::satellites::preset;
 use crate::domain::stations::StationIn;
@@ -22,18 +22,20 @@ fn station() -> StationIn {
     }
 }
 
-/// Seeds the demo when the database has no satellite; returns the admin token then.
-pub async fn seed(pool: &SqlitePool) -> anyhow::Result<Option<String>> {
+/// Seeds the demo when the database has no satellite; returns the admin token (valid
+/// `token_days`) then.
+pub async fn seed(pool: &SqlitePool, token_days: u32) -> anyhow::Result<Option<String>> {
     if db::satellites::count(pool).await? > 0 {
         return Ok(None);
     }
-    let (admin, token) = db::create_token(pool, "admin", Role::Admin).await?;
+    let (admin, token) = db::create_token(pool, "admin", Role::Admin, token_days).await?;
     let (sat, tle) = preset("siriussat-1").expect("built-in preset");
     let scenario: Scenario = serde_json::from_str(SCENARIO)?;
     let sim = tokio::task::spawn_blocking(move || simulate(&scenario)).await??;
     let csv = sim.telemetry.to_csv();
     let parsed = ingest::Parsed {
         format: "csv",
+        media_type: "text/csv",
         telemetry: sim.telemetry,
         frames: Vec::new(),
     };
@@ -48,12 +50,11 @@ pub async fn seed(pool: &SqlitePool) -> anyhow::Result<Option<String>> {
         sat_id,
         Some(station),
         user,
-        "text/csv",
         body,
         &parsed,
     )
     .await?;
-    jobs::create_run(&mut tx, pass, None, Options::default(), Some(admin.id)).await?;
+    jobs::create_run(&mut tx, pass, None, Options::default(), Some(admin.id), i64::MAX).await?;
     tx.commit().await?;
     Ok(Some(token))
 }

@@ -1,7 +1,6 @@
 //! The one application error: a problem (RFC 9457) with a status and a message that says what
 //! is wrong and where (field, row and column, frame). Domain rules, ingestion and the HTTP layer
 //! all speak it; `crate::http::error` turns it into the `application/problem+json` response.
-use crate::db::DbError;
 use axum::http::StatusCode;
 use serde::Serialize;
 
@@ -32,6 +31,9 @@ pub struct Problem {
     /// Every reason, when a gate refuses for several.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub reasons: Vec<String>,
+    /// Seconds after which a retry may succeed (sent as `Retry-After` too).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub retry_after_s: Option<u64>,
 }
 
 /// An API error: a boxed [`Problem`], so that results stay small.
@@ -57,7 +59,14 @@ impl ApiError {
             frame: None,
             byte: None,
             reasons: Vec::new(),
+            retry_after_s: None,
         }))
+    }
+    /// 429: too many attempts from this client; retry after `retry_after_s`.
+    pub fn too_many(detail: impl Into<String>, retry_after_s: u64) -> Self {
+        let mut e = Self::new(StatusCode::TOO_MANY_REQUESTS, "Too many requests", detail);
+        e.0.retry_after_s = Some(retry_after_s.max(1));
+        e
     }
     pub fn bad_request(detail: impl Into<String>) -> Self {
         Self::new(StatusCode::BAD_REQUEST, "Bad request", detail)
@@ -113,7 +122,7 @@ impl ApiError {
     }
     /// 503: SQLite's write lock could not be had within the busy timeout (or no connection was
     /// free in time). Nothing was applied; the client may retry after `Retry-After` seconds.
-    pub fn busy(e: &crate::db::DbError) -> Self {
+    pub fn busy(e: &dyn std::fmt::Display) -> Self {
         tracing::debug!("database busy: {e}");
         Self::new(
             StatusCode::SERVICE_UNAVAILABLE,
@@ -167,28 +176,6 @@ pub fn from_json<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> ApiResult<T> {
     })?;
     de.end().map_err(|e| ApiError::json(&e))?;
     Ok(value)
-}
-
-/// The one mapping of database errors to the API's answer.
-impl From<DbError> for ApiError {
-    fn from(e: DbError) -> Self {
-        match e {
-            DbError::Busy(_) => Self::busy(&e),
-            DbError::NotFound => Self::not_found("the row"),
-            DbError::Duplicate(what) => Self::conflict(format!("already exists: {what}")),
-            DbError::MissingReference(what) => {
-                Self::unprocessable(format!("refers to something that does not exist: {what}"))
-            }
-            DbError::Other(e) => Self::internal(e),
-        }
-    }
-}
-
-/// sqlx errors outside `db` (a transaction's commit) take the same mapping.
-impl From<sqlx::Error> for ApiError {
-    fn from(e: sqlx::Error) -> Self {
-        DbError::from(e).into()
-    }
 }
 
 impl From<estimator::Error> for ApiError {

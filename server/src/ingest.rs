@@ -30,6 +30,8 @@ pub struct FrameReport {
 #[derive(Debug, Clone)]
 pub struct Parsed {
     pub format: &'static str,
+    /// The validated media type, without parameters: what is stored, never the client's header.
+    pub media_type: &'static str,
     pub telemetry: Telemetry,
     pub frames: Vec<FrameReport>,
 }
@@ -77,11 +79,11 @@ pub fn parse_json(body: &[u8]) -> ApiResult<Telemetry> {
         return Err(ApiError::unprocessable("`samples` is empty").field("samples"));
     }
     if upload.samples.len() > MAX_SAMPLES {
-        return Err(ApiError::new(
-            axum::http::StatusCode::PAYLOAD_TOO_LARGE,
-            "Payload too large",
-            format!("a pass holds at most {MAX_SAMPLES} samples"),
-        ));
+        return Err(ApiError::unprocessable(format!(
+            "{} samples: a pass holds at most {MAX_SAMPLES}",
+            upload.samples.len()
+        ))
+        .field("samples"));
     }
     let has_gyro = upload.samples.iter().any(|s| s.gyro_dps.is_some());
     let has_dipole = upload.samples.iter().any(|s| s.dipole_am2.is_some());
@@ -229,6 +231,60 @@ pub fn parse_frames(format: FrameFormat, body: &[u8]) -> ApiResult<(Telemetry, V
     Ok((telemetry, reports))
 }
 
+/// Sparsest a pass may be on average [s per sample]: with it, the run's tables and
+/// propagation (which follow the span) stay bounded by the number of samples uploaded.
+pub const MAX_MEAN_INTERVAL_S: f64 = 300.0;
+
+/// Refuses (422, naming the limit and where it is passed) a pass whose samples span more than
+/// `max_span_s` (the run's work and memory grow with the span, not only with the samples), that
+/// holds more than [`MAX_SAMPLES`] samples, whose samples are sparser than
+/// [`MAX_MEAN_INTERVAL_S`] on average, or that has a reading no sensor can give.
+pub fn check_limits(parsed: &Parsed, max_span_s: f64) -> ApiResult<()> {
+    let t = &parsed.telemetry;
+    let csv = parsed.format == "csv";
+    let at = |i: usize, column: &str| {
+        if csv {
+            format!("row {}, column {column}", i + 2)
+        } else {
+            format!("samples[{i}] ({column})")
+        }
+    };
+    if t.samples.len() > MAX_SAMPLES {
+        return Err(ApiError::unprocessable(format!(
+            "{} samples: a pass holds at most {MAX_SAMPLES}",
+            t.samples.len()
+        ))
+        .field("samples"));
+    }
+    if let Some((i, column, reason)) = t.first_unphysical() {
+        let e = ApiError::unprocessable(format!("{}: {reason}", at(i, column))).field(column);
+        return Err(if csv { e.row(i + 2) } else { e.frame(i) });
+    }
+    let span = t.span_s();
+    let mean_interval = span / t.samples.len().max(1) as f64;
+    if mean_interval > MAX_MEAN_INTERVAL_S {
+        return Err(ApiError::unprocessable(format!(
+            "{} samples over {span:.0} s: one every {mean_interval:.0} s on average, sparser than one every {MAX_MEAN_INTERVAL_S} s; a run's work follows the span, so upload each pass on its own",
+            t.samples.len()
+        ))
+        .field("time_utc"));
+    }
+    if span > max_span_s {
+        let last = t.samples.len() - 1;
+        let e = ApiError::unprocessable(format!(
+            "the samples span {:.0} s ({:.1} h): a pass may span at most {:.0} s ({:.1} h); {} is past it",
+            span,
+            span / 3600.0,
+            max_span_s,
+            max_span_s / 3600.0,
+            at(last, "time_utc")
+        ))
+        .field("time_utc");
+        return Err(if csv { e.row(last + 2) } else { e });
+    }
+    Ok(())
+}
+
 /// Parses an upload by content type and, for raw frames, `format`.
 pub fn parse_upload(content_type: &str, format: Option<&str>, body: &[u8]) -> ApiResult<Parsed> {
     let mime = content_type
@@ -243,14 +299,14 @@ pub fn parse_upload(content_type: &str, format: Option<&str>, body: &[u8]) -> Ap
     match mime.as_str() {
         "text/csv" => {
             let text = utf8(body)?;
-            Ok(Parsed { format: "csv", telemetry: Telemetry::parse_csv(text)?, frames: Vec::new() })
+            Ok(Parsed { format: "csv", media_type: "text/csv", telemetry: Telemetry::parse_csv(text)?, frames: Vec::new() })
         }
-        "application/json" => Ok(Parsed { format: "json", telemetry: parse_json(body)?, frames: Vec::new() }),
+        "application/json" => Ok(Parsed { format: "json", media_type: "application/json", telemetry: parse_json(body)?, frames: Vec::new() }),
         "application/octet-stream" => {
             let f = format.ok_or_else(|| ApiError::bad_request("raw frames need ?format=ax25-hex|kiss|satnogs").field("format"))?;
             let ff = FrameFormat::parse(f).ok_or_else(|| ApiError::bad_request(format!("unknown format `{f}` (ax25-hex, kiss, satnogs)")).field("format"))?;
             let (telemetry, frames) = parse_frames(ff, body)?;
-            Ok(Parsed { format: ff.as_str(), telemetry, frames })
+            Ok(Parsed { format: ff.as_str(), media_type: "application/octet-stream", telemetry, frames })
         }
         "" => Err(ApiError::unsupported("Content-Type is missing: text/csv, application/json or application/octet-stream")),
         other => Err(ApiError::unsupported(format!("Content-Type `{other}` is not accepted: text/csv, application/json or application/octet-stream"))),
@@ -263,7 +319,6 @@ pub async fn store_pass(
     satellite_id: i64,
     station_id: Option<i64>,
     user_id: i64,
-    content_type: &str,
     body: &[u8],
     parsed: &Parsed,
 ) -> ApiResult<i64> {
@@ -277,7 +332,7 @@ pub async fn store_pass(
     };
     let pass_id = db::passes::insert(tx, &pass).await?;
     let sha = hex::encode(Sha256::digest(body));
-    db::passes::insert_upload(tx, pass_id, content_type, &sha, body).await?;
+    db::passes::insert_upload(tx, pass_id, parsed.media_type, &sha, body).await?;
     db::passes::insert_samples(tx, pass_id, &t.samples).await?;
     for f in &parsed.frames {
         let row = db::passes::FrameRow {

@@ -394,6 +394,8 @@ impl Service {
             .args(["serve", "--addr", "127.0.0.1:0", "--no-demo", "--db"])
             .arg(db)
             .args(["--workers", &workers.to_string()])
+            // The load is one operator's: its queue cap is the clients' max_pending instead.
+            .args(["--max-queued-runs", "100000"])
             .env(
                 "MAGOPS_LOG",
                 std::env::var("MAGOPS_LOG").unwrap_or_else(|_| "warn".into()),
@@ -476,11 +478,11 @@ async fn load_in(a: &LoadArgs, dir: &std::path::Path) -> Result<()> {
     let db = dir.join("load.db");
     let db_str = db.to_str().context("temp path is not UTF-8")?.to_string();
     let pool = crate::db::open(&db_str).await?;
-    let (_, admin) = crate::db::create_token(&pool, "load-admin", crate::db::Role::Admin).await?;
+    let (_, admin) = crate::db::create_token(&pool, "load-admin", crate::db::Role::Admin, crate::config::DEFAULT_TOKEN_DAYS).await?;
     let (_, operator) =
-        crate::db::create_token(&pool, "load-operator", crate::db::Role::Operator).await?;
+        crate::db::create_token(&pool, "load-operator", crate::db::Role::Operator, crate::config::DEFAULT_TOKEN_DAYS).await?;
     let (_, approver) =
-        crate::db::create_token(&pool, "load-approver", crate::db::Role::Approver).await?;
+        crate::db::create_token(&pool, "load-approver", crate::db::Role::Approver, crate::config::DEFAULT_TOKEN_DAYS).await?;
     pool.close().await;
     let service = Service::start(&db, a.workers)?;
     let http = reqwest::Client::builder()

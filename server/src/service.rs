@@ -283,7 +283,8 @@ pub async fn transition(pool: &SqlitePool, user: &User, id: i64, t: Transition) 
     let row = db::uplinks::state(&mut tx, id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("uplink {id}")))?;
-    t.check_actor(id, row.created_by, user.id, &user.name)?;
+    let creator = db::users::created_by(&mut tx, user.id).await?;
+    t.check_actor(id, row.created_by, user.id, &user.name, creator)?;
     let to = t.apply(id, row.state)?;
     if !db::uplinks::set_state(&mut tx, id, t, row.state, user.id).await? {
         return Err(ApiError::conflict(format!("uplink {id} changed meanwhile")));

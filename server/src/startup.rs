@@ -8,6 +8,9 @@ use std::sync::Arc;
 use tokio::net::TcpListener;
 use tokio::sync::{watch, Notify};
 
+/// How long the shutdown waits for the workers.
+const WORKER_STOP: std::time::Duration = std::time::Duration::from_secs(5);
+
 /// Opens the database, requeues interrupted runs, seeds the demo, starts the workers and serves
 /// until `shutdown` resolves; then stops taking requests, lets the workers finish the run in
 /// hand, and returns.
@@ -17,34 +20,77 @@ pub async fn run(
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
     let pool = db::open(&config.db_path).await?;
-    let requeued = jobs::requeue_interrupted(&pool).await?;
+    let (requeued, given_up) = jobs::requeue_interrupted(&pool).await?;
     if requeued > 0 {
         tracing::warn!("requeued {requeued} run(s) interrupted by the last shutdown");
     }
+    if given_up > 0 {
+        tracing::warn!("gave up {given_up} run(s) the service died in too often");
+    }
     let notify = Arc::new(Notify::new());
     if config.demo {
-        if let Some(token) = demo::seed(&pool).await? {
+        if let Some(token) = demo::seed(&pool, config.token_days).await? {
             println!("demo: seeded SiriusSat-1, a ground station and a simulated pass");
-            println!("demo: admin token (shown once): {token}");
+            let path = config.admin_token_path();
+            write_secret(&path, &token)?;
+            println!("demo: admin token written to {path} (readable by its owner only)");
+            // Only a person at a terminal sees it; a log (a container's, a pipe) never does.
+            if std::io::IsTerminal::is_terminal(&std::io::stdout()) {
+                println!("demo: admin token: {token}");
+            }
         }
     }
     let (stop_tx, stop_rx) = watch::channel(false);
-    let workers = jobs::spawn(pool.clone(), config.workers, notify.clone(), stop_rx);
+    let limits = jobs::worker::Limits {
+        run_timeout: config.run_timeout,
+        shutdown: Some(stop_rx),
+    };
+    let workers = jobs::spawn(pool.clone(), config.workers, notify.clone(), limits);
     let state = AppState {
         pool: pool.clone(),
         notify,
         config: Arc::new(config),
+        logins: Arc::default(),
     };
     let addr: SocketAddr = listener.local_addr()?;
     tracing::info!("MagOps listening on http://{addr}");
-    axum::serve(listener, app(state))
+    axum::serve(
+        listener,
+        app(state).into_make_service_with_connect_info::<SocketAddr>(),
+    )
         .with_graceful_shutdown(shutdown)
         .await?;
+    // The workers put the runs in hand back in the queue and stop at once; a worker still
+    // storing a result gets a few seconds.
     let _ = stop_tx.send(true);
-    for w in workers {
-        let _ = w.await;
+    let joined = tokio::time::timeout(WORKER_STOP, async {
+        for w in workers {
+            let _ = w.await;
+        }
+    })
+    .await;
+    if joined.is_err() {
+        tracing::warn!("workers did not stop within {} s; their runs are requeued at the next start", WORKER_STOP.as_secs());
     }
     pool.close().await;
+    Ok(())
+}
+
+/// Writes a secret to a new file only its owner may read or write (mode 0600 from the start,
+/// so that it is never readable by others, not even for a moment).
+fn write_secret(path: &str, secret: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create(true).truncate(true);
+    #[cfg(unix)]
+    std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
+    let mut file = options
+        .open(path)
+        .map_err(|e| anyhow::anyhow!("cannot write the admin token to {path}: {e}"))?;
+    #[cfg(unix)]
+    std::fs::set_permissions(path, std::os::unix::fs::PermissionsExt::from_mode(0o600))?;
+    writeln!(file, "{secret}")?;
+    file.sync_all()?;
     Ok(())
 }
 

@@ -133,7 +133,8 @@ impl Server {
         true
     }
 
-    /// Starts on a new database with the demo seed; returns the admin token it prints.
+    /// Starts on a new database with the demo seed; returns the admin token it writes to
+    /// `DB.admin-token` (which only its owner may read; the log never shows it).
     pub fn start_demo(db: &std::path::Path) -> (Server, String) {
         let mut child = Command::new(BIN)
             .args([
@@ -148,16 +149,23 @@ impl Server {
             .spawn()
             .expect("start magops serve");
         let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-        let (mut base, mut token) = (None, None);
-        while base.is_none() || token.is_none() {
+        let (mut base, mut written) = (None, false);
+        while base.is_none() || !written {
             let line = lines.next().expect("server output").expect("utf-8");
             if let Some(addr) = line.strip_prefix("MagOps on ") {
                 base = Some(addr.trim().to_string());
             }
-            if let Some(t) = line.split("admin token (shown once): ").nth(1) {
-                token = Some(t.trim().to_string());
-            }
+            assert!(!line.contains("mgo_"), "a token in the log: {line}");
+            written |= line.contains("admin token written to");
         }
+        let file = format!("{}.admin-token", db.display());
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = std::fs::metadata(&file).unwrap().permissions().mode();
+            assert_eq!(mode & 0o077, 0, "{file} is readable by others: {mode:o}");
+        }
+        let token = Some(std::fs::read_to_string(&file).unwrap().trim().to_string());
         std::thread::spawn(move || for _ in lines {});
         (
             Server {

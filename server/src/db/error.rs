@@ -1,5 +1,6 @@
-//! The one error the database functions give, classified once from sqlx's; `crate::error` maps
-//! it to the API's answer (busy → 503, not found → 404, a constraint → 409 or 422).
+//! The one error the database functions give, classified once from sqlx's, and its one mapping
+//! to the API's answer (busy → 503, not found → 404, a constraint → 409 or 422).
+use crate::error::ApiError;
 use sqlx::error::DatabaseError;
 
 /// What went wrong in the database.
@@ -54,5 +55,27 @@ impl From<sqlx::Error> for DbError {
             }
             _ => DbError::Other(e),
         }
+    }
+}
+
+/// The one mapping of database errors to the API's answer.
+impl From<DbError> for ApiError {
+    fn from(e: DbError) -> Self {
+        match e {
+            DbError::Busy(_) => Self::busy(&e),
+            DbError::NotFound => Self::not_found("the row"),
+            DbError::Duplicate(what) => Self::conflict(format!("already exists: {what}")),
+            DbError::MissingReference(what) => {
+                Self::unprocessable(format!("refers to something that does not exist: {what}"))
+            }
+            DbError::Other(e) => Self::internal(e),
+        }
+    }
+}
+
+/// sqlx errors outside `db` (a transaction's commit) take the same mapping.
+impl From<sqlx::Error> for ApiError {
+    fn from(e: sqlx::Error) -> Self {
+        DbError::from(e).into()
     }
 }

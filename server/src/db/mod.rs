@@ -17,7 +17,8 @@ pub use crate::domain::roles::Role;
 pub use audit::insert as audit;
 pub use error::{DbError, DbResult};
 pub use users::{
-    create_session, create_token, delete_session, user_by_session, user_by_token, User,
+    create_session, create_token, delete_session, user_by_session, user_by_token, Authenticated,
+    User,
 };
 
 use sha2::{Digest, Sha256};
@@ -72,9 +73,13 @@ pub fn hash_secret(secret: &str) -> String {
 }
 
 /// A new random secret with a recognisable prefix.
-pub fn new_secret(prefix: &str) -> anyhow::Result<String> {
+pub fn new_secret(prefix: &str) -> DbResult<String> {
     let mut bytes = [0u8; 32];
-    getrandom::fill(&mut bytes).map_err(|e| anyhow::anyhow!("no randomness: {e}"))?;
+    getrandom::fill(&mut bytes).map_err(|e| {
+        DbError::Other(sqlx::Error::Io(std::io::Error::other(format!(
+            "no randomness: {e}"
+        ))))
+    })?;
     Ok(format!("{prefix}{}", hex::encode(bytes)))
 }
 

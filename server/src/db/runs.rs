@@ -84,16 +84,93 @@ pub async fn insert(
         .map_err(Into::into)
 }
 
-/// Puts back in the queue every run left running by a process that died.
-pub async fn requeue_running(pool: &SqlitePool) -> DbResult<u64> {
-    Ok(
-        sqlx::query("UPDATE runs SET status = ?, progress = 0, started_at = NULL WHERE status = ?")
-            .bind(RunStatus::Queued)
-            .bind(RunStatus::Running)
-            .execute(pool)
-            .await?
-            .rows_affected(),
-    )
+/// Times a run may be started before it is given up: a pass that kills the process every time
+/// must not kill it forever.
+pub const MAX_ATTEMPTS: i64 = 3;
+
+/// At start-up, for every run left running by a process that died: `failed` once it has been
+/// started [`MAX_ATTEMPTS`] times, else back in the queue. Returns (requeued, given up).
+pub async fn requeue_running(pool: &SqlitePool) -> DbResult<(u64, u64)> {
+    let mut tx = super::begin_write(pool).await?;
+    let given_up = sqlx::query("UPDATE runs SET status = ?1, error = ?2, finished_at = ?3 WHERE status = ?4 AND attempts >= ?5")
+        .bind(RunStatus::Failed)
+        .bind(format!("the service stopped during this run {MAX_ATTEMPTS} times (a crash, or killed for memory or time): not retried"))
+        .bind(now())
+        .bind(RunStatus::Running)
+        .bind(MAX_ATTEMPTS)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+    let requeued = sqlx::query("UPDATE runs SET status = ?, progress = 0, started_at = NULL WHERE status = ?")
+        .bind(RunStatus::Queued)
+        .bind(RunStatus::Running)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+    tx.commit().await?;
+    Ok((requeued, given_up))
+}
+
+/// Puts a running run back in the queue without counting the attempt (the service is shutting
+/// down: not the run's fault).
+pub async fn requeue(pool: &SqlitePool, id: i64) -> DbResult<()> {
+    sqlx::query("UPDATE runs SET status = ?, progress = 0, started_at = NULL, attempts = max(attempts - 1, 0) WHERE id = ? AND status = ?")
+        .bind(RunStatus::Queued)
+        .bind(id)
+        .bind(RunStatus::Running)
+        .execute(pool)
+        .await?;
+    Ok(())
+}
+
+/// Runs queued or running at a user's request.
+pub async fn pending_of(tx: &mut Tx<'_>, user_id: i64) -> DbResult<i64> {
+    sqlx::query_scalar("SELECT count(*) FROM runs WHERE requested_by = ? AND status IN (?, ?)")
+        .bind(user_id)
+        .bind(RunStatus::Queued)
+        .bind(RunStatus::Running)
+        .fetch_one(&mut **tx)
+        .await
+        .map_err(Into::into)
+}
+
+/// Cancels a run on behalf of `user_id`: a queued run ends `failed` at once; a running one is
+/// marked, and its worker stops it. The status it had, `None` if there is no such run.
+pub async fn cancel(tx: &mut Tx<'_>, id: i64, user_id: i64, reason: &str) -> DbResult<Option<RunStatus>> {
+    let status: Option<RunStatus> = sqlx::query_scalar("SELECT status FROM runs WHERE id = ?")
+        .bind(id)
+        .fetch_optional(&mut **tx)
+        .await?;
+    match status {
+        Some(RunStatus::Queued) => {
+            sqlx::query("UPDATE runs SET status = ?, error = ?, finished_at = ?, cancel_requested_by = ? WHERE id = ?")
+                .bind(RunStatus::Failed)
+                .bind(reason)
+                .bind(now())
+                .bind(user_id)
+                .bind(id)
+                .execute(&mut **tx)
+                .await?;
+        }
+        Some(RunStatus::Running) => {
+            sqlx::query("UPDATE runs SET cancel_requested_by = ? WHERE id = ?")
+                .bind(user_id)
+                .bind(id)
+                .execute(&mut **tx)
+                .await?;
+        }
+        _ => {}
+    }
+    Ok(status)
+}
+
+/// Who asked for a running run to be cancelled, with their name.
+pub async fn cancel_requested(pool: &SqlitePool, id: i64) -> DbResult<Option<String>> {
+    sqlx::query_scalar("SELECT u.name FROM runs r JOIN users u ON u.id = r.cancel_requested_by WHERE r.id = ?")
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+        .map_err(Into::into)
 }
 
 /// A claimed run.

@@ -1,5 +1,7 @@
-//! Users, their tokens and their dashboard sessions (secrets are stored only as SHA-256).
-use super::{audit, begin_write, hash_secret, new_secret, now, DbResult, Role};
+//! Users, their tokens, enrolment codes and dashboard sessions (secrets are stored only as
+//! SHA-256). A token is valid while it is neither revoked nor expired and its user is not
+//! disabled; a session is valid while its own expiry and its token are.
+use super::{audit, begin_write, hash_secret, new_secret, now, DbResult, Role, Tx};
 use serde::Serialize;
 use sqlx::SqlitePool;
 
@@ -18,36 +20,73 @@ pub struct UserRow {
     pub name: String,
     pub role: Role,
     pub created_at: String,
+    /// Who created the user (none for `magops token create`).
+    pub created_by: Option<String>,
+    pub disabled_at: Option<String>,
 }
 
-/// Creates the user if missing (or sets its role) and issues a new token for it.
+/// A token as listed (never its secret).
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema, sqlx::FromRow)]
+pub struct TokenRow {
+    pub id: i64,
+    pub user_id: i64,
+    pub label: Option<String>,
+    pub created_at: String,
+    pub expires_at: Option<String>,
+    pub revoked_at: Option<String>,
+}
+
+/// The caller with the token it authenticated by.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct Authenticated {
+    #[sqlx(flatten)]
+    pub user: User,
+    pub token_id: i64,
+}
+
+fn in_days(days: u32) -> String {
+    estimator::time::format_utc(&(chrono::Utc::now() + chrono::Duration::days(days.into())))
+}
+
+/// Issues a new token for a user, valid for `days`.
+async fn issue_token(
+    tx: &mut Tx<'_>,
+    user_id: i64,
+    label: Option<&str>,
+    days: u32,
+) -> DbResult<String> {
+    let token = new_secret("mgo_")?;
+    sqlx::query("INSERT INTO tokens (user_id, hash, created_at, expires_at, label) VALUES (?, ?, ?, ?, ?)")
+        .bind(user_id)
+        .bind(hash_secret(&token))
+        .bind(now())
+        .bind(in_days(days))
+        .bind(label)
+        .execute(&mut **tx)
+        .await?;
+    Ok(token)
+}
+
+/// Creates a new user (the name must be new) with a token valid for `days`: the first admin and
+/// scripts (`magops token create`, the demo seed). Nobody created it, so it may approve anyone's
+/// package.
 pub async fn create_token(
     pool: &SqlitePool,
     name: &str,
     role: Role,
-) -> anyhow::Result<(User, String)> {
+    days: u32,
+) -> DbResult<(User, String)> {
     let mut tx = begin_write(pool).await?;
-    let id: i64 = sqlx::query_scalar("INSERT INTO users (name, role, created_at) VALUES (?, ?, ?) ON CONFLICT(name) DO UPDATE SET role = excluded.role RETURNING id")
-        .bind(name)
-        .bind(role)
-        .bind(now())
-        .fetch_one(&mut *tx)
-        .await?;
-    let token = new_secret("mgo_")?;
-    sqlx::query("INSERT INTO tokens (user_id, hash, created_at) VALUES (?, ?, ?)")
-        .bind(id)
-        .bind(hash_secret(&token))
-        .bind(now())
-        .execute(&mut *tx)
-        .await?;
-    audit(
-        &mut tx,
-        Some(id),
-        "token.create",
-        &format!("user/{id}"),
-        None,
+    let id: i64 = sqlx::query_scalar(
+        "INSERT INTO users (name, role, created_at) VALUES (?, ?, ?) RETURNING id",
     )
+    .bind(name)
+    .bind(role)
+    .bind(now())
+    .fetch_one(&mut *tx)
     .await?;
+    let token = issue_token(&mut tx, id, Some("command line"), days).await?;
+    audit(&mut tx, Some(id), "token.create", &format!("user/{id}"), None).await?;
     tx.commit().await?;
     let user = User {
         id,
@@ -57,18 +96,86 @@ pub async fn create_token(
     Ok((user, token))
 }
 
-/// The user behind a bearer token, if it is valid.
-pub async fn user_by_token(pool: &SqlitePool, token: &str) -> DbResult<Option<User>> {
-    sqlx::query_as("SELECT u.id, u.name, u.role FROM tokens t JOIN users u ON u.id = t.user_id WHERE t.hash = ? AND t.revoked_at IS NULL")
+/// Creates a new user on behalf of `by` and a one-time enrolment code valid for `hours`, which
+/// the user exchanges for its own token ([`enrol`]). The admin never holds the user's token.
+pub async fn create_user(
+    pool: &SqlitePool,
+    by: i64,
+    name: &str,
+    role: Role,
+    hours: u32,
+) -> DbResult<(User, String, String)> {
+    let mut tx = begin_write(pool).await?;
+    let id: i64 = sqlx::query_scalar("INSERT INTO users (name, role, created_at, created_by) VALUES (?, ?, ?, ?) RETURNING id")
+        .bind(name)
+        .bind(role)
+        .bind(now())
+        .bind(by)
+        .fetch_one(&mut *tx)
+        .await?;
+    let code = new_secret("mge_")?;
+    let expires =
+        estimator::time::format_utc(&(chrono::Utc::now() + chrono::Duration::hours(hours.into())));
+    sqlx::query("INSERT INTO enrolments (user_id, hash, created_by, created_at, expires_at) VALUES (?, ?, ?, ?, ?)")
+        .bind(id)
+        .bind(hash_secret(&code))
+        .bind(by)
+        .bind(now())
+        .bind(&expires)
+        .execute(&mut *tx)
+        .await?;
+    let detail = format!("{name} as {}", role.as_str());
+    audit(&mut tx, Some(by), "user.create", &format!("user/{id}"), Some(&detail)).await?;
+    tx.commit().await?;
+    let user = User {
+        id,
+        name: name.into(),
+        role,
+    };
+    Ok((user, code, expires))
+}
+
+/// Exchanges an unused, unexpired enrolment code for the user's first token (valid `days`);
+/// `None` for a code that is not valid. The code is spent either way it is used.
+pub async fn enrol(
+    pool: &SqlitePool,
+    code: &str,
+    label: Option<&str>,
+    days: u32,
+) -> DbResult<Option<(User, String)>> {
+    let mut tx = begin_write(pool).await?;
+    let user: Option<User> = sqlx::query_as("UPDATE enrolments SET used_at = ?1 WHERE hash = ?2 AND used_at IS NULL AND expires_at > ?1 AND user_id IN (SELECT id FROM users WHERE disabled_at IS NULL) RETURNING user_id AS id, (SELECT name FROM users WHERE id = user_id) AS name, (SELECT role FROM users WHERE id = user_id) AS role")
+        .bind(now())
+        .bind(hash_secret(code))
+        .fetch_optional(&mut *tx)
+        .await?;
+    let Some(user) = user else {
+        return Ok(None);
+    };
+    let token = issue_token(&mut tx, user.id, label, days).await?;
+    audit(&mut tx, Some(user.id), "token.enrol", &format!("user/{}", user.id), None).await?;
+    tx.commit().await?;
+    Ok(Some((user, token)))
+}
+
+/// The user behind a bearer token, if the token is valid.
+pub async fn by_token(pool: &SqlitePool, token: &str) -> DbResult<Option<Authenticated>> {
+    sqlx::query_as("SELECT u.id, u.name, u.role, t.id AS token_id FROM tokens t JOIN users u ON u.id = t.user_id WHERE t.hash = ?1 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > ?2) AND u.disabled_at IS NULL")
         .bind(hash_secret(token))
+        .bind(now())
         .fetch_optional(pool)
         .await
         .map_err(Into::into)
 }
 
-/// The user behind a session cookie, if it is valid and not expired.
+/// The user behind a bearer token, if it is valid.
+pub async fn user_by_token(pool: &SqlitePool, token: &str) -> DbResult<Option<User>> {
+    Ok(by_token(pool, token).await?.map(|a| a.user))
+}
+
+/// The user behind a session cookie, if the session and its token are valid.
 pub async fn user_by_session(pool: &SqlitePool, cookie: &str) -> DbResult<Option<User>> {
-    sqlx::query_as("SELECT u.id, u.name, u.role FROM sessions s JOIN users u ON u.id = s.user_id WHERE s.hash = ? AND s.expires_at > ?")
+    sqlx::query_as("SELECT u.id, u.name, u.role FROM sessions s JOIN tokens t ON t.id = s.token_id JOIN users u ON u.id = s.user_id WHERE s.hash = ?1 AND s.expires_at > ?2 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > ?2) AND u.disabled_at IS NULL")
         .bind(hash_secret(cookie))
         .bind(now())
         .fetch_optional(pool)
@@ -76,19 +183,21 @@ pub async fn user_by_session(pool: &SqlitePool, cookie: &str) -> DbResult<Option
         .map_err(Into::into)
 }
 
-/// Opens a browser session for a user for `lifetime`; returns the cookie value.
+/// Opens a browser session standing for a token for `lifetime`; returns the cookie value.
 pub async fn create_session(
     pool: &SqlitePool,
-    user: &User,
+    auth: &Authenticated,
     lifetime: chrono::Duration,
-) -> anyhow::Result<String> {
-    let secret = new_secret("mgs_")?;
+) -> DbResult<String> {
+    let secret =
+        new_secret("mgs_")?;
     let expires = estimator::time::format_utc(&(chrono::Utc::now() + lifetime));
-    sqlx::query("INSERT INTO sessions (hash, user_id, created_at, expires_at) VALUES (?, ?, ?, ?)")
+    sqlx::query("INSERT INTO sessions (hash, user_id, created_at, expires_at, token_id) VALUES (?, ?, ?, ?, ?)")
         .bind(hash_secret(&secret))
-        .bind(user.id)
+        .bind(auth.user.id)
         .bind(now())
         .bind(expires)
+        .bind(auth.token_id)
         .execute(pool)
         .await?;
     Ok(secret)
@@ -104,8 +213,79 @@ pub async fn delete_session(pool: &SqlitePool, cookie: &str) -> DbResult<()> {
 
 /// Every user, by id.
 pub async fn list(pool: &SqlitePool) -> DbResult<Vec<UserRow>> {
-    sqlx::query_as("SELECT id, name, role, created_at FROM users ORDER BY id")
+    sqlx::query_as("SELECT u.id, u.name, u.role, u.created_at, c.name AS created_by, u.disabled_at FROM users u LEFT JOIN users c ON c.id = u.created_by ORDER BY u.id")
         .fetch_all(pool)
         .await
         .map_err(Into::into)
+}
+
+/// Who created a user (`None`: nobody, or no such user).
+pub async fn created_by(tx: &mut Tx<'_>, user_id: i64) -> DbResult<Option<i64>> {
+    Ok(
+        sqlx::query_scalar::<_, Option<i64>>("SELECT created_by FROM users WHERE id = ?")
+            .bind(user_id)
+            .fetch_optional(&mut **tx)
+            .await?
+            .flatten(),
+    )
+}
+
+/// A user's tokens, newest first.
+pub async fn tokens_of(pool: &SqlitePool, user_id: i64) -> DbResult<Vec<TokenRow>> {
+    sqlx::query_as("SELECT id, user_id, label, created_at, expires_at, revoked_at FROM tokens WHERE user_id = ? ORDER BY id DESC")
+        .bind(user_id)
+        .fetch_all(pool)
+        .await
+        .map_err(Into::into)
+}
+
+/// The owner of a token.
+pub async fn token_owner(pool: &SqlitePool, token_id: i64) -> DbResult<Option<i64>> {
+    sqlx::query_scalar("SELECT user_id FROM tokens WHERE id = ?")
+        .bind(token_id)
+        .fetch_optional(pool)
+        .await
+        .map_err(Into::into)
+}
+
+/// Revokes a token and ends its sessions, on behalf of `by`.
+pub async fn revoke_token(pool: &SqlitePool, by: i64, token_id: i64) -> DbResult<()> {
+    let mut tx = begin_write(pool).await?;
+    sqlx::query("UPDATE tokens SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL")
+        .bind(now())
+        .bind(token_id)
+        .execute(&mut *tx)
+        .await?;
+    sqlx::query("DELETE FROM sessions WHERE token_id = ?")
+        .bind(token_id)
+        .execute(&mut *tx)
+        .await?;
+    audit(&mut tx, Some(by), "token.revoke", &format!("token/{token_id}"), None).await?;
+    Ok(tx.commit().await?)
+}
+
+/// Disables (or enables again) a user on behalf of `by`; disabling ends its sessions at once and
+/// makes its tokens give 401. Whether the user exists.
+pub async fn set_disabled(pool: &SqlitePool, by: i64, user_id: i64, disabled: bool) -> DbResult<bool> {
+    let mut tx = begin_write(pool).await?;
+    let when = disabled.then(now);
+    let changed = sqlx::query("UPDATE users SET disabled_at = ? WHERE id = ?")
+        .bind(&when)
+        .bind(user_id)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+    if changed == 0 {
+        return Ok(false);
+    }
+    if disabled {
+        sqlx::query("DELETE FROM sessions WHERE user_id = ?")
+            .bind(user_id)
+            .execute(&mut *tx)
+            .await?;
+    }
+    let action = if disabled { "user.disable" } else { "user.enable" };
+    audit(&mut tx, Some(by), action, &format!("user/{user_id}"), None).await?;
+    tx.commit().await?;
+    Ok(true)
 }

@@ -76,9 +76,10 @@ impl UplinkState {
         }
     }
 
-    /// Whether the package may be downloaded for sending.
+    /// Whether the package may be downloaded for sending: approved, not yet sent (a sent
+    /// package is not sent twice) nor cancelled.
     pub fn downloadable(self) -> bool {
-        matches!(self, UplinkState::Approved | UplinkState::Sent)
+        matches!(self, UplinkState::Approved)
     }
 }
 
@@ -157,10 +158,24 @@ impl Transition {
     }
 
     /// The two-person rule: nobody approves their own package.
-    pub fn check_actor(self, id: i64, author: i64, user_id: i64, user_name: &str) -> ApiResult<()> {
+    /// The two-person rule: the approver is neither the author nor a user the author created
+    /// (`approver_created_by`), who could be a second account of the same person.
+    pub fn check_actor(
+        self,
+        id: i64,
+        author: i64,
+        user_id: i64,
+        user_name: &str,
+        approver_created_by: Option<i64>,
+    ) -> ApiResult<()> {
         if self == Transition::Approve && author == user_id {
             return Err(ApiError::forbidden(format!(
                 "two-person rule: {user_name} built uplink {id} and cannot approve it"
+            )));
+        }
+        if self == Transition::Approve && approver_created_by == Some(author) {
+            return Err(ApiError::forbidden(format!(
+                "two-person rule: {user_name} was created by the author of uplink {id} and cannot approve it"
             )));
         }
         Ok(())

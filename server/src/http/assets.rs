@@ -6,15 +6,10 @@ use axum::response::IntoResponse;
 const INDEX: &str = include_str!("../../../web/index.html");
 const APP: &str = include_str!("../../../web/app.js");
 const STYLE: &str = include_str!("../../../web/style.css");
-/// Everything the page loads comes from this origin.
-const CSP: &str = "default-src 'self'; img-src 'self'; style-src 'self'; script-src 'self'; frame-ancestors 'none'";
-
 pub async fn index() -> impl IntoResponse {
     (
-        [
-            (header::CONTENT_TYPE, "text/html; charset=utf-8"),
-            (header::CONTENT_SECURITY_POLICY, CSP),
-        ],
+        // Its Content-Security-Policy is set with every other response's, in `limits`.
+        [(header::CONTENT_TYPE, "text/html; charset=utf-8")],
         INDEX,
     )
 }

@@ -14,10 +14,11 @@ impl IntoResponse for ApiError {
             body,
         )
             .into_response();
-        if self.status == StatusCode::SERVICE_UNAVAILABLE {
-            response
-                .headers_mut()
-                .insert(header::RETRY_AFTER, RETRY_AFTER_S.into());
+        let retry = self.retry_after_s.or(
+            (self.status == StatusCode::SERVICE_UNAVAILABLE).then_some(RETRY_AFTER_S),
+        );
+        if let Some(s) = retry {
+            response.headers_mut().insert(header::RETRY_AFTER, s.into());
         }
         response
     }

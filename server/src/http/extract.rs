@@ -17,6 +17,9 @@ pub const SESSION_COOKIE: &str = "magops_session";
 
 /// Body limit of small JSON documents (login, users, stations) [bytes].
 pub const SMALL_JSON: usize = 4096;
+/// Body limit of every route but the uploads, enforced by a layer before any handler reads
+/// (so that `/login` cannot be sent 32 MiB) [bytes].
+pub const SMALL_BODY: usize = 65_536;
 /// Body limit of larger JSON documents (satellites, run options, uplink drafts) [bytes].
 pub const DOCUMENT_JSON: usize = 65_536;
 
@@ -72,6 +75,9 @@ impl FromRequestParts<AppState> for Caller {
                 .ok_or_else(|| ApiError::unauthorized("the token is not valid"));
         }
         if let Some(cookie) = session_cookie(&parts.headers) {
+            // A browser sends the cookie on its own, also for another site's forms and
+            // scripts: a write by cookie must come from our own pages.
+            super::limits::check_same_origin(&parts.method, &parts.headers)?;
             return db::user_by_session(&state.pool, &cookie)
                 .await?
                 .map(Caller)

@@ -3,12 +3,13 @@
 pub mod assets;
 pub mod error;
 pub mod extract;
+pub mod limits;
 pub mod routes;
 
 use crate::config::Config;
 use crate::error::{ApiError, Problem};
 use axum::extract::{DefaultBodyLimit, MatchedPath, Request};
-use axum::http::{header, HeaderValue, StatusCode};
+use axum::http::StatusCode;
 use axum::response::Response;
 use axum::routing::get;
 use axum::Router;
@@ -19,7 +20,6 @@ use sqlx::SqlitePool;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::Notify;
-use tower_http::set_header::SetResponseHeaderLayer;
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 use tracing::Span;
@@ -33,12 +33,19 @@ pub struct AppState {
     /// Wakes the workers when a run is queued.
     pub notify: Arc<Notify>,
     pub config: Arc<Config>,
+    /// Failed logins and enrolments per client.
+    pub logins: Arc<limits::Throttle>,
 }
 
 /// The one route table: every endpoint with its OpenAPI operation, generated together from the
 /// handlers' `#[utoipa::path]` (so the document cannot miss or misplace a route). Handlers of
 /// one path share a `routes!`.
-pub fn api() -> OpenApiRouter<AppState> {
+pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
+    // Uploads may be as large as configured; every other body is small, cut off by the layer
+    // before a handler reads it.
+    let upload = |(schemas, paths, router): utoipa_axum::router::UtoipaMethodRouter<AppState>| {
+        (schemas, paths, router.layer(DefaultBodyLimit::max(upload_limit)))
+    };
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(health::healthz))
         .routes(routes!(session::login))
@@ -46,14 +53,18 @@ pub fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(session::me))
         .routes(routes!(session::meta))
         .routes(routes!(users::create_user, users::list_users))
+        .routes(routes!(users::patch_user))
+        .routes(routes!(users::list_tokens))
+        .routes(routes!(users::revoke_token))
+        .routes(routes!(users::enrol))
         .routes(routes!(
             satellites::create_satellite,
             satellites::list_satellites
         ))
         .routes(routes!(satellites::create_preset))
         .routes(routes!(satellites::get_satellite))
-        .routes(routes!(satellites::upload_tles, satellites::list_tles))
-        .routes(routes!(passes::upload_pass, passes::list_passes))
+        .routes(upload(routes!(satellites::upload_tles, satellites::list_tles)))
+        .routes(upload(routes!(passes::upload_pass, passes::list_passes)))
         .routes(routes!(uplinks::create_uplink, uplinks::list_uplinks))
         .routes(routes!(uplinks::proposal))
         .routes(routes!(predictions::predicted_passes))
@@ -65,9 +76,10 @@ pub fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(runs::create_run, runs::list_runs))
         .routes(routes!(runs::get_run))
         .routes(routes!(runs::compare_runs))
+        .routes(routes!(runs::cancel_run))
         .routes(routes!(plots::run_plot))
         .routes(routes!(audit::list_audit))
-        .routes(routes!(uplinks::decode))
+        .routes(upload(routes!(uplinks::decode)))
         .routes(routes!(uplinks::get_uplink))
         .routes(routes!(uplinks::approve))
         .routes(routes!(uplinks::mark_sent))
@@ -119,10 +131,11 @@ fn log_response(res: &Response, latency: Duration, span: &Span) {
 }
 
 /// The whole HTTP surface, with its layers: request tracing, a request timeout (408), the body
-/// limit, `X-Content-Type-Options: nosniff` on every response, and the 503 log.
+/// limits (small everywhere, the configured size on uploads), the security headers
+/// (`nosniff`, a Content-Security-Policy under which an API answer runs nothing), and the 503
+/// log.
 pub fn app(state: AppState) -> Router {
-    let (api, openapi) = api().split_for_parts();
-    let limit = state.config.max_body_bytes;
+    let (api, openapi) = api(state.config.max_body_bytes).split_for_parts();
     let timeout = state.config.request_timeout;
     let trace = TraceLayer::new_for_http()
         .make_span_with(request_span)
@@ -137,16 +150,13 @@ pub fn app(state: AppState) -> Router {
         )
         .fallback(|| async { ApiError::not_found("this path") })
         .layer(axum::middleware::from_fn(error::log_unavailable))
-        .layer(DefaultBodyLimit::max(limit))
+        .layer(DefaultBodyLimit::max(extract::SMALL_BODY))
         .layer(TimeoutLayer::with_status_code(
             StatusCode::REQUEST_TIMEOUT,
             timeout,
         ))
         .layer(axum::middleware::from_fn(error::timeout_problem))
-        .layer(SetResponseHeaderLayer::overriding(
-            header::X_CONTENT_TYPE_OPTIONS,
-            HeaderValue::from_static("nosniff"),
-        ))
+        .layer(axum::middleware::from_fn(limits::security_headers))
         .layer(trace)
         .with_state(state)
 }
@@ -196,7 +206,7 @@ mod tests {
     /// response and an id, and the count is the endpoints'.
     #[tokio::test]
     async fn every_documented_operation_is_routed() {
-        let (_, doc) = super::api().split_for_parts();
+        let (_, doc) = super::api(1024).split_for_parts();
         let dir = tempfile::tempdir().unwrap();
         let config = Config {
             db_path: dir.path().join("t.db").to_str().unwrap().into(),
@@ -220,6 +230,8 @@ mod tests {
             for (method, op) in [
                 (reqwest::Method::GET, &item.get),
                 (reqwest::Method::POST, &item.post),
+                (reqwest::Method::PATCH, &item.patch),
+                (reqwest::Method::DELETE, &item.delete),
             ] {
                 let Some(op) = op else { continue };
                 operations += 1;
@@ -244,7 +256,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 37, "endpoints in the route table");
+        assert_eq!(operations, 42, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

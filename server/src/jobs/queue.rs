@@ -5,13 +5,14 @@ use crate::error::{ApiError, ApiResult};
 use estimator::pipeline::{Options, Satellite, ESTIMATOR_VERSION};
 
 /// Queues a run for a pass. The TLE is the one named, or the satellite's TLE whose epoch is
-/// nearest the pass start.
+/// nearest the pass start. 429 when the user has `max_pending` runs queued or running.
 pub async fn create_run(
     tx: &mut Tx<'_>,
     pass_id: i64,
     tle_id: Option<i64>,
     options: Options,
     user_id: Option<i64>,
+    max_pending: i64,
 ) -> ApiResult<i64> {
     let pass = db::runs::pass_for_run(tx, pass_id)
         .await?
@@ -35,6 +36,16 @@ pub async fn create_run(
                 ))
             })?,
     };
+    if let Some(user) = user_id {
+        let pending = db::runs::pending_of(tx, user).await?;
+        if pending >= max_pending {
+            return Err(ApiError::too_many(
+                format!("you have {pending} runs queued or running; at most {max_pending} (MAGOPS_MAX_QUEUED_RUNS): wait for them or cancel some"),
+                30,
+            ));
+        }
+    }
+    options.validate().map_err(|e| ApiError::unprocessable(e.to_string()).field("options.attitude_starts"))?;
     let satellite: Satellite = serde_json::from_str(&pass.params).map_err(ApiError::internal)?;
     let params =
         serde_json::to_string(&RunParams { satellite, options }).map_err(ApiError::internal)?;

@@ -5,7 +5,9 @@ use crate::db::{self, audit, DbResult};
 use crate::domain::runs::RunParams;
 use estimator::pipeline;
 use sqlx::SqlitePool;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
+use std::time::Duration;
 use tokio::sync::{watch, Notify};
 
 /// The least time between two progress writes of one run.
@@ -15,8 +17,9 @@ pub const IDLE_POLL: std::time::Duration = std::time::Duration::from_secs(5);
 /// How often storing a finished run is retried on a busy database.
 const FINISH_RETRIES: u32 = 5;
 
-/// Puts back in the queue every run left `running` by a process that died.
-pub async fn requeue_interrupted(pool: &SqlitePool) -> DbResult<u64> {
+/// Puts back in the queue every run left `running` by a process that died, or gives it up
+/// after [`db::runs::MAX_ATTEMPTS`] starts. Returns (requeued, given up).
+pub async fn requeue_interrupted(pool: &SqlitePool) -> DbResult<(u64, u64)> {
     db::runs::requeue_running(pool).await
 }
 
@@ -41,52 +44,131 @@ async fn claim(pool: &SqlitePool) -> DbResult<Option<Claimed>> {
     }))
 }
 
-async fn execute(pool: &SqlitePool, c: &Claimed) -> Result<serde_json::Value, String> {
-    let telemetry = db::passes::telemetry(pool, c.pass_id)
-        .await
-        .map_err(|e| e.to_string())?
-        .ok_or_else(|| format!("pass {} does not exist", c.pass_id))?;
-    let tle = c.tle.parse().map_err(|e| e.to_string())?;
-    let params: RunParams = serde_json::from_str(&c.params).map_err(|e| e.to_string())?;
-    let (progress_tx, mut progress_rx) = tokio::sync::mpsc::unbounded_channel::<f64>();
-    let job = tokio::task::spawn_blocking(move || {
-        // Progress goes to the database at most every PROGRESS_INTERVAL: each report is a write,
-        // and a worker that wrote on every callback would crowd API writes out of the lock.
-        let mut last: Option<std::time::Instant> = None;
-        pipeline::run(
+/// How a run in hand ended.
+enum Outcome {
+    Done(Result<serde_json::Value, String>),
+    /// The service is stopping: back in the queue, for the next start.
+    Requeue,
+}
+
+/// What a worker needs besides the pool: the wall-clock limit of a run, and the shutdown
+/// (none when the queue is driven by hand, as tests do).
+#[derive(Clone)]
+pub struct Limits {
+    pub run_timeout: Duration,
+    pub shutdown: Option<watch::Receiver<bool>>,
+}
+
+impl Limits {
+    /// The default limit and no shutdown.
+    pub fn standalone() -> Self {
+        Self {
+            run_timeout: Duration::from_secs(crate::config::DEFAULT_RUN_TIMEOUT_S),
+            shutdown: None,
+        }
+    }
+
+    fn stopping(&self) -> bool {
+        self.shutdown.as_ref().is_some_and(|s| *s.borrow())
+    }
+
+    /// Resolves when the shutdown begins (never without one).
+    async fn shutdown(&mut self) {
+        match &mut self.shutdown {
+            Some(rx) => {
+                if rx.changed().await.is_err() {
+                    std::future::pending::<()>().await
+                }
+            }
+            None => std::future::pending().await,
+        }
+    }
+}
+
+/// Runs the chain on a blocking thread and watches it: every [`PROGRESS_INTERVAL`] it stores
+/// the progress and looks for a cancellation, the run's deadline, and the shutdown. A run
+/// stopped for any of them raises `stop`, which the estimator reads between its steps, and the
+/// worker stops waiting for it at once: the service never waits on a run it gave up.
+async fn execute(pool: &SqlitePool, c: &Claimed, limits: &mut Limits) -> Outcome {
+    let prepared = async {
+        let telemetry = db::passes::telemetry(pool, c.pass_id)
+            .await
+            .map_err(|e| e.to_string())?
+            .ok_or_else(|| format!("pass {} does not exist", c.pass_id))?;
+        let tle = c.tle.parse().map_err(|e| e.to_string())?;
+        let params: RunParams = serde_json::from_str(&c.params).map_err(|e| e.to_string())?;
+        Ok::<_, String>((telemetry, tle, params))
+    };
+    let (telemetry, tle, params) = match prepared.await {
+        Ok(p) => p,
+        Err(e) => return Outcome::Done(Err(e)),
+    };
+    let progress = Arc::new(AtomicU64::new(0f64.to_bits()));
+    let stop = Arc::new(AtomicBool::new(false));
+    let (p, st) = (progress.clone(), stop.clone());
+    let mut job = tokio::task::spawn_blocking(move || {
+        pipeline::run_until(
             &telemetry,
             &tle,
             &params.satellite,
             &params.options,
-            &mut |p| {
-                if last.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL) {
-                    last = Some(std::time::Instant::now());
-                    let _ = progress_tx.send(p);
-                }
-            },
+            &mut |f| p.store(f.to_bits(), Ordering::Relaxed),
+            &|| st.load(Ordering::Relaxed),
         )
     });
-    let progress_pool = pool.clone();
-    let id = c.id;
-    let reporter = tokio::spawn(async move {
-        while let Some(p) = progress_rx.recv().await {
-            let _ = db::runs::set_progress(&progress_pool, id, p).await;
+    let deadline = tokio::time::Instant::now() + limits.run_timeout;
+    let mut tick = tokio::time::interval(PROGRESS_INTERVAL);
+    let mut reported = 0.0;
+    let stopped = loop {
+        tokio::select! {
+            result = &mut job => {
+                let report = match result {
+                    Err(e) => Err(format!("the estimator crashed: {e}")),
+                    Ok(r) => r.map_err(|e| e.to_string()).and_then(|r| serde_json::to_value(&r).map_err(|e| e.to_string())),
+                };
+                return Outcome::Done(report);
+            }
+            _ = tick.tick() => {
+                let f = f64::from_bits(progress.load(Ordering::Relaxed));
+                if f > reported {
+                    reported = f;
+                    let _ = db::runs::set_progress(pool, c.id, f).await;
+                }
+                if tokio::time::Instant::now() >= deadline {
+                    break Outcome::Done(Err(format!(
+                        "stopped after the run time limit of {} s (MAGOPS_RUN_TIMEOUT_S)",
+                        limits.run_timeout.as_secs()
+                    )));
+                }
+                if let Ok(Some(by)) = db::runs::cancel_requested(pool, c.id).await {
+                    break Outcome::Done(Err(format!("cancelled by {by}")));
+                }
+            }
+            _ = limits.shutdown() => break Outcome::Requeue,
         }
-    });
-    let result = job
-        .await
-        .map_err(|e| format!("the estimator crashed: {e}"))?;
-    let _ = reporter.await;
-    let report = result.map_err(|e| e.to_string())?;
-    serde_json::to_value(&report).map_err(|e| e.to_string())
+    };
+    stop.store(true, Ordering::Relaxed);
+    stopped
 }
 
-/// Claims and completes one run; `false` when the queue was empty.
+/// Claims and completes one run with the default limits; `false` when the queue was empty.
 pub async fn run_next(pool: &SqlitePool) -> DbResult<bool> {
+    run_next_within(pool, &mut Limits::standalone()).await
+}
+
+/// Claims and completes one run within `limits`; `false` when the queue was empty.
+pub async fn run_next_within(pool: &SqlitePool, limits: &mut Limits) -> DbResult<bool> {
     let Some(c) = claim(pool).await? else {
         return Ok(false);
     };
-    let outcome = execute(pool, &c).await;
+    let outcome = match execute(pool, &c, limits).await {
+        Outcome::Done(outcome) => outcome,
+        Outcome::Requeue => {
+            tracing::info!("run {} goes back to the queue for the next start", c.id);
+            db::runs::requeue(pool, c.id).await?;
+            return Ok(true);
+        }
+    };
     // A finished reconstruction is not thrown away on a busy database: when the write lock stays
     // taken beyond the busy timeout, try again rather than leave the run `running`.
     let mut attempt = 0;
@@ -121,30 +203,30 @@ async fn finish(
     Ok(tx.commit().await?)
 }
 
-/// Starts `n` workers (none for 0). They wake on `notify` (new runs) or every few seconds, and stop when
-/// `shutdown` turns true, after finishing the run in hand.
+/// Starts `n` workers (none for 0). They wake on `notify` (new runs) or every few seconds, and
+/// stop when `limits.shutdown` turns true, putting the run in hand back in the queue.
 pub fn spawn(
     pool: SqlitePool,
     n: usize,
     notify: Arc<Notify>,
-    shutdown: watch::Receiver<bool>,
+    limits: Limits,
 ) -> Vec<tokio::task::JoinHandle<()>> {
     (0..n)
         .map(|_| {
-            let (pool, notify, mut shutdown) = (pool.clone(), notify.clone(), shutdown.clone());
+            let (pool, notify, mut limits) = (pool.clone(), notify.clone(), limits.clone());
             tokio::spawn(async move {
                 loop {
-                    if *shutdown.borrow() {
+                    if limits.stopping() {
                         break;
                     }
-                    match run_next(&pool).await {
+                    match run_next_within(&pool, &mut limits).await {
                         Ok(true) => continue,
                         Ok(false) => {}
                         Err(e) => tracing::error!("worker: {e}"),
                     }
                     tokio::select! {
                         _ = notify.notified() => {}
-                        _ = shutdown.changed() => {}
+                        _ = limits.shutdown() => {}
                         _ = tokio::time::sleep(IDLE_POLL) => {}
                     }
                 }

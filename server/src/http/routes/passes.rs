@@ -43,15 +43,18 @@ async fn first_run(
     pass_id: i64,
     parsed: &Parsed,
     user: i64,
+    max_pending: i64,
     warnings: &mut Vec<String>,
 ) -> ApiResult<Option<i64>> {
     if parsed.telemetry.samples.is_empty() {
         warnings.push("no magnetometer samples: nothing to reconstruct".to_string());
         return Ok(None);
     }
-    match jobs::create_run(tx, pass_id, None, Options::default(), Some(user)).await {
+    match jobs::create_run(tx, pass_id, None, Options::default(), Some(user), max_pending).await {
         Ok(r) => Ok(Some(r)),
-        Err(e) if e.status == StatusCode::CONFLICT => {
+        // The pass is stored either way: without a TLE, or with the user's queue full, it
+        // waits for a run queued later.
+        Err(e) if e.status == StatusCode::CONFLICT || e.status == StatusCode::TOO_MANY_REQUESTS => {
             warnings.push(e.0.detail);
             Ok(None)
         }
@@ -78,24 +81,17 @@ pub async fn upload_pass(
         .to_string();
     require_satellite(&s, id).await?;
     // Parsing is CPU work: off the async runtime.
-    let (ct, fmt, body) = (content_type.clone(), q.format.clone(), bytes.clone());
+    let (ct, fmt, body) = (content_type, q.format.clone(), bytes.clone());
     let parsed =
         tokio::task::spawn_blocking(move || ingest::parse_upload(&ct, fmt.as_deref(), &body))
             .await
             .map_err(ApiError::internal)??;
+    ingest::check_limits(&parsed, s.config.max_pass_span_s)?;
     let mut tx = db::begin_write(&s.pool).await?;
-    let pass_id = ingest::store_pass(
-        &mut tx,
-        id,
-        q.station_id,
-        user.id,
-        &content_type,
-        &bytes,
-        &parsed,
-    )
-    .await?;
+    let pass_id =
+        ingest::store_pass(&mut tx, id, q.station_id, user.id, &bytes, &parsed).await?;
     let mut warnings = Vec::new();
-    let run_id = first_run(&mut tx, pass_id, &parsed, user.id, &mut warnings).await?;
+    let run_id = first_run(&mut tx, pass_id, &parsed, user.id, s.config.max_queued_runs, &mut warnings).await?;
     tx.commit().await?;
     if run_id.is_some() {
         s.notify.notify_waiters();
@@ -276,7 +272,8 @@ pub async fn get_frames(
     Ok(Json(out))
 }
 
-/// The upload exactly as it was received.
+/// The upload exactly as it was received, as a download (`application/octet-stream`,
+/// `attachment`): never as a type the uploader chose, so that no browser renders it.
 #[utoipa::path(get, path = "/api/v1/passes/{id}/raw", params(("id" = i64, Path)), responses((status = 200, description = "the original body")))]
 pub async fn get_raw(
     State(s): State<AppState>,
@@ -286,8 +283,17 @@ pub async fn get_raw(
     let r = db::passes::upload(&s.pool, id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("pass {id}")))?;
+    let ext = match r.content_type.as_str() {
+        "text/csv" => "csv",
+        "application/json" => "json",
+        _ => "bin",
+    };
     let headers = [
-        (header::CONTENT_TYPE, r.content_type),
+        (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+        (
+            header::CONTENT_DISPOSITION,
+            format!("attachment; filename=\"pass-{id}.{ext}\""),
+        ),
         (header::ETAG, format!("\"{}\"", r.sha256)),
     ];
     Ok((headers, r.body).into_response())

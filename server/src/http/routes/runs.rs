@@ -23,7 +23,7 @@ pub struct RunIn {
     #[serde(default)]
     pub tle_id: Option<i64>,
     /// Estimator options (full_calibration, estimate_residual_dipole, estimate_inertia,
-    /// estimate_coupling, attitude_starts in 1..=72).
+    /// estimate_coupling, attitude_starts in 1..=64).
     #[serde(default)]
     #[schema(value_type = Object)]
     pub options: Option<Options>,
@@ -95,7 +95,7 @@ pub async fn create_run(
     }
     let options = input.options.unwrap_or_default();
     let mut tx = db::begin_write(&s.pool).await?;
-    let run_id = jobs::create_run(&mut tx, id, input.tle_id, options, Some(user.id)).await?;
+    let run_id = jobs::create_run(&mut tx, id, input.tle_id, options, Some(user.id), s.config.max_queued_runs).await?;
     tx.commit().await?;
     s.notify.notify_waiters();
     let mut out = run(&s, run_id).await?;
@@ -151,4 +151,29 @@ pub async fn compare_runs(
     Ok(Json(
         json!({"a": side(&a), "b": side(&b), "differences": compare(&ra, &rb)}),
     ))
+}
+
+/// Cancels a run (operator): a queued run ends `failed` ("cancelled by …") at once; a running
+/// one within a second or so, when its worker next looks. 409 for a finished run.
+#[utoipa::path(post, path = "/api/v1/runs/{id}/cancel", params(("id" = i64, Path)), responses((status = 202, body = RunOut), (status = 404, body = Problem), (status = 409, body = Problem)))]
+pub async fn cancel_run(
+    State(s): State<AppState>,
+    user: Require<Operator>,
+    Path(id): Path<i64>,
+) -> ApiResult<Response> {
+    let mut tx = db::begin_write(&s.pool).await?;
+    let reason = format!("cancelled by {}", user.name);
+    let status = db::runs::cancel(&mut tx, id, user.id, &reason)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("run {id}")))?;
+    if !matches!(status, RunStatus::Queued | RunStatus::Running) {
+        return Err(ApiError::conflict(format!(
+            "run {id} is {status}: only a queued or running run can be cancelled"
+        )));
+    }
+    db::audit(&mut tx, Some(user.id), "run.cancel", &format!("run/{id}"), Some(status.as_str())).await?;
+    tx.commit().await?;
+    let mut out = run(&s, id).await?;
+    out.result = None;
+    Ok((StatusCode::ACCEPTED, Json(out)).into_response())
 }

@@ -4,6 +4,7 @@ use crate::domain::roles::Permissions;
 use crate::domain::uplinks::DownloadFormat;
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{session_cookie, Caller, JsonBody, SESSION_COOKIE};
+use crate::http::limits::ClientAddr;
 use crate::http::AppState;
 use crate::plots::PlotName;
 use axum::extract::State;
@@ -23,19 +24,24 @@ pub struct LoginIn {
     pub token: String,
 }
 
-/// Exchanges a token for an HttpOnly, SameSite=Strict session cookie (the dashboard's login).
-#[utoipa::path(post, path = "/api/v1/login", security(()), request_body = LoginIn, responses((status = 200, body = User), (status = 401, body = Problem)))]
+/// Exchanges a token for an HttpOnly, SameSite=Strict session cookie (the dashboard's login);
+/// the session ends with the token. Failed attempts are throttled per client (429).
+#[utoipa::path(post, path = "/api/v1/login", security(()), request_body = LoginIn, responses((status = 200, body = User), (status = 401, body = Problem), (status = 429, body = Problem)))]
 pub async fn login(
     State(s): State<AppState>,
+    client: ClientAddr,
     JsonBody(input): JsonBody<LoginIn>,
 ) -> ApiResult<Response> {
-    let user = db::user_by_token(&s.pool, input.token.trim())
-        .await?
-        .ok_or_else(|| ApiError::unauthorized("the token is not valid"))?;
+    s.logins.check(client.0)?;
+    let Some(auth) = db::users::by_token(&s.pool, input.token.trim()).await? else {
+        s.logins.failed(client.0);
+        return Err(ApiError::unauthorized(
+            "the token is not valid (unknown, revoked or expired, or its user is disabled)",
+        ));
+    };
     let lifetime = chrono::Duration::hours(SESSION_HOURS);
-    let cookie = db::create_session(&s.pool, &user, lifetime)
-        .await
-        .map_err(ApiError::internal)?;
+    let cookie = db::create_session(&s.pool, &auth, lifetime).await?;
+    let user = auth.user;
     let max_age = lifetime.num_seconds();
     let set =
         format!("{SESSION_COOKIE}={cookie}; HttpOnly; SameSite=Strict; Path=/; Max-Age={max_age}");

@@ -19,7 +19,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use utoipa::{IntoParams, ToSchema};
 
-/// An uplink: state, decoded fields, and the bytes (package, AX.25 with FCS, KISS).
+/// An uplink: state and decoded fields. Never its bytes: transmit-ready bytes leave only by
+/// `/download`, for an approved, unexpired package, to an operator, audited.
 #[derive(Serialize, ToSchema)]
 pub struct UplinkOut {
     pub id: i64,
@@ -32,9 +33,8 @@ pub struct UplinkOut {
     pub fields: Value,
     /// The fields as encoded.
     pub encoded: Fields,
-    pub hex: String,
-    pub ax25_hex: String,
-    pub kiss_hex: String,
+    /// Whether `/download` gives its bytes now (approved and not past `valid_until`).
+    pub downloadable: bool,
     pub source: String,
     pub destination: String,
     #[schema(value_type = Object)]
@@ -63,7 +63,7 @@ impl TryFrom<UplinkRow> for UplinkOut {
     type Error = ApiError;
     fn try_from(r: UplinkRow) -> ApiResult<Self> {
         let fields = Fields::decode(&r.package).map_err(ApiError::internal)?;
-        let frame = frame_of(&r);
+        let downloadable = r.state.downloadable() && !expired(&fields);
         Ok(Self {
             id: r.id,
             satellite_id: r.satellite_id,
@@ -72,9 +72,7 @@ impl TryFrom<UplinkRow> for UplinkOut {
             state: r.state,
             fields: physical(&fields),
             encoded: fields,
-            hex: hex::encode_upper(&r.package),
-            ax25_hex: hex::encode_upper(ax25::with_fcs(&frame)),
-            kiss_hex: hex::encode_upper(kiss::wrap(&frame)),
+            downloadable,
             source: r.station_call,
             destination: r.satellite_call,
             design: r.design.and_then(|d| serde_json::from_str(&d).ok()),
@@ -88,6 +86,11 @@ impl TryFrom<UplinkRow> for UplinkOut {
             cancelled_at: r.cancelled_at,
         })
     }
+}
+
+/// Whether a package is past its `valid_until`.
+fn expired(f: &Fields) -> bool {
+    i64::from(f.valid_until_unix_s) < chrono::Utc::now().timestamp()
 }
 
 async fn uplink(s: &AppState, id: i64) -> ApiResult<UplinkOut> {
@@ -117,7 +120,7 @@ pub async fn create_uplink(
     ))
 }
 
-/// One uplink: state, decoded fields, and the bytes (package, AX.25 with FCS, KISS).
+/// One uplink: state and decoded fields (its bytes only by `/download`).
 #[utoipa::path(get, path = "/api/v1/uplinks/{id}", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 404, body = Problem)))]
 pub async fn get_uplink(
     State(s): State<AppState>,
@@ -200,7 +203,8 @@ fn download_bytes(r: &UplinkRow, format: DownloadFormat) -> Vec<u8> {
     }
 }
 
-/// Downloads an approved or sent uplink's bytes (operator); recorded in the audit log.
+/// Downloads an approved, unexpired uplink's bytes (operator); every download is in the audit
+/// log. Drafts, sent, cancelled and expired packages give 409.
 #[utoipa::path(get, path = "/api/v1/uplinks/{id}/download", params(("id" = i64, Path), DownloadQuery), responses((status = 200, description = "bytes"), (status = 409, body = Problem)))]
 pub async fn download(
     State(s): State<AppState>,
@@ -215,6 +219,15 @@ pub async fn download(
         return Err(ApiError::conflict(format!(
             "uplink {id} is {}: only an approved package can be downloaded for sending",
             r.state
+        )));
+    }
+    let fields = Fields::decode(&r.package).map_err(ApiError::internal)?;
+    if expired(&fields) {
+        return Err(ApiError::conflict(format!(
+            "uplink {id} expired at {} (valid_until): build a new package",
+            chrono::DateTime::from_timestamp(fields.valid_until_unix_s.into(), 0)
+                .map(|t| estimator::time::format_utc(&t))
+                .unwrap_or_default()
         )));
     }
     let format = DownloadFormat::parse(q.format.as_deref())?;

@@ -1,16 +1,24 @@
-//! Users and their tokens (admin).
+//! Users (admin), enrolment (the user itself), and tokens (their owner or an admin). An admin
+//! creates a user and gets a one-time enrolment code for it, never a token: only the user, by
+//! spending the code, ever holds its token, so an admin cannot act as anyone else.
 use super::created;
-use crate::db::{self, users::UserRow, Role, User};
+use crate::config::ENROLMENT_HOURS;
+use crate::db::{
+    self,
+    users::{TokenRow, UserRow},
+    DbError, Role, User,
+};
 use crate::error::{ApiError, ApiResult, Problem};
-use crate::http::extract::{Admin, JsonBody, Require};
+use crate::http::extract::{Admin, Caller, JsonBody, Require};
 use crate::http::AppState;
-use axum::extract::State;
-use axum::response::Response;
+use axum::extract::{Path, State};
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-/// Longest user name [characters].
+/// Longest user name or token label [characters].
 const NAME_MAX: usize = 64;
 
 #[derive(Deserialize, ToSchema)]
@@ -20,30 +28,53 @@ pub struct UserIn {
     pub role: Role,
 }
 
-/// A new token, shown only once.
+/// A new user and the one-time code it enrols with (shown only in this answer).
 #[derive(Serialize, ToSchema)]
-pub struct TokenOut {
+pub struct EnrolmentOut {
     pub user: User,
-    pub token: String,
+    /// Give this to the user: `POST /api/v1/enrol` exchanges it, once, for the user's token.
+    pub enrolment_code: String,
+    pub expires_at: String,
 }
 
-/// Creates a user (or changes its role) and issues a token, shown only in this answer (admin).
-#[utoipa::path(post, path = "/api/v1/users", request_body = UserIn, responses((status = 201, body = TokenOut), (status = 403, body = Problem)))]
+fn checked_name(name: &str, field: &str) -> ApiResult<String> {
+    let name = name.trim();
+    if name.is_empty() || name.chars().count() > NAME_MAX || name.chars().any(char::is_control) {
+        return Err(ApiError::unprocessable(format!(
+            "`{field}` must be 1–{NAME_MAX} printable characters"
+        ))
+        .field(field));
+    }
+    Ok(name.to_string())
+}
+
+/// Creates a new user and a one-time enrolment code for it (admin). An existing name is a 409:
+/// nobody gets a token for a user who exists.
+#[utoipa::path(post, path = "/api/v1/users", request_body = UserIn, responses((status = 201, body = EnrolmentOut), (status = 403, body = Problem), (status = 409, body = Problem)))]
 pub async fn create_user(
     State(s): State<AppState>,
-    _admin: Require<Admin>,
+    admin: Require<Admin>,
     JsonBody(input): JsonBody<UserIn>,
 ) -> ApiResult<Response> {
-    let name = input.name.trim();
-    if name.is_empty() || name.len() > NAME_MAX {
-        return Err(ApiError::unprocessable("`name` must be 1–64 characters").field("name"));
-    }
-    let (user, token) = db::create_token(&s.pool, name, input.role)
-        .await
-        .map_err(ApiError::internal)?;
+    let name = checked_name(&input.name, "name")?;
+    let (user, enrolment_code, expires_at) =
+        match db::users::create_user(&s.pool, admin.id, &name, input.role, ENROLMENT_HOURS).await
+        {
+            Err(DbError::Duplicate(_)) => {
+                return Err(ApiError::conflict(format!(
+                    "user `{name}` exists; its tokens are its own (it enrols or asks for revocation)"
+                ))
+                .field("name"))
+            }
+            other => other?,
+        };
     Ok(created(
         format!("/api/v1/users/{}", user.id),
-        TokenOut { user, token },
+        EnrolmentOut {
+            user,
+            enrolment_code,
+            expires_at,
+        },
     ))
 }
 
@@ -54,4 +85,109 @@ pub async fn list_users(
     _admin: Require<Admin>,
 ) -> ApiResult<Json<Vec<UserRow>>> {
     Ok(Json(db::users::list(&s.pool).await?))
+}
+
+#[derive(Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct EnrolIn {
+    /// The one-time code the admin gave.
+    pub code: String,
+    /// A name for the token (e.g. the machine it lives on).
+    pub label: Option<String>,
+}
+
+/// The caller's new token, shown only once.
+#[derive(Serialize, ToSchema)]
+pub struct TokenOut {
+    pub user: User,
+    pub token: String,
+}
+
+/// Exchanges a one-time enrolment code for the user's own token (no authentication; the code
+/// is spent; throttled like `/login`).
+#[utoipa::path(post, path = "/api/v1/enrol", security(()), request_body = EnrolIn, responses((status = 201, body = TokenOut), (status = 401, body = Problem), (status = 429, body = Problem)))]
+pub async fn enrol(
+    State(s): State<AppState>,
+    client: crate::http::limits::ClientAddr,
+    JsonBody(input): JsonBody<EnrolIn>,
+) -> ApiResult<Response> {
+    s.logins.check(client.0)?;
+    let label = input
+        .label
+        .as_deref()
+        .map(|l| checked_name(l, "label"))
+        .transpose()?;
+    let Some((user, token)) =
+        db::users::enrol(&s.pool, input.code.trim(), label.as_deref(), s.config.token_days).await?
+    else {
+        s.logins.failed(client.0);
+        return Err(ApiError::unauthorized(
+            "the enrolment code is not valid (spent, expired or unknown)",
+        ));
+    };
+    Ok(created(
+        format!("/api/v1/users/{}/tokens", user.id),
+        TokenOut { user, token },
+    ))
+}
+
+/// Refuses unless the caller is the user `id` or an admin.
+fn self_or_admin(caller: &Caller, id: i64) -> ApiResult<()> {
+    if caller.0.id == id || caller.0.role >= Role::Admin {
+        Ok(())
+    } else {
+        Err(ApiError::forbidden(format!(
+            "only user {id} or an admin may see or revoke its tokens"
+        )))
+    }
+}
+
+/// A user's tokens, newest first, without their secrets (the user itself or an admin).
+#[utoipa::path(get, path = "/api/v1/users/{id}/tokens", params(("id" = i64, Path)), responses((status = 200, body = [TokenRow]), (status = 403, body = Problem)))]
+pub async fn list_tokens(
+    State(s): State<AppState>,
+    caller: Caller,
+    Path(id): Path<i64>,
+) -> ApiResult<Json<Vec<TokenRow>>> {
+    self_or_admin(&caller, id)?;
+    Ok(Json(db::users::tokens_of(&s.pool, id).await?))
+}
+
+/// Revokes a token (its owner or an admin): it gives 401 from now on, and its sessions end.
+#[utoipa::path(delete, path = "/api/v1/tokens/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 403, body = Problem), (status = 404, body = Problem)))]
+pub async fn revoke_token(
+    State(s): State<AppState>,
+    caller: Caller,
+    Path(id): Path<i64>,
+) -> ApiResult<Response> {
+    let owner = db::users::token_owner(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("token {id}")))?;
+    self_or_admin(&caller, owner)?;
+    db::users::revoke_token(&s.pool, caller.0.id, id).await?;
+    Ok(StatusCode::NO_CONTENT.into_response())
+}
+
+#[derive(Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct UserPatch {
+    /// `true` disables the user (its tokens and sessions give 401); `false` enables it again.
+    pub disabled: bool,
+}
+
+/// Disables or enables a user (admin; not oneself, so that an admin cannot lock everyone out).
+#[utoipa::path(patch, path = "/api/v1/users/{id}", params(("id" = i64, Path)), request_body = UserPatch, responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)))]
+pub async fn patch_user(
+    State(s): State<AppState>,
+    admin: Require<Admin>,
+    Path(id): Path<i64>,
+    JsonBody(input): JsonBody<UserPatch>,
+) -> ApiResult<Response> {
+    if id == admin.id && input.disabled {
+        return Err(ApiError::conflict("an admin cannot disable itself").field("disabled"));
+    }
+    if !db::users::set_disabled(&s.pool, admin.id, id, input.disabled).await? {
+        return Err(ApiError::not_found(&format!("user {id}")));
+    }
+    Ok(StatusCode::NO_CONTENT.into_response())
 }

@@ -1,0 +1,192 @@
+//! Limits that hold whatever a client sends: the client's address, login throttling, the
+//! same-origin rule for cookie-authenticated writes (CSRF), and the security headers.
+use crate::error::ApiError;
+use axum::extract::{ConnectInfo, FromRequestParts, Request};
+use axum::http::request::Parts;
+use axum::http::{header, HeaderMap, HeaderValue, Method};
+use axum::middleware::Next;
+use axum::response::Response;
+use std::collections::HashMap;
+use std::net::{IpAddr, Ipv4Addr, SocketAddr};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// Failed logins (or enrolments) one client may make per window before it is refused 429.
+pub const LOGIN_FAILURES_PER_WINDOW: u32 = 5;
+/// The login throttle's window.
+pub const LOGIN_WINDOW: Duration = Duration::from_secs(60);
+/// Most clients the throttle remembers; past it, expired entries go first, then all.
+const THROTTLE_CLIENTS_MAX: usize = 10_000;
+
+/// The API's Content-Security-Policy: an answer of the API is data, never a page: nothing in
+/// it may run, load or be framed.
+pub const API_CSP: &str = "default-src 'none'; frame-ancestors 'none'; sandbox";
+/// The dashboard's: its own script, style and pictures only, no inline script, never framed.
+pub const DASHBOARD_CSP: &str = "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; connect-src 'self'; form-action 'self'; base-uri 'none'; frame-ancestors 'none'";
+
+/// The client's IP address (the TCP peer; `0.0.0.0` when the service runs without one, as in
+/// router-level tests).
+pub struct ClientAddr(pub IpAddr);
+
+impl<S: Send + Sync> FromRequestParts<S> for ClientAddr {
+    type Rejection = std::convert::Infallible;
+    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, Self::Rejection> {
+        let ip = parts
+            .extensions
+            .get::<ConnectInfo<SocketAddr>>()
+            .map_or(IpAddr::V4(Ipv4Addr::UNSPECIFIED), |c| c.0.ip());
+        Ok(ClientAddr(ip))
+    }
+}
+
+/// Failed attempts per client in a fixed window.
+#[derive(Default)]
+pub struct Throttle {
+    clients: Mutex<HashMap<IpAddr, (Instant, u32)>>,
+}
+
+impl Throttle {
+    /// 429 with `Retry-After` when `ip` failed [`LOGIN_FAILURES_PER_WINDOW`] times in the
+    /// current window.
+    pub fn check(&self, ip: IpAddr) -> Result<(), ApiError> {
+        let clients = self.clients.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((start, n)) = clients.get(&ip) {
+            let elapsed = start.elapsed();
+            if elapsed < LOGIN_WINDOW && *n >= LOGIN_FAILURES_PER_WINDOW {
+                let wait = (LOGIN_WINDOW - elapsed).as_secs() + 1;
+                return Err(ApiError::too_many(
+                    format!(
+                        "{n} failed attempts from {ip} within {} s; retry in {wait} s",
+                        LOGIN_WINDOW.as_secs()
+                    ),
+                    wait,
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Counts a failed attempt of `ip`.
+    pub fn failed(&self, ip: IpAddr) {
+        let mut clients = self.clients.lock().unwrap_or_else(|e| e.into_inner());
+        if clients.len() >= THROTTLE_CLIENTS_MAX {
+            clients.retain(|_, (start, _)| start.elapsed() < LOGIN_WINDOW);
+            if clients.len() >= THROTTLE_CLIENTS_MAX {
+                clients.clear();
+            }
+        }
+        let entry = clients.entry(ip).or_insert((Instant::now(), 0));
+        if entry.0.elapsed() >= LOGIN_WINDOW {
+            *entry = (Instant::now(), 0);
+        }
+        entry.1 += 1;
+    }
+}
+
+/// Whether the method changes something (and so needs CSRF protection).
+pub fn is_unsafe(method: &Method) -> bool {
+    !matches!(*method, Method::GET | Method::HEAD | Method::OPTIONS)
+}
+
+/// The same-origin rule for a cookie-authenticated write: the browser's `Origin` must be this
+/// service's own (scheme-less comparison of host and port with `Host`), or `Sec-Fetch-Site`
+/// must say `same-origin`. A bearer token is not sent by browsers on their own, so bearer
+/// requests are not subject to it.
+pub fn check_same_origin(method: &Method, headers: &HeaderMap) -> Result<(), ApiError> {
+    if !is_unsafe(method) {
+        return Ok(());
+    }
+    let text = |name: header::HeaderName| headers.get(name).and_then(|v| v.to_str().ok());
+    if text(header::HeaderName::from_static("sec-fetch-site")) == Some("same-origin") {
+        return Ok(());
+    }
+    let host = text(header::HOST).unwrap_or("");
+    match text(header::ORIGIN) {
+        Some(origin) => {
+            let authority = origin
+                .strip_prefix("http://")
+                .or_else(|| origin.strip_prefix("https://"))
+                .unwrap_or("");
+            if !host.is_empty() && authority.eq_ignore_ascii_case(host) {
+                Ok(())
+            } else {
+                Err(ApiError::forbidden(format!(
+                    "a cookie-authenticated {method} must come from this service's own pages: Origin `{origin}` is not `{host}`"
+                )))
+            }
+        }
+        None => Err(ApiError::forbidden(format!(
+            "a cookie-authenticated {method} needs an Origin header (or Sec-Fetch-Site: same-origin); scripts use `Authorization: Bearer TOKEN`"
+        ))),
+    }
+}
+
+/// Sets the Content-Security-Policy: the dashboard's on its own pages, the API's (nothing may
+/// run) on everything else, so that an answer opened as a page runs nothing. Also `nosniff`
+/// and no referrer.
+pub async fn security_headers(request: Request, next: Next) -> Response {
+    let path = request.uri().path();
+    let csp = if matches!(path, "/" | "/app.js" | "/style.css") {
+        DASHBOARD_CSP
+    } else if path.starts_with("/api/v1/docs") {
+        // Swagger UI runs its own bundled script and style inline.
+        "default-src 'self'; script-src 'self' 'unsafe-inline'; style-src 'self' 'unsafe-inline'; img-src 'self' data:; frame-ancestors 'none'"
+    } else {
+        API_CSP
+    };
+    let mut response = next.run(request).await;
+    let headers = response.headers_mut();
+    headers.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static(csp));
+    headers.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    headers.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
+    headers.insert(
+        header::REFERRER_POLICY,
+        HeaderValue::from_static("no-referrer"),
+    );
+    response
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn same_origin_rule() {
+        let h = |pairs: &[(&str, &str)]| {
+            let mut m = HeaderMap::new();
+            for (k, v) in pairs {
+                m.insert(
+                    header::HeaderName::from_bytes(k.as_bytes()).unwrap(),
+                    v.parse().unwrap(),
+                );
+            }
+            m
+        };
+        let post = Method::POST;
+        let host = ("host", "127.0.0.1:8080");
+        assert!(check_same_origin(&post, &h(&[host, ("origin", "http://127.0.0.1:8080")])).is_ok());
+        assert!(check_same_origin(&post, &h(&[host, ("origin", "http://127.0.0.1:3000")])).is_err());
+        assert!(check_same_origin(&post, &h(&[host, ("origin", "null")])).is_err());
+        assert!(check_same_origin(&post, &h(&[host])).is_err());
+        assert!(check_same_origin(&post, &h(&[host, ("sec-fetch-site", "same-origin")])).is_ok());
+        assert!(check_same_origin(&post, &h(&[host, ("sec-fetch-site", "cross-site")])).is_err());
+        assert!(check_same_origin(&Method::GET, &h(&[host])).is_ok());
+    }
+
+    #[test]
+    fn throttle_refuses_after_the_failures_and_forgets_other_clients() {
+        let t = Throttle::default();
+        let (a, b) = ("10.0.0.1".parse().unwrap(), "10.0.0.2".parse().unwrap());
+        for _ in 0..LOGIN_FAILURES_PER_WINDOW {
+            assert!(t.check(a).is_ok());
+            t.failed(a);
+        }
+        let e = t.check(a).unwrap_err();
+        assert_eq!(e.status.as_u16(), 429);
+        assert!(e.retry_after_s.unwrap() <= LOGIN_WINDOW.as_secs() + 1);
+        assert!(t.check(b).is_ok());
+    }
+}
