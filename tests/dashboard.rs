@@ -367,6 +367,66 @@ async fn browser_walkthrough_in_chromium() {
     }
     let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
     assert_eq!(errors, json!([]), "console errors");
+
+    // A stored script, opened by a logged-in approver, runs nothing. The operator uploads a
+    // CSV under a content type that smuggles text/html, with a script in an extra column that
+    // would approve the operator's own draft with the approver's session.
+    let sat = 1;
+    let draft: Value = c
+        .post(s.url(&format!("/api/v1/satellites/{sat}/uplinks")))
+        .bearer_auth(&oleg)
+        .json(&json!({"run_id": 1, "k_omega": 2e4, "k_a": 10.0}))
+        .json_value()
+        .await;
+    let draft_id = draft["id"].as_i64().expect("a draft");
+    let script = format!("<script>document.title='pwned';fetch('/api/v1/uplinks/{draft_id}/approve',{{method:'POST'}})</script>");
+    let (_, sim) = simulated(120.0);
+    let csv = sim.telemetry.to_csv();
+    let mut lines = csv.lines();
+    let mut hostile = format!("{},note\n", lines.next().unwrap());
+    for l in lines {
+        hostile.push_str(&format!("{l},{script}\n"));
+    }
+    let up = c
+        .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
+        .bearer_auth(&oleg)
+        .header("content-type", "text/csv;x=1, text/html")
+        .body(hostile)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(up.status(), 201);
+    let pass = up.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    let raw = c
+        .get(s.url(&format!("/api/v1/passes/{pass}/raw")))
+        .bearer_auth(&boris)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(raw.headers()["content-type"], "application/octet-stream");
+    assert!(raw.headers()["content-disposition"]
+        .to_str()
+        .unwrap()
+        .starts_with("attachment"));
+    assert!(raw.headers()["content-security-policy"]
+        .to_str()
+        .unwrap()
+        .contains("default-src 'none'"));
+    b.goto(&format!("{base}/#/")).await.unwrap();
+    wait_for(&b, "#logout", 20).await;
+    let _ = b.goto(&format!("{base}/api/v1/passes/{pass}/raw")).await;
+    // Whatever the browser did with it (a download), for three seconds nothing runs.
+    let watch_until = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < watch_until {
+        let title = b.title().await.unwrap_or_default();
+        assert_ne!(title, "pwned", "the uploaded script ran");
+        let state = get_json(&c, &s, &admin, &format!("/api/v1/uplinks/{draft_id}")).await;
+        assert_eq!(
+            state["state"], "draft",
+            "the uploaded script approved the draft"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
     b.close().await.unwrap();
     let _ = driver.kill();
     let _ = driver.wait();

@@ -14,7 +14,10 @@ async fn concurrent_reruns_while_reconstructing_are_all_accepted() {
     let db = dir.path().join("r.db");
     let admin = token(&db, "admin", "admin");
     let oleg = token(&db, "oleg", "operator");
-    let mut s = Server::start(&db, &["--no-demo", "--workers", "2", "--max-queued-runs", "100"]);
+    let mut s = Server::start(
+        &db,
+        &["--no-demo", "--workers", "2", "--max-queued-runs", "100"],
+    );
     let c = client();
     let sat = c
         .post(s.url("/api/v1/satellites/presets/siriussat-1"))

@@ -417,7 +417,13 @@ pub fn run_until(
     progress: &mut dyn FnMut(f64),
     stop: &dyn Fn() -> bool,
 ) -> Result<Report> {
-    let check = |stage: &'static str| if stop() { Err(Error::Stopped { stage }) } else { Ok(()) };
+    let check = |stage: &'static str| {
+        if stop() {
+            Err(Error::Stopped { stage })
+        } else {
+            Ok(())
+        }
+    };
     satellite.validate()?;
     options.validate()?;
     let pass = Pass::new(telemetry, tle)?;

@@ -441,13 +441,17 @@ pub fn serve(a: ServeArgs) -> Result<()> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
-    rt.block_on(async move {
+    let served = rt.block_on(async move {
         let listener = tokio::net::TcpListener::bind(&a.addr)
             .await
             .with_context(|| format!("binding {}", a.addr))?;
         println!("MagOps on http://{}", listener.local_addr()?);
         crate::run(config, listener, crate::startup::shutdown_signal()).await
-    })
+    });
+    // A run given up at shutdown may still be computing on a blocking thread: its run is back
+    // in the queue, so the process does not wait for it.
+    rt.shutdown_timeout(std::time::Duration::from_secs(1));
+    served
 }
 
 /// A plain HTTP/1.0 GET of /healthz, so that the container image needs no curl.

@@ -45,16 +45,16 @@ pub async fn seed(pool: &SqlitePool, token_days: u32) -> anyhow::Result<Option<S
     // As seeded before: the demo station is not in the audit log.
     let station = db::stations::insert(&mut tx, &station).await?;
     let (user, body) = (admin.id, csv.as_bytes());
-    let pass = ingest::store_pass(
+    let pass = ingest::store_pass(&mut tx, sat_id, Some(station), user, body, &parsed).await?;
+    jobs::create_run(
         &mut tx,
-        sat_id,
-        Some(station),
-        user,
-        body,
-        &parsed,
+        pass,
+        None,
+        Options::default(),
+        Some(admin.id),
+        i64::MAX,
     )
     .await?;
-    jobs::create_run(&mut tx, pass, None, Options::default(), Some(admin.id), i64::MAX).await?;
     tx.commit().await?;
     Ok(Some(token))
 }

@@ -478,11 +478,27 @@ async fn load_in(a: &LoadArgs, dir: &std::path::Path) -> Result<()> {
     let db = dir.join("load.db");
     let db_str = db.to_str().context("temp path is not UTF-8")?.to_string();
     let pool = crate::db::open(&db_str).await?;
-    let (_, admin) = crate::db::create_token(&pool, "load-admin", crate::db::Role::Admin, crate::config::DEFAULT_TOKEN_DAYS).await?;
-    let (_, operator) =
-        crate::db::create_token(&pool, "load-operator", crate::db::Role::Operator, crate::config::DEFAULT_TOKEN_DAYS).await?;
-    let (_, approver) =
-        crate::db::create_token(&pool, "load-approver", crate::db::Role::Approver, crate::config::DEFAULT_TOKEN_DAYS).await?;
+    let (_, admin) = crate::db::create_token(
+        &pool,
+        "load-admin",
+        crate::db::Role::Admin,
+        crate::config::DEFAULT_TOKEN_DAYS,
+    )
+    .await?;
+    let (_, operator) = crate::db::create_token(
+        &pool,
+        "load-operator",
+        crate::db::Role::Operator,
+        crate::config::DEFAULT_TOKEN_DAYS,
+    )
+    .await?;
+    let (_, approver) = crate::db::create_token(
+        &pool,
+        "load-approver",
+        crate::db::Role::Approver,
+        crate::config::DEFAULT_TOKEN_DAYS,
+    )
+    .await?;
     pool.close().await;
     let service = Service::start(&db, a.workers)?;
     let http = reqwest::Client::builder()

@@ -58,8 +58,8 @@ pub async fn run(
         listener,
         app(state).into_make_service_with_connect_info::<SocketAddr>(),
     )
-        .with_graceful_shutdown(shutdown)
-        .await?;
+    .with_graceful_shutdown(shutdown)
+    .await?;
     // The workers put the runs in hand back in the queue and stop at once; a worker still
     // storing a result gets a few seconds.
     let _ = stop_tx.send(true);
@@ -70,7 +70,10 @@ pub async fn run(
     })
     .await;
     if joined.is_err() {
-        tracing::warn!("workers did not stop within {} s; their runs are requeued at the next start", WORKER_STOP.as_secs());
+        tracing::warn!(
+            "workers did not stop within {} s; their runs are requeued at the next start",
+            WORKER_STOP.as_secs()
+        );
     }
     pool.close().await;
     Ok(())

@@ -101,12 +101,13 @@ pub async fn requeue_running(pool: &SqlitePool) -> DbResult<(u64, u64)> {
         .execute(&mut *tx)
         .await?
         .rows_affected();
-    let requeued = sqlx::query("UPDATE runs SET status = ?, progress = 0, started_at = NULL WHERE status = ?")
-        .bind(RunStatus::Queued)
-        .bind(RunStatus::Running)
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
+    let requeued =
+        sqlx::query("UPDATE runs SET status = ?, progress = 0, started_at = NULL WHERE status = ?")
+            .bind(RunStatus::Queued)
+            .bind(RunStatus::Running)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
     tx.commit().await?;
     Ok((requeued, given_up))
 }
@@ -136,7 +137,12 @@ pub async fn pending_of(tx: &mut Tx<'_>, user_id: i64) -> DbResult<i64> {
 
 /// Cancels a run on behalf of `user_id`: a queued run ends `failed` at once; a running one is
 /// marked, and its worker stops it. The status it had, `None` if there is no such run.
-pub async fn cancel(tx: &mut Tx<'_>, id: i64, user_id: i64, reason: &str) -> DbResult<Option<RunStatus>> {
+pub async fn cancel(
+    tx: &mut Tx<'_>,
+    id: i64,
+    user_id: i64,
+    reason: &str,
+) -> DbResult<Option<RunStatus>> {
     let status: Option<RunStatus> = sqlx::query_scalar("SELECT status FROM runs WHERE id = ?")
         .bind(id)
         .fetch_optional(&mut **tx)
@@ -166,11 +172,13 @@ pub async fn cancel(tx: &mut Tx<'_>, id: i64, user_id: i64, reason: &str) -> DbR
 
 /// Who asked for a running run to be cancelled, with their name.
 pub async fn cancel_requested(pool: &SqlitePool, id: i64) -> DbResult<Option<String>> {
-    sqlx::query_scalar("SELECT u.name FROM runs r JOIN users u ON u.id = r.cancel_requested_by WHERE r.id = ?")
-        .bind(id)
-        .fetch_optional(pool)
-        .await
-        .map_err(Into::into)
+    sqlx::query_scalar(
+        "SELECT u.name FROM runs r JOIN users u ON u.id = r.cancel_requested_by WHERE r.id = ?",
+    )
+    .bind(id)
+    .fetch_optional(pool)
+    .await
+    .map_err(Into::into)
 }
 
 /// A claimed run.

@@ -56,14 +56,16 @@ async fn issue_token(
     days: u32,
 ) -> DbResult<String> {
     let token = new_secret("mgo_")?;
-    sqlx::query("INSERT INTO tokens (user_id, hash, created_at, expires_at, label) VALUES (?, ?, ?, ?, ?)")
-        .bind(user_id)
-        .bind(hash_secret(&token))
-        .bind(now())
-        .bind(in_days(days))
-        .bind(label)
-        .execute(&mut **tx)
-        .await?;
+    sqlx::query(
+        "INSERT INTO tokens (user_id, hash, created_at, expires_at, label) VALUES (?, ?, ?, ?, ?)",
+    )
+    .bind(user_id)
+    .bind(hash_secret(&token))
+    .bind(now())
+    .bind(in_days(days))
+    .bind(label)
+    .execute(&mut **tx)
+    .await?;
     Ok(token)
 }
 
@@ -86,7 +88,14 @@ pub async fn create_token(
     .fetch_one(&mut *tx)
     .await?;
     let token = issue_token(&mut tx, id, Some("command line"), days).await?;
-    audit(&mut tx, Some(id), "token.create", &format!("user/{id}"), None).await?;
+    audit(
+        &mut tx,
+        Some(id),
+        "token.create",
+        &format!("user/{id}"),
+        None,
+    )
+    .await?;
     tx.commit().await?;
     let user = User {
         id,
@@ -106,13 +115,15 @@ pub async fn create_user(
     hours: u32,
 ) -> DbResult<(User, String, String)> {
     let mut tx = begin_write(pool).await?;
-    let id: i64 = sqlx::query_scalar("INSERT INTO users (name, role, created_at, created_by) VALUES (?, ?, ?, ?) RETURNING id")
-        .bind(name)
-        .bind(role)
-        .bind(now())
-        .bind(by)
-        .fetch_one(&mut *tx)
-        .await?;
+    let id: i64 = sqlx::query_scalar(
+        "INSERT INTO users (name, role, created_at, created_by) VALUES (?, ?, ?, ?) RETURNING id",
+    )
+    .bind(name)
+    .bind(role)
+    .bind(now())
+    .bind(by)
+    .fetch_one(&mut *tx)
+    .await?;
     let code = new_secret("mge_")?;
     let expires =
         estimator::time::format_utc(&(chrono::Utc::now() + chrono::Duration::hours(hours.into())));
@@ -125,7 +136,14 @@ pub async fn create_user(
         .execute(&mut *tx)
         .await?;
     let detail = format!("{name} as {}", role.as_str());
-    audit(&mut tx, Some(by), "user.create", &format!("user/{id}"), Some(&detail)).await?;
+    audit(
+        &mut tx,
+        Some(by),
+        "user.create",
+        &format!("user/{id}"),
+        Some(&detail),
+    )
+    .await?;
     tx.commit().await?;
     let user = User {
         id,
@@ -153,7 +171,14 @@ pub async fn enrol(
         return Ok(None);
     };
     let token = issue_token(&mut tx, user.id, label, days).await?;
-    audit(&mut tx, Some(user.id), "token.enrol", &format!("user/{}", user.id), None).await?;
+    audit(
+        &mut tx,
+        Some(user.id),
+        "token.enrol",
+        &format!("user/{}", user.id),
+        None,
+    )
+    .await?;
     tx.commit().await?;
     Ok(Some((user, token)))
 }
@@ -189,8 +214,7 @@ pub async fn create_session(
     auth: &Authenticated,
     lifetime: chrono::Duration,
 ) -> DbResult<String> {
-    let secret =
-        new_secret("mgs_")?;
+    let secret = new_secret("mgs_")?;
     let expires = estimator::time::format_utc(&(chrono::Utc::now() + lifetime));
     sqlx::query("INSERT INTO sessions (hash, user_id, created_at, expires_at, token_id) VALUES (?, ?, ?, ?, ?)")
         .bind(hash_secret(&secret))
@@ -260,13 +284,25 @@ pub async fn revoke_token(pool: &SqlitePool, by: i64, token_id: i64) -> DbResult
         .bind(token_id)
         .execute(&mut *tx)
         .await?;
-    audit(&mut tx, Some(by), "token.revoke", &format!("token/{token_id}"), None).await?;
+    audit(
+        &mut tx,
+        Some(by),
+        "token.revoke",
+        &format!("token/{token_id}"),
+        None,
+    )
+    .await?;
     Ok(tx.commit().await?)
 }
 
 /// Disables (or enables again) a user on behalf of `by`; disabling ends its sessions at once and
 /// makes its tokens give 401. Whether the user exists.
-pub async fn set_disabled(pool: &SqlitePool, by: i64, user_id: i64, disabled: bool) -> DbResult<bool> {
+pub async fn set_disabled(
+    pool: &SqlitePool,
+    by: i64,
+    user_id: i64,
+    disabled: bool,
+) -> DbResult<bool> {
     let mut tx = begin_write(pool).await?;
     let when = disabled.then(now);
     let changed = sqlx::query("UPDATE users SET disabled_at = ? WHERE id = ?")
@@ -284,7 +320,11 @@ pub async fn set_disabled(pool: &SqlitePool, by: i64, user_id: i64, disabled: bo
             .execute(&mut *tx)
             .await?;
     }
-    let action = if disabled { "user.disable" } else { "user.enable" };
+    let action = if disabled {
+        "user.disable"
+    } else {
+        "user.enable"
+    };
     audit(&mut tx, Some(by), action, &format!("user/{user_id}"), None).await?;
     tx.commit().await?;
     Ok(true)

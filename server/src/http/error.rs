@@ -14,9 +14,9 @@ impl IntoResponse for ApiError {
             body,
         )
             .into_response();
-        let retry = self.retry_after_s.or(
-            (self.status == StatusCode::SERVICE_UNAVAILABLE).then_some(RETRY_AFTER_S),
-        );
+        let retry = self
+            .retry_after_s
+            .or((self.status == StatusCode::SERVICE_UNAVAILABLE).then_some(RETRY_AFTER_S));
         if let Some(s) = retry {
             response.headers_mut().insert(header::RETRY_AFTER, s.into());
         }

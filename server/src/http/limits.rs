@@ -136,7 +136,10 @@ pub async fn security_headers(request: Request, next: Next) -> Response {
     };
     let mut response = next.run(request).await;
     let headers = response.headers_mut();
-    headers.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static(csp));
+    headers.insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static(csp),
+    );
     headers.insert(
         header::X_CONTENT_TYPE_OPTIONS,
         HeaderValue::from_static("nosniff"),
@@ -168,7 +171,9 @@ mod tests {
         let post = Method::POST;
         let host = ("host", "127.0.0.1:8080");
         assert!(check_same_origin(&post, &h(&[host, ("origin", "http://127.0.0.1:8080")])).is_ok());
-        assert!(check_same_origin(&post, &h(&[host, ("origin", "http://127.0.0.1:3000")])).is_err());
+        assert!(
+            check_same_origin(&post, &h(&[host, ("origin", "http://127.0.0.1:3000")])).is_err()
+        );
         assert!(check_same_origin(&post, &h(&[host, ("origin", "null")])).is_err());
         assert!(check_same_origin(&post, &h(&[host])).is_err());
         assert!(check_same_origin(&post, &h(&[host, ("sec-fetch-site", "same-origin")])).is_ok());

@@ -44,7 +44,11 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
     // Uploads may be as large as configured; every other body is small, cut off by the layer
     // before a handler reads it.
     let upload = |(schemas, paths, router): utoipa_axum::router::UtoipaMethodRouter<AppState>| {
-        (schemas, paths, router.layer(DefaultBodyLimit::max(upload_limit)))
+        (
+            schemas,
+            paths,
+            router.layer(DefaultBodyLimit::max(upload_limit)),
+        )
     };
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(health::healthz))
@@ -63,7 +67,10 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         ))
         .routes(routes!(satellites::create_preset))
         .routes(routes!(satellites::get_satellite))
-        .routes(upload(routes!(satellites::upload_tles, satellites::list_tles)))
+        .routes(upload(routes!(
+            satellites::upload_tles,
+            satellites::list_tles
+        )))
         .routes(upload(routes!(passes::upload_pass, passes::list_passes)))
         .routes(routes!(uplinks::create_uplink, uplinks::list_uplinks))
         .routes(routes!(uplinks::proposal))

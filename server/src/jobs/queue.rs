@@ -45,7 +45,9 @@ pub async fn create_run(
             ));
         }
     }
-    options.validate().map_err(|e| ApiError::unprocessable(e.to_string()).field("options.attitude_starts"))?;
+    options
+        .validate()
+        .map_err(|e| ApiError::unprocessable(e.to_string()).field("options.attitude_starts"))?;
     let satellite: Satellite = serde_json::from_str(&pass.params).map_err(ApiError::internal)?;
     let params =
         serde_json::to_string(&RunParams { satellite, options }).map_err(ApiError::internal)?;

@@ -50,7 +50,16 @@ async fn first_run(
         warnings.push("no magnetometer samples: nothing to reconstruct".to_string());
         return Ok(None);
     }
-    match jobs::create_run(tx, pass_id, None, Options::default(), Some(user), max_pending).await {
+    match jobs::create_run(
+        tx,
+        pass_id,
+        None,
+        Options::default(),
+        Some(user),
+        max_pending,
+    )
+    .await
+    {
         Ok(r) => Ok(Some(r)),
         // The pass is stored either way: without a TLE, or with the user's queue full, it
         // waits for a run queued later.
@@ -88,10 +97,17 @@ pub async fn upload_pass(
             .map_err(ApiError::internal)??;
     ingest::check_limits(&parsed, s.config.max_pass_span_s)?;
     let mut tx = db::begin_write(&s.pool).await?;
-    let pass_id =
-        ingest::store_pass(&mut tx, id, q.station_id, user.id, &bytes, &parsed).await?;
+    let pass_id = ingest::store_pass(&mut tx, id, q.station_id, user.id, &bytes, &parsed).await?;
     let mut warnings = Vec::new();
-    let run_id = first_run(&mut tx, pass_id, &parsed, user.id, s.config.max_queued_runs, &mut warnings).await?;
+    let run_id = first_run(
+        &mut tx,
+        pass_id,
+        &parsed,
+        user.id,
+        s.config.max_queued_runs,
+        &mut warnings,
+    )
+    .await?;
     tx.commit().await?;
     if run_id.is_some() {
         s.notify.notify_waiters();

@@ -95,7 +95,15 @@ pub async fn create_run(
     }
     let options = input.options.unwrap_or_default();
     let mut tx = db::begin_write(&s.pool).await?;
-    let run_id = jobs::create_run(&mut tx, id, input.tle_id, options, Some(user.id), s.config.max_queued_runs).await?;
+    let run_id = jobs::create_run(
+        &mut tx,
+        id,
+        input.tle_id,
+        options,
+        Some(user.id),
+        s.config.max_queued_runs,
+    )
+    .await?;
     tx.commit().await?;
     s.notify.notify_waiters();
     let mut out = run(&s, run_id).await?;
@@ -171,7 +179,14 @@ pub async fn cancel_run(
             "run {id} is {status}: only a queued or running run can be cancelled"
         )));
     }
-    db::audit(&mut tx, Some(user.id), "run.cancel", &format!("run/{id}"), Some(status.as_str())).await?;
+    db::audit(
+        &mut tx,
+        Some(user.id),
+        "run.cancel",
+        &format!("run/{id}"),
+        Some(status.as_str()),
+    )
+    .await?;
     tx.commit().await?;
     let mut out = run(&s, id).await?;
     out.result = None;

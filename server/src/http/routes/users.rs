@@ -58,12 +58,11 @@ pub async fn create_user(
 ) -> ApiResult<Response> {
     let name = checked_name(&input.name, "name")?;
     let (user, enrolment_code, expires_at) =
-        match db::users::create_user(&s.pool, admin.id, &name, input.role, ENROLMENT_HOURS).await
-        {
+        match db::users::create_user(&s.pool, admin.id, &name, input.role, ENROLMENT_HOURS).await {
             Err(DbError::Duplicate(_)) => {
                 return Err(ApiError::conflict(format!(
-                    "user `{name}` exists; its tokens are its own (it enrols or asks for revocation)"
-                ))
+                "user `{name}` exists; its tokens are its own (it enrols or asks for revocation)"
+            ))
                 .field("name"))
             }
             other => other?,
@@ -117,8 +116,13 @@ pub async fn enrol(
         .as_deref()
         .map(|l| checked_name(l, "label"))
         .transpose()?;
-    let Some((user, token)) =
-        db::users::enrol(&s.pool, input.code.trim(), label.as_deref(), s.config.token_days).await?
+    let Some((user, token)) = db::users::enrol(
+        &s.pool,
+        input.code.trim(),
+        label.as_deref(),
+        s.config.token_days,
+    )
+    .await?
     else {
         s.logins.failed(client.0);
         return Err(ApiError::unauthorized(
