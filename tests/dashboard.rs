@@ -385,7 +385,7 @@ async fn browser_walkthrough_in_chromium() {
     let mut lines = csv.lines();
     let mut hostile = format!("{},note\n", lines.next().unwrap());
     for l in lines {
-        hostile.push_str(&format!("{l},{script}\n"));
+        hostile.push_str(&format!("{l},\"{script}\"\n"));
     }
     let up = c
         .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
