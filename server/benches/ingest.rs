@@ -22,6 +22,7 @@ fn bench(c: &mut Criterion) {
             &pool,
             "bench",
             magops::db::Role::Admin,
+            magops::config::DEFAULT_TOKEN_DAYS,
         ))
         .unwrap();
     let sat: i64 = rt
@@ -37,17 +38,9 @@ fn bench(c: &mut Criterion) {
             rt.block_on(async {
                 let parsed = parse_upload("text/csv", None, csv.as_bytes()).unwrap();
                 let mut tx = pool.begin().await.unwrap();
-                store_pass(
-                    &mut tx,
-                    sat,
-                    None,
-                    admin.id,
-                    "text/csv",
-                    csv.as_bytes(),
-                    &parsed,
-                )
-                .await
-                .unwrap();
+                store_pass(&mut tx, sat, None, admin.id, csv.as_bytes(), &parsed)
+                    .await
+                    .unwrap();
                 tx.commit().await.unwrap();
             })
         })

@@ -165,7 +165,7 @@ impl Server {
             let mode = std::fs::metadata(&file).unwrap().permissions().mode();
             assert_eq!(mode & 0o077, 0, "{file} is readable by others: {mode:o}");
         }
-        let token = Some(std::fs::read_to_string(&file).unwrap().trim().to_string());
+        let token = std::fs::read_to_string(&file).unwrap().trim().to_string();
         std::thread::spawn(move || for _ in lines {});
         (
             Server {
@@ -175,7 +175,7 @@ impl Server {
                 stop: None,
                 queue: None,
             },
-            token.unwrap(),
+            token,
         )
     }
 
