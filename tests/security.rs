@@ -1031,3 +1031,39 @@ async fn random_bodies_get_a_4xx_and_change_nothing() {
     // Failed logins write nothing; users may not have been created from random bodies.
     assert_eq!(after, before);
 }
+
+/// A run past its wall-clock limit ends `failed`, saying so, and the worker is free at once
+/// (driven directly here with a limit of 200 ms against a run of seconds).
+#[tokio::test(flavor = "multi_thread")]
+async fn a_run_past_its_time_limit_is_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let x = setup(dir.path()).await;
+    let c = client();
+    let (_, sim) = simulated(3600.0);
+    let up: Value = upload_csv(&c, &x, sim.telemetry.to_csv())
+        .await
+        .json()
+        .await
+        .unwrap();
+    let run = up["run_id"].as_i64().unwrap();
+    let p = pool(&x.s).await;
+    let mut limits = magops::jobs::worker::Limits {
+        run_timeout: Duration::from_millis(200),
+        shutdown: None,
+    };
+    let started = Instant::now();
+    assert!(magops::jobs::worker::run_next_within(&p, &mut limits)
+        .await
+        .unwrap());
+    assert!(
+        started.elapsed() < Duration::from_secs(5),
+        "{:?}",
+        started.elapsed()
+    );
+    let r = get_json(&c, &x.s, &x.oleg, &format!("/api/v1/runs/{run}")).await;
+    assert_eq!(r["status"], "failed");
+    assert!(
+        r["error"].as_str().unwrap().contains("run time limit"),
+        "{r}"
+    );
+}

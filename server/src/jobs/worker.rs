@@ -137,7 +137,7 @@ async fn execute(pool: &SqlitePool, c: &Claimed, limits: &mut Limits) -> Outcome
                 if tokio::time::Instant::now() >= deadline {
                     break Outcome::Done(Err(format!(
                         "stopped after the run time limit of {} s (MAGOPS_RUN_TIMEOUT_S)",
-                        limits.run_timeout.as_secs()
+                        limits.run_timeout.as_secs_f64()
                     )));
                 }
                 if let Ok(Some(by)) = db::runs::cancel_requested(pool, c.id).await {
