@@ -1,8 +1,7 @@
 //! Regression tests for what MagOps stores and publishes: the result document keeps every key
 //! docs/result.md documents and reads back through the estimator's type, and the accuracy runs
 //! file the accuracy report is built from parses with no failed trust run.
-mod common;
-use common::*;
+use crate::common::*;
 use magops::domain::runs::stored_report;
 use serde_json::Value;
 

@@ -1,8 +1,7 @@
 //! The service as an attacker and a careless user meet it: one test per attack, each of which
 //! succeeded before the security work (issue 12), plus random bytes into every body. The
 //! stored-script attack in a real browser is in `dashboard.rs`.
-mod common;
-use common::*;
+use crate::common::*;
 use rand::{Rng, RngCore, SeedableRng};
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};

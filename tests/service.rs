@@ -1,7 +1,6 @@
 //! The service end to end through real HTTP: in-process (`magops::run` on port 0) for most
 //! tests, a real `magops serve` process for SIGKILL and resume, SIGTERM and the demo seed.
-mod common;
-use common::*;
+use crate::common::*;
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
 

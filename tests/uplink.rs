@@ -1,7 +1,6 @@
 //! Uplink packages end to end: two-person approval, refusals, concurrent sequence numbers,
 //! downloads decoded back.
-mod common;
-use common::*;
+use crate::common::*;
 use serde_json::{json, Value};
 
 struct Ctx {

@@ -1,0 +1,9 @@
+//! The API end to end through real HTTP, in one test binary (one link, one build of the
+//! helpers): the service in-process through `magops::run` on port 0 with the queue driven by
+//! the test, or a real `magops serve` process where the process matters (SIGKILL and resume,
+//! SIGTERM, the demo seed).
+mod common;
+mod regress;
+mod security;
+mod service;
+mod uplink;
