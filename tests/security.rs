@@ -46,6 +46,19 @@ async fn setup(dir: &std::path::Path) -> Ctx {
     }
 }
 
+/// Logs in with a token; the session cookie as `name=value`.
+async fn session(c: &reqwest::Client, s: &Server, token: &str) -> String {
+    let login = c
+        .post(s.url("/api/v1/login"))
+        .json(&json!({ "token": token }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(login.status(), 200);
+    let set = login.headers()["set-cookie"].to_str().unwrap();
+    set.split(';').next().unwrap().to_string()
+}
+
 async fn pool(s: &Server) -> sqlx::SqlitePool {
     sqlx::SqlitePool::connect(&format!("sqlite://{}", s.db.display()))
         .await
@@ -316,19 +329,7 @@ async fn tokens_expire_and_are_revoked_users_are_disabled_and_sessions_end_with_
         async move { c.get(url).bearer_auth(t).status_code().await }
     };
     // A session stands for its token.
-    let login = c
-        .post(x.s.url("/api/v1/login"))
-        .json(&json!({"token": x.oleg}))
-        .send()
-        .await
-        .unwrap();
-    let cookie = login.headers()["set-cookie"]
-        .to_str()
-        .unwrap()
-        .split(';')
-        .next()
-        .unwrap()
-        .to_string();
+    let cookie = session(&c, &x.s, &x.oleg).await;
     let by_cookie = |cookie: String| {
         let (c, url) = (c.clone(), x.s.url("/api/v1/me"));
         async move { c.get(url).header("cookie", cookie).status_code().await }
@@ -429,19 +430,7 @@ async fn tokens_expire_and_are_revoked_users_are_disabled_and_sessions_end_with_
         .await;
     assert_eq!(itself, 409);
     // Logout ends the session.
-    let login = c
-        .post(x.s.url("/api/v1/login"))
-        .json(&json!({"token": x.vera}))
-        .send()
-        .await
-        .unwrap();
-    let cookie = login.headers()["set-cookie"]
-        .to_str()
-        .unwrap()
-        .split(';')
-        .next()
-        .unwrap()
-        .to_string();
+    let cookie = session(&c, &x.s, &x.vera).await;
     let origin = x.s.base.clone();
     let out = c
         .post(x.s.url("/api/v1/logout"))
@@ -471,19 +460,7 @@ async fn a_cookie_write_from_another_origin_is_refused() {
         .await
         .unwrap();
     let pass = up["id"].as_i64().unwrap();
-    let login = c
-        .post(x.s.url("/api/v1/login"))
-        .json(&json!({"token": x.oleg}))
-        .send()
-        .await
-        .unwrap();
-    let cookie = login.headers()["set-cookie"]
-        .to_str()
-        .unwrap()
-        .split(';')
-        .next()
-        .unwrap()
-        .to_string();
+    let cookie = session(&c, &x.s, &x.oleg).await;
     let rerun = |origin: Option<&str>, fetch_site: Option<&str>| {
         let mut r = c
             .post(x.s.url(&format!("/api/v1/passes/{pass}/runs")))

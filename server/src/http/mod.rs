@@ -172,14 +172,15 @@ pub fn app(state: AppState) -> Router {
 mod tests {
     use crate::config::Config;
 
-    /// In-process, through `run()` on port 0: every answer carries `nosniff`, whatever route
-    /// (or none) it came from, and problems stay problem+json.
-    #[tokio::test]
-    async fn every_response_says_nosniff() {
-        let dir = tempfile::tempdir().unwrap();
+    type Stop = tokio::sync::oneshot::Sender<()>;
+    type Served = tokio::task::JoinHandle<anyhow::Result<()>>;
+
+    /// The whole service in-process through `run()` on port 0, without demo or workers.
+    async fn serve(dir: &std::path::Path) -> (String, Stop, Served) {
         let config = Config {
-            db_path: dir.path().join("t.db").to_str().unwrap().into(),
+            db_path: dir.join("t.db").to_str().unwrap().into(),
             demo: false,
+            workers: 0,
             ..Config::default()
         };
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
@@ -188,6 +189,15 @@ mod tests {
         let server = tokio::spawn(crate::run(config, listener, async {
             let _ = stopped.await;
         }));
+        (base, stop, server)
+    }
+
+    /// In-process, through `run()` on port 0: every answer carries `nosniff`, whatever route
+    /// (or none) it came from, and problems stay problem+json.
+    #[tokio::test]
+    async fn every_response_says_nosniff() {
+        let dir = tempfile::tempdir().unwrap();
+        let (base, stop, server) = serve(dir.path()).await;
         let client = reqwest::Client::new();
         for (path, status) in [
             ("/healthz", 200),
@@ -215,18 +225,7 @@ mod tests {
     async fn every_documented_operation_is_routed() {
         let (_, doc) = super::api(1024).split_for_parts();
         let dir = tempfile::tempdir().unwrap();
-        let config = Config {
-            db_path: dir.path().join("t.db").to_str().unwrap().into(),
-            demo: false,
-            workers: 0,
-            ..Config::default()
-        };
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let base = format!("http://{}", listener.local_addr().unwrap());
-        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-        let server = tokio::spawn(crate::run(config, listener, async {
-            let _ = stopped.await;
-        }));
+        let (base, stop, server) = serve(dir.path()).await;
         let client = reqwest::Client::new();
         let mut operations = 0;
         for (path, item) in &doc.paths.paths {
