@@ -104,6 +104,35 @@ pub fn attitude_error_rad(q_est: &Quat, q_true: &Quat) -> f64 {
         .acos()
 }
 
+/// Rotation vector → unit quaternion `δq(θ) = [sin(θ/2)·θ̂, cos(θ/2)]` (Markley & Crassidis
+/// eq. 2.124, the exponential map of the rotation group).
+pub fn quat_exp(theta: &Vector3<f64>) -> Quat {
+    let a = theta.norm();
+    if a < 1e-12 {
+        return Quat::new(theta.x / 2.0, theta.y / 2.0, theta.z / 2.0, 1.0).normalize();
+    }
+    let v = theta * ((a / 2.0).sin() / a);
+    Quat::new(v.x, v.y, v.z, (a / 2.0).cos())
+}
+
+/// Unit quaternion → rotation vector (the shorter rotation): `θ = 2·atan2(|q_v|, q4)·q_v/|q_v|`
+/// of the canonical sign, the inverse of [`quat_exp`].
+pub fn quat_log(q: &Quat) -> Vector3<f64> {
+    let q = canonical(q);
+    let v = q.xyz();
+    let s = v.norm();
+    if s < 1e-12 {
+        return v * 2.0;
+    }
+    v * (2.0 * s.atan2(q.w) / s)
+}
+
+/// The rotation from `a` to `b` as a rotation vector, `log(b ⊗ a⁻¹)`, so that
+/// `b = δq(θ) ⊗ a` (the multiplicative error of Markley & Crassidis §6.2, for error metrics).
+pub fn rotation_between(a: &Quat, b: &Quat) -> Vector3<f64> {
+    quat_log(&quat_mul(b, &quat_conj(a)))
+}
+
 /// Kinematics `q̇ = ½·[q4·ω + q × ω ; −ωᵀ·q]`, ω the rate of body relative to the orbital frame
 /// [rad/s] in body axes; it gives `Ȧ = −[ω×]·A`.
 pub fn quat_derivative(q: &Quat, omega_rel_rad_s: &Vector3<f64>) -> Quat {
@@ -157,6 +186,35 @@ impl Inertia {
     pub fn solve(&self, x: &Vector3<f64>) -> Vector3<f64> {
         self.chol.solve(x)
     }
+
+    /// `J⁻¹·M`, column by column with the Cholesky factor.
+    pub fn solve_matrix(&self, m: &Matrix3<f64>) -> Matrix3<f64> {
+        Matrix3::from_columns(&[
+            self.solve(&m.column(0).into()),
+            self.solve(&m.column(1).into()),
+            self.solve(&m.column(2).into()),
+        ])
+    }
+}
+
+/// The linearised torque of Euler's equations `J·Ω̇ = m × B_B + M_grav − Ω × J·Ω` about a
+/// state, for the multiplicative attitude error `q = δq(δθ) ⊗ q̂`:
+/// `J·δΩ̇ = M_θ·δθ + M_Ω·δΩ` with `M_θ = [m×][B×] + 3μ/r³·([e₃×]J − [(Je₃)×])[e₃×]` (magnetic and
+/// gravity-gradient torque) and `M_Ω = [(JΩ)×] − [Ω×]J` (gyroscopic term); Markley & Crassidis
+/// §7.2. `B_B` in tesla, `e₃` the radial unit vector in body axes. Returns `(M_θ, M_Ω)`.
+pub fn torque_jacobians(
+    j_kgm2: &Matrix3<f64>,
+    omega_abs_rad_s: &Vector3<f64>,
+    dipole_am2: &Vector3<f64>,
+    b_body_t: &Vector3<f64>,
+    e3_body: &Vector3<f64>,
+    r_km: f64,
+) -> (Matrix3<f64>, Matrix3<f64>) {
+    let gg = 3.0 * MU_KM3_S2 / (r_km * r_km * r_km);
+    let m_theta = skew(dipole_am2) * skew(b_body_t)
+        + (skew(e3_body) * j_kgm2 - skew(&(j_kgm2 * e3_body))) * skew(e3_body) * gg;
+    let m_omega = skew(&(j_kgm2 * omega_abs_rad_s)) - skew(omega_abs_rad_s) * j_kgm2;
+    (m_theta, m_omega)
 }
 
 /// Attitude and absolute angular velocity at one instant.
@@ -226,6 +284,17 @@ pub fn state_derivative(
     Vector7::from_column_slice(&[qd.x, qd.y, qd.z, qd.w, wd.x, wd.y, wd.z])
 }
 
+/// The motion's right-hand side through an environment with the dipole held constant,
+/// `t, x ↦ ẋ` of [`state_derivative`] with `B_O`, `r` and `w_orb` taken at `t`, as the
+/// integrator takes it.
+pub fn motion<'a, E: Environment>(
+    inertia: &'a Inertia,
+    env: &'a E,
+    dipole_am2: &'a Vector3<f64>,
+) -> impl FnMut(f64, &Vector7) -> Result<Vector7> + 'a {
+    move |t, x| Ok(state_derivative(inertia, &env.at(t)?, dipole_am2, x))
+}
+
 /// Kinetic energy ½·Ωᵀ·J·Ω [J].
 pub fn kinetic_energy_j(inertia: &Inertia, omega_abs_rad_s: &Vector3<f64>) -> f64 {
     0.5 * omega_abs_rad_s.dot(&(inertia.j_kgm2 * omega_abs_rad_s))
@@ -262,9 +331,7 @@ impl<'a, E: Environment> Propagator<'a, E> {
         dipole_am2: &Vector3<f64>,
     ) -> Result<AttitudeState> {
         let (inertia, env) = (self.inertia, self.env);
-        let mut f = |t: f64, x: &Vector7| -> Result<Vector7> {
-            Ok(state_derivative(inertia, &env.at(t)?, dipole_am2, x))
-        };
+        let mut f = motion(inertia, env, dipole_am2);
         let x = self.ode.integrate(&mut f, t0_s, t1_s, &state.to_vector())?;
         let mut s = AttitudeState::from_vector(&x);
         s.q = s.q.normalize();

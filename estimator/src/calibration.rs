@@ -37,6 +37,21 @@ pub struct Calibration {
 
 /// Rejection threshold of the scalar residual, in robust σ (1.4826·MAD).
 pub const OUTLIER_SIGMA: f64 = 5.0;
+/// Readings needed by the bias-only and the full (bias, scale, non-orthogonality) fit, and
+/// the extra ones the torquer coupling needs.
+const MIN_SAMPLES_BIAS: usize = 10;
+const MIN_SAMPLES_FULL: usize = 30;
+const EXTRA_SAMPLES_COUPLING: usize = 20;
+/// The linear start uses the readings whose magnitude is within this fraction of the model's.
+const PLAUSIBLE_MAGNITUDE_FRACTION: f64 = 0.25;
+/// The noise the first round's coupling prior is weighed against [nT].
+const START_SIGMA_NT: f64 = 1000.0;
+/// Rounds of fit and outlier rejection at most.
+const REJECTION_ROUNDS: usize = 4;
+/// Iteration budget of each round's fit.
+const MAX_ITERATIONS: usize = 100;
+/// Scale factors with a σ above this are not observable from the pass.
+const MAX_SCALE_SIGMA: f64 = 0.1;
 
 struct Scalar<'a> {
     meas: &'a [Vector3<f64>],
@@ -232,7 +247,15 @@ pub fn calibrate_robust(
 ) -> Result<Calibration> {
     // At most two steps fit the gradient's fixed size; more are left to the batch.
     let steps = &bias_steps_at[..bias_steps_at.len().min(2)];
-    let needed = if full { 30 } else { 10 } + if dipole_am2.is_some() { 20 } else { 0 };
+    let needed = if full {
+        MIN_SAMPLES_FULL
+    } else {
+        MIN_SAMPLES_BIAS
+    } + if dipole_am2.is_some() {
+        EXTRA_SAMPLES_COUPLING
+    } else {
+        0
+    };
     if meas_nt.len() < needed {
         return Err(Error::TooFewSamples {
             usable: meas_nt.len(),
@@ -246,7 +269,7 @@ pub fn calibrate_robust(
     let (m0, r0): (Vec<Vector3<f64>>, Vec<f64>) = meas_nt
         .iter()
         .zip(reference_nt)
-        .filter(|(m, r)| (m.norm() / **r - 1.0).abs() < 0.25)
+        .filter(|(m, r)| (m.norm() / **r - 1.0).abs() < PLAUSIBLE_MAGNITUDE_FRACTION)
         .map(|(m, r)| (*m, *r))
         .unzip();
     let b0 = if m0.len() >= needed {
@@ -261,10 +284,10 @@ pub fn calibrate_robust(
     x[1] = b0.y;
     x[2] = b0.z;
     let mut sol = None;
-    let mut sigma_nt: f64 = 1000.0;
+    let mut sigma_nt: f64 = START_SIGMA_NT;
     let weight =
         |sigma_nt: f64| (sigma_nt / crate::reconstruction::COUPLING_PRIOR_NT_PER_AM2).powi(2);
-    for _round in 0..4 {
+    for _round in 0..REJECTION_ROUNDS {
         let mut problem = Scalar {
             meas: meas_nt,
             reference: reference_nt,
@@ -278,7 +301,7 @@ pub fn calibrate_robust(
             &mut problem,
             x.clone(),
             &Settings {
-                max_iterations: 100,
+                max_iterations: MAX_ITERATIONS,
                 ..Settings::default()
             },
         )?;
@@ -323,11 +346,11 @@ pub fn calibrate_robust(
     let sd = |i: usize| cov[(i, i)].max(0.0).sqrt();
     let scale_sigma = full.then(|| [sd(3), sd(4), sd(5), sd(6), sd(7), sd(8)]);
     if let Some(s) = scale_sigma {
-        if s.iter().any(|v| *v > 0.1) {
+        if s.iter().any(|v| *v > MAX_SCALE_SIGMA) {
             return Err(Error::NotObservable {
                 what: "scale factors",
                 reason: format!(
-                    "σ up to {:.3} (> 0.1)",
+                    "σ up to {:.3} (> {MAX_SCALE_SIGMA})",
                     s.iter().cloned().fold(0.0, f64::max)
                 ),
             });

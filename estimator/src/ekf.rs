@@ -7,12 +7,14 @@
 //! (Markley & Crassidis, *Fundamentals of Spacecraft Attitude Determination and Control*, §6.2
 //! and §7.2; Rauch, Tung & Striebel, AIAA J. 3(8), 1965). The bias is a random walk; a step in it
 //! (an onboard source switching) is caught by the innovation test and reopens its covariance.
-use crate::attitude::{attitude_matrix, canonical, quat_mul, skew, AttitudeState, Inertia, Quat};
+use crate::attitude::{
+    attitude_matrix, canonical, quat_exp, quat_mul, rotation_between, skew, torque_jacobians,
+    AttitudeState, Inertia, Quat,
+};
 use crate::environment::{EnvSample, Environment};
 use crate::error::{Error, Result};
 use crate::integrate::{Extrapolation, Tolerance};
-use crate::orbit::MU_KM3_S2;
-use crate::reconstruction::{quat_exp, quat_log, Pass};
+use crate::reconstruction::Pass;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// Filter tuning. Spectral densities are per second.
@@ -46,22 +48,60 @@ pub struct Tuning {
     pub shift_threshold: f64,
 }
 
+/// Magnetometer noise of SiriusSat-1 (the seed) [nT, 1σ per axis].
+const DEFAULT_MAG_NOISE_NT: f64 = 300.0;
+/// Angular velocity sensor noise of SiriusSat-1 (the seed) [deg/s, 1σ per axis].
+const DEFAULT_GYRO_NOISE_DPS: f64 = 0.1;
+/// Rate random walk [rad/s/√s]: small, the model noise comes from the batch.
+const DEFAULT_RATE_WALK_RAD_S_SQRT_S: f64 = 1e-6;
+/// Attitude random walk [rad/√s].
+const DEFAULT_ATTITUDE_WALK_RAD_SQRT_S: f64 = 1e-6;
+/// Magnetometer-bias random walk [nT/√s]: a slow drift, 30 nT over an hour.
+const DEFAULT_BIAS_WALK_NT_SQRT_S: f64 = 0.5;
+/// Gyro-bias random walk [rad/s/√s].
+const DEFAULT_GYRO_BIAS_WALK_RAD_S_SQRT_S: f64 = 1e-7;
+/// Mean NIS per axis over the window above which the bias has stepped (≈ 1 for a white
+/// sequence) [σ²].
+const STEP_NIS_THRESHOLD_SIGMA2: f64 = 3.0;
+/// Samples of the bias-step tests' sliding window (30 s at 1 Hz).
+const STEP_WINDOW_SAMPLES: usize = 30;
+/// 1σ the bias covariance is reopened to at a detected step [nT].
+const STEP_REOPEN_SIGMA_NT: f64 = 1500.0;
+/// Innovation gate per magnetometer axis [σ].
+const GATE_SIGMA: f64 = 5.0;
+/// The same axis gated this many times in a row is a bias step, not a spike [samples].
+const PERSISTENT_GATE_SAMPLES: usize = 3;
+/// Mean-shift statistic above which the bias has stepped: χ²(3) exceeds 35 with probability
+/// 1.1e-7.
+const SHIFT_THRESHOLD_CHI2: f64 = 35.0;
+/// Integration accuracy of the filter's propagation.
+const FILTER_TOLERANCE: Tolerance = Tolerance {
+    abs: 1e-10,
+    rel: 1e-10,
+};
+/// The transition matrix is expanded to second order over substeps at most this long [s].
+const MAX_TRANSITION_SUBSTEP_S: f64 = 1.0;
+/// The step tests wait until the attitude σ is below this [deg] (before, an innovation excess
+/// is the attitude transient).
+const SETTLED_ATTITUDE_SIGMA_DEG: f64 = 1.0;
+/// After a reopening the window tests wait this many windows before they may fire again.
+const REOPEN_HOLDOFF_WINDOWS: usize = 3;
+
 impl Default for Tuning {
     fn default() -> Self {
         Self {
-            mag_noise_nt: 300.0,
-            gyro_noise_dps: 0.1,
-            rate_walk: 1e-6,
-            attitude_walk: 1e-6,
-            bias_walk_nt: 0.5,
-            gyro_bias_walk: 1e-7,
-            step_threshold: 3.0,
-            step_window: 30,
-            step_sigma_nt: 1500.0,
-            gate_sigma: 5.0,
-            persistent_gate: 3,
-            // χ²(3) exceeds 35 with probability 1.1e-7.
-            shift_threshold: 35.0,
+            mag_noise_nt: DEFAULT_MAG_NOISE_NT,
+            gyro_noise_dps: DEFAULT_GYRO_NOISE_DPS,
+            rate_walk: DEFAULT_RATE_WALK_RAD_S_SQRT_S,
+            attitude_walk: DEFAULT_ATTITUDE_WALK_RAD_SQRT_S,
+            bias_walk_nt: DEFAULT_BIAS_WALK_NT_SQRT_S,
+            gyro_bias_walk: DEFAULT_GYRO_BIAS_WALK_RAD_S_SQRT_S,
+            step_threshold: STEP_NIS_THRESHOLD_SIGMA2,
+            step_window: STEP_WINDOW_SAMPLES,
+            step_sigma_nt: STEP_REOPEN_SIGMA_NT,
+            gate_sigma: GATE_SIGMA,
+            persistent_gate: PERSISTENT_GATE_SAMPLES,
+            shift_threshold: SHIFT_THRESHOLD_CHI2,
         }
     }
 }
@@ -161,7 +201,7 @@ impl Nominal {
     fn minus<const N: usize>(&self, other: &Self) -> SVector<f64, N> {
         let mut v = SVector::<f64, N>::zeros();
         let parts = [
-            quat_log(&quat_mul(&self.q, &crate::attitude::quat_conj(&other.q))),
+            rotation_between(&other.q, &self.q),
             self.omega - other.omega,
             self.bias - other.bias,
             self.gyro_bias - other.gyro_bias,
@@ -199,26 +239,19 @@ fn dynamics_matrix<const N: usize>(
     dipole: &Vector3<f64>,
     x: &Nominal,
 ) -> SMatrix<f64, N, N> {
-    let j = &inertia.j_kgm2;
     let a = attitude_matrix(&x.q);
     let b_t = a * env.b_orb_nt * 1e-9;
     let e3: Vector3<f64> = a.column(2).into();
-    let gg = 3.0 * MU_KM3_S2 / env.r_km.powi(3);
-    let m_theta = skew(dipole) * skew(&b_t) + (skew(&e3) * j - skew(&(j * e3))) * skew(&e3) * gg;
-    let m_omega = skew(&(j * x.omega)) - skew(&x.omega) * j;
-    let solve3 = |m: &Matrix3<f64>| {
-        Matrix3::from_columns(&[
-            inertia.solve(&m.column(0).into()),
-            inertia.solve(&m.column(1).into()),
-            inertia.solve(&m.column(2).into()),
-        ])
-    };
+    let (m_theta, m_omega) =
+        torque_jacobians(&inertia.j_kgm2, &x.omega, dipole, &b_t, &e3, env.r_km);
     let mut f = SMatrix::<f64, N, N>::zeros();
     f.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&x.omega)));
     f.fixed_view_mut::<3, 3>(0, 3)
         .copy_from(&Matrix3::identity());
-    f.fixed_view_mut::<3, 3>(3, 0).copy_from(&solve3(&m_theta));
-    f.fixed_view_mut::<3, 3>(3, 3).copy_from(&solve3(&m_omega));
+    f.fixed_view_mut::<3, 3>(3, 0)
+        .copy_from(&inertia.solve_matrix(&m_theta));
+    f.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&inertia.solve_matrix(&m_omega));
     f
 }
 
@@ -268,10 +301,7 @@ fn run<const N: usize>(
     }
     let r_mag = tuning.mag_noise_nt.powi(2);
     let r_gyro = tuning.gyro_noise_dps.to_radians().powi(2);
-    let mut ode = Extrapolation::new(Tolerance {
-        abs: 1e-10,
-        rel: 1e-10,
-    });
+    let mut ode = Extrapolation::new(FILTER_TOLERANCE);
     let mut steps: Vec<Step<N>> = Vec::with_capacity(pass.len());
     let mut nis_window: std::collections::VecDeque<f64> = std::collections::VecDeque::new();
     let mut shift_window: std::collections::VecDeque<[Option<f64>; 3]> =
@@ -292,14 +322,7 @@ fn run<const N: usize>(
             let (t0, t1) = (pass.t_s[k - 1], pass.t_s[k]);
             let m = pass.dipole_am2[k - 1] + model.residual_dipole_am2;
             let env = &pass.env;
-            let mut f = |t: f64, y: &SVector<f64, 7>| -> Result<SVector<f64, 7>> {
-                Ok(crate::attitude::state_derivative(
-                    inertia,
-                    &env.at(t)?,
-                    &m,
-                    y,
-                ))
-            };
+            let mut f = crate::attitude::motion(inertia, env, &m);
             let y = ode.integrate(
                 &mut f,
                 t0,
@@ -312,7 +335,7 @@ fn run<const N: usize>(
             )?;
             let s = AttitudeState::from_vector(&y);
             // Transition by second-order expansion over ≤ 1 s substeps.
-            let subs = ((t1 - t0) / 1.0).ceil().max(1.0) as usize;
+            let subs = ((t1 - t0) / MAX_TRANSITION_SUBSTEP_S).ceil().max(1.0) as usize;
             let h = (t1 - t0) / subs as f64;
             let mut phi = SMatrix::<f64, N, N>::identity();
             for i in 0..subs {
@@ -351,11 +374,7 @@ fn run<const N: usize>(
         // Magnetometer update, one axis at a time (R is diagonal, so this equals the vector
         // update) so that a spike on one axis is gated without losing the other two.
         if let Some(z) = pass.mag_nt[k] {
-            let m_prev = if k > 0 {
-                pass.dipole_am2[k - 1]
-            } else {
-                Vector3::zeros()
-            };
+            let m_prev = pass.dipole_during_am2(k);
             let b_body = attitude_matrix(&x.q) * pass.samples[k].b_orb_nt;
             let innovation = z - (b_body + x.bias + model.coupling_nt_per_am2 * m_prev);
             let mut h = SMatrix::<f64, 3, N>::zeros();
@@ -403,8 +422,8 @@ fn run<const N: usize>(
             // A step is told apart from the attitude transient only once the attitude has
             // converged (σ below 1°), and not again right after a reopening.
             let attitude_sigma = (p[(0, 0)] + p[(1, 1)] + p[(2, 2)]).sqrt();
-            let settled = attitude_sigma < 1f64.to_radians()
-                && last_reopen.is_none_or(|r| k > r + 3 * tuning.step_window);
+            let settled = attitude_sigma < SETTLED_ATTITUDE_SIGMA_DEG.to_radians()
+                && last_reopen.is_none_or(|r| k > r + REOPEN_HOLDOFF_WINDOWS * tuning.step_window);
             let windowed_step = nis_window.len() == tuning.step_window
                 && (mean_nis > tuning.step_threshold || shift > tuning.shift_threshold)
                 && settled;

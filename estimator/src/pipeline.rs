@@ -111,6 +111,28 @@ pub const MAX_BIAS_STEPS: usize = 2;
 /// A modelled step must exceed this many σ on some axis, or it is dropped as a false alarm.
 pub const STEP_SIGNIFICANCE: f64 = 5.0;
 
+/// A batch residual beyond this many times the magnetometer noise has lost the motion: its
+/// filter's "steps" are that failure, and no step rounds are run.
+const LOST_MOTION_NOISE_RATIO: f64 = 2.0;
+/// A new step detection this close to a modelled one is the same step [samples].
+const MIN_STEP_SEPARATION_SAMPLES: usize = 120;
+/// The 9-parameter scale correction is applied only where χ²(6) of D exceeds its 99.9 % point.
+const SCALE_SIGNIFICANCE_CHI2: f64 = 22.5;
+/// The filters' start σ around the batch: attitude [deg], rate [deg/s], gyro bias [deg/s], and
+/// the bias as a multiple of the calibration's σ, at least [nT].
+const FILTER_START_ATTITUDE_SIGMA_DEG: f64 = 10.0;
+const FILTER_START_RATE_SIGMA_DPS: f64 = 0.5;
+const FILTER_START_GYRO_BIAS_SIGMA_DPS: f64 = 1.0;
+const FILTER_START_BIAS_SIGMA_RATIO: f64 = 3.0;
+const FILTER_START_MIN_BIAS_SIGMA_NT: f64 = 300.0;
+/// A batch residual RMS within this many times the magnetometer noise is a model that explains
+/// the data (otherwise the uplink is refused and a filter failure is blamed on the model).
+const MODEL_FITS_NOISE_RATIO: f64 = 1.5;
+/// Two bias estimates agree where they differ by at most this many combined σ on every axis.
+const CONSISTENT_MAX_Z_SIGMA: f64 = 3.0;
+/// A bias step detected this close to the end of the pass refuses the uplink [s].
+const LATE_STEP_S: f64 = 600.0;
+
 fn yes() -> bool {
     true
 }
@@ -417,7 +439,7 @@ pub fn run(
     let mut steps: Vec<usize> = Vec::new();
     // A batch far from the noise has lost the motion (the gate refuses it); its "steps" are
     // that failure, not the bias.
-    let rounds = if c.batch.residual_rms_nt < 2.0 * satellite.mag_noise_nt {
+    let rounds = if c.batch.residual_rms_nt < LOST_MOTION_NOISE_RATIO * satellite.mag_noise_nt {
         MAX_BIAS_STEPS
     } else {
         0
@@ -429,7 +451,11 @@ pub fn run(
             .iter()
             .zip(&c.ekf.step_scores)
             .map(|(k, score)| (k.saturating_sub(Tuning::default().step_window / 2), *score))
-            .filter(|(k, _)| steps.iter().all(|s| s.abs_diff(*k) > 120))
+            .filter(|(k, _)| {
+                steps
+                    .iter()
+                    .all(|s| s.abs_diff(*k) > MIN_STEP_SEPARATION_SAMPLES)
+            })
             .max_by(|a, b| a.1.total_cmp(&b.1));
         let Some((k, _)) = strongest else { break };
         let mut next = steps.clone();
@@ -594,7 +620,7 @@ fn chain(
         );
         let cov = f.covariance.view((3, 3), (6, 6)).clone_owned();
         let chi2 = cov.cholesky().map(|c| d.dot(&c.solve(&d)))?;
-        (chi2 > 22.5).then_some(f.scale)
+        (chi2 > SCALE_SIGNIFICANCE_CHI2).then_some(f.scale)
     });
     let pass = match &scale {
         Some(d) => pass.with_scale_correction(d)?,
@@ -682,10 +708,11 @@ fn chain(
         gyro_bias_rad_s: gyro
             .map(|g| g.0.map(f64::to_radians))
             .unwrap_or_else(Vector3::zeros),
-        attitude_sigma_rad: 10f64.to_radians(),
-        rate_sigma_rad_s: 0.5f64.to_radians(),
-        bias_sigma_nt: (3.0 * cal.bias_sigma_nt.amax()).max(300.0),
-        gyro_bias_sigma_rad_s: 1f64.to_radians(),
+        attitude_sigma_rad: FILTER_START_ATTITUDE_SIGMA_DEG.to_radians(),
+        rate_sigma_rad_s: FILTER_START_RATE_SIGMA_DPS.to_radians(),
+        bias_sigma_nt: (FILTER_START_BIAS_SIGMA_RATIO * cal.bias_sigma_nt.amax())
+            .max(FILTER_START_MIN_BIAS_SIGMA_NT),
+        gyro_bias_sigma_rad_s: FILTER_START_GYRO_BIAS_SIGMA_DPS.to_radians(),
     };
     // The two filter variants are independent: one thread each.
     let (ekf, ekf_gyro) = std::thread::scope(|s| {
@@ -699,7 +726,7 @@ fn chain(
     // A filter that diverges on a batch far from the noise says little by itself: name
     // the cause the operator can act on.
     let ekf = ekf.map_err(|e| {
-        if batch.residual_rms_nt > 1.5 * satellite.mag_noise_nt {
+        if batch.residual_rms_nt > MODEL_FITS_NOISE_RATIO * satellite.mag_noise_nt {
             Error::NotObservable {
                 what: "attitude motion",
                 reason: format!(
@@ -748,7 +775,7 @@ pub fn consistency(groups: &[&[BiasEstimate]]) -> Consistency {
                     difference_nt: a3(&d),
                     sigma_nt: a3(&sigma),
                     max_z,
-                    consistent: max_z <= 3.0,
+                    consistent: max_z <= CONSISTENT_MAX_Z_SIGMA,
                 });
             }
         }
@@ -879,7 +906,7 @@ fn report(
     }
     let steps_late: Vec<String> = steps
         .iter()
-        .filter(|k| pass.t_s[**k] > end_s - 600.0)
+        .filter(|k| pass.t_s[**k] > end_s - LATE_STEP_S)
         .map(|k| time_of(*k))
         .collect();
     let mut refusals = Vec::new();
@@ -895,7 +922,7 @@ fn report(
             steps_late.join(", ")
         ));
     }
-    if batch.residual_rms_nt > 1.5 * satellite.mag_noise_nt {
+    if batch.residual_rms_nt > MODEL_FITS_NOISE_RATIO * satellite.mag_noise_nt {
         refusals.push(format!(
             "the batch residual RMS {:.0} nT is above 1.5 × the magnetometer noise ({:.0} nT): the model does not explain the data",
             batch.residual_rms_nt, satellite.mag_noise_nt

@@ -1,0 +1,506 @@
+//! The pass model of the batch: the pass prepared for estimation, the inertia model, the
+//! model-error parameters (`Extras`) and their layout in the parameter vector, and the
+//! propagation of the motion with its variational equations.
+use crate::attitude::{attitude_matrix, skew, torque_jacobians, AttitudeState, Inertia, Quat};
+use crate::environment::{EnvSample, Environment, SampledEnvironment, DEFAULT_TABLE_STEP_S};
+use crate::error::{Error, Result};
+use crate::integrate::{Extrapolation, Tolerance};
+use crate::orbit::{Tle, MU_KM3_S2};
+use crate::telemetry::Telemetry;
+use crate::time::{seconds_between, Epoch};
+use nalgebra::{DVector, Matrix3, SMatrix, SVector, Vector3};
+
+/// Sensitivity columns carried through the variational equations: δθ₀, δΩ₀, residual dipole,
+/// five inertia-shape parameters and the inertia scale.
+pub const N_DYN: usize = 15;
+const AUG: usize = 7 + 6 * N_DYN;
+pub(super) type Sens = SMatrix<f64, 6, N_DYN>;
+
+/// A pass prepared for estimation: times from the first sample and the model environment.
+#[derive(Debug, Clone)]
+pub struct Pass {
+    pub start: Epoch,
+    pub t_s: Vec<f64>,
+    pub mag_nt: Vec<Option<Vector3<f64>>>,
+    pub gyro_dps: Vec<Option<Vector3<f64>>>,
+    /// Dipole applied from sample k to k+1 [A·m²] (zero where not reported).
+    pub dipole_am2: Vec<Vector3<f64>>,
+    pub env: SampledEnvironment,
+    pub samples: Vec<EnvSample>,
+    /// Per sample and axis: whether the magnetometer reading may be used (false for readings
+    /// rejected as outliers upstream).
+    pub mag_inlier: Vec<[bool; 3]>,
+}
+
+fn vec3(v: &[Option<f64>; 3]) -> Option<Vector3<f64>> {
+    Some(Vector3::new(v[0]?, v[1]?, v[2]?))
+}
+
+impl Pass {
+    /// Builds the environment along the pass from its TLE (SGP4 + IGRF-14, tabulated).
+    pub fn new(telemetry: &Telemetry, tle: &Tle) -> Result<Self> {
+        let first = telemetry.samples.first().ok_or(Error::TooFewSamples {
+            usable: 0,
+            total: 0,
+            needed: 2,
+        })?;
+        let start = first.time;
+        let t_s: Vec<f64> = telemetry
+            .samples
+            .iter()
+            .map(|s| seconds_between(&start, &s.time))
+            .collect();
+        let duration = *t_s.last().unwrap_or(&0.0);
+        let full = crate::environment::OrbitEnvironment::new(tle.clone(), start)?;
+        let env = SampledEnvironment::new(&full, duration, DEFAULT_TABLE_STEP_S)?;
+        let samples = t_s.iter().map(|t| env.at(*t)).collect::<Result<Vec<_>>>()?;
+        Ok(Self {
+            start,
+            mag_inlier: vec![[true; 3]; telemetry.samples.len()],
+            mag_nt: telemetry.samples.iter().map(|s| vec3(&s.mag_nt)).collect(),
+            gyro_dps: telemetry
+                .samples
+                .iter()
+                .map(|s| vec3(&s.gyro_dps))
+                .collect(),
+            dipole_am2: telemetry
+                .samples
+                .iter()
+                .map(|s| vec3(&s.dipole_am2).unwrap_or_else(Vector3::zeros))
+                .collect(),
+            t_s,
+            env,
+            samples,
+        })
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.t_s.len()
+    }
+
+    /// The dipole that flowed while sample `k` was read: the previous row's (the new dipole
+    /// is applied after the reading); zero for the first sample.
+    pub fn dipole_during_am2(&self, k: usize) -> Vector3<f64> {
+        if k == 0 {
+            Vector3::zeros()
+        } else {
+            self.dipole_am2[k - 1]
+        }
+    }
+
+    /// Whether the telemetry reports a dipole anywhere in the pass.
+    pub fn has_dipole(&self) -> bool {
+        self.dipole_am2.iter().any(|m| m.norm() > 0.0)
+    }
+
+    /// Whether the pass has no samples.
+    pub fn is_empty(&self) -> bool {
+        self.t_s.is_empty()
+    }
+
+    /// The same pass with the magnetometer readings corrected for a scale/non-orthogonality
+    /// matrix: `(I + D)⁻¹·B_meas`, so that the bias estimated afterwards is `(I + D)⁻¹·ΔB`.
+    pub fn with_scale_correction(&self, d: &Matrix3<f64>) -> Result<Self> {
+        let lu = (Matrix3::identity() + d).lu();
+        let mut out = self.clone();
+        for m in out.mag_nt.iter_mut().flatten() {
+            *m = lu.solve(m).ok_or(Error::NotObservable {
+                what: "scale factors",
+                reason: "I + D is singular".into(),
+            })?;
+        }
+        Ok(out)
+    }
+
+    /// Measured field vectors paired with the model magnitude, for scalar calibration.
+    pub fn calibration_pairs(&self) -> (Vec<Vector3<f64>>, Vec<f64>) {
+        self.mag_nt
+            .iter()
+            .zip(&self.samples)
+            .filter_map(|(m, e)| m.map(|m| (m, e.b_orb_nt.norm())))
+            .unzip()
+    }
+
+    /// Sample indices of [`Pass::calibration_pairs`] and the dipole during each of them.
+    pub fn calibration_samples(&self) -> (Vec<usize>, Vec<Vector3<f64>>) {
+        (0..self.len())
+            .filter(|k| self.mag_nt[*k].is_some())
+            .map(|k| (k, self.dipole_during_am2(k)))
+            .unzip()
+    }
+}
+
+/// Nominal inertia and an orthonormal basis of the shapes that change its ratios:
+/// `J(p) = J_nom + |J_nom|_F·Σ pᵢ·Eᵢ`, `Eᵢ ⟂ J_nom`, plus the overall scale `E₆ = J_nom`. The
+/// scale is not observable from torque-free and gravity-gradient motion (both are invariant
+/// under it), only where the torquers act: it is estimated only on passes with a dipole.
+#[derive(Debug, Clone)]
+pub struct InertiaModel {
+    pub nominal: Matrix3<f64>,
+    pub(super) basis: [Matrix3<f64>; 6],
+}
+
+impl InertiaModel {
+    /// The basis `Eᵢ` by Gram–Schmidt of the six symmetric unit shapes against `J_nom`
+    /// (Frobenius inner product), scaled by `|J_nom|_F`.
+    pub fn new(nominal: Matrix3<f64>) -> Self {
+        let dot = |a: &Matrix3<f64>, b: &Matrix3<f64>| a.component_mul(b).sum();
+        let norm = nominal.norm();
+        let r = std::f64::consts::FRAC_1_SQRT_2;
+        let candidates = [
+            Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+            Matrix3::new(0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0),
+            Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+            Matrix3::new(0.0, r, 0.0, r, 0.0, 0.0, 0.0, 0.0, 0.0),
+            Matrix3::new(0.0, 0.0, r, 0.0, 0.0, 0.0, r, 0.0, 0.0),
+            Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, r, 0.0, r, 0.0),
+        ];
+        let mut ortho: Vec<Matrix3<f64>> = vec![nominal / norm];
+        for c in candidates {
+            let mut v = c;
+            for o in &ortho {
+                v -= o * dot(o, &v);
+            }
+            if v.norm() > 1e-6 && ortho.len() < 6 {
+                ortho.push(v / v.norm());
+            }
+        }
+        let basis = [
+            ortho[1] * norm,
+            ortho[2] * norm,
+            ortho[3] * norm,
+            ortho[4] * norm,
+            ortho[5] * norm,
+            nominal,
+        ];
+        Self { nominal, basis }
+    }
+
+    /// `J(p) = J_nom + Σ pᵢ·Eᵢ` [kg·m²].
+    pub fn tensor(&self, p: &[f64; 6]) -> Matrix3<f64> {
+        self.nominal
+            + self
+                .basis
+                .iter()
+                .zip(p)
+                .map(|(e, pi)| e * *pi)
+                .sum::<Matrix3<f64>>()
+    }
+}
+
+/// The model parameters a propagation uses.
+#[derive(Debug, Clone)]
+pub(super) struct Model {
+    pub(super) inertia: Inertia,
+    pub(super) basis: [Matrix3<f64>; 6],
+    pub(super) residual_dipole_am2: Vector3<f64>,
+}
+
+/// Motion plus sensitivities `∂[δθ, δΩ]/∂[δθ₀, δΩ₀, m_res, p_J]`:
+/// `δθ̇ = −[Ω×]δθ + δΩ`, `J·δΩ̇ = ([m×][B×] + M_gg,θ)·δθ + ([JΩ×] − [Ω×]J)·δΩ + …` with the
+/// gravity-gradient term `3μ/r³·([e₃×]J − [(Je₃)×])[e₃×]` (Markley & Crassidis §7.2 for the
+/// multiplicative error kinematics).
+///
+/// Generic over the number of sensitivity columns `C` (6: state only; 9: with the dipole; 14:
+/// with the inertia) and the state length `A = 7 + 6·C`, so that a fit without extras does not
+/// pay for their columns.
+fn augmented_derivative<const C: usize, const A: usize>(
+    model: &Model,
+    env: &EnvSample,
+    dipole_am2: &Vector3<f64>,
+    y: &SVector<f64, A>,
+) -> SVector<f64, A> {
+    let j = &model.inertia.j_kgm2;
+    let q = Quat::new(y[0], y[1], y[2], y[3]);
+    let omega = Vector3::new(y[4], y[5], y[6]);
+    let a = attitude_matrix(&q);
+    let omega_rel = omega - a.column(1) * env.w_orb_rad_s;
+    let qd = crate::attitude::quat_derivative(&q, &omega_rel);
+    let b_body_t = a * env.b_orb_nt * 1e-9;
+    let e3: Vector3<f64> = a.column(2).into();
+    let m = dipole_am2 + model.residual_dipole_am2;
+    let gg = 3.0 * MU_KM3_S2 / (env.r_km * env.r_km * env.r_km);
+    let torque = m.cross(&b_body_t) + e3.cross(&(j * e3)) * gg;
+    let h = j * omega;
+    let omega_dot = model.inertia.solve(&(torque - omega.cross(&h)));
+
+    let (f_wt, f_ww) = torque_jacobians(j, &omega, &m, &b_body_t, &e3, env.r_km);
+    let s = SMatrix::<f64, 6, C>::from_column_slice(&y.as_slice()[7..]);
+    let s_t = s.fixed_rows::<3>(0);
+    let s_w = s.fixed_rows::<3>(3);
+    let mut ds = SMatrix::<f64, 6, C>::zeros();
+    ds.fixed_rows_mut::<3>(0)
+        .copy_from(&(-skew(&omega) * s_t + s_w));
+    let mut torque_sens = f_wt * s_t + f_ww * s_w;
+    // Parameter forcing: dipole columns 6..9, inertia columns 9..14.
+    let neg_b = -skew(&b_body_t);
+    for c in (0..3).filter(|_| C > 6) {
+        let col = torque_sens.column(6 + c) + neg_b.column(c);
+        torque_sens.set_column(6 + c, &col);
+    }
+    for (i, e) in model.basis.iter().enumerate().filter(|(i, _)| C > 9 + i) {
+        let forcing = -(e * omega_dot) - omega.cross(&(e * omega)) + e3.cross(&(e * e3)) * gg;
+        let col = torque_sens.column(9 + i) + forcing;
+        torque_sens.set_column(9 + i, &col);
+    }
+    for c in 0..C {
+        let col = model.inertia.solve(&torque_sens.column(c).into());
+        ds.fixed_view_mut::<3, 1>(3, c).copy_from(&col);
+    }
+    let mut out = SVector::<f64, A>::zeros();
+    out[0] = qd.x;
+    out[1] = qd.y;
+    out[2] = qd.z;
+    out[3] = qd.w;
+    out[4] = omega_dot.x;
+    out[5] = omega_dot.y;
+    out[6] = omega_dot.z;
+    out.as_mut_slice()[7..].copy_from_slice(ds.as_slice());
+    out
+}
+
+/// Integration accuracy of the estimator's propagations: far below the sensor noise.
+const ESTIMATION_TOLERANCE: Tolerance = Tolerance {
+    abs: 1e-9,
+    rel: 1e-9,
+};
+
+/// The states (and with `sensitivities`, their sensitivities) at samples `0..window`.
+pub(super) fn propagate(
+    pass: &Pass,
+    model: &Model,
+    x0: &AttitudeState,
+    window: usize,
+    sensitivities: bool,
+    columns: usize,
+) -> Result<(Vec<AttitudeState>, Vec<Sens>)> {
+    let mut states = Vec::with_capacity(window);
+    let mut sens = Vec::with_capacity(if sensitivities { window } else { 0 });
+    let mut ode = Extrapolation::new(ESTIMATION_TOLERANCE);
+    ode.controlled = Some(7);
+    let env = &pass.env;
+    if sensitivities {
+        match columns {
+            6 => propagate_augmented::<6, 43>(
+                pass,
+                model,
+                x0,
+                window,
+                &mut ode,
+                &mut states,
+                &mut sens,
+            )?,
+            9 => propagate_augmented::<9, 61>(
+                pass,
+                model,
+                x0,
+                window,
+                &mut ode,
+                &mut states,
+                &mut sens,
+            )?,
+            14 => propagate_augmented::<14, 91>(
+                pass,
+                model,
+                x0,
+                window,
+                &mut ode,
+                &mut states,
+                &mut sens,
+            )?,
+            _ => propagate_augmented::<N_DYN, AUG>(
+                pass,
+                model,
+                x0,
+                window,
+                &mut ode,
+                &mut states,
+                &mut sens,
+            )?,
+        }
+    } else {
+        let mut x = x0.to_vector();
+        for k in 0..window {
+            if k > 0 {
+                let m = pass.dipole_am2[k - 1] + model.residual_dipole_am2;
+                let inertia = &model.inertia;
+                let mut f = crate::attitude::motion(inertia, env, &m);
+                x = ode.integrate(&mut f, pass.t_s[k - 1], pass.t_s[k], &x)?;
+                normalize_quaternion(&mut x);
+            }
+            states.push(AttitudeState::from_vector(&x));
+        }
+    }
+    Ok((states, sens))
+}
+
+/// Divides the quaternion in the first four entries of a state by its norm.
+fn normalize_quaternion<const A: usize>(y: &mut SVector<f64, A>) {
+    let n = Quat::new(y[0], y[1], y[2], y[3]).norm();
+    for i in 0..4 {
+        y[i] /= n;
+    }
+}
+
+/// The motion with `C` sensitivity columns, stored padded to [`N_DYN`].
+fn propagate_augmented<const C: usize, const A: usize>(
+    pass: &Pass,
+    model: &Model,
+    x0: &AttitudeState,
+    window: usize,
+    ode: &mut Extrapolation,
+    states: &mut Vec<AttitudeState>,
+    sens: &mut Vec<Sens>,
+) -> Result<()> {
+    assert_eq!(A, 7 + 6 * C, "augmented state length");
+    let env = &pass.env;
+    let mut y = SVector::<f64, A>::zeros();
+    y.as_mut_slice()[..7].copy_from_slice(x0.to_vector().as_slice());
+    for i in 0..6 {
+        y[7 + 7 * i] = 1.0; // identity in the first six columns (column-major, 6 rows)
+    }
+    for k in 0..window {
+        if k > 0 {
+            let m = pass.dipole_am2[k - 1];
+            let mut f = |t: f64, y: &SVector<f64, A>| -> Result<SVector<f64, A>> {
+                Ok(augmented_derivative::<C, A>(model, &env.at(t)?, &m, y))
+            };
+            y = ode.integrate(&mut f, pass.t_s[k - 1], pass.t_s[k], &y)?;
+            normalize_quaternion(&mut y);
+        }
+        states.push(AttitudeState::from_vector(&y.fixed_rows::<7>(0).into()));
+        let mut s = Sens::zeros();
+        s.as_mut_slice()[..6 * C].copy_from_slice(&y.as_slice()[7..]);
+        sens.push(s);
+    }
+    Ok(())
+}
+
+/// The parameter vector with the extras' entries changed from `from` to `to` (new ones zero).
+pub(super) fn resize_extras(x: &DVector<f64>, from: Extras, to: Extras) -> DVector<f64> {
+    let dipole = from.residual_dipole.then(|| x.rows(9, 3).clone_owned());
+    let inertia = from
+        .inertia
+        .then(|| x.rows(from.inertia_at(), 5).clone_owned());
+    let coupling = from
+        .coupling
+        .then(|| x.rows(from.coupling_at(), 9).clone_owned());
+    let scale = from.has_scale().then(|| x[from.scale_at()]);
+    let mut v: Vec<f64> = x.rows(0, 9).iter().copied().collect();
+    if to.residual_dipole {
+        v.extend(dipole.map_or(vec![0.0; 3], |d| d.iter().copied().collect()));
+    }
+    if to.inertia {
+        v.extend(inertia.map_or(vec![0.0; 5], |d| d.iter().copied().collect()));
+    }
+    if to.has_scale() {
+        v.push(scale.unwrap_or(0.0));
+    }
+    if to.coupling {
+        v.extend(coupling.map_or(vec![0.0; 9], |d| d.iter().copied().collect()));
+    }
+    for j in 0..to.bias_steps {
+        if j < from.bias_steps {
+            v.extend(x.rows(from.steps_at() + 3 * j, 3).iter());
+        } else {
+            v.extend([0.0; 3]);
+        }
+    }
+    DVector::from_vec(v)
+}
+
+/// Which model-error parameters the batch estimates besides state and bias.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Extras {
+    pub residual_dipole: bool,
+    pub inertia: bool,
+    /// The inertia's overall scale (with `inertia`), where the torquers act.
+    pub inertia_scale: bool,
+    /// The torquers' field on the magnetometer, `C` (9 parameters), where the telemetry
+    /// reports the dipole.
+    pub coupling: bool,
+    /// Steps in the magnetometer bias (3 parameters each) at the samples of `Batch::step_at`.
+    pub bias_steps: usize,
+}
+
+impl Extras {
+    pub(super) fn count(&self) -> usize {
+        3 * usize::from(self.residual_dipole)
+            + 5 * usize::from(self.inertia)
+            + usize::from(self.inertia && self.inertia_scale)
+            + 9 * usize::from(self.coupling)
+            + 3 * self.bias_steps
+    }
+
+    pub(super) fn steps_at(&self) -> usize {
+        self.coupling_at() + 9 * usize::from(self.coupling)
+    }
+
+    pub(super) fn inertia_at(&self) -> usize {
+        9 + 3 * usize::from(self.residual_dipole)
+    }
+
+    pub(super) fn scale_at(&self) -> usize {
+        self.inertia_at() + 5 * usize::from(self.inertia)
+    }
+
+    pub(super) fn has_scale(&self) -> bool {
+        self.inertia && self.inertia_scale
+    }
+
+    pub(super) fn coupling_at(&self) -> usize {
+        self.scale_at() + usize::from(self.has_scale())
+    }
+}
+
+/// The names of the estimated parameters, in their order in the parameter vector.
+pub(super) fn names(extras: Extras) -> Vec<String> {
+    let mut v = names_without_steps(extras);
+    for j in 1..=extras.bias_steps {
+        for a in ["x", "y", "z"] {
+            v.push(format!("bias_step{j}_{a}_nT"));
+        }
+    }
+    v
+}
+
+fn names_without_steps(extras: Extras) -> Vec<String> {
+    let mut v: Vec<String> = [
+        "att_x_rad",
+        "att_y_rad",
+        "att_z_rad",
+        "omega_x_rad_s",
+        "omega_y_rad_s",
+        "omega_z_rad_s",
+        "mag_bias_x_nT",
+        "mag_bias_y_nT",
+        "mag_bias_z_nT",
+    ]
+    .map(String::from)
+    .to_vec();
+    if extras.residual_dipole {
+        v.extend(
+            [
+                "residual_dipole_x_Am2",
+                "residual_dipole_y_Am2",
+                "residual_dipole_z_Am2",
+            ]
+            .map(String::from),
+        );
+    }
+    if extras.inertia {
+        v.extend((1..=5).map(|i| format!("inertia_shape_{i}")));
+    }
+    if extras.has_scale() {
+        v.push("inertia_scale".into());
+    }
+    if extras.coupling {
+        for r in ["x", "y", "z"] {
+            for c in ["x", "y", "z"] {
+                v.push(format!("coupling_{r}{c}_nT_per_Am2"));
+            }
+        }
+    }
+    v
+}

@@ -1,0 +1,448 @@
+//! The batch least-squares problem: the parameter vector and its decoding, the predicted
+//! readings, the Jacobian from the variational equations, the Huber loss and the priors of the
+//! extras, and the rate noise the fitted model leaves for the filter.
+use super::model::{propagate, Extras, InertiaModel, Model, Pass, Sens, N_DYN};
+use crate::attitude::{
+    attitude_matrix, quat_exp, quat_log, quat_mul, skew, AttitudeState, Inertia, Quat,
+};
+use crate::error::Result;
+use crate::least_squares::{Normal, Problem, Settings};
+use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, Vector3};
+
+/// The batch least-squares problem over the first `window` samples.
+pub(super) struct Batch<'a> {
+    pub(super) pass: &'a Pass,
+    pub(super) inertia: &'a InertiaModel,
+    pub(super) q_ref: Quat,
+    pub(super) window: usize,
+    pub(super) extras: Extras,
+    /// Measurement noise [nT], to weigh the priors of the extras against the residuals.
+    pub(super) noise_nt: f64,
+    /// Readings that may be used, per sample and axis (outliers excluded).
+    pub(super) mask: &'a [[bool; 3]],
+    /// Huber threshold [σ] of the per-axis loss; infinite for plain least squares.
+    pub(super) huber_k: f64,
+    /// First sample of each bias step (`extras.bias_steps` of them, ascending).
+    pub(super) step_at: &'a [usize],
+    /// The coupling used while `extras.coupling` is off (the calibration's, in the search).
+    pub(super) coupling_fixed: Matrix3<f64>,
+}
+
+/// A priori 1σ of the residual dipole [A·m²] and of the inertia-shape parameters: what is known
+/// of a CubeSat before flight. The extras are estimated as a maximum a posteriori fit so that a
+/// short window or a poor pass cannot send them wandering.
+pub const DIPOLE_PRIOR_AM2: f64 = 0.02;
+pub const INERTIA_PRIOR: f64 = 0.2;
+/// A priori 1σ of each element of the torquer coupling `C` [nT per A·m²]: weak (an air-core
+/// coil a few cm from the magnetometer gives 10⁴–10⁵).
+pub const COUPLING_PRIOR_NT_PER_AM2: f64 = 3e5;
+/// Huber threshold of the robust loss, and the residual beyond which a reading is an outlier
+/// and excluded from the final fit [σ].
+pub const HUBER_K: f64 = 3.0;
+pub const OUTLIER_SIGMA: f64 = 5.0;
+/// Levenberg–Marquardt settings of the fits that matter (the search's first windows, the
+/// whole pass, the refits): 40 iterations, relative cost change 1e-8, step 1e-9.
+pub(super) const FIT_SETTINGS: Settings = Settings {
+    max_iterations: 40,
+    cost_tolerance: 1e-8,
+    step_tolerance: 1e-9,
+};
+
+/// Decoded parameter vector.
+pub(super) struct Params {
+    pub(super) q0: Quat,
+    pub(super) omega0_rad_s: Vector3<f64>,
+    pub(super) bias_nt: Vector3<f64>,
+    pub(super) dipole_am2: Vector3<f64>,
+    pub(super) inertia_p: [f64; 6],
+    pub(super) coupling: Matrix3<f64>,
+    pub(super) bias_steps_nt: Vec<Vector3<f64>>,
+}
+
+impl Batch<'_> {
+    pub(super) fn n_params(&self) -> usize {
+        9 + self.extras.count()
+    }
+
+    pub(super) fn decode(&self, x: &DVector<f64>) -> Params {
+        let mut i = 9;
+        let mut dipole_am2 = Vector3::zeros();
+        let mut inertia_p = [0.0; 6];
+        if self.extras.residual_dipole {
+            dipole_am2 = Vector3::new(x[i], x[i + 1], x[i + 2]);
+            i += 3;
+        }
+        if self.extras.inertia {
+            for (k, p) in inertia_p.iter_mut().take(5).enumerate() {
+                *p = x[i + k];
+            }
+        }
+        if self.extras.has_scale() {
+            inertia_p[5] = x[self.extras.scale_at()];
+        }
+        let mut coupling = Matrix3::zeros();
+        if self.extras.coupling {
+            let c = self.extras.coupling_at();
+            coupling = Matrix3::from_fn(|r, j| x[c + 3 * r + j]);
+        }
+        let st = self.extras.steps_at();
+        let bias_steps_nt = (0..self.extras.bias_steps)
+            .map(|j| Vector3::new(x[st + 3 * j], x[st + 3 * j + 1], x[st + 3 * j + 2]))
+            .collect();
+        Params {
+            coupling,
+            bias_steps_nt,
+            q0: quat_mul(&quat_exp(&Vector3::new(x[0], x[1], x[2])), &self.q_ref),
+            omega0_rad_s: Vector3::new(x[3], x[4], x[5]),
+            bias_nt: Vector3::new(x[6], x[7], x[8]),
+            dipole_am2,
+            inertia_p,
+        }
+    }
+
+    fn model(&self, p: &Params) -> Result<Model> {
+        Ok(Model {
+            inertia: Inertia::new(self.inertia.tensor(&p.inertia_p))?,
+            basis: self.inertia.basis,
+            residual_dipole_am2: p.dipole_am2,
+        })
+    }
+
+    /// Column of the full parameter vector for sensitivity column `c`, if estimated.
+    pub(super) fn param_of_dyn(&self, c: usize) -> Option<usize> {
+        match c {
+            0..=5 => Some(c),
+            6..=8 => self.extras.residual_dipole.then_some(9 + c - 6),
+            9..=13 => self
+                .extras
+                .inertia
+                .then_some(self.extras.inertia_at() + c - 9),
+            _ => self.extras.has_scale().then_some(self.extras.scale_at()),
+        }
+    }
+
+    /// The Jacobian block of sample k's predicted field: `∂(A·B_O + ΔB)/∂ξ`.
+    fn jacobian_row(
+        &self,
+        k: usize,
+        b_body_nt: &Vector3<f64>,
+        s: &Sens,
+        m_prev: &Vector3<f64>,
+    ) -> DMatrix<f64> {
+        let n = self.n_params();
+        let mut h = DMatrix::zeros(3, n);
+        let bx = skew(b_body_nt);
+        let st = bx * s.fixed_rows::<3>(0);
+        for c in 0..N_DYN {
+            if let Some(p) = self.param_of_dyn(c) {
+                for r in 0..3 {
+                    h[(r, p)] = st[(r, c)];
+                }
+            }
+        }
+        for r in 0..3 {
+            h[(r, 6 + r)] = 1.0;
+        }
+        if self.extras.coupling {
+            let c = self.extras.coupling_at();
+            for r in 0..3 {
+                for j in 0..3 {
+                    h[(r, c + 3 * r + j)] = m_prev[j];
+                }
+            }
+        }
+        let st = self.extras.steps_at();
+        for (j, _) in self.step_at.iter().enumerate().filter(|(_, at)| k >= **at) {
+            for r in 0..3 {
+                h[(r, st + 3 * j + r)] = 1.0;
+            }
+        }
+        h
+    }
+
+    /// Per-axis weight and cost of a residual under the Huber loss.
+    fn robust(&self, r: f64) -> (f64, f64) {
+        let u = r.abs() / self.noise_nt;
+        if u <= self.huber_k {
+            (1.0, r * r)
+        } else {
+            let k = self.huber_k;
+            (k / u, self.noise_nt.powi(2) * (2.0 * k * u - k * k))
+        }
+    }
+
+    /// The model of sample k's reading.
+    fn predicted(&self, p: &Params, state: &AttitudeState, k: usize) -> Vector3<f64> {
+        attitude_matrix(&state.q) * self.pass.samples[k].b_orb_nt
+            + p.bias_nt
+            + if self.extras.coupling {
+                p.coupling
+            } else {
+                self.coupling_fixed
+            } * self.pass.dipole_during_am2(k)
+            + self
+                .step_at
+                .iter()
+                .zip(&p.bias_steps_nt)
+                .filter(|(at, _)| k >= **at)
+                .map(|(_, d)| d)
+                .sum::<Vector3<f64>>()
+    }
+
+    /// Prior weights `(σ_noise/σ_prior)²` of the parameters (zero for state and bias).
+    fn prior_weight(&self, i: usize) -> f64 {
+        if i < 9 {
+            return 0.0;
+        }
+        if i >= self.extras.steps_at() {
+            return 0.0;
+        }
+        let prior = if i < self.extras.inertia_at() {
+            DIPOLE_PRIOR_AM2
+        } else if i < self.extras.coupling_at() {
+            INERTIA_PRIOR
+        } else {
+            COUPLING_PRIOR_NT_PER_AM2
+        };
+        (self.noise_nt / prior).powi(2)
+    }
+
+    fn prior_cost(&self, x: &DVector<f64>) -> f64 {
+        (9..x.len())
+            .map(|i| self.prior_weight(i) * x[i] * x[i])
+            .sum()
+    }
+
+    /// Residuals of every reading at `x` [nT] (None where the sample has none).
+    pub(super) fn residuals(&self, x: &DVector<f64>) -> Result<Vec<Option<Vector3<f64>>>> {
+        let (p, states, _) = self.trajectory(x, false)?;
+        Ok((0..self.window)
+            .map(|k| self.pass.mag_nt[k].map(|m| m - self.predicted(&p, &states[k], k)))
+            .collect())
+    }
+
+    /// RMS of the used residuals within [`OUTLIER_SIGMA`]·σ: the fit's noise level, which
+    /// spikes cannot inflate.
+    pub(super) fn inlier_rms(&self, x: &DVector<f64>) -> f64 {
+        match self.residuals(x) {
+            Ok(res) => self.inlier_rms_of(&res),
+            Err(_) => f64::INFINITY,
+        }
+    }
+
+    /// [`Batch::inlier_rms`] of residuals already computed.
+    pub(super) fn inlier_rms_of(&self, res: &[Option<Vector3<f64>>]) -> f64 {
+        let limit = OUTLIER_SIGMA * self.noise_nt;
+        let (mut sum, mut n) = (0.0, 0usize);
+        for (k, r) in res.iter().enumerate() {
+            let Some(r) = r else { continue };
+            for a in (0..3).filter(|a| self.mask[k][*a] && r[*a].abs() < limit) {
+                sum += r[a] * r[a];
+                n += 1;
+            }
+        }
+        if n == 0 {
+            f64::INFINITY
+        } else {
+            (sum / n as f64).sqrt()
+        }
+    }
+
+    fn trajectory(
+        &self,
+        x: &DVector<f64>,
+        sensitivities: bool,
+    ) -> Result<(Params, Vec<AttitudeState>, Vec<Sens>)> {
+        let p = self.decode(x);
+        let model = self.model(&p)?;
+        let x0 = AttitudeState {
+            q: p.q0,
+            omega_abs_rad_s: p.omega0_rad_s,
+        };
+        let columns = if self.extras.has_scale() {
+            N_DYN
+        } else if self.extras.inertia {
+            14
+        } else if self.extras.residual_dipole {
+            9
+        } else {
+            6
+        };
+        let (states, sens) =
+            propagate(self.pass, &model, &x0, self.window, sensitivities, columns)?;
+        Ok((p, states, sens))
+    }
+}
+
+impl Batch<'_> {
+    /// The normal equations at `x`, with the trajectory and sensitivities they came from.
+    pub(super) fn linearize_with_trajectory(
+        &self,
+        x: &DVector<f64>,
+    ) -> Result<(Normal, Params, Vec<AttitudeState>, Vec<Sens>)> {
+        let (p, states, sens) = self.trajectory(x, true)?;
+        let normal = self.normal_from(x, &p, &states, &sens);
+        Ok((normal, p, states, sens))
+    }
+
+    fn normal_from(
+        &self,
+        x: &DVector<f64>,
+        p: &Params,
+        states: &[AttitudeState],
+        sens: &[Sens],
+    ) -> Normal {
+        let n = self.n_params();
+        let mut jtj = DMatrix::zeros(n, n);
+        let mut jtr = DVector::zeros(n);
+        let (mut cost, mut residuals) = (0.0, 0);
+        for k in 0..self.window {
+            let Some(meas) = self.pass.mag_nt[k] else {
+                continue;
+            };
+            let b_body = attitude_matrix(&states[k].q) * self.pass.samples[k].b_orb_nt;
+            let r = meas - self.predicted(p, &states[k], k);
+            let h = self.jacobian_row(k, &b_body, &sens[k], &self.pass.dipole_during_am2(k));
+            // r = meas − h(ξ): ∂r/∂ξ = −H; each axis weighted by its Huber weight (zero where
+            // masked), accumulated in place as JᵀWJ and JᵀWr.
+            let mut hw = h.clone();
+            let mut rw = Vector3::zeros();
+            for axis in 0..3 {
+                let w = if self.mask[k][axis] {
+                    let (w, c) = self.robust(r[axis]);
+                    cost += c;
+                    residuals += 1;
+                    w
+                } else {
+                    0.0
+                };
+                hw.row_mut(axis).scale_mut(w);
+                rw[axis] = r[axis];
+            }
+            jtj.gemm_tr(1.0, &hw, &h, 1.0);
+            jtr.gemv_tr(-1.0, &hw, &rw, 1.0);
+        }
+        for i in 9..n {
+            let w = self.prior_weight(i);
+            jtj[(i, i)] += w;
+            jtr[i] += w * x[i];
+        }
+        cost += self.prior_cost(x);
+        Normal {
+            cost,
+            jtj,
+            jtr,
+            residuals,
+        }
+    }
+}
+
+impl Problem for Batch<'_> {
+    fn linearize(&mut self, x: &DVector<f64>) -> Result<Normal> {
+        Ok(self.linearize_with_trajectory(x)?.0)
+    }
+
+    fn cost(&mut self, x: &DVector<f64>) -> Result<f64> {
+        let Ok((p, states, _)) = self.trajectory(x, false) else {
+            return Ok(f64::INFINITY);
+        };
+        let data: f64 = (0..self.window)
+            .filter_map(|k| {
+                self.pass.mag_nt[k].map(|m| {
+                    let r = m - self.predicted(&p, &states[k], k);
+                    (0..3)
+                        .filter(|a| self.mask[k][*a])
+                        .map(|a| self.robust(r[a]).1)
+                        .sum::<f64>()
+                })
+            })
+            .sum();
+        Ok(data + self.prior_cost(x))
+    }
+
+    fn retract(&self, x: &DVector<f64>, dx: &DVector<f64>) -> DVector<f64> {
+        let mut out = x + dx;
+        let q = quat_mul(
+            &quat_exp(&Vector3::new(dx[0], dx[1], dx[2])),
+            &quat_exp(&Vector3::new(x[0], x[1], x[2])),
+        );
+        let theta = quat_log(&q);
+        out[0] = theta.x;
+        out[1] = theta.y;
+        out[2] = theta.z;
+        out
+    }
+}
+
+/// Every how many samples the torque uncertainty is evaluated along the pass.
+const TORQUE_NOISE_STRIDE_SAMPLES: usize = 10;
+/// The tumble rate below which the decorrelation time stops growing [rad/s].
+const MIN_TUMBLE_RATE_RAD_S: f64 = 1e-3;
+/// Bounds of the decorrelation time `τ = 1/|Ω_rel|` of the model's torque error [s].
+const MIN_CORRELATION_TIME_S: f64 = 1.0;
+const MAX_CORRELATION_TIME_S: f64 = 300.0;
+
+/// The rate process noise that stands for what the batch's model leaves uncertain: the
+/// residual dipole (its posterior covariance, or its prior where it was not estimated) and the
+/// inertia shape (likewise). Their angular-acceleration error, `J⁻¹·[B×]·δm` and
+/// `−J⁻¹·Ω×(δJ·Ω)`, is a constant-parameter error seen through the tumble, so it decorrelates
+/// over `τ = 1/|Ω_rel|`; a first-order Gauss–Markov process of variance `σ²` and time constant
+/// `τ` has the low-frequency density `2σ²τ`, which is what the filter gets per axis
+/// (Maybeck, *Stochastic Models, Estimation and Control* I, §4.11; Gelb, *Applied Optimal
+/// Estimation*, Table 3.9-1).
+pub(super) fn torque_noise_density(
+    pass: &Pass,
+    inertia: &InertiaModel,
+    j: &Inertia,
+    states: &[AttitudeState],
+    extras: Extras,
+    covariance: &DMatrix<f64>,
+) -> Vector3<f64> {
+    let dipole_cov = if extras.residual_dipole {
+        Matrix3::from_fn(|r, c| covariance[(9 + r, 9 + c)])
+    } else {
+        Matrix3::identity() * DIPOLE_PRIOR_AM2.powi(2)
+    };
+    // Shape (5) and scale (1): the posterior where estimated, else the prior.
+    let mut inertia_cov = SMatrix::<f64, 6, 6>::identity() * INERTIA_PRIOR.powi(2);
+    if extras.inertia {
+        let at = extras.inertia_at();
+        inertia_cov
+            .fixed_view_mut::<5, 5>(0, 0)
+            .copy_from(&SMatrix::<f64, 5, 5>::from_fn(|r, c| {
+                covariance[(at + r, at + c)]
+            }));
+    }
+    if extras.has_scale() {
+        inertia_cov[(5, 5)] = covariance[(extras.scale_at(), extras.scale_at())];
+    }
+    let (mut acc, mut tau, mut n) = (Matrix3::zeros(), 0.0, 0usize);
+    for k in (0..states.len()).step_by(TORQUE_NOISE_STRIDE_SAMPLES) {
+        let s = &states[k];
+        let e = &pass.samples[k];
+        let b_t = attitude_matrix(&s.q) * e.b_orb_nt * 1e-9;
+        let g_m = j.solve_matrix(&skew(&b_t));
+        // ∂Ω̇/∂p = −J⁻¹(E·Ω̇ + Ω×(E·Ω)), with Ω̇ ≈ J⁻¹(m×B) where the torquers act.
+        let omega = s.omega_abs_rad_s;
+        let omega_dot = j.solve(&pass.dipole_am2[k].cross(&b_t));
+        let mut g_j = SMatrix::<f64, 3, 6>::zeros();
+        for (i, ei) in inertia.basis.iter().enumerate() {
+            let forcing = if i == 5 {
+                // The scale leaves torque-free and gravity-gradient motion unchanged.
+                ei * omega_dot
+            } else {
+                ei * omega_dot + omega.cross(&(ei * omega))
+            };
+            g_j.set_column(i, &j.solve(&-forcing));
+        }
+        acc += g_m * dipole_cov * g_m.transpose() + g_j * inertia_cov * g_j.transpose();
+        tau += 1.0
+            / s.omega_rel_rad_s(e.w_orb_rad_s)
+                .norm()
+                .max(MIN_TUMBLE_RATE_RAD_S);
+        n += 1;
+    }
+    let n = n.max(1) as f64;
+    let tau = (tau / n).clamp(MIN_CORRELATION_TIME_S, MAX_CORRELATION_TIME_S);
+    Vector3::from_fn(|i, _| 2.0 * acc[(i, i)] / n * tau)
+}

@@ -1,0 +1,650 @@
+//! The global search: starts for the rate, the inertia and the attitude, short-window fits from
+//! every attitude start, the growth of the best ones' windows to the whole pass, and the
+//! decision which extras the pass observes.
+use super::model::{resize_extras, Extras, InertiaModel, Pass};
+use super::problem::{
+    Batch, COUPLING_PRIOR_NT_PER_AM2, DIPOLE_PRIOR_AM2, FIT_SETTINGS, HUBER_K, INERTIA_PRIOR,
+};
+use super::BatchOptions;
+use crate::attitude::{skew, Inertia, Quat};
+use crate::calibration::Calibration;
+use crate::error::{Error, Result};
+use crate::least_squares::{covariance, solve, Normal, Problem, Settings, Solution, Termination};
+use nalgebra::{DVector, Matrix3, Vector3};
+
+/// The extras join the search once the window reaches this long [s].
+const EXTRAS_FROM_S: f64 = 50.0;
+/// A bias step's three parameters join the fit once the window has this many samples past it.
+pub(super) const STEP_JOINS_AFTER_SAMPLES: usize = 30;
+/// The first window spans this much tumble (1.5 turns) [deg]: long enough to fix the attitude,
+/// short enough that a 10 % inertia error has not yet shifted the motion's phase.
+const FIRST_WINDOW_TUMBLE_DEG: f64 = 540.0;
+/// The shortest first window [samples] (the longest is `BatchOptions::first_window`).
+const MIN_FIRST_WINDOW_SAMPLES: usize = 40;
+/// Below this the first window is not shortened to the pass [samples].
+const FIRST_WINDOW_FLOOR_SAMPLES: usize = 10;
+/// Two starts within this of each other are one [rad].
+const SAME_START_RAD: f64 = 0.02;
+/// The best starts carried into the window growth.
+const GROWN_STARTS: usize = 3;
+/// Of those, how many grow side by side (one core each).
+const PARALLEL_STARTS: usize = 2;
+/// The window growth's step: the window doubles while the fit stays at the noise level.
+const GROWTH_FACTOR: f64 = 2.0;
+/// Where it does not, the step is shortened by its square root (×1.41, ×1.19) while it is
+/// above this.
+const MIN_GROWTH_FACTOR: f64 = 1.25;
+/// A step that would take the window past this fraction of the pass takes the whole pass.
+const WHOLE_PASS_FRACTION: f64 = 0.7;
+/// A fit whose inlier RMS is within this many noise σ is still on the motion.
+const ON_MOTION_SIGMA: f64 = 1.5;
+/// A whole-pass fit within this many noise σ is at the global minimum: no other start is tried.
+const GLOBAL_MINIMUM_SIGMA: f64 = 1.1;
+/// Iteration budget of the intermediate windows (which only need to be near their minimum
+/// for the next to start) and their relative cost tolerance.
+const INTERMEDIATE_MAX_ITERATIONS: usize = 15;
+const INTERMEDIATE_COST_TOLERANCE: f64 = 1e-6;
+/// Rounds of the decision which extras are kept.
+const EXTRAS_ROUNDS: usize = 2;
+/// An extra is kept where its posterior σ is below this fraction of its prior σ.
+const OBSERVABLE_PRIOR_FRACTION: f64 = 0.5;
+/// Central differences of the field over more than this are not used for the rate [s].
+const MAX_DIFFERENCE_SPAN_S: f64 = 4.0;
+/// Samples of the field's rotation that give the rate without a gyro.
+const EARLY_RATE_SAMPLES: usize = 6;
+/// The gyro rate start is the first reading among this many samples.
+const FIRST_GYRO_WITHIN_SAMPLES: usize = 5;
+/// Half width of the gyro smoothing and of the central differences of the inertia guess
+/// [samples] (±5 s at 1 Hz).
+const SMOOTHING_HALF_WIDTH_SAMPLES: usize = 5;
+/// A smoothing window with samples further apart than this on average is a gap [s].
+const MAX_SAMPLE_SPACING_S: f64 = 2.5;
+/// Every how many samples the inertia guess takes an equation.
+const INERTIA_GUESS_STRIDE_SAMPLES: usize = 3;
+/// The inertia guess needs this many equations.
+const MIN_INERTIA_GUESS_SAMPLES: usize = 100;
+/// An inertia guess beyond this many prior σ is a failed guess, not an inertia.
+const INERTIA_GUESS_LIMIT_SIGMA: f64 = 2.0;
+
+/// One step of the window growth: the fit so far.
+struct Stage {
+    q: Quat,
+    x: DVector<f64>,
+    extras: Extras,
+    window: usize,
+    rms_nt: f64,
+    solution: Option<Solution>,
+}
+
+/// A short-window fit from one start: its cost, attitude, parameters, solution and RMS.
+type Candidate = (f64, Quat, DVector<f64>, Solution, f64);
+
+/// The reference attitude, the parameters, the extras kept, and how the last robust fit over
+/// the whole pass ended.
+type Chosen = (Quat, DVector<f64>, Extras, Option<(Termination, usize)>);
+
+/// What the search found, with what the final stages over the whole pass need.
+pub(super) struct Found {
+    /// The inertia model the search ran on (the gyro's estimate where there is one).
+    pub(super) inertia: InertiaModel,
+    pub(super) mask: Vec<[bool; 3]>,
+    /// Samples of the known bias steps, ascending.
+    pub(super) steps_at: Vec<usize>,
+    /// The coupling held while the batch does not estimate one (the calibration's).
+    pub(super) coupling_fixed: Matrix3<f64>,
+    pub(super) noise_nt: f64,
+    pub(super) q_ref: Quat,
+    pub(super) x: DVector<f64>,
+    pub(super) extras: Extras,
+    /// How the robust fit over the whole pass ended, when it did.
+    pub(super) full_fit: Option<(Termination, usize)>,
+}
+
+/// What every fit of the search shares.
+struct Search<'a> {
+    pass: &'a Pass,
+    inertia: &'a InertiaModel,
+    options: &'a BatchOptions,
+    mask: &'a [[bool; 3]],
+    steps_at: &'a [usize],
+    c0: Matrix3<f64>,
+    noise_nt: f64,
+    first_window: usize,
+    omega0: Vector3<f64>,
+    bias0: Vector3<f64>,
+}
+
+/// The global search of [`super::reconstruct`], up to the choice of the extras.
+pub(super) fn search(
+    pass: &Pass,
+    nominal_inertia: &Matrix3<f64>,
+    calibration: &Calibration,
+    options: &BatchOptions,
+) -> Result<Found> {
+    let inertia = InertiaModel::new(*nominal_inertia);
+    let bias0 = calibration.bias_nt;
+    let (omega0, gyro_bias0) = rate_guess(pass, &bias0).ok_or(Error::NotObservable {
+        what: "angular velocity",
+        reason: "the field direction does not change in the first samples".into(),
+    })?;
+    let p_guess = gyro_bias0
+        .filter(|_| options.extras.inertia)
+        .and_then(|b| inertia_guess(pass, &inertia, &b, &bias0, options.extras.has_scale()))
+        .unwrap_or([0.0; 6]);
+    // The search runs on the gyro's inertia estimate where there is one (the prior of the
+    // inertia parameters is then centred on it).
+    let inertia = if p_guess == [0.0; 6] {
+        inertia
+    } else {
+        match Inertia::new(inertia.tensor(&p_guess)) {
+            Ok(j) => InertiaModel::new(j.j_kgm2),
+            Err(_) => inertia,
+        }
+    };
+    let mask = pass.mag_inlier.clone();
+    let mut steps_at: Vec<usize> = options
+        .bias_steps_at
+        .iter()
+        .copied()
+        .filter(|k| *k > 0 && *k < pass.len())
+        .collect();
+    steps_at.sort_unstable();
+    steps_at.dedup();
+    let starts = attitude_starts(pass, &bias0, options.attitude_starts.max(1)).ok_or(
+        Error::TooFewSamples {
+            usable: 0,
+            total: pass.len(),
+            needed: 1,
+        },
+    )?;
+    let turns = (FIRST_WINDOW_TUMBLE_DEG / omega0.norm().to_degrees().max(1e-3)).round() as usize;
+    let first_window = turns
+        .clamp(
+            MIN_FIRST_WINDOW_SAMPLES,
+            options.first_window.max(MIN_FIRST_WINDOW_SAMPLES),
+        )
+        .min(pass.len())
+        .max(FIRST_WINDOW_FLOOR_SAMPLES);
+    // The search holds the calibration's coupling (its isotropic part, which the scalar test
+    // cannot see, is zero); the batch's own `C` joins with the other extras once the window
+    // reaches `EXTRAS_FROM_S`, starting from it.
+    let c0 = calibration
+        .coupling
+        .filter(|_| options.extras.coupling)
+        .unwrap_or_else(Matrix3::zeros);
+    let noise_nt = calibration.residual_rms_nt.max(1.0);
+    let s = Search {
+        pass,
+        inertia: &inertia,
+        options,
+        mask: &mask,
+        steps_at: &steps_at,
+        c0,
+        noise_nt,
+        first_window,
+        omega0,
+        bias0,
+    };
+    let best = s.best(&starts)?;
+    let (q_ref, x, extras, full_fit) = s.keep_observable_extras(best)?;
+    Ok(Found {
+        inertia,
+        mask,
+        steps_at,
+        coupling_fixed: c0,
+        noise_nt,
+        q_ref,
+        x,
+        extras,
+        full_fit,
+    })
+}
+
+impl Search<'_> {
+    /// The problem over the first `window` samples.
+    fn batch(&self, q_ref: Quat, window: usize, extras: Extras) -> Batch<'_> {
+        Batch {
+            pass: self.pass,
+            inertia: self.inertia,
+            q_ref,
+            window,
+            extras,
+            noise_nt: self.noise_nt,
+            mask: self.mask,
+            huber_k: HUBER_K,
+            step_at: &self.steps_at[..extras.bias_steps],
+            coupling_fixed: self.c0,
+        }
+    }
+
+    /// The fit of one attitude start on the first window.
+    fn fit_start(&self, q: &Quat) -> Option<Candidate> {
+        let mut problem = self.batch(*q, self.first_window, Extras::default());
+        let (omega0, bias0) = (self.omega0, self.bias0);
+        let x0 = vec![
+            0.0, 0.0, 0.0, omega0.x, omega0.y, omega0.z, bias0.x, bias0.y, bias0.z,
+        ];
+        let sol = solve(&mut problem, DVector::from_vec(x0), &FIT_SETTINGS).ok()?;
+        let q0 = problem.decode(&sol.x).q0;
+        let rms = problem.inlier_rms(&sol.x);
+        let mut x = sol.x.clone();
+        x.rows_mut(0, 3).fill(0.0);
+        Some((sol.normal.cost, q0, x, sol, rms))
+    }
+
+    /// Short-window fits from every start, ranked by cost, then the window grown from the best
+    /// to the whole pass.
+    fn best(&self, starts: &[Quat]) -> Result<Stage> {
+        let pass = self.pass;
+        let noise_nt = self.noise_nt;
+        let mut candidates: Vec<Candidate> = Vec::new();
+        // Each start is fitted on the first window; two threads share the starts.
+        let (odd, even): (Vec<_>, Vec<_>) =
+            starts.iter().enumerate().partition(|(i, _)| i % 2 == 1);
+        std::thread::scope(|s| {
+            let other = s.spawn(|| {
+                odd.iter()
+                    .filter_map(|(_, q)| self.fit_start(q))
+                    .collect::<Vec<_>>()
+            });
+            candidates.extend(even.iter().filter_map(|(_, q)| self.fit_start(q)));
+            if let Ok(more) = other.join() {
+                candidates.extend(more);
+            }
+        });
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+        candidates
+            .dedup_by(|a, b| crate::attitude::attitude_error_rad(&a.1, &b.1) < SAME_START_RAD);
+
+        // Grow the window from the best starts; the extras join once the window is long enough
+        // for the model errors to show (a few minutes), as MAP parameters with their priors.
+        let mut complete: Option<Stage> = None;
+        let mut lost: Vec<Stage> = Vec::new();
+        let starts: Vec<Stage> = candidates
+            .into_iter()
+            .take(GROWN_STARTS)
+            .map(|(_, q, x, sol, rms_nt)| Stage {
+                q,
+                x,
+                extras: Extras::default(),
+                window: self.first_window,
+                rms_nt,
+                solution: Some(sol),
+            })
+            .collect();
+        // The two best starts grow side by side (one core each): when the first has lost the
+        // motion the second is ready; the third only if neither reaches the end.
+        let mut grown: Vec<Stage> = Vec::new();
+        let mut rest = starts.into_iter();
+        let pair: Vec<Stage> = rest.by_ref().take(PARALLEL_STARTS).collect();
+        std::thread::scope(|s| {
+            let handles: Vec<_> = pair
+                .into_iter()
+                .map(|st| s.spawn(|| self.grow(st, true)))
+                .collect();
+            for h in handles {
+                if let Ok(st) = h.join() {
+                    grown.push(st);
+                }
+            }
+        });
+        let mut pending = grown.into_iter().chain(std::iter::from_fn(|| {
+            rest.next().map(|st| self.grow(st, true))
+        }));
+        for stage in pending.by_ref() {
+            if stage.window < pass.len() || stage.solution.is_none() {
+                lost.push(stage);
+                continue;
+            }
+            // Clearly at the noise: no other start can do better. Between 1.1σ and 1.5σ the next
+            // starts are tried too (a model error or a step can leave a near miss there).
+            let at_noise = stage.rms_nt < GLOBAL_MINIMUM_SIGMA * noise_nt;
+            if complete.as_ref().is_none_or(|c| stage.rms_nt < c.rms_nt) {
+                complete = Some(stage);
+            }
+            // At the noise level of the calibration residual: this is the global minimum.
+            if at_noise {
+                break;
+            }
+        }
+        drop(pending);
+        // No start reached the end at the noise level: carry the one that went furthest with the
+        // smallest residual to the end regardless, and report what it gives.
+        Ok(match complete {
+            Some(c) if c.rms_nt < ON_MOTION_SIGMA * noise_nt => c,
+            other => {
+                lost.sort_by(|a, b| b.window.cmp(&a.window).then(a.rms_nt.total_cmp(&b.rms_nt)));
+                let carried = lost.into_iter().next().map(|s| self.grow(s, false));
+                match (other, carried) {
+                    (Some(c), Some(l)) if l.solution.is_some() && l.rms_nt < c.rms_nt => l,
+                    (Some(c), _) => c,
+                    (None, Some(l)) if l.solution.is_some() => l,
+                    _ => {
+                        return Err(Error::NotConverged {
+                            iterations: 0,
+                            rms_nt: f64::NAN,
+                            termination: "no start converged",
+                        })
+                    }
+                }
+            }
+        })
+    }
+
+    /// One step of the growth: the fit over `window` samples from the stage before.
+    fn attempt(&self, stage: &Stage, window: usize) -> Stage {
+        let (pass, options, c0) = (self.pass, self.options, self.c0);
+        let mut x = stage.x.clone();
+        let mut extras = stage.extras;
+        let without_steps = Extras {
+            bias_steps: 0,
+            ..extras
+        };
+        if pass.t_s[window - 1] >= EXTRAS_FROM_S && without_steps != options.extras {
+            let to = Extras {
+                bias_steps: extras.bias_steps,
+                ..options.extras
+            };
+            let adds_coupling = to.coupling && !extras.coupling;
+            x = resize_extras(&x, extras, to);
+            if adds_coupling {
+                for r in 0..3 {
+                    for c in 0..3 {
+                        x[to.coupling_at() + 3 * r + c] = c0[(r, c)];
+                    }
+                }
+            }
+            extras = to;
+        }
+        let n_steps = self
+            .steps_at
+            .iter()
+            .filter(|a| **a + STEP_JOINS_AFTER_SAMPLES < window)
+            .count();
+        if n_steps != extras.bias_steps {
+            let to = Extras {
+                bias_steps: n_steps,
+                ..extras
+            };
+            x = resize_extras(&x, extras, to);
+            extras = to;
+        }
+        let mut problem = self.batch(stage.q, window, extras);
+        // A start that needs more than this many iterations to follow a longer window has lost
+        // the motion; the whole-pass fit gets the full budget.
+        let budget = if window == pass.len() {
+            FIT_SETTINGS
+        } else {
+            // Intermediate windows only need to be near their minimum for the next to start.
+            Settings {
+                max_iterations: INTERMEDIATE_MAX_ITERATIONS,
+                cost_tolerance: INTERMEDIATE_COST_TOLERANCE,
+                ..FIT_SETTINGS
+            }
+        };
+        let Ok(sol) = solve(&mut problem, x.clone(), &budget) else {
+            return Stage {
+                q: stage.q,
+                x,
+                extras,
+                window,
+                rms_nt: f64::INFINITY,
+                solution: None,
+            };
+        };
+        let q = problem.decode(&sol.x).q0;
+        let mut x = sol.x.clone();
+        x.rows_mut(0, 3).fill(0.0);
+        let rms_nt = problem.inlier_rms(&sol.x);
+        Stage {
+            q,
+            x,
+            extras,
+            window,
+            rms_nt,
+            solution: Some(sol),
+        }
+    }
+
+    /// From a short-window fit, grow the window to the whole pass, doubling it while the fit
+    /// stays at the noise level and taking shorter steps (down to ×1.2) where it does not: a
+    /// model error that a short window cannot pin down may need the intermediate data. With
+    /// `give_up`, stop when even the shortest step leaves the noise level: that start has lost
+    /// the motion.
+    fn grow(&self, mut stage: Stage, give_up: bool) -> Stage {
+        let pass = self.pass;
+        let mut factor: f64 = GROWTH_FACTOR;
+        while stage.window < pass.len() {
+            let mut window = ((stage.window as f64 * factor) as usize)
+                .max(stage.window + 1)
+                .min(pass.len());
+            // A last step that would leave a short remainder takes the whole pass at once: a
+            // fit over 90 % of the pass costs as much as the whole and teaches little more.
+            if window as f64 >= WHOLE_PASS_FRACTION * pass.len() as f64 {
+                window = pass.len();
+            }
+            let next = self.attempt(&stage, window);
+            let ok = next.solution.is_some() && next.rms_nt <= ON_MOTION_SIGMA * self.noise_nt;
+            // Shorter steps only while the start may still be on the motion; a start carried to
+            // the end regardless takes plain doublings.
+            if !ok && give_up && factor > MIN_GROWTH_FACTOR {
+                factor = factor.sqrt();
+                continue;
+            }
+            factor = GROWTH_FACTOR;
+            if next.solution.is_none() {
+                stage.rms_nt = f64::INFINITY;
+                return stage;
+            }
+            stage = next;
+            if give_up && !ok {
+                break;
+            }
+        }
+        stage
+    }
+
+    /// Keeps an extra only where the pass observes it: its posterior σ well inside the prior.
+    /// Returns the reference attitude, the parameters, the extras kept and how the last robust
+    /// fit over the whole pass ended.
+    fn keep_observable_extras(&self, best: Stage) -> Result<Chosen> {
+        let pass = self.pass;
+        let Stage {
+            q: mut q_ref,
+            mut x,
+            mut extras,
+            window,
+            solution,
+            ..
+        } = best;
+        let whole = solution.filter(|_| window == pass.len());
+        let mut full_fit = whole.as_ref().map(|s| (s.termination, s.iterations));
+        // The growth's last linearisation is at this very point: the first decision on the
+        // extras uses it instead of linearising again.
+        let mut last_normal: Option<Normal> = whole.map(|s| s.normal);
+        // The problem over the whole pass, robust while the extras are decided.
+        let full = |q_ref: Quat, extras: Extras| self.batch(q_ref, pass.len(), extras);
+        for _ in 0..EXTRAS_ROUNDS {
+            if extras.count() == 0 {
+                break;
+            }
+            let mut problem = full(q_ref, extras);
+            let normal = match last_normal.take() {
+                Some(n) => n,
+                None => problem.linearize(&x)?,
+            };
+            let dof = (normal.residuals as f64 - problem.n_params() as f64).max(1.0);
+            let cov = covariance(&normal.jtj, normal.cost / dof);
+            let sd = |i: usize| {
+                cov.as_ref()
+                    .map_or(f64::INFINITY, |c| c[(i, i)].max(0.0).sqrt())
+            };
+            let observed = |prior: f64| OBSERVABLE_PRIOR_FRACTION * prior;
+            let mut keep = extras;
+            keep.residual_dipole &=
+                (9..extras.inertia_at()).all(|i| sd(i) < observed(DIPOLE_PRIOR_AM2));
+            keep.inertia &=
+                (extras.inertia_at()..extras.scale_at()).all(|i| sd(i) < observed(INERTIA_PRIOR));
+            keep.inertia_scale &=
+                extras.has_scale() && sd(extras.scale_at()) < observed(INERTIA_PRIOR);
+            keep.coupling &= (extras.coupling_at()..extras.steps_at())
+                .all(|i| sd(i) < observed(COUPLING_PRIOR_NT_PER_AM2));
+            if keep == extras {
+                break;
+            }
+            x = resize_extras(&x, extras, keep);
+            extras = keep;
+            let mut problem = full(q_ref, extras);
+            let sol = solve(&mut problem, x.clone(), &FIT_SETTINGS)?;
+            full_fit = Some((sol.termination, sol.iterations));
+            q_ref = problem.decode(&sol.x).q0;
+            x = sol.x.clone();
+            x.rows_mut(0, 3).fill(0.0);
+        }
+        Ok((q_ref, x, extras, full_fit))
+    }
+}
+
+/// Initial rate: with a gyro, `Ω ≈ ω_gyro − Δω` where `B × Δω = B × ω_gyro − Ḃ` is solved over the
+/// pass; without, `ω` from `Ḃ_B = B_B × ω` over the first samples.
+fn rate_guess(pass: &Pass, bias: &Vector3<f64>) -> Option<(Vector3<f64>, Option<Vector3<f64>>)> {
+    let b = |k: usize| pass.mag_nt[k].map(|m| m - bias);
+    let n = pass.len();
+    let mut ata = Matrix3::zeros();
+    let mut atz = Vector3::zeros();
+    let mut early_ata = Matrix3::zeros();
+    let mut early_atz = Vector3::zeros();
+    let mut used_early = 0;
+    for k in 1..n.saturating_sub(1) {
+        let (Some(b0), Some(b1), Some(b2)) = (b(k - 1), b(k), b(k + 1)) else {
+            continue;
+        };
+        let dt = pass.t_s[k + 1] - pass.t_s[k - 1];
+        if dt > MAX_DIFFERENCE_SPAN_S {
+            continue;
+        }
+        let bdot = (b2 - b0) / dt;
+        let bx = skew(&b1);
+        if let Some(g) = pass.gyro_dps[k] {
+            let rhs = bx * g.map(f64::to_radians) - bdot;
+            ata += bx.transpose() * bx;
+            atz += bx.transpose() * rhs;
+        }
+        if used_early < EARLY_RATE_SAMPLES {
+            early_ata += bx.transpose() * bx;
+            early_atz += bx.transpose() * bdot;
+            used_early += 1;
+        }
+    }
+    let gyro_bias = pass
+        .gyro_dps
+        .iter()
+        .any(Option::is_some)
+        .then(|| ata.cholesky().map(|c| c.solve(&atz)))
+        .flatten();
+    let with_gyro = pass
+        .gyro_dps
+        .iter()
+        .take(FIRST_GYRO_WITHIN_SAMPLES)
+        .find_map(|g| *g)
+        .and_then(|g0| Some(g0.map(f64::to_radians) - gyro_bias?));
+    with_gyro
+        .or_else(|| early_ata.cholesky().map(|c| c.solve(&early_atz)))
+        .map(|w| (w, gyro_bias))
+}
+
+/// A first inertia estimate from the gyro, for where the inertia joins the search: Euler's
+/// equations `J·Ω̇ + Ω×(J·Ω) = m×B` are linear in the shape (and, with a dipole, scale)
+/// parameters `p` of `J(p)`, so `Σ_k |J(p)·Ω̇_k + Ω_k×(J(p)·Ω_k) − m_k×B_k|²` is minimised by
+/// one linear solve. `Ω = ω_gyro − Δω` smoothed over ±5 s, `Ω̇` by central differences over
+/// ±5 s. Near-axisymmetric nominal inertias need it: there a 10 % error in the transverse
+/// ratio changes the motion's character within minutes, and the search from `p = 0` can
+/// settle in the wrong basin.
+fn inertia_guess(
+    pass: &Pass,
+    model: &InertiaModel,
+    gyro_bias_rad_s: &Vector3<f64>,
+    mag_bias_nt: &Vector3<f64>,
+    with_scale: bool,
+) -> Option<[f64; 6]> {
+    let omega: Vec<Option<Vector3<f64>>> = pass
+        .gyro_dps
+        .iter()
+        .map(|g| g.map(|g| g.map(f64::to_radians) - gyro_bias_rad_s))
+        .collect();
+    let n = pass.len();
+    let half = SMOOTHING_HALF_WIDTH_SAMPLES;
+    let smooth = |k: usize| -> Option<Vector3<f64>> {
+        let (a, b) = (k.checked_sub(half)?, k + half);
+        if b >= n || pass.t_s[b] - pass.t_s[a] > MAX_SAMPLE_SPACING_S * half as f64 {
+            return None;
+        }
+        let mut sum = Vector3::zeros();
+        for w in &omega[a..=b] {
+            sum += (*w)?;
+        }
+        Some(sum / (2 * half + 1) as f64)
+    };
+    let cols = if with_scale { 6 } else { 5 };
+    let mut ata = nalgebra::DMatrix::<f64>::zeros(cols, cols);
+    let mut atb = nalgebra::DVector::<f64>::zeros(cols);
+    let mut used = 0;
+    let j0 = model.nominal;
+    for k in (2 * half..n.saturating_sub(2 * half)).step_by(INERTIA_GUESS_STRIDE_SAMPLES) {
+        let (Some(w0), Some(wm), Some(wp)) = (smooth(k), smooth(k - half), smooth(k + half)) else {
+            continue;
+        };
+        let wdot = (wp - wm) / (pass.t_s[k + half] - pass.t_s[k - half]);
+        let torque = match pass.mag_nt[k] {
+            Some(b) => pass.dipole_during_am2(k).cross(&((b - mag_bias_nt) * 1e-9)),
+            None => Vector3::zeros(),
+        };
+        let e0 = j0 * wdot + w0.cross(&(j0 * w0)) - torque;
+        let g = nalgebra::DMatrix::<f64>::from_fn(3, cols, |r, c| {
+            let e = &model.basis[c];
+            (e * wdot + w0.cross(&(e * w0)))[r]
+        });
+        ata += g.transpose() * &g;
+        atb -= g.transpose() * nalgebra::DVector::from_column_slice(e0.as_slice());
+        used += 1;
+    }
+    if used < MIN_INERTIA_GUESS_SAMPLES {
+        return None;
+    }
+    let p = ata.cholesky()?.solve(&atb);
+    let mut out = [0.0; 6];
+    for (i, v) in p.iter().enumerate() {
+        // Far outside the prior is a failed guess, not an inertia.
+        if !(v.is_finite() && v.abs() < INERTIA_GUESS_LIMIT_SIGMA * INERTIA_PRIOR) {
+            return None;
+        }
+        out[i] = *v;
+    }
+    Some(out)
+}
+
+/// Attitudes that map the first measured field direction onto the model one, spread over the
+/// free angle about it.
+fn attitude_starts(pass: &Pass, bias: &Vector3<f64>, count: usize) -> Option<Vec<Quat>> {
+    let k = pass.mag_nt.iter().position(Option::is_some)?;
+    let b_body = (pass.mag_nt[k]? - bias).normalize();
+    let b_orb = pass.samples[k].b_orb_nt.normalize();
+    // A_align·b_orb = b_body: the rotation of b_orb onto b_body, written as an attitude matrix.
+    let axis = b_orb.cross(&b_body);
+    let angle = axis.norm().atan2(b_orb.dot(&b_body));
+    let rot = nalgebra::Rotation3::new(if axis.norm() > 1e-12 {
+        axis.normalize() * angle
+    } else {
+        Vector3::zeros()
+    });
+    let align = *rot.matrix();
+    Some(
+        (0..count)
+            .map(|i| {
+                let psi = std::f64::consts::TAU * i as f64 / count as f64;
+                let spin = nalgebra::Rotation3::new(b_body * psi);
+                crate::attitude::quat_from_matrix(&(spin.matrix() * align))
+            })
+            .collect(),
+    )
+}
