@@ -11,6 +11,7 @@ pub mod error;
 pub mod geomag;
 pub mod integrate;
 pub mod least_squares;
+pub mod montecarlo;
 pub mod orbit;
 pub mod passes;
 pub mod pipeline;
