@@ -428,9 +428,9 @@ pub fn run(
     run_until(telemetry, tle, satellite, options, progress, &|| false)
 }
 
-/// [`run`], which gives up with [`Error::Stopped`] as soon as `stop` says so (it is asked
-/// between the chain's stages and inside the batch search), so that a caller can bound a run's
-/// time or cancel it.
+/// [`run`], which gives up with [`Error::Stopped`] when `stop` says so (it is asked between the
+/// chain's stages: after the environment, after the first chain, before each bias-step rerun),
+/// so that a caller can bound a run's time or cancel it.
 pub fn run_until(
     telemetry: &Telemetry,
     tle: &Tle,
