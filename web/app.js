@@ -21,6 +21,11 @@ async function api(path, opts = {}) {
   return body;
 }
 const post = (path, json) => api(path, { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(json ?? {}) });
+const patch = (path, json) => api(path, { method: "PATCH", headers: { "content-type": "application/json" }, body: JSON.stringify(json) });
+const del = (path) => api(path, { method: "DELETE" });
+// A list answer: an array, or a page of one (`items`).
+const items = (x) => (Array.isArray(x) ? x : (x && x.items) || []);
+const ageDays = (t) => (Date.now() - Date.parse(t)) / 86400e3;
 
 function show(html) { main.innerHTML = html; main.focus(); }
 function problem(e) {
@@ -70,10 +75,11 @@ async function overview() {
   const [sats, stations] = await Promise.all([api("/satellites"), api("/stations")]);
   let html = `<section><h2>Satellites</h2><table><tr><th>Name</th><th>NORAD</th><th>Callsign</th><th>Gains</th></tr>`;
   for (const s of sats) html += `<tr><td>${esc(s.name)}</td><td>${esc(s.norad_id)}</td><td>${esc(s.callsign)}</td><td>${s.gains ? esc(JSON.stringify(s.gains)) : "—"}</td></tr>`;
-  html += `</table></section><section><h2>Next passes</h2><table id="next"><tr><th>Satellite</th><th>Station</th><th>AOS (UTC)</th><th>Countdown</th><th>Max el</th><th>Duration</th></tr></table></section>`;
+  html += `</table></section><section><h2>Next passes</h2><table id="next"><tr><th>Satellite</th><th>Station</th><th>AOS (UTC)</th><th>Countdown</th><th>Max el</th><th>Duration</th></tr></table><p id="next-why" class="warn"></p></section>`;
   html += `<section><h2>Latest runs</h2><table id="runs"><tr><th>Pass</th><th>Run</th><th>Status</th><th>Converged</th><th>ΔB [nT]</th><th>Δω [deg/s]</th><th>Residual [nT]</th></tr></table></section>`;
   show(html);
   const next = document.getElementById("next");
+  nextPassesWhy(items(sats), items(stations));
   for (const s of sats) for (const st of stations) {
     api(`/satellites/${s.id}/predicted-passes?station=${st.id}&hours=24`).then((p) => {
       for (const q of p.passes.slice(0, 3)) next.insertAdjacentHTML("beforeend", `<tr><td>${esc(s.name)}</td><td>${esc(st.name)}</td><td>${esc(q.aos_utc)}</td><td data-aos="${esc(q.aos_utc)}">${countdown(q.aos_utc)}</td><td>${fmt(q.max_elevation_deg)}°</td><td>${fmt(q.duration_s / 60)} min</td></tr>`);
@@ -90,6 +96,26 @@ async function overview() {
         <td>${res.batch ? (res.batch.converged ? '<span class="ok">yes</span>' : '<span class="bad">no</span>') : ""}</td><td>${res.batch ? fmt(res.batch.mag_bias_nT, 0) : ""}</td><td>${fmt(res.gyro_bias_dps, 3)}</td><td>${res.batch ? fmt(res.batch.residual_rms_nT) : ""}</td></tr>`);
     }
   }
+}
+
+// Why "Next passes" may be empty or wrong: no satellite, no station, a stale TLE, or no pass
+// above any mask in the next 24 h.
+async function nextPassesWhy(sats, stations) {
+  const why = document.getElementById("next-why");
+  const say = (t) => { why.insertAdjacentHTML("beforeend", `${why.innerHTML ? "<br>" : ""}${t}`); };
+  if (!sats.length) return say(`No satellite yet: add one on the <a href="#/mission">Mission</a> page.`);
+  if (!stations.length) return say(`No ground station yet: add one, with its elevation mask, on the <a href="#/mission">Mission</a> page.`);
+  let any = false;
+  for (const s of sats) {
+    const t = items(await api(`/satellites/${s.id}/tles`));
+    if (!t.length) { say(`${esc(s.name)} has no TLE: add one on <a href="#/satellite/${s.id}">its page</a>.`); continue; }
+    if (ageDays(t[0].epoch_utc) > 7) say(`The TLE of ${esc(s.name)} is ${fmt(ageDays(t[0].epoch_utc), 0)} days old: predictions drift; add a fresh one on <a href="#/satellite/${s.id}">its page</a>.`);
+    for (const st of stations) {
+      const p = await api(`/satellites/${s.id}/predicted-passes?station=${st.id}&hours=24`).catch(() => null);
+      if (p && p.passes && p.passes.length) any = true;
+    }
+  }
+  if (!any && !why.innerHTML) say("No pass above any station's elevation mask in the next 24 hours.");
 }
 
 async function passPage(id) {
@@ -243,6 +269,106 @@ async function audit() {
   show(`<section><h2>Audit trail</h2><table><tr><th>When</th><th>Who</th><th>Action</th><th>Object</th><th>Detail</th></tr>${rows.reverse().map((a) => `<tr><td>${esc(a.at)}</td><td>${esc(a.user || "system")}</td><td>${esc(a.action)}</td><td>${esc(a.object)}</td><td>${esc(a.detail || "")}</td></tr>`).join("")}</table></section>`);
 }
 
+// The mission: stations, satellites and users, created, edited and deleted here.
+async function mission() {
+  const [sats, stations] = await Promise.all([api("/satellites"), api("/stations")]);
+  let html = `<section><h2>Satellites</h2><table id="sats"><tr><th>Name</th><th>NORAD</th><th>Callsign</th><th>Gains on board</th></tr>`;
+  for (const s of items(sats)) html += `<tr><td><a href="#/satellite/${s.id}">${esc(s.name)}</a></td><td>${esc(s.norad_id)}</td><td>${esc(s.callsign)}</td><td>${s.gains ? esc(JSON.stringify(s.gains)) : "—"}</td></tr>`;
+  html += `</table>`;
+  if (can("operator")) html += `<form id="new-sat" class="row"><label>Name <input id="ns-name" required></label><label>NORAD <input id="ns-norad" type="number" min="1" max="99999"></label><label>Callsign <input id="ns-call" size="9"></label><label>Magnetorquer limit [A·m²] <input id="ns-dip" type="number" step="any" value="0.2" required></label><label>Inertia diagonal [kg·m²] <input id="ns-inertia" value="0.0069 0.0069 0.0029" required></label><button type="submit">Add satellite</button> <button type="button" id="ns-preset">Add SiriusSat-2 preset</button></form><div id="ns-out"></div>`;
+  html += `</section><section><h2>Ground stations</h2><table id="stations"><tr><th>Name</th><th>Lat [°]</th><th>Lon [°]</th><th>Alt [m]</th><th>Mask [°]</th><th>Callsign</th><th></th></tr>`;
+  for (const st of items(stations)) html += `<tr data-id="${st.id}"><td><input class="st-name" value="${esc(st.name)}" aria-label="name"></td><td><input class="st-lat" type="number" step="any" value="${st.lat_deg}" aria-label="latitude"></td><td><input class="st-lon" type="number" step="any" value="${st.lon_deg}" aria-label="longitude"></td><td><input class="st-alt" type="number" step="any" value="${st.alt_m}" aria-label="altitude"></td><td><input class="st-mask" type="number" step="any" value="${st.min_elevation_deg}" aria-label="elevation mask"></td><td><input class="st-call" value="${esc(st.callsign || "")}" size="9" aria-label="callsign"></td><td>${can("operator") ? `<button class="st-save">Save</button>` : ""}${can("admin") ? ` <button class="st-del">Delete</button>` : ""}</td></tr>`;
+  html += `</table>`;
+  if (can("operator")) html += `<form id="new-st" class="row"><label>Name <input id="nst-name" required></label><label>Lat [°] <input id="nst-lat" type="number" step="any" required></label><label>Lon [°] <input id="nst-lon" type="number" step="any" required></label><label>Alt [m] <input id="nst-alt" type="number" step="any" value="0"></label><label>Mask [°] <input id="nst-mask" type="number" step="any" value="5"></label><label>Callsign <input id="nst-call" size="9"></label><button type="submit">Add station</button></form>`;
+  html += `<div id="st-out"></div></section>`;
+  if (can("admin")) html += `<section><h2>Users</h2><table id="users"><tr><th>Name</th><th>Role</th><th>Created by</th><th>State</th><th></th></tr></table><form id="new-user" class="row"><label>Name <input id="nu-name" required></label><label>Role <select id="nu-role">${meta.roles.map((r) => `<option>${esc(r)}</option>`).join("")}</select></label><button type="submit">Create user</button></form><div id="nu-out"></div></section>`;
+  show(html);
+  const out = (id, e) => { document.getElementById(id).innerHTML = problem(e); };
+  const n = (v) => (v === "" ? null : Number(v));
+  if (can("operator")) {
+    document.getElementById("new-sat").onsubmit = async (ev) => {
+      ev.preventDefault();
+      const d = document.getElementById("ns-inertia").value.trim().split(/[\s,]+/).map(Number);
+      const body = { name: document.getElementById("ns-name").value, norad_id: n(document.getElementById("ns-norad").value), callsign: document.getElementById("ns-call").value.trim() || null, dipole_max_Am2: Number(document.getElementById("ns-dip").value), inertia_kgm2: [[d[0], 0, 0], [0, d[1], 0], [0, 0, d[2]]] };
+      try { const s = await post("/satellites", body); location.hash = `#/satellite/${s.id}`; } catch (e) { out("ns-out", e); }
+    };
+    document.getElementById("ns-preset").onclick = async () => { try { const s = await post("/satellites/presets/siriussat-2"); location.hash = `#/satellite/${s.id}`; } catch (e) { out("ns-out", e); } };
+    document.getElementById("new-st").onsubmit = async (ev) => {
+      ev.preventDefault();
+      const v = (id) => document.getElementById(id).value;
+      try { await post("/stations", { name: v("nst-name"), lat_deg: Number(v("nst-lat")), lon_deg: Number(v("nst-lon")), alt_m: Number(v("nst-alt")), min_elevation_deg: Number(v("nst-mask")), callsign: v("nst-call").trim() || null }); await mission(); } catch (e) { out("st-out", e); }
+    };
+  }
+  for (const tr of document.querySelectorAll("#stations tr[data-id]")) {
+    const id = tr.dataset.id, q = (c) => tr.querySelector(c);
+    if (q(".st-save")) q(".st-save").onclick = async () => {
+      try { await patch(`/stations/${id}`, { name: q(".st-name").value, lat_deg: Number(q(".st-lat").value), lon_deg: Number(q(".st-lon").value), alt_m: Number(q(".st-alt").value), min_elevation_deg: Number(q(".st-mask").value), callsign: q(".st-call").value.trim() || null }); document.getElementById("st-out").innerHTML = `<p class="ok">Station ${id} saved.</p>`; } catch (e) { out("st-out", e); }
+    };
+    if (q(".st-del")) q(".st-del").onclick = async () => { try { await del(`/stations/${id}`); await mission(); } catch (e) { out("st-out", e); } };
+  }
+  if (can("admin")) {
+    const users = document.getElementById("users");
+    for (const u of items(await api("/users"))) {
+      users.insertAdjacentHTML("beforeend", `<tr data-id="${u.id}"><td>${esc(u.name)}</td><td><select class="u-role" aria-label="role of ${esc(u.name)}">${meta.roles.map((r) => `<option${r === u.role ? " selected" : ""}>${esc(r)}</option>`).join("")}</select></td><td>${esc(u.created_by || "—")}</td><td>${u.disabled_at ? `<span class="bad">disabled</span>` : "active"}</td><td>${u.id === me.id ? "" : `<button class="u-toggle">${u.disabled_at ? "Enable" : "Disable"}</button>`}</td></tr>`);
+    }
+    for (const tr of users.querySelectorAll("tr[data-id]")) {
+      const id = tr.dataset.id;
+      tr.querySelector(".u-role").onchange = async (ev) => { try { await patch(`/users/${id}`, { role: ev.target.value }); } catch (e) { out("nu-out", e); } };
+      const t = tr.querySelector(".u-toggle");
+      if (t) t.onclick = async () => { try { await patch(`/users/${id}`, { disabled: t.textContent === "Disable" }); await mission(); } catch (e) { out("nu-out", e); } };
+    }
+    document.getElementById("new-user").onsubmit = async (ev) => {
+      ev.preventDefault();
+      try {
+        const r = await post("/users", { name: document.getElementById("nu-name").value, role: document.getElementById("nu-role").value });
+        document.getElementById("nu-out").innerHTML = `<p class="ok">Give ${esc(r.user.name)} this one-time enrolment code (valid until ${esc(r.expires_at)}); they exchange it for their own token with <code>POST /api/v1/enrol</code>:</p><p class="mono" id="enrolment-code">${esc(r.enrolment_code)}</p>`;
+      } catch (e) { out("nu-out", e); }
+    };
+  }
+}
+
+// One satellite: its values (editable), its TLE history (add by paste or file), what is on board.
+async function satellitePage(id) {
+  const [s, tles, onboard] = await Promise.all([api(`/satellites/${id}`), api(`/satellites/${id}/tles`), api(`/satellites/${id}/onboard`)]);
+  const p = s.params || {};
+  const t = items(tles);
+  let html = `<section><h2>${esc(s.name)}</h2>`;
+  if (t.length && ageDays(t[0].epoch_utc) > 7) html += `<p class="warn" id="tle-age">The newest TLE is ${fmt(ageDays(t[0].epoch_utc), 0)} days old: predictions and runs need a fresh one.</p>`;
+  if (!t.length) html += `<p class="warn" id="tle-age">No TLE yet: paste one below.</p>`;
+  html += `<form id="sat-edit" class="grid"><label>Name <input id="se-name" value="${esc(s.name)}"></label><label>Callsign <input id="se-call" value="${esc(s.callsign || "")}"></label><label>NORAD <input id="se-norad" type="number" value="${esc(s.norad_id ?? "")}"></label><label>Magnetometer noise [nT] <input id="se-mnoise" type="number" step="any" value="${esc(p.mag_noise_nT)}"></label><label>Gyro noise [deg/s] <input id="se-gnoise" type="number" step="any" value="${esc(p.gyro_noise_dps)}"></label><label>Magnetorquer limit [A·m²] <input id="se-dip" type="number" step="any" value="${esc(p.dipole_max_Am2)}"></label><label>Inertia [kg·m²] <input id="se-inertia" size="50" value="${esc(JSON.stringify(p.inertia_kgm2))}"></label>${can("admin") ? `<label>Uplink limits (JSON) <input id="se-limits" size="50" placeholder="defaults" value=""></label>` : ""}${can("operator") ? `<button type="submit">Save</button>` : ""}${can("admin") ? ` <button type="button" id="se-del">Delete satellite</button>` : ""}</form><div id="se-out"></div></section>`;
+  html += `<section><h2>TLEs</h2><table id="tles"><tr><th>Epoch (UTC)</th><th>Age</th><th>Lines</th><th></th></tr>${t.map((x) => `<tr data-id="${x.id}"><td>${esc(x.epoch_utc)}</td><td class="${ageDays(x.epoch_utc) > 7 ? "warn" : "ok"}">${fmt(ageDays(x.epoch_utc), 1)} d</td><td class="mono">${esc(x.line1)}<br>${esc(x.line2)}</td><td>${can("operator") ? `<button class="tle-del">Delete</button>` : ""}</td></tr>`).join("")}</table>`;
+  if (can("operator")) html += `<form id="tle-add"><label>TLEs (2- or 3-line sets) <textarea id="tle-text" rows="4" cols="72"></textarea></label><label>or a file <input id="tle-file" type="file" accept=".txt,.tle,text/plain"></label><button type="submit">Add TLEs</button></form>`;
+  html += `<div id="tle-out"></div></section>`;
+  html += `<section><h2>On board</h2><table id="onboard"><tr><th>Since</th><th>Package</th><th>k_ω</th><th>k_a</th><th>ΔB [nT]</th><th>Δω [deg/s]</th><th>By</th></tr>${items(onboard).map((o) => `<tr><td>${esc(o.set_at)}</td><td><a href="#/uplinks/${o.uplink_id}">${o.uplink_id}</a></td><td>${fmt(o.values.k_omega, 1)}</td><td>${fmt(o.values.k_a, 2)}</td><td>${fmt(o.values.mag_bias_nT, 0)}</td><td>${fmt(o.values.gyro_bias_dps, 3)}</td><td>${esc(o.set_by)}</td></tr>`).join("") || `<tr><td colspan="7" class="dim">Nothing sent yet: the first package marked sent sets what is on board.</td></tr>`}</table></section>`;
+  show(html);
+  const out = (el, e) => { document.getElementById(el).innerHTML = problem(e); };
+  if (can("operator")) {
+    document.getElementById("sat-edit").onsubmit = async (ev) => {
+      ev.preventDefault();
+      const v = (x) => document.getElementById(x).value;
+      const body = { name: v("se-name"), callsign: v("se-call").trim() || null, norad_id: v("se-norad") === "" ? null : Number(v("se-norad")), mag_noise_nT: Number(v("se-mnoise")), gyro_noise_dps: Number(v("se-gnoise")), dipole_max_Am2: Number(v("se-dip")) };
+      try {
+        body.inertia_kgm2 = JSON.parse(v("se-inertia"));
+        if (can("admin") && v("se-limits").trim()) body.limits = JSON.parse(v("se-limits"));
+        await patch(`/satellites/${id}`, body);
+        document.getElementById("se-out").innerHTML = `<p class="ok">Saved.</p>`;
+      } catch (e) { out("se-out", e); }
+    };
+    document.getElementById("tle-add").onsubmit = async (ev) => {
+      ev.preventDefault();
+      const f = document.getElementById("tle-file").files[0];
+      const text = f ? await f.text() : document.getElementById("tle-text").value;
+      try { const r = await api(`/satellites/${id}/tles`, { method: "POST", headers: { "content-type": "text/plain" }, body: text }); await satellitePage(id); document.getElementById("tle-out").innerHTML = `<p class="ok">${r.added} new of ${r.received}.</p>`; } catch (e) { out("tle-out", e); }
+    };
+    for (const tr of document.querySelectorAll("#tles tr[data-id]")) {
+      const b = tr.querySelector(".tle-del");
+      if (b) b.onclick = async () => { try { await del(`/tles/${tr.dataset.id}`); await satellitePage(id); } catch (e) { out("tle-out", e); } };
+    }
+  }
+  const d = document.getElementById("se-del");
+  if (d) d.onclick = async () => { try { await del(`/satellites/${id}`); location.hash = "#/mission"; } catch (e) { out("se-out", e); } };
+}
+
 async function route() {
   if (!me) { try { await loadMeta(); renderWho(); } catch { return loginPage(); } }
   const h = location.hash || "#/";
@@ -251,6 +377,8 @@ async function route() {
     else if (h.startsWith("#/upload")) await upload();
     else if (h.startsWith("#/uplinks")) await uplinks();
     else if (h.startsWith("#/audit")) await audit();
+    else if (h.startsWith("#/mission")) await mission();
+    else if (h.startsWith("#/satellite/")) await satellitePage(h.split("/")[2]);
     else await overview();
   } catch (e) {
     if (e.status === 401) { me = null; meta = null; renderWho(); loginPage("Your session has ended."); } else show(problem(e));

@@ -18,6 +18,7 @@ pub mod http;
 pub mod ingest;
 pub mod jobs;
 pub mod load;
+pub mod manage;
 pub mod plots;
 pub mod radio;
 pub mod service;

@@ -289,6 +289,13 @@ pub async fn transition(pool: &SqlitePool, user: &User, id: i64, t: Transition) 
     if !db::uplinks::set_state(&mut tx, id, t, row.state, user.id).await? {
         return Err(ApiError::conflict(format!("uplink {id} changed meanwhile")));
     }
+    if t == Transition::Send {
+        // Sent: its values are what is on board now.
+        let (satellite, package) = db::uplinks::package_of(&mut tx, id).await?;
+        let fields = Fields::decode(&package).map_err(ApiError::internal)?;
+        let values = uplinks::physical(&fields);
+        db::uplinks::record_onboard(&mut tx, satellite, id, &values, user.id).await?;
+    }
     let detail = format!("{} → {to}", row.state);
     let action = format!("uplink.{}", t.action());
     audit(

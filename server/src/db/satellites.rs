@@ -91,3 +91,47 @@ pub async fn next_uplink_seq(tx: &mut Tx<'_>, id: i64) -> DbResult<i64> {
     .await
     .map_err(Into::into)
 }
+
+/// Replaces a satellite's values (not its uplink sequence); whether it exists.
+pub async fn update(tx: &mut Tx<'_>, id: i64, s: &NewSatellite<'_>) -> DbResult<bool> {
+    let n = sqlx::query("UPDATE satellites SET name = ?, norad_id = ?, callsign = ?, params = ?, gains = ?, limits = ? WHERE id = ?")
+        .bind(s.name)
+        .bind(s.norad_id)
+        .bind(s.callsign)
+        .bind(&s.params)
+        .bind(&s.gains)
+        .bind(&s.limits)
+        .bind(id)
+        .execute(&mut **tx)
+        .await?
+        .rows_affected();
+    Ok(n == 1)
+}
+
+/// What depends on a satellite: (TLEs, passes, uplink packages).
+pub async fn dependents(tx: &mut Tx<'_>, id: i64) -> DbResult<(i64, i64, i64)> {
+    sqlx::query_as("SELECT (SELECT count(*) FROM tles WHERE satellite_id = ?1), (SELECT count(*) FROM passes WHERE satellite_id = ?1), (SELECT count(*) FROM uplinks WHERE satellite_id = ?1)")
+        .bind(id)
+        .fetch_one(&mut **tx)
+        .await
+        .map_err(Into::into)
+}
+
+/// The stored row in a transaction.
+pub async fn by_id_in(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<SatelliteRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites WHERE id = ?"))
+        .bind(id)
+        .fetch_optional(&mut **tx)
+        .await
+        .map_err(Into::into)
+}
+
+/// Deletes a satellite; whether it existed.
+pub async fn delete(tx: &mut Tx<'_>, id: i64) -> DbResult<bool> {
+    let n = sqlx::query("DELETE FROM satellites WHERE id = ?")
+        .bind(id)
+        .execute(&mut **tx)
+        .await?
+        .rows_affected();
+    Ok(n == 1)
+}

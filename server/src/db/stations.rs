@@ -55,3 +55,47 @@ pub async fn first_with_callsign(pool: &SqlitePool) -> DbResult<Option<StationRo
     .await
     .map_err(Into::into)
 }
+
+/// Replaces a station's values; whether it exists.
+pub async fn update(tx: &mut Tx<'_>, id: i64, s: &StationIn) -> DbResult<bool> {
+    let n = sqlx::query("UPDATE stations SET name = ?, lat_deg = ?, lon_deg = ?, alt_m = ?, min_elevation_deg = ?, callsign = ? WHERE id = ?")
+        .bind(&s.name)
+        .bind(s.lat_deg)
+        .bind(s.lon_deg)
+        .bind(s.alt_m)
+        .bind(s.min_elevation_deg)
+        .bind(&s.callsign)
+        .bind(id)
+        .execute(&mut **tx)
+        .await?
+        .rows_affected();
+    Ok(n == 1)
+}
+
+/// How many passes were received by the station (a station with passes is not deleted).
+pub async fn passes_of(tx: &mut Tx<'_>, id: i64) -> DbResult<i64> {
+    sqlx::query_scalar("SELECT count(*) FROM passes WHERE station_id = ?")
+        .bind(id)
+        .fetch_one(&mut **tx)
+        .await
+        .map_err(Into::into)
+}
+
+/// Deletes a station; whether it existed.
+pub async fn delete(tx: &mut Tx<'_>, id: i64) -> DbResult<bool> {
+    let n = sqlx::query("DELETE FROM stations WHERE id = ?")
+        .bind(id)
+        .execute(&mut **tx)
+        .await?
+        .rows_affected();
+    Ok(n == 1)
+}
+
+/// A station in a transaction.
+pub async fn by_id_in(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<StationRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations WHERE id = ?"))
+        .bind(id)
+        .fetch_optional(&mut **tx)
+        .await
+        .map_err(Into::into)
+}

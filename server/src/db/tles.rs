@@ -88,3 +88,22 @@ pub async fn nearest(
         .await
         .map_err(Into::into)
 }
+
+/// The satellite of a TLE and how many runs used it.
+pub async fn usage(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<(i64, i64)>> {
+    sqlx::query_as("SELECT satellite_id, (SELECT count(*) FROM runs WHERE tle_id = ?1) FROM tles WHERE id = ?1")
+        .bind(id)
+        .fetch_optional(&mut **tx)
+        .await
+        .map_err(Into::into)
+}
+
+/// Deletes a TLE; whether it existed.
+pub async fn delete(tx: &mut Tx<'_>, id: i64) -> DbResult<bool> {
+    let n = sqlx::query("DELETE FROM tles WHERE id = ?")
+        .bind(id)
+        .execute(&mut **tx)
+        .await?
+        .rows_affected();
+    Ok(n == 1)
+}

@@ -125,3 +125,58 @@ pub async fn set_state(
     .await?;
     Ok(done.rows_affected() == 1)
 }
+
+/// The satellite and bytes of an uplink.
+pub async fn package_of(tx: &mut Tx<'_>, id: i64) -> DbResult<(i64, Vec<u8>)> {
+    sqlx::query_as("SELECT satellite_id, package FROM uplinks WHERE id = ?")
+        .bind(id)
+        .fetch_one(&mut **tx)
+        .await
+        .map_err(Into::into)
+}
+
+/// One entry of a satellite's on-board history.
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct OnboardRow {
+    pub id: i64,
+    pub uplink_id: i64,
+    /// The values the package set (JSON text as stored).
+    #[serde(skip)]
+    pub fields: String,
+    pub set_by: Option<String>,
+    pub set_at: String,
+}
+
+/// Records what a sent package put on board, and the satellite's current gains.
+pub async fn record_onboard(
+    tx: &mut Tx<'_>,
+    satellite_id: i64,
+    uplink_id: i64,
+    fields: &serde_json::Value,
+    user_id: i64,
+) -> DbResult<()> {
+    sqlx::query("INSERT INTO onboard (satellite_id, uplink_id, fields, set_by, set_at) VALUES (?, ?, ?, ?, ?)")
+        .bind(satellite_id)
+        .bind(uplink_id)
+        .bind(fields.to_string())
+        .bind(user_id)
+        .bind(now())
+        .execute(&mut **tx)
+        .await?;
+    let gains = serde_json::json!({"k_omega": fields["k_omega"], "k_a": fields["k_a"]});
+    sqlx::query("UPDATE satellites SET gains = ? WHERE id = ?")
+        .bind(gains.to_string())
+        .bind(satellite_id)
+        .execute(&mut **tx)
+        .await?;
+    Ok(())
+}
+
+/// A satellite's on-board history, newest first.
+pub async fn onboard(pool: &SqlitePool, satellite_id: i64) -> DbResult<Vec<OnboardRow>> {
+    sqlx::query_as("SELECT o.id, o.uplink_id, o.fields, u.name AS set_by, o.set_at FROM onboard o LEFT JOIN users u ON u.id = o.set_by WHERE o.satellite_id = ? ORDER BY o.id DESC LIMIT 200")
+        .bind(satellite_id)
+        .fetch_all(pool)
+        .await
+        .map_err(Into::into)
+}

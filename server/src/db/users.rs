@@ -329,3 +329,28 @@ pub async fn set_disabled(
     tx.commit().await?;
     Ok(true)
 }
+
+/// Changes a user's role on behalf of `by`; whether the user exists.
+pub async fn set_role(pool: &SqlitePool, by: i64, user_id: i64, role: Role) -> DbResult<bool> {
+    let mut tx = begin_write(pool).await?;
+    let changed = sqlx::query("UPDATE users SET role = ? WHERE id = ?")
+        .bind(role)
+        .bind(user_id)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+    if changed == 0 {
+        return Ok(false);
+    }
+    let detail = role.as_str();
+    audit(
+        &mut tx,
+        Some(by),
+        "user.role",
+        &format!("user/{user_id}"),
+        Some(detail),
+    )
+    .await?;
+    tx.commit().await?;
+    Ok(true)
+}

@@ -66,7 +66,13 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
             satellites::list_satellites
         ))
         .routes(routes!(satellites::create_preset))
-        .routes(routes!(satellites::get_satellite))
+        .routes(routes!(
+            satellites::get_satellite,
+            satellites::patch_satellite,
+            satellites::delete_satellite
+        ))
+        .routes(routes!(satellites::delete_tle))
+        .routes(routes!(satellites::onboard))
         .routes(upload(routes!(
             satellites::upload_tles,
             satellites::list_tles
@@ -76,6 +82,11 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         .routes(routes!(uplinks::proposal))
         .routes(routes!(predictions::predicted_passes))
         .routes(routes!(stations::create_station, stations::list_stations))
+        .routes(routes!(
+            stations::get_station,
+            stations::patch_station,
+            stations::delete_station
+        ))
         .routes(routes!(passes::get_pass))
         .routes(routes!(passes::get_telemetry))
         .routes(routes!(passes::get_frames))
@@ -262,7 +273,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 42, "endpoints in the route table");
+        assert_eq!(operations, 49, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

@@ -3,10 +3,11 @@ use super::{created, json_column};
 use crate::db::{self, satellites::SatelliteRow, tles::TleRow};
 use crate::domain::satellites::{preset, SatelliteIn, PRESETS};
 use crate::error::{ApiError, ApiResult, Problem};
-use crate::http::extract::{JsonBody, Operator, RawBody, Require, Viewer, DOCUMENT_JSON};
+use crate::http::extract::{Admin, JsonBody, Operator, RawBody, Require, Viewer, DOCUMENT_JSON};
 use crate::http::AppState;
 use crate::{ingest, service};
 use axum::extract::{Path, State};
+use axum::http::StatusCode;
 use axum::response::Response;
 use axum::Json;
 use estimator::orbit::Tle;
@@ -154,4 +155,81 @@ pub async fn list_tles(
 ) -> ApiResult<Json<Vec<TleRow>>> {
     require_satellite(&s, id).await?;
     Ok(Json(db::tles::list(&s.pool, id).await?))
+}
+
+/// Edits a satellite with a JSON merge patch (RFC 7396) of the creation document: name, NORAD
+/// id (while it has no TLEs), callsign, inertia, noise, on-board gains; its uplink `limits`
+/// need an admin (operator).
+#[utoipa::path(patch, path = "/api/v1/satellites/{id}", params(("id" = i64, Path)), request_body(content = Object, description = "merge patch of SatelliteIn"), responses((status = 200, body = SatelliteOut), (status = 403, body = Problem), (status = 404, body = Problem), (status = 409, body = Problem), (status = 422, body = Problem)))]
+pub async fn patch_satellite(
+    State(s): State<AppState>,
+    user: Require<Operator>,
+    Path(id): Path<i64>,
+    JsonBody(patch): JsonBody<Value, DOCUMENT_JSON>,
+) -> ApiResult<Json<SatelliteOut>> {
+    let mut tx = db::begin_write(&s.pool).await?;
+    crate::manage::patch_satellite(&mut tx, &user, id, &patch).await?;
+    tx.commit().await?;
+    Ok(Json(satellite(&s, id).await?))
+}
+
+/// Deletes a satellite that has no TLEs, passes or packages (admin).
+#[utoipa::path(delete, path = "/api/v1/satellites/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)))]
+pub async fn delete_satellite(
+    State(s): State<AppState>,
+    user: Require<Admin>,
+    Path(id): Path<i64>,
+) -> ApiResult<StatusCode> {
+    let mut tx = db::begin_write(&s.pool).await?;
+    crate::manage::delete_satellite(&mut tx, user.id, id).await?;
+    tx.commit().await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// Deletes a TLE that no run used (operator).
+#[utoipa::path(delete, path = "/api/v1/tles/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)))]
+pub async fn delete_tle(
+    State(s): State<AppState>,
+    user: Require<Operator>,
+    Path(id): Path<i64>,
+) -> ApiResult<StatusCode> {
+    let mut tx = db::begin_write(&s.pool).await?;
+    crate::manage::delete_tle(&mut tx, user.id, id).await?;
+    tx.commit().await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// One entry of what is on board: the values a sent package set.
+#[derive(Serialize, ToSchema)]
+pub struct OnboardOut {
+    pub id: i64,
+    pub uplink_id: i64,
+    /// k_omega, k_a, mag_bias_nT, gyro_bias_dps and the package's validity.
+    #[schema(value_type = Object)]
+    pub values: Value,
+    pub set_by: Option<String>,
+    pub set_at: String,
+}
+
+/// What is on board and since when: the values of each package marked sent, newest first (the
+/// first is what the satellite flies with now).
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/onboard", params(("id" = i64, Path)), responses((status = 200, body = [OnboardOut]), (status = 404, body = Problem)))]
+pub async fn onboard(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+) -> ApiResult<Json<Vec<OnboardOut>>> {
+    require_satellite(&s, id).await?;
+    let rows = db::uplinks::onboard(&s.pool, id).await?;
+    Ok(Json(
+        rows.into_iter()
+            .map(|r| OnboardOut {
+                id: r.id,
+                uplink_id: r.uplink_id,
+                values: json_column(Some(&r.fields)),
+                set_by: r.set_by,
+                set_at: r.set_at,
+            })
+            .collect(),
+    ))
 }

@@ -2,13 +2,15 @@
 use super::created;
 use crate::db::{self, stations::StationRow};
 use crate::domain::stations::StationIn;
-use crate::error::{ApiResult, Problem};
-use crate::http::extract::{JsonBody, Operator, Require, Viewer};
+use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::extract::{Admin, JsonBody, Operator, Require, Viewer};
 use crate::http::AppState;
 use crate::service;
-use axum::extract::State;
+use axum::extract::{Path, State};
+use axum::http::StatusCode;
 use axum::response::Response;
 use axum::Json;
+use serde_json::Value;
 
 /// Creates a ground station (operator).
 #[utoipa::path(post, path = "/api/v1/stations", request_body = StationIn, responses((status = 201, body = StationRow), (status = 422, body = Problem)))]
@@ -40,4 +42,48 @@ pub async fn list_stations(
     _user: Require<Viewer>,
 ) -> ApiResult<Json<Vec<StationRow>>> {
     Ok(Json(db::stations::list(&s.pool).await?))
+}
+
+/// One ground station.
+#[utoipa::path(get, path = "/api/v1/stations/{id}", params(("id" = i64, Path)), responses((status = 200, body = StationRow), (status = 404, body = Problem)))]
+pub async fn get_station(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+) -> ApiResult<Json<StationRow>> {
+    db::stations::by_id(&s.pool, id)
+        .await?
+        .map(Json)
+        .ok_or_else(|| ApiError::not_found(&format!("station {id}")))
+}
+
+/// Edits a station with a JSON merge patch (RFC 7396) of the creation document: name,
+/// position, elevation mask, callsign (operator).
+#[utoipa::path(patch, path = "/api/v1/stations/{id}", params(("id" = i64, Path)), request_body(content = Object, description = "merge patch of StationIn"), responses((status = 200, body = StationRow), (status = 404, body = Problem), (status = 422, body = Problem)))]
+pub async fn patch_station(
+    State(s): State<AppState>,
+    user: Require<Operator>,
+    Path(id): Path<i64>,
+    JsonBody(patch): JsonBody<Value>,
+) -> ApiResult<Json<StationRow>> {
+    let mut tx = db::begin_write(&s.pool).await?;
+    crate::manage::patch_station(&mut tx, user.id, id, &patch).await?;
+    tx.commit().await?;
+    db::stations::by_id(&s.pool, id)
+        .await?
+        .map(Json)
+        .ok_or_else(|| ApiError::not_found(&format!("station {id}")))
+}
+
+/// Deletes a station that received no pass (admin).
+#[utoipa::path(delete, path = "/api/v1/stations/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)))]
+pub async fn delete_station(
+    State(s): State<AppState>,
+    user: Require<Admin>,
+    Path(id): Path<i64>,
+) -> ApiResult<StatusCode> {
+    let mut tx = db::begin_write(&s.pool).await?;
+    crate::manage::delete_station(&mut tx, user.id, id).await?;
+    tx.commit().await?;
+    Ok(StatusCode::NO_CONTENT)
 }

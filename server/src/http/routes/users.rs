@@ -176,10 +176,13 @@ pub async fn revoke_token(
 #[serde(deny_unknown_fields)]
 pub struct UserPatch {
     /// `true` disables the user (its tokens and sessions give 401); `false` enables it again.
-    pub disabled: bool,
+    pub disabled: Option<bool>,
+    /// A new role.
+    pub role: Option<Role>,
 }
 
-/// Disables or enables a user (admin; not oneself, so that an admin cannot lock everyone out).
+/// Disables or enables a user, or changes its role (admin; not its own, so that an admin
+/// cannot lock everyone out).
 #[utoipa::path(patch, path = "/api/v1/users/{id}", params(("id" = i64, Path)), request_body = UserPatch, responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)))]
 pub async fn patch_user(
     State(s): State<AppState>,
@@ -187,10 +190,21 @@ pub async fn patch_user(
     Path(id): Path<i64>,
     JsonBody(input): JsonBody<UserPatch>,
 ) -> ApiResult<Response> {
-    if id == admin.id && input.disabled {
-        return Err(ApiError::conflict("an admin cannot disable itself").field("disabled"));
+    if id == admin.id
+        && (input.disabled == Some(true) || input.role.is_some_and(|r| r != Role::Admin))
+    {
+        return Err(ApiError::conflict(
+            "an admin cannot disable or demote itself",
+        ));
     }
-    if !db::users::set_disabled(&s.pool, admin.id, id, input.disabled).await? {
+    let found = match input.disabled {
+        Some(d) => db::users::set_disabled(&s.pool, admin.id, id, d).await?,
+        None => true,
+    } && match input.role {
+        Some(r) => db::users::set_role(&s.pool, admin.id, id, r).await?,
+        None => true,
+    };
+    if !found {
         return Err(ApiError::not_found(&format!("user {id}")));
     }
     Ok(StatusCode::NO_CONTENT.into_response())

@@ -1,0 +1,197 @@
+//! Editing and deleting what a mission is made of: stations, satellites and TLEs. Edits are
+//! JSON merge patches (RFC 7396) over the document the API accepts on creation, so every rule
+//! of creation holds for an edit too; deletes are refused (409, saying what depends) where
+//! something refers to the thing. Each change is audited in its transaction.
+use crate::db::Role;
+use crate::db::{self, audit, satellites::SatelliteRow, Tx};
+use crate::domain::patched;
+use crate::domain::satellites::SatelliteIn;
+use crate::domain::stations::StationIn;
+use crate::domain::uplinks::Limits;
+use crate::error::{ApiError, ApiResult};
+use estimator::pipeline::Satellite;
+use serde_json::Value;
+
+/// A stored satellite as the document its creation accepted.
+pub fn satellite_document(r: &SatelliteRow) -> ApiResult<SatelliteIn> {
+    let p: Satellite = serde_json::from_str(&r.params).map_err(ApiError::internal)?;
+    let limits: Option<Limits> = r
+        .limits
+        .as_deref()
+        .map(serde_json::from_str)
+        .transpose()
+        .map_err(ApiError::internal)?;
+    Ok(SatelliteIn {
+        name: r.name.clone(),
+        norad_id: r.norad_id.map(|n| n as u64),
+        callsign: r.callsign.clone(),
+        inertia_kgm2: p.inertia_kgm2,
+        dipole_max_am2: p.dipole_max_am2,
+        mag_noise_nt: p.mag_noise_nt,
+        gyro_noise_dps: p.gyro_noise_dps,
+        gains: r
+            .gains
+            .as_deref()
+            .and_then(|g| serde_json::from_str(g).ok()),
+        limits,
+    })
+}
+
+/// The members of a patch, for the audit.
+fn members(patch: &Value) -> String {
+    patch
+        .as_object()
+        .map(|o| o.keys().cloned().collect::<Vec<_>>().join(", "))
+        .unwrap_or_default()
+}
+
+/// Edits a satellite. Changing `limits` (what the uplink gate lets through) needs an admin;
+/// the NORAD id is fixed once TLEs are stored (they are checked against it).
+pub async fn patch_satellite(
+    tx: &mut Tx<'_>,
+    user: &db::User,
+    id: i64,
+    patch: &Value,
+) -> ApiResult<()> {
+    let row = db::satellites::by_id_in(tx, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("satellite {id}")))?;
+    if patch.get("limits").is_some() && user.role < Role::Admin {
+        return Err(ApiError::forbidden(
+            "changing a satellite's uplink limits needs the admin role",
+        )
+        .field("limits"));
+    }
+    let current = satellite_document(&row)?;
+    let new = patched(&current, patch)?.validated()?;
+    let (tles, _, _) = db::satellites::dependents(tx, id).await?;
+    if new.norad_id != current.norad_id && tles > 0 {
+        return Err(ApiError::conflict(format!(
+            "satellite {id} has {tles} TLEs for NORAD {:?}: its NORAD id stays",
+            current.norad_id
+        ))
+        .field("norad_id"));
+    }
+    let stored = db::satellites::NewSatellite {
+        name: &new.name,
+        norad_id: new.norad_id.map(|n| n as i64),
+        callsign: new.callsign.as_deref(),
+        params: serde_json::to_string(&new.params()).map_err(ApiError::internal)?,
+        gains: new.gains.as_ref().map(Value::to_string),
+        limits: new
+            .limits
+            .as_ref()
+            .map(serde_json::to_string)
+            .transpose()
+            .map_err(ApiError::internal)?,
+    };
+    db::satellites::update(tx, id, &stored).await?;
+    let object = format!("satellite/{id}");
+    audit(
+        tx,
+        Some(user.id),
+        "satellite.edit",
+        &object,
+        Some(&members(patch)),
+    )
+    .await?;
+    Ok(())
+}
+
+/// Deletes a satellite that has no TLEs, passes or packages.
+pub async fn delete_satellite(tx: &mut Tx<'_>, user: i64, id: i64) -> ApiResult<()> {
+    let (tles, passes, uplinks) = db::satellites::dependents(tx, id).await?;
+    if tles + passes + uplinks > 0 {
+        return Err(ApiError::conflict(format!(
+            "satellite {id} has {tles} TLEs, {passes} passes and {uplinks} uplink packages: delete what can be deleted first; passes and packages stay"
+        )));
+    }
+    if !db::satellites::delete(tx, id).await? {
+        return Err(ApiError::not_found(&format!("satellite {id}")));
+    }
+    audit(
+        tx,
+        Some(user),
+        "satellite.delete",
+        &format!("satellite/{id}"),
+        None,
+    )
+    .await?;
+    Ok(())
+}
+
+/// Edits a station.
+pub async fn patch_station(
+    tx: &mut Tx<'_>,
+    user: i64,
+    id: i64,
+    patch: &Value,
+) -> ApiResult<StationIn> {
+    let row = db::stations::by_id_in(tx, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("station {id}")))?;
+    let current = StationIn {
+        name: row.name,
+        lat_deg: row.lat_deg,
+        lon_deg: row.lon_deg,
+        alt_m: row.alt_m,
+        min_elevation_deg: row.min_elevation_deg,
+        callsign: row.callsign,
+    };
+    let new = patched(&current, patch)?.validated()?;
+    db::stations::update(tx, id, &new).await?;
+    audit(
+        tx,
+        Some(user),
+        "station.edit",
+        &format!("station/{id}"),
+        Some(&members(patch)),
+    )
+    .await?;
+    Ok(new)
+}
+
+/// Deletes a station no pass was received by.
+pub async fn delete_station(tx: &mut Tx<'_>, user: i64, id: i64) -> ApiResult<()> {
+    let passes = db::stations::passes_of(tx, id).await?;
+    if passes > 0 {
+        return Err(ApiError::conflict(format!(
+            "station {id} received {passes} passes: it stays"
+        )));
+    }
+    if !db::stations::delete(tx, id).await? {
+        return Err(ApiError::not_found(&format!("station {id}")));
+    }
+    audit(
+        tx,
+        Some(user),
+        "station.delete",
+        &format!("station/{id}"),
+        None,
+    )
+    .await?;
+    Ok(())
+}
+
+/// Deletes a TLE no run used.
+pub async fn delete_tle(tx: &mut Tx<'_>, user: i64, id: i64) -> ApiResult<()> {
+    let (satellite, runs) = db::tles::usage(tx, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("TLE {id}")))?;
+    if runs > 0 {
+        return Err(ApiError::conflict(format!(
+            "TLE {id} was used by {runs} runs: it stays, so that they can be reproduced"
+        )));
+    }
+    db::tles::delete(tx, id).await?;
+    let detail = format!("satellite {satellite}");
+    audit(
+        tx,
+        Some(user),
+        "tle.delete",
+        &format!("tle/{id}"),
+        Some(&detail),
+    )
+    .await?;
+    Ok(())
+}
