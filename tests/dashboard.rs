@@ -214,6 +214,41 @@ async fn browser_walkthrough_in_chromium() {
         std::fs::write(dir.path().join("fail.png"), shot).unwrap();
         panic!("overview: {e}; page: {}", b.source().await.unwrap());
     }
+    // The demo's next passes are there at once (its TLE is today's).
+    wait_for(&b, "#next td[data-aos]", 60).await;
+    // The operator adds a station from the Mission page and edits its mask.
+    b.goto(&format!("{base}/#/mission")).await.unwrap();
+    let fill = |css: &'static str, text: &'static str| {
+        let b = b.clone();
+        async move {
+            let e = wait_for(&b, css, 20).await;
+            e.clear().await.unwrap();
+            e.send_keys(text).await.unwrap();
+        }
+    };
+    fill("#nst-name", "Kaliningrad").await;
+    fill("#nst-lat", "54.71").await;
+    fill("#nst-lon", "20.51").await;
+    fill("#nst-mask", "10").await;
+    fill("#nst-call", "ua2abc").await;
+    b.find(fantoccini::Locator::Css("#new-st button"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_for(&b, "#stations input[value='Kaliningrad']", 20).await;
+    // ... and pastes a TLE on the satellite's page.
+    b.goto(&format!("{base}/#/satellite/1")).await.unwrap();
+    fill("#tle-text", "SIRIUSSAT-1\n1 43595U 98067PG  19298.76289908 +.00016989 +00000-0 +18100-3 0  9990\n2 43595 051.6355 057.5809 0003042 242.1498 117.9189 15.64098836067869").await;
+    b.find(fantoccini::Locator::Css("#tle-add button"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_text(&b, "#tle-out", "1 new of 1", 20).await;
+    wait_text(&b, "#tles", "2019-10-25", 20).await;
     let (_, sim) = simulated(900.0);
     let csv_path = dir.path().join("pass.csv");
     std::fs::write(&csv_path, sim.telemetry.to_csv()).unwrap();
