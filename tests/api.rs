@@ -4,6 +4,7 @@
 //! SIGTERM, the demo seed).
 mod common;
 mod mission;
+mod ops;
 mod regress;
 mod security;
 mod service;

@@ -1026,6 +1026,7 @@ async fn a_run_past_its_time_limit_is_stopped() {
     let mut limits = magops::jobs::worker::Limits {
         run_timeout: Duration::from_millis(200),
         shutdown: None,
+        metrics: None,
     };
     let started = Instant::now();
     assert!(magops::jobs::worker::run_next_within(&p, &mut limits)

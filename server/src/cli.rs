@@ -205,12 +205,19 @@ pub struct SimulateArgs {
 /// Entry point used by the binary.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    // A health check that fails says so with status 1 (what container runtimes expect); every
+    // other failure is bad input or a refused operation, status 2.
+    let failure = if matches!(cli.command, Command::Healthcheck { .. }) {
+        1
+    } else {
+        2
+    };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
             eprintln!("error: {}", chain.join(": ").replace('\n', " "));
-            ExitCode::from(2)
+            ExitCode::from(failure)
         }
     }
 }
@@ -458,8 +465,13 @@ pub fn serve(a: ServeArgs) -> Result<()> {
 fn healthcheck(addr: &str) -> Result<()> {
     use std::io::{Read, Write};
     let addr = addr.replace("0.0.0.0", "127.0.0.1");
+    let target = std::net::ToSocketAddrs::to_socket_addrs(addr.as_str())
+        .with_context(|| format!("`{addr}` is not HOST:PORT"))?
+        .next()
+        .with_context(|| format!("`{addr}` resolves to nothing"))?;
     let mut stream =
-        std::net::TcpStream::connect(&addr).with_context(|| format!("connecting to {addr}"))?;
+        std::net::TcpStream::connect_timeout(&target, std::time::Duration::from_secs(3))
+            .with_context(|| format!("unhealthy: connecting to {addr}"))?;
     stream.set_read_timeout(Some(std::time::Duration::from_secs(3)))?;
     stream.write_all(format!("GET /healthz HTTP/1.0\r\nHost: {addr}\r\n\r\n").as_bytes())?;
     let mut response = String::new();

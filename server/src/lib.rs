@@ -19,6 +19,7 @@ pub mod ingest;
 pub mod jobs;
 pub mod load;
 pub mod manage;
+pub mod metrics;
 pub mod plots;
 pub mod radio;
 pub mod service;

@@ -41,9 +41,11 @@ pub async fn run(
         }
     }
     let (stop_tx, stop_rx) = watch::channel(false);
+    let metrics = Arc::new(crate::metrics::Metrics::default());
     let limits = jobs::worker::Limits {
         run_timeout: config.run_timeout,
         shutdown: Some(stop_rx),
+        metrics: Some(metrics.clone()),
     };
     let workers = jobs::spawn(pool.clone(), config.workers, notify.clone(), limits);
     let state = AppState {
@@ -51,6 +53,7 @@ pub async fn run(
         notify,
         config: Arc::new(config),
         logins: Arc::default(),
+        metrics,
     };
     let addr: SocketAddr = listener.local_addr()?;
     tracing::info!("MagOps listening on http://{addr}");

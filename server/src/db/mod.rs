@@ -62,6 +62,15 @@ pub async fn open(path: &str) -> anyhow::Result<SqlitePool> {
     Ok(pool)
 }
 
+/// The migrations applied to the database and those this binary knows.
+pub async fn migrations_applied(pool: &SqlitePool) -> DbResult<(usize, usize)> {
+    let known = sqlx::migrate!("../migrations").migrations.len();
+    let applied: i64 = sqlx::query_scalar("SELECT count(*) FROM _sqlx_migrations WHERE success")
+        .fetch_one(pool)
+        .await?;
+    Ok((applied as usize, known))
+}
+
 /// Now as RFC 3339 UTC with milliseconds.
 pub fn now() -> String {
     estimator::time::format_utc(&chrono::Utc::now())

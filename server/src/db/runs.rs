@@ -263,3 +263,18 @@ pub async fn design_inputs(
         .await
         .map_err(Into::into)
 }
+
+/// The queue: runs queued, and the age of the oldest [s] (0 when none).
+pub async fn queue_stats(pool: &SqlitePool) -> DbResult<(i64, f64)> {
+    let (n, oldest): (i64, Option<String>) =
+        sqlx::query_as("SELECT count(*), min(created_at) FROM runs WHERE status = ?")
+            .bind(RunStatus::Queued)
+            .fetch_one(pool)
+            .await?;
+    let age = oldest
+        .and_then(|t| estimator::time::parse_utc(&t).ok())
+        .map_or(0.0, |t| {
+            (chrono::Utc::now() - t).num_milliseconds().max(0) as f64 / 1e3
+        });
+    Ok((n, age))
+}

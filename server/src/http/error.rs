@@ -56,3 +56,51 @@ pub async fn timeout_problem(
     }
     response
 }
+
+/// Every failure as `application/problem+json`, also those no handler of ours wrote: axum's
+/// own rejections of a path or query that does not parse (400), a method the route lacks (405,
+/// keeping `Allow`), a body the layer cut off (413). A 401 says how to authenticate
+/// (`WWW-Authenticate`).
+pub async fn every_error_a_problem(
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let method = request.method().clone();
+    let response = next.run(request).await;
+    let status = response.status();
+    if !(status.is_client_error() || status.is_server_error()) {
+        return response;
+    }
+    let is_problem = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes().starts_with(b"application/problem+json"));
+    let mut response = if is_problem {
+        response
+    } else {
+        let (parts, body) = response.into_parts();
+        // axum's rejections are short text; never read more than a little of anything.
+        let text = axum::body::to_bytes(body, 4096).await.unwrap_or_default();
+        let text = String::from_utf8_lossy(&text).trim().to_string();
+        let detail = match status {
+            StatusCode::METHOD_NOT_ALLOWED => format!("{method} is not allowed on this path"),
+            _ if text.is_empty() => status.canonical_reason().unwrap_or("error").to_string(),
+            _ => text,
+        };
+        let title = status.canonical_reason().unwrap_or("Error");
+        let mut fresh = ApiError::new(status, title, detail).into_response();
+        for name in [header::ALLOW, header::RETRY_AFTER] {
+            if let Some(v) = parts.headers.get(&name) {
+                fresh.headers_mut().insert(name, v.clone());
+            }
+        }
+        fresh
+    };
+    if status == StatusCode::UNAUTHORIZED {
+        response.headers_mut().insert(
+            header::WWW_AUTHENTICATE,
+            axum::http::HeaderValue::from_static("Bearer realm=\"magops\""),
+        );
+    }
+    response
+}

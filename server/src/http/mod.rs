@@ -35,6 +35,7 @@ pub struct AppState {
     pub config: Arc<Config>,
     /// Failed logins and enrolments per client.
     pub logins: Arc<limits::Throttle>,
+    pub metrics: Arc<crate::metrics::Metrics>,
 }
 
 /// The one route table: every endpoint with its OpenAPI operation, generated together from the
@@ -52,6 +53,8 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
     };
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(health::healthz))
+        .routes(routes!(health::readyz))
+        .routes(routes!(health::metrics))
         .routes(routes!(session::login))
         .routes(routes!(session::logout))
         .routes(routes!(session::me))
@@ -141,6 +144,26 @@ fn request_span(req: &Request) -> Span {
     tracing::info_span!("request", method = %req.method(), route, status = tracing::field::Empty)
 }
 
+/// Counts every answer in the metrics, by matched route.
+async fn count_request(
+    axum::extract::State(s): axum::extract::State<AppState>,
+    req: Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map_or("(unmatched)", MatchedPath::as_str)
+        .to_string();
+    let method = req.method().to_string();
+    let started = std::time::Instant::now();
+    let res = next.run(req).await;
+    let seconds = started.elapsed().as_secs_f64();
+    s.metrics
+        .request(&route, &method, res.status().as_u16(), seconds);
+    res
+}
+
 /// One line per answered request, with its status and latency.
 fn log_response(res: &Response, latency: Duration, span: &Span) {
     let status = res.status().as_u16();
@@ -175,6 +198,11 @@ pub fn app(state: AppState) -> Router {
         ))
         .layer(axum::middleware::from_fn(error::timeout_problem))
         .layer(axum::middleware::from_fn(limits::security_headers))
+        .layer(axum::middleware::from_fn(error::every_error_a_problem))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            count_request,
+        ))
         .layer(trace)
         .with_state(state)
 }
@@ -273,7 +301,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 49, "endpoints in the route table");
+        assert_eq!(operations, 51, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

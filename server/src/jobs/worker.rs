@@ -57,6 +57,8 @@ enum Outcome {
 pub struct Limits {
     pub run_timeout: Duration,
     pub shutdown: Option<watch::Receiver<bool>>,
+    /// Where the worker reports its runs and its heartbeat.
+    pub metrics: Option<Arc<crate::metrics::Metrics>>,
 }
 
 impl Limits {
@@ -65,6 +67,19 @@ impl Limits {
         Self {
             run_timeout: Duration::from_secs(crate::config::DEFAULT_RUN_TIMEOUT_S),
             shutdown: None,
+            metrics: None,
+        }
+    }
+
+    fn heartbeat(&self) {
+        if let Some(m) = &self.metrics {
+            m.heartbeat();
+        }
+    }
+
+    fn finished(&self, outcome: &str, started: std::time::Instant) {
+        if let Some(m) = &self.metrics {
+            m.run_finished(outcome, started.elapsed().as_secs_f64());
         }
     }
 
@@ -129,6 +144,7 @@ async fn execute(pool: &SqlitePool, c: &Claimed, limits: &mut Limits) -> Outcome
                 return Outcome::Done(report);
             }
             _ = tick.tick() => {
+                limits.heartbeat();
                 let f = f64::from_bits(progress.load(Ordering::Relaxed));
                 if f > reported {
                     reported = f;
@@ -158,17 +174,28 @@ pub async fn run_next(pool: &SqlitePool) -> DbResult<bool> {
 
 /// Claims and completes one run within `limits`; `false` when the queue was empty.
 pub async fn run_next_within(pool: &SqlitePool, limits: &mut Limits) -> DbResult<bool> {
+    limits.heartbeat();
     let Some(c) = claim(pool).await? else {
         return Ok(false);
     };
+    let started = std::time::Instant::now();
     let outcome = match execute(pool, &c, limits).await {
         Outcome::Done(outcome) => outcome,
         Outcome::Requeue => {
             tracing::info!("run {} goes back to the queue for the next start", c.id);
             db::runs::requeue(pool, c.id).await?;
+            limits.finished("requeued", started);
             return Ok(true);
         }
     };
+    limits.finished(
+        if outcome.is_ok() {
+            "succeeded"
+        } else {
+            "failed"
+        },
+        started,
+    );
     // A finished reconstruction is not thrown away on a busy database: when the write lock stays
     // taken beyond the busy timeout, try again rather than leave the run `running`.
     let mut attempt = 0;

@@ -1,4 +1,5 @@
-//! Liveness.
+//! Liveness (`/healthz`), readiness (`/readyz`) and the metrics (`/metrics`), all without
+//! authentication, for probes and scrapers.
 use crate::http::AppState;
 use axum::extract::State;
 use axum::http::StatusCode;
@@ -20,4 +21,64 @@ pub async fn healthz(State(s): State<AppState>) -> Response {
         )
             .into_response(),
     }
+}
+
+/// Readiness: the database answers, every migration is applied, and (unless this instance
+/// serves the API only) a worker showed life within the last 30 s. 503 with the reasons
+/// otherwise.
+#[utoipa::path(get, path = "/readyz", security(()), responses((status = 200, description = "ready: database, migrations, workers"), (status = 503, body = crate::error::Problem)))]
+pub async fn readyz(
+    State(s): State<AppState>,
+) -> Result<Json<serde_json::Value>, crate::error::ApiError> {
+    let mut reasons = Vec::new();
+    let applied = match crate::db::migrations_applied(&s.pool).await {
+        Ok((applied, known)) => {
+            if applied < known {
+                reasons.push(format!("{applied} of {known} migrations applied"));
+            }
+            applied
+        }
+        Err(e) => {
+            reasons.push(format!("the database does not answer: {e}"));
+            0
+        }
+    };
+    let workers = s.config.workers;
+    let heartbeat = s.metrics.heartbeat_age_s();
+    if workers > 0 && heartbeat.is_none_or(|age| age > WORKER_SILENCE_S) {
+        reasons.push(format!(
+            "no worker showed life in the last {WORKER_SILENCE_S} s ({workers} configured)"
+        ));
+    }
+    if !reasons.is_empty() {
+        return Err(crate::error::ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "Not ready",
+            reasons.join("; "),
+        )
+        .reasons(reasons));
+    }
+    Ok(Json(
+        json!({"status": "ready", "migrations": applied, "workers": workers, "worker_heartbeat_age_s": heartbeat}),
+    ))
+}
+
+/// How long the workers may be silent before the instance is not ready [s] (they look at the
+/// queue every 5 s, and every 0.5 s while a run works).
+const WORKER_SILENCE_S: i64 = 30;
+
+/// Prometheus metrics (OpenMetrics text): requests by route and status, the run queue, run
+/// durations and outcomes.
+#[utoipa::path(get, path = "/metrics", security(()), responses((status = 200, description = "OpenMetrics text", content_type = "application/openmetrics-text")))]
+pub async fn metrics(State(s): State<AppState>) -> Result<Response, crate::error::ApiError> {
+    let (queued, oldest_s) = crate::db::runs::queue_stats(&s.pool).await?;
+    let text = s.metrics.encode(queued, oldest_s);
+    Ok((
+        [(
+            axum::http::header::CONTENT_TYPE,
+            "application/openmetrics-text; version=1.0.0; charset=utf-8",
+        )],
+        text,
+    )
+        .into_response())
 }
