@@ -327,3 +327,69 @@ async fn the_demo_satellite_has_a_tle_of_today_and_passes_ahead() {
     let r = get_json(&c, &s, &admin, "/api/v1/runs/1").await;
     assert_eq!(r["status"], "succeeded", "{r}");
 }
+
+/// CelesTrak OMM JSON on the TLE route: the element set the satellite already has (written as
+/// OMM by the `sgp4` crate) comes back as a TLE with the very same elements (its text may
+/// differ: `+` signs and leading zeros are the provider's style), a newer one is added, and a
+/// broken one is refused naming the element and keyword.
+#[tokio::test(flavor = "multi_thread")]
+async fn omm_json_is_taken_as_tles() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("omm.db");
+    let oleg = token(&db, "oleg", "operator");
+    let s = Server::in_process(&db, None);
+    let c = client();
+    let sat = c
+        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
+        .bearer_auth(&oleg)
+        .json_value()
+        .await["id"]
+        .as_i64()
+        .unwrap();
+    let stored =
+        items(&get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{sat}/tles")).await)[0].clone();
+    let (l1, l2) = (
+        stored["line1"].as_str().unwrap(),
+        stored["line2"].as_str().unwrap(),
+    );
+    let elements =
+        sgp4::Elements::from_tle(Some("SIRIUSSAT-1".into()), l1.as_bytes(), l2.as_bytes()).unwrap();
+    let same = serde_json::to_value(&elements).unwrap();
+    let mut newer = same.clone();
+    newer["EPOCH"] = json!("2019-10-25T18:18:34.480512");
+    let url = s.url(&format!("/api/v1/satellites/{sat}/tles"));
+    let (st, body) = send(c.post(&url).bearer_auth(&oleg).json(&json!([same, newer]))).await;
+    assert_eq!(st, 201, "{body}");
+    assert_eq!(body["received"].as_u64(), Some(2), "{body}");
+    let tles = items(&get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{sat}/tles")).await);
+    assert!(
+        tles.iter().any(|t| t["epoch_utc"]
+            .as_str()
+            .unwrap()
+            .starts_with("2019-10-25T18:18:34")),
+        "{tles:?}"
+    );
+    let first = body["ids"][0].as_i64().unwrap();
+    let row = tles.iter().find(|t| t["id"] == first).unwrap();
+    let (r1, r2) = (
+        row["line1"].as_str().unwrap(),
+        row["line2"].as_str().unwrap(),
+    );
+    let mut again = sgp4::Elements::from_tle(None, r1.as_bytes(), r2.as_bytes()).unwrap();
+    again.object_name = elements.object_name.clone();
+    assert_eq!(again, elements, "{r1} / {r2}");
+    let mut broken = same.clone();
+    broken["MEAN_MOTION"] = json!("fast");
+    let (st, body) = send(
+        c.post(&url)
+            .bearer_auth(&oleg)
+            .json(&json!([newer, broken])),
+    )
+    .await;
+    assert_eq!(st, 422, "{body}");
+    assert_eq!(body["field"], "[1].MEAN_MOTION", "{body}");
+    let mut other = same.clone();
+    other["NORAD_CAT_ID"] = json!(25544);
+    let (st, body) = send(c.post(&url).bearer_auth(&oleg).json(&other)).await;
+    assert_eq!(st, 422, "another satellite's elements: {body}");
+}

@@ -2,7 +2,7 @@
 //! orbital frame of `CONVENTIONS.md`.
 use crate::error::{Error, Result};
 use crate::time::{gmst_rad, Epoch};
-use chrono::{TimeZone, Utc};
+use chrono::{Datelike, TimeZone, Timelike, Utc};
 use nalgebra::{Matrix3, Vector3};
 
 /// Earth rotation rate [rad/s] (Vallado, *Fundamentals of Astrodynamics*, 4th ed., p. 222).
@@ -167,6 +167,27 @@ fn check_line(number: u8, line: &str) -> Result<()> {
     Ok(())
 }
 
+/// A number in the TLE's assumed-decimal exponential layout, `±ddddd±e` meaning
+/// ±0.ddddd × 10^e (8 characters).
+fn exponential(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return " 00000-0".into();
+    }
+    let mut e = v.abs().log10().floor() as i32 + 1;
+    let mut digits = (v.abs() / 10f64.powi(e) * 1e5).round() as i64;
+    if digits >= 100_000 {
+        digits /= 10;
+        e += 1;
+    }
+    format!(
+        "{}{:05}{}{}",
+        if v < 0.0 { '-' } else { ' ' },
+        digits,
+        if e < 0 { '-' } else { '+' },
+        e.abs()
+    )
+}
+
 impl Tle {
     /// Parses a 2-line or 3-line (name first) TLE. Lines are checked field by field (layout,
     /// number formats, checksum) so that an error names the line, columns and field.
@@ -190,6 +211,88 @@ impl Tle {
             }
         };
         Self::from_lines(name, l1, l2)
+    }
+
+    /// The TLE of an Orbit Mean-Elements Message (CCSDS 502.0-B-2, in CelesTrak's JSON keywords,
+    /// as `sgp4` reads them): the same SGP4 mean elements written in the two-line layout
+    /// (CelesTrak, "Frequently Asked Questions: Two-Line Element Set Format"; Vallado et al.
+    /// 2006, AIAA 2006-6753, appendix), then parsed back so that every field check holds. What
+    /// the layout cannot hold is refused: a catalogue number beyond 99 999, an element set
+    /// number beyond 9 999. Rounding is the layout's: angles to 1e-4°, the epoch to 1e-8 day.
+    pub fn from_omm(e: &sgp4::Elements) -> Result<Self> {
+        let bad = |reason: String| Error::BadTleText { reason };
+        if e.norad_id > 99_999 {
+            return Err(bad(format!(
+                "NORAD_CAT_ID {} does not fit the TLE's five digits",
+                e.norad_id
+            )));
+        }
+        if e.element_set_number > 9_999 {
+            return Err(bad(format!(
+                "ELEMENT_SET_NO {} does not fit the TLE's four digits",
+                e.element_set_number
+            )));
+        }
+        if !(0.0..1.0).contains(&e.eccentricity) {
+            return Err(bad(format!(
+                "ECCENTRICITY {} is not in [0, 1)",
+                e.eccentricity
+            )));
+        }
+        let class = match e.classification {
+            sgp4::Classification::Unclassified => 'U',
+            sgp4::Classification::Classified => 'C',
+            sgp4::Classification::Secret => 'S',
+        };
+        // International designator `1998-067A` → `98067A`.
+        let designator: String = e
+            .international_designator
+            .as_deref()
+            .map(|d| {
+                let d = d.replace('-', "");
+                d.get(2..).unwrap_or("").to_string()
+            })
+            .unwrap_or_default();
+        let t = e.datetime.and_utc();
+        let day = f64::from(t.ordinal())
+            + (f64::from(t.num_seconds_from_midnight()) + f64::from(t.nanosecond()) * 1e-9)
+                / 86_400.0;
+        let ndot = format!("{:.8}", e.mean_motion_dot.abs());
+        let ndot = format!(
+            "{}{}",
+            if e.mean_motion_dot < 0.0 { '-' } else { ' ' },
+            ndot.trim_start_matches('0')
+        );
+        let l1 = format!(
+            "1 {:05}{} {:<8} {:02}{:012.8} {:>10} {} {} {} {:>4}",
+            e.norad_id,
+            class,
+            designator,
+            t.year() % 100,
+            day,
+            ndot,
+            exponential(e.mean_motion_ddot),
+            exponential(e.drag_term),
+            e.ephemeris_type,
+            e.element_set_number,
+        );
+        let ecc = format!("{:.7}", e.eccentricity);
+        let l2 = format!(
+            "2 {:05} {:>8.4} {:>8.4} {} {:>8.4} {:>8.4} {:>11.8}{:>5}",
+            e.norad_id,
+            e.inclination,
+            e.right_ascension,
+            &ecc[2..],
+            e.argument_of_perigee,
+            e.mean_anomaly,
+            e.mean_motion,
+            e.revolution_number % 100_000,
+        );
+        let with_sum = |l: String| {
+            let sum = tle_checksum(&l);
+            format!("{l}{sum}")
+        };
+        Self::from_lines(e.object_name.clone(), &with_sum(l1), &with_sum(l2))
     }
 
     /// Parses every TLE of a text holding 2-line or 3-line sets back to back.

@@ -185,3 +185,41 @@ fn val_teme_to_ecef_against_skyfield() {
         "TEME->ECEF vs skyfield: {n} cases, worst |dr| {worst_r:.2e} km, |dv| {worst_v:.2e} km/s"
     );
 }
+
+/// CelesTrak's own OMM example (ISS, 2020-07-12, in the JSON keywords of
+/// https://celestrak.org/NORAD/documentation/gp-data-formats.php, as the `sgp4` crate's
+/// documentation quotes it) read by `sgp4`, written as a TLE by `Tle::from_omm`: the TLE holds
+/// every element at its layout's precision, and SGP4 from the TLE and from the OMM agree over a
+/// day to within what the epoch's 1e-8 day rounding allows (≤ 5 m).
+#[test]
+fn val_omm_of_celestrak_becomes_the_same_orbit_as_a_tle() {
+    let omm = r#"{"OBJECT_NAME": "ISS (ZARYA)", "OBJECT_ID": "1998-067A", "EPOCH": "2020-07-12T01:19:07.402656",
+        "MEAN_MOTION": 15.49560532, "ECCENTRICITY": 0.0001771, "INCLINATION": 51.6435, "RA_OF_ASC_NODE": 225.4004,
+        "ARG_OF_PERICENTER": 44.9625, "MEAN_ANOMALY": 5.1087, "EPHEMERIS_TYPE": 0, "CLASSIFICATION_TYPE": "U",
+        "NORAD_CAT_ID": 25544, "ELEMENT_SET_NO": 999, "REV_AT_EPOCH": 23587, "BSTAR": 0.0049645,
+        "MEAN_MOTION_DOT": 0.00289036, "MEAN_MOTION_DDOT": 0}"#;
+    let elements: sgp4::Elements = serde_json::from_str(omm).unwrap();
+    let tle = Tle::from_omm(&elements).unwrap();
+    assert_eq!(&tle.line1[..18], "1 25544U 98067A   ", "{}", tle.line1);
+    assert_eq!(&tle.line1[18..32], "20194.05494679", "{}", tle.line1);
+    assert_eq!(&tle.line1[33..43], " .00289036", "{}", tle.line1);
+    assert_eq!(&tle.line1[53..61], " 49645-2", "{}", tle.line1);
+    assert_eq!(&tle.line1[64..68], " 999", "{}", tle.line1);
+    assert_eq!(
+        &tle.line2[..68],
+        "2 25544  51.6435 225.4004 0001771  44.9625   5.1087 15.4956053223587",
+        "{}",
+        tle.line2
+    );
+    let direct = sgp4::Constants::from_elements_afspc_compatibility_mode(&elements).unwrap();
+    let mut worst = 0.0_f64;
+    for k in 0..=144 {
+        let minutes = 10.0 * f64::from(k);
+        let a = direct
+            .propagate_afspc_compatibility_mode(sgp4::MinutesSinceEpoch(minutes))
+            .unwrap();
+        let b = tle.propagate_minutes(minutes).unwrap();
+        worst = worst.max((Vector3::from(a.position) - b.r_km).norm());
+    }
+    assert!(worst < 5e-3, "TLE and OMM orbits differ by {worst} km");
+}

@@ -119,16 +119,48 @@ pub struct TlesAdded {
     pub ids: Vec<i64>,
 }
 
-/// Adds one or many TLEs (2- or 3-line sets back to back, text/plain); checksums verified, all
-/// or none stored, duplicates ignored (operator).
-#[utoipa::path(post, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), request_body(content = String, content_type = "text/plain"), responses((status = 201, body = TlesAdded), (status = 422, body = Problem)))]
+/// The TLEs of CelesTrak OMM JSON (one object or a list): 422 naming the element and keyword
+/// that does not read.
+fn omm_tles(bytes: &[u8]) -> ApiResult<Vec<Tle>> {
+    let value: Value = crate::error::from_json(bytes)?;
+    let list = match value {
+        Value::Array(list) => list,
+        one => vec![one],
+    };
+    list.into_iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let e: sgp4::Elements = serde_path_to_error::deserialize(v).map_err(|e| {
+                let field = format!("[{i}].{}", e.path());
+                ApiError::unprocessable(format!("OMM {field}: {}", e.into_inner())).field(field)
+            })?;
+            Tle::from_omm(&e).map_err(|e| {
+                ApiError::unprocessable(format!("OMM [{i}]: {e}")).field(format!("[{i}]"))
+            })
+        })
+        .collect()
+}
+
+/// Adds one or many TLEs: 2- or 3-line sets back to back (`text/plain`), or CelesTrak OMM JSON,
+/// one object or a list (`application/json`); checksums verified, all or none stored,
+/// duplicates ignored (operator).
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), request_body(content = String, description = "text/plain TLEs or application/json OMM"), responses((status = 201, body = TlesAdded), (status = 422, body = Problem)))]
 pub async fn upload_tles(
     State(s): State<AppState>,
     user: Require<Operator>,
     Path(id): Path<i64>,
+    headers: axum::http::HeaderMap,
     RawBody(bytes): RawBody,
 ) -> ApiResult<Response> {
-    let tles = Tle::parse_many(ingest::utf8(&bytes)?)?;
+    let json = headers
+        .get(axum::http::header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|ct| ct.trim_start().starts_with("application/json"));
+    let tles = if json {
+        omm_tles(&bytes)?
+    } else {
+        Tle::parse_many(ingest::utf8(&bytes)?)?
+    };
     let mut tx = db::begin_write(&s.pool).await?;
     let mut ids = Vec::new();
     for t in &tles {
