@@ -349,9 +349,10 @@ async fn browser_walkthrough_in_chromium() {
 
     // The operator builds a draft with edited gains; an approver (another user) approves it.
     b.goto(&format!("{base}/#/uplinks")).await.unwrap();
-    wait_for(&b, "#urun", 20)
+    // The run is picked from the satellite's succeeded runs.
+    wait_for(&b, "#urun option[value='1']", 20)
         .await
-        .send_keys("1")
+        .click()
         .await
         .unwrap();
     b.find(fantoccini::Locator::Id("ukw"))
@@ -386,6 +387,10 @@ async fn browser_walkthrough_in_chromium() {
         .to_string();
     login(&b, &base, &boris).await;
     b.goto(&format!("{base}/{uplink_hash}")).await.unwrap();
+    // What the approver signs: each value beside the one on board, the run's verdict, the pass.
+    wait_text(&b, "#review-table", "On board", 30).await;
+    wait_text(&b, "#review-table", "ΔBx", 5).await;
+    wait_for(&b, "#meant-for", 30).await;
     wait_for(&b, "#approve", 20).await.click().await.unwrap();
     b.goto(&format!("{base}/{uplink_hash}")).await.unwrap();
     wait_text(&b, "#state", "approved", 20).await;

@@ -215,13 +215,21 @@ async function upload() {
 }
 
 async function uplinks() {
-  const sats = await api("/satellites");
+  const sats = items(await api("/satellites"));
   let html = `<section><h2>Uplink packages</h2>`;
   if (can("operator")) html += `<form id="mk" class="row"><label>Satellite <select id="usat">${sats.map((s) => `<option value="${s.id}">${esc(s.name)}</option>`).join("")}</select></label>
-      <label>Run <input id="urun" type="number" required size="6"></label><label>k_ω [A·m²·s/T] <input id="ukw" type="number" step="any" placeholder="proposed"></label><label>k_a [A·m²/T] <input id="uka" type="number" step="any" placeholder="proposed"></label><button>Build draft</button></form><div id="mk-out" aria-live="polite"></div>`;
+      <label>Run <select id="urun" required></select></label><label>k_ω [A·m²·s/T] <input id="ukw" type="number" step="any" placeholder="proposed"></label><label>k_a [A·m²/T] <input id="uka" type="number" step="any" placeholder="proposed"></label><button>Build draft</button></form><div id="mk-out" aria-live="polite"></div>`;
   html += `<div id="list"></div></section><div id="detail"></div>`;
   show(html);
   const mk = document.getElementById("mk");
+  // The run is picked from the satellite's succeeded runs, newest first, with its verdict.
+  const fillRuns = async () => {
+    const sel = document.getElementById("urun");
+    const sat = document.getElementById("usat").value;
+    const passes = items(await api(`/satellites/${sat}/passes`));
+    sel.innerHTML = passes.filter((p) => p.latest_run && p.latest_run.status === "succeeded").map((p) => `<option value="${p.latest_run.id}">run ${p.latest_run.id} · pass ${p.id} · ${esc(p.start_utc)}</option>`).join("") || `<option value="" disabled>no succeeded run</option>`;
+  };
+  if (mk) { document.getElementById("usat").onchange = fillRuns; await fillRuns(); }
   if (mk) mk.onsubmit = async (ev) => {
     ev.preventDefault();
     const body = { run_id: Number(document.getElementById("urun").value) };
@@ -232,7 +240,7 @@ async function uplinks() {
     catch (e) { document.getElementById("mk-out").innerHTML = problem(e); }
   };
   let rows = "";
-  for (const s of sats) for (const u of await api(`/satellites/${s.id}/uplinks`)) rows += `<tr><td><a href="#/uplinks/${u.id}">${u.id}</a></td><td>${esc(s.name)}</td><td>${u.sequence}</td><td>${esc(u.state)}</td><td>${esc(u.created_by)}</td><td>${esc(u.approved_by || "")}</td></tr>`;
+  for (const s of sats) for (const u of items(await api(`/satellites/${s.id}/uplinks`))) rows += `<tr><td><a href="#/uplinks/${u.id}">${u.id}</a></td><td>${esc(s.name)}</td><td>${u.sequence}</td><td>${esc(u.state)}</td><td>${esc(u.created_by)}</td><td>${esc(u.approved_by || "")}</td></tr>`;
   document.getElementById("list").innerHTML = `<table><tr><th>Id</th><th>Satellite</th><th>Seq</th><th>State</th><th>Author</th><th>Approver</th></tr>${rows}</table>`;
   const id = location.hash.split("/")[2];
   if (id) uplinkDetail(id);
@@ -246,6 +254,7 @@ async function uplinkDetail(id) {
     <tr><th>k_ω</th><td>${fmt(f.k_omega, 1)} A·m²·s/T</td><th>k_a</th><td>${fmt(f.k_a, 2)} A·m²/T</td></tr>
     <tr><th>ΔB</th><td>${fmt(f.mag_bias_nT, 0)} nT</td><th>Δω</th><td>${fmt(f.gyro_bias_dps, 3)} deg/s</td></tr>
     <tr><th>From → to</th><td>${esc(u.source)} → ${esc(u.destination)}</td><th>Author / approver</th><td>${esc(u.created_by)} / ${esc(u.approved_by || "—")}</td></tr></table>
+    <h3>Review</h3><div id="review"><p class="dim">loading the run, what is on board and the next pass…</p></div>
     ${u.design ? `<p class="dim">Proposed by the gain design: settles ${u.design.settled}/${u.design.starts} starts, reaches 10° in ${fmt(u.design.settle_time_s / 3600)} h, steady error ${fmt(u.design.steady_error_deg)}°, peak dipole ${fmt(u.design.peak_dipole_am2, 3)} A·m².</p>` : ""}
     <h3>Bytes</h3><p class="dim" id="bytes">${u.downloadable ? "Approved: operators download the transmit-ready bytes below (each download is audited)." : u.state === "approved" ? "Expired: past valid_until, the package can no longer be downloaded; build a new one." : "Transmit-ready bytes are given only once the package is approved, and only as an audited download."}</p><div class="row" id="actions">`;
   if (u.state === "draft" && can("approver") && me.id !== u.created_by_id) html += `<button id="approve">Approve</button>`;
@@ -254,6 +263,7 @@ async function uplinkDetail(id) {
   if ((u.state === "draft" || u.state === "approved") && can("operator")) html += `<button id="cancel">Cancel</button>`;
   html += `</div><div id="act-out"></div><h3>Audit trail</h3><table id="trail"><tr><th>When</th><th>Who</th><th>Action</th><th>Detail</th></tr></table></section>`;
   document.getElementById("detail").innerHTML = html;
+  review(u).catch((e) => { document.getElementById("review").innerHTML = problem(e); });
   api(`/audit?object=uplink/${u.id}`).then((rows) => {
     const t = document.getElementById("trail");
     for (const a of rows) t.insertAdjacentHTML("beforeend", `<tr><td>${esc(a.at)}</td><td>${esc(a.user || "system")}</td><td>${esc(a.action)}</td><td>${esc(a.detail || "")}</td></tr>`);
@@ -262,6 +272,32 @@ async function uplinkDetail(id) {
     const b = document.getElementById(a);
     if (b) b.onclick = async () => { try { await post(`/uplinks/${u.id}/${a}`); uplinks(); } catch (e) { document.getElementById("act-out").innerHTML = problem(e); } };
   }
+}
+
+// What an approver signs: each value beside the one on board and the change, with its σ from
+// the run (linked, with its consistency verdict), and the pass the package is meant for.
+async function review(u) {
+  const [run, onboard, stations] = await Promise.all([api(`/runs/${u.run_id}`), api(`/satellites/${u.satellite_id}/onboard`), api("/stations")]);
+  const res = run.result || {}, up = res.uplink || {}, f = u.fields;
+  const now = (items(onboard)[0] || {}).values || {};
+  const row = (name, unit, value, board, sigma, d) => {
+    const arr = (x) => (Array.isArray(x) ? x : [x]);
+    const v = arr(value), b = board === undefined || board === null ? null : arr(board), sg = sigma === undefined || sigma === null ? null : arr(sigma);
+    return v.map((x, i) => `<tr><th>${name}${v.length > 1 ? "xyz"[i] : ""}</th><td>${fmt(x, d)}</td><td>${b ? fmt(b[i], d) : "—"}</td><td>${b ? fmt(x - b[i], d) : "—"}</td><td>${sg ? "± " + fmt(sg[i], d) : "—"}</td><td>${unit}</td></tr>`).join("");
+  };
+  const passPage = run.pass_id ? `#/pass/${run.pass_id}/run/${run.id}` : `#/uplinks/${u.id}`;
+  let html = `<p>From <a href="${passPage}">run ${run.id}</a>:</p>${consistencyHtml(res)}<table id="review-table"><tr><th></th><th>New</th><th>On board</th><th>Change</th><th>1σ</th><th></th></tr>`;
+  html += row("k_ω", "A·m²·s/T", f.k_omega, now.k_omega, null, 1) + row("k_a", "A·m²/T", f.k_a, now.k_a, null, 2);
+  html += row("ΔB", "nT", f.mag_bias_nT, now.mag_bias_nT, up.mag_bias_sigma_nT, 0) + row("Δω", "deg/s", f.gyro_bias_dps, now.gyro_bias_dps, res.gyro_bias_sigma_dps, 3);
+  html += `</table>`;
+  if (u.design) html += `<p>Gain design: settles ${u.design.settled}/${u.design.starts} starts, 10° in ${fmt(u.design.settle_time_s / 3600)} h, steady error ${fmt(u.design.steady_error_deg)}°, peak dipole ${fmt(u.design.peak_dipole_am2, 3)} A·m².</p>`;
+  const station = items(stations).find((s) => s.callsign && s.callsign === u.source);
+  if (station) {
+    const p = await api(`/satellites/${u.satellite_id}/predicted-passes?station=${station.id}&hours=24`).catch(() => null);
+    const next = p && p.passes && p.passes.find((q) => Date.parse(q.los_utc || q.aos_utc) > Date.now());
+    html += next ? `<p id="meant-for">Meant for the next pass over ${esc(station.name)}: AOS ${esc(next.aos_utc)}, <span data-aos="${esc(next.aos_utc)}">${countdown(next.aos_utc)}</span> from now; the package is valid until ${esc(f.valid_until_utc)}.</p>` : `<p class="warn" id="meant-for">No pass over ${esc(station.name)} in the next 24 h.</p>`;
+  } else html += `<p class="warn" id="meant-for">No station with the callsign ${esc(u.source)}.</p>`;
+  document.getElementById("review").innerHTML = html;
 }
 
 async function audit() {
