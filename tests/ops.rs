@@ -117,3 +117,133 @@ async fn metrics_readiness_and_every_error_a_problem() {
         String::from_utf8_lossy(&down.stderr)
     );
 }
+
+/// The webhook: an event written with its cause (a run that failed), retried with back-off
+/// after the receiver fails, delivered once, audited; checks queue a stale TLE once.
+#[tokio::test(flavor = "multi_thread")]
+async fn webhook_events_are_delivered_with_retries_and_audited() {
+    use std::sync::{Arc, Mutex};
+    let received: Arc<Mutex<Vec<Value>>> = Arc::default();
+    let calls = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let (r, n) = (received.clone(), calls.clone());
+    let receiver = axum::Router::new().route(
+        "/hook",
+        axum::routing::post(move |axum::Json(body): axum::Json<Value>| {
+            let (r, n) = (r.clone(), n.clone());
+            async move {
+                // The first delivery fails: the event must come again.
+                if n.fetch_add(1, std::sync::atomic::Ordering::SeqCst) == 0 {
+                    return axum::http::StatusCode::INTERNAL_SERVER_ERROR;
+                }
+                r.lock().unwrap().push(body);
+                axum::http::StatusCode::NO_CONTENT
+            }
+        }),
+    );
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let hook = format!("http://{}/hook", listener.local_addr().unwrap());
+    tokio::spawn(async move { axum::serve(listener, receiver).await });
+
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("hook.db");
+    let admin = token(&db, "admin", "admin");
+    let oleg = token(&db, "oleg", "operator");
+    let mut s = Server::in_process(&db, None);
+    let c = client();
+    let put = |url: Value, who: String| {
+        let (c, u) = (c.clone(), s.url("/api/v1/webhook"));
+        async move {
+            c.put(u)
+                .bearer_auth(who)
+                .json(&serde_json::json!({ "url": url }))
+                .status_code()
+                .await
+        }
+    };
+    assert_eq!(put(Value::from("ftp://x"), admin.clone()).await, 422);
+    assert_eq!(put(Value::from(hook.clone()), oleg.clone()).await, 403);
+    assert_eq!(put(Value::from(hook.clone()), admin.clone()).await, 200);
+    let sat = c
+        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
+        .bearer_auth(&admin)
+        .json_value()
+        .await["id"]
+        .as_i64()
+        .unwrap();
+    // Twenty samples of a constant field: the run fails.
+    let mut csv = String::from("time_utc,mag_x_nT,mag_y_nT,mag_z_nT\n");
+    for i in 0..20 {
+        csv.push_str(&format!("2019-10-24T18:30:{i:02}Z,20000,1000,-30000\n"));
+    }
+    let up = c
+        .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
+        .bearer_auth(&oleg)
+        .header("content-type", "text/csv")
+        .body(csv)
+        .json_value()
+        .await;
+    let run = up["run_id"].as_i64().unwrap();
+    assert_eq!(
+        wait_run(&c, &mut s, &oleg, run, 60).await["status"],
+        "failed"
+    );
+    let pool = magops::db::open(db.to_str().unwrap()).await.unwrap();
+    let http = reqwest::Client::new();
+    let now = chrono::Utc::now();
+    assert_eq!(
+        magops::webhooks::deliver_due(&pool, &http, now)
+            .await
+            .unwrap(),
+        0,
+        "the receiver failed"
+    );
+    // Not due again until the back-off has passed; then delivered, once.
+    assert_eq!(
+        magops::webhooks::deliver_due(&pool, &http, now + chrono::Duration::seconds(1))
+            .await
+            .unwrap(),
+        0
+    );
+    let later = now + chrono::Duration::seconds(6);
+    assert_eq!(
+        magops::webhooks::deliver_due(&pool, &http, later)
+            .await
+            .unwrap(),
+        1
+    );
+    assert_eq!(
+        magops::webhooks::deliver_due(&pool, &http, later + chrono::Duration::hours(2))
+            .await
+            .unwrap(),
+        0
+    );
+    let got = received.lock().unwrap().clone();
+    assert_eq!(got.len(), 1);
+    assert_eq!(got[0]["kind"], "run.failed");
+    assert_eq!(got[0]["data"]["run_id"], run);
+    // The 2019 TLE is stale: queued once however often the checks run.
+    assert_eq!(magops::webhooks::check(&pool, now).await.unwrap(), 1);
+    assert_eq!(magops::webhooks::check(&pool, now).await.unwrap(), 0);
+    assert_eq!(
+        magops::webhooks::deliver_due(&pool, &http, later)
+            .await
+            .unwrap(),
+        1
+    );
+    assert_eq!(received.lock().unwrap()[1]["kind"], "tle.stale");
+    let audit = get_json(&c, &s, &admin, "/api/v1/audit?limit=500").await;
+    let list = audit
+        .as_array()
+        .cloned()
+        .or_else(|| audit["items"].as_array().cloned())
+        .unwrap();
+    let count = |a: &str| list.iter().filter(|e| e["action"] == a).count();
+    assert_eq!(
+        (
+            count("webhook.failed"),
+            count("webhook.delivered"),
+            count("webhook.set")
+        ),
+        (1, 2, 1)
+    );
+}

@@ -46,6 +46,8 @@ pub struct Config {
     pub run_timeout: Duration,
     /// Most runs one user may have queued or running; more are refused with 429.
     pub max_queued_runs: i64,
+    /// Deliver webhook events and run their checks in the background (tests drive them).
+    pub webhooks: bool,
     /// Where the demo seed writes the first admin token (mode 0600); `None`: next to the
     /// database, as `DB.admin-token`.
     pub admin_token_file: Option<String>,
@@ -63,6 +65,7 @@ impl Default for Config {
             max_pass_span_s: DEFAULT_MAX_PASS_HOURS * 3600.0,
             run_timeout: Duration::from_secs(DEFAULT_RUN_TIMEOUT_S),
             max_queued_runs: DEFAULT_MAX_QUEUED_RUNS,
+            webhooks: true,
             admin_token_file: None,
         }
     }
@@ -128,6 +131,7 @@ impl ServeArgs {
             max_pass_span_s: self.max_pass_hours.max(0.0) * 3600.0,
             run_timeout: Duration::from_secs(self.run_timeout_s.max(1)),
             max_queued_runs: self.max_queued_runs.max(1),
+            webhooks: true,
             admin_token_file: self.admin_token_file.clone(),
         }
     }

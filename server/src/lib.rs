@@ -25,6 +25,7 @@ pub mod radio;
 pub mod service;
 pub mod startup;
 pub mod telemetry;
+pub mod webhooks;
 
 pub use config::Config;
 pub use http::{app, AppState};

@@ -273,6 +273,15 @@ pub async fn draft_uplink(
         Some(&detail),
     )
     .await?;
+    let event = serde_json::json!({"uplink_id": id, "satellite_id": sat_id, "sequence": seq, "run_id": input.run_id, "detail": detail});
+    db::webhooks::enqueue(
+        &mut tx,
+        "uplink.awaiting_approval",
+        &format!("uplink/{id}"),
+        None,
+        &event,
+    )
+    .await?;
     tx.commit().await?;
     Ok(id)
 }

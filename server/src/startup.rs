@@ -41,6 +41,7 @@ pub async fn run(
         }
     }
     let (stop_tx, stop_rx) = watch::channel(false);
+    let stop_rx_hooks = stop_rx.clone();
     let metrics = Arc::new(crate::metrics::Metrics::default());
     let limits = jobs::worker::Limits {
         run_timeout: config.run_timeout,
@@ -48,6 +49,9 @@ pub async fn run(
         metrics: Some(metrics.clone()),
     };
     let workers = jobs::spawn(pool.clone(), config.workers, notify.clone(), limits);
+    let hooks = config
+        .webhooks
+        .then(|| crate::webhooks::spawn(pool.clone(), stop_rx_hooks));
     let state = AppState {
         pool: pool.clone(),
         notify,
@@ -69,6 +73,9 @@ pub async fn run(
     let joined = tokio::time::timeout(WORKER_STOP, async {
         for w in workers {
             let _ = w.await;
+        }
+        if let Some(h) = hooks {
+            let _ = h.await;
         }
     })
     .await;

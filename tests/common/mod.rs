@@ -87,6 +87,7 @@ impl Server {
             db_path: db.to_str().unwrap().into(),
             demo: false,
             workers: 0,
+            webhooks: false,
             max_body_bytes: max_body_mib.map_or(defaults.max_body_bytes, |m| m * 1024 * 1024),
             ..defaults
         };

@@ -11,6 +11,7 @@ pub mod stations;
 pub mod tles;
 pub mod uplinks;
 pub mod users;
+pub mod webhooks;
 
 pub use crate::config::BUSY_TIMEOUT;
 pub use crate::domain::roles::Role;

@@ -15,6 +15,7 @@ use axum::routing::get;
 use axum::Router;
 use routes::{
     audit, health, passes, plots, predictions, runs, satellites, session, stations, uplinks, users,
+    webhook,
 };
 use sqlx::SqlitePool;
 use std::sync::Arc;
@@ -100,6 +101,7 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         .routes(routes!(runs::cancel_run))
         .routes(routes!(plots::run_plot))
         .routes(routes!(audit::list_audit))
+        .routes(routes!(webhook::get_webhook, webhook::put_webhook))
         .routes(upload(routes!(uplinks::decode)))
         .routes(routes!(uplinks::get_uplink))
         .routes(routes!(uplinks::approve))
@@ -276,6 +278,7 @@ mod tests {
                 (reqwest::Method::GET, &item.get),
                 (reqwest::Method::POST, &item.post),
                 (reqwest::Method::PATCH, &item.patch),
+                (reqwest::Method::PUT, &item.put),
                 (reqwest::Method::DELETE, &item.delete),
             ] {
                 let Some(op) = op else { continue };
@@ -301,7 +304,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 51, "endpoints in the route table");
+        assert_eq!(operations, 53, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

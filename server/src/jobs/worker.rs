@@ -225,6 +225,9 @@ async fn finish(
         Err(e) => {
             db::runs::fail(&mut tx, id, e).await?;
             audit(&mut tx, None, "run.failed", &format!("run/{}", id), Some(e)).await?;
+            let event = serde_json::json!({"run_id": id, "error": e});
+            db::webhooks::enqueue(&mut tx, "run.failed", &format!("run/{id}"), None, &event)
+                .await?;
         }
     }
     Ok(tx.commit().await?)

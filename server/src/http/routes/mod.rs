@@ -11,6 +11,7 @@ pub mod session;
 pub mod stations;
 pub mod uplinks;
 pub mod users;
+pub mod webhook;
 
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};

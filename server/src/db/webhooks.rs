@@ -1,0 +1,125 @@
+//! The mission's webhook and its outbox.
+use super::{now, DbResult, Tx};
+use serde::Serialize;
+use sqlx::SqlitePool;
+
+/// The webhook as configured.
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct WebhookRow {
+    pub url: String,
+    pub set_by: Option<String>,
+    pub set_at: String,
+}
+
+pub async fn get(pool: &SqlitePool) -> DbResult<Option<WebhookRow>> {
+    sqlx::query_as("SELECT w.url, u.name AS set_by, w.set_at FROM webhook w LEFT JOIN users u ON u.id = w.set_by WHERE w.id = 1")
+        .fetch_optional(pool)
+        .await
+        .map_err(Into::into)
+}
+
+/// Sets (or with `None` removes) the webhook.
+pub async fn set(tx: &mut Tx<'_>, url: Option<&str>, by: i64) -> DbResult<()> {
+    match url {
+        Some(url) => sqlx::query("INSERT INTO webhook (id, url, set_by, set_at) VALUES (1, ?, ?, ?) ON CONFLICT (id) DO UPDATE SET url = excluded.url, set_by = excluded.set_by, set_at = excluded.set_at")
+            .bind(url)
+            .bind(by)
+            .bind(now())
+            .execute(&mut **tx)
+            .await?,
+        None => sqlx::query("DELETE FROM webhook").execute(&mut **tx).await?,
+    };
+    Ok(())
+}
+
+/// Queues an event in the caller's transaction; one with a `dedupe` key already queued is not
+/// queued again. Whether it was queued.
+pub async fn enqueue(
+    tx: &mut Tx<'_>,
+    kind: &str,
+    object: &str,
+    dedupe: Option<&str>,
+    payload: &serde_json::Value,
+) -> DbResult<bool> {
+    let at = now();
+    let n = sqlx::query("INSERT INTO webhook_events (kind, object, dedupe, payload, created_at, next_attempt_at) VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (dedupe) DO NOTHING")
+        .bind(kind)
+        .bind(object)
+        .bind(dedupe)
+        .bind(payload.to_string())
+        .bind(&at)
+        .bind(&at)
+        .execute(&mut **tx)
+        .await?
+        .rows_affected();
+    Ok(n == 1)
+}
+
+/// An event due for delivery.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct EventRow {
+    pub id: i64,
+    pub kind: String,
+    pub object: String,
+    pub payload: String,
+    pub created_at: String,
+    pub attempts: i64,
+}
+
+/// Events due at `at`, oldest first.
+pub async fn due(pool: &SqlitePool, at: &str, limit: i64) -> DbResult<Vec<EventRow>> {
+    sqlx::query_as("SELECT id, kind, object, payload, created_at, attempts FROM webhook_events WHERE delivered_at IS NULL AND gave_up_at IS NULL AND next_attempt_at <= ? ORDER BY id LIMIT ?")
+        .bind(at)
+        .bind(limit)
+        .fetch_all(pool)
+        .await
+        .map_err(Into::into)
+}
+
+pub async fn delivered(tx: &mut Tx<'_>, id: i64, at: &str) -> DbResult<()> {
+    sqlx::query("UPDATE webhook_events SET delivered_at = ?, attempts = attempts + 1, last_error = NULL WHERE id = ?")
+        .bind(at)
+        .bind(id)
+        .execute(&mut **tx)
+        .await?;
+    Ok(())
+}
+
+/// A failed attempt: retried at `next`, or given up (`next` = `None`).
+pub async fn failed(
+    tx: &mut Tx<'_>,
+    id: i64,
+    error: &str,
+    next: Option<&str>,
+    at: &str,
+) -> DbResult<()> {
+    sqlx::query("UPDATE webhook_events SET attempts = attempts + 1, last_error = ?, next_attempt_at = coalesce(?, next_attempt_at), gave_up_at = CASE WHEN ? IS NULL THEN ? END WHERE id = ?")
+        .bind(error)
+        .bind(next)
+        .bind(next)
+        .bind(at)
+        .bind(id)
+        .execute(&mut **tx)
+        .await?;
+    Ok(())
+}
+
+/// Satellites whose newest TLE is older than `before`: (satellite id, name, TLE id, epoch).
+pub async fn stale_tles(
+    pool: &SqlitePool,
+    before: &str,
+) -> DbResult<Vec<(i64, String, i64, String)>> {
+    sqlx::query_as("SELECT s.id, s.name, t.id, t.epoch_utc FROM satellites s JOIN tles t ON t.id = (SELECT id FROM tles WHERE satellite_id = s.id ORDER BY epoch_utc DESC LIMIT 1) WHERE t.epoch_utc < ?")
+        .bind(before)
+        .fetch_all(pool)
+        .await
+        .map_err(Into::into)
+}
+
+/// Approved packages not yet sent: (uplink id, satellite id, sending station's callsign).
+pub async fn approved_unsent(pool: &SqlitePool) -> DbResult<Vec<(i64, i64, String)>> {
+    sqlx::query_as("SELECT id, satellite_id, station_call FROM uplinks WHERE state = 'approved'")
+        .fetch_all(pool)
+        .await
+        .map_err(Into::into)
+}
