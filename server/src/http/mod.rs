@@ -337,3 +337,38 @@ mod tests {
         assert_eq!(body["status"], 408);
     }
 }
+
+#[cfg(test)]
+mod schema_tests {
+    /// Every operation documents what its success answer holds: a JSON schema, or a named
+    /// non-JSON content type (CSV, SVG, bytes, text), or no body (204).
+    #[test]
+    fn every_operation_has_a_response_schema() {
+        use utoipa::openapi::RefOr;
+        let (_, doc) = super::api(1024).split_for_parts();
+        let mut missing = Vec::new();
+        for (path, item) in &doc.paths.paths {
+            for (method, op) in [
+                ("GET", &item.get),
+                ("POST", &item.post),
+                ("PATCH", &item.patch),
+                ("PUT", &item.put),
+                ("DELETE", &item.delete),
+            ] {
+                let Some(op) = op else { continue };
+                let ok = op.responses.responses.iter().any(|(code, r)| {
+                    let RefOr::T(r) = r else { return true };
+                    code.starts_with('2')
+                        && (code == "204"
+                            || r.content
+                                .iter()
+                                .any(|(ct, c)| c.schema.is_some() || !ct.contains("json")))
+                });
+                if !ok {
+                    missing.push(format!("{method} {path}"));
+                }
+            }
+        }
+        assert!(missing.is_empty(), "no response schema: {missing:#?}");
+    }
+}

@@ -232,7 +232,7 @@ fn sample_json(x: &estimator::telemetry::Sample, t: &estimator::telemetry::Telem
 
 /// The parsed samples: CSV (CONVENTIONS.md) with `Accept: text/csv` or `?format=csv`, otherwise
 /// the JSON format.
-#[utoipa::path(get, path = "/api/v1/passes/{id}/telemetry", params(("id" = i64, Path), TelemetryQuery), responses((status = 200, description = "text/csv or application/json"), (status = 404, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/passes/{id}/telemetry", params(("id" = i64, Path), TelemetryQuery), responses((status = 200, description = "the samples as CONVENTIONS.md CSV, or JSON (docs/telemetry-json.md) by `format`", content((String = "text/csv"), (serde_json::Value = "application/json"))), (status = 404, body = Problem)))]
 pub async fn get_telemetry(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -290,7 +290,7 @@ pub async fn get_frames(
 
 /// The upload exactly as it was received, as a download (`application/octet-stream`,
 /// `attachment`): never as a type the uploader chose, so that no browser renders it.
-#[utoipa::path(get, path = "/api/v1/passes/{id}/raw", params(("id" = i64, Path)), responses((status = 200, description = "the original body")))]
+#[utoipa::path(get, path = "/api/v1/passes/{id}/raw", params(("id" = i64, Path)), responses((status = 200, description = "the original body, as a download", body = Vec<u8>, content_type = "application/octet-stream")))]
 pub async fn get_raw(
     State(s): State<AppState>,
     _user: Require<Viewer>,

@@ -39,7 +39,7 @@ fn plot_of(file: &str) -> ApiResult<PlotName> {
 /// A plot of a succeeded run as SVG: `field_magnitude`, `field_components`, `unit_vectors`, `residuals`,
 /// `quaternion`, `angular_velocity`, `ekf_bias` (±3σ) or `attitude_sigma`, e.g.
 /// `/api/v1/runs/2/plots/ekf_bias.svg?from_s=600&to_s=1200`.
-#[utoipa::path(get, path = "/api/v1/runs/{id}/plots/{file}", params(("id" = i64, Path), ("file" = String, Path, description = "NAME.svg"), PlotQuery), responses((status = 200, description = "image/svg+xml"), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/runs/{id}/plots/{file}", params(("id" = i64, Path), ("file" = String, Path, description = "NAME.svg"), PlotQuery), responses((status = 200, description = "the plot", body = String, content_type = "image/svg+xml"), (status = 404, body = Problem), (status = 409, body = Problem)))]
 pub async fn run_plot(
     State(s): State<AppState>,
     _user: Require<Viewer>,

@@ -142,7 +142,7 @@ pub struct CompareQuery {
 
 /// Two runs side by side: the differences of their estimates (b − a) with the combined σ and
 /// the difference in σ units.
-#[utoipa::path(get, path = "/api/v1/runs/compare", params(CompareQuery), responses((status = 200, description = "differences"), (status = 409, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/runs/compare", params(CompareQuery), responses((status = 200, description = "a, b and the differences (b − a) with combined σ", body = serde_json::Value), (status = 409, body = Problem)))]
 pub async fn compare_runs(
     State(s): State<AppState>,
     _user: Require<Viewer>,

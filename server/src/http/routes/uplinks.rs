@@ -205,7 +205,7 @@ fn download_bytes(r: &UplinkRow, format: DownloadFormat) -> Vec<u8> {
 
 /// Downloads an approved, unexpired uplink's bytes (operator); every download is in the audit
 /// log. Drafts, sent, cancelled and expired packages give 409.
-#[utoipa::path(get, path = "/api/v1/uplinks/{id}/download", params(("id" = i64, Path), DownloadQuery), responses((status = 200, description = "bytes"), (status = 409, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/uplinks/{id}/download", params(("id" = i64, Path), DownloadQuery), responses((status = 200, description = "the package, AX.25 or KISS bytes, or hex text", body = Vec<u8>, content_type = "application/octet-stream"), (status = 403, body = Problem), (status = 409, body = Problem)))]
 pub async fn download(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -303,7 +303,7 @@ pub struct ProposalQuery {
 
 /// The gain design's proposal for a satellite from a run's bias uncertainty: closed-loop
 /// simulations over a grid of `k_ω`, `k_a` (operator; a few seconds).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/gains/proposal", params(("id" = i64, Path), ProposalQuery), responses((status = 200, description = "figures")))]
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/gains/proposal", params(("id" = i64, Path), ProposalQuery), responses((status = 200, description = "proposal (GainFigures) and design_seconds", body = serde_json::Value)))]
 pub async fn proposal(
     State(s): State<AppState>,
     _user: Require<Operator>,
