@@ -23,6 +23,7 @@ pub mod metrics;
 pub mod plots;
 pub mod radio;
 pub mod service;
+pub mod sids;
 pub mod startup;
 pub mod telemetry;
 pub mod webhooks;

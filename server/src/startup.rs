@@ -51,7 +51,7 @@ pub async fn run(
     let workers = jobs::spawn(pool.clone(), config.workers, notify.clone(), limits);
     let hooks = config
         .webhooks
-        .then(|| crate::webhooks::spawn(pool.clone(), stop_rx_hooks));
+        .then(|| crate::webhooks::spawn(pool.clone(), stop_rx_hooks, config.max_queued_runs));
     let state = AppState {
         pool: pool.clone(),
         notify,

@@ -178,7 +178,12 @@ pub async fn check(pool: &SqlitePool, now: DateTime<Utc>) -> DbResult<usize> {
 }
 
 /// Delivers and checks in the background until `shutdown` turns true.
-pub fn spawn(pool: SqlitePool, mut shutdown: watch::Receiver<bool>) -> tokio::task::JoinHandle<()> {
+/// With the webhooks, the closing of live SiDS passes (a run for each, within `max_queued`).
+pub fn spawn(
+    pool: SqlitePool,
+    mut shutdown: watch::Receiver<bool>,
+    max_queued: i64,
+) -> tokio::task::JoinHandle<()> {
     tokio::spawn(async move {
         let http = reqwest::Client::new();
         let mut deliver = tokio::time::interval(DELIVER_EVERY);
@@ -193,6 +198,9 @@ pub fn spawn(pool: SqlitePool, mut shutdown: watch::Receiver<bool>) -> tokio::ta
                 _ = check_tick.tick() => {
                     if let Err(e) = check(&pool, Utc::now()).await {
                         tracing::warn!("webhook checks: {e}");
+                    }
+                    if let Err(e) = crate::sids::close_due(&pool, Utc::now(), max_queued).await {
+                        tracing::warn!("closing live passes: {}", e.0.detail);
                     }
                 }
                 _ = shutdown.changed() => break,

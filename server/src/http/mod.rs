@@ -14,8 +14,8 @@ use axum::response::Response;
 use axum::routing::get;
 use axum::Router;
 use routes::{
-    audit, health, passes, plots, predictions, runs, satellites, session, stations, uplinks, users,
-    webhook,
+    audit, health, passes, plots, predictions, runs, satellites, session, sids, stations, uplinks,
+    users, webhook,
 };
 use sqlx::SqlitePool;
 use std::sync::Arc;
@@ -102,6 +102,7 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         .routes(routes!(plots::run_plot))
         .routes(routes!(audit::list_audit))
         .routes(routes!(webhook::get_webhook, webhook::put_webhook))
+        .routes(routes!(sids::telemetry))
         .routes(upload(routes!(uplinks::decode)))
         .routes(routes!(uplinks::get_uplink))
         .routes(routes!(uplinks::approve))
@@ -304,7 +305,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 53, "endpoints in the route table");
+        assert_eq!(operations, 54, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

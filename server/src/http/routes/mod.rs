@@ -8,6 +8,7 @@ pub mod predictions;
 pub mod runs;
 pub mod satellites;
 pub mod session;
+pub mod sids;
 pub mod stations;
 pub mod uplinks;
 pub mod users;

@@ -1,0 +1,24 @@
+//! The SiDS intake (see `crate::sids`).
+use crate::error::{ApiResult, Problem};
+use crate::http::extract::{Operator, Require};
+use crate::http::AppState;
+use crate::sids::{SidsForm, Taken};
+use axum::extract::State;
+use axum::http::StatusCode;
+use axum::{Form, Json};
+
+/// Takes one frame as SatNOGS and gr-satellites send it (`application/x-www-form-urlencoded`:
+/// `noradID`, `source`, `timestamp`, `frame` hex, `locator=longLat`, `longitude`, `latitude`),
+/// with an operator's bearer token: stored as received, decoded, de-duplicated across stations,
+/// grouped into passes (a new one after 10 minutes without frames); a pass is reconstructed
+/// when it closes.
+#[utoipa::path(post, path = "/api/v1/sids/telemetry", request_body(content = String, content_type = "application/x-www-form-urlencoded", description = "SiDS form"), responses((status = 201, body = Taken), (status = 422, body = Problem)))]
+pub async fn telemetry(
+    State(s): State<AppState>,
+    user: Require<Operator>,
+    Form(form): Form<SidsForm>,
+) -> ApiResult<(StatusCode, Json<Taken>)> {
+    let frame = form.validated()?;
+    let taken = crate::sids::take(&s.pool, user.id, &frame).await?;
+    Ok((StatusCode::CREATED, Json(taken)))
+}

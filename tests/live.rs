@@ -1,0 +1,173 @@
+//! Frames live over SiDS: grouped into passes by time, de-duplicated across stations, closed
+//! and reconstructed; bad forms refused naming the field.
+use crate::common::*;
+use serde_json::Value;
+
+fn form(
+    norad: &str,
+    source: &str,
+    t: chrono::DateTime<chrono::Utc>,
+    frame: &[u8],
+) -> Vec<(String, String)> {
+    [
+        ("noradID", norad.to_string()),
+        ("source", source.to_string()),
+        ("timestamp", t.format("%Y-%m-%dT%H:%M:%S%.3fZ").to_string()),
+        ("frame", hex::encode_upper(frame)),
+        ("locator", "longLat".to_string()),
+        ("longitude", "39.950E".to_string()),
+        ("latitude", "43.410N".to_string()),
+        ("version", "1.5.0".to_string()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect()
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn sids_frames_become_passes_that_close_into_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("live.db");
+    let oleg = token(&db, "oleg", "operator");
+    let vera = token(&db, "vera", "viewer");
+    let s = Server::in_process(&db, None);
+    let c = client();
+    let sat = c
+        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
+        .bearer_auth(&oleg)
+        .json_value()
+        .await["id"]
+        .as_i64()
+        .unwrap();
+    let url = s.url("/api/v1/sids/telemetry");
+    let t0 = chrono::DateTime::parse_from_rfc3339("2019-10-24T18:30:00Z")
+        .unwrap()
+        .to_utc();
+    let onboard0 = t0.timestamp() as i32;
+    let frame = |k: i32| {
+        magops::beacons::encode_extended_beacon(
+            "RS13S",
+            "ALL",
+            [20000.0 + k as f32, 1000.0, -30000.0],
+            [2.0, -3.0, 4.0],
+            onboard0 + 10 * k,
+        )
+    };
+    let post = |f: Vec<(String, String)>, who: &str| {
+        let (c, url, who) = (c.clone(), url.clone(), who.to_string());
+        async move {
+            let r = c.post(url).bearer_auth(who).form(&f).send().await.unwrap();
+            let status = r.status().as_u16();
+            (status, r.json::<Value>().await.unwrap_or(Value::Null))
+        }
+    };
+    let mut first_pass = None;
+    for k in 0..30 {
+        let (st, body) = post(
+            form(
+                "43595",
+                "R2ANF",
+                t0 + chrono::Duration::seconds(10 * i64::from(k)),
+                &frame(k),
+            ),
+            &oleg,
+        )
+        .await;
+        assert_eq!(st, 201, "{body}");
+        assert_eq!(body["duplicate"], false);
+        assert_eq!(body["kind"], "extended_beacon");
+        assert_eq!(
+            *first_pass.get_or_insert(body["pass_id"].as_i64().unwrap()),
+            body["pass_id"].as_i64().unwrap(),
+            "one pass while frames keep coming"
+        );
+    }
+    let pass = first_pass.unwrap();
+    // Another station heard some of the same frames: stored once, each reception kept.
+    for k in 0..10 {
+        let (st, body) = post(
+            form(
+                "43595",
+                "UA2ABC-3",
+                t0 + chrono::Duration::seconds(10 * i64::from(k))
+                    + chrono::Duration::milliseconds(300),
+                &frame(k),
+            ),
+            &oleg,
+        )
+        .await;
+        assert_eq!(st, 201, "{body}");
+        assert_eq!(
+            (body["duplicate"].as_bool(), body["pass_id"].as_i64()),
+            (Some(true), Some(pass))
+        );
+    }
+    let frames = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{pass}/frames")).await;
+    let frames = frames
+        .as_array()
+        .cloned()
+        .or_else(|| frames["items"].as_array().cloned())
+        .unwrap();
+    assert_eq!(frames.len(), 30);
+    // Eleven minutes without frames: the next opens another pass.
+    let later = t0 + chrono::Duration::seconds(290) + chrono::Duration::minutes(11);
+    let (_, body) = post(form("43595", "R2ANF", later, &frame(1000)), &oleg).await;
+    let second = body["pass_id"].as_i64().unwrap();
+    assert_ne!(second, pass);
+    // Bad forms, each refused naming its field; roles hold.
+    for (field, value) in [
+        ("noradID", "abc"),
+        ("noradID", "25544"),
+        ("source", "TOOLONG7"),
+        ("frame", "zz"),
+        ("timestamp", "yesterday"),
+        ("latitude", "95N"),
+        ("longitude", "12.3X"),
+    ] {
+        let mut f = form("43595", "R2ANF", t0, &frame(0));
+        f.iter_mut().find(|(k, _)| k == field).unwrap().1 = value.to_string();
+        let (st, body) = post(f, &oleg).await;
+        assert_eq!(
+            (st, body["field"].as_str()),
+            (422, Some(field)),
+            "{field}={value}: {body}"
+        );
+    }
+    assert_eq!(
+        post(form("43595", "R2ANF", t0, &frame(0)), &vera).await.0,
+        403
+    );
+    assert_eq!(
+        c.post(&url)
+            .form(&form("43595", "R2ANF", t0, &frame(0)))
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        401
+    );
+    // Closing: the first pass (quiet for more than 10 minutes) gets its 30 samples and a run;
+    // the second is still open.
+    let pool = magops::db::open(db.to_str().unwrap()).await.unwrap();
+    let closed = magops::sids::close_due(&pool, later + chrono::Duration::minutes(1), 32)
+        .await
+        .unwrap();
+    assert_eq!(closed, vec![pass]);
+    let p = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{pass}")).await;
+    assert_eq!(p["samples"], 30, "{p}");
+    let runs = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{pass}/runs")).await;
+    let runs = runs
+        .as_array()
+        .cloned()
+        .or_else(|| runs["items"].as_array().cloned())
+        .unwrap();
+    assert_eq!(runs.len(), 1, "a run for the closed pass");
+    let receptions: i64 =
+        sqlx::query_scalar("SELECT count(*) FROM sids_receptions WHERE pass_id = ?")
+            .bind(pass)
+            .fetch_one(&pool)
+            .await
+            .unwrap();
+    assert_eq!(receptions, 40);
+    let _ = sat;
+}
