@@ -34,6 +34,9 @@ pub struct Problem {
     /// Seconds after which a retry may succeed (sent as `Retry-After` too).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub retry_after_s: Option<u64>,
+    /// The existing object a 409 is about (the pass that already has an upload's bytes).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub existing_id: Option<i64>,
 }
 
 /// An API error: a boxed [`Problem`], so that results stay small.
@@ -60,6 +63,7 @@ impl ApiError {
             byte: None,
             reasons: Vec::new(),
             retry_after_s: None,
+            existing_id: None,
         }))
     }
     /// 429: too many attempts from this client; retry after `retry_after_s`.
@@ -132,6 +136,10 @@ impl ApiError {
                 crate::config::BUSY_TIMEOUT.as_secs()
             ),
         )
+    }
+    pub fn existing_id(mut self, id: i64) -> Self {
+        self.0.existing_id = Some(id);
+        self
     }
     pub fn field(mut self, field: impl Into<String>) -> Self {
         self.0.field = Some(field.into());

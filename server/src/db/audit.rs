@@ -1,5 +1,5 @@
 //! The audit log: who did what, when.
-use super::{now, DbResult, Tx};
+use super::{now, DbResult, Page, Tx};
 use serde::Serialize;
 use sqlx::SqlitePool;
 
@@ -33,17 +33,26 @@ pub struct AuditRow {
     pub detail: Option<String>,
 }
 
-/// Entries after `after`, about `object` if given, oldest first, at most `limit`.
-pub async fn list(
-    pool: &SqlitePool,
-    after: i64,
-    object: Option<&str>,
-    limit: i64,
-) -> DbResult<Vec<AuditRow>> {
-    sqlx::query_as("SELECT a.id, a.at, u.name AS user, a.action, a.object, a.detail FROM audit a LEFT JOIN users u ON u.id = a.user_id WHERE a.id > ?1 AND (?2 IS NULL OR a.object = ?2) ORDER BY a.id LIMIT ?3")
-        .bind(after)
-        .bind(object)
-        .bind(limit)
+/// What the audit log is filtered by (exact matches).
+#[derive(Debug, Default)]
+pub struct AuditFilter<'a> {
+    /// The acting user's name.
+    pub actor: Option<&'a str>,
+    pub action: Option<&'a str>,
+    /// E.g. `uplink/3`.
+    pub object: Option<&'a str>,
+}
+
+/// A page of the audit log, newest first, filtered, within the page's time range (one query).
+pub async fn list(pool: &SqlitePool, f: &AuditFilter<'_>, page: &Page) -> DbResult<Vec<AuditRow>> {
+    sqlx::query_as("SELECT a.id, a.at, u.name AS user, a.action, a.object, a.detail FROM audit a LEFT JOIN users u ON u.id = a.user_id WHERE (?1 IS NULL OR u.name = ?1) AND (?2 IS NULL OR a.action = ?2) AND (?3 IS NULL OR a.object = ?3) AND (?4 IS NULL OR a.at >= ?4) AND (?5 IS NULL OR a.at < ?5) AND (?6 IS NULL OR a.id < ?6) ORDER BY a.id DESC LIMIT ?7")
+        .bind(f.actor)
+        .bind(f.action)
+        .bind(f.object)
+        .bind(&page.from)
+        .bind(&page.to)
+        .bind(page.after)
+        .bind(page.fetch())
         .fetch_all(pool)
         .await
         .map_err(Into::into)

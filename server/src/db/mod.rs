@@ -62,6 +62,26 @@ pub async fn open(path: &str) -> anyhow::Result<SqlitePool> {
     Ok(pool)
 }
 
+/// A page of a list (checked by `crate::http::page`): every list function takes one and gives
+/// up to `limit + 1` rows, newest first, so that the caller knows whether there is more.
+#[derive(Debug, Clone)]
+pub struct Page<K = i64> {
+    pub limit: i64,
+    /// Rows strictly after (older than) this sort key.
+    pub after: Option<K>,
+    /// RFC 3339 text as stored, inclusive, on the list's time column.
+    pub from: Option<String>,
+    /// The same, exclusive.
+    pub to: Option<String>,
+}
+
+impl<K> Page<K> {
+    /// Rows to fetch: one more than the page.
+    pub fn fetch(&self) -> i64 {
+        self.limit + 1
+    }
+}
+
 /// Now as RFC 3339 UTC with milliseconds.
 pub fn now() -> String {
     estimator::time::format_utc(&chrono::Utc::now())

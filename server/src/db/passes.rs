@@ -1,5 +1,5 @@
 //! Passes: their uploads kept verbatim, their samples and frames.
-use super::{now, DbResult, Tx};
+use super::{now, DbResult, Page, Tx};
 use crate::domain::runs::RunStatus;
 use estimator::telemetry::{Sample, Telemetry};
 use estimator::time::{format_utc, parse_utc};
@@ -32,9 +32,6 @@ const PASS_SELECT: &str = "SELECT p.id, p.satellite_id, p.station_id, p.format, 
     r.id AS latest_run_id, r.status AS latest_run_status
     FROM passes p LEFT JOIN runs r ON r.id = (SELECT max(id) FROM runs WHERE pass_id = p.id)";
 
-/// Most passes a list gives.
-pub const LIST_LIMIT: i64 = 500;
-
 pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<PassRow>> {
     sqlx::query_as(&format!("{PASS_SELECT} WHERE p.id = ?"))
         .bind(id)
@@ -51,16 +48,40 @@ pub async fn exists(pool: &SqlitePool, id: i64) -> DbResult<bool> {
     Ok(n > 0)
 }
 
-/// The satellite's passes, newest first, at most [`LIST_LIMIT`] (one query).
-pub async fn list(pool: &SqlitePool, satellite_id: i64) -> DbResult<Vec<PassRow>> {
+/// A page of the satellite's passes, newest (highest id) first, received by `station` if
+/// given, starting (`start_utc`) within the page's time range (one query).
+pub async fn list(
+    pool: &SqlitePool,
+    satellite_id: i64,
+    station: Option<i64>,
+    page: &Page,
+) -> DbResult<Vec<PassRow>> {
     sqlx::query_as(&format!(
-        "{PASS_SELECT} WHERE p.satellite_id = ? ORDER BY p.id DESC LIMIT ?"
+        "{PASS_SELECT} WHERE p.satellite_id = ?1 AND (?2 IS NULL OR p.station_id = ?2) AND (?3 IS NULL OR p.start_utc >= ?3) AND (?4 IS NULL OR p.start_utc < ?4) AND (?5 IS NULL OR p.id < ?5) ORDER BY p.id DESC LIMIT ?6"
     ))
     .bind(satellite_id)
-    .bind(LIST_LIMIT)
+    .bind(station)
+    .bind(&page.from)
+    .bind(&page.to)
+    .bind(page.after)
+    .bind(page.fetch())
     .fetch_all(pool)
     .await
     .map_err(Into::into)
+}
+
+/// The pass of the satellite whose upload had these bytes (SHA-256 hex), if any.
+pub async fn by_upload_sha256(
+    tx: &mut Tx<'_>,
+    satellite_id: i64,
+    sha256_hex: &str,
+) -> DbResult<Option<i64>> {
+    sqlx::query_scalar("SELECT p.id FROM uploads u JOIN passes p ON p.id = u.pass_id WHERE u.sha256 = ? AND p.satellite_id = ? ORDER BY p.id LIMIT 1")
+        .bind(sha256_hex)
+        .bind(satellite_id)
+        .fetch_optional(&mut **tx)
+        .await
+        .map_err(Into::into)
 }
 
 /// What a new pass row holds.

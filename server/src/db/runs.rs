@@ -1,5 +1,5 @@
 //! Reconstruction runs: the durable queue and its results.
-use super::{now, DbResult, Tx};
+use super::{now, DbResult, Page, Tx};
 use crate::domain::runs::RunStatus;
 use sqlx::SqlitePool;
 
@@ -33,12 +33,23 @@ pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<RunRow>> {
         .map_err(Into::into)
 }
 
-/// The pass's runs, newest first, without their results (one query).
-pub async fn list(pool: &SqlitePool, pass_id: i64) -> DbResult<Vec<RunRow>> {
+/// A page of the pass's runs, newest first, without their results, with `status` if given,
+/// created within the page's time range (one query).
+pub async fn list(
+    pool: &SqlitePool,
+    pass_id: i64,
+    status: Option<RunStatus>,
+    page: &Page,
+) -> DbResult<Vec<RunRow>> {
     sqlx::query_as(&format!(
-        "SELECT {COLUMNS_NO_RESULT} FROM runs WHERE pass_id = ? ORDER BY id DESC"
+        "SELECT {COLUMNS_NO_RESULT} FROM runs WHERE pass_id = ?1 AND (?2 IS NULL OR status = ?2) AND (?3 IS NULL OR created_at >= ?3) AND (?4 IS NULL OR created_at < ?4) AND (?5 IS NULL OR id < ?5) ORDER BY id DESC LIMIT ?6"
     ))
     .bind(pass_id)
+    .bind(status)
+    .bind(&page.from)
+    .bind(&page.to)
+    .bind(page.after)
+    .bind(page.fetch())
     .fetch_all(pool)
     .await
     .map_err(Into::into)

@@ -1,5 +1,5 @@
 //! Satellites.
-use super::{now, DbResult, Tx};
+use super::{now, DbResult, Page, Tx};
 use sqlx::SqlitePool;
 
 /// A satellite as stored (`params`, `gains` and `limits` are JSON text).
@@ -58,8 +58,13 @@ pub async fn exists(pool: &SqlitePool, id: i64) -> DbResult<bool> {
 }
 
 /// Every satellite, by id (one query).
-pub async fn list(pool: &SqlitePool) -> DbResult<Vec<SatelliteRow>> {
-    sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites ORDER BY id"))
+/// A page of the satellites, newest first, created within the page's time range (one query).
+pub async fn list(pool: &SqlitePool, page: &Page) -> DbResult<Vec<SatelliteRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites WHERE 1 AND (?1 IS NULL OR created_at >= ?1) AND (?2 IS NULL OR created_at < ?2) AND (?3 IS NULL OR id < ?3) ORDER BY id DESC LIMIT ?4"))
+        .bind(&page.from)
+        .bind(&page.to)
+        .bind(page.after)
+        .bind(page.fetch())
         .fetch_all(pool)
         .await
         .map_err(Into::into)

@@ -1,5 +1,5 @@
 //! Ground stations.
-use super::{now, DbResult, Tx};
+use super::{now, DbResult, Page, Tx};
 use crate::domain::stations::StationIn;
 use serde::Serialize;
 use sqlx::SqlitePool;
@@ -31,8 +31,13 @@ pub async fn insert(tx: &mut Tx<'_>, s: &StationIn) -> DbResult<i64> {
         .map_err(Into::into)
 }
 
-pub async fn list(pool: &SqlitePool) -> DbResult<Vec<StationRow>> {
-    sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations ORDER BY id"))
+/// A page of the stations, newest first, created within the page's time range (one query).
+pub async fn list(pool: &SqlitePool, page: &Page) -> DbResult<Vec<StationRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations WHERE 1 AND (?1 IS NULL OR created_at >= ?1) AND (?2 IS NULL OR created_at < ?2) AND (?3 IS NULL OR id < ?3) ORDER BY id DESC LIMIT ?4"))
+        .bind(&page.from)
+        .bind(&page.to)
+        .bind(page.after)
+        .bind(page.fetch())
         .fetch_all(pool)
         .await
         .map_err(Into::into)

@@ -1,5 +1,5 @@
 //! TLEs of the satellites.
-use super::{now, DbResult, Tx};
+use super::{now, DbResult, Page, Tx};
 use estimator::orbit::Tle;
 use serde::Serialize;
 use sqlx::SqlitePool;
@@ -39,10 +39,21 @@ pub async fn insert(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> DbResult<O
         .map_err(Into::into)
 }
 
-/// The satellite's TLEs, newest epoch first.
-pub async fn list(pool: &SqlitePool, satellite_id: i64) -> DbResult<Vec<TleRow>> {
-    sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE satellite_id = ? ORDER BY epoch_utc DESC")
+/// A page of the satellite's TLEs, newest epoch first (ties by id), with epochs within the
+/// page's time range (one query).
+pub async fn list(
+    pool: &SqlitePool,
+    satellite_id: i64,
+    page: &Page<(String, i64)>,
+) -> DbResult<Vec<TleRow>> {
+    let (after_epoch, after_id) = page.after.clone().unzip();
+    sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE satellite_id = ?1 AND (?2 IS NULL OR epoch_utc >= ?2) AND (?3 IS NULL OR epoch_utc < ?3) AND (?4 IS NULL OR epoch_utc < ?4 OR (epoch_utc = ?4 AND id < ?5)) ORDER BY epoch_utc DESC, id DESC LIMIT ?6")
         .bind(satellite_id)
+        .bind(&page.from)
+        .bind(&page.to)
+        .bind(after_epoch)
+        .bind(after_id)
+        .bind(page.fetch())
         .fetch_all(pool)
         .await
         .map_err(Into::into)

@@ -1,5 +1,5 @@
 //! Uplink packages and their state.
-use super::{now, DbResult, Tx};
+use super::{now, DbResult, Page, Tx};
 use crate::domain::uplinks::{Transition, UplinkState};
 use sqlx::SqlitePool;
 
@@ -29,9 +29,6 @@ pub struct UplinkRow {
 const SELECT: &str = "SELECT u.id, u.satellite_id, u.run_id, u.sequence, u.state, u.package, u.station_call, u.satellite_call, u.design, c.name AS created_by, u.created_by AS created_by_id, u.created_at, a.name AS approved_by, u.approved_at, x.name AS sent_by, u.sent_at, u.cancelled_at
     FROM uplinks u JOIN users c ON c.id = u.created_by LEFT JOIN users a ON a.id = u.approved_by LEFT JOIN users x ON x.id = u.sent_by";
 
-/// Most uplinks a list gives.
-pub const LIST_LIMIT: i64 = 200;
-
 pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<UplinkRow>> {
     sqlx::query_as(&format!("{SELECT} WHERE u.id = ?"))
         .bind(id)
@@ -40,13 +37,23 @@ pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<UplinkRow>> {
         .map_err(Into::into)
 }
 
-/// The satellite's uplinks, newest first (one query).
-pub async fn list(pool: &SqlitePool, satellite_id: i64) -> DbResult<Vec<UplinkRow>> {
+/// A page of the satellite's uplinks, newest first, in `state` if given, created within the
+/// page's time range (one query).
+pub async fn list(
+    pool: &SqlitePool,
+    satellite_id: i64,
+    state: Option<UplinkState>,
+    page: &Page,
+) -> DbResult<Vec<UplinkRow>> {
     sqlx::query_as(&format!(
-        "{SELECT} WHERE u.satellite_id = ? ORDER BY u.id DESC LIMIT ?"
+        "{SELECT} WHERE u.satellite_id = ?1 AND (?2 IS NULL OR u.state = ?2) AND (?3 IS NULL OR u.created_at >= ?3) AND (?4 IS NULL OR u.created_at < ?4) AND (?5 IS NULL OR u.id < ?5) ORDER BY u.id DESC LIMIT ?6"
     ))
     .bind(satellite_id)
-    .bind(LIST_LIMIT)
+    .bind(state)
+    .bind(&page.from)
+    .bind(&page.to)
+    .bind(page.after)
+    .bind(page.fetch())
     .fetch_all(pool)
     .await
     .map_err(Into::into)

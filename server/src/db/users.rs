@@ -1,7 +1,7 @@
 //! Users, their tokens, enrolment codes and dashboard sessions (secrets are stored only as
 //! SHA-256). A token is valid while it is neither revoked nor expired and its user is not
 //! disabled; a session is valid while its own expiry and its token are.
-use super::{audit, begin_write, hash_secret, new_secret, now, DbResult, Role, Tx};
+use super::{audit, begin_write, hash_secret, new_secret, now, DbResult, Page, Role, Tx};
 use serde::Serialize;
 use sqlx::SqlitePool;
 
@@ -235,9 +235,13 @@ pub async fn delete_session(pool: &SqlitePool, cookie: &str) -> DbResult<()> {
     Ok(())
 }
 
-/// Every user, by id.
-pub async fn list(pool: &SqlitePool) -> DbResult<Vec<UserRow>> {
-    sqlx::query_as("SELECT u.id, u.name, u.role, u.created_at, c.name AS created_by, u.disabled_at FROM users u LEFT JOIN users c ON c.id = u.created_by ORDER BY u.id")
+/// A page of the users, newest first, created within the page's time range (one query).
+pub async fn list(pool: &SqlitePool, page: &Page) -> DbResult<Vec<UserRow>> {
+    sqlx::query_as("SELECT u.id, u.name, u.role, u.created_at, c.name AS created_by, u.disabled_at FROM users u LEFT JOIN users c ON c.id = u.created_by WHERE 1 AND (?1 IS NULL OR u.created_at >= ?1) AND (?2 IS NULL OR u.created_at < ?2) AND (?3 IS NULL OR u.id < ?3) ORDER BY u.id DESC LIMIT ?4")
+        .bind(&page.from)
+        .bind(&page.to)
+        .bind(page.after)
+        .bind(page.fetch())
         .fetch_all(pool)
         .await
         .map_err(Into::into)

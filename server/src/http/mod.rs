@@ -4,6 +4,7 @@ pub mod assets;
 pub mod error;
 pub mod extract;
 pub mod limits;
+pub mod page;
 pub mod routes;
 
 use crate::config::Config;
@@ -20,6 +21,7 @@ use sqlx::SqlitePool;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::Notify;
+use tower_http::compression::CompressionLayer;
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 use tracing::Span;
@@ -139,8 +141,9 @@ fn log_response(res: &Response, latency: Duration, span: &Span) {
 
 /// The whole HTTP surface, with its layers: request tracing, a request timeout (408), the body
 /// limits (small everywhere, the configured size on uploads), the security headers
-/// (`nosniff`, a Content-Security-Policy under which an API answer runs nothing), and the 503
-/// log.
+/// (`nosniff`, a Content-Security-Policy under which an API answer runs nothing), compression
+/// (gzip or br, as the client accepts; the headers above stay on compressed answers), and the
+/// 503 log.
 pub fn app(state: AppState) -> Router {
     let (api, openapi) = api(state.config.max_body_bytes).split_for_parts();
     let timeout = state.config.request_timeout;
@@ -163,6 +166,7 @@ pub fn app(state: AppState) -> Router {
             timeout,
         ))
         .layer(axum::middleware::from_fn(error::timeout_problem))
+        .layer(CompressionLayer::new().gzip(true).br(true))
         .layer(axum::middleware::from_fn(limits::security_headers))
         .layer(trace)
         .with_state(state)

@@ -1,34 +1,42 @@
 //! The audit log.
-use crate::db::{self, audit::AuditRow};
-use crate::error::ApiResult;
+use crate::db::{self, audit::AuditFilter, audit::AuditRow};
+use crate::error::{ApiResult, Problem};
 use crate::http::extract::{Require, Viewer};
+use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;
 use axum::extract::{Query, State};
-use axum::Json;
+use axum::http::Uri;
+use axum::response::Response;
 use serde::Deserialize;
 use utoipa::IntoParams;
 
-/// Entries a page gives by default, and at most.
-const DEFAULT_PAGE: i64 = 200;
-const MAX_PAGE: i64 = 1000;
-
 #[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct AuditQuery {
-    /// Only entries after this id (for paging).
-    pub after: Option<i64>,
-    pub limit: Option<i64>,
+    /// Only entries by this user (its name).
+    pub actor: Option<String>,
+    /// Only entries of this action, e.g. `uplink.approve`.
+    pub action: Option<String>,
     /// Only entries about this object, e.g. `uplink/3`.
     pub object: Option<String>,
 }
 
-/// The audit log: who did what, when.
-#[utoipa::path(get, path = "/api/v1/audit", params(AuditQuery), responses((status = 200, body = [AuditRow], description = "entries, oldest first")))]
+/// A page of the audit log, newest first: who did what, when; `from`/`to` on the entry's time
+/// (one query).
+#[utoipa::path(get, path = "/api/v1/audit", params(PageQuery, AuditQuery), responses((status = 200, body = List<AuditRow>, description = "entries, newest first"), (status = 422, body = Problem)))]
 pub async fn list_audit(
     State(s): State<AppState>,
     _user: Require<Viewer>,
+    Query(p): Query<PageQuery>,
     Query(q): Query<AuditQuery>,
-) -> ApiResult<Json<Vec<AuditRow>>> {
-    let limit = q.limit.unwrap_or(DEFAULT_PAGE).clamp(1, MAX_PAGE);
-    let rows = db::audit::list(&s.pool, q.after.unwrap_or(0), q.object.as_deref(), limit).await?;
-    Ok(Json(rows))
+    uri: Uri,
+) -> ApiResult<Response> {
+    let page = p.checked()?;
+    let filter = AuditFilter {
+        actor: q.actor.as_deref(),
+        action: q.action.as_deref(),
+        object: q.object.as_deref(),
+    };
+    let rows = db::audit::list(&s.pool, &filter, &page).await?;
+    Ok(page::respond(&uri, &page, rows, |r: &AuditRow| r.id))
 }

@@ -4,17 +4,19 @@ use crate::db::{self, passes::PassRow};
 use crate::domain::runs::RunStatus;
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Operator, RawBody, Require, Viewer};
+use crate::http::page::{self, List, PageQuery};
 use crate::http::routes::satellites::require_satellite;
 use crate::http::AppState;
 use crate::ingest::{self, FrameReport, Parsed};
 use crate::jobs;
 use axum::extract::{Path, Query, State};
-use axum::http::{header, HeaderMap, StatusCode};
+use axum::http::{header, HeaderMap, StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use estimator::pipeline::Options;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
+use sha2::Digest;
 use utoipa::{IntoParams, ToSchema};
 
 #[derive(Deserialize, IntoParams)]
@@ -23,6 +25,36 @@ pub struct UploadQuery {
     pub format: Option<String>,
     /// The receiving ground station.
     pub station_id: Option<i64>,
+    /// `allow` stores bytes already stored for the satellite as one more pass (otherwise 409).
+    pub duplicate: Option<String>,
+}
+
+/// 409 naming the pass when the satellite already has an upload of these bytes, unless
+/// `?duplicate=allow` (in the upload's transaction, so that two equal uploads cannot race).
+async fn refuse_duplicate(
+    tx: &mut db::Tx<'_>,
+    satellite_id: i64,
+    body: &[u8],
+    duplicate: Option<&str>,
+) -> ApiResult<()> {
+    match duplicate {
+        Some("allow") => return Ok(()),
+        Some(other) => {
+            return Err(ApiError::unprocessable(format!(
+                "`duplicate` may only be `allow`, not `{other}`"
+            ))
+            .field("duplicate"))
+        }
+        None => {}
+    }
+    let sha = hex::encode(sha2::Sha256::digest(body));
+    match db::passes::by_upload_sha256(tx, satellite_id, &sha).await? {
+        Some(existing) => Err(ApiError::conflict(format!(
+            "these bytes (SHA-256 {sha}) are already stored for satellite {satellite_id} as pass {existing} (/api/v1/passes/{existing}); add ?duplicate=allow to store them again"
+        ))
+        .existing_id(existing)),
+        None => Ok(()),
+    }
 }
 
 #[derive(Serialize, ToSchema)]
@@ -74,7 +106,7 @@ async fn first_run(
 /// Uploads one pass's telemetry: `text/csv`, `application/json`, or `application/octet-stream`
 /// with `?format=ax25-hex|kiss|satnogs`. Stored whole in one transaction (raw body verbatim) or
 /// refused whole; a reconstruction run is queued (operator).
-#[utoipa::path(post, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path), UploadQuery), request_body(content = String, description = "telemetry"), responses((status = 201, body = UploadOut), (status = 413, body = Problem), (status = 415, body = Problem), (status = 422, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path), UploadQuery), request_body(content = String, description = "telemetry"), responses((status = 201, body = UploadOut), (status = 409, body = Problem, description = "the bytes are stored already: `existing_id` is that pass"), (status = 413, body = Problem), (status = 415, body = Problem), (status = 422, body = Problem)))]
 pub async fn upload_pass(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -97,6 +129,7 @@ pub async fn upload_pass(
             .map_err(ApiError::internal)??;
     ingest::check_limits(&parsed, s.config.max_pass_span_s)?;
     let mut tx = db::begin_write(&s.pool).await?;
+    refuse_duplicate(&mut tx, id, &bytes, q.duplicate.as_deref()).await?;
     let pass_id = ingest::store_pass(&mut tx, id, q.station_id, user.id, &bytes, &parsed).await?;
     let mut warnings = Vec::new();
     let run_id = first_run(
@@ -197,16 +230,30 @@ pub async fn get_pass(
     Ok(Json(row.into()))
 }
 
-/// The satellite's passes, newest first (one query, at most 500).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path)), responses((status = 200, body = [PassOut])))]
+#[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct PassFilter {
+    /// Only passes received by this station (its id).
+    #[param(value_type = Option<i64>)]
+    pub station: Option<String>,
+}
+
+/// A page of the satellite's passes, newest first; `from`/`to` on the pass's start (one query).
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path), PageQuery, PassFilter), responses((status = 200, body = List<PassOut>), (status = 404, body = Problem), (status = 422, body = Problem)))]
 pub async fn list_passes(
     State(s): State<AppState>,
     _user: Require<Viewer>,
     Path(id): Path<i64>,
-) -> ApiResult<Json<Vec<PassOut>>> {
+    Query(q): Query<PageQuery>,
+    Query(f): Query<PassFilter>,
+    uri: Uri,
+) -> ApiResult<Response> {
+    let page = q.checked()?;
+    let station = page::id_param(f.station.as_deref(), "station")?;
     require_satellite(&s, id).await?;
-    let rows = db::passes::list(&s.pool, id).await?;
-    Ok(Json(rows.into_iter().map(PassOut::from).collect()))
+    let rows = db::passes::list(&s.pool, id, station, &page).await?;
+    let items: Vec<PassOut> = rows.into_iter().map(PassOut::from).collect();
+    Ok(page::respond(&uri, &page, items, |p| p.id))
 }
 
 #[derive(Deserialize, IntoParams)]
@@ -288,17 +335,34 @@ pub async fn get_frames(
     Ok(Json(out))
 }
 
+/// Whether `If-None-Match` names `etag` (or is `*`); weak comparison, as RFC 9110 asks of it.
+fn none_match(headers: &HeaderMap, etag: &str) -> bool {
+    headers
+        .get_all(header::IF_NONE_MATCH)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .map(|t| t.trim().trim_start_matches("W/"))
+        .any(|t| t == "*" || t == etag)
+}
+
 /// The upload exactly as it was received, as a download (`application/octet-stream`,
-/// `attachment`): never as a type the uploader chose, so that no browser renders it.
-#[utoipa::path(get, path = "/api/v1/passes/{id}/raw", params(("id" = i64, Path)), responses((status = 200, description = "the original body")))]
+/// `attachment`): never as a type the uploader chose, so that no browser renders it. Its strong
+/// `ETag` is the SHA-256 of the bytes; `If-None-Match` with it gives 304.
+#[utoipa::path(get, path = "/api/v1/passes/{id}/raw", params(("id" = i64, Path)), responses((status = 200, description = "the original body"), (status = 304, description = "not modified (If-None-Match)"), (status = 404, body = Problem)))]
 pub async fn get_raw(
     State(s): State<AppState>,
     _user: Require<Viewer>,
     Path(id): Path<i64>,
+    request: HeaderMap,
 ) -> ApiResult<Response> {
     let r = db::passes::upload(&s.pool, id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("pass {id}")))?;
+    let etag = format!("\"{}\"", r.sha256);
+    if none_match(&request, &etag) {
+        return Ok((StatusCode::NOT_MODIFIED, [(header::ETAG, etag)]).into_response());
+    }
     let ext = match r.content_type.as_str() {
         "text/csv" => "csv",
         "application/json" => "json",
@@ -310,7 +374,7 @@ pub async fn get_raw(
             header::CONTENT_DISPOSITION,
             format!("attachment; filename=\"pass-{id}.{ext}\""),
         ),
-        (header::ETAG, format!("\"{}\"", r.sha256)),
+        (header::ETAG, etag),
     ];
     Ok((headers, r.body).into_response())
 }

@@ -122,16 +122,35 @@ pub async fn get_run(
     Ok(Json(run(&s, id).await?))
 }
 
-/// The runs of a pass, newest first (without their result documents; one query).
-#[utoipa::path(get, path = "/api/v1/passes/{id}/runs", params(("id" = i64, Path)), responses((status = 200, body = [RunOut])))]
+/// A page of the runs of a pass, newest first, without their result documents; `from`/`to` on
+/// their creation (one query).
+#[utoipa::path(get, path = "/api/v1/passes/{id}/runs", params(("id" = i64, Path), crate::http::page::PageQuery, RunFilter), responses((status = 200, body = crate::http::page::List<RunOut>), (status = 404, body = Problem), (status = 422, body = Problem)))]
 pub async fn list_runs(
     State(s): State<AppState>,
     _user: Require<Viewer>,
     Path(id): Path<i64>,
-) -> ApiResult<Json<Vec<RunOut>>> {
+    Query(q): Query<crate::http::page::PageQuery>,
+    Query(f): Query<RunFilter>,
+    uri: axum::http::Uri,
+) -> ApiResult<Response> {
+    use crate::http::page;
+    let page = q.checked()?;
+    let status = page::enum_param(f.status.as_deref(), "status", RunFilter::STATUSES)?;
     require_pass(&s, id).await?;
-    let rows = db::runs::list(&s.pool, id).await?;
-    Ok(Json(rows.into_iter().map(RunOut::from).collect()))
+    let rows = db::runs::list(&s.pool, id, status, &page).await?;
+    let items: Vec<RunOut> = rows.into_iter().map(RunOut::from).collect();
+    Ok(page::respond(&uri, &page, items, |r| r.id))
+}
+
+#[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct RunFilter {
+    /// Only runs in this state: queued, running, succeeded or failed.
+    pub status: Option<String>,
+}
+
+impl RunFilter {
+    const STATUSES: &str = "queued, running, succeeded, failed";
 }
 
 #[derive(Deserialize, IntoParams)]

@@ -4,9 +4,11 @@ use crate::db::{self, satellites::SatelliteRow, tles::TleRow};
 use crate::domain::satellites::{preset, SatelliteIn, PRESETS};
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{JsonBody, Operator, RawBody, Require, Viewer, DOCUMENT_JSON};
+use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;
 use crate::{ingest, service};
-use axum::extract::{Path, State};
+use axum::extract::{Path, Query, State};
+use axum::http::Uri;
 use axum::response::Response;
 use axum::Json;
 use estimator::orbit::Tle;
@@ -90,14 +92,18 @@ pub async fn create_preset(
     insert(&s, user.id, input, &[tle]).await
 }
 
-/// Satellites.
-#[utoipa::path(get, path = "/api/v1/satellites", responses((status = 200, body = [SatelliteOut])))]
+/// A page of the satellites, newest first; `from`/`to` on their creation (one query).
+#[utoipa::path(get, path = "/api/v1/satellites", params(PageQuery), responses((status = 200, body = List<SatelliteOut>), (status = 422, body = Problem)))]
 pub async fn list_satellites(
     State(s): State<AppState>,
     _user: Require<Viewer>,
-) -> ApiResult<Json<Vec<SatelliteOut>>> {
-    let rows = db::satellites::list(&s.pool).await?;
-    Ok(Json(rows.into_iter().map(SatelliteOut::from).collect()))
+    Query(q): Query<PageQuery>,
+    uri: Uri,
+) -> ApiResult<Response> {
+    let page = q.checked()?;
+    let rows = db::satellites::list(&s.pool, &page).await?;
+    let items: Vec<SatelliteOut> = rows.into_iter().map(SatelliteOut::from).collect();
+    Ok(page::respond(&uri, &page, items, |x| x.id))
 }
 
 /// One satellite.
@@ -145,13 +151,20 @@ pub async fn upload_tles(
     Ok(created(format!("/api/v1/satellites/{id}/tles"), out))
 }
 
-/// The satellite's TLE history, newest epoch first.
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), responses((status = 200, body = [TleRow])))]
+/// A page of the satellite's TLE history, newest epoch first; `from`/`to` on the epoch (one
+/// query).
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path), PageQuery), responses((status = 200, body = List<TleRow>), (status = 404, body = Problem), (status = 422, body = Problem)))]
 pub async fn list_tles(
     State(s): State<AppState>,
     _user: Require<Viewer>,
     Path(id): Path<i64>,
-) -> ApiResult<Json<Vec<TleRow>>> {
+    Query(q): Query<PageQuery>,
+    uri: Uri,
+) -> ApiResult<Response> {
+    let page = q.checked()?;
     require_satellite(&s, id).await?;
-    Ok(Json(db::tles::list(&s.pool, id).await?))
+    let rows = db::tles::list(&s.pool, id, &page).await?;
+    Ok(page::respond(&uri, &page, rows, |t: &TleRow| {
+        (t.epoch_utc.clone(), t.id)
+    }))
 }

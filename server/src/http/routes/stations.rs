@@ -4,11 +4,12 @@ use crate::db::{self, stations::StationRow};
 use crate::domain::stations::StationIn;
 use crate::error::{ApiResult, Problem};
 use crate::http::extract::{JsonBody, Operator, Require, Viewer};
+use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;
 use crate::service;
-use axum::extract::State;
+use axum::extract::{Query, State};
+use axum::http::Uri;
 use axum::response::Response;
-use axum::Json;
 
 /// Creates a ground station (operator).
 #[utoipa::path(post, path = "/api/v1/stations", request_body = StationIn, responses((status = 201, body = StationRow), (status = 422, body = Problem)))]
@@ -33,11 +34,15 @@ pub async fn create_station(
     Ok(created(format!("/api/v1/stations/{id}"), out))
 }
 
-/// Ground stations.
-#[utoipa::path(get, path = "/api/v1/stations", responses((status = 200, body = [StationRow])))]
+/// A page of the ground stations, newest first; `from`/`to` on their creation (one query).
+#[utoipa::path(get, path = "/api/v1/stations", params(PageQuery), responses((status = 200, body = List<StationRow>), (status = 422, body = Problem)))]
 pub async fn list_stations(
     State(s): State<AppState>,
     _user: Require<Viewer>,
-) -> ApiResult<Json<Vec<StationRow>>> {
-    Ok(Json(db::stations::list(&s.pool).await?))
+    Query(q): Query<PageQuery>,
+    uri: Uri,
+) -> ApiResult<Response> {
+    let page = q.checked()?;
+    let rows = db::stations::list(&s.pool, &page).await?;
+    Ok(page::respond(&uri, &page, rows, |x: &StationRow| x.id))
 }

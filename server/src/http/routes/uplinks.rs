@@ -7,12 +7,13 @@ use crate::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{
     Approver, JsonBody, NeedsRole, Operator, RawBody, Require, Viewer, DOCUMENT_JSON,
 };
+use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;
 use crate::radio::package::{decode_any, Fields, Layer};
 use crate::radio::{ax25, kiss, Callsign};
 use crate::service::{self, UplinkIn};
 use axum::extract::{Path, Query, State};
-use axum::http::{header, HeaderMap};
+use axum::http::{header, HeaderMap, Uri};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
@@ -130,19 +131,32 @@ pub async fn get_uplink(
     Ok(Json(uplink(&s, id).await?))
 }
 
-/// The satellite's uplinks, newest first (one query, at most 200).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/uplinks", params(("id" = i64, Path)), responses((status = 200, body = [UplinkOut])))]
+#[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct UplinkFilter {
+    /// Only packages in this state: draft, approved, sent or cancelled.
+    pub state: Option<String>,
+}
+
+/// A page of the satellite's uplinks, newest first; `from`/`to` on their creation (one query).
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/uplinks", params(("id" = i64, Path), PageQuery, UplinkFilter), responses((status = 200, body = List<UplinkOut>), (status = 422, body = Problem)))]
 pub async fn list_uplinks(
     State(s): State<AppState>,
     _user: Require<Viewer>,
     Path(id): Path<i64>,
-) -> ApiResult<Json<Vec<UplinkOut>>> {
-    let rows = db::uplinks::list(&s.pool, id).await?;
-    let out = rows
+    Query(q): Query<PageQuery>,
+    Query(f): Query<UplinkFilter>,
+    uri: Uri,
+) -> ApiResult<Response> {
+    let page = q.checked()?;
+    let states = "draft, approved, sent, cancelled";
+    let state = page::enum_param(f.state.as_deref(), "state", states)?;
+    let rows = db::uplinks::list(&s.pool, id, state, &page).await?;
+    let items = rows
         .into_iter()
         .map(UplinkOut::try_from)
-        .collect::<ApiResult<_>>()?;
-    Ok(Json(out))
+        .collect::<ApiResult<Vec<_>>>()?;
+    Ok(page::respond(&uri, &page, items, |u| u.id))
 }
 
 /// Takes a transition for a caller who has its role.

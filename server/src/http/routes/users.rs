@@ -10,9 +10,10 @@ use crate::db::{
 };
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, Caller, JsonBody, Require};
+use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;
-use axum::extract::{Path, State};
-use axum::http::StatusCode;
+use axum::extract::{Path, Query, State};
+use axum::http::{StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
@@ -77,13 +78,18 @@ pub async fn create_user(
     ))
 }
 
-/// Users and their roles (admin).
-#[utoipa::path(get, path = "/api/v1/users", responses((status = 200, body = [UserRow])))]
+/// A page of the users and their roles, newest first; `from`/`to` on their creation (admin;
+/// one query).
+#[utoipa::path(get, path = "/api/v1/users", params(PageQuery), responses((status = 200, body = List<UserRow>), (status = 422, body = Problem)))]
 pub async fn list_users(
     State(s): State<AppState>,
     _admin: Require<Admin>,
-) -> ApiResult<Json<Vec<UserRow>>> {
-    Ok(Json(db::users::list(&s.pool).await?))
+    Query(q): Query<PageQuery>,
+    uri: Uri,
+) -> ApiResult<Response> {
+    let page = q.checked()?;
+    let rows = db::users::list(&s.pool, &page).await?;
+    Ok(page::respond(&uri, &page, rows, |x: &UserRow| x.id))
 }
 
 #[derive(Deserialize, ToSchema)]
