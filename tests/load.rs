@@ -92,11 +92,11 @@ async fn concurrent_reruns_while_reconstructing_are_all_accepted() {
     ids.dedup();
     assert_eq!(ids.len(), n);
     let runs = c
-        .get(s.url(&format!("/api/v1/passes/{pass}/runs")))
+        .get(s.url(&format!("/api/v1/passes/{pass}/runs?limit=500")))
         .bearer_auth(&oleg)
         .json_value()
         .await;
-    assert_eq!(runs.as_array().unwrap().len(), n + 1);
+    assert_eq!(runs["items"].as_array().unwrap().len(), n + 1);
     // And they all get done.
     for id in ids {
         let r = wait_run(&c, &mut s, &oleg, id, 600).await;

@@ -169,7 +169,7 @@ async fn a_viewer_never_gets_transmit_ready_bytes_and_drafts_or_expired_packages
         &format!("/api/v1/audit?object=uplink/{id}"),
     )
     .await;
-    let downloads: Vec<&Value> = audit
+    let downloads: Vec<&Value> = audit["items"]
         .as_array()
         .unwrap()
         .iter()
@@ -261,7 +261,7 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
     // The audit names the admin as the one who created the user, and the user for its token.
     let audit = get_json(&c, &x.s, &x.admin, "/api/v1/audit").await;
     let entry = |action: &str| {
-        audit
+        audit["items"]
             .as_array()
             .unwrap()
             .iter()

@@ -893,11 +893,11 @@ async fn two_hundred_concurrent_uploads() {
     }
     assert_eq!(ok, 200);
     let passes: Value = c
-        .get(s.url(&format!("/api/v1/satellites/{sat}/passes")))
+        .get(s.url(&format!("/api/v1/satellites/{sat}/passes?limit=500")))
         .bearer_auth(&admin)
         .json_value()
         .await;
-    assert_eq!(passes.as_array().unwrap().len(), 200);
+    assert_eq!(passes["items"].as_array().unwrap().len(), 200);
 }
 
 /// A first start on an empty database seeds SiriusSat-1, a station and a simulated pass whose
@@ -912,19 +912,19 @@ async fn first_start_seeds_the_demo() {
         .bearer_auth(&token)
         .json_value()
         .await;
-    assert_eq!(sats[0]["name"], "SIRIUSSAT-1");
+    assert_eq!(sats["items"][0]["name"], "SIRIUSSAT-1");
     let stations: Value = c
         .get(s.url("/api/v1/stations"))
         .bearer_auth(&token)
         .json_value()
         .await;
-    assert_eq!(stations.as_array().unwrap().len(), 1);
+    assert_eq!(stations["items"].as_array().unwrap().len(), 1);
     let passes: Value = c
         .get(s.url("/api/v1/satellites/1/passes"))
         .bearer_auth(&token)
         .json_value()
         .await;
-    let run = passes[0]["latest_run"]["id"].as_i64().unwrap();
+    let run = passes["items"][0]["latest_run"]["id"].as_i64().unwrap();
     let done = wait_run(&c, &mut s, &token, run, 120).await;
     assert_eq!(done["status"], "succeeded");
     assert!(done["result"]["batch"]["residual_rms_nT"].as_f64().unwrap() < 330.0);

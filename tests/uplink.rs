@@ -138,7 +138,7 @@ async fn author_is_not_approver_and_the_bytes_decode_back() {
         .bearer_auth(&x.vera)
         .json_value()
         .await;
-    let p: Value = c.get(x.s.url(&format!("/api/v1/satellites/{}/predicted-passes?station={}&hours=24&from=2019-10-24T18:30:00Z&track_step_s=30", x.sat, st[0]["id"]))).bearer_auth(&x.vera).json_value().await;
+    let p: Value = c.get(x.s.url(&format!("/api/v1/satellites/{}/predicted-passes?station={}&hours=24&from=2019-10-24T18:30:00Z&track_step_s=30", x.sat, st["items"][0]["id"]))).bearer_auth(&x.vera).json_value().await;
     let passes = p["passes"].as_array().unwrap_or_else(|| panic!("{p}"));
     assert!(passes.len() >= 2, "{p}");
     for q in passes {
@@ -234,14 +234,16 @@ async fn author_is_not_approver_and_the_bytes_decode_back() {
     );
     // The audit trail names who did what.
     let audit: Value = c
-        .get(x.s.url("/api/v1/audit?limit=1000"))
+        .get(x.s.url("/api/v1/audit?limit=500"))
         .bearer_auth(&x.vera)
         .json_value()
         .await;
-    let actions: Vec<(String, String)> = audit
+    // Newest first: reversed, oldest first.
+    let actions: Vec<(String, String)> = audit["items"]
         .as_array()
         .unwrap()
         .iter()
+        .rev()
         .filter(|a| a["object"] == format!("uplink/{id}"))
         .map(|a| {
             (

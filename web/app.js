@@ -20,6 +20,9 @@ async function api(path, opts = {}) {
   if (!r.ok) throw Object.assign(new Error(body.detail || body.title || String(body)), { status: r.status, problem: body });
   return body;
 }
+// Lists answer {"items": [...], "next": "/api/v1/...?cursor=…" | null}, newest first.
+const items = async (path) => (await api(path)).items;
+const nextPage = (next) => api(next.replace(/^\/api\/v1/, ""));
 const post = (path, json) => api(path, { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(json ?? {}) });
 
 function show(html) { main.innerHTML = html; main.focus(); }
@@ -67,9 +70,9 @@ function countdown(t) {
 }
 
 async function overview() {
-  const [sats, stations] = await Promise.all([api("/satellites"), api("/stations")]);
+  const [sats, stations] = await Promise.all([items("/satellites?limit=500"), items("/stations?limit=500")]);
   let html = `<section><h2>Satellites</h2><table><tr><th>Name</th><th>NORAD</th><th>Callsign</th><th>Gains</th></tr>`;
-  for (const s of sats) html += `<tr><td>${esc(s.name)}</td><td>${esc(s.norad_id)}</td><td>${esc(s.callsign)}</td><td>${s.gains ? esc(JSON.stringify(s.gains)) : "—"}</td></tr>`;
+  for (const s of sats) html += `<tr><td><a href="#/passes/${s.id}" title="all passes of ${esc(s.name)}">${esc(s.name)}</a></td><td>${esc(s.norad_id)}</td><td>${esc(s.callsign)}</td><td>${s.gains ? esc(JSON.stringify(s.gains)) : "—"}</td></tr>`;
   html += `</table></section><section><h2>Next passes</h2><table id="next"><tr><th>Satellite</th><th>Station</th><th>AOS (UTC)</th><th>Countdown</th><th>Max el</th><th>Duration</th></tr></table></section>`;
   html += `<section><h2>Latest runs</h2><table id="runs"><tr><th>Pass</th><th>Run</th><th>Status</th><th>Converged</th><th>ΔB [nT]</th><th>Δω [deg/s]</th><th>Residual [nT]</th></tr></table></section>`;
   show(html);
@@ -81,8 +84,8 @@ async function overview() {
   }
   const runs = document.getElementById("runs");
   for (const s of sats) {
-    const passes = await api(`/satellites/${s.id}/passes`);
-    for (const p of passes.slice(0, 10)) {
+    const passes = await items(`/satellites/${s.id}/passes?limit=10`);
+    for (const p of passes) {
       if (!p.latest_run) { runs.insertAdjacentHTML("beforeend", `<tr><td><a href="#/pass/${p.id}">${p.id}</a></td><td>—</td><td class="dim">no run (${p.samples} samples)</td><td></td><td></td><td></td><td></td></tr>`); continue; }
       const r = await api(`/runs/${p.latest_run.id}`);
       const res = r.result || {};
@@ -93,7 +96,7 @@ async function overview() {
 }
 
 async function passPage(id) {
-  const [p, runs] = await Promise.all([api(`/passes/${id}`), api(`/passes/${id}/runs`)]);
+  const [p, runs] = await Promise.all([api(`/passes/${id}`), items(`/passes/${id}/runs?limit=500`)]);
   const kinds = Object.entries(p.frames || {}).map(([k, n]) => `${n} ${esc(k)}`).join(", ");
   let html = `<section><h2>Pass ${p.id}</h2><p>${esc(p.start_utc)} – ${esc(p.end_utc)} · ${p.samples} samples · ${esc(p.format)} · gyro ${p.has_gyro ? "yes" : "no"}${kinds ? " · frames: " + kinds : ""}</p>
     <p><a href="/api/v1/passes/${p.id}/telemetry?format=csv" download="pass-${p.id}.csv">Telemetry (CSV)</a> · <a href="/api/v1/passes/${p.id}/raw" download="pass-${p.id}-upload">Upload as received</a>${kinds ? ` · <a href="/api/v1/passes/${p.id}/frames">Frames (JSON)</a>` : ""}</p>
@@ -159,8 +162,37 @@ async function runView(passId, runId) {
   draw();
 }
 
+// A satellite's passes, newest first, a page at a time ("More" follows the `next` link),
+// filtered by station and start time.
+async function passList(satId) {
+  const [s, stations] = await Promise.all([api(`/satellites/${satId}`), items("/stations?limit=500")]);
+  const q = new URLSearchParams(location.hash.split("?")[1] || "");
+  show(`<section><h2>Passes of ${esc(s.name)}</h2><form id="pf" class="row">
+    <label>Station <select id="pf-station"><option value="">any</option>${stations.map((st) => `<option value="${st.id}" ${q.get("station") === String(st.id) ? "selected" : ""}>${esc(st.name)}</option>`).join("")}</select></label>
+    <label>From <input id="pf-from" placeholder="2026-01-01T00:00:00Z" value="${esc(q.get("from") || "")}"></label><label>To <input id="pf-to" value="${esc(q.get("to") || "")}"></label><button>Filter</button></form>
+    <table id="plist"><tr><th>Pass</th><th>Start (UTC)</th><th>End (UTC)</th><th>Samples</th><th>Format</th><th>Station</th><th>Latest run</th></tr></table>
+    <div class="row"><button id="more" hidden>More</button><span id="pcount" class="dim"></span></div><div id="perr"></div></section>`);
+  document.getElementById("pf").onsubmit = (ev) => {
+    ev.preventDefault();
+    const f = new URLSearchParams();
+    for (const k of ["station", "from", "to"]) { const v = document.getElementById(`pf-${k}`).value.trim(); if (v) f.set(k, v); }
+    location.hash = `#/passes/${satId}?${f}`;
+  };
+  const t = document.getElementById("plist"), more = document.getElementById("more");
+  let shown = 0;
+  const add = (page) => {
+    for (const p of page.items) t.insertAdjacentHTML("beforeend", `<tr><td><a href="#/pass/${p.id}">${p.id}</a></td><td>${esc(p.start_utc)}</td><td>${esc(p.end_utc)}</td><td>${p.samples}</td><td>${esc(p.format)}</td><td>${esc((stations.find((st) => st.id === p.station_id) || {}).name || "")}</td><td>${p.latest_run ? `<a href="#/pass/${p.id}/run/${p.latest_run.id}">${p.latest_run.id}</a> ${esc(p.latest_run.status)}` : "—"}</td></tr>`);
+    shown += page.items.length;
+    document.getElementById("pcount").textContent = `${shown} shown${page.next ? ", more after these" : ""}`;
+    more.hidden = !page.next;
+    more.onclick = async () => { try { add(await nextPage(page.next)); } catch (e) { document.getElementById("perr").innerHTML = problem(e); } };
+  };
+  q.set("limit", "50");
+  try { add(await api(`/satellites/${satId}/passes?${q}`)); } catch (e) { document.getElementById("perr").innerHTML = problem(e); }
+}
+
 async function upload() {
-  const sats = await api("/satellites");
+  const sats = await items("/satellites?limit=500");
   show(`<section><h2>Upload a pass</h2><form id="up" class="row">
     <label>Satellite <select id="sat">${sats.map((s) => `<option value="${s.id}">${esc(s.name)}</option>`).join("")}</select></label>
     <label>Format <select id="fmt"><option value="csv">CSV</option><option value="json">JSON</option><option value="ax25-hex">AX.25 hex lines</option><option value="kiss">KISS</option><option value="satnogs">SatNOGS</option></select></label>
@@ -189,7 +221,7 @@ async function upload() {
 }
 
 async function uplinks() {
-  const sats = await api("/satellites");
+  const sats = await items("/satellites?limit=500");
   let html = `<section><h2>Uplink packages</h2>`;
   if (can("operator")) html += `<form id="mk" class="row"><label>Satellite <select id="usat">${sats.map((s) => `<option value="${s.id}">${esc(s.name)}</option>`).join("")}</select></label>
       <label>Run <input id="urun" type="number" required size="6"></label><label>k_ω [A·m²·s/T] <input id="ukw" type="number" step="any" placeholder="proposed"></label><label>k_a [A·m²/T] <input id="uka" type="number" step="any" placeholder="proposed"></label><button>Build draft</button></form><div id="mk-out" aria-live="polite"></div>`;
@@ -206,7 +238,7 @@ async function uplinks() {
     catch (e) { document.getElementById("mk-out").innerHTML = problem(e); }
   };
   let rows = "";
-  for (const s of sats) for (const u of await api(`/satellites/${s.id}/uplinks`)) rows += `<tr><td><a href="#/uplinks/${u.id}">${u.id}</a></td><td>${esc(s.name)}</td><td>${u.sequence}</td><td>${esc(u.state)}</td><td>${esc(u.created_by)}</td><td>${esc(u.approved_by || "")}</td></tr>`;
+  for (const s of sats) for (const u of await items(`/satellites/${s.id}/uplinks?limit=100`)) rows += `<tr><td><a href="#/uplinks/${u.id}">${u.id}</a></td><td>${esc(s.name)}</td><td>${u.sequence}</td><td>${esc(u.state)}</td><td>${esc(u.created_by)}</td><td>${esc(u.approved_by || "")}</td></tr>`;
   document.getElementById("list").innerHTML = `<table><tr><th>Id</th><th>Satellite</th><th>Seq</th><th>State</th><th>Author</th><th>Approver</th></tr>${rows}</table>`;
   const id = location.hash.split("/")[2];
   if (id) uplinkDetail(id);
@@ -228,9 +260,9 @@ async function uplinkDetail(id) {
   if ((u.state === "draft" || u.state === "approved") && can("operator")) html += `<button id="cancel">Cancel</button>`;
   html += `</div><div id="act-out"></div><h3>Audit trail</h3><table id="trail"><tr><th>When</th><th>Who</th><th>Action</th><th>Detail</th></tr></table></section>`;
   document.getElementById("detail").innerHTML = html;
-  api(`/audit?object=uplink/${u.id}`).then((rows) => {
+  items(`/audit?object=uplink/${u.id}&limit=500`).then((rows) => {
     const t = document.getElementById("trail");
-    for (const a of rows) t.insertAdjacentHTML("beforeend", `<tr><td>${esc(a.at)}</td><td>${esc(a.user || "system")}</td><td>${esc(a.action)}</td><td>${esc(a.detail || "")}</td></tr>`);
+    for (const a of rows.reverse()) t.insertAdjacentHTML("beforeend", `<tr><td>${esc(a.at)}</td><td>${esc(a.user || "system")}</td><td>${esc(a.action)}</td><td>${esc(a.detail || "")}</td></tr>`);
   }).catch(() => {});
   for (const a of ["approve", "sent", "cancel"]) {
     const b = document.getElementById(a);
@@ -238,9 +270,30 @@ async function uplinkDetail(id) {
   }
 }
 
+// The audit log, newest first, a page at a time, filtered by actor, action, object and time.
 async function audit() {
-  const rows = await api("/audit?limit=500");
-  show(`<section><h2>Audit trail</h2><table><tr><th>When</th><th>Who</th><th>Action</th><th>Object</th><th>Detail</th></tr>${rows.reverse().map((a) => `<tr><td>${esc(a.at)}</td><td>${esc(a.user || "system")}</td><td>${esc(a.action)}</td><td>${esc(a.object)}</td><td>${esc(a.detail || "")}</td></tr>`).join("")}</table></section>`);
+  const q = new URLSearchParams(location.hash.split("?")[1] || "");
+  const field = (k, label, ph) => `<label>${label} <input id="af-${k}" placeholder="${ph}" value="${esc(q.get(k) || "")}"></label>`;
+  show(`<section><h2>Audit trail</h2><form id="af" class="row">${field("actor", "Who", "user name")}${field("action", "Action", "uplink.approve")}${field("object", "Object", "uplink/3")}${field("from", "From", "2026-01-01T00:00:00Z")}${field("to", "To", "")}<button>Filter</button></form>
+    <table id="alist"><tr><th>When</th><th>Who</th><th>Action</th><th>Object</th><th>Detail</th></tr></table>
+    <div class="row"><button id="amore" hidden>More</button><span id="acount" class="dim"></span></div><div id="aerr"></div></section>`);
+  document.getElementById("af").onsubmit = (ev) => {
+    ev.preventDefault();
+    const f = new URLSearchParams();
+    for (const k of ["actor", "action", "object", "from", "to"]) { const v = document.getElementById(`af-${k}`).value.trim(); if (v) f.set(k, v); }
+    location.hash = `#/audit?${f}`;
+  };
+  const t = document.getElementById("alist"), more = document.getElementById("amore");
+  let shown = 0;
+  const add = (page) => {
+    for (const a of page.items) t.insertAdjacentHTML("beforeend", `<tr><td>${esc(a.at)}</td><td>${esc(a.user || "system")}</td><td>${esc(a.action)}</td><td>${esc(a.object)}</td><td>${esc(a.detail || "")}</td></tr>`);
+    shown += page.items.length;
+    document.getElementById("acount").textContent = `${shown} shown${page.next ? ", older entries after these" : ""}`;
+    more.hidden = !page.next;
+    more.onclick = async () => { try { add(await nextPage(page.next)); } catch (e) { document.getElementById("aerr").innerHTML = problem(e); } };
+  };
+  q.set("limit", "100");
+  try { add(await api(`/audit?${q}`)); } catch (e) { document.getElementById("aerr").innerHTML = problem(e); }
 }
 
 async function route() {
@@ -248,6 +301,7 @@ async function route() {
   const h = location.hash || "#/";
   try {
     if (h.startsWith("#/pass/")) await passPage(h.split("/")[2]);
+    else if (h.startsWith("#/passes/")) await passList(h.split("/")[2].split("?")[0]);
     else if (h.startsWith("#/upload")) await upload();
     else if (h.startsWith("#/uplinks")) await uplinks();
     else if (h.startsWith("#/audit")) await audit();

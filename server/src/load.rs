@@ -14,7 +14,6 @@ use serde_json::{json, Value};
 use std::collections::{BTreeMap, HashSet};
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -104,7 +103,8 @@ struct Shared {
     book: Mutex<Book>,
     stats: Mutex<Vec<RouteStats>>,
     failures: Mutex<Vec<String>>,
-    audit_after: AtomicU64,
+    /// The `next` link of the audit page read last.
+    audit_next: std::sync::Mutex<Option<String>>,
 }
 
 impl Shared {
@@ -307,20 +307,20 @@ impl Shared {
         }
     }
 
+    /// The newest 100 entries, or (half the time) the page after the one read last.
     async fn audit(&self, rng: &mut ChaCha8Rng) {
-        let after = self.audit_after.load(Ordering::Relaxed);
-        let after = after.saturating_sub(rng.random_range(0..200));
+        let next = self.audit_next.lock().unwrap().clone();
+        let path = match next {
+            Some(n) if rng.random_bool(0.5) => n,
+            _ => "/api/v1/audit?limit=100".to_string(),
+        };
         let req = self
             .http
-            .get(self.url(&format!("/audit?after={after}&limit=100")))
+            .get(format!("{}{path}", self.base))
             .bearer_auth(&self.operator);
         match self.call(AUDIT, req).await {
             Some((200, v)) => {
-                if let Some(last) = v.as_array().and_then(|a| a.last()) {
-                    if let Some(id) = last["id"].as_u64() {
-                        self.audit_after.fetch_max(id, Ordering::Relaxed);
-                    }
-                }
+                *self.audit_next.lock().unwrap() = v["next"].as_str().map(str::to_string);
             }
             Some((s, v)) => self.unexpected(format!("audit answered {s}: {v}")),
             None => {}
@@ -552,7 +552,7 @@ async fn load_in(a: &LoadArgs, dir: &std::path::Path) -> Result<()> {
         book: Mutex::new(Book::default()),
         stats: Mutex::new(fresh_stats()),
         failures: Mutex::new(Vec::new()),
-        audit_after: AtomicU64::new(0),
+        audit_next: std::sync::Mutex::new(None),
     });
     let v = wait_run(
         &shared,

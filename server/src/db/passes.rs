@@ -315,8 +315,9 @@ mod tests {
         });
     }
 
-    /// The pass list answered 1 + 3 queries a pass (1 501 for 500 passes); now it is one query
-    /// however many passes there are, and quick with 2 000 of them.
+    /// The pass list answered 1 + 3 queries a pass (1 501 for 500 passes); now a page is one
+    /// query however many passes there are, quick with 2 000 of them, and the pages by cursor
+    /// (with a station filter) visit each pass once, newest first.
     #[tokio::test]
     async fn listing_two_thousand_passes_is_one_query() {
         count_statements();
@@ -363,7 +364,13 @@ mod tests {
         STATEMENTS.lock().unwrap().clear();
         COUNTING.store(true, Ordering::SeqCst);
         let t = std::time::Instant::now();
-        let list = list(&pool, sat).await.unwrap();
+        let page = Page {
+            limit: 500,
+            after: None,
+            from: None,
+            to: None,
+        };
+        let mut list = list(&pool, sat, None, &page).await.unwrap();
         let elapsed = t.elapsed();
         COUNTING.store(false, Ordering::SeqCst);
         let statements: Vec<String> = STATEMENTS
@@ -378,7 +385,8 @@ mod tests {
         assert_eq!(statements.len(), 1, "one query: {statements:#?}");
         assert!(elapsed.as_secs_f64() < 2.0, "{elapsed:?}");
 
-        assert_eq!(list.len(), LIST_LIMIT as usize);
+        assert_eq!(list.len(), 501, "a page and one more");
+        list.truncate(500);
         assert_eq!(list[0].id, 2000, "newest first");
         let p1998 = &list[2];
         assert_eq!(p1998.id, 1998);
@@ -388,5 +396,38 @@ mod tests {
         let p1999 = &list[1];
         assert_eq!(p1999.frame_kinds, "{}");
         assert_eq!(p1999.latest_run_id, None);
+
+        // Paging by the last id, with the station filter and a time range: every pass of the
+        // range once, in order.
+        sqlx::query("INSERT INTO stations (id, name, lat_deg, lon_deg, alt_m, min_elevation_deg, created_at) VALUES (7, 'S', 0, 0, 0, 0, '2026-01-01T00:00:00.000Z')")
+            .execute(&pool)
+            .await
+            .unwrap();
+        sqlx::query("UPDATE passes SET station_id = 7, start_utc = printf('2026-01-01T00:00:%02d.000Z', id % 60) WHERE id % 5 = 0")
+            .execute(&pool)
+            .await
+            .unwrap();
+        let mut page = Page {
+            limit: 37,
+            after: None,
+            from: Some("2026-01-01T00:00:10.000Z".into()),
+            to: Some("2026-01-01T00:00:50.000Z".into()),
+        };
+        let mut seen = Vec::new();
+        loop {
+            let mut rows = super::list(&pool, sat, Some(7), &page).await.unwrap();
+            let more = rows.len() as i64 > page.limit;
+            rows.truncate(page.limit as usize);
+            seen.extend(rows.iter().map(|r| r.id));
+            if !more {
+                break;
+            }
+            page.after = rows.last().map(|r| r.id);
+        }
+        let expected: Vec<i64> = (1..=2000)
+            .rev()
+            .filter(|i| i % 5 == 0 && (10..50).contains(&(i % 60)))
+            .collect();
+        assert_eq!(seen, expected);
     }
 }
