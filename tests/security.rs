@@ -96,13 +96,17 @@ async fn counts(s: &Server) -> Vec<i64> {
 }
 
 async fn upload_csv(c: &reqwest::Client, x: &Ctx, csv: String) -> reqwest::Response {
-    c.post(x.s.url(&format!("/api/v1/satellites/{}/passes", x.sat)))
-        .bearer_auth(&x.oleg)
-        .header("content-type", "text/csv")
-        .body(csv)
-        .send()
-        .await
-        .unwrap()
+    // The same simulated pass more than once: duplicates are meant.
+    c.post(x.s.url(&format!(
+        "/api/v1/satellites/{}/passes?duplicate=allow",
+        x.sat
+    )))
+    .bearer_auth(&x.oleg)
+    .header("content-type", "text/csv")
+    .body(csv)
+    .send()
+    .await
+    .unwrap()
 }
 
 /// A draft uplink by `author` from a reconstructed 15-minute pass.

@@ -229,7 +229,9 @@ async fn the_six_real_satnogs_frames_are_reported_frame_by_frame() {
     // One raw data_* file at a time, as SatNOGS stores them…
     for stamp in REAL {
         let r = c
-            .post(s.url(&format!("/api/v1/satellites/{sat}/passes?format=satnogs")))
+            .post(s.url(&format!(
+                "/api/v1/satellites/{sat}/passes?format=satnogs&duplicate=allow"
+            )))
             .bearer_auth(&admin)
             .header("content-type", "application/octet-stream")
             .body(real_frame(stamp))
@@ -871,7 +873,8 @@ async fn two_hundred_concurrent_uploads() {
     let c = client();
     let (_, sim) = simulated(120.0);
     let csv = sim.telemetry.to_csv();
-    let url = s.url(&format!("/api/v1/satellites/{sat}/passes"));
+    // The same bytes 200 times: duplicates allowed, this is about concurrency.
+    let url = s.url(&format!("/api/v1/satellites/{sat}/passes?duplicate=allow"));
     let tasks: Vec<_> = (0..200)
         .map(|_| {
             let (c, url, admin, csv) = (c.clone(), url.clone(), admin.clone(), csv.clone());

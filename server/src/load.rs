@@ -168,7 +168,11 @@ impl Shared {
         let body = self.csv[rng.random_range(0..self.csv.len())].clone();
         let req = self
             .http
-            .post(self.url(&format!("/satellites/{}/passes", self.satellite)))
+            // Four bodies, uploaded again and again: duplicates are meant here.
+            .post(self.url(&format!(
+                "/satellites/{}/passes?duplicate=allow",
+                self.satellite
+            )))
             .bearer_auth(&self.operator)
             .header("content-type", "text/csv")
             .body(body);
