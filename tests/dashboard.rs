@@ -365,6 +365,18 @@ async fn browser_walkthrough_in_chromium() {
         )
         .unwrap();
     }
+    // The audit page, newest first, filtered and paged ("More" follows `next`).
+    b.goto(&format!("{base}/#/audit?action=uplink.approve"))
+        .await
+        .unwrap();
+    wait_text(&b, "#alist", "boris", 20).await;
+    b.goto(&format!("{base}/#/audit?limit=2")).await.unwrap();
+    wait_text(&b, "#acount", "2 shown, older", 20).await;
+    wait_for(&b, "#amore", 10).await.click().await.unwrap();
+    wait_text(&b, "#acount", "4 shown", 20).await;
+    // A satellite's passes, from the overview's satellite link.
+    b.goto(&format!("{base}/#/passes/1")).await.unwrap();
+    wait_for(&b, "#plist a[href^='#/pass/']", 20).await;
     let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
     assert_eq!(errors, json!([]), "console errors");
 

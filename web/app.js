@@ -187,7 +187,7 @@ async function passList(satId) {
     more.hidden = !page.next;
     more.onclick = async () => { try { add(await nextPage(page.next)); } catch (e) { document.getElementById("perr").innerHTML = problem(e); } };
   };
-  q.set("limit", "50");
+  if (!q.has("limit")) q.set("limit", "50");
   try { add(await api(`/satellites/${satId}/passes?${q}`)); } catch (e) { document.getElementById("perr").innerHTML = problem(e); }
 }
 
@@ -292,7 +292,7 @@ async function audit() {
     more.hidden = !page.next;
     more.onclick = async () => { try { add(await nextPage(page.next)); } catch (e) { document.getElementById("aerr").innerHTML = problem(e); } };
   };
-  q.set("limit", "100");
+  if (!q.has("limit")) q.set("limit", "100");
   try { add(await api(`/audit?${q}`)); } catch (e) { document.getElementById("aerr").innerHTML = problem(e); }
 }
 

@@ -21,7 +21,7 @@ use sqlx::SqlitePool;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::Notify;
-use tower_http::compression::CompressionLayer;
+use tower_http::compression::{CompressionLayer, CompressionLevel};
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 use tracing::Span;
@@ -166,7 +166,14 @@ pub fn app(state: AppState) -> Router {
             timeout,
         ))
         .layer(axum::middleware::from_fn(error::timeout_problem))
-        .layer(CompressionLayer::new().gzip(true).br(true))
+        // The fastest level: at the default one, gzip of a 2.6 MB run document took the
+        // endpoint from 128 to 5.5 requests/s (docs/load.md); level 1 keeps most of the ratio.
+        .layer(
+            CompressionLayer::new()
+                .gzip(true)
+                .br(true)
+                .quality(CompressionLevel::Fastest),
+        )
         .layer(axum::middleware::from_fn(limits::security_headers))
         .layer(trace)
         .with_state(state)
