@@ -58,7 +58,11 @@ async fn metrics_readiness_and_every_error_a_problem() {
     for (method, path, status) in [
         (reqwest::Method::DELETE, "/api/v1/audit", 405),
         (reqwest::Method::GET, "/api/v1/runs/abc", 400),
-        (reqwest::Method::GET, "/api/v1/audit?after=abc", 400),
+        (
+            reqwest::Method::GET,
+            "/api/v1/satellites/1/predicted-passes?station=abc",
+            400,
+        ),
         (reqwest::Method::PUT, "/api/v1/satellites/1", 405),
     ] {
         let r = c

@@ -96,13 +96,17 @@ async fn counts(s: &Server) -> Vec<i64> {
 }
 
 async fn upload_csv(c: &reqwest::Client, x: &Ctx, csv: String) -> reqwest::Response {
-    c.post(x.s.url(&format!("/api/v1/satellites/{}/passes", x.sat)))
-        .bearer_auth(&x.oleg)
-        .header("content-type", "text/csv")
-        .body(csv)
-        .send()
-        .await
-        .unwrap()
+    // The same simulated pass more than once: duplicates are meant.
+    c.post(x.s.url(&format!(
+        "/api/v1/satellites/{}/passes?duplicate=allow",
+        x.sat
+    )))
+    .bearer_auth(&x.oleg)
+    .header("content-type", "text/csv")
+    .body(csv)
+    .send()
+    .await
+    .unwrap()
 }
 
 /// A draft uplink by `author` from a reconstructed 15-minute pass.
@@ -169,7 +173,7 @@ async fn a_viewer_never_gets_transmit_ready_bytes_and_drafts_or_expired_packages
         &format!("/api/v1/audit?object=uplink/{id}"),
     )
     .await;
-    let downloads: Vec<&Value> = audit
+    let downloads: Vec<&Value> = audit["items"]
         .as_array()
         .unwrap()
         .iter()
@@ -261,7 +265,7 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
     // The audit names the admin as the one who created the user, and the user for its token.
     let audit = get_json(&c, &x.s, &x.admin, "/api/v1/audit").await;
     let entry = |action: &str| {
-        audit
+        audit["items"]
             .as_array()
             .unwrap()
             .iter()
@@ -1009,7 +1013,7 @@ async fn random_bodies_get_a_4xx_and_change_nothing() {
 }
 
 /// A run past its wall-clock limit ends `failed`, saying so, and the worker is free at once
-/// (driven directly here with a limit of 200 ms against a run of seconds).
+/// (driven directly here with a limit of 50 ms against a run of a second or so).
 #[tokio::test(flavor = "multi_thread")]
 async fn a_run_past_its_time_limit_is_stopped() {
     let dir = tempfile::tempdir().unwrap();
@@ -1024,7 +1028,7 @@ async fn a_run_past_its_time_limit_is_stopped() {
     let run = up["run_id"].as_i64().unwrap();
     let p = pool(&x.s).await;
     let mut limits = magops::jobs::worker::Limits {
-        run_timeout: Duration::from_millis(200),
+        run_timeout: Duration::from_millis(50),
         shutdown: None,
         metrics: None,
     };

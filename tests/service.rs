@@ -229,7 +229,9 @@ async fn the_six_real_satnogs_frames_are_reported_frame_by_frame() {
     // One raw data_* file at a time, as SatNOGS stores them…
     for stamp in REAL {
         let r = c
-            .post(s.url(&format!("/api/v1/satellites/{sat}/passes?format=satnogs")))
+            .post(s.url(&format!(
+                "/api/v1/satellites/{sat}/passes?format=satnogs&duplicate=allow"
+            )))
             .bearer_auth(&admin)
             .header("content-type", "application/octet-stream")
             .body(real_frame(stamp))
@@ -871,7 +873,8 @@ async fn two_hundred_concurrent_uploads() {
     let c = client();
     let (_, sim) = simulated(120.0);
     let csv = sim.telemetry.to_csv();
-    let url = s.url(&format!("/api/v1/satellites/{sat}/passes"));
+    // The same bytes 200 times: duplicates allowed, this is about concurrency.
+    let url = s.url(&format!("/api/v1/satellites/{sat}/passes?duplicate=allow"));
     let tasks: Vec<_> = (0..200)
         .map(|_| {
             let (c, url, admin, csv) = (c.clone(), url.clone(), admin.clone(), csv.clone());
@@ -893,11 +896,11 @@ async fn two_hundred_concurrent_uploads() {
     }
     assert_eq!(ok, 200);
     let passes: Value = c
-        .get(s.url(&format!("/api/v1/satellites/{sat}/passes")))
+        .get(s.url(&format!("/api/v1/satellites/{sat}/passes?limit=500")))
         .bearer_auth(&admin)
         .json_value()
         .await;
-    assert_eq!(passes.as_array().unwrap().len(), 200);
+    assert_eq!(passes["items"].as_array().unwrap().len(), 200);
 }
 
 /// A first start on an empty database seeds SiriusSat-1, a station and a simulated pass whose
@@ -912,19 +915,19 @@ async fn first_start_seeds_the_demo() {
         .bearer_auth(&token)
         .json_value()
         .await;
-    assert_eq!(sats[0]["name"], "SIRIUSSAT-1");
+    assert_eq!(sats["items"][0]["name"], "SIRIUSSAT-1");
     let stations: Value = c
         .get(s.url("/api/v1/stations"))
         .bearer_auth(&token)
         .json_value()
         .await;
-    assert_eq!(stations.as_array().unwrap().len(), 1);
+    assert_eq!(stations["items"].as_array().unwrap().len(), 1);
     let passes: Value = c
         .get(s.url("/api/v1/satellites/1/passes"))
         .bearer_auth(&token)
         .json_value()
         .await;
-    let run = passes[0]["latest_run"]["id"].as_i64().unwrap();
+    let run = passes["items"][0]["latest_run"]["id"].as_i64().unwrap();
     let done = wait_run(&c, &mut s, &token, run, 120).await;
     assert_eq!(done["status"], "succeeded");
     assert!(done["result"]["batch"]["residual_rms_nT"].as_f64().unwrap() < 330.0);

@@ -20,11 +20,14 @@ async function api(path, opts = {}) {
   if (!r.ok) throw Object.assign(new Error(body.detail || body.title || String(body)), { status: r.status, problem: body });
   return body;
 }
+// Lists answer {"items": [...], "next": "/api/v1/...?cursor=…" | null}, newest first.
+const items = async (path) => (await api(path)).items;
+const nextPage = (next) => api(next.replace(/^\/api\/v1/, ""));
 const post = (path, json) => api(path, { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(json ?? {}) });
 const patch = (path, json) => api(path, { method: "PATCH", headers: { "content-type": "application/json" }, body: JSON.stringify(json) });
 const del = (path) => api(path, { method: "DELETE" });
 // A list answer: an array, or a page of one (`items`).
-const items = (x) => (Array.isArray(x) ? x : (x && x.items) || []);
+const listOf = (x) => (Array.isArray(x) ? x : (x && x.items) || []);
 const ageDays = (t) => (Date.now() - Date.parse(t)) / 86400e3;
 
 function show(html) { main.innerHTML = html; main.focus(); }
@@ -72,14 +75,14 @@ function countdown(t) {
 }
 
 async function overview() {
-  const [sats, stations] = await Promise.all([api("/satellites"), api("/stations")]);
+  const [sats, stations] = await Promise.all([items("/satellites?limit=500"), items("/stations?limit=500")]);
   let html = `<section><h2>Satellites</h2><table><tr><th>Name</th><th>NORAD</th><th>Callsign</th><th>Gains</th></tr>`;
-  for (const s of sats) html += `<tr><td>${esc(s.name)}</td><td>${esc(s.norad_id)}</td><td>${esc(s.callsign)}</td><td>${s.gains ? esc(JSON.stringify(s.gains)) : "—"}</td></tr>`;
+  for (const s of sats) html += `<tr><td><a href="#/passes/${s.id}" title="all passes of ${esc(s.name)}">${esc(s.name)}</a></td><td>${esc(s.norad_id)}</td><td>${esc(s.callsign)}</td><td>${s.gains ? esc(JSON.stringify(s.gains)) : "—"}</td></tr>`;
   html += `</table></section><section><h2>Next passes</h2><table id="next"><tr><th>Satellite</th><th>Station</th><th>AOS (UTC)</th><th>Countdown</th><th>Max el</th><th>Duration</th></tr></table><p id="next-why" class="warn"></p></section>`;
   html += `<section><h2>Latest runs</h2><table id="runs"><tr><th>Pass</th><th>Run</th><th>Status</th><th>Converged</th><th>ΔB [nT]</th><th>Δω [deg/s]</th><th>Residual [nT]</th></tr></table></section>`;
   show(html);
   const next = document.getElementById("next");
-  nextPassesWhy(items(sats), items(stations));
+  nextPassesWhy(listOf(sats), listOf(stations));
   for (const s of sats) for (const st of stations) {
     api(`/satellites/${s.id}/predicted-passes?station=${st.id}&hours=24`).then((p) => {
       for (const q of p.passes.slice(0, 3)) next.insertAdjacentHTML("beforeend", `<tr><td>${esc(s.name)}</td><td>${esc(st.name)}</td><td>${esc(q.aos_utc)}</td><td data-aos="${esc(q.aos_utc)}">${countdown(q.aos_utc)}</td><td>${fmt(q.max_elevation_deg)}°</td><td>${fmt(q.duration_s / 60)} min</td></tr>`);
@@ -87,8 +90,8 @@ async function overview() {
   }
   const runs = document.getElementById("runs");
   for (const s of sats) {
-    const passes = await api(`/satellites/${s.id}/passes`);
-    for (const p of passes.slice(0, 10)) {
+    const passes = await items(`/satellites/${s.id}/passes?limit=10`);
+    for (const p of passes) {
       if (!p.latest_run) { runs.insertAdjacentHTML("beforeend", `<tr><td><a href="#/pass/${p.id}">${p.id}</a></td><td>—</td><td class="dim">no run (${p.samples} samples)</td><td></td><td></td><td></td><td></td></tr>`); continue; }
       const r = await api(`/runs/${p.latest_run.id}`);
       const res = r.result || {};
@@ -107,7 +110,7 @@ async function nextPassesWhy(sats, stations) {
   if (!stations.length) return say(`No ground station yet: add one, with its elevation mask, on the <a href="#/mission">Mission</a> page.`);
   let any = false;
   for (const s of sats) {
-    const t = items(await api(`/satellites/${s.id}/tles`));
+    const t = listOf(await api(`/satellites/${s.id}/tles`));
     if (!t.length) { say(`${esc(s.name)} has no TLE: add one on <a href="#/satellite/${s.id}">its page</a>.`); continue; }
     if (ageDays(t[0].epoch_utc) > 7) say(`The TLE of ${esc(s.name)} is ${fmt(ageDays(t[0].epoch_utc), 0)} days old: predictions drift; add a fresh one on <a href="#/satellite/${s.id}">its page</a>.`);
     for (const st of stations) {
@@ -119,7 +122,7 @@ async function nextPassesWhy(sats, stations) {
 }
 
 async function passPage(id) {
-  const [p, runs] = await Promise.all([api(`/passes/${id}`), api(`/passes/${id}/runs`)]);
+  const [p, runs] = await Promise.all([api(`/passes/${id}`), items(`/passes/${id}/runs?limit=500`)]);
   const kinds = Object.entries(p.frames || {}).map(([k, n]) => `${n} ${esc(k)}`).join(", ");
   let html = `<section><h2>Pass ${p.id}</h2><p>${esc(p.start_utc)} – ${esc(p.end_utc)} · ${p.samples} samples · ${esc(p.format)} · gyro ${p.has_gyro ? "yes" : "no"}${kinds ? " · frames: " + kinds : ""}</p>
     <p><a href="/api/v1/passes/${p.id}/telemetry?format=csv" download="pass-${p.id}.csv">Telemetry (CSV)</a> · <a href="/api/v1/passes/${p.id}/raw" download="pass-${p.id}-upload">Upload as received</a>${kinds ? ` · <a href="/api/v1/passes/${p.id}/frames">Frames (JSON)</a>` : ""}</p>
@@ -185,8 +188,37 @@ async function runView(passId, runId) {
   draw();
 }
 
+// A satellite's passes, newest first, a page at a time ("More" follows the `next` link),
+// filtered by station and start time.
+async function passList(satId) {
+  const [s, stations] = await Promise.all([api(`/satellites/${satId}`), items("/stations?limit=500")]);
+  const q = new URLSearchParams(location.hash.split("?")[1] || "");
+  show(`<section><h2>Passes of ${esc(s.name)}</h2><form id="pf" class="row">
+    <label>Station <select id="pf-station"><option value="">any</option>${stations.map((st) => `<option value="${st.id}" ${q.get("station") === String(st.id) ? "selected" : ""}>${esc(st.name)}</option>`).join("")}</select></label>
+    <label>From <input id="pf-from" placeholder="2026-01-01T00:00:00Z" value="${esc(q.get("from") || "")}"></label><label>To <input id="pf-to" value="${esc(q.get("to") || "")}"></label><button>Filter</button></form>
+    <table id="plist"><tr><th>Pass</th><th>Start (UTC)</th><th>End (UTC)</th><th>Samples</th><th>Format</th><th>Station</th><th>Latest run</th></tr></table>
+    <div class="row"><button id="more" hidden>More</button><span id="pcount" class="dim"></span></div><div id="perr"></div></section>`);
+  document.getElementById("pf").onsubmit = (ev) => {
+    ev.preventDefault();
+    const f = new URLSearchParams();
+    for (const k of ["station", "from", "to"]) { const v = document.getElementById(`pf-${k}`).value.trim(); if (v) f.set(k, v); }
+    location.hash = `#/passes/${satId}?${f}`;
+  };
+  const t = document.getElementById("plist"), more = document.getElementById("more");
+  let shown = 0;
+  const add = (page) => {
+    for (const p of page.items) t.insertAdjacentHTML("beforeend", `<tr><td><a href="#/pass/${p.id}">${p.id}</a></td><td>${esc(p.start_utc)}</td><td>${esc(p.end_utc)}</td><td>${p.samples}</td><td>${esc(p.format)}</td><td>${esc((stations.find((st) => st.id === p.station_id) || {}).name || "")}</td><td>${p.latest_run ? `<a href="#/pass/${p.id}/run/${p.latest_run.id}">${p.latest_run.id}</a> ${esc(p.latest_run.status)}` : "—"}</td></tr>`);
+    shown += page.items.length;
+    document.getElementById("pcount").textContent = `${shown} shown${page.next ? ", more after these" : ""}`;
+    more.hidden = !page.next;
+    more.onclick = async () => { try { add(await nextPage(page.next)); } catch (e) { document.getElementById("perr").innerHTML = problem(e); } };
+  };
+  if (!q.has("limit")) q.set("limit", "50");
+  try { add(await api(`/satellites/${satId}/passes?${q}`)); } catch (e) { document.getElementById("perr").innerHTML = problem(e); }
+}
+
 async function upload() {
-  const sats = await api("/satellites");
+  const sats = await items("/satellites?limit=500");
   show(`<section><h2>Upload a pass</h2><form id="up" class="row">
     <label>Satellite <select id="sat">${sats.map((s) => `<option value="${s.id}">${esc(s.name)}</option>`).join("")}</select></label>
     <label>Format <select id="fmt"><option value="csv">CSV</option><option value="json">JSON</option><option value="ax25-hex">AX.25 hex lines</option><option value="kiss">KISS</option><option value="satnogs">SatNOGS</option></select></label>
@@ -215,7 +247,7 @@ async function upload() {
 }
 
 async function uplinks() {
-  const sats = items(await api("/satellites"));
+  const sats = await items("/satellites?limit=500");
   let html = `<section><h2>Uplink packages</h2>`;
   if (can("operator")) html += `<form id="mk" class="row"><label>Satellite <select id="usat">${sats.map((s) => `<option value="${s.id}">${esc(s.name)}</option>`).join("")}</select></label>
       <label>Run <select id="urun" required></select></label><label>k_ω [A·m²·s/T] <input id="ukw" type="number" step="any" placeholder="proposed"></label><label>k_a [A·m²/T] <input id="uka" type="number" step="any" placeholder="proposed"></label><button>Build draft</button></form><div id="mk-out" aria-live="polite"></div>`;
@@ -226,7 +258,7 @@ async function uplinks() {
   const fillRuns = async () => {
     const sel = document.getElementById("urun");
     const sat = document.getElementById("usat").value;
-    const passes = items(await api(`/satellites/${sat}/passes`));
+    const passes = listOf(await api(`/satellites/${sat}/passes`));
     sel.innerHTML = passes.filter((p) => p.latest_run && p.latest_run.status === "succeeded").map((p) => `<option value="${p.latest_run.id}">run ${p.latest_run.id} · pass ${p.id} · ${esc(p.start_utc)}</option>`).join("") || `<option value="" disabled>no succeeded run</option>`;
   };
   if (mk) { document.getElementById("usat").onchange = fillRuns; await fillRuns(); }
@@ -240,7 +272,7 @@ async function uplinks() {
     catch (e) { document.getElementById("mk-out").innerHTML = problem(e); }
   };
   let rows = "";
-  for (const s of sats) for (const u of items(await api(`/satellites/${s.id}/uplinks`))) rows += `<tr><td><a href="#/uplinks/${u.id}">${u.id}</a></td><td>${esc(s.name)}</td><td>${u.sequence}</td><td>${esc(u.state)}</td><td>${esc(u.created_by)}</td><td>${esc(u.approved_by || "")}</td></tr>`;
+  for (const s of sats) for (const u of await items(`/satellites/${s.id}/uplinks?limit=100`)) rows += `<tr><td><a href="#/uplinks/${u.id}">${u.id}</a></td><td>${esc(s.name)}</td><td>${u.sequence}</td><td>${esc(u.state)}</td><td>${esc(u.created_by)}</td><td>${esc(u.approved_by || "")}</td></tr>`;
   document.getElementById("list").innerHTML = `<table><tr><th>Id</th><th>Satellite</th><th>Seq</th><th>State</th><th>Author</th><th>Approver</th></tr>${rows}</table>`;
   const id = location.hash.split("/")[2];
   if (id) uplinkDetail(id);
@@ -264,9 +296,9 @@ async function uplinkDetail(id) {
   html += `</div><div id="act-out"></div><h3>Audit trail</h3><table id="trail"><tr><th>When</th><th>Who</th><th>Action</th><th>Detail</th></tr></table></section>`;
   document.getElementById("detail").innerHTML = html;
   review(u).catch((e) => { document.getElementById("review").innerHTML = problem(e); });
-  api(`/audit?object=uplink/${u.id}`).then((rows) => {
+  items(`/audit?object=uplink/${u.id}&limit=500`).then((rows) => {
     const t = document.getElementById("trail");
-    for (const a of rows) t.insertAdjacentHTML("beforeend", `<tr><td>${esc(a.at)}</td><td>${esc(a.user || "system")}</td><td>${esc(a.action)}</td><td>${esc(a.detail || "")}</td></tr>`);
+    for (const a of rows.reverse()) t.insertAdjacentHTML("beforeend", `<tr><td>${esc(a.at)}</td><td>${esc(a.user || "system")}</td><td>${esc(a.action)}</td><td>${esc(a.detail || "")}</td></tr>`);
   }).catch(() => {});
   for (const a of ["approve", "sent", "cancel"]) {
     const b = document.getElementById(a);
@@ -279,7 +311,7 @@ async function uplinkDetail(id) {
 async function review(u) {
   const [run, onboard, stations] = await Promise.all([api(`/runs/${u.run_id}`), api(`/satellites/${u.satellite_id}/onboard`), api("/stations")]);
   const res = run.result || {}, up = res.uplink || {}, f = u.fields;
-  const now = (items(onboard)[0] || {}).values || {};
+  const now = (listOf(onboard)[0] || {}).values || {};
   const row = (name, unit, value, board, sigma, d) => {
     const arr = (x) => (Array.isArray(x) ? x : [x]);
     const v = arr(value), b = board === undefined || board === null ? null : arr(board), sg = sigma === undefined || sigma === null ? null : arr(sigma);
@@ -291,7 +323,7 @@ async function review(u) {
   html += row("ΔB", "nT", f.mag_bias_nT, now.mag_bias_nT, up.mag_bias_sigma_nT, 0) + row("Δω", "deg/s", f.gyro_bias_dps, now.gyro_bias_dps, res.gyro_bias_sigma_dps, 3);
   html += `</table>`;
   if (u.design) html += `<p>Gain design: settles ${u.design.settled}/${u.design.starts} starts, 10° in ${fmt(u.design.settle_time_s / 3600)} h, steady error ${fmt(u.design.steady_error_deg)}°, peak dipole ${fmt(u.design.peak_dipole_am2, 3)} A·m².</p>`;
-  const station = items(stations).find((s) => s.callsign && s.callsign === u.source);
+  const station = listOf(stations).find((s) => s.callsign && s.callsign === u.source);
   if (station) {
     const p = await api(`/satellites/${u.satellite_id}/predicted-passes?station=${station.id}&hours=24`).catch(() => null);
     const next = p && p.passes && p.passes.find((q) => Date.parse(q.los_utc || q.aos_utc) > Date.now());
@@ -300,20 +332,41 @@ async function review(u) {
   document.getElementById("review").innerHTML = html;
 }
 
+// The audit log, newest first, a page at a time, filtered by actor, action, object and time.
 async function audit() {
-  const rows = await api("/audit?limit=500");
-  show(`<section><h2>Audit trail</h2><table><tr><th>When</th><th>Who</th><th>Action</th><th>Object</th><th>Detail</th></tr>${rows.reverse().map((a) => `<tr><td>${esc(a.at)}</td><td>${esc(a.user || "system")}</td><td>${esc(a.action)}</td><td>${esc(a.object)}</td><td>${esc(a.detail || "")}</td></tr>`).join("")}</table></section>`);
+  const q = new URLSearchParams(location.hash.split("?")[1] || "");
+  const field = (k, label, ph) => `<label>${label} <input id="af-${k}" placeholder="${ph}" value="${esc(q.get(k) || "")}"></label>`;
+  show(`<section><h2>Audit trail</h2><form id="af" class="row">${field("actor", "Who", "user name")}${field("action", "Action", "uplink.approve")}${field("object", "Object", "uplink/3")}${field("from", "From", "2026-01-01T00:00:00Z")}${field("to", "To", "")}<button>Filter</button></form>
+    <table id="alist"><tr><th>When</th><th>Who</th><th>Action</th><th>Object</th><th>Detail</th></tr></table>
+    <div class="row"><button id="amore" hidden>More</button><span id="acount" class="dim"></span></div><div id="aerr"></div></section>`);
+  document.getElementById("af").onsubmit = (ev) => {
+    ev.preventDefault();
+    const f = new URLSearchParams();
+    for (const k of ["actor", "action", "object", "from", "to"]) { const v = document.getElementById(`af-${k}`).value.trim(); if (v) f.set(k, v); }
+    location.hash = `#/audit?${f}`;
+  };
+  const t = document.getElementById("alist"), more = document.getElementById("amore");
+  let shown = 0;
+  const add = (page) => {
+    for (const a of page.items) t.insertAdjacentHTML("beforeend", `<tr><td>${esc(a.at)}</td><td>${esc(a.user || "system")}</td><td>${esc(a.action)}</td><td>${esc(a.object)}</td><td>${esc(a.detail || "")}</td></tr>`);
+    shown += page.items.length;
+    document.getElementById("acount").textContent = `${shown} shown${page.next ? ", older entries after these" : ""}`;
+    more.hidden = !page.next;
+    more.onclick = async () => { try { add(await nextPage(page.next)); } catch (e) { document.getElementById("aerr").innerHTML = problem(e); } };
+  };
+  if (!q.has("limit")) q.set("limit", "100");
+  try { add(await api(`/audit?${q}`)); } catch (e) { document.getElementById("aerr").innerHTML = problem(e); }
 }
 
 // The mission: stations, satellites and users, created, edited and deleted here.
 async function mission() {
   const [sats, stations] = await Promise.all([api("/satellites"), api("/stations")]);
   let html = `<section><h2>Satellites</h2><table id="sats"><tr><th>Name</th><th>NORAD</th><th>Callsign</th><th>Gains on board</th></tr>`;
-  for (const s of items(sats)) html += `<tr><td><a href="#/satellite/${s.id}">${esc(s.name)}</a></td><td>${esc(s.norad_id)}</td><td>${esc(s.callsign)}</td><td>${s.gains ? esc(JSON.stringify(s.gains)) : "—"}</td></tr>`;
+  for (const s of listOf(sats)) html += `<tr><td><a href="#/satellite/${s.id}">${esc(s.name)}</a></td><td>${esc(s.norad_id)}</td><td>${esc(s.callsign)}</td><td>${s.gains ? esc(JSON.stringify(s.gains)) : "—"}</td></tr>`;
   html += `</table>`;
   if (can("operator")) html += `<form id="new-sat" class="row"><label>Name <input id="ns-name" required></label><label>NORAD <input id="ns-norad" type="number" min="1" max="99999"></label><label>Callsign <input id="ns-call" size="9"></label><label>Magnetorquer limit [A·m²] <input id="ns-dip" type="number" step="any" value="0.2" required></label><label>Inertia diagonal [kg·m²] <input id="ns-inertia" value="0.0069 0.0069 0.0029" required></label><button type="submit">Add satellite</button> <button type="button" id="ns-preset">Add SiriusSat-2 preset</button></form><div id="ns-out"></div>`;
   html += `</section><section><h2>Ground stations</h2><table id="stations"><tr><th>Name</th><th>Lat [°]</th><th>Lon [°]</th><th>Alt [m]</th><th>Mask [°]</th><th>Callsign</th><th></th></tr>`;
-  for (const st of items(stations)) html += `<tr data-id="${st.id}"><td><input class="st-name" value="${esc(st.name)}" aria-label="name"></td><td><input class="st-lat" type="number" step="any" value="${st.lat_deg}" aria-label="latitude"></td><td><input class="st-lon" type="number" step="any" value="${st.lon_deg}" aria-label="longitude"></td><td><input class="st-alt" type="number" step="any" value="${st.alt_m}" aria-label="altitude"></td><td><input class="st-mask" type="number" step="any" value="${st.min_elevation_deg}" aria-label="elevation mask"></td><td><input class="st-call" value="${esc(st.callsign || "")}" size="9" aria-label="callsign"></td><td>${can("operator") ? `<button class="st-save">Save</button>` : ""}${can("admin") ? ` <button class="st-del">Delete</button>` : ""}</td></tr>`;
+  for (const st of listOf(stations)) html += `<tr data-id="${st.id}"><td><input class="st-name" value="${esc(st.name)}" aria-label="name"></td><td><input class="st-lat" type="number" step="any" value="${st.lat_deg}" aria-label="latitude"></td><td><input class="st-lon" type="number" step="any" value="${st.lon_deg}" aria-label="longitude"></td><td><input class="st-alt" type="number" step="any" value="${st.alt_m}" aria-label="altitude"></td><td><input class="st-mask" type="number" step="any" value="${st.min_elevation_deg}" aria-label="elevation mask"></td><td><input class="st-call" value="${esc(st.callsign || "")}" size="9" aria-label="callsign"></td><td>${can("operator") ? `<button class="st-save">Save</button>` : ""}${can("admin") ? ` <button class="st-del">Delete</button>` : ""}</td></tr>`;
   html += `</table>`;
   if (can("operator")) html += `<form id="new-st" class="row"><label>Name <input id="nst-name" required></label><label>Lat [°] <input id="nst-lat" type="number" step="any" required></label><label>Lon [°] <input id="nst-lon" type="number" step="any" required></label><label>Alt [m] <input id="nst-alt" type="number" step="any" value="0"></label><label>Mask [°] <input id="nst-mask" type="number" step="any" value="5"></label><label>Callsign <input id="nst-call" size="9"></label><button type="submit">Add station</button></form>`;
   html += `<div id="st-out"></div></section>`;
@@ -344,7 +397,7 @@ async function mission() {
   }
   if (can("admin")) {
     const users = document.getElementById("users");
-    for (const u of items(await api("/users"))) {
+    for (const u of listOf(await api("/users"))) {
       users.insertAdjacentHTML("beforeend", `<tr data-id="${u.id}"><td>${esc(u.name)}</td><td><select class="u-role" aria-label="role of ${esc(u.name)}">${meta.roles.map((r) => `<option${r === u.role ? " selected" : ""}>${esc(r)}</option>`).join("")}</select></td><td>${esc(u.created_by || "—")}</td><td>${u.disabled_at ? `<span class="bad">disabled</span>` : "active"}</td><td>${u.id === me.id ? "" : `<button class="u-toggle">${u.disabled_at ? "Enable" : "Disable"}</button>`}</td></tr>`);
     }
     for (const tr of users.querySelectorAll("tr[data-id]")) {
@@ -367,7 +420,7 @@ async function mission() {
 async function satellitePage(id) {
   const [s, tles, onboard] = await Promise.all([api(`/satellites/${id}`), api(`/satellites/${id}/tles`), api(`/satellites/${id}/onboard`)]);
   const p = s.params || {};
-  const t = items(tles);
+  const t = listOf(tles);
   let html = `<section><h2>${esc(s.name)}</h2>`;
   if (t.length && ageDays(t[0].epoch_utc) > 7) html += `<p class="warn" id="tle-age">The newest TLE is ${fmt(ageDays(t[0].epoch_utc), 0)} days old: predictions and runs need a fresh one.</p>`;
   if (!t.length) html += `<p class="warn" id="tle-age">No TLE yet: paste one below.</p>`;
@@ -375,7 +428,7 @@ async function satellitePage(id) {
   html += `<section><h2>TLEs</h2><table id="tles"><tr><th>Epoch (UTC)</th><th>Age</th><th>Lines</th><th></th></tr>${t.map((x) => `<tr data-id="${x.id}"><td>${esc(x.epoch_utc)}</td><td class="${ageDays(x.epoch_utc) > 7 ? "warn" : "ok"}">${fmt(ageDays(x.epoch_utc), 1)} d</td><td class="mono">${esc(x.line1)}<br>${esc(x.line2)}</td><td>${can("operator") ? `<button class="tle-del">Delete</button>` : ""}</td></tr>`).join("")}</table>`;
   if (can("operator")) html += `<form id="tle-add"><label>TLEs (2- or 3-line sets) <textarea id="tle-text" rows="4" cols="72"></textarea></label><label>or a file <input id="tle-file" type="file" accept=".txt,.tle,text/plain"></label><button type="submit">Add TLEs</button></form>`;
   html += `<div id="tle-out"></div></section>`;
-  html += `<section><h2>On board</h2><table id="onboard"><tr><th>Since</th><th>Package</th><th>k_ω</th><th>k_a</th><th>ΔB [nT]</th><th>Δω [deg/s]</th><th>By</th></tr>${items(onboard).map((o) => `<tr><td>${esc(o.set_at)}</td><td><a href="#/uplinks/${o.uplink_id}">${o.uplink_id}</a></td><td>${fmt(o.values.k_omega, 1)}</td><td>${fmt(o.values.k_a, 2)}</td><td>${fmt(o.values.mag_bias_nT, 0)}</td><td>${fmt(o.values.gyro_bias_dps, 3)}</td><td>${esc(o.set_by)}</td></tr>`).join("") || `<tr><td colspan="7" class="dim">Nothing sent yet: the first package marked sent sets what is on board.</td></tr>`}</table></section>`;
+  html += `<section><h2>On board</h2><table id="onboard"><tr><th>Since</th><th>Package</th><th>k_ω</th><th>k_a</th><th>ΔB [nT]</th><th>Δω [deg/s]</th><th>By</th></tr>${listOf(onboard).map((o) => `<tr><td>${esc(o.set_at)}</td><td><a href="#/uplinks/${o.uplink_id}">${o.uplink_id}</a></td><td>${fmt(o.values.k_omega, 1)}</td><td>${fmt(o.values.k_a, 2)}</td><td>${fmt(o.values.mag_bias_nT, 0)}</td><td>${fmt(o.values.gyro_bias_dps, 3)}</td><td>${esc(o.set_by)}</td></tr>`).join("") || `<tr><td colspan="7" class="dim">Nothing sent yet: the first package marked sent sets what is on board.</td></tr>`}</table></section>`;
   show(html);
   const out = (el, e) => { document.getElementById(el).innerHTML = problem(e); };
   if (can("operator")) {
@@ -410,6 +463,7 @@ async function route() {
   const h = location.hash || "#/";
   try {
     if (h.startsWith("#/pass/")) await passPage(h.split("/")[2]);
+    else if (h.startsWith("#/passes/")) await passList(h.split("/")[2].split("?")[0]);
     else if (h.startsWith("#/upload")) await upload();
     else if (h.startsWith("#/uplinks")) await uplinks();
     else if (h.startsWith("#/audit")) await audit();

@@ -118,7 +118,6 @@ pub async fn check(pool: &SqlitePool, now: DateTime<Utc>) -> DbResult<usize> {
     let before = format_utc(&(now - chrono::Duration::days(STALE_TLE_DAYS)));
     let stale = db::webhooks::stale_tles(pool, &before).await?;
     let unsent = db::webhooks::approved_unsent(pool).await?;
-    let stations = db::stations::list(pool).await?;
     let mut tx = db::begin_write(pool).await?;
     for (sat, name, tle, epoch) in stale {
         let event =
@@ -136,10 +135,7 @@ pub async fn check(pool: &SqlitePool, now: DateTime<Utc>) -> DbResult<usize> {
         );
     }
     for (uplink, sat, call) in unsent {
-        let Some(st) = stations
-            .iter()
-            .find(|s| s.callsign.as_deref() == Some(call.as_str()))
-        else {
+        let Some(st) = db::stations::with_callsign(pool, &call).await? else {
             continue;
         };
         let Some(tle) = db::tles::newest(pool, sat)

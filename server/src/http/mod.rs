@@ -4,6 +4,7 @@ pub mod assets;
 pub mod error;
 pub mod extract;
 pub mod limits;
+pub mod page;
 pub mod routes;
 
 use crate::config::Config;
@@ -21,6 +22,7 @@ use sqlx::SqlitePool;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::Notify;
+use tower_http::compression::{CompressionLayer, CompressionLevel};
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 use tracing::Span;
@@ -176,8 +178,9 @@ fn log_response(res: &Response, latency: Duration, span: &Span) {
 
 /// The whole HTTP surface, with its layers: request tracing, a request timeout (408), the body
 /// limits (small everywhere, the configured size on uploads), the security headers
-/// (`nosniff`, a Content-Security-Policy under which an API answer runs nothing), and the 503
-/// log.
+/// (`nosniff`, a Content-Security-Policy under which an API answer runs nothing), compression
+/// (gzip or br, as the client accepts; the headers above stay on compressed answers), and the
+/// 503 log.
 pub fn app(state: AppState) -> Router {
     let (api, openapi) = api(state.config.max_body_bytes).split_for_parts();
     let timeout = state.config.request_timeout;
@@ -200,6 +203,14 @@ pub fn app(state: AppState) -> Router {
             timeout,
         ))
         .layer(axum::middleware::from_fn(error::timeout_problem))
+        // The fastest level: at the default one, gzip of a 2.6 MB run document took the
+        // endpoint from 128 to 5.5 requests/s (docs/load.md); level 1 keeps most of the ratio.
+        .layer(
+            CompressionLayer::new()
+                .gzip(true)
+                .br(true)
+                .quality(CompressionLevel::Fastest),
+        )
         .layer(axum::middleware::from_fn(limits::security_headers))
         .layer(axum::middleware::from_fn(error::every_error_a_problem))
         .layer(axum::middleware::from_fn_with_state(

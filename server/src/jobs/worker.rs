@@ -132,7 +132,8 @@ async fn execute(pool: &SqlitePool, c: &Claimed, limits: &mut Limits) -> Outcome
         )
     });
     let deadline = tokio::time::Instant::now() + limits.run_timeout;
-    let mut tick = tokio::time::interval(PROGRESS_INTERVAL);
+    // Often enough to keep a short time limit, as rarely as the progress writes allow.
+    let mut tick = tokio::time::interval(PROGRESS_INTERVAL.min(limits.run_timeout / 2));
     let mut reported = 0.0;
     let stopped = loop {
         tokio::select! {

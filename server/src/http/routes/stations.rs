@@ -4,10 +4,11 @@ use crate::db::{self, stations::StationRow};
 use crate::domain::stations::StationIn;
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, Require, Viewer};
+use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;
 use crate::service;
-use axum::extract::{Path, State};
-use axum::http::StatusCode;
+use axum::extract::{Path, Query, State};
+use axum::http::{StatusCode, Uri};
 use axum::response::Response;
 use axum::Json;
 use serde_json::Value;
@@ -35,13 +36,17 @@ pub async fn create_station(
     Ok(created(format!("/api/v1/stations/{id}"), out))
 }
 
-/// Ground stations.
-#[utoipa::path(get, path = "/api/v1/stations", responses((status = 200, body = [StationRow])))]
+/// A page of the ground stations, newest first; `from`/`to` on their creation (one query).
+#[utoipa::path(get, path = "/api/v1/stations", params(PageQuery), responses((status = 200, body = List<StationRow>), (status = 422, body = Problem)))]
 pub async fn list_stations(
     State(s): State<AppState>,
     _user: Require<Viewer>,
-) -> ApiResult<Json<Vec<StationRow>>> {
-    Ok(Json(db::stations::list(&s.pool).await?))
+    Query(q): Query<PageQuery>,
+    uri: Uri,
+) -> ApiResult<Response> {
+    let page = q.checked()?;
+    let rows = db::stations::list(&s.pool, &page).await?;
+    Ok(page::respond(&uri, &page, rows, |x: &StationRow| x.id))
 }
 
 /// One ground station.
