@@ -3,6 +3,7 @@
 //! the test, or a real `magops serve` process where the process matters (SIGKILL and resume,
 //! SIGTERM, the demo seed).
 mod common;
+mod exports;
 mod regress;
 mod security;
 mod service;

@@ -50,7 +50,7 @@ async fn csv_and_json_uploads_reconstruct_to_the_truth() {
     let run = wait_run(&c, &mut s, &admin, up["run_id"].as_i64().unwrap(), 120).await;
     assert_eq!(run["status"], "succeeded", "{run}");
     let res = &run["result"];
-    assert!(attitude_rms_deg(res, &sim.truth) < 0.3);
+    assert!(attitude_rms_deg(&c, &s, &admin, &run, &sim.truth).await < 0.3);
     for i in 0..3 {
         assert!(
             (res["batch"]["mag_bias_nT"][i].as_f64().unwrap() - sc.mag_bias_nt[i]).abs() < 100.0
@@ -99,7 +99,7 @@ async fn csv_and_json_uploads_reconstruct_to_the_truth() {
     let up2: Value = r.json().await.unwrap();
     let run2 = wait_run(&c, &mut s, &admin, up2["run_id"].as_i64().unwrap(), 120).await;
     assert_eq!(run2["status"], "succeeded");
-    assert!(attitude_rms_deg(&run2["result"], &sim.truth) < 0.3);
+    assert!(attitude_rms_deg(&c, &s, &admin, &run2, &sim.truth).await < 0.3);
 
     // A rerun with other options, then the comparison.
     let r = c
@@ -196,7 +196,7 @@ async fn raw_frame_uploads_decode_and_reconstruct() {
         let run = wait_run(&c, &mut s, &admin, up["run_id"].as_i64().unwrap(), 120).await;
         assert_eq!(run["status"], "succeeded", "{format}: {run}");
         assert!(
-            attitude_rms_deg(&run["result"], &sim.truth) < 0.5,
+            attitude_rms_deg(&c, &s, &admin, &run, &sim.truth).await < 0.5,
             "{format}"
         );
         for i in 0..3 {
@@ -484,7 +484,7 @@ async fn a_run_killed_mid_way_completes_after_restart() {
     let done = wait_run(&c, &mut s, &admin, run, 180).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     assert_eq!(done["attempts"], 2);
-    assert!(attitude_rms_deg(&done["result"], &sim.truth) < 0.3);
+    assert!(attitude_rms_deg(&c, &s, &admin, &done, &sim.truth).await < 0.3);
     // Nothing of the upload was lost.
     let back = c
         .get(s.url(&format!("/api/v1/passes/{}/telemetry", up["id"])))

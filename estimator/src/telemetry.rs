@@ -282,13 +282,18 @@ impl Telemetry {
             header.extend(DIPOLE);
         }
         header.extend(self.extra_columns.iter().map(String::as_str));
-        let mut out = header.join(",");
-        out.push('\n');
+        // RFC 4180 quoting through the csv crate, so that a cell with a comma, a quote or a
+        // line break (an extra column as uploaded) stays one cell.
+        let mut w = csv::WriterBuilder::new()
+            .terminator(csv::Terminator::Any(b'\n'))
+            .from_writer(Vec::new());
         let fmt = |v: &Option<f64>, decimals: Option<usize>| match (v, decimals) {
             (None, _) => String::new(),
             (Some(x), Some(d)) => format!("{x:.d$}"),
             (Some(x), None) => format!("{x}"),
         };
+        // Writing to a Vec cannot fail.
+        w.write_record(&header).expect("in-memory CSV");
         for s in &self.samples {
             let mut cells = vec![format_utc(&s.time)];
             cells.extend(s.mag_nt.iter().map(|v| fmt(v, Some(3))));
@@ -299,16 +304,26 @@ impl Telemetry {
                 cells.extend(s.dipole_am2.iter().map(|v| fmt(v, None)));
             }
             cells.extend(s.extra.iter().cloned());
-            out.push_str(&cells.join(","));
-            out.push('\n');
+            w.write_record(&cells).expect("in-memory CSV");
         }
-        out
+        let bytes = w.into_inner().expect("in-memory CSV");
+        String::from_utf8(bytes).expect("the cells are UTF-8 strings")
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_extra_cell_with_a_comma_stays_one_cell_through_to_csv() {
+        let csv = "time_utc,mag_x_nT,mag_y_nT,mag_z_nT,note\n2019-08-06T10:00:00.000Z,1,2,3,\"a, b \"\"c\"\"\"\n";
+        let t = Telemetry::parse_csv(csv).unwrap();
+        assert_eq!(t.samples[0].extra, vec!["a, b \"c\"".to_string()]);
+        let again = Telemetry::parse_csv(&t.to_csv()).unwrap();
+        assert_eq!(again.extra_columns, vec!["note".to_string()]);
+        assert_eq!(again.samples[0].extra, t.samples[0].extra);
+    }
 
     #[test]
     fn parses_any_order_missing_cells_and_extra_columns() {

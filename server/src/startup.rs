@@ -51,6 +51,7 @@ pub async fn run(
         notify,
         config: Arc::new(config),
         logins: Arc::default(),
+        plots: Default::default(),
     };
     let addr: SocketAddr = listener.local_addr()?;
     tracing::info!("MagOps listening on http://{addr}");

@@ -294,8 +294,17 @@ pub fn simulated(duration_s: f64) -> (estimator::sim::Scenario, estimator::sim::
     (sc, sim)
 }
 
-pub fn attitude_rms_deg(result: &serde_json::Value, truth: &[estimator::sim::TruthSample]) -> f64 {
-    let q = result["series"]["batch_q"].as_array().unwrap();
+/// RMS attitude error of a run's batch quaternions (from `GET /api/v1/runs/{id}/series`)
+/// against the truth.
+pub async fn attitude_rms_deg(
+    c: &reqwest::Client,
+    s: &Server,
+    token: &str,
+    run: &serde_json::Value,
+    truth: &[estimator::sim::TruthSample],
+) -> f64 {
+    let series = get_json(c, s, token, &format!("/api/v1/runs/{}/series", run["id"])).await;
+    let q = series["batch_q"].as_array().unwrap();
     let e: Vec<f64> = q
         .iter()
         .zip(truth)

@@ -33,6 +33,15 @@ pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<RunRow>> {
         .map_err(Into::into)
 }
 
+/// A run's status and finish time, without its documents (for `If-None-Match`).
+pub async fn state(pool: &SqlitePool, id: i64) -> DbResult<Option<(RunStatus, Option<String>)>> {
+    sqlx::query_as("SELECT status, finished_at FROM runs WHERE id = ?")
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+        .map_err(Into::into)
+}
+
 /// The pass's runs, newest first, without their results (one query).
 pub async fn list(pool: &SqlitePool, pass_id: i64) -> DbResult<Vec<RunRow>> {
     sqlx::query_as(&format!(

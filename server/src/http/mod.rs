@@ -2,6 +2,7 @@
 //! UI at `/api/v1/docs`), the layers, and the state every handler shares.
 pub mod assets;
 pub mod error;
+pub mod etag;
 pub mod extract;
 pub mod limits;
 pub mod routes;
@@ -35,6 +36,8 @@ pub struct AppState {
     pub config: Arc<Config>,
     /// Failed logins and enrolments per client.
     pub logins: Arc<limits::Throttle>,
+    /// Rendered plots of finished runs (bounded, least recently used out).
+    pub plots: crate::plots::cache::PlotCache,
 }
 
 /// The one route table: every endpoint with its OpenAPI operation, generated together from the
@@ -82,6 +85,9 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         .routes(routes!(passes::get_raw))
         .routes(routes!(runs::create_run, runs::list_runs))
         .routes(routes!(runs::get_run))
+        .routes(routes!(runs::get_series))
+        .routes(routes!(runs::get_result_file))
+        .routes(routes!(runs::get_attitude_aem))
         .routes(routes!(runs::compare_runs))
         .routes(routes!(runs::cancel_run))
         .routes(routes!(plots::run_plot))
@@ -232,7 +238,7 @@ mod tests {
             let concrete = path
                 .replace("{id}", "1")
                 .replace("{preset}", "siriussat-1")
-                .replace("{file}", "field.svg");
+                .replace("{file}", "field_magnitude.svg");
             for (method, op) in [
                 (reqwest::Method::GET, &item.get),
                 (reqwest::Method::POST, &item.post),
@@ -262,7 +268,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 42, "endpoints in the route table");
+        assert_eq!(operations, 45, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

@@ -7,6 +7,7 @@ use plotters::prelude::*;
 
 mod attitude;
 mod bias;
+pub mod cache;
 mod field;
 
 /// The axis names, in component order.
@@ -36,7 +37,7 @@ type Labels = (&'static str, &'static str);
 /// The plots of `GET /api/v1/runs/{id}/plots/{name}.svg`, in the dashboard's order. The one
 /// list: the route, the renderer and the dashboard (through `/api/v1/meta`) all take it from here.
 #[derive(
-    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+    Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
 )]
 #[serde(rename_all = "snake_case")]
 pub enum PlotName {

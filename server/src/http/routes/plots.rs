@@ -1,13 +1,17 @@
 //! Plots of a run as SVG.
+use crate::db;
 use crate::domain::runs::stored_report;
+use crate::domain::runs::RunStatus;
 use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::etag;
 use crate::http::extract::{Require, Viewer};
 use crate::http::routes::runs::run;
 use crate::http::AppState;
 use crate::ingest;
+use crate::plots::cache;
 use crate::plots::{self, PlotName};
 use axum::extract::{Path, Query, State};
-use axum::http::header;
+use axum::http::{header, HeaderMap};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use utoipa::IntoParams;
@@ -38,34 +42,67 @@ fn plot_of(file: &str) -> ApiResult<PlotName> {
 
 /// A plot of a succeeded run as SVG: `field_magnitude`, `field_components`, `unit_vectors`, `residuals`,
 /// `quaternion`, `angular_velocity`, `ekf_bias` (±3σ) or `attitude_sigma`, e.g.
-/// `/api/v1/runs/2/plots/ekf_bias.svg?from_s=600&to_s=1200`.
-#[utoipa::path(get, path = "/api/v1/runs/{id}/plots/{file}", params(("id" = i64, Path), ("file" = String, Path, description = "NAME.svg"), PlotQuery), responses((status = 200, description = "image/svg+xml"), (status = 404, body = Problem), (status = 409, body = Problem)))]
+/// `/api/v1/runs/2/plots/ekf_bias.svg?from_s=600&to_s=1200`. Drawn once per run, window and
+/// size (kept in memory, `plots::cache`); strong `ETag`, 304 on `If-None-Match`.
+#[utoipa::path(get, path = "/api/v1/runs/{id}/plots/{file}", params(("id" = i64, Path), ("file" = String, Path, description = "NAME.svg"), PlotQuery), responses((status = 200, description = "image/svg+xml"), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)))]
 pub async fn run_plot(
     State(s): State<AppState>,
     _user: Require<Viewer>,
     Path((id, file)): Path<(i64, String)>,
     Query(q): Query<PlotQuery>,
+    headers: HeaderMap,
 ) -> ApiResult<Response> {
     let name = plot_of(&file)?;
+    let size = (
+        q.width.unwrap_or(DEFAULT_SIZE.0).clamp(WIDTH.0, WIDTH.1),
+        q.height.unwrap_or(DEFAULT_SIZE.1).clamp(HEIGHT.0, HEIGHT.1),
+    );
+    let window = (q.from_s, q.to_s);
+    let key = cache::Key::new(id, name, window, size);
+    // A plot is drawn only for a succeeded run, which never changes: tag it before anything
+    // is loaded, and draw it once.
+    let (status, finished_at) = db::runs::state(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("run {id}")))?;
+    if status != RunStatus::Succeeded {
+        return Err(ApiError::conflict(format!(
+            "run {id} is {status}: no result to plot"
+        )));
+    }
+    let variant = format!(
+        "plot {} {:?} {:?} {}x{}",
+        name.as_str(),
+        key.from_s,
+        key.to_s,
+        size.0,
+        size.1
+    );
+    let tag = etag::finished_run(id, finished_at.as_deref().unwrap_or(""), &variant);
+    let headers_out = |tag: &str| {
+        [
+            (header::CONTENT_TYPE, "image/svg+xml".to_string()),
+            (header::CACHE_CONTROL, "private, max-age=60".to_string()),
+            (header::ETAG, tag.to_string()),
+        ]
+    };
+    if etag::matches(&headers, &tag) {
+        return Ok(etag::not_modified(&tag));
+    }
+    if let Some(svg) = s.plots.get(&key) {
+        return Ok((headers_out(&tag), svg.as_str().to_owned()).into_response());
+    }
     let run = run(&s, id).await?;
     let result = run.result.ok_or_else(|| {
         ApiError::conflict(format!("run {id} is {}: no result to plot", run.status))
     })?;
     let result = stored_report(id, &result)?;
     let telemetry = ingest::load_telemetry(&s.pool, run.pass_id).await?;
-    let size = (
-        q.width.unwrap_or(DEFAULT_SIZE.0).clamp(WIDTH.0, WIDTH.1),
-        q.height.unwrap_or(DEFAULT_SIZE.1).clamp(HEIGHT.0, HEIGHT.1),
-    );
-    let window = (q.from_s, q.to_s);
     let svg =
         tokio::task::spawn_blocking(move || plots::render(name, &result, &telemetry, window, size))
             .await
             .map_err(ApiError::internal)?
             .ok_or_else(|| ApiError::internal("plot rendering failed"))?;
-    let headers = [
-        (header::CONTENT_TYPE, "image/svg+xml"),
-        (header::CACHE_CONTROL, "private, max-age=60"),
-    ];
-    Ok((headers, svg).into_response())
+    let svg = std::sync::Arc::new(svg);
+    s.plots.put(key, svg.clone());
+    Ok((headers_out(&tag), svg.as_str().to_owned()).into_response())
 }

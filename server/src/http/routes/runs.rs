@@ -3,16 +3,19 @@ use super::json_column;
 use crate::db::{self, runs::RunRow};
 use crate::domain::runs::{compare, stored_report, RunStatus};
 use crate::error::{ApiError, ApiResult, Problem};
+use crate::exports;
+use crate::http::etag;
 use crate::http::extract::{Operator, OptionalJsonBody, Require, Viewer, DOCUMENT_JSON};
 use crate::http::routes::passes::require_pass;
 use crate::http::AppState;
 use crate::jobs;
 use axum::extract::{Path, Query, State};
-use axum::http::{header, StatusCode};
+use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use estimator::pipeline::Options;
+use estimator::pipeline::{Options, Series};
 use serde::{Deserialize, Serialize};
+use serde_json::value::RawValue;
 use serde_json::{json, Value};
 use utoipa::{IntoParams, ToSchema};
 
@@ -39,7 +42,8 @@ pub struct RunOut {
     pub attempts: i64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
-    /// The reconstruction document (docs/result.md).
+    /// The reconstruction document (docs/result.md); from `GET /api/v1/runs/{id}` without
+    /// `series` (that is `GET /api/v1/runs/{id}/series`).
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Object)]
     pub result: Option<Value>,
@@ -112,14 +116,227 @@ pub async fn create_run(
     Ok((StatusCode::ACCEPTED, location, Json(out)).into_response())
 }
 
-/// A run with its status, progress and, once it succeeded, the result document.
-#[utoipa::path(get, path = "/api/v1/runs/{id}", params(("id" = i64, Path)), responses((status = 200, body = RunOut), (status = 404, body = Problem)))]
+/// A run with its status, progress and, once it succeeded, the result document without its
+/// time series (docs/result.md; the series is `GET /api/v1/runs/{id}/series`). A finished run
+/// carries a strong `ETag` and answers `If-None-Match` with 304.
+#[utoipa::path(get, path = "/api/v1/runs/{id}", params(("id" = i64, Path)), responses((status = 200, body = RunOut), (status = 304, description = "not modified"), (status = 404, body = Problem)))]
 pub async fn get_run(
     State(s): State<AppState>,
     _user: Require<Viewer>,
     Path(id): Path<i64>,
-) -> ApiResult<Json<RunOut>> {
-    Ok(Json(run(&s, id).await?))
+    headers: HeaderMap,
+) -> ApiResult<Response> {
+    let tag = finished_tag(&s, id, "summary").await?;
+    if let Some(t) = tag.as_deref().filter(|t| etag::matches(&headers, t)) {
+        return Ok(etag::not_modified(t));
+    }
+    let mut row = db::runs::by_id(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("run {id}")))?;
+    let summary = row.result.take().map(|r| summary_of(id, &r)).transpose()?;
+    let mut out = RunOut::from(row);
+    out.result = summary;
+    let res = Json(out).into_response();
+    Ok(match tag {
+        Some(t) => etag::with_tag(res, &t),
+        None => res,
+    })
+}
+
+/// A stored result document without its `series`, its other values exactly as stored (the
+/// document is split at its top level without parsing the series; SQLite's `json_remove`
+/// would rewrite some numbers in their last digit).
+fn summary_of(id: i64, text: &str) -> ApiResult<Value> {
+    let unreadable = |e: serde_json::Error| {
+        ApiError::unprocessable(format!(
+            "run {id}'s stored result is unreadable ({e}); rerun it"
+        ))
+        .field("id")
+    };
+    let mut top: std::collections::BTreeMap<&str, &RawValue> =
+        serde_json::from_str(text).map_err(unreadable)?;
+    top.remove("series");
+    serde_json::to_value(top).map_err(unreadable)
+}
+
+/// The stored `series` of a result document, its text exactly as stored.
+fn series_of(id: i64, text: &str) -> ApiResult<String> {
+    #[derive(Deserialize)]
+    struct OnlySeries<'a> {
+        #[serde(borrow)]
+        series: &'a RawValue,
+    }
+    let doc: OnlySeries = serde_json::from_str(text).map_err(|e| {
+        ApiError::unprocessable(format!(
+            "run {id}'s stored result has no series ({e}); rerun it"
+        ))
+        .field("id")
+    })?;
+    Ok(doc.series.get().to_string())
+}
+
+/// The strong tag of a finished run's `variant`, `None` while it is queued or running, 404
+/// for no such run.
+async fn finished_tag(s: &AppState, id: i64, variant: &str) -> ApiResult<Option<String>> {
+    let (status, finished_at) = db::runs::state(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("run {id}")))?;
+    Ok(match (status, finished_at) {
+        (RunStatus::Succeeded | RunStatus::Failed, Some(at)) => {
+            Some(etag::finished_run(id, &at, variant))
+        }
+        _ => None,
+    })
+}
+
+/// Whether the request asks for CSV (`Accept: text/csv`).
+fn wants_csv(headers: &HeaderMap) -> bool {
+    headers
+        .get(header::ACCEPT)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|a| a.contains("text/csv"))
+}
+
+/// The time series of a succeeded run (docs/result.md, `series.*`): JSON, or CSV with
+/// `Accept: text/csv` (one row per sample, components in columns, units in the names; RFC 4180
+/// quoting). Strong `ETag`; 304 on `If-None-Match`; 409 before the run succeeded.
+#[utoipa::path(get, path = "/api/v1/runs/{id}/series", params(("id" = i64, Path)), responses((status = 200, description = "application/json or text/csv"), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)))]
+pub async fn get_series(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+    headers: HeaderMap,
+) -> ApiResult<Response> {
+    let csv = wants_csv(&headers);
+    let tag = finished_tag(&s, id, if csv { "series.csv" } else { "series.json" }).await?;
+    if let Some(t) = tag.as_deref().filter(|t| etag::matches(&headers, t)) {
+        return Ok(etag::not_modified(t));
+    }
+    let row = db::runs::by_id(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("run {id}")))?;
+    let result = row
+        .result
+        .filter(|_| row.status == RunStatus::Succeeded)
+        .ok_or_else(|| ApiError::conflict(format!("run {id} is {}: no series", row.status)))?;
+    let series = series_of(id, &result)?;
+    let res = if csv {
+        let parsed: Series = serde_json::from_str(&series).map_err(|e| {
+            ApiError::unprocessable(format!(
+                "run {id}'s stored series is not one this estimator reads ({e}); rerun it"
+            ))
+            .field("id")
+        })?;
+        let disposition = format!("attachment; filename=\"run-{id}-series.csv\"");
+        (
+            [
+                (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
+                (header::CONTENT_DISPOSITION, disposition),
+            ],
+            exports::series::to_csv(&parsed),
+        )
+            .into_response()
+    } else {
+        ([(header::CONTENT_TYPE, "application/json")], series).into_response()
+    };
+    Ok(match tag {
+        Some(t) => etag::with_tag(res, &t),
+        None => res,
+    })
+}
+
+/// The whole stored result document of a succeeded run (summary and series) as a file
+/// download (`Content-Disposition: attachment; filename="run-ID-result.json"`).
+#[utoipa::path(get, path = "/api/v1/runs/{id}/result.json", params(("id" = i64, Path)), responses((status = 200, description = "application/json attachment"), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)))]
+pub async fn get_result_file(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+    headers: HeaderMap,
+) -> ApiResult<Response> {
+    let tag = finished_tag(&s, id, "result.json").await?;
+    if let Some(t) = tag.as_deref().filter(|t| etag::matches(&headers, t)) {
+        return Ok(etag::not_modified(t));
+    }
+    let row = db::runs::by_id(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("run {id}")))?;
+    let result = row
+        .result
+        .filter(|_| row.status == RunStatus::Succeeded)
+        .ok_or_else(|| ApiError::conflict(format!("run {id} is {}: no result", row.status)))?;
+    let disposition = format!("attachment; filename=\"run-{id}-result.json\"");
+    let res = (
+        [
+            (header::CONTENT_TYPE, "application/json".to_string()),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        result,
+    )
+        .into_response();
+    Ok(match tag {
+        Some(t) => etag::with_tag(res, &t),
+        None => res,
+    })
+}
+
+/// The reconstructed attitude of a succeeded run (the batch quaternion series) as a CCSDS
+/// Attitude Ephemeris Message, KVN (CCSDS 504.0-B-1 §4): RTN → SC_BODY_1, scalar-last
+/// quaternions, UTC (see `exports::aem` for the frames). A file download.
+#[utoipa::path(get, path = "/api/v1/runs/{id}/attitude.aem", params(("id" = i64, Path)), responses((status = 200, description = "text/plain CCSDS AEM (KVN) attachment"), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)))]
+pub async fn get_attitude_aem(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+    headers: HeaderMap,
+) -> ApiResult<Response> {
+    let tag = finished_tag(&s, id, "attitude.aem").await?;
+    if let Some(t) = tag.as_deref().filter(|t| etag::matches(&headers, t)) {
+        return Ok(etag::not_modified(t));
+    }
+    let run = run(&s, id).await?;
+    let (Some(result), Some(finished)) = (&run.result, &run.finished_at) else {
+        return Err(ApiError::conflict(format!(
+            "run {id} is {}: no attitude to export",
+            run.status
+        )));
+    };
+    let report = stored_report(id, result)?;
+    let pass = db::passes::by_id(&s.pool, run.pass_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("pass {}", run.pass_id)))?;
+    let sat = db::satellites::by_id(&s.pool, pass.satellite_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("satellite {}", pass.satellite_id)))?;
+    // The creation date is the run's finish, so that the file (and its tag) never changes.
+    let text = exports::aem::write(&exports::aem::AemInput {
+        object_name: &sat.name,
+        object_id: sat.norad_id.map_or("UNKNOWN".into(), |n| n.to_string()),
+        creation_utc: finished,
+        times_utc: &report.series.time_utc,
+        q_orbital_to_body: &report.series.batch_q,
+        comments: vec![format!(
+            "MagOps run {id} of pass {}, estimator {}",
+            run.pass_id, report.estimator_version
+        )],
+    })
+    .ok_or_else(|| ApiError::conflict(format!("run {id} has no attitude samples")))?;
+    let disposition = format!("attachment; filename=\"run-{id}-attitude.aem\"");
+    let res = (
+        [
+            (
+                header::CONTENT_TYPE,
+                "text/plain; charset=utf-8".to_string(),
+            ),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        text,
+    )
+        .into_response();
+    Ok(match tag {
+        Some(t) => etag::with_tag(res, &t),
+        None => res,
+    })
 }
 
 /// The runs of a pass, newest first (without their result documents; one query).

@@ -1,0 +1,320 @@
+//! Run summary and series, the exports (series CSV, result file, CCSDS AEM) and the 304s of
+//! finished runs and their plots; the AEM read back by an independent CCSDS reader.
+use crate::common::*;
+use serde_json::Value;
+
+/// A service with an admin, SiriusSat-1 and one succeeded run of a simulated pass whose
+/// telemetry has an extra column with commas in it. Returns the server, the token, the run.
+async fn with_run(dir: &std::path::Path) -> (Server, String, Value) {
+    let db = dir.join("m.db");
+    let admin = token(&db, "admin", "admin");
+    let mut s = Server::in_process(&db, None);
+    let c = client();
+    let r = c
+        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
+        .bearer_auth(&admin)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let sat = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    let (_, sim) = simulated(600.0);
+    let mut t = sim.telemetry.clone();
+    t.extra_columns = vec!["note".into()];
+    for (i, x) in t.samples.iter_mut().enumerate() {
+        x.extra = vec![format!("mode {i}, \"safe\", ok")];
+    }
+    let r = c
+        .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
+        .bearer_auth(&admin)
+        .header("content-type", "text/csv")
+        .body(t.to_csv())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let up: Value = r.json().await.unwrap();
+    let run = wait_run(&c, &mut s, &admin, up["run_id"].as_i64().unwrap(), 120).await;
+    assert_eq!(run["status"], "succeeded", "{run}");
+    (s, admin, run)
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn summary_series_csv_and_exports() {
+    let dir = tempfile::tempdir().unwrap();
+    let (s, admin, run) = with_run(dir.path()).await;
+    let c = client();
+    let id = run["id"].as_i64().unwrap();
+    // The summary has everything but the series.
+    assert!(run["result"].get("series").is_none(), "{}", run["result"]);
+    assert!(run["result"]["batch"]["mag_bias_nT"].is_array());
+    // The series as JSON.
+    let series = get_json(&c, &s, &admin, &format!("/api/v1/runs/{id}/series")).await;
+    let n = series["time_utc"].as_array().unwrap().len();
+    assert_eq!(n, 601);
+    assert_eq!(series["batch_q"].as_array().unwrap().len(), n);
+    // And as CSV: a header and one row per sample, every row as wide as the header.
+    let r = c
+        .get(s.url(&format!("/api/v1/runs/{id}/series")))
+        .bearer_auth(&admin)
+        .header("accept", "text/csv")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert!(r.headers()["content-type"]
+        .to_str()
+        .unwrap()
+        .starts_with("text/csv"));
+    let text = r.text().await.unwrap();
+    let mut rd = csv::Reader::from_reader(text.as_bytes());
+    let header = rd.headers().unwrap().clone();
+    assert_eq!(&header[0], "time_utc");
+    assert_eq!(&header[4], "batch_q4");
+    let rows: Vec<csv::StringRecord> = rd.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), n);
+    let q0: Vec<f64> = (1..5).map(|i| rows[0][i].parse().unwrap()).collect();
+    for (i, want) in series["batch_q"][0].as_array().unwrap().iter().enumerate() {
+        assert_eq!(q0[i], want.as_f64().unwrap());
+    }
+    // The telemetry export keeps a cell with commas and quotes as one cell.
+    let r = c
+        .get(s.url(&format!(
+            "/api/v1/passes/{}/telemetry?format=csv",
+            run["pass_id"]
+        )))
+        .bearer_auth(&admin)
+        .send()
+        .await
+        .unwrap();
+    let text = r.text().await.unwrap();
+    let mut rd = csv::Reader::from_reader(text.as_bytes());
+    let header = rd.headers().unwrap().clone();
+    let note = header
+        .iter()
+        .position(|h| h == "note")
+        .expect("the note column");
+    let rows: Vec<csv::StringRecord> = rd.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), n);
+    assert!(rows.iter().all(|r| r.len() == header.len()));
+    assert_eq!(&rows[7][note], "mode 7, \"safe\", ok");
+    // The result file: the whole document, as a download.
+    let r = c
+        .get(s.url(&format!("/api/v1/runs/{id}/result.json")))
+        .bearer_auth(&admin)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(
+        r.headers()["content-disposition"],
+        format!("attachment; filename=\"run-{id}-result.json\"").as_str()
+    );
+    let doc: Value = r.json().await.unwrap();
+    assert_eq!(doc["series"], series);
+    assert_eq!(doc["batch"], run["result"]["batch"]);
+    // The AEM: the frames, one data line per sample, the quaternion RTN → body scalar last.
+    let r = c
+        .get(s.url(&format!("/api/v1/runs/{id}/attitude.aem")))
+        .bearer_auth(&admin)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    let aem = r.text().await.unwrap();
+    for line in [
+        "CCSDS_AEM_VERS       = 1.0",
+        "ORIGINATOR           = MAGOPS",
+        "OBJECT_NAME          = SIRIUSSAT-1",
+        "OBJECT_ID            = 43595",
+        "REF_FRAME_A          = RTN",
+        "REF_FRAME_B          = SC_BODY_1",
+        "ATTITUDE_DIR         = A2B",
+        "QUATERNION_TYPE      = LAST",
+    ] {
+        assert!(aem.lines().any(|l| l == line), "{line} missing:\n{aem}");
+    }
+    let data: Vec<&str> = aem
+        .split("DATA_START\n")
+        .nth(1)
+        .unwrap()
+        .lines()
+        .take_while(|l| *l != "DATA_STOP")
+        .collect();
+    assert_eq!(data.len(), n);
+    let q: Vec<f64> = series["batch_q"][0]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let want = magops::exports::aem::rtn_to_body(&[q[0], q[1], q[2], q[3]]);
+    let got: Vec<f64> = data[0]
+        .split_whitespace()
+        .skip(1)
+        .map(|x| x.parse().unwrap())
+        .collect();
+    for i in 0..4 {
+        assert!((got[i] - want[i]).abs() < 1e-11, "{got:?} vs {want:?}");
+    }
+}
+
+/// A header value as text.
+fn header(r: &reqwest::Response, name: &str) -> String {
+    r.headers()[name].to_str().unwrap().to_string()
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn finished_runs_and_plots_answer_if_none_match_with_304() {
+    let dir = tempfile::tempdir().unwrap();
+    let (s, admin, run) = with_run(dir.path()).await;
+    let c = client();
+    let id = run["id"].as_i64().unwrap();
+    for path in [
+        format!("/api/v1/runs/{id}"),
+        format!("/api/v1/runs/{id}/series"),
+        format!("/api/v1/runs/{id}/result.json"),
+        format!("/api/v1/runs/{id}/attitude.aem"),
+        format!("/api/v1/runs/{id}/plots/quaternion.svg"),
+        format!("/api/v1/runs/{id}/plots/ekf_bias.svg?from_s=60&to_s=300"),
+    ] {
+        let first = c
+            .get(s.url(&path))
+            .bearer_auth(&admin)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(first.status(), 200, "{path}");
+        let tag = header(&first, "etag");
+        assert!(
+            tag.starts_with('"') && tag.ends_with('"'),
+            "{path}: strong tag {tag}"
+        );
+        let body = first.bytes().await.unwrap();
+        let again = c
+            .get(s.url(&path))
+            .bearer_auth(&admin)
+            .header("if-none-match", &tag)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(again.status(), 304, "{path}");
+        assert_eq!(header(&again, "etag"), tag);
+        assert!(again.bytes().await.unwrap().is_empty());
+        // Another tag, or none: the whole body again, the same bytes (a cached plot too).
+        let other = c
+            .get(s.url(&path))
+            .bearer_auth(&admin)
+            .header("if-none-match", "\"something-else\"")
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(other.status(), 200, "{path}");
+        assert_eq!(header(&other, "etag"), tag);
+        assert_eq!(other.bytes().await.unwrap(), body, "{path}");
+    }
+    // The CSV series is another representation, with another tag.
+    let json_tag = header(
+        &c.get(s.url(&format!("/api/v1/runs/{id}/series")))
+            .bearer_auth(&admin)
+            .send()
+            .await
+            .unwrap(),
+        "etag",
+    );
+    let csv = c
+        .get(s.url(&format!("/api/v1/runs/{id}/series")))
+        .bearer_auth(&admin)
+        .header("accept", "text/csv")
+        .header("if-none-match", &json_tag)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(csv.status(), 200);
+    assert_ne!(header(&csv, "etag"), json_tag);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn exports_of_an_unfinished_or_missing_run_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("m.db");
+    let admin = token(&db, "admin", "admin");
+    let s = Server::in_process(&db, None);
+    let c = client();
+    for path in ["series", "attitude.aem", "result.json"] {
+        let r = c
+            .get(s.url(&format!("/api/v1/runs/999/{path}")))
+            .bearer_auth(&admin)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 404, "{path}");
+        assert_eq!(r.headers()["content-type"], "application/problem+json");
+    }
+}
+
+/// The AEM that MagOps writes for a fixed input (the simulated tumble's true attitude, every
+/// 10th sample of its first 120 s), read back by ccsds-ndm, an independent Python CCSDS reader:
+/// `tests/data/aem/ccsds-ndm.json` is `tests/tools/read_aem.py tests/data/aem/magops.aem`
+/// (command and pip install in `tests/data/aem/README.md`). The writer's output for the input
+/// must equal the committed file, and the reader's values must be the quaternions the writer
+/// meant (RTN → body, scalar `QC` last), the frames, direction and times.
+#[test]
+fn val_aem_read_back_by_ccsds_ndm() {
+    let (_, sim) = simulated(120.0);
+    let picked: Vec<_> = sim.truth.iter().step_by(10).collect();
+    let times: Vec<String> = picked
+        .iter()
+        .map(|t| {
+            estimator::time::format_utc(
+                &(sim.telemetry.samples[0].time
+                    + chrono::Duration::milliseconds((t.t_s * 1e3).round() as i64)),
+            )
+        })
+        .collect();
+    let q: Vec<[f64; 4]> = picked.iter().map(|t| t.q).collect();
+    let aem = magops::exports::aem::write(&magops::exports::aem::AemInput {
+        object_name: "SiriusSat-1",
+        object_id: "43595".into(),
+        creation_utc: "2024-06-01T00:00:00Z",
+        times_utc: &times,
+        q_orbital_to_body: &q,
+        comments: vec!["val_aem fixed input: simulated tumble, true attitude".into()],
+    })
+    .unwrap();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data/aem");
+    if let Ok(out) = std::env::var("MAGOPS_WRITE_AEM") {
+        std::fs::write(&out, &aem).unwrap();
+    }
+    let committed = std::fs::read_to_string(dir.join("magops.aem")).unwrap();
+    assert_eq!(
+        aem, committed,
+        "the writer's output changed: regenerate (README)"
+    );
+    let read: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("ccsds-ndm.json")).unwrap())
+            .unwrap();
+    let meta = &read["metadata"];
+    assert_eq!(meta["REF_FRAME_A"], "RTN");
+    assert_eq!(meta["REF_FRAME_B"], "SC_BODY_1");
+    assert_eq!(meta["ATTITUDE_DIR"], "A2B");
+    assert_eq!(meta["TIME_SYSTEM"], "UTC");
+    assert_eq!(meta["ATTITUDE_TYPE"], "QUATERNION");
+    assert_eq!(meta["QUATERNION_TYPE"], "LAST");
+    assert_eq!(meta["OBJECT_ID"], "43595");
+    assert_eq!(meta["CENTER_NAME"], "EARTH");
+    let rows = read["data"].as_array().unwrap();
+    assert_eq!(rows.len(), times.len());
+    for ((row, t), q) in rows.iter().zip(&times).zip(&q) {
+        assert_eq!(row["epoch"].as_str().unwrap(), t.trim_end_matches('Z'));
+        let want = magops::exports::aem::rtn_to_body(q);
+        for (i, k) in ["Q1", "Q2", "Q3", "QC"].iter().enumerate() {
+            let got = row[k].as_f64().unwrap();
+            assert!(
+                (got - want[i]).abs() < 1e-11,
+                "{t} {k}: {got} vs {}",
+                want[i]
+            );
+        }
+    }
+}
