@@ -176,31 +176,34 @@ const BEACON_FIELDS: &[Field] = &[
     f("uhf_voltage_mV", 64, Ty::I16),
 ];
 
-/// Spec §3.1: named beacon flag bits as (name, body offset, mask), read **LSB-first** as the
-/// schema's bit offsets say. UNCONFIRMED: third-party decoders read them MSB-first; the raw
-/// bytes `pss_flags1..3` are kept as well.
+/// Spec §3.1: named beacon flag bits as (name, body offset, mask), read **MSB-first** (the
+/// first flag of a byte is its most significant bit), as the SatNOGS project's own decoder
+/// reads them (Kaitai struct `siriussat` of `satnogs-decoders`, `b1` fields in Kaitai's default
+/// big-endian bit order; checked on every real frame by `val_beacons_agree_with_satnogs_decoders`).
+/// The raw bytes `pss_flags1..3` are kept beside the flags.
 const BEACON_FLAGS: &[(&str, usize, u8)] = &[
-    ("uab_crit", 30, 0x01),
-    ("uab_min", 30, 0x02),
-    ("heater2_manual", 30, 0x04),
-    ("heater1_manual", 30, 0x08),
-    ("heater2_on", 30, 0x10),
-    ("heater1_on", 30, 0x20),
-    ("tab_max", 30, 0x40),
-    ("tab_min", 30, 0x80),
-    ("channel4_on", 31, 0x01),
-    ("channel3_on", 31, 0x02),
-    ("channel2_on", 31, 0x04),
-    ("channel1_on", 31, 0x08),
-    ("channel4_current_limit", 31, 0x10),
-    ("channel3_current_limit", 31, 0x20),
-    ("channel2_current_limit", 31, 0x40),
-    ("channel1_current_limit", 31, 0x80),
-    ("charger", 32, 0x80),
+    ("uab_crit", 30, 0x80),
+    ("uab_min", 30, 0x40),
+    ("heater2_manual", 30, 0x20),
+    ("heater1_manual", 30, 0x10),
+    ("heater2_on", 30, 0x08),
+    ("heater1_on", 30, 0x04),
+    ("tab_max", 30, 0x02),
+    ("tab_min", 30, 0x01),
+    ("channel4_on", 31, 0x80),
+    ("channel3_on", 31, 0x40),
+    ("channel2_on", 31, 0x20),
+    ("channel1_on", 31, 0x10),
+    ("channel4_current_limit", 31, 0x08),
+    ("channel3_current_limit", 31, 0x04),
+    ("channel2_current_limit", 31, 0x02),
+    ("channel1_current_limit", 31, 0x01),
+    ("charger", 32, 0x01),
 ];
 
-/// Spec §3.1: the 7 reserved bits of body byte 32 (`reserved0`).
-const BEACON_RESERVED0: (usize, u8) = (32, 0x7F);
+/// Spec §3.1: the 7 reserved bits of body byte 32 (`reserved0`), its upper seven (MSB-first:
+/// `reserved0` comes first, `charger` is the last bit): (offset, shift).
+const BEACON_RESERVED0: (usize, u32) = (32, 1);
 
 /// Spec §4: message 0x4217, extended beacon, 81-byte body. Names and units as in the spec.
 const EXTENDED_FIELDS: &[Field] = &[
@@ -309,7 +312,7 @@ fn field_f64(fields: &Map<String, Value>, name: &str) -> Result<f64, FrameError>
         .ok_or_else(|| FrameError::new(BODY_OFFSET, format!("field {name} missing")))
 }
 
-/// §3.1 flag bits as 0/1 integers (LSB-first, unconfirmed) and `reserved0`.
+/// §3.1 flag bits as 0/1 integers (MSB-first, as SatNOGS) and `reserved0`.
 pub fn decode_frame(frame: &[u8]) -> Result<Decoded, FrameError> {
     if frame.len() < BODY_OFFSET {
         return Err(FrameError::new(
@@ -403,8 +406,8 @@ pub fn decode_frame(frame: &[u8]) -> Result<Decoded, FrameError> {
             let bit = body.get(offset).map_or(0, |b| u8::from(b & mask != 0));
             fields.insert(name.to_string(), Value::from(bit));
         }
-        let (offset, mask) = BEACON_RESERVED0;
-        let reserved0 = body.get(offset).map_or(0, |b| b & mask);
+        let (offset, shift) = BEACON_RESERVED0;
+        let reserved0 = body.get(offset).map_or(0, |b| b >> shift);
         fields.insert("reserved0".to_string(), Value::from(reserved0));
         return Ok(Decoded::Beacon {
             source,
@@ -563,6 +566,251 @@ mod tests {
             .unwrap_or_else(|| panic!("no integer field {name}"))
     }
 
+    /// SatNOGS's names (satnogs-decoders, Kaitai struct `siriussat`) of the beacon's flag bits
+    /// and `reserved0`, in their order in the struct, with ours.
+    const SATNOGS_FLAG_NAMES: [(&str, &str); 18] = [
+        ("uab_crit", "uab_crit"),
+        ("uab_min", "uab_min"),
+        ("heater2_manual", "heater2_manual"),
+        ("heater1_manual", "heater1_manual"),
+        ("heater2_on", "heater2_on"),
+        ("heater1_on", "heater1_on"),
+        ("tab_max", "tab_max"),
+        ("tab_min", "tab_min"),
+        ("channelon4", "channel4_on"),
+        ("channelon3", "channel3_on"),
+        ("channelon2", "channel2_on"),
+        ("channelon1", "channel1_on"),
+        ("ich_limit4", "channel4_current_limit"),
+        ("ich_limit3", "channel3_current_limit"),
+        ("ich_limit2", "channel2_current_limit"),
+        ("ich_limit1", "channel1_current_limit"),
+        ("reserved0", "reserved0"),
+        ("charger", "charger"),
+    ];
+
+    /// Every decoded field of every real frame (`tests/data/satnogs-219992`) against what the
+    /// SatNOGS project's own decoder makes of the same files:
+    /// `tests/data/satnogs-decoders-219992.json` is the output of
+    /// `tests/tools/satnogs_siriussat.py tests/data/satnogs-219992` with
+    /// `pip install satnogs-decoders==1.131.0` (command in the script). SatNOGS's fields come in
+    /// the spec's order, so each maps to ours by position (the flag bits by name above), and
+    /// the raw flag bytes we keep must be SatNOGS's bits read MSB-first.
+    #[test]
+    fn val_beacons_agree_with_satnogs_decoders() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data");
+        let reference: Value = serde_json::from_str(
+            &std::fs::read_to_string(root.join("satnogs-decoders-219992.json")).unwrap(),
+        )
+        .unwrap();
+        let frames = reference["frames"].as_array().unwrap();
+        assert_eq!(frames.len(), 6);
+        let (mut beacons, mut extended) = (0, 0);
+        for want in frames {
+            let file = want["file"].as_str().unwrap();
+            let raw = std::fs::read(root.join("satnogs-219992").join(file)).unwrap();
+            let got = decode_frame(&raw).unwrap_or_else(|e| panic!("{file}: {}", e.reason));
+            let (source, destination, ours) = match &got {
+                Decoded::ExtendedBeacon {
+                    source,
+                    destination,
+                    fields,
+                    ..
+                }
+                | Decoded::AllZeroSensors {
+                    source,
+                    destination,
+                    fields,
+                }
+                | Decoded::Beacon {
+                    source,
+                    destination,
+                    fields,
+                } => (source, destination, fields),
+            };
+            assert_eq!(
+                *source,
+                format!(
+                    "{}-{}",
+                    want["source"].as_str().unwrap(),
+                    want["source_ssid"]
+                ),
+                "{file}"
+            );
+            assert_eq!(destination, want["destination"].as_str().unwrap(), "{file}");
+            let theirs = want["body"].as_object().unwrap();
+            let theirs: Vec<(&String, &Value)> = theirs.iter().collect();
+            let same = |name: &str, ours_name: &str, v: &Value| {
+                let a = ours.get(ours_name).and_then(Value::as_f64);
+                assert_eq!(a, v.as_f64(), "{file}: SatNOGS {name} vs our {ours_name}");
+            };
+            match want["body_type"].as_str().unwrap() {
+                "Beacon" => {
+                    beacons += 1;
+                    assert!(matches!(got, Decoded::Beacon { .. }), "{file}");
+                    let bits: std::collections::BTreeMap<&str, &str> =
+                        SATNOGS_FLAG_NAMES.into_iter().collect();
+                    for (name, v) in &theirs {
+                        let ours_name = bits.get(name.as_str()).copied().unwrap_or_else(|| {
+                            SATNOGS_BEACON_ORDER
+                                .iter()
+                                .position(|n| n == name)
+                                .and_then(|i| BEACON_PLAIN_ORDER.get(i))
+                                .copied()
+                                .unwrap_or_else(|| panic!("SatNOGS field {name} unmapped"))
+                        });
+                        same(name, ours_name, v);
+                    }
+                    // Our raw bytes are SatNOGS's flag bits, first bit most significant.
+                    let byte = |names: &[&str]| -> i64 {
+                        names
+                            .iter()
+                            .map(|n| want["body"][*n].as_i64().unwrap())
+                            .fold(0, |acc, b| acc << 1 | b)
+                    };
+                    let names: Vec<&str> = SATNOGS_FLAG_NAMES.iter().map(|(t, _)| *t).collect();
+                    assert_eq!(int(ours, "pss_flags1"), byte(&names[0..8]), "{file}");
+                    assert_eq!(int(ours, "pss_flags2"), byte(&names[8..16]), "{file}");
+                    assert_eq!(
+                        int(ours, "pss_flags3"),
+                        want["body"]["reserved0"].as_i64().unwrap() << 1
+                            | want["body"]["charger"].as_i64().unwrap(),
+                        "{file}"
+                    );
+                    assert_eq!(theirs.len(), BEACON_FIELDS.len() - 3 + 18, "{file}");
+                }
+                "Extendedbeacon" => {
+                    extended += 1;
+                    assert_eq!(theirs.len(), EXTENDED_FIELDS.len(), "{file}");
+                    for (name, v) in &theirs {
+                        let i = SATNOGS_EXTENDED_ORDER
+                            .iter()
+                            .position(|n| n == name)
+                            .unwrap_or_else(|| panic!("SatNOGS field {name} unmapped"));
+                        same(name, EXTENDED_FIELDS[i].name, v);
+                    }
+                }
+                other => panic!("{file}: SatNOGS body {other}"),
+            }
+        }
+        assert_eq!((beacons, extended), (3, 3));
+    }
+
+    /// SatNOGS's beacon fields other than the flag bits, in struct order (= the spec's).
+    const SATNOGS_BEACON_ORDER: [&str; 33] = [
+        "usb1",
+        "usb2",
+        "usb3",
+        "isb1",
+        "isb2",
+        "isb3",
+        "iab",
+        "ich1",
+        "ich2",
+        "ich3",
+        "ich4",
+        "t1_pw",
+        "t2_pw",
+        "t3_pw",
+        "t4_pw",
+        "reserved1",
+        "uab",
+        "reg_tel_id",
+        "pss_time",
+        "pss_nres",
+        "psdd_fl",
+        "t_amp",
+        "t_uhf",
+        "rssirx",
+        "rssiidle",
+        "pf",
+        "pb",
+        "uhf_nres",
+        "uhf_fl",
+        "uhf_time",
+        "uptime",
+        "current",
+        "uuhf",
+    ];
+
+    /// Our beacon fields other than the raw flag bytes, in table order.
+    const BEACON_PLAIN_ORDER: [&str; 33] = [
+        "solar_panel1_voltage_mV",
+        "solar_panel2_voltage_mV",
+        "solar_panel3_voltage_mV",
+        "solar_panel1_current_mA",
+        "solar_panel2_current_mA",
+        "solar_panel3_current_mA",
+        "battery_current_mA",
+        "channel1_current_mA",
+        "channel2_current_mA",
+        "channel3_current_mA",
+        "channel4_current_mA",
+        "battery_temp1_degC",
+        "battery_temp2_degC",
+        "battery_temp3_degC",
+        "battery_temp4_degC",
+        "reserved1",
+        "battery_voltage_mV",
+        "pss_telemetry_number",
+        "pss_time_s",
+        "pss_reset_count",
+        "pss_status_flags",
+        "uhf_amp_temp_degC",
+        "uhf_temp_degC",
+        "rssi_rx_dBm",
+        "rssi_idle_dBm",
+        "forward_power_dBm",
+        "reflected_power_dBm",
+        "uhf_reset_count",
+        "uhf_status_flags",
+        "uhf_time_s",
+        "uptime_s",
+        "uhf_current_mA",
+        "uhf_voltage_mV",
+    ];
+
+    /// SatNOGS's extended-beacon fields in struct order (= the spec's, = `EXTENDED_FIELDS`).
+    const SATNOGS_EXTENDED_ORDER: [&str; 37] = [
+        "t_mb",
+        "mx",
+        "my",
+        "mz",
+        "vx",
+        "vy",
+        "vz",
+        "nres",
+        "rcon",
+        "fl",
+        "time",
+        "payload_flags",
+        "timesend",
+        "t_plate",
+        "t_cpu",
+        "cursens1",
+        "cursens2",
+        "nrst",
+        "timerst",
+        "ch1rate",
+        "ch2rate",
+        "ch3rate",
+        "ch4rate",
+        "ch5rate",
+        "ch6rate",
+        "ptrend1",
+        "ptrcrt1",
+        "ptrend2",
+        "ptrcrt2",
+        "ptrend3",
+        "ptrcrt3",
+        "lastevent_ch1_1",
+        "lastevent_ch1_2",
+        "lastevent_ch1_3",
+        "lastevent_ch2_1",
+        "lastevent_ch2_2",
+        "lastevent_ch2_3",
+    ];
+
     /// Deterministic LCG (Knuth MMIX constants); no rand crate.
     struct Lcg(u64);
     impl Lcg {
@@ -714,9 +962,9 @@ mod tests {
             for (name, values) in expected {
                 assert_eq!(int(fields, name), values[b], "beacon {b} {name}");
             }
-            // §3.1: 0x20 in byte 31 is channel3_current_limit (LSB-first); all else false.
+            // §3.1: 0x20 in byte 31 is channel2_on (MSB-first, as SatNOGS); all else false.
             for &(name, _, _) in BEACON_FLAGS {
-                let want = i64::from(name == "channel3_current_limit");
+                let want = i64::from(name == "channel2_on");
                 assert_eq!(int(fields, name), want, "beacon {b} flag {name}");
             }
             assert_eq!(int(fields, "reserved0"), 0);
