@@ -77,6 +77,21 @@ async fn summary_series_csv_and_exports() {
     for (i, want) in series["batch_q"][0].as_array().unwrap().iter().enumerate() {
         assert_eq!(q0[i], want.as_f64().unwrap());
     }
+    // `?format=csv` is the same CSV (for links); another format is a 400 naming the field.
+    let r = c
+        .get(s.url(&format!("/api/v1/runs/{id}/series?format=csv")))
+        .bearer_auth(&admin)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.text().await.unwrap(), text);
+    let bad = c
+        .get(s.url(&format!("/api/v1/runs/{id}/series?format=xml")))
+        .bearer_auth(&admin)
+        .json_value()
+        .await;
+    assert_eq!(bad["status"], 400);
+    assert!(bad.to_string().contains("format"), "{bad}");
     // The telemetry export keeps a cell with commas and quotes as one cell.
     let r = c
         .get(s.url(&format!(

@@ -141,7 +141,8 @@ async function runView(passId, runId) {
     <tr><th>Attitude σ</th><td>${fmt(b.attitude_sigma_deg, 3)}°</td><th>residual</th><td>${fmt(b.residual_rms_nT)} nT</td></tr>
     <tr><th>Gyro bias Δω</th><td>${fmt(res.gyro_bias_dps, 3)} ± ${fmt(res.gyro_bias_sigma_dps, 3)} deg/s</td><th>EKF final ΔB</th><td>${fmt(res.ekf.final_mag_bias_nT, 0)} ± ${fmt(res.ekf.final_mag_bias_sigma_nT, 0)} nT</td></tr>
     ${b.coupling_nT_per_Am2 ? `<tr><th>Torquer coupling C</th><td colspan="3">${b.coupling_nT_per_Am2.map((row, i) => `${fmt(row, 0)} ± ${fmt(b.coupling_sigma_nT_per_Am2[i], 0)}`).join(" ")} nT/(A·m²)</td></tr>` : ""}
-    <tr><th>Estimated</th><td colspan="3">${esc(b.estimated.join(", "))}</td></tr></table>${consistencyHtml(res)}${un ? `<h3>Not observable</h3><ul>${un}</ul>` : ""}
+    <tr><th>Estimated</th><td colspan="3">${esc(b.estimated.join(", "))}</td></tr></table>
+    <p id="exports">Downloads: <a href="/api/v1/runs/${r.id}/series?format=csv" download="run-${r.id}-series.csv">Series (CSV)</a> · <a href="/api/v1/runs/${r.id}/attitude.aem" download="run-${r.id}-attitude.aem">Attitude (CCSDS AEM)</a> · <a href="/api/v1/runs/${r.id}/result.json" download="run-${r.id}-result.json">Result (JSON)</a></p>${consistencyHtml(res)}${un ? `<h3>Not observable</h3><ul>${un}</ul>` : ""}
     <form id="zoom" class="row"><label>From [s] <input id="z0" type="number" step="any" size="8"></label><label>To [s] <input id="z1" type="number" step="any" size="8"></label><button>Zoom</button><button type="button" id="zr">Whole pass</button></form></section>
     <div class="grid" id="plots"></div>`;
   const draw = (a, z) => {

@@ -189,25 +189,43 @@ async fn finished_tag(s: &AppState, id: i64, variant: &str) -> ApiResult<Option<
     })
 }
 
-/// Whether the request asks for CSV (`Accept: text/csv`).
-fn wants_csv(headers: &HeaderMap) -> bool {
-    headers
+#[derive(Deserialize, IntoParams)]
+pub struct SeriesQuery {
+    /// `csv` for CSV, as `Accept: text/csv` (for links, which cannot set headers).
+    pub format: Option<String>,
+}
+
+/// Whether the request asks for CSV (`Accept: text/csv` or `?format=csv`); 400 naming
+/// `format` for another value than `csv` or `json`.
+fn wants_csv(headers: &HeaderMap, q: &SeriesQuery) -> ApiResult<bool> {
+    match q.format.as_deref() {
+        Some("csv") => return Ok(true),
+        Some("json") => return Ok(false),
+        Some(other) => {
+            return Err(
+                ApiError::bad_request(format!("format `{other}`: csv or json")).field("format"),
+            )
+        }
+        None => {}
+    }
+    Ok(headers
         .get(header::ACCEPT)
         .and_then(|v| v.to_str().ok())
-        .is_some_and(|a| a.contains("text/csv"))
+        .is_some_and(|a| a.contains("text/csv")))
 }
 
 /// The time series of a succeeded run (docs/result.md, `series.*`): JSON, or CSV with
 /// `Accept: text/csv` (one row per sample, components in columns, units in the names; RFC 4180
 /// quoting). Strong `ETag`; 304 on `If-None-Match`; 409 before the run succeeded.
-#[utoipa::path(get, path = "/api/v1/runs/{id}/series", params(("id" = i64, Path)), responses((status = 200, description = "application/json or text/csv"), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/runs/{id}/series", params(("id" = i64, Path), SeriesQuery), responses((status = 200, description = "application/json or text/csv"), (status = 304, description = "not modified"), (status = 400, body = Problem), (status = 404, body = Problem), (status = 409, body = Problem)))]
 pub async fn get_series(
     State(s): State<AppState>,
     _user: Require<Viewer>,
     Path(id): Path<i64>,
+    Query(q): Query<SeriesQuery>,
     headers: HeaderMap,
 ) -> ApiResult<Response> {
-    let csv = wants_csv(&headers);
+    let csv = wants_csv(&headers, &q)?;
     let tag = finished_tag(&s, id, if csv { "series.csv" } else { "series.json" }).await?;
     if let Some(t) = tag.as_deref().filter(|t| etag::matches(&headers, t)) {
         return Ok(etag::not_modified(t));
