@@ -303,6 +303,26 @@ async fn browser_walkthrough_in_chromium() {
         Some(1),
         "the unit-vectors plot is on the page"
     );
+    // The run's exports are linked: series CSV, CCSDS AEM, result JSON.
+    let links: Value = b
+        .execute(
+            "return [...document.querySelectorAll('#exports a')].map(a => a.getAttribute('href'))",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let links: Vec<&str> = links
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    for tail in ["/series?format=csv", "/attitude.aem", "/result.json"] {
+        assert!(
+            links.iter().any(|l| l.ends_with(tail)),
+            "no {tail} link: {links:?}"
+        );
+    }
     let shots = std::env::var("MAGOPS_SCREENSHOTS").is_ok();
     if shots {
         std::fs::write(
