@@ -34,14 +34,25 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             for name in PlotName::ALL {
                 let svg = plots::render(name, &report, &sim.telemetry, (None, None), size).unwrap();
-                cache.put(Key::new(1, name, (None, None), size), Arc::new(svg));
+                cache.put(
+                    Key::new(1, "2024-01-01T00:00:00Z", name, (None, None), size),
+                    Arc::new(svg),
+                );
             }
         })
     });
     g.bench_function("cached_all_8", |b| {
         b.iter(|| {
             for name in PlotName::ALL {
-                let svg = cache.get(&Key::new(1, name, (None, None), size)).unwrap();
+                let svg = cache
+                    .get(&Key::new(
+                        1,
+                        "2024-01-01T00:00:00Z",
+                        name,
+                        (None, None),
+                        size,
+                    ))
+                    .unwrap();
                 // What the handler does with a hit: one copy into the response body.
                 std::hint::black_box(svg.as_str().to_owned());
             }

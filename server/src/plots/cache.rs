@@ -13,10 +13,12 @@ use std::sync::{Arc, Mutex};
 /// Default bound on the cached SVG bytes (a 900×420 plot of a one-hour pass is ≈ 100–300 KB).
 pub const DEFAULT_MAX_BYTES: usize = 64 * 1024 * 1024;
 
-/// One plot of one run: name, window (f64 bits) and size.
+/// One plot of one run: the run (its id and a hash of its `finished_at`, since a run id can
+/// be reused once the highest run is deleted), name, window (f64 bits) and size.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Key {
     pub run_id: i64,
+    pub finished_at: u64,
     pub name: PlotName,
     pub from_s: Option<u64>,
     pub to_s: Option<u64>,
@@ -26,12 +28,17 @@ pub struct Key {
 impl Key {
     pub fn new(
         run_id: i64,
+        finished_at: &str,
         name: PlotName,
         window: (Option<f64>, Option<f64>),
         size: (u32, u32),
     ) -> Key {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        finished_at.hash(&mut h);
         Key {
             run_id,
+            finished_at: h.finish(),
             name,
             from_s: window.0.map(f64::to_bits),
             to_s: window.1.map(f64::to_bits),
@@ -122,7 +129,15 @@ mod tests {
     #[test]
     fn evicts_the_least_recently_used_past_the_bound() {
         let c = PlotCache::new(10);
-        let k = |id| Key::new(id, PlotName::Quaternion, (None, None), (900, 420));
+        let k = |id| {
+            Key::new(
+                id,
+                "2024-01-01T00:00:00Z",
+                PlotName::Quaternion,
+                (None, None),
+                (900, 420),
+            )
+        };
         c.put(k(1), Arc::new("aaaa".into()));
         c.put(k(2), Arc::new("bbbb".into()));
         assert!(c.get(&k(1)).is_some()); // 1 is now the most recent

@@ -58,7 +58,6 @@ pub async fn run_plot(
         q.height.unwrap_or(DEFAULT_SIZE.1).clamp(HEIGHT.0, HEIGHT.1),
     );
     let window = (q.from_s, q.to_s);
-    let key = cache::Key::new(id, name, window, size);
     // A plot is drawn only for a succeeded run, which never changes: tag it before anything
     // is loaded, and draw it once.
     let (status, finished_at) = db::runs::state(&s.pool, id)
@@ -69,6 +68,8 @@ pub async fn run_plot(
             "run {id} is {status}: no result to plot"
         )));
     }
+    let finished_at = finished_at.unwrap_or_default();
+    let key = cache::Key::new(id, &finished_at, name, window, size);
     let variant = format!(
         "plot {} {:?} {:?} {}x{}",
         name.as_str(),
@@ -77,7 +78,7 @@ pub async fn run_plot(
         size.0,
         size.1
     );
-    let tag = etag::finished_run(id, finished_at.as_deref().unwrap_or(""), &variant);
+    let tag = etag::finished_run(id, &finished_at, &variant);
     let headers_out = |tag: &str| {
         [
             (header::CONTENT_TYPE, "image/svg+xml".to_string()),
