@@ -58,6 +58,7 @@ pub async fn run(
         config: Arc::new(config),
         logins: Arc::default(),
         metrics,
+        plots: Default::default(),
     };
     let addr: SocketAddr = listener.local_addr()?;
     tracing::info!("MagOps listening on http://{addr}");
