@@ -146,6 +146,11 @@ async fn sids_frames_become_passes_that_close_into_runs() {
             .status(),
         401
     );
+    let open = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{pass}")).await;
+    assert!(
+        open["live_until"].is_string(),
+        "an open pass says until when: {open}"
+    );
     // Closing: the first pass (quiet for more than 10 minutes) gets its 30 samples and a run;
     // the second is still open.
     let pool = magops::db::open(db.to_str().unwrap()).await.unwrap();
@@ -155,6 +160,7 @@ async fn sids_frames_become_passes_that_close_into_runs() {
     assert_eq!(closed, vec![pass]);
     let p = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{pass}")).await;
     assert_eq!(p["samples"], 30, "{p}");
+    assert!(p["live_until"].is_null(), "closed: {p}");
     let runs = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{pass}/runs")).await;
     let runs = runs
         .as_array()

@@ -124,7 +124,7 @@ async function nextPassesWhy(sats, stations) {
 async function passPage(id) {
   const [p, runs] = await Promise.all([api(`/passes/${id}`), items(`/passes/${id}/runs?limit=500`)]);
   const kinds = Object.entries(p.frames || {}).map(([k, n]) => `${n} ${esc(k)}`).join(", ");
-  let html = `<section><h2>Pass ${p.id}</h2><p>${esc(p.start_utc)} – ${esc(p.end_utc)} · ${p.samples} samples · ${esc(p.format)} · gyro ${p.has_gyro ? "yes" : "no"}${kinds ? " · frames: " + kinds : ""}</p>
+  let html = `<section><h2>Pass ${p.id}</h2>${p.live_until ? `<p class="warn" id="live">Live: frames are coming in over SiDS (${kinds || "none yet"}); the pass closes at ${esc(p.live_until)} and is then reconstructed.</p>` : ""}<p>${esc(p.start_utc)} – ${esc(p.end_utc)} · ${p.samples} samples · ${esc(p.format)} · gyro ${p.has_gyro ? "yes" : "no"}${kinds ? " · frames: " + kinds : ""}</p>
     <p><a href="/api/v1/passes/${p.id}/telemetry?format=csv" download="pass-${p.id}.csv">Telemetry (CSV)</a> · <a href="/api/v1/passes/${p.id}/raw" download="pass-${p.id}-upload">Upload as received</a>${kinds ? ` · <a href="/api/v1/passes/${p.id}/frames">Frames (JSON)</a>` : ""}</p>
     <table><tr><th>Run</th><th>Status</th><th>Progress</th><th>Estimator</th><th>Created</th></tr>`;
   for (const r of runs) html += `<tr><td><a href="#/pass/${id}/run/${r.id}">${r.id}</a></td><td>${esc(r.status)}</td><td>${fmt(100 * r.progress, 0)} %</td><td>${esc(r.estimator_version)}</td><td>${esc(r.created_at)}</td></tr>`;
@@ -133,6 +133,8 @@ async function passPage(id) {
   if (runs.length > 1) html += `<h3>Compare</h3><form id="cmp" class="row"><label>Run A <select id="ca">${runs.map((r) => `<option>${r.id}</option>`).join("")}</select></label><label>Run B <select id="cb">${runs.map((r, i) => `<option ${i === 1 ? "selected" : ""}>${r.id}</option>`).join("")}</select></label><button>Compare</button></form><div id="cmp-out"></div>`;
   html += `</section><div id="run"></div>`;
   show(html);
+  // A live pass fills as frames come: look again every 5 s while it is on screen.
+  if (p.live_until) setTimeout(() => { if (location.hash === `#/pass/${id}`) passPage(id); }, 5000);
   const rerun = document.getElementById("rerun");
   if (rerun) rerun.onsubmit = async (ev) => {
     ev.preventDefault();

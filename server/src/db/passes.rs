@@ -19,6 +19,8 @@ pub struct PassRow {
     pub has_dipole: bool,
     pub extra_columns: String,
     pub created_at: String,
+    /// A SiDS pass still taking frames: until when (it closes then).
+    pub live_until: Option<String>,
     /// `{"kind": count, …}`.
     pub frame_kinds: String,
     pub latest_run_id: Option<i64>,
@@ -27,7 +29,7 @@ pub struct PassRow {
 
 /// The pass columns, the frame counts and the latest run: correlated subqueries of one
 /// statement, so that a list of passes is one query.
-const PASS_SELECT: &str = "SELECT p.id, p.satellite_id, p.station_id, p.format, p.start_utc, p.end_utc, p.samples, p.has_gyro, p.has_dipole, p.extra_columns, p.created_at,
+const PASS_SELECT: &str = "SELECT p.id, p.satellite_id, p.station_id, p.format, p.start_utc, p.end_utc, p.samples, p.has_gyro, p.has_dipole, p.extra_columns, p.created_at, p.live_until,
     (SELECT json_group_object(kind, n) FROM (SELECT kind, count(*) AS n FROM frames f WHERE f.pass_id = p.id GROUP BY kind)) AS frame_kinds,
     r.id AS latest_run_id, r.status AS latest_run_status
     FROM passes p LEFT JOIN runs r ON r.id = (SELECT max(id) FROM runs WHERE pass_id = p.id)";

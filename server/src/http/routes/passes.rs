@@ -178,6 +178,9 @@ pub struct PassOut {
     #[schema(value_type = Object)]
     pub extra_columns: Value,
     pub created_at: String,
+    /// A pass still taking frames live (SiDS) closes at this time, 10 minutes after its last
+    /// frame; then its samples are assembled and a run queued.
+    pub live_until: Option<String>,
     /// Frames by kind: `{"extended_beacon": 120, "beacon": 3}`.
     #[schema(value_type = Object)]
     pub frames: Map<String, Value>,
@@ -202,6 +205,7 @@ impl From<PassRow> for PassOut {
             has_dipole: r.has_dipole,
             extra_columns: json_column(Some(&r.extra_columns)),
             created_at: r.created_at,
+            live_until: r.live_until,
             frames: serde_json::from_str(&r.frame_kinds).unwrap_or_default(),
             latest_run,
         }
