@@ -10,14 +10,7 @@ async fn with_run(dir: &std::path::Path) -> (Server, String, Value) {
     let admin = token(&db, "admin", "admin");
     let mut s = Server::in_process(&db, None);
     let c = client();
-    let r = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201);
-    let sat = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    let sat = preset(&c, &s, &admin).await;
     let (_, sim) = simulated(600.0);
     let mut t = sim.telemetry.clone();
     t.extra_columns = vec!["note".into()];

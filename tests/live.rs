@@ -32,13 +32,7 @@ async fn sids_frames_become_passes_that_close_into_runs() {
     let vera = token(&db, "vera", "viewer");
     let s = Server::in_process(&db, None);
     let c = client();
-    let sat = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&oleg)
-        .json_value()
-        .await["id"]
-        .as_i64()
-        .unwrap();
+    let sat = preset(&c, &s, &oleg).await;
     let url = s.url("/api/v1/sids/telemetry");
     let t0 = chrono::DateTime::parse_from_rfc3339("2019-10-24T18:30:00Z")
         .unwrap()

@@ -19,13 +19,7 @@ async fn concurrent_reruns_while_reconstructing_are_all_accepted() {
         &["--no-demo", "--workers", "2", "--max-queued-runs", "100"],
     );
     let c = client();
-    let sat = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .json_value()
-        .await["id"]
-        .as_i64()
-        .unwrap();
+    let sat = preset(&c, &s, &admin).await;
     let upload = |seconds: f64| {
         let (c, url, oleg) = (
             c.clone(),

@@ -73,13 +73,7 @@ async fn stations_satellites_and_tles_are_edited_and_deleted_where_nothing_depen
     assert_eq!(c.get(&url).bearer_auth(&vera).status_code().await, 404);
 
     // A satellite with a TLE and a pass: edits; limits need an admin; the NORAD id stays.
-    let sat = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&oleg)
-        .json_value()
-        .await["id"]
-        .as_i64()
-        .unwrap();
+    let sat = preset(&c, &s, &oleg).await;
     let url = s.url(&format!("/api/v1/satellites/{sat}"));
     let (st, body) = send(
         c.patch(&url)
@@ -205,13 +199,7 @@ async fn a_sent_package_sets_what_is_on_board_and_roles_change() {
     let anna = token(&db, "anna", "approver");
     let mut s = Server::in_process(&db, None);
     let c = client();
-    let sat = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .json_value()
-        .await["id"]
-        .as_i64()
-        .unwrap();
+    let sat = preset(&c, &s, &admin).await;
     assert_eq!(c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).status_code().await, 201);
     let (_, sim) = simulated(900.0);
     let up = c
@@ -339,13 +327,7 @@ async fn omm_json_is_taken_as_tles() {
     let oleg = token(&db, "oleg", "operator");
     let s = Server::in_process(&db, None);
     let c = client();
-    let sat = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&oleg)
-        .json_value()
-        .await["id"]
-        .as_i64()
-        .unwrap();
+    let sat = preset(&c, &s, &oleg).await;
     let stored =
         items(&get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{sat}/tles")).await)[0].clone();
     let (l1, l2) = (

@@ -10,13 +10,7 @@ async fn metrics_readiness_and_every_error_a_problem() {
     let admin = token(&db, "admin", "admin");
     let mut s = Server::in_process(&db, None);
     let c = client();
-    let sat = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .json_value()
-        .await["id"]
-        .as_i64()
-        .unwrap();
+    let sat = preset(&c, &s, &admin).await;
     let (_, sim) = simulated(120.0);
     let up = c
         .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
@@ -167,13 +161,7 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
     assert_eq!(put(Value::from("ftp://x"), admin.clone()).await, 422);
     assert_eq!(put(Value::from(hook.clone()), oleg.clone()).await, 403);
     assert_eq!(put(Value::from(hook.clone()), admin.clone()).await, 200);
-    let sat = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .json_value()
-        .await["id"]
-        .as_i64()
-        .unwrap();
+    let sat = preset(&c, &s, &admin).await;
     // Twenty samples of a constant field: the run fails.
     let mut csv = String::from("time_utc,mag_x_nT,mag_y_nT,mag_z_nT\n");
     for i in 0..20 {

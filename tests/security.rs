@@ -22,13 +22,7 @@ async fn setup(dir: &std::path::Path) -> Ctx {
     let anna = token(&db, "anna", "approver");
     let vera = token(&db, "vera", "viewer");
     let s = Server::in_process(&db, None);
-    let sat = client()
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .json_value()
-        .await["id"]
-        .as_i64()
-        .unwrap();
+    let sat = preset(&client(), &s, &admin).await;
     let station = client()
         .post(s.url("/api/v1/stations"))
         .bearer_auth(&admin)
@@ -744,13 +738,7 @@ async fn sigterm_with_a_long_run_in_hand_stops_within_ten_seconds() {
     let admin = token(&db, "admin", "admin");
     let mut s = Server::start(&db, &["--no-demo"]);
     let c = client();
-    let sat = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .json_value()
-        .await["id"]
-        .as_i64()
-        .unwrap();
+    let sat = preset(&c, &s, &admin).await;
     // Six hours of telemetry and every attitude start: tens of seconds of work.
     let (_, sim) = simulated(6.0 * 3600.0);
     let up: Value = c

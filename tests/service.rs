@@ -18,14 +18,7 @@ async fn setup_on(dir: &std::path::Path, process: bool) -> (Server, String, i64)
         Server::in_process(&db, None)
     };
     let c = client();
-    let r = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201);
-    let id = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    let id = preset(&c, &s, &admin).await;
     (s, admin, id)
 }
 
@@ -536,13 +529,7 @@ async fn two_hundred_malformed_uploads_change_nothing() {
     let admin = token(&db, "admin", "admin");
     let s = Server::in_process(&db, Some(1));
     let c = client();
-    let sat = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .json_value()
-        .await["id"]
-        .as_i64()
-        .unwrap();
+    let sat = preset(&c, &s, &admin).await;
     let (_, sim) = simulated(60.0);
     let good_csv = sim.telemetry.to_csv();
     let lines: Vec<&str> = good_csv.lines().collect();

@@ -23,13 +23,7 @@ async fn setup(dir: &std::path::Path) -> Ctx {
     let vera = token(&db, "vera", "viewer");
     let mut s = Server::in_process(&db, None);
     let c = client();
-    let sat = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .json_value()
-        .await["id"]
-        .as_i64()
-        .unwrap();
+    let sat = preset(&c, &s, &admin).await;
     let r = c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).send().await.unwrap();
     assert_eq!(r.status(), 201);
     let (_, sim) = simulated(900.0);

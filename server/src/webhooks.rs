@@ -114,27 +114,21 @@ pub async fn deliver_due(
 /// [`STALE_TLE_DAYS`] (once per TLE), and passes starting within [`PASS_WARNING`] over the
 /// station an approved package is to be sent from (once per package and pass).
 pub async fn check(pool: &SqlitePool, now: DateTime<Utc>) -> DbResult<usize> {
-    let mut queued = 0;
+    // The events first (reads and the pass predictions), so that the write lock is held only
+    // for the inserts: (kind, object, dedupe key, payload).
+    let mut events: Vec<(&str, String, String, Value)> = Vec::new();
     let before = format_utc(&(now - chrono::Duration::days(STALE_TLE_DAYS)));
-    let stale = db::webhooks::stale_tles(pool, &before).await?;
-    let unsent = db::webhooks::approved_unsent(pool).await?;
-    let mut tx = db::begin_write(pool).await?;
-    for (sat, name, tle, epoch) in stale {
+    for (sat, name, tle, epoch) in db::webhooks::stale_tles(pool, &before).await? {
         let event =
             json!({"satellite_id": sat, "satellite": name, "tle_id": tle, "epoch_utc": epoch});
-        let key = format!("tle.stale/{tle}");
-        queued += usize::from(
-            db::webhooks::enqueue(
-                &mut tx,
-                "tle.stale",
-                &format!("satellite/{sat}"),
-                Some(&key),
-                &event,
-            )
-            .await?,
-        );
+        events.push((
+            "tle.stale",
+            format!("satellite/{sat}"),
+            format!("tle.stale/{tle}"),
+            event,
+        ));
     }
-    for (uplink, sat, call) in unsent {
+    for (uplink, sat, call) in db::webhooks::approved_unsent(pool).await? {
         let Some(st) = db::stations::with_callsign(pool, &call).await? else {
             continue;
         };
@@ -155,19 +149,24 @@ pub async fn check(pool: &SqlitePool, now: DateTime<Utc>) -> DbResult<usize> {
             continue;
         };
         for p in passes {
-            let event = json!({"uplink_id": uplink, "satellite_id": sat, "station": st.name, "aos_utc": p.aos_utc});
             let key = format!("pass.unsent_package/{uplink}/{}", p.aos_utc);
-            queued += usize::from(
-                db::webhooks::enqueue(
-                    &mut tx,
-                    "pass.unsent_package",
-                    &format!("uplink/{uplink}"),
-                    Some(&key),
-                    &event,
-                )
-                .await?,
-            );
+            let event = json!({"uplink_id": uplink, "satellite_id": sat, "station": st.name, "aos_utc": p.aos_utc});
+            events.push((
+                "pass.unsent_package",
+                format!("uplink/{uplink}"),
+                key,
+                event,
+            ));
         }
+    }
+    if events.is_empty() {
+        return Ok(0);
+    }
+    let mut tx = db::begin_write(pool).await?;
+    let mut queued = 0;
+    for (kind, object, key, event) in &events {
+        queued +=
+            usize::from(db::webhooks::enqueue(&mut tx, kind, object, Some(key), event).await?);
     }
     tx.commit().await?;
     Ok(queued)

@@ -322,3 +322,17 @@ pub async fn attitude_rms_deg(
         .collect();
     (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt()
 }
+
+/// SiriusSat-1 from its preset (with its TLE), created by `token`; its id.
+pub async fn preset(c: &reqwest::Client, s: &Server, token: &str) -> i64 {
+    let r = c
+        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
+        .bearer_auth(token)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    r.json::<serde_json::Value>().await.unwrap()["id"]
+        .as_i64()
+        .unwrap()
+}

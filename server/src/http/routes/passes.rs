@@ -339,17 +339,6 @@ pub async fn get_frames(
     Ok(Json(out))
 }
 
-/// Whether `If-None-Match` names `etag` (or is `*`); weak comparison, as RFC 9110 asks of it.
-fn none_match(headers: &HeaderMap, etag: &str) -> bool {
-    headers
-        .get_all(header::IF_NONE_MATCH)
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(','))
-        .map(|t| t.trim().trim_start_matches("W/"))
-        .any(|t| t == "*" || t == etag)
-}
-
 /// The upload exactly as it was received, as a download (`application/octet-stream`,
 /// `attachment`): never as a type the uploader chose, so that no browser renders it. Its strong
 /// `ETag` is the SHA-256 of the bytes; `If-None-Match` with it gives 304.
@@ -364,8 +353,8 @@ pub async fn get_raw(
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("pass {id}")))?;
     let etag = format!("\"{}\"", r.sha256);
-    if none_match(&request, &etag) {
-        return Ok((StatusCode::NOT_MODIFIED, [(header::ETAG, etag)]).into_response());
+    if crate::http::etag::matches(&request, &etag) {
+        return Ok(crate::http::etag::not_modified(&etag));
     }
     let ext = match r.content_type.as_str() {
         "text/csv" => "csv",

@@ -214,6 +214,17 @@ fn wants_csv(headers: &HeaderMap, q: &SeriesQuery) -> ApiResult<bool> {
         .is_some_and(|a| a.contains("text/csv")))
 }
 
+/// The stored result document of a succeeded run: 404 without the run, 409 (naming `what`)
+/// before it succeeded.
+async fn succeeded_result(s: &AppState, id: i64, what: &str) -> ApiResult<String> {
+    let row = db::runs::by_id(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("run {id}")))?;
+    row.result
+        .filter(|_| row.status == RunStatus::Succeeded)
+        .ok_or_else(|| ApiError::conflict(format!("run {id} is {}: no {what}", row.status)))
+}
+
 /// The time series of a succeeded run (docs/result.md, `series.*`): JSON, or CSV with
 /// `Accept: text/csv` (one row per sample, components in columns, units in the names; RFC 4180
 /// quoting). Strong `ETag`; 304 on `If-None-Match`; 409 before the run succeeded.
@@ -230,13 +241,7 @@ pub async fn get_series(
     if let Some(t) = tag.as_deref().filter(|t| etag::matches(&headers, t)) {
         return Ok(etag::not_modified(t));
     }
-    let row = db::runs::by_id(&s.pool, id)
-        .await?
-        .ok_or_else(|| ApiError::not_found(&format!("run {id}")))?;
-    let result = row
-        .result
-        .filter(|_| row.status == RunStatus::Succeeded)
-        .ok_or_else(|| ApiError::conflict(format!("run {id} is {}: no series", row.status)))?;
+    let result = succeeded_result(&s, id, "series").await?;
     let series = series_of(id, &result)?;
     let res = if csv {
         let parsed: Series = serde_json::from_str(&series).map_err(|e| {
@@ -276,13 +281,7 @@ pub async fn get_result_file(
     if let Some(t) = tag.as_deref().filter(|t| etag::matches(&headers, t)) {
         return Ok(etag::not_modified(t));
     }
-    let row = db::runs::by_id(&s.pool, id)
-        .await?
-        .ok_or_else(|| ApiError::not_found(&format!("run {id}")))?;
-    let result = row
-        .result
-        .filter(|_| row.status == RunStatus::Succeeded)
-        .ok_or_else(|| ApiError::conflict(format!("run {id} is {}: no result", row.status)))?;
+    let result = succeeded_result(&s, id, "result").await?;
     let disposition = format!("attachment; filename=\"run-{id}-result.json\"");
     let res = (
         [
