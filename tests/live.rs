@@ -171,3 +171,52 @@ async fn sids_frames_become_passes_that_close_into_runs() {
     assert_eq!(receptions, 40);
     let _ = sat;
 }
+
+/// Frames that never stop (one every 9 minutes for 25 hours) still make passes of at most the
+/// 24-hour limit: no pass, and so no run, grows without bound.
+#[tokio::test(flavor = "multi_thread")]
+async fn frames_that_never_stop_do_not_make_an_endless_pass() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("endless.db");
+    let oleg = token(&db, "oleg", "operator");
+    let s = Server::in_process(&db, None);
+    let c = client();
+    preset(&c, &s, &oleg).await;
+    let t0 = chrono::DateTime::parse_from_rfc3339("2019-10-24T18:30:00Z")
+        .unwrap()
+        .to_utc();
+    let mut passes = std::collections::BTreeSet::new();
+    for k in 0..(25 * 60 / 9) {
+        let t = t0 + chrono::Duration::minutes(9 * i64::from(k));
+        let frame = magops::beacons::encode_extended_beacon(
+            "RS13S",
+            "ALL",
+            [20000.0, 1000.0, -30000.0],
+            [2.0, -3.0, 4.0],
+            t.timestamp() as i32,
+        );
+        let r = c
+            .post(s.url("/api/v1/sids/telemetry"))
+            .bearer_auth(&oleg)
+            .form(&form("43595", "R2ANF", t, &frame))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 201);
+        passes.insert(
+            r.json::<Value>().await.unwrap()["pass_id"]
+                .as_i64()
+                .unwrap(),
+        );
+    }
+    assert_eq!(passes.len(), 2, "{passes:?}");
+    for p in passes {
+        let pass = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{p}")).await;
+        let (a, b) = (
+            pass["start_utc"].as_str().unwrap(),
+            pass["end_utc"].as_str().unwrap(),
+        );
+        let span = estimator::time::parse_utc(b).unwrap() - estimator::time::parse_utc(a).unwrap();
+        assert!(span <= chrono::Duration::hours(24), "pass {p} spans {span}");
+    }
+}

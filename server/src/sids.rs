@@ -120,8 +120,10 @@ pub struct Taken {
     pub kind: String,
 }
 
-/// Takes one frame in one write transaction.
-pub async fn take(pool: &SqlitePool, user: i64, f: &Frame) -> ApiResult<Taken> {
+/// Takes one frame in one write transaction. A live pass never spans more than `max_span_s`
+/// (the upload limit): frames that keep coming open a new pass then, so that no pass, and no
+/// run, grows without bound.
+pub async fn take(pool: &SqlitePool, user: i64, f: &Frame, max_span_s: f64) -> ApiResult<Taken> {
     let mut tx = db::begin_write(pool).await?;
     let sat: i64 = sqlx::query_scalar("SELECT id FROM satellites WHERE norad_id = ?")
         .bind(f.norad_id)
@@ -132,7 +134,7 @@ pub async fn take(pool: &SqlitePool, user: i64, f: &Frame) -> ApiResult<Taken> {
                 .field("noradID")
         })?;
     let at = format_utc(&f.time);
-    let pass = open_pass(&mut tx, sat, user, &f.time).await?;
+    let pass = open_pass(&mut tx, sat, user, &f.time, max_span_s).await?;
     let existing: Option<(i64, String)> =
         sqlx::query_as("SELECT idx, kind FROM frames WHERE pass_id = ? AND raw = ?")
             .bind(pass)
@@ -187,13 +189,23 @@ pub async fn take(pool: &SqlitePool, user: i64, f: &Frame) -> ApiResult<Taken> {
 
 /// The satellite's pass that `time` belongs to: the open one whose frames reach within
 /// [`PASS_GAP`] of it, or a new one.
-async fn open_pass(tx: &mut Tx<'_>, sat: i64, user: i64, time: &DateTime<Utc>) -> ApiResult<i64> {
+async fn open_pass(
+    tx: &mut Tx<'_>,
+    sat: i64,
+    user: i64,
+    time: &DateTime<Utc>,
+    max_span_s: f64,
+) -> ApiResult<i64> {
     let (at, from) = (format_utc(time), format_utc(&(*time - PASS_GAP)));
     let until = format_utc(&(*time + PASS_GAP));
-    let open: Option<i64> = sqlx::query_scalar("SELECT id FROM passes WHERE satellite_id = ? AND format = 'sids' AND live_until IS NOT NULL AND end_utc >= ? AND start_utc <= ? ORDER BY id DESC LIMIT 1")
+    let span = chrono::Duration::milliseconds((max_span_s * 1e3) as i64);
+    let (earliest, latest) = (format_utc(&(*time - span)), format_utc(&(*time + span)));
+    let open: Option<i64> = sqlx::query_scalar("SELECT id FROM passes WHERE satellite_id = ? AND format = 'sids' AND live_until IS NOT NULL AND end_utc >= ? AND start_utc <= ? AND start_utc >= ? AND end_utc <= ? ORDER BY id DESC LIMIT 1")
         .bind(sat)
         .bind(&from)
         .bind(&until)
+        .bind(&earliest)
+        .bind(&latest)
         .fetch_optional(&mut **tx)
         .await?;
     if let Some(id) = open {

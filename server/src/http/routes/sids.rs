@@ -19,6 +19,6 @@ pub async fn telemetry(
     Form(form): Form<SidsForm>,
 ) -> ApiResult<(StatusCode, Json<Taken>)> {
     let frame = form.validated()?;
-    let taken = crate::sids::take(&s.pool, user.id, &frame).await?;
+    let taken = crate::sids::take(&s.pool, user.id, &frame, s.config.max_pass_span_s).await?;
     Ok((StatusCode::CREATED, Json(taken)))
 }
