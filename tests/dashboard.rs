@@ -238,6 +238,19 @@ async fn browser_walkthrough_in_chromium() {
         .await
         .unwrap();
     wait_for(&b, "#stations input[value='Kaliningrad']", 20).await;
+    // ... and a satellite, whose page then opens.
+    fill("#ns-name", "TESTSAT-3").await;
+    fill("#ns-norad", "99003").await;
+    fill("#ns-call", "TS3").await;
+    b.find(fantoccini::Locator::Css("#new-sat button[type='submit']"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_text(&b, "h2", "TESTSAT-3", 20).await;
+    let listed = get_json(&c, &s, &admin, "/api/v1/satellites").await;
+    assert!(listed.to_string().contains("TESTSAT-3"), "{listed}");
     // ... and pastes a TLE on the satellite's page.
     b.goto(&format!("{base}/#/satellite/1")).await.unwrap();
     fill("#tle-text", "SIRIUSSAT-1\n1 43595U 98067PG  19298.76289908 +.00016989 +00000-0 +18100-3 0  9990\n2 43595 051.6355 057.5809 0003042 242.1498 117.9189 15.64098836067869").await;
@@ -358,6 +371,28 @@ async fn browser_walkthrough_in_chromium() {
             "no {tail} link: {links:?}"
         );
     }
+    // ... and they download with the browser's session: a CCSDS AEM and a CSV of the series.
+    let fetched: Value = b
+        .execute_async(
+            "const done = arguments[arguments.length - 1];
+             const get = (tail) => fetch([...document.querySelectorAll('#exports a')]
+                 .map(a => a.getAttribute('href')).find(h => h.endsWith(tail)))
+                 .then(r => r.text().then(t => [r.status, t.slice(0, 200)]));
+             Promise.all([get('/attitude.aem'), get('/series?format=csv')]).then(done, e => done(String(e)));",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(fetched[0][0], 200, "{fetched}");
+    assert!(
+        fetched[0][1].as_str().unwrap().starts_with("CCSDS_AEM_VERS"),
+        "{fetched}"
+    );
+    assert_eq!(fetched[1][0], 200, "{fetched}");
+    assert!(
+        fetched[1][1].as_str().unwrap().starts_with("time_utc,"),
+        "{fetched}"
+    );
     let shots = std::env::var("MAGOPS_SCREENSHOTS").is_ok();
     if shots {
         std::fs::write(
@@ -425,6 +460,15 @@ async fn browser_walkthrough_in_chromium() {
         )
         .unwrap();
     }
+    // The operator marks it sent: its gains are on board now, on the satellite's page.
+    login(&b, &base, &oleg).await;
+    b.goto(&format!("{base}/{uplink_hash}")).await.unwrap();
+    wait_for(&b, "#sent", 20).await.click().await.unwrap();
+    b.goto(&format!("{base}/{uplink_hash}")).await.unwrap();
+    wait_text(&b, "#state", "sent", 20).await;
+    b.goto(&format!("{base}/#/satellite/1")).await.unwrap();
+    wait_text(&b, "#onboard", "23000.0", 20).await;
+    wait_text(&b, "#onboard", "oleg", 5).await;
     // The audit page, newest first, filtered and paged ("More" follows `next`).
     b.goto(&format!("{base}/#/audit?action=uplink.approve"))
         .await

@@ -252,6 +252,19 @@ async fn a_sent_package_sets_what_is_on_board_and_roles_change() {
     );
     let satellite = get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{sat}")).await;
     assert_eq!(satellite["gains"], json!({"k_omega": 25000.0, "k_a": 12.0}));
+    // The next gain design weighs its proposal against the gains now on board.
+    let design = get_json(
+        &c,
+        &s,
+        &oleg,
+        &format!("/api/v1/satellites/{sat}/gains/proposal?run_id={run}"),
+    )
+    .await;
+    let p = &design["proposal"];
+    assert!(p["k_omega"].as_f64().unwrap() > 0.0, "{design}");
+    assert_eq!(p["onboard"]["k_omega"], 25000.0, "{design}");
+    assert_eq!(p["onboard"]["k_a"], 12.0, "{design}");
+    assert_eq!(p["onboard"]["starts"], p["starts"], "{design}");
     // Roles: an admin changes another's role (not its own), audited.
     let oleg_id = get_json(&c, &s, &oleg, "/api/v1/me").await["id"]
         .as_i64()

@@ -325,7 +325,9 @@ async function review(u) {
   html += row("k_ω", "A·m²·s/T", f.k_omega, now.k_omega, null, 1) + row("k_a", "A·m²/T", f.k_a, now.k_a, null, 2);
   html += row("ΔB", "nT", f.mag_bias_nT, now.mag_bias_nT, up.mag_bias_sigma_nT, 0) + row("Δω", "deg/s", f.gyro_bias_dps, now.gyro_bias_dps, res.gyro_bias_sigma_dps, 3);
   html += `</table>`;
-  if (u.design) html += `<p>Gain design: settles ${u.design.settled}/${u.design.starts} starts, 10° in ${fmt(u.design.settle_time_s / 3600)} h, steady error ${fmt(u.design.steady_error_deg)}°, peak dipole ${fmt(u.design.peak_dipole_am2, 3)} A·m².</p>`;
+  const figures = (d) => `settles ${d.settled}/${d.starts} starts, 10° in ${fmt(d.settle_time_s / 3600)} h, steady error ${fmt(d.steady_error_deg)}°, peak dipole ${fmt(d.peak_dipole_am2, 3)} A·m²`;
+  if (u.design) html += `<p>Gain design: ${figures(u.design)}.</p>`;
+  if (u.design && u.design.onboard) html += `<p id="design-onboard">The gains on board now (k_ω ${fmt(u.design.onboard.k_omega, 1)}, k_a ${fmt(u.design.onboard.k_a, 2)}) over the same starts: ${figures(u.design.onboard)}.</p>`;
   const station = listOf(stations).find((s) => s.callsign && s.callsign === u.source);
   if (station) {
     const p = await api(`/satellites/${u.satellite_id}/predicted-passes?station=${station.id}&hours=24`).catch(() => null);

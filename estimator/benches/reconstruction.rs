@@ -74,6 +74,7 @@ fn benches(c: &mut Criterion) {
         inertia: Inertia::new(batch.inertia_kgm2.unwrap_or(j)).unwrap(),
         residual_dipole_am2: batch.residual_dipole_am2.unwrap_or_else(Vector3::zeros),
         coupling_nt_per_am2: Matrix3::zeros(),
+        mag_scale: Matrix3::zeros(),
         model_rate_density: batch.torque_noise_density,
     };
     g.bench_function("ekf_and_rts_smoother_9_states", |b| {

@@ -115,6 +115,9 @@ pub struct FilterModel {
     pub residual_dipole_am2: Vector3<f64>,
     /// `C` of the torquers' field on the magnetometer, `B_meas += C·m_prev` [nT per A·m²].
     pub coupling_nt_per_am2: Matrix3<f64>,
+    /// The magnetometer's residual scale `D`, `B_meas = (I + D)·A·B_O + …` (the batch's; zero
+    /// where it was not estimated).
+    pub mag_scale: Matrix3<f64>,
     /// Extra rate random-walk density per body axis [rad²/s³], the white-noise equivalent of
     /// the torque uncertainty left by the batch's model (see
     /// [`crate::reconstruction::BatchResult::torque_noise_density`]).
@@ -128,6 +131,7 @@ impl FilterModel {
             inertia,
             residual_dipole_am2: Vector3::zeros(),
             coupling_nt_per_am2: Matrix3::zeros(),
+            mag_scale: Matrix3::zeros(),
             model_rate_density: Vector3::zeros(),
         }
     }
@@ -376,9 +380,11 @@ fn run<const N: usize>(
         if let Some(z) = pass.mag_nt[k] {
             let m_prev = pass.dipole_during_am2(k);
             let b_body = attitude_matrix(&x.q) * pass.samples[k].b_orb_nt;
-            let innovation = z - (b_body + x.bias + model.coupling_nt_per_am2 * m_prev);
+            let scale = Matrix3::identity() + model.mag_scale;
+            let innovation = z - (scale * b_body + x.bias + model.coupling_nt_per_am2 * m_prev);
             let mut h = SMatrix::<f64, 3, N>::zeros();
-            h.fixed_view_mut::<3, 3>(0, 0).copy_from(&skew(&b_body));
+            h.fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&(scale * skew(&b_body)));
             h.fixed_view_mut::<3, 3>(0, 6)
                 .copy_from(&Matrix3::identity());
             // Bias-step test on the normalised innovations, each capped at the gate so that a

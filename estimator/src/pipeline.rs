@@ -245,6 +245,14 @@ pub struct BatchReport {
         skip_serializing_if = "Option::is_none"
     )]
     pub coupling_sigma_nt_per_am2: Option<[[f64; 3]; 3]>,
+    /// The magnetometer's scale and non-orthogonality the batch estimated, the symmetric `D` of
+    /// `B_meas = (I + D)·A·B_O + ΔB + C·m` (dimensionless), with the 1σ of D11, D22, D33, D12,
+    /// D13, D23; where the torquers' field reaches the magnetometer (then the scalar
+    /// calibration's `D` is reported but not applied).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mag_scale: Option<[[f64; 3]; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mag_scale_sigma: Option<[f64; 6]>,
     /// The rate random-walk density the filters add for this model's torque uncertainty
     /// [rad²/s³ per body axis].
     pub model_rate_density: [f64; 3],
@@ -646,6 +654,10 @@ fn chain(
         let chi2 = cov.cholesky().map(|c| d.dot(&c.solve(&d)))?;
         (chi2 > SCALE_SIGNIFICANCE_CHI2).then_some(f.scale)
     });
+    // Where the torquers' field reaches the magnetometer the scalar fit trades D against C
+    // (both change |B| along the commanded dipole) and its D can be wrong by several of its own
+    // σ; the batch then estimates D from the vector residual instead (`Extras::mag_scale`).
+    let scale = scale.filter(|_| !coupling_wanted);
     let pass = match &scale {
         Some(d) => pass.with_scale_correction(d)?,
         None => pass,
@@ -656,6 +668,9 @@ fn chain(
         inertia: options.estimate_inertia,
         inertia_scale: options.estimate_inertia && pass.has_dipole(),
         coupling: coupling_wanted,
+        // With the torquers' field on the magnetometer the scalar calibration trades `D`
+        // against `C`; the batch's vector residual sees `D·B` apart from `C·m`.
+        mag_scale: coupling_wanted && options.full_calibration,
         bias_steps: 0,
     };
     let batch = match from {
@@ -718,6 +733,7 @@ fn chain(
         inertia: Inertia::new(batch.inertia_kgm2.unwrap_or(inertia_nominal))?,
         residual_dipole_am2: batch.residual_dipole_am2.unwrap_or_else(Vector3::zeros),
         coupling_nt_per_am2: batch.coupling_nt_per_am2.unwrap_or(batch.coupling_fixed),
+        mag_scale: batch.mag_scale.unwrap_or_else(Matrix3::zeros),
         model_rate_density: batch.torque_noise_density,
     };
     // Readings the batch set aside stay out of the filters too (ground processing).
@@ -859,6 +875,10 @@ fn report(
         .parameter_names
         .iter()
         .position(|n| n == "coupling_xx_nT_per_Am2");
+    let mag_scale_idx = batch
+        .parameter_names
+        .iter()
+        .position(|n| n == crate::reconstruction::MAG_SCALE_NAMES[0]);
     // Outliers: the batch judges every reading again against its final model (including the
     // samples the scalar calibration set aside), so what stays out is the batch's set plus
     // what the filters' gate rejected besides.
@@ -1023,6 +1043,8 @@ fn report(
             coupling_nt_per_am2: batch.coupling_nt_per_am2.map(|c| m3(&(m * c))),
             coupling_sigma_nt_per_am2: coupling_idx
                 .map(|i| std::array::from_fn(|r| std::array::from_fn(|c| sd(i + 3 * r + c)))),
+            mag_scale: batch.mag_scale.map(|d| m3(&d)),
+            mag_scale_sigma: mag_scale_idx.map(|i| std::array::from_fn(|j| sd(i + j))),
             model_rate_density: a3(&batch.torque_noise_density),
             final_mag_bias_nt: a3(&batch_final),
             final_mag_bias_sigma_nt: a3(&batch_final_sigma),
@@ -1084,7 +1106,9 @@ fn report(
                 .enumerate()
                 .map(|(k, (s, e))| {
                     scaled(
-                        &(attitude_matrix(&s.q) * e.b_orb_nt
+                        &((Matrix3::identity() + batch.mag_scale.unwrap_or_else(Matrix3::zeros))
+                            * attitude_matrix(&s.q)
+                            * e.b_orb_nt
                             + batch.bias_at_nt(k)
                             + batch.coupling_nt_per_am2.unwrap_or(batch.coupling_fixed)
                                 * pass.dipole_during_am2(k)),

@@ -93,6 +93,12 @@ pub fn accuracy(a: &AccuracyArgs) -> Result<()> {
     if a.check && !trust_met {
         anyhow::bail!("a trust target was not met (see the table above)");
     }
+    // Every figure holds in every pass: a pass the chain could not finish is a miss too.
+    let failed = montecarlo::failures(&runs).len()
+        + runs.trust.iter().filter(|t| t.error.is_some()).count();
+    if a.check && failed > 0 {
+        anyhow::bail!("{failed} runs failed (listed above)");
+    }
     Ok(())
 }
 

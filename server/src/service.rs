@@ -77,8 +77,21 @@ pub async fn store_station(tx: &mut Tx<'_>, user: i64, input: &StationIn) -> Api
     Ok(id)
 }
 
-/// Runs the gain design for a satellite and run (CPU work, off the runtime).
-pub async fn design(pool: &SqlitePool, sat_id: i64, run_id: i64) -> ApiResult<GainFigures> {
+/// The gain design from a run: the proposal and, where the satellite has gains on board (the
+/// last package sent, or the ones entered with it), the same closed-loop figures for those, so
+/// that a reviewer sees what changing them buys.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Design {
+    #[serde(flatten)]
+    pub proposal: GainFigures,
+    /// The figures of the gains on board now, over the same starts and orbit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub onboard: Option<GainFigures>,
+}
+
+/// Runs the gain design for a satellite from a run's residual bias σ (seconds of CPU, off the
+/// async runtime).
+pub async fn design(pool: &SqlitePool, sat_id: i64, run_id: i64) -> ApiResult<Design> {
     let r = db::runs::design_inputs(pool, run_id, sat_id)
         .await?
         .ok_or_else(|| {
@@ -98,6 +111,11 @@ pub async fn design(pool: &SqlitePool, sat_id: i64, run_id: i64) -> ApiResult<Ga
         .map_err(ApiError::internal)?;
     let sat: estimator::pipeline::Satellite =
         serde_json::from_str(&r.params).map_err(ApiError::internal)?;
+    // The gains on board: `gains` of the satellite, which sending a package updates.
+    let onboard = serde_json::from_str::<Value>(&r.params)
+        .ok()
+        .and_then(|p| Some((p["gains"]["k_omega"].as_f64()?, p["gains"]["k_a"].as_f64()?)))
+        .filter(|(kw, ka)| kw.is_finite() && ka.is_finite() && *kw > 0.0 && *ka > 0.0);
     let mut spec = gains::spec(&sat);
     let largest = |v: [f64; 3]| v.iter().copied().fold(0.0, f64::max);
     spec.residual_bias_sigma_nt = largest(report.uplink.mag_bias_sigma_nt);
@@ -105,10 +123,22 @@ pub async fn design(pool: &SqlitePool, sat_id: i64, run_id: i64) -> ApiResult<Ga
     if let Some(sig) = report.gyro_bias_sigma_dps {
         spec.residual_gyro_bias_sigma_dps = largest(sig);
     }
-    tokio::task::spawn_blocking(move || gains::design(tle, start, &spec).map(|(best, _)| best))
-        .await
-        .map_err(ApiError::internal)?
-        .map_err(ApiError::from)
+    tokio::task::spawn_blocking(move || -> estimator::Result<Design> {
+        let (proposal, _) = gains::design(tle.clone(), start, &spec)?;
+        let onboard = match onboard {
+            Some((k_omega, k_a)) => {
+                let mut one = spec.clone();
+                one.k_omega_grid = vec![k_omega];
+                one.k_a_grid = vec![k_a];
+                Some(gains::design(tle, start, &one)?.0)
+            }
+            None => None,
+        };
+        Ok(Design { proposal, onboard })
+    })
+    .await
+    .map_err(ApiError::internal)?
+    .map_err(ApiError::from)
 }
 
 /// A draft request.
@@ -193,7 +223,7 @@ async fn gains_for(
         (None, None) => {
             let d = design(pool, sat_id, input.run_id).await?;
             let figures = serde_json::to_string(&d).map_err(ApiError::internal)?;
-            Ok((d.k_omega, d.k_a, Some(figures)))
+            Ok((d.proposal.k_omega, d.proposal.k_a, Some(figures)))
         }
         _ => Err(
             ApiError::unprocessable("give both k_omega and k_a, or neither for the proposal")

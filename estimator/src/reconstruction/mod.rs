@@ -23,7 +23,7 @@ mod problem;
 mod search;
 
 pub use crate::attitude::{quat_exp, quat_log, rotation_between};
-pub use model::{Extras, InertiaModel, Pass, N_DYN};
+pub use model::{Extras, InertiaModel, Pass, MAG_SCALE_NAMES, N_DYN};
 pub use problem::{
     COUPLING_PRIOR_NT_PER_AM2, DIPOLE_PRIOR_AM2, HUBER_K, INERTIA_PRIOR, OUTLIER_SIGMA,
 };
@@ -107,6 +107,9 @@ pub struct BatchResult {
     pub extras: Extras,
     /// `C` of the torquers' field on the magnetometer [nT per A·m²], where estimated.
     pub coupling_nt_per_am2: Option<Matrix3<f64>>,
+    /// The magnetometer's residual scale `D` (symmetric) of `B_meas = (I + D)·A·B_O + …` on
+    /// top of the calibration's correction, where estimated.
+    pub mag_scale: Option<Matrix3<f64>>,
     /// Readings excluded as outliers: (sample, axis).
     pub outliers: Vec<(usize, usize)>,
     /// White-noise equivalent of the torque uncertainty this model leaves, per body axis, as a
@@ -125,7 +128,7 @@ pub struct BatchResult {
 }
 
 /// Batch reconstruction with global search: the maximum a posteriori `ξ` of
-/// `Σ_k ρ(B_meas,k − (A(q_k)·B_O,k + ΔB + C·m_k + Σ δ_j))` plus the extras' priors, `ρ` the
+/// `Σ_k ρ(B_meas,k − ((I + D)·A(q_k)·B_O,k + ΔB + C·m_k + Σ δ_j))` plus the extras' priors, `ρ` the
 /// Huber loss, with the motion from Euler's equations (`CONVENTIONS.md`, Dynamics) and no
 /// initial guess; then the outlier screen and the plain least-squares fit on the inliers
 /// (the seed's `Φ(ξ)` in vector form; Markley & Crassidis §7.2 for the variational
@@ -325,6 +328,7 @@ fn finish(
         omega_sensitivity_mean: mean_sens,
         extras,
         coupling_nt_per_am2: extras.coupling.then_some(p.coupling),
+        mag_scale: extras.mag_scale.then_some(p.mag_scale),
         outliers,
         torque_noise_density,
         final_mag_bias_nt: p.bias_nt + p.bias_steps_nt.iter().sum::<Vector3<f64>>(),

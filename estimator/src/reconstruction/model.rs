@@ -387,6 +387,9 @@ pub(super) fn resize_extras(x: &DVector<f64>, from: Extras, to: Extras) -> DVect
         .coupling
         .then(|| x.rows(from.coupling_at(), 9).clone_owned());
     let scale = from.has_scale().then(|| x[from.scale_at()]);
+    let mag_scale = from
+        .mag_scale
+        .then(|| x.rows(from.mag_scale_at(), 6).clone_owned());
     let mut v: Vec<f64> = x.rows(0, 9).iter().copied().collect();
     if to.residual_dipole {
         v.extend(dipole.map_or(vec![0.0; 3], |d| d.iter().copied().collect()));
@@ -399,6 +402,9 @@ pub(super) fn resize_extras(x: &DVector<f64>, from: Extras, to: Extras) -> DVect
     }
     if to.coupling {
         v.extend(coupling.map_or(vec![0.0; 9], |d| d.iter().copied().collect()));
+    }
+    if to.mag_scale {
+        v.extend(mag_scale.map_or(vec![0.0; 6], |d| d.iter().copied().collect()));
     }
     for j in 0..to.bias_steps {
         if j < from.bias_steps {
@@ -420,6 +426,12 @@ pub struct Extras {
     /// The torquers' field on the magnetometer, `C` (9 parameters), where the telemetry
     /// reports the dipole.
     pub coupling: bool,
+    /// The magnetometer's scale and non-orthogonality left after the calibration's correction,
+    /// the symmetric `D` of `B_meas = (I + D)·A·B_O + …` (6 parameters: D11, D22, D33, D12,
+    /// D13, D23; the antisymmetric part is an attitude). Where the torquers' field reaches the
+    /// magnetometer the scalar calibration cannot tell `D` from `C` (both change |B| along the
+    /// commanded dipole), while the vector residual of the batch sees `D·B` directly.
+    pub mag_scale: bool,
     /// Steps in the magnetometer bias (3 parameters each) at the samples of `Batch::step_at`.
     pub bias_steps: usize,
 }
@@ -430,10 +442,15 @@ impl Extras {
             + 5 * usize::from(self.inertia)
             + usize::from(self.inertia && self.inertia_scale)
             + 9 * usize::from(self.coupling)
+            + 6 * usize::from(self.mag_scale)
             + 3 * self.bias_steps
     }
 
     pub(super) fn steps_at(&self) -> usize {
+        self.mag_scale_at() + 6 * usize::from(self.mag_scale)
+    }
+
+    pub(super) fn mag_scale_at(&self) -> usize {
         self.coupling_at() + 9 * usize::from(self.coupling)
     }
 
@@ -502,5 +519,32 @@ fn names_without_steps(extras: Extras) -> Vec<String> {
             }
         }
     }
+    if extras.mag_scale {
+        v.extend(MAG_SCALE_NAMES.map(String::from));
+    }
     v
+}
+
+/// The names of the `D` parameters, in their order.
+pub const MAG_SCALE_NAMES: [&str; 6] = [
+    "mag_scale_D11",
+    "mag_scale_D22",
+    "mag_scale_D33",
+    "mag_scale_D12",
+    "mag_scale_D13",
+    "mag_scale_D23",
+];
+
+/// The symmetric `D` of the parameters `[D11, D22, D33, D12, D13, D23]`.
+pub fn mag_scale_matrix(d: &[f64]) -> Matrix3<f64> {
+    Matrix3::new(d[0], d[3], d[4], d[3], d[1], d[5], d[4], d[5], d[2])
+}
+
+/// `∂(D·b)/∂[D11, D22, D33, D12, D13, D23]` for a field `b`, a 3×6 block.
+pub fn mag_scale_jacobian(b: &Vector3<f64>) -> nalgebra::SMatrix<f64, 3, 6> {
+    nalgebra::SMatrix::<f64, 3, 6>::from_row_slice(&[
+        b.x, 0.0, 0.0, b.y, b.z, 0.0, //
+        0.0, b.y, 0.0, b.x, 0.0, b.z, //
+        0.0, 0.0, b.z, 0.0, b.x, b.y,
+    ])
 }

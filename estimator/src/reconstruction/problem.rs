@@ -1,7 +1,9 @@
 //! The batch least-squares problem: the parameter vector and its decoding, the predicted
 //! readings, the Jacobian from the variational equations, the Huber loss and the priors of the
 //! extras, and the rate noise the fitted model leaves for the filter.
-use super::model::{propagate, Extras, InertiaModel, Model, Pass, Sens, N_DYN};
+use super::model::{
+    mag_scale_jacobian, mag_scale_matrix, propagate, Extras, InertiaModel, Model, Pass, Sens, N_DYN,
+};
 use crate::attitude::{
     attitude_matrix, quat_exp, quat_log, quat_mul, skew, AttitudeState, Inertia, Quat,
 };
@@ -36,6 +38,9 @@ pub const INERTIA_PRIOR: f64 = 0.2;
 /// A priori 1σ of each element of the torquer coupling `C` [nT per A·m²]: weak (an air-core
 /// coil a few cm from the magnetometer gives 10⁴–10⁵).
 pub const COUPLING_PRIOR_NT_PER_AM2: f64 = 3e5;
+/// A priori 1σ of each element of the magnetometer's residual scale `D` (dimensionless): a few
+/// per cent, what a ground calibration leaves or a wrong scalar correction puts in.
+pub const MAG_SCALE_PRIOR: f64 = 0.03;
 /// Huber threshold of the robust loss, and the residual beyond which a reading is an outlier
 /// and excluded from the final fit [σ].
 pub const HUBER_K: f64 = 3.0;
@@ -56,6 +61,8 @@ pub(super) struct Params {
     pub(super) dipole_am2: Vector3<f64>,
     pub(super) inertia_p: [f64; 6],
     pub(super) coupling: Matrix3<f64>,
+    /// The symmetric residual scale `D` (zero when not estimated).
+    pub(super) mag_scale: Matrix3<f64>,
     pub(super) bias_steps_nt: Vec<Vector3<f64>>,
 }
 
@@ -85,12 +92,19 @@ impl Batch<'_> {
             let c = self.extras.coupling_at();
             coupling = Matrix3::from_fn(|r, j| x[c + 3 * r + j]);
         }
+        let mag_scale = if self.extras.mag_scale {
+            let d = self.extras.mag_scale_at();
+            mag_scale_matrix(&x.as_slice()[d..d + 6])
+        } else {
+            Matrix3::zeros()
+        };
         let st = self.extras.steps_at();
         let bias_steps_nt = (0..self.extras.bias_steps)
             .map(|j| Vector3::new(x[st + 3 * j], x[st + 3 * j + 1], x[st + 3 * j + 2]))
             .collect();
         Params {
             coupling,
+            mag_scale,
             bias_steps_nt,
             q0: quat_mul(&quat_exp(&Vector3::new(x[0], x[1], x[2])), &self.q_ref),
             omega0_rad_s: Vector3::new(x[3], x[4], x[5]),
@@ -128,10 +142,11 @@ impl Batch<'_> {
         b_body_nt: &Vector3<f64>,
         s: &Sens,
         m_prev: &Vector3<f64>,
+        mag_scale: &Matrix3<f64>,
     ) -> DMatrix<f64> {
         let n = self.n_params();
         let mut h = DMatrix::zeros(3, n);
-        let bx = skew(b_body_nt);
+        let bx = (Matrix3::identity() + mag_scale) * skew(b_body_nt);
         let st = bx * s.fixed_rows::<3>(0);
         for c in 0..N_DYN {
             if let Some(p) = self.param_of_dyn(c) {
@@ -148,6 +163,15 @@ impl Batch<'_> {
             for r in 0..3 {
                 for j in 0..3 {
                     h[(r, c + 3 * r + j)] = m_prev[j];
+                }
+            }
+        }
+        if self.extras.mag_scale {
+            let d = self.extras.mag_scale_at();
+            let g = mag_scale_jacobian(b_body_nt);
+            for r in 0..3 {
+                for j in 0..6 {
+                    h[(r, d + j)] = g[(r, j)];
                 }
             }
         }
@@ -173,7 +197,9 @@ impl Batch<'_> {
 
     /// The model of sample k's reading.
     fn predicted(&self, p: &Params, state: &AttitudeState, k: usize) -> Vector3<f64> {
-        attitude_matrix(&state.q) * self.pass.samples[k].b_orb_nt
+        (Matrix3::identity() + p.mag_scale)
+            * attitude_matrix(&state.q)
+            * self.pass.samples[k].b_orb_nt
             + p.bias_nt
             + if self.extras.coupling {
                 p.coupling
@@ -201,8 +227,10 @@ impl Batch<'_> {
             DIPOLE_PRIOR_AM2
         } else if i < self.extras.coupling_at() {
             INERTIA_PRIOR
-        } else {
+        } else if i < self.extras.mag_scale_at() {
             COUPLING_PRIOR_NT_PER_AM2
+        } else {
+            MAG_SCALE_PRIOR
         };
         (self.noise_nt / prior).powi(2)
     }
@@ -302,7 +330,13 @@ impl Batch<'_> {
             };
             let b_body = attitude_matrix(&states[k].q) * self.pass.samples[k].b_orb_nt;
             let r = meas - self.predicted(p, &states[k], k);
-            let h = self.jacobian_row(k, &b_body, &sens[k], &self.pass.dipole_during_am2(k));
+            let h = self.jacobian_row(
+                k,
+                &b_body,
+                &sens[k],
+                &self.pass.dipole_during_am2(k),
+                &p.mag_scale,
+            );
             // r = meas − h(ξ): ∂r/∂ξ = −H; each axis weighted by its Huber weight (zero where
             // masked), accumulated in place as JᵀWJ and JᵀWr.
             let mut hw = h.clone();

@@ -317,7 +317,7 @@ pub struct ProposalQuery {
 
 /// The gain design's proposal for a satellite from a run's bias uncertainty: closed-loop
 /// simulations over a grid of `k_ω`, `k_a` (operator; a few seconds).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/gains/proposal", params(("id" = i64, Path), ProposalQuery), responses((status = 200, description = "proposal (GainFigures) and design_seconds", body = serde_json::Value)))]
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/gains/proposal", params(("id" = i64, Path), ProposalQuery), responses((status = 200, description = "`proposal`: the design's gains and figures (GainFigures) with `onboard`, the same figures for the gains on board now where known; `design_seconds`", body = serde_json::Value)))]
 pub async fn proposal(
     State(s): State<AppState>,
     _user: Require<Operator>,
