@@ -147,7 +147,7 @@ async fn sids_frames_become_passes_that_close_into_runs() {
     );
     // Closing: the first pass (quiet for more than 10 minutes) gets its 30 samples and a run;
     // the second is still open.
-    let pool = magops::db::open(db.to_str().unwrap()).await.unwrap();
+    let pool = crate::common::pool(&db).await;
     let closed = magops::sids::close_due(&pool, later + chrono::Duration::minutes(1), 32)
         .await
         .unwrap();
@@ -163,7 +163,7 @@ async fn sids_frames_become_passes_that_close_into_runs() {
         .unwrap();
     assert_eq!(runs.len(), 1, "a run for the closed pass");
     let receptions: i64 =
-        sqlx::query_scalar("SELECT count(*) FROM sids_receptions WHERE pass_id = ?")
+        sqlx::query_scalar("SELECT count(*) FROM sids_receptions WHERE pass_id = $1")
             .bind(pass)
             .fetch_one(&pool)
             .await

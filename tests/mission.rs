@@ -290,7 +290,7 @@ async fn a_sent_package_sets_what_is_on_board_and_roles_change() {
 async fn the_demo_satellite_has_a_tle_of_today_and_passes_ahead() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("demo.db");
-    let pool = magops::db::open(db.to_str().unwrap()).await.unwrap();
+    let pool = crate::common::pool(&db).await;
     let admin = magops::demo::seed(&pool, 90)
         .await
         .unwrap()

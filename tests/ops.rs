@@ -179,7 +179,7 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
         wait_run(&c, &mut s, &oleg, run, 60).await["status"],
         "failed"
     );
-    let pool = magops::db::open(db.to_str().unwrap()).await.unwrap();
+    let pool = crate::common::pool(&db).await;
     let http = reqwest::Client::new();
     let now = chrono::Utc::now();
     assert_eq!(

@@ -53,10 +53,8 @@ async fn session(c: &reqwest::Client, s: &Server, token: &str) -> String {
     set.split(';').next().unwrap().to_string()
 }
 
-async fn pool(s: &Server) -> sqlx::SqlitePool {
-    sqlx::SqlitePool::connect(&format!("sqlite://{}", s.db.display()))
-        .await
-        .unwrap()
+async fn pool(s: &Server) -> magops::db::Pool {
+    crate::common::pool(&s.db).await
 }
 
 /// Row counts of every table a request could write.
@@ -286,7 +284,7 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
         .await
         .unwrap();
     let refused =
-        sqlx::query("UPDATE uplinks SET state = 'approved', approved_by = ? WHERE id = ?")
+        sqlx::query("UPDATE uplinks SET state = 'approved', approved_by = $1 WHERE id = $2")
             .bind(sock_id)
             .bind(id)
             .execute(&p)
@@ -305,7 +303,7 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
             "token",
             "create",
             "--db",
-            x.s.db.to_str().unwrap(),
+            &crate::common::db_arg(&x.s.db),
             "--name",
             "anna",
             "--role",
@@ -381,7 +379,7 @@ async fn tokens_expire_and_are_revoked_users_are_disabled_and_sessions_end_with_
     );
     // An expired token gives 401 (its expiry moved into the past, as time would).
     let p = pool(&x.s).await;
-    sqlx::query("UPDATE tokens SET expires_at = '2020-01-01T00:00:00Z' WHERE user_id = ?")
+    sqlx::query("UPDATE tokens SET expires_at = '2020-01-01T00:00:00Z' WHERE user_id = $1")
         .bind(anna_id)
         .execute(&p)
         .await
@@ -682,7 +680,7 @@ async fn passes_no_run_can_bound_are_refused_and_run_options_are_bounded() {
 #[tokio::test(flavor = "multi_thread")]
 async fn runs_are_cancelled_and_a_run_that_kills_the_process_is_given_up() {
     let dir = tempfile::tempdir().unwrap();
-    let mut x = setup(dir.path()).await;
+    let x = setup(dir.path()).await;
     let c = client();
     let (_, sim) = simulated(120.0);
     let up: Value = upload_csv(&c, &x, sim.telemetry.to_csv())
@@ -702,31 +700,33 @@ async fn runs_are_cancelled_and_a_run_that_kills_the_process_is_given_up() {
     assert_eq!(r["error"], "cancelled by oleg");
     assert_eq!(cancel(x.oleg.clone(), run).await, 409, "a finished run");
     assert_eq!(cancel(x.oleg.clone(), 9999).await, 404);
-    // A run the process died in three times (attempts 3, left running) is failed at the next
-    // start, with the reason; one that died once is queued again.
+    // A run whose instance died in it three times (attempts 3, its lease expired) is failed
+    // when a worker next looks at the queue, with the reason; one that died once is queued
+    // again; one whose lease still runs (its instance is alive, elsewhere) is left alone.
     let p = pool(&x.s).await;
-    let pass = up["id"].as_i64().unwrap();
-    let mk = |attempts: i64| {
+    let mk = |attempts: i64, lease_until: &'static str| {
         let p = p.clone();
         async move {
-            sqlx::query_scalar::<_, i64>("INSERT INTO runs (pass_id, tle_id, status, params, estimator_version, attempts, created_at) SELECT pass_id, tle_id, 'running', params, estimator_version, ?, created_at FROM runs WHERE id = ? RETURNING id")
+            sqlx::query_scalar::<_, i64>("INSERT INTO runs (pass_id, tle_id, status, params, estimator_version, attempts, created_at, lease_owner, lease_until) SELECT pass_id, tle_id, 'running', params, estimator_version, $1, created_at, 'elsewhere', $3 FROM runs WHERE id = $2 RETURNING id")
                 .bind(attempts)
                 .bind(run)
+                .bind(lease_until)
                 .fetch_one(&p)
                 .await
                 .unwrap()
         }
     };
-    let (doomed, unlucky) = (mk(3).await, mk(1).await);
-    let _ = pass;
-    x.s.kill();
-    let db = x.s.db.clone();
-    x.s = Server::in_process(&db, None);
+    let past = "2020-01-01T00:00:00.000Z";
+    let (doomed, unlucky) = (mk(3, past).await, mk(1, past).await);
+    let alive = mk(1, "2999-01-01T00:00:00.000Z").await;
+    assert_eq!(magops::jobs::expire_leases(&p).await.unwrap(), (1, 1));
     let r = get_json(&c, &x.s, &x.oleg, &format!("/api/v1/runs/{doomed}")).await;
     assert_eq!(r["status"], "failed");
     assert!(r["error"].as_str().unwrap().contains("3 times"), "{r}");
     let r = get_json(&c, &x.s, &x.oleg, &format!("/api/v1/runs/{unlucky}")).await;
     assert_eq!(r["status"], "queued");
+    let r = get_json(&c, &x.s, &x.oleg, &format!("/api/v1/runs/{alive}")).await;
+    assert_eq!(r["status"], "running", "a live lease is not taken");
 }
 
 /// SIGTERM while a long run is in hand: the process exits within 10 s, and the run is back in
@@ -783,11 +783,9 @@ async fn sigterm_with_a_long_run_in_hand_stops_within_ten_seconds() {
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
     assert!(status.success(), "{status:?}");
-    let p = sqlx::SqlitePool::connect(&format!("sqlite://{}?mode=ro", db.display()))
-        .await
-        .unwrap();
+    let p = crate::common::pool(&db).await;
     let (st, attempts): (String, i64) =
-        sqlx::query_as("SELECT status, attempts FROM runs WHERE id = ?")
+        sqlx::query_as("SELECT status, attempts FROM runs WHERE id = $1")
             .bind(long)
             .fetch_one(&p)
             .await
@@ -810,33 +808,36 @@ async fn the_database_refuses_to_change_an_approved_package_or_the_audit() {
     assert_eq!(approve, 200);
     let p = pool(&x.s).await;
     for (what, sql) in [
-        ("bytes", "UPDATE uplinks SET package = x'00' WHERE id = ?1"),
+        (
+            "bytes",
+            "UPDATE uplinks SET fields = fields || ' ' WHERE id = $1",
+        ),
         (
             "callsign",
-            "UPDATE uplinks SET station_call = 'EVIL' WHERE id = ?1",
+            "UPDATE uplinks SET station_call = 'EVIL' WHERE id = $1",
         ),
         (
             "satellite callsign",
-            "UPDATE uplinks SET satellite_call = 'EVIL' WHERE id = ?1",
+            "UPDATE uplinks SET satellite_call = 'EVIL' WHERE id = $1",
         ),
         (
             "author",
-            "UPDATE uplinks SET created_by = approved_by WHERE id = ?1",
+            "UPDATE uplinks SET created_by = approved_by WHERE id = $1",
         ),
         (
             "approver",
-            "UPDATE uplinks SET approved_by = created_by WHERE id = ?1",
+            "UPDATE uplinks SET approved_by = created_by WHERE id = $1",
         ),
-        ("fields", "UPDATE uplinks SET fields = '{}' WHERE id = ?1"),
+        ("fields", "UPDATE uplinks SET fields = '{}' WHERE id = $1"),
         (
             "back to draft",
-            "UPDATE uplinks SET state = 'draft' WHERE id = ?1",
+            "UPDATE uplinks SET state = 'draft' WHERE id = $1",
         ),
-        ("delete", "DELETE FROM uplinks WHERE id = ?1"),
-        ("audit delete", "DELETE FROM audit WHERE id > 0 AND ?1 > 0"),
+        ("delete", "DELETE FROM uplinks WHERE id = $1"),
+        ("audit delete", "DELETE FROM audit WHERE id > 0 AND $1 > 0"),
         (
             "audit update",
-            "UPDATE audit SET detail = 'nothing happened' WHERE ?1 > 0",
+            "UPDATE audit SET detail = 'nothing happened' WHERE $1 > 0",
         ),
     ] {
         let r = sqlx::query(sql).bind(id).execute(&p).await;
@@ -849,7 +850,7 @@ async fn the_database_refuses_to_change_an_approved_package_or_the_audit() {
         .status_code()
         .await;
     assert_eq!(sent, 200);
-    let r = sqlx::query("UPDATE uplinks SET state = 'cancelled' WHERE id = ?")
+    let r = sqlx::query("UPDATE uplinks SET state = 'cancelled' WHERE id = $1")
         .bind(id)
         .execute(&p)
         .await;
@@ -1017,8 +1018,7 @@ async fn a_run_past_its_time_limit_is_stopped() {
     let p = pool(&x.s).await;
     let mut limits = magops::jobs::worker::Limits {
         run_timeout: Duration::from_millis(50),
-        shutdown: None,
-        metrics: None,
+        ..magops::jobs::worker::Limits::standalone()
     };
     let started = Instant::now();
     assert!(magops::jobs::worker::run_next_within(&p, &mut limits)

@@ -495,9 +495,7 @@ async fn a_run_killed_mid_way_completes_after_restart() {
 }
 
 async fn counts(db: &std::path::Path) -> Vec<i64> {
-    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}?mode=ro", db.display()))
-        .await
-        .unwrap();
+    let pool = crate::common::pool(db).await;
     let mut out = Vec::new();
     for t in [
         "passes",
@@ -956,10 +954,8 @@ async fn sigterm_shuts_down_gracefully() {
     assert!(status.success(), "{status:?}");
     // The run is either done or back in the queue: never lost, never stuck as running.
     let db = s.db.clone();
-    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}?mode=ro", db.display()))
-        .await
-        .unwrap();
-    let st: String = sqlx::query_scalar("SELECT status FROM runs WHERE id = ?")
+    let pool = crate::common::pool(&db).await;
+    let st: String = sqlx::query_scalar("SELECT status FROM runs WHERE id = $1")
         .bind(run)
         .fetch_one(&pool)
         .await

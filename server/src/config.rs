@@ -51,6 +51,8 @@ pub struct Config {
     /// Where the demo seed writes the first admin token (mode 0600); `None`: next to the
     /// database, as `DB.admin-token`.
     pub admin_token_file: Option<String>,
+    /// How long a claimed run is held without renewal (the worker renews it every third).
+    pub run_lease: Duration,
 }
 
 impl Default for Config {
@@ -67,16 +69,21 @@ impl Default for Config {
             max_queued_runs: DEFAULT_MAX_QUEUED_RUNS,
             webhooks: true,
             admin_token_file: None,
+            run_lease: crate::jobs::worker::DEFAULT_LEASE,
         }
     }
 }
 
 impl Config {
-    /// The file the demo seed writes the first admin token to.
+    /// The file the demo seed writes the first admin token to: next to a SQLite file, or
+    /// `magops.admin-token` in the working folder for PostgreSQL.
     pub fn admin_token_path(&self) -> String {
-        self.admin_token_file
-            .clone()
-            .unwrap_or_else(|| format!("{}.admin-token", self.db_path))
+        self.admin_token_file.clone().unwrap_or_else(|| {
+            match crate::db::sqlite_path(&self.db_path) {
+                Some(path) => format!("{path}.admin-token"),
+                None => "magops.admin-token".into(),
+            }
+        })
     }
 }
 
@@ -86,7 +93,8 @@ pub struct ServeArgs {
     /// Address to listen on.
     #[arg(long, env = "MAGOPS_ADDR", default_value = DEFAULT_ADDR)]
     pub addr: String,
-    /// SQLite database file (created if missing).
+    /// The database: a SQLite file (created if missing; or `sqlite://FILE`), or a
+    /// `postgres://USER:PASSWORD@HOST/DB` URL for several instances sharing one database.
     #[arg(long, env = "MAGOPS_DB", default_value = DEFAULT_DB)]
     pub db: String,
     /// Reconstruction workers; 0 serves the API only and leaves the queue to another instance.
@@ -116,6 +124,9 @@ pub struct ServeArgs {
     /// Where the demo seed writes the first admin token (default: DB.admin-token, mode 0600).
     #[arg(long, env = "MAGOPS_ADMIN_TOKEN_FILE")]
     pub admin_token_file: Option<String>,
+    /// Lease of a claimed run [s]: a run whose instance died is taken by another after it.
+    #[arg(long, env = "MAGOPS_RUN_LEASE_S", default_value_t = 30.0)]
+    pub run_lease_s: f64,
 }
 
 impl ServeArgs {
@@ -133,6 +144,7 @@ impl ServeArgs {
             max_queued_runs: self.max_queued_runs.max(1),
             webhooks: true,
             admin_token_file: self.admin_token_file.clone(),
+            run_lease: Duration::from_secs_f64(self.run_lease_s.clamp(0.3, 86_400.0)),
         }
     }
 }

@@ -1,12 +1,12 @@
 //! The embedded default: on an empty database, SiriusSat-1 (preset), a ground station, one
 //! simulated pass with its run queued, and an admin user whose token goes to a file only its owner can read.
+use crate::db::Pool;
 use crate::db::{self, Role};
 use crate::domain::satellites::preset;
 use crate::domain::stations::StationIn;
 use crate::{ingest, jobs, service};
 use estimator::pipeline::Options;
 use estimator::sim::{simulate, Scenario};
-use sqlx::SqlitePool;
 
 const SCENARIO: &str = include_str!("../../examples/tumble.json");
 
@@ -44,7 +44,7 @@ pub fn with_epoch(line1: &str, epoch: chrono::DateTime<chrono::Utc>) -> String {
 
 /// Seeds the demo when the database has no satellite; returns the admin token (valid
 /// `token_days`) then.
-pub async fn seed(pool: &SqlitePool, token_days: u32) -> anyhow::Result<Option<String>> {
+pub async fn seed(pool: &Pool, token_days: u32) -> anyhow::Result<Option<String>> {
     if db::satellites::count(pool).await? > 0 {
         return Ok(None);
     }

@@ -363,7 +363,7 @@ pub async fn store_pass(
 }
 
 /// The stored samples of a pass, as telemetry (404 if there is no such pass).
-pub async fn load_telemetry(pool: &sqlx::SqlitePool, pass_id: i64) -> ApiResult<Telemetry> {
+pub async fn load_telemetry(pool: &crate::db::Pool, pass_id: i64) -> ApiResult<Telemetry> {
     db::passes::telemetry(pool, pass_id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("pass {pass_id}")))

@@ -1,5 +1,6 @@
 //! The write paths that the HTTP handlers, the demo seed and the CLI share: each checks the
 //! domain rules, writes through `db` in one `BEGIN IMMEDIATE` transaction and audits.
+use crate::db::Pool;
 use crate::db::{self, audit, Tx, User};
 use crate::domain::gains;
 use crate::domain::runs::stored_report;
@@ -13,7 +14,6 @@ use estimator::control::GainFigures;
 use estimator::orbit::Tle;
 use serde::Deserialize;
 use serde_json::Value;
-use sqlx::SqlitePool;
 
 /// Validates and stores a satellite with its TLEs in the caller's transaction; returns its id.
 pub async fn store_satellite(
@@ -78,7 +78,7 @@ pub async fn store_station(tx: &mut Tx<'_>, user: i64, input: &StationIn) -> Api
 }
 
 /// Runs the gain design for a satellite and run (CPU work, off the runtime).
-pub async fn design(pool: &SqlitePool, sat_id: i64, run_id: i64) -> ApiResult<GainFigures> {
+pub async fn design(pool: &Pool, sat_id: i64, run_id: i64) -> ApiResult<GainFigures> {
     let r = db::runs::design_inputs(pool, run_id, sat_id)
         .await?
         .ok_or_else(|| {
@@ -136,7 +136,7 @@ struct Target {
     limits: uplinks::Limits,
 }
 
-async fn target(pool: &SqlitePool, sat_id: i64) -> ApiResult<Target> {
+async fn target(pool: &Pool, sat_id: i64) -> ApiResult<Target> {
     let sat = db::satellites::by_id(pool, sat_id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("satellite {sat_id}")))?;
@@ -160,7 +160,7 @@ fn stored_callsign(call: &str, field: &str) -> ApiResult<Callsign> {
 }
 
 /// The callsign of the station named, or of the first station with one.
-async fn station_call(pool: &SqlitePool, station_id: Option<i64>) -> ApiResult<Callsign> {
+async fn station_call(pool: &Pool, station_id: Option<i64>) -> ApiResult<Callsign> {
     let call = match station_id {
         Some(id) => {
             db::stations::by_id(pool, id)
@@ -184,7 +184,7 @@ async fn station_call(pool: &SqlitePool, station_id: Option<i64>) -> ApiResult<C
 
 /// The gains to send: both given, or neither for the design's proposal (with its figures).
 async fn gains_for(
-    pool: &SqlitePool,
+    pool: &Pool,
     sat_id: i64,
     input: &UplinkIn,
 ) -> ApiResult<(f64, f64, Option<String>)> {
@@ -203,12 +203,7 @@ async fn gains_for(
 }
 
 /// Builds and stores a draft uplink package from a run that passes the gate; its id.
-pub async fn draft_uplink(
-    pool: &SqlitePool,
-    user: i64,
-    sat_id: i64,
-    input: &UplinkIn,
-) -> ApiResult<i64> {
+pub async fn draft_uplink(pool: &Pool, user: i64, sat_id: i64, input: &UplinkIn) -> ApiResult<i64> {
     let target = target(pool, sat_id).await?;
     let run = db::runs::design_inputs(pool, input.run_id, sat_id)
         .await?
@@ -287,7 +282,7 @@ pub async fn draft_uplink(
 }
 
 /// Moves an uplink from one state to the next under the rules, in one write transaction.
-pub async fn transition(pool: &SqlitePool, user: &User, id: i64, t: Transition) -> ApiResult<()> {
+pub async fn transition(pool: &Pool, user: &User, id: i64, t: Transition) -> ApiResult<()> {
     let mut tx = db::begin_write(pool).await?;
     let row = db::uplinks::state(&mut tx, id)
         .await?

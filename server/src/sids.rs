@@ -4,6 +4,7 @@
 //! its satellite's open pass, or opens a new one after a gap of more than [`PASS_GAP`]; a frame
 //! heard by several stations is stored once, with every reception. A pass closes
 //! [`PASS_GAP`] after its last frame: its extended beacons become samples and a run is queued.
+use crate::db::Pool;
 use crate::db::{self, audit, Tx};
 use crate::error::{ApiError, ApiResult};
 use crate::ingest::parse_frames;
@@ -12,7 +13,6 @@ use crate::radio::Callsign;
 use chrono::{DateTime, Utc};
 use estimator::time::{format_utc, parse_utc};
 use serde::Deserialize;
-use sqlx::SqlitePool;
 
 /// A pass closes this long after its last frame (and a later frame opens a new one).
 pub const PASS_GAP: chrono::Duration = chrono::Duration::minutes(10);
@@ -123,9 +123,9 @@ pub struct Taken {
 /// Takes one frame in one write transaction. A live pass never spans more than `max_span_s`
 /// (the upload limit): frames that keep coming open a new pass then, so that no pass, and no
 /// run, grows without bound.
-pub async fn take(pool: &SqlitePool, user: i64, f: &Frame, max_span_s: f64) -> ApiResult<Taken> {
+pub async fn take(pool: &Pool, user: i64, f: &Frame, max_span_s: f64) -> ApiResult<Taken> {
     let mut tx = db::begin_write(pool).await?;
-    let sat: i64 = sqlx::query_scalar("SELECT id FROM satellites WHERE norad_id = ?")
+    let sat: i64 = sqlx::query_scalar("SELECT id FROM satellites WHERE norad_id = $1")
         .bind(f.norad_id)
         .fetch_optional(&mut *tx)
         .await?
@@ -136,7 +136,7 @@ pub async fn take(pool: &SqlitePool, user: i64, f: &Frame, max_span_s: f64) -> A
     let at = format_utc(&f.time);
     let pass = open_pass(&mut tx, sat, user, &f.time, max_span_s).await?;
     let existing: Option<(i64, String)> =
-        sqlx::query_as("SELECT idx, kind FROM frames WHERE pass_id = ? AND raw = ?")
+        sqlx::query_as("SELECT idx, kind FROM frames WHERE pass_id = $1 AND raw = $2")
             .bind(pass)
             .bind(&f.bytes)
             .fetch_optional(&mut *tx)
@@ -144,7 +144,7 @@ pub async fn take(pool: &SqlitePool, user: i64, f: &Frame, max_span_s: f64) -> A
     let (index, kind, duplicate) = match existing {
         Some((idx, kind)) => (idx, kind, true),
         None => {
-            let idx: i64 = sqlx::query_scalar("SELECT count(*) FROM frames WHERE pass_id = ?")
+            let idx: i64 = sqlx::query_scalar("SELECT count(*) FROM frames WHERE pass_id = $1")
                 .bind(pass)
                 .fetch_one(&mut *tx)
                 .await?;
@@ -168,7 +168,7 @@ pub async fn take(pool: &SqlitePool, user: i64, f: &Frame, max_span_s: f64) -> A
             (idx, kind, false)
         }
     };
-    sqlx::query("INSERT INTO sids_receptions (pass_id, frame_idx, source, timestamp, latitude, longitude, received_at) VALUES (?, ?, ?, ?, ?, ?, ?)")
+    sqlx::query("INSERT INTO sids_receptions (pass_id, frame_idx, source, timestamp, latitude, longitude, received_at) VALUES ($1, $2, $3, $4, $5, $6, $7)")
         .bind(pass)
         .bind(index)
         .bind(&f.source)
@@ -200,7 +200,7 @@ async fn open_pass(
     let until = format_utc(&(*time + PASS_GAP));
     let span = chrono::Duration::milliseconds((max_span_s * 1e3) as i64);
     let (earliest, latest) = (format_utc(&(*time - span)), format_utc(&(*time + span)));
-    let open: Option<i64> = sqlx::query_scalar("SELECT id FROM passes WHERE satellite_id = ? AND format = 'sids' AND live_until IS NOT NULL AND end_utc >= ? AND start_utc <= ? AND start_utc >= ? AND end_utc <= ? ORDER BY id DESC LIMIT 1")
+    let open: Option<i64> = sqlx::query_scalar("SELECT id FROM passes WHERE satellite_id = $1 AND format = 'sids' AND live_until IS NOT NULL AND end_utc >= $2 AND start_utc <= $3 AND start_utc >= $4 AND end_utc <= $5 ORDER BY id DESC LIMIT 1")
         .bind(sat)
         .bind(&from)
         .bind(&until)
@@ -209,7 +209,7 @@ async fn open_pass(
         .fetch_optional(&mut **tx)
         .await?;
     if let Some(id) = open {
-        sqlx::query("UPDATE passes SET start_utc = min(start_utc, ?1), end_utc = max(end_utc, ?1), live_until = max(live_until, ?2) WHERE id = ?3")
+        sqlx::query("UPDATE passes SET start_utc = CASE WHEN start_utc <= $1 THEN start_utc ELSE $1 END, end_utc = CASE WHEN end_utc >= $1 THEN end_utc ELSE $1 END, live_until = CASE WHEN live_until >= $2 THEN live_until ELSE $2 END WHERE id = $3")
             .bind(&at)
             .bind(&until)
             .bind(id)
@@ -217,7 +217,7 @@ async fn open_pass(
             .await?;
         return Ok(id);
     }
-    let id: i64 = sqlx::query_scalar("INSERT INTO passes (satellite_id, format, start_utc, end_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at, live_until) VALUES (?, 'sids', ?, ?, 0, 0, 0, '[]', ?, ?, ?) RETURNING id")
+    let id: i64 = sqlx::query_scalar("INSERT INTO passes (satellite_id, format, start_utc, end_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at, live_until) VALUES ($1, 'sids', $2, $3, 0, 0, 0, '[]', $4, $5, $6) RETURNING id")
         .bind(sat)
         .bind(&at)
         .bind(&at)
@@ -240,13 +240,9 @@ async fn open_pass(
 /// Closes every live pass whose `live_until` is before `now`: its extended beacons become its
 /// samples (in onboard-time order, one per time) and, when there are any, a run is queued.
 /// Returns the passes closed.
-pub async fn close_due(
-    pool: &SqlitePool,
-    now: DateTime<Utc>,
-    max_queued: i64,
-) -> ApiResult<Vec<i64>> {
+pub async fn close_due(pool: &Pool, now: DateTime<Utc>, max_queued: i64) -> ApiResult<Vec<i64>> {
     let due: Vec<(i64, Option<i64>)> = sqlx::query_as(
-        "SELECT id, created_by FROM passes WHERE live_until IS NOT NULL AND live_until < ?",
+        "SELECT id, created_by FROM passes WHERE live_until IS NOT NULL AND live_until < $1",
     )
     .bind(format_utc(&now))
     .fetch_all(pool)
@@ -254,7 +250,7 @@ pub async fn close_due(
     let mut closed = Vec::new();
     for (pass, user) in due {
         let raws: Vec<Vec<u8>> =
-            sqlx::query_scalar("SELECT raw FROM frames WHERE pass_id = ? ORDER BY idx")
+            sqlx::query_scalar("SELECT raw FROM frames WHERE pass_id = $1 ORDER BY idx")
                 .bind(pass)
                 .fetch_all(pool)
                 .await?;
@@ -265,9 +261,9 @@ pub async fn close_due(
         let mut tx = db::begin_write(pool).await?;
         db::passes::insert_samples(&mut tx, pass, &telemetry.samples).await?;
         let (first, last) = (telemetry.samples.first(), telemetry.samples.last());
-        sqlx::query("UPDATE passes SET live_until = NULL, samples = ?, has_gyro = ?, start_utc = coalesce(?, start_utc), end_utc = coalesce(?, end_utc) WHERE id = ?")
+        sqlx::query("UPDATE passes SET live_until = NULL, samples = $1, has_gyro = $2, start_utc = coalesce($3, start_utc), end_utc = coalesce($4, end_utc) WHERE id = $5")
             .bind(telemetry.samples.len() as i64)
-            .bind(telemetry.has_gyro)
+            .bind(i64::from(telemetry.has_gyro))
             .bind(first.map(|s| format_utc(&s.time)))
             .bind(last.map(|s| format_utc(&s.time)))
             .bind(pass)

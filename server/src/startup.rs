@@ -1,5 +1,6 @@
-//! Starting and stopping the service: open the database, requeue interrupted runs, seed the demo,
-//! start the workers, serve until shutdown, then let the workers finish.
+//! Starting and stopping the service: open the database, seed the demo, start the workers, serve
+//! until shutdown, then let the workers finish. (Runs a dead instance left running come back
+//! through their expired leases, not at start-up: another instance may still be working.)
 use crate::config::Config;
 use crate::http::{app, AppState};
 use crate::{db, demo, jobs};
@@ -11,7 +12,7 @@ use tokio::sync::{watch, Notify};
 /// How long the shutdown waits for the workers.
 const WORKER_STOP: std::time::Duration = std::time::Duration::from_secs(5);
 
-/// Opens the database, requeues interrupted runs, seeds the demo, starts the workers and serves
+/// Opens the database, seeds the demo, starts the workers and serves
 /// until `shutdown` resolves; then stops taking requests, lets the workers finish the run in
 /// hand, and returns.
 pub async fn run(
@@ -20,13 +21,6 @@ pub async fn run(
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
     let pool = db::open(&config.db_path).await?;
-    let (requeued, given_up) = jobs::requeue_interrupted(&pool).await?;
-    if requeued > 0 {
-        tracing::warn!("requeued {requeued} run(s) interrupted by the last shutdown");
-    }
-    if given_up > 0 {
-        tracing::warn!("gave up {given_up} run(s) the service died in too often");
-    }
     let notify = Arc::new(Notify::new());
     if config.demo {
         if let Some(token) = demo::seed(&pool, config.token_days).await? {
@@ -47,6 +41,8 @@ pub async fn run(
         run_timeout: config.run_timeout,
         shutdown: Some(stop_rx),
         metrics: Some(metrics.clone()),
+        lease: config.run_lease,
+        owner: jobs::worker::new_owner().into(),
     };
     let workers = jobs::spawn(pool.clone(), config.workers, notify.clone(), limits);
     let hooks = config
@@ -82,7 +78,7 @@ pub async fn run(
     .await;
     if joined.is_err() {
         tracing::warn!(
-            "workers did not stop within {} s; their runs are requeued at the next start",
+            "workers did not stop within {} s; their runs are requeued when their leases expire",
             WORKER_STOP.as_secs()
         );
     }

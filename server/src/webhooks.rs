@@ -3,12 +3,12 @@
 //! minutes with an approved package not yet sent. Events wait in a durable outbox (written in
 //! the transaction of their cause), are delivered with retries and exponential back-off, and
 //! every delivery, failure and give-up is in the audit log.
+use crate::db::Pool;
 use crate::db::{self, audit, DbResult};
 use chrono::{DateTime, Utc};
 use estimator::passes::{predict_passes, Station};
 use estimator::time::format_utc;
 use serde_json::{json, Value};
-use sqlx::SqlitePool;
 use std::time::Duration;
 use tokio::sync::watch;
 
@@ -53,7 +53,7 @@ pub fn check_url(url: &str) -> Result<(), String> {
 /// Delivers every event due at `now` to the webhook (none configured: they wait). Returns how
 /// many were delivered.
 pub async fn deliver_due(
-    pool: &SqlitePool,
+    pool: &Pool,
     http: &reqwest::Client,
     now: DateTime<Utc>,
 ) -> DbResult<usize> {
@@ -113,7 +113,7 @@ pub async fn deliver_due(
 /// Queues the events that come from the state of things at `now`: TLEs older than
 /// [`STALE_TLE_DAYS`] (once per TLE), and passes starting within [`PASS_WARNING`] over the
 /// station an approved package is to be sent from (once per package and pass).
-pub async fn check(pool: &SqlitePool, now: DateTime<Utc>) -> DbResult<usize> {
+pub async fn check(pool: &Pool, now: DateTime<Utc>) -> DbResult<usize> {
     // The events first (reads and the pass predictions), so that the write lock is held only
     // for the inserts: (kind, object, dedupe key, payload).
     let mut events: Vec<(&str, String, String, Value)> = Vec::new();
@@ -175,7 +175,7 @@ pub async fn check(pool: &SqlitePool, now: DateTime<Utc>) -> DbResult<usize> {
 /// Delivers and checks in the background until `shutdown` turns true.
 /// With the webhooks, the closing of live SiDS passes (a run for each, within `max_queued`).
 pub fn spawn(
-    pool: SqlitePool,
+    pool: Pool,
     mut shutdown: watch::Receiver<bool>,
     max_queued: i64,
 ) -> tokio::task::JoinHandle<()> {

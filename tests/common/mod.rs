@@ -28,6 +28,59 @@ impl Fetch for reqwest::RequestBuilder {
 
 pub const BIN: &str = env!("CARGO_BIN_EXE_magops");
 
+/// The PostgreSQL database the suite runs against instead of SQLite files, when set (a
+/// `postgres://` URL; `.ci/run` starts a throw-away cluster and runs the suite a second time).
+pub const TEST_PG: &str = "MAGOPS_TEST_PG";
+
+/// Whether the suite runs on PostgreSQL.
+pub fn on_postgres() -> bool {
+    std::env::var(TEST_PG).is_ok_and(|u| !u.is_empty())
+}
+
+/// The `--db` of a test's database. A test names a file in its temporary folder; on
+/// PostgreSQL that name stands for a schema of its own (created here once, named after the
+/// path's hash), selected through the connection's `search_path`, so that tests stay apart.
+pub fn db_arg(db: &std::path::Path) -> String {
+    let Some(base) = std::env::var(TEST_PG).ok().filter(|u| !u.is_empty()) else {
+        return db.to_str().unwrap().to_string();
+    };
+    use sha2::Digest;
+    let hash = hex::encode(&sha2::Sha256::digest(db.to_string_lossy().as_bytes())[..8]);
+    let schema = format!("t_{hash}");
+    static CREATED: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+    let mut created = CREATED.lock().unwrap();
+    if !created.contains(&schema) {
+        // Its own thread and runtime: callers may be inside a runtime or not.
+        let (url, name) = (base.clone(), schema.clone());
+        std::thread::spawn(move || {
+            let rt = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .unwrap();
+            rt.block_on(async {
+                use sqlx::Connection;
+                let mut c = sqlx::PgConnection::connect(&url)
+                    .await
+                    .expect("MAGOPS_TEST_PG");
+                sqlx::query(&format!("CREATE SCHEMA IF NOT EXISTS {name}"))
+                    .execute(&mut c)
+                    .await
+                    .unwrap();
+            })
+        })
+        .join()
+        .unwrap();
+        created.push(schema.clone());
+    }
+    let sep = if base.contains('?') { '&' } else { '?' };
+    format!("{base}{sep}options=-c%20search_path%3D{schema}")
+}
+
+/// A pool on a test's database (the service's own opening, migrations included).
+pub async fn pool(db: &std::path::Path) -> magops::db::Pool {
+    magops::db::open(&db_arg(db)).await.unwrap()
+}
+
 pub struct Server {
     /// The `magops serve` process, for process-level tests.
     pub child: Option<Child>,
@@ -37,22 +90,18 @@ pub struct Server {
     stop: Option<tokio::sync::oneshot::Sender<()>>,
     /// The in-process service has no workers: the test does the queued runs itself through
     /// this pool on the same database ([`Server::drive`]), so no test waits on a worker.
-    queue: Option<sqlx::SqlitePool>,
+    queue: Option<magops::db::Pool>,
 }
 
 impl Server {
     /// Starts the service on an existing or new database file.
     pub fn start(db: &std::path::Path, extra: &[&str]) -> Server {
         let mut child = Command::new(BIN)
-            .args([
-                "serve",
-                "--addr",
-                "127.0.0.1:0",
-                "--db",
-                db.to_str().unwrap(),
-            ])
+            .args(["serve", "--addr", "127.0.0.1:0", "--db", &db_arg(db)])
             .args(extra)
             .env("MAGOPS_LOG", "warn")
+            // A killed instance's run is taken by the next one after a short lease.
+            .env("MAGOPS_RUN_LEASE_S", "3")
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
@@ -84,7 +133,7 @@ impl Server {
     pub fn in_process(db: &std::path::Path, max_body_mib: Option<usize>) -> Server {
         let defaults = magops::Config::default();
         let config = magops::Config {
-            db_path: db.to_str().unwrap().into(),
+            db_path: db_arg(db),
             demo: false,
             workers: 0,
             webhooks: false,
@@ -126,8 +175,7 @@ impl Server {
             return false;
         }
         if self.queue.is_none() {
-            let pool = magops::db::open(self.db.to_str().unwrap()).await.unwrap();
-            self.queue = Some(pool);
+            self.queue = Some(pool(&self.db).await);
         }
         let pool = self.queue.as_ref().unwrap();
         while magops::jobs::run_next(pool).await.expect("run_next") {}
@@ -143,9 +191,13 @@ impl Server {
                 "--addr",
                 "127.0.0.1:0",
                 "--db",
-                db.to_str().unwrap(),
+                &db_arg(db),
+                "--admin-token-file",
+                &format!("{}.admin-token", db.display()),
             ])
             .env("MAGOPS_LOG", "warn")
+            // A killed instance's run is taken by the next one after a short lease.
+            .env("MAGOPS_RUN_LEASE_S", "3")
             .stdout(Stdio::piped())
             .spawn()
             .expect("start magops serve");
@@ -210,7 +262,7 @@ pub fn token(db: &std::path::Path, name: &str, role: &str) -> String {
             "token",
             "create",
             "--db",
-            db.to_str().unwrap(),
+            &db_arg(db),
             "--name",
             name,
             "--role",

@@ -34,9 +34,18 @@ impl DbError {
     }
 }
 
-/// SQLite's primary result code of a database error (the low byte of the extended code).
-fn primary_code(d: &dyn DatabaseError) -> Option<i32> {
-    d.code()?.parse::<i32>().ok().map(|c| c & 0xff)
+/// Whether a database error says "busy, try again": on SQLite `SQLITE_BUSY`/`SQLITE_LOCKED`
+/// (the primary result code, the low byte of the extended code); on PostgreSQL a serialization
+/// failure, a deadlock or a lock not available (SQLSTATE 40001, 40P01, 55P03).
+fn is_busy(d: &(dyn DatabaseError + 'static)) -> bool {
+    if let Some(pg) = d.try_downcast_ref::<sqlx::postgres::PgDatabaseError>() {
+        return matches!(pg.code(), "40001" | "40P01" | "55P03");
+    }
+    let primary = d
+        .code()
+        .and_then(|c| c.parse::<i32>().ok())
+        .map(|c| c & 0xff);
+    matches!(primary, Some(5 | 6))
 }
 
 impl From<sqlx::Error> for DbError {
@@ -44,9 +53,7 @@ impl From<sqlx::Error> for DbError {
         match &e {
             sqlx::Error::PoolTimedOut => DbError::Busy(e),
             sqlx::Error::RowNotFound => DbError::NotFound,
-            sqlx::Error::Database(d) if matches!(primary_code(d.as_ref()), Some(5 | 6)) => {
-                DbError::Busy(e)
-            }
+            sqlx::Error::Database(d) if is_busy(d.as_ref()) => DbError::Busy(e),
             sqlx::Error::Database(d) if d.is_unique_violation() => {
                 DbError::Duplicate(d.message().to_string())
             }

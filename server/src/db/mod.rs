@@ -23,54 +23,186 @@ pub use users::{
 };
 
 use sha2::{Digest, Sha256};
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::SqlitePool;
-use std::str::FromStr;
+use sqlx::any::AnyPoolOptions;
+use sqlx::Executor;
 
-pub type Tx<'a> = sqlx::Transaction<'a, sqlx::Sqlite>;
+/// The pool: SQLite (the embedded default) or PostgreSQL (several instances sharing one
+/// database), behind sqlx's `Any` driver so that both run the same SQL text (`$n` parameters,
+/// which SQLite accepts too). Where SQL differs, a function asks [`is_postgres`].
+pub type Pool = sqlx::AnyPool;
+pub type Tx<'a> = sqlx::Transaction<'a, sqlx::Any>;
 
 /// Connections in the pool.
 const POOL_CONNECTIONS: u32 = 8;
 
-/// Begins a transaction that may write. Every write path uses this instead of `pool.begin()`.
-///
-/// Why `BEGIN IMMEDIATE`: a plain (deferred) `BEGIN` starts as a reader and upgrades to a writer
-/// at its first write. Under WAL, when another connection has committed since this one's read
-/// snapshot was taken, that upgrade fails *at once* with `SQLITE_BUSY` (`SQLITE_BUSY_SNAPSHOT`,
-/// 517): the busy handler is not called, because waiting could never make the stale snapshot
-/// current, so `busy_timeout` is no help and the request answered 500. `BEGIN IMMEDIATE` takes
-/// the write (RESERVED) lock up front, before anything is read; a writer that finds the lock
-/// taken waits in the busy handler for up to [`BUSY_TIMEOUT`], in turn. Readers are unaffected:
-/// under WAL they keep reading their snapshot while one writer writes. Single autocommit
-/// statements need no helper: SQLite takes the write lock when such a statement starts.
-pub async fn begin_write(pool: &SqlitePool) -> DbResult<Tx<'static>> {
-    Ok(pool.begin_with("BEGIN IMMEDIATE").await?)
+/// The PostgreSQL advisory lock every write transaction takes (see [`begin_write`]), with the
+/// schema's hash as its second half: one lock per mission, should several share a database.
+const WRITE_LOCK: i32 = 0x4d61_674f; // "MagO"
+
+/// Whether the pool is PostgreSQL's.
+pub fn is_postgres(pool: &Pool) -> bool {
+    is_postgres_url(pool.connect_options().database_url.as_str())
 }
 
-/// Opens (creating if needed) the database file and applies the migrations.
-pub async fn open(path: &str) -> anyhow::Result<SqlitePool> {
-    let options = SqliteConnectOptions::from_str(&format!("sqlite://{path}"))?
-        .create_if_missing(true)
-        .journal_mode(SqliteJournalMode::Wal)
-        .synchronous(SqliteSynchronous::Full)
-        .foreign_keys(true)
-        .busy_timeout(BUSY_TIMEOUT);
-    let pool = SqlitePoolOptions::new()
-        .max_connections(POOL_CONNECTIONS)
-        .connect_with(options)
-        .await?;
-    sqlx::migrate!("../migrations").run(&pool).await?;
+fn is_postgres_url(url: &str) -> bool {
+    url.starts_with("postgres://") || url.starts_with("postgresql://")
+}
+
+/// The URL of `--db`: a `postgres://` or `sqlite://` URL as given, a bare path as SQLite's.
+pub fn url_of(db: &str) -> String {
+    if is_postgres_url(db) || db.starts_with("sqlite:") {
+        db.to_string()
+    } else {
+        format!("sqlite://{db}")
+    }
+}
+
+/// The SQLite file of `--db`, `None` for PostgreSQL.
+pub fn sqlite_path(db: &str) -> Option<&str> {
+    if is_postgres_url(db) {
+        return None;
+    }
+    let path = db
+        .strip_prefix("sqlite://")
+        .or_else(|| db.strip_prefix("sqlite:"))
+        .unwrap_or(db);
+    Some(path.split('?').next().unwrap_or(path))
+}
+
+/// Begins a transaction that may write. Every write path uses this instead of `pool.begin()`.
+///
+/// Why `BEGIN IMMEDIATE` on SQLite: a plain (deferred) `BEGIN` starts as a reader and upgrades to
+/// a writer at its first write. Under WAL, when another connection has committed since this
+/// one's read snapshot was taken, that upgrade fails *at once* with `SQLITE_BUSY`
+/// (`SQLITE_BUSY_SNAPSHOT`, 517): the busy handler is not called, because waiting could never
+/// make the stale snapshot current, so `busy_timeout` is no help and the request answered 500.
+/// `BEGIN IMMEDIATE` takes the write (RESERVED) lock up front, before anything is read; a writer
+/// that finds the lock taken waits in the busy handler for up to [`BUSY_TIMEOUT`], in turn.
+/// Readers are unaffected: under WAL they keep reading their snapshot while one writer writes.
+///
+/// On PostgreSQL the transaction takes one transaction-scoped advisory lock first: write
+/// transactions of every instance then run one at a time, as on SQLite, so that the
+/// read-then-write checks of the service (a user's pending runs, a package's state, the login
+/// throttle) hold across instances without each being rewritten for READ COMMITTED. Reads and
+/// the queue's claim (`FOR UPDATE SKIP LOCKED`, not a write transaction) stay concurrent.
+pub async fn begin_write(pool: &Pool) -> DbResult<Tx<'static>> {
+    if is_postgres(pool) {
+        let mut tx = pool.begin().await?;
+        // `SELECT 1 FROM`: the lock function gives `void`, which the `Any` driver cannot decode.
+        sqlx::query("SELECT 1 FROM pg_advisory_xact_lock($1, hashtext(current_schema()))")
+            .bind(WRITE_LOCK)
+            .execute(&mut *tx)
+            .await?;
+        Ok(tx)
+    } else {
+        Ok(pool.begin_with("BEGIN IMMEDIATE").await?)
+    }
+}
+
+/// Opens the database of `--db` (a SQLite file, created if needed, or a `postgres://` URL) and
+/// applies its migrations.
+pub async fn open(db: &str) -> anyhow::Result<Pool> {
+    sqlx::any::install_default_drivers();
+    let url = url_of(db);
+    let pool = if is_postgres_url(&url) {
+        AnyPoolOptions::new()
+            .max_connections(POOL_CONNECTIONS)
+            .acquire_timeout(BUSY_TIMEOUT)
+            .connect(&url)
+            .await?
+    } else {
+        // SQLite: WAL, foreign keys, full sync so that an accepted upload survives a crash.
+        let url = if url.contains('?') {
+            url
+        } else {
+            format!("{url}?mode=rwc")
+        };
+        AnyPoolOptions::new()
+            .max_connections(POOL_CONNECTIONS)
+            .after_connect(|conn, _| {
+                Box::pin(async move {
+                    conn.execute(
+                        format!(
+                            "PRAGMA busy_timeout = {}; PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;",
+                            BUSY_TIMEOUT.as_millis()
+                        )
+                        .as_str(),
+                    )
+                    .await?;
+                    Ok(())
+                })
+            })
+            .connect(&url)
+            .await?
+    };
+    migrator(&pool).run(&pool).await?;
     Ok(pool)
 }
 
+/// The migrations of the pool's backend (one folder each, the same version numbers).
+fn migrator(pool: &Pool) -> sqlx::migrate::Migrator {
+    if is_postgres(pool) {
+        sqlx::migrate!("../migrations/postgres")
+    } else {
+        sqlx::migrate!("../migrations/sqlite")
+    }
+}
+
 /// The migrations applied to the database and those this binary knows.
-pub async fn migrations_applied(pool: &SqlitePool) -> DbResult<(usize, usize)> {
-    let known = sqlx::migrate!("../migrations").migrations.len();
+pub async fn migrations_applied(pool: &Pool) -> DbResult<(usize, usize)> {
+    let known = migrator(pool).migrations.len();
     let applied: i64 = sqlx::query_scalar("SELECT count(*) FROM _sqlx_migrations WHERE success")
         .fetch_one(pool)
         .await?;
     Ok((applied as usize, known))
 }
+
+/// Stores an enum as its lowercase text on both backends (sqlx's derive would make it a
+/// PostgreSQL enum type): `text_column!(Type, Variant, …)`, the text being `Type::as_str`.
+macro_rules! text_column {
+    ($t:ty, $($v:ident),+) => {
+        impl sqlx::Type<sqlx::Any> for $t {
+            fn type_info() -> sqlx::any::AnyTypeInfo {
+                <String as sqlx::Type<sqlx::Any>>::type_info()
+            }
+            fn compatible(ty: &sqlx::any::AnyTypeInfo) -> bool {
+                <String as sqlx::Type<sqlx::Any>>::compatible(ty)
+            }
+        }
+        impl<'q> sqlx::Encode<'q, sqlx::Any> for $t {
+            fn encode_by_ref(
+                &self,
+                buf: &mut <sqlx::Any as sqlx::Database>::ArgumentBuffer<'q>,
+            ) -> Result<sqlx::encode::IsNull, sqlx::error::BoxDynError> {
+                <&str as sqlx::Encode<'q, sqlx::Any>>::encode(self.as_str(), buf)
+            }
+        }
+        impl<'r> sqlx::Decode<'r, sqlx::Any> for $t {
+            fn decode(value: sqlx::any::AnyValueRef<'r>) -> Result<Self, sqlx::error::BoxDynError> {
+                let text = <&str as sqlx::Decode<'r, sqlx::Any>>::decode(value)?;
+                $(if text == <$t>::$v.as_str() {
+                    return Ok(<$t>::$v);
+                })+
+                Err(format!("not a {}: {text:?}", stringify!($t)).into())
+            }
+        }
+    };
+}
+text_column!(Role, Viewer, Operator, Approver, Admin);
+text_column!(
+    crate::domain::runs::RunStatus,
+    Queued,
+    Running,
+    Succeeded,
+    Failed
+);
+text_column!(
+    crate::domain::uplinks::UplinkState,
+    Draft,
+    Approved,
+    Sent,
+    Cancelled
+);
 
 /// A page of a list (checked by `crate::http::page`): every list function takes one and gives
 /// up to `limit + 1` rows, newest first, so that the caller knows whether there is more.

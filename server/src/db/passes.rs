@@ -1,9 +1,9 @@
 //! Passes: their uploads kept verbatim, their samples and frames.
 use super::{now, DbResult, Page, Tx};
+use crate::db::Pool;
 use crate::domain::runs::RunStatus;
 use estimator::telemetry::{Sample, Telemetry};
 use estimator::time::{format_utc, parse_utc};
-use sqlx::SqlitePool;
 
 /// A pass with its frame counts by kind (JSON object text) and its latest run, in one row.
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -15,8 +15,9 @@ pub struct PassRow {
     pub start_utc: Option<String>,
     pub end_utc: Option<String>,
     pub samples: i64,
-    pub has_gyro: bool,
-    pub has_dipole: bool,
+    /// 0 or 1 (a flag is an integer on both backends).
+    pub has_gyro: i64,
+    pub has_dipole: i64,
     pub extra_columns: String,
     pub created_at: String,
     /// A SiDS pass still taking frames: until when (it closes then).
@@ -28,22 +29,30 @@ pub struct PassRow {
 }
 
 /// The pass columns, the frame counts and the latest run: correlated subqueries of one
-/// statement, so that a list of passes is one query.
-const PASS_SELECT: &str = "SELECT p.id, p.satellite_id, p.station_id, p.format, p.start_utc, p.end_utc, p.samples, p.has_gyro, p.has_dipole, p.extra_columns, p.created_at, p.live_until,
-    (SELECT json_group_object(kind, n) FROM (SELECT kind, count(*) AS n FROM frames f WHERE f.pass_id = p.id GROUP BY kind)) AS frame_kinds,
+/// statement, so that a list of passes is one query. The JSON aggregate is the one part the
+/// backends spell differently.
+fn pass_select(pool: &Pool) -> String {
+    let kinds = if super::is_postgres(pool) {
+        "coalesce(json_object_agg(kind, n)::text, '{}')"
+    } else {
+        "json_group_object(kind, n)"
+    };
+    format!("SELECT p.id, p.satellite_id, p.station_id, p.format, p.start_utc, p.end_utc, p.samples, p.has_gyro, p.has_dipole, p.extra_columns, p.created_at, p.live_until,
+    (SELECT {kinds} FROM (SELECT kind, count(*) AS n FROM frames f WHERE f.pass_id = p.id GROUP BY kind) k) AS frame_kinds,
     r.id AS latest_run_id, r.status AS latest_run_status
-    FROM passes p LEFT JOIN runs r ON r.id = (SELECT max(id) FROM runs WHERE pass_id = p.id)";
+    FROM passes p LEFT JOIN runs r ON r.id = (SELECT max(id) FROM runs WHERE pass_id = p.id)")
+}
 
-pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<PassRow>> {
-    sqlx::query_as(&format!("{PASS_SELECT} WHERE p.id = ?"))
+pub async fn by_id(pool: &Pool, id: i64) -> DbResult<Option<PassRow>> {
+    sqlx::query_as(&format!("{} WHERE p.id = $1", pass_select(pool)))
         .bind(id)
         .fetch_optional(pool)
         .await
         .map_err(Into::into)
 }
 
-pub async fn exists(pool: &SqlitePool, id: i64) -> DbResult<bool> {
-    let n: i64 = sqlx::query_scalar("SELECT count(*) FROM passes WHERE id = ?")
+pub async fn exists(pool: &Pool, id: i64) -> DbResult<bool> {
+    let n: i64 = sqlx::query_scalar("SELECT count(*) FROM passes WHERE id = $1")
         .bind(id)
         .fetch_one(pool)
         .await?;
@@ -53,13 +62,14 @@ pub async fn exists(pool: &SqlitePool, id: i64) -> DbResult<bool> {
 /// A page of the satellite's passes, newest (highest id) first, received by `station` if
 /// given, starting (`start_utc`) within the page's time range (one query).
 pub async fn list(
-    pool: &SqlitePool,
+    pool: &Pool,
     satellite_id: i64,
     station: Option<i64>,
     page: &Page,
 ) -> DbResult<Vec<PassRow>> {
     sqlx::query_as(&format!(
-        "{PASS_SELECT} WHERE p.satellite_id = ?1 AND (?2 IS NULL OR p.station_id = ?2) AND (?3 IS NULL OR p.start_utc >= ?3) AND (?4 IS NULL OR p.start_utc < ?4) AND (?5 IS NULL OR p.id < ?5) ORDER BY p.id DESC LIMIT ?6"
+        "{} WHERE p.satellite_id = $1 AND ($2 IS NULL OR p.station_id = $2) AND ($3 IS NULL OR p.start_utc >= $3) AND ($4 IS NULL OR p.start_utc < $4) AND ($5 IS NULL OR p.id < $5) ORDER BY p.id DESC LIMIT $6",
+        pass_select(pool)
     ))
     .bind(satellite_id)
     .bind(station)
@@ -78,7 +88,7 @@ pub async fn by_upload_sha256(
     satellite_id: i64,
     sha256_hex: &str,
 ) -> DbResult<Option<i64>> {
-    sqlx::query_scalar("SELECT p.id FROM uploads u JOIN passes p ON p.id = u.pass_id WHERE u.sha256 = ? AND p.satellite_id = ? ORDER BY p.id LIMIT 1")
+    sqlx::query_scalar("SELECT p.id FROM uploads u JOIN passes p ON p.id = u.pass_id WHERE u.sha256 = $1 AND p.satellite_id = $2 ORDER BY p.id LIMIT 1")
         .bind(sha256_hex)
         .bind(satellite_id)
         .fetch_optional(&mut **tx)
@@ -99,7 +109,7 @@ pub async fn insert(tx: &mut Tx<'_>, p: &NewPass<'_>) -> DbResult<i64> {
     let t = p.telemetry;
     let extra = serde_json::Value::from(t.extra_columns.clone()).to_string();
     sqlx::query_scalar(
-        "INSERT INTO passes (satellite_id, station_id, format, start_utc, end_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+        "INSERT INTO passes (satellite_id, station_id, format, start_utc, end_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11) RETURNING id",
     )
     .bind(p.satellite_id)
     .bind(p.station_id)
@@ -107,8 +117,8 @@ pub async fn insert(tx: &mut Tx<'_>, p: &NewPass<'_>) -> DbResult<i64> {
     .bind(t.samples.first().map(|s| format_utc(&s.time)))
     .bind(t.samples.last().map(|s| format_utc(&s.time)))
     .bind(t.samples.len() as i64)
-    .bind(t.has_gyro)
-    .bind(t.has_dipole)
+    .bind(i64::from(t.has_gyro))
+    .bind(i64::from(t.has_dipole))
     .bind(extra)
     .bind(p.user_id)
     .bind(now())
@@ -125,13 +135,15 @@ pub async fn insert_upload(
     sha256_hex: &str,
     body: &[u8],
 ) -> DbResult<()> {
-    sqlx::query("INSERT INTO uploads (pass_id, content_type, sha256, body) VALUES (?, ?, ?, ?)")
-        .bind(pass_id)
-        .bind(content_type)
-        .bind(sha256_hex)
-        .bind(body)
-        .execute(&mut **tx)
-        .await?;
+    sqlx::query(
+        "INSERT INTO uploads (pass_id, content_type, sha256, body) VALUES ($1, $2, $3, $4)",
+    )
+    .bind(pass_id)
+    .bind(content_type)
+    .bind(sha256_hex)
+    .bind(body)
+    .execute(&mut **tx)
+    .await?;
     Ok(())
 }
 
@@ -142,7 +154,13 @@ const SAMPLES_PER_STATEMENT: usize = 500;
 pub async fn insert_samples(tx: &mut Tx<'_>, pass_id: i64, samples: &[Sample]) -> DbResult<()> {
     for (chunk_no, chunk) in samples.chunks(SAMPLES_PER_STATEMENT).enumerate() {
         let mut q = String::from("INSERT INTO samples (pass_id, idx, time_utc, mag_x_nt, mag_y_nt, mag_z_nt, gyro_x_dps, gyro_y_dps, gyro_z_dps, dipole_x_am2, dipole_y_am2, dipole_z_am2, extra) VALUES ");
-        q.push_str(&vec!["(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"; chunk.len()].join(", "));
+        let rows: Vec<String> = (0..chunk.len())
+            .map(|r| {
+                let n: Vec<String> = (1..=13).map(|c| format!("${}", r * 13 + c)).collect();
+                format!("({})", n.join(", "))
+            })
+            .collect();
+        q.push_str(&rows.join(", "));
         let mut query = sqlx::query(&q);
         for (i, s) in chunk.iter().enumerate() {
             query = query
@@ -176,7 +194,7 @@ pub struct FrameRow {
 }
 
 pub async fn insert_frame(tx: &mut Tx<'_>, pass_id: i64, f: &FrameRow) -> DbResult<()> {
-    sqlx::query("INSERT INTO frames (pass_id, idx, received_utc, kind, error, decoded, raw) VALUES (?, ?, ?, ?, ?, ?, ?)")
+    sqlx::query("INSERT INTO frames (pass_id, idx, received_utc, kind, error, decoded, raw) VALUES ($1, $2, $3, $4, $5, $6, $7)")
         .bind(pass_id)
         .bind(f.idx)
         .bind(&f.received_utc)
@@ -189,8 +207,8 @@ pub async fn insert_frame(tx: &mut Tx<'_>, pass_id: i64, f: &FrameRow) -> DbResu
     Ok(())
 }
 
-pub async fn frames(pool: &SqlitePool, pass_id: i64) -> DbResult<Vec<FrameRow>> {
-    sqlx::query_as("SELECT idx, received_utc, kind, error, decoded, raw FROM frames WHERE pass_id = ? ORDER BY idx")
+pub async fn frames(pool: &Pool, pass_id: i64) -> DbResult<Vec<FrameRow>> {
+    sqlx::query_as("SELECT idx, received_utc, kind, error, decoded, raw FROM frames WHERE pass_id = $1 ORDER BY idx")
         .bind(pass_id)
         .fetch_all(pool)
         .await
@@ -205,8 +223,8 @@ pub struct UploadRow {
     pub sha256: String,
 }
 
-pub async fn upload(pool: &SqlitePool, pass_id: i64) -> DbResult<Option<UploadRow>> {
-    sqlx::query_as("SELECT content_type, body, sha256 FROM uploads WHERE pass_id = ?")
+pub async fn upload(pool: &Pool, pass_id: i64) -> DbResult<Option<UploadRow>> {
+    sqlx::query_as("SELECT content_type, body, sha256 FROM uploads WHERE pass_id = $1")
         .bind(pass_id)
         .fetch_optional(pool)
         .await
@@ -215,8 +233,8 @@ pub async fn upload(pool: &SqlitePool, pass_id: i64) -> DbResult<Option<UploadRo
 
 #[derive(sqlx::FromRow)]
 struct TelemetryHead {
-    has_gyro: bool,
-    has_dipole: bool,
+    has_gyro: i64,
+    has_dipole: i64,
     extra_columns: String,
 }
 
@@ -236,9 +254,9 @@ struct SampleRow {
 }
 
 /// The stored samples of a pass, as telemetry; `None` if there is no such pass.
-pub async fn telemetry(pool: &SqlitePool, pass_id: i64) -> DbResult<Option<Telemetry>> {
+pub async fn telemetry(pool: &Pool, pass_id: i64) -> DbResult<Option<Telemetry>> {
     let Some(head) = sqlx::query_as::<_, TelemetryHead>(
-        "SELECT has_gyro, has_dipole, extra_columns FROM passes WHERE id = ?",
+        "SELECT has_gyro, has_dipole, extra_columns FROM passes WHERE id = $1",
     )
     .bind(pass_id)
     .fetch_optional(pool)
@@ -247,7 +265,7 @@ pub async fn telemetry(pool: &SqlitePool, pass_id: i64) -> DbResult<Option<Telem
         return Ok(None);
     };
     let extra_columns: Vec<String> = serde_json::from_str(&head.extra_columns).unwrap_or_default();
-    let rows: Vec<SampleRow> = sqlx::query_as("SELECT time_utc, mag_x_nt, mag_y_nt, mag_z_nt, gyro_x_dps, gyro_y_dps, gyro_z_dps, dipole_x_am2, dipole_y_am2, dipole_z_am2, extra FROM samples WHERE pass_id = ? ORDER BY idx")
+    let rows: Vec<SampleRow> = sqlx::query_as("SELECT time_utc, mag_x_nt, mag_y_nt, mag_z_nt, gyro_x_dps, gyro_y_dps, gyro_z_dps, dipole_x_am2, dipole_y_am2, dipole_z_am2, extra FROM samples WHERE pass_id = $1 ORDER BY idx")
         .bind(pass_id)
         .fetch_all(pool)
         .await?;
@@ -265,8 +283,8 @@ pub async fn telemetry(pool: &SqlitePool, pass_id: i64) -> DbResult<Option<Telem
         });
     }
     Ok(Some(Telemetry {
-        has_gyro: head.has_gyro,
-        has_dipole: head.has_dipole,
+        has_gyro: head.has_gyro != 0,
+        has_dipole: head.has_dipole != 0,
         extra_columns,
         samples,
     }))
@@ -347,7 +365,7 @@ mod tests {
             .unwrap();
         // 2 000 passes; every third has two frames of kind `beacon` and one `error`, every
         // other has two runs (the newest succeeded).
-        sqlx::query("WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < 2000) INSERT INTO passes (id, satellite_id, format, samples, has_gyro, has_dipole, extra_columns, created_at) SELECT i, ?, 'csv', i, 1, 0, '[]', '2026-01-01T00:00:00.000Z' FROM n")
+        sqlx::query("WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < 2000) INSERT INTO passes (id, satellite_id, format, samples, has_gyro, has_dipole, extra_columns, created_at) SELECT i, $1, 'csv', i, 1, 0, '[]', '2026-01-01T00:00:00.000Z' FROM n")
             .bind(sat)
             .execute(&mut *tx)
             .await
@@ -356,7 +374,7 @@ mod tests {
             .execute(&mut *tx)
             .await
             .unwrap();
-        sqlx::query("INSERT INTO runs (pass_id, tle_id, status, params, estimator_version, created_at) SELECT id, ?, s.status, '{}', 'test', '2026-01-01T00:00:00.000Z' FROM passes, (SELECT 1 AS o, 'failed' AS status UNION ALL SELECT 2, 'succeeded') s WHERE id % 2 = 0 ORDER BY id, s.o")
+        sqlx::query("INSERT INTO runs (pass_id, tle_id, status, params, estimator_version, created_at) SELECT id, $1, s.status, '{}', 'test', '2026-01-01T00:00:00.000Z' FROM passes, (SELECT 1 AS o, 'failed' AS status UNION ALL SELECT 2, 'succeeded') s WHERE id % 2 = 0 ORDER BY id, s.o")
             .bind(tle)
             .execute(&mut *tx)
             .await

@@ -1,7 +1,7 @@
 //! Reconstruction runs: the durable queue and its results.
 use super::{now, DbResult, Page, Tx};
+use crate::db::Pool;
 use crate::domain::runs::RunStatus;
-use sqlx::SqlitePool;
 
 /// A run as stored (`params` and `result` are JSON text).
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -25,8 +25,8 @@ const COLUMNS: &str = "id, pass_id, tle_id, status, progress, attempts, error, r
 /// The same without the result document (lists).
 const COLUMNS_NO_RESULT: &str = "id, pass_id, tle_id, status, progress, attempts, error, NULL AS result, params, estimator_version, created_at, started_at, finished_at";
 
-pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<RunRow>> {
-    sqlx::query_as(&format!("SELECT {COLUMNS} FROM runs WHERE id = ?"))
+pub async fn by_id(pool: &Pool, id: i64) -> DbResult<Option<RunRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM runs WHERE id = $1"))
         .bind(id)
         .fetch_optional(pool)
         .await
@@ -34,8 +34,8 @@ pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<RunRow>> {
 }
 
 /// A run's status and finish time, without its documents (for `If-None-Match`).
-pub async fn state(pool: &SqlitePool, id: i64) -> DbResult<Option<(RunStatus, Option<String>)>> {
-    sqlx::query_as("SELECT status, finished_at FROM runs WHERE id = ?")
+pub async fn state(pool: &Pool, id: i64) -> DbResult<Option<(RunStatus, Option<String>)>> {
+    sqlx::query_as("SELECT status, finished_at FROM runs WHERE id = $1")
         .bind(id)
         .fetch_optional(pool)
         .await
@@ -45,13 +45,13 @@ pub async fn state(pool: &SqlitePool, id: i64) -> DbResult<Option<(RunStatus, Op
 /// A page of the pass's runs, newest first, without their results, with `status` if given,
 /// created within the page's time range (one query).
 pub async fn list(
-    pool: &SqlitePool,
+    pool: &Pool,
     pass_id: i64,
     status: Option<RunStatus>,
     page: &Page,
 ) -> DbResult<Vec<RunRow>> {
     sqlx::query_as(&format!(
-        "SELECT {COLUMNS_NO_RESULT} FROM runs WHERE pass_id = ?1 AND (?2 IS NULL OR status = ?2) AND (?3 IS NULL OR created_at >= ?3) AND (?4 IS NULL OR created_at < ?4) AND (?5 IS NULL OR id < ?5) ORDER BY id DESC LIMIT ?6"
+        "SELECT {COLUMNS_NO_RESULT} FROM runs WHERE pass_id = $1 AND ($2 IS NULL OR status = $2) AND ($3 IS NULL OR created_at >= $3) AND ($4 IS NULL OR created_at < $4) AND ($5 IS NULL OR id < $5) ORDER BY id DESC LIMIT $6"
     ))
     .bind(pass_id)
     .bind(status)
@@ -75,7 +75,7 @@ pub struct PassForRun {
 }
 
 pub async fn pass_for_run(tx: &mut Tx<'_>, pass_id: i64) -> DbResult<Option<PassForRun>> {
-    sqlx::query_as("SELECT p.satellite_id, p.start_utc, p.samples, s.params FROM passes p JOIN satellites s ON s.id = p.satellite_id WHERE p.id = ?")
+    sqlx::query_as("SELECT p.satellite_id, p.start_utc, p.samples, s.params FROM passes p JOIN satellites s ON s.id = p.satellite_id WHERE p.id = $1")
         .bind(pass_id)
         .fetch_optional(&mut **tx)
         .await
@@ -91,7 +91,7 @@ pub async fn insert(
     estimator_version: &str,
     user_id: Option<i64>,
 ) -> DbResult<i64> {
-    sqlx::query_scalar("INSERT INTO runs (pass_id, tle_id, status, params, estimator_version, requested_by, created_at) VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id")
+    sqlx::query_scalar("INSERT INTO runs (pass_id, tle_id, status, params, estimator_version, requested_by, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7) RETURNING id")
         .bind(pass_id)
         .bind(tle_id)
         .bind(RunStatus::Queued)
@@ -108,37 +108,51 @@ pub async fn insert(
 /// must not kill it forever.
 pub const MAX_ATTEMPTS: i64 = 3;
 
-/// At start-up, for every run left running by a process that died: `failed` once it has been
-/// started [`MAX_ATTEMPTS`] times, else back in the queue. Returns (requeued, given up).
-pub async fn requeue_running(pool: &SqlitePool) -> DbResult<(u64, u64)> {
+/// Runs whose lease expired: their instance died (or lost the database) mid-run. Each goes
+/// back to the queue, or ends `failed` once it has been started [`MAX_ATTEMPTS`] times. A read
+/// first, so that a worker looking at the queue takes the write lock only when there is
+/// something to expire. Returns (requeued, given up).
+pub async fn expire_leases(pool: &Pool) -> DbResult<(u64, u64)> {
+    let at = now();
+    let expired: i64 = sqlx::query_scalar(
+        "SELECT count(*) FROM runs WHERE status = $1 AND (lease_until IS NULL OR lease_until < $2)",
+    )
+    .bind(RunStatus::Running)
+    .bind(&at)
+    .fetch_one(pool)
+    .await?;
+    if expired == 0 {
+        return Ok((0, 0));
+    }
     let mut tx = super::begin_write(pool).await?;
-    let given_up = sqlx::query("UPDATE runs SET status = ?1, error = ?2, finished_at = ?3 WHERE status = ?4 AND attempts >= ?5")
+    let given_up = sqlx::query("UPDATE runs SET status = $1, error = $2, finished_at = $3, lease_owner = NULL, lease_until = NULL WHERE status = $4 AND (lease_until IS NULL OR lease_until < $3) AND attempts >= $5")
         .bind(RunStatus::Failed)
         .bind(format!("the service stopped during this run {MAX_ATTEMPTS} times (a crash, or killed for memory or time): not retried"))
-        .bind(now())
+        .bind(&at)
         .bind(RunStatus::Running)
         .bind(MAX_ATTEMPTS)
         .execute(&mut *tx)
         .await?
         .rows_affected();
-    let requeued =
-        sqlx::query("UPDATE runs SET status = ?, progress = 0, started_at = NULL WHERE status = ?")
-            .bind(RunStatus::Queued)
-            .bind(RunStatus::Running)
-            .execute(&mut *tx)
-            .await?
-            .rows_affected();
+    let requeued = sqlx::query("UPDATE runs SET status = $1, progress = 0, started_at = NULL, lease_owner = NULL, lease_until = NULL WHERE status = $2 AND (lease_until IS NULL OR lease_until < $3)")
+        .bind(RunStatus::Queued)
+        .bind(RunStatus::Running)
+        .bind(&at)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
     tx.commit().await?;
     Ok((requeued, given_up))
 }
 
 /// Puts a running run back in the queue without counting the attempt (the service is shutting
-/// down: not the run's fault).
-pub async fn requeue(pool: &SqlitePool, id: i64) -> DbResult<()> {
-    sqlx::query("UPDATE runs SET status = ?, progress = 0, started_at = NULL, attempts = max(attempts - 1, 0) WHERE id = ? AND status = ?")
+/// down: not the run's fault), if `owner` still holds it.
+pub async fn requeue(pool: &Pool, id: i64, owner: &str) -> DbResult<()> {
+    sqlx::query("UPDATE runs SET status = $1, progress = 0, started_at = NULL, lease_owner = NULL, lease_until = NULL, attempts = CASE WHEN attempts > 0 THEN attempts - 1 ELSE 0 END WHERE id = $2 AND status = $3 AND lease_owner = $4")
         .bind(RunStatus::Queued)
         .bind(id)
         .bind(RunStatus::Running)
+        .bind(owner)
         .execute(pool)
         .await?;
     Ok(())
@@ -146,7 +160,7 @@ pub async fn requeue(pool: &SqlitePool, id: i64) -> DbResult<()> {
 
 /// Runs queued or running at a user's request.
 pub async fn pending_of(tx: &mut Tx<'_>, user_id: i64) -> DbResult<i64> {
-    sqlx::query_scalar("SELECT count(*) FROM runs WHERE requested_by = ? AND status IN (?, ?)")
+    sqlx::query_scalar("SELECT count(*) FROM runs WHERE requested_by = $1 AND status IN ($2, $3)")
         .bind(user_id)
         .bind(RunStatus::Queued)
         .bind(RunStatus::Running)
@@ -163,13 +177,13 @@ pub async fn cancel(
     user_id: i64,
     reason: &str,
 ) -> DbResult<Option<RunStatus>> {
-    let status: Option<RunStatus> = sqlx::query_scalar("SELECT status FROM runs WHERE id = ?")
+    let status: Option<RunStatus> = sqlx::query_scalar("SELECT status FROM runs WHERE id = $1")
         .bind(id)
         .fetch_optional(&mut **tx)
         .await?;
     match status {
         Some(RunStatus::Queued) => {
-            sqlx::query("UPDATE runs SET status = ?, error = ?, finished_at = ?, cancel_requested_by = ? WHERE id = ?")
+            sqlx::query("UPDATE runs SET status = $1, error = $2, finished_at = $3, cancel_requested_by = $4 WHERE id = $5")
                 .bind(RunStatus::Failed)
                 .bind(reason)
                 .bind(now())
@@ -179,7 +193,7 @@ pub async fn cancel(
                 .await?;
         }
         Some(RunStatus::Running) => {
-            sqlx::query("UPDATE runs SET cancel_requested_by = ? WHERE id = ?")
+            sqlx::query("UPDATE runs SET cancel_requested_by = $1 WHERE id = $2")
                 .bind(user_id)
                 .bind(id)
                 .execute(&mut **tx)
@@ -191,9 +205,9 @@ pub async fn cancel(
 }
 
 /// Who asked for a running run to be cancelled, with their name.
-pub async fn cancel_requested(pool: &SqlitePool, id: i64) -> DbResult<Option<String>> {
+pub async fn cancel_requested(pool: &Pool, id: i64) -> DbResult<Option<String>> {
     sqlx::query_scalar(
-        "SELECT u.name FROM runs r JOIN users u ON u.id = r.cancel_requested_by WHERE r.id = ?",
+        "SELECT u.name FROM runs r JOIN users u ON u.id = r.cancel_requested_by WHERE r.id = $1",
     )
     .bind(id)
     .fetch_optional(pool)
@@ -210,23 +224,49 @@ pub struct ClaimedRow {
     pub params: String,
 }
 
-/// Claims the oldest queued run (one UPDATE, so two workers never take the same run).
-pub async fn claim(pool: &SqlitePool) -> DbResult<Option<ClaimedRow>> {
-    sqlx::query_as(
-        "UPDATE runs SET status = ?1, started_at = ?2, attempts = attempts + 1 WHERE id = (SELECT id FROM runs WHERE status = ?3 ORDER BY id LIMIT 1) AND status = ?3 RETURNING id, pass_id, tle_id, params",
-    )
+/// Claims the oldest queued run for `owner` with a lease until `lease_until`: one UPDATE, so
+/// two workers never take the same run. On SQLite the statement holds the one write lock; on
+/// PostgreSQL the row is locked `FOR UPDATE SKIP LOCKED`, so that workers of several instances
+/// claiming at once each take another run instead of waiting for one another.
+pub async fn claim(pool: &Pool, owner: &str, lease_until: &str) -> DbResult<Option<ClaimedRow>> {
+    let lock = if super::is_postgres(pool) {
+        " FOR UPDATE SKIP LOCKED"
+    } else {
+        ""
+    };
+    sqlx::query_as(&format!(
+        "UPDATE runs SET status = $1, started_at = $2, attempts = attempts + 1, lease_owner = $4, lease_until = $5 WHERE id = (SELECT id FROM runs WHERE status = $3 ORDER BY id LIMIT 1{lock}) AND status = $3 RETURNING id, pass_id, tle_id, params",
+    ))
     .bind(RunStatus::Running)
     .bind(now())
     .bind(RunStatus::Queued)
+    .bind(owner)
+    .bind(lease_until)
     .fetch_optional(pool)
     .await
     .map_err(Into::into)
 }
 
+/// Renews `owner`'s lease on a running run; `false` when it no longer holds it (it expired and
+/// another instance took the run, or the run was given up): the run must then stop.
+pub async fn renew_lease(pool: &Pool, id: i64, owner: &str, lease_until: &str) -> DbResult<bool> {
+    let done = sqlx::query(
+        "UPDATE runs SET lease_until = $1 WHERE id = $2 AND status = $3 AND lease_owner = $4",
+    )
+    .bind(lease_until)
+    .bind(id)
+    .bind(RunStatus::Running)
+    .bind(owner)
+    .execute(pool)
+    .await?
+    .rows_affected();
+    Ok(done == 1)
+}
+
 /// Records a running run's progress (one autocommit UPDATE: it holds the write lock only for
 /// itself).
-pub async fn set_progress(pool: &SqlitePool, id: i64, progress: f64) -> DbResult<()> {
-    sqlx::query("UPDATE runs SET progress = ? WHERE id = ? AND status = ?")
+pub async fn set_progress(pool: &Pool, id: i64, progress: f64) -> DbResult<()> {
+    sqlx::query("UPDATE runs SET progress = $1 WHERE id = $2 AND status = $3")
         .bind(progress)
         .bind(id)
         .bind(RunStatus::Running)
@@ -235,26 +275,35 @@ pub async fn set_progress(pool: &SqlitePool, id: i64, progress: f64) -> DbResult
     Ok(())
 }
 
-pub async fn succeed(tx: &mut Tx<'_>, id: i64, result: &str) -> DbResult<()> {
-    sqlx::query("UPDATE runs SET status = ?, progress = 1, result = ?, error = NULL, finished_at = ? WHERE id = ?")
+/// Stores the result of a run `owner` still holds; `false` (nothing stored) when it does not:
+/// only the holder of the lease finishes a run, so that it succeeds once.
+pub async fn succeed(tx: &mut Tx<'_>, id: i64, owner: &str, result: &str) -> DbResult<bool> {
+    let done = sqlx::query("UPDATE runs SET status = $1, progress = 1, result = $2, error = NULL, finished_at = $3, lease_until = NULL WHERE id = $4 AND status = $5 AND lease_owner = $6")
         .bind(RunStatus::Succeeded)
         .bind(result)
         .bind(now())
         .bind(id)
+        .bind(RunStatus::Running)
+        .bind(owner)
         .execute(&mut **tx)
-        .await?;
-    Ok(())
+        .await?
+        .rows_affected();
+    Ok(done == 1)
 }
 
-pub async fn fail(tx: &mut Tx<'_>, id: i64, error: &str) -> DbResult<()> {
-    sqlx::query("UPDATE runs SET status = ?, error = ?, finished_at = ? WHERE id = ?")
+/// Ends a run `owner` still holds `failed`; `false` when it does not.
+pub async fn fail(tx: &mut Tx<'_>, id: i64, owner: &str, error: &str) -> DbResult<bool> {
+    let done = sqlx::query("UPDATE runs SET status = $1, error = $2, finished_at = $3, lease_until = NULL WHERE id = $4 AND status = $5 AND lease_owner = $6")
         .bind(RunStatus::Failed)
         .bind(error)
         .bind(now())
         .bind(id)
+        .bind(RunStatus::Running)
+        .bind(owner)
         .execute(&mut **tx)
-        .await?;
-    Ok(())
+        .await?
+        .rows_affected();
+    Ok(done == 1)
 }
 
 /// What the gain design needs from a run of a satellite.
@@ -272,11 +321,11 @@ pub struct DesignInputs {
 
 /// The run, its TLE, its pass start and its satellite, if the run belongs to the satellite.
 pub async fn design_inputs(
-    pool: &SqlitePool,
+    pool: &Pool,
     run_id: i64,
     satellite_id: i64,
 ) -> DbResult<Option<DesignInputs>> {
-    sqlx::query_as("SELECT r.status, r.result, t.name AS tle_name, t.line1, t.line2, p.start_utc, sat.params FROM runs r JOIN tles t ON t.id = r.tle_id JOIN passes p ON p.id = r.pass_id JOIN satellites sat ON sat.id = p.satellite_id WHERE r.id = ? AND p.satellite_id = ?")
+    sqlx::query_as("SELECT r.status, r.result, t.name AS tle_name, t.line1, t.line2, p.start_utc, sat.params FROM runs r JOIN tles t ON t.id = r.tle_id JOIN passes p ON p.id = r.pass_id JOIN satellites sat ON sat.id = p.satellite_id WHERE r.id = $1 AND p.satellite_id = $2")
         .bind(run_id)
         .bind(satellite_id)
         .fetch_optional(pool)
@@ -285,9 +334,9 @@ pub async fn design_inputs(
 }
 
 /// The queue: runs queued, and the age of the oldest [s] (0 when none).
-pub async fn queue_stats(pool: &SqlitePool) -> DbResult<(i64, f64)> {
+pub async fn queue_stats(pool: &Pool) -> DbResult<(i64, f64)> {
     let (n, oldest): (i64, Option<String>) =
-        sqlx::query_as("SELECT count(*), min(created_at) FROM runs WHERE status = ?")
+        sqlx::query_as("SELECT count(*), min(created_at) FROM runs WHERE status = $1")
             .bind(RunStatus::Queued)
             .fetch_one(pool)
             .await?;

@@ -1,6 +1,6 @@
 //! Satellites.
 use super::{now, DbResult, Page, Tx};
-use sqlx::SqlitePool;
+use crate::db::Pool;
 
 /// A satellite as stored (`params`, `gains` and `limits` are JSON text).
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -28,7 +28,7 @@ pub struct NewSatellite<'a> {
 }
 
 pub async fn insert(tx: &mut Tx<'_>, s: &NewSatellite<'_>) -> DbResult<i64> {
-    sqlx::query_scalar("INSERT INTO satellites (name, norad_id, callsign, params, gains, limits, created_at) VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id")
+    sqlx::query_scalar("INSERT INTO satellites (name, norad_id, callsign, params, gains, limits, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7) RETURNING id")
         .bind(s.name)
         .bind(s.norad_id)
         .bind(s.callsign)
@@ -41,16 +41,16 @@ pub async fn insert(tx: &mut Tx<'_>, s: &NewSatellite<'_>) -> DbResult<i64> {
         .map_err(Into::into)
 }
 
-pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<SatelliteRow>> {
-    sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites WHERE id = ?"))
+pub async fn by_id(pool: &Pool, id: i64) -> DbResult<Option<SatelliteRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites WHERE id = $1"))
         .bind(id)
         .fetch_optional(pool)
         .await
         .map_err(Into::into)
 }
 
-pub async fn exists(pool: &SqlitePool, id: i64) -> DbResult<bool> {
-    let n: i64 = sqlx::query_scalar("SELECT count(*) FROM satellites WHERE id = ?")
+pub async fn exists(pool: &Pool, id: i64) -> DbResult<bool> {
+    let n: i64 = sqlx::query_scalar("SELECT count(*) FROM satellites WHERE id = $1")
         .bind(id)
         .fetch_one(pool)
         .await?;
@@ -59,8 +59,8 @@ pub async fn exists(pool: &SqlitePool, id: i64) -> DbResult<bool> {
 
 /// Every satellite, by id (one query).
 /// A page of the satellites, newest first, created within the page's time range (one query).
-pub async fn list(pool: &SqlitePool, page: &Page) -> DbResult<Vec<SatelliteRow>> {
-    sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites WHERE 1 AND (?1 IS NULL OR created_at >= ?1) AND (?2 IS NULL OR created_at < ?2) AND (?3 IS NULL OR id < ?3) ORDER BY id DESC LIMIT ?4"))
+pub async fn list(pool: &Pool, page: &Page) -> DbResult<Vec<SatelliteRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites WHERE TRUE AND ($1 IS NULL OR created_at >= $1) AND ($2 IS NULL OR created_at < $2) AND ($3 IS NULL OR id < $3) ORDER BY id DESC LIMIT $4"))
         .bind(&page.from)
         .bind(&page.to)
         .bind(page.after)
@@ -70,7 +70,7 @@ pub async fn list(pool: &SqlitePool, page: &Page) -> DbResult<Vec<SatelliteRow>>
         .map_err(Into::into)
 }
 
-pub async fn count(pool: &SqlitePool) -> DbResult<i64> {
+pub async fn count(pool: &Pool) -> DbResult<i64> {
     sqlx::query_scalar("SELECT count(*) FROM satellites")
         .fetch_one(pool)
         .await
@@ -79,7 +79,7 @@ pub async fn count(pool: &SqlitePool) -> DbResult<i64> {
 
 /// The NORAD id of a satellite: `None` if there is no such satellite, `Some(None)` if it has none.
 pub async fn norad_of(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<Option<i64>>> {
-    sqlx::query_scalar("SELECT norad_id FROM satellites WHERE id = ?")
+    sqlx::query_scalar("SELECT norad_id FROM satellites WHERE id = $1")
         .bind(id)
         .fetch_optional(&mut **tx)
         .await
@@ -89,7 +89,7 @@ pub async fn norad_of(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<Option<i64>>>
 /// The next uplink sequence number of a satellite (a write: it takes the write lock first).
 pub async fn next_uplink_seq(tx: &mut Tx<'_>, id: i64) -> DbResult<i64> {
     sqlx::query_scalar(
-        "UPDATE satellites SET uplink_seq = uplink_seq + 1 WHERE id = ? RETURNING uplink_seq",
+        "UPDATE satellites SET uplink_seq = uplink_seq + 1 WHERE id = $1 RETURNING uplink_seq",
     )
     .bind(id)
     .fetch_one(&mut **tx)
@@ -99,7 +99,7 @@ pub async fn next_uplink_seq(tx: &mut Tx<'_>, id: i64) -> DbResult<i64> {
 
 /// Replaces a satellite's values (not its uplink sequence); whether it exists.
 pub async fn update(tx: &mut Tx<'_>, id: i64, s: &NewSatellite<'_>) -> DbResult<bool> {
-    let n = sqlx::query("UPDATE satellites SET name = ?, norad_id = ?, callsign = ?, params = ?, gains = ?, limits = ? WHERE id = ?")
+    let n = sqlx::query("UPDATE satellites SET name = $1, norad_id = $2, callsign = $3, params = $4, gains = $5, limits = $6 WHERE id = $7")
         .bind(s.name)
         .bind(s.norad_id)
         .bind(s.callsign)
@@ -115,7 +115,7 @@ pub async fn update(tx: &mut Tx<'_>, id: i64, s: &NewSatellite<'_>) -> DbResult<
 
 /// What depends on a satellite: (TLEs, passes, uplink packages).
 pub async fn dependents(tx: &mut Tx<'_>, id: i64) -> DbResult<(i64, i64, i64)> {
-    sqlx::query_as("SELECT (SELECT count(*) FROM tles WHERE satellite_id = ?1), (SELECT count(*) FROM passes WHERE satellite_id = ?1), (SELECT count(*) FROM uplinks WHERE satellite_id = ?1)")
+    sqlx::query_as("SELECT (SELECT count(*) FROM tles WHERE satellite_id = $1), (SELECT count(*) FROM passes WHERE satellite_id = $1), (SELECT count(*) FROM uplinks WHERE satellite_id = $1)")
         .bind(id)
         .fetch_one(&mut **tx)
         .await
@@ -124,7 +124,7 @@ pub async fn dependents(tx: &mut Tx<'_>, id: i64) -> DbResult<(i64, i64, i64)> {
 
 /// The stored row in a transaction.
 pub async fn by_id_in(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<SatelliteRow>> {
-    sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites WHERE id = ?"))
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites WHERE id = $1"))
         .bind(id)
         .fetch_optional(&mut **tx)
         .await
@@ -133,7 +133,7 @@ pub async fn by_id_in(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<SatelliteRow>
 
 /// Deletes a satellite; whether it existed.
 pub async fn delete(tx: &mut Tx<'_>, id: i64) -> DbResult<bool> {
-    let n = sqlx::query("DELETE FROM satellites WHERE id = ?")
+    let n = sqlx::query("DELETE FROM satellites WHERE id = $1")
         .bind(id)
         .execute(&mut **tx)
         .await?

@@ -1,8 +1,8 @@
 //! Ground stations.
 use super::{now, DbResult, Page, Tx};
+use crate::db::Pool;
 use crate::domain::stations::StationIn;
 use serde::Serialize;
-use sqlx::SqlitePool;
 
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct StationRow {
@@ -18,7 +18,7 @@ pub struct StationRow {
 const COLUMNS: &str = "id, name, lat_deg, lon_deg, alt_m, min_elevation_deg, callsign";
 
 pub async fn insert(tx: &mut Tx<'_>, s: &StationIn) -> DbResult<i64> {
-    sqlx::query_scalar("INSERT INTO stations (name, lat_deg, lon_deg, alt_m, min_elevation_deg, callsign, created_at) VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id")
+    sqlx::query_scalar("INSERT INTO stations (name, lat_deg, lon_deg, alt_m, min_elevation_deg, callsign, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7) RETURNING id")
         .bind(&s.name)
         .bind(s.lat_deg)
         .bind(s.lon_deg)
@@ -32,8 +32,8 @@ pub async fn insert(tx: &mut Tx<'_>, s: &StationIn) -> DbResult<i64> {
 }
 
 /// A page of the stations, newest first, created within the page's time range (one query).
-pub async fn list(pool: &SqlitePool, page: &Page) -> DbResult<Vec<StationRow>> {
-    sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations WHERE 1 AND (?1 IS NULL OR created_at >= ?1) AND (?2 IS NULL OR created_at < ?2) AND (?3 IS NULL OR id < ?3) ORDER BY id DESC LIMIT ?4"))
+pub async fn list(pool: &Pool, page: &Page) -> DbResult<Vec<StationRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations WHERE TRUE AND ($1 IS NULL OR created_at >= $1) AND ($2 IS NULL OR created_at < $2) AND ($3 IS NULL OR id < $3) ORDER BY id DESC LIMIT $4"))
         .bind(&page.from)
         .bind(&page.to)
         .bind(page.after)
@@ -43,8 +43,8 @@ pub async fn list(pool: &SqlitePool, page: &Page) -> DbResult<Vec<StationRow>> {
         .map_err(Into::into)
 }
 
-pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<StationRow>> {
-    sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations WHERE id = ?"))
+pub async fn by_id(pool: &Pool, id: i64) -> DbResult<Option<StationRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations WHERE id = $1"))
         .bind(id)
         .fetch_optional(pool)
         .await
@@ -52,7 +52,7 @@ pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<StationRow>> {
 }
 
 /// The first station (by id) with a callsign.
-pub async fn first_with_callsign(pool: &SqlitePool) -> DbResult<Option<StationRow>> {
+pub async fn first_with_callsign(pool: &Pool) -> DbResult<Option<StationRow>> {
     sqlx::query_as(&format!(
         "SELECT {COLUMNS} FROM stations WHERE callsign IS NOT NULL ORDER BY id LIMIT 1"
     ))
@@ -63,7 +63,7 @@ pub async fn first_with_callsign(pool: &SqlitePool) -> DbResult<Option<StationRo
 
 /// Replaces a station's values; whether it exists.
 pub async fn update(tx: &mut Tx<'_>, id: i64, s: &StationIn) -> DbResult<bool> {
-    let n = sqlx::query("UPDATE stations SET name = ?, lat_deg = ?, lon_deg = ?, alt_m = ?, min_elevation_deg = ?, callsign = ? WHERE id = ?")
+    let n = sqlx::query("UPDATE stations SET name = $1, lat_deg = $2, lon_deg = $3, alt_m = $4, min_elevation_deg = $5, callsign = $6 WHERE id = $7")
         .bind(&s.name)
         .bind(s.lat_deg)
         .bind(s.lon_deg)
@@ -79,7 +79,7 @@ pub async fn update(tx: &mut Tx<'_>, id: i64, s: &StationIn) -> DbResult<bool> {
 
 /// How many passes were received by the station (a station with passes is not deleted).
 pub async fn passes_of(tx: &mut Tx<'_>, id: i64) -> DbResult<i64> {
-    sqlx::query_scalar("SELECT count(*) FROM passes WHERE station_id = ?")
+    sqlx::query_scalar("SELECT count(*) FROM passes WHERE station_id = $1")
         .bind(id)
         .fetch_one(&mut **tx)
         .await
@@ -88,7 +88,7 @@ pub async fn passes_of(tx: &mut Tx<'_>, id: i64) -> DbResult<i64> {
 
 /// Deletes a station; whether it existed.
 pub async fn delete(tx: &mut Tx<'_>, id: i64) -> DbResult<bool> {
-    let n = sqlx::query("DELETE FROM stations WHERE id = ?")
+    let n = sqlx::query("DELETE FROM stations WHERE id = $1")
         .bind(id)
         .execute(&mut **tx)
         .await?
@@ -98,7 +98,7 @@ pub async fn delete(tx: &mut Tx<'_>, id: i64) -> DbResult<bool> {
 
 /// A station in a transaction.
 pub async fn by_id_in(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<StationRow>> {
-    sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations WHERE id = ?"))
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM stations WHERE id = $1"))
         .bind(id)
         .fetch_optional(&mut **tx)
         .await
@@ -106,9 +106,9 @@ pub async fn by_id_in(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<StationRow>> 
 }
 
 /// The station that sends with a callsign.
-pub async fn with_callsign(pool: &SqlitePool, call: &str) -> DbResult<Option<StationRow>> {
+pub async fn with_callsign(pool: &Pool, call: &str) -> DbResult<Option<StationRow>> {
     sqlx::query_as(&format!(
-        "SELECT {COLUMNS} FROM stations WHERE callsign = ? ORDER BY id LIMIT 1"
+        "SELECT {COLUMNS} FROM stations WHERE callsign = $1 ORDER BY id LIMIT 1"
     ))
     .bind(call)
     .fetch_optional(pool)

@@ -1,8 +1,8 @@
 //! TLEs of the satellites.
 use super::{now, DbResult, Page, Tx};
+use crate::db::Pool;
 use estimator::orbit::Tle;
 use serde::Serialize;
-use sqlx::SqlitePool;
 
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct TleRow {
@@ -27,7 +27,7 @@ pub fn tle_of(name: Option<&str>, line1: &str, line2: &str) -> estimator::Result
 
 /// Stores a TLE unless the satellite has it already; its id when it was new.
 pub async fn insert(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> DbResult<Option<i64>> {
-    sqlx::query_scalar("INSERT INTO tles (satellite_id, name, line1, line2, epoch_utc, created_at) VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (satellite_id, line1, line2) DO NOTHING RETURNING id")
+    sqlx::query_scalar("INSERT INTO tles (satellite_id, name, line1, line2, epoch_utc, created_at) VALUES ($1, $2, $3, $4, $5, $6) ON CONFLICT (satellite_id, line1, line2) DO NOTHING RETURNING id")
         .bind(satellite_id)
         .bind(&tle.name)
         .bind(&tle.line1)
@@ -42,12 +42,12 @@ pub async fn insert(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> DbResult<O
 /// A page of the satellite's TLEs, newest epoch first (ties by id), with epochs within the
 /// page's time range (one query).
 pub async fn list(
-    pool: &SqlitePool,
+    pool: &Pool,
     satellite_id: i64,
     page: &Page<(String, i64)>,
 ) -> DbResult<Vec<TleRow>> {
     let (after_epoch, after_id) = page.after.clone().unzip();
-    sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE satellite_id = ?1 AND (?2 IS NULL OR epoch_utc >= ?2) AND (?3 IS NULL OR epoch_utc < ?3) AND (?4 IS NULL OR epoch_utc < ?4 OR (epoch_utc = ?4 AND id < ?5)) ORDER BY epoch_utc DESC, id DESC LIMIT ?6")
+    sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE satellite_id = $1 AND ($2 IS NULL OR epoch_utc >= $2) AND ($3 IS NULL OR epoch_utc < $3) AND ($4 IS NULL OR epoch_utc < $4 OR (epoch_utc = $4 AND id < $5)) ORDER BY epoch_utc DESC, id DESC LIMIT $6")
         .bind(satellite_id)
         .bind(&page.from)
         .bind(&page.to)
@@ -59,8 +59,8 @@ pub async fn list(
         .map_err(Into::into)
 }
 
-pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<TleRow> {
-    sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE id = ?")
+pub async fn by_id(pool: &Pool, id: i64) -> DbResult<TleRow> {
+    sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE id = $1")
         .bind(id)
         .fetch_one(pool)
         .await
@@ -68,8 +68,8 @@ pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<TleRow> {
 }
 
 /// The satellite's newest TLE.
-pub async fn newest(pool: &SqlitePool, satellite_id: i64) -> DbResult<Option<TleRow>> {
-    sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE satellite_id = ? ORDER BY epoch_utc DESC LIMIT 1")
+pub async fn newest(pool: &Pool, satellite_id: i64) -> DbResult<Option<TleRow>> {
+    sqlx::query_as("SELECT id, name, line1, line2, epoch_utc FROM tles WHERE satellite_id = $1 ORDER BY epoch_utc DESC LIMIT 1")
         .bind(satellite_id)
         .fetch_optional(pool)
         .await
@@ -78,7 +78,7 @@ pub async fn newest(pool: &SqlitePool, satellite_id: i64) -> DbResult<Option<Tle
 
 /// `id` if it is a TLE of the satellite.
 pub async fn of_satellite(tx: &mut Tx<'_>, id: i64, satellite_id: i64) -> DbResult<Option<i64>> {
-    sqlx::query_scalar("SELECT id FROM tles WHERE id = ? AND satellite_id = ?")
+    sqlx::query_scalar("SELECT id FROM tles WHERE id = $1 AND satellite_id = $2")
         .bind(id)
         .bind(satellite_id)
         .fetch_optional(&mut **tx)
@@ -92,17 +92,26 @@ pub async fn nearest(
     satellite_id: i64,
     at: Option<&str>,
 ) -> DbResult<Option<i64>> {
-    sqlx::query_scalar("SELECT id FROM tles WHERE satellite_id = ? ORDER BY abs(julianday(epoch_utc) - julianday(?)) LIMIT 1")
-        .bind(satellite_id)
-        .bind(at)
-        .fetch_optional(&mut **tx)
-        .await
-        .map_err(Into::into)
+    // Chosen here rather than in SQL: the backends have no common date arithmetic.
+    let tles: Vec<(i64, String)> =
+        sqlx::query_as("SELECT id, epoch_utc FROM tles WHERE satellite_id = $1 ORDER BY id")
+            .bind(satellite_id)
+            .fetch_all(&mut **tx)
+            .await?;
+    let at = at.and_then(|t| estimator::time::parse_utc(t).ok());
+    let distance = |epoch: &str| match (at, estimator::time::parse_utc(epoch)) {
+        (Some(at), Ok(e)) => (e - at).num_milliseconds().unsigned_abs(),
+        _ => u64::MAX,
+    };
+    Ok(tles
+        .iter()
+        .min_by_key(|(_, epoch)| distance(epoch))
+        .map(|(id, _)| *id))
 }
 
 /// The satellite of a TLE and how many runs used it.
 pub async fn usage(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<(i64, i64)>> {
-    sqlx::query_as("SELECT satellite_id, (SELECT count(*) FROM runs WHERE tle_id = ?1) FROM tles WHERE id = ?1")
+    sqlx::query_as("SELECT satellite_id, (SELECT count(*) FROM runs WHERE tle_id = $1) FROM tles WHERE id = $1")
         .bind(id)
         .fetch_optional(&mut **tx)
         .await
@@ -111,7 +120,7 @@ pub async fn usage(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<(i64, i64)>> {
 
 /// Deletes a TLE; whether it existed.
 pub async fn delete(tx: &mut Tx<'_>, id: i64) -> DbResult<bool> {
-    let n = sqlx::query("DELETE FROM tles WHERE id = ?")
+    let n = sqlx::query("DELETE FROM tles WHERE id = $1")
         .bind(id)
         .execute(&mut **tx)
         .await?

@@ -1,7 +1,7 @@
 //! Uplink packages and their state.
 use super::{now, DbResult, Page, Tx};
+use crate::db::Pool;
 use crate::domain::uplinks::{Transition, UplinkState};
-use sqlx::SqlitePool;
 
 /// An uplink with the names of who built, approved and sent it.
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -29,8 +29,8 @@ pub struct UplinkRow {
 const SELECT: &str = "SELECT u.id, u.satellite_id, u.run_id, u.sequence, u.state, u.package, u.station_call, u.satellite_call, u.design, c.name AS created_by, u.created_by AS created_by_id, u.created_at, a.name AS approved_by, u.approved_at, x.name AS sent_by, u.sent_at, u.cancelled_at
     FROM uplinks u JOIN users c ON c.id = u.created_by LEFT JOIN users a ON a.id = u.approved_by LEFT JOIN users x ON x.id = u.sent_by";
 
-pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<UplinkRow>> {
-    sqlx::query_as(&format!("{SELECT} WHERE u.id = ?"))
+pub async fn by_id(pool: &Pool, id: i64) -> DbResult<Option<UplinkRow>> {
+    sqlx::query_as(&format!("{SELECT} WHERE u.id = $1"))
         .bind(id)
         .fetch_optional(pool)
         .await
@@ -40,13 +40,13 @@ pub async fn by_id(pool: &SqlitePool, id: i64) -> DbResult<Option<UplinkRow>> {
 /// A page of the satellite's uplinks, newest first, in `state` if given, created within the
 /// page's time range (one query).
 pub async fn list(
-    pool: &SqlitePool,
+    pool: &Pool,
     satellite_id: i64,
     state: Option<UplinkState>,
     page: &Page,
 ) -> DbResult<Vec<UplinkRow>> {
     sqlx::query_as(&format!(
-        "{SELECT} WHERE u.satellite_id = ?1 AND (?2 IS NULL OR u.state = ?2) AND (?3 IS NULL OR u.created_at >= ?3) AND (?4 IS NULL OR u.created_at < ?4) AND (?5 IS NULL OR u.id < ?5) ORDER BY u.id DESC LIMIT ?6"
+        "{SELECT} WHERE u.satellite_id = $1 AND ($2 IS NULL OR u.state = $2) AND ($3 IS NULL OR u.created_at >= $3) AND ($4 IS NULL OR u.created_at < $4) AND ($5 IS NULL OR u.id < $5) ORDER BY u.id DESC LIMIT $6"
     ))
     .bind(satellite_id)
     .bind(state)
@@ -74,7 +74,7 @@ pub struct NewUplink<'a> {
 }
 
 pub async fn insert(tx: &mut Tx<'_>, u: &NewUplink<'_>) -> DbResult<i64> {
-    sqlx::query_scalar("INSERT INTO uplinks (satellite_id, run_id, sequence, state, fields, design, package, station_call, satellite_call, created_by, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id")
+    sqlx::query_scalar("INSERT INTO uplinks (satellite_id, run_id, sequence, state, fields, design, package, station_call, satellite_call, created_by, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11) RETURNING id")
         .bind(u.satellite_id)
         .bind(u.run_id)
         .bind(u.sequence)
@@ -99,7 +99,7 @@ pub struct StateRow {
 }
 
 pub async fn state(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<StateRow>> {
-    sqlx::query_as("SELECT state, created_by FROM uplinks WHERE id = ?")
+    sqlx::query_as("SELECT state, created_by FROM uplinks WHERE id = $1")
         .bind(id)
         .fetch_optional(&mut **tx)
         .await
@@ -121,7 +121,7 @@ pub async fn set_state(
         Transition::Cancel => ("cancelled_by", "cancelled_at"),
     };
     let done = sqlx::query(&format!(
-        "UPDATE uplinks SET state = ?, {who} = ?, {when} = ? WHERE id = ? AND state = ?"
+        "UPDATE uplinks SET state = $1, {who} = $2, {when} = $3 WHERE id = $4 AND state = $5"
     ))
     .bind(t.to())
     .bind(user_id)
@@ -135,7 +135,7 @@ pub async fn set_state(
 
 /// The satellite and bytes of an uplink.
 pub async fn package_of(tx: &mut Tx<'_>, id: i64) -> DbResult<(i64, Vec<u8>)> {
-    sqlx::query_as("SELECT satellite_id, package FROM uplinks WHERE id = ?")
+    sqlx::query_as("SELECT satellite_id, package FROM uplinks WHERE id = $1")
         .bind(id)
         .fetch_one(&mut **tx)
         .await
@@ -162,7 +162,7 @@ pub async fn record_onboard(
     fields: &serde_json::Value,
     user_id: i64,
 ) -> DbResult<()> {
-    sqlx::query("INSERT INTO onboard (satellite_id, uplink_id, fields, set_by, set_at) VALUES (?, ?, ?, ?, ?)")
+    sqlx::query("INSERT INTO onboard (satellite_id, uplink_id, fields, set_by, set_at) VALUES ($1, $2, $3, $4, $5)")
         .bind(satellite_id)
         .bind(uplink_id)
         .bind(fields.to_string())
@@ -171,7 +171,7 @@ pub async fn record_onboard(
         .execute(&mut **tx)
         .await?;
     let gains = serde_json::json!({"k_omega": fields["k_omega"], "k_a": fields["k_a"]});
-    sqlx::query("UPDATE satellites SET gains = ? WHERE id = ?")
+    sqlx::query("UPDATE satellites SET gains = $1 WHERE id = $2")
         .bind(gains.to_string())
         .bind(satellite_id)
         .execute(&mut **tx)
@@ -180,8 +180,8 @@ pub async fn record_onboard(
 }
 
 /// A satellite's on-board history, newest first.
-pub async fn onboard(pool: &SqlitePool, satellite_id: i64) -> DbResult<Vec<OnboardRow>> {
-    sqlx::query_as("SELECT o.id, o.uplink_id, o.fields, u.name AS set_by, o.set_at FROM onboard o LEFT JOIN users u ON u.id = o.set_by WHERE o.satellite_id = ? ORDER BY o.id DESC LIMIT 200")
+pub async fn onboard(pool: &Pool, satellite_id: i64) -> DbResult<Vec<OnboardRow>> {
+    sqlx::query_as("SELECT o.id, o.uplink_id, o.fields, u.name AS set_by, o.set_at FROM onboard o LEFT JOIN users u ON u.id = o.set_by WHERE o.satellite_id = $1 ORDER BY o.id DESC LIMIT 200")
         .bind(satellite_id)
         .fetch_all(pool)
         .await

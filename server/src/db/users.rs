@@ -2,8 +2,8 @@
 //! SHA-256). A token is valid while it is neither revoked nor expired and its user is not
 //! disabled; a session is valid while its own expiry and its token are.
 use super::{audit, begin_write, hash_secret, new_secret, now, DbResult, Page, Role, Tx};
+use crate::db::Pool;
 use serde::Serialize;
-use sqlx::SqlitePool;
 
 /// The authenticated caller.
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema, sqlx::FromRow)]
@@ -57,7 +57,7 @@ async fn issue_token(
 ) -> DbResult<String> {
     let token = new_secret("mgo_")?;
     sqlx::query(
-        "INSERT INTO tokens (user_id, hash, created_at, expires_at, label) VALUES (?, ?, ?, ?, ?)",
+        "INSERT INTO tokens (user_id, hash, created_at, expires_at, label) VALUES ($1, $2, $3, $4, $5)",
     )
     .bind(user_id)
     .bind(hash_secret(&token))
@@ -73,14 +73,14 @@ async fn issue_token(
 /// scripts (`magops token create`, the demo seed). Nobody created it, so it may approve anyone's
 /// package.
 pub async fn create_token(
-    pool: &SqlitePool,
+    pool: &Pool,
     name: &str,
     role: Role,
     days: u32,
 ) -> DbResult<(User, String)> {
     let mut tx = begin_write(pool).await?;
     let id: i64 = sqlx::query_scalar(
-        "INSERT INTO users (name, role, created_at) VALUES (?, ?, ?) RETURNING id",
+        "INSERT INTO users (name, role, created_at) VALUES ($1, $2, $3) RETURNING id",
     )
     .bind(name)
     .bind(role)
@@ -108,7 +108,7 @@ pub async fn create_token(
 /// Creates a new user on behalf of `by` and a one-time enrolment code valid for `hours`, which
 /// the user exchanges for its own token ([`enrol`]). The admin never holds the user's token.
 pub async fn create_user(
-    pool: &SqlitePool,
+    pool: &Pool,
     by: i64,
     name: &str,
     role: Role,
@@ -116,7 +116,7 @@ pub async fn create_user(
 ) -> DbResult<(User, String, String)> {
     let mut tx = begin_write(pool).await?;
     let id: i64 = sqlx::query_scalar(
-        "INSERT INTO users (name, role, created_at, created_by) VALUES (?, ?, ?, ?) RETURNING id",
+        "INSERT INTO users (name, role, created_at, created_by) VALUES ($1, $2, $3, $4) RETURNING id",
     )
     .bind(name)
     .bind(role)
@@ -127,7 +127,7 @@ pub async fn create_user(
     let code = new_secret("mge_")?;
     let expires =
         estimator::time::format_utc(&(chrono::Utc::now() + chrono::Duration::hours(hours.into())));
-    sqlx::query("INSERT INTO enrolments (user_id, hash, created_by, created_at, expires_at) VALUES (?, ?, ?, ?, ?)")
+    sqlx::query("INSERT INTO enrolments (user_id, hash, created_by, created_at, expires_at) VALUES ($1, $2, $3, $4, $5)")
         .bind(id)
         .bind(hash_secret(&code))
         .bind(by)
@@ -156,13 +156,13 @@ pub async fn create_user(
 /// Exchanges an unused, unexpired enrolment code for the user's first token (valid `days`);
 /// `None` for a code that is not valid. The code is spent either way it is used.
 pub async fn enrol(
-    pool: &SqlitePool,
+    pool: &Pool,
     code: &str,
     label: Option<&str>,
     days: u32,
 ) -> DbResult<Option<(User, String)>> {
     let mut tx = begin_write(pool).await?;
-    let user: Option<User> = sqlx::query_as("UPDATE enrolments SET used_at = ?1 WHERE hash = ?2 AND used_at IS NULL AND expires_at > ?1 AND user_id IN (SELECT id FROM users WHERE disabled_at IS NULL) RETURNING user_id AS id, (SELECT name FROM users WHERE id = user_id) AS name, (SELECT role FROM users WHERE id = user_id) AS role")
+    let user: Option<User> = sqlx::query_as("UPDATE enrolments SET used_at = $1 WHERE hash = $2 AND used_at IS NULL AND expires_at > $1 AND user_id IN (SELECT id FROM users WHERE disabled_at IS NULL) RETURNING user_id AS id, (SELECT name FROM users WHERE id = user_id) AS name, (SELECT role FROM users WHERE id = user_id) AS role")
         .bind(now())
         .bind(hash_secret(code))
         .fetch_optional(&mut *tx)
@@ -184,8 +184,8 @@ pub async fn enrol(
 }
 
 /// The user behind a bearer token, if the token is valid.
-pub async fn by_token(pool: &SqlitePool, token: &str) -> DbResult<Option<Authenticated>> {
-    sqlx::query_as("SELECT u.id, u.name, u.role, t.id AS token_id FROM tokens t JOIN users u ON u.id = t.user_id WHERE t.hash = ?1 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > ?2) AND u.disabled_at IS NULL")
+pub async fn by_token(pool: &Pool, token: &str) -> DbResult<Option<Authenticated>> {
+    sqlx::query_as("SELECT u.id, u.name, u.role, t.id AS token_id FROM tokens t JOIN users u ON u.id = t.user_id WHERE t.hash = $1 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > $2) AND u.disabled_at IS NULL")
         .bind(hash_secret(token))
         .bind(now())
         .fetch_optional(pool)
@@ -194,13 +194,13 @@ pub async fn by_token(pool: &SqlitePool, token: &str) -> DbResult<Option<Authent
 }
 
 /// The user behind a bearer token, if it is valid.
-pub async fn user_by_token(pool: &SqlitePool, token: &str) -> DbResult<Option<User>> {
+pub async fn user_by_token(pool: &Pool, token: &str) -> DbResult<Option<User>> {
     Ok(by_token(pool, token).await?.map(|a| a.user))
 }
 
 /// The user behind a session cookie, if the session and its token are valid.
-pub async fn user_by_session(pool: &SqlitePool, cookie: &str) -> DbResult<Option<User>> {
-    sqlx::query_as("SELECT u.id, u.name, u.role FROM sessions s JOIN tokens t ON t.id = s.token_id JOIN users u ON u.id = s.user_id WHERE s.hash = ?1 AND s.expires_at > ?2 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > ?2) AND u.disabled_at IS NULL")
+pub async fn user_by_session(pool: &Pool, cookie: &str) -> DbResult<Option<User>> {
+    sqlx::query_as("SELECT u.id, u.name, u.role FROM sessions s JOIN tokens t ON t.id = s.token_id JOIN users u ON u.id = s.user_id WHERE s.hash = $1 AND s.expires_at > $2 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > $2) AND u.disabled_at IS NULL")
         .bind(hash_secret(cookie))
         .bind(now())
         .fetch_optional(pool)
@@ -210,13 +210,13 @@ pub async fn user_by_session(pool: &SqlitePool, cookie: &str) -> DbResult<Option
 
 /// Opens a browser session standing for a token for `lifetime`; returns the cookie value.
 pub async fn create_session(
-    pool: &SqlitePool,
+    pool: &Pool,
     auth: &Authenticated,
     lifetime: chrono::Duration,
 ) -> DbResult<String> {
     let secret = new_secret("mgs_")?;
     let expires = estimator::time::format_utc(&(chrono::Utc::now() + lifetime));
-    sqlx::query("INSERT INTO sessions (hash, user_id, created_at, expires_at, token_id) VALUES (?, ?, ?, ?, ?)")
+    sqlx::query("INSERT INTO sessions (hash, user_id, created_at, expires_at, token_id) VALUES ($1, $2, $3, $4, $5)")
         .bind(hash_secret(&secret))
         .bind(auth.user.id)
         .bind(now())
@@ -227,8 +227,8 @@ pub async fn create_session(
     Ok(secret)
 }
 
-pub async fn delete_session(pool: &SqlitePool, cookie: &str) -> DbResult<()> {
-    sqlx::query("DELETE FROM sessions WHERE hash = ?")
+pub async fn delete_session(pool: &Pool, cookie: &str) -> DbResult<()> {
+    sqlx::query("DELETE FROM sessions WHERE hash = $1")
         .bind(hash_secret(cookie))
         .execute(pool)
         .await?;
@@ -236,8 +236,8 @@ pub async fn delete_session(pool: &SqlitePool, cookie: &str) -> DbResult<()> {
 }
 
 /// A page of the users, newest first, created within the page's time range (one query).
-pub async fn list(pool: &SqlitePool, page: &Page) -> DbResult<Vec<UserRow>> {
-    sqlx::query_as("SELECT u.id, u.name, u.role, u.created_at, c.name AS created_by, u.disabled_at FROM users u LEFT JOIN users c ON c.id = u.created_by WHERE 1 AND (?1 IS NULL OR u.created_at >= ?1) AND (?2 IS NULL OR u.created_at < ?2) AND (?3 IS NULL OR u.id < ?3) ORDER BY u.id DESC LIMIT ?4")
+pub async fn list(pool: &Pool, page: &Page) -> DbResult<Vec<UserRow>> {
+    sqlx::query_as("SELECT u.id, u.name, u.role, u.created_at, c.name AS created_by, u.disabled_at FROM users u LEFT JOIN users c ON c.id = u.created_by WHERE TRUE AND ($1 IS NULL OR u.created_at >= $1) AND ($2 IS NULL OR u.created_at < $2) AND ($3 IS NULL OR u.id < $3) ORDER BY u.id DESC LIMIT $4")
         .bind(&page.from)
         .bind(&page.to)
         .bind(page.after)
@@ -250,7 +250,7 @@ pub async fn list(pool: &SqlitePool, page: &Page) -> DbResult<Vec<UserRow>> {
 /// Who created a user (`None`: nobody, or no such user).
 pub async fn created_by(tx: &mut Tx<'_>, user_id: i64) -> DbResult<Option<i64>> {
     Ok(
-        sqlx::query_scalar::<_, Option<i64>>("SELECT created_by FROM users WHERE id = ?")
+        sqlx::query_scalar::<_, Option<i64>>("SELECT created_by FROM users WHERE id = $1")
             .bind(user_id)
             .fetch_optional(&mut **tx)
             .await?
@@ -259,8 +259,8 @@ pub async fn created_by(tx: &mut Tx<'_>, user_id: i64) -> DbResult<Option<i64>> 
 }
 
 /// A user's tokens, newest first.
-pub async fn tokens_of(pool: &SqlitePool, user_id: i64) -> DbResult<Vec<TokenRow>> {
-    sqlx::query_as("SELECT id, user_id, label, created_at, expires_at, revoked_at FROM tokens WHERE user_id = ? ORDER BY id DESC")
+pub async fn tokens_of(pool: &Pool, user_id: i64) -> DbResult<Vec<TokenRow>> {
+    sqlx::query_as("SELECT id, user_id, label, created_at, expires_at, revoked_at FROM tokens WHERE user_id = $1 ORDER BY id DESC")
         .bind(user_id)
         .fetch_all(pool)
         .await
@@ -268,8 +268,8 @@ pub async fn tokens_of(pool: &SqlitePool, user_id: i64) -> DbResult<Vec<TokenRow
 }
 
 /// The owner of a token.
-pub async fn token_owner(pool: &SqlitePool, token_id: i64) -> DbResult<Option<i64>> {
-    sqlx::query_scalar("SELECT user_id FROM tokens WHERE id = ?")
+pub async fn token_owner(pool: &Pool, token_id: i64) -> DbResult<Option<i64>> {
+    sqlx::query_scalar("SELECT user_id FROM tokens WHERE id = $1")
         .bind(token_id)
         .fetch_optional(pool)
         .await
@@ -277,14 +277,14 @@ pub async fn token_owner(pool: &SqlitePool, token_id: i64) -> DbResult<Option<i6
 }
 
 /// Revokes a token and ends its sessions, on behalf of `by`.
-pub async fn revoke_token(pool: &SqlitePool, by: i64, token_id: i64) -> DbResult<()> {
+pub async fn revoke_token(pool: &Pool, by: i64, token_id: i64) -> DbResult<()> {
     let mut tx = begin_write(pool).await?;
-    sqlx::query("UPDATE tokens SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL")
+    sqlx::query("UPDATE tokens SET revoked_at = $1 WHERE id = $2 AND revoked_at IS NULL")
         .bind(now())
         .bind(token_id)
         .execute(&mut *tx)
         .await?;
-    sqlx::query("DELETE FROM sessions WHERE token_id = ?")
+    sqlx::query("DELETE FROM sessions WHERE token_id = $1")
         .bind(token_id)
         .execute(&mut *tx)
         .await?;
@@ -301,15 +301,10 @@ pub async fn revoke_token(pool: &SqlitePool, by: i64, token_id: i64) -> DbResult
 
 /// Disables (or enables again) a user on behalf of `by`; disabling ends its sessions at once and
 /// makes its tokens give 401. Whether the user exists.
-pub async fn set_disabled(
-    pool: &SqlitePool,
-    by: i64,
-    user_id: i64,
-    disabled: bool,
-) -> DbResult<bool> {
+pub async fn set_disabled(pool: &Pool, by: i64, user_id: i64, disabled: bool) -> DbResult<bool> {
     let mut tx = begin_write(pool).await?;
     let when = disabled.then(now);
-    let changed = sqlx::query("UPDATE users SET disabled_at = ? WHERE id = ?")
+    let changed = sqlx::query("UPDATE users SET disabled_at = $1 WHERE id = $2")
         .bind(&when)
         .bind(user_id)
         .execute(&mut *tx)
@@ -319,7 +314,7 @@ pub async fn set_disabled(
         return Ok(false);
     }
     if disabled {
-        sqlx::query("DELETE FROM sessions WHERE user_id = ?")
+        sqlx::query("DELETE FROM sessions WHERE user_id = $1")
             .bind(user_id)
             .execute(&mut *tx)
             .await?;
@@ -335,9 +330,9 @@ pub async fn set_disabled(
 }
 
 /// Changes a user's role on behalf of `by`; whether the user exists.
-pub async fn set_role(pool: &SqlitePool, by: i64, user_id: i64, role: Role) -> DbResult<bool> {
+pub async fn set_role(pool: &Pool, by: i64, user_id: i64, role: Role) -> DbResult<bool> {
     let mut tx = begin_write(pool).await?;
-    let changed = sqlx::query("UPDATE users SET role = ? WHERE id = ?")
+    let changed = sqlx::query("UPDATE users SET role = $1 WHERE id = $2")
         .bind(role)
         .bind(user_id)
         .execute(&mut *tx)

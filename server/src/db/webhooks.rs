@@ -1,7 +1,7 @@
 //! The mission's webhook and its outbox.
 use super::{now, DbResult, Tx};
+use crate::db::Pool;
 use serde::Serialize;
-use sqlx::SqlitePool;
 
 /// The webhook as configured.
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
@@ -11,7 +11,7 @@ pub struct WebhookRow {
     pub set_at: String,
 }
 
-pub async fn get(pool: &SqlitePool) -> DbResult<Option<WebhookRow>> {
+pub async fn get(pool: &Pool) -> DbResult<Option<WebhookRow>> {
     sqlx::query_as("SELECT w.url, u.name AS set_by, w.set_at FROM webhook w LEFT JOIN users u ON u.id = w.set_by WHERE w.id = 1")
         .fetch_optional(pool)
         .await
@@ -21,7 +21,7 @@ pub async fn get(pool: &SqlitePool) -> DbResult<Option<WebhookRow>> {
 /// Sets (or with `None` removes) the webhook.
 pub async fn set(tx: &mut Tx<'_>, url: Option<&str>, by: i64) -> DbResult<()> {
     match url {
-        Some(url) => sqlx::query("INSERT INTO webhook (id, url, set_by, set_at) VALUES (1, ?, ?, ?) ON CONFLICT (id) DO UPDATE SET url = excluded.url, set_by = excluded.set_by, set_at = excluded.set_at")
+        Some(url) => sqlx::query("INSERT INTO webhook (id, url, set_by, set_at) VALUES (1, $1, $2, $3) ON CONFLICT (id) DO UPDATE SET url = excluded.url, set_by = excluded.set_by, set_at = excluded.set_at")
             .bind(url)
             .bind(by)
             .bind(now())
@@ -42,7 +42,7 @@ pub async fn enqueue(
     payload: &serde_json::Value,
 ) -> DbResult<bool> {
     let at = now();
-    let n = sqlx::query("INSERT INTO webhook_events (kind, object, dedupe, payload, created_at, next_attempt_at) VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (dedupe) DO NOTHING")
+    let n = sqlx::query("INSERT INTO webhook_events (kind, object, dedupe, payload, created_at, next_attempt_at) VALUES ($1, $2, $3, $4, $5, $6) ON CONFLICT (dedupe) DO NOTHING")
         .bind(kind)
         .bind(object)
         .bind(dedupe)
@@ -67,8 +67,8 @@ pub struct EventRow {
 }
 
 /// Events due at `at`, oldest first.
-pub async fn due(pool: &SqlitePool, at: &str, limit: i64) -> DbResult<Vec<EventRow>> {
-    sqlx::query_as("SELECT id, kind, object, payload, created_at, attempts FROM webhook_events WHERE delivered_at IS NULL AND gave_up_at IS NULL AND next_attempt_at <= ? ORDER BY id LIMIT ?")
+pub async fn due(pool: &Pool, at: &str, limit: i64) -> DbResult<Vec<EventRow>> {
+    sqlx::query_as("SELECT id, kind, object, payload, created_at, attempts FROM webhook_events WHERE delivered_at IS NULL AND gave_up_at IS NULL AND next_attempt_at <= $1 ORDER BY id LIMIT $2")
         .bind(at)
         .bind(limit)
         .fetch_all(pool)
@@ -77,7 +77,7 @@ pub async fn due(pool: &SqlitePool, at: &str, limit: i64) -> DbResult<Vec<EventR
 }
 
 pub async fn delivered(tx: &mut Tx<'_>, id: i64, at: &str) -> DbResult<()> {
-    sqlx::query("UPDATE webhook_events SET delivered_at = ?, attempts = attempts + 1, last_error = NULL WHERE id = ?")
+    sqlx::query("UPDATE webhook_events SET delivered_at = $1, attempts = attempts + 1, last_error = NULL WHERE id = $2")
         .bind(at)
         .bind(id)
         .execute(&mut **tx)
@@ -93,7 +93,7 @@ pub async fn failed(
     next: Option<&str>,
     at: &str,
 ) -> DbResult<()> {
-    sqlx::query("UPDATE webhook_events SET attempts = attempts + 1, last_error = ?, next_attempt_at = coalesce(?, next_attempt_at), gave_up_at = CASE WHEN ? IS NULL THEN ? END WHERE id = ?")
+    sqlx::query("UPDATE webhook_events SET attempts = attempts + 1, last_error = $1, next_attempt_at = coalesce($2, next_attempt_at), gave_up_at = CASE WHEN $3 IS NULL THEN $4 END WHERE id = $5")
         .bind(error)
         .bind(next)
         .bind(next)
@@ -105,11 +105,8 @@ pub async fn failed(
 }
 
 /// Satellites whose newest TLE is older than `before`: (satellite id, name, TLE id, epoch).
-pub async fn stale_tles(
-    pool: &SqlitePool,
-    before: &str,
-) -> DbResult<Vec<(i64, String, i64, String)>> {
-    sqlx::query_as("SELECT s.id, s.name, t.id, t.epoch_utc FROM satellites s JOIN tles t ON t.id = (SELECT id FROM tles WHERE satellite_id = s.id ORDER BY epoch_utc DESC LIMIT 1) WHERE t.epoch_utc < ?")
+pub async fn stale_tles(pool: &Pool, before: &str) -> DbResult<Vec<(i64, String, i64, String)>> {
+    sqlx::query_as("SELECT s.id, s.name, t.id, t.epoch_utc FROM satellites s JOIN tles t ON t.id = (SELECT id FROM tles WHERE satellite_id = s.id ORDER BY epoch_utc DESC LIMIT 1) WHERE t.epoch_utc < $1")
         .bind(before)
         .fetch_all(pool)
         .await
@@ -117,7 +114,7 @@ pub async fn stale_tles(
 }
 
 /// Approved packages not yet sent: (uplink id, satellite id, sending station's callsign).
-pub async fn approved_unsent(pool: &SqlitePool) -> DbResult<Vec<(i64, i64, String)>> {
+pub async fn approved_unsent(pool: &Pool) -> DbResult<Vec<(i64, i64, String)>> {
     sqlx::query_as("SELECT id, satellite_id, station_call FROM uplinks WHERE state = 'approved'")
         .fetch_all(pool)
         .await

@@ -14,11 +14,9 @@ use std::str::FromStr;
     Serialize,
     Deserialize,
     utoipa::ToSchema,
-    sqlx::Type,
     clap::ValueEnum,
 )]
 #[serde(rename_all = "lowercase")]
-#[sqlx(rename_all = "lowercase")]
 pub enum Role {
     Viewer,
     Operator,

@@ -6,11 +6,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
 
 /// Where a run is in the queue.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema, sqlx::Type,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
-#[sqlx(rename_all = "lowercase")]
 pub enum RunStatus {
     Queued,
     Running,

@@ -56,9 +56,8 @@ pub const DEFAULT_VALID_HOURS: f64 = 24.0;
 pub const MAX_VALID_HOURS: f64 = 24.0 * 30.0;
 
 /// Where an uplink is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema, sqlx::Type)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
-#[sqlx(rename_all = "lowercase")]
 pub enum UplinkState {
     Draft,
     Approved,

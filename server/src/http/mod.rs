@@ -9,6 +9,7 @@ pub mod page;
 pub mod routes;
 
 use crate::config::Config;
+use crate::db::Pool;
 use crate::error::{ApiError, Problem};
 use axum::extract::{DefaultBodyLimit, MatchedPath, Request};
 use axum::http::StatusCode;
@@ -19,7 +20,6 @@ use routes::{
     audit, health, passes, plots, predictions, runs, satellites, session, sids, stations, uplinks,
     users, webhook,
 };
-use sqlx::SqlitePool;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::Notify;
@@ -33,7 +33,7 @@ use utoipa_axum::{router::OpenApiRouter, routes};
 /// Shared by every request.
 #[derive(Clone)]
 pub struct AppState {
-    pub pool: SqlitePool,
+    pub pool: Pool,
     /// Wakes the workers when a run is queued.
     pub notify: Arc<Notify>,
     pub config: Arc<Config>,

@@ -4,4 +4,4 @@ pub mod queue;
 pub mod worker;
 
 pub use queue::create_run;
-pub use worker::{requeue_interrupted, run_next, spawn};
+pub use worker::{expire_leases, run_next, spawn};

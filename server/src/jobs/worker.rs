@@ -1,10 +1,11 @@
 //! The workers: they claim runs from the queue and do the CPU work on blocking threads so that
-//! the async runtime stays free. A run that was `running` when the process died is queued again
-//! at start-up.
+//! the async runtime stays free. A claimed run holds a lease the worker renews while it works;
+//! a run whose lease expired (its instance died) is queued again by whichever worker of any
+//! instance looks at the queue next, so start-up requeues nothing.
+use crate::db::Pool;
 use crate::db::{self, audit, DbResult};
 use crate::domain::runs::RunParams;
 use estimator::pipeline;
-use sqlx::SqlitePool;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -17,10 +18,34 @@ pub const IDLE_POLL: std::time::Duration = std::time::Duration::from_secs(5);
 /// How often storing a finished run is retried on a busy database.
 const FINISH_RETRIES: u32 = 5;
 
-/// Puts back in the queue every run left `running` by a process that died, or gives it up
-/// after [`db::runs::MAX_ATTEMPTS`] starts. Returns (requeued, given up).
-pub async fn requeue_interrupted(pool: &SqlitePool) -> DbResult<(u64, u64)> {
-    db::runs::requeue_running(pool).await
+/// Default lease of a claimed run: the worker renews it every third of it; a run whose
+/// instance died is taken by another this long after its last renewal.
+pub const DEFAULT_LEASE: Duration = Duration::from_secs(30);
+
+/// Puts back in the queue every running run whose lease expired, or gives it up after
+/// [`db::runs::MAX_ATTEMPTS`] starts. Returns (requeued, given up).
+pub async fn expire_leases(pool: &Pool) -> DbResult<(u64, u64)> {
+    let (requeued, given_up) = db::runs::expire_leases(pool).await?;
+    if requeued > 0 {
+        tracing::warn!("requeued {requeued} run(s) whose instance stopped renewing its lease");
+    }
+    if given_up > 0 {
+        tracing::warn!("gave up {given_up} run(s) an instance died in too often");
+    }
+    Ok((requeued, given_up))
+}
+
+/// An instance's name as a lease owner: unique per process (pid and random bits).
+pub fn new_owner() -> String {
+    let mut bytes = [0u8; 6];
+    let _ = getrandom::fill(&mut bytes);
+    format!("{}-{}", std::process::id(), hex::encode(bytes))
+}
+
+/// The time a lease taken or renewed now lasts until.
+fn lease_until(lease: Duration) -> String {
+    let lease = chrono::Duration::from_std(lease).unwrap_or(chrono::Duration::seconds(30));
+    estimator::time::format_utc(&(chrono::Utc::now() + lease))
 }
 
 struct Claimed {
@@ -30,9 +55,10 @@ struct Claimed {
     params: String,
 }
 
-/// Claims the oldest queued run with its TLE.
-async fn claim(pool: &SqlitePool) -> DbResult<Option<Claimed>> {
-    let Some(row) = db::runs::claim(pool).await? else {
+/// Claims the oldest queued run with its TLE, after expiring the leases of dead instances.
+async fn claim(pool: &Pool, limits: &Limits) -> DbResult<Option<Claimed>> {
+    expire_leases(pool).await?;
+    let Some(row) = db::runs::claim(pool, &limits.owner, &lease_until(limits.lease)).await? else {
         return Ok(None);
     };
     let tle = db::tles::by_id(pool, row.tle_id).await?;
@@ -49,6 +75,8 @@ enum Outcome {
     Done(Result<serde_json::Value, String>),
     /// The service is stopping: back in the queue, for the next start.
     Requeue,
+    /// The lease was lost (it expired and another instance took the run): drop the work.
+    Lost,
 }
 
 /// What a worker needs besides the pool: the wall-clock limit of a run, and the shutdown
@@ -59,6 +87,10 @@ pub struct Limits {
     pub shutdown: Option<watch::Receiver<bool>>,
     /// Where the worker reports its runs and its heartbeat.
     pub metrics: Option<Arc<crate::metrics::Metrics>>,
+    /// How long a claim holds a run without renewal.
+    pub lease: Duration,
+    /// This instance's name on the runs it holds ([`new_owner`]).
+    pub owner: Arc<str>,
 }
 
 impl Limits {
@@ -68,6 +100,8 @@ impl Limits {
             run_timeout: Duration::from_secs(crate::config::DEFAULT_RUN_TIMEOUT_S),
             shutdown: None,
             metrics: None,
+            lease: DEFAULT_LEASE,
+            owner: new_owner().into(),
         }
     }
 
@@ -104,7 +138,7 @@ impl Limits {
 /// the progress and looks for a cancellation, the run's deadline, and the shutdown. A run
 /// stopped for any of them raises `stop`, which the estimator reads between its steps, and the
 /// worker stops waiting for it at once: the service never waits on a run it gave up.
-async fn execute(pool: &SqlitePool, c: &Claimed, limits: &mut Limits) -> Outcome {
+async fn execute(pool: &Pool, c: &Claimed, limits: &mut Limits) -> Outcome {
     let prepared = async {
         let telemetry = db::passes::telemetry(pool, c.pass_id)
             .await
@@ -132,8 +166,15 @@ async fn execute(pool: &SqlitePool, c: &Claimed, limits: &mut Limits) -> Outcome
         )
     });
     let deadline = tokio::time::Instant::now() + limits.run_timeout;
-    // Often enough to keep a short time limit, as rarely as the progress writes allow.
-    let mut tick = tokio::time::interval(PROGRESS_INTERVAL.min(limits.run_timeout / 2));
+    // Often enough to keep a short time limit and the lease, as rarely as the progress writes
+    // allow.
+    let renew_every = limits.lease / 3;
+    let mut tick = tokio::time::interval(
+        PROGRESS_INTERVAL
+            .min(limits.run_timeout / 2)
+            .min(renew_every),
+    );
+    let mut renewed = tokio::time::Instant::now();
     let mut reported = 0.0;
     let stopped = loop {
         tokio::select! {
@@ -146,6 +187,14 @@ async fn execute(pool: &SqlitePool, c: &Claimed, limits: &mut Limits) -> Outcome
             }
             _ = tick.tick() => {
                 limits.heartbeat();
+                if renewed.elapsed() >= renew_every {
+                    match db::runs::renew_lease(pool, c.id, &limits.owner, &lease_until(limits.lease)).await {
+                        Ok(true) => renewed = tokio::time::Instant::now(),
+                        Ok(false) => break Outcome::Lost,
+                        // A busy database: try again at the next tick, while the lease lasts.
+                        Err(e) => tracing::warn!("worker: renewing the lease of run {}: {e}", c.id),
+                    }
+                }
                 let f = f64::from_bits(progress.load(Ordering::Relaxed));
                 if f > reported {
                     reported = f;
@@ -169,14 +218,14 @@ async fn execute(pool: &SqlitePool, c: &Claimed, limits: &mut Limits) -> Outcome
 }
 
 /// Claims and completes one run with the default limits; `false` when the queue was empty.
-pub async fn run_next(pool: &SqlitePool) -> DbResult<bool> {
+pub async fn run_next(pool: &Pool) -> DbResult<bool> {
     run_next_within(pool, &mut Limits::standalone()).await
 }
 
 /// Claims and completes one run within `limits`; `false` when the queue was empty.
-pub async fn run_next_within(pool: &SqlitePool, limits: &mut Limits) -> DbResult<bool> {
+pub async fn run_next_within(pool: &Pool, limits: &mut Limits) -> DbResult<bool> {
     limits.heartbeat();
-    let Some(c) = claim(pool).await? else {
+    let Some(c) = claim(pool, limits).await? else {
         return Ok(false);
     };
     let started = std::time::Instant::now();
@@ -184,8 +233,16 @@ pub async fn run_next_within(pool: &SqlitePool, limits: &mut Limits) -> DbResult
         Outcome::Done(outcome) => outcome,
         Outcome::Requeue => {
             tracing::info!("run {} goes back to the queue for the next start", c.id);
-            db::runs::requeue(pool, c.id).await?;
+            db::runs::requeue(pool, c.id, &limits.owner).await?;
             limits.finished("requeued", started);
+            return Ok(true);
+        }
+        Outcome::Lost => {
+            tracing::warn!(
+                "run {}: the lease was lost to another instance; dropped",
+                c.id
+            );
+            limits.finished("lost", started);
             return Ok(true);
         }
     };
@@ -201,7 +258,7 @@ pub async fn run_next_within(pool: &SqlitePool, limits: &mut Limits) -> DbResult
     // taken beyond the busy timeout, try again rather than leave the run `running`.
     let mut attempt = 0;
     loop {
-        match finish(pool, c.id, &outcome).await {
+        match finish(pool, c.id, &limits.owner, &outcome).await {
             Err(e) if e.is_busy() && attempt < FINISH_RETRIES => {
                 attempt += 1;
                 tracing::warn!("worker: storing run {} waits for the database: {e}", c.id);
@@ -211,20 +268,28 @@ pub async fn run_next_within(pool: &SqlitePool, limits: &mut Limits) -> DbResult
     }
 }
 
-/// Stores a run's outcome and its audit entry in one write transaction.
+/// Stores a run's outcome and its audit entry in one write transaction, if this worker still
+/// holds the run's lease (else nothing: the run belongs to another instance now).
 async fn finish(
-    pool: &SqlitePool,
+    pool: &Pool,
     id: i64,
+    owner: &str,
     outcome: &Result<serde_json::Value, String>,
 ) -> DbResult<()> {
     let mut tx = db::begin_write(pool).await?;
     match outcome {
         Ok(result) => {
-            db::runs::succeed(&mut tx, id, &result.to_string()).await?;
+            if !db::runs::succeed(&mut tx, id, owner, &result.to_string()).await? {
+                tracing::warn!("run {id}: the lease was lost before the result was stored");
+                return Ok(());
+            }
             audit(&mut tx, None, "run.succeeded", &format!("run/{}", id), None).await?;
         }
         Err(e) => {
-            db::runs::fail(&mut tx, id, e).await?;
+            if !db::runs::fail(&mut tx, id, owner, e).await? {
+                tracing::warn!("run {id}: the lease was lost before the failure was stored");
+                return Ok(());
+            }
             audit(&mut tx, None, "run.failed", &format!("run/{}", id), Some(e)).await?;
             let event = serde_json::json!({"run_id": id, "error": e});
             db::webhooks::enqueue(&mut tx, "run.failed", &format!("run/{id}"), None, &event)
@@ -237,7 +302,7 @@ async fn finish(
 /// Starts `n` workers (none for 0). They wake on `notify` (new runs) or every few seconds, and
 /// stop when `limits.shutdown` turns true, putting the run in hand back in the queue.
 pub fn spawn(
-    pool: SqlitePool,
+    pool: Pool,
     n: usize,
     notify: Arc<Notify>,
     limits: Limits,
