@@ -7,6 +7,7 @@ mod exports;
 mod lists;
 mod live;
 mod mission;
+mod multi;
 mod ops;
 mod regress;
 mod security;

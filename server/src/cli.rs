@@ -36,8 +36,17 @@ pub enum Command {
     Bench(BenchArgs),
     /// Run the mission-control service (REST API, workers, dashboard).
     Serve(ServeArgs),
+    /// Run reconstruction workers (and webhook delivery) only, on the database of `--db`:
+    /// beside API-only instances (`serve --workers 0`) on one PostgreSQL database.
+    Worker(ServeArgs),
     /// API tokens: `magops token create --db FILE --name NAME --role ROLE`.
     Token(TokenArgs),
+    /// The database: `magops db copy --from sqlite://magops.db --to postgres://…` copies a
+    /// mission into an empty database and verifies every table's count and hash.
+    Db {
+        #[command(subcommand)]
+        what: DbWhat,
+    },
     /// Propose control gains k_omega, k_a by closed-loop simulation (prints the figures as JSON).
     Gains {
         /// Satellite parameters (SAT.json); SiriusSat-1 by default.
@@ -97,6 +106,20 @@ pub use crate::config::ServeArgs;
 pub enum UplinkWhat {
     /// Decode a file holding the raw bytes of a package, its AX.25 frame or its KISS frame.
     Decode { file: PathBuf },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum DbWhat {
+    /// Copy every table (passes, uploads, runs, packages, audit, …) into an empty database of
+    /// either backend, then compare each table's row count and hash on both sides.
+    Copy {
+        /// The database copied: a SQLite file, `sqlite://FILE` or `postgres://…`.
+        #[arg(long)]
+        from: String,
+        /// The empty database it is copied into (created and migrated if needed).
+        #[arg(long)]
+        to: String,
+    },
 }
 
 #[derive(Args, Debug)]
@@ -235,6 +258,7 @@ pub fn run(cli: Cli) -> Result<()> {
             BenchWhat::Load(a) => crate::load::load(&a)?,
         },
         Command::Serve(a) => serve(a)?,
+        Command::Worker(a) => worker(a)?,
         Command::Healthcheck { addr } => healthcheck(&addr)?,
         Command::Gains {
             satellite,
@@ -302,6 +326,9 @@ pub fn run(cli: Cli) -> Result<()> {
                 )?
             );
         }
+        Command::Db {
+            what: DbWhat::Copy { from, to },
+        } => db_copy(&from, &to)?,
         Command::Token(t) => match t.what {
             TokenWhat::Create {
                 db,
@@ -329,6 +356,42 @@ pub fn run(cli: Cli) -> Result<()> {
         },
     }
     Ok(())
+}
+
+/// `magops db copy`: copies, prints each table's rows and hash on both sides, and fails unless
+/// they are equal.
+fn db_copy(from: &str, to: &str) -> Result<()> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    rt.block_on(async {
+        let source = crate::db::open(from).await?;
+        let target = crate::db::open(to).await?;
+        let started = std::time::Instant::now();
+        let copied = crate::db::copy::copy(&source, &target).await?;
+        println!("{:<16} {:>9} {:>9}  sha256", "table", "from", "to");
+        for (a, b) in copied.from.iter().zip(&copied.to) {
+            let mark = if a == b { "" } else { "  DIFFERS" };
+            println!(
+                "{:<16} {:>9} {:>9}  {}{mark}",
+                a.table,
+                a.rows,
+                b.rows,
+                &b.sha256[..16]
+            );
+        }
+        source.close().await;
+        target.close().await;
+        if !copied.verified() {
+            bail!("the copy differs from its source (see above)");
+        }
+        println!(
+            "copied and verified {} rows in {:.1} s",
+            copied.to.iter().map(|t| t.rows).sum::<u64>(),
+            started.elapsed().as_secs_f64()
+        );
+        Ok(())
+    })
 }
 
 fn check_range(name: &str, v: f64, lo: f64, hi: f64) -> Result<f64> {
@@ -459,6 +522,35 @@ pub fn serve(a: ServeArgs) -> Result<()> {
     // in the queue, so the process does not wait for it.
     rt.shutdown_timeout(std::time::Duration::from_secs(1));
     served
+}
+
+/// `magops worker`: the workers until SIGINT or SIGTERM.
+pub fn worker(a: ServeArgs) -> Result<()> {
+    crate::telemetry::init();
+    let config = a.config();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    let worked = rt.block_on(async move {
+        println!("MagOps worker on {}", redacted(&config.db_path));
+        crate::startup::work(config, crate::startup::shutdown_signal()).await
+    });
+    rt.shutdown_timeout(std::time::Duration::from_secs(1));
+    worked
+}
+
+/// A database URL without its password, for the log.
+fn redacted(db: &str) -> String {
+    match (db.find("://"), db.rfind('@')) {
+        (Some(scheme), Some(at)) if at > scheme => {
+            let auth = &db[scheme + 3..at];
+            match auth.find(':') {
+                Some(colon) => format!("{}{}:***{}", &db[..scheme + 3], &auth[..colon], &db[at..]),
+                None => db.to_string(),
+            }
+        }
+        _ => db.to_string(),
+    }
 }
 
 /// A plain HTTP/1.0 GET of /healthz, so that the container image needs no curl.

@@ -259,6 +259,18 @@ pub async fn close_due(pool: &Pool, now: DateTime<Utc>, max_queued: i64) -> ApiR
             .map(|(t, _)| t)
             .unwrap_or_default();
         let mut tx = db::begin_write(pool).await?;
+        // Another instance may have closed it since the list was read: the write lock makes
+        // this check and the close one step.
+        let still_live: Option<i64> = sqlx::query_scalar(
+            "SELECT id FROM passes WHERE id = $1 AND live_until IS NOT NULL AND live_until < $2",
+        )
+        .bind(pass)
+        .bind(format_utc(&now))
+        .fetch_optional(&mut *tx)
+        .await?;
+        if still_live.is_none() {
+            continue;
+        }
         db::passes::insert_samples(&mut tx, pass, &telemetry.samples).await?;
         let (first, last) = (telemetry.samples.first(), telemetry.samples.last());
         sqlx::query("UPDATE passes SET live_until = NULL, samples = $1, has_gyro = $2, start_utc = coalesce($3, start_utc), end_utc = coalesce($4, end_utc) WHERE id = $5")

@@ -52,7 +52,6 @@ pub async fn run(
         pool: pool.clone(),
         notify,
         config: Arc::new(config),
-        logins: Arc::default(),
         metrics,
         plots: Default::default(),
     };
@@ -66,6 +65,53 @@ pub async fn run(
     .await?;
     // The workers put the runs in hand back in the queue and stop at once; a worker still
     // storing a result gets a few seconds.
+    let _ = stop_tx.send(true);
+    let joined = tokio::time::timeout(WORKER_STOP, async {
+        for w in workers {
+            let _ = w.await;
+        }
+        if let Some(h) = hooks {
+            let _ = h.await;
+        }
+    })
+    .await;
+    if joined.is_err() {
+        tracing::warn!(
+            "workers did not stop within {} s; their runs are requeued when their leases expire",
+            WORKER_STOP.as_secs()
+        );
+    }
+    pool.close().await;
+    Ok(())
+}
+
+/// `magops worker`: the reconstruction workers, the webhook deliveries and the closing of live
+/// passes on the database, without the API, until `shutdown` resolves. Several of these and
+/// API-only instances (`magops serve --workers 0`) share one PostgreSQL database.
+pub async fn work(
+    config: Config,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
+    let pool = db::open(&config.db_path).await?;
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let limits = jobs::worker::Limits {
+        run_timeout: config.run_timeout,
+        shutdown: Some(stop_rx.clone()),
+        metrics: None,
+        lease: config.run_lease,
+        owner: jobs::worker::new_owner().into(),
+    };
+    let workers = jobs::spawn(
+        pool.clone(),
+        config.workers.max(1),
+        Arc::new(Notify::new()),
+        limits,
+    );
+    let hooks = config
+        .webhooks
+        .then(|| crate::webhooks::spawn(pool.clone(), stop_rx, config.max_queued_runs));
+    tracing::info!("MagOps worker: {} worker(s)", config.workers.max(1));
+    shutdown.await;
     let _ = stop_tx.send(true);
     let joined = tokio::time::timeout(WORKER_STOP, async {
         for w in workers {

@@ -20,6 +20,8 @@ pub const FIRST_BACKOFF: Duration = Duration::from_secs(5);
 pub const MAX_BACKOFF: Duration = Duration::from_secs(3600);
 /// How long a receiver may take to answer.
 pub const DELIVERY_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long a claimed event is held by the instance delivering it.
+const DELIVERY_LEASE: chrono::Duration = chrono::Duration::seconds(30);
 /// A TLE older than this is reported [days].
 pub const STALE_TLE_DAYS: i64 = 7;
 /// A pass starting within this with an approved, unsent package is reported.
@@ -61,8 +63,12 @@ pub async fn deliver_due(
         return Ok(0);
     };
     let at = format_utc(&now);
+    let lease_until = format_utc(&(now + DELIVERY_LEASE));
     let mut delivered = 0;
-    for e in db::webhooks::due(pool, &at, 100).await? {
+    for _ in 0..100 {
+        let Some(e) = db::webhooks::claim_due(pool, &at, &lease_until).await? else {
+            break;
+        };
         let payload: Value = serde_json::from_str(&e.payload).unwrap_or(Value::Null);
         let body = json!({"id": e.id, "kind": e.kind, "object": e.object, "created_at": e.created_at, "data": payload});
         let outcome = http

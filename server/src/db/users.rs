@@ -353,3 +353,28 @@ pub async fn set_role(pool: &Pool, by: i64, user_id: i64, role: Role) -> DbResul
     tx.commit().await?;
     Ok(true)
 }
+
+/// A client's failed logins: the start of its window and the count in it.
+pub async fn login_failures(pool: &Pool, client: &str) -> DbResult<Option<(String, i64)>> {
+    sqlx::query_as("SELECT window_start, failures FROM login_failures WHERE client = $1")
+        .bind(client)
+        .fetch_optional(pool)
+        .await
+        .map_err(Into::into)
+}
+
+/// Counts a failed login of `client` at `at`; a window that started before `since` starts
+/// again. Windows over are forgotten on the way (one statement each, any instance).
+pub async fn count_login_failure(pool: &Pool, client: &str, at: &str, since: &str) -> DbResult<()> {
+    sqlx::query("INSERT INTO login_failures (client, window_start, failures) VALUES ($1, $2, 1) ON CONFLICT (client) DO UPDATE SET failures = CASE WHEN login_failures.window_start < $3 THEN 1 ELSE login_failures.failures + 1 END, window_start = CASE WHEN login_failures.window_start < $3 THEN $2 ELSE login_failures.window_start END")
+        .bind(client)
+        .bind(at)
+        .bind(since)
+        .execute(pool)
+        .await?;
+    sqlx::query("DELETE FROM login_failures WHERE window_start < $1")
+        .bind(since)
+        .execute(pool)
+        .await?;
+    Ok(())
+}

@@ -66,12 +66,20 @@ pub struct EventRow {
     pub attempts: i64,
 }
 
-/// Events due at `at`, oldest first.
-pub async fn due(pool: &Pool, at: &str, limit: i64) -> DbResult<Vec<EventRow>> {
-    sqlx::query_as("SELECT id, kind, object, payload, created_at, attempts FROM webhook_events WHERE delivered_at IS NULL AND gave_up_at IS NULL AND next_attempt_at <= $1 ORDER BY id LIMIT $2")
+/// Claims the oldest event due at `at` for one delivery attempt: its next attempt moves to
+/// `lease_until`, so that no other instance delivers it meanwhile, and an instance that dies
+/// mid-delivery leaves it due again then (at least once). One UPDATE; on PostgreSQL the row is
+/// taken `FOR UPDATE SKIP LOCKED`, so that instances delivering at once take different events.
+pub async fn claim_due(pool: &Pool, at: &str, lease_until: &str) -> DbResult<Option<EventRow>> {
+    let lock = if super::is_postgres(pool) {
+        " FOR UPDATE SKIP LOCKED"
+    } else {
+        ""
+    };
+    sqlx::query_as(&format!("UPDATE webhook_events SET next_attempt_at = $2 WHERE id = (SELECT id FROM webhook_events WHERE delivered_at IS NULL AND gave_up_at IS NULL AND next_attempt_at <= $1 ORDER BY id LIMIT 1{lock}) AND delivered_at IS NULL AND gave_up_at IS NULL AND next_attempt_at <= $1 RETURNING id, kind, object, payload, created_at, attempts"))
         .bind(at)
-        .bind(limit)
-        .fetch_all(pool)
+        .bind(lease_until)
+        .fetch_optional(pool)
         .await
         .map_err(Into::into)
 }

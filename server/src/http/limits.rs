@@ -6,17 +6,14 @@ use axum::http::request::Parts;
 use axum::http::{header, HeaderMap, HeaderValue, Method};
 use axum::middleware::Next;
 use axum::response::Response;
-use std::collections::HashMap;
+use crate::db::{self, Pool};
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
-use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Failed logins (or enrolments) one client may make per window before it is refused 429.
 pub const LOGIN_FAILURES_PER_WINDOW: u32 = 5;
 /// The login throttle's window.
 pub const LOGIN_WINDOW: Duration = Duration::from_secs(60);
-/// Most clients the throttle remembers; past it, expired entries go first, then all.
-const THROTTLE_CLIENTS_MAX: usize = 10_000;
 
 /// The API's Content-Security-Policy: an answer of the API is data, never a page: nothing in
 /// it may run, load or be framed.
@@ -39,47 +36,41 @@ impl<S: Send + Sync> FromRequestParts<S> for ClientAddr {
     }
 }
 
-/// Failed attempts per client in a fixed window.
-#[derive(Default)]
-pub struct Throttle {
-    clients: Mutex<HashMap<IpAddr, (Instant, u32)>>,
+/// 429 with `Retry-After` when `ip` failed [`LOGIN_FAILURES_PER_WINDOW`] times in the current
+/// window. The counts are in the database (`login_failures`): every instance sees them.
+pub async fn check_login(pool: &Pool, ip: IpAddr) -> Result<(), ApiError> {
+    let now = chrono::Utc::now();
+    let Some((start, n)) = db::users::login_failures(pool, &ip.to_string()).await? else {
+        return Ok(());
+    };
+    let elapsed = estimator::time::parse_utc(&start)
+        .ok()
+        .and_then(|s| (now - s).to_std().ok())
+        .unwrap_or(Duration::ZERO);
+    if elapsed < LOGIN_WINDOW && n >= i64::from(LOGIN_FAILURES_PER_WINDOW) {
+        let wait = (LOGIN_WINDOW - elapsed).as_secs() + 1;
+        return Err(ApiError::too_many(
+            format!(
+                "{n} failed attempts from {ip} within {} s; retry in {wait} s",
+                LOGIN_WINDOW.as_secs()
+            ),
+            wait,
+        ));
+    }
+    Ok(())
 }
 
-impl Throttle {
-    /// 429 with `Retry-After` when `ip` failed [`LOGIN_FAILURES_PER_WINDOW`] times in the
-    /// current window.
-    pub fn check(&self, ip: IpAddr) -> Result<(), ApiError> {
-        let clients = self.clients.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((start, n)) = clients.get(&ip) {
-            let elapsed = start.elapsed();
-            if elapsed < LOGIN_WINDOW && *n >= LOGIN_FAILURES_PER_WINDOW {
-                let wait = (LOGIN_WINDOW - elapsed).as_secs() + 1;
-                return Err(ApiError::too_many(
-                    format!(
-                        "{n} failed attempts from {ip} within {} s; retry in {wait} s",
-                        LOGIN_WINDOW.as_secs()
-                    ),
-                    wait,
-                ));
-            }
-        }
-        Ok(())
-    }
-
-    /// Counts a failed attempt of `ip`.
-    pub fn failed(&self, ip: IpAddr) {
-        let mut clients = self.clients.lock().unwrap_or_else(|e| e.into_inner());
-        if clients.len() >= THROTTLE_CLIENTS_MAX {
-            clients.retain(|_, (start, _)| start.elapsed() < LOGIN_WINDOW);
-            if clients.len() >= THROTTLE_CLIENTS_MAX {
-                clients.clear();
-            }
-        }
-        let entry = clients.entry(ip).or_insert((Instant::now(), 0));
-        if entry.0.elapsed() >= LOGIN_WINDOW {
-            *entry = (Instant::now(), 0);
-        }
-        entry.1 += 1;
+/// Counts a failed attempt of `ip` (a new window when the last one is over). A database error
+/// is logged, not answered: the client is told its credentials failed either way.
+pub async fn login_failed(pool: &Pool, ip: IpAddr) {
+    let now = chrono::Utc::now();
+    let window = chrono::Duration::from_std(LOGIN_WINDOW).unwrap_or_default();
+    let (at, since) = (
+        estimator::time::format_utc(&now),
+        estimator::time::format_utc(&(now - window)),
+    );
+    if let Err(e) = db::users::count_login_failure(pool, &ip.to_string(), &at, &since).await {
+        tracing::warn!("counting a failed login of {ip}: {e}");
     }
 }
 
@@ -181,17 +172,20 @@ mod tests {
         assert!(check_same_origin(&Method::GET, &h(&[host])).is_ok());
     }
 
-    #[test]
-    fn throttle_refuses_after_the_failures_and_forgets_other_clients() {
-        let t = Throttle::default();
+    #[tokio::test]
+    async fn throttle_refuses_after_the_failures_and_forgets_other_clients() {
+        let dir = tempfile::tempdir().unwrap();
+        let pool = db::open(dir.path().join("t.db").to_str().unwrap())
+            .await
+            .unwrap();
         let (a, b) = ("10.0.0.1".parse().unwrap(), "10.0.0.2".parse().unwrap());
         for _ in 0..LOGIN_FAILURES_PER_WINDOW {
-            assert!(t.check(a).is_ok());
-            t.failed(a);
+            assert!(check_login(&pool, a).await.is_ok());
+            login_failed(&pool, a).await;
         }
-        let e = t.check(a).unwrap_err();
+        let e = check_login(&pool, a).await.unwrap_err();
         assert_eq!(e.status.as_u16(), 429);
         assert!(e.retry_after_s.unwrap() <= LOGIN_WINDOW.as_secs() + 1);
-        assert!(t.check(b).is_ok());
+        assert!(check_login(&pool, b).await.is_ok());
     }
 }

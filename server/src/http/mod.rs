@@ -37,8 +37,6 @@ pub struct AppState {
     /// Wakes the workers when a run is queued.
     pub notify: Arc<Notify>,
     pub config: Arc<Config>,
-    /// Failed logins and enrolments per client.
-    pub logins: Arc<limits::Throttle>,
     pub metrics: Arc<crate::metrics::Metrics>,
     /// Rendered plots of finished runs (bounded, least recently used out).
     pub plots: crate::plots::cache::PlotCache,

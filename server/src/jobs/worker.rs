@@ -13,8 +13,9 @@ use tokio::sync::{watch, Notify};
 
 /// The least time between two progress writes of one run.
 pub const PROGRESS_INTERVAL: std::time::Duration = std::time::Duration::from_millis(500);
-/// How often an idle worker looks at the queue without being woken.
-pub const IDLE_POLL: std::time::Duration = std::time::Duration::from_secs(5);
+/// How often an idle worker looks at the queue without being woken: new runs queued through
+/// another instance (a worker-only one hears of none) wait at most this.
+pub const IDLE_POLL: std::time::Duration = std::time::Duration::from_secs(1);
 /// How often storing a finished run is retried on a busy database.
 const FINISH_RETRIES: u32 = 5;
 

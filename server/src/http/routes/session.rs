@@ -32,9 +32,9 @@ pub async fn login(
     client: ClientAddr,
     JsonBody(input): JsonBody<LoginIn>,
 ) -> ApiResult<Response> {
-    s.logins.check(client.0)?;
+    crate::http::limits::check_login(&s.pool, client.0).await?;
     let Some(auth) = db::users::by_token(&s.pool, input.token.trim()).await? else {
-        s.logins.failed(client.0);
+        crate::http::limits::login_failed(&s.pool, client.0).await;
         return Err(ApiError::unauthorized(
             "the token is not valid (unknown, revoked or expired, or its user is disabled)",
         ));

@@ -116,7 +116,7 @@ pub async fn enrol(
     client: crate::http::limits::ClientAddr,
     JsonBody(input): JsonBody<EnrolIn>,
 ) -> ApiResult<Response> {
-    s.logins.check(client.0)?;
+    crate::http::limits::check_login(&s.pool, client.0).await?;
     let label = input
         .label
         .as_deref()
@@ -130,7 +130,7 @@ pub async fn enrol(
     )
     .await?
     else {
-        s.logins.failed(client.0);
+        crate::http::limits::login_failed(&s.pool, client.0).await;
         return Err(ApiError::unauthorized(
             "the enrolment code is not valid (spent, expired or unknown)",
         ));

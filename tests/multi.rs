@@ -1,0 +1,243 @@
+//! Several `magops serve` processes on one PostgreSQL database (only when `MAGOPS_TEST_PG` is
+//! set; on SQLite the test says so and passes): one queue, leases, shared state.
+use crate::common::*;
+use serde_json::{json, Value};
+use std::time::{Duration, Instant};
+
+/// Polls `sql` (one integer) on the database until `done` holds, within `secs`.
+async fn poll_until(
+    pool: &magops::db::Pool,
+    sql: &str,
+    secs: u64,
+    done: impl Fn(i64) -> bool,
+) -> i64 {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    loop {
+        let n: i64 = sqlx::query_scalar(sql).fetch_one(pool).await.unwrap();
+        if done(n) {
+            return n;
+        }
+        assert!(Instant::now() < deadline, "`{sql}` still {n}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+/// Three instances: 200 uploads spread over them each reconstructed exactly once; an instance
+/// killed (SIGKILL) mid-run has its run finished by another once the lease expires; 50
+/// concurrent package requests across the instances get 50 distinct increasing sequence
+/// numbers; an approval on one instance is seen on the others at once.
+#[tokio::test(flavor = "multi_thread")]
+async fn three_instances_share_one_queue() {
+    if !on_postgres() {
+        eprintln!("three_instances_share_one_queue: needs MAGOPS_TEST_PG (PostgreSQL); skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("multi.db");
+    let admin = token(&db, "admin", "admin");
+    let anna = token(&db, "anna", "approver");
+    let oleg = token(&db, "oleg", "operator");
+    let flags = ["--no-demo", "--max-queued-runs", "1000"];
+    let mut s: Vec<Server> = (0..3).map(|_| Server::start(&db, &flags)).collect();
+    let p = pool(&db).await;
+    let c = client();
+    let sat = preset(&c, &s[0], &admin).await;
+    let r = c.post(s[1].url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).send().await.unwrap();
+    assert_eq!(r.status(), 201);
+
+    // 200 uploads, round robin over the instances, all at once.
+    let (_, sim) = simulated(60.0);
+    let csv = sim.telemetry.to_csv();
+    let tasks: Vec<_> = (0..200)
+        .map(|i| {
+            let url = s[i % 3].url(&format!("/api/v1/satellites/{sat}/passes?duplicate=allow"));
+            let (c, tok, csv) = (c.clone(), oleg.clone(), csv.clone());
+            tokio::spawn(async move {
+                c.post(url)
+                    .bearer_auth(tok)
+                    .header("content-type", "text/csv")
+                    .body(csv)
+                    .json_value()
+                    .await
+            })
+        })
+        .collect();
+    let mut runs = Vec::new();
+    for t in tasks {
+        let up = t.await.unwrap();
+        runs.push(up["run_id"].as_i64().expect("a run for every upload"));
+    }
+    runs.dedup();
+    assert_eq!(runs.len(), 200);
+    poll_until(
+        &p,
+        "SELECT count(*) FROM runs WHERE status IN ('queued', 'running')",
+        600,
+        |n| n == 0,
+    )
+    .await;
+    let succeeded: i64 = sqlx::query_scalar(
+        "SELECT count(*) FROM runs WHERE status = 'succeeded' AND attempts = 1",
+    )
+    .fetch_one(&p)
+    .await
+    .unwrap();
+    assert_eq!(succeeded, 200, "every run succeeded at its first attempt");
+    // Exactly once: one success in the audit per run, no run twice.
+    let (entries, distinct): (i64, i64) = sqlx::query_as(
+        "SELECT count(*), count(DISTINCT object) FROM audit WHERE action = 'run.succeeded'",
+    )
+    .fetch_one(&p)
+    .await
+    .unwrap();
+    assert_eq!((entries, distinct), (200, 200));
+    let owners: i64 =
+        sqlx::query_scalar("SELECT count(DISTINCT lease_owner) FROM runs WHERE status = 'succeeded'")
+            .fetch_one(&p)
+            .await
+            .unwrap();
+    assert!(owners >= 2, "the runs were spread over the instances ({owners} did them)");
+
+    // SIGKILL the instance holding a long run: another takes it when its lease expires.
+    let (_, long) = simulated(3600.0);
+    let up = c
+        .post(s[0].url(&format!("/api/v1/satellites/{sat}/passes")))
+        .bearer_auth(&oleg)
+        .header("content-type", "text/csv")
+        .body(long.telemetry.to_csv())
+        .json_value()
+        .await;
+    let run = up["run_id"].as_i64().unwrap();
+    let holder = format!("SELECT count(*) FROM runs WHERE id = {run} AND status = 'running'");
+    poll_until(&p, &holder, 120, |n| n == 1).await;
+    let owner: String = sqlx::query_scalar("SELECT lease_owner FROM runs WHERE id = $1")
+        .bind(run)
+        .fetch_one(&p)
+        .await
+        .unwrap();
+    let pid: u32 = owner.split('-').next().unwrap().parse().unwrap();
+    let victim = s
+        .iter()
+        .position(|x| x.child.as_ref().map(|c| c.id()) == Some(pid))
+        .expect("the run is held by one of the instances");
+    s[victim].kill();
+    let done = format!("SELECT count(*) FROM runs WHERE id = {run} AND status = 'succeeded'");
+    poll_until(&p, &done, 300, |n| n == 1).await;
+    let (attempts, last_owner): (i64, String) =
+        sqlx::query_as("SELECT attempts, lease_owner FROM runs WHERE id = $1")
+            .bind(run)
+            .fetch_one(&p)
+            .await
+            .unwrap();
+    assert_eq!(attempts, 2, "claimed again after the lease expired");
+    assert_ne!(last_owner, owner, "finished by another instance");
+    let successes: i64 = sqlx::query_scalar(
+        "SELECT count(*) FROM audit WHERE action = 'run.succeeded' AND object = $1",
+    )
+    .bind(format!("run/{run}"))
+    .fetch_one(&p)
+    .await
+    .unwrap();
+    assert_eq!(successes, 1);
+    s[victim] = Server::start(&db, &flags);
+
+    // 50 package requests at once, spread over the three instances.
+    let tasks: Vec<_> = (0..50)
+        .map(|i| {
+            let url = s[i % 3].url(&format!("/api/v1/satellites/{sat}/uplinks"));
+            // The hour-long pass's run: a package needs a run its gate accepts.
+            let (c, tok) = (c.clone(), oleg.clone());
+            tokio::spawn(async move {
+                c.post(url)
+                    .bearer_auth(tok)
+                    .json(&json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0}))
+                    .json_value()
+                    .await
+            })
+        })
+        .collect();
+    let mut got: Vec<(i64, i64)> = Vec::new();
+    for t in tasks {
+        let u: Value = t.await.unwrap();
+        let id = u["id"].as_i64().unwrap_or_else(|| panic!("created: {u}"));
+        got.push((id, u["sequence"].as_i64().unwrap()));
+    }
+    got.sort();
+    let seqs: Vec<i64> = got.iter().map(|g| g.1).collect();
+    assert!(seqs.windows(2).all(|w| w[0] < w[1]), "{seqs:?}");
+    assert_eq!(seqs.len(), 50);
+
+    // Approved on one instance, seen so on the others at once.
+    let id = got[0].0;
+    let approve = c
+        .post(s[0].url(&format!("/api/v1/uplinks/{id}/approve")))
+        .bearer_auth(&anna)
+        .status_code()
+        .await;
+    assert_eq!(approve, 200);
+    for other in &s[1..] {
+        let u = get_json(&c, other, &admin, &format!("/api/v1/uplinks/{id}")).await;
+        assert_eq!(u["state"], "approved", "{u}");
+    }
+}
+
+/// `magops db copy` of a database into the suite's backend and back into a new SQLite file,
+/// verified at each step (counts and hashes of every table): the demo mission, then 2 000
+/// passes with their samples, uploads, runs and audit.
+#[tokio::test(flavor = "multi_thread")]
+async fn db_copy_round_trips_the_demo_and_two_thousand_passes() {
+    let dir = tempfile::tempdir().unwrap();
+    let copy = |from: String, to: String| {
+        let out = std::process::Command::new(BIN)
+            .args(["db", "copy", "--from", &from, "--to", &to])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).to_string();
+        assert!(
+            out.status.success(),
+            "{text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(text.contains("verified"), "{text}");
+        text
+    };
+
+    // The demo mission, its run done.
+    let demo = dir.path().join("demo.db");
+    let p = magops::db::open(demo.to_str().unwrap()).await.unwrap();
+    magops::demo::seed(&p, 90).await.unwrap();
+    while magops::jobs::run_next(&p).await.unwrap() {}
+    p.close().await;
+    let middle = db_arg(&dir.path().join("demo-copy.db"));
+    let text = copy(demo.to_str().unwrap().into(), middle.clone());
+    assert!(text.contains("audit"), "{text}");
+    copy(middle, dir.path().join("demo-back.db").to_str().unwrap().into());
+
+    // 2 000 passes of 10 samples with their uploads, a run each, and the audit.
+    let big = dir.path().join("big.db");
+    let p = magops::db::open(big.to_str().unwrap()).await.unwrap();
+    for sql in [
+        "INSERT INTO users (id, name, role, created_at) VALUES (1, 'admin', 'admin', '2026-01-01T00:00:00.000Z')",
+        "INSERT INTO satellites (id, name, params, created_at) VALUES (1, 'SAT', '{}', '2026-01-01T00:00:00.000Z')",
+        "INSERT INTO tles (id, satellite_id, line1, line2, epoch_utc, created_at) VALUES (1, 1, 'l1', 'l2', '2026-01-01T00:00:00.000Z', '2026-01-01T00:00:00.000Z')",
+        "WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < 2000) INSERT INTO passes (id, satellite_id, format, start_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at) SELECT i, 1, 'csv', printf('2026-01-01T00:%02d:%02d.000Z', i / 60 % 60, i % 60), 50, i % 2, 0, '[]', 1, '2026-01-01T00:00:00.000Z' FROM n",
+        "INSERT INTO uploads (pass_id, content_type, sha256, body) SELECT id, 'text/csv', printf('%064d', id), randomblob(200) FROM passes",
+        "WITH RECURSIVE k(j) AS (SELECT 0 UNION ALL SELECT j + 1 FROM k WHERE j < 9) INSERT INTO samples (pass_id, idx, time_utc, mag_x_nt, mag_y_nt, mag_z_nt, gyro_x_dps, extra) SELECT id, j, '2026-01-01T00:00:00.000Z', id * 0.1 + j, -j * 1.5, 1e-9 * id, CASE WHEN j % 3 = 0 THEN NULL ELSE j / 7.0 END, NULL FROM passes, k",
+        "INSERT INTO runs (id, pass_id, tle_id, status, params, estimator_version, result, created_at, lease_owner) SELECT id, id, 1, 'succeeded', '{}', 'test', '{\"ok\": true}', '2026-01-01T00:00:00.000Z', 'w1' FROM passes",
+        "INSERT INTO audit (at, user_id, action, object) SELECT '2026-01-01T00:00:00.000Z', 1, 'pass.upload', 'pass/' || id FROM passes",
+    ] {
+        sqlx::query(sql).execute(&p).await.unwrap();
+    }
+    p.close().await;
+    let middle = db_arg(&dir.path().join("big-copy.db"));
+    let text = copy(big.to_str().unwrap().into(), middle.clone());
+    assert!(text.contains("20000"), "{text}");
+    copy(middle.clone(), dir.path().join("big-back.db").to_str().unwrap().into());
+    // The copy's ids continue after the copied ones (PostgreSQL's identities were moved on).
+    let q = pool(&dir.path().join("big-copy.db")).await;
+    let next: i64 = sqlx::query_scalar("INSERT INTO audit (at, action, object) VALUES ('2026-01-02T00:00:00.000Z', 'test', 'test') RETURNING id")
+        .fetch_one(&q)
+        .await
+        .unwrap();
+    assert_eq!(next, 2001);
+}
