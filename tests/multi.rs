@@ -76,12 +76,11 @@ async fn three_instances_share_one_queue() {
         |n| n == 0,
     )
     .await;
-    let succeeded: i64 = sqlx::query_scalar(
-        "SELECT count(*) FROM runs WHERE status = 'succeeded' AND attempts = 1",
-    )
-    .fetch_one(&p)
-    .await
-    .unwrap();
+    let succeeded: i64 =
+        sqlx::query_scalar("SELECT count(*) FROM runs WHERE status = 'succeeded' AND attempts = 1")
+            .fetch_one(&p)
+            .await
+            .unwrap();
     assert_eq!(succeeded, 200, "every run succeeded at its first attempt");
     // Exactly once: one success in the audit per run, no run twice.
     let (entries, distinct): (i64, i64) = sqlx::query_as(
@@ -91,12 +90,16 @@ async fn three_instances_share_one_queue() {
     .await
     .unwrap();
     assert_eq!((entries, distinct), (200, 200));
-    let owners: i64 =
-        sqlx::query_scalar("SELECT count(DISTINCT lease_owner) FROM runs WHERE status = 'succeeded'")
-            .fetch_one(&p)
-            .await
-            .unwrap();
-    assert!(owners >= 2, "the runs were spread over the instances ({owners} did them)");
+    let owners: i64 = sqlx::query_scalar(
+        "SELECT count(DISTINCT lease_owner) FROM runs WHERE status = 'succeeded'",
+    )
+    .fetch_one(&p)
+    .await
+    .unwrap();
+    assert!(
+        owners >= 2,
+        "the runs were spread over the instances ({owners} did them)"
+    );
 
     // SIGKILL the instance holding a long run: another takes it when its lease expires.
     let (_, long) = simulated(3600.0);
@@ -211,7 +214,10 @@ async fn db_copy_round_trips_the_demo_and_two_thousand_passes() {
     let middle = db_arg(&dir.path().join("demo-copy.db"));
     let text = copy(demo.to_str().unwrap().into(), middle.clone());
     assert!(text.contains("audit"), "{text}");
-    copy(middle, dir.path().join("demo-back.db").to_str().unwrap().into());
+    copy(
+        middle,
+        dir.path().join("demo-back.db").to_str().unwrap().into(),
+    );
 
     // 2 000 passes of 10 samples with their uploads, a run each, and the audit.
     let big = dir.path().join("big.db");
@@ -232,7 +238,10 @@ async fn db_copy_round_trips_the_demo_and_two_thousand_passes() {
     let middle = db_arg(&dir.path().join("big-copy.db"));
     let text = copy(big.to_str().unwrap().into(), middle.clone());
     assert!(text.contains("20000"), "{text}");
-    copy(middle.clone(), dir.path().join("big-back.db").to_str().unwrap().into());
+    copy(
+        middle.clone(),
+        dir.path().join("big-back.db").to_str().unwrap().into(),
+    );
     // The copy's ids continue after the copied ones (PostgreSQL's identities were moved on).
     let q = pool(&dir.path().join("big-copy.db")).await;
     let next: i64 = sqlx::query_scalar("INSERT INTO audit (at, action, object) VALUES ('2026-01-02T00:00:00.000Z', 'test', 'test') RETURNING id")

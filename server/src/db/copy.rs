@@ -424,7 +424,15 @@ mod tests {
         assert!(copied.verified(), "{copied:#?}");
         let passes = copied.to.iter().find(|t| t.table == "passes").unwrap();
         assert_eq!(passes.rows, 1);
-        assert!(copied.to.iter().find(|t| t.table == "samples").unwrap().rows > 100);
+        assert!(
+            copied
+                .to
+                .iter()
+                .find(|t| t.table == "samples")
+                .unwrap()
+                .rows
+                > 100
+        );
         assert!(copy(&a, &b).await.is_err(), "the target is no longer empty");
     }
 }
