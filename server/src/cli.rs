@@ -180,6 +180,9 @@ pub enum BenchWhat {
     /// Mixed load against one `magops serve` (uploads, reruns, reads, plots, uplinks, approvals,
     /// audit): fails on any 5xx, prints requests per second and p50/p99 per route.
     Load(crate::load::LoadArgs),
+    /// Reconstruction runs per minute with one and two `magops worker` processes on one queue
+    /// (SQLite, and PostgreSQL with `--pg`), and the pass page's requests per second.
+    Queue(crate::bench_queue::QueueArgs),
 }
 
 #[derive(Args, Debug)]
@@ -256,6 +259,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench(b) => match b.what {
             BenchWhat::Accuracy(a) => crate::bench::accuracy(&a)?,
             BenchWhat::Load(a) => crate::load::load(&a)?,
+            BenchWhat::Queue(a) => crate::bench_queue::queue(&a)?,
         },
         Command::Serve(a) => serve(a)?,
         Command::Worker(a) => worker(a)?,

@@ -8,6 +8,7 @@
 //! `jobs`, `service` (write paths) · `http` (routes) · `startup`, `demo`, `cli`.
 pub mod beacons;
 pub mod bench;
+pub mod bench_queue;
 pub mod cli;
 pub mod config;
 pub mod db;
