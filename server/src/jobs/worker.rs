@@ -74,7 +74,7 @@ async fn claim(pool: &Pool, limits: &Limits) -> DbResult<Option<Claimed>> {
 /// How a run in hand ended.
 enum Outcome {
     Done(Result<serde_json::Value, String>),
-    /// The service is stopping: back in the queue, for the next start.
+    /// The service is stopping: back in the queue, for any worker.
     Requeue,
     /// The lease was lost (it expired and another instance took the run): drop the work.
     Lost,
@@ -233,7 +233,7 @@ pub async fn run_next_within(pool: &Pool, limits: &mut Limits) -> DbResult<bool>
     let outcome = match execute(pool, &c, limits).await {
         Outcome::Done(outcome) => outcome,
         Outcome::Requeue => {
-            tracing::info!("run {} goes back to the queue for the next start", c.id);
+            tracing::info!("run {} goes back to the queue (shutting down)", c.id);
             db::runs::requeue(pool, c.id, &limits.owner).await?;
             limits.finished("requeued", started);
             return Ok(true);
