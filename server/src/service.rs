@@ -1,5 +1,6 @@
 //! The write paths that the HTTP handlers, the demo seed and the CLI share: each checks the
 //! domain rules, writes through `db` in one `BEGIN IMMEDIATE` transaction and audits.
+use crate::db::Pool;
 use crate::db::{self, audit, Tx, User};
 use crate::domain::gains;
 use crate::domain::runs::stored_report;
@@ -13,7 +14,6 @@ use estimator::control::GainFigures;
 use estimator::orbit::Tle;
 use serde::Deserialize;
 use serde_json::Value;
-use sqlx::SqlitePool;
 
 /// Validates and stores a satellite with its TLEs in the caller's transaction; returns its id.
 pub async fn store_satellite(
@@ -91,7 +91,7 @@ pub struct Design {
 
 /// Runs the gain design for a satellite from a run's residual bias σ (seconds of CPU, off the
 /// async runtime).
-pub async fn design(pool: &SqlitePool, sat_id: i64, run_id: i64) -> ApiResult<Design> {
+pub async fn design(pool: &Pool, sat_id: i64, run_id: i64) -> ApiResult<Design> {
     let r = db::runs::design_inputs(pool, run_id, sat_id)
         .await?
         .ok_or_else(|| {
@@ -112,9 +112,11 @@ pub async fn design(pool: &SqlitePool, sat_id: i64, run_id: i64) -> ApiResult<De
     let sat: estimator::pipeline::Satellite =
         serde_json::from_str(&r.params).map_err(ApiError::internal)?;
     // The gains on board: `gains` of the satellite, which sending a package updates.
-    let onboard = serde_json::from_str::<Value>(&r.params)
-        .ok()
-        .and_then(|p| Some((p["gains"]["k_omega"].as_f64()?, p["gains"]["k_a"].as_f64()?)))
+    let onboard = r
+        .gains
+        .as_deref()
+        .and_then(|g| serde_json::from_str::<Value>(g).ok())
+        .and_then(|g| Some((g["k_omega"].as_f64()?, g["k_a"].as_f64()?)))
         .filter(|(kw, ka)| kw.is_finite() && ka.is_finite() && *kw > 0.0 && *ka > 0.0);
     let mut spec = gains::spec(&sat);
     let largest = |v: [f64; 3]| v.iter().copied().fold(0.0, f64::max);
@@ -166,7 +168,7 @@ struct Target {
     limits: uplinks::Limits,
 }
 
-async fn target(pool: &SqlitePool, sat_id: i64) -> ApiResult<Target> {
+async fn target(pool: &Pool, sat_id: i64) -> ApiResult<Target> {
     let sat = db::satellites::by_id(pool, sat_id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("satellite {sat_id}")))?;
@@ -190,7 +192,7 @@ fn stored_callsign(call: &str, field: &str) -> ApiResult<Callsign> {
 }
 
 /// The callsign of the station named, or of the first station with one.
-async fn station_call(pool: &SqlitePool, station_id: Option<i64>) -> ApiResult<Callsign> {
+async fn station_call(pool: &Pool, station_id: Option<i64>) -> ApiResult<Callsign> {
     let call = match station_id {
         Some(id) => {
             db::stations::by_id(pool, id)
@@ -214,7 +216,7 @@ async fn station_call(pool: &SqlitePool, station_id: Option<i64>) -> ApiResult<C
 
 /// The gains to send: both given, or neither for the design's proposal (with its figures).
 async fn gains_for(
-    pool: &SqlitePool,
+    pool: &Pool,
     sat_id: i64,
     input: &UplinkIn,
 ) -> ApiResult<(f64, f64, Option<String>)> {
@@ -233,12 +235,7 @@ async fn gains_for(
 }
 
 /// Builds and stores a draft uplink package from a run that passes the gate; its id.
-pub async fn draft_uplink(
-    pool: &SqlitePool,
-    user: i64,
-    sat_id: i64,
-    input: &UplinkIn,
-) -> ApiResult<i64> {
+pub async fn draft_uplink(pool: &Pool, user: i64, sat_id: i64, input: &UplinkIn) -> ApiResult<i64> {
     let target = target(pool, sat_id).await?;
     let run = db::runs::design_inputs(pool, input.run_id, sat_id)
         .await?
@@ -317,7 +314,7 @@ pub async fn draft_uplink(
 }
 
 /// Moves an uplink from one state to the next under the rules, in one write transaction.
-pub async fn transition(pool: &SqlitePool, user: &User, id: i64, t: Transition) -> ApiResult<()> {
+pub async fn transition(pool: &Pool, user: &User, id: i64, t: Transition) -> ApiResult<()> {
     let mut tx = db::begin_write(pool).await?;
     let row = db::uplinks::state(&mut tx, id)
         .await?

@@ -1,5 +1,6 @@
-//! Starting and stopping the service: open the database, requeue interrupted runs, seed the demo,
-//! start the workers, serve until shutdown, then let the workers finish.
+//! Starting and stopping the service: open the database, seed the demo, start the workers, serve
+//! until shutdown, then let the workers finish. (Runs a dead instance left running come back
+//! through their expired leases, not at start-up: another instance may still be working.)
 use crate::config::Config;
 use crate::http::{app, AppState};
 use crate::{db, demo, jobs};
@@ -11,7 +12,7 @@ use tokio::sync::{watch, Notify};
 /// How long the shutdown waits for the workers.
 const WORKER_STOP: std::time::Duration = std::time::Duration::from_secs(5);
 
-/// Opens the database, requeues interrupted runs, seeds the demo, starts the workers and serves
+/// Opens the database, seeds the demo, starts the workers and serves
 /// until `shutdown` resolves; then stops taking requests, lets the workers finish the run in
 /// hand, and returns.
 pub async fn run(
@@ -20,13 +21,6 @@ pub async fn run(
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
     let pool = db::open(&config.db_path).await?;
-    let (requeued, given_up) = jobs::requeue_interrupted(&pool).await?;
-    if requeued > 0 {
-        tracing::warn!("requeued {requeued} run(s) interrupted by the last shutdown");
-    }
-    if given_up > 0 {
-        tracing::warn!("gave up {given_up} run(s) the service died in too often");
-    }
     let notify = Arc::new(Notify::new());
     if config.demo {
         if let Some(token) = demo::seed(&pool, config.token_days).await? {
@@ -47,6 +41,8 @@ pub async fn run(
         run_timeout: config.run_timeout,
         shutdown: Some(stop_rx),
         metrics: Some(metrics.clone()),
+        lease: config.run_lease,
+        owner: jobs::worker::new_owner().into(),
     };
     let workers = jobs::spawn(pool.clone(), config.workers, notify.clone(), limits);
     let hooks = config
@@ -56,7 +52,6 @@ pub async fn run(
         pool: pool.clone(),
         notify,
         config: Arc::new(config),
-        logins: Arc::default(),
         metrics,
         plots: Default::default(),
     };
@@ -82,7 +77,54 @@ pub async fn run(
     .await;
     if joined.is_err() {
         tracing::warn!(
-            "workers did not stop within {} s; their runs are requeued at the next start",
+            "workers did not stop within {} s; their runs are requeued when their leases expire",
+            WORKER_STOP.as_secs()
+        );
+    }
+    pool.close().await;
+    Ok(())
+}
+
+/// `magops worker`: the reconstruction workers, the webhook deliveries and the closing of live
+/// passes on the database, without the API, until `shutdown` resolves. Several of these and
+/// API-only instances (`magops serve --workers 0`) share one PostgreSQL database.
+pub async fn work(
+    config: Config,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
+    let pool = db::open(&config.db_path).await?;
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let limits = jobs::worker::Limits {
+        run_timeout: config.run_timeout,
+        shutdown: Some(stop_rx.clone()),
+        metrics: None,
+        lease: config.run_lease,
+        owner: jobs::worker::new_owner().into(),
+    };
+    let workers = jobs::spawn(
+        pool.clone(),
+        config.workers.max(1),
+        Arc::new(Notify::new()),
+        limits,
+    );
+    let hooks = config
+        .webhooks
+        .then(|| crate::webhooks::spawn(pool.clone(), stop_rx, config.max_queued_runs));
+    tracing::info!("MagOps worker: {} worker(s)", config.workers.max(1));
+    shutdown.await;
+    let _ = stop_tx.send(true);
+    let joined = tokio::time::timeout(WORKER_STOP, async {
+        for w in workers {
+            let _ = w.await;
+        }
+        if let Some(h) = hooks {
+            let _ = h.await;
+        }
+    })
+    .await;
+    if joined.is_err() {
+        tracing::warn!(
+            "workers did not stop within {} s; their runs are requeued when their leases expire",
             WORKER_STOP.as_secs()
         );
     }

@@ -3,12 +3,12 @@
 //! minutes with an approved package not yet sent. Events wait in a durable outbox (written in
 //! the transaction of their cause), are delivered with retries and exponential back-off, and
 //! every delivery, failure and give-up is in the audit log.
+use crate::db::Pool;
 use crate::db::{self, audit, DbResult};
 use chrono::{DateTime, Utc};
 use estimator::passes::{predict_passes, Station};
 use estimator::time::format_utc;
 use serde_json::{json, Value};
-use sqlx::SqlitePool;
 use std::time::Duration;
 use tokio::sync::watch;
 
@@ -20,6 +20,8 @@ pub const FIRST_BACKOFF: Duration = Duration::from_secs(5);
 pub const MAX_BACKOFF: Duration = Duration::from_secs(3600);
 /// How long a receiver may take to answer.
 pub const DELIVERY_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long a claimed event is held by the instance delivering it.
+const DELIVERY_LEASE: chrono::Duration = chrono::Duration::seconds(30);
 /// A TLE older than this is reported [days].
 pub const STALE_TLE_DAYS: i64 = 7;
 /// A pass starting within this with an approved, unsent package is reported.
@@ -53,7 +55,7 @@ pub fn check_url(url: &str) -> Result<(), String> {
 /// Delivers every event due at `now` to the webhook (none configured: they wait). Returns how
 /// many were delivered.
 pub async fn deliver_due(
-    pool: &SqlitePool,
+    pool: &Pool,
     http: &reqwest::Client,
     now: DateTime<Utc>,
 ) -> DbResult<usize> {
@@ -61,8 +63,12 @@ pub async fn deliver_due(
         return Ok(0);
     };
     let at = format_utc(&now);
+    let lease_until = format_utc(&(now + DELIVERY_LEASE));
     let mut delivered = 0;
-    for e in db::webhooks::due(pool, &at, 100).await? {
+    for _ in 0..100 {
+        let Some(e) = db::webhooks::claim_due(pool, &at, &lease_until).await? else {
+            break;
+        };
         let payload: Value = serde_json::from_str(&e.payload).unwrap_or(Value::Null);
         let body = json!({"id": e.id, "kind": e.kind, "object": e.object, "created_at": e.created_at, "data": payload});
         let outcome = http
@@ -113,7 +119,7 @@ pub async fn deliver_due(
 /// Queues the events that come from the state of things at `now`: TLEs older than
 /// [`STALE_TLE_DAYS`] (once per TLE), and passes starting within [`PASS_WARNING`] over the
 /// station an approved package is to be sent from (once per package and pass).
-pub async fn check(pool: &SqlitePool, now: DateTime<Utc>) -> DbResult<usize> {
+pub async fn check(pool: &Pool, now: DateTime<Utc>) -> DbResult<usize> {
     // The events first (reads and the pass predictions), so that the write lock is held only
     // for the inserts: (kind, object, dedupe key, payload).
     let mut events: Vec<(&str, String, String, Value)> = Vec::new();
@@ -175,7 +181,7 @@ pub async fn check(pool: &SqlitePool, now: DateTime<Utc>) -> DbResult<usize> {
 /// Delivers and checks in the background until `shutdown` turns true.
 /// With the webhooks, the closing of live SiDS passes (a run for each, within `max_queued`).
 pub fn spawn(
-    pool: SqlitePool,
+    pool: Pool,
     mut shutdown: watch::Receiver<bool>,
     max_queued: i64,
 ) -> tokio::task::JoinHandle<()> {
