@@ -238,19 +238,6 @@ async fn browser_walkthrough_in_chromium() {
         .await
         .unwrap();
     wait_for(&b, "#stations input[value='Kaliningrad']", 20).await;
-    // ... and a satellite, whose page then opens.
-    fill("#ns-name", "TESTSAT-3").await;
-    fill("#ns-norad", "99003").await;
-    fill("#ns-call", "TS3").await;
-    b.find(fantoccini::Locator::Css("#new-sat button[type='submit']"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
-    wait_text(&b, "h2", "TESTSAT-3", 20).await;
-    let listed = get_json(&c, &s, &admin, "/api/v1/satellites").await;
-    assert!(listed.to_string().contains("TESTSAT-3"), "{listed}");
     // ... and pastes a TLE on the satellite's page.
     b.goto(&format!("{base}/#/satellite/1")).await.unwrap();
     fill("#tle-text", "SIRIUSSAT-1\n1 43595U 98067PG  19298.76289908 +.00016989 +00000-0 +18100-3 0  9990\n2 43595 051.6355 057.5809 0003042 242.1498 117.9189 15.64098836067869").await;
@@ -469,6 +456,21 @@ async fn browser_walkthrough_in_chromium() {
     b.goto(&format!("{base}/#/satellite/1")).await.unwrap();
     wait_text(&b, "#onboard", "23000.0", 20).await;
     wait_text(&b, "#onboard", "oleg", 5).await;
+    // An operator adds a satellite from the Mission page, whose page then opens (after the
+    // uploads above, whose form would otherwise offer the new satellite first).
+    b.goto(&format!("{base}/#/mission")).await.unwrap();
+    fill("#ns-name", "TESTSAT-3").await;
+    fill("#ns-norad", "99003").await;
+    fill("#ns-call", "TS3").await;
+    b.find(fantoccini::Locator::Css("#new-sat button[type='submit']"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_text(&b, "h2", "TESTSAT-3", 20).await;
+    let listed = get_json(&c, &s, &admin, "/api/v1/satellites").await;
+    assert!(listed.to_string().contains("TESTSAT-3"), "{listed}");
     // The audit page, newest first, filtered and paged ("More" follows `next`).
     b.goto(&format!("{base}/#/audit?action=uplink.approve"))
         .await

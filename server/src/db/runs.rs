@@ -72,8 +72,6 @@ pub struct PassForRun {
     pub samples: i64,
     /// The satellite's parameters (JSON text).
     pub params: String,
-    /// The gains on board (JSON text `{"k_omega", "k_a"}`), where known.
-    pub gains: Option<String>,
 }
 
 pub async fn pass_for_run(tx: &mut Tx<'_>, pass_id: i64) -> DbResult<Option<PassForRun>> {
@@ -319,6 +317,8 @@ pub struct DesignInputs {
     pub start_utc: Option<String>,
     /// The satellite's parameters (JSON text).
     pub params: String,
+    /// The gains on board (JSON text `{"k_omega", "k_a"}`), where known.
+    pub gains: Option<String>,
 }
 
 /// The run, its TLE, its pass start and its satellite, if the run belongs to the satellite.
