@@ -52,10 +52,10 @@ fn val_field_command_matches_ppigrf() {
             let v: serde_json::Value = serde_json::from_str(&out).unwrap();
             for (key, col) in [("north_nT", 5), ("east_nT", 6), ("down_nT", 7)] {
                 let want: f64 = r[col].parse().unwrap();
+                let got = v[key].as_f64().unwrap();
                 assert!(
-                    (v[key].as_f64().unwrap() - want).abs() < 0.1,
-                    "{kind} {r:?}: {key} {}",
-                    v[key]
+                    (got - want).abs() <= 1e-3,
+                    "{kind} {r:?}: {key} got {got} nT, want {want} nT (bound 1e-3)"
                 );
             }
         }
@@ -333,16 +333,32 @@ fn val_passes_command_matches_skyfield() {
     let ours: serde_json::Value = serde_json::from_str(&out).unwrap();
     let theirs = station["passes"]["min_el_10_deg"].as_array().unwrap();
     assert_eq!(ours.as_array().unwrap().len(), theirs.len());
-    let t = |v: &serde_json::Value| estimator::time::parse_utc(v.as_str().unwrap()).unwrap();
+    let start = estimator::time::parse_utc(reference["start_utc"].as_str().unwrap()).unwrap();
+    let after_start = |v: &serde_json::Value| {
+        estimator::time::seconds_between(
+            &start,
+            &estimator::time::parse_utc(v.as_str().unwrap()).unwrap(),
+        )
+    };
+    // As in estimator/tests/val_passes.rs: 3 ms (times printed to the ms) and 5e-9°.
     for (o, r) in ours.as_array().unwrap().iter().zip(theirs) {
-        for key in ["aos_utc", "los_utc"] {
-            let d = estimator::time::seconds_between(&t(&r[key]), &t(&o[key])).abs();
-            assert!(d < 1.0, "{key}: {d} s");
+        for key in ["aos", "tca", "los"] {
+            let (got, want) = (
+                after_start(&o[format!("{key}_utc")]),
+                r[format!("{key}_s")].as_f64().unwrap(),
+            );
+            assert!(
+                (got - want).abs() <= 0.003,
+                "{key}: got {got} s, skyfield {want} s after the start"
+            );
         }
+        let (got, want) = (
+            o["max_elevation_deg"].as_f64().unwrap(),
+            r["max_elevation_deg"].as_f64().unwrap(),
+        );
         assert!(
-            (o["max_elevation_deg"].as_f64().unwrap() - r["max_elevation_deg"].as_f64().unwrap())
-                .abs()
-                < 0.05
+            (got - want).abs() <= 5e-9,
+            "max elevation: got {got}°, skyfield {want}°"
         );
     }
 }

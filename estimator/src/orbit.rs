@@ -5,8 +5,6 @@ use crate::time::{gmst_rad, Epoch};
 use chrono::{Datelike, TimeZone, Timelike, Utc};
 use nalgebra::{Matrix3, Vector3};
 
-/// Earth rotation rate [rad/s] (Vallado, *Fundamentals of Astrodynamics*, 4th ed., p. 222).
-pub const EARTH_RATE_RAD_S: f64 = 7.292_115_146_706_979e-5;
 /// Earth gravitational parameter [km³/s²] of the dynamics (`CONVENTIONS.md`).
 pub const MU_KM3_S2: f64 = 398_600.441_8;
 
@@ -409,11 +407,12 @@ pub fn teme_to_ecef_matrix(t: &Epoch) -> Matrix3<f64> {
     Matrix3::new(c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0)
 }
 
-/// TEME state → Earth-fixed state: `r_E = R3(θ)·r_T`, `v_E = R3(θ)·v_T − ω⊕ × r_E`.
+/// TEME state → Earth-fixed state: `r_E = R3(θ)·r_T`, `v_E = R3(θ)·v_T − θ̇ ẑ × r_E`, with θ̇
+/// the rate of the GMST polynomial ([`crate::time::gmst_rate_rad_s`]).
 pub fn teme_to_ecef(state: &State, t: &Epoch) -> State {
     let m = teme_to_ecef_matrix(t);
     let r = m * state.r_km;
-    let w = Vector3::new(0.0, 0.0, EARTH_RATE_RAD_S);
+    let w = Vector3::new(0.0, 0.0, crate::time::gmst_rate_rad_s(t));
     State {
         r_km: r,
         v_km_s: m * state.v_km_s - w.cross(&r),

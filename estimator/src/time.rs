@@ -57,15 +57,24 @@ pub fn gmst_rad(t: &Epoch) -> f64 {
     gmst_from_jd(jd_whole, jd_frac)
 }
 
-/// [`gmst_rad`] from a split Julian date (UT1).
+/// [`gmst_rad`] from a split Julian date (UT1). The `876600 h·T` term is a whole number of
+/// turns per day, so it is taken as the day fraction (as skyfield's `theta_GMST1982` does): the
+/// angle keeps ~1e-12 rad where the seconds of the full polynomial would lose ~5e-11.
 pub fn gmst_from_jd(jd_whole: f64, jd_frac: f64) -> f64 {
+    let days = jd_whole - JD_J2000;
+    let t = (days + jd_frac) / 36_525.0;
+    let g = 67_310.548_41 + t * (8_640_184.812866 + t * (0.093104 - 6.2e-6 * t));
+    (days.rem_euclid(1.0) + jd_frac + g / 86_400.0).rem_euclid(1.0) * TAU
+}
+
+/// The rate of [`gmst_rad`] [rad/s], the time derivative of its polynomial
+/// (≈ 7.29211585e-5 rad/s, not the constant 7.292115e-5: at GEO the difference is 3.6e-7 km/s
+/// in an Earth-fixed velocity).
+pub fn gmst_rate_rad_s(t: &Epoch) -> f64 {
+    let (jd_whole, jd_frac) = julian_date(t);
     let t = ((jd_whole - JD_J2000) + jd_frac) / 36_525.0;
-    let seconds = -6.2e-6 * t * t * t
-        + 0.093104 * t * t
-        + (876_600.0 * 3600.0 + 8_640_184.812866) * t
-        + 67_310.548_41;
-    // 240 s of sidereal time per degree.
-    (seconds.to_radians() / 240.0).rem_euclid(TAU)
+    let dg_dt = 8_640_184.812866 + 2.0 * 0.093104 * t - 3.0 * 6.2e-6 * t * t;
+    TAU / 86_400.0 * (1.0 + dg_dt / (86_400.0 * 36_525.0))
 }
 
 /// Decimal year `Y + (t − Jan 1 of Y) / (length of Y)`, the time argument of IGRF.

@@ -39,6 +39,10 @@ fn offset(start: &Epoch, utc: &str) -> f64 {
     seconds_between(start, &parse_utc(utc).unwrap())
 }
 
+/// Bounds on event times [s] and elevations [deg], ≈ 4–5× the measured worst (0.8 ms, 9e-10°).
+const TIME_S: f64 = 0.003;
+const EL_DEG: f64 = 5e-9;
+
 #[derive(Default)]
 struct Worst {
     aos_s: f64,
@@ -48,9 +52,10 @@ struct Worst {
     passes: usize,
 }
 
-/// Every pass of every station and mask: same count, AOS/LOS within 1 s, TCA (maximum
-/// elevation) within 2 s, maximum elevation within 0.05°; the grazing Cape Town pass
-/// (maximum 0.09° at 17:03:52) included.
+/// Every pass of every station and mask: same count, AOS, LOS, TCA (maximum elevation) and
+/// duration within 3 ms, maximum elevation within 5e-9°; the grazing Cape Town pass (maximum
+/// 0.09° at 17:03:52) included. Measured worst: 0.8 ms (the times are printed to the ms, the
+/// reference is refined to 1e-4 s) and 9e-10°.
 #[test]
 fn val_passes_against_skyfield() {
     let doc = reference();
@@ -81,13 +86,13 @@ fn val_passes_against_skyfield() {
                 let d_los = offset(&start, &g.los_utc) - w["los_s"].as_f64().unwrap();
                 let d_tca = offset(&start, &g.tca_utc) - w["tca_s"].as_f64().unwrap();
                 let d_el = g.max_elevation_deg - w["max_elevation_deg"].as_f64().unwrap();
-                assert!(d_aos.abs() <= 1.0, "AOS off by {d_aos} s: {ctx}");
-                assert!(d_los.abs() <= 1.0, "LOS off by {d_los} s: {ctx}");
-                assert!(d_tca.abs() <= 2.0, "TCA off by {d_tca} s: {ctx}");
-                assert!(d_el.abs() <= 0.05, "max elevation off by {d_el}°: {ctx}");
+                assert!(d_aos.abs() <= TIME_S, "AOS off by {d_aos} s: {ctx}");
+                assert!(d_los.abs() <= TIME_S, "LOS off by {d_los} s: {ctx}");
+                assert!(d_tca.abs() <= TIME_S, "TCA off by {d_tca} s: {ctx}");
+                assert!(d_el.abs() <= EL_DEG, "max elevation off by {d_el}°: {ctx}");
                 let d_dur =
                     g.duration_s - (w["los_s"].as_f64().unwrap() - w["aos_s"].as_f64().unwrap());
-                assert!(d_dur.abs() <= 2.0, "duration off by {d_dur} s: {ctx}");
+                assert!(d_dur.abs() <= TIME_S, "duration off by {d_dur} s: {ctx}");
                 worst.aos_s = worst.aos_s.max(d_aos.abs());
                 worst.los_s = worst.los_s.max(d_los.abs());
                 worst.tca_s = worst.tca_s.max(d_tca.abs());
@@ -113,7 +118,7 @@ fn val_horizon_crossings_match_the_zero_mask_passes() {
     let doc = reference();
     let tle = tle(&doc);
     let start = parse_utc(doc["start_utc"].as_str().unwrap()).unwrap();
-    let mut checked = 0;
+    let (mut checked, mut worst) = (0, 0.0_f64);
     for st in doc["stations"].as_array().unwrap() {
         let zero = st["passes"]["min_el_0_deg"].as_array().unwrap();
         let got = predict_passes(&tle, &station(st, 10.0), &start, 24.0).unwrap();
@@ -125,18 +130,22 @@ fn val_horizon_crossings_match_the_zero_mask_passes() {
                 .unwrap_or_else(|| panic!("no 0° pass with the TCA of {g:?}"));
             let h_aos = offset(&start, g.horizon_aos_utc.as_deref().unwrap());
             let h_los = offset(&start, g.horizon_los_utc.as_deref().unwrap());
+            worst = worst
+                .max((h_aos - w["aos_s"].as_f64().unwrap()).abs())
+                .max((h_los - w["los_s"].as_f64().unwrap()).abs());
             assert!(
-                (h_aos - w["aos_s"].as_f64().unwrap()).abs() <= 1.0,
-                "{g:?} {w}"
+                (h_aos - w["aos_s"].as_f64().unwrap()).abs() <= TIME_S,
+                "horizon AOS {h_aos} s, skyfield {w}"
             );
             assert!(
-                (h_los - w["los_s"].as_f64().unwrap()).abs() <= 1.0,
-                "{g:?} {w}"
+                (h_los - w["los_s"].as_f64().unwrap()).abs() <= TIME_S,
+                "horizon LOS {h_los} s, skyfield {w}"
             );
             checked += 1;
         }
     }
     assert_eq!(checked, 14);
+    eprintln!("horizon crossings vs skyfield: worst {worst:.4} s");
 }
 
 /// A pass shorter than the 10 s sampling step: the Cape Town grazing pass (skyfield maximum
@@ -168,7 +177,8 @@ fn val_pass_shorter_than_the_sampling_step_is_found() {
         "a sample falls inside the pass, the test does not exercise the refinement: {p:?}"
     );
     let d_tca = offset(&start, &p.tca_utc) - skyfield["tca_s"].as_f64().unwrap();
-    assert!(d_tca.abs() <= 2.0, "{p:?}");
+    eprintln!("short pass: dTCA {d_tca:.4} s");
+    assert!(d_tca.abs() <= TIME_S, "TCA off by {d_tca} s: {p:?}");
     assert!(
         p.horizon_aos_utc.is_some() && p.horizon_los_utc.is_some(),
         "{p:?}"

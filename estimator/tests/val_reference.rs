@@ -1,7 +1,7 @@
 //! Validation against independent implementations and published test data. The reference
 //! files and the scripts that generate them are in `tests/data/` (see its README).
 use estimator::geomag::Coefficients;
-use estimator::orbit::{teme_to_ecef, State, Tle};
+use estimator::orbit::{teme_to_ecef, tle_checksum, State, Tle};
 use estimator::time::{decimal_year, gmst_rad, parse_utc};
 use nalgebra::Vector3;
 
@@ -18,7 +18,9 @@ fn rows(text: &str) -> impl Iterator<Item = Vec<&str>> {
 }
 
 /// IGRF-14 against `ppigrf` 2.1.0 (cross-checked with `pyigrf14`): 264 points over
-/// 1900–2030, all latitudes, 0–1000 km, geodetic and geocentric input; every component ≤ 0.1 nT.
+/// 1900–2030, all latitudes, 0–1000 km, geodetic and geocentric input; every component ≤ 1e-3 nT
+/// (measured worst 2.4e-4 nT, ppigrf's own rotation error on geodetic rows; the Fortran b² of
+/// pyigrf14 would be 8e-3 nT, the ppigrf time convention up to 0.23 nT).
 #[test]
 fn val_igrf14_against_ppigrf() {
     let text = data("igrf14_ppigrf.csv");
@@ -44,11 +46,11 @@ fn val_igrf14_against_ppigrf() {
         ] {
             let d = (got - want).abs();
             worst = worst.max(d);
-            assert!(d <= 0.1, "{r:?}: got {got}, want {want}");
+            assert!(d <= 1e-3, "{r:?}: got {got} nT, want {want} nT (|d| {d:e} > 1e-3)");
         }
         n += 1;
     }
-    assert!(n >= 200, "only {n} reference points");
+    assert_eq!(n, 264, "reference points");
     eprintln!("IGRF-14 vs ppigrf: {n} points, worst component difference {worst:.2e} nT");
 }
 
@@ -72,97 +74,211 @@ fn vectors(name: &str) -> Vectors {
     out
 }
 
-fn verification_tles() -> Vec<estimator::Result<Tle>> {
+/// Vallado's file has TLEs that the strict parser refuses although their elements are fine: 33333,
+/// 33334 and 33335 (SGP4's error paths) carry wrong checksums, and 11801 leaves the ephemeris
+/// type (column 63) blank. Neither is an element, so the checksum is recomputed and the blank
+/// set to `0` for those (and only those: the test asserts which), and every TLE of the file is
+/// used.
+const REPAIRED: [(&str, &str); 4] = [
+    ("11801", "ephemeris type"),
+    ("33333", "checksum"),
+    ("33334", "checksum"),
+    ("33335", "checksum"),
+];
+
+/// The verification set's TLEs, in file order, with their catalogue numbers.
+fn verification_tles() -> Vec<(String, estimator::Result<Tle>)> {
     let text = data("SGP4-VER.TLE");
     let lines: Vec<&str> = text
         .lines()
         .map(|l| l.trim_end_matches('\r'))
         .filter(|l| l.starts_with('1') || l.starts_with('2'))
         .collect();
+    let mut repaired = Vec::new();
     // Columns 70+ of Vallado's line 2 hold the start/stop/step of the test, not TLE data.
-    lines
+    let tles: Vec<(String, estimator::Result<Tle>)> = lines
         .chunks(2)
-        .map(|p| Tle::parse(&format!("{}\n{}", &p[0][..69], &p[1][..69])))
-        .collect()
+        .map(|p| {
+            let sat = p[0][2..7].trim().trim_start_matches('0').to_string();
+            let mut fixed = [p[0][..69].to_string(), p[1][..69].to_string()];
+            if &fixed[0][62..63] == " " {
+                fixed[0].replace_range(62..63, "0");
+                repaired.push((sat.clone(), "ephemeris type"));
+            }
+            for line in &mut fixed {
+                let sum = (b'0' + tle_checksum(line)) as char;
+                if !line.ends_with(sum) {
+                    line.replace_range(68.., &sum.to_string());
+                    repaired.push((sat.clone(), "checksum"));
+                }
+            }
+            let tle = Tle::parse(&format!("{}\n{}", fixed[0], fixed[1]));
+            (sat, tle)
+        })
+        .collect();
+    repaired.dedup();
+    let repaired: Vec<(&str, &str)> = repaired.iter().map(|r| (r.0.as_str(), r.1)).collect();
+    assert_eq!(repaired, REPAIRED, "TLEs repaired before parsing");
+    tles
+}
+
+/// 33334 has a mean motion of 1e-5 rev/day: SGP4's initialisation fails (Vallado's error
+/// code 3), so its block in the AFSPC reference is empty and the t = 0 line of the published
+/// `tcppver.out` is stale (a copy of 33333's last state). The crate must refuse it too.
+fn refused_at_init(sat: &str, tle: &estimator::Result<Tle>) -> bool {
+    let refused = match tle {
+        Err(_) => true,
+        Ok(t) => t.propagate_minutes(0.0).is_err(),
+    };
+    assert_eq!(
+        refused,
+        sat == "33334",
+        "sat {sat}: refused at initialisation {refused}, {tle:?}"
+    );
+    refused
+}
+
+fn total(blocks: &Vectors) -> usize {
+    blocks.iter().map(|b| b.1.len()).sum()
 }
 
 /// SGP4 in the crate's AFSPC compatibility mode against Vallado's AFSPC-mode results (opsmode
-/// 'a' of the `sgp4` package's pure-Python port) at every time of the verification set.
+/// 'a' of the `sgp4` package's pure-Python port) at every time of the verification set: every
+/// vector of the file is compared.
 #[test]
 fn val_sgp4_afspc_mode_against_vallado_afspc() {
     let tles = verification_tles();
     let blocks = vectors("tcppver_afspc.out");
     assert_eq!(blocks.len(), tles.len());
-    let (mut n, mut worst) = (0, 0.0_f64);
-    for (tle, (sat, rows)) in tles.iter().zip(&blocks) {
-        let Ok(tle) = tle else { continue };
-        assert_eq!(tle.norad_id().to_string(), *sat, "block order");
+    let (mut n, mut worst_r, mut worst_v) = (0, 0.0_f64, 0.0_f64);
+    for ((sat_tle, tle), (sat, rows)) in tles.iter().zip(&blocks) {
+        assert_eq!(sat_tle, sat, "block order");
+        if refused_at_init(sat, tle) {
+            assert!(rows.is_empty(), "{sat}: the reference propagated it");
+            continue;
+        }
+        let tle = tle.as_ref().unwrap();
         for v in rows {
             let s = tle
                 .propagate_minutes(v[0])
                 .unwrap_or_else(|e| panic!("{sat} at {} min: {e}", v[0]));
             let dr = (s.r_km - Vector3::new(v[1], v[2], v[3])).norm();
             let dv = (s.v_km_s - Vector3::new(v[4], v[5], v[6])).norm();
-            worst = worst.max(dr);
+            worst_r = worst_r.max(dr);
+            worst_v = worst_v.max(dv);
             assert!(
-                dr < 1e-5 && dv < 1e-8,
-                "sat {sat} t={} min: |dr| {dr:e} km, |dv| {dv:e} km/s",
-                v[0]
+                dr < SGP4_DR_KM && dv < SGP4_DV_KM_S,
+                "sat {sat} t={} min: |dr| {dr:e} km (bound {SGP4_DR_KM:e}), |dv| {dv:e} km/s \
+                 (bound {SGP4_DV_KM_S:e}); got {:?} {:?}, want {:?}",
+                v[0],
+                s.r_km,
+                s.v_km_s,
+                &v[1..]
             );
             n += 1;
         }
     }
-    assert!(n > 500, "{n}");
-    eprintln!("SGP4 (AFSPC) vs Vallado AFSPC: {n} vectors, worst |dr| {worst:.2e} km");
+    assert_eq!(n, total(&blocks), "every vector compared");
+    eprintln!(
+        "SGP4 (AFSPC) vs Vallado AFSPC: {n} vectors, worst |dr| {worst_r:.2e} km, |dv| {worst_v:.2e} km/s"
+    );
 }
 
-/// The same against Vallado's published `tcppver.out` verbatim (improved mode 'i'). The modes
-/// differ only on deep-space resonant orbits; vectors where the two reference files themselves
-/// disagree are skipped and counted, everything else must match.
+/// Agreement bounds of the crate's SGP4 with the two reference files, about 5× the measured
+/// worst (2.1e-7 km, the second 20413 at 1.8e6 min; 8.5e-10 km/s, the files' 9-decimal print
+/// rounding).
+const SGP4_DR_KM: f64 = 1e-6;
+const SGP4_DV_KM_S: f64 = 3e-9;
+
+/// The published `tcppver.out` runs the improved mode ('i'); the crate runs AFSPC mode. They
+/// differ on deep-space resonant orbits only. These are the satellites not compared with it,
+/// with the reason; the test asserts the list is exact.
+const SKIP_PUBLISHED: [(&str, &str); 1] = [(
+    "23599",
+    "24 h resonant: opsmode 'i' and 'a' differ by up to 1 km; compared with tcppver_afspc.out",
+)];
+
+/// The same against Vallado's published `tcppver.out` verbatim (improved mode 'i'): every
+/// vector is compared except those of `SKIP_PUBLISHED`, and 33334's stale t = 0 line, which
+/// `refused_at_init` checks instead.
 #[test]
 fn val_sgp4_against_vallado_tcppver() {
     let tles = verification_tles();
     let published = vectors("tcppver.out");
     let afspc = vectors("tcppver_afspc.out");
-    let (mut n, mut skipped) = (0, Vec::new());
-    for ((tle, (sat, rows)), (_, arows)) in tles.iter().zip(&published).zip(&afspc) {
-        let Ok(tle) = tle else { continue };
+    assert_eq!(published.len(), tles.len());
+    let (mut n, mut skipped, mut refused) = (0, Vec::new(), 0);
+    let (mut worst_r, mut worst_v) = (0.0_f64, 0.0_f64);
+    for (((sat_tle, tle), (sat, rows)), (_, arows)) in tles.iter().zip(&published).zip(&afspc) {
+        assert_eq!(sat_tle, sat, "block order");
+        if refused_at_init(sat, tle) {
+            refused += rows.len();
+            continue;
+        }
+        // The two reference files agree everywhere except on the skipped satellites.
+        let modes_differ = rows.iter().any(|v| {
+            arows.iter().find(|a| a[0] == v[0]).is_none_or(|a| {
+                (Vector3::new(a[1], a[2], a[3]) - Vector3::new(v[1], v[2], v[3])).norm() > 1e-5
+            })
+        });
+        let skip = SKIP_PUBLISHED.iter().any(|s| s.0 == sat);
+        assert_eq!(modes_differ, skip, "sat {sat}: opsmodes differ {modes_differ}");
+        if skip {
+            skipped.push((sat.clone(), rows.len()));
+            continue;
+        }
+        let tle = tle.as_ref().unwrap();
         for v in rows {
-            let Some(a) = arows.iter().find(|a| a[0] == v[0]) else {
-                continue;
-            };
-            if (Vector3::new(a[1], a[2], a[3]) - Vector3::new(v[1], v[2], v[3])).norm() > 1e-5 {
-                skipped.push(sat.clone());
-                continue;
-            }
             let s = tle.propagate_minutes(v[0]).unwrap();
             let dr = (s.r_km - Vector3::new(v[1], v[2], v[3])).norm();
-            assert!(dr < 1e-5, "sat {sat} t={} min: |dr| {dr:e} km", v[0]);
+            let dv = (s.v_km_s - Vector3::new(v[4], v[5], v[6])).norm();
+            worst_r = worst_r.max(dr);
+            worst_v = worst_v.max(dv);
+            assert!(
+                dr < SGP4_DR_KM && dv < SGP4_DV_KM_S,
+                "sat {sat} t={} min: |dr| {dr:e} km (bound {SGP4_DR_KM:e}), |dv| {dv:e} km/s \
+                 (bound {SGP4_DV_KM_S:e}); got {:?} {:?}, want {:?}",
+                v[0],
+                s.r_km,
+                s.v_km_s,
+                &v[1..]
+            );
             n += 1;
         }
     }
-    skipped.dedup();
-    assert!(
-        n > 500 && skipped.len() <= 1,
-        "{n} compared, mode-dependent: {skipped:?}"
+    let skipped_n: usize = skipped.iter().map(|s| s.1).sum();
+    assert_eq!(
+        skipped.iter().map(|s| s.0.as_str()).collect::<Vec<_>>(),
+        SKIP_PUBLISHED.iter().map(|s| s.0).collect::<Vec<_>>()
     );
-    eprintln!("SGP4 vs tcppver.out: {n} vectors within 1e-5 km; opsmode-dependent satellites skipped: {skipped:?}");
+    assert_eq!(refused, 1, "33334's stale line");
+    assert_eq!(n + skipped_n + refused, total(&published), "every vector accounted for");
+    eprintln!(
+        "SGP4 vs tcppver.out: {n} vectors, worst |dr| {worst_r:.2e} km, |dv| {worst_v:.2e} km/s; \
+         skipped {skipped:?} ({SKIP_PUBLISHED:?}), 33334 refused as in the reference"
+    );
 }
 
 /// TEME → Earth-fixed against skyfield's `TEME_to_ITRF` (polar motion off, UT1 = UTC) and
-/// GMST against skyfield's `theta_GMST1982`: positions within 10 m.
+/// GMST against skyfield's `theta_GMST1982`: positions within 5e-9 km, velocities within 5e-12 km/s,
+/// GMST within 1e-13 rad (measured worst 8.3e-10 km, 6.8e-13 km/s, 1.2e-14 rad; a constant Earth
+/// rate instead of the GMST polynomial's would be 3.6e-7 km/s at GEO).
 #[test]
 fn val_teme_to_ecef_against_skyfield() {
     let text = data("teme_itrf_skyfield.csv");
-    let (mut n, mut worst_r, mut worst_v) = (0, 0.0_f64, 0.0_f64);
+    let (mut n, mut worst_r, mut worst_v, mut worst_g) = (0, 0.0_f64, 0.0_f64, 0.0_f64);
     for r in rows(&text) {
         let x = |i: usize| r[i].parse::<f64>().unwrap();
         let t = parse_utc(r[0]).unwrap();
         let dg = (gmst_rad(&t) - x(15)).abs();
+        let dg = dg.min(std::f64::consts::TAU - dg);
+        worst_g = worst_g.max(dg);
         assert!(
-            dg.min(std::f64::consts::TAU - dg) < 1e-9,
-            "GMST at {}",
-            r[0]
+            dg < 1e-13,
+            "GMST at {}: got {} rad, want {} rad",
+            r[0],
+            gmst_rad(&t),
+            x(15)
         );
         let teme = State {
             r_km: Vector3::new(x(3), x(4), x(5)),
@@ -174,15 +290,17 @@ fn val_teme_to_ecef_against_skyfield() {
         worst_r = worst_r.max(dr);
         worst_v = worst_v.max(dv);
         assert!(
-            dr < 0.010 && dv < 1e-5,
-            "{}: |dr| {dr} km |dv| {dv} km/s",
-            r[0]
+            dr < 5e-9 && dv < 5e-12,
+            "{}: |dr| {dr:e} km (bound 5e-9), |dv| {dv:e} km/s (bound 5e-12); got {:?} {:?}",
+            r[0],
+            e.r_km,
+            e.v_km_s
         );
         n += 1;
     }
-    assert!(n >= 50);
+    assert_eq!(n, 61, "cases in the file");
     eprintln!(
-        "TEME->ECEF vs skyfield: {n} cases, worst |dr| {worst_r:.2e} km, |dv| {worst_v:.2e} km/s"
+        "TEME->ECEF vs skyfield: {n} cases, worst |dr| {worst_r:.2e} km, |dv| {worst_v:.2e} km/s, GMST {worst_g:.2e} rad"
     );
 }
 
