@@ -4,6 +4,7 @@
 //! SIGTERM, the demo seed).
 mod common;
 mod exports;
+mod golden;
 mod lists;
 mod live;
 mod mission;

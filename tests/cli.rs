@@ -362,3 +362,52 @@ fn val_passes_command_matches_skyfield() {
         );
     }
 }
+
+/// `magops uplink decode` on the golden package, AX.25 and KISS bytes of
+/// `tests/tools/golden_vectors.py` (from docs/uplink.md alone): each layer is recognised and the
+/// physical values are the script's; a flipped CRC byte is named.
+#[test]
+fn uplink_decode_reads_the_golden_bytes() {
+    let g: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../tests/data/golden_vectors.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let g = &g["uplink"];
+    let dir = tempfile::tempdir().unwrap();
+    for (key, layer) in [
+        ("package_hex", "package"),
+        ("ax25_hex", "ax25"),
+        ("kiss_hex", "kiss"),
+    ] {
+        let path = dir.path().join(key);
+        std::fs::write(&path, hex::decode(g[key].as_str().unwrap()).unwrap()).unwrap();
+        let (ok, out, err) = magops(&["uplink", "decode", path.to_str().unwrap()]);
+        assert!(ok, "{key}: {err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["layer"], layer, "{out}");
+        let f = &v["fields"];
+        assert_eq!(f["norad_id"], g["fields"]["norad_id"], "{out}");
+        assert_eq!(f["sequence"], g["fields"]["sequence"], "{out}");
+        assert_eq!(f["created_utc"], "2019-08-06T10:00:00.000Z", "{out}");
+        assert_eq!(f["valid_until_utc"], "2019-08-07T10:00:00.000Z", "{out}");
+        assert_eq!(f["mag_bias_nT"], g["fields"]["mag_bias_nT"], "{out}");
+        assert_eq!(f["gyro_bias_dps"], serde_json::json!([5.94, 1.72, -1.28]), "{out}");
+        let k = f["k_omega"].as_f64().unwrap();
+        assert_eq!(k as f32, 123.456_f32, "{out}");
+        if layer != "package" {
+            assert_eq!(v["source"], "R2ANF-7", "{out}");
+            assert_eq!(v["destination"], "RS13S", "{out}");
+        }
+    }
+    let mut bad = hex::decode(g["package_hex"].as_str().unwrap()).unwrap();
+    bad[49] ^= 0x01;
+    let path = dir.path().join("bad");
+    std::fs::write(&path, bad).unwrap();
+    let (ok, _, err) = magops(&["uplink", "decode", path.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(err.contains("bad CRC"), "{err}");
+}
