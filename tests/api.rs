@@ -10,6 +10,7 @@ mod live;
 mod mission;
 mod ops;
 mod regress;
+mod roles;
 mod security;
 mod service;
 mod uplink;

@@ -121,7 +121,7 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
 
 #[derive(OpenApi)]
 #[openapi(
-    info(title = "MagOps API", description = "Mission control for magnetically controlled satellites: satellites, TLEs, ground stations, pass telemetry, reconstruction runs. Every call but /healthz needs `Authorization: Bearer TOKEN` (or the dashboard's session cookie). Errors are application/problem+json."),
+    info(title = "MagOps API", description = "Mission control for magnetically controlled satellites: satellites, TLEs, ground stations, pass telemetry, reconstruction runs. Every call but /healthz needs `Authorization: Bearer TOKEN` (or the dashboard's session cookie). Errors are application/problem+json. Each operation's `x-min-role` extension names the least role that may call it: `none` (no credentials), `viewer`, `operator`, `approver` or `admin`."),
     components(schemas(Problem, crate::service::UplinkIn, crate::domain::uplinks::Limits, crate::domain::satellites::SatelliteIn, satellites::SatelliteOut,
         crate::domain::stations::StationIn, crate::db::stations::StationRow, crate::db::tles::TleRow, passes::UploadOut, crate::ingest::FrameReport, runs::RunIn, runs::RunOut,
         users::UserIn, session::LoginIn, crate::db::User, crate::db::Role)),
@@ -304,6 +304,18 @@ mod tests {
                 assert!(
                     op.operation_id.is_some(),
                     "{method} {path}: no operation id"
+                );
+                let role = op
+                    .extensions
+                    .as_ref()
+                    .and_then(|e| e.get("x-min-role"))
+                    .and_then(|v| v.as_str());
+                assert!(
+                    matches!(
+                        role,
+                        Some("none" | "viewer" | "operator" | "approver" | "admin")
+                    ),
+                    "{method} {path}: no `x-min-role` (add `extensions((\"x-min-role\" = json!(\"ROLE\")))` to its #[utoipa::path]): {role:?}"
                 );
                 assert!(
                     !op.responses.responses.is_empty(),

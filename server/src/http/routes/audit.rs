@@ -23,7 +23,7 @@ pub struct AuditQuery {
 
 /// A page of the audit log, newest first: who did what, when; `from`/`to` on the entry's time
 /// (one query).
-#[utoipa::path(get, path = "/api/v1/audit", params(PageQuery, AuditQuery), responses((status = 200, body = List<AuditRow>, description = "entries, newest first"), (status = 422, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/audit", params(PageQuery, AuditQuery), responses((status = 200, body = List<AuditRow>, description = "entries, newest first"), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn list_audit(
     State(s): State<AppState>,
     _user: Require<Viewer>,

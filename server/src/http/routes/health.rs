@@ -8,7 +8,7 @@ use axum::Json;
 use serde_json::json;
 
 /// Liveness and database check (no authentication).
-#[utoipa::path(get, path = "/healthz", security(()), responses((status = 200, description = "healthy: `{\"status\": \"ok\"}`", body = serde_json::Value), (status = 503, description = "the database does not answer", body = serde_json::Value)))]
+#[utoipa::path(get, path = "/healthz", security(()), responses((status = 200, description = "healthy: `{\"status\": \"ok\"}`", body = serde_json::Value), (status = 503, description = "the database does not answer", body = serde_json::Value)), extensions(("x-min-role" = json!("none"))))]
 pub async fn healthz(State(s): State<AppState>) -> Response {
     match sqlx::query_scalar::<_, i64>("SELECT 1")
         .fetch_one(&s.pool)
@@ -26,7 +26,7 @@ pub async fn healthz(State(s): State<AppState>) -> Response {
 /// Readiness: the database answers, every migration is applied, and (unless this instance
 /// serves the API only) a worker showed life within the last 30 s. 503 with the reasons
 /// otherwise.
-#[utoipa::path(get, path = "/readyz", security(()), responses((status = 200, description = "ready: status, migrations, workers, worker_heartbeat_age_s", body = serde_json::Value), (status = 503, body = crate::error::Problem)))]
+#[utoipa::path(get, path = "/readyz", security(()), responses((status = 200, description = "ready: status, migrations, workers, worker_heartbeat_age_s", body = serde_json::Value), (status = 503, body = crate::error::Problem)), extensions(("x-min-role" = json!("none"))))]
 pub async fn readyz(
     State(s): State<AppState>,
 ) -> Result<Json<serde_json::Value>, crate::error::ApiError> {
@@ -69,7 +69,7 @@ const WORKER_SILENCE_S: i64 = 30;
 
 /// Prometheus metrics (OpenMetrics text): requests by route and status, the run queue, run
 /// durations and outcomes.
-#[utoipa::path(get, path = "/metrics", security(()), responses((status = 200, description = "OpenMetrics text", content_type = "application/openmetrics-text")))]
+#[utoipa::path(get, path = "/metrics", security(()), responses((status = 200, description = "OpenMetrics text", content_type = "application/openmetrics-text")), extensions(("x-min-role" = json!("none"))))]
 pub async fn metrics(State(s): State<AppState>) -> Result<Response, crate::error::ApiError> {
     let (queued, oldest_s) = crate::db::runs::queue_stats(&s.pool).await?;
     let text = s.metrics.encode(queued, oldest_s);

@@ -106,7 +106,7 @@ async fn first_run(
 /// Uploads one pass's telemetry: `text/csv`, `application/json`, or `application/octet-stream`
 /// with `?format=ax25-hex|kiss|satnogs`. Stored whole in one transaction (raw body verbatim) or
 /// refused whole; a reconstruction run is queued (operator).
-#[utoipa::path(post, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path), UploadQuery), request_body(content = String, description = "telemetry"), responses((status = 201, body = UploadOut), (status = 409, body = Problem, description = "the bytes are stored already: `existing_id` is that pass"), (status = 413, body = Problem), (status = 415, body = Problem), (status = 422, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path), UploadQuery), request_body(content = String, description = "telemetry"), responses((status = 201, body = UploadOut), (status = 409, body = Problem, description = "the bytes are stored already: `existing_id` is that pass"), (status = 413, body = Problem), (status = 415, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn upload_pass(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -222,7 +222,7 @@ pub async fn require_pass(s: &AppState, id: i64) -> ApiResult<()> {
 }
 
 /// A pass: its span, sample count, frames by kind and latest run.
-#[utoipa::path(get, path = "/api/v1/passes/{id}", params(("id" = i64, Path)), responses((status = 200, body = PassOut), (status = 404, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/passes/{id}", params(("id" = i64, Path)), responses((status = 200, body = PassOut), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_pass(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -243,7 +243,7 @@ pub struct PassFilter {
 }
 
 /// A page of the satellite's passes, newest first; `from`/`to` on the pass's start (one query).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path), PageQuery, PassFilter), responses((status = 200, body = List<PassOut>), (status = 404, body = Problem), (status = 422, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path), PageQuery, PassFilter), responses((status = 200, body = List<PassOut>), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn list_passes(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -283,7 +283,7 @@ fn sample_json(x: &estimator::telemetry::Sample, t: &estimator::telemetry::Telem
 
 /// The parsed samples: CSV (CONVENTIONS.md) with `Accept: text/csv` or `?format=csv`, otherwise
 /// the JSON format.
-#[utoipa::path(get, path = "/api/v1/passes/{id}/telemetry", params(("id" = i64, Path), TelemetryQuery), responses((status = 200, description = "the samples as CONVENTIONS.md CSV, or JSON (docs/telemetry-json.md) by `format`", content((String = "text/csv"), (serde_json::Value = "application/json"))), (status = 404, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/passes/{id}/telemetry", params(("id" = i64, Path), TelemetryQuery), responses((status = 200, description = "the samples as CONVENTIONS.md CSV, or JSON (docs/telemetry-json.md) by `format`", content((String = "text/csv"), (serde_json::Value = "application/json"))), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_telemetry(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -317,7 +317,7 @@ pub struct FrameOut {
 }
 
 /// Every frame of a raw-frame upload with its decoded fields (housekeeping included) or error.
-#[utoipa::path(get, path = "/api/v1/passes/{id}/frames", params(("id" = i64, Path)), responses((status = 200, body = [FrameOut])))]
+#[utoipa::path(get, path = "/api/v1/passes/{id}/frames", params(("id" = i64, Path)), responses((status = 200, body = [FrameOut])), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_frames(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -342,7 +342,7 @@ pub async fn get_frames(
 /// The upload exactly as it was received, as a download (`application/octet-stream`,
 /// `attachment`): never as a type the uploader chose, so that no browser renders it. Its strong
 /// `ETag` is the SHA-256 of the bytes; `If-None-Match` with it gives 304.
-#[utoipa::path(get, path = "/api/v1/passes/{id}/raw", params(("id" = i64, Path)), responses((status = 200, description = "the original body, as a download", body = Vec<u8>, content_type = "application/octet-stream"), (status = 304, description = "not modified (If-None-Match)"), (status = 404, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/passes/{id}/raw", params(("id" = i64, Path)), responses((status = 200, description = "the original body, as a download", body = Vec<u8>, content_type = "application/octet-stream"), (status = 304, description = "not modified (If-None-Match)"), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_raw(
     State(s): State<AppState>,
     _user: Require<Viewer>,

@@ -44,7 +44,7 @@ fn plot_of(file: &str) -> ApiResult<PlotName> {
 /// `quaternion`, `angular_velocity`, `ekf_bias` (±3σ) or `attitude_sigma`, e.g.
 /// `/api/v1/runs/2/plots/ekf_bias.svg?from_s=600&to_s=1200`. Drawn once per run, window and
 /// size (kept in memory, `plots::cache`); strong `ETag`, 304 on `If-None-Match`.
-#[utoipa::path(get, path = "/api/v1/runs/{id}/plots/{file}", params(("id" = i64, Path), ("file" = String, Path, description = "NAME.svg"), PlotQuery), responses((status = 200, description = "the plot", body = String, content_type = "image/svg+xml"), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/runs/{id}/plots/{file}", params(("id" = i64, Path), ("file" = String, Path, description = "NAME.svg"), PlotQuery), responses((status = 200, description = "the plot", body = String, content_type = "image/svg+xml"), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn run_plot(
     State(s): State<AppState>,
     _user: Require<Viewer>,

@@ -59,7 +59,7 @@ fn passes(
 /// Passes of the satellite (its newest TLE) over a station: AOS/TCA/LOS, azimuths, maximum
 /// elevation, duration, above the station's minimum elevation (AOS and LOS at the mask, as
 /// gpredict and SatNOGS report; the horizon crossings are given too).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/predicted-passes", params(("id" = i64, Path), PredictQuery), responses((status = 200, description = "station, tle_epoch_utc, from_utc, hours, passes (AOS/TCA/LOS, azimuths, max_elevation_deg, duration_s, track)", body = serde_json::Value), (status = 409, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/predicted-passes", params(("id" = i64, Path), PredictQuery), responses((status = 200, description = "station, tle_epoch_utc, from_utc, hours, passes (AOS/TCA/LOS, azimuths, max_elevation_deg, duration_s, track)", body = serde_json::Value), (status = 409, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn predicted_passes(
     State(s): State<AppState>,
     _user: Require<Viewer>,

@@ -85,7 +85,7 @@ pub async fn run(s: &AppState, id: i64) -> ApiResult<RunOut> {
 
 /// Queues a reconstruction run of the pass (another TLE, other options, or a rerun after an
 /// estimator upgrade) (operator).
-#[utoipa::path(post, path = "/api/v1/passes/{id}/runs", params(("id" = i64, Path)), request_body = RunIn, responses((status = 202, body = RunOut), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/passes/{id}/runs", params(("id" = i64, Path)), request_body = RunIn, responses((status = 202, body = RunOut), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn create_run(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -119,7 +119,7 @@ pub async fn create_run(
 /// A run with its status, progress and, once it succeeded, the result document without its
 /// time series (docs/result.md; the series is `GET /api/v1/runs/{id}/series`). A finished run
 /// carries a strong `ETag` and answers `If-None-Match` with 304.
-#[utoipa::path(get, path = "/api/v1/runs/{id}", params(("id" = i64, Path)), responses((status = 200, body = RunOut), (status = 304, description = "not modified"), (status = 404, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/runs/{id}", params(("id" = i64, Path)), responses((status = 200, body = RunOut), (status = 304, description = "not modified"), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_run(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -228,7 +228,7 @@ async fn succeeded_result(s: &AppState, id: i64, what: &str) -> ApiResult<String
 /// The time series of a succeeded run (docs/result.md, `series.*`): JSON, or CSV with
 /// `Accept: text/csv` (one row per sample, components in columns, units in the names; RFC 4180
 /// quoting). Strong `ETag`; 304 on `If-None-Match`; 409 before the run succeeded.
-#[utoipa::path(get, path = "/api/v1/runs/{id}/series", params(("id" = i64, Path), SeriesQuery), responses((status = 200, description = "the series as JSON, or CSV by Accept or format=csv", content((serde_json::Value = "application/json"), (String = "text/csv"))), (status = 304, description = "not modified"), (status = 400, body = Problem), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/runs/{id}/series", params(("id" = i64, Path), SeriesQuery), responses((status = 200, description = "the series as JSON, or CSV by Accept or format=csv", content((serde_json::Value = "application/json"), (String = "text/csv"))), (status = 304, description = "not modified"), (status = 400, body = Problem), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_series(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -270,7 +270,7 @@ pub async fn get_series(
 
 /// The whole stored result document of a succeeded run (summary and series) as a file
 /// download (`Content-Disposition: attachment; filename="run-ID-result.json"`).
-#[utoipa::path(get, path = "/api/v1/runs/{id}/result.json", params(("id" = i64, Path)), responses((status = 200, description = "the whole result document, as an attachment", body = serde_json::Value), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/runs/{id}/result.json", params(("id" = i64, Path)), responses((status = 200, description = "the whole result document, as an attachment", body = serde_json::Value), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_result_file(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -300,7 +300,7 @@ pub async fn get_result_file(
 /// The reconstructed attitude of a succeeded run (the batch quaternion series) as a CCSDS
 /// Attitude Ephemeris Message, KVN (CCSDS 504.0-B-1 §4): RTN → SC_BODY_1, scalar-last
 /// quaternions, UTC (see `exports::aem` for the frames). A file download.
-#[utoipa::path(get, path = "/api/v1/runs/{id}/attitude.aem", params(("id" = i64, Path)), responses((status = 200, description = "CCSDS AEM (KVN), as an attachment", body = String, content_type = "text/plain"), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/runs/{id}/attitude.aem", params(("id" = i64, Path)), responses((status = 200, description = "CCSDS AEM (KVN), as an attachment", body = String, content_type = "text/plain"), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_attitude_aem(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -358,7 +358,7 @@ pub async fn get_attitude_aem(
 
 /// A page of the runs of a pass, newest first, without their result documents; `from`/`to` on
 /// their creation (one query).
-#[utoipa::path(get, path = "/api/v1/passes/{id}/runs", params(("id" = i64, Path), crate::http::page::PageQuery, RunFilter), responses((status = 200, body = crate::http::page::List<RunOut>), (status = 404, body = Problem), (status = 422, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/passes/{id}/runs", params(("id" = i64, Path), crate::http::page::PageQuery, RunFilter), responses((status = 200, body = crate::http::page::List<RunOut>), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn list_runs(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -395,7 +395,7 @@ pub struct CompareQuery {
 
 /// Two runs side by side: the differences of their estimates (b − a) with the combined σ and
 /// the difference in σ units.
-#[utoipa::path(get, path = "/api/v1/runs/compare", params(CompareQuery), responses((status = 200, description = "a, b and the differences (b − a) with combined σ", body = serde_json::Value), (status = 409, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/runs/compare", params(CompareQuery), responses((status = 200, description = "a, b and the differences (b − a) with combined σ", body = serde_json::Value), (status = 409, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn compare_runs(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -416,7 +416,7 @@ pub async fn compare_runs(
 
 /// Cancels a run (operator): a queued run ends `failed` ("cancelled by …") at once; a running
 /// one within a second or so, when its worker next looks. 409 for a finished run.
-#[utoipa::path(post, path = "/api/v1/runs/{id}/cancel", params(("id" = i64, Path)), responses((status = 202, body = RunOut), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/runs/{id}/cancel", params(("id" = i64, Path)), responses((status = 202, body = RunOut), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn cancel_run(
     State(s): State<AppState>,
     user: Require<Operator>,

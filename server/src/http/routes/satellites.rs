@@ -71,7 +71,7 @@ async fn insert(s: &AppState, user: i64, input: SatelliteIn, tles: &[&str]) -> A
 }
 
 /// Creates a satellite (operator).
-#[utoipa::path(post, path = "/api/v1/satellites", request_body = SatelliteIn, responses((status = 201, body = SatelliteOut), (status = 409, body = Problem), (status = 422, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/satellites", request_body = SatelliteIn, responses((status = 201, body = SatelliteOut), (status = 409, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn create_satellite(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -81,7 +81,7 @@ pub async fn create_satellite(
 }
 
 /// Creates SiriusSat-1 or -2 from the built-in preset, with its TLE (operator).
-#[utoipa::path(post, path = "/api/v1/satellites/presets/{preset}", params(("preset" = String, Path, description = "siriussat-1 or siriussat-2")), responses((status = 201, body = SatelliteOut), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/satellites/presets/{preset}", params(("preset" = String, Path, description = "siriussat-1 or siriussat-2")), responses((status = 201, body = SatelliteOut), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn create_preset(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -93,7 +93,7 @@ pub async fn create_preset(
 }
 
 /// A page of the satellites, newest first; `from`/`to` on their creation (one query).
-#[utoipa::path(get, path = "/api/v1/satellites", params(PageQuery), responses((status = 200, body = List<SatelliteOut>), (status = 422, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/satellites", params(PageQuery), responses((status = 200, body = List<SatelliteOut>), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn list_satellites(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -107,7 +107,7 @@ pub async fn list_satellites(
 }
 
 /// One satellite.
-#[utoipa::path(get, path = "/api/v1/satellites/{id}", params(("id" = i64, Path)), responses((status = 200, body = SatelliteOut), (status = 404, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/satellites/{id}", params(("id" = i64, Path)), responses((status = 200, body = SatelliteOut), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_satellite(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -149,7 +149,7 @@ fn omm_tles(bytes: &[u8]) -> ApiResult<Vec<Tle>> {
 /// Adds one or many TLEs: 2- or 3-line sets back to back (`text/plain`), or CelesTrak OMM JSON,
 /// one object or a list (`application/json`); checksums verified, all or none stored,
 /// duplicates ignored (operator).
-#[utoipa::path(post, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), request_body(content = String, description = "text/plain TLEs or application/json OMM"), responses((status = 201, body = TlesAdded), (status = 422, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), request_body(content = String, description = "text/plain TLEs or application/json OMM"), responses((status = 201, body = TlesAdded), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn upload_tles(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -185,7 +185,7 @@ pub async fn upload_tles(
 
 /// A page of the satellite's TLE history, newest epoch first; `from`/`to` on the epoch (one
 /// query).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path), PageQuery), responses((status = 200, body = List<TleRow>), (status = 404, body = Problem), (status = 422, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path), PageQuery), responses((status = 200, body = List<TleRow>), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn list_tles(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -204,7 +204,7 @@ pub async fn list_tles(
 /// Edits a satellite with a JSON merge patch (RFC 7396) of the creation document: name, NORAD
 /// id (while it has no TLEs), callsign, inertia, noise, on-board gains; its uplink `limits`
 /// need an admin (operator).
-#[utoipa::path(patch, path = "/api/v1/satellites/{id}", params(("id" = i64, Path)), request_body(content = Object, description = "merge patch of SatelliteIn"), responses((status = 200, body = SatelliteOut), (status = 403, body = Problem), (status = 404, body = Problem), (status = 409, body = Problem), (status = 422, body = Problem)))]
+#[utoipa::path(patch, path = "/api/v1/satellites/{id}", params(("id" = i64, Path)), request_body(content = Object, description = "merge patch of SatelliteIn"), responses((status = 200, body = SatelliteOut), (status = 403, body = Problem), (status = 404, body = Problem), (status = 409, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn patch_satellite(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -218,7 +218,7 @@ pub async fn patch_satellite(
 }
 
 /// Deletes a satellite that has no TLEs, passes or packages (admin).
-#[utoipa::path(delete, path = "/api/v1/satellites/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(delete, path = "/api/v1/satellites/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("admin"))))]
 pub async fn delete_satellite(
     State(s): State<AppState>,
     user: Require<Admin>,
@@ -231,7 +231,7 @@ pub async fn delete_satellite(
 }
 
 /// Deletes a TLE that no run used (operator).
-#[utoipa::path(delete, path = "/api/v1/tles/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(delete, path = "/api/v1/tles/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn delete_tle(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -257,7 +257,7 @@ pub struct OnboardOut {
 
 /// What is on board and since when: the values of each package marked sent, newest first (the
 /// first is what the satellite flies with now).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/onboard", params(("id" = i64, Path)), responses((status = 200, body = [OnboardOut]), (status = 404, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/onboard", params(("id" = i64, Path)), responses((status = 200, body = [OnboardOut]), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn onboard(
     State(s): State<AppState>,
     _user: Require<Viewer>,

@@ -26,7 +26,7 @@ pub struct LoginIn {
 
 /// Exchanges a token for an HttpOnly, SameSite=Strict session cookie (the dashboard's login);
 /// the session ends with the token. Failed attempts are throttled per client (429).
-#[utoipa::path(post, path = "/api/v1/login", security(()), request_body = LoginIn, responses((status = 200, body = User), (status = 401, body = Problem), (status = 429, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/login", security(()), request_body = LoginIn, responses((status = 200, body = User), (status = 401, body = Problem), (status = 429, body = Problem)), extensions(("x-min-role" = json!("none"))))]
 pub async fn login(
     State(s): State<AppState>,
     client: ClientAddr,
@@ -49,7 +49,7 @@ pub async fn login(
 }
 
 /// Ends the session of the cookie sent.
-#[utoipa::path(post, path = "/api/v1/logout", responses((status = 204)))]
+#[utoipa::path(post, path = "/api/v1/logout", responses((status = 204)), extensions(("x-min-role" = json!("none"))))]
 pub async fn logout(State(s): State<AppState>, headers: HeaderMap) -> ApiResult<Response> {
     if let Some(c) = session_cookie(&headers) {
         db::delete_session(&s.pool, &c).await?;
@@ -59,7 +59,7 @@ pub async fn logout(State(s): State<AppState>, headers: HeaderMap) -> ApiResult<
 }
 
 /// The caller.
-#[utoipa::path(get, path = "/api/v1/me", responses((status = 200, body = User), (status = 401, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/me", responses((status = 200, body = User), (status = 401, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn me(caller: Caller) -> Json<User> {
     Json(caller.0)
 }
@@ -84,7 +84,7 @@ pub struct MetaOut {
 }
 
 /// The caller with its permissions, and the server's lists (plots, roles, download formats).
-#[utoipa::path(get, path = "/api/v1/meta", responses((status = 200, body = MetaOut), (status = 401, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/meta", responses((status = 200, body = MetaOut), (status = 401, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn meta(caller: Caller) -> Json<MetaOut> {
     let me = caller.0;
     Json(MetaOut {

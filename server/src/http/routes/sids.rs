@@ -12,7 +12,7 @@ use axum::{Form, Json};
 /// with an operator's bearer token: stored as received, decoded, de-duplicated across stations,
 /// grouped into passes (a new one after 10 minutes without frames); a pass is reconstructed
 /// when it closes.
-#[utoipa::path(post, path = "/api/v1/sids/telemetry", request_body(content = String, content_type = "application/x-www-form-urlencoded", description = "SiDS form"), responses((status = 201, body = Taken), (status = 422, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/sids/telemetry", request_body(content = String, content_type = "application/x-www-form-urlencoded", description = "SiDS form"), responses((status = 201, body = Taken), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn telemetry(
     State(s): State<AppState>,
     user: Require<Operator>,

@@ -14,7 +14,7 @@ use axum::Json;
 use serde_json::Value;
 
 /// Creates a ground station (operator).
-#[utoipa::path(post, path = "/api/v1/stations", request_body = StationIn, responses((status = 201, body = StationRow), (status = 422, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/stations", request_body = StationIn, responses((status = 201, body = StationRow), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn create_station(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -37,7 +37,7 @@ pub async fn create_station(
 }
 
 /// A page of the ground stations, newest first; `from`/`to` on their creation (one query).
-#[utoipa::path(get, path = "/api/v1/stations", params(PageQuery), responses((status = 200, body = List<StationRow>), (status = 422, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/stations", params(PageQuery), responses((status = 200, body = List<StationRow>), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn list_stations(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -50,7 +50,7 @@ pub async fn list_stations(
 }
 
 /// One ground station.
-#[utoipa::path(get, path = "/api/v1/stations/{id}", params(("id" = i64, Path)), responses((status = 200, body = StationRow), (status = 404, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/stations/{id}", params(("id" = i64, Path)), responses((status = 200, body = StationRow), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_station(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -64,7 +64,7 @@ pub async fn get_station(
 
 /// Edits a station with a JSON merge patch (RFC 7396) of the creation document: name,
 /// position, elevation mask, callsign (operator).
-#[utoipa::path(patch, path = "/api/v1/stations/{id}", params(("id" = i64, Path)), request_body(content = Object, description = "merge patch of StationIn"), responses((status = 200, body = StationRow), (status = 404, body = Problem), (status = 422, body = Problem)))]
+#[utoipa::path(patch, path = "/api/v1/stations/{id}", params(("id" = i64, Path)), request_body(content = Object, description = "merge patch of StationIn"), responses((status = 200, body = StationRow), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn patch_station(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -81,7 +81,7 @@ pub async fn patch_station(
 }
 
 /// Deletes a station that received no pass (admin).
-#[utoipa::path(delete, path = "/api/v1/stations/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(delete, path = "/api/v1/stations/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("admin"))))]
 pub async fn delete_station(
     State(s): State<AppState>,
     user: Require<Admin>,

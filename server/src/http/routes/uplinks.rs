@@ -107,7 +107,7 @@ async fn uplink(s: &AppState, id: i64) -> ApiResult<UplinkOut> {
 /// bias step was found in the last 10 minutes, its residual is above 1.5× the magnetometer
 /// noise, a bias σ is missing or above the satellite's limit, or a value is out of bounds.
 /// Without gains, the gain design's proposal is used (a few seconds).
-#[utoipa::path(post, path = "/api/v1/satellites/{id}/uplinks", params(("id" = i64, Path)), request_body = UplinkIn, responses((status = 201, body = UplinkOut), (status = 422, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/uplinks", params(("id" = i64, Path)), request_body = UplinkIn, responses((status = 201, body = UplinkOut), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn create_uplink(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -122,7 +122,7 @@ pub async fn create_uplink(
 }
 
 /// One uplink: state and decoded fields (its bytes only by `/download`).
-#[utoipa::path(get, path = "/api/v1/uplinks/{id}", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 404, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/uplinks/{id}", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_uplink(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -139,7 +139,7 @@ pub struct UplinkFilter {
 }
 
 /// A page of the satellite's uplinks, newest first; `from`/`to` on their creation (one query).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/uplinks", params(("id" = i64, Path), PageQuery, UplinkFilter), responses((status = 200, body = List<UplinkOut>), (status = 422, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/uplinks", params(("id" = i64, Path), PageQuery, UplinkFilter), responses((status = 200, body = List<UplinkOut>), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn list_uplinks(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -172,7 +172,7 @@ async fn take<R: NeedsRole>(
 }
 
 /// Approves a draft (approver, and not its author: two-person rule).
-#[utoipa::path(post, path = "/api/v1/uplinks/{id}/approve", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 403, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/uplinks/{id}/approve", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 403, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("approver"))))]
 pub async fn approve(
     State(s): State<AppState>,
     user: Require<Approver>,
@@ -182,7 +182,7 @@ pub async fn approve(
 }
 
 /// Marks an approved uplink as sent (operator).
-#[utoipa::path(post, path = "/api/v1/uplinks/{id}/sent", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 409, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/uplinks/{id}/sent", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 409, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn mark_sent(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -192,7 +192,7 @@ pub async fn mark_sent(
 }
 
 /// Cancels a draft or approved uplink (operator).
-#[utoipa::path(post, path = "/api/v1/uplinks/{id}/cancel", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 409, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/uplinks/{id}/cancel", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 409, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn cancel(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -219,7 +219,7 @@ fn download_bytes(r: &UplinkRow, format: DownloadFormat) -> Vec<u8> {
 
 /// Downloads an approved, unexpired uplink's bytes (operator); every download is in the audit
 /// log. Drafts, sent, cancelled and expired packages give 409.
-#[utoipa::path(get, path = "/api/v1/uplinks/{id}/download", params(("id" = i64, Path), DownloadQuery), responses((status = 200, description = "the package, AX.25 or KISS bytes, or hex text", body = Vec<u8>, content_type = "application/octet-stream"), (status = 403, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/uplinks/{id}/download", params(("id" = i64, Path), DownloadQuery), responses((status = 200, description = "the package, AX.25 or KISS bytes, or hex text", body = Vec<u8>, content_type = "application/octet-stream"), (status = 403, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn download(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -281,7 +281,7 @@ pub struct DecodedOut {
 /// Decodes the raw bytes of a package, of its AX.25 frame (with FCS) or of its KISS frame, and
 /// says exactly what is wrong with bad ones (bad CRC, bad FCS, wrong version, truncated). A
 /// `text/plain` body is read as hex.
-#[utoipa::path(post, path = "/api/v1/uplinks/decode", request_body(content = String, content_type = "application/octet-stream"), responses((status = 200, body = DecodedOut), (status = 422, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/uplinks/decode", request_body(content = String, content_type = "application/octet-stream"), responses((status = 200, body = DecodedOut), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn decode(
     _user: Require<Viewer>,
     headers: HeaderMap,
@@ -317,7 +317,7 @@ pub struct ProposalQuery {
 
 /// The gain design's proposal for a satellite from a run's bias uncertainty: closed-loop
 /// simulations over a grid of `k_ω`, `k_a` (operator; a few seconds).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/gains/proposal", params(("id" = i64, Path), ProposalQuery), responses((status = 200, description = "proposal (GainFigures) and design_seconds", body = serde_json::Value)))]
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/gains/proposal", params(("id" = i64, Path), ProposalQuery), responses((status = 200, description = "proposal (GainFigures) and design_seconds", body = serde_json::Value)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn proposal(
     State(s): State<AppState>,
     _user: Require<Operator>,

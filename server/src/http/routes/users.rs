@@ -51,7 +51,7 @@ fn checked_name(name: &str, field: &str) -> ApiResult<String> {
 
 /// Creates a new user and a one-time enrolment code for it (admin). An existing name is a 409:
 /// nobody gets a token for a user who exists.
-#[utoipa::path(post, path = "/api/v1/users", request_body = UserIn, responses((status = 201, body = EnrolmentOut), (status = 403, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/users", request_body = UserIn, responses((status = 201, body = EnrolmentOut), (status = 403, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("admin"))))]
 pub async fn create_user(
     State(s): State<AppState>,
     admin: Require<Admin>,
@@ -80,7 +80,7 @@ pub async fn create_user(
 
 /// A page of the users and their roles, newest first; `from`/`to` on their creation (admin;
 /// one query).
-#[utoipa::path(get, path = "/api/v1/users", params(PageQuery), responses((status = 200, body = List<UserRow>), (status = 422, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/users", params(PageQuery), responses((status = 200, body = List<UserRow>), (status = 422, body = Problem)), extensions(("x-min-role" = json!("admin"))))]
 pub async fn list_users(
     State(s): State<AppState>,
     _admin: Require<Admin>,
@@ -110,7 +110,7 @@ pub struct TokenOut {
 
 /// Exchanges a one-time enrolment code for the user's own token (no authentication; the code
 /// is spent; throttled like `/login`).
-#[utoipa::path(post, path = "/api/v1/enrol", security(()), request_body = EnrolIn, responses((status = 201, body = TokenOut), (status = 401, body = Problem), (status = 429, body = Problem)))]
+#[utoipa::path(post, path = "/api/v1/enrol", security(()), request_body = EnrolIn, responses((status = 201, body = TokenOut), (status = 401, body = Problem), (status = 429, body = Problem)), extensions(("x-min-role" = json!("none"))))]
 pub async fn enrol(
     State(s): State<AppState>,
     client: crate::http::limits::ClientAddr,
@@ -153,7 +153,7 @@ fn self_or_admin(caller: &Caller, id: i64) -> ApiResult<()> {
 }
 
 /// A user's tokens, newest first, without their secrets (the user itself or an admin).
-#[utoipa::path(get, path = "/api/v1/users/{id}/tokens", params(("id" = i64, Path)), responses((status = 200, body = [TokenRow]), (status = 403, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/users/{id}/tokens", params(("id" = i64, Path)), responses((status = 200, body = [TokenRow]), (status = 403, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn list_tokens(
     State(s): State<AppState>,
     caller: Caller,
@@ -164,7 +164,7 @@ pub async fn list_tokens(
 }
 
 /// Revokes a token (its owner or an admin): it gives 401 from now on, and its sessions end.
-#[utoipa::path(delete, path = "/api/v1/tokens/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 403, body = Problem), (status = 404, body = Problem)))]
+#[utoipa::path(delete, path = "/api/v1/tokens/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 403, body = Problem), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn revoke_token(
     State(s): State<AppState>,
     caller: Caller,
@@ -189,7 +189,7 @@ pub struct UserPatch {
 
 /// Disables or enables a user, or changes its role (admin; not its own, so that an admin
 /// cannot lock everyone out).
-#[utoipa::path(patch, path = "/api/v1/users/{id}", params(("id" = i64, Path)), request_body = UserPatch, responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)))]
+#[utoipa::path(patch, path = "/api/v1/users/{id}", params(("id" = i64, Path)), request_body = UserPatch, responses((status = 204), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("admin"))))]
 pub async fn patch_user(
     State(s): State<AppState>,
     admin: Require<Admin>,

@@ -17,7 +17,7 @@ pub struct WebhookIn {
 }
 
 /// The webhook, if one is set (admin).
-#[utoipa::path(get, path = "/api/v1/webhook", responses((status = 200, body = Option<WebhookRow>)))]
+#[utoipa::path(get, path = "/api/v1/webhook", responses((status = 200, body = Option<WebhookRow>)), extensions(("x-min-role" = json!("admin"))))]
 pub async fn get_webhook(
     State(s): State<AppState>,
     _admin: Require<Admin>,
@@ -28,7 +28,7 @@ pub async fn get_webhook(
 /// Sets or removes the webhook (admin): events (a package waiting for approval, a run failed, a
 /// TLE older than 7 days, a pass within 15 minutes with an approved package not sent) are
 /// `POST`ed to it as JSON, retried with back-off, every delivery audited.
-#[utoipa::path(put, path = "/api/v1/webhook", request_body = WebhookIn, responses((status = 200, body = Option<WebhookRow>), (status = 422, body = Problem)))]
+#[utoipa::path(put, path = "/api/v1/webhook", request_body = WebhookIn, responses((status = 200, body = Option<WebhookRow>), (status = 422, body = Problem)), extensions(("x-min-role" = json!("admin"))))]
 pub async fn put_webhook(
     State(s): State<AppState>,
     admin: Require<Admin>,
