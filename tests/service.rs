@@ -920,8 +920,9 @@ async fn first_start_seeds_the_demo() {
     assert!(done["result"]["batch"]["residual_rms_nT"].as_f64().unwrap() < 330.0);
 }
 
-/// SIGTERM: the service stops taking requests, finishes the run in hand and exits cleanly; the
-/// Swagger UI is served from the binary.
+/// SIGTERM with a run in hand, as docs/security.md says: the service stops taking requests,
+/// puts the run back in the queue with its attempt not counted (it does not finish it) and
+/// exits 0; the next start does it (one attempt). The Swagger UI is served from the binary.
 #[tokio::test(flavor = "multi_thread")]
 async fn sigterm_shuts_down_gracefully() {
     let dir = tempfile::tempdir().unwrap();
@@ -930,7 +931,8 @@ async fn sigterm_shuts_down_gracefully() {
     let ui = c.get(s.url("/api/v1/docs/")).send().await.unwrap();
     assert_eq!(ui.status(), 200);
     assert!(ui.text().await.unwrap().contains("swagger"));
-    let (_, sim) = simulated(1200.0);
+    // An hour at 1 Hz: seconds of work, so SIGTERM finds it running.
+    let (_, sim) = simulated(3600.0);
     let up: Value = c
         .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
         .bearer_auth(&admin)
@@ -939,30 +941,152 @@ async fn sigterm_shuts_down_gracefully() {
         .json_value()
         .await;
     let run = up["run_id"].as_i64().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let r = get_json(&c, &s, &admin, &format!("/api/v1/runs/{run}")).await;
+        if r["status"] == "running" {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the run never started: {r}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
     let pid = s.child.as_ref().unwrap().id().to_string();
     assert!(std::process::Command::new("kill")
         .args(["-TERM", &pid])
         .status()
         .unwrap()
         .success());
-    let deadline = Instant::now() + Duration::from_secs(120);
+    let deadline = Instant::now() + Duration::from_secs(20);
     let status = loop {
         if let Some(st) = s.child.as_mut().unwrap().try_wait().unwrap() {
             break st;
         }
-        assert!(Instant::now() < deadline, "no exit after SIGTERM");
+        assert!(Instant::now() < deadline, "no exit 20 s after SIGTERM");
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
     assert!(status.success(), "{status:?}");
-    // The run is either done or back in the queue: never lost, never stuck as running.
+    assert!(
+        c.get(s.url("/healthz")).send().await.is_err(),
+        "still answering after the exit"
+    );
     let db = s.db.clone();
     let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}?mode=ro", db.display()))
         .await
         .unwrap();
-    let st: String = sqlx::query_scalar("SELECT status FROM runs WHERE id = ?")
-        .bind(run)
-        .fetch_one(&pool)
+    let (st, attempts): (String, i64) =
+        sqlx::query_as("SELECT status, attempts FROM runs WHERE id = ?")
+            .bind(run)
+            .fetch_one(&pool)
+            .await
+            .unwrap();
+    assert_eq!((st.as_str(), attempts), ("queued", 0), "back in the queue, uncounted");
+    pool.close().await;
+    // The next start does it, in one attempt.
+    let mut s = Server::start(&db, &["--no-demo"]);
+    let done = wait_run(&c, &mut s, &admin, run, 120).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["attempts"], 1, "{done}");
+}
+
+/// A panic inside the estimator (injected in debug builds for the satellite named by
+/// `MAGOPS_TEST_PANIC_SATELLITE`) fails that run with the panic's message, and the same worker
+/// goes on with the next run.
+#[tokio::test(flavor = "multi_thread")]
+async fn an_estimator_panic_fails_its_run_and_the_worker_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("panic.db");
+    let admin = token(&db, "admin", "admin");
+    let mut s = Server::start_with_env(
+        &db,
+        &["--no-demo", "--workers", "1"],
+        &[("MAGOPS_TEST_PANIC_SATELLITE", "SIRIUSSAT-1")],
+    );
+    let c = client();
+    let sat = preset(&c, &s, &admin).await;
+    let other: Value = c.post(s.url("/api/v1/satellites")).bearer_auth(&admin).json(&json!({"name": "SIRIUSSAT-2", "norad_id": 43596, "callsign": "RS14S", "inertia_kgm2": [[6.9e-3, 0.3e-3, 0], [0.3e-3, 6.9e-3, 0], [0, 0, 2.9e-3]], "dipole_max_Am2": 0.1})).json_value().await;
+    let other = other["id"].as_i64().unwrap_or_else(|| panic!("{other}"));
+    let tle = "1 43596U 98067PH  19297.87054907  .00021399  00000-0  22784-3 0  9995\n2 43596  51.6366  57.5993 0003498 241.4371 118.6272 15.63934802 67876\n";
+    assert_eq!(c.post(s.url(&format!("/api/v1/satellites/{other}/tles"))).bearer_auth(&admin).body(tle).status_code().await, 201);
+    let upload = |sat: i64, csv: String| {
+        let (c, url, admin) = (c.clone(), s.url(&format!("/api/v1/satellites/{sat}/passes")), admin.clone());
+        async move {
+            let up: Value = c.post(url).bearer_auth(admin).header("content-type", "text/csv").body(csv).json_value().await;
+            up["run_id"].as_i64().unwrap_or_else(|| panic!("{up}"))
+        }
+    };
+    let (_, sim) = simulated(300.0);
+    let crashing = upload(sat, sim.telemetry.to_csv()).await;
+    let (mut sc, _) = simulated(1.0);
+    sc.tle = tle.lines().map(String::from).collect();
+    sc.duration_s = 300.0;
+    let next = upload(other, estimator::sim::simulate(&sc).unwrap().telemetry.to_csv()).await;
+    let r = wait_run(&c, &mut s, &admin, crashing, 120).await;
+    assert_eq!(r["status"], "failed", "{r}");
+    let error = r["error"].as_str().unwrap_or_default();
+    assert!(
+        error.contains("the estimator crashed") && error.contains("injected estimator panic"),
+        "{r}"
+    );
+    let r = wait_run(&c, &mut s, &admin, next, 120).await;
+    assert_eq!(r["status"], "succeeded", "the worker went on: {r}");
+    let ready = c.get(s.url("/readyz")).send().await.unwrap();
+    assert_eq!(ready.status(), 200);
+}
+
+/// `--workers 2`: two runs are done at once, each run by one worker only (one attempt each),
+/// and never more than two at a time.
+#[tokio::test(flavor = "multi_thread")]
+async fn two_workers_take_two_runs_at_once_and_never_the_same() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("two.db");
+    let admin = token(&db, "admin", "admin");
+    // Queued by an instance without workers, so that all four wait when the two start.
+    let mut s = Server::start(&db, &["--no-demo", "--workers", "0"]);
+    let c = client();
+    let sat = preset(&c, &s, &admin).await;
+    let (_, sim) = simulated(1800.0);
+    let csv = sim.telemetry.to_csv();
+    let mut runs = Vec::new();
+    for _ in 0..4 {
+        let up: Value = c
+            .post(s.url(&format!(
+                "/api/v1/satellites/{sat}/passes?duplicate=allow"
+            )))
+            .bearer_auth(&admin)
+            .header("content-type", "text/csv")
+            .body(csv.clone())
+            .json_value()
+            .await;
+        runs.push(up["run_id"].as_i64().unwrap_or_else(|| panic!("{up}")));
+    }
+    s.kill();
+    let mut s = Server::start(&db, &["--no-demo", "--workers", "2"]);
+    for &run in &runs {
+        let r = wait_run(&c, &mut s, &admin, run, 300).await;
+        assert_eq!(r["status"], "succeeded", "{r}");
+    }
+    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}?mode=ro", db.display()))
         .await
         .unwrap();
-    assert!(st == "succeeded" || st == "queued", "{st}");
+    let rows: Vec<(i64, i64, String, String)> =
+        sqlx::query_as("SELECT id, attempts, started_at, finished_at FROM runs ORDER BY started_at")
+            .fetch_all(&pool)
+            .await
+            .unwrap();
+    assert_eq!(rows.len(), 4);
+    for r in &rows {
+        assert_eq!(r.1, 1, "run {} was started {} times", r.0, r.1);
+    }
+    // Sweep the [started, finished] intervals: at most two at once, and two at some moment.
+    let mut events: Vec<(&str, i32)> = rows
+        .iter()
+        .flat_map(|r| [(r.2.as_str(), 1), (r.3.as_str(), -1)])
+        .collect();
+    events.sort_by(|a, b| a.0.cmp(b.0).then(a.1.cmp(&b.1)));
+    let (mut now, mut most) = (0, 0);
+    for e in &events {
+        now += e.1;
+        most = most.max(now);
+    }
+    assert_eq!(most, 2, "runs at once: {rows:?}");
 }

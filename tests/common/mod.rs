@@ -43,6 +43,11 @@ pub struct Server {
 impl Server {
     /// Starts the service on an existing or new database file.
     pub fn start(db: &std::path::Path, extra: &[&str]) -> Server {
+        Self::start_with_env(db, extra, &[])
+    }
+
+    /// [`Server::start`] with extra environment variables.
+    pub fn start_with_env(db: &std::path::Path, extra: &[&str], env: &[(&str, &str)]) -> Server {
         let mut child = Command::new(BIN)
             .args([
                 "serve",
@@ -53,6 +58,7 @@ impl Server {
             ])
             .args(extra)
             .env("MAGOPS_LOG", "warn")
+            .envs(env.iter().copied())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()

@@ -122,6 +122,7 @@ async fn execute(pool: &SqlitePool, c: &Claimed, limits: &mut Limits) -> Outcome
     let stop = Arc::new(AtomicBool::new(false));
     let (p, st) = (progress.clone(), stop.clone());
     let mut job = tokio::task::spawn_blocking(move || {
+        test_fault(&params.satellite);
         pipeline::run_until(
             &telemetry,
             &tle,
@@ -167,6 +168,22 @@ async fn execute(pool: &SqlitePool, c: &Claimed, limits: &mut Limits) -> Outcome
     stop.store(true, Ordering::Relaxed);
     stopped
 }
+
+/// Fault injection for the tests, compiled into debug builds only (never into `--release`): a
+/// run of a satellite named as `MAGOPS_TEST_PANIC_SATELLITE` panics inside the estimator's
+/// thread, as a bug in the estimator would.
+#[cfg(debug_assertions)]
+fn test_fault(satellite: &estimator::pipeline::Satellite) {
+    if let (Ok(name), Some(sat)) = (
+        std::env::var("MAGOPS_TEST_PANIC_SATELLITE"),
+        satellite.name.as_deref(),
+    ) {
+        assert!(name != sat, "injected estimator panic for satellite {sat}");
+    }
+}
+
+#[cfg(not(debug_assertions))]
+fn test_fault(_: &estimator::pipeline::Satellite) {}
 
 /// Claims and completes one run with the default limits; `false` when the queue was empty.
 pub async fn run_next(pool: &SqlitePool) -> DbResult<bool> {
