@@ -116,13 +116,17 @@ pub async fn design(pool: &SqlitePool, sat_id: i64, run_id: i64) -> ApiResult<Ga
 #[serde(deny_unknown_fields)]
 pub struct UplinkIn {
     pub run_id: i64,
-    /// Gains to send; both absent: the gain design's proposal.
+    /// Gains to send; both absent: the gain design's proposal. At most the satellite's
+    /// `limits.max_k_omega` / `max_k_a`.
     #[serde(default)]
+    #[schema(minimum = 0.0)]
     pub k_omega: Option<f64>,
     #[serde(default)]
+    #[schema(minimum = 0.0)]
     pub k_a: Option<f64>,
     /// Validity window from now [h] (default 24).
     #[serde(default)]
+    #[schema(exclusive_minimum = 0.0, maximum = 720.0)]
     pub valid_hours: Option<f64>,
     /// The station whose callsign sends it (default: the first with a callsign).
     #[serde(default)]

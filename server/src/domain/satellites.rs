@@ -9,18 +9,26 @@ use utoipa::ToSchema;
 /// A satellite as created: the keys of `SAT.json`.
 #[derive(Deserialize, Serialize, ToSchema)]
 pub struct SatelliteIn {
+    /// Not blank.
+    #[schema(pattern = r"\S")]
     pub name: String,
     #[serde(default)]
     pub norad_id: Option<u64>,
     /// AX.25 callsign (1–6 letters or digits, optional -SSID 0–15).
     #[serde(default)]
+    #[schema(pattern = r"^\s*[A-Za-z0-9]{1,6}(-([0-9]|1[0-5]))?\s*$")]
     pub callsign: Option<String>,
+    /// 3×3, symmetric positive definite [kg·m²].
+    #[schema(min_items = 3, max_items = 3)]
     pub inertia_kgm2: [[f64; 3]; 3],
     #[serde(rename = "dipole_max_Am2")]
+    #[schema(exclusive_minimum = 0.0)]
     pub dipole_max_am2: f64,
     #[serde(default = "default_mag_noise_nt", rename = "mag_noise_nT")]
+    #[schema(exclusive_minimum = 0.0)]
     pub mag_noise_nt: f64,
     #[serde(default = "default_gyro_noise_dps")]
+    #[schema(exclusive_minimum = 0.0)]
     pub gyro_noise_dps: f64,
     /// Current gains on board: `{"k_omega", "k_a"}`.
     #[serde(default)]

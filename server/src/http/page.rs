@@ -23,13 +23,16 @@ pub const MAX_LIMIT: i64 = 500;
 #[into_params(parameter_in = Query)]
 pub struct PageQuery {
     /// Items in the page, 1–500 (50 by default).
-    #[param(value_type = Option<i64>)]
+    #[param(value_type = Option<i64>, minimum = 1, maximum = 500)]
     pub limit: Option<String>,
-    /// The cursor from the `next` link of the page before (opaque).
+    /// The cursor from the `next` link of the page before (opaque, hex).
+    #[param(pattern = "^([0-9a-fA-F]{2})+$")]
     pub cursor: Option<String>,
     /// Only items at or after this time (RFC 3339).
+    #[param(format = DateTime)]
     pub from: Option<String>,
     /// Only items before this time (RFC 3339).
+    #[param(format = DateTime)]
     pub to: Option<String>,
 }
 
