@@ -395,7 +395,11 @@ fn uplink_decode_reads_the_golden_bytes() {
         assert_eq!(f["created_utc"], "2019-08-06T10:00:00.000Z", "{out}");
         assert_eq!(f["valid_until_utc"], "2019-08-07T10:00:00.000Z", "{out}");
         assert_eq!(f["mag_bias_nT"], g["fields"]["mag_bias_nT"], "{out}");
-        assert_eq!(f["gyro_bias_dps"], serde_json::json!([5.94, 1.72, -1.28]), "{out}");
+        assert_eq!(
+            f["gyro_bias_dps"],
+            serde_json::json!([5.94, 1.72, -1.28]),
+            "{out}"
+        );
         let k = f["k_omega"].as_f64().unwrap();
         assert_eq!(k as f32, 123.456_f32, "{out}");
         if layer != "package" {

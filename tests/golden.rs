@@ -9,7 +9,10 @@ use magops::radio::{ax25, kiss, Callsign};
 use serde_json::Value;
 
 pub fn golden() -> Value {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/golden_vectors.json");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../tests/data/golden_vectors.json"
+    );
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
@@ -45,7 +48,11 @@ fn uplink_package_ax25_and_kiss_are_the_documented_bytes() {
     )
     .unwrap();
     let package = fields.encode();
-    assert_eq!(hex::encode(&package), g["package_hex"].as_str().unwrap(), "package");
+    assert_eq!(
+        hex::encode(&package),
+        g["package_hex"].as_str().unwrap(),
+        "package"
+    );
     let frame = ax25::ui_frame(
         &callsign(&i["satellite_callsign"]),
         &callsign(&i["station_callsign"]),
@@ -74,15 +81,30 @@ fn uplink_package_ax25_and_kiss_are_the_documented_bytes() {
         assert_eq!(f.version, 1);
         assert_eq!(u64::from(f.norad_id), want["norad_id"].as_u64().unwrap());
         assert_eq!(u64::from(f.sequence), want["sequence"].as_u64().unwrap());
-        assert_eq!(u64::from(f.created_unix_s), i["created_unix_s"].as_u64().unwrap());
-        assert_eq!(u64::from(f.valid_from_unix_s), i["valid_from_unix_s"].as_u64().unwrap());
-        assert_eq!(u64::from(f.valid_until_unix_s), i["valid_until_unix_s"].as_u64().unwrap());
+        assert_eq!(
+            u64::from(f.created_unix_s),
+            i["created_unix_s"].as_u64().unwrap()
+        );
+        assert_eq!(
+            u64::from(f.valid_from_unix_s),
+            i["valid_from_unix_s"].as_u64().unwrap()
+        );
+        assert_eq!(
+            u64::from(f.valid_until_unix_s),
+            i["valid_until_unix_s"].as_u64().unwrap()
+        );
         assert_eq!(
             u64::from(f.k_omega.to_bits()),
             want["k_omega_f32_bits"].as_u64().unwrap()
         );
-        assert_eq!(u64::from(f.k_a.to_bits()), want["k_a_f32_bits"].as_u64().unwrap());
-        assert_eq!(f.mag_bias_nt.map(i64::from), f64s(&want["mag_bias_nT"]).map(|v| v as i64));
+        assert_eq!(
+            u64::from(f.k_a.to_bits()),
+            want["k_a_f32_bits"].as_u64().unwrap()
+        );
+        assert_eq!(
+            f.mag_bias_nt.map(i64::from),
+            f64s(&want["mag_bias_nT"]).map(|v| v as i64)
+        );
         assert_eq!(
             f.gyro_bias_mdps.map(i64::from),
             f64s(&want["gyro_bias_mdps"]).map(|v| v as i64)
@@ -121,7 +143,10 @@ fn extended_beacon_from_the_schema_decodes_field_by_field() {
     else {
         panic!("not a sample: {d:?}")
     };
-    assert_eq!((source.as_str(), destination.as_str()), ("RS13S-1", "R2ANF"));
+    assert_eq!(
+        (source.as_str(), destination.as_str()),
+        ("RS13S-1", "R2ANF")
+    );
     let want = g["fields"].as_object().unwrap();
     let w = |k: &str| want[k].as_f64().unwrap();
     assert_eq!(*mag_nt, [w("mag_x_nT"), w("mag_y_nT"), w("mag_z_nT")]);

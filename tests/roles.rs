@@ -71,7 +71,13 @@ async fn every_route_answers_every_role_as_its_declared_minimum_implies() {
 
     // Revoke one admin token (by its own holder).
     let me = get_json(&c, &s, &revoked, "/api/v1/me").await;
-    let listed = get_json(&c, &s, &revoked, &format!("/api/v1/users/{}/tokens", me["id"])).await;
+    let listed = get_json(
+        &c,
+        &s,
+        &revoked,
+        &format!("/api/v1/users/{}/tokens", me["id"]),
+    )
+    .await;
     let token_id = listed[0]["id"].as_i64().unwrap();
     let r = c
         .delete(s.url(&format!("/api/v1/tokens/{token_id}")))
@@ -92,7 +98,11 @@ async fn every_route_answers_every_role_as_its_declared_minimum_implies() {
 
     let mut ids = Vec::new();
     for t in &tokens {
-        ids.push(get_json(&c, &s, t, "/api/v1/me").await["id"].as_i64().unwrap());
+        ids.push(
+            get_json(&c, &s, t, "/api/v1/me").await["id"]
+                .as_i64()
+                .unwrap(),
+        );
     }
     let mut failures = Vec::new();
     let mut check = |who: &str, op: &Op, status: u16, want: &str| {
@@ -113,13 +123,23 @@ async fn every_route_answers_every_role_as_its_declared_minimum_implies() {
         let public = op.min_role == "none";
         let url = s.url(&concrete(&op.path, 0));
         let status = c.request(op.method.clone(), &url).status_code().await;
-        check("anonymous", op, status, if public { allowed } else { "401" });
+        check(
+            "anonymous",
+            op,
+            status,
+            if public { allowed } else { "401" },
+        );
         let status = c
             .request(op.method.clone(), &url)
             .bearer_auth(&revoked)
             .status_code()
             .await;
-        check("a revoked token", op, status, if public { allowed } else { "401" });
+        check(
+            "a revoked token",
+            op,
+            status,
+            if public { allowed } else { "401" },
+        );
         for (i, role) in ROLES.iter().enumerate() {
             let url = s.url(&concrete(&op.path, ids[i]));
             let status = c
@@ -127,7 +147,11 @@ async fn every_route_answers_every_role_as_its_declared_minimum_implies() {
                 .bearer_auth(&tokens[i])
                 .status_code()
                 .await;
-            let want = if rank(role) >= rank(&op.min_role) { allowed } else { "403" };
+            let want = if rank(role) >= rank(&op.min_role) {
+                allowed
+            } else {
+                "403"
+            };
             check(role, op, status, want);
         }
         let write = !matches!(op.method, reqwest::Method::GET | reqwest::Method::HEAD);

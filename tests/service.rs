@@ -979,7 +979,11 @@ async fn sigterm_shuts_down_gracefully() {
             .fetch_one(&pool)
             .await
             .unwrap();
-    assert_eq!((st.as_str(), attempts), ("queued", 0), "back in the queue, uncounted");
+    assert_eq!(
+        (st.as_str(), attempts),
+        ("queued", 0),
+        "back in the queue, uncounted"
+    );
     pool.close().await;
     // The next start does it, in one attempt.
     let mut s = Server::start(&db, &["--no-demo"]);
@@ -1006,11 +1010,28 @@ async fn an_estimator_panic_fails_its_run_and_the_worker_goes_on() {
     let other: Value = c.post(s.url("/api/v1/satellites")).bearer_auth(&admin).json(&json!({"name": "SIRIUSSAT-2", "norad_id": 43596, "callsign": "RS14S", "inertia_kgm2": [[6.9e-3, 0.3e-3, 0], [0.3e-3, 6.9e-3, 0], [0, 0, 2.9e-3]], "dipole_max_Am2": 0.1})).json_value().await;
     let other = other["id"].as_i64().unwrap_or_else(|| panic!("{other}"));
     let tle = "1 43596U 98067PH  19297.87054907  .00021399  00000-0  22784-3 0  9995\n2 43596  51.6366  57.5993 0003498 241.4371 118.6272 15.63934802 67876\n";
-    assert_eq!(c.post(s.url(&format!("/api/v1/satellites/{other}/tles"))).bearer_auth(&admin).body(tle).status_code().await, 201);
+    assert_eq!(
+        c.post(s.url(&format!("/api/v1/satellites/{other}/tles")))
+            .bearer_auth(&admin)
+            .body(tle)
+            .status_code()
+            .await,
+        201
+    );
     let upload = |sat: i64, csv: String| {
-        let (c, url, admin) = (c.clone(), s.url(&format!("/api/v1/satellites/{sat}/passes")), admin.clone());
+        let (c, url, admin) = (
+            c.clone(),
+            s.url(&format!("/api/v1/satellites/{sat}/passes")),
+            admin.clone(),
+        );
         async move {
-            let up: Value = c.post(url).bearer_auth(admin).header("content-type", "text/csv").body(csv).json_value().await;
+            let up: Value = c
+                .post(url)
+                .bearer_auth(admin)
+                .header("content-type", "text/csv")
+                .body(csv)
+                .json_value()
+                .await;
             up["run_id"].as_i64().unwrap_or_else(|| panic!("{up}"))
         }
     };
@@ -1019,7 +1040,11 @@ async fn an_estimator_panic_fails_its_run_and_the_worker_goes_on() {
     let (mut sc, _) = simulated(1.0);
     sc.tle = tle.lines().map(String::from).collect();
     sc.duration_s = 300.0;
-    let next = upload(other, estimator::sim::simulate(&sc).unwrap().telemetry.to_csv()).await;
+    let next = upload(
+        other,
+        estimator::sim::simulate(&sc).unwrap().telemetry.to_csv(),
+    )
+    .await;
     let r = wait_run(&c, &mut s, &admin, crashing, 120).await;
     assert_eq!(r["status"], "failed", "{r}");
     let error = r["error"].as_str().unwrap_or_default();
@@ -1049,9 +1074,7 @@ async fn two_workers_take_two_runs_at_once_and_never_the_same() {
     let mut runs = Vec::new();
     for _ in 0..4 {
         let up: Value = c
-            .post(s.url(&format!(
-                "/api/v1/satellites/{sat}/passes?duplicate=allow"
-            )))
+            .post(s.url(&format!("/api/v1/satellites/{sat}/passes?duplicate=allow")))
             .bearer_auth(&admin)
             .header("content-type", "text/csv")
             .body(csv.clone())
@@ -1068,11 +1091,12 @@ async fn two_workers_take_two_runs_at_once_and_never_the_same() {
     let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}?mode=ro", db.display()))
         .await
         .unwrap();
-    let rows: Vec<(i64, i64, String, String)> =
-        sqlx::query_as("SELECT id, attempts, started_at, finished_at FROM runs ORDER BY started_at")
-            .fetch_all(&pool)
-            .await
-            .unwrap();
+    let rows: Vec<(i64, i64, String, String)> = sqlx::query_as(
+        "SELECT id, attempts, started_at, finished_at FROM runs ORDER BY started_at",
+    )
+    .fetch_all(&pool)
+    .await
+    .unwrap();
     assert_eq!(rows.len(), 4);
     for r in &rows {
         assert_eq!(r.1, 1, "run {} was started {} times", r.0, r.1);

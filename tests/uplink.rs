@@ -449,9 +449,17 @@ async fn every_uplink_gate_refuses_naming_its_field() {
     // ~5000 nT and ~6 deg/s).
     for (limits, field, needle) in [
         (json!({"max_mag_bias_sigma_nT": 1e-3}), "mag_bias_x_nT", "σ"),
-        (json!({"max_gyro_bias_sigma_dps": 1e-7}), "gyro_bias_x_dps", "σ"),
+        (
+            json!({"max_gyro_bias_sigma_dps": 1e-7}),
+            "gyro_bias_x_dps",
+            "σ",
+        ),
         (json!({"max_mag_bias_nT": 10.0}), "mag_bias_x_nT", "outside"),
-        (json!({"max_gyro_bias_dps": 0.5}), "gyro_bias_x_dps", "outside"),
+        (
+            json!({"max_gyro_bias_dps": 0.5}),
+            "gyro_bias_x_dps",
+            "outside",
+        ),
         (json!({"max_k_omega": 1e4}), "k_omega", "bounds"),
         (json!({"max_k_a": 5.0}), "k_a", "bounds"),
     ] {
@@ -471,16 +479,37 @@ async fn every_uplink_gate_refuses_naming_its_field() {
     let silent = c.post(x.s.url("/api/v1/stations")).bearer_auth(&x.admin).json(&json!({"name": "Silent", "lat_deg": 10.0, "lon_deg": 10.0, "alt_m": 0.0, "min_elevation_deg": 5.0})).json_value().await;
     let silent = silent["id"].as_i64().unwrap();
     for (body, field) in [
-        (json!({"run_id": run, "k_omega": 1e9, "k_a": 10.0}), "k_omega"),
-        (json!({"run_id": run, "k_omega": -1.0, "k_a": 10.0}), "k_omega"),
+        (
+            json!({"run_id": run, "k_omega": 1e9, "k_a": 10.0}),
+            "k_omega",
+        ),
+        (
+            json!({"run_id": run, "k_omega": -1.0, "k_a": 10.0}),
+            "k_omega",
+        ),
         (json!({"run_id": run, "k_omega": 2e4, "k_a": -1.0}), "k_a"),
         (json!({"run_id": run, "k_omega": 2e4}), "k_a"),
         (json!({"run_id": run, "k_a": 10.0}), "k_a"),
-        (json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0, "valid_hours": 0.0}), "valid_hours"),
-        (json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0, "valid_hours": 721.0}), "valid_hours"),
-        (json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0, "station_id": 999}), "station_id"),
-        (json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0, "station_id": silent}), "station_id"),
-        (json!({"run_id": 999, "k_omega": 2e4, "k_a": 10.0}), "run_id"),
+        (
+            json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0, "valid_hours": 0.0}),
+            "valid_hours",
+        ),
+        (
+            json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0, "valid_hours": 721.0}),
+            "valid_hours",
+        ),
+        (
+            json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0, "station_id": 999}),
+            "station_id",
+        ),
+        (
+            json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0, "station_id": silent}),
+            "station_id",
+        ),
+        (
+            json!({"run_id": 999, "k_omega": 2e4, "k_a": 10.0}),
+            "run_id",
+        ),
     ] {
         let (status, got) = draft(&c, &x, sat, &body).await;
         assert_eq!(status, 422, "{body}: {got}");
@@ -491,7 +520,14 @@ async fn every_uplink_gate_refuses_naming_its_field() {
     let other = c.post(x.s.url("/api/v1/satellites")).bearer_auth(&x.admin).json(&json!({"name": "OTHER", "norad_id": 43596, "callsign": "RS14S", "inertia_kgm2": [[6.9e-3, 0.3e-3, 0], [0.3e-3, 6.9e-3, 0], [0, 0, 2.9e-3]], "dipole_max_Am2": 0.1})).json_value().await;
     let other = other["id"].as_i64().unwrap_or_else(|| panic!("{other}"));
     let tle = "1 43596U 98067PH  19297.87054907  .00021399  00000-0  22784-3 0  9995\n2 43596  51.6366  57.5993 0003498 241.4371 118.6272 15.63934802 67876\n";
-    assert_eq!(c.post(x.s.url(&format!("/api/v1/satellites/{other}/tles"))).bearer_auth(&x.admin).body(tle).status_code().await, 201);
+    assert_eq!(
+        c.post(x.s.url(&format!("/api/v1/satellites/{other}/tles")))
+            .bearer_auth(&x.admin)
+            .body(tle)
+            .status_code()
+            .await,
+        201
+    );
     let (mut sc, _) = simulated(1.0);
     sc.tle = tle.lines().map(String::from).collect();
     sc.duration_s = 600.0;
@@ -499,50 +535,125 @@ async fn every_uplink_gate_refuses_naming_its_field() {
     let other_run = run_of(&c, &mut x, other, sim.telemetry.to_csv()).await;
     assert_eq!(other_run["status"], "succeeded", "{other_run}");
     let other_run = other_run["id"].as_i64().unwrap();
-    let (status, body) = draft(&c, &x, sat, &json!({"run_id": other_run, "k_omega": 2e4, "k_a": 10.0})).await;
-    assert_eq!((status, body["field"].as_str()), (422, Some("run_id")), "{body}");
-    assert!(body["detail"].as_str().unwrap().contains("not a run of satellite"), "{body}");
+    let (status, body) = draft(
+        &c,
+        &x,
+        sat,
+        &json!({"run_id": other_run, "k_omega": 2e4, "k_a": 10.0}),
+    )
+    .await;
+    assert_eq!(
+        (status, body["field"].as_str()),
+        (422, Some("run_id")),
+        "{body}"
+    );
+    assert!(
+        body["detail"]
+            .as_str()
+            .unwrap()
+            .contains("not a run of satellite"),
+        "{body}"
+    );
 
     // A failed run.
     let failed = run_of(&c, &mut x, sat, "time_utc,mag_x_nT,mag_y_nT,mag_z_nT\n2019-10-24T18:30:00Z,1,2,3\n2019-10-24T18:30:01Z,1,2,3\n".into()).await;
     assert_eq!(failed["status"], "failed");
-    let (status, body) = draft(&c, &x, sat, &json!({"run_id": failed["id"], "k_omega": 2e4, "k_a": 10.0})).await;
-    assert_eq!((status, body["field"].as_str()), (422, Some("run_id")), "{body}");
-    assert!(body["detail"].as_str().unwrap().contains("not succeeded"), "{body}");
+    let (status, body) = draft(
+        &c,
+        &x,
+        sat,
+        &json!({"run_id": failed["id"], "k_omega": 2e4, "k_a": 10.0}),
+    )
+    .await;
+    assert_eq!(
+        (status, body["field"].as_str()),
+        (422, Some("run_id")),
+        "{body}"
+    );
+    assert!(
+        body["detail"].as_str().unwrap().contains("not succeeded"),
+        "{body}"
+    );
 
     // A satellite without a NORAD id, and one without a callsign.
     for (doc, field) in [
-        (json!({"name": "NONORAD", "callsign": "RS16S", "inertia_kgm2": [[6.9e-3, 0.3e-3, 0], [0.3e-3, 6.9e-3, 0], [0, 0, 2.9e-3]], "dipole_max_Am2": 0.1}), "norad_id"),
-        (json!({"name": "NOCALL", "norad_id": 43597, "inertia_kgm2": [[6.9e-3, 0.3e-3, 0], [0.3e-3, 6.9e-3, 0], [0, 0, 2.9e-3]], "dipole_max_Am2": 0.1}), "callsign"),
+        (
+            json!({"name": "NONORAD", "callsign": "RS16S", "inertia_kgm2": [[6.9e-3, 0.3e-3, 0], [0.3e-3, 6.9e-3, 0], [0, 0, 2.9e-3]], "dipole_max_Am2": 0.1}),
+            "norad_id",
+        ),
+        (
+            json!({"name": "NOCALL", "norad_id": 43597, "inertia_kgm2": [[6.9e-3, 0.3e-3, 0], [0.3e-3, 6.9e-3, 0], [0, 0, 2.9e-3]], "dipole_max_Am2": 0.1}),
+            "callsign",
+        ),
     ] {
-        let s: Value = c.post(x.s.url("/api/v1/satellites")).bearer_auth(&x.admin).json(&doc).json_value().await;
+        let s: Value = c
+            .post(x.s.url("/api/v1/satellites"))
+            .bearer_auth(&x.admin)
+            .json(&doc)
+            .json_value()
+            .await;
         let (status, body) = draft(&c, &x, s["id"].as_i64().unwrap(), &ok).await;
-        assert_eq!((status, body["field"].as_str()), (422, Some(field)), "{body}");
+        assert_eq!(
+            (status, body["field"].as_str()),
+            (422, Some(field)),
+            "{body}"
+        );
     }
 
     // A batch that did not converge: the stored result says so (no honest input makes the
     // batch stop early within a test's time, so the document is edited and restored).
     let pool = magops::db::open(x.s.db.to_str().unwrap()).await.unwrap();
     let set_converged = |v: bool| {
-        sqlx::query("UPDATE runs SET result = json_set(result, '$.batch.converged', json(?)) WHERE id = ?")
-            .bind(if v { "true" } else { "false" })
-            .bind(run)
+        sqlx::query(
+            "UPDATE runs SET result = json_set(result, '$.batch.converged', json(?)) WHERE id = ?",
+        )
+        .bind(if v { "true" } else { "false" })
+        .bind(run)
     };
     set_converged(false).execute(&pool).await.unwrap();
     let (status, body) = draft(&c, &x, sat, &ok).await;
-    assert_eq!((status, body["field"].as_str()), (422, Some("run_id")), "{body}");
-    assert!(body["detail"].as_str().unwrap().contains("did not converge"), "{body}");
+    assert_eq!(
+        (status, body["field"].as_str()),
+        (422, Some("run_id")),
+        "{body}"
+    );
+    assert!(
+        body["detail"]
+            .as_str()
+            .unwrap()
+            .contains("did not converge"),
+        "{body}"
+    );
     set_converged(true).execute(&pool).await.unwrap();
     assert_eq!(draft(&c, &x, sat, &ok).await.0, 201);
 
     // A bias step of 3000 nT 5 minutes before the end of a 15-minute pass.
     let (mut sc, _) = simulated(1.0);
     sc.duration_s = 900.0;
-    sc.mag_bias_step = Some(serde_json::from_value(json!({"at_s": 600.0, "delta_nT": [3000.0, -2000.0, 2500.0]})).unwrap());
-    let stepped = run_of(&c, &mut x, sat, estimator::sim::simulate(&sc).unwrap().telemetry.to_csv()).await;
+    sc.mag_bias_step = Some(
+        serde_json::from_value(json!({"at_s": 600.0, "delta_nT": [3000.0, -2000.0, 2500.0]}))
+            .unwrap(),
+    );
+    let stepped = run_of(
+        &c,
+        &mut x,
+        sat,
+        estimator::sim::simulate(&sc).unwrap().telemetry.to_csv(),
+    )
+    .await;
     assert_eq!(stepped["status"], "succeeded", "{stepped}");
-    let (status, body) = draft(&c, &x, sat, &json!({"run_id": stepped["id"], "k_omega": 2e4, "k_a": 10.0})).await;
-    assert_eq!((status, body["field"].as_str()), (422, Some("run_id")), "{body}");
+    let (status, body) = draft(
+        &c,
+        &x,
+        sat,
+        &json!({"run_id": stepped["id"], "k_omega": 2e4, "k_a": 10.0}),
+    )
+    .await;
+    assert_eq!(
+        (status, body["field"].as_str()),
+        (422, Some("run_id")),
+        "{body}"
+    );
     let reasons = body["reasons"].to_string();
     assert!(reasons.contains("last 10 minutes"), "{body}");
 
@@ -552,8 +663,18 @@ async fn every_uplink_gate_refuses_naming_its_field() {
     let noisy = run_of(&c, &mut x, sat, sim.telemetry.to_csv()).await;
     patch_sat(&c, &x, sat, json!({"mag_noise_nT": 300.0})).await;
     assert_eq!(noisy["status"], "succeeded", "{noisy}");
-    let (status, body) = draft(&c, &x, sat, &json!({"run_id": noisy["id"], "k_omega": 2e4, "k_a": 10.0})).await;
-    assert_eq!((status, body["field"].as_str()), (422, Some("run_id")), "{body}");
+    let (status, body) = draft(
+        &c,
+        &x,
+        sat,
+        &json!({"run_id": noisy["id"], "k_omega": 2e4, "k_a": 10.0}),
+    )
+    .await;
+    assert_eq!(
+        (status, body["field"].as_str()),
+        (422, Some("run_id")),
+        "{body}"
+    );
     let reasons = body["reasons"].to_string();
     assert!(reasons.contains("1.5 × the magnetometer noise"), "{body}");
     // The σ over 10 nT noise are too small for the estimates to agree, too.
@@ -561,22 +682,37 @@ async fn every_uplink_gate_refuses_naming_its_field() {
 
     // The gain proposal: by GET, and as the gains of a draft made without them.
     let r = c
-        .get(x.s.url(&format!("/api/v1/satellites/{sat}/gains/proposal?run_id={run}")))
+        .get(x.s.url(&format!(
+            "/api/v1/satellites/{sat}/gains/proposal?run_id={run}"
+        )))
         .bearer_auth(&x.oleg)
         .send()
         .await
         .unwrap();
     assert_eq!(r.status(), 200);
     let proposal: Value = r.json::<Value>().await.unwrap()["proposal"].clone();
-    let (kw, ka) = (proposal["k_omega"].as_f64().unwrap(), proposal["k_a"].as_f64().unwrap());
+    let (kw, ka) = (
+        proposal["k_omega"].as_f64().unwrap(),
+        proposal["k_a"].as_f64().unwrap(),
+    );
     assert!(kw > 0.0 && ka > 0.0, "{proposal}");
     let (status, u) = draft(&c, &x, sat, &json!({"run_id": run})).await;
     assert_eq!(status, 201, "{u}");
-    assert_eq!(u["fields"]["k_omega"].as_f64().unwrap(), kw as f32 as f64, "{u} vs {proposal}");
-    assert_eq!(u["fields"]["k_a"].as_f64().unwrap(), ka as f32 as f64, "{u} vs {proposal}");
+    assert_eq!(
+        u["fields"]["k_omega"].as_f64().unwrap(),
+        kw as f32 as f64,
+        "{u} vs {proposal}"
+    );
+    assert_eq!(
+        u["fields"]["k_a"].as_f64().unwrap(),
+        ka as f32 as f64,
+        "{u} vs {proposal}"
+    );
     assert_eq!(u["design"]["k_omega"], proposal["k_omega"], "{u}");
     let r = c
-        .get(x.s.url(&format!("/api/v1/satellites/{sat}/gains/proposal?run_id={other_run}")))
+        .get(x.s.url(&format!(
+            "/api/v1/satellites/{sat}/gains/proposal?run_id={other_run}"
+        )))
         .bearer_auth(&x.oleg)
         .send()
         .await

@@ -46,7 +46,10 @@ fn val_igrf14_against_ppigrf() {
         ] {
             let d = (got - want).abs();
             worst = worst.max(d);
-            assert!(d <= 1e-3, "{r:?}: got {got} nT, want {want} nT (|d| {d:e} > 1e-3)");
+            assert!(
+                d <= 1e-3,
+                "{r:?}: got {got} nT, want {want} nT (|d| {d:e} > 1e-3)"
+            );
         }
         n += 1;
     }
@@ -222,7 +225,10 @@ fn val_sgp4_against_vallado_tcppver() {
             })
         });
         let skip = SKIP_PUBLISHED.iter().any(|s| s.0 == sat);
-        assert_eq!(modes_differ, skip, "sat {sat}: opsmodes differ {modes_differ}");
+        assert_eq!(
+            modes_differ, skip,
+            "sat {sat}: opsmodes differ {modes_differ}"
+        );
         if skip {
             skipped.push((sat.clone(), rows.len()));
             continue;
@@ -252,7 +258,11 @@ fn val_sgp4_against_vallado_tcppver() {
         SKIP_PUBLISHED.iter().map(|s| s.0).collect::<Vec<_>>()
     );
     assert_eq!(refused, 1, "33334's stale line");
-    assert_eq!(n + skipped_n + refused, total(&published), "every vector accounted for");
+    assert_eq!(
+        n + skipped_n + refused,
+        total(&published),
+        "every vector accounted for"
+    );
     eprintln!(
         "SGP4 vs tcppver.out: {n} vectors, worst |dr| {worst_r:.2e} km, |dv| {worst_v:.2e} km/s; \
          skipped {skipped:?} ({SKIP_PUBLISHED:?}), 33334 refused as in the reference"

@@ -28,8 +28,26 @@ pub struct RunIn {
     /// Estimator options (full_calibration, estimate_residual_dipole, estimate_inertia,
     /// estimate_coupling, attitude_starts in 1..=64).
     #[serde(default)]
-    #[schema(value_type = Object)]
+    #[schema(value_type = Option<RunOptionsDoc>)]
     pub options: Option<Options>,
+}
+
+/// The estimator's options as `RunIn.options` takes them (the document of
+/// `estimator::pipeline::Options`; absent members take their defaults).
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct RunOptionsDoc {
+    /// Also try the 9-parameter calibration (default true).
+    full_calibration: Option<bool>,
+    /// Try to estimate a residual dipole in the batch (default true).
+    estimate_residual_dipole: Option<bool>,
+    /// Try to estimate the inertia ratios in the batch (default true).
+    estimate_inertia: Option<bool>,
+    /// Estimate the torquers' field on the magnetometer (default true).
+    estimate_coupling: Option<bool>,
+    /// Attitude starts of the global search.
+    #[schema(minimum = 1, maximum = 64)]
+    attitude_starts: Option<u32>,
 }
 
 #[derive(Serialize, ToSchema)]

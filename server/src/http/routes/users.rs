@@ -25,6 +25,8 @@ const NAME_MAX: usize = 64;
 #[derive(Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct UserIn {
+    /// 1–64 printable characters.
+    #[schema(min_length = 1, max_length = 64)]
     pub name: String,
     pub role: Role,
 }
@@ -97,7 +99,8 @@ pub async fn list_users(
 pub struct EnrolIn {
     /// The one-time code the admin gave.
     pub code: String,
-    /// A name for the token (e.g. the machine it lives on).
+    /// A name for the token (e.g. the machine it lives on), 1–64 printable characters.
+    #[schema(min_length = 1, max_length = 64)]
     pub label: Option<String>,
 }
 
