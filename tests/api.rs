@@ -4,12 +4,14 @@
 //! SIGTERM, the demo seed).
 mod common;
 mod exports;
+mod golden;
 mod lists;
 mod live;
 mod mission;
 mod multi;
 mod ops;
 mod regress;
+mod roles;
 mod security;
 mod service;
 mod uplink;

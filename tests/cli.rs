@@ -52,10 +52,10 @@ fn val_field_command_matches_ppigrf() {
             let v: serde_json::Value = serde_json::from_str(&out).unwrap();
             for (key, col) in [("north_nT", 5), ("east_nT", 6), ("down_nT", 7)] {
                 let want: f64 = r[col].parse().unwrap();
+                let got = v[key].as_f64().unwrap();
                 assert!(
-                    (v[key].as_f64().unwrap() - want).abs() < 0.1,
-                    "{kind} {r:?}: {key} {}",
-                    v[key]
+                    (got - want).abs() <= 1e-3,
+                    "{kind} {r:?}: {key} got {got} nT, want {want} nT (bound 1e-3)"
                 );
             }
         }
@@ -333,16 +333,85 @@ fn val_passes_command_matches_skyfield() {
     let ours: serde_json::Value = serde_json::from_str(&out).unwrap();
     let theirs = station["passes"]["min_el_10_deg"].as_array().unwrap();
     assert_eq!(ours.as_array().unwrap().len(), theirs.len());
-    let t = |v: &serde_json::Value| estimator::time::parse_utc(v.as_str().unwrap()).unwrap();
+    let start = estimator::time::parse_utc(reference["start_utc"].as_str().unwrap()).unwrap();
+    let after_start = |v: &serde_json::Value| {
+        estimator::time::seconds_between(
+            &start,
+            &estimator::time::parse_utc(v.as_str().unwrap()).unwrap(),
+        )
+    };
+    // As in estimator/tests/val_passes.rs: 3 ms (times printed to the ms) and 5e-9°.
     for (o, r) in ours.as_array().unwrap().iter().zip(theirs) {
-        for key in ["aos_utc", "los_utc"] {
-            let d = estimator::time::seconds_between(&t(&r[key]), &t(&o[key])).abs();
-            assert!(d < 1.0, "{key}: {d} s");
+        for key in ["aos", "tca", "los"] {
+            let (got, want) = (
+                after_start(&o[format!("{key}_utc")]),
+                r[format!("{key}_s")].as_f64().unwrap(),
+            );
+            assert!(
+                (got - want).abs() <= 0.003,
+                "{key}: got {got} s, skyfield {want} s after the start"
+            );
         }
+        let (got, want) = (
+            o["max_elevation_deg"].as_f64().unwrap(),
+            r["max_elevation_deg"].as_f64().unwrap(),
+        );
         assert!(
-            (o["max_elevation_deg"].as_f64().unwrap() - r["max_elevation_deg"].as_f64().unwrap())
-                .abs()
-                < 0.05
+            (got - want).abs() <= 5e-9,
+            "max elevation: got {got}°, skyfield {want}°"
         );
     }
+}
+
+/// `magops uplink decode` on the golden package, AX.25 and KISS bytes of
+/// `tests/tools/golden_vectors.py` (from docs/uplink.md alone): each layer is recognised and the
+/// physical values are the script's; a flipped CRC byte is named.
+#[test]
+fn uplink_decode_reads_the_golden_bytes() {
+    let g: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../tests/data/golden_vectors.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let g = &g["uplink"];
+    let dir = tempfile::tempdir().unwrap();
+    for (key, layer) in [
+        ("package_hex", "package"),
+        ("ax25_hex", "ax25"),
+        ("kiss_hex", "kiss"),
+    ] {
+        let path = dir.path().join(key);
+        std::fs::write(&path, hex::decode(g[key].as_str().unwrap()).unwrap()).unwrap();
+        let (ok, out, err) = magops(&["uplink", "decode", path.to_str().unwrap()]);
+        assert!(ok, "{key}: {err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["layer"], layer, "{out}");
+        let f = &v["fields"];
+        assert_eq!(f["norad_id"], g["fields"]["norad_id"], "{out}");
+        assert_eq!(f["sequence"], g["fields"]["sequence"], "{out}");
+        assert_eq!(f["created_utc"], "2019-08-06T10:00:00.000Z", "{out}");
+        assert_eq!(f["valid_until_utc"], "2019-08-07T10:00:00.000Z", "{out}");
+        assert_eq!(f["mag_bias_nT"], g["fields"]["mag_bias_nT"], "{out}");
+        assert_eq!(
+            f["gyro_bias_dps"],
+            serde_json::json!([5.94, 1.72, -1.28]),
+            "{out}"
+        );
+        let k = f["k_omega"].as_f64().unwrap();
+        assert_eq!(k as f32, 123.456_f32, "{out}");
+        if layer != "package" {
+            assert_eq!(v["source"], "R2ANF-7", "{out}");
+            assert_eq!(v["destination"], "RS13S", "{out}");
+        }
+    }
+    let mut bad = hex::decode(g["package_hex"].as_str().unwrap()).unwrap();
+    bad[49] ^= 0x01;
+    let path = dir.path().join("bad");
+    std::fs::write(&path, bad).unwrap();
+    let (ok, _, err) = magops(&["uplink", "decode", path.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(err.contains("bad CRC"), "{err}");
 }

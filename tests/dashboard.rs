@@ -372,7 +372,10 @@ async fn browser_walkthrough_in_chromium() {
         .unwrap();
     assert_eq!(fetched[0][0], 200, "{fetched}");
     assert!(
-        fetched[0][1].as_str().unwrap().starts_with("CCSDS_AEM_VERS"),
+        fetched[0][1]
+            .as_str()
+            .unwrap()
+            .starts_with("CCSDS_AEM_VERS"),
         "{fetched}"
     );
     assert_eq!(fetched[1][0], 200, "{fetched}");

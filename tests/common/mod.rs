@@ -96,12 +96,18 @@ pub struct Server {
 impl Server {
     /// Starts the service on an existing or new database file.
     pub fn start(db: &std::path::Path, extra: &[&str]) -> Server {
+        Self::start_with_env(db, extra, &[])
+    }
+
+    /// [`Server::start`] with extra environment variables.
+    pub fn start_with_env(db: &std::path::Path, extra: &[&str], env: &[(&str, &str)]) -> Server {
         let mut child = Command::new(BIN)
             .args(["serve", "--addr", "127.0.0.1:0", "--db", &db_arg(db)])
             .args(extra)
             .env("MAGOPS_LOG", "warn")
             // A killed instance's run is taken by the next one after a short lease.
             .env("MAGOPS_RUN_LEASE_S", "3")
+            .envs(env.iter().copied())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
