@@ -121,6 +121,25 @@ async fn summary_series_csv_and_exports() {
     let doc: Value = r.json().await.unwrap();
     assert_eq!(doc["series"], series);
     assert_eq!(doc["batch"], run["result"]["batch"]);
+    // The summary is stored apart when the run succeeds; a run stored before summaries were
+    // gets the same one, split from its document on the first read and kept.
+    let mut whole = doc.clone();
+    whole.as_object_mut().unwrap().remove("series");
+    assert_eq!(run["result"], whole);
+    let pool = crate::common::pool(&s.db).await;
+    sqlx::query("UPDATE runs SET summary = NULL WHERE id = $1")
+        .bind(id)
+        .execute(&pool)
+        .await
+        .unwrap();
+    let again = get_json(&c, &s, &admin, &format!("/api/v1/runs/{id}")).await;
+    assert_eq!(again["result"], run["result"]);
+    let kept: Option<String> = sqlx::query_scalar("SELECT summary FROM runs WHERE id = $1")
+        .bind(id)
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert!(kept.is_some(), "the summary is kept after the first read");
     // The AEM: the frames, one data line per sample, the quaternion RTN → body scalar last.
     let r = c
         .get(s.url(&format!("/api/v1/runs/{id}/attitude.aem")))

@@ -97,12 +97,26 @@ async fn sids_frames_become_passes_that_close_into_runs() {
         );
     }
     let frames = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{pass}/frames")).await;
-    let frames = frames
-        .as_array()
-        .cloned()
-        .or_else(|| frames["items"].as_array().cloned())
-        .unwrap();
+    let frames = frames["items"].as_array().cloned().unwrap();
     assert_eq!(frames.len(), 30);
+    // Paged in their order: 12 + 12 + 6, the cursor following `next`.
+    let mut path = format!("/api/v1/passes/{pass}/frames?limit=12");
+    let mut seen = Vec::new();
+    loop {
+        let page = get_json(&c, &s, &oleg, &path).await;
+        seen.extend(
+            page["items"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|f| f["index"].as_i64().unwrap()),
+        );
+        match page["next"].as_str() {
+            Some(next) => path = next.to_string(),
+            None => break,
+        }
+    }
+    assert_eq!(seen, (0..30).collect::<Vec<i64>>());
     // Eleven minutes without frames: the next opens another pass.
     let later = t0 + chrono::Duration::seconds(290) + chrono::Duration::minutes(11);
     let (_, body) = post(form("43595", "R2ANF", later, &frame(1000)), &oleg).await;
@@ -219,4 +233,114 @@ async fn frames_that_never_stop_do_not_make_an_endless_pass() {
         let span = estimator::time::parse_utc(b).unwrap() - estimator::time::parse_utc(a).unwrap();
         assert!(span <= chrono::Duration::hours(24), "pass {p} spans {span}");
     }
+}
+
+/// A station's own token posts SiDS frames as that station and does nothing else: another
+/// callsign as `source`, any other route, a browser login and a revoked token are refused.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_station_token_may_only_post_frames_as_its_station() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("station-token.db");
+    let admin = token(&db, "admin", "admin");
+    let oleg = token(&db, "oleg", "operator");
+    let s = Server::in_process(&db, None);
+    let c = client();
+    preset(&c, &s, &admin).await;
+    let st: Value = c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&serde_json::json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).json_value().await;
+    let station = st["id"].as_i64().unwrap();
+    let tokens = s.url(&format!("/api/v1/stations/{station}/tokens"));
+    // Only an admin issues one, for a station that exists.
+    let r = c.post(&tokens).bearer_auth(&oleg).send().await.unwrap();
+    assert_eq!(r.status(), 403);
+    let r = c
+        .post(s.url("/api/v1/stations/999/tokens"))
+        .bearer_auth(&admin)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 404);
+    let issued: Value = c
+        .post(&tokens)
+        .bearer_auth(&admin)
+        .json(&serde_json::json!({"label": "the Sirius receiver"}))
+        .json_value()
+        .await;
+    let secret = issued["token"].as_str().unwrap().to_string();
+    assert_eq!(issued["station_id"], station, "{issued}");
+    let t0 = chrono::DateTime::parse_from_rfc3339("2019-10-24T18:30:00Z")
+        .unwrap()
+        .to_utc();
+    let frame = magops::beacons::encode_extended_beacon(
+        "RS13S",
+        "ALL",
+        [20000.0, 1000.0, -30000.0],
+        [2.0, -3.0, 4.0],
+        t0.timestamp() as i32,
+    );
+    let post = |source: &str, who: &str| {
+        let f = form("43595", source, t0, &frame);
+        let (c, url, who) = (c.clone(), s.url("/api/v1/sids/telemetry"), who.to_string());
+        async move {
+            let r = c.post(url).bearer_auth(who).form(&f).send().await.unwrap();
+            let status = r.status().as_u16();
+            (status, r.json::<Value>().await.unwrap_or(Value::Null))
+        }
+    };
+    let (status, body) = post("R2ANF", &secret).await;
+    assert_eq!(status, 201, "{body}");
+    let (status, body) = post("UA3XYZ", &secret).await;
+    assert_eq!(
+        (status, body["field"].as_str()),
+        (403, Some("source")),
+        "{body}"
+    );
+    for path in ["/api/v1/satellites", "/api/v1/me", "/api/v1/stations"] {
+        let r = c
+            .get(s.url(path))
+            .bearer_auth(&secret)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 403, "{path}");
+    }
+    let r = c
+        .post(s.url("/api/v1/login"))
+        .json(&serde_json::json!({"token": secret}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 401, "a station token opens no browser session");
+    // It is the issuing admin's: listed with its station, and revoked like any token.
+    let me = get_json(&c, &s, &admin, "/api/v1/me").await;
+    let listed = get_json(
+        &c,
+        &s,
+        &admin,
+        &format!("/api/v1/users/{}/tokens", me["id"]),
+    )
+    .await;
+    let row = listed["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["station_id"] == station)
+        .cloned()
+        .unwrap_or_else(|| panic!("{listed}"));
+    let r = c
+        .delete(s.url(&format!("/api/v1/tokens/{}", row["id"])))
+        .bearer_auth(&admin)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    let (status, _) = post("R2ANF", &secret).await;
+    assert_eq!(status, 401, "revoked");
+    // The station it names stays while a token names it.
+    let r = c
+        .delete(s.url(&format!("/api/v1/stations/{station}")))
+        .bearer_auth(&admin)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 409);
 }

@@ -345,7 +345,7 @@ async fn tokens_expire_and_are_revoked_users_are_disabled_and_sessions_end_with_
         &format!("/api/v1/users/{oleg_id}/tokens"),
     )
     .await;
-    let tokens = tokens.as_array().unwrap();
+    let tokens = tokens["items"].as_array().unwrap();
     assert_eq!(tokens.len(), 1);
     assert!(tokens[0]["expires_at"].as_str().unwrap() > "2026");
     assert!(

@@ -264,7 +264,7 @@ async fn the_six_real_satnogs_frames_are_reported_frame_by_frame() {
         .bearer_auth(&admin)
         .json_value()
         .await;
-    let beacons: Vec<&Value> = frames
+    let beacons: Vec<&Value> = frames["items"]
         .as_array()
         .unwrap()
         .iter()

@@ -159,6 +159,17 @@ pub async fn delete_station(tx: &mut Tx<'_>, user: i64, id: i64) -> ApiResult<()
             "station {id} received {passes} passes: it stays"
         )));
     }
+    // Its tokens (revoked ones too) say who posted as it: they stay, and the station with them.
+    let tokens: i64 = sqlx::query_scalar("SELECT count(*) FROM tokens WHERE station_id = $1")
+        .bind(id)
+        .fetch_one(&mut **tx)
+        .await
+        .map_err(db::DbError::from)?;
+    if tokens > 0 {
+        return Err(ApiError::conflict(format!(
+            "station {id} has {tokens} tokens: it stays"
+        )));
+    }
     if !db::stations::delete(tx, id).await? {
         return Err(ApiError::not_found(&format!("station {id}")));
     }

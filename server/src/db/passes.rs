@@ -207,9 +207,16 @@ pub async fn insert_frame(tx: &mut Tx<'_>, pass_id: i64, f: &FrameRow) -> DbResu
     Ok(())
 }
 
-pub async fn frames(pool: &Pool, pass_id: i64) -> DbResult<Vec<FrameRow>> {
-    sqlx::query_as("SELECT idx, received_utc, kind, error, decoded, raw FROM frames WHERE pass_id = $1 ORDER BY idx")
+/// A page of a pass's frames in their order in the upload: `page.after` is the first index
+/// of the page (the cursor holds the index after the last one given), `from`/`to` on the
+/// reception time.
+pub async fn frames(pool: &Pool, pass_id: i64, page: &Page) -> DbResult<Vec<FrameRow>> {
+    sqlx::query_as("SELECT idx, received_utc, kind, error, decoded, raw FROM frames WHERE pass_id = $1 AND ($2 IS NULL OR received_utc >= $2) AND ($3 IS NULL OR received_utc < $3) AND ($4 IS NULL OR idx >= $4) ORDER BY idx LIMIT $5")
         .bind(pass_id)
+        .bind(&page.from)
+        .bind(&page.to)
+        .bind(page.after)
+        .bind(page.fetch())
         .fetch_all(pool)
         .await
         .map_err(Into::into)

@@ -33,6 +33,34 @@ pub async fn by_id(pool: &Pool, id: i64) -> DbResult<Option<RunRow>> {
         .map_err(Into::into)
 }
 
+/// A run with its summary instead of its result document (`result` is None); the summary is
+/// None for a run stored before summaries were, when `has_result` says whether it has one.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct RunSummaryRow {
+    #[sqlx(flatten)]
+    pub run: RunRow,
+    pub summary: Option<String>,
+    pub has_result: i64,
+}
+
+pub async fn summary_by_id(pool: &Pool, id: i64) -> DbResult<Option<RunSummaryRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS_NO_RESULT}, summary, CAST(CASE WHEN result IS NULL THEN 0 ELSE 1 END AS BIGINT) AS has_result FROM runs WHERE id = $1"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+        .map_err(Into::into)
+}
+
+/// Stores the summary of a run stored before summaries were (once).
+pub async fn store_summary(pool: &Pool, id: i64, summary: &str) -> DbResult<()> {
+    sqlx::query("UPDATE runs SET summary = $1 WHERE id = $2 AND summary IS NULL")
+        .bind(summary)
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(())
+}
+
 /// A run's status and finish time, without its documents (for `If-None-Match`).
 pub async fn state(pool: &Pool, id: i64) -> DbResult<Option<(RunStatus, Option<String>)>> {
     sqlx::query_as("SELECT status, finished_at FROM runs WHERE id = $1")
@@ -275,16 +303,24 @@ pub async fn set_progress(pool: &Pool, id: i64, progress: f64) -> DbResult<()> {
     Ok(())
 }
 
-/// Stores the result of a run `owner` still holds; `false` (nothing stored) when it does not:
-/// only the holder of the lease finishes a run, so that it succeeds once.
-pub async fn succeed(tx: &mut Tx<'_>, id: i64, owner: &str, result: &str) -> DbResult<bool> {
-    let done = sqlx::query("UPDATE runs SET status = $1, progress = 1, result = $2, error = NULL, finished_at = $3, lease_until = NULL WHERE id = $4 AND status = $5 AND lease_owner = $6")
+/// Stores the result of a run `owner` still holds, with its summary (the result without its
+/// series); `false` (nothing stored) when it does not: only the holder of the lease finishes a
+/// run, so that it succeeds once.
+pub async fn succeed(
+    tx: &mut Tx<'_>,
+    id: i64,
+    owner: &str,
+    result: &str,
+    summary: &str,
+) -> DbResult<bool> {
+    let done = sqlx::query("UPDATE runs SET status = $1, progress = 1, result = $2, summary = $7, error = NULL, finished_at = $3, lease_until = NULL WHERE id = $4 AND status = $5 AND lease_owner = $6")
         .bind(RunStatus::Succeeded)
         .bind(result)
         .bind(now())
         .bind(id)
         .bind(RunStatus::Running)
         .bind(owner)
+        .bind(summary)
         .execute(&mut **tx)
         .await?
         .rows_affected();

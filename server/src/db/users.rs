@@ -34,6 +34,8 @@ pub struct TokenRow {
     pub created_at: String,
     pub expires_at: Option<String>,
     pub revoked_at: Option<String>,
+    /// The station a per-station token posts SiDS telemetry for (it may do nothing else).
+    pub station_id: Option<i64>,
 }
 
 /// The caller with the token it authenticated by.
@@ -185,12 +187,66 @@ pub async fn enrol(
 
 /// The user behind a bearer token, if the token is valid.
 pub async fn by_token(pool: &Pool, token: &str) -> DbResult<Option<Authenticated>> {
-    sqlx::query_as("SELECT u.id, u.name, u.role, t.id AS token_id FROM tokens t JOIN users u ON u.id = t.user_id WHERE t.hash = $1 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > $2) AND u.disabled_at IS NULL")
+    sqlx::query_as("SELECT u.id, u.name, u.role, t.id AS token_id FROM tokens t JOIN users u ON u.id = t.user_id WHERE t.hash = $1 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > $2) AND u.disabled_at IS NULL AND t.station_id IS NULL")
         .bind(hash_secret(token))
         .bind(now())
         .fetch_optional(pool)
         .await
         .map_err(Into::into)
+}
+
+/// A valid per-station token: the user who issued it, and its station (id, callsign).
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct StationToken {
+    #[sqlx(flatten)]
+    pub user: User,
+    pub station_id: i64,
+    pub station_callsign: Option<String>,
+}
+
+/// The station token behind a bearer secret, if it is one and valid (issuer still enabled).
+pub async fn station_token(pool: &Pool, token: &str) -> DbResult<Option<StationToken>> {
+    sqlx::query_as("SELECT u.id, u.name, u.role, t.station_id, st.callsign AS station_callsign FROM tokens t JOIN users u ON u.id = t.user_id JOIN stations st ON st.id = t.station_id WHERE t.hash = $1 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > $2) AND u.disabled_at IS NULL")
+        .bind(hash_secret(token))
+        .bind(now())
+        .fetch_optional(pool)
+        .await
+        .map_err(Into::into)
+}
+
+/// Issues a token for a station, owned by `by` (who may revoke it), that may only post SiDS
+/// telemetry as that station; its id, secret and expiry.
+pub async fn issue_station_token(
+    pool: &Pool,
+    by: i64,
+    station_id: i64,
+    label: Option<&str>,
+    days: u32,
+) -> DbResult<(i64, String, String)> {
+    let mut tx = begin_write(pool).await?;
+    let token = new_secret("mgs_")?;
+    let expires = in_days(days);
+    let id: i64 = sqlx::query_scalar(
+        "INSERT INTO tokens (user_id, hash, created_at, expires_at, label, station_id) VALUES ($1, $2, $3, $4, $5, $6) RETURNING id",
+    )
+    .bind(by)
+    .bind(hash_secret(&token))
+    .bind(now())
+    .bind(&expires)
+    .bind(label)
+    .bind(station_id)
+    .fetch_one(&mut *tx)
+    .await?;
+    audit(
+        &mut tx,
+        Some(by),
+        "token.create",
+        &format!("token/{id}"),
+        Some(&format!("station/{station_id}")),
+    )
+    .await?;
+    tx.commit().await?;
+    Ok((id, token, expires))
 }
 
 /// The user behind a bearer token, if it is valid.
@@ -200,7 +256,7 @@ pub async fn user_by_token(pool: &Pool, token: &str) -> DbResult<Option<User>> {
 
 /// The user behind a session cookie, if the session and its token are valid.
 pub async fn user_by_session(pool: &Pool, cookie: &str) -> DbResult<Option<User>> {
-    sqlx::query_as("SELECT u.id, u.name, u.role FROM sessions s JOIN tokens t ON t.id = s.token_id JOIN users u ON u.id = s.user_id WHERE s.hash = $1 AND s.expires_at > $2 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > $2) AND u.disabled_at IS NULL")
+    sqlx::query_as("SELECT u.id, u.name, u.role FROM sessions s JOIN tokens t ON t.id = s.token_id JOIN users u ON u.id = s.user_id WHERE s.hash = $1 AND s.expires_at > $2 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > $2) AND u.disabled_at IS NULL AND t.station_id IS NULL")
         .bind(hash_secret(cookie))
         .bind(now())
         .fetch_optional(pool)
@@ -259,9 +315,13 @@ pub async fn created_by(tx: &mut Tx<'_>, user_id: i64) -> DbResult<Option<i64>> 
 }
 
 /// A user's tokens, newest first.
-pub async fn tokens_of(pool: &Pool, user_id: i64) -> DbResult<Vec<TokenRow>> {
-    sqlx::query_as("SELECT id, user_id, label, created_at, expires_at, revoked_at FROM tokens WHERE user_id = $1 ORDER BY id DESC")
+pub async fn tokens_of(pool: &Pool, user_id: i64, page: &Page) -> DbResult<Vec<TokenRow>> {
+    sqlx::query_as("SELECT id, user_id, label, created_at, expires_at, revoked_at, station_id FROM tokens WHERE user_id = $1 AND ($2 IS NULL OR created_at >= $2) AND ($3 IS NULL OR created_at < $3) AND ($4 IS NULL OR id < $4) ORDER BY id DESC LIMIT $5")
         .bind(user_id)
+        .bind(&page.from)
+        .bind(&page.to)
+        .bind(page.after)
+        .bind(page.fetch())
         .fetch_all(pool)
         .await
         .map_err(Into::into)

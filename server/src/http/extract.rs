@@ -69,10 +69,19 @@ impl FromRequestParts<AppState> for Caller {
             let token = text
                 .strip_prefix("Bearer ")
                 .ok_or_else(|| ApiError::unauthorized("Authorization must be `Bearer TOKEN`"))?;
-            return db::user_by_token(&state.pool, token.trim())
+            if let Some(user) = db::user_by_token(&state.pool, token.trim()).await? {
+                return Ok(Caller(user));
+            }
+            // A station's token is valid, but only for its one route.
+            if db::users::station_token(&state.pool, token.trim())
                 .await?
-                .map(Caller)
-                .ok_or_else(|| ApiError::unauthorized("the token is not valid"));
+                .is_some()
+            {
+                return Err(ApiError::forbidden(
+                    "a station token may only post SiDS telemetry (POST /api/v1/sids/telemetry)",
+                ));
+            }
+            return Err(ApiError::unauthorized("the token is not valid"));
         }
         if let Some(cookie) = session_cookie(&parts.headers) {
             // A browser sends the cookie on its own, also for another site's forms and
@@ -137,6 +146,46 @@ impl<R: NeedsRole> FromRequestParts<AppState> for Require<R> {
         let caller = Caller::from_request_parts(parts, state).await?;
         caller.require(R::ROLE)?;
         Ok(Require(caller.0, PhantomData))
+    }
+}
+
+/// Who posts SiDS telemetry: a station's own token (as that station), or an operator.
+pub enum FrameSender {
+    Station(db::users::StationToken),
+    Operator(User),
+}
+
+impl FrameSender {
+    /// The user the frames are recorded under (a station token's issuer).
+    pub fn user_id(&self) -> i64 {
+        match self {
+            FrameSender::Station(t) => t.user.id,
+            FrameSender::Operator(u) => u.id,
+        }
+    }
+}
+
+impl FromRequestParts<AppState> for FrameSender {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(
+        parts: &mut Parts,
+        state: &AppState,
+    ) -> Result<Self, Self::Rejection> {
+        let bearer = parts
+            .headers
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .map(|t| t.trim().to_string());
+        if let Some(token) = bearer {
+            if let Some(t) = db::users::station_token(&state.pool, &token).await? {
+                return Ok(FrameSender::Station(t));
+            }
+        }
+        let caller = Caller::from_request_parts(parts, state).await?;
+        caller.require(Role::Operator)?;
+        Ok(FrameSender::Operator(caller.0))
     }
 }
 

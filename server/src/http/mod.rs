@@ -94,6 +94,7 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
             stations::patch_station,
             stations::delete_station
         ))
+        .routes(routes!(stations::create_station_token))
         .routes(routes!(passes::get_pass))
         .routes(routes!(passes::get_telemetry))
         .routes(routes!(passes::get_frames))
@@ -121,7 +122,7 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
 #[openapi(
     info(title = "MagOps API", description = "Mission control for magnetically controlled satellites: satellites, TLEs, ground stations, pass telemetry, reconstruction runs. Every call but /healthz needs `Authorization: Bearer TOKEN` (or the dashboard's session cookie). Errors are application/problem+json. Each operation's `x-min-role` extension names the least role that may call it: `none` (no credentials), `viewer`, `operator`, `approver` or `admin`."),
     components(schemas(Problem, crate::service::UplinkIn, crate::domain::uplinks::Limits, crate::domain::satellites::SatelliteIn, satellites::SatelliteOut,
-        crate::domain::stations::StationIn, crate::db::stations::StationRow, crate::db::tles::TleRow, passes::UploadOut, crate::ingest::FrameReport, runs::RunIn, runs::RunOut,
+        crate::domain::stations::StationIn, crate::db::stations::StationRow, stations::StationTokenIn, stations::StationTokenOut, crate::db::tles::TleRow, passes::UploadOut, crate::ingest::FrameReport, runs::RunIn, runs::RunOut,
         users::UserIn, session::LoginIn, crate::db::User, crate::db::Role)),
     modifiers(&BearerAuth)
 )]
@@ -332,7 +333,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 57, "endpoints in the route table");
+        assert_eq!(operations, 58, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

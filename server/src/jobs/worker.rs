@@ -297,7 +297,18 @@ async fn finish(
     let mut tx = db::begin_write(pool).await?;
     match outcome {
         Ok(result) => {
-            if !db::runs::succeed(&mut tx, id, owner, &result.to_string()).await? {
+            // The summary is the document without its series (what `GET /runs/{id}` serves).
+            let summary = match result {
+                serde_json::Value::Object(m) => serde_json::Value::Object(
+                    m.iter()
+                        .filter(|(k, _)| k.as_str() != "series")
+                        .map(|(k, v)| (k.clone(), v.clone()))
+                        .collect(),
+                )
+                .to_string(),
+                other => other.to_string(),
+            };
+            if !db::runs::succeed(&mut tx, id, owner, &result.to_string(), &summary).await? {
                 tracing::warn!("run {id}: the lease was lost before the result was stored");
                 return Ok(());
             }

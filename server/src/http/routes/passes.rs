@@ -316,16 +316,20 @@ pub struct FrameOut {
     pub hex: String,
 }
 
-/// Every frame of a raw-frame upload with its decoded fields (housekeeping included) or error.
-#[utoipa::path(get, path = "/api/v1/passes/{id}/frames", params(("id" = i64, Path)), responses((status = 200, body = [FrameOut])), extensions(("x-min-role" = json!("viewer"))))]
+/// A page of the frames of a raw-frame upload, in their order, with their decoded fields
+/// (housekeeping included) or error; `from`/`to` on the reception time.
+#[utoipa::path(get, path = "/api/v1/passes/{id}/frames", params(("id" = i64, Path), PageQuery), responses((status = 200, body = List<FrameOut>), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_frames(
     State(s): State<AppState>,
     _user: Require<Viewer>,
     Path(id): Path<i64>,
-) -> ApiResult<Json<Vec<FrameOut>>> {
+    Query(q): Query<PageQuery>,
+    uri: Uri,
+) -> ApiResult<Response> {
     require_pass(&s, id).await?;
-    let rows = db::passes::frames(&s.pool, id).await?;
-    let out = rows
+    let page = q.checked()?;
+    let rows = db::passes::frames(&s.pool, id, &page).await?;
+    let out: Vec<FrameOut> = rows
         .into_iter()
         .map(|r| FrameOut {
             index: r.idx,
@@ -336,7 +340,8 @@ pub async fn get_frames(
             hex: hex::encode(r.raw),
         })
         .collect();
-    Ok(Json(out))
+    // The cursor is the index after the last frame given (frames count from 0).
+    Ok(page::respond(&uri, &page, out, |f: &FrameOut| f.index + 1))
 }
 
 /// The upload exactly as it was received, as a download (`application/octet-stream`,

@@ -148,11 +148,26 @@ pub async fn get_run(
     if let Some(t) = tag.as_deref().filter(|t| etag::matches(&headers, t)) {
         return Ok(etag::not_modified(t));
     }
-    let mut row = db::runs::by_id(&s.pool, id)
+    let row = db::runs::summary_by_id(&s.pool, id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("run {id}")))?;
-    let summary = row.result.take().map(|r| summary_of(id, &r)).transpose()?;
-    let mut out = RunOut::from(row);
+    let summary = match (row.summary, row.has_result != 0) {
+        (Some(text), _) => Some(serde_json::from_str(&text).map_err(|e| {
+            ApiError::unprocessable(format!("run {id}'s stored summary is unreadable ({e})"))
+                .field("id")
+        })?),
+        // A run stored before summaries were: split its document once and keep the summary.
+        (None, true) => {
+            let full = db::runs::by_id(&s.pool, id).await?.and_then(|r| r.result);
+            let summary = full.map(|r| summary_of(id, &r)).transpose()?;
+            if let Some(v) = &summary {
+                db::runs::store_summary(&s.pool, id, &v.to_string()).await?;
+            }
+            summary
+        }
+        (None, false) => None,
+    };
+    let mut out = RunOut::from(row.run);
     out.result = summary;
     let res = Json(out).into_response();
     Ok(match tag {

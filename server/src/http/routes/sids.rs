@@ -1,6 +1,6 @@
 //! The SiDS intake (see `crate::sids`).
-use crate::error::{ApiResult, Problem};
-use crate::http::extract::{Operator, Require};
+use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::extract::FrameSender;
 use crate::http::AppState;
 use crate::sids::{SidsForm, Taken};
 use axum::extract::State;
@@ -9,16 +9,30 @@ use axum::{Form, Json};
 
 /// Takes one frame as SatNOGS and gr-satellites send it (`application/x-www-form-urlencoded`:
 /// `noradID`, `source`, `timestamp`, `frame` hex, `locator=longLat`, `longitude`, `latitude`),
-/// with an operator's bearer token: stored as received, decoded, de-duplicated across stations,
+/// with an operator's bearer token or a station's own (`POST /api/v1/stations/{id}/tokens`,
+/// which may do nothing else, and only with its station's callsign as `source`): stored as received, decoded, de-duplicated across stations,
 /// grouped into passes (a new one after 10 minutes without frames); a pass is reconstructed
 /// when it closes.
 #[utoipa::path(post, path = "/api/v1/sids/telemetry", request_body(content = String, content_type = "application/x-www-form-urlencoded", description = "SiDS form"), responses((status = 201, body = Taken), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn telemetry(
     State(s): State<AppState>,
-    user: Require<Operator>,
+    sender: FrameSender,
     Form(form): Form<SidsForm>,
 ) -> ApiResult<(StatusCode, Json<Taken>)> {
     let frame = form.validated()?;
-    let taken = crate::sids::take(&s.pool, user.id, &frame, s.config.max_pass_span_s).await?;
+    // A station's token speaks for that station only: not for another callsign.
+    if let FrameSender::Station(t) = &sender {
+        if let Some(call) = t.station_callsign.as_deref() {
+            if !call.eq_ignore_ascii_case(&frame.source) {
+                return Err(ApiError::forbidden(format!(
+                    "this token is station {}'s ({call}); `source` is {}",
+                    t.station_id, frame.source
+                ))
+                .field("source"));
+            }
+        }
+    }
+    let taken =
+        crate::sids::take(&s.pool, sender.user_id(), &frame, s.config.max_pass_span_s).await?;
     Ok((StatusCode::CREATED, Json(taken)))
 }

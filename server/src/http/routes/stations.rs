@@ -3,7 +3,7 @@ use super::created;
 use crate::db::{self, stations::StationRow};
 use crate::domain::stations::StationIn;
 use crate::error::{ApiError, ApiResult, Problem};
-use crate::http::extract::{Admin, JsonBody, Operator, Require, Viewer};
+use crate::http::extract::{Admin, JsonBody, Operator, OptionalJsonBody, Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;
 use crate::service;
@@ -91,4 +91,58 @@ pub async fn delete_station(
     crate::manage::delete_station(&mut tx, user.id, id).await?;
     tx.commit().await?;
     Ok(StatusCode::NO_CONTENT)
+}
+
+/// A per-station token's request.
+#[derive(serde::Deserialize, utoipa::ToSchema, Default)]
+#[serde(deny_unknown_fields)]
+pub struct StationTokenIn {
+    /// What the token is for (1–100 characters).
+    #[serde(default)]
+    #[schema(min_length = 1, max_length = 100)]
+    pub label: Option<String>,
+}
+
+/// A new per-station token: its secret is shown this once.
+#[derive(serde::Serialize, utoipa::ToSchema)]
+pub struct StationTokenOut {
+    pub id: i64,
+    pub station_id: i64,
+    pub token: String,
+    pub expires_at: String,
+}
+
+/// Issues a token for a station's receiver (admin): it may only post SiDS telemetry
+/// (`POST /api/v1/sids/telemetry`) with the station's callsign as `source`, and every other
+/// route refuses it with 403. It is the issuing admin's: listed and revoked among theirs.
+#[utoipa::path(post, path = "/api/v1/stations/{id}/tokens", params(("id" = i64, Path)), request_body = StationTokenIn, responses((status = 201, body = StationTokenOut), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("admin"))))]
+pub async fn create_station_token(
+    State(s): State<AppState>,
+    user: Require<Admin>,
+    Path(id): Path<i64>,
+    OptionalJsonBody(input): OptionalJsonBody<StationTokenIn>,
+) -> ApiResult<Response> {
+    let input = input.unwrap_or_default();
+    let label = input.label.map(|l| l.trim().to_string());
+    if label
+        .as_deref()
+        .is_some_and(|l| l.is_empty() || l.chars().count() > 100)
+    {
+        return Err(ApiError::unprocessable("`label` has 1–100 characters").field("label"));
+    }
+    db::stations::by_id(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("station {id}")))?;
+    let (token_id, token, expires_at) =
+        db::users::issue_station_token(&s.pool, user.id, id, label.as_deref(), s.config.token_days)
+            .await?;
+    Ok(created(
+        format!("/api/v1/users/{}/tokens", user.id),
+        StationTokenOut {
+            id: token_id,
+            station_id: id,
+            token,
+            expires_at,
+        },
+    ))
 }

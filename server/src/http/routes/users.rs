@@ -15,7 +15,6 @@ use crate::http::AppState;
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
-use axum::Json;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -155,15 +154,20 @@ fn self_or_admin(caller: &Caller, id: i64) -> ApiResult<()> {
     }
 }
 
-/// A user's tokens, newest first, without their secrets (the user itself or an admin).
-#[utoipa::path(get, path = "/api/v1/users/{id}/tokens", params(("id" = i64, Path)), responses((status = 200, body = [TokenRow]), (status = 403, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
+/// A page of a user's tokens, newest first, without their secrets (the user itself or an
+/// admin); `from`/`to` on their creation.
+#[utoipa::path(get, path = "/api/v1/users/{id}/tokens", params(("id" = i64, Path), PageQuery), responses((status = 200, body = List<TokenRow>), (status = 403, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn list_tokens(
     State(s): State<AppState>,
     caller: Caller,
     Path(id): Path<i64>,
-) -> ApiResult<Json<Vec<TokenRow>>> {
+    Query(q): Query<PageQuery>,
+    uri: Uri,
+) -> ApiResult<Response> {
     self_or_admin(&caller, id)?;
-    Ok(Json(db::users::tokens_of(&s.pool, id).await?))
+    let page = q.checked()?;
+    let rows = db::users::tokens_of(&s.pool, id, &page).await?;
+    Ok(page::respond(&uri, &page, rows, |t: &TokenRow| t.id))
 }
 
 /// Revokes a token (its owner or an admin): it gives 401 from now on, and its sessions end.
