@@ -239,12 +239,7 @@ async fn pass_page(
 
 /// `magops bench queue`.
 pub fn queue(a: &QueueArgs) -> Result<()> {
-    let dir = std::env::temp_dir().join(format!(
-        "magops-queue-{}-{}",
-        std::process::id(),
-        chrono::Utc::now().timestamp_millis()
-    ));
-    std::fs::create_dir_all(&dir)?;
+    let dir = crate::load::scratch_dir("queue")?;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;

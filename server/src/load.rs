@@ -462,14 +462,20 @@ async fn wait_run(s: &Shared, id: i64, deadline: Instant) -> Result<Value> {
     }
 }
 
-/// `magops bench load`.
-pub fn load(a: &LoadArgs) -> Result<()> {
+/// A new scratch folder of a benchmark, `magops-{what}-{pid}-{ms}` in the temp folder.
+pub fn scratch_dir(what: &str) -> std::io::Result<std::path::PathBuf> {
     let dir = std::env::temp_dir().join(format!(
-        "magops-load-{}-{}",
+        "magops-{what}-{}-{}",
         std::process::id(),
         chrono::Utc::now().timestamp_millis()
     ));
     std::fs::create_dir_all(&dir)?;
+    Ok(dir)
+}
+
+/// `magops bench load`.
+pub fn load(a: &LoadArgs) -> Result<()> {
+    let dir = scratch_dir("load")?;
     let result = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?

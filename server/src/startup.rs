@@ -65,22 +65,7 @@ pub async fn run(
     .await?;
     // The workers put the runs in hand back in the queue and stop at once; a worker still
     // storing a result gets a few seconds.
-    let _ = stop_tx.send(true);
-    let joined = tokio::time::timeout(WORKER_STOP, async {
-        for w in workers {
-            let _ = w.await;
-        }
-        if let Some(h) = hooks {
-            let _ = h.await;
-        }
-    })
-    .await;
-    if joined.is_err() {
-        tracing::warn!(
-            "workers did not stop within {} s; their runs are requeued when their leases expire",
-            WORKER_STOP.as_secs()
-        );
-    }
+    stop_workers(&stop_tx, workers, hooks).await;
     pool.close().await;
     Ok(())
 }
@@ -112,22 +97,7 @@ pub async fn work(
         .then(|| crate::webhooks::spawn(pool.clone(), stop_rx, config.max_queued_runs));
     tracing::info!("MagOps worker: {} worker(s)", config.workers.max(1));
     shutdown.await;
-    let _ = stop_tx.send(true);
-    let joined = tokio::time::timeout(WORKER_STOP, async {
-        for w in workers {
-            let _ = w.await;
-        }
-        if let Some(h) = hooks {
-            let _ = h.await;
-        }
-    })
-    .await;
-    if joined.is_err() {
-        tracing::warn!(
-            "workers did not stop within {} s; their runs are requeued when their leases expire",
-            WORKER_STOP.as_secs()
-        );
-    }
+    stop_workers(&stop_tx, workers, hooks).await;
     pool.close().await;
     Ok(())
 }
@@ -169,4 +139,28 @@ pub async fn shutdown_signal() {
         _ = term => {}
     }
     tracing::info!("shutting down: finishing the run in hand");
+}
+
+/// Tells the workers and the webhook loop to stop, and gives them [`WORKER_STOP`] to.
+async fn stop_workers(
+    stop_tx: &watch::Sender<bool>,
+    workers: Vec<tokio::task::JoinHandle<()>>,
+    hooks: Option<tokio::task::JoinHandle<()>>,
+) {
+    let _ = stop_tx.send(true);
+    let joined = tokio::time::timeout(WORKER_STOP, async {
+        for w in workers {
+            let _ = w.await;
+        }
+        if let Some(h) = hooks {
+            let _ = h.await;
+        }
+    })
+    .await;
+    if joined.is_err() {
+        tracing::warn!(
+            "workers did not stop within {} s; their runs are requeued when their leases expire",
+            WORKER_STOP.as_secs()
+        );
+    }
 }
