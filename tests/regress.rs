@@ -96,3 +96,45 @@ fn regress_accuracy_runs_file_parses() {
         );
     }
 }
+
+/// docs/accuracy.md is what its stored runs give: every trust target met, and the worst-pass
+/// rows equal to the worst of the runs in docs/accuracy-runs.json.
+#[test]
+fn regress_accuracy_table_matches_its_runs() {
+    let doc = include_str!("../docs/accuracy.md");
+    assert!(
+        !doc.contains("not met"),
+        "a target is not met in docs/accuracy.md"
+    );
+    let runs: Value = serde_json::from_str(include_str!("../docs/accuracy-runs.json")).unwrap();
+    let trust = runs["trust"].as_array().unwrap();
+    for (row, key, digits) in [
+        ("batch bias error", "batch_bias_error_nt", 1),
+        ("batch attitude RMS", "batch_attitude_rms_deg", 3),
+        ("EKF final bias error", "ekf_final_bias_error_nt", 1),
+        (
+            "coupling: batch bias error",
+            "coupling_batch_bias_error_nt",
+            1,
+        ),
+        (
+            "coupling: batch attitude RMS",
+            "coupling_batch_attitude_rms_deg",
+            3,
+        ),
+    ] {
+        let worst = trust
+            .iter()
+            .filter_map(|r| r[key].as_f64())
+            .fold(f64::NEG_INFINITY, f64::max);
+        let line = doc
+            .lines()
+            .find(|l| l.starts_with(&format!("| {row} |")))
+            .unwrap_or_else(|| panic!("no row `{row}`"));
+        let shown = format!("{worst:.digits$}");
+        assert!(
+            line.contains(&format!("| {shown}")),
+            "`{row}`: the runs give {shown}, the table says {line}"
+        );
+    }
+}
