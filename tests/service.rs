@@ -279,7 +279,7 @@ async fn the_six_real_satnogs_frames_are_reported_frame_by_frame() {
         })
         .collect();
     assert_eq!(volts, [7963, 7956, 7956]);
-    assert!(frames
+    assert!(frames["items"]
         .as_array()
         .unwrap()
         .iter()
