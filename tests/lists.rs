@@ -79,12 +79,7 @@ async fn lists_page_by_cursor_newest_first_with_filters() {
     let admin = token(&db, "admin", "admin");
     let s = Server::in_process(&db, None);
     let c = client();
-    let sat: Value = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .json_value()
-        .await;
-    let sat = sat["id"].as_i64().unwrap();
+    let sat = preset(&c, &s, &admin).await;
     let st: Value = c
         .post(s.url("/api/v1/stations"))
         .bearer_auth(&admin)
@@ -277,12 +272,7 @@ async fn duplicate_uploads_are_409_unless_allowed_and_raw_has_a_strong_etag() {
     let admin = token(&db, "admin", "admin");
     let s = Server::in_process(&db, None);
     let c = client();
-    let sat: Value = c
-        .post(s.url("/api/v1/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .json_value()
-        .await;
-    let sat = sat["id"].as_i64().unwrap();
+    let sat = preset(&c, &s, &admin).await;
     let (_, sim) = simulated(30.0);
     let csv = pass_csv(&sim.telemetry, 0);
     let r = upload(&c, &s, &admin, sat, "", csv.clone()).await;

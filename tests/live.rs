@@ -236,7 +236,8 @@ async fn frames_that_never_stop_do_not_make_an_endless_pass() {
 }
 
 /// A station's own token posts SiDS frames as that station and does nothing else: another
-/// callsign as `source`, any other route, a browser login and a revoked token are refused.
+/// callsign as `source`, any other route, a browser login, a station without a callsign, an
+/// issuer demoted below operator and a revoked token are refused.
 #[tokio::test(flavor = "multi_thread")]
 async fn a_station_token_may_only_post_frames_as_its_station() {
     let dir = tempfile::tempdir().unwrap();
@@ -310,6 +311,83 @@ async fn a_station_token_may_only_post_frames_as_its_station() {
         .await
         .unwrap();
     assert_eq!(r.status(), 401, "a station token opens no browser session");
+    // A station without a callsign gets no token (its frames could claim any `source`), and
+    // one whose callsign is removed later posts nothing with it.
+    let bare: Value = c
+        .post(s.url("/api/v1/stations"))
+        .bearer_auth(&admin)
+        .json(&serde_json::json!({"name": "Bare", "lat_deg": 55.0, "lon_deg": 37.0}))
+        .json_value()
+        .await;
+    let r = c
+        .post(s.url(&format!("/api/v1/stations/{}/tokens", bare["id"])))
+        .bearer_auth(&admin)
+        .send()
+        .await
+        .unwrap();
+    let body: Value = r.json().await.unwrap();
+    assert_eq!(body["status"], 422, "{body}");
+    assert_eq!(body["field"], "callsign", "{body}");
+    let uncalled: Value = c.post(&tokens).bearer_auth(&admin).json_value().await;
+    let uncalled = uncalled["token"].as_str().unwrap().to_string();
+    let set_callsign = |call: Value| {
+        let (c, url, admin) = (
+            c.clone(),
+            s.url(&format!("/api/v1/stations/{station}")),
+            admin.clone(),
+        );
+        async move {
+            let body = serde_json::json!({ "callsign": call });
+            let r = c
+                .patch(url)
+                .bearer_auth(admin)
+                .json(&body)
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status(), 200);
+        }
+    };
+    set_callsign(Value::Null).await;
+    let (status, body) = post("R2ANF", &uncalled).await;
+    assert_eq!(
+        (status, body["field"].as_str()),
+        (403, Some("source")),
+        "{body}"
+    );
+    set_callsign("R2ANF".into()).await;
+    let (status, body) = post("R2ANF", &uncalled).await;
+    assert_eq!(status, 201, "the callsign is back: {body}");
+    // A token never does more than its issuer may do now: an issuing admin demoted below
+    // operator takes their station tokens along (and gets them back with the role).
+    let boris = token(&db, "boris", "admin");
+    let borises: Value = c.post(&tokens).bearer_auth(&boris).json_value().await;
+    let borises = borises["token"].as_str().unwrap().to_string();
+    let boris_id = get_json(&c, &s, &boris, "/api/v1/me").await["id"].clone();
+    let demote = |role: &str| {
+        let (c, url, admin) = (
+            c.clone(),
+            s.url(&format!("/api/v1/users/{boris_id}")),
+            admin.clone(),
+        );
+        let body = serde_json::json!({ "role": role });
+        async move {
+            let r = c
+                .patch(url)
+                .bearer_auth(admin)
+                .json(&body)
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status(), 204);
+        }
+    };
+    demote("viewer").await;
+    let (status, body) = post("R2ANF", &borises).await;
+    assert_eq!(status, 403, "issuer is a viewer now: {body}");
+    demote("operator").await;
+    let (status, body) = post("R2ANF", &borises).await;
+    assert_ne!(status, 403, "issuer is an operator again: {body}");
     // It is the issuing admin's: listed with its station, and revoked like any token.
     let me = get_json(&c, &s, &admin, "/api/v1/me").await;
     let listed = get_json(
@@ -323,7 +401,7 @@ async fn a_station_token_may_only_post_frames_as_its_station() {
         .as_array()
         .unwrap()
         .iter()
-        .find(|t| t["station_id"] == station)
+        .find(|t| t["station_id"] == station && t["label"] == "the Sirius receiver")
         .cloned()
         .unwrap_or_else(|| panic!("{listed}"));
     let r = c

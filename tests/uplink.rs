@@ -404,6 +404,17 @@ async fn draft(c: &reqwest::Client, x: &Ctx, sat: i64, body: &Value) -> (u16, Va
     (r.status().as_u16(), r.json().await.unwrap_or(Value::Null))
 }
 
+/// `GET /gains/proposal` for a run, as the operator.
+async fn get_proposal(c: &reqwest::Client, x: &Ctx, sat: i64, run: i64) -> reqwest::Response {
+    c.get(x.s.url(&format!(
+        "/api/v1/satellites/{sat}/gains/proposal?run_id={run}"
+    )))
+    .bearer_auth(&x.oleg)
+    .send()
+    .await
+    .unwrap()
+}
+
 async fn patch_sat(c: &reqwest::Client, x: &Ctx, sat: i64, patch: Value) {
     let r = c
         .patch(x.s.url(&format!("/api/v1/satellites/{sat}")))
@@ -686,14 +697,7 @@ async fn every_uplink_gate_refuses_naming_its_field() {
     assert!(reasons.contains("disagree"), "{body}");
 
     // The gain proposal: by GET, and as the gains of a draft made without them.
-    let r = c
-        .get(x.s.url(&format!(
-            "/api/v1/satellites/{sat}/gains/proposal?run_id={run}"
-        )))
-        .bearer_auth(&x.oleg)
-        .send()
-        .await
-        .unwrap();
+    let r = get_proposal(&c, &x, sat, run).await;
     assert_eq!(r.status(), 200);
     let proposal: Value = r.json::<Value>().await.unwrap()["proposal"].clone();
     let (kw, ka) = (
@@ -714,13 +718,34 @@ async fn every_uplink_gate_refuses_naming_its_field() {
         "{u} vs {proposal}"
     );
     assert_eq!(u["design"]["k_omega"], proposal["k_omega"], "{u}");
-    let r = c
-        .get(x.s.url(&format!(
-            "/api/v1/satellites/{sat}/gains/proposal?run_id={other_run}"
-        )))
-        .bearer_auth(&x.oleg)
-        .send()
-        .await
-        .unwrap();
+    let r = get_proposal(&c, &x, sat, other_run).await;
     assert_eq!(r.status(), 422, "another satellite's run");
+
+    // The design is bounded: with no permit free (an instance configured with none), both ask
+    // again later, 503 with Retry-After, and nothing is drafted; gains given need no design.
+    let db = x.s.db.clone();
+    x.s = Server::in_process_with(&db, |c| c.design_permits = 0);
+    let r = get_proposal(&c, &x, sat, run).await;
+    assert_eq!(r.status(), 503);
+    assert!(r.headers().contains_key("retry-after"), "{:?}", r.headers());
+    let drafts = |x: &Ctx| {
+        let (c, url, t) = (
+            c.clone(),
+            x.s.url(&format!("/api/v1/satellites/{sat}/uplinks")),
+            x.oleg.clone(),
+        );
+        async move {
+            let v: Value = c.get(url).bearer_auth(t).json_value().await;
+            v["items"].as_array().map_or(0, Vec::len)
+        }
+    };
+    let before = drafts(&x).await;
+    let (status, body) = draft(&c, &x, sat, &json!({"run_id": run})).await;
+    assert_eq!(status, 503, "{body}");
+    assert_eq!(drafts(&x).await, before, "nothing drafted");
+    assert_eq!(
+        draft(&c, &x, sat, &ok).await.0,
+        201,
+        "gains given: no design"
+    );
 }

@@ -19,6 +19,8 @@ pub const ENROLMENT_HOURS: u32 = 72;
 pub const DEFAULT_MAX_PASS_HOURS: f64 = 24.0;
 /// Default most runs one user may have queued or running.
 pub const DEFAULT_MAX_QUEUED_RUNS: i64 = 32;
+/// Gain designs that may run at once on one instance (each takes a core for seconds).
+pub const DEFAULT_DESIGN_PERMITS: usize = 2;
 /// Default wall-clock limit of one reconstruction run [s].
 pub const DEFAULT_RUN_TIMEOUT_S: u64 = 120;
 /// How long a connection waits for SQLite's write lock before the request gives up with 503.
@@ -46,6 +48,9 @@ pub struct Config {
     pub run_timeout: Duration,
     /// Most runs one user may have queued or running; more are refused with 429.
     pub max_queued_runs: i64,
+    /// Gain designs (seconds of CPU each) that may run at once; the next gets 503 with
+    /// `Retry-After`. 0 leaves the design to other instances.
+    pub design_permits: usize,
     /// Deliver webhook events and run their checks in the background (tests drive them).
     pub webhooks: bool,
     /// Where the demo seed writes the first admin token (mode 0600); `None`: next to the
@@ -67,6 +72,7 @@ impl Default for Config {
             max_pass_span_s: DEFAULT_MAX_PASS_HOURS * 3600.0,
             run_timeout: Duration::from_secs(DEFAULT_RUN_TIMEOUT_S),
             max_queued_runs: DEFAULT_MAX_QUEUED_RUNS,
+            design_permits: DEFAULT_DESIGN_PERMITS,
             webhooks: true,
             admin_token_file: None,
             run_lease: crate::jobs::worker::DEFAULT_LEASE,
@@ -121,6 +127,9 @@ pub struct ServeArgs {
     /// Most runs one user may have queued or running.
     #[arg(long, env = "MAGOPS_MAX_QUEUED_RUNS", default_value_t = DEFAULT_MAX_QUEUED_RUNS)]
     pub max_queued_runs: i64,
+    /// Gain designs that may run at once (0: none on this instance).
+    #[arg(long, env = "MAGOPS_DESIGN_PERMITS", default_value_t = DEFAULT_DESIGN_PERMITS)]
+    pub design_permits: usize,
     /// Where the demo seed writes the first admin token (default: DB.admin-token, mode 0600).
     #[arg(long, env = "MAGOPS_ADMIN_TOKEN_FILE")]
     pub admin_token_file: Option<String>,
@@ -142,6 +151,7 @@ impl ServeArgs {
             max_pass_span_s: self.max_pass_hours.max(0.0) * 3600.0,
             run_timeout: Duration::from_secs(self.run_timeout_s.max(1)),
             max_queued_runs: self.max_queued_runs.max(1),
+            design_permits: self.design_permits.min(64),
             webhooks: true,
             admin_token_file: self.admin_token_file.clone(),
             run_lease: Duration::from_secs_f64(self.run_lease_s.clamp(0.3, 86_400.0)),

@@ -72,6 +72,16 @@ impl ApiError {
         e.0.retry_after_s = Some(retry_after_s.max(1));
         e
     }
+    /// 503: the service cannot take this now; retry after `retry_after_s`.
+    pub fn unavailable(detail: impl Into<String>, retry_after_s: u64) -> Self {
+        let mut e = Self::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "Service unavailable",
+            detail,
+        );
+        e.0.retry_after_s = Some(retry_after_s.max(1));
+        e
+    }
     pub fn bad_request(detail: impl Into<String>) -> Self {
         Self::new(StatusCode::BAD_REQUEST, "Bad request", detail)
     }

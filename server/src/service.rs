@@ -89,9 +89,17 @@ pub struct Design {
     pub onboard: Option<GainFigures>,
 }
 
+/// Seconds a caller refused for want of a design permit is asked to wait.
+pub const DESIGN_RETRY_AFTER_S: u64 = 5;
+
 /// Runs the gain design for a satellite from a run's residual bias σ (seconds of CPU, off the
-/// async runtime).
-pub async fn design(pool: &Pool, sat_id: i64, run_id: i64) -> ApiResult<Design> {
+/// async runtime), with one of `permits` (503 with `Retry-After` when none is free).
+pub async fn design(
+    pool: &Pool,
+    permits: &tokio::sync::Semaphore,
+    sat_id: i64,
+    run_id: i64,
+) -> ApiResult<Design> {
     let r = db::runs::design_inputs(pool, run_id, sat_id)
         .await?
         .ok_or_else(|| {
@@ -125,17 +133,16 @@ pub async fn design(pool: &Pool, sat_id: i64, run_id: i64) -> ApiResult<Design> 
     if let Some(sig) = report.gyro_bias_sigma_dps {
         spec.residual_gyro_bias_sigma_dps = largest(sig);
     }
+    // Seconds of CPU each: a few at once, the next caller told to come back.
+    let _permit = permits.try_acquire().map_err(|_| {
+        ApiError::unavailable(
+            "the gain design is running for other requests (it takes seconds of CPU each); \
+             retry shortly",
+            DESIGN_RETRY_AFTER_S,
+        )
+    })?;
     tokio::task::spawn_blocking(move || -> estimator::Result<Design> {
-        let (proposal, _) = gains::design(tle.clone(), start, &spec)?;
-        let onboard = match onboard {
-            Some((k_omega, k_a)) => {
-                let mut one = spec.clone();
-                one.k_omega_grid = vec![k_omega];
-                one.k_a_grid = vec![k_a];
-                Some(gains::design(tle, start, &one)?.0)
-            }
-            None => None,
-        };
+        let (proposal, onboard) = gains::design_and_compare(tle, start, &spec, onboard)?;
         Ok(Design { proposal, onboard })
     })
     .await
@@ -221,13 +228,14 @@ async fn station_call(pool: &Pool, station_id: Option<i64>) -> ApiResult<Callsig
 /// The gains to send: both given, or neither for the design's proposal (with its figures).
 async fn gains_for(
     pool: &Pool,
+    permits: &tokio::sync::Semaphore,
     sat_id: i64,
     input: &UplinkIn,
 ) -> ApiResult<(f64, f64, Option<String>)> {
     match (input.k_omega, input.k_a) {
         (Some(kw), Some(ka)) => Ok((kw, ka, None)),
         (None, None) => {
-            let d = design(pool, sat_id, input.run_id).await?;
+            let d = design(pool, permits, sat_id, input.run_id).await?;
             let figures = serde_json::to_string(&d).map_err(ApiError::internal)?;
             Ok((d.proposal.k_omega, d.proposal.k_a, Some(figures)))
         }
@@ -239,7 +247,13 @@ async fn gains_for(
 }
 
 /// Builds and stores a draft uplink package from a run that passes the gate; its id.
-pub async fn draft_uplink(pool: &Pool, user: i64, sat_id: i64, input: &UplinkIn) -> ApiResult<i64> {
+pub async fn draft_uplink(
+    pool: &Pool,
+    permits: &tokio::sync::Semaphore,
+    user: i64,
+    sat_id: i64,
+    input: &UplinkIn,
+) -> ApiResult<i64> {
     let target = target(pool, sat_id).await?;
     let run = db::runs::design_inputs(pool, input.run_id, sat_id)
         .await?
@@ -256,7 +270,7 @@ pub async fn draft_uplink(pool: &Pool, user: i64, sat_id: i64, input: &UplinkIn)
         .map_err(ApiError::internal)?;
     let est = uplinks::gate(input.run_id, run.status, result.as_ref())?;
     est.check(&target.limits)?;
-    let (k_omega, k_a, design) = gains_for(pool, sat_id, input).await?;
+    let (k_omega, k_a, design) = gains_for(pool, permits, sat_id, input).await?;
     uplinks::check_gains(k_omega, k_a, &target.limits)?;
     let hours = uplinks::valid_hours(input.valid_hours)?;
     let station = station_call(pool, input.station_id).await?;

@@ -19,20 +19,34 @@ pub const PASS_GAP: chrono::Duration = chrono::Duration::minutes(10);
 /// Longest frame taken [bytes] (an AX.25 frame of SiriusSat is at most 256).
 pub const MAX_FRAME_BYTES: usize = 512;
 
-/// The SiDS form.
-#[derive(Debug, Deserialize)]
+/// The SiDS form. The schema states what [`SidsForm::validated`] takes.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "camelCase")]
 pub struct SidsForm {
+    /// 1–999999999.
     #[serde(rename = "noradID")]
+    #[schema(pattern = r"^\s*0*[1-9][0-9]{0,8}\s*$")]
     pub norad_id: String,
+    /// The receiving station's callsign (1–6 letters or digits, optional -SSID 0–15).
+    #[schema(pattern = r"^\s*[A-Za-z0-9]{1,6}(-([0-9]|1[0-5]))?\s*$")]
     pub source: String,
+    /// When the frame was received (RFC 3339).
+    #[schema(format = DateTime)]
     pub timestamp: String,
+    /// The frame as hex (1–512 bytes).
+    #[schema(pattern = r"^([0-9A-Fa-f]{2}){1,512}$")]
     pub frame: String,
+    /// Only `longLat` (then `longitude` and `latitude`).
     #[serde(default)]
+    #[schema(value_type = String, pattern = "^longLat$")]
     pub locator: Option<String>,
+    /// Degrees: `12.3456E`, `12.3456W` or signed decimal, at most 180.
     #[serde(default)]
+    #[schema(value_type = String, pattern = r"^(-?(180(\.0+)?|(1[0-7][0-9]|[0-9]{1,2})(\.[0-9]+)?)|(180(\.0+)?|(1[0-7][0-9]|[0-9]{1,2})(\.[0-9]+)?)[EWew])$")]
     pub longitude: Option<String>,
+    /// Degrees: `12.3456N`, `12.3456S` or signed decimal, at most 90.
     #[serde(default)]
+    #[schema(value_type = String, pattern = r"^(-?(90(\.0+)?|[0-8]?[0-9](\.[0-9]+)?)|(90(\.0+)?|[0-8]?[0-9](\.[0-9]+)?)[NSns])$")]
     pub latitude: Option<String>,
 }
 

@@ -48,12 +48,14 @@ pub async fn run(
     let hooks = config
         .webhooks
         .then(|| crate::webhooks::spawn(pool.clone(), stop_rx_hooks, config.max_queued_runs));
+    let design_permits = Arc::new(tokio::sync::Semaphore::new(config.design_permits));
     let state = AppState {
         pool: pool.clone(),
         notify,
         config: Arc::new(config),
         metrics,
         plots: Default::default(),
+        design_permits,
     };
     let addr: SocketAddr = listener.local_addr()?;
     tracing::info!("MagOps listening on http://{addr}");

@@ -138,14 +138,20 @@ impl Server {
     /// `max_body_mib` as `--max-body-mib`.
     pub fn in_process(db: &std::path::Path, max_body_mib: Option<usize>) -> Server {
         let defaults = magops::Config::default();
-        let config = magops::Config {
+        let max_body_bytes = max_body_mib.map_or(defaults.max_body_bytes, |m| m * 1024 * 1024);
+        Self::in_process_with(db, |c| c.max_body_bytes = max_body_bytes)
+    }
+
+    /// [`Server::in_process`] with the configuration changed by `tune` first.
+    pub fn in_process_with(db: &std::path::Path, tune: impl FnOnce(&mut magops::Config)) -> Server {
+        let mut config = magops::Config {
             db_path: db_arg(db),
             demo: false,
             workers: 0,
             webhooks: false,
-            max_body_bytes: max_body_mib.map_or(defaults.max_body_bytes, |m| m * 1024 * 1024),
-            ..defaults
+            ..magops::Config::default()
         };
+        tune(&mut config);
         let (addr_tx, addr_rx) = std::sync::mpsc::channel();
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
         std::thread::spawn(move || {

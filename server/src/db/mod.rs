@@ -19,8 +19,7 @@ pub use crate::domain::roles::Role;
 pub use audit::insert as audit;
 pub use error::{DbError, DbResult};
 pub use users::{
-    create_session, create_token, delete_session, user_by_session, user_by_token, Authenticated,
-    User,
+    create_session, create_token, delete_session, user_by_session, Authenticated, User,
 };
 
 use sha2::{Digest, Sha256};

@@ -196,17 +196,39 @@ pub async fn by_token(pool: &Pool, token: &str) -> DbResult<Option<Authenticated
 }
 
 /// A valid per-station token: the user who issued it, and its station (id, callsign).
-#[derive(Debug, Clone, sqlx::FromRow)]
+#[derive(Debug, Clone)]
 pub struct StationToken {
-    #[sqlx(flatten)]
     pub user: User,
     pub station_id: i64,
     pub station_callsign: Option<String>,
 }
 
-/// The station token behind a bearer secret, if it is one and valid (issuer still enabled).
-pub async fn station_token(pool: &Pool, token: &str) -> DbResult<Option<StationToken>> {
-    sqlx::query_as("SELECT u.id, u.name, u.role, t.station_id, st.callsign AS station_callsign FROM tokens t JOIN users u ON u.id = t.user_id JOIN stations st ON st.id = t.station_id WHERE t.hash = $1 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > $2) AND u.disabled_at IS NULL")
+/// A valid bearer token of either kind: its user (for a station token, the issuer), and its
+/// station when it is a station's.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct Bearer {
+    #[sqlx(flatten)]
+    pub user: User,
+    pub token_id: i64,
+    pub station_id: Option<i64>,
+    pub station_callsign: Option<String>,
+}
+
+impl Bearer {
+    /// The station token this is, if it is one.
+    pub fn station(&self) -> Option<StationToken> {
+        self.station_id.map(|station_id| StationToken {
+            user: self.user.clone(),
+            station_id,
+            station_callsign: self.station_callsign.clone(),
+        })
+    }
+}
+
+/// The token behind a bearer secret, user's or station's, if it is valid (not revoked, not
+/// expired, its user enabled): one query for every authenticated request.
+pub async fn authenticate(pool: &Pool, token: &str) -> DbResult<Option<Bearer>> {
+    sqlx::query_as("SELECT u.id, u.name, u.role, t.id AS token_id, t.station_id, st.callsign AS station_callsign FROM tokens t JOIN users u ON u.id = t.user_id LEFT JOIN stations st ON st.id = t.station_id WHERE t.hash = $1 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > $2) AND u.disabled_at IS NULL")
         .bind(hash_secret(token))
         .bind(now())
         .fetch_optional(pool)
@@ -247,11 +269,6 @@ pub async fn issue_station_token(
     .await?;
     tx.commit().await?;
     Ok((id, token, expires))
-}
-
-/// The user behind a bearer token, if it is valid.
-pub async fn user_by_token(pool: &Pool, token: &str) -> DbResult<Option<User>> {
-    Ok(by_token(pool, token).await?.map(|a| a.user))
 }
 
 /// The user behind a session cookie, if the session and its token are valid.

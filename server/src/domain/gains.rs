@@ -27,9 +27,40 @@ pub fn design(
     start: chrono::DateTime<chrono::Utc>,
     spec: &DesignSpec,
 ) -> estimator::Result<(GainFigures, Vec<GainFigures>)> {
+    let (table, w) = orbit_table(tle, start, spec)?;
+    design_gains(&table, w, spec)
+}
+
+/// The design's proposal and, for the gains on board `(k_ω, k_a)`, the same closed-loop
+/// figures for those, over one orbit table (CPU work of seconds: call it off the runtime).
+pub fn design_and_compare(
+    tle: Tle,
+    start: chrono::DateTime<chrono::Utc>,
+    spec: &DesignSpec,
+    onboard: Option<(f64, f64)>,
+) -> estimator::Result<(GainFigures, Option<GainFigures>)> {
+    let (table, w) = orbit_table(tle, start, spec)?;
+    let (proposal, _) = design_gains(&table, w, spec)?;
+    let onboard = onboard
+        .map(|(k_omega, k_a)| {
+            let mut one = spec.clone();
+            one.k_omega_grid = vec![k_omega];
+            one.k_a_grid = vec![k_a];
+            design_gains(&table, w, &one).map(|(figures, _)| figures)
+        })
+        .transpose()?;
+    Ok((proposal, onboard))
+}
+
+/// The environment over the design's span, tabulated, and the orbit rate [rad/s].
+fn orbit_table(
+    tle: Tle,
+    start: chrono::DateTime<chrono::Utc>,
+    spec: &DesignSpec,
+) -> estimator::Result<(SampledEnvironment, f64)> {
     let env = OrbitEnvironment::new(tle, start)?;
     let table =
         SampledEnvironment::new(&env, spec.duration_s + TABLE_MARGIN_S, DEFAULT_TABLE_STEP_S)?;
     let w = Environment::at(&env, 0.0)?.w_orb_rad_s;
-    design_gains(&table, w, spec)
+    Ok((table, w))
 }

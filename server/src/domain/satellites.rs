@@ -19,7 +19,7 @@ pub struct SatelliteIn {
     #[schema(pattern = r"^\s*[A-Za-z0-9]{1,6}(-([0-9]|1[0-5]))?\s*$")]
     pub callsign: Option<String>,
     /// 3×3, symmetric positive definite [kg·m²].
-    #[schema(min_items = 3, max_items = 3)]
+    #[schema(schema_with = matrix3_schema)]
     pub inertia_kgm2: [[f64; 3]; 3],
     #[serde(rename = "dipole_max_Am2")]
     #[schema(exclusive_minimum = 0.0)]
@@ -37,6 +37,22 @@ pub struct SatelliteIn {
     /// What uplink packages must respect (σ and value bounds); defaults when absent.
     #[serde(default)]
     pub limits: Option<Limits>,
+}
+
+/// A 3×3 matrix as three rows of three numbers: both levels' lengths in the schema (utoipa's
+/// `min_items` reaches only the outer array).
+fn matrix3_schema() -> utoipa::openapi::schema::Array {
+    use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Type};
+    let row = ArrayBuilder::new()
+        .items(ObjectBuilder::new().schema_type(Type::Number))
+        .min_items(Some(3))
+        .max_items(Some(3));
+    ArrayBuilder::new()
+        .items(row)
+        .min_items(Some(3))
+        .max_items(Some(3))
+        .description(Some("3×3, symmetric positive definite [kg·m²]"))
+        .build()
 }
 
 fn default_mag_noise_nt() -> f64 {

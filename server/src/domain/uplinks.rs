@@ -308,36 +308,41 @@ pub fn gate(run_id: i64, status: RunStatus, result: Option<&Value>) -> ApiResult
     })
 }
 
+/// `v ≤ max`, false for a NaN: a check written with it fails closed.
+fn within(v: f64, max: f64) -> bool {
+    v <= max
+}
+
 impl Estimates {
-    /// Refuses estimates outside the satellite's limits, naming the axis.
+    /// Refuses estimates outside the satellite's limits (or NaN), naming the axis.
     pub fn check(&self, limits: &Limits) -> ApiResult<()> {
         for (i, axis) in ["x", "y", "z"].into_iter().enumerate() {
             let (b, bs) = (self.mag_bias_nt[i], self.mag_bias_sigma_nt[i]);
             let (g, gs) = (self.gyro_bias_dps[i], self.gyro_bias_sigma_dps[i]);
             let mag = || format!("mag_bias_{axis}_nT");
             let gyro = || format!("gyro_bias_{axis}_dps");
-            if bs > limits.max_mag_bias_sigma_nt {
+            if !within(bs, limits.max_mag_bias_sigma_nt) {
                 return Err(ApiError::unprocessable(format!(
                     "magnetometer bias σ on {axis} is {bs:.1} nT, above the satellite's limit of {} nT",
                     limits.max_mag_bias_sigma_nt
                 ))
                 .field(mag()));
             }
-            if gs > limits.max_gyro_bias_sigma_dps {
+            if !within(gs, limits.max_gyro_bias_sigma_dps) {
                 return Err(ApiError::unprocessable(format!(
                     "gyro bias σ on {axis} is {gs:.4} deg/s, above the satellite's limit of {} deg/s",
                     limits.max_gyro_bias_sigma_dps
                 ))
                 .field(gyro()));
             }
-            if b.abs() > limits.max_mag_bias_nt {
+            if !within(b.abs(), limits.max_mag_bias_nt) {
                 return Err(ApiError::unprocessable(format!(
                     "magnetometer bias on {axis} is {b:.0} nT, outside ±{} nT",
                     limits.max_mag_bias_nt
                 ))
                 .field(mag()));
             }
-            if g.abs() > limits.max_gyro_bias_dps {
+            if !within(g.abs(), limits.max_gyro_bias_dps) {
                 return Err(ApiError::unprocessable(format!(
                     "gyro bias on {axis} is {g:.3} deg/s, outside ±{} deg/s",
                     limits.max_gyro_bias_dps
@@ -421,6 +426,71 @@ mod tests {
         assert!(Transition::parse("aprove").is_err());
         assert!(Transition::parse("").is_err());
         assert_eq!(Transition::parse("sent").unwrap(), Transition::Send);
+    }
+
+    /// Each limit holds at its value and refuses just above it (or NaN), on every axis, naming
+    /// the axis; a bias bound holds for both signs. Gains and the window likewise.
+    #[test]
+    fn every_limit_holds_at_its_value_and_refuses_just_past_it() {
+        let limits = Limits::default();
+        let at = |slot: usize, axis: usize, v: f64| {
+            let mut e = Estimates {
+                bias_source: "batch".into(),
+                mag_bias_nt: [0.0; 3],
+                mag_bias_sigma_nt: [0.0; 3],
+                gyro_bias_dps: [0.0; 3],
+                gyro_bias_sigma_dps: [0.0; 3],
+            };
+            let target = match slot {
+                0 => &mut e.mag_bias_sigma_nt,
+                1 => &mut e.gyro_bias_sigma_dps,
+                2 => &mut e.mag_bias_nt,
+                _ => &mut e.gyro_bias_dps,
+            };
+            target[axis] = v;
+            e.check(&limits)
+        };
+        let bounds = [
+            (limits.max_mag_bias_sigma_nt, "mag_bias", "nT"),
+            (limits.max_gyro_bias_sigma_dps, "gyro_bias", "dps"),
+            (limits.max_mag_bias_nt, "mag_bias", "nT"),
+            (limits.max_gyro_bias_dps, "gyro_bias", "dps"),
+        ];
+        for (slot, (max, name, unit)) in bounds.into_iter().enumerate() {
+            for (axis, a) in ["x", "y", "z"].into_iter().enumerate() {
+                let field = format!("{name}_{a}_{unit}");
+                assert!(at(slot, axis, max).is_ok(), "{field} at its limit {max}");
+                let mut past = vec![max * (1.0 + 1e-12), f64::NAN];
+                if slot >= 2 {
+                    assert!(at(slot, axis, -max).is_ok(), "{field} at −{max}");
+                    past.push(-max * (1.0 + 1e-12));
+                }
+                for v in past {
+                    let e = at(slot, axis, v).expect_err(&format!("{field} = {v}"));
+                    assert_eq!(e.status_code, 422);
+                    assert_eq!(e.field.as_deref(), Some(field.as_str()), "{v}");
+                }
+            }
+        }
+        for (kw, ka, field) in [
+            (limits.max_k_omega * (1.0 + 1e-12), 1.0, "k_omega"),
+            (-1e-9, 1.0, "k_omega"),
+            (f64::NAN, 1.0, "k_omega"),
+            (1.0, limits.max_k_a * (1.0 + 1e-12), "k_a"),
+            (1.0, -1e-9, "k_a"),
+            (1.0, f64::INFINITY, "k_a"),
+        ] {
+            let e = check_gains(kw, ka, &limits).expect_err(field);
+            assert_eq!(e.field.as_deref(), Some(field), "{kw} {ka}");
+        }
+        assert!(check_gains(limits.max_k_omega, limits.max_k_a, &limits).is_ok());
+        assert!(check_gains(0.0, 0.0, &limits).is_ok());
+        assert_eq!(valid_hours(None).unwrap(), DEFAULT_VALID_HOURS);
+        assert_eq!(valid_hours(Some(MAX_VALID_HOURS)).unwrap(), MAX_VALID_HOURS);
+        for h in [0.0, -1.0, MAX_VALID_HOURS * (1.0 + 1e-12), f64::NAN] {
+            let e = valid_hours(Some(h)).expect_err("hours");
+            assert_eq!(e.field.as_deref(), Some("valid_hours"), "{h}");
+        }
     }
 
     #[test]

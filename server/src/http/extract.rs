@@ -69,19 +69,14 @@ impl FromRequestParts<AppState> for Caller {
             let token = text
                 .strip_prefix("Bearer ")
                 .ok_or_else(|| ApiError::unauthorized("Authorization must be `Bearer TOKEN`"))?;
-            if let Some(user) = db::user_by_token(&state.pool, token.trim()).await? {
-                return Ok(Caller(user));
-            }
-            // A station's token is valid, but only for its one route.
-            if db::users::station_token(&state.pool, token.trim())
-                .await?
-                .is_some()
-            {
-                return Err(ApiError::forbidden(
+            return match db::users::authenticate(&state.pool, token.trim()).await? {
+                Some(b) if b.station_id.is_none() => Ok(Caller(b.user)),
+                // A station's token is valid, but only for its one route.
+                Some(_) => Err(ApiError::forbidden(
                     "a station token may only post SiDS telemetry (POST /api/v1/sids/telemetry)",
-                ));
-            }
-            return Err(ApiError::unauthorized("the token is not valid"));
+                )),
+                None => Err(ApiError::unauthorized("the token is not valid")),
+            };
         }
         if let Some(cookie) = session_cookie(&parts.headers) {
             // A browser sends the cookie on its own, also for another site's forms and
@@ -179,9 +174,24 @@ impl FromRequestParts<AppState> for FrameSender {
             .and_then(|v| v.strip_prefix("Bearer "))
             .map(|t| t.trim().to_string());
         if let Some(token) = bearer {
-            if let Some(t) = db::users::station_token(&state.pool, &token).await? {
-                return Ok(FrameSender::Station(t));
+            let b = db::users::authenticate(&state.pool, &token)
+                .await?
+                .ok_or_else(|| ApiError::unauthorized("the token is not valid"))?;
+            let Some(t) = b.station() else {
+                let caller = Caller(b.user);
+                caller.require(Role::Operator)?;
+                return Ok(FrameSender::Operator(caller.0));
+            };
+            // A station token never does more than its issuer may do now: posting frames is
+            // an operator's act, so an issuer demoted below operator takes its tokens along.
+            if t.user.role < Role::Operator {
+                return Err(ApiError::forbidden(format!(
+                    "this station token's issuer {} is now {}: it needs the operator role",
+                    t.user.name,
+                    t.user.role.as_str()
+                )));
             }
+            return Ok(FrameSender::Station(t));
         }
         let caller = Caller::from_request_parts(parts, state).await?;
         caller.require(Role::Operator)?;
@@ -205,17 +215,48 @@ pub async fn body_bytes(req: Request, limit: usize) -> Result<Bytes, ApiError> {
 }
 
 fn require_json(headers: &HeaderMap) -> Result<(), ApiError> {
+    require_type(headers, "application/json")
+}
+
+/// 415 unless the body's media type is `want`.
+fn require_type(headers: &HeaderMap, want: &str) -> Result<(), ApiError> {
     let ct = headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
         .unwrap_or("");
     let mime = ct.split(';').next().unwrap_or("").trim();
-    if mime.eq_ignore_ascii_case("application/json") {
+    if mime.eq_ignore_ascii_case(want) {
         Ok(())
     } else {
         Err(ApiError::unsupported(format!(
-            "Content-Type must be application/json, not `{ct}`"
+            "Content-Type must be {want}, not `{ct}`"
         )))
+    }
+}
+
+/// An `application/x-www-form-urlencoded` body of at most [`SMALL_JSON`] bytes: 415 for another
+/// content type, 422 naming a missing or repeated field (axum's `Form` answers plain text).
+pub struct FormBody<T>(pub T);
+
+impl<T: DeserializeOwned, S: Send + Sync> FromRequest<S> for FormBody<T> {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, _: &S) -> Result<Self, Self::Rejection> {
+        require_type(req.headers(), "application/x-www-form-urlencoded")?;
+        let bytes = body_bytes(req, SMALL_JSON).await?;
+        serde_urlencoded::from_bytes(&bytes)
+            .map(FormBody)
+            .map_err(|e| {
+                let detail = format!("form: {e}");
+                // serde names the field between backticks: "missing field `noradID`".
+                match detail.split('`').nth(1) {
+                    Some(field) => {
+                        let field = field.to_string();
+                        ApiError::unprocessable(detail).field(field)
+                    }
+                    None => ApiError::unprocessable(detail),
+                }
+            })
     }
 }
 

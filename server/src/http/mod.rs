@@ -40,6 +40,8 @@ pub struct AppState {
     pub metrics: Arc<crate::metrics::Metrics>,
     /// Rendered plots of finished runs (bounded, least recently used out).
     pub plots: crate::plots::cache::PlotCache,
+    /// Gain designs that may run at once (`Config::design_permits`): the rest get 503.
+    pub design_permits: Arc<tokio::sync::Semaphore>,
 }
 
 /// The one route table: every endpoint with its OpenAPI operation, generated together from the
@@ -144,6 +146,43 @@ impl utoipa::Modify for BearerAuth {
     }
 }
 
+/// The merge-patch bodies (`PATCH /stations/{id}`, `/satellites/{id}`) are their create schema
+/// with nothing required (RFC 7396: a member sent replaces, `null` removes an optional one), so
+/// that the document states the same members and bounds as the create, and no others.
+fn patch_bodies(openapi: &mut utoipa::openapi::OpenApi) {
+    use utoipa::openapi::schema::Schema;
+    use utoipa::openapi::{Ref, RefOr};
+    for (path, base, name) in [
+        ("/api/v1/stations/{id}", "StationIn", "StationPatch"),
+        ("/api/v1/satellites/{id}", "SatelliteIn", "SatellitePatch"),
+    ] {
+        let Some(components) = openapi.components.as_mut() else {
+            return;
+        };
+        let Some(RefOr::T(Schema::Object(mut patch))) = components.schemas.get(base).cloned()
+        else {
+            continue;
+        };
+        patch.required.clear();
+        patch.description = Some(format!(
+            "A JSON merge patch (RFC 7396) of `{base}`: members sent replace, `null` removes an \
+             optional one; the result must be a valid `{base}`."
+        ));
+        components
+            .schemas
+            .insert(name.to_string(), RefOr::T(Schema::Object(patch)));
+        let body = openapi
+            .paths
+            .paths
+            .get_mut(path)
+            .and_then(|p| p.patch.as_mut())
+            .and_then(|op| op.request_body.as_mut());
+        for content in body.into_iter().flat_map(|b| b.content.values_mut()) {
+            content.schema = Some(RefOr::Ref(Ref::from_schema_name(name)));
+        }
+    }
+}
+
 /// The request's span: method, the matched route (`/api/v1/runs/{id}`, so that logs group by
 /// route, not by id) and, once answered, the status.
 fn request_span(req: &Request) -> Span {
@@ -187,7 +226,8 @@ fn log_response(res: &Response, latency: Duration, span: &Span) {
 /// (gzip or br, as the client accepts; the headers above stay on compressed answers), and the
 /// 503 log.
 pub fn app(state: AppState) -> Router {
-    let (api, openapi) = api(state.config.max_body_bytes).split_for_parts();
+    let (api, mut openapi) = api(state.config.max_body_bytes).split_for_parts();
+    patch_bodies(&mut openapi);
     let timeout = state.config.request_timeout;
     let trace = TraceLayer::new_for_http()
         .make_span_with(request_span)
@@ -399,5 +439,59 @@ mod schema_tests {
             }
         }
         assert!(missing.is_empty(), "no response schema: {missing:#?}");
+    }
+
+    /// The request schemas state what the handlers check: the inertia's two levels of three,
+    /// the merge patches as their create schema with nothing required (and no other members),
+    /// the SiDS form's required fields.
+    #[test]
+    fn request_schemas_state_shapes_patches_and_forms() {
+        let (_, mut doc) = super::api(1024).split_for_parts();
+        super::patch_bodies(&mut doc);
+        let doc = serde_json::to_value(&doc).unwrap();
+        let schemas = &doc["components"]["schemas"];
+        let inertia = &schemas["SatelliteIn"]["properties"]["inertia_kgm2"];
+        assert_eq!(inertia["minItems"], 3, "{inertia}");
+        assert_eq!(inertia["maxItems"], 3, "{inertia}");
+        assert_eq!(inertia["items"]["minItems"], 3, "{inertia}");
+        assert_eq!(inertia["items"]["maxItems"], 3, "{inertia}");
+        assert_eq!(inertia["items"]["items"]["type"], "number", "{inertia}");
+        for (path, patch, base) in [
+            ("/api/v1/stations/{id}", "StationPatch", "StationIn"),
+            ("/api/v1/satellites/{id}", "SatellitePatch", "SatelliteIn"),
+        ] {
+            let body = &doc["paths"][path]["patch"]["requestBody"]["content"]["application/json"];
+            assert_eq!(
+                body["schema"]["$ref"],
+                format!("#/components/schemas/{patch}"),
+                "{path}"
+            );
+            let s = &schemas[patch];
+            assert!(s.get("required").is_none(), "{patch}: {s}");
+            assert_eq!(s["properties"], schemas[base]["properties"], "{patch}");
+            assert_eq!(
+                s["additionalProperties"], schemas[base]["additionalProperties"],
+                "{patch}"
+            );
+        }
+        assert_eq!(
+            schemas["StationPatch"]["additionalProperties"], false,
+            "StationIn refuses unknown members, so its patch says so"
+        );
+        let form = &doc["paths"]["/api/v1/sids/telemetry"]["post"]["requestBody"]["content"]
+            ["application/x-www-form-urlencoded"]["schema"];
+        let form = &schemas[form["$ref"].as_str().unwrap().rsplit('/').next().unwrap()];
+        let mut required: Vec<&str> = form["required"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_str().unwrap())
+            .collect();
+        required.sort_unstable();
+        assert_eq!(
+            required,
+            ["frame", "noradID", "source", "timestamp"],
+            "{form}"
+        );
     }
 }

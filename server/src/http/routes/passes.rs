@@ -22,10 +22,13 @@ use utoipa::{IntoParams, ToSchema};
 #[derive(Deserialize, IntoParams)]
 pub struct UploadQuery {
     /// For application/octet-stream: ax25-hex, kiss or satnogs.
+    #[param(pattern = "^(ax25-hex|kiss|satnogs)$")]
     pub format: Option<String>,
     /// The receiving ground station.
+    #[param(minimum = 1)]
     pub station_id: Option<i64>,
     /// `allow` stores bytes already stored for the satellite as one more pass (otherwise 409).
+    #[param(pattern = "^allow$")]
     pub duplicate: Option<String>,
 }
 
@@ -106,7 +109,7 @@ async fn first_run(
 /// Uploads one pass's telemetry: `text/csv`, `application/json`, or `application/octet-stream`
 /// with `?format=ax25-hex|kiss|satnogs`. Stored whole in one transaction (raw body verbatim) or
 /// refused whole; a reconstruction run is queued (operator).
-#[utoipa::path(post, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path), UploadQuery), request_body(content = String, description = "telemetry"), responses((status = 201, body = UploadOut), (status = 409, body = Problem, description = "the bytes are stored already: `existing_id` is that pass"), (status = 413, body = Problem), (status = 415, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/passes", params(("id" = i64, Path), UploadQuery), request_body(description = "telemetry: CSV (docs/CONVENTIONS.md), JSON (docs/telemetry-json.md) or frames (`?format=`)", content(("text/csv"), ("application/json"), ("application/octet-stream"))), responses((status = 201, body = UploadOut), (status = 409, body = Problem, description = "the bytes are stored already: `existing_id` is that pass"), (status = 413, body = Problem), (status = 415, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn upload_pass(
     State(s): State<AppState>,
     user: Require<Operator>,

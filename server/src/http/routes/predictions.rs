@@ -22,14 +22,18 @@ const TRACK_STEP_S: std::ops::RangeInclusive<f64> = 1.0..=600.0;
 #[derive(Deserialize, IntoParams)]
 pub struct PredictQuery {
     /// Ground station id.
+    #[param(minimum = 1)]
     pub station: i64,
     /// Window length from now (or `from`) [h], at most 240.
+    #[param(exclusive_minimum = 0.0, maximum = 240.0)]
     pub hours: Option<f64>,
     /// Window start (UTC, RFC 3339); now by default.
+    #[param(format = DateTime)]
     pub from: Option<String>,
     /// Downlink frequency [Hz] for the Doppler of the look-angle tracks (435.570 MHz by default).
     pub downlink_hz: Option<f64>,
     /// Include look angles every this many seconds for each pass (none by default).
+    #[param(minimum = 1.0, maximum = 600.0)]
     pub track_step_s: Option<f64>,
 }
 

@@ -24,6 +24,7 @@ use utoipa::{IntoParams, ToSchema};
 pub struct RunIn {
     /// The TLE to use; by default the satellite's TLE nearest the pass start.
     #[serde(default)]
+    #[schema(minimum = 1)]
     pub tle_id: Option<i64>,
     /// Estimator options (full_calibration, estimate_residual_dipole, estimate_inertia,
     /// estimate_coupling, attitude_starts in 1..=64).
@@ -225,6 +226,7 @@ async fn finished_tag(s: &AppState, id: i64, variant: &str) -> ApiResult<Option<
 #[derive(Deserialize, IntoParams)]
 pub struct SeriesQuery {
     /// `csv` for CSV, as `Accept: text/csv` (for links, which cannot set headers).
+    #[param(pattern = "^(csv|json)$")]
     pub format: Option<String>,
 }
 

@@ -149,7 +149,7 @@ fn omm_tles(bytes: &[u8]) -> ApiResult<Vec<Tle>> {
 /// Adds one or many TLEs: 2- or 3-line sets back to back (`text/plain`), or CelesTrak OMM JSON,
 /// one object or a list (`application/json`); checksums verified, all or none stored,
 /// duplicates ignored (operator).
-#[utoipa::path(post, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), request_body(content = String, description = "text/plain TLEs or application/json OMM"), responses((status = 201, body = TlesAdded), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), request_body(description = "TLEs (two or three lines each) or OMM JSON", content(("text/plain"), ("application/json"))), responses((status = 201, body = TlesAdded), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn upload_tles(
     State(s): State<AppState>,
     user: Require<Operator>,

@@ -114,7 +114,9 @@ pub struct StationTokenOut {
 
 /// Issues a token for a station's receiver (admin): it may only post SiDS telemetry
 /// (`POST /api/v1/sids/telemetry`) with the station's callsign as `source`, and every other
-/// route refuses it with 403. It is the issuing admin's: listed and revoked among theirs.
+/// route refuses it with 403. The station must have a callsign (422 otherwise). It is the
+/// issuing admin's: listed and revoked among theirs, and it stops working when the admin is
+/// disabled or demoted below operator.
 #[utoipa::path(post, path = "/api/v1/stations/{id}/tokens", params(("id" = i64, Path)), request_body = StationTokenIn, responses((status = 201, body = StationTokenOut), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("admin"))))]
 pub async fn create_station_token(
     State(s): State<AppState>,
@@ -130,9 +132,18 @@ pub async fn create_station_token(
     {
         return Err(ApiError::unprocessable("`label` has 1–100 characters").field("label"));
     }
-    db::stations::by_id(&s.pool, id)
+    let station = db::stations::by_id(&s.pool, id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("station {id}")))?;
+    // The token's frames are checked against the station's callsign: without one it could
+    // speak for any station.
+    if station.callsign.is_none() {
+        return Err(ApiError::unprocessable(format!(
+            "station {id} has no callsign: set one (PATCH /api/v1/stations/{id}) before giving \
+             it a token"
+        ))
+        .field("callsign"));
+    }
     let (token_id, token, expires_at) =
         db::users::issue_station_token(&s.pool, user.id, id, label.as_deref(), s.config.token_days)
             .await?;

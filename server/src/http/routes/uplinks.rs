@@ -107,14 +107,14 @@ async fn uplink(s: &AppState, id: i64) -> ApiResult<UplinkOut> {
 /// bias step was found in the last 10 minutes, its residual is above 1.5× the magnetometer
 /// noise, a bias σ is missing or above the satellite's limit, or a value is out of bounds.
 /// Without gains, the gain design's proposal is used (a few seconds).
-#[utoipa::path(post, path = "/api/v1/satellites/{id}/uplinks", params(("id" = i64, Path)), request_body = UplinkIn, responses((status = 201, body = UplinkOut), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/uplinks", params(("id" = i64, Path)), request_body = UplinkIn, responses((status = 201, body = UplinkOut), (status = 422, body = Problem), (status = 503, body = Problem, description = "without gains: no gain design permit free (Retry-After)")), extensions(("x-min-role" = json!("operator"))))]
 pub async fn create_uplink(
     State(s): State<AppState>,
     user: Require<Operator>,
     Path(sat_id): Path<i64>,
     JsonBody(input): JsonBody<UplinkIn, DOCUMENT_JSON>,
 ) -> ApiResult<Response> {
-    let id = service::draft_uplink(&s.pool, user.id, sat_id, &input).await?;
+    let id = service::draft_uplink(&s.pool, &s.design_permits, user.id, sat_id, &input).await?;
     Ok(created(
         format!("/api/v1/uplinks/{id}"),
         uplink(&s, id).await?,
@@ -204,6 +204,7 @@ pub async fn cancel(
 #[derive(Deserialize, IntoParams)]
 pub struct DownloadQuery {
     /// raw (the package), ax25 (the frame with FCS), kiss (for a TNC) or hex (the package as hex).
+    #[param(pattern = "^(raw|ax25|kiss|hex)$")]
     pub format: Option<String>,
 }
 
@@ -317,7 +318,7 @@ pub struct ProposalQuery {
 
 /// The gain design's proposal for a satellite from a run's bias uncertainty: closed-loop
 /// simulations over a grid of `k_ω`, `k_a` (operator; a few seconds).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/gains/proposal", params(("id" = i64, Path), ProposalQuery), responses((status = 200, description = "`proposal`: the design's gains and figures (GainFigures) with `onboard`, the same figures for the gains on board now where known; `design_seconds`", body = serde_json::Value)), extensions(("x-min-role" = json!("operator"))))]
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/gains/proposal", params(("id" = i64, Path), ProposalQuery), responses((status = 200, description = "`proposal`: the design's gains and figures (GainFigures) with `onboard`, the same figures for the gains on board now where known; `design_seconds`", body = serde_json::Value), (status = 422, body = Problem), (status = 503, body = Problem, description = "no gain design permit free (Retry-After)")), extensions(("x-min-role" = json!("operator"))))]
 pub async fn proposal(
     State(s): State<AppState>,
     _user: Require<Operator>,
@@ -325,7 +326,7 @@ pub async fn proposal(
     Query(q): Query<ProposalQuery>,
 ) -> ApiResult<Json<Value>> {
     let t = std::time::Instant::now();
-    let d = service::design(&s.pool, id, q.run_id).await?;
+    let d = service::design(&s.pool, &s.design_permits, id, q.run_id).await?;
     Ok(Json(
         json!({"proposal": d, "design_seconds": t.elapsed().as_secs_f64()}),
     ))

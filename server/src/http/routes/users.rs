@@ -25,7 +25,11 @@ const NAME_MAX: usize = 64;
 #[serde(deny_unknown_fields)]
 pub struct UserIn {
     /// 1–64 printable characters.
-    #[schema(min_length = 1, max_length = 64)]
+    #[schema(
+        min_length = 1,
+        max_length = 64,
+        pattern = r"^[^\x00-\x1f\x7f-\x9f]*[^\s\x00-\x1f\x7f-\x9f][^\x00-\x1f\x7f-\x9f]*$"
+    )]
     pub name: String,
     pub role: Role,
 }
@@ -99,7 +103,11 @@ pub struct EnrolIn {
     /// The one-time code the admin gave.
     pub code: String,
     /// A name for the token (e.g. the machine it lives on), 1–64 printable characters.
-    #[schema(min_length = 1, max_length = 64)]
+    #[schema(
+        min_length = 1,
+        max_length = 64,
+        pattern = r"^[^\x00-\x1f\x7f-\x9f]*[^\s\x00-\x1f\x7f-\x9f][^\x00-\x1f\x7f-\x9f]*$"
+    )]
     pub label: Option<String>,
 }
 

@@ -13,7 +13,7 @@ use utoipa::ToSchema;
 pub struct WebhookIn {
     /// Where to `POST` the events (http or https); `null` removes the webhook (events then wait
     /// in the outbox).
-    #[schema(format = "uri", pattern = "^https?://")]
+    #[schema(format = "uri", max_length = 2000, pattern = r"^https?://[^/\s]\S*$")]
     pub url: Option<String>,
 }
 
