@@ -486,6 +486,43 @@ async fn browser_walkthrough_in_chromium() {
     // A satellite's passes, from the overview's satellite link.
     b.goto(&format!("{base}/#/passes/1")).await.unwrap();
     wait_for(&b, "#plist a[href^='#/pass/']", 20).await;
+    // An admin gives the new station's receiver its own token from the Mission page: scoped
+    // (another route answers 403) until revoked there (then 401).
+    login(&b, &base, &admin).await;
+    b.goto(&format!("{base}/#/mission")).await.unwrap();
+    let row = "#stations tr:has(input[value='Kaliningrad'])";
+    wait_for(&b, &format!("{row} .st-token"), 20)
+        .await
+        .click()
+        .await
+        .unwrap();
+    let secret = wait_for(&b, "#station-token", 20)
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(secret.starts_with("mgs_"), "{secret}");
+    wait_text(&b, "#st-tokens", "receiver at Kaliningrad", 20).await;
+    let as_receiver = |secret: String| {
+        let (c, url) = (c.clone(), s.url("/api/v1/satellites"));
+        async move {
+            let r = c.get(url).bearer_auth(secret).send().await.unwrap();
+            r.status().as_u16()
+        }
+    };
+    assert_eq!(
+        as_receiver(secret.clone()).await,
+        403,
+        "a station token, scoped"
+    );
+    wait_for(&b, "#st-tokens .tok-revoke", 20)
+        .await
+        .click()
+        .await
+        .unwrap();
+    wait_text(&b, "#st-out", "revoked", 20).await;
+    assert_eq!(as_receiver(secret).await, 401, "revoked from the page");
+    login(&b, &base, &oleg).await;
     let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
     assert_eq!(errors, json!([]), "console errors");
 

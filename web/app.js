@@ -371,10 +371,12 @@ async function mission() {
   html += `</table>`;
   if (can("operator")) html += `<form id="new-sat" class="row"><label>Name <input id="ns-name" required></label><label>NORAD <input id="ns-norad" type="number" min="1" max="99999"></label><label>Callsign <input id="ns-call" size="9"></label><label>Magnetorquer limit [A·m²] <input id="ns-dip" type="number" step="any" value="0.2" required></label><label>Inertia diagonal [kg·m²] <input id="ns-inertia" value="0.0069 0.0069 0.0029" required></label><button type="submit">Add satellite</button> <button type="button" id="ns-preset">Add SiriusSat-2 preset</button></form><div id="ns-out"></div>`;
   html += `</section><section><h2>Ground stations</h2><table id="stations"><tr><th>Name</th><th>Lat [°]</th><th>Lon [°]</th><th>Alt [m]</th><th>Mask [°]</th><th>Callsign</th><th></th></tr>`;
-  for (const st of listOf(stations)) html += `<tr data-id="${st.id}"><td><input class="st-name" value="${esc(st.name)}" aria-label="name"></td><td><input class="st-lat" type="number" step="any" value="${st.lat_deg}" aria-label="latitude"></td><td><input class="st-lon" type="number" step="any" value="${st.lon_deg}" aria-label="longitude"></td><td><input class="st-alt" type="number" step="any" value="${st.alt_m}" aria-label="altitude"></td><td><input class="st-mask" type="number" step="any" value="${st.min_elevation_deg}" aria-label="elevation mask"></td><td><input class="st-call" value="${esc(st.callsign || "")}" size="9" aria-label="callsign"></td><td>${can("operator") ? `<button class="st-save">Save</button>` : ""}${can("admin") ? ` <button class="st-del">Delete</button>` : ""}</td></tr>`;
+  for (const st of listOf(stations)) html += `<tr data-id="${st.id}"><td><input class="st-name" value="${esc(st.name)}" aria-label="name"></td><td><input class="st-lat" type="number" step="any" value="${st.lat_deg}" aria-label="latitude"></td><td><input class="st-lon" type="number" step="any" value="${st.lon_deg}" aria-label="longitude"></td><td><input class="st-alt" type="number" step="any" value="${st.alt_m}" aria-label="altitude"></td><td><input class="st-mask" type="number" step="any" value="${st.min_elevation_deg}" aria-label="elevation mask"></td><td><input class="st-call" value="${esc(st.callsign || "")}" size="9" aria-label="callsign"></td><td>${can("operator") ? `<button class="st-save">Save</button>` : ""}${can("admin") ? ` <button class="st-del">Delete</button> <button class="st-token"${st.callsign ? "" : ` disabled title="set a callsign first: the token's frames are checked against it"`}>Receiver token</button>` : ""}</td></tr>`;
   html += `</table>`;
   if (can("operator")) html += `<form id="new-st" class="row"><label>Name <input id="nst-name" required></label><label>Lat [°] <input id="nst-lat" type="number" step="any" required></label><label>Lon [°] <input id="nst-lon" type="number" step="any" required></label><label>Alt [m] <input id="nst-alt" type="number" step="any" value="0"></label><label>Mask [°] <input id="nst-mask" type="number" step="any" value="5"></label><label>Callsign <input id="nst-call" size="9"></label><button type="submit">Add station</button></form>`;
-  html += `<div id="st-out"></div></section>`;
+  html += `<div id="st-out"></div>`;
+  if (can("admin")) html += `<h3>Receiver tokens</h3><p>A station's receiver posts its SiDS frames with its own token (yours; it may do nothing else, and only as the station's callsign).</p><table id="st-tokens"><tr><th>Station</th><th>Label</th><th>Created</th><th>Expires</th><th></th></tr></table>`;
+  html += `</section>`;
   if (can("admin")) html += `<section><h2>Users</h2><table id="users"><tr><th>Name</th><th>Role</th><th>Created by</th><th>State</th><th></th></tr></table><form id="new-user" class="row"><label>Name <input id="nu-name" required></label><label>Role <select id="nu-role">${meta.roles.map((r) => `<option>${esc(r)}</option>`).join("")}</select></label><button type="submit">Create user</button></form><div id="nu-out"></div></section>`;
   show(html);
   const out = (id, e) => { document.getElementById(id).innerHTML = problem(e); };
@@ -399,7 +401,16 @@ async function mission() {
       try { await patch(`/stations/${id}`, { name: q(".st-name").value, lat_deg: Number(q(".st-lat").value), lon_deg: Number(q(".st-lon").value), alt_m: Number(q(".st-alt").value), min_elevation_deg: Number(q(".st-mask").value), callsign: q(".st-call").value.trim() || null }); document.getElementById("st-out").innerHTML = `<p class="ok">Station ${id} saved.</p>`; } catch (e) { out("st-out", e); }
     };
     if (q(".st-del")) q(".st-del").onclick = async () => { try { await del(`/stations/${id}`); await mission(); } catch (e) { out("st-out", e); } };
+    if (q(".st-token")) q(".st-token").onclick = async () => {
+      const name = q(".st-name").value;
+      try {
+        const r = await post(`/stations/${id}/tokens`, { label: `receiver at ${name}`.slice(0, 100) });
+        document.getElementById("st-out").innerHTML = `<p class="ok">Give the receiver at ${esc(name)} this token (shown once; valid until ${esc(r.expires_at)}). It posts to <code>POST /api/v1/sids/telemetry</code> only:</p><p class="mono" id="station-token">${esc(r.token)}</p>`;
+        await receiverTokens(listOf(stations));
+      } catch (e) { out("st-out", e); }
+    };
   }
+  if (can("admin")) await receiverTokens(listOf(stations));
   if (can("admin")) {
     const users = document.getElementById("users");
     for (const u of listOf(await api("/users"))) {
@@ -417,6 +428,23 @@ async function mission() {
         const r = await post("/users", { name: document.getElementById("nu-name").value, role: document.getElementById("nu-role").value });
         document.getElementById("nu-out").innerHTML = `<p class="ok">Give ${esc(r.user.name)} this one-time enrolment code (valid until ${esc(r.expires_at)}); they exchange it for their own token with <code>POST /api/v1/enrol</code>:</p><p class="mono" id="enrolment-code">${esc(r.enrolment_code)}</p>`;
       } catch (e) { out("nu-out", e); }
+    };
+  }
+}
+
+// The admin's live station tokens, each with its station and a Revoke button.
+async function receiverTokens(stations) {
+  const t = document.getElementById("st-tokens");
+  if (!t) return;
+  const mine = listOf(await api(`/users/${me.id}/tokens?limit=500`)).filter((k) => k.station_id !== null && !k.revoked_at);
+  t.querySelectorAll("tr[data-id]").forEach((tr) => tr.remove());
+  for (const k of mine) {
+    const st = stations.find((x) => x.id === k.station_id) || { name: `station ${k.station_id}` };
+    t.insertAdjacentHTML("beforeend", `<tr data-id="${k.id}"><td>${esc(st.name)}</td><td>${esc(k.label || "")}</td><td>${esc(k.created_at)}</td><td>${esc(k.expires_at || "never")}</td><td><button class="tok-revoke">Revoke</button></td></tr>`);
+  }
+  for (const tr of t.querySelectorAll("tr[data-id]")) {
+    tr.querySelector(".tok-revoke").onclick = async () => {
+      try { await del(`/tokens/${tr.dataset.id}`); document.getElementById("st-out").innerHTML = `<p class="ok">Token ${esc(tr.dataset.id)} revoked: its receiver's frames are refused from now on.</p>`; await receiverTokens(stations); } catch (e) { document.getElementById("st-out").innerHTML = problem(e); }
     };
   }
 }
