@@ -438,6 +438,57 @@ mod tests {
         assert!((c.bias_nt - bias).amax() < 30.0, "{}", c.bias_nt);
     }
 
+    /// The torquers' field `C·m` and spikes, as `calibrate_robust` meets them on a controlled
+    /// pass: `C` comes back within 4σ element by element (dipoles in every direction, so the
+    /// scalar residual sees all nine), the spikes are set aside, and the bias is unmoved.
+    #[test]
+    fn coupling_is_recovered_and_spikes_are_set_aside() {
+        let bias = Vector3::new(2000.0, -800.0, 1500.0);
+        let c_true = Matrix3::new(
+            12_000.0, -3_000.0, 1_500.0, 2_500.0, -9_000.0, 4_000.0, -1_000.0, 6_000.0, 15_000.0,
+        );
+        let (mut meas, refs) = data(bias, Matrix3::zeros(), 100.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let u = rand_distr::Uniform::new(-0.2, 0.2).unwrap();
+        let dipole: Vec<Vector3<f64>> = (0..meas.len())
+            .map(|_| Vector3::from_fn(|_, _| u.sample(&mut rng)))
+            .collect();
+        for (m, d) in meas.iter_mut().zip(&dipole) {
+            *m += c_true * d;
+        }
+        let spikes = [100, 1000, 2000, 3000];
+        for k in spikes {
+            meas[k].x += 30_000.0;
+        }
+        let c = calibrate_robust(&meas, &refs, Some(&dipole), &[], false).unwrap();
+        for k in spikes {
+            assert!(c.outliers.contains(&k), "spike {k}: {:?}", c.outliers);
+        }
+        assert!(c.outliers.len() < 20, "{:?}", c.outliers);
+        let got = c.coupling.expect("C estimated");
+        for r in 0..3 {
+            for j in 0..3 {
+                let sigma = c.covariance[(3 + 3 * r + j, 3 + 3 * r + j)].sqrt();
+                assert!(
+                    (got[(r, j)] - c_true[(r, j)]).abs() < 4.0 * sigma,
+                    "C[{r}{j}] = {} vs {} ± {sigma}",
+                    got[(r, j)],
+                    c_true[(r, j)]
+                );
+            }
+        }
+        for i in 0..3 {
+            assert!(
+                (c.bias_nt[i] - bias[i]).abs() < 4.0 * c.bias_sigma_nt[i],
+                "{} vs {} ± {}",
+                c.bias_nt[i],
+                bias[i],
+                c.bias_sigma_nt[i]
+            );
+        }
+        assert!((c.residual_rms_nt - 100.0).abs() < 15.0, "{}", c.residual_rms_nt);
+    }
+
     #[test]
     fn constant_direction_is_not_observable() {
         let meas = vec![Vector3::new(1e4, 2e4, 3e4); 100];
