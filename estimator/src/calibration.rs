@@ -486,7 +486,11 @@ mod tests {
                 c.bias_sigma_nt[i]
             );
         }
-        assert!((c.residual_rms_nt - 100.0).abs() < 15.0, "{}", c.residual_rms_nt);
+        assert!(
+            (c.residual_rms_nt - 100.0).abs() < 15.0,
+            "{}",
+            c.residual_rms_nt
+        );
     }
 
     #[test]

@@ -594,3 +594,82 @@ pub fn filter_with_gyro(
     }
     run::<12>(pass, model, initial, tuning)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::attitude::motion;
+
+    /// One field and orbit at every time: the dynamics alone decide the error's growth.
+    struct Fixed(EnvSample);
+    impl Environment for Fixed {
+        fn at(&self, _t_s: f64) -> Result<EnvSample> {
+            Ok(self.0)
+        }
+    }
+
+    /// `F` of the error state is the derivative of the model it linearises: a small error
+    /// `δx` (attitude, rate; biases constant) propagated through the full nonlinear motion
+    /// (magnetic torque, gravity gradient, gyroscopic term) for `h` grows by `F·δx·h` to first
+    /// order. Checks `dynamics_matrix`, `torque_jacobians`, `Nominal::apply` and `::minus` together.
+    #[test]
+    fn the_error_dynamics_are_the_derivative_of_the_motion() {
+        let inertia = Inertia::new(Matrix3::new(
+            0.0069, 0.0002, -0.0001, 0.0002, 0.0061, 0.0003, -0.0001, 0.0003, 0.0029,
+        ))
+        .unwrap();
+        let env = Fixed(EnvSample {
+            b_orb_nt: Vector3::new(21_000.0, -14_000.0, 33_000.0),
+            w_orb_rad_s: 0.00113,
+            r_km: 6_900.0,
+        });
+        let dipole = Vector3::new(0.12, -0.08, 0.15);
+        let x = Nominal {
+            q: quat_exp(&Vector3::new(0.4, -1.1, 0.7)),
+            omega: Vector3::new(0.05, -0.09, 0.13),
+            bias: Vector3::new(100.0, -50.0, 20.0),
+            gyro_bias: Vector3::new(1e-3, -2e-3, 5e-4),
+        };
+        let f = dynamics_matrix::<12>(&inertia, &env.0, &dipole, &x);
+        let h = 0.01;
+        let mut ode = Extrapolation::new(Tolerance {
+            abs: 1e-14,
+            rel: 1e-14,
+        });
+        let mut propagate = |n: &Nominal| {
+            let mut m = motion(&inertia, &env, &dipole);
+            let y = ode
+                .integrate(
+                    &mut m,
+                    0.0,
+                    h,
+                    &AttitudeState {
+                        q: n.q,
+                        omega_abs_rad_s: n.omega,
+                    }
+                    .to_vector(),
+                )
+                .unwrap();
+            let s = AttitudeState::from_vector(&y);
+            Nominal {
+                q: s.q.normalize(),
+                omega: s.omega_abs_rad_s,
+                ..*n
+            }
+        };
+        let x1 = propagate(&x);
+        for axis in 0..6 {
+            let mut dx = SVector::<f64, 12>::zeros();
+            dx[axis] = if axis < 3 { 1e-4 } else { 1e-5 };
+            let moved = propagate(&x.apply(&dx));
+            let growth = (moved.minus::<12>(&x1) - dx) / h;
+            let want = f * dx;
+            let err = (growth - want).norm();
+            assert!(
+                err < 0.02 * want.norm() + 1e-12,
+                "error axis {axis}: {growth:?} vs F·δx {want:?}"
+            );
+            assert!(growth.rows(6, 6).norm() == 0.0, "biases move: {growth:?}");
+        }
+    }
+}
