@@ -438,6 +438,20 @@ mod tests {
         assert!((c.bias_nt - bias).amax() < 30.0, "{}", c.bias_nt);
     }
 
+    /// The centred TWOSTEP start is exact on noise-free readings: `z_k − z̄ = 2·(B_k − B̄)ᵀ·b`
+    /// holds without error there (Alonso & Shuster 2002, eq. 5–9), so the linear solve returns
+    /// the bias itself, not only a start the iteration would repair.
+    #[test]
+    fn twostep_is_exact_without_noise() {
+        let bias = Vector3::new(4980.0, -560.0, -4710.0);
+        let (meas, refs) = data(bias, Matrix3::zeros(), 0.0);
+        let b = twostep_centered(&meas, &refs).unwrap();
+        assert!((b - bias).amax() < 1e-6, "{b} vs {bias}");
+        let half = meas.len() / 2;
+        let b = twostep_centered(&meas[..half], &refs[..half]).unwrap();
+        assert!((b - bias).amax() < 1e-6, "half the pass: {b} vs {bias}");
+    }
+
     /// The torquers' field `C·m` and spikes, as `calibrate_robust` meets them on a controlled
     /// pass: `C` comes back within 4σ element by element (dipoles in every direction, so the
     /// scalar residual sees all nine), the spikes are set aside, and the bias is unmoved.
