@@ -222,6 +222,28 @@ pub fn twostep_centered(meas_nt: &[Vector3<f64>], reference_nt: &[f64]) -> Resul
         })
 }
 
+/// The iteration's start: centred TWOSTEP ([`twostep_centered`]) over the readings whose
+/// magnitude is within 25 % of the model's, when at least `needed` are; over all of them
+/// otherwise. Spikes of tens of µT would throw the linear estimate by thousands of nT; the
+/// rejection loop decides about the rest.
+fn linear_start(
+    meas_nt: &[Vector3<f64>],
+    reference_nt: &[f64],
+    needed: usize,
+) -> Result<Vector3<f64>> {
+    let (m0, r0): (Vec<Vector3<f64>>, Vec<f64>) = meas_nt
+        .iter()
+        .zip(reference_nt)
+        .filter(|(m, r)| (m.norm() / **r - 1.0).abs() < PLAUSIBLE_MAGNITUDE_FRACTION)
+        .map(|(m, r)| (*m, *r))
+        .unzip();
+    if m0.len() >= needed {
+        twostep_centered(&m0, &r0)
+    } else {
+        twostep_centered(meas_nt, reference_nt)
+    }
+}
+
 /// Scalar calibration from paired measured vectors and model magnitudes [nT]. With `full`, also
 /// estimates the symmetric `D`; it is refused as not observable when its information matrix is
 /// singular or its σ exceeds 10 %.
@@ -264,19 +286,7 @@ pub fn calibrate_robust(
         });
     }
     let mut used = vec![true; meas_nt.len()];
-    // The linear start is thrown by spikes: start from the readings whose magnitude is
-    // plausible against the model (within 25 %), then let the rejection loop decide.
-    let (m0, r0): (Vec<Vector3<f64>>, Vec<f64>) = meas_nt
-        .iter()
-        .zip(reference_nt)
-        .filter(|(m, r)| (m.norm() / **r - 1.0).abs() < PLAUSIBLE_MAGNITUDE_FRACTION)
-        .map(|(m, r)| (*m, *r))
-        .unzip();
-    let b0 = if m0.len() >= needed {
-        twostep_centered(&m0, &r0)?
-    } else {
-        twostep_centered(meas_nt, reference_nt)?
-    };
+    let b0 = linear_start(meas_nt, reference_nt, needed)?;
     let n_params =
         3 + if full { 6 } else { 0 } + if dipole_am2.is_some() { 9 } else { 0 } + 3 * steps.len();
     let mut x = DVector::zeros(n_params);
@@ -450,6 +460,65 @@ mod tests {
         let half = meas.len() / 2;
         let b = twostep_centered(&meas[..half], &refs[..half]).unwrap();
         assert!((b - bias).amax() < 1e-6, "half the pass: {b} vs {bias}");
+    }
+
+    /// The start leaves the spikes out: with 2 % of the readings 78 µT off, TWOSTEP over all
+    /// of them lands thousands of nT away, over the plausible ones within tens of nT of the
+    /// bias; when too few are plausible, all are used.
+    #[test]
+    fn the_linear_start_leaves_spikes_out() {
+        let bias = Vector3::new(4980.0, -560.0, -4710.0);
+        let (mut meas, refs) = data(bias, Matrix3::zeros(), 0.0);
+        for k in (0..meas.len()).step_by(50) {
+            meas[k] += Vector3::new(60_000.0, -40_000.0, 30_000.0);
+        }
+        let all = twostep_centered(&meas, &refs).unwrap();
+        assert!(
+            (all - bias).amax() > 1000.0,
+            "spikes throw the plain start: {all}"
+        );
+        // A spike that happens to leave |B| plausible stays in: tens of nT, not thousands.
+        let start = linear_start(&meas, &refs, MIN_SAMPLES_BIAS).unwrap();
+        assert!((start - bias).amax() < 50.0, "{start} vs {bias}");
+        // More needed than plausible readings: all of them, as the plain start.
+        let start = linear_start(&meas, &refs, meas.len()).unwrap();
+        assert_eq!(start, all);
+    }
+
+    /// Each fit refuses a pass with fewer readings than it needs (10 for the bias, 30 with the
+    /// scale, 20 more with the coupling), saying how many, and takes one with exactly that.
+    #[test]
+    fn too_few_readings_are_refused_naming_how_many() {
+        let (meas, refs) = data(Vector3::new(900.0, -300.0, 500.0), Matrix3::zeros(), 10.0);
+        let dipole: Vec<Vector3<f64>> = (0..meas.len())
+            .map(|k| Vector3::new((0.1 * k as f64).sin(), (0.07 * k as f64).cos(), 0.3) * 0.1)
+            .collect();
+        for (full, coupled, needed) in [
+            (false, false, 10),
+            (true, false, 30),
+            (false, true, 30),
+            (true, true, 50),
+        ] {
+            let d = coupled.then_some(&dipole[..needed - 1]);
+            match calibrate_robust(&meas[..needed - 1], &refs[..needed - 1], d, &[], full) {
+                Err(Error::TooFewSamples {
+                    usable, needed: n, ..
+                }) => {
+                    assert_eq!(
+                        (usable, n),
+                        (needed - 1, needed),
+                        "full {full}, coupled {coupled}"
+                    );
+                }
+                other => panic!("full {full}, coupled {coupled}: {other:?}"),
+            }
+            let d = coupled.then_some(&dipole[..needed]);
+            let r = calibrate_robust(&meas[..needed], &refs[..needed], d, &[], full);
+            assert!(
+                !matches!(r, Err(Error::TooFewSamples { .. })),
+                "full {full}, coupled {coupled}: {needed} readings are enough: {r:?}"
+            );
+        }
     }
 
     /// The torquers' field `C·m` and spikes, as `calibrate_robust` meets them on a controlled
