@@ -423,6 +423,8 @@ mod tests {
         let bias = Vector3::new(4980.0, -560.0, -4710.0);
         let (meas, refs) = data(bias, Matrix3::zeros(), 300.0);
         let c = calibrate(&meas, &refs, false).unwrap();
+        // 5 robust σ: a clean pass of 3600 Gaussian readings loses none (p ≈ 0.2 %).
+        assert!(c.outliers.is_empty(), "{:?}", c.outliers);
         for i in 0..3 {
             assert!(
                 (c.bias_nt[i] - bias[i]).abs() < 4.0 * c.bias_sigma_nt[i],
@@ -521,6 +523,27 @@ mod tests {
         }
     }
 
+    /// Rejection never leaves a fit with fewer readings than it needs: on a pass of exactly
+    /// that many (30 for the full fit), a spike stays in (and shows in the residual) rather
+    /// than leaving 29; with one to spare it is set aside.
+    #[test]
+    fn rejection_never_leaves_too_few_readings() {
+        let bias = Vector3::new(900.0, -300.0, 500.0);
+        let (meas, refs) = data(bias, Matrix3::zeros(), 10.0);
+        // Readings a minute apart (the full fit's nine parameters need the spread).
+        let (mut meas, refs): (Vec<_>, Vec<_>) =
+            meas.into_iter().zip(refs).step_by(60).take(31).unzip();
+        meas[3].y += 20_000.0;
+        let n = MIN_SAMPLES_FULL;
+        // With a reading to spare, the spike is set aside ...
+        let c = calibrate_robust(&meas[..n + 1], &refs[..n + 1], None, &[], true).unwrap();
+        assert_eq!(c.outliers, [3]);
+        // ... with none to spare it stays in.
+        let c = calibrate_robust(&meas[..n], &refs[..n], None, &[], true).unwrap();
+        assert!(c.outliers.is_empty(), "{:?}", c.outliers);
+        assert_eq!(c.samples, n);
+    }
+
     /// The torquers' field `C·m` and spikes, as `calibrate_robust` meets them on a controlled
     /// pass: `C` comes back within 4σ element by element (dipoles in every direction, so the
     /// scalar residual sees all nine), the spikes are set aside, and the bias is unmoved.
@@ -544,10 +567,7 @@ mod tests {
             meas[k].x += 30_000.0;
         }
         let c = calibrate_robust(&meas, &refs, Some(&dipole), &[], false).unwrap();
-        for k in spikes {
-            assert!(c.outliers.contains(&k), "spike {k}: {:?}", c.outliers);
-        }
-        assert!(c.outliers.len() < 20, "{:?}", c.outliers);
+        assert_eq!(c.outliers, spikes, "the spikes and nothing else");
         let got = c.coupling.expect("C estimated");
         for r in 0..3 {
             for j in 0..3 {
