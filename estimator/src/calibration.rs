@@ -450,6 +450,40 @@ mod tests {
         assert!((c.bias_nt - bias).amax() < 30.0, "{}", c.bias_nt);
     }
 
+    /// The reported σ is honest on a short pass, where the degrees of freedom matter: the noise
+    /// variance is estimated from the residuals with ν = n − p = 12 − 3 = 9 degrees of freedom,
+    /// so error/σ follows Student's t with 9 and the mean of its square over 400 noise draws
+    /// is ν/(ν − 2) = 9/7 within the sampling spread (±0.12 here); n + p or n / p would give
+    /// 2.1 or 0.57.
+    #[test]
+    fn sigma_is_honest_on_a_short_pass() {
+        let bias = Vector3::new(4980.0, -560.0, -4710.0);
+        let (clean, refs) = data(bias, Matrix3::zeros(), 0.0);
+        let (clean, refs): (Vec<_>, Vec<_>) =
+            clean.into_iter().zip(refs).step_by(300).take(12).unzip();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        let g = Gauss::new(0.0, 100.0).unwrap();
+        let (mut sum, mut count) = (0.0, 0);
+        for _ in 0..400 {
+            let meas: Vec<Vector3<f64>> = clean
+                .iter()
+                .map(|m| m + Vector3::from_fn(|_, _| g.sample(&mut rng)))
+                .collect();
+            let c = calibrate(&meas, &refs, false).unwrap();
+            for i in 0..3 {
+                sum += ((c.bias_nt[i] - bias[i]) / c.bias_sigma_nt[i]).powi(2);
+                count += 1;
+            }
+        }
+        let nees = sum / count as f64;
+        let nu = 9.0;
+        let want = nu / (nu - 2.0);
+        assert!(
+            (nees - want).abs() < 0.12,
+            "mean (error/σ)² = {nees}, Student's t: {want}"
+        );
+    }
+
     /// The centred TWOSTEP start is exact on noise-free readings: `z_k − z̄ = 2·(B_k − B̄)ᵀ·b`
     /// holds without error there (Alonso & Shuster 2002, eq. 5–9), so the linear solve returns
     /// the bias itself, not only a start the iteration would repair.
