@@ -630,6 +630,33 @@ mod tests {
         );
     }
 
+    /// A pass whose field stays near one plane (a spin about one axis, tilting ±0.02 rad) fixes
+    /// the bias but not the six elements of `D`: the full fit refuses them as not observable
+    /// (σ 0.47, above 0.1), and the bias-only fit on the same readings is taken.
+    #[test]
+    fn scale_factors_a_narrow_pass_cannot_see_are_refused() {
+        let bias = Vector3::new(1000.0, 200.0, -700.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let g = Gauss::new(0.0, 50.0).unwrap();
+        let (mut meas, mut refs) = (Vec::new(), Vec::new());
+        for k in 0..600 {
+            let t = k as f64;
+            let mag = 40_000.0 + 5_000.0 * (t / 300.0).sin();
+            let tilt = 0.02 * (t / 50.0).sin();
+            let dir = Vector3::new((0.03 * t).cos(), (0.03 * t).sin(), tilt).normalize();
+            meas.push(dir * mag + bias + Vector3::from_fn(|_, _| g.sample(&mut rng)));
+            refs.push(mag);
+        }
+        let (meas, refs) = (&meas[..], &refs[..]);
+        match calibrate(meas, refs, true) {
+            Err(Error::NotObservable { what, reason }) => {
+                assert_eq!(what, "scale factors", "{reason}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(calibrate(meas, refs, false).is_ok());
+    }
+
     #[test]
     fn constant_direction_is_not_observable() {
         let meas = vec![Vector3::new(1e4, 2e4, 3e4); 100];
