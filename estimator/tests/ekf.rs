@@ -96,5 +96,23 @@ fn ekf_converges_from_30_degrees_tracks_a_step_and_the_smoother_wins() {
             rms(&s)
         );
         assert!(rms(&s) < rms(&f));
+        // With the gyro, its bias is estimated with an honest σ: learnt from the 10 deg/s start,
+        // and the truth within 4σ on every axis at the end of the pass.
+        if with_gyro {
+            let last = out.filtered.last().unwrap();
+            let truth = Vector3::from(sc.gyro_bias_dps).map(f64::to_radians);
+            for i in 0..3 {
+                let (est, sigma) = (last.gyro_bias_rad_s[i], last.gyro_bias_sigma_rad_s[i]);
+                assert!(
+                    sigma > 0.0 && sigma < 0.1 * initial.gyro_bias_sigma_rad_s,
+                    "gyro bias σ {sigma} on axis {i}"
+                );
+                assert!(
+                    (est - truth[i]).abs() < 4.0 * sigma,
+                    "gyro bias {est} vs {} ± {sigma} on axis {i}",
+                    truth[i]
+                );
+            }
+        }
     }
 }
