@@ -259,6 +259,54 @@ fn dynamics_matrix<const N: usize>(
     f
 }
 
+/// The nominal state propagated from `t0` to `t1` through the full motion, and the error-state
+/// transition over the interval: `Φ = Π (I + F̄_i·h + (F̄_i·h)²/2)` over substeps of at most
+/// [`MAX_TRANSITION_SUBSTEP_S`], with `F̄_i` the mean of [`dynamics_matrix`] at the nominal
+/// states that begin and end substep `i` (trapezoidal, second order in `h`, for `Φ̇ = F·Φ`;
+/// Markley & Crassidis §6.2). Over a gap of many seconds each substep is linearised where the
+/// satellite then is, not at either end of the gap.
+fn transition<const N: usize, E: Environment>(
+    ode: &mut Extrapolation,
+    inertia: &Inertia,
+    env: &E,
+    dipole_am2: &Vector3<f64>,
+    x: &Nominal,
+    t0: f64,
+    t1: f64,
+) -> Result<(Nominal, SMatrix<f64, N, N>)> {
+    let subs = ((t1 - t0) / MAX_TRANSITION_SUBSTEP_S).ceil().max(1.0) as usize;
+    let h = (t1 - t0) / subs as f64;
+    let mut phi = SMatrix::<f64, N, N>::identity();
+    let mut xi = *x;
+    let mut f_start = dynamics_matrix::<N>(inertia, &env.at(t0)?, dipole_am2, &xi);
+    let mut motion = crate::attitude::motion(inertia, env, dipole_am2);
+    for i in 0..subs {
+        let ta = t0 + i as f64 * h;
+        let tb = if i + 1 == subs { t1 } else { ta + h };
+        let y = ode.integrate(
+            &mut motion,
+            ta,
+            tb,
+            &AttitudeState {
+                q: xi.q,
+                omega_abs_rad_s: xi.omega,
+            }
+            .to_vector(),
+        )?;
+        let s = AttitudeState::from_vector(&y);
+        xi = Nominal {
+            q: s.q.normalize(),
+            omega: s.omega_abs_rad_s,
+            ..xi
+        };
+        let f_end = dynamics_matrix::<N>(inertia, &env.at(tb)?, dipole_am2, &xi);
+        let fm = (f_start + f_end) * (0.5 * h);
+        phi = (SMatrix::<f64, N, N>::identity() + fm + fm * fm * 0.5) * phi;
+        f_start = f_end;
+    }
+    Ok((xi, phi))
+}
+
 struct Step<const N: usize> {
     filtered: Nominal,
     p: SMatrix<f64, N, N>,
@@ -326,36 +374,7 @@ fn run<const N: usize>(
             let (t0, t1) = (pass.t_s[k - 1], pass.t_s[k]);
             let m = pass.dipole_am2[k - 1] + model.residual_dipole_am2;
             let env = &pass.env;
-            let mut f = crate::attitude::motion(inertia, env, &m);
-            let y = ode.integrate(
-                &mut f,
-                t0,
-                t1,
-                &AttitudeState {
-                    q: x.q,
-                    omega_abs_rad_s: x.omega,
-                }
-                .to_vector(),
-            )?;
-            let s = AttitudeState::from_vector(&y);
-            // Transition by second-order expansion over ≤ 1 s substeps.
-            let subs = ((t1 - t0) / MAX_TRANSITION_SUBSTEP_S).ceil().max(1.0) as usize;
-            let h = (t1 - t0) / subs as f64;
-            let mut phi = SMatrix::<f64, N, N>::identity();
-            for i in 0..subs {
-                let ti = t0 + (i as f64 + 0.5) * h;
-                let xi = if i == 0 {
-                    x
-                } else {
-                    Nominal {
-                        q: s.q,
-                        omega: s.omega_abs_rad_s,
-                        ..x
-                    }
-                };
-                let fm = dynamics_matrix::<N>(inertia, &env.at(ti)?, &(m), &xi) * h;
-                phi = (SMatrix::<f64, N, N>::identity() + fm + fm * fm * 0.5) * phi;
-            }
+            let (x_next, phi) = transition::<N, _>(&mut ode, inertia, env, &m, &x, t0, t1)?;
             let qd = SMatrix::<f64, N, N>::from_diagonal(&(q_density * (t1 - t0)));
             let mut p_pred = phi * p * phi.transpose() + qd;
             if reopen_at == Some(k) {
@@ -364,11 +383,7 @@ fn run<const N: usize>(
                 }
                 reopen_at = None;
             }
-            let x_pred = Nominal {
-                q: s.q.normalize(),
-                omega: s.omega_abs_rad_s,
-                ..x
-            };
+            let x_pred = x_next;
             if let Some(last) = steps.last_mut() {
                 last.predicted = Some((x_pred, p_pred, phi));
             }
@@ -611,7 +626,8 @@ mod tests {
     /// `F` of the error state is the derivative of the model it linearises: a small error
     /// `δx` (attitude, rate; biases constant) propagated through the full nonlinear motion
     /// (magnetic torque, gravity gradient, gyroscopic term) for `h` grows by `F·δx·h` to first
-    /// order. Checks `dynamics_matrix`, `torque_jacobians`, `Nominal::apply` and `::minus` together.
+    /// order (to 0.5 %; measured 0.03–0.13 %, the O(h·|F|) of the difference itself). Checks
+    /// `dynamics_matrix`, `torque_jacobians`, `Nominal::apply` and `::minus` together.
     #[test]
     fn the_error_dynamics_are_the_derivative_of_the_motion() {
         let inertia = Inertia::new(Matrix3::new(
@@ -666,10 +682,78 @@ mod tests {
             let want = f * dx;
             let err = (growth - want).norm();
             assert!(
-                err < 0.02 * want.norm() + 1e-12,
+                err < 0.005 * want.norm() + 1e-12,
                 "error axis {axis}: {growth:?} vs F·δx {want:?}"
             );
             assert!(growth.rows(6, 6).norm() == 0.0, "biases move: {growth:?}");
+        }
+    }
+
+    /// Over a gap of 20 s (beacons are seconds apart), the transition follows the satellite:
+    /// a small error propagated through the nonlinear motion ends where `Φ·δx` says, to 3 %
+    /// (measured 0.1–1.5 %; linearising each substep at its start instead misses by 5 %), while
+    /// the body turns through 3 rad, and the nominal state is the motion's own.
+    #[test]
+    fn the_transition_over_a_gap_follows_the_motion() {
+        let inertia = Inertia::new(Matrix3::new(
+            0.0069, 0.0002, -0.0001, 0.0002, 0.0061, 0.0003, -0.0001, 0.0003, 0.0029,
+        ))
+        .unwrap();
+        let env = Fixed(EnvSample {
+            b_orb_nt: Vector3::new(21_000.0, -14_000.0, 33_000.0),
+            w_orb_rad_s: 0.00113,
+            r_km: 6_900.0,
+        });
+        let dipole = Vector3::new(0.12, -0.08, 0.15);
+        let x = Nominal {
+            q: quat_exp(&Vector3::new(0.4, -1.1, 0.7)),
+            omega: Vector3::new(0.05, -0.09, 0.13),
+            bias: Vector3::new(100.0, -50.0, 20.0),
+            gyro_bias: Vector3::zeros(),
+        };
+        let (t0, t1) = (3.0, 23.0);
+        let mut ode = Extrapolation::new(FILTER_TOLERANCE);
+        let (x1, phi) = transition::<9, _>(&mut ode, &inertia, &env, &dipole, &x, t0, t1).unwrap();
+        let mut reference = Extrapolation::new(Tolerance {
+            abs: 1e-14,
+            rel: 1e-14,
+        });
+        let mut propagate = |n: &Nominal| {
+            let mut m = motion(&inertia, &env, &dipole);
+            let y = reference
+                .integrate(
+                    &mut m,
+                    t0,
+                    t1,
+                    &AttitudeState {
+                        q: n.q,
+                        omega_abs_rad_s: n.omega,
+                    }
+                    .to_vector(),
+                )
+                .unwrap();
+            let s = AttitudeState::from_vector(&y);
+            Nominal {
+                q: s.q.normalize(),
+                omega: s.omega_abs_rad_s,
+                ..*n
+            }
+        };
+        let truth = propagate(&x);
+        assert!(
+            x1.minus::<9>(&truth).norm() < 1e-7,
+            "nominal {:?}",
+            x1.minus::<9>(&truth)
+        );
+        for axis in 0..6 {
+            let mut dx = SVector::<f64, 9>::zeros();
+            dx[axis] = if axis < 3 { 1e-5 } else { 1e-6 };
+            let got = propagate(&x.apply(&dx)).minus::<9>(&truth);
+            let want = phi * dx;
+            assert!(
+                (got - want).norm() < 0.03 * got.norm(),
+                "axis {axis}: propagated {got:?} vs Φ·δx {want:?}"
+            );
         }
     }
 }
