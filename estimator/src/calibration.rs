@@ -395,6 +395,18 @@ mod tests {
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal as Gauss};
 
+    fn assert_bias_within_4_sigma(c: &Calibration, bias: &Vector3<f64>) {
+        for i in 0..3 {
+            assert!(
+                (c.bias_nt[i] - bias[i]).abs() < 4.0 * c.bias_sigma_nt[i],
+                "axis {i}: {} vs {} ± {}",
+                c.bias_nt[i],
+                bias[i],
+                c.bias_sigma_nt[i]
+            );
+        }
+    }
+
     /// Field vectors of constant-ish magnitude seen from a tumbling body.
     fn data(bias: Vector3<f64>, d: Matrix3<f64>, noise: f64) -> (Vec<Vector3<f64>>, Vec<f64>) {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
@@ -425,14 +437,8 @@ mod tests {
         let c = calibrate(&meas, &refs, false).unwrap();
         // 5 robust σ: a clean pass of 3600 Gaussian readings loses none (p ≈ 0.2 %).
         assert!(c.outliers.is_empty(), "{:?}", c.outliers);
+        assert_bias_within_4_sigma(&c, &bias);
         for i in 0..3 {
-            assert!(
-                (c.bias_nt[i] - bias[i]).abs() < 4.0 * c.bias_sigma_nt[i],
-                "{} vs {} ± {}",
-                c.bias_nt[i],
-                bias[i],
-                c.bias_sigma_nt[i]
-            );
             assert!(c.bias_sigma_nt[i] < 30.0);
         }
         assert!((c.residual_rms_nt - 300.0).abs() < 30.0);
@@ -614,15 +620,7 @@ mod tests {
                 );
             }
         }
-        for i in 0..3 {
-            assert!(
-                (c.bias_nt[i] - bias[i]).abs() < 4.0 * c.bias_sigma_nt[i],
-                "{} vs {} ± {}",
-                c.bias_nt[i],
-                bias[i],
-                c.bias_sigma_nt[i]
-            );
-        }
+        assert_bias_within_4_sigma(&c, &bias);
         assert!(
             (c.residual_rms_nt - 100.0).abs() < 15.0,
             "{}",

@@ -623,13 +623,8 @@ mod tests {
         }
     }
 
-    /// `F` of the error state is the derivative of the model it linearises: a small error
-    /// `δx` (attitude, rate; biases constant) propagated through the full nonlinear motion
-    /// (magnetic torque, gravity gradient, gyroscopic term) for `h` grows by `F·δx·h` to first
-    /// order (to 0.5 %; measured 0.03–0.13 %, the O(h·|F|) of the difference itself). Checks
-    /// `dynamics_matrix`, `torque_jacobians`, `Nominal::apply` and `::minus` together.
-    #[test]
-    fn the_error_dynamics_are_the_derivative_of_the_motion() {
+    /// A SiriusSat-like body with products of inertia, tumbling under a dipole in a fixed field.
+    fn case() -> (Inertia, Fixed, Vector3<f64>, Nominal) {
         let inertia = Inertia::new(Matrix3::new(
             0.0069, 0.0002, -0.0001, 0.0002, 0.0061, 0.0003, -0.0001, 0.0003, 0.0029,
         ))
@@ -639,50 +634,72 @@ mod tests {
             w_orb_rad_s: 0.00113,
             r_km: 6_900.0,
         });
-        let dipole = Vector3::new(0.12, -0.08, 0.15);
         let x = Nominal {
             q: quat_exp(&Vector3::new(0.4, -1.1, 0.7)),
             omega: Vector3::new(0.05, -0.09, 0.13),
             bias: Vector3::new(100.0, -50.0, 20.0),
             gyro_bias: Vector3::new(1e-3, -2e-3, 5e-4),
         };
-        let f = dynamics_matrix::<12>(&inertia, &env.0, &dipole, &x);
-        let h = 0.01;
+        (inertia, env, Vector3::new(0.12, -0.08, 0.15), x)
+    }
+
+    /// `n` carried from `t0` to `t1` through the full motion, integrated to 1e-14.
+    fn propagate(
+        inertia: &Inertia,
+        env: &Fixed,
+        dipole: &Vector3<f64>,
+        n: &Nominal,
+        (t0, t1): (f64, f64),
+    ) -> Nominal {
         let mut ode = Extrapolation::new(Tolerance {
             abs: 1e-14,
             rel: 1e-14,
         });
-        let mut propagate = |n: &Nominal| {
-            let mut m = motion(&inertia, &env, &dipole);
-            let y = ode
-                .integrate(
-                    &mut m,
-                    0.0,
-                    h,
-                    &AttitudeState {
-                        q: n.q,
-                        omega_abs_rad_s: n.omega,
-                    }
-                    .to_vector(),
-                )
-                .unwrap();
-            let s = AttitudeState::from_vector(&y);
-            Nominal {
-                q: s.q.normalize(),
-                omega: s.omega_abs_rad_s,
-                ..*n
-            }
+        let start = AttitudeState {
+            q: n.q,
+            omega_abs_rad_s: n.omega,
         };
-        let x1 = propagate(&x);
+        let y = ode
+            .integrate(
+                &mut motion(inertia, env, dipole),
+                t0,
+                t1,
+                &start.to_vector(),
+            )
+            .unwrap();
+        let s = AttitudeState::from_vector(&y);
+        Nominal {
+            q: s.q.normalize(),
+            omega: s.omega_abs_rad_s,
+            ..*n
+        }
+    }
+
+    /// The error `δx` on one attitude (1e-4 rad) or rate (1e-5 rad/s) axis.
+    fn nudge<const N: usize>(axis: usize) -> SVector<f64, N> {
+        let mut dx = SVector::<f64, N>::zeros();
+        dx[axis] = if axis < 3 { 1e-4 } else { 1e-5 };
+        dx
+    }
+
+    /// `F` of the error state is the derivative of the model it linearises: a small error
+    /// `δx` (attitude, rate; biases constant) propagated through the full nonlinear motion
+    /// (magnetic torque, gravity gradient, gyroscopic term) for `h` grows by `F·δx·h` to first
+    /// order (to 0.5 %; measured 0.03–0.13 %, the O(h·|F|) of the difference itself). Checks
+    /// `dynamics_matrix`, `torque_jacobians`, `Nominal::apply` and `::minus` together.
+    #[test]
+    fn the_error_dynamics_are_the_derivative_of_the_motion() {
+        let (inertia, env, dipole, x) = case();
+        let f = dynamics_matrix::<12>(&inertia, &env.0, &dipole, &x);
+        let h = 0.01;
+        let x1 = propagate(&inertia, &env, &dipole, &x, (0.0, h));
         for axis in 0..6 {
-            let mut dx = SVector::<f64, 12>::zeros();
-            dx[axis] = if axis < 3 { 1e-4 } else { 1e-5 };
-            let moved = propagate(&x.apply(&dx));
+            let dx = nudge::<12>(axis);
+            let moved = propagate(&inertia, &env, &dipole, &x.apply(&dx), (0.0, h));
             let growth = (moved.minus::<12>(&x1) - dx) / h;
             let want = f * dx;
-            let err = (growth - want).norm();
             assert!(
-                err < 0.005 * want.norm() + 1e-12,
+                (growth - want).norm() < 0.005 * want.norm() + 1e-12,
                 "error axis {axis}: {growth:?} vs F·δx {want:?}"
             );
             assert!(growth.rows(6, 6).norm() == 0.0, "biases move: {growth:?}");
@@ -695,60 +712,17 @@ mod tests {
     /// the body turns through 3 rad, and the nominal state is the motion's own.
     #[test]
     fn the_transition_over_a_gap_follows_the_motion() {
-        let inertia = Inertia::new(Matrix3::new(
-            0.0069, 0.0002, -0.0001, 0.0002, 0.0061, 0.0003, -0.0001, 0.0003, 0.0029,
-        ))
-        .unwrap();
-        let env = Fixed(EnvSample {
-            b_orb_nt: Vector3::new(21_000.0, -14_000.0, 33_000.0),
-            w_orb_rad_s: 0.00113,
-            r_km: 6_900.0,
-        });
-        let dipole = Vector3::new(0.12, -0.08, 0.15);
-        let x = Nominal {
-            q: quat_exp(&Vector3::new(0.4, -1.1, 0.7)),
-            omega: Vector3::new(0.05, -0.09, 0.13),
-            bias: Vector3::new(100.0, -50.0, 20.0),
-            gyro_bias: Vector3::zeros(),
-        };
-        let (t0, t1) = (3.0, 23.0);
+        let (inertia, env, dipole, x) = case();
+        let gap = (3.0, 23.0);
         let mut ode = Extrapolation::new(FILTER_TOLERANCE);
-        let (x1, phi) = transition::<9, _>(&mut ode, &inertia, &env, &dipole, &x, t0, t1).unwrap();
-        let mut reference = Extrapolation::new(Tolerance {
-            abs: 1e-14,
-            rel: 1e-14,
-        });
-        let mut propagate = |n: &Nominal| {
-            let mut m = motion(&inertia, &env, &dipole);
-            let y = reference
-                .integrate(
-                    &mut m,
-                    t0,
-                    t1,
-                    &AttitudeState {
-                        q: n.q,
-                        omega_abs_rad_s: n.omega,
-                    }
-                    .to_vector(),
-                )
-                .unwrap();
-            let s = AttitudeState::from_vector(&y);
-            Nominal {
-                q: s.q.normalize(),
-                omega: s.omega_abs_rad_s,
-                ..*n
-            }
-        };
-        let truth = propagate(&x);
-        assert!(
-            x1.minus::<9>(&truth).norm() < 1e-7,
-            "nominal {:?}",
-            x1.minus::<9>(&truth)
-        );
+        let (x1, phi) =
+            transition::<9, _>(&mut ode, &inertia, &env, &dipole, &x, gap.0, gap.1).unwrap();
+        let truth = propagate(&inertia, &env, &dipole, &x, gap);
+        let off = x1.minus::<9>(&truth);
+        assert!(off.norm() < 1e-7, "nominal {off:?}");
         for axis in 0..6 {
-            let mut dx = SVector::<f64, 9>::zeros();
-            dx[axis] = if axis < 3 { 1e-5 } else { 1e-6 };
-            let got = propagate(&x.apply(&dx)).minus::<9>(&truth);
+            let dx = nudge::<9>(axis) * 0.1;
+            let got = propagate(&inertia, &env, &dipole, &x.apply(&dx), gap).minus::<9>(&truth);
             let want = phi * dx;
             assert!(
                 (got - want).norm() < 0.03 * got.norm(),
