@@ -330,14 +330,9 @@ async fn a_station_token_may_only_post_frames_as_its_station() {
     assert_eq!(body["field"], "callsign", "{body}");
     let uncalled: Value = c.post(&tokens).bearer_auth(&admin).json_value().await;
     let uncalled = uncalled["token"].as_str().unwrap().to_string();
-    let set_callsign = |call: Value| {
-        let (c, url, admin) = (
-            c.clone(),
-            s.url(&format!("/api/v1/stations/{station}")),
-            admin.clone(),
-        );
+    let admin_patch = |path: String, body: Value, want: u16| {
+        let (c, url, admin) = (c.clone(), s.url(&path), admin.clone());
         async move {
-            let body = serde_json::json!({ "callsign": call });
             let r = c
                 .patch(url)
                 .bearer_auth(admin)
@@ -345,8 +340,15 @@ async fn a_station_token_may_only_post_frames_as_its_station() {
                 .send()
                 .await
                 .unwrap();
-            assert_eq!(r.status(), 200);
+            assert_eq!(r.status(), want, "PATCH {path} {body}");
         }
+    };
+    let set_callsign = |call: Value| {
+        admin_patch(
+            format!("/api/v1/stations/{station}"),
+            serde_json::json!({ "callsign": call }),
+            200,
+        )
     };
     set_callsign(Value::Null).await;
     let (status, body) = post("R2ANF", &uncalled).await;
@@ -365,22 +367,11 @@ async fn a_station_token_may_only_post_frames_as_its_station() {
     let borises = borises["token"].as_str().unwrap().to_string();
     let boris_id = get_json(&c, &s, &boris, "/api/v1/me").await["id"].clone();
     let demote = |role: &str| {
-        let (c, url, admin) = (
-            c.clone(),
-            s.url(&format!("/api/v1/users/{boris_id}")),
-            admin.clone(),
-        );
-        let body = serde_json::json!({ "role": role });
-        async move {
-            let r = c
-                .patch(url)
-                .bearer_auth(admin)
-                .json(&body)
-                .send()
-                .await
-                .unwrap();
-            assert_eq!(r.status(), 204);
-        }
+        admin_patch(
+            format!("/api/v1/users/{boris_id}"),
+            serde_json::json!({ "role": role }),
+            204,
+        )
     };
     demote("viewer").await;
     let (status, body) = post("R2ANF", &borises).await;
