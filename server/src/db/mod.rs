@@ -18,9 +18,7 @@ pub use crate::config::BUSY_TIMEOUT;
 pub use crate::domain::roles::Role;
 pub use audit::insert as audit;
 pub use error::{DbError, DbResult};
-pub use users::{
-    create_session, create_token, delete_session, user_by_session, Authenticated, User,
-};
+pub use users::{create_session, create_token, delete_session, user_by_session, Bearer, User};
 
 use sha2::{Digest, Sha256};
 use sqlx::any::AnyPoolOptions;

@@ -38,14 +38,6 @@ pub struct TokenRow {
     pub station_id: Option<i64>,
 }
 
-/// The caller with the token it authenticated by.
-#[derive(Debug, Clone, sqlx::FromRow)]
-pub struct Authenticated {
-    #[sqlx(flatten)]
-    pub user: User,
-    pub token_id: i64,
-}
-
 fn in_days(days: u32) -> String {
     estimator::time::format_utc(&(chrono::Utc::now() + chrono::Duration::days(days.into())))
 }
@@ -185,16 +177,6 @@ pub async fn enrol(
     Ok(Some((user, token)))
 }
 
-/// The user behind a bearer token, if the token is valid.
-pub async fn by_token(pool: &Pool, token: &str) -> DbResult<Option<Authenticated>> {
-    sqlx::query_as("SELECT u.id, u.name, u.role, t.id AS token_id FROM tokens t JOIN users u ON u.id = t.user_id WHERE t.hash = $1 AND t.revoked_at IS NULL AND (t.expires_at IS NULL OR t.expires_at > $2) AND u.disabled_at IS NULL AND t.station_id IS NULL")
-        .bind(hash_secret(token))
-        .bind(now())
-        .fetch_optional(pool)
-        .await
-        .map_err(Into::into)
-}
-
 /// A valid per-station token: the user who issued it, and its station (id, callsign).
 #[derive(Debug, Clone)]
 pub struct StationToken {
@@ -284,7 +266,7 @@ pub async fn user_by_session(pool: &Pool, cookie: &str) -> DbResult<Option<User>
 /// Opens a browser session standing for a token for `lifetime`; returns the cookie value.
 pub async fn create_session(
     pool: &Pool,
-    auth: &Authenticated,
+    auth: &Bearer,
     lifetime: chrono::Duration,
 ) -> DbResult<String> {
     let secret = new_secret("mgs_")?;

@@ -33,7 +33,11 @@ pub async fn login(
     JsonBody(input): JsonBody<LoginIn>,
 ) -> ApiResult<Response> {
     crate::http::limits::check_login(&s.pool, client.0).await?;
-    let Some(auth) = db::users::by_token(&s.pool, input.token.trim()).await? else {
+    // A station's token opens no browser session.
+    let auth = db::users::authenticate(&s.pool, input.token.trim())
+        .await?
+        .filter(|b| b.station_id.is_none());
+    let Some(auth) = auth else {
         crate::http::limits::login_failed(&s.pool, client.0).await;
         return Err(ApiError::unauthorized(
             "the token is not valid (unknown, revoked or expired, or its user is disabled)",
