@@ -157,10 +157,14 @@ async fn raw_frame_uploads_decode_and_reconstruct() {
         .iter()
         .flat_map(|f| magops::radio::kiss::wrap(f))
         .collect();
+    // Each frame with its own reception time, as a SatNOGS DB export has them (one time for
+    // all 601 would be an on-board clock 600 s adrift, and no run): here the on-board clock
+    // is right, so the offset is zero and the samples keep their times.
     let satnogs = Value::Array(
         frames
             .iter()
-            .map(|f| json!({"frame": hex::encode_upper(f), "timestamp": "2019-10-24T18:40:00Z"}))
+            .zip(&sim.telemetry.samples)
+            .map(|(f, x)| json!({"frame": hex::encode_upper(f), "timestamp": estimator::time::format_utc(&x.time)}))
             .collect(),
     )
     .to_string()
@@ -181,6 +185,12 @@ async fn raw_frame_uploads_decode_and_reconstruct() {
         assert_eq!(r.status(), 201, "{format}: {}", r.text().await.unwrap());
         let up: Value = r.json().await.unwrap();
         assert_eq!(up["samples"], 601, "{format}");
+        if format == "satnogs" {
+            assert_eq!(up["clock"]["offset_s"], 0.0, "{format}: {}", up["clock"]);
+            assert_eq!(up["clock"]["frames"], 601, "{format}");
+        } else {
+            assert!(up["clock"].is_null(), "no reception times: {}", up["clock"]);
+        }
         assert!(up["frames"]
             .as_array()
             .unwrap()

@@ -72,6 +72,7 @@ pub async fn seed(pool: &Pool, token_days: u32) -> anyhow::Result<Option<String>
         media_type: "text/csv",
         telemetry: sim.telemetry,
         frames: Vec::new(),
+        clock: None,
     };
     let mut tx = db::begin_write(pool).await?;
     let sat_id = service::store_satellite(&mut tx, admin.id, sat, &[tle]).await?;

@@ -3,6 +3,7 @@
 //! transaction with the raw body kept verbatim.
 use crate::beacons::{decode_frame, Decoded};
 use crate::db::{self, audit, Tx};
+use crate::domain::clock::{self, ClockOffset};
 use crate::error::{ApiError, ApiResult};
 use crate::radio::containers::{split_frames, FrameFormat};
 use estimator::telemetry::{Sample, Telemetry, MAX_SAMPLES};
@@ -20,6 +21,10 @@ pub struct FrameReport {
     pub error: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub received_utc: Option<String>,
+    /// The on-board time the frame carries (an extended beacon's `telemetry_time_s`, a
+    /// housekeeping beacon's `uhf_time_s`), uncorrected.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub onboard_utc: Option<String>,
     #[serde(skip)]
     pub decoded: Option<serde_json::Value>,
     #[serde(skip)]
@@ -34,6 +39,9 @@ pub struct Parsed {
     pub media_type: &'static str,
     pub telemetry: Telemetry,
     pub frames: Vec<FrameReport>,
+    /// The on-board clock's offset, for raw frames with reception times (the samples' times
+    /// are corrected by it already).
+    pub clock: Option<ClockOffset>,
 }
 
 #[derive(Deserialize)]
@@ -128,9 +136,29 @@ pub fn parse_json(body: &[u8]) -> ApiResult<Telemetry> {
     Ok(out)
 }
 
-/// Splits and decodes raw frames; extended beacons with live sensors become samples (timed by
-/// the onboard clock), everything else is reported per frame.
-pub fn parse_frames(format: FrameFormat, body: &[u8]) -> ApiResult<(Telemetry, Vec<FrameReport>)> {
+/// The on-board time a decoded frame carries [Unix s]: an extended beacon's
+/// `telemetry_time_s` (when its sample was taken), a housekeeping beacon's `uhf_time_s` (the
+/// transmitter's own stamp; `pss_time_s` is the power system's, 1 s earlier). An all-zero
+/// extended beacon's time is zero with the rest: none.
+fn onboard_time_s(d: &Decoded) -> Option<i64> {
+    match d {
+        Decoded::ExtendedBeacon {
+            telemetry_time_s, ..
+        } => Some(*telemetry_time_s),
+        Decoded::Beacon { fields, .. } => fields.get("uhf_time_s").and_then(|v| v.as_i64()),
+        Decoded::AllZeroSensors { .. } => None,
+    }
+}
+
+/// Splits and decodes raw frames; extended beacons with live sensors become samples, everything
+/// else is reported per frame. The samples are timed by the on-board clock, corrected by its
+/// offset where frames carry a reception time too ([`clock::estimate`] over every frame with
+/// both times, housekeeping beacons included), which is returned; without reception times they
+/// keep the on-board time and there is no offset.
+pub fn parse_frames(
+    format: FrameFormat,
+    body: &[u8],
+) -> ApiResult<(Telemetry, Vec<FrameReport>, Option<ClockOffset>)> {
     let raw = split_frames(format, body).map_err(|e| {
         let mut err = ApiError::unprocessable(e.to_string());
         if let Some(l) = e.line {
@@ -146,11 +174,22 @@ pub fn parse_frames(format: FrameFormat, body: &[u8]) -> ApiResult<(Telemetry, V
     })?;
     let mut reports = Vec::with_capacity(raw.len());
     let mut samples: Vec<(usize, Sample)> = Vec::new();
+    // (reception − on-board) [s] of each frame with both.
+    let mut differences = Vec::new();
     for f in raw {
         let received_utc = f.received.as_ref().map(format_utc);
+        let mut onboard_utc = None;
         let (kind, error, decoded) = match decode_frame(&f.bytes) {
             Ok(d) => {
                 let json = serde_json::to_value(&d).ok();
+                let onboard =
+                    onboard_time_s(&d).and_then(|t| chrono::DateTime::from_timestamp(t, 0));
+                if let Some(on) = onboard {
+                    onboard_utc = Some(format_utc(&on));
+                    if let Some(rx) = f.received {
+                        differences.push(estimator::time::seconds_between(&on, &rx));
+                    }
+                }
                 match d {
                     Decoded::ExtendedBeacon {
                         mag_nt,
@@ -197,6 +236,7 @@ pub fn parse_frames(format: FrameFormat, body: &[u8]) -> ApiResult<(Telemetry, V
             kind: kind.into(),
             error,
             received_utc,
+            onboard_utc,
             decoded,
             raw: f.bytes,
         });
@@ -228,7 +268,14 @@ pub fn parse_frames(format: FrameFormat, body: &[u8]) -> ApiResult<(Telemetry, V
         }
         telemetry.samples.push(s);
     }
-    Ok((telemetry, reports))
+    let offset = clock::estimate(&differences);
+    if let Some(c) = &offset {
+        let shift = chrono::Duration::milliseconds((c.offset_s * 1e3).round() as i64);
+        for s in &mut telemetry.samples {
+            s.time += shift;
+        }
+    }
+    Ok((telemetry, reports, offset))
 }
 
 /// Sparsest a pass may be on average [s per sample]: with it, the run's tables and
@@ -299,14 +346,14 @@ pub fn parse_upload(content_type: &str, format: Option<&str>, body: &[u8]) -> Ap
     match mime.as_str() {
         "text/csv" => {
             let text = utf8(body)?;
-            Ok(Parsed { format: "csv", media_type: "text/csv", telemetry: Telemetry::parse_csv(text)?, frames: Vec::new() })
+            Ok(Parsed { format: "csv", media_type: "text/csv", telemetry: Telemetry::parse_csv(text)?, frames: Vec::new(), clock: None })
         }
-        "application/json" => Ok(Parsed { format: "json", media_type: "application/json", telemetry: parse_json(body)?, frames: Vec::new() }),
+        "application/json" => Ok(Parsed { format: "json", media_type: "application/json", telemetry: parse_json(body)?, frames: Vec::new(), clock: None }),
         "application/octet-stream" => {
             let f = format.ok_or_else(|| ApiError::bad_request("raw frames need ?format=ax25-hex|kiss|satnogs").field("format"))?;
             let ff = FrameFormat::parse(f).ok_or_else(|| ApiError::bad_request(format!("unknown format `{f}` (ax25-hex, kiss, satnogs)")).field("format"))?;
-            let (telemetry, frames) = parse_frames(ff, body)?;
-            Ok(Parsed { format: ff.as_str(), media_type: "application/octet-stream", telemetry, frames })
+            let (telemetry, frames, clock) = parse_frames(ff, body)?;
+            Ok(Parsed { format: ff.as_str(), media_type: "application/octet-stream", telemetry, frames, clock })
         }
         "" => Err(ApiError::unsupported("Content-Type is missing: text/csv, application/json or application/octet-stream")),
         other => Err(ApiError::unsupported(format!("Content-Type `{other}` is not accepted: text/csv, application/json or application/octet-stream"))),
@@ -329,6 +376,7 @@ pub async fn store_pass(
         user_id,
         format: parsed.format,
         telemetry: t,
+        clock: parsed.clock.as_ref(),
     };
     let pass_id = db::passes::insert(tx, &pass).await?;
     let sha = hex::encode(Sha256::digest(body));
@@ -345,12 +393,18 @@ pub async fn store_pass(
         };
         db::passes::insert_frame(tx, pass_id, &row).await?;
     }
-    let detail = format!(
+    let mut detail = format!(
         "{} samples, {} frames, {}",
         t.samples.len(),
         parsed.frames.len(),
         parsed.format
     );
+    if let Some(c) = &parsed.clock {
+        detail += &format!(
+            ", on-board clock offset {:.1} s ± {:.1} s over {} frames",
+            c.offset_s, c.spread_s, c.frames
+        );
+    }
     audit(
         tx,
         Some(user_id),
@@ -367,4 +421,118 @@ pub async fn load_telemetry(pool: &crate::db::Pool, pass_id: i64) -> ApiResult<T
     db::passes::telemetry(pool, pass_id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("pass {pass_id}")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::beacons::encode_extended_beacon;
+
+    fn at(s: &str) -> chrono::DateTime<chrono::Utc> {
+        parse_utc(s).unwrap()
+    }
+
+    /// An ax25-hex line of an extended beacon taken at on-board time `onboard_s`, received at
+    /// `received` if given.
+    fn line(onboard_s: i64, received: Option<chrono::DateTime<chrono::Utc>>) -> String {
+        let frame = encode_extended_beacon(
+            "RS13S-1",
+            "R2ANF",
+            [20000.0, 1000.0, -30000.0],
+            [2.0, -3.0, 4.0],
+            onboard_s as i32,
+        );
+        match received {
+            Some(t) => format!("{} {}\n", format_utc(&t), hex::encode(frame)),
+            None => format!("{}\n", hex::encode(frame)),
+        }
+    }
+
+    #[test]
+    fn samples_are_timed_by_the_onboard_clock_plus_the_median_offset() {
+        // A clock 76 days slow; frames received 0.2, 1.2 or 2.2 s after their on-board second.
+        let t0 = at("2018-08-22T13:48:22Z");
+        let lag = 76 * 86_400;
+        let body: String = (0..12)
+            .map(|k| {
+                let onboard = t0.timestamp() - lag + 10 * k;
+                let latency = chrono::Duration::milliseconds(200 + 1000 * (k % 3));
+                let rx = chrono::DateTime::from_timestamp(onboard + lag, 0).unwrap() + latency;
+                line(onboard, Some(rx))
+            })
+            .collect();
+        let (t, reports, c) = parse_frames(FrameFormat::Ax25Hex, body.as_bytes()).unwrap();
+        let c = c.expect("reception times give an offset");
+        // Four frames each at lag + 0.2, 1.2, 2.2 s: the median is the middle one.
+        assert_eq!(c.frames, 12);
+        assert!((c.offset_s - (lag as f64 + 1.2)).abs() < 1e-9, "{c:?}");
+        assert!((c.spread_s - 1.0).abs() < 1e-9, "{c:?}");
+        assert!(c.is_constant());
+        assert_eq!(t.samples.len(), 12);
+        for (k, s) in t.samples.iter().enumerate() {
+            let onboard = t0.timestamp() - lag + 10 * k as i64;
+            assert_eq!(
+                s.time,
+                chrono::DateTime::from_timestamp(onboard + lag, 200_000_000).unwrap()
+                    + chrono::Duration::seconds(1),
+                "sample {k}"
+            );
+        }
+        // Each frame reports its uncorrected on-board time beside its reception.
+        assert_eq!(
+            reports[0].onboard_utc.as_deref(),
+            Some("2018-06-07T13:48:22.000Z")
+        );
+        assert_eq!(
+            reports[0].received_utc.as_deref(),
+            Some("2018-08-22T13:48:22.200Z")
+        );
+    }
+
+    #[test]
+    fn without_reception_times_the_onboard_time_stays() {
+        let body: String = (0..5).map(|k| line(1_528_367_676 + k, None)).collect();
+        let (t, _, c) = parse_frames(FrameFormat::Ax25Hex, body.as_bytes()).unwrap();
+        assert_eq!(c, None);
+        assert_eq!(t.samples[0].time, at("2018-06-07T10:34:36Z"));
+        // Frames with and without reception times in one upload: all corrected by the offset
+        // of those that have one.
+        let body = format!(
+            "{}{}",
+            line(1_528_367_676, Some(at("2018-08-22T13:48:22Z"))),
+            line(1_528_367_686, None)
+        );
+        let (t, _, c) = parse_frames(FrameFormat::Ax25Hex, body.as_bytes()).unwrap();
+        assert_eq!(c.map(|c| (c.offset_s, c.frames)), Some((6_578_026.0, 1)));
+        assert_eq!(t.samples[1].time, at("2018-08-22T13:48:32Z"));
+    }
+
+    /// The real frames of SatNOGS observation 219992, received when their files are named: the
+    /// three housekeeping beacons carry the on-board time (`uhf_time_s`), the three all-zero
+    /// extended beacons none.
+    #[test]
+    fn the_real_beacons_give_the_offset_of_the_2018_clock() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/satnogs-219992");
+        let body: String = [
+            "13-46-52", "13-47-22", "13-48-22", "13-48-52", "13-49-22", "13-50-22",
+        ]
+        .iter()
+        .map(|stamp| {
+            let bytes = std::fs::read(format!("{dir}/data_219992_2018-08-22T{stamp}")).unwrap();
+            format!(
+                "2018-08-22T{}Z {}\n",
+                stamp.replace('-', ":"),
+                hex::encode(bytes)
+            )
+        })
+        .collect();
+        let (t, reports, c) = parse_frames(FrameFormat::Ax25Hex, body.as_bytes()).unwrap();
+        let c = c.unwrap();
+        // 2018-08-22T13:48:22Z is 1534945702 s; its beacon's uhf_time_s is 1528367676.
+        assert_eq!((c.offset_s, c.spread_s, c.frames), (6_578_026.0, 0.0, 3));
+        assert!(t.samples.is_empty());
+        let onboard: Vec<Option<&str>> = reports.iter().map(|r| r.onboard_utc.as_deref()).collect();
+        assert_eq!(onboard[0], None, "an all-zero extended beacon has no time");
+        assert_eq!(onboard[2], Some("2018-06-07T10:34:36.000Z"));
+    }
 }

@@ -164,7 +164,7 @@ pub async fn take(pool: &Pool, user: i64, f: &Frame, max_span_s: f64) -> ApiResu
                 .await?;
             let line = hex::encode_upper(&f.bytes);
             let (kind, error, decoded) = match parse_frames(FrameFormat::Ax25Hex, line.as_bytes()) {
-                Ok((_, mut reports)) => {
+                Ok((_, mut reports, _)) => {
                     let r = reports.remove(0);
                     (r.kind, r.error, r.decoded)
                 }
@@ -253,6 +253,9 @@ async fn open_pass(
 
 /// Closes every live pass whose `live_until` is before `now`: its extended beacons become its
 /// samples (in onboard-time order, one per time) and, when there are any, a run is queued.
+/// Each frame's reception time is its earliest `timestamp` over the stations that heard it;
+/// from them and the frames' on-board times comes the clock offset (stored with the pass) that
+/// times the samples, as for an upload. A pass whose offset did not hold still gets no run.
 /// Returns the passes closed.
 pub async fn close_due(pool: &Pool, now: DateTime<Utc>, max_queued: i64) -> ApiResult<Vec<i64>> {
     let due: Vec<(i64, Option<i64>)> = sqlx::query_as(
@@ -263,14 +266,22 @@ pub async fn close_due(pool: &Pool, now: DateTime<Utc>, max_queued: i64) -> ApiR
     .await?;
     let mut closed = Vec::new();
     for (pass, user) in due {
-        let raws: Vec<Vec<u8>> =
-            sqlx::query_scalar("SELECT raw FROM frames WHERE pass_id = $1 ORDER BY idx")
-                .bind(pass)
-                .fetch_all(pool)
-                .await?;
-        let lines: String = raws.iter().map(|r| hex::encode_upper(r) + "\n").collect();
-        let telemetry = parse_frames(FrameFormat::Ax25Hex, lines.as_bytes())
-            .map(|(t, _)| t)
+        let raws: Vec<(Vec<u8>, Option<String>)> = sqlx::query_as(
+            "SELECT f.raw, coalesce((SELECT min(r.timestamp) FROM sids_receptions r WHERE r.pass_id = f.pass_id AND r.frame_idx = f.idx), f.received_utc) FROM frames f WHERE f.pass_id = $1 ORDER BY f.idx",
+        )
+        .bind(pass)
+        .fetch_all(pool)
+        .await?;
+        // ax25-hex lines led by their reception time, as an upload would give them.
+        let lines: String = raws
+            .iter()
+            .map(|(raw, at)| match at {
+                Some(at) => format!("{at} {}\n", hex::encode_upper(raw)),
+                None => hex::encode_upper(raw) + "\n",
+            })
+            .collect();
+        let (telemetry, clock) = parse_frames(FrameFormat::Ax25Hex, lines.as_bytes())
+            .map(|(t, _, c)| (t, c))
             .unwrap_or_default();
         let mut tx = db::begin_write(pool).await?;
         // Another instance may have closed it since the list was read: the write lock makes
@@ -295,7 +306,14 @@ pub async fn close_due(pool: &Pool, now: DateTime<Utc>, max_queued: i64) -> ApiR
             .bind(pass)
             .execute(&mut *tx)
             .await?;
-        let detail = format!("{} frames, {} samples", raws.len(), telemetry.samples.len());
+        db::passes::set_clock(&mut tx, pass, clock.as_ref()).await?;
+        let mut detail = format!("{} frames, {} samples", raws.len(), telemetry.samples.len());
+        if let Some(c) = &clock {
+            detail += &format!(
+                ", on-board clock offset {:.1} s ± {:.1} s over {} frames",
+                c.offset_s, c.spread_s, c.frames
+            );
+        }
         audit(
             &mut tx,
             None,
@@ -304,7 +322,11 @@ pub async fn close_due(pool: &Pool, now: DateTime<Utc>, max_queued: i64) -> ApiR
             Some(&detail),
         )
         .await?;
-        if !telemetry.samples.is_empty() {
+        let steady = crate::domain::clock::check_run(pass, clock.as_ref());
+        if let Err(e) = &steady {
+            tracing::warn!("live pass {pass} closed without a run: {}", e.0.detail);
+        }
+        if !telemetry.samples.is_empty() && steady.is_ok() {
             match crate::jobs::create_run(
                 &mut tx,
                 pass,

@@ -26,6 +26,25 @@ pub struct PassRow {
     pub frame_kinds: String,
     pub latest_run_id: Option<i64>,
     pub latest_run_status: Option<RunStatus>,
+    /// The latest run's TLE and its epoch.
+    pub latest_run_tle_id: Option<i64>,
+    pub latest_run_tle_epoch_utc: Option<String>,
+    /// The on-board clock's offset (median of reception − on-board) [s], its spread [s] and the
+    /// frames it comes from; all `None` without reception times.
+    pub clock_offset_s: Option<f64>,
+    pub clock_spread_s: Option<f64>,
+    pub clock_frames: Option<i64>,
+}
+
+impl PassRow {
+    /// The clock offset stored with the pass.
+    pub fn clock(&self) -> Option<crate::domain::clock::ClockOffset> {
+        crate::domain::clock::ClockOffset::stored(
+            self.clock_offset_s,
+            self.clock_spread_s,
+            self.clock_frames,
+        )
+    }
 }
 
 /// The pass columns, the frame counts and the latest run: correlated subqueries of one
@@ -37,10 +56,10 @@ fn pass_select(pool: &Pool) -> String {
     } else {
         "json_group_object(kind, n)"
     };
-    format!("SELECT p.id, p.satellite_id, p.station_id, p.format, p.start_utc, p.end_utc, p.samples, p.has_gyro, p.has_dipole, p.extra_columns, p.created_at, p.live_until,
+    format!("SELECT p.id, p.satellite_id, p.station_id, p.format, p.start_utc, p.end_utc, p.samples, p.has_gyro, p.has_dipole, p.extra_columns, p.created_at, p.live_until, p.clock_offset_s, p.clock_spread_s, p.clock_frames,
     (SELECT {kinds} FROM (SELECT kind, count(*) AS n FROM frames f WHERE f.pass_id = p.id GROUP BY kind) k) AS frame_kinds,
-    r.id AS latest_run_id, r.status AS latest_run_status
-    FROM passes p LEFT JOIN runs r ON r.id = (SELECT max(id) FROM runs WHERE pass_id = p.id)")
+    r.id AS latest_run_id, r.status AS latest_run_status, t.id AS latest_run_tle_id, t.epoch_utc AS latest_run_tle_epoch_utc
+    FROM passes p LEFT JOIN runs r ON r.id = (SELECT max(id) FROM runs WHERE pass_id = p.id) LEFT JOIN tles t ON t.id = r.tle_id")
 }
 
 pub async fn by_id(pool: &Pool, id: i64) -> DbResult<Option<PassRow>> {
@@ -103,13 +122,14 @@ pub struct NewPass<'a> {
     pub user_id: i64,
     pub format: &'a str,
     pub telemetry: &'a Telemetry,
+    pub clock: Option<&'a crate::domain::clock::ClockOffset>,
 }
 
 pub async fn insert(tx: &mut Tx<'_>, p: &NewPass<'_>) -> DbResult<i64> {
     let t = p.telemetry;
     let extra = serde_json::Value::from(t.extra_columns.clone()).to_string();
     sqlx::query_scalar(
-        "INSERT INTO passes (satellite_id, station_id, format, start_utc, end_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11) RETURNING id",
+        "INSERT INTO passes (satellite_id, station_id, format, start_utc, end_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at, clock_offset_s, clock_spread_s, clock_frames) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14) RETURNING id",
     )
     .bind(p.satellite_id)
     .bind(p.station_id)
@@ -122,9 +142,45 @@ pub async fn insert(tx: &mut Tx<'_>, p: &NewPass<'_>) -> DbResult<i64> {
     .bind(extra)
     .bind(p.user_id)
     .bind(now())
+    .bind(p.clock.map(|c| c.offset_s))
+    .bind(p.clock.map(|c| c.spread_s))
+    .bind(p.clock.map(|c| c.frames as i64))
     .fetch_one(&mut **tx)
     .await
     .map_err(Into::into)
+}
+
+/// The on-board clock offset stored with a pass (`None` when it has none, or there is no
+/// such pass), in the caller's transaction: what a run request is checked against.
+pub async fn clock(
+    tx: &mut Tx<'_>,
+    pass_id: i64,
+) -> DbResult<Option<crate::domain::clock::ClockOffset>> {
+    let row: Option<(Option<f64>, Option<f64>, Option<i64>)> = sqlx::query_as(
+        "SELECT clock_offset_s, clock_spread_s, clock_frames FROM passes WHERE id = $1",
+    )
+    .bind(pass_id)
+    .fetch_optional(&mut **tx)
+    .await?;
+    Ok(row.and_then(|(o, s, n)| crate::domain::clock::ClockOffset::stored(o, s, n)))
+}
+
+/// Stores the on-board clock offset of a pass (a live pass, when it closes).
+pub async fn set_clock(
+    tx: &mut Tx<'_>,
+    pass_id: i64,
+    clock: Option<&crate::domain::clock::ClockOffset>,
+) -> DbResult<()> {
+    sqlx::query(
+        "UPDATE passes SET clock_offset_s = $1, clock_spread_s = $2, clock_frames = $3 WHERE id = $4",
+    )
+    .bind(clock.map(|c| c.offset_s))
+    .bind(clock.map(|c| c.spread_s))
+    .bind(clock.map(|c| c.frames as i64))
+    .bind(pass_id)
+    .execute(&mut **tx)
+    .await?;
+    Ok(())
 }
 
 /// Keeps the upload verbatim with its SHA-256.

@@ -92,21 +92,35 @@ pub async fn nearest(
     satellite_id: i64,
     at: Option<&str>,
 ) -> DbResult<Option<i64>> {
-    // Chosen here rather than in SQL: the backends have no common date arithmetic.
     let tles: Vec<(i64, String)> =
         sqlx::query_as("SELECT id, epoch_utc FROM tles WHERE satellite_id = $1 ORDER BY id")
             .bind(satellite_id)
             .fetch_all(&mut **tx)
             .await?;
+    Ok(pick_nearest(&tles, at).map(|(id, _)| id))
+}
+
+/// The satellite's TLEs as (id, epoch), in id order: what [`pick_nearest`] chooses from.
+pub async fn epochs(pool: &Pool, satellite_id: i64) -> DbResult<Vec<(i64, String)>> {
+    sqlx::query_as("SELECT id, epoch_utc FROM tles WHERE satellite_id = $1 ORDER BY id")
+        .bind(satellite_id)
+        .fetch_all(pool)
+        .await
+        .map_err(Into::into)
+}
+
+/// The (id, epoch) of `tles` whose epoch is nearest `at` (the first of equals; any one when
+/// `at` is `None`): the TLE a run of a pass starting at `at` takes unless told another.
+/// Chosen here rather than in SQL: the backends have no common date arithmetic.
+pub fn pick_nearest<'a>(tles: &'a [(i64, String)], at: Option<&str>) -> Option<(i64, &'a str)> {
     let at = at.and_then(|t| estimator::time::parse_utc(t).ok());
     let distance = |epoch: &str| match (at, estimator::time::parse_utc(epoch)) {
         (Some(at), Ok(e)) => (e - at).num_milliseconds().unsigned_abs(),
         _ => u64::MAX,
     };
-    Ok(tles
-        .iter()
+    tles.iter()
         .min_by_key(|(_, epoch)| distance(epoch))
-        .map(|(id, _)| *id))
+        .map(|(id, epoch)| (*id, epoch.as_str()))
 }
 
 /// The satellite of a TLE and how many runs used it.

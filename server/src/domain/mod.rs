@@ -1,6 +1,8 @@
 //! The rules of the service, with no HTTP and no SQL: roles, satellites and stations as they
-//! are accepted, run states and the comparison of two runs, uplink limits, the gate a run must
-//! pass and the uplink state machine, and the gain design shared by the API and the CLI.
+//! are accepted, a pass's on-board clock offset and TLE age, run states and the comparison of
+//! two runs, uplink limits, the gate a run must pass and the uplink state machine, and the gain
+//! design shared by the API and the CLI.
+pub mod clock;
 pub mod gains;
 pub mod roles;
 pub mod runs;

@@ -1,6 +1,7 @@
 //! Passes: uploads, their samples, frames and original bodies.
 use super::{created, json_column};
 use crate::db::{self, passes::PassRow};
+use crate::domain::clock::{self, ClockOffset};
 use crate::domain::runs::RunStatus;
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Operator, RawBody, Require, Viewer};
@@ -67,8 +68,14 @@ pub struct UploadOut {
     pub format: String,
     /// Per-frame outcome of a raw-frame upload.
     pub frames: Vec<FrameReport>,
-    /// The run queued for the pass, if it has samples and the satellite has a TLE.
+    /// The run queued for the pass, if it has samples, the satellite has a TLE and the
+    /// on-board clock held steady.
     pub run_id: Option<i64>,
+    /// The on-board clock's offset, where the frames carry reception times (the samples are
+    /// stored at on-board time + `offset_s`); `null` otherwise.
+    pub clock: Option<ClockOffset>,
+    /// What to look at: no samples, no run queued and why, an unsteady on-board clock, a TLE
+    /// more than 7 days from the pass start.
     pub warnings: Vec<String>,
 }
 
@@ -83,6 +90,11 @@ async fn first_run(
 ) -> ApiResult<Option<i64>> {
     if parsed.telemetry.samples.is_empty() {
         warnings.push("no magnetometer samples: nothing to reconstruct".to_string());
+        return Ok(None);
+    }
+    // A clock that did not hold still mis-times the samples: stored, not reconstructed.
+    if let Some(w) = parsed.clock.as_ref().and_then(ClockOffset::warning) {
+        warnings.push(w);
         return Ok(None);
     }
     match jobs::create_run(
@@ -148,12 +160,23 @@ pub async fn upload_pass(
     if run_id.is_some() {
         s.notify.notify_waiters();
     }
+    // The TLE the run took, or would take: the one nearest the (corrected) pass start.
+    let start = parsed.telemetry.samples.first().map(|x| x.time);
+    let tles = db::tles::epochs(&s.pool, id).await?;
+    let start_utc = start.as_ref().map(estimator::time::format_utc);
+    if let Some((tle, age)) = tle_age(
+        start_utc.as_deref(),
+        db::tles::pick_nearest(&tles, start_utc.as_deref()),
+    ) {
+        warnings.extend(clock::tle_warning(tle, age));
+    }
     let out = UploadOut {
         id: pass_id,
         samples: parsed.telemetry.samples.len(),
         format: parsed.format.into(),
         frames: parsed.frames,
         run_id,
+        clock: parsed.clock,
         warnings,
     };
     Ok(created(format!("/api/v1/passes/{pass_id}"), out))
@@ -188,14 +211,45 @@ pub struct PassOut {
     #[schema(value_type = Object)]
     pub frames: Map<String, Value>,
     pub latest_run: Option<LatestRun>,
+    /// The on-board clock's offset, where the frames carried reception times (the samples
+    /// are at on-board time + `offset_s`); `null` otherwise, and while a live pass is open.
+    pub clock: Option<ClockOffset>,
+    /// The TLE the pass's orbit comes from: its latest run's, or the one a run would take (the
+    /// satellite's nearest the pass start).
+    pub tle_id: Option<i64>,
+    /// Days from that TLE's epoch to the pass start (negative: the TLE is later).
+    pub tle_age_days: Option<f64>,
+    /// An unsteady on-board clock (no run is queued), a TLE more than 7 days from the start.
+    pub warnings: Vec<String>,
 }
 
-impl From<PassRow> for PassOut {
-    fn from(r: PassRow) -> Self {
+/// The TLE and its age [days] at the pass start, when both times are known.
+fn tle_age(start_utc: Option<&str>, tle: Option<(i64, &str)>) -> Option<(i64, f64)> {
+    let (id, epoch) = tle?;
+    let start = estimator::time::parse_utc(start_utc?).ok()?;
+    let epoch = estimator::time::parse_utc(epoch).ok()?;
+    Some((id, clock::tle_age_days(&start, &epoch)))
+}
+
+impl PassOut {
+    /// The pass of a row, `tles` the satellite's (id, epoch) for a pass without a run.
+    fn of(r: PassRow, tles: &[(i64, String)]) -> Self {
         let latest_run = match (r.latest_run_id, r.latest_run_status) {
             (Some(id), Some(status)) => Some(LatestRun { id, status }),
             _ => None,
         };
+        let clock = r.clock();
+        let tle = match (r.latest_run_tle_id, r.latest_run_tle_epoch_utc.as_deref()) {
+            (Some(id), Some(epoch)) => Some((id, epoch)),
+            _ => db::tles::pick_nearest(tles, r.start_utc.as_deref()),
+        };
+        let age = tle_age(r.start_utc.as_deref(), tle);
+        let mut warnings: Vec<String> = clock
+            .as_ref()
+            .and_then(ClockOffset::warning)
+            .into_iter()
+            .collect();
+        warnings.extend(age.and_then(|(id, days)| clock::tle_warning(id, days)));
         Self {
             id: r.id,
             satellite_id: r.satellite_id,
@@ -211,6 +265,10 @@ impl From<PassRow> for PassOut {
             live_until: r.live_until,
             frames: serde_json::from_str(&r.frame_kinds).unwrap_or_default(),
             latest_run,
+            clock,
+            tle_id: tle.map(|(id, _)| id),
+            tle_age_days: age.map(|(_, days)| days),
+            warnings,
         }
     }
 }
@@ -224,7 +282,8 @@ pub async fn require_pass(s: &AppState, id: i64) -> ApiResult<()> {
     }
 }
 
-/// A pass: its span, sample count, frames by kind and latest run.
+/// A pass: its span, sample count, frames by kind, latest run, on-board clock offset, TLE age
+/// and warnings.
 #[utoipa::path(get, path = "/api/v1/passes/{id}", params(("id" = i64, Path)), responses((status = 200, body = PassOut), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_pass(
     State(s): State<AppState>,
@@ -234,7 +293,8 @@ pub async fn get_pass(
     let row = db::passes::by_id(&s.pool, id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("pass {id}")))?;
-    Ok(Json(row.into()))
+    let tles = db::tles::epochs(&s.pool, row.satellite_id).await?;
+    Ok(Json(PassOut::of(row, &tles)))
 }
 
 #[derive(Deserialize, IntoParams)]
@@ -259,7 +319,9 @@ pub async fn list_passes(
     let station = page::id_param(f.station.as_deref(), "station")?;
     require_satellite(&s, id).await?;
     let rows = db::passes::list(&s.pool, id, station, &page).await?;
-    let items: Vec<PassOut> = rows.into_iter().map(PassOut::from).collect();
+    // One more query a page, not a pass: the TLEs of the satellite.
+    let tles = db::tles::epochs(&s.pool, id).await?;
+    let items: Vec<PassOut> = rows.into_iter().map(|r| PassOut::of(r, &tles)).collect();
     Ok(page::respond(&uri, &page, items, |p| p.id))
 }
 

@@ -104,7 +104,7 @@ pub async fn run(s: &AppState, id: i64) -> ApiResult<RunOut> {
 
 /// Queues a reconstruction run of the pass (another TLE, other options, or a rerun after an
 /// estimator upgrade) (operator).
-#[utoipa::path(post, path = "/api/v1/passes/{id}/runs", params(("id" = i64, Path)), request_body = RunIn, responses((status = 202, body = RunOut), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
+#[utoipa::path(post, path = "/api/v1/passes/{id}/runs", params(("id" = i64, Path)), request_body = RunIn, responses((status = 202, body = RunOut), (status = 404, body = Problem), (status = 409, body = Problem), (status = 422, body = Problem, description = "`field` `clock`: the pass's on-board clock offset did not hold still (`clock.spread_s` above `clock.max_spread_s`)")), extensions(("x-min-role" = json!("operator"))))]
 pub async fn create_run(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -118,6 +118,9 @@ pub async fn create_run(
     }
     let options = input.options.unwrap_or_default();
     let mut tx = db::begin_write(&s.pool).await?;
+    // A pass whose on-board clock did not hold still has mis-timed samples: 422 naming it.
+    let clock = db::passes::clock(&mut tx, id).await?;
+    crate::domain::clock::check_run(id, clock.as_ref())?;
     let run_id = jobs::create_run(
         &mut tx,
         id,
