@@ -14,7 +14,7 @@ use crate::attitude::{attitude_error_rad, quat_exp, quat_mul, rotation_between, 
 use crate::calibration::calibrate;
 use crate::ekf::{filter_magnetometer, Estimate, FilterModel, Initial, Tuning};
 use crate::error::{Error, Result};
-use crate::pipeline::{self, Options, Report, Satellite};
+use crate::pipeline::{self, FullReport, Options, Satellite};
 use crate::reconstruction::{fisher_information, gyro_bias, reconstruct, BatchOptions, Pass};
 use crate::sim::{add_model_errors, simulate, BiasStep, Scenario, Simulation, Spikes};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
@@ -293,14 +293,15 @@ pub fn exact_run(sc: &Scenario, now_s: &(dyn Fn() -> f64 + Sync)) -> Result<Run>
 }
 
 /// The whole chain (`pipeline::run`) on a simulated pass, with SiriusSat-1's parameters.
-fn chain(sim: &Simulation) -> Result<Report> {
+fn chain(sim: &Simulation) -> Result<FullReport> {
     pipeline::run(
         &sim.telemetry,
         &sim.tle,
         &Satellite::siriussat1(),
         &Options::default(),
         &mut |_| {},
-    )
+    )?
+    .try_into()
 }
 
 /// A model-error run: the scenario with model errors added, through the whole chain.
@@ -462,7 +463,7 @@ pub struct TrustRun {
 }
 
 /// The scenario simulated and run through the whole chain.
-fn run_chain(sc: &Scenario) -> Result<(Simulation, Report)> {
+fn run_chain(sc: &Scenario) -> Result<(Simulation, FullReport)> {
     let sim = simulate(sc)?;
     let report = chain(&sim)?;
     Ok((sim, report))

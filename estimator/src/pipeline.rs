@@ -132,6 +132,12 @@ const MODEL_FITS_NOISE_RATIO: f64 = 1.5;
 const CONSISTENT_MAX_Z_SIGMA: f64 = 3.0;
 /// A bias step detected this close to the end of the pass refuses the uplink [s].
 const LATE_STEP_S: f64 = 600.0;
+/// Fewer magnetometer samples than this give a calibration-only run (the batch's nine
+/// parameters and its extras need many more readings than the calibration's three).
+pub const MIN_ATTITUDE_SAMPLES: usize = 30;
+/// A log whose samples are further apart than this (median) is sparse: a batch there that has
+/// lost the motion gives a calibration-only run [s].
+const SPARSE_SPACING_S: f64 = 2.0;
 
 fn yes() -> bool {
     true
@@ -364,7 +370,7 @@ pub struct UplinkBias {
     pub refusals: Vec<String>,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct Series {
     pub time_utc: Vec<String>,
     pub batch_q: Vec<[f64; 4]>,
@@ -390,23 +396,74 @@ pub struct Series {
     pub smoother_attitude_sigma_deg: Vec<[f64; 3]>,
 }
 
+/// What a run could estimate from its pass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Calibration, batch attitude motion, gyro bias, filters and smoother.
+    #[default]
+    Full,
+    /// The pass cannot give the attitude (too few samples, or too sparse for the rate): the
+    /// scalar calibration only, with `unobservable.attitude` saying why in numbers.
+    CalibrationOnly,
+}
+
 /// The result document (the reconstruction issue's format; more keys may be added).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Report {
     pub estimator_version: String,
+    /// `full`, or `calibration_only` (then `batch` and `ekf` are absent and the series holds
+    /// the times and the IGRF only); documents without the key are full runs.
+    #[serde(default)]
+    pub mode: Mode,
     pub samples: usize,
     pub options: Options,
     pub calibration: CalibrationReport,
-    pub batch: BatchReport,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub batch: Option<BatchReport>,
     pub gyro_bias_dps: Option<[f64; 3]>,
     pub gyro_bias_sigma_dps: Option<[f64; 3]>,
-    pub ekf: EkfReport,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ekf: Option<EkfReport>,
     /// What this pass could not observe, and why (instead of a number).
     pub unobservable: BTreeMap<String, String>,
     pub outliers: OutlierReport,
     pub consistency: Consistency,
     pub uplink: UplinkBias,
     pub series: Series,
+}
+
+/// A full run's report with its batch and filter results at hand (the rest through `Deref`).
+#[derive(Debug, Clone)]
+pub struct FullReport {
+    pub batch: BatchReport,
+    pub ekf: EkfReport,
+    pub report: Report,
+}
+
+impl std::ops::Deref for FullReport {
+    type Target = Report;
+    fn deref(&self) -> &Report {
+        &self.report
+    }
+}
+
+impl TryFrom<Report> for FullReport {
+    type Error = Error;
+    /// A calibration-only report is refused with its `unobservable.attitude` reason.
+    fn try_from(report: Report) -> Result<Self> {
+        match (report.batch.clone(), report.ekf.clone()) {
+            (Some(batch), Some(ekf)) => Ok(Self { batch, ekf, report }),
+            _ => Err(Error::NotObservable {
+                what: "attitude motion",
+                reason: report
+                    .unobservable
+                    .get("attitude")
+                    .cloned()
+                    .unwrap_or_else(|| "a calibration-only run".into()),
+            }),
+        }
+    }
 }
 
 fn a3(v: &Vector3<f64>) -> [f64; 3] {
@@ -459,7 +516,38 @@ pub fn run_until(
     let pass = Pass::new(telemetry, tle)?;
     progress(0.05);
     check("environment")?;
-    let mut c = chain(&pass, satellite, options, &[], None)?;
+    if let Some(reason) = attitude_unobservable(&pass) {
+        return calibration_only(&pass, satellite, options, |_| reason);
+    }
+    let mut c = match chain(&pass, satellite, options, &[], None) {
+        Ok(c) => c,
+        // The attitude could not be had from this pass: the calibration still can.
+        Err(
+            e @ (Error::NotObservable { .. }
+            | Error::TooFewSamples { .. }
+            | Error::NotConverged { .. }
+            | Error::StepTooSmall { .. }),
+        ) => {
+            return calibration_only(&pass, satellite, options, |bias| {
+                format!("{}: {e}", sampling(&pass, bias).1)
+            })
+        }
+        Err(e) => return Err(e),
+    };
+    // On a sparse log a batch far from the noise has not found the motion between the samples
+    // (at 1 Hz such a batch is kept, with its residuals to diagnose, and the gate refuses it).
+    let lost = c.batch.residual_rms_nt > LOST_MOTION_NOISE_RATIO * satellite.mag_noise_nt;
+    let (spacing_s, _) = sampling(&pass, &c.cal.bias_nt);
+    if lost && spacing_s > SPARSE_SPACING_S {
+        let rms = c.batch.residual_rms_nt;
+        return calibration_only(&pass, satellite, options, |bias| {
+            format!(
+                "{}: the batch found no motion that explains the field (residual {rms:.0} nT, {:.1}× the magnetometer noise)",
+                sampling(&pass, bias).1,
+                rms / satellite.mag_noise_nt
+            )
+        });
+    }
     progress(0.6);
     check("first chain")?;
     // A step the filter found is not in the first chain's model (a constant bias), which bends
@@ -638,22 +726,7 @@ fn chain(
     }
     // Apply the 9-parameter correction only where D is significant (χ² of its six elements
     // beyond the 99.9 % point, 22.5): otherwise it would only add its own noise.
-    let scale = full.as_ref().and_then(|f| {
-        let d = nalgebra::DVector::from_iterator(
-            6,
-            [
-                f.scale[(0, 0)],
-                f.scale[(1, 1)],
-                f.scale[(2, 2)],
-                f.scale[(0, 1)],
-                f.scale[(0, 2)],
-                f.scale[(1, 2)],
-            ],
-        );
-        let cov = f.covariance.view((3, 3), (6, 6)).clone_owned();
-        let chi2 = cov.cholesky().map(|c| d.dot(&c.solve(&d)))?;
-        (chi2 > SCALE_SIGNIFICANCE_CHI2).then_some(f.scale)
-    });
+    let scale = full.as_ref().and_then(significant_scale);
     // Where the torquers' field reaches the magnetometer the scalar fit trades D against C
     // (both change |B| along the commanded dipole) and its D can be wrong by several of its own
     // σ; the batch then estimates D from the vector residual instead (`Extras::mag_scale`).
@@ -792,6 +865,208 @@ fn chain(
         calibration_outliers,
         mag_noise_nt,
         unobservable,
+    })
+}
+
+/// `D` of a 9-parameter calibration where it is significant: χ² of its six elements against
+/// their covariance beyond the 99.9 % point of χ²(6), 22.5 (otherwise applying it would only
+/// add its own noise).
+fn significant_scale(f: &Calibration) -> Option<Matrix3<f64>> {
+    let d = nalgebra::DVector::from_iterator(
+        6,
+        [
+            f.scale[(0, 0)],
+            f.scale[(1, 1)],
+            f.scale[(2, 2)],
+            f.scale[(0, 1)],
+            f.scale[(0, 2)],
+            f.scale[(1, 2)],
+        ],
+    );
+    let cov = f.covariance.view((3, 3), (6, 6)).clone_owned();
+    let chi2 = cov.cholesky().map(|c| d.dot(&c.solve(&d)))?;
+    (chi2 > SCALE_SIGNIFICANCE_CHI2).then_some(f.scale)
+}
+
+/// Median of finite values (None for none).
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    })
+}
+
+/// Why this pass cannot give the attitude motion, in numbers, before anything is tried: fewer
+/// than [`MIN_ATTITUDE_SAMPLES`] magnetometer samples. `None` where the batch is worth trying.
+pub fn attitude_unobservable(pass: &Pass) -> Option<String> {
+    let with_mag: Vec<usize> = (0..pass.len())
+        .filter(|k| pass.mag_nt[*k].is_some())
+        .collect();
+    if with_mag.len() >= MIN_ATTITUDE_SAMPLES {
+        return None;
+    }
+    let span_s = match (with_mag.first(), with_mag.last()) {
+        (Some(a), Some(b)) => pass.t_s[*b] - pass.t_s[*a],
+        _ => 0.0,
+    };
+    let spacing_s = median(
+        with_mag
+            .windows(2)
+            .map(|w| pass.t_s[w[1]] - pass.t_s[w[0]])
+            .collect(),
+    );
+    Some(format!(
+        "{} magnetometer samples over {span_s:.0} s{}: the attitude motion needs at least {MIN_ATTITUDE_SAMPLES}",
+        with_mag.len(),
+        spacing_s.map_or(String::new(), |d| format!(", {d:.0} s apart")),
+    ))
+}
+
+/// The sampling of a pass in numbers: the median spacing [s], the field's median turn between
+/// samples after the calibration's bias [deg], and the gyro's median rate [deg/s] where there
+/// is one, with what it makes per sample.
+fn sampling(pass: &Pass, bias_nt: &Vector3<f64>) -> (f64, String) {
+    let mut spacing = Vec::new();
+    let mut turn = Vec::new();
+    for k in 1..pass.len() {
+        if let (Some(a), Some(b)) = (pass.mag_nt[k - 1], pass.mag_nt[k]) {
+            let (a, b) = (a - bias_nt, b - bias_nt);
+            spacing.push(pass.t_s[k] - pass.t_s[k - 1]);
+            turn.push(a.cross(&b).norm().atan2(a.dot(&b)).to_degrees());
+        }
+    }
+    let dt = median(spacing).unwrap_or(f64::NAN);
+    let th = median(turn).unwrap_or(f64::NAN);
+    let gyro = median(pass.gyro_dps.iter().flatten().map(|g| g.norm()).collect());
+    let text = format!(
+        "samples {dt:.0} s apart while the field turns ~{th:.0}° per sample{}",
+        gyro.map_or(String::new(), |w| format!(
+            " and the gyro reads ~{w:.1} deg/s before its bias (~{:.0}° per sample)",
+            w * dt
+        ))
+    );
+    (dt, text)
+}
+
+/// The calibration-only result of a pass that cannot give the attitude (`reason`): the scalar
+/// calibration's bias (and scale, where significant) with its honest σ, offered to the uplink
+/// as `source = "calibration"`. A calibration that does not fit |B_IGRF| along the orbit
+/// (residual beyond 1.5× the magnetometer noise) is not a result but a wrong orbit, clock or
+/// model: that is an error naming both.
+fn calibration_only(
+    pass: &Pass,
+    satellite: &Satellite,
+    options: &Options,
+    reason: impl FnOnce(&Vector3<f64>) -> String,
+) -> Result<Report> {
+    let mut unobservable = BTreeMap::new();
+    let (meas, refs) = pass.calibration_pairs();
+    let (cal_index, cal_dipoles) = pass.calibration_samples();
+    let dipoles =
+        (options.estimate_coupling && pass.has_dipole()).then_some(cal_dipoles.as_slice());
+    let cal = calibrate_robust(&meas, &refs, dipoles, &[], false)?;
+    let reason = reason(&cal.bias_nt);
+    if cal.residual_rms_nt > MODEL_FITS_NOISE_RATIO * satellite.mag_noise_nt {
+        return Err(Error::NotObservable {
+            what: "attitude motion",
+            reason: format!(
+                "{reason}; and the calibration residual is {:.0} nT, {:.1}× the magnetometer noise: the orbit (TLE), the clock or the model does not explain the field",
+                cal.residual_rms_nt,
+                cal.residual_rms_nt / satellite.mag_noise_nt
+            ),
+        });
+    }
+    let full = if options.full_calibration {
+        match calibrate_robust(&meas, &refs, dipoles, &[], true) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                unobservable.insert("scale_factors".into(), e.to_string());
+                None
+            }
+        }
+    } else {
+        None
+    };
+    let scale_applied = full.as_ref().and_then(significant_scale).is_some();
+    let (bias, sigma) = match full.as_ref().filter(|_| scale_applied) {
+        Some(f) => (
+            f.bias_nt,
+            Vector3::from_fn(|i, _| f.covariance[(i, i)].max(0.0).sqrt()),
+        ),
+        None => (cal.bias_nt, cal.bias_sigma_nt),
+    };
+    unobservable.insert("attitude".into(), reason);
+    unobservable.insert(
+        "gyro_bias".into(),
+        "needs the attitude motion (a calibration-only run)".into(),
+    );
+    if options.estimate_coupling && !pass.has_dipole() {
+        unobservable.insert(
+            "torquer_coupling".into(),
+            "the telemetry reports no dipole (dipole_Am2), so the torquers' field cannot be told apart".into(),
+        );
+    }
+    let time_of = |k: usize| format_utc(&add_seconds(&pass.start, pass.t_s[k]));
+    let outliers = OutlierReport {
+        count: cal.outliers.len(),
+        calibration: cal.outliers.len(),
+        batch: 0,
+        filter: 0,
+        readings: cal
+            .outliers
+            .iter()
+            .map(|i| OutlierReading {
+                time_utc: time_of(cal_index[*i]),
+                axis: "magnitude".into(),
+                stage: "calibration".into(),
+            })
+            .collect(),
+    };
+    Ok(Report {
+        estimator_version: ESTIMATOR_VERSION.into(),
+        mode: Mode::CalibrationOnly,
+        samples: pass.len(),
+        options: *options,
+        calibration: CalibrationReport {
+            mag_bias_nt: a3(&cal.bias_nt),
+            mag_bias_sigma_nt: a3(&cal.bias_sigma_nt),
+            residual_rms_nt: cal.residual_rms_nt,
+            iterations: cal.iterations,
+            scale_applied,
+            full: full.as_ref().map(|f| FullCalibrationReport {
+                mag_bias_nt: a3(&f.bias_nt),
+                scale_matrix: m3(&f.scale),
+                scale_sigma: f.scale_sigma.unwrap_or_default(),
+                residual_rms_nt: f.residual_rms_nt,
+            }),
+            coupling_nt_per_am2: cal.coupling.map(|c| m3(&c)),
+        },
+        batch: None,
+        gyro_bias_dps: None,
+        gyro_bias_sigma_dps: None,
+        ekf: None,
+        unobservable,
+        outliers,
+        consistency: consistency(&[]),
+        uplink: UplinkBias {
+            source: "calibration".into(),
+            mag_bias_nt: a3(&bias),
+            mag_bias_sigma_nt: a3(&sigma),
+            steps_in_last_10_min: Vec::new(),
+            refusals: Vec::new(),
+        },
+        series: Series {
+            time_utc: (0..pass.len()).map(time_of).collect(),
+            igrf_total_nt: pass.samples.iter().map(|e| e.b_orb_nt.norm()).collect(),
+            ..Series::default()
+        },
     })
 }
 
@@ -1001,6 +1276,7 @@ fn report(
     };
     Report {
         estimator_version: ESTIMATOR_VERSION.into(),
+        mode: Mode::Full,
         samples: pass.len(),
         options: *options,
         calibration: CalibrationReport {
@@ -1017,7 +1293,7 @@ fn report(
             }),
             coupling_nt_per_am2: cal.coupling.map(|c| m3(&c)),
         },
-        batch: BatchReport {
+        batch: Some(BatchReport {
             converged: batch.converged,
             termination: batch.termination.as_str().into(),
             iterations: batch.iterations,
@@ -1057,10 +1333,10 @@ fn report(
                     delta_sigma_nt: a3(&st.delta_sigma_nt),
                 })
                 .collect(),
-        },
+        }),
         gyro_bias_dps: gyro.map(|g| a3(&g.0)),
         gyro_bias_sigma_dps: gyro.map(|g| a3(&g.1)),
-        ekf: EkfReport {
+        ekf: Some(EkfReport {
             final_mag_bias_nt: scaled(&last.mag_bias_nt),
             final_mag_bias_sigma_nt: a3(&last.mag_bias_sigma_nt),
             bias_steps_at: ekf.steps_detected.iter().map(|k| time_of(*k)).collect(),
@@ -1077,7 +1353,7 @@ fn report(
             smoother_initial_mag_bias_sigma_nt: a3(&first_s.mag_bias_sigma_nt),
             mean_nis: ekf.mean_nis,
             mag_noise_nt,
-        },
+        }),
         unobservable,
         outliers,
         consistency,

@@ -89,7 +89,8 @@ fn gaps_missing_cells_and_uneven_sampling_are_handled() {
             s.gyro_dps = [None; 3];
         }
     }
-    let r = run_pipeline(&tel, &sim.tle).unwrap();
+    let r =
+        estimator::pipeline::FullReport::try_from(run_pipeline(&tel, &sim.tle).unwrap()).unwrap();
     assert!(
         r.batch.converged && r.batch.residual_rms_nt < 330.0,
         "{}",
@@ -122,13 +123,31 @@ fn a_poor_pass_says_what_it_cannot_observe() {
     }
     let r = run_pipeline(&tel, &sim.tle).unwrap();
     assert!(r.gyro_bias_dps.is_none() && r.unobservable.contains_key("gyro_bias"));
-    assert!(r.batch.converged);
-    // Twenty samples are too few for anything.
+    assert!(r.batch.as_ref().is_some_and(|b| b.converged));
+    // Twenty samples are too few for the attitude, not for the bias: a calibration-only
+    // result whose reason gives the numbers, and nothing of the batch or the filters.
     let mut short = sim.telemetry.clone();
     short.samples.truncate(20);
+    let r = run_pipeline(&short, &sim.tle).unwrap();
+    assert_eq!(r.mode, estimator::pipeline::Mode::CalibrationOnly);
+    assert!(r.batch.is_none() && r.ekf.is_none() && r.gyro_bias_dps.is_none());
+    let why = &r.unobservable["attitude"];
+    assert!(
+        why.starts_with("20 magnetometer samples over 19 s"),
+        "{why}"
+    );
+    assert_eq!(r.uplink.source, "calibration");
+    assert_eq!(r.uplink.mag_bias_nt, r.calibration.mag_bias_nt);
+    assert_eq!(r.series.time_utc.len(), 20);
+    // Nine are too few even for the calibration's three parameters and their σ.
+    short.samples.truncate(9);
     assert!(matches!(
         run_pipeline(&short, &sim.tle),
-        Err(estimator::Error::TooFewSamples { .. })
+        Err(estimator::Error::TooFewSamples {
+            usable: 9,
+            needed: 10,
+            ..
+        })
     ));
     // A satellite that does not turn shows one field direction: the bias is not observable.
     let mut still = scenario();

@@ -3,7 +3,7 @@
 //! that must refuse what is not safe to uplink. Truth from the simulator, the estimators told
 //! only the nominal model.
 use estimator::attitude::{attitude_error_rad, Quat};
-use estimator::pipeline::{self, Options, Report, Satellite};
+use estimator::pipeline::{self, FullReport, Options, Satellite};
 use estimator::sim::{add_model_errors, simulate, BiasStep, Scenario, Simulation, Spikes};
 use nalgebra::{Matrix3, Vector3};
 use rand::SeedableRng;
@@ -18,7 +18,7 @@ fn scenario(seed: u64) -> Scenario {
     sc
 }
 
-fn run(sc: &Scenario) -> (Simulation, Report) {
+fn run(sc: &Scenario) -> (Simulation, FullReport) {
     let sim = simulate(sc).unwrap();
     let r = pipeline::run(
         &sim.telemetry,
@@ -28,7 +28,7 @@ fn run(sc: &Scenario) -> (Simulation, Report) {
         &mut |_| {},
     )
     .unwrap();
-    (sim, r)
+    (sim, r.try_into().unwrap())
 }
 
 fn attitude_rms(qs: &[[f64; 4]], sim: &Simulation, from: usize) -> f64 {
@@ -232,7 +232,7 @@ fn the_gate_refuses_a_late_step_and_a_model_that_does_not_fit() {
             "{:?}",
             r.uplink.refusals
         ),
-        Err(e) => assert!(e.to_string().contains("batch residual"), "{e}"),
+        Err(e) => assert!(e.to_string().contains("residual"), "{e}"),
     }
 }
 

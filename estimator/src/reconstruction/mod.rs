@@ -40,8 +40,8 @@ use problem::{torque_noise_density, Batch, FIT_SETTINGS};
 const MIN_USABLE_SAMPLES: usize = 30;
 /// Attitude starts of the global search by default (30° apart about the first field vector).
 const DEFAULT_ATTITUDE_STARTS: usize = 12;
-/// The longest first window of the search by default [samples] (2 min at 1 Hz).
-const DEFAULT_FIRST_WINDOW_SAMPLES: usize = 120;
+/// The longest first window of the search by default [s].
+const DEFAULT_FIRST_WINDOW_S: usize = 120;
 /// The σ the outlier screen scales by is the fit's inlier RMS, but at most this many times the
 /// calibration's noise (a poor fit must not widen the screen without bound).
 const MAX_SCREEN_NOISE_RATIO: f64 = 2.0;
@@ -59,7 +59,8 @@ const MIN_GYRO_SAMPLES: usize = 10;
 pub struct BatchOptions {
     /// Attitude starts of the global search (angles about the first field vector).
     pub attitude_starts: usize,
-    /// Samples in the first window of the search.
+    /// The longest first window of the search [s] (it spans 1.5 turns of the tumble, at least
+    /// 40 s and 15 samples).
     pub first_window: usize,
     /// Model-error parameters to try; kept only where observable.
     pub extras: Extras,
@@ -73,7 +74,7 @@ impl Default for BatchOptions {
     fn default() -> Self {
         Self {
             attitude_starts: DEFAULT_ATTITUDE_STARTS,
-            first_window: DEFAULT_FIRST_WINDOW_SAMPLES,
+            first_window: DEFAULT_FIRST_WINDOW_S,
             extras: Extras::default(),
             bias_steps_at: Vec::new(),
         }

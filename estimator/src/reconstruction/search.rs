@@ -20,8 +20,11 @@ pub(super) const STEP_JOINS_AFTER_SAMPLES: usize = 30;
 /// The first window spans this much tumble (1.5 turns) [deg]: long enough to fix the attitude,
 /// short enough that a 10 % inertia error has not yet shifted the motion's phase.
 const FIRST_WINDOW_TUMBLE_DEG: f64 = 540.0;
-/// The shortest first window [samples] (the longest is `BatchOptions::first_window`).
-const MIN_FIRST_WINDOW_SAMPLES: usize = 40;
+/// The shortest first window [s] (the longest is `BatchOptions::first_window` seconds).
+const MIN_FIRST_WINDOW_S: f64 = 40.0;
+/// A first window holds at least this many samples, however far apart (the nine parameters of
+/// the start need several field directions).
+const MIN_FIRST_WINDOW_SAMPLES: usize = 15;
 /// Below this the first window is not shortened to the pass [samples].
 const FIRST_WINDOW_FLOOR_SAMPLES: usize = 10;
 /// Two starts within this of each other are one [rad].
@@ -49,8 +52,13 @@ const INTERMEDIATE_COST_TOLERANCE: f64 = 1e-6;
 const EXTRAS_ROUNDS: usize = 2;
 /// An extra is kept where its posterior σ is below this fraction of its prior σ.
 const OBSERVABLE_PRIOR_FRACTION: f64 = 0.5;
-/// Central differences of the field over more than this are not used for the rate [s].
+/// Central differences of the field are used for the rate where they span at most this long
+/// [s], or where the field direction turns by at most [`MAX_DIFFERENCE_TURN_DEG`] across them:
+/// the chord's error grows with the turn, not with time, and is corrected for a rotation at a
+/// constant rate (`(b₊ − b₋)/2h = (sin φ/φ)·Ḃ`, φ half the turn), exact where the axis is normal
+/// to the field and a start otherwise.
 const MAX_DIFFERENCE_SPAN_S: f64 = 4.0;
+const MAX_DIFFERENCE_TURN_DEG: f64 = 90.0;
 /// Samples of the field's rotation that give the rate without a gyro.
 const EARLY_RATE_SAMPLES: usize = 6;
 /// The gyro rate start is the first reading among this many samples.
@@ -128,9 +136,9 @@ pub(super) fn search(
 ) -> Result<Found> {
     let inertia = InertiaModel::new(*nominal_inertia);
     let bias0 = calibration.bias_nt;
-    let (omega0, gyro_bias0) = rate_guess(pass, &bias0).ok_or(Error::NotObservable {
+    let (omega0, gyro_bias0) = rate_guess(pass, &bias0).ok_or_else(|| Error::NotObservable {
         what: "angular velocity",
-        reason: "the field direction does not change in the first samples".into(),
+        reason: rate_unobservable_reason(pass, &bias0),
     })?;
     let p_guess = gyro_bias0
         .filter(|_| options.extras.inertia)
@@ -162,12 +170,16 @@ pub(super) fn search(
             needed: 1,
         },
     )?;
-    let turns = (FIRST_WINDOW_TUMBLE_DEG / omega0.norm().to_degrees().max(1e-3)).round() as usize;
-    let first_window = turns
-        .clamp(
-            MIN_FIRST_WINDOW_SAMPLES,
-            options.first_window.max(MIN_FIRST_WINDOW_SAMPLES),
-        )
+    // The first window in time (1.5 turns, within [40 s, first_window s]), then in the samples
+    // that fall in it, at least MIN_FIRST_WINDOW_SAMPLES of them however sparse the pass.
+    let tumble_s = FIRST_WINDOW_TUMBLE_DEG / omega0.norm().to_degrees().max(1e-3);
+    let longest_s = (options.first_window as f64).max(MIN_FIRST_WINDOW_S);
+    let window_s = tumble_s.clamp(MIN_FIRST_WINDOW_S, longest_s);
+    let t0 = pass.t_s.first().copied().unwrap_or(0.0);
+    let first_window = pass
+        .t_s
+        .partition_point(|t| *t - t0 < window_s - 0.5)
+        .max(MIN_FIRST_WINDOW_SAMPLES)
         .min(pass.len())
         .max(FIRST_WINDOW_FLOOR_SAMPLES);
     // The search holds the calibration's coupling (its isotropic part, which the scalar test
@@ -535,10 +547,13 @@ fn rate_guess(pass: &Pass, bias: &Vector3<f64>) -> Option<(Vector3<f64>, Option<
             continue;
         };
         let dt = pass.t_s[k + 1] - pass.t_s[k - 1];
-        if dt > MAX_DIFFERENCE_SPAN_S {
+        let turn = turn_deg(&b0, &b2);
+        if dt > MAX_DIFFERENCE_SPAN_S && turn > MAX_DIFFERENCE_TURN_DEG {
             continue;
         }
-        let bdot = (b2 - b0) / dt;
+        let half = (turn / 2.0).to_radians();
+        let chord = if half > 1e-6 { half / half.sin() } else { 1.0 };
+        let bdot = (b2 - b0) / dt * chord;
         let bx = skew(&b1);
         if let Some(g) = pass.gyro_dps[k] {
             let rhs = bx * g.map(f64::to_radians) - bdot;
@@ -566,6 +581,41 @@ fn rate_guess(pass: &Pass, bias: &Vector3<f64>) -> Option<(Vector3<f64>, Option<
     with_gyro
         .or_else(|| early_ata.cholesky().map(|c| c.solve(&early_atz)))
         .map(|w| (w, gyro_bias))
+}
+
+/// The angle between two field vectors [deg].
+fn turn_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    a.cross(b).norm().atan2(a.dot(b)).to_degrees()
+}
+
+/// Why [`rate_guess`] found no rate, in numbers: the samples' spacing and the field's turn
+/// between them (median over the pass), against the limits of the differences.
+fn rate_unobservable_reason(pass: &Pass, bias: &Vector3<f64>) -> String {
+    let mut spacing = Vec::new();
+    let mut turn = Vec::new();
+    for k in 1..pass.len() {
+        if let (Some(a), Some(b)) = (pass.mag_nt[k - 1], pass.mag_nt[k]) {
+            spacing.push(pass.t_s[k] - pass.t_s[k - 1]);
+            turn.push(turn_deg(&(a - bias), &(b - bias)));
+        }
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let (dt, th) = (median(spacing), median(turn));
+    if th < 0.5 {
+        format!("the field direction does not change between samples (~{th:.2}° per sample, {dt:.0} s apart): the body does not turn")
+    } else {
+        format!(
+            "samples {dt:.0} s apart while the field turns ~{th:.0}° per sample: the rate cannot be started from the field's differences (at most {MAX_DIFFERENCE_TURN_DEG:.0}° across two samples){}",
+            if pass.gyro_dps.iter().any(Option::is_some) {
+                ", and the gyro's bias cannot be told from them"
+            } else {
+                ", and there is no gyro"
+            }
+        )
+    }
 }
 
 /// A first inertia estimate from the gyro, for where the inertia joins the search (see

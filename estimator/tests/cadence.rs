@@ -1,0 +1,199 @@
+//! The chain on the telemetry the satellite sends: logs sampled every few seconds, passes of a
+//! few beacons 30 s apart. Truth from the simulator; the estimators told only the nominal model.
+use estimator::attitude::{attitude_error_rad, Quat};
+use estimator::pipeline::{self, Mode, Options, Report, Satellite};
+use estimator::sim::{simulate, Scenario, Simulation};
+use nalgebra::Vector3;
+
+fn scenario(duration_s: f64, sample_s: f64, rate_dps: [f64; 3], seed: u64) -> Scenario {
+    let path = format!("{}/../examples/tumble.json", env!("CARGO_MANIFEST_DIR"));
+    let mut sc: Scenario = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    sc.duration_s = duration_s;
+    sc.sample_s = sample_s;
+    sc.omega_rel0_dps = rate_dps;
+    sc.seed = seed;
+    sc
+}
+
+fn run(sim: &Simulation) -> Report {
+    pipeline::run(
+        &sim.telemetry,
+        &sim.tle,
+        &Satellite::siriussat1(),
+        &Options::default(),
+        &mut |_| {},
+    )
+    .unwrap()
+}
+
+/// RMS attitude error of the batch against the truth [deg].
+fn attitude_rms_deg(r: &Report, sim: &Simulation) -> f64 {
+    let e: Vec<f64> = r
+        .series
+        .batch_q
+        .iter()
+        .zip(&sim.truth)
+        .map(|(q, t)| attitude_error_rad(&Quat::from(*q), &Quat::from(t.q)).to_degrees())
+        .collect();
+    (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt()
+}
+
+/// The largest per-axis bias error in units of the estimate's own σ.
+fn bias_z(b: [f64; 3], s: [f64; 3], truth: [f64; 3]) -> f64 {
+    (0..3)
+        .map(|i| (b[i] - truth[i]).abs() / s[i])
+        .fold(0.0, f64::max)
+}
+
+/// A 3 s log at about 3 deg/s (the field turns ~9° a sample): the whole chain, as at 1 Hz.
+/// The old search refused it ("the field direction does not change in the first samples")
+/// because its differences were bounded at 4 s.
+#[test]
+fn a_log_every_3_s_reconstructs() {
+    let sim = simulate(&scenario(1800.0, 3.0, [1.0, -1.5, 2.0], 3)).unwrap();
+    let r = run(&sim);
+    assert_eq!(r.mode, Mode::Full, "{:?}", r.unobservable);
+    let b = r.batch.as_ref().unwrap();
+    let att = attitude_rms_deg(&r, &sim);
+    eprintln!(
+        "3 s: residual {:.0} nT, attitude {att:.3}°, bias {:?} ± {:?}",
+        b.residual_rms_nt, b.mag_bias_nt, b.mag_bias_sigma_nt
+    );
+    assert!(
+        b.converged && b.residual_rms_nt < 330.0,
+        "{}",
+        b.residual_rms_nt
+    );
+    assert!(att < 0.5, "{att}");
+    let z = bias_z(b.mag_bias_nt, b.mag_bias_sigma_nt, sim.truth[0].mag_bias_nt);
+    assert!(z < 3.5, "{z}");
+}
+
+/// One ground pass of 15 beacons 30 s apart: too few samples for the attitude, enough for the
+/// bias. The run succeeds as a calibration-only result whose reason gives the numbers, and its
+/// bias lies within 3σ of the truth.
+#[test]
+fn a_beacon_pass_is_a_calibration_only_result() {
+    let sim = simulate(&scenario(420.0, 30.0, [2.0, -3.0, 4.0], 5)).unwrap();
+    assert_eq!(sim.telemetry.samples.len(), 15);
+    let r = run(&sim);
+    assert_eq!(r.mode, Mode::CalibrationOnly);
+    let why = &r.unobservable["attitude"];
+    assert!(
+        why.starts_with("15 magnetometer samples over 420 s, 30 s apart"),
+        "{why}"
+    );
+    assert_eq!(r.uplink.source, "calibration");
+    assert!(r.uplink.refusals.is_empty(), "{:?}", r.uplink.refusals);
+    let truth = sim.truth[0].mag_bias_nt;
+    let z = bias_z(r.uplink.mag_bias_nt, r.uplink.mag_bias_sigma_nt, truth);
+    eprintln!(
+        "beacon pass: bias {:?} ± {:?} (truth {truth:?}), z {z:.2}",
+        r.uplink.mag_bias_nt, r.uplink.mag_bias_sigma_nt
+    );
+    assert!(z < 3.0, "{z}");
+    // The σ is a beacon pass's, not a 1 Hz pass's: a few hundred nT at most.
+    assert!(r
+        .uplink
+        .mag_bias_sigma_nt
+        .iter()
+        .all(|s| *s > 20.0 && *s < 600.0));
+}
+
+/// The same pass against the wrong orbit (another satellite's TLE): the calibration does not
+/// fit |B_IGRF| along it, so the run is an error naming the residual, never a bias to send.
+#[test]
+fn a_beacon_pass_on_the_wrong_orbit_is_refused() {
+    let sim = simulate(&scenario(420.0, 30.0, [2.0, -3.0, 4.0], 5)).unwrap();
+    let other = estimator::orbit::Tle::parse(
+        "SIRIUSSAT-2\n1 43596U 98067PH  19297.87054907  .00021399  00000-0  22784-3 0  9995\n2 43596  51.6366  57.5993 0003498 241.4371 118.6272 15.63934802 67876",
+    )
+    .unwrap();
+    let e = pipeline::run(
+        &sim.telemetry,
+        &other,
+        &Satellite::siriussat1(),
+        &Options::default(),
+        &mut |_| {},
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("calibration residual"), "{e}");
+}
+
+/// A body that turns ~150° between samples gives a calibration-only run whose reason names
+/// the spacing and the turn.
+#[test]
+fn a_log_too_sparse_for_its_rate_says_so() {
+    let sim = simulate(&scenario(1800.0, 30.0, [3.0, -2.0, 3.5], 7)).unwrap();
+    let r = run(&sim);
+    assert_eq!(r.mode, Mode::CalibrationOnly);
+    let why = &r.unobservable["attitude"];
+    assert!(
+        why.starts_with("samples 30 s apart while the field turns ~"),
+        "{why}"
+    );
+    let rate = Vector3::from(sim.truth[0].omega_rel_dps).norm();
+    eprintln!("{why} (true rate {rate:.1} deg/s)");
+}
+
+/// Every cadence from 2 s to 60 s at 1–5 deg/s, with and without a gyro: each run is either a
+/// full result at the truth (attitude within 1°, bias within 3.5σ) or a calibration-only one
+/// whose bias is within 3.5σ; never a confident wrong answer, never an error.
+#[test]
+fn every_cadence_gives_the_truth_or_says_what_it_cannot() {
+    let mut full = 0;
+    let mut cases = 0;
+    for (i, (sample_s, duration_s)) in [
+        (2.0, 1800.0),
+        (5.0, 2400.0),
+        (10.0, 5400.0),
+        (30.0, 5400.0),
+        (60.0, 5400.0),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        for (j, rate) in [[0.4, -0.5, 0.6], [1.0, -1.5, 2.0], [2.0, -3.0, 3.0]]
+            .into_iter()
+            .enumerate()
+        {
+            for gyro in [true, false] {
+                let seed = 100 + 10 * i as u64 + j as u64;
+                let sim = simulate(&scenario(duration_s, sample_s, rate, seed)).unwrap();
+                let mut tel = sim.telemetry.clone();
+                if !gyro {
+                    tel.has_gyro = false;
+                    for s in &mut tel.samples {
+                        s.gyro_dps = [None; 3];
+                    }
+                }
+                let r = pipeline::run(
+                    &tel,
+                    &sim.tle,
+                    &Satellite::siriussat1(),
+                    &Options::default(),
+                    &mut |_| {},
+                )
+                .unwrap_or_else(|e| panic!("{sample_s} s, {rate:?}, gyro {gyro}: {e}"));
+                let truth = sim.truth[0].mag_bias_nt;
+                let z = bias_z(r.uplink.mag_bias_nt, r.uplink.mag_bias_sigma_nt, truth);
+                let att = attitude_rms_deg(&r, &sim);
+                eprintln!(
+                    "{sample_s:>4} s {:>4.1} deg/s gyro {gyro:>5}: {:?} z {z:.2} att {att:.3}° {}",
+                    Vector3::from(rate).norm(),
+                    r.mode,
+                    r.unobservable.get("attitude").map_or("", |s| s.as_str())
+                );
+                cases += 1;
+                assert!(z < 3.5, "{sample_s} s {rate:?} gyro {gyro}: z {z}");
+                if r.mode == Mode::Full {
+                    full += 1;
+                    if r.uplink.refusals.is_empty() {
+                        assert!(att < 1.0, "{sample_s} s {rate:?} gyro {gyro}: {att}°");
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("{full} of {cases} full");
+}
