@@ -8,6 +8,9 @@
 //! estimates `D` (scale factors and non-orthogonality, symmetric) in
 //! `B_meas = (I + D)·B + b` (Alonso & Shuster, *Complete linear attitude-independent
 //! magnetometer calibration*, 2002), when the pass observes it.
+pub mod multi_pass;
+pub use multi_pass::{calibrate_passes, MultiPass, PassPairs};
+
 use crate::error::{Error, Result};
 use crate::least_squares::{covariance, not_converged, solve, Normal, Problem, Settings};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};

@@ -1,0 +1,597 @@
+//! The magnetometer bias from many passes: the scalar calibration of [`super`] over the pooled
+//! readings of a span of passes (a day or a week of beacons, from every station), which a
+//! single 15-sample beacon pass gives only to about ±150 nT.
+//!
+//! **Model.** Every reading `k` of every pass `p` kept obeys the scalar calibration
+//!
+//! `|B_meas,pk − ΔB|² ≈ |B_IGRF,pk|²`, i.e. the residual `r_pk = |B_meas,pk − ΔB| − |B_IGRF,pk|`
+//!
+//! with one bias `ΔB` [nT] in body axes common to all passes (and, where observable, the
+//! symmetric `D` of `B_meas = (I + D)·B + ΔB`). The start is the centred TWOSTEP estimate over
+//! the pooled readings and the fit is Gauss–Newton/LM on the exact residual, with the existing
+//! rejection of single readings beyond [`super::OUTLIER_SIGMA`] robust σ ([`calibrate_robust`];
+//! Alonso & Shuster, *TWOSTEP: A fast robust algorithm for attitude-independent
+//! magnetometer-bias determination*, J. Astronaut. Sci. 50(4), 2002, and *Complete linear
+//! attitude-independent magnetometer calibration*, 2002). Its 1σ is the least-squares one,
+//! `P = σ̂²·(JᵀJ)⁻¹` with `J_pk = ∂r_pk/∂ΔB = −u_pkᵀ`, `u = (B_meas − ΔB)/|B_meas − ΔB|`, and
+//! `σ̂² = Σr²/(n − 3)`: with the noise white and the passes consistent it is the Cramér–Rao
+//! bound of all the readings pooled.
+//!
+//! **Passes set aside.** A pass breaks the common model in two ways, and is set aside for it:
+//!
+//! - *its readings do not fit* `|B_IGRF|` (a wrong clock puts the orbit and the field model
+//!   elsewhere: 76 days off is thousands of nT): its robust residual at the pooled bias,
+//!   `s_p = 1.4826·median_k |r_pk|`, exceeds [`RESIDUAL_RATIO`] times the noise of the other
+//!   passes (the median of their own fits' residual RMS), and its own fit does not bring it
+//!   within that either; a pass whose own fit fits is judged by its bias instead;
+//! - *its bias stepped* (an onboard magnetic source switched): its own calibration fits, but its
+//!   bias `ΔB_p ± σ_p` disagrees with the pooled one on some axis by more than
+//!   [`BIAS_SIGMAS`] combined σ, `|ΔB_p,i − ΔB_i| > 4·√(σ_p,i² + σ_i²)`.
+//!
+//! After each fit the worst such pass (largest ratio to its threshold) is set aside and the
+//! pooled fit repeated, until none is left. A pass is set aside only when at least
+//! [`MIN_PASSES_TO_JUDGE`] are in (with two that disagree, which one is wrong is not known: both
+//! stay and a warning says so) and the readings left still make the fit; single readings are
+//! rejected by the fit itself, which never leaves fewer than it needs.
+use super::{calibrate_robust, Calibration};
+use crate::error::{Error, Result};
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use serde::Serialize;
+
+/// A pass's robust residual at the pooled bias beyond this many times the other passes' noise
+/// (and its own fit's residual too): its readings do not fit the field model (clock, orbit).
+pub const RESIDUAL_RATIO: f64 = 3.0;
+/// A pass's own bias farther than this many combined σ from the pooled one on some axis: its
+/// bias stepped.
+pub const BIAS_SIGMAS: f64 = 4.0;
+/// Passes needed in the pool before one may be set aside (a majority to judge by).
+pub const MIN_PASSES_TO_JUDGE: usize = 3;
+/// Readings the bias-only fit needs (as [`super::calibrate`]'s).
+const MIN_READINGS: usize = 10;
+/// `D` is applied (its bias reported) where the χ² of its six elements exceeds the 99.9 %
+/// point of χ²₆; otherwise it would only add its own noise.
+const SCALE_CHI2_999: f64 = 22.458;
+
+/// One pass's calibration pairs ([`crate::reconstruction::Pass::calibration_pairs`]): the
+/// measured body field and the model field magnitude along the orbit, both [nT].
+#[derive(Debug, Clone)]
+pub struct PassPairs {
+    /// The caller's name for the pass (the service's pass id).
+    pub id: i64,
+    pub meas_nt: Vec<Vector3<f64>>,
+    pub reference_nt: Vec<f64>,
+}
+
+/// Why a pass is not in the pooled fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SetAsideReason {
+    /// Its readings do not fit `|B_IGRF|` along its orbit (a wrong clock, orbit or model).
+    Residual,
+    /// Its own bias disagrees with the pooled one (the bias stepped).
+    BiasStep,
+    /// It has no magnetometer reading.
+    NoReadings,
+}
+
+/// A pass's own calibration (bias-only), where it has enough readings.
+#[derive(Debug, Clone, Serialize)]
+pub struct OwnBias {
+    #[serde(rename = "mag_bias_nT")]
+    pub bias_nt: [f64; 3],
+    #[serde(rename = "mag_bias_sigma_nT")]
+    pub sigma_nt: [f64; 3],
+    #[serde(rename = "residual_rms_nT")]
+    pub residual_rms_nt: f64,
+}
+
+/// What became of one pass.
+#[derive(Debug, Clone, Serialize)]
+pub struct PassOutcome {
+    pub id: i64,
+    /// Readings the pass gave.
+    pub readings: usize,
+    /// Readings of it in the final pooled fit (0 when set aside).
+    pub used: usize,
+    /// Its own bias ± σ (None with fewer than 10 readings or where its own fit failed).
+    pub own: Option<OwnBias>,
+    /// Why its own fit failed, where it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub own_error: Option<String>,
+    /// `1.4826·median |r|` of its readings at the pooled bias (the last pool it was in) [nT].
+    #[serde(rename = "residual_nT")]
+    pub residual_nt: f64,
+    /// Largest `|ΔB_p,i − ΔB_i| / √(σ_p,i² + σ_i²)` over the axes (where it has its own bias).
+    pub bias_z: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub set_aside: Option<SetAsideReason>,
+    /// The numbers behind `set_aside`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub detail: Option<String>,
+}
+
+/// A single reading the pooled fit rejected (beyond [`super::OUTLIER_SIGMA`] robust σ).
+#[derive(Debug, Clone, Serialize)]
+pub struct ReadingOutlier {
+    pub pass_id: i64,
+    /// Index into the pass's calibration pairs.
+    pub index: usize,
+    #[serde(rename = "residual_nT")]
+    pub residual_nt: f64,
+}
+
+/// The multi-pass calibration.
+#[derive(Debug, Clone)]
+pub struct MultiPass {
+    /// The pooled bias ΔB [nT] and its 1σ: the full fit's where `D` is significant
+    /// (`scale_applied`), the bias-only fit's otherwise.
+    pub bias_nt: Vector3<f64>,
+    pub bias_sigma_nt: Vector3<f64>,
+    /// The bias covariance [nT²].
+    pub bias_covariance: Matrix3<f64>,
+    /// `D` and the σ of (D11, D22, D33, D12, D13, D23), where the pooled readings observe it.
+    pub scale: Option<(Matrix3<f64>, [f64; 6])>,
+    /// Whether `D` is significant (χ² of its elements beyond the 99.9 % point) and so applied.
+    pub scale_applied: bool,
+    /// Why the scale is not given, where it is not.
+    pub scale_unobservable: Option<String>,
+    /// RMS of the residual over the readings of the final fit [nT].
+    pub residual_rms_nt: f64,
+    /// Readings in the final fit.
+    pub samples: usize,
+    /// Every pass, in the input order.
+    pub passes: Vec<PassOutcome>,
+    /// Single readings of the passes used that the final fit rejected.
+    pub readings_set_aside: Vec<ReadingOutlier>,
+    /// Pooled fits done (one more than the passes set aside for residual or bias).
+    pub rounds: usize,
+    /// What the caller should know (passes that disagree but too few to tell which is wrong).
+    pub warnings: Vec<String>,
+}
+
+/// `|B_meas − ΔB| − |B_IGRF|` per reading.
+fn residuals(p: &PassPairs, bias: &Vector3<f64>) -> Vec<f64> {
+    p.meas_nt
+        .iter()
+        .zip(&p.reference_nt)
+        .map(|(m, r)| (m - bias).norm() - r)
+        .collect()
+}
+
+/// `1.4826·median |x|`: the σ of Gaussian residuals, robust to a minority of outliers.
+fn robust_sigma(x: &[f64]) -> f64 {
+    if x.is_empty() {
+        return f64::NAN;
+    }
+    let mut a: Vec<f64> = x.iter().map(|v| v.abs()).collect();
+    a.sort_by(f64::total_cmp);
+    let n = a.len();
+    let median = if n % 2 == 1 {
+        a[n / 2]
+    } else {
+        0.5 * (a[n / 2 - 1] + a[n / 2])
+    };
+    1.4826 * median
+}
+
+fn median(mut x: Vec<f64>) -> f64 {
+    x.sort_by(f64::total_cmp);
+    let n = x.len();
+    if n % 2 == 1 {
+        x[n / 2]
+    } else {
+        0.5 * (x[n / 2 - 1] + x[n / 2])
+    }
+}
+
+/// Pooled readings: measured [nT], model magnitudes [nT], and (pass, index) of each.
+struct Pool {
+    meas: Vec<Vector3<f64>>,
+    refs: Vec<f64>,
+    from: Vec<(usize, usize)>,
+}
+
+/// The pooled readings of the passes `active`, and where each came from (pass, index).
+fn pool(passes: &[PassPairs], active: &[bool]) -> Pool {
+    let mut meas = Vec::new();
+    let mut refs = Vec::new();
+    let mut from = Vec::new();
+    for (p, pass) in passes.iter().enumerate().filter(|(p, _)| active[*p]) {
+        for (k, (m, r)) in pass.meas_nt.iter().zip(&pass.reference_nt).enumerate() {
+            meas.push(*m);
+            refs.push(*r);
+            from.push((p, k));
+        }
+    }
+    Pool { meas, refs, from }
+}
+
+/// The χ² of `D`'s six elements against their covariance (block 3..9 of the full fit's).
+fn scale_chi2(full: &Calibration) -> Option<f64> {
+    let d = full.scale;
+    let v = Vector6::new(
+        d[(0, 0)],
+        d[(1, 1)],
+        d[(2, 2)],
+        d[(0, 1)],
+        d[(0, 2)],
+        d[(1, 2)],
+    );
+    let p = Matrix6::from_fn(|i, j| full.covariance[(3 + i, 3 + j)]);
+    let inv = p.try_inverse()?;
+    Some((v.transpose() * inv * v)[0])
+}
+
+/// The multi-pass calibration of `passes` (see the module's documentation): the pooled bias with
+/// its honest 1σ, the scale where observable, and what was set aside and why.
+///
+/// Errors: [`Error::TooFewSamples`] when all the passes together have fewer than 10 readings;
+/// the pooled fit's own errors ([`Error::NotObservable`], [`Error::NotConverged`]) otherwise.
+pub fn calibrate_passes(passes: &[PassPairs]) -> Result<MultiPass> {
+    for p in passes {
+        if p.meas_nt.len() != p.reference_nt.len() {
+            return Err(Error::NotObservable {
+                what: "magnetometer bias",
+                reason: format!(
+                    "pass {} has {} readings and {} model magnitudes",
+                    p.id,
+                    p.meas_nt.len(),
+                    p.reference_nt.len()
+                ),
+            });
+        }
+    }
+    let total: usize = passes.iter().map(|p| p.meas_nt.len()).sum();
+    if total < MIN_READINGS {
+        return Err(Error::TooFewSamples {
+            usable: total,
+            total,
+            needed: MIN_READINGS,
+        });
+    }
+    // Each pass's own bias, once: it does not depend on the pool.
+    let own: Vec<std::result::Result<Calibration, String>> = passes
+        .iter()
+        .map(|p| {
+            calibrate_robust(&p.meas_nt, &p.reference_nt, None, &[], false)
+                .map_err(|e| e.to_string())
+        })
+        .collect();
+    let mut outcomes: Vec<PassOutcome> = passes
+        .iter()
+        .zip(&own)
+        .map(|(p, o)| PassOutcome {
+            id: p.id,
+            readings: p.meas_nt.len(),
+            used: 0,
+            own: o.as_ref().ok().map(|c| OwnBias {
+                bias_nt: c.bias_nt.into(),
+                sigma_nt: c.bias_sigma_nt.into(),
+                residual_rms_nt: c.residual_rms_nt,
+            }),
+            own_error: o.as_ref().err().cloned(),
+            residual_nt: f64::NAN,
+            bias_z: None,
+            set_aside: p.meas_nt.is_empty().then_some(SetAsideReason::NoReadings),
+            detail: p
+                .meas_nt
+                .is_empty()
+                .then(|| "no magnetometer reading".to_string()),
+        })
+        .collect();
+    let mut active: Vec<bool> = passes.iter().map(|p| !p.meas_nt.is_empty()).collect();
+    let mut warnings = Vec::new();
+    let mut rounds = 0;
+    let (pooled, from) = loop {
+        rounds += 1;
+        let Pool { meas, refs, from } = pool(passes, &active);
+        let pooled = calibrate_robust(&meas, &refs, None, &[], false)?;
+        // Each pass against the pooled bias.
+        let mut scatter = Vec::new();
+        for (p, pass) in passes.iter().enumerate().filter(|(p, _)| active[*p]) {
+            let s = robust_sigma(&residuals(pass, &pooled.bias_nt));
+            outcomes[p].residual_nt = s;
+            scatter.push(s);
+            outcomes[p].bias_z = own[p].as_ref().ok().map(|c| {
+                (0..3)
+                    .map(|i| {
+                        (c.bias_nt[i] - pooled.bias_nt[i]).abs()
+                            / c.bias_sigma_nt[i].hypot(pooled.bias_sigma_nt[i])
+                    })
+                    .fold(0.0, f64::max)
+            });
+        }
+        // The worst offender: (ratio to its threshold, pass, reason, detail).
+        let mut worst: Option<(f64, usize, SetAsideReason, String)> = None;
+        let in_pool: Vec<usize> = (0..passes.len()).filter(|p| active[*p]).collect();
+        for (j, &p) in in_pool.iter().enumerate() {
+            let o = &outcomes[p];
+            // The noise yardstick is the other passes' (a pass is not its own): the median of
+            // their own fits' residual RMS, or of their scatter at the pooled bias where none
+            // has its own fit. Not the pooled fit's residual, which a bad pass inflates.
+            let others = || in_pool.iter().enumerate().filter(|(i, _)| *i != j);
+            let own_rms: Vec<f64> = others()
+                .filter_map(|(_, q)| own[*q].as_ref().ok().map(|c| c.residual_rms_nt))
+                .collect();
+            let typical = if own_rms.is_empty() {
+                let s: Vec<f64> = others().map(|(i, _)| scatter[i]).collect();
+                if s.is_empty() {
+                    f64::INFINITY
+                } else {
+                    median(s)
+                }
+            } else {
+                median(own_rms)
+            }
+            .max(1.0);
+            let own_fits = own[p]
+                .as_ref()
+                .is_ok_and(|c| c.residual_rms_nt <= RESIDUAL_RATIO * typical);
+            let candidate = match (own_fits, o.bias_z) {
+                (true, Some(z)) if z > BIAS_SIGMAS => Some((
+                    z / BIAS_SIGMAS,
+                    SetAsideReason::BiasStep,
+                    format!(
+                        "its own bias differs from the pooled one by {z:.1} combined σ (> {BIAS_SIGMAS}) while its own fit leaves {:.0} nT",
+                        own[p].as_ref().map_or(f64::NAN, |c| c.residual_rms_nt)
+                    ),
+                )),
+                (true, _) => None,
+                (false, _) if o.residual_nt > RESIDUAL_RATIO * typical => Some((
+                    o.residual_nt / (RESIDUAL_RATIO * typical),
+                    SetAsideReason::Residual,
+                    format!(
+                        "its readings miss |B_IGRF| by {:.0} nT (robust), {:.1}× the other passes' noise of {typical:.0} nT: a wrong clock, orbit or model",
+                        o.residual_nt,
+                        o.residual_nt / typical
+                    ),
+                )),
+                _ => None,
+            };
+            if let Some((ratio, reason, detail)) = candidate {
+                if worst.as_ref().is_none_or(|w| ratio > w.0) {
+                    worst = Some((ratio, p, reason, detail));
+                }
+            }
+        }
+        let Some((_, p, reason, detail)) = worst else {
+            break (pooled, from);
+        };
+        let in_pool = in_pool.len();
+        let left = meas.len() - passes[p].meas_nt.len();
+        if in_pool < MIN_PASSES_TO_JUDGE || left < MIN_READINGS {
+            warnings.push(format!(
+                "pass {} looks wrong ({detail}), but with {in_pool} passes and {left} readings left it cannot be told apart: kept",
+                passes[p].id
+            ));
+            break (pooled, from);
+        }
+        active[p] = false;
+        outcomes[p].set_aside = Some(reason);
+        outcomes[p].detail = Some(detail);
+    };
+    // The final pool: readings kept and rejected.
+    let mut rejected = vec![false; from.len()];
+    for i in &pooled.outliers {
+        rejected[*i] = true;
+    }
+    let mut readings_set_aside = Vec::new();
+    for (i, (p, k)) in from.iter().enumerate() {
+        if rejected[i] {
+            let r = (passes[*p].meas_nt[*k] - pooled.bias_nt).norm() - passes[*p].reference_nt[*k];
+            readings_set_aside.push(ReadingOutlier {
+                pass_id: passes[*p].id,
+                index: *k,
+                residual_nt: r,
+            });
+        } else {
+            outcomes[*p].used += 1;
+        }
+    }
+    // The scale, from the full fit on the same pool.
+    let Pool { meas, refs, .. } = pool(passes, &active);
+    let (mut bias, mut sigma, mut cov) = (
+        pooled.bias_nt,
+        pooled.bias_sigma_nt,
+        pooled.covariance.fixed_view::<3, 3>(0, 0).into_owned(),
+    );
+    let (mut scale, mut scale_applied, mut scale_unobservable) = (None, false, None);
+    match calibrate_robust(&meas, &refs, None, &[], true) {
+        Ok(full) => {
+            if scale_chi2(&full).is_some_and(|c| c > SCALE_CHI2_999) {
+                scale_applied = true;
+                bias = full.bias_nt;
+                sigma = full.bias_sigma_nt;
+                cov = full.covariance.fixed_view::<3, 3>(0, 0).into_owned();
+            }
+            scale = full.scale_sigma.map(|s| (full.scale, s));
+        }
+        Err(e) => scale_unobservable = Some(e.to_string()),
+    }
+    Ok(MultiPass {
+        bias_nt: bias,
+        bias_sigma_nt: sigma,
+        bias_covariance: cov,
+        scale,
+        scale_applied,
+        scale_unobservable,
+        residual_rms_nt: pooled.residual_rms_nt,
+        samples: pooled.samples,
+        passes: outcomes,
+        readings_set_aside,
+        rounds,
+        warnings,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::montecarlo::base_scenario;
+    use crate::reconstruction::Pass;
+    use crate::sim::{simulate, BiasStep, Scenario};
+    use crate::time::{add_seconds, format_utc, parse_utc};
+    use rand::SeedableRng;
+
+    /// Passes of one day: 600 s of beacons every 30 s (21 readings), starting `k·2h47m` after
+    /// the TLE's day's 18:30, each from its own random attitude and tumble.
+    fn scenario(k: usize) -> Scenario {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(100 + k as u64);
+        let mut sc = base_scenario(600.0, &mut rng, 1000 + k as u64);
+        sc.sample_s = 30.0;
+        let start = parse_utc(&sc.start).unwrap();
+        sc.start = format_utc(&add_seconds(&start, k as f64 * 10_020.0 - 43_200.0));
+        sc
+    }
+
+    fn pairs(id: i64, sc: &Scenario, clock_shift_days: f64) -> PassPairs {
+        let mut sim = simulate(sc).unwrap();
+        // A wrong on-board clock: the same readings, stamped `clock_shift_days` off, so that the
+        // orbit and the IGRF are taken at the wrong time.
+        for s in &mut sim.telemetry.samples {
+            s.time = add_seconds(&s.time, clock_shift_days * 86_400.0);
+        }
+        let pass = Pass::new(&sim.telemetry, &sim.tle).unwrap();
+        let (meas_nt, reference_nt) = pass.calibration_pairs();
+        PassPairs {
+            id,
+            meas_nt,
+            reference_nt,
+        }
+    }
+
+    /// The Cramér–Rao bound of the bias from all the readings pooled, independently of the fit:
+    /// `F = Σ u uᵀ/σ²` with `u` the unit vector of `B_meas − ΔB` at the true bias (the Jacobian
+    /// of `|B_meas − b|`), `σ` the simulated noise; the bound is `√diag F⁻¹`.
+    fn bound(passes: &[&PassPairs], bias: &Vector3<f64>, noise: f64) -> Vector3<f64> {
+        let mut f = Matrix3::zeros();
+        for p in passes {
+            for m in &p.meas_nt {
+                let u = (m - bias).normalize();
+                f += u * u.transpose() / (noise * noise);
+            }
+        }
+        let p = f.try_inverse().unwrap();
+        Vector3::new(p[(0, 0)].sqrt(), p[(1, 1)].sqrt(), p[(2, 2)].sqrt())
+    }
+
+    fn check_against_truth(m: &MultiPass, used: &[&PassPairs], sc: &Scenario) -> f64 {
+        let truth = Vector3::from(sc.mag_bias_nt);
+        let crb = bound(used, &truth, sc.mag_noise_nt);
+        let mut worst_ratio: f64 = 0.0;
+        for i in 0..3 {
+            let err = m.bias_nt[i] - truth[i];
+            assert!(
+                err.abs() < 3.0 * m.bias_sigma_nt[i],
+                "axis {i}: {} vs {} ± {}",
+                m.bias_nt[i],
+                truth[i],
+                m.bias_sigma_nt[i]
+            );
+            assert!(
+                m.bias_sigma_nt[i] <= 1.5 * crb[i],
+                "axis {i}: σ {} vs bound {}",
+                m.bias_sigma_nt[i],
+                crb[i]
+            );
+            worst_ratio = worst_ratio.max(m.bias_sigma_nt[i] / crb[i]);
+        }
+        worst_ratio
+    }
+
+    /// Eight clean beacon passes of a day: the pooled bias is within 3σ of the truth, its σ at
+    /// most 1.5× the bound of all 168 readings (and some 3× below a single pass's), nothing
+    /// is set aside.
+    #[test]
+    fn a_day_of_beacon_passes_gives_the_bias_to_its_bound() {
+        let scs: Vec<Scenario> = (0..8).map(scenario).collect();
+        let passes: Vec<PassPairs> = scs
+            .iter()
+            .enumerate()
+            .map(|(k, sc)| pairs(k as i64 + 1, sc, 0.0))
+            .collect();
+        assert!(passes.iter().all(|p| p.meas_nt.len() == 21));
+        let m = calibrate_passes(&passes).unwrap();
+        assert_eq!(m.rounds, 1);
+        assert!(
+            m.passes.iter().all(|p| p.set_aside.is_none()),
+            "{:?}",
+            m.passes
+        );
+        assert_eq!(m.samples + m.readings_set_aside.len(), 168);
+        let ratio = check_against_truth(&m, &passes.iter().collect::<Vec<_>>(), &scs[0]);
+        eprintln!(
+            "8 passes: bias error {:.1?} nT, σ {:.1?} nT, σ/bound ≤ {ratio:.2}, one pass's σ {:.0?} nT",
+            (m.bias_nt - Vector3::from(scs[0].mag_bias_nt)).as_slice(),
+            m.bias_sigma_nt.as_slice(),
+            m.passes[0].own.as_ref().unwrap().sigma_nt
+        );
+        assert!(ratio > 0.6, "σ suspiciously below the bound: {ratio}");
+        let single = m.passes[0].own.as_ref().unwrap().sigma_nt;
+        for (pooled, one) in m.bias_sigma_nt.iter().zip(single) {
+            assert!(*pooled < one / 2.0, "{pooled} vs {one}");
+        }
+        assert!(
+            (m.residual_rms_nt - 300.0).abs() < 60.0,
+            "{}",
+            m.residual_rms_nt
+        );
+    }
+
+    /// One pass with its clock 76 days off and one whose bias stepped by 2000 nT, among six
+    /// good ones: both are set aside, each for its own reason, and the bias of the six is
+    /// within 3σ of the truth with σ at most 1.5× their bound.
+    #[test]
+    fn a_wrong_clock_and_a_bias_step_are_set_aside() {
+        let scs: Vec<Scenario> = (0..8).map(scenario).collect();
+        let mut passes = Vec::new();
+        for (k, sc) in scs.iter().enumerate() {
+            let mut sc = sc.clone();
+            if k == 5 {
+                sc.mag_bias_step = Some(BiasStep {
+                    at_s: 0.0,
+                    delta_nt: [2000.0, 0.0, 0.0],
+                });
+            }
+            let shift = if k == 2 { 76.0 } else { 0.0 };
+            passes.push(pairs(k as i64 + 1, &sc, shift));
+        }
+        let m = calibrate_passes(&passes).unwrap();
+        let reason = |id: i64| m.passes.iter().find(|p| p.id == id).unwrap().set_aside;
+        assert_eq!(reason(3), Some(SetAsideReason::Residual), "{:?}", m.passes);
+        assert_eq!(reason(6), Some(SetAsideReason::BiasStep), "{:?}", m.passes);
+        for id in [1, 2, 4, 5, 7, 8] {
+            assert_eq!(reason(id), None, "pass {id}: {:?}", m.passes);
+        }
+        assert_eq!(m.rounds, 3);
+        assert_eq!(m.passes[2].used, 0);
+        assert!(m.warnings.is_empty(), "{:?}", m.warnings);
+        let good: Vec<&PassPairs> = passes.iter().filter(|p| ![3, 6].contains(&p.id)).collect();
+        let ratio = check_against_truth(&m, &good, &scs[0]);
+        eprintln!(
+            "6 of 8 passes: bias error {:.1?} nT, σ {:.1?} nT, σ/bound ≤ {ratio:.2}; set aside: {:?}",
+            (m.bias_nt - Vector3::from(scs[0].mag_bias_nt)).as_slice(),
+            m.bias_sigma_nt.as_slice(),
+            m.passes.iter().filter_map(|p| p.detail.clone()).collect::<Vec<_>>()
+        );
+    }
+
+    /// With only two passes, one of them 76 days off, which is wrong cannot be told: both stay,
+    /// and a warning says so. With too few readings in all there is no fit, saying how many.
+    #[test]
+    fn too_few_passes_to_judge_are_kept_with_a_warning() {
+        let passes = vec![pairs(1, &scenario(0), 0.0), pairs(2, &scenario(1), 76.0)];
+        let m = calibrate_passes(&passes).unwrap();
+        assert!(m.passes.iter().all(|p| p.set_aside.is_none()));
+        assert_eq!(m.warnings.len(), 1, "{:?} {:#?}", m.warnings, m.passes);
+        let mut short = passes[0].clone();
+        short.meas_nt.truncate(9);
+        short.reference_nt.truncate(9);
+        match calibrate_passes(&[short]) {
+            Err(Error::TooFewSamples { usable, needed, .. }) => {
+                assert_eq!((usable, needed), (9, 10))
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+}
