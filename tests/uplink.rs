@@ -749,3 +749,126 @@ async fn every_uplink_gate_refuses_naming_its_field() {
         "gains given: no design"
     );
 }
+
+/// A pass of 15 beacons 30 s apart (as SiriusSat sends them) cannot give the attitude: its run
+/// succeeds as a calibration-only result (no `run.failed`), whose reason gives the numbers and
+/// whose bias is within 3σ of the truth. Its package keeps the gyro bias on board: refused
+/// while no package was ever sent, then drafted with the calibration's bias and the on-board
+/// gyro bias once one was, both named in the audit.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_beacon_pass_is_calibration_only_and_its_bias_may_go_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut x = setup(dir.path()).await;
+    let c = client();
+    let mut sc: estimator::sim::Scenario =
+        serde_json::from_str(include_str!("../examples/tumble.json")).unwrap();
+    sc.start = "2019-10-24T20:10:00Z".into();
+    sc.duration_s = 420.0;
+    sc.sample_s = 30.0;
+    sc.seed = 21;
+    let sim = estimator::sim::simulate(&sc).unwrap();
+    assert_eq!(sim.telemetry.samples.len(), 15);
+    let sat = x.sat;
+    let run = run_of(&c, &mut x, sat, sim.telemetry.to_csv()).await;
+    assert_eq!(run["status"], "succeeded", "{run}");
+    let id = run["id"].as_i64().unwrap();
+    let res = &run["result"];
+    assert_eq!(res["mode"], "calibration_only");
+    assert!(
+        res.get("batch").is_none() && res.get("ekf").is_none(),
+        "{res}"
+    );
+    let why = res["unobservable"]["attitude"].as_str().unwrap();
+    assert!(
+        why.starts_with("15 magnetometer samples over 420 s, 30 s apart"),
+        "{why}"
+    );
+    assert_eq!(res["uplink"]["source"], "calibration");
+    for i in 0..3 {
+        let b = res["uplink"]["mag_bias_nT"][i].as_f64().unwrap();
+        let s = res["uplink"]["mag_bias_sigma_nT"][i].as_f64().unwrap();
+        assert!(
+            (b - sc.mag_bias_nt[i]).abs() < 3.0 * s,
+            "axis {i}: {b} ± {s}"
+        );
+    }
+    let db = dir.path().join("u.db");
+    let failed: i64 =
+        sqlx::query_scalar("SELECT COUNT(*) FROM webhook_events WHERE kind = 'run.failed'")
+            .fetch_one(&pool(&db).await)
+            .await
+            .unwrap();
+    assert_eq!(failed, 0);
+    // Its plot of the field magnitude is drawn; the attitude export has nothing to give.
+    let r = c
+        .get(x.s.url(&format!("/api/v1/runs/{id}/plots/field_magnitude.svg")))
+        .bearer_auth(&x.vera)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    // Nothing on board yet says which gyro bias to keep.
+    let body = json!({"run_id": id, "k_omega": 2e4, "k_a": 10.0});
+    let (status, e) = draft(&c, &x, x.sat, &body).await;
+    assert_eq!(
+        (status, e["field"].as_str()),
+        (422, Some("gyro_bias_dps")),
+        "{e}"
+    );
+    assert!(
+        e["detail"].as_str().unwrap().contains("calibration-only"),
+        "{e}"
+    );
+    // A full run's package goes up …
+    let (status, u) = draft(
+        &c,
+        &x,
+        x.sat,
+        &json!({"run_id": x.run, "k_omega": 2e4, "k_a": 10.0}),
+    )
+    .await;
+    assert_eq!(status, 201, "{u}");
+    let full = u["id"].as_i64().unwrap();
+    let on_board = u["fields"]["gyro_bias_dps"].clone();
+    for (who, what) in [(&x.anna, "approve"), (&x.oleg, "sent")] {
+        let r = c
+            .post(x.s.url(&format!("/api/v1/uplinks/{full}/{what}")))
+            .bearer_auth(who)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200, "{what}: {}", r.text().await.unwrap());
+    }
+    // … and then the beacon pass's bias may follow, under the same σ limit as any bias: a
+    // single beacon pass's σ (about 140 nT here) is above the default 100 nT, and within a
+    // limit an admin widened to 300 nT, with the gyro bias left as it is.
+    let (status, e) = draft(&c, &x, x.sat, &body).await;
+    assert_eq!(
+        (status, e["field"].as_str()),
+        (422, Some("mag_bias_x_nT")),
+        "{e}"
+    );
+    patch_sat(
+        &c,
+        &x,
+        x.sat,
+        json!({"limits": {"max_mag_bias_sigma_nT": 300.0}}),
+    )
+    .await;
+    let (status, u) = draft(&c, &x, x.sat, &body).await;
+    assert_eq!(status, 201, "{u}");
+    assert_eq!(u["fields"]["gyro_bias_dps"], on_board);
+    for i in 0..3 {
+        let sent = u["fields"]["mag_bias_nT"][i].as_f64().unwrap();
+        let b = res["uplink"]["mag_bias_nT"][i].as_f64().unwrap();
+        assert!((sent - b).abs() <= 0.5, "axis {i}: {sent} for {b}");
+    }
+    let audit = get_json(&c, &x.s, &x.admin, "/api/v1/audit?action=uplink.create").await;
+    let detail = audit["items"][0]["detail"].as_str().unwrap();
+    assert!(
+        detail.contains(&format!("run {id}"))
+            && detail.contains("bias from calibration")
+            && detail.contains("gyro bias from on_board"),
+        "{detail}"
+    );
+}

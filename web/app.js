@@ -96,7 +96,7 @@ async function overview() {
       const r = await api(`/runs/${p.latest_run.id}`);
       const res = r.result || {};
       runs.insertAdjacentHTML("beforeend", `<tr><td><a href="#/pass/${p.id}">${p.id}</a> ${esc(p.start_utc)}</td><td>${r.id}</td><td class="${r.status === "succeeded" ? "ok" : r.status === "failed" ? "bad" : "warn"}">${esc(r.status)}</td>
-        <td>${res.batch ? (res.batch.converged ? '<span class="ok">yes</span>' : '<span class="bad">no</span>') : ""}</td><td>${res.batch ? fmt(res.batch.mag_bias_nT, 0) : ""}</td><td>${fmt(res.gyro_bias_dps, 3)}</td><td>${res.batch ? fmt(res.batch.residual_rms_nT) : ""}</td></tr>`);
+        <td>${res.batch ? (res.batch.converged ? '<span class="ok">yes</span>' : '<span class="bad">no</span>') : res.mode === "calibration_only" ? '<span class="warn">calibration only</span>' : ""}</td><td>${res.batch ? fmt(res.batch.mag_bias_nT, 0) : res.calibration ? fmt(res.calibration.mag_bias_nT, 0) : ""}</td><td>${fmt(res.gyro_bias_dps, 3)}</td><td>${res.batch ? fmt(res.batch.residual_rms_nT) : ""}</td></tr>`);
     }
   }
 }
@@ -166,6 +166,7 @@ async function runView(passId, runId) {
   }
   const res = r.result, b = res.batch;
   const un = Object.entries(res.unobservable || {}).map(([k, v]) => `<li>${esc(k)}: ${esc(v)}</li>`).join("");
+  if (res.mode === "calibration_only") return calibrationOnlyView(box, r, un);
   box.innerHTML = `<section><h2>Run ${r.id}</h2><table>
     <tr><th>Calibration ΔB</th><td>${fmt(res.calibration.mag_bias_nT, 0)} ± ${fmt(res.calibration.mag_bias_sigma_nT, 0)} nT</td><th>residual</th><td>${fmt(res.calibration.residual_rms_nT)} nT</td></tr>
     <tr><th>Batch ΔB</th><td>${fmt(b.mag_bias_nT, 0)} ± ${fmt(b.mag_bias_sigma_nT, 0)} nT</td><th>converged</th><td>${b.converged ? '<span class="ok">yes</span>' : '<span class="bad">no</span>'} (${esc(b.termination)}, ${b.iterations} it.)</td></tr>
@@ -189,6 +190,22 @@ async function runView(passId, runId) {
   document.getElementById("zoom").onsubmit = (ev) => { ev.preventDefault(); draw(document.getElementById("z0").value, document.getElementById("z1").value); };
   document.getElementById("zr").onclick = () => draw();
   draw();
+}
+
+// A calibration-only run: the pass could not give the attitude (the reason in numbers), so the
+// bias of the scalar calibration is what it has, and the field magnitude is its one plot.
+function calibrationOnlyView(box, r, un) {
+  const res = r.result, c = res.calibration, u = res.uplink;
+  const scale = c.scale_applied && c.full ? `<tr><th>Scale D (applied)</th><td colspan="3">${c.full.scale_matrix.map((row) => fmt(row, 4)).join(" ")}</td></tr>` : "";
+  box.innerHTML = `<section><h2>Run ${r.id}: calibration only</h2>
+    <p class="warn" id="calonly">The attitude is not observable from this pass: ${esc(res.unobservable.attitude || "")}</p><table>
+    <tr><th>Calibration ΔB</th><td>${fmt(c.mag_bias_nT, 0)} ± ${fmt(c.mag_bias_sigma_nT, 0)} nT</td><th>residual</th><td>${fmt(c.residual_rms_nT)} nT</td></tr>${scale}
+    <tr><th>Uplink ΔB (${esc(u.source)})</th><td colspan="3">${fmt(u.mag_bias_nT, 0)} ± ${fmt(u.mag_bias_sigma_nT, 0)} nT</td></tr>
+    <tr><th>Samples</th><td>${res.samples}</td><th>outliers</th><td>${res.outliers.count}</td></tr></table>
+    <p id="exports">Downloads: <a href="/api/v1/runs/${r.id}/result.json" download="run-${r.id}-result.json">Result (JSON)</a></p>${un ? `<h3>Not observable</h3><ul>${un}</ul>` : ""}</section>
+    <div class="grid" id="plots"><figure class="plot" id="plot-field_magnitude" role="img" aria-label="field magnitude plot of run ${r.id}"><p class="dim">loading field magnitude…</p></figure></div>`;
+  api(`/runs/${r.id}/plots/field_magnitude.svg`).then((svg) => { const f = document.getElementById("plot-field_magnitude"); if (f) f.innerHTML = svg; })
+    .catch((e) => { const f = document.getElementById("plot-field_magnitude"); if (f) f.innerHTML = problem(e); });
 }
 
 // A satellite's passes, newest first, a page at a time ("More" follows the `next` link),

@@ -268,7 +268,9 @@ pub async fn draft_uplink(
         .map(serde_json::from_str)
         .transpose()
         .map_err(ApiError::internal)?;
-    let est = uplinks::gate(input.run_id, run.status, result.as_ref())?;
+    let onboard = db::uplinks::onboard(pool, sat_id).await?;
+    let onboard_gyro = uplinks::onboard_gyro_bias(onboard.first().map(|r| r.fields.as_str()));
+    let est = uplinks::gate(input.run_id, run.status, result.as_ref(), onboard_gyro)?;
     est.check(&target.limits)?;
     let (k_omega, k_a, design) = gains_for(pool, permits, sat_id, input).await?;
     uplinks::check_gains(k_omega, k_a, &target.limits)?;
@@ -307,8 +309,8 @@ pub async fn draft_uplink(
     let id = db::uplinks::insert(&mut tx, &new).await?;
     let (b, s) = (est.mag_bias_nt, est.mag_bias_sigma_nt);
     let detail = format!(
-        "satellite {sat_id}, sequence {seq}, run {}, magnetometer bias from {} ({:.0}, {:.0}, {:.0}) ± ({:.1}, {:.1}, {:.1}) nT",
-        input.run_id, est.bias_source, b[0], b[1], b[2], s[0], s[1], s[2]
+        "satellite {sat_id}, sequence {seq}, run {}, magnetometer bias from {} ({:.0}, {:.0}, {:.0}) ± ({:.1}, {:.1}, {:.1}) nT, gyro bias from {}",
+        input.run_id, est.bias_source, b[0], b[1], b[2], s[0], s[1], s[2], est.gyro_source
     );
     audit(
         &mut tx,

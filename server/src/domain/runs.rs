@@ -69,29 +69,36 @@ const VECTOR_ESTIMATES: [(&str, Estimate); 5] = [
         Some((r.calibration.mag_bias_nt, r.calibration.mag_bias_sigma_nt))
     }),
     ("batch.mag_bias_nT", |r| {
-        Some((r.batch.mag_bias_nt, r.batch.mag_bias_sigma_nt))
+        let b = r.batch.as_ref()?;
+        Some((b.mag_bias_nt, b.mag_bias_sigma_nt))
     }),
     ("batch.initial_omega_abs_dps", |r| {
-        Some((
-            r.batch.initial_omega_abs_dps,
-            r.batch.initial_omega_sigma_dps,
-        ))
+        let b = r.batch.as_ref()?;
+        Some((b.initial_omega_abs_dps, b.initial_omega_sigma_dps))
     }),
     ("gyro_bias_dps", |r| {
         Some((r.gyro_bias_dps?, r.gyro_bias_sigma_dps?))
     }),
     ("ekf.final_mag_bias_nT", |r| {
-        Some((r.ekf.final_mag_bias_nt, r.ekf.final_mag_bias_sigma_nt))
+        let e = r.ekf.as_ref()?;
+        Some((e.final_mag_bias_nt, e.final_mag_bias_sigma_nt))
     }),
 ];
 
-/// A figure of a result.
-type Figure = fn(&Report) -> f64;
+/// A figure of a result (None where the run has no batch).
+type Figure = fn(&Report) -> Option<f64>;
 
 /// Scalar figures compared without σ.
-const SCALAR_FIGURES: [(&str, Figure); 2] = [
-    ("batch.residual_rms_nT", |r| r.batch.residual_rms_nt),
-    ("batch.attitude_sigma_deg", |r| r.batch.attitude_sigma_deg),
+const SCALAR_FIGURES: [(&str, Figure); 3] = [
+    ("calibration.residual_rms_nT", |r| {
+        Some(r.calibration.residual_rms_nt)
+    }),
+    ("batch.residual_rms_nT", |r| {
+        Some(r.batch.as_ref()?.residual_rms_nt)
+    }),
+    ("batch.attitude_sigma_deg", |r| {
+        Some(r.batch.as_ref()?.attitude_sigma_deg)
+    }),
 ];
 
 /// b − a per axis with the combined σ and the difference in σ units (NaN where σ is 0).
@@ -142,8 +149,9 @@ pub fn compare(ra: &Report, rb: &Report) -> Map<String, Value> {
         }
     }
     for (name, figure) in SCALAR_FIGURES {
-        let (x, y) = (figure(ra), figure(rb));
-        out.insert(name.into(), json!({"a": x, "b": y, "difference": y - x}));
+        if let (Some(x), Some(y)) = (figure(ra), figure(rb)) {
+            out.insert(name.into(), json!({"a": x, "b": y, "difference": y - x}));
+        }
     }
     let (qa, qb) = (&ra.series.batch_q, &rb.series.batch_q);
     if let Some((rms, max)) = attitude_difference_deg(qa, qb) {

@@ -4,6 +4,7 @@ use super::roles::Role;
 use super::runs::{stored_report, RunStatus};
 use crate::error::{ApiError, ApiResult};
 use crate::radio::package::Fields;
+use estimator::pipeline::Mode;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use utoipa::ToSchema;
@@ -256,17 +257,39 @@ pub fn physical(f: &Fields) -> Value {
 /// The estimates a run may send up, once it passed the gate.
 #[derive(Debug, Clone)]
 pub struct Estimates {
-    /// Which estimate gives the magnetometer bias (the batch's, or the filter's after a step).
+    /// Which estimate gives the magnetometer bias (the batch's, the filter's after a step, or
+    /// the calibration's for a calibration-only run).
     pub bias_source: String,
     pub mag_bias_nt: [f64; 3],
     pub mag_bias_sigma_nt: [f64; 3],
     pub gyro_bias_dps: [f64; 3],
+    /// 0 where the gyro bias is the one already on board (a calibration-only run changes none).
     pub gyro_bias_sigma_dps: [f64; 3],
+    /// `run`, or `on_board` (the last sent package's, kept unchanged).
+    pub gyro_source: &'static str,
+}
+
+/// The gyro bias on board: the one in the newest on-board record's fields
+/// (`physical`'s `gyro_bias_dps`), if any.
+pub fn onboard_gyro_bias(fields_json: Option<&str>) -> Option<[f64; 3]> {
+    let v: Value = serde_json::from_str(fields_json?).ok()?;
+    let g = v.get("gyro_bias_dps")?.as_array()?;
+    let mut out = [0.0; 3];
+    for (o, x) in out.iter_mut().zip(g) {
+        *o = x.as_f64()?;
+    }
+    (g.len() == 3).then_some(out)
 }
 
 /// The reasons a run's result gives not to send its estimates (the estimator's `uplink` gate,
-/// docs/result.md), or the estimates it may send.
-pub fn gate(run_id: i64, status: RunStatus, result: Option<&Value>) -> ApiResult<Estimates> {
+/// docs/result.md), or the estimates it may send. A calibration-only run gives no gyro bias:
+/// its package keeps the one on board (`onboard_gyro_dps`), and without one it is refused.
+pub fn gate(
+    run_id: i64,
+    status: RunStatus,
+    result: Option<&Value>,
+    onboard_gyro_dps: Option<[f64; 3]>,
+) -> ApiResult<Estimates> {
     let refuse = |detail: String| ApiError::unprocessable(detail).field("run_id");
     if status != RunStatus::Succeeded {
         return Err(refuse(format!("run {run_id} is {status}, not succeeded")));
@@ -275,10 +298,10 @@ pub fn gate(run_id: i64, status: RunStatus, result: Option<&Value>) -> ApiResult
     // The gate: the estimates must agree, no bias step may be fresh, and the model must
     // explain the data; the estimator says which of these fail (docs/result.md, `uplink`).
     let report = stored_report(run_id, result)?;
-    if !report.batch.converged {
+    if let Some(batch) = report.batch.as_ref().filter(|b| !b.converged) {
         return Err(refuse(format!(
             "run {run_id} did not converge ({})",
-            report.batch.termination
+            batch.termination
         )));
     }
     let refusals = report.uplink.refusals;
@@ -291,20 +314,32 @@ pub fn gate(run_id: i64, status: RunStatus, result: Option<&Value>) -> ApiResult
     }
     // A σ that was not a finite number does not deserialize (`null`): `stored_report` refused
     // it above, so every σ here is a number the limits can judge.
-    let (Some(gyro_bias_dps), Some(gyro_bias_sigma_dps)) =
-        (report.gyro_bias_dps, report.gyro_bias_sigma_dps)
-    else {
-        return Err(ApiError::unprocessable(
-            "the run could not observe the gyro bias (no gyro data)",
-        )
-        .field("gyro_bias_dps"));
-    };
+    let (gyro_bias_dps, gyro_bias_sigma_dps, gyro_source) =
+        match (report.gyro_bias_dps, report.gyro_bias_sigma_dps) {
+            (Some(g), Some(s)) => (g, s, "run"),
+            _ if report.mode == Mode::CalibrationOnly => match onboard_gyro_dps {
+                Some(g) => (g, [0.0; 3], "on_board"),
+                None => {
+                    return Err(ApiError::unprocessable(format!(
+                        "run {run_id} is calibration-only and gives no gyro bias, and no package sent to this satellite says which is on board: draft the first package from a full run"
+                    ))
+                    .field("gyro_bias_dps"))
+                }
+            },
+            _ => {
+                return Err(ApiError::unprocessable(
+                    "the run could not observe the gyro bias (no gyro data)",
+                )
+                .field("gyro_bias_dps"))
+            }
+        };
     Ok(Estimates {
         bias_source: report.uplink.source,
         mag_bias_nt: report.uplink.mag_bias_nt,
         mag_bias_sigma_nt: report.uplink.mag_bias_sigma_nt,
         gyro_bias_dps,
         gyro_bias_sigma_dps,
+        gyro_source,
     })
 }
 
@@ -440,6 +475,7 @@ mod tests {
                 mag_bias_sigma_nt: [0.0; 3],
                 gyro_bias_dps: [0.0; 3],
                 gyro_bias_sigma_dps: [0.0; 3],
+                gyro_source: "run",
             };
             let target = match slot {
                 0 => &mut e.mag_bias_sigma_nt,
@@ -500,7 +536,7 @@ mod tests {
             "estimator_version": "0.1.0", "consistency": {},
             "uplink": {"source": "batch", "mag_bias_nT": [1.0, 2.0, 3.0], "mag_bias_sigma_nT": [null, 1.0, 1.0]},
         });
-        let e = gate(7, RunStatus::Succeeded, Some(&result)).unwrap_err();
+        let e = gate(7, RunStatus::Succeeded, Some(&result), None).unwrap_err();
         assert_eq!(e.status_code, 422);
         assert_eq!(e.field.as_deref(), Some("run_id"));
         assert!(
@@ -509,7 +545,7 @@ mod tests {
             e.detail
         );
         let old = json!({"estimator_version": "0.0.9", "batch": {"converged": true}});
-        let e = gate(8, RunStatus::Succeeded, Some(&old)).unwrap_err();
+        let e = gate(8, RunStatus::Succeeded, Some(&old), None).unwrap_err();
         assert_eq!(
             e.detail,
             "run 8 predates the consistency checks (0.0.9); rerun it"

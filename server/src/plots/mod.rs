@@ -151,7 +151,11 @@ pub fn render(
         result,
         telemetry,
         t_s: &t_s,
-        bias: result.batch.mag_bias_nt,
+        // A calibration-only run has no batch: its calibration's bias.
+        bias: result
+            .batch
+            .as_ref()
+            .map_or(result.calibration.mag_bias_nt, |b| b.mag_bias_nt),
     };
     let (title, y_label) = match name {
         PlotName::FieldMagnitude => field::field_magnitude(&inputs, &mut fig),
