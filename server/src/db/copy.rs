@@ -22,6 +22,7 @@ const TABLES: &[(&str, Key)] = &[
     ("samples", Key::Pass("pass_id, idx")),
     ("frames", Key::Pass("pass_id, idx")),
     ("runs", Key::Id),
+    ("calibrations", Key::Id),
     ("uplinks", Key::Id),
     ("onboard", Key::Id),
     ("audit", Key::Id),

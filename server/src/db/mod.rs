@@ -3,6 +3,7 @@
 //! transaction, reading rows into `FromRow` structs by column name. No HTTP here: functions give
 //! [`DbError`], which `crate::error` maps.
 pub mod audit;
+pub mod calibrations;
 pub mod copy;
 mod error;
 pub mod passes;

@@ -17,8 +17,8 @@ use axum::response::Response;
 use axum::routing::get;
 use axum::Router;
 use routes::{
-    audit, health, passes, plots, predictions, runs, satellites, session, sids, stations, uplinks,
-    users, webhook,
+    audit, calibrations, health, passes, plots, predictions, runs, satellites, session, sids,
+    stations, uplinks, users, webhook,
 };
 use std::sync::Arc;
 use std::time::Duration;
@@ -109,6 +109,11 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         .routes(routes!(runs::compare_runs))
         .routes(routes!(runs::cancel_run))
         .routes(routes!(plots::run_plot))
+        .routes(routes!(
+            calibrations::create_calibration,
+            calibrations::list_calibrations
+        ))
+        .routes(routes!(calibrations::get_calibration))
         .routes(routes!(audit::list_audit))
         .routes(routes!(webhook::get_webhook, webhook::put_webhook))
         .routes(routes!(sids::telemetry))
@@ -124,7 +129,7 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
 #[openapi(
     info(title = "MagOps API", description = "Mission control for magnetically controlled satellites: satellites, TLEs, ground stations, pass telemetry, reconstruction runs. Every call but /healthz needs `Authorization: Bearer TOKEN` (or the dashboard's session cookie). Errors are application/problem+json. Each operation's `x-min-role` extension names the least role that may call it: `none` (no credentials), `viewer`, `operator`, `approver` or `admin`."),
     components(schemas(Problem, crate::service::UplinkIn, crate::domain::uplinks::Limits, crate::domain::satellites::SatelliteIn, satellites::SatelliteOut,
-        crate::domain::stations::StationIn, crate::db::stations::StationRow, stations::StationTokenIn, stations::StationTokenOut, crate::db::tles::TleRow, passes::UploadOut, crate::ingest::FrameReport, runs::RunIn, runs::RunOut,
+        crate::domain::stations::StationIn, crate::db::stations::StationRow, stations::StationTokenIn, stations::StationTokenOut, crate::db::tles::TleRow, passes::UploadOut, crate::ingest::FrameReport, runs::RunIn, runs::RunOut, calibrations::CalibrationIn, calibrations::CalibrationOut,
         users::UserIn, session::LoginIn, crate::db::User, crate::db::Role)),
     modifiers(&BearerAuth)
 )]
@@ -373,7 +378,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 58, "endpoints in the route table");
+        assert_eq!(operations, 61, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

@@ -1,5 +1,7 @@
 //! Reconstruction runs: a durable queue in the `runs` table ([`queue`]) and the pool of workers
-//! that claim and complete them ([`worker`]).
+//! that claim and complete them ([`worker`]); the same workers do the multi-pass calibrations
+//! ([`calibrations`]) when no run is queued.
+pub mod calibrations;
 pub mod queue;
 pub mod worker;
 

@@ -235,16 +235,19 @@ fn test_fault(satellite: &estimator::pipeline::Satellite) {
 #[cfg(not(debug_assertions))]
 fn test_fault(_: &estimator::pipeline::Satellite) {}
 
-/// Claims and completes one run with the default limits; `false` when the queue was empty.
+/// Claims and completes one run (or else one calibration) with the default limits; `false` when
+/// both queues were empty.
 pub async fn run_next(pool: &Pool) -> DbResult<bool> {
     run_next_within(pool, &mut Limits::standalone()).await
 }
 
-/// Claims and completes one run within `limits`; `false` when the queue was empty.
+/// Claims and completes one run within `limits`, or else one multi-pass calibration; `false`
+/// when both queues were empty.
 pub async fn run_next_within(pool: &Pool, limits: &mut Limits) -> DbResult<bool> {
     limits.heartbeat();
     let Some(c) = claim(pool, limits).await? else {
-        return Ok(false);
+        // No run queued: a multi-pass calibration, if one is.
+        return super::calibrations::run_next_within(pool, limits).await;
     };
     let started = std::time::Instant::now();
     let outcome = match execute(pool, &c, limits).await {

@@ -1,6 +1,7 @@
 //! The handlers, one file per resource: each takes typed extractors, calls the domain, `db` or
 //! `service`, and shapes the answer (typed DTOs where the shape is fixed).
 pub mod audit;
+pub mod calibrations;
 pub mod health;
 pub mod passes;
 pub mod plots;
