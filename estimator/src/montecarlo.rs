@@ -146,6 +146,7 @@ pub fn base_scenario(duration_s: f64, rng: &mut ChaCha8Rng, seed: u64) -> Scenar
         torquer_coupling_nt_per_am2: None,
         time_jitter_s: None,
         gap_s: None,
+        mag_bias_drift: None,
     }
 }
 

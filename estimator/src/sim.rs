@@ -85,6 +85,21 @@ pub struct Scenario {
     /// Optional: samples in `[from_s, to_s)` are not downlinked (a gap).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gap_s: Option<[f64; 2]>,
+    /// Optional: the bias drifts, `ΔB(t) = ΔB + r·t + a·sin(2π·t/T_orbit)`, with the linear
+    /// rate `r` (on-board magnetic sources warming up) and an orbital thermal term of amplitude
+    /// `a` at the orbit's period.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mag_bias_drift: Option<BiasDrift>,
+}
+
+/// A drifting bias: `rate_nT_per_h` per axis, and `orbital_nT` per axis, the amplitude of a
+/// term at the orbit's period (zero phase at the start).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BiasDrift {
+    #[serde(rename = "rate_nT_per_h")]
+    pub rate_nt_per_h: [f64; 3],
+    #[serde(default, rename = "orbital_nT")]
+    pub orbital_nt: [f64; 3],
 }
 
 /// Spikes: in a `fraction` of the samples one axis (chosen at random) is off by a magnitude
@@ -253,7 +268,7 @@ impl Scenario {
         Ok(())
     }
 
-    /// The magnetometer bias at `t_s` [nT], with the step when there is one.
+    /// The magnetometer bias at `t_s` [nT], with the step and the drift when there are.
     pub fn mag_bias_at(&self, t_s: f64) -> Vector3<f64> {
         let mut b = Vector3::from(self.mag_bias_nt);
         if let Some(step) = &self.mag_bias_step {
@@ -261,7 +276,24 @@ impl Scenario {
                 b += Vector3::from(step.delta_nt);
             }
         }
+        if let Some(d) = &self.mag_bias_drift {
+            let phase = std::f64::consts::TAU * t_s / self.orbit_period_s();
+            b += Vector3::from(d.rate_nt_per_h) * (t_s / 3600.0)
+                + Vector3::from(d.orbital_nt) * phase.sin();
+        }
         b
+    }
+
+    /// The orbit's period from the TLE's mean motion (line 2, columns 53–63, rev/day) [s];
+    /// 5 520 s (92 min) where it cannot be read.
+    pub fn orbit_period_s(&self) -> f64 {
+        self.tle
+            .iter()
+            .find(|l| l.starts_with('2'))
+            .and_then(|l| l.get(52..63))
+            .and_then(|m| m.trim().parse::<f64>().ok())
+            .filter(|m| *m > 0.0)
+            .map_or(5520.0, |m| 86_400.0 / m)
     }
 }
 
@@ -499,6 +531,7 @@ mod tests {
             torquer_coupling_nt_per_am2: None,
             time_jitter_s: None,
             gap_s: None,
+            mag_bias_drift: None,
         }
     }
 
