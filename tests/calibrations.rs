@@ -167,6 +167,7 @@ async fn a_day_of_beacon_passes_calibrates_to_the_truth() {
     .unwrap();
     assert_eq!(gate.source, "multi_pass");
     assert_eq!(gate.passes, 6);
+    draft_from_the_calibration(&c, &s, &admin, sat, run["id"].as_i64().unwrap(), id, res).await;
 
     let list = get_json(
         &c,
@@ -261,4 +262,56 @@ async fn bad_spans_roles_and_empty_spans_are_refused() {
     assert_eq!(r.status(), 404);
     // The day is accepted from an operator (the admin), answering 202.
     assert_eq!(post(&admin, day).await.unwrap().status(), 202);
+}
+
+/// A package drafted from the full run with `calibration_id` carries the pooled bias (to the
+/// package's 1 nT step) and says so in the audit; a calibration id that is not this satellite's
+/// is 422 naming `calibration_id`.
+async fn draft_from_the_calibration(
+    c: &reqwest::Client,
+    s: &Server,
+    admin: &str,
+    sat: i64,
+    run: i64,
+    id: i64,
+    res: &Value,
+) {
+    let r = c.post(s.url("/api/v1/stations")).bearer_auth(admin).json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).send().await.unwrap();
+    assert_eq!(r.status(), 201);
+    let url = s.url(&format!("/api/v1/satellites/{sat}/uplinks"));
+    let body =
+        |cal: i64| json!({"run_id": run, "calibration_id": cal, "k_omega": 2e4, "k_a": 10.0});
+    let r = c
+        .post(&url)
+        .bearer_auth(admin)
+        .json(&body(id + 1000))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422);
+    let e: Value = r.json().await.unwrap();
+    assert_eq!(e["field"], "calibration_id", "{e}");
+    let r = c
+        .post(&url)
+        .bearer_auth(admin)
+        .json(&body(id))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let u: Value = r.json().await.unwrap();
+    for i in 0..3 {
+        let sent = u["fields"]["mag_bias_nT"][i].as_f64().unwrap();
+        let pooled = res["mag_bias_nT"][i].as_f64().unwrap();
+        assert!(
+            (sent - pooled).abs() <= 0.5,
+            "axis {i}: {sent} for {pooled}"
+        );
+    }
+    let audit = get_json(c, s, admin, "/api/v1/audit?action=uplink.create").await;
+    let detail = audit["items"][0]["detail"].as_str().unwrap();
+    assert!(
+        detail.contains(&format!("bias from multi_pass (calibration {id}: 6 passes")),
+        "{detail}"
+    );
 }

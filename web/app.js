@@ -270,7 +270,7 @@ async function uplinks() {
   const sats = await items("/satellites?limit=500");
   let html = `<section><h2>Uplink packages</h2>`;
   if (can("operator")) html += `<form id="mk" class="row"><label>Satellite <select id="usat">${sats.map((s) => `<option value="${s.id}">${esc(s.name)}</option>`).join("")}</select></label>
-      <label>Run <select id="urun" required></select></label><label>k_ω [A·m²·s/T] <input id="ukw" type="number" step="any" placeholder="proposed"></label><label>k_a [A·m²/T] <input id="uka" type="number" step="any" placeholder="proposed"></label><button>Build draft</button></form><div id="mk-out" aria-live="polite"></div>`;
+      <label>Run <select id="urun" required></select></label><label>Bias from multi-pass calibration (id, optional) <input id="ucal" type="number" min="1" size="6"></label><label>k_ω [A·m²·s/T] <input id="ukw" type="number" step="any" placeholder="proposed"></label><label>k_a [A·m²/T] <input id="uka" type="number" step="any" placeholder="proposed"></label><button>Build draft</button></form><div id="mk-out" aria-live="polite"></div>`;
   html += `<div id="list"></div></section><div id="detail"></div>`;
   show(html);
   const mk = document.getElementById("mk");
@@ -285,6 +285,8 @@ async function uplinks() {
   if (mk) mk.onsubmit = async (ev) => {
     ev.preventDefault();
     const body = { run_id: Number(document.getElementById("urun").value) };
+    const cal = document.getElementById("ucal").value;
+    if (cal !== "") body.calibration_id = Number(cal);
     const kw = document.getElementById("ukw").value, ka = document.getElementById("uka").value;
     if (kw !== "" || ka !== "") { body.k_omega = Number(kw); body.k_a = Number(ka); }
     document.getElementById("mk-out").innerHTML = '<p class="dim">building (the gain design takes a few seconds)…</p>';
@@ -467,6 +469,30 @@ async function receiverTokens(stations) {
 }
 
 // One satellite: its values (editable), its TLE history (add by paste or file), what is on board.
+// A satellite's multi-pass calibrations (docs/calibrations.md): pooled bias ± σ, the passes
+// used and set aside, and the check against the latest full run; an operator queues a new one.
+async function calibrationsSection(id) {
+  const el = document.getElementById("calibrations");
+  const list = await items(`/satellites/${id}/calibrations?limit=10`);
+  const row = (c) => {
+    const r = c.result || {}, k = r.consistency || {};
+    const aside = (r.passes_set_aside || []).map((p) => `pass ${p.pass_id}: ${esc(p.reason)}`).join(", ") || "—";
+    const check = k.run_id == null ? `<span class="dim">no full run</span>` : `<span class="${k.consistent ? "ok" : "bad"}">run ${k.run_id}: ${fmt(k.max_abs_z, 1)}σ</span>`;
+    const bias = r.mag_bias_nT ? `${fmt(r.mag_bias_nT, 0)} ± ${fmt(r.mag_bias_sigma_nT, 0)}` : "—";
+    return `<tr><td>${c.id}</td><td>${esc(c.from)} → ${esc(c.to)}</td><td>${esc(c.status)}${c.error ? ` <span class="bad">${esc(c.error)}</span>` : ""}</td><td>${bias}</td>
+      <td>${(r.passes_used || []).length} (${r.samples ?? "—"} readings)</td><td>${aside}</td><td>${fmt(r.residual_rms_nT, 0)}</td><td>${r.consistency ? check : "—"}</td></tr>`;
+  };
+  let html = `<h2>Multi-pass calibrations</h2><table id="cal-list"><tr><th>Id</th><th>Span (UTC)</th><th>Status</th><th>ΔB ± σ [nT]</th><th>Passes used</th><th>Set aside</th><th>Residual [nT]</th><th>vs latest full run</th></tr>${list.map(row).join("") || `<tr><td colspan="8" class="dim">None yet.</td></tr>`}</table>`;
+  if (can("operator")) html += `<form id="cal-new" class="row"><label>From <input id="cal-from" type="datetime-local" required></label><label>To <input id="cal-to" type="datetime-local" required></label><button type="submit">Calibrate from these passes</button></form>`;
+  el.innerHTML = html + `<div id="cal-out"></div>`;
+  const f = document.getElementById("cal-new");
+  if (f) f.onsubmit = async (ev) => {
+    ev.preventDefault();
+    const z = (x) => new Date(document.getElementById(x).value + "Z").toISOString();
+    try { await post(`/satellites/${id}/calibrations`, { from: z("cal-from"), to: z("cal-to") }); await calibrationsSection(id); } catch (e) { document.getElementById("cal-out").innerHTML = problem(e); }
+  };
+}
+
 async function satellitePage(id) {
   const [s, tles, onboard] = await Promise.all([api(`/satellites/${id}`), api(`/satellites/${id}/tles`), api(`/satellites/${id}/onboard`)]);
   const p = s.params || {};
@@ -479,7 +505,9 @@ async function satellitePage(id) {
   if (can("operator")) html += `<form id="tle-add"><label>TLEs (2- or 3-line sets) <textarea id="tle-text" rows="4" cols="72"></textarea></label><label>or a file <input id="tle-file" type="file" accept=".txt,.tle,text/plain"></label><button type="submit">Add TLEs</button></form>`;
   html += `<div id="tle-out"></div></section>`;
   html += `<section><h2>On board</h2><table id="onboard"><tr><th>Since</th><th>Package</th><th>k_ω</th><th>k_a</th><th>ΔB [nT]</th><th>Δω [deg/s]</th><th>By</th></tr>${listOf(onboard).map((o) => `<tr><td>${esc(o.set_at)}</td><td><a href="#/uplinks/${o.uplink_id}">${o.uplink_id}</a></td><td>${fmt(o.values.k_omega, 1)}</td><td>${fmt(o.values.k_a, 2)}</td><td>${fmt(o.values.mag_bias_nT, 0)}</td><td>${fmt(o.values.gyro_bias_dps, 3)}</td><td>${esc(o.set_by)}</td></tr>`).join("") || `<tr><td colspan="7" class="dim">Nothing sent yet: the first package marked sent sets what is on board.</td></tr>`}</table></section>`;
+  html += `<section id="calibrations"></section>`;
   show(html);
+  calibrationsSection(id).catch((e) => { const el = document.getElementById("calibrations"); if (el) el.innerHTML = problem(e); });
   const out = (el, e) => { document.getElementById(el).innerHTML = problem(e); };
   if (can("operator")) {
     document.getElementById("sat-edit").onsubmit = async (ev) => {

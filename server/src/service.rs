@@ -170,6 +170,12 @@ pub struct UplinkIn {
     /// The station whose callsign sends it (default: the first with a callsign).
     #[serde(default)]
     pub station_id: Option<i64>,
+    /// A succeeded multi-pass calibration of this satellite (docs/calibrations.md) whose pooled
+    /// bias the package carries instead of the run's (`source = "multi_pass"`); the run still
+    /// gives the gyro bias (or keeps the one on board) and the gain design's inputs.
+    #[serde(default)]
+    #[schema(minimum = 1)]
+    pub calibration_id: Option<i64>,
 }
 
 /// The satellite end of an uplink: NORAD id, callsign, limits.
@@ -246,6 +252,42 @@ async fn gains_for(
     }
 }
 
+/// The run's estimates with the magnetometer bias of multi-pass calibration `id` instead, where
+/// it passes its own gate (`domain::calibrations::multi_pass_bias`), or 422 naming
+/// `calibration_id`.
+async fn with_multi_pass_bias(
+    pool: &Pool,
+    sat_id: i64,
+    id: i64,
+    est: uplinks::Estimates,
+) -> ApiResult<uplinks::Estimates> {
+    let row = db::calibrations::by_id(pool, id)
+        .await?
+        .filter(|r| r.satellite_id == sat_id)
+        .ok_or_else(|| {
+            ApiError::unprocessable(format!(
+                "calibration {id} is not a calibration of satellite {sat_id}"
+            ))
+            .field("calibration_id")
+        })?;
+    let result: Option<Value> = row
+        .result
+        .as_deref()
+        .map(serde_json::from_str)
+        .transpose()
+        .map_err(ApiError::internal)?;
+    let mp = crate::domain::calibrations::multi_pass_bias(id, row.status, result.as_ref())?;
+    Ok(uplinks::Estimates {
+        bias_source: format!(
+            "{} (calibration {id}: {} passes, {} samples, {} to {})",
+            mp.source, mp.passes, mp.samples, mp.from_utc, mp.to_utc
+        ),
+        mag_bias_nt: mp.mag_bias_nt,
+        mag_bias_sigma_nt: mp.mag_bias_sigma_nt,
+        ..est
+    })
+}
+
 /// Builds and stores a draft uplink package from a run that passes the gate; its id.
 pub async fn draft_uplink(
     pool: &Pool,
@@ -271,6 +313,10 @@ pub async fn draft_uplink(
     let onboard = db::uplinks::onboard(pool, sat_id).await?;
     let onboard_gyro = uplinks::onboard_gyro_bias(onboard.first().map(|r| r.fields.as_str()));
     let est = uplinks::gate(input.run_id, run.status, result.as_ref(), onboard_gyro)?;
+    let est = match input.calibration_id {
+        Some(id) => with_multi_pass_bias(pool, sat_id, id, est).await?,
+        None => est,
+    };
     est.check(&target.limits)?;
     let (k_omega, k_a, design) = gains_for(pool, permits, sat_id, input).await?;
     uplinks::check_gains(k_omega, k_a, &target.limits)?;
