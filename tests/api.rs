@@ -8,6 +8,7 @@ mod exports;
 mod golden;
 mod lists;
 mod live;
+mod live_day;
 mod mission;
 mod multi;
 mod ops;
