@@ -7,6 +7,9 @@
 //! `NEES = eᵀP⁻¹e / n`, 1 for an honest covariance (Bar-Shalom, Li & Kirubarajan, *Estimation
 //! with Applications to Tracking and Navigation*, §5.4).
 //!
+//! The telemetry the satellite sends, logs of 2–60 s, beacon passes and days of them, is in
+//! [`sparse`].
+//!
 //! Pure: the runs return typed rows and the summaries typed figures; the caller prints them.
 //! The wall clock is the caller's too (`now_s`, monotonic seconds), so that nothing here reads
 //! global state.
@@ -21,6 +24,9 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+
+pub mod sparse;
+pub use sparse::{CaseRow, SparseRuns};
 
 /// SiriusSat-1's TLE of 24 October 2019 (the seed's flight experiment).
 pub const TLE: [&str; 2] = [
@@ -102,6 +108,13 @@ pub struct Plan {
     /// Pass length [s].
     pub duration_s: f64,
     pub seed: u64,
+    /// Sparse logs per cadence (2, 5, 10, 30 and 60 s) under model errors, and as many exact-model
+    /// ones per cadence at 2–30 s ([`sparse::cadence_run`], [`sparse::cadence_exact_run`]).
+    pub cadence_runs: usize,
+    /// Ground passes of 10–25 beacons ([`sparse::beacon_run`]).
+    pub beacon_runs: usize,
+    /// Days of beacon passes pooled by the multi-pass calibration ([`sparse::day_run`]).
+    pub day_runs: usize,
 }
 
 /// A random unit vector (uniform on the sphere, by rejection from the cube).
@@ -239,7 +252,16 @@ fn gyro_error(estimate: Option<Vector3<f64>>, sc: &Scenario) -> [f64; 3] {
 /// An exact-model run: scalar calibration and the batch on the simulator's own model, against
 /// the truth and the Cramér–Rao bound.
 pub fn exact_run(sc: &Scenario, now_s: &(dyn Fn() -> f64 + Sync)) -> Result<Run> {
-    let sim = simulate(sc)?;
+    exact_run_on(sc, true, now_s)
+}
+
+/// [`exact_run`], with the gyro columns dropped from the log where `gyro` is false (the batch
+/// then starts its rate without the gyro).
+pub fn exact_run_on(sc: &Scenario, gyro: bool, now_s: &(dyn Fn() -> f64 + Sync)) -> Result<Run> {
+    let mut sim = simulate(sc)?;
+    if !gyro {
+        sim.telemetry = sparse::without_gyro(&sim.telemetry);
+    }
     let pass = Pass::new(&sim.telemetry, &sim.tle)?;
     let j = Matrix3::from_fn(|i, k| sc.inertia_kgm2[i][k]);
     let t = now_s();
@@ -470,6 +492,31 @@ fn run_chain(sc: &Scenario) -> Result<(Simulation, FullReport)> {
     Ok((sim, report))
 }
 
+/// NEES per dof of the batch's nine state-and-bias parameters against the truth, `eᵀP⁻¹e/9`
+/// with `P` the batch's covariance, in the frame the batch estimated them (the bias corrected by
+/// the calibration's `(I + D)⁻¹` where its scale was applied).
+fn batch_nees(r: &FullReport, sc: &Scenario, sim: &Simulation) -> f64 {
+    let m = r
+        .calibration
+        .full
+        .as_ref()
+        .filter(|_| r.calibration.scale_applied)
+        .map(|f| Matrix3::from_fn(|i, j| f.scale_matrix[i][j]) + Matrix3::identity())
+        .unwrap_or_else(Matrix3::identity);
+    let lu = m.lu();
+    let bias_true = lu
+        .solve(&Vector3::from(sc.mag_bias_nt))
+        .unwrap_or_else(Vector3::zeros);
+    let bias_est = lu
+        .solve(&Vector3::from(r.batch.mag_bias_nt))
+        .unwrap_or_else(Vector3::zeros);
+    let e_att = rotation_between(&Quat::from(r.batch.initial_q), &Quat::from(sim.truth[0].q));
+    let e_w = Vector3::from(sim.truth[0].omega_abs_dps).map(f64::to_radians)
+        - Vector3::from(r.batch.initial_omega_abs_dps).map(f64::to_radians);
+    let cov = DMatrix::from_fn(9, 9, |i, j| r.batch.covariance[i][j]);
+    nees9(&e_att, &e_w, &(bias_true - bias_est), cov).1
+}
+
 /// One [`TrustRun`].
 pub fn trust_run(
     sc: Scenario,
@@ -489,26 +536,7 @@ pub fn trust_run(
     let last = n - 1;
     out.batch_bias_error_nt = bias_error(r.batch.mag_bias_nt, &sim, 0);
     out.batch_attitude_rms_deg = attitude_rms(&r.series.batch_q, &sim, 0);
-    // NEES of the nine state-and-bias parameters, in the frame the batch estimated them.
-    let m = r
-        .calibration
-        .full
-        .as_ref()
-        .filter(|_| r.calibration.scale_applied)
-        .map(|f| Matrix3::from_fn(|i, j| f.scale_matrix[i][j]) + Matrix3::identity())
-        .unwrap_or_else(Matrix3::identity);
-    let lu = m.lu();
-    let bias_true = lu
-        .solve(&Vector3::from(sc.mag_bias_nt))
-        .unwrap_or_else(Vector3::zeros);
-    let bias_est = lu
-        .solve(&Vector3::from(r.batch.mag_bias_nt))
-        .unwrap_or_else(Vector3::zeros);
-    let e_att = rotation_between(&Quat::from(r.batch.initial_q), &Quat::from(sim.truth[0].q));
-    let e_w = Vector3::from(sim.truth[0].omega_abs_dps).map(f64::to_radians)
-        - Vector3::from(r.batch.initial_omega_abs_dps).map(f64::to_radians);
-    let cov = DMatrix::from_fn(9, 9, |i, j| r.batch.covariance[i][j]);
-    out.batch_nees = nees9(&e_att, &e_w, &(bias_true - bias_est), cov).1;
+    out.batch_nees = batch_nees(&r, &sc, &sim);
     let e = Vector3::from(r.ekf.final_mag_bias_nt) - Vector3::from(sim.truth[last].mag_bias_nt);
     out.ekf_final_bias_error_nt = e.amax();
     out.ekf_final_bias_nees = (0..3)
@@ -671,10 +699,13 @@ pub struct Runs {
     /// Failed EKF runs hold their error.
     pub ekf: Vec<std::result::Result<EkfRun, String>>,
     pub trust: Vec<TrustRun>,
+    /// Sparse logs, beacon passes and days of beacons.
+    pub sparse: SparseRuns,
 }
 
 /// Runs the plan on `workers` threads. Run `i` of kind `k` (1 exact, 2 model errors, 3 EKF,
-/// 4 trust) has the seed `seed·1 000 003 + k·10 007 + i`.
+/// 4 trust) has the seed `seed·1 000 003 + k·10 007 + i`; the sparse cases (kinds 5–8) add
+/// `c·1000` for cadence `c` ([`sparse::run_sparse`]).
 pub fn run_all(plan: &Plan, workers: usize, now_s: &(dyn Fn() -> f64 + Sync)) -> Runs {
     let scenario = |kind: u64, i: usize| {
         let seed = plan.seed * SEED_STRIDE + kind * KIND_STRIDE + i as u64;
@@ -699,11 +730,20 @@ pub fn run_all(plan: &Plan, workers: usize, now_s: &(dyn Fn() -> f64 + Sync)) ->
             ..TrustRun::default()
         })
     });
+    let sparse = sparse::run_sparse(
+        plan.seed,
+        plan.cadence_runs,
+        plan.beacon_runs,
+        plan.day_runs,
+        workers,
+        now_s,
+    );
     Runs {
         exact,
         model_errors,
         ekf,
         trust,
+        sparse,
     }
 }
 
@@ -851,6 +891,8 @@ pub fn failures(runs: &Runs) -> Vec<String> {
 pub enum Target {
     /// At most this.
     AtMost(f64),
+    /// At least this.
+    AtLeast(f64),
     /// Within this range (both ends included).
     Within(f64, f64),
 }
@@ -1067,10 +1109,7 @@ pub fn trust_summary(runs: &[TrustRun]) -> TrustSummary {
                 Figure::Mean(f) => mean_of(&f),
                 Figure::WorstRatio(a, b) => worst(ok.iter().map(|r| a(r) / b(r).max(RATIO_FLOOR))),
             };
-            let met = match target {
-                Target::AtMost(t) => value <= t,
-                Target::Within(lo, hi) => (lo..=hi).contains(&value),
-            };
+            let met = sparse::met(value, target);
             TrustRow {
                 what,
                 value,

@@ -4,7 +4,8 @@
 use anyhow::Result;
 use clap::Args;
 use estimator::montecarlo::{
-    self, EkfSummary, ExactSummary, ModelErrorSummary, Plan, Target, TrustSummary,
+    self, CaseRow, EkfSummary, ExactSummary, ModelErrorSummary, Plan, SparseRuns, Target,
+    TrustSummary,
 };
 use std::path::PathBuf;
 use std::time::Instant;
@@ -24,9 +25,23 @@ pub struct AccuracyArgs {
     /// step, with jitter and a gap, and with control and torquer coupling.
     #[arg(long, default_value_t = 20)]
     pub trust_runs: usize,
-    /// Exit with an error when a trust target is not met.
+    /// Sparse logs per cadence (2, 5, 10, 30, 60 s; one and two orbits, 0.5–6 deg/s, with and
+    /// without gyro) under model errors, and as many exact-model ones per cadence at 2–30 s.
+    #[arg(long, default_value_t = 20)]
+    pub cadence_runs: usize,
+    /// Ground passes of 10–25 beacons 30 s apart (calibration-only).
+    #[arg(long, default_value_t = 20)]
+    pub beacon_runs: usize,
+    /// Days of 4–8 beacon passes pooled by the multi-pass calibration.
+    #[arg(long, default_value_t = 10)]
+    pub day_runs: usize,
+    /// Exit with an error when a target is not met.
     #[arg(long)]
     pub check: bool,
+    /// A sparse-case figure (its key, e.g. `cadence_30s.global_minimum`) that `--check` does not
+    /// enforce: it is still printed, as NOT MET where it is not met. Repeatable.
+    #[arg(long = "ungated", value_name = "KEY")]
+    pub ungated: Vec<String>,
     /// Pass length [s].
     #[arg(long, default_value_t = 3600.0)]
     pub duration_s: f64,
@@ -46,6 +61,9 @@ pub fn accuracy(a: &AccuracyArgs) -> Result<()> {
         trust_runs: a.trust_runs,
         duration_s: a.duration_s,
         seed: a.seed,
+        cadence_runs: a.cadence_runs,
+        beacon_runs: a.beacon_runs,
+        day_runs: a.day_runs,
     };
     let workers = std::thread::available_parallelism()
         .map(|n| n.get())
@@ -128,6 +146,38 @@ pub fn accuracy(a: &AccuracyArgs) -> Result<()> {
         trust_met = summary.all_met;
         println!("\n{}", trust_text(&summary));
     }
+    let rows = montecarlo::sparse::sparse_rows(&runs.sparse);
+    let unknown: Vec<&String> = a
+        .ungated
+        .iter()
+        .filter(|k| !rows.iter().any(|r| &r.key == *k))
+        .collect();
+    if !unknown.is_empty() {
+        anyhow::bail!("--ungated names no figure of this run: {unknown:?}");
+    }
+    let sparse_failures = montecarlo::sparse::sparse_failures(&runs.sparse);
+    if !rows.is_empty() {
+        println!(
+            "\n{}",
+            sparse_text(&runs.sparse, &rows, &a.ungated, &sparse_failures)
+        );
+    }
+    // Gated figures not met fail `--check`; ungated ones are named on stderr either way.
+    let mut sparse_missed = Vec::new();
+    for r in rows.iter().filter(|r| r.met == Some(false)) {
+        let line = format!("{} = {:.*}{}", r.key, r.digits, r.value, r.unit);
+        if a.ungated.contains(&r.key) {
+            eprintln!("NOT MET (not gated): {line}");
+        } else {
+            sparse_missed.push(line);
+        }
+    }
+    for r in rows
+        .iter()
+        .filter(|r| r.met == Some(true) && a.ungated.contains(&r.key))
+    {
+        eprintln!("met but not gated: {}", r.key);
+    }
     if let Some(path) = &a.out {
         let ekf_json = montecarlo::ekf_ok(&runs.ekf);
         std::fs::write(
@@ -137,18 +187,27 @@ pub fn accuracy(a: &AccuracyArgs) -> Result<()> {
                 "model_errors": runs.model_errors,
                 "ekf": ekf_json,
                 "trust": runs.trust,
+                "cadence": runs.sparse.cadence,
+                "cadence_exact": runs.sparse.cadence_exact,
+                "beacon": runs.sparse.beacon,
+                "day": runs.sparse.day,
+                "sparse_figures": rows,
             }))?,
         )?;
     }
     if a.check && !trust_met {
         anyhow::bail!("a trust target was not met (see the table above)");
     }
+    if a.check && !sparse_missed.is_empty() {
+        anyhow::bail!("sparse-case targets not met: {}", sparse_missed.join("; "));
+    }
     if a.check && !missed.is_empty() {
         anyhow::bail!("targets missed: {}", missed.join("; "));
     }
     // Every figure holds in every pass: a pass the chain could not finish is a miss too.
-    let failed =
-        montecarlo::failures(&runs).len() + runs.trust.iter().filter(|t| t.error.is_some()).count();
+    let failed = montecarlo::failures(&runs).len()
+        + runs.trust.iter().filter(|t| t.error.is_some()).count()
+        + sparse_failures.len();
     if a.check && failed > 0 {
         anyhow::bail!("{failed} runs failed (listed above)");
     }
@@ -250,6 +309,7 @@ fn trust_text(s: &TrustSummary) -> String {
         let (what, v, digits, unit) = (r.what, r.value, r.digits, r.unit);
         let target = match r.target {
             Target::AtMost(t) => format!("≤ {t}{unit}"),
+            Target::AtLeast(t) => format!("≥ {t}{unit}"),
             Target::Within(lo, hi) => format!("{lo}–{hi}"),
         };
         lines.push(format!(
@@ -279,6 +339,126 @@ fn trust_text(s: &TrustSummary) -> String {
         s.seconds_mean, s.seconds_worst
     ));
     for e in &s.failures {
+        lines.push(format!("- failed: {e}"));
+    }
+    lines.join("\n")
+}
+
+/// The sparse cases' section: one table of every figure with its target, then how the runs
+/// went (calibration-only reasons, failures, wall time per case).
+fn sparse_text(
+    runs: &SparseRuns,
+    rows: &[CaseRow],
+    ungated: &[String],
+    failures: &[String],
+) -> String {
+    let c = &runs.cadence;
+    let per_cadence =
+        |f: &dyn Fn(&montecarlo::sparse::CadenceRun) -> bool| c.iter().filter(|r| f(r)).count();
+    let mut lines = vec![
+        format!(
+            "## Sparse logs, beacon passes and days of beacons ({} logs, {} exact-model logs, {} beacon passes, {} days)",
+            c.len(),
+            runs.cadence_exact.len(),
+            runs.beacon.len(),
+            runs.day.len()
+        ),
+        String::new(),
+        "Logs at 2, 5, 10, 30 and 60 s over one orbit (even run) or two (odd run), tumbling at 0.5–6 deg/s, with the gyro in runs 0 and 3 of every 4; under the model errors of the trust runs (exact-model logs: none). Beacon passes: 10–25 beacons 30 s apart from a random time of the day, under the same model errors. A day: 4–8 such passes of one satellite over 24 h, pooled by the multi-pass calibration; its bound is the Cramér–Rao bound of the readings of its final fit at the true bias.".into(),
+        String::new(),
+        "| figure | value | target | |".into(),
+        "|---|---|---|---|".into(),
+    ];
+    for r in rows {
+        let (v, digits, unit) = (r.value, r.digits, r.unit);
+        let target = match r.target {
+            None => "—".to_string(),
+            Some(Target::AtMost(t)) => format!("≤ {t}{unit}"),
+            Some(Target::AtLeast(t)) => format!("≥ {t}{unit}"),
+            Some(Target::Within(lo, hi)) => format!("{lo}–{hi}"),
+        };
+        let verdict = match r.met {
+            None => "",
+            Some(true) => "met",
+            Some(false) if ungated.contains(&r.key) => "**NOT MET** (not gated)",
+            Some(false) => "**not met**",
+        };
+        lines.push(format!(
+            "| {} | {v:.digits$}{unit} | {target} | {verdict} |",
+            r.what
+        ));
+    }
+    lines.push(String::new());
+    lines.push(format!(
+        "- logs: {} of {} full ({} with gyro, {} without), {} calibration-only",
+        per_cadence(&|r| r.error.is_none() && !r.calibration_only),
+        c.len(),
+        per_cadence(&|r| r.error.is_none() && !r.calibration_only && r.gyro),
+        per_cadence(&|r| r.error.is_none() && !r.calibration_only && !r.gyro),
+        per_cadence(&|r| r.calibration_only)
+    ));
+    for r in c.iter().filter(|r| r.error.is_none() && !r.global_minimum) {
+        lines.push(format!(
+            "- {} s, {} orbit(s), {:.1} deg/s, gyro {}: {}",
+            r.sample_s,
+            r.orbits,
+            r.rate_dps,
+            r.gyro,
+            r.reason
+                .clone()
+                .unwrap_or_else(|| format!("full, residual {:.0} nT", r.residual_rms_nt))
+        ));
+    }
+    for r in runs
+        .cadence_exact
+        .iter()
+        .filter(|r| !r.run.global_minimum && r.run.error.is_none())
+    {
+        lines.push(format!(
+            "- exact {} s, {} orbit(s), {:.1} deg/s, gyro {}: {}",
+            r.sample_s,
+            r.orbits,
+            r.run.rate_dps,
+            r.gyro,
+            r.declined
+                .clone()
+                .unwrap_or_else(|| format!("residual {:.0} nT", r.run.residual_rms_nt))
+        ));
+    }
+    let secs = |v: Vec<f64>| {
+        let worst = v.iter().copied().fold(0.0, f64::max);
+        let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        format!("mean {mean:.2} s, worst {worst:.2} s")
+    };
+    lines.push(format!(
+        "- chain per log: {}; per beacon pass: {}; multi-pass fit per day: {}",
+        secs(
+            c.iter()
+                .filter(|r| r.error.is_none())
+                .map(|r| r.seconds)
+                .collect()
+        ),
+        secs(
+            runs.beacon
+                .iter()
+                .filter(|r| r.error.is_none())
+                .map(|r| r.seconds)
+                .collect()
+        ),
+        secs(
+            runs.day
+                .iter()
+                .filter(|r| r.error.is_none())
+                .map(|r| r.seconds)
+                .collect()
+        ),
+    ));
+    let w = runs.wall_s;
+    lines.push(format!(
+        "- wall time (all cores): logs {:.1} s, exact-model logs {:.1} s, beacon passes {:.1} s, days {:.1} s",
+        w[0], w[1], w[2], w[3]
+    ));
+    for e in failures {
         lines.push(format!("- failed: {e}"));
     }
     lines.join("\n")
