@@ -6,7 +6,8 @@ use crate::ekf::{filter_magnetometer, filter_with_gyro, FilterModel, Initial, Ou
 use crate::error::{Error, Result};
 use crate::orbit::Tle;
 use crate::reconstruction::{
-    gyro_bias, reconstruct, refit_with_bias_steps, BatchOptions, BatchResult, Extras, Pass,
+    gyro_bias, reconstruct, refit_with_bias_steps, refit_with_drift, BatchOptions, BatchResult,
+    Extras, Pass,
 };
 use crate::telemetry::Telemetry;
 use crate::time::{add_seconds, format_utc};
@@ -135,9 +136,20 @@ const LATE_STEP_S: f64 = 600.0;
 /// Fewer magnetometer samples than this give a calibration-only run (the batch's nine
 /// parameters and its extras need many more readings than the calibration's three).
 pub const MIN_ATTITUDE_SAMPLES: usize = 30;
+/// A drift is tried on passes at least this long [s] (shorter ones cannot tell it from the
+/// bias and the attitude).
+const MIN_DRIFT_SPAN_S: f64 = 1200.0;
+/// A residual trend beyond this many σ of its slope makes the batch try a drift.
+const DRIFT_HINT_SIGMA: f64 = 4.0;
+/// The drift is kept where `χ²(3)` of its rate exceeds the 99.9 % point.
+const DRIFT_SIGNIFICANCE_CHI2: f64 = 16.27;
+/// The filters follow a drifting bias with a random walk that spans the drift over this long
+/// [s].
+const DRIFT_MEMORY_S: f64 = 600.0;
 /// A log whose samples are further apart than this (median) is sparse: a batch there that has
-/// lost the motion gives a calibration-only run [s].
-const SPARSE_SPACING_S: f64 = 2.0;
+/// lost the motion gives a calibration-only run [s]. (A 1 Hz pass keeps its failed batch, whose
+/// residuals an engineer reads to find the cause; the gate refuses it.)
+const SPARSE_SPACING_S: f64 = 1.5;
 
 fn yes() -> bool {
     true
@@ -269,6 +281,21 @@ pub struct BatchReport {
     pub final_mag_bias_sigma_nt: [f64; 3],
     /// Bias steps the batch modelled (where a filter found one), each from `time_utc` on.
     pub bias_steps: Vec<BiasStepReport>,
+    /// The bias drift `r` of `ΔB(t) = ΔB + r·t` (t from the first sample) [nT/h] with its 1σ,
+    /// where the pass shows and observes one (then `mag_bias_nT` is the bias at the first
+    /// sample and `final_mag_bias_nT` the one at the last).
+    #[serde(
+        rename = "bias_drift_nT_per_h",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub bias_drift_nt_per_h: Option<[f64; 3]>,
+    #[serde(
+        rename = "bias_drift_sigma_nT_per_h",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub bias_drift_sigma_nt_per_h: Option<[f64; 3]>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -366,6 +393,23 @@ pub struct UplinkBias {
     pub mag_bias_sigma_nt: [f64; 3],
     /// Steps either filter found in the last 10 minutes of the pass.
     pub steps_in_last_10_min: Vec<String>,
+    /// When the bias is the one of an instant (the pass's end, with a drift): that instant,
+    /// and the drift [nT/h] with its 1σ, so that the uplink can carry it forward to its
+    /// `valid_from` with a σ that grows with the drift's σ.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub epoch_utc: Option<String>,
+    #[serde(
+        rename = "drift_nT_per_h",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub drift_nt_per_h: Option<[f64; 3]>,
+    #[serde(
+        rename = "drift_sigma_nT_per_h",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub drift_sigma_nt_per_h: Option<[f64; 3]>,
     /// Why a package must not be built from this run (empty when it may).
     pub refusals: Vec<String>,
 }
@@ -745,6 +789,7 @@ fn chain(
         // against `C`; the batch's vector residual sees `D·B` apart from `C·m`.
         mag_scale: coupling_wanted && options.full_calibration,
         bias_steps: 0,
+        bias_drift: false,
     };
     let batch = match from {
         Some(previous) => refit_with_bias_steps(&pass, previous, steps_at)?,
@@ -786,6 +831,7 @@ fn chain(
             unobservable.insert(name.into(), "not observable from this pass (posterior σ not well inside the prior); held at nominal".into());
         }
     }
+    let batch = with_drift(&pass, batch, &mut unobservable)?;
     let gyro = gyro_bias(&pass, &batch);
     if gyro.is_none() {
         unobservable.insert(
@@ -797,9 +843,18 @@ fn chain(
     // noise. R is the sensor's noise, not the batch residual: a bias step inflates the
     // latter, and a filter told the larger noise would not see the step.
     let mag_noise_nt = satellite.mag_noise_nt;
+    // A drifting bias is followed by a random walk that spans the drift over
+    // DRIFT_MEMORY_S: `q = (r·√T)²`, r the fastest axis's drift plus 2σ [nT/s].
+    let bias_walk_nt = batch.bias_drift.as_ref().map_or(0.0, |d| {
+        let fastest = (0..3)
+            .map(|i| d.rate_nt_per_h[i].abs() + 2.0 * d.covariance[(i, i)].max(0.0).sqrt())
+            .fold(0.0, f64::max);
+        fastest / 3600.0 * DRIFT_MEMORY_S.sqrt()
+    });
     let tuning = Tuning {
         mag_noise_nt,
         gyro_noise_dps: satellite.gyro_noise_dps,
+        bias_walk_nt: bias_walk_nt.max(Tuning::default().bias_walk_nt),
         ..Tuning::default()
     };
     let model = FilterModel {
@@ -866,6 +921,90 @@ fn chain(
         mag_noise_nt,
         unobservable,
     })
+}
+
+/// The batch with a linear bias drift where the pass shows one, else as it is. The drift is
+/// tried only on passes of at least [`MIN_DRIFT_SPAN_S`] whose residuals trend in body axes
+/// (a slope beyond [`DRIFT_HINT_SIGMA`] of its σ on some axis, [`drift_hint`]); it is kept
+/// where the pass observes it (posterior σ below half the prior, the rule of the other
+/// extras), it is significant (`χ²(3)` of `r` beyond its 99.9 % point, 16.3) and the fit
+/// explains the data better. A drift the pass cannot observe is said in `unobservable`.
+fn with_drift(
+    pass: &Pass,
+    batch: BatchResult,
+    unobservable: &mut BTreeMap<String, String>,
+) -> Result<BatchResult> {
+    let span_s = pass.t_s.last().copied().unwrap_or(0.0);
+    if span_s < MIN_DRIFT_SPAN_S || batch.bias_drift.is_some() {
+        return Ok(batch);
+    }
+    if drift_hint(pass, &batch) < DRIFT_HINT_SIGMA {
+        return Ok(batch);
+    }
+    let Ok(drifting) = refit_with_drift(pass, &batch) else {
+        return Ok(batch);
+    };
+    let Some(d) = drifting.bias_drift.as_ref() else {
+        return Ok(batch);
+    };
+    if !d.observable() {
+        unobservable.insert(
+            "bias_drift".into(),
+            "not observable from this pass (posterior σ not well inside the prior); the bias is held constant".into(),
+        );
+        return Ok(batch);
+    }
+    let better = drifting.residual_rms_nt < batch.residual_rms_nt;
+    Ok(
+        if drifting.converged && better && d.chi2() > DRIFT_SIGNIFICANCE_CHI2 {
+            drifting
+        } else {
+            batch
+        },
+    )
+}
+
+/// The largest `|ŝ|/σ_ŝ` over the body axes of the slope `ŝ` of a straight line fitted to the
+/// batch residuals `B_meas − (A·B_O + ΔB + C·m)` against time (ordinary least squares,
+/// `σ_ŝ = σ/√Σ(t − t̄)²` with σ the residuals' scatter about the line): a drifting bias
+/// leaves such a trend, which the attitude of a tumbling body cannot absorb.
+pub fn drift_hint(pass: &Pass, batch: &BatchResult) -> f64 {
+    let scale = Matrix3::identity() + batch.mag_scale.unwrap_or_else(Matrix3::zeros);
+    let coupling = batch.coupling_nt_per_am2.unwrap_or(batch.coupling_fixed);
+    let mut z: f64 = 0.0;
+    for a in 0..3 {
+        let pts: Vec<(f64, f64)> = (0..pass.len())
+            .filter(|k| pass.mag_inlier[*k][a])
+            .filter_map(|k| {
+                let m = pass.mag_nt[k]?;
+                let model = scale * attitude_matrix(&batch.states[k].q) * pass.samples[k].b_orb_nt
+                    + batch.bias_at_nt(k)
+                    + coupling * pass.dipole_during_am2(k);
+                Some((pass.t_s[k], m[a] - model[a]))
+            })
+            .collect();
+        if pts.len() < 3 {
+            continue;
+        }
+        let n = pts.len() as f64;
+        let (tm, rm) = (
+            pts.iter().map(|p| p.0).sum::<f64>() / n,
+            pts.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let stt: f64 = pts.iter().map(|p| (p.0 - tm).powi(2)).sum();
+        if stt <= 0.0 {
+            continue;
+        }
+        let slope = pts.iter().map(|p| (p.0 - tm) * (p.1 - rm)).sum::<f64>() / stt;
+        let scatter = (pts
+            .iter()
+            .map(|p| (p.1 - rm - slope * (p.0 - tm)).powi(2))
+            .sum::<f64>()
+            / (n - 2.0))
+            .sqrt();
+        z = z.max(slope.abs() / (scatter / stt.sqrt()).max(1e-12));
+    }
+    z
 }
 
 /// `D` of a 9-parameter calibration where it is significant: χ² of its six elements against
@@ -1061,6 +1200,9 @@ fn calibration_only(
             mag_bias_sigma_nt: a3(&sigma),
             steps_in_last_10_min: Vec::new(),
             refusals: Vec::new(),
+            epoch_utc: None,
+            drift_nt_per_h: None,
+            drift_sigma_nt_per_h: None,
         },
         series: Series {
             time_utc: (0..pass.len()).map(time_of).collect(),
@@ -1199,7 +1341,56 @@ fn report(
     // pass (batch before the first step, smoother at the first sample) and its end (batch
     // after the last step, filter at the last sample) are compared separately, and the
     // scalar calibration (a constant bias) is left out.
-    let consistency = if batch.bias_steps.is_empty() {
+    let drift = batch.bias_drift.as_ref();
+    let consistency = if let Some(d) = drift {
+        // Each estimate at its own epoch: the batch at the first sample against the smoother
+        // there, at the last against the filter there, and its mean over the pass (the epoch
+        // a constant-bias calibration sees) against the calibration.
+        let n = pass.len().max(1);
+        let mean_h = d.sample_hours.iter().sum::<f64>() / n as f64;
+        let mut sel = nalgebra::DMatrix::zeros(3, batch.covariance.nrows());
+        let da = batch
+            .parameter_names
+            .iter()
+            .position(|p| p == "bias_drift_x_nT_per_h")
+            .unwrap_or(0);
+        for r in 0..3 {
+            sel[(r, 6 + r)] = 1.0;
+            sel[(r, da + r)] = mean_h;
+        }
+        let mean_cov = m
+            * (&sel * &batch.covariance * sel.transpose()).fixed_view::<3, 3>(0, 0)
+            * m.transpose();
+        let batch_mean = m * (batch.mag_bias_nt + d.rate_nt_per_h * mean_h);
+        let batch_mean_sigma = Vector3::from_fn(|i, _| mean_cov[(i, i)].max(0.0).sqrt());
+        // A real drift is not quite a line (a thermal term at the orbit's period): the RMS
+        // between the smoother's bias and the batch's line over the pass is the line's own
+        // error, added to the batch's σ (conservatively: it holds the smoother's noise too).
+        let adequacy = Vector3::from_fn(|i, _| {
+            let sq: f64 = ekf
+                .smoothed
+                .iter()
+                .enumerate()
+                .map(|(k, e)| (m * (e.mag_bias_nt - batch.bias_at_nt(k)))[i].powi(2))
+                .sum();
+            (sq / n as f64).sqrt()
+        });
+        let widen = |s: Vector3<f64>| s.zip_map(&adequacy, |a, b| a.hypot(b));
+        consistency(&[
+            &[
+                ("batch_initial", batch_bias, widen(batch_sigma)),
+                ("smoother_initial", smoother_bias, first_s.mag_bias_sigma_nt),
+            ],
+            &[
+                ("batch_final", batch_final, widen(batch_final_sigma)),
+                ("ekf_final", ekf_bias, last.mag_bias_sigma_nt),
+            ],
+            &[
+                ("calibration", cal_bias, cal_sigma),
+                ("batch_mean", batch_mean, widen(batch_mean_sigma)),
+            ],
+        ])
+    } else if batch.bias_steps.is_empty() {
         consistency(&[&[
             ("calibration", cal_bias, cal_sigma),
             ("batch", batch_bias, batch_sigma),
@@ -1253,7 +1444,23 @@ fn report(
             batch.termination.as_str()
         ));
     }
-    let uplink = if steps.is_empty() || !batch.bias_steps.is_empty() {
+    let drift_sd = |d: &crate::reconstruction::BiasDriftEstimate| {
+        std::array::from_fn(|i| d.covariance[(i, i)].max(0.0).sqrt())
+    };
+    let uplink = if let Some(d) = drift {
+        // A drifting bias is sent as the filter has it at the pass's end (it follows the
+        // drift as it is, not as a line), with the batch's rate to carry it forward.
+        UplinkBias {
+            source: "ekf_final".into(),
+            mag_bias_nt: a3(&ekf_bias),
+            mag_bias_sigma_nt: a3(&last.mag_bias_sigma_nt),
+            steps_in_last_10_min: steps_late,
+            refusals,
+            epoch_utc: Some(time_of(pass.len() - 1)),
+            drift_nt_per_h: Some(a3(&(m * d.rate_nt_per_h))),
+            drift_sigma_nt_per_h: Some(drift_sd(d)),
+        }
+    } else if steps.is_empty() || !batch.bias_steps.is_empty() {
         UplinkBias {
             source: if batch.bias_steps.is_empty() {
                 "batch".into()
@@ -1264,6 +1471,9 @@ fn report(
             mag_bias_sigma_nt: a3(&batch_final_sigma),
             steps_in_last_10_min: steps_late,
             refusals,
+            epoch_utc: None,
+            drift_nt_per_h: None,
+            drift_sigma_nt_per_h: None,
         }
     } else {
         UplinkBias {
@@ -1272,6 +1482,9 @@ fn report(
             mag_bias_sigma_nt: a3(&last.mag_bias_sigma_nt),
             steps_in_last_10_min: steps_late,
             refusals,
+            epoch_utc: None,
+            drift_nt_per_h: None,
+            drift_sigma_nt_per_h: None,
         }
     };
     Report {
@@ -1333,6 +1546,8 @@ fn report(
                     delta_sigma_nt: a3(&st.delta_sigma_nt),
                 })
                 .collect(),
+            bias_drift_nt_per_h: drift.map(|d| a3(&(m * d.rate_nt_per_h))),
+            bias_drift_sigma_nt_per_h: drift.map(drift_sd),
         }),
         gyro_bias_dps: gyro.map(|g| a3(&g.0)),
         gyro_bias_sigma_dps: gyro.map(|g| a3(&g.1)),

@@ -311,3 +311,44 @@ fn the_torquers_field_is_estimated_where_the_telemetry_has_the_dipole() {
     assert!(r.batch.coupling_nt_per_am2.is_none());
     assert!(r.unobservable.contains_key("torquer_coupling"));
 }
+
+/// A bias that drifts by 700 nT/h plus an orbital thermal term of 150 nT, under model errors:
+/// the batch models the drift, the filter follows it, the estimates agree at their own epochs
+/// and the uplink carries the bias at the pass's end within 3σ of the truth there.
+#[test]
+fn a_drifting_bias_is_followed_to_the_end_of_the_pass() {
+    let mut sc = scenario(31);
+    sc.mag_bias_drift = Some(estimator::sim::BiasDrift {
+        rate_nt_per_h: [700.0, -400.0, 300.0],
+        orbital_nt: [150.0, 80.0, -100.0],
+    });
+    let (sim, r) = run(&sc);
+    let last = sim.truth.len() - 1;
+    let truth_end = sim.truth[last].mag_bias_nt;
+    let drift = r.batch.bias_drift_nt_per_h.expect("the drift is modelled");
+    let ekf = bias_error(r.ekf.final_mag_bias_nt, &sim, last);
+    eprintln!(
+        "drift {drift:?} ± {:?}; EKF end {ekf:.1} nT; uplink {:?} ± {:?} vs {truth_end:?}; {:?} {:?}",
+        r.batch.bias_drift_sigma_nt_per_h,
+        r.uplink.mag_bias_nt,
+        r.uplink.mag_bias_sigma_nt,
+        r.consistency.disagreeing,
+        r.uplink.refusals
+    );
+    // The line through a drift with an orbital term is not its rate: 460 nT/h here.
+    assert!(drift[0] > 300.0 && drift[0] < 900.0, "{drift:?}");
+    assert!(ekf < 100.0, "{ekf}");
+    assert_eq!(r.uplink.source, "ekf_final");
+    assert_eq!(
+        r.uplink.epoch_utc.as_deref(),
+        r.series.time_utc.last().map(String::as_str)
+    );
+    for (i, t) in truth_end.iter().enumerate() {
+        let e = r.uplink.mag_bias_nt[i] - t;
+        assert!(
+            e.abs() < 3.0 * r.uplink.mag_bias_sigma_nt[i],
+            "axis {i}: {e}"
+        );
+    }
+    assert!(r.uplink.refusals.is_empty(), "{:?}", r.uplink.refusals);
+}

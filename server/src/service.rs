@@ -312,7 +312,14 @@ pub async fn draft_uplink(
         .map_err(ApiError::internal)?;
     let onboard = db::uplinks::onboard(pool, sat_id).await?;
     let onboard_gyro = uplinks::onboard_gyro_bias(onboard.first().map(|r| r.fields.as_str()));
-    let est = uplinks::gate(input.run_id, run.status, result.as_ref(), onboard_gyro)?;
+    let valid_from = chrono::Utc::now().timestamp();
+    let est = uplinks::gate(
+        input.run_id,
+        run.status,
+        result.as_ref(),
+        onboard_gyro,
+        valid_from,
+    )?;
     let est = match input.calibration_id {
         Some(id) => with_multi_pass_bias(pool, sat_id, id, est).await?,
         None => est,
@@ -357,7 +364,7 @@ pub async fn draft_uplink(
     let detail = format!(
         "satellite {sat_id}, sequence {seq}, run {}, magnetometer bias from {} ({:.0}, {:.0}, {:.0}) ± ({:.1}, {:.1}, {:.1}) nT, gyro bias from {}",
         input.run_id, est.bias_source, b[0], b[1], b[2], s[0], s[1], s[2], est.gyro_source
-    );
+    ) + &est.drift_note.as_ref().map_or(String::new(), |n| format!("; {n}"));
     audit(
         &mut tx,
         Some(user),

@@ -120,6 +120,8 @@ pub struct BatchResult {
     pub final_mag_bias_nt: Vector3<f64>,
     pub final_mag_bias_covariance: Matrix3<f64>,
     pub bias_steps: Vec<BiasStepEstimate>,
+    /// The bias drift, where the batch was fitted with one.
+    pub bias_drift: Option<BiasDriftEstimate>,
     solution: DVector<f64>,
     noise_nt: f64,
     /// The coupling the model holds when it does not estimate one (the calibration's).
@@ -300,15 +302,27 @@ fn finish(
             }),
         })
         .collect();
-    // The bias after the last step, `ΔB + Σ δ_j`, with its covariance.
+    // The bias at the end of the pass, `ΔB + Σ δ_j + r·T`, with its covariance.
+    let end_h = pass.t_s.last().copied().unwrap_or(0.0) / 3600.0;
     let mut sel = DMatrix::zeros(3, n);
     for r in 0..3 {
         sel[(r, 6 + r)] = 1.0;
         for j in 0..extras.bias_steps {
             sel[(r, st + 3 * j + r)] = 1.0;
         }
+        if extras.bias_drift {
+            sel[(r, extras.drift_at() + r)] = end_h;
+        }
     }
     let final_cov = &sel * &cov * sel.transpose();
+    let drift = extras.bias_drift.then(|| {
+        let d = extras.drift_at();
+        BiasDriftEstimate {
+            rate_nt_per_h: p.bias_drift_nt_per_h,
+            covariance: Matrix3::from_fn(|r, c| cov[(d + r, d + c)]),
+            sample_hours: pass.t_s.iter().map(|t| t / 3600.0).collect(),
+        }
+    });
 
     Ok(BatchResult {
         converged: termination.converged(),
@@ -332,9 +346,12 @@ fn finish(
         mag_scale: extras.mag_scale.then_some(p.mag_scale),
         outliers,
         torque_noise_density,
-        final_mag_bias_nt: p.bias_nt + p.bias_steps_nt.iter().sum::<Vector3<f64>>(),
+        final_mag_bias_nt: p.bias_nt
+            + p.bias_steps_nt.iter().sum::<Vector3<f64>>()
+            + p.bias_drift_nt_per_h * end_h,
         final_mag_bias_covariance: Matrix3::from_fn(|r, c| final_cov[(r, c)]),
         bias_steps,
+        bias_drift: drift,
         solution: x,
         noise_nt,
         coupling_fixed: ctx.coupling_fixed,
@@ -467,7 +484,8 @@ pub fn refit_with_bias_steps(
 }
 
 impl BatchResult {
-    /// The bias at sample `k`: `ΔB` plus the steps at or before it [nT].
+    /// The bias at sample `k`: `ΔB` plus the steps at or before it, plus the drift `r·t_k`
+    /// [nT].
     pub fn bias_at_nt(&self, k: usize) -> Vector3<f64> {
         self.mag_bias_nt
             + self
@@ -476,7 +494,88 @@ impl BatchResult {
                 .filter(|s| k >= s.at_sample)
                 .map(|s| s.delta_nt)
                 .sum::<Vector3<f64>>()
+            + self.bias_drift.as_ref().map_or_else(Vector3::zeros, |d| {
+                d.rate_nt_per_h * d.sample_hours.get(k).copied().unwrap_or(0.0)
+            })
     }
+}
+
+/// The bias drift the batch estimated: `ΔB(t) = ΔB + r·t`, `t` from the first sample.
+#[derive(Debug, Clone)]
+pub struct BiasDriftEstimate {
+    pub rate_nt_per_h: Vector3<f64>,
+    /// Covariance of `r` [nT²/h²].
+    pub covariance: Matrix3<f64>,
+    /// Each sample's time from the first [h].
+    pub sample_hours: Vec<f64>,
+}
+
+impl BiasDriftEstimate {
+    /// `χ² = rᵀ·Σ_r⁻¹·r`, three degrees of freedom where the drift is zero (∞ where `Σ_r` is
+    /// singular, which the prior prevents).
+    pub fn chi2(&self) -> f64 {
+        self.covariance.cholesky().map_or(f64::INFINITY, |c| {
+            self.rate_nt_per_h.dot(&c.solve(&self.rate_nt_per_h))
+        })
+    }
+
+    /// Whether the pass observes the drift: each axis's posterior σ below half its prior σ.
+    pub fn observable(&self) -> bool {
+        (0..3).all(|i| {
+            self.covariance[(i, i)].max(0.0).sqrt()
+                < OBSERVABLE_DRIFT_PRIOR_FRACTION * problem::DRIFT_PRIOR_NT_PER_H
+        })
+    }
+}
+
+/// A drift is kept where its posterior σ is below this fraction of the prior (the rule of the
+/// other extras).
+const OBSERVABLE_DRIFT_PRIOR_FRACTION: f64 = 0.5;
+
+/// Refits a batch result with a linear bias drift, `ΔB(t) = ΔB + Σ_{t ≥ t_j} δ_j + r·t`, from
+/// its solution (the drift from zero), over the whole pass: the robust fit, the outlier screen
+/// and the plain least-squares fit of [`reconstruct`]. The caller decides from
+/// [`BiasDriftEstimate::chi2`] and [`BiasDriftEstimate::observable`] whether to keep it.
+pub fn refit_with_drift(pass: &Pass, previous: &BatchResult) -> Result<BatchResult> {
+    let inertia = InertiaModel::new(previous.search_inertia_kgm2);
+    let extras = Extras {
+        bias_drift: true,
+        ..previous.extras
+    };
+    let mut x = resize_extras(&previous.solution, previous.extras, extras);
+    let at: Vec<usize> = previous.bias_steps.iter().map(|s| s.at_sample).collect();
+    let mask = pass.mag_inlier.clone();
+    let mut problem = Batch {
+        pass,
+        inertia: &inertia,
+        q_ref: previous.q0,
+        window: pass.len(),
+        extras,
+        noise_nt: previous.noise_nt,
+        mask: &mask,
+        huber_k: HUBER_K,
+        step_at: &at,
+        coupling_fixed: previous.coupling_fixed,
+    };
+    let sol = solve(&mut problem, x.clone(), &FIT_SETTINGS)?;
+    let q_ref = problem.decode(&sol.x).q0;
+    x = sol.x.clone();
+    x.rows_mut(0, 3).fill(0.0);
+    finish(
+        &Context {
+            pass,
+            inertia: &inertia,
+            noise_nt: previous.noise_nt,
+            settings: FIT_SETTINGS,
+            coupling_fixed: previous.coupling_fixed,
+            converged: Some((sol.termination, sol.iterations)),
+        },
+        mask,
+        q_ref,
+        x,
+        extras,
+        &at,
+    )
 }
 
 /// A bias step the batch estimated.

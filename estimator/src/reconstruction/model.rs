@@ -413,6 +413,13 @@ pub(super) fn resize_extras(x: &DVector<f64>, from: Extras, to: Extras) -> DVect
             v.extend([0.0; 3]);
         }
     }
+    if to.bias_drift {
+        if from.bias_drift {
+            v.extend(x.rows(from.drift_at(), 3).iter());
+        } else {
+            v.extend([0.0; 3]);
+        }
+    }
     DVector::from_vec(v)
 }
 
@@ -434,6 +441,9 @@ pub struct Extras {
     pub mag_scale: bool,
     /// Steps in the magnetometer bias (3 parameters each) at the samples of `Batch::step_at`.
     pub bias_steps: usize,
+    /// A linear drift of the magnetometer bias, `ΔB(t) = ΔB + r·t` with `t` from the first
+    /// sample (3 parameters, `r` in nT/h): the on-board magnetic sources warming up.
+    pub bias_drift: bool,
 }
 
 impl Extras {
@@ -444,6 +454,12 @@ impl Extras {
             + 9 * usize::from(self.coupling)
             + 6 * usize::from(self.mag_scale)
             + 3 * self.bias_steps
+            + 3 * usize::from(self.bias_drift)
+    }
+
+    /// The drift's three parameters come last.
+    pub(super) fn drift_at(&self) -> usize {
+        self.steps_at() + 3 * self.bias_steps
     }
 
     pub(super) fn steps_at(&self) -> usize {
@@ -478,6 +494,9 @@ pub(super) fn names(extras: Extras) -> Vec<String> {
         for a in ["x", "y", "z"] {
             v.push(format!("bias_step{j}_{a}_nT"));
         }
+    }
+    if extras.bias_drift {
+        v.extend(["x", "y", "z"].map(|a| format!("bias_drift_{a}_nT_per_h")));
     }
     v
 }

@@ -41,6 +41,9 @@ pub const COUPLING_PRIOR_NT_PER_AM2: f64 = 3e5;
 /// A priori 1σ of each element of the magnetometer's residual scale `D` (dimensionless): a few
 /// per cent, what a ground calibration leaves or a wrong scalar correction puts in.
 pub const MAG_SCALE_PRIOR: f64 = 0.03;
+/// Prior 1σ of the bias drift [nT/h]: the seed's on-board sources, a few hundred nT over a
+/// pass; the prior keeps a drift a short pass cannot see near zero.
+pub const DRIFT_PRIOR_NT_PER_H: f64 = 3000.0;
 /// Huber threshold of the robust loss, and the residual beyond which a reading is an outlier
 /// and excluded from the final fit [σ].
 pub const HUBER_K: f64 = 3.0;
@@ -64,6 +67,8 @@ pub(super) struct Params {
     /// The symmetric residual scale `D` (zero when not estimated).
     pub(super) mag_scale: Matrix3<f64>,
     pub(super) bias_steps_nt: Vec<Vector3<f64>>,
+    /// The bias drift `r` [nT/h] (zero when not estimated).
+    pub(super) bias_drift_nt_per_h: Vector3<f64>,
 }
 
 impl Batch<'_> {
@@ -102,10 +107,17 @@ impl Batch<'_> {
         let bias_steps_nt = (0..self.extras.bias_steps)
             .map(|j| Vector3::new(x[st + 3 * j], x[st + 3 * j + 1], x[st + 3 * j + 2]))
             .collect();
+        let bias_drift_nt_per_h = if self.extras.bias_drift {
+            let d = self.extras.drift_at();
+            Vector3::new(x[d], x[d + 1], x[d + 2])
+        } else {
+            Vector3::zeros()
+        };
         Params {
             coupling,
             mag_scale,
             bias_steps_nt,
+            bias_drift_nt_per_h,
             q0: quat_mul(&quat_exp(&Vector3::new(x[0], x[1], x[2])), &self.q_ref),
             omega0_rad_s: Vector3::new(x[3], x[4], x[5]),
             bias_nt: Vector3::new(x[6], x[7], x[8]),
@@ -181,6 +193,13 @@ impl Batch<'_> {
                 h[(r, st + 3 * j + r)] = 1.0;
             }
         }
+        if self.extras.bias_drift {
+            let d = self.extras.drift_at();
+            let hours = self.pass.t_s[k] / 3600.0;
+            for r in 0..3 {
+                h[(r, d + r)] = hours;
+            }
+        }
         h
     }
 
@@ -213,12 +232,16 @@ impl Batch<'_> {
                 .filter(|(at, _)| k >= **at)
                 .map(|(_, d)| d)
                 .sum::<Vector3<f64>>()
+            + p.bias_drift_nt_per_h * (self.pass.t_s[k] / 3600.0)
     }
 
     /// Prior weights `(σ_noise/σ_prior)²` of the parameters (zero for state and bias).
     fn prior_weight(&self, i: usize) -> f64 {
         if i < 9 {
             return 0.0;
+        }
+        if i >= self.extras.drift_at() {
+            return (self.noise_nt / DRIFT_PRIOR_NT_PER_H).powi(2);
         }
         if i >= self.extras.steps_at() {
             return 0.0;

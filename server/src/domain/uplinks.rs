@@ -267,6 +267,8 @@ pub struct Estimates {
     pub gyro_bias_sigma_dps: [f64; 3],
     /// `run`, or `on_board` (the last sent package's, kept unchanged).
     pub gyro_source: &'static str,
+    /// How a drifting bias was carried from its epoch to `valid_from`, where it was.
+    pub drift_note: Option<String>,
 }
 
 /// The gyro bias on board: the one in the newest on-board record's fields
@@ -289,6 +291,7 @@ pub fn gate(
     status: RunStatus,
     result: Option<&Value>,
     onboard_gyro_dps: Option<[f64; 3]>,
+    valid_from_unix_s: i64,
 ) -> ApiResult<Estimates> {
     let refuse = |detail: String| ApiError::unprocessable(detail).field("run_id");
     if status != RunStatus::Succeeded {
@@ -304,7 +307,7 @@ pub fn gate(
             batch.termination
         )));
     }
-    let refusals = report.uplink.refusals;
+    let refusals = report.uplink.refusals.clone();
     if !refusals.is_empty() {
         let detail = format!(
             "run {run_id} cannot give an uplink: {}",
@@ -333,14 +336,44 @@ pub fn gate(
                 .field("gyro_bias_dps"))
             }
         };
+    let (mag_bias_nt, mag_bias_sigma_nt, drift_note) =
+        carry_drift(&report.uplink, valid_from_unix_s);
     Ok(Estimates {
         bias_source: report.uplink.source,
-        mag_bias_nt: report.uplink.mag_bias_nt,
-        mag_bias_sigma_nt: report.uplink.mag_bias_sigma_nt,
+        mag_bias_nt,
+        mag_bias_sigma_nt,
         gyro_bias_dps,
         gyro_bias_sigma_dps,
         gyro_source,
+        drift_note,
     })
+}
+
+/// A drifting bias (`uplink.epoch_utc` with `drift_nT_per_h`) carried to `valid_from`:
+/// `ΔB(t) = ΔB(t₀) + r·(t − t₀)` with `σ(t)² = σ(t₀)² + (σ_r·(t − t₀))²`, so that the σ limit
+/// refuses a bias the drift has made too uncertain. A bias without a drift is the one given.
+pub fn carry_drift(
+    u: &estimator::pipeline::UplinkBias,
+    valid_from_unix_s: i64,
+) -> ([f64; 3], [f64; 3], Option<String>) {
+    let (Some(epoch), Some(r), Some(rs)) = (
+        u.epoch_utc.as_deref(),
+        u.drift_nt_per_h,
+        u.drift_sigma_nt_per_h,
+    ) else {
+        return (u.mag_bias_nt, u.mag_bias_sigma_nt, None);
+    };
+    let Ok(t0) = estimator::time::parse_utc(epoch) else {
+        return (u.mag_bias_nt, u.mag_bias_sigma_nt, None);
+    };
+    let hours = (valid_from_unix_s - t0.timestamp()) as f64 / 3600.0;
+    let b = std::array::from_fn(|i| u.mag_bias_nt[i] + r[i] * hours);
+    let s = std::array::from_fn(|i| u.mag_bias_sigma_nt[i].hypot(rs[i] * hours));
+    let note = format!(
+        "the bias drifts by ({:.0}, {:.0}, {:.0}) ± ({:.0}, {:.0}, {:.0}) nT/h and was carried {hours:.1} h from the pass's end ({epoch}) to valid_from",
+        r[0], r[1], r[2], rs[0], rs[1], rs[2]
+    );
+    (b, s, Some(note))
 }
 
 /// `v ≤ max`, false for a NaN: a check written with it fails closed.
@@ -357,8 +390,12 @@ impl Estimates {
             let mag = || format!("mag_bias_{axis}_nT");
             let gyro = || format!("gyro_bias_{axis}_dps");
             if !within(bs, limits.max_mag_bias_sigma_nt) {
+                let why = self
+                    .drift_note
+                    .as_ref()
+                    .map_or(String::new(), |n| format!(": {n}"));
                 return Err(ApiError::unprocessable(format!(
-                    "magnetometer bias σ on {axis} is {bs:.1} nT, above the satellite's limit of {} nT",
+                    "magnetometer bias σ on {axis} is {bs:.1} nT, above the satellite's limit of {} nT{why}",
                     limits.max_mag_bias_sigma_nt
                 ))
                 .field(mag()));
@@ -476,6 +513,7 @@ mod tests {
                 gyro_bias_dps: [0.0; 3],
                 gyro_bias_sigma_dps: [0.0; 3],
                 gyro_source: "run",
+                drift_note: None,
             };
             let target = match slot {
                 0 => &mut e.mag_bias_sigma_nt,
@@ -536,7 +574,7 @@ mod tests {
             "estimator_version": "0.1.0", "consistency": {},
             "uplink": {"source": "batch", "mag_bias_nT": [1.0, 2.0, 3.0], "mag_bias_sigma_nT": [null, 1.0, 1.0]},
         });
-        let e = gate(7, RunStatus::Succeeded, Some(&result), None).unwrap_err();
+        let e = gate(7, RunStatus::Succeeded, Some(&result), None, 0).unwrap_err();
         assert_eq!(e.status_code, 422);
         assert_eq!(e.field.as_deref(), Some("run_id"));
         assert!(
@@ -545,10 +583,53 @@ mod tests {
             e.detail
         );
         let old = json!({"estimator_version": "0.0.9", "batch": {"converged": true}});
-        let e = gate(8, RunStatus::Succeeded, Some(&old), None).unwrap_err();
+        let e = gate(8, RunStatus::Succeeded, Some(&old), None, 0).unwrap_err();
         assert_eq!(
             e.detail,
             "run 8 predates the consistency checks (0.0.9); rerun it"
         );
+    }
+
+    /// A drifting bias is carried to valid_from with a σ that grows with the drift's σ, and
+    /// the σ limit then refuses it naming the drift; a bias without a drift is left as it is.
+    #[test]
+    fn a_drifting_bias_is_carried_to_valid_from_and_refused_when_too_uncertain() {
+        let mut u: estimator::pipeline::UplinkBias = serde_json::from_value(json!({
+            "source": "ekf_final", "mag_bias_nT": [1000.0, -500.0, 0.0],
+            "mag_bias_sigma_nT": [30.0, 40.0, 50.0], "steps_in_last_10_min": [], "refusals": [],
+            "epoch_utc": "2019-10-24T19:30:00Z", "drift_nT_per_h": [100.0, -50.0, 0.0],
+            "drift_sigma_nT_per_h": [4.0, 3.0, 0.0]
+        }))
+        .unwrap();
+        let epoch = estimator::time::parse_utc("2019-10-24T19:30:00Z")
+            .unwrap()
+            .timestamp();
+        let (b, s, note) = carry_drift(&u, epoch + 10 * 3600);
+        assert_eq!(b, [2000.0, -1000.0, 0.0]);
+        assert!((s[0] - 50.0).abs() < 1e-9 && (s[1] - 50.0).abs() < 1e-9 && s[2] == 50.0);
+        let note = note.unwrap();
+        assert!(note.contains("carried 10.0 h"), "{note}");
+        let mut e = Estimates {
+            bias_source: "ekf_final".into(),
+            mag_bias_nt: b,
+            mag_bias_sigma_nt: s,
+            gyro_bias_dps: [0.0; 3],
+            gyro_bias_sigma_dps: [0.0; 3],
+            gyro_source: "run",
+            drift_note: Some(note),
+        };
+        assert!(e.check(&Limits::default()).is_ok());
+        // Three days later the drift's σ alone is 288 nT on x: too uncertain to send.
+        let (b, s, note) = carry_drift(&u, epoch + 72 * 3600);
+        (e.mag_bias_nt, e.mag_bias_sigma_nt, e.drift_note) = (b, s, note);
+        let err = e.check(&Limits::default()).unwrap_err();
+        assert_eq!(err.field.as_deref(), Some("mag_bias_x_nT"));
+        assert!(
+            err.detail.contains("the bias drifts by (100, -50, 0)"),
+            "{}",
+            err.detail
+        );
+        u.epoch_utc = None;
+        assert_eq!(carry_drift(&u, epoch + 72 * 3600).0, u.mag_bias_nt);
     }
 }
