@@ -197,3 +197,42 @@ fn every_cadence_gives_the_truth_or_says_what_it_cannot() {
     }
     eprintln!("{full} of {cases} full");
 }
+
+/// Logs at 2, 5 and 10 s under the model errors of the trust runs (inertia ±5–10 %, a residual
+/// dipole, scale errors) at 0.5–6 deg/s: at least 90 % reach the motion (at the time of
+/// writing 22 of 24; the two misses are 10 s logs at 5.2 deg/s, ~50° a sample, and at 0.8
+/// deg/s under a 6 deg/s gyro bias), and each that does is at the truth (attitude within
+/// 0.5°, bias within 60 nT); the others are calibration-only. The inertia guess from the gyro
+/// now works at any spacing: without it the 2 s logs lost the motion at 4.7 deg/s.
+#[test]
+fn sparse_logs_under_model_errors_reach_the_motion() {
+    use rand::{Rng, SeedableRng};
+    let (mut full, mut cases) = (0, 0);
+    for seed in 0..8u64 {
+        for sample_s in [2.0, 5.0, 10.0] {
+            let mut sc = scenario(5400.0, sample_s, [0.0; 3], 500 + seed);
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let dir = Vector3::from_fn(|_, _| rng.random_range(-1.0..1.0)).normalize();
+            let rate = rng.random_range(0.5..6.0);
+            sc.omega_rel0_dps = (dir * rate).into();
+            estimator::sim::add_model_errors(&mut sc, &mut rng);
+            let sim = simulate(&sc).unwrap();
+            let r = run(&sim);
+            let att = attitude_rms_deg(&r, &sim);
+            eprintln!(
+                "seed {seed} {sample_s} s {rate:.1} deg/s: {:?} {att:.3}°",
+                r.mode
+            );
+            cases += 1;
+            if let Some(b) = r.batch.as_ref() {
+                full += 1;
+                let e = (Vector3::from(b.mag_bias_nt) - Vector3::from(sc.mag_bias_nt)).amax();
+                assert!(
+                    att < 0.5 && e < 60.0,
+                    "seed {seed} {sample_s} s: {att}° {e} nT"
+                );
+            }
+        }
+    }
+    assert!(full * 10 >= cases * 9, "{full} of {cases}");
+}

@@ -65,12 +65,12 @@ const EARLY_RATE_SAMPLES: usize = 6;
 const FIRST_GYRO_WITHIN_SAMPLES: usize = 5;
 /// A smoothing window with samples further apart than this on average is a gap [s].
 const MAX_SAMPLE_SPACING_S: f64 = 2.5;
-/// Every how many samples the inertia guess takes an equation.
+/// Every how many samples (at 1 Hz; seconds otherwise) the inertia guess takes an equation.
 const INERTIA_GUESS_STRIDE_SAMPLES: usize = 3;
 /// The inertia guess needs this many equations.
 const MIN_INERTIA_GUESS_SAMPLES: usize = 100;
 /// Half width of the gyro smoothing and of the central differences of the torque-free inertia
-/// guess [samples] (±5 s at 1 Hz).
+/// guess [s at 1 Hz: samples there, their span in seconds at other spacings].
 const SMOOTHING_HALF_WIDTH_SAMPLES: usize = 5;
 /// The torqued inertia guess integrates Euler's equations over windows of this many samples.
 const INERTIA_GUESS_SPAN_SAMPLES: usize = 40;
@@ -793,10 +793,16 @@ fn inertia_guess_free(
         .map(|g| g.map(|g| g.map(f64::to_radians) - gyro_bias_rad_s))
         .collect();
     let n = pass.len();
-    let half = SMOOTHING_HALF_WIDTH_SAMPLES;
+    // The half width and the stride in samples from their spans in seconds at the pass's
+    // median spacing (at 1 Hz: ±5 samples, every 3rd); a window whose samples are on average
+    // more than 1.25× the median apart spans a gap.
+    let dt = median_spacing_s(pass);
+    let half = ((SMOOTHING_HALF_WIDTH_SAMPLES as f64 / dt).round() as usize).max(1);
+    let stride = ((INERTIA_GUESS_STRIDE_SAMPLES as f64 / dt).round() as usize).max(1);
+    let max_span_s = MAX_SAMPLE_SPACING_S * half as f64 * dt;
     let smooth = |k: usize| -> Option<Vector3<f64>> {
         let (a, b) = (k.checked_sub(half)?, k + half);
-        if b >= n || pass.t_s[b] - pass.t_s[a] > MAX_SAMPLE_SPACING_S * half as f64 {
+        if b >= n || pass.t_s[b] - pass.t_s[a] > max_span_s {
             return None;
         }
         let mut sum = Vector3::zeros();
@@ -810,7 +816,7 @@ fn inertia_guess_free(
     let mut atb = nalgebra::DVector::<f64>::zeros(cols);
     let mut used = 0;
     let j0 = model.nominal;
-    for k in (2 * half..n.saturating_sub(2 * half)).step_by(INERTIA_GUESS_STRIDE_SAMPLES) {
+    for k in (2 * half..n.saturating_sub(2 * half)).step_by(stride) {
         let (Some(w0), Some(wm), Some(wp)) = (smooth(k), smooth(k - half), smooth(k + half)) else {
             continue;
         };
@@ -825,6 +831,16 @@ fn inertia_guess_free(
         used += 1;
     }
     solve_guess(ata, atb, used)
+}
+
+/// The median spacing of the samples [s] (1 for fewer than two).
+fn median_spacing_s(pass: &Pass) -> f64 {
+    let mut d: Vec<f64> = pass.t_s.windows(2).map(|w| w[1] - w[0]).collect();
+    if d.is_empty() {
+        return 1.0;
+    }
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2].max(1e-3)
 }
 
 /// White noise of the gyro per axis from its second differences, `σ² = ⟨(ω_k+1 − 2ω_k + ω_k−1)²⟩/6`
