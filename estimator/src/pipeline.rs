@@ -1097,8 +1097,8 @@ fn sampling(pass: &Pass, bias_nt: &Vector3<f64>) -> (f64, String) {
 /// The calibration-only result of a pass that cannot give the attitude (`reason`): the scalar
 /// calibration's bias (and scale, where significant) with its honest σ, offered to the uplink
 /// as `source = "calibration"`. A calibration that does not fit |B_IGRF| along the orbit
-/// (residual beyond 1.5× the magnetometer noise) is not a result but a wrong orbit, clock or
-/// model: that is an error naming both.
+/// (residual beyond 1.5× the magnetometer noise, and the scatter of an RMS of few readings) is
+/// not a result but a wrong orbit, clock or model: that is an error naming both.
 fn calibration_only(
     pass: &Pass,
     satellite: &Satellite,
@@ -1112,7 +1112,11 @@ fn calibration_only(
         (options.estimate_coupling && pass.has_dipole()).then_some(cal_dipoles.as_slice());
     let cal = calibrate_robust(&meas, &refs, dipoles, &[], false)?;
     let reason = reason(&cal.bias_nt);
-    if cal.residual_rms_nt > MODEL_FITS_NOISE_RATIO * satellite.mag_noise_nt {
+    // The residual RMS of a few readings scatters: its 99.9 % point is about 1 + 3.1/√(2·dof)
+    // times the noise (χ² over n − 3 degrees of freedom), on top of the model's 1.5×.
+    let dof = (cal.samples.saturating_sub(cal.outliers.len()) as f64 - 3.0).max(1.0);
+    let allowed = MODEL_FITS_NOISE_RATIO * (1.0 + 3.1 / (2.0 * dof).sqrt());
+    if cal.residual_rms_nt > allowed * satellite.mag_noise_nt {
         return Err(Error::NotObservable {
             what: "attitude motion",
             reason: format!(

@@ -199,11 +199,10 @@ fn every_cadence_gives_the_truth_or_says_what_it_cannot() {
 }
 
 /// Logs at 2, 5 and 10 s under the model errors of the trust runs (inertia ±5–10 %, a residual
-/// dipole, scale errors) at 0.5–6 deg/s: at least 90 % reach the motion (at the time of
-/// writing 22 of 24; the two misses are 10 s logs at 5.2 deg/s, ~50° a sample, and at 0.8
-/// deg/s under a 6 deg/s gyro bias), and each that does is at the truth (attitude within
-/// 0.5°, bias within 60 nT); the others are calibration-only. The inertia guess from the gyro
-/// now works at any spacing: without it the 2 s logs lost the motion at 4.7 deg/s.
+/// dipole, scale errors) at 0.5–6 deg/s: at least 90 % reach the motion (24 of 24 at the time
+/// of writing; before the inertia guess worked at any spacing and the search tried the field's
+/// rate start after the gyro's, 20 of 24), and each that does is at the truth (attitude within
+/// 0.5°, bias within 60 nT); the others are calibration-only.
 #[test]
 fn sparse_logs_under_model_errors_reach_the_motion() {
     use rand::{Rng, SeedableRng};

@@ -22,11 +22,16 @@ pub(super) const STEP_JOINS_AFTER_SAMPLES: usize = 30;
 const FIRST_WINDOW_TUMBLE_DEG: f64 = 540.0;
 /// The shortest first window [s] (the longest is `BatchOptions::first_window` seconds).
 const MIN_FIRST_WINDOW_S: f64 = 40.0;
-/// A first window holds at least this many samples, however far apart (the nine parameters of
-/// the start need several field directions).
+/// A first window holds at least the samples of its first [`SPARSE_FIRST_WINDOW_S`], between
+/// these many, however far apart (the nine parameters of the start need several field
+/// directions, and a window much longer than a few turns lets a model error shift the phase).
 const MIN_FIRST_WINDOW_SAMPLES: usize = 15;
+const MAX_FIRST_WINDOW_FLOOR_SAMPLES: usize = 30;
+const SPARSE_FIRST_WINDOW_S: f64 = 300.0;
 /// Below this the first window is not shortened to the pass [samples].
 const FIRST_WINDOW_FLOOR_SAMPLES: usize = 10;
+/// Two rate starts within this of each other are one [rad/s].
+const SAME_RATE_RAD_S: f64 = 0.002;
 /// Two starts within this of each other are one [rad].
 const SAME_START_RAD: f64 = 0.02;
 /// The best starts carried into the window growth.
@@ -136,7 +141,7 @@ pub(super) fn search(
 ) -> Result<Found> {
     let inertia = InertiaModel::new(*nominal_inertia);
     let bias0 = calibration.bias_nt;
-    let (omega0, gyro_bias0) = rate_guess(pass, &bias0).ok_or_else(|| Error::NotObservable {
+    let (rates, gyro_bias0) = rate_guess(pass, &bias0).ok_or_else(|| Error::NotObservable {
         what: "angular velocity",
         reason: rate_unobservable_reason(pass, &bias0),
     })?;
@@ -172,16 +177,21 @@ pub(super) fn search(
     )?;
     // The first window in time (1.5 turns, within [40 s, first_window s]), then in the samples
     // that fall in it, at least MIN_FIRST_WINDOW_SAMPLES of them however sparse the pass.
-    let tumble_s = FIRST_WINDOW_TUMBLE_DEG / omega0.norm().to_degrees().max(1e-3);
-    let longest_s = (options.first_window as f64).max(MIN_FIRST_WINDOW_S);
-    let window_s = tumble_s.clamp(MIN_FIRST_WINDOW_S, longest_s);
-    let t0 = pass.t_s.first().copied().unwrap_or(0.0);
-    let first_window = pass
-        .t_s
-        .partition_point(|t| *t - t0 < window_s - 0.5)
-        .max(MIN_FIRST_WINDOW_SAMPLES)
-        .min(pass.len())
-        .max(FIRST_WINDOW_FLOOR_SAMPLES);
+    let first_window = |omega0: &Vector3<f64>| {
+        let tumble_s = FIRST_WINDOW_TUMBLE_DEG / omega0.norm().to_degrees().max(1e-3);
+        let longest_s = (options.first_window as f64).max(MIN_FIRST_WINDOW_S);
+        let window_s = tumble_s.clamp(MIN_FIRST_WINDOW_S, longest_s);
+        let t0 = pass.t_s.first().copied().unwrap_or(0.0);
+        let floor = pass
+            .t_s
+            .partition_point(|t| *t - t0 < SPARSE_FIRST_WINDOW_S)
+            .clamp(MIN_FIRST_WINDOW_SAMPLES, MAX_FIRST_WINDOW_FLOOR_SAMPLES);
+        pass.t_s
+            .partition_point(|t| *t - t0 < window_s - 0.5)
+            .max(floor)
+            .min(pass.len())
+            .max(FIRST_WINDOW_FLOOR_SAMPLES)
+    };
     // The search holds the calibration's coupling (its isotropic part, which the scalar test
     // cannot see, is zero); the batch's own `C` joins with the other extras once the window
     // reaches `EXTRAS_FROM_S`, starting from it.
@@ -190,19 +200,43 @@ pub(super) fn search(
         .filter(|_| options.extras.coupling)
         .unwrap_or_else(Matrix3::zeros);
     let noise_nt = calibration.residual_rms_nt.max(1.0);
-    let s = Search {
-        pass,
-        inertia: &inertia,
-        options,
-        mask: &mask,
-        steps_at: &steps_at,
-        c0,
-        noise_nt,
-        first_window,
-        omega0,
-        bias0,
+    // Each rate start in turn until one reaches the noise: the second is tried only where the
+    // first lost the motion (at 1 Hz they agree, or the first is found).
+    let mut found: Option<(Stage, Search)> = None;
+    let mut last_err = None;
+    for omega0 in rates {
+        let s = Search {
+            pass,
+            inertia: &inertia,
+            options,
+            mask: &mask,
+            steps_at: &steps_at,
+            c0,
+            noise_nt,
+            first_window: first_window(&omega0),
+            omega0,
+            bias0,
+        };
+        match s.best(&starts) {
+            Ok(stage) => {
+                let at_noise = stage.rms_nt < ON_MOTION_SIGMA * noise_nt;
+                if found.as_ref().is_none_or(|(b, _)| stage.rms_nt < b.rms_nt) {
+                    found = Some((stage, s));
+                }
+                if at_noise {
+                    break;
+                }
+            }
+            Err(e) => last_err = Some(e),
+        }
+    }
+    let Some((best, s)) = found else {
+        return Err(last_err.unwrap_or(Error::NotConverged {
+            iterations: 0,
+            rms_nt: f64::NAN,
+            termination: "no start converged",
+        }));
     };
-    let best = s.best(&starts)?;
     let (q_ref, x, extras, full_fit) = s.keep_observable_extras(best)?;
     Ok(Found {
         inertia,
@@ -532,9 +566,17 @@ impl Search<'_> {
     }
 }
 
-/// Initial rate: with a gyro, `Ω ≈ ω_gyro − Δω` where `B × Δω = B × ω_gyro − Ḃ` is solved over the
-/// pass; without, `ω` from `Ḃ_B = B_B × ω` over the first samples.
-fn rate_guess(pass: &Pass, bias: &Vector3<f64>) -> Option<(Vector3<f64>, Option<Vector3<f64>>)> {
+/// The rate starts, best first, and the gyro bias where the differences give it.
+type RateStarts = (Vec<Vector3<f64>>, Option<Vector3<f64>>);
+
+/// Initial rates, best first: with a gyro, `Ω ≈ ω_gyro − Δω` where `B × Δω = B × ω_gyro − Ḃ` is
+/// solved over the pass; and `ω` from `Ḃ_B = B_B × ω` over the first samples (where the field
+/// turns far between samples the gyro's bias from the same differences can be the worse of the
+/// two, so both are starts). The gyro bias, where the differences give it.
+fn rate_guess(
+    pass: &Pass,
+    bias: &Vector3<f64>,
+) -> Option<RateStarts> {
     let b = |k: usize| pass.mag_nt[k].map(|m| m - bias);
     let n = pass.len();
     let mut ata = Matrix3::zeros();
@@ -578,9 +620,13 @@ fn rate_guess(pass: &Pass, bias: &Vector3<f64>) -> Option<(Vector3<f64>, Option<
         .take(FIRST_GYRO_WITHIN_SAMPLES)
         .find_map(|g| *g)
         .and_then(|g0| Some(g0.map(f64::to_radians) - gyro_bias?));
-    with_gyro
-        .or_else(|| early_ata.cholesky().map(|c| c.solve(&early_atz)))
-        .map(|w| (w, gyro_bias))
+    let from_field = early_ata.cholesky().map(|c| c.solve(&early_atz));
+    let mut rates: Vec<Vector3<f64>> = with_gyro.into_iter().chain(from_field).collect();
+    // The field's start is a second candidate only where it is another rate.
+    if rates.len() == 2 && (rates[0] - rates[1]).norm() < SAME_RATE_RAD_S {
+        rates.pop();
+    }
+    (!rates.is_empty()).then_some((rates, gyro_bias))
 }
 
 /// The angle between two field vectors [deg].
