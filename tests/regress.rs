@@ -98,13 +98,19 @@ fn regress_accuracy_runs_file_parses() {
 }
 
 /// docs/accuracy.md is what its stored runs give: every trust target met, and the worst-pass
-/// rows equal to the worst of the runs in docs/accuracy-runs.json.
+/// rows equal to the worst of the runs in docs/accuracy-runs.json. (The sparse cases' section
+/// after it says "not met" where today's estimator misses a target: reported, not loosened.)
 #[test]
 fn regress_accuracy_table_matches_its_runs() {
     let doc = include_str!("../docs/accuracy.md");
+    let trust_section = doc
+        .split("\n## Trust")
+        .nth(1)
+        .and_then(|s| s.split("\n## ").next())
+        .expect("a trust section in docs/accuracy.md");
     assert!(
-        !doc.contains("not met"),
-        "a target is not met in docs/accuracy.md"
+        !trust_section.contains("not met"),
+        "a trust target is not met in docs/accuracy.md"
     );
     let runs: Value = serde_json::from_str(include_str!("../docs/accuracy-runs.json")).unwrap();
     let trust = runs["trust"].as_array().unwrap();
