@@ -8,7 +8,7 @@ use crate::environment::{EnvSample, Environment};
 use crate::error::{Error, Result};
 use crate::integrate::{Extrapolation, Tolerance};
 use crate::orbit::MU_KM3_S2;
-use nalgebra::{Cholesky, Matrix3, SVector, Vector3, Vector4, U3};
+use nalgebra::{Cholesky, Matrix3, SVector, Vector3, Vector4};
 
 pub type Quat = Vector4<f64>;
 pub type Vector7 = SVector<f64, 7>;
@@ -146,7 +146,8 @@ pub fn quat_derivative(q: &Quat, omega_rel_rad_s: &Vector3<f64>) -> Quat {
 #[derive(Debug, Clone)]
 pub struct Inertia {
     pub j_kgm2: Matrix3<f64>,
-    chol: Cholesky<f64, U3>,
+    /// The lower Cholesky factor `L` (`J = L·Lᵀ`), row by row: `[L00, L10, L11, L20, L21, L22]`.
+    l: [f64; 6],
 }
 
 impl Inertia {
@@ -164,7 +165,16 @@ impl Inertia {
             .ok_or(Error::BadInertia {
                 min_eigenvalue_kgm2,
             })?;
-        Ok(Self { j_kgm2, chol })
+        let l = chol.l_dirty();
+        let l = [
+            l[(0, 0)],
+            l[(1, 0)],
+            l[(1, 1)],
+            l[(2, 0)],
+            l[(2, 1)],
+            l[(2, 2)],
+        ];
+        Ok(Self { j_kgm2, l })
     }
 
     /// From a row-major 3×3 array.
@@ -182,9 +192,24 @@ impl Inertia {
         .expect("SPD")
     }
 
-    /// `J⁻¹·x` by the Cholesky factor.
+    /// `J⁻¹·x` by the Cholesky factor: `L·z = x`, then `Lᵀ·y = z`. Written out for 3×3 (it
+    /// runs in every evaluation of the batch's variational equations) with the operations in
+    /// nalgebra's `Cholesky::solve` order, so that the result is bit for bit the same.
+    #[inline]
     pub fn solve(&self, x: &Vector3<f64>) -> Vector3<f64> {
-        self.chol.solve(x)
+        let [l00, l10, l11, l20, l21, l22] = self.l;
+        // Forward substitution (nalgebra: `b[j] = -c·L[j,i] + b[j]` below each pivot).
+        let z0 = x.x / l00;
+        let b1 = -z0 * l10 + x.y;
+        let b2 = -z0 * l20 + x.z;
+        let z1 = b1 / l11;
+        let b2 = -z1 * l21 + b2;
+        let z2 = b2 / l22;
+        // Back substitution with Lᵀ (nalgebra's dot products start from zero).
+        let y2 = (z2 - 0.0) / l22;
+        let y1 = (z1 - (0.0 + l21 * y2)) / l11;
+        let y0 = (z0 - ((0.0 + l10 * y1) + l20 * y2)) / l00;
+        Vector3::new(y0, y1, y2)
     }
 
     /// `J⁻¹·M`, column by column with the Cholesky factor.
@@ -406,6 +431,34 @@ mod tests {
         let qd = quat_derivative(&q, &w);
         let a_dot = (attitude_matrix(&(q + qd * h)) - attitude_matrix(&(q - qd * h))) / (2.0 * h);
         assert!((a_dot + skew(&w) * attitude_matrix(&q)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn inertia_solve_is_bit_for_bit_nalgebras_cholesky() {
+        let tensors = [
+            Inertia::siriussat().j_kgm2,
+            Matrix3::new(
+                0.031, -0.0012, 0.0004, -0.0012, 0.029, 0.0021, 0.0004, 0.0021, 0.0071,
+            ),
+            Matrix3::new(2.0, 0.7, -0.3, 0.7, 1.5, 0.2, -0.3, 0.2, 0.9),
+        ];
+        for j in tensors {
+            let inertia = Inertia::new(j).unwrap();
+            let chol = Cholesky::new(j).unwrap();
+            for k in 0..200 {
+                let t = k as f64;
+                let x = Vector3::new(
+                    (0.37 * t).sin() * 1e-6,
+                    (1.3 * t + 0.2).cos() * 10f64.powi(k % 7 - 3),
+                    (2.9 * t).sin() - 0.5,
+                );
+                let mine = inertia.solve(&x);
+                let theirs = chol.solve(&x);
+                for i in 0..3 {
+                    assert_eq!(mine[i].to_bits(), theirs[i].to_bits(), "{j} {x}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -13,7 +13,7 @@ pub use multi_pass::{calibrate_passes, MultiPass, PassPairs};
 
 use crate::error::{Error, Result};
 use crate::least_squares::{covariance, not_converged, solve, Normal, Problem, Settings};
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3, LU, U3};
 
 /// Result of a scalar calibration.
 #[derive(Debug, Clone)]
@@ -98,8 +98,30 @@ impl Scalar<'_> {
         Matrix3::from_fn(|r, j| x[c + 3 * r + j])
     }
 
-    /// Residual and its gradient for sample k: `r = |(I + D)⁻¹(B − b − C·m)| − R`.
-    fn residual(&self, x: &DVector<f64>, k: usize) -> Option<(f64, [f64; 24])> {
+    /// What every sample's residual shares at `x`: the LU factors of `I + D` and of its
+    /// transpose, and `C` (factored once per parameter vector, not once per sample).
+    fn shared(&self, x: &DVector<f64>) -> Shared {
+        let m = Matrix3::identity() + d_of(x, self.full);
+        let lu_t = m.transpose().lu();
+        Shared {
+            lu: m.lu(),
+            transpose_invertible: lu_t.is_invertible(),
+            lu_t,
+            coupling: self.coupling(x),
+        }
+    }
+
+    /// The residual alone (what [`Scalar::residual_with`] gives with its gradient), `None`
+    /// where `I + D` is singular.
+    fn residual_only(&self, sh: &Shared, x: &DVector<f64>, k: usize) -> Option<f64> {
+        let c = self.corrected(sh, x, k)?;
+        // The gradient's solve with the transpose fails exactly when its factor is singular.
+        sh.transpose_invertible
+            .then(|| c.norm() - self.reference[k])
+    }
+
+    /// The corrected field `(I + D)⁻¹(B − b − C·m)` of sample k.
+    fn corrected(&self, sh: &Shared, x: &DVector<f64>, k: usize) -> Option<Vector3<f64>> {
         let st = self.steps_at();
         let mut b = Vector3::new(x[0], x[1], x[2]);
         for (j, at) in self.steps.iter().enumerate() {
@@ -107,16 +129,21 @@ impl Scalar<'_> {
                 b += Vector3::new(x[st + 3 * j], x[st + 3 * j + 1], x[st + 3 * j + 2]);
             }
         }
-        let m = Matrix3::identity() + d_of(x, self.full);
         let dip = self.dipole.map_or(Vector3::zeros(), |d| d[k]);
-        let lu = m.lu();
-        let y = self.meas[k] - b - self.coupling(x) * dip;
-        let c = lu.solve(&y)?; // corrected field
+        let y = self.meas[k] - b - sh.coupling * dip;
+        sh.lu.solve(&y)
+    }
+
+    /// Residual and its gradient for sample k: `r = |(I + D)⁻¹(B − b − C·m)| − R`.
+    fn residual_with(&self, sh: &Shared, x: &DVector<f64>, k: usize) -> Option<(f64, [f64; 24])> {
+        let st = self.steps_at();
+        let dip = self.dipole.map_or(Vector3::zeros(), |d| d[k]);
+        let c = self.corrected(sh, x, k)?; // corrected field
         let n = c.norm();
         let r = n - self.reference[k];
         let u = c / n;
         // ∂r/∂b = −uᵀ(I+D)⁻¹; ∂r/∂D_ij = −uᵀ(I+D)⁻¹ E_ij c; ∂r/∂C_ij = −[(I+D)⁻ᵀu]_i m_j.
-        let w = m.transpose().lu().solve(&u)?; // (I+D)⁻ᵀ·u
+        let w = sh.lu_t.solve(&u)?; // (I+D)⁻ᵀ·u
         let mut g = [0.0; 24];
         g[0] = -w.x;
         g[1] = -w.y;
@@ -148,6 +175,14 @@ impl Scalar<'_> {
     }
 }
 
+/// The part of the residuals that depends on the parameters only ([`Scalar::shared`]).
+struct Shared {
+    lu: LU<f64, U3, U3>,
+    lu_t: LU<f64, U3, U3>,
+    transpose_invertible: bool,
+    coupling: Matrix3<f64>,
+}
+
 impl Problem for Scalar<'_> {
     fn linearize(&mut self, x: &DVector<f64>) -> Result<Normal> {
         let n = x.len();
@@ -155,8 +190,9 @@ impl Problem for Scalar<'_> {
         let mut jtr = DVector::zeros(n);
         let mut cost = 0.0;
         let mut residuals = 0;
+        let sh = self.shared(x);
         for k in (0..self.meas.len()).filter(|k| self.used[*k]) {
-            let (r, g) = self.residual(x, k).ok_or(Error::NotObservable {
+            let (r, g) = self.residual_with(&sh, x, k).ok_or(Error::NotObservable {
                 what: "scale factors",
                 reason: "I + D became singular".into(),
             })?;
@@ -192,9 +228,13 @@ impl Problem for Scalar<'_> {
         } else {
             0.0
         };
+        let sh = self.shared(x);
         Ok((0..self.meas.len())
             .filter(|k| self.used[*k])
-            .map(|k| self.residual(x, k).map_or(f64::INFINITY, |(r, _)| r * r))
+            .map(|k| {
+                self.residual_only(&sh, x, k)
+                    .map_or(f64::INFINITY, |r| r * r)
+            })
             .sum::<f64>()
             + prior)
     }
@@ -319,8 +359,13 @@ pub fn calibrate_robust(
             },
         )?;
         x = s.x.clone();
+        let shared = problem.shared(&x);
         let res: Vec<f64> = (0..meas_nt.len())
-            .map(|k| problem.residual(&x, k).map_or(f64::INFINITY, |(r, _)| r))
+            .map(|k| {
+                problem
+                    .residual_only(&shared, &x, k)
+                    .unwrap_or(f64::INFINITY)
+            })
             .collect();
         let mut abs: Vec<f64> = res
             .iter()

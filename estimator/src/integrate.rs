@@ -105,21 +105,27 @@ impl Extrapolation {
         let f0 = f(t0, y0)?;
         self.evaluations += 1;
         let controlled = self.controlled.unwrap_or(N).min(N);
-        // Aitken–Neville needs only the previous row of the tableau.
-        let mut prev: [SVector<f64, N>; KMAX] = [SVector::zeros(); KMAX];
-        let mut row: [SVector<f64, N>; KMAX] = [SVector::zeros(); KMAX];
+        // Aitken–Neville needs only the previous row of the tableau. The rows trade places by
+        // reference (they are up to 8 states of 91 entries: swapping them moved 12 kB a row).
+        let mut tableau: [[SVector<f64, N>; KMAX]; 2] = [[SVector::zeros(); KMAX]; 2];
+        let [prev, row] = &mut tableau;
+        let (mut prev, mut row) = (prev, row);
         for j in 0..KMAX {
             let n = 2 * (j + 1);
             let h = big_h / n as f64;
-            let mut z_prev = *y0;
-            let mut z = y0 + f0 * h;
+            // The midpoint sequence in place: `z₋ ← z₋ + 2h·f(z)`, then the two change roles.
+            let mut z = [*y0, y0 + f0 * h];
+            let mut cur = 1;
+            let two_h = 2.0 * h;
             for m in 1..n {
-                let z_next = z_prev + f(t0 + m as f64 * h, &z)? * (2.0 * h);
-                z_prev = z;
-                z = z_next;
+                let d = f(t0 + m as f64 * h, &z[cur])?;
+                for (zp, di) in z[1 - cur].iter_mut().zip(d.iter()) {
+                    *zp += *di * two_h;
+                }
+                cur = 1 - cur;
             }
             self.evaluations += n - 1;
-            row[0] = z;
+            row[0] = z[cur];
             for k in 1..=j {
                 let ratio = (n as f64 / (2 * (j - k + 1)) as f64).powi(2);
                 row[k] = row[k - 1] + (row[k - 1] - prev[k - 1]) / (ratio - 1.0);
