@@ -8,7 +8,7 @@ use crate::integrate::{Extrapolation, Tolerance};
 use crate::orbit::{Tle, MU_KM3_S2};
 use crate::telemetry::Telemetry;
 use crate::time::{seconds_between, Epoch};
-use nalgebra::{DVector, Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{DVector, Matrix3, SMatrix, SMatrixView, SMatrixViewMut, SVector, Vector3};
 
 /// Sensitivity columns carried through the variational equations: δθ₀, δΩ₀, residual dipole,
 /// five inertia-shape parameters and the inertia scale.
@@ -226,10 +226,13 @@ fn augmented_derivative<const C: usize, const A: usize>(
     let omega_dot = model.inertia.solve(&(torque - omega.cross(&h)));
 
     let (f_wt, f_ww) = torque_jacobians(j, &omega, &m, &b_body_t, &e3, env.r_km);
-    let s = SMatrix::<f64, 6, C>::from_column_slice(&y.as_slice()[7..]);
+    // The sensitivities are read in place and their derivatives written in place (column-major
+    // 6×C after the seven state entries).
+    let s = SMatrixView::<f64, 6, C>::from_slice(&y.as_slice()[7..]);
     let s_t = s.fixed_rows::<3>(0);
     let s_w = s.fixed_rows::<3>(3);
-    let mut ds = SMatrix::<f64, 6, C>::zeros();
+    let mut out = SVector::<f64, A>::zeros();
+    let mut ds = SMatrixViewMut::<f64, 6, C>::from_slice(&mut out.as_mut_slice()[7..]);
     ds.fixed_rows_mut::<3>(0)
         .copy_from(&(-skew(&omega) * s_t + s_w));
     let mut torque_sens = f_wt * s_t + f_ww * s_w;
@@ -248,7 +251,6 @@ fn augmented_derivative<const C: usize, const A: usize>(
         let col = model.inertia.solve(&torque_sens.column(c).into());
         ds.fixed_view_mut::<3, 1>(3, c).copy_from(&col);
     }
-    let mut out = SVector::<f64, A>::zeros();
     out[0] = qd.x;
     out[1] = qd.y;
     out[2] = qd.z;
@@ -256,7 +258,6 @@ fn augmented_derivative<const C: usize, const A: usize>(
     out[4] = omega_dot.x;
     out[5] = omega_dot.y;
     out[6] = omega_dot.z;
-    out.as_mut_slice()[7..].copy_from_slice(ds.as_slice());
     out
 }
 
