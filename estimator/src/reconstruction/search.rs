@@ -573,10 +573,7 @@ type RateStarts = (Vec<Vector3<f64>>, Option<Vector3<f64>>);
 /// solved over the pass; and `ω` from `Ḃ_B = B_B × ω` over the first samples (where the field
 /// turns far between samples the gyro's bias from the same differences can be the worse of the
 /// two, so both are starts). The gyro bias, where the differences give it.
-fn rate_guess(
-    pass: &Pass,
-    bias: &Vector3<f64>,
-) -> Option<RateStarts> {
+fn rate_guess(pass: &Pass, bias: &Vector3<f64>) -> Option<RateStarts> {
     let b = |k: usize| pass.mag_nt[k].map(|m| m - bias);
     let n = pass.len();
     let mut ata = Matrix3::zeros();
