@@ -128,8 +128,8 @@ pub struct NewPass<'a> {
 pub async fn insert(tx: &mut Tx<'_>, p: &NewPass<'_>) -> DbResult<i64> {
     let t = p.telemetry;
     let extra = serde_json::Value::from(t.extra_columns.clone()).to_string();
-    sqlx::query_scalar(
-        "INSERT INTO passes (satellite_id, station_id, format, start_utc, end_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at, clock_offset_s, clock_spread_s, clock_frames) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14) RETURNING id",
+    let id: i64 = sqlx::query_scalar(
+        "INSERT INTO passes (satellite_id, station_id, format, start_utc, end_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11) RETURNING id",
     )
     .bind(p.satellite_id)
     .bind(p.station_id)
@@ -142,12 +142,12 @@ pub async fn insert(tx: &mut Tx<'_>, p: &NewPass<'_>) -> DbResult<i64> {
     .bind(extra)
     .bind(p.user_id)
     .bind(now())
-    .bind(p.clock.map(|c| c.offset_s))
-    .bind(p.clock.map(|c| c.spread_s))
-    .bind(p.clock.map(|c| c.frames as i64))
     .fetch_one(&mut **tx)
-    .await
-    .map_err(Into::into)
+    .await?;
+    if p.clock.is_some() {
+        set_clock(tx, id, p.clock).await?;
+    }
+    Ok(id)
 }
 
 /// The on-board clock offset stored with a pass (`None` when it has none, or there is no
@@ -165,21 +165,34 @@ pub async fn clock(
     Ok(row.and_then(|(o, s, n)| crate::domain::clock::ClockOffset::stored(o, s, n)))
 }
 
-/// Stores the on-board clock offset of a pass (a live pass, when it closes).
+/// Stores the on-board clock offset of a pass (a live pass, when it closes). A missing one is
+/// written as SQL NULLs, never bound: PostgreSQL keeps the parameter types of a statement's
+/// first execution on a connection, and a bound NULL there would type the float columns so
+/// that a later float is refused ("incorrect binary data format").
 pub async fn set_clock(
     tx: &mut Tx<'_>,
     pass_id: i64,
     clock: Option<&crate::domain::clock::ClockOffset>,
 ) -> DbResult<()> {
-    sqlx::query(
-        "UPDATE passes SET clock_offset_s = $1, clock_spread_s = $2, clock_frames = $3 WHERE id = $4",
-    )
-    .bind(clock.map(|c| c.offset_s))
-    .bind(clock.map(|c| c.spread_s))
-    .bind(clock.map(|c| c.frames as i64))
-    .bind(pass_id)
-    .execute(&mut **tx)
-    .await?;
+    match clock {
+        Some(c) => {
+            sqlx::query(
+                "UPDATE passes SET clock_offset_s = $1, clock_spread_s = $2, clock_frames = $3 WHERE id = $4",
+            )
+            .bind(c.offset_s)
+            .bind(c.spread_s)
+            .bind(c.frames as i64)
+            .bind(pass_id)
+            .execute(&mut **tx)
+            .await?
+        }
+        None => sqlx::query(
+            "UPDATE passes SET clock_offset_s = NULL, clock_spread_s = NULL, clock_frames = NULL WHERE id = $1",
+        )
+        .bind(pass_id)
+        .execute(&mut **tx)
+        .await?,
+    };
     Ok(())
 }
 
