@@ -581,8 +581,8 @@ pub fn run_until(
     // On a sparse log a batch far from the noise has not found the motion between the samples
     // (at 1 Hz such a batch is kept, with its residuals to diagnose, and the gate refuses it).
     let lost = c.batch.residual_rms_nt > LOST_MOTION_NOISE_RATIO * satellite.mag_noise_nt;
-    let (spacing_s, _) = sampling(&pass, &c.cal.bias_nt);
-    if lost && spacing_s > SPARSE_SPACING_S {
+    // The sampling is looked at only for a batch that lost the motion (never on a good pass).
+    if lost && sampling(&pass, &c.cal.bias_nt).0 > SPARSE_SPACING_S {
         let rms = c.batch.residual_rms_nt;
         return calibration_only(&pass, satellite, options, |bias| {
             format!(
