@@ -2,6 +2,7 @@
 //! column, and writing. Text in, text out: no files are touched here.
 use crate::error::{Error, Result};
 use crate::time::{format_utc, parse_utc, Epoch};
+use std::borrow::Cow;
 
 /// One telemetry sample. An empty cell is `None` for that sample and sensor.
 #[derive(Debug, Clone, PartialEq)]
@@ -271,17 +272,20 @@ impl Telemetry {
         }
     }
 
-    /// Writes the CSV: field to 0.001 nT, rates to 1e-6 deg/s, dipoles exactly.
+    /// Writes the CSV: field to 0.001 nT, rates to 1e-6 deg/s, dipoles exactly. The extra columns'
+    /// names and cells are written [`spreadsheet_safe`], so a cell uploaded as `=HYPERLINK(…)`
+    /// comes back as `'=HYPERLINK(…)` (text, not a formula, in a spreadsheet); numbers are
+    /// written as they are.
     pub fn to_csv(&self) -> String {
-        let mut header: Vec<&str> = vec!["time_utc"];
-        header.extend(MAG);
+        let mut header: Vec<Cow<'_, str>> = vec!["time_utc".into()];
+        header.extend(MAG.map(Cow::from));
         if self.has_gyro {
-            header.extend(GYRO);
+            header.extend(GYRO.map(Cow::from));
         }
         if self.has_dipole {
-            header.extend(DIPOLE);
+            header.extend(DIPOLE.map(Cow::from));
         }
-        header.extend(self.extra_columns.iter().map(String::as_str));
+        header.extend(self.extra_columns.iter().map(|c| spreadsheet_safe(c)));
         // RFC 4180 quoting through the csv crate, so that a cell with a comma, a quote or a
         // line break (an extra column as uploaded) stays one cell.
         let mut w = csv::WriterBuilder::new()
@@ -293,7 +297,8 @@ impl Telemetry {
             (Some(x), None) => format!("{x}"),
         };
         // Writing to a Vec cannot fail.
-        w.write_record(&header).expect("in-memory CSV");
+        w.write_record(header.iter().map(|h| h.as_bytes()))
+            .expect("in-memory CSV");
         for s in &self.samples {
             let mut cells = vec![format_utc(&s.time)];
             cells.extend(s.mag_nt.iter().map(|v| fmt(v, Some(3))));
@@ -303,7 +308,7 @@ impl Telemetry {
             if self.has_dipole {
                 cells.extend(s.dipole_am2.iter().map(|v| fmt(v, None)));
             }
-            cells.extend(s.extra.iter().cloned());
+            cells.extend(s.extra.iter().map(|c| spreadsheet_safe(c).into_owned()));
             w.write_record(&cells).expect("in-memory CSV");
         }
         let bytes = w.into_inner().expect("in-memory CSV");
@@ -311,9 +316,104 @@ impl Telemetry {
     }
 }
 
+/// A CSV cell that a spreadsheet will not run as a formula (OWASP, *CSV Injection*): a cell
+/// beginning with `=`, `+`, `-`, `@`, a tab or a carriage return gets a leading `'`, unless it
+/// is a plain decimal number (`-12.5`, `+3e-4`: a negative reading is not a formula, and stays
+/// a number). Everything else is returned as it is.
+pub fn spreadsheet_safe(cell: &str) -> Cow<'_, str> {
+    let starts_like_formula = cell
+        .chars()
+        .next()
+        .is_some_and(|c| matches!(c, '=' | '+' | '-' | '@' | '\t' | '\r'));
+    if starts_like_formula && !is_plain_number(cell) {
+        Cow::Owned(format!("'{cell}"))
+    } else {
+        Cow::Borrowed(cell)
+    }
+}
+
+/// `[+-]digits[.digits][(e|E)[+-]digits]` (or `[+-].digits…`): what every spreadsheet reads as
+/// a number. Not `inf` or `NaN`, which Rust would parse but a spreadsheet reads as a name.
+fn is_plain_number(s: &str) -> bool {
+    let b = s.as_bytes();
+    let mut i = usize::from(matches!(b.first(), Some(b'+' | b'-')));
+    let digits = |i: &mut usize| {
+        let start = *i;
+        while *i < b.len() && b[*i].is_ascii_digit() {
+            *i += 1;
+        }
+        *i - start
+    };
+    let mut mantissa = digits(&mut i);
+    if i < b.len() && b[i] == b'.' {
+        i += 1;
+        mantissa += digits(&mut i);
+    }
+    if mantissa == 0 {
+        return false;
+    }
+    if i < b.len() && matches!(b[i], b'e' | b'E') {
+        i += 1;
+        if i < b.len() && matches!(b[i], b'+' | b'-') {
+            i += 1;
+        }
+        if digits(&mut i) == 0 {
+            return false;
+        }
+    }
+    i == b.len()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// F11 of the security review: formula cells and header names of extra columns come back
+    /// neutralised; negative numbers stay numbers. Fails on the writer that echoed them.
+    #[test]
+    fn formula_cells_and_headers_are_neutralised_and_numbers_kept() {
+        let csv = "time_utc,mag_x_nT,mag_y_nT,mag_z_nT,\"=HYPERLINK(\"\"http://evil.example/\"\";\"\"x\"\")\",b,c,d,e,f,g\n\
+                   2019-08-06T10:00:00.000Z,-12.5,2,3,=cmd|' /C calc'!A0,@SUM(1+1),-3.25,+7,\"\tx\",-inf,plain\n";
+        let mut t = Telemetry::parse_csv(csv).unwrap();
+        // The parser trims cells; a tab-led cell can still be made in code.
+        t.samples[0].extra[4] = "\tx".into();
+        let out = t.to_csv();
+        assert!(out.contains(",'\tx,"), "{out}");
+        let back = Telemetry::parse_csv(&out).unwrap();
+        assert_eq!(
+            back.extra_columns[0],
+            "'=HYPERLINK(\"http://evil.example/\";\"x\")"
+        );
+        assert_eq!(
+            back.samples[0].extra,
+            [
+                "'=cmd|' /C calc'!A0",
+                "'@SUM(1+1)",
+                "-3.25",
+                "+7",
+                "'\tx",
+                "'-inf",
+                "plain"
+            ]
+        );
+        assert_eq!(back.samples[0].mag_nt[0], Some(-12.5));
+        assert!(out.contains(",-12.500,"), "{out}");
+        for (cell, safe) in [
+            ("-12.5", "-12.5"),
+            ("-.5e-3", "-.5e-3"),
+            ("+1E5", "+1E5"),
+            ("-", "'-"),
+            ("-1+2", "'-1+2"),
+            ("1e", "1e"),
+            ("-1e", "'-1e"),
+            ("\rA", "'\rA"),
+            ("=1", "'=1"),
+            ("'=1", "'=1"),
+            ("", ""),
+        ] {
+            assert_eq!(spreadsheet_safe(cell), safe, "{cell:?}");
+        }
+    }
 
     #[test]
     fn an_extra_cell_with_a_comma_stays_one_cell_through_to_csv() {
