@@ -503,3 +503,220 @@ pub(super) fn torque_noise_density(
     let tau = (tau / n).clamp(MIN_CORRELATION_TIME_S, MAX_CORRELATION_TIME_S);
     Vector3::from_fn(|i, _| 2.0 * acc[(i, i)] / n * tau)
 }
+
+/// The variational Jacobian against central differences of the residuals, and the Cramér–Rao
+/// bound (`fisher_information`, what `bench accuracy --check` grades the batch against) from
+/// the finite-difference Jacobian.
+#[cfg(test)]
+mod tests {
+    use super::super::{fisher_information, InertiaModel};
+    use super::*;
+    use crate::sim::{simulate, Scenario};
+
+    /// A 300-s tumble of `examples/tumble.json`, free or under the torquers (then the log has
+    /// the dipole, for the coupling and the inertia scale), with the true initial state.
+    fn pass(controlled: bool) -> (Scenario, Pass, AttitudeState) {
+        let mut sc: Scenario =
+            serde_json::from_str(include_str!("../../../examples/tumble.json")).unwrap();
+        sc.duration_s = 300.0;
+        if controlled {
+            sc.k_omega = Some(2.32e4);
+            sc.k_a = Some(13.4);
+            sc.dipole_max_am2 = Some(0.1);
+        }
+        let sim = simulate(&sc).unwrap();
+        let pass = Pass::new(&sim.telemetry, &sim.tle).unwrap();
+        assert_eq!(pass.has_dipole(), controlled);
+        let t0 = &sim.truth[0];
+        let truth = AttitudeState {
+            q: Quat::from(t0.q),
+            omega_abs_rad_s: Vector3::from(t0.omega_abs_dps).map(f64::to_radians),
+        };
+        (sc, pass, truth)
+    }
+
+    fn batch<'a>(
+        pass: &'a Pass,
+        inertia: &'a InertiaModel,
+        q_ref: Quat,
+        extras: Extras,
+        mask: &'a [[bool; 3]],
+        step_at: &'a [usize],
+    ) -> Batch<'a> {
+        Batch {
+            pass,
+            inertia,
+            q_ref,
+            window: pass.len(),
+            extras,
+            noise_nt: 300.0,
+            mask,
+            huber_k: f64::INFINITY,
+            step_at,
+            coupling_fixed: Matrix3::zeros(),
+        }
+    }
+
+    /// `∂(predicted field)/∂ξ` as `normal_from` uses it: the rows of `jacobian_row` stacked
+    /// over the samples (3 per sample).
+    fn analytic(b: &Batch, x: &DVector<f64>) -> DMatrix<f64> {
+        let (p, states, sens) = b.trajectory(x, true).unwrap();
+        let mut j = DMatrix::zeros(3 * b.window, b.n_params());
+        for k in 0..b.window {
+            let b_body = attitude_matrix(&states[k].q) * b.pass.samples[k].b_orb_nt;
+            let h = b.jacobian_row(
+                k,
+                &b_body,
+                &sens[k],
+                &b.pass.dipole_during_am2(k),
+                &p.mag_scale,
+            );
+            j.view_mut((3 * k, 0), (3, b.n_params())).copy_from(&h);
+        }
+        j
+    }
+
+    /// Central differences of the predicted field (`meas − residual`) along the problem's own
+    /// retraction (the attitude perturbed on the left, as the sensitivities are).
+    fn numeric(b: &Batch, x: &DVector<f64>) -> DMatrix<f64> {
+        let e = &b.extras;
+        let mut j = DMatrix::zeros(3 * b.window, b.n_params());
+        for i in 0..b.n_params() {
+            // Steps by kind: the terms linear in their parameter (bias, C, steps, drift) take
+            // any step; the others one small against their scale (rad, rad/s, A·m², shapes).
+            let linear = (6..9).contains(&i)
+                || (e.coupling && (e.coupling_at()..e.mag_scale_at()).contains(&i))
+                || i >= e.steps_at();
+            let h = match i {
+                3..=5 => 1e-6,
+                _ if linear => 1.0,
+                _ => 1e-5,
+            };
+            let mut d = DVector::zeros(b.n_params());
+            d[i] = h;
+            let plus = b.residuals(&b.retract(x, &d)).unwrap();
+            let minus = b.residuals(&b.retract(x, &(-&d))).unwrap();
+            for k in 0..b.window {
+                let g = (minus[k].unwrap() - plus[k].unwrap()) / (2.0 * h);
+                for r in 0..3 {
+                    j[(3 * k + r, i)] = g[r];
+                }
+            }
+        }
+        j
+    }
+
+    /// The worst column error `|J_fd − J|/|J|` and its column.
+    fn worst_column(fd: &DMatrix<f64>, j: &DMatrix<f64>) -> (usize, f64) {
+        (0..j.ncols())
+            .map(|c| (c, (fd.column(c) - j.column(c)).norm() / j.column(c).norm()))
+            .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a })
+    }
+
+    /// At a point off the truth (attitude 0.02 rad from `q_ref`, rate, bias and every extra
+    /// off their true or nominal values): the 9 state-and-bias columns, the 17 with the
+    /// residual dipole and the inertia shape, and every extra (inertia scale, the coupling
+    /// `C`, the residual scale `D`, a bias step and a drift: 39 columns) agree with central
+    /// differences to 1e-5 relative per column (measured worst: 6e-9, 1.2e-8 and 1.1e-6, the
+    /// last in the residual dipole under the torquers, at the integrator's tolerance). Fails on a
+    /// sensitivity block scaled or signed wrong (∂/∂Ω₀ off by a step factor, a transposed
+    /// `[B×]`), a Jacobian missing `(I + D)`, or a step column switched on a sample early.
+    #[test]
+    fn the_batch_jacobian_is_the_derivative_of_its_residuals() {
+        let all = Extras {
+            residual_dipole: true,
+            inertia: true,
+            inertia_scale: true,
+            coupling: true,
+            mag_scale: true,
+            bias_steps: 1,
+            bias_drift: true,
+        };
+        let some = Extras {
+            residual_dipole: true,
+            inertia: true,
+            ..Extras::default()
+        };
+        for (controlled, extras, steps_at, n) in [
+            (false, Extras::default(), vec![], 9),
+            (false, some, vec![], 17),
+            (true, all, vec![150], 39),
+        ] {
+            let (sc, pass, truth) = pass(controlled);
+            let inertia = InertiaModel::new(Matrix3::from_fn(|i, j| sc.inertia_kgm2[i][j]));
+            let mask = vec![[true; 3]; pass.len()];
+            let b = batch(&pass, &inertia, truth.q, extras, &mask, &steps_at);
+            assert_eq!(b.n_params(), n);
+            let e = &b.extras;
+            let x = DVector::from_fn(n, |i, _| {
+                let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+                let size = match i {
+                    0..=2 => return [0.02, -0.015, 0.01][i],
+                    3..=5 => return truth.omega_abs_rad_s[i - 3] + [0.002, -0.003, 0.001][i - 3],
+                    6..=8 => return sc.mag_bias_nt[i - 6] + 150.0,
+                    9..=11 => 0.004,                 // residual dipole [A·m²]
+                    _ if i >= e.steps_at() => 300.0, // step [nT], drift [nT/h]
+                    _ if e.coupling && i >= e.coupling_at() && i < e.mag_scale_at() => 2000.0,
+                    _ => 0.02, // inertia shape and scale, D
+                };
+                sign * size * (1.0 + 0.1 * (i % 5) as f64)
+            });
+            let j = analytic(&b, &x);
+            let fd = numeric(&b, &x);
+            let (c, err) = worst_column(&fd, &j);
+            eprintln!("{n} parameters: worst column {c}, relative error {err:.2e}");
+            assert!(
+                err < 1e-5,
+                "{n} parameters: column {c} off by {err:.2e} relative"
+            );
+        }
+    }
+
+    /// The Cramér–Rao bound of the nine state-and-bias parameters from `fisher_information`
+    /// equals the one from the finite-difference Jacobian, `σ²·(J_fdᵀJ_fd)⁻¹`, on every
+    /// diagonal element. Fails when the information the CRB check uses is not the
+    /// residuals' (a scaled sensitivity block moves the "CRB" and σ together, and the ratio
+    /// `error / CRB` would hide it).
+    #[test]
+    fn the_cramer_rao_bound_is_that_of_the_finite_difference_jacobian() {
+        let (sc, pass, truth) = pass(false);
+        let nominal = Matrix3::from_fn(|i, j| sc.inertia_kgm2[i][j]);
+        let bias = Vector3::from(sc.mag_bias_nt);
+        let sigma = sc.mag_noise_nt;
+        let info = fisher_information(
+            &pass,
+            &nominal,
+            &truth.q,
+            &truth.omega_abs_rad_s,
+            &bias,
+            sigma,
+        )
+        .unwrap();
+        let inertia = InertiaModel::new(nominal);
+        let b = batch(
+            &pass,
+            &inertia,
+            truth.q,
+            Extras::default(),
+            &pass.mag_inlier,
+            &[],
+        );
+        let x = DVector::from_fn(9, |i, _| match i {
+            3..=5 => truth.omega_abs_rad_s[i - 3],
+            6..=8 => bias[i - 6],
+            _ => 0.0,
+        });
+        let fd = numeric(&b, &x);
+        let crb = |m: DMatrix<f64>| {
+            let inv = m.try_inverse().unwrap();
+            DVector::from_fn(9, |i, _| inv[(i, i)].sqrt())
+        };
+        let (from_code, from_fd) = (crb(info), crb(fd.transpose() * &fd / (sigma * sigma)));
+        let rel = (0..9)
+            .map(|i| (from_code[i] / from_fd[i] - 1.0).abs())
+            .fold(0.0, f64::max);
+        // Measured: 1e-8.
+        eprintln!("CRB σ vs finite differences: worst relative {rel:.2e}");
+        assert!(rel < 1e-4, "{rel:.2e}: {from_code:?} vs {from_fd:?}");
+    }
+}
