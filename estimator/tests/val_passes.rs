@@ -184,3 +184,163 @@ fn val_pass_shorter_than_the_sampling_step_is_found() {
         "{p:?}"
     );
 }
+
+fn look_reference() -> Value {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/look_angles_skyfield.json"
+    );
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// Bounds on look angles against skyfield [deg, deg, km, km/s, Hz]: about 3× the measured
+/// worst, which is at the rounding of the stored values (1e-10°, 1e-9 km, 1e-12 km/s, 1e-6 Hz).
+/// Measured: azimuth 7.0e-11°, elevation 5.2e-11°, range 6.6e-10 km, range rate 1.3e-12 km/s,
+/// Doppler 5.0e-7 Hz.
+const AZ_DEG: f64 = 3e-10;
+const LOOK_EL_DEG: f64 = 3e-10;
+const RANGE_KM: f64 = 2e-9;
+const RANGE_RATE_KM_S: f64 = 4e-12;
+const DOPPLER_HZ: f64 = 1.5e-6;
+/// skyfield's own range rate (`frame_latlon_and_rates`, through GCRS with its own Earth rotation
+/// rate) differs from the GMST-82 convention by up to 4.5e-8 km/s (`convention_effects` of the
+/// data): compared at 2× that.
+const FRAME_RANGE_RATE_KM_S: f64 = 1e-7;
+
+/// Azimuth, elevation, range, range rate and Doppler at AOS, TCA, LOS, the minimum range and
+/// every 10 s between, over all 34 reference passes (`look_angles_skyfield.json`, from
+/// skyfield's `altaz()`, its `TEME_to_ITRF` velocities and `frame_latlon_and_rates`;
+/// `gen_look_angles.py`). Fails on an azimuth mirrored (`north.atan2(east)`), a west-positive
+/// east axis, a range rate from TEME instead of Earth-fixed velocities (≈ 0.1–0.4 km/s off),
+/// or a Doppler sign slip.
+#[test]
+fn val_look_angles_against_skyfield() {
+    let doc = look_reference();
+    let tle = tle(&doc);
+    let start = parse_utc(doc["start_utc"].as_str().unwrap()).unwrap();
+    let f = doc["downlink_hz"].as_f64().unwrap();
+    assert_eq!(
+        doc["speed_of_light_km_s"].as_f64().unwrap(),
+        estimator::passes::SPEED_OF_LIGHT_KM_S
+    );
+    let effect = doc["convention_effects"]["range_rate_skyfield_frame_vs_gmst82_max_abs_km_s"]
+        .as_f64()
+        .unwrap();
+    assert!(effect < FRAME_RANGE_RATE_KM_S / 2.0, "{effect}");
+    let (mut rows, mut passes) = (0, 0);
+    let mut worst = [0.0_f64; 6];
+    for st in doc["stations"].as_array().unwrap() {
+        let station = station(st, 0.0);
+        for list in st["passes"].as_object().unwrap().values() {
+            for p in list.as_array().unwrap() {
+                passes += 1;
+                for row in p["rows"].as_array().unwrap() {
+                    let v: Vec<f64> = row
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|x| x.as_f64().unwrap())
+                        .collect();
+                    let t = estimator::time::add_seconds(&start, v[0]);
+                    let g = estimator::passes::look_angles(&tle, &station, &t, f).unwrap();
+                    // Azimuth differences across north wrap.
+                    let d_az = (g.azimuth_deg - v[1] + 180.0).rem_euclid(360.0) - 180.0;
+                    let d = [
+                        d_az,
+                        g.elevation_deg - v[2],
+                        g.range_km - v[3],
+                        g.range_rate_km_s - v[4],
+                        g.doppler_hz - v[5],
+                        g.range_rate_km_s - v[6],
+                    ];
+                    let ctx = format!("{} at {} s: {g:?} vs {v:?}", st["name"], v[0]);
+                    for (i, (bound, what)) in [
+                        (AZ_DEG, "azimuth"),
+                        (LOOK_EL_DEG, "elevation"),
+                        (RANGE_KM, "range"),
+                        (RANGE_RATE_KM_S, "range rate"),
+                        (DOPPLER_HZ, "Doppler"),
+                        (FRAME_RANGE_RATE_KM_S, "range rate (skyfield frame)"),
+                    ]
+                    .into_iter()
+                    .enumerate()
+                    {
+                        assert!(d[i].abs() <= bound, "{what} off by {}: {ctx}", d[i]);
+                        worst[i] = worst[i].max(d[i].abs());
+                    }
+                    rows += 1;
+                }
+            }
+        }
+    }
+    assert_eq!((passes, rows), (34, 1618));
+    eprintln!(
+        "look angles vs skyfield: {rows} instants of {passes} passes, worst |daz| {:.2e}°, |del| {:.2e}°, |drange| {:.2e} km, |drdot| {:.2e} km/s, |dDoppler| {:.2e} Hz, |drdot| vs skyfield's frame {:.2e} km/s",
+        worst[0], worst[1], worst[2], worst[3], worst[4], worst[5]
+    );
+}
+
+/// The minimum slant range of every reference pass (`min_range_km` of passes_skyfield.json,
+/// refined by golden section to < 1e-4 s): our range at that instant is skyfield's (to the
+/// 1e-6 km the pass file keeps, and to 2e-9 km against the 1e-9 km of
+/// look_angles_skyfield.json; measured 4.8e-7 and 6e-10 km), and it is a minimum (larger a
+/// second either side).
+#[test]
+fn val_min_range_against_skyfield() {
+    let doc = reference();
+    let tle = tle(&doc);
+    let start = parse_utc(doc["start_utc"].as_str().unwrap()).unwrap();
+    let look = look_reference();
+    let (mut n, mut worst) = (0, 0.0_f64);
+    for (st, fine) in doc["stations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(look["stations"].as_array().unwrap())
+    {
+        let station = station(st, 0.0);
+        for (mask, list) in st["passes"].as_object().unwrap() {
+            for (p, q) in list
+                .as_array()
+                .unwrap()
+                .iter()
+                .zip(fine["passes"][mask].as_array().unwrap())
+            {
+                assert_eq!(p["min_range_s"], q["min_range_s"]);
+                let (t_min, want) = (
+                    p["min_range_s"].as_f64().unwrap(),
+                    p["min_range_km"].as_f64().unwrap(),
+                );
+                let range = |s: f64| {
+                    estimator::passes::look_angles(
+                        &tle,
+                        &station,
+                        &estimator::time::add_seconds(&start, s),
+                        0.0,
+                    )
+                    .unwrap()
+                    .range_km
+                };
+                let got = range(t_min);
+                // The reference is rounded to 1e-6 km.
+                assert!(
+                    (got - want).abs() <= 1e-6,
+                    "{}: {got} vs {want} km",
+                    st["name"]
+                );
+                let finer = q["min_range_km"].as_f64().unwrap();
+                assert!(
+                    (got - finer).abs() <= 2e-9,
+                    "{}: {got} vs {finer} km",
+                    st["name"]
+                );
+                assert!(range(t_min - 1.0) > got && range(t_min + 1.0) > got);
+                worst = worst.max((got - want).abs());
+                n += 1;
+            }
+        }
+    }
+    assert_eq!(n, 34);
+    eprintln!("minimum range vs skyfield: {n} passes, worst {worst:.2e} km");
+}
