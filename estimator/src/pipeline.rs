@@ -1703,12 +1703,13 @@ mod gate_tests {
         std::array::from_fn(|i| cov[(i, i)].sqrt())
     }
 
-    /// The sample exactly `LATE_STEP_S` before the pass's end (1 Hz: whole seconds).
+    /// The sample exactly 600 s before the pass's end (1 Hz: whole seconds); written out, not
+    /// `LATE_STEP_S`, so that a changed constant fails.
     fn boundary_sample() -> usize {
         let t = &seeded().pass.t_s;
         let end = *t.last().unwrap();
         t.iter()
-            .position(|s| *s == end - LATE_STEP_S)
+            .position(|s| *s == end - 600.0)
             .expect("a sample 600 s before the end")
     }
 
