@@ -23,6 +23,14 @@ pub const DEFAULT_MAX_QUEUED_RUNS: i64 = 32;
 pub const DEFAULT_DESIGN_PERMITS: usize = 2;
 /// Default wall-clock limit of one reconstruction run [s].
 pub const DEFAULT_RUN_TIMEOUT_S: u64 = 120;
+/// Default time a request's head (request line and headers) may take to arrive [s].
+pub const DEFAULT_HEADER_TIMEOUT_S: f64 = 10.0;
+/// Default time a connection may go without a byte either way, outside a handler at work [s].
+pub const DEFAULT_IDLE_TIMEOUT_S: f64 = 60.0;
+/// Default most connections served at once.
+pub const DEFAULT_MAX_CONNECTIONS: usize = 1024;
+/// Plots that may be drawn at once on one instance (each takes a core for up to a second).
+pub const DEFAULT_RENDER_PERMITS: usize = 2;
 /// How long a connection waits for SQLite's write lock before the request gives up with 503.
 pub const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
 
@@ -58,6 +66,21 @@ pub struct Config {
     pub admin_token_file: Option<String>,
     /// How long a claimed run is held without renewal (the worker renews it every third).
     pub run_lease: Duration,
+    /// How long a request's head may take to arrive, counted from when the connection is ready
+    /// for one (its opening, or the end of the previous answer): a trickled head, and a
+    /// connection kept open without a request, are closed after it.
+    pub header_timeout: Duration,
+    /// How long a connection may go without a byte read or written while no handler is at work
+    /// on it (a body that stops coming, an answer the client does not read, silence); it is
+    /// closed after it.
+    pub idle_timeout: Duration,
+    /// Most connections served at once; one more is answered 503 and closed at once.
+    pub max_connections: usize,
+    /// Plots drawn at once; other renders wait (one render per plot, window and size at a time).
+    pub render_permits: usize,
+    /// The URL browsers reach the service at (behind a TLS proxy, `https://…`): an https one
+    /// makes the session cookie `Secure`.
+    pub public_url: Option<String>,
 }
 
 impl Default for Config {
@@ -76,6 +99,11 @@ impl Default for Config {
             webhooks: true,
             admin_token_file: None,
             run_lease: crate::jobs::worker::DEFAULT_LEASE,
+            header_timeout: Duration::from_secs_f64(DEFAULT_HEADER_TIMEOUT_S),
+            idle_timeout: Duration::from_secs_f64(DEFAULT_IDLE_TIMEOUT_S),
+            max_connections: DEFAULT_MAX_CONNECTIONS,
+            render_permits: DEFAULT_RENDER_PERMITS,
+            public_url: None,
         }
     }
 }
@@ -136,6 +164,23 @@ pub struct ServeArgs {
     /// Lease of a claimed run [s]: a run whose instance died is taken by another after it.
     #[arg(long, env = "MAGOPS_RUN_LEASE_S", default_value_t = 30.0)]
     pub run_lease_s: f64,
+    /// Time a request's head may take to arrive [s], from the connection's opening or the end
+    /// of its previous answer (slowloris; a silent connection is closed after it too).
+    #[arg(long, env = "MAGOPS_HEADER_TIMEOUT_S", default_value_t = DEFAULT_HEADER_TIMEOUT_S)]
+    pub header_timeout_s: f64,
+    /// Time a connection may go without a byte either way while no handler works on it [s].
+    #[arg(long, env = "MAGOPS_IDLE_TIMEOUT_S", default_value_t = DEFAULT_IDLE_TIMEOUT_S)]
+    pub idle_timeout_s: f64,
+    /// Most connections served at once (one more is answered 503 and closed).
+    #[arg(long, env = "MAGOPS_MAX_CONNECTIONS", default_value_t = DEFAULT_MAX_CONNECTIONS)]
+    pub max_connections: usize,
+    /// Plots drawn at once (the others wait).
+    #[arg(long, env = "MAGOPS_RENDER_PERMITS", default_value_t = DEFAULT_RENDER_PERMITS)]
+    pub render_permits: usize,
+    /// The URL browsers reach the service at, e.g. `https://ops.example` behind a TLS proxy:
+    /// an https URL makes the session cookie `Secure`.
+    #[arg(long, env = "MAGOPS_PUBLIC_URL")]
+    pub public_url: Option<String>,
 }
 
 impl ServeArgs {
@@ -155,6 +200,16 @@ impl ServeArgs {
             webhooks: true,
             admin_token_file: self.admin_token_file.clone(),
             run_lease: Duration::from_secs_f64(self.run_lease_s.clamp(0.3, 86_400.0)),
+            header_timeout: timeout_s(self.header_timeout_s),
+            idle_timeout: timeout_s(self.idle_timeout_s),
+            max_connections: self.max_connections.clamp(1, 1 << 20),
+            render_permits: self.render_permits.clamp(1, 64),
+            public_url: self.public_url.clone().filter(|u| !u.trim().is_empty()),
         }
     }
+}
+
+/// A connection timeout from seconds: at least 0.1 s, at most a day (NaN: the longest).
+fn timeout_s(s: f64) -> Duration {
+    Duration::from_secs_f64(if s.is_nan() { 86_400.0 } else { s.clamp(0.1, 86_400.0) })
 }

@@ -11,7 +11,8 @@ use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
 use std::sync::Mutex;
 
 /// A request's labels: its matched route (not the path, so that ids do not make new series),
-/// method and status.
+/// method (one of [`method_label`]'s, so that invented methods make no new series either) and
+/// status.
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
 pub struct HttpLabels {
     pub route: String,
@@ -33,6 +34,25 @@ pub struct OutcomeLabels {
 
 type HistogramMaker = fn() -> Histogram;
 
+/// The label of a request's method: the standard ones by name, anything else `other`. hyper
+/// takes any token as a method, so labelling (or logging) it as sent would let a client grow
+/// the series, the `/metrics` text and the log without bound.
+pub fn method_label(method: &axum::http::Method) -> &'static str {
+    use axum::http::Method;
+    match *method {
+        Method::GET => "GET",
+        Method::POST => "POST",
+        Method::PUT => "PUT",
+        Method::PATCH => "PATCH",
+        Method::DELETE => "DELETE",
+        Method::HEAD => "HEAD",
+        Method::OPTIONS => "OPTIONS",
+        Method::CONNECT => "CONNECT",
+        Method::TRACE => "TRACE",
+        _ => "other",
+    }
+}
+
 fn latency_histogram() -> Histogram {
     // 1 ms to about 16 s.
     Histogram::new(exponential_buckets(0.001, 2.0, 15))
@@ -45,6 +65,10 @@ pub struct Metrics {
     http_seconds: Family<RouteLabels, Histogram, HistogramMaker>,
     runs_finished: Family<OutcomeLabels, Counter>,
     run_seconds: Histogram,
+    connections_open: Gauge,
+    connections_refused: Counter,
+    connections_idle_closed: Counter,
+    plot_renders: Counter,
     queue_depth: Gauge,
     oldest_queued_s: Gauge<f64, AtomicU64>,
     /// Unix seconds of the last sign of life of any worker (0: none yet).
@@ -63,6 +87,10 @@ impl Default for Metrics {
         let run_seconds = Histogram::new(exponential_buckets(0.1, 2.0, 15));
         let queue_depth = Gauge::default();
         let oldest_queued_s = Gauge::<f64, AtomicU64>::default();
+        let connections_open = Gauge::default();
+        let connections_refused = Counter::default();
+        let connections_idle_closed = Counter::default();
+        let plot_renders = Counter::default();
         registry.register(
             "http_requests",
             "HTTP requests answered, by matched route, method and status",
@@ -93,12 +121,36 @@ impl Default for Metrics {
             "Age of the oldest queued run (0 when none)",
             oldest_queued_s.clone(),
         );
+        registry.register(
+            "http_connections_open",
+            "TCP connections being served",
+            connections_open.clone(),
+        );
+        registry.register(
+            "http_connections_refused",
+            "TCP connections closed at once because --max-connections were open",
+            connections_refused.clone(),
+        );
+        registry.register(
+            "http_connections_idle_closed",
+            "Connections closed because nothing moved on them for --idle-timeout-s",
+            connections_idle_closed.clone(),
+        );
+        registry.register(
+            "plot_renders",
+            "Plots drawn (a cached plot, or one drawn for another request, is not counted)",
+            plot_renders.clone(),
+        );
         Self {
             registry,
             http_requests,
             http_seconds,
             runs_finished,
             run_seconds,
+            connections_open,
+            connections_refused,
+            connections_idle_closed,
+            plot_renders,
             queue_depth,
             oldest_queued_s,
             worker_heartbeat_s: AtomicI64::new(0),
@@ -131,6 +183,26 @@ impl Metrics {
             })
             .inc();
         self.run_seconds.observe(seconds);
+    }
+
+    /// A connection is being served (+1) or has ended (-1).
+    pub fn connection_open(&self, delta: i64) {
+        self.connections_open.inc_by(delta);
+    }
+
+    /// A connection was closed at once: the connection cap was reached.
+    pub fn connection_refused(&self) {
+        self.connections_refused.inc();
+    }
+
+    /// A connection was closed by the idle timeout.
+    pub fn connection_idle_closed(&self) {
+        self.connections_idle_closed.inc();
+    }
+
+    /// A plot is being drawn.
+    pub fn plot_rendered(&self) {
+        self.plot_renders.inc();
     }
 
     /// A worker is alive.
@@ -166,6 +238,7 @@ mod tests {
         let m = super::Metrics::default();
         m.request("/api/v1/runs/{id}", "GET", 200, 0.004);
         m.request("/api/v1/runs/{id}", "GET", 200, 0.002);
+        m.plot_rendered();
         m.run_finished("succeeded", 3.5);
         let text = m.encode(4, 12.5);
         assert!(text.contains(r#"magops_http_requests_total{route="/api/v1/runs/{id}",method="GET",status="200"} 2"#), "{text}");
@@ -178,6 +251,17 @@ mod tests {
             text.contains("magops_run_queue_oldest_seconds 12.5"),
             "{text}"
         );
+        assert!(text.contains("magops_plot_renders_total 1"), "{text}");
         assert!(text.ends_with("# EOF\n"));
+    }
+
+    #[test]
+    fn invented_methods_share_one_label() {
+        use axum::http::Method;
+        assert_eq!(super::method_label(&Method::PATCH), "PATCH");
+        for m in ["M00001AAAA", "get", "PROPFIND", "BREW"] {
+            let m = Method::from_bytes(m.as_bytes()).unwrap();
+            assert_eq!(super::method_label(&m), "other", "{m}");
+        }
     }
 }

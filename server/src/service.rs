@@ -96,7 +96,7 @@ pub const DESIGN_RETRY_AFTER_S: u64 = 5;
 /// async runtime), with one of `permits` (503 with `Retry-After` when none is free).
 pub async fn design(
     pool: &Pool,
-    permits: &tokio::sync::Semaphore,
+    permits: &std::sync::Arc<tokio::sync::Semaphore>,
     sat_id: i64,
     run_id: i64,
 ) -> ApiResult<Design> {
@@ -133,8 +133,10 @@ pub async fn design(
     if let Some(sig) = report.gyro_bias_sigma_dps {
         spec.residual_gyro_bias_sigma_dps = largest(sig);
     }
-    // Seconds of CPU each: a few at once, the next caller told to come back.
-    let _permit = permits.try_acquire().map_err(|_| {
+    // Seconds of CPU each: a few at once, the next caller told to come back. The permit goes
+    // into the computation, which a client going away does not stop, so it is held until the
+    // design is done, not until the request is dropped.
+    let permit = permits.clone().try_acquire_owned().map_err(|_| {
         ApiError::unavailable(
             "the gain design is running for other requests (it takes seconds of CPU each); \
              retry shortly",
@@ -142,6 +144,7 @@ pub async fn design(
         )
     })?;
     tokio::task::spawn_blocking(move || -> estimator::Result<Design> {
+        let _permit = permit;
         let (proposal, onboard) = gains::design_and_compare(tle, start, &spec, onboard)?;
         Ok(Design { proposal, onboard })
     })
@@ -234,7 +237,7 @@ async fn station_call(pool: &Pool, station_id: Option<i64>) -> ApiResult<Callsig
 /// The gains to send: both given, or neither for the design's proposal (with its figures).
 async fn gains_for(
     pool: &Pool,
-    permits: &tokio::sync::Semaphore,
+    permits: &std::sync::Arc<tokio::sync::Semaphore>,
     sat_id: i64,
     input: &UplinkIn,
 ) -> ApiResult<(f64, f64, Option<String>)> {
@@ -291,7 +294,7 @@ async fn with_multi_pass_bias(
 /// Builds and stores a draft uplink package from a run that passes the gate; its id.
 pub async fn draft_uplink(
     pool: &Pool,
-    permits: &tokio::sync::Semaphore,
+    permits: &std::sync::Arc<tokio::sync::Semaphore>,
     user: i64,
     sat_id: i64,
     input: &UplinkIn,

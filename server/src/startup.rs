@@ -49,22 +49,28 @@ pub async fn run(
         .webhooks
         .then(|| crate::webhooks::spawn(pool.clone(), stop_rx_hooks, config.max_queued_runs));
     let design_permits = Arc::new(tokio::sync::Semaphore::new(config.design_permits));
+    let plots = crate::plots::cache::PlotCache::new(
+        crate::plots::cache::DEFAULT_MAX_BYTES,
+        config.render_permits,
+    );
+    let edge = crate::http::conn::Limits {
+        header_timeout: config.header_timeout,
+        idle_timeout: config.idle_timeout,
+        max_connections: config.max_connections,
+    };
     let state = AppState {
         pool: pool.clone(),
         notify,
         config: Arc::new(config),
-        metrics,
-        plots: Default::default(),
+        metrics: metrics.clone(),
+        plots,
         design_permits,
     };
     let addr: SocketAddr = listener.local_addr()?;
     tracing::info!("MagOps listening on http://{addr}");
-    axum::serve(
-        listener,
-        app(state).into_make_service_with_connect_info::<SocketAddr>(),
-    )
-    .with_graceful_shutdown(shutdown)
-    .await?;
+    // Header-read and idle timeouts and a connection cap (slowloris), with the graceful
+    // shutdown of `axum::serve`.
+    crate::http::conn::serve(listener, app(state), edge, metrics, shutdown).await;
     // The workers put the runs in hand back in the queue and stop at once; a worker still
     // storing a result gets a few seconds.
     stop_workers(&stop_tx, workers, hooks).await;

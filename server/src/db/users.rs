@@ -413,26 +413,36 @@ pub async fn set_role(pool: &Pool, by: i64, user_id: i64, role: Role) -> DbResul
     Ok(true)
 }
 
-/// A client's failed logins: the start of its window and the count in it.
-pub async fn login_failures(pool: &Pool, client: &str) -> DbResult<Option<(String, i64)>> {
-    sqlx::query_as("SELECT window_start, failures FROM login_failures WHERE client = $1")
-        .bind(client)
-        .fetch_optional(pool)
-        .await
-        .map_err(Into::into)
-}
-
-/// Counts a failed login of `client` at `at`; a window that started before `since` starts
-/// again. Windows over are forgotten on the way (one statement each, any instance).
-pub async fn count_login_failure(pool: &Pool, client: &str, at: &str, since: &str) -> DbResult<()> {
-    sqlx::query("INSERT INTO login_failures (client, window_start, failures) VALUES ($1, $2, 1) ON CONFLICT (client) DO UPDATE SET failures = CASE WHEN login_failures.window_start < $3 THEN 1 ELSE login_failures.failures + 1 END, window_start = CASE WHEN login_failures.window_start < $3 THEN $2 ELSE login_failures.window_start END")
+/// Reserves a login (or enrolment) attempt of `client` at `at` and returns its window's start
+/// and the attempts in it, this one included: one statement, so that concurrent attempts each
+/// get their own count (checking and counting apart let 200 at once through the limit). A
+/// window that started before `since` starts again; windows over are forgotten on the way.
+pub async fn reserve_login_attempt(
+    pool: &Pool,
+    client: &str,
+    at: &str,
+    since: &str,
+) -> DbResult<(String, i64)> {
+    let counted = sqlx::query_as("INSERT INTO login_failures (client, window_start, failures) VALUES ($1, $2, 1) ON CONFLICT (client) DO UPDATE SET failures = CASE WHEN login_failures.window_start < $3 THEN 1 ELSE login_failures.failures + 1 END, window_start = CASE WHEN login_failures.window_start < $3 THEN $2 ELSE login_failures.window_start END RETURNING window_start, failures")
         .bind(client)
         .bind(at)
         .bind(since)
+        .fetch_one(pool)
+        .await?;
+    sqlx::query("DELETE FROM login_failures WHERE window_start < $1 AND client <> $2")
+        .bind(since)
+        .bind(client)
         .execute(pool)
         .await?;
-    sqlx::query("DELETE FROM login_failures WHERE window_start < $1")
-        .bind(since)
+    Ok(counted)
+}
+
+/// Gives back an attempt of `client` reserved in the window that started at `window_start`,
+/// which succeeded (a success is not counted).
+pub async fn release_login_attempt(pool: &Pool, client: &str, window_start: &str) -> DbResult<()> {
+    sqlx::query("UPDATE login_failures SET failures = failures - 1 WHERE client = $1 AND window_start = $2 AND failures > 0")
+        .bind(client)
+        .bind(window_start)
         .execute(pool)
         .await?;
     Ok(())

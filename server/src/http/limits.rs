@@ -36,42 +36,60 @@ impl<S: Send + Sync> FromRequestParts<S> for ClientAddr {
     }
 }
 
-/// 429 with `Retry-After` when `ip` failed [`LOGIN_FAILURES_PER_WINDOW`] times in the current
-/// window. The counts are in the database (`login_failures`): every instance sees them.
-pub async fn check_login(pool: &Pool, ip: IpAddr) -> Result<(), ApiError> {
-    let now = chrono::Utc::now();
-    let Some((start, n)) = db::users::login_failures(pool, &ip.to_string()).await? else {
-        return Ok(());
-    };
-    let elapsed = estimator::time::parse_utc(&start)
-        .ok()
-        .and_then(|s| (now - s).to_std().ok())
-        .unwrap_or(Duration::ZERO);
-    if elapsed < LOGIN_WINDOW && n >= i64::from(LOGIN_FAILURES_PER_WINDOW) {
-        let wait = (LOGIN_WINDOW - elapsed).as_secs() + 1;
-        return Err(ApiError::too_many(
-            format!(
-                "{n} failed attempts from {ip} within {} s; retry in {wait} s",
-                LOGIN_WINDOW.as_secs()
-            ),
-            wait,
-        ));
-    }
-    Ok(())
+/// An attempt reserved by [`check_login`]: counted until it is given back on success.
+pub struct LoginAttempt {
+    ip: IpAddr,
+    window_start: String,
 }
 
-/// Counts a failed attempt of `ip` (a new window when the last one is over). A database error
-/// is logged, not answered: the client is told its credentials failed either way.
-pub async fn login_failed(pool: &Pool, ip: IpAddr) {
+impl LoginAttempt {
+    /// The credentials were right: the attempt does not count against the client. A database
+    /// error is logged, not answered (the client is in).
+    pub async fn succeeded(self, pool: &Pool) {
+        let client = self.ip.to_string();
+        if let Err(e) = db::users::release_login_attempt(pool, &client, &self.window_start).await {
+            tracing::warn!("giving back a login attempt of {client}: {e}");
+        }
+    }
+}
+
+/// Reserves an attempt of `ip` before any credential is looked at, and refuses it with 429 and
+/// `Retry-After` when it is past [`LOGIN_FAILURES_PER_WINDOW`] in the current window. Counted
+/// first and in one statement (`db::users::reserve_login_attempt`), so that concurrent attempts
+/// cannot all pass a check made before any of them is counted; a success gives its attempt back
+/// ([`LoginAttempt::succeeded`]). The counts are in the database: every instance sees them.
+pub async fn check_login(pool: &Pool, ip: IpAddr) -> Result<LoginAttempt, ApiError> {
     let now = chrono::Utc::now();
     let window = chrono::Duration::from_std(LOGIN_WINDOW).unwrap_or_default();
     let (at, since) = (
         estimator::time::format_utc(&now),
         estimator::time::format_utc(&(now - window)),
     );
-    if let Err(e) = db::users::count_login_failure(pool, &ip.to_string(), &at, &since).await {
-        tracing::warn!("counting a failed login of {ip}: {e}");
+    let (start, n) = db::users::reserve_login_attempt(pool, &ip.to_string(), &at, &since).await?;
+    if n > i64::from(LOGIN_FAILURES_PER_WINDOW) {
+        let elapsed = estimator::time::parse_utc(&start)
+            .ok()
+            .and_then(|s| (now - s).to_std().ok())
+            .unwrap_or(Duration::ZERO);
+        let wait = LOGIN_WINDOW.saturating_sub(elapsed).as_secs() + 1;
+        return Err(ApiError::too_many(
+            format!(
+                "more than {LOGIN_FAILURES_PER_WINDOW} attempts from {ip} within {} s; retry in {wait} s",
+                LOGIN_WINDOW.as_secs()
+            ),
+            wait,
+        ));
     }
+    Ok(LoginAttempt {
+        ip,
+        window_start: start,
+    })
+}
+
+/// A failed attempt of `ip`: it was counted when [`check_login`] reserved it, so this only
+/// logs it (at most the limit per client and window reach here; the refused ones do not).
+pub async fn login_failed(_pool: &Pool, ip: IpAddr) {
+    tracing::info!("a failed login or enrolment from {ip}");
 }
 
 /// Whether the method changes something (and so needs CSRF protection).
@@ -179,13 +197,40 @@ mod tests {
             .await
             .unwrap();
         let (a, b) = ("10.0.0.1".parse().unwrap(), "10.0.0.2".parse().unwrap());
+        // Successes are given back: any number of them leaves the client its attempts.
+        for _ in 0..2 * LOGIN_FAILURES_PER_WINDOW {
+            check_login(&pool, a).await.unwrap().succeeded(&pool).await;
+        }
         for _ in 0..LOGIN_FAILURES_PER_WINDOW {
             assert!(check_login(&pool, a).await.is_ok());
             login_failed(&pool, a).await;
         }
-        let e = check_login(&pool, a).await.unwrap_err();
+        let e = check_login(&pool, a).await.err().unwrap();
         assert_eq!(e.status.as_u16(), 429);
         assert!(e.retry_after_s.unwrap() <= LOGIN_WINDOW.as_secs() + 1);
         assert!(check_login(&pool, b).await.is_ok());
+    }
+
+    /// Fifty attempts at once from one client: exactly the limit get through to the
+    /// credentials. (Checked before counted, as before, more got through.)
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn concurrent_attempts_never_pass_the_limit() {
+        let dir = tempfile::tempdir().unwrap();
+        let pool = db::open(dir.path().join("t.db").to_str().unwrap())
+            .await
+            .unwrap();
+        let ip: IpAddr = "10.0.0.3".parse().unwrap();
+        let mut all = Vec::new();
+        for _ in 0..50 {
+            let pool = pool.clone();
+            all.push(tokio::spawn(
+                async move { check_login(&pool, ip).await.is_ok() },
+            ));
+        }
+        let mut passed = 0;
+        for h in all {
+            passed += usize::from(h.await.unwrap());
+        }
+        assert_eq!(passed, LOGIN_FAILURES_PER_WINDOW as usize);
     }
 }

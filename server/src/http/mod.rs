@@ -1,6 +1,7 @@
 //! The HTTP surface: the one route table, the OpenAPI document (`/api/v1/openapi.json`, Swagger
 //! UI at `/api/v1/docs`), the layers, and the state every handler shares.
 pub mod assets;
+pub mod conn;
 pub mod error;
 pub mod etag;
 pub mod extract;
@@ -188,17 +189,19 @@ fn patch_bodies(openapi: &mut utoipa::openapi::OpenApi) {
     }
 }
 
-/// The request's span: method, the matched route (`/api/v1/runs/{id}`, so that logs group by
-/// route, not by id) and, once answered, the status.
+/// The request's span: method (standard ones by name, any other `other`, so that a client
+/// cannot write what it likes into the log), the matched route (`/api/v1/runs/{id}`, so that
+/// logs group by route, not by id) and, once answered, the status.
 fn request_span(req: &Request) -> Span {
     let route = req
         .extensions()
         .get::<MatchedPath>()
         .map_or("(unmatched)", MatchedPath::as_str);
-    tracing::info_span!("request", method = %req.method(), route, status = tracing::field::Empty)
+    let method = crate::metrics::method_label(req.method());
+    tracing::info_span!("request", method, route, status = tracing::field::Empty)
 }
 
-/// Counts every answer in the metrics, by matched route.
+/// Counts every answer in the metrics, by matched route and method label.
 async fn count_request(
     axum::extract::State(s): axum::extract::State<AppState>,
     req: Request,
@@ -209,12 +212,12 @@ async fn count_request(
         .get::<MatchedPath>()
         .map_or("(unmatched)", MatchedPath::as_str)
         .to_string();
-    let method = req.method().to_string();
+    let method = crate::metrics::method_label(req.method());
     let started = std::time::Instant::now();
     let res = next.run(req).await;
     let seconds = started.elapsed().as_secs_f64();
     s.metrics
-        .request(&route, &method, res.status().as_u16(), seconds);
+        .request(&route, method, res.status().as_u16(), seconds);
     res
 }
 

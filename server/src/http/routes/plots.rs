@@ -43,7 +43,8 @@ fn plot_of(file: &str) -> ApiResult<PlotName> {
 /// A plot of a succeeded run as SVG: `field_magnitude`, `field_components`, `unit_vectors`, `residuals`,
 /// `quaternion`, `angular_velocity`, `ekf_bias` (±3σ) or `attitude_sigma`, e.g.
 /// `/api/v1/runs/2/plots/ekf_bias.svg?from_s=600&to_s=1200`. Drawn once per run, window and
-/// size (kept in memory, `plots::cache`); strong `ETag`, 304 on `If-None-Match`.
+/// size (kept in memory, `plots::cache`; a few at once, the next wait their turn); strong
+/// `ETag`, 304 on `If-None-Match`.
 #[utoipa::path(get, path = "/api/v1/runs/{id}/plots/{file}", params(("id" = i64, Path), ("file" = String, Path, description = "NAME.svg"), PlotQuery), responses((status = 200, description = "the plot", body = String, content_type = "image/svg+xml"), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn run_plot(
     State(s): State<AppState>,
@@ -89,21 +90,27 @@ pub async fn run_plot(
     if etag::matches(&headers, &tag) {
         return Ok(etag::not_modified(&tag));
     }
-    if let Some(svg) = s.plots.get(&key) {
-        return Ok((headers_out(&tag), svg.as_str().to_owned()).into_response());
-    }
-    let run = run(&s, id).await?;
-    let result = run.result.ok_or_else(|| {
-        ApiError::conflict(format!("run {id} is {}: no result to plot", run.status))
-    })?;
-    let result = stored_report(id, &result)?;
-    let telemetry = ingest::load_telemetry(&s.pool, run.pass_id).await?;
-    let svg =
-        tokio::task::spawn_blocking(move || plots::render(name, &result, &telemetry, window, size))
+    // Drawn at most `--render-permits` at once, and once per key at a time: the requests for a
+    // plot being drawn wait for that render (`plots::cache`).
+    let render = {
+        let s = s.clone();
+        async move {
+            let run = run(&s, id).await?;
+            let result = run.result.ok_or_else(|| {
+                ApiError::conflict(format!("run {id} is {}: no result to plot", run.status))
+            })?;
+            let result = stored_report(id, &result)?;
+            let telemetry = ingest::load_telemetry(&s.pool, run.pass_id).await?;
+            s.metrics.plot_rendered();
+            let svg = tokio::task::spawn_blocking(move || {
+                plots::render(name, &result, &telemetry, window, size)
+            })
             .await
             .map_err(ApiError::internal)?
             .ok_or_else(|| ApiError::internal("plot rendering failed"))?;
-    let svg = std::sync::Arc::new(svg);
-    s.plots.put(key, svg.clone());
+            Ok(std::sync::Arc::new(svg))
+        }
+    };
+    let svg = s.plots.get_or_render(key, render).await?;
     Ok((headers_out(&tag), svg.as_str().to_owned()).into_response())
 }

@@ -24,15 +24,17 @@ pub struct LoginIn {
     pub token: String,
 }
 
-/// Exchanges a token for an HttpOnly, SameSite=Strict session cookie (the dashboard's login);
-/// the session ends with the token. Failed attempts are throttled per client (429).
+/// Exchanges a token for an HttpOnly, SameSite=Strict session cookie (`Secure` too when
+/// `--public-url` is https) for the dashboard's login; the session ends with the token.
+/// Attempts are throttled per client (429): each is counted before the token is looked at,
+/// and a right one is given back.
 #[utoipa::path(post, path = "/api/v1/login", security(()), request_body = LoginIn, responses((status = 200, body = User), (status = 401, body = Problem), (status = 429, body = Problem)), extensions(("x-min-role" = json!("none"))))]
 pub async fn login(
     State(s): State<AppState>,
     client: ClientAddr,
     JsonBody(input): JsonBody<LoginIn>,
 ) -> ApiResult<Response> {
-    crate::http::limits::check_login(&s.pool, client.0).await?;
+    let attempt = crate::http::limits::check_login(&s.pool, client.0).await?;
     // A station's token opens no browser session.
     let auth = db::users::authenticate(&s.pool, input.token.trim())
         .await?
@@ -43,13 +45,32 @@ pub async fn login(
             "the token is not valid (unknown, revoked or expired, or its user is disabled)",
         ));
     };
+    attempt.succeeded(&s.pool).await;
     let lifetime = chrono::Duration::hours(SESSION_HOURS);
     let cookie = db::create_session(&s.pool, &auth, lifetime).await?;
     let user = auth.user;
     let max_age = lifetime.num_seconds();
-    let set =
-        format!("{SESSION_COOKIE}={cookie}; HttpOnly; SameSite=Strict; Path=/; Max-Age={max_age}");
+    let set = format!(
+        "{SESSION_COOKIE}={cookie}; HttpOnly; SameSite=Strict; Path=/; Max-Age={max_age}{}",
+        secure(&s)
+    );
     Ok(([(header::SET_COOKIE, set)], Json(user)).into_response())
+}
+
+/// `; Secure` when browsers reach the service over https, which `--public-url` says. MagOps
+/// itself speaks plain HTTP (TLS ends at a proxy in front of it) and trusts no proxy's
+/// `X-Forwarded-Proto`: any client could send that header.
+fn secure(s: &AppState) -> &'static str {
+    let https = s.config.public_url.as_deref().is_some_and(|u| {
+        u.trim()
+            .get(..8)
+            .is_some_and(|p| p.eq_ignore_ascii_case("https://"))
+    });
+    if https {
+        "; Secure"
+    } else {
+        ""
+    }
 }
 
 /// Ends the session of the cookie sent.
@@ -58,7 +79,10 @@ pub async fn logout(State(s): State<AppState>, headers: HeaderMap) -> ApiResult<
     if let Some(c) = session_cookie(&headers) {
         db::delete_session(&s.pool, &c).await?;
     }
-    let clear = format!("{SESSION_COOKIE}=; HttpOnly; SameSite=Strict; Path=/; Max-Age=0");
+    let clear = format!(
+        "{SESSION_COOKIE}=; HttpOnly; SameSite=Strict; Path=/; Max-Age=0{}",
+        secure(&s)
+    );
     Ok((StatusCode::NO_CONTENT, [(header::SET_COOKIE, clear)]).into_response())
 }
 
