@@ -333,7 +333,8 @@ async fn live_passes_get_the_clock_offset_when_they_close() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("live-clock.db");
     let oleg = token(&db, "oleg", "operator");
-    let s = Server::in_process(&db, None);
+    // The frames are of 2019: no window of reception times around now.
+    let s = Server::in_process_with(&db, |c| c.sids_time_window = None);
     let c = client();
     preset(&c, &s, &oleg).await;
     let t0 = utc("2019-10-24T18:30:00Z");
@@ -380,9 +381,14 @@ async fn live_passes_get_the_clock_offset_when_they_close() {
         "an open pass has no offset yet: {open}"
     );
     let pool = crate::common::pool(&db).await;
-    let mut closed = magops::sids::close_due(&pool, t1 + Duration::hours(1), 32)
-        .await
-        .unwrap();
+    let mut closed = magops::sids::close_due(
+        &pool,
+        t1 + Duration::hours(1),
+        32,
+        magops::config::DEFAULT_MAX_PASS_HOURS * 3600.0,
+    )
+    .await
+    .unwrap();
     closed.sort();
     assert_eq!(closed, vec![steady, drifting]);
 

@@ -1,6 +1,10 @@
 //! Frames live over SiDS: grouped into passes by time, de-duplicated across stations, closed
 //! and reconstructed; bad forms refused naming the field.
 use crate::common::*;
+
+// What a station's token can cost the mission: its own file, run with these on both backends.
+#[path = "sids_limits.rs"]
+mod sids_limits;
 use serde_json::Value;
 
 fn form(
@@ -30,7 +34,8 @@ async fn sids_frames_become_passes_that_close_into_runs() {
     let db = dir.path().join("live.db");
     let oleg = token(&db, "oleg", "operator");
     let vera = token(&db, "vera", "viewer");
-    let s = Server::in_process(&db, None);
+    // The frames are of 2019: no window of reception times around now.
+    let s = Server::in_process_with(&db, |c| c.sids_time_window = None);
     let c = client();
     let sat = preset(&c, &s, &oleg).await;
     let url = s.url("/api/v1/sids/telemetry");
@@ -162,9 +167,14 @@ async fn sids_frames_become_passes_that_close_into_runs() {
     // Closing: the first pass (quiet for more than 10 minutes) gets its 30 samples and a run;
     // the second is still open.
     let pool = crate::common::pool(&db).await;
-    let closed = magops::sids::close_due(&pool, later + chrono::Duration::minutes(1), 32)
-        .await
-        .unwrap();
+    let closed = magops::sids::close_due(
+        &pool,
+        later + chrono::Duration::minutes(1),
+        32,
+        magops::config::DEFAULT_MAX_PASS_HOURS * 3600.0,
+    )
+    .await
+    .unwrap();
     assert_eq!(closed, vec![pass]);
     let p = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{pass}")).await;
     assert_eq!(p["samples"], 30, "{p}");
@@ -193,7 +203,8 @@ async fn frames_that_never_stop_do_not_make_an_endless_pass() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("endless.db");
     let oleg = token(&db, "oleg", "operator");
-    let s = Server::in_process(&db, None);
+    // The frames are of 2019: no window of reception times around now.
+    let s = Server::in_process_with(&db, |c| c.sids_time_window = None);
     let c = client();
     preset(&c, &s, &oleg).await;
     let t0 = chrono::DateTime::parse_from_rfc3339("2019-10-24T18:30:00Z")
@@ -244,7 +255,8 @@ async fn a_station_token_may_only_post_frames_as_its_station() {
     let db = dir.path().join("station-token.db");
     let admin = token(&db, "admin", "admin");
     let oleg = token(&db, "oleg", "operator");
-    let s = Server::in_process(&db, None);
+    // The frames are of 2019: no window of reception times around now.
+    let s = Server::in_process_with(&db, |c| c.sids_time_window = None);
     let c = client();
     preset(&c, &s, &admin).await;
     let st: Value = c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&serde_json::json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).json_value().await;

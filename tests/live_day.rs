@@ -284,7 +284,8 @@ async fn a_day_of_sids_beacons_from_two_stations_calibrates_through_the_live_pat
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("live-day.db");
     let admin = token(&db, "admin", "admin");
-    let mut s = Server::in_process(&db, None);
+    // The frames are of 2019: no window of reception times around now.
+    let mut s = Server::in_process_with(&db, |c| c.sids_time_window = None);
     let c = client();
     let sat = preset(&c, &s, &admin).await;
     let rxs = receivers(&c, &s, &admin).await;
@@ -310,7 +311,14 @@ async fn a_day_of_sids_beacons_from_two_stations_calibrates_through_the_live_pat
         // closes it.
         for (after, want) in [(5, vec![]), (11, vec![pass])] {
             let now = last + Duration::minutes(after);
-            let closed = magops::sids::close_due(&pool, now, 32).await.unwrap();
+            let closed = magops::sids::close_due(
+                &pool,
+                now,
+                32,
+                magops::config::DEFAULT_MAX_PASS_HOURS * 3600.0,
+            )
+            .await
+            .unwrap();
             assert_eq!(closed, want, "pass {p}, {after} min after its last frame");
         }
         let run = closed_run(&c, &mut s, &admin, pass).await;

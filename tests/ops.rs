@@ -146,7 +146,8 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
     let db = dir.path().join("hook.db");
     let admin = token(&db, "admin", "admin");
     let oleg = token(&db, "oleg", "operator");
-    let mut s = Server::in_process(&db, None);
+    // The receiver is on this machine: private targets allowed.
+    let mut s = Server::in_process_with(&db, |c| c.allow_private_targets = true);
     let c = client();
     let put = |url: Value, who: String| {
         let (c, u) = (c.clone(), s.url("/api/v1/webhook"));
@@ -180,7 +181,7 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
         "failed"
     );
     let pool = crate::common::pool(&db).await;
-    let http = reqwest::Client::new();
+    let http = magops::webhooks::Deliverer::new(true, None);
     let now = chrono::Utc::now();
     assert_eq!(
         magops::webhooks::deliver_due(&pool, &http, now)

@@ -33,6 +33,12 @@ pub const DEFAULT_MAX_CONNECTIONS: usize = 1024;
 pub const DEFAULT_RENDER_PERMITS: usize = 2;
 /// How long a connection waits for SQLite's write lock before the request gives up with 503.
 pub const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
+/// SiDS: how far from now a frame's reception `timestamp` may be [h].
+pub const DEFAULT_SIDS_TIME_WINDOW_H: f64 = 24.0;
+/// SiDS: frames one station may post per minute (a whole pass's backlog fits).
+pub const DEFAULT_SIDS_FRAMES_PER_MINUTE: u32 = 120;
+/// SiDS: live passes one station may hold open per satellite (a day's backlog of passes fits).
+pub const DEFAULT_SIDS_OPEN_PASSES: i64 = 6;
 
 /// Service configuration (flags and `MAGOPS_*` variables of `magops serve`).
 #[derive(Debug, Clone)]
@@ -66,6 +72,17 @@ pub struct Config {
     pub admin_token_file: Option<String>,
     /// How long a claimed run is held without renewal (the worker renews it every third).
     pub run_lease: Duration,
+    /// SiDS: a frame's reception time must lie within this of now (422 naming `timestamp`);
+    /// `None` takes any time (replaying an archive).
+    pub sids_time_window: Option<chrono::Duration>,
+    /// SiDS: frames one station's tokens may post per minute; more get 429 with `Retry-After`.
+    pub sids_frames_per_minute: u32,
+    /// SiDS: live passes one station may hold open per satellite; a frame that would open
+    /// another gets 429 until one closes.
+    pub sids_open_passes: i64,
+    /// Outbound connections (webhooks) may reach loopback, private, link-local and other
+    /// internal addresses: for a receiver on site, and the tests.
+    pub allow_private_targets: bool,
     /// How long a request's head may take to arrive, counted from when the connection is ready
     /// for one (its opening, or the end of the previous answer): a trickled head, and a
     /// connection kept open without a request, are closed after it.
@@ -99,6 +116,12 @@ impl Default for Config {
             webhooks: true,
             admin_token_file: None,
             run_lease: crate::jobs::worker::DEFAULT_LEASE,
+            sids_time_window: Some(chrono::Duration::milliseconds(
+                (DEFAULT_SIDS_TIME_WINDOW_H * 3.6e6) as i64,
+            )),
+            sids_frames_per_minute: DEFAULT_SIDS_FRAMES_PER_MINUTE,
+            sids_open_passes: DEFAULT_SIDS_OPEN_PASSES,
+            allow_private_targets: false,
             header_timeout: Duration::from_secs_f64(DEFAULT_HEADER_TIMEOUT_S),
             idle_timeout: Duration::from_secs_f64(DEFAULT_IDLE_TIMEOUT_S),
             max_connections: DEFAULT_MAX_CONNECTIONS,
@@ -164,6 +187,19 @@ pub struct ServeArgs {
     /// Lease of a claimed run [s]: a run whose instance died is taken by another after it.
     #[arg(long, env = "MAGOPS_RUN_LEASE_S", default_value_t = 30.0)]
     pub run_lease_s: f64,
+    /// SiDS: how far from now a frame's reception timestamp may be [h]; 0 takes any
+    /// (replaying an archive).
+    #[arg(long, env = "MAGOPS_SIDS_TIME_WINDOW_H", default_value_t = DEFAULT_SIDS_TIME_WINDOW_H)]
+    pub sids_time_window_h: f64,
+    /// SiDS: frames one station may post per minute (429 beyond).
+    #[arg(long, env = "MAGOPS_SIDS_FRAMES_PER_MINUTE", default_value_t = DEFAULT_SIDS_FRAMES_PER_MINUTE)]
+    pub sids_frames_per_minute: u32,
+    /// SiDS: live passes one station may hold open per satellite (429 beyond).
+    #[arg(long, env = "MAGOPS_SIDS_OPEN_PASSES", default_value_t = DEFAULT_SIDS_OPEN_PASSES)]
+    pub sids_open_passes: i64,
+    /// Let webhooks reach loopback, private and link-local addresses (a receiver on site).
+    #[arg(long, env = "MAGOPS_ALLOW_PRIVATE_TARGETS")]
+    pub allow_private_targets: bool,
     /// Time a request's head may take to arrive [s], from the connection's opening or the end
     /// of its previous answer (slowloris; a silent connection is closed after it too).
     #[arg(long, env = "MAGOPS_HEADER_TIMEOUT_S", default_value_t = DEFAULT_HEADER_TIMEOUT_S)]
@@ -200,6 +236,20 @@ impl ServeArgs {
             webhooks: true,
             admin_token_file: self.admin_token_file.clone(),
             run_lease: Duration::from_secs_f64(self.run_lease_s.clamp(0.3, 86_400.0)),
+            // 0 turns the check off; anything else not a positive number keeps the default.
+            sids_time_window: match self.sids_time_window_h {
+                h if h == 0.0 => None,
+                h => Some(chrono::Duration::milliseconds(
+                    (if h.is_finite() && h > 0.0 {
+                        h.min(1e6)
+                    } else {
+                        DEFAULT_SIDS_TIME_WINDOW_H
+                    } * 3.6e6) as i64,
+                )),
+            },
+            sids_frames_per_minute: self.sids_frames_per_minute.max(1),
+            sids_open_passes: self.sids_open_passes.max(1),
+            allow_private_targets: self.allow_private_targets,
             header_timeout: timeout_s(self.header_timeout_s),
             idle_timeout: timeout_s(self.idle_timeout_s),
             max_connections: self.max_connections.clamp(1, 1 << 20),

@@ -22,6 +22,7 @@ pub mod jobs;
 pub mod load;
 pub mod manage;
 pub mod metrics;
+pub mod outbound;
 pub mod plots;
 pub mod radio;
 pub mod service;

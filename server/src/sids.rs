@@ -4,6 +4,12 @@
 //! its satellite's open pass, or opens a new one after a gap of more than [`PASS_GAP`]; a frame
 //! heard by several stations is stored once, with every reception. A pass closes
 //! [`PASS_GAP`] after its last frame: its extended beacons become samples and a run is queued.
+//!
+//! A station's token is the least trusted credential, on a remote receiver, so what it can
+//! cost is bounded ([`Limits`]): reception times within a window of now, a rate per station,
+//! a cap on the live passes it holds open per satellite, readings within the upload limits,
+//! and the runs of the passes it opens under a quota of its own, not its issuer's.
+use crate::config::Config;
 use crate::db::Pool;
 use crate::db::{self, audit, Tx};
 use crate::error::{ApiError, ApiResult};
@@ -134,10 +140,82 @@ pub struct Taken {
     pub kind: String,
 }
 
-/// Takes one frame in one write transaction. A live pass never spans more than `max_span_s`
-/// (the upload limit): frames that keep coming open a new pass then, so that no pass, and no
-/// run, grows without bound.
-pub async fn take(pool: &Pool, user: i64, f: &Frame, max_span_s: f64) -> ApiResult<Taken> {
+/// What bounds the frames one sender may post (from the configuration).
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    /// Longest span of a pass [s] (the upload limit).
+    pub max_span_s: f64,
+    /// How far from now a reception time may be; `None`: any.
+    pub time_window: Option<chrono::Duration>,
+    /// Frames one station may post per minute (operators are not limited: they may upload
+    /// whole files anyway).
+    pub frames_per_minute: u32,
+    /// Live passes one sender may hold open per satellite.
+    pub open_passes: i64,
+}
+
+impl Limits {
+    pub fn of(config: &Config) -> Self {
+        Self {
+            max_span_s: config.max_pass_span_s,
+            time_window: config.sids_time_window,
+            frames_per_minute: config.sids_frames_per_minute,
+            open_passes: config.sids_open_passes,
+        }
+    }
+}
+
+/// Who posts a frame: the user it is recorded under (a station token's issuer), and the
+/// station when a station's own token posts it.
+#[derive(Debug, Clone, Copy)]
+pub struct Sender {
+    pub user: i64,
+    pub station: Option<i64>,
+}
+
+/// The window of the rate limit.
+const RATE_WINDOW: chrono::Duration = chrono::Duration::minutes(1);
+
+/// Decodes one frame as an upload would, refusing (422 naming `frame`) readings no sensor
+/// gives, as [`crate::ingest::check_limits`] refuses them in an upload: (kind, error, decoded).
+fn decode(bytes: &[u8]) -> ApiResult<(String, Option<String>, Option<serde_json::Value>)> {
+    let line = hex::encode_upper(bytes);
+    match parse_frames(FrameFormat::Ax25Hex, line.as_bytes()) {
+        Ok((telemetry, mut reports, _)) => {
+            if let Some((_, column, reason)) = telemetry.first_unphysical() {
+                return Err(ApiError::unprocessable(format!(
+                    "the frame's extended beacon reads {column} {reason}"
+                ))
+                .field("frame"));
+            }
+            let r = reports.remove(0);
+            Ok((r.kind, r.error, r.decoded))
+        }
+        Err(e) => Ok(("error".to_string(), Some(e.0.detail.clone()), None)),
+    }
+}
+
+/// Takes one frame in one write transaction. A live pass never spans more than
+/// `limits.max_span_s` (the upload limit): frames that keep coming open a new pass then, so
+/// that no pass, and no run, grows without bound. Refused: a reception time outside the window
+/// (422 naming `timestamp`), a reading no sensor gives (422 naming `frame`), a station past its
+/// rate, or a frame that would open a live pass beyond the sender's cap (429 with
+/// `Retry-After`). The checks run under the write lock, so that concurrent posts cannot pass
+/// them together.
+pub async fn take(pool: &Pool, who: Sender, f: &Frame, limits: &Limits) -> ApiResult<Taken> {
+    let now = Utc::now();
+    if let Some(window) = limits.time_window {
+        if (f.time - now).abs() > window {
+            return Err(ApiError::unprocessable(format!(
+                "`timestamp` {} is {:.1} h from now: a reception time must be within ±{:.0} h of the service's clock (MAGOPS_SIDS_TIME_WINDOW_H)",
+                format_utc(&f.time),
+                (f.time - now).num_seconds() as f64 / 3600.0,
+                window.num_seconds() as f64 / 3600.0
+            ))
+            .field("timestamp"));
+        }
+    }
+    let (kind, error, decoded) = decode(&f.bytes)?;
     let mut tx = db::begin_write(pool).await?;
     let sat: i64 = sqlx::query_scalar("SELECT id FROM satellites WHERE norad_id = $1")
         .bind(f.norad_id)
@@ -147,8 +225,11 @@ pub async fn take(pool: &Pool, user: i64, f: &Frame, max_span_s: f64) -> ApiResu
             ApiError::unprocessable(format!("no satellite has NORAD id {}", f.norad_id))
                 .field("noradID")
         })?;
+    if let Some(station) = who.station {
+        check_rate(&mut tx, station, now, limits.frames_per_minute).await?;
+    }
     let at = format_utc(&f.time);
-    let pass = open_pass(&mut tx, sat, user, &f.time, max_span_s).await?;
+    let pass = open_pass(&mut tx, sat, who, &f.time, now, limits).await?;
     let existing: Option<(i64, String)> =
         sqlx::query_as("SELECT idx, kind FROM frames WHERE pass_id = $1 AND raw = $2")
             .bind(pass)
@@ -162,14 +243,6 @@ pub async fn take(pool: &Pool, user: i64, f: &Frame, max_span_s: f64) -> ApiResu
                 .bind(pass)
                 .fetch_one(&mut *tx)
                 .await?;
-            let line = hex::encode_upper(&f.bytes);
-            let (kind, error, decoded) = match parse_frames(FrameFormat::Ax25Hex, line.as_bytes()) {
-                Ok((_, mut reports, _)) => {
-                    let r = reports.remove(0);
-                    (r.kind, r.error, r.decoded)
-                }
-                Err(e) => ("error".to_string(), Some(e.0.detail.clone()), None),
-            };
             let row = db::passes::FrameRow {
                 idx,
                 received_utc: Some(at.clone()),
@@ -182,14 +255,17 @@ pub async fn take(pool: &Pool, user: i64, f: &Frame, max_span_s: f64) -> ApiResu
             (idx, kind, false)
         }
     };
-    sqlx::query("INSERT INTO sids_receptions (pass_id, frame_idx, source, timestamp, latitude, longitude, received_at) VALUES ($1, $2, $3, $4, $5, $6, $7)")
+    // The coordinates go as text: the `Any` driver binds a missing f64 as a 4-byte float, and
+    // PostgreSQL would then refuse a later 8-byte one on the same prepared statement.
+    sqlx::query("INSERT INTO sids_receptions (pass_id, frame_idx, source, timestamp, latitude, longitude, received_at, station_id) VALUES ($1, $2, $3, $4, CAST($5 AS DOUBLE PRECISION), CAST($6 AS DOUBLE PRECISION), $7, $8)")
         .bind(pass)
         .bind(index)
         .bind(&f.source)
         .bind(&at)
-        .bind(f.latitude)
-        .bind(f.longitude)
-        .bind(db::now())
+        .bind(f.latitude.map(|v| v.to_string()))
+        .bind(f.longitude.map(|v| v.to_string()))
+        .bind(format_utc(&now))
+        .bind(who.station)
         .execute(&mut *tx)
         .await?;
     tx.commit().await?;
@@ -201,18 +277,91 @@ pub async fn take(pool: &Pool, user: i64, f: &Frame, max_span_s: f64) -> ApiResu
     })
 }
 
+/// 429 when the station's receptions of the last minute reach `per_minute`, with
+/// `Retry-After` the time until the oldest of them leaves the window. The receptions are the
+/// count, so that every instance on one database shares it.
+async fn check_rate(
+    tx: &mut Tx<'_>,
+    station: i64,
+    now: DateTime<Utc>,
+    per_minute: u32,
+) -> ApiResult<()> {
+    let since = now - RATE_WINDOW;
+    let (n, oldest): (i64, Option<String>) = sqlx::query_as(
+        "SELECT count(*), min(received_at) FROM sids_receptions WHERE station_id = $1 AND received_at > $2",
+    )
+    .bind(station)
+    .bind(format_utc(&since))
+    .fetch_one(&mut **tx)
+    .await?;
+    if n < i64::from(per_minute) {
+        return Ok(());
+    }
+    let wait = oldest
+        .and_then(|o| parse_utc(&o).ok())
+        .map_or(60, |o| (o + RATE_WINDOW - now).num_seconds() + 1);
+    Err(ApiError::too_many(
+        format!("station {station} posted {n} frames in the last minute; at most {per_minute} (MAGOPS_SIDS_FRAMES_PER_MINUTE)"),
+        wait.clamp(1, 60) as u64,
+    ))
+}
+
+/// 429 when `who` already holds `limits.open_passes` live passes of the satellite (a station:
+/// passes it posted frames to; an operator: passes it opened), with `Retry-After` the time
+/// until the first of them is due to close (the closer runs every minute).
+async fn check_open_passes(
+    tx: &mut Tx<'_>,
+    sat: i64,
+    who: Sender,
+    time: &DateTime<Utc>,
+    now: DateTime<Utc>,
+    limits: &Limits,
+) -> ApiResult<()> {
+    let (n, first_due): (i64, Option<String>) = match who.station {
+        Some(station) => sqlx::query_as("SELECT count(*), min(p.live_until) FROM passes p WHERE p.satellite_id = $1 AND p.format = 'sids' AND p.live_until IS NOT NULL AND EXISTS (SELECT 1 FROM sids_receptions r WHERE r.pass_id = p.id AND r.station_id = $2)")
+            .bind(sat)
+            .bind(station)
+            .fetch_one(&mut **tx)
+            .await?,
+        None => sqlx::query_as("SELECT count(*), min(live_until) FROM passes WHERE satellite_id = $1 AND format = 'sids' AND live_until IS NOT NULL AND created_by = $2")
+            .bind(sat)
+            .bind(who.user)
+            .fetch_one(&mut **tx)
+            .await?,
+    };
+    if n < limits.open_passes {
+        return Ok(());
+    }
+    let wait = first_due
+        .and_then(|d| parse_utc(&d).ok())
+        .map_or(60, |d| (d - now).num_seconds().max(0) + 60);
+    let whose = who
+        .station
+        .map_or("you hold".to_string(), |s| format!("station {s} holds"));
+    Err(ApiError::too_many(
+        format!(
+            "{whose} {n} open live passes of satellite {sat}, at most {} (MAGOPS_SIDS_OPEN_PASSES), and this frame at {} is more than 10 minutes from each: it would open another; retry once one has closed (10 minutes after its last frame)",
+            limits.open_passes,
+            format_utc(time)
+        ),
+        wait.clamp(1, 2 * 86_400) as u64,
+    ))
+}
+
 /// The satellite's pass that `time` belongs to: the open one whose frames reach within
-/// [`PASS_GAP`] of it, or a new one.
+/// [`PASS_GAP`] of it, or a new one (within the sender's cap on open passes).
 async fn open_pass(
     tx: &mut Tx<'_>,
     sat: i64,
-    user: i64,
+    who: Sender,
     time: &DateTime<Utc>,
-    max_span_s: f64,
+    now: DateTime<Utc>,
+    limits: &Limits,
 ) -> ApiResult<i64> {
+    let user = who.user;
     let (at, from) = (format_utc(time), format_utc(&(*time - PASS_GAP)));
     let until = format_utc(&(*time + PASS_GAP));
-    let span = chrono::Duration::milliseconds((max_span_s * 1e3) as i64);
+    let span = chrono::Duration::milliseconds((limits.max_span_s * 1e3) as i64);
     let (earliest, latest) = (format_utc(&(*time - span)), format_utc(&(*time + span)));
     let open: Option<i64> = sqlx::query_scalar("SELECT id FROM passes WHERE satellite_id = $1 AND format = 'sids' AND live_until IS NOT NULL AND end_utc >= $2 AND start_utc <= $3 AND start_utc >= $4 AND end_utc <= $5 ORDER BY id DESC LIMIT 1")
         .bind(sat)
@@ -231,6 +380,7 @@ async fn open_pass(
             .await?;
         return Ok(id);
     }
+    check_open_passes(tx, sat, who, time, now, limits).await?;
     let id: i64 = sqlx::query_scalar("INSERT INTO passes (satellite_id, format, start_utc, end_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at, live_until) VALUES ($1, 'sids', $2, $3, 0, 0, 0, '[]', $4, $5, $6) RETURNING id")
         .bind(sat)
         .bind(&at)
@@ -256,8 +406,17 @@ async fn open_pass(
 /// Each frame's reception time is its earliest `timestamp` over the stations that heard it;
 /// from them and the frames' on-board times comes the clock offset (stored with the pass) that
 /// times the samples, as for an upload. A pass whose offset did not hold still gets no run.
-/// Returns the passes closed.
-pub async fn close_due(pool: &Pool, now: DateTime<Utc>, max_queued: i64) -> ApiResult<Vec<i64>> {
+/// The samples are checked as an upload's are ([`crate::ingest::check_limits`] with
+/// `max_span_s`): a pass that fails them closes without samples and without a run, the reason
+/// in the audit. A pass a station opened queues its run under that station's own quota of
+/// `max_queued` (`requested_by` none), never its issuer's; one an operator opened, under the
+/// operator's. Returns the passes closed.
+pub async fn close_due(
+    pool: &Pool,
+    now: DateTime<Utc>,
+    max_queued: i64,
+    max_span_s: f64,
+) -> ApiResult<Vec<i64>> {
     let due: Vec<(i64, Option<i64>)> = sqlx::query_as(
         "SELECT id, created_by FROM passes WHERE live_until IS NOT NULL AND live_until < $1",
     )
@@ -283,6 +442,25 @@ pub async fn close_due(pool: &Pool, now: DateTime<Utc>, max_queued: i64) -> ApiR
         let (telemetry, clock) = parse_frames(FrameFormat::Ax25Hex, lines.as_bytes())
             .map(|(t, _, c)| (t, c))
             .unwrap_or_default();
+        let mut parsed = crate::ingest::Parsed {
+            format: "ax25-hex",
+            media_type: "application/octet-stream",
+            telemetry,
+            frames: Vec::new(),
+            clock,
+        };
+        let refused = crate::ingest::check_limits(&parsed, max_span_s).err();
+        if refused.is_some() {
+            parsed.telemetry.samples.clear();
+        }
+        let (telemetry, clock) = (parsed.telemetry, parsed.clock);
+        let opener: Option<i64> = sqlx::query_scalar(
+            "SELECT station_id FROM sids_receptions WHERE pass_id = $1 ORDER BY id LIMIT 1",
+        )
+        .bind(pass)
+        .fetch_optional(pool)
+        .await?
+        .flatten();
         let mut tx = db::begin_write(pool).await?;
         // Another instance may have closed it since the list was read: the write lock makes
         // this check and the close one step.
@@ -314,6 +492,19 @@ pub async fn close_due(pool: &Pool, now: DateTime<Utc>, max_queued: i64) -> ApiR
                 c.offset_s, c.spread_s, c.frames
             );
         }
+        let steady = crate::domain::clock::check_run(pass, clock.as_ref());
+        let no_run = match (&refused, steady) {
+            (Some(e), _) => Some(format!("no samples and no run: {}", e.0.detail)),
+            (None, Err(e)) => Some(format!("no run: {}", e.0.detail)),
+            (None, Ok(_)) if telemetry.samples.is_empty() => None,
+            (None, Ok(_)) => queue_run(&mut tx, pass, opener, user, max_queued)
+                .await?
+                .map(|why| format!("no run: {why}")),
+        };
+        if let Some(why) = &no_run {
+            tracing::warn!("live pass {pass} closed: {why}");
+            detail += &format!("; {why}");
+        }
         audit(
             &mut tx,
             None,
@@ -322,27 +513,40 @@ pub async fn close_due(pool: &Pool, now: DateTime<Utc>, max_queued: i64) -> ApiR
             Some(&detail),
         )
         .await?;
-        let steady = crate::domain::clock::check_run(pass, clock.as_ref());
-        if let Err(e) = &steady {
-            tracing::warn!("live pass {pass} closed without a run: {}", e.0.detail);
-        }
-        if !telemetry.samples.is_empty() && steady.is_ok() {
-            match crate::jobs::create_run(
-                &mut tx,
-                pass,
-                None,
-                estimator::pipeline::Options::default(),
-                user,
-                max_queued,
-            )
-            .await
-            {
-                Ok(_) => {}
-                Err(e) => tracing::warn!("live pass {pass} closed without a run: {}", e.0.detail),
-            }
-        }
         tx.commit().await?;
         closed.push(pass);
     }
     Ok(closed)
+}
+
+/// Queues the run of a closed live pass: under the quota of the station that opened it
+/// (`requested_by` none, so that its issuer's own quota is untouched), or of the operator who
+/// did. Why there is none, when the quota is full (the pass keeps its samples: an operator may
+/// queue its run later).
+async fn queue_run(
+    tx: &mut Tx<'_>,
+    pass: i64,
+    station: Option<i64>,
+    user: Option<i64>,
+    max_queued: i64,
+) -> ApiResult<Option<String>> {
+    if let Some(station) = station {
+        let pending = db::runs::pending_of_station(tx, station).await?;
+        if pending >= max_queued {
+            return Ok(Some(format!(
+                "station {station} has {pending} runs queued or running, at most {max_queued} (MAGOPS_MAX_QUEUED_RUNS)"
+            )));
+        }
+    }
+    let requested_by = if station.is_some() { None } else { user };
+    let queued = crate::jobs::create_run(
+        tx,
+        pass,
+        None,
+        estimator::pipeline::Options::default(),
+        requested_by,
+        max_queued,
+    )
+    .await;
+    Ok(queued.err().map(|e| e.0.detail))
 }

@@ -47,7 +47,7 @@ pub async fn run(
     let workers = jobs::spawn(pool.clone(), config.workers, notify.clone(), limits);
     let hooks = config
         .webhooks
-        .then(|| crate::webhooks::spawn(pool.clone(), stop_rx_hooks, config.max_queued_runs));
+        .then(|| crate::webhooks::spawn(pool.clone(), stop_rx_hooks, &config));
     let design_permits = Arc::new(tokio::sync::Semaphore::new(config.design_permits));
     let plots = crate::plots::cache::PlotCache::new(
         crate::plots::cache::DEFAULT_MAX_BYTES,
@@ -102,7 +102,7 @@ pub async fn work(
     );
     let hooks = config
         .webhooks
-        .then(|| crate::webhooks::spawn(pool.clone(), stop_rx, config.max_queued_runs));
+        .then(|| crate::webhooks::spawn(pool.clone(), stop_rx, &config));
     tracing::info!("MagOps worker: {} worker(s)", config.workers.max(1));
     shutdown.await;
     stop_workers(&stop_tx, workers, hooks).await;

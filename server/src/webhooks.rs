@@ -3,8 +3,10 @@
 //! minutes with an approved package not yet sent. Events wait in a durable outbox (written in
 //! the transaction of their cause), are delivered with retries and exponential back-off, and
 //! every delivery, failure and give-up is in the audit log.
+use crate::config::Config;
 use crate::db::Pool;
 use crate::db::{self, audit, DbResult};
+use crate::outbound::Outbound;
 use chrono::{DateTime, Utc};
 use estimator::passes::{predict_passes, Station};
 use estimator::time::format_utc;
@@ -36,30 +38,169 @@ pub fn backoff(attempt: i64) -> Duration {
     (FIRST_BACKOFF * factor).min(MAX_BACKOFF)
 }
 
-/// The URL a webhook may have: http or https, with a host.
-pub fn check_url(url: &str) -> Result<(), String> {
+/// The URL a webhook may have: http or https, with a host, at most 2000 characters, and under
+/// the outbound rule of `outbound` (a literal internal address is refused here, a name that
+/// resolves to one at every delivery).
+pub fn check_url(url: &str, outbound: &Outbound) -> Result<(), String> {
+    if url.len() > 2000 || url.chars().any(|c| c.is_whitespace() || c.is_control()) {
+        return Err(format!("`{url}` is malformed"));
+    }
     let rest = url
         .strip_prefix("https://")
         .or_else(|| url.strip_prefix("http://"))
         .ok_or_else(|| format!("`{url}` is not an http:// or https:// URL"))?;
-    if rest.is_empty()
-        || rest.starts_with('/')
-        || url.len() > 2000
-        || url.chars().any(char::is_whitespace)
-    {
+    if rest.is_empty() || rest.starts_with('/') {
         return Err(format!("`{url}` has no host or is malformed"));
     }
-    Ok(())
+    outbound.check(url).map(|_| ())
 }
 
-/// Delivers every event due at `now` to the webhook (none configured: they wait). Returns how
-/// many were delivered.
-pub async fn deliver_due(
-    pool: &Pool,
-    http: &reqwest::Client,
-    now: DateTime<Utc>,
-) -> DbResult<usize> {
-    let Some(hook) = db::webhooks::get(pool).await? else {
+/// Every event kind MagOps sends (filters name these, or a family: `run.*`).
+pub const KINDS: [&str; 6] = [
+    "uplink.awaiting_approval",
+    "run.failed",
+    "tle.stale",
+    "tle.fetch_failed",
+    "pass.unsent_package",
+    "test",
+];
+
+/// Whether a filter entry is a kind of [`KINDS`] or a family of them (`run.*`).
+pub fn known_filter(entry: &str) -> bool {
+    match entry.strip_suffix(".*") {
+        Some(family) => KINDS.iter().any(|k| k.split('.').next() == Some(family)),
+        None => KINDS.contains(&entry),
+    }
+}
+
+/// Whether the filter takes `kind`: no filter takes every kind, and a test event always goes.
+pub fn wanted(filter: Option<&[String]>, kind: &str) -> bool {
+    let Some(filter) = filter else {
+        return true;
+    };
+    kind == "test"
+        || filter.iter().any(|f| match f.strip_suffix(".*") {
+            Some(family) => kind
+                .strip_prefix(family)
+                .is_some_and(|rest| rest.starts_with('.')),
+            None => f == kind,
+        })
+}
+
+/// How much an event needs someone: `critical` (act now), `warning` (act today), `info`.
+pub fn severity(kind: &str) -> &'static str {
+    match kind {
+        "pass.unsent_package" => "critical",
+        "run.failed" | "tle.stale" | "tle.fetch_failed" => "warning",
+        _ => "info",
+    }
+}
+
+/// One line for a chat channel, from the event's kind and data.
+pub fn summary(kind: &str, data: &Value) -> String {
+    let text = |k: &str| {
+        data.get(k)
+            .and_then(Value::as_str)
+            .unwrap_or("?")
+            .to_string()
+    };
+    let num = |k: &str| {
+        data.get(k)
+            .and_then(Value::as_i64)
+            .map_or("?".to_string(), |n| n.to_string())
+    };
+    let line = match kind {
+        "uplink.awaiting_approval" => format!(
+            "Package {} (sequence {}) for satellite {} awaits approval",
+            num("uplink_id"),
+            num("sequence"),
+            num("satellite_id")
+        ),
+        "run.failed" => format!("Run {} failed: {}", num("run_id"), text("error")),
+        "tle.stale" => format!(
+            "The newest TLE of {} is from {}: older than {STALE_TLE_DAYS} days",
+            text("satellite"),
+            text("epoch_utc")
+        ),
+        "tle.fetch_failed" => format!("Fetching a TLE failed: {}", text("error")),
+        "pass.unsent_package" => format!(
+            "Pass over {} at {}: approved package {} is not sent yet",
+            text("station"),
+            text("aos_utc"),
+            num("uplink_id")
+        ),
+        "test" => "Test event from MagOps: the webhook works".to_string(),
+        other => format!("MagOps event {other}"),
+    };
+    // One line, short enough for any chat.
+    let line: String = line
+        .chars()
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .collect();
+    match line.char_indices().nth(280) {
+        Some((i, _)) => format!("{}…", &line[..i]),
+        None => line,
+    }
+}
+
+/// The dashboard page of an event's object under `public_url`: a package, a run (on its
+/// pass), a pass, a satellite, or the overview.
+async fn page(pool: &Pool, public_url: &str, object: &str) -> DbResult<String> {
+    let base = public_url.trim_end_matches('/');
+    let (what, id) = object.split_once('/').unwrap_or((object, ""));
+    let id: Option<i64> = id.parse().ok();
+    let hash = match (what, id) {
+        ("uplink", Some(id)) => format!("#/uplinks/{id}"),
+        ("run", Some(id)) => match db::webhooks::pass_of_run(pool, id).await? {
+            Some(pass) => format!("#/pass/{pass}/run/{id}"),
+            None => "#/".into(),
+        },
+        ("pass", Some(id)) => format!("#/pass/{id}"),
+        ("satellite", Some(id)) => format!("#/satellite/{id}"),
+        _ => "#/".into(),
+    };
+    Ok(format!("{base}/{hash}"))
+}
+
+/// The `X-MagOps-Signature` of a body sent at `t` (Unix seconds): HMAC-SHA256, keyed by the
+/// secret's bytes, over `"{t}.{body}"`, as `t=<t>,v1=<hex>`.
+pub fn signature(secret: &str, t: i64, body: &[u8]) -> String {
+    use hmac::{Hmac, Mac};
+    let mut mac =
+        Hmac::<sha2::Sha256>::new_from_slice(secret.as_bytes()).expect("HMAC takes any key");
+    mac.update(t.to_string().as_bytes());
+    mac.update(b".");
+    mac.update(body);
+    format!("t={t},v1={}", hex::encode(mac.finalize().into_bytes()))
+}
+
+/// What deliveries need: the client under the outbound rule, and the dashboard's public URL
+/// for each event's `url`.
+#[derive(Clone)]
+pub struct Deliverer {
+    pub outbound: Outbound,
+    pub public_url: Option<String>,
+}
+
+impl Deliverer {
+    pub fn new(allow_private_targets: bool, public_url: Option<String>) -> Self {
+        Self {
+            outbound: Outbound::new(allow_private_targets),
+            public_url,
+        }
+    }
+}
+
+/// What an attempt came to; the cause stays in the server log, never in what a viewer reads
+/// (the audit would otherwise tell an open port from a closed one).
+const FAILED: &str = "delivery failed";
+
+/// Delivers every event due at `now` to the webhook (none configured: they wait), each signed,
+/// under the outbound rule (no internal address unless allowed, no redirect). Events the
+/// webhook's filter does not take are closed without a delivery. Returns how many were
+/// delivered.
+pub async fn deliver_due(pool: &Pool, via: &Deliverer, now: DateTime<Utc>) -> DbResult<usize> {
+    let Some(hook) = db::webhooks::target(pool).await? else {
         return Ok(0);
     };
     let at = format_utc(&now);
@@ -69,23 +210,31 @@ pub async fn deliver_due(
         let Some(e) = db::webhooks::claim_due(pool, &at, &lease_until).await? else {
             break;
         };
+        if !wanted(hook.events.as_deref(), &e.kind) {
+            let mut tx = db::begin_write(pool).await?;
+            db::webhooks::skipped(&mut tx, e.id, &at).await?;
+            tx.commit().await?;
+            continue;
+        }
         let payload: Value = serde_json::from_str(&e.payload).unwrap_or(Value::Null);
-        let body = json!({"id": e.id, "kind": e.kind, "object": e.object, "created_at": e.created_at, "data": payload});
-        let outcome = http
-            .post(&hook.url)
-            .header("x-magops-event", &e.kind)
-            .timeout(DELIVERY_TIMEOUT)
-            .json(&body)
-            .send()
-            .await
-            .map_err(|err| err.without_url().to_string())
-            .and_then(|r| {
-                if r.status().is_success() {
-                    Ok(())
-                } else {
-                    Err(format!("the receiver answered {}", r.status()))
-                }
-            });
+        let url = match &via.public_url {
+            Some(base) => Some(page(pool, base, &e.object).await?),
+            None => None,
+        };
+        let body = json!({
+            "id": e.id,
+            "kind": e.kind,
+            "severity": severity(&e.kind),
+            "summary": summary(&e.kind, &payload),
+            "url": url,
+            "object": e.object,
+            "created_at": e.created_at,
+            "data": payload,
+        });
+        let outcome = send(via, &hook, &e.kind, e.id, &body).await;
+        if let Err(why) = &outcome {
+            tracing::warn!("webhook event {} ({}): {why}", e.id, e.kind);
+        }
         let mut tx = db::begin_write(pool).await?;
         let object = format!("webhook_event/{}", e.id);
         match outcome {
@@ -94,26 +243,73 @@ pub async fn deliver_due(
                 audit(&mut tx, None, "webhook.delivered", &object, Some(&e.kind)).await?;
                 delivered += 1;
             }
-            Err(err) => {
+            Err(_) => {
                 let attempt = e.attempts + 1;
                 let next = (attempt < MAX_ATTEMPTS).then(|| {
                     format_utc(
                         &(now + chrono::Duration::from_std(backoff(attempt)).unwrap_or_default()),
                     )
                 });
-                db::webhooks::failed(&mut tx, e.id, &err, next.as_deref(), &at).await?;
+                db::webhooks::failed(&mut tx, e.id, FAILED, next.as_deref(), &at).await?;
                 let action = if next.is_some() {
                     "webhook.failed"
                 } else {
                     "webhook.gave_up"
                 };
-                let detail = format!("{} (attempt {attempt}): {err}", e.kind);
+                let detail = format!("{} (attempt {attempt}): {FAILED}", e.kind);
                 audit(&mut tx, None, action, &object, Some(&detail)).await?;
             }
         }
         tx.commit().await?;
     }
     Ok(delivered)
+}
+
+/// One signed `POST`; the cause of a failure (for the server log only).
+async fn send(
+    via: &Deliverer,
+    hook: &db::webhooks::Target,
+    kind: &str,
+    id: i64,
+    body: &Value,
+) -> Result<(), String> {
+    // The literal-address check at every delivery too: the rule may have changed since the
+    // URL was set (a restart without --allow-private-targets).
+    via.outbound.check(&hook.url)?;
+    let bytes = serde_json::to_vec(body).map_err(|e| e.to_string())?;
+    let mut request = via
+        .outbound
+        .client()
+        .post(&hook.url)
+        .header(reqwest::header::CONTENT_TYPE, "application/json")
+        .header("x-magops-event", kind)
+        .header("x-magops-delivery", id.to_string())
+        .timeout(DELIVERY_TIMEOUT);
+    if let Some(secret) = &hook.secret {
+        let t = Utc::now().timestamp();
+        request = request.header("x-magops-signature", signature(secret, t, &bytes));
+    }
+    let answer = request
+        .body(bytes)
+        .send()
+        .await
+        .map_err(|err| format!("{}", error_chain(&err.without_url())))?;
+    if answer.status().is_success() {
+        Ok(())
+    } else {
+        Err(format!("the receiver answered {}", answer.status()))
+    }
+}
+
+/// An error and its causes, on one line.
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        out += &format!(": {s}");
+        source = s.source();
+    }
+    out
 }
 
 /// Queues the events that come from the state of things at `now`: TLEs older than
@@ -179,20 +375,21 @@ pub async fn check(pool: &Pool, now: DateTime<Utc>) -> DbResult<usize> {
 }
 
 /// Delivers and checks in the background until `shutdown` turns true.
-/// With the webhooks, the closing of live SiDS passes (a run for each, within `max_queued`).
+/// With the webhooks, the closing of live SiDS passes (a run for each, within the quota).
 pub fn spawn(
     pool: Pool,
     mut shutdown: watch::Receiver<bool>,
-    max_queued: i64,
+    config: &Config,
 ) -> tokio::task::JoinHandle<()> {
+    let via = Deliverer::new(config.allow_private_targets, config.public_url.clone());
+    let (max_queued, max_span_s) = (config.max_queued_runs, config.max_pass_span_s);
     tokio::spawn(async move {
-        let http = reqwest::Client::new();
         let mut deliver = tokio::time::interval(DELIVER_EVERY);
         let mut check_tick = tokio::time::interval(CHECK_EVERY);
         loop {
             tokio::select! {
                 _ = deliver.tick() => {
-                    if let Err(e) = deliver_due(&pool, &http, Utc::now()).await {
+                    if let Err(e) = deliver_due(&pool, &via, Utc::now()).await {
                         tracing::warn!("webhook delivery: {e}");
                     }
                 }
@@ -200,7 +397,7 @@ pub fn spawn(
                     if let Err(e) = check(&pool, Utc::now()).await {
                         tracing::warn!("webhook checks: {e}");
                     }
-                    if let Err(e) = crate::sids::close_due(&pool, Utc::now(), max_queued).await {
+                    if let Err(e) = crate::sids::close_due(&pool, Utc::now(), max_queued, max_span_s).await {
                         tracing::warn!("closing live passes: {}", e.0.detail);
                     }
                 }
@@ -217,15 +414,17 @@ mod tests {
         let s = |a| super::backoff(a).as_secs();
         assert_eq!((s(1), s(2), s(3), s(8)), (5, 10, 20, 640));
         assert_eq!(s(30), 3600);
-        assert!(super::check_url("https://ops.example/hook").is_ok());
+        let out = crate::outbound::Outbound::new(false);
+        assert!(super::check_url("https://ops.example/hook", &out).is_ok());
         for bad in [
             "ftp://x",
             "http://",
             "http:///x",
             "javascript:alert(1)",
             "http://a b",
+            "http://127.0.0.1:8080/x",
         ] {
-            assert!(super::check_url(bad).is_err(), "{bad}");
+            assert!(super::check_url(bad, &out).is_err(), "{bad}");
         }
     }
 }

@@ -197,6 +197,18 @@ pub async fn pending_of(tx: &mut Tx<'_>, user_id: i64) -> DbResult<i64> {
         .map_err(Into::into)
 }
 
+/// Runs queued or running for the live passes a station opened (its own quota: they are
+/// queued with no `requested_by`, so that they never count against the issuer's).
+pub async fn pending_of_station(tx: &mut Tx<'_>, station_id: i64) -> DbResult<i64> {
+    sqlx::query_scalar("SELECT count(*) FROM runs r WHERE r.requested_by IS NULL AND r.status IN ($2, $3) AND (SELECT s.station_id FROM sids_receptions s WHERE s.pass_id = r.pass_id ORDER BY s.id LIMIT 1) = $1")
+        .bind(station_id)
+        .bind(RunStatus::Queued)
+        .bind(RunStatus::Running)
+        .fetch_one(&mut **tx)
+        .await
+        .map_err(Into::into)
+}
+
 /// Cancels a run on behalf of `user_id`: a queued run ends `failed` at once; a running one is
 /// marked, and its worker stops it. The status it had, `None` if there is no such run.
 pub async fn cancel(

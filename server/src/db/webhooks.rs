@@ -3,33 +3,84 @@ use super::{now, DbResult, Tx};
 use crate::db::Pool;
 use serde::Serialize;
 
-/// The webhook as configured.
-#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+/// The webhook as configured (its secret is never read back into it).
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct WebhookRow {
     pub url: String,
     pub set_by: Option<String>,
     pub set_at: String,
+    /// The event kinds delivered (`run.failed`, or a family, `run.*`); `null`: every kind.
+    pub events: Option<Vec<String>>,
+    /// The signing secret, in the answer to the `PUT` that generated it only: it is never
+    /// shown again.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub secret: Option<String>,
+}
+
+#[derive(sqlx::FromRow)]
+struct Stored {
+    url: String,
+    set_by: Option<String>,
+    set_at: String,
+    events: Option<String>,
 }
 
 pub async fn get(pool: &Pool) -> DbResult<Option<WebhookRow>> {
-    sqlx::query_as("SELECT w.url, u.name AS set_by, w.set_at FROM webhook w LEFT JOIN users u ON u.id = w.set_by WHERE w.id = 1")
+    let row: Option<Stored> = sqlx::query_as("SELECT w.url, u.name AS set_by, w.set_at, w.events FROM webhook w LEFT JOIN users u ON u.id = w.set_by WHERE w.id = 1")
         .fetch_optional(pool)
-        .await
-        .map_err(Into::into)
+        .await?;
+    Ok(row.map(|r| WebhookRow {
+        url: r.url,
+        set_by: r.set_by,
+        set_at: r.set_at,
+        events: r.events.and_then(|e| serde_json::from_str(&e).ok()),
+        secret: None,
+    }))
 }
 
-/// Sets (or with `None` removes) the webhook.
-pub async fn set(tx: &mut Tx<'_>, url: Option<&str>, by: i64) -> DbResult<()> {
-    match url {
-        Some(url) => sqlx::query("INSERT INTO webhook (id, url, set_by, set_at) VALUES (1, $1, $2, $3) ON CONFLICT (id) DO UPDATE SET url = excluded.url, set_by = excluded.set_by, set_at = excluded.set_at")
-            .bind(url)
+/// Where and how deliveries go: the URL, the signing secret and the kinds delivered.
+#[derive(Debug, Clone)]
+pub struct Target {
+    pub url: String,
+    pub secret: Option<String>,
+    pub events: Option<Vec<String>>,
+}
+
+pub async fn target(pool: &Pool) -> DbResult<Option<Target>> {
+    let row: Option<(String, Option<String>, Option<String>)> =
+        sqlx::query_as("SELECT url, secret, events FROM webhook WHERE id = 1")
+            .fetch_optional(pool)
+            .await?;
+    Ok(row.map(|(url, secret, events)| Target {
+        url,
+        secret,
+        events: events.and_then(|e| serde_json::from_str(&e).ok()),
+    }))
+}
+
+/// Sets (or with `None` removes) the webhook, with its signing secret and event filter.
+pub async fn set(tx: &mut Tx<'_>, target: Option<&Target>, by: i64) -> DbResult<()> {
+    match target {
+        Some(t) => sqlx::query("INSERT INTO webhook (id, url, set_by, set_at, secret, events) VALUES (1, $1, $2, $3, $4, $5) ON CONFLICT (id) DO UPDATE SET url = excluded.url, set_by = excluded.set_by, set_at = excluded.set_at, secret = excluded.secret, events = excluded.events")
+            .bind(&t.url)
             .bind(by)
             .bind(now())
+            .bind(&t.secret)
+            .bind(t.events.as_ref().map(|e| serde_json::Value::from(e.clone()).to_string()))
             .execute(&mut **tx)
             .await?,
         None => sqlx::query("DELETE FROM webhook").execute(&mut **tx).await?,
     };
     Ok(())
+}
+
+/// The dashboard page of a run: its pass.
+pub async fn pass_of_run(pool: &Pool, run: i64) -> DbResult<Option<i64>> {
+    sqlx::query_scalar("SELECT pass_id FROM runs WHERE id = $1")
+        .bind(run)
+        .fetch_optional(pool)
+        .await
+        .map_err(Into::into)
 }
 
 /// Queues an event in the caller's transaction; one with a `dedupe` key already queued is not
@@ -53,6 +104,33 @@ pub async fn enqueue(
         .await?
         .rows_affected();
     Ok(n == 1)
+}
+
+/// Queues an event that is never de-duplicated (a test) in the caller's transaction: its id.
+pub async fn enqueue_one(
+    tx: &mut Tx<'_>,
+    kind: &str,
+    object: &str,
+    payload: &serde_json::Value,
+) -> DbResult<i64> {
+    let at = now();
+    sqlx::query_scalar("INSERT INTO webhook_events (kind, object, payload, created_at, next_attempt_at) VALUES ($1, $2, $3, $4, $5) RETURNING id")
+        .bind(kind)
+        .bind(object)
+        .bind(payload.to_string())
+        .bind(&at)
+        .bind(&at)
+        .fetch_one(&mut **tx)
+        .await
+        .map_err(Into::into)
+}
+
+/// Whether a webhook is set, in the caller's transaction.
+pub async fn is_set(tx: &mut Tx<'_>) -> DbResult<bool> {
+    let n: i64 = sqlx::query_scalar("SELECT count(*) FROM webhook")
+        .fetch_one(&mut **tx)
+        .await?;
+    Ok(n > 0)
 }
 
 /// An event due for delivery.
@@ -105,6 +183,16 @@ pub async fn failed(
         .bind(error)
         .bind(next)
         .bind(next)
+        .bind(at)
+        .bind(id)
+        .execute(&mut **tx)
+        .await?;
+    Ok(())
+}
+
+/// An event the webhook's filter does not take: closed without a delivery (not retried).
+pub async fn skipped(tx: &mut Tx<'_>, id: i64, at: &str) -> DbResult<()> {
+    sqlx::query("UPDATE webhook_events SET gave_up_at = $1, last_error = 'not among the webhook''s events' WHERE id = $2")
         .bind(at)
         .bind(id)
         .execute(&mut **tx)

@@ -117,6 +117,7 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         .routes(routes!(calibrations::get_calibration))
         .routes(routes!(audit::list_audit))
         .routes(routes!(webhook::get_webhook, webhook::put_webhook))
+        .routes(routes!(webhook::test_webhook))
         .routes(routes!(sids::telemetry))
         .routes(upload(routes!(uplinks::decode)))
         .routes(routes!(uplinks::get_uplink))

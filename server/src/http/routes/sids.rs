@@ -12,8 +12,10 @@ use axum::Json;
 /// with an operator's bearer token or a station's own (`POST /api/v1/stations/{id}/tokens`,
 /// which may do nothing else, and only with its station's callsign as `source`): stored as received, decoded, de-duplicated across stations,
 /// grouped into passes (a new one after 10 minutes without frames); a pass is reconstructed
-/// when it closes.
-#[utoipa::path(post, path = "/api/v1/sids/telemetry", request_body(content = SidsForm, content_type = "application/x-www-form-urlencoded", description = "SiDS form"), responses((status = 201, body = Taken), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
+/// when it closes. Refused: a `timestamp` more than a day from now (422), a reading no sensor
+/// gives (422 naming `frame`), a station's frames past its rate, and a frame that would open a
+/// live pass past the station's cap of open passes per satellite (429 with `Retry-After`).
+#[utoipa::path(post, path = "/api/v1/sids/telemetry", request_body(content = SidsForm, content_type = "application/x-www-form-urlencoded", description = "SiDS form"), responses((status = 201, body = Taken), (status = 422, body = Problem), (status = 429, body = Problem, description = "the station's rate or open-pass cap is reached; see `Retry-After`")), extensions(("x-min-role" = json!("operator"))))]
 pub async fn telemetry(
     State(s): State<AppState>,
     sender: FrameSender,
@@ -39,7 +41,14 @@ pub async fn telemetry(
             .field("source"));
         }
     }
-    let taken =
-        crate::sids::take(&s.pool, sender.user_id(), &frame, s.config.max_pass_span_s).await?;
+    let who = crate::sids::Sender {
+        user: sender.user_id(),
+        station: match &sender {
+            FrameSender::Station(t) => Some(t.station_id),
+            FrameSender::Operator(_) => None,
+        },
+    };
+    let limits = crate::sids::Limits::of(&s.config);
+    let taken = crate::sids::take(&s.pool, who, &frame, &limits).await?;
     Ok((StatusCode::CREATED, Json(taken)))
 }
