@@ -872,3 +872,270 @@ async fn a_beacon_pass_is_calibration_only_and_its_bias_may_go_up() {
         "{detail}"
     );
 }
+
+/// The AX.25 frame inside a KISS download, unescaped by hand (not by the crate under test):
+/// FEND, port 0 data, the frame with FEND/FESC escaped, FEND.
+fn kiss_frame_by_hand(kiss: &[u8]) -> Vec<u8> {
+    assert_eq!(
+        (kiss[0], kiss[1], kiss[kiss.len() - 1]),
+        (0xC0, 0x00, 0xC0),
+        "{kiss:02x?}"
+    );
+    let mut out = Vec::new();
+    let mut it = kiss[2..kiss.len() - 1].iter();
+    while let Some(&b) = it.next() {
+        assert_ne!(b, 0xC0, "a bare FEND inside the frame");
+        out.push(match b {
+            0xDB => match it.next() {
+                Some(0xDC) => 0xC0,
+                Some(0xDD) => 0xDB,
+                other => panic!("bad escape {other:?}"),
+            },
+            b => b,
+        });
+    }
+    out
+}
+
+/// CRC-16/X.25 bit by bit (reflected 0x1021, init and final XOR 0xFFFF), independent of the
+/// `crc` crate the server uses.
+fn crc16_x25_by_hand(data: &[u8]) -> u16 {
+    let mut crc = 0xFFFFu16;
+    for &b in data {
+        crc ^= u16::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0x8408
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+/// Cancelling a draft and an approved package through the API, and every download after
+/// `cancel` and after `sent` refused in every format (409, nothing audited). Fails on
+/// `downloadable` as `matches!(self, Approved | Cancelled)`, `state != Draft` or `!= Cancelled`
+/// (each lets one of these downloads through), and on a cancel that does not take.
+///
+/// The downloaded frame's addresses decoded by hand from the KISS and AX.25 downloads:
+/// destination the satellite's callsign (RS13S, SSID 0), source the station's (R2ANF, SSID 0,
+/// the last-address bit set), control UI and PID F0, the raw download as the info field and an
+/// FCS recomputed here. With `station_id` naming a second station (UA3ABC-2), that station is
+/// the source with its SSID. Fails on source and destination swapped in `frame_of`, an SSID
+/// dropped, or the first station with a callsign used instead of the one requested.
+#[tokio::test(flavor = "multi_thread")]
+async fn cancelled_and_sent_packages_never_download_and_the_frame_is_addressed() {
+    let dir = tempfile::tempdir().unwrap();
+    let x = setup(dir.path()).await;
+    let c = client();
+    assert_eq!(
+        crc16_x25_by_hand(b"123456789"),
+        0x906E,
+        "the CRC's check value"
+    );
+    let second: Value = c
+        .post(x.s.url("/api/v1/stations"))
+        .bearer_auth(&x.admin)
+        .json(&json!({"name": "Kavkaz", "lat_deg": 43.7, "lon_deg": 42.7, "alt_m": 2000.0, "min_elevation_deg": 5.0, "callsign": "UA3ABC-2"}))
+        .json_value()
+        .await;
+    let second = second["id"].as_i64().unwrap_or_else(|| panic!("{second}"));
+    let gains = json!({"run_id": x.run, "k_omega": 2e4, "k_a": 10.0});
+    let post = |id: i64, what: &'static str, who: String| {
+        let (c, url) = (c.clone(), x.s.url(&format!("/api/v1/uplinks/{id}/{what}")));
+        async move {
+            let r = c.post(url).bearer_auth(who).send().await.unwrap();
+            let status = r.status().as_u16();
+            (status, r.json::<Value>().await.unwrap_or(Value::Null))
+        }
+    };
+    let download = |id: i64, format: &'static str| {
+        let (c, url, tok) = (
+            c.clone(),
+            x.s.url(&format!("/api/v1/uplinks/{id}/download?format={format}")),
+            x.oleg.clone(),
+        );
+        async move {
+            let r = c.get(url).bearer_auth(tok).send().await.unwrap();
+            let status = r.status().as_u16();
+            (status, r.bytes().await.unwrap().to_vec())
+        }
+    };
+    let audited_downloads = |id: i64| {
+        let (c, url, tok) = (
+            c.clone(),
+            x.s.url("/api/v1/audit?action=uplink.download&limit=500"),
+            x.vera.clone(),
+        );
+        async move {
+            let v: Value = c.get(url).bearer_auth(tok).json_value().await;
+            let items = v["items"].as_array().unwrap_or_else(|| panic!("{v}"));
+            items
+                .iter()
+                .filter(|a| a["object"] == format!("uplink/{id}"))
+                .count()
+        }
+    };
+    let formats = ["raw", "ax25", "kiss", "hex"];
+
+    // A draft cancelled: cancelled, never approvable, never downloadable.
+    let (status, d) = draft(&c, &x, x.sat, &gains).await;
+    assert_eq!(status, 201, "{d}");
+    let d = d["id"].as_i64().unwrap();
+    let (status, body) = post(d, "cancel", x.oleg.clone()).await;
+    assert_eq!(status, 200, "{body}");
+    assert_eq!(body["state"], "cancelled", "{body}");
+    assert!(body["cancelled_at"].is_string(), "{body}");
+    assert_eq!(body["downloadable"], false, "{body}");
+    assert_eq!(post(d, "approve", x.boris.clone()).await.0, 409);
+    assert_eq!(post(d, "sent", x.oleg.clone()).await.0, 409);
+    assert_eq!(post(d, "cancel", x.oleg.clone()).await.0, 409);
+    for format in formats {
+        assert_eq!(
+            download(d, format).await.0,
+            409,
+            "cancelled draft, {format}"
+        );
+    }
+
+    // An approved package cancelled: downloadable before, not after, in no format.
+    let (status, a) = draft(&c, &x, x.sat, &gains).await;
+    assert_eq!(status, 201, "{a}");
+    let a = a["id"].as_i64().unwrap();
+    let (status, body) = post(a, "approve", x.boris.clone()).await;
+    assert_eq!(status, 200, "{body}");
+    assert_eq!(body["downloadable"], true, "{body}");
+    assert_eq!(download(a, "raw").await.0, 200);
+    let (status, body) = post(a, "cancel", x.oleg.clone()).await;
+    assert_eq!(status, 200, "{body}");
+    assert_eq!(
+        (body["state"].as_str(), body["downloadable"].as_bool()),
+        (Some("cancelled"), Some(false)),
+        "{body}"
+    );
+    assert_eq!(body["approved_by"], "boris", "the approval stays on record");
+    for format in formats {
+        let (status, bytes) = download(a, format).await;
+        assert_eq!(status, 409, "cancelled approved package, {format}");
+        let detail: Value = serde_json::from_slice(&bytes).unwrap();
+        assert!(
+            detail["detail"].as_str().unwrap().contains("is cancelled"),
+            "{detail}"
+        );
+    }
+    assert_eq!(post(a, "sent", x.oleg.clone()).await.0, 409);
+    assert_eq!(post(a, "approve", x.boris.clone()).await.0, 409);
+    assert_eq!(
+        audited_downloads(a).await,
+        1,
+        "only the download before the cancel"
+    );
+
+    // An approved package from the default station (the first with a callsign: Sirius, R2ANF):
+    // its frame, then sent, then never again.
+    let (status, u) = draft(&c, &x, x.sat, &gains).await;
+    assert_eq!(status, 201, "{u}");
+    assert_eq!(
+        (u["source"].as_str(), u["destination"].as_str()),
+        (Some("R2ANF"), Some("RS13S")),
+        "{u}"
+    );
+    let s = u["id"].as_i64().unwrap();
+    assert_eq!(post(s, "approve", x.boris.clone()).await.0, 200);
+    let (_, raw) = download(s, "raw").await;
+    let (_, ax25) = download(s, "ax25").await;
+    let (_, kiss) = download(s, "kiss").await;
+    let (_, hex_text) = download(s, "hex").await;
+    let (dest, src) = (
+        hex::decode("a4a66266a64060").unwrap(), // RS13S, SSID 0
+        hex::decode("a464829c8c4061").unwrap(), // R2ANF, SSID 0, last address
+    );
+    let frame = kiss_frame_by_hand(&kiss);
+    assert_eq!(&frame[..7], &dest[..], "destination: {:02x?}", &frame[..14]);
+    assert_eq!(&frame[7..14], &src[..], "source: {:02x?}", &frame[..14]);
+    assert_eq!(&frame[14..16], &[0x03, 0xF0], "UI, no layer 3");
+    assert_eq!(&frame[16..], &raw[..], "the info field is the package");
+    assert_eq!(
+        &ax25[..ax25.len() - 2],
+        &frame[..],
+        "the AX.25 frame is the KISS one"
+    );
+    let fcs = crc16_x25_by_hand(&frame).to_le_bytes();
+    assert_eq!(&ax25[ax25.len() - 2..], &fcs[..], "FCS, low byte first");
+    assert_eq!(
+        hex::decode(String::from_utf8(hex_text).unwrap().trim()).unwrap(),
+        raw,
+        "hex is the package"
+    );
+    // The service's decoder reads the same addresses back.
+    for bytes in [&kiss, &ax25] {
+        let d: Value = c
+            .post(x.s.url("/api/v1/uplinks/decode"))
+            .bearer_auth(&x.vera)
+            .header("content-type", "application/octet-stream")
+            .body(bytes.clone())
+            .json_value()
+            .await;
+        assert_eq!(
+            (d["source"].as_str(), d["destination"].as_str()),
+            (Some("R2ANF"), Some("RS13S")),
+            "{d}"
+        );
+    }
+    let (status, body) = post(s, "sent", x.oleg.clone()).await;
+    assert_eq!(
+        (status, body["state"].as_str()),
+        (200, Some("sent")),
+        "{body}"
+    );
+    assert_eq!(body["downloadable"], false, "{body}");
+    for format in formats {
+        let (status, bytes) = download(s, format).await;
+        assert_eq!(status, 409, "sent package, {format}");
+        let detail: Value = serde_json::from_slice(&bytes).unwrap();
+        assert!(
+            detail["detail"].as_str().unwrap().contains("is sent"),
+            "{detail}"
+        );
+    }
+    assert_eq!(
+        post(s, "sent", x.oleg.clone()).await.0,
+        409,
+        "not sent twice"
+    );
+    assert_eq!(audited_downloads(s).await, 4);
+
+    // From the second station named: its callsign and SSID are the source.
+    let (status, u) = draft(
+        &c,
+        &x,
+        x.sat,
+        &json!({"run_id": x.run, "k_omega": 2e4, "k_a": 10.0, "station_id": second}),
+    )
+    .await;
+    assert_eq!(status, 201, "{u}");
+    assert_eq!(u["source"], "UA3ABC-2", "{u}");
+    let k = u["id"].as_i64().unwrap();
+    assert_eq!(post(k, "approve", x.boris.clone()).await.0, 200);
+    let (status, kiss) = download(k, "kiss").await;
+    assert_eq!(status, 200);
+    let frame = kiss_frame_by_hand(&kiss);
+    assert_eq!(&frame[..7], &dest[..], "destination: {:02x?}", &frame[..14]);
+    // U A 3 A B C shifted left, then 0x60 | SSID 2 << 1 | last.
+    assert_eq!(
+        &frame[7..14],
+        &hex::decode("aa826682848665").unwrap()[..],
+        "source: {:02x?}",
+        &frame[..14]
+    );
+    let d: Value = c
+        .post(x.s.url("/api/v1/uplinks/decode"))
+        .bearer_auth(&x.vera)
+        .header("content-type", "application/octet-stream")
+        .body(kiss)
+        .json_value()
+        .await;
+    assert_eq!(d["source"], "UA3ABC-2", "{d}");
+}
