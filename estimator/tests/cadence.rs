@@ -64,9 +64,10 @@ fn a_log_every_3_s_reconstructs() {
         "{}",
         b.residual_rms_nt
     );
-    assert!(att < 0.5, "{att}");
+    // 1.5× the seeded 0.065°; the bias (0.7σ) within 3σ.
+    assert!(att < 0.098, "{att}");
     let z = bias_z(b.mag_bias_nt, b.mag_bias_sigma_nt, sim.truth[0].mag_bias_nt);
-    assert!(z < 3.5, "{z}");
+    assert!(z < 3.0, "{z}");
 }
 
 /// One ground pass of 15 beacons 30 s apart: too few samples for the attitude, enough for the
@@ -185,11 +186,12 @@ fn every_cadence_gives_the_truth_or_says_what_it_cannot() {
                     r.unobservable.get("attitude").map_or("", |s| s.as_str())
                 );
                 cases += 1;
-                assert!(z < 3.5, "{sample_s} s {rate:?} gyro {gyro}: z {z}");
+                // Worst seeded: z 2.53, a full result's attitude 0.229° (60 s, 0.9 deg/s).
+                assert!(z < 3.0, "{sample_s} s {rate:?} gyro {gyro}: z {z}");
                 if r.mode == Mode::Full {
                     full += 1;
                     if r.uplink.refusals.is_empty() {
-                        assert!(att < 1.0, "{sample_s} s {rate:?} gyro {gyro}: {att}°");
+                        assert!(att < 0.35, "{sample_s} s {rate:?} gyro {gyro}: {att}°");
                     }
                 }
             }
@@ -226,8 +228,10 @@ fn sparse_logs_under_model_errors_reach_the_motion() {
             if let Some(b) = r.batch.as_ref() {
                 full += 1;
                 let e = (Vector3::from(b.mag_bias_nt) - Vector3::from(sc.mag_bias_nt)).amax();
+                eprintln!("    bias error {e:.1} nT");
+                // 1.5× the seeded worst: attitude 0.140° (seed 0, 10 s), bias 39.0 nT.
                 assert!(
-                    att < 0.5 && e < 60.0,
+                    att < 0.21 && e < 58.0,
                     "seed {seed} {sample_s} s: {att}° {e} nT"
                 );
             }

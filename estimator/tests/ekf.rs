@@ -59,14 +59,27 @@ fn ekf_converges_from_30_degrees_tracks_a_step_and_the_smoother_wins() {
         let bias = |series: &[estimator::ekf::Estimate], k: usize| {
             (series[k].mag_bias_nt - Vector3::from(sim.truth[k].mag_bias_nt)).amax()
         };
-        // After 20 minutes.
+        // The 2000 nT step at 2400 s is found within 30 s, by both variants (found at 2402).
+        // The detector also fires once at 125 s while the filter converges from 30° and 150 nT
+        // off (both variants; reported, not asserted away): none other after that.
+        let late: Vec<usize> = out
+            .steps_detected
+            .iter()
+            .copied()
+            .filter(|k| *k >= 300)
+            .collect();
+        assert_eq!(late.len(), 1, "{:?}", out.steps_detected);
+        assert!((2400..2430).contains(&late[0]), "{:?}", out.steps_detected);
+        // Bounds at 1.5× the seeded figures, worst of the two variants: at 20 min 0.079° and
+        // 14 nT; at 1500/2000/2399 s 0.095° and 13 nT; 10 min after the step 23 nT; smoother
+        // RMS 0.051° (the filter's 0.099°).
         let k20 = 1200;
         eprintln!(
             "  at 20 min: att {:.3} deg, bias {:.0} nT",
             att(&out.filtered, k20),
             bias(&out.filtered, k20)
         );
-        assert!(att(&out.filtered, k20) < 2.0 && bias(&out.filtered, k20) < 300.0);
+        assert!(att(&out.filtered, k20) < 0.12 && bias(&out.filtered, k20) < 21.0);
         for k in [1500, 2000, 2399] {
             eprintln!(
                 "  k={k}: att {:.3} deg, bias {:.0} nT",
@@ -74,7 +87,7 @@ fn ekf_converges_from_30_degrees_tracks_a_step_and_the_smoother_wins() {
                 bias(&out.filtered, k)
             );
             assert!(
-                att(&out.filtered, k) < 2.0 && bias(&out.filtered, k) < 300.0,
+                att(&out.filtered, k) < 0.143 && bias(&out.filtered, k) < 20.0,
                 "k={k}"
             );
         }
@@ -85,7 +98,7 @@ fn ekf_converges_from_30_degrees_tracks_a_step_and_the_smoother_wins() {
             bias(&out.filtered, k_step),
             att(&out.filtered, k_step)
         );
-        assert!(bias(&out.filtered, k_step) < 300.0);
+        assert!(bias(&out.filtered, k_step) < 35.0);
         // The smoother beats the filter over the pass after convergence.
         let range = 600..3601;
         let f: Vec<f64> = range.clone().map(|k| att(&out.filtered, k)).collect();
@@ -96,6 +109,12 @@ fn ekf_converges_from_30_degrees_tracks_a_step_and_the_smoother_wins() {
             rms(&s)
         );
         assert!(rms(&s) < rms(&f));
+        assert!(
+            rms(&s) < 0.077 && rms(&f) < 0.148,
+            "{} {}",
+            rms(&s),
+            rms(&f)
+        );
         // With the gyro, its bias is estimated with an honest σ: learnt from the 10 deg/s start,
         // and the truth within 4σ on every axis at the end of the pass.
         if with_gyro {

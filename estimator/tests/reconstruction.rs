@@ -48,9 +48,22 @@ fn batch_recovers_the_seed_scenario_without_a_guess() {
     let (gb, gs) = gyro_bias(&pass, &b).unwrap();
     eprintln!("gyro bias {gb:?} ± {gs:?}");
     assert!(b.converged);
-    assert!(rms < 0.2, "{rms}");
-    assert!((b.mag_bias_nt - Vector3::from(sc.mag_bias_nt)).amax() < 60.0);
-    assert!((gb - Vector3::from(sc.gyro_bias_dps)).amax() < 0.02);
+    // Bounds at 1.5× the seeded figures (attitude 0.0228°, bias 10.2 nT = 2.0σ, gyro bias
+    // 0.0031 deg/s = 1.9σ) or 3σ of the estimate's own σ.
+    assert!(rms < 0.034, "{rms}");
+    let sigma = b.covariance.diagonal().rows(6, 3).map(f64::sqrt);
+    let e = b.mag_bias_nt - Vector3::from(sc.mag_bias_nt);
+    assert!(e.amax() < 15.0, "{e:?}");
+    for i in 0..3 {
+        assert!(
+            e[i].abs() < 3.0 * sigma[i],
+            "bias axis {i}: {} vs σ {}",
+            e[i],
+            sigma[i]
+        );
+        let eg = gb[i] - sc.gyro_bias_dps[i];
+        assert!(eg.abs() < 3.0 * gs[i], "gyro axis {i}: {eg} vs σ {}", gs[i]);
+    }
 }
 
 fn run_pipeline(
@@ -104,10 +117,28 @@ fn gaps_missing_cells_and_uneven_sampling_are_handled() {
         .map(|(q, t)| attitude_error_rad(&Quat::from(*q), &Quat::from(t.q)).to_degrees())
         .collect();
     let rms = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
-    assert!(rms < 0.3, "{rms}");
-    assert_eq!(r.series.time_utc.len(), tel.samples.len());
     let gb = Vector3::from(r.gyro_bias_dps.unwrap());
-    assert!((gb - Vector3::from(sc.gyro_bias_dps)).amax() < 0.02);
+    eprintln!(
+        "gaps: residual {:.1} nT, attitude rms {rms:.4} deg, bias error {:?} ± {:?}, gyro bias error {:?} ± {:?}",
+        r.batch.residual_rms_nt,
+        Vector3::from(r.batch.mag_bias_nt) - Vector3::from(sc.mag_bias_nt),
+        r.batch.mag_bias_sigma_nt,
+        gb - Vector3::from(sc.gyro_bias_dps),
+        r.gyro_bias_sigma_dps
+    );
+    // 1.5× the seeded 0.0455°; bias (at most 0.6σ here) and gyro bias (0.4σ) within 3σ.
+    assert!(rms < 0.068, "{rms}");
+    assert_eq!(r.series.time_utc.len(), tel.samples.len());
+    let gs = r.gyro_bias_sigma_dps.unwrap();
+    for i in 0..3 {
+        let e = r.batch.mag_bias_nt[i] - sc.mag_bias_nt[i];
+        assert!(
+            e.abs() < 3.0 * r.batch.mag_bias_sigma_nt[i],
+            "bias axis {i}: {e}"
+        );
+        let eg = gb[i] - sc.gyro_bias_dps[i];
+        assert!(eg.abs() < 3.0 * gs[i], "gyro axis {i}: {eg} vs σ {}", gs[i]);
+    }
 }
 
 #[test]

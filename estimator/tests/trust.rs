@@ -57,8 +57,13 @@ fn filters_hold_under_model_errors_and_the_run_may_be_uplinked() {
             attitude_rms(&r.series.ekf_q, &sim, n - 1200),
         );
         eprintln!("seed {seed}: batch {bb:.1} nT {ba:.3}°, EKF {eb:.1} nT {ea:.3}°, NIS {:.2}, steps {:?}", r.ekf.mean_nis, r.ekf.bias_steps_at);
-        assert!(bb <= 50.0 && ba <= 0.3, "seed {seed}: batch {bb} nT, {ba}°");
-        assert!(eb <= 100.0 && ea <= 1.0, "seed {seed}: EKF {eb} nT, {ea}°");
+        // 1.5× the worst seeded figures (batch 11.6 nT, 0.053°; EKF 17.8 nT, 0.214°); the
+        // README's targets (50 nT, 0.3°, 100 nT, 1°) are the bench's.
+        assert!(
+            bb <= 17.5 && ba <= 0.08,
+            "seed {seed}: batch {bb} nT, {ba}°"
+        );
+        assert!(eb <= 27.0 && ea <= 0.32, "seed {seed}: EKF {eb} nT, {ea}°");
         assert!(r.ekf.bias_steps_at.is_empty() && r.ekf.gyro_variant_bias_steps_at.is_empty());
         // The filter's σ is honest: its bias error within 3σ, its innovations at the noise.
         for i in 0..3 {
@@ -161,7 +166,8 @@ fn a_bias_step_under_model_errors_is_found_followed_and_modelled() {
         r.batch.bias_steps
     );
     assert_eq!(found.len(), 1, "{found:?}");
-    assert!((1800.0..2100.0).contains(&found[0]), "{found:?}");
+    // Found 12 s after the step.
+    assert!((1800.0..1820.0).contains(&found[0]), "{found:?}");
     // Followed to within 300 nT 10 minutes after.
     assert!(bias_error(r.series.ekf_mag_bias_nt[2400], &sim, 2400) < 300.0);
     // The batch models it, at the right time, and gives the bias now for the uplink.
@@ -171,8 +177,10 @@ fn a_bias_step_under_model_errors_is_found_followed_and_modelled() {
         &estimator::time::parse_utc(&r.batch.bias_steps[0].time_utc).unwrap(),
     );
     assert!((at - 1800.0).abs() <= 3.0, "{at}");
+    // 19 nT off with σ 10.5 nT: within 3σ.
     assert!(
-        (r.batch.bias_steps[0].delta_nt[0] + 1000.0).abs() < 60.0,
+        (r.batch.bias_steps[0].delta_nt[0] + 1000.0).abs()
+            < 3.0 * r.batch.bias_steps[0].delta_sigma_nt[0],
         "{:?}",
         r.batch.bias_steps[0]
     );
@@ -257,10 +265,11 @@ fn jitter_and_a_gap_cost_only_their_information() {
         attitude_rms(&r.series.batch_q, &sim, 0),
     );
     eprintln!("bias {b0:.1} → {b1:.1} nT, attitude {a0:.3} → {a1:.3}°");
-    // 5 % fewer samples: the bias σ grows by ~2.5 %; allow the noise of one draw.
-    assert!(b1 <= 50.0 && a1 <= 0.3);
+    // 5 % fewer samples: the bias σ grows by ~2.5 %. 1.5× the seeded 9.9 nT and 0.044°, and
+    // within 3σ.
+    assert!(b1 <= 15.0 && a1 <= 0.066, "{b1} nT, {a1}°");
     assert!(
-        b1 <= 4.0
+        b1 <= 3.0
             * r.batch
                 .final_mag_bias_sigma_nt
                 .iter()
@@ -305,7 +314,8 @@ fn the_torquers_field_is_estimated_where_the_telemetry_has_the_dipole() {
             );
         }
     }
-    assert!(b <= 50.0 && a <= 0.3, "{b} nT, {a}°");
+    // 1.5× the seeded 13.6 nT and 0.036°.
+    assert!(b <= 20.5 && a <= 0.054, "{b} nT, {a}°");
     // Without the dipole column the coupling cannot be estimated, and the document says so.
     let (_, r) = run(&scenario(3));
     assert!(r.batch.coupling_nt_per_am2.is_none());
@@ -337,7 +347,8 @@ fn a_drifting_bias_is_followed_to_the_end_of_the_pass() {
     );
     // The line through a drift with an orbital term is not its rate: 460 nT/h here.
     assert!(drift[0] > 300.0 && drift[0] < 900.0, "{drift:?}");
-    assert!(ekf < 100.0, "{ekf}");
+    // 1.5× the seeded 26 nT.
+    assert!(ekf < 39.0, "{ekf}");
     assert_eq!(r.uplink.source, "ekf_final");
     assert_eq!(
         r.uplink.epoch_utc.as_deref(),
