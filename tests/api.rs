@@ -14,6 +14,7 @@ mod multi;
 mod ops;
 mod regress;
 mod roles;
+mod schedule;
 mod security;
 mod service;
 mod uplink;

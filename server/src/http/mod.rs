@@ -18,8 +18,8 @@ use axum::response::Response;
 use axum::routing::get;
 use axum::Router;
 use routes::{
-    audit, calibrations, health, passes, plots, predictions, runs, satellites, session, sids,
-    stations, uplinks, users, webhook,
+    audit, calibrations, health, passes, plots, predictions, runs, satellites, schedule, session,
+    sids, stations, uplinks, users, webhook,
 };
 use std::sync::Arc;
 use std::time::Duration;
@@ -91,6 +91,7 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         .routes(routes!(uplinks::create_uplink, uplinks::list_uplinks))
         .routes(routes!(uplinks::proposal))
         .routes(routes!(predictions::predicted_passes))
+        .routes(routes!(schedule::schedule))
         .routes(routes!(stations::create_station, stations::list_stations))
         .routes(routes!(
             stations::get_station,

@@ -6,6 +6,7 @@ pub mod health;
 pub mod passes;
 pub mod plots;
 pub mod predictions;
+pub mod schedule;
 pub mod runs;
 pub mod satellites;
 pub mod session;
