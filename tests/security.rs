@@ -277,19 +277,26 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
         .await
         .unwrap();
     assert_eq!(r.status(), 403);
-    assert!(r.text().await.unwrap().contains("created by the author"));
+    assert!(r
+        .text()
+        .await
+        .unwrap()
+        .contains("sock was created, directly or through other accounts, by admin"));
     let p = pool(&x.s).await;
     let sock_id: i64 = sqlx::query_scalar("SELECT id FROM users WHERE name = 'sock'")
         .fetch_one(&p)
         .await
         .unwrap();
     let refused =
-        sqlx::query("UPDATE uplinks SET state = 'approved', approved_by = $1 WHERE id = $2")
+        sqlx::query("UPDATE uplinks SET state = 'approved', approved_by = $1, approved_at = created_at WHERE id = $2")
             .bind(sock_id)
             .bind(id)
             .execute(&p)
             .await;
-    assert!(refused.unwrap_err().to_string().contains("another person"));
+    assert!(refused
+        .unwrap_err()
+        .to_string()
+        .contains("two-person rule: the approver and the author may be one person"));
     // Someone else may.
     let ok = c
         .post(x.s.url(&format!("/api/v1/uplinks/{id}/approve")))
@@ -364,7 +371,7 @@ async fn tokens_expire_and_are_revoked_users_are_disabled_and_sessions_end_with_
         .bearer_auth(&x.anna)
         .status_code()
         .await;
-    assert_eq!(anna_revokes, 403, "someone else's token");
+    assert_eq!(anna_revokes, 404, "someone else's token is as if missing");
     let revoked = c
         .delete(x.s.url(&format!("/api/v1/tokens/{tid}")))
         .bearer_auth(&x.oleg)
@@ -806,43 +813,93 @@ async fn the_database_refuses_to_change_an_approved_package_or_the_audit() {
         .status_code()
         .await;
     assert_eq!(approve, 200);
+    let hex = || {
+        let (c, url, who) = (
+            c.clone(),
+            x.s.url(&format!("/api/v1/uplinks/{id}/download?format=hex")),
+            x.oleg.clone(),
+        );
+        async move {
+            let r = c.get(url).bearer_auth(who).send().await.unwrap();
+            assert_eq!(r.status(), 200);
+            r.text().await.unwrap()
+        }
+    };
+    let approved = hex().await;
+    assert_eq!(approved.trim().len(), 100, "a 50-byte package: {approved}");
     let p = pool(&x.s).await;
-    for (what, sql) in [
+    // Each statement with the one message the database gives for it (issue 26 gap 3: any error
+    // passed before, so a mistyped column did too). `package` is what `/download` serves.
+    let frozen = "an approved package is immutable";
+    let author = "a package keeps its author, sequence and run";
+    let who = "approved_by and approved_at are set by the approval, and only by it";
+    let appended = "the audit log is append-only";
+    for (what, sql, says) in [
         (
             "bytes",
+            "UPDATE uplinks SET package = package || package WHERE id = $1",
+            frozen,
+        ),
+        (
+            "fields",
             "UPDATE uplinks SET fields = fields || ' ' WHERE id = $1",
+            frozen,
         ),
         (
             "callsign",
             "UPDATE uplinks SET station_call = 'EVIL' WHERE id = $1",
+            frozen,
         ),
         (
             "satellite callsign",
             "UPDATE uplinks SET satellite_call = 'EVIL' WHERE id = $1",
+            frozen,
         ),
         (
             "author",
             "UPDATE uplinks SET created_by = approved_by WHERE id = $1",
+            author,
         ),
         (
             "approver",
             "UPDATE uplinks SET approved_by = created_by WHERE id = $1",
+            who,
         ),
-        ("fields", "UPDATE uplinks SET fields = '{}' WHERE id = $1"),
+        (
+            "empty fields",
+            "UPDATE uplinks SET fields = '{}' WHERE id = $1",
+            frozen,
+        ),
         (
             "back to draft",
             "UPDATE uplinks SET state = 'draft' WHERE id = $1",
+            "an uplink state only moves forward",
         ),
-        ("delete", "DELETE FROM uplinks WHERE id = $1"),
-        ("audit delete", "DELETE FROM audit WHERE id > 0 AND $1 > 0"),
+        (
+            "delete",
+            "DELETE FROM uplinks WHERE id = $1",
+            "uplink packages are never deleted",
+        ),
+        (
+            "audit delete",
+            "DELETE FROM audit WHERE id > 0 AND $1 > 0",
+            appended,
+        ),
         (
             "audit update",
             "UPDATE audit SET detail = 'nothing happened' WHERE $1 > 0",
+            appended,
         ),
     ] {
-        let r = sqlx::query(sql).bind(id).execute(&p).await;
-        assert!(r.is_err(), "the database let `{what}` through");
+        let e = sqlx::query(sql)
+            .bind(id)
+            .execute(&p)
+            .await
+            .expect_err(&format!("the database let `{what}` through"));
+        assert!(e.to_string().contains(says), "`{what}`: {e}");
     }
+    // The bytes a download serves are still the approved ones.
+    assert_eq!(hex().await, approved);
     // Sent is final.
     let sent = c
         .post(x.s.url(&format!("/api/v1/uplinks/{id}/sent")))
@@ -850,11 +907,16 @@ async fn the_database_refuses_to_change_an_approved_package_or_the_audit() {
         .status_code()
         .await;
     assert_eq!(sent, 200);
-    let r = sqlx::query("UPDATE uplinks SET state = 'cancelled' WHERE id = $1")
+    let e = sqlx::query("UPDATE uplinks SET state = 'cancelled' WHERE id = $1")
         .bind(id)
         .execute(&p)
-        .await;
-    assert!(r.is_err(), "a sent package was cancelled");
+        .await
+        .expect_err("a sent package was cancelled");
+    assert!(
+        e.to_string()
+            .contains("a sent or cancelled package is final"),
+        "{e}"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread")]

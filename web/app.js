@@ -311,7 +311,10 @@ async function uplinkDetail(id) {
     <h3>Review</h3><div id="review"><p class="dim">loading the run, what is on board and the next pass…</p></div>
     ${u.design ? `<p class="dim">Proposed by the gain design: settles ${u.design.settled}/${u.design.starts} starts, reaches 10° in ${fmt(u.design.settle_time_s / 3600)} h, steady error ${fmt(u.design.steady_error_deg)}°, peak dipole ${fmt(u.design.peak_dipole_am2, 3)} A·m².</p>` : ""}
     <h3>Bytes</h3><p class="dim" id="bytes">${u.downloadable ? "Approved: operators download the transmit-ready bytes below (each download is audited)." : u.state === "approved" ? "Expired: past valid_until, the package can no longer be downloaded; build a new one." : "Transmit-ready bytes are given only once the package is approved, and only as an audited download."}</p><div class="row" id="actions">`;
-  if (u.state === "draft" && can("approver") && me.id !== u.created_by_id) html += `<button id="approve">Approve</button>`;
+  // The server says whether this caller's approval would be taken (two-person rule, role,
+  // state, expiry): the button only then, the reason otherwise.
+  if (u.may_approve) html += `<button id="approve">Approve</button>`;
+  else if (u.state === "draft" && u.why_not) html += `<p class="warn" id="why-not">Not yours to approve: ${esc(u.why_not)}</p>`;
   if (u.downloadable && can("operator")) html += ["kiss", "ax25", "raw", "hex"].map((x) => `<a href="/api/v1/uplinks/${u.id}/download?format=${x}" download>Download ${x}</a>`).join(" ");
   if (u.state === "approved" && can("operator")) html += `<button id="sent">Mark sent</button>`;
   if ((u.state === "draft" || u.state === "approved") && can("operator")) html += `<button id="cancel">Cancel</button>`;
@@ -396,7 +399,7 @@ async function mission() {
   html += `<div id="st-out"></div>`;
   if (can("admin")) html += `<h3>Receiver tokens</h3><p>A station's receiver posts its SiDS frames with its own token (yours; it may do nothing else, and only as the station's callsign).</p><table id="st-tokens"><tr><th>Station</th><th>Label</th><th>Created</th><th>Expires</th><th></th></tr></table>`;
   html += `</section>`;
-  if (can("admin")) html += `<section><h2>Users</h2><table id="users"><tr><th>Name</th><th>Role</th><th>Created by</th><th>State</th><th></th></tr></table><form id="new-user" class="row"><label>Name <input id="nu-name" required></label><label>Role <select id="nu-role">${meta.roles.map((r) => `<option>${esc(r)}</option>`).join("")}</select></label><button type="submit">Create user</button></form><div id="nu-out"></div></section>`;
+  if (can("admin")) html += `<section><h2>Users</h2><table id="users"><tr><th>Name</th><th>Role</th><th>Created by</th><th title="the two-person rule: a package's author and approver descend from two different roots">Root</th><th>State</th><th></th></tr></table><form id="new-user" class="row"><label>Name <input id="nu-name" required></label><label>Role <select id="nu-role">${meta.roles.map((r) => `<option>${esc(r)}</option>`).join("")}</select></label><button type="submit">Create user</button></form><div id="nu-out"></div></section>`;
   show(html);
   const out = (id, e) => { document.getElementById(id).innerHTML = problem(e); };
   const n = (v) => (v === "" ? null : Number(v));
@@ -433,7 +436,7 @@ async function mission() {
   if (can("admin")) {
     const users = document.getElementById("users");
     for (const u of listOf(await api("/users"))) {
-      users.insertAdjacentHTML("beforeend", `<tr data-id="${u.id}"><td>${esc(u.name)}</td><td><select class="u-role" aria-label="role of ${esc(u.name)}">${meta.roles.map((r) => `<option${r === u.role ? " selected" : ""}>${esc(r)}</option>`).join("")}</select></td><td>${esc(u.created_by || "—")}</td><td>${u.disabled_at ? `<span class="bad">disabled</span>` : "active"}</td><td>${u.id === me.id ? "" : `<button class="u-toggle">${u.disabled_at ? "Enable" : "Disable"}</button>`}</td></tr>`);
+      users.insertAdjacentHTML("beforeend", `<tr data-id="${u.id}"><td>${esc(u.name)}</td><td><select class="u-role" aria-label="role of ${esc(u.name)}">${meta.roles.map((r) => `<option${r === u.role ? " selected" : ""}>${esc(r)}</option>`).join("")}</select></td><td>${esc(u.created_by || "—")}</td><td>${esc(u.root || "—")}</td><td>${u.disabled_at ? `<span class="bad">disabled</span>` : "active"}</td><td>${u.id === me.id ? "" : `<button class="u-toggle">${u.disabled_at ? "Enable" : "Disable"}</button>`}</td></tr>`);
     }
     for (const tr of users.querySelectorAll("tr[data-id]")) {
       const id = tr.dataset.id;
@@ -445,7 +448,7 @@ async function mission() {
       ev.preventDefault();
       try {
         const r = await post("/users", { name: document.getElementById("nu-name").value, role: document.getElementById("nu-role").value });
-        document.getElementById("nu-out").innerHTML = `<p class="ok">Give ${esc(r.user.name)} this one-time enrolment code (valid until ${esc(r.expires_at)}); they exchange it for their own token with <code>POST /api/v1/enrol</code>:</p><p class="mono" id="enrolment-code">${esc(r.enrolment_code)}</p>`;
+        document.getElementById("nu-out").innerHTML = `<p class="ok">Give ${esc(r.user.name)} this one-time enrolment code (valid until ${esc(r.expires_at)}); they exchange it for their own token with <code>POST /api/v1/enrol</code>. As you held the code, ${esc(r.user.name)} descends from your root account: their packages are approved by someone under another root, and they approve only such packages.</p><p class="mono" id="enrolment-code">${esc(r.enrolment_code)}</p>`;
       } catch (e) { out("nu-out", e); }
     };
   }

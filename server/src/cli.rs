@@ -130,8 +130,10 @@ pub struct TokenArgs {
 
 #[derive(Subcommand, Debug)]
 pub enum TokenWhat {
-    /// Create a new user (the first admin, or a script's) and print its token on the last line.
-    /// Other users are created in the API and enrol with a one-time code.
+    /// Create a new root user (the first admin, or a script's) and print its token on the last
+    /// line. Other users are created in the API and enrol with a one-time code; they descend
+    /// from their creator's root, and the two-person rule needs a package's author and approver
+    /// under two roots (docs/security.md, "Two-person rule").
     Create {
         #[arg(long, env = "MAGOPS_DB", default_value = crate::config::DEFAULT_DB)]
         db: String,
@@ -343,6 +345,8 @@ pub fn run(cli: Cli) -> Result<()> {
                 let rt = tokio::runtime::Builder::new_current_thread()
                     .enable_all()
                     .build()?;
+                let name = crate::http::routes::users::checked_name(&name, "--name")
+                    .map_err(|e| anyhow::anyhow!(e.0.detail))?;
                 let token = rt.block_on(async {
                     let pool = crate::db::open(&db).await?;
                     let (user, token) = match crate::db::create_token(&pool, &name, role, days.max(1)).await {
@@ -352,7 +356,11 @@ pub fn run(cli: Cli) -> Result<()> {
                         other => other?,
                     };
                     pool.close().await;
-                    eprintln!("token for {} ({}):", user.name, user.role.as_str());
+                    eprintln!(
+                        "token for {} ({}), a root account: whoever holds it holds every account it creates, and approves only packages of accounts under another root:",
+                        user.name,
+                        user.role.as_str()
+                    );
                     anyhow::Ok(token)
                 })?;
                 println!("{token}");

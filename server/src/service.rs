@@ -389,24 +389,31 @@ pub async fn draft_uplink(
     Ok(id)
 }
 
-/// Moves an uplink from one state to the next under the rules, in one write transaction.
+/// Moves an uplink from one state to the next under the rules, in one write transaction: an
+/// approval under the two-person rule over both accounts' creation chains
+/// (`uplinks::may_approve`), neither an approval nor a send past `valid_until`. The database
+/// refuses the same (migration 0014).
 pub async fn transition(pool: &Pool, user: &User, id: i64, t: Transition) -> ApiResult<()> {
     let mut tx = db::begin_write(pool).await?;
     let row = db::uplinks::state(&mut tx, id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("uplink {id}")))?;
-    let creator = db::users::created_by(&mut tx, user.id).await?;
-    t.check_actor(id, row.created_by, user.id, &user.name, creator)?;
+    let fields = Fields::decode(&row.package).map_err(ApiError::internal)?;
+    let now_s = chrono::Utc::now().timestamp();
+    if t == Transition::Approve {
+        let author = db::users::holders(&mut *tx, row.created_by).await?;
+        let approver = db::users::holders(&mut *tx, user.id).await?;
+        uplinks::may_approve(id, user.role, row.state, &fields, now_s, &author, &approver)?;
+    }
     let to = t.apply(id, row.state)?;
+    t.check_validity(id, &fields, now_s)?;
     if !db::uplinks::set_state(&mut tx, id, t, row.state, user.id).await? {
         return Err(ApiError::conflict(format!("uplink {id} changed meanwhile")));
     }
     if t == Transition::Send {
         // Sent: its values are what is on board now.
-        let (satellite, package) = db::uplinks::package_of(&mut tx, id).await?;
-        let fields = Fields::decode(&package).map_err(ApiError::internal)?;
         let values = uplinks::physical(&fields);
-        db::uplinks::record_onboard(&mut tx, satellite, id, &values, user.id).await?;
+        db::uplinks::record_onboard(&mut tx, row.satellite_id, id, &values, user.id).await?;
     }
     let detail = format!("{} → {to}", row.state);
     let action = format!("uplink.{}", t.action());

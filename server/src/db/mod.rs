@@ -114,6 +114,9 @@ pub async fn open(db: &str) -> anyhow::Result<Pool> {
         let url = if url.contains('?') {
             url
         } else {
+            if let Some(path) = sqlite_path(db) {
+                create_private(path)?;
+            }
             format!("{url}?mode=rwc")
         };
         AnyPoolOptions::new()
@@ -136,6 +139,43 @@ pub async fn open(db: &str) -> anyhow::Result<Pool> {
     };
     migrator(&pool).run(&pool).await?;
     Ok(pool)
+}
+
+/// Creates a missing database file readable by its owner only (0600, whatever the umask):
+/// SQLite then creates the `-wal` and `-shm` files with the database file's permissions. It
+/// holds token and session hashes and the audit. An existing file is left as it is, with a
+/// warning when others may read it.
+fn create_private(path: &str) -> anyhow::Result<()> {
+    if path.is_empty() || path == ":memory:" || path.starts_with("file:") {
+        return Ok(());
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+        let created = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(0o600)
+            .open(path);
+        match created {
+            // `mode` is masked by the umask: set the bits outright.
+            Ok(file) => file.set_permissions(std::fs::Permissions::from_mode(0o600))?,
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let mode = std::fs::metadata(path)?.permissions().mode();
+                if mode & 0o077 != 0 {
+                    tracing::warn!(
+                        "the database {path} is readable by others (mode {:o}): chmod 600 it",
+                        mode & 0o777
+                    );
+                }
+            }
+            // A missing folder and the like: SQLite says so in its own words.
+            Err(_) => {}
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = path;
+    Ok(())
 }
 
 /// The migrations of the pool's backend (one folder each, the same version numbers).

@@ -91,15 +91,17 @@ pub async fn insert(tx: &mut Tx<'_>, u: &NewUplink<'_>) -> DbResult<i64> {
         .map_err(Into::into)
 }
 
-/// The state and author of an uplink.
-#[derive(Debug, Clone, Copy, sqlx::FromRow)]
+/// The state, author, satellite and bytes of an uplink.
+#[derive(Debug, Clone, sqlx::FromRow)]
 pub struct StateRow {
     pub state: UplinkState,
     pub created_by: i64,
+    pub satellite_id: i64,
+    pub package: Vec<u8>,
 }
 
 pub async fn state(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<StateRow>> {
-    sqlx::query_as("SELECT state, created_by FROM uplinks WHERE id = $1")
+    sqlx::query_as("SELECT state, created_by, satellite_id, package FROM uplinks WHERE id = $1")
         .bind(id)
         .fetch_optional(&mut **tx)
         .await
@@ -131,15 +133,6 @@ pub async fn set_state(
     .execute(&mut **tx)
     .await?;
     Ok(done.rows_affected() == 1)
-}
-
-/// The satellite and bytes of an uplink.
-pub async fn package_of(tx: &mut Tx<'_>, id: i64) -> DbResult<(i64, Vec<u8>)> {
-    sqlx::query_as("SELECT satellite_id, package FROM uplinks WHERE id = $1")
-        .bind(id)
-        .fetch_one(&mut **tx)
-        .await
-        .map_err(Into::into)
 }
 
 /// One entry of a satellite's on-board history.

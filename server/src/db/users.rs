@@ -3,6 +3,8 @@
 //! disabled; a session is valid while its own expiry and its token are.
 use super::{audit, begin_write, hash_secret, new_secret, now, DbResult, Page, Role, Tx};
 use crate::db::Pool;
+use crate::domain::uplinks::Holder;
+use crate::error::{ApiError, ApiResult};
 use serde::Serialize;
 
 /// The authenticated caller.
@@ -22,6 +24,9 @@ pub struct UserRow {
     pub created_at: String,
     /// Who created the user (none for `magops token create`).
     pub created_by: Option<String>,
+    /// The root account (made on the host) the user descends from, itself for a root: the
+    /// two-person rule needs author and approver under two different roots.
+    pub root: Option<String>,
     pub disabled_at: Option<String>,
 }
 
@@ -64,8 +69,9 @@ async fn issue_token(
 }
 
 /// Creates a new user (the name must be new) with a token valid for `days`: the first admin and
-/// scripts (`magops token create`, the demo seed). Nobody created it, so it may approve anyone's
-/// package.
+/// scripts (`magops token create`, the demo seed). Nobody created it: it is a root, and the
+/// accounts it creates descend from it (the two-person rule needs author and approver under
+/// two roots).
 pub async fn create_token(
     pool: &Pool,
     name: &str,
@@ -219,14 +225,21 @@ pub async fn authenticate(pool: &Pool, token: &str) -> DbResult<Option<Bearer>> 
 }
 
 /// Issues a token for a station, owned by `by` (who may revoke it), that may only post SiDS
-/// telemetry as that station; its id, secret and expiry.
+/// telemetry as that station; its id, secret and expiry. A label with a control character is
+/// refused (422 naming `label`): labels are listed on the dashboard and in exports as written.
 pub async fn issue_station_token(
     pool: &Pool,
     by: i64,
     station_id: i64,
     label: Option<&str>,
     days: u32,
-) -> DbResult<(i64, String, String)> {
+) -> ApiResult<(i64, String, String)> {
+    if label.is_some_and(|l| l.chars().any(char::is_control)) {
+        return Err(
+            ApiError::unprocessable("`label` must be printable (no control characters)")
+                .field("label"),
+        );
+    }
     let mut tx = begin_write(pool).await?;
     let token = new_secret("mgs_")?;
     let expires = in_days(days);
@@ -292,7 +305,7 @@ pub async fn delete_session(pool: &Pool, cookie: &str) -> DbResult<()> {
 
 /// A page of the users, newest first, created within the page's time range (one query).
 pub async fn list(pool: &Pool, page: &Page) -> DbResult<Vec<UserRow>> {
-    sqlx::query_as("SELECT u.id, u.name, u.role, u.created_at, c.name AS created_by, u.disabled_at FROM users u LEFT JOIN users c ON c.id = u.created_by WHERE TRUE AND ($1 IS NULL OR u.created_at >= $1) AND ($2 IS NULL OR u.created_at < $2) AND ($3 IS NULL OR u.id < $3) ORDER BY u.id DESC LIMIT $4")
+    sqlx::query_as("SELECT u.id, u.name, u.role, u.created_at, c.name AS created_by, (SELECT r.name FROM user_lineage l JOIN users r ON r.id = l.ancestor_id WHERE l.user_id = u.id ORDER BY l.depth DESC LIMIT 1) AS root, u.disabled_at FROM users u LEFT JOIN users c ON c.id = u.created_by WHERE TRUE AND ($1 IS NULL OR u.created_at >= $1) AND ($2 IS NULL OR u.created_at < $2) AND ($3 IS NULL OR u.id < $3) ORDER BY u.id DESC LIMIT $4")
         .bind(&page.from)
         .bind(&page.to)
         .bind(page.after)
@@ -302,15 +315,21 @@ pub async fn list(pool: &Pool, page: &Page) -> DbResult<Vec<UserRow>> {
         .map_err(Into::into)
 }
 
-/// Who created a user (`None`: nobody, or no such user).
-pub async fn created_by(tx: &mut Tx<'_>, user_id: i64) -> DbResult<Option<i64>> {
-    Ok(
-        sqlx::query_scalar::<_, Option<i64>>("SELECT created_by FROM users WHERE id = $1")
-            .bind(user_id)
-            .fetch_optional(&mut **tx)
-            .await?
-            .flatten(),
-    )
+/// Who may hold a user's account: the account itself and every account up its creation chain,
+/// nearest first, as the database recorded them when the users were created (empty for no
+/// such user).
+pub async fn holders<'e, E>(ex: E, user_id: i64) -> DbResult<Vec<Holder>>
+where
+    E: sqlx::Executor<'e, Database = sqlx::Any>,
+{
+    let rows: Vec<(i64, String, i64)> = sqlx::query_as("SELECT l.ancestor_id, u.name, l.depth FROM user_lineage l JOIN users u ON u.id = l.ancestor_id WHERE l.user_id = $1 ORDER BY l.depth")
+        .bind(user_id)
+        .fetch_all(ex)
+        .await?;
+    Ok(rows
+        .into_iter()
+        .map(|(id, name, depth)| Holder { id, name, depth })
+        .collect())
 }
 
 /// A user's tokens, newest first.

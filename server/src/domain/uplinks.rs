@@ -157,29 +157,112 @@ impl Transition {
         )))
     }
 
-    /// The two-person rule: nobody approves their own package.
-    /// The two-person rule: the approver is neither the author nor a user the author created
-    /// (`approver_created_by`), who could be a second account of the same person.
-    pub fn check_actor(
-        self,
-        id: i64,
-        author: i64,
-        user_id: i64,
-        user_name: &str,
-        approver_created_by: Option<i64>,
-    ) -> ApiResult<()> {
-        if self == Transition::Approve && author == user_id {
-            return Err(ApiError::forbidden(format!(
-                "two-person rule: {user_name} built uplink {id} and cannot approve it"
-            )));
+    /// Refuses to approve or mark sent a package past its `valid_until` (409): it could never
+    /// be downloaded, and marked sent it would become the on-board record (F13). A cancel is
+    /// always allowed.
+    pub fn check_validity(self, id: i64, fields: &Fields, now_unix_s: i64) -> ApiResult<()> {
+        if self == Transition::Cancel || !expired(fields, now_unix_s) {
+            return Ok(());
         }
-        if self == Transition::Approve && approver_created_by == Some(author) {
-            return Err(ApiError::forbidden(format!(
-                "two-person rule: {user_name} was created by the author of uplink {id} and cannot approve it"
-            )));
-        }
-        Ok(())
+        let verb = match self {
+            Transition::Approve => "approved",
+            _ => "marked sent",
+        };
+        Err(ApiError::conflict(format!(
+            "uplink {id} expired at {} (valid_until) and cannot be {verb}: cancel it and build a new package",
+            utc(fields.valid_until_unix_s)
+        )))
     }
+}
+
+/// Whether a package is past its `valid_until` at `now_unix_s`.
+pub fn expired(fields: &Fields, now_unix_s: i64) -> bool {
+    i64::from(fields.valid_until_unix_s) < now_unix_s
+}
+
+/// An account that may be held by the same person as another: the account itself (`depth` 0),
+/// its creator (1), its creator's creator (2), and so on up to a root made on the host.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Holder {
+    pub id: i64,
+    pub name: String,
+    pub depth: i64,
+}
+
+/// The two-person rule (docs/security.md, "Two-person rule"). Whoever created an account held
+/// its enrolment code and may have spent it, so an account's possible holders are itself and
+/// every account up its creation chain (`author` and `approver`, as recorded in
+/// `user_lineage`). A package is approved only by an account none of whose possible holders
+/// may hold the author's: the two chains are disjoint. Every account descends from one root
+/// (made on the host by `magops token create`), so an author needs an approver under another
+/// root. A chain that is not recorded refuses (403).
+pub fn two_person(id: i64, author: &[Holder], approver: &[Holder]) -> ApiResult<()> {
+    let me = |chain: &[Holder]| chain.iter().find(|h| h.depth == 0).cloned();
+    let (Some(a), Some(p)) = (me(author), me(approver)) else {
+        return Err(ApiError::forbidden(format!(
+            "two-person rule: the creation chain of uplink {id}'s author or approver is not recorded, so nobody can tell them apart"
+        )));
+    };
+    // The nearest account both chains hold (any shared one refuses; the nearest explains best).
+    let shared = approver
+        .iter()
+        .filter_map(|h| {
+            let other = author.iter().find(|x| x.id == h.id)?;
+            Some((h.depth + other.depth, h))
+        })
+        .min_by_key(|(d, h)| (*d, h.id))
+        .map(|(_, h)| h);
+    let Some(shared) = shared else {
+        return Ok(());
+    };
+    let root = author
+        .iter()
+        .max_by_key(|h| h.depth)
+        .map_or(a.name.as_str(), |h| h.name.as_str());
+    let why = if a.id == p.id {
+        format!("{} built uplink {id} and cannot approve it", p.name)
+    } else if shared.id == a.id {
+        format!(
+            "{} was created, directly or through other accounts, by {}, who built uplink {id} and may hold both accounts",
+            p.name, a.name
+        )
+    } else if shared.id == p.id {
+        format!(
+            "{} created, directly or through other accounts, the account {} that built uplink {id}, and may hold both",
+            p.name, a.name
+        )
+    } else {
+        format!(
+            "{} and {}, who built uplink {id}, both descend from {}, who may hold both accounts",
+            p.name, a.name, shared.name
+        )
+    };
+    Err(ApiError::forbidden(format!(
+        "two-person rule: {why}; it needs an approver who descends from another root account than {root} (roots are made on the host with `magops token create`)"
+    )))
+}
+
+/// Whether `role` may approve the package now, with the reason when not: the checks of
+/// [`crate::service::transition`] for an approval, in its order, so that the dashboard offers
+/// the button exactly when the approval would be taken.
+pub fn may_approve(
+    id: i64,
+    role: Role,
+    state: UplinkState,
+    fields: &Fields,
+    now_unix_s: i64,
+    author: &[Holder],
+    approver: &[Holder],
+) -> ApiResult<()> {
+    if role < Transition::Approve.role() {
+        return Err(ApiError::forbidden(format!(
+            "approving needs the approver role; this account is {}",
+            role.as_str()
+        )));
+    }
+    two_person(id, author, approver)?;
+    Transition::Approve.apply(id, state)?;
+    Transition::Approve.check_validity(id, fields, now_unix_s)
 }
 
 /// The bytes a download gives.
@@ -565,6 +648,107 @@ mod tests {
             let e = valid_hours(Some(h)).expect_err("hours");
             assert_eq!(e.field.as_deref(), Some("valid_hours"), "{h}");
         }
+    }
+
+    /// Chains as `user_lineage` records them: (id, name) from the account up to its root.
+    fn chain(links: &[(i64, &str)]) -> Vec<Holder> {
+        links
+            .iter()
+            .enumerate()
+            .map(|(d, (id, name))| Holder {
+                id: *id,
+                name: (*name).into(),
+                depth: d as i64,
+            })
+            .collect()
+    }
+
+    /// Every shape one person could use refuses (the old rule let the reverse and the chained
+    /// puppet through); accounts under two roots pass; an unrecorded chain refuses.
+    #[test]
+    fn the_two_person_rule_refuses_every_chain_one_person_may_hold() {
+        let admin = chain(&[(1, "admin")]);
+        let puppet = chain(&[(2, "puppet"), (1, "admin")]);
+        let m2 = chain(&[(4, "m2"), (3, "m1"), (1, "admin")]);
+        let sibling = chain(&[(5, "sib"), (1, "admin")]);
+        let other_root = chain(&[(6, "root2")]);
+        let under_other = chain(&[(7, "ann"), (6, "root2")]);
+        for (author, approver, says) in [
+            (&admin, &admin, "admin built uplink 9 and cannot approve it"),
+            (
+                &admin,
+                &puppet,
+                "puppet was created, directly or through other accounts, by admin",
+            ),
+            (
+                &puppet,
+                &admin,
+                "admin created, directly or through other accounts, the account puppet",
+            ),
+            (
+                &admin,
+                &m2,
+                "m2 was created, directly or through other accounts, by admin",
+            ),
+            (
+                &sibling,
+                &puppet,
+                "puppet and sib, who built uplink 9, both descend from admin",
+            ),
+            (
+                &m2,
+                &sibling,
+                "sib and m2, who built uplink 9, both descend from admin",
+            ),
+        ] {
+            let e = two_person(9, author, approver).expect_err(says);
+            assert_eq!(e.status_code, 403);
+            assert!(e.detail.contains(says), "{}", e.detail);
+            assert!(
+                e.detail.contains("another root account than admin"),
+                "{}",
+                e.detail
+            );
+        }
+        for (author, approver) in [
+            (&admin, &other_root),
+            (&puppet, &under_other),
+            (&under_other, &m2),
+            (&other_root, &sibling),
+        ] {
+            assert!(two_person(9, author, approver).is_ok());
+        }
+        let e = two_person(9, &[], &other_root).unwrap_err();
+        assert!(e.detail.contains("not recorded"), "{}", e.detail);
+    }
+
+    /// Approving and marking sent stop at `valid_until`; cancelling does not; the verdict for
+    /// the dashboard names the first reason, in the order the approval checks them.
+    #[test]
+    fn an_expired_package_is_neither_approved_nor_sent_and_the_verdict_says_why() {
+        let f = Fields::new(43595, 1, 1000, 1000, 2000, 1.0, 1.0, [0.0; 3], [0.0; 3]).unwrap();
+        for t in [Transition::Approve, Transition::Send, Transition::Cancel] {
+            assert!(
+                t.check_validity(1, &f, 2000).is_ok(),
+                "{t:?} at valid_until"
+            );
+        }
+        for t in [Transition::Approve, Transition::Send] {
+            let e = t.check_validity(1, &f, 2001).unwrap_err();
+            assert_eq!(e.status_code, 409);
+            assert!(e.detail.contains("expired at"), "{}", e.detail);
+        }
+        assert!(Transition::Cancel.check_validity(1, &f, 2001).is_ok());
+        let (a, p) = (chain(&[(1, "a")]), chain(&[(2, "p")]));
+        let verdict = |role, state, now| may_approve(1, role, state, &f, now, &a, &p);
+        assert!(verdict(Role::Approver, UplinkState::Draft, 2000).is_ok());
+        assert!(verdict(Role::Admin, UplinkState::Draft, 2000).is_ok());
+        let why = |role, state, now| verdict(role, state, now).unwrap_err().0.detail;
+        assert!(why(Role::Operator, UplinkState::Draft, 2000).contains("approver role"));
+        assert!(why(Role::Approver, UplinkState::Approved, 2000).contains("is approved"));
+        assert!(why(Role::Approver, UplinkState::Draft, 2001).contains("expired"));
+        let own = may_approve(1, Role::Admin, UplinkState::Draft, &f, 2000, &a, &a);
+        assert!(own.unwrap_err().detail.contains("built uplink 1"));
     }
 
     #[test]

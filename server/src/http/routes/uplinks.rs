@@ -1,8 +1,10 @@
 //! Uplink packages over the API: build from a run (proposed or edited gains), two-person
 //! approval, sending, cancelling, downloads, decoding — every action in the audit log.
 use super::created;
-use crate::db::{self, uplinks::UplinkRow};
-use crate::domain::uplinks::{physical, DownloadFormat, Transition, UplinkState};
+use crate::db::{self, uplinks::UplinkRow, User};
+use crate::domain::uplinks::{
+    expired, may_approve, physical, DownloadFormat, Holder, Transition, UplinkState,
+};
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{
     Approver, JsonBody, NeedsRole, Operator, RawBody, Require, Viewer, DOCUMENT_JSON,
@@ -18,6 +20,7 @@ use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
+use std::collections::hash_map::{Entry, HashMap};
 use utoipa::{IntoParams, ToSchema};
 
 /// An uplink: state and decoded fields. Never its bytes: transmit-ready bytes leave only by
@@ -49,6 +52,12 @@ pub struct UplinkOut {
     pub sent_by: Option<String>,
     pub sent_at: Option<String>,
     pub cancelled_at: Option<String>,
+    /// Whether the caller may approve it now (`POST /approve` would be taken): an approver
+    /// whose account's creation chain shares no account with the author's, on an unexpired
+    /// draft. The dashboard offers the button only then.
+    pub may_approve: bool,
+    /// Why the caller may not approve it (the answer `/approve` would give), when not.
+    pub why_not: Option<String>,
 }
 
 /// The AX.25 frame (no FCS) of a stored uplink; stored callsigns were validated on the way in.
@@ -60,12 +69,41 @@ fn frame_of(r: &UplinkRow) -> Vec<u8> {
     ax25::ui_frame(&dest, &src, &r.package)
 }
 
-impl TryFrom<UplinkRow> for UplinkOut {
-    type Error = ApiError;
-    fn try_from(r: UplinkRow) -> ApiResult<Self> {
-        let fields = Fields::decode(&r.package).map_err(ApiError::internal)?;
-        let downloadable = r.state.downloadable() && !expired(&fields);
+/// The possible holders of the caller's account and of each author's, read once per account.
+struct Chains<'a> {
+    caller: &'a User,
+    mine: Vec<Holder>,
+    authors: HashMap<i64, Vec<Holder>>,
+}
+
+impl<'a> Chains<'a> {
+    async fn of(s: &AppState, caller: &'a User) -> ApiResult<Self> {
         Ok(Self {
+            caller,
+            mine: db::users::holders(&s.pool, caller.id).await?,
+            authors: HashMap::new(),
+        })
+    }
+
+    /// The document of a row as the caller sees it.
+    async fn out(&mut self, s: &AppState, r: UplinkRow) -> ApiResult<UplinkOut> {
+        let fields = Fields::decode(&r.package).map_err(ApiError::internal)?;
+        let now_s = chrono::Utc::now().timestamp();
+        let downloadable = r.state.downloadable() && !expired(&fields, now_s);
+        let author = match self.authors.entry(r.created_by_id) {
+            Entry::Occupied(e) => e.into_mut(),
+            Entry::Vacant(e) => e.insert(db::users::holders(&s.pool, r.created_by_id).await?),
+        };
+        let verdict = may_approve(
+            r.id,
+            self.caller.role,
+            r.state,
+            &fields,
+            now_s,
+            author,
+            &self.mine,
+        );
+        Ok(UplinkOut {
             id: r.id,
             satellite_id: r.satellite_id,
             run_id: r.run_id,
@@ -85,20 +123,17 @@ impl TryFrom<UplinkRow> for UplinkOut {
             sent_by: r.sent_by,
             sent_at: r.sent_at,
             cancelled_at: r.cancelled_at,
+            may_approve: verdict.is_ok(),
+            why_not: verdict.err().map(|e| e.0.detail),
         })
     }
 }
 
-/// Whether a package is past its `valid_until`.
-fn expired(f: &Fields) -> bool {
-    i64::from(f.valid_until_unix_s) < chrono::Utc::now().timestamp()
-}
-
-async fn uplink(s: &AppState, id: i64) -> ApiResult<UplinkOut> {
-    db::uplinks::by_id(&s.pool, id)
+async fn uplink(s: &AppState, caller: &User, id: i64) -> ApiResult<UplinkOut> {
+    let row = db::uplinks::by_id(&s.pool, id)
         .await?
-        .ok_or_else(|| ApiError::not_found(&format!("uplink {id}")))?
-        .try_into()
+        .ok_or_else(|| ApiError::not_found(&format!("uplink {id}")))?;
+    Chains::of(s, caller).await?.out(s, row).await
 }
 
 /// Builds a draft uplink package from a succeeded, converged run (operator). The bias is the
@@ -117,7 +152,7 @@ pub async fn create_uplink(
     let id = service::draft_uplink(&s.pool, &s.design_permits, user.id, sat_id, &input).await?;
     Ok(created(
         format!("/api/v1/uplinks/{id}"),
-        uplink(&s, id).await?,
+        uplink(&s, &user, id).await?,
     ))
 }
 
@@ -125,10 +160,10 @@ pub async fn create_uplink(
 #[utoipa::path(get, path = "/api/v1/uplinks/{id}", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_uplink(
     State(s): State<AppState>,
-    _user: Require<Viewer>,
+    user: Require<Viewer>,
     Path(id): Path<i64>,
 ) -> ApiResult<Json<UplinkOut>> {
-    Ok(Json(uplink(&s, id).await?))
+    Ok(Json(uplink(&s, &user, id).await?))
 }
 
 #[derive(Deserialize, IntoParams)]
@@ -142,7 +177,7 @@ pub struct UplinkFilter {
 #[utoipa::path(get, path = "/api/v1/satellites/{id}/uplinks", params(("id" = i64, Path), PageQuery, UplinkFilter), responses((status = 200, body = List<UplinkOut>), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn list_uplinks(
     State(s): State<AppState>,
-    _user: Require<Viewer>,
+    user: Require<Viewer>,
     Path(id): Path<i64>,
     Query(q): Query<PageQuery>,
     Query(f): Query<UplinkFilter>,
@@ -152,10 +187,11 @@ pub async fn list_uplinks(
     let states = "draft, approved, sent, cancelled";
     let state = page::enum_param(f.state.as_deref(), "state", states)?;
     let rows = db::uplinks::list(&s.pool, id, state, &page).await?;
-    let items = rows
-        .into_iter()
-        .map(UplinkOut::try_from)
-        .collect::<ApiResult<Vec<_>>>()?;
+    let mut chains = Chains::of(&s, &user).await?;
+    let mut items = Vec::with_capacity(rows.len());
+    for r in rows {
+        items.push(chains.out(&s, r).await?);
+    }
     Ok(page::respond(&uri, &page, items, |u| u.id))
 }
 
@@ -168,10 +204,13 @@ async fn take<R: NeedsRole>(
 ) -> ApiResult<Json<UplinkOut>> {
     debug_assert_eq!(R::ROLE, t.role());
     service::transition(&s.pool, &user, id, t).await?;
-    Ok(Json(uplink(s, id).await?))
+    Ok(Json(uplink(s, &user, id).await?))
 }
 
-/// Approves a draft (approver, and not its author: two-person rule).
+/// Approves an unexpired draft (approver, under the two-person rule: no account up the
+/// approver's creation chain may be up the author's, so the approver descends from another
+/// root account; 403 saying which account both may be held by). The uplink's `may_approve`
+/// and `why_not` say beforehand.
 #[utoipa::path(post, path = "/api/v1/uplinks/{id}/approve", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 403, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("approver"))))]
 pub async fn approve(
     State(s): State<AppState>,
@@ -181,7 +220,7 @@ pub async fn approve(
     take(&s, user, id, Transition::Approve).await
 }
 
-/// Marks an approved uplink as sent (operator).
+/// Marks an approved, unexpired uplink as sent (operator); past `valid_until`, 409.
 #[utoipa::path(post, path = "/api/v1/uplinks/{id}/sent", params(("id" = i64, Path)), responses((status = 200, body = UplinkOut), (status = 409, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn mark_sent(
     State(s): State<AppState>,
@@ -237,7 +276,7 @@ pub async fn download(
         )));
     }
     let fields = Fields::decode(&r.package).map_err(ApiError::internal)?;
-    if expired(&fields) {
+    if expired(&fields, chrono::Utc::now().timestamp()) {
         return Err(ApiError::conflict(format!(
             "uplink {id} expired at {} (valid_until): build a new package",
             chrono::DateTime::from_timestamp(fields.valid_until_unix_s.into(), 0)

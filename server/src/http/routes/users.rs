@@ -43,7 +43,10 @@ pub struct EnrolmentOut {
     pub expires_at: String,
 }
 
-fn checked_name(name: &str, field: &str) -> ApiResult<String> {
+/// A user name or token label, trimmed: 1–64 characters, none a control character (a name is
+/// written into the audit, the dashboard and exports as given). `magops token create` checks
+/// its `--name` with it too.
+pub fn checked_name(name: &str, field: &str) -> ApiResult<String> {
     let name = name.trim();
     if name.is_empty() || name.chars().count() > NAME_MAX || name.chars().any(char::is_control) {
         return Err(ApiError::unprocessable(format!(
@@ -179,16 +182,17 @@ pub async fn list_tokens(
 }
 
 /// Revokes a token (its owner or an admin): it gives 401 from now on, and its sessions end.
-#[utoipa::path(delete, path = "/api/v1/tokens/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 403, body = Problem), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
+/// Another user's token is a 404, as a missing one is: token ids are not told apart.
+#[utoipa::path(delete, path = "/api/v1/tokens/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn revoke_token(
     State(s): State<AppState>,
     caller: Caller,
     Path(id): Path<i64>,
 ) -> ApiResult<Response> {
-    let owner = db::users::token_owner(&s.pool, id)
+    db::users::token_owner(&s.pool, id)
         .await?
+        .filter(|&owner| self_or_admin(&caller, owner).is_ok())
         .ok_or_else(|| ApiError::not_found(&format!("token {id}")))?;
-    self_or_admin(&caller, owner)?;
     db::users::revoke_token(&s.pool, caller.0.id, id).await?;
     Ok(StatusCode::NO_CONTENT.into_response())
 }
