@@ -237,15 +237,15 @@ impl ServeArgs {
             admin_token_file: self.admin_token_file.clone(),
             run_lease: Duration::from_secs_f64(self.run_lease_s.clamp(0.3, 86_400.0)),
             // 0 turns the check off; anything else not a positive number keeps the default.
-            sids_time_window: match self.sids_time_window_h {
-                h if h == 0.0 => None,
-                h => Some(chrono::Duration::milliseconds(
-                    (if h.is_finite() && h > 0.0 {
-                        h.min(1e6)
-                    } else {
-                        DEFAULT_SIDS_TIME_WINDOW_H
-                    } * 3.6e6) as i64,
-                )),
+            sids_time_window: {
+                let h = self.sids_time_window_h;
+                let h = if h.is_finite() && h > 0.0 {
+                    h.min(1e6)
+                } else {
+                    DEFAULT_SIDS_TIME_WINDOW_H
+                };
+                (self.sids_time_window_h != 0.0)
+                    .then(|| chrono::Duration::milliseconds((h * 3.6e6) as i64))
             },
             sids_frames_per_minute: self.sids_frames_per_minute.max(1),
             sids_open_passes: self.sids_open_passes.max(1),

@@ -2,7 +2,9 @@
 //! waiting for approval, a run failed, a TLE older than 7 days, a pass starting within 15
 //! minutes with an approved package not yet sent. Events wait in a durable outbox (written in
 //! the transaction of their cause), are delivered with retries and exponential back-off, and
-//! every delivery, failure and give-up is in the audit log.
+//! every delivery, failure and give-up is in the audit log. Each delivery is signed
+//! (HMAC-SHA256 over `t.body`), carries a severity, a one-line summary and the dashboard page,
+//! and goes out under the outbound rule of `crate::outbound` (docs/webhooks.md).
 use crate::config::Config;
 use crate::db::Pool;
 use crate::db::{self, audit, DbResult};
@@ -293,7 +295,7 @@ async fn send(
         .body(bytes)
         .send()
         .await
-        .map_err(|err| format!("{}", error_chain(&err.without_url())))?;
+        .map_err(|err| error_chain(&err.without_url()))?;
     if answer.status().is_success() {
         Ok(())
     } else {
