@@ -75,9 +75,10 @@ async fn stations_satellites_and_tles_are_edited_and_deleted_where_nothing_depen
     // A satellite with a TLE and a pass: edits; limits need an admin; the NORAD id stays.
     let sat = preset(&c, &s, &oleg).await;
     let url = s.url(&format!("/api/v1/satellites/{sat}"));
+    // The noise figures are an admin's (security review F3; tests/satellite_admin.rs).
     let (st, body) = send(
         c.patch(&url)
-            .bearer_auth(&oleg)
+            .bearer_auth(&admin)
             .json(&json!({"mag_noise_nT": 250.0, "callsign": "RS13S-1"})),
     )
     .await;

@@ -5,7 +5,7 @@
 use crate::db::Role;
 use crate::db::{self, audit, satellites::SatelliteRow, Tx};
 use crate::domain::patched;
-use crate::domain::satellites::SatelliteIn;
+use crate::domain::satellites::{guarded_changes, member_of, Gains, SatelliteIn};
 use crate::domain::stations::StationIn;
 use crate::domain::uplinks::Limits;
 use crate::error::{ApiError, ApiResult};
@@ -29,10 +29,7 @@ pub fn satellite_document(r: &SatelliteRow) -> ApiResult<SatelliteIn> {
         dipole_max_am2: p.dipole_max_am2,
         mag_noise_nt: p.mag_noise_nt,
         gyro_noise_dps: p.gyro_noise_dps,
-        gains: r
-            .gains
-            .as_deref()
-            .and_then(|g| serde_json::from_str(g).ok()),
+        gains: Gains::from_column(r.gains.as_deref()),
         limits,
     })
 }
@@ -45,8 +42,12 @@ fn members(patch: &Value) -> String {
         .unwrap_or_default()
 }
 
-/// Edits a satellite. Changing `limits` (what the uplink gate lets through) needs an admin;
-/// the NORAD id is fixed once TLEs are stored (they are checked against it).
+/// Edits a satellite. What the uplink gate and the run gates take as given needs an admin:
+/// the `limits`, the noise figures and the on-board `gains` (403 naming the member when a
+/// lower role would change one; a patch that leaves them as they are is an operator's). The
+/// NORAD id is fixed once TLEs are stored (they are checked against it); the callsign is
+/// unique among satellites (409 naming `callsign`). The audit says which members the patch
+/// held and every guarded value's old → new.
 pub async fn patch_satellite(
     tx: &mut Tx<'_>,
     user: &db::User,
@@ -56,14 +57,16 @@ pub async fn patch_satellite(
     let row = db::satellites::by_id_in(tx, id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("satellite {id}")))?;
-    if patch.get("limits").is_some() && user.role < Role::Admin {
-        return Err(ApiError::forbidden(
-            "changing a satellite's uplink limits needs the admin role",
-        )
-        .field("limits"));
-    }
     let current = satellite_document(&row)?;
     let new = patched(&current, patch)?.validated()?;
+    let guarded = guarded_changes(&current, &new);
+    if let Some(first) = guarded.first().filter(|_| user.role < Role::Admin) {
+        let member = member_of(first);
+        return Err(ApiError::forbidden(format!(
+            "changing a satellite's `{member}` needs the admin role (the uplink limits, the noise figures the run gates scale with and the on-board gains are an admin's, or a sent package's)"
+        ))
+        .field(member));
+    }
     let (tles, _, _) = db::satellites::dependents(tx, id).await?;
     if new.norad_id != current.norad_id && tles > 0 {
         return Err(ApiError::conflict(format!(
@@ -72,29 +75,17 @@ pub async fn patch_satellite(
         ))
         .field("norad_id"));
     }
-    let stored = db::satellites::NewSatellite {
-        name: &new.name,
-        norad_id: new.norad_id.map(|n| n as i64),
-        callsign: new.callsign.as_deref(),
-        params: serde_json::to_string(&new.params()).map_err(ApiError::internal)?,
-        gains: new.gains.as_ref().map(Value::to_string),
-        limits: new
-            .limits
-            .as_ref()
-            .map(serde_json::to_string)
-            .transpose()
-            .map_err(ApiError::internal)?,
-    };
+    if new.callsign != row.callsign {
+        crate::service::callsign_free(tx, new.callsign.as_deref(), Some(id)).await?;
+    }
+    let stored = crate::service::stored_satellite(&new)?;
     db::satellites::update(tx, id, &stored).await?;
     let object = format!("satellite/{id}");
-    audit(
-        tx,
-        Some(user.id),
-        "satellite.edit",
-        &object,
-        Some(&members(patch)),
-    )
-    .await?;
+    let mut detail = members(patch);
+    for c in &guarded {
+        detail.push_str(&format!("; {c}"));
+    }
+    audit(tx, Some(user.id), "satellite.edit", &object, Some(&detail)).await?;
     Ok(())
 }
 

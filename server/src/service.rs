@@ -4,7 +4,7 @@ use crate::db::Pool;
 use crate::db::{self, audit, Tx, User};
 use crate::domain::gains;
 use crate::domain::runs::stored_report;
-use crate::domain::satellites::SatelliteIn;
+use crate::domain::satellites::{self, Gains, SatelliteIn};
 use crate::domain::stations::StationIn;
 use crate::domain::uplinks::{self, Transition};
 use crate::error::{ApiError, ApiResult};
@@ -15,7 +15,73 @@ use estimator::orbit::Tle;
 use serde::Deserialize;
 use serde_json::Value;
 
+/// Creates a satellite for `actor`: below admin, what only an admin sets (the uplink
+/// `limits`, the noise figures the run gates scale with, the on-board `gains`) may only be
+/// left at its defaults (403 naming the member otherwise), then [`store_satellite`].
+pub async fn create_satellite(
+    tx: &mut Tx<'_>,
+    actor: &User,
+    input: SatelliteIn,
+    tles: &[&str],
+) -> ApiResult<i64> {
+    let input = input.validated()?;
+    if actor.role < db::Role::Admin {
+        let changes = satellites::guarded_changes(&input.with_guarded_defaults(), &input);
+        if let Some(first) = changes.first() {
+            let member = satellites::member_of(first);
+            return Err(ApiError::forbidden(format!(
+                "setting a satellite's `{member}` needs the admin role (the uplink limits, the noise figures the run gates scale with and the on-board gains are an admin's, or a sent package's); leave it out to take the default"
+            ))
+            .field(member));
+        }
+    }
+    store_satellite(tx, actor.id, input, tles).await
+}
+
+/// 409 naming `callsign` when another satellite than `except` has this callsign: a package is
+/// addressed by it, so two satellites sharing one would let a twin's package reach the real one.
+pub async fn callsign_free(
+    tx: &mut Tx<'_>,
+    call: Option<&str>,
+    except: Option<i64>,
+) -> ApiResult<()> {
+    let Some(call) = call else { return Ok(()) };
+    if let Some(other) = db::satellites::with_callsign(tx, call, except).await? {
+        return Err(ApiError::conflict(format!(
+            "satellite {other} already has the callsign {call}: packages are addressed by it"
+        ))
+        .field("callsign")
+        .existing_id(other));
+    }
+    Ok(())
+}
+
+/// The row a validated satellite document is stored as.
+pub fn stored_satellite(input: &SatelliteIn) -> ApiResult<db::satellites::NewSatellite<'_>> {
+    Ok(db::satellites::NewSatellite {
+        name: &input.name,
+        norad_id: input.norad_id.map(|n| n as i64),
+        callsign: input.callsign.as_deref(),
+        params: serde_json::to_string(&input.params()).map_err(ApiError::internal)?,
+        gains: input
+            .gains
+            .as_ref()
+            .map(serde_json::to_string)
+            .transpose()
+            .map_err(ApiError::internal)?,
+        limits: input
+            .limits
+            .as_ref()
+            .map(serde_json::to_string)
+            .transpose()
+            .map_err(ApiError::internal)?,
+    })
+}
+
 /// Validates and stores a satellite with its TLEs in the caller's transaction; returns its id.
+/// No role check: the HTTP path goes through [`create_satellite`]; the demo seed calls this as
+/// its admin. The audit names the satellite and every admin-only value set away from its
+/// default (`limits.max_k_omega: 1000000.0 → 5.0`, …).
 pub async fn store_satellite(
     tx: &mut Tx<'_>,
     user: i64,
@@ -23,33 +89,33 @@ pub async fn store_satellite(
     tles: &[&str],
 ) -> ApiResult<i64> {
     let input = input.validated()?;
-    let new = db::satellites::NewSatellite {
-        name: &input.name,
-        norad_id: input.norad_id.map(|n| n as i64),
-        callsign: input.callsign.as_deref(),
-        params: serde_json::to_string(&input.params()).map_err(ApiError::internal)?,
-        gains: input.gains.as_ref().map(Value::to_string),
-        limits: input
-            .limits
-            .as_ref()
-            .map(serde_json::to_string)
-            .transpose()
-            .map_err(ApiError::internal)?,
-    };
+    callsign_free(tx, input.callsign.as_deref(), None).await?;
+    let new = stored_satellite(&input)?;
     let id = db::satellites::insert(tx, &new).await?;
     for t in tles {
         add_tle(tx, id, &Tle::parse(t)?).await?;
     }
     let object = format!("satellite/{id}");
-    audit(
-        tx,
-        Some(user),
-        "satellite.create",
-        &object,
-        Some(&input.name),
-    )
-    .await?;
+    let mut detail = input.name.clone();
+    for c in satellites::guarded_changes(&input.with_guarded_defaults(), &input) {
+        detail.push_str(&format!("; {c}"));
+    }
+    audit(tx, Some(user), "satellite.create", &object, Some(&detail)).await?;
     Ok(id)
+}
+
+/// 422 naming `tle` unless the TLE is for the satellite's NORAD id (any, when it has none);
+/// `index` is the TLE's place in its upload (0-based), said in the detail.
+pub fn check_tle_norad(norad: Option<i64>, tle: &Tle, index: usize) -> ApiResult<()> {
+    match norad {
+        Some(n) if n as u64 != tle.norad_id() => Err(ApiError::unprocessable(format!(
+            "TLE {} is for NORAD {}, the satellite is NORAD {n}",
+            index + 1,
+            tle.norad_id()
+        ))
+        .field("tle")),
+        _ => Ok(()),
+    }
 }
 
 /// Adds a TLE to a satellite after checking its NORAD id; its id when it was new.
@@ -57,15 +123,7 @@ pub async fn add_tle(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> ApiResult
     let norad = db::satellites::norad_of(tx, satellite_id)
         .await?
         .ok_or_else(|| ApiError::not_found(&format!("satellite {satellite_id}")))?;
-    if let Some(n) = norad {
-        if n as u64 != tle.norad_id() {
-            return Err(ApiError::unprocessable(format!(
-                "the TLE is for NORAD {}, the satellite is NORAD {n}",
-                tle.norad_id()
-            ))
-            .field("tle"));
-        }
-    }
+    check_tle_norad(norad, tle, 0)?;
     Ok(db::tles::insert(tx, satellite_id, tle).await?)
 }
 
@@ -120,12 +178,8 @@ pub async fn design(
     let sat: estimator::pipeline::Satellite =
         serde_json::from_str(&r.params).map_err(ApiError::internal)?;
     // The gains on board: `gains` of the satellite, which sending a package updates.
-    let onboard = r
-        .gains
-        .as_deref()
-        .and_then(|g| serde_json::from_str::<Value>(g).ok())
-        .and_then(|g| Some((g["k_omega"].as_f64()?, g["k_a"].as_f64()?)))
-        .filter(|(kw, ka)| kw.is_finite() && ka.is_finite() && *kw > 0.0 && *ka > 0.0);
+    // Typed: positive finite gains or none (a column written before gains were typed).
+    let onboard = Gains::from_column(r.gains.as_deref()).map(|g| (g.k_omega, g.k_a));
     let mut spec = gains::spec(&sat);
     let largest = |v: [f64; 3]| v.iter().copied().fold(0.0, f64::max);
     spec.residual_bias_sigma_nt = largest(report.uplink.mag_bias_sigma_nt);

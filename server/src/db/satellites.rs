@@ -122,6 +122,24 @@ pub async fn dependents(tx: &mut Tx<'_>, id: i64) -> DbResult<(i64, i64, i64)> {
         .map_err(Into::into)
 }
 
+/// Another satellite (not `except`) with this callsign, if any: the lowest id. (`except` is
+/// bound as 0, never as NULL: ids start at 1, and PostgreSQL types a statement's NULL
+/// parameter at its first execution on a connection.)
+pub async fn with_callsign(
+    tx: &mut Tx<'_>,
+    callsign: &str,
+    except: Option<i64>,
+) -> DbResult<Option<i64>> {
+    sqlx::query_scalar(
+        "SELECT id FROM satellites WHERE callsign = $1 AND id <> $2 ORDER BY id LIMIT 1",
+    )
+    .bind(callsign)
+    .bind(except.unwrap_or(0))
+    .fetch_optional(&mut **tx)
+    .await
+    .map_err(Into::into)
+}
+
 /// The stored row in a transaction.
 pub async fn by_id_in(tx: &mut Tx<'_>, id: i64) -> DbResult<Option<SatelliteRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM satellites WHERE id = $1"))

@@ -3,6 +3,7 @@ use super::{now, DbResult, Page, Tx};
 use crate::db::Pool;
 use estimator::orbit::Tle;
 use serde::Serialize;
+use std::time::{Duration, Instant};
 
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct TleRow {
@@ -37,6 +38,65 @@ pub async fn insert(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> DbResult<O
         .fetch_optional(&mut **tx)
         .await
         .map_err(Into::into)
+}
+
+/// TLEs of one upload stored per write transaction. SQLite has one write lock: 100 000 TLEs in
+/// one transaction held it for 8 s (security review F15), near the 10 s busy timeout after
+/// which every other write (a login, an approval, a frame) answers 503. 500 take a few tens of
+/// milliseconds, and the lock is free for the others between batches.
+pub const UPLOAD_BATCH: usize = 500;
+
+/// How long the lock is left free after a batch: as long as the batch held it, within these
+/// bounds. Committing and at once beginning the next batch would leave it free for
+/// microseconds, and another writer waiting in SQLite's busy handler (which sleeps between
+/// tries, up to 100 ms at a time) would almost never get it: measured, a station create waited
+/// 1.5 s of a 1.7 s upload so. Half the time free costs a large upload twice its time.
+const BATCH_GAP: (Duration, Duration) = (Duration::from_millis(10), Duration::from_millis(100));
+
+/// Stores `tles` for a satellite, `batch` per write transaction (each audited as
+/// `tle.upload`), calling `between` after each commit; the ids of the new ones (duplicates are
+/// ignored). Each batch is atomic; the upload as a whole is not: when a batch fails, the ones
+/// before it stay stored, and the same upload sent again stores only what is missing. Between
+/// two batches the write lock stays free for a while ([`BATCH_GAP`]).
+pub async fn insert_batched<F, Fut>(
+    pool: &Pool,
+    satellite_id: i64,
+    user_id: Option<i64>,
+    tles: &[Tle],
+    batch: usize,
+    mut between: F,
+) -> DbResult<Vec<i64>>
+where
+    F: FnMut(usize) -> Fut,
+    Fut: std::future::Future<Output = ()>,
+{
+    let mut ids = Vec::new();
+    let mut gap = BATCH_GAP.0;
+    let batches = tles.len().div_ceil(batch.max(1));
+    let object = format!("satellite/{satellite_id}");
+    for (i, chunk) in tles.chunks(batch.max(1)).enumerate() {
+        if i > 0 {
+            tokio::time::sleep(gap).await;
+        }
+        let held = Instant::now();
+        let mut tx = super::begin_write(pool).await?;
+        let before = ids.len();
+        for t in chunk {
+            ids.extend(insert(&mut tx, satellite_id, t).await?);
+        }
+        let detail = format!(
+            "{} new of {} (batch {} of {batches}, {} TLEs in the upload)",
+            ids.len() - before,
+            chunk.len(),
+            i + 1,
+            tles.len()
+        );
+        super::audit(&mut tx, user_id, "tle.upload", &object, Some(&detail)).await?;
+        tx.commit().await?;
+        gap = held.elapsed().clamp(BATCH_GAP.0, BATCH_GAP.1);
+        between(i + 1).await;
+    }
+    Ok(ids)
 }
 
 /// A page of the satellite's TLEs, newest epoch first (ties by id), with epochs within the
@@ -140,4 +200,97 @@ pub async fn delete(tx: &mut Tx<'_>, id: i64) -> DbResult<bool> {
         .await?
         .rows_affected();
     Ok(n == 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::{Arc, Mutex};
+
+    /// `n` (at most 10 000) distinct TLEs of SiriusSat-1: the preset's lines with element
+    /// set numbers 0, 1, … (line 1, columns 65–68) and their checksums.
+    fn tles(n: usize) -> Vec<Tle> {
+        let (_, text) = crate::domain::satellites::preset("siriussat-1").unwrap();
+        let base = Tle::parse(text).unwrap();
+        let sum = |l: &str| {
+            l.bytes()
+                .map(|b| match b {
+                    b'0'..=b'9' => u32::from(b - b'0'),
+                    b'-' => 1,
+                    _ => 0,
+                })
+                .sum::<u32>()
+                % 10
+        };
+        (0..n)
+            .map(|k| {
+                let l1 = format!("{}{k:04}", &base.line1[..64]);
+                let l1 = format!("{l1}{}", sum(&l1));
+                Tle::parse(&format!("SIRIUSSAT-1\n{l1}\n{}", base.line2)).unwrap()
+            })
+            .collect()
+    }
+
+    /// F15 of the security review: a bulk upload stores in transactions of `batch`, and
+    /// between two of them the write lock is free (another connection's write transaction
+    /// starts at once) and what was stored is visible. One transaction for the whole upload,
+    /// as before, never lets `between` run while TLEs are still to be stored, so the counts
+    /// seen there would not grow batch by batch.
+    #[tokio::test]
+    async fn a_bulk_upload_releases_the_write_lock_between_batches() {
+        let dir = tempfile::tempdir().unwrap();
+        let pool = super::super::open(dir.path().join("t.db").to_str().unwrap())
+            .await
+            .unwrap();
+        let mut tx = super::super::begin_write(&pool).await.unwrap();
+        let sat = super::super::satellites::NewSatellite {
+            name: "SAT",
+            norad_id: Some(43595),
+            callsign: None,
+            params: "{}".into(),
+            gains: None,
+            limits: None,
+        };
+        let sat = super::super::satellites::insert(&mut tx, &sat)
+            .await
+            .unwrap();
+        tx.commit().await.unwrap();
+        let all = tles(1_250);
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let (p, log) = (pool.clone(), seen.clone());
+        let ids = insert_batched(&pool, sat, None, &all, 500, move |i| {
+            let (p, log) = (p.clone(), log.clone());
+            async move {
+                let t = Instant::now();
+                let mut other = super::super::begin_write(&p).await.unwrap();
+                let waited = t.elapsed();
+                let stored: i64 = sqlx::query_scalar("SELECT count(*) FROM tles")
+                    .fetch_one(&mut *other)
+                    .await
+                    .unwrap();
+                other.rollback().await.unwrap();
+                log.lock().unwrap().push((i, stored, waited));
+            }
+        })
+        .await
+        .unwrap();
+        assert_eq!(ids.len(), 1_250, "every TLE distinct and stored");
+        let seen = seen.lock().unwrap().clone();
+        let counts: Vec<(usize, i64)> = seen.iter().map(|(i, n, _)| (*i, *n)).collect();
+        assert_eq!(counts, [(1, 500), (2, 1_000), (3, 1_250)]);
+        for (_, _, waited) in &seen {
+            assert!(*waited < Duration::from_millis(500), "{seen:?}");
+        }
+        let audits: i64 =
+            sqlx::query_scalar("SELECT count(*) FROM audit WHERE action = 'tle.upload'")
+                .fetch_one(&pool)
+                .await
+                .unwrap();
+        assert_eq!(audits, 3, "one audit entry a batch");
+        // The same upload again stores nothing new (a retry after a failed batch is safe).
+        let again = insert_batched(&pool, sat, None, &all, 500, |_| async {})
+            .await
+            .unwrap();
+        assert!(again.is_empty());
+    }
 }

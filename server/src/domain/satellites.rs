@@ -7,9 +7,9 @@ use serde_json::Value;
 use utoipa::ToSchema;
 
 /// A satellite as created: the keys of `SAT.json`.
-#[derive(Deserialize, Serialize, ToSchema)]
+#[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 pub struct SatelliteIn {
-    /// Not blank.
+    /// Not blank; no control characters.
     #[schema(pattern = r"\S")]
     pub name: String,
     #[serde(default)]
@@ -30,13 +30,131 @@ pub struct SatelliteIn {
     #[serde(default = "default_gyro_noise_dps")]
     #[schema(exclusive_minimum = 0.0)]
     pub gyro_noise_dps: f64,
-    /// Current gains on board: `{"k_omega", "k_a"}`.
+    /// The gains on board, the baseline a reviewer compares a proposal against: set by an
+    /// admin or by marking a package sent (an operator may leave them only as they are).
     #[serde(default)]
-    #[schema(value_type = Object)]
-    pub gains: Option<Value>,
-    /// What uplink packages must respect (σ and value bounds); defaults when absent.
+    pub gains: Option<Gains>,
+    /// What uplink packages must respect (σ and value bounds); defaults when absent. Admin
+    /// only, like the noise figures that the run gates scale with.
     #[serde(default)]
     pub limits: Option<Limits>,
+}
+
+/// The control gains on board (`CONVENTIONS.md`, Control): what design comparisons take as
+/// the current state.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Gains {
+    /// k_ω [A·m²·s/T].
+    #[schema(exclusive_minimum = 0.0)]
+    pub k_omega: f64,
+    /// k_a [A·m²/T].
+    #[schema(exclusive_minimum = 0.0)]
+    pub k_a: f64,
+}
+
+impl Gains {
+    /// Both finite and positive; 422 naming `gains.k_omega` or `gains.k_a` otherwise.
+    pub fn validated(self) -> ApiResult<Self> {
+        for (field, v) in [("gains.k_omega", self.k_omega), ("gains.k_a", self.k_a)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ApiError::unprocessable(format!(
+                    "`{field}` {v} is not a positive finite gain"
+                ))
+                .field(field));
+            }
+        }
+        Ok(self)
+    }
+
+    /// Stored gains (JSON text), where they read as gains: a column written before gains were
+    /// typed may hold anything, which no design ever took as a baseline.
+    pub fn from_column(text: Option<&str>) -> Option<Self> {
+        text.and_then(|g| serde_json::from_str::<Gains>(g).ok())
+            .and_then(|g| g.validated().ok())
+    }
+}
+
+/// A name as stored: trimmed, not blank, and without control characters (a line break in a
+/// name would forge lines of the `KEY = value` exports and of logs): 422 naming `field`.
+pub fn name_field(field: &str, name: &str) -> ApiResult<String> {
+    let name = name.trim();
+    if name.is_empty() {
+        return Err(ApiError::unprocessable(format!("`{field}` is empty")).field(field));
+    }
+    // Cc (C0, DEL, C1) and the Unicode line and paragraph separators.
+    if let Some(c) = name
+        .chars()
+        .find(|c| c.is_control() || matches!(c, '\u{2028}' | '\u{2029}'))
+    {
+        return Err(ApiError::unprocessable(format!(
+            "`{field}` holds the control character U+{:04X}",
+            c as u32
+        ))
+        .field(field));
+    }
+    Ok(name.to_string())
+}
+
+/// One change of an admin-only value: the field (`limits.max_k_omega`, `mag_noise_nT`, …)
+/// with its old and new values as JSON text.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GuardedChange {
+    pub field: String,
+    pub old: String,
+    pub new: String,
+}
+
+impl std::fmt::Display for GuardedChange {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {} → {}", self.field, self.old, self.new)
+    }
+}
+
+/// The changes from `old` to `new` of what only an admin (or a sent package, for the gains)
+/// may set: the uplink limits (compared as they take effect, defaults filled in), the noise
+/// figures the run gates scale with (the model-fit gate is 1.5 × `mag_noise_nT`; the σ the
+/// limits bound come from both), and the on-board gains.
+pub fn guarded_changes(old: &SatelliteIn, new: &SatelliteIn) -> Vec<GuardedChange> {
+    let mut out = Vec::new();
+    let mut push = |field: String, a: Value, b: Value| {
+        if a != b {
+            out.push(GuardedChange {
+                field,
+                old: a.to_string(),
+                new: b.to_string(),
+            });
+        }
+    };
+    let limits = |s: &SatelliteIn| {
+        serde_json::to_value(s.limits.clone().unwrap_or_default()).unwrap_or(Value::Null)
+    };
+    let (a, b) = (limits(old), limits(new));
+    if let (Value::Object(a), Value::Object(b)) = (&a, &b) {
+        for (k, va) in a {
+            let vb = b.get(k).cloned().unwrap_or(Value::Null);
+            push(format!("limits.{k}"), va.clone(), vb);
+        }
+    }
+    push(
+        "mag_noise_nT".into(),
+        old.mag_noise_nt.into(),
+        new.mag_noise_nt.into(),
+    );
+    push(
+        "gyro_noise_dps".into(),
+        old.gyro_noise_dps.into(),
+        new.gyro_noise_dps.into(),
+    );
+    let gains = |s: &SatelliteIn| serde_json::to_value(s.gains).unwrap_or(Value::Null);
+    push("gains".into(), gains(old), gains(new));
+    out
+}
+
+/// The top-level member a guarded change is made through (`limits.max_k_a` → `limits`): the
+/// field a refusal names.
+pub fn member_of(change: &GuardedChange) -> &str {
+    change.field.split('.').next().unwrap_or(&change.field)
 }
 
 /// A 3×3 matrix as three rows of three numbers: both levels' lengths in the schema (utoipa's
@@ -78,13 +196,23 @@ impl SatelliteIn {
 
     /// Checks the satellite and returns it cleaned: name trimmed, callsign normalised.
     pub fn validated(mut self) -> ApiResult<Self> {
-        self.name = self.name.trim().to_string();
-        if self.name.is_empty() {
-            return Err(ApiError::unprocessable("`name` is empty").field("name"));
-        }
+        self.name = name_field("name", &self.name)?;
         self.callsign = super::callsign_field(self.callsign.take())?;
+        self.gains = self.gains.map(Gains::validated).transpose()?;
         self.params().validate()?;
         Ok(self)
+    }
+
+    /// The same satellite with what only an admin sets at its defaults (no limits of its own,
+    /// the default noise figures, no gains on board): what an operator may create.
+    pub fn with_guarded_defaults(&self) -> Self {
+        Self {
+            mag_noise_nt: default_mag_noise_nt(),
+            gyro_noise_dps: default_gyro_noise_dps(),
+            gains: None,
+            limits: None,
+            ..self.clone()
+        }
     }
 }
 

@@ -6,7 +6,7 @@ use utoipa::ToSchema;
 #[derive(Deserialize, Serialize, ToSchema, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct StationIn {
-    /// Not blank.
+    /// Not blank; no control characters.
     #[schema(pattern = r"\S")]
     pub name: String,
     #[schema(minimum = -90.0, maximum = 90.0)]
@@ -42,10 +42,8 @@ impl StationIn {
                 .field(field));
             }
         }
-        self.name = self.name.trim().to_string();
-        if self.name.is_empty() {
-            return Err(ApiError::unprocessable("`name` is empty").field("name"));
-        }
+        // Trimmed, not blank, no control characters (one rule with satellites' names).
+        self.name = super::satellites::name_field("name", &self.name)?;
         self.callsign = super::callsign_field(self.callsign.take())?;
         Ok(self)
     }

@@ -48,8 +48,23 @@ fn epoch(t: &str) -> &str {
     t.strip_suffix('Z').unwrap_or(t)
 }
 
+/// A value as one KVN line can hold it: every control character (line breaks above all) and
+/// Unicode line or paragraph separator becomes a space, so that no value (a satellite's name
+/// as stored by an older version) can start a line of its own and forge a keyword.
+pub fn one_line(v: &str) -> std::borrow::Cow<'_, str> {
+    let bad = |c: char| c.is_control() || matches!(c, '\u{2028}' | '\u{2029}');
+    if v.chars().any(bad) {
+        v.chars()
+            .map(|c| if bad(c) { ' ' } else { c })
+            .collect::<String>()
+            .into()
+    } else {
+        v.into()
+    }
+}
+
 /// The message text (`None` without samples, or with times and quaternions of different
-/// lengths).
+/// lengths). Every `KEY = value`, `COMMENT` and data line is written [`one_line`].
 pub fn write(input: &AemInput<'_>) -> Option<String> {
     let n = input.times_utc.len();
     if n == 0 || input.q_orbital_to_body.len() != n {
@@ -57,11 +72,11 @@ pub fn write(input: &AemInput<'_>) -> Option<String> {
     }
     let mut s = String::new();
     let kv = |s: &mut String, k: &str, v: &str| {
-        let _ = writeln!(s, "{k:<20} = {v}");
+        let _ = writeln!(s, "{k:<20} = {}", one_line(v));
     };
     kv(&mut s, "CCSDS_AEM_VERS", "1.0");
     for c in &input.comments {
-        let _ = writeln!(s, "COMMENT {c}");
+        let _ = writeln!(s, "COMMENT {}", one_line(c));
     }
     kv(&mut s, "CREATION_DATE", epoch(input.creation_utc));
     kv(&mut s, "ORIGINATOR", "MAGOPS");
@@ -89,7 +104,7 @@ pub fn write(input: &AemInput<'_>) -> Option<String> {
         let _ = writeln!(
             s,
             "{} {:.12} {:.12} {:.12} {:.12}",
-            epoch(t),
+            one_line(epoch(t)),
             q[0],
             q[1],
             q[2],
@@ -117,6 +132,34 @@ mod tests {
         let v_orb = Vector3::new(2.0, -0.5, 1.0); // T, N, R components
         assert!((a_rtn * v_rtn - a_orb * v_orb).norm() < 1e-12);
         assert!(out[3] >= 0.0);
+    }
+
+    /// F12 of the security review: a name with line breaks stays on its `OBJECT_NAME` line
+    /// (the writer that printed it raw let it forge `OBJECT_ID` and `REF_FRAME_A` lines).
+    #[test]
+    fn no_value_can_start_a_line_of_its_own() {
+        let times = vec!["2019-08-06T10:00:00.000Z".to_string()];
+        let q = vec![[0.0, 0.0, 0.0, 1.0]];
+        let text = write(&AemInput {
+            object_name: "TWIN\nOBJECT_ID = 43595\r\nREF_FRAME_A = EME2000\u{2028}COMMENT",
+            object_id: "99999".into(),
+            creation_utc: "2024-01-01T00:00:00Z\nX = 1",
+            times_utc: &times,
+            q_orbital_to_body: &q,
+            comments: vec!["run 1\nOBJECT_ID = 1".into()],
+        })
+        .unwrap();
+        let starts = |k: &str| text.lines().filter(|l| l.starts_with(k)).count();
+        assert_eq!(starts("OBJECT_ID"), 1, "{text}");
+        assert_eq!(starts("REF_FRAME_A"), 1, "{text}");
+        assert_eq!(starts("X "), 0, "{text}");
+        assert!(
+            text.contains(
+                "OBJECT_NAME          = TWIN OBJECT_ID = 43595  REF_FRAME_A = EME2000 COMMENT\n"
+            ),
+            "{text}"
+        );
+        assert!(text.contains("OBJECT_ID            = 99999\n"), "{text}");
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! one column per component, units in the column names, written with the `csv` crate (RFC 4180
 //! quoting).
 use estimator::pipeline::Series;
+use estimator::telemetry::spreadsheet_safe;
 
 /// Column groups: (prefix, component suffixes, unit suffix).
 const Q: [&str; 4] = ["q1", "q2", "q3", "q4"];
@@ -36,12 +37,17 @@ pub fn header() -> Vec<String> {
 
 /// The series as CSV text (`header()` then one row per sample; a value a series lacks for a
 /// sample is an empty cell). Numbers are written with Rust's shortest round-trip formatting,
-/// so the CSV holds exactly the stored values.
+/// so the CSV holds exactly the stored values. Every cell goes through
+/// `estimator::telemetry::spreadsheet_safe` (OWASP's rule for CSV injection), as every CSV the
+/// service writes does: numbers are unchanged by it, and a time cell a stored document could
+/// hold that begins like a formula is written as text.
 pub fn to_csv(s: &Series) -> String {
     let mut w = csv::WriterBuilder::new()
         .terminator(csv::Terminator::Any(b'\n'))
         .from_writer(Vec::new());
-    w.write_record(header()).expect("in-memory CSV");
+    let safe = |c: &String| spreadsheet_safe(c).into_owned();
+    w.write_record(header().iter().map(safe))
+        .expect("in-memory CSV");
     fn push<const N: usize>(row: &mut Vec<String>, v: Option<&[f64; N]>) {
         for i in 0..N {
             row.push(v.map_or(String::new(), |v| v[i].to_string()));
@@ -64,7 +70,7 @@ pub fn to_csv(s: &Series) -> String {
         push(&mut row, s.smoother_mag_bias_nt.get(i));
         push(&mut row, s.smoother_omega_abs_dps.get(i));
         push(&mut row, s.smoother_attitude_sigma_deg.get(i));
-        w.write_record(&row).expect("in-memory CSV");
+        w.write_record(row.iter().map(safe)).expect("in-memory CSV");
     }
     String::from_utf8(w.into_inner().expect("in-memory CSV")).expect("UTF-8 cells")
 }

@@ -357,16 +357,17 @@ pub async fn get_attitude_aem(
         )));
     };
     let report = stored_report(id, result)?;
-    let pass = db::passes::by_id(&s.pool, run.pass_id)
-        .await?
-        .ok_or_else(|| ApiError::not_found(&format!("pass {}", run.pass_id)))?;
-    let sat = db::satellites::by_id(&s.pool, pass.satellite_id)
-        .await?
-        .ok_or_else(|| ApiError::not_found(&format!("satellite {}", pass.satellite_id)))?;
+    // The satellite as the run stored it (its parameters at queueing), not the satellite's
+    // current name: the message is the finished run's document, as its ETag says, and a later
+    // rename changes neither (F12 of the security review).
+    let stored = &run.params["satellite"];
+    let object_name = stored["name"].as_str().unwrap_or("UNKNOWN");
     // The creation date is the run's finish, so that the file (and its tag) never changes.
     let text = exports::aem::write(&exports::aem::AemInput {
-        object_name: &sat.name,
-        object_id: sat.norad_id.map_or("UNKNOWN".into(), |n| n.to_string()),
+        object_name,
+        object_id: stored["norad_id"]
+            .as_u64()
+            .map_or("UNKNOWN".into(), |n| n.to_string()),
         creation_utc: finished,
         times_utc: &report.series.time_utc,
         q_orbital_to_body: &report.series.batch_q,

@@ -1,7 +1,8 @@
 //! Satellites, their presets and their TLEs.
 use super::{created, json_column};
 use crate::db::{self, satellites::SatelliteRow, tles::TleRow};
-use crate::domain::satellites::{preset, SatelliteIn, PRESETS};
+use crate::domain::satellites::{preset, Gains, SatelliteIn, PRESETS};
+use crate::domain::uplinks::Limits;
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, RawBody, Require, Viewer, DOCUMENT_JSON};
 use crate::http::page::{self, List, PageQuery};
@@ -16,6 +17,9 @@ use serde::Serialize;
 use serde_json::Value;
 use utoipa::ToSchema;
 
+/// A satellite as shown: what an approver reviews a package against is all here, the uplink
+/// limits in force (defaults filled in), the noise figures the run gates scale with
+/// (`params.mag_noise_nT`, `params.gyro_noise_dps`) and the on-board gains.
 #[derive(Serialize, ToSchema)]
 pub struct SatelliteOut {
     pub id: i64,
@@ -24,20 +28,33 @@ pub struct SatelliteOut {
     pub callsign: Option<String>,
     #[schema(value_type = Object)]
     pub params: Value,
-    #[schema(value_type = Object)]
-    pub gains: Option<Value>,
+    /// The gains on board (the baseline of the gain design's comparison); none when unknown.
+    pub gains: Option<Gains>,
+    /// The uplink limits in force (admin-set; the defaults where none were set).
+    pub limits: Limits,
+    /// Whether `limits` are the defaults (none set, or set to the defaults).
+    pub limits_default: bool,
     pub created_at: String,
 }
 
 impl From<SatelliteRow> for SatelliteOut {
     fn from(r: SatelliteRow) -> Self {
+        // The column is written only from a `Limits` (service::stored_satellite), so it reads.
+        let limits: Option<Limits> = r
+            .limits
+            .as_deref()
+            .and_then(|l| serde_json::from_str(l).ok());
         Self {
             id: r.id,
             name: r.name,
             norad_id: r.norad_id,
             callsign: r.callsign,
             params: json_column(Some(&r.params)),
-            gains: r.gains.and_then(|g| serde_json::from_str(&g).ok()),
+            gains: Gains::from_column(r.gains.as_deref()),
+            limits_default: limits.as_ref().is_none_or(|l| {
+                serde_json::to_value(l).ok() == serde_json::to_value(Limits::default()).ok()
+            }),
+            limits: limits.unwrap_or_default(),
             created_at: r.created_at,
         }
     }
@@ -60,9 +77,14 @@ pub async fn require_satellite(s: &AppState, id: i64) -> ApiResult<()> {
     }
 }
 
-async fn insert(s: &AppState, user: i64, input: SatelliteIn, tles: &[&str]) -> ApiResult<Response> {
+async fn insert(
+    s: &AppState,
+    user: &db::User,
+    input: SatelliteIn,
+    tles: &[&str],
+) -> ApiResult<Response> {
     let mut tx = db::begin_write(&s.pool).await?;
-    let id = service::store_satellite(&mut tx, user, input, tles).await?;
+    let id = service::create_satellite(&mut tx, user, input, tles).await?;
     tx.commit().await?;
     Ok(created(
         format!("/api/v1/satellites/{id}"),
@@ -70,14 +92,16 @@ async fn insert(s: &AppState, user: i64, input: SatelliteIn, tles: &[&str]) -> A
     ))
 }
 
-/// Creates a satellite (operator).
-#[utoipa::path(post, path = "/api/v1/satellites", request_body = SatelliteIn, responses((status = 201, body = SatelliteOut), (status = 409, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
+/// Creates a satellite (operator). The uplink `limits`, the noise figures (`mag_noise_nT`,
+/// `gyro_noise_dps`) and the on-board `gains` need an admin unless left at their defaults
+/// (403 naming the member); the callsign is unique among satellites (409 naming `callsign`).
+#[utoipa::path(post, path = "/api/v1/satellites", request_body = SatelliteIn, responses((status = 201, body = SatelliteOut), (status = 403, body = Problem), (status = 409, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn create_satellite(
     State(s): State<AppState>,
     user: Require<Operator>,
     JsonBody(input): JsonBody<SatelliteIn, DOCUMENT_JSON>,
 ) -> ApiResult<Response> {
-    insert(&s, user.id, input, &[]).await
+    insert(&s, &user, input, &[]).await
 }
 
 /// Creates SiriusSat-1 or -2 from the built-in preset, with its TLE (operator).
@@ -89,7 +113,7 @@ pub async fn create_preset(
 ) -> ApiResult<Response> {
     let (input, tle) = preset(&name)
         .ok_or_else(|| ApiError::not_found(&format!("preset `{name}` ({PRESETS})")))?;
-    insert(&s, user.id, input, &[tle]).await
+    insert(&s, &user, input, &[tle]).await
 }
 
 /// A page of the satellites, newest first; `from`/`to` on their creation (one query).
@@ -124,22 +148,98 @@ pub struct TlesAdded {
     pub ids: Vec<i64>,
 }
 
-/// The TLEs of CelesTrak OMM JSON (one object or a list): 422 naming the element and keyword
-/// that does not read.
+/// Most elements one OMM upload may hold: a 32 MiB body of CelesTrak's elements (about
+/// 400 bytes each) is some 80 000.
+pub const MAX_OMM_ELEMENTS: usize = 100_000;
+
+/// CelesTrak OMM JSON, one object or a list, read by streaming: each element is deserialised
+/// straight into `sgp4::Elements` (a few hundred bytes) as the parser reaches it, so nothing
+/// holds the body as a `serde_json::Value` tree (which took 17× the body, security review
+/// F6), and the list stops at [`MAX_OMM_ELEMENTS`].
+struct OmmElements(Vec<sgp4::Elements>);
+
+/// Set when the list went past [`MAX_OMM_ELEMENTS`] (the error names it, not a JSON path).
+struct TooMany;
+
+impl<'de> serde::Deserialize<'de> for OmmElements {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = OmmElements;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("an OMM object or a list of them")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> Result<Self::Value, A::Error> {
+                let one = serde::Deserialize::deserialize(
+                    serde::de::value::MapAccessDeserializer::new(map),
+                )?;
+                Ok(OmmElements(vec![one]))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Self::Value, A::Error> {
+                let mut out = Vec::new();
+                while let Some(e) = seq.next_element::<sgp4::Elements>()? {
+                    if out.len() == MAX_OMM_ELEMENTS {
+                        return Err(serde::de::Error::custom(TooMany));
+                    }
+                    out.push(e);
+                }
+                Ok(OmmElements(out))
+            }
+        }
+        d.deserialize_any(Visit)
+    }
+}
+
+impl std::fmt::Display for TooMany {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(
+            f,
+            "more than {MAX_OMM_ELEMENTS} OMM elements in one upload: send them in parts"
+        )
+    }
+}
+
+/// The TLEs of CelesTrak OMM JSON (one object or a list): 400 with line and column for a
+/// syntax error, 422 naming the element and keyword that does not read (`[3].MEAN_MOTION`),
+/// or `[100000]` past [`MAX_OMM_ELEMENTS`].
 fn omm_tles(bytes: &[u8]) -> ApiResult<Vec<Tle>> {
-    let value: Value = crate::error::from_json(bytes)?;
-    let list = match value {
-        Value::Array(list) => list,
-        one => vec![one],
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let one = bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{');
+    let parsed: Result<OmmElements, _> = serde_path_to_error::deserialize(&mut de);
+    let list = match parsed {
+        Ok(l) => l.0,
+        Err(e) => {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            if inner.is_syntax() || inner.is_eof() {
+                return Err(ApiError::json(&inner));
+            }
+            let too_many = TooMany.to_string();
+            if inner.to_string().starts_with(&too_many) {
+                return Err(
+                    ApiError::unprocessable(too_many).field(format!("[{MAX_OMM_ELEMENTS}]"))
+                );
+            }
+            // One object: its keywords are those of element 0.
+            let field = match (one, path.as_str()) {
+                (true, ".") => "[0]".to_string(),
+                (true, p) => format!("[0].{p}"),
+                (false, p) => p.to_string(),
+            };
+            return Err(ApiError::unprocessable(format!("OMM {field}: {inner}")).field(field));
+        }
     };
-    list.into_iter()
+    de.end().map_err(|e| ApiError::json(&e))?;
+    list.iter()
         .enumerate()
-        .map(|(i, v)| {
-            let e: sgp4::Elements = serde_path_to_error::deserialize(v).map_err(|e| {
-                let field = format!("[{i}].{}", e.path());
-                ApiError::unprocessable(format!("OMM {field}: {}", e.into_inner())).field(field)
-            })?;
-            Tle::from_omm(&e).map_err(|e| {
+        .map(|(i, e)| {
+            Tle::from_omm(e).map_err(|e| {
                 ApiError::unprocessable(format!("OMM [{i}]: {e}")).field(format!("[{i}]"))
             })
         })
@@ -147,9 +247,14 @@ fn omm_tles(bytes: &[u8]) -> ApiResult<Vec<Tle>> {
 }
 
 /// Adds one or many TLEs: 2- or 3-line sets back to back (`text/plain`), or CelesTrak OMM JSON,
-/// one object or a list (`application/json`); checksums verified, all or none stored,
-/// duplicates ignored (operator).
-#[utoipa::path(post, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), request_body(description = "TLEs (two or three lines each) or OMM JSON", content(("text/plain"), ("application/json"))), responses((status = 201, body = TlesAdded), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
+/// one object or a list (`application/json`, at most 100 000 elements); checksums verified,
+/// duplicates ignored (operator). Every TLE is read and checked against the satellite's NORAD
+/// id before any is stored (a bad one: 422, nothing stored). They are then stored 500 per
+/// write transaction, so that a large upload does not hold the database's write lock for
+/// seconds: each batch is all or nothing, the upload as a whole is not. Should a batch fail
+/// (503 when the database stays busy), the batches before it stay stored, and sending the same
+/// upload again stores only what is missing. The answer counts what was received and stored.
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), request_body(description = "TLEs (two or three lines each) or OMM JSON", content(("text/plain"), ("application/json"))), responses((status = 201, body = TlesAdded), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn upload_tles(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -161,20 +266,33 @@ pub async fn upload_tles(
         .get(axum::http::header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
         .is_some_and(|ct| ct.trim_start().starts_with("application/json"));
-    let tles = if json {
-        omm_tles(&bytes)?
-    } else {
-        Tle::parse_many(ingest::utf8(&bytes)?)?
-    };
-    let mut tx = db::begin_write(&s.pool).await?;
-    let mut ids = Vec::new();
-    for t in &tles {
-        ids.extend(service::add_tle(&mut tx, id, t).await?);
+    // Parsing a 32 MiB body takes a second or more of CPU: off the async runtime.
+    let tles = tokio::task::spawn_blocking(move || {
+        if json {
+            omm_tles(&bytes)
+        } else {
+            Ok(Tle::parse_many(ingest::utf8(&bytes)?)?)
+        }
+    })
+    .await
+    .map_err(ApiError::internal)??;
+    let norad = db::satellites::by_id(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("satellite {id}")))?
+        .norad_id;
+    // The NORAD id is fixed once a satellite has TLEs, so this check holds for every batch.
+    for (i, t) in tles.iter().enumerate() {
+        service::check_tle_norad(norad, t, i)?;
     }
-    let detail = format!("{} new of {}", ids.len(), tles.len());
-    let object = format!("satellite/{id}");
-    db::audit(&mut tx, Some(user.id), "tle.upload", &object, Some(&detail)).await?;
-    tx.commit().await?;
+    let ids = db::tles::insert_batched(
+        &s.pool,
+        id,
+        Some(user.id),
+        &tles,
+        db::tles::UPLOAD_BATCH,
+        |_| async {},
+    )
+    .await?;
     let out = TlesAdded {
         added: ids.len(),
         received: tles.len(),
@@ -202,8 +320,9 @@ pub async fn list_tles(
 }
 
 /// Edits a satellite with a JSON merge patch (RFC 7396) of the creation document: name, NORAD
-/// id (while it has no TLEs), callsign, inertia, noise, on-board gains; its uplink `limits`
-/// need an admin (operator).
+/// id (while it has no TLEs), callsign (unique: 409 naming `callsign`), inertia, dipole; its
+/// uplink `limits`, noise figures and on-board `gains` need an admin (403 naming the member);
+/// each change of those is audited old → new (operator).
 #[utoipa::path(patch, path = "/api/v1/satellites/{id}", params(("id" = i64, Path)), request_body(content = Object, description = "merge patch of SatelliteIn"), responses((status = 200, body = SatelliteOut), (status = 403, body = Problem), (status = 404, body = Problem), (status = 409, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn patch_satellite(
     State(s): State<AppState>,
@@ -276,4 +395,59 @@ pub async fn onboard(
             })
             .collect(),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// What `SatelliteOut` and `SatelliteIn` refer to is in the document's components (a
+    /// dangling `$ref` would make the document invalid for every client generator).
+    #[test]
+    fn the_satellite_schemas_refer_to_known_components() {
+        let (_, doc) = crate::http::api(1024).split_for_parts();
+        let schemas = &doc.components.as_ref().unwrap().schemas;
+        for name in ["SatelliteOut", "SatelliteIn", "Gains", "Limits"] {
+            assert!(schemas.contains_key(name), "{name} not in the components");
+        }
+        let text = serde_json::to_string(&doc).unwrap();
+        for r in text.split("\"$ref\":\"#/components/schemas/").skip(1) {
+            let name = &r[..r.find('"').unwrap()];
+            assert!(schemas.contains_key(name), "dangling $ref {name}");
+        }
+    }
+
+    /// An OMM list past [`MAX_OMM_ELEMENTS`] is refused naming the first element too many, as
+    /// soon as the parser reaches it; within the cap, an element that does not read is named by
+    /// its index and keyword, and a single object as element 0.
+    #[test]
+    fn omm_lists_stop_at_their_cap_and_name_the_element() {
+        let (_, tle) = preset("siriussat-1").unwrap();
+        let t = Tle::parse(tle).unwrap();
+        let e = sgp4::Elements::from_tle(t.name.clone(), t.line1.as_bytes(), t.line2.as_bytes())
+            .unwrap();
+        let one = serde_json::to_string(&e).unwrap();
+        let mut body = String::with_capacity((one.len() + 1) * (MAX_OMM_ELEMENTS + 1));
+        body.push('[');
+        for i in 0..=MAX_OMM_ELEMENTS {
+            if i > 0 {
+                body.push(',');
+            }
+            body.push_str(&one);
+        }
+        body.push(']');
+        let p = omm_tles(body.as_bytes()).unwrap_err();
+        assert_eq!(p.field.as_deref(), Some("[100000]"), "{p:?}");
+        assert_eq!(
+            omm_tles(format!("[{one},{one}]").as_bytes()).unwrap().len(),
+            2
+        );
+        let broken = one.replace("\"MEAN_MOTION\":", "\"MEAN_MOTION\":\"fast\",\"x\":");
+        let p = omm_tles(format!("[{one},{broken}]").as_bytes()).unwrap_err();
+        assert_eq!(p.field.as_deref(), Some("[1].MEAN_MOTION"), "{p:?}");
+        let p = omm_tles(broken.as_bytes()).unwrap_err();
+        assert_eq!(p.field.as_deref(), Some("[0].MEAN_MOTION"), "{p:?}");
+        let p = omm_tles(b"[1, 2]").unwrap_err();
+        assert_eq!(p.field.as_deref(), Some("[0]"), "{p:?}");
+    }
 }
