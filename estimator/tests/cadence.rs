@@ -239,3 +239,42 @@ fn sparse_logs_under_model_errors_reach_the_motion() {
     }
     assert!(full * 10 >= cases * 9, "{full} of {cases}");
 }
+
+/// A 10 s log without gyro (two orbits, 2.1 deg/s, model errors) whose differences give the
+/// rate across the field but not along it: the rate search along the field finds the motion
+/// (residual 297 nT at the noise of 300 nT). Before it the chain gave up on this very log
+/// (calibration-only, residual 1854 nT; `magops bench accuracy` run 49 at 119e229, stored
+/// with its scenario in tests/data/sparse_10s_rate_search.json).
+#[test]
+fn a_sparse_log_without_gyro_needs_the_rate_along_the_field() {
+    let path = format!(
+        "{}/tests/data/sparse_10s_rate_search.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    assert_eq!(v["gyro"], false);
+    let sc: Scenario = serde_json::from_value(v["scenario"].clone()).unwrap();
+    let sim = simulate(&sc).unwrap();
+    let mut telemetry = sim.telemetry.clone();
+    telemetry.has_gyro = false;
+    for s in &mut telemetry.samples {
+        s.gyro_dps = [None; 3];
+    }
+    let r = pipeline::run(
+        &telemetry,
+        &sim.tle,
+        &Satellite::siriussat1(),
+        &Options::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(r.mode, Mode::Full, "{:?}", r.unobservable);
+    let b = r.batch.as_ref().unwrap();
+    // At the global minimum: within 1.1 σ of the magnetometer noise.
+    assert!(
+        b.residual_rms_nt < 1.1 * sc.mag_noise_nt,
+        "residual {:.0} nT",
+        b.residual_rms_nt
+    );
+}

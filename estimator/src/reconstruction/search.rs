@@ -64,6 +64,11 @@ const OBSERVABLE_PRIOR_FRACTION: f64 = 0.5;
 /// to the field and a start otherwise.
 const MAX_DIFFERENCE_SPAN_S: f64 = 4.0;
 const MAX_DIFFERENCE_TURN_DEG: f64 = 90.0;
+/// The search over the rate along the field: steps of this fraction of the differences' rate,
+/// at least [`RATE_SEARCH_MIN_STEP_DPS`] [deg/s], at these multiples of the step.
+const RATE_SEARCH_FRACTION: f64 = 0.3;
+const RATE_SEARCH_MIN_STEP_DPS: f64 = 0.25;
+const RATE_SEARCH_STEPS: [f64; 2] = [1.0, -1.0];
 /// Samples of the field's rotation that give the rate without a gyro.
 const EARLY_RATE_SAMPLES: usize = 6;
 /// The gyro rate start is the first reading among this many samples.
@@ -572,7 +577,9 @@ type RateStarts = (Vec<Vector3<f64>>, Option<Vector3<f64>>);
 /// Initial rates, best first: with a gyro, `Ω ≈ ω_gyro − Δω` where `B × Δω = B × ω_gyro − Ḃ` is
 /// solved over the pass; and `ω` from `Ḃ_B = B_B × ω` over the first samples (where the field
 /// turns far between samples the gyro's bias from the same differences can be the worse of the
-/// two, so both are starts). The gyro bias, where the differences give it.
+/// two, so both are starts); without a gyro start, the field's start moved by ± one step along
+/// the early field's direction, which differences cannot see (a search over that component).
+/// The gyro bias, where the differences give it.
 fn rate_guess(pass: &Pass, bias: &Vector3<f64>) -> Option<RateStarts> {
     let b = |k: usize| pass.mag_nt[k].map(|m| m - bias);
     let n = pass.len();
@@ -618,10 +625,23 @@ fn rate_guess(pass: &Pass, bias: &Vector3<f64>) -> Option<RateStarts> {
         .find_map(|g| *g)
         .and_then(|g0| Some(g0.map(f64::to_radians) - gyro_bias?));
     let from_field = early_ata.cholesky().map(|c| c.solve(&early_atz));
+    let gyro_start = with_gyro.is_some();
     let mut rates: Vec<Vector3<f64>> = with_gyro.into_iter().chain(from_field).collect();
     // The field's start is a second candidate only where it is another rate.
     if rates.len() == 2 && (rates[0] - rates[1]).norm() < SAME_RATE_RAD_S {
         rates.pop();
+    }
+    // Differences see only the rate across the field: along the early field's mean direction
+    // (the weakest direction of their normal matrix) the rate is a guess where no gyro gives
+    // it. A search over that component gives the next starts, tried only where the ones before
+    // lost the motion.
+    if let Some(w) = from_field.filter(|_| !gyro_start) {
+        let eig = early_ata.symmetric_eigen();
+        let weak: Vector3<f64> = eig.eigenvectors.column(eig.eigenvalues.imin()).into();
+        let step = (RATE_SEARCH_FRACTION * w.norm()).max(RATE_SEARCH_MIN_STEP_DPS.to_radians());
+        for k in RATE_SEARCH_STEPS {
+            rates.push(w + weak * (k * step));
+        }
     }
     (!rates.is_empty()).then_some((rates, gyro_bias))
 }
