@@ -183,7 +183,7 @@ pub async fn list_tokens(
 
 /// Revokes a token (its owner or an admin): it gives 401 from now on, and its sessions end.
 /// Another user's token is a 404, as a missing one is: token ids are not told apart.
-#[utoipa::path(delete, path = "/api/v1/tokens/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
+#[utoipa::path(delete, path = "/api/v1/tokens/{id}", params(("id" = i64, Path)), responses((status = 204), (status = 403, body = Problem, description = "a station's token, which may only post frames"), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn revoke_token(
     State(s): State<AppState>,
     caller: Caller,
