@@ -23,9 +23,47 @@ async fn pages_and_plots_are_served() {
             && !html.contains("http://")
             && !html.contains("https://")
     );
-    for f in ["/app.js", "/style.css"] {
-        assert_eq!(c.get(s.url(f)).status_code().await, 200);
+    // The page's files, uPlot among them, are served here with their types, and revalidated
+    // by their tags (304).
+    for (f, ty) in [
+        ("/app.js", "text/javascript"),
+        ("/style.css", "text/css"),
+        ("/plots.js", "text/javascript"),
+        ("/vendor/uplot/uPlot.esm.js", "text/javascript"),
+        ("/vendor/uplot/uPlot.min.css", "text/css"),
+    ] {
+        assert!(
+            html.contains(&format!("\"{f}\"")) || f.ends_with(".esm.js"),
+            "{f}"
+        );
+        let r = c.get(s.url(f)).send().await.unwrap();
+        assert_eq!(r.status(), 200, "{f}");
+        assert!(
+            r.headers()["content-type"]
+                .to_str()
+                .unwrap()
+                .starts_with(ty),
+            "{f}"
+        );
+        assert_eq!(r.headers()["cache-control"], "no-cache", "{f}");
+        let tag = r.headers()["etag"].to_str().unwrap().to_string();
+        let again = c
+            .get(s.url(f))
+            .header("if-none-match", &tag)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(again.status(), 304, "{f}");
     }
+    let plots_js = c
+        .get(s.url("/plots.js"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(plots_js.contains("from \"/vendor/uplot/uPlot.esm.js\""));
     let run = wait_run(&c, &mut s, &token, 1, 120).await;
     assert_eq!(run["status"], "succeeded");
     // The dashboard's lists come from the server.
@@ -59,7 +97,52 @@ async fn pages_and_plots_are_served() {
         assert_eq!(r.status(), 200, "{name}");
         assert_eq!(r.headers()["content-type"], "image/svg+xml");
         let svg = r.text().await.unwrap();
-        assert!(svg.starts_with("<svg viewBox"), "{name}");
+        // Well-formed XML, as a report or a browser opening the URL reads it: `viewBox` was
+        // written twice (a duplicate attribute), which this parse refused on the old code.
+        let doc = roxmltree::Document::parse(&svg)
+            .unwrap_or_else(|e| panic!("{name}.svg is not well-formed XML: {e}"));
+        let root = doc.root_element();
+        assert_eq!(root.tag_name().name(), "svg", "{name}");
+        assert_eq!(root.attribute("viewBox"), Some("0 0 900 420"), "{name}");
+        let texts: Vec<&str> = doc
+            .descendants()
+            .filter_map(|n| n.text())
+            .map(str::trim)
+            .collect();
+        // Dash segments (two-point polylines) by stroke colour.
+        let mut dashes = std::collections::HashMap::<&str, usize>::new();
+        for n in doc.descendants().filter(|n| n.has_tag_name("polyline")) {
+            if n.attribute("points")
+                .unwrap_or("")
+                .split_whitespace()
+                .count()
+                == 2
+            {
+                *dashes
+                    .entry(n.attribute("stroke").unwrap_or(""))
+                    .or_default() += 1;
+            }
+        }
+        match plot {
+            // The gyro traces: one colour per axis, dashed raw and dotted corrected (all three
+            // were one white dash on the old code: one colour only).
+            magops::plots::PlotName::AngularVelocity => {
+                let styled = dashes.values().filter(|n| **n >= 50).count();
+                assert!(styled >= 3, "{name}: dashed strokes by colour {dashes:?}");
+            }
+            // The bias: a panel with its own scale per axis (one ±6000 nT scale on the old code).
+            magops::plots::PlotName::EkfBias => {
+                for axis in ["ΔBx [nT]", "ΔBy [nT]", "ΔBz [nT]"] {
+                    assert!(texts.contains(&axis), "{name}: no panel {axis}: {texts:?}");
+                }
+                let bands = doc
+                    .descendants()
+                    .filter(|n| n.has_tag_name("polygon"))
+                    .count();
+                assert!(bands >= 3, "{name}: {bands} ±3σ bands");
+            }
+            _ => {}
+        }
         // Lines with data: a polyline with many points.
         let longest = svg
             .split("points=\"")
@@ -69,6 +152,7 @@ async fn pages_and_plots_are_served() {
             .unwrap_or(0);
         assert!(longest > 100, "{name}: longest line has {longest} points");
     }
+    series_kept_compressed(&c, &s, &token).await;
     let whole = c
         .get(s.url("/api/v1/runs/1/plots/residuals.svg"))
         .bearer_auth(&token)
@@ -103,12 +187,166 @@ async fn pages_and_plots_are_served() {
     );
 }
 
+/// The series of a finished run is kept as built and compressed under its tag: each encoding
+/// answers the same bytes every time with `Content-Encoding` and an exact `Content-Length`
+/// (the compression layer streamed a fresh encoding on each request, without a length: this
+/// fails on the old code), and decodes to the identity body; CSV likewise, as a download.
+async fn series_kept_compressed(c: &reqwest::Client, s: &Server, token: &str) {
+    use std::io::Read;
+    let get = |accept: &'static str, csv: bool| {
+        let url = s.url(&format!(
+            "/api/v1/runs/1/series{}",
+            if csv { "?format=csv" } else { "" }
+        ));
+        let (c, token) = (c.clone(), token.to_string());
+        async move {
+            let r = c
+                .get(url)
+                .bearer_auth(token)
+                .header("accept-encoding", accept)
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status(), 200);
+            let h = r.headers().clone();
+            (h, r.bytes().await.unwrap().to_vec())
+        }
+    };
+    for csv in [false, true] {
+        let (h0, plain) = get("identity", csv).await;
+        assert!(h0.get("content-encoding").is_none());
+        let tag = h0["etag"].to_str().unwrap().to_string();
+        if csv {
+            assert!(h0["content-type"].to_str().unwrap().starts_with("text/csv"));
+            assert!(h0["content-disposition"]
+                .to_str()
+                .unwrap()
+                .starts_with("attachment"));
+            assert!(plain.starts_with(b"time_utc,"));
+        } else {
+            assert_eq!(h0["content-type"], "application/json");
+            let v: Value = serde_json::from_slice(&plain).unwrap();
+            assert!(v["time_utc"].as_array().unwrap().len() > 100);
+        }
+        for (accept, coding) in [("gzip", "gzip"), ("gzip, deflate, br", "br")] {
+            let (h1, first) = get(accept, csv).await;
+            let (h2, second) = get(accept, csv).await;
+            for h in [&h1, &h2] {
+                assert_eq!(h["content-encoding"], coding, "{accept}");
+                assert_eq!(h["etag"].to_str().unwrap(), tag, "{accept}");
+                assert_eq!(h["vary"], "accept-encoding", "{accept}");
+            }
+            assert_eq!(first, second, "{accept}: the kept bytes");
+            assert_eq!(
+                h1["content-length"].to_str().unwrap(),
+                first.len().to_string(),
+                "{accept}"
+            );
+            let mut decoded = Vec::new();
+            if coding == "gzip" {
+                flate2::read::GzDecoder::new(&first[..])
+                    .read_to_end(&mut decoded)
+                    .unwrap();
+            } else {
+                brotli::Decompressor::new(&first[..], 4096)
+                    .read_to_end(&mut decoded)
+                    .unwrap();
+            }
+            assert!(decoded == plain, "{accept}: decodes to the body");
+            assert!(
+                first.len() * 2 < plain.len(),
+                "{accept}: {} of {}",
+                first.len(),
+                plain.len()
+            );
+        }
+        // Revalidation still answers 304 before anything is loaded.
+        let r = c
+            .get(s.url(&format!(
+                "/api/v1/runs/1/series{}",
+                if csv { "?format=csv" } else { "" }
+            )))
+            .bearer_auth(token)
+            .header("if-none-match", &tag)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 304);
+    }
+}
+
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
         .unwrap()
         .port()
+}
+
+/// chromedriver on a free port and a headless Chromium of `size` through it, with its profile
+/// in `dir`.
+async fn chromium(
+    dir: &std::path::Path,
+    size: (u32, u32),
+) -> (fantoccini::Client, std::process::Child) {
+    let port = free_port();
+    let driver = std::process::Command::new(
+        std::env::var("CHROMEDRIVER").unwrap_or_else(|_| "chromedriver".into()),
+    )
+    .arg(format!("--port={port}"))
+    .stdout(std::process::Stdio::null())
+    .stderr(std::process::Stdio::null())
+    .spawn()
+    .expect("chromedriver (apt-get install chromium chromium-driver)");
+    let profile = dir.join("chrome-profile");
+    let mut caps = serde_json::Map::new();
+    caps.insert(
+        "goog:chromeOptions".into(),
+        json!({"binary": std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into()), "args": ["--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", format!("--window-size={},{}", size.0, size.1), format!("--user-data-dir={}", profile.display())]}),
+    );
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let b = loop {
+        match fantoccini::ClientBuilder::new(
+            hyper_util::client::legacy::connect::HttpConnector::new(),
+        )
+        .capabilities(caps.clone())
+        .connect(&format!("http://127.0.0.1:{port}"))
+        .await
+        {
+            Ok(b) => break b,
+            Err(e) => {
+                assert!(Instant::now() < deadline, "chromedriver: {e}");
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+        }
+    };
+    (b, driver)
+}
+
+/// Runs `script` until it returns something truthy (not null, false, 0 or ""), and returns
+/// that; fails after `secs` with `what`.
+async fn poll_js(b: &fantoccini::Client, script: &str, secs: u64, what: &str) -> Value {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    loop {
+        let v = b
+            .execute(
+                &format!("try {{ {script} }} catch (e) {{ return null; }}"),
+                vec![],
+            )
+            .await
+            .unwrap_or(Value::Null);
+        let truthy = match &v {
+            Value::Null | Value::Bool(false) => false,
+            Value::Number(n) => n.as_f64() != Some(0.0),
+            Value::String(t) => !t.is_empty(),
+            _ => true,
+        };
+        if truthy {
+            return v;
+        }
+        assert!(Instant::now() < deadline, "{what} (last: {v})");
+        tokio::time::sleep(Duration::from_millis(150)).await;
+    }
 }
 
 async fn wait_for(
@@ -165,37 +403,7 @@ async fn browser_walkthrough_in_chromium() {
     let c = client();
     assert_eq!(c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Moscow", "lat_deg": 55.75, "lon_deg": 37.62, "alt_m": 150.0, "min_elevation_deg": 10.0, "callsign": "R2ANF"})).status_code().await, 201);
 
-    let port = free_port();
-    let mut driver = std::process::Command::new(
-        std::env::var("CHROMEDRIVER").unwrap_or_else(|_| "chromedriver".into()),
-    )
-    .arg(format!("--port={port}"))
-    .stdout(std::process::Stdio::null())
-    .stderr(std::process::Stdio::null())
-    .spawn()
-    .expect("chromedriver (apt-get install chromium chromium-driver)");
-    let profile = dir.path().join("chrome-profile");
-    let mut caps = serde_json::Map::new();
-    caps.insert(
-        "goog:chromeOptions".into(),
-        json!({"binary": std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into()), "args": ["--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--window-size=1600,2200", format!("--user-data-dir={}", profile.display())]}),
-    );
-    let deadline = Instant::now() + Duration::from_secs(30);
-    let b = loop {
-        match fantoccini::ClientBuilder::new(
-            hyper_util::client::legacy::connect::HttpConnector::new(),
-        )
-        .capabilities(caps.clone())
-        .connect(&format!("http://127.0.0.1:{port}"))
-        .await
-        {
-            Ok(b) => break b,
-            Err(e) => {
-                assert!(Instant::now() < deadline, "chromedriver: {e}");
-                tokio::time::sleep(Duration::from_millis(200)).await;
-            }
-        }
-    };
+    let (b, mut driver) = chromium(dir.path(), (1600, 2200)).await;
     let base = s.base.clone();
 
     // The operator logs in, uploads a pass from a file, and waits for its run and its plots.
@@ -268,22 +476,22 @@ async fn browser_walkthrough_in_chromium() {
     let link = wait_for(&b, "#up-out a", 10).await;
     let pass_href = link.attr("href").await.unwrap().unwrap();
     b.goto(&format!("{base}/{pass_href}")).await.unwrap();
-    let deadline = Instant::now() + Duration::from_secs(180);
-    loop {
-        let n: Value = b
-            .execute(
-                "return document.querySelectorAll('#plots svg polyline').length",
-                vec![],
-            )
-            .await
-            .unwrap();
-        if n.as_u64().unwrap_or(0) >= 8 {
-            break;
-        }
-        assert!(Instant::now() < deadline, "plots never drew");
-        tokio::time::sleep(Duration::from_millis(250)).await;
-    }
-    let points: Value = b.execute("return Math.max(...[...document.querySelectorAll('#plots svg polyline')].map(p => p.getAttribute('points').split(' ').length))", vec![]).await.unwrap();
+    // Its run's plots are drawn in the browser (uPlot canvases), with every point.
+    let n = poll_js(
+        &b,
+        "return document.querySelectorAll('#plots .uplot canvas').length",
+        180,
+        "the run's plots never drew",
+    )
+    .await;
+    assert!(n.as_u64().unwrap() >= 9, "{n}");
+    let points: Value = b
+        .execute(
+            "return window.__magopsPlots.charts.find(c => c.id === 'field_components' && c.el.isConnected).u.data[0].length",
+            vec![],
+        )
+        .await
+        .unwrap();
     assert!(points.as_u64().unwrap() > 100, "{points}");
     // The demo pass's page for the screenshot.
     b.goto(&format!("{base}/#/pass/1")).await.unwrap();
@@ -298,25 +506,25 @@ async fn browser_walkthrough_in_chromium() {
     )
     .await;
     wait_text(&b, "#consistency", "from batch", 10).await;
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while b
-        .execute(
-            "return document.querySelectorAll('#plots svg').length",
-            vec![],
-        )
-        .await
-        .unwrap()
-        .as_u64()
-        .unwrap_or(0)
-        < magops::plots::PlotName::ALL.len() as u64
-    {
-        assert!(Instant::now() < deadline);
-        tokio::time::sleep(Duration::from_millis(200)).await;
-    }
-    // Every plot the server names draws (unit_vectors answered 404 once): no error box.
+    // Every plot the server names draws in the browser, as a uPlot chart (not an SVG): no
+    // error box.
+    let names: Vec<&str> = magops::plots::PlotName::ALL
+        .iter()
+        .map(|p| p.as_str())
+        .filter(|p| *p != "ekf_bias")
+        .chain(["ekf_bias_x", "ekf_bias_y", "ekf_bias_z"])
+        .collect();
+    let want = json!(names);
+    poll_js(
+        &b,
+        &format!("const want = {want}; return want.every(id => document.querySelector(`#plot-${{id}} .uplot canvas`))"),
+        60,
+        "a plot is missing from the pass page",
+    )
+    .await;
     let errors: Value = b
         .execute(
-            "return [...document.querySelectorAll('#plots .error')].map(e => e.textContent)",
+            "return [...document.querySelectorAll('#plots .error')].map(e => e.textContent).concat(window.__errors)",
             vec![],
         )
         .await
@@ -326,18 +534,14 @@ async fn browser_walkthrough_in_chromium() {
         serde_json::json!([]),
         "plot errors on the pass page"
     );
-    let unit: Value = b
+    let svgs: Value = b
         .execute(
-            "return document.querySelectorAll('#plot-unit_vectors svg').length",
+            "return document.querySelectorAll('#plots svg').length",
             vec![],
         )
         .await
         .unwrap();
-    assert_eq!(
-        unit.as_u64(),
-        Some(1),
-        "the unit-vectors plot is on the page"
-    );
+    assert_eq!(svgs, json!(0), "the pass page draws SVG plots");
     // The run's exports are linked: series CSV, CCSDS AEM, result JSON.
     let links: Value = b
         .execute(
@@ -585,6 +789,310 @@ async fn browser_walkthrough_in_chromium() {
         );
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
+    b.close().await.unwrap();
+    let _ = driver.kill();
+    let _ = driver.wait();
+}
+
+/// The x scale of chart `id` on the page and its data's first and last time:
+/// `[min, max, first, last, width in css px, holder width]`.
+async fn x_scale(b: &fantoccini::Client, id: &str) -> Vec<f64> {
+    let v = poll_js(
+        b,
+        &format!("const c = window.__magopsPlots.charts.find(c => c.id === '{id}' && c.el.isConnected); const x = c.u.data[0]; return [c.u.scales.x.min, c.u.scales.x.max, x[0], x[x.length - 1], c.u.width, c.holder.clientWidth]"),
+        30,
+        &format!("no chart {id}"),
+    )
+    .await;
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+/// The legend values of chart `id` (the time first, then each line's value at the cursor).
+async fn legend(b: &fantoccini::Client, id: &str) -> Vec<String> {
+    let v: Value = b
+        .execute(
+            &format!("return [...document.querySelectorAll('#plot-{id} .u-legend .u-value')].map(e => e.textContent)"),
+            vec![],
+        )
+        .await
+        .unwrap();
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_str().unwrap_or("").to_string())
+        .collect()
+}
+
+/// The plotting area of chart `id`, scrolled into the middle of the window.
+async fn plot_area(b: &fantoccini::Client, id: &str) -> (fantoccini::elements::Element, f64) {
+    let css = format!("#plot-{id} .u-over");
+    b.execute(
+        "document.querySelector(arguments[0]).scrollIntoView({block: 'center'})",
+        vec![json!(css)],
+    )
+    .await
+    .unwrap();
+    let el = wait_for(b, &css, 20).await;
+    let (_, _, w, _) = el.rectangle().await.unwrap();
+    (el, w)
+}
+
+/// The run page's plots in Chromium, drawn by uPlot in the browser: canvases (no SVG), a
+/// hover readout shared by every chart at one instant, a drag that zooms every chart, a
+/// double-click that resets them, the UTC axis and its seconds-from-start toggle, widths that
+/// follow the window; and the raw telemetry of a pass that has no run.
+#[tokio::test(flavor = "multi_thread")]
+async fn plots_in_chromium() {
+    use fantoccini::actions::{InputSource, MouseActions, PointerAction, MOUSE_BUTTON_LEFT};
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("p.db");
+    let (mut s, admin) = Server::start_demo(&db);
+    let c = client();
+    // A pass without a run: its satellite has no TLE, so none is queued.
+    let sat = c
+        .post(s.url("/api/v1/satellites"))
+        .bearer_auth(&admin)
+        .json(&json!({"name": "NO-TLE", "inertia_kgm2": [[0.002, 0.0, 0.0], [0.0, 0.002, 0.0], [0.0, 0.0, 0.002]], "dipole_max_Am2": 0.1}))
+        .json_value()
+        .await["id"]
+        .as_i64()
+        .unwrap();
+    let (_, sim) = simulated(300.0);
+    let up = c
+        .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
+        .bearer_auth(&admin)
+        .header("content-type", "text/csv")
+        .body(sim.telemetry.to_csv())
+        .json_value()
+        .await;
+    assert!(up["run_id"].is_null(), "{up}");
+    let bare = up["id"].as_i64().expect("a pass");
+    let samples = up["samples"].as_u64().unwrap();
+    assert_eq!(
+        wait_run(&c, &mut s, &admin, 1, 120).await["status"],
+        "succeeded"
+    );
+    let (b, mut driver) = chromium(dir.path(), (1600, 1400)).await;
+    let base = s.base.clone();
+    login(&b, &base, &admin).await;
+    b.goto(&format!("{base}/#/pass/1")).await.unwrap();
+    let n = poll_js(
+        &b,
+        "const n = document.querySelectorAll('#plots .uplot canvas').length; return n >= 10 ? n : 0",
+        90,
+        "the run's plots never drew",
+    )
+    .await;
+    assert!(n.as_u64().unwrap() >= 10, "{n}");
+    let svgs: Value = b
+        .execute(
+            "return document.querySelectorAll('#plots svg').length",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(svgs, json!(0));
+    // The bias: one chart and one y scale per axis, each with its band.
+    let bias: Value = b.execute("return ['x', 'y', 'z'].map(a => window.__magopsPlots.charts.find(c => c.id === 'ekf_bias_' + a && c.el.isConnected)).map(c => [c.u.scales.y.min, c.u.scales.y.max, c.u.bands.length])", vec![]).await.unwrap();
+    let spans: Vec<f64> = (0..3)
+        .map(|i| bias[i][1].as_f64().unwrap() - bias[i][0].as_f64().unwrap())
+        .collect();
+    assert!(bias.as_array().unwrap().iter().all(|a| a[2] == 1), "{bias}");
+    assert!(spans.iter().all(|s| *s > 0.0 && *s < 12_000.0), "{bias}");
+
+    // Hovering a chart shows the values at that instant, in its legend and every other's.
+    let whole = x_scale(&b, "field_components").await;
+    let (over, w) = plot_area(&b, "field_components").await;
+    b.perform_actions(
+        MouseActions::new("mouse".into()).then(PointerAction::MoveToElement {
+            element: over.clone(),
+            duration: Some(Duration::from_millis(100)),
+            x: 0.0,
+            y: 0.0,
+        }),
+    )
+    .await
+    .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let (here, there) = loop {
+        let (here, there) = (
+            legend(&b, "field_components").await,
+            legend(&b, "quaternion").await,
+        );
+        let numeric = |v: &str| v.split(' ').next().unwrap_or("").parse::<f64>().is_ok();
+        if here.len() > 1 && there.len() > 1 && numeric(&here[1]) && numeric(&there[1]) {
+            break (here, there);
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no readout on hover: {here:?} {there:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(150)).await;
+    };
+    assert!(here[1].ends_with(" nT"), "{here:?}");
+    // The time is read in UTC (hh:mm:ss.mmm), the same instant in both charts.
+    assert_eq!(here[0].len(), 12, "{here:?}");
+    assert_eq!(here[0], there[0], "one time cursor: {here:?} {there:?}");
+
+    // A drag across the middle zooms this chart and every other to the same window.
+    b.perform_actions(
+        MouseActions::new("mouse".into())
+            .then(PointerAction::MoveToElement {
+                element: over.clone(),
+                duration: None,
+                x: -0.3 * w,
+                y: 0.0,
+            })
+            .then(PointerAction::Down {
+                button: MOUSE_BUTTON_LEFT,
+            })
+            .then(PointerAction::MoveBy {
+                duration: Some(Duration::from_millis(300)),
+                x: 0.4 * w,
+                y: 5.0,
+            })
+            .then(PointerAction::Up {
+                button: MOUSE_BUTTON_LEFT,
+            }),
+    )
+    .await
+    .unwrap();
+    let span = whole[3] - whole[2];
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let zoomed = loop {
+        let z = x_scale(&b, "field_components").await;
+        if z[0] > whole[2] + 0.1 * span && z[1] < whole[3] - 0.1 * span {
+            break z;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the drag did not zoom: {z:?} of {whole:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(150)).await;
+    };
+    assert!(zoomed[1] - zoomed[0] < 0.6 * span, "{zoomed:?}");
+    let other = x_scale(&b, "angular_velocity").await;
+    assert!(
+        (other[0] - zoomed[0]).abs() < 0.01 * span && (other[1] - zoomed[1]).abs() < 0.01 * span,
+        "the zoom is not shared: {other:?} vs {zoomed:?}"
+    );
+
+    // Seconds from the pass start on request: the same window, on the other axis.
+    wait_for(&b, "#t-rel", 10).await.click().await.unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let r = x_scale(&b, "field_components").await;
+        if r[2].abs() < 1.0 && (r[0] - (zoomed[0] - whole[2])).abs() < 1.0 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "no seconds axis: {r:?}");
+        tokio::time::sleep(Duration::from_millis(150)).await;
+    }
+    wait_for(&b, "#t-utc", 10).await.click().await.unwrap();
+
+    // A double-click resets every chart to the whole pass.
+    let (over, _) = plot_area(&b, "field_components").await;
+    b.perform_actions(
+        MouseActions::new("mouse".into())
+            .then(PointerAction::MoveToElement {
+                element: over,
+                duration: None,
+                x: 0.0,
+                y: 0.0,
+            })
+            .then(PointerAction::Down {
+                button: MOUSE_BUTTON_LEFT,
+            })
+            .then(PointerAction::Up {
+                button: MOUSE_BUTTON_LEFT,
+            })
+            .then(PointerAction::Down {
+                button: MOUSE_BUTTON_LEFT,
+            })
+            .then(PointerAction::Up {
+                button: MOUSE_BUTTON_LEFT,
+            }),
+    )
+    .await
+    .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    for id in ["field_components", "angular_velocity"] {
+        loop {
+            let r = x_scale(&b, id).await;
+            if (r[0] - r[2]).abs() < 1e-3 && (r[1] - r[3]).abs() < 1e-3 && r[2] > 1e9 {
+                break;
+            }
+            assert!(Instant::now() < deadline, "{id}: not reset: {r:?}");
+            tokio::time::sleep(Duration::from_millis(150)).await;
+        }
+    }
+    let shots = std::env::var("MAGOPS_SCREENSHOTS").is_ok();
+    let shot = |name: &'static str| {
+        let b = b.clone();
+        async move {
+            if shots {
+                let png = b.screenshot().await.unwrap();
+                std::fs::write(
+                    format!("{}/../docs/{name}", env!("CARGO_MANIFEST_DIR")),
+                    png,
+                )
+                .unwrap();
+            }
+        }
+    };
+
+    // Narrower windows: every chart follows its column and fits it.
+    let wide = x_scale(&b, "field_components").await[4];
+    for (width, name) in [(1280, "plots-1280.png"), (800, "plots-0800.png")] {
+        b.set_window_size(width, 1400).await.unwrap();
+        let fits = poll_js(
+            &b,
+            "const cs = window.__magopsPlots.charts.filter(c => c.el.isConnected); return cs.length >= 10 && cs.every(c => c.u.width > 250 && c.u.width <= c.holder.clientWidth + 1) && document.getElementById('plots').scrollWidth <= document.getElementById('plots').clientWidth + 1 ? cs.map(c => c.u.width) : null",
+            20,
+            &format!("the charts do not fit at {width} px"),
+        )
+        .await;
+        let widths: Vec<f64> = fits
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert!(widths.iter().all(|w| *w > 0.0), "{widths:?}");
+        b.execute("document.getElementById('plots').scrollIntoView()", vec![])
+            .await
+            .unwrap();
+        shot(name).await;
+    }
+    let narrow = x_scale(&b, "field_components").await[4];
+    assert!(narrow < wide, "{narrow} vs {wide}");
+    b.set_window_size(1600, 1400).await.unwrap();
+
+    // A pass without a run: its telemetry as received, drawn at once.
+    b.goto(&format!("{base}/#/pass/{bare}")).await.unwrap();
+    poll_js(
+        &b,
+        "return document.querySelector('#raw[open] #plot-raw_field_magnitude .uplot canvas') && document.querySelector('#plot-raw_field_components .uplot canvas') && document.querySelector('#plot-raw_gyro .uplot canvas')",
+        30,
+        "no raw telemetry plot for a pass without a run",
+    )
+    .await;
+    let raw = x_scale(&b, "raw_field_magnitude").await;
+    let n: Value = b
+        .execute(
+            "return window.__magopsPlots.charts.find(c => c.id === 'raw_field_magnitude' && c.el.isConnected).u.data[1].filter(v => v > 0).length",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(n.as_u64(), Some(samples), "every sample's |B|");
+    assert!(raw[3] - raw[2] > 250.0, "{raw:?}");
+    let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
+    assert_eq!(errors, json!([]), "console errors");
     b.close().await.unwrap();
     let _ = driver.kill();
     let _ = driver.wait();

@@ -131,7 +131,8 @@ async function passPage(id) {
   html += `</table>`;
   if (can("operator")) html += `<h3>Rerun</h3><form id="rerun" class="row"><label><input type="checkbox" id="o-dipole" checked> residual dipole</label><label><input type="checkbox" id="o-inertia" checked> inertia</label><label><input type="checkbox" id="o-full" checked> 9-parameter calibration</label><button>Queue run</button></form><div id="rerun-msg"></div>`;
   if (runs.length > 1) html += `<h3>Compare</h3><form id="cmp" class="row"><label>Run A <select id="ca">${runs.map((r) => `<option>${r.id}</option>`).join("")}</select></label><label>Run B <select id="cb">${runs.map((r, i) => `<option ${i === 1 ? "selected" : ""}>${r.id}</option>`).join("")}</select></label><button>Compare</button></form><div id="cmp-out"></div>`;
-  html += `</section><div id="run"></div>`;
+  html += `</section><section><details id="raw" class="raw"><summary><h2>Telemetry as received</h2></summary><div class="plots" id="raw-plots"><p class="dim">loading the telemetry…</p></div></details></section><div id="run" data-pass="${p.id}"></div>`;
+  telemetryOf = { id: null, p: null };
   show(html);
   // A live pass fills as frames come: look again every 5 s while it is on screen.
   if (p.live_until) setTimeout(() => { if (location.hash === `#/pass/${id}`) passPage(id); }, 5000);
@@ -152,6 +153,7 @@ async function passPage(id) {
     } catch (e) { document.getElementById("cmp-out").innerHTML = problem(e); }
   };
   const latest = runs.find((r) => r.status === "succeeded");
+  rawTelemetryView(p, !latest);
   const chosen = location.hash.split("/run/")[1] || (latest && latest.id) || (runs[0] && runs[0].id);
   if (chosen) runView(id, chosen);
 }
@@ -175,21 +177,9 @@ async function runView(passId, runId) {
     ${b.coupling_nT_per_Am2 ? `<tr><th>Torquer coupling C</th><td colspan="3">${b.coupling_nT_per_Am2.map((row, i) => `${fmt(row, 0)} ± ${fmt(b.coupling_sigma_nT_per_Am2[i], 0)}`).join(" ")} nT/(A·m²)</td></tr>` : ""}
     <tr><th>Estimated</th><td colspan="3">${esc(b.estimated.join(", "))}</td></tr></table>
     <p id="exports">Downloads: <a href="/api/v1/runs/${r.id}/series?format=csv" download="run-${r.id}-series.csv">Series (CSV)</a> · <a href="/api/v1/runs/${r.id}/attitude.aem" download="run-${r.id}-attitude.aem">Attitude (CCSDS AEM)</a> · <a href="/api/v1/runs/${r.id}/result.json" download="run-${r.id}-result.json">Result (JSON)</a></p>${consistencyHtml(res)}${un ? `<h3>Not observable</h3><ul>${un}</ul>` : ""}
-    <form id="zoom" class="row"><label>From [s] <input id="z0" type="number" step="any" size="8"></label><label>To [s] <input id="z1" type="number" step="any" size="8"></label><button>Zoom</button><button type="button" id="zr">Whole pass</button></form></section>
-    <div class="grid" id="plots"></div>`;
-  const draw = (a, z) => {
-    const q = [a !== "" && a !== undefined ? `from_s=${a}` : "", z !== "" && z !== undefined ? `to_s=${z}` : ""].filter(Boolean).join("&");
-    const grid = document.getElementById("plots");
-    grid.innerHTML = meta.plots.map((p) => `<figure class="plot" id="plot-${p}" role="img" aria-label="${p.replace(/_/g, " ")} plot of run ${r.id}"><p class="dim">loading ${p.replace(/_/g, " ")}…</p></figure>`).join("");
-    // Inline SVG (served by MagOps, drawn server-side) so the plots scale and stay crisp.
-    for (const p of meta.plots) {
-      api(`/runs/${r.id}/plots/${p}.svg${q ? "?" + q : ""}`).then((svg) => { const f = document.getElementById(`plot-${p}`); if (f) f.innerHTML = svg; })
-        .catch((e) => { const f = document.getElementById(`plot-${p}`); if (f) f.innerHTML = problem(e); });
-    }
-  };
-  document.getElementById("zoom").onsubmit = (ev) => { ev.preventDefault(); draw(document.getElementById("z0").value, document.getElementById("z1").value); };
-  document.getElementById("zr").onclick = () => draw();
-  draw();
+    <p id="svg-links" class="dim">SVG for reports: ${meta.plots.map((p) => `<a href="/api/v1/runs/${r.id}/plots/${p}.svg" download="run-${r.id}-${p}.svg">${p.replace(/_/g, " ")}</a>`).join(" · ")}</p></section>
+    <section><h2>Plots of run ${r.id}</h2><div class="plots" id="plots"><p class="dim">loading the series…</p></div></section>`;
+  drawRunPlots(passId, r);
 }
 
 // A calibration-only run: the pass could not give the attitude (the reason in numbers), so the
@@ -203,9 +193,40 @@ function calibrationOnlyView(box, r, un) {
     <tr><th>Uplink ΔB (${esc(u.source)})</th><td colspan="3">${fmt(u.mag_bias_nT, 0)} ± ${fmt(u.mag_bias_sigma_nT, 0)} nT</td></tr>
     <tr><th>Samples</th><td>${res.samples}</td><th>outliers</th><td>${res.outliers.count}</td></tr></table>
     <p id="exports">Downloads: <a href="/api/v1/runs/${r.id}/result.json" download="run-${r.id}-result.json">Result (JSON)</a></p>${un ? `<h3>Not observable</h3><ul>${un}</ul>` : ""}</section>
-    <div class="grid" id="plots"><figure class="plot" id="plot-field_magnitude" role="img" aria-label="field magnitude plot of run ${r.id}"><p class="dim">loading field magnitude…</p></figure></div>`;
-  api(`/runs/${r.id}/plots/field_magnitude.svg`).then((svg) => { const f = document.getElementById("plot-field_magnitude"); if (f) f.innerHTML = svg; })
-    .catch((e) => { const f = document.getElementById("plot-field_magnitude"); if (f) f.innerHTML = problem(e); });
+    <section><h2>Plots of run ${r.id}</h2><div class="plots" id="plots"><p class="dim">loading the series…</p></div></section>`;
+  drawRunPlots(box.dataset.pass, r);
+}
+
+// The plots (web/plots.js, a module that announces itself with `magops-plots` once loaded):
+// the run's series and the pass's telemetry, drawn in the browser with uPlot.
+const plotsModule = () => (window.magopsPlots ? Promise.resolve(window.magopsPlots) : new Promise((ok) => window.addEventListener("magops-plots", () => ok(window.magopsPlots), { once: true })));
+// One fetch of a pass's telemetry per visit of its page (the raw view and the run share it).
+let telemetryOf = { id: null, p: null };
+function passTelemetry(passId) {
+  if (telemetryOf.id !== passId || !telemetryOf.p) telemetryOf = { id: passId, p: api(`/passes/${passId}/telemetry`) };
+  return telemetryOf.p;
+}
+function drawRunPlots(passId, r) {
+  const fail = (e) => { const el = document.getElementById("plots"); if (el) el.innerHTML = problem(e); };
+  Promise.all([plotsModule(), api(`/runs/${r.id}/series`), passTelemetry(passId), api(`/passes/${passId}`)])
+    .then(([P, series, telemetry, pass]) => { const el = document.getElementById("plots"); if (el) P.run(el, { series, telemetry, result: r.result, startUtc: pass.start_utc }); })
+    .catch(fail);
+}
+// Every pass's telemetry as received, run or no run: |B|, its components, the gyro. Open when
+// there is no succeeded run to look at; drawn when opened.
+function rawTelemetryView(p, open) {
+  const d = document.getElementById("raw");
+  if (!d) return;
+  d.open = open;
+  const draw = () => {
+    if (d.dataset.drawn) return;
+    d.dataset.drawn = "1";
+    Promise.all([plotsModule(), passTelemetry(String(p.id))])
+      .then(([P, telemetry]) => { const el = document.getElementById("raw-plots"); if (el) P.pass(el, { telemetry, startUtc: p.start_utc }); })
+      .catch((e) => { const el = document.getElementById("raw-plots"); if (el) el.innerHTML = problem(e); });
+  };
+  d.addEventListener("toggle", () => { if (d.open) draw(); });
+  if (open) draw();
 }
 
 // A satellite's passes, newest first, a page at a time ("More" follows the `next` link),

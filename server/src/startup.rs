@@ -64,6 +64,7 @@ pub async fn run(
         config: Arc::new(config),
         metrics: metrics.clone(),
         plots,
+        bodies: Default::default(),
         design_permits,
     };
     let addr: SocketAddr = listener.local_addr()?;

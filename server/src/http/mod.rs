@@ -1,6 +1,7 @@
 //! The HTTP surface: the one route table, the OpenAPI document (`/api/v1/openapi.json`, Swagger
 //! UI at `/api/v1/docs`), the layers, and the state every handler shares.
 pub mod assets;
+pub mod body_cache;
 pub mod conn;
 pub mod error;
 pub mod etag;
@@ -15,7 +16,6 @@ use crate::error::{ApiError, Problem};
 use axum::extract::{DefaultBodyLimit, MatchedPath, Request};
 use axum::http::StatusCode;
 use axum::response::Response;
-use axum::routing::get;
 use axum::Router;
 use routes::{
     audit, calibrations, health, passes, plots, predictions, runs, satellites, schedule, session,
@@ -41,6 +41,8 @@ pub struct AppState {
     pub metrics: Arc<crate::metrics::Metrics>,
     /// Rendered plots of finished runs (bounded, least recently used out).
     pub plots: crate::plots::cache::PlotCache,
+    /// Finished runs' series, serialised and compressed, under their ETags.
+    pub bodies: body_cache::BodyCache,
     /// Gain designs that may run at once (`Config::design_permits`): the rest get 503.
     pub design_permits: Arc<tokio::sync::Semaphore>,
 }
@@ -244,9 +246,7 @@ pub fn app(state: AppState) -> Router {
         .on_response(log_response);
     Router::new()
         .merge(api)
-        .route("/", get(assets::index))
-        .route("/app.js", get(assets::app_js))
-        .route("/style.css", get(assets::style_css))
+        .merge(assets::routes())
         .merge(
             utoipa_swagger_ui::SwaggerUi::new("/api/v1/docs").url("/api/v1/openapi.json", openapi),
         )

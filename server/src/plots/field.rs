@@ -1,5 +1,5 @@
 //! The field plots: magnitude vs IGRF, components and unit vectors vs the model, residuals.
-use super::{per_reading, per_sample, Figure, Inputs, Labels, Series, AXIS};
+use super::{per_reading, per_sample, Figure, Inputs, Labels, Series, Stroke, AXIS};
 
 /// The `field_magnitude` plot.
 pub(super) fn field_magnitude(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
@@ -36,19 +36,22 @@ pub(super) fn field_magnitude(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
     fig.series.push(Series {
         label: "|B| measured".into(),
         points: raw,
-        dashed: false,
+        stroke: Stroke::Solid,
+        panel: 0,
         colour: 3,
     });
     fig.series.push(Series {
         label: "|B − ΔB| calibrated".into(),
         points: cal,
-        dashed: false,
+        stroke: Stroke::Solid,
+        panel: 0,
         colour: 0,
     });
     fig.series.push(Series {
         label: "|B| IGRF-14".into(),
         points: per_sample(igrf, t_s, |v| *v),
-        dashed: true,
+        stroke: Stroke::Dashed,
+        panel: 0,
         colour: 5,
     });
     ("Field magnitude: measured vs IGRF-14", "nT")
@@ -68,14 +71,16 @@ pub(super) fn field_components(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
         fig.series.push(Series {
             label: format!("B{} measured", AXIS[i]),
             points: per_reading(telemetry, t_s, |s| s.mag_nt[i]),
-            dashed: false,
+            stroke: Stroke::Solid,
+            panel: 0,
             colour: i,
         });
         fig.series.push(Series {
             label: format!("B{} model", AXIS[i]),
             points: per_sample(model, t_s, |v| v[i]),
-            dashed: true,
-            colour: 5,
+            stroke: Stroke::Dashed,
+            panel: 0,
+            colour: i,
         });
     }
     ("Field in body axes: measured vs A·B_O + ΔB (batch)", "nT")
@@ -118,14 +123,16 @@ pub(super) fn unit_vectors(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
         fig.series.push(Series {
             label: format!("b{} measured", AXIS[i]),
             points: meas,
-            dashed: false,
+            stroke: Stroke::Solid,
+            panel: 0,
             colour: i,
         });
         fig.series.push(Series {
             label: format!("b{} model", AXIS[i]),
             points: modl,
-            dashed: true,
-            colour: 5,
+            stroke: Stroke::Dashed,
+            panel: 0,
+            colour: i,
         });
     }
     (
@@ -154,7 +161,8 @@ pub(super) fn residuals(c: &Inputs<'_>, fig: &mut Figure) -> Labels {
                 .zip(t_s)
                 .filter_map(|((s, m), t)| Some((*t, s.mag_nt[i]? - m[i])))
                 .collect(),
-            dashed: false,
+            stroke: Stroke::Solid,
+            panel: 0,
             colour: i,
         });
     }

@@ -28,7 +28,12 @@ struct Inputs<'a> {
 #[derive(Default)]
 struct Figure {
     series: Vec<Series>,
-    band: Vec<(usize, Band)>,
+    /// (panel, colour, band).
+    band: Vec<(usize, usize, Band)>,
+    /// The y labels of a plot drawn as stacked panels, one y scale each (empty: one panel).
+    panels: Vec<String>,
+    /// Each panel's y range from the 1st–99th percentile of its values rather than all.
+    robust_y: bool,
 }
 
 /// A plot's title and y-axis label.
@@ -99,11 +104,22 @@ const PALETTE: [RGBColor; 6] = [
     RGBColor(0xcf, 0xd8, 0xdc),
 ];
 
+/// How a line is stroked: solid for estimates, dashed for a model or raw sensor, dotted for a
+/// corrected sensor, so that traces of one axis (one colour) stay apart in print too.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Stroke {
+    Solid,
+    Dashed,
+    Dotted,
+}
+
 struct Series {
     label: String,
     points: Vec<(f64, f64)>,
-    dashed: bool,
+    stroke: Stroke,
     colour: usize,
+    /// The panel (one y scale each) it is drawn in; 0 for single-panel plots.
+    panel: usize,
 }
 
 /// `f` of each element of a result series, against its sample's time.
@@ -128,8 +144,47 @@ fn per_reading(
 /// A ±3σ band: (t, value, 3σ) per sample.
 type Band = Vec<(f64, f64, f64)>;
 
+/// The `q`-quantile (0..1) of `v` (sorted in place), by the nearest rank.
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// The y range of one panel: every point and band edge, or with `robust` the 1st to 99th
+/// percentile of them, so that a filter's first minutes (σ of thousands of nT) do not flatten
+/// the rest of the pass; what lies outside is drawn at the edge.
+fn y_range<'a>(
+    series: impl Iterator<Item = &'a Series>,
+    bands: &[&Band],
+    robust: bool,
+) -> (f64, f64) {
+    let mut ys: Vec<f64> = series
+        .flat_map(|s| s.points.iter().map(|p| p.1))
+        .chain(
+            bands
+                .iter()
+                .flat_map(|b| b.iter().flat_map(|p| [p.1 - p.2, p.1 + p.2])),
+        )
+        .filter(|y| y.is_finite())
+        .collect();
+    if ys.is_empty() {
+        return (0.0, 1.0);
+    }
+    let (y0, y1) = if robust {
+        (quantile(&mut ys, 0.01), quantile(&mut ys, 0.99))
+    } else {
+        ys.iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
+                (a.min(*y), b.max(*y))
+            })
+    };
+    let pad = ((y1 - y0) * 0.05).max(1e-9);
+    (y0 - pad, y1 + pad)
+}
+
 /// Renders `name` as an SVG document (width × height px), limited to `[from_s, to_s]` seconds
-/// from the pass start. `None` when the telemetry is empty or drawing fails.
+/// from the pass start. `None` when the telemetry is empty or drawing fails. The document is
+/// well-formed XML (one `viewBox`, from plotters), so that it opens on its own and in reports.
 // One index runs over the axis name, the vector component and the colour together.
 #[allow(clippy::needless_range_loop)]
 pub fn render(
@@ -170,101 +225,124 @@ pub fn render(
     let Figure {
         mut series,
         mut band,
+        panels,
+        robust_y,
     } = fig;
     for s in &mut series {
         s.points.retain(|p| keep(p.0) && p.1.is_finite());
     }
-    for (_, b) in &mut band {
+    for (_, _, b) in &mut band {
         b.retain(|p| keep(p.0) && p.1.is_finite() && p.2.is_finite());
     }
-    let all = series.iter().flat_map(|s| s.points.iter().copied()).chain(
-        band.iter()
-            .flat_map(|(_, b)| b.iter().flat_map(|p| [(p.0, p.1 - p.2), (p.0, p.1 + p.2)])),
-    );
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for (x, y) in all {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-    }
+    let xs = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.0))
+        .chain(band.iter().flat_map(|(_, _, b)| b.iter().map(|p| p.0)));
+    let (mut x0, mut x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+        (a.min(x), b.max(x))
+    });
     if !x0.is_finite() {
-        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+        (x0, x1) = (0.0, 1.0);
     }
     if x1 <= x0 {
         x1 = x0 + 1.0;
     }
-    let pad = ((y1 - y0) * 0.05).max(1e-9);
-    let (y0, y1) = (y0 - pad, y1 + pad);
+    // One panel per y scale: the labels of a multi-panel figure, or the plot's one label.
+    let labels: Vec<String> = if panels.is_empty() {
+        vec![y_label.to_string()]
+    } else {
+        panels
+    };
+    let fg = RGBColor(0xe0, 0xe6, 0xea);
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         root.fill(&RGBColor(0x12, 0x16, 0x1c)).ok()?;
-        let fg = RGBColor(0xe0, 0xe6, 0xea);
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 16).into_font().color(&fg))
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x0..x1, y0..y1)
+        let root = root
+            .titled(title, ("sans-serif", 18).into_font().color(&fg))
             .ok()?;
-        chart
-            .configure_mesh()
-            .x_desc("s from pass start")
-            .y_desc(y_label)
-            .axis_style(fg)
-            .light_line_style(RGBColor(0x26, 0x2d, 0x36))
-            .bold_line_style(RGBColor(0x33, 0x3b, 0x46))
-            .label_style(("sans-serif", 12).into_font().color(&fg))
-            .draw()
-            .ok()?;
-        for (i, b) in &band {
-            let c = PALETTE[*i % PALETTE.len()];
-            let upper: Vec<(f64, f64)> = b.iter().map(|p| (p.0, p.1 + p.2)).collect();
-            let lower: Vec<(f64, f64)> = b.iter().rev().map(|p| (p.0, p.1 - p.2)).collect();
-            let poly: Vec<(f64, f64)> = upper.into_iter().chain(lower).collect();
+        let areas = root.split_evenly((labels.len(), 1));
+        for (panel, (area, label)) in areas.iter().zip(&labels).enumerate() {
+            let in_panel = |s: &&Series| s.panel == panel;
+            let bands: Vec<&Band> = band
+                .iter()
+                .filter(|(p, _, _)| *p == panel)
+                .map(|(_, _, b)| b)
+                .collect();
+            let (y0, y1) = y_range(series.iter().filter(in_panel), &bands, robust_y);
+            let clip = |y: f64| y.clamp(y0, y1);
+            let mut chart = ChartBuilder::on(area)
+                .margin(8)
+                .x_label_area_size(34)
+                .y_label_area_size(70)
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .ok()?;
             chart
-                .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.2).filled())))
+                .configure_mesh()
+                // The time axis is named once, under the last panel.
+                .x_desc(if panel + 1 == labels.len() {
+                    "s from pass start"
+                } else {
+                    ""
+                })
+                .y_desc(label.as_str())
+                .axis_style(fg)
+                .light_line_style(RGBColor(0x26, 0x2d, 0x36))
+                .bold_line_style(RGBColor(0x33, 0x3b, 0x46))
+                .label_style(("sans-serif", 14).into_font().color(&fg))
+                .draw()
+                .ok()?;
+            for (_, i, b) in band.iter().filter(|(p, _, _)| *p == panel) {
+                let c = PALETTE[*i % PALETTE.len()];
+                let upper = b.iter().map(|p| (p.0, clip(p.1 + p.2)));
+                let lower = b.iter().rev().map(|p| (p.0, clip(p.1 - p.2)));
+                let poly: Vec<(f64, f64)> = upper.chain(lower).collect();
+                chart
+                    .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.25).filled())))
+                    .ok()?;
+            }
+            for s in series.iter().filter(in_panel) {
+                // Thin long series so a one-hour pass stays a light document (≤ 1200 points a
+                // line).
+                let stride = (s.points.len() / 1200).max(1);
+                let pts: Vec<(f64, f64)> = s
+                    .points
+                    .iter()
+                    .step_by(stride)
+                    .map(|p| (p.0, clip(p.1)))
+                    .collect();
+                let c = PALETTE[s.colour % PALETTE.len()];
+                let style = ShapeStyle {
+                    color: c.to_rgba(),
+                    filled: false,
+                    stroke_width: if s.stroke == Stroke::Solid { 2 } else { 1 },
+                };
+                let drawn = match s.stroke {
+                    Stroke::Solid => chart.draw_series(LineSeries::new(pts, style)),
+                    Stroke::Dashed => chart.draw_series(DashedLineSeries::new(pts, 6, 4, style)),
+                    Stroke::Dotted => chart.draw_series(DashedLineSeries::new(pts, 2, 3, style)),
+                };
+                // The legend's swatch is stroked as the line is.
+                let marks: [(i32, i32); 3] = match s.stroke {
+                    Stroke::Solid => [(0, 8), (8, 16), (16, 20)],
+                    Stroke::Dashed => [(0, 7), (11, 18), (18, 20)],
+                    Stroke::Dotted => [(0, 2), (6, 8), (12, 14)],
+                };
+                drawn.ok()?.label(s.label.clone()).legend(move |(x, y)| {
+                    let seg = |(a, b): (i32, i32)| PathElement::new(vec![(a, 0), (b, 0)], style);
+                    EmptyElement::at((x, y)) + seg(marks[0]) + seg(marks[1]) + seg(marks[2])
+                });
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(RGBColor(0x1b, 0x21, 0x29).mix(0.85))
+                .border_style(RGBColor(0x33, 0x3b, 0x46))
+                .label_font(("sans-serif", 13).into_font().color(&fg))
+                .draw()
                 .ok()?;
         }
-        for s in &series {
-            // Thin long series so a one-hour pass stays a light document (≤ 1200 points a line).
-            let stride = (s.points.len() / 1200).max(1);
-            let pts: Vec<(f64, f64)> = s.points.iter().step_by(stride).copied().collect();
-            let c = PALETTE[s.colour % PALETTE.len()];
-            let style = ShapeStyle {
-                color: c.to_rgba(),
-                filled: false,
-                stroke_width: 1,
-            };
-            let drawn = if s.dashed {
-                chart.draw_series(DashedLineSeries::new(pts, 4, 3, style))
-            } else {
-                chart.draw_series(LineSeries::new(pts, style))
-            };
-            drawn
-                .ok()?
-                .label(s.label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
-        }
-        chart
-            .configure_series_labels()
-            .background_style(RGBColor(0x1b, 0x21, 0x29).mix(0.9))
-            .border_style(RGBColor(0x33, 0x3b, 0x46))
-            .label_font(("sans-serif", 11).into_font().color(&fg))
-            .draw()
-            .ok()?;
         root.present().ok()?;
     }
-    // A viewBox lets the page scale the plot to its column.
-    Some(svg.replacen(
-        "<svg ",
-        &format!("<svg viewBox=\"0 0 {} {}\" ", size.0, size.1),
-        1,
-    ))
+    Some(svg)
 }

@@ -4,10 +4,10 @@ use crate::db::{self, runs::RunRow};
 use crate::domain::runs::{compare, stored_report, RunStatus};
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::exports;
-use crate::http::etag;
 use crate::http::extract::{Operator, OptionalJsonBody, Require, Viewer, DOCUMENT_JSON};
 use crate::http::routes::passes::require_pass;
 use crate::http::AppState;
+use crate::http::{body_cache, etag};
 use crate::jobs;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, StatusCode};
@@ -265,7 +265,9 @@ async fn succeeded_result(s: &AppState, id: i64, what: &str) -> ApiResult<String
 
 /// The time series of a succeeded run (docs/result.md, `series.*`): JSON, or CSV with
 /// `Accept: text/csv` (one row per sample, components in columns, units in the names; RFC 4180
-/// quoting). Strong `ETag`; 304 on `If-None-Match`; 409 before the run succeeded.
+/// quoting). Strong `ETag`; 304 on `If-None-Match`; 409 before the run succeeded. A finished
+/// run's body is built once and kept, with its gzip and br encodings, under its tag
+/// (`http/body_cache.rs`): a page of plots fetches it without a compression each time.
 #[utoipa::path(get, path = "/api/v1/runs/{id}/series", params(("id" = i64, Path), SeriesQuery), responses((status = 200, description = "the series as JSON, or CSV by Accept or format=csv", content((serde_json::Value = "application/json"), (String = "text/csv"))), (status = 304, description = "not modified"), (status = 400, body = Problem), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_series(
     State(s): State<AppState>,
@@ -279,31 +281,41 @@ pub async fn get_series(
     if let Some(t) = tag.as_deref().filter(|t| etag::matches(&headers, t)) {
         return Ok(etag::not_modified(t));
     }
-    let result = succeeded_result(&s, id, "series").await?;
-    let series = series_of(id, &result)?;
-    let res = if csv {
+    let build = || async {
+        let result = succeeded_result(&s, id, "series").await?;
+        let series = series_of(id, &result)?;
+        if !csv {
+            return Ok(body_cache::Body {
+                bytes: series.into(),
+                content_type: "application/json",
+                disposition: None,
+            });
+        }
         let parsed: Series = serde_json::from_str(&series).map_err(|e| {
             ApiError::unprocessable(format!(
                 "run {id}'s stored series is not one this estimator reads ({e}); rerun it"
             ))
             .field("id")
         })?;
-        let disposition = format!("attachment; filename=\"run-{id}-series.csv\"");
-        (
-            [
-                (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
-                (header::CONTENT_DISPOSITION, disposition),
-            ],
-            exports::series::to_csv(&parsed),
-        )
-            .into_response()
-    } else {
-        ([(header::CONTENT_TYPE, "application/json")], series).into_response()
+        Ok(body_cache::Body {
+            bytes: exports::series::to_csv(&parsed).into(),
+            content_type: "text/csv; charset=utf-8",
+            disposition: Some(format!("attachment; filename=\"run-{id}-series.csv\"")),
+        })
     };
-    Ok(match tag {
-        Some(t) => etag::with_tag(res, &t),
-        None => res,
-    })
+    match tag {
+        Some(t) => s.bodies.respond(&t, &headers, build).await,
+        // Not finished: 409 from `succeeded_result`, nothing to keep.
+        None => {
+            let b = build().await?;
+            let mut res = b.bytes.into_response();
+            res.headers_mut().insert(
+                header::CONTENT_TYPE,
+                header::HeaderValue::from_static(b.content_type),
+            );
+            Ok(res)
+        }
+    }
 }
 
 /// The whole stored result document of a succeeded run (summary and series) as a file
