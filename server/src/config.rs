@@ -261,5 +261,9 @@ impl ServeArgs {
 
 /// A connection timeout from seconds: at least 0.1 s, at most a day (NaN: the longest).
 fn timeout_s(s: f64) -> Duration {
-    Duration::from_secs_f64(if s.is_nan() { 86_400.0 } else { s.clamp(0.1, 86_400.0) })
+    Duration::from_secs_f64(if s.is_nan() {
+        86_400.0
+    } else {
+        s.clamp(0.1, 86_400.0)
+    })
 }
