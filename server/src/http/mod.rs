@@ -383,7 +383,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 61, "endpoints in the route table");
+        assert_eq!(operations, 63, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }
