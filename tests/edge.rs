@@ -72,6 +72,35 @@ async fn closed_after(s: &mut TcpStream, since: Instant, limit: Duration) -> Dur
     }
 }
 
+/// A log line without its ANSI colours.
+fn plain(line: &str) -> String {
+    let mut out = String::new();
+    let mut chars = line.chars();
+    while let Some(c) = chars.next() {
+        if c == '\x1b' {
+            // An escape sequence ends with its letter (`ESC [ 1 ; 2 m`).
+            for c in chars.by_ref() {
+                if c.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// A child process killed when the test ends, passed or not.
+struct Killed(std::process::Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// F2: methods outside the standard set are counted and logged as `other`. 300 requests with
 /// invented 2 kB methods add no series to `/metrics` (before: one series each, 2 kB apiece)
 /// and none of them reaches the log (before: each was logged as sent).
@@ -79,14 +108,17 @@ async fn closed_after(s: &mut TcpStream, since: Instant, limit: Duration) -> Dur
 async fn invented_methods_add_no_series_and_are_logged_as_other() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("m.db");
-    let mut child = Command::new(BIN)
-        .args(["serve", "--addr", "127.0.0.1:0", "--no-demo", "--db"])
-        .arg(db_arg(&db))
-        .env("MAGOPS_LOG", "info")
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut child = Killed(
+        Command::new(BIN)
+            .args(["serve", "--addr", "127.0.0.1:0", "--no-demo", "--db"])
+            .arg(db_arg(&db))
+            .env("MAGOPS_LOG", "info")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let mut lines = BufReader::new(child.0.stdout.take().unwrap()).lines();
     let base = loop {
         let line = lines.next().expect("server output").unwrap();
         if let Some(a) = line.strip_prefix("MagOps on ") {
@@ -97,7 +129,7 @@ async fn invented_methods_add_no_series_and_are_logged_as_other() {
     let sink = log.clone();
     std::thread::spawn(move || {
         for line in lines.map_while(Result::ok) {
-            sink.lock().unwrap().push(line);
+            sink.lock().unwrap().push(plain(&line));
         }
     });
     let address = base.trim_start_matches("http://").to_string();
@@ -123,13 +155,16 @@ async fn invented_methods_add_no_series_and_are_logged_as_other() {
     for i in 0..5 {
         assert!(send(i).await.unwrap().starts_with("HTTP/1.1 405"));
     }
+    // The first scrape adds /metrics' own series; the second is the baseline.
+    metrics_len().await;
     let before = metrics_len().await;
     for i in 5..305 {
         assert!(send(i).await.unwrap().starts_with("HTTP/1.1 405"));
     }
     let after = metrics_len().await;
     assert!(
-        after.len() <= before.len() + 8,
+        // Counts and latency sums grow by a few digits; one series per method was 2 kB each.
+        after.len() <= before.len() + 256,
         "/metrics grew from {} to {} bytes",
         before.len(),
         after.len()
@@ -150,7 +185,7 @@ async fn invented_methods_add_no_series_and_are_logged_as_other() {
         );
         let others = lines
             .iter()
-            .filter(|l| l.contains("method=\"other\"") || l.contains("method=other"))
+            .filter(|l| l.contains("method=\"other\"") && l.contains("answered"))
             .count();
         if others >= 305 {
             break;
@@ -162,8 +197,6 @@ async fn invented_methods_add_no_series_and_are_logged_as_other() {
         );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    let _ = child.kill();
-    let _ = child.wait();
 }
 
 /// F5: a head trickled one header line every 200 ms and a connection that sends nothing are
