@@ -186,6 +186,85 @@ fn exponential(v: f64) -> String {
     )
 }
 
+/// SGP4 mean elements in the two-line layout, checksums included (CelesTrak, "Frequently Asked
+/// Questions: Two-Line Element Set Format"; Vallado et al. 2006, AIAA 2006-6753, appendix).
+/// What the layout cannot hold is refused: a catalogue number beyond 99 999, an element set
+/// number beyond 9 999. Rounding is the layout's: angles to 1e-4°, the epoch to 1e-8 day.
+pub fn tle_lines(e: &sgp4::Elements) -> Result<(String, String)> {
+    let bad = |reason: String| Error::BadTleText { reason };
+    if e.norad_id > 99_999 {
+        return Err(bad(format!(
+            "NORAD_CAT_ID {} does not fit the TLE's five digits",
+            e.norad_id
+        )));
+    }
+    if e.element_set_number > 9_999 {
+        return Err(bad(format!(
+            "ELEMENT_SET_NO {} does not fit the TLE's four digits",
+            e.element_set_number
+        )));
+    }
+    if !(0.0..1.0).contains(&e.eccentricity) {
+        return Err(bad(format!(
+            "ECCENTRICITY {} is not in [0, 1)",
+            e.eccentricity
+        )));
+    }
+    let class = match e.classification {
+        sgp4::Classification::Unclassified => 'U',
+        sgp4::Classification::Classified => 'C',
+        sgp4::Classification::Secret => 'S',
+    };
+    // International designator `1998-067A` → `98067A`.
+    let designator: String = e
+        .international_designator
+        .as_deref()
+        .map(|d| {
+            let d = d.replace('-', "");
+            d.get(2..).unwrap_or("").to_string()
+        })
+        .unwrap_or_default();
+    let t = e.datetime.and_utc();
+    let day = f64::from(t.ordinal())
+        + (f64::from(t.num_seconds_from_midnight()) + f64::from(t.nanosecond()) * 1e-9) / 86_400.0;
+    let ndot = format!("{:.8}", e.mean_motion_dot.abs());
+    let ndot = format!(
+        "{}{}",
+        if e.mean_motion_dot < 0.0 { '-' } else { ' ' },
+        ndot.trim_start_matches('0')
+    );
+    let l1 = format!(
+        "1 {:05}{} {:<8} {:02}{:012.8} {:>10} {} {} {} {:>4}",
+        e.norad_id,
+        class,
+        designator,
+        t.year() % 100,
+        day,
+        ndot,
+        exponential(e.mean_motion_ddot),
+        exponential(e.drag_term),
+        e.ephemeris_type,
+        e.element_set_number,
+    );
+    let ecc = format!("{:.7}", e.eccentricity);
+    let l2 = format!(
+        "2 {:05} {:>8.4} {:>8.4} {} {:>8.4} {:>8.4} {:>11.8}{:>5}",
+        e.norad_id,
+        e.inclination,
+        e.right_ascension,
+        &ecc[2..],
+        e.argument_of_perigee,
+        e.mean_anomaly,
+        e.mean_motion,
+        e.revolution_number % 100_000,
+    );
+    let with_sum = |l: String| {
+        let sum = tle_checksum(&l);
+        format!("{l}{sum}")
+    };
+    Ok((with_sum(l1), with_sum(l2)))
+}
+
 impl Tle {
     /// Parses a 2-line or 3-line (name first) TLE. Lines are checked field by field (layout,
     /// number formats, checksum) so that an error names the line, columns and field.
@@ -213,84 +292,66 @@ impl Tle {
 
     /// The TLE of an Orbit Mean-Elements Message (CCSDS 502.0-B-2, in CelesTrak's JSON keywords,
     /// as `sgp4` reads them): the same SGP4 mean elements written in the two-line layout
-    /// (CelesTrak, "Frequently Asked Questions: Two-Line Element Set Format"; Vallado et al.
-    /// 2006, AIAA 2006-6753, appendix), then parsed back so that every field check holds. What
-    /// the layout cannot hold is refused: a catalogue number beyond 99 999, an element set
-    /// number beyond 9 999. Rounding is the layout's: angles to 1e-4°, the epoch to 1e-8 day.
+    /// ([`tle_lines`]), then parsed back so that every field check holds. What the layout cannot
+    /// hold is refused (a catalogue number beyond 99 999, an element set number beyond 9 999):
+    /// [`Tle::from_elements`] takes those.
     pub fn from_omm(e: &sgp4::Elements) -> Result<Self> {
+        let (l1, l2) = tle_lines(e)?;
+        Self::from_lines(e.object_name.clone(), &l1, &l2)
+    }
+
+    /// The orbit of SGP4 mean elements as they are, without the two-line layout: an OMM
+    /// (CCSDS 502.0-B-3, `MEAN_ELEMENT_THEORY = SGP4`), whose values keep their full precision
+    /// and whose catalogue number may have six digits or more. The SGP4 constants are built
+    /// from the elements directly (`sgp4::Constants::from_elements_afspc_compatibility_mode`,
+    /// Vallado et al. 2006, AIAA 2006-6753, the same initialisation a TLE gets). `line1` and
+    /// `line2` are the elements in the TLE layout (rounded as [`tle_lines`] says) where they
+    /// fit it, for display and export only; empty where they do not ([`Tle::has_lines`]).
+    pub fn from_elements(elements: sgp4::Elements) -> Result<Self> {
         let bad = |reason: String| Error::BadTleText { reason };
-        if e.norad_id > 99_999 {
-            return Err(bad(format!(
-                "NORAD_CAT_ID {} does not fit the TLE's five digits",
-                e.norad_id
-            )));
+        for (keyword, v) in [
+            ("MEAN_MOTION", elements.mean_motion),
+            ("ECCENTRICITY", elements.eccentricity),
+            ("INCLINATION", elements.inclination),
+            ("RA_OF_ASC_NODE", elements.right_ascension),
+            ("ARG_OF_PERICENTER", elements.argument_of_perigee),
+            ("MEAN_ANOMALY", elements.mean_anomaly),
+            ("BSTAR", elements.drag_term),
+            ("MEAN_MOTION_DOT", elements.mean_motion_dot),
+            ("MEAN_MOTION_DDOT", elements.mean_motion_ddot),
+        ] {
+            if !v.is_finite() {
+                return Err(bad(format!("{keyword} {v} is not a finite number")));
+            }
         }
-        if e.element_set_number > 9_999 {
-            return Err(bad(format!(
-                "ELEMENT_SET_NO {} does not fit the TLE's four digits",
-                e.element_set_number
-            )));
-        }
-        if !(0.0..1.0).contains(&e.eccentricity) {
+        if !(0.0..1.0).contains(&elements.eccentricity) {
             return Err(bad(format!(
                 "ECCENTRICITY {} is not in [0, 1)",
-                e.eccentricity
+                elements.eccentricity
             )));
         }
-        let class = match e.classification {
-            sgp4::Classification::Unclassified => 'U',
-            sgp4::Classification::Classified => 'C',
-            sgp4::Classification::Secret => 'S',
-        };
-        // International designator `1998-067A` → `98067A`.
-        let designator: String = e
-            .international_designator
-            .as_deref()
-            .map(|d| {
-                let d = d.replace('-', "");
-                d.get(2..).unwrap_or("").to_string()
-            })
-            .unwrap_or_default();
-        let t = e.datetime.and_utc();
-        let day = f64::from(t.ordinal())
-            + (f64::from(t.num_seconds_from_midnight()) + f64::from(t.nanosecond()) * 1e-9)
-                / 86_400.0;
-        let ndot = format!("{:.8}", e.mean_motion_dot.abs());
-        let ndot = format!(
-            "{}{}",
-            if e.mean_motion_dot < 0.0 { '-' } else { ' ' },
-            ndot.trim_start_matches('0')
-        );
-        let l1 = format!(
-            "1 {:05}{} {:<8} {:02}{:012.8} {:>10} {} {} {} {:>4}",
-            e.norad_id,
-            class,
-            designator,
-            t.year() % 100,
-            day,
-            ndot,
-            exponential(e.mean_motion_ddot),
-            exponential(e.drag_term),
-            e.ephemeris_type,
-            e.element_set_number,
-        );
-        let ecc = format!("{:.7}", e.eccentricity);
-        let l2 = format!(
-            "2 {:05} {:>8.4} {:>8.4} {} {:>8.4} {:>8.4} {:>11.8}{:>5}",
-            e.norad_id,
-            e.inclination,
-            e.right_ascension,
-            &ecc[2..],
-            e.argument_of_perigee,
-            e.mean_anomaly,
-            e.mean_motion,
-            e.revolution_number % 100_000,
-        );
-        let with_sum = |l: String| {
-            let sum = tle_checksum(&l);
-            format!("{l}{sum}")
-        };
-        Self::from_lines(e.object_name.clone(), &with_sum(l1), &with_sum(l2))
+        if elements.mean_motion <= 0.0 {
+            return Err(bad(format!(
+                "MEAN_MOTION {} rev/day is not positive",
+                elements.mean_motion
+            )));
+        }
+        let constants = sgp4::Constants::from_elements_afspc_compatibility_mode(&elements)
+            .map_err(|e| bad(format!("elements rejected by SGP4: {e}")))?;
+        let (line1, line2) = tle_lines(&elements).unwrap_or_default();
+        Ok(Self {
+            name: elements.object_name.clone(),
+            line1,
+            line2,
+            elements,
+            constants,
+        })
+    }
+
+    /// Whether `line1` and `line2` hold the element set (a [`Tle::from_elements`] whose values
+    /// do not fit the two-line layout has none).
+    pub fn has_lines(&self) -> bool {
+        !self.line1.is_empty() && !self.line2.is_empty()
     }
 
     /// Parses every TLE of a text holding 2-line or 3-line sets back to back.
@@ -518,6 +579,42 @@ mod tests {
         }
         assert!(matches!(Tle::parse("1 2"), Err(Error::BadTleText { .. })));
         assert_eq!(Tle::parse_many(&format!("{ISS}{ISS}")).unwrap().len(), 2);
+    }
+
+    /// OMM elements propagate as they are: the ISS's elements give the TLE's states to the
+    /// metre, and the same elements under a six-digit catalogue number (no TLE can hold it)
+    /// give the same states, with no two-line layout.
+    #[test]
+    fn elements_propagate_without_the_two_line_layout() {
+        let t = Tle::parse(ISS).unwrap();
+        let from = Tle::from_elements(t.elements.clone()).unwrap();
+        assert!(from.has_lines());
+        assert_eq!(
+            (from.line1.as_str(), from.line2.as_str()),
+            (t.line1.as_str(), t.line2.as_str())
+        );
+        let mut big = t.elements.clone();
+        big.norad_id = 123_456;
+        let big = Tle::from_elements(big).unwrap();
+        assert!(!big.has_lines());
+        assert_eq!(big.norad_id(), 123_456);
+        for minutes in [0.0, 90.0, 1440.0] {
+            let (a, b) = (
+                t.propagate_minutes(minutes).unwrap(),
+                big.propagate_minutes(minutes).unwrap(),
+            );
+            assert!((a.r_km - b.r_km).norm() < 1e-6, "{minutes}: {a:?} {b:?}");
+        }
+        assert!(
+            Tle::from_omm(&big.elements).is_err(),
+            "six digits do not fit a TLE"
+        );
+        let mut bad = t.elements.clone();
+        bad.eccentricity = 1.2;
+        assert!(Tle::from_elements(bad).is_err());
+        let mut bad = t.elements.clone();
+        bad.mean_motion = f64::NAN;
+        assert!(Tle::from_elements(bad).is_err());
     }
 
     #[test]
