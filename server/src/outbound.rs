@@ -1,10 +1,11 @@
-//! The one rule for every connection MagOps opens to the outside (webhooks; any feed it fetches
-//! later uses the same [`Outbound`]): no loopback, private, link-local, CGNAT, multicast or
+//! The one rule for every connection MagOps opens to the outside (webhooks and the TLE feed
+//! share one [`Outbound`]): no loopback, private, link-local, CGNAT, multicast or
 //! other internal address, checked after DNS resolution (a resolver that drops such addresses,
 //! so that a name resolving, or rebinding, to one is never reached) and on literal-IP hosts
 //! (which skip the resolver); no redirects; no proxy taken from the environment (a proxy would
 //! resolve the name itself). `--allow-private-targets` lifts the address rule, for a receiver
-//! on site and the tests; never the rest.
+//! on site and the tests; never the rest. https is rustls with the Mozilla roots compiled in
+//! (webpki-roots: the same roots on every host, no system store to find).
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 use std::sync::Arc;
 use std::time::Duration;
@@ -136,8 +137,9 @@ impl Outbound {
         } else {
             builder.dns_resolver(Arc::new(PublicOnly))
         };
-        // Building fails only when a TLS backend cannot start, and this build has none.
-        let client = builder.build().expect("an HTTP client without TLS");
+        // Building fails only when the TLS backend cannot start: rustls with compiled-in
+        // roots needs nothing from the host.
+        let client = builder.build().expect("an HTTP client with rustls");
         Self {
             client,
             allow_private,
@@ -204,6 +206,59 @@ impl Outbound {
             }
         }
         Ok(parsed)
+    }
+}
+
+/// A `GET` of a URL [`Outbound::check`] passed, its body read up to `max_bytes` (more is an
+/// error, not a truncation) within `timeout`: the status and the body. The error is in words
+/// that name no more than the failure's kind (a connection, a timeout, a size), so that what
+/// is kept of it tells nothing of the network behind.
+pub async fn get_capped(
+    outbound: &Outbound,
+    url: &str,
+    max_bytes: usize,
+    timeout: Duration,
+) -> Result<(u16, Vec<u8>), String> {
+    let checked = outbound.check(url)?;
+    let fetch = async {
+        let mut answer = outbound
+            .client()
+            .get(checked)
+            .header(reqwest::header::ACCEPT, "application/json")
+            .send()
+            .await
+            .map_err(|e| failure_words(&e))?;
+        let status = answer.status().as_u16();
+        if answer
+            .content_length()
+            .is_some_and(|n| n > max_bytes as u64)
+        {
+            return Err(format!("the answer is larger than {max_bytes} bytes"));
+        }
+        let mut body = Vec::new();
+        while let Some(chunk) = answer.chunk().await.map_err(|e| failure_words(&e))? {
+            if body.len() + chunk.len() > max_bytes {
+                return Err(format!("the answer is larger than {max_bytes} bytes"));
+            }
+            body.extend_from_slice(&chunk);
+        }
+        Ok((status, body))
+    };
+    tokio::time::timeout(timeout, fetch)
+        .await
+        .unwrap_or_else(|_| Err(format!("no answer within {} s", timeout.as_secs())))
+}
+
+/// A client error as its kind only.
+fn failure_words(e: &reqwest::Error) -> String {
+    if e.is_timeout() {
+        "the request timed out".into()
+    } else if e.is_connect() {
+        "the connection failed".into()
+    } else if e.is_body() || e.is_decode() {
+        "the answer broke off".into()
+    } else {
+        "the request failed".into()
     }
 }
 
@@ -292,6 +347,35 @@ mod tests {
         assert!(strict.check("https://hooks.example.org/x?y=1").is_ok());
         assert!(strict.check("ftp://example.org/").is_err());
         assert!(Outbound::new(true).check("http://127.0.0.1:9/x").is_ok());
+    }
+
+    /// https works (issue 25): without a TLS backend reqwest refuses an https URL before it
+    /// connects (a builder error, "scheme is not http"), so every https webhook failed. With
+    /// rustls the request goes as far as the connection: to a closed port that is a connect
+    /// error. Fails on the old build (no TLS feature), where the error is not `is_connect`.
+    #[tokio::test]
+    async fn https_urls_get_as_far_as_connecting() {
+        let closed = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = closed.local_addr().unwrap().port();
+        drop(closed);
+        let out = Outbound::new(true);
+        let err = out
+            .client()
+            .get(format!("https://127.0.0.1:{port}/hook"))
+            .send()
+            .await
+            .unwrap_err();
+        assert!(err.is_connect(), "{err:?}");
+        assert!(!err.is_builder(), "{err:?}");
+        let words = get_capped(
+            &out,
+            &format!("https://127.0.0.1:{port}/gp.php"),
+            1024,
+            Duration::from_secs(5),
+        )
+        .await
+        .unwrap_err();
+        assert_eq!(words, "the connection failed");
     }
 
     #[test]

@@ -172,7 +172,12 @@ pub async fn design(
             ApiError::unprocessable(format!("run {run_id} has no result")).field("run_id")
         })?;
     let report = stored_report(run_id, &result)?;
-    let tle = db::tles::tle_of(r.tle_name.as_deref(), &r.line1, &r.line2)?;
+    let tle = db::tles::tle_of(
+        r.tle_name.as_deref(),
+        r.line1.as_deref(),
+        r.line2.as_deref(),
+        r.tle_omm.as_deref(),
+    )?;
     let start = estimator::time::parse_utc(r.start_utc.as_deref().unwrap_or(""))
         .map_err(ApiError::internal)?;
     let sat: estimator::pipeline::Satellite =

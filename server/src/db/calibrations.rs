@@ -247,7 +247,7 @@ pub async fn span_passes(
 /// The satellite's TLEs.
 pub async fn tles(pool: &Pool, satellite_id: i64) -> DbResult<Vec<super::tles::TleRow>> {
     sqlx::query_as(
-        "SELECT id, name, line1, line2, epoch_utc FROM tles WHERE satellite_id = $1 ORDER BY id",
+        "SELECT id, name, line1, line2, epoch_utc, omm FROM tles WHERE satellite_id = $1 ORDER BY id",
     )
     .bind(satellite_id)
     .fetch_all(pool)

@@ -360,8 +360,10 @@ pub struct DesignInputs {
     pub status: RunStatus,
     pub result: Option<String>,
     pub tle_name: Option<String>,
-    pub line1: String,
-    pub line2: String,
+    pub line1: Option<String>,
+    pub line2: Option<String>,
+    /// The TLE's OMM, when it came as one (`db::tles::tle_of`).
+    pub tle_omm: Option<String>,
     pub start_utc: Option<String>,
     /// The satellite's parameters (JSON text).
     pub params: String,
@@ -375,7 +377,7 @@ pub async fn design_inputs(
     run_id: i64,
     satellite_id: i64,
 ) -> DbResult<Option<DesignInputs>> {
-    sqlx::query_as("SELECT r.status, r.result, t.name AS tle_name, t.line1, t.line2, p.start_utc, sat.params, sat.gains FROM runs r JOIN tles t ON t.id = r.tle_id JOIN passes p ON p.id = r.pass_id JOIN satellites sat ON sat.id = p.satellite_id WHERE r.id = $1 AND p.satellite_id = $2")
+    sqlx::query_as("SELECT r.status, r.result, t.name AS tle_name, t.line1, t.line2, t.omm AS tle_omm, p.start_utc, sat.params, sat.gains FROM runs r JOIN tles t ON t.id = r.tle_id JOIN passes p ON p.id = r.pass_id JOIN satellites sat ON sat.id = p.satellite_id WHERE r.id = $1 AND p.satellite_id = $2")
         .bind(run_id)
         .bind(satellite_id)
         .fetch_optional(pool)

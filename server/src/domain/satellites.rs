@@ -1,6 +1,7 @@
 //! Satellites as the API accepts them, and the built-in presets.
 use super::uplinks::Limits;
 use crate::error::{ApiError, ApiResult};
+use estimator::orbit::Tle;
 use estimator::pipeline::Satellite;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -242,3 +243,181 @@ pub fn preset(name: &str) -> Option<(SatelliteIn, &'static str)> {
 
 /// The preset names, for error messages.
 pub const PRESETS: &str = "siriussat-1, siriussat-2";
+
+/// Most elements one OMM upload may hold: a 32 MiB body of CelesTrak's elements (about
+/// 400 bytes each) is some 80 000.
+pub const MAX_OMM_ELEMENTS: usize = 100_000;
+
+/// CelesTrak OMM JSON, one object or a list, read by streaming: each element is deserialised
+/// straight into `sgp4::Elements` (a few hundred bytes) as the parser reaches it, so nothing
+/// holds the body as a `serde_json::Value` tree (which took 17× the body, security review
+/// F6), and the list stops at [`MAX_OMM_ELEMENTS`].
+struct OmmElements(Vec<sgp4::Elements>);
+
+/// Set when the list went past [`MAX_OMM_ELEMENTS`] (the error names it, not a JSON path).
+struct TooMany;
+
+impl<'de> serde::Deserialize<'de> for OmmElements {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = OmmElements;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("an OMM object or a list of them")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> Result<Self::Value, A::Error> {
+                let one = serde::Deserialize::deserialize(
+                    serde::de::value::MapAccessDeserializer::new(map),
+                )?;
+                Ok(OmmElements(vec![one]))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Self::Value, A::Error> {
+                let mut out = Vec::new();
+                while let Some(e) = seq.next_element::<sgp4::Elements>()? {
+                    if out.len() == MAX_OMM_ELEMENTS {
+                        return Err(serde::de::Error::custom(TooMany));
+                    }
+                    out.push(e);
+                }
+                Ok(OmmElements(out))
+            }
+        }
+        d.deserialize_any(Visit)
+    }
+}
+
+impl std::fmt::Display for TooMany {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(
+            f,
+            "more than {MAX_OMM_ELEMENTS} OMM elements in one upload: send them in parts"
+        )
+    }
+}
+
+/// The orbits of CelesTrak OMM JSON (one object or a list), each from its mean elements as
+/// they are (`Tle::from_elements`: any catalogue number, full precision): 400 with line and
+/// column for a syntax error, 422 naming the element and keyword that does not read
+/// (`[3].MEAN_MOTION`), or `[100000]` past [`MAX_OMM_ELEMENTS`].
+pub fn omm_orbits(bytes: &[u8]) -> ApiResult<Vec<Tle>> {
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let one = bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{');
+    let parsed: Result<OmmElements, _> = serde_path_to_error::deserialize(&mut de);
+    let list = match parsed {
+        Ok(l) => l.0,
+        Err(e) => {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            if inner.is_syntax() || inner.is_eof() {
+                return Err(ApiError::json(&inner));
+            }
+            let too_many = TooMany.to_string();
+            if inner.to_string().starts_with(&too_many) {
+                return Err(
+                    ApiError::unprocessable(too_many).field(format!("[{MAX_OMM_ELEMENTS}]"))
+                );
+            }
+            // One object: its keywords are those of element 0.
+            let field = match (one, path.as_str()) {
+                (true, ".") => "[0]".to_string(),
+                (true, p) => format!("[0].{p}"),
+                (false, p) => p.to_string(),
+            };
+            return Err(ApiError::unprocessable(format!("OMM {field}: {inner}")).field(field));
+        }
+    };
+    de.end().map_err(|e| ApiError::json(&e))?;
+    list.into_iter()
+        .enumerate()
+        .map(|(i, e)| {
+            Tle::from_elements(e).map_err(|e| {
+                ApiError::unprocessable(format!("OMM [{i}]: {e}")).field(format!("[{i}]"))
+            })
+        })
+        .collect()
+}
+
+/// Whether an element-set upload is XML (`application/xml`, `text/xml`, any `+xml` type, or a
+/// body whose first character is `<`): CCSDS 502.0-B-3's NDM/XML OMM, which is answered 415
+/// rather than read as TLE lines.
+pub fn is_xml(content_type: Option<&str>, body: &[u8]) -> bool {
+    let ct = content_type
+        .and_then(|c| c.split(';').next())
+        .map(|c| c.trim().to_ascii_lowercase())
+        .unwrap_or_default();
+    let first = body
+        .strip_prefix(b"\xEF\xBB\xBF".as_slice())
+        .unwrap_or(body)
+        .iter()
+        .find(|b| !b.is_ascii_whitespace());
+    ct == "application/xml" || ct == "text/xml" || ct.ends_with("+xml") || first == Some(&b'<')
+}
+
+/// The 415 of an XML upload.
+pub fn xml_refused() -> ApiError {
+    ApiError::unsupported(
+        "OMM XML (CCSDS 502.0-B-3 NDM/XML) is not read: send the OMM as JSON (CelesTrak's `FORMAT=json`, application/json) or TLE lines (text/plain)",
+    )
+    .field("body")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An OMM list past [`MAX_OMM_ELEMENTS`] is refused naming the first element too many, as
+    /// soon as the parser reaches it; within the cap, an element that does not read is named by
+    /// its index and keyword, and a single object as element 0.
+    #[test]
+    fn omm_lists_stop_at_their_cap_and_name_the_element() {
+        let (_, tle) = preset("siriussat-1").unwrap();
+        let t = Tle::parse(tle).unwrap();
+        let e = sgp4::Elements::from_tle(t.name.clone(), t.line1.as_bytes(), t.line2.as_bytes())
+            .unwrap();
+        let one = serde_json::to_string(&e).unwrap();
+        let mut body = String::with_capacity((one.len() + 1) * (MAX_OMM_ELEMENTS + 1));
+        body.push('[');
+        for i in 0..=MAX_OMM_ELEMENTS {
+            if i > 0 {
+                body.push(',');
+            }
+            body.push_str(&one);
+        }
+        body.push(']');
+        let p = omm_orbits(body.as_bytes()).unwrap_err();
+        assert_eq!(p.field.as_deref(), Some("[100000]"), "{p:?}");
+        assert_eq!(
+            omm_orbits(format!("[{one},{one}]").as_bytes())
+                .unwrap()
+                .len(),
+            2
+        );
+        let broken = one.replace("\"MEAN_MOTION\":", "\"MEAN_MOTION\":\"fast\",\"x\":");
+        let p = omm_orbits(format!("[{one},{broken}]").as_bytes()).unwrap_err();
+        assert_eq!(p.field.as_deref(), Some("[1].MEAN_MOTION"), "{p:?}");
+        let p = omm_orbits(broken.as_bytes()).unwrap_err();
+        assert_eq!(p.field.as_deref(), Some("[0].MEAN_MOTION"), "{p:?}");
+        let p = omm_orbits(b"[1, 2]").unwrap_err();
+        assert_eq!(p.field.as_deref(), Some("[0]"), "{p:?}");
+    }
+
+    #[test]
+    fn xml_is_told_by_its_type_or_its_first_character() {
+        assert!(is_xml(Some("application/xml"), b"x"));
+        assert!(is_xml(Some("text/xml; charset=utf-8"), b"x"));
+        assert!(is_xml(Some("application/ndm+xml"), b"x"));
+        assert!(is_xml(
+            Some("text/plain"),
+            b"\xEF\xBB\xBF  <?xml version=\"1.0\"?><ndm/>"
+        ));
+        assert!(is_xml(None, b"\n<omm/>"));
+        assert!(!is_xml(Some("text/plain"), b"1 25544U"));
+        assert!(!is_xml(Some("application/json"), b"[{}]"));
+    }
+}

@@ -1,7 +1,9 @@
 //! Satellites, their presets and their TLEs.
 use super::{created, json_column};
 use crate::db::{self, satellites::SatelliteRow, tles::TleRow};
-use crate::domain::satellites::{preset, Gains, SatelliteIn, PRESETS};
+use crate::domain::satellites::{
+    is_xml, omm_orbits, preset, xml_refused, Gains, SatelliteIn, PRESETS,
+};
 use crate::domain::uplinks::Limits;
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, RawBody, Require, Viewer, DOCUMENT_JSON};
@@ -148,113 +150,18 @@ pub struct TlesAdded {
     pub ids: Vec<i64>,
 }
 
-/// Most elements one OMM upload may hold: a 32 MiB body of CelesTrak's elements (about
-/// 400 bytes each) is some 80 000.
-pub const MAX_OMM_ELEMENTS: usize = 100_000;
-
-/// CelesTrak OMM JSON, one object or a list, read by streaming: each element is deserialised
-/// straight into `sgp4::Elements` (a few hundred bytes) as the parser reaches it, so nothing
-/// holds the body as a `serde_json::Value` tree (which took 17× the body, security review
-/// F6), and the list stops at [`MAX_OMM_ELEMENTS`].
-struct OmmElements(Vec<sgp4::Elements>);
-
-/// Set when the list went past [`MAX_OMM_ELEMENTS`] (the error names it, not a JSON path).
-struct TooMany;
-
-impl<'de> serde::Deserialize<'de> for OmmElements {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        struct Visit;
-        impl<'de> serde::de::Visitor<'de> for Visit {
-            type Value = OmmElements;
-            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-                f.write_str("an OMM object or a list of them")
-            }
-            fn visit_map<A: serde::de::MapAccess<'de>>(
-                self,
-                map: A,
-            ) -> Result<Self::Value, A::Error> {
-                let one = serde::Deserialize::deserialize(
-                    serde::de::value::MapAccessDeserializer::new(map),
-                )?;
-                Ok(OmmElements(vec![one]))
-            }
-            fn visit_seq<A: serde::de::SeqAccess<'de>>(
-                self,
-                mut seq: A,
-            ) -> Result<Self::Value, A::Error> {
-                let mut out = Vec::new();
-                while let Some(e) = seq.next_element::<sgp4::Elements>()? {
-                    if out.len() == MAX_OMM_ELEMENTS {
-                        return Err(serde::de::Error::custom(TooMany));
-                    }
-                    out.push(e);
-                }
-                Ok(OmmElements(out))
-            }
-        }
-        d.deserialize_any(Visit)
-    }
-}
-
-impl std::fmt::Display for TooMany {
-    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-        write!(
-            f,
-            "more than {MAX_OMM_ELEMENTS} OMM elements in one upload: send them in parts"
-        )
-    }
-}
-
-/// The TLEs of CelesTrak OMM JSON (one object or a list): 400 with line and column for a
-/// syntax error, 422 naming the element and keyword that does not read (`[3].MEAN_MOTION`),
-/// or `[100000]` past [`MAX_OMM_ELEMENTS`].
-fn omm_tles(bytes: &[u8]) -> ApiResult<Vec<Tle>> {
-    let mut de = serde_json::Deserializer::from_slice(bytes);
-    let one = bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{');
-    let parsed: Result<OmmElements, _> = serde_path_to_error::deserialize(&mut de);
-    let list = match parsed {
-        Ok(l) => l.0,
-        Err(e) => {
-            let path = e.path().to_string();
-            let inner = e.into_inner();
-            if inner.is_syntax() || inner.is_eof() {
-                return Err(ApiError::json(&inner));
-            }
-            let too_many = TooMany.to_string();
-            if inner.to_string().starts_with(&too_many) {
-                return Err(
-                    ApiError::unprocessable(too_many).field(format!("[{MAX_OMM_ELEMENTS}]"))
-                );
-            }
-            // One object: its keywords are those of element 0.
-            let field = match (one, path.as_str()) {
-                (true, ".") => "[0]".to_string(),
-                (true, p) => format!("[0].{p}"),
-                (false, p) => p.to_string(),
-            };
-            return Err(ApiError::unprocessable(format!("OMM {field}: {inner}")).field(field));
-        }
-    };
-    de.end().map_err(|e| ApiError::json(&e))?;
-    list.iter()
-        .enumerate()
-        .map(|(i, e)| {
-            Tle::from_omm(e).map_err(|e| {
-                ApiError::unprocessable(format!("OMM [{i}]: {e}")).field(format!("[{i}]"))
-            })
-        })
-        .collect()
-}
-
 /// Adds one or many TLEs: 2- or 3-line sets back to back (`text/plain`), or CelesTrak OMM JSON,
 /// one object or a list (`application/json`, at most 100 000 elements); checksums verified,
-/// duplicates ignored (operator). Every TLE is read and checked against the satellite's NORAD
+/// duplicates ignored (operator). OMM elements are kept as they came and propagated as they
+/// are, so a NORAD id above 99 999 (which no TLE holds) works; their TLE lines are shown where
+/// they fit. OMM XML (CCSDS NDM/XML: an XML content type, or a body starting with `<`) is
+/// answered 415. Every TLE is read and checked against the satellite's NORAD
 /// id before any is stored (a bad one: 422, nothing stored). They are then stored 500 per
 /// write transaction, so that a large upload does not hold the database's write lock for
 /// seconds: each batch is all or nothing, the upload as a whole is not. Should a batch fail
 /// (503 when the database stays busy), the batches before it stay stored, and sending the same
 /// upload again stores only what is missing. The answer counts what was received and stored.
-#[utoipa::path(post, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), request_body(description = "TLEs (two or three lines each) or OMM JSON", content(("text/plain"), ("application/json"))), responses((status = 201, body = TlesAdded), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
+#[utoipa::path(post, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path)), request_body(description = "TLEs (two or three lines each) or OMM JSON", content(("text/plain"), ("application/json"))), responses((status = 201, body = TlesAdded), (status = 404, body = Problem), (status = 415, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn upload_tles(
     State(s): State<AppState>,
     user: Require<Operator>,
@@ -262,14 +169,17 @@ pub async fn upload_tles(
     headers: axum::http::HeaderMap,
     RawBody(bytes): RawBody,
 ) -> ApiResult<Response> {
-    let json = headers
+    let content_type = headers
         .get(axum::http::header::CONTENT_TYPE)
-        .and_then(|v| v.to_str().ok())
-        .is_some_and(|ct| ct.trim_start().starts_with("application/json"));
+        .and_then(|v| v.to_str().ok());
+    if is_xml(content_type, &bytes) {
+        return Err(xml_refused());
+    }
+    let json = content_type.is_some_and(|ct| ct.trim_start().starts_with("application/json"));
     // Parsing a 32 MiB body takes a second or more of CPU: off the async runtime.
     let tles = tokio::task::spawn_blocking(move || {
         if json {
-            omm_tles(&bytes)
+            omm_orbits(&bytes)
         } else {
             Ok(Tle::parse_many(ingest::utf8(&bytes)?)?)
         }
@@ -289,6 +199,7 @@ pub async fn upload_tles(
         id,
         Some(user.id),
         &tles,
+        json,
         db::tles::UPLOAD_BATCH,
         |_| async {},
     )
@@ -399,8 +310,6 @@ pub async fn onboard(
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-
     /// What `SatelliteOut` and `SatelliteIn` refer to is in the document's components (a
     /// dangling `$ref` would make the document invalid for every client generator).
     #[test]
@@ -415,39 +324,5 @@ mod tests {
             let name = &r[..r.find('"').unwrap()];
             assert!(schemas.contains_key(name), "dangling $ref {name}");
         }
-    }
-
-    /// An OMM list past [`MAX_OMM_ELEMENTS`] is refused naming the first element too many, as
-    /// soon as the parser reaches it; within the cap, an element that does not read is named by
-    /// its index and keyword, and a single object as element 0.
-    #[test]
-    fn omm_lists_stop_at_their_cap_and_name_the_element() {
-        let (_, tle) = preset("siriussat-1").unwrap();
-        let t = Tle::parse(tle).unwrap();
-        let e = sgp4::Elements::from_tle(t.name.clone(), t.line1.as_bytes(), t.line2.as_bytes())
-            .unwrap();
-        let one = serde_json::to_string(&e).unwrap();
-        let mut body = String::with_capacity((one.len() + 1) * (MAX_OMM_ELEMENTS + 1));
-        body.push('[');
-        for i in 0..=MAX_OMM_ELEMENTS {
-            if i > 0 {
-                body.push(',');
-            }
-            body.push_str(&one);
-        }
-        body.push(']');
-        let p = omm_tles(body.as_bytes()).unwrap_err();
-        assert_eq!(p.field.as_deref(), Some("[100000]"), "{p:?}");
-        assert_eq!(
-            omm_tles(format!("[{one},{one}]").as_bytes()).unwrap().len(),
-            2
-        );
-        let broken = one.replace("\"MEAN_MOTION\":", "\"MEAN_MOTION\":\"fast\",\"x\":");
-        let p = omm_tles(format!("[{one},{broken}]").as_bytes()).unwrap_err();
-        assert_eq!(p.field.as_deref(), Some("[1].MEAN_MOTION"), "{p:?}");
-        let p = omm_tles(broken.as_bytes()).unwrap_err();
-        assert_eq!(p.field.as_deref(), Some("[0].MEAN_MOTION"), "{p:?}");
-        let p = omm_tles(b"[1, 2]").unwrap_err();
-        assert_eq!(p.field.as_deref(), Some("[0]"), "{p:?}");
     }
 }
