@@ -121,16 +121,28 @@ fn a_beacon_pass_on_the_wrong_orbit_is_refused() {
     assert!(e.to_string().contains("calibration residual"), "{e}");
 }
 
-/// A body that turns ~150° between samples gives a calibration-only run whose reason names
-/// the spacing and the turn.
+/// A body that turns ~150° between samples (30 s apart at 5.1 deg/s) still gives its motion:
+/// once the first-window fits could take the residual dipole, the search reaches it (0.23°
+/// RMS; before, this very log was calibration-only).
+#[test]
+fn a_log_at_150_deg_per_sample_reconstructs() {
+    let sim = simulate(&scenario(1800.0, 30.0, [3.0, -2.0, 3.5], 7)).unwrap();
+    let r = run(&sim);
+    assert_eq!(r.mode, Mode::Full, "{:?}", r.unobservable);
+    let e = attitude_rms_deg(&r, &sim);
+    assert!(e < 1.0, "attitude RMS {e:.2}°");
+}
+
+/// A body that turns ~300° between samples (60 s apart at 5.1 deg/s) gives a calibration-only
+/// run whose reason names the spacing and the turn.
 #[test]
 fn a_log_too_sparse_for_its_rate_says_so() {
-    let sim = simulate(&scenario(1800.0, 30.0, [3.0, -2.0, 3.5], 7)).unwrap();
+    let sim = simulate(&scenario(3600.0, 60.0, [3.0, -2.0, 3.5], 7)).unwrap();
     let r = run(&sim);
     assert_eq!(r.mode, Mode::CalibrationOnly);
     let why = &r.unobservable["attitude"];
     assert!(
-        why.starts_with("samples 30 s apart while the field turns ~"),
+        why.starts_with("samples 60 s apart while the field turns ~"),
         "{why}"
     );
     let rate = Vector3::from(sim.truth[0].omega_rel_dps).norm();
@@ -240,26 +252,20 @@ fn sparse_logs_under_model_errors_reach_the_motion() {
     assert!(full * 10 >= cases * 9, "{full} of {cases}");
 }
 
-/// A 10 s log without gyro (two orbits, 2.1 deg/s, model errors) whose differences give the
-/// rate across the field but not along it: the rate search along the field finds the motion
-/// (residual 297 nT at the noise of 300 nT). Before it the chain gave up on this very log
-/// (calibration-only, residual 1854 nT; `magops bench accuracy` run 49 at 119e229, stored
-/// with its scenario in tests/data/sparse_10s_rate_search.json).
-#[test]
-fn a_sparse_log_without_gyro_needs_the_rate_along_the_field() {
-    let path = format!(
-        "{}/tests/data/sparse_10s_rate_search.json",
-        env!("CARGO_MANIFEST_DIR")
-    );
+/// Replays a stored bench run (its scenario after the model errors, and whether it had its
+/// gyro) through the whole chain and returns the report with the scenario's noise.
+fn replay(file: &str) -> (Report, f64) {
+    let path = format!("{}/tests/data/{file}", env!("CARGO_MANIFEST_DIR"));
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-    assert_eq!(v["gyro"], false);
     let sc: Scenario = serde_json::from_value(v["scenario"].clone()).unwrap();
     let sim = simulate(&sc).unwrap();
     let mut telemetry = sim.telemetry.clone();
-    telemetry.has_gyro = false;
-    for s in &mut telemetry.samples {
-        s.gyro_dps = [None; 3];
+    if v["gyro"] == false {
+        telemetry.has_gyro = false;
+        for s in &mut telemetry.samples {
+            s.gyro_dps = [None; 3];
+        }
     }
     let r = pipeline::run(
         &telemetry,
@@ -269,12 +275,37 @@ fn a_sparse_log_without_gyro_needs_the_rate_along_the_field() {
         &mut |_| {},
     )
     .unwrap();
+    (r, sc.mag_noise_nt)
+}
+
+/// Asserts a replayed run is a full result at the global minimum (within 1.1 σ of the noise).
+fn assert_at_global_minimum(file: &str) {
+    let (r, noise_nt) = replay(file);
     assert_eq!(r.mode, Mode::Full, "{:?}", r.unobservable);
     let b = r.batch.as_ref().unwrap();
-    // At the global minimum: within 1.1 σ of the magnetometer noise.
     assert!(
-        b.residual_rms_nt < 1.1 * sc.mag_noise_nt,
+        b.residual_rms_nt < 1.1 * noise_nt,
         "residual {:.0} nT",
         b.residual_rms_nt
     );
+}
+
+/// A 10 s log without gyro (two orbits, 2.1 deg/s, model errors) whose differences give the
+/// rate across the field but not along it: the rate search along the field finds the motion
+/// (residual 297 nT at the noise of 300 nT). Before it the chain gave up on this very log
+/// (calibration-only, residual 1854 nT; `magops bench accuracy` run 49 at 119e229, stored
+/// with its scenario in tests/data/sparse_10s_rate_search.json).
+#[test]
+fn a_sparse_log_without_gyro_needs_the_rate_along_the_field() {
+    assert_at_global_minimum("sparse_10s_rate_search.json");
+}
+
+/// A slow 10 s log without gyro (two orbits, 1.0 deg/s, a 3.2 mA·m² residual dipole): over the
+/// 300 s first window the dipole's torque changes the rate by about a third, and every rate
+/// start, the truth's included, settled on the same wrong fit (rate ~0.7× the truth's) until
+/// the first-window fits could take the dipole. Before: calibration-only, residual 1887 nT
+/// (bench run 53 at 79d40f1, tests/data/sparse_10s_first_window_dipole.json); now 299 nT.
+#[test]
+fn a_slow_sparse_log_needs_the_dipole_in_its_first_window() {
+    assert_at_global_minimum("sparse_10s_first_window_dipole.json");
 }

@@ -133,6 +133,8 @@ struct Search<'a> {
     c0: Matrix3<f64>,
     noise_nt: f64,
     first_window: usize,
+    /// The extras of the first-window fits (none, or the residual dipole).
+    first_extras: Extras,
     omega0: Vector3<f64>,
     bias0: Vector3<f64>,
 }
@@ -206,10 +208,26 @@ pub(super) fn search(
         .unwrap_or_else(Matrix3::zeros);
     let noise_nt = calibration.residual_rms_nt.max(1.0);
     // Each rate start in turn until one reaches the noise: the second is tried only where the
-    // first lost the motion (at 1 Hz they agree, or the first is found).
+    // first lost the motion (at 1 Hz they agree, or the first is found). Where none does, the
+    // rate starts again with the residual dipole in the first-window fits: over a window of
+    // minutes its torque (a few mA·m² in 40 µT, against a slow tumble's momentum) shifts the
+    // motion's phase enough that the fit without it settles on a wrong rate, while on a log
+    // the dipole does not disturb, the short fit with three more free parameters can wander
+    // to a wrong minimum: so it is the second round, not the first.
+    let first_extras = [
+        Extras::default(),
+        Extras {
+            residual_dipole: true,
+            ..Extras::default()
+        },
+    ];
+    let rounds = if options.extras.residual_dipole { 2 } else { 1 };
+    let tries = first_extras[..rounds]
+        .iter()
+        .flat_map(|e| rates.iter().map(move |w| (*e, *w)));
     let mut found: Option<(Stage, Search)> = None;
     let mut last_err = None;
-    for omega0 in rates {
+    for (first_extras, omega0) in tries {
         let s = Search {
             pass,
             inertia: &inertia,
@@ -219,6 +237,7 @@ pub(super) fn search(
             c0,
             noise_nt,
             first_window: first_window(&omega0),
+            first_extras,
             omega0,
             bias0,
         };
@@ -273,17 +292,21 @@ impl Search<'_> {
         }
     }
 
-    /// The fit of one attitude start on the first window.
+    /// The fit of one attitude start on the first window (with [`Search::first_extras`] as MAP
+    /// parameters from zero). The candidate carries the nine state-and-bias parameters only: the
+    /// short window's dipole is a poor start for the growth, which fits it again from zero.
     fn fit_start(&self, q: &Quat) -> Option<Candidate> {
-        let mut problem = self.batch(*q, self.first_window, Extras::default());
+        let extras = self.first_extras;
+        let mut problem = self.batch(*q, self.first_window, extras);
         let (omega0, bias0) = (self.omega0, self.bias0);
-        let x0 = vec![
+        let x0 = DVector::from_vec(vec![
             0.0, 0.0, 0.0, omega0.x, omega0.y, omega0.z, bias0.x, bias0.y, bias0.z,
-        ];
-        let sol = solve(&mut problem, DVector::from_vec(x0), &FIT_SETTINGS).ok()?;
+        ]);
+        let x0 = resize_extras(&x0, Extras::default(), extras);
+        let sol = solve(&mut problem, x0, &FIT_SETTINGS).ok()?;
         let q0 = problem.decode(&sol.x).q0;
         let rms = problem.inlier_rms(&sol.x);
-        let mut x = sol.x.clone();
+        let mut x = resize_extras(&sol.x, extras, Extras::default());
         x.rows_mut(0, 3).fill(0.0);
         Some((sol.normal.cost, q0, x, sol, rms))
     }
