@@ -11,6 +11,7 @@ mod live;
 mod live_day;
 mod mission;
 mod multi;
+mod omm_pg;
 mod ops;
 mod regress;
 mod roles;

@@ -67,7 +67,7 @@ async fn every_route_answers_every_role_as_its_declared_minimum_implies() {
     let c = client();
     let doc = get_json(&c, &s, &tokens[0], "/api/v1/openapi.json").await;
     let ops = operations(&doc);
-    assert_eq!(ops.len(), 63, "operations in the document");
+    assert_eq!(ops.len(), 66, "operations in the document");
 
     // Revoke one admin token (by its own holder).
     let me = get_json(&c, &s, &revoked, "/api/v1/me").await;

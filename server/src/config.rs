@@ -39,6 +39,8 @@ pub const DEFAULT_SIDS_TIME_WINDOW_H: f64 = 24.0;
 pub const DEFAULT_SIDS_FRAMES_PER_MINUTE: u32 = 120;
 /// SiDS: live passes one station may hold open per satellite (a day's backlog of passes fits).
 pub const DEFAULT_SIDS_OPEN_PASSES: i64 = 6;
+/// How often the TLE feed is fetched [h] (0: never by itself; `POST /tle-source/fetch` still).
+pub const DEFAULT_TLE_FETCH_HOURS: f64 = 6.0;
 
 /// Service configuration (flags and `MAGOPS_*` variables of `magops serve`).
 #[derive(Debug, Clone)]
@@ -98,6 +100,8 @@ pub struct Config {
     /// The URL browsers reach the service at (behind a TLS proxy, `https://…`): an https one
     /// makes the session cookie `Secure`.
     pub public_url: Option<String>,
+    /// How often the TLE feed is fetched [h]; 0 turns the periodic fetch off.
+    pub tle_fetch_hours: f64,
 }
 
 impl Default for Config {
@@ -127,6 +131,7 @@ impl Default for Config {
             max_connections: DEFAULT_MAX_CONNECTIONS,
             render_permits: DEFAULT_RENDER_PERMITS,
             public_url: None,
+            tle_fetch_hours: DEFAULT_TLE_FETCH_HOURS,
         }
     }
 }
@@ -217,6 +222,9 @@ pub struct ServeArgs {
     /// an https URL makes the session cookie `Secure`.
     #[arg(long, env = "MAGOPS_PUBLIC_URL")]
     pub public_url: Option<String>,
+    /// Fetch the TLE feed (PUT /api/v1/tle-source) every this many hours; 0: only on request.
+    #[arg(long, env = "MAGOPS_TLE_FETCH_HOURS", default_value_t = DEFAULT_TLE_FETCH_HOURS)]
+    pub tle_fetch_hours: f64,
 }
 
 impl ServeArgs {
@@ -255,6 +263,12 @@ impl ServeArgs {
             max_connections: self.max_connections.clamp(1, 1 << 20),
             render_permits: self.render_permits.clamp(1, 64),
             public_url: self.public_url.clone().filter(|u| !u.trim().is_empty()),
+            // Anything not a finite number of at least 0 keeps the default; at most a year.
+            tle_fetch_hours: if self.tle_fetch_hours.is_finite() && self.tle_fetch_hours >= 0.0 {
+                self.tle_fetch_hours.min(8760.0)
+            } else {
+                DEFAULT_TLE_FETCH_HOURS
+            },
         }
     }
 }

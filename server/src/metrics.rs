@@ -69,6 +69,7 @@ pub struct Metrics {
     connections_refused: Counter,
     connections_idle_closed: Counter,
     plot_renders: Counter,
+    tle_fetch_failures: Counter,
     queue_depth: Gauge,
     oldest_queued_s: Gauge<f64, AtomicU64>,
     /// Unix seconds of the last sign of life of any worker (0: none yet).
@@ -91,6 +92,7 @@ impl Default for Metrics {
         let connections_refused = Counter::default();
         let connections_idle_closed = Counter::default();
         let plot_renders = Counter::default();
+        let tle_fetch_failures = Counter::default();
         registry.register(
             "http_requests",
             "HTTP requests answered, by matched route, method and status",
@@ -141,6 +143,11 @@ impl Default for Metrics {
             "Plots drawn (a cached plot, or one drawn for another request, is not counted)",
             plot_renders.clone(),
         );
+        registry.register(
+            "tle_fetch_failures",
+            "Satellites whose TLE feed fetch failed (no answer, not 2xx, not OMM JSON of it)",
+            tle_fetch_failures.clone(),
+        );
         Self {
             registry,
             http_requests,
@@ -151,6 +158,7 @@ impl Default for Metrics {
             connections_refused,
             connections_idle_closed,
             plot_renders,
+            tle_fetch_failures,
             queue_depth,
             oldest_queued_s,
             worker_heartbeat_s: AtomicI64::new(0),
@@ -203,6 +211,11 @@ impl Metrics {
     /// A plot is being drawn.
     pub fn plot_rendered(&self) {
         self.plot_renders.inc();
+    }
+
+    /// A satellite's TLE feed fetch failed.
+    pub fn tle_fetch_failed(&self) {
+        self.tle_fetch_failures.inc();
     }
 
     /// A worker is alive.

@@ -48,6 +48,14 @@ pub async fn run(
     let hooks = config
         .webhooks
         .then(|| crate::webhooks::spawn(pool.clone(), stop_rx_hooks, &config));
+    // Ends by itself at the shutdown signal; a fetch cut short is fetched again next time.
+    let _tle_feed = jobs::tle_fetch::spawn(
+        pool.clone(),
+        stop_tx.subscribe(),
+        config.tle_fetch_hours,
+        config.allow_private_targets,
+        Some(metrics.clone()),
+    );
     let design_permits = Arc::new(tokio::sync::Semaphore::new(config.design_permits));
     let plots = crate::plots::cache::PlotCache::new(
         crate::plots::cache::DEFAULT_MAX_BYTES,
@@ -104,6 +112,13 @@ pub async fn work(
     let hooks = config
         .webhooks
         .then(|| crate::webhooks::spawn(pool.clone(), stop_rx, &config));
+    let _tle_feed = jobs::tle_fetch::spawn(
+        pool.clone(),
+        stop_tx.subscribe(),
+        config.tle_fetch_hours,
+        config.allow_private_targets,
+        None,
+    );
     tracing::info!("MagOps worker: {} worker(s)", config.workers.max(1));
     shutdown.await;
     stop_workers(&stop_tx, workers, hooks).await;

@@ -121,6 +121,11 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         .routes(routes!(audit::list_audit))
         .routes(routes!(webhook::get_webhook, webhook::put_webhook))
         .routes(routes!(webhook::test_webhook))
+        .routes(routes!(
+            routes::tle_source::get_tle_source,
+            routes::tle_source::put_tle_source
+        ))
+        .routes(routes!(routes::tle_source::fetch_tle_source))
         .routes(routes!(sids::telemetry))
         .routes(upload(routes!(uplinks::decode)))
         .routes(routes!(uplinks::get_uplink))
@@ -383,7 +388,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 63, "endpoints in the route table");
+        assert_eq!(operations, 66, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

@@ -12,6 +12,7 @@ pub mod schedule;
 pub mod session;
 pub mod sids;
 pub mod stations;
+pub mod tle_source;
 pub mod uplinks;
 pub mod users;
 pub mod webhook;
