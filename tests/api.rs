@@ -18,4 +18,5 @@ mod roles;
 mod schedule;
 mod security;
 mod service;
+mod sids_dedupe;
 mod uplink;

@@ -16,6 +16,9 @@ fn rank(role: &str) -> usize {
         .unwrap_or_else(|| panic!("unknown role `{role}`"))
 }
 
+/// A station's token, for the path of `POST /sids/{station_token}/telemetry`.
+static STATION_TOKEN: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
 struct Op {
     method: reqwest::Method,
     path: String,
@@ -49,6 +52,13 @@ fn concrete(path: &str, own_user_id: i64) -> String {
     if path == "/api/v1/users/{id}/tokens" {
         return path.replace("{id}", &own_user_id.to_string());
     }
+    // The SiDS route by path authenticates by the station token in it alone (`none`: no
+    // header, no cookie): every caller gets what the token allows.
+    if let Some(token) = STATION_TOKEN.get() {
+        if path.contains("{station_token}") {
+            return path.replace("{station_token}", token);
+        }
+    }
     path.replace("{id}", "999999")
         .replace("{preset}", "no-such-preset")
         .replace("{file}", "field_magnitude.svg")
@@ -67,7 +77,22 @@ async fn every_route_answers_every_role_as_its_declared_minimum_implies() {
     let c = client();
     let doc = get_json(&c, &s, &tokens[0], "/api/v1/openapi.json").await;
     let ops = operations(&doc);
-    assert_eq!(ops.len(), 66, "operations in the document");
+    assert_eq!(ops.len(), 68, "operations in the document");
+    let station: Value = c
+        .post(s.url("/api/v1/stations"))
+        .bearer_auth(&tokens[3])
+        .json(&json!({"name": "Roles", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ROL"}))
+        .json_value()
+        .await;
+    let issued: Value = c
+        .post(s.url(&format!("/api/v1/stations/{}/tokens", station["id"])))
+        .bearer_auth(&tokens[3])
+        .json(&json!({}))
+        .json_value()
+        .await;
+    STATION_TOKEN
+        .set(issued["token"].as_str().unwrap().to_string())
+        .unwrap();
 
     // Revoke one admin token (by its own holder).
     let me = get_json(&c, &s, &revoked, "/api/v1/me").await;

@@ -102,6 +102,9 @@ pub struct Config {
     pub public_url: Option<String>,
     /// How often the TLE feed is fetched [h]; 0 turns the periodic fetch off.
     pub tle_fetch_hours: f64,
+    /// The KISS TNC over TCP that `POST /uplinks/{id}/transmit` hands packages to; `None`:
+    /// transmitting is off (503), packages leave by download only.
+    pub tnc: Option<crate::radio::tnc::TncAddr>,
 }
 
 impl Default for Config {
@@ -132,6 +135,7 @@ impl Default for Config {
             render_permits: DEFAULT_RENDER_PERMITS,
             public_url: None,
             tle_fetch_hours: DEFAULT_TLE_FETCH_HOURS,
+            tnc: None,
         }
     }
 }
@@ -225,6 +229,10 @@ pub struct ServeArgs {
     /// Fetch the TLE feed (PUT /api/v1/tle-source) every this many hours; 0: only on request.
     #[arg(long, env = "MAGOPS_TLE_FETCH_HOURS", default_value_t = DEFAULT_TLE_FETCH_HOURS)]
     pub tle_fetch_hours: f64,
+    /// A KISS TNC over TCP to transmit approved uplinks through, `kiss+tcp://HOST:PORT`
+    /// (Direwolf's KISS port is 8001); checked at startup. Unset: no transmitting.
+    #[arg(long, env = "MAGOPS_TNC", value_parser = crate::radio::tnc::TncAddr::parse)]
+    pub tnc: Option<crate::radio::tnc::TncAddr>,
 }
 
 impl ServeArgs {
@@ -269,6 +277,7 @@ impl ServeArgs {
             } else {
                 DEFAULT_TLE_FETCH_HOURS
             },
+            tnc: self.tnc.clone(),
         }
     }
 }

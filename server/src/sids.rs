@@ -2,7 +2,8 @@
 //! Würzburg, 2015; the form fields SatNOGS and gr-satellites send: `noradID`, `source`,
 //! `timestamp`, `frame` (hex), `locator` (`longLat`), `longitude`, `latitude`). A frame joins
 //! its satellite's open pass, or opens a new one after a gap of more than [`PASS_GAP`]; a frame
-//! heard by several stations is stored once, with every reception. A pass closes
+//! heard by several stations is stored once, with every reception, when their times are within
+//! [`SAME_FRAME_WITHIN`] (equal bytes further apart are two beacons). A pass closes
 //! [`PASS_GAP`] after its last frame: its extended beacons become samples and a run is queued.
 //!
 //! A station's token is the least trusted credential, on a remote receiver, so what it can
@@ -24,6 +25,13 @@ use serde::Deserialize;
 pub const PASS_GAP: chrono::Duration = chrono::Duration::minutes(10);
 /// Longest frame taken [bytes] (an AX.25 frame of SiriusSat is at most 256).
 pub const MAX_FRAME_BYTES: usize = 512;
+/// Longest `source` [characters] (a callsign, or a station's name).
+pub const MAX_SOURCE_CHARS: usize = 64;
+/// Byte-identical frames are one frame (heard by several stations, or posted twice) only when
+/// their reception times are at most this far apart: receivers' clocks and their decoders'
+/// latency differ by a second or two, while a satellite repeating an unchanged beacon (an
+/// all-zero one, say) repeats it tens of seconds later, and each repeat is a beacon of its own.
+pub const SAME_FRAME_WITHIN: chrono::Duration = chrono::Duration::seconds(5);
 
 /// The SiDS form. The schema states what [`SidsForm::validated`] takes.
 #[derive(Debug, Deserialize, utoipa::ToSchema)]
@@ -33,11 +41,12 @@ pub struct SidsForm {
     #[serde(rename = "noradID")]
     #[schema(pattern = r"^\s*0*[1-9][0-9]{0,8}\s*$")]
     pub norad_id: String,
-    /// The receiving station's callsign (1–6 letters or digits, optional -SSID 0–15).
-    #[schema(pattern = r"^\s*[A-Za-z0-9]{1,6}(-([0-9]|1[0-5]))?\s*$")]
+    /// The receiving station: its callsign (1–6 letters or digits, optional -SSID 0–15, as
+    /// gr-satellites sends it) or a station's name (as the SatNOGS network sends it), at most
+    /// [`MAX_SOURCE_CHARS`] printable characters.
+    #[schema(min_length = 1, max_length = 64)]
     pub source: String,
-    /// When the frame was received (RFC 3339).
-    #[schema(format = DateTime)]
+    /// When the frame was received: RFC 3339, or without a zone (read as UTC).
     pub timestamp: String,
     /// The frame as hex (1–512 bytes).
     #[schema(pattern = r"^([0-9A-Fa-f]{2}){1,512}$")]
@@ -68,6 +77,56 @@ pub fn coordinate(text: &str, positive: char, negative: char, limit: f64) -> Opt
     (v.is_finite() && v.abs() <= limit).then_some(v)
 }
 
+/// A reception time: RFC 3339, or a date and time without a zone, read as UTC (SatNOGS and
+/// gr-satellites mean UTC; gr-satellites writes `…T10:00Z`, without seconds, when the time
+/// falls on a whole second).
+pub fn reception_time(text: &str) -> Result<DateTime<Utc>, String> {
+    let t = text.trim();
+    if let Ok(at) = parse_utc(t) {
+        return Ok(at);
+    }
+    let naive = t.strip_suffix(['Z', 'z']).unwrap_or(t);
+    [
+        "%Y-%m-%dT%H:%M:%S%.f",
+        "%Y-%m-%d %H:%M:%S%.f",
+        "%Y-%m-%dT%H:%M",
+    ]
+    .iter()
+    .find_map(|f| chrono::NaiveDateTime::parse_from_str(naive, f).ok())
+    .map(|n| n.and_utc())
+    .ok_or_else(|| {
+        format!("`timestamp` `{t}` is not a time: RFC 3339, or `YYYY-MM-DDTHH:MM:SS[.fff]` in UTC")
+    })
+}
+
+/// Whether `source` names the station whose callsign is `callsign` and whose name is `name`:
+/// the callsign with or without an SSID on either side (`R2TST-1` is station `R2TST`'s, as is
+/// `R2TST` station `R2TST-2`'s), or the name (letter case and surrounding space aside).
+pub fn names_station(source: &str, callsign: Option<&str>, name: &str) -> bool {
+    let source = source.trim();
+    let by_call = callsign.is_some_and(|call| {
+        Callsign::parse(source).is_ok_and(|s| {
+            s.base()
+                .eq_ignore_ascii_case(Callsign::lenient(call).base())
+        })
+    });
+    by_call || source.to_lowercase() == name.trim().to_lowercase()
+}
+
+/// The station named `name` (letter case aside), if there is one: (id, name).
+pub async fn station_named(pool: &Pool, name: &str) -> ApiResult<Option<(i64, String)>> {
+    let rows: Vec<(i64, String)> =
+        sqlx::query_as("SELECT id, name FROM stations WHERE lower(name) = lower($1) ORDER BY id")
+            .bind(name.trim())
+            .fetch_all(pool)
+            .await?;
+    // SQLite's lower() folds ASCII only: the comparison in full is done here.
+    let want = name.trim().to_lowercase();
+    Ok(rows
+        .into_iter()
+        .find(|(_, n)| n.trim().to_lowercase() == want))
+}
+
 /// A validated SiDS frame.
 pub struct Frame {
     pub norad_id: i64,
@@ -89,10 +148,17 @@ impl SidsForm {
             .ok()
             .filter(|n| (1..=999_999_999).contains(n))
             .ok_or_else(|| bad("noradID", format!("`{}` is not a NORAD id", self.norad_id)))?;
-        let source = Callsign::parse(&self.source)
-            .map_err(|e| bad("source", e))?
-            .to_string();
-        let time = parse_utc(self.timestamp.trim()).map_err(|e| bad("timestamp", e.to_string()))?;
+        let source = self.source.trim().to_string();
+        if source.is_empty()
+            || source.chars().count() > MAX_SOURCE_CHARS
+            || source.chars().any(char::is_control)
+        {
+            return Err(bad(
+                "source",
+                format!("`source` must be 1–{MAX_SOURCE_CHARS} printable characters: a callsign or a station's name"),
+            ));
+        }
+        let time = reception_time(&self.timestamp).map_err(|e| bad("timestamp", e))?;
         let hex: String = self.frame.chars().filter(|c| !c.is_whitespace()).collect();
         let bytes = hex::decode(&hex).map_err(|e| bad("frame", format!("not hex: {e}")))?;
         if bytes.is_empty() || bytes.len() > MAX_FRAME_BYTES {
@@ -230,12 +296,18 @@ pub async fn take(pool: &Pool, who: Sender, f: &Frame, limits: &Limits) -> ApiRe
     }
     let at = format_utc(&f.time);
     let pass = open_pass(&mut tx, sat, who, &f.time, now, limits).await?;
-    let existing: Option<(i64, String)> =
-        sqlx::query_as("SELECT idx, kind FROM frames WHERE pass_id = $1 AND raw = $2")
-            .bind(pass)
-            .bind(&f.bytes)
-            .fetch_optional(&mut *tx)
-            .await?;
+    // The same bytes are the same frame only when one of its receptions is within
+    // SAME_FRAME_WITHIN of this one; further apart they are another beacon that happens to be
+    // equal (times are stored in one fixed-width form, so text order is time order).
+    let existing: Option<(i64, String)> = sqlx::query_as(
+        "SELECT f.idx, f.kind FROM frames f WHERE f.pass_id = $1 AND f.raw = $2 AND EXISTS (SELECT 1 FROM sids_receptions r WHERE r.pass_id = f.pass_id AND r.frame_idx = f.idx AND r.timestamp >= $3 AND r.timestamp <= $4) ORDER BY f.idx LIMIT 1",
+    )
+    .bind(pass)
+    .bind(&f.bytes)
+    .bind(format_utc(&(f.time - SAME_FRAME_WITHIN)))
+    .bind(format_utc(&(f.time + SAME_FRAME_WITHIN)))
+    .fetch_optional(&mut *tx)
+    .await?;
     let (index, kind, duplicate) = match existing {
         Some((idx, kind)) => (idx, kind, true),
         None => {

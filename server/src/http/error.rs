@@ -24,14 +24,19 @@ impl IntoResponse for ApiError {
     }
 }
 
-/// Logs every 503 with its route (method and path), so that a busy database shows in
-/// the log with where it hurt. Installed on the whole router.
+/// Logs every 503 with its route (method and matched route template), so that a busy database
+/// shows in the log with where it hurt. Installed on the whole router. The template, not the
+/// path: a station's token may be a path segment (`/api/v1/sids/{station_token}/telemetry`).
 pub async fn log_unavailable(
     request: axum::extract::Request,
     next: axum::middleware::Next,
 ) -> Response {
     let method = request.method().clone();
-    let route = request.uri().path().to_string();
+    let route = request
+        .extensions()
+        .get::<axum::extract::MatchedPath>()
+        .map_or("(unmatched)", axum::extract::MatchedPath::as_str)
+        .to_string();
     let response = next.run(request).await;
     if response.status() == StatusCode::SERVICE_UNAVAILABLE {
         tracing::warn!(%method, %route, "503: database busy beyond the busy timeout");

@@ -127,12 +127,14 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         ))
         .routes(routes!(routes::tle_source::fetch_tle_source))
         .routes(routes!(sids::telemetry))
+        .routes(routes!(sids::telemetry_by_path))
         .routes(upload(routes!(uplinks::decode)))
         .routes(routes!(uplinks::get_uplink))
         .routes(routes!(uplinks::approve))
         .routes(routes!(uplinks::mark_sent))
         .routes(routes!(uplinks::cancel))
         .routes(routes!(uplinks::download))
+        .routes(routes!(uplinks::transmit))
 }
 
 #[derive(OpenApi)]
@@ -388,7 +390,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 66, "endpoints in the route table");
+        assert_eq!(operations, 68, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

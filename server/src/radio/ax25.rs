@@ -74,6 +74,11 @@ impl Callsign {
         }
     }
 
+    /// The callsign without its SSID.
+    pub fn base(&self) -> &str {
+        &self.call
+    }
+
     /// The 7-byte address: characters shifted left by one and padded with spaces, then the SSID
     /// byte (reserved bits 5–6 set, C/H 0, extension bit = `last`).
     pub fn encode(&self, last: bool) -> [u8; ADDRESS_LEN] {

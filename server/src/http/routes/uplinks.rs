@@ -24,7 +24,8 @@ use std::collections::hash_map::{Entry, HashMap};
 use utoipa::{IntoParams, ToSchema};
 
 /// An uplink: state and decoded fields. Never its bytes: transmit-ready bytes leave only by
-/// `/download`, for an approved, unexpired package, to an operator, audited.
+/// `/download` or `/transmit` (to the TNC), for an approved, unexpired package, by an
+/// operator, audited.
 #[derive(Serialize, ToSchema)]
 pub struct UplinkOut {
     pub id: i64,
@@ -247,6 +248,109 @@ pub struct DownloadQuery {
     pub format: Option<String>,
 }
 
+/// The uplink whose bytes may leave now, for a download or a transmission alike: 404 for none,
+/// 409 unless it is approved (not a draft, not sent, not cancelled) and before its
+/// `valid_until`. `how` says what was refused ("downloaded", "transmitted").
+async fn sendable(s: &AppState, id: i64, how: &str) -> ApiResult<UplinkRow> {
+    let r = db::uplinks::by_id(&s.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(&format!("uplink {id}")))?;
+    if !r.state.downloadable() {
+        return Err(ApiError::conflict(format!(
+            "uplink {id} is {}: only an approved package can be {how} for sending",
+            r.state
+        )));
+    }
+    let fields = Fields::decode(&r.package).map_err(ApiError::internal)?;
+    if expired(&fields, chrono::Utc::now().timestamp()) {
+        return Err(ApiError::conflict(format!(
+            "uplink {id} expired at {} (valid_until): build a new package",
+            chrono::DateTime::from_timestamp(fields.valid_until_unix_s.into(), 0)
+                .map(|t| estimator::time::format_utc(&t))
+                .unwrap_or_default()
+        )));
+    }
+    Ok(r)
+}
+
+/// What a transmission handed to the TNC.
+#[derive(Serialize, ToSchema)]
+pub struct TransmitOut {
+    pub uplink_id: i64,
+    /// The TNC, `kiss+tcp://HOST:PORT`.
+    pub tnc: String,
+    /// Bytes the TNC's connection accepted: the whole KISS frame (FEND, command 0x00, the
+    /// escaped AX.25 frame without FCS, FEND), the same bytes as `/download?format=kiss`.
+    pub bytes_accepted: usize,
+    /// The AX.25 UI frame inside it, without FCS (the TNC adds the FCS) [bytes].
+    pub ax25_bytes: usize,
+    pub source: String,
+    pub destination: String,
+}
+
+/// Hands an approved, unexpired uplink's KISS frame to the TNC (`--tnc kiss+tcp://HOST:PORT`,
+/// e.g. Direwolf's KISS port) over a connection of its own (connect and write each within 5 s),
+/// as an operator would send the `/download?format=kiss` file; refused as a download is (409
+/// unless approved and unexpired). Audited as `uplink.transmit` before the bytes leave, and
+/// as `uplink.transmit_failed` when the TNC does not take them (503). The package stays
+/// approved: `POST /sent` says it went up, as after a download.
+#[utoipa::path(post, path = "/api/v1/uplinks/{id}/transmit", params(("id" = i64, Path)), responses((status = 200, body = TransmitOut), (status = 403, body = Problem), (status = 404, body = Problem), (status = 409, body = Problem), (status = 503, body = Problem, description = "no TNC configured, or the TNC did not take the frame")), extensions(("x-min-role" = json!("operator"))))]
+pub async fn transmit(
+    State(s): State<AppState>,
+    user: Require<Operator>,
+    Path(id): Path<i64>,
+) -> ApiResult<Json<TransmitOut>> {
+    let r = sendable(&s, id, "transmitted").await?;
+    let Some(tnc) = s.config.tnc.clone() else {
+        return Err(ApiError::unavailable(
+            "no TNC is configured: start the service with --tnc kiss+tcp://HOST:PORT (MAGOPS_TNC; Direwolf's KISS port is 8001), or download the KISS file",
+            60,
+        ));
+    };
+    let frame = frame_of(&r);
+    let bytes = kiss::wrap(&frame);
+    let object = format!("uplink/{id}");
+    let mut tx = db::begin_write(&s.pool).await?;
+    let detail = format!("kiss, {} bytes to {tnc}", bytes.len());
+    db::audit(
+        &mut tx,
+        Some(user.id),
+        "uplink.transmit",
+        &object,
+        Some(detail.as_str()),
+    )
+    .await?;
+    tx.commit().await?;
+    match crate::radio::tnc::send(&tnc, &bytes).await {
+        Ok(n) => Ok(Json(TransmitOut {
+            uplink_id: id,
+            tnc: tnc.to_string(),
+            bytes_accepted: n,
+            ax25_bytes: frame.len(),
+            source: r.station_call,
+            destination: r.satellite_call,
+        })),
+        Err(e) => {
+            tracing::warn!("uplink {id}: the TNC at {tnc} did not take the frame: {e}");
+            let mut tx = db::begin_write(&s.pool).await?;
+            let detail = format!("{tnc}: {e}");
+            db::audit(
+                &mut tx,
+                Some(user.id),
+                "uplink.transmit_failed",
+                &object,
+                Some(detail.as_str()),
+            )
+            .await?;
+            tx.commit().await?;
+            Err(ApiError::unavailable(
+                format!("the TNC at {tnc} did not take uplink {id}'s frame: {e}; the package is unchanged (still approved)"),
+                30,
+            ))
+        }
+    }
+}
+
 /// The bytes of a download.
 fn download_bytes(r: &UplinkRow, format: DownloadFormat) -> Vec<u8> {
     match format {
@@ -266,24 +370,7 @@ pub async fn download(
     Path(id): Path<i64>,
     Query(q): Query<DownloadQuery>,
 ) -> ApiResult<Response> {
-    let r = db::uplinks::by_id(&s.pool, id)
-        .await?
-        .ok_or_else(|| ApiError::not_found(&format!("uplink {id}")))?;
-    if !r.state.downloadable() {
-        return Err(ApiError::conflict(format!(
-            "uplink {id} is {}: only an approved package can be downloaded for sending",
-            r.state
-        )));
-    }
-    let fields = Fields::decode(&r.package).map_err(ApiError::internal)?;
-    if expired(&fields, chrono::Utc::now().timestamp()) {
-        return Err(ApiError::conflict(format!(
-            "uplink {id} expired at {} (valid_until): build a new package",
-            chrono::DateTime::from_timestamp(fields.valid_until_unix_s.into(), 0)
-                .map(|t| estimator::time::format_utc(&t))
-                .unwrap_or_default()
-        )));
-    }
+    let r = sendable(&s, id, "downloaded").await?;
     let format = DownloadFormat::parse(q.format.as_deref())?;
     let bytes = download_bytes(&r, format);
     let mut tx = db::begin_write(&s.pool).await?;
