@@ -133,20 +133,35 @@ fn a_log_at_150_deg_per_sample_reconstructs() {
     assert!(e < 1.0, "attitude RMS {e:.2}°");
 }
 
-/// A body that turns ~300° between samples (60 s apart at 5.1 deg/s) gives a calibration-only
-/// run whose reason names the spacing and the turn.
+/// A body that turns ~300° between samples (60 s apart at 5.1 deg/s): with its gyro, whose
+/// bias the motion's invariants give, the log still reconstructs; without it, the run is
+/// calibration-only and its reason names the spacing and the turn.
 #[test]
-fn a_log_too_sparse_for_its_rate_says_so() {
+fn a_log_at_300_deg_per_sample_needs_its_gyro() {
     let sim = simulate(&scenario(3600.0, 60.0, [3.0, -2.0, 3.5], 7)).unwrap();
     let r = run(&sim);
+    assert_eq!(r.mode, Mode::Full, "{:?}", r.unobservable);
+    let e = attitude_rms_deg(&r, &sim);
+    assert!(e < 1.0, "attitude RMS {e:.2}°");
+    let mut telemetry = sim.telemetry.clone();
+    telemetry.has_gyro = false;
+    for s in &mut telemetry.samples {
+        s.gyro_dps = [None; 3];
+    }
+    let r = pipeline::run(
+        &telemetry,
+        &sim.tle,
+        &Satellite::siriussat1(),
+        &Options::default(),
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(r.mode, Mode::CalibrationOnly);
     let why = &r.unobservable["attitude"];
     assert!(
         why.starts_with("samples 60 s apart while the field turns ~"),
         "{why}"
     );
-    let rate = Vector3::from(sim.truth[0].omega_rel_dps).norm();
-    eprintln!("{why} (true rate {rate:.1} deg/s)");
 }
 
 /// Every cadence from 2 s to 60 s at 1–5 deg/s, with and without a gyro: each run is either a
@@ -308,4 +323,14 @@ fn a_sparse_log_without_gyro_needs_the_rate_along_the_field() {
 #[test]
 fn a_slow_sparse_log_needs_the_dipole_in_its_first_window() {
     assert_at_global_minimum("sparse_10s_first_window_dipole.json");
+}
+
+/// A 30 s log at 5.4 deg/s with a gyro biased by ~6 deg/s (two orbits, model errors): the field
+/// turns ~120° between samples, so differences give neither the rate nor the gyro's bias. The
+/// energy and momentum of the torque-free motion do (and the precession about the symmetry
+/// axis its axial part), within 0.1 deg/s. Before: calibration-only, residual 1699 nT (bench
+/// run 63 at 79d40f1, tests/data/sparse_30s_gyro_invariants.json); now 292 nT.
+#[test]
+fn a_fast_30_s_log_takes_its_gyro_bias_from_the_invariants() {
+    assert_at_global_minimum("sparse_30s_gyro_invariants.json");
 }
