@@ -2,9 +2,10 @@
 //! Würzburg, 2015; the form fields SatNOGS and gr-satellites send: `noradID`, `source`,
 //! `timestamp`, `frame` (hex), `locator` (`longLat`), `longitude`, `latitude`). A frame joins
 //! its satellite's open pass, or opens a new one after a gap of more than [`PASS_GAP`]; a frame
-//! heard by several stations is stored once, with every reception, when their times are within
-//! [`SAME_FRAME_WITHIN`] (equal bytes further apart are two beacons). A pass closes
-//! [`PASS_GAP`] after its last frame: its extended beacons become samples and a run is queued.
+//! heard by several stations is stored once, with every reception, when received within
+//! [`SAME_FRAME_WITHIN`] of its first reception (equal bytes further apart are two beacons).
+//! A pass closes [`PASS_GAP`] after its last frame: its extended beacons become samples and a
+//! run is queued.
 //!
 //! A station's token is the least trusted credential, on a remote receiver, so what it can
 //! cost is bounded ([`Limits`]): reception times within a window of now, a rate per station,
@@ -28,7 +29,7 @@ pub const MAX_FRAME_BYTES: usize = 512;
 /// Longest `source` [characters] (a callsign, or a station's name).
 pub const MAX_SOURCE_CHARS: usize = 64;
 /// Byte-identical frames are one frame (heard by several stations, or posted twice) only when
-/// their reception times are at most this far apart: receivers' clocks and their decoders'
+/// received at most this far from the frame's first reception: receivers' clocks and their decoders'
 /// latency differ by a second or two, while a satellite repeating an unchanged beacon (an
 /// all-zero one, say) repeats it tens of seconds later, and each repeat is a beacon of its own.
 pub const SAME_FRAME_WITHIN: chrono::Duration = chrono::Duration::seconds(5);
@@ -296,11 +297,12 @@ pub async fn take(pool: &Pool, who: Sender, f: &Frame, limits: &Limits) -> ApiRe
     }
     let at = format_utc(&f.time);
     let pass = open_pass(&mut tx, sat, who, &f.time, now, limits).await?;
-    // The same bytes are the same frame only when one of its receptions is within
-    // SAME_FRAME_WITHIN of this one; further apart they are another beacon that happens to be
-    // equal (times are stored in one fixed-width form, so text order is time order).
+    // The same bytes are the same frame only when received within SAME_FRAME_WITHIN of the
+    // frame's first reception (`received_utc`, fixed when it was stored, so that copies cannot
+    // chain a frame along in time); further apart they are another beacon that happens to be
+    // equal. Times are stored in one fixed-width form, so text order is time order.
     let existing: Option<(i64, String)> = sqlx::query_as(
-        "SELECT f.idx, f.kind FROM frames f WHERE f.pass_id = $1 AND f.raw = $2 AND EXISTS (SELECT 1 FROM sids_receptions r WHERE r.pass_id = f.pass_id AND r.frame_idx = f.idx AND r.timestamp >= $3 AND r.timestamp <= $4) ORDER BY f.idx LIMIT 1",
+        "SELECT idx, kind FROM frames WHERE pass_id = $1 AND raw = $2 AND received_utc >= $3 AND received_utc <= $4 ORDER BY idx LIMIT 1",
     )
     .bind(pass)
     .bind(&f.bytes)
@@ -621,4 +623,47 @@ async fn queue_run(
     )
     .await;
     Ok(queued.err().map(|e| e.0.detail))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{names_station, reception_time};
+    use estimator::time::format_utc;
+
+    #[test]
+    fn reception_times_with_a_zone_without_one_and_without_seconds() {
+        for (text, utc) in [
+            ("2018-08-22T13:48:22.417Z", "2018-08-22T13:48:22.417Z"),
+            ("2018-08-22T16:48:22.417+03:00", "2018-08-22T13:48:22.417Z"),
+            ("2018-08-22T13:48:22.417", "2018-08-22T13:48:22.417Z"),
+            (" 2018-08-22 13:48:22 ", "2018-08-22T13:48:22.000Z"),
+            ("2018-08-22T13:48Z", "2018-08-22T13:48:00.000Z"),
+        ] {
+            assert_eq!(format_utc(&reception_time(text).unwrap()), utc, "{text}");
+        }
+        for bad in ["yesterday", "2018-08-22", "2018-13-22T13:48:22", ""] {
+            assert!(reception_time(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_source_names_its_station_by_callsign_any_ssid_or_name() {
+        let samara = |s: &str| names_station(s, Some("R2TST"), "Samara SSAU");
+        for yes in [
+            "R2TST",
+            "r2tst",
+            "R2TST-1",
+            "R2TST-15",
+            " samara ssau ",
+            "SAMARA SSAU",
+        ] {
+            assert!(samara(yes), "{yes}");
+        }
+        for no in ["R2TS", "R2TSTX", "R2TST-16", "UA3ABC-1", "Samara", ""] {
+            assert!(!samara(no), "{no}");
+        }
+        assert!(names_station("R2TST-1", Some("R2TST-2"), "x"));
+        assert!(!names_station("R2TST", None, "Samara SSAU"));
+        assert!(names_station("Samara SSAU", None, "Samara SSAU"));
+    }
 }
