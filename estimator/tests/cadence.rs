@@ -133,35 +133,32 @@ fn a_log_at_150_deg_per_sample_reconstructs() {
     assert!(e < 1.0, "attitude RMS {e:.2}°");
 }
 
-/// A body that turns ~300° between samples (60 s apart at 5.1 deg/s): with its gyro, whose
-/// bias the motion's invariants give, the log still reconstructs; without it, the run is
-/// calibration-only and its reason names the spacing and the turn.
+/// A body that turns ~300° between samples (60 s apart at 5.1 deg/s) still gives its motion,
+/// with its gyro (whose bias the motion's invariants give) and without it (the grid search
+/// over the rate): 0.35° RMS without the gyro. Before both, this log was calibration-only.
 #[test]
-fn a_log_at_300_deg_per_sample_needs_its_gyro() {
+fn a_log_at_300_deg_per_sample_reconstructs_with_or_without_gyro() {
     let sim = simulate(&scenario(3600.0, 60.0, [3.0, -2.0, 3.5], 7)).unwrap();
-    let r = run(&sim);
-    assert_eq!(r.mode, Mode::Full, "{:?}", r.unobservable);
-    let e = attitude_rms_deg(&r, &sim);
-    assert!(e < 1.0, "attitude RMS {e:.2}°");
-    let mut telemetry = sim.telemetry.clone();
-    telemetry.has_gyro = false;
-    for s in &mut telemetry.samples {
-        s.gyro_dps = [None; 3];
+    for gyro in [true, false] {
+        let mut telemetry = sim.telemetry.clone();
+        if !gyro {
+            telemetry.has_gyro = false;
+            for s in &mut telemetry.samples {
+                s.gyro_dps = [None; 3];
+            }
+        }
+        let r = pipeline::run(
+            &telemetry,
+            &sim.tle,
+            &Satellite::siriussat1(),
+            &Options::default(),
+            &mut |_| {},
+        )
+        .unwrap();
+        assert_eq!(r.mode, Mode::Full, "gyro {gyro}: {:?}", r.unobservable);
+        let e = attitude_rms_deg(&r, &sim);
+        assert!(e < 1.0, "gyro {gyro}: attitude RMS {e:.2}°");
     }
-    let r = pipeline::run(
-        &telemetry,
-        &sim.tle,
-        &Satellite::siriussat1(),
-        &Options::default(),
-        &mut |_| {},
-    )
-    .unwrap();
-    assert_eq!(r.mode, Mode::CalibrationOnly);
-    let why = &r.unobservable["attitude"];
-    assert!(
-        why.starts_with("samples 60 s apart while the field turns ~"),
-        "{why}"
-    );
 }
 
 /// Every cadence from 2 s to 60 s at 1–5 deg/s, with and without a gyro: each run is either a
@@ -213,12 +210,13 @@ fn every_cadence_gives_the_truth_or_says_what_it_cannot() {
                     r.unobservable.get("attitude").map_or("", |s| s.as_str())
                 );
                 cases += 1;
-                // Worst seeded: z 2.53, a full result's attitude 0.229° (60 s, 0.9 deg/s).
+                // Worst seeded: z 2.53; a full result's attitude 0.397° (60 s, 4.7 deg/s, no
+                // gyro: 280° a sample, which only the grid search over the rate reaches).
                 assert!(z < 3.0, "{sample_s} s {rate:?} gyro {gyro}: z {z}");
                 if r.mode == Mode::Full {
                     full += 1;
                     if r.uplink.refusals.is_empty() {
-                        assert!(att < 0.35, "{sample_s} s {rate:?} gyro {gyro}: {att}°");
+                        assert!(att < 0.5, "{sample_s} s {rate:?} gyro {gyro}: {att}°");
                     }
                 }
             }
@@ -333,4 +331,14 @@ fn a_slow_sparse_log_needs_the_dipole_in_its_first_window() {
 #[test]
 fn a_fast_30_s_log_takes_its_gyro_bias_from_the_invariants() {
     assert_at_global_minimum("sparse_30s_gyro_invariants.json");
+}
+
+/// A 30 s log at 6.0 deg/s without a gyro (one orbit, model errors): the field turns ~123°
+/// between samples, so neither differences nor a gyro give a rate. The grid search over the
+/// initial rate (each candidate's attitude by Wahba's problem) starts the search within
+/// 0.4 deg/s of the truth. Before: calibration-only (bench run 66 at 79d40f1,
+/// tests/data/sparse_30s_rate_grid.json); now at the noise (290 nT).
+#[test]
+fn a_fast_30_s_log_without_gyro_finds_its_rate_on_a_grid() {
+    assert_at_global_minimum("sparse_30s_rate_grid.json");
 }

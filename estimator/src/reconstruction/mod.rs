@@ -20,6 +20,7 @@
 //! final stages over the whole pass.
 mod model;
 mod problem;
+mod rate_grid;
 mod search;
 
 pub use crate::attitude::{quat_exp, quat_log, rotation_between};

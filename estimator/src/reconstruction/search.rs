@@ -613,6 +613,7 @@ fn rate_guess(pass: &Pass, bias: &Vector3<f64>, j_kgm2: &Matrix3<f64>) -> Option
     let mut early_atz = Vector3::zeros();
     let mut used_early = 0;
     let mut used_gyro = 0;
+    let mut used_total = 0;
     for k in 1..n.saturating_sub(1) {
         let (Some(b0), Some(b1), Some(b2)) = (b(k - 1), b(k), b(k + 1)) else {
             continue;
@@ -626,6 +627,7 @@ fn rate_guess(pass: &Pass, bias: &Vector3<f64>, j_kgm2: &Matrix3<f64>) -> Option
         let chord = if half > 1e-6 { half / half.sin() } else { 1.0 };
         let bdot = (b2 - b0) / dt * chord;
         let bx = skew(&b1);
+        used_total += 1;
         if let Some(g) = pass.gyro_dps[k] {
             let rhs = bx * g.map(f64::to_radians) - bdot;
             ata += bx.transpose() * bx;
@@ -668,6 +670,19 @@ fn rate_guess(pass: &Pass, bias: &Vector3<f64>, j_kgm2: &Matrix3<f64>) -> Option
     {
         if rates.iter().all(|r| (r - w).norm() >= SAME_RATE_RAD_S) {
             rates.push(w);
+        }
+    }
+    // Without a gyro, where the field turns too far between some samples for their differences,
+    // a grid search over the rate gives the next starts.
+    let field_readings = pass.mag_nt.iter().filter(|m| m.is_some()).count();
+    if !gyro_start
+        && (used_early < EARLY_RATE_SAMPLES
+            || (used_total as f64) < INVARIANTS_BELOW_DIFFERENCES * field_readings as f64)
+    {
+        for w in super::rate_grid::rate_grid_starts(pass, bias, j_kgm2) {
+            if rates.iter().all(|r| (r - w).norm() >= SAME_RATE_RAD_S) {
+                rates.push(w);
+            }
         }
     }
     // Differences see only the rate across the field: along the early field's mean direction
