@@ -36,6 +36,38 @@ function problem(e) {
   return `<div class="error" role="alert"><p>${esc(e.message)}${e.problem && e.problem.row ? " (row " + e.problem.row + ")" : ""}${e.problem && e.problem.field ? " [" + esc(e.problem.field) + "]" : ""}</p>${reasons}</div>`;
 }
 
+// A modal question before an act that cannot be taken back (a transmission, a removal):
+// a <dialog>, so that it is focus-trapped, closes on Escape and is read out as a dialog.
+// Resolves true only on the confirm button.
+function confirmDialog(question, yes) {
+  return new Promise((resolve) => {
+    const d = document.createElement("dialog");
+    d.id = "confirm";
+    d.setAttribute("aria-labelledby", "confirm-q");
+    d.innerHTML = `<p id="confirm-q">${esc(question)}</p><form method="dialog" class="row"><button value="no" id="confirm-no">Cancel</button><button value="yes" id="confirm-ok">${esc(yes)}</button></form>`;
+    d.addEventListener("close", () => { d.remove(); resolve(d.returnValue === "yes"); });
+    document.body.append(d);
+    d.showModal();
+    document.getElementById("confirm-no").focus();
+  });
+}
+
+// Copies `text` to the clipboard, saying so in `status` (an aria-live element). Without the
+// clipboard API (a page not served over https or localhost), selects `node` for Ctrl+C.
+async function copyText(text, node, status) {
+  try {
+    await navigator.clipboard.writeText(text);
+    status.textContent = "Copied.";
+  } catch {
+    const r = document.createRange();
+    r.selectNodeContents(node);
+    const sel = window.getSelection();
+    sel.removeAllRanges();
+    sel.addRange(r);
+    status.textContent = "Selected: press Ctrl+C to copy.";
+  }
+}
+
 // The run's consistency verdict, what an uplink would carry, and the readings set aside.
 function consistencyHtml(res) {
   const c = res.consistency, u = res.uplink, o = res.outliers;
@@ -337,6 +369,9 @@ async function uplinkDetail(id) {
   if (u.may_approve) html += `<button id="approve">Approve</button>`;
   else if (u.state === "draft" && u.why_not) html += `<p class="warn" id="why-not">Not yours to approve: ${esc(u.why_not)}</p>`;
   if (u.downloadable && can("operator")) html += ["kiss", "ax25", "raw", "hex"].map((x) => `<a href="/api/v1/uplinks/${u.id}/download?format=${x}" download>Download ${x}</a>`).join(" ");
+  // The TNC (`--tnc`) takes the same KISS frame as the download; the server answers 503 when
+  // none is configured or it does not take the frame.
+  if (u.downloadable && can("operator")) html += `<button id="transmit">Transmit to TNC</button>`;
   if (u.state === "approved" && can("operator")) html += `<button id="sent">Mark sent</button>`;
   if ((u.state === "draft" || u.state === "approved") && can("operator")) html += `<button id="cancel">Cancel</button>`;
   html += `</div><div id="act-out"></div><h3>Audit trail</h3><table id="trail"><tr><th>When</th><th>Who</th><th>Action</th><th>Detail</th></tr></table></section>`;
@@ -349,7 +384,22 @@ async function uplinkDetail(id) {
   for (const a of ["approve", "sent", "cancel"]) {
     const b = document.getElementById(a);
     if (b) b.onclick = async () => { try { await post(`/uplinks/${u.id}/${a}`); uplinks(); } catch (e) { document.getElementById("act-out").innerHTML = problem(e); } };
-  }
+  }  const tx = document.getElementById("transmit");
+  if (tx) tx.onclick = () => transmit(u, tx);
+}
+
+// Hands an approved package to the TNC after a confirmation naming what goes where, and shows
+// how many bytes the TNC took, or the server's reason (503 without a TNC, 409 if expired).
+async function transmit(u, button) {
+  const out = document.getElementById("act-out");
+  if (!(await confirmDialog(`Transmit uplink ${u.id} (sequence ${u.sequence}, ${u.source} → ${u.destination}) to the TNC now? It goes on the air as soon as the TNC keys up.`, "Transmit"))) return;
+  button.disabled = true;
+  out.innerHTML = `<p class="dim">handing the frame to the TNC…</p>`;
+  try {
+    const r = await post(`/uplinks/${u.id}/transmit`);
+    out.innerHTML = `<p class="ok" id="transmit-out" role="status">The TNC at ${esc(r.tnc)} accepted ${r.bytes_accepted} bytes (the KISS frame around ${r.ax25_bytes} bytes of AX.25, ${esc(r.source)} → ${esc(r.destination)}). Mark the package sent once it went up.</p>`;
+  } catch (e) { out.innerHTML = problem(e); }
+  finally { button.disabled = false; }
 }
 
 // What an approver signs: each value beside the one on board and the change, with its σ from
@@ -418,7 +468,7 @@ async function mission() {
   html += `</table>`;
   if (can("operator")) html += `<form id="new-st" class="row"><label>Name <input id="nst-name" required></label><label>Lat [°] <input id="nst-lat" type="number" step="any" required></label><label>Lon [°] <input id="nst-lon" type="number" step="any" required></label><label>Alt [m] <input id="nst-alt" type="number" step="any" value="0"></label><label>Mask [°] <input id="nst-mask" type="number" step="any" value="5"></label><label>Callsign <input id="nst-call" size="9"></label><button type="submit">Add station</button></form>`;
   html += `<div id="st-out"></div>`;
-  if (can("admin")) html += `<h3>Receiver tokens</h3><p>A station's receiver posts its SiDS frames with its own token (yours; it may do nothing else, and only as the station's callsign).</p><table id="st-tokens"><tr><th>Station</th><th>Label</th><th>Created</th><th>Expires</th><th></th></tr></table>`;
+  if (can("admin")) html += `<h3>Receiver tokens</h3><p>A station's receiver posts its SiDS frames with its own token (yours; it may do nothing else, and only as the station's callsign or name). Stock clients take it in the URL, <code>POST /api/v1/sids/{token}/telemetry</code>, shown once when you make it.</p><table id="st-tokens"><tr><th>Station</th><th>Label</th><th>Created</th><th>Expires</th><th></th></tr></table>`;
   html += `</section>`;
   if (can("admin")) html += `<section><h2>Users</h2><table id="users"><tr><th>Name</th><th>Role</th><th>Created by</th><th title="the two-person rule: a package's author and approver descend from two different roots">Root</th><th>State</th><th></th></tr></table><form id="new-user" class="row"><label>Name <input id="nu-name" required></label><label>Role <select id="nu-role">${meta.roles.map((r) => `<option>${esc(r)}</option>`).join("")}</select></label><button type="submit">Create user</button></form><div id="nu-out"></div></section>`;
   show(html);
@@ -448,7 +498,7 @@ async function mission() {
       const name = q(".st-name").value;
       try {
         const r = await post(`/stations/${id}/tokens`, { label: `receiver at ${name}`.slice(0, 100) });
-        document.getElementById("st-out").innerHTML = `<p class="ok">Give the receiver at ${esc(name)} this token (shown once; valid until ${esc(r.expires_at)}). It posts to <code>POST /api/v1/sids/telemetry</code> only:</p><p class="mono" id="station-token">${esc(r.token)}</p>`;
+        stationTokenShown(name, r);
         await receiverTokens(listOf(stations));
       } catch (e) { out("st-out", e); }
     };
@@ -473,6 +523,21 @@ async function mission() {
       } catch (e) { out("nu-out", e); }
     };
   }
+}
+
+// A new station token, shown once, as what a stock client needs: the whole URL with the token
+// in its path (docs/sids.md; gr-satellites and SatNOGS-style forwarders cannot add a header).
+// That URL is the secret itself, so the page says so.
+function stationTokenShown(name, r) {
+  const url = `${location.origin}/api/v1/sids/${encodeURIComponent(r.token)}/telemetry`;
+  document.getElementById("st-out").innerHTML = `<div id="station-url-box" role="group" aria-labelledby="station-url-h">
+    <h3 id="station-url-h">Receiver URL for ${esc(name)}</h3>
+    <p class="ok">Shown once; valid until ${esc(r.expires_at || "revoked")}. The receiver posts its frames (SiDS form fields) to:</p>
+    <p><code>POST</code> <span class="mono" id="station-url">${esc(url)}</span> <button type="button" id="copy-station-url">Copy URL</button> <span id="copy-out" class="dim" aria-live="polite"></span></p>
+    <p class="warn" id="station-url-secret">This URL is a secret: the station's token is in it. Anyone who has it may post frames as ${esc(name)}. Keep it out of shared configuration, screenshots and public logs; revoke the token below if it leaks.</p>
+    <p class="dim">gr-satellites: list it under <code>telemetry_servers</code> in the satellite's SatYAML file as <code>SIDS ${esc(url)}</code>. A client that can send a header may instead post to <code>POST /api/v1/sids/telemetry</code> with <code>Authorization: Bearer</code> and the token:</p>
+    <p class="mono" id="station-token">${esc(r.token)}</p></div>`;
+  document.getElementById("copy-station-url").onclick = () => copyText(url, document.getElementById("station-url"), document.getElementById("copy-out"));
 }
 
 // The admin's live station tokens, each with its station and a Revoke button.
@@ -567,6 +632,58 @@ async function satellitePage(id) {
   if (d) d.onclick = async () => { try { await del(`/satellites/${id}`); location.hash = "#/mission"; } catch (e) { out("se-out", e); } };
 }
 
+// Settings: the mission's TLE feed (docs/tle-feed.md). An operator sees it and fetches it now;
+// only an admin sets or removes the URL (it decides where MagOps connects to).
+async function settings() {
+  if (!can("operator")) return show(`<section><h2>Settings</h2><p class="warn">The settings are an operator's: the feed's URL may hold a provider's key.</p></section>`);
+  show(`<section aria-labelledby="tle-src-h"><h2 id="tle-src-h">TLE feed</h2>
+    <p>MagOps fetches each satellite's OMM JSON from this URL, <code>{norad}</code> standing for its NORAD id, every few hours (<code>--tle-fetch-hours</code>) and on request; each new epoch is stored once. CelesTrak's GP service is the model: <code>https://celestrak.org/NORAD/elements/gp.php?CATNR={norad}&amp;FORMAT=json</code>.</p>
+    <div id="tle-src"><p class="dim">loading…</p></div>
+    ${can("admin") ? `<form id="tle-src-form" class="row"><label>Feed URL <input id="tle-src-url" type="text" inputmode="url" spellcheck="false" autocomplete="off" size="70" maxlength="2000" placeholder="https://celestrak.org/NORAD/elements/gp.php?CATNR={norad}&amp;FORMAT=json" required></label><button type="submit">Save feed</button> <button type="button" id="tle-src-remove">Remove feed</button></form>` : `<p class="dim">Only an admin sets or removes the feed.</p>`}
+    <div id="tle-src-out" aria-live="polite"></div>
+    <div class="row"><button type="button" id="tle-fetch">Fetch now</button></div>
+    <div id="tle-fetch-out" aria-live="polite"></div></section>`);
+  const box = document.getElementById("tle-src"), out = document.getElementById("tle-src-out");
+  const fetchButton = document.getElementById("tle-fetch");
+  const showSource = (src) => {
+    fetchButton.disabled = !src;
+    box.innerHTML = src
+      ? `<table id="tle-src-table"><tr><th>URL</th><td class="mono" id="tle-src-current">${esc(src.url)}</td></tr><tr><th>Set</th><td>${esc(src.set_at)} by ${esc(src.set_by || "—")}</td></tr><tr><th>Last fetched</th><td>${esc(src.last_fetch_at || "never")}</td></tr><tr><th>Next fetch</th><td>${esc(src.next_fetch_at || "at the next check (within a minute)")}</td></tr></table>`
+      : `<p class="warn" id="tle-src-current">No feed is set: TLEs come only by paste or upload on each satellite's page.</p>`;
+    const input = document.getElementById("tle-src-url");
+    if (input) input.value = src ? src.url : "";
+    const rm = document.getElementById("tle-src-remove");
+    if (rm) rm.disabled = !src;
+  };
+  showSource(await api("/tle-source"));
+  const form = document.getElementById("tle-src-form");
+  if (form) {
+    form.onsubmit = async (ev) => {
+      ev.preventDefault();
+      try { showSource(await api("/tle-source", { method: "PUT", headers: { "content-type": "application/json" }, body: JSON.stringify({ url: document.getElementById("tle-src-url").value.trim() }) })); out.innerHTML = `<p class="ok">Feed saved: the first fetch is within a minute, or now with "Fetch now".</p>`; }
+      catch (e) { out.innerHTML = problem(e); }
+    };
+    document.getElementById("tle-src-remove").onclick = async () => {
+      if (!(await confirmDialog("Remove the TLE feed? TLEs then come only by paste or upload.", "Remove feed"))) return;
+      try { showSource(await api("/tle-source", { method: "PUT", headers: { "content-type": "application/json" }, body: JSON.stringify({ url: null }) })); out.innerHTML = `<p class="ok">Feed removed.</p>`; }
+      catch (e) { out.innerHTML = problem(e); }
+    };
+  }
+  fetchButton.onclick = async () => {
+    const res = document.getElementById("tle-fetch-out");
+    fetchButton.disabled = true;
+    res.innerHTML = `<p class="dim">fetching (up to 20 s a satellite)…</p>`;
+    try {
+      const [r, sats] = await Promise.all([post("/tle-source/fetch"), items("/satellites?limit=500")]);
+      const name = (id) => (sats.find((s) => s.id === id) || { name: `satellite ${id}` }).name;
+      const rows = r.satellites.map((x) => `<tr><td><a href="#/satellite/${x.satellite_id}">${esc(name(x.satellite_id))}</a></td><td>${x.norad_id}</td><td>${x.stored.length ? x.stored.map(esc).join("<br>") : "—"}</td><td>${x.already_stored}</td><td class="${x.error ? "bad" : "ok"}">${x.error ? esc(x.error) : "ok"}</td></tr>`).join("");
+      res.innerHTML = `<p class="${r.failures ? "warn" : "ok"}" id="tle-fetch-summary" role="status">Fetched from ${esc(r.source)} at ${esc(r.fetched_at)}: ${r.stored} element set${r.stored === 1 ? "" : "s"} stored, ${r.failures} satellite${r.failures === 1 ? "" : "s"} failed.</p>
+        <table id="tle-fetch-table"><tr><th>Satellite</th><th>NORAD</th><th>New epochs (UTC)</th><th>Already stored</th><th>Result</th></tr>${rows || `<tr><td colspan="5" class="dim">No satellite has a NORAD id.</td></tr>`}</table>`;
+      showSource(await api("/tle-source"));
+    } catch (e) { res.innerHTML = problem(e); fetchButton.disabled = false; }
+  };
+}
+
 async function route() {
   if (!me) { try { await loadMeta(); renderWho(); } catch { return loginPage(); } }
   const h = location.hash || "#/";
@@ -577,6 +694,7 @@ async function route() {
     else if (h.startsWith("#/uplinks")) await uplinks();
     else if (h.startsWith("#/audit")) await audit();
     else if (h.startsWith("#/mission")) await mission();
+    else if (h.startsWith("#/settings")) await settings();
     else if (h.startsWith("#/satellite/")) await satellitePage(h.split("/")[2]);
     else await overview();
   } catch (e) {
