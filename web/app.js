@@ -56,7 +56,8 @@ function confirmDialog(question, yes) {
 // clipboard API (a page not served over https or localhost), selects `node` for Ctrl+C.
 async function copyText(text, node, status) {
   try {
-    await navigator.clipboard.writeText(text);
+    // A browser may leave the promise pending while it asks for permission: 3 s at most.
+    await Promise.race([navigator.clipboard.writeText(text), new Promise((_, no) => setTimeout(() => no(new Error("timeout")), 3000))]);
     status.textContent = "Copied.";
   } catch {
     const r = document.createRange();
