@@ -1097,3 +1097,216 @@ async fn plots_in_chromium() {
     let _ = driver.kill();
     let _ = driver.wait();
 }
+
+/// A local TLE feed on 127.0.0.1 (port 0) that answers every request, as CelesTrak GP does,
+/// with `body` as OMM JSON; one request per connection.
+async fn omm_feed(body: String) -> u16 {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let port = listener.local_addr().unwrap().port();
+    tokio::spawn(async move {
+        while let Ok((mut conn, _)) = listener.accept().await {
+            let body = body.clone();
+            tokio::spawn(async move {
+                let (mut buf, mut chunk) = (Vec::new(), [0u8; 1024]);
+                while !buf.windows(4).any(|w| w == b"\r\n\r\n") {
+                    match conn.read(&mut chunk).await {
+                        Ok(0) | Err(_) => return,
+                        Ok(n) => buf.extend_from_slice(&chunk[..n]),
+                    }
+                }
+                let reply = format!("HTTP/1.1 200 OK\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{body}", body.len());
+                let _ = conn.write_all(reply.as_bytes()).await;
+                let _ = conn.shutdown().await;
+            });
+        }
+    });
+    port
+}
+
+/// Clears the field at `css` and types `text` into it.
+async fn fill_in(b: &fantoccini::Client, css: &str, text: &str) {
+    let e = wait_for(b, css, 20).await;
+    e.clear().await.unwrap();
+    e.send_keys(text).await.unwrap();
+}
+
+async fn click(b: &fantoccini::Client, css: &str) {
+    wait_for(b, css, 20).await.click().await.unwrap();
+}
+
+/// Issue 25's integrations in the dashboard, in Chromium. Every step fails on the old
+/// dashboard, which had none of them: (1) a new station token is shown as the stock client's
+/// URL with the token in its path, marked secret, with a copy button, and the server takes
+/// that URL; (2) "Transmit to TNC" on an approved package, confirmed in a dialog, shows the
+/// server's 503 detail when no TNC is configured; (3) the Settings page's TLE feed form
+/// round-trips a URL (shown again after a reload), names `url` when it is refused, fetches now
+/// from a local feed showing what was stored, and removes the feed after a confirmation.
+#[tokio::test(flavor = "multi_thread")]
+async fn integrations_in_chromium() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("i.db");
+    let token_file = format!("{}.admin-token", db.display());
+    // The demo seed on a new database; a feed on 127.0.0.1 is allowed for the local feed, and
+    // no periodic fetch, so that "Fetch now" is the one that stores the feed's epoch.
+    let mut s = Server::start(
+        &db,
+        &[
+            "--admin-token-file",
+            &token_file,
+            "--allow-private-targets",
+            "--tle-fetch-hours",
+            "0",
+        ],
+    );
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let admin = loop {
+        let t = std::fs::read_to_string(&token_file).unwrap_or_default();
+        if !t.trim().is_empty() {
+            break t.trim().to_string();
+        }
+        assert!(Instant::now() < deadline, "no admin token in {token_file}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    let oleg = token(&db, "oleg", "operator");
+    let boris = token(&db, "boris", "approver");
+    let c = client();
+    assert_eq!(c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Samara", "lat_deg": 53.21, "lon_deg": 50.18, "alt_m": 140.0, "min_elevation_deg": 10.0, "callsign": "R2TST"})).status_code().await, 201);
+    // An approved package: the operator's draft from the demo's run, approved by another user.
+    assert_eq!(
+        wait_run(&c, &mut s, &admin, 1, 120).await["status"],
+        "succeeded"
+    );
+    let draft: Value = c
+        .post(s.url("/api/v1/satellites/1/uplinks"))
+        .bearer_auth(&oleg)
+        .json(&json!({"run_id": 1, "k_omega": 2e4, "k_a": 10.0}))
+        .json_value()
+        .await;
+    let uplink = draft["id"].as_i64().expect("a draft");
+    assert_eq!(
+        c.post(s.url(&format!("/api/v1/uplinks/{uplink}/approve")))
+            .bearer_auth(&boris)
+            .status_code()
+            .await,
+        200
+    );
+
+    let (b, mut driver) = chromium(dir.path(), (1600, 1400)).await;
+    let base = s.base.clone();
+
+    // (1) The admin makes the station's receiver token: the page gives the whole URL.
+    login(&b, &base, &admin).await;
+    b.goto(&format!("{base}/#/mission")).await.unwrap();
+    click(&b, "#stations tr:has(input[value='Samara']) .st-token").await;
+    let url = wait_for(&b, "#station-url", 20).await.text().await.unwrap();
+    let secret = wait_for(&b, "#station-token", 5)
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(secret.starts_with("mgs_"), "{secret}");
+    assert_eq!(url, format!("{base}/api/v1/sids/{secret}/telemetry"));
+    wait_text(&b, "#station-url-secret", "This URL is a secret", 5).await;
+    click(&b, "#copy-station-url").await;
+    poll_js(
+        &b,
+        "return document.getElementById('copy-out').textContent",
+        10,
+        "the copy button said nothing",
+    )
+    .await;
+    // The server takes the URL as shown: its token is a station's (a frame without fields is
+    // 422, not 401), where a made-up token is 401.
+    let post_form = |url: String| {
+        let c = c.clone();
+        async move {
+            c.post(url)
+                .header("content-type", "application/x-www-form-urlencoded")
+                .body("")
+                .send()
+                .await
+                .unwrap()
+                .status()
+                .as_u16()
+        }
+    };
+    assert_eq!(post_form(url.clone()).await, 422, "the shown URL: {url}");
+    assert_eq!(
+        post_form(url.replace(&secret, "mgs_not-a-token")).await,
+        401
+    );
+
+    // (2) The operator transmits the approved package: confirmed, then the 503 detail.
+    login(&b, &base, &oleg).await;
+    b.goto(&format!("{base}/#/uplinks/{uplink}")).await.unwrap();
+    wait_text(&b, "#state", "approved", 30).await;
+    click(&b, "#transmit").await;
+    wait_text(&b, "#confirm-q", &format!("Transmit uplink {uplink}"), 10).await;
+    // Cancelled: nothing is sent.
+    click(&b, "#confirm-no").await;
+    poll_js(
+        &b,
+        "return !document.getElementById('confirm') && document.getElementById('act-out').textContent === ''",
+        10,
+        "the cancelled dialog did something",
+    )
+    .await;
+    click(&b, "#transmit").await;
+    click(&b, "#confirm-ok").await;
+    wait_text(&b, "#act-out .error", "no TNC is configured", 20).await;
+
+    // (3) The admin sets the TLE feed on the Settings page.
+    login(&b, &base, &admin).await;
+    b.goto(&format!("{base}/#/settings")).await.unwrap();
+    wait_text(&b, "#tle-src-current", "No feed is set", 20).await;
+    fill_in(&b, "#tle-src-url", "https://example.org/gp.php?CATNR=1").await;
+    click(&b, "#tle-src-form button[type='submit']").await;
+    wait_text(&b, "#tle-src-out .error", "[url]", 20).await;
+    let sat = get_json(&c, &s, &admin, "/api/v1/satellites/1").await;
+    let norad = sat["norad_id"].as_u64().expect("the demo's NORAD id");
+    let (_, preset) = magops::domain::satellites::preset("siriussat-1").unwrap();
+    let mut elements = estimator::orbit::Tle::parse(preset)
+        .unwrap()
+        .elements
+        .clone();
+    elements.norad_id = norad;
+    let mut omm = serde_json::to_value(&elements).unwrap();
+    omm["EPOCH"] = json!("2019-10-26T06:00:00.000000");
+    let port = omm_feed(json!([omm]).to_string()).await;
+    let feed = format!("http://127.0.0.1:{port}/gp.php?CATNR={{norad}}&FORMAT=json");
+    fill_in(&b, "#tle-src-url", &feed).await;
+    click(&b, "#tle-src-form button[type='submit']").await;
+    wait_text(&b, "#tle-src-out", "Feed saved", 20).await;
+    // Round-trip: shown again from GET /tle-source after a reload, and stored as typed.
+    b.goto(&format!("{base}/#/")).await.unwrap();
+    b.goto(&format!("{base}/#/settings")).await.unwrap();
+    wait_text(&b, "#tle-src-current", &feed, 20).await;
+    let stored = get_json(&c, &s, &admin, "/api/v1/tle-source").await;
+    assert_eq!(stored["url"], json!(feed), "{stored}");
+    // Fetch now: the report names what was stored.
+    click(&b, "#tle-fetch").await;
+    wait_text(
+        &b,
+        "#tle-fetch-summary",
+        "1 element set stored, 0 satellites failed",
+        30,
+    )
+    .await;
+    wait_text(&b, "#tle-fetch-table", "2019-10-26", 5).await;
+    let tles = get_json(&c, &s, &admin, "/api/v1/satellites/1/tles").await;
+    assert!(tles.to_string().contains("2019-10-26"), "{tles}");
+    // Removed after a confirmation.
+    click(&b, "#tle-src-remove").await;
+    click(&b, "#confirm-ok").await;
+    wait_text(&b, "#tle-src-current", "No feed is set", 20).await;
+    assert_eq!(
+        get_json(&c, &s, &admin, "/api/v1/tle-source").await,
+        Value::Null
+    );
+    let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
+    assert_eq!(errors, json!([]), "console errors");
+    b.close().await.unwrap();
+    let _ = driver.kill();
+    let _ = driver.wait();
+}
