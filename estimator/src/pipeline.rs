@@ -150,6 +150,11 @@ const DRIFT_MEMORY_S: f64 = 600.0;
 /// lost the motion gives a calibration-only run [s]. (A 1 Hz pass keeps its failed batch, whose
 /// residuals an engineer reads to find the cause; the gate refuses it.)
 const SPARSE_SPACING_S: f64 = 1.5;
+/// On such a log the final batch must be this close to the noise, or the run is
+/// calibration-only: there a wrong local minimum can come within 1.4–1.6× the noise (bench runs
+/// at 10 and 60 s: attitude 0.9–1.5° off, bias 66 nT off, NEES in the thousands), where at 1 Hz
+/// a start that leaves the motion is far from it and a model error stays within 1.05×.
+const SPARSE_NEAR_MISS_NOISE_RATIO: f64 = 1.25;
 
 fn yes() -> bool {
     true
@@ -687,6 +692,18 @@ pub fn run_until(
             .map(|s| s.at_sample)
             .collect();
         c = with_step;
+    }
+    let rms = c.batch.residual_rms_nt;
+    if rms > SPARSE_NEAR_MISS_NOISE_RATIO * satellite.mag_noise_nt
+        && sampling(&pass, &c.cal.bias_nt).0 > SPARSE_SPACING_S
+    {
+        return calibration_only(&pass, satellite, options, |bias| {
+            format!(
+                "{}: the batch's best fit is not at the noise (residual {rms:.0} nT, {:.2}× the magnetometer noise, above {SPARSE_NEAR_MISS_NOISE_RATIO}×): on a log this sparse such a near miss is a wrong local minimum whose attitude would look certain",
+                sampling(&pass, bias).1,
+                rms / satellite.mag_noise_nt
+            )
+        });
     }
     progress(0.95);
     Ok(report(

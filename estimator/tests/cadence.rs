@@ -16,14 +16,25 @@ fn scenario(duration_s: f64, sample_s: f64, rate_dps: [f64; 3], seed: u64) -> Sc
 }
 
 fn run(sim: &Simulation) -> Report {
+    run_chain(sim, true).unwrap()
+}
+
+/// The whole chain on the simulated log, with its gyro or without it.
+fn run_chain(sim: &Simulation, gyro: bool) -> estimator::Result<Report> {
+    let mut telemetry = sim.telemetry.clone();
+    if !gyro {
+        telemetry.has_gyro = false;
+        for s in &mut telemetry.samples {
+            s.gyro_dps = [None; 3];
+        }
+    }
     pipeline::run(
-        &sim.telemetry,
+        &telemetry,
         &sim.tle,
         &Satellite::siriussat1(),
         &Options::default(),
         &mut |_| {},
     )
-    .unwrap()
 }
 
 /// RMS attitude error of the batch against the truth [deg].
@@ -140,21 +151,7 @@ fn a_log_at_150_deg_per_sample_reconstructs() {
 fn a_log_at_300_deg_per_sample_reconstructs_with_or_without_gyro() {
     let sim = simulate(&scenario(3600.0, 60.0, [3.0, -2.0, 3.5], 7)).unwrap();
     for gyro in [true, false] {
-        let mut telemetry = sim.telemetry.clone();
-        if !gyro {
-            telemetry.has_gyro = false;
-            for s in &mut telemetry.samples {
-                s.gyro_dps = [None; 3];
-            }
-        }
-        let r = pipeline::run(
-            &telemetry,
-            &sim.tle,
-            &Satellite::siriussat1(),
-            &Options::default(),
-            &mut |_| {},
-        )
-        .unwrap();
+        let r = run_chain(&sim, gyro).unwrap();
         assert_eq!(r.mode, Mode::Full, "gyro {gyro}: {:?}", r.unobservable);
         let e = attitude_rms_deg(&r, &sim);
         assert!(e < 1.0, "gyro {gyro}: attitude RMS {e:.2}°");
@@ -185,21 +182,8 @@ fn every_cadence_gives_the_truth_or_says_what_it_cannot() {
             for gyro in [true, false] {
                 let seed = 100 + 10 * i as u64 + j as u64;
                 let sim = simulate(&scenario(duration_s, sample_s, rate, seed)).unwrap();
-                let mut tel = sim.telemetry.clone();
-                if !gyro {
-                    tel.has_gyro = false;
-                    for s in &mut tel.samples {
-                        s.gyro_dps = [None; 3];
-                    }
-                }
-                let r = pipeline::run(
-                    &tel,
-                    &sim.tle,
-                    &Satellite::siriussat1(),
-                    &Options::default(),
-                    &mut |_| {},
-                )
-                .unwrap_or_else(|e| panic!("{sample_s} s, {rate:?}, gyro {gyro}: {e}"));
+                let r = run_chain(&sim, gyro)
+                    .unwrap_or_else(|e| panic!("{sample_s} s, {rate:?}, gyro {gyro}: {e}"));
                 let truth = sim.truth[0].mag_bias_nt;
                 let z = bias_z(r.uplink.mag_bias_nt, r.uplink.mag_bias_sigma_nt, truth);
                 let att = attitude_rms_deg(&r, &sim);
@@ -273,21 +257,7 @@ fn replay(file: &str) -> (Report, f64) {
         serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let sc: Scenario = serde_json::from_value(v["scenario"].clone()).unwrap();
     let sim = simulate(&sc).unwrap();
-    let mut telemetry = sim.telemetry.clone();
-    if v["gyro"] == false {
-        telemetry.has_gyro = false;
-        for s in &mut telemetry.samples {
-            s.gyro_dps = [None; 3];
-        }
-    }
-    let r = pipeline::run(
-        &telemetry,
-        &sim.tle,
-        &Satellite::siriussat1(),
-        &Options::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let r = run_chain(&sim, v["gyro"] != false).unwrap();
     (r, sc.mag_noise_nt)
 }
 
