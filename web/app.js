@@ -683,6 +683,84 @@ async function settings() {
       showSource(await api("/tle-source"));
     } catch (e) { res.innerHTML = problem(e); fetchButton.disabled = false; }
   };
+  await webhookSettings();
+}
+
+// Settings: the mission's webhook (docs/webhooks.md). The API keeps it an admin's (its URL may
+// hold the receiver's key, and it decides where MagOps connects to); the signing secret is in
+// the answer to the PUT that generated it only, so it is shown once here and never kept.
+async function webhookSettings() {
+  const sec = document.createElement("section");
+  sec.setAttribute("aria-labelledby", "wh-h");
+  main.append(sec);
+  if (!can("admin")) { sec.innerHTML = `<h2 id="wh-h">Webhook</h2><p class="dim" id="wh-current">Only an admin sees and sets the webhook: its URL may hold the receiver's key.</p>`; return; }
+  sec.innerHTML = `<h2 id="wh-h">Webhook</h2>
+    <p>MagOps <code>POST</code>s a signed JSON event (<code>X-MagOps-Signature</code>, HMAC-SHA256 with the secret) to this URL when something needs someone: a package awaiting approval, a failed run, a stale TLE or failed fetch, a pass with an approved package not sent. Deliveries are retried and audited.</p>
+    <div id="wh-current"><p class="dim">loading…</p></div>
+    <form id="wh-form" class="grid">
+      <label>Receiver URL <input id="wh-url" type="text" inputmode="url" spellcheck="false" autocomplete="off" size="70" maxlength="2000" placeholder="https://chat.example/hooks/magops" required></label>
+      <label>Secret (16–256 printable characters; empty: MagOps generates one) <input id="wh-secret" type="password" spellcheck="false" autocomplete="new-password" size="40" maxlength="256"></label>
+      <label>Event kinds (e.g. <code>run.* tle.stale</code>; empty: every kind) <input id="wh-events" type="text" spellcheck="false" autocomplete="off" size="50" placeholder="every kind"></label>
+      <div class="row"><button type="submit">Save webhook</button> <button type="button" id="wh-remove">Remove webhook</button></div>
+    </form>
+    <div id="wh-out" aria-live="polite"></div>
+    <div class="row"><button type="button" id="wh-test">Send test event</button></div>
+    <div id="wh-test-out" aria-live="polite"></div>`;
+  const box = document.getElementById("wh-current"), out = document.getElementById("wh-out");
+  const inputs = { url: "wh-url", secret: "wh-secret", events: "wh-events" };
+  const showHook = (w) => {
+    box.innerHTML = w
+      ? `<table id="wh-table"><tr><th>URL</th><td class="mono" id="wh-current-url">${esc(w.url)}</td></tr><tr><th>Set</th><td>${esc(w.set_at)} by ${esc(w.set_by || "—")}</td></tr><tr><th>Events</th><td id="wh-current-events">${w.events ? w.events.map(esc).join(", ") + " (and <code>test</code>)" : "every kind"}</td></tr><tr><th>Secret</th><td class="dim">kept by MagOps; shown only when it was generated</td></tr></table>`
+      : `<p class="warn" id="wh-current-none">No webhook is set: events wait in the outbox until one is.</p>`;
+    document.getElementById("wh-url").value = w ? w.url : "";
+    document.getElementById("wh-events").value = w && w.events ? w.events.join(" ") : "";
+    document.getElementById("wh-remove").disabled = !w;
+  };
+  // A refusal names its field (`url`, `secret`, `events[i]`): mark that input for the reader.
+  const refused = (e) => {
+    for (const id of Object.values(inputs)) document.getElementById(id).removeAttribute("aria-invalid");
+    const f = e.problem && e.problem.field ? String(e.problem.field).replace(/\[\d+\]$/, "") : "";
+    const el = inputs[f] && document.getElementById(inputs[f]);
+    if (el) { el.setAttribute("aria-invalid", "true"); el.focus(); }
+    out.innerHTML = problem(e);
+  };
+  const putHook = (body) => api("/webhook", { method: "PUT", headers: { "content-type": "application/json" }, body: JSON.stringify(body) });
+  showHook(await api("/webhook"));
+  document.getElementById("wh-form").onsubmit = async (ev) => {
+    ev.preventDefault();
+    const secretInput = document.getElementById("wh-secret");
+    const body = { url: document.getElementById("wh-url").value.trim() };
+    if (secretInput.value) body.secret = secretInput.value;
+    const events = document.getElementById("wh-events").value.split(/[\s,]+/).filter(Boolean);
+    if (events.length) body.events = events;
+    try {
+      const w = await putHook(body);
+      // The typed secret is not left in the page.
+      secretInput.value = "";
+      for (const id of Object.values(inputs)) document.getElementById(id).removeAttribute("aria-invalid");
+      showHook(w);
+      if (w && w.secret) {
+        out.innerHTML = `<div id="wh-secret-once" class="secret-once"><p class="ok">Webhook saved. Its signing secret:</p>
+          <p><span class="mono" id="wh-secret-value">${esc(w.secret)}</span> <button type="button" id="wh-copy">Copy secret</button> <span id="wh-copy-out" class="dim" aria-live="polite"></span></p>
+          <p class="warn" role="alert">Copy it to the receiver now: it will not be shown again. Saving the URL again without a secret makes a new one.</p></div>`;
+        document.getElementById("wh-copy").onclick = () => copyText(w.secret, document.getElementById("wh-secret-value"), document.getElementById("wh-copy-out"));
+      } else out.innerHTML = `<p class="ok">Webhook saved with the secret you gave.</p>`;
+    } catch (e) { refused(e); }
+  };
+  document.getElementById("wh-remove").onclick = async () => {
+    if (!(await confirmDialog("Remove the webhook? Events then wait in the outbox until one is set.", "Remove webhook"))) return;
+    try { showHook(await putHook({ url: null })); out.innerHTML = `<p class="ok">Webhook removed.</p>`; } catch (e) { refused(e); }
+  };
+  const testButton = document.getElementById("wh-test");
+  testButton.onclick = async () => {
+    const res = document.getElementById("wh-test-out");
+    testButton.disabled = true;
+    try {
+      const r = await post("/webhook/test");
+      res.innerHTML = `<p class="ok" id="wh-test-queued" role="status">Test event ${r.event_id} queued: it is delivered within seconds, and its delivery is in the <a href="#/audit?object=webhook_event/${r.event_id}">audit</a> (<code>webhook.delivered</code> or <code>webhook.failed</code>).</p>`;
+    } catch (e) { res.innerHTML = problem(e); }
+    testButton.disabled = false;
+  };
 }
 
 async function route() {
