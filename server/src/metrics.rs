@@ -1,6 +1,9 @@
-//! What the people on shift watch: Prometheus metrics (`GET /metrics`, OpenMetrics text) of the
-//! HTTP requests by route and status, the run queue (depth, age of the oldest queued run), run
-//! durations and outcomes, and the workers' heartbeat that `/readyz` reads.
+//! What the people on shift watch: Prometheus metrics (`GET /metrics`, OpenMetrics or the
+//! classic text format, as the scraper asks) of the HTTP requests by route and status, the run
+//! queue (depth, age of the oldest queued run), run durations and outcomes, the mission's state
+//! read from the database at scrape time (TLE ages, uplinks and webhook outbox by state, frames
+//! by station, live passes, last successful run), and the workers' heartbeat that `/readyz`
+//! reads. Every metric is listed in docs/metrics.md.
 use prometheus_client::encoding::EncodeLabelSet;
 use prometheus_client::metrics::counter::Counter;
 use prometheus_client::metrics::family::Family;
@@ -24,6 +27,119 @@ pub struct HttpLabels {
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
 pub struct RouteLabels {
     pub route: String,
+}
+
+/// A satellite's label: its name (unique, and few per mission).
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct SatelliteLabels {
+    pub satellite: String,
+}
+
+/// A state's label (uplinks, webhook outbox).
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct StateLabels {
+    pub state: String,
+}
+
+/// A frame's station (its name) and decoded kind.
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct FrameLabels {
+    pub station: String,
+    pub kind: String,
+}
+
+/// The two text formats `/metrics` answers in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// OpenMetrics 1.0 (`application/openmetrics-text; version=1.0.0`), ending in `# EOF`.
+    OpenMetrics,
+    /// Prometheus' classic text format (`text/plain; version=0.0.4`).
+    Classic,
+}
+
+impl Format {
+    /// OpenMetrics when the Accept header names it (as Prometheus does, ranked first), the
+    /// classic format otherwise: a client that asks for nothing in particular (curl, an old
+    /// scraper, `text/plain`) gets the format every Prometheus reads.
+    pub fn negotiate(accept: Option<&str>) -> Self {
+        let asks = accept.is_some_and(|a| {
+            a.split(',').any(|part| {
+                let mut params = part.split(';');
+                let media = params.next().unwrap_or("").trim();
+                // `q=0` means "not this one".
+                let refused = params.any(|p| {
+                    let p = p.trim();
+                    p.strip_prefix("q=")
+                        .and_then(|q| q.trim().parse::<f64>().ok())
+                        .is_some_and(|q| q <= 0.0)
+                });
+                media.eq_ignore_ascii_case("application/openmetrics-text") && !refused
+            })
+        });
+        if asks {
+            Format::OpenMetrics
+        } else {
+            Format::Classic
+        }
+    }
+
+    /// The answer's Content-Type.
+    pub fn content_type(self) -> &'static str {
+        match self {
+            Format::OpenMetrics => "application/openmetrics-text; version=1.0.0; charset=utf-8",
+            Format::Classic => "text/plain; version=0.0.4; charset=utf-8",
+        }
+    }
+}
+
+/// The classic text format of prometheus_client's OpenMetrics text. The two differ, for what
+/// this registry holds (counters, gauges, histograms, no units, exemplars or `_created`), only
+/// in that: a counter's family is named with `_total` in the classic format (its sample always
+/// is, in both), since Prometheus' classic parser ties a `# TYPE` line to the samples of exactly
+/// that name; `# UNIT` and `# EOF` do not exist there; `unknown` is `untyped`. Sample lines are
+/// the same (label escaping, `+Inf`, floats). HELP texts are ours and hold no `\` or newline,
+/// the only characters whose escaping differs.
+pub fn to_classic(openmetrics: &str) -> String {
+    let mut out = String::with_capacity(openmetrics.len());
+    let mut help: Option<&str> = None;
+    let flush_help = |out: &mut String, help: &mut Option<&str>| {
+        if let Some(h) = help.take() {
+            out.push_str(h);
+            out.push('\n');
+        }
+    };
+    for line in openmetrics.lines() {
+        if line == "# EOF" || line.starts_with("# UNIT ") {
+            continue;
+        }
+        if line.starts_with("# HELP ") {
+            flush_help(&mut out, &mut help);
+            help = Some(line);
+            continue;
+        }
+        if let Some(rest) = line.strip_prefix("# TYPE ") {
+            let (name, kind) = rest.rsplit_once(' ').unwrap_or((rest, "untyped"));
+            let (family, kind) = match kind {
+                "counter" if !name.ends_with("_total") => (format!("{name}_total"), kind),
+                "unknown" => (name.to_string(), "untyped"),
+                _ => (name.to_string(), kind),
+            };
+            if let Some(h) = help.take() {
+                let text = h
+                    .strip_prefix("# HELP ")
+                    .and_then(|h| h.strip_prefix(name))
+                    .unwrap_or("");
+                out.push_str(&format!("# HELP {family}{text}\n"));
+            }
+            out.push_str(&format!("# TYPE {family} {kind}\n"));
+            continue;
+        }
+        flush_help(&mut out, &mut help);
+        out.push_str(line);
+        out.push('\n');
+    }
+    flush_help(&mut out, &mut help);
+    out
 }
 
 /// A finished run's outcome.
@@ -72,6 +188,12 @@ pub struct Metrics {
     tle_fetch_failures: Counter,
     queue_depth: Gauge,
     oldest_queued_s: Gauge<f64, AtomicU64>,
+    tle_age_s: Family<SatelliteLabels, Gauge<f64, AtomicU64>>,
+    uplinks: Family<StateLabels, Gauge>,
+    outbox: Family<StateLabels, Gauge>,
+    frames: Family<FrameLabels, Counter>,
+    live_passes: Gauge,
+    last_success_s: Family<SatelliteLabels, Gauge<f64, AtomicU64>>,
     /// Unix seconds of the last sign of life of any worker (0: none yet).
     worker_heartbeat_s: AtomicI64,
     /// Serialises scrapes (the queue gauges are set just before encoding).
@@ -93,6 +215,12 @@ impl Default for Metrics {
         let connections_idle_closed = Counter::default();
         let plot_renders = Counter::default();
         let tle_fetch_failures = Counter::default();
+        let tle_age_s = Family::<SatelliteLabels, Gauge<f64, AtomicU64>>::default();
+        let uplinks = Family::<StateLabels, Gauge>::default();
+        let outbox = Family::<StateLabels, Gauge>::default();
+        let frames = Family::<FrameLabels, Counter>::default();
+        let live_passes = Gauge::default();
+        let last_success_s = Family::<SatelliteLabels, Gauge<f64, AtomicU64>>::default();
         registry.register(
             "http_requests",
             "HTTP requests answered, by matched route, method and status",
@@ -148,6 +276,36 @@ impl Default for Metrics {
             "Satellites whose TLE feed fetch failed (no answer, not 2xx, not OMM JSON of it)",
             tle_fetch_failures.clone(),
         );
+        registry.register(
+            "tle_age_seconds",
+            "Age of the newest TLE/OMM of each satellite: now minus its epoch",
+            tle_age_s.clone(),
+        );
+        registry.register(
+            "uplinks",
+            "Uplink packages by state (draft: awaiting approval)",
+            uplinks.clone(),
+        );
+        registry.register(
+            "webhook_outbox",
+            "Webhook events by state (pending: not yet delivered, gave_up: retries exhausted)",
+            outbox.clone(),
+        );
+        registry.register(
+            "frames",
+            "Frames stored, by station and decoded kind (a SiDS frame once per reporting station)",
+            frames.clone(),
+        );
+        registry.register(
+            "live_passes",
+            "SiDS passes still open to new frames",
+            live_passes.clone(),
+        );
+        registry.register(
+            "last_success_timestamp_seconds",
+            "Unix time the newest succeeded reconstruction run of each satellite finished",
+            last_success_s.clone(),
+        );
         Self {
             registry,
             http_requests,
@@ -161,6 +319,12 @@ impl Default for Metrics {
             tle_fetch_failures,
             queue_depth,
             oldest_queued_s,
+            tle_age_s,
+            uplinks,
+            outbox,
+            frames,
+            live_passes,
+            last_success_s,
             worker_heartbeat_s: AtomicI64::new(0),
             scrape: Mutex::new(()),
         }
@@ -234,13 +398,81 @@ impl Metrics {
 
     /// The OpenMetrics text with the queue as given.
     pub fn encode(&self, queued: i64, oldest_queued_s: f64) -> String {
+        self.scrape(queued, oldest_queued_s, None, Format::OpenMetrics)
+    }
+
+    /// The text of a scrape in `format`, with the queue and the mission's state as read.
+    pub fn scrape(
+        &self,
+        queued: i64,
+        oldest_queued_s: f64,
+        mission: Option<&crate::db::metrics::MissionStats>,
+        format: Format,
+    ) -> String {
         let _one = self.scrape.lock().unwrap_or_else(|e| e.into_inner());
         self.queue_depth.set(queued);
         self.oldest_queued_s.set(oldest_queued_s);
+        if let Some(m) = mission {
+            self.set_mission(m);
+        }
         let mut out = String::new();
         // Writing to a String cannot fail.
         let _ = prometheus_client::encoding::text::encode(&mut out, &self.registry);
-        out
+        match format {
+            Format::OpenMetrics => out,
+            Format::Classic => to_classic(&out),
+        }
+    }
+
+    /// The database's state into the gauges. The per-satellite gauges are rebuilt, so that a
+    /// deleted satellite's series goes; the frame counters only rise to the table's counts
+    /// (every instance on one database shows the same totals, and a restart starts them at
+    /// the count, which `rate()` takes as a first sample, not as an increase).
+    fn set_mission(&self, m: &crate::db::metrics::MissionStats) {
+        let now = chrono::Utc::now();
+        self.tle_age_s.clear();
+        for (satellite, epoch) in &m.newest_epoch {
+            if let Ok(t) = estimator::time::parse_utc(epoch) {
+                let age = (now - t).num_milliseconds() as f64 / 1e3;
+                self.tle_age_s
+                    .get_or_create(&SatelliteLabels {
+                        satellite: satellite.clone(),
+                    })
+                    .set(age);
+            }
+        }
+        for (family, rows) in [(&self.uplinks, &m.uplinks), (&self.outbox, &m.outbox)] {
+            family.clear();
+            for (state, n) in rows {
+                family
+                    .get_or_create(&StateLabels {
+                        state: state.clone(),
+                    })
+                    .set(*n);
+            }
+        }
+        for (station, kind, n) in &m.frames {
+            let counter = self.frames.get_or_create(&FrameLabels {
+                station: station.clone(),
+                kind: kind.clone(),
+            });
+            let n = u64::try_from(*n).unwrap_or(0);
+            let have = counter.get();
+            if n > have {
+                counter.inc_by(n - have);
+            }
+        }
+        self.live_passes.set(m.live_passes);
+        self.last_success_s.clear();
+        for (satellite, finished) in &m.last_success {
+            if let Ok(t) = estimator::time::parse_utc(finished) {
+                self.last_success_s
+                    .get_or_create(&SatelliteLabels {
+                        satellite: satellite.clone(),
+                    })
+                    .set(t.timestamp_millis() as f64 / 1e3);
+            }
+        }
     }
 }
 
@@ -266,6 +498,48 @@ mod tests {
         );
         assert!(text.contains("magops_plot_renders_total 1"), "{text}");
         assert!(text.ends_with("# EOF\n"));
+    }
+
+    #[test]
+    fn the_classic_text_names_counters_with_total_and_has_no_eof() {
+        let m = super::Metrics::default();
+        m.request("/healthz", "GET", 200, 0.001);
+        let classic = super::to_classic(&m.encode(0, 0.0));
+        assert!(!classic.contains("# EOF"), "{classic}");
+        assert!(
+            classic.contains("# HELP magops_http_requests_total HTTP requests answered"),
+            "{classic}"
+        );
+        assert!(
+            classic.contains("# TYPE magops_http_requests_total counter\n"),
+            "{classic}"
+        );
+        assert!(classic.contains("# TYPE magops_run_queue_depth gauge\n"));
+        assert!(classic.contains("# TYPE magops_http_request_duration_seconds histogram\n"));
+    }
+
+    #[test]
+    fn openmetrics_only_when_asked_for() {
+        use super::Format::{Classic, OpenMetrics};
+        for (accept, want) in [
+            (None, Classic),
+            (Some("text/plain;version=0.0.4"), Classic),
+            (Some("*/*"), Classic),
+            (
+                Some("application/openmetrics-text;version=1.0.0"),
+                OpenMetrics,
+            ),
+            (
+                Some("text/plain;q=0.5, Application/OpenMetrics-Text; version=0.0.1;q=0.75"),
+                OpenMetrics,
+            ),
+            (
+                Some("application/openmetrics-text;q=0, text/plain"),
+                Classic,
+            ),
+        ] {
+            assert_eq!(super::Format::negotiate(accept), want, "{accept:?}");
+        }
     }
 
     #[test]

@@ -22,7 +22,12 @@ impl LogFormat {
 /// Installs the global subscriber (on stdout, as before).
 pub fn init() {
     let filter = EnvFilter::try_from_env("MAGOPS_LOG").unwrap_or_else(|_| "info".into());
-    let builder = tracing_subscriber::fmt().with_env_filter(filter);
+    // Colour only for a person at a terminal: escape codes in a file or a collector's pipe
+    // are noise (and break grep).
+    use std::io::IsTerminal;
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_ansi(std::io::stdout().is_terminal());
     match LogFormat::from_env() {
         LogFormat::Text => builder.init(),
         LogFormat::Json => builder.json().init(),

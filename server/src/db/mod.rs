@@ -6,6 +6,7 @@ pub mod audit;
 pub mod calibrations;
 pub mod copy;
 mod error;
+pub mod metrics;
 pub mod passes;
 pub mod runs;
 pub mod satellites;

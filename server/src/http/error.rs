@@ -7,6 +7,8 @@ use axum::response::{IntoResponse, Response};
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
+        // Into the request's span, so that its log lines (`answered` among them) say why.
+        tracing::Span::current().record("detail", self.detail.as_str());
         let body = serde_json::to_vec(&*self.0).unwrap_or_default();
         let mut response = (
             self.status,

@@ -70,7 +70,10 @@ impl FromRequestParts<AppState> for Caller {
                 .strip_prefix("Bearer ")
                 .ok_or_else(|| ApiError::unauthorized("Authorization must be `Bearer TOKEN`"))?;
             return match db::users::authenticate(&state.pool, token.trim()).await? {
-                Some(b) if b.station_id.is_none() => Ok(Caller(b.user)),
+                Some(b) if b.station_id.is_none() => {
+                    super::note_user(&b.user.name);
+                    Ok(Caller(b.user))
+                }
                 // A station's token is valid, but only for its one route.
                 Some(_) => Err(ApiError::forbidden(
                     "a station token may only post SiDS telemetry (POST /api/v1/sids/telemetry)",
@@ -84,6 +87,7 @@ impl FromRequestParts<AppState> for Caller {
             super::limits::check_same_origin(&parts.method, &parts.headers)?;
             return db::user_by_session(&state.pool, &cookie)
                 .await?
+                .inspect(|u| super::note_user(&u.name))
                 .map(Caller)
                 .ok_or_else(|| ApiError::unauthorized("the session has expired; log in again"));
         }
@@ -177,6 +181,7 @@ impl FromRequestParts<AppState> for FrameSender {
             let b = db::users::authenticate(&state.pool, &token)
                 .await?
                 .ok_or_else(|| ApiError::unauthorized("the token is not valid"))?;
+            super::note_user(&b.user.name);
             let Some(t) = b.station() else {
                 let caller = Caller(b.user);
                 caller.require(Role::Operator)?;

@@ -200,16 +200,82 @@ fn patch_bodies(openapi: &mut utoipa::openapi::OpenApi) {
     }
 }
 
-/// The request's span: method (standard ones by name, any other `other`, so that a client
-/// cannot write what it likes into the log), the matched route (`/api/v1/runs/{id}`, so that
-/// logs group by route, not by id) and, once answered, the status.
+/// The request's span: its id ([`RequestId`]), method (standard ones by name, any other
+/// `other`, so that a client cannot write what it likes into the log), the matched route
+/// (`/api/v1/runs/{id}`, so that logs group by route, not by id), the user once authenticated
+/// ([`note_user`]), and, once answered, the status and a problem's `detail`.
 fn request_span(req: &Request) -> Span {
     let route = req
         .extensions()
         .get::<MatchedPath>()
         .map_or("(unmatched)", MatchedPath::as_str);
     let method = crate::metrics::method_label(req.method());
-    tracing::info_span!("request", method, route, status = tracing::field::Empty)
+    let request_id = req
+        .extensions()
+        .get::<RequestId>()
+        .map_or("", |id| id.0.as_str());
+    tracing::info_span!(
+        "request",
+        request_id,
+        method,
+        route,
+        user = tracing::field::Empty,
+        status = tracing::field::Empty,
+        detail = tracing::field::Empty
+    )
+}
+
+/// The caller's name into the request's span (called where a credential is accepted).
+pub(crate) fn note_user(name: &str) {
+    Span::current().record("user", name);
+}
+
+/// A request's id: the client's `X-Request-Id` when it is a plausible one, else a fresh one.
+#[derive(Clone, Debug)]
+pub struct RequestId(pub String);
+
+/// The header the id comes in and goes out in.
+pub const REQUEST_ID: &str = "x-request-id";
+
+impl RequestId {
+    /// The client's id when it is 1 to 64 of `[A-Za-z0-9._-]` (what proxies and tracing
+    /// systems send: uuids, hex, dotted ids), so that it cannot forge log lines or headers or
+    /// grow the log; otherwise 32 random hex digits (128 bits, as a uuid's entropy).
+    pub fn from_client(given: Option<&[u8]>) -> Self {
+        let ok = |v: &&[u8]| {
+            (1..=64).contains(&v.len())
+                && v.iter()
+                    .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'.' | b'_' | b'-'))
+        };
+        match given.filter(ok) {
+            // Only ASCII passed the filter.
+            Some(v) => RequestId(String::from_utf8_lossy(v).into_owned()),
+            None => {
+                let mut bytes = [0u8; 16];
+                // Without the OS's randomness the time still keeps ids apart.
+                if getrandom::fill(&mut bytes).is_err() {
+                    let t = std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .map_or(0, |d| d.as_nanos());
+                    bytes = t.to_le_bytes();
+                }
+                RequestId(hex::encode(bytes))
+            }
+        }
+    }
+}
+
+/// Gives every request its [`RequestId`] (for the span, made inside this layer) and every
+/// answer its `X-Request-Id`.
+async fn request_id(mut req: Request, next: axum::middleware::Next) -> Response {
+    let id = RequestId::from_client(req.headers().get(REQUEST_ID).map(|v| v.as_bytes()));
+    let value = axum::http::HeaderValue::from_str(&id.0);
+    req.extensions_mut().insert(id);
+    let mut res = next.run(req).await;
+    if let Ok(v) = value {
+        res.headers_mut().insert(REQUEST_ID, v);
+    }
+    res
 }
 
 /// Counts every answer in the metrics, by matched route and method label.
@@ -280,6 +346,7 @@ pub fn app(state: AppState) -> Router {
             count_request,
         ))
         .layer(trace)
+        .layer(axum::middleware::from_fn(request_id))
         .with_state(state)
 }
 

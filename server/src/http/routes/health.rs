@@ -67,17 +67,29 @@ pub async fn readyz(
 /// queue every 5 s, and every 0.5 s while a run works).
 const WORKER_SILENCE_S: i64 = 30;
 
-/// Prometheus metrics (OpenMetrics text): requests by route and status, the run queue, run
-/// durations and outcomes.
-#[utoipa::path(get, path = "/metrics", security(()), responses((status = 200, description = "OpenMetrics text", content_type = "application/openmetrics-text")), extensions(("x-min-role" = json!("none"))))]
-pub async fn metrics(State(s): State<AppState>) -> Result<Response, crate::error::ApiError> {
+/// Prometheus metrics: OpenMetrics when the Accept header asks for
+/// `application/openmetrics-text`, the classic text format (`text/plain; version=0.0.4`)
+/// otherwise. Requests by route and status, the run queue, run durations and outcomes, and the
+/// mission's state read at scrape time (docs/metrics.md lists them all).
+#[utoipa::path(get, path = "/metrics", security(()), params(("Accept" = Option<String>, Header, description = "`application/openmetrics-text` for OpenMetrics 1.0; anything else gives the classic text format")), responses((status = 200, description = "the metrics, as OpenMetrics (`application/openmetrics-text; version=1.0.0`) or classic text (`text/plain; version=0.0.4`)", content((String = "text/plain"), (String = "application/openmetrics-text")))), extensions(("x-min-role" = json!("none"))))]
+pub async fn metrics(
+    State(s): State<AppState>,
+    headers: axum::http::HeaderMap,
+) -> Result<Response, crate::error::ApiError> {
+    let format = crate::metrics::Format::negotiate(
+        headers
+            .get(axum::http::header::ACCEPT)
+            .and_then(|v| v.to_str().ok()),
+    );
     let (queued, oldest_s) = crate::db::runs::queue_stats(&s.pool).await?;
-    let text = s.metrics.encode(queued, oldest_s);
+    let mission = crate::db::metrics::mission_stats(&s.pool).await?;
+    let text = s.metrics.scrape(queued, oldest_s, Some(&mission), format);
     Ok((
-        [(
-            axum::http::header::CONTENT_TYPE,
-            "application/openmetrics-text; version=1.0.0; charset=utf-8",
-        )],
+        [
+            (axum::http::header::CONTENT_TYPE, format.content_type()),
+            // The answer depends on Accept: a cache must not hand one format to the other.
+            (axum::http::header::VARY, "accept"),
+        ],
         text,
     )
         .into_response())
