@@ -1310,3 +1310,147 @@ async fn integrations_in_chromium() {
     let _ = driver.kill();
     let _ = driver.wait();
 }
+
+/// What a webhook receiver got: each request's headers and body.
+type Received = std::sync::Arc<std::sync::Mutex<Vec<(axum::http::HeaderMap, Vec<u8>)>>>;
+
+/// A webhook receiver on 127.0.0.1 (port 0) that answers 204 to everything; what it got.
+async fn hook_receiver() -> (u16, Received) {
+    let seen = Received::default();
+    let log = seen.clone();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let app = axum::Router::new().fallback(
+        move |headers: axum::http::HeaderMap, body: axum::body::Bytes| {
+            let log = log.clone();
+            async move {
+                log.lock().unwrap().push((headers, body.to_vec()));
+                axum::http::StatusCode::NO_CONTENT
+            }
+        },
+    );
+    tokio::spawn(async move { axum::serve(listener, app).await });
+    (port, seen)
+}
+
+/// The Settings page's webhook section (issue 25 item 4, issue 24 item 5), in Chromium. Fails
+/// on the old dashboard, which had no webhook section (no `#wh-*` element): "Send test event"
+/// without a webhook shows the 409 detail; a refused URL shows the detail naming `url` and
+/// marks that input; a local receiver is set, its generated secret shown once (with a copy
+/// button and the warning) and gone after a reload, while the URL is shown again; the test
+/// event is "queued" and reaches the receiver signed with exactly the secret shown; the
+/// webhook is removed after a confirmation; an operator is told it is an admin's.
+#[tokio::test(flavor = "multi_thread")]
+async fn webhook_settings_in_chromium() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("w.db");
+    // The receiver is on 127.0.0.1, which only `--allow-private-targets` lets a webhook reach.
+    let admin = token(&db, "ada", "admin");
+    let oleg = token(&db, "oleg", "operator");
+    let s = Server::start(&db, &["--no-demo", "--allow-private-targets"]);
+    let c = client();
+    let (port, seen) = hook_receiver().await;
+    let (b, mut driver) = chromium(dir.path(), (1600, 1400)).await;
+    let base = s.base.clone();
+
+    login(&b, &base, &admin).await;
+    b.goto(&format!("{base}/#/settings")).await.unwrap();
+    wait_text(&b, "#wh-current", "No webhook is set", 20).await;
+    click(&b, "#wh-test").await;
+    wait_text(&b, "#wh-test-out .error", "no webhook is set", 20).await;
+    // Refused by the server (not an http URL): its detail, the field, the input marked.
+    fill_in(&b, "#wh-url", "ftp://127.0.0.1/hook").await;
+    click(&b, "#wh-form button[type='submit']").await;
+    wait_text(&b, "#wh-out .error", "[url]", 20).await;
+    wait_text(&b, "#wh-out .error", "is not an http:// or https:// URL", 5).await;
+    assert_eq!(
+        b.execute(
+            "return document.getElementById('wh-url').getAttribute('aria-invalid')",
+            vec![]
+        )
+        .await
+        .unwrap(),
+        json!("true")
+    );
+    assert_eq!(
+        get_json(&c, &s, &admin, "/api/v1/webhook").await,
+        Value::Null
+    );
+
+    let hook = format!("http://127.0.0.1:{port}/hooks/magops");
+    fill_in(&b, "#wh-url", &hook).await;
+    click(&b, "#wh-form button[type='submit']").await;
+    wait_text(&b, "#wh-secret-once", "will not be shown again", 20).await;
+    let secret = wait_for(&b, "#wh-secret-value", 5)
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(secret.starts_with("mgw_"), "{secret}");
+    wait_for(&b, "#wh-copy", 5).await;
+    wait_text(&b, "#wh-current-url", &hook, 5).await;
+    // Once: after a reload the URL is shown again from GET, the secret nowhere.
+    b.goto(&format!("{base}/#/")).await.unwrap();
+    b.goto(&format!("{base}/#/settings")).await.unwrap();
+    wait_text(&b, "#wh-current-url", &hook, 20).await;
+    let page = b.source().await.unwrap();
+    assert!(!page.contains(&secret), "the secret is shown again");
+    let stored = get_json(&c, &s, &admin, "/api/v1/webhook").await;
+    assert_eq!(stored["url"], json!(hook), "{stored}");
+
+    click(&b, "#wh-test").await;
+    wait_text(&b, "#wh-test-queued", "queued", 20).await;
+    // The receiver gets the test event, signed with the secret the page showed.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let (headers, body) = loop {
+        let got = seen
+            .lock()
+            .unwrap()
+            .iter()
+            .find(|(h, _)| h.get("x-magops-event").is_some_and(|v| v == "test"))
+            .cloned();
+        if let Some(got) = got {
+            break got;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the test event never reached the receiver"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    let signature = headers["x-magops-signature"].to_str().unwrap().to_string();
+    let (t, v1) = signature
+        .split_once(',')
+        .and_then(|(t, v)| Some((t.strip_prefix("t=")?, v.strip_prefix("v1=")?)))
+        .unwrap_or_else(|| panic!("{signature}"));
+    use hmac::{Hmac, Mac};
+    let mut mac = Hmac::<sha2::Sha256>::new_from_slice(secret.as_bytes()).unwrap();
+    mac.update(format!("{t}.").as_bytes());
+    mac.update(&body);
+    assert!(
+        mac.verify_slice(&hex::decode(v1).unwrap()).is_ok(),
+        "not signed with the shown secret: {signature}"
+    );
+
+    // Removed only after the confirmation.
+    click(&b, "#wh-remove").await;
+    click(&b, "#confirm-no").await;
+    wait_text(&b, "#wh-current-url", &hook, 5).await;
+    click(&b, "#wh-remove").await;
+    click(&b, "#confirm-ok").await;
+    wait_text(&b, "#wh-current", "No webhook is set", 20).await;
+    assert_eq!(
+        get_json(&c, &s, &admin, "/api/v1/webhook").await,
+        Value::Null
+    );
+    let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
+    assert_eq!(errors, json!([]), "console errors");
+
+    // An operator sees the Settings page, and that the webhook is an admin's.
+    login(&b, &base, &oleg).await;
+    b.goto(&format!("{base}/#/settings")).await.unwrap();
+    wait_text(&b, "#wh-current", "Only an admin", 20).await;
+    b.close().await.unwrap();
+    let _ = driver.kill();
+    let _ = driver.wait();
+}
