@@ -527,6 +527,9 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         let listener = tokio::net::TcpListener::bind(&a.addr)
             .await
             .with_context(|| format!("binding {}", a.addr))?;
+        // The banner comes once the database is migrated: a script (or a test) that waits for
+        // it may then use the file at once (`magops token` on it would race the migrations).
+        crate::db::open(&config.db_path).await?.close().await;
         println!("MagOps on http://{}", listener.local_addr()?);
         crate::run(config, listener, crate::startup::shutdown_signal()).await
     });
