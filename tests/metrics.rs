@@ -515,7 +515,7 @@ async fn log_lines_carry_the_request_id_user_and_detail_without_colour() {
         .unwrap();
     assert_eq!(r.status(), 404);
     let line = line_with(&rx, "shift-text-1");
-    assert!(line.contains("user=vera"), "{line}");
+    assert!(line.contains(r#"user="vera""#), "{line}");
     assert!(line.contains("detail="), "{line}");
     let _ = child.kill();
     let _ = child.wait();
