@@ -31,7 +31,13 @@ async fn metrics_readiness_and_every_error_a_problem() {
         );
     }
     let metrics = |c: reqwest::Client, url: String| async move {
-        let r = c.get(url).send().await.unwrap();
+        // Prometheus asks for OpenMetrics (without it the classic text format comes back).
+        let r = c
+            .get(url)
+            .header("accept", "application/openmetrics-text; version=1.0.0")
+            .send()
+            .await
+            .unwrap();
         assert_eq!(r.status(), 200);
         assert!(r.headers()["content-type"]
             .to_str()
