@@ -90,7 +90,11 @@ pub async fn every_error_a_problem(
         let text = axum::body::to_bytes(body, 4096).await.unwrap_or_default();
         let text = String::from_utf8_lossy(&text).trim().to_string();
         let detail = match status {
-            StatusCode::METHOD_NOT_ALLOWED => format!("{method} is not allowed on this path"),
+            // An invented method is not echoed (it may be kilobytes, and the detail is logged).
+            StatusCode::METHOD_NOT_ALLOWED => match crate::metrics::method_label(&method) {
+                "other" => "this method is not allowed on this path".to_string(),
+                known => format!("{known} is not allowed on this path"),
+            },
             _ if text.is_empty() => status.canonical_reason().unwrap_or("error").to_string(),
             _ => text,
         };
