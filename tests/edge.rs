@@ -72,35 +72,6 @@ async fn closed_after(s: &mut TcpStream, since: Instant, limit: Duration) -> Dur
     }
 }
 
-/// A log line without its ANSI colours.
-fn plain(line: &str) -> String {
-    let mut out = String::new();
-    let mut chars = line.chars();
-    while let Some(c) = chars.next() {
-        if c == '\x1b' {
-            // An escape sequence ends with its letter (`ESC [ 1 ; 2 m`).
-            for c in chars.by_ref() {
-                if c.is_ascii_alphabetic() {
-                    break;
-                }
-            }
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
-
-/// A child process killed when the test ends, passed or not.
-struct Killed(std::process::Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 /// F2: methods outside the standard set are counted and logged as `other`. 300 requests with
 /// invented 2 kB methods add no series to `/metrics` (before: one series each, 2 kB apiece)
 /// and none of them reaches the log (before: each was logged as sent).

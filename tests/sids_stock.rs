@@ -307,34 +307,6 @@ async fn satnogs_style_names_times_without_zone_and_what_is_refused() {
     assert_eq!(status, 401);
 }
 
-/// A log line without its ANSI colours.
-fn plain(line: &str) -> String {
-    let mut out = String::new();
-    let mut chars = line.chars();
-    while let Some(c) = chars.next() {
-        if c == '\x1b' {
-            for c in chars.by_ref() {
-                if c.is_ascii_alphabetic() {
-                    break;
-                }
-            }
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
-
-/// A child process killed when the test ends, passed or not.
-struct Killed(std::process::Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 /// The token in the path reaches neither the log (at debug level) nor `/metrics`: both name
 /// the route template. A real `magops serve`, whose log is read.
 #[tokio::test(flavor = "multi_thread")]
