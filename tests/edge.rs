@@ -79,23 +79,21 @@ async fn closed_after(s: &mut TcpStream, since: Instant, limit: Duration) -> Dur
 async fn invented_methods_add_no_series_and_are_logged_as_other() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("m.db");
+    let ready = ready_file(&db);
     let mut child = Killed(
         Command::new(BIN)
             .args(["serve", "--addr", "127.0.0.1:0", "--no-demo", "--db"])
             .arg(db_arg(&db))
+            .arg("--ready-file")
+            .arg(&ready)
             .env("MAGOPS_LOG", "info")
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
             .unwrap(),
     );
-    let mut lines = BufReader::new(child.0.stdout.take().unwrap()).lines();
-    let base = loop {
-        let line = lines.next().expect("server output").unwrap();
-        if let Some(a) = line.strip_prefix("MagOps on ") {
-            break a.trim().to_string();
-        }
-    };
+    let lines = BufReader::new(child.0.stdout.take().unwrap()).lines();
+    let base = wait_ready(&mut child.0, &ready);
     let log = Arc::new(Mutex::new(Vec::<String>::new()));
     let sink = log.clone();
     std::thread::spawn(move || {

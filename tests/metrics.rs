@@ -423,8 +423,11 @@ fn serve_logging(
     String,
     std::sync::mpsc::Receiver<String>,
 ) {
+    let ready = ready_file(db);
     let mut child = Command::new(BIN)
         .args(["serve", "--addr", "127.0.0.1:0", "--db", &db_arg(db)])
+        .arg("--ready-file")
+        .arg(&ready)
         .args(["--workers", "0", "--no-demo"])
         .env("MAGOPS_LOG", "info")
         .env("MAGOPS_LOG_FORMAT", format)
@@ -433,15 +436,8 @@ fn serve_logging(
         .stderr(Stdio::inherit())
         .spawn()
         .expect("start magops serve");
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let deadline = Instant::now() + Duration::from_secs(60);
-    let base = loop {
-        assert!(Instant::now() < deadline, "server did not start");
-        let line = lines.next().expect("server output").expect("utf-8");
-        if let Some(at) = line.find("MagOps on ") {
-            break line[at + "MagOps on ".len()..].trim().to_string();
-        }
-    };
+    let lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let base = wait_ready(&mut child, &ready);
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         for line in lines.map_while(Result::ok) {

@@ -314,10 +314,13 @@ async fn the_path_token_stays_out_of_the_log_and_the_metrics() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("log.db");
     let admin = token(&db, "admin", "admin");
+    let ready = ready_file(&db);
     let mut child = Killed(
         Command::new(BIN)
             .args(["serve", "--addr", "127.0.0.1:0", "--no-demo", "--db"])
             .arg(db_arg(&db))
+            .arg("--ready-file")
+            .arg(&ready)
             .args(["--sids-time-window-h", "0"])
             .env("MAGOPS_LOG", "debug")
             .stdout(Stdio::piped())
@@ -326,14 +329,8 @@ async fn the_path_token_stays_out_of_the_log_and_the_metrics() {
             .unwrap(),
     );
     let log = Arc::new(Mutex::new(Vec::<String>::new()));
-    let mut lines = BufReader::new(child.0.stdout.take().unwrap()).lines();
-    let base = loop {
-        let line = lines.next().expect("server output").unwrap();
-        log.lock().unwrap().push(plain(&line));
-        if let Some(a) = line.strip_prefix("MagOps on ") {
-            break a.trim().to_string();
-        }
-    };
+    let lines = BufReader::new(child.0.stdout.take().unwrap()).lines();
+    let base = wait_ready(&mut child.0, &ready);
     for stream in [
         Box::new(lines.map_while(Result::ok)) as Box<dyn Iterator<Item = String> + Send>,
         Box::new(

@@ -530,13 +530,28 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         // The banner comes once the database is migrated: a script (or a test) that waits for
         // it may then use the file at once (`magops token` on it would race the migrations).
         crate::db::open(&config.db_path).await?.close().await;
-        println!("MagOps on http://{}", listener.local_addr()?);
+        let bound = listener.local_addr()?;
+        println!("MagOps on http://{bound}");
+        if let Some(path) = &a.ready_file {
+            write_ready_file(path, &bound.to_string())?;
+        }
         crate::run(config, listener, crate::startup::shutdown_signal()).await
     });
     // A run given up at shutdown may still be computing on a blocking thread: its run is back
     // in the queue, so the process does not wait for it.
     rt.shutdown_timeout(std::time::Duration::from_secs(1));
     served
+}
+
+/// Writes `addr` and a newline to `path` through a temporary file renamed into place, so that
+/// a reader polling for the file never sees it half-written.
+fn write_ready_file(path: &std::path::Path, addr: &str) -> Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    std::fs::write(&tmp, format!("{addr}\n"))
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .with_context(|| format!("writing the ready file {}", path.display()))
 }
 
 /// `magops worker`: the workers until SIGINT or SIGTERM.

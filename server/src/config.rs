@@ -233,6 +233,11 @@ pub struct ServeArgs {
     /// (Direwolf's KISS port is 8001); checked at startup. Unset: no transmitting.
     #[arg(long, env = "MAGOPS_TNC", value_parser = crate::radio::tnc::TncAddr::parse)]
     pub tnc: Option<crate::radio::tnc::TncAddr>,
+    /// Once listening (and the database migrated), write the bound address (`127.0.0.1:41234`)
+    /// and a newline to this file, atomically: what a script or a test waits for instead of
+    /// reading the banner (with `--addr 127.0.0.1:0` it learns the port chosen).
+    #[arg(long, env = "MAGOPS_READY_FILE")]
+    pub ready_file: Option<std::path::PathBuf>,
 }
 
 impl ServeArgs {

@@ -101,29 +101,21 @@ impl Server {
 
     /// [`Server::start`] with extra environment variables.
     pub fn start_with_env(db: &std::path::Path, extra: &[&str], env: &[(&str, &str)]) -> Server {
+        let ready = ready_file(db);
         let mut child = Command::new(BIN)
             .args(["serve", "--addr", "127.0.0.1:0", "--db", &db_arg(db)])
+            .arg("--ready-file")
+            .arg(&ready)
             .args(extra)
             .env("MAGOPS_LOG", "warn")
             // A killed instance's run is taken by the next one after a short lease.
             .env("MAGOPS_RUN_LEASE_S", "3")
             .envs(env.iter().copied())
-            .stdout(Stdio::piped())
+            .stdout(Stdio::null())
             .stderr(Stdio::inherit())
             .spawn()
             .expect("start magops serve");
-        let stdout = child.stdout.take().unwrap();
-        let mut lines = BufReader::new(stdout).lines();
-        let deadline = Instant::now() + Duration::from_secs(60);
-        let base = loop {
-            assert!(Instant::now() < deadline, "server did not start");
-            let line = lines.next().expect("server output").expect("utf-8");
-            if let Some(addr) = line.strip_prefix("MagOps on ") {
-                break addr.trim().to_string();
-            }
-        };
-        // Keep draining stdout so the child never blocks on a full pipe.
-        std::thread::spawn(move || for _ in lines {});
+        let base = wait_ready(&mut child, &ready);
         Server {
             child: Some(child),
             base,
@@ -197,6 +189,7 @@ impl Server {
     /// Starts on a new database with the demo seed; returns the admin token it writes to
     /// `DB.admin-token` (which only its owner may read; the log never shows it).
     pub fn start_demo(db: &std::path::Path) -> (Server, String) {
+        let ready = ready_file(db);
         let mut child = Command::new(BIN)
             .args([
                 "serve",
@@ -206,6 +199,8 @@ impl Server {
                 &db_arg(db),
                 "--admin-token-file",
                 &format!("{}.admin-token", db.display()),
+                "--ready-file",
+                &ready.display().to_string(),
             ])
             .env("MAGOPS_LOG", "warn")
             // A killed instance's run is taken by the next one after a short lease.
@@ -214,15 +209,13 @@ impl Server {
             .spawn()
             .expect("start magops serve");
         let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-        let (mut base, mut written) = (None, false);
-        while base.is_none() || !written {
+        let mut written = false;
+        while !written {
             let line = lines.next().expect("server output").expect("utf-8");
-            if let Some(addr) = line.strip_prefix("MagOps on ") {
-                base = Some(addr.trim().to_string());
-            }
             assert!(!line.contains("mgo_"), "a token in the log: {line}");
             written |= line.contains("admin token written to");
         }
+        let base = wait_ready(&mut child, &ready);
         let file = format!("{}.admin-token", db.display());
         #[cfg(unix)]
         {
@@ -235,7 +228,7 @@ impl Server {
         (
             Server {
                 child: Some(child),
-                base: base.unwrap(),
+                base,
                 db: db.to_path_buf(),
                 stop: None,
                 queue: None,
@@ -258,6 +251,32 @@ impl Server {
         if let Some(stop) = self.stop.take() {
             let _ = stop.send(());
         }
+    }
+}
+
+/// Where a test's `magops serve` on `db` writes its address (`--ready-file`), removed first so
+/// that a previous instance's file is not taken for this one's.
+pub fn ready_file(db: &std::path::Path) -> std::path::PathBuf {
+    let mut name = db.as_os_str().to_owned();
+    name.push(".ready");
+    let path = std::path::PathBuf::from(name);
+    let _ = std::fs::remove_file(&path);
+    path
+}
+
+/// Waits (60 s at most) for `magops serve --ready-file FILE` to write its bound address, and
+/// gives the base URL; fails at once if the process exits first.
+pub fn wait_ready(child: &mut std::process::Child, file: &std::path::Path) -> String {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        if let Ok(addr) = std::fs::read_to_string(file) {
+            return format!("http://{}", addr.trim());
+        }
+        if let Some(status) = child.try_wait().expect("the server's status") {
+            panic!("magops serve exited before it was ready: {status}");
+        }
+        assert!(Instant::now() < deadline, "server did not start");
+        std::thread::sleep(Duration::from_millis(20));
     }
 }
 
