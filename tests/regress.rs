@@ -74,7 +74,7 @@ fn regress_result_document_keys() {
     let mut broken = doc.clone();
     broken["uplink"]["mag_bias_sigma_nT"][0] = Value::Null;
     let e = stored_report(5, &broken).unwrap_err();
-    assert_eq!(e.status_code, 422);
+    assert_eq!(e.kind, magops::domain::RuleKind::Invalid);
     assert!(
         e.detail.contains("run 5") && e.detail.ends_with("rerun it"),
         "{}",

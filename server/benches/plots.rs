@@ -3,7 +3,7 @@
 //! one-hour simulated pass (the demo's length, 3601 samples) at the dashboard's size.
 //! `cargo bench -p magops --bench plots`.
 use criterion::{criterion_group, criterion_main, Criterion};
-use magops::plots::cache::{Key, PlotCache};
+use magops::http::plot_cache::{Key, PlotCache};
 use magops::plots::{self, PlotName};
 use std::sync::Arc;
 

@@ -1,10 +1,11 @@
 //! Telemetry uploads: CSV (CONVENTIONS.md), JSON (docs/telemetry-json.md) and SiriusSat raw
 //! frames (AX.25 hex lines, KISS, SatNOGS), parsed whole or refused whole, then stored in one
 //! transaction with the raw body kept verbatim.
+use crate::app::AppResult;
 use crate::beacons::{decode_frame, Decoded};
 use crate::db::{self, audit, Tx};
 use crate::domain::clock::{self, ClockOffset};
-use crate::error::{ApiError, ApiResult};
+use crate::domain::{RuleError, RuleResult};
 use crate::radio::containers::{split_frames, FrameFormat};
 use estimator::telemetry::{Sample, Telemetry, MAX_SAMPLES};
 use estimator::time::{format_utc, parse_utc};
@@ -67,27 +68,27 @@ struct JsonSample {
 }
 
 /// The body as UTF-8 text, or a 400 naming the first bad byte.
-pub fn utf8(body: &[u8]) -> ApiResult<&str> {
+pub fn utf8(body: &[u8]) -> RuleResult<&str> {
     std::str::from_utf8(body).map_err(|e| {
-        ApiError::bad_request(format!("the body is not UTF-8 at byte {}", e.valid_up_to()))
+        RuleError::malformed(format!("the body is not UTF-8 at byte {}", e.valid_up_to()))
             .byte(e.valid_up_to())
     })
 }
 
 /// Parses the JSON telemetry format.
-pub fn parse_json(body: &[u8]) -> ApiResult<Telemetry> {
+pub fn parse_json(body: &[u8]) -> RuleResult<Telemetry> {
     if body.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
-        return Err(ApiError::unprocessable(
+        return Err(RuleError::invalid(
             "the body must be a JSON object with `samples` (docs/telemetry-json.md)",
         )
         .field("samples"));
     }
-    let upload: JsonUpload = crate::error::from_json(body)?;
+    let upload: JsonUpload = crate::domain::from_json(body)?;
     if upload.samples.is_empty() {
-        return Err(ApiError::unprocessable("`samples` is empty").field("samples"));
+        return Err(RuleError::invalid("`samples` is empty").field("samples"));
     }
     if upload.samples.len() > MAX_SAMPLES {
-        return Err(ApiError::unprocessable(format!(
+        return Err(RuleError::invalid(format!(
             "{} samples: a pass holds at most {MAX_SAMPLES}",
             upload.samples.len()
         ))
@@ -104,11 +105,11 @@ pub fn parse_json(body: &[u8]) -> ApiResult<Telemetry> {
     for (i, s) in upload.samples.into_iter().enumerate() {
         let at = |field: &str| format!("samples[{i}].{field}");
         let time = parse_utc(&s.time_utc).map_err(|e| {
-            ApiError::unprocessable(format!("{}: {e}", at("time_utc"))).field(at("time_utc"))
+            RuleError::invalid(format!("{}: {e}", at("time_utc"))).field(at("time_utc"))
         })?;
         if let Some(prev) = out.samples.last() {
             if time <= prev.time {
-                return Err(ApiError::unprocessable(format!(
+                return Err(RuleError::invalid(format!(
                     "{}: {} is not after the previous sample",
                     at("time_utc"),
                     s.time_utc
@@ -117,7 +118,7 @@ pub fn parse_json(body: &[u8]) -> ApiResult<Telemetry> {
             }
         }
         if s.extra.len() != out.extra_columns.len() {
-            return Err(ApiError::unprocessable(format!(
+            return Err(RuleError::invalid(format!(
                 "{}: {} cells for {} extra_columns",
                 at("extra"),
                 s.extra.len(),
@@ -158,9 +159,9 @@ fn onboard_time_s(d: &Decoded) -> Option<i64> {
 pub fn parse_frames(
     format: FrameFormat,
     body: &[u8],
-) -> ApiResult<(Telemetry, Vec<FrameReport>, Option<ClockOffset>)> {
+) -> RuleResult<(Telemetry, Vec<FrameReport>, Option<ClockOffset>)> {
     let raw = split_frames(format, body).map_err(|e| {
-        let mut err = ApiError::unprocessable(e.to_string());
+        let mut err = RuleError::invalid(e.to_string());
         if let Some(l) = e.line {
             err = err.row(l);
         }
@@ -246,7 +247,7 @@ pub fn parse_frames(
             .iter()
             .find_map(|r| r.error.clone())
             .unwrap_or_default();
-        return Err(ApiError::unprocessable(format!("no frame decoded; {first}")).frame(0));
+        return Err(RuleError::invalid(format!("no frame decoded; {first}")).frame(0));
     }
     samples.sort_by_key(|(_, s)| s.time);
     let mut telemetry = Telemetry {
@@ -286,7 +287,7 @@ pub const MAX_MEAN_INTERVAL_S: f64 = 300.0;
 /// `max_span_s` (the run's work and memory grow with the span, not only with the samples), that
 /// holds more than [`MAX_SAMPLES`] samples, whose samples are sparser than
 /// [`MAX_MEAN_INTERVAL_S`] on average, or that has a reading no sensor can give.
-pub fn check_limits(parsed: &Parsed, max_span_s: f64) -> ApiResult<()> {
+pub fn check_limits(parsed: &Parsed, max_span_s: f64) -> RuleResult<()> {
     let t = &parsed.telemetry;
     let csv = parsed.format == "csv";
     let at = |i: usize, column: &str| {
@@ -297,20 +298,20 @@ pub fn check_limits(parsed: &Parsed, max_span_s: f64) -> ApiResult<()> {
         }
     };
     if t.samples.len() > MAX_SAMPLES {
-        return Err(ApiError::unprocessable(format!(
+        return Err(RuleError::invalid(format!(
             "{} samples: a pass holds at most {MAX_SAMPLES}",
             t.samples.len()
         ))
         .field("samples"));
     }
     if let Some((i, column, reason)) = t.first_unphysical() {
-        let e = ApiError::unprocessable(format!("{}: {reason}", at(i, column))).field(column);
+        let e = RuleError::invalid(format!("{}: {reason}", at(i, column))).field(column);
         return Err(if csv { e.row(i + 2) } else { e.frame(i) });
     }
     let span = t.span_s();
     let mean_interval = span / t.samples.len().max(1) as f64;
     if mean_interval > MAX_MEAN_INTERVAL_S {
-        return Err(ApiError::unprocessable(format!(
+        return Err(RuleError::invalid(format!(
             "{} samples over {span:.0} s: one every {mean_interval:.0} s on average, sparser than one every {MAX_MEAN_INTERVAL_S} s; a run's work follows the span, so upload each pass on its own",
             t.samples.len()
         ))
@@ -318,7 +319,7 @@ pub fn check_limits(parsed: &Parsed, max_span_s: f64) -> ApiResult<()> {
     }
     if span > max_span_s {
         let last = t.samples.len() - 1;
-        let e = ApiError::unprocessable(format!(
+        let e = RuleError::invalid(format!(
             "the samples span {:.0} s ({:.1} h): a pass may span at most {:.0} s ({:.1} h); {} is past it",
             span,
             span / 3600.0,
@@ -333,7 +334,7 @@ pub fn check_limits(parsed: &Parsed, max_span_s: f64) -> ApiResult<()> {
 }
 
 /// Parses an upload by content type and, for raw frames, `format`.
-pub fn parse_upload(content_type: &str, format: Option<&str>, body: &[u8]) -> ApiResult<Parsed> {
+pub fn parse_upload(content_type: &str, format: Option<&str>, body: &[u8]) -> RuleResult<Parsed> {
     let mime = content_type
         .split(';')
         .next()
@@ -341,7 +342,7 @@ pub fn parse_upload(content_type: &str, format: Option<&str>, body: &[u8]) -> Ap
         .trim()
         .to_ascii_lowercase();
     if body.is_empty() {
-        return Err(ApiError::bad_request("the body is empty"));
+        return Err(RuleError::malformed("the body is empty"));
     }
     match mime.as_str() {
         "text/csv" => {
@@ -350,13 +351,13 @@ pub fn parse_upload(content_type: &str, format: Option<&str>, body: &[u8]) -> Ap
         }
         "application/json" => Ok(Parsed { format: "json", media_type: "application/json", telemetry: parse_json(body)?, frames: Vec::new(), clock: None }),
         "application/octet-stream" => {
-            let f = format.ok_or_else(|| ApiError::bad_request("raw frames need ?format=ax25-hex|kiss|satnogs").field("format"))?;
-            let ff = FrameFormat::parse(f).ok_or_else(|| ApiError::bad_request(format!("unknown format `{f}` (ax25-hex, kiss, satnogs)")).field("format"))?;
+            let f = format.ok_or_else(|| RuleError::malformed("raw frames need ?format=ax25-hex|kiss|satnogs").field("format"))?;
+            let ff = FrameFormat::parse(f).ok_or_else(|| RuleError::malformed(format!("unknown format `{f}` (ax25-hex, kiss, satnogs)")).field("format"))?;
             let (telemetry, frames, clock) = parse_frames(ff, body)?;
             Ok(Parsed { format: ff.as_str(), media_type: "application/octet-stream", telemetry, frames, clock })
         }
-        "" => Err(ApiError::unsupported("Content-Type is missing: text/csv, application/json or application/octet-stream")),
-        other => Err(ApiError::unsupported(format!("Content-Type `{other}` is not accepted: text/csv, application/json or application/octet-stream"))),
+        "" => Err(RuleError::unsupported("Content-Type is missing: text/csv, application/json or application/octet-stream")),
+        other => Err(RuleError::unsupported(format!("Content-Type `{other}` is not accepted: text/csv, application/json or application/octet-stream"))),
     }
 }
 
@@ -368,7 +369,7 @@ pub async fn store_pass(
     user_id: i64,
     body: &[u8],
     parsed: &Parsed,
-) -> ApiResult<i64> {
+) -> AppResult<i64> {
     let t = &parsed.telemetry;
     let pass = db::passes::NewPass {
         satellite_id,
@@ -417,10 +418,10 @@ pub async fn store_pass(
 }
 
 /// The stored samples of a pass, as telemetry (404 if there is no such pass).
-pub async fn load_telemetry(pool: &crate::db::Pool, pass_id: i64) -> ApiResult<Telemetry> {
-    db::passes::telemetry(pool, pass_id)
+pub async fn load_telemetry(pool: &crate::db::Pool, pass_id: i64) -> AppResult<Telemetry> {
+    Ok(db::passes::telemetry(pool, pass_id)
         .await?
-        .ok_or_else(|| ApiError::not_found(&format!("pass {pass_id}")))
+        .ok_or_else(|| RuleError::not_found(&format!("pass {pass_id}")))?)
 }
 
 #[cfg(test)]

@@ -6,6 +6,7 @@
 //! Layers, each using only those below it: `radio`, `beacons`, `plots` (bytes and pictures,
 //! no I/O) · `config`, `error` · `domain` (rules, no SQL, no HTTP) · `db` (queries) · `ingest`,
 //! `jobs`, `service` (write paths) · `http` (routes) · `startup`, `demo`, `cli`.
+pub mod app;
 pub mod beacons;
 pub mod bench;
 pub mod bench_queue;
@@ -14,7 +15,6 @@ pub mod config;
 pub mod db;
 pub mod demo;
 pub mod domain;
-pub mod error;
 pub mod exports;
 pub mod http;
 pub mod ingest;

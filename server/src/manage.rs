@@ -2,25 +2,26 @@
 //! JSON merge patches (RFC 7396) over the document the API accepts on creation, so every rule
 //! of creation holds for an edit too; deletes are refused (409, saying what depends) where
 //! something refers to the thing. Each change is audited in its transaction.
+use crate::app::{AppError, AppResult};
 use crate::db::Role;
 use crate::db::{self, audit, satellites::SatelliteRow, Tx};
 use crate::domain::patched;
 use crate::domain::satellites::{guarded_changes, member_of, Gains, SatelliteIn};
 use crate::domain::stations::StationIn;
 use crate::domain::uplinks::Limits;
-use crate::error::{ApiError, ApiResult};
+use crate::domain::RuleError;
 use estimator::pipeline::Satellite;
 use serde_json::Value;
 
 /// A stored satellite as the document its creation accepted.
-pub fn satellite_document(r: &SatelliteRow) -> ApiResult<SatelliteIn> {
-    let p: Satellite = serde_json::from_str(&r.params).map_err(ApiError::internal)?;
+pub fn satellite_document(r: &SatelliteRow) -> AppResult<SatelliteIn> {
+    let p: Satellite = serde_json::from_str(&r.params).map_err(AppError::internal)?;
     let limits: Option<Limits> = r
         .limits
         .as_deref()
         .map(serde_json::from_str)
         .transpose()
-        .map_err(ApiError::internal)?;
+        .map_err(AppError::internal)?;
     Ok(SatelliteIn {
         name: r.name.clone(),
         norad_id: r.norad_id.map(|n| n as u64),
@@ -53,27 +54,28 @@ pub async fn patch_satellite(
     user: &db::User,
     id: i64,
     patch: &Value,
-) -> ApiResult<()> {
+) -> AppResult<()> {
     let row = db::satellites::by_id_in(tx, id)
         .await?
-        .ok_or_else(|| ApiError::not_found(&format!("satellite {id}")))?;
+        .ok_or_else(|| RuleError::not_found(&format!("satellite {id}")))?;
     let current = satellite_document(&row)?;
     let new = patched(&current, patch)?.validated()?;
     let guarded = guarded_changes(&current, &new);
     if let Some(first) = guarded.first().filter(|_| user.role < Role::Admin) {
         let member = member_of(first);
-        return Err(ApiError::forbidden(format!(
+        return Err(RuleError::forbidden(format!(
             "changing a satellite's `{member}` needs the admin role (the uplink limits, the noise figures the run gates scale with and the on-board gains are an admin's, or a sent package's)"
         ))
-        .field(member));
+        .field(member).into());
     }
     let (tles, _, _) = db::satellites::dependents(tx, id).await?;
     if new.norad_id != current.norad_id && tles > 0 {
-        return Err(ApiError::conflict(format!(
+        return Err(RuleError::conflict(format!(
             "satellite {id} has {tles} TLEs for NORAD {:?}: its NORAD id stays",
             current.norad_id
         ))
-        .field("norad_id"));
+        .field("norad_id")
+        .into());
     }
     if new.callsign != row.callsign {
         crate::service::callsign_free(tx, new.callsign.as_deref(), Some(id)).await?;
@@ -90,15 +92,15 @@ pub async fn patch_satellite(
 }
 
 /// Deletes a satellite that has no TLEs, passes or packages.
-pub async fn delete_satellite(tx: &mut Tx<'_>, user: i64, id: i64) -> ApiResult<()> {
+pub async fn delete_satellite(tx: &mut Tx<'_>, user: i64, id: i64) -> AppResult<()> {
     let (tles, passes, uplinks) = db::satellites::dependents(tx, id).await?;
     if tles + passes + uplinks > 0 {
-        return Err(ApiError::conflict(format!(
+        return Err(RuleError::conflict(format!(
             "satellite {id} has {tles} TLEs, {passes} passes and {uplinks} uplink packages: delete what can be deleted first; passes and packages stay"
-        )));
+        )).into());
     }
     if !db::satellites::delete(tx, id).await? {
-        return Err(ApiError::not_found(&format!("satellite {id}")));
+        return Err(RuleError::not_found(&format!("satellite {id}")).into());
     }
     audit(
         tx,
@@ -117,10 +119,10 @@ pub async fn patch_station(
     user: i64,
     id: i64,
     patch: &Value,
-) -> ApiResult<StationIn> {
+) -> AppResult<StationIn> {
     let row = db::stations::by_id_in(tx, id)
         .await?
-        .ok_or_else(|| ApiError::not_found(&format!("station {id}")))?;
+        .ok_or_else(|| RuleError::not_found(&format!("station {id}")))?;
     let current = StationIn {
         name: row.name,
         lat_deg: row.lat_deg,
@@ -143,12 +145,13 @@ pub async fn patch_station(
 }
 
 /// Deletes a station no pass was received by.
-pub async fn delete_station(tx: &mut Tx<'_>, user: i64, id: i64) -> ApiResult<()> {
+pub async fn delete_station(tx: &mut Tx<'_>, user: i64, id: i64) -> AppResult<()> {
     let passes = db::stations::passes_of(tx, id).await?;
     if passes > 0 {
-        return Err(ApiError::conflict(format!(
+        return Err(RuleError::conflict(format!(
             "station {id} received {passes} passes: it stays"
-        )));
+        ))
+        .into());
     }
     // Its tokens (revoked ones too) say who posted as it: they stay, and the station with them.
     let tokens: i64 = sqlx::query_scalar("SELECT count(*) FROM tokens WHERE station_id = $1")
@@ -157,12 +160,12 @@ pub async fn delete_station(tx: &mut Tx<'_>, user: i64, id: i64) -> ApiResult<()
         .await
         .map_err(db::DbError::from)?;
     if tokens > 0 {
-        return Err(ApiError::conflict(format!(
-            "station {id} has {tokens} tokens: it stays"
-        )));
+        return Err(
+            RuleError::conflict(format!("station {id} has {tokens} tokens: it stays")).into(),
+        );
     }
     if !db::stations::delete(tx, id).await? {
-        return Err(ApiError::not_found(&format!("station {id}")));
+        return Err(RuleError::not_found(&format!("station {id}")).into());
     }
     audit(
         tx,
@@ -176,14 +179,15 @@ pub async fn delete_station(tx: &mut Tx<'_>, user: i64, id: i64) -> ApiResult<()
 }
 
 /// Deletes a TLE no run used.
-pub async fn delete_tle(tx: &mut Tx<'_>, user: i64, id: i64) -> ApiResult<()> {
+pub async fn delete_tle(tx: &mut Tx<'_>, user: i64, id: i64) -> AppResult<()> {
     let (satellite, runs) = db::tles::usage(tx, id)
         .await?
-        .ok_or_else(|| ApiError::not_found(&format!("TLE {id}")))?;
+        .ok_or_else(|| RuleError::not_found(&format!("TLE {id}")))?;
     if runs > 0 {
-        return Err(ApiError::conflict(format!(
+        return Err(RuleError::conflict(format!(
             "TLE {id} was used by {runs} runs: it stays, so that they can be reproduced"
-        )));
+        ))
+        .into());
     }
     db::tles::delete(tx, id).await?;
     let detail = format!("satellite {satellite}");

@@ -1,5 +1,6 @@
 //! The write paths that the HTTP handlers, the demo seed and the CLI share: each checks the
 //! domain rules, writes through `db` in one `BEGIN IMMEDIATE` transaction and audits.
+use crate::app::{AppError, AppResult};
 use crate::db::Pool;
 use crate::db::{self, audit, Tx, User};
 use crate::domain::gains;
@@ -7,7 +8,7 @@ use crate::domain::runs::stored_report;
 use crate::domain::satellites::{self, Gains, SatelliteIn};
 use crate::domain::stations::StationIn;
 use crate::domain::uplinks::{self, Transition};
-use crate::error::{ApiError, ApiResult};
+use crate::domain::RuleError;
 use crate::radio::package::Fields;
 use crate::radio::Callsign;
 use estimator::control::GainFigures;
@@ -23,16 +24,16 @@ pub async fn create_satellite(
     actor: &User,
     input: SatelliteIn,
     tles: &[&str],
-) -> ApiResult<i64> {
+) -> AppResult<i64> {
     let input = input.validated()?;
     if actor.role < db::Role::Admin {
         let changes = satellites::guarded_changes(&input.with_guarded_defaults(), &input);
         if let Some(first) = changes.first() {
             let member = satellites::member_of(first);
-            return Err(ApiError::forbidden(format!(
+            return Err(RuleError::forbidden(format!(
                 "setting a satellite's `{member}` needs the admin role (the uplink limits, the noise figures the run gates scale with and the on-board gains are an admin's, or a sent package's); leave it out to take the default"
             ))
-            .field(member));
+            .field(member).into());
         }
     }
     store_satellite(tx, actor.id, input, tles).await
@@ -44,37 +45,38 @@ pub async fn callsign_free(
     tx: &mut Tx<'_>,
     call: Option<&str>,
     except: Option<i64>,
-) -> ApiResult<()> {
+) -> AppResult<()> {
     let Some(call) = call else { return Ok(()) };
     if let Some(other) = db::satellites::with_callsign(tx, call, except).await? {
-        return Err(ApiError::conflict(format!(
+        return Err(RuleError::conflict(format!(
             "satellite {other} already has the callsign {call}: packages are addressed by it"
         ))
         .field("callsign")
-        .existing_id(other));
+        .existing_id(other)
+        .into());
     }
     Ok(())
 }
 
 /// The row a validated satellite document is stored as.
-pub fn stored_satellite(input: &SatelliteIn) -> ApiResult<db::satellites::NewSatellite<'_>> {
+pub fn stored_satellite(input: &SatelliteIn) -> AppResult<db::satellites::NewSatellite<'_>> {
     Ok(db::satellites::NewSatellite {
         name: &input.name,
         norad_id: input.norad_id.map(|n| n as i64),
         callsign: input.callsign.as_deref(),
-        params: serde_json::to_string(&input.params()).map_err(ApiError::internal)?,
+        params: serde_json::to_string(&input.params()).map_err(AppError::internal)?,
         gains: input
             .gains
             .as_ref()
             .map(serde_json::to_string)
             .transpose()
-            .map_err(ApiError::internal)?,
+            .map_err(AppError::internal)?,
         limits: input
             .limits
             .as_ref()
             .map(serde_json::to_string)
             .transpose()
-            .map_err(ApiError::internal)?,
+            .map_err(AppError::internal)?,
     })
 }
 
@@ -87,7 +89,7 @@ pub async fn store_satellite(
     user: i64,
     input: SatelliteIn,
     tles: &[&str],
-) -> ApiResult<i64> {
+) -> AppResult<i64> {
     let input = input.validated()?;
     callsign_free(tx, input.callsign.as_deref(), None).await?;
     let new = stored_satellite(&input)?;
@@ -106,29 +108,30 @@ pub async fn store_satellite(
 
 /// 422 naming `tle` unless the TLE is for the satellite's NORAD id (any, when it has none);
 /// `index` is the TLE's place in its upload (0-based), said in the detail.
-pub fn check_tle_norad(norad: Option<i64>, tle: &Tle, index: usize) -> ApiResult<()> {
+pub fn check_tle_norad(norad: Option<i64>, tle: &Tle, index: usize) -> AppResult<()> {
     match norad {
-        Some(n) if n as u64 != tle.norad_id() => Err(ApiError::unprocessable(format!(
+        Some(n) if n as u64 != tle.norad_id() => Err(RuleError::invalid(format!(
             "TLE {} is for NORAD {}, the satellite is NORAD {n}",
             index + 1,
             tle.norad_id()
         ))
-        .field("tle")),
+        .field("tle")
+        .into()),
         _ => Ok(()),
     }
 }
 
 /// Adds a TLE to a satellite after checking its NORAD id; its id when it was new.
-pub async fn add_tle(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> ApiResult<Option<i64>> {
+pub async fn add_tle(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> AppResult<Option<i64>> {
     let norad = db::satellites::norad_of(tx, satellite_id)
         .await?
-        .ok_or_else(|| ApiError::not_found(&format!("satellite {satellite_id}")))?;
+        .ok_or_else(|| RuleError::not_found(&format!("satellite {satellite_id}")))?;
     check_tle_norad(norad, tle, 0)?;
     Ok(db::tles::insert(tx, satellite_id, tle).await?)
 }
 
 /// Validates and stores a ground station in the caller's transaction.
-pub async fn store_station(tx: &mut Tx<'_>, user: i64, input: &StationIn) -> ApiResult<i64> {
+pub async fn store_station(tx: &mut Tx<'_>, user: i64, input: &StationIn) -> AppResult<i64> {
     let id = db::stations::insert(tx, input).await?;
     let object = format!("station/{id}");
     audit(tx, Some(user), "station.create", &object, Some(&input.name)).await?;
@@ -157,20 +160,18 @@ pub async fn design(
     permits: &std::sync::Arc<tokio::sync::Semaphore>,
     sat_id: i64,
     run_id: i64,
-) -> ApiResult<Design> {
+) -> AppResult<Design> {
     let r = db::runs::design_inputs(pool, run_id, sat_id)
         .await?
         .ok_or_else(|| {
-            ApiError::unprocessable(format!("run {run_id} is not a run of satellite {sat_id}"))
+            RuleError::invalid(format!("run {run_id} is not a run of satellite {sat_id}"))
                 .field("run_id")
         })?;
     let result: Value = r
         .result
         .as_deref()
         .and_then(|x| serde_json::from_str(x).ok())
-        .ok_or_else(|| {
-            ApiError::unprocessable(format!("run {run_id} has no result")).field("run_id")
-        })?;
+        .ok_or_else(|| RuleError::invalid(format!("run {run_id} has no result")).field("run_id"))?;
     let report = stored_report(run_id, &result)?;
     let tle = db::tles::tle_of(
         r.tle_name.as_deref(),
@@ -179,9 +180,9 @@ pub async fn design(
         r.tle_omm.as_deref(),
     )?;
     let start = estimator::time::parse_utc(r.start_utc.as_deref().unwrap_or(""))
-        .map_err(ApiError::internal)?;
+        .map_err(AppError::internal)?;
     let sat: estimator::pipeline::Satellite =
-        serde_json::from_str(&r.params).map_err(ApiError::internal)?;
+        serde_json::from_str(&r.params).map_err(AppError::internal)?;
     // The gains on board: `gains` of the satellite, which sending a package updates.
     // Typed: positive finite gains or none (a column written before gains were typed).
     let onboard = Gains::from_column(r.gains.as_deref()).map(|g| (g.k_omega, g.k_a));
@@ -196,7 +197,7 @@ pub async fn design(
     // into the computation, which a client going away does not stop, so it is held until the
     // design is done, not until the request is dropped.
     let permit = permits.clone().try_acquire_owned().map_err(|_| {
-        ApiError::unavailable(
+        RuleError::unavailable(
             "the gain design is running for other requests (it takes seconds of CPU each); \
              retry shortly",
             DESIGN_RETRY_AFTER_S,
@@ -208,8 +209,9 @@ pub async fn design(
         Ok(Design { proposal, onboard })
     })
     .await
-    .map_err(ApiError::internal)?
-    .map_err(ApiError::from)
+    .map_err(AppError::internal)?
+    .map_err(RuleError::from)
+    .map_err(AppError::from)
 }
 
 /// A draft request.
@@ -247,38 +249,39 @@ struct Target {
     limits: uplinks::Limits,
 }
 
-async fn target(pool: &Pool, sat_id: i64) -> ApiResult<Target> {
+async fn target(pool: &Pool, sat_id: i64) -> AppResult<Target> {
     let sat = db::satellites::by_id(pool, sat_id)
         .await?
-        .ok_or_else(|| ApiError::not_found(&format!("satellite {sat_id}")))?;
-    let norad = sat.norad_id.ok_or_else(|| {
-        ApiError::unprocessable("the satellite has no NORAD id").field("norad_id")
-    })?;
+        .ok_or_else(|| RuleError::not_found(&format!("satellite {sat_id}")))?;
+    let norad = sat
+        .norad_id
+        .ok_or_else(|| RuleError::invalid("the satellite has no NORAD id").field("norad_id"))?;
     let call = sat.callsign.ok_or_else(|| {
-        ApiError::unprocessable("the satellite has no callsign to address").field("callsign")
+        RuleError::invalid("the satellite has no callsign to address").field("callsign")
     })?;
     Ok(Target {
         // NORAD ids are five digits (TLE columns 3–7), checked against the TLEs.
-        norad: u32::try_from(norad).map_err(ApiError::internal)?,
+        norad: u32::try_from(norad).map_err(AppError::internal)?,
         callsign: stored_callsign(&call, "callsign")?,
         limits: uplinks::stored_limits(sat.limits.as_deref())?,
     })
 }
 
 /// A stored callsign (validated when it was stored).
-fn stored_callsign(call: &str, field: &str) -> ApiResult<Callsign> {
-    Callsign::parse(call).map_err(|e| ApiError::unprocessable(e).field(field.to_string()))
+fn stored_callsign(call: &str, field: &str) -> AppResult<Callsign> {
+    Callsign::parse(call)
+        .map_err(|e| RuleError::invalid(e).field(field.to_string()))
+        .map_err(AppError::from)
 }
 
 /// The callsign of the station named, or of the first station with one.
-async fn station_call(pool: &Pool, station_id: Option<i64>) -> ApiResult<Callsign> {
+async fn station_call(pool: &Pool, station_id: Option<i64>) -> AppResult<Callsign> {
     let call = match station_id {
         Some(id) => {
             db::stations::by_id(pool, id)
                 .await?
                 .ok_or_else(|| {
-                    ApiError::unprocessable(format!("station {id} does not exist"))
-                        .field("station_id")
+                    RuleError::invalid(format!("station {id} does not exist")).field("station_id")
                 })?
                 .callsign
         }
@@ -287,8 +290,7 @@ async fn station_call(pool: &Pool, station_id: Option<i64>) -> ApiResult<Callsig
             .and_then(|s| s.callsign),
     };
     let call = call.ok_or_else(|| {
-        ApiError::unprocessable("no ground station with a callsign to send from")
-            .field("station_id")
+        RuleError::invalid("no ground station with a callsign to send from").field("station_id")
     })?;
     stored_callsign(&call, "station_id")
 }
@@ -299,17 +301,18 @@ async fn gains_for(
     permits: &std::sync::Arc<tokio::sync::Semaphore>,
     sat_id: i64,
     input: &UplinkIn,
-) -> ApiResult<(f64, f64, Option<String>)> {
+) -> AppResult<(f64, f64, Option<String>)> {
     match (input.k_omega, input.k_a) {
         (Some(kw), Some(ka)) => Ok((kw, ka, None)),
         (None, None) => {
             let d = design(pool, permits, sat_id, input.run_id).await?;
-            let figures = serde_json::to_string(&d).map_err(ApiError::internal)?;
+            let figures = serde_json::to_string(&d).map_err(AppError::internal)?;
             Ok((d.proposal.k_omega, d.proposal.k_a, Some(figures)))
         }
         _ => Err(
-            ApiError::unprocessable("give both k_omega and k_a, or neither for the proposal")
-                .field("k_a"),
+            RuleError::invalid("give both k_omega and k_a, or neither for the proposal")
+                .field("k_a")
+                .into(),
         ),
     }
 }
@@ -322,12 +325,12 @@ async fn with_multi_pass_bias(
     sat_id: i64,
     id: i64,
     est: uplinks::Estimates,
-) -> ApiResult<uplinks::Estimates> {
+) -> AppResult<uplinks::Estimates> {
     let row = db::calibrations::by_id(pool, id)
         .await?
         .filter(|r| r.satellite_id == sat_id)
         .ok_or_else(|| {
-            ApiError::unprocessable(format!(
+            RuleError::invalid(format!(
                 "calibration {id} is not a calibration of satellite {sat_id}"
             ))
             .field("calibration_id")
@@ -337,7 +340,7 @@ async fn with_multi_pass_bias(
         .as_deref()
         .map(serde_json::from_str)
         .transpose()
-        .map_err(ApiError::internal)?;
+        .map_err(AppError::internal)?;
     let mp = crate::domain::calibrations::multi_pass_bias(id, row.status, result.as_ref())?;
     Ok(uplinks::Estimates {
         bias_source: format!(
@@ -357,13 +360,13 @@ pub async fn draft_uplink(
     user: i64,
     sat_id: i64,
     input: &UplinkIn,
-) -> ApiResult<i64> {
+) -> AppResult<i64> {
     let target = target(pool, sat_id).await?;
     let run = db::runs::design_inputs(pool, input.run_id, sat_id)
         .await?
         .ok_or_else(|| {
             let id = input.run_id;
-            ApiError::unprocessable(format!("run {id} is not a run of satellite {sat_id}"))
+            RuleError::invalid(format!("run {id} is not a run of satellite {sat_id}"))
                 .field("run_id")
         })?;
     let result: Option<Value> = run
@@ -371,7 +374,7 @@ pub async fn draft_uplink(
         .as_deref()
         .map(serde_json::from_str)
         .transpose()
-        .map_err(ApiError::internal)?;
+        .map_err(AppError::internal)?;
     let onboard = db::uplinks::onboard(pool, sat_id).await?;
     let onboard_gyro = uplinks::onboard_gyro_bias(onboard.first().map(|r| r.fields.as_str()));
     let valid_from = chrono::Utc::now().timestamp();
@@ -398,7 +401,7 @@ pub async fn draft_uplink(
     let seq = db::satellites::next_uplink_seq(&mut tx, sat_id).await?;
     let fields = Fields::new(
         target.norad,
-        u32::try_from(seq).map_err(ApiError::internal)?,
+        u32::try_from(seq).map_err(AppError::internal)?,
         now_s,
         now_s,
         until,
@@ -407,14 +410,14 @@ pub async fn draft_uplink(
         est.mag_bias_nt,
         est.gyro_bias_dps,
     )
-    .map_err(|e| ApiError::unprocessable(e.to_string()).field(e.field))?;
+    .map_err(|e| RuleError::invalid(e.to_string()).field(e.field))?;
     let package = fields.encode();
     let (station, satellite) = (station.to_string(), target.callsign.to_string());
     let new = db::uplinks::NewUplink {
         satellite_id: sat_id,
         run_id: input.run_id,
         sequence: seq,
-        fields: serde_json::to_string(&fields).map_err(ApiError::internal)?,
+        fields: serde_json::to_string(&fields).map_err(AppError::internal)?,
         design,
         package: &package,
         station_call: &station,
@@ -452,12 +455,12 @@ pub async fn draft_uplink(
 /// approval under the two-person rule over both accounts' creation chains
 /// (`uplinks::may_approve`), neither an approval nor a send past `valid_until`. The database
 /// refuses the same (migration 0014).
-pub async fn transition(pool: &Pool, user: &User, id: i64, t: Transition) -> ApiResult<()> {
+pub async fn transition(pool: &Pool, user: &User, id: i64, t: Transition) -> AppResult<()> {
     let mut tx = db::begin_write(pool).await?;
     let row = db::uplinks::state(&mut tx, id)
         .await?
-        .ok_or_else(|| ApiError::not_found(&format!("uplink {id}")))?;
-    let fields = Fields::decode(&row.package).map_err(ApiError::internal)?;
+        .ok_or_else(|| RuleError::not_found(&format!("uplink {id}")))?;
+    let fields = Fields::decode(&row.package).map_err(AppError::internal)?;
     let now_s = chrono::Utc::now().timestamp();
     if t == Transition::Approve {
         let author = db::users::holders(&mut *tx, row.created_by).await?;
@@ -467,7 +470,7 @@ pub async fn transition(pool: &Pool, user: &User, id: i64, t: Transition) -> Api
     let to = t.apply(id, row.state)?;
     t.check_validity(id, &fields, now_s)?;
     if !db::uplinks::set_state(&mut tx, id, t, row.state, user.id).await? {
-        return Err(ApiError::conflict(format!("uplink {id} changed meanwhile")));
+        return Err(RuleError::conflict(format!("uplink {id} changed meanwhile")).into());
     }
     if t == Transition::Send {
         // Sent: its values are what is on board now.

@@ -11,10 +11,11 @@
 //! cost is bounded ([`Limits`]): reception times within a window of now, a rate per station,
 //! a cap on the live passes it holds open per satellite, readings within the upload limits,
 //! and the runs of the passes it opens under a quota of its own, not its issuer's.
+use crate::app::{AppError, AppResult};
 use crate::config::Config;
 use crate::db::Pool;
 use crate::db::{self, audit, Tx};
-use crate::error::{ApiError, ApiResult};
+use crate::domain::RuleError;
 use crate::ingest::parse_frames;
 use crate::radio::containers::FrameFormat;
 use crate::radio::Callsign;
@@ -115,7 +116,7 @@ pub fn names_station(source: &str, callsign: Option<&str>, name: &str) -> bool {
 }
 
 /// The station named `name` (letter case aside), if there is one: (id, name).
-pub async fn station_named(pool: &Pool, name: &str) -> ApiResult<Option<(i64, String)>> {
+pub async fn station_named(pool: &Pool, name: &str) -> AppResult<Option<(i64, String)>> {
     let rows: Vec<(i64, String)> =
         sqlx::query_as("SELECT id, name FROM stations WHERE lower(name) = lower($1) ORDER BY id")
             .bind(name.trim())
@@ -140,8 +141,8 @@ pub struct Frame {
 
 impl SidsForm {
     /// 422 naming the form field that does not hold.
-    pub fn validated(self) -> ApiResult<Frame> {
-        let bad = |field: &str, why: String| ApiError::unprocessable(why).field(field.to_string());
+    pub fn validated(self) -> AppResult<Frame> {
+        let bad = |field: &str, why: String| RuleError::invalid(why).field(field.to_string());
         let norad_id = self
             .norad_id
             .trim()
@@ -157,7 +158,7 @@ impl SidsForm {
             return Err(bad(
                 "source",
                 format!("`source` must be 1–{MAX_SOURCE_CHARS} printable characters: a callsign or a station's name"),
-            ));
+            ).into());
         }
         let time = reception_time(&self.timestamp).map_err(|e| bad("timestamp", e))?;
         let hex: String = self.frame.chars().filter(|c| !c.is_whitespace()).collect();
@@ -166,7 +167,8 @@ impl SidsForm {
             return Err(bad(
                 "frame",
                 format!("{} bytes; a frame has 1–{MAX_FRAME_BYTES}", bytes.len()),
-            ));
+            )
+            .into());
         }
         let longitude = match self.longitude.as_deref() {
             Some(t) => Some(
@@ -183,7 +185,7 @@ impl SidsForm {
             None => None,
         };
         if self.locator.as_deref().is_some_and(|l| l != "longLat") {
-            return Err(bad("locator", "only `longLat` is understood".into()));
+            return Err(bad("locator", "only `longLat` is understood".into()).into());
         }
         Ok(Frame {
             norad_id,
@@ -245,20 +247,21 @@ const RATE_WINDOW: chrono::Duration = chrono::Duration::minutes(1);
 
 /// Decodes one frame as an upload would, refusing (422 naming `frame`) readings no sensor
 /// gives, as [`crate::ingest::check_limits`] refuses them in an upload: (kind, error, decoded).
-fn decode(bytes: &[u8]) -> ApiResult<(String, Option<String>, Option<serde_json::Value>)> {
+fn decode(bytes: &[u8]) -> AppResult<(String, Option<String>, Option<serde_json::Value>)> {
     let line = hex::encode_upper(bytes);
     match parse_frames(FrameFormat::Ax25Hex, line.as_bytes()) {
         Ok((telemetry, mut reports, _)) => {
             if let Some((_, column, reason)) = telemetry.first_unphysical() {
-                return Err(ApiError::unprocessable(format!(
+                return Err(RuleError::invalid(format!(
                     "the frame's extended beacon reads {column} {reason}"
                 ))
-                .field("frame"));
+                .field("frame")
+                .into());
             }
             let r = reports.remove(0);
             Ok((r.kind, r.error, r.decoded))
         }
-        Err(e) => Ok(("error".to_string(), Some(e.0.detail.clone()), None)),
+        Err(e) => Ok(("error".to_string(), Some(e.detail.clone()), None)),
     }
 }
 
@@ -269,17 +272,17 @@ fn decode(bytes: &[u8]) -> ApiResult<(String, Option<String>, Option<serde_json:
 /// rate, or a frame that would open a live pass beyond the sender's cap (429 with
 /// `Retry-After`). The checks run under the write lock, so that concurrent posts cannot pass
 /// them together.
-pub async fn take(pool: &Pool, who: Sender, f: &Frame, limits: &Limits) -> ApiResult<Taken> {
+pub async fn take(pool: &Pool, who: Sender, f: &Frame, limits: &Limits) -> AppResult<Taken> {
     let now = Utc::now();
     if let Some(window) = limits.time_window {
         if (f.time - now).abs() > window {
-            return Err(ApiError::unprocessable(format!(
+            return Err(RuleError::invalid(format!(
                 "`timestamp` {} is {:.1} h from now: a reception time must be within ±{:.0} h of the service's clock (MAGOPS_SIDS_TIME_WINDOW_H)",
                 format_utc(&f.time),
                 (f.time - now).num_seconds() as f64 / 3600.0,
                 window.num_seconds() as f64 / 3600.0
             ))
-            .field("timestamp"));
+            .field("timestamp").into());
         }
     }
     let (kind, error, decoded) = decode(&f.bytes)?;
@@ -289,8 +292,7 @@ pub async fn take(pool: &Pool, who: Sender, f: &Frame, limits: &Limits) -> ApiRe
         .fetch_optional(&mut *tx)
         .await?
         .ok_or_else(|| {
-            ApiError::unprocessable(format!("no satellite has NORAD id {}", f.norad_id))
-                .field("noradID")
+            RuleError::invalid(format!("no satellite has NORAD id {}", f.norad_id)).field("noradID")
         })?;
     if let Some(station) = who.station {
         check_rate(&mut tx, station, now, limits.frames_per_minute).await?;
@@ -359,7 +361,7 @@ async fn check_rate(
     station: i64,
     now: DateTime<Utc>,
     per_minute: u32,
-) -> ApiResult<()> {
+) -> AppResult<()> {
     let since = now - RATE_WINDOW;
     let (n, oldest): (i64, Option<String>) = sqlx::query_as(
         "SELECT count(*), min(received_at) FROM sids_receptions WHERE station_id = $1 AND received_at > $2",
@@ -374,10 +376,10 @@ async fn check_rate(
     let wait = oldest
         .and_then(|o| parse_utc(&o).ok())
         .map_or(60, |o| (o + RATE_WINDOW - now).num_seconds() + 1);
-    Err(ApiError::too_many(
+    Err(RuleError::too_many(
         format!("station {station} posted {n} frames in the last minute; at most {per_minute} (MAGOPS_SIDS_FRAMES_PER_MINUTE)"),
         wait.clamp(1, 60) as u64,
-    ))
+    ).into())
 }
 
 /// 429 when `who` already holds `limits.open_passes` live passes of the satellite (a station:
@@ -390,7 +392,7 @@ async fn check_open_passes(
     time: &DateTime<Utc>,
     now: DateTime<Utc>,
     limits: &Limits,
-) -> ApiResult<()> {
+) -> AppResult<()> {
     let (n, first_due): (i64, Option<String>) = match who.station {
         Some(station) => sqlx::query_as("SELECT count(*), min(p.live_until) FROM passes p WHERE p.satellite_id = $1 AND p.format = 'sids' AND p.live_until IS NOT NULL AND EXISTS (SELECT 1 FROM sids_receptions r WHERE r.pass_id = p.id AND r.station_id = $2)")
             .bind(sat)
@@ -412,14 +414,14 @@ async fn check_open_passes(
     let whose = who
         .station
         .map_or("you hold".to_string(), |s| format!("station {s} holds"));
-    Err(ApiError::too_many(
+    Err(RuleError::too_many(
         format!(
             "{whose} {n} open live passes of satellite {sat}, at most {} (MAGOPS_SIDS_OPEN_PASSES), and this frame at {} is more than 10 minutes from each: it would open another; retry once one has closed (10 minutes after its last frame)",
             limits.open_passes,
             format_utc(time)
         ),
         wait.clamp(1, 2 * 86_400) as u64,
-    ))
+    ).into())
 }
 
 /// The satellite's pass that `time` belongs to: the open one whose frames reach within
@@ -431,7 +433,7 @@ async fn open_pass(
     time: &DateTime<Utc>,
     now: DateTime<Utc>,
     limits: &Limits,
-) -> ApiResult<i64> {
+) -> AppResult<i64> {
     let user = who.user;
     let (at, from) = (format_utc(time), format_utc(&(*time - PASS_GAP)));
     let until = format_utc(&(*time + PASS_GAP));
@@ -490,7 +492,7 @@ pub async fn close_due(
     now: DateTime<Utc>,
     max_queued: i64,
     max_span_s: f64,
-) -> ApiResult<Vec<i64>> {
+) -> AppResult<Vec<i64>> {
     let due: Vec<(i64, Option<i64>)> = sqlx::query_as(
         "SELECT id, created_by FROM passes WHERE live_until IS NOT NULL AND live_until < $1",
     )
@@ -568,7 +570,7 @@ pub async fn close_due(
         }
         let steady = crate::domain::clock::check_run(pass, clock.as_ref());
         let no_run = match (&refused, steady) {
-            (Some(e), _) => Some(format!("no samples and no run: {}", e.0.detail)),
+            (Some(e), _) => Some(format!("no samples and no run: {}", e.detail)),
             (None, Err(e)) => Some(format!("no run: {}", e.0.detail)),
             (None, Ok(_)) if telemetry.samples.is_empty() => None,
             (None, Ok(_)) => queue_run(&mut tx, pass, opener, user, max_queued)
@@ -603,7 +605,7 @@ async fn queue_run(
     station: Option<i64>,
     user: Option<i64>,
     max_queued: i64,
-) -> ApiResult<Option<String>> {
+) -> AppResult<Option<String>> {
     if let Some(station) = station {
         let pending = db::runs::pending_of_station(tx, station).await?;
         if pending >= max_queued {
@@ -622,7 +624,7 @@ async fn queue_run(
         max_queued,
     )
     .await;
-    Ok(queued.err().map(|e| e.0.detail))
+    Ok(queued.err().map(|e| AppError::from(e).public_detail()))
 }
 
 #[cfg(test)]

@@ -57,8 +57,8 @@ pub async fn run(
         Some(metrics.clone()),
     );
     let design_permits = Arc::new(tokio::sync::Semaphore::new(config.design_permits));
-    let plots = crate::plots::cache::PlotCache::new(
-        crate::plots::cache::DEFAULT_MAX_BYTES,
+    let plots = crate::http::plot_cache::PlotCache::new(
+        crate::http::plot_cache::DEFAULT_MAX_BYTES,
         config.render_permits,
     );
     let edge = crate::http::conn::Limits {

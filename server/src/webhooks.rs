@@ -400,7 +400,7 @@ pub fn spawn(
                         tracing::warn!("webhook checks: {e}");
                     }
                     if let Err(e) = crate::sids::close_due(&pool, Utc::now(), max_queued, max_span_s).await {
-                        tracing::warn!("closing live passes: {}", e.0.detail);
+                        tracing::warn!("closing live passes: {}", e.public_detail());
                     }
                 }
                 _ = shutdown.changed() => break,

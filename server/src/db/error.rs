@@ -1,6 +1,5 @@
-//! The one error the database functions give, classified once from sqlx's, and its one mapping
-//! to the API's answer (busy → 503, not found → 404, a constraint → 409 or 422).
-use crate::error::ApiError;
+//! The one error the database functions give, classified once from sqlx's, in the API's words
+//! (`http::error` maps them to answers).
 use sqlx::error::DatabaseError;
 
 /// What went wrong in the database.
@@ -156,24 +155,4 @@ fn reference_words(d: &(dyn DatabaseError + 'static)) -> String {
         }
     }
     "it refers to something that does not exist, or something still refers to it".into()
-}
-
-/// The one mapping of database errors to the API's answer.
-impl From<DbError> for ApiError {
-    fn from(e: DbError) -> Self {
-        match e {
-            DbError::Busy(_) => Self::busy(&e),
-            DbError::NotFound => Self::not_found("the row"),
-            DbError::Duplicate(what) => Self::conflict(what),
-            DbError::MissingReference(what) => Self::unprocessable(what),
-            DbError::Other(e) => Self::internal(e),
-        }
-    }
-}
-
-/// sqlx errors outside `db` (a transaction's commit) take the same mapping.
-impl From<sqlx::Error> for ApiError {
-    fn from(e: sqlx::Error) -> Self {
-        DbError::from(e).into()
-    }
 }

@@ -1,7 +1,7 @@
 //! The SQLite database: opening (WAL, foreign keys, full sync so that an accepted upload
 //! survives a crash), migrations, and the queries, one function per query on the pool or a
 //! transaction, reading rows into `FromRow` structs by column name. No HTTP here: functions give
-//! [`DbError`], which `crate::error` maps.
+//! [`DbError`], which `http::error` maps.
 pub mod audit;
 pub mod calibrations;
 pub mod copy;
@@ -288,7 +288,6 @@ pub fn new_secret(prefix: &str) -> DbResult<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::error::ApiError;
     use std::time::Duration;
     use std::time::Instant;
 
@@ -332,10 +331,7 @@ mod tests {
         };
         assert_eq!(code & 0xff, 5, "SQLITE_BUSY (extended code {code})");
         assert!(e.is_busy());
-        // The API answers it 503 with Retry-After, not 500.
-        let response = axum::response::IntoResponse::into_response(ApiError::from(e));
-        assert_eq!(response.status(), 503);
-        assert!(response.headers().contains_key("retry-after"));
+        // `http::error` answers a busy database 503 with Retry-After, not 500 (tested there).
         drop(deferred);
 
         // The fix: both start as writers; the second waits for the first and then succeeds.

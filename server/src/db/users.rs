@@ -4,7 +4,6 @@
 use super::{audit, begin_write, hash_secret, new_secret, now, DbResult, Page, Role, Tx};
 use crate::db::Pool;
 use crate::domain::uplinks::Holder;
-use crate::error::{ApiError, ApiResult};
 use serde::Serialize;
 
 /// The authenticated caller.
@@ -233,13 +232,7 @@ pub async fn issue_station_token(
     station_id: i64,
     label: Option<&str>,
     days: u32,
-) -> ApiResult<(i64, String, String)> {
-    if label.is_some_and(|l| l.chars().any(char::is_control)) {
-        return Err(
-            ApiError::unprocessable("`label` must be printable (no control characters)")
-                .field("label"),
-        );
-    }
+) -> DbResult<(i64, String, String)> {
     let mut tx = begin_write(pool).await?;
     let token = new_secret("mgs_")?;
     let expires = in_days(days);

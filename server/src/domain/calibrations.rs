@@ -2,7 +2,7 @@
 //! document built from the estimator's pooled fit, its consistency with the latest batch run,
 //! and what the uplink gate may take from it (`source = "multi_pass"`).
 use super::runs::RunStatus;
-use crate::error::{ApiError, ApiResult};
+use crate::domain::{RuleError, RuleResult};
 use estimator::calibration::multi_pass::{MultiPass, PassOutcome};
 use serde::Serialize;
 use serde_json::{json, Value};
@@ -22,10 +22,10 @@ pub const SOURCE: &str = "multi_pass";
 
 /// The span `[from, to)` in the stored form (RFC 3339 UTC with milliseconds), or 422 naming
 /// the field: both must be RFC 3339 times, `to` after `from`, at most [`MAX_SPAN_DAYS`] apart.
-pub fn span(from: &str, to: &str) -> ApiResult<(String, String)> {
+pub fn span(from: &str, to: &str) -> RuleResult<(String, String)> {
     let parse = |v: &str, name: &str| {
         estimator::time::parse_utc(v).map_err(|_| {
-            ApiError::unprocessable(format!(
+            RuleError::invalid(format!(
                 "`{name}` must be an RFC 3339 time such as 2019-10-24T00:00:00Z, not `{v}`"
             ))
             .field(name)
@@ -34,13 +34,12 @@ pub fn span(from: &str, to: &str) -> ApiResult<(String, String)> {
     let (f, t) = (parse(from, "from")?, parse(to, "to")?);
     if t <= f {
         return Err(
-            ApiError::unprocessable(format!("`to` ({to}) must be after `from` ({from})"))
-                .field("to"),
+            RuleError::invalid(format!("`to` ({to}) must be after `from` ({from})")).field("to"),
         );
     }
     let days = (t - f).num_milliseconds() as f64 / 86_400e3;
     if days > MAX_SPAN_DAYS as f64 {
-        return Err(ApiError::unprocessable(format!(
+        return Err(RuleError::invalid(format!(
             "the span from `from` to `to` is {days:.1} days; at most {MAX_SPAN_DAYS}"
         ))
         .field("to"));
@@ -262,9 +261,9 @@ pub fn multi_pass_bias(
     calibration_id: i64,
     status: RunStatus,
     result: Option<&Value>,
-) -> ApiResult<MultiPassBias> {
+) -> RuleResult<MultiPassBias> {
     let refuse = |reasons: Vec<String>| {
-        ApiError::unprocessable(format!(
+        RuleError::invalid(format!(
             "calibration {calibration_id} cannot give the uplink's bias: {}",
             reasons.join("; ")
         ))
@@ -369,7 +368,7 @@ mod tests {
             ("2019-10-24T00:00:00Z", "2019-11-25T00:00:00Z", "to"),
         ] {
             let e = span(from, to).unwrap_err();
-            assert_eq!(e.status_code, 422);
+            assert_eq!(e.kind, crate::domain::RuleKind::Invalid);
             assert_eq!(e.field.as_deref(), Some(field), "{from} {to}: {}", e.detail);
         }
         assert!(span("2019-10-01T00:00:00Z", "2019-11-01T00:00:00Z").is_ok());

@@ -6,7 +6,7 @@
 //! 219992 read 2018-06-07 when they were received on 2018-08-22, `docs/siriussat-beacons.md`
 //! §5). Where frames carry both an on-board time and a reception time, the offset is the median
 //! over the frames of (reception − on-board), and the samples are timed on-board + offset.
-use crate::error::{ApiError, ApiResult};
+use crate::domain::{RuleError, RuleResult};
 use serde::Serialize;
 
 /// Largest spread of (reception − on-board) over a pass, about its median [s], for which the
@@ -108,9 +108,9 @@ pub fn estimate(differences_s: &[f64]) -> Option<ClockOffset> {
 /// 422 naming the clock when the pass's on-board clock offset is not constant: its samples
 /// are mis-timed by up to the spread, so a reconstruction against the orbit and the IGRF at
 /// those times would be wrong. A pass without an offset (no reception times) passes.
-pub fn check_run(pass_id: i64, clock: Option<&ClockOffset>) -> ApiResult<()> {
+pub fn check_run(pass_id: i64, clock: Option<&ClockOffset>) -> RuleResult<()> {
     match clock {
-        Some(c) if !c.is_constant() => Err(ApiError::unprocessable(format!(
+        Some(c) if !c.is_constant() => Err(RuleError::invalid(format!(
             "pass {pass_id} is not reconstructed: its on-board clock is not steady, (reception − on-board) spreads {:.1} s about its median {} over {} frames, more than {MAX_CLOCK_SPREAD_S} s",
             c.spread_s,
             offset_text(c.offset_s),
@@ -180,7 +180,7 @@ mod tests {
         assert!(!c.is_constant());
         assert!(c.warning().unwrap().contains("on-board clock"));
         let e = check_run(7, Some(&c)).unwrap_err();
-        assert_eq!(e.status, axum::http::StatusCode::UNPROCESSABLE_ENTITY);
+        assert_eq!(e.kind, crate::domain::RuleKind::Invalid);
         assert_eq!(e.0.field.as_deref(), Some("clock"));
         assert!(e.0.detail.contains("pass 7") && e.0.detail.contains("clock"));
     }

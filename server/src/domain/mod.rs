@@ -4,6 +4,7 @@
 //! design shared by the API and the CLI.
 pub mod calibrations;
 pub mod clock;
+pub mod error;
 pub mod gains;
 pub mod roles;
 pub mod runs;
@@ -11,16 +12,16 @@ pub mod satellites;
 pub mod stations;
 pub mod uplinks;
 
-use crate::error::{ApiError, ApiResult};
 use crate::radio::Callsign;
+pub use error::{from_json, RuleError, RuleKind, RuleResult};
 
 /// An optional callsign field, validated and normalised (`rs13s-1` → `RS13S-1`); 422 naming
 /// the field otherwise.
-pub fn callsign_field(call: Option<String>) -> ApiResult<Option<String>> {
+pub fn callsign_field(call: Option<String>) -> RuleResult<Option<String>> {
     call.map(|c| {
         Callsign::parse(&c)
             .map(|c| c.to_string())
-            .map_err(|e| ApiError::unprocessable(e).field("callsign"))
+            .map_err(|e| RuleError::invalid(e).field("callsign"))
     })
     .transpose()
 }
@@ -51,17 +52,15 @@ pub fn merge_patch(target: &mut serde_json::Value, patch: &serde_json::Value) {
 pub fn patched<T: serde::Serialize + serde::de::DeserializeOwned>(
     current: &T,
     patch: &serde_json::Value,
-) -> ApiResult<T> {
+) -> RuleResult<T> {
     if !patch.is_object() {
-        return Err(ApiError::unprocessable(
-            "a patch is a JSON object (RFC 7396)",
-        ));
+        return Err(RuleError::invalid("a patch is a JSON object (RFC 7396)"));
     }
-    let mut value = serde_json::to_value(current).map_err(ApiError::internal)?;
+    let mut value = serde_json::to_value(current).map_err(RuleError::corrupt)?;
     merge_patch(&mut value, patch);
     serde_path_to_error::deserialize(value).map_err(|e| {
         let path = e.path().to_string();
-        ApiError::unprocessable(format!("`{path}`: {}", e.into_inner())).field(path)
+        RuleError::invalid(format!("`{path}`: {}", e.into_inner())).field(path)
     })
 }
 

@@ -1,6 +1,6 @@
 //! Reconstruction runs: their states, what they were asked to do, and the comparison of two
 //! results (differences in σ units, and the attitude difference from quaternion algebra).
-use crate::error::{ApiError, ApiResult};
+use crate::domain::{RuleError, RuleResult};
 use estimator::pipeline::{Options, Report, Satellite};
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
@@ -42,8 +42,8 @@ pub struct RunParams {
 /// A run's stored result document read through the estimator's type. A document this
 /// estimator cannot read (an older version's, or a σ that was not a finite number and so was
 /// stored as `null`) is refused, naming the run, and asks for a rerun; never a default.
-pub fn stored_report(run_id: i64, result: &Value) -> ApiResult<Report> {
-    let refuse = |detail: String| ApiError::unprocessable(detail).field("run_id");
+pub fn stored_report(run_id: i64, result: &Value) -> RuleResult<Report> {
+    let refuse = |detail: String| RuleError::invalid(detail).field("run_id");
     let version = result
         .get("estimator_version")
         .and_then(Value::as_str)

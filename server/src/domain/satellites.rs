@@ -1,6 +1,6 @@
 //! Satellites as the API accepts them, and the built-in presets.
 use super::uplinks::Limits;
-use crate::error::{ApiError, ApiResult};
+use crate::domain::{RuleError, RuleResult};
 use estimator::orbit::Tle;
 use estimator::pipeline::Satellite;
 use serde::{Deserialize, Serialize};
@@ -56,10 +56,10 @@ pub struct Gains {
 
 impl Gains {
     /// Both finite and positive; 422 naming `gains.k_omega` or `gains.k_a` otherwise.
-    pub fn validated(self) -> ApiResult<Self> {
+    pub fn validated(self) -> RuleResult<Self> {
         for (field, v) in [("gains.k_omega", self.k_omega), ("gains.k_a", self.k_a)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(ApiError::unprocessable(format!(
+                return Err(RuleError::invalid(format!(
                     "`{field}` {v} is not a positive finite gain"
                 ))
                 .field(field));
@@ -78,17 +78,17 @@ impl Gains {
 
 /// A name as stored: trimmed, not blank, and without control characters (a line break in a
 /// name would forge lines of the `KEY = value` exports and of logs): 422 naming `field`.
-pub fn name_field(field: &str, name: &str) -> ApiResult<String> {
+pub fn name_field(field: &str, name: &str) -> RuleResult<String> {
     let name = name.trim();
     if name.is_empty() {
-        return Err(ApiError::unprocessable(format!("`{field}` is empty")).field(field));
+        return Err(RuleError::invalid(format!("`{field}` is empty")).field(field));
     }
     // Cc (C0, DEL, C1) and the Unicode line and paragraph separators.
     if let Some(c) = name
         .chars()
         .find(|c| c.is_control() || matches!(c, '\u{2028}' | '\u{2029}'))
     {
-        return Err(ApiError::unprocessable(format!(
+        return Err(RuleError::invalid(format!(
             "`{field}` holds the control character U+{:04X}",
             c as u32
         ))
@@ -196,7 +196,7 @@ impl SatelliteIn {
     }
 
     /// Checks the satellite and returns it cleaned: name trimmed, callsign normalised.
-    pub fn validated(mut self) -> ApiResult<Self> {
+    pub fn validated(mut self) -> RuleResult<Self> {
         self.name = name_field("name", &self.name)?;
         self.callsign = super::callsign_field(self.callsign.take())?;
         self.gains = self.gains.map(Gains::validated).transpose()?;
@@ -305,7 +305,7 @@ impl std::fmt::Display for TooMany {
 /// they are (`Tle::from_elements`: any catalogue number, full precision): 400 with line and
 /// column for a syntax error, 422 naming the element and keyword that does not read
 /// (`[3].MEAN_MOTION`), or `[100000]` past [`MAX_OMM_ELEMENTS`].
-pub fn omm_orbits(bytes: &[u8]) -> ApiResult<Vec<Tle>> {
+pub fn omm_orbits(bytes: &[u8]) -> RuleResult<Vec<Tle>> {
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let one = bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{');
     let parsed: Result<OmmElements, _> = serde_path_to_error::deserialize(&mut de);
@@ -315,13 +315,11 @@ pub fn omm_orbits(bytes: &[u8]) -> ApiResult<Vec<Tle>> {
             let path = e.path().to_string();
             let inner = e.into_inner();
             if inner.is_syntax() || inner.is_eof() {
-                return Err(ApiError::json(&inner));
+                return Err(RuleError::json(&inner));
             }
             let too_many = TooMany.to_string();
             if inner.to_string().starts_with(&too_many) {
-                return Err(
-                    ApiError::unprocessable(too_many).field(format!("[{MAX_OMM_ELEMENTS}]"))
-                );
+                return Err(RuleError::invalid(too_many).field(format!("[{MAX_OMM_ELEMENTS}]")));
             }
             // One object: its keywords are those of element 0.
             let field = match (one, path.as_str()) {
@@ -329,16 +327,15 @@ pub fn omm_orbits(bytes: &[u8]) -> ApiResult<Vec<Tle>> {
                 (true, p) => format!("[0].{p}"),
                 (false, p) => p.to_string(),
             };
-            return Err(ApiError::unprocessable(format!("OMM {field}: {inner}")).field(field));
+            return Err(RuleError::invalid(format!("OMM {field}: {inner}")).field(field));
         }
     };
-    de.end().map_err(|e| ApiError::json(&e))?;
+    de.end().map_err(|e| RuleError::json(&e))?;
     list.into_iter()
         .enumerate()
         .map(|(i, e)| {
-            Tle::from_elements(e).map_err(|e| {
-                ApiError::unprocessable(format!("OMM [{i}]: {e}")).field(format!("[{i}]"))
-            })
+            Tle::from_elements(e)
+                .map_err(|e| RuleError::invalid(format!("OMM [{i}]: {e}")).field(format!("[{i}]")))
         })
         .collect()
 }
@@ -360,8 +357,8 @@ pub fn is_xml(content_type: Option<&str>, body: &[u8]) -> bool {
 }
 
 /// The 415 of an XML upload.
-pub fn xml_refused() -> ApiError {
-    ApiError::unsupported(
+pub fn xml_refused() -> RuleError {
+    RuleError::unsupported(
         "OMM XML (CCSDS 502.0-B-3 NDM/XML) is not read: send the OMM as JSON (CelesTrak's `FORMAT=json`, application/json) or TLE lines (text/plain)",
     )
     .field("body")

@@ -1,5 +1,15 @@
 //! Ground stations as the API accepts them.
-use crate::error::{ApiError, ApiResult};
+use crate::domain::{RuleError, RuleResult};
+
+/// A station token's label, listed on the dashboard and in exports as written: printable.
+pub fn check_token_label(label: Option<&str>) -> RuleResult<()> {
+    if label.is_some_and(|l| l.chars().any(char::is_control)) {
+        return Err(
+            RuleError::invalid("`label` must be printable (no control characters)").field("label"),
+        );
+    }
+    Ok(())
+}
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -28,7 +38,7 @@ pub struct StationIn {
 impl StationIn {
     /// Checks the ranges and the callsign; returns the station with its name trimmed and its
     /// callsign normalised.
-    pub fn validated(mut self) -> ApiResult<Self> {
+    pub fn validated(mut self) -> RuleResult<Self> {
         for (field, v, lo, hi) in [
             ("lat_deg", self.lat_deg, -90.0, 90.0),
             ("lon_deg", self.lon_deg, -180.0, 360.0),
@@ -36,10 +46,9 @@ impl StationIn {
             ("min_elevation_deg", self.min_elevation_deg, -5.0, 90.0),
         ] {
             if !(v.is_finite() && (lo..=hi).contains(&v)) {
-                return Err(ApiError::unprocessable(format!(
-                    "`{field}` {v} is outside {lo}..{hi}"
-                ))
-                .field(field));
+                return Err(
+                    RuleError::invalid(format!("`{field}` {v} is outside {lo}..{hi}")).field(field),
+                );
             }
         }
         // Trimmed, not blank, no control characters (one rule with satellites' names).

@@ -2,7 +2,7 @@
 //! the state machine (draft → approved → sent, or cancelled), and the download formats.
 use super::roles::Role;
 use super::runs::{stored_report, RunStatus};
-use crate::error::{ApiError, ApiResult};
+use crate::domain::{RuleError, RuleResult};
 use crate::radio::package::Fields;
 use estimator::pipeline::Mode;
 use serde::{Deserialize, Serialize};
@@ -109,12 +109,12 @@ impl Transition {
     }
 
     /// The action of a name, or an error naming the known ones.
-    pub fn parse(action: &str) -> ApiResult<Self> {
+    pub fn parse(action: &str) -> RuleResult<Self> {
         [Transition::Approve, Transition::Send, Transition::Cancel]
             .into_iter()
             .find(|t| t.action() == action)
             .ok_or_else(|| {
-                ApiError::not_found(&format!("uplink action `{action}` (approve, sent, cancel)"))
+                RuleError::not_found(&format!("uplink action `{action}` (approve, sent, cancel)"))
             })
     }
 
@@ -145,12 +145,12 @@ impl Transition {
     }
 
     /// The state after taking it from `state`, or 409 saying which states it needs.
-    pub fn apply(self, id: i64, state: UplinkState) -> ApiResult<UplinkState> {
+    pub fn apply(self, id: i64, state: UplinkState) -> RuleResult<UplinkState> {
         if self.from().contains(&state) {
             return Ok(self.to());
         }
         let needs: Vec<&str> = self.from().iter().map(|s| s.as_str()).collect();
-        Err(ApiError::conflict(format!(
+        Err(RuleError::conflict(format!(
             "uplink {id} is {state}; `{}` needs it {}",
             self.action(),
             needs.join(" or ")
@@ -160,7 +160,7 @@ impl Transition {
     /// Refuses to approve or mark sent a package past its `valid_until` (409): it could never
     /// be downloaded, and marked sent it would become the on-board record (F13). A cancel is
     /// always allowed.
-    pub fn check_validity(self, id: i64, fields: &Fields, now_unix_s: i64) -> ApiResult<()> {
+    pub fn check_validity(self, id: i64, fields: &Fields, now_unix_s: i64) -> RuleResult<()> {
         if self == Transition::Cancel || !expired(fields, now_unix_s) {
             return Ok(());
         }
@@ -168,7 +168,7 @@ impl Transition {
             Transition::Approve => "approved",
             _ => "marked sent",
         };
-        Err(ApiError::conflict(format!(
+        Err(RuleError::conflict(format!(
             "uplink {id} expired at {} (valid_until) and cannot be {verb}: cancel it and build a new package",
             utc(fields.valid_until_unix_s)
         )))
@@ -196,10 +196,10 @@ pub struct Holder {
 /// may hold the author's: the two chains are disjoint. Every account descends from one root
 /// (made on the host by `magops token create`), so an author needs an approver under another
 /// root. A chain that is not recorded refuses (403).
-pub fn two_person(id: i64, author: &[Holder], approver: &[Holder]) -> ApiResult<()> {
+pub fn two_person(id: i64, author: &[Holder], approver: &[Holder]) -> RuleResult<()> {
     let me = |chain: &[Holder]| chain.iter().find(|h| h.depth == 0).cloned();
     let (Some(a), Some(p)) = (me(author), me(approver)) else {
-        return Err(ApiError::forbidden(format!(
+        return Err(RuleError::forbidden(format!(
             "two-person rule: the creation chain of uplink {id}'s author or approver is not recorded, so nobody can tell them apart"
         )));
     };
@@ -237,7 +237,7 @@ pub fn two_person(id: i64, author: &[Holder], approver: &[Holder]) -> ApiResult<
             p.name, a.name, shared.name
         )
     };
-    Err(ApiError::forbidden(format!(
+    Err(RuleError::forbidden(format!(
         "two-person rule: {why}; it needs an approver who descends from another root account than {root} (roots are made on the host with `magops token create`)"
     )))
 }
@@ -253,9 +253,9 @@ pub fn may_approve(
     now_unix_s: i64,
     author: &[Holder],
     approver: &[Holder],
-) -> ApiResult<()> {
+) -> RuleResult<()> {
     if role < Transition::Approve.role() {
-        return Err(ApiError::forbidden(format!(
+        return Err(RuleError::forbidden(format!(
             "approving needs the approver role; this account is {}",
             role.as_str()
         )));
@@ -297,7 +297,7 @@ impl DownloadFormat {
     }
 
     /// The format of `?format=` (KISS when absent), or 400 naming the known ones.
-    pub fn parse(format: Option<&str>) -> ApiResult<Self> {
+    pub fn parse(format: Option<&str>) -> RuleResult<Self> {
         let Some(f) = format else {
             return Ok(DownloadFormat::Kiss);
         };
@@ -305,7 +305,7 @@ impl DownloadFormat {
             .into_iter()
             .find(|d| d.as_str() == f)
             .ok_or_else(|| {
-                ApiError::bad_request(format!("unknown format `{f}` (raw, ax25, kiss, hex)"))
+                RuleError::malformed(format!("unknown format `{f}` (raw, ax25, kiss, hex)"))
                     .field("format")
             })
     }
@@ -375,12 +375,12 @@ pub fn gate(
     result: Option<&Value>,
     onboard_gyro_dps: Option<[f64; 3]>,
     valid_from_unix_s: i64,
-) -> ApiResult<Estimates> {
-    let refuse = |detail: String| ApiError::unprocessable(detail).field("run_id");
+) -> RuleResult<Estimates> {
+    let refuse = |detail: String| RuleError::invalid(detail).field("run_id");
     if status != RunStatus::Succeeded {
         return Err(refuse(format!("run {run_id} is {status}, not succeeded")));
     }
-    let result = result.ok_or_else(|| ApiError::internal("succeeded run without result"))?;
+    let result = result.ok_or_else(|| RuleError::corrupt("succeeded run without result"))?;
     // The gate: the estimates must agree, no bias step may be fresh, and the model must
     // explain the data; the estimator says which of these fail (docs/result.md, `uplink`).
     let report = stored_report(run_id, result)?;
@@ -406,14 +406,14 @@ pub fn gate(
             _ if report.mode == Mode::CalibrationOnly => match onboard_gyro_dps {
                 Some(g) => (g, [0.0; 3], "on_board"),
                 None => {
-                    return Err(ApiError::unprocessable(format!(
+                    return Err(RuleError::invalid(format!(
                         "run {run_id} is calibration-only and gives no gyro bias, and no package sent to this satellite says which is on board: draft the first package from a full run"
                     ))
                     .field("gyro_bias_dps"))
                 }
             },
             _ => {
-                return Err(ApiError::unprocessable(
+                return Err(RuleError::invalid(
                     "the run could not observe the gyro bias (no gyro data)",
                 )
                 .field("gyro_bias_dps"))
@@ -466,7 +466,7 @@ fn within(v: f64, max: f64) -> bool {
 
 impl Estimates {
     /// Refuses estimates outside the satellite's limits (or NaN), naming the axis.
-    pub fn check(&self, limits: &Limits) -> ApiResult<()> {
+    pub fn check(&self, limits: &Limits) -> RuleResult<()> {
         for (i, axis) in ["x", "y", "z"].into_iter().enumerate() {
             let (b, bs) = (self.mag_bias_nt[i], self.mag_bias_sigma_nt[i]);
             let (g, gs) = (self.gyro_bias_dps[i], self.gyro_bias_sigma_dps[i]);
@@ -477,28 +477,28 @@ impl Estimates {
                     .drift_note
                     .as_ref()
                     .map_or(String::new(), |n| format!(": {n}"));
-                return Err(ApiError::unprocessable(format!(
+                return Err(RuleError::invalid(format!(
                     "magnetometer bias σ on {axis} is {bs:.1} nT, above the satellite's limit of {} nT{why}",
                     limits.max_mag_bias_sigma_nt
                 ))
                 .field(mag()));
             }
             if !within(gs, limits.max_gyro_bias_sigma_dps) {
-                return Err(ApiError::unprocessable(format!(
+                return Err(RuleError::invalid(format!(
                     "gyro bias σ on {axis} is {gs:.4} deg/s, above the satellite's limit of {} deg/s",
                     limits.max_gyro_bias_sigma_dps
                 ))
                 .field(gyro()));
             }
             if !within(b.abs(), limits.max_mag_bias_nt) {
-                return Err(ApiError::unprocessable(format!(
+                return Err(RuleError::invalid(format!(
                     "magnetometer bias on {axis} is {b:.0} nT, outside ±{} nT",
                     limits.max_mag_bias_nt
                 ))
                 .field(mag()));
             }
             if !within(g.abs(), limits.max_gyro_bias_dps) {
-                return Err(ApiError::unprocessable(format!(
+                return Err(RuleError::invalid(format!(
                     "gyro bias on {axis} is {g:.3} deg/s, outside ±{} deg/s",
                     limits.max_gyro_bias_dps
                 ))
@@ -510,13 +510,13 @@ impl Estimates {
 }
 
 /// Refuses gains outside the satellite's bounds.
-pub fn check_gains(k_omega: f64, k_a: f64, limits: &Limits) -> ApiResult<()> {
+pub fn check_gains(k_omega: f64, k_a: f64, limits: &Limits) -> RuleResult<()> {
     for (field, v, max) in [
         ("k_omega", k_omega, limits.max_k_omega),
         ("k_a", k_a, limits.max_k_a),
     ] {
         if !(v.is_finite() && v >= 0.0 && v <= max) {
-            return Err(ApiError::unprocessable(format!(
+            return Err(RuleError::invalid(format!(
                 "`{field}` = {v} is outside the satellite's bounds 0..{max}"
             ))
             .field(field));
@@ -526,22 +526,20 @@ pub fn check_gains(k_omega: f64, k_a: f64, limits: &Limits) -> ApiResult<()> {
 }
 
 /// The validity window [h]: the default when absent, else in (0, 720].
-pub fn valid_hours(hours: Option<f64>) -> ApiResult<f64> {
+pub fn valid_hours(hours: Option<f64>) -> RuleResult<f64> {
     let hours = hours.unwrap_or(DEFAULT_VALID_HOURS);
     if !(hours.is_finite() && hours > 0.0 && hours <= MAX_VALID_HOURS) {
-        return Err(
-            ApiError::unprocessable("`valid_hours` must be in (0, 720]").field("valid_hours")
-        );
+        return Err(RuleError::invalid("`valid_hours` must be in (0, 720]").field("valid_hours"));
     }
     Ok(hours)
 }
 
 /// A satellite's limits as stored: the defaults when none were given; stored limits that no
 /// longer parse are an error (fail closed), not the permissive defaults.
-pub fn stored_limits(text: Option<&str>) -> ApiResult<Limits> {
+pub fn stored_limits(text: Option<&str>) -> RuleResult<Limits> {
     match text {
         None => Ok(Limits::default()),
-        Some(t) => serde_json::from_str(t).map_err(ApiError::internal),
+        Some(t) => serde_json::from_str(t).map_err(RuleError::corrupt),
     }
 }
 
@@ -567,15 +565,15 @@ mod tests {
             Transition::Send
                 .apply(1, UplinkState::Draft)
                 .unwrap_err()
-                .status_code,
-            409
+                .kind,
+            crate::domain::RuleKind::Conflict
         );
         assert_eq!(
             Transition::Cancel
                 .apply(1, UplinkState::Sent)
                 .unwrap_err()
-                .status_code,
-            409
+                .kind,
+            crate::domain::RuleKind::Conflict
         );
         // A typo is an error, never a cancel.
         assert!(Transition::parse("aprove").is_err());
@@ -624,7 +622,7 @@ mod tests {
                 }
                 for v in past {
                     let e = at(slot, axis, v).expect_err(&format!("{field} = {v}"));
-                    assert_eq!(e.status_code, 422);
+                    assert_eq!(e.kind, crate::domain::RuleKind::Invalid);
                     assert_eq!(e.field.as_deref(), Some(field.as_str()), "{v}");
                 }
             }
@@ -702,7 +700,7 @@ mod tests {
             ),
         ] {
             let e = two_person(9, author, approver).expect_err(says);
-            assert_eq!(e.status_code, 403);
+            assert_eq!(e.kind, crate::domain::RuleKind::Forbidden);
             assert!(e.detail.contains(says), "{}", e.detail);
             assert!(
                 e.detail.contains("another root account than admin"),
@@ -735,7 +733,7 @@ mod tests {
         }
         for t in [Transition::Approve, Transition::Send] {
             let e = t.check_validity(1, &f, 2001).unwrap_err();
-            assert_eq!(e.status_code, 409);
+            assert_eq!(e.kind, crate::domain::RuleKind::Conflict);
             assert!(e.detail.contains("expired at"), "{}", e.detail);
         }
         assert!(Transition::Cancel.check_validity(1, &f, 2001).is_ok());
@@ -759,7 +757,7 @@ mod tests {
             "uplink": {"source": "batch", "mag_bias_nT": [1.0, 2.0, 3.0], "mag_bias_sigma_nT": [null, 1.0, 1.0]},
         });
         let e = gate(7, RunStatus::Succeeded, Some(&result), None, 0).unwrap_err();
-        assert_eq!(e.status_code, 422);
+        assert_eq!(e.kind, crate::domain::RuleKind::Invalid);
         assert_eq!(e.field.as_deref(), Some("run_id"));
         assert!(
             e.detail.contains("run 7") && e.detail.ends_with("rerun it"),

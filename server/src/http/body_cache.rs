@@ -12,7 +12,7 @@
 //! wait for it rather than doing it again (a `OnceCell` per step; when the one building it
 //! goes away, the next waiter takes over). Bounded by the total of the bytes kept, least
 //! recently used out; what a restart loses costs one build.
-use crate::error::ApiError;
+use crate::http::error::ApiError;
 use axum::body::Bytes;
 use axum::http::{header, HeaderMap, HeaderValue};
 use axum::response::{IntoResponse, Response};

@@ -1,9 +1,276 @@
-//! The HTTP face of [`ApiError`]: every failure leaves as `application/problem+json` (RFC 9457),
-//! a 503 with `Retry-After`.
-use crate::error::RETRY_AFTER_S;
-pub use crate::error::{ApiError, ApiResult, Problem};
+//! The one place errors become answers: each room's error ([`RuleError`], [`DbError`],
+//! [`QueueError`], [`AppError`]) is mapped here to a status and the problem document (RFC 9457,
+//! `application/problem+json`), a 503 with `Retry-After`.
+use crate::app::AppError;
+use crate::db::DbError;
+use crate::domain::{RuleError, RuleKind};
+use crate::jobs::QueueError;
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+
+/// The problem document (RFC 9457): status, a short title and the detail that names the culprit.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct Problem {
+    #[serde(skip)]
+    pub status: StatusCode,
+    /// Short, constant description of the kind of problem.
+    pub title: String,
+    /// What exactly is wrong, naming the field, row and column, or frame.
+    pub detail: String,
+    /// The HTTP status, repeated in the body.
+    #[serde(rename = "status")]
+    pub status_code: u16,
+    /// The field, column or parameter at fault, when there is one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub field: Option<String>,
+    /// The row (1-based, header = 1) or line at fault.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub row: Option<usize>,
+    /// The frame (0-based) at fault.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frame: Option<usize>,
+    /// The byte offset at fault.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub byte: Option<usize>,
+    /// Every reason, when a gate refuses for several.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub reasons: Vec<String>,
+    /// Seconds after which a retry may succeed (sent as `Retry-After` too).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub retry_after_s: Option<u64>,
+    /// The existing object a 409 is about (the pass that already has an upload's bytes).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub existing_id: Option<i64>,
+}
+
+/// An API error: a boxed [`Problem`], so that results stay small.
+#[derive(Debug, Clone)]
+pub struct ApiError(pub Box<Problem>);
+
+impl std::ops::Deref for ApiError {
+    type Target = Problem;
+    fn deref(&self) -> &Problem {
+        &self.0
+    }
+}
+
+impl ApiError {
+    pub fn new(status: StatusCode, title: &str, detail: impl Into<String>) -> Self {
+        Self(Box::new(Problem {
+            status,
+            title: title.into(),
+            detail: detail.into(),
+            status_code: status.as_u16(),
+            field: None,
+            row: None,
+            frame: None,
+            byte: None,
+            reasons: Vec::new(),
+            retry_after_s: None,
+            existing_id: None,
+        }))
+    }
+    /// 429: too many attempts from this client; retry after `retry_after_s`.
+    pub fn too_many(detail: impl Into<String>, retry_after_s: u64) -> Self {
+        let mut e = Self::new(StatusCode::TOO_MANY_REQUESTS, "Too many requests", detail);
+        e.0.retry_after_s = Some(retry_after_s.max(1));
+        e
+    }
+    /// 503: the service cannot take this now; retry after `retry_after_s`.
+    pub fn unavailable(detail: impl Into<String>, retry_after_s: u64) -> Self {
+        let mut e = Self::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "Service unavailable",
+            detail,
+        );
+        e.0.retry_after_s = Some(retry_after_s.max(1));
+        e
+    }
+    pub fn bad_request(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::BAD_REQUEST, "Bad request", detail)
+    }
+    pub fn unprocessable(detail: impl Into<String>) -> Self {
+        Self::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "Unprocessable content",
+            detail,
+        )
+    }
+    pub fn not_found(what: &str) -> Self {
+        Self::new(
+            StatusCode::NOT_FOUND,
+            "Not found",
+            format!("{what} does not exist"),
+        )
+    }
+    pub fn conflict(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::CONFLICT, "Conflict", detail)
+    }
+    pub fn unauthorized(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::UNAUTHORIZED, "Unauthorized", detail)
+    }
+    pub fn forbidden(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::FORBIDDEN, "Forbidden", detail)
+    }
+    pub fn unsupported(detail: impl Into<String>) -> Self {
+        Self::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "Unsupported media type",
+            detail,
+        )
+    }
+    pub fn too_large(limit: usize) -> Self {
+        Self::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "Payload too large",
+            format!("the body exceeds the limit of {limit} bytes"),
+        )
+    }
+    pub fn internal(detail: impl std::fmt::Display) -> Self {
+        tracing::error!("internal error: {detail}");
+        Self::failed()
+    }
+    /// 500 for a fault already logged.
+    fn failed() -> Self {
+        Self::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "Internal error",
+            crate::app::error::FAILED,
+        )
+    }
+    pub fn reasons(mut self, reasons: Vec<String>) -> Self {
+        self.0.reasons = reasons;
+        self
+    }
+    /// 503: SQLite's write lock could not be had within the busy timeout (or no connection was
+    /// free in time). Nothing was applied; the client may retry after `Retry-After` seconds.
+    pub fn busy(e: &dyn std::fmt::Display) -> Self {
+        tracing::debug!("database busy: {e}");
+        Self::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "Service busy",
+            format!(
+                "the database is busy: the write lock could not be had in time (busy timeout {} s); nothing was applied, retry in {RETRY_AFTER_S} s",
+                crate::config::BUSY_TIMEOUT.as_secs()
+            ),
+        )
+    }
+    pub fn existing_id(mut self, id: i64) -> Self {
+        self.0.existing_id = Some(id);
+        self
+    }
+    pub fn field(mut self, field: impl Into<String>) -> Self {
+        self.0.field = Some(field.into());
+        self
+    }
+    pub fn row(mut self, row: usize) -> Self {
+        self.0.row = Some(row);
+        self
+    }
+    pub fn frame(mut self, frame: usize) -> Self {
+        self.0.frame = Some(frame);
+        self
+    }
+    pub fn byte(mut self, byte: usize) -> Self {
+        self.0.byte = Some(byte);
+        self
+    }
+}
+
+/// Seconds a client is asked to wait before retrying a 503.
+pub const RETRY_AFTER_S: u64 = 2;
+
+pub type ApiResult<T> = Result<T, ApiError>;
+
+impl std::fmt::Display for ApiError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.status_code, self.detail)
+    }
+}
+
+impl std::error::Error for ApiError {}
+
+impl From<RuleError> for ApiError {
+    fn from(e: RuleError) -> Self {
+        let r = *e.0;
+        let mut api = match r.kind {
+            RuleKind::Malformed => Self::bad_request(r.detail),
+            RuleKind::Invalid => Self::unprocessable(r.detail),
+            RuleKind::NotFound => Self::new(StatusCode::NOT_FOUND, "Not found", r.detail),
+            RuleKind::Conflict => Self::conflict(r.detail),
+            RuleKind::TooMany { retry_s } => Self::too_many(r.detail, retry_s),
+            RuleKind::Unavailable { retry_s } => Self::unavailable(r.detail, retry_s),
+            RuleKind::Unauthenticated => Self::unauthorized(r.detail),
+            RuleKind::Forbidden => Self::forbidden(r.detail),
+            RuleKind::Unsupported => Self::unsupported(r.detail),
+            RuleKind::TooLarge { limit } => Self::too_large(limit),
+            // Logged where it was made; the client learns only that we failed.
+            RuleKind::Corrupt => Self::failed(),
+        };
+        let p = &mut api.0;
+        p.field = r.field;
+        p.row = r.row;
+        p.frame = r.frame;
+        p.byte = r.byte;
+        p.reasons = r.reasons;
+        p.existing_id = r.existing_id;
+        api
+    }
+}
+
+/// Busy → 503, not found → 404, a constraint → 409 or 422.
+impl From<DbError> for ApiError {
+    fn from(e: DbError) -> Self {
+        match e {
+            DbError::Busy(_) => Self::busy(&e),
+            DbError::NotFound => Self::not_found("the row"),
+            DbError::Duplicate(what) => Self::conflict(what),
+            DbError::MissingReference(what) => Self::unprocessable(what),
+            DbError::Other(e) => Self::internal(e),
+        }
+    }
+}
+
+/// sqlx errors in a handler (a transaction's commit) take the database's mapping.
+impl From<sqlx::Error> for ApiError {
+    fn from(e: sqlx::Error) -> Self {
+        DbError::from(e).into()
+    }
+}
+
+impl From<QueueError> for ApiError {
+    fn from(e: QueueError) -> Self {
+        let detail = e.to_string();
+        match e {
+            QueueError::NoPass(_) => Self::new(StatusCode::NOT_FOUND, "Not found", detail),
+            QueueError::NoSamples(_) | QueueError::NoTle(_) => Self::conflict(detail),
+            QueueError::ForeignTle { .. } => Self::unprocessable(detail).field("tle_id"),
+            QueueError::Full { .. } => Self::too_many(detail, 30),
+            QueueError::Options(_) => Self::unprocessable(detail).field("options.attitude_starts"),
+            QueueError::Corrupt(_) => Self::internal(detail),
+            QueueError::Db(e) => e.into(),
+        }
+    }
+}
+
+impl From<AppError> for ApiError {
+    fn from(e: AppError) -> Self {
+        match e {
+            AppError::Rule(e) => e.into(),
+            AppError::Db(e) => e.into(),
+            AppError::Queue(e) => e.into(),
+            // Logged where it was made.
+            AppError::Internal(_) => Self::failed(),
+        }
+    }
+}
+
+impl From<estimator::Error> for ApiError {
+    fn from(e: estimator::Error) -> Self {
+        RuleError::from(e).into()
+    }
+}
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
@@ -114,4 +381,55 @@ pub async fn every_error_a_problem(
         );
     }
     response
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A busy database is answered 503 with Retry-After (a retry may succeed), never 500; a
+    /// fault of ours 500 without its detail.
+    #[test]
+    fn busy_is_503_with_retry_after_and_a_fault_keeps_its_detail() {
+        let busy = ApiError::from(DbError::Busy(sqlx::Error::PoolTimedOut)).into_response();
+        assert_eq!(busy.status(), StatusCode::SERVICE_UNAVAILABLE);
+        assert!(busy.headers().contains_key(header::RETRY_AFTER));
+        let fault = ApiError::from(AppError::internal("secret path /var/x"));
+        assert_eq!(fault.status, StatusCode::INTERNAL_SERVER_ERROR);
+        assert!(!fault.detail.contains("secret"));
+        let corrupt = ApiError::from(RuleError::corrupt("secret"));
+        assert_eq!(corrupt.status, StatusCode::INTERNAL_SERVER_ERROR);
+        assert!(!corrupt.detail.contains("secret"));
+    }
+
+    /// Each rule's kind keeps the status and title the API always gave it, and its locators.
+    #[test]
+    fn rule_kinds_keep_their_statuses() {
+        let cases = [
+            (RuleError::malformed("x"), 400),
+            (RuleError::invalid("x").field("f").row(3), 422),
+            (RuleError::not_found("pass 1"), 404),
+            (RuleError::conflict("x").existing_id(7), 409),
+            (RuleError::too_many("x", 30), 429),
+            (RuleError::unavailable("x", 5), 503),
+            (RuleError::unauthenticated("x"), 401),
+            (RuleError::forbidden("x"), 403),
+            (RuleError::unsupported("x"), 415),
+            (RuleError::too_large(10), 413),
+        ];
+        for (rule, status) in cases {
+            let api = ApiError::from(rule.clone());
+            assert_eq!(api.status_code, status, "{rule}");
+            assert_eq!(api.field, rule.field);
+            assert_eq!(api.row, rule.row);
+            assert_eq!(api.existing_id, rule.existing_id);
+        }
+        let full = ApiError::from(QueueError::Full { pending: 3, max: 3 });
+        assert_eq!((full.status_code, full.retry_after_s), (429, Some(30)));
+        let foreign = ApiError::from(QueueError::ForeignTle {
+            tle: 1,
+            satellite: 2,
+        });
+        assert_eq!(foreign.field.as_deref(), Some("tle_id"));
+    }
 }

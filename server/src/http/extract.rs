@@ -4,7 +4,8 @@
 //! viewer < operator < approver < admin.
 use super::AppState;
 use crate::db::{self, Role, User};
-use crate::error::{from_json, ApiError};
+use crate::domain::from_json;
+use crate::http::error::ApiError;
 use axum::body::Bytes;
 use axum::extract::{FromRequest, FromRequestParts, Request};
 use axum::http::request::Parts;

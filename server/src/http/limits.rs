@@ -1,7 +1,7 @@
 //! Limits that hold whatever a client sends: the client's address, login throttling, the
 //! same-origin rule for cookie-authenticated writes (CSRF), and the security headers.
 use crate::db::{self, Pool};
-use crate::error::ApiError;
+use crate::http::error::ApiError;
 use axum::extract::{ConnectInfo, FromRequestParts, Request};
 use axum::http::request::Parts;
 use axum::http::{header, HeaderMap, HeaderValue, Method};

@@ -8,11 +8,12 @@ pub mod etag;
 pub mod extract;
 pub mod limits;
 pub mod page;
+pub mod plot_cache;
 pub mod routes;
 
 use crate::config::Config;
 use crate::db::Pool;
-use crate::error::{ApiError, Problem};
+use crate::http::error::{ApiError, Problem};
 use axum::extract::{DefaultBodyLimit, MatchedPath, Request};
 use axum::http::StatusCode;
 use axum::response::Response;
@@ -40,7 +41,7 @@ pub struct AppState {
     pub config: Arc<Config>,
     pub metrics: Arc<crate::metrics::Metrics>,
     /// Rendered plots of finished runs (bounded, least recently used out).
-    pub plots: crate::plots::cache::PlotCache,
+    pub plots: crate::http::plot_cache::PlotCache,
     /// Finished runs' series, serialised and compressed, under their ETags.
     pub bodies: body_cache::BodyCache,
     /// Gain designs that may run at once (`Config::design_permits`): the rest get 503.

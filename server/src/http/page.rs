@@ -5,7 +5,7 @@
 //! `Link: <…>; rel="next"` header when there is a next page. Bad values are 422 naming the
 //! parameter.
 pub use crate::db::Page;
-use crate::error::{ApiError, ApiResult};
+use crate::http::error::{ApiError, ApiResult};
 use axum::http::{header, Uri};
 use axum::response::{IntoResponse, Response};
 use axum::Json;

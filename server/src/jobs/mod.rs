@@ -7,5 +7,5 @@ pub mod queue;
 pub mod tle_fetch;
 pub mod worker;
 
-pub use queue::create_run;
+pub use queue::{create_run, QueueError};
 pub use worker::{expire_leases, run_next, spawn};

@@ -7,7 +7,6 @@ use plotters::prelude::*;
 
 mod attitude;
 mod bias;
-pub mod cache;
 mod field;
 
 /// The axis names, in component order.

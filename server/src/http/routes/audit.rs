@@ -1,6 +1,6 @@
 //! The audit log.
 use crate::db::{self, audit::AuditFilter, audit::AuditRow};
-use crate::error::{ApiResult, Problem};
+use crate::http::error::{ApiResult, Problem};
 use crate::http::extract::{Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;

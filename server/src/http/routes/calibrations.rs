@@ -4,7 +4,7 @@ use super::json_column;
 use crate::db::{self, audit, calibrations::CalibrationRow};
 use crate::domain::calibrations::span;
 use crate::domain::runs::RunStatus;
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{JsonBody, Operator, Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
 use crate::http::routes::satellites::require_satellite;

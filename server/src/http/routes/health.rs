@@ -26,10 +26,10 @@ pub async fn healthz(State(s): State<AppState>) -> Response {
 /// Readiness: the database answers, every migration is applied, and (unless this instance
 /// serves the API only) a worker showed life within the last 30 s. 503 with the reasons
 /// otherwise.
-#[utoipa::path(get, path = "/readyz", security(()), responses((status = 200, description = "ready: status, migrations, workers, worker_heartbeat_age_s", body = serde_json::Value), (status = 503, body = crate::error::Problem)), extensions(("x-min-role" = json!("none"))))]
+#[utoipa::path(get, path = "/readyz", security(()), responses((status = 200, description = "ready: status, migrations, workers, worker_heartbeat_age_s", body = serde_json::Value), (status = 503, body = crate::http::error::Problem)), extensions(("x-min-role" = json!("none"))))]
 pub async fn readyz(
     State(s): State<AppState>,
-) -> Result<Json<serde_json::Value>, crate::error::ApiError> {
+) -> Result<Json<serde_json::Value>, crate::http::error::ApiError> {
     let mut reasons = Vec::new();
     let applied = match crate::db::migrations_applied(&s.pool).await {
         Ok((applied, known)) => {
@@ -51,7 +51,7 @@ pub async fn readyz(
         ));
     }
     if !reasons.is_empty() {
-        return Err(crate::error::ApiError::new(
+        return Err(crate::http::error::ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
             "Not ready",
             reasons.join("; "),
@@ -75,7 +75,7 @@ const WORKER_SILENCE_S: i64 = 30;
 pub async fn metrics(
     State(s): State<AppState>,
     headers: axum::http::HeaderMap,
-) -> Result<Response, crate::error::ApiError> {
+) -> Result<Response, crate::http::error::ApiError> {
     let format = crate::metrics::Format::negotiate(
         headers
             .get(axum::http::header::ACCEPT)

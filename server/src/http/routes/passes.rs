@@ -3,7 +3,7 @@ use super::{created, json_column};
 use crate::db::{self, passes::PassRow};
 use crate::domain::clock::{self, ClockOffset};
 use crate::domain::runs::RunStatus;
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Operator, RawBody, Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
 use crate::http::routes::satellites::require_satellite;
@@ -11,7 +11,7 @@ use crate::http::AppState;
 use crate::ingest::{self, FrameReport, Parsed};
 use crate::jobs;
 use axum::extract::{Path, Query, State};
-use axum::http::{header, HeaderMap, StatusCode, Uri};
+use axum::http::{header, HeaderMap, Uri};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use estimator::pipeline::Options;
@@ -110,11 +110,11 @@ async fn first_run(
         Ok(r) => Ok(Some(r)),
         // The pass is stored either way: without a TLE, or with the user's queue full, it
         // waits for a run queued later.
-        Err(e) if e.status == StatusCode::CONFLICT || e.status == StatusCode::TOO_MANY_REQUESTS => {
-            warnings.push(e.0.detail);
+        Err(e) if e.is_for_later() => {
+            warnings.push(e.to_string());
             Ok(None)
         }
-        Err(e) => Err(e),
+        Err(e) => Err(e.into()),
     }
 }
 

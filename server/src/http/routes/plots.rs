@@ -2,13 +2,13 @@
 use crate::db;
 use crate::domain::runs::stored_report;
 use crate::domain::runs::RunStatus;
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::etag;
 use crate::http::extract::{Require, Viewer};
+use crate::http::plot_cache as cache;
 use crate::http::routes::runs::run;
 use crate::http::AppState;
 use crate::ingest;
-use crate::plots::cache;
 use crate::plots::{self, PlotName};
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap};
@@ -43,7 +43,7 @@ fn plot_of(file: &str) -> ApiResult<PlotName> {
 /// A plot of a succeeded run as SVG: `field_magnitude`, `field_components`, `unit_vectors`, `residuals`,
 /// `quaternion`, `angular_velocity`, `ekf_bias` (±3σ) or `attitude_sigma`, e.g.
 /// `/api/v1/runs/2/plots/ekf_bias.svg?from_s=600&to_s=1200`. Drawn once per run, window and
-/// size (kept in memory, `plots::cache`; a few at once, the next wait their turn); strong
+/// size (kept in memory, `http::plot_cache`; a few at once, the next wait their turn); strong
 /// `ETag`, 304 on `If-None-Match`.
 #[utoipa::path(get, path = "/api/v1/runs/{id}/plots/{file}", params(("id" = i64, Path), ("file" = String, Path, description = "NAME.svg"), PlotQuery), responses((status = 200, description = "the plot", body = String, content_type = "image/svg+xml"), (status = 304, description = "not modified"), (status = 404, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn run_plot(
@@ -91,7 +91,7 @@ pub async fn run_plot(
         return Ok(etag::not_modified(&tag));
     }
     // Drawn at most `--render-permits` at once, and once per key at a time: the requests for a
-    // plot being drawn wait for that render (`plots::cache`).
+    // plot being drawn wait for that render (`http::plot_cache`).
     let render = {
         let s = s.clone();
         async move {

@@ -1,6 +1,6 @@
 //! Predicted passes of a satellite over a station.
 use crate::db;
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Require, Viewer};
 use crate::http::AppState;
 use axum::extract::{Path, Query, State};

@@ -2,8 +2,8 @@
 use super::json_column;
 use crate::db::{self, runs::RunRow};
 use crate::domain::runs::{compare, stored_report, RunStatus};
-use crate::error::{ApiError, ApiResult, Problem};
 use crate::exports;
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Operator, OptionalJsonBody, Require, Viewer, DOCUMENT_JSON};
 use crate::http::routes::passes::require_pass;
 use crate::http::AppState;

@@ -5,7 +5,7 @@ use crate::domain::satellites::{
     is_xml, omm_orbits, preset, xml_refused, Gains, SatelliteIn, PRESETS,
 };
 use crate::domain::uplinks::Limits;
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, RawBody, Require, Viewer, DOCUMENT_JSON};
 use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;
@@ -173,7 +173,7 @@ pub async fn upload_tles(
         .get(axum::http::header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok());
     if is_xml(content_type, &bytes) {
-        return Err(xml_refused());
+        return Err(xml_refused().into());
     }
     let json = content_type.is_some_and(|ct| ct.trim_start().starts_with("application/json"));
     // Parsing a 32 MiB body takes a second or more of CPU: off the async runtime.

@@ -2,7 +2,7 @@
 //! iCalendar (RFC 5545) for the operators' calendars.
 use crate::db::{self, Page};
 use crate::domain::uplinks::UplinkState;
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Require, Viewer};
 use crate::http::AppState;
 use crate::radio::package::Fields;

@@ -2,7 +2,7 @@
 use crate::db::{self, Role, User};
 use crate::domain::roles::Permissions;
 use crate::domain::uplinks::DownloadFormat;
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{session_cookie, Caller, JsonBody, SESSION_COOKIE};
 use crate::http::limits::ClientAddr;
 use crate::http::AppState;

@@ -2,7 +2,7 @@
 //! station's token in the path, for the stock clients (gr-satellites, the SatNOGS network) that
 //! cannot add a header. docs/sids.md says what each takes.
 use crate::db::{self, users::StationToken, Role};
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{body_bytes, FrameSender, SMALL_JSON};
 use crate::http::AppState;
 use crate::radio::Callsign;

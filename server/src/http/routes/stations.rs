@@ -2,7 +2,7 @@
 use super::created;
 use crate::db::{self, stations::StationRow};
 use crate::domain::stations::StationIn;
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, OptionalJsonBody, Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;
@@ -144,6 +144,7 @@ pub async fn create_station_token(
         ))
         .field("callsign"));
     }
+    crate::domain::stations::check_token_label(label.as_deref())?;
     let (token_id, token, expires_at) =
         db::users::issue_station_token(&s.pool, user.id, id, label.as_deref(), s.config.token_days)
             .await?;

@@ -3,7 +3,7 @@
 //! fetch only adds element sets of the satellites' own NORAD ids, each epoch once), as a
 //! SatNOGS station owner refreshes TLEs or a Yamcs operator reloads a data link.
 use crate::db::{self, tles::TleSourceRow};
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, Require};
 use crate::http::AppState;
 use crate::jobs::tle_fetch::{self, FetchReport};

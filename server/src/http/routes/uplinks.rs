@@ -5,7 +5,7 @@ use crate::db::{self, uplinks::UplinkRow, User};
 use crate::domain::uplinks::{
     expired, may_approve, physical, DownloadFormat, Holder, Transition, UplinkState,
 };
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{
     Approver, JsonBody, NeedsRole, Operator, RawBody, Require, Viewer, DOCUMENT_JSON,
 };

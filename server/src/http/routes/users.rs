@@ -8,7 +8,7 @@ use crate::db::{
     users::{TokenRow, UserRow},
     DbError, Role, User,
 };
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, Caller, JsonBody, Require};
 use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;

@@ -1,7 +1,7 @@
 //! The mission's webhook (admin): where events go, the secret they are signed with, and which
 //! kinds (see `crate::webhooks`, docs/webhooks.md).
 use crate::db::{self, webhooks::WebhookRow};
-use crate::error::{ApiError, ApiResult, Problem};
+use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Require};
 use crate::http::AppState;
 use crate::outbound::{redacted, Outbound};

@@ -12,8 +12,8 @@
 //! and size is drawn once at a time: requests for it while it is drawn wait for that render and
 //! take its result. A render runs in a task of its own, so a client that goes away neither
 //! cancels it (the others still get it) nor frees its permit before the work is done.
-use super::PlotName;
-use crate::error::ApiError;
+use crate::http::error::ApiError;
+use crate::plots::PlotName;
 use std::collections::HashMap;
 use std::future::Future;
 use std::sync::{Arc, Mutex};
