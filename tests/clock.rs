@@ -381,7 +381,7 @@ async fn live_passes_get_the_clock_offset_when_they_close() {
         "an open pass has no offset yet: {open}"
     );
     let pool = crate::common::pool(&db).await;
-    let mut closed = magops::sids::close_due(
+    let mut closed = magops::app::live::close_due(
         &pool,
         t1 + Duration::hours(1),
         32,

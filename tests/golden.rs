@@ -4,7 +4,7 @@
 //! 105-byte extended beacon with every field non-zero, compared byte for byte and value for
 //! value.
 use magops::beacons::{decode_frame, encode_extended_beacon, Decoded};
-use magops::radio::package::{decode_any, Fields, Layer};
+use magops::radio::package::{decode_any, Fields, Layer, Physical};
 use magops::radio::{ax25, kiss, Callsign};
 use serde_json::Value;
 
@@ -35,17 +35,17 @@ fn uplink_package_ax25_and_kiss_are_the_documented_bytes() {
     let g = &golden()["uplink"];
     let i = &g["inputs"];
     let u32_of = |k: &str| u32::try_from(i[k].as_u64().unwrap()).unwrap();
-    let fields = Fields::new(
-        u32_of("norad_id"),
-        u32_of("sequence"),
-        u32_of("created_unix_s"),
-        u32_of("valid_from_unix_s"),
-        u32_of("valid_until_unix_s"),
-        i["k_omega"].as_f64().unwrap(),
-        i["k_a"].as_f64().unwrap(),
-        f64s(&i["mag_bias_nT"]),
-        f64s(&i["gyro_bias_dps"]),
-    )
+    let fields = Fields::new(&Physical {
+        norad_id: u32_of("norad_id"),
+        sequence: u32_of("sequence"),
+        created_unix_s: u32_of("created_unix_s"),
+        valid_from_unix_s: u32_of("valid_from_unix_s"),
+        valid_until_unix_s: u32_of("valid_until_unix_s"),
+        k_omega: i["k_omega"].as_f64().unwrap(),
+        k_a: i["k_a"].as_f64().unwrap(),
+        mag_bias_nt: f64s(&i["mag_bias_nT"]),
+        gyro_bias_dps: f64s(&i["gyro_bias_dps"]),
+    })
     .unwrap();
     let package = fields.encode();
     assert_eq!(

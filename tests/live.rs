@@ -167,7 +167,7 @@ async fn sids_frames_become_passes_that_close_into_runs() {
     // Closing: the first pass (quiet for more than 10 minutes) gets its 30 samples and a run;
     // the second is still open.
     let pool = crate::common::pool(&db).await;
-    let closed = magops::sids::close_due(
+    let closed = magops::app::live::close_due(
         &pool,
         later + chrono::Duration::minutes(1),
         32,

@@ -311,7 +311,7 @@ async fn a_day_of_sids_beacons_from_two_stations_calibrates_through_the_live_pat
         // closes it.
         for (after, want) in [(5, vec![]), (11, vec![pass])] {
             let now = last + Duration::minutes(after);
-            let closed = magops::sids::close_due(
+            let closed = magops::app::live::close_due(
                 &pool,
                 now,
                 32,

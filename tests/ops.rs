@@ -187,10 +187,10 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
         "failed"
     );
     let pool = crate::common::pool(&db).await;
-    let http = magops::webhooks::Deliverer::new(true, None);
+    let http = magops::jobs::webhooks::Deliverer::new(true, None);
     let now = chrono::Utc::now();
     assert_eq!(
-        magops::webhooks::deliver_due(&pool, &http, now)
+        magops::jobs::webhooks::deliver_due(&pool, &http, now)
             .await
             .unwrap(),
         0,
@@ -198,20 +198,20 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
     );
     // Not due again until the back-off has passed; then delivered, once.
     assert_eq!(
-        magops::webhooks::deliver_due(&pool, &http, now + chrono::Duration::seconds(1))
+        magops::jobs::webhooks::deliver_due(&pool, &http, now + chrono::Duration::seconds(1))
             .await
             .unwrap(),
         0
     );
     let later = now + chrono::Duration::seconds(6);
     assert_eq!(
-        magops::webhooks::deliver_due(&pool, &http, later)
+        magops::jobs::webhooks::deliver_due(&pool, &http, later)
             .await
             .unwrap(),
         1
     );
     assert_eq!(
-        magops::webhooks::deliver_due(&pool, &http, later + chrono::Duration::hours(2))
+        magops::jobs::webhooks::deliver_due(&pool, &http, later + chrono::Duration::hours(2))
             .await
             .unwrap(),
         0
@@ -221,10 +221,10 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
     assert_eq!(got[0]["kind"], "run.failed");
     assert_eq!(got[0]["data"]["run_id"], run);
     // The 2019 TLE is stale: queued once however often the checks run.
-    assert_eq!(magops::webhooks::check(&pool, now).await.unwrap(), 1);
-    assert_eq!(magops::webhooks::check(&pool, now).await.unwrap(), 0);
+    assert_eq!(magops::jobs::webhooks::check(&pool, now).await.unwrap(), 1);
+    assert_eq!(magops::jobs::webhooks::check(&pool, now).await.unwrap(), 0);
     assert_eq!(
-        magops::webhooks::deliver_due(&pool, &http, later)
+        magops::jobs::webhooks::deliver_due(&pool, &http, later)
             .await
             .unwrap(),
         1

@@ -159,7 +159,7 @@ async fn internal_targets_are_refused_without_the_flag() {
     );
     // Stored anyway: by name and by literal address, each delivery fails without a request.
     let pool = pool(&db).await;
-    let strict = magops::webhooks::Deliverer::new(false, None);
+    let strict = magops::jobs::webhooks::Deliverer::new(false, None);
     for url in [
         format!("http://localhost:{port}/hook"),
         format!("{base}/hook"),
@@ -175,7 +175,7 @@ async fn internal_targets_are_refused_without_the_flag() {
             .unwrap();
         tx.commit().await.unwrap();
         test_event(&c, &s, &admin).await;
-        let n = magops::webhooks::deliver_due(&pool, &strict, chrono::Utc::now())
+        let n = magops::jobs::webhooks::deliver_due(&pool, &strict, chrono::Utc::now())
             .await
             .unwrap();
         assert_eq!(n, 0, "{url} delivered");
@@ -208,8 +208,8 @@ async fn a_redirecting_receiver_is_not_followed() {
     assert_eq!(status, 200, "{body}");
     test_event(&c, &s, &admin).await;
     let pool = pool(&db).await;
-    let via = magops::webhooks::Deliverer::new(true, None);
-    let n = magops::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
+    let via = magops::jobs::webhooks::Deliverer::new(true, None);
+    let n = magops::jobs::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
         .await
         .unwrap();
     assert_eq!(n, 0);
@@ -252,10 +252,11 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
     assert!(!got.to_string().contains(&secret));
 
     let pool = pool(&db).await;
-    let via = magops::webhooks::Deliverer::new(true, Some("https://ops.example/magops/".into()));
+    let via =
+        magops::jobs::webhooks::Deliverer::new(true, Some("https://ops.example/magops/".into()));
     let event = test_event(&c, &s, &admin).await;
     assert_eq!(
-        magops::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
+        magops::jobs::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
             .await
             .unwrap(),
         1
@@ -310,7 +311,7 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
     tx.commit().await.unwrap();
     test_event(&c, &s, &admin).await;
     assert_eq!(
-        magops::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
+        magops::jobs::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
             .await
             .unwrap(),
         2
@@ -378,7 +379,7 @@ async fn the_audit_keeps_no_secret_and_tells_no_port_state() {
     let s = Server::in_process_with(&db, |c| c.allow_private_targets = true);
     let c = client();
     let pool = pool(&db).await;
-    let via = magops::webhooks::Deliverer::new(true, None);
+    let via = magops::jobs::webhooks::Deliverer::new(true, None);
     let secret = "SIGNINGSECRET-0123456789";
     for url in [
         format!("http://user:s3cr3t@127.0.0.1:{port}/missing?key=SECRETKEY123"),
@@ -389,7 +390,7 @@ async fn the_audit_keeps_no_secret_and_tells_no_port_state() {
         assert_eq!(status, 200, "{body}");
         test_event(&c, &s, &admin).await;
         assert_eq!(
-            magops::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
+            magops::jobs::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
                 .await
                 .unwrap(),
             0

@@ -1078,9 +1078,9 @@ async fn a_run_past_its_time_limit_is_stopped() {
         .unwrap();
     let run = up["run_id"].as_i64().unwrap();
     let p = pool(&x.s).await;
-    let mut limits = magops::jobs::worker::Limits {
+    let mut limits = magops::jobs::WorkerSetup {
         run_timeout: Duration::from_millis(50),
-        ..magops::jobs::worker::Limits::standalone()
+        ..magops::jobs::WorkerSetup::standalone()
     };
     let started = Instant::now();
     assert!(magops::jobs::worker::run_next_within(&p, &mut limits)

@@ -1,6 +1,6 @@
 //! SiDS frames with the same bytes (issue 25 item 1), in the API suite so that it runs on
 //! PostgreSQL too: one frame only when their reception times are within 5 s
-//! (`magops::sids::SAME_FRAME_WITHIN`), two beacons otherwise. Before, the six frames of SatNOGS
+//! (`magops::app::live::SAME_FRAME_WITHIN`), two beacons otherwise. Before, the six frames of SatNOGS
 //! observation 219992 (three all-zero extended beacons 30 s and more apart among them) were
 //! stored as 4 over SiDS, while the same files uploaded kept 6: this test failed there.
 use crate::common::*;

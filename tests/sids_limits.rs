@@ -270,7 +270,7 @@ async fn a_station_holds_at_most_its_cap_of_open_passes() {
     assert_eq!(status, 201, "{body}");
     // Once the closer has closed them (their last frames are hours old), it opens more.
     let pool = pool(&db).await;
-    let closed = magops::sids::close_due(&pool, Utc::now(), 32, SPAN)
+    let closed = magops::app::live::close_due(&pool, Utc::now(), 32, SPAN)
         .await
         .unwrap();
     assert_eq!(closed.len(), 3, "{closed:?}");
@@ -321,7 +321,7 @@ async fn station_runs_do_not_spend_the_issuers_quota() {
         passes.push(id);
     }
     let pool = pool(&db).await;
-    let mut closed = magops::sids::close_due(&pool, Utc::now(), 2, SPAN)
+    let mut closed = magops::app::live::close_due(&pool, Utc::now(), 2, SPAN)
         .await
         .unwrap();
     closed.sort();
@@ -440,7 +440,7 @@ async fn absurd_readings_are_refused_at_intake_and_never_become_samples() {
     .await
     .unwrap();
     tx.commit().await.unwrap();
-    let closed = magops::sids::close_due(&pool, Utc::now(), 32, SPAN)
+    let closed = magops::app::live::close_due(&pool, Utc::now(), 32, SPAN)
         .await
         .unwrap();
     assert_eq!(closed, vec![pass]);

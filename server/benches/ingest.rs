@@ -1,7 +1,8 @@
 //! Server-side ingest of one 3601-row CSV pass: parse, then store samples and the raw body in one
 //! transaction on an on-disk SQLite file (WAL, full sync). `cargo bench -p magops --bench ingest`.
 use criterion::{criterion_group, criterion_main, Criterion};
-use magops::ingest::{parse_upload, store_pass};
+use magops::app::passes::store_pass;
+use magops::ingest::parse_upload;
 
 fn bench(c: &mut Criterion) {
     let sc: estimator::sim::Scenario =

@@ -33,6 +33,7 @@ pub enum Command {
     Reconstruct(ReconstructArgs),
     /// Measurements: `magops bench accuracy` (Monte Carlo accuracy), `magops bench load` (mixed
     /// HTTP load).
+    #[cfg(feature = "tools")]
     Bench(BenchArgs),
     /// Run the mission-control service (REST API, workers, dashboard).
     Serve(ServeArgs),
@@ -169,22 +170,24 @@ pub struct ReconstructArgs {
     pub no_inertia: bool,
 }
 
+#[cfg(feature = "tools")]
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     #[command(subcommand)]
     pub what: BenchWhat,
 }
 
+#[cfg(feature = "tools")]
 #[derive(Subcommand, Debug)]
 pub enum BenchWhat {
     /// Monte Carlo over simulated passes: accuracy against truth and the Cramér–Rao bound.
-    Accuracy(crate::bench::AccuracyArgs),
+    Accuracy(crate::tools::accuracy::AccuracyArgs),
     /// Mixed load against one `magops serve` (uploads, reruns, reads, plots, uplinks, approvals,
     /// audit): fails on any 5xx, prints requests per second and p50/p99 per route.
-    Load(crate::load::LoadArgs),
+    Load(crate::tools::load::LoadArgs),
     /// Reconstruction runs per minute with one and two `magops worker` processes on one queue
     /// (SQLite, and PostgreSQL with `--pg`), and the pass page's requests per second.
-    Queue(crate::bench_queue::QueueArgs),
+    Queue(crate::tools::queue::QueueArgs),
 }
 
 #[derive(Args, Debug)]
@@ -258,10 +261,11 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Simulate(a) => simulate_to_files(&a.scenario, &a.out)?,
         Command::Reconstruct(a) => reconstruct_files(&a)?,
+        #[cfg(feature = "tools")]
         Command::Bench(b) => match b.what {
-            BenchWhat::Accuracy(a) => crate::bench::accuracy(&a)?,
-            BenchWhat::Load(a) => crate::load::load(&a)?,
-            BenchWhat::Queue(a) => crate::bench_queue::queue(&a)?,
+            BenchWhat::Accuracy(a) => crate::tools::accuracy::accuracy(&a)?,
+            BenchWhat::Load(a) => crate::tools::load::load(&a)?,
+            BenchWhat::Queue(a) => crate::tools::queue::queue(&a)?,
         },
         Command::Serve(a) => serve(a)?,
         Command::Worker(a) => worker(a)?,
@@ -518,7 +522,7 @@ pub fn reconstruct_files(a: &ReconstructArgs) -> Result<()> {
 
 /// `magops serve`: the service until SIGINT or SIGTERM.
 pub fn serve(a: ServeArgs) -> Result<()> {
-    crate::telemetry::init();
+    crate::logging::init();
     let config = a.config();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -556,13 +560,16 @@ fn write_ready_file(path: &std::path::Path, addr: &str) -> Result<()> {
 
 /// `magops worker`: the workers until SIGINT or SIGTERM.
 pub fn worker(a: ServeArgs) -> Result<()> {
-    crate::telemetry::init();
+    crate::logging::init();
     let config = a.config();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
     let worked = rt.block_on(async move {
         println!("MagOps worker on {}", redacted(&config.db_path));
+        if let Some(path) = &a.ready_file {
+            write_ready_file(path, &format!("worker {}", std::process::id()))?;
+        }
         crate::startup::work(config, crate::startup::shutdown_signal()).await
     });
     rt.shutdown_timeout(std::time::Duration::from_secs(1));

@@ -31,6 +31,10 @@ pub const DEFAULT_IDLE_TIMEOUT_S: f64 = 60.0;
 pub const DEFAULT_MAX_CONNECTIONS: usize = 1024;
 /// Plots that may be drawn at once on one instance (each takes a core for up to a second).
 pub const DEFAULT_RENDER_PERMITS: usize = 2;
+/// Default lease of a claimed run: the worker renews it every third of it; a run whose
+/// instance died is taken by another this long after its last renewal.
+pub const DEFAULT_RUN_LEASE: Duration = Duration::from_secs(30);
+
 /// How long a connection waits for SQLite's write lock before the request gives up with 503.
 pub const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
 /// SiDS: how far from now a frame's reception `timestamp` may be [h].
@@ -122,7 +126,7 @@ impl Default for Config {
             design_permits: DEFAULT_DESIGN_PERMITS,
             webhooks: true,
             admin_token_file: None,
-            run_lease: crate::jobs::worker::DEFAULT_LEASE,
+            run_lease: DEFAULT_RUN_LEASE,
             sids_time_window: Some(chrono::Duration::milliseconds(
                 (DEFAULT_SIDS_TIME_WINDOW_H * 3.6e6) as i64,
             )),
@@ -137,19 +141,6 @@ impl Default for Config {
             tle_fetch_hours: DEFAULT_TLE_FETCH_HOURS,
             tnc: None,
         }
-    }
-}
-
-impl Config {
-    /// The file the demo seed writes the first admin token to: next to a SQLite file, or
-    /// `magops.admin-token` in the working folder for PostgreSQL.
-    pub fn admin_token_path(&self) -> String {
-        self.admin_token_file.clone().unwrap_or_else(|| {
-            match crate::db::sqlite_path(&self.db_path) {
-                Some(path) => format!("{path}.admin-token"),
-                None => "magops.admin-token".into(),
-            }
-        })
     }
 }
 
@@ -235,7 +226,8 @@ pub struct ServeArgs {
     pub tnc: Option<crate::radio::tnc::TncAddr>,
     /// Once listening (and the database migrated), write the bound address (`127.0.0.1:41234`)
     /// and a newline to this file, atomically: what a script or a test waits for instead of
-    /// reading the banner (with `--addr 127.0.0.1:0` it learns the port chosen).
+    /// reading the banner (with `--addr 127.0.0.1:0` it learns the port chosen). `worker`
+    /// writes `worker PID` once started.
     #[arg(long, env = "MAGOPS_READY_FILE")]
     pub ready_file: Option<std::path::PathBuf>,
 }

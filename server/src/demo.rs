@@ -4,7 +4,7 @@ use crate::db::Pool;
 use crate::db::{self, Role};
 use crate::domain::satellites::preset;
 use crate::domain::stations::StationIn;
-use crate::{ingest, jobs, service};
+use crate::ingest;
 use estimator::pipeline::Options;
 use estimator::sim::{simulate, Scenario};
 
@@ -75,13 +75,14 @@ pub async fn seed(pool: &Pool, token_days: u32) -> anyhow::Result<Option<String>
         clock: None,
     };
     let mut tx = db::begin_write(pool).await?;
-    let sat_id = service::store_satellite(&mut tx, admin.id, sat, &[tle]).await?;
+    let sat_id = crate::app::satellites::store_satellite(&mut tx, admin.id, sat, &[tle]).await?;
     let station = station().validated()?;
     // As seeded before: the demo station is not in the audit log.
     let station = db::stations::insert(&mut tx, &station).await?;
     let (user, body) = (admin.id, csv.as_bytes());
-    let pass = ingest::store_pass(&mut tx, sat_id, Some(station), user, body, &parsed).await?;
-    jobs::create_run(
+    let pass =
+        crate::app::passes::store_pass(&mut tx, sat_id, Some(station), user, body, &parsed).await?;
+    crate::app::runs::create_run(
         &mut tx,
         pass,
         None,

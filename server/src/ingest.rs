@@ -1,16 +1,13 @@
 //! Telemetry uploads: CSV (CONVENTIONS.md), JSON (docs/telemetry-json.md) and SiriusSat raw
 //! frames (AX.25 hex lines, KISS, SatNOGS), parsed whole or refused whole, then stored in one
 //! transaction with the raw body kept verbatim.
-use crate::app::AppResult;
 use crate::beacons::{decode_frame, Decoded};
-use crate::db::{self, audit, Tx};
 use crate::domain::clock::{self, ClockOffset};
 use crate::domain::{RuleError, RuleResult};
 use crate::radio::containers::{split_frames, FrameFormat};
 use estimator::telemetry::{Sample, Telemetry, MAX_SAMPLES};
 use estimator::time::{format_utc, parse_utc};
 use serde::Deserialize;
-use sha2::{Digest, Sha256};
 
 /// One frame of a raw-frame upload and what became of it.
 #[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
@@ -359,69 +356,6 @@ pub fn parse_upload(content_type: &str, format: Option<&str>, body: &[u8]) -> Ru
         "" => Err(RuleError::unsupported("Content-Type is missing: text/csv, application/json or application/octet-stream")),
         other => Err(RuleError::unsupported(format!("Content-Type `{other}` is not accepted: text/csv, application/json or application/octet-stream"))),
     }
-}
-
-/// Stores a parsed upload as a pass, all in the caller's transaction. Returns the pass id.
-pub async fn store_pass(
-    tx: &mut Tx<'_>,
-    satellite_id: i64,
-    station_id: Option<i64>,
-    user_id: i64,
-    body: &[u8],
-    parsed: &Parsed,
-) -> AppResult<i64> {
-    let t = &parsed.telemetry;
-    let pass = db::passes::NewPass {
-        satellite_id,
-        station_id,
-        user_id,
-        format: parsed.format,
-        telemetry: t,
-        clock: parsed.clock.as_ref(),
-    };
-    let pass_id = db::passes::insert(tx, &pass).await?;
-    let sha = hex::encode(Sha256::digest(body));
-    db::passes::insert_upload(tx, pass_id, parsed.media_type, &sha, body).await?;
-    db::passes::insert_samples(tx, pass_id, &t.samples).await?;
-    for f in &parsed.frames {
-        let row = db::passes::FrameRow {
-            idx: f.index as i64,
-            received_utc: f.received_utc.clone(),
-            kind: f.kind.clone(),
-            error: f.error.clone(),
-            decoded: f.decoded.as_ref().map(|d| d.to_string()),
-            raw: f.raw.clone(),
-        };
-        db::passes::insert_frame(tx, pass_id, &row).await?;
-    }
-    let mut detail = format!(
-        "{} samples, {} frames, {}",
-        t.samples.len(),
-        parsed.frames.len(),
-        parsed.format
-    );
-    if let Some(c) = &parsed.clock {
-        detail += &format!(
-            ", on-board clock offset {:.1} s ± {:.1} s over {} frames",
-            c.offset_s, c.spread_s, c.frames
-        );
-    }
-    audit(
-        tx,
-        Some(user_id),
-        "pass.upload",
-        &format!("pass/{pass_id}"),
-        Some(&detail),
-    )
-    .await?;
-    Ok(pass_id)
-}
-
-/// The stored samples of a pass, as telemetry (404 if there is no such pass).
-pub async fn load_telemetry(pool: &crate::db::Pool, pass_id: i64) -> AppResult<Telemetry> {
-    Ok(db::passes::telemetry(pool, pass_id)
-        .await?
-        .ok_or_else(|| RuleError::not_found(&format!("pass {pass_id}")))?)
 }
 
 #[cfg(test)]

@@ -25,7 +25,7 @@ pub async fn run(
     if config.demo {
         if let Some(token) = demo::seed(&pool, config.token_days).await? {
             println!("demo: seeded SiriusSat-1, a ground station and a simulated pass");
-            let path = config.admin_token_path();
+            let path = admin_token_path(&config);
             write_secret(&path, &token)?;
             println!("demo: admin token written to {path} (readable by its owner only)");
             // Only a person at a terminal sees it; a log (a container's, a pipe) never does.
@@ -37,17 +37,17 @@ pub async fn run(
     let (stop_tx, stop_rx) = watch::channel(false);
     let stop_rx_hooks = stop_rx.clone();
     let metrics = Arc::new(crate::metrics::Metrics::default());
-    let limits = jobs::worker::Limits {
+    let limits = jobs::WorkerSetup {
         run_timeout: config.run_timeout,
         shutdown: Some(stop_rx),
         metrics: Some(metrics.clone()),
         lease: config.run_lease,
-        owner: jobs::worker::new_owner().into(),
+        owner: jobs::setup::new_owner().into(),
     };
     let workers = jobs::spawn(pool.clone(), config.workers, notify.clone(), limits);
     let hooks = config
         .webhooks
-        .then(|| crate::webhooks::spawn(pool.clone(), stop_rx_hooks, &config));
+        .then(|| crate::jobs::scheduler::spawn(pool.clone(), stop_rx_hooks, &config));
     // Ends by itself at the shutdown signal; a fetch cut short is fetched again next time.
     let _tle_feed = jobs::tle_fetch::spawn(
         pool.clone(),
@@ -61,7 +61,7 @@ pub async fn run(
         crate::http::plot_cache::DEFAULT_MAX_BYTES,
         config.render_permits,
     );
-    let edge = crate::http::conn::Limits {
+    let edge = crate::http::conn::ConnLimits {
         header_timeout: config.header_timeout,
         idle_timeout: config.idle_timeout,
         max_connections: config.max_connections,
@@ -96,12 +96,12 @@ pub async fn work(
 ) -> anyhow::Result<()> {
     let pool = db::open(&config.db_path).await?;
     let (stop_tx, stop_rx) = watch::channel(false);
-    let limits = jobs::worker::Limits {
+    let limits = jobs::WorkerSetup {
         run_timeout: config.run_timeout,
         shutdown: Some(stop_rx.clone()),
         metrics: None,
         lease: config.run_lease,
-        owner: jobs::worker::new_owner().into(),
+        owner: jobs::setup::new_owner().into(),
     };
     let workers = jobs::spawn(
         pool.clone(),
@@ -111,7 +111,7 @@ pub async fn work(
     );
     let hooks = config
         .webhooks
-        .then(|| crate::webhooks::spawn(pool.clone(), stop_rx, &config));
+        .then(|| crate::jobs::scheduler::spawn(pool.clone(), stop_rx, &config));
     let _tle_feed = jobs::tle_fetch::spawn(
         pool.clone(),
         stop_tx.subscribe(),
@@ -128,6 +128,17 @@ pub async fn work(
 
 /// Writes a secret to a new file only its owner may read or write (mode 0600 from the start,
 /// so that it is never readable by others, not even for a moment).
+/// The file the demo seed writes the first admin token to: next to a SQLite file, or
+/// `magops.admin-token` in the working folder for PostgreSQL.
+fn admin_token_path(config: &Config) -> String {
+    config.admin_token_file.clone().unwrap_or_else(|| {
+        match crate::db::sqlite_path(&config.db_path) {
+            Some(path) => format!("{path}.admin-token"),
+            None => "magops.admin-token".into(),
+        }
+    })
+}
+
 fn write_secret(path: &str, secret: &str) -> anyhow::Result<()> {
     use std::io::Write;
     let mut options = std::fs::OpenOptions::new();

@@ -1,8 +1,8 @@
 //! What a use case fails with: a rule refused, the database failed, the queue refused, or
 //! something of ours broke. `http::error` alone maps each to its answer.
+use crate::app::runs::QueueError;
 use crate::db::DbError;
 use crate::domain::RuleError;
-use crate::jobs::QueueError;
 
 /// What is said of a fault of ours.
 pub const FAILED: &str = "the server failed; the request was not applied";

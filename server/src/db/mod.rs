@@ -1,4 +1,4 @@
-//! The SQLite database: opening (WAL, foreign keys, full sync so that an accepted upload
+//! The database (SQLite embedded, or PostgreSQL shared by several instances): opening (WAL, foreign keys, full sync so that an accepted upload
 //! survives a crash), migrations, and the queries, one function per query on the pool or a
 //! transaction, reading rows into `FromRow` structs by column name. No HTTP here: functions give
 //! [`DbError`], which `http::error` maps.

@@ -243,7 +243,7 @@ pub fn two_person(id: i64, author: &[Holder], approver: &[Holder]) -> RuleResult
 }
 
 /// Whether `role` may approve the package now, with the reason when not: the checks of
-/// [`crate::service::transition`] for an approval, in its order, so that the dashboard offers
+/// [`crate::app::uplinks::transition`] for an approval, in its order, so that the dashboard offers
 /// the button exactly when the approval would be taken.
 pub fn may_approve(
     id: i64,
@@ -724,7 +724,18 @@ mod tests {
     /// the dashboard names the first reason, in the order the approval checks them.
     #[test]
     fn an_expired_package_is_neither_approved_nor_sent_and_the_verdict_says_why() {
-        let f = Fields::new(43595, 1, 1000, 1000, 2000, 1.0, 1.0, [0.0; 3], [0.0; 3]).unwrap();
+        let f = Fields::new(&crate::radio::package::Physical {
+            norad_id: 43595,
+            sequence: 1,
+            created_unix_s: 1000,
+            valid_from_unix_s: 1000,
+            valid_until_unix_s: 2000,
+            k_omega: 1.0,
+            k_a: 1.0,
+            mag_bias_nt: [0.0; 3],
+            gyro_bias_dps: [0.0; 3],
+        })
+        .unwrap();
         for t in [Transition::Approve, Transition::Send, Transition::Cancel] {
             assert!(
                 t.check_validity(1, &f, 2000).is_ok(),

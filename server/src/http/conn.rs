@@ -30,7 +30,7 @@ use tokio::sync::Semaphore;
 
 /// The connection limits (from `Config`).
 #[derive(Debug, Clone, Copy)]
-pub struct Limits {
+pub struct ConnLimits {
     pub header_timeout: Duration,
     pub idle_timeout: Duration,
     pub max_connections: usize,
@@ -235,7 +235,7 @@ fn is_connection_error(e: &std::io::Error) -> bool {
 pub async fn serve(
     listener: TcpListener,
     app: Router,
-    limits: Limits,
+    limits: ConnLimits,
     metrics: Arc<Metrics>,
     shutdown: impl std::future::Future<Output = ()>,
 ) {

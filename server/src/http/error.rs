@@ -1,10 +1,10 @@
 //! The one place errors become answers: each room's error ([`RuleError`], [`DbError`],
 //! [`QueueError`], [`AppError`]) is mapped here to a status and the problem document (RFC 9457,
 //! `application/problem+json`), a 503 with `Retry-After`.
+use crate::app::runs::QueueError;
 use crate::app::AppError;
 use crate::db::DbError;
 use crate::domain::{RuleError, RuleKind};
-use crate::jobs::QueueError;
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;

@@ -141,7 +141,7 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
 #[derive(OpenApi)]
 #[openapi(
     info(title = "MagOps API", description = "Mission control for magnetically controlled satellites: satellites, TLEs, ground stations, pass telemetry, reconstruction runs. Every call but /healthz needs `Authorization: Bearer TOKEN` (or the dashboard's session cookie). Errors are application/problem+json. Each operation's `x-min-role` extension names the least role that may call it: `none` (no credentials), `viewer`, `operator`, `approver` or `admin`."),
-    components(schemas(Problem, crate::service::UplinkIn, crate::domain::uplinks::Limits, crate::domain::satellites::SatelliteIn, satellites::SatelliteOut,
+    components(schemas(Problem, crate::app::uplinks::UplinkIn, crate::domain::uplinks::Limits, crate::domain::satellites::SatelliteIn, satellites::SatelliteOut,
         crate::domain::stations::StationIn, crate::db::stations::StationRow, stations::StationTokenIn, stations::StationTokenOut, crate::db::tles::TleRow, passes::UploadOut, crate::ingest::FrameReport, runs::RunIn, runs::RunOut, calibrations::CalibrationIn, calibrations::CalibrationOut,
         users::UserIn, session::LoginIn, crate::db::User, crate::db::Role)),
     modifiers(&BearerAuth)

@@ -3,7 +3,7 @@
 //! stored with an audit entry. Each pass of the span is loaded as a run loads its pass (its
 //! samples, and the satellite's TLE nearest its start), turned into calibration pairs, and all
 //! are pooled by `estimator::calibration::calibrate_passes` (docs/calibrations.md).
-use super::worker::Limits;
+use super::WorkerSetup;
 use crate::db::{self, audit, DbResult, Pool};
 use crate::domain::calibrations::{self as domain, BatchRun, NoOrbit, PassMeta};
 use estimator::calibration::{calibrate_passes, PassPairs};
@@ -183,7 +183,7 @@ enum Outcome {
 }
 
 /// Resolves when the shutdown begins (never without one).
-async fn shutdown(limits: &mut Limits) {
+async fn shutdown(limits: &mut WorkerSetup) {
     match &mut limits.shutdown {
         Some(rx) => {
             if *rx.borrow() {
@@ -197,7 +197,11 @@ async fn shutdown(limits: &mut Limits) {
     }
 }
 
-async fn execute(pool: &Pool, c: &db::calibrations::ClaimedRow, limits: &mut Limits) -> Outcome {
+async fn execute(
+    pool: &Pool,
+    c: &db::calibrations::ClaimedRow,
+    limits: &mut WorkerSetup,
+) -> Outcome {
     let inputs = match load(pool, c).await {
         Ok(i) => i,
         Err(e) => return Outcome::Done(Err(e)),
@@ -237,7 +241,7 @@ async fn execute(pool: &Pool, c: &db::calibrations::ClaimedRow, limits: &mut Lim
 }
 
 /// Claims and completes one queued calibration within `limits`; `false` when there was none.
-pub async fn run_next_within(pool: &Pool, limits: &mut Limits) -> DbResult<bool> {
+pub async fn run_next_within(pool: &Pool, limits: &mut WorkerSetup) -> DbResult<bool> {
     let (requeued, given_up) = db::calibrations::expire_leases(pool).await?;
     if requeued + given_up > 0 {
         tracing::warn!("calibrations: {requeued} requeued, {given_up} given up after their instance stopped renewing the lease");
@@ -277,7 +281,7 @@ pub async fn run_next_within(pool: &Pool, limits: &mut Limits) -> DbResult<bool>
 
 /// Claims and completes one queued calibration with the default limits.
 pub async fn run_next(pool: &Pool) -> DbResult<bool> {
-    run_next_within(pool, &mut Limits::standalone()).await
+    run_next_within(pool, &mut WorkerSetup::standalone()).await
 }
 
 async fn finish(

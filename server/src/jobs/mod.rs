@@ -1,11 +1,14 @@
-//! Reconstruction runs: a durable queue in the `runs` table ([`queue`]) and the pool of workers
-//! that claim and complete them ([`worker`]); the same workers do the multi-pass calibrations
-//! ([`calibrations`]) when no run is queued. The TLE feed is fetched periodically by
-//! [`tle_fetch`].
+//! The background work of an instance. Reconstruction runs, queued in the `runs` table by
+//! `app::runs`, are claimed with a lease and completed by the pool of [`worker`]s; the same
+//! workers do the multi-pass [`calibrations`] when no run is queued. The [`scheduler`] runs the
+//! periodic tasks ([`webhooks`] delivery and checks, the closing of live passes); the TLE feed
+//! is fetched by [`tle_fetch`].
 pub mod calibrations;
-pub mod queue;
+pub mod scheduler;
+pub mod setup;
 pub mod tle_fetch;
+pub mod webhooks;
 pub mod worker;
 
-pub use queue::{create_run, QueueError};
+pub use setup::WorkerSetup;
 pub use worker::{expire_leases, run_next, spawn};

@@ -79,7 +79,7 @@ pub fn check_url(url: &str, outbound: &Outbound) -> Result<(), String> {
             "`{url}` has no `{PLACEHOLDER}`: it stands for each satellite's NORAD id (gp.php?CATNR={PLACEHOLDER}&FORMAT=json)"
         ));
     }
-    crate::webhooks::check_url(&url_for(url, 25544), outbound)
+    crate::jobs::webhooks::check_url(&url_for(url, 25544), outbound)
 }
 
 /// The element sets of one answer, or why they are not usable: a status other than 2xx, XML,

@@ -2,14 +2,14 @@
 //! the async runtime stays free. A claimed run holds a lease the worker renews while it works;
 //! a run whose lease expired (its instance died) is queued again by whichever worker of any
 //! instance looks at the queue next, so start-up requeues nothing.
+use super::setup::{lease_until, WorkerSetup};
 use crate::db::Pool;
 use crate::db::{self, audit, DbResult};
 use crate::domain::runs::RunParams;
 use estimator::pipeline;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
-use tokio::sync::{watch, Notify};
+use tokio::sync::Notify;
 
 /// The least time between two progress writes of one run.
 pub const PROGRESS_INTERVAL: std::time::Duration = std::time::Duration::from_millis(500);
@@ -19,9 +19,7 @@ pub const IDLE_POLL: std::time::Duration = std::time::Duration::from_secs(1);
 /// How often storing a finished run is retried on a busy database.
 const FINISH_RETRIES: u32 = 5;
 
-/// Default lease of a claimed run: the worker renews it every third of it; a run whose
-/// instance died is taken by another this long after its last renewal.
-pub const DEFAULT_LEASE: Duration = Duration::from_secs(30);
+pub use crate::config::DEFAULT_RUN_LEASE as DEFAULT_LEASE;
 
 /// Puts back in the queue every running run whose lease expired, or gives it up after
 /// [`db::runs::MAX_ATTEMPTS`] starts. Returns (requeued, given up).
@@ -36,19 +34,6 @@ pub async fn expire_leases(pool: &Pool) -> DbResult<(u64, u64)> {
     Ok((requeued, given_up))
 }
 
-/// An instance's name as a lease owner: unique per process (pid and random bits).
-pub fn new_owner() -> String {
-    let mut bytes = [0u8; 6];
-    let _ = getrandom::fill(&mut bytes);
-    format!("{}-{}", std::process::id(), hex::encode(bytes))
-}
-
-/// The time a lease taken or renewed now lasts until.
-fn lease_until(lease: Duration) -> String {
-    let lease = chrono::Duration::from_std(lease).unwrap_or(chrono::Duration::seconds(30));
-    estimator::time::format_utc(&(chrono::Utc::now() + lease))
-}
-
 struct Claimed {
     id: i64,
     pass_id: i64,
@@ -57,7 +42,7 @@ struct Claimed {
 }
 
 /// Claims the oldest queued run with its TLE, after expiring the leases of dead instances.
-async fn claim(pool: &Pool, limits: &Limits) -> DbResult<Option<Claimed>> {
+async fn claim(pool: &Pool, limits: &WorkerSetup) -> DbResult<Option<Claimed>> {
     expire_leases(pool).await?;
     let Some(row) = db::runs::claim(pool, &limits.owner, &lease_until(limits.lease)).await? else {
         return Ok(None);
@@ -80,66 +65,11 @@ enum Outcome {
     Lost,
 }
 
-/// What a worker needs besides the pool: the wall-clock limit of a run, and the shutdown
-/// (none when the queue is driven by hand, as tests do).
-#[derive(Clone)]
-pub struct Limits {
-    pub run_timeout: Duration,
-    pub shutdown: Option<watch::Receiver<bool>>,
-    /// Where the worker reports its runs and its heartbeat.
-    pub metrics: Option<Arc<crate::metrics::Metrics>>,
-    /// How long a claim holds a run without renewal.
-    pub lease: Duration,
-    /// This instance's name on the runs it holds ([`new_owner`]).
-    pub owner: Arc<str>,
-}
-
-impl Limits {
-    /// The default limit and no shutdown.
-    pub fn standalone() -> Self {
-        Self {
-            run_timeout: Duration::from_secs(crate::config::DEFAULT_RUN_TIMEOUT_S),
-            shutdown: None,
-            metrics: None,
-            lease: DEFAULT_LEASE,
-            owner: new_owner().into(),
-        }
-    }
-
-    fn heartbeat(&self) {
-        if let Some(m) = &self.metrics {
-            m.heartbeat();
-        }
-    }
-
-    fn finished(&self, outcome: &str, started: std::time::Instant) {
-        if let Some(m) = &self.metrics {
-            m.run_finished(outcome, started.elapsed().as_secs_f64());
-        }
-    }
-
-    fn stopping(&self) -> bool {
-        self.shutdown.as_ref().is_some_and(|s| *s.borrow())
-    }
-
-    /// Resolves when the shutdown begins (never without one).
-    async fn shutdown(&mut self) {
-        match &mut self.shutdown {
-            Some(rx) => {
-                if rx.changed().await.is_err() {
-                    std::future::pending::<()>().await
-                }
-            }
-            None => std::future::pending().await,
-        }
-    }
-}
-
 /// Runs the chain on a blocking thread and watches it: every [`PROGRESS_INTERVAL`] it stores
 /// the progress and looks for a cancellation, the run's deadline, and the shutdown. A run
 /// stopped for any of them raises `stop`, which the estimator reads between its steps, and the
 /// worker stops waiting for it at once: the service never waits on a run it gave up.
-async fn execute(pool: &Pool, c: &Claimed, limits: &mut Limits) -> Outcome {
+async fn execute(pool: &Pool, c: &Claimed, limits: &mut WorkerSetup) -> Outcome {
     let prepared = async {
         let telemetry = db::passes::telemetry(pool, c.pass_id)
             .await
@@ -238,12 +168,12 @@ fn test_fault(_: &estimator::pipeline::Satellite) {}
 /// Claims and completes one run (or else one calibration) with the default limits; `false` when
 /// both queues were empty.
 pub async fn run_next(pool: &Pool) -> DbResult<bool> {
-    run_next_within(pool, &mut Limits::standalone()).await
+    run_next_within(pool, &mut WorkerSetup::standalone()).await
 }
 
 /// Claims and completes one run within `limits`, or else one multi-pass calibration; `false`
 /// when both queues were empty.
-pub async fn run_next_within(pool: &Pool, limits: &mut Limits) -> DbResult<bool> {
+pub async fn run_next_within(pool: &Pool, limits: &mut WorkerSetup) -> DbResult<bool> {
     limits.heartbeat();
     let Some(c) = claim(pool, limits).await? else {
         // No run queued: a multi-pass calibration, if one is.
@@ -337,7 +267,7 @@ pub fn spawn(
     pool: Pool,
     n: usize,
     notify: Arc<Notify>,
-    limits: Limits,
+    limits: WorkerSetup,
 ) -> Vec<tokio::task::JoinHandle<()>> {
     (0..n)
         .map(|_| {

@@ -86,20 +86,38 @@ fn to_i16(
     Ok(v as i16)
 }
 
+/// A package's physical values, before encoding: [`Fields::new`] checks that each fits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Physical {
+    pub norad_id: u32,
+    pub sequence: u32,
+    pub created_unix_s: u32,
+    pub valid_from_unix_s: u32,
+    pub valid_until_unix_s: u32,
+    /// Rate-damping gain k_ω of m = −k_ω B×Ω − k_a B×S.
+    pub k_omega: f64,
+    /// Alignment gain k_a.
+    pub k_a: f64,
+    /// Magnetometer bias to subtract on board, body frame, nT.
+    pub mag_bias_nt: [f64; 3],
+    /// Angular-velocity-sensor bias to subtract on board, body frame, deg/s.
+    pub gyro_bias_dps: [f64; 3],
+}
+
 impl Fields {
     /// Encodes physical values, refusing any that do not fit their field.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        norad_id: u32,
-        sequence: u32,
-        created: u32,
-        valid_from: u32,
-        valid_until: u32,
-        k_omega: f64,
-        k_a: f64,
-        mag_bias_nt: [f64; 3],
-        gyro_bias_dps: [f64; 3],
-    ) -> Result<Self, RangeError> {
+    pub fn new(p: &Physical) -> Result<Self, RangeError> {
+        let Physical {
+            norad_id,
+            sequence,
+            created_unix_s: created,
+            valid_from_unix_s: valid_from,
+            valid_until_unix_s: valid_until,
+            k_omega,
+            k_a,
+            mag_bias_nt,
+            gyro_bias_dps,
+        } = *p;
         for (field, v) in [("k_omega", k_omega), ("k_a", k_a)] {
             if !(v.is_finite() && v >= 0.0 && v <= f32::MAX as f64) {
                 return Err(RangeError {
@@ -227,9 +245,9 @@ pub enum Layer {
     Kiss,
 }
 
-/// What was decoded, and from which wrapping.
+/// A package unwrapped from its wrapping, and which wrapping it was.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Decoded {
+pub struct Unwrapped {
     /// `package`, `ax25` (with FCS) or `kiss`.
     pub layer: Layer,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -272,12 +290,12 @@ fn parse_frame(frame: &[u8]) -> Result<(String, String, &[u8]), DecodeError> {
 
 /// Decodes a package, its AX.25 frame (with FCS) or its KISS frame (without FCS), by what the
 /// bytes start with: FEND for KISS, `MGUP` for a bare package, else an AX.25 frame.
-pub fn decode_any(bytes: &[u8]) -> Result<Decoded, DecodeError> {
+pub fn decode_any(bytes: &[u8]) -> Result<Unwrapped, DecodeError> {
     if bytes.first() == Some(&FEND) {
         let frame = kiss::unwrap_one(bytes)
             .map_err(|(byte, reason)| DecodeError::BadKiss { byte, reason })?;
         let (source, destination, info) = parse_frame(&frame)?;
-        return Ok(Decoded {
+        return Ok(Unwrapped {
             layer: Layer::Kiss,
             source: Some(source),
             destination: Some(destination),
@@ -285,7 +303,7 @@ pub fn decode_any(bytes: &[u8]) -> Result<Decoded, DecodeError> {
         });
     }
     if bytes.starts_with(&MAGIC) || bytes.len() < 18 {
-        return Ok(Decoded {
+        return Ok(Unwrapped {
             layer: Layer::Package,
             source: None,
             destination: None,
@@ -299,7 +317,7 @@ pub fn decode_any(bytes: &[u8]) -> Result<Decoded, DecodeError> {
         return Err(DecodeError::BadFcs { found, computed });
     }
     let (source, destination, info) = parse_frame(body)?;
-    Ok(Decoded {
+    Ok(Unwrapped {
         layer: Layer::Ax25,
         source: Some(source),
         destination: Some(destination),
@@ -327,17 +345,17 @@ mod tests {
     }
 
     fn sample() -> Fields {
-        Fields::new(
-            43595,
-            7,
-            1_700_000_000,
-            1_700_000_000,
-            1_700_086_400,
-            2.0e4,
-            10.0,
-            [4980.0, -560.0, -4710.0],
-            [5.94, 1.72, 1.28],
-        )
+        Fields::new(&Physical {
+            norad_id: 43595,
+            sequence: 7,
+            created_unix_s: 1_700_000_000,
+            valid_from_unix_s: 1_700_000_000,
+            valid_until_unix_s: 1_700_086_400,
+            k_omega: 2.0e4,
+            k_a: 10.0,
+            mag_bias_nt: [4980.0, -560.0, -4710.0],
+            gyro_bias_dps: [5.94, 1.72, 1.28],
+        })
         .unwrap()
     }
 
@@ -393,15 +411,37 @@ mod tests {
         assert_eq!(decode_any(&k).unwrap().fields, sample());
         k.pop();
         assert!(matches!(decode_any(&k), Err(DecodeError::BadKiss { .. })));
-        assert!(Fields::new(1, 1, 0, 0, 0, 1.0, 1.0, [40_000.0, 0.0, 0.0], [0.0; 3]).is_err());
-        assert!(Fields::new(1, 1, 0, 0, 0, -1.0, 1.0, [0.0; 3], [0.0; 3]).is_err());
+        assert!(Fields::new(&Physical {
+            norad_id: 1,
+            sequence: 1,
+            created_unix_s: 0,
+            valid_from_unix_s: 0,
+            valid_until_unix_s: 0,
+            k_omega: 1.0,
+            k_a: 1.0,
+            mag_bias_nt: [40_000.0, 0.0, 0.0],
+            gyro_bias_dps: [0.0; 3]
+        })
+        .is_err());
+        assert!(Fields::new(&Physical {
+            norad_id: 1,
+            sequence: 1,
+            created_unix_s: 0,
+            valid_from_unix_s: 0,
+            valid_until_unix_s: 0,
+            k_omega: -1.0,
+            k_a: 1.0,
+            mag_bias_nt: [0.0; 3],
+            gyro_bias_dps: [0.0; 3]
+        })
+        .is_err());
     }
 
     proptest! {
         #[test]
         fn encode_decode_round_trip(norad in 0u32..=339_999, seq: u32, t: u32, kw in 0.0f64..1e7, ka in 0.0f64..1e5,
                                     b in prop::array::uniform3(-32767.0f64..32767.0), w in prop::array::uniform3(-32.7f64..32.7)) {
-            let f = Fields::new(norad, seq, t, t, t.saturating_add(86_400), kw, ka, b, w).unwrap();
+            let f = Fields::new(&Physical { norad_id: norad, sequence: seq, created_unix_s: t, valid_from_unix_s: t, valid_until_unix_s: t.saturating_add(86_400), k_omega: kw, k_a: ka, mag_bias_nt: b, gyro_bias_dps: w }).unwrap();
             let p = f.encode();
             prop_assert_eq!(&Fields::decode(&p).unwrap(), &f);
             let frame = ax25_frame("RS13S", "R2ANF-1", &p);

@@ -9,7 +9,6 @@ use crate::http::page::{self, List, PageQuery};
 use crate::http::routes::satellites::require_satellite;
 use crate::http::AppState;
 use crate::ingest::{self, FrameReport, Parsed};
-use crate::jobs;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, Uri};
 use axum::response::{IntoResponse, Response};
@@ -97,7 +96,7 @@ async fn first_run(
         warnings.push(w);
         return Ok(None);
     }
-    match jobs::create_run(
+    match crate::app::runs::create_run(
         tx,
         pass_id,
         None,
@@ -145,7 +144,8 @@ pub async fn upload_pass(
     ingest::check_limits(&parsed, s.config.max_pass_span_s)?;
     let mut tx = db::begin_write(&s.pool).await?;
     refuse_duplicate(&mut tx, id, &bytes, q.duplicate.as_deref()).await?;
-    let pass_id = ingest::store_pass(&mut tx, id, q.station_id, user.id, &bytes, &parsed).await?;
+    let pass_id =
+        crate::app::passes::store_pass(&mut tx, id, q.station_id, user.id, &bytes, &parsed).await?;
     let mut warnings = Vec::new();
     let run_id = first_run(
         &mut tx,
@@ -356,7 +356,7 @@ pub async fn get_telemetry(
     Query(q): Query<TelemetryQuery>,
     headers: HeaderMap,
 ) -> ApiResult<Response> {
-    let t = ingest::load_telemetry(&s.pool, id).await?;
+    let t = crate::app::passes::load_telemetry(&s.pool, id).await?;
     let accept = headers
         .get(header::ACCEPT)
         .and_then(|v| v.to_str().ok())

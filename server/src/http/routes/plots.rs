@@ -8,7 +8,6 @@ use crate::http::extract::{Require, Viewer};
 use crate::http::plot_cache as cache;
 use crate::http::routes::runs::run;
 use crate::http::AppState;
-use crate::ingest;
 use crate::plots::{self, PlotName};
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap};
@@ -100,7 +99,7 @@ pub async fn run_plot(
                 ApiError::conflict(format!("run {id} is {}: no result to plot", run.status))
             })?;
             let result = stored_report(id, &result)?;
-            let telemetry = ingest::load_telemetry(&s.pool, run.pass_id).await?;
+            let telemetry = crate::app::passes::load_telemetry(&s.pool, run.pass_id).await?;
             s.metrics.plot_rendered();
             let svg = tokio::task::spawn_blocking(move || {
                 plots::render(name, &result, &telemetry, window, size)

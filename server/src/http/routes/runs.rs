@@ -8,7 +8,6 @@ use crate::http::extract::{Operator, OptionalJsonBody, Require, Viewer, DOCUMENT
 use crate::http::routes::passes::require_pass;
 use crate::http::AppState;
 use crate::http::{body_cache, etag};
-use crate::jobs;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -121,7 +120,7 @@ pub async fn create_run(
     // A pass whose on-board clock did not hold still has mis-timed samples: 422 naming it.
     let clock = db::passes::clock(&mut tx, id).await?;
     crate::domain::clock::check_run(id, clock.as_ref())?;
-    let run_id = jobs::create_run(
+    let run_id = crate::app::runs::create_run(
         &mut tx,
         id,
         input.tle_id,

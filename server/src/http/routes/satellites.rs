@@ -9,7 +9,7 @@ use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, RawBody, Require, Viewer, DOCUMENT_JSON};
 use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;
-use crate::{ingest, service};
+use crate::ingest;
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, Uri};
 use axum::response::Response;
@@ -86,7 +86,7 @@ async fn insert(
     tles: &[&str],
 ) -> ApiResult<Response> {
     let mut tx = db::begin_write(&s.pool).await?;
-    let id = service::create_satellite(&mut tx, user, input, tles).await?;
+    let id = crate::app::satellites::create_satellite(&mut tx, user, input, tles).await?;
     tx.commit().await?;
     Ok(created(
         format!("/api/v1/satellites/{id}"),
@@ -192,7 +192,7 @@ pub async fn upload_tles(
         .norad_id;
     // The NORAD id is fixed once a satellite has TLEs, so this check holds for every batch.
     for (i, t) in tles.iter().enumerate() {
-        service::check_tle_norad(norad, t, i)?;
+        crate::app::tles::check_tle_norad(norad, t, i)?;
     }
     let ids = db::tles::insert_batched(
         &s.pool,
@@ -242,7 +242,7 @@ pub async fn patch_satellite(
     JsonBody(patch): JsonBody<Value, DOCUMENT_JSON>,
 ) -> ApiResult<Json<SatelliteOut>> {
     let mut tx = db::begin_write(&s.pool).await?;
-    crate::manage::patch_satellite(&mut tx, &user, id, &patch).await?;
+    crate::app::satellites::patch_satellite(&mut tx, &user, id, &patch).await?;
     tx.commit().await?;
     Ok(Json(satellite(&s, id).await?))
 }
@@ -255,7 +255,7 @@ pub async fn delete_satellite(
     Path(id): Path<i64>,
 ) -> ApiResult<StatusCode> {
     let mut tx = db::begin_write(&s.pool).await?;
-    crate::manage::delete_satellite(&mut tx, user.id, id).await?;
+    crate::app::satellites::delete_satellite(&mut tx, user.id, id).await?;
     tx.commit().await?;
     Ok(StatusCode::NO_CONTENT)
 }
@@ -268,7 +268,7 @@ pub async fn delete_tle(
     Path(id): Path<i64>,
 ) -> ApiResult<StatusCode> {
     let mut tx = db::begin_write(&s.pool).await?;
-    crate::manage::delete_tle(&mut tx, user.id, id).await?;
+    crate::app::tles::delete_tle(&mut tx, user.id, id).await?;
     tx.commit().await?;
     Ok(StatusCode::NO_CONTENT)
 }

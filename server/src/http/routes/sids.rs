@@ -1,12 +1,12 @@
 //! The SiDS intake (see `crate::sids`): with a token in the `Authorization` header, or with the
 //! station's token in the path, for the stock clients (gr-satellites, the SatNOGS network) that
 //! cannot add a header. docs/sids.md says what each takes.
+use crate::app::live::{names_station, station_named, SidsForm, Taken};
 use crate::db::{self, users::StationToken, Role};
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{body_bytes, FrameSender, SMALL_JSON};
 use crate::http::AppState;
 use crate::radio::Callsign;
-use crate::sids::{names_station, station_named, SidsForm, Taken};
 use axum::extract::{Path, Request, State};
 use axum::http::{header, StatusCode};
 use axum::Json;
@@ -122,12 +122,12 @@ async fn take(
     if let Ok(c) = call {
         frame.source = c.to_string();
     }
-    let who = crate::sids::Sender {
+    let who = crate::app::live::Sender {
         user,
         station: station.map(|t| t.station_id),
     };
-    let limits = crate::sids::Limits::of(&s.config);
-    let taken = crate::sids::take(&s.pool, who, &frame, &limits).await?;
+    let limits = crate::app::live::LiveLimits::of(&s.config);
+    let taken = crate::app::live::take(&s.pool, who, &frame, &limits).await?;
     Ok((StatusCode::CREATED, Json(taken)))
 }
 

@@ -6,7 +6,6 @@ use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, OptionalJsonBody, Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;
-use crate::service;
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, Uri};
 use axum::response::Response;
@@ -22,7 +21,7 @@ pub async fn create_station(
 ) -> ApiResult<Response> {
     let i = input.validated()?;
     let mut tx = db::begin_write(&s.pool).await?;
-    let id = service::store_station(&mut tx, user.id, &i).await?;
+    let id = crate::app::stations::store_station(&mut tx, user.id, &i).await?;
     tx.commit().await?;
     let out = StationRow {
         id,
@@ -72,7 +71,7 @@ pub async fn patch_station(
     JsonBody(patch): JsonBody<Value>,
 ) -> ApiResult<Json<StationRow>> {
     let mut tx = db::begin_write(&s.pool).await?;
-    crate::manage::patch_station(&mut tx, user.id, id, &patch).await?;
+    crate::app::stations::patch_station(&mut tx, user.id, id, &patch).await?;
     tx.commit().await?;
     db::stations::by_id(&s.pool, id)
         .await?
@@ -88,7 +87,7 @@ pub async fn delete_station(
     Path(id): Path<i64>,
 ) -> ApiResult<StatusCode> {
     let mut tx = db::begin_write(&s.pool).await?;
-    crate::manage::delete_station(&mut tx, user.id, id).await?;
+    crate::app::stations::delete_station(&mut tx, user.id, id).await?;
     tx.commit().await?;
     Ok(StatusCode::NO_CONTENT)
 }

@@ -1,6 +1,7 @@
 //! Uplink packages over the API: build from a run (proposed or edited gains), two-person
 //! approval, sending, cancelling, downloads, decoding — every action in the audit log.
 use super::created;
+use crate::app::uplinks::UplinkIn;
 use crate::db::{self, uplinks::UplinkRow, User};
 use crate::domain::uplinks::{
     expired, may_approve, physical, DownloadFormat, Holder, Transition, UplinkState,
@@ -13,7 +14,6 @@ use crate::http::page::{self, List, PageQuery};
 use crate::http::AppState;
 use crate::radio::package::{decode_any, Fields, Layer};
 use crate::radio::{ax25, kiss, Callsign};
-use crate::service::{self, UplinkIn};
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, Uri};
 use axum::response::{IntoResponse, Response};
@@ -150,7 +150,8 @@ pub async fn create_uplink(
     Path(sat_id): Path<i64>,
     JsonBody(input): JsonBody<UplinkIn, DOCUMENT_JSON>,
 ) -> ApiResult<Response> {
-    let id = service::draft_uplink(&s.pool, &s.design_permits, user.id, sat_id, &input).await?;
+    let id = crate::app::uplinks::draft_uplink(&s.pool, &s.design_permits, user.id, sat_id, &input)
+        .await?;
     Ok(created(
         format!("/api/v1/uplinks/{id}"),
         uplink(&s, &user, id).await?,
@@ -204,7 +205,7 @@ async fn take<R: NeedsRole>(
     t: Transition,
 ) -> ApiResult<Json<UplinkOut>> {
     debug_assert_eq!(R::ROLE, t.role());
-    service::transition(&s.pool, &user, id, t).await?;
+    crate::app::uplinks::transition(&s.pool, &user, id, t).await?;
     Ok(Json(uplink(s, &user, id).await?))
 }
 
@@ -452,7 +453,7 @@ pub async fn proposal(
     Query(q): Query<ProposalQuery>,
 ) -> ApiResult<Json<Value>> {
     let t = std::time::Instant::now();
-    let d = service::design(&s.pool, &s.design_permits, id, q.run_id).await?;
+    let d = crate::app::uplinks::design(&s.pool, &s.design_permits, id, q.run_id).await?;
     Ok(Json(
         json!({"proposal": d, "design_seconds": t.elapsed().as_secs_f64()}),
     ))

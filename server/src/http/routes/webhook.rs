@@ -84,7 +84,7 @@ pub async fn put_webhook(
         return Ok(Json(None));
     };
     let outbound = Outbound::new(s.config.allow_private_targets);
-    crate::webhooks::check_url(&url, &outbound)
+    crate::jobs::webhooks::check_url(&url, &outbound)
         .map_err(|e| ApiError::unprocessable(e).field("url"))?;
     // A name that resolves only to internal addresses now is refused now; one that changes
     // later is refused at each delivery by the resolver.
@@ -114,12 +114,12 @@ pub async fn put_webhook(
         if let Some((i, bad)) = events
             .iter()
             .enumerate()
-            .find(|(_, e)| !crate::webhooks::known_filter(e))
+            .find(|(_, e)| !crate::jobs::webhooks::known_filter(e))
         {
             return Err(ApiError::unprocessable(format!(
                 "`{}` is not an event kind or family; the kinds are {}",
                 bad.chars().take(64).collect::<String>(),
-                crate::webhooks::KINDS.join(", ")
+                crate::jobs::webhooks::KINDS.join(", ")
             ))
             .field(format!("events[{i}]")));
         }

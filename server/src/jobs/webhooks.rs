@@ -5,7 +5,6 @@
 //! every delivery, failure and give-up is in the audit log. Each delivery is signed
 //! (HMAC-SHA256 over `t.body`), carries a severity, a one-line summary and the dashboard page,
 //! and goes out under the outbound rule of `crate::outbound` (docs/webhooks.md).
-use crate::config::Config;
 use crate::db::Pool;
 use crate::db::{self, audit, DbResult};
 use crate::outbound::Outbound;
@@ -14,7 +13,6 @@ use estimator::passes::{predict_passes, Station};
 use estimator::time::format_utc;
 use serde_json::{json, Value};
 use std::time::Duration;
-use tokio::sync::watch;
 
 /// Attempts before an event is given up.
 pub const MAX_ATTEMPTS: i64 = 8;
@@ -374,39 +372,6 @@ pub async fn check(pool: &Pool, now: DateTime<Utc>) -> DbResult<usize> {
     }
     tx.commit().await?;
     Ok(queued)
-}
-
-/// Delivers and checks in the background until `shutdown` turns true.
-/// With the webhooks, the closing of live SiDS passes (a run for each, within the quota).
-pub fn spawn(
-    pool: Pool,
-    mut shutdown: watch::Receiver<bool>,
-    config: &Config,
-) -> tokio::task::JoinHandle<()> {
-    let via = Deliverer::new(config.allow_private_targets, config.public_url.clone());
-    let (max_queued, max_span_s) = (config.max_queued_runs, config.max_pass_span_s);
-    tokio::spawn(async move {
-        let mut deliver = tokio::time::interval(DELIVER_EVERY);
-        let mut check_tick = tokio::time::interval(CHECK_EVERY);
-        loop {
-            tokio::select! {
-                _ = deliver.tick() => {
-                    if let Err(e) = deliver_due(&pool, &via, Utc::now()).await {
-                        tracing::warn!("webhook delivery: {e}");
-                    }
-                }
-                _ = check_tick.tick() => {
-                    if let Err(e) = check(&pool, Utc::now()).await {
-                        tracing::warn!("webhook checks: {e}");
-                    }
-                    if let Err(e) = crate::sids::close_due(&pool, Utc::now(), max_queued, max_span_s).await {
-                        tracing::warn!("closing live passes: {}", e.public_detail());
-                    }
-                }
-                _ = shutdown.changed() => break,
-            }
-        }
-    })
 }
 
 #[cfg(test)]

@@ -1,142 +1,23 @@
-//! The write paths that the HTTP handlers, the demo seed and the CLI share: each checks the
-//! domain rules, writes through `db` in one `BEGIN IMMEDIATE` transaction and audits.
-use crate::app::{AppError, AppResult};
+//! Uplink packages: the gain design, a draft from a run (its gains, its bias and the
+//! satellite's and station's callsigns), and the transitions of the two-person rule.
+use crate::app::AppError;
+use crate::app::AppResult;
+use crate::db;
+use crate::db::audit;
+use crate::db::runs::DesignInputs;
 use crate::db::Pool;
-use crate::db::{self, audit, Tx, User};
+use crate::db::User;
 use crate::domain::gains;
 use crate::domain::runs::stored_report;
-use crate::domain::satellites::{self, Gains, SatelliteIn};
-use crate::domain::stations::StationIn;
-use crate::domain::uplinks::{self, Transition};
+use crate::domain::satellites::Gains;
+use crate::domain::uplinks;
+use crate::domain::uplinks::Transition;
 use crate::domain::RuleError;
-use crate::radio::package::Fields;
+use crate::radio::package::{Fields, Physical};
 use crate::radio::Callsign;
 use estimator::control::GainFigures;
-use estimator::orbit::Tle;
 use serde::Deserialize;
 use serde_json::Value;
-
-/// Creates a satellite for `actor`: below admin, what only an admin sets (the uplink
-/// `limits`, the noise figures the run gates scale with, the on-board `gains`) may only be
-/// left at its defaults (403 naming the member otherwise), then [`store_satellite`].
-pub async fn create_satellite(
-    tx: &mut Tx<'_>,
-    actor: &User,
-    input: SatelliteIn,
-    tles: &[&str],
-) -> AppResult<i64> {
-    let input = input.validated()?;
-    if actor.role < db::Role::Admin {
-        let changes = satellites::guarded_changes(&input.with_guarded_defaults(), &input);
-        if let Some(first) = changes.first() {
-            let member = satellites::member_of(first);
-            return Err(RuleError::forbidden(format!(
-                "setting a satellite's `{member}` needs the admin role (the uplink limits, the noise figures the run gates scale with and the on-board gains are an admin's, or a sent package's); leave it out to take the default"
-            ))
-            .field(member).into());
-        }
-    }
-    store_satellite(tx, actor.id, input, tles).await
-}
-
-/// 409 naming `callsign` when another satellite than `except` has this callsign: a package is
-/// addressed by it, so two satellites sharing one would let a twin's package reach the real one.
-pub async fn callsign_free(
-    tx: &mut Tx<'_>,
-    call: Option<&str>,
-    except: Option<i64>,
-) -> AppResult<()> {
-    let Some(call) = call else { return Ok(()) };
-    if let Some(other) = db::satellites::with_callsign(tx, call, except).await? {
-        return Err(RuleError::conflict(format!(
-            "satellite {other} already has the callsign {call}: packages are addressed by it"
-        ))
-        .field("callsign")
-        .existing_id(other)
-        .into());
-    }
-    Ok(())
-}
-
-/// The row a validated satellite document is stored as.
-pub fn stored_satellite(input: &SatelliteIn) -> AppResult<db::satellites::NewSatellite<'_>> {
-    Ok(db::satellites::NewSatellite {
-        name: &input.name,
-        norad_id: input.norad_id.map(|n| n as i64),
-        callsign: input.callsign.as_deref(),
-        params: serde_json::to_string(&input.params()).map_err(AppError::internal)?,
-        gains: input
-            .gains
-            .as_ref()
-            .map(serde_json::to_string)
-            .transpose()
-            .map_err(AppError::internal)?,
-        limits: input
-            .limits
-            .as_ref()
-            .map(serde_json::to_string)
-            .transpose()
-            .map_err(AppError::internal)?,
-    })
-}
-
-/// Validates and stores a satellite with its TLEs in the caller's transaction; returns its id.
-/// No role check: the HTTP path goes through [`create_satellite`]; the demo seed calls this as
-/// its admin. The audit names the satellite and every admin-only value set away from its
-/// default (`limits.max_k_omega: 1000000.0 → 5.0`, …).
-pub async fn store_satellite(
-    tx: &mut Tx<'_>,
-    user: i64,
-    input: SatelliteIn,
-    tles: &[&str],
-) -> AppResult<i64> {
-    let input = input.validated()?;
-    callsign_free(tx, input.callsign.as_deref(), None).await?;
-    let new = stored_satellite(&input)?;
-    let id = db::satellites::insert(tx, &new).await?;
-    for t in tles {
-        add_tle(tx, id, &Tle::parse(t)?).await?;
-    }
-    let object = format!("satellite/{id}");
-    let mut detail = input.name.clone();
-    for c in satellites::guarded_changes(&input.with_guarded_defaults(), &input) {
-        detail.push_str(&format!("; {c}"));
-    }
-    audit(tx, Some(user), "satellite.create", &object, Some(&detail)).await?;
-    Ok(id)
-}
-
-/// 422 naming `tle` unless the TLE is for the satellite's NORAD id (any, when it has none);
-/// `index` is the TLE's place in its upload (0-based), said in the detail.
-pub fn check_tle_norad(norad: Option<i64>, tle: &Tle, index: usize) -> AppResult<()> {
-    match norad {
-        Some(n) if n as u64 != tle.norad_id() => Err(RuleError::invalid(format!(
-            "TLE {} is for NORAD {}, the satellite is NORAD {n}",
-            index + 1,
-            tle.norad_id()
-        ))
-        .field("tle")
-        .into()),
-        _ => Ok(()),
-    }
-}
-
-/// Adds a TLE to a satellite after checking its NORAD id; its id when it was new.
-pub async fn add_tle(tx: &mut Tx<'_>, satellite_id: i64, tle: &Tle) -> AppResult<Option<i64>> {
-    let norad = db::satellites::norad_of(tx, satellite_id)
-        .await?
-        .ok_or_else(|| RuleError::not_found(&format!("satellite {satellite_id}")))?;
-    check_tle_norad(norad, tle, 0)?;
-    Ok(db::tles::insert(tx, satellite_id, tle).await?)
-}
-
-/// Validates and stores a ground station in the caller's transaction.
-pub async fn store_station(tx: &mut Tx<'_>, user: i64, input: &StationIn) -> AppResult<i64> {
-    let id = db::stations::insert(tx, input).await?;
-    let object = format!("station/{id}");
-    audit(tx, Some(user), "station.create", &object, Some(&input.name)).await?;
-    Ok(id)
-}
 
 /// The gain design from a run: the proposal and, where the satellite has gains on board (the
 /// last package sent, or the ones entered with it), the same closed-loop figures for those, so
@@ -161,18 +42,35 @@ pub async fn design(
     sat_id: i64,
     run_id: i64,
 ) -> AppResult<Design> {
-    let r = db::runs::design_inputs(pool, run_id, sat_id)
+    let r = run_of(pool, run_id, sat_id).await?;
+    let result: Option<Value> = r
+        .result
+        .as_deref()
+        .and_then(|x| serde_json::from_str(x).ok());
+    design_of(permits, run_id, &r, result.as_ref()).await
+}
+
+/// Run `run_id` of satellite `sat_id` with what a design and a draft read of it, or 422 naming
+/// `run_id`.
+async fn run_of(pool: &Pool, run_id: i64, sat_id: i64) -> AppResult<DesignInputs> {
+    Ok(db::runs::design_inputs(pool, run_id, sat_id)
         .await?
         .ok_or_else(|| {
             RuleError::invalid(format!("run {run_id} is not a run of satellite {sat_id}"))
                 .field("run_id")
-        })?;
-    let result: Value = r
-        .result
-        .as_deref()
-        .and_then(|x| serde_json::from_str(x).ok())
+        })?)
+}
+
+/// [`design`] on a run already loaded, with its result document parsed.
+async fn design_of(
+    permits: &std::sync::Arc<tokio::sync::Semaphore>,
+    run_id: i64,
+    r: &DesignInputs,
+    result: Option<&Value>,
+) -> AppResult<Design> {
+    let result = result
         .ok_or_else(|| RuleError::invalid(format!("run {run_id} has no result")).field("run_id"))?;
-    let report = stored_report(run_id, &result)?;
+    let report = stored_report(run_id, result)?;
     let tle = db::tles::tle_of(
         r.tle_name.as_deref(),
         r.line1.as_deref(),
@@ -297,15 +195,15 @@ async fn station_call(pool: &Pool, station_id: Option<i64>) -> AppResult<Callsig
 
 /// The gains to send: both given, or neither for the design's proposal (with its figures).
 async fn gains_for(
-    pool: &Pool,
     permits: &std::sync::Arc<tokio::sync::Semaphore>,
-    sat_id: i64,
+    run: &DesignInputs,
+    result: Option<&Value>,
     input: &UplinkIn,
 ) -> AppResult<(f64, f64, Option<String>)> {
     match (input.k_omega, input.k_a) {
         (Some(kw), Some(ka)) => Ok((kw, ka, None)),
         (None, None) => {
-            let d = design(pool, permits, sat_id, input.run_id).await?;
+            let d = design_of(permits, input.run_id, run, result).await?;
             let figures = serde_json::to_string(&d).map_err(AppError::internal)?;
             Ok((d.proposal.k_omega, d.proposal.k_a, Some(figures)))
         }
@@ -362,13 +260,8 @@ pub async fn draft_uplink(
     input: &UplinkIn,
 ) -> AppResult<i64> {
     let target = target(pool, sat_id).await?;
-    let run = db::runs::design_inputs(pool, input.run_id, sat_id)
-        .await?
-        .ok_or_else(|| {
-            let id = input.run_id;
-            RuleError::invalid(format!("run {id} is not a run of satellite {sat_id}"))
-                .field("run_id")
-        })?;
+    // Loaded and parsed once (a result document is megabytes), for the gate and the design.
+    let run = run_of(pool, input.run_id, sat_id).await?;
     let result: Option<Value> = run
         .result
         .as_deref()
@@ -390,7 +283,7 @@ pub async fn draft_uplink(
         None => est,
     };
     est.check(&target.limits)?;
-    let (k_omega, k_a, design) = gains_for(pool, permits, sat_id, input).await?;
+    let (k_omega, k_a, design) = gains_for(permits, &run, result.as_ref(), input).await?;
     uplinks::check_gains(k_omega, k_a, &target.limits)?;
     let hours = uplinks::valid_hours(input.valid_hours)?;
     let station = station_call(pool, input.station_id).await?;
@@ -399,17 +292,17 @@ pub async fn draft_uplink(
     let mut tx = db::begin_write(pool).await?;
     // The write comes first so that concurrent requests queue on SQLite's write lock.
     let seq = db::satellites::next_uplink_seq(&mut tx, sat_id).await?;
-    let fields = Fields::new(
-        target.norad,
-        u32::try_from(seq).map_err(AppError::internal)?,
-        now_s,
-        now_s,
-        until,
+    let fields = Fields::new(&Physical {
+        norad_id: target.norad,
+        sequence: u32::try_from(seq).map_err(AppError::internal)?,
+        created_unix_s: now_s,
+        valid_from_unix_s: now_s,
+        valid_until_unix_s: until,
         k_omega,
         k_a,
-        est.mag_bias_nt,
-        est.gyro_bias_dps,
-    )
+        mag_bias_nt: est.mag_bias_nt,
+        gyro_bias_dps: est.gyro_bias_dps,
+    })
     .map_err(|e| RuleError::invalid(e.to_string()).field(e.field))?;
     let package = fields.encode();
     let (station, satellite) = (station.to_string(), target.callsign.to_string());

@@ -12,7 +12,6 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use serde_json::{json, Value};
 use std::collections::{BTreeMap, HashSet};
-use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -393,33 +392,22 @@ struct Service {
 
 impl Service {
     fn start(db: &std::path::Path, workers: usize) -> Result<Service> {
-        let exe = std::env::current_exe().context("finding the magops binary")?;
-        let mut child = std::process::Command::new(exe)
-            .args(["serve", "--addr", "127.0.0.1:0", "--no-demo", "--db"])
-            .arg(db)
-            .args(["--workers", &workers.to_string()])
+        let workers = workers.to_string();
+        let db = db.to_string_lossy();
+        let (child, addr) = super::start_ready(&[
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--no-demo",
+            "--db",
+            &db,
+            "--workers",
+            &workers,
             // The load is one operator's: its queue cap is the clients' max_pending instead.
-            .args(["--max-queued-runs", "100000"])
-            .env(
-                "MAGOPS_LOG",
-                std::env::var("MAGOPS_LOG").unwrap_or_else(|_| "warn".into()),
-            )
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::inherit())
-            .spawn()
-            .context("starting magops serve")?;
-        let mut lines = BufReader::new(child.stdout.take().context("no stdout")?).lines();
-        let base = loop {
-            match lines.next() {
-                Some(line) => {
-                    if let Some(addr) = line?.strip_prefix("MagOps on ") {
-                        break addr.trim().to_string();
-                    }
-                }
-                None => bail!("magops serve exited before listening"),
-            }
-        };
-        std::thread::spawn(move || for _ in lines {});
+            "--max-queued-runs",
+            "100000",
+        ])?;
+        let base = format!("http://{addr}");
         Ok(Service { child, base })
     }
 }
@@ -433,7 +421,7 @@ impl Drop for Service {
 
 fn simulated_csv(seconds: f64, seed: u64) -> Result<String> {
     let mut sc: estimator::sim::Scenario =
-        serde_json::from_str(include_str!("../../examples/tumble.json"))?;
+        serde_json::from_str(include_str!("../../../examples/tumble.json"))?;
     sc.duration_s = seconds;
     sc.seed = seed;
     Ok(estimator::sim::simulate(&sc)?.telemetry.to_csv())

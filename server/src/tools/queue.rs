@@ -7,7 +7,6 @@
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde_json::Value;
-use std::io::{BufRead, BufReader};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -42,33 +41,9 @@ impl Drop for Child {
 }
 
 /// Starts `magops ARGS` and waits for its line starting with `ready`; gives what follows it.
-fn spawn(args: &[&str], ready: &str) -> Result<(Child, String)> {
-    let exe = std::env::current_exe().context("finding the magops binary")?;
-    let mut child = std::process::Command::new(exe)
-        .args(args)
-        .env(
-            "MAGOPS_LOG",
-            std::env::var("MAGOPS_LOG").unwrap_or_else(|_| "warn".into()),
-        )
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::inherit())
-        .spawn()
-        .context("starting magops")?;
-    let stdout = child.stdout.take().context("no stdout")?;
-    let child = Child(child);
-    let mut lines = BufReader::new(stdout).lines();
-    let rest = loop {
-        match lines.next() {
-            Some(line) => {
-                if let Some(rest) = line?.strip_prefix(ready) {
-                    break rest.trim().to_string();
-                }
-            }
-            None => bail!("magops {} exited before it was ready", args[0]),
-        }
-    };
-    std::thread::spawn(move || for _ in lines {});
-    Ok((child, rest))
+fn spawn(args: &[&str]) -> Result<(Child, String)> {
+    let (child, ready) = super::start_ready(args)?;
+    Ok((Child(child), ready))
 }
 
 /// A fresh database for one measurement: a SQLite file in `dir`, or a new schema of `pg`.
@@ -113,21 +88,19 @@ async fn measure_queue(
 ) -> Result<(f64, Child, String, String, i64, i64)> {
     let pool = crate::db::open(db).await?;
     let (_, token) = crate::db::create_token(&pool, "bench", crate::db::Role::Admin, 1).await?;
-    let (api, addr) = spawn(
-        &[
-            "serve",
-            "--addr",
-            "127.0.0.1:0",
-            "--no-demo",
-            "--workers",
-            "0",
-            "--max-queued-runs",
-            "100000",
-            "--db",
-            db,
-        ],
-        "MagOps on ",
-    )?;
+    let (api, addr) = spawn(&[
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--no-demo",
+        "--workers",
+        "0",
+        "--max-queued-runs",
+        "100000",
+        "--db",
+        db,
+    ])?;
+    let addr = format!("http://{addr}");
     let http = reqwest::Client::new();
     let url = |p: &str| format!("{addr}/api/v1{p}");
     let sat: Value = http
@@ -155,7 +128,7 @@ async fn measure_queue(
     let started = Instant::now();
     let mut procs = Vec::new();
     for _ in 0..workers {
-        procs.push(spawn(&["worker", "--workers", "1", "--db", db], "MagOps worker")?.0);
+        procs.push(spawn(&["worker", "--workers", "1", "--db", db])?.0);
     }
     let deadline = started + Duration::from_secs(3600);
     loop {
@@ -239,13 +212,13 @@ async fn pass_page(
 
 /// `magops bench queue`.
 pub fn queue(a: &QueueArgs) -> Result<()> {
-    let dir = crate::load::scratch_dir("queue")?;
+    let dir = crate::tools::load::scratch_dir("queue")?;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
     let result = rt.block_on(async {
         let mut sc: estimator::sim::Scenario =
-            serde_json::from_str(include_str!("../../examples/tumble.json"))?;
+            serde_json::from_str(include_str!("../../../examples/tumble.json"))?;
         sc.duration_s = a.pass_seconds;
         let csv = estimator::sim::simulate(&sc)?.telemetry.to_csv();
         let mut backends = vec![("SQLite", None)];

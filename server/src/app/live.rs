@@ -8,7 +8,7 @@
 //! run is queued.
 //!
 //! A station's token is the least trusted credential, on a remote receiver, so what it can
-//! cost is bounded ([`Limits`]): reception times within a window of now, a rate per station,
+//! cost is bounded ([`LiveLimits`]): reception times within a window of now, a rate per station,
 //! a cap on the live passes it holds open per satellite, readings within the upload limits,
 //! and the runs of the passes it opens under a quota of its own, not its issuer's.
 use crate::app::{AppError, AppResult};
@@ -211,7 +211,7 @@ pub struct Taken {
 
 /// What bounds the frames one sender may post (from the configuration).
 #[derive(Debug, Clone, Copy)]
-pub struct Limits {
+pub struct LiveLimits {
     /// Longest span of a pass [s] (the upload limit).
     pub max_span_s: f64,
     /// How far from now a reception time may be; `None`: any.
@@ -223,7 +223,7 @@ pub struct Limits {
     pub open_passes: i64,
 }
 
-impl Limits {
+impl LiveLimits {
     pub fn of(config: &Config) -> Self {
         Self {
             max_span_s: config.max_pass_span_s,
@@ -272,7 +272,7 @@ fn decode(bytes: &[u8]) -> AppResult<(String, Option<String>, Option<serde_json:
 /// rate, or a frame that would open a live pass beyond the sender's cap (429 with
 /// `Retry-After`). The checks run under the write lock, so that concurrent posts cannot pass
 /// them together.
-pub async fn take(pool: &Pool, who: Sender, f: &Frame, limits: &Limits) -> AppResult<Taken> {
+pub async fn take(pool: &Pool, who: Sender, f: &Frame, limits: &LiveLimits) -> AppResult<Taken> {
     let now = Utc::now();
     if let Some(window) = limits.time_window {
         if (f.time - now).abs() > window {
@@ -391,7 +391,7 @@ async fn check_open_passes(
     who: Sender,
     time: &DateTime<Utc>,
     now: DateTime<Utc>,
-    limits: &Limits,
+    limits: &LiveLimits,
 ) -> AppResult<()> {
     let (n, first_due): (i64, Option<String>) = match who.station {
         Some(station) => sqlx::query_as("SELECT count(*), min(p.live_until) FROM passes p WHERE p.satellite_id = $1 AND p.format = 'sids' AND p.live_until IS NOT NULL AND EXISTS (SELECT 1 FROM sids_receptions r WHERE r.pass_id = p.id AND r.station_id = $2)")
@@ -432,7 +432,7 @@ async fn open_pass(
     who: Sender,
     time: &DateTime<Utc>,
     now: DateTime<Utc>,
-    limits: &Limits,
+    limits: &LiveLimits,
 ) -> AppResult<i64> {
     let user = who.user;
     let (at, from) = (format_utc(time), format_utc(&(*time - PASS_GAP)));
@@ -615,7 +615,7 @@ async fn queue_run(
         }
     }
     let requested_by = if station.is_some() { None } else { user };
-    let queued = crate::jobs::create_run(
+    let queued = crate::app::runs::create_run(
         tx,
         pass,
         None,
