@@ -338,8 +338,7 @@ pub fn calibrate_robust(
     x[2] = b0.z;
     let mut sol = None;
     let mut sigma_nt: f64 = START_SIGMA_NT;
-    let weight =
-        |sigma_nt: f64| (sigma_nt / crate::reconstruction::COUPLING_PRIOR_NT_PER_AM2).powi(2);
+    let weight = |sigma_nt: f64| (sigma_nt / crate::priors::COUPLING_PRIOR_NT_PER_AM2).powi(2);
     for _round in 0..REJECTION_ROUNDS {
         let mut problem = Scalar {
             meas: meas_nt,

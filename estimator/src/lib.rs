@@ -15,6 +15,7 @@ pub mod montecarlo;
 pub mod orbit;
 pub mod passes;
 pub mod pipeline;
+pub mod priors;
 pub mod reconstruction;
 pub mod sim;
 pub mod telemetry;

@@ -35,9 +35,9 @@ pub(super) struct Batch<'a> {
 /// short window or a poor pass cannot send them wandering.
 pub const DIPOLE_PRIOR_AM2: f64 = 0.02;
 pub const INERTIA_PRIOR: f64 = 0.2;
-/// A priori 1σ of each element of the torquer coupling `C` [nT per A·m²]: weak (an air-core
-/// coil a few cm from the magnetometer gives 10⁴–10⁵).
-pub const COUPLING_PRIOR_NT_PER_AM2: f64 = 3e5;
+/// A priori 1σ of each element of the torquer coupling `C` [nT per A·m²] (in
+/// [`crate::priors`], which the calibration shares).
+pub use crate::priors::COUPLING_PRIOR_NT_PER_AM2;
 /// A priori 1σ of each element of the magnetometer's residual scale `D` (dimensionless): a few
 /// per cent, what a ground calibration leaves or a wrong scalar correction puts in.
 pub const MAG_SCALE_PRIOR: f64 = 0.03;

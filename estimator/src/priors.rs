@@ -1,0 +1,7 @@
+//! A priori knowledge of the spacecraft shared by the calibration and the batch
+//! reconstruction, so that neither has to reach into the other for it (the calibration is the
+//! lower layer: the reconstruction uses it, never the other way round).
+
+/// A priori 1σ of each element of the torquer coupling `C` [nT per A·m²]: weak (an air-core
+/// coil a few cm from the magnetometer gives 10⁴–10⁵).
+pub const COUPLING_PRIOR_NT_PER_AM2: f64 = 3e5;
