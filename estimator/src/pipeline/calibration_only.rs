@@ -1,0 +1,121 @@
+//! The result of a pass that cannot give the attitude: the scalar calibration alone.
+use super::chain::significant_scale;
+use super::consistency::consistency;
+use super::report::{
+    a3, calibration_report, time_of, Mode, OutlierReading, OutlierReport, Report, Series,
+    UplinkBias,
+};
+use super::{Options, Satellite, ESTIMATOR_VERSION, MODEL_FITS_NOISE_RATIO};
+use crate::calibration::calibrate_robust;
+use crate::error::{Error, Result};
+use crate::reconstruction::Pass;
+use nalgebra::Vector3;
+use std::collections::BTreeMap;
+
+/// not a result but a wrong orbit, clock or model: that is an error naming both.
+/// The calibration-only result of a pass that cannot give the attitude (`reason`): the scalar
+/// calibration's bias (and scale, where significant) with its honest σ, offered to the uplink
+/// as `source = "calibration"`. A calibration that does not fit |B_IGRF| along the orbit
+/// (residual beyond 1.5× the magnetometer noise, and the scatter of an RMS of few readings) is
+pub(super) fn calibration_only(
+    pass: &Pass,
+    satellite: &Satellite,
+    options: &Options,
+    reason: impl FnOnce(&Vector3<f64>) -> String,
+) -> Result<Report> {
+    let mut unobservable = BTreeMap::new();
+    let (meas, refs) = pass.calibration_pairs();
+    let (cal_index, cal_dipoles) = pass.calibration_samples();
+    let dipoles =
+        (options.estimate_coupling && pass.has_dipole()).then_some(cal_dipoles.as_slice());
+    let cal = calibrate_robust(&meas, &refs, dipoles, &[], false)?;
+    let reason = reason(&cal.bias_nt);
+    // The residual RMS of a few readings scatters: its 99.9 % point is about 1 + 3.1/√(2·dof)
+    // times the noise (χ² over n − 3 degrees of freedom), on top of the model's 1.5×.
+    let dof = (cal.samples.saturating_sub(cal.outliers.len()) as f64 - 3.0).max(1.0);
+    let allowed = MODEL_FITS_NOISE_RATIO * (1.0 + 3.1 / (2.0 * dof).sqrt());
+    if cal.residual_rms_nt > allowed * satellite.mag_noise_nt {
+        return Err(Error::NotObservable {
+            what: "attitude motion",
+            reason: format!(
+                "{reason}; and the calibration residual is {:.0} nT, {:.1}× the magnetometer noise: the orbit (TLE), the clock or the model does not explain the field",
+                cal.residual_rms_nt,
+                cal.residual_rms_nt / satellite.mag_noise_nt
+            ),
+        });
+    }
+    let full = if options.full_calibration {
+        match calibrate_robust(&meas, &refs, dipoles, &[], true) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                unobservable.insert("scale_factors".into(), e.to_string());
+                None
+            }
+        }
+    } else {
+        None
+    };
+    let scale_applied = full.as_ref().and_then(significant_scale).is_some();
+    let (bias, sigma) = match full.as_ref().filter(|_| scale_applied) {
+        Some(f) => (
+            f.bias_nt,
+            Vector3::from_fn(|i, _| f.covariance[(i, i)].max(0.0).sqrt()),
+        ),
+        None => (cal.bias_nt, cal.bias_sigma_nt),
+    };
+    unobservable.insert("attitude".into(), reason);
+    unobservable.insert(
+        "gyro_bias".into(),
+        "needs the attitude motion (a calibration-only run)".into(),
+    );
+    if options.estimate_coupling && !pass.has_dipole() {
+        unobservable.insert(
+            "torquer_coupling".into(),
+            "the telemetry reports no dipole (dipole_Am2), so the torquers' field cannot be told apart".into(),
+        );
+    }
+    let outliers = OutlierReport {
+        count: cal.outliers.len(),
+        calibration: cal.outliers.len(),
+        batch: 0,
+        filter: 0,
+        readings: cal
+            .outliers
+            .iter()
+            .map(|i| OutlierReading {
+                time_utc: time_of(pass, cal_index[*i]),
+                axis: "magnitude".into(),
+                stage: "calibration".into(),
+            })
+            .collect(),
+    };
+    Ok(Report {
+        estimator_version: ESTIMATOR_VERSION.into(),
+        mode: Mode::CalibrationOnly,
+        samples: pass.len(),
+        options: *options,
+        calibration: calibration_report(&cal, full.as_ref(), scale_applied),
+        batch: None,
+        gyro_bias_dps: None,
+        gyro_bias_sigma_dps: None,
+        ekf: None,
+        unobservable,
+        outliers,
+        consistency: consistency(&[]),
+        uplink: UplinkBias {
+            source: "calibration".into(),
+            mag_bias_nt: a3(&bias),
+            mag_bias_sigma_nt: a3(&sigma),
+            steps_in_last_10_min: Vec::new(),
+            refusals: Vec::new(),
+            epoch_utc: None,
+            drift_nt_per_h: None,
+            drift_sigma_nt_per_h: None,
+        },
+        series: Series {
+            time_utc: (0..pass.len()).map(|k| time_of(pass, k)).collect(),
+            igrf_total_nt: pass.samples.iter().map(|e| e.b_orb_nt.norm()).collect(),
+            ..Series::default()
+        },
+    })
+}
