@@ -16,6 +16,7 @@ use crate::error::{Error, Result};
 use crate::integrate::{Extrapolation, Tolerance};
 use crate::reconstruction::Pass;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use std::collections::VecDeque;
 
 /// Filter tuning. Spectral densities are per second.
 #[derive(Debug, Clone, Copy)]
@@ -314,230 +315,312 @@ struct Step<const N: usize> {
     predicted: Option<(Nominal, SMatrix<f64, N, N>, SMatrix<f64, N, N>)>,
 }
 
-fn run<const N: usize>(
-    pass: &Pass,
-    model: &FilterModel,
-    initial: &Initial,
-    tuning: &Tuning,
-) -> Result<Output> {
-    let inertia = &model.inertia;
-    let use_gyro = N > 9;
-    let mut x = Nominal {
-        q: initial.q.normalize(),
-        omega: initial.omega_abs_rad_s,
-        bias: initial.mag_bias_nt,
-        gyro_bias: initial.gyro_bias_rad_s,
-    };
-    let mut p = SMatrix::<f64, N, N>::zeros();
-    let sig = [
-        initial.attitude_sigma_rad,
-        initial.rate_sigma_rad_s,
-        initial.bias_sigma_nt,
-        initial.gyro_bias_sigma_rad_s,
-    ];
-    for i in 0..N {
-        p[(i, i)] = sig[i / 3].powi(2);
-    }
-    let mut q_density = SVector::<f64, N>::zeros();
-    let dens = [
-        tuning.attitude_walk,
-        tuning.rate_walk,
-        tuning.bias_walk_nt,
-        tuning.gyro_bias_walk,
-    ];
-    for i in 0..N {
-        q_density[i] = dens[i / 3].powi(2);
-    }
-    for i in 0..3 {
-        q_density[3 + i] += model.model_rate_density[i];
-    }
-    let r_mag = tuning.mag_noise_nt.powi(2);
-    let r_gyro = tuning.gyro_noise_dps.to_radians().powi(2);
-    let mut ode = Extrapolation::new(FILTER_TOLERANCE);
-    let mut steps: Vec<Step<N>> = Vec::with_capacity(pass.len());
-    let mut nis_window: std::collections::VecDeque<f64> = std::collections::VecDeque::new();
-    let mut shift_window: std::collections::VecDeque<[Option<f64>; 3]> =
-        std::collections::VecDeque::new();
-    let mut steps_detected = Vec::new();
-    let mut step_scores = Vec::new();
-    let mut last_reopen: Option<usize> = None;
-    let mut outliers = Vec::new();
-    let mut gated_in_a_row = [0usize; 3];
-    let mut nis_log: Vec<(usize, f64)> = Vec::new();
-    let gate2 = tuning.gate_sigma.powi(2);
-    // Where a detected step is replayed from: its bias covariance is reopened as process noise
-    // of the interval ending at that sample.
-    let mut reopen_at: Option<usize> = None;
-    let mut k = 0;
-    while k < pass.len() {
-        if k > 0 {
-            let (t0, t1) = (pass.t_s[k - 1], pass.t_s[k]);
-            let m = pass.dipole_am2[k - 1] + model.residual_dipole_am2;
-            let env = &pass.env;
-            let (x_next, phi) = transition::<N, _>(&mut ode, inertia, env, &m, &x, t0, t1)?;
-            let qd = SMatrix::<f64, N, N>::from_diagonal(&(q_density * (t1 - t0)));
-            let mut p_pred = phi * p * phi.transpose() + qd;
-            if reopen_at == Some(k) {
-                for i in 6..9 {
-                    p_pred[(i, i)] += tuning.step_sigma_nt.powi(2);
-                }
-                reopen_at = None;
-            }
-            let x_pred = x_next;
-            if let Some(last) = steps.last_mut() {
-                last.predicted = Some((x_pred, p_pred, phi));
-            }
-            x = x_pred;
-            p = p_pred;
+/// One magnetometer reading against the prediction: `ν = z − ((I + D)·A·B_O + ΔB + C·m)`,
+/// `H = [(I + D)·[B_B×], 0, I (, 0)]`, and the prior innovation variance `s_i = h_i·P·h_iᵀ + r`
+/// of each axis.
+struct MagInnovation<const N: usize> {
+    k: usize,
+    nu: Vector3<f64>,
+    h: SMatrix<f64, 3, N>,
+    s_ii: [f64; 3],
+    /// The axes the pass holds as inliers.
+    used: Vec<usize>,
+}
+
+/// The bias-step test on the magnetometer innovations (Markley & Crassidis §6.2.3 for the
+/// normalised innovation squared): over the last `step_window` samples, the mean NIS (each
+/// capped at the gate, so that a spike cannot trigger it alone) beyond `step_threshold`, or the
+/// windowed shift `Σ_i (Σ u_i)²/n` of the normalised innovations `u_i = ν_i/√s_i` beyond
+/// `shift_threshold`; or the same axis gated `persistent_gate` samples in a row.
+#[derive(Default)]
+struct StepDetector {
+    nis_window: VecDeque<f64>,
+    shift_window: VecDeque<[Option<f64>; 3]>,
+    steps_detected: Vec<usize>,
+    step_scores: Vec<f64>,
+    last_reopen: Option<usize>,
+    gated_in_a_row: [usize; 3],
+}
+
+impl StepDetector {
+    /// Feeds one reading; on a step, returns the first sample of its evidence (where the filter
+    /// is to replay from) and forgets the windows. `attitude_sigma_rad` is `√tr P_θθ` before the
+    /// update: a step is told apart from the attitude transient only once it is below 1°.
+    fn test<const N: usize>(
+        &mut self,
+        inn: &MagInnovation<N>,
+        attitude_sigma_rad: f64,
+        tuning: &Tuning,
+    ) -> Option<usize> {
+        let (k, gate2) = (inn.k, tuning.gate_sigma.powi(2));
+        let nis = inn
+            .used
+            .iter()
+            .map(|&i| (inn.nu[i].powi(2) / inn.s_ii[i]).min(gate2))
+            .sum::<f64>()
+            / inn.used.len().max(1) as f64;
+        self.nis_window.push_back(nis);
+        if self.nis_window.len() > tuning.step_window {
+            self.nis_window.pop_front();
         }
-        // Magnetometer update, one axis at a time (R is diagonal, so this equals the vector
-        // update) so that a spike on one axis is gated without losing the other two.
-        if let Some(z) = pass.mag_nt[k] {
-            let m_prev = pass.dipole_during_am2(k);
-            let b_body = attitude_matrix(&x.q) * pass.samples[k].b_orb_nt;
-            let scale = Matrix3::identity() + model.mag_scale;
-            let innovation = z - (scale * b_body + x.bias + model.coupling_nt_per_am2 * m_prev);
-            let mut h = SMatrix::<f64, 3, N>::zeros();
-            h.fixed_view_mut::<3, 3>(0, 0)
-                .copy_from(&(scale * skew(&b_body)));
-            h.fixed_view_mut::<3, 3>(0, 6)
-                .copy_from(&Matrix3::identity());
-            // Bias-step test on the normalised innovations, each capped at the gate so that a
-            // spike cannot trigger it alone.
-            let s_diag = |p: &SMatrix<f64, N, N>, i: usize| {
-                (h.row(i) * p * h.row(i).transpose())[(0, 0)] + r_mag
-            };
-            let used: Vec<usize> = (0..3).filter(|i| pass.mag_inlier[k][*i]).collect();
-            let nis = used
-                .iter()
-                .map(|&i| (innovation[i].powi(2) / s_diag(&p, i)).min(gate2))
-                .sum::<f64>()
-                / used.len().max(1) as f64;
-            nis_window.push_back(nis);
-            if nis_window.len() > tuning.step_window {
-                nis_window.pop_front();
-            }
-            let mut u = [None; 3];
-            for &i in &used {
-                let g = tuning.gate_sigma;
-                u[i] = Some((innovation[i] / s_diag(&p, i).sqrt()).clamp(-g, g));
-            }
-            shift_window.push_back(u);
-            if shift_window.len() > tuning.step_window {
-                shift_window.pop_front();
-            }
-            let shift: f64 = (0..3)
-                .map(|i| {
-                    let (sum, n) = shift_window
-                        .iter()
-                        .filter_map(|w| w[i])
-                        .fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
-                    if n == 0 {
-                        0.0
-                    } else {
-                        sum * sum / n as f64
-                    }
-                })
-                .sum();
-            let mean_nis = nis_window.iter().sum::<f64>() / nis_window.len() as f64;
-            // A step is told apart from the attitude transient only once the attitude has
-            // converged (σ below 1°), and not again right after a reopening.
-            let attitude_sigma = (p[(0, 0)] + p[(1, 1)] + p[(2, 2)]).sqrt();
-            let settled = attitude_sigma < SETTLED_ATTITUDE_SIGMA_DEG.to_radians()
-                && last_reopen.is_none_or(|r| k > r + REOPEN_HOLDOFF_WINDOWS * tuning.step_window);
-            let windowed_step = nis_window.len() == tuning.step_window
-                && (mean_nis > tuning.step_threshold || shift > tuning.shift_threshold)
-                && settled;
-            // The same axis gated several samples in a row is a step too large for the window
-            // test to wait for (a spike is a single sample).
-            let persistent = used.iter().any(|&i| {
-                gated_in_a_row[i] + 1 >= tuning.persistent_gate
-                    && innovation[i].powi(2) / s_diag(&p, i) > gate2
-            }) && last_reopen.is_none_or(|r| k > r + tuning.step_window);
-            if windowed_step || persistent {
-                // The step began before the test could see it, and the filter has since put
-                // part of it into the attitude: go back to where the evidence starts and replay
-                // from there with the bias covariance reopened as process noise of that
-                // interval (so that the smoother sees it too).
-                // The first sample of the evidence: the window's, or the first gated reading.
-                let lookback = if windowed_step {
-                    tuning.step_window - 1
+        let mut u = [None; 3];
+        for &i in &inn.used {
+            let g = tuning.gate_sigma;
+            u[i] = Some((inn.nu[i] / inn.s_ii[i].sqrt()).clamp(-g, g));
+        }
+        self.shift_window.push_back(u);
+        if self.shift_window.len() > tuning.step_window {
+            self.shift_window.pop_front();
+        }
+        let shift: f64 = (0..3)
+            .map(|i| {
+                let (sum, n) = self
+                    .shift_window
+                    .iter()
+                    .filter_map(|w| w[i])
+                    .fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+                if n == 0 {
+                    0.0
                 } else {
-                    tuning.persistent_gate - 1
-                };
-                let onset = k
-                    .saturating_sub(lookback)
-                    .max(last_reopen.map_or(1, |r| r + 1))
-                    .max(1);
-                steps_detected.push(k);
-                step_scores.push(shift);
-                last_reopen = Some(k);
-                nis_window.clear();
-                shift_window.clear();
-                gated_in_a_row = [0; 3];
-                steps.truncate(onset);
-                let back = steps.last_mut().expect("onset ≥ 1 leaves a sample");
-                back.predicted = None;
-                x = back.filtered;
-                p = back.p;
-                outliers.retain(|(j, _)| *j < onset);
-                nis_log.retain(|(j, _)| *j < onset);
-                reopen_at = Some(onset);
-                k = onset;
+                    sum * sum / n as f64
+                }
+            })
+            .sum();
+        let mean_nis = self.nis_window.iter().sum::<f64>() / self.nis_window.len() as f64;
+        // Not again right after a reopening.
+        let settled = attitude_sigma_rad < SETTLED_ATTITUDE_SIGMA_DEG.to_radians()
+            && self
+                .last_reopen
+                .is_none_or(|r| k > r + REOPEN_HOLDOFF_WINDOWS * tuning.step_window);
+        let windowed_step = self.nis_window.len() == tuning.step_window
+            && (mean_nis > tuning.step_threshold || shift > tuning.shift_threshold)
+            && settled;
+        // The same axis gated several samples in a row is a step too large for the window
+        // test to wait for (a spike is a single sample).
+        let persistent = inn.used.iter().any(|&i| {
+            self.gated_in_a_row[i] + 1 >= tuning.persistent_gate
+                && inn.nu[i].powi(2) / inn.s_ii[i] > gate2
+        }) && self.last_reopen.is_none_or(|r| k > r + tuning.step_window);
+        if !(windowed_step || persistent) {
+            return None;
+        }
+        // The step began before the test could see it: the first sample of the evidence is the
+        // window's, or the first gated reading.
+        let lookback = if windowed_step {
+            tuning.step_window - 1
+        } else {
+            tuning.persistent_gate - 1
+        };
+        let onset = k
+            .saturating_sub(lookback)
+            .max(self.last_reopen.map_or(1, |r| r + 1))
+            .max(1);
+        self.steps_detected.push(k);
+        self.step_scores.push(shift);
+        self.last_reopen = Some(k);
+        self.nis_window.clear();
+        self.shift_window.clear();
+        self.gated_in_a_row = [0; 3];
+        Some(onset)
+    }
+}
+
+/// The filter between samples: its state, the per-sample results kept for the smoother, the
+/// step test and the readings it gated.
+struct Filter<'a, const N: usize> {
+    model: &'a FilterModel,
+    tuning: &'a Tuning,
+    x: Nominal,
+    p: SMatrix<f64, N, N>,
+    /// The process noise's spectral densities `diag Q` per second.
+    q_density: SVector<f64, N>,
+    r_mag: f64,
+    r_gyro: f64,
+    ode: Extrapolation,
+    steps: Vec<Step<N>>,
+    detector: StepDetector,
+    outliers: Vec<(usize, usize)>,
+    nis_log: Vec<(usize, f64)>,
+    /// Where a detected step is replayed from: its bias covariance is reopened as process
+    /// noise of the interval ending at that sample.
+    reopen_at: Option<usize>,
+}
+
+impl<'a, const N: usize> Filter<'a, N> {
+    /// `P₀ = diag(σ²)` from `initial` and `Q = diag(q²) + model rate density` from `tuning`.
+    fn new(model: &'a FilterModel, initial: &Initial, tuning: &'a Tuning, samples: usize) -> Self {
+        let mut p = SMatrix::<f64, N, N>::zeros();
+        let sig = [
+            initial.attitude_sigma_rad,
+            initial.rate_sigma_rad_s,
+            initial.bias_sigma_nt,
+            initial.gyro_bias_sigma_rad_s,
+        ];
+        for i in 0..N {
+            p[(i, i)] = sig[i / 3].powi(2);
+        }
+        let mut q_density = SVector::<f64, N>::zeros();
+        let dens = [
+            tuning.attitude_walk,
+            tuning.rate_walk,
+            tuning.bias_walk_nt,
+            tuning.gyro_bias_walk,
+        ];
+        for i in 0..N {
+            q_density[i] = dens[i / 3].powi(2);
+        }
+        for i in 0..3 {
+            q_density[3 + i] += model.model_rate_density[i];
+        }
+        Self {
+            model,
+            tuning,
+            x: Nominal {
+                q: initial.q.normalize(),
+                omega: initial.omega_abs_rad_s,
+                bias: initial.mag_bias_nt,
+                gyro_bias: initial.gyro_bias_rad_s,
+            },
+            p,
+            q_density,
+            r_mag: tuning.mag_noise_nt.powi(2),
+            r_gyro: tuning.gyro_noise_dps.to_radians().powi(2),
+            ode: Extrapolation::new(FILTER_TOLERANCE),
+            steps: Vec::with_capacity(samples),
+            detector: StepDetector::default(),
+            outliers: Vec::new(),
+            nis_log: Vec::new(),
+            reopen_at: None,
+        }
+    }
+
+    /// Prediction from sample `k − 1` to `k`: `x⁻ = f(x)`, `P⁻ = Φ·P·Φᵀ + Q·Δt` (plus the
+    /// step's `σ²` on the bias where a step is replayed from), kept with `Φ` for the smoother.
+    fn predict(&mut self, pass: &Pass, k: usize) -> Result<()> {
+        let (t0, t1) = (pass.t_s[k - 1], pass.t_s[k]);
+        let m = pass.dipole_am2[k - 1] + self.model.residual_dipole_am2;
+        let (x_next, phi) = transition::<N, _>(
+            &mut self.ode,
+            &self.model.inertia,
+            &pass.env,
+            &m,
+            &self.x,
+            t0,
+            t1,
+        )?;
+        let qd = SMatrix::<f64, N, N>::from_diagonal(&(self.q_density * (t1 - t0)));
+        let mut p_pred = phi * self.p * phi.transpose() + qd;
+        if self.reopen_at == Some(k) {
+            for i in 6..9 {
+                p_pred[(i, i)] += self.tuning.step_sigma_nt.powi(2);
+            }
+            self.reopen_at = None;
+        }
+        if let Some(last) = self.steps.last_mut() {
+            last.predicted = Some((x_next, p_pred, phi));
+        }
+        self.x = x_next;
+        self.p = p_pred;
+        Ok(())
+    }
+
+    /// The magnetometer reading `z` of sample `k` against the prediction.
+    fn mag_innovation(&self, pass: &Pass, k: usize, z: &Vector3<f64>) -> MagInnovation<N> {
+        let model = self.model;
+        let m_prev = pass.dipole_during_am2(k);
+        let b_body = attitude_matrix(&self.x.q) * pass.samples[k].b_orb_nt;
+        let scale = Matrix3::identity() + model.mag_scale;
+        let nu = z - (scale * b_body + self.x.bias + model.coupling_nt_per_am2 * m_prev);
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(scale * skew(&b_body)));
+        h.fixed_view_mut::<3, 3>(0, 6)
+            .copy_from(&Matrix3::identity());
+        let s_ii = std::array::from_fn(|i| {
+            (h.row(i) * self.p * h.row(i).transpose())[(0, 0)] + self.r_mag
+        });
+        MagInnovation {
+            k,
+            nu,
+            h,
+            s_ii,
+            used: (0..3).filter(|i| pass.mag_inlier[k][*i]).collect(),
+        }
+    }
+
+    /// Goes back to `onset` after a step: the filter has since put part of the step into the
+    /// attitude, so it replays from there with the bias covariance reopened as process noise
+    /// of that interval (so that the smoother sees it too).
+    fn rewind(&mut self, onset: usize) {
+        self.steps.truncate(onset);
+        let back = self.steps.last_mut().expect("onset ≥ 1 leaves a sample");
+        back.predicted = None;
+        self.x = back.filtered;
+        self.p = back.p;
+        self.outliers.retain(|(j, _)| *j < onset);
+        self.nis_log.retain(|(j, _)| *j < onset);
+        self.reopen_at = Some(onset);
+    }
+
+    /// Magnetometer update, one axis at a time (R is diagonal, so this equals the vector
+    /// update) so that a spike on one axis is gated (`ν²/s > gate²`) without losing the other
+    /// two. A scalar update with the optimal gain: `P − P·hᵀ·h·P / s` is the Joseph form
+    /// exactly, symmetric by construction, at O(N²) instead of O(N³); the noise `r ≥ σ²` keeps
+    /// `s` well away from zero.
+    fn update_mag(&mut self, inn: &MagInnovation<N>) -> Result<()> {
+        let (k, gate2) = (inn.k, self.tuning.gate_sigma.powi(2));
+        let mut dx = SVector::<f64, N>::zeros();
+        for &i in &inn.used {
+            let hi = inn.h.row(i).clone_owned();
+            let si = (hi * self.p * hi.transpose())[(0, 0)] + self.r_mag;
+            if !(si.is_finite() && si > 0.0) {
+                return Err(Error::NotObservable {
+                    what: "EKF innovation",
+                    reason: format!("variance not positive at sample {k}"),
+                });
+            }
+            let nu = inn.nu[i] - (hi * dx)[(0, 0)];
+            if nu * nu / si > gate2 {
+                self.detector.gated_in_a_row[i] += 1;
+                self.outliers.push((k, i));
                 continue;
             }
-            let mut dx = SVector::<f64, N>::zeros();
-            for i in (0..3).filter(|i| pass.mag_inlier[k][*i]) {
-                let hi = h.row(i).clone_owned();
-                let si = (hi * p * hi.transpose())[(0, 0)] + r_mag;
-                if !(si.is_finite() && si > 0.0) {
-                    return Err(Error::NotObservable {
-                        what: "EKF innovation",
-                        reason: format!("variance not positive at sample {k}"),
-                    });
-                }
-                let nu = innovation[i] - (hi * dx)[(0, 0)];
-                if nu * nu / si > gate2 {
-                    gated_in_a_row[i] += 1;
-                    outliers.push((k, i));
-                    continue;
-                }
-                gated_in_a_row[i] = 0;
-                nis_log.push((k, nu * nu / si));
-                // A scalar update with the optimal gain: `P − P·hᵀ·h·P / s` is the Joseph form
-                // exactly, symmetric by construction, at O(N²) instead of O(N³); the noise
-                // `r ≥ σ²` keeps `s` well away from zero.
-                let ph: SVector<f64, N> = p * hi.transpose();
-                dx += ph * (nu / si);
-                p -= ph * ph.transpose() / si;
-            }
-            x = x.apply(&dx);
+            self.detector.gated_in_a_row[i] = 0;
+            self.nis_log.push((k, nu * nu / si));
+            let ph: SVector<f64, N> = self.p * hi.transpose();
+            dx += ph * (nu / si);
+            self.p -= ph * ph.transpose() / si;
         }
-        if use_gyro {
-            if let Some(g) = pass.gyro_dps[k] {
-                let innovation = g.map(f64::to_radians) - (x.omega + x.gyro_bias);
-                let mut h = SMatrix::<f64, 3, N>::zeros();
-                h.fixed_view_mut::<3, 3>(0, 3)
-                    .copy_from(&Matrix3::identity());
-                h.fixed_view_mut::<3, 3>(0, 9)
-                    .copy_from(&Matrix3::identity());
-                let s = h * p * h.transpose() + Matrix3::identity() * r_gyro;
-                if let Some(chol) = s.cholesky() {
-                    let k_gain = chol.solve(&(h * p)).transpose();
-                    update(&mut x, &mut p, &k_gain, &h, &innovation, r_gyro);
-                }
-            }
-        }
-        steps.push(Step {
-            filtered: x,
-            p,
-            predicted: None,
-        });
-        k += 1;
+        self.x = self.x.apply(&dx);
+        Ok(())
     }
-    let filtered: Vec<Estimate> = steps.iter().map(|s| s.filtered.estimate(&s.p)).collect();
 
-    // Rauch–Tung–Striebel, backwards, in the error state.
+    /// Gyro update `ν = ω_meas − (Ω + Δω)`, `H = [0, I, 0, I]`, `K = P·Hᵀ·S⁻¹` (Joseph form).
+    fn update_gyro(&mut self, g_dps: &Vector3<f64>) {
+        let innovation = g_dps.map(f64::to_radians) - (self.x.omega + self.x.gyro_bias);
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&Matrix3::identity());
+        h.fixed_view_mut::<3, 3>(0, 9)
+            .copy_from(&Matrix3::identity());
+        let s = h * self.p * h.transpose() + Matrix3::identity() * self.r_gyro;
+        if let Some(chol) = s.cholesky() {
+            let k_gain = chol.solve(&(h * self.p)).transpose();
+            update(
+                &mut self.x,
+                &mut self.p,
+                &k_gain,
+                &h,
+                &innovation,
+                self.r_gyro,
+            );
+        }
+    }
+}
+
+/// Rauch–Tung–Striebel, backwards, in the error state: `C = P_k·Φᵀ·P⁻¹_{k+1}`,
+/// `x̂ˢ_k = x̂_k ⊕ C·(x̂ˢ_{k+1} ⊖ x⁻_{k+1})`, `Pˢ_k = P_k + C·(Pˢ_{k+1} − P⁻_{k+1})·Cᵀ`.
+fn smooth<const N: usize>(steps: &[Step<N>], filtered: &[Estimate]) -> Result<Vec<Estimate>> {
     let mut smoothed = vec![filtered[filtered.len() - 1]; filtered.len()];
     let mut xs = steps[steps.len() - 1].filtered;
     let mut ps = steps[steps.len() - 1].p;
@@ -559,12 +642,54 @@ fn run<const N: usize>(
         ps = st.p + c * (ps - p_pred) * c.transpose();
         smoothed[k] = xs.estimate(&ps);
     }
+    Ok(smoothed)
+}
+
+/// The filter over the pass (predict, step test, magnetometer and gyro updates per sample; a
+/// detected step replays from its onset), then the smoother.
+fn run<const N: usize>(
+    pass: &Pass,
+    model: &FilterModel,
+    initial: &Initial,
+    tuning: &Tuning,
+) -> Result<Output> {
+    let mut f = Filter::<N>::new(model, initial, tuning, pass.len());
+    let mut k = 0;
+    while k < pass.len() {
+        if k > 0 {
+            f.predict(pass, k)?;
+        }
+        if let Some(z) = pass.mag_nt[k] {
+            let inn = f.mag_innovation(pass, k, &z);
+            let attitude_sigma = (f.p[(0, 0)] + f.p[(1, 1)] + f.p[(2, 2)]).sqrt();
+            if let Some(onset) = f.detector.test(&inn, attitude_sigma, tuning) {
+                f.rewind(onset);
+                k = onset;
+                continue;
+            }
+            f.update_mag(&inn)?;
+        }
+        if N > 9 {
+            if let Some(g) = pass.gyro_dps[k] {
+                f.update_gyro(&g);
+            }
+        }
+        f.steps.push(Step {
+            filtered: f.x,
+            p: f.p,
+            predicted: None,
+        });
+        k += 1;
+    }
+    let filtered: Vec<Estimate> = f.steps.iter().map(|s| s.filtered.estimate(&s.p)).collect();
+    let smoothed = smooth(&f.steps, &filtered)?;
+    let nis_log = &f.nis_log;
     Ok(Output {
         filtered,
         smoothed,
-        steps_detected,
-        step_scores,
-        outliers,
+        steps_detected: f.detector.steps_detected,
+        step_scores: f.detector.step_scores,
+        outliers: f.outliers,
         mean_nis: nis_log.iter().map(|(_, v)| v).sum::<f64>() / nis_log.len().max(1) as f64,
     })
 }
