@@ -18,10 +18,12 @@
 //! variational equations, `problem` the least-squares problem (residuals, Jacobian, Huber loss,
 //! priors), `search` the global search and the window growth; this file the public face and the
 //! final stages over the whole pass.
+mod inertia_guess;
 mod model;
 mod problem;
 mod rate_grid;
 mod search;
+mod starts;
 
 pub use crate::attitude::{quat_exp, quat_log, rotation_between};
 pub use model::{Extras, InertiaModel, Pass, MAG_SCALE_NAMES, N_DYN};
