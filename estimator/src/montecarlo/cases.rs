@@ -1,7 +1,6 @@
 //! The accuracy cases: exact-model passes, passes with model errors, and the filter alone.
 use super::*;
 
-
 /// An exact-model run: scalar calibration and the batch on the simulator's own model, against
 /// the truth and the Cramér–Rao bound.
 pub fn exact_run(sc: &Scenario, now_s: &(dyn Fn() -> f64 + Sync)) -> Result<Run> {
@@ -67,7 +66,6 @@ pub fn exact_run_on(sc: &Scenario, gyro: bool, now_s: &(dyn Fn() -> f64 + Sync))
         scenario: (b.residual_rms_nt >= GLOBAL_MINIMUM_SIGMA * sc.mag_noise_nt).then(|| sc.clone()),
     })
 }
-
 
 /// A model-error run: the scenario with model errors added, through the whole chain.
 pub fn model_error_run(
