@@ -94,11 +94,28 @@ pub fn trust_run(
     let t = now_s();
     let (sim, r) = run_chain(&sc)?;
     out.seconds = now_s() - t;
+    let last = sim.truth.len() - 1;
+    clean_figures(&mut out, &sim, &r, &sc);
+    spike_figures(&mut out, &sc, &sim, last)?;
+    step_figures(&mut out, &sc, rng, last)?;
+    let mut jittery = sc.clone();
+    jittery.time_jitter_s = Some(JITTER_S);
+    jittery.gap_s = Some(GAP_S);
+    let (sim_j, rj) = run_chain(&jittery)?;
+    out.jitter_batch_bias_error_nt = bias_error(rj.batch.mag_bias_nt, &sim_j, 0);
+    out.jitter_batch_attitude_rms_deg = attitude_rms(&rj.series.batch_q, &sim_j, 0);
+    coupling_figures(&mut out, &sc, rng, last)?;
+    Ok(out)
+}
+
+/// The figures of the pass as simulated: the batch's and the filter's errors against the
+/// truth, their NEES, and what the gate said.
+fn clean_figures(out: &mut TrustRun, sim: &Simulation, r: &FullReport, sc: &Scenario) {
     let n = sim.truth.len();
     let last = n - 1;
-    out.batch_bias_error_nt = bias_error(r.batch.mag_bias_nt, &sim, 0);
-    out.batch_attitude_rms_deg = attitude_rms(&r.series.batch_q, &sim, 0);
-    out.batch_nees = batch_nees(&r, &sc, &sim);
+    out.batch_bias_error_nt = bias_error(r.batch.mag_bias_nt, sim, 0);
+    out.batch_attitude_rms_deg = attitude_rms(&r.series.batch_q, sim, 0);
+    out.batch_nees = batch_nees(r, sc, sim);
     let e = Vector3::from(r.ekf.final_mag_bias_nt) - Vector3::from(sim.truth[last].mag_bias_nt);
     out.ekf_final_bias_error_nt = e.amax();
     out.ekf_final_bias_nees = (0..3)
@@ -106,7 +123,7 @@ pub fn trust_run(
         .sum::<f64>()
         / 3.0;
     out.ekf_attitude_rms_last20_deg =
-        attitude_rms(&r.series.ekf_q, &sim, n.saturating_sub(LAST_20MIN_SAMPLES));
+        attitude_rms(&r.series.ekf_q, sim, n.saturating_sub(LAST_20MIN_SAMPLES));
     // Smoother attitude NEES per axis over the pass after the first 10 minutes: the error
     // `δθ` of `q_true = δq(δθ) ⊗ q̂` against the smoother's per-axis σ.
     let mut nees = Vec::new();
@@ -127,7 +144,11 @@ pub fn trust_run(
     out.false_steps = r.ekf.bias_steps_at.len() + r.ekf.gyro_variant_bias_steps_at.len();
     out.verdict = r.consistency.verdict.clone();
     out.refusals = r.uplink.refusals.len();
+}
 
+/// The same pass with magnetometer spikes: the errors, and the outliers found against those
+/// injected.
+fn spike_figures(out: &mut TrustRun, sc: &Scenario, sim: &Simulation, last: usize) -> Result<()> {
     let mut spiky = sc.clone();
     spiky.mag_spikes = Some(Spikes {
         fraction: SPIKE_FRACTION,
@@ -150,7 +171,17 @@ pub fn trust_run(
             })
         })
         .count();
+    Ok(())
+}
 
+/// The same pass with a bias step of [`TRUST_STEP_NT`] on x at [`TRUST_STEP_AT_S`] (its sign
+/// drawn from `rng`): when the filter found it, and the errors after it.
+fn step_figures(
+    out: &mut TrustRun,
+    sc: &Scenario,
+    rng: &mut ChaCha8Rng,
+    last: usize,
+) -> Result<()> {
     let mut stepped = sc.clone();
     stepped.mag_bias_step = Some(BiasStep {
         at_s: TRUST_STEP_AT_S,
@@ -175,14 +206,17 @@ pub fn trust_run(
     out.step_uplink_bias_error_nt = bias_error(rb.uplink.mag_bias_nt, &sim_b, last);
     out.step_verdict = rb.consistency.verdict.clone();
     out.step_model_failure = rb.unobservable.get("bias_step_model").cloned();
+    Ok(())
+}
 
-    let mut jittery = sc.clone();
-    jittery.time_jitter_s = Some(JITTER_S);
-    jittery.gap_s = Some(GAP_S);
-    let (sim_j, rj) = run_chain(&jittery)?;
-    out.jitter_batch_bias_error_nt = bias_error(rj.batch.mag_bias_nt, &sim_j, 0);
-    out.jitter_batch_attitude_rms_deg = attitude_rms(&rj.series.batch_q, &sim_j, 0);
-
+/// The same pass with the torquers on and their field on the magnetometer (a coupling `C`
+/// drawn from `rng`): the errors, the peak field of the torquers, and `C`'s error and σ.
+fn coupling_figures(
+    out: &mut TrustRun,
+    sc: &Scenario,
+    rng: &mut ChaCha8Rng,
+    last: usize,
+) -> Result<()> {
     let mut coupled = sc.clone();
     coupled.k_omega = Some(COUPLED_K_OMEGA);
     coupled.k_a = Some(COUPLED_K_A);
@@ -225,7 +259,7 @@ pub fn trust_run(
     } else {
         out.coupling_c_error_nt_per_am2 = f64::NAN;
     }
-    Ok(out)
+    Ok(())
 }
 
 /// What a trust figure must meet.
@@ -291,8 +325,18 @@ enum Figure {
     WorstRatio(fn(&TrustRun) -> f64, fn(&TrustRun) -> f64),
 }
 
-/// The trust table: what, how, target, decimals, unit.
-fn trust_rows() -> Vec<(&'static str, Figure, Target, usize, &'static str)> {
+/// A row of the trust table: what, how, target, decimals, unit.
+type RowSpec = (&'static str, Figure, Target, usize, &'static str);
+
+/// The trust table: the pass as simulated, then its variants.
+fn trust_rows() -> Vec<RowSpec> {
+    let mut rows = clean_rows();
+    rows.extend(variant_rows());
+    rows
+}
+
+/// The rows of the pass as simulated: errors, false steps, NEES.
+fn clean_rows() -> Vec<RowSpec> {
     use Figure::*;
     use Target::*;
     let nees = Within(NEES_RANGE.0, NEES_RANGE.1);
@@ -353,6 +397,14 @@ fn trust_rows() -> Vec<(&'static str, Figure, Target, usize, &'static str)> {
             2,
             "",
         ),
+    ]
+}
+
+/// The rows of the variants: spikes, a bias step, jitter and a gap, the torquers' coupling.
+fn variant_rows() -> Vec<RowSpec> {
+    use Figure::*;
+    use Target::*;
+    vec![
         (
             "spikes: batch bias error / without spikes (floor 10 nT)",
             WorstRatio(
