@@ -298,6 +298,39 @@ pub fn calibrate(
     calibrate_robust(meas_nt, reference_nt, None, &[], full)
 }
 
+/// Readings a fit needs: [`MIN_SAMPLES_FULL`] with `D` (else [`MIN_SAMPLES_BIAS`]), plus
+/// [`EXTRA_SAMPLES_COUPLING`] with the coupling.
+fn samples_needed(full: bool, coupling: bool) -> usize {
+    let base = if full {
+        MIN_SAMPLES_FULL
+    } else {
+        MIN_SAMPLES_BIAS
+    };
+    base + if coupling { EXTRA_SAMPLES_COUPLING } else { 0 }
+}
+
+/// The residual of every reading at `x` (∞ where it has none) and the robust σ of those in
+/// `used`: `1.4826·median |r|` (the MAD about zero, σ of a normal distribution).
+fn residuals_and_sigma(problem: &Scalar, x: &DVector<f64>, used: &[bool]) -> (Vec<f64>, f64) {
+    let shared = problem.shared(x);
+    let res: Vec<f64> = (0..problem.meas.len())
+        .map(|k| {
+            problem
+                .residual_only(&shared, x, k)
+                .unwrap_or(f64::INFINITY)
+        })
+        .collect();
+    let mut abs: Vec<f64> = res
+        .iter()
+        .zip(used)
+        .filter(|(_, u)| **u)
+        .map(|(r, _)| r.abs())
+        .collect();
+    abs.sort_by(f64::total_cmp);
+    let robust_sigma = 1.4826 * abs[abs.len() / 2];
+    (res, robust_sigma)
+}
+
 /// Scalar calibration that also estimates the torquers' coupling `C` when the dipole during
 /// each reading is given, and rejects outliers: after each fit, readings whose residual is
 /// beyond [`OUTLIER_SIGMA`] robust σ (1.4826·MAD of the residuals) are dropped and the fit is
@@ -312,15 +345,7 @@ pub fn calibrate_robust(
 ) -> Result<Calibration> {
     // At most two steps fit the gradient's fixed size; more are left to the batch.
     let steps = &bias_steps_at[..bias_steps_at.len().min(2)];
-    let needed = if full {
-        MIN_SAMPLES_FULL
-    } else {
-        MIN_SAMPLES_BIAS
-    } + if dipole_am2.is_some() {
-        EXTRA_SAMPLES_COUPLING
-    } else {
-        0
-    };
+    let needed = samples_needed(full, dipole_am2.is_some());
     if meas_nt.len() < needed {
         return Err(Error::TooFewSamples {
             usable: meas_nt.len(),
@@ -358,22 +383,7 @@ pub fn calibrate_robust(
             },
         )?;
         x = s.x.clone();
-        let shared = problem.shared(&x);
-        let res: Vec<f64> = (0..meas_nt.len())
-            .map(|k| {
-                problem
-                    .residual_only(&shared, &x, k)
-                    .unwrap_or(f64::INFINITY)
-            })
-            .collect();
-        let mut abs: Vec<f64> = res
-            .iter()
-            .zip(&used)
-            .filter(|(_, u)| **u)
-            .map(|(r, _)| r.abs())
-            .collect();
-        abs.sort_by(f64::total_cmp);
-        let robust_sigma = 1.4826 * abs[abs.len() / 2];
+        let (res, robust_sigma) = residuals_and_sigma(&problem, &x, &used);
         sigma_nt = robust_sigma.max(1.0);
         let next: Vec<bool> = res
             .iter()

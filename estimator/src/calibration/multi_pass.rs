@@ -222,12 +222,8 @@ fn scale_chi2(full: &Calibration) -> Option<f64> {
     Some((v.transpose() * inv * v)[0])
 }
 
-/// The multi-pass calibration of `passes` (see the module's documentation): the pooled bias with
-/// its honest 1σ, the scale where observable, and what was set aside and why.
-///
-/// Errors: [`Error::TooFewSamples`] when all the passes together have fewer than 10 readings;
-/// the pooled fit's own errors ([`Error::NotObservable`], [`Error::NotConverged`]) otherwise.
-pub fn calibrate_passes(passes: &[PassPairs]) -> Result<MultiPass> {
+/// The pairs of every pass match, and all together hold at least [`MIN_READINGS`].
+fn check_pairs(passes: &[PassPairs]) -> Result<()> {
     for p in passes {
         if p.meas_nt.len() != p.reference_nt.len() {
             return Err(Error::NotObservable {
@@ -249,17 +245,18 @@ pub fn calibrate_passes(passes: &[PassPairs]) -> Result<MultiPass> {
             needed: MIN_READINGS,
         });
     }
-    // Each pass's own bias, once: it does not depend on the pool.
-    let own: Vec<std::result::Result<Calibration, String>> = passes
+    Ok(())
+}
+
+/// Each pass before the pooling: its own fit (or why it has none), nothing used yet, and set
+/// aside where it has no reading.
+fn initial_outcomes(
+    passes: &[PassPairs],
+    own: &[std::result::Result<Calibration, String>],
+) -> Vec<PassOutcome> {
+    passes
         .iter()
-        .map(|p| {
-            calibrate_robust(&p.meas_nt, &p.reference_nt, None, &[], false)
-                .map_err(|e| e.to_string())
-        })
-        .collect();
-    let mut outcomes: Vec<PassOutcome> = passes
-        .iter()
-        .zip(&own)
+        .zip(own)
         .map(|(p, o)| PassOutcome {
             id: p.id,
             readings: p.meas_nt.len(),
@@ -278,7 +275,120 @@ pub fn calibrate_passes(passes: &[PassPairs]) -> Result<MultiPass> {
                 .is_empty()
                 .then(|| "no magnetometer reading".to_string()),
         })
+        .collect()
+}
+
+/// The pass in the pool (`in_pool`) that is furthest beyond its threshold, with the ratio to
+/// it, the reason and a detail in numbers: its own bias `z` combined σ beyond [`BIAS_SIGMAS`]
+/// from the pooled one while its own fit is at the noise (a bias step), or its scatter about
+/// the pooled bias beyond [`RESIDUAL_RATIO`] times the other passes' noise (a wrong clock,
+/// orbit or model). `None` where none is.
+fn worst_offender(
+    in_pool: &[usize],
+    outcomes: &[PassOutcome],
+    own: &[std::result::Result<Calibration, String>],
+    scatter: &[f64],
+) -> Option<(f64, usize, SetAsideReason, String)> {
+    // The worst offender: (ratio to its threshold, pass, reason, detail).
+    let mut worst: Option<(f64, usize, SetAsideReason, String)> = None;
+    for (j, &p) in in_pool.iter().enumerate() {
+        let o = &outcomes[p];
+        // The noise yardstick is the other passes' (a pass is not its own): the median of
+        // their own fits' residual RMS, or of their scatter at the pooled bias where none
+        // has its own fit. Not the pooled fit's residual, which a bad pass inflates.
+        let others = || in_pool.iter().enumerate().filter(|(i, _)| *i != j);
+        let own_rms: Vec<f64> = others()
+            .filter_map(|(_, q)| own[*q].as_ref().ok().map(|c| c.residual_rms_nt))
+            .collect();
+        let typical = if own_rms.is_empty() {
+            let s: Vec<f64> = others().map(|(i, _)| scatter[i]).collect();
+            if s.is_empty() {
+                f64::INFINITY
+            } else {
+                median(s)
+            }
+        } else {
+            median(own_rms)
+        }
+        .max(1.0);
+        let own_fits = own[p]
+            .as_ref()
+            .is_ok_and(|c| c.residual_rms_nt <= RESIDUAL_RATIO * typical);
+        let candidate = match (own_fits, o.bias_z) {
+            (true, Some(z)) if z > BIAS_SIGMAS => Some((
+                z / BIAS_SIGMAS,
+                SetAsideReason::BiasStep,
+                format!(
+                    "its own bias differs from the pooled one by {z:.1} combined σ (> {BIAS_SIGMAS}) while its own fit leaves {:.0} nT",
+                    own[p].as_ref().map_or(f64::NAN, |c| c.residual_rms_nt)
+                ),
+            )),
+            (true, _) => None,
+            (false, _) if o.residual_nt > RESIDUAL_RATIO * typical => Some((
+                o.residual_nt / (RESIDUAL_RATIO * typical),
+                SetAsideReason::Residual,
+                format!(
+                    "its readings miss |B_IGRF| by {:.0} nT (robust), {:.1}× the other passes' noise of {typical:.0} nT: a wrong clock, orbit or model",
+                    o.residual_nt,
+                    o.residual_nt / typical
+                ),
+            )),
+            _ => None,
+        };
+        if let Some((ratio, reason, detail)) = candidate {
+            if worst.as_ref().is_none_or(|w| ratio > w.0) {
+                worst = Some((ratio, p, reason, detail));
+            }
+        }
+    }
+    worst
+}
+
+/// The readings of the final pool the pooled fit rejected, with their residual
+/// `|B_meas − ΔB| − |B_IGRF|`; each pass's `used` counts the others.
+fn set_aside_readings(
+    passes: &[PassPairs],
+    pooled: &Calibration,
+    from: &[(usize, usize)],
+    outcomes: &mut [PassOutcome],
+) -> Vec<ReadingOutlier> {
+    // The final pool: readings kept and rejected.
+    let mut rejected = vec![false; from.len()];
+    for i in &pooled.outliers {
+        rejected[*i] = true;
+    }
+    let mut readings_set_aside = Vec::new();
+    for (i, (p, k)) in from.iter().enumerate() {
+        if rejected[i] {
+            let r = (passes[*p].meas_nt[*k] - pooled.bias_nt).norm() - passes[*p].reference_nt[*k];
+            readings_set_aside.push(ReadingOutlier {
+                pass_id: passes[*p].id,
+                index: *k,
+                residual_nt: r,
+            });
+        } else {
+            outcomes[*p].used += 1;
+        }
+    }
+    readings_set_aside
+}
+
+/// The multi-pass calibration of `passes` (see the module's documentation): the pooled bias with
+/// its honest 1σ, the scale where observable, and what was set aside and why.
+///
+/// Errors: [`Error::TooFewSamples`] when all the passes together have fewer than 10 readings;
+/// the pooled fit's own errors ([`Error::NotObservable`], [`Error::NotConverged`]) otherwise.
+pub fn calibrate_passes(passes: &[PassPairs]) -> Result<MultiPass> {
+    check_pairs(passes)?;
+    // Each pass's own bias, once: it does not depend on the pool.
+    let own: Vec<std::result::Result<Calibration, String>> = passes
+        .iter()
+        .map(|p| {
+            calibrate_robust(&p.meas_nt, &p.reference_nt, None, &[], false)
+                .map_err(|e| e.to_string())
+        })
         .collect();
+    let mut outcomes = initial_outcomes(passes, &own);
     let mut active: Vec<bool> = passes.iter().map(|p| !p.meas_nt.is_empty()).collect();
     let mut warnings = Vec::new();
     let mut rounds = 0;
@@ -301,59 +411,8 @@ pub fn calibrate_passes(passes: &[PassPairs]) -> Result<MultiPass> {
                     .fold(0.0, f64::max)
             });
         }
-        // The worst offender: (ratio to its threshold, pass, reason, detail).
-        let mut worst: Option<(f64, usize, SetAsideReason, String)> = None;
         let in_pool: Vec<usize> = (0..passes.len()).filter(|p| active[*p]).collect();
-        for (j, &p) in in_pool.iter().enumerate() {
-            let o = &outcomes[p];
-            // The noise yardstick is the other passes' (a pass is not its own): the median of
-            // their own fits' residual RMS, or of their scatter at the pooled bias where none
-            // has its own fit. Not the pooled fit's residual, which a bad pass inflates.
-            let others = || in_pool.iter().enumerate().filter(|(i, _)| *i != j);
-            let own_rms: Vec<f64> = others()
-                .filter_map(|(_, q)| own[*q].as_ref().ok().map(|c| c.residual_rms_nt))
-                .collect();
-            let typical = if own_rms.is_empty() {
-                let s: Vec<f64> = others().map(|(i, _)| scatter[i]).collect();
-                if s.is_empty() {
-                    f64::INFINITY
-                } else {
-                    median(s)
-                }
-            } else {
-                median(own_rms)
-            }
-            .max(1.0);
-            let own_fits = own[p]
-                .as_ref()
-                .is_ok_and(|c| c.residual_rms_nt <= RESIDUAL_RATIO * typical);
-            let candidate = match (own_fits, o.bias_z) {
-                (true, Some(z)) if z > BIAS_SIGMAS => Some((
-                    z / BIAS_SIGMAS,
-                    SetAsideReason::BiasStep,
-                    format!(
-                        "its own bias differs from the pooled one by {z:.1} combined σ (> {BIAS_SIGMAS}) while its own fit leaves {:.0} nT",
-                        own[p].as_ref().map_or(f64::NAN, |c| c.residual_rms_nt)
-                    ),
-                )),
-                (true, _) => None,
-                (false, _) if o.residual_nt > RESIDUAL_RATIO * typical => Some((
-                    o.residual_nt / (RESIDUAL_RATIO * typical),
-                    SetAsideReason::Residual,
-                    format!(
-                        "its readings miss |B_IGRF| by {:.0} nT (robust), {:.1}× the other passes' noise of {typical:.0} nT: a wrong clock, orbit or model",
-                        o.residual_nt,
-                        o.residual_nt / typical
-                    ),
-                )),
-                _ => None,
-            };
-            if let Some((ratio, reason, detail)) = candidate {
-                if worst.as_ref().is_none_or(|w| ratio > w.0) {
-                    worst = Some((ratio, p, reason, detail));
-                }
-            }
-        }
+        let worst = worst_offender(&in_pool, &outcomes, &own, &scatter);
         let Some((_, p, reason, detail)) = worst else {
             break (pooled, from);
         };
@@ -370,24 +429,7 @@ pub fn calibrate_passes(passes: &[PassPairs]) -> Result<MultiPass> {
         outcomes[p].set_aside = Some(reason);
         outcomes[p].detail = Some(detail);
     };
-    // The final pool: readings kept and rejected.
-    let mut rejected = vec![false; from.len()];
-    for i in &pooled.outliers {
-        rejected[*i] = true;
-    }
-    let mut readings_set_aside = Vec::new();
-    for (i, (p, k)) in from.iter().enumerate() {
-        if rejected[i] {
-            let r = (passes[*p].meas_nt[*k] - pooled.bias_nt).norm() - passes[*p].reference_nt[*k];
-            readings_set_aside.push(ReadingOutlier {
-                pass_id: passes[*p].id,
-                index: *k,
-                residual_nt: r,
-            });
-        } else {
-            outcomes[*p].used += 1;
-        }
-    }
+    let readings_set_aside = set_aside_readings(passes, &pooled, &from, &mut outcomes);
     // The scale, from the full fit on the same pool.
     let Pool { meas, refs, .. } = pool(passes, &active);
     let (mut bias, mut sigma, mut cov) = (
