@@ -381,35 +381,7 @@ pub fn predict_passes(
         } else if max_el < 0.0 {
             (None, None)
         } else {
-            let mut k = ((tca_s / SAMPLE_STEP_S).floor() as usize).min(n);
-            let mut b = tca_s;
-            let mut before = None;
-            loop {
-                if samples[k] < 0.0 {
-                    before = Some(bisect(&mut el, 0.0, times[k], b, true)?);
-                    break;
-                }
-                if k == 0 {
-                    break;
-                }
-                b = times[k];
-                k -= 1;
-            }
-            let mut k = ((tca_s / SAMPLE_STEP_S).ceil() as usize).min(n);
-            let mut a = tca_s;
-            let mut after = None;
-            loop {
-                if samples[k] < 0.0 {
-                    after = Some(bisect(&mut el, 0.0, a, times[k], false)?);
-                    break;
-                }
-                if k == n {
-                    break;
-                }
-                a = times[k];
-                k += 1;
-            }
-            (before, after)
+            horizon_crossings(&mut el, &times, &samples, tca_s)?
         };
 
         let (t_aos, t_los) = (add_seconds(from, aos_s), add_seconds(from, los_s));
@@ -432,6 +404,47 @@ pub fn predict_passes(
         });
     }
     Ok(passes)
+}
+
+/// The 0° crossings bracketing TCA (at `tca_s`): from the sample at or before TCA backwards to
+/// the first below the horizon, and from the one at or after it forwards, each bisected to
+/// [`EVENT_TOLERANCE_S`]; `None` where the window ends first.
+fn horizon_crossings(
+    el: &mut impl FnMut(f64) -> Result<f64>,
+    times: &[f64],
+    samples: &[f64],
+    tca_s: f64,
+) -> Result<(Option<f64>, Option<f64>)> {
+    let n = samples.len() - 1;
+    let mut k = ((tca_s / SAMPLE_STEP_S).floor() as usize).min(n);
+    let mut b = tca_s;
+    let mut before = None;
+    loop {
+        if samples[k] < 0.0 {
+            before = Some(bisect(el, 0.0, times[k], b, true)?);
+            break;
+        }
+        if k == 0 {
+            break;
+        }
+        b = times[k];
+        k -= 1;
+    }
+    let mut k = ((tca_s / SAMPLE_STEP_S).ceil() as usize).min(n);
+    let mut a = tca_s;
+    let mut after = None;
+    loop {
+        if samples[k] < 0.0 {
+            after = Some(bisect(el, 0.0, a, times[k], false)?);
+            break;
+        }
+        if k == n {
+            break;
+        }
+        a = times[k];
+        k += 1;
+    }
+    Ok((before, after))
 }
 
 /// Look angles every step_s from AOS to LOS of a pass.

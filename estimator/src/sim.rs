@@ -301,6 +301,54 @@ fn to_array3(v: &Vector3<f64>) -> [f64; 3] {
     [v.x, v.y, v.z]
 }
 
+/// The sample times `k·sample_s` [s], with the time-tag jitter (uniform in ±`time_jitter_s`,
+/// from its own generator so that adding jitter leaves the noise of a scenario unchanged) on
+/// all but the first, in whole milliseconds as a time tag carries them.
+fn sample_times(scenario: &Scenario, n: usize) -> Vec<f64> {
+    let mut jitter_rng = ChaCha8Rng::seed_from_u64(scenario.seed ^ 0x0717_7e42);
+    let jitter = scenario.time_jitter_s.unwrap_or(0.0);
+    (0..=n)
+        .map(|k| {
+            let t = k as f64 * scenario.sample_s;
+            if jitter > 0.0 && k > 0 {
+                ((t + jitter_rng.random_range(-jitter..jitter)) * 1e3).round() / 1e3
+            } else {
+                t
+            }
+        })
+        .collect()
+}
+
+/// A spike on one sample, drawn from `rng` (in this order): whether there is one (with
+/// probability `fraction`), its axis, its size uniform in `[min_nT, max_nT]`, its sign.
+fn spike(sp: &Spikes, rng: &mut ChaCha8Rng) -> Option<(usize, f64)> {
+    if !rng.random_bool(sp.fraction) {
+        return None;
+    }
+    let axis = rng.random_range(0..3);
+    let size = if sp.max_nt > sp.min_nt {
+        rng.random_range(sp.min_nt..sp.max_nt)
+    } else {
+        sp.min_nt
+    };
+    Some((axis, if rng.random_bool(0.5) { size } else { -size }))
+}
+
+/// The inertia the simulated body has: `true_inertia_kgm2`, else the nominal `inertia_kgm2`
+/// (which must be a valid inertia either way: the estimators are told it).
+fn true_inertia(scenario: &Scenario) -> Result<Inertia> {
+    Inertia::from_rows(&scenario.inertia_kgm2).map_err(|e| Error::BadScenario {
+        key: "inertia_kgm2",
+        reason: e.to_string(),
+    })?;
+    Inertia::from_rows(&scenario.true_inertia_kgm2.unwrap_or(scenario.inertia_kgm2)).map_err(|e| {
+        Error::BadScenario {
+            key: "true_inertia_kgm2",
+            reason: e.to_string(),
+        }
+    })
+}
+
 /// Runs a scenario: samples at `start + k·sample_s`, `k = 0 … duration_s/sample_s`.
 ///
 /// Measurements: `B_meas = (I + D)·A·B_O + ΔB(t) + η_B`, `ω_meas = Ω + Δω + η_ω`
@@ -316,15 +364,7 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
         key: "start",
         reason: e.to_string(),
     })?;
-    Inertia::from_rows(&scenario.inertia_kgm2).map_err(|e| Error::BadScenario {
-        key: "inertia_kgm2",
-        reason: e.to_string(),
-    })?;
-    let inertia = Inertia::from_rows(&scenario.true_inertia_kgm2.unwrap_or(scenario.inertia_kgm2))
-        .map_err(|e| Error::BadScenario {
-            key: "true_inertia_kgm2",
-            reason: e.to_string(),
-        })?;
+    let inertia = true_inertia(scenario)?;
     let env = OrbitEnvironment::new(tle.clone(), start)?;
     let n = (scenario.duration_s / scenario.sample_s + 1e-9).floor() as usize;
     let scale = Matrix3::identity()
@@ -341,14 +381,14 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
         _ => None,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(scenario.seed);
-    let mag_noise = Normal::new(0.0, scenario.mag_noise_nt).map_err(|e| Error::BadScenario {
-        key: "mag_noise_nT",
-        reason: e.to_string(),
-    })?;
-    let gyro_noise = Normal::new(0.0, scenario.gyro_noise_dps).map_err(|e| Error::BadScenario {
-        key: "gyro_noise_dps",
-        reason: e.to_string(),
-    })?;
+    let normal = |sigma: f64, key: &'static str| {
+        Normal::new(0.0, sigma).map_err(|e| Error::BadScenario {
+            key,
+            reason: e.to_string(),
+        })
+    };
+    let mag_noise = normal(scenario.mag_noise_nt, "mag_noise_nT")?;
+    let gyro_noise = normal(scenario.gyro_noise_dps, "gyro_noise_dps")?;
 
     let coupling = scenario
         .torquer_coupling_nt_per_am2
@@ -357,19 +397,7 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
     // Extra random streams get their own generators so that adding spikes or jitter leaves
     // the noise of an existing scenario unchanged.
     let mut spike_rng = ChaCha8Rng::seed_from_u64(scenario.seed ^ 0x5eed_5b1e);
-    let mut jitter_rng = ChaCha8Rng::seed_from_u64(scenario.seed ^ 0x0717_7e42);
-    let jitter = scenario.time_jitter_s.unwrap_or(0.0);
-    let times: Vec<f64> = (0..=n)
-        .map(|k| {
-            let t = k as f64 * scenario.sample_s;
-            if jitter > 0.0 && k > 0 {
-                // Whole milliseconds, as a time tag carries them.
-                ((t + jitter_rng.random_range(-jitter..jitter)) * 1e3).round() / 1e3
-            } else {
-                t
-            }
-        })
-        .collect();
+    let times = sample_times(scenario, n);
     let mut previous_dipole = Vector3::zeros();
     let mut prop = Propagator::new(&inertia, &env, Tolerance::TRUTH);
     let first = env.point(0.0)?;
@@ -399,20 +427,12 @@ pub fn simulate(scenario: &Scenario) -> Result<Simulation> {
         for x in mag.iter_mut() {
             *x += mag_noise.sample(&mut rng);
         }
-        if let Some(sp) = &scenario.mag_spikes {
-            if spike_rng.random_bool(sp.fraction) {
-                let axis = spike_rng.random_range(0..3);
-                let size = if sp.max_nt > sp.min_nt {
-                    spike_rng.random_range(sp.min_nt..sp.max_nt)
-                } else {
-                    sp.min_nt
-                };
-                mag[axis] += if spike_rng.random_bool(0.5) {
-                    size
-                } else {
-                    -size
-                };
-            }
+        if let Some((axis, spike_nt)) = scenario
+            .mag_spikes
+            .as_ref()
+            .and_then(|sp| spike(sp, &mut spike_rng))
+        {
+            mag[axis] += spike_nt;
         }
         let mut gyro =
             state.omega_abs_rad_s.map(f64::to_degrees) + Vector3::from(scenario.gyro_bias_dps);

@@ -102,6 +102,43 @@ fn cell(row: usize, column: &str, text: &str) -> Result<Option<f64>> {
     }
 }
 
+/// The header's own errors (row 1): more than [`MAX_COLUMNS`] columns, a repeated column, no
+/// `time_utc`; the position of `time_utc` where it is sound.
+fn check_header(header: &[String]) -> Result<usize> {
+    if header.len() > MAX_COLUMNS {
+        return Err(Error::BadTelemetry {
+            row: 1,
+            column: header[MAX_COLUMNS].clone(),
+            reason: format!(
+                "the header has {} columns; at most {MAX_COLUMNS}",
+                header.len()
+            ),
+        });
+    }
+    let mut seen = std::collections::HashSet::with_capacity(header.len());
+    if let Some((i, h)) = header
+        .iter()
+        .enumerate()
+        .find(|(_, h)| !seen.insert(h.as_str()))
+    {
+        return Err(Error::BadTelemetry {
+            row: 1,
+            column: h.clone(),
+            reason: format!("column {} repeats an earlier column", i + 1),
+        });
+    }
+    let time_col =
+        header
+            .iter()
+            .position(|h| h == "time_utc")
+            .ok_or_else(|| Error::BadTelemetry {
+                row: 1,
+                column: "time_utc".into(),
+                reason: "required column is missing".into(),
+            })?;
+    Ok(time_col)
+}
+
 impl Telemetry {
     /// Parses the CSV of `CONVENTIONS.md`. Rows are numbered as in a text editor (header = 1).
     /// Columns may come in any order; unknown columns are kept.
@@ -121,37 +158,7 @@ impl Telemetry {
             .iter()
             .map(|h| h.trim_start_matches('\u{feff}').to_string())
             .collect();
-        if header.len() > MAX_COLUMNS {
-            return Err(Error::BadTelemetry {
-                row: 1,
-                column: header[MAX_COLUMNS].clone(),
-                reason: format!(
-                    "the header has {} columns; at most {MAX_COLUMNS}",
-                    header.len()
-                ),
-            });
-        }
-        let mut seen = std::collections::HashSet::with_capacity(header.len());
-        if let Some((i, h)) = header
-            .iter()
-            .enumerate()
-            .find(|(_, h)| !seen.insert(h.as_str()))
-        {
-            return Err(Error::BadTelemetry {
-                row: 1,
-                column: h.clone(),
-                reason: format!("column {} repeats an earlier column", i + 1),
-            });
-        }
-        let time_col =
-            header
-                .iter()
-                .position(|h| h == "time_utc")
-                .ok_or_else(|| Error::BadTelemetry {
-                    row: 1,
-                    column: "time_utc".into(),
-                    reason: "required column is missing".into(),
-                })?;
+        let time_col = check_header(&header)?;
         let mag = group(&header, MAG, true)?.expect("required");
         let gyro = group(&header, GYRO, false)?;
         let dipole = group(&header, DIPOLE, false)?;
