@@ -209,7 +209,6 @@ impl Context<'_> {
 
 /// The last stages over the whole pass: outlier screening, the plain least-squares fit on the
 /// inliers, covariances and series.
-#[allow(clippy::too_many_arguments)]
 fn finish(
     ctx: &Context,
     mut mask: Vec<[bool; 3]>,
