@@ -7,12 +7,17 @@
 // The time axis is UTC, or seconds from the pass start on request. Charts follow their
 // container's width (ResizeObserver) with text sized from the page's root font.
 import uPlot from "/vendor/uplot/uPlot.esm.js";
+import { html, setHtml } from "/html.js";
 
 // One colour per axis (x, y, z, and q4 for quaternions), readable on the dark theme.
 const AXIS = ["#4fc3f7", "#ffb74d", "#81c784", "#ba68c8"];
-const GREY = "#cfd8dc", RED = "#e57373", FG = "#e0e6ea", GRID = "#29313a";
+const GREY = "#cfd8dc",
+  RED = "#e57373",
+  FG = "#e0e6ea",
+  GRID = "#29313a";
 const NAMES = ["x", "y", "z"];
-const DASH = [8, 5], DOT = [2, 4];
+const DASH = [8, 5],
+  DOT = [2, 4];
 const SYNC_KEY = "magops-time";
 
 // What is on the page: the charts, the time-axis mode, the pass start. Exposed to the browser
@@ -59,7 +64,8 @@ function heightFor(width) {
 // minutes (3σ of thousands of nT) would otherwise flatten the band for the rest of the pass.
 function robustRange(u, dataMin, dataMax) {
   const x = u.data[0];
-  const lo = u.scales.x.min ?? x[0], hi = u.scales.x.max ?? x[x.length - 1];
+  const lo = u.scales.x.min ?? x[0],
+    hi = u.scales.x.max ?? x[x.length - 1];
   const ys = [];
   for (let s = 1; s < u.data.length; s++) {
     const d = u.data[s];
@@ -68,7 +74,9 @@ function robustRange(u, dataMin, dataMax) {
   if (!ys.length) return [dataMin ?? 0, dataMax ?? 1];
   ys.sort((a, b) => a - b);
   const q = (p) => ys[Math.round((ys.length - 1) * p)];
-  const a = q(0.01), b = q(0.99), m = Math.max((b - a) * 0.08, 1e-9);
+  const a = q(0.01),
+    b = q(0.99),
+    m = Math.max((b - a) * 0.08, 1e-9);
   return [a - m, b + m];
 }
 
@@ -98,7 +106,8 @@ function chart(box, spec) {
   box.appendChild(fig);
   const entry = { id: spec.id, spec, el: fig, holder, u: null, resize: null };
   build(entry);
-  let lastWidth = holder.clientWidth, pending = false;
+  let lastWidth = holder.clientWidth,
+    pending = false;
   // Resized in the next frame: resizing inside the observer's callback changes the height it
   // observes, which the browser reports as a ResizeObserver loop.
   entry.resize = new ResizeObserver(() => {
@@ -127,11 +136,22 @@ function build(entry) {
   const font = `${px}px system-ui, sans-serif`;
   const width = Math.max(holder.clientWidth, 200);
   const span = (vals) => {
-    let a = Infinity, b = -Infinity;
-    for (const v of vals) if (finite(v)) { a = Math.min(a, v); b = Math.max(b, v); }
+    let a = Infinity,
+      b = -Infinity;
+    for (const v of vals)
+      if (finite(v)) {
+        a = Math.min(a, v);
+        b = Math.max(b, v);
+      }
     return b > a ? b - a : Math.abs(a) || 1;
   };
-  const axis = { stroke: FG, font, labelFont: font, grid: { stroke: GRID, width: 1 }, ticks: { stroke: GRID, width: 1 } };
+  const axis = {
+    stroke: FG,
+    font,
+    labelFont: font,
+    grid: { stroke: GRID, width: 1 },
+    ticks: { stroke: GRID, width: 1 },
+  };
   const opts = {
     width,
     height: heightFor(width),
@@ -140,11 +160,21 @@ function build(entry) {
     cursor: { sync: { key: SYNC_KEY }, drag: { x: true, y: false, setScale: true }, points: { size: 7 } },
     legend: { live: true },
     axes: [
-      { ...axis, label: utc ? `UTC, ${utcDate(spec.x[0])}` : "s from pass start", labelSize: px + 8, size: px * 2 + 12, space: px * 7, values: timeTicks },
+      {
+        ...axis,
+        label: utc ? `UTC, ${utcDate(spec.x[0])}` : "s from pass start",
+        labelSize: px + 8,
+        size: px * 2 + 12,
+        space: px * 7,
+        values: timeTicks,
+      },
       { ...axis, label: spec.unit, labelSize: px + 8, size: px * 4 + 14, space: px * 2.5 },
     ],
     series: [
-      { label: utc ? "UTC" : "t", value: (u, v) => (v == null ? "—" : utc ? `${utcClock(v, true)}` : `${v.toFixed(1)} s`) },
+      {
+        label: utc ? "UTC" : "t",
+        value: (u, v) => (v == null ? "—" : utc ? `${utcClock(v, true)}` : `${v.toFixed(1)} s`),
+      },
       ...spec.lines.map((l) => {
         const d = decimalsFor(span(l.values));
         return {
@@ -169,7 +199,12 @@ function toolbar(box) {
   const bar = document.createElement("div");
   bar.id = "plot-bar";
   bar.className = "row plot-bar";
-  bar.innerHTML = `<span>Time axis</span><button type="button" id="t-utc">UTC</button><button type="button" id="t-rel">s from pass start</button><button type="button" id="t-whole">Whole pass</button><span class="dim">Hover for values · drag to zoom · double-click to reset</span>`;
+  setHtml(
+    bar,
+    html`<span>Time axis</span><button type="button" id="t-utc">UTC</button
+      ><button type="button" id="t-rel">s from pass start</button><button type="button" id="t-whole">Whole pass</button
+      ><span class="dim">Hover for values · drag to zoom · double-click to reset</span>`,
+  );
   box.before(bar);
   const press = () => {
     bar.querySelector("#t-utc").setAttribute("aria-pressed", String(state.mode === "utc"));
@@ -221,18 +256,30 @@ export function pass(box, { telemetry, startUtc }) {
   box.replaceChildren();
   const s = telemetry.samples;
   if (!s.length) {
-    box.innerHTML = `<p class="dim">No samples in this pass.</p>`;
+    setHtml(box, html`<p class="dim">No samples in this pass.</p>`);
     return;
   }
   const x = s.map((q) => secs(q.time_utc));
-  chart(box, { id: "raw_field_magnitude", title: "Field magnitude |B| (as measured)", unit: "nT", x, lines: [{ label: "|B|", values: s.map((q) => norm(q.mag_nT)), colour: RED }] });
   chart(box, {
-    id: "raw_field_components", title: "Field in body axes (as measured)", unit: "nT", x,
+    id: "raw_field_magnitude",
+    title: "Field magnitude |B| (as measured)",
+    unit: "nT",
+    x,
+    lines: [{ label: "|B|", values: s.map((q) => norm(q.mag_nT)), colour: RED }],
+  });
+  chart(box, {
+    id: "raw_field_components",
+    title: "Field in body axes (as measured)",
+    unit: "nT",
+    x,
     lines: NAMES.map((n, i) => ({ label: `B${n}`, values: s.map((q) => comp(q.mag_nT, i)), colour: AXIS[i] })),
   });
   if (s.some((q) => q.gyro_dps && q.gyro_dps.some(finite))) {
     chart(box, {
-      id: "raw_gyro", title: "Gyro (as measured)", unit: "deg/s", x,
+      id: "raw_gyro",
+      title: "Gyro (as measured)",
+      unit: "deg/s",
+      x,
       lines: NAMES.map((n, i) => ({ label: `ω${n}`, values: s.map((q) => comp(q.gyro_dps, i)), colour: AXIS[i] })),
     });
   }
@@ -246,16 +293,22 @@ export function run(box, { series, telemetry, result, startUtc }) {
   box.replaceChildren();
   const x = series.time_utc.map(secs);
   if (!x.length) {
-    box.innerHTML = `<p class="dim">This run has no series.</p>`;
+    setHtml(box, html`<p class="dim">This run has no series.</p>`);
     return;
   }
   const tel = byTime(telemetry);
   const at = series.time_utc.map((t) => tel.get(Math.round(Date.parse(t))));
   const mag = (j) => (at[j] ? at[j].mag_nT : null);
   const bias = result.batch ? result.batch.mag_bias_nT : result.calibration.mag_bias_nT;
-  const calibrated = (j) => { const m = mag(j); return m && m.every(finite) ? norm([m[0] - bias[0], m[1] - bias[1], m[2] - bias[2]]) : null; };
+  const calibrated = (j) => {
+    const m = mag(j);
+    return m && m.every(finite) ? norm([m[0] - bias[0], m[1] - bias[1], m[2] - bias[2]]) : null;
+  };
   chart(box, {
-    id: "field_magnitude", title: "Field magnitude: measured vs IGRF-14", unit: "nT", x,
+    id: "field_magnitude",
+    title: "Field magnitude: measured vs IGRF-14",
+    unit: "nT",
+    x,
     lines: [
       { label: "|B| measured", values: x.map((_, j) => norm(mag(j))), colour: RED, width: 1 },
       { label: "|B − ΔB| calibrated", values: x.map((_, j) => calibrated(j)), colour: AXIS[0], width: 2 },
@@ -265,54 +318,113 @@ export function run(box, { series, telemetry, result, startUtc }) {
   if (result.mode === "calibration_only" || !series.batch_mag_model_nT || !series.batch_mag_model_nT.length) return;
   const model = series.batch_mag_model_nT;
   chart(box, {
-    id: "field_components", title: "Field in body axes: measured vs model A·B_O + ΔB (batch)", unit: "nT", x,
+    id: "field_components",
+    title: "Field in body axes: measured vs model A·B_O + ΔB (batch)",
+    unit: "nT",
+    x,
     lines: NAMES.flatMap((n, i) => [
       { label: `B${n} measured`, values: x.map((_, j) => comp(mag(j), i)), colour: AXIS[i], width: 1.5 },
       { label: `B${n} model`, values: model.map((v) => v[i]), colour: AXIS[i], dash: DASH, width: 1 },
     ]),
   });
   chart(box, {
-    id: "residuals", title: "Residuals: measured − model", unit: "nT", x,
-    lines: NAMES.map((n, i) => ({ label: `ΔB${n}`, values: x.map((_, j) => { const m = comp(mag(j), i); return m == null ? null : m - model[j][i]; }), colour: AXIS[i], width: 1 })),
+    id: "residuals",
+    title: "Residuals: measured − model",
+    unit: "nT",
+    x,
+    lines: NAMES.map((n, i) => ({
+      label: `ΔB${n}`,
+      values: x.map((_, j) => {
+        const m = comp(mag(j), i);
+        return m == null ? null : m - model[j][i];
+      }),
+      colour: AXIS[i],
+      width: 1,
+    })),
   });
-  const unit = (v) => { const n = norm(v); return n ? v.map((c) => c / n) : null; };
+  const unit = (v) => {
+    const n = norm(v);
+    return n ? v.map((c) => c / n) : null;
+  };
   const less = (v) => (v && v.every(finite) ? [v[0] - bias[0], v[1] - bias[1], v[2] - bias[2]] : null);
-  const bMeas = x.map((_, j) => unit(less(mag(j)))), bModel = model.map((v) => unit(less(v)));
+  const bMeas = x.map((_, j) => unit(less(mag(j)))),
+    bModel = model.map((v) => unit(less(v)));
   chart(box, {
-    id: "unit_vectors", title: "Unit vector of the field in body axes: measured vs model", unit: "", x,
+    id: "unit_vectors",
+    title: "Unit vector of the field in body axes: measured vs model",
+    unit: "",
+    x,
     lines: NAMES.flatMap((n, i) => [
       { label: `b${n} measured`, values: bMeas.map((v) => comp(v, i)), colour: AXIS[i], width: 1.5 },
       { label: `b${n} model`, values: bModel.map((v) => comp(v, i)), colour: AXIS[i], dash: DASH, width: 1 },
     ]),
   });
   chart(box, {
-    id: "quaternion", title: "Attitude quaternion (orbital → body, scalar last)", unit: "", x,
+    id: "quaternion",
+    title: "Attitude quaternion (orbital → body, scalar last)",
+    unit: "",
+    x,
     lines: [0, 1, 2, 3].flatMap((i) => [
       { label: `q${i + 1} batch`, values: series.batch_q.map((q) => q[i]), colour: AXIS[i], width: 2 },
-      ...(series.smoother_q && series.smoother_q.length ? [{ label: `q${i + 1} smoother`, values: series.smoother_q.map((q) => q[i]), colour: AXIS[i], dash: DASH, width: 1 }] : []),
+      ...(series.smoother_q && series.smoother_q.length
+        ? [
+            {
+              label: `q${i + 1} smoother`,
+              values: series.smoother_q.map((q) => q[i]),
+              colour: AXIS[i],
+              dash: DASH,
+              width: 1,
+            },
+          ]
+        : []),
     ]),
   });
   const gb = result.gyro_bias_dps;
   const gyro = (j, i) => comp(at[j] && at[j].gyro_dps, i);
   const hasGyro = x.some((_, j) => gyro(j, 0) != null);
   chart(box, {
-    id: "angular_velocity", title: "Angular velocity: reconstructed vs gyro, before and after bias removal", unit: "deg/s", x,
+    id: "angular_velocity",
+    title: "Angular velocity: reconstructed vs gyro, before and after bias removal",
+    unit: "deg/s",
+    x,
     lines: NAMES.flatMap((n, i) => [
       { label: `Ω${n} reconstructed`, values: series.batch_omega_abs_dps.map((w) => w[i]), colour: AXIS[i], width: 2 },
-      ...(hasGyro ? [{ label: `gyro ${n}`, values: x.map((_, j) => gyro(j, i)), colour: AXIS[i], dash: DASH, width: 1 }] : []),
-      ...(hasGyro && gb ? [{ label: `gyro − Δω ${n}`, values: x.map((_, j) => { const g = gyro(j, i); return g == null ? null : g - gb[i]; }), colour: AXIS[i], dash: DOT, width: 1.5 }] : []),
+      ...(hasGyro
+        ? [{ label: `gyro ${n}`, values: x.map((_, j) => gyro(j, i)), colour: AXIS[i], dash: DASH, width: 1 }]
+        : []),
+      ...(hasGyro && gb
+        ? [
+            {
+              label: `gyro − Δω ${n}`,
+              values: x.map((_, j) => {
+                const g = gyro(j, i);
+                return g == null ? null : g - gb[i];
+              }),
+              colour: AXIS[i],
+              dash: DOT,
+              width: 1.5,
+            },
+          ]
+        : []),
     ]),
   });
-  const eb = series.ekf_mag_bias_nT, es = series.ekf_mag_bias_sigma_nT;
+  const eb = series.ekf_mag_bias_nT,
+    es = series.ekf_mag_bias_sigma_nT;
   if (eb && eb.length) {
     NAMES.forEach((n, i) => {
       chart(box, {
-        id: `ekf_bias_${n}`, title: `Magnetometer bias ΔB${n}: EKF with ±3σ`, unit: "nT", x, robust: true,
+        id: `ekf_bias_${n}`,
+        title: `Magnetometer bias ΔB${n}: EKF with ±3σ`,
+        unit: "nT",
+        x,
+        robust: true,
         lines: [
           { label: `ΔB${n} EKF`, values: eb.map((v) => v[i]), colour: AXIS[i], width: 2 },
           { label: "+3σ", values: eb.map((v, j) => v[i] + 3 * es[j][i]), colour: AXIS[i] + "66", width: 1 },
           { label: "−3σ", values: eb.map((v, j) => v[i] - 3 * es[j][i]), colour: AXIS[i] + "66", width: 1 },
-          ...(result.batch ? [{ label: `ΔB${n} batch`, values: x.map(() => bias[i]), colour: GREY, dash: DASH, width: 1 }] : []),
+          ...(result.batch
+            ? [{ label: `ΔB${n} batch`, values: x.map(() => bias[i]), colour: GREY, dash: DASH, width: 1 }]
+            : []),
         ],
         bands: [[2, 3, AXIS[i] + "33"]],
       });
@@ -320,10 +432,21 @@ export function run(box, { series, telemetry, result, startUtc }) {
   }
   const sm = series.smoother_attitude_sigma_deg;
   chart(box, {
-    id: "attitude_sigma", title: "Attitude uncertainty (1σ)", unit: "deg", x,
+    id: "attitude_sigma",
+    title: "Attitude uncertainty (1σ)",
+    unit: "deg",
+    x,
     lines: [
       { label: "batch", values: series.batch_attitude_sigma_deg, colour: GREY, width: 2 },
-      ...(sm && sm.length ? NAMES.map((n, i) => ({ label: `smoother ${n}`, values: sm.map((v) => v[i]), colour: AXIS[i], dash: DASH, width: 1 })) : []),
+      ...(sm && sm.length
+        ? NAMES.map((n, i) => ({
+            label: `smoother ${n}`,
+            values: sm.map((v) => v[i]),
+            colour: AXIS[i],
+            dash: DASH,
+            width: 1,
+          }))
+        : []),
     ],
   });
 }

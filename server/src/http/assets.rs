@@ -1,6 +1,7 @@
-//! The operators' dashboard: its static files from `web/` (the page, its script, the plots
-//! module, the style sheet and the vendored uPlot), compiled into the binary so that the service
-//! needs no front-end build and loads nothing from elsewhere.
+//! The operators' dashboard: its static files from `web/` (the page, its ES modules: the
+//! entry `app.js`, the API client, the escaping `html.js`, one module per page and the plots,
+//! the style sheet and the vendored uPlot), compiled into the binary so that the service needs
+//! no front-end build and loads nothing from elsewhere.
 //!
 //! Each file answers with its content type, a strong `ETag` (SHA-256 of its bytes, worked out
 //! once) and `Cache-Control: no-cache`: a browser keeps its copy and revalidates it, answered
@@ -23,7 +24,7 @@ struct Asset {
 const JS: &str = "text/javascript; charset=utf-8";
 const CSS: &str = "text/css; charset=utf-8";
 
-const ASSETS: [Asset; 6] = [
+const ASSETS: [Asset; 20] = [
     Asset {
         path: "/",
         // Its Content-Security-Policy is set with every other response's, in `limits`.
@@ -44,6 +45,77 @@ const ASSETS: [Asset; 6] = [
         path: "/plots.js",
         content_type: JS,
         body: include_str!("../../../web/plots.js"),
+    },
+    // The modules app.js and plots.js import (by absolute path, as the browser asks for them).
+    Asset {
+        path: "/api.js",
+        content_type: JS,
+        body: include_str!("../../../web/api.js"),
+    },
+    Asset {
+        path: "/html.js",
+        content_type: JS,
+        body: include_str!("../../../web/html.js"),
+    },
+    Asset {
+        path: "/session.js",
+        content_type: JS,
+        body: include_str!("../../../web/session.js"),
+    },
+    Asset {
+        path: "/ui.js",
+        content_type: JS,
+        body: include_str!("../../../web/ui.js"),
+    },
+    Asset {
+        path: "/pages/audit.js",
+        content_type: JS,
+        body: include_str!("../../../web/pages/audit.js"),
+    },
+    Asset {
+        path: "/pages/login.js",
+        content_type: JS,
+        body: include_str!("../../../web/pages/login.js"),
+    },
+    Asset {
+        path: "/pages/mission.js",
+        content_type: JS,
+        body: include_str!("../../../web/pages/mission.js"),
+    },
+    Asset {
+        path: "/pages/overview.js",
+        content_type: JS,
+        body: include_str!("../../../web/pages/overview.js"),
+    },
+    Asset {
+        path: "/pages/pass.js",
+        content_type: JS,
+        body: include_str!("../../../web/pages/pass.js"),
+    },
+    Asset {
+        path: "/pages/passes.js",
+        content_type: JS,
+        body: include_str!("../../../web/pages/passes.js"),
+    },
+    Asset {
+        path: "/pages/satellite.js",
+        content_type: JS,
+        body: include_str!("../../../web/pages/satellite.js"),
+    },
+    Asset {
+        path: "/pages/settings.js",
+        content_type: JS,
+        body: include_str!("../../../web/pages/settings.js"),
+    },
+    Asset {
+        path: "/pages/uplinks.js",
+        content_type: JS,
+        body: include_str!("../../../web/pages/uplinks.js"),
+    },
+    Asset {
+        path: "/pages/upload.js",
+        content_type: JS,
+        body: include_str!("../../../web/pages/upload.js"),
     },
     // uPlot 1.6.32, unmodified from its npm package (web/vendor/uplot/README.md).
     Asset {
@@ -125,5 +197,25 @@ mod tests {
                 a.path
             );
         }
+    }
+
+    /// Every module a served script imports (`from "/…"`) is served too, so that adding a page
+    /// module without listing it here fails at once rather than in the browser.
+    #[test]
+    fn every_imported_module_is_served() {
+        let mut imports = 0;
+        for a in ASSETS.iter().filter(|a| a.content_type == JS) {
+            for part in a.body.split(" from \"").skip(1) {
+                let path = &part[..part.find('"').unwrap()];
+                assert!(
+                    ASSETS.iter().any(|b| b.path == path),
+                    "{} imports {path}, which is not served",
+                    a.path
+                );
+                imports += 1;
+            }
+        }
+        // Not vacuous: a parse that found no import at all would pass (app.js alone has 16).
+        assert!(imports > 20, "{imports} imports");
     }
 }
