@@ -1454,3 +1454,55 @@ async fn webhook_settings_in_chromium() {
     let _ = driver.kill();
     let _ = driver.wait();
 }
+
+/// Names are data, never markup: a satellite and a station named like an injected image show
+/// as that text on every page that names them (html.js escapes each value), and no element
+/// comes of them. A page that built the markup unescaped makes an `img` here (and its onerror
+/// would run).
+#[tokio::test(flavor = "multi_thread")]
+async fn hostile_names_are_shown_as_text() {
+    const NAME: &str = "<img src=x onerror=alert(1)>";
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("x.db");
+    let admin = token(&db, "ada", "admin");
+    let s = Server::start(&db, &["--no-demo"]);
+    let c = client();
+    let sat = c
+        .post(s.url("/api/v1/satellites"))
+        .bearer_auth(&admin)
+        .json(&json!({"name": NAME, "inertia_kgm2": [[0.002, 0.0, 0.0], [0.0, 0.002, 0.0], [0.0, 0.0, 0.002]], "dipole_max_Am2": 0.1}))
+        .json_value()
+        .await["id"]
+        .as_i64()
+        .unwrap();
+    let station = json!({"name": NAME, "lat_deg": 55.75, "lon_deg": 37.62, "alt_m": 150.0, "min_elevation_deg": 10.0});
+    let r = c.post(s.url("/api/v1/stations")).bearer_auth(&admin);
+    assert_eq!(r.json(&station).status_code().await, 201);
+    let (b, mut driver) = chromium(dir.path(), (1400, 1000)).await;
+    let base = s.base.clone();
+    login(&b, &base, &admin).await;
+    // Each page, and what on it must carry the name as text: the overview's table and its
+    // "no TLE" reason, the mission's link and station input, the satellite's heading and
+    // name input, the pass list's title and station choice, the upload's satellite choice.
+    for (page, shown) in [
+        ("#/", "document.querySelector('#main table a').textContent === N && document.getElementById('next-why').textContent.startsWith(N)"),
+        ("#/mission", "document.querySelector('#sats a').textContent === N && document.querySelector('#stations .st-name').value === N"),
+        (&format!("#/satellite/{sat}"), "document.querySelector('#main h2').textContent === N && document.getElementById('se-name').value === N"),
+        (&format!("#/passes/{sat}"), "document.querySelector('#main h2').textContent === 'Passes of ' + N && document.querySelector('#pf-station option:last-child').textContent === N"),
+        ("#/upload", "document.querySelector('#sat option').textContent === N"),
+    ] {
+        b.goto(&format!("{base}/{page}")).await.unwrap();
+        let script = format!("const N = {}; return {shown};", json!(NAME));
+        poll_js(&b, &script, 20, &format!("{page} shows the name as text")).await;
+        let made: Value = b
+            .execute("return document.querySelectorAll('img').length", vec![])
+            .await
+            .unwrap();
+        assert_eq!(made, json!(0), "{page} made an element of the name");
+    }
+    let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
+    assert_eq!(errors, json!([]), "console errors");
+    b.close().await.unwrap();
+    let _ = driver.kill();
+    let _ = driver.wait();
+}
