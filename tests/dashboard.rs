@@ -1467,6 +1467,8 @@ async fn hostile_names_are_shown_as_text() {
     let admin = token(&db, "ada", "admin");
     let s = Server::start(&db, &["--no-demo"]);
     let c = client();
+    // The escaping module is this binary's (the pages import it).
+    assert_eq!(c.get(s.url("/html.js")).status_code().await, 200);
     let sat = c
         .post(s.url("/api/v1/satellites"))
         .bearer_auth(&admin)
