@@ -60,10 +60,10 @@ const DAY: [&str; 6] = [
 #[tokio::test(flavor = "multi_thread")]
 async fn a_day_of_beacon_passes_calibrates_to_the_truth() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("m.db");
-    let admin = token(&db, "admin", "admin");
-    let mut s = Server::in_process(&db, None);
-    let c = client();
+    let mut w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let mut s = &mut w.s;
     let sat = preset(&c, &s, &admin).await;
 
     let mut day = Vec::new();
@@ -192,11 +192,11 @@ async fn a_day_of_beacon_passes_calibrates_to_the_truth() {
 #[tokio::test(flavor = "multi_thread")]
 async fn bad_spans_roles_and_empty_spans_are_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("m.db");
-    let admin = token(&db, "admin", "admin");
-    let viewer = token(&db, "vera", "viewer");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let viewer = w.viewer.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let sat = preset(&c, &s, &admin).await;
     upload(&c, &s, &admin, sat, csv(&beacons(DAY[0], 0), 0.0)).await;
     let post = |token: &str, body: Value| {

@@ -13,6 +13,33 @@ fn magops(args: &[&str]) -> (bool, String, String) {
     )
 }
 
+/// The example tumble scenario, `duration_s` long, written to `s.json` in `dir`: its path and
+/// the document.
+fn scenario(dir: &std::path::Path, duration_s: u32) -> (std::path::PathBuf, serde_json::Value) {
+    let path = dir.join("s.json");
+    let mut s: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../examples/tumble.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    s["duration_s"] = duration_s.into();
+    std::fs::write(&path, s.to_string()).unwrap();
+    (path, s)
+}
+
+/// `magops simulate SCENARIO --out STEM`.
+fn simulate(scenario: &std::path::Path, stem: &std::path::Path) -> (bool, String, String) {
+    magops(&[
+        "simulate",
+        scenario.to_str().unwrap(),
+        "--out",
+        stem.to_str().unwrap(),
+    ])
+}
+
 fn reference_rows(kind: &str) -> Vec<Vec<String>> {
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -121,24 +148,9 @@ fn field_command_refuses_bad_input_in_one_line() {
 #[test]
 fn simulate_writes_the_three_files() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = dir.path().join("s.json");
-    let mut s: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../examples/tumble.json"
-        ))
-        .unwrap(),
-    )
-    .unwrap();
-    s["duration_s"] = 60.into();
-    std::fs::write(&scenario, s.to_string()).unwrap();
+    let (scenario, mut s) = scenario(dir.path(), 60);
     let stem = dir.path().join("pass");
-    let (ok, _, err) = magops(&[
-        "simulate",
-        scenario.to_str().unwrap(),
-        "--out",
-        stem.to_str().unwrap(),
-    ]);
+    let (ok, _, err) = simulate(&scenario, &stem);
     assert!(ok, "{err}");
     let csv = std::fs::read_to_string(dir.path().join("pass.csv")).unwrap();
     let t = estimator::telemetry::Telemetry::parse_csv(&csv).unwrap();
@@ -155,12 +167,7 @@ fn simulate_writes_the_three_files() {
 
     s["sample_s"] = (-1).into();
     std::fs::write(&scenario, s.to_string()).unwrap();
-    let (ok, _, err) = magops(&[
-        "simulate",
-        scenario.to_str().unwrap(),
-        "--out",
-        stem.to_str().unwrap(),
-    ]);
+    let (ok, _, err) = simulate(&scenario, &stem);
     assert!(
         !ok && err.contains("sample_s") && err.trim().lines().count() == 1,
         "{err}"
@@ -170,27 +177,9 @@ fn simulate_writes_the_three_files() {
 #[test]
 fn reconstruct_writes_the_result_document() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = dir.path().join("s.json");
-    let mut s: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../examples/tumble.json"
-        ))
-        .unwrap(),
-    )
-    .unwrap();
-    s["duration_s"] = 900.into();
-    std::fs::write(&scenario, s.to_string()).unwrap();
+    let (scenario, s) = scenario(dir.path(), 900);
     let stem = dir.path().join("pass");
-    assert!(
-        magops(&[
-            "simulate",
-            scenario.to_str().unwrap(),
-            "--out",
-            stem.to_str().unwrap()
-        ])
-        .0
-    );
+    assert!(simulate(&scenario, &stem).0);
     let sat = dir.path().join("sat.json");
     std::fs::write(&sat, r#"{"name": "SIRIUSSAT-1", "norad_id": 43595, "inertia_kgm2": [[6.9e-3, 0.3e-3, 0], [0.3e-3, 6.9e-3, 0], [0, 0, 2.9e-3]], "dipole_max_Am2": 0.1}"#).unwrap();
     let out = dir.path().join("r.json");

@@ -99,10 +99,10 @@ fn warned(v: &Value, what: &str) -> bool {
 #[tokio::test(flavor = "multi_thread")]
 async fn the_real_frames_show_the_onboard_clock_76_days_slow_and_samples_are_corrected() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("clock.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let sat = preset(&c, &s, &admin).await;
     let expected = expected_offset_s();
     let export = |extra: Vec<Value>| {
@@ -235,10 +235,10 @@ fn hex_lines(frames: &[(i64, DateTime<Utc>)]) -> Vec<u8> {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_drifting_clock_is_warned_of_and_its_pass_not_reconstructed() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("drift.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let sat = preset(&c, &s, &admin).await;
     let t0 = utc("2019-10-24T18:30:00Z");
     let behind = 1_000_000;
@@ -331,11 +331,15 @@ fn sids_form(t: DateTime<Utc>, source: &str, frame: &[u8]) -> Vec<(&'static str,
 #[tokio::test(flavor = "multi_thread")]
 async fn live_passes_get_the_clock_offset_when_they_close() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("live-clock.db");
-    let oleg = token(&db, "oleg", "operator");
     // The frames are of 2019: no window of reception times around now.
-    let s = Server::in_process_with(&db, |c| c.sids_time_window = None);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.sids_time_window = None)),
+    );
+    let db = w.s.db.clone();
+    let oleg = w.operator.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     preset(&c, &s, &oleg).await;
     let t0 = utc("2019-10-24T18:30:00Z");
     let slow = 76 * 86_400;
@@ -423,10 +427,10 @@ async fn live_passes_get_the_clock_offset_when_they_close() {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_pass_eight_days_from_its_tle_is_warned_of() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("tle-age.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let sat = preset(&c, &s, &admin).await;
     let tles = get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}/tles")).await;
     let tle = &tles["items"][0];

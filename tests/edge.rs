@@ -482,9 +482,9 @@ async fn concurrent_requests_for_one_plot_cause_one_render() {
 #[tokio::test(flavor = "multi_thread")]
 async fn two_hundred_concurrent_bad_logins_give_at_most_five_401() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("l.db");
-    let vera = token(&db, "vera", "viewer");
-    let s = Server::in_process(&db, None);
+    let w = World::empty(dir.path());
+    let vera = w.viewer.token.clone();
+    let s = &w.s;
     // A right login first: given back, it leaves all five attempts.
     let c = fresh_client();
     assert_eq!(
@@ -585,10 +585,10 @@ async fn the_session_cookie_is_secure_behind_an_https_public_url() {
 #[tokio::test(flavor = "multi_thread")]
 async fn no_constraint_names_in_answers() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("n.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let station = json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"});
     let post = || {
         c.post(s.url("/api/v1/stations"))

@@ -3,49 +3,47 @@
 use crate::common::*;
 use serde_json::Value;
 
-/// A service with an admin, SiriusSat-1 and one succeeded run of a simulated pass whose
-/// telemetry has an extra column with commas in it. Returns the server, the token, the run.
-async fn with_run(dir: &std::path::Path) -> (Server, String, Value) {
-    let db = dir.join("m.db");
-    let admin = token(&db, "admin", "admin");
-    let mut s = Server::in_process(&db, None);
-    let c = client();
-    let sat = preset(&c, &s, &admin).await;
+/// The world with one succeeded run of a simulated pass, uploaded by the admin, whose
+/// telemetry has an extra column with commas in it. Returns the world and the run.
+async fn with_run(dir: &std::path::Path) -> (World, Value) {
+    let mut w = World::new(dir).await;
     let (_, sim) = simulated(600.0);
     let mut t = sim.telemetry.clone();
     t.extra_columns = vec!["note".into()];
     for (i, x) in t.samples.iter_mut().enumerate() {
         x.extra = vec![format!("mode {i}, \"safe\", ok")];
     }
-    let r = c
-        .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
-        .bearer_auth(&admin)
-        .header("content-type", "text/csv")
-        .body(t.to_csv())
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201);
-    let up: Value = r.json().await.unwrap();
-    let run = wait_run(&c, &mut s, &admin, up["run_id"].as_i64().unwrap(), 120).await;
+    let (status, up) = w.upload_to(w.sat(), t.to_csv(), &w.admin).await;
+    assert_eq!(status, 201);
+    let run = w.run_of(up["run_id"].as_i64().unwrap()).await;
     assert_eq!(run["status"], "succeeded", "{run}");
-    (s, admin, run)
+    (w, run)
 }
 
 #[tokio::test(flavor = "multi_thread")]
 async fn summary_series_csv_and_exports() {
     let dir = tempfile::tempdir().unwrap();
-    let (s, admin, run) = with_run(dir.path()).await;
-    let c = client();
+    let (w, run) = with_run(dir.path()).await;
     let id = run["id"].as_i64().unwrap();
     // The summary has everything but the series.
     assert!(run["result"].get("series").is_none(), "{}", run["result"]);
     assert!(run["result"]["batch"]["mag_bias_nT"].is_array());
     // The series as JSON.
-    let series = get_json(&c, &s, &admin, &format!("/api/v1/runs/{id}/series")).await;
+    let (_, series) = w.get(&format!("/api/v1/runs/{id}/series"), &w.admin).await;
     let n = series["time_utc"].as_array().unwrap().len();
     assert_eq!(n, 601);
     assert_eq!(series["batch_q"].as_array().unwrap().len(), n);
+    the_series_as_csv(&w, id, &series).await;
+    the_telemetry_export_keeps_cells_whole(&w, &run, n).await;
+    the_result_file_and_the_summary(&w, &run, &series).await;
+    the_aem(&w, id, &series).await;
+}
+
+/// The series as CSV: a header and one row per sample, every row as wide as the header; by
+/// `Accept` or `?format=csv`.
+async fn the_series_as_csv(w: &World, id: i64, series: &Value) {
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
+    let n = series["time_utc"].as_array().unwrap().len();
     // And as CSV: a header and one row per sample, every row as wide as the header.
     let r = c
         .get(s.url(&format!("/api/v1/runs/{id}/series")))
@@ -85,7 +83,11 @@ async fn summary_series_csv_and_exports() {
         .await;
     assert_eq!(bad["status"], 400);
     assert!(bad.to_string().contains("format"), "{bad}");
-    // The telemetry export keeps a cell with commas and quotes as one cell.
+}
+
+/// The telemetry export keeps a cell with commas and quotes as one cell.
+async fn the_telemetry_export_keeps_cells_whole(w: &World, run: &Value, n: usize) {
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     let r = c
         .get(s.url(&format!(
             "/api/v1/passes/{}/telemetry?format=csv",
@@ -106,7 +108,12 @@ async fn summary_series_csv_and_exports() {
     assert_eq!(rows.len(), n);
     assert!(rows.iter().all(|r| r.len() == header.len()));
     assert_eq!(&rows[7][note], "mode 7, \"safe\", ok");
-    // The result file: the whole document, as a download.
+}
+
+/// The result file: the whole document, as a download; the summary stored apart.
+async fn the_result_file_and_the_summary(w: &World, run: &Value, series: &Value) {
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
+    let id = run["id"].as_i64().unwrap();
     let r = c
         .get(s.url(&format!("/api/v1/runs/{id}/result.json")))
         .bearer_auth(&admin)
@@ -119,7 +126,7 @@ async fn summary_series_csv_and_exports() {
         format!("attachment; filename=\"run-{id}-result.json\"").as_str()
     );
     let doc: Value = r.json().await.unwrap();
-    assert_eq!(doc["series"], series);
+    assert_eq!(&doc["series"], series);
     assert_eq!(doc["batch"], run["result"]["batch"]);
     // The summary is stored apart when the run succeeds; a run stored before summaries were
     // gets the same one, split from its document on the first read and kept.
@@ -140,7 +147,12 @@ async fn summary_series_csv_and_exports() {
         .await
         .unwrap();
     assert!(kept.is_some(), "the summary is kept after the first read");
-    // The AEM: the frames, one data line per sample, the quaternion RTN → body scalar last.
+}
+
+/// The AEM: the frames, one data line per sample, the quaternion RTN → body scalar last.
+async fn the_aem(w: &World, id: i64, series: &Value) {
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
+    let n = series["time_utc"].as_array().unwrap().len();
     let r = c
         .get(s.url(&format!("/api/v1/runs/{id}/attitude.aem")))
         .bearer_auth(&admin)
@@ -194,8 +206,8 @@ fn header(r: &reqwest::Response, name: &str) -> String {
 #[tokio::test(flavor = "multi_thread")]
 async fn finished_runs_and_plots_answer_if_none_match_with_304() {
     let dir = tempfile::tempdir().unwrap();
-    let (s, admin, run) = with_run(dir.path()).await;
-    let c = client();
+    let (w, run) = with_run(dir.path()).await;
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     let id = run["id"].as_i64().unwrap();
     for path in [
         format!("/api/v1/runs/{id}"),
@@ -264,10 +276,8 @@ async fn finished_runs_and_plots_answer_if_none_match_with_304() {
 #[tokio::test(flavor = "multi_thread")]
 async fn exports_of_an_unfinished_or_missing_run_are_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("m.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     for path in ["series", "attitude.aem", "result.json"] {
         let r = c
             .get(s.url(&format!("/api/v1/runs/999/{path}")))

@@ -75,34 +75,41 @@ async fn problem(c: &reqwest::Client, s: &Server, token: &str, path: &str) -> (u
 #[tokio::test(flavor = "multi_thread")]
 async fn lists_page_by_cursor_newest_first_with_filters() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("l.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
-    let sat = preset(&c, &s, &admin).await;
-    let st: Value = c
-        .post(s.url("/api/v1/stations"))
-        .bearer_auth(&admin)
-        .json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0}))
-        .json_value()
-        .await;
-    let station = st["id"].as_i64().unwrap();
+    let w = World::new(dir.path()).await;
     let (_, sim) = simulated(30.0);
     let t0 = sim.telemetry.samples[0].time;
     // 120 passes an hour apart; every third from the station.
     let mut uploaded = Vec::new();
     for i in 0..120 {
         let q = if i % 3 == 0 {
-            format!("?station_id={station}")
+            format!("?station_id={}", w.station())
         } else {
             String::new()
         };
-        let r = upload(&c, &s, &admin, sat, &q, pass_csv(&sim.telemetry, i)).await;
+        let r = upload(
+            &w.c,
+            &w.s,
+            &w.admin.token,
+            w.sat(),
+            &q,
+            pass_csv(&sim.telemetry, i),
+        )
+        .await;
         assert_eq!(r.status(), 201);
         uploaded.push(r.json::<Value>().await.unwrap()["id"].as_i64().unwrap());
     }
-    let newest_first: Vec<i64> = uploaded.iter().rev().copied().collect();
+    pages_of_fifty_newest_first(&w, &uploaded).await;
+    filters_by_station_and_time_keep_paging(&w, &uploaded, t0).await;
+    let pass = uploaded[0];
+    runs_uplinks_and_the_other_lists(&w, pass).await;
+    the_audit_log_pages_and_filters(&w, pass).await;
+    refusals_name_the_parameter(&w, pass).await;
+}
 
+/// Pages of 50: 50, 50, 20, each pass once, newest first, `next` and Link agreeing.
+async fn pages_of_fifty_newest_first(w: &World, uploaded: &[i64]) {
+    let (c, s, admin, sat) = (&w.c, &w.s, &w.admin.token, w.sat());
+    let newest_first: Vec<i64> = uploaded.iter().rev().copied().collect();
     // Pages of 50: 50, 50, 20, each pass once, newest first, `next` and Link agreeing.
     let (ids, pages) = walk(
         &c,
@@ -126,7 +133,15 @@ async fn lists_page_by_cursor_newest_first_with_filters() {
     .await;
     assert_eq!(all["items"].as_array().unwrap().len(), 120);
     assert!(all["next"].is_null());
+}
 
+/// Filters: station, and a start-time range [t0 + 10 h, t0 + 20 h); paging keeps them.
+async fn filters_by_station_and_time_keep_paging(
+    w: &World,
+    uploaded: &[i64],
+    t0: estimator::time::Epoch,
+) {
+    let (c, s, admin, sat, station) = (&w.c, &w.s, &w.admin.token, w.sat(), w.station());
     // Filters: station, and a start-time range [t0 + 10 h, t0 + 20 h); paging keeps them.
     let (ids, pages) = walk(
         &c,
@@ -151,10 +166,13 @@ async fn lists_page_by_cursor_newest_first_with_filters() {
     let (ids, _) = walk(&c, &s, &admin, &range).await;
     let expected: Vec<i64> = (10..20).rev().map(|i| uploaded[i]).collect();
     assert_eq!(ids, expected);
+}
 
+/// Runs of a pass by status, uplinks by state, and the other lists' paging.
+async fn runs_uplinks_and_the_other_lists(w: &World, pass: i64) {
+    let (c, s, admin, sat) = (&w.c, &w.s, &w.admin.token, w.sat());
     // Runs of a pass by status (the first pass's run waits: no workers here); the other lists
     // take the same paging.
-    let pass = uploaded[0];
     let queued = get_json(
         &c,
         &s,
@@ -196,7 +214,11 @@ async fn lists_page_by_cursor_newest_first_with_filters() {
         sorted.dedup();
         assert_eq!(sorted.len(), ids.len(), "{path}: each once");
     }
+}
 
+/// The audit log: newest first, filters by actor, action, object, time; pages.
+async fn the_audit_log_pages_and_filters(w: &World, pass: i64) {
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     // The audit log: newest first, filters by actor, action, object, time; pages.
     let (ids, _) = walk(&c, &s, &admin, "/api/v1/audit?limit=50").await;
     assert!(ids.len() > 120);
@@ -218,7 +240,11 @@ async fn lists_page_by_cursor_newest_first_with_filters() {
     assert_eq!(future["items"], json!([]));
     let past = get_json(&c, &s, &admin, "/api/v1/audit?to=2000-01-01T00:00:00Z").await;
     assert_eq!(past["items"], json!([]));
+}
 
+/// Refusals: 422 problems naming the parameter.
+async fn refusals_name_the_parameter(w: &World, pass: i64) {
+    let (c, s, admin, sat) = (&w.c, &w.s, &w.admin.token, w.sat());
     // Refusals: 422 problems naming the parameter.
     let cursor_of_text = hex::encode("abc");
     for (path, field) in [
@@ -268,10 +294,10 @@ async fn lists_page_by_cursor_newest_first_with_filters() {
 #[tokio::test(flavor = "multi_thread")]
 async fn duplicate_uploads_are_409_unless_allowed_and_raw_has_a_strong_etag() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("d.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let sat = preset(&c, &s, &admin).await;
     let (_, sim) = simulated(30.0);
     let csv = pass_csv(&sim.telemetry, 0);
@@ -372,10 +398,10 @@ async fn duplicate_uploads_are_409_unless_allowed_and_raw_has_a_strong_etag() {
 async fn answers_are_compressed_as_accepted_with_their_security_headers() {
     use std::io::Read;
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("z.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let sat: Value = c
         .post(s.url("/api/v1/satellites/presets/siriussat-1"))
         .bearer_auth(&admin)

@@ -5,7 +5,7 @@ use crate::common::*;
 // What a station's token can cost the mission: its own file, run with these on both backends.
 #[path = "sids_limits.rs"]
 mod sids_limits;
-use serde_json::Value;
+use serde_json::{json, Value};
 
 fn form(
     norad: &str,
@@ -28,50 +28,82 @@ fn form(
     .collect()
 }
 
+/// The frames are of 2019: the users and SiriusSat-1 (by the operator, no station) without a
+/// window of reception times around now.
+async fn live_world(dir: &std::path::Path) -> World {
+    let w = World::users(
+        dir,
+        Start::InProcess(Box::new(|c| c.sids_time_window = None)),
+    );
+    preset(&w.c, &w.s, &w.operator.token).await;
+    w
+}
+
+fn t0() -> chrono::DateTime<chrono::Utc> {
+    chrono::DateTime::parse_from_rfc3339("2019-10-24T18:30:00Z")
+        .unwrap()
+        .to_utc()
+}
+
+/// The `k`th beacon of the pass from [`t0`], 10 s apart, its field changing with `k`.
+fn beacon(k: i32) -> Vec<u8> {
+    magops::beacons::encode_extended_beacon(
+        "RS13S",
+        "ALL",
+        [20000.0 + k as f32, 1000.0, -30000.0],
+        [2.0, -3.0, 4.0],
+        t0().timestamp() as i32 + 10 * k,
+    )
+}
+
+/// A SiDS form posted as `token`: the status and the body.
+async fn post_form(w: &World, f: &[(String, String)], token: &str) -> (u16, Value) {
+    let r =
+        w.c.post(w.url("/api/v1/sids/telemetry"))
+            .bearer_auth(token)
+            .form(f)
+            .send()
+            .await
+            .unwrap();
+    let status = r.status().as_u16();
+    (status, r.json::<Value>().await.unwrap_or(Value::Null))
+}
+
 #[tokio::test(flavor = "multi_thread")]
 async fn sids_frames_become_passes_that_close_into_runs() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("live.db");
-    let oleg = token(&db, "oleg", "operator");
-    let vera = token(&db, "vera", "viewer");
-    // The frames are of 2019: no window of reception times around now.
-    let s = Server::in_process_with(&db, |c| c.sids_time_window = None);
-    let c = client();
-    let sat = preset(&c, &s, &oleg).await;
-    let url = s.url("/api/v1/sids/telemetry");
-    let t0 = chrono::DateTime::parse_from_rfc3339("2019-10-24T18:30:00Z")
-        .unwrap()
-        .to_utc();
-    let onboard0 = t0.timestamp() as i32;
-    let frame = |k: i32| {
-        magops::beacons::encode_extended_beacon(
-            "RS13S",
-            "ALL",
-            [20000.0 + k as f32, 1000.0, -30000.0],
-            [2.0, -3.0, 4.0],
-            onboard0 + 10 * k,
-        )
-    };
-    let post = |f: Vec<(String, String)>, who: &str| {
-        let (c, url, who) = (c.clone(), url.clone(), who.to_string());
-        async move {
-            let r = c.post(url).bearer_auth(who).form(&f).send().await.unwrap();
-            let status = r.status().as_u16();
-            (status, r.json::<Value>().await.unwrap_or(Value::Null))
-        }
-    };
+    let w = live_world(dir.path()).await;
+    let t0 = t0();
+    let pass = thirty_frames_make_one_pass(&w).await;
+    another_station_heard_some_of_them(&w, pass).await;
+    let (_, frames) = w
+        .get(&format!("/api/v1/passes/{pass}/frames"), &w.operator)
+        .await;
+    let frames = frames["items"].as_array().cloned().unwrap();
+    assert_eq!(frames.len(), 30);
+    frames_page_in_their_order(&w, pass).await;
+    // Eleven minutes without frames: the next opens another pass.
+    let later = t0 + chrono::Duration::seconds(290) + chrono::Duration::minutes(11);
+    let f = form("43595", "R2ANF", later, &beacon(1000));
+    let (_, body) = post_form(&w, &f, &w.operator.token).await;
+    let second = body["pass_id"].as_i64().unwrap();
+    assert_ne!(second, pass);
+    bad_forms_and_roles_are_refused(&w).await;
+    let (_, open) = w.get(&format!("/api/v1/passes/{pass}"), &w.operator).await;
+    assert!(
+        open["live_until"].is_string(),
+        "an open pass says until when: {open}"
+    );
+    the_quiet_pass_closes_into_a_run(&w, pass, later).await;
+}
+
+/// Thirty frames 10 s apart from one station: one pass, while frames keep coming; its id.
+async fn thirty_frames_make_one_pass(w: &World) -> i64 {
     let mut first_pass = None;
     for k in 0..30 {
-        let (st, body) = post(
-            form(
-                "43595",
-                "R2ANF",
-                t0 + chrono::Duration::seconds(10 * i64::from(k)),
-                &frame(k),
-            ),
-            &oleg,
-        )
-        .await;
+        let t = t0() + chrono::Duration::seconds(10 * i64::from(k));
+        let f = form("43595", "R2ANF", t, &beacon(k));
+        let (st, body) = post_form(w, &f, &w.operator.token).await;
         assert_eq!(st, 201, "{body}");
         assert_eq!(body["duplicate"], false);
         assert_eq!(body["kind"], "extended_beacon");
@@ -81,34 +113,31 @@ async fn sids_frames_become_passes_that_close_into_runs() {
             "one pass while frames keep coming"
         );
     }
-    let pass = first_pass.unwrap();
-    // Another station heard some of the same frames: stored once, each reception kept.
+    first_pass.unwrap()
+}
+
+/// Another station heard some of the same frames: stored once, each reception kept.
+async fn another_station_heard_some_of_them(w: &World, pass: i64) {
     for k in 0..10 {
-        let (st, body) = post(
-            form(
-                "43595",
-                "UA2ABC-3",
-                t0 + chrono::Duration::seconds(10 * i64::from(k))
-                    + chrono::Duration::milliseconds(300),
-                &frame(k),
-            ),
-            &oleg,
-        )
-        .await;
+        let t = t0()
+            + chrono::Duration::seconds(10 * i64::from(k))
+            + chrono::Duration::milliseconds(300);
+        let f = form("43595", "UA2ABC-3", t, &beacon(k));
+        let (st, body) = post_form(w, &f, &w.operator.token).await;
         assert_eq!(st, 201, "{body}");
         assert_eq!(
             (body["duplicate"].as_bool(), body["pass_id"].as_i64()),
             (Some(true), Some(pass))
         );
     }
-    let frames = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{pass}/frames")).await;
-    let frames = frames["items"].as_array().cloned().unwrap();
-    assert_eq!(frames.len(), 30);
-    // Paged in their order: 12 + 12 + 6, the cursor following `next`.
+}
+
+/// Paged in their order: 12 + 12 + 6, the cursor following `next`.
+async fn frames_page_in_their_order(w: &World, pass: i64) {
     let mut path = format!("/api/v1/passes/{pass}/frames?limit=12");
     let mut seen = Vec::new();
     loop {
-        let page = get_json(&c, &s, &oleg, &path).await;
+        let (_, page) = w.get(&path, &w.operator).await;
         seen.extend(
             page["items"]
                 .as_array()
@@ -122,12 +151,11 @@ async fn sids_frames_become_passes_that_close_into_runs() {
         }
     }
     assert_eq!(seen, (0..30).collect::<Vec<i64>>());
-    // Eleven minutes without frames: the next opens another pass.
-    let later = t0 + chrono::Duration::seconds(290) + chrono::Duration::minutes(11);
-    let (_, body) = post(form("43595", "R2ANF", later, &frame(1000)), &oleg).await;
-    let second = body["pass_id"].as_i64().unwrap();
-    assert_ne!(second, pass);
-    // Bad forms, each refused naming its field; roles hold.
+}
+
+/// Bad forms, each refused naming its field; roles hold.
+async fn bad_forms_and_roles_are_refused(w: &World) {
+    let t0 = t0();
     for (field, value) in [
         ("noradID", "abc"),
         ("noradID", "25544"),
@@ -137,36 +165,36 @@ async fn sids_frames_become_passes_that_close_into_runs() {
         ("latitude", "95N"),
         ("longitude", "12.3X"),
     ] {
-        let mut f = form("43595", "R2ANF", t0, &frame(0));
+        let mut f = form("43595", "R2ANF", t0, &beacon(0));
         f.iter_mut().find(|(k, _)| k == field).unwrap().1 = value.to_string();
-        let (st, body) = post(f, &oleg).await;
+        let (st, body) = post_form(w, &f, &w.operator.token).await;
         assert_eq!(
             (st, body["field"].as_str()),
             (422, Some(field)),
             "{field}={value}: {body}"
         );
     }
+    let f = form("43595", "R2ANF", t0, &beacon(0));
+    assert_eq!(post_form(w, &f, &w.viewer.token).await.0, 403);
     assert_eq!(
-        post(form("43595", "R2ANF", t0, &frame(0)), &vera).await.0,
-        403
-    );
-    assert_eq!(
-        c.post(&url)
-            .form(&form("43595", "R2ANF", t0, &frame(0)))
+        w.c.post(w.url("/api/v1/sids/telemetry"))
+            .form(&f)
             .send()
             .await
             .unwrap()
             .status(),
         401
     );
-    let open = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{pass}")).await;
-    assert!(
-        open["live_until"].is_string(),
-        "an open pass says until when: {open}"
-    );
-    // Closing: the first pass (quiet for more than 10 minutes) gets its 30 samples and a run;
-    // the second is still open.
-    let pool = crate::common::pool(&db).await;
+}
+
+/// Closing: the first pass (quiet for more than 10 minutes) gets its 30 samples and a run;
+/// the second is still open.
+async fn the_quiet_pass_closes_into_a_run(
+    w: &World,
+    pass: i64,
+    later: chrono::DateTime<chrono::Utc>,
+) {
+    let pool = w.pool().await;
     let closed = magops::sids::close_due(
         &pool,
         later + chrono::Duration::minutes(1),
@@ -176,10 +204,12 @@ async fn sids_frames_become_passes_that_close_into_runs() {
     .await
     .unwrap();
     assert_eq!(closed, vec![pass]);
-    let p = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{pass}")).await;
+    let (_, p) = w.get(&format!("/api/v1/passes/{pass}"), &w.operator).await;
     assert_eq!(p["samples"], 30, "{p}");
     assert!(p["live_until"].is_null(), "closed: {p}");
-    let runs = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{pass}/runs")).await;
+    let (_, runs) = w
+        .get(&format!("/api/v1/passes/{pass}/runs"), &w.operator)
+        .await;
     let runs = runs
         .as_array()
         .cloned()
@@ -193,7 +223,6 @@ async fn sids_frames_become_passes_that_close_into_runs() {
             .await
             .unwrap();
     assert_eq!(receptions, 40);
-    let _ = sat;
 }
 
 /// Frames that never stop (one every 9 minutes for 25 hours) still make passes of at most the
@@ -201,15 +230,9 @@ async fn sids_frames_become_passes_that_close_into_runs() {
 #[tokio::test(flavor = "multi_thread")]
 async fn frames_that_never_stop_do_not_make_an_endless_pass() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("endless.db");
-    let oleg = token(&db, "oleg", "operator");
-    // The frames are of 2019: no window of reception times around now.
-    let s = Server::in_process_with(&db, |c| c.sids_time_window = None);
-    let c = client();
-    preset(&c, &s, &oleg).await;
-    let t0 = chrono::DateTime::parse_from_rfc3339("2019-10-24T18:30:00Z")
-        .unwrap()
-        .to_utc();
+    let w = live_world(dir.path()).await;
+    let (c, s, oleg) = (&w.c, &w.s, &w.operator.token);
+    let t0 = t0();
     let mut passes = std::collections::BTreeSet::new();
     for k in 0..(25 * 60 / 9) {
         let t = t0 + chrono::Duration::minutes(9 * i64::from(k));
@@ -252,154 +275,118 @@ async fn frames_that_never_stop_do_not_make_an_endless_pass() {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_station_token_may_only_post_frames_as_its_station() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("station-token.db");
-    let admin = token(&db, "admin", "admin");
-    let oleg = token(&db, "oleg", "operator");
-    // The frames are of 2019: no window of reception times around now.
-    let s = Server::in_process_with(&db, |c| c.sids_time_window = None);
-    let c = client();
-    preset(&c, &s, &admin).await;
-    let st: Value = c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&serde_json::json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).json_value().await;
-    let station = st["id"].as_i64().unwrap();
-    let tokens = s.url(&format!("/api/v1/stations/{station}/tokens"));
+    let w = World::with(dir.path(), |c| c.sids_time_window = None).await;
+    let station = w.station();
+    let tokens = format!("/api/v1/stations/{station}/tokens");
     // Only an admin issues one, for a station that exists.
-    let r = c.post(&tokens).bearer_auth(&oleg).send().await.unwrap();
-    assert_eq!(r.status(), 403);
-    let r = c
-        .post(s.url("/api/v1/stations/999/tokens"))
-        .bearer_auth(&admin)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 404);
-    let issued: Value = c
-        .post(&tokens)
-        .bearer_auth(&admin)
-        .json(&serde_json::json!({"label": "the Sirius receiver"}))
-        .json_value()
-        .await;
+    assert_eq!(w.post(&tokens, &w.operator).await.0, 403);
+    assert_eq!(w.post("/api/v1/stations/999/tokens", &w.admin).await.0, 404);
+    let label = json!({"label": "the Sirius receiver"});
+    let (_, issued) = w.post_json(&tokens, &label, &w.admin).await;
     let secret = issued["token"].as_str().unwrap().to_string();
     assert_eq!(issued["station_id"], station, "{issued}");
-    let t0 = chrono::DateTime::parse_from_rfc3339("2019-10-24T18:30:00Z")
-        .unwrap()
-        .to_utc();
+    let (status, body) = post_as(&w, "R2ANF", &secret).await;
+    assert_eq!(status, 201, "{body}");
+    it_does_nothing_else(&w, &secret).await;
+    a_station_without_a_callsign_posts_nothing(&w, station).await;
+    its_issuer_demoted_takes_it_along(&w, station).await;
+    revoked_and_its_station_stays(&w, station, &secret).await;
+}
+
+/// One beacon at [`t0`] from `source`, posted with `token`.
+async fn post_as(w: &World, source: &str, token: &str) -> (u16, Value) {
     let frame = magops::beacons::encode_extended_beacon(
         "RS13S",
         "ALL",
         [20000.0, 1000.0, -30000.0],
         [2.0, -3.0, 4.0],
-        t0.timestamp() as i32,
+        t0().timestamp() as i32,
     );
-    let post = |source: &str, who: &str| {
-        let f = form("43595", source, t0, &frame);
-        let (c, url, who) = (c.clone(), s.url("/api/v1/sids/telemetry"), who.to_string());
-        async move {
-            let r = c.post(url).bearer_auth(who).form(&f).send().await.unwrap();
-            let status = r.status().as_u16();
-            (status, r.json::<Value>().await.unwrap_or(Value::Null))
-        }
-    };
-    let (status, body) = post("R2ANF", &secret).await;
-    assert_eq!(status, 201, "{body}");
-    let (status, body) = post("UA3XYZ", &secret).await;
+    post_form(w, &form("43595", source, t0(), &frame), token).await
+}
+
+/// Another callsign as `source`, any other route and a browser login are refused.
+async fn it_does_nothing_else(w: &World, secret: &str) {
+    let (status, body) = post_as(w, "UA3XYZ", secret).await;
     assert_eq!(
         (status, body["field"].as_str()),
         (403, Some("source")),
         "{body}"
     );
     for path in ["/api/v1/satellites", "/api/v1/me", "/api/v1/stations"] {
-        let r = c
-            .get(s.url(path))
-            .bearer_auth(&secret)
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(r.status(), 403, "{path}");
-    }
-    let r = c
-        .post(s.url("/api/v1/login"))
-        .json(&serde_json::json!({"token": secret}))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 401, "a station token opens no browser session");
-    // A station without a callsign gets no token (its frames could claim any `source`), and
-    // one whose callsign is removed later posts nothing with it.
-    let bare: Value = c
-        .post(s.url("/api/v1/stations"))
-        .bearer_auth(&admin)
-        .json(&serde_json::json!({"name": "Bare", "lat_deg": 55.0, "lon_deg": 37.0}))
-        .json_value()
-        .await;
-    let r = c
-        .post(s.url(&format!("/api/v1/stations/{}/tokens", bare["id"])))
-        .bearer_auth(&admin)
-        .send()
-        .await
-        .unwrap();
-    let body: Value = r.json().await.unwrap();
-    assert_eq!(body["status"], 422, "{body}");
-    assert_eq!(body["field"], "callsign", "{body}");
-    let uncalled: Value = c.post(&tokens).bearer_auth(&admin).json_value().await;
-    let uncalled = uncalled["token"].as_str().unwrap().to_string();
-    let admin_patch = |path: String, body: Value, want: u16| {
-        let (c, url, admin) = (c.clone(), s.url(&path), admin.clone());
-        async move {
-            let r = c
-                .patch(url)
-                .bearer_auth(admin)
-                .json(&body)
+        let r =
+            w.c.get(w.url(path))
+                .bearer_auth(secret)
                 .send()
                 .await
                 .unwrap();
-            assert_eq!(r.status(), want, "PATCH {path} {body}");
-        }
-    };
-    let set_callsign = |call: Value| {
-        admin_patch(
-            format!("/api/v1/stations/{station}"),
-            serde_json::json!({ "callsign": call }),
-            200,
-        )
-    };
-    set_callsign(Value::Null).await;
-    let (status, body) = post("R2ANF", &uncalled).await;
+        assert_eq!(r.status(), 403, "{path}");
+    }
+    let r =
+        w.c.post(w.url("/api/v1/login"))
+            .json(&json!({ "token": secret }))
+            .send()
+            .await
+            .unwrap();
+    assert_eq!(r.status(), 401, "a station token opens no browser session");
+}
+
+/// PATCHes `path` as the admin, answered `want`.
+async fn admin_patch(w: &World, path: &str, body: Value, want: u16) {
+    let (status, _) = w.patch_json(path, &body, &w.admin).await;
+    assert_eq!(status, want, "PATCH {path} {body}");
+}
+
+/// A station without a callsign gets no token (its frames could claim any `source`), and one
+/// whose callsign is removed later posts nothing with it.
+async fn a_station_without_a_callsign_posts_nothing(w: &World, station: i64) {
+    let bare = json!({"name": "Bare", "lat_deg": 55.0, "lon_deg": 37.0});
+    let (_, bare) = w.post_json("/api/v1/stations", &bare, &w.admin).await;
+    let (_, body) = w
+        .post(&format!("/api/v1/stations/{}/tokens", bare["id"]), &w.admin)
+        .await;
+    assert_eq!(body["status"], 422, "{body}");
+    assert_eq!(body["field"], "callsign", "{body}");
+    let tokens = format!("/api/v1/stations/{station}/tokens");
+    let (_, uncalled) = w.post(&tokens, &w.admin).await;
+    let uncalled = uncalled["token"].as_str().unwrap().to_string();
+    let one = format!("/api/v1/stations/{station}");
+    admin_patch(w, &one, json!({ "callsign": null }), 200).await;
+    let (status, body) = post_as(w, "R2ANF", &uncalled).await;
     assert_eq!(
         (status, body["field"].as_str()),
         (403, Some("source")),
         "{body}"
     );
-    set_callsign("R2ANF".into()).await;
-    let (status, body) = post("R2ANF", &uncalled).await;
+    admin_patch(w, &one, json!({ "callsign": "R2ANF" }), 200).await;
+    let (status, body) = post_as(w, "R2ANF", &uncalled).await;
     assert_eq!(status, 201, "the callsign is back: {body}");
-    // A token never does more than its issuer may do now: an issuing admin demoted below
-    // operator takes their station tokens along (and gets them back with the role).
-    let boris = token(&db, "boris", "admin");
-    let borises: Value = c.post(&tokens).bearer_auth(&boris).json_value().await;
-    let borises = borises["token"].as_str().unwrap().to_string();
-    let boris_id = get_json(&c, &s, &boris, "/api/v1/me").await["id"].clone();
-    let demote = |role: &str| {
-        admin_patch(
-            format!("/api/v1/users/{boris_id}"),
-            serde_json::json!({ "role": role }),
-            204,
-        )
-    };
-    demote("viewer").await;
-    let (status, body) = post("R2ANF", &borises).await;
+}
+
+/// A token never does more than its issuer may do now: an issuing admin demoted below operator
+/// takes their station tokens along (and gets them back with the role).
+async fn its_issuer_demoted_takes_it_along(w: &World, station: i64) {
+    let bruno = User::create(&w.s.db, "bruno", Role::Admin);
+    let tokens = format!("/api/v1/stations/{station}/tokens");
+    let (_, issued) = w.post(&tokens, &bruno).await;
+    let issued = issued["token"].as_str().unwrap().to_string();
+    let bruno_id = w.get("/api/v1/me", &bruno).await.1["id"].clone();
+    let user = format!("/api/v1/users/{bruno_id}");
+    admin_patch(w, &user, json!({ "role": "viewer" }), 204).await;
+    let (status, body) = post_as(w, "R2ANF", &issued).await;
     assert_eq!(status, 403, "issuer is a viewer now: {body}");
-    demote("operator").await;
-    let (status, body) = post("R2ANF", &borises).await;
+    admin_patch(w, &user, json!({ "role": "operator" }), 204).await;
+    let (status, body) = post_as(w, "R2ANF", &issued).await;
     assert_ne!(status, 403, "issuer is an operator again: {body}");
-    // It is the issuing admin's: listed with its station, and revoked like any token.
-    let me = get_json(&c, &s, &admin, "/api/v1/me").await;
-    let listed = get_json(
-        &c,
-        &s,
-        &admin,
-        &format!("/api/v1/users/{}/tokens", me["id"]),
-    )
-    .await;
+}
+
+/// It is the issuing admin's: listed with its station, and revoked like any token. The station
+/// it names stays while a token names it.
+async fn revoked_and_its_station_stays(w: &World, station: i64, secret: &str) {
+    let (_, me) = w.get("/api/v1/me", &w.admin).await;
+    let (_, listed) = w
+        .get(&format!("/api/v1/users/{}/tokens", me["id"]), &w.admin)
+        .await;
     let row = listed["items"]
         .as_array()
         .unwrap()
@@ -407,21 +394,14 @@ async fn a_station_token_may_only_post_frames_as_its_station() {
         .find(|t| t["station_id"] == station && t["label"] == "the Sirius receiver")
         .cloned()
         .unwrap_or_else(|| panic!("{listed}"));
-    let r = c
-        .delete(s.url(&format!("/api/v1/tokens/{}", row["id"])))
-        .bearer_auth(&admin)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 204);
-    let (status, _) = post("R2ANF", &secret).await;
+    let (status, _) = w
+        .delete(&format!("/api/v1/tokens/{}", row["id"]), &w.admin)
+        .await;
+    assert_eq!(status, 204);
+    let (status, _) = post_as(w, "R2ANF", secret).await;
     assert_eq!(status, 401, "revoked");
-    // The station it names stays while a token names it.
-    let r = c
-        .delete(s.url(&format!("/api/v1/stations/{station}")))
-        .bearer_auth(&admin)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 409);
+    let (status, _) = w
+        .delete(&format!("/api/v1/stations/{station}"), &w.admin)
+        .await;
+    assert_eq!(status, 409);
 }

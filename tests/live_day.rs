@@ -282,11 +282,15 @@ async fn calibrate_day(c: &reqwest::Client, s: &mut Server, admin: &str, sat: i6
 #[tokio::test(flavor = "multi_thread")]
 async fn a_day_of_sids_beacons_from_two_stations_calibrates_through_the_live_path() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("live-day.db");
-    let admin = token(&db, "admin", "admin");
     // The frames are of 2019: no window of reception times around now.
-    let mut s = Server::in_process_with(&db, |c| c.sids_time_window = None);
-    let c = client();
+    let mut w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.sids_time_window = None)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let mut s = &mut w.s;
     let sat = preset(&c, &s, &admin).await;
     let rxs = receivers(&c, &s, &admin).await;
     let pool = pool(&db).await;

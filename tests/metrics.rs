@@ -135,15 +135,12 @@ async fn the_format_follows_accept() {
 #[tokio::test(flavor = "multi_thread")]
 async fn the_missions_state_is_in_the_metrics() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("m.db");
-    let admin = token(&db, "admin", "admin");
-    let anna = token(&db, "anna", "approver");
-    let oleg = token(&db, "oleg", "operator");
-    let mut s = Server::in_process_with(&db, |c| {
+    let tune = |c: &mut magops::Config| {
         c.sids_time_window = None;
         c.allow_private_targets = true;
-    });
-    let c = client();
+    };
+    let mut w = World::users(dir.path(), Start::InProcess(Box::new(tune)));
+    let (c, s) = (&w.c, &w.s);
     // Before anything: the states are there at 0, no satellite has a series.
     let (_, text) = scrape(&c, &s, None).await;
     assert_eq!(
@@ -157,6 +154,43 @@ async fn the_missions_state_is_in_the_metrics() {
     assert_eq!(sample(&text, "magops_live_passes", ""), Some(0.0));
     assert!(!text.contains("magops_tle_age_seconds{"), "{text}");
 
+    let (sat, name, epoch) = a_satellite_and_its_newest_tle(&w).await;
+    a_frame_from_a_station(&w).await;
+    // A pass upload and its run, done.
+    let (_, sim) = simulated(900.0);
+    let (_, up) = w.upload_to(sat, sim.telemetry.to_csv(), &w.operator).await;
+    let run = up["run_id"].as_i64().unwrap_or_else(|| panic!("{up}"));
+    let done = w.run_of(run).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    a_webhook_and_its_test_event(&w).await;
+    // A draft uplink from the run (it queues `uplink.awaiting_approval` too).
+    let gains = json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0});
+    let (status, body) = w.draft_as(sat, &gains, &w.approver).await;
+    assert_eq!(status, 201, "{body}");
+
+    let (_, text) = scrape(&w.c, &w.s, None).await;
+    assert_classic(&text);
+    the_states_are_counted(&text, &name, epoch);
+    every_dashboard_metric_is_served_and_documented(&text);
+    let (c, s) = (&w.c, &w.s);
+    // OpenMetrics carries the same values.
+    let (_, om) = scrape(&c, &s, Some("application/openmetrics-text")).await;
+    assert_eq!(sample(&om, "magops_live_passes", ""), Some(1.0));
+    assert_eq!(
+        sample(
+            &om,
+            "magops_frames_total",
+            r#"station="Samara SSAU",kind="extended_beacon""#
+        ),
+        Some(1.0)
+    );
+}
+
+/// SiriusSat-1 by the admin: its id, its name and its newest TLE's epoch.
+async fn a_satellite_and_its_newest_tle(
+    w: &World,
+) -> (i64, String, chrono::DateTime<chrono::FixedOffset>) {
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     let sat = preset(&c, &s, &admin).await;
     let name = get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}")).await["name"]
         .as_str()
@@ -170,7 +204,12 @@ async fn the_missions_state_is_in_the_metrics() {
         .map(|e| chrono::DateTime::parse_from_rfc3339(e).unwrap())
         .unwrap_or_else(|| panic!("{tles}"));
 
-    // A station and one SiDS frame from it (by its token in the path): a live pass.
+    (sat, name, epoch)
+}
+
+/// A station and one SiDS frame from it (by its token in the path): a live pass.
+async fn a_frame_from_a_station(w: &World) {
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     let st: Value = c
         .post(s.url("/api/v1/stations"))
         .bearer_auth(&admin)
@@ -204,21 +243,11 @@ async fn the_missions_state_is_in_the_metrics() {
         .await
         .unwrap();
     assert_eq!(r.status(), 201, "{}", r.text().await.unwrap());
+}
 
-    // A pass upload and its run, done.
-    let (_, sim) = simulated(900.0);
-    let up: Value = c
-        .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
-        .bearer_auth(&oleg)
-        .header("content-type", "text/csv")
-        .body(sim.telemetry.to_csv())
-        .json_value()
-        .await;
-    let run = up["run_id"].as_i64().unwrap_or_else(|| panic!("{up}"));
-    let done = wait_run(&c, &mut s, &admin, run, 180).await;
-    assert_eq!(done["status"], "succeeded", "{done}");
-
-    // A webhook (never delivered: this service has no webhook worker) and its test event.
+/// A webhook (never delivered: this service has no webhook worker) and its test event.
+async fn a_webhook_and_its_test_event(w: &World) {
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     let r = c
         .put(s.url("/api/v1/webhook"))
         .bearer_auth(&admin)
@@ -234,21 +263,12 @@ async fn the_missions_state_is_in_the_metrics() {
         .await
         .unwrap();
     assert!(r.status().is_success(), "{}", r.text().await.unwrap());
+}
 
-    // A draft uplink from the run (it queues `uplink.awaiting_approval` too).
-    let r = c
-        .post(s.url(&format!("/api/v1/satellites/{sat}/uplinks")))
-        .bearer_auth(&anna)
-        .json(&json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0}))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201, "{}", r.text().await.unwrap());
-
-    let (_, text) = scrape(&c, &s, None).await;
-    assert_classic(&text);
+/// The TLE's age, uplinks and outbox by state, frames by station, live passes, last success.
+fn the_states_are_counted(text: &str, name: &str, epoch: chrono::DateTime<chrono::FixedOffset>) {
     let sat_label = format!("satellite=\"{name}\"");
-    let age = sample(&text, "magops_tle_age_seconds", &sat_label)
+    let age = sample(text, "magops_tle_age_seconds", &sat_label)
         .unwrap_or_else(|| panic!("no TLE age: {text}"));
     let expected = (chrono::Utc::now() - epoch.with_timezone(&chrono::Utc)).num_seconds() as f64;
     assert!(
@@ -256,17 +276,17 @@ async fn the_missions_state_is_in_the_metrics() {
         "TLE age {age} s, expected about {expected} s"
     );
     assert_eq!(
-        sample(&text, "magops_uplinks", r#"state="draft""#),
+        sample(text, "magops_uplinks", r#"state="draft""#),
         Some(1.0)
     );
     assert_eq!(
-        sample(&text, "magops_uplinks", r#"state="approved""#),
+        sample(text, "magops_uplinks", r#"state="approved""#),
         Some(0.0)
     );
-    let pending = sample(&text, "magops_webhook_outbox", r#"state="pending""#).unwrap();
+    let pending = sample(text, "magops_webhook_outbox", r#"state="pending""#).unwrap();
     assert!(pending >= 1.0, "{text}");
     assert_eq!(
-        sample(&text, "magops_webhook_outbox", r#"state="delivered""#),
+        sample(text, "magops_webhook_outbox", r#"state="delivered""#),
         Some(0.0)
     );
     assert!(
@@ -275,19 +295,22 @@ async fn the_missions_state_is_in_the_metrics() {
     );
     assert_eq!(
         sample(
-            &text,
+            text,
             "magops_frames_total",
             r#"station="Samara SSAU",kind="extended_beacon""#
         ),
         Some(1.0),
         "{text}"
     );
-    assert_eq!(sample(&text, "magops_live_passes", ""), Some(1.0));
-    let last = sample(&text, "magops_last_success_timestamp_seconds", &sat_label)
+    assert_eq!(sample(text, "magops_live_passes", ""), Some(1.0));
+    let last = sample(text, "magops_last_success_timestamp_seconds", &sat_label)
         .unwrap_or_else(|| panic!("no last success: {text}"));
     let now = chrono::Utc::now().timestamp() as f64;
     assert!(last <= now + 1.0 && last > now - 600.0, "{last} vs {now}");
-    // Every metric the dashboard queries is served and documented.
+}
+
+/// Every metric the dashboard queries is served and documented.
+fn every_dashboard_metric_is_served_and_documented(text: &str) {
     let dashboard = include_str!("../docs/grafana-magops.json");
     let doc = include_str!("../docs/metrics.md");
     let mut used = 0;
@@ -311,17 +334,6 @@ async fn the_missions_state_is_in_the_metrics() {
         );
     }
     assert!(used >= 9, "{used}");
-    // OpenMetrics carries the same values.
-    let (_, om) = scrape(&c, &s, Some("application/openmetrics-text")).await;
-    assert_eq!(sample(&om, "magops_live_passes", ""), Some(1.0));
-    assert_eq!(
-        sample(
-            &om,
-            "magops_frames_total",
-            r#"station="Samara SSAU",kind="extended_beacon""#
-        ),
-        Some(1.0)
-    );
 }
 
 /// Sends raw request bytes on a connection of their own: the answer's head.

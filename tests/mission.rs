@@ -21,13 +21,26 @@ async fn send(r: reqwest::RequestBuilder) -> (u16, Value) {
 #[tokio::test(flavor = "multi_thread")]
 async fn stations_satellites_and_tles_are_edited_and_deleted_where_nothing_depends() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("m.db");
-    let admin = token(&db, "admin", "admin");
-    let oleg = token(&db, "oleg", "operator");
-    let vera = token(&db, "vera", "viewer");
-    let mut s = Server::in_process(&db, None);
-    let c = client();
-    // A station: created, edited by merge patch (validated like a new one), deleted.
+    let mut w = World::empty(dir.path());
+    a_station_is_edited_by_merge_patch_and_deleted(&w).await;
+    // A satellite with a TLE and a pass: edits; limits need an admin; the NORAD id stays.
+    let sat = preset(&w.c, &w.s, &w.operator.token).await;
+    a_satellite_is_edited_and_keeps_its_norad_id(&w, sat).await;
+    the_tle_a_run_used_stays(&w, sat).await;
+    a_satellite_with_passes_stays(&w, sat).await;
+    every_change_is_audited_by_its_actor(&w).await;
+    w.s.drive().await;
+}
+
+/// A station: created, edited by merge patch (validated like a new one), deleted.
+async fn a_station_is_edited_by_merge_patch_and_deleted(w: &World) {
+    let (c, s, admin, oleg, vera) = (
+        &w.c,
+        &w.s,
+        &w.admin.token,
+        &w.operator.token,
+        &w.viewer.token,
+    );
     let (st, body) = send(c.post(s.url("/api/v1/stations")).bearer_auth(&oleg).json(&json!({"name": "Kaliningrad", "lat_deg": 54.7, "lon_deg": 20.5, "min_elevation_deg": 10.0}))).await;
     assert_eq!(st, 201, "{body}");
     let station = body["id"].as_i64().unwrap();
@@ -71,9 +84,12 @@ async fn stations_satellites_and_tles_are_edited_and_deleted_where_nothing_depen
     let (st, _) = send(c.delete(&url).bearer_auth(&admin)).await;
     assert_eq!(st, 204);
     assert_eq!(c.get(&url).bearer_auth(&vera).status_code().await, 404);
+}
 
-    // A satellite with a TLE and a pass: edits; limits need an admin; the NORAD id stays.
-    let sat = preset(&c, &s, &oleg).await;
+/// A satellite's edits: the noise figures and limits are an admin's; the NORAD id stays; the
+/// inertia is validated.
+async fn a_satellite_is_edited_and_keeps_its_norad_id(w: &World, sat: i64) {
+    let (c, s, admin, oleg) = (&w.c, &w.s, &w.admin.token, &w.operator.token);
     let url = s.url(&format!("/api/v1/satellites/{sat}"));
     // The noise figures are an admin's (security review F3; tests/satellite_admin.rs).
     let (st, body) = send(
@@ -124,7 +140,11 @@ async fn stations_satellites_and_tles_are_edited_and_deleted_where_nothing_depen
     )
     .await;
     assert_eq!(st, 422, "a non-positive-definite inertia: {body}");
-    // The TLE a run used stays; a spare one goes.
+}
+
+/// The TLE a run used stays; a spare one goes.
+async fn the_tle_a_run_used_stays(w: &World, sat: i64) {
+    let (c, s, oleg, vera) = (&w.c, &w.s, &w.operator.token, &w.viewer.token);
     let (_, sim) = simulated(300.0);
     let up = c
         .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
@@ -158,7 +178,12 @@ async fn stations_satellites_and_tles_are_edited_and_deleted_where_nothing_depen
     )
     .await;
     assert_eq!(st, 204);
-    // A satellite with passes stays; a new empty one goes.
+}
+
+/// A satellite with passes stays; a new empty one goes.
+async fn a_satellite_with_passes_stays(w: &World, sat: i64) {
+    let (c, s, admin, oleg) = (&w.c, &w.s, &w.admin.token, &w.operator.token);
+    let url = s.url(&format!("/api/v1/satellites/{sat}"));
     let (st, body) = send(c.delete(&url).bearer_auth(&admin)).await;
     assert_eq!(st, 409);
     assert!(
@@ -172,7 +197,11 @@ async fn stations_satellites_and_tles_are_edited_and_deleted_where_nothing_depen
     )
     .await;
     assert_eq!(st, 204);
-    // Every change is in the audit, by its actor.
+}
+
+/// Every change is in the audit, by its actor.
+async fn every_change_is_audited_by_its_actor(w: &World) {
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     let audit = items(&get_json(&c, &s, &admin, "/api/v1/audit?limit=500").await);
     for (action, who) in [
         ("station.edit", "oleg"),
@@ -188,116 +217,72 @@ async fn stations_satellites_and_tles_are_edited_and_deleted_where_nothing_depen
             "no {action} by {who}"
         );
     }
-    s.drive().await;
 }
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_sent_package_sets_what_is_on_board_and_roles_change() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("o.db");
-    let admin = token(&db, "admin", "admin");
-    let oleg = token(&db, "oleg", "operator");
-    let anna = token(&db, "anna", "approver");
-    let mut s = Server::in_process(&db, None);
-    let c = client();
-    let sat = preset(&c, &s, &admin).await;
-    assert_eq!(c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).status_code().await, 201);
+    let mut w = World::new(dir.path()).await;
+    let sat = w.sat();
     let (_, sim) = simulated(900.0);
-    let up = c
-        .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
-        .bearer_auth(&oleg)
-        .header("content-type", "text/csv")
-        .body(sim.telemetry.to_csv())
-        .json_value()
-        .await;
-    let run = up["run_id"].as_i64().unwrap();
-    assert_eq!(
-        wait_run(&c, &mut s, &admin, run, 120).await["status"],
-        "succeeded"
-    );
+    let run = w.upload_csv(sim.telemetry.to_csv()).await;
+    assert_eq!(w.run_of(run).await["status"], "succeeded");
     let onboard = format!("/api/v1/satellites/{sat}/onboard");
-    assert!(items(&get_json(&c, &s, &oleg, &onboard).await).is_empty());
-    let u = c
-        .post(s.url(&format!("/api/v1/satellites/{sat}/uplinks")))
-        .bearer_auth(&oleg)
-        .json(&json!({"run_id": run, "k_omega": 2.5e4, "k_a": 12.0}))
-        .json_value()
-        .await;
+    assert!(items(&w.get(&onboard, &w.operator).await.1).is_empty());
+    let body = json!({"run_id": run, "k_omega": 2.5e4, "k_a": 12.0});
+    let (_, u) = w.draft_as(sat, &body, &w.operator).await;
     let id = u["id"].as_i64().unwrap();
-    assert_eq!(
-        c.post(s.url(&format!("/api/v1/uplinks/{id}/approve")))
-            .bearer_auth(&anna)
-            .status_code()
-            .await,
-        200
-    );
+    assert_eq!(w.approve(id, &w.approver).await.0, 200);
     assert!(
-        items(&get_json(&c, &s, &oleg, &onboard).await).is_empty(),
+        items(&w.get(&onboard, &w.operator).await.1).is_empty(),
         "approved is not on board yet"
     );
-    assert_eq!(
-        c.post(s.url(&format!("/api/v1/uplinks/{id}/sent")))
-            .bearer_auth(&oleg)
-            .status_code()
-            .await,
-        200
-    );
-    let history = items(&get_json(&c, &s, &oleg, &onboard).await);
+    let sent = format!("/api/v1/uplinks/{id}/sent");
+    assert_eq!(w.post(&sent, &w.operator).await.0, 200);
+    let history = items(&w.get(&onboard, &w.operator).await.1);
     assert_eq!(history.len(), 1);
     assert_eq!(history[0]["uplink_id"], id);
-    assert_eq!(history[0]["set_by"], "oleg");
+    assert_eq!(history[0]["set_by"], w.operator.name.as_str());
     assert_eq!(history[0]["values"]["k_omega"], 25000.0);
     assert_eq!(
         history[0]["values"]["mag_bias_nT"],
         u["fields"]["mag_bias_nT"]
     );
-    let satellite = get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{sat}")).await;
+    let (_, satellite) = w
+        .get(&format!("/api/v1/satellites/{sat}"), &w.operator)
+        .await;
     assert_eq!(satellite["gains"], json!({"k_omega": 25000.0, "k_a": 12.0}));
     // The next gain design weighs its proposal against the gains now on board.
-    let design = get_json(
-        &c,
-        &s,
-        &oleg,
-        &format!("/api/v1/satellites/{sat}/gains/proposal?run_id={run}"),
-    )
-    .await;
+    let proposal = format!("/api/v1/satellites/{sat}/gains/proposal?run_id={run}");
+    let (_, design) = w.get(&proposal, &w.operator).await;
     let p = &design["proposal"];
     assert!(p["k_omega"].as_f64().unwrap() > 0.0, "{design}");
     assert_eq!(p["onboard"]["k_omega"], 25000.0, "{design}");
     assert_eq!(p["onboard"]["k_a"], 12.0, "{design}");
     assert_eq!(p["onboard"]["starts"], p["starts"], "{design}");
     // Roles: an admin changes another's role (not its own), audited.
-    let oleg_id = get_json(&c, &s, &oleg, "/api/v1/me").await["id"]
+    let oleg_id = w.get("/api/v1/me", &w.operator).await.1["id"]
         .as_i64()
         .unwrap();
-    let admin_id = get_json(&c, &s, &admin, "/api/v1/me").await["id"]
+    let admin_id = w.get("/api/v1/me", &w.admin).await.1["id"]
         .as_i64()
         .unwrap();
-    let (st, _) = send(
-        c.patch(s.url(&format!("/api/v1/users/{oleg_id}")))
-            .bearer_auth(&admin)
-            .json(&json!({"role": "viewer"})),
-    )
-    .await;
-    assert_eq!(st, 204);
+    let role = |r: &str| json!({ "role": r });
+    let oleg_path = format!("/api/v1/users/{oleg_id}");
+    let admin_path = format!("/api/v1/users/{admin_id}");
     assert_eq!(
-        get_json(&c, &s, &oleg, "/api/v1/me").await["role"],
-        "viewer"
+        w.patch_json(&oleg_path, &role("viewer"), &w.admin).await.0,
+        204
     );
-    let (st, _) = send(
-        c.patch(s.url(&format!("/api/v1/users/{admin_id}")))
-            .bearer_auth(&admin)
-            .json(&json!({"role": "viewer"})),
-    )
-    .await;
-    assert_eq!(st, 409);
-    let (st, _) = send(
-        c.patch(s.url(&format!("/api/v1/users/{oleg_id}")))
-            .bearer_auth(&admin)
-            .json(&json!({"role": "pilot"})),
-    )
-    .await;
-    assert_eq!(st, 422);
+    assert_eq!(w.get("/api/v1/me", &w.operator).await.1["role"], "viewer");
+    assert_eq!(
+        w.patch_json(&admin_path, &role("viewer"), &w.admin).await.0,
+        409
+    );
+    assert_eq!(
+        w.patch_json(&oleg_path, &role("pilot"), &w.admin).await.0,
+        422
+    );
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -337,11 +322,9 @@ async fn the_demo_satellite_has_a_tle_of_today_and_passes_ahead() {
 #[tokio::test(flavor = "multi_thread")]
 async fn omm_json_is_taken_as_tles() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("omm.db");
-    let oleg = token(&db, "oleg", "operator");
-    let s = Server::in_process(&db, None);
-    let c = client();
-    let sat = preset(&c, &s, &oleg).await;
+    let w = World::empty(dir.path());
+    let (c, s, oleg) = (&w.c, &w.s, &w.operator.token);
+    let sat = preset(c, s, oleg).await;
     let stored =
         items(&get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{sat}/tles")).await)[0].clone();
     let (l1, l2) = (

@@ -22,6 +22,71 @@ async fn poll_until(
     }
 }
 
+/// 200 uploads, round robin over the instances, all at once: each run succeeds at its first
+/// attempt, exactly once, and the runs are spread over the instances.
+async fn two_hundred_uploads_are_each_reconstructed_once(
+    s: &[Server],
+    p: &magops::db::Pool,
+    sat: i64,
+    oleg: &str,
+) {
+    let c = client();
+    let (_, sim) = simulated(60.0);
+    let csv = sim.telemetry.to_csv();
+    let tasks: Vec<_> = (0..200)
+        .map(|i| {
+            let url = s[i % 3].url(&format!("/api/v1/satellites/{sat}/passes?duplicate=allow"));
+            let (c, tok, csv) = (c.clone(), oleg.to_string(), csv.clone());
+            tokio::spawn(async move {
+                c.post(url)
+                    .bearer_auth(tok)
+                    .header("content-type", "text/csv")
+                    .body(csv)
+                    .json_value()
+                    .await
+            })
+        })
+        .collect();
+    let mut runs = Vec::new();
+    for t in tasks {
+        let up = t.await.unwrap();
+        runs.push(up["run_id"].as_i64().expect("a run for every upload"));
+    }
+    runs.dedup();
+    assert_eq!(runs.len(), 200);
+    poll_until(
+        p,
+        "SELECT count(*) FROM runs WHERE status IN ('queued', 'running')",
+        600,
+        |n| n == 0,
+    )
+    .await;
+    let succeeded: i64 =
+        sqlx::query_scalar("SELECT count(*) FROM runs WHERE status = 'succeeded' AND attempts = 1")
+            .fetch_one(p)
+            .await
+            .unwrap();
+    assert_eq!(succeeded, 200, "every run succeeded at its first attempt");
+    // Exactly once: one success in the audit per run, no run twice.
+    let (entries, distinct): (i64, i64) = sqlx::query_as(
+        "SELECT count(*), count(DISTINCT object) FROM audit WHERE action = 'run.succeeded'",
+    )
+    .fetch_one(p)
+    .await
+    .unwrap();
+    assert_eq!((entries, distinct), (200, 200));
+    let owners: i64 = sqlx::query_scalar(
+        "SELECT count(DISTINCT lease_owner) FROM runs WHERE status = 'succeeded'",
+    )
+    .fetch_one(p)
+    .await
+    .unwrap();
+    assert!(
+        owners >= 2,
+        "the runs were spread over the instances ({owners} did them)"
+    );
+}
+
 /// Three instances: 200 uploads spread over them each reconstructed exactly once; an instance
 /// killed (SIGKILL) mid-run has its run finished by another once the lease expires; 50
 /// concurrent package requests across the instances get 50 distinct increasing sequence
@@ -45,61 +110,7 @@ async fn three_instances_share_one_queue() {
     let r = c.post(s[1].url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).send().await.unwrap();
     assert_eq!(r.status(), 201);
 
-    // 200 uploads, round robin over the instances, all at once.
-    let (_, sim) = simulated(60.0);
-    let csv = sim.telemetry.to_csv();
-    let tasks: Vec<_> = (0..200)
-        .map(|i| {
-            let url = s[i % 3].url(&format!("/api/v1/satellites/{sat}/passes?duplicate=allow"));
-            let (c, tok, csv) = (c.clone(), oleg.clone(), csv.clone());
-            tokio::spawn(async move {
-                c.post(url)
-                    .bearer_auth(tok)
-                    .header("content-type", "text/csv")
-                    .body(csv)
-                    .json_value()
-                    .await
-            })
-        })
-        .collect();
-    let mut runs = Vec::new();
-    for t in tasks {
-        let up = t.await.unwrap();
-        runs.push(up["run_id"].as_i64().expect("a run for every upload"));
-    }
-    runs.dedup();
-    assert_eq!(runs.len(), 200);
-    poll_until(
-        &p,
-        "SELECT count(*) FROM runs WHERE status IN ('queued', 'running')",
-        600,
-        |n| n == 0,
-    )
-    .await;
-    let succeeded: i64 =
-        sqlx::query_scalar("SELECT count(*) FROM runs WHERE status = 'succeeded' AND attempts = 1")
-            .fetch_one(&p)
-            .await
-            .unwrap();
-    assert_eq!(succeeded, 200, "every run succeeded at its first attempt");
-    // Exactly once: one success in the audit per run, no run twice.
-    let (entries, distinct): (i64, i64) = sqlx::query_as(
-        "SELECT count(*), count(DISTINCT object) FROM audit WHERE action = 'run.succeeded'",
-    )
-    .fetch_one(&p)
-    .await
-    .unwrap();
-    assert_eq!((entries, distinct), (200, 200));
-    let owners: i64 = sqlx::query_scalar(
-        "SELECT count(DISTINCT lease_owner) FROM runs WHERE status = 'succeeded'",
-    )
-    .fetch_one(&p)
-    .await
-    .unwrap();
-    assert!(
-        owners >= 2,
-        "the runs were spread over the instances ({owners} did them)"
-    );
+    two_hundred_uploads_are_each_reconstructed_once(&s, &p, sat, &oleg).await;
 
     // SIGKILL the instance holding a long run: another takes it when its lease expires.
     let (_, long) = simulated(3600.0);

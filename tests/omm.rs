@@ -25,10 +25,10 @@ fn omm_of(sim: &estimator::sim::Simulation, norad: u64) -> Value {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_six_digit_norad_id_gets_an_orbit_passes_a_schedule_and_a_run() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("omm.db");
-    let oleg = token(&db, "oleg", "operator");
-    let mut s = Server::in_process(&db, None);
-    let c = client();
+    let mut w = World::empty(dir.path());
+    let oleg = w.operator.token.clone();
+    let c = w.c.clone();
+    let mut s = &mut w.s;
     let (sc, sim) = simulated(900.0);
     let (st, sat) = send(
         c.post(s.url("/api/v1/satellites"))
@@ -137,10 +137,10 @@ async fn a_six_digit_norad_id_gets_an_orbit_passes_a_schedule_and_a_run() {
 #[tokio::test(flavor = "multi_thread")]
 async fn omm_xml_is_answered_415_never_read_as_a_tle() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("xml.db");
-    let oleg = token(&db, "oleg", "operator");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let oleg = w.operator.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let sat = preset(&c, &s, &oleg).await;
     let url = s.url(&format!("/api/v1/satellites/{sat}/tles"));
     let xml = r#"<?xml version="1.0" encoding="UTF-8"?>

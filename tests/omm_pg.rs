@@ -8,10 +8,10 @@ use serde_json::{json, Value};
 #[tokio::test(flavor = "multi_thread")]
 async fn a_six_digit_norad_omm_is_stored_once_and_predicts_passes() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("omm_pg.db");
-    let oleg = token(&db, "oleg", "operator");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let oleg = w.operator.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let r = c
         .post(s.url("/api/v1/satellites"))
         .bearer_auth(&oleg)

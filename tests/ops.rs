@@ -6,10 +6,10 @@ use serde_json::Value;
 #[tokio::test(flavor = "multi_thread")]
 async fn metrics_readiness_and_every_error_a_problem() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("ops.db");
-    let admin = token(&db, "admin", "admin");
-    let mut s = Server::in_process(&db, None);
-    let c = client();
+    let mut w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &mut w.s;
     let sat = preset(&c, &s, &admin).await;
     let (_, sim) = simulated(120.0);
     let up = c
@@ -149,12 +149,16 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
     tokio::spawn(async move { axum::serve(listener, receiver).await });
 
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("hook.db");
-    let admin = token(&db, "admin", "admin");
-    let oleg = token(&db, "oleg", "operator");
     // The receiver is on this machine: private targets allowed.
-    let mut s = Server::in_process_with(&db, |c| c.allow_private_targets = true);
-    let c = client();
+    let mut w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.allow_private_targets = true)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let oleg = w.operator.token.clone();
+    let c = w.c.clone();
+    let mut s = &mut w.s;
     let put = |url: Value, who: String| {
         let (c, u) = (c.clone(), s.url("/api/v1/webhook"));
         async move {

@@ -127,10 +127,11 @@ async fn internal_targets_are_refused_without_the_flag() {
     let (base, seen) = receiver().await;
     let port = base.rsplit(':').next().unwrap().to_string();
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("ssrf.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     for url in [
         format!("{base}/hook"),
         format!("http://localhost:{port}/hook"),
@@ -200,10 +201,14 @@ async fn internal_targets_are_refused_without_the_flag() {
 async fn a_redirecting_receiver_is_not_followed() {
     let (base, seen) = receiver().await;
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("redirect.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process_with(&db, |c| c.allow_private_targets = true);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.allow_private_targets = true)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let (status, body) = put_hook(&c, &s, &admin, json!({ "url": format!("{base}/redir") })).await;
     assert_eq!(status, 200, "{body}");
     test_event(&c, &s, &admin).await;
@@ -231,10 +236,14 @@ async fn a_redirecting_receiver_is_not_followed() {
 async fn deliveries_are_signed_with_a_secret_shown_once() {
     let (base, seen) = receiver().await;
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("signed.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process_with(&db, |c| c.allow_private_targets = true);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.allow_private_targets = true)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let url = format!("{base}/hook");
     let (status, set) = put_hook(&c, &s, &admin, json!({ "url": url })).await;
     assert_eq!(status, 200, "{set}");
@@ -372,11 +381,15 @@ async fn the_audit_keeps_no_secret_and_tells_no_port_state() {
     let port = base.rsplit(':').next().unwrap().to_string();
     let closed = closed_port().await;
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("audit.db");
-    let admin = token(&db, "admin", "admin");
-    let vera = token(&db, "vera", "viewer");
-    let s = Server::in_process_with(&db, |c| c.allow_private_targets = true);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.allow_private_targets = true)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let vera = w.viewer.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let pool = pool(&db).await;
     let via = magops::webhooks::Deliverer::new(true, None);
     let secret = "SIGNINGSECRET-0123456789";

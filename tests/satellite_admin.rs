@@ -36,20 +36,9 @@ async fn send(r: reqwest::RequestBuilder) -> (u16, Value) {
 }
 
 /// The audit entries of an action on an object, newest first.
-async fn audits(
-    c: &reqwest::Client,
-    s: &Server,
-    token: &str,
-    action: &str,
-    object: &str,
-) -> Vec<Value> {
-    let page = get_json(
-        c,
-        s,
-        token,
-        &format!("/api/v1/audit?action={action}&object={object}"),
-    )
-    .await;
+async fn audits(w: &World, action: &str, object: &str) -> Vec<Value> {
+    let path = format!("/api/v1/audit?action={action}&object={object}");
+    let (_, page) = w.get(&path, &w.admin).await;
     page["items"].as_array().cloned().unwrap_or_default()
 }
 
@@ -61,20 +50,17 @@ async fn audits(
 #[tokio::test(flavor = "multi_thread")]
 async fn only_an_admin_sets_limits_noise_and_onboard_gains() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("a.db");
-    let admin = token(&db, "root", "admin");
-    let oleg = token(&db, "oleg", "operator");
-    let s = Server::in_process(&db, None);
-    let c = client();
-    let url = s.url("/api/v1/satellites");
-    let count = || async {
-        get_json(&c, &s, &admin, "/api/v1/satellites").await["items"]
-            .as_array()
-            .unwrap()
-            .len()
-    };
+    let w = World::empty(dir.path());
+    let twin = an_operator_creates_nothing_guarded(&w).await;
+    an_operator_patches_nothing_guarded(&w, twin).await;
+    gains_are_a_typed_document(&w, twin).await;
+    an_admins_edit_is_audited_old_to_new(&w, twin).await;
+    an_admin_creates_with_limits_of_its_own(&w).await;
+}
 
-    // Creation by an operator: each admin-only member refused, naming it, nothing stored.
+/// Creation by an operator: each admin-only member refused, naming it, nothing stored; the
+/// defaults spelled out are an operator's. The satellite so created.
+async fn an_operator_creates_nothing_guarded(w: &World) -> i64 {
     for (extra, field) in [
         (
             json!({"limits": {"max_k_omega": 1e30, "max_k_a": 1e30}}),
@@ -85,37 +71,37 @@ async fn only_an_admin_sets_limits_noise_and_onboard_gains() {
         (json!({"gyro_noise_dps": 50.0}), "gyro_noise_dps"),
         (json!({"gains": {"k_omega": 1e29, "k_a": 1e29}}), "gains"),
     ] {
-        let (st, body) = send(c.post(&url).bearer_auth(&oleg).json(&sat_doc(
-            "TWIN",
-            "RS99S",
-            extra.clone(),
-        )))
-        .await;
+        let doc = sat_doc("TWIN", "RS99S", extra.clone());
+        let (st, body) = w.post_json("/api/v1/satellites", &doc, &w.operator).await;
         assert_eq!(
             (st, body["field"].as_str()),
             (403, Some(field)),
             "{extra}: {body}"
         );
     }
-    assert_eq!(count().await, 0, "nothing stored");
+    let (_, all) = w.get("/api/v1/satellites", &w.admin).await;
+    assert_eq!(all["items"].as_array().unwrap().len(), 0, "nothing stored");
     // The defaults spelled out are an operator's (a client sending the whole document).
-    let (st, body) = send(c.post(&url).bearer_auth(&oleg).json(&sat_doc(
+    let doc = sat_doc(
         "TWIN",
         "RS99S",
         json!({"mag_noise_nT": 300.0, "gyro_noise_dps": 0.1, "limits": {}, "gains": null}),
-    )))
-    .await;
+    );
+    let (st, body) = w.post_json("/api/v1/satellites", &doc, &w.operator).await;
     assert_eq!(st, 201, "{body}");
-    let twin = body["id"].as_i64().unwrap();
     // The document shows the limits in force and the noise figures.
     assert_eq!(body["limits"]["max_k_omega"], 1e6, "{body}");
     assert_eq!(body["limits"]["max_mag_bias_sigma_nT"], 100.0, "{body}");
     assert_eq!(body["limits_default"], true, "{body}");
     assert_eq!(body["params"]["mag_noise_nT"], 300.0, "{body}");
     assert_eq!(body["gains"], Value::Null, "{body}");
+    body["id"].as_i64().unwrap()
+}
 
-    // PATCH by an operator: every admin-only member refused, naming it, nothing changed.
-    let one = s.url(&format!("/api/v1/satellites/{twin}"));
+/// PATCH by an operator: every admin-only member refused, naming it, nothing changed; what an
+/// operator may edit still goes.
+async fn an_operator_patches_nothing_guarded(w: &World, twin: i64) {
+    let one = format!("/api/v1/satellites/{twin}");
     for (patch, field) in [
         (json!({"mag_noise_nT": 2000.0}), "mag_noise_nT"),
         (
@@ -125,28 +111,26 @@ async fn only_an_admin_sets_limits_noise_and_onboard_gains() {
         (json!({"gains": {"k_omega": 1.0, "k_a": 1.0}}), "gains"),
         (json!({"limits": {"max_k_a": 1e9}}), "limits"),
     ] {
-        let (st, body) = send(c.patch(&one).bearer_auth(&oleg).json(&patch)).await;
+        let (st, body) = w.patch_json(&one, &patch, &w.operator).await;
         assert_eq!(
             (st, body["field"].as_str()),
             (403, Some(field)),
             "{patch}: {body}"
         );
     }
-    let now = get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{twin}")).await;
+    let (_, now) = w.get(&one, &w.operator).await;
     assert_eq!(
         (now["name"].as_str(), now["params"]["mag_noise_nT"].as_f64()),
         (Some("TWIN"), Some(300.0))
     );
     // What an operator may edit still goes, and leaves the guarded values as they are.
-    let (st, body) = send(
-        c.patch(&one)
-            .bearer_auth(&oleg)
-            .json(&json!({"name": "TWIN-B", "mag_noise_nT": 300.0})),
-    )
-    .await;
+    let rename = json!({"name": "TWIN-B", "mag_noise_nT": 300.0});
+    let (st, body) = w.patch_json(&one, &rename, &w.operator).await;
     assert_eq!(st, 200, "{body}");
+}
 
-    // Gains are a typed document: not any JSON, positive and finite.
+/// Gains are a typed document: not any JSON, positive and finite.
+async fn gains_are_a_typed_document(w: &World, twin: i64) {
     let mut deep = json!(1);
     for _ in 0..100 {
         deep = json!({ "a": deep });
@@ -158,21 +142,24 @@ async fn only_an_admin_sets_limits_noise_and_onboard_gains() {
         (json!({"k_omega": 1.0}), "gains"),
         (json!("fast"), "gains"),
     ] {
-        let (st, body) = send(
-            c.patch(&one)
-                .bearer_auth(&admin)
-                .json(&json!({ "gains": gains })),
-        )
-        .await;
+        let path = format!("/api/v1/satellites/{twin}");
+        let (st, body) = w
+            .patch_json(&path, &json!({ "gains": gains }), &w.admin)
+            .await;
         assert_eq!(st, 422, "{gains}: {body}");
         assert!(
             body["field"].as_str().unwrap_or("").starts_with(field),
             "{gains}: {body}"
         );
     }
+}
 
-    // An admin can; the document shows it; the audit says who and old → new.
-    let (st, body) = send(c.patch(&one).bearer_auth(&admin).json(&json!({"mag_noise_nT": 250.0, "gains": {"k_omega": 2e4, "k_a": 10.0}, "limits": {"max_k_omega": 5e4}}))).await;
+/// An admin can; the document shows it; the audit says who and old → new.
+async fn an_admins_edit_is_audited_old_to_new(w: &World, twin: i64) {
+    let patch = json!({"mag_noise_nT": 250.0, "gains": {"k_omega": 2e4, "k_a": 10.0}, "limits": {"max_k_omega": 5e4}});
+    let (st, body) = w
+        .patch_json(&format!("/api/v1/satellites/{twin}"), &patch, &w.admin)
+        .await;
     assert_eq!(st, 200, "{body}");
     assert_eq!(body["params"]["mag_noise_nT"], 250.0, "{body}");
     assert_eq!(
@@ -188,16 +175,9 @@ async fn only_an_admin_sets_limits_noise_and_onboard_gains() {
         (Some(5e4), Some(false)),
         "{body}"
     );
-    let edits = audits(
-        &c,
-        &s,
-        &admin,
-        "satellite.edit",
-        &format!("satellite/{twin}"),
-    )
-    .await;
+    let edits = audits(w, "satellite.edit", &format!("satellite/{twin}")).await;
     let last = &edits[0];
-    assert_eq!(last["user"], "root", "{last}");
+    assert_eq!(last["user"], w.admin.name.as_str(), "{last}");
     let detail = last["detail"].as_str().unwrap();
     for part in [
         "mag_noise_nT: 300.0 → 250.0",
@@ -214,37 +194,30 @@ async fn only_an_admin_sets_limits_noise_and_onboard_gains() {
         "{}",
         edits[1]
     );
+}
 
-    // An admin may create with limits of its own; the creation audit lists them.
-    let (st, body) = send(c.post(&url).bearer_auth(&admin).json(&sat_doc(
+/// An admin may create with limits of its own; the creation audit lists them; removing them is
+/// a change too, refused to an operator.
+async fn an_admin_creates_with_limits_of_its_own(w: &World) {
+    let doc = sat_doc(
         "STRICT",
         "RS98S",
         json!({"limits": {"max_mag_bias_sigma_nT": 0.5}, "mag_noise_nT": 150.0}),
-    )))
-    .await;
+    );
+    let (st, body) = w.post_json("/api/v1/satellites", &doc, &w.admin).await;
     assert_eq!(st, 201, "{body}");
     let strict = body["id"].as_i64().unwrap();
-    let created = audits(
-        &c,
-        &s,
-        &admin,
-        "satellite.create",
-        &format!("satellite/{strict}"),
-    )
-    .await;
+    let created = audits(w, "satellite.create", &format!("satellite/{strict}")).await;
     let detail = created[0]["detail"].as_str().unwrap();
     assert!(
         detail.contains("limits.max_mag_bias_sigma_nT: 100.0 → 0.5")
             && detail.contains("mag_noise_nT: 300.0 → 150.0"),
         "{detail}"
     );
-    // Removing an admin's limits is a change too, refused to an operator.
-    let (st, body) = send(
-        c.patch(s.url(&format!("/api/v1/satellites/{strict}")))
-            .bearer_auth(&oleg)
-            .json(&json!({"limits": null})),
-    )
-    .await;
+    let path = format!("/api/v1/satellites/{strict}");
+    let (st, body) = w
+        .patch_json(&path, &json!({"limits": null}), &w.operator)
+        .await;
     assert_eq!(
         (st, body["field"].as_str()),
         (403, Some("limits")),
@@ -257,11 +230,8 @@ async fn only_an_admin_sets_limits_noise_and_onboard_gains() {
 #[tokio::test(flavor = "multi_thread")]
 async fn callsigns_are_unique_among_satellites() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("c.db");
-    let admin = token(&db, "root", "admin");
-    let oleg = token(&db, "oleg", "operator");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let (s, c, admin, oleg) = (&w.s, &w.c, &w.admin.token, &w.operator.token);
     let real = preset(&c, &s, &oleg).await; // SIRIUSSAT-1, RS13S
     let url = s.url("/api/v1/satellites");
     for call in ["RS13S", "rs13s", " RS13S "] {
@@ -427,10 +397,8 @@ async fn the_migration_keeps_existing_duplicate_callsigns_and_stops_new_ones() {
 #[tokio::test(flavor = "multi_thread")]
 async fn names_with_control_characters_are_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("n.db");
-    let admin = token(&db, "root", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let (s, c, admin) = (&w.s, &w.c, &w.admin.token);
     let sat = preset(&c, &s, &admin).await;
     let st_body = |name: &str| json!({"name": name, "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0});
     let (st, station) = send(
@@ -555,10 +523,10 @@ async fn run_with_formulas(s: &mut Server, token: &str) -> Value {
 #[tokio::test(flavor = "multi_thread")]
 async fn exports_neutralise_formulas_and_the_aem_keeps_the_runs_name() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("e.db");
-    let admin = token(&db, "root", "admin");
-    let mut s = Server::in_process(&db, None);
-    let c = client();
+    let mut w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let mut s = &mut w.s;
     let run = run_with_formulas(&mut s, &admin).await;
     let (id, pass) = (
         run["id"].as_i64().unwrap(),
@@ -789,10 +757,8 @@ fn many_tles(n: usize) -> String {
 #[tokio::test(flavor = "multi_thread")]
 async fn twenty_thousand_tles_are_stored_in_batches() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("t.db");
-    let admin = token(&db, "root", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let (s, c, admin) = (&w.s, &w.c, &w.admin.token);
     let sat = preset(&c, &s, &admin).await;
     let body = many_tles(20_000);
     let url = s.url(&format!("/api/v1/satellites/{sat}/tles"));
@@ -841,7 +807,7 @@ async fn twenty_thousand_tles_are_stored_in_batches() {
         .await
         .unwrap();
     assert_eq!(stored, 20_001, "the preset's and the upload's");
-    let batches = audits(&c, &s, &admin, "tle.upload", &format!("satellite/{sat}")).await;
+    let batches = audits(&w, "tle.upload", &format!("satellite/{sat}")).await;
     assert_eq!(batches.len(), 40, "one audit entry a batch of 500");
     assert!(
         batches[0]["detail"]

@@ -6,40 +6,6 @@ use rand::{Rng, RngCore, SeedableRng};
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
 
-struct Ctx {
-    s: Server,
-    admin: String,
-    oleg: String,
-    anna: String,
-    vera: String,
-    sat: i64,
-}
-
-async fn setup(dir: &std::path::Path) -> Ctx {
-    let db = dir.join("sec.db");
-    let admin = token(&db, "admin", "admin");
-    let oleg = token(&db, "oleg", "operator");
-    let anna = token(&db, "anna", "approver");
-    let vera = token(&db, "vera", "viewer");
-    let s = Server::in_process(&db, None);
-    let sat = preset(&client(), &s, &admin).await;
-    let station = client()
-        .post(s.url("/api/v1/stations"))
-        .bearer_auth(&admin)
-        .json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"}))
-        .status_code()
-        .await;
-    assert_eq!(station, 201);
-    Ctx {
-        s,
-        admin,
-        oleg,
-        anna,
-        vera,
-        sat,
-    }
-}
-
 /// Logs in with a token; the session cookie as `name=value`.
 async fn session(c: &reqwest::Client, s: &Server, token: &str) -> String {
     let login = c
@@ -87,13 +53,13 @@ async fn counts(s: &Server) -> Vec<i64> {
     out
 }
 
-async fn upload_csv(c: &reqwest::Client, x: &Ctx, csv: String) -> reqwest::Response {
+async fn upload_csv(c: &reqwest::Client, w: &World, csv: String) -> reqwest::Response {
     // The same simulated pass more than once: duplicates are meant.
-    c.post(x.s.url(&format!(
+    c.post(w.s.url(&format!(
         "/api/v1/satellites/{}/passes?duplicate=allow",
-        x.sat
+        w.sat()
     )))
-    .bearer_auth(&x.oleg)
+    .bearer_auth(&w.operator.token)
     .header("content-type", "text/csv")
     .body(csv)
     .send()
@@ -102,21 +68,21 @@ async fn upload_csv(c: &reqwest::Client, x: &Ctx, csv: String) -> reqwest::Respo
 }
 
 /// A draft uplink by `author` from a reconstructed 15-minute pass.
-async fn draft(c: &reqwest::Client, x: &mut Ctx, author: &str, valid_hours: f64) -> i64 {
+async fn draft(c: &reqwest::Client, w: &mut World, author: &str, valid_hours: f64) -> i64 {
     let (_, sim) = simulated(900.0);
-    let up: Value = upload_csv(c, x, sim.telemetry.to_csv())
+    let up: Value = upload_csv(c, w, sim.telemetry.to_csv())
         .await
         .json()
         .await
         .unwrap();
     let run = up["run_id"].as_i64().unwrap();
-    let admin = x.admin.clone();
+    let admin = w.admin.token.clone();
     assert_eq!(
-        wait_run(c, &mut x.s, &admin, run, 120).await["status"],
+        wait_run(c, &mut w.s, &admin, run, 120).await["status"],
         "succeeded"
     );
     let r = c
-        .post(x.s.url(&format!("/api/v1/satellites/{}/uplinks", x.sat)))
+        .post(w.s.url(&format!("/api/v1/satellites/{}/uplinks", w.sat())))
         .bearer_auth(author)
         .json(&json!({"run_id": run, "k_omega": 2e4, "k_a": 10.0, "valid_hours": valid_hours}))
         .send()
@@ -131,12 +97,12 @@ async fn draft(c: &reqwest::Client, x: &mut Ctx, author: &str, valid_hours: f64)
 #[tokio::test(flavor = "multi_thread")]
 async fn a_viewer_never_gets_transmit_ready_bytes_and_drafts_or_expired_packages_give_none() {
     let dir = tempfile::tempdir().unwrap();
-    let mut x = setup(dir.path()).await;
+    let mut w = World::new(dir.path()).await;
     let c = client();
-    let oleg = x.oleg.clone();
-    let id = draft(&c, &mut x, &oleg, 24.0).await;
-    for who in [&x.vera, &x.oleg, &x.admin] {
-        let u = get_json(&c, &x.s, who, &format!("/api/v1/uplinks/{id}")).await;
+    let oleg = w.operator.token.clone();
+    let id = draft(&c, &mut w, &oleg, 24.0).await;
+    for who in [&w.viewer.token, &w.operator.token, &w.admin.token] {
+        let u = get_json(&c, &w.s, who, &format!("/api/v1/uplinks/{id}")).await;
         for key in ["hex", "ax25_hex", "kiss_hex", "package"] {
             assert!(u.get(key).is_none(), "a draft shows `{key}`");
         }
@@ -145,23 +111,31 @@ async fn a_viewer_never_gets_transmit_ready_bytes_and_drafts_or_expired_packages
     let download = |who: String| {
         let (c, url) = (
             c.clone(),
-            x.s.url(&format!("/api/v1/uplinks/{id}/download")),
+            w.s.url(&format!("/api/v1/uplinks/{id}/download")),
         );
         async move { c.get(url).bearer_auth(who).status_code().await }
     };
-    assert_eq!(download(x.oleg.clone()).await, 409, "a draft's bytes");
+    assert_eq!(
+        download(w.operator.token.clone()).await,
+        409,
+        "a draft's bytes"
+    );
     let approve = c
-        .post(x.s.url(&format!("/api/v1/uplinks/{id}/approve")))
-        .bearer_auth(&x.anna)
+        .post(w.s.url(&format!("/api/v1/uplinks/{id}/approve")))
+        .bearer_auth(&w.approver.token)
         .status_code()
         .await;
     assert_eq!(approve, 200);
-    assert_eq!(download(x.vera.clone()).await, 403, "a viewer's download");
-    assert_eq!(download(x.oleg.clone()).await, 200);
+    assert_eq!(
+        download(w.viewer.token.clone()).await,
+        403,
+        "a viewer's download"
+    );
+    assert_eq!(download(w.operator.token.clone()).await, 200);
     let audit = get_json(
         &c,
-        &x.s,
-        &x.admin,
+        &w.s,
+        &w.admin.token,
         &format!("/api/v1/audit?object=uplink/{id}"),
     )
     .await;
@@ -175,18 +149,18 @@ async fn a_viewer_never_gets_transmit_ready_bytes_and_drafts_or_expired_packages
     assert_eq!(downloads[0]["user"], "oleg");
 
     // A package valid for two seconds: once past valid_until it is not downloadable.
-    let short = draft(&c, &mut x, &oleg, 2.0 / 3600.0).await;
+    let short = draft(&c, &mut w, &oleg, 2.0 / 3600.0).await;
     let ok = c
-        .post(x.s.url(&format!("/api/v1/uplinks/{short}/approve")))
-        .bearer_auth(&x.anna)
+        .post(w.s.url(&format!("/api/v1/uplinks/{short}/approve")))
+        .bearer_auth(&w.approver.token)
         .status_code()
         .await;
     assert_eq!(ok, 200);
     let deadline = Instant::now() + Duration::from_secs(10);
     loop {
         let st = c
-            .get(x.s.url(&format!("/api/v1/uplinks/{short}/download")))
-            .bearer_auth(&x.oleg)
+            .get(w.s.url(&format!("/api/v1/uplinks/{short}/download")))
+            .bearer_auth(&w.operator.token)
             .status_code()
             .await;
         if st == 409 {
@@ -199,20 +173,26 @@ async fn a_viewer_never_gets_transmit_ready_bytes_and_drafts_or_expired_packages
         );
         tokio::time::sleep(Duration::from_millis(250)).await;
     }
-    let u = get_json(&c, &x.s, &x.oleg, &format!("/api/v1/uplinks/{short}")).await;
+    let u = get_json(
+        &c,
+        &w.s,
+        &w.operator.token,
+        &format!("/api/v1/uplinks/{short}"),
+    )
+    .await;
     assert_eq!(u["downloadable"], false);
 }
 
 #[tokio::test(flavor = "multi_thread")]
 async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
     let dir = tempfile::tempdir().unwrap();
-    let mut x = setup(dir.path()).await;
+    let mut w = World::new(dir.path()).await;
     let c = client();
-    let users = x.s.url("/api/v1/users");
+    let users = w.s.url("/api/v1/users");
     // An existing name gets no token, and no enrolment either.
     let r = c
         .post(&users)
-        .bearer_auth(&x.admin)
+        .bearer_auth(&w.admin.token)
         .json(&json!({"name": "anna", "role": "approver"}))
         .send()
         .await
@@ -223,14 +203,14 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
     // A new user gets an enrolment code, not a token; only spending it gives the token, once.
     let r: Value = c
         .post(&users)
-        .bearer_auth(&x.admin)
+        .bearer_auth(&w.admin.token)
         .json(&json!({"name": "sock", "role": "approver"}))
         .json_value()
         .await;
     assert!(r.get("token").is_none());
     let code = r["enrolment_code"].as_str().unwrap().to_string();
     assert_eq!(
-        c.get(x.s.url("/api/v1/me"))
+        c.get(w.s.url("/api/v1/me"))
             .bearer_auth(&code)
             .status_code()
             .await,
@@ -238,7 +218,7 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
         "the code is not a token"
     );
     let enrolled = c
-        .post(x.s.url("/api/v1/enrol"))
+        .post(w.s.url("/api/v1/enrol"))
         .json(&json!({"code": code, "label": "laptop"}))
         .send()
         .await
@@ -249,13 +229,13 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
         .unwrap()
         .to_string();
     let again = c
-        .post(x.s.url("/api/v1/enrol"))
+        .post(w.s.url("/api/v1/enrol"))
         .json(&json!({"code": code}))
         .status_code()
         .await;
     assert_eq!(again, 401, "an enrolment code is spent once");
     // The audit names the admin as the one who created the user, and the user for its token.
-    let audit = get_json(&c, &x.s, &x.admin, "/api/v1/audit").await;
+    let audit = get_json(&c, &w.s, &w.admin.token, "/api/v1/audit").await;
     let entry = |action: &str| {
         audit["items"]
             .as_array()
@@ -268,10 +248,10 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
     assert_eq!(entry("user.create")["user"], "admin");
     assert_eq!(entry("token.enrol")["user"], "sock");
     // The admin builds a package; the approver it created cannot approve it (API and database).
-    let admin = x.admin.clone();
-    let id = draft(&c, &mut x, &admin, 24.0).await;
+    let admin = w.admin.token.clone();
+    let id = draft(&c, &mut w, &admin, 24.0).await;
     let r = c
-        .post(x.s.url(&format!("/api/v1/uplinks/{id}/approve")))
+        .post(w.s.url(&format!("/api/v1/uplinks/{id}/approve")))
         .bearer_auth(&sock)
         .send()
         .await
@@ -282,7 +262,7 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
         .await
         .unwrap()
         .contains("sock was created, directly or through other accounts, by admin"));
-    let p = pool(&x.s).await;
+    let p = pool(&w.s).await;
     let sock_id: i64 = sqlx::query_scalar("SELECT id FROM users WHERE name = 'sock'")
         .fetch_one(&p)
         .await
@@ -299,8 +279,8 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
         .contains("two-person rule: the approver and the author may be one person"));
     // Someone else may.
     let ok = c
-        .post(x.s.url(&format!("/api/v1/uplinks/{id}/approve")))
-        .bearer_auth(&x.anna)
+        .post(w.s.url(&format!("/api/v1/uplinks/{id}/approve")))
+        .bearer_auth(&w.approver.token)
         .status_code()
         .await;
     assert_eq!(ok, 200);
@@ -310,7 +290,7 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
             "token",
             "create",
             "--db",
-            &crate::common::db_arg(&x.s.db),
+            &crate::common::db_arg(&w.s.db),
             "--name",
             "anna",
             "--role",
@@ -325,30 +305,30 @@ async fn an_admin_cannot_act_as_anyone_and_a_sock_puppet_cannot_approve() {
 #[tokio::test(flavor = "multi_thread")]
 async fn tokens_expire_and_are_revoked_users_are_disabled_and_sessions_end_with_them() {
     let dir = tempfile::tempdir().unwrap();
-    let x = setup(dir.path()).await;
+    let w = World::new(dir.path()).await;
     let c = client();
     let me = |t: String| {
-        let (c, url) = (c.clone(), x.s.url("/api/v1/me"));
+        let (c, url) = (c.clone(), w.s.url("/api/v1/me"));
         async move { c.get(url).bearer_auth(t).status_code().await }
     };
     // A session stands for its token.
-    let cookie = session(&c, &x.s, &x.oleg).await;
+    let cookie = session(&c, &w.s, &w.operator.token).await;
     let by_cookie = |cookie: String| {
-        let (c, url) = (c.clone(), x.s.url("/api/v1/me"));
+        let (c, url) = (c.clone(), w.s.url("/api/v1/me"));
         async move { c.get(url).header("cookie", cookie).status_code().await }
     };
     assert_eq!(by_cookie(cookie.clone()).await, 200);
     // Oleg lists his tokens (not anna's) and revokes his own.
-    let oleg_id = get_json(&c, &x.s, &x.oleg, "/api/v1/me").await["id"]
+    let oleg_id = get_json(&c, &w.s, &w.operator.token, "/api/v1/me").await["id"]
         .as_i64()
         .unwrap();
-    let anna_id = get_json(&c, &x.s, &x.anna, "/api/v1/me").await["id"]
+    let anna_id = get_json(&c, &w.s, &w.approver.token, "/api/v1/me").await["id"]
         .as_i64()
         .unwrap();
     let tokens = get_json(
         &c,
-        &x.s,
-        &x.oleg,
+        &w.s,
+        &w.operator.token,
         &format!("/api/v1/users/{oleg_id}/tokens"),
     )
     .await;
@@ -360,47 +340,47 @@ async fn tokens_expire_and_are_revoked_users_are_disabled_and_sessions_end_with_
         "a listing shows a secret"
     );
     let anna_tokens = c
-        .get(x.s.url(&format!("/api/v1/users/{anna_id}/tokens")))
-        .bearer_auth(&x.oleg)
+        .get(w.s.url(&format!("/api/v1/users/{anna_id}/tokens")))
+        .bearer_auth(&w.operator.token)
         .status_code()
         .await;
     assert_eq!(anna_tokens, 403);
     let tid = tokens[0]["id"].as_i64().unwrap();
     let anna_revokes = c
-        .delete(x.s.url(&format!("/api/v1/tokens/{tid}")))
-        .bearer_auth(&x.anna)
+        .delete(w.s.url(&format!("/api/v1/tokens/{tid}")))
+        .bearer_auth(&w.approver.token)
         .status_code()
         .await;
     assert_eq!(anna_revokes, 404, "someone else's token is as if missing");
     let revoked = c
-        .delete(x.s.url(&format!("/api/v1/tokens/{tid}")))
-        .bearer_auth(&x.oleg)
+        .delete(w.s.url(&format!("/api/v1/tokens/{tid}")))
+        .bearer_auth(&w.operator.token)
         .status_code()
         .await;
     assert_eq!(revoked, 204);
-    assert_eq!(me(x.oleg.clone()).await, 401, "a revoked token");
+    assert_eq!(me(w.operator.token.clone()).await, 401, "a revoked token");
     assert_eq!(
         by_cookie(cookie).await,
         401,
         "the session of a revoked token"
     );
     // An expired token gives 401 (its expiry moved into the past, as time would).
-    let p = pool(&x.s).await;
+    let p = pool(&w.s).await;
     sqlx::query("UPDATE tokens SET expires_at = '2020-01-01T00:00:00Z' WHERE user_id = $1")
         .bind(anna_id)
         .execute(&p)
         .await
         .unwrap();
-    assert_eq!(me(x.anna.clone()).await, 401, "an expired token");
+    assert_eq!(me(w.approver.token.clone()).await, 401, "an expired token");
     // A disabled user's tokens and sessions give 401; enabled again, they work.
-    let vera_id = get_json(&c, &x.s, &x.vera, "/api/v1/me").await["id"]
+    let vera_id = get_json(&c, &w.s, &w.viewer.token, "/api/v1/me").await["id"]
         .as_i64()
         .unwrap();
     let patch = |disabled: bool| {
         let (c, url, admin) = (
             c.clone(),
-            x.s.url(&format!("/api/v1/users/{vera_id}")),
-            x.admin.clone(),
+            w.s.url(&format!("/api/v1/users/{vera_id}")),
+            w.admin.token.clone(),
         );
         async move {
             c.patch(url)
@@ -411,39 +391,39 @@ async fn tokens_expire_and_are_revoked_users_are_disabled_and_sessions_end_with_
         }
     };
     assert_eq!(patch(true).await, 204);
-    assert_eq!(me(x.vera.clone()).await, 401, "a disabled user");
+    assert_eq!(me(w.viewer.token.clone()).await, 401, "a disabled user");
     assert_eq!(patch(false).await, 204);
-    assert_eq!(me(x.vera.clone()).await, 200);
+    assert_eq!(me(w.viewer.token.clone()).await, 200);
     // Only an admin disables, and not itself.
     let by_viewer = c
-        .patch(x.s.url(&format!("/api/v1/users/{vera_id}")))
-        .bearer_auth(&x.vera)
+        .patch(w.s.url(&format!("/api/v1/users/{vera_id}")))
+        .bearer_auth(&w.viewer.token)
         .json(&json!({"disabled": true}))
         .status_code()
         .await;
     assert_eq!(by_viewer, 403);
-    let admin_id = get_json(&c, &x.s, &x.admin, "/api/v1/me").await["id"]
+    let admin_id = get_json(&c, &w.s, &w.admin.token, "/api/v1/me").await["id"]
         .as_i64()
         .unwrap();
     let itself = c
-        .patch(x.s.url(&format!("/api/v1/users/{admin_id}")))
-        .bearer_auth(&x.admin)
+        .patch(w.s.url(&format!("/api/v1/users/{admin_id}")))
+        .bearer_auth(&w.admin.token)
         .json(&json!({"disabled": true}))
         .status_code()
         .await;
     assert_eq!(itself, 409);
     // Logout ends the session.
-    let cookie = session(&c, &x.s, &x.vera).await;
-    let origin = x.s.base.clone();
+    let cookie = session(&c, &w.s, &w.viewer.token).await;
+    let origin = w.s.base.clone();
     let out = c
-        .post(x.s.url("/api/v1/logout"))
+        .post(w.s.url("/api/v1/logout"))
         .header("cookie", &cookie)
         .header("origin", &origin)
         .status_code()
         .await;
     assert_eq!(out, 204);
     assert_eq!(
-        c.get(x.s.url("/api/v1/me"))
+        c.get(w.s.url("/api/v1/me"))
             .header("cookie", &cookie)
             .status_code()
             .await,
@@ -454,19 +434,19 @@ async fn tokens_expire_and_are_revoked_users_are_disabled_and_sessions_end_with_
 #[tokio::test(flavor = "multi_thread")]
 async fn a_cookie_write_from_another_origin_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let x = setup(dir.path()).await;
+    let w = World::new(dir.path()).await;
     let c = client();
     let (_, sim) = simulated(120.0);
-    let up: Value = upload_csv(&c, &x, sim.telemetry.to_csv())
+    let up: Value = upload_csv(&c, &w, sim.telemetry.to_csv())
         .await
         .json()
         .await
         .unwrap();
     let pass = up["id"].as_i64().unwrap();
-    let cookie = session(&c, &x.s, &x.oleg).await;
+    let cookie = session(&c, &w.s, &w.operator.token).await;
     let rerun = |origin: Option<&str>, fetch_site: Option<&str>| {
         let mut r = c
-            .post(x.s.url(&format!("/api/v1/passes/{pass}/runs")))
+            .post(w.s.url(&format!("/api/v1/passes/{pass}/runs")))
             .header("cookie", &cookie);
         if let Some(o) = origin {
             r = r.header("origin", o);
@@ -483,19 +463,19 @@ async fn a_cookie_write_from_another_origin_is_refused() {
     );
     assert_eq!(rerun(Some("null"), None).await, 403);
     assert_eq!(rerun(None, None).await, 403, "no Origin at all");
-    assert_eq!(rerun(Some(&x.s.base), None).await, 202, "our own page");
+    assert_eq!(rerun(Some(&w.s.base), None).await, 202, "our own page");
     assert_eq!(rerun(None, Some("same-origin")).await, 202);
     // Reads by cookie are unaffected, and so are bearer writes from anywhere.
     let read = c
-        .get(x.s.url(&format!("/api/v1/passes/{pass}")))
+        .get(w.s.url(&format!("/api/v1/passes/{pass}")))
         .header("cookie", &cookie)
         .header("origin", "http://evil.example")
         .status_code()
         .await;
     assert_eq!(read, 200);
     let bearer = c
-        .post(x.s.url(&format!("/api/v1/passes/{pass}/runs")))
-        .bearer_auth(&x.oleg)
+        .post(w.s.url(&format!("/api/v1/passes/{pass}/runs")))
+        .bearer_auth(&w.operator.token)
         .header("origin", "http://evil.example")
         .status_code()
         .await;
@@ -505,9 +485,9 @@ async fn a_cookie_write_from_another_origin_is_refused() {
 #[tokio::test(flavor = "multi_thread")]
 async fn oversize_bodies_and_login_floods_are_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let x = setup(dir.path()).await;
+    let w = World::new(dir.path()).await;
     let c = client();
-    let before = counts(&x.s).await;
+    let before = counts(&w.s).await;
     // Past the small-body limit (64 KiB) on /login and every small document: 413.
     let big = format!("{{\"token\": \"{}\"}}", "a".repeat(80 << 10));
     for path in [
@@ -518,8 +498,8 @@ async fn oversize_bodies_and_login_floods_are_refused() {
         "/api/v1/enrol",
     ] {
         let r = c
-            .post(x.s.url(path))
-            .bearer_auth(&x.admin)
+            .post(w.s.url(path))
+            .bearer_auth(&w.admin.token)
             .header("content-type", "application/json")
             .body(big.clone())
             .send()
@@ -533,7 +513,7 @@ async fn oversize_bodies_and_login_floods_are_refused() {
     let huge = vec![b' '; 64 << 20];
     let started = Instant::now();
     let r = c
-        .post(x.s.url("/api/v1/login"))
+        .post(w.s.url("/api/v1/login"))
         .header("content-type", "application/json")
         .body(huge)
         .send()
@@ -542,19 +522,19 @@ async fn oversize_bodies_and_login_floods_are_refused() {
         assert_eq!(r.status(), 413);
     }
     assert!(started.elapsed() < Duration::from_secs(20));
-    assert_eq!(c.get(x.s.url("/healthz")).status_code().await, 200);
+    assert_eq!(c.get(w.s.url("/healthz")).status_code().await, 200);
     // Five wrong tokens from one client, then 429 with Retry-After, even for a right one.
     for _ in 0..5 {
         let st = c
-            .post(x.s.url("/api/v1/login"))
+            .post(w.s.url("/api/v1/login"))
             .json(&json!({"token": "mgo_guess"}))
             .status_code()
             .await;
         assert_eq!(st, 401);
     }
     let r = c
-        .post(x.s.url("/api/v1/login"))
-        .json(&json!({"token": x.oleg}))
+        .post(w.s.url("/api/v1/login"))
+        .json(&json!({"token": w.operator.token}))
         .send()
         .await
         .unwrap();
@@ -566,23 +546,23 @@ async fn oversize_bodies_and_login_floods_are_refused() {
         .unwrap();
     assert!((1..=61).contains(&wait));
     let enrol = c
-        .post(x.s.url("/api/v1/enrol"))
+        .post(w.s.url("/api/v1/enrol"))
         .json(&json!({"code": "mge_guess"}))
         .status_code()
         .await;
     assert_eq!(enrol, 429, "enrolment shares the throttle");
-    assert_eq!(counts(&x.s).await, before);
+    assert_eq!(counts(&w.s).await, before);
 }
 
 #[tokio::test(flavor = "multi_thread")]
 async fn passes_no_run_can_bound_are_refused_and_run_options_are_bounded() {
     let dir = tempfile::tempdir().unwrap();
-    let x = setup(dir.path()).await;
+    let w = World::new(dir.path()).await;
     let c = client();
-    let before = counts(&x.s).await;
+    let before = counts(&w.s).await;
     let header = "time_utc,mag_x_nT,mag_y_nT,mag_z_nT";
     let refused = |csv: String, needle: &'static str| {
-        let (c, x) = (&c, &x);
+        let (c, x) = (&c, &w);
         async move {
             let r = upload_csv(c, x, csv).await;
             let status = r.status().as_u16();
@@ -619,8 +599,8 @@ async fn passes_no_run_can_bound_are_refused_and_run_options_are_bounded() {
     assert_eq!(body["field"], "gyro_z_dps");
     let json_wild = json!({"samples": [{"time_utc": "2026-01-01T00:00:00Z", "mag_nT": [1.0, 2.0, 3.0], "dipole_Am2": [0.0, 50.0, 0.0]}]});
     let r = c
-        .post(x.s.url(&format!("/api/v1/satellites/{}/passes", x.sat)))
-        .bearer_auth(&x.oleg)
+        .post(w.s.url(&format!("/api/v1/satellites/{}/passes", w.sat())))
+        .bearer_auth(&w.operator.token)
         .json(&json_wild)
         .send()
         .await
@@ -641,13 +621,13 @@ async fn passes_no_run_can_bound_are_refused_and_run_options_are_bounded() {
     );
     refused(wide, "at most 64").await;
     assert_eq!(
-        counts(&x.s).await,
+        counts(&w.s).await,
         before,
         "nothing of a refused upload is stored"
     );
     // Run options are bounded.
     let (_, sim) = simulated(120.0);
-    let up: Value = upload_csv(&c, &x, sim.telemetry.to_csv())
+    let up: Value = upload_csv(&c, &w, sim.telemetry.to_csv())
         .await
         .json()
         .await
@@ -655,8 +635,8 @@ async fn passes_no_run_can_bound_are_refused_and_run_options_are_bounded() {
     let pass = up["id"].as_i64().unwrap();
     for starts in [65.0, 1e9, 0.0] {
         let r = c
-            .post(x.s.url(&format!("/api/v1/passes/{pass}/runs")))
-            .bearer_auth(&x.oleg)
+            .post(w.s.url(&format!("/api/v1/passes/{pass}/runs")))
+            .bearer_auth(&w.operator.token)
             .json(&json!({"options": {"attitude_starts": starts}}))
             .send()
             .await
@@ -668,8 +648,8 @@ async fn passes_no_run_can_bound_are_refused_and_run_options_are_bounded() {
     let mut last = 0;
     for _ in 0..40 {
         last = c
-            .post(x.s.url(&format!("/api/v1/passes/{pass}/runs")))
-            .bearer_auth(&x.oleg)
+            .post(w.s.url(&format!("/api/v1/passes/{pass}/runs")))
+            .bearer_auth(&w.operator.token)
             .status_code()
             .await;
         if last != 202 {
@@ -678,7 +658,7 @@ async fn passes_no_run_can_bound_are_refused_and_run_options_are_bounded() {
     }
     assert_eq!(last, 429, "no cap on queued runs");
     let pending: i64 = sqlx::query_scalar("SELECT count(*) FROM runs WHERE status = 'queued'")
-        .fetch_one(&pool(&x.s).await)
+        .fetch_one(&pool(&w.s).await)
         .await
         .unwrap();
     assert_eq!(pending, magops::config::DEFAULT_MAX_QUEUED_RUNS);
@@ -687,30 +667,34 @@ async fn passes_no_run_can_bound_are_refused_and_run_options_are_bounded() {
 #[tokio::test(flavor = "multi_thread")]
 async fn runs_are_cancelled_and_a_run_that_kills_the_process_is_given_up() {
     let dir = tempfile::tempdir().unwrap();
-    let x = setup(dir.path()).await;
+    let w = World::new(dir.path()).await;
     let c = client();
     let (_, sim) = simulated(120.0);
-    let up: Value = upload_csv(&c, &x, sim.telemetry.to_csv())
+    let up: Value = upload_csv(&c, &w, sim.telemetry.to_csv())
         .await
         .json()
         .await
         .unwrap();
     let run = up["run_id"].as_i64().unwrap();
     let cancel = |who: String, run: i64| {
-        let (c, url) = (c.clone(), x.s.url(&format!("/api/v1/runs/{run}/cancel")));
+        let (c, url) = (c.clone(), w.s.url(&format!("/api/v1/runs/{run}/cancel")));
         async move { c.post(url).bearer_auth(who).status_code().await }
     };
-    assert_eq!(cancel(x.vera.clone(), run).await, 403);
-    assert_eq!(cancel(x.oleg.clone(), run).await, 202);
-    let r = get_json(&c, &x.s, &x.oleg, &format!("/api/v1/runs/{run}")).await;
+    assert_eq!(cancel(w.viewer.token.clone(), run).await, 403);
+    assert_eq!(cancel(w.operator.token.clone(), run).await, 202);
+    let r = get_json(&c, &w.s, &w.operator.token, &format!("/api/v1/runs/{run}")).await;
     assert_eq!(r["status"], "failed");
     assert_eq!(r["error"], "cancelled by oleg");
-    assert_eq!(cancel(x.oleg.clone(), run).await, 409, "a finished run");
-    assert_eq!(cancel(x.oleg.clone(), 9999).await, 404);
+    assert_eq!(
+        cancel(w.operator.token.clone(), run).await,
+        409,
+        "a finished run"
+    );
+    assert_eq!(cancel(w.operator.token.clone(), 9999).await, 404);
     // A run whose instance died in it three times (attempts 3, its lease expired) is failed
     // when a worker next looks at the queue, with the reason; one that died once is queued
     // again; one whose lease still runs (its instance is alive, elsewhere) is left alone.
-    let p = pool(&x.s).await;
+    let p = pool(&w.s).await;
     let mk = |attempts: i64, lease_until: &'static str| {
         let p = p.clone();
         async move {
@@ -727,12 +711,30 @@ async fn runs_are_cancelled_and_a_run_that_kills_the_process_is_given_up() {
     let (doomed, unlucky) = (mk(3, past).await, mk(1, past).await);
     let alive = mk(1, "2999-01-01T00:00:00.000Z").await;
     assert_eq!(magops::jobs::expire_leases(&p).await.unwrap(), (1, 1));
-    let r = get_json(&c, &x.s, &x.oleg, &format!("/api/v1/runs/{doomed}")).await;
+    let r = get_json(
+        &c,
+        &w.s,
+        &w.operator.token,
+        &format!("/api/v1/runs/{doomed}"),
+    )
+    .await;
     assert_eq!(r["status"], "failed");
     assert!(r["error"].as_str().unwrap().contains("3 times"), "{r}");
-    let r = get_json(&c, &x.s, &x.oleg, &format!("/api/v1/runs/{unlucky}")).await;
+    let r = get_json(
+        &c,
+        &w.s,
+        &w.operator.token,
+        &format!("/api/v1/runs/{unlucky}"),
+    )
+    .await;
     assert_eq!(r["status"], "queued");
-    let r = get_json(&c, &x.s, &x.oleg, &format!("/api/v1/runs/{alive}")).await;
+    let r = get_json(
+        &c,
+        &w.s,
+        &w.operator.token,
+        &format!("/api/v1/runs/{alive}"),
+    )
+    .await;
     assert_eq!(r["status"], "running", "a live lease is not taken");
 }
 
@@ -803,21 +805,21 @@ async fn sigterm_with_a_long_run_in_hand_stops_within_ten_seconds() {
 #[tokio::test(flavor = "multi_thread")]
 async fn the_database_refuses_to_change_an_approved_package_or_the_audit() {
     let dir = tempfile::tempdir().unwrap();
-    let mut x = setup(dir.path()).await;
+    let mut w = World::new(dir.path()).await;
     let c = client();
-    let oleg = x.oleg.clone();
-    let id = draft(&c, &mut x, &oleg, 24.0).await;
+    let oleg = w.operator.token.clone();
+    let id = draft(&c, &mut w, &oleg, 24.0).await;
     let approve = c
-        .post(x.s.url(&format!("/api/v1/uplinks/{id}/approve")))
-        .bearer_auth(&x.anna)
+        .post(w.s.url(&format!("/api/v1/uplinks/{id}/approve")))
+        .bearer_auth(&w.approver.token)
         .status_code()
         .await;
     assert_eq!(approve, 200);
     let hex = || {
         let (c, url, who) = (
             c.clone(),
-            x.s.url(&format!("/api/v1/uplinks/{id}/download?format=hex")),
-            x.oleg.clone(),
+            w.s.url(&format!("/api/v1/uplinks/{id}/download?format=hex")),
+            w.operator.token.clone(),
         );
         async move {
             let r = c.get(url).bearer_auth(who).send().await.unwrap();
@@ -827,7 +829,7 @@ async fn the_database_refuses_to_change_an_approved_package_or_the_audit() {
     };
     let approved = hex().await;
     assert_eq!(approved.trim().len(), 100, "a 50-byte package: {approved}");
-    let p = pool(&x.s).await;
+    let p = pool(&w.s).await;
     // Each statement with the one message the database gives for it (issue 26 gap 3: any error
     // passed before, so a mistyped column did too). `package` is what `/download` serves.
     let frozen = "an approved package is immutable";
@@ -902,8 +904,8 @@ async fn the_database_refuses_to_change_an_approved_package_or_the_audit() {
     assert_eq!(hex().await, approved);
     // Sent is final.
     let sent = c
-        .post(x.s.url(&format!("/api/v1/uplinks/{id}/sent")))
-        .bearer_auth(&x.oleg)
+        .post(w.s.url(&format!("/api/v1/uplinks/{id}/sent")))
+        .bearer_auth(&w.operator.token)
         .status_code()
         .await;
     assert_eq!(sent, 200);
@@ -922,7 +924,7 @@ async fn the_database_refuses_to_change_an_approved_package_or_the_audit() {
 #[tokio::test(flavor = "multi_thread")]
 async fn bad_callsigns_are_refused_wherever_they_enter() {
     let dir = tempfile::tempdir().unwrap();
-    let x = setup(dir.path()).await;
+    let w = World::new(dir.path()).await;
     let c = client();
     for bad in [
         "TOOLONG7",
@@ -934,8 +936,8 @@ async fn bad_callsigns_are_refused_wherever_they_enter() {
         "R2ANF-1-2",
     ] {
         let r = c
-            .post(x.s.url("/api/v1/stations"))
-            .bearer_auth(&x.admin)
+            .post(w.s.url("/api/v1/stations"))
+            .bearer_auth(&w.admin.token)
             .json(&json!({"name": format!("st {bad}"), "lat_deg": 43.4, "lon_deg": 39.9, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": bad}))
             .send()
             .await
@@ -945,8 +947,8 @@ async fn bad_callsigns_are_refused_wherever_they_enter() {
         assert_eq!(body["field"], "callsign", "{body}");
         let sat = json!({"name": format!("sat {bad}"), "callsign": bad, "inertia_kgm2": [[0.002, 0.0, 0.0], [0.0, 0.002, 0.0], [0.0, 0.0, 0.002]], "dipole_max_Am2": 0.2});
         let r = c
-            .post(x.s.url("/api/v1/satellites"))
-            .bearer_auth(&x.admin)
+            .post(w.s.url("/api/v1/satellites"))
+            .bearer_auth(&w.admin.token)
             .json(&sat)
             .send()
             .await
@@ -956,8 +958,8 @@ async fn bad_callsigns_are_refused_wherever_they_enter() {
         assert_eq!(body["field"], "callsign", "{body}");
     }
     let ok = c
-        .post(x.s.url("/api/v1/stations"))
-        .bearer_auth(&x.admin)
+        .post(w.s.url("/api/v1/stations"))
+        .bearer_auth(&w.admin.token)
         .json(&json!({"name": "good", "lat_deg": 43.4, "lon_deg": 39.9, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "r2anf-15"}))
         .json_value()
         .await;
@@ -969,11 +971,11 @@ async fn bad_callsigns_are_refused_wherever_they_enter() {
 #[tokio::test(flavor = "multi_thread")]
 async fn random_bodies_get_a_4xx_and_change_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let x = setup(dir.path()).await;
+    let w = World::new(dir.path()).await;
     let c = client();
-    let before = counts(&x.s).await;
+    let before = counts(&w.s).await;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
-    let sat = x.sat;
+    let sat = w.sat();
     let targets: Vec<(String, &str)> = vec![
         (format!("/api/v1/satellites/{sat}/passes"), "text/csv"),
         (
@@ -1036,11 +1038,11 @@ async fn random_bodies_get_a_4xx_and_change_nothing() {
             }
         };
         let r = c
-            .post(x.s.url(path))
+            .post(w.s.url(path))
             .bearer_auth(if path.contains("users") {
-                &x.admin
+                &w.admin.token
             } else {
-                &x.oleg
+                &w.operator.token
             })
             .header("content-type", *ct)
             .body(body.clone())
@@ -1058,7 +1060,7 @@ async fn random_bodies_get_a_4xx_and_change_nothing() {
             String::from_utf8_lossy(&body[..body.len().min(200)])
         );
     }
-    let after = counts(&x.s).await;
+    let after = counts(&w.s).await;
     // Failed logins write nothing; users may not have been created from random bodies.
     assert_eq!(after, before);
 }
@@ -1068,16 +1070,16 @@ async fn random_bodies_get_a_4xx_and_change_nothing() {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_run_past_its_time_limit_is_stopped() {
     let dir = tempfile::tempdir().unwrap();
-    let x = setup(dir.path()).await;
+    let w = World::new(dir.path()).await;
     let c = client();
     let (_, sim) = simulated(3600.0);
-    let up: Value = upload_csv(&c, &x, sim.telemetry.to_csv())
+    let up: Value = upload_csv(&c, &w, sim.telemetry.to_csv())
         .await
         .json()
         .await
         .unwrap();
     let run = up["run_id"].as_i64().unwrap();
-    let p = pool(&x.s).await;
+    let p = pool(&w.s).await;
     let mut limits = magops::jobs::worker::Limits {
         run_timeout: Duration::from_millis(50),
         ..magops::jobs::worker::Limits::standalone()
@@ -1091,7 +1093,7 @@ async fn a_run_past_its_time_limit_is_stopped() {
         "{:?}",
         started.elapsed()
     );
-    let r = get_json(&c, &x.s, &x.oleg, &format!("/api/v1/runs/{run}")).await;
+    let r = get_json(&c, &w.s, &w.operator.token, &format!("/api/v1/runs/{run}")).await;
     assert_eq!(r["status"], "failed");
     assert!(
         r["error"].as_str().unwrap().contains("run time limit"),

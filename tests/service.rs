@@ -528,19 +528,18 @@ async fn counts(db: &std::path::Path) -> Vec<i64> {
     out
 }
 
+/// An upload that must be refused: content type (none if empty), query, body, and what the
+/// problem must mention.
+type Case = (&'static str, String, Vec<u8>, String);
+
 /// 200 malformed requests of varied kinds: each answered 4xx as problem+json naming the
 /// culprit, and the database is exactly as before.
 #[tokio::test(flavor = "multi_thread")]
 async fn two_hundred_malformed_uploads_change_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("m.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, Some(1));
-    let c = client();
-    let sat = preset(&c, &s, &admin).await;
+    let w = World::with(dir.path(), |c| c.max_body_bytes = 1024 * 1024).await;
     let (_, sim) = simulated(60.0);
     let good_csv = sim.telemetry.to_csv();
-    let lines: Vec<&str> = good_csv.lines().collect();
     let good_frame = magops::beacons::encode_extended_beacon(
         "RS13S-1",
         "R2ANF",
@@ -548,10 +547,25 @@ async fn two_hundred_malformed_uploads_change_nothing() {
         [0.1, 0.2, 0.3],
         1_571_941_800,
     );
-    let before = counts(&db).await;
+    let before = counts(&w.s.db).await;
+    let mut cases = bad_csv_cases(&good_csv);
+    cases.extend(bad_json_cases());
+    cases.extend(bad_frame_cases(&good_frame));
+    cases.extend(bad_content_type_cases(&good_csv));
+    let n_uploads = cases.len();
+    let mut answered = refused_uploads(&w, &cases).await;
+    answered += refused_tles_and_satellites(&w, &good_csv).await;
+    assert!(
+        answered >= 200,
+        "only {answered} malformed cases ({n_uploads} uploads)"
+    );
+    assert_eq!(counts(&w.s.db).await, before, "the database changed");
+}
 
-    // (content type, query, body, what the detail must mention)
-    let mut cases: Vec<(&str, String, Vec<u8>, String)> = Vec::new();
+/// CSV passes with bad cells, times out of order, bad headers, bad times, bad bytes, none.
+fn bad_csv_cases(good_csv: &str) -> Vec<Case> {
+    let lines: Vec<&str> = good_csv.lines().collect();
+    let mut cases: Vec<Case> = Vec::new();
     let csv = |s: String| ("text/csv", String::new(), s.into_bytes());
     for k in 0..60 {
         let row = 2 + (k * 7) % 60;
@@ -603,7 +617,7 @@ async fn two_hundred_malformed_uploads_change_nothing() {
         let (ct, q, b) = csv(l.join("\n"));
         cases.push((ct, q, b, "row 6".into()));
     }
-    let mut non_utf8 = good_csv.clone().into_bytes();
+    let mut non_utf8 = good_csv.to_string().into_bytes();
     non_utf8[200] = 0xff;
     cases.push(("text/csv", String::new(), non_utf8, "byte 200".into()));
     cases.push(("text/csv", String::new(), Vec::new(), "empty".into()));
@@ -613,7 +627,12 @@ async fn two_hundred_malformed_uploads_change_nothing() {
         format!("{}\n", lines[0]).into_bytes(),
         "no data rows".into(),
     ));
-    // JSON
+    cases
+}
+
+/// JSON passes cut short, of the wrong shape, with bad values.
+fn bad_json_cases() -> Vec<Case> {
+    let mut cases: Vec<Case> = Vec::new();
     let good_json = json!({"samples": [{"time_utc": "2019-10-24T18:30:00Z", "mag_nT": [1.0, 2.0, 3.0]}, {"time_utc": "2019-10-24T18:30:01Z", "mag_nT": [1.0, 2.0, 3.0]}]}).to_string();
     for cut in (5..good_json.len() - 1).step_by(6) {
         cases.push((
@@ -662,7 +681,12 @@ async fn two_hundred_malformed_uploads_change_nothing() {
             .to_vec(),
         "line 1".into(),
     ));
-    // Raw frames: truncated, bad hex, bad KISS, bad SatNOGS JSON, unknown formats.
+    cases
+}
+
+/// Raw frames: truncated, bad hex, bad KISS, bad SatNOGS JSON, unknown formats.
+fn bad_frame_cases(good_frame: &[u8]) -> Vec<Case> {
+    let mut cases: Vec<Case> = Vec::new();
     for cut in (0..good_frame.len()).step_by(5) {
         cases.push((
             "application/octet-stream",
@@ -688,10 +712,10 @@ async fn two_hundred_malformed_uploads_change_nothing() {
     cases.push((
         "application/octet-stream",
         "?format=ax25-hex".into(),
-        format!("{}0\n", hex::encode(&good_frame)).into_bytes(),
+        format!("{}0\n", hex::encode(good_frame)).into_bytes(),
         "line 1".into(),
     ));
-    let mut kiss = magops::radio::kiss::wrap(&good_frame);
+    let mut kiss = magops::radio::kiss::wrap(good_frame);
     kiss.pop();
     cases.push((
         "application/octet-stream",
@@ -720,13 +744,13 @@ async fn two_hundred_malformed_uploads_change_nothing() {
     cases.push((
         "application/octet-stream",
         "?format=morse".into(),
-        good_frame.clone(),
+        good_frame.to_vec(),
         "format".into(),
     ));
     cases.push((
         "application/octet-stream",
         String::new(),
-        good_frame.clone(),
+        good_frame.to_vec(),
         "format".into(),
     ));
     let mut garbage = 12345u64;
@@ -746,17 +770,22 @@ async fn two_hundred_malformed_uploads_change_nothing() {
             "frame".into(),
         ));
     }
-    // Wrong or missing content types, and a body over the 1 MiB limit.
+    cases
+}
+
+/// Wrong or missing content types, and a body over the 1 MiB limit.
+fn bad_content_type_cases(good_csv: &str) -> Vec<Case> {
+    let mut cases: Vec<Case> = Vec::new();
     cases.push((
         "text/plain",
         String::new(),
-        good_csv.clone().into_bytes(),
+        good_csv.as_bytes().to_vec(),
         "Content-Type".into(),
     ));
     cases.push((
         "",
         String::new(),
-        good_csv.clone().into_bytes(),
+        good_csv.as_bytes().to_vec(),
         "Content-Type".into(),
     ));
     cases.push((
@@ -765,15 +794,19 @@ async fn two_hundred_malformed_uploads_change_nothing() {
         vec![0x89, 0x50],
         "Content-Type".into(),
     ));
-    let mut huge = good_csv.clone();
+    let mut huge = good_csv.to_string();
     while huge.len() < 1_200_000 {
-        huge.push_str(&good_csv);
+        huge.push_str(good_csv);
     }
     cases.push(("text/csv", String::new(), huge.into_bytes(), "limit".into()));
-    let n_uploads = cases.len();
+    cases
+}
 
+/// Each case uploaded as the admin: a 4xx problem locating the culprit. How many.
+async fn refused_uploads(w: &World, cases: &[Case]) -> usize {
+    let (c, s, admin, sat) = (&w.c, &w.s, &w.admin.token, w.sat());
     let mut answered = 0;
-    for (ct, q, body, note) in &cases {
+    for (ct, q, body, note) in cases {
         let mut req = c
             .post(s.url(&format!("/api/v1/satellites/{sat}/passes{q}")))
             .bearer_auth(&admin)
@@ -802,7 +835,13 @@ async fn two_hundred_malformed_uploads_change_nothing() {
         );
         answered += 1;
     }
-    // TLEs with bad checksums or fields, and bad satellites: refused too.
+    answered
+}
+
+/// TLEs with bad checksums or fields, and bad satellites: refused too. How many.
+async fn refused_tles_and_satellites(w: &World, good_csv: &str) -> usize {
+    let (c, s, admin, sat) = (&w.c, &w.s, &w.admin.token, w.sat());
+    let mut answered = 0;
     let tle = "1 43595U 98067PG  19297.76289908 +.00016989 +00000-0 +18100-3 0  9999\n2 43595 051.6355 057.5809 0003042 242.1498 117.9189 15.64098836067869";
     let mut more: Vec<(String, String, String)> = Vec::new();
     for i in 0..10 {
@@ -837,7 +876,7 @@ async fn two_hundred_malformed_uploads_change_nothing() {
     more.push((
         "/api/v1/satellites/9999/passes".into(),
         "text/csv".into(),
-        good_csv.clone(),
+        good_csv.to_string(),
     ));
     for (path, ct, body) in &more {
         let r = c
@@ -853,11 +892,7 @@ async fn two_hundred_malformed_uploads_change_nothing() {
         assert_eq!(r.headers()["content-type"], "application/problem+json");
         answered += 1;
     }
-    assert!(
-        answered >= 200,
-        "only {answered} malformed cases ({n_uploads} uploads)"
-    );
-    assert_eq!(counts(&db).await, before, "the database changed");
+    answered
 }
 
 /// 200 uploads at once: all accepted, all stored.

@@ -42,11 +42,15 @@ async fn station_token(
 #[tokio::test(flavor = "multi_thread")]
 async fn equal_bytes_heard_apart_are_two_beacons_and_within_5_s_one_frame() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("dedupe.db");
-    let admin = token(&db, "admin", "admin");
     // The frames are of 2018: no window of reception times around now.
-    let s = Server::in_process_with(&db, |c| c.sids_time_window = None);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.sids_time_window = None)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     preset(&c, &s, &admin).await;
     let samara = station_token(&c, &s, &admin, "Samara SSAU", "R2TST").await;
     let sochi = station_token(&c, &s, &admin, "Sochi", "UA3ABC").await;

@@ -83,10 +83,11 @@ async fn count(pool: &magops::db::Pool, sql: &str) -> i64 {
 #[tokio::test(flavor = "multi_thread")]
 async fn frames_dated_far_from_now_are_refused_and_store_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("sids-window.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     preset(&c, &s, &admin).await;
     let (_, st) = station(&c, &s, &admin, "Sirius", "R2ANF").await;
     let t2030 = DateTime::parse_from_rfc3339("2030-01-01T00:00:00Z")
@@ -141,11 +142,15 @@ async fn frames_dated_far_from_now_are_refused_and_store_nothing() {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_burst_past_the_station_rate_gets_429_with_retry_after() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("sids-rate.db");
-    let admin = token(&db, "admin", "admin");
-    let oleg = token(&db, "oleg", "operator");
-    let s = Server::in_process_with(&db, |c| c.sids_frames_per_minute = 5);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.sids_frames_per_minute = 5)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let oleg = w.operator.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     preset(&c, &s, &admin).await;
     let (_, sirius) = station(&c, &s, &admin, "Sirius", "R2ANF").await;
     let (_, krasnodar) = station(&c, &s, &admin, "Krasnodar", "UB6ADC").await;
@@ -213,10 +218,14 @@ async fn a_burst_past_the_station_rate_gets_429_with_retry_after() {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_station_holds_at_most_its_cap_of_open_passes() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("sids-open.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process_with(&db, |c| c.sids_open_passes = 2);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.sids_open_passes = 2)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     preset(&c, &s, &admin).await;
     let (_, sirius) = station(&c, &s, &admin, "Sirius", "R2ANF").await;
     let (_, krasnodar) = station(&c, &s, &admin, "Krasnodar", "UB6ADC").await;
@@ -291,10 +300,14 @@ async fn a_station_holds_at_most_its_cap_of_open_passes() {
 #[tokio::test(flavor = "multi_thread")]
 async fn station_runs_do_not_spend_the_issuers_quota() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("sids-quota.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process_with(&db, |c| c.max_queued_runs = 2);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.max_queued_runs = 2)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let sat = preset(&c, &s, &admin).await;
     let (station_id, st) = station(&c, &s, &admin, "Sirius", "R2ANF").await;
     // Three passes of 20 beacons 10 s apart, an hour apart, the on-board clock 0.5 s behind.
@@ -380,10 +393,11 @@ async fn station_runs_do_not_spend_the_issuers_quota() {
 #[tokio::test(flavor = "multi_thread")]
 async fn absurd_readings_are_refused_at_intake_and_never_become_samples() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("sids-absurd.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     preset(&c, &s, &admin).await;
     let (_, st) = station(&c, &s, &admin, "Sirius", "R2ANF").await;
     let t0 = Utc::now() - Duration::hours(2);

@@ -81,11 +81,15 @@ async fn reception(db: &std::path::Path) -> Vec<(String, String, Option<f64>, Op
 #[tokio::test(flavor = "multi_thread")]
 async fn gr_satellites_recorded_request_is_taken_as_sent() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("gr.db");
-    let admin = token(&db, "admin", "admin");
     // The recorded frame is of 2018: no window of reception times around now.
-    let s = Server::in_process_with(&db, |c| c.sids_time_window = None);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.sids_time_window = None)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     preset(&c, &s, &admin).await;
     let (_, token) = samara(&c, &s.base, &admin).await;
     let (status, body) = raw(&s.base, &recorded(&token)).await;
@@ -162,11 +166,15 @@ fn form(source: &str, timestamp: &str, frame: &str) -> Vec<(&'static str, String
 #[tokio::test(flavor = "multi_thread")]
 async fn satnogs_style_names_times_without_zone_and_what_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("stock.db");
-    let admin = token(&db, "admin", "admin");
-    let oleg = token(&db, "oleg", "operator");
-    let s = Server::in_process_with(&db, |c| c.sids_time_window = None);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.sids_time_window = None)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let oleg = w.operator.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     preset(&c, &s, &admin).await;
     let (_, token) = samara(&c, &s.base, &admin).await;
     let beacon = |k: i64| {

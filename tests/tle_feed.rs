@@ -108,25 +108,65 @@ async fn audit(c: &reqwest::Client, s: &Server, token: &str, action: &str) -> Ve
 const E1: &str = "2019-10-25T18:18:33.680512";
 const E2: &str = "2019-10-26T06:00:00.000000";
 
+/// The satellites of the feed test: SiriusSat-1 from its preset and three created.
+struct Sats {
+    preset: i64,
+    big: i64,
+    broken: i64,
+    garbled: i64,
+}
+
+/// `PUT /tle-source` with `body` as `token`.
+fn put(w: &World, token: &str, body: Value) -> reqwest::RequestBuilder {
+    w.c.put(w.url("/api/v1/tle-source"))
+        .bearer_auth(token.to_string())
+        .json(&body)
+}
+
 /// Fetch on request: a six-digit NORAD id's OMM stored (then only its new epoch), the preset's
 /// epoch not stored again, a 500 and garbage reported by audit, webhook event and metric. On
 /// the old code there was no feed at all (404 on these routes).
 #[tokio::test(flavor = "multi_thread")]
 async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("feed.db");
-    let admin = token(&db, "admin", "admin");
-    let oleg = token(&db, "oleg", "operator");
-    let vera = token(&db, "vera", "viewer");
     // The periodic fetch off: this test fetches by request only.
-    let s = Server::in_process_with(&db, |c| {
+    let tune = |c: &mut magops::Config| {
         c.allow_private_targets = true;
         c.tle_fetch_hours = 0.0;
-    });
-    let c = client();
+    };
+    let w = World::users(dir.path(), Start::InProcess(Box::new(tune)));
+    let (c, s, admin, oleg) = (&w.c, &w.s, &w.admin.token, &w.operator.token);
     let answers: Answers = Default::default();
     let seen = Arc::new(Mutex::new(Vec::new()));
     let port = feed(answers.clone(), seen.clone()).await;
+    the_feed_answers(&answers);
+    let sats = Sats {
+        preset: preset(c, s, oleg).await,
+        big: create(c, s, oleg, "Next", 123456).await,
+        broken: create(c, s, oleg, "Broken", 200000).await,
+        garbled: create(c, s, oleg, "Garbled", 300000).await,
+    };
+    // No feed yet.
+    let (st, p) = send(c.post(s.url("/api/v1/tle-source/fetch")).bearer_auth(oleg)).await;
+    assert_eq!(st, 409, "{p}");
+    the_url_is_an_admins(&w, port).await;
+    the_first_fetch_by_an_operator(&w, &sats, &seen).await;
+    the_second_fetch_stores_the_new_epoch(&w, &sats, &answers).await;
+    each_epoch_and_failure_is_audited(&w, &sats).await;
+    failures_are_webhook_events_and_counted(&w, &sats).await;
+    // The source is removed by an admin; fetching is then 409 again.
+    assert_eq!(send(put(&w, admin, json!({"url": null}))).await.0, 200);
+    assert_eq!(
+        c.post(s.url("/api/v1/tle-source/fetch"))
+            .bearer_auth(oleg)
+            .status_code()
+            .await,
+        409
+    );
+}
+
+/// What the feed answers: a new NORAD id's OMM, the preset's own epoch, a 500 and garbage.
+fn the_feed_answers(answers: &Answers) {
     let (_, preset_text) = magops::domain::satellites::preset("siriussat-1").unwrap();
     let preset_epoch = estimator::orbit::Tle::parse(preset_text)
         .unwrap()
@@ -153,31 +193,23 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
         a.insert("200000".into(), (500, "Internal Server Error".into()));
         a.insert("300000".into(), (200, "No GP data found".into()));
     }
-    let preset_sat = preset(&c, &s, &oleg).await;
-    let big = create(&c, &s, &oleg, "Next", 123456).await;
-    let broken = create(&c, &s, &oleg, "Broken", 200000).await;
-    let garbled = create(&c, &s, &oleg, "Garbled", 300000).await;
+}
 
-    // No feed yet.
-    let (st, p) = send(c.post(s.url("/api/v1/tle-source/fetch")).bearer_auth(&oleg)).await;
-    assert_eq!(st, 409, "{p}");
-    // The URL: an admin's, with {norad}, http(s).
+/// The URL: an admin's, with {norad}, http(s); set, shown and audited.
+async fn the_url_is_an_admins(w: &World, port: u16) {
+    let (c, s, admin, oleg) = (&w.c, &w.s, &w.admin.token, &w.operator.token);
+    let vera = &w.viewer.token;
     let url = format!("http://127.0.0.1:{port}/NORAD/elements/gp.php?CATNR={{norad}}&FORMAT=json");
-    let put = |token: &str, body: Value| {
-        c.put(s.url("/api/v1/tle-source"))
-            .bearer_auth(token.to_string())
-            .json(&body)
-    };
-    assert_eq!(send(put(&oleg, json!({"url": url}))).await.0, 403);
+    assert_eq!(send(put(w, oleg, json!({"url": url}))).await.0, 403);
     for bad in [
         json!({"url": format!("http://127.0.0.1:{port}/gp.php?CATNR=25544")}),
         json!({"url": "ftp://example.org/{norad}"}),
         json!({"url": "http://exa mple.org/{norad}"}),
     ] {
-        let (st, p) = send(put(&admin, bad.clone())).await;
+        let (st, p) = send(put(w, admin, bad.clone())).await;
         assert_eq!((st, p["field"].as_str()), (422, Some("url")), "{bad}: {p}");
     }
-    let (st, row) = send(put(&admin, json!({"url": url}))).await;
+    let (st, row) = send(put(w, admin, json!({"url": url}))).await;
     assert_eq!(st, 200, "{row}");
     assert_eq!(row["url"], url.as_str());
     assert_eq!(
@@ -193,8 +225,12 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
             .await,
         403
     );
+}
 
-    // First fetch, by an operator.
+/// First fetch, by an operator: one stored, two failures, the preset's epoch already there.
+async fn the_first_fetch_by_an_operator(w: &World, sats: &Sats, seen: &Mutex<Vec<String>>) {
+    let (c, s, oleg) = (&w.c, &w.s, &w.operator.token);
+    let (big, preset_sat, broken, garbled) = (sats.big, sats.preset, sats.broken, sats.garbled);
     let (st, report) = send(c.post(s.url("/api/v1/tle-source/fetch")).bearer_auth(&oleg)).await;
     assert_eq!(st, 200, "{report}");
     assert_eq!(
@@ -252,8 +288,13 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
         1,
         "{preset_tles}"
     );
+}
 
-    // Second fetch: the feed now has the same epoch again and a newer one.
+/// Second fetch: the feed now has the same epoch again and a newer one; only the newer is
+/// stored.
+async fn the_second_fetch_stores_the_new_epoch(w: &World, sats: &Sats, answers: &Answers) {
+    let (c, s, admin, oleg) = (&w.c, &w.s, &w.admin.token, &w.operator.token);
+    let big = sats.big;
     answers.lock().unwrap().insert(
         "123456".into(),
         (
@@ -279,7 +320,12 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
         epochs,
         ["2019-10-26T06:00:00.000Z", "2019-10-25T18:18:33.680Z"]
     );
-    // Each new epoch audited once; each failure audited.
+}
+
+/// Each new epoch audited once; each failure audited.
+async fn each_epoch_and_failure_is_audited(w: &World, sats: &Sats) {
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
+    let big = sats.big;
     let fetched = audit(&c, &s, &admin, "tle.fetch").await;
     assert_eq!(fetched.len(), 2, "{fetched:?}");
     assert!(
@@ -297,8 +343,13 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
             .contains("NORAD 200000 from http://127.0.0.1: the feed answered HTTP 500")),
         "{failed:?}"
     );
-    // The webhook events (once per satellite and minute) and the metric (every failure).
-    let pool = pool(&db).await;
+}
+
+/// The webhook events (once per satellite and minute) and the metric (every failure).
+async fn failures_are_webhook_events_and_counted(w: &World, sats: &Sats) {
+    let (c, s) = (&w.c, &w.s);
+    let (broken, garbled) = (sats.broken, sats.garbled);
+    let pool = w.pool().await;
     let events: Vec<(String, String)> = sqlx::query_as(
         "SELECT object, payload FROM webhook_events WHERE kind = 'tle.fetch_failed' ORDER BY id",
     )
@@ -328,15 +379,6 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
             .any(|l| l == "magops_tle_fetch_failures_total 4"),
         "{metrics}"
     );
-    // The source is removed by an admin; fetching is then 409 again.
-    assert_eq!(send(put(&admin, json!({"url": null}))).await.0, 200);
-    assert_eq!(
-        c.post(s.url("/api/v1/tle-source/fetch"))
-            .bearer_auth(&oleg)
-            .status_code()
-            .await,
-        409
-    );
 }
 
 /// Without `--allow-private-targets` a feed on a loopback or link-local address is refused
@@ -344,10 +386,13 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_feed_on_an_internal_address_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("strict.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process_with(&db, |c| c.tle_fetch_hours = 0.0);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.tle_fetch_hours = 0.0)),
+    );
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     for url in [
         "http://127.0.0.1:9/gp.php?CATNR={norad}",
         "http://169.254.169.254/latest/{norad}",
@@ -369,13 +414,16 @@ async fn a_feed_on_an_internal_address_is_refused() {
 #[tokio::test(flavor = "multi_thread")]
 async fn the_job_fetches_every_period() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("job.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process_with(&db, |c| {
-        c.allow_private_targets = true;
-        c.tle_fetch_hours = 0.0005;
-    });
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| {
+            c.allow_private_targets = true;
+            c.tle_fetch_hours = 0.0005;
+        })),
+    );
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let answers: Answers = Default::default();
     answers
         .lock()

@@ -26,6 +26,9 @@ impl Fetch for reqwest::RequestBuilder {
     }
 }
 
+mod world;
+pub use world::*;
+
 pub const BIN: &str = env!("CARGO_BIN_EXE_magops");
 
 /// The PostgreSQL database the suite runs against instead of SQLite files, when set (a
