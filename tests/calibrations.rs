@@ -63,7 +63,7 @@ async fn a_day_of_beacon_passes_calibrates_to_the_truth() {
     let mut w = World::empty(dir.path());
     let admin = w.admin.token.clone();
     let c = w.c.clone();
-    let mut s = &mut w.s;
+    let s = &mut w.s;
     let sat = preset(&c, &s, &admin).await;
 
     let mut day = Vec::new();

@@ -361,7 +361,7 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
         );
     }
     // Only an admin sends a test.
-    let oleg = token(&db, "oleg", "operator");
+    let oleg = w.operator.token.clone();
     let r = c
         .post(s.url("/api/v1/webhook/test"))
         .bearer_auth(&oleg)

@@ -800,7 +800,7 @@ async fn twenty_thousand_tles_are_stored_in_batches() {
         body["received"]
     );
     println!("20 000 TLEs in {took:?}; {made} station creates meanwhile, the slowest {slowest:?}");
-    let pool = pool(&db).await;
+    let pool = w.pool().await;
     let stored: i64 = sqlx::query_scalar("SELECT count(*) FROM tles WHERE satellite_id = $1")
         .bind(sat)
         .fetch_one(&pool)

@@ -27,6 +27,7 @@ impl Fetch for reqwest::RequestBuilder {
 }
 
 mod world;
+#[allow(unused_imports)]
 pub use world::*;
 
 pub const BIN: &str = env!("CARGO_BIN_EXE_magops");
