@@ -64,27 +64,27 @@ async fn a_day_of_beacon_passes_calibrates_to_the_truth() {
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &mut w.s;
-    let sat = preset(&c, &s, &admin).await;
+    let sat = preset(&c, s, &admin).await;
 
     let mut day = Vec::new();
     for (k, start) in DAY.iter().enumerate() {
-        let up = upload(&c, &s, &admin, sat, csv(&beacons(start, k as u64), 0.0)).await;
+        let up = upload(&c, s, &admin, sat, csv(&beacons(start, k as u64), 0.0)).await;
         assert_eq!(up["samples"], 21);
         day.push(up["id"].as_i64().unwrap());
     }
     let shift = 76.0 * 86_400.0;
     let wrong = beacons("2019-08-09T14:30:00Z", 9);
-    let wrong_clock = upload(&c, &s, &admin, sat, csv(&wrong, shift)).await["id"]
+    let wrong_clock = upload(&c, s, &admin, sat, csv(&wrong, shift)).await["id"]
         .as_i64()
         .unwrap();
     let mut full = beacons("2019-10-23T20:00:00Z", 20);
     full.sample_s = 1.0;
-    let full_up = upload(&c, &s, &admin, sat, csv(&full, 0.0)).await;
+    let full_up = upload(&c, s, &admin, sat, csv(&full, 0.0)).await;
     // The uploads' runs (calibration-only for the beacon passes, full for the 1 Hz one).
     s.drive().await;
     let run = get_json(
         &c,
-        &s,
+        s,
         &admin,
         &format!("/api/v1/runs/{}", full_up["run_id"]),
     )
@@ -109,7 +109,7 @@ async fn a_day_of_beacon_passes_calibrates_to_the_truth() {
     let deadline = Instant::now() + Duration::from_secs(120);
     let cal = loop {
         s.drive().await;
-        let cal = get_json(&c, &s, &admin, &location).await;
+        let cal = get_json(&c, s, &admin, &location).await;
         let status = cal["status"].as_str().unwrap_or("").to_string();
         if status == "succeeded" || status == "failed" {
             break cal;
@@ -167,11 +167,11 @@ async fn a_day_of_beacon_passes_calibrates_to_the_truth() {
     .unwrap();
     assert_eq!(gate.source, "multi_pass");
     assert_eq!(gate.passes, 6);
-    draft_from_the_calibration(&c, &s, &admin, sat, run["id"].as_i64().unwrap(), id, res).await;
+    draft_from_the_calibration(&c, s, &admin, sat, run["id"].as_i64().unwrap(), id, res).await;
 
     let list = get_json(
         &c,
-        &s,
+        s,
         &admin,
         &format!("/api/v1/satellites/{sat}/calibrations?limit=5"),
     )
@@ -179,7 +179,7 @@ async fn a_day_of_beacon_passes_calibrates_to_the_truth() {
     assert_eq!(list["items"].as_array().unwrap().len(), 1);
     assert_eq!(list["items"][0]["id"], id);
     assert!(list["next"].is_null());
-    let audit = get_json(&c, &s, &admin, "/api/v1/audit?action=calibration.queue").await;
+    let audit = get_json(&c, s, &admin, "/api/v1/audit?action=calibration.queue").await;
     assert_eq!(
         audit["items"][0]["object"],
         format!("calibration/{id}"),
@@ -197,8 +197,8 @@ async fn bad_spans_roles_and_empty_spans_are_refused() {
     let viewer = w.viewer.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    let sat = preset(&c, &s, &admin).await;
-    upload(&c, &s, &admin, sat, csv(&beacons(DAY[0], 0), 0.0)).await;
+    let sat = preset(&c, s, &admin).await;
+    upload(&c, s, &admin, sat, csv(&beacons(DAY[0], 0), 0.0)).await;
     let post = |token: &str, body: Value| {
         c.post(s.url(&format!("/api/v1/satellites/{sat}/calibrations")))
             .bearer_auth(token)
@@ -247,7 +247,7 @@ async fn bad_spans_roles_and_empty_spans_are_refused() {
     // The viewer reads: an empty list, and 404 for a calibration that does not exist.
     let list = get_json(
         &c,
-        &s,
+        s,
         &viewer,
         &format!("/api/v1/satellites/{sat}/calibrations"),
     )

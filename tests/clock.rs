@@ -103,7 +103,7 @@ async fn the_real_frames_show_the_onboard_clock_76_days_slow_and_samples_are_cor
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    let sat = preset(&c, &s, &admin).await;
+    let sat = preset(&c, s, &admin).await;
     let expected = expected_offset_s();
     let export = |extra: Vec<Value>| {
         let mut items: Vec<Value> = REAL
@@ -115,7 +115,7 @@ async fn the_real_frames_show_the_onboard_clock_76_days_slow_and_samples_are_cor
     };
     let up = upload(
         &c,
-        &s,
+        s,
         &admin,
         sat,
         "?format=satnogs",
@@ -142,7 +142,7 @@ async fn the_real_frames_show_the_onboard_clock_76_days_slow_and_samples_are_cor
         "an all-zero extended beacon has no time"
     );
     assert!(warned(&up, "no magnetometer samples"), "{up}");
-    let pass = get_json(&c, &s, &admin, &format!("/api/v1/passes/{}", up["id"])).await;
+    let pass = get_json(&c, s, &admin, &format!("/api/v1/passes/{}", up["id"])).await;
     assert_eq!(pass["clock"], up["clock"], "{pass}");
     assert!(
         pass["tle_age_days"].is_null(),
@@ -168,7 +168,7 @@ async fn the_real_frames_show_the_onboard_clock_76_days_slow_and_samples_are_cor
         .collect();
     let up = upload(
         &c,
-        &s,
+        s,
         &admin,
         sat,
         "?format=satnogs",
@@ -180,7 +180,7 @@ async fn the_real_frames_show_the_onboard_clock_76_days_slow_and_samples_are_cor
     assert_eq!(up["clock"]["offset_s"].as_f64(), Some(expected));
     let t = get_json(
         &c,
-        &s,
+        s,
         &admin,
         &format!("/api/v1/passes/{}/telemetry", up["id"]),
     )
@@ -198,7 +198,7 @@ async fn the_real_frames_show_the_onboard_clock_76_days_slow_and_samples_are_cor
     }
     // Beacon A was received at 13:48:22: its first sample, 10 s later on board, at 13:48:32.
     assert_eq!(times[0], "2018-08-22T13:48:32.000Z");
-    let pass = get_json(&c, &s, &admin, &format!("/api/v1/passes/{}", up["id"])).await;
+    let pass = get_json(&c, s, &admin, &format!("/api/v1/passes/{}", up["id"])).await;
     assert_eq!(pass["start_utc"], "2018-08-22T13:48:32.000Z", "{pass}");
     assert_eq!(pass["end_utc"], "2018-08-22T13:51:42.000Z", "{pass}");
     assert_eq!(pass["clock"], up["clock"], "{pass}");
@@ -239,7 +239,7 @@ async fn a_drifting_clock_is_warned_of_and_its_pass_not_reconstructed() {
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    let sat = preset(&c, &s, &admin).await;
+    let sat = preset(&c, s, &admin).await;
     let t0 = utc("2019-10-24T18:30:00Z");
     let behind = 1_000_000;
     let drifting: Vec<(i64, DateTime<Utc>)> = (0..=60)
@@ -250,7 +250,7 @@ async fn a_drifting_clock_is_warned_of_and_its_pass_not_reconstructed() {
         .collect();
     let up = upload(
         &c,
-        &s,
+        s,
         &admin,
         sat,
         "?format=ax25-hex",
@@ -265,7 +265,7 @@ async fn a_drifting_clock_is_warned_of_and_its_pass_not_reconstructed() {
     assert!(warned(&up, "on-board clock is not steady"), "{up}");
     assert!(!warned(&up, "TLE"), "the TLE is of the same day: {up}");
     let id = up["id"].as_i64().unwrap();
-    let pass = get_json(&c, &s, &admin, &format!("/api/v1/passes/{id}")).await;
+    let pass = get_json(&c, s, &admin, &format!("/api/v1/passes/{id}")).await;
     assert!(warned(&pass, "on-board clock"), "{pass}");
     assert!(pass["latest_run"].is_null());
     let r = c
@@ -295,7 +295,7 @@ async fn a_drifting_clock_is_warned_of_and_its_pass_not_reconstructed() {
         .collect();
     let up = upload(
         &c,
-        &s,
+        s,
         &admin,
         sat,
         "?format=ax25-hex&duplicate=allow",
@@ -340,7 +340,7 @@ async fn live_passes_get_the_clock_offset_when_they_close() {
     let oleg = w.operator.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    preset(&c, &s, &oleg).await;
+    preset(&c, s, &oleg).await;
     let t0 = utc("2019-10-24T18:30:00Z");
     let slow = 76 * 86_400;
     let post = |t: DateTime<Utc>, source: &str, onboard: i64| {
@@ -379,7 +379,7 @@ async fn live_passes_get_the_clock_offset_when_they_close() {
         drifting = post(t1 + Duration::seconds(10 * k), "R2ANF", onboard).await;
     }
     assert_ne!(steady, drifting);
-    let open = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{steady}")).await;
+    let open = get_json(&c, s, &oleg, &format!("/api/v1/passes/{steady}")).await;
     assert!(
         open["clock"].is_null(),
         "an open pass has no offset yet: {open}"
@@ -396,7 +396,7 @@ async fn live_passes_get_the_clock_offset_when_they_close() {
     closed.sort();
     assert_eq!(closed, vec![steady, drifting]);
 
-    let p = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{steady}")).await;
+    let p = get_json(&c, s, &oleg, &format!("/api/v1/passes/{steady}")).await;
     assert_eq!(
         p["clock"],
         json!({"offset_s": slow as f64 + 0.5, "spread_s": 0.0, "frames": 30, "max_spread_s": 5.0}),
@@ -405,10 +405,10 @@ async fn live_passes_get_the_clock_offset_when_they_close() {
     assert_eq!(p["warnings"], json!([]), "{p}");
     assert_eq!(p["start_utc"], "2019-10-24T18:30:00.500Z", "{p}");
     assert!(p["latest_run"].is_object(), "{p}");
-    let t = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{steady}/telemetry")).await;
+    let t = get_json(&c, s, &oleg, &format!("/api/v1/passes/{steady}/telemetry")).await;
     assert_eq!(t["samples"][29]["time_utc"], "2019-10-24T18:34:50.500Z");
 
-    let p = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{drifting}")).await;
+    let p = get_json(&c, s, &oleg, &format!("/api/v1/passes/{drifting}")).await;
     assert!(p["clock"]["spread_s"].as_f64().unwrap() > 5.0, "{p}");
     assert!(warned(&p, "on-board clock"), "{p}");
     assert!(p["latest_run"].is_null(), "no run: {p}");
@@ -431,8 +431,8 @@ async fn a_pass_eight_days_from_its_tle_is_warned_of() {
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    let sat = preset(&c, &s, &admin).await;
-    let tles = get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}/tles")).await;
+    let sat = preset(&c, s, &admin).await;
+    let tles = get_json(&c, s, &admin, &format!("/api/v1/satellites/{sat}/tles")).await;
     let tle = &tles["items"][0];
     let epoch = utc(tle["epoch_utc"].as_str().unwrap());
     let pass_at = |start: DateTime<Utc>| {
@@ -442,23 +442,23 @@ async fn a_pass_eight_days_from_its_tle_is_warned_of() {
         json!({ "samples": samples }).to_string().into_bytes()
     };
     let late = epoch + Duration::hours(8 * 24 + 12);
-    let up = upload(&c, &s, &admin, sat, "", "application/json", pass_at(late)).await;
+    let up = upload(&c, s, &admin, sat, "", "application/json", pass_at(late)).await;
     assert!(up["run_id"].is_i64(), "warned, still run: {up}");
     assert!(up["clock"].is_null(), "no frames, no clock: {up}");
     assert!(warned(&up, "8.5 days before the pass start"), "{up}");
-    let pass = get_json(&c, &s, &admin, &format!("/api/v1/passes/{}", up["id"])).await;
+    let pass = get_json(&c, s, &admin, &format!("/api/v1/passes/{}", up["id"])).await;
     assert_eq!(pass["tle_id"], tle["id"]);
     assert!(
         (pass["tle_age_days"].as_f64().unwrap() - 8.5).abs() < 1e-6,
         "{pass}"
     );
     assert!(warned(&pass, "more than 7 days"), "{pass}");
-    let listed = get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}/passes")).await;
+    let listed = get_json(&c, s, &admin, &format!("/api/v1/satellites/{sat}/passes")).await;
     assert_eq!(listed["items"][0]["warnings"], pass["warnings"]);
 
     let near = upload(
         &c,
-        &s,
+        s,
         &admin,
         sat,
         "",
@@ -467,6 +467,6 @@ async fn a_pass_eight_days_from_its_tle_is_warned_of() {
     )
     .await;
     assert_eq!(near["warnings"], json!([]), "{near}");
-    let pass = get_json(&c, &s, &admin, &format!("/api/v1/passes/{}", near["id"])).await;
+    let pass = get_json(&c, s, &admin, &format!("/api/v1/passes/{}", near["id"])).await;
     assert_eq!(pass["warnings"], json!([]), "{pass}");
 }

@@ -601,7 +601,7 @@ async fn no_constraint_names_in_answers() {
     let body: Value = r.json().await.unwrap();
     let detail = body["detail"].as_str().unwrap();
     assert_eq!(detail, "a ground station with this name already exists");
-    let sat = preset(&c, &s, &admin).await;
+    let sat = preset(&c, s, &admin).await;
     let (_, sim) = simulated(300.0);
     let r = c
         .post(s.url(&format!("/api/v1/satellites/{sat}/passes?station_id=999")))

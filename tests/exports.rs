@@ -47,7 +47,7 @@ async fn the_series_as_csv(w: &World, id: i64, series: &Value) {
     // And as CSV: a header and one row per sample, every row as wide as the header.
     let r = c
         .get(s.url(&format!("/api/v1/runs/{id}/series")))
-        .bearer_auth(&admin)
+        .bearer_auth(admin)
         .header("accept", "text/csv")
         .send()
         .await
@@ -71,14 +71,14 @@ async fn the_series_as_csv(w: &World, id: i64, series: &Value) {
     // `?format=csv` is the same CSV (for links); another format is a 400 naming the field.
     let r = c
         .get(s.url(&format!("/api/v1/runs/{id}/series?format=csv")))
-        .bearer_auth(&admin)
+        .bearer_auth(admin)
         .send()
         .await
         .unwrap();
     assert_eq!(r.text().await.unwrap(), text);
     let bad = c
         .get(s.url(&format!("/api/v1/runs/{id}/series?format=xml")))
-        .bearer_auth(&admin)
+        .bearer_auth(admin)
         .json_value()
         .await;
     assert_eq!(bad["status"], 400);
@@ -93,7 +93,7 @@ async fn the_telemetry_export_keeps_cells_whole(w: &World, run: &Value, n: usize
             "/api/v1/passes/{}/telemetry?format=csv",
             run["pass_id"]
         )))
-        .bearer_auth(&admin)
+        .bearer_auth(admin)
         .send()
         .await
         .unwrap();
@@ -116,7 +116,7 @@ async fn the_result_file_and_the_summary(w: &World, run: &Value, series: &Value)
     let id = run["id"].as_i64().unwrap();
     let r = c
         .get(s.url(&format!("/api/v1/runs/{id}/result.json")))
-        .bearer_auth(&admin)
+        .bearer_auth(admin)
         .send()
         .await
         .unwrap();
@@ -139,7 +139,7 @@ async fn the_result_file_and_the_summary(w: &World, run: &Value, series: &Value)
         .execute(&pool)
         .await
         .unwrap();
-    let again = get_json(&c, &s, &admin, &format!("/api/v1/runs/{id}")).await;
+    let again = get_json(c, s, admin, &format!("/api/v1/runs/{id}")).await;
     assert_eq!(again["result"], run["result"]);
     let kept: Option<String> = sqlx::query_scalar("SELECT summary FROM runs WHERE id = $1")
         .bind(id)
@@ -155,7 +155,7 @@ async fn the_aem(w: &World, id: i64, series: &Value) {
     let n = series["time_utc"].as_array().unwrap().len();
     let r = c
         .get(s.url(&format!("/api/v1/runs/{id}/attitude.aem")))
-        .bearer_auth(&admin)
+        .bearer_auth(admin)
         .send()
         .await
         .unwrap();
@@ -217,12 +217,7 @@ async fn finished_runs_and_plots_answer_if_none_match_with_304() {
         format!("/api/v1/runs/{id}/plots/quaternion.svg"),
         format!("/api/v1/runs/{id}/plots/ekf_bias.svg?from_s=60&to_s=300"),
     ] {
-        let first = c
-            .get(s.url(&path))
-            .bearer_auth(&admin)
-            .send()
-            .await
-            .unwrap();
+        let first = c.get(s.url(&path)).bearer_auth(admin).send().await.unwrap();
         assert_eq!(first.status(), 200, "{path}");
         let tag = header(&first, "etag");
         assert!(
@@ -232,7 +227,7 @@ async fn finished_runs_and_plots_answer_if_none_match_with_304() {
         let body = first.bytes().await.unwrap();
         let again = c
             .get(s.url(&path))
-            .bearer_auth(&admin)
+            .bearer_auth(admin)
             .header("if-none-match", &tag)
             .send()
             .await
@@ -243,7 +238,7 @@ async fn finished_runs_and_plots_answer_if_none_match_with_304() {
         // Another tag, or none: the whole body again, the same bytes (a cached plot too).
         let other = c
             .get(s.url(&path))
-            .bearer_auth(&admin)
+            .bearer_auth(admin)
             .header("if-none-match", "\"something-else\"")
             .send()
             .await
@@ -255,7 +250,7 @@ async fn finished_runs_and_plots_answer_if_none_match_with_304() {
     // The CSV series is another representation, with another tag.
     let json_tag = header(
         &c.get(s.url(&format!("/api/v1/runs/{id}/series")))
-            .bearer_auth(&admin)
+            .bearer_auth(admin)
             .send()
             .await
             .unwrap(),
@@ -263,7 +258,7 @@ async fn finished_runs_and_plots_answer_if_none_match_with_304() {
     );
     let csv = c
         .get(s.url(&format!("/api/v1/runs/{id}/series")))
-        .bearer_auth(&admin)
+        .bearer_auth(admin)
         .header("accept", "text/csv")
         .header("if-none-match", &json_tag)
         .send()
@@ -281,7 +276,7 @@ async fn exports_of_an_unfinished_or_missing_run_are_refused() {
     for path in ["series", "attitude.aem", "result.json"] {
         let r = c
             .get(s.url(&format!("/api/v1/runs/999/{path}")))
-            .bearer_auth(&admin)
+            .bearer_auth(admin)
             .send()
             .await
             .unwrap();

@@ -112,22 +112,22 @@ async fn pages_of_fifty_newest_first(w: &World, uploaded: &[i64]) {
     let newest_first: Vec<i64> = uploaded.iter().rev().copied().collect();
     // Pages of 50: 50, 50, 20, each pass once, newest first, `next` and Link agreeing.
     let (ids, pages) = walk(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         &format!("/api/v1/satellites/{sat}/passes?limit=50"),
     )
     .await;
     assert_eq!(pages, 3);
     assert_eq!(ids, newest_first);
     // The default page is 50; the last page has no next.
-    let first = get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}/passes")).await;
+    let first = get_json(c, s, admin, &format!("/api/v1/satellites/{sat}/passes")).await;
     assert_eq!(first["items"].as_array().unwrap().len(), 50);
     assert!(first["next"].as_str().unwrap().contains("cursor="));
     let all = get_json(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         &format!("/api/v1/satellites/{sat}/passes?limit=500"),
     )
     .await;
@@ -144,9 +144,9 @@ async fn filters_by_station_and_time_keep_paging(
     let (c, s, admin, sat, station) = (&w.c, &w.s, &w.admin.token, w.sat(), w.station());
     // Filters: station, and a start-time range [t0 + 10 h, t0 + 20 h); paging keeps them.
     let (ids, pages) = walk(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         &format!("/api/v1/satellites/{sat}/passes?station={station}&limit=7"),
     )
     .await;
@@ -163,7 +163,7 @@ async fn filters_by_station_and_time_keep_paging(
         at(10.0),
         at(20.0)
     );
-    let (ids, _) = walk(&c, &s, &admin, &range).await;
+    let (ids, _) = walk(c, s, admin, &range).await;
     let expected: Vec<i64> = (10..20).rev().map(|i| uploaded[i]).collect();
     assert_eq!(ids, expected);
 }
@@ -174,9 +174,9 @@ async fn runs_uplinks_and_the_other_lists(w: &World, pass: i64) {
     // Runs of a pass by status (the first pass's run waits: no workers here); the other lists
     // take the same paging.
     let queued = get_json(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         &format!("/api/v1/passes/{pass}/runs?status=queued"),
     )
     .await;
@@ -186,17 +186,17 @@ async fn runs_uplinks_and_the_other_lists(w: &World, pass: i64) {
         "the upload's run, queued (no workers here): {queued}"
     );
     let ok = get_json(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         &format!("/api/v1/passes/{pass}/runs?status=succeeded"),
     )
     .await;
     assert_eq!(ok["items"], json!([]));
     let ups = get_json(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         &format!("/api/v1/satellites/{sat}/uplinks?state=draft"),
     )
     .await;
@@ -207,7 +207,7 @@ async fn runs_uplinks_and_the_other_lists(w: &World, pass: i64) {
         "/api/v1/users?limit=1",
         &format!("/api/v1/satellites/{sat}/tles?limit=1"),
     ] {
-        let (ids, _) = walk(&c, &s, &admin, path).await;
+        let (ids, _) = walk(c, s, admin, path).await;
         assert!(!ids.is_empty(), "{path}");
         let mut sorted = ids.clone();
         sorted.sort_unstable();
@@ -220,25 +220,25 @@ async fn runs_uplinks_and_the_other_lists(w: &World, pass: i64) {
 async fn the_audit_log_pages_and_filters(w: &World, pass: i64) {
     let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     // The audit log: newest first, filters by actor, action, object, time; pages.
-    let (ids, _) = walk(&c, &s, &admin, "/api/v1/audit?limit=50").await;
+    let (ids, _) = walk(c, s, admin, "/api/v1/audit?limit=50").await;
     assert!(ids.len() > 120);
     assert!(ids.windows(2).all(|w| w[0] > w[1]), "newest first");
     let (uploads, pages) = walk(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         "/api/v1/audit?action=pass.upload&actor=admin&limit=50",
     )
     .await;
     assert_eq!(uploads.len(), 120);
     assert_eq!(pages, 3);
-    let nobody = get_json(&c, &s, &admin, "/api/v1/audit?actor=nobody").await;
+    let nobody = get_json(c, s, admin, "/api/v1/audit?actor=nobody").await;
     assert_eq!(nobody["items"], json!([]));
-    let one = get_json(&c, &s, &admin, &format!("/api/v1/audit?object=pass/{pass}")).await;
+    let one = get_json(c, s, admin, &format!("/api/v1/audit?object=pass/{pass}")).await;
     assert_eq!(one["items"][0]["action"], "pass.upload");
-    let future = get_json(&c, &s, &admin, "/api/v1/audit?from=2100-01-01T00:00:00Z").await;
+    let future = get_json(c, s, admin, "/api/v1/audit?from=2100-01-01T00:00:00Z").await;
     assert_eq!(future["items"], json!([]));
-    let past = get_json(&c, &s, &admin, "/api/v1/audit?to=2000-01-01T00:00:00Z").await;
+    let past = get_json(c, s, admin, "/api/v1/audit?to=2000-01-01T00:00:00Z").await;
     assert_eq!(past["items"], json!([]));
 }
 
@@ -285,7 +285,7 @@ async fn refusals_name_the_parameter(w: &World, pass: i64) {
         ("/api/v1/audit?to=2026-13-01".to_string(), "to"),
         ("/api/v1/audit?limit=100000".to_string(), "limit"),
     ] {
-        let (status, p) = problem(&c, &s, &admin, &path).await;
+        let (status, p) = problem(c, s, admin, &path).await;
         assert_eq!(status, 422, "{path}: {p}");
         assert_eq!(p["field"], field, "{path}: {p}");
     }
@@ -298,21 +298,21 @@ async fn duplicate_uploads_are_409_unless_allowed_and_raw_has_a_strong_etag() {
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    let sat = preset(&c, &s, &admin).await;
+    let sat = preset(&c, s, &admin).await;
     let (_, sim) = simulated(30.0);
     let csv = pass_csv(&sim.telemetry, 0);
-    let r = upload(&c, &s, &admin, sat, "", csv.clone()).await;
+    let r = upload(&c, s, &admin, sat, "", csv.clone()).await;
     assert_eq!(r.status(), 201);
     let first = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
     let count = || async {
-        get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}/passes")).await["items"]
+        get_json(&c, s, &admin, &format!("/api/v1/satellites/{sat}/passes")).await["items"]
             .as_array()
             .unwrap()
             .len()
     };
 
     // The same bytes again: 409 naming the pass, nothing stored.
-    let r = upload(&c, &s, &admin, sat, "", csv.clone()).await;
+    let r = upload(&c, s, &admin, sat, "", csv.clone()).await;
     assert_eq!(r.status(), 409);
     assert_eq!(
         r.headers()[header::CONTENT_TYPE],
@@ -328,13 +328,13 @@ async fn duplicate_uploads_are_409_unless_allowed_and_raw_has_a_strong_etag() {
         "{p}"
     );
     assert_eq!(count().await, 1);
-    let audit = get_json(&c, &s, &admin, "/api/v1/audit?action=pass.upload").await;
+    let audit = get_json(&c, s, &admin, "/api/v1/audit?action=pass.upload").await;
     assert_eq!(audit["items"].as_array().unwrap().len(), 1);
     // Unless asked for; a bad value of the switch is 422.
-    let r = upload(&c, &s, &admin, sat, "?duplicate=yes", csv.clone()).await;
+    let r = upload(&c, s, &admin, sat, "?duplicate=yes", csv.clone()).await;
     assert_eq!(r.status(), 422);
     assert_eq!(r.json::<Value>().await.unwrap()["field"], "duplicate");
-    let r = upload(&c, &s, &admin, sat, "?duplicate=allow", csv.clone()).await;
+    let r = upload(&c, s, &admin, sat, "?duplicate=allow", csv.clone()).await;
     assert_eq!(r.status(), 201);
     assert_eq!(count().await, 2);
     // Other bytes are another pass; the same bytes for another satellite too.
@@ -345,7 +345,7 @@ async fn duplicate_uploads_are_409_unless_allowed_and_raw_has_a_strong_etag() {
         .await;
     let r = upload(
         &c,
-        &s,
+        s,
         &admin,
         other["id"].as_i64().unwrap(),
         "",
@@ -354,7 +354,7 @@ async fn duplicate_uploads_are_409_unless_allowed_and_raw_has_a_strong_etag() {
     .await;
     assert_eq!(r.status(), 201);
     assert_eq!(
-        upload(&c, &s, &admin, sat, "", pass_csv(&sim.telemetry, 1))
+        upload(&c, s, &admin, sat, "", pass_csv(&sim.telemetry, 1))
             .await
             .status(),
         201
@@ -407,7 +407,7 @@ async fn answers_are_compressed_as_accepted_with_their_security_headers() {
         .bearer_auth(&admin)
         .json_value()
         .await;
-    let plain: Value = get_json(&c, &s, &admin, "/api/v1/satellites").await;
+    let plain: Value = get_json(&c, s, &admin, "/api/v1/satellites").await;
     for path in ["/api/v1/satellites", "/api/v1/openapi.json", "/app.js"] {
         let r = c
             .get(s.url(path))

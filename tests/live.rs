@@ -245,7 +245,7 @@ async fn frames_that_never_stop_do_not_make_an_endless_pass() {
         );
         let r = c
             .post(s.url("/api/v1/sids/telemetry"))
-            .bearer_auth(&oleg)
+            .bearer_auth(oleg)
             .form(&form("43595", "R2ANF", t, &frame))
             .send()
             .await
@@ -259,7 +259,7 @@ async fn frames_that_never_stop_do_not_make_an_endless_pass() {
     }
     assert_eq!(passes.len(), 2, "{passes:?}");
     for p in passes {
-        let pass = get_json(&c, &s, &oleg, &format!("/api/v1/passes/{p}")).await;
+        let pass = get_json(c, s, oleg, &format!("/api/v1/passes/{p}")).await;
         let (a, b) = (
             pass["start_utc"].as_str().unwrap(),
             pass["end_utc"].as_str().unwrap(),

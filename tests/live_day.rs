@@ -290,12 +290,12 @@ async fn a_day_of_sids_beacons_from_two_stations_calibrates_through_the_live_pat
     let db = w.s.db.clone();
     let admin = w.admin.token.clone();
     let c = w.c.clone();
-    let mut s = &mut w.s;
-    let sat = preset(&c, &s, &admin).await;
-    let rxs = receivers(&c, &s, &admin).await;
+    let s = &mut w.s;
+    let sat = preset(&c, s, &admin).await;
+    let rxs = receivers(&c, s, &admin).await;
     let pool = pool(&db).await;
     // The preset's own TLE flies the simulated satellite.
-    let tles = get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}/tles")).await;
+    let tles = get_json(&c, s, &admin, &format!("/api/v1/satellites/{sat}/tles")).await;
     let lines =
         [&tles["items"][0]["line1"], &tles["items"][0]["line2"]].map(|l| l.as_str().unwrap());
     let tle =
@@ -305,8 +305,8 @@ async fn a_day_of_sids_beacons_from_two_stations_calibrates_through_the_live_pat
     let mut biases = Vec::new();
     for (p, w) in windows(&tle, &rxs[0].site).into_iter().enumerate() {
         let b = beaconed(lines, w, p as u64);
-        let (pass, last, heard) = post_pass(&c, &s, &rxs, &tle, p as u64, &b).await;
-        let open = get_json(&c, &s, &admin, &format!("/api/v1/passes/{pass}")).await;
+        let (pass, last, heard) = post_pass(&c, s, &rxs, &tle, p as u64, &b).await;
+        let open = get_json(&c, s, &admin, &format!("/api/v1/passes/{pass}")).await;
         assert!(
             open["live_until"].is_string() && open["clock"].is_null(),
             "{open}"
@@ -325,8 +325,8 @@ async fn a_day_of_sids_beacons_from_two_stations_calibrates_through_the_live_pat
             .unwrap();
             assert_eq!(closed, want, "pass {p}, {after} min after its last frame");
         }
-        let run = closed_run(&c, &mut s, &admin, pass).await;
-        let got = get_json(&c, &s, &admin, &format!("/api/v1/passes/{pass}")).await;
+        let run = closed_run(&c, s, &admin, pass).await;
+        let got = get_json(&c, s, &admin, &format!("/api/v1/passes/{pass}")).await;
         assert_eq!(
             got["samples"], heard,
             "each beacon heard once a sample: {got}"
@@ -349,7 +349,7 @@ async fn a_day_of_sids_beacons_from_two_stations_calibrates_through_the_live_pat
         .unwrap();
     assert_eq!(failed, (0, 0), "no failed run and no run.failed event");
 
-    let cal = calibrate_day(&c, &mut s, &admin, sat).await;
+    let cal = calibrate_day(&c, s, &admin, sat).await;
     assert_eq!(cal["status"], "succeeded", "{cal}");
     let res = &cal["result"];
     let used: Vec<i64> = res["passes_used"]

@@ -142,7 +142,7 @@ async fn the_missions_state_is_in_the_metrics() {
     let mut w = World::users(dir.path(), Start::InProcess(Box::new(tune)));
     let (c, s) = (&w.c, &w.s);
     // Before anything: the states are there at 0, no satellite has a series.
-    let (_, text) = scrape(&c, &s, None).await;
+    let (_, text) = scrape(c, s, None).await;
     assert_eq!(
         sample(&text, "magops_uplinks", r#"state="draft""#),
         Some(0.0)
@@ -174,7 +174,7 @@ async fn the_missions_state_is_in_the_metrics() {
     every_dashboard_metric_is_served_and_documented(&text);
     let (c, s) = (&w.c, &w.s);
     // OpenMetrics carries the same values.
-    let (_, om) = scrape(&c, &s, Some("application/openmetrics-text")).await;
+    let (_, om) = scrape(c, s, Some("application/openmetrics-text")).await;
     assert_eq!(sample(&om, "magops_live_passes", ""), Some(1.0));
     assert_eq!(
         sample(
@@ -191,12 +191,12 @@ async fn a_satellite_and_its_newest_tle(
     w: &World,
 ) -> (i64, String, chrono::DateTime<chrono::FixedOffset>) {
     let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
-    let sat = preset(&c, &s, &admin).await;
-    let name = get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}")).await["name"]
+    let sat = preset(c, s, admin).await;
+    let name = get_json(c, s, admin, &format!("/api/v1/satellites/{sat}")).await["name"]
         .as_str()
         .unwrap()
         .to_string();
-    let tles = get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}/tles")).await;
+    let tles = get_json(c, s, admin, &format!("/api/v1/satellites/{sat}/tles")).await;
     let epoch = tles["items"]
         .as_array()
         .or(tles.as_array())
@@ -212,14 +212,14 @@ async fn a_frame_from_a_station(w: &World) {
     let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     let st: Value = c
         .post(s.url("/api/v1/stations"))
-        .bearer_auth(&admin)
+        .bearer_auth(admin)
         .json(&json!({"name": "Samara SSAU", "lat_deg": 53.2123, "lon_deg": 50.1785, "alt_m": 140.0, "min_elevation_deg": 10.0, "callsign": "R2TST"}))
         .json_value()
         .await;
     let station = st["id"].as_i64().unwrap_or_else(|| panic!("{st}"));
     let issued: Value = c
         .post(s.url(&format!("/api/v1/stations/{station}/tokens")))
-        .bearer_auth(&admin)
+        .bearer_auth(admin)
         .json(&json!({"label": "gr-satellites"}))
         .json_value()
         .await;
@@ -250,7 +250,7 @@ async fn a_webhook_and_its_test_event(w: &World) {
     let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     let r = c
         .put(s.url("/api/v1/webhook"))
-        .bearer_auth(&admin)
+        .bearer_auth(admin)
         .json(&json!({"url": "http://127.0.0.1:9/hook"}))
         .send()
         .await
@@ -258,7 +258,7 @@ async fn a_webhook_and_its_test_event(w: &World) {
     assert_eq!(r.status(), 200, "{}", r.text().await.unwrap());
     let r = c
         .post(s.url("/api/v1/webhook/test"))
-        .bearer_auth(&admin)
+        .bearer_auth(admin)
         .send()
         .await
         .unwrap();

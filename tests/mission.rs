@@ -41,13 +41,13 @@ async fn a_station_is_edited_by_merge_patch_and_deleted(w: &World) {
         &w.operator.token,
         &w.viewer.token,
     );
-    let (st, body) = send(c.post(s.url("/api/v1/stations")).bearer_auth(&oleg).json(&json!({"name": "Kaliningrad", "lat_deg": 54.7, "lon_deg": 20.5, "min_elevation_deg": 10.0}))).await;
+    let (st, body) = send(c.post(s.url("/api/v1/stations")).bearer_auth(oleg).json(&json!({"name": "Kaliningrad", "lat_deg": 54.7, "lon_deg": 20.5, "min_elevation_deg": 10.0}))).await;
     assert_eq!(st, 201, "{body}");
     let station = body["id"].as_i64().unwrap();
     let url = s.url(&format!("/api/v1/stations/{station}"));
     let (st, body) = send(
         c.patch(&url)
-            .bearer_auth(&oleg)
+            .bearer_auth(oleg)
             .json(&json!({"min_elevation_deg": 7.5, "callsign": "ua2abc-3"})),
     )
     .await;
@@ -66,24 +66,19 @@ async fn a_station_is_edited_by_merge_patch_and_deleted(w: &World) {
         (json!({"colour": "red"}), ""),
         (json!({"name": "   "}), "name"),
     ] {
-        let (st, body) = send(c.patch(&url).bearer_auth(&oleg).json(&patch)).await;
+        let (st, body) = send(c.patch(&url).bearer_auth(oleg).json(&patch)).await;
         assert_eq!(st, 422, "{patch}: {body}");
         if !field.is_empty() {
             assert_eq!(body["field"], field, "{body}");
         }
     }
-    let (st, _) = send(
-        c.patch(&url)
-            .bearer_auth(&vera)
-            .json(&json!({"alt_m": 1.0})),
-    )
-    .await;
+    let (st, _) = send(c.patch(&url).bearer_auth(vera).json(&json!({"alt_m": 1.0}))).await;
     assert_eq!(st, 403, "a viewer edits a station");
-    let (st, _) = send(c.delete(&url).bearer_auth(&oleg)).await;
+    let (st, _) = send(c.delete(&url).bearer_auth(oleg)).await;
     assert_eq!(st, 403, "an operator deletes a station");
-    let (st, _) = send(c.delete(&url).bearer_auth(&admin)).await;
+    let (st, _) = send(c.delete(&url).bearer_auth(admin)).await;
     assert_eq!(st, 204);
-    assert_eq!(c.get(&url).bearer_auth(&vera).status_code().await, 404);
+    assert_eq!(c.get(&url).bearer_auth(vera).status_code().await, 404);
 }
 
 /// A satellite's edits: the noise figures and limits are an admin's; the NORAD id stays; the
@@ -94,7 +89,7 @@ async fn a_satellite_is_edited_and_keeps_its_norad_id(w: &World, sat: i64) {
     // The noise figures are an admin's (security review F3; tests/satellite_admin.rs).
     let (st, body) = send(
         c.patch(&url)
-            .bearer_auth(&admin)
+            .bearer_auth(admin)
             .json(&json!({"mag_noise_nT": 250.0, "callsign": "RS13S-1"})),
     )
     .await;
@@ -103,28 +98,28 @@ async fn a_satellite_is_edited_and_keeps_its_norad_id(w: &World, sat: i64) {
     assert_eq!(body["callsign"], "RS13S-1");
     let (st, body) = send(
         c.patch(&url)
-            .bearer_auth(&oleg)
+            .bearer_auth(oleg)
             .json(&json!({"limits": {"max_mag_bias_sigma_nT": 5000.0}})),
     )
     .await;
     assert_eq!((st, body["field"].as_str()), (403, Some("limits")));
     let (st, body) = send(
         c.patch(&url)
-            .bearer_auth(&admin)
+            .bearer_auth(admin)
             .json(&json!({"limits": {"max_mag_bias_sigma_nT": 80.0}})),
     )
     .await;
     assert_eq!(st, 200, "{body}");
     let (st, body) = send(
         c.patch(&url)
-            .bearer_auth(&oleg)
+            .bearer_auth(oleg)
             .json(&json!({"norad_id": 12345})),
     )
     .await;
     assert_eq!((st, body["field"].as_str()), (409, Some("norad_id")));
     let (st, body) = send(
         c.patch(&url)
-            .bearer_auth(&oleg)
+            .bearer_auth(oleg)
             .json(&json!({"inertia_kgm2": [[1.0, 0.0], [0.0, 1.0]]})),
     )
     .await;
@@ -135,7 +130,7 @@ async fn a_satellite_is_edited_and_keeps_its_norad_id(w: &World, sat: i64) {
     );
     let (st, body) = send(
         c.patch(&url)
-            .bearer_auth(&oleg)
+            .bearer_auth(oleg)
             .json(&json!({"inertia_kgm2": [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]]})),
     )
     .await;
@@ -148,25 +143,25 @@ async fn the_tle_a_run_used_stays(w: &World, sat: i64) {
     let (_, sim) = simulated(300.0);
     let up = c
         .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
-        .bearer_auth(&oleg)
+        .bearer_auth(oleg)
         .header("content-type", "text/csv")
         .body(sim.telemetry.to_csv())
         .json_value()
         .await;
     let run = up["run_id"].as_i64().unwrap();
-    let used = get_json(&c, &s, &vera, &format!("/api/v1/runs/{run}")).await["tle_id"].as_i64();
-    let tles = items(&get_json(&c, &s, &vera, &format!("/api/v1/satellites/{sat}/tles")).await);
+    let used = get_json(c, s, vera, &format!("/api/v1/runs/{run}")).await["tle_id"].as_i64();
+    let tles = items(&get_json(c, s, vera, &format!("/api/v1/satellites/{sat}/tles")).await);
     let used = used.unwrap_or_else(|| tles[0]["id"].as_i64().unwrap());
     let (st, _) = send(
         c.delete(s.url(&format!("/api/v1/tles/{used}")))
-            .bearer_auth(&oleg),
+            .bearer_auth(oleg),
     )
     .await;
     assert_eq!(st, 409, "the TLE of a run");
     let spare = "SIRIUSSAT-1\n1 43595U 98067PG  19298.76289908 +.00016989 +00000-0 +18100-3 0  9990\n2 43595 051.6355 057.5809 0003042 242.1498 117.9189 15.64098836067869";
     let added = c
         .post(s.url(&format!("/api/v1/satellites/{sat}/tles")))
-        .bearer_auth(&oleg)
+        .bearer_auth(oleg)
         .header("content-type", "text/plain")
         .body(spare)
         .json_value()
@@ -174,7 +169,7 @@ async fn the_tle_a_run_used_stays(w: &World, sat: i64) {
     let spare_id = added["ids"][0].as_i64().expect("the spare TLE is new");
     let (st, _) = send(
         c.delete(s.url(&format!("/api/v1/tles/{spare_id}")))
-            .bearer_auth(&oleg),
+            .bearer_auth(oleg),
     )
     .await;
     assert_eq!(st, 204);
@@ -184,16 +179,16 @@ async fn the_tle_a_run_used_stays(w: &World, sat: i64) {
 async fn a_satellite_with_passes_stays(w: &World, sat: i64) {
     let (c, s, admin, oleg) = (&w.c, &w.s, &w.admin.token, &w.operator.token);
     let url = s.url(&format!("/api/v1/satellites/{sat}"));
-    let (st, body) = send(c.delete(&url).bearer_auth(&admin)).await;
+    let (st, body) = send(c.delete(&url).bearer_auth(admin)).await;
     assert_eq!(st, 409);
     assert!(
         body["detail"].as_str().unwrap().contains("1 passes"),
         "{body}"
     );
-    let empty = c.post(s.url("/api/v1/satellites")).bearer_auth(&oleg).json(&json!({"name": "TEST", "inertia_kgm2": [[0.002, 0.0, 0.0], [0.0, 0.002, 0.0], [0.0, 0.0, 0.002]], "dipole_max_Am2": 0.1})).json_value().await["id"].as_i64().unwrap();
+    let empty = c.post(s.url("/api/v1/satellites")).bearer_auth(oleg).json(&json!({"name": "TEST", "inertia_kgm2": [[0.002, 0.0, 0.0], [0.0, 0.002, 0.0], [0.0, 0.0, 0.002]], "dipole_max_Am2": 0.1})).json_value().await["id"].as_i64().unwrap();
     let (st, _) = send(
         c.delete(s.url(&format!("/api/v1/satellites/{empty}")))
-            .bearer_auth(&admin),
+            .bearer_auth(admin),
     )
     .await;
     assert_eq!(st, 204);
@@ -202,7 +197,7 @@ async fn a_satellite_with_passes_stays(w: &World, sat: i64) {
 /// Every change is in the audit, by its actor.
 async fn every_change_is_audited_by_its_actor(w: &World) {
     let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
-    let audit = items(&get_json(&c, &s, &admin, "/api/v1/audit?limit=500").await);
+    let audit = items(&get_json(c, s, admin, "/api/v1/audit?limit=500").await);
     for (action, who) in [
         ("station.edit", "oleg"),
         ("station.delete", "admin"),
@@ -326,7 +321,7 @@ async fn omm_json_is_taken_as_tles() {
     let (c, s, oleg) = (&w.c, &w.s, &w.operator.token);
     let sat = preset(c, s, oleg).await;
     let stored =
-        items(&get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{sat}/tles")).await)[0].clone();
+        items(&get_json(c, s, oleg, &format!("/api/v1/satellites/{sat}/tles")).await)[0].clone();
     let (l1, l2) = (
         stored["line1"].as_str().unwrap(),
         stored["line2"].as_str().unwrap(),
@@ -337,10 +332,10 @@ async fn omm_json_is_taken_as_tles() {
     let mut newer = same.clone();
     newer["EPOCH"] = json!("2019-10-25T18:18:34.480512");
     let url = s.url(&format!("/api/v1/satellites/{sat}/tles"));
-    let (st, body) = send(c.post(&url).bearer_auth(&oleg).json(&json!([same, newer]))).await;
+    let (st, body) = send(c.post(&url).bearer_auth(oleg).json(&json!([same, newer]))).await;
     assert_eq!(st, 201, "{body}");
     assert_eq!(body["received"].as_u64(), Some(2), "{body}");
-    let tles = items(&get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{sat}/tles")).await);
+    let tles = items(&get_json(c, s, oleg, &format!("/api/v1/satellites/{sat}/tles")).await);
     assert!(
         tles.iter().any(|t| t["epoch_utc"]
             .as_str()
@@ -359,16 +354,11 @@ async fn omm_json_is_taken_as_tles() {
     assert_eq!(again, elements, "{r1} / {r2}");
     let mut broken = same.clone();
     broken["MEAN_MOTION"] = json!("fast");
-    let (st, body) = send(
-        c.post(&url)
-            .bearer_auth(&oleg)
-            .json(&json!([newer, broken])),
-    )
-    .await;
+    let (st, body) = send(c.post(&url).bearer_auth(oleg).json(&json!([newer, broken]))).await;
     assert_eq!(st, 422, "{body}");
     assert_eq!(body["field"], "[1].MEAN_MOTION", "{body}");
     let mut other = same.clone();
     other["NORAD_CAT_ID"] = json!(25544);
-    let (st, body) = send(c.post(&url).bearer_auth(&oleg).json(&other)).await;
+    let (st, body) = send(c.post(&url).bearer_auth(oleg).json(&other)).await;
     assert_eq!(st, 422, "another satellite's elements: {body}");
 }

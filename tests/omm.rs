@@ -28,7 +28,7 @@ async fn a_six_digit_norad_id_gets_an_orbit_passes_a_schedule_and_a_run() {
     let mut w = World::empty(dir.path());
     let oleg = w.operator.token.clone();
     let c = w.c.clone();
-    let mut s = &mut w.s;
+    let s = &mut w.s;
     let (sc, sim) = simulated(900.0);
     let (st, sat) = send(
         c.post(s.url("/api/v1/satellites"))
@@ -47,7 +47,7 @@ async fn a_six_digit_norad_id_gets_an_orbit_passes_a_schedule_and_a_run() {
     let (st, added) = send(c.post(s.url(&tles)).bearer_auth(&oleg).json(&json!([omm]))).await;
     assert_eq!((st, added["added"].as_u64()), (201, Some(1)), "{added}");
     // Stored as it came: the OMM, no TLE lines (they cannot hold it).
-    let stored = get_json(&c, &s, &oleg, &tles).await["items"][0].clone();
+    let stored = get_json(&c, s, &oleg, &tles).await["items"][0].clone();
     assert_eq!(stored["line1"], Value::Null, "{stored}");
     assert_eq!(stored["omm"]["NORAD_CAT_ID"], 123456, "{stored}");
     assert_eq!(stored["omm"]["MEAN_MOTION"], omm["MEAN_MOTION"], "{stored}");
@@ -71,7 +71,7 @@ async fn a_six_digit_norad_id_gets_an_orbit_passes_a_schedule_and_a_run() {
     let from = sc.start.clone();
     let predicted = get_json(
         &c,
-        &s,
+        s,
         &oleg,
         &format!(
             "/api/v1/satellites/{sat}/predicted-passes?station={station_id}&hours=24&from={from}"
@@ -104,7 +104,7 @@ async fn a_six_digit_norad_id_gets_an_orbit_passes_a_schedule_and_a_run() {
     // The schedule has them too.
     let sched = get_json(
         &c,
-        &s,
+        s,
         &oleg,
         &format!("/api/v1/schedule?hours=24&from={from}"),
     )
@@ -126,7 +126,7 @@ async fn a_six_digit_norad_id_gets_an_orbit_passes_a_schedule_and_a_run() {
         .json_value()
         .await;
     let run = up["run_id"].as_i64().unwrap_or_else(|| panic!("{up}"));
-    let r = wait_run(&c, &mut s, &oleg, run, 120).await;
+    let r = wait_run(&c, s, &oleg, run, 120).await;
     assert_eq!(r["status"], "succeeded", "{r}");
     assert_eq!(r["tle_id"], stored["id"], "{r}");
 }
@@ -141,7 +141,7 @@ async fn omm_xml_is_answered_415_never_read_as_a_tle() {
     let oleg = w.operator.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    let sat = preset(&c, &s, &oleg).await;
+    let sat = preset(&c, s, &oleg).await;
     let url = s.url(&format!("/api/v1/satellites/{sat}/tles"));
     let xml = r#"<?xml version="1.0" encoding="UTF-8"?>
 <ndm xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"><omm id="CCSDS_OMM_VERS" version="3.0"><header><CREATION_DATE>2026-01-01T00:00:00</CREATION_DATE><ORIGINATOR>TEST</ORIGINATOR></header><body><segment><metadata><OBJECT_NAME>SIRIUSSAT-1</OBJECT_NAME><OBJECT_ID>1998-067PG</OBJECT_ID><CENTER_NAME>EARTH</CENTER_NAME><REF_FRAME>TEME</REF_FRAME><TIME_SYSTEM>UTC</TIME_SYSTEM><MEAN_ELEMENT_THEORY>SGP4</MEAN_ELEMENT_THEORY></metadata><data><meanElements><EPOCH>2019-10-24T18:18:33.680512</EPOCH><MEAN_MOTION>15.64098836</MEAN_MOTION><ECCENTRICITY>.0003042</ECCENTRICITY><INCLINATION>51.6355</INCLINATION><RA_OF_ASC_NODE>57.5809</RA_OF_ASC_NODE><ARG_OF_PERICENTER>242.1498</ARG_OF_PERICENTER><MEAN_ANOMALY>117.9189</MEAN_ANOMALY></meanElements></data></segment></body></omm></ndm>"#;
@@ -169,6 +169,6 @@ async fn omm_xml_is_answered_415_never_read_as_a_tle() {
         assert_eq!(p["field"], "body", "{p}");
         assert!(p["detail"].as_str().unwrap().contains("XML"), "{p}");
     }
-    let tles = get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{sat}/tles")).await;
+    let tles = get_json(&c, s, &oleg, &format!("/api/v1/satellites/{sat}/tles")).await;
     assert_eq!(tles["items"].as_array().map(Vec::len), Some(1), "{tles}");
 }

@@ -35,7 +35,7 @@ async fn a_six_digit_norad_omm_is_stored_once_and_predicts_passes() {
             .await;
         assert_eq!(added["added"], expected, "{added}");
     }
-    let tles = get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{sat}/tles")).await;
+    let tles = get_json(&c, s, &oleg, &format!("/api/v1/satellites/{sat}/tles")).await;
     let items = tles["items"].as_array().unwrap();
     assert_eq!(items.len(), 1, "{tles}");
     assert_eq!(
@@ -46,7 +46,7 @@ async fn a_six_digit_norad_omm_is_stored_once_and_predicts_passes() {
     let station = c.post(s.url("/api/v1/stations")).bearer_auth(&oleg).json(&json!({"name": "Samara", "lat_deg": 53.2123, "lon_deg": 50.1785, "min_elevation_deg": 10.0})).json_value().await;
     let predicted = get_json(
         &c,
-        &s,
+        s,
         &oleg,
         &format!(
             "/api/v1/satellites/{sat}/predicted-passes?station={}&hours=24&from=2019-10-24T18:00:00Z",

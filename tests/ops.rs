@@ -10,7 +10,7 @@ async fn metrics_readiness_and_every_error_a_problem() {
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &mut w.s;
-    let sat = preset(&c, &s, &admin).await;
+    let sat = preset(&c, s, &admin).await;
     let (_, sim) = simulated(120.0);
     let up = c
         .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
@@ -158,7 +158,7 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
     let admin = w.admin.token.clone();
     let oleg = w.operator.token.clone();
     let c = w.c.clone();
-    let mut s = &mut w.s;
+    let s = &mut w.s;
     let put = |url: Value, who: String| {
         let (c, u) = (c.clone(), s.url("/api/v1/webhook"));
         async move {
@@ -172,7 +172,7 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
     assert_eq!(put(Value::from("ftp://x"), admin.clone()).await, 422);
     assert_eq!(put(Value::from(hook.clone()), oleg.clone()).await, 403);
     assert_eq!(put(Value::from(hook.clone()), admin.clone()).await, 200);
-    let sat = preset(&c, &s, &admin).await;
+    let sat = preset(&c, s, &admin).await;
     // Twenty samples of a constant field: the run fails.
     let mut csv = String::from("time_utc,mag_x_nT,mag_y_nT,mag_z_nT\n");
     for i in 0..20 {
@@ -186,10 +186,7 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
         .json_value()
         .await;
     let run = up["run_id"].as_i64().unwrap();
-    assert_eq!(
-        wait_run(&c, &mut s, &oleg, run, 60).await["status"],
-        "failed"
-    );
+    assert_eq!(wait_run(&c, s, &oleg, run, 60).await["status"], "failed");
     let pool = crate::common::pool(&db).await;
     let http = magops::webhooks::Deliverer::new(true, None);
     let now = chrono::Utc::now();
@@ -234,7 +231,7 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
         1
     );
     assert_eq!(received.lock().unwrap()[1]["kind"], "tle.stale");
-    let audit = get_json(&c, &s, &admin, "/api/v1/audit?limit=500").await;
+    let audit = get_json(&c, s, &admin, "/api/v1/audit?limit=500").await;
     let list = audit
         .as_array()
         .cloned()

@@ -147,7 +147,7 @@ async fn internal_targets_are_refused_without_the_flag() {
         "http://[fd00::1]/hook".to_string(),
         "http://[fe80::1]/hook".to_string(),
     ] {
-        let (status, body) = put_hook(&c, &s, &admin, json!({ "url": url })).await;
+        let (status, body) = put_hook(&c, s, &admin, json!({ "url": url })).await;
         assert_eq!(
             (status, body["field"].as_str()),
             (422, Some("url")),
@@ -155,7 +155,7 @@ async fn internal_targets_are_refused_without_the_flag() {
         );
     }
     assert_eq!(
-        get_json(&c, &s, &admin, "/api/v1/webhook").await,
+        get_json(&c, s, &admin, "/api/v1/webhook").await,
         Value::Null
     );
     // Stored anyway: by name and by literal address, each delivery fails without a request.
@@ -175,7 +175,7 @@ async fn internal_targets_are_refused_without_the_flag() {
             .await
             .unwrap();
         tx.commit().await.unwrap();
-        test_event(&c, &s, &admin).await;
+        test_event(&c, s, &admin).await;
         let n = magops::webhooks::deliver_due(&pool, &strict, chrono::Utc::now())
             .await
             .unwrap();
@@ -186,7 +186,7 @@ async fn internal_targets_are_refused_without_the_flag() {
         "the receiver was reached: {:?}",
         seen.lock().unwrap()
     );
-    let failed = audit(&c, &s, &admin)
+    let failed = audit(&c, s, &admin)
         .await
         .into_iter()
         .filter(|e| e["action"] == "webhook.failed")
@@ -209,9 +209,9 @@ async fn a_redirecting_receiver_is_not_followed() {
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    let (status, body) = put_hook(&c, &s, &admin, json!({ "url": format!("{base}/redir") })).await;
+    let (status, body) = put_hook(&c, s, &admin, json!({ "url": format!("{base}/redir") })).await;
     assert_eq!(status, 200, "{body}");
-    test_event(&c, &s, &admin).await;
+    test_event(&c, s, &admin).await;
     let pool = pool(&db).await;
     let via = magops::webhooks::Deliverer::new(true, None);
     let n = magops::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
@@ -245,7 +245,7 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
     let c = w.c.clone();
     let s = &w.s;
     let url = format!("{base}/hook");
-    let (status, set) = put_hook(&c, &s, &admin, json!({ "url": url })).await;
+    let (status, set) = put_hook(&c, s, &admin, json!({ "url": url })).await;
     assert_eq!(status, 200, "{set}");
     let secret = set["secret"]
         .as_str()
@@ -255,14 +255,14 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
         secret.starts_with("mgw_") && secret.len() == 4 + 64,
         "{secret}"
     );
-    let got = get_json(&c, &s, &admin, "/api/v1/webhook").await;
+    let got = get_json(&c, s, &admin, "/api/v1/webhook").await;
     assert_eq!(got["url"], url.as_str());
     assert!(got.get("secret").is_none(), "GET shows the secret: {got}");
     assert!(!got.to_string().contains(&secret));
 
     let pool = pool(&db).await;
     let via = magops::webhooks::Deliverer::new(true, Some("https://ops.example/magops/".into()));
-    let event = test_event(&c, &s, &admin).await;
+    let event = test_event(&c, s, &admin).await;
     assert_eq!(
         magops::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
             .await
@@ -289,7 +289,7 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
     let given = "receiver-chose-this-0123456789";
     let (status, set) = put_hook(
         &c,
-        &s,
+        s,
         &admin,
         json!({ "url": url, "secret": given, "events": ["uplink.*"] }),
     )
@@ -317,7 +317,7 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
     .await
     .unwrap();
     tx.commit().await.unwrap();
-    test_event(&c, &s, &admin).await;
+    test_event(&c, s, &admin).await;
     assert_eq!(
         magops::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
             .await
@@ -353,7 +353,7 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
         (json!({ "url": url, "events": [] }), "events"),
         (json!({ "url": null, "secret": given }), "url"),
     ] {
-        let (status, got) = put_hook(&c, &s, &admin, body.clone()).await;
+        let (status, got) = put_hook(&c, s, &admin, body.clone()).await;
         assert_eq!(
             (status, got["field"].as_str()),
             (422, Some(field)),
@@ -397,10 +397,9 @@ async fn the_audit_keeps_no_secret_and_tells_no_port_state() {
         format!("http://user:s3cr3t@127.0.0.1:{port}/missing?key=SECRETKEY123"),
         format!("http://user:s3cr3t@127.0.0.1:{closed}/missing?key=SECRETKEY123"),
     ] {
-        let (status, body) =
-            put_hook(&c, &s, &admin, json!({ "url": url, "secret": secret })).await;
+        let (status, body) = put_hook(&c, s, &admin, json!({ "url": url, "secret": secret })).await;
         assert_eq!(status, 200, "{body}");
-        test_event(&c, &s, &admin).await;
+        test_event(&c, s, &admin).await;
         assert_eq!(
             magops::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
                 .await
@@ -408,9 +407,9 @@ async fn the_audit_keeps_no_secret_and_tells_no_port_state() {
             0
         );
     }
-    let (_, set) = put_hook(&c, &s, &admin, json!({ "url": format!("{base}/hook") })).await;
+    let (_, set) = put_hook(&c, s, &admin, json!({ "url": format!("{base}/hook") })).await;
     let generated = set["secret"].as_str().unwrap().to_string();
-    let entries = audit(&c, &s, &vera).await;
+    let entries = audit(&c, s, &vera).await;
     let text = serde_json::to_string(&entries).unwrap();
     for leak in [
         "s3cr3t",

@@ -232,10 +232,10 @@ async fn callsigns_are_unique_among_satellites() {
     let dir = tempfile::tempdir().unwrap();
     let w = World::empty(dir.path());
     let (s, c, admin, oleg) = (&w.s, &w.c, &w.admin.token, &w.operator.token);
-    let real = preset(&c, &s, &oleg).await; // SIRIUSSAT-1, RS13S
+    let real = preset(c, s, oleg).await; // SIRIUSSAT-1, RS13S
     let url = s.url("/api/v1/satellites");
     for call in ["RS13S", "rs13s", " RS13S "] {
-        let (st, body) = send(c.post(&url).bearer_auth(&admin).json(&sat_doc(
+        let (st, body) = send(c.post(&url).bearer_auth(admin).json(&sat_doc(
             "TWIN",
             call,
             json!({}),
@@ -251,7 +251,7 @@ async fn callsigns_are_unique_among_satellites() {
     // The preset twice is the same callsign twice.
     let (st, body) = send(
         c.post(s.url("/api/v1/satellites/presets/siriussat-1"))
-            .bearer_auth(&oleg),
+            .bearer_auth(oleg),
     )
     .await;
     assert_eq!(
@@ -260,7 +260,7 @@ async fn callsigns_are_unique_among_satellites() {
         "{body}"
     );
     // Another SSID is another address.
-    let (st, body) = send(c.post(&url).bearer_auth(&oleg).json(&sat_doc(
+    let (st, body) = send(c.post(&url).bearer_auth(oleg).json(&sat_doc(
         "TWIN",
         "RS13S-1",
         json!({}),
@@ -271,7 +271,7 @@ async fn callsigns_are_unique_among_satellites() {
     let one = s.url(&format!("/api/v1/satellites/{twin}"));
     let (st, body) = send(
         c.patch(&one)
-            .bearer_auth(&oleg)
+            .bearer_auth(oleg)
             .json(&json!({"callsign": "RS13S"})),
     )
     .await;
@@ -283,19 +283,19 @@ async fn callsigns_are_unique_among_satellites() {
     // Its own callsign again, and no callsign, are fine.
     let (st, body) = send(
         c.patch(&one)
-            .bearer_auth(&oleg)
+            .bearer_auth(oleg)
             .json(&json!({"callsign": "rs13s-1", "name": "TWIN-1"})),
     )
     .await;
     assert_eq!(st, 200, "{body}");
     let (st, body) = send(
         c.patch(&one)
-            .bearer_auth(&oleg)
+            .bearer_auth(oleg)
             .json(&json!({"callsign": null})),
     )
     .await;
     assert_eq!((st, body["callsign"].clone()), (200, Value::Null), "{body}");
-    let satellites = get_json(&c, &s, &admin, "/api/v1/satellites").await;
+    let satellites = get_json(c, s, admin, "/api/v1/satellites").await;
     let calls: Vec<&Value> = satellites["items"]
         .as_array()
         .unwrap()
@@ -399,11 +399,11 @@ async fn names_with_control_characters_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let w = World::empty(dir.path());
     let (s, c, admin) = (&w.s, &w.c, &w.admin.token);
-    let sat = preset(&c, &s, &admin).await;
+    let sat = preset(c, s, admin).await;
     let st_body = |name: &str| json!({"name": name, "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0});
     let (st, station) = send(
         c.post(s.url("/api/v1/stations"))
-            .bearer_auth(&admin)
+            .bearer_auth(admin)
             .json(&st_body("Sirius")),
     )
     .await;
@@ -420,7 +420,7 @@ async fn names_with_control_characters_are_refused() {
     ] {
         let (st, body) = send(
             c.post(s.url("/api/v1/satellites"))
-                .bearer_auth(&admin)
+                .bearer_auth(admin)
                 .json(&sat_doc(bad, "RS55S", json!({}))),
         )
         .await;
@@ -431,7 +431,7 @@ async fn names_with_control_characters_are_refused() {
         );
         let (st, body) = send(
             c.patch(s.url(&format!("/api/v1/satellites/{sat}")))
-                .bearer_auth(&admin)
+                .bearer_auth(admin)
                 .json(&json!({ "name": bad })),
         )
         .await;
@@ -442,7 +442,7 @@ async fn names_with_control_characters_are_refused() {
         );
         let (st, body) = send(
             c.post(s.url("/api/v1/stations"))
-                .bearer_auth(&admin)
+                .bearer_auth(admin)
                 .json(&st_body(bad)),
         )
         .await;
@@ -453,7 +453,7 @@ async fn names_with_control_characters_are_refused() {
         );
         let (st, body) = send(
             c.patch(s.url(&format!("/api/v1/stations/{station}")))
-                .bearer_auth(&admin)
+                .bearer_auth(admin)
                 .json(&json!({ "name": bad })),
         )
         .await;
@@ -466,7 +466,7 @@ async fn names_with_control_characters_are_refused() {
     // Other Unicode is a name like any.
     let (st, body) = send(
         c.patch(s.url(&format!("/api/v1/satellites/{sat}")))
-            .bearer_auth(&admin)
+            .bearer_auth(admin)
             .json(&json!({"name": "Сириус-1 ✓"})),
     )
     .await;
@@ -526,8 +526,8 @@ async fn exports_neutralise_formulas_and_the_aem_keeps_the_runs_name() {
     let mut w = World::empty(dir.path());
     let admin = w.admin.token.clone();
     let c = w.c.clone();
-    let mut s = &mut w.s;
-    let run = run_with_formulas(&mut s, &admin).await;
+    let s = &mut w.s;
+    let run = run_with_formulas(s, &admin).await;
     let (id, pass) = (
         run["id"].as_i64().unwrap(),
         run["pass_id"].as_i64().unwrap(),
@@ -600,7 +600,7 @@ async fn exports_neutralise_formulas_and_the_aem_keeps_the_runs_name() {
     );
     let sat = run["params"]["satellite"]["norad_id"].clone();
     assert_eq!(sat, 43595);
-    let sat_id = get_json(&c, &s, &admin, "/api/v1/satellites").await["items"][0]["id"]
+    let sat_id = get_json(&c, s, &admin, "/api/v1/satellites").await["items"][0]["id"]
         .as_i64()
         .unwrap();
     let (st, body) = send(
@@ -759,7 +759,7 @@ async fn twenty_thousand_tles_are_stored_in_batches() {
     let dir = tempfile::tempdir().unwrap();
     let w = World::empty(dir.path());
     let (s, c, admin) = (&w.s, &w.c, &w.admin.token);
-    let sat = preset(&c, &s, &admin).await;
+    let sat = preset(c, s, admin).await;
     let body = many_tles(20_000);
     let url = s.url(&format!("/api/v1/satellites/{sat}/tles"));
     let upload = {
@@ -783,7 +783,7 @@ async fn twenty_thousand_tles_are_stored_in_batches() {
         let t = std::time::Instant::now();
         let (st, body) = send(
             c.post(s.url("/api/v1/stations"))
-                .bearer_auth(&admin)
+                .bearer_auth(admin)
                 .json(&json!({"name": format!("st {made}"), "lat_deg": 43.4, "lon_deg": 39.9})),
         )
         .await;

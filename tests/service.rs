@@ -809,7 +809,7 @@ async fn refused_uploads(w: &World, cases: &[Case]) -> usize {
     for (ct, q, body, note) in cases {
         let mut req = c
             .post(s.url(&format!("/api/v1/satellites/{sat}/passes{q}")))
-            .bearer_auth(&admin)
+            .bearer_auth(admin)
             .body(body.clone());
         if !ct.is_empty() {
             req = req.header("content-type", *ct);
@@ -881,7 +881,7 @@ async fn refused_tles_and_satellites(w: &World, good_csv: &str) -> usize {
     for (path, ct, body) in &more {
         let r = c
             .post(s.url(path))
-            .bearer_auth(&admin)
+            .bearer_auth(admin)
             .header("content-type", ct)
             .body(body.clone())
             .send()

@@ -51,9 +51,9 @@ async fn equal_bytes_heard_apart_are_two_beacons_and_within_5_s_one_frame() {
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    preset(&c, &s, &admin).await;
-    let samara = station_token(&c, &s, &admin, "Samara SSAU", "R2TST").await;
-    let sochi = station_token(&c, &s, &admin, "Sochi", "UA3ABC").await;
+    preset(&c, s, &admin).await;
+    let samara = station_token(&c, s, &admin, "Samara SSAU", "R2TST").await;
+    let sochi = station_token(&c, s, &admin, "Sochi", "UA3ABC").await;
     let post = |token: &str, t: DateTime<Utc>, frame: &[u8]| {
         let url = s.url(&format!("/api/v1/sids/{token}/telemetry"));
         let source = if token == samara { "R2TST" } else { "UA3ABC-2" };
@@ -111,7 +111,7 @@ async fn equal_bytes_heard_apart_are_two_beacons_and_within_5_s_one_frame() {
         (Some(false), Some(6)),
         "{taken}"
     );
-    let frames = get_json(&c, &s, &admin, &format!("/api/v1/passes/{pass}/frames")).await;
+    let frames = get_json(&c, s, &admin, &format!("/api/v1/passes/{pass}/frames")).await;
     let frames = frames["items"].as_array().unwrap();
     assert_eq!(frames.len(), 7, "{frames:?}");
     let all_zero = frames

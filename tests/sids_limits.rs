@@ -88,15 +88,15 @@ async fn frames_dated_far_from_now_are_refused_and_store_nothing() {
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    preset(&c, &s, &admin).await;
-    let (_, st) = station(&c, &s, &admin, "Sirius", "R2ANF").await;
+    preset(&c, s, &admin).await;
+    let (_, st) = station(&c, s, &admin, "Sirius", "R2ANF").await;
     let t2030 = DateTime::parse_from_rfc3339("2030-01-01T00:00:00Z")
         .unwrap()
         .to_utc();
     let mut refused = 0;
     for k in 0..300 {
         let t = t2030 + Duration::minutes(11 * k);
-        let (status, _, body) = post(&c, &s, &st, &form("R2ANF", t, &good(t.timestamp()))).await;
+        let (status, _, body) = post(&c, s, &st, &form("R2ANF", t, &good(t.timestamp()))).await;
         assert_eq!(
             (status, body["field"].as_str()),
             (422, Some("timestamp")),
@@ -111,7 +111,7 @@ async fn frames_dated_far_from_now_are_refused_and_store_nothing() {
     ] {
         let mut f = form("R2ANF", Utc::now(), &good(Utc::now().timestamp()));
         f[2].1 = far.to_string();
-        let (status, _, body) = post(&c, &s, &st, &f).await;
+        let (status, _, body) = post(&c, s, &st, &f).await;
         assert_eq!(
             (status, body["field"].as_str()),
             (422, Some("timestamp")),
@@ -132,7 +132,7 @@ async fn frames_dated_far_from_now_are_refused_and_store_nothing() {
     // Within a day of now, earlier or later: taken.
     for hours in [-23, 0, 23] {
         let t = Utc::now() + Duration::hours(hours);
-        let (status, _, body) = post(&c, &s, &st, &form("R2ANF", t, &good(t.timestamp()))).await;
+        let (status, _, body) = post(&c, s, &st, &form("R2ANF", t, &good(t.timestamp()))).await;
         assert_eq!(status, 201, "{hours} h: {body}");
     }
 }
@@ -151,9 +151,9 @@ async fn a_burst_past_the_station_rate_gets_429_with_retry_after() {
     let oleg = w.operator.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    preset(&c, &s, &admin).await;
-    let (_, sirius) = station(&c, &s, &admin, "Sirius", "R2ANF").await;
-    let (_, krasnodar) = station(&c, &s, &admin, "Krasnodar", "UB6ADC").await;
+    preset(&c, s, &admin).await;
+    let (_, sirius) = station(&c, s, &admin, "Sirius", "R2ANF").await;
+    let (_, krasnodar) = station(&c, s, &admin, "Krasnodar", "UB6ADC").await;
     let t0 = Utc::now() - Duration::minutes(30);
     let at = |k: i64| t0 + Duration::seconds(10 * k);
     let mut statuses = Vec::new();
@@ -161,7 +161,7 @@ async fn a_burst_past_the_station_rate_gets_429_with_retry_after() {
     for k in 0..8 {
         let (status, r, body) = post(
             &c,
-            &s,
+            s,
             &sirius,
             &form("R2ANF", at(k), &good(at(k).timestamp())),
         )
@@ -184,7 +184,7 @@ async fn a_burst_past_the_station_rate_gets_429_with_retry_after() {
     // The other station has its own rate, and an operator posting is not a station.
     let (status, _, body) = post(
         &c,
-        &s,
+        s,
         &krasnodar,
         &form("UB6ADC", at(2), &good(at(2).timestamp())),
     )
@@ -193,7 +193,7 @@ async fn a_burst_past_the_station_rate_gets_429_with_retry_after() {
     for k in 8..12 {
         let (status, _, body) = post(
             &c,
-            &s,
+            s,
             &oleg,
             &form("R2ANF", at(k), &good(at(k).timestamp())),
         )
@@ -226,16 +226,16 @@ async fn a_station_holds_at_most_its_cap_of_open_passes() {
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    preset(&c, &s, &admin).await;
-    let (_, sirius) = station(&c, &s, &admin, "Sirius", "R2ANF").await;
-    let (_, krasnodar) = station(&c, &s, &admin, "Krasnodar", "UB6ADC").await;
+    preset(&c, s, &admin).await;
+    let (_, sirius) = station(&c, s, &admin, "Sirius", "R2ANF").await;
+    let (_, krasnodar) = station(&c, s, &admin, "Krasnodar", "UB6ADC").await;
     let t0 = Utc::now() - Duration::hours(3);
     let at = |k: i64| t0 + Duration::minutes(11 * k);
     let mut passes = Vec::new();
     for k in 0..2 {
         let (status, _, body) = post(
             &c,
-            &s,
+            s,
             &sirius,
             &form("R2ANF", at(k), &good(at(k).timestamp())),
         )
@@ -246,7 +246,7 @@ async fn a_station_holds_at_most_its_cap_of_open_passes() {
     assert_ne!(passes[0], passes[1]);
     let (status, retry, body) = post(
         &c,
-        &s,
+        s,
         &sirius,
         &form("R2ANF", at(2), &good(at(2).timestamp())),
     )
@@ -262,7 +262,7 @@ async fn a_station_holds_at_most_its_cap_of_open_passes() {
     assert!(retry.is_some_and(|r| r >= 1), "Retry-After {retry:?}");
     // A frame 30 s after the first pass's joins it.
     let t = at(0) + Duration::seconds(30);
-    let (status, _, body) = post(&c, &s, &sirius, &form("R2ANF", t, &good(t.timestamp()))).await;
+    let (status, _, body) = post(&c, s, &sirius, &form("R2ANF", t, &good(t.timestamp()))).await;
     assert_eq!(
         (status, body["pass_id"].as_i64()),
         (201, Some(passes[0])),
@@ -271,7 +271,7 @@ async fn a_station_holds_at_most_its_cap_of_open_passes() {
     // The other station opens its own.
     let (status, _, body) = post(
         &c,
-        &s,
+        s,
         &krasnodar,
         &form("UB6ADC", at(5), &good(at(5).timestamp())),
     )
@@ -285,7 +285,7 @@ async fn a_station_holds_at_most_its_cap_of_open_passes() {
     assert_eq!(closed.len(), 3, "{closed:?}");
     let (status, _, body) = post(
         &c,
-        &s,
+        s,
         &sirius,
         &form("R2ANF", at(2), &good(at(2).timestamp())),
     )
@@ -308,8 +308,8 @@ async fn station_runs_do_not_spend_the_issuers_quota() {
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    let sat = preset(&c, &s, &admin).await;
-    let (station_id, st) = station(&c, &s, &admin, "Sirius", "R2ANF").await;
+    let sat = preset(&c, s, &admin).await;
+    let (station_id, st) = station(&c, s, &admin, "Sirius", "R2ANF").await;
     // Three passes of 20 beacons 10 s apart, an hour apart, the on-board clock 0.5 s behind.
     let mut passes = Vec::new();
     for p in 0..3 {
@@ -319,7 +319,7 @@ async fn station_runs_do_not_spend_the_issuers_quota() {
             let t = start + Duration::seconds(10 * k);
             let (status, _, body) = post(
                 &c,
-                &s,
+                s,
                 &st,
                 &form(
                     "R2ANF",
@@ -357,7 +357,7 @@ async fn station_runs_do_not_spend_the_issuers_quota() {
         .await,
         0
     );
-    let audit = get_json(&c, &s, &admin, "/api/v1/audit?action=pass.closed&limit=10").await;
+    let audit = get_json(&c, s, &admin, "/api/v1/audit?action=pass.closed&limit=10").await;
     let details: Vec<String> = audit["items"]
         .as_array()
         .or(audit.as_array())
@@ -398,8 +398,8 @@ async fn absurd_readings_are_refused_at_intake_and_never_become_samples() {
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    preset(&c, &s, &admin).await;
-    let (_, st) = station(&c, &s, &admin, "Sirius", "R2ANF").await;
+    preset(&c, s, &admin).await;
+    let (_, st) = station(&c, s, &admin, "Sirius", "R2ANF").await;
     let t0 = Utc::now() - Duration::hours(2);
     for (mag, gyro) in [
         ([1e30, -1e30, 3e38], [2.0, -3.0, 4.0]),
@@ -408,7 +408,7 @@ async fn absurd_readings_are_refused_at_intake_and_never_become_samples() {
     ] {
         let (status, _, body) = post(
             &c,
-            &s,
+            s,
             &st,
             &form("R2ANF", t0, &beacon(t0.timestamp(), mag, gyro)),
         )
@@ -433,7 +433,7 @@ async fn absurd_readings_are_refused_at_intake_and_never_become_samples() {
     let mut pass = 0;
     for k in 0..10 {
         let t = t0 + Duration::seconds(10 * k);
-        let (status, _, body) = post(&c, &s, &st, &form("R2ANF", t, &good(t.timestamp()))).await;
+        let (status, _, body) = post(&c, s, &st, &form("R2ANF", t, &good(t.timestamp()))).await;
         assert_eq!(status, 201, "{body}");
         pass = body["pass_id"].as_i64().unwrap();
     }
@@ -458,11 +458,11 @@ async fn absurd_readings_are_refused_at_intake_and_never_become_samples() {
         .await
         .unwrap();
     assert_eq!(closed, vec![pass]);
-    let p = get_json(&c, &s, &admin, &format!("/api/v1/passes/{pass}")).await;
+    let p = get_json(&c, s, &admin, &format!("/api/v1/passes/{pass}")).await;
     assert_eq!(p["samples"], 0, "{p}");
     assert_eq!(count(&pool, "SELECT count(*) FROM samples").await, 0);
     assert_eq!(count(&pool, "SELECT count(*) FROM runs").await, 0);
-    let audit = get_json(&c, &s, &admin, "/api/v1/audit?action=pass.closed").await;
+    let audit = get_json(&c, s, &admin, "/api/v1/audit?action=pass.closed").await;
     let detail = audit["items"].as_array().or(audit.as_array()).unwrap()[0]["detail"]
         .as_str()
         .unwrap()

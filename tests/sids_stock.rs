@@ -90,14 +90,14 @@ async fn gr_satellites_recorded_request_is_taken_as_sent() {
     let admin = w.admin.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    preset(&c, &s, &admin).await;
+    preset(&c, s, &admin).await;
     let (_, token) = samara(&c, &s.base, &admin).await;
     let (status, body) = raw(&s.base, &recorded(&token)).await;
     assert_eq!(status, 201, "{body}");
     assert_eq!(body["duplicate"], false);
     assert_eq!(body["kind"], "beacon", "{body}");
     let pass = body["pass_id"].as_i64().unwrap();
-    let p = get_json(&c, &s, &admin, &format!("/api/v1/passes/{pass}")).await;
+    let p = get_json(&c, s, &admin, &format!("/api/v1/passes/{pass}")).await;
     assert_eq!(p["start_utc"], "2018-08-22T13:48:22.417Z", "{p}");
     // As gr-satellites sent it: the callsign with its SSID, the coordinates with E and N.
     assert_eq!(
@@ -110,7 +110,7 @@ async fn gr_satellites_recorded_request_is_taken_as_sent() {
         )]
     );
     // The frame is the one SatNOGS received (the recording's origin).
-    let frames = get_json(&c, &s, &admin, &format!("/api/v1/passes/{pass}/frames")).await;
+    let frames = get_json(&c, s, &admin, &format!("/api/v1/passes/{pass}/frames")).await;
     let want = std::fs::read(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../tests/data/satnogs-219992/data_219992_2018-08-22T13-48-22"
@@ -175,7 +175,7 @@ async fn satnogs_style_names_times_without_zone_and_what_is_refused() {
     let oleg = w.operator.token.clone();
     let c = w.c.clone();
     let s = &w.s;
-    preset(&c, &s, &admin).await;
+    preset(&c, s, &admin).await;
     let (_, token) = samara(&c, &s.base, &admin).await;
     let beacon = |k: i64| {
         hex::encode_upper(magops::beacons::encode_extended_beacon(
@@ -189,15 +189,15 @@ async fn satnogs_style_names_times_without_zone_and_what_is_refused() {
     // The SatNOGS network's style: the station's name as `source` (any letter case), a time
     // without a zone (UTC), the fields in the body only.
     let f = form("samara ssau", "2018-08-22T13:48:22.000", &beacon(0));
-    let (status, _, body) = post_path(&c, &s, &token, &[], Some(&f)).await;
+    let (status, _, body) = post_path(&c, s, &token, &[], Some(&f)).await;
     assert_eq!(status, 201, "{body}");
     // The fields in the query string only (no body, no content type).
     let f = form("R2TST", "2018-08-22 13:48:32", &beacon(10));
-    let (status, _, body) = post_path(&c, &s, &token, &f, None).await;
+    let (status, _, body) = post_path(&c, s, &token, &f, None).await;
     assert_eq!(status, 201, "{body}");
     // Callsigns with any SSID; gr-satellites' whole-second time (`…T13:49Z`, no seconds).
     let f = form("r2tst-15", "2018-08-22T13:49Z", &beacon(38));
-    let (status, _, body) = post_path(&c, &s, &token, &f, Some(&f)).await;
+    let (status, _, body) = post_path(&c, s, &token, &f, Some(&f)).await;
     assert_eq!(status, 201, "{body}");
     let got = reception(&db).await;
     let got: Vec<(&str, &str)> = got.iter().map(|r| (r.0.as_str(), r.1.as_str())).collect();
@@ -213,7 +213,7 @@ async fn satnogs_style_names_times_without_zone_and_what_is_refused() {
     // Query string and body that disagree: 422 naming the field, nothing stored.
     let q = form("R2TST", "2018-08-22T13:50:00Z", &beacon(98));
     let b = form("R2TST", "2018-08-22T13:50:00Z", &beacon(99));
-    let (status, ct, body) = post_path(&c, &s, &token, &q, Some(&b)).await;
+    let (status, ct, body) = post_path(&c, s, &token, &q, Some(&b)).await;
     assert_eq!(
         (status, body["field"].as_str()),
         (422, Some("frame")),
@@ -223,7 +223,7 @@ async fn satnogs_style_names_times_without_zone_and_what_is_refused() {
     // Another station's callsign or name, through this station's token: 403 naming source.
     for other in ["UA3ABC", "R2TSTX-1", "Sochi", "R2TS"] {
         let f = form(other, "2018-08-22T13:50:00Z", &beacon(100));
-        let (status, _, body) = post_path(&c, &s, &token, &[], Some(&f)).await;
+        let (status, _, body) = post_path(&c, s, &token, &[], Some(&f)).await;
         assert_eq!(
             (status, body["field"].as_str()),
             (403, Some("source")),
@@ -242,7 +242,7 @@ async fn satnogs_style_names_times_without_zone_and_what_is_refused() {
     // A missing field is named.
     let mut f = form("R2TST", "2018-08-22T13:50:00Z", &beacon(100));
     f.retain(|(k, _)| *k != "frame");
-    let (status, _, body) = post_path(&c, &s, &token, &[], Some(&f)).await;
+    let (status, _, body) = post_path(&c, s, &token, &[], Some(&f)).await;
     assert_eq!(
         (status, body["field"].as_str()),
         (422, Some("frame")),
@@ -253,13 +253,13 @@ async fn satnogs_style_names_times_without_zone_and_what_is_refused() {
     // Wrong tokens: 401 problem+json, whatever the form; a user's token in the path: 403.
     for bad in ["mgs_nope", "%20", &format!("{token}x")] {
         let f = form("R2TST", "2018-08-22T13:50:00Z", &beacon(100));
-        let (status, ct, body) = post_path(&c, &s, bad, &[], Some(&f)).await;
+        let (status, ct, body) = post_path(&c, s, bad, &[], Some(&f)).await;
         assert_eq!(status, 401, "{bad}: {body}");
         assert!(ct.starts_with("application/problem+json"), "{ct}");
         assert!(!body.to_string().contains(&token), "{body}");
     }
     let f = form("R2TST", "2018-08-22T13:50:00Z", &beacon(100));
-    let (status, _, body) = post_path(&c, &s, &oleg, &[], Some(&f)).await;
+    let (status, _, body) = post_path(&c, s, &oleg, &[], Some(&f)).await;
     assert_eq!(status, 403, "{body}");
     assert!(body["detail"]
         .as_str()
@@ -288,14 +288,8 @@ async fn satnogs_style_names_times_without_zone_and_what_is_refused() {
     let body: Value = r.json().await.unwrap();
     assert_eq!(body["field"], "source", "{body}");
     // A revoked station token: 401.
-    let me = get_json(&c, &s, &admin, "/api/v1/me").await;
-    let tokens = get_json(
-        &c,
-        &s,
-        &admin,
-        &format!("/api/v1/users/{}/tokens", me["id"]),
-    )
-    .await;
+    let me = get_json(&c, s, &admin, "/api/v1/me").await;
+    let tokens = get_json(&c, s, &admin, &format!("/api/v1/users/{}/tokens", me["id"])).await;
     let station_token_id = tokens["items"]
         .as_array()
         .unwrap()
@@ -311,7 +305,7 @@ async fn satnogs_style_names_times_without_zone_and_what_is_refused() {
         .await;
     assert_eq!(r, 204);
     let f = form("R2TST", "2018-08-22T13:50:30Z", &beacon(128));
-    let (status, _, _) = post_path(&c, &s, &token, &[], Some(&f)).await;
+    let (status, _, _) = post_path(&c, s, &token, &[], Some(&f)).await;
     assert_eq!(status, 401);
 }
 

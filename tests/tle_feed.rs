@@ -213,14 +213,14 @@ async fn the_url_is_an_admins(w: &World, port: u16) {
     assert_eq!(st, 200, "{row}");
     assert_eq!(row["url"], url.as_str());
     assert_eq!(
-        get_json(&c, &s, &oleg, "/api/v1/tle-source").await["url"],
+        get_json(c, s, oleg, "/api/v1/tle-source").await["url"],
         url.as_str()
     );
-    let set = audit(&c, &s, &admin, "tle_source.set").await;
+    let set = audit(c, s, admin, "tle_source.set").await;
     assert_eq!(set[0]["detail"], "http://127.0.0.1", "{set:?}");
     assert_eq!(
         c.post(s.url("/api/v1/tle-source/fetch"))
-            .bearer_auth(&vera)
+            .bearer_auth(vera)
             .status_code()
             .await,
         403
@@ -231,7 +231,7 @@ async fn the_url_is_an_admins(w: &World, port: u16) {
 async fn the_first_fetch_by_an_operator(w: &World, sats: &Sats, seen: &Mutex<Vec<String>>) {
     let (c, s, oleg) = (&w.c, &w.s, &w.operator.token);
     let (big, preset_sat, broken, garbled) = (sats.big, sats.preset, sats.broken, sats.garbled);
-    let (st, report) = send(c.post(s.url("/api/v1/tle-source/fetch")).bearer_auth(&oleg)).await;
+    let (st, report) = send(c.post(s.url("/api/v1/tle-source/fetch")).bearer_auth(oleg)).await;
     assert_eq!(st, 200, "{report}");
     assert_eq!(
         (report["stored"].as_u64(), report["failures"].as_u64()),
@@ -273,16 +273,10 @@ async fn the_first_fetch_by_an_operator(w: &World, sats: &Sats, seen: &Mutex<Vec
             .any(|l| l.starts_with("GET /NORAD/elements/gp.php?CATNR=123456&FORMAT=json ")),
         "{requested:?}"
     );
-    let tles = get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{big}/tles")).await;
+    let tles = get_json(c, s, oleg, &format!("/api/v1/satellites/{big}/tles")).await;
     assert_eq!(tles["items"].as_array().unwrap().len(), 1, "{tles}");
     assert_eq!(tles["items"][0]["omm"]["NORAD_CAT_ID"], 123456);
-    let preset_tles = get_json(
-        &c,
-        &s,
-        &oleg,
-        &format!("/api/v1/satellites/{preset_sat}/tles"),
-    )
-    .await;
+    let preset_tles = get_json(c, s, oleg, &format!("/api/v1/satellites/{preset_sat}/tles")).await;
     assert_eq!(
         preset_tles["items"].as_array().unwrap().len(),
         1,
@@ -302,14 +296,10 @@ async fn the_second_fetch_stores_the_new_epoch(w: &World, sats: &Sats, answers: 
             json!([omm(123456, Some(E1)), omm(123456, Some(E2))]).to_string(),
         ),
     );
-    let (st, report) = send(
-        c.post(s.url("/api/v1/tle-source/fetch"))
-            .bearer_auth(&admin),
-    )
-    .await;
+    let (st, report) = send(c.post(s.url("/api/v1/tle-source/fetch")).bearer_auth(admin)).await;
     assert_eq!(st, 200, "{report}");
     assert_eq!(report["stored"], 1, "{report}");
-    let tles = get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{big}/tles")).await;
+    let tles = get_json(c, s, oleg, &format!("/api/v1/satellites/{big}/tles")).await;
     let epochs: Vec<&str> = tles["items"]
         .as_array()
         .unwrap()
@@ -326,7 +316,7 @@ async fn the_second_fetch_stores_the_new_epoch(w: &World, sats: &Sats, answers: 
 async fn each_epoch_and_failure_is_audited(w: &World, sats: &Sats) {
     let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     let big = sats.big;
-    let fetched = audit(&c, &s, &admin, "tle.fetch").await;
+    let fetched = audit(c, s, admin, "tle.fetch").await;
     assert_eq!(fetched.len(), 2, "{fetched:?}");
     assert!(
         fetched
@@ -334,7 +324,7 @@ async fn each_epoch_and_failure_is_audited(w: &World, sats: &Sats) {
             .all(|a| a["object"] == format!("satellite/{big}")),
         "{fetched:?}"
     );
-    let failed = audit(&c, &s, &admin, "tle.fetch_failed").await;
+    let failed = audit(c, s, admin, "tle.fetch_failed").await;
     assert_eq!(failed.len(), 4, "two failures a fetch: {failed:?}");
     assert!(
         failed.iter().any(|a| a["detail"]
@@ -430,7 +420,7 @@ async fn the_job_fetches_every_period() {
         .unwrap()
         .insert("654321".into(), (200, omm(654321, Some(E1)).to_string()));
     let port = feed(answers, Default::default()).await;
-    let sat = create(&c, &s, &admin, "Job", 654321).await;
+    let sat = create(&c, s, &admin, "Job", 654321).await;
     let url = format!("http://127.0.0.1:{port}/gp.php?CATNR={{norad}}&FORMAT=json");
     let (st, _) = send(
         c.put(s.url("/api/v1/tle-source"))
@@ -441,7 +431,7 @@ async fn the_job_fetches_every_period() {
     assert_eq!(st, 200);
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
     loop {
-        let tles = get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}/tles")).await;
+        let tles = get_json(&c, s, &admin, &format!("/api/v1/satellites/{sat}/tles")).await;
         if tles["items"].as_array().is_some_and(|i| !i.is_empty()) {
             assert_eq!(tles["items"][0]["omm"]["NORAD_CAT_ID"], 654321);
             break;
@@ -452,10 +442,10 @@ async fn the_job_fetches_every_period() {
         );
         tokio::time::sleep(std::time::Duration::from_millis(200)).await;
     }
-    let fetched = audit(&c, &s, &admin, "tle.fetch").await;
+    let fetched = audit(&c, s, &admin, "tle.fetch").await;
     assert_eq!(fetched.len(), 1, "{fetched:?}");
     assert_eq!(fetched[0]["user"], Value::Null, "{fetched:?}");
-    let source = get_json(&c, &s, &admin, "/api/v1/tle-source").await;
+    let source = get_json(&c, s, &admin, "/api/v1/tle-source").await;
     assert!(
         source["last_fetch_at"].is_string() && source["next_fetch_at"].is_string(),
         "{source}"
