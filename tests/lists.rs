@@ -75,63 +75,78 @@ async fn problem(c: &reqwest::Client, s: &Server, token: &str, path: &str) -> (u
 #[tokio::test(flavor = "multi_thread")]
 async fn lists_page_by_cursor_newest_first_with_filters() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("l.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
-    let sat = preset(&c, &s, &admin).await;
-    let st: Value = c
-        .post(s.url("/api/v1/stations"))
-        .bearer_auth(&admin)
-        .json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0}))
-        .json_value()
-        .await;
-    let station = st["id"].as_i64().unwrap();
+    let w = World::new(dir.path()).await;
     let (_, sim) = simulated(30.0);
     let t0 = sim.telemetry.samples[0].time;
     // 120 passes an hour apart; every third from the station.
     let mut uploaded = Vec::new();
     for i in 0..120 {
         let q = if i % 3 == 0 {
-            format!("?station_id={station}")
+            format!("?station_id={}", w.station())
         } else {
             String::new()
         };
-        let r = upload(&c, &s, &admin, sat, &q, pass_csv(&sim.telemetry, i)).await;
+        let r = upload(
+            &w.c,
+            &w.s,
+            &w.admin.token,
+            w.sat(),
+            &q,
+            pass_csv(&sim.telemetry, i),
+        )
+        .await;
         assert_eq!(r.status(), 201);
         uploaded.push(r.json::<Value>().await.unwrap()["id"].as_i64().unwrap());
     }
-    let newest_first: Vec<i64> = uploaded.iter().rev().copied().collect();
+    pages_of_fifty_newest_first(&w, &uploaded).await;
+    filters_by_station_and_time_keep_paging(&w, &uploaded, t0).await;
+    let pass = uploaded[0];
+    runs_uplinks_and_the_other_lists(&w, pass).await;
+    the_audit_log_pages_and_filters(&w, pass).await;
+    refusals_name_the_parameter(&w, pass).await;
+}
 
+/// Pages of 50: 50, 50, 20, each pass once, newest first, `next` and Link agreeing.
+async fn pages_of_fifty_newest_first(w: &World, uploaded: &[i64]) {
+    let (c, s, admin, sat) = (&w.c, &w.s, &w.admin.token, w.sat());
+    let newest_first: Vec<i64> = uploaded.iter().rev().copied().collect();
     // Pages of 50: 50, 50, 20, each pass once, newest first, `next` and Link agreeing.
     let (ids, pages) = walk(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         &format!("/api/v1/satellites/{sat}/passes?limit=50"),
     )
     .await;
     assert_eq!(pages, 3);
     assert_eq!(ids, newest_first);
     // The default page is 50; the last page has no next.
-    let first = get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}/passes")).await;
+    let first = get_json(c, s, admin, &format!("/api/v1/satellites/{sat}/passes")).await;
     assert_eq!(first["items"].as_array().unwrap().len(), 50);
     assert!(first["next"].as_str().unwrap().contains("cursor="));
     let all = get_json(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         &format!("/api/v1/satellites/{sat}/passes?limit=500"),
     )
     .await;
     assert_eq!(all["items"].as_array().unwrap().len(), 120);
     assert!(all["next"].is_null());
+}
 
+/// Filters: station, and a start-time range [t0 + 10 h, t0 + 20 h); paging keeps them.
+async fn filters_by_station_and_time_keep_paging(
+    w: &World,
+    uploaded: &[i64],
+    t0: estimator::time::Epoch,
+) {
+    let (c, s, admin, sat, station) = (&w.c, &w.s, &w.admin.token, w.sat(), w.station());
     // Filters: station, and a start-time range [t0 + 10 h, t0 + 20 h); paging keeps them.
     let (ids, pages) = walk(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         &format!("/api/v1/satellites/{sat}/passes?station={station}&limit=7"),
     )
     .await;
@@ -148,17 +163,20 @@ async fn lists_page_by_cursor_newest_first_with_filters() {
         at(10.0),
         at(20.0)
     );
-    let (ids, _) = walk(&c, &s, &admin, &range).await;
+    let (ids, _) = walk(c, s, admin, &range).await;
     let expected: Vec<i64> = (10..20).rev().map(|i| uploaded[i]).collect();
     assert_eq!(ids, expected);
+}
 
+/// Runs of a pass by status, uplinks by state, and the other lists' paging.
+async fn runs_uplinks_and_the_other_lists(w: &World, pass: i64) {
+    let (c, s, admin, sat) = (&w.c, &w.s, &w.admin.token, w.sat());
     // Runs of a pass by status (the first pass's run waits: no workers here); the other lists
     // take the same paging.
-    let pass = uploaded[0];
     let queued = get_json(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         &format!("/api/v1/passes/{pass}/runs?status=queued"),
     )
     .await;
@@ -168,17 +186,17 @@ async fn lists_page_by_cursor_newest_first_with_filters() {
         "the upload's run, queued (no workers here): {queued}"
     );
     let ok = get_json(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         &format!("/api/v1/passes/{pass}/runs?status=succeeded"),
     )
     .await;
     assert_eq!(ok["items"], json!([]));
     let ups = get_json(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         &format!("/api/v1/satellites/{sat}/uplinks?state=draft"),
     )
     .await;
@@ -189,36 +207,44 @@ async fn lists_page_by_cursor_newest_first_with_filters() {
         "/api/v1/users?limit=1",
         &format!("/api/v1/satellites/{sat}/tles?limit=1"),
     ] {
-        let (ids, _) = walk(&c, &s, &admin, path).await;
+        let (ids, _) = walk(c, s, admin, path).await;
         assert!(!ids.is_empty(), "{path}");
         let mut sorted = ids.clone();
         sorted.sort_unstable();
         sorted.dedup();
         assert_eq!(sorted.len(), ids.len(), "{path}: each once");
     }
+}
 
+/// The audit log: newest first, filters by actor, action, object, time; pages.
+async fn the_audit_log_pages_and_filters(w: &World, pass: i64) {
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
     // The audit log: newest first, filters by actor, action, object, time; pages.
-    let (ids, _) = walk(&c, &s, &admin, "/api/v1/audit?limit=50").await;
+    let (ids, _) = walk(c, s, admin, "/api/v1/audit?limit=50").await;
     assert!(ids.len() > 120);
     assert!(ids.windows(2).all(|w| w[0] > w[1]), "newest first");
     let (uploads, pages) = walk(
-        &c,
-        &s,
-        &admin,
+        c,
+        s,
+        admin,
         "/api/v1/audit?action=pass.upload&actor=admin&limit=50",
     )
     .await;
     assert_eq!(uploads.len(), 120);
     assert_eq!(pages, 3);
-    let nobody = get_json(&c, &s, &admin, "/api/v1/audit?actor=nobody").await;
+    let nobody = get_json(c, s, admin, "/api/v1/audit?actor=nobody").await;
     assert_eq!(nobody["items"], json!([]));
-    let one = get_json(&c, &s, &admin, &format!("/api/v1/audit?object=pass/{pass}")).await;
+    let one = get_json(c, s, admin, &format!("/api/v1/audit?object=pass/{pass}")).await;
     assert_eq!(one["items"][0]["action"], "pass.upload");
-    let future = get_json(&c, &s, &admin, "/api/v1/audit?from=2100-01-01T00:00:00Z").await;
+    let future = get_json(c, s, admin, "/api/v1/audit?from=2100-01-01T00:00:00Z").await;
     assert_eq!(future["items"], json!([]));
-    let past = get_json(&c, &s, &admin, "/api/v1/audit?to=2000-01-01T00:00:00Z").await;
+    let past = get_json(c, s, admin, "/api/v1/audit?to=2000-01-01T00:00:00Z").await;
     assert_eq!(past["items"], json!([]));
+}
 
+/// Refusals: 422 problems naming the parameter.
+async fn refusals_name_the_parameter(w: &World, pass: i64) {
+    let (c, s, admin, sat) = (&w.c, &w.s, &w.admin.token, w.sat());
     // Refusals: 422 problems naming the parameter.
     let cursor_of_text = hex::encode("abc");
     for (path, field) in [
@@ -259,7 +285,7 @@ async fn lists_page_by_cursor_newest_first_with_filters() {
         ("/api/v1/audit?to=2026-13-01".to_string(), "to"),
         ("/api/v1/audit?limit=100000".to_string(), "limit"),
     ] {
-        let (status, p) = problem(&c, &s, &admin, &path).await;
+        let (status, p) = problem(c, s, admin, &path).await;
         assert_eq!(status, 422, "{path}: {p}");
         assert_eq!(p["field"], field, "{path}: {p}");
     }
@@ -268,25 +294,25 @@ async fn lists_page_by_cursor_newest_first_with_filters() {
 #[tokio::test(flavor = "multi_thread")]
 async fn duplicate_uploads_are_409_unless_allowed_and_raw_has_a_strong_etag() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("d.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
-    let sat = preset(&c, &s, &admin).await;
+    let w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
+    let sat = preset(&c, s, &admin).await;
     let (_, sim) = simulated(30.0);
     let csv = pass_csv(&sim.telemetry, 0);
-    let r = upload(&c, &s, &admin, sat, "", csv.clone()).await;
+    let r = upload(&c, s, &admin, sat, "", csv.clone()).await;
     assert_eq!(r.status(), 201);
     let first = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
     let count = || async {
-        get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}/passes")).await["items"]
+        get_json(&c, s, &admin, &format!("/api/v1/satellites/{sat}/passes")).await["items"]
             .as_array()
             .unwrap()
             .len()
     };
 
     // The same bytes again: 409 naming the pass, nothing stored.
-    let r = upload(&c, &s, &admin, sat, "", csv.clone()).await;
+    let r = upload(&c, s, &admin, sat, "", csv.clone()).await;
     assert_eq!(r.status(), 409);
     assert_eq!(
         r.headers()[header::CONTENT_TYPE],
@@ -302,13 +328,13 @@ async fn duplicate_uploads_are_409_unless_allowed_and_raw_has_a_strong_etag() {
         "{p}"
     );
     assert_eq!(count().await, 1);
-    let audit = get_json(&c, &s, &admin, "/api/v1/audit?action=pass.upload").await;
+    let audit = get_json(&c, s, &admin, "/api/v1/audit?action=pass.upload").await;
     assert_eq!(audit["items"].as_array().unwrap().len(), 1);
     // Unless asked for; a bad value of the switch is 422.
-    let r = upload(&c, &s, &admin, sat, "?duplicate=yes", csv.clone()).await;
+    let r = upload(&c, s, &admin, sat, "?duplicate=yes", csv.clone()).await;
     assert_eq!(r.status(), 422);
     assert_eq!(r.json::<Value>().await.unwrap()["field"], "duplicate");
-    let r = upload(&c, &s, &admin, sat, "?duplicate=allow", csv.clone()).await;
+    let r = upload(&c, s, &admin, sat, "?duplicate=allow", csv.clone()).await;
     assert_eq!(r.status(), 201);
     assert_eq!(count().await, 2);
     // Other bytes are another pass; the same bytes for another satellite too.
@@ -319,7 +345,7 @@ async fn duplicate_uploads_are_409_unless_allowed_and_raw_has_a_strong_etag() {
         .await;
     let r = upload(
         &c,
-        &s,
+        s,
         &admin,
         other["id"].as_i64().unwrap(),
         "",
@@ -328,7 +354,7 @@ async fn duplicate_uploads_are_409_unless_allowed_and_raw_has_a_strong_etag() {
     .await;
     assert_eq!(r.status(), 201);
     assert_eq!(
-        upload(&c, &s, &admin, sat, "", pass_csv(&sim.telemetry, 1))
+        upload(&c, s, &admin, sat, "", pass_csv(&sim.telemetry, 1))
             .await
             .status(),
         201
@@ -372,16 +398,16 @@ async fn duplicate_uploads_are_409_unless_allowed_and_raw_has_a_strong_etag() {
 async fn answers_are_compressed_as_accepted_with_their_security_headers() {
     use std::io::Read;
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("z.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let sat: Value = c
         .post(s.url("/api/v1/satellites/presets/siriussat-1"))
         .bearer_auth(&admin)
         .json_value()
         .await;
-    let plain: Value = get_json(&c, &s, &admin, "/api/v1/satellites").await;
+    let plain: Value = get_json(&c, s, &admin, "/api/v1/satellites").await;
     for path in ["/api/v1/satellites", "/api/v1/openapi.json", "/app.js"] {
         let r = c
             .get(s.url(path))

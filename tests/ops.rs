@@ -6,11 +6,11 @@ use serde_json::Value;
 #[tokio::test(flavor = "multi_thread")]
 async fn metrics_readiness_and_every_error_a_problem() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("ops.db");
-    let admin = token(&db, "admin", "admin");
-    let mut s = Server::in_process(&db, None);
-    let c = client();
-    let sat = preset(&c, &s, &admin).await;
+    let mut w = World::empty(dir.path());
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &mut w.s;
+    let sat = preset(&c, s, &admin).await;
     let (_, sim) = simulated(120.0);
     let up = c
         .post(s.url(&format!("/api/v1/satellites/{sat}/passes")))
@@ -149,12 +149,16 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
     tokio::spawn(async move { axum::serve(listener, receiver).await });
 
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("hook.db");
-    let admin = token(&db, "admin", "admin");
-    let oleg = token(&db, "oleg", "operator");
     // The receiver is on this machine: private targets allowed.
-    let mut s = Server::in_process_with(&db, |c| c.allow_private_targets = true);
-    let c = client();
+    let mut w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.allow_private_targets = true)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let oleg = w.operator.token.clone();
+    let c = w.c.clone();
+    let s = &mut w.s;
     let put = |url: Value, who: String| {
         let (c, u) = (c.clone(), s.url("/api/v1/webhook"));
         async move {
@@ -168,7 +172,7 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
     assert_eq!(put(Value::from("ftp://x"), admin.clone()).await, 422);
     assert_eq!(put(Value::from(hook.clone()), oleg.clone()).await, 403);
     assert_eq!(put(Value::from(hook.clone()), admin.clone()).await, 200);
-    let sat = preset(&c, &s, &admin).await;
+    let sat = preset(&c, s, &admin).await;
     // Twenty samples of a constant field: the run fails.
     let mut csv = String::from("time_utc,mag_x_nT,mag_y_nT,mag_z_nT\n");
     for i in 0..20 {
@@ -182,10 +186,7 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
         .json_value()
         .await;
     let run = up["run_id"].as_i64().unwrap();
-    assert_eq!(
-        wait_run(&c, &mut s, &oleg, run, 60).await["status"],
-        "failed"
-    );
+    assert_eq!(wait_run(&c, s, &oleg, run, 60).await["status"], "failed");
     let pool = crate::common::pool(&db).await;
     let http = magops::jobs::webhooks::Deliverer::new(true, None);
     let now = chrono::Utc::now();
@@ -230,7 +231,7 @@ async fn webhook_events_are_delivered_with_retries_and_audited() {
         1
     );
     assert_eq!(received.lock().unwrap()[1]["kind"], "tle.stale");
-    let audit = get_json(&c, &s, &admin, "/api/v1/audit?limit=500").await;
+    let audit = get_json(&c, s, &admin, "/api/v1/audit?limit=500").await;
     let list = audit
         .as_array()
         .cloned()

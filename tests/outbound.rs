@@ -127,10 +127,11 @@ async fn internal_targets_are_refused_without_the_flag() {
     let (base, seen) = receiver().await;
     let port = base.rsplit(':').next().unwrap().to_string();
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("ssrf.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process(&db, None);
-    let c = client();
+    let w = World::empty(dir.path());
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     for url in [
         format!("{base}/hook"),
         format!("http://localhost:{port}/hook"),
@@ -146,7 +147,7 @@ async fn internal_targets_are_refused_without_the_flag() {
         "http://[fd00::1]/hook".to_string(),
         "http://[fe80::1]/hook".to_string(),
     ] {
-        let (status, body) = put_hook(&c, &s, &admin, json!({ "url": url })).await;
+        let (status, body) = put_hook(&c, s, &admin, json!({ "url": url })).await;
         assert_eq!(
             (status, body["field"].as_str()),
             (422, Some("url")),
@@ -154,7 +155,7 @@ async fn internal_targets_are_refused_without_the_flag() {
         );
     }
     assert_eq!(
-        get_json(&c, &s, &admin, "/api/v1/webhook").await,
+        get_json(&c, s, &admin, "/api/v1/webhook").await,
         Value::Null
     );
     // Stored anyway: by name and by literal address, each delivery fails without a request.
@@ -174,7 +175,7 @@ async fn internal_targets_are_refused_without_the_flag() {
             .await
             .unwrap();
         tx.commit().await.unwrap();
-        test_event(&c, &s, &admin).await;
+        test_event(&c, s, &admin).await;
         let n = magops::jobs::webhooks::deliver_due(&pool, &strict, chrono::Utc::now())
             .await
             .unwrap();
@@ -185,7 +186,7 @@ async fn internal_targets_are_refused_without_the_flag() {
         "the receiver was reached: {:?}",
         seen.lock().unwrap()
     );
-    let failed = audit(&c, &s, &admin)
+    let failed = audit(&c, s, &admin)
         .await
         .into_iter()
         .filter(|e| e["action"] == "webhook.failed")
@@ -200,13 +201,17 @@ async fn internal_targets_are_refused_without_the_flag() {
 async fn a_redirecting_receiver_is_not_followed() {
     let (base, seen) = receiver().await;
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("redirect.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process_with(&db, |c| c.allow_private_targets = true);
-    let c = client();
-    let (status, body) = put_hook(&c, &s, &admin, json!({ "url": format!("{base}/redir") })).await;
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.allow_private_targets = true)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
+    let (status, body) = put_hook(&c, s, &admin, json!({ "url": format!("{base}/redir") })).await;
     assert_eq!(status, 200, "{body}");
-    test_event(&c, &s, &admin).await;
+    test_event(&c, s, &admin).await;
     let pool = pool(&db).await;
     let via = magops::jobs::webhooks::Deliverer::new(true, None);
     let n = magops::jobs::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
@@ -231,12 +236,16 @@ async fn a_redirecting_receiver_is_not_followed() {
 async fn deliveries_are_signed_with_a_secret_shown_once() {
     let (base, seen) = receiver().await;
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("signed.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process_with(&db, |c| c.allow_private_targets = true);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.allow_private_targets = true)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let url = format!("{base}/hook");
-    let (status, set) = put_hook(&c, &s, &admin, json!({ "url": url })).await;
+    let (status, set) = put_hook(&c, s, &admin, json!({ "url": url })).await;
     assert_eq!(status, 200, "{set}");
     let secret = set["secret"]
         .as_str()
@@ -246,7 +255,7 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
         secret.starts_with("mgw_") && secret.len() == 4 + 64,
         "{secret}"
     );
-    let got = get_json(&c, &s, &admin, "/api/v1/webhook").await;
+    let got = get_json(&c, s, &admin, "/api/v1/webhook").await;
     assert_eq!(got["url"], url.as_str());
     assert!(got.get("secret").is_none(), "GET shows the secret: {got}");
     assert!(!got.to_string().contains(&secret));
@@ -254,7 +263,7 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
     let pool = pool(&db).await;
     let via =
         magops::jobs::webhooks::Deliverer::new(true, Some("https://ops.example/magops/".into()));
-    let event = test_event(&c, &s, &admin).await;
+    let event = test_event(&c, s, &admin).await;
     assert_eq!(
         magops::jobs::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
             .await
@@ -281,7 +290,7 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
     let given = "receiver-chose-this-0123456789";
     let (status, set) = put_hook(
         &c,
-        &s,
+        s,
         &admin,
         json!({ "url": url, "secret": given, "events": ["uplink.*"] }),
     )
@@ -309,7 +318,7 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
     .await
     .unwrap();
     tx.commit().await.unwrap();
-    test_event(&c, &s, &admin).await;
+    test_event(&c, s, &admin).await;
     assert_eq!(
         magops::jobs::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
             .await
@@ -345,7 +354,7 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
         (json!({ "url": url, "events": [] }), "events"),
         (json!({ "url": null, "secret": given }), "url"),
     ] {
-        let (status, got) = put_hook(&c, &s, &admin, body.clone()).await;
+        let (status, got) = put_hook(&c, s, &admin, body.clone()).await;
         assert_eq!(
             (status, got["field"].as_str()),
             (422, Some(field)),
@@ -353,7 +362,7 @@ async fn deliveries_are_signed_with_a_secret_shown_once() {
         );
     }
     // Only an admin sends a test.
-    let oleg = token(&db, "oleg", "operator");
+    let oleg = w.operator.token.clone();
     let r = c
         .post(s.url("/api/v1/webhook/test"))
         .bearer_auth(&oleg)
@@ -373,11 +382,15 @@ async fn the_audit_keeps_no_secret_and_tells_no_port_state() {
     let port = base.rsplit(':').next().unwrap().to_string();
     let closed = closed_port().await;
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("audit.db");
-    let admin = token(&db, "admin", "admin");
-    let vera = token(&db, "vera", "viewer");
-    let s = Server::in_process_with(&db, |c| c.allow_private_targets = true);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.allow_private_targets = true)),
+    );
+    let db = w.s.db.clone();
+    let admin = w.admin.token.clone();
+    let vera = w.viewer.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let pool = pool(&db).await;
     let via = magops::jobs::webhooks::Deliverer::new(true, None);
     let secret = "SIGNINGSECRET-0123456789";
@@ -385,10 +398,9 @@ async fn the_audit_keeps_no_secret_and_tells_no_port_state() {
         format!("http://user:s3cr3t@127.0.0.1:{port}/missing?key=SECRETKEY123"),
         format!("http://user:s3cr3t@127.0.0.1:{closed}/missing?key=SECRETKEY123"),
     ] {
-        let (status, body) =
-            put_hook(&c, &s, &admin, json!({ "url": url, "secret": secret })).await;
+        let (status, body) = put_hook(&c, s, &admin, json!({ "url": url, "secret": secret })).await;
         assert_eq!(status, 200, "{body}");
-        test_event(&c, &s, &admin).await;
+        test_event(&c, s, &admin).await;
         assert_eq!(
             magops::jobs::webhooks::deliver_due(&pool, &via, chrono::Utc::now())
                 .await
@@ -396,9 +408,9 @@ async fn the_audit_keeps_no_secret_and_tells_no_port_state() {
             0
         );
     }
-    let (_, set) = put_hook(&c, &s, &admin, json!({ "url": format!("{base}/hook") })).await;
+    let (_, set) = put_hook(&c, s, &admin, json!({ "url": format!("{base}/hook") })).await;
     let generated = set["secret"].as_str().unwrap().to_string();
-    let entries = audit(&c, &s, &vera).await;
+    let entries = audit(&c, s, &vera).await;
     let text = serde_json::to_string(&entries).unwrap();
     for leak in [
         "s3cr3t",

@@ -108,25 +108,65 @@ async fn audit(c: &reqwest::Client, s: &Server, token: &str, action: &str) -> Ve
 const E1: &str = "2019-10-25T18:18:33.680512";
 const E2: &str = "2019-10-26T06:00:00.000000";
 
+/// The satellites of the feed test: SiriusSat-1 from its preset and three created.
+struct Sats {
+    preset: i64,
+    big: i64,
+    broken: i64,
+    garbled: i64,
+}
+
+/// `PUT /tle-source` with `body` as `token`.
+fn put(w: &World, token: &str, body: Value) -> reqwest::RequestBuilder {
+    w.c.put(w.url("/api/v1/tle-source"))
+        .bearer_auth(token.to_string())
+        .json(&body)
+}
+
 /// Fetch on request: a six-digit NORAD id's OMM stored (then only its new epoch), the preset's
 /// epoch not stored again, a 500 and garbage reported by audit, webhook event and metric. On
 /// the old code there was no feed at all (404 on these routes).
 #[tokio::test(flavor = "multi_thread")]
 async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("feed.db");
-    let admin = token(&db, "admin", "admin");
-    let oleg = token(&db, "oleg", "operator");
-    let vera = token(&db, "vera", "viewer");
     // The periodic fetch off: this test fetches by request only.
-    let s = Server::in_process_with(&db, |c| {
+    let tune = |c: &mut magops::Config| {
         c.allow_private_targets = true;
         c.tle_fetch_hours = 0.0;
-    });
-    let c = client();
+    };
+    let w = World::users(dir.path(), Start::InProcess(Box::new(tune)));
+    let (c, s, admin, oleg) = (&w.c, &w.s, &w.admin.token, &w.operator.token);
     let answers: Answers = Default::default();
     let seen = Arc::new(Mutex::new(Vec::new()));
     let port = feed(answers.clone(), seen.clone()).await;
+    the_feed_answers(&answers);
+    let sats = Sats {
+        preset: preset(c, s, oleg).await,
+        big: create(c, s, oleg, "Next", 123456).await,
+        broken: create(c, s, oleg, "Broken", 200000).await,
+        garbled: create(c, s, oleg, "Garbled", 300000).await,
+    };
+    // No feed yet.
+    let (st, p) = send(c.post(s.url("/api/v1/tle-source/fetch")).bearer_auth(oleg)).await;
+    assert_eq!(st, 409, "{p}");
+    the_url_is_an_admins(&w, port).await;
+    the_first_fetch_by_an_operator(&w, &sats, &seen).await;
+    the_second_fetch_stores_the_new_epoch(&w, &sats, &answers).await;
+    each_epoch_and_failure_is_audited(&w, &sats).await;
+    failures_are_webhook_events_and_counted(&w, &sats).await;
+    // The source is removed by an admin; fetching is then 409 again.
+    assert_eq!(send(put(&w, admin, json!({"url": null}))).await.0, 200);
+    assert_eq!(
+        c.post(s.url("/api/v1/tle-source/fetch"))
+            .bearer_auth(oleg)
+            .status_code()
+            .await,
+        409
+    );
+}
+
+/// What the feed answers: a new NORAD id's OMM, the preset's own epoch, a 500 and garbage.
+fn the_feed_answers(answers: &Answers) {
     let (_, preset_text) = magops::domain::satellites::preset("siriussat-1").unwrap();
     let preset_epoch = estimator::orbit::Tle::parse(preset_text)
         .unwrap()
@@ -153,49 +193,45 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
         a.insert("200000".into(), (500, "Internal Server Error".into()));
         a.insert("300000".into(), (200, "No GP data found".into()));
     }
-    let preset_sat = preset(&c, &s, &oleg).await;
-    let big = create(&c, &s, &oleg, "Next", 123456).await;
-    let broken = create(&c, &s, &oleg, "Broken", 200000).await;
-    let garbled = create(&c, &s, &oleg, "Garbled", 300000).await;
+}
 
-    // No feed yet.
-    let (st, p) = send(c.post(s.url("/api/v1/tle-source/fetch")).bearer_auth(&oleg)).await;
-    assert_eq!(st, 409, "{p}");
-    // The URL: an admin's, with {norad}, http(s).
+/// The URL: an admin's, with {norad}, http(s); set, shown and audited.
+async fn the_url_is_an_admins(w: &World, port: u16) {
+    let (c, s, admin, oleg) = (&w.c, &w.s, &w.admin.token, &w.operator.token);
+    let vera = &w.viewer.token;
     let url = format!("http://127.0.0.1:{port}/NORAD/elements/gp.php?CATNR={{norad}}&FORMAT=json");
-    let put = |token: &str, body: Value| {
-        c.put(s.url("/api/v1/tle-source"))
-            .bearer_auth(token.to_string())
-            .json(&body)
-    };
-    assert_eq!(send(put(&oleg, json!({"url": url}))).await.0, 403);
+    assert_eq!(send(put(w, oleg, json!({"url": url}))).await.0, 403);
     for bad in [
         json!({"url": format!("http://127.0.0.1:{port}/gp.php?CATNR=25544")}),
         json!({"url": "ftp://example.org/{norad}"}),
         json!({"url": "http://exa mple.org/{norad}"}),
     ] {
-        let (st, p) = send(put(&admin, bad.clone())).await;
+        let (st, p) = send(put(w, admin, bad.clone())).await;
         assert_eq!((st, p["field"].as_str()), (422, Some("url")), "{bad}: {p}");
     }
-    let (st, row) = send(put(&admin, json!({"url": url}))).await;
+    let (st, row) = send(put(w, admin, json!({"url": url}))).await;
     assert_eq!(st, 200, "{row}");
     assert_eq!(row["url"], url.as_str());
     assert_eq!(
-        get_json(&c, &s, &oleg, "/api/v1/tle-source").await["url"],
+        get_json(c, s, oleg, "/api/v1/tle-source").await["url"],
         url.as_str()
     );
-    let set = audit(&c, &s, &admin, "tle_source.set").await;
+    let set = audit(c, s, admin, "tle_source.set").await;
     assert_eq!(set[0]["detail"], "http://127.0.0.1", "{set:?}");
     assert_eq!(
         c.post(s.url("/api/v1/tle-source/fetch"))
-            .bearer_auth(&vera)
+            .bearer_auth(vera)
             .status_code()
             .await,
         403
     );
+}
 
-    // First fetch, by an operator.
-    let (st, report) = send(c.post(s.url("/api/v1/tle-source/fetch")).bearer_auth(&oleg)).await;
+/// First fetch, by an operator: one stored, two failures, the preset's epoch already there.
+async fn the_first_fetch_by_an_operator(w: &World, sats: &Sats, seen: &Mutex<Vec<String>>) {
+    let (c, s, oleg) = (&w.c, &w.s, &w.operator.token);
+    let (big, preset_sat, broken, garbled) = (sats.big, sats.preset, sats.broken, sats.garbled);
+    let (st, report) = send(c.post(s.url("/api/v1/tle-source/fetch")).bearer_auth(oleg)).await;
     assert_eq!(st, 200, "{report}");
     assert_eq!(
         (report["stored"].as_u64(), report["failures"].as_u64()),
@@ -237,23 +273,22 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
             .any(|l| l.starts_with("GET /NORAD/elements/gp.php?CATNR=123456&FORMAT=json ")),
         "{requested:?}"
     );
-    let tles = get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{big}/tles")).await;
+    let tles = get_json(c, s, oleg, &format!("/api/v1/satellites/{big}/tles")).await;
     assert_eq!(tles["items"].as_array().unwrap().len(), 1, "{tles}");
     assert_eq!(tles["items"][0]["omm"]["NORAD_CAT_ID"], 123456);
-    let preset_tles = get_json(
-        &c,
-        &s,
-        &oleg,
-        &format!("/api/v1/satellites/{preset_sat}/tles"),
-    )
-    .await;
+    let preset_tles = get_json(c, s, oleg, &format!("/api/v1/satellites/{preset_sat}/tles")).await;
     assert_eq!(
         preset_tles["items"].as_array().unwrap().len(),
         1,
         "{preset_tles}"
     );
+}
 
-    // Second fetch: the feed now has the same epoch again and a newer one.
+/// Second fetch: the feed now has the same epoch again and a newer one; only the newer is
+/// stored.
+async fn the_second_fetch_stores_the_new_epoch(w: &World, sats: &Sats, answers: &Answers) {
+    let (c, s, admin, oleg) = (&w.c, &w.s, &w.admin.token, &w.operator.token);
+    let big = sats.big;
     answers.lock().unwrap().insert(
         "123456".into(),
         (
@@ -261,14 +296,10 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
             json!([omm(123456, Some(E1)), omm(123456, Some(E2))]).to_string(),
         ),
     );
-    let (st, report) = send(
-        c.post(s.url("/api/v1/tle-source/fetch"))
-            .bearer_auth(&admin),
-    )
-    .await;
+    let (st, report) = send(c.post(s.url("/api/v1/tle-source/fetch")).bearer_auth(admin)).await;
     assert_eq!(st, 200, "{report}");
     assert_eq!(report["stored"], 1, "{report}");
-    let tles = get_json(&c, &s, &oleg, &format!("/api/v1/satellites/{big}/tles")).await;
+    let tles = get_json(c, s, oleg, &format!("/api/v1/satellites/{big}/tles")).await;
     let epochs: Vec<&str> = tles["items"]
         .as_array()
         .unwrap()
@@ -279,8 +310,13 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
         epochs,
         ["2019-10-26T06:00:00.000Z", "2019-10-25T18:18:33.680Z"]
     );
-    // Each new epoch audited once; each failure audited.
-    let fetched = audit(&c, &s, &admin, "tle.fetch").await;
+}
+
+/// Each new epoch audited once; each failure audited.
+async fn each_epoch_and_failure_is_audited(w: &World, sats: &Sats) {
+    let (c, s, admin) = (&w.c, &w.s, &w.admin.token);
+    let big = sats.big;
+    let fetched = audit(c, s, admin, "tle.fetch").await;
     assert_eq!(fetched.len(), 2, "{fetched:?}");
     assert!(
         fetched
@@ -288,7 +324,7 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
             .all(|a| a["object"] == format!("satellite/{big}")),
         "{fetched:?}"
     );
-    let failed = audit(&c, &s, &admin, "tle.fetch_failed").await;
+    let failed = audit(c, s, admin, "tle.fetch_failed").await;
     assert_eq!(failed.len(), 4, "two failures a fetch: {failed:?}");
     assert!(
         failed.iter().any(|a| a["detail"]
@@ -297,8 +333,13 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
             .contains("NORAD 200000 from http://127.0.0.1: the feed answered HTTP 500")),
         "{failed:?}"
     );
-    // The webhook events (once per satellite and minute) and the metric (every failure).
-    let pool = pool(&db).await;
+}
+
+/// The webhook events (once per satellite and minute) and the metric (every failure).
+async fn failures_are_webhook_events_and_counted(w: &World, sats: &Sats) {
+    let (c, s) = (&w.c, &w.s);
+    let (broken, garbled) = (sats.broken, sats.garbled);
+    let pool = w.pool().await;
     let events: Vec<(String, String)> = sqlx::query_as(
         "SELECT object, payload FROM webhook_events WHERE kind = 'tle.fetch_failed' ORDER BY id",
     )
@@ -328,15 +369,6 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
             .any(|l| l == "magops_tle_fetch_failures_total 4"),
         "{metrics}"
     );
-    // The source is removed by an admin; fetching is then 409 again.
-    assert_eq!(send(put(&admin, json!({"url": null}))).await.0, 200);
-    assert_eq!(
-        c.post(s.url("/api/v1/tle-source/fetch"))
-            .bearer_auth(&oleg)
-            .status_code()
-            .await,
-        409
-    );
 }
 
 /// Without `--allow-private-targets` a feed on a loopback or link-local address is refused
@@ -344,10 +376,13 @@ async fn the_feed_stores_each_new_epoch_once_and_reports_failures() {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_feed_on_an_internal_address_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("strict.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process_with(&db, |c| c.tle_fetch_hours = 0.0);
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| c.tle_fetch_hours = 0.0)),
+    );
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     for url in [
         "http://127.0.0.1:9/gp.php?CATNR={norad}",
         "http://169.254.169.254/latest/{norad}",
@@ -369,20 +404,23 @@ async fn a_feed_on_an_internal_address_is_refused() {
 #[tokio::test(flavor = "multi_thread")]
 async fn the_job_fetches_every_period() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("job.db");
-    let admin = token(&db, "admin", "admin");
-    let s = Server::in_process_with(&db, |c| {
-        c.allow_private_targets = true;
-        c.tle_fetch_hours = 0.0005;
-    });
-    let c = client();
+    let w = World::users(
+        dir.path(),
+        Start::InProcess(Box::new(|c| {
+            c.allow_private_targets = true;
+            c.tle_fetch_hours = 0.0005;
+        })),
+    );
+    let admin = w.admin.token.clone();
+    let c = w.c.clone();
+    let s = &w.s;
     let answers: Answers = Default::default();
     answers
         .lock()
         .unwrap()
         .insert("654321".into(), (200, omm(654321, Some(E1)).to_string()));
     let port = feed(answers, Default::default()).await;
-    let sat = create(&c, &s, &admin, "Job", 654321).await;
+    let sat = create(&c, s, &admin, "Job", 654321).await;
     let url = format!("http://127.0.0.1:{port}/gp.php?CATNR={{norad}}&FORMAT=json");
     let (st, _) = send(
         c.put(s.url("/api/v1/tle-source"))
@@ -393,7 +431,7 @@ async fn the_job_fetches_every_period() {
     assert_eq!(st, 200);
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
     loop {
-        let tles = get_json(&c, &s, &admin, &format!("/api/v1/satellites/{sat}/tles")).await;
+        let tles = get_json(&c, s, &admin, &format!("/api/v1/satellites/{sat}/tles")).await;
         if tles["items"].as_array().is_some_and(|i| !i.is_empty()) {
             assert_eq!(tles["items"][0]["omm"]["NORAD_CAT_ID"], 654321);
             break;
@@ -404,10 +442,10 @@ async fn the_job_fetches_every_period() {
         );
         tokio::time::sleep(std::time::Duration::from_millis(200)).await;
     }
-    let fetched = audit(&c, &s, &admin, "tle.fetch").await;
+    let fetched = audit(&c, s, &admin, "tle.fetch").await;
     assert_eq!(fetched.len(), 1, "{fetched:?}");
     assert_eq!(fetched[0]["user"], Value::Null, "{fetched:?}");
-    let source = get_json(&c, &s, &admin, "/api/v1/tle-source").await;
+    let source = get_json(&c, s, &admin, "/api/v1/tle-source").await;
     assert!(
         source["last_fetch_at"].is_string() && source["next_fetch_at"].is_string(),
         "{source}"
