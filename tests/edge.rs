@@ -399,7 +399,9 @@ async fn a_design_abandoned_by_its_client_keeps_its_permit() {
     let mut tries = 0;
     let orphan = loop {
         tries += 1;
-        assert!(tries <= 5, "never caught the design at work");
+        // Which of the two requests takes the one permit is a race; losing it costs a whole
+        // design, and under a loaded CI machine 5 tries were lost in a row (seen at 5ceef98).
+        assert!(tries <= 20, "never caught the design at work");
         let (u, t) = (url.clone(), m.oleg.clone());
         let first =
             tokio::spawn(async move { fresh_client().get(u).bearer_auth(t).status_code().await });
