@@ -2,9 +2,9 @@
 use super::chain::significant_scale;
 use super::consistency::consistency;
 use super::report::{
-    a3, calibration_report, time_of, Mode, OutlierReading, OutlierReport, Report, Series,
-    UplinkBias,
+    calibration_report, Mode, OutlierReading, OutlierReport, Report, Series, UplinkBias,
 };
+use super::solution::{a3, time_of};
 use super::{Options, Satellite, ESTIMATOR_VERSION, MODEL_FITS_NOISE_RATIO};
 use crate::calibration::calibrate_robust;
 use crate::error::{Error, Result};

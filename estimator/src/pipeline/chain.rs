@@ -1,6 +1,6 @@
 //! One run of the process: calibration → batch → gyro bias → filters and smoother, with the
 //! bias stepping where told, and the drift test of a batch.
-use super::report::Solution;
+use super::solution::Solution;
 use super::{
     Options, Satellite, DRIFT_HINT_SIGMA, DRIFT_MEMORY_S, DRIFT_SIGNIFICANCE_CHI2,
     FILTER_START_ATTITUDE_SIGMA_DEG, FILTER_START_BIAS_SIGMA_RATIO,

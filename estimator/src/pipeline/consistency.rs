@@ -1,7 +1,7 @@
 //! Whether the pass's bias estimates agree: the scalar calibration, the batch, the filter and
 //! the smoother each estimate the bias, and a disagreement beyond their combined σ means one
 //! of them (or the model they share) is wrong, which the uplink gate refuses.
-use super::report::{a3, Solution};
+use super::solution::{a3, Solution};
 use super::CONSISTENT_MAX_Z_SIGMA;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};

@@ -1,7 +1,7 @@
 //! The estimator's side of the uplink gate (`report`): its refusals at their boundaries and the
 //! choice of the bias an uplink carries, on one seeded chain whose batch and filter results are
 //! then edited one field at a time. Each test names the mutations of `report` it catches.
-use super::report::{a3, Solution};
+use super::solution::{a3, Solution};
 use super::*;
 use crate::ekf::Output;
 use crate::reconstruction::{BatchResult, BiasDriftEstimate, BiasStepEstimate};

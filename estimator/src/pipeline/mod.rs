@@ -10,6 +10,7 @@ mod consistency;
 #[cfg(test)]
 mod gate_tests;
 mod report;
+mod solution;
 
 pub use consistency::{consistency, BiasEstimate, Consistency, ConsistencyPair};
 pub use report::{
@@ -26,8 +27,9 @@ use crate::telemetry::Telemetry;
 use calibration_only::calibration_only;
 use chain::{chain, Chain};
 use nalgebra::Vector3;
-use report::{report, time_of};
+use report::report;
 use serde::{Deserialize, Serialize};
+use solution::time_of;
 
 /// Version of the estimation chain, stored with every result.
 pub const ESTIMATOR_VERSION: &str = concat!("magops-estimator ", env!("CARGO_PKG_VERSION"));
