@@ -164,18 +164,8 @@ impl ApiError {
         self.0.field = Some(field.into());
         self
     }
-    pub fn row(mut self, row: usize) -> Self {
-        self.0.row = Some(row);
-        self
-    }
-    pub fn frame(mut self, frame: usize) -> Self {
-        self.0.frame = Some(frame);
-        self
-    }
-    pub fn byte(mut self, byte: usize) -> Self {
-        self.0.byte = Some(byte);
-        self
-    }
+    // Rows, frames and bytes are located by the rules that read the input: they come with a
+    // `RuleError` (`From<RuleError>` below), never set here.
 }
 
 /// Seconds a client is asked to wait before retrying a 503.
