@@ -2,6 +2,7 @@
 //! helpers): the service in-process through `magops::run` on port 0 with the queue driven by
 //! the test, or a real `magops serve` process where the process matters (SIGKILL and resume,
 //! SIGTERM, the demo seed).
+mod alarms;
 mod clock;
 mod common;
 mod exports;

@@ -449,6 +449,7 @@ async fn absurd_readings_are_refused_at_intake_and_never_become_samples() {
             error: None,
             decoded: None,
             raw: absurd,
+            time_utc: None,
         },
     )
     .await

@@ -41,6 +41,12 @@ pub struct StateLabels {
     pub state: String,
 }
 
+/// An alarm's severity.
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct SeverityLabels {
+    pub severity: String,
+}
+
 /// A frame's station (its name) and decoded kind.
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
 pub struct FrameLabels {
@@ -194,6 +200,7 @@ pub struct Metrics {
     frames: Family<FrameLabels, Counter>,
     live_passes: Gauge,
     last_success_s: Family<SatelliteLabels, Gauge<f64, AtomicU64>>,
+    alarms_open: Family<SeverityLabels, Gauge>,
     /// Unix seconds of the last sign of life of any worker (0: none yet).
     worker_heartbeat_s: AtomicI64,
     /// Serialises scrapes (the queue gauges are set just before encoding).
@@ -221,6 +228,7 @@ impl Default for Metrics {
         let frames = Family::<FrameLabels, Counter>::default();
         let live_passes = Gauge::default();
         let last_success_s = Family::<SatelliteLabels, Gauge<f64, AtomicU64>>::default();
+        let alarms_open = Family::<SeverityLabels, Gauge>::default();
         registry.register(
             "http_requests",
             "HTTP requests answered, by matched route, method and status",
@@ -306,6 +314,11 @@ impl Default for Metrics {
             "Unix time the newest succeeded reconstruction run of each satellite finished",
             last_success_s.clone(),
         );
+        registry.register(
+            "alarms_open",
+            "Housekeeping alarms open (not yet acknowledged), by severity (warning, critical)",
+            alarms_open.clone(),
+        );
         Self {
             registry,
             http_requests,
@@ -325,6 +338,7 @@ impl Default for Metrics {
             frames,
             live_passes,
             last_success_s,
+            alarms_open,
             worker_heartbeat_s: AtomicI64::new(0),
             scrape: Mutex::new(()),
         }
@@ -463,6 +477,14 @@ impl Metrics {
             }
         }
         self.live_passes.set(m.live_passes);
+        self.alarms_open.clear();
+        for (severity, n) in &m.alarms_open {
+            self.alarms_open
+                .get_or_create(&SeverityLabels {
+                    severity: severity.clone(),
+                })
+                .set(*n);
+        }
         self.last_success_s.clear();
         for (satellite, finished) in &m.last_success {
             if let Ok(t) = estimator::time::parse_utc(finished) {

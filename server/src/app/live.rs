@@ -324,10 +324,19 @@ pub async fn take(pool: &Pool, who: Sender, f: &Frame, limits: &LiveLimits) -> A
                 received_utc: Some(at.clone()),
                 kind: kind.clone(),
                 error,
-                decoded: decoded.map(|d| d.to_string()),
+                decoded: decoded.as_ref().map(|d| d.to_string()),
                 raw: f.bytes.clone(),
+                time_utc: Some(at.clone()),
             };
             db::passes::insert_frame(&mut tx, pass, &row).await?;
+            if let Some(decoded) = &decoded {
+                let frame = crate::app::alarms::Checked {
+                    frame: idx,
+                    time_utc: Some(&at),
+                    decoded,
+                };
+                crate::app::alarms::check_frames(&mut tx, sat, pass, &[frame]).await?;
+            }
             (idx, kind, false)
         }
     };

@@ -1,6 +1,7 @@
 //! The use cases, one file per aggregate: what a handler, the demo seed, the CLI and a
 //! background job all call. Each checks the domain's rules, writes through `db` in one
 //! `BEGIN IMMEDIATE` transaction and audits; none knows HTTP.
+pub mod alarms;
 pub mod error;
 pub mod live;
 pub mod passes;

@@ -32,6 +32,7 @@ pub async fn store_pass(
     let sha = hex::encode(Sha256::digest(body));
     db::passes::insert_upload(tx, pass_id, parsed.media_type, &sha, body).await?;
     db::passes::insert_samples(tx, pass_id, &t.samples).await?;
+    let mut checked = Vec::new();
     for f in &parsed.frames {
         let row = db::passes::FrameRow {
             idx: f.index as i64,
@@ -40,9 +41,24 @@ pub async fn store_pass(
             error: f.error.clone(),
             decoded: f.decoded.as_ref().map(|d| d.to_string()),
             raw: f.raw.clone(),
+            time_utc: frame_time(f, parsed.clock.as_ref()),
         };
         db::passes::insert_frame(tx, pass_id, &row).await?;
+        checked.push(row);
     }
+    let frames: Vec<_> = parsed
+        .frames
+        .iter()
+        .zip(&checked)
+        .filter_map(|(f, row)| {
+            Some(crate::app::alarms::Checked {
+                frame: row.idx,
+                time_utc: row.time_utc.as_deref(),
+                decoded: f.decoded.as_ref()?,
+            })
+        })
+        .collect();
+    crate::app::alarms::check_frames(tx, satellite_id, pass_id, &frames).await?;
     let mut detail = format!(
         "{} samples, {} frames, {}",
         t.samples.len(),
@@ -64,6 +80,22 @@ pub async fn store_pass(
     )
     .await?;
     Ok(pass_id)
+}
+
+/// A frame's time on the housekeeping axis: its reception time, else its on-board time
+/// corrected by the pass's clock offset (as the samples are), else none.
+fn frame_time(
+    f: &crate::ingest::FrameReport,
+    clock: Option<&crate::domain::clock::ClockOffset>,
+) -> Option<String> {
+    if let Some(rx) = &f.received_utc {
+        return Some(rx.clone());
+    }
+    let onboard = estimator::time::parse_utc(f.onboard_utc.as_deref()?).ok()?;
+    let shift = clock.map_or(0, |c| (c.offset_s * 1e3).round() as i64);
+    Some(estimator::time::format_utc(
+        &(onboard + chrono::Duration::milliseconds(shift)),
+    ))
 }
 
 /// The stored samples of a pass, as telemetry (404 if there is no such pass).

@@ -497,5 +497,63 @@ pub fn encode_extended_beacon(
     out
 }
 
+/// Every field name the decoder gives (spec §3, §3.1 flags, §4): what a housekeeping limit
+/// may name.
+pub fn field_names() -> impl Iterator<Item = &'static str> {
+    BEACON_FIELDS
+        .iter()
+        .map(|f| f.name)
+        .chain(BEACON_FLAGS.iter().map(|(name, _, _)| *name))
+        .chain(EXTENDED_FIELDS.iter().map(|f| f.name))
+}
+
+/// Builds a housekeeping beacon frame (spec §1, §2, §3; the inverse of [`decode_frame`] for
+/// `0x4216`), for tests and the demo data: the named body fields of spec §3 set to `values`
+/// (rounded and clamped to their wire type), the named flags of §3.1 set when non-zero, every
+/// other byte zero. Unknown names are ignored. The result is always 90 bytes.
+pub fn encode_beacon(source: &str, destination: &str, values: &[(&str, f64)]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(BODY_OFFSET + BEACON_BODY_LEN);
+    out.extend_from_slice(&Callsign::lenient(destination).encode(false));
+    out.extend_from_slice(&Callsign::lenient(source).encode(true));
+    out.push(CONTROL_I_FRAME);
+    out.push(PID_NO_LAYER3);
+    for word in [
+        MSG_BEACON,
+        SENDER_ADDR,
+        RECEIVER_ADDR,
+        BEACON_BODY_LEN as u16,
+    ] {
+        out.extend_from_slice(&word.to_le_bytes());
+    }
+    let mut body = [0u8; BEACON_BODY_LEN];
+    for &(name, value) in values {
+        if let Some(f) = BEACON_FIELDS.iter().find(|f| f.name == name) {
+            let v = value.round();
+            let bytes: Vec<u8> = match f.ty {
+                Ty::U8 => vec![v.clamp(0.0, 255.0) as u8],
+                Ty::I8 => (v.clamp(-128.0, 127.0) as i8).to_le_bytes().to_vec(),
+                Ty::U16 => (v.clamp(0.0, 65535.0) as u16).to_le_bytes().to_vec(),
+                Ty::I16 => (v.clamp(-32768.0, 32767.0) as i16).to_le_bytes().to_vec(),
+                Ty::U32 => (v.clamp(0.0, u32::MAX as f64) as u32)
+                    .to_le_bytes()
+                    .to_vec(),
+                Ty::I32 => (v.clamp(i32::MIN as f64, i32::MAX as f64) as i32)
+                    .to_le_bytes()
+                    .to_vec(),
+                Ty::F32 => (value as f32).to_le_bytes().to_vec(),
+            };
+            if let Some(slot) = body.get_mut(f.offset..f.offset + bytes.len()) {
+                slot.copy_from_slice(&bytes);
+            }
+        } else if let Some((_, offset, mask)) = BEACON_FLAGS.iter().find(|(n, _, _)| *n == name) {
+            if value != 0.0 {
+                body[*offset] |= mask;
+            }
+        }
+    }
+    out.extend_from_slice(&body);
+    out
+}
+
 #[cfg(test)]
 mod tests;

@@ -938,3 +938,29 @@ fn frame_limit_is_enforced() {
     assert_eq!(error.frame, Some(MAX_FRAMES));
     assert!(error.reason.contains("too many frames"));
 }
+
+/// `encode_beacon` is the inverse of the decoder for the fields it sets, flags included.
+#[test]
+fn an_encoded_housekeeping_beacon_decodes_to_its_values() {
+    let frame = encode_beacon(
+        "RS13S",
+        "R2ANF",
+        &[
+            ("battery_voltage_mV", 6500.0),
+            ("battery_temp2_degC", -12.0),
+            ("uab_crit", 1.0),
+            ("rssi_rx_dBm", -110.0),
+        ],
+    );
+    assert_eq!(frame.len(), 90);
+    let d = decode_frame(&frame).unwrap();
+    assert!(matches!(d, Decoded::Beacon { .. }));
+    let f = fields_of(&d);
+    assert_eq!(int(f, "battery_voltage_mV"), 6500);
+    assert_eq!(int(f, "battery_temp2_degC"), -12);
+    assert_eq!(int(f, "rssi_rx_dBm"), -110);
+    assert_eq!(int(f, "uab_crit"), 1);
+    assert_eq!(int(f, "uab_min"), 0);
+    assert!(field_names().any(|n| n == "uab_crit"));
+    assert!(field_names().any(|n| n == "board_temp_degC"));
+}

@@ -30,6 +30,8 @@ const TABLES: &[(&str, Key)] = &[
     ("webhook_events", Key::Id),
     ("sids_receptions", Key::Id),
     ("login_failures", Key::Text("client")),
+    ("alarm_limits", Key::Text("satellite_id")),
+    ("alarms", Key::Id),
 ];
 
 #[derive(Clone, Copy)]
@@ -38,7 +40,7 @@ enum Key {
     Id,
     /// Rows of a range of passes, ordered by these columns.
     Pass(&'static str),
-    /// A small table keyed by text: all at once.
+    /// A small table: all at once, in this column's order.
     Text(&'static str),
 }
 

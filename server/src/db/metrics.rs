@@ -18,6 +18,8 @@ pub struct MissionStats {
     pub live_passes: i64,
     /// Per satellite: when its newest succeeded run finished (RFC 3339).
     pub last_success: Vec<(String, String)>,
+    /// Open (unacknowledged) housekeeping alarms by severity, 0 included.
+    pub alarms_open: Vec<(String, i64)>,
 }
 
 /// The uplink states, so that a state with no uplink is a 0 rather than a missing series.
@@ -96,5 +98,6 @@ pub async fn mission_stats(pool: &Pool) -> DbResult<MissionStats> {
         frames: merged,
         live_passes,
         last_success,
+        alarms_open: super::alarms::open_counts(pool).await?,
     })
 }

@@ -2,6 +2,7 @@
 //! survives a crash), migrations, and the queries, one function per query on the pool or a
 //! transaction, reading rows into `FromRow` structs by column name. No HTTP here: functions give
 //! [`DbError`], which `http::error` maps.
+pub mod alarms;
 pub mod audit;
 pub mod calibrations;
 pub mod copy;

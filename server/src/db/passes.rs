@@ -260,10 +260,14 @@ pub struct FrameRow {
     /// The decoded fields (JSON text).
     pub decoded: Option<String>,
     pub raw: Vec<u8>,
+    /// The frame's time on the housekeeping axis: its reception time, else its on-board time
+    /// corrected by the pass's clock offset (not read back with the frame).
+    #[sqlx(default)]
+    pub time_utc: Option<String>,
 }
 
 pub async fn insert_frame(tx: &mut Tx<'_>, pass_id: i64, f: &FrameRow) -> DbResult<()> {
-    sqlx::query("INSERT INTO frames (pass_id, idx, received_utc, kind, error, decoded, raw) VALUES ($1, $2, $3, $4, $5, $6, $7)")
+    sqlx::query("INSERT INTO frames (pass_id, idx, received_utc, kind, error, decoded, raw, time_utc) VALUES ($1, $2, $3, $4, $5, $6, $7, $8)")
         .bind(pass_id)
         .bind(f.idx)
         .bind(&f.received_utc)
@@ -271,6 +275,7 @@ pub async fn insert_frame(tx: &mut Tx<'_>, pass_id: i64, f: &FrameRow) -> DbResu
         .bind(&f.error)
         .bind(&f.decoded)
         .bind(&f.raw)
+        .bind(&f.time_utc)
         .execute(&mut **tx)
         .await?;
     Ok(())

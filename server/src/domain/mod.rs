@@ -2,6 +2,7 @@
 //! are accepted, a pass's on-board clock offset and TLE age, run states and the comparison of
 //! two runs, uplink limits, the gate a run must pass and the uplink state machine, and the gain
 //! design shared by the API and the CLI.
+pub mod alarms;
 pub mod calibrations;
 pub mod clock;
 pub mod error;

@@ -19,8 +19,8 @@ use axum::http::StatusCode;
 use axum::response::Response;
 use axum::Router;
 use routes::{
-    audit, calibrations, health, passes, plots, predictions, runs, satellites, schedule, session,
-    sids, stations, uplinks, users, webhook,
+    alarms, audit, calibrations, health, housekeeping, passes, plots, predictions, runs,
+    satellites, schedule, session, sids, stations, uplinks, users, webhook,
 };
 use std::sync::Arc;
 use std::time::Duration;
@@ -120,6 +120,11 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         ))
         .routes(routes!(calibrations::get_calibration))
         .routes(routes!(audit::list_audit))
+        .routes(routes!(housekeeping::housekeeping))
+        .routes(routes!(alarms::get_alarm_limits, alarms::put_alarm_limits))
+        .routes(routes!(alarms::list_alarms))
+        .routes(routes!(alarms::get_alarm))
+        .routes(routes!(alarms::ack_alarm))
         .routes(routes!(webhook::get_webhook, webhook::put_webhook))
         .routes(routes!(webhook::test_webhook))
         .routes(routes!(
@@ -458,7 +463,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 68, "endpoints in the route table");
+        assert_eq!(operations, 74, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

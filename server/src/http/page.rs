@@ -156,7 +156,7 @@ pub struct List<T> {
 }
 
 /// The request's URI with `cursor` set to `key`, the rest of its query as sent.
-fn next_link(uri: &Uri, key: &str) -> String {
+pub fn next_link(uri: &Uri, key: &str) -> String {
     let mut query: Vec<&str> = uri
         .query()
         .unwrap_or("")

@@ -1,8 +1,10 @@
 //! The handlers, one file per resource: each takes typed extractors, calls the domain, `db` or
-//! `service`, and shapes the answer (typed DTOs where the shape is fixed).
+//! `app`, and shapes the answer (typed DTOs where the shape is fixed).
+pub mod alarms;
 pub mod audit;
 pub mod calibrations;
 pub mod health;
+pub mod housekeeping;
 pub mod passes;
 pub mod plots;
 pub mod predictions;
