@@ -5,7 +5,9 @@ import { api } from "/api.js";
 import { html, setHtml } from "/html.js";
 import { can, forget, loadMeta, session } from "/session.js";
 import { countdown, problem, show } from "/ui.js";
+import { alarmsPage } from "/pages/alarms.js";
 import { audit } from "/pages/audit.js";
+import { housekeepingPage } from "/pages/housekeeping.js";
 import { loginPage } from "/pages/login.js";
 import { mission } from "/pages/mission.js";
 import { overview } from "/pages/overview.js";
@@ -60,6 +62,8 @@ async function route() {
     else if (h.startsWith("#/upload")) await upload();
     else if (h.startsWith("#/uplinks")) await uplinks();
     else if (h.startsWith("#/audit")) await audit();
+    else if (h.startsWith("#/alarms")) await alarmsPage();
+    else if (h.startsWith("#/housekeeping/")) await housekeepingPage(h.split("/")[2].split("?")[0]);
     else if (h.startsWith("#/mission")) await mission();
     else if (h.startsWith("#/settings")) await settings();
     else if (h.startsWith("#/satellite/")) await satellitePage(h.split("/")[2]);

@@ -39,6 +39,7 @@ const utcDate = (t) => new Date(Math.round(t * 1000)).toISOString().slice(0, 10)
 // The time axis's tick labels: hh:mm (or hh:mm:ss, or with milliseconds) in UTC, or seconds.
 function timeTicks(u, splits, axisIdx, space, incr) {
   if (state.mode !== "utc") return splits.map((v) => fmtNum(v, incr));
+  if (incr >= 86400) return splits.map(utcDate);
   return splits.map((v) => (incr >= 60 ? utcClock(v).slice(0, 5) : utcClock(v, incr < 1)));
 }
 
@@ -182,7 +183,8 @@ function build(entry) {
           stroke: l.colour,
           width: l.width ?? 1.5,
           dash: l.dash,
-          points: { show: false },
+          spanGaps: Boolean(l.spanGaps),
+          points: { show: Boolean(l.spanGaps) },
           value: (u, v) => (v == null ? "—" : `${v.toFixed(d)}${spec.unit ? " " + spec.unit : ""}`),
         };
       }),
@@ -453,3 +455,50 @@ export function run(box, { series, telemetry, result, startUtc }) {
 
 window.magopsPlots = { run, pass };
 window.dispatchEvent(new Event("magops-plots"));
+
+// More colours than axes, for housekeeping charts of several fields of one unit.
+const PALETTE = [...AXIS, GREY, RED, "#fff176", "#4db6ac"];
+const DASHES = [undefined, DASH, DOT];
+
+// The unit a decoded field's name ends with (`battery_voltage_mV` → mV), or "" (flags,
+// counters): one chart per unit, so that each has its own scale.
+const unitOf = (field) => {
+  const m = /_(mV|mA|degC|dBm|dps|nT|s)$/.exec(field);
+  return m ? m[1] : "";
+};
+
+// Housekeeping (GET /api/v1/satellites/{id}/housekeeping): the chosen fields against UTC, one
+// chart per unit, every trace its own colour and dash.
+export function housekeeping(box, { data }) {
+  prune();
+  state.t0 = data.time_utc.length ? secs(data.time_utc[0]) : null;
+  state.mode = "utc";
+  box.replaceChildren();
+  if (!data.time_utc.length) {
+    setHtml(box, html`<p class="dim">No frame carries these fields in this window.</p>`);
+    return;
+  }
+  const x = data.time_utc.map(secs);
+  const groups = new Map();
+  for (const f of data.fields) {
+    const u = unitOf(f);
+    if (!groups.has(u)) groups.set(u, []);
+    groups.get(u).push(f);
+  }
+  for (const [unit, fields] of groups) {
+    chart(box, {
+      id: `hk_${unit || "flags"}`,
+      title: unit ? `Housekeeping [${unit}]` : "Flags and counters",
+      unit,
+      x,
+      lines: fields.map((f, i) => ({
+        label: f,
+        values: data.columns[f],
+        colour: PALETTE[i % PALETTE.length],
+        dash: DASHES[Math.floor(i / PALETTE.length) % DASHES.length],
+        // Beacons of two kinds interleave: a field's line joins its own frames.
+        spanGaps: true,
+      })),
+    });
+  }
+}

@@ -2,6 +2,7 @@
 // why there may be none), and each satellite's latest runs.
 import { api, items, listOf } from "/api.js";
 import { appendHtml, html } from "/html.js";
+import { openAlarms } from "/pages/alarms.js";
 import { ageDays, countdown, fmt, show } from "/ui.js";
 
 export async function overview() {
@@ -9,14 +10,18 @@ export async function overview() {
   const satRows = sats.map(
     (s) =>
       html`<tr>
-        <td><a href="#/passes/${s.id}" title="all passes of ${s.name}">${s.name}</a></td>
+        <td>
+          <a href="#/passes/${s.id}" title="all passes of ${s.name}">${s.name}</a>
+          <a href="#/housekeeping/${s.id}" class="dim">housekeeping</a>
+        </td>
         <td>${s.norad_id}</td>
         <td>${s.callsign}</td>
         <td>${s.gains ? JSON.stringify(s.gains) : "—"}</td>
       </tr>`,
   );
   show(
-    html`<section>
+    html`<section id="alarms"></section>
+      <section>
         <h2>Satellites</h2>
         <table>
           <tr>
@@ -57,6 +62,8 @@ export async function overview() {
         </table>
       </section>`,
   );
+  // Open alarms come first: what needs an operator now.
+  await openAlarms(document.getElementById("alarms"));
   const next = document.getElementById("next");
   nextPassesWhy(listOf(sats), listOf(stations));
   for (const s of sats) {

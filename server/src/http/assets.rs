@@ -68,6 +68,16 @@ const ASSETS: [Asset; 20] = [
         body: include_str!("../../../web/ui.js"),
     },
     Asset {
+        path: "/pages/alarms.js",
+        content_type: JS,
+        body: include_str!("../../../web/pages/alarms.js"),
+    },
+    Asset {
+        path: "/pages/housekeeping.js",
+        content_type: JS,
+        body: include_str!("../../../web/pages/housekeeping.js"),
+    },
+    Asset {
         path: "/pages/audit.js",
         content_type: JS,
         body: include_str!("../../../web/pages/audit.js"),
