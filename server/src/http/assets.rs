@@ -24,7 +24,7 @@ struct Asset {
 const JS: &str = "text/javascript; charset=utf-8";
 const CSS: &str = "text/css; charset=utf-8";
 
-const ASSETS: [Asset; 20] = [
+const ASSETS: [Asset; 22] = [
     Asset {
         path: "/",
         // Its Content-Security-Policy is set with every other response's, in `limits`.

@@ -206,6 +206,84 @@ fn patch_bodies(openapi: &mut utoipa::openapi::OpenApi) {
     }
 }
 
+/// Each path's OpenAPI tag: the last literal segment of it that names a resource
+/// (`/satellites/{id}/passes` is `passes`), so that the document groups operations the way the
+/// API reference does.
+fn tag_of(path: &str) -> &'static str {
+    const RESOURCES: &[(&str, &str)] = &[
+        ("alarm-limits", "alarms"),
+        ("alarms", "alarms"),
+        ("housekeeping", "housekeeping"),
+        ("predicted-passes", "schedule"),
+        ("schedule", "schedule"),
+        ("calibrations", "calibrations"),
+        ("gains", "uplinks"),
+        ("onboard", "uplinks"),
+        ("uplinks", "uplinks"),
+        ("runs", "runs"),
+        ("passes", "passes"),
+        ("tle-source", "tles"),
+        ("tles", "tles"),
+        ("stations", "stations"),
+        ("satellites", "satellites"),
+        ("tokens", "users"),
+        ("users", "users"),
+        ("enrol", "session"),
+        ("login", "session"),
+        ("logout", "session"),
+        ("me", "session"),
+        ("meta", "session"),
+        ("audit", "audit"),
+        ("webhook", "webhook"),
+        ("sids", "sids"),
+        ("healthz", "health"),
+        ("readyz", "health"),
+        ("metrics", "health"),
+    ];
+    path.split('/')
+        .rev()
+        .find_map(|seg| RESOURCES.iter().find(|(s, _)| *s == seg).map(|(_, t)| *t))
+        .unwrap_or("other")
+}
+
+/// Tags every operation by its resource, and documents every problem answer (an error
+/// status whose body is a `Problem`) as `application/problem+json`, the type it is sent with.
+fn tags_and_problems(openapi: &mut utoipa::openapi::OpenApi) {
+    use utoipa::openapi::RefOr;
+    let mut tags = std::collections::BTreeSet::new();
+    for (path, item) in openapi.paths.paths.iter_mut() {
+        let tag = tag_of(path);
+        tags.insert(tag);
+        for op in [
+            &mut item.get,
+            &mut item.post,
+            &mut item.put,
+            &mut item.patch,
+            &mut item.delete,
+        ]
+        .into_iter()
+        .flatten()
+        {
+            op.tags = Some(vec![tag.to_string()]);
+            for (code, r) in op.responses.responses.iter_mut() {
+                let RefOr::T(r) = r else { continue };
+                if code.starts_with('2') || code.starts_with('3') {
+                    continue;
+                }
+                if let Some(content) = r.content.shift_remove("application/json") {
+                    r.content
+                        .insert("application/problem+json".to_string(), content);
+                }
+            }
+        }
+    }
+    openapi.tags = Some(
+        tags.into_iter()
+            .map(|t| utoipa::openapi::tag::TagBuilder::new().name(t).build())
+            .collect(),
+    );
+}
+
 /// The request's span: its id ([`RequestId`]), method (standard ones by name, any other
 /// `other`, so that a client cannot write what it likes into the log), the matched route
 /// (`/api/v1/runs/{id}`, so that logs group by route, not by id), the user once authenticated
@@ -319,6 +397,7 @@ fn log_response(res: &Response, latency: Duration, span: &Span) {
 pub fn app(state: AppState) -> Router {
     let (api, mut openapi) = api(state.config.max_body_bytes).split_for_parts();
     patch_bodies(&mut openapi);
+    tags_and_problems(&mut openapi);
     let timeout = state.config.request_timeout;
     let trace = TraceLayer::new_for_http()
         .make_span_with(request_span)
@@ -499,6 +578,43 @@ mod tests {
 
 #[cfg(test)]
 mod schema_tests {
+    /// Every operation has one tag, its resource's, and every problem answer is documented as
+    /// `application/problem+json`, never as plain JSON.
+    #[test]
+    fn operations_are_tagged_and_problems_typed() {
+        use utoipa::openapi::RefOr;
+        let (_, mut doc) = super::api(1024).split_for_parts();
+        super::tags_and_problems(&mut doc);
+        let mut problems = 0;
+        for (path, item) in &doc.paths.paths {
+            for op in [&item.get, &item.post, &item.put, &item.patch, &item.delete]
+                .into_iter()
+                .flatten()
+            {
+                let tags = op.tags.clone().unwrap_or_default();
+                assert_eq!(tags.len(), 1, "{path}: {tags:?}");
+                assert_ne!(tags[0], "other", "{path} has no resource tag");
+                for (code, r) in &op.responses.responses {
+                    let RefOr::T(r) = r else { continue };
+                    if code.starts_with('4') || code.starts_with('5') {
+                        assert!(
+                            !r.content.contains_key("application/json"),
+                            "{path} {code}: a problem documented as application/json"
+                        );
+                        problems += r.content.contains_key("application/problem+json") as usize;
+                    }
+                }
+            }
+        }
+        assert!(problems > 100, "{problems} problem answers");
+        assert_eq!(super::tag_of("/api/v1/satellites/{id}/passes"), "passes");
+        assert_eq!(
+            super::tag_of("/api/v1/satellites/{id}/alarm-limits"),
+            "alarms"
+        );
+        assert_eq!(super::tag_of("/api/v1/runs/{id}/plots/{file}"), "runs");
+    }
+
     /// Every operation documents what its success answer holds: a JSON schema, or a named
     /// non-JSON content type (CSV, SVG, bytes, text), or no body (204).
     #[test]

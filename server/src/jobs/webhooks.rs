@@ -56,8 +56,9 @@ pub fn check_url(url: &str, outbound: &Outbound) -> Result<(), String> {
 }
 
 /// Every event kind MagOps sends (filters name these, or a family: `run.*`).
-pub const KINDS: [&str; 6] = [
+pub const KINDS: [&str; 7] = [
     "uplink.awaiting_approval",
+    "telemetry.limit",
     "run.failed",
     "tle.stale",
     "tle.fetch_failed",
@@ -87,9 +88,14 @@ pub fn wanted(filter: Option<&[String]>, kind: &str) -> bool {
         })
 }
 
-/// How much an event needs someone: `critical` (act now), `warning` (act today), `info`.
-pub fn severity(kind: &str) -> &'static str {
+/// How much an event needs someone: `critical` (act now), `warning` (act today), `info`. A
+/// housekeeping alarm's is its limit's.
+pub fn severity(kind: &str, data: &Value) -> &'static str {
     match kind {
+        "telemetry.limit" => match data.get("severity").and_then(Value::as_str) {
+            Some("critical") => "critical",
+            _ => "warning",
+        },
         "pass.unsent_package" => "critical",
         "run.failed" | "tle.stale" | "tle.fetch_failed" => "warning",
         _ => "info",
@@ -123,6 +129,18 @@ pub fn summary(kind: &str, data: &Value) -> String {
             text("epoch_utc")
         ),
         "tle.fetch_failed" => format!("Fetching a TLE failed: {}", text("error")),
+        "telemetry.limit" => format!(
+            "{} alarm on satellite {}: {} = {} outside {} (pass {}, frame {})",
+            text("severity"),
+            num("satellite_id"),
+            text("field"),
+            data.get("value")
+                .and_then(Value::as_f64)
+                .map_or("?".to_string(), |v| v.to_string()),
+            text("limit"),
+            num("pass_id"),
+            num("frame")
+        ),
         "pass.unsent_package" => format!(
             "Pass over {} at {}: approved package {} is not sent yet",
             text("station"),
@@ -157,6 +175,7 @@ async fn page(pool: &Pool, public_url: &str, object: &str) -> DbResult<String> {
         },
         ("pass", Some(id)) => format!("#/pass/{id}"),
         ("satellite", Some(id)) => format!("#/satellite/{id}"),
+        ("alarm", Some(_)) => "#/alarms".into(),
         _ => "#/".into(),
     };
     Ok(format!("{base}/{hash}"))
@@ -224,7 +243,7 @@ pub async fn deliver_due(pool: &Pool, via: &Deliverer, now: DateTime<Utc>) -> Db
         let body = json!({
             "id": e.id,
             "kind": e.kind,
-            "severity": severity(&e.kind),
+            "severity": severity(&e.kind, &payload),
             "summary": summary(&e.kind, &payload),
             "url": url,
             "object": e.object,
@@ -376,6 +395,21 @@ pub async fn check(pool: &Pool, now: DateTime<Utc>) -> DbResult<usize> {
 
 #[cfg(test)]
 mod tests {
+    /// A housekeeping alarm's event says what broke which limit, at the alarm's severity.
+    #[test]
+    fn a_limit_event_carries_its_alarms_severity() {
+        let data = serde_json::json!({"severity": "critical", "satellite_id": 1, "field": "battery_voltage_mV",
+            "value": 6500.0, "limit": "6600 ≤ battery_voltage_mV ≤ 8500", "pass_id": 4, "frame": 3});
+        assert_eq!(super::severity("telemetry.limit", &data), "critical");
+        let warning = serde_json::json!({"severity": "warning"});
+        assert_eq!(super::severity("telemetry.limit", &warning), "warning");
+        assert_eq!(
+            super::summary("telemetry.limit", &data),
+            "critical alarm on satellite 1: battery_voltage_mV = 6500 outside 6600 ≤ battery_voltage_mV ≤ 8500 (pass 4, frame 3)"
+        );
+        assert!(super::known_filter("telemetry.*") && super::known_filter("telemetry.limit"));
+    }
+
     #[test]
     fn backoff_doubles_up_to_an_hour() {
         let s = |a| super::backoff(a).as_secs();
