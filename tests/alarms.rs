@@ -124,6 +124,20 @@ async fn limits_open_alarms_that_operators_acknowledge() {
     assert_eq!(status, 201, "{up}");
     let pass = up["id"].as_i64().unwrap();
 
+    // A file's frames were each received once, when its lines say.
+    let (status, rx) = w
+        .get(&format!("/api/v1/passes/{pass}/receptions"), &w.viewer)
+        .await;
+    assert_eq!(status, 200, "{rx}");
+    let rx = rx["items"].as_array().unwrap();
+    assert_eq!(rx.len(), 4);
+    assert_eq!(rx[2]["frame"], 2);
+    assert_eq!(
+        rx[2]["received_utc"],
+        estimator::time::format_utc(&(t0() + Duration::seconds(60)))
+    );
+    assert!(rx[2]["source"].is_null());
+
     let open = alarms(&w, "").await;
     let got: Vec<(&str, &str, i64)> = open
         .iter()

@@ -76,6 +76,7 @@ async fn sids_frames_become_passes_that_close_into_runs() {
     let t0 = t0();
     let pass = thirty_frames_make_one_pass(&w).await;
     another_station_heard_some_of_them(&w, pass).await;
+    receptions_name_each_station_that_heard_a_frame(&w, pass).await;
     let (_, frames) = w
         .get(&format!("/api/v1/passes/{pass}/frames"), &w.operator)
         .await;
@@ -130,6 +131,32 @@ async fn another_station_heard_some_of_them(w: &World, pass: i64) {
             (Some(true), Some(pass))
         );
     }
+}
+
+/// 30 frames heard by the first station and 10 of them by a second: 40 receptions, each with
+/// its source, time and position; frame 3 twice, 300 ms apart.
+async fn receptions_name_each_station_that_heard_a_frame(w: &World, pass: i64) {
+    let mut path = format!("/api/v1/passes/{pass}/receptions?limit=16");
+    let mut all = Vec::new();
+    loop {
+        let (status, page) = w.get(&path, &w.viewer).await;
+        assert_eq!(status, 200, "{page}");
+        all.extend(page["items"].as_array().unwrap().clone());
+        match page["next"].as_str() {
+            Some(next) => path = next.to_string(),
+            None => break,
+        }
+    }
+    assert_eq!(all.len(), 40);
+    let of_3: Vec<&Value> = all.iter().filter(|r| r["frame"] == 3).collect();
+    assert_eq!(of_3.len(), 2, "{of_3:?}");
+    assert_eq!(of_3[1]["source"], "UA2ABC-3");
+    assert_eq!(of_3[1]["latitude"].as_f64(), Some(43.41));
+    let t = |r: &Value| estimator::time::parse_utc(r["received_utc"].as_str().unwrap()).unwrap();
+    assert_eq!((t(of_3[1]) - t(of_3[0])).num_milliseconds(), 300);
+    assert!(all.iter().all(|r| r["reported_at"].is_string()));
+    let (status, _) = w.get("/api/v1/passes/999999/receptions", &w.viewer).await;
+    assert_eq!(status, 404);
 }
 
 /// Paged in their order: 12 + 12 + 6, the cursor following `next`.

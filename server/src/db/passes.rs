@@ -296,6 +296,43 @@ pub async fn frames(pool: &Pool, pass_id: i64, page: &Page) -> DbResult<Vec<Fram
         .map_err(Into::into)
 }
 
+/// One reception of a frame: which station heard it, when, and where it said it was.
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct ReceptionRow {
+    /// The list's cursor: the SiDS reception's id, or a file frame's index + 1.
+    #[serde(skip)]
+    pub key: i64,
+    /// The frame's index in the pass.
+    pub frame: i64,
+    pub station_id: Option<i64>,
+    /// The station's name, where the reception names a known station.
+    pub station: Option<String>,
+    /// The SiDS `source` (the station's callsign or name as it reported); `null` for a file.
+    pub source: Option<String>,
+    /// When the station received the frame (its own clock).
+    pub received_utc: Option<String>,
+    /// Where the station said it was (SiDS), degrees.
+    pub latitude: Option<f64>,
+    pub longitude: Option<f64>,
+    /// When MagOps took the report (SiDS).
+    pub reported_at: Option<String>,
+}
+
+/// A page of a pass's receptions in order: every SiDS report of each frame (a frame heard by
+/// two stations has two), or for a file upload one per frame by the pass's station. `from`/`to`
+/// on the reception time.
+pub async fn receptions(pool: &Pool, pass_id: i64, page: &Page) -> DbResult<Vec<ReceptionRow>> {
+    sqlx::query_as("SELECT * FROM (SELECT r.id AS key, r.frame_idx AS frame, r.station_id, st.name AS station, r.source, r.timestamp AS received_utc, r.latitude, r.longitude, r.received_at AS reported_at FROM sids_receptions r LEFT JOIN stations st ON st.id = r.station_id WHERE r.pass_id = $1 UNION ALL SELECT f.idx + 1 AS key, f.idx AS frame, p.station_id, st.name AS station, NULL AS source, f.received_utc, NULL AS latitude, NULL AS longitude, NULL AS reported_at FROM frames f JOIN passes p ON p.id = f.pass_id LEFT JOIN stations st ON st.id = p.station_id WHERE f.pass_id = $1 AND p.format <> 'sids') x WHERE ($2 IS NULL OR x.received_utc >= $2) AND ($3 IS NULL OR x.received_utc < $3) AND x.key > $4 ORDER BY x.key LIMIT $5")
+        .bind(pass_id)
+        .bind(&page.from)
+        .bind(&page.to)
+        .bind(page.after.unwrap_or(0))
+        .bind(page.fetch())
+        .fetch_all(pool)
+        .await
+        .map_err(Into::into)
+}
+
 /// The upload as received.
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct UploadRow {

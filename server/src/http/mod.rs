@@ -105,6 +105,7 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         .routes(routes!(passes::get_pass))
         .routes(routes!(passes::get_telemetry))
         .routes(routes!(passes::get_frames))
+        .routes(routes!(passes::get_receptions))
         .routes(routes!(passes::get_raw))
         .routes(routes!(runs::create_run, runs::list_runs))
         .routes(routes!(runs::get_run))
@@ -542,7 +543,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 74, "endpoints in the route table");
+        assert_eq!(operations, 75, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

@@ -409,6 +409,28 @@ pub async fn get_frames(
     Ok(page::respond(&uri, &page, out, |f: &FrameOut| f.index + 1))
 }
 
+/// A page of the pass's receptions: which station heard each frame, when, and where it said it
+/// was (a SiDS frame heard by two stations has two receptions; a file upload has one per frame,
+/// by the pass's station). No source MagOps takes carries a ground RSSI, so none is given.
+#[utoipa::path(get, path = "/api/v1/passes/{id}/receptions", params(("id" = i64, Path), PageQuery), responses((status = 200, body = List<db::passes::ReceptionRow>), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
+pub async fn get_receptions(
+    State(s): State<AppState>,
+    _user: Require<Viewer>,
+    Path(id): Path<i64>,
+    Query(q): Query<PageQuery>,
+    uri: Uri,
+) -> ApiResult<Response> {
+    require_pass(&s, id).await?;
+    let page = q.checked()?;
+    let rows = db::passes::receptions(&s.pool, id, &page).await?;
+    Ok(page::respond(
+        &uri,
+        &page,
+        rows,
+        |r: &db::passes::ReceptionRow| r.key,
+    ))
+}
+
 /// The upload exactly as it was received, as a download (`application/octet-stream`,
 /// `attachment`): never as a type the uploader chose, so that no browser renders it. Its strong
 /// `ETag` is the SHA-256 of the bytes; `If-None-Match` with it gives 304.
