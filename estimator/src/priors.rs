@@ -5,3 +5,8 @@
 /// A priori 1σ of each element of the torquer coupling `C` [nT per A·m²]: weak (an air-core
 /// coil a few cm from the magnetometer gives 10⁴–10⁵).
 pub const COUPLING_PRIOR_NT_PER_AM2: f64 = 3e5;
+
+/// The largest gyro bias taken as plausible, per axis [deg/s]: SiriusSat's own MEMS gyro reads
+/// 5.94 deg/s off on x (the seed), so the bound leaves that margin. A bias found beyond it on a
+/// sparse log has absorbed a rotation the samples do not show (`pipeline`'s alias check).
+pub const GYRO_BIAS_BOUND_DPS: f64 = 10.0;

@@ -4,6 +4,7 @@
 //! The process (this module, `chain`, `calibration_only`) is kept apart from the solution it
 //! is written into (`report`: the result document's types and their builders; `consistency`:
 //! whether the bias estimates agree).
+mod alias;
 mod calibration_only;
 mod chain;
 mod consistency;
@@ -290,6 +291,11 @@ pub fn run_until(
                 rms / satellite.mag_noise_nt
             )
         });
+    }
+    // On a regular log a spin of whole turns between samples is invisible: a motion found that
+    // such an alias explains as well is no attitude to send (the calibration still is).
+    if let Some(reason) = alias::aliased(&c.pass, &c.batch, c.gyro, satellite.mag_noise_nt) {
+        return calibration_only(&pass, satellite, options, |_| reason);
     }
     progress(0.95);
     let unobservable = std::mem::take(&mut c.unobservable);
