@@ -4,15 +4,21 @@
 //! looks still; the batch then returns a full result 41–50° off at 1.06–1.12× the noise, and
 //! the gyro's bias absorbs the 6 deg/s).
 //!
-//! The check looks at the motion found, not at a refit: for each axis `ê` about which the
-//! motion found is a pure spin (its principal axes, and its own mean rate's direction), and
-//! each `k = ±1`, the alias `Ω + k·(2π/Δt)·ê` is one the data cannot exclude unless
+//! The check looks at the motion found (a local refit from an alias's start does not reach the
+//! alias's own fit: tried on these logs, it lands 2–5× the noise from the truth, so it would
+//! exclude true aliases). For each axis `ê` about which the motion found is a pure spin (the
+//! principal axes of the batch's and of the nominal inertia, and the mean rate's direction),
+//! and each `k = ±1`, the alias `Ω + k·(2π/Δt)·ê` is one the data cannot exclude unless
 //! - the sample times are irregular enough for the alias's turn at them to leave a misfit
 //!   ([`ALIAS_TIMING_CHI2`]);
 //! - the motion found is not a pure spin about `ê` ([`ALIAS_PURE_SPIN_FRACTION`]): the alias
 //!   then has other dynamics;
 //! - the alias is faster than a plausible tumble ([`ALIAS_MAX_RATE_DPS`]);
 //! - with a gyro, the alias would need a gyro bias beyond [`GYRO_BIAS_BOUND_DPS`].
+//!
+//! So a pure spin about a principal axis on a regular log is flagged wherever an alias of it is
+//! a plausible tumble: 5 deg/s at 60 s as well as 6 deg/s (its alias, 1 deg/s the other way,
+//! gives the same samples), whatever the torques over the pass might tell.
 //!
 //! A gyro bias found beyond that bound is flagged too: it has absorbed a rotation the samples
 //! cannot see.
@@ -110,11 +116,7 @@ pub(super) fn aliased(
     let beyond = gyro.filter(|(b, s)| {
         (0..3).any(|i| b[i].abs() - GYRO_BIAS_BOUND_SIGMA * s[i] > GYRO_BIAS_BOUND_DPS)
     });
-    let regular = grid
-        .offsets_s
-        .iter()
-        .map(|o| o.1.abs())
-        .fold(0.0, f64::max);
+    let regular = grid.offsets_s.iter().map(|o| o.1.abs()).fold(0.0, f64::max);
     let head = format!(
         "samples {:.1} s apart, regular within {regular:.3} s",
         grid.spacing_s
@@ -155,7 +157,11 @@ pub(super) fn aliased(
     };
     Some(format!(
         "{head}: a spin of {step_dps:.1} deg/s (one turn per sample) about the body axis [{:.2}, {:.2}, {:.2}] is indistinguishable {found} (a motion of {:.1} deg/s that fits the samples as well, timing misfit χ² {:.1}){gyro_text}; the attitude is aliased",
-        alias.axis.x, alias.axis.y, alias.axis.z, alias.rate_dps, alias.timing_chi2
+        alias.axis.x,
+        alias.axis.y,
+        alias.axis.z,
+        alias.rate_dps,
+        alias.timing_chi2
     ))
 }
 
@@ -170,9 +176,10 @@ struct Alias {
     gyro_bias_dps: Vector3<f64>,
 }
 
-/// The alias (about the principal axes or the mean rate's direction, `k = ±1`) that passes none
-/// of the exclusions of the module's rule, the one needing the smallest gyro bias where there
-/// is a gyro (they are all aliases; that one is the likeliest).
+/// The alias (about the principal axes, or the mean rate's direction where the motion found is a
+/// spin, `k = ±1`) that passes none of the exclusions of the module's rule; where there is a
+/// gyro, the one needing the smallest gyro bias (they are all aliases; that one is the
+/// likeliest).
 fn first_alias(
     pass: &Pass,
     batch: &BatchResult,
@@ -186,16 +193,27 @@ fn first_alias(
     let rms = |f: &dyn Fn(&Vector3<f64>) -> f64| {
         (omega.iter().map(|w| f(w).powi(2)).sum::<f64>() / n).sqrt()
     };
-    let inertia: Matrix3<f64> = batch.inertia_kgm2.unwrap_or(batch.search_inertia_kgm2);
-    let eig = inertia.symmetric_eigen();
+    let pure_spin = ALIAS_PURE_SPIN_FRACTION * step;
+    // An inertia the batch estimated on a motion near rest is poorly observed: the nominal
+    // one's axes are candidates too.
+    let inertias: Vec<Matrix3<f64>> = batch
+        .inertia_kgm2
+        .into_iter()
+        .chain([batch.search_inertia_kgm2])
+        .collect();
     let mean = omega.iter().sum::<Vector3<f64>>() / n;
-    let axes = (0..3)
-        .map(|i| Vector3::from(eig.eigenvectors.column(i)))
-        .chain((mean.norm() > 0.0).then(|| mean.normalize()));
+    // A motion found near rest has no axis of its own (its mean rate is the orbit's).
+    let axes = inertias
+        .iter()
+        .flat_map(|j| {
+            let eig = j.symmetric_eigen();
+            (0..3).map(move |i| Vector3::from(eig.eigenvectors.column(i)))
+        })
+        .chain((mean.norm() > pure_spin).then(|| mean.normalize()));
     let found_rate_dps = rms(&|w| w.norm()).to_degrees();
     let mut aliases = Vec::new();
     for axis in axes {
-        if rms(&|w| w.cross(&axis).norm()) > ALIAS_PURE_SPIN_FRACTION * step {
+        if rms(&|w| w.cross(&axis).norm()) > pure_spin {
             continue;
         }
         let timing_chi2: f64 = grid
@@ -216,9 +234,8 @@ fn first_alias(
                 continue;
             }
             // `ω_gyro = Ω + b`: the alias's rate needs the bias less its shift.
-            let gyro_bias_dps = gyro.map_or(Vector3::zeros(), |(b, _)| {
-                b - shift.map(f64::to_degrees)
-            });
+            let gyro_bias_dps =
+                gyro.map_or(Vector3::zeros(), |(b, _)| b - shift.map(f64::to_degrees));
             let plausible = gyro.is_none_or(|(_, s)| {
                 (0..3).all(|i| {
                     gyro_bias_dps[i].abs() - GYRO_BIAS_BOUND_SIGMA * s[i] <= GYRO_BIAS_BOUND_DPS
@@ -237,5 +254,5 @@ fn first_alias(
     }
     aliases
         .into_iter()
-        .min_by(|a, b| a.gyro_bias_dps.amax().total_cmp(&b.gyro_bias_dps.amax()))
+        .min_by(|a, b| a.gyro_bias_dps.norm().total_cmp(&b.gyro_bias_dps.norm()))
 }

@@ -1,5 +1,5 @@
 //! The result of a pass that cannot give the attitude: the scalar calibration alone.
-use super::chain::significant_scale;
+use super::chain::{significant_scale, MAX_PLAUSIBLE_SCALE};
 use super::consistency::consistency;
 use super::report::{
     calibration_report, Mode, OutlierReading, OutlierReport, Report, Series, UplinkBias,
@@ -56,6 +56,18 @@ pub(super) fn calibration_only(
         None
     };
     let scale_applied = full.as_ref().and_then(significant_scale).is_some();
+    if let Some(f) = full
+        .as_ref()
+        .filter(|f| f.scale.amax() > MAX_PLAUSIBLE_SCALE)
+    {
+        unobservable.insert(
+            "scale_factors".into(),
+            format!(
+                "the 9-parameter fit's scale reaches {:.2}, beyond the plausible {MAX_PLAUSIBLE_SCALE}: the field's directions in body axes do not separate scale from bias; the 3-parameter bias is used",
+                f.scale.amax()
+            ),
+        );
+    }
     let (bias, sigma) = match full.as_ref().filter(|_| scale_applied) {
         Some(f) => (
             f.bias_nt,

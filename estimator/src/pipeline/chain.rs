@@ -18,6 +18,12 @@ use crate::reconstruction::{
 use nalgebra::{Matrix3, Vector3};
 use std::collections::BTreeMap;
 
+/// A scale or non-orthogonality beyond this is no magnetometer's (theirs are a few % at most):
+/// it is the 9-parameter fit trading scale for bias where the field's directions in body axes
+/// do not separate them (a body that turns whole turns between samples shows the field from
+/// the same few directions: D of 0.47 at 8σ "significance", its bias 19 000 nT off).
+pub(super) const MAX_PLAUSIBLE_SCALE: f64 = 0.1;
+
 /// Everything one run of the chain produced.
 pub(super) struct Chain {
     pub pass: Pass,
@@ -369,8 +375,11 @@ pub fn drift_hint(pass: &Pass, batch: &BatchResult) -> f64 {
 
 /// `D` of a 9-parameter calibration where it is significant: χ² of its six elements against
 /// their covariance beyond the 99.9 % point of χ²(6), 22.5 (otherwise applying it would only
-/// add its own noise).
+/// add its own noise), and plausible (no element beyond [`MAX_PLAUSIBLE_SCALE`]).
 pub(super) fn significant_scale(f: &Calibration) -> Option<Matrix3<f64>> {
+    if f.scale.amax() > MAX_PLAUSIBLE_SCALE {
+        return None;
+    }
     let d = nalgebra::DVector::from_iterator(
         6,
         [

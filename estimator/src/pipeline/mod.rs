@@ -280,6 +280,12 @@ pub fn run_until(
     progress(0.6);
     check("first chain")?;
     let mut c = with_bias_steps(&pass, satellite, options, c, &check)?;
+    // On a regular log a spin of whole turns between samples is invisible: a motion found that
+    // such an alias explains as well is no attitude to send (the calibration still is).
+    // Checked before the near miss: where both hold, the alias is the cause.
+    if let Some(reason) = alias::aliased(&c.pass, &c.batch, c.gyro, satellite.mag_noise_nt) {
+        return calibration_only(&pass, satellite, options, |_| reason);
+    }
     let rms = c.batch.residual_rms_nt;
     if rms > SPARSE_NEAR_MISS_NOISE_RATIO * satellite.mag_noise_nt
         && sampling(&pass, &c.cal.bias_nt).0 > SPARSE_SPACING_S
@@ -291,11 +297,6 @@ pub fn run_until(
                 rms / satellite.mag_noise_nt
             )
         });
-    }
-    // On a regular log a spin of whole turns between samples is invisible: a motion found that
-    // such an alias explains as well is no attitude to send (the calibration still is).
-    if let Some(reason) = alias::aliased(&c.pass, &c.batch, c.gyro, satellite.mag_noise_nt) {
-        return calibration_only(&pass, satellite, options, |_| reason);
     }
     progress(0.95);
     let unobservable = std::mem::take(&mut c.unobservable);
