@@ -59,9 +59,11 @@ fn why(r: &Report) -> &str {
 }
 
 /// 60 s apart at 6 deg/s about the symmetry axis: one turn per sample, so the body looks still.
-/// Before the alias check the batch returned a full result 50° off at 1.12× the noise, with
-/// or without the gyro (whose bias found, 7.26 deg/s on z, absorbed the spin). Now it is a
-/// calibration-only run that names the alias, and its bias is within 3σ of the truth.
+/// Before the alias check the chain returned a full result 50° off at 1.12× the noise, with or
+/// without the gyro (whose bias found, 7.26 deg/s on z, absorbed the spin), its uplink bias
+/// 340σ off (a 9-parameter scale of 0.47, applied, had traded scale for bias). Now it is a
+/// calibration-only run that names the alias, and its bias (the 3-parameter one) is 1.16σ from
+/// the truth.
 #[test]
 fn a_spin_of_one_turn_per_sample_is_aliased_with_or_without_gyro() {
     let sim = simulate(&scenario(3600.0, 60.0, [0.0, 0.0, 6.0], 21)).unwrap();
@@ -94,20 +96,6 @@ fn a_spin_of_one_turn_per_sample_is_aliased_with_or_without_gyro() {
         assert_eq!(r.uplink.source, "calibration");
         assert!(r.uplink.refusals.is_empty(), "{:?}", r.uplink.refusals);
         let z = bias_z(&r, &sim);
-        eprintln!(
-            "uplink {:?} ± {:?}, truth {:?}; cal {:?} ± {:?} resid {:.0} scale {} full {:?}",
-            r.uplink.mag_bias_nt,
-            r.uplink.mag_bias_sigma_nt,
-            sim.truth[0].mag_bias_nt,
-            r.calibration.mag_bias_nt,
-            r.calibration.mag_bias_sigma_nt,
-            r.calibration.residual_rms_nt,
-            r.calibration.scale_applied,
-            r.calibration
-                .full
-                .as_ref()
-                .map(|f| serde_json::to_string(f).unwrap())
-        );
         assert!(z < 3.0, "gyro {gyro}: bias {z:.2}σ off");
     }
 }
