@@ -142,6 +142,10 @@ fn irregular_times_a_tumble_or_a_fast_alias_are_not_aliased() {
             "tumble at 60 s",
         ),
         (scenario(3600.0, 10.0, [0.0, 0.0, 4.0], 21), "spin at 10 s"),
+        (
+            scenario(5400.0, 60.0, [0.15, -0.1, 0.5], 21),
+            "slow tumble near the axis at 60 s",
+        ),
     ] {
         let sim = simulate(&sc).unwrap();
         for gyro in [true, false] {

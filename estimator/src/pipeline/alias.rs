@@ -38,6 +38,10 @@ const ALIAS_TIMING_CHI2: f64 = 25.0;
 /// a principal axis have 0.002–0.06 deg/s across it (the orbital rate); tumbles at 0.9–6 deg/s
 /// 0.57 deg/s or more (at 60 s the bound is 0.18 deg/s, at 30 s 0.36 deg/s).
 const ALIAS_PURE_SPIN_FRACTION: f64 = 0.03;
+/// A motion found that is not near rest (its rate beyond that bound) is a pure spin about `ê`
+/// only where its rate across `ê` is also below this fraction of its rate (a cone of 6°): pure
+/// spins found at 1 and 5 deg/s show 5.5 % and 1 % (the orbital rate).
+const ALIAS_SPIN_CONE: f64 = 0.1;
 /// An alias faster than this [deg/s] is not a CubeSat's tumble (tip-off rates are a few deg/s;
 /// five times the fastest tumble of the accuracy runs): at 10 s spacing and below the aliases
 /// (36 deg/s and more) are beyond it.
@@ -136,7 +140,7 @@ pub(super) fn aliased(
         });
     };
     let step_dps = (2.0 * PI / grid.spacing_s).to_degrees();
-    let found = if alias.found_rate_dps < ALIAS_PURE_SPIN_FRACTION * step_dps {
+    let found = if alias.found_rate_dps <= ALIAS_PURE_SPIN_FRACTION * step_dps {
         "from rest".to_string()
     } else {
         format!("from the spin found ({:.2} deg/s)", alias.found_rate_dps)
@@ -212,8 +216,14 @@ fn first_alias(
         .chain((mean.norm() > pure_spin).then(|| mean.normalize()));
     let found_rate_dps = rms(&|w| w.norm()).to_degrees();
     let mut aliases = Vec::new();
+    let still = found_rate_dps.to_radians() <= pure_spin;
     for axis in axes {
-        if rms(&|w| w.cross(&axis).norm()) > pure_spin {
+        let across = rms(&|w| w.cross(&axis).norm());
+        // A motion found near rest aliases about any principal axis; a spin only about its own
+        // axis, within a narrow cone (a slow tumble a few tens of degrees off an axis is within
+        // the first bound but has other dynamics than its alias).
+        if across > pure_spin || (!still && across > ALIAS_SPIN_CONE * found_rate_dps.to_radians())
+        {
             continue;
         }
         let timing_chi2: f64 = grid
