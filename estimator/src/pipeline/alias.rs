@@ -1,8 +1,8 @@
 //! Aliasing on a regularly spaced log: a body that turns whole turns between samples about a
 //! principal axis gives the same readings as one that does not, so the rate found may be off by
 //! `k·2π/Δt` about that axis with nothing in the fit to show it (a spin of 6 deg/s at 60 s
-//! looks still; the batch then returns a full result 41–50° off at 1.06–1.12× the noise, and
-//! the gyro's bias absorbs the 6 deg/s).
+//! looks still: before this check the batch returned a full result 41–50° off at 1.06–1.12×
+//! the noise, the gyro's bias absorbing the 6 deg/s).
 //!
 //! The check looks at the motion found (a local refit from an alias's start does not reach the
 //! alias's own fit: tried on these logs, it lands 2–5× the noise from the truth, so it would
@@ -11,8 +11,8 @@
 //! and each `k = ±1`, the alias `Ω + k·(2π/Δt)·ê` is one the data cannot exclude unless
 //! - the sample times are irregular enough for the alias's turn at them to leave a misfit
 //!   ([`ALIAS_TIMING_CHI2`]);
-//! - the motion found is not a pure spin about `ê` ([`ALIAS_PURE_SPIN_FRACTION`]): the alias
-//!   then has other dynamics;
+//! - the motion found is not a pure spin about `ê` ([`ALIAS_PURE_SPIN_FRACTION`],
+//!   [`ALIAS_SPIN_CONE`]): the alias then has other dynamics;
 //! - the alias is faster than a plausible tumble ([`ALIAS_MAX_RATE_DPS`]);
 //! - with a gyro, the alias would need a gyro bias beyond [`GYRO_BIAS_BOUND_DPS`].
 //!
@@ -20,8 +20,8 @@
 //! a plausible tumble: 5 deg/s at 60 s as well as 6 deg/s (its alias, 1 deg/s the other way,
 //! gives the same samples), whatever the torques over the pass might tell.
 //!
-//! A gyro bias found beyond that bound is flagged too: it has absorbed a rotation the samples
-//! cannot see.
+//! A gyro bias found beyond that bound on a sparse log is flagged too, regular or not: it has
+//! absorbed a rotation the samples do not show.
 use super::SPARSE_SPACING_S;
 use crate::attitude::attitude_matrix;
 use crate::priors::GYRO_BIAS_BOUND_DPS;
@@ -58,9 +58,9 @@ struct Grid {
     offsets_s: Vec<(usize, f64)>,
 }
 
-/// The sample times with a magnetometer reading fitted to `t₀ + n·Δt` (least squares in `t₀`
-/// and `Δt`, `n` from the median spacing), or `None` where they are not on such a grid.
-fn grid(pass: &Pass) -> Option<Grid> {
+/// The median spacing of the samples with a magnetometer reading [s] and, where their times lie
+/// on a grid, that grid.
+fn sample_times(pass: &Pass) -> Option<(f64, Option<Grid>)> {
     let ks: Vec<usize> = (0..pass.len())
         .filter(|k| pass.mag_nt[*k].is_some())
         .collect();
@@ -71,6 +71,12 @@ fn grid(pass: &Pass) -> Option<Grid> {
         .collect();
     gaps.sort_by(f64::total_cmp);
     let median = *gaps.get(gaps.len() / 2)?;
+    Some((median, grid(pass, &ks, first, median)))
+}
+
+/// The times of the samples `ks` fitted to `t₀ + n·Δt` (least squares in `t₀` and `Δt`, `n`
+/// from the median spacing), or `None` where they are not on such a grid.
+fn grid(pass: &Pass, ks: &[usize], first: f64, median: f64) -> Option<Grid> {
     if median <= 0.0 {
         return None;
     }
@@ -113,25 +119,31 @@ pub(super) fn aliased(
     gyro: Option<(Vector3<f64>, Vector3<f64>)>,
     noise_nt: f64,
 ) -> Option<String> {
-    let grid = grid(pass)?;
-    if grid.spacing_s <= SPARSE_SPACING_S {
+    let (median, grid) = sample_times(pass)?;
+    if median <= SPARSE_SPACING_S {
         return None;
     }
     let beyond = gyro.filter(|(b, s)| {
         (0..3).any(|i| b[i].abs() - GYRO_BIAS_BOUND_SIGMA * s[i] > GYRO_BIAS_BOUND_DPS)
     });
-    let regular = grid.offsets_s.iter().map(|o| o.1.abs()).fold(0.0, f64::max);
-    let head = format!(
-        "samples {:.1} s apart, regular within {regular:.3} s",
-        grid.spacing_s
-    );
+    let head = match &grid {
+        Some(g) => format!(
+            "samples {:.1} s apart, regular within {:.3} s",
+            g.spacing_s,
+            g.offsets_s.iter().map(|o| o.1.abs()).fold(0.0, f64::max)
+        ),
+        None => format!("samples {median:.1} s apart (median), not on a regular grid"),
+    };
     let bound = |b: &Vector3<f64>| {
         format!(
             "[{:.2}, {:.2}, {:.2}] deg/s, beyond the bound of {GYRO_BIAS_BOUND_DPS} deg/s per axis",
             b.x, b.y, b.z
         )
     };
-    let Some(alias) = first_alias(pass, batch, gyro, noise_nt, &grid) else {
+    let found = grid
+        .as_ref()
+        .and_then(|g| first_alias(pass, batch, gyro, noise_nt, g).map(|a| (a, g.spacing_s)));
+    let Some((alias, spacing_s)) = found else {
         return beyond.map(|(b, _)| {
             format!(
                 "{head}: the gyro bias found is {}: it has absorbed a rotation the samples do not show; the attitude is not trusted",
@@ -139,7 +151,7 @@ pub(super) fn aliased(
             )
         });
     };
-    let step_dps = (2.0 * PI / grid.spacing_s).to_degrees();
+    let step_dps = (2.0 * PI / spacing_s).to_degrees();
     let found = if alias.found_rate_dps <= ALIAS_PURE_SPIN_FRACTION * step_dps {
         "from rest".to_string()
     } else {
