@@ -156,3 +156,25 @@ fn irregular_times_a_tumble_or_a_fast_alias_are_not_aliased() {
         }
     }
 }
+
+/// What the check costs: a pure spin whose alias is a plausible tumble is refused too. 60 s apart
+/// at 5 deg/s about the symmetry axis, without gyro, the batch found the truth (0.27° RMS), but
+/// the spin 1 deg/s the other way gives the same samples; and at 1 deg/s (0.30° before) the
+/// alias is 7 deg/s. Both are calibration-only, naming the spin found.
+#[test]
+fn a_pure_spin_with_a_plausible_alias_is_refused_too() {
+    for (rate, found) in [
+        (5.0, "from the spin found (4.9"),
+        (1.0, "from the spin found (0.9"),
+    ] {
+        let sim = simulate(&scenario(3600.0, 60.0, [0.0, 0.0, rate], 21)).unwrap();
+        let r = run_chain(&sim, false);
+        let why = why(&r);
+        assert_eq!(r.mode, Mode::CalibrationOnly, "{rate} deg/s");
+        assert!(
+            why.contains(found) && why.ends_with("the attitude is aliased"),
+            "{rate} deg/s: {why}"
+        );
+        assert!(bias_z(&r, &sim) < 3.0, "{rate} deg/s");
+    }
+}
