@@ -157,6 +157,26 @@ async fn filters_by_station_and_time_keep_paging(
         .collect();
     assert_eq!(ids, expected);
     assert_eq!(pages, 6);
+    // `station_id` is the name; `station` its alias for one release; the two may not differ.
+    let (by_name, _) = walk(
+        c,
+        s,
+        admin,
+        &format!("/api/v1/satellites/{sat}/passes?station_id={station}&limit=7"),
+    )
+    .await;
+    assert_eq!(by_name, expected);
+    let (status, e) = w
+        .get(
+            &format!("/api/v1/satellites/{sat}/passes?station_id={station}&station=999"),
+            &w.viewer,
+        )
+        .await;
+    assert_eq!(
+        (status, e["field"].as_str()),
+        (422, Some("station_id")),
+        "{e}"
+    );
     let at = |h: f64| estimator::time::format_utc(&estimator::time::add_seconds(&t0, 3600.0 * h));
     let range = format!(
         "/api/v1/satellites/{sat}/passes?from={}&to={}&limit=4",
@@ -268,6 +288,14 @@ async fn refusals_name_the_parameter(w: &World, pass: i64) {
         (
             format!("/api/v1/satellites/{sat}/passes?station=north"),
             "station",
+        ),
+        (
+            format!("/api/v1/satellites/{sat}/passes?station_id=north"),
+            "station_id",
+        ),
+        (
+            format!("/api/v1/satellites/{sat}/predicted-passes?hours=1"),
+            "station_id",
         ),
         (
             format!("/api/v1/satellites/{sat}/passes?from=yesterday"),

@@ -117,11 +117,7 @@ pub fn names_station(source: &str, callsign: Option<&str>, name: &str) -> bool {
 
 /// The station named `name` (letter case aside), if there is one: (id, name).
 pub async fn station_named(pool: &Pool, name: &str) -> AppResult<Option<(i64, String)>> {
-    let rows: Vec<(i64, String)> =
-        sqlx::query_as("SELECT id, name FROM stations WHERE lower(name) = lower($1) ORDER BY id")
-            .bind(name.trim())
-            .fetch_all(pool)
-            .await?;
+    let rows = db::live::stations_named(pool, name.trim()).await?;
     // SQLite's lower() folds ASCII only: the comparison in full is done here.
     let want = name.trim().to_lowercase();
     Ok(rows
@@ -287,9 +283,7 @@ pub async fn take(pool: &Pool, who: Sender, f: &Frame, limits: &LiveLimits) -> A
     }
     let (kind, error, decoded) = decode(&f.bytes)?;
     let mut tx = db::begin_write(pool).await?;
-    let sat: i64 = sqlx::query_scalar("SELECT id FROM satellites WHERE norad_id = $1")
-        .bind(f.norad_id)
-        .fetch_optional(&mut *tx)
+    let sat = db::live::satellite_of_norad(&mut tx, f.norad_id)
         .await?
         .ok_or_else(|| {
             RuleError::invalid(format!("no satellite has NORAD id {}", f.norad_id)).field("noradID")
@@ -303,22 +297,18 @@ pub async fn take(pool: &Pool, who: Sender, f: &Frame, limits: &LiveLimits) -> A
     // frame's first reception (`received_utc`, fixed when it was stored, so that copies cannot
     // chain a frame along in time); further apart they are another beacon that happens to be
     // equal. Times are stored in one fixed-width form, so text order is time order.
-    let existing: Option<(i64, String)> = sqlx::query_as(
-        "SELECT idx, kind FROM frames WHERE pass_id = $1 AND raw = $2 AND received_utc >= $3 AND received_utc <= $4 ORDER BY idx LIMIT 1",
+    let existing = db::live::same_frame(
+        &mut tx,
+        pass,
+        &f.bytes,
+        &format_utc(&(f.time - SAME_FRAME_WITHIN)),
+        &format_utc(&(f.time + SAME_FRAME_WITHIN)),
     )
-    .bind(pass)
-    .bind(&f.bytes)
-    .bind(format_utc(&(f.time - SAME_FRAME_WITHIN)))
-    .bind(format_utc(&(f.time + SAME_FRAME_WITHIN)))
-    .fetch_optional(&mut *tx)
     .await?;
     let (index, kind, duplicate) = match existing {
         Some((idx, kind)) => (idx, kind, true),
         None => {
-            let idx: i64 = sqlx::query_scalar("SELECT count(*) FROM frames WHERE pass_id = $1")
-                .bind(pass)
-                .fetch_one(&mut *tx)
-                .await?;
+            let idx = db::live::frame_count(&mut tx, pass).await?;
             let row = db::passes::FrameRow {
                 idx,
                 received_utc: Some(at.clone()),
@@ -340,19 +330,17 @@ pub async fn take(pool: &Pool, who: Sender, f: &Frame, limits: &LiveLimits) -> A
             (idx, kind, false)
         }
     };
-    // The coordinates go as text: the `Any` driver binds a missing f64 as a 4-byte float, and
-    // PostgreSQL would then refuse a later 8-byte one on the same prepared statement.
-    sqlx::query("INSERT INTO sids_receptions (pass_id, frame_idx, source, timestamp, latitude, longitude, received_at, station_id) VALUES ($1, $2, $3, $4, CAST($5 AS DOUBLE PRECISION), CAST($6 AS DOUBLE PRECISION), $7, $8)")
-        .bind(pass)
-        .bind(index)
-        .bind(&f.source)
-        .bind(&at)
-        .bind(f.latitude.map(|v| v.to_string()))
-        .bind(f.longitude.map(|v| v.to_string()))
-        .bind(format_utc(&now))
-        .bind(who.station)
-        .execute(&mut *tx)
-        .await?;
+    let reception = db::live::Reception {
+        pass,
+        frame: index,
+        source: &f.source,
+        timestamp: &at,
+        latitude: f.latitude,
+        longitude: f.longitude,
+        received_at: &format_utc(&now),
+        station: who.station,
+    };
+    db::live::insert_reception(&mut tx, &reception).await?;
     tx.commit().await?;
     Ok(Taken {
         pass_id: pass,
@@ -372,13 +360,7 @@ async fn check_rate(
     per_minute: u32,
 ) -> AppResult<()> {
     let since = now - RATE_WINDOW;
-    let (n, oldest): (i64, Option<String>) = sqlx::query_as(
-        "SELECT count(*), min(received_at) FROM sids_receptions WHERE station_id = $1 AND received_at > $2",
-    )
-    .bind(station)
-    .bind(format_utc(&since))
-    .fetch_one(&mut **tx)
-    .await?;
+    let (n, oldest) = db::live::receptions_since(tx, station, &format_utc(&since)).await?;
     if n < i64::from(per_minute) {
         return Ok(());
     }
@@ -402,17 +384,9 @@ async fn check_open_passes(
     now: DateTime<Utc>,
     limits: &LiveLimits,
 ) -> AppResult<()> {
-    let (n, first_due): (i64, Option<String>) = match who.station {
-        Some(station) => sqlx::query_as("SELECT count(*), min(p.live_until) FROM passes p WHERE p.satellite_id = $1 AND p.format = 'sids' AND p.live_until IS NOT NULL AND EXISTS (SELECT 1 FROM sids_receptions r WHERE r.pass_id = p.id AND r.station_id = $2)")
-            .bind(sat)
-            .bind(station)
-            .fetch_one(&mut **tx)
-            .await?,
-        None => sqlx::query_as("SELECT count(*), min(live_until) FROM passes WHERE satellite_id = $1 AND format = 'sids' AND live_until IS NOT NULL AND created_by = $2")
-            .bind(sat)
-            .bind(who.user)
-            .fetch_one(&mut **tx)
-            .await?,
+    let (n, first_due) = match who.station {
+        Some(station) => db::live::open_passes_of_station(tx, sat, station).await?,
+        None => db::live::open_passes_of_user(tx, sat, who.user).await?,
     };
     if n < limits.open_passes {
         return Ok(());
@@ -448,33 +422,13 @@ async fn open_pass(
     let until = format_utc(&(*time + PASS_GAP));
     let span = chrono::Duration::milliseconds((limits.max_span_s * 1e3) as i64);
     let (earliest, latest) = (format_utc(&(*time - span)), format_utc(&(*time + span)));
-    let open: Option<i64> = sqlx::query_scalar("SELECT id FROM passes WHERE satellite_id = $1 AND format = 'sids' AND live_until IS NOT NULL AND end_utc >= $2 AND start_utc <= $3 AND start_utc >= $4 AND end_utc <= $5 ORDER BY id DESC LIMIT 1")
-        .bind(sat)
-        .bind(&from)
-        .bind(&until)
-        .bind(&earliest)
-        .bind(&latest)
-        .fetch_optional(&mut **tx)
-        .await?;
+    let open = db::live::open_pass_near(tx, sat, (&from, &until), (&earliest, &latest)).await?;
     if let Some(id) = open {
-        sqlx::query("UPDATE passes SET start_utc = CASE WHEN start_utc <= $1 THEN start_utc ELSE $1 END, end_utc = CASE WHEN end_utc >= $1 THEN end_utc ELSE $1 END, live_until = CASE WHEN live_until >= $2 THEN live_until ELSE $2 END WHERE id = $3")
-            .bind(&at)
-            .bind(&until)
-            .bind(id)
-            .execute(&mut **tx)
-            .await?;
+        db::live::extend_pass(tx, id, &at, &until).await?;
         return Ok(id);
     }
     check_open_passes(tx, sat, who, time, now, limits).await?;
-    let id: i64 = sqlx::query_scalar("INSERT INTO passes (satellite_id, format, start_utc, end_utc, samples, has_gyro, has_dipole, extra_columns, created_by, created_at, live_until) VALUES ($1, 'sids', $2, $3, 0, 0, 0, '[]', $4, $5, $6) RETURNING id")
-        .bind(sat)
-        .bind(&at)
-        .bind(&at)
-        .bind(user)
-        .bind(db::now())
-        .bind(&until)
-        .fetch_one(&mut **tx)
-        .await?;
+    let id = db::live::insert_pass(tx, sat, &at, user, &until).await?;
     audit(
         tx,
         Some(user),
@@ -502,20 +456,10 @@ pub async fn close_due(
     max_queued: i64,
     max_span_s: f64,
 ) -> AppResult<Vec<i64>> {
-    let due: Vec<(i64, Option<i64>)> = sqlx::query_as(
-        "SELECT id, created_by FROM passes WHERE live_until IS NOT NULL AND live_until < $1",
-    )
-    .bind(format_utc(&now))
-    .fetch_all(pool)
-    .await?;
+    let due = db::live::due(pool, &format_utc(&now)).await?;
     let mut closed = Vec::new();
     for (pass, user) in due {
-        let raws: Vec<(Vec<u8>, Option<String>)> = sqlx::query_as(
-            "SELECT f.raw, coalesce((SELECT min(r.timestamp) FROM sids_receptions r WHERE r.pass_id = f.pass_id AND r.frame_idx = f.idx), f.received_utc) FROM frames f WHERE f.pass_id = $1 ORDER BY f.idx",
-        )
-        .bind(pass)
-        .fetch_all(pool)
-        .await?;
+        let raws = db::live::frames_first_heard(pool, pass).await?;
         // ax25-hex lines led by their reception time, as an upload would give them.
         let lines: String = raws
             .iter()
@@ -539,36 +483,21 @@ pub async fn close_due(
             parsed.telemetry.samples.clear();
         }
         let (telemetry, clock) = (parsed.telemetry, parsed.clock);
-        let opener: Option<i64> = sqlx::query_scalar(
-            "SELECT station_id FROM sids_receptions WHERE pass_id = $1 ORDER BY id LIMIT 1",
-        )
-        .bind(pass)
-        .fetch_optional(pool)
-        .await?
-        .flatten();
+        let opener = db::live::opener_station(pool, pass).await?;
         let mut tx = db::begin_write(pool).await?;
         // Another instance may have closed it since the list was read: the write lock makes
         // this check and the close one step.
-        let still_live: Option<i64> = sqlx::query_scalar(
-            "SELECT id FROM passes WHERE id = $1 AND live_until IS NOT NULL AND live_until < $2",
-        )
-        .bind(pass)
-        .bind(format_utc(&now))
-        .fetch_optional(&mut *tx)
-        .await?;
-        if still_live.is_none() {
+        if !db::live::still_due(&mut tx, pass, &format_utc(&now)).await? {
             continue;
         }
         db::passes::insert_samples(&mut tx, pass, &telemetry.samples).await?;
         let (first, last) = (telemetry.samples.first(), telemetry.samples.last());
-        sqlx::query("UPDATE passes SET live_until = NULL, samples = $1, has_gyro = $2, start_utc = coalesce($3, start_utc), end_utc = coalesce($4, end_utc) WHERE id = $5")
-            .bind(telemetry.samples.len() as i64)
-            .bind(i64::from(telemetry.has_gyro))
-            .bind(first.map(|s| format_utc(&s.time)))
-            .bind(last.map(|s| format_utc(&s.time)))
-            .bind(pass)
-            .execute(&mut *tx)
-            .await?;
+        let span = (
+            first.map(|s| format_utc(&s.time)),
+            last.map(|s| format_utc(&s.time)),
+        );
+        let n = telemetry.samples.len() as i64;
+        db::live::close(&mut tx, pass, n, telemetry.has_gyro, span).await?;
         db::passes::set_clock(&mut tx, pass, clock.as_ref()).await?;
         let mut detail = format!("{} frames, {} samples", raws.len(), telemetry.samples.len());
         if let Some(c) = &clock {

@@ -7,6 +7,7 @@ pub mod audit;
 pub mod calibrations;
 pub mod copy;
 mod error;
+pub mod live;
 pub mod metrics;
 pub mod passes;
 pub mod runs;
@@ -259,6 +260,16 @@ pub struct Page<K = i64> {
 }
 
 impl<K> Page<K> {
+    /// The first page of `limit` items, over all time.
+    pub fn first(limit: i64) -> Self {
+        Page {
+            limit,
+            after: None,
+            from: None,
+            to: None,
+        }
+    }
+
     /// Rows to fetch: one more than the page.
     pub fn fetch(&self) -> i64 {
         self.limit + 1

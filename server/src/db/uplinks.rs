@@ -174,8 +174,21 @@ pub async fn record_onboard(
 
 /// A satellite's on-board history, newest first.
 pub async fn onboard(pool: &Pool, satellite_id: i64) -> DbResult<Vec<OnboardRow>> {
-    sqlx::query_as("SELECT o.id, o.uplink_id, o.fields, u.name AS set_by, o.set_at FROM onboard o LEFT JOIN users u ON u.id = o.set_by WHERE o.satellite_id = $1 ORDER BY o.id DESC LIMIT 200")
+    onboard_page(pool, satellite_id, &Page::first(200)).await
+}
+
+/// A page of the on-board history, newest first; `from`/`to` on when each was set.
+pub async fn onboard_page(
+    pool: &Pool,
+    satellite_id: i64,
+    page: &Page,
+) -> DbResult<Vec<OnboardRow>> {
+    sqlx::query_as("SELECT o.id, o.uplink_id, o.fields, u.name AS set_by, o.set_at FROM onboard o LEFT JOIN users u ON u.id = o.set_by WHERE o.satellite_id = $1 AND ($2 IS NULL OR o.set_at >= $2) AND ($3 IS NULL OR o.set_at < $3) AND ($4 IS NULL OR o.id < $4) ORDER BY o.id DESC LIMIT $5")
         .bind(satellite_id)
+        .bind(&page.from)
+        .bind(&page.to)
+        .bind(page.after)
+        .bind(page.fetch())
         .fetch_all(pool)
         .await
         .map_err(Into::into)

@@ -20,15 +20,17 @@ pub fn header() -> Vec<String> {
             });
         }
     };
-    group("batch", &Q, "");
+    // The quaternions name their frames (CONVENTIONS.md: orbital → body, scalar last); the
+    // AEM carries RTN → body instead, and says so in its own header.
+    group("batch", &Q, "orbital_to_body");
     group("batch_omega_abs", &XYZ, "dps");
     group("batch_attitude_sigma", &["all"], "deg");
     group("batch_mag_model", &XYZ, "nT");
     group("igrf_total", &["magnitude"], "nT");
-    group("ekf", &Q, "");
+    group("ekf", &Q, "orbital_to_body");
     group("ekf_mag_bias", &XYZ, "nT");
     group("ekf_mag_bias_sigma", &XYZ, "nT");
-    group("smoother", &Q, "");
+    group("smoother", &Q, "orbital_to_body");
     group("smoother_mag_bias", &XYZ, "nT");
     group("smoother_omega_abs", &XYZ, "dps");
     group("smoother_attitude_sigma", &XYZ, "deg");

@@ -106,6 +106,25 @@ pub fn id_param(value: Option<&str>, name: &str) -> ApiResult<Option<i64>> {
         .transpose()
 }
 
+/// An id parameter by its name, or its older alias (one release, docs/api.md): 422 naming
+/// `name` when the two are given and differ.
+pub fn id_param_or_alias(
+    value: Option<&str>,
+    name: &str,
+    alias: Option<&str>,
+    alias_name: &str,
+) -> ApiResult<Option<i64>> {
+    let a = id_param(value, name)?;
+    let b = id_param(alias, alias_name)?;
+    match (a, b) {
+        (Some(x), Some(y)) if x != y => Err(ApiError::unprocessable(format!(
+            "`{name}` {x} and its alias `{alias_name}` {y} differ: give `{name}` only"
+        ))
+        .field(name)),
+        (a, b) => Ok(a.or(b)),
+    }
+}
+
 impl PageQuery {
     /// The page, or 422 naming the parameter at fault.
     pub fn checked<K: CursorKey>(&self) -> ApiResult<Page<K>> {

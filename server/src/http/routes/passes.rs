@@ -302,6 +302,9 @@ pub async fn get_pass(
 pub struct PassFilter {
     /// Only passes received by this station (its id).
     #[param(value_type = Option<i64>)]
+    pub station_id: Option<String>,
+    /// The older name of `station_id`, accepted for one release.
+    #[param(value_type = Option<i64>)]
     pub station: Option<String>,
 }
 
@@ -316,7 +319,12 @@ pub async fn list_passes(
     uri: Uri,
 ) -> ApiResult<Response> {
     let page = q.checked()?;
-    let station = page::id_param(f.station.as_deref(), "station")?;
+    let station = page::id_param_or_alias(
+        f.station_id.as_deref(),
+        "station_id",
+        f.station.as_deref(),
+        "station",
+    )?;
     require_satellite(&s, id).await?;
     let rows = db::passes::list(&s.pool, id, station, &page).await?;
     // One more query a page, not a pass: the TLEs of the satellite.

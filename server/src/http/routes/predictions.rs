@@ -21,9 +21,12 @@ const TRACK_STEP_S: std::ops::RangeInclusive<f64> = 1.0..=600.0;
 
 #[derive(Deserialize, IntoParams)]
 pub struct PredictQuery {
-    /// Ground station id.
+    /// Ground station id (required, here or as `station`).
     #[param(minimum = 1)]
-    pub station: i64,
+    pub station_id: Option<i64>,
+    /// The older name of `station_id`, accepted for one release.
+    #[param(minimum = 1)]
+    pub station: Option<i64>,
     /// Window length from now (or `from`) [h], at most 240.
     #[param(exclusive_minimum = 0.0, maximum = 240.0)]
     pub hours: Option<f64>,
@@ -74,11 +77,26 @@ pub async fn predicted_passes(
         .await?
         .ok_or_else(|| ApiError::conflict(format!("satellite {id} has no TLE")))?
         .parse()?;
-    let st = db::stations::by_id(&s.pool, q.station)
+    let station_id = match (q.station_id, q.station) {
+        (Some(a), Some(b)) if a != b => {
+            return Err(ApiError::unprocessable(format!(
+                "`station_id` {a} and its alias `station` {b} differ: give `station_id` only"
+            ))
+            .field("station_id"))
+        }
+        (Some(a), _) | (None, Some(a)) => a,
+        (None, None) => {
+            return Err(ApiError::unprocessable(
+                "`station_id` is required: the ground station's id",
+            )
+            .field("station_id"))
+        }
+    };
+    let st = db::stations::by_id(&s.pool, station_id)
         .await?
         .ok_or_else(|| {
-            ApiError::unprocessable(format!("station {} does not exist", q.station))
-                .field("station")
+            ApiError::unprocessable(format!("station {station_id} does not exist"))
+                .field("station_id")
         })?;
     let station = Station {
         lat_deg: st.lat_deg,

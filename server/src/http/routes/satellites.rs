@@ -286,26 +286,30 @@ pub struct OnboardOut {
 }
 
 /// What is on board and since when: the values of each package marked sent, newest first (the
-/// first is what the satellite flies with now).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/onboard", params(("id" = i64, Path)), responses((status = 200, body = [OnboardOut]), (status = 404, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
+/// first is what the satellite flies with now), paged like every list; `from`/`to` on when
+/// each was set.
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/onboard", params(("id" = i64, Path), PageQuery), responses((status = 200, body = List<OnboardOut>), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn onboard(
     State(s): State<AppState>,
     _user: Require<Viewer>,
     Path(id): Path<i64>,
-) -> ApiResult<Json<Vec<OnboardOut>>> {
+    Query(q): Query<PageQuery>,
+    uri: Uri,
+) -> ApiResult<Response> {
+    let page = q.checked()?;
     require_satellite(&s, id).await?;
-    let rows = db::uplinks::onboard(&s.pool, id).await?;
-    Ok(Json(
-        rows.into_iter()
-            .map(|r| OnboardOut {
-                id: r.id,
-                uplink_id: r.uplink_id,
-                values: json_column(Some(&r.fields)),
-                set_by: r.set_by,
-                set_at: r.set_at,
-            })
-            .collect(),
-    ))
+    let rows = db::uplinks::onboard_page(&s.pool, id, &page).await?;
+    let out: Vec<OnboardOut> = rows
+        .into_iter()
+        .map(|r| OnboardOut {
+            id: r.id,
+            uplink_id: r.uplink_id,
+            values: json_column(Some(&r.fields)),
+            set_by: r.set_by,
+            set_at: r.set_at,
+        })
+        .collect();
+    Ok(page::respond(&uri, &page, out, |o: &OnboardOut| o.id))
 }
 
 #[cfg(test)]
