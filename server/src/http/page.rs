@@ -128,42 +128,45 @@ pub fn id_param_or_alias(
 impl PageQuery {
     /// The page, or 422 naming the parameter at fault.
     pub fn checked<K: CursorKey>(&self) -> ApiResult<Page<K>> {
-        let limit = match self.limit.as_deref() {
-            None => DEFAULT_LIMIT,
-            Some(v) => v
-                .parse::<i64>()
-                .ok()
-                .filter(|n| (1..=MAX_LIMIT).contains(n))
-                .ok_or_else(|| {
-                    ApiError::unprocessable(format!(
-                        "`limit` must be a whole number from 1 to {MAX_LIMIT}, not `{v}`"
-                    ))
-                    .field("limit")
-                })?,
-        };
-        let after = self
-            .cursor
-            .as_deref()
-            .map(|c| {
-                hex::decode(c)
-                    .ok()
-                    .and_then(|b| String::from_utf8(b).ok())
-                    .and_then(|t| K::from_text(&t))
-                    .ok_or_else(|| {
-                        ApiError::unprocessable(
-                            "`cursor` is not a cursor this list gave (take it from `next`)",
-                        )
-                        .field("cursor")
-                    })
-            })
-            .transpose()?;
         Ok(Page {
-            limit,
-            after,
+            limit: limit_param(self.limit.as_deref(), DEFAULT_LIMIT, MAX_LIMIT)?,
+            after: cursor_param(self.cursor.as_deref())?,
             from: time_param(self.from.as_deref(), "from")?,
             to: time_param(self.to.as_deref(), "to")?,
         })
     }
+}
+
+/// `limit`: 1–`max`, `default` when absent, or 422 naming it.
+pub fn limit_param(value: Option<&str>, default: i64, max: i64) -> ApiResult<i64> {
+    let Some(v) = value else { return Ok(default) };
+    v.parse::<i64>()
+        .ok()
+        .filter(|n| (1..=max).contains(n))
+        .ok_or_else(|| {
+            ApiError::unprocessable(format!(
+                "`limit` must be a whole number from 1 to {max}, not `{v}`"
+            ))
+            .field("limit")
+        })
+}
+
+/// `cursor`: the hex of a key this list gave, or 422 naming it.
+pub fn cursor_param<K: CursorKey>(value: Option<&str>) -> ApiResult<Option<K>> {
+    value
+        .map(|c| {
+            hex::decode(c)
+                .ok()
+                .and_then(|b| String::from_utf8(b).ok())
+                .and_then(|t| K::from_text(&t))
+                .ok_or_else(|| {
+                    ApiError::unprocessable(
+                        "`cursor` is not a cursor this list gave (take it from `next`)",
+                    )
+                    .field("cursor")
+                })
+        })
+        .transpose()
 }
 
 /// One page of a list.

@@ -3,7 +3,7 @@
 use crate::db::{self, alarms::HousekeepingKey};
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Require, Viewer};
-use crate::http::page::{next_link, time_param, CursorKey};
+use crate::http::page::{cursor_param, limit_param, next_link, time_param, CursorKey};
 use crate::http::AppState;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, Uri};
@@ -101,35 +101,8 @@ pub async fn housekeeping(
             .and_then(|v| v.to_str().ok())
             .is_some_and(|a| a.contains("text/csv")),
     };
-    let limit = match q.limit.as_deref() {
-        None => DEFAULT_ROWS,
-        Some(v) => v
-            .parse::<i64>()
-            .ok()
-            .filter(|n| (1..=MAX_ROWS).contains(n))
-            .ok_or_else(|| {
-                ApiError::unprocessable(format!(
-                    "`limit` must be a whole number from 1 to {MAX_ROWS}, not `{v}`"
-                ))
-                .field("limit")
-            })?,
-    };
-    let after = q
-        .cursor
-        .as_deref()
-        .map(|c| {
-            hex::decode(c)
-                .ok()
-                .and_then(|b| String::from_utf8(b).ok())
-                .and_then(|t| HousekeepingKey::from_text(&t))
-                .ok_or_else(|| {
-                    ApiError::unprocessable(
-                        "`cursor` is not a cursor this list gave (take it from `next`)",
-                    )
-                    .field("cursor")
-                })
-        })
-        .transpose()?;
+    let limit = limit_param(q.limit.as_deref(), DEFAULT_ROWS, MAX_ROWS)?;
+    let after = cursor_param::<HousekeepingKey>(q.cursor.as_deref())?;
     let wanted = fields_param(q.fields.as_deref())?;
     let from = time_param(q.from.as_deref(), "from")?;
     let to = time_param(q.to.as_deref(), "to")?;
