@@ -54,15 +54,22 @@ async function route() {
     }
   }
   const h = location.hash || "#/";
+  // The id in a page's address, or a clean refusal before anything is asked of the server.
+  const id = (what) => {
+    const v = (h.split("/")[2] || "").split("?")[0];
+    if (!/^\d+$/.test(v)) throw new Error(`No such ${what}: “${printable(v)}” is not a ${what} id (a whole number).`);
+    return v;
+  };
   try {
-    if (h.startsWith("#/pass/")) await passPage(h.split("/")[2]);
-    else if (h.startsWith("#/passes/")) await passList(h.split("/")[2].split("?")[0]);
+    if (h.startsWith("#/pass/")) await passPage(id("pass"));
+    else if (h.startsWith("#/run/")) await runPage(id("run"));
+    else if (h.startsWith("#/passes/")) await passList(id("satellite"));
     else if (h.startsWith("#/upload")) await upload();
     else if (h.startsWith("#/uplinks")) await uplinks();
     else if (h.startsWith("#/audit")) await audit();
     else if (h.startsWith("#/mission")) await mission();
     else if (h.startsWith("#/settings")) await settings();
-    else if (h.startsWith("#/satellite/")) await satellitePage(h.split("/")[2]);
+    else if (h.startsWith("#/satellite/")) await satellitePage(id("satellite"));
     else await overview();
   } catch (e) {
     if (e.status === 401) {
@@ -71,6 +78,24 @@ async function route() {
       login("Your session has ended.");
     } else show(problem(e));
   }
+}
+
+// Text from the address bar as a message may quote it: decoded, without control characters.
+function printable(text) {
+  let t = text;
+  try {
+    t = decodeURIComponent(text);
+  } catch {
+    // kept as typed
+  }
+  // eslint-disable-next-line no-control-regex
+  return t.replace(/[\u0000-\u001f\u007f-\u009f]/g, "").slice(0, 40);
+}
+
+// A run by its id alone (the audit's `run/7`): its page is its pass's.
+async function runPage(id) {
+  const r = await api(`/runs/${encodeURIComponent(id)}`);
+  location.replace(`#/pass/${r.pass_id}/run/${r.id}`);
 }
 
 window.addEventListener("hashchange", route);

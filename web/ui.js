@@ -35,6 +35,25 @@ export function problem(e) {
   </div>`;
 }
 
+/** A satellite as a confirmation names it: "SIRIUSSAT-1 (NORAD 43595)". */
+export const satelliteLabel = (s) => `${s.name} (${s.norad_id ? `NORAD ${s.norad_id}` : "no NORAD id"})`;
+
+// A form's satellite choice: an explicit "choose" first, and `chosen` (the satellite the
+// caller came from) selected if it is one of them; never silently the newest, under which a
+// pass was once filed by mistake.
+export function satelliteOptions(sats, chosen) {
+  const known = sats.some((s) => String(s.id) === String(chosen));
+  return [
+    html`<option value="" ${known ? "" : "selected"}>— choose a satellite —</option>`,
+    sats.map(
+      (s) =>
+        html`<option value="${s.id}" ${String(s.id) === String(chosen) ? "selected" : ""}>
+          ${satelliteLabel(s)}
+        </option>`,
+    ),
+  ];
+}
+
 export function countdown(t) {
   const s = Math.round((Date.parse(t) - Date.now()) / 1000);
   if (s <= 0) return "in progress";

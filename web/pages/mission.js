@@ -3,7 +3,7 @@
 import { api, del, listOf, patch, post } from "/api.js";
 import { appendHtml, html, setHtml } from "/html.js";
 import { can, session } from "/session.js";
-import { copyText, problem, show } from "/ui.js";
+import { confirmDialog, copyText, problem, show } from "/ui.js";
 
 function stationRow(st) {
   const noCallsign = html` disabled title="set a callsign first: the token's frames are checked against it"`;
@@ -15,14 +15,20 @@ function stationRow(st) {
       : "",
   ];
   return html`<tr data-id="${st.id}">
-    <td><input class="st-name" value="${st.name}" aria-label="name" /></td>
-    <td><input class="st-lat" type="number" step="any" value="${st.lat_deg}" aria-label="latitude" /></td>
-    <td><input class="st-lon" type="number" step="any" value="${st.lon_deg}" aria-label="longitude" /></td>
-    <td><input class="st-alt" type="number" step="any" value="${st.alt_m}" aria-label="altitude" /></td>
-    <td>
+    <td data-label="Name"><input class="st-name" value="${st.name}" aria-label="name" /></td>
+    <td data-label="Lat [°]">
+      <input class="st-lat" type="number" step="any" value="${st.lat_deg}" aria-label="latitude" />
+    </td>
+    <td data-label="Lon [°]">
+      <input class="st-lon" type="number" step="any" value="${st.lon_deg}" aria-label="longitude" />
+    </td>
+    <td data-label="Alt [m]">
+      <input class="st-alt" type="number" step="any" value="${st.alt_m}" aria-label="altitude" />
+    </td>
+    <td data-label="Mask [°]">
       <input class="st-mask" type="number" step="any" value="${st.min_elevation_deg}" aria-label="elevation mask" />
     </td>
-    <td><input class="st-call" value="${st.callsign || ""}" size="9" aria-label="callsign" /></td>
+    <td data-label="Callsign"><input class="st-call" value="${st.callsign || ""}" size="9" aria-label="callsign" /></td>
     <td>${buttons}</td>
   </tr>`;
 }
@@ -67,29 +73,35 @@ export async function mission() {
           station's callsign or name). Stock clients take it in the URL,
           <code>POST /api/v1/sids/{token}/telemetry</code>, shown once when you make it.
         </p>
-        <table id="st-tokens">
-          <tr>
-            <th>Station</th>
-            <th>Label</th>
-            <th>Created</th>
-            <th>Expires</th>
-            <th></th>
-          </tr>
-        </table>`
+        <div class="table-wrap">
+          <table id="st-tokens">
+            <tr>
+              <th>Station</th>
+              <th>Label</th>
+              <th>Created</th>
+              <th>Expires</th>
+              <th></th>
+            </tr>
+          </table>
+        </div>`
     : "";
   const users = can("admin")
     ? html`<section>
         <h2>Users</h2>
-        <table id="users">
-          <tr>
-            <th>Name</th>
-            <th>Role</th>
-            <th>Created by</th>
-            <th title="the two-person rule: a package's author and approver descend from two different roots">Root</th>
-            <th>State</th>
-            <th></th>
-          </tr>
-        </table>
+        <div class="table-wrap">
+          <table id="users">
+            <tr>
+              <th>Name</th>
+              <th>Role</th>
+              <th>Created by</th>
+              <th title="the two-person rule: a package's author and approver descend from two different roots">
+                Root
+              </th>
+              <th>State</th>
+              <th></th>
+            </tr>
+          </table>
+        </div>
         <form id="new-user" class="row">
           <label>Name <input id="nu-name" required /></label
           ><label
@@ -105,31 +117,35 @@ export async function mission() {
   show(
     html`<section>
         <h2>Satellites</h2>
-        <table id="sats">
-          <tr>
-            <th>Name</th>
-            <th>NORAD</th>
-            <th>Callsign</th>
-            <th>Gains on board</th>
-          </tr>
-          ${satRows}
-        </table>
+        <div class="table-wrap">
+          <table id="sats">
+            <tr>
+              <th>Name</th>
+              <th>NORAD</th>
+              <th>Callsign</th>
+              <th>Gains on board</th>
+            </tr>
+            ${satRows}
+          </table>
+        </div>
         ${newSat}
       </section>
       <section>
         <h2>Ground stations</h2>
-        <table id="stations">
-          <tr>
-            <th>Name</th>
-            <th>Lat [°]</th>
-            <th>Lon [°]</th>
-            <th>Alt [m]</th>
-            <th>Mask [°]</th>
-            <th>Callsign</th>
-            <th></th>
-          </tr>
-          ${listOf(stations).map(stationRow)}
-        </table>
+        <div class="table-wrap">
+          <table id="stations" class="reflow">
+            <tr>
+              <th>Name</th>
+              <th>Lat [°]</th>
+              <th>Lon [°]</th>
+              <th>Alt [m]</th>
+              <th>Mask [°]</th>
+              <th>Callsign</th>
+              <th></th>
+            </tr>
+            ${listOf(stations).map(stationRow)}
+          </table>
+        </div>
         ${newStation}
         <div id="st-out"></div>
         ${tokens}
@@ -220,6 +236,8 @@ function stationButtons(tr, stations, out) {
   }
   if (q(".st-del")) {
     q(".st-del").onclick = async () => {
+      const st = stations.find((x) => String(x.id) === id) || { name: q(".st-name").value };
+      if (!(await confirmDialog(`Delete ground station ${st.name} (id ${id})?`, "Delete station"))) return;
       try {
         await del(`/stations/${id}`);
         await mission();

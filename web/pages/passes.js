@@ -2,6 +2,7 @@
 // filtered by station and start time.
 import { api, items, nextPage } from "/api.js";
 import { appendHtml, html, setHtml } from "/html.js";
+import { can } from "/session.js";
 import { problem, show } from "/ui.js";
 
 export async function passList(satId) {
@@ -17,6 +18,10 @@ export async function passList(satId) {
   show(
     html`<section>
       <h2>Passes of ${s.name}</h2>
+      <p class="row">
+        ${can("operator") ? html`<a href="#/upload?satellite=${s.id}" id="passes-upload">Upload a pass</a>` : ""}
+        <a href="#/satellite/${s.id}">The satellite's page</a>
+      </p>
       <form id="pf" class="row">
         <label
           >Station
@@ -28,17 +33,19 @@ export async function passList(satId) {
         <label>From <input id="pf-from" placeholder="2026-01-01T00:00:00Z" value="${q.get("from") || ""}" /></label
         ><label>To <input id="pf-to" value="${q.get("to") || ""}" /></label><button>Filter</button>
       </form>
-      <table id="plist">
-        <tr>
-          <th>Pass</th>
-          <th>Start (UTC)</th>
-          <th>End (UTC)</th>
-          <th>Samples</th>
-          <th>Format</th>
-          <th>Station</th>
-          <th>Latest run</th>
-        </tr>
-      </table>
+      <div class="table-wrap">
+        <table id="plist" class="reflow">
+          <tr>
+            <th>Pass</th>
+            <th>Start (UTC)</th>
+            <th>End (UTC)</th>
+            <th>Samples</th>
+            <th>Format</th>
+            <th>Station</th>
+            <th>Latest run</th>
+          </tr>
+        </table>
+      </div>
       <div class="row"><button id="more" hidden>More</button><span id="pcount" class="dim"></span></div>
       <div id="perr"></div>
     </section>`,
@@ -60,13 +67,13 @@ export async function passList(satId) {
       appendHtml(
         t,
         html`<tr>
-          <td><a href="#/pass/${p.id}">${p.id}</a></td>
-          <td>${p.start_utc}</td>
-          <td>${p.end_utc}</td>
-          <td>${p.samples}</td>
-          <td>${p.format}</td>
-          <td>${(stations.find((st) => st.id === p.station_id) || {}).name || ""}</td>
-          <td>${latestRun(p)}</td>
+          <td data-label="Pass"><a href="#/pass/${p.id}">${p.id}</a></td>
+          <td data-label="Start (UTC)">${p.start_utc}</td>
+          <td data-label="End (UTC)">${p.end_utc}</td>
+          <td data-label="Samples">${p.samples}</td>
+          <td data-label="Format">${p.format}</td>
+          <td data-label="Station">${(stations.find((st) => st.id === p.station_id) || {}).name || ""}</td>
+          <td data-label="Latest run">${latestRun(p)}</td>
         </tr>`,
       );
     shown += page.items.length;

@@ -3,7 +3,7 @@
 import { api, del, items, listOf, patch, post } from "/api.js";
 import { html, setHtml } from "/html.js";
 import { can } from "/session.js";
-import { ageDays, fmt, problem, show } from "/ui.js";
+import { ageDays, confirmDialog, fmt, problem, satelliteLabel, show } from "/ui.js";
 
 // A satellite's multi-pass calibrations (docs/calibrations.md): pooled bias ± σ, the passes
 // used and set aside, and the check against the latest full run; an operator queues a new one.
@@ -170,6 +170,11 @@ export async function satellitePage(id) {
   show(
     html`<section>
         <h2>${s.name}</h2>
+        <p class="row" id="sat-links">
+          <a href="#/passes/${s.id}">Passes</a>
+          ${can("operator") ? html`<a href="#/upload?satellite=${s.id}" id="sat-upload">Upload a pass</a>` : ""}
+          <a href="#/uplinks?satellite=${s.id}" id="sat-uplinks">Uplink packages</a>
+        </p>
         ${age}${gates(s, p)}${editForm(s, p)}
       </section>
       <section>
@@ -266,6 +271,7 @@ export async function satellitePage(id) {
   const d = document.getElementById("se-del");
   if (d) {
     d.onclick = async () => {
+      if (!(await confirmDialog(`Delete satellite ${satelliteLabel(s)}, id ${s.id}?`, "Delete satellite"))) return;
       try {
         await del(`/satellites/${id}`);
         location.hash = "#/mission";

@@ -3,29 +3,47 @@
 import { api, items, listOf, post } from "/api.js";
 import { appendHtml, html, join, setHtml } from "/html.js";
 import { can } from "/session.js";
-import { confirmDialog, consistencyHtml, countdown, fmt, problem, show } from "/ui.js";
+import {
+  confirmDialog,
+  consistencyHtml,
+  countdown,
+  fmt,
+  problem,
+  satelliteLabel,
+  satelliteOptions,
+  show,
+} from "/ui.js";
 
 export async function uplinks() {
   const sats = await items("/satellites?limit=500");
-  const form = can("operator")
-    ? html`<form id="mk" class="row">
-          <label
-            >Satellite
-            <select id="usat">
-              ${sats.map((s) => html`<option value="${s.id}">${s.name}</option>`)}
-            </select></label
-          >
-          <label
-            >Run
-            <select id="urun" required></select></label
-          ><label
-            >Bias from multi-pass calibration (id, optional) <input id="ucal" type="number" min="1" size="6" /></label
-          ><label>k_ω [A·m²·s/T] <input id="ukw" type="number" step="any" placeholder="proposed" /></label
-          ><label>k_a [A·m²/T] <input id="uka" type="number" step="any" placeholder="proposed" /></label
-          ><button>Build draft</button>
-        </form>
-        <div id="mk-out" aria-live="polite"></div>`
-    : "";
+  // The satellite the caller came from: `?satellite=ID`, or the package shown; else none.
+  const [path, query] = location.hash.split("?");
+  const id = path.split("/")[2];
+  const shown = id ? await api(`/uplinks/${id}`) : null;
+  const chosen = new URLSearchParams(query || "").get("satellite") ?? (shown && shown.satellite_id);
+  const form = !sats.length
+    ? html`<p class="warn" id="no-sats">
+        No satellite yet, so no package: add one on the <a href="#/mission">Mission</a> page first.
+      </p>`
+    : can("operator")
+      ? html`<form id="mk" class="row">
+            <label
+              >Satellite
+              <select id="usat" required>
+                ${satelliteOptions(sats, chosen)}
+              </select></label
+            >
+            <label
+              >Run
+              <select id="urun" required></select></label
+            ><label
+              >Bias from multi-pass calibration (id, optional) <input id="ucal" type="number" min="1" size="6" /></label
+            ><label>k_ω [A·m²·s/T] <input id="ukw" type="number" step="any" placeholder="proposed" /></label
+            ><label>k_a [A·m²/T] <input id="uka" type="number" step="any" placeholder="proposed" /></label
+            ><button>Build draft</button>
+          </form>
+          <div id="mk-out" aria-live="polite"></div>`
+      : "";
   show(
     html`<section>
         <h2>Uplink packages</h2>
@@ -39,6 +57,10 @@ export async function uplinks() {
   const fillRuns = async () => {
     const sel = document.getElementById("urun");
     const sat = document.getElementById("usat").value;
+    if (!sat) {
+      setHtml(sel, html`<option value="">choose a satellite first</option>`);
+      return;
+    }
     const passes = listOf(await api(`/satellites/${sat}/passes`));
     const options = passes
       .filter((p) => p.latest_run && p.latest_run.status === "succeeded")
@@ -52,7 +74,15 @@ export async function uplinks() {
     await fillRuns();
     mk.onsubmit = async (ev) => {
       ev.preventDefault();
-      const body = { run_id: Number(document.getElementById("urun").value) };
+      const out = document.getElementById("mk-out");
+      const sat = document.getElementById("usat").value;
+      const run = document.getElementById("urun").value;
+      // `required` refuses these in the browser already; the words are for a form without it.
+      if (!sat || !run) {
+        setHtml(out, html`<p class="error">${sat ? "choose a run" : "choose a satellite"}</p>`);
+        return;
+      }
+      const body = { run_id: Number(run) };
       const cal = document.getElementById("ucal").value;
       if (cal !== "") body.calibration_id = Number(cal);
       const kw = document.getElementById("ukw").value,
@@ -61,10 +91,9 @@ export async function uplinks() {
         body.k_omega = Number(kw);
         body.k_a = Number(ka);
       }
-      const out = document.getElementById("mk-out");
       setHtml(out, html`<p class="dim">building (the gain design takes a few seconds)…</p>`);
       try {
-        const u = await post(`/satellites/${document.getElementById("usat").value}/uplinks`, body);
+        const u = await post(`/satellites/${sat}/uplinks`, body);
         setHtml(out, "");
         location.hash = `#/uplinks/${u.id}`;
       } catch (e) {
@@ -101,13 +130,13 @@ export async function uplinks() {
       ${rows}
     </table>`,
   );
-  const id = location.hash.split("/")[2];
-  if (id) uplinkDetail(id);
+  if (shown) uplinkDetail(shown, sats);
 }
 
-async function uplinkDetail(id) {
-  const u = await api(`/uplinks/${id}`);
+async function uplinkDetail(u, sats) {
   const f = u.fields;
+  const sat = sats.find((s) => s.id === u.satellite_id);
+  const satName = sat ? satelliteLabel(sat) : `satellite ${u.satellite_id}`;
   const state = u.state === "approved" || u.state === "sent" ? "ok" : u.state === "cancelled" ? "bad" : "warn";
   const design = u.design
     ? html`<p class="dim">
@@ -208,10 +237,23 @@ async function uplinkDetail(id) {
         );
     })
     .catch(() => {});
+  // Approving and marking sent cannot be taken back: each asks first, naming the package,
+  // its satellite and its values.
+  const values =
+    `k_ω ${fmt(f.k_omega, 1)} A·m²·s/T, k_a ${fmt(f.k_a, 2)} A·m²/T, ΔB ${fmt(f.mag_bias_nT, 0)} nT, ` +
+    `Δω ${fmt(f.gyro_bias_dps, 3)} deg/s`;
+  const ask = {
+    approve: [`Approve uplink ${u.id} (sequence ${u.sequence}) for ${satName}: ${values}?`, "Approve"],
+    sent: [
+      `Mark uplink ${u.id} (sequence ${u.sequence}) sent to ${satName}? Its values become what is on board: ${values}.`,
+      "Mark sent",
+    ],
+  };
   for (const a of ["approve", "sent", "cancel"]) {
     const b = document.getElementById(a);
     if (b) {
       b.onclick = async () => {
+        if (ask[a] && !(await confirmDialog(...ask[a]))) return;
         try {
           await post(`/uplinks/${u.id}/${a}`);
           uplinks();

@@ -1,19 +1,29 @@
 // Uploading a pass: a file (chosen or dropped) in one of the formats, and what came of it:
-// the pass, its run, warnings and each frame.
+// the pass (named with its satellite), its run, warnings and each frame.
 import { api, items } from "/api.js";
 import { html, setHtml } from "/html.js";
-import { problem, show } from "/ui.js";
+import { problem, satelliteLabel, satelliteOptions, show } from "/ui.js";
 
 export async function upload() {
   const sats = await items("/satellites?limit=500");
+  const q = new URLSearchParams(location.hash.split("?")[1] || "");
+  if (!sats.length) {
+    show(
+      html`<section>
+        <h2>Upload a pass</h2>
+        <p class="warn" id="no-sats">No satellite yet: add one on the <a href="#/mission">Mission</a> page first.</p>
+      </section>`,
+    );
+    return;
+  }
   show(
     html`<section>
       <h2>Upload a pass</h2>
       <form id="up" class="row">
         <label
           >Satellite
-          <select id="sat">
-            ${sats.map((s) => html`<option value="${s.id}">${s.name}</option>`)}
+          <select id="sat" required>
+            ${satelliteOptions(sats, q.get("satellite"))}
           </select></label
         >
         <label
@@ -53,18 +63,24 @@ export async function upload() {
       setHtml(out, html`<p class="error">choose a file</p>`);
       return;
     }
+    // The form's `required` refuses an empty choice already; this is for a form without it.
+    const sat = sats.find((s) => String(s.id) === document.getElementById("sat").value);
+    if (!sat) {
+      setHtml(out, html`<p class="error">choose a satellite</p>`);
+      return;
+    }
     const fmtv = document.getElementById("fmt").value;
     const ct = fmtv === "csv" ? "text/csv" : fmtv === "json" ? "application/json" : "application/octet-stream";
-    const q = ct === "application/octet-stream" ? `?format=${fmtv}` : "";
+    const query = ct === "application/octet-stream" ? `?format=${fmtv}` : "";
     try {
-      const r = await api(`/satellites/${document.getElementById("sat").value}/passes${q}`, {
+      const r = await api(`/satellites/${sat.id}/passes${query}`, {
         method: "POST",
         headers: { "content-type": ct },
         body: await file.arrayBuffer(),
       });
       const page = [
-        html`<p class="ok">
-            Pass <a href="#/pass/${r.id}">${r.id}</a>: ${r.samples}
+        html`<p class="ok" id="up-done">
+            Filed under ${satelliteLabel(sat)}: pass <a href="#/pass/${r.id}" id="up-pass">${r.id}</a>, ${r.samples}
             samples${r.run_id ? `, run ${r.run_id} queued` : ""}.
           </p>
           ${r.warnings.map((w) => html`<p class="warn">${w}</p>`)}`,
