@@ -13,6 +13,7 @@ mod mission;
 mod multi;
 mod omm_pg;
 mod ops;
+mod problems;
 mod regress;
 mod roles;
 mod schedule;

@@ -309,6 +309,65 @@ async fn callsigns_are_unique_among_satellites() {
     );
 }
 
+/// Issue 24 item 4: a NORAD id that another satellite has is a 409 in words naming the id and
+/// that satellite, its `field` and `existing_id` set, on create and on edit (the old answer was
+/// the database's "a satellite with this NORAD id already exists", naming neither).
+#[tokio::test(flavor = "multi_thread")]
+async fn a_duplicate_norad_id_names_the_satellite_that_has_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = World::empty(dir.path());
+    let (s, c, oleg) = (&w.s, &w.c, &w.operator.token);
+    let real = preset(c, s, oleg).await; // SIRIUSSAT-1, NORAD 43595
+    let url = s.url("/api/v1/satellites");
+    let (st, body) = send(c.post(&url).bearer_auth(oleg).json(&sat_doc(
+        "TWIN",
+        "TW1N",
+        json!({"norad_id": 43595}),
+    )))
+    .await;
+    assert_eq!(st, 409, "{body}");
+    assert_eq!(
+        body["detail"],
+        format!("a satellite with NORAD id 43595 exists already (id {real})"),
+        "{body}"
+    );
+    assert_eq!(
+        (body["field"].as_str(), body["existing_id"].as_i64()),
+        (Some("norad_id"), Some(real)),
+        "{body}"
+    );
+    // Another id is fine; patching it onto the real one's id is the same 409.
+    let (st, body) = send(c.post(&url).bearer_auth(oleg).json(&sat_doc(
+        "TWIN",
+        "TW1N",
+        json!({"norad_id": 99001}),
+    )))
+    .await;
+    assert_eq!(st, 201, "{body}");
+    let twin = body["id"].as_i64().unwrap();
+    let one = s.url(&format!("/api/v1/satellites/{twin}"));
+    let (st, body) = send(
+        c.patch(&one)
+            .bearer_auth(oleg)
+            .json(&json!({"norad_id": 43595})),
+    )
+    .await;
+    assert_eq!(st, 409, "{body}");
+    assert_eq!(
+        body["detail"],
+        format!("a satellite with NORAD id 43595 exists already (id {real})"),
+        "{body}"
+    );
+    // Its own id again is no conflict.
+    let (st, body) = send(
+        c.patch(&one)
+            .bearer_auth(oleg)
+            .json(&json!({"norad_id": 99001, "name": "TWIN-2"})),
+    )
+    .await;
+    assert_eq!(st, 200, "{body}");
+}
+
 /// The migration copes with a database that already holds two satellites with one callsign
 /// (it neither fails nor changes them), and from then on no third is made, nor is another
 /// satellite renamed to it; the two can still be edited otherwise. The database at 0014 is

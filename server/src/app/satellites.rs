@@ -64,6 +64,21 @@ pub async fn callsign_free(
     Ok(())
 }
 
+/// 409 naming `norad_id` and the satellite that has it when another satellite than `except`
+/// has this NORAD id (the database would refuse it too, but in words that cannot name which).
+pub async fn norad_free(tx: &mut Tx<'_>, norad: Option<u64>, except: Option<i64>) -> AppResult<()> {
+    let Some(norad) = norad else { return Ok(()) };
+    if let Some(other) = db::satellites::with_norad(tx, norad as i64, except).await? {
+        return Err(RuleError::conflict(format!(
+            "a satellite with NORAD id {norad} exists already (id {other})"
+        ))
+        .field("norad_id")
+        .existing_id(other)
+        .into());
+    }
+    Ok(())
+}
+
 /// The row a validated satellite document is stored as.
 pub fn stored_satellite(input: &SatelliteIn) -> AppResult<db::satellites::NewSatellite<'_>> {
     Ok(db::satellites::NewSatellite {
@@ -97,6 +112,7 @@ pub async fn store_satellite(
     tles: &[&str],
 ) -> AppResult<i64> {
     let input = input.validated()?;
+    norad_free(tx, input.norad_id, None).await?;
     callsign_free(tx, input.callsign.as_deref(), None).await?;
     let new = stored_satellite(&input)?;
     let id = db::satellites::insert(tx, &new).await?;
@@ -175,6 +191,9 @@ pub async fn patch_satellite(
         ))
         .field("norad_id")
         .into());
+    }
+    if new.norad_id != current.norad_id {
+        norad_free(tx, new.norad_id, Some(id)).await?;
     }
     if new.callsign != row.callsign {
         crate::app::satellites::callsign_free(tx, new.callsign.as_deref(), Some(id)).await?;

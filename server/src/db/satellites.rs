@@ -122,6 +122,19 @@ pub async fn dependents(tx: &mut Tx<'_>, id: i64) -> DbResult<(i64, i64, i64)> {
         .map_err(Into::into)
 }
 
+/// The satellite other than `except` with this NORAD id, if any (the column is unique: this
+/// lets the answer name it before the insert would fail).
+pub async fn with_norad(tx: &mut Tx<'_>, norad: i64, except: Option<i64>) -> DbResult<Option<i64>> {
+    sqlx::query_scalar(
+        "SELECT id FROM satellites WHERE norad_id = $1 AND id <> $2 ORDER BY id LIMIT 1",
+    )
+    .bind(norad)
+    .bind(except.unwrap_or(0))
+    .fetch_optional(&mut **tx)
+    .await
+    .map_err(Into::into)
+}
+
 /// Another satellite (not `except`) with this callsign, if any: the lowest id. (`except` is
 /// bound as 0, never as NULL: ids start at 1, and PostgreSQL types a statement's NULL
 /// parameter at its first execution on a connection.)

@@ -264,23 +264,142 @@ impl From<estimator::Error> for ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
+        // No control character reaches a reader (a terminal, the dashboard) from any detail:
+        // a path or value echoed back may carry them.
+        let mut problem = *self.0;
+        problem.detail = printable(&problem.detail);
+        problem.title = printable(&problem.title);
         // Into the request's span, so that its log lines (`answered` among them) say why.
-        tracing::Span::current().record("detail", self.detail.as_str());
-        let body = serde_json::to_vec(&*self.0).unwrap_or_default();
+        tracing::Span::current().record("detail", problem.detail.as_str());
+        let body = serde_json::to_vec(&problem).unwrap_or_default();
         let mut response = (
-            self.status,
+            problem.status,
             [(header::CONTENT_TYPE, "application/problem+json")],
             body,
         )
             .into_response();
-        let retry = self
+        let retry = problem
             .retry_after_s
-            .or((self.status == StatusCode::SERVICE_UNAVAILABLE).then_some(RETRY_AFTER_S));
+            .or((problem.status == StatusCode::SERVICE_UNAVAILABLE).then_some(RETRY_AFTER_S));
         if let Some(s) = retry {
             response.headers_mut().insert(header::RETRY_AFTER, s.into());
         }
         response
     }
+}
+
+/// `text` with each control character written out as an escape (`\u{1b}`), a line break or
+/// tab as a space.
+fn printable(text: &str) -> String {
+    if !text.chars().any(char::is_control) {
+        return text.to_string();
+    }
+    text.chars()
+        .map(|c| match c {
+            '\n' | '\r' | '\t' => " ".to_string(),
+            c if c.is_control() => c.escape_unicode().to_string(),
+            c => c.to_string(),
+        })
+        .collect()
+}
+
+/// A value from the request, as a detail quotes it: printable and at most 40 characters.
+fn quoted(value: &str) -> String {
+    let v = printable(value);
+    match v.char_indices().nth(40) {
+        Some((i, _)) => format!("`{}…`", &v[..i]),
+        None => format!("`{v}`"),
+    }
+}
+
+/// A path segment with its `%XX` escapes decoded (as axum decodes it before parsing).
+fn percent_decoded(segment: &str) -> String {
+    let b = segment.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        let hex = b
+            .get(i + 1..i + 3)
+            .and_then(|h| std::str::from_utf8(h).ok());
+        match hex.and_then(|h| u8::from_str_radix(h, 16).ok()) {
+            Some(byte) if b[i] == b'%' => {
+                out.push(byte);
+                i += 3;
+            }
+            _ => {
+                out.push(b[i]);
+                i += 1;
+            }
+        }
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// What a Rust type is called in a detail.
+fn kind_of(rust_type: &str) -> &str {
+    match rust_type {
+        "i8" | "i16" | "i32" | "i64" | "u8" | "u16" | "u32" | "u64" | "usize" => "a whole number",
+        "f32" | "f64" => "a number",
+        "bool" => "true or false",
+        other => other,
+    }
+}
+
+/// axum's rejection of a path that did not parse (`Invalid URL: Cannot parse `abc` to a
+/// `i64``) as a detail naming the path parameter (found by laying the route's template over
+/// the path) and what it must be, or None for another text.
+fn path_detail(text: &str, template: Option<&str>, path: &str) -> Option<(String, Option<String>)> {
+    let rest = text.strip_prefix("Invalid URL: ")?;
+    // `Cannot parse `VALUE` to a `TYPE`` or `Cannot parse `KEY` with value `VALUE` to a `TYPE``.
+    let ticks: Vec<&str> = rest.split('`').collect();
+    let (key, value, ty) = match ticks.as_slice() {
+        [_, k, " with value ", v, _, t, ..] => (Some(k.to_string()), *v, *t),
+        [_, v, _, t, ..] => (None, *v, *t),
+        _ => return Some(("the path is not valid".into(), None)),
+    };
+    let key = key.or_else(|| {
+        let template = template?;
+        let params: Vec<(&str, &str)> = template
+            .split('/')
+            .zip(path.split('/'))
+            .filter_map(|(t, p)| Some((t.strip_prefix('{')?.strip_suffix('}')?, p)))
+            .collect();
+        params
+            .iter()
+            .find(|(_, p)| percent_decoded(p) == value)
+            .or(params.first())
+            .map(|(name, _)| name.to_string())
+    });
+    let name = key.as_deref().unwrap_or("parameter");
+    let detail = if value.is_empty() {
+        format!("the path's `{name}` is empty: it must be {}", kind_of(ty))
+    } else {
+        format!(
+            "the path's `{name}` must be {}, not {}",
+            kind_of(ty),
+            quoted(value)
+        )
+    };
+    Some((detail, key))
+}
+
+/// axum's rejection of a query string (`Failed to deserialize query string: limit: invalid
+/// digit found in string`) as a detail naming the parameter, or None for another text.
+fn query_detail(text: &str) -> Option<(String, Option<String>)> {
+    let rest = text.strip_prefix("Failed to deserialize query string: ")?;
+    Some(match rest.split_once(": ") {
+        Some((name, why)) if !name.contains(' ') => (
+            format!(
+                "the query parameter `{name}` is not valid: {}",
+                printable(why)
+            ),
+            Some(name.to_string()),
+        ),
+        _ => (
+            format!("the query string is not valid: {}", printable(rest)),
+            None,
+        ),
+    })
 }
 
 /// Logs every 503 with its route (method and matched route template), so that a busy database
@@ -330,6 +449,11 @@ pub async fn every_error_a_problem(
     next: axum::middleware::Next,
 ) -> Response {
     let method = request.method().clone();
+    let template = request
+        .extensions()
+        .get::<axum::extract::MatchedPath>()
+        .map(|m| m.as_str().to_string());
+    let path = request.uri().path().to_string();
     let response = next.run(request).await;
     let status = response.status();
     if !(status.is_client_error() || status.is_server_error()) {
@@ -355,8 +479,20 @@ pub async fn every_error_a_problem(
             _ if text.is_empty() => status.canonical_reason().unwrap_or("error").to_string(),
             _ => text,
         };
+        // A path or query that did not parse: in words naming the parameter, never the Rust
+        // parser's text.
+        let (detail, field) = match status {
+            StatusCode::BAD_REQUEST => path_detail(&detail, template.as_deref(), &path)
+                .or_else(|| query_detail(&detail))
+                .unwrap_or((detail, None)),
+            _ => (detail, None),
+        };
         let title = status.canonical_reason().unwrap_or("Error");
-        let mut fresh = ApiError::new(status, title, detail).into_response();
+        let mut problem = ApiError::new(status, title, detail);
+        if let Some(field) = field {
+            problem = problem.field(field);
+        }
+        let mut fresh = problem.into_response();
         for name in [header::ALLOW, header::RETRY_AFTER] {
             if let Some(v) = parts.headers.get(&name) {
                 fresh.headers_mut().insert(name, v.clone());
@@ -390,6 +526,42 @@ mod tests {
         let corrupt = ApiError::from(RuleError::corrupt("secret"));
         assert_eq!(corrupt.status, StatusCode::INTERNAL_SERVER_ERROR);
         assert!(!corrupt.detail.contains("secret"));
+    }
+
+    /// axum's path and query rejections in words naming the parameter, without its parser's
+    /// text or any control character.
+    #[test]
+    fn path_and_query_rejections_name_the_parameter() {
+        let (d, f) = path_detail(
+            "Invalid URL: Cannot parse `` to a `i64`",
+            Some("/api/v1/satellites/{id}/passes"),
+            "/api/v1/satellites//passes",
+        )
+        .unwrap();
+        assert_eq!(d, "the path's `id` is empty: it must be a whole number");
+        assert_eq!(f.as_deref(), Some("id"));
+        let (d, f) = path_detail(
+            "Invalid URL: Cannot parse `a\u{1b}b` to a `i64`",
+            Some("/api/v1/passes/{pass}/runs/{run}"),
+            "/api/v1/passes/1/runs/a%1Bb",
+        )
+        .unwrap();
+        assert_eq!(
+            d,
+            "the path's `run` must be a whole number, not `a\\u{1b}b`"
+        );
+        assert_eq!(f.as_deref(), Some("run"));
+        let (d, f) = query_detail(
+            "Failed to deserialize query string: limit: invalid digit found in string",
+        )
+        .unwrap();
+        assert_eq!(
+            d,
+            "the query parameter `limit` is not valid: invalid digit found in string"
+        );
+        assert_eq!(f.as_deref(), Some("limit"));
+        assert!(path_detail("something else", None, "/").is_none());
+        assert_eq!(printable("a\u{7}b\nc"), "a\\u{7}b c");
     }
 
     /// Each rule's kind keeps the status and title the API always gave it, and its locators.
