@@ -78,7 +78,7 @@ export async function audit() {
     >Action
     <select id="af-action">
       <option value="">any</option>
-      ${actions.map((a) => html`<option ${a === chosen ? "selected" : ""}>${a}</option>`)}
+      ${actions.map((a) => html`<option value="${a}" ${a === chosen ? "selected" : ""}>${a}</option>`)}
     </select></label
   >`;
   const fields = [
