@@ -45,12 +45,10 @@ export function satelliteOptions(sats, chosen) {
   const known = sats.some((s) => String(s.id) === String(chosen));
   return [
     html`<option value="" ${known ? "" : "selected"}>— choose a satellite —</option>`,
-    sats.map(
-      (s) =>
-        html`<option value="${s.id}" ${String(s.id) === String(chosen) ? "selected" : ""}>
-          ${satelliteLabel(s)}
-        </option>`,
-    ),
+    sats.map((s) => {
+      const selected = String(s.id) === String(chosen) ? "selected" : "";
+      return html`<option value="${s.id}" ${selected}>${satelliteLabel(s)}</option>`;
+    }),
   ];
 }
 
