@@ -1783,7 +1783,7 @@ async fn tables_fit_at_1280_and_reflow_at_800_in_chromium() {
     let (mut s, admin) = Server::start_demo(&db);
     let c = client();
     for (name, call) in [
-        ("Kaliningrad-Primorsky-Oblast Ground Station", "UA2ABCDEF"),
+        ("Kaliningrad-Primorsky-Oblast Ground Station", "UA2ABC-7"),
         ("Samara University Mission Control", "R2TST-15"),
     ] {
         assert_eq!(c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": name, "lat_deg": 54.710123456, "lon_deg": 20.510123456, "alt_m": 1234.5, "min_elevation_deg": 10.25, "callsign": call})).status_code().await, 201);
