@@ -1801,7 +1801,6 @@ async fn tables_fit_at_1280_and_reflow_at_800_in_chromium() {
             ("#/mission", "#stations tr[data-id] .st-save"),
             ("#/passes/1", "#plist a[href^='#/pass/']"),
         ] {
-            b.goto(&format!("{base}/#/")).await.unwrap();
             b.goto(&format!("{base}/{page}")).await.unwrap();
             wait_for(&b, ready, 30).await;
             tokio::time::sleep(Duration::from_millis(300)).await;
@@ -1858,7 +1857,8 @@ async fn every_page_is_clean_on_an_empty_database_in_chromium() {
         ("#/passes/", "#main .error", "No such satellite"),
         ("#/pass/%1B%5B31m", "#main .error", "No such pass"),
     ] {
-        b.goto(&format!("{base}/#/")).await.unwrap();
+        // Straight from the last page, once it is shown: a page still loading could be
+        // overwritten by the one before it.
         b.goto(&format!("{base}/{page}")).await.unwrap();
         wait_text(&b, ready, says, 20).await;
         tokio::time::sleep(Duration::from_millis(500)).await;
