@@ -65,7 +65,7 @@ export async function openAlarms(box) {
   setHtml(
     box,
     html`<h2>Open alarms <span class="bad">(${list.length})</span></h2>
-      <table id="open-alarms"></table>
+      <div class="table-wrap"><table id="open-alarms"></table></div>
       <div id="alarm-status"></div>
       <p class="dim"><a href="#/alarms">All alarms</a></p>`,
   );
@@ -96,7 +96,7 @@ export async function alarmsPage() {
           </select></label
         ><button>Show</button>
       </form>
-      <table id="alarm-list"></table>
+      <div class="table-wrap"><table id="alarm-list"></table></div>
       <div class="row"><button id="alarm-more" hidden>More</button></div>
       <div id="alarm-status"></div>
     </section>`,

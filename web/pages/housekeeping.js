@@ -126,16 +126,18 @@ function limitsEditor(box, satId, limits, fields) {
   setHtml(
     box,
     html`<datalist id="hk-known">${fields.map((f) => html`<option value="${f}"></option>`)}</datalist>
-      <table id="hk-limit-table">
-        <tr>
-          <th>Field</th>
-          <th>Min</th>
-          <th>Max</th>
-          <th>Severity</th>
-          <th></th>
-        </tr>
-        ${limits.limits.map(rangeRow)} ${limits.flags.map(flagRow)}
-      </table>
+      <div class="table-wrap">
+        <table id="hk-limit-table">
+          <tr>
+            <th>Field</th>
+            <th>Min</th>
+            <th>Max</th>
+            <th>Severity</th>
+            <th></th>
+          </tr>
+          ${limits.limits.map(rangeRow)} ${limits.flags.map(flagRow)}
+        </table>
+      </div>
       ${
         admin
           ? html`<div class="row">
