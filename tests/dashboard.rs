@@ -1853,6 +1853,13 @@ async fn every_page_is_clean_on_an_empty_database_in_chromium() {
             "satellite 999 does not exist",
         ),
         ("#/pass/999", "#main .error", "pass 999 does not exist"),
+        ("#/alarms", "#alarm-status", "No open alarm"),
+        (
+            "#/housekeeping/999",
+            "#main .error",
+            "satellite 999 does not exist",
+        ),
+        ("#/housekeeping/abc", "#main .error", "No such satellite"),
         ("#/satellite/abc", "#main .error", "No such satellite"),
         ("#/passes/", "#main .error", "No such satellite"),
         ("#/pass/%1B%5B31m", "#main .error", "No such pass"),
@@ -2027,4 +2034,202 @@ async fn audit_objects_are_links_and_actions_a_list_in_chromium() {
     b.close().await.unwrap();
     let _ = driver.kill();
     let _ = driver.wait();
+}
+
+/// The operator's console in Chromium: housekeeping frames out of limits raise alarms that
+/// the Overview opens with; the operator acknowledges one; the Housekeeping page plots the
+/// battery against UTC with a hover readout and a drag zoom; the Overview's schedule is sorted
+/// by AOS with a polar plot of the chosen pass. A viewer sees the same alarms but no button.
+#[tokio::test(flavor = "multi_thread")]
+async fn console_walk_alarms_housekeeping_schedule() {
+    use fantoccini::actions::{InputSource, MouseActions, PointerAction, MOUSE_BUTTON_LEFT};
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("c.db");
+    let (s, admin) = Server::start_demo(&db);
+    let viewer = token(&db, "vera", "viewer");
+    let c = client();
+    // A pass of housekeeping beacons a minute apart, the battery sagging below its limits.
+    let t0 = chrono::Utc::now() - chrono::Duration::hours(2);
+    let lines: String = (0..8)
+        .map(|k| {
+            let mv = 7950.0 - 200.0 * k as f64;
+            let f = magops::beacons::encode_beacon(
+                "RS13S",
+                "R2ANF",
+                &[
+                    ("battery_voltage_mV", mv),
+                    ("battery_temp1_degC", 10.0 + k as f64),
+                ],
+            );
+            let at = t0 + chrono::Duration::seconds(60 * k);
+            format!("{} {}\n", estimator::time::format_utc(&at), hex::encode(f))
+        })
+        .collect();
+    let up = c
+        .post(s.url("/api/v1/satellites/1/passes?format=ax25-hex"))
+        .bearer_auth(&admin)
+        .header("content-type", "application/octet-stream")
+        .body(lines)
+        .json_value()
+        .await;
+    assert!(up["id"].is_i64(), "{up}");
+    let (b, mut driver) = chromium(dir.path(), (1280, 1400)).await;
+    let base = s.base.clone();
+
+    // The viewer: the alarms first, without an Acknowledge button.
+    login(&b, &base, &viewer).await;
+    wait_for(&b, "#open-alarms tr.alarm", 30).await;
+    let buttons: Value = b
+        .execute(
+            "return document.querySelectorAll('#open-alarms button.ack').length",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(buttons, json!(0), "a viewer cannot acknowledge");
+
+    // The operator: a critical alarm first, then the warning; acknowledging the warning.
+    login(&b, &base, &admin).await;
+    let rows = poll_js(
+        &b,
+        "const r = [...document.querySelectorAll('#open-alarms tr.alarm')].map(t => t.cells[0].textContent + ' ' + t.cells[2].textContent); return r.length === 2 ? r : null",
+        30,
+        "two open alarms on the Overview",
+    )
+    .await;
+    assert_eq!(
+        rows,
+        json!(["critical battery_voltage_mV", "warning battery_voltage_mV"])
+    );
+    b.find(fantoccini::Locator::Css(
+        "#open-alarms tr.alarm.warning button.ack",
+    ))
+    .await
+    .unwrap()
+    .click()
+    .await
+    .unwrap();
+    poll_js(
+        &b,
+        "return document.querySelectorAll('#open-alarms tr.alarm').length === 1",
+        20,
+        "the acknowledged alarm left the list",
+    )
+    .await;
+    let acked = get_json(&c, &s, &admin, "/api/v1/alarms?state=acknowledged").await;
+    assert_eq!(acked["items"][0]["severity"], "warning", "{acked}");
+
+    // The schedule: sorted by AOS, a polar plot of the first pass with its track.
+    let aos = poll_js(
+        &b,
+        "const t = [...document.querySelectorAll('#next tr.pass-row')].map(r => r.cells[0].textContent); return t.length ? t : null",
+        60,
+        "no scheduled pass",
+    )
+    .await;
+    let aos: Vec<String> = aos
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap().to_string())
+        .collect();
+    let mut sorted = aos.clone();
+    sorted.sort();
+    assert_eq!(aos, sorted, "the schedule is sorted by AOS");
+    let track = poll_js(
+        &b,
+        "const p = document.querySelector('#polar polyline.polar-track'); return p ? p.getAttribute('points').split(' ').length : 0",
+        20,
+        "no polar track",
+    )
+    .await;
+    assert!(track.as_u64().unwrap() > 5, "{track}");
+
+    // Housekeeping: the battery against UTC; hover reads a value, a drag zooms.
+    b.goto(&format!("{base}/#/housekeeping/1")).await.unwrap();
+    let x = poll_js(
+        &b,
+        "const c = window.__magopsPlots.charts.find(c => c.id === 'hk_mV' && c.el.isConnected); return c ? c.u.data[0].length : 0",
+        30,
+        "no battery chart",
+    )
+    .await;
+    assert_eq!(x, json!(8));
+    let (over, w) = plot_area(&b, "hk_mV").await;
+    b.perform_actions(
+        MouseActions::new("mouse".into()).then(PointerAction::MoveToElement {
+            element: over.clone(),
+            duration: Some(Duration::from_millis(100)),
+            x: 0.0,
+            y: 0.0,
+        }),
+    )
+    .await
+    .unwrap();
+    let readout = poll_js(
+        &b,
+        "const v = [...document.querySelectorAll('#plot-hk_mV .u-legend .u-value')].map(e => e.textContent); return v.length > 1 && v[1].endsWith(' mV') ? v : null",
+        20,
+        "no readout on hover",
+    )
+    .await;
+    assert_eq!(readout[0].as_str().unwrap().len(), 12, "{readout}");
+    let whole = x_scale(&b, "hk_mV").await;
+    b.perform_actions(
+        MouseActions::new("mouse".into())
+            .then(PointerAction::MoveToElement {
+                element: over,
+                duration: None,
+                x: -0.3 * w,
+                y: 0.0,
+            })
+            .then(PointerAction::Down {
+                button: MOUSE_BUTTON_LEFT,
+            })
+            .then(PointerAction::MoveBy {
+                duration: Some(Duration::from_millis(300)),
+                x: 0.4 * w,
+                y: 5.0,
+            })
+            .then(PointerAction::Up {
+                button: MOUSE_BUTTON_LEFT,
+            }),
+    )
+    .await
+    .unwrap();
+    let span = whole[3] - whole[2];
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let z = x_scale(&b, "hk_mV").await;
+        if z[0] > whole[2] + 0.1 * span && z[1] < whole[3] - 0.1 * span {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the drag did not zoom: {z:?}");
+        tokio::time::sleep(Duration::from_millis(150)).await;
+    }
+    // The limits, as the admin edits them: the defaults until saved.
+    poll_js(
+        &b,
+        "return [...document.querySelectorAll('#hk-limit-table input[name=field]')].some(i => i.value === 'battery_voltage_mV')",
+        10,
+        "the limits table shows the defaults",
+    )
+    .await;
+    if std::env::var("MAGOPS_SCREENSHOTS").is_ok() {
+        for (width, name) in [(1280, "console-1280.png"), (800, "console-0800.png")] {
+            b.set_window_size(width, 1400).await.unwrap();
+            b.goto(&format!("{base}/#/")).await.unwrap();
+            wait_for(&b, "#polar polyline", 60).await;
+            let png = b.screenshot().await.unwrap();
+            std::fs::write(
+                format!("{}/../docs/{name}", env!("CARGO_MANIFEST_DIR")),
+                png,
+            )
+            .unwrap();
+        }
+    }
+    let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
+    assert_eq!(errors, json!([]), "console errors");
+    b.close().await.unwrap();
+    let _ = driver.kill();
 }

@@ -70,7 +70,7 @@ async function route() {
     else if (h.startsWith("#/uplinks")) await uplinks();
     else if (h.startsWith("#/audit")) await audit();
     else if (h.startsWith("#/alarms")) await alarmsPage();
-    else if (h.startsWith("#/housekeeping/")) await housekeepingPage(h.split("/")[2].split("?")[0]);
+    else if (h.startsWith("#/housekeeping/")) await housekeepingPage(id("satellite"));
     else if (h.startsWith("#/mission")) await mission();
     else if (h.startsWith("#/settings")) await settings();
     else if (h.startsWith("#/satellite/")) await satellitePage(id("satellite"));
