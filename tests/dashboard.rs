@@ -273,6 +273,67 @@ async fn series_kept_compressed(c: &reqwest::Client, s: &Server, token: &str) {
             .unwrap();
         assert_eq!(r.status(), 304);
     }
+    // The plotting form: every number within half a unit of its 6th significant digit of the
+    // exact one, the same shape, its own tag, and far fewer bytes (fails if `digits` is
+    // ignored or rounds the wrong way).
+    let exact = |r: reqwest::Response| async move {
+        assert_eq!(r.status(), 200);
+        let tag = r.headers()["etag"].to_str().unwrap().to_string();
+        (tag, r.bytes().await.unwrap().to_vec())
+    };
+    let fetch = |q: &str| {
+        c.get(s.url(&format!("/api/v1/runs/1/series{q}")))
+            .bearer_auth(token)
+            .send()
+    };
+    let (tag, full) = exact(fetch("").await.unwrap()).await;
+    let (tag6, six) = exact(fetch("?digits=6").await.unwrap()).await;
+    assert_ne!(tag, tag6);
+    assert!(
+        six.len() * 10 < full.len() * 6,
+        "{} of {}",
+        six.len(),
+        full.len()
+    );
+    fn walk(a: &Value, b: &Value, path: &str, n: &mut usize) {
+        match (a, b) {
+            (Value::Array(x), Value::Array(y)) => {
+                assert_eq!(x.len(), y.len(), "{path}");
+                for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                    walk(p, q, &format!("{path}[{i}]"), n);
+                }
+            }
+            (Value::Object(x), Value::Object(y)) => {
+                assert_eq!(x.len(), y.len(), "{path}");
+                for (k, p) in x {
+                    walk(p, &y[k], &format!("{path}.{k}"), n);
+                }
+            }
+            (Value::Number(p), Value::Number(q)) => {
+                let (p, q) = (p.as_f64().unwrap(), q.as_f64().unwrap());
+                assert!(
+                    (p - q).abs() <= 5e-6 * p.abs() + 1e-300,
+                    "{path}: {p} vs {q}"
+                );
+                *n += 1;
+            }
+            _ => assert_eq!(a, b, "{path}"),
+        }
+    }
+    let mut numbers = 0;
+    walk(
+        &serde_json::from_slice(&full).unwrap(),
+        &serde_json::from_slice(&six).unwrap(),
+        "series",
+        &mut numbers,
+    );
+    assert!(numbers > 10_000, "{numbers} numbers compared");
+    let st = fetch("?digits=2").await.unwrap();
+    assert_eq!(st.status(), 422);
+    let p: Value = st.json().await.unwrap();
+    assert_eq!(p["field"], "digits", "{p}");
+    let st = fetch("?digits=6&format=csv").await.unwrap();
+    assert_eq!(st.status(), 400);
 }
 
 fn free_port() -> u16 {

@@ -77,7 +77,7 @@ async fn every_route_answers_every_role_as_its_declared_minimum_implies() {
     let c = client();
     let doc = get_json(&c, &s, &tokens[0], "/api/v1/openapi.json").await;
     let ops = operations(&doc);
-    assert_eq!(ops.len(), 75, "operations in the document");
+    assert_eq!(ops.len(), 76, "operations in the document");
     let station: Value = c
         .post(s.url("/api/v1/stations"))
         .bearer_auth(&tokens[3])

@@ -2,10 +2,25 @@
 // (problem+json) throws an Error with its detail (or title) as message, its status and the
 // whole problem (`field`, `reasons`, `row`…) for the page to show.
 
+//
+// A read made for a page that is no longer shown never settles: the page that asked for it
+// does not draw over the one the reader went to meanwhile (`navigated()`, called by the router
+// on every new address). Writes always settle: what they did, they did.
+
+let navigation = 0;
+
+/** A new address is being shown: reads still on their way for the page before it are dropped. */
+export function navigated() {
+  navigation += 1;
+}
+
 export async function api(path, opts = {}) {
+  const at = navigation;
+  const read = !opts.method || opts.method === "GET";
   const r = await fetch("/api/v1" + path, { credentials: "same-origin", ...opts });
   const ct = r.headers.get("content-type") || "";
   const body = ct.includes("json") ? await r.json() : await r.text();
+  if (read && at !== navigation) return new Promise(() => {});
   if (!r.ok) {
     throw Object.assign(new Error(body.detail || body.title || String(body)), { status: r.status, problem: body });
   }

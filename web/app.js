@@ -1,7 +1,7 @@
 // MagOps dashboard: plain JavaScript modules, no build step, everything served by MagOps itself.
 // This is the entry: the header's caller, the router from the location's hash to a page
 // (web/pages/), and the countdowns ticking. Markup goes through html.js, escaped by default.
-import { api } from "/api.js";
+import { api, navigated } from "/api.js";
 import { html, setHtml } from "/html.js";
 import { can, forget, loadMeta, session } from "/session.js";
 import { countdown, problem, show } from "/ui.js";
@@ -47,6 +47,7 @@ function renderWho() {
 }
 
 async function route() {
+  navigated();
   if (!session.me) {
     try {
       await loadMeta();

@@ -337,7 +337,7 @@ function showProblemIn(id) {
 }
 
 function drawRunPlots(passId, r) {
-  Promise.all([plotsModule(), api(`/runs/${r.id}/series`), passTelemetry(passId), api(`/passes/${passId}`)])
+  Promise.all([plotsModule(), api(`/runs/${r.id}/series?digits=6`), passTelemetry(passId), api(`/passes/${passId}`)])
     .then(([P, series, telemetry, pass]) => {
       const el = document.getElementById("plots");
       if (el) P.run(el, { series, telemetry, result: r.result, startUtc: pass.start_utc });

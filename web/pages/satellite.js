@@ -258,6 +258,9 @@ export async function satellitePage(id) {
       const b = tr.querySelector(".tle-del");
       if (b) {
         b.onclick = async () => {
+          const epoch = tr.querySelector("td").textContent;
+          const question = `Delete the TLE of epoch ${epoch} (id ${tr.dataset.id}) of ${satelliteLabel(s)}?`;
+          if (!(await confirmDialog(question, "Delete TLE"))) return;
           try {
             await del(`/tles/${tr.dataset.id}`);
             await satellitePage(id);

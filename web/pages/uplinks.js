@@ -237,7 +237,7 @@ async function uplinkDetail(u, sats) {
         );
     })
     .catch(() => {});
-  // Approving and marking sent cannot be taken back: each asks first, naming the package,
+  // Approving, marking sent and cancelling cannot be undone: each asks first, naming the package,
   // its satellite and its values.
   const values =
     `k_ω ${fmt(f.k_omega, 1)} A·m²·s/T, k_a ${fmt(f.k_a, 2)} A·m²/T, ΔB ${fmt(f.mag_bias_nT, 0)} nT, ` +
@@ -247,6 +247,10 @@ async function uplinkDetail(u, sats) {
     sent: [
       `Mark uplink ${u.id} (sequence ${u.sequence}) sent to ${satName}? Its values become what is on board: ${values}.`,
       "Mark sent",
+    ],
+    cancel: [
+      `Cancel uplink ${u.id} (sequence ${u.sequence}) for ${satName}? A cancelled package is never approved or sent.`,
+      "Cancel uplink",
     ],
   };
   for (const a of ["approve", "sent", "cancel"]) {

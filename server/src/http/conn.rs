@@ -219,7 +219,7 @@ impl Drop for Open {
 
 /// The answer to a connection past the cap, written without waiting (a fresh socket's buffer
 /// takes it) before the connection is closed.
-const TOO_MANY: &[u8] = b"HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/problem+json\r\nretry-after: 1\r\nconnection: close\r\ncontent-length: 104\r\n\r\n{\"title\":\"Service unavailable\",\"status\":503,\"detail\":\"too many connections are open; retry shortly\"}\n";
+const TOO_MANY: &[u8] = b"HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/problem+json\r\nretry-after: 1\r\nconnection: close\r\ncontent-length: 132\r\n\r\n{\"type\":\"/problems/unavailable\",\"title\":\"Service unavailable\",\"status\":503,\"detail\":\"too many connections are open; retry shortly\"}\n";
 
 /// Accept errors that concern one connection only (the next accept may well succeed).
 fn is_connection_error(e: &std::io::Error) -> bool {
@@ -306,4 +306,27 @@ pub async fn serve(
     }
     drop(listener);
     graceful.shutdown().await;
+}
+
+#[cfg(test)]
+mod tests {
+    /// The refusal written before any HTTP is parsed is a whole answer: its `content-length`
+    /// is its body's, and the body is the problem every other 503 of its kind is.
+    #[test]
+    fn the_refusal_is_a_well_formed_problem() {
+        let text = std::str::from_utf8(super::TOO_MANY).unwrap();
+        let (head, body) = text.split_once("\r\n\r\n").unwrap();
+        let length: usize = head
+            .lines()
+            .find_map(|l| l.strip_prefix("content-length: "))
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert_eq!(length, body.len());
+        let problem: serde_json::Value = serde_json::from_str(body).unwrap();
+        let kind = crate::http::problems::UNAVAILABLE;
+        assert_eq!(problem["type"], kind.type_uri());
+        assert_eq!(problem["title"], kind.title);
+        assert_eq!(problem["status"], 503);
+    }
 }

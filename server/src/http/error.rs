@@ -9,12 +9,20 @@ use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 
-/// The problem document (RFC 9457): status, a short title and the detail that names the culprit.
+use super::problems::{self, Kind};
+
+/// The problem document (RFC 9457): its kind (`type` and `title`), status and the detail that
+/// names the culprit.
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct Problem {
     #[serde(skip)]
     pub status: StatusCode,
-    /// Short, constant description of the kind of problem.
+    /// The kind of problem: `/problems/{slug}`, relative to the service's address, which
+    /// serves a page on it (docs/api.md lists every kind); `about:blank` for a bare status.
+    #[serde(rename = "type")]
+    #[schema(example = "/problems/unprocessable")]
+    pub type_uri: String,
+    /// The kind's title, in sentence case; constant for a `type`.
     pub title: String,
     /// What exactly is wrong, naming the field, row and column, or frame.
     pub detail: String,
@@ -56,11 +64,36 @@ impl std::ops::Deref for ApiError {
 }
 
 impl ApiError {
-    pub fn new(status: StatusCode, title: &str, detail: impl Into<String>) -> Self {
+    /// A problem of `kind`, with `detail` naming what is wrong.
+    pub fn of(kind: Kind, detail: impl Into<String>) -> Self {
+        Self::build(
+            kind.status,
+            kind.type_uri(),
+            kind.title.to_string(),
+            detail.into(),
+        )
+    }
+
+    /// A problem for a bare `status` (an answer no handler of ours wrote): its kind's, or
+    /// `about:blank` with the status's phrase for a status no kind has (RFC 9457 §4.2.1).
+    pub fn for_status(status: StatusCode, detail: impl Into<String>) -> Self {
+        match problems::for_status(status) {
+            Some(kind) => Self::of(kind, detail),
+            None => Self::build(
+                status,
+                "about:blank".to_string(),
+                problems::sentence_case(status.canonical_reason().unwrap_or("Error")),
+                detail.into(),
+            ),
+        }
+    }
+
+    fn build(status: StatusCode, type_uri: String, title: String, detail: String) -> Self {
         Self(Box::new(Problem {
             status,
-            title: title.into(),
-            detail: detail.into(),
+            type_uri,
+            title,
+            detail,
             status_code: status.as_u16(),
             field: None,
             row: None,
@@ -73,57 +106,40 @@ impl ApiError {
     }
     /// 429: too many attempts from this client; retry after `retry_after_s`.
     pub fn too_many(detail: impl Into<String>, retry_after_s: u64) -> Self {
-        let mut e = Self::new(StatusCode::TOO_MANY_REQUESTS, "Too many requests", detail);
+        let mut e = Self::of(problems::TOO_MANY, detail);
         e.0.retry_after_s = Some(retry_after_s.max(1));
         e
     }
     /// 503: the service cannot take this now; retry after `retry_after_s`.
     pub fn unavailable(detail: impl Into<String>, retry_after_s: u64) -> Self {
-        let mut e = Self::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "Service unavailable",
-            detail,
-        );
+        let mut e = Self::of(problems::UNAVAILABLE, detail);
         e.0.retry_after_s = Some(retry_after_s.max(1));
         e
     }
     pub fn bad_request(detail: impl Into<String>) -> Self {
-        Self::new(StatusCode::BAD_REQUEST, "Bad request", detail)
+        Self::of(problems::BAD_REQUEST, detail)
     }
     pub fn unprocessable(detail: impl Into<String>) -> Self {
-        Self::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "Unprocessable content",
-            detail,
-        )
+        Self::of(problems::UNPROCESSABLE, detail)
     }
     pub fn not_found(what: &str) -> Self {
-        Self::new(
-            StatusCode::NOT_FOUND,
-            "Not found",
-            format!("{what} does not exist"),
-        )
+        Self::of(problems::NOT_FOUND, format!("{what} does not exist"))
     }
     pub fn conflict(detail: impl Into<String>) -> Self {
-        Self::new(StatusCode::CONFLICT, "Conflict", detail)
+        Self::of(problems::CONFLICT, detail)
     }
     pub fn unauthorized(detail: impl Into<String>) -> Self {
-        Self::new(StatusCode::UNAUTHORIZED, "Unauthorized", detail)
+        Self::of(problems::UNAUTHORIZED, detail)
     }
     pub fn forbidden(detail: impl Into<String>) -> Self {
-        Self::new(StatusCode::FORBIDDEN, "Forbidden", detail)
+        Self::of(problems::FORBIDDEN, detail)
     }
     pub fn unsupported(detail: impl Into<String>) -> Self {
-        Self::new(
-            StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            "Unsupported media type",
-            detail,
-        )
+        Self::of(problems::UNSUPPORTED, detail)
     }
     pub fn too_large(limit: usize) -> Self {
-        Self::new(
-            StatusCode::PAYLOAD_TOO_LARGE,
-            "Payload too large",
+        Self::of(
+            problems::TOO_LARGE,
             format!("the body exceeds the limit of {limit} bytes"),
         )
     }
@@ -133,11 +149,7 @@ impl ApiError {
     }
     /// 500 for a fault already logged.
     fn failed() -> Self {
-        Self::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            "Internal error",
-            crate::app::error::FAILED,
-        )
+        Self::of(problems::INTERNAL, crate::app::error::FAILED)
     }
     pub fn reasons(mut self, reasons: Vec<String>) -> Self {
         self.0.reasons = reasons;
@@ -147,9 +159,8 @@ impl ApiError {
     /// free in time). Nothing was applied; the client may retry after `Retry-After` seconds.
     pub fn busy(e: &dyn std::fmt::Display) -> Self {
         tracing::debug!("database busy: {e}");
-        Self::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "Service busy",
+        Self::of(
+            problems::BUSY,
             format!(
                 "the database is busy: the write lock could not be had in time (busy timeout {} s); nothing was applied, retry in {RETRY_AFTER_S} s",
                 crate::config::BUSY_TIMEOUT.as_secs()
@@ -187,7 +198,7 @@ impl From<RuleError> for ApiError {
         let mut api = match r.kind {
             RuleKind::Malformed => Self::bad_request(r.detail),
             RuleKind::Invalid => Self::unprocessable(r.detail),
-            RuleKind::NotFound => Self::new(StatusCode::NOT_FOUND, "Not found", r.detail),
+            RuleKind::NotFound => Self::of(problems::NOT_FOUND, r.detail),
             RuleKind::Conflict => Self::conflict(r.detail),
             RuleKind::TooMany { retry_s } => Self::too_many(r.detail, retry_s),
             RuleKind::Unavailable { retry_s } => Self::unavailable(r.detail, retry_s),
@@ -233,7 +244,7 @@ impl From<QueueError> for ApiError {
     fn from(e: QueueError) -> Self {
         let detail = e.to_string();
         match e {
-            QueueError::NoPass(_) => Self::new(StatusCode::NOT_FOUND, "Not found", detail),
+            QueueError::NoPass(_) => Self::of(problems::NOT_FOUND, detail),
             QueueError::NoSamples(_) | QueueError::NoTle(_) => Self::conflict(detail),
             QueueError::ForeignTle { .. } => Self::unprocessable(detail).field("tle_id"),
             QueueError::Full { .. } => Self::too_many(detail, 30),
@@ -430,9 +441,8 @@ pub async fn timeout_problem(
     let response = next.run(request).await;
     if response.status() == StatusCode::REQUEST_TIMEOUT {
         tracing::warn!("408: the request took longer than the timeout");
-        return ApiError::new(
-            StatusCode::REQUEST_TIMEOUT,
-            "Request timeout",
+        return ApiError::of(
+            problems::REQUEST_TIMEOUT,
             "the request took longer than the service's request timeout; nothing was applied unless a later read shows it",
         )
         .into_response();
@@ -487,8 +497,7 @@ pub async fn every_error_a_problem(
                 .unwrap_or((detail, None)),
             _ => (detail, None),
         };
-        let title = status.canonical_reason().unwrap_or("Error");
-        let mut problem = ApiError::new(status, title, detail);
+        let mut problem = ApiError::for_status(status, detail);
         if let Some(field) = field {
             problem = problem.field(field);
         }

@@ -9,6 +9,7 @@ pub mod extract;
 pub mod limits;
 pub mod page;
 pub mod plot_cache;
+pub mod problems;
 pub mod routes;
 
 use crate::config::Config;
@@ -65,6 +66,7 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
         .routes(routes!(health::healthz))
         .routes(routes!(health::readyz))
         .routes(routes!(health::metrics))
+        .routes(routes!(routes::problems::get_problem))
         .routes(routes!(session::login))
         .routes(routes!(session::logout))
         .routes(routes!(session::me))
@@ -240,6 +242,7 @@ fn tag_of(path: &str) -> &'static str {
         ("healthz", "health"),
         ("readyz", "health"),
         ("metrics", "health"),
+        ("problems", "health"),
     ];
     path.split('/')
         .rev()
@@ -543,7 +546,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(operations, 75, "endpoints in the route table");
+        assert_eq!(operations, 76, "endpoints in the route table");
         stop.send(()).unwrap();
         server.await.unwrap().unwrap();
     }

@@ -51,9 +51,8 @@ pub async fn readyz(
         ));
     }
     if !reasons.is_empty() {
-        return Err(crate::http::error::ApiError::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "Not ready",
+        return Err(crate::http::error::ApiError::of(
+            crate::http::problems::NOT_READY,
             reasons.join("; "),
         )
         .reasons(reasons));

@@ -8,6 +8,7 @@ pub mod housekeeping;
 pub mod passes;
 pub mod plots;
 pub mod predictions;
+pub mod problems;
 pub mod runs;
 pub mod satellites;
 pub mod schedule;

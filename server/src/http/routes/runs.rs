@@ -230,6 +230,35 @@ pub struct SeriesQuery {
     /// `csv` for CSV, as `Accept: text/csv` (for links, which cannot set headers).
     #[param(pattern = "^(csv|json)$")]
     pub format: Option<String>,
+    /// JSON only: every fractional number rounded to this many significant digits (3–17), for
+    /// plotting: `digits=6` is 0.1 nT in 40 000 nT and 10⁻⁶ in a quaternion, and about a third
+    /// of the bytes. Without it, the numbers exactly as stored.
+    #[param(minimum = 3, maximum = 17)]
+    pub digits: Option<u8>,
+}
+
+/// Significant digits a `digits` query may ask for.
+const SERIES_DIGITS: std::ops::RangeInclusive<u8> = 3..=17;
+
+/// `value` with every fractional number rounded to `digits` significant digits (integers, text
+/// and structure untouched). A rounded number is printed in its shortest form that reads back
+/// the same (ryu), so `0.123456789` at 6 digits is written `0.123457`.
+fn round_numbers(value: &mut Value, digits: u8) {
+    match value {
+        Value::Number(n) if n.is_f64() => {
+            if let Some(x) = n.as_f64() {
+                let rounded: f64 = format!("{:.*e}", usize::from(digits - 1), x)
+                    .parse()
+                    .unwrap_or(x);
+                if let Some(r) = serde_json::Number::from_f64(rounded) {
+                    *n = r;
+                }
+            }
+        }
+        Value::Array(items) => items.iter_mut().for_each(|v| round_numbers(v, digits)),
+        Value::Object(map) => map.values_mut().for_each(|v| round_numbers(v, digits)),
+        _ => {}
+    }
 }
 
 /// Whether the request asks for CSV (`Accept: text/csv` or `?format=csv`); 400 naming
@@ -276,7 +305,29 @@ pub async fn get_series(
     headers: HeaderMap,
 ) -> ApiResult<Response> {
     let csv = wants_csv(&headers, &q)?;
-    let tag = finished_tag(&s, id, if csv { "series.csv" } else { "series.json" }).await?;
+    let digits = match q.digits {
+        Some(_) if csv => {
+            return Err(ApiError::bad_request(
+                "digits applies to the JSON series only; the CSV has the numbers as stored",
+            )
+            .field("digits"))
+        }
+        Some(d) if !SERIES_DIGITS.contains(&d) => {
+            return Err(ApiError::unprocessable(format!(
+                "digits {d}: from {} to {} significant digits",
+                SERIES_DIGITS.start(),
+                SERIES_DIGITS.end()
+            ))
+            .field("digits"))
+        }
+        d => d,
+    };
+    let variant = match (csv, digits) {
+        (true, _) => "series.csv".to_string(),
+        (false, None) => "series.json".to_string(),
+        (false, Some(d)) => format!("series.json.d{d}"),
+    };
+    let tag = finished_tag(&s, id, &variant).await?;
     if let Some(t) = tag.as_deref().filter(|t| etag::matches(&headers, t)) {
         return Ok(etag::not_modified(t));
     }
@@ -284,8 +335,21 @@ pub async fn get_series(
         let result = succeeded_result(&s, id, "series").await?;
         let series = series_of(id, &result)?;
         if !csv {
+            let bytes = match digits {
+                None => series.into(),
+                Some(d) => {
+                    let mut v: Value = serde_json::from_str(&series).map_err(|e| {
+                        ApiError::unprocessable(format!(
+                            "run {id}'s stored series is unreadable ({e}); rerun it"
+                        ))
+                        .field("id")
+                    })?;
+                    round_numbers(&mut v, d);
+                    v.to_string().into()
+                }
+            };
             return Ok(body_cache::Body {
-                bytes: series.into(),
+                bytes,
                 content_type: "application/json",
                 disposition: None,
             });
@@ -494,4 +558,33 @@ pub async fn cancel_run(
     let mut out = run(&s, id).await?;
     out.result = None;
     Ok((StatusCode::ACCEPTED, Json(out)).into_response())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Fractional numbers keep `digits` significant digits, each within half a unit of the last
+    /// one kept; integers, text and nesting are untouched.
+    #[test]
+    fn series_numbers_round_to_significant_digits() {
+        let mut v = json!({
+            "time_utc": ["2026-12-14T10:00:00.000Z"],
+            "batch_q": [[0.123456789012345, -0.987654321098765, 1.0e-9, 2]],
+            "igrf_total_nT": [41234.56789012, -7.0],
+        });
+        round_numbers(&mut v, 6);
+        assert_eq!(
+            v.to_string(),
+            r#"{"batch_q":[[0.123457,-0.987654,1e-9,2]],"igrf_total_nT":[41234.6,-7.0],"time_utc":["2026-12-14T10:00:00.000Z"]}"#
+        );
+        let x = 0.123456789012345_f64;
+        for digits in SERIES_DIGITS {
+            let mut n = json!(x);
+            round_numbers(&mut n, digits);
+            let r = n.as_f64().unwrap();
+            let half_unit = 0.5 * 10f64.powi(-i32::from(digits));
+            assert!((r - x).abs() <= half_unit * 1.000_001, "{digits}: {r}");
+        }
+    }
 }
