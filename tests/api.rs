@@ -7,6 +7,7 @@ mod clock;
 mod common;
 mod exports;
 mod golden;
+mod ingest_edges;
 mod lists;
 mod live;
 mod live_day;

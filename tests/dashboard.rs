@@ -405,7 +405,17 @@ async fn poll_js(b: &fantoccini::Client, script: &str, secs: u64, what: &str) ->
         if truthy {
             return v;
         }
-        assert!(Instant::now() < deadline, "{what} (last: {v})");
+        if Instant::now() >= deadline {
+            // What the reader saw, and what the page reported, for the failure's message.
+            let seen = b
+                .execute(
+                    "return [location.hash, (document.getElementById('main') || document.body).innerText.slice(0, 600), window.__errors]",
+                    vec![],
+                )
+                .await
+                .unwrap_or(Value::Null);
+            panic!("{what} (last: {v}); the page: {seen}");
+        }
         tokio::time::sleep(Duration::from_millis(150)).await;
     }
 }
@@ -507,9 +517,10 @@ async fn browser_walkthrough_in_chromium() {
         .await
         .unwrap();
     wait_for(&b, "#stations input[value='Kaliningrad']", 20).await;
-    // ... and pastes a TLE on the satellite's page.
+    // ... and pastes the TLE of the pass it will upload (the demo has only today's) on the
+    // satellite's page.
     b.goto(&format!("{base}/#/satellite/1")).await.unwrap();
-    fill("#tle-text", "SIRIUSSAT-1\n1 43595U 98067PG  19298.76289908 +.00016989 +00000-0 +18100-3 0  9990\n2 43595 051.6355 057.5809 0003042 242.1498 117.9189 15.64098836067869").await;
+    fill("#tle-text", "SIRIUSSAT-1\n1 43595U 98067PG  19297.76289908 +.00016989 +00000-0 +18100-3 0  9999\n2 43595 051.6355 057.5809 0003042 242.1498 117.9189 15.64098836067869").await;
     b.find(fantoccini::Locator::Css("#tle-add button"))
         .await
         .unwrap()
@@ -517,7 +528,7 @@ async fn browser_walkthrough_in_chromium() {
         .await
         .unwrap();
     wait_text(&b, "#tle-out", "1 new of 1", 20).await;
-    wait_text(&b, "#tles", "2019-10-25", 20).await;
+    wait_text(&b, "#tles", "2019-10-24T18:18", 20).await;
     let (_, sim) = simulated(900.0);
     let csv_path = dir.path().join("pass.csv");
     std::fs::write(&csv_path, sim.telemetry.to_csv()).unwrap();
@@ -2276,6 +2287,55 @@ async fn console_walk_alarms_housekeeping_schedule() {
         "the limits table shows the defaults",
     )
     .await;
+    // A page still loading when the reader goes on never draws over the next one (the old
+    // router let the pass page, answered last, replace the audit the reader had gone to).
+    b.execute(
+        "location.hash = '#/pass/1'; setTimeout(() => { location.hash = '#/audit'; }, 0)",
+        vec![],
+    )
+    .await
+    .unwrap();
+    wait_for(&b, "#alist", 30).await;
+    poll_js(
+        &b,
+        "const e = performance.getEntriesByType('resource').filter(e => /\\/api\\/v1\\/passes\\/1(\\/|$)/.test(e.name)); return e.length > 0 && e.every(x => x.responseEnd > 0)",
+        30,
+        "the pass page's reads were answered",
+    )
+    .await;
+    let shown: Value = b
+        .execute_async(
+            "const done = arguments[0]; fetch('/api/v1/me').then(() => requestAnimationFrame(() => done([location.hash, !!document.getElementById('alist'), !!document.getElementById('plots')])))",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        shown,
+        json!(["#/audit", true, false]),
+        "the audit stays shown"
+    );
+    // The error hooks see what a console would: console.error and a resource that failed.
+    b.execute(
+        "console.error('probe', 1); const i = document.createElement('img'); i.src = '/no-such-image.png'; document.body.append(i);",
+        vec![],
+    )
+    .await
+    .unwrap();
+    let seen = poll_js(
+        &b,
+        "const e = window.__errors; return e.length >= 2 ? e : null",
+        20,
+        "the error hooks saw nothing",
+    )
+    .await;
+    assert_eq!(seen[0], "probe 1", "{seen}");
+    assert!(
+        seen[1].as_str().unwrap().starts_with("failed to load ")
+            && seen[1].as_str().unwrap().ends_with("/no-such-image.png"),
+        "{seen}"
+    );
+    b.execute("window.__errors = []", vec![]).await.unwrap();
     if std::env::var("MAGOPS_SCREENSHOTS").is_ok() {
         for (width, name) in [(1280, "console-1280.png"), (800, "console-0800.png")] {
             b.set_window_size(width, 1400).await.unwrap();

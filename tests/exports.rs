@@ -61,7 +61,7 @@ async fn the_series_as_csv(w: &World, id: i64, series: &Value) {
     let mut rd = csv::Reader::from_reader(text.as_bytes());
     let header = rd.headers().unwrap().clone();
     assert_eq!(&header[0], "time_utc");
-    assert_eq!(&header[4], "batch_q4");
+    assert_eq!(&header[4], "batch_q4_orbital_to_body");
     let rows: Vec<csv::StringRecord> = rd.records().map(Result::unwrap).collect();
     assert_eq!(rows.len(), n);
     let q0: Vec<f64> = (1..5).map(|i| rows[0][i].parse().unwrap()).collect();

@@ -248,7 +248,8 @@ async fn callsigns_are_unique_among_satellites() {
         );
         assert_eq!(body["existing_id"], real, "{body}");
     }
-    // The preset twice is the same callsign twice.
+    // The preset twice is the same satellite twice: its NORAD id (checked before its
+    // callsign) is named.
     let (st, body) = send(
         c.post(s.url("/api/v1/satellites/presets/siriussat-1"))
             .bearer_auth(oleg),
@@ -256,9 +257,10 @@ async fn callsigns_are_unique_among_satellites() {
     .await;
     assert_eq!(
         (st, body["field"].as_str()),
-        (409, Some("callsign")),
+        (409, Some("norad_id")),
         "{body}"
     );
+    assert_eq!(body["existing_id"], real, "{body}");
     // Another SSID is another address.
     let (st, body) = send(c.post(&url).bearer_auth(oleg).json(&sat_doc(
         "TWIN",

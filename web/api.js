@@ -5,7 +5,8 @@
 //
 // A read made for a page that is no longer shown never settles: the page that asked for it
 // does not draw over the one the reader went to meanwhile (`navigated()`, called by the router
-// on every new address). Writes always settle: what they did, they did.
+// on every new address). Writes always settle: what they did, they did; so does a read made
+// with `{ persist: true }`, which a page keeps to share across its addresses.
 
 let navigation = 0;
 
@@ -15,12 +16,13 @@ export function navigated() {
 }
 
 export async function api(path, opts = {}) {
+  const { persist, ...init } = opts;
   const at = navigation;
-  const read = !opts.method || opts.method === "GET";
-  const r = await fetch("/api/v1" + path, { credentials: "same-origin", ...opts });
+  const droppable = !persist && (!init.method || init.method === "GET");
+  const r = await fetch("/api/v1" + path, { credentials: "same-origin", ...init });
   const ct = r.headers.get("content-type") || "";
   const body = ct.includes("json") ? await r.json() : await r.text();
-  if (read && at !== navigation) return new Promise(() => {});
+  if (droppable && at !== navigation) return new Promise(() => {});
   if (!r.ok) {
     throw Object.assign(new Error(body.detail || body.title || String(body)), { status: r.status, problem: body });
   }

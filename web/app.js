@@ -18,10 +18,28 @@ import { settings } from "/pages/settings.js";
 import { uplinks } from "/pages/uplinks.js";
 import { upload } from "/pages/upload.js";
 
-// Errors are kept for the browser tests (and shown in the console as usual).
+// Errors are kept for the browser tests (and shown in the console as usual): uncaught errors and
+// rejections, anything written with console.error, a script, style or image that failed to
+// load (its `error` fires on the element, seen only while capturing), and what the Content
+// Security Policy blocked.
 window.__errors = [];
-window.addEventListener("error", (e) => window.__errors.push(String(e.message)));
-window.addEventListener("unhandledrejection", (e) => window.__errors.push(String(e.reason)));
+const keep = (text) => window.__errors.push(text);
+window.addEventListener("error", (e) => keep(String(e.message)));
+window.addEventListener(
+  "error",
+  (e) => {
+    const t = e.target;
+    if (t && t !== window && (t.src || t.href)) keep(`failed to load ${t.src || t.href}`);
+  },
+  true,
+);
+window.addEventListener("unhandledrejection", (e) => keep(String(e.reason)));
+window.addEventListener("securitypolicyviolation", (e) => keep(`CSP blocked ${e.blockedURI} (${e.violatedDirective})`));
+const consoleError = console.error.bind(console);
+console.error = (...args) => {
+  keep(args.map(String).join(" "));
+  consoleError(...args);
+};
 
 const login = (message) =>
   loginPage(message, async () => {

@@ -184,3 +184,169 @@ fn designed_gains_settle_a_5_dps_tumble() {
     assert!(best.settle_time_s.is_some());
     assert!(best.steady_error_deg < 10.0);
 }
+
+/// First time [s] the attitude is within 10° of the orbital frame, from a list of
+/// `(t, angle_deg)`.
+fn first_within_10_deg(angles: impl IntoIterator<Item = (f64, f64)>) -> Option<f64> {
+    angles.into_iter().find(|&(_, a)| a <= 10.0).map(|(t, _)| t)
+}
+
+/// The same closed loop as the design's, integrated by code that shares nothing with it but
+/// the environment: the direction cosine matrix `A` (orbital → body) with `Ȧ = −[ω_rel×]·A`
+/// rather than the quaternion, Euler's equations `J·Ω̇ = −Ω×JΩ + m×B + 3μ/r³·e₃×Je₃` written
+/// anew, fixed-step RK4 at 0.25 s rather than adaptive DOPRI5, and the law
+/// `m = −k_ω·B×ω − k_a·B×S` with its saturation from `CONVENTIONS.md`, held over each 1 s
+/// control period (zero-order hold). Returns `(t, angle to the orbital frame [deg])` per second.
+fn rk4_closed_loop(
+    env: &impl Environment,
+    j: Matrix3<f64>,
+    gains: (f64, f64),
+    m_max: f64,
+    q0: Quat,
+    omega_rel0_rad_s: Vector3<f64>,
+    duration_s: f64,
+) -> Vec<(f64, f64)> {
+    const MU_KM3_S2: f64 = 398_600.4418;
+    let w_orb0 = env.at(0.0).unwrap().w_orb_rad_s;
+    let mut a = attitude_matrix(&q0);
+    let mut omega = omega_rel0_rad_s + a.column(1) * w_orb0;
+    let derivative = |t: f64, a: &Matrix3<f64>, omega: &Vector3<f64>, m: &Vector3<f64>| {
+        let e = env.at(t).unwrap();
+        let omega_rel = omega - a.column(1) * e.w_orb_rad_s;
+        let b_t = a * e.b_orb_nt * 1e-9;
+        let e3 = a.column(2).into_owned();
+        let torque = m.cross(&b_t) + e3.cross(&(j * e3)) * (3.0 * MU_KM3_S2 / e.r_km.powi(3))
+            - omega.cross(&(j * omega));
+        let a_dot = -skew(&omega_rel) * a;
+        let omega_dot = j.lu().solve(&torque).unwrap();
+        (a_dot, omega_dot)
+    };
+    let h = 0.25;
+    let mut out = Vec::new();
+    for k in 0..duration_s as usize {
+        let t = k as f64;
+        let angle = ((a.trace() - 1.0) / 2.0)
+            .clamp(-1.0, 1.0)
+            .acos()
+            .to_degrees();
+        out.push((t, angle));
+        // The law at the control instant, from the true field and rate.
+        let e = env.at(t).unwrap();
+        let b_t = a * e.b_orb_nt * 1e-9;
+        let omega_rel = omega - a.column(1) * e.w_orb_rad_s;
+        let s = Vector3::new(
+            a[(1, 2)] - a[(2, 1)],
+            a[(2, 0)] - a[(0, 2)],
+            a[(0, 1)] - a[(1, 0)],
+        );
+        let mut m = -b_t.cross(&omega_rel) * gains.0 - b_t.cross(&s) * gains.1;
+        let peak = m.amax();
+        if peak > m_max {
+            m *= m_max / peak;
+        }
+        for i in 0..4 {
+            let t0 = t + i as f64 * h;
+            let (k1a, k1w) = derivative(t0, &a, &omega, &m);
+            let (k2a, k2w) = derivative(
+                t0 + h / 2.0,
+                &(a + k1a * (h / 2.0)),
+                &(omega + k1w * (h / 2.0)),
+                &m,
+            );
+            let (k3a, k3w) = derivative(
+                t0 + h / 2.0,
+                &(a + k2a * (h / 2.0)),
+                &(omega + k2w * (h / 2.0)),
+                &m,
+            );
+            let (k4a, k4w) = derivative(t0 + h, &(a + k3a * h), &(omega + k3w * h), &m);
+            a += (k1a + k2a * 2.0 + k3a * 2.0 + k4a) * (h / 6.0);
+            omega += (k1w + k2w * 2.0 + k3w * 2.0 + k4w) * (h / 6.0);
+            // Back onto the rotations (polar decomposition by SVD).
+            let svd = a.svd(true, true);
+            a = svd.u.unwrap() * svd.v_t.unwrap();
+        }
+    }
+    out
+}
+
+/// An outside check of the gain design (issue 26, item 3): the settling time the design grades
+/// a gain pair by (`control::closed_loop`: the on-board law on noisy, biased measurements,
+/// DOPRI5 on a sampled environment) is met within ±20 % by two other simulations of the same
+/// tumble and gains: `sim::simulate` (an ideal controller, SGP4 and IGRF at every integrator
+/// stage, DOPRI5 at the truth tolerance) and [`rk4_closed_loop`] above (independent dynamics
+/// and kinematics, fixed-step RK4). Both hold the attitude within 10° over the last orbit.
+#[test]
+fn val_gain_design_settling_resimulated() {
+    use estimator::control::{closed_loop, DesignSpec, Gains};
+    use estimator::environment::SampledEnvironment;
+    use rand::SeedableRng;
+    let full = env();
+    let j = Inertia::siriussat().j_kgm2;
+    let mut spec = DesignSpec::new(j, 0.1);
+    spec.duration_s = 4.0 * 5560.0;
+    let gains = Gains {
+        k_omega: 2e4,
+        k_a: 10.0,
+    };
+    let q0 = Quat::new(0.3, -0.5, 0.2, 0.78).normalize();
+    let omega_rel0 =
+        Vector3::new(0.6, -0.48, 0.64).normalize() * spec.initial_rate_dps.to_radians();
+    let table = SampledEnvironment::new(&full, spec.duration_s + 10.0, 5.0).unwrap();
+    let w_orb0 = full.at(0.0).unwrap().w_orb_rad_s;
+    let start = AttitudeState::from_relative(q0, omega_rel0, w_orb0);
+    let inertia = Inertia::new(j).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let (design_t, design_steady, _, _) =
+        closed_loop(&table, &inertia, &gains, &spec, &start, &mut rng).unwrap();
+    let design_t = design_t.expect("the design's loop settles");
+    assert!(design_steady < 10.0, "{design_steady}");
+
+    let rk4 = rk4_closed_loop(
+        &table,
+        j,
+        (gains.k_omega, gains.k_a),
+        spec.dipole_max_am2,
+        q0,
+        omega_rel0,
+        spec.duration_s,
+    );
+    let mut sc = scenario();
+    sc.duration_s = spec.duration_s;
+    sc.q0 = [q0.x, q0.y, q0.z, q0.w];
+    sc.omega_rel0_dps = [omega_rel0.x, omega_rel0.y, omega_rel0.z].map(f64::to_degrees);
+    sc.inertia_kgm2 = [
+        [j[(0, 0)], j[(0, 1)], j[(0, 2)]],
+        [j[(1, 0)], j[(1, 1)], j[(1, 2)]],
+        [j[(2, 0)], j[(2, 1)], j[(2, 2)]],
+    ];
+    (sc.k_omega, sc.k_a, sc.dipole_max_am2) = (Some(gains.k_omega), Some(gains.k_a), Some(0.1));
+    let sim = simulate(&sc).unwrap();
+    let sim_angles: Vec<(f64, f64)> = sim
+        .truth
+        .iter()
+        .map(|s| {
+            let w = s.q[3].abs().min(1.0);
+            (s.t_s, (2.0 * w.acos()).to_degrees())
+        })
+        .collect();
+    let last_orbit = spec.duration_s - 5560.0;
+    for (name, angles) in [("RK4", &rk4), ("sim", &sim_angles)] {
+        let t = first_within_10_deg(angles.iter().copied())
+            .unwrap_or_else(|| panic!("{name}: never within 10°"));
+        // Measured: the design 8019 s (4.16° RMS after), RK4 and sim both 7898 s (5.22°): 1.5 %.
+        assert!(
+            (t - design_t).abs() <= 0.2 * design_t,
+            "{name}: settles at {t} s, the design at {design_t} s"
+        );
+        // The design's steady figure: the RMS angle over the last orbit (a NaN fails).
+        let last: Vec<f64> = angles
+            .iter()
+            .filter(|(t, _)| *t >= last_orbit)
+            .map(|&(_, a)| a * a)
+            .collect();
+        let rms = (last.iter().sum::<f64>() / last.len() as f64).sqrt();
+        eprintln!("{name}: settles at {t} s (design {design_t} s), last orbit RMS {rms:.2}° (design {design_steady:.2}°)");
+        assert!(rms < 10.0, "{name}: {rms:.1}° RMS over the last orbit");
+    }
+}

@@ -321,10 +321,13 @@ const plotsModule = () =>
     ? Promise.resolve(window.magopsPlots)
     : new Promise((ok) => window.addEventListener("magops-plots", () => ok(window.magopsPlots), { once: true }));
 
-// One fetch of a pass's telemetry per visit of its page (the raw view and the run share it).
+// One fetch of a pass's telemetry per visit of its page (the raw view and the run share it, and
+// so do its addresses, one per run: the read persists across them).
 let telemetryOf = { id: null, p: null };
 function passTelemetry(passId) {
-  if (telemetryOf.id !== passId || !telemetryOf.p) telemetryOf = { id: passId, p: api(`/passes/${passId}/telemetry`) };
+  if (telemetryOf.id !== passId || !telemetryOf.p) {
+    telemetryOf = { id: passId, p: api(`/passes/${passId}/telemetry`, { persist: true }) };
+  }
   return telemetryOf.p;
 }
 

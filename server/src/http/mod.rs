@@ -503,7 +503,8 @@ mod tests {
             let concrete = path
                 .replace("{id}", "1")
                 .replace("{preset}", "siriussat-1")
-                .replace("{file}", "field_magnitude.svg");
+                .replace("{file}", "field_magnitude.svg")
+                .replace("{slug}", "not-found");
             for (method, op) in [
                 (reqwest::Method::GET, &item.get),
                 (reqwest::Method::POST, &item.post),

@@ -67,7 +67,7 @@ kinds! {
     INTERNAL = "internal", INTERNAL_SERVER_ERROR, "Internal error",
         "A fault of the service. It is logged with the request id (`X-Request-Id`); the answer says nothing more. Nothing was applied.";
     NOT_IMPLEMENTED = "not-implemented", NOT_IMPLEMENTED, "Not implemented",
-        "The service has no such method.";
+        "The service has no such method: not one of GET, HEAD, POST, PUT, PATCH, DELETE or OPTIONS.";
     UNAVAILABLE = "unavailable", SERVICE_UNAVAILABLE, "Service unavailable",
         "A resource the request needs is not there now (the TNC, a station's link). Retry after `Retry-After` seconds.";
     BUSY = "busy", SERVICE_UNAVAILABLE, "Service busy",
