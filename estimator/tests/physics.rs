@@ -206,7 +206,7 @@ fn rk4_closed_loop(
     omega_rel0_rad_s: Vector3<f64>,
     duration_s: f64,
 ) -> Vec<(f64, f64)> {
-    const MU_KM3_S2: f64 = 398_600.4418;
+    const MU_KM3_S2: f64 = 398_600.441_8;
     let w_orb0 = env.at(0.0).unwrap().w_orb_rad_s;
     let mut a = attitude_matrix(&q0);
     let mut omega = omega_rel0_rad_s + a.column(1) * w_orb0;

@@ -1,5 +1,5 @@
 //! `magops bench load`: a mixed load against one `magops serve` with its own database. Clients
-//! upload CSV passes, queue reruns, read runs and plots, draft uplinks (operator), approve them
+//! upload CSV passes, queue reruns, read runs, plots and series, draft uplinks (operator), approve them
 //! (approver) and read the audit log, as fast as the service answers, for `--seconds`. Then it
 //! waits (with a deadline) for every accepted run to finish and checks the database against
 //! what was accepted. It fails on any 5xx or transport error, an unfinished run, a repeated
@@ -45,7 +45,7 @@ pub struct LoadArgs {
 }
 
 /// The routes measured, in report order.
-const ROUTES: [&str; 7] = [
+const ROUTES: [&str; 8] = [
     "POST /satellites/{id}/passes",
     "POST /passes/{id}/runs",
     "GET /runs/{id}",
@@ -53,6 +53,7 @@ const ROUTES: [&str; 7] = [
     "POST /satellites/{id}/uplinks",
     "POST /uplinks/{id}/approve",
     "GET /audit",
+    "GET /runs/{id}/series",
 ];
 const UPLOAD: usize = 0;
 const RERUN: usize = 1;
@@ -61,6 +62,7 @@ const PLOT: usize = 3;
 const DRAFT: usize = 4;
 const APPROVE: usize = 5;
 const AUDIT: usize = 6;
+const SERIES: usize = 7;
 
 #[derive(Default)]
 struct RouteStats {
@@ -267,6 +269,24 @@ impl Shared {
         }
     }
 
+    /// The series a pass page plots, as the dashboard asks for it (`digits=6`, gzip): its
+    /// bytes are kept compressed once the run finished, so only the transfer is measured.
+    async fn series(&self, rng: &mut ChaCha8Rng) {
+        let id = {
+            let b = self.book.lock().unwrap();
+            b.succeeded[rng.random_range(0..b.succeeded.len())]
+        };
+        let req = self
+            .http
+            .get(self.url(&format!("/runs/{id}/series?digits=6")))
+            .header(reqwest::header::ACCEPT_ENCODING, "gzip")
+            .bearer_auth(&self.operator);
+        match self.call(SERIES, req).await {
+            Some((200, _)) | None => {}
+            Some((s, v)) => self.unexpected(format!("series of run {id} answered {s}: {v}")),
+        }
+    }
+
     async fn draft(&self) {
         let req = self
             .http
@@ -339,7 +359,8 @@ impl Shared {
                 0..10 if !full => self.upload(&mut rng).await,
                 10..25 if !full => self.rerun(&mut rng).await,
                 0..40 => self.read_run(&mut rng).await,
-                40..55 => self.plot(&mut rng).await,
+                40..50 => self.plot(&mut rng).await,
+                50..55 => self.series(&mut rng).await,
                 55..70 => self.draft().await,
                 70..82 => self.approve(&mut rng).await,
                 _ => self.audit(&mut rng).await,
