@@ -67,53 +67,7 @@ async fn limits_open_alarms_that_operators_acknowledge() {
     let sat = w.sat();
     let path = format!("/api/v1/satellites/{sat}/alarm-limits");
 
-    // The SiriusSat defaults until an admin sets limits.
-    let (status, d) = w.get(&path, &w.viewer).await;
-    assert_eq!(status, 200, "{d}");
-    assert_eq!(d["defaults"], true);
-    assert!(d["limits"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .any(|l| l["field"] == "battery_voltage_mV"));
-    assert!(d["flags"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .any(|f| f["field"] == "uab_crit"));
-
-    let set = json!({
-        "limits": [
-            {"field": "battery_voltage_mV", "min": 7000, "max": 8400, "severity": "warning"},
-            {"field": "battery_voltage_mV", "min": 6600, "severity": "critical"}
-        ],
-        "flags": [{"field": "uab_crit", "severity": "critical"}]
-    });
-    let put = |body: Value, who| w.send(w.c.put(w.url(&path)).json(&body), who);
-    let (status, _) = put(set.clone(), &w.operator).await;
-    assert_eq!(status, 403, "limits are an admin's");
-    let typo =
-        json!({"limits": [{"field": "battery_voltage_mv", "min": 1, "severity": "warning"}]});
-    let (status, e) = put(typo, &w.admin).await;
-    assert_eq!(
-        (status, e["field"].as_str()),
-        (422, Some("limits[0].field")),
-        "{e}"
-    );
-    let (status, e) = put(
-        json!({"limits": [{"field": "uab_crit", "severity": "loud"}]}),
-        &w.admin,
-    )
-    .await;
-    assert_eq!(status, 422, "{e}");
-    let (status, got) = put(set, &w.admin).await;
-    assert_eq!(status, 200, "{got}");
-    assert_eq!(got["defaults"], false);
-    assert_eq!(got["limits"].as_array().unwrap().len(), 2);
-    let (status, e) = w
-        .get("/api/v1/satellites/999999/alarm-limits", &w.viewer)
-        .await;
-    assert_eq!(status, 404, "{e}");
+    limits_are_an_admins_and_checked(&w, &path).await;
 
     // One pass: nominal, low (warning), lower (warning again), critical with the flag set.
     let v = |mv: f64| vec![("battery_voltage_mV", mv), ("battery_temp1_degC", 12.0)];
@@ -180,25 +134,7 @@ async fn limits_open_alarms_that_operators_acknowledge() {
     );
     assert_eq!(warning["state"], "open");
 
-    // Each alarm queued one event and one audit entry.
-    let pool = w.pool().await;
-    let events: Vec<(String, String)> = sqlx::query_as(
-        "SELECT object, payload FROM webhook_events WHERE kind = 'telemetry.limit' ORDER BY id",
-    )
-    .fetch_all(&pool)
-    .await
-    .unwrap();
-    assert_eq!(events.len(), 3, "{events:?}");
-    let first: Value = serde_json::from_str(&events[0].1).unwrap();
-    assert_eq!(first["field"], "battery_voltage_mV");
-    assert_eq!(first["severity"], "warning");
-    assert_eq!(first["value"], 6900.0);
-    let (_, audit) = w.get("/api/v1/audit?action=alarm.open", &w.viewer).await;
-    assert_eq!(audit["items"].as_array().unwrap().len(), 3, "{audit}");
-    assert_eq!(
-        (metric(&w, "critical").await, metric(&w, "warning").await),
-        (2.0, 1.0)
-    );
+    each_alarm_was_announced_once(&w).await;
 
     // Acknowledging: an operator's, once.
     let ack = format!("/api/v1/alarms/{}/ack", warning["id"]);
@@ -229,27 +165,7 @@ async fn limits_open_alarms_that_operators_acknowledge() {
     assert_eq!((status, e["field"].as_str()), (422, Some("state")), "{e}");
     assert_eq!(metric(&w, "warning").await, 0.0);
 
-    // Paging by cursor walks every alarm once, in order.
-    let mut seen = Vec::new();
-    let mut next = Some("/api/v1/alarms?state=all&limit=1".to_string());
-    while let Some(n) = next {
-        let (status, page) = w.get(&n, &w.viewer).await;
-        assert_eq!(status, 200, "{page}");
-        seen.extend(
-            page["items"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|a| a["id"].as_i64().unwrap()),
-        );
-        next = page["next"].as_str().map(String::from);
-    }
-    let all: Vec<i64> = alarms(&w, "?state=all")
-        .await
-        .iter()
-        .map(|a| a["id"].as_i64().unwrap())
-        .collect();
-    assert_eq!(seen, all);
+    paging_walks_every_alarm_once(&w).await;
 
     // After the acknowledgement, the next low reading opens a new warning.
     let later = t0() + Duration::hours(2);
@@ -264,6 +180,70 @@ async fn limits_open_alarms_that_operators_acknowledge() {
         .await;
     assert_eq!((status, &one["satellite"]), (200, &json!("SIRIUSSAT-1")));
 
+    housekeeping_series_across_passes(&w, pass, &up2, later).await;
+}
+
+/// The SiriusSat defaults until an admin sets limits; an operator may not, a typo or an unknown
+/// severity is refused naming it; a missing satellite is 404.
+async fn limits_are_an_admins_and_checked(w: &World, path: &str) {
+    // The SiriusSat defaults until an admin sets limits.
+    let (status, d) = w.get(path, &w.viewer).await;
+    assert_eq!(status, 200, "{d}");
+    assert_eq!(d["defaults"], true);
+    assert!(d["limits"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|l| l["field"] == "battery_voltage_mV"));
+    assert!(d["flags"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|f| f["field"] == "uab_crit"));
+
+    let set = json!({
+        "limits": [
+            {"field": "battery_voltage_mV", "min": 7000, "max": 8400, "severity": "warning"},
+            {"field": "battery_voltage_mV", "min": 6600, "severity": "critical"}
+        ],
+        "flags": [{"field": "uab_crit", "severity": "critical"}]
+    });
+    let put = |body: Value, who| w.send(w.c.put(w.url(path)).json(&body), who);
+    let (status, _) = put(set.clone(), &w.operator).await;
+    assert_eq!(status, 403, "limits are an admin's");
+    let typo =
+        json!({"limits": [{"field": "battery_voltage_mv", "min": 1, "severity": "warning"}]});
+    let (status, e) = put(typo, &w.admin).await;
+    assert_eq!(
+        (status, e["field"].as_str()),
+        (422, Some("limits[0].field")),
+        "{e}"
+    );
+    let (status, e) = put(
+        json!({"limits": [{"field": "uab_crit", "severity": "loud"}]}),
+        &w.admin,
+    )
+    .await;
+    assert_eq!(status, 422, "{e}");
+    let (status, got) = put(set, &w.admin).await;
+    assert_eq!(status, 200, "{got}");
+    assert_eq!(got["defaults"], false);
+    assert_eq!(got["limits"].as_array().unwrap().len(), 2);
+    let (status, e) = w
+        .get("/api/v1/satellites/999999/alarm-limits", &w.viewer)
+        .await;
+    assert_eq!(status, 404, "{e}");
+}
+
+/// The housekeeping series: both passes (`pass`, then `up2`, the second at `later`), in time
+/// order, JSON and CSV, paged; every numeric field without `fields`.
+async fn housekeeping_series_across_passes(
+    w: &World,
+    pass: i64,
+    up2: &Value,
+    later: DateTime<Utc>,
+) {
+    let sat = w.sat();
     // The housekeeping series: both passes, in time order, JSON and CSV, paged.
     let hk = format!("/api/v1/satellites/{sat}/housekeeping?fields=battery_voltage_mV,uab_crit");
     let (status, h) = w.get(&hk, &w.viewer).await;
@@ -398,4 +378,53 @@ async fn a_live_frame_out_of_limits_opens_an_alarm() {
         )
         .await;
     assert_eq!(h["columns"]["battery_temp3_degC"], json!([52.0]));
+}
+
+/// Each of the three alarms queued one `telemetry.limit` event and one audit entry, and the
+/// metric counts them by severity.
+async fn each_alarm_was_announced_once(w: &World) {
+    // Each alarm queued one event and one audit entry.
+    let pool = w.pool().await;
+    let events: Vec<(String, String)> = sqlx::query_as(
+        "SELECT object, payload FROM webhook_events WHERE kind = 'telemetry.limit' ORDER BY id",
+    )
+    .fetch_all(&pool)
+    .await
+    .unwrap();
+    assert_eq!(events.len(), 3, "{events:?}");
+    let first: Value = serde_json::from_str(&events[0].1).unwrap();
+    assert_eq!(first["field"], "battery_voltage_mV");
+    assert_eq!(first["severity"], "warning");
+    assert_eq!(first["value"], 6900.0);
+    let (_, audit) = w.get("/api/v1/audit?action=alarm.open", &w.viewer).await;
+    assert_eq!(audit["items"].as_array().unwrap().len(), 3, "{audit}");
+    assert_eq!(
+        (metric(w, "critical").await, metric(w, "warning").await),
+        (2.0, 1.0)
+    );
+}
+
+/// Paging by cursor walks every alarm once, in order.
+async fn paging_walks_every_alarm_once(w: &World) {
+    // Paging by cursor walks every alarm once, in order.
+    let mut seen = Vec::new();
+    let mut next = Some("/api/v1/alarms?state=all&limit=1".to_string());
+    while let Some(n) = next {
+        let (status, page) = w.get(&n, &w.viewer).await;
+        assert_eq!(status, 200, "{page}");
+        seen.extend(
+            page["items"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|a| a["id"].as_i64().unwrap()),
+        );
+        next = page["next"].as_str().map(String::from);
+    }
+    let all: Vec<i64> = alarms(w, "?state=all")
+        .await
+        .iter()
+        .map(|a| a["id"].as_i64().unwrap())
+        .collect();
+    assert_eq!(seen, all);
 }

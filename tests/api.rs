@@ -20,6 +20,8 @@ mod regress;
 mod roles;
 mod schedule;
 mod security;
+mod security_runs;
 mod service;
+mod service_process;
 mod sids_dedupe;
 mod uplink;

@@ -261,3 +261,56 @@ async fn db_copy_round_trips_the_demo_and_two_thousand_passes() {
         .unwrap();
     assert_eq!(next, 2001);
 }
+
+/// The documented split deployment (docs/deployment.md): `serve --workers 0` answers the API
+/// and leaves the queue alone, a separate `magops worker` process reconstructs. The run an
+/// upload queues on the API instance is finished by the worker (its lease owner is the
+/// worker's process), on SQLite (two processes on one file) and on PostgreSQL alike.
+#[tokio::test(flavor = "multi_thread")]
+async fn an_api_only_instance_and_a_worker_process_share_the_queue() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("split.db");
+    let admin = token(&db, "admin", "admin");
+    let oleg = token(&db, "oleg", "operator");
+    let mut api_only = Server::start(&db, &["--no-demo", "--workers", "0"]);
+    let c = client();
+    let sat = preset(&c, &api_only, &admin).await;
+    let (_, sim) = simulated(120.0);
+    let up = c
+        .post(api_only.url(&format!("/api/v1/satellites/{sat}/passes")))
+        .bearer_auth(&oleg)
+        .header("content-type", "text/csv")
+        .body(sim.telemetry.to_csv())
+        .json_value()
+        .await;
+    let run = up["run_id"].as_i64().unwrap_or_else(|| panic!("{up}"));
+    // The API instance says it has no worker of its own, and is ready without one.
+    let ready = get_json(&c, &api_only, &admin, "/readyz").await;
+    assert_eq!(ready["workers"], 0, "{ready}");
+    let mut worker = std::process::Command::new(BIN)
+        .args([
+            "worker",
+            "--addr",
+            "127.0.0.1:0",
+            "--db",
+            &db_arg(&db),
+            "--workers",
+            "1",
+        ])
+        .env("MAGOPS_LOG", "warn")
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let done = wait_run(&c, &mut api_only, &admin, run, 180).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let p = pool(&db).await;
+    let owner: String = sqlx::query_scalar("SELECT lease_owner FROM runs WHERE id = $1")
+        .bind(run)
+        .fetch_one(&p)
+        .await
+        .unwrap();
+    let _ = worker.kill();
+    let _ = worker.wait();
+    let pid: u32 = owner.split('-').next().unwrap().parse().unwrap();
+    assert_eq!(pid, worker.id(), "the worker process ran it, not {owner}");
+}

@@ -349,8 +349,8 @@ pub fn run(cli: Cli) -> Result<()> {
                 let rt = tokio::runtime::Builder::new_current_thread()
                     .enable_all()
                     .build()?;
-                let name = crate::http::routes::users::checked_name(&name, "--name")
-                    .map_err(|e| anyhow::anyhow!(e.0.detail))?;
+                let name = crate::domain::users::checked_name(&name, "--name")
+                    .map_err(|e| anyhow::anyhow!(e.detail.clone()))?;
                 let token = rt.block_on(async {
                     let pool = crate::db::open(&db).await?;
                     let (user, token) = match crate::db::create_token(&pool, &name, role, days.max(1)).await {

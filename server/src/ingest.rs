@@ -148,6 +148,22 @@ fn onboard_time_s(d: &Decoded) -> Option<i64> {
     }
 }
 
+/// A container that does not split (a bad KISS escape, a hex line that is not hex) as a rule
+/// error locating it by line, byte and frame.
+fn container_error(e: crate::radio::containers::UploadError) -> RuleError {
+    let mut err = RuleError::invalid(e.to_string());
+    if let Some(l) = e.line {
+        err = err.row(l);
+    }
+    if let Some(b) = e.byte {
+        err = err.byte(b);
+    }
+    if let Some(f) = e.frame {
+        err = err.frame(f);
+    }
+    err
+}
+
 /// Splits and decodes raw frames; extended beacons with live sensors become samples, everything
 /// else is reported per frame. The samples are timed by the on-board clock, corrected by its
 /// offset where frames carry a reception time too ([`clock::estimate`] over every frame with
@@ -157,19 +173,7 @@ pub fn parse_frames(
     format: FrameFormat,
     body: &[u8],
 ) -> RuleResult<(Telemetry, Vec<FrameReport>, Option<ClockOffset>)> {
-    let raw = split_frames(format, body).map_err(|e| {
-        let mut err = RuleError::invalid(e.to_string());
-        if let Some(l) = e.line {
-            err = err.row(l);
-        }
-        if let Some(b) = e.byte {
-            err = err.byte(b);
-        }
-        if let Some(f) = e.frame {
-            err = err.frame(f);
-        }
-        err
-    })?;
+    let raw = split_frames(format, body).map_err(container_error)?;
     let mut reports = Vec::with_capacity(raw.len());
     let mut samples: Vec<(usize, Sample)> = Vec::new();
     // (reception − on-board) [s] of each frame with both.

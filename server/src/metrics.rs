@@ -207,140 +207,135 @@ pub struct Metrics {
     scrape: Mutex<()>,
 }
 
+/// `metric` registered in `registry` under `name` with `help`; the handle to update it.
+fn registered<M: prometheus_client::registry::Metric + Clone>(
+    registry: &mut Registry,
+    name: &str,
+    help: &str,
+    metric: M,
+) -> M {
+    registry.register(name, help, metric.clone());
+    metric
+}
+
 impl Default for Metrics {
     fn default() -> Self {
         let mut registry = Registry::with_prefix("magops");
-        let http_requests = Family::<HttpLabels, Counter>::default();
-        let http_seconds = Family::new_with_constructor(latency_histogram as HistogramMaker);
-        let runs_finished = Family::<OutcomeLabels, Counter>::default();
-        // 0.1 s to about 30 min.
-        let run_seconds = Histogram::new(exponential_buckets(0.1, 2.0, 15));
-        let queue_depth = Gauge::default();
-        let oldest_queued_s = Gauge::<f64, AtomicU64>::default();
-        let connections_open = Gauge::default();
-        let connections_refused = Counter::default();
-        let connections_idle_closed = Counter::default();
-        let plot_renders = Counter::default();
-        let tle_fetch_failures = Counter::default();
-        let tle_age_s = Family::<SatelliteLabels, Gauge<f64, AtomicU64>>::default();
-        let uplinks = Family::<StateLabels, Gauge>::default();
-        let outbox = Family::<StateLabels, Gauge>::default();
-        let frames = Family::<FrameLabels, Counter>::default();
-        let live_passes = Gauge::default();
-        let last_success_s = Family::<SatelliteLabels, Gauge<f64, AtomicU64>>::default();
-        let alarms_open = Family::<SeverityLabels, Gauge>::default();
-        registry.register(
-            "http_requests",
-            "HTTP requests answered, by matched route, method and status",
-            http_requests.clone(),
-        );
-        registry.register(
-            "http_request_duration_seconds",
-            "Time to answer a request, by matched route",
-            http_seconds.clone(),
-        );
-        registry.register(
-            "runs_finished",
-            "Reconstruction runs finished, by outcome (succeeded, failed, requeued)",
-            runs_finished.clone(),
-        );
-        registry.register(
-            "run_duration_seconds",
-            "Wall-clock time of a reconstruction run",
-            run_seconds.clone(),
-        );
-        registry.register(
-            "run_queue_depth",
-            "Runs queued, waiting for a worker",
-            queue_depth.clone(),
-        );
-        registry.register(
-            "run_queue_oldest_seconds",
-            "Age of the oldest queued run (0 when none)",
-            oldest_queued_s.clone(),
-        );
-        registry.register(
-            "http_connections_open",
-            "TCP connections being served",
-            connections_open.clone(),
-        );
-        registry.register(
-            "http_connections_refused",
-            "TCP connections closed at once because --max-connections were open",
-            connections_refused.clone(),
-        );
-        registry.register(
-            "http_connections_idle_closed",
-            "Connections closed because nothing moved on them for --idle-timeout-s",
-            connections_idle_closed.clone(),
-        );
-        registry.register(
-            "plot_renders",
-            "Plots drawn (a cached plot, or one drawn for another request, is not counted)",
-            plot_renders.clone(),
-        );
-        registry.register(
-            "tle_fetch_failures",
-            "Satellites whose TLE feed fetch failed (no answer, not 2xx, not OMM JSON of it)",
-            tle_fetch_failures.clone(),
-        );
-        registry.register(
-            "tle_age_seconds",
-            "Age of the newest TLE/OMM of each satellite: now minus its epoch",
-            tle_age_s.clone(),
-        );
-        registry.register(
-            "uplinks",
-            "Uplink packages by state (draft: awaiting approval)",
-            uplinks.clone(),
-        );
-        registry.register(
-            "webhook_outbox",
-            "Webhook events by state (pending: not yet delivered, gave_up: retries exhausted)",
-            outbox.clone(),
-        );
-        registry.register(
-            "frames",
-            "Frames stored, by station and decoded kind (a SiDS frame once per reporting station)",
-            frames.clone(),
-        );
-        registry.register(
-            "live_passes",
-            "SiDS passes still open to new frames",
-            live_passes.clone(),
-        );
-        registry.register(
-            "last_success_timestamp_seconds",
-            "Unix time the newest succeeded reconstruction run of each satellite finished",
-            last_success_s.clone(),
-        );
-        registry.register(
-            "alarms_open",
-            "Housekeeping alarms open (not yet acknowledged), by severity (warning, critical)",
-            alarms_open.clone(),
-        );
+        let r = &mut registry;
+        // Each metric is registered as its field is built; the registry goes in last.
         Self {
-            registry,
-            http_requests,
-            http_seconds,
-            runs_finished,
-            run_seconds,
-            connections_open,
-            connections_refused,
-            connections_idle_closed,
-            plot_renders,
-            tle_fetch_failures,
-            queue_depth,
-            oldest_queued_s,
-            tle_age_s,
-            uplinks,
-            outbox,
-            frames,
-            live_passes,
-            last_success_s,
-            alarms_open,
+            http_requests: registered(
+                r,
+                "http_requests",
+                "HTTP requests answered, by matched route, method and status",
+                Family::<HttpLabels, Counter>::default(),
+            ),
+            http_seconds: registered(
+                r,
+                "http_request_duration_seconds",
+                "Time to answer a request, by matched route",
+                Family::new_with_constructor(latency_histogram as HistogramMaker),
+            ),
+            runs_finished: registered(
+                r,
+                "runs_finished",
+                "Reconstruction runs finished, by outcome (succeeded, failed, requeued, lost)",
+                Family::<OutcomeLabels, Counter>::default(),
+            ),
+            // 0.1 s to about 30 min.
+            run_seconds: registered(
+                r,
+                "run_duration_seconds",
+                "Wall-clock time of a reconstruction run",
+                Histogram::new(exponential_buckets(0.1, 2.0, 15)),
+            ),
+            queue_depth: registered(
+                r,
+                "run_queue_depth",
+                "Runs queued, waiting for a worker",
+                Gauge::default(),
+            ),
+            oldest_queued_s: registered(
+                r,
+                "run_queue_oldest_seconds",
+                "Age of the oldest queued run (0 when none)",
+                Gauge::<f64, AtomicU64>::default(),
+            ),
+            connections_open: registered(
+                r,
+                "http_connections_open",
+                "TCP connections being served",
+                Gauge::default(),
+            ),
+            connections_refused: registered(
+                r,
+                "http_connections_refused",
+                "TCP connections closed at once because --max-connections were open",
+                Counter::default(),
+            ),
+            connections_idle_closed: registered(
+                r,
+                "http_connections_idle_closed",
+                "Connections closed because nothing moved on them for --idle-timeout-s",
+                Counter::default(),
+            ),
+            plot_renders: registered(
+                r,
+                "plot_renders",
+                "Plots drawn (a cached plot, or one drawn for another request, is not counted)",
+                Counter::default(),
+            ),
+            tle_fetch_failures: registered(
+                r,
+                "tle_fetch_failures",
+                "Satellites whose TLE feed fetch failed (no answer, not 2xx, not OMM JSON of it)",
+                Counter::default(),
+            ),
+            tle_age_s: registered(
+                r,
+                "tle_age_seconds",
+                "Age of the newest TLE/OMM of each satellite: now minus its epoch",
+                Family::<SatelliteLabels, Gauge<f64, AtomicU64>>::default(),
+            ),
+            uplinks: registered(
+                r,
+                "uplinks",
+                "Uplink packages by state (draft: awaiting approval)",
+                Family::<StateLabels, Gauge>::default(),
+            ),
+            outbox: registered(
+                r,
+                "webhook_outbox",
+                "Webhook events by state (pending: not yet delivered, gave_up: retries exhausted)",
+                Family::<StateLabels, Gauge>::default(),
+            ),
+            frames: registered(
+                r,
+                "frames",
+                "Frames stored, by station and decoded kind (a SiDS frame once per station heard)",
+                Family::<FrameLabels, Counter>::default(),
+            ),
+            live_passes: registered(
+                r,
+                "live_passes",
+                "SiDS passes still open to new frames",
+                Gauge::default(),
+            ),
+            last_success_s: registered(
+                r,
+                "last_success_timestamp_seconds",
+                "Unix time the newest succeeded reconstruction run of each satellite finished",
+                Family::<SatelliteLabels, Gauge<f64, AtomicU64>>::default(),
+            ),
+            alarms_open: registered(
+                r,
+                "alarms_open",
+                "Housekeeping alarms open (not yet acknowledged), by severity (warning, critical)",
+                Family::<SeverityLabels, Gauge>::default(),
+            ),
             worker_heartbeat_s: AtomicI64::new(0),
             scrape: Mutex::new(()),
+            registry,
         }
     }
 }

@@ -207,6 +207,61 @@ impl Context<'_> {
     }
 }
 
+/// Each sample's attitude 1σ [rad] (the root of the trace of its attitude block), its rate
+/// covariance, and the mean sensitivity of the rate to the parameters over the samples with a
+/// gyro reading: `P_k = M_k·C·M_kᵀ`, `M_k` the state's sensitivity `∂x_k/∂p` (6 × n) and `C`
+/// the parameters' covariance (the covariance carried to each state to first order).
+fn state_uncertainties(
+    problem: &Batch,
+    pass: &model::Pass,
+    sens: &[model::Sens],
+    cov: &DMatrix<f64>,
+) -> (Vec<f64>, Vec<Matrix3<f64>>, DMatrix<f64>) {
+    let n = problem.n_params();
+    let mut att_sigma = Vec::with_capacity(sens.len());
+    let mut omega_cov = Vec::with_capacity(sens.len());
+    let mut mean_sens = DMatrix::zeros(3, n);
+    let mut gyro_count = 0;
+    for (k, s) in sens.iter().enumerate() {
+        let mut m = DMatrix::zeros(6, n);
+        for c in 0..N_DYN {
+            if let Some(pi) = problem.param_of_dyn(c) {
+                for r in 0..6 {
+                    m[(r, pi)] = s[(r, c)];
+                }
+            }
+        }
+        let pk = &m * cov * m.transpose();
+        att_sigma.push((pk[(0, 0)] + pk[(1, 1)] + pk[(2, 2)]).max(0.0).sqrt());
+        omega_cov.push(Matrix3::from_fn(|i, j| pk[(3 + i, 3 + j)]));
+        if pass.gyro_dps[k].is_some() {
+            mean_sens += m.rows(3, 3);
+            gyro_count += 1;
+        }
+    }
+    if gyro_count > 0 {
+        mean_sens /= gyro_count as f64;
+    }
+    (att_sigma, omega_cov, mean_sens)
+}
+
+/// The 3 × n selector `S` of the bias at the end of the pass, `ΔB + Σ δ_j + r·T` (`T` =
+/// `end_h` hours), so that its covariance is `S·C·Sᵀ`.
+fn end_bias_selector(extras: Extras, n: usize, end_h: f64) -> DMatrix<f64> {
+    let st = extras.steps_at();
+    let mut sel = DMatrix::zeros(3, n);
+    for r in 0..3 {
+        sel[(r, 6 + r)] = 1.0;
+        for j in 0..extras.bias_steps {
+            sel[(r, st + 3 * j + r)] = 1.0;
+        }
+        if extras.bias_drift {
+            sel[(r, extras.drift_at() + r)] = end_h;
+        }
+    }
+    sel
+}
+
 /// The last stages over the whole pass: outlier screening, the plain least-squares fit on the
 /// inliers, covariances and series.
 fn finish(
@@ -262,30 +317,7 @@ fn finish(
         what: "attitude motion",
         reason: "the information matrix of the batch is singular".into(),
     })?;
-    let mut att_sigma = Vec::with_capacity(states.len());
-    let mut omega_cov = Vec::with_capacity(states.len());
-    let mut mean_sens = DMatrix::zeros(3, n);
-    let mut gyro_count = 0;
-    for (k, s) in sens.iter().enumerate() {
-        let mut m = DMatrix::zeros(6, n);
-        for c in 0..N_DYN {
-            if let Some(pi) = problem.param_of_dyn(c) {
-                for r in 0..6 {
-                    m[(r, pi)] = s[(r, c)];
-                }
-            }
-        }
-        let pk = &m * &cov * m.transpose();
-        att_sigma.push((pk[(0, 0)] + pk[(1, 1)] + pk[(2, 2)]).max(0.0).sqrt());
-        omega_cov.push(Matrix3::from_fn(|i, j| pk[(3 + i, 3 + j)]));
-        if pass.gyro_dps[k].is_some() {
-            mean_sens += m.rows(3, 3);
-            gyro_count += 1;
-        }
-    }
-    if gyro_count > 0 {
-        mean_sens /= gyro_count as f64;
-    }
+    let (att_sigma, omega_cov, mean_sens) = state_uncertainties(&problem, pass, &sens, &cov);
     let attitude_sigma_rad =
         (att_sigma.iter().map(|s| s * s).sum::<f64>() / att_sigma.len() as f64).sqrt();
     let final_inertia = Inertia::new(inertia.tensor(&p.inertia_p))?;
@@ -306,16 +338,7 @@ fn finish(
         .collect();
     // The bias at the end of the pass, `ΔB + Σ δ_j + r·T`, with its covariance.
     let end_h = pass.t_s.last().copied().unwrap_or(0.0) / 3600.0;
-    let mut sel = DMatrix::zeros(3, n);
-    for r in 0..3 {
-        sel[(r, 6 + r)] = 1.0;
-        for j in 0..extras.bias_steps {
-            sel[(r, st + 3 * j + r)] = 1.0;
-        }
-        if extras.bias_drift {
-            sel[(r, extras.drift_at() + r)] = end_h;
-        }
-    }
+    let sel = end_bias_selector(extras, n, end_h);
     let final_cov = &sel * &cov * sel.transpose();
     let drift = extras.bias_drift.then(|| {
         let d = extras.drift_at();

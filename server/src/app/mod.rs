@@ -10,5 +10,6 @@ pub mod satellites;
 pub mod stations;
 pub mod tles;
 pub mod uplinks;
+pub mod users;
 
 pub use error::{AppError, AppResult};

@@ -312,6 +312,44 @@ fn field_f64(fields: &Map<String, Value>, name: &str) -> Result<f64, FrameError>
         .ok_or_else(|| FrameError::new(BODY_OFFSET, format!("field {name} missing")))
 }
 
+/// The info header after the AX.25 header (spec §2): the message id with its field table, the
+/// sender and receiver addresses, and the body length, which must be the message's.
+fn info_header(frame: &[u8]) -> Result<(u16, &'static [Field], usize), FrameError> {
+    let msg_id = frame_u16(frame, INFO_OFFSET)?;
+    let (expected_body, table) = match msg_id {
+        MSG_BEACON => (BEACON_BODY_LEN, BEACON_FIELDS),
+        MSG_EXTENDED_BEACON => (EXTENDED_BODY_LEN, EXTENDED_FIELDS),
+        other => {
+            return Err(FrameError::new(
+                INFO_OFFSET,
+                format!("unknown message id 0x{other:04x}"),
+            ))
+        }
+    };
+    let sender = frame_u16(frame, INFO_OFFSET + 2)?;
+    if sender != SENDER_ADDR {
+        return Err(FrameError::new(
+            INFO_OFFSET + 2,
+            format!("sender_addr {sender}, expected {SENDER_ADDR}"),
+        ));
+    }
+    let receiver = frame_u16(frame, INFO_OFFSET + 4)?;
+    if receiver != RECEIVER_ADDR {
+        return Err(FrameError::new(
+            INFO_OFFSET + 4,
+            format!("receiver_addr {receiver}, expected {RECEIVER_ADDR}"),
+        ));
+    }
+    let body_len = usize::from(frame_u16(frame, INFO_OFFSET + 6)?);
+    if body_len != expected_body {
+        return Err(FrameError::new(
+            INFO_OFFSET + 6,
+            format!("body length {body_len}, message 0x{msg_id:04x} has {expected_body}"),
+        ));
+    }
+    Ok((msg_id, table, body_len))
+}
+
 /// §3.1 flag bits as 0/1 integers (MSB-first, as SatNOGS) and `reserved0`.
 pub fn decode_frame(frame: &[u8]) -> Result<Decoded, FrameError> {
     if frame.len() < BODY_OFFSET {
@@ -348,38 +386,7 @@ pub fn decode_frame(frame: &[u8]) -> Result<Decoded, FrameError> {
             ))
         }
     }
-    let msg_id = frame_u16(frame, INFO_OFFSET)?;
-    let (expected_body, table) = match msg_id {
-        MSG_BEACON => (BEACON_BODY_LEN, BEACON_FIELDS),
-        MSG_EXTENDED_BEACON => (EXTENDED_BODY_LEN, EXTENDED_FIELDS),
-        other => {
-            return Err(FrameError::new(
-                INFO_OFFSET,
-                format!("unknown message id 0x{other:04x}"),
-            ))
-        }
-    };
-    let sender = frame_u16(frame, INFO_OFFSET + 2)?;
-    if sender != SENDER_ADDR {
-        return Err(FrameError::new(
-            INFO_OFFSET + 2,
-            format!("sender_addr {sender}, expected {SENDER_ADDR}"),
-        ));
-    }
-    let receiver = frame_u16(frame, INFO_OFFSET + 4)?;
-    if receiver != RECEIVER_ADDR {
-        return Err(FrameError::new(
-            INFO_OFFSET + 4,
-            format!("receiver_addr {receiver}, expected {RECEIVER_ADDR}"),
-        ));
-    }
-    let body_len = usize::from(frame_u16(frame, INFO_OFFSET + 6)?);
-    if body_len != expected_body {
-        return Err(FrameError::new(
-            INFO_OFFSET + 6,
-            format!("body length {body_len}, message 0x{msg_id:04x} has {expected_body}"),
-        ));
-    }
+    let (msg_id, table, body_len) = info_header(frame)?;
     let total = BODY_OFFSET + body_len;
     if frame.len() < total {
         return Err(FrameError::new(
@@ -557,3 +564,5 @@ pub fn encode_beacon(source: &str, destination: &str, values: &[(&str, f64)]) ->
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_containers;

@@ -12,6 +12,7 @@ pub mod runs;
 pub mod satellites;
 pub mod stations;
 pub mod uplinks;
+pub mod users;
 
 use crate::radio::Callsign;
 pub use error::{from_json, RuleError, RuleKind, RuleResult};

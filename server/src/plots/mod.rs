@@ -233,19 +233,7 @@ pub fn render(
     for (_, _, b) in &mut band {
         b.retain(|p| keep(p.0) && p.1.is_finite() && p.2.is_finite());
     }
-    let xs = series
-        .iter()
-        .flat_map(|s| s.points.iter().map(|p| p.0))
-        .chain(band.iter().flat_map(|(_, _, b)| b.iter().map(|p| p.0)));
-    let (mut x0, mut x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-        (a.min(x), b.max(x))
-    });
-    if !x0.is_finite() {
-        (x0, x1) = (0.0, 1.0);
-    }
-    if x1 <= x0 {
-        x1 = x0 + 1.0;
-    }
+    let (x0, x1) = x_range(&series, &band);
     // One panel per y scale: the labels of a multi-panel figure, or the plot's one label.
     let labels: Vec<String> = if panels.is_empty() {
         vec![y_label.to_string()]
@@ -301,36 +289,7 @@ pub fn render(
                     .ok()?;
             }
             for s in series.iter().filter(in_panel) {
-                // Thin long series so a one-hour pass stays a light document (≤ 1200 points a
-                // line).
-                let stride = (s.points.len() / 1200).max(1);
-                let pts: Vec<(f64, f64)> = s
-                    .points
-                    .iter()
-                    .step_by(stride)
-                    .map(|p| (p.0, clip(p.1)))
-                    .collect();
-                let c = PALETTE[s.colour % PALETTE.len()];
-                let style = ShapeStyle {
-                    color: c.to_rgba(),
-                    filled: false,
-                    stroke_width: if s.stroke == Stroke::Solid { 2 } else { 1 },
-                };
-                let drawn = match s.stroke {
-                    Stroke::Solid => chart.draw_series(LineSeries::new(pts, style)),
-                    Stroke::Dashed => chart.draw_series(DashedLineSeries::new(pts, 6, 4, style)),
-                    Stroke::Dotted => chart.draw_series(DashedLineSeries::new(pts, 2, 3, style)),
-                };
-                // The legend's swatch is stroked as the line is.
-                let marks: [(i32, i32); 3] = match s.stroke {
-                    Stroke::Solid => [(0, 8), (8, 16), (16, 20)],
-                    Stroke::Dashed => [(0, 7), (11, 18), (18, 20)],
-                    Stroke::Dotted => [(0, 2), (6, 8), (12, 14)],
-                };
-                drawn.ok()?.label(s.label.clone()).legend(move |(x, y)| {
-                    let seg = |(a, b): (i32, i32)| PathElement::new(vec![(a, 0), (b, 0)], style);
-                    EmptyElement::at((x, y)) + seg(marks[0]) + seg(marks[1]) + seg(marks[2])
-                });
+                draw_line(&mut chart, s, (y0, y1))?;
             }
             chart
                 .configure_series_labels()
@@ -344,4 +303,66 @@ pub fn render(
         root.present().ok()?;
     }
     Some(svg)
+}
+
+/// The time span the series and bands cover [s], `0..1` when they are empty, never empty.
+fn x_range(series: &[Series], band: &[(usize, usize, Band)]) -> (f64, f64) {
+    let xs = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.0))
+        .chain(band.iter().flat_map(|(_, _, b)| b.iter().map(|p| p.0)));
+    let (mut x0, mut x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+        (a.min(x), b.max(x))
+    });
+    if !x0.is_finite() {
+        (x0, x1) = (0.0, 1.0);
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    (x0, x1)
+}
+
+/// Draws series `s` on `chart`, clipped to the panel's `y` range, stroked as its `stroke`
+/// says, with a legend swatch stroked the same.
+fn draw_line<'a, 'b: 'a>(
+    chart: &mut ChartContext<
+        'a,
+        SVGBackend<'b>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    s: &Series,
+    y: (f64, f64),
+) -> Option<()> {
+    // Thin long series so a one-hour pass stays a light document (≤ 1200 points a
+    // line).
+    let stride = (s.points.len() / 1200).max(1);
+    let pts: Vec<(f64, f64)> = s
+        .points
+        .iter()
+        .step_by(stride)
+        .map(|p| (p.0, p.1.clamp(y.0, y.1)))
+        .collect();
+    let c = PALETTE[s.colour % PALETTE.len()];
+    let style = ShapeStyle {
+        color: c.to_rgba(),
+        filled: false,
+        stroke_width: if s.stroke == Stroke::Solid { 2 } else { 1 },
+    };
+    let drawn = match s.stroke {
+        Stroke::Solid => chart.draw_series(LineSeries::new(pts, style)),
+        Stroke::Dashed => chart.draw_series(DashedLineSeries::new(pts, 6, 4, style)),
+        Stroke::Dotted => chart.draw_series(DashedLineSeries::new(pts, 2, 3, style)),
+    };
+    // The legend's swatch is stroked as the line is.
+    let marks: [(i32, i32); 3] = match s.stroke {
+        Stroke::Solid => [(0, 8), (8, 16), (16, 20)],
+        Stroke::Dashed => [(0, 7), (11, 18), (18, 20)],
+        Stroke::Dotted => [(0, 2), (6, 8), (12, 14)],
+    };
+    drawn.ok()?.label(s.label.clone()).legend(move |(x, y_px)| {
+        let seg = |(a, b): (i32, i32)| PathElement::new(vec![(a, 0), (b, 0)], style);
+        EmptyElement::at((x, y_px)) + seg(marks[0]) + seg(marks[1]) + seg(marks[2])
+    });
+    Some(())
 }

@@ -77,65 +77,7 @@ pub fn accuracy(a: &AccuracyArgs) -> Result<()> {
         a.duration_s, a.seed
     );
     println!();
-    // The README's targets of the exact-model and EKF runs, as (figure, value, met).
-    let mut missed: Vec<String> = Vec::new();
-    let mut target = |what: &str, value: f64, met: bool| {
-        if !met {
-            missed.push(format!("{what}: {value:.3}"));
-        }
-    };
-    if let Some(s) = montecarlo::exact_summary(&runs.exact) {
-        print_exact(&s);
-        let found = s.global_minimum as f64 / s.runs.max(1) as f64;
-        target(
-            "exact: global minimum reached (≥ 98 %)",
-            found,
-            found >= 0.98,
-        );
-        let ratio = s.initial_attitude_rms_deg / s.crb_initial_attitude_deg;
-        target(
-            "exact: attitude error vs Cramér–Rao (≤ 1.5×)",
-            ratio,
-            ratio <= 1.5,
-        );
-        for i in 0..3 {
-            let ratio = s.mag_bias_rms_nt[i] / s.crb_mag_bias_nt[i];
-            target(
-                "exact: bias error vs Cramér–Rao (≤ 1.5×)",
-                ratio,
-                ratio <= 1.5,
-            );
-        }
-        target(
-            "exact: mean NEES per parameter (0.5–2)",
-            s.mean_nees,
-            (0.5..=2.0).contains(&s.mean_nees),
-        );
-    }
-    if let Some(s) = montecarlo::model_error_summary(&runs.model_errors) {
-        print_model_errors(&s);
-    }
-    if let Some(s) = montecarlo::ekf_summary(&runs.ekf) {
-        print_ekf(&s);
-        let (att, bias) = (
-            s.attitude_after_20min_worst_deg,
-            s.bias_after_20min_worst_nt,
-        );
-        target("EKF: attitude after 20 min (≤ 2°)", att, att <= 2.0);
-        target("EKF: bias after 20 min (≤ 300 nT)", bias, bias <= 300.0);
-        let step = s.bias_10min_after_step_worst_nt;
-        target(
-            "EKF: bias 10 min after the step (≤ 300 nT)",
-            step,
-            step <= 300.0,
-        );
-        let better = s.smoother_better as f64;
-        target(
-            "EKF: smoother better than the filter (every run)",
-            better,
-            s.smoother_better == s.ok,
-        );
-    }
+    let missed = exact_and_ekf_targets(&runs);
     let errors = montecarlo::failures(&runs);
     if !errors.is_empty() {
         println!("\n{} runs failed: {:?}", errors.len(), errors);
@@ -212,6 +154,70 @@ pub fn accuracy(a: &AccuracyArgs) -> Result<()> {
         anyhow::bail!("{failed} runs failed (listed above)");
     }
     Ok(())
+}
+
+/// Prints the exact-model, model-error and EKF tables and checks the README's targets of the
+/// exact-model and EKF runs: each one missed, with its value.
+fn exact_and_ekf_targets(runs: &montecarlo::Runs) -> Vec<String> {
+    let mut missed: Vec<String> = Vec::new();
+    let mut target = |what: &str, value: f64, met: bool| {
+        if !met {
+            missed.push(format!("{what}: {value:.3}"));
+        }
+    };
+    if let Some(s) = montecarlo::exact_summary(&runs.exact) {
+        print_exact(&s);
+        let found = s.global_minimum as f64 / s.runs.max(1) as f64;
+        target(
+            "exact: global minimum reached (≥ 98 %)",
+            found,
+            found >= 0.98,
+        );
+        let ratio = s.initial_attitude_rms_deg / s.crb_initial_attitude_deg;
+        target(
+            "exact: attitude error vs Cramér–Rao (≤ 1.5×)",
+            ratio,
+            ratio <= 1.5,
+        );
+        for i in 0..3 {
+            let ratio = s.mag_bias_rms_nt[i] / s.crb_mag_bias_nt[i];
+            target(
+                "exact: bias error vs Cramér–Rao (≤ 1.5×)",
+                ratio,
+                ratio <= 1.5,
+            );
+        }
+        target(
+            "exact: mean NEES per parameter (0.5–2)",
+            s.mean_nees,
+            (0.5..=2.0).contains(&s.mean_nees),
+        );
+    }
+    if let Some(s) = montecarlo::model_error_summary(&runs.model_errors) {
+        print_model_errors(&s);
+    }
+    if let Some(s) = montecarlo::ekf_summary(&runs.ekf) {
+        print_ekf(&s);
+        let (att, bias) = (
+            s.attitude_after_20min_worst_deg,
+            s.bias_after_20min_worst_nt,
+        );
+        target("EKF: attitude after 20 min (≤ 2°)", att, att <= 2.0);
+        target("EKF: bias after 20 min (≤ 300 nT)", bias, bias <= 300.0);
+        let step = s.bias_10min_after_step_worst_nt;
+        target(
+            "EKF: bias 10 min after the step (≤ 300 nT)",
+            step,
+            step <= 300.0,
+        );
+        let better = s.smoother_better as f64;
+        target(
+            "EKF: smoother better than the filter (every run)",
+            better,
+            s.smoother_better == s.ok,
+        );
+    }
+    missed
 }
 
 fn print_exact(s: &ExactSummary) {

@@ -497,27 +497,7 @@ async fn load_in(a: &LoadArgs, dir: &std::path::Path) -> Result<()> {
     let db = dir.join("load.db");
     let db_str = db.to_str().context("temp path is not UTF-8")?.to_string();
     let pool = crate::db::open(&db_str).await?;
-    let (_, admin) = crate::db::create_token(
-        &pool,
-        "load-admin",
-        crate::db::Role::Admin,
-        crate::config::DEFAULT_TOKEN_DAYS,
-    )
-    .await?;
-    let (_, operator) = crate::db::create_token(
-        &pool,
-        "load-operator",
-        crate::db::Role::Operator,
-        crate::config::DEFAULT_TOKEN_DAYS,
-    )
-    .await?;
-    let (_, approver) = crate::db::create_token(
-        &pool,
-        "load-approver",
-        crate::db::Role::Approver,
-        crate::config::DEFAULT_TOKEN_DAYS,
-    )
-    .await?;
+    let (admin, operator, approver) = tokens(&pool).await?;
     pool.close().await;
     let service = Service::start(&db, a.workers)?;
     let http = reqwest::Client::builder()
@@ -525,40 +505,7 @@ async fn load_in(a: &LoadArgs, dir: &std::path::Path) -> Result<()> {
         .build()?;
     let api = |p: &str| format!("{}/api/v1{p}", service.base);
 
-    // Setup: the satellite, a station with a callsign, and one long pass whose run the
-    // uplinks are drafted from.
-    let sat = http
-        .post(api("/satellites/presets/siriussat-1"))
-        .bearer_auth(&admin)
-        .send()
-        .await?
-        .error_for_status()?
-        .json::<Value>()
-        .await?["id"]
-        .as_i64()
-        .context("satellite id")?;
-    http.post(api("/stations")).bearer_auth(&admin).json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).send().await?.error_for_status()?;
-    let (seed, pass_s) = (a.seed, a.pass_seconds);
-    let (setup_csv, csv) = tokio::task::spawn_blocking(move || {
-        let setup = simulated_csv(900.0, seed)?;
-        let csv = (0..4)
-            .map(|i| simulated_csv(pass_s, seed * 100 + i))
-            .collect::<Result<Vec<_>>>()?;
-        anyhow::Ok((setup, csv))
-    })
-    .await??;
-    let up: Value = http
-        .post(api(&format!("/satellites/{sat}/passes")))
-        .bearer_auth(&operator)
-        .header("content-type", "text/csv")
-        .body(setup_csv)
-        .send()
-        .await?
-        .error_for_status()?
-        .json()
-        .await?;
-    let setup_pass = up["id"].as_i64().context("pass id")?;
-    let setup_run = up["run_id"].as_i64().context("run id")?;
+    let (sat, setup_pass, setup_run, csv) = setup(&http, &api, &admin, &operator, a).await?;
     let shared = Arc::new(Shared {
         http,
         base: service.base.clone(),
@@ -624,6 +571,125 @@ async fn load_in(a: &LoadArgs, dir: &std::path::Path) -> Result<()> {
     };
     let b = std::mem::take(&mut *shared.book.lock().unwrap());
     let mut problems: Vec<String> = shared.failures.lock().unwrap().clone();
+    problems.extend(check_counts(&count, &b).await?);
+    pool.close().await;
+    drop(service);
+
+    let (routes, total) = route_figures(stats, elapsed);
+    let figures = Figures {
+        seconds: elapsed,
+        clients: a.clients,
+        workers: a.workers,
+        pass_seconds: a.pass_seconds,
+        requests: total,
+        per_second: total as f64 / elapsed,
+        routes,
+        accepted: BTreeMap::from([
+            ("uploads", b.uploads),
+            ("reruns", b.reruns),
+            ("uplink_drafts", b.uplinks),
+            ("approvals", b.approvals),
+        ]),
+        runs_succeeded: b.succeeded.len(),
+        runs_failed: b.failed.len(),
+        drain_seconds: drain_s,
+        failures: problems.clone(),
+    };
+    print_figures(a, &figures, &b);
+    if let Some(path) = &a.out {
+        std::fs::write(path, serde_json::to_string_pretty(&figures)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if !problems.is_empty() {
+        println!();
+        println!("{} problems:", problems.len());
+        for p in problems.iter().take(50) {
+            println!("- {p}");
+        }
+        bail!("the load test failed: {}", problems[0]);
+    }
+    Ok(())
+}
+
+/// The load's three users (admin, operator, approver) and their tokens, made on the database
+/// before the service starts.
+async fn tokens(pool: &crate::db::Pool) -> Result<(String, String, String)> {
+    let (_, admin) = crate::db::create_token(
+        pool,
+        "load-admin",
+        crate::db::Role::Admin,
+        crate::config::DEFAULT_TOKEN_DAYS,
+    )
+    .await?;
+    let (_, operator) = crate::db::create_token(
+        pool,
+        "load-operator",
+        crate::db::Role::Operator,
+        crate::config::DEFAULT_TOKEN_DAYS,
+    )
+    .await?;
+    let (_, approver) = crate::db::create_token(
+        pool,
+        "load-approver",
+        crate::db::Role::Approver,
+        crate::config::DEFAULT_TOKEN_DAYS,
+    )
+    .await?;
+    Ok((admin, operator, approver))
+}
+
+/// The setup: the satellite, a station with a callsign, and one long pass whose run the
+/// uplinks are drafted from; the satellite, that pass and run, and the CSV passes the clients
+/// upload.
+async fn setup(
+    http: &reqwest::Client,
+    api: &impl Fn(&str) -> String,
+    admin: &str,
+    operator: &str,
+    a: &LoadArgs,
+) -> Result<(i64, i64, i64, Vec<String>)> {
+    let sat = http
+        .post(api("/satellites/presets/siriussat-1"))
+        .bearer_auth(admin)
+        .send()
+        .await?
+        .error_for_status()?
+        .json::<Value>()
+        .await?["id"]
+        .as_i64()
+        .context("satellite id")?;
+    http.post(api("/stations")).bearer_auth(admin).json(&json!({"name": "Sirius", "lat_deg": 43.41, "lon_deg": 39.95, "alt_m": 30.0, "min_elevation_deg": 5.0, "callsign": "R2ANF"})).send().await?.error_for_status()?;
+    let (seed, pass_s) = (a.seed, a.pass_seconds);
+    let (setup_csv, csv) = tokio::task::spawn_blocking(move || {
+        let setup = simulated_csv(900.0, seed)?;
+        let csv = (0..4)
+            .map(|i| simulated_csv(pass_s, seed * 100 + i))
+            .collect::<Result<Vec<_>>>()?;
+        anyhow::Ok((setup, csv))
+    })
+    .await??;
+    let up: Value = http
+        .post(api(&format!("/satellites/{sat}/passes")))
+        .bearer_auth(operator)
+        .header("content-type", "text/csv")
+        .body(setup_csv)
+        .send()
+        .await?
+        .error_for_status()?
+        .json()
+        .await?;
+    let setup_pass = up["id"].as_i64().context("pass id")?;
+    let setup_run = up["run_id"].as_i64().context("run id")?;
+    Ok((sat, setup_pass, setup_run, csv))
+}
+
+/// What the database holds against what was accepted: each count that differs, said.
+async fn check_counts<F, Fut>(count: &F, b: &Book) -> Result<Vec<String>>
+where
+    F: Fn(&'static str) -> Fut,
+    Fut: std::future::Future<Output = Result<i64, sqlx::Error>>,
+{
+    let mut problems = Vec::new();
     let runs_total = 1 + b.upload_runs + b.reruns;
     let checks: [(&str, &'static str, u64); 9] = [
         ("passes", "SELECT count(*) FROM passes", 1 + b.uploads),
@@ -674,9 +740,11 @@ async fn load_in(a: &LoadArgs, dir: &std::path::Path) -> Result<()> {
             distinct.len()
         ));
     }
-    pool.close().await;
-    drop(service);
+    Ok(problems)
+}
 
+/// Each route's figures over the load's `elapsed` seconds, and the requests in all.
+fn route_figures(stats: Vec<RouteStats>, elapsed: f64) -> (Vec<RouteFigures>, usize) {
     let mut routes = Vec::new();
     let mut total = 0;
     for (route, mut s) in ROUTES.iter().zip(stats) {
@@ -693,25 +761,12 @@ async fn load_in(a: &LoadArgs, dir: &std::path::Path) -> Result<()> {
             max_ms: percentile(&s.latencies_us, 1.0),
         });
     }
-    let figures = Figures {
-        seconds: elapsed,
-        clients: a.clients,
-        workers: a.workers,
-        pass_seconds: a.pass_seconds,
-        requests: total,
-        per_second: total as f64 / elapsed,
-        routes,
-        accepted: BTreeMap::from([
-            ("uploads", b.uploads),
-            ("reruns", b.reruns),
-            ("uplink_drafts", b.uplinks),
-            ("approvals", b.approvals),
-        ]),
-        runs_succeeded: b.succeeded.len(),
-        runs_failed: b.failed.len(),
-        drain_seconds: drain_s,
-        failures: problems.clone(),
-    };
+    (routes, total)
+}
+
+/// The figures as the Markdown table of docs/load.md.
+fn print_figures(a: &LoadArgs, figures: &Figures, b: &Book) {
+    let (total, elapsed, drain_s) = (figures.requests, figures.seconds, figures.drain_seconds);
     println!(
         "# MagOps mixed load: {} clients, {:.0} s, {} workers, {} s passes",
         a.clients, elapsed, a.workers, a.pass_seconds
@@ -738,17 +793,4 @@ async fn load_in(a: &LoadArgs, dir: &std::path::Path) -> Result<()> {
             r.route, r.requests, r.ok, r.refused_4xx, r.per_second, r.p50_ms, r.p99_ms, r.max_ms
         );
     }
-    if let Some(path) = &a.out {
-        std::fs::write(path, serde_json::to_string_pretty(&figures)?)
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
-    if !problems.is_empty() {
-        println!();
-        println!("{} problems:", problems.len());
-        for p in problems.iter().take(50) {
-            println!("- {p}");
-        }
-        bail!("the load test failed: {}", problems[0]);
-    }
-    Ok(())
 }

@@ -161,40 +161,7 @@ pub async fn schedule(
         ))
         .field("hours"));
     }
-    let mut targets = Vec::new();
-    let mut without_tle = Vec::new();
-    for sat in sats {
-        let Some(row) = db::tles::newest(&s.pool, sat.id).await? else {
-            without_tle.push(sat.id);
-            continue;
-        };
-        let tle = row.parse()?;
-        let approved = Page {
-            limit: 100,
-            after: None,
-            from: None,
-            to: None,
-        };
-        let waiting = db::uplinks::list(&s.pool, sat.id, Some(UplinkState::Approved), &approved)
-            .await?
-            .into_iter()
-            .filter_map(|u| {
-                let f = Fields::decode(&u.package).ok()?;
-                Some((
-                    u.id,
-                    i64::from(f.valid_from_unix_s),
-                    i64::from(f.valid_until_unix_s),
-                ))
-            })
-            .collect();
-        targets.push(Target {
-            id: sat.id,
-            name: sat.name,
-            norad_id: sat.norad_id,
-            tle,
-            waiting,
-        });
-    }
+    let (targets, without_tle) = targets_of(&s.pool, sats).await?;
     let passes =
         tokio::task::spawn_blocking(move || predict_all(&targets, &stations, &from, hours, step))
             .await
@@ -220,6 +187,49 @@ pub async fn schedule(
         passes,
     })
     .into_response())
+}
+
+/// Each satellite with its newest TLE and the approved packages waiting to go up (id, valid
+/// from and until, Unix s); the ids of those without a TLE, which have no passes.
+async fn targets_of(
+    pool: &db::Pool,
+    sats: Vec<db::satellites::SatelliteRow>,
+) -> ApiResult<(Vec<Target>, Vec<i64>)> {
+    let mut targets = Vec::new();
+    let mut without_tle = Vec::new();
+    for sat in sats {
+        let Some(row) = db::tles::newest(pool, sat.id).await? else {
+            without_tle.push(sat.id);
+            continue;
+        };
+        let tle = row.parse()?;
+        let approved = Page {
+            limit: 100,
+            after: None,
+            from: None,
+            to: None,
+        };
+        let waiting = db::uplinks::list(pool, sat.id, Some(UplinkState::Approved), &approved)
+            .await?
+            .into_iter()
+            .filter_map(|u| {
+                let f = Fields::decode(&u.package).ok()?;
+                Some((
+                    u.id,
+                    i64::from(f.valid_from_unix_s),
+                    i64::from(f.valid_until_unix_s),
+                ))
+            })
+            .collect();
+        targets.push(Target {
+            id: sat.id,
+            name: sat.name,
+            norad_id: sat.norad_id,
+            tle,
+            waiting,
+        });
+    }
+    Ok((targets, without_tle))
 }
 
 /// The passes of every pair, sorted by AOS (then station, satellite), with their overlaps at

@@ -2,12 +2,14 @@
 //! creates a user and gets a one-time enrolment code for it, never a token: only the user, by
 //! spending the code, ever holds its token, so an admin cannot act as anyone else.
 use super::created;
+use crate::app::users as app;
 use crate::config::ENROLMENT_HOURS;
 use crate::db::{
     self,
     users::{TokenRow, UserRow},
-    DbError, Role, User,
+    Role, User,
 };
+use crate::domain::users::self_or_admin;
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, Caller, JsonBody, Require};
 use crate::http::page::{self, List, PageQuery};
@@ -17,9 +19,6 @@ use axum::http::{StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
-
-/// Longest user name or token label [characters].
-const NAME_MAX: usize = 64;
 
 #[derive(Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -43,20 +42,6 @@ pub struct EnrolmentOut {
     pub expires_at: String,
 }
 
-/// A user name or token label, trimmed: 1–64 characters, none a control character (a name is
-/// written into the audit, the dashboard and exports as given). `magops token create` checks
-/// its `--name` with it too.
-pub fn checked_name(name: &str, field: &str) -> ApiResult<String> {
-    let name = name.trim();
-    if name.is_empty() || name.chars().count() > NAME_MAX || name.chars().any(char::is_control) {
-        return Err(ApiError::unprocessable(format!(
-            "`{field}` must be 1–{NAME_MAX} printable characters"
-        ))
-        .field(field));
-    }
-    Ok(name.to_string())
-}
-
 /// Creates a new user and a one-time enrolment code for it (admin). An existing name is a 409:
 /// nobody gets a token for a user who exists.
 #[utoipa::path(post, path = "/api/v1/users", request_body = UserIn, responses((status = 201, body = EnrolmentOut), (status = 403, body = Problem), (status = 409, body = Problem)), extensions(("x-min-role" = json!("admin"))))]
@@ -65,17 +50,8 @@ pub async fn create_user(
     admin: Require<Admin>,
     JsonBody(input): JsonBody<UserIn>,
 ) -> ApiResult<Response> {
-    let name = checked_name(&input.name, "name")?;
     let (user, enrolment_code, expires_at) =
-        match db::users::create_user(&s.pool, admin.id, &name, input.role, ENROLMENT_HOURS).await {
-            Err(DbError::Duplicate(_)) => {
-                return Err(ApiError::conflict(format!(
-                "user `{name}` exists; its tokens are its own (it enrols or asks for revocation)"
-            ))
-                .field("name"))
-            }
-            other => other?,
-        };
+        app::create(&s.pool, &admin, &input.name, input.role, ENROLMENT_HOURS).await?;
     Ok(created(
         format!("/api/v1/users/{}", user.id),
         EnrolmentOut {
@@ -130,19 +106,14 @@ pub async fn enrol(
     JsonBody(input): JsonBody<EnrolIn>,
 ) -> ApiResult<Response> {
     crate::http::limits::check_login(&s.pool, client.0).await?;
-    let label = input
-        .label
-        .as_deref()
-        .map(|l| checked_name(l, "label"))
-        .transpose()?;
-    let Some((user, token)) = db::users::enrol(
+    let spent = app::enrol(
         &s.pool,
-        input.code.trim(),
-        label.as_deref(),
+        &input.code,
+        input.label.as_deref(),
         s.config.token_days,
     )
-    .await?
-    else {
+    .await?;
+    let Some((user, token)) = spent else {
         crate::http::limits::login_failed(&s.pool, client.0).await;
         return Err(ApiError::unauthorized(
             "the enrolment code is not valid (spent, expired or unknown)",
@@ -152,17 +123,6 @@ pub async fn enrol(
         format!("/api/v1/users/{}/tokens", user.id),
         TokenOut { user, token },
     ))
-}
-
-/// Refuses unless the caller is the user `id` or an admin.
-fn self_or_admin(caller: &Caller, id: i64) -> ApiResult<()> {
-    if caller.0.id == id || caller.0.role >= Role::Admin {
-        Ok(())
-    } else {
-        Err(ApiError::forbidden(format!(
-            "only user {id} or an admin may see or revoke its tokens"
-        )))
-    }
 }
 
 /// A page of a user's tokens, newest first, without their secrets (the user itself or an
@@ -175,7 +135,7 @@ pub async fn list_tokens(
     Query(q): Query<PageQuery>,
     uri: Uri,
 ) -> ApiResult<Response> {
-    self_or_admin(&caller, id)?;
+    self_or_admin(caller.0.id, caller.0.role, id)?;
     let page = q.checked()?;
     let rows = db::users::tokens_of(&s.pool, id, &page).await?;
     Ok(page::respond(&uri, &page, rows, |t: &TokenRow| t.id))
@@ -189,11 +149,7 @@ pub async fn revoke_token(
     caller: Caller,
     Path(id): Path<i64>,
 ) -> ApiResult<Response> {
-    db::users::token_owner(&s.pool, id)
-        .await?
-        .filter(|&owner| self_or_admin(&caller, owner).is_ok())
-        .ok_or_else(|| ApiError::not_found(&format!("token {id}")))?;
-    db::users::revoke_token(&s.pool, caller.0.id, id).await?;
+    app::revoke_token(&s.pool, &caller.0, id).await?;
     Ok(StatusCode::NO_CONTENT.into_response())
 }
 
@@ -215,22 +171,6 @@ pub async fn patch_user(
     Path(id): Path<i64>,
     JsonBody(input): JsonBody<UserPatch>,
 ) -> ApiResult<Response> {
-    if id == admin.id
-        && (input.disabled == Some(true) || input.role.is_some_and(|r| r != Role::Admin))
-    {
-        return Err(ApiError::conflict(
-            "an admin cannot disable or demote itself",
-        ));
-    }
-    let found = match input.disabled {
-        Some(d) => db::users::set_disabled(&s.pool, admin.id, id, d).await?,
-        None => true,
-    } && match input.role {
-        Some(r) => db::users::set_role(&s.pool, admin.id, id, r).await?,
-        None => true,
-    };
-    if !found {
-        return Err(ApiError::not_found(&format!("user {id}")));
-    }
+    app::change(&s.pool, &admin, id, input.disabled, input.role).await?;
     Ok(StatusCode::NO_CONTENT.into_response())
 }
