@@ -52,8 +52,9 @@ async fn two_hundred_uploads_are_each_reconstructed_once(
         let up = t.await.unwrap();
         runs.push(up["run_id"].as_i64().expect("a run for every upload"));
     }
+    runs.sort_unstable();
     runs.dedup();
-    assert_eq!(runs.len(), 200);
+    assert_eq!(runs.len(), 200, "a run id handed out twice");
     poll_until(
         p,
         "SELECT count(*) FROM runs WHERE status IN ('queued', 'running')",

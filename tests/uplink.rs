@@ -258,6 +258,7 @@ async fn refused_packages_and_fifty_concurrent_sequence_numbers() {
     let seqs: Vec<i64> = got.iter().map(|g| g.1).collect();
     assert!(seqs.windows(2).all(|w| w[0] < w[1]), "{seqs:?}");
     let mut uniq = seqs.clone();
+    uniq.sort_unstable();
     uniq.dedup();
     assert_eq!(uniq.len(), 50);
 }

@@ -467,7 +467,10 @@ mod tests {
             Inertia::from_rows(&[[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]]),
             Err(Error::BadInertia { .. })
         ));
-        assert!(Inertia::from_rows(&[[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]).is_err());
+        assert!(matches!(
+            Inertia::from_rows(&[[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),
+            Err(Error::BadInertia { .. })
+        ));
     }
 
     /// Closed-form torque-free motion of an axisymmetric body (Markley & Crassidis §3.3;

@@ -217,6 +217,11 @@ mod tests {
             );
         }
         assert!(worst < 0.01, "interpolation error {worst} nT");
-        assert!(table.at(-11.0).is_err() && table.at(3611.0).is_err());
+        for t in [-11.0, 3611.0] {
+            assert!(
+                matches!(table.at(t), Err(crate::Error::OutsideEnvironment { t_s, .. }) if t_s == t),
+                "t = {t} s"
+            );
+        }
     }
 }

@@ -119,6 +119,7 @@ fn verification_tles() -> Vec<(String, estimator::Result<Tle>)> {
             (sat, tle)
         })
         .collect();
+    // One entry per satellite and repair, in file order (a satellite's two lines are adjacent).
     repaired.dedup();
     let repaired: Vec<(&str, &str)> = repaired.iter().map(|r| (r.0.as_str(), r.1)).collect();
     assert_eq!(repaired, REPAIRED, "TLEs repaired before parsing");

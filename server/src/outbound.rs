@@ -345,7 +345,10 @@ mod tests {
             assert!(strict.check(bad).is_err(), "{bad} let through");
         }
         assert!(strict.check("https://hooks.example.org/x?y=1").is_ok());
-        assert!(strict.check("ftp://example.org/").is_err());
+        assert_eq!(
+            strict.check("ftp://example.org/").unwrap_err(),
+            "`ftp://example.org/` is not an http:// or https:// URL"
+        );
         assert!(Outbound::new(true).check("http://127.0.0.1:9/x").is_ok());
     }
 

@@ -61,9 +61,15 @@ fn kiss_skips_other_commands_and_empty_frames() {
     assert_eq!(split[1].index, 1);
     assert!(split.iter().all(|f| f.bytes == real));
     // Only non-data commands: no frames at all.
-    let error = split_frames(FrameFormat::Kiss, &[0xC0, 0x01, 0x05, 0xC0]);
-    assert!(error.is_err());
-    assert!(split_frames(FrameFormat::Kiss, &[]).is_err());
+    let none = |format, body: &[u8]| split_frames(format, body).expect_err("no frames").reason;
+    assert_eq!(
+        none(FrameFormat::Kiss, &[0xC0, 0x01, 0x05, 0xC0]),
+        "upload holds no frames (kiss)"
+    );
+    assert_eq!(
+        none(FrameFormat::Kiss, &[]),
+        "upload holds no frames (kiss)"
+    );
 }
 
 #[test]
@@ -176,8 +182,10 @@ fn ax25_hex_errors_name_line_and_column() {
     assert_eq!(error.line, Some(1));
     let error = split_frames(FrameFormat::Ax25Hex, b"2018-08-22T00:00:00Z |\n").expect_err("");
     assert!(error.reason.contains("no hex frame"));
-    assert!(split_frames(FrameFormat::Ax25Hex, b"# only a comment\n\n").is_err());
-    assert!(split_frames(FrameFormat::Ax25Hex, b"").is_err());
+    for empty in [&b"# only a comment\n\n"[..], b""] {
+        let e = split_frames(FrameFormat::Ax25Hex, empty).expect_err("no frames");
+        assert_eq!(e.reason, "upload holds no frames (ax25-hex)");
+    }
 }
 
 #[test]
@@ -189,7 +197,8 @@ fn satnogs_raw_data_file() {
         assert_eq!((split[0].index, split[0].byte_offset), (0, 0));
         assert_eq!(split[0].received, None);
     }
-    assert!(split_frames(FrameFormat::Satnogs, b"").is_err());
+    let e = split_frames(FrameFormat::Satnogs, b"").expect_err("no frames");
+    assert_eq!(e.reason, "upload holds no frames (satnogs)");
 }
 
 #[test]
@@ -208,7 +217,8 @@ fn satnogs_json_export() {
     assert_eq!(frames[0].byte_offset, 5);
     assert_eq!(frames[1].bytes, hex(FRAME_13_46_52));
     assert_eq!(frames[1].received, None);
-    assert!(split_frames(FrameFormat::Satnogs, b"[]").is_err());
+    let e = split_frames(FrameFormat::Satnogs, b"[]").expect_err("no frames");
+    assert_eq!(e.reason, "upload holds no frames (satnogs)");
 }
 
 #[test]

@@ -576,8 +576,14 @@ mod tests {
             crate::domain::RuleKind::Conflict
         );
         // A typo is an error, never a cancel.
-        assert!(Transition::parse("aprove").is_err());
-        assert!(Transition::parse("").is_err());
+        for typo in ["aprove", ""] {
+            let e = Transition::parse(typo).unwrap_err();
+            assert_eq!(e.kind, crate::domain::RuleKind::NotFound, "{typo}");
+            assert_eq!(
+                e.detail,
+                format!("uplink action `{typo}` (approve, sent, cancel) does not exist")
+            );
+        }
         assert_eq!(Transition::parse("sent").unwrap(), Transition::Send);
     }
 

@@ -63,10 +63,15 @@ mod tests {
     #[test]
     fn tokens_are_their_owners_and_admins_and_an_admin_keeps_itself() {
         assert!(self_or_admin(2, Role::Operator, 2).is_ok());
-        assert!(self_or_admin(2, Role::Operator, 3).is_err());
+        let e = self_or_admin(2, Role::Operator, 3).unwrap_err();
+        assert_eq!(e.kind, crate::domain::RuleKind::Forbidden);
+        assert!(e.detail.contains("only user 3 or an admin"), "{}", e.detail);
         assert!(self_or_admin(1, Role::Admin, 3).is_ok());
-        assert!(check_own_change(1, 1, Some(true), None).is_err());
-        assert!(check_own_change(1, 1, None, Some(Role::Viewer)).is_err());
+        for (disabled, role) in [(Some(true), None), (None, Some(Role::Viewer))] {
+            let e = check_own_change(1, 1, disabled, role).unwrap_err();
+            assert_eq!(e.kind, crate::domain::RuleKind::Conflict);
+            assert_eq!(e.detail, "an admin cannot disable or demote itself");
+        }
         assert!(check_own_change(1, 1, Some(false), Some(Role::Admin)).is_ok());
         assert!(check_own_change(1, 2, Some(true), Some(Role::Viewer)).is_ok());
     }

@@ -362,7 +362,8 @@ mod tests {
                 Err(ApiError::conflict("not yet"))
             })
             .await;
-        assert!(err.is_err());
+        let err = err.expect_err("the build's own error");
+        assert_eq!((err.status_code, err.detail.as_str()), (409, "not yet"));
         assert!(!cache.inner.lock().unwrap().map.contains_key("\"d\""));
     }
 }

@@ -180,13 +180,23 @@ mod tests {
         let post = Method::POST;
         let host = ("host", "127.0.0.1:8080");
         assert!(check_same_origin(&post, &h(&[host, ("origin", "http://127.0.0.1:8080")])).is_ok());
+        // Each refusal is a 403 saying why: the other Origin, or none at all.
+        let refused = |headers: HeaderMap| {
+            let e = check_same_origin(&post, &headers).expect_err("refused");
+            assert_eq!(e.status_code, 403, "{}", e.detail);
+            e.detail.clone()
+        };
+        let other = refused(h(&[host, ("origin", "http://127.0.0.1:3000")]));
         assert!(
-            check_same_origin(&post, &h(&[host, ("origin", "http://127.0.0.1:3000")])).is_err()
+            other.contains("Origin `http://127.0.0.1:3000` is not `127.0.0.1:8080`"),
+            "{other}"
         );
-        assert!(check_same_origin(&post, &h(&[host, ("origin", "null")])).is_err());
-        assert!(check_same_origin(&post, &h(&[host])).is_err());
+        let null = refused(h(&[host, ("origin", "null")]));
+        assert!(null.contains("Origin `null` is not"), "{null}");
+        assert!(refused(h(&[host])).contains("needs an Origin header"));
         assert!(check_same_origin(&post, &h(&[host, ("sec-fetch-site", "same-origin")])).is_ok());
-        assert!(check_same_origin(&post, &h(&[host, ("sec-fetch-site", "cross-site")])).is_err());
+        let cross = refused(h(&[host, ("sec-fetch-site", "cross-site")]));
+        assert!(cross.contains("needs an Origin header"), "{cross}");
         assert!(check_same_origin(&Method::GET, &h(&[host])).is_ok());
     }
 
