@@ -315,3 +315,114 @@ async fn an_api_only_instance_and_a_worker_process_share_the_queue() {
     let pid: u32 = owner.split('-').next().unwrap().parse().unwrap();
     assert_eq!(pid, worker.id(), "the worker process ran it, not {owner}");
 }
+
+/// Two `serve` instances on one database share what a user meets (issue 26 item 4): a session
+/// made on one is valid on the other and ends on both when logged out on either; failed logins
+/// on both count against one throttle per client; and one webhook outbox, which both deliver
+/// from, sends each event exactly once. On SQLite (two processes on one file) and PostgreSQL.
+#[tokio::test(flavor = "multi_thread")]
+async fn two_instances_share_sessions_the_login_throttle_and_the_outbox() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("two.db");
+    let admin = token(&db, "admin", "admin");
+    let flags = ["--no-demo", "--allow-private-targets"];
+    let (a, b) = (Server::start(&db, &flags), Server::start(&db, &flags));
+    let c = client();
+
+    // A session from A, used on B, ended on B, refused on A.
+    let cookie = crate::security::session(&c, &a, &admin).await;
+    let me = |s: &Server| {
+        let (c, url, cookie) = (c.clone(), s.url("/api/v1/me"), cookie.clone());
+        async move { c.get(url).header("cookie", cookie).status_code().await }
+    };
+    assert_eq!(me(&b).await, 200, "a session of A on B");
+    let out = c
+        .post(b.url("/api/v1/logout"))
+        .header("cookie", &cookie)
+        .header("origin", b.base.trim_end_matches('/'))
+        .status_code()
+        .await;
+    assert!(out == 200 || out == 204, "logout on B: {out}");
+    assert_eq!(me(&a).await, 401, "ended on B, still alive on A");
+
+    // Failed logins, alternating A and B: one throttle, so the 429 comes within the allowance
+    // plus the successful login above (two throttles would allow twice as many).
+    let allowed = magops::http::limits::LOGIN_FAILURES_PER_WINDOW as usize;
+    let mut first_429 = None;
+    for attempt in 1..=2 * allowed + 2 {
+        let s = if attempt % 2 == 1 { &a } else { &b };
+        let st = c
+            .post(s.url("/api/v1/login"))
+            .json(&json!({"token": "mgo_not-a-token"}))
+            .status_code()
+            .await;
+        if st == 429 {
+            first_429 = Some(attempt);
+            break;
+        }
+        assert_eq!(st, 401, "attempt {attempt}");
+    }
+    let first = first_429.expect("never throttled");
+    assert!(first <= allowed + 1, "throttled only at attempt {first}");
+    for s in [&a, &b] {
+        let st = c
+            .post(s.url("/api/v1/login"))
+            .json(&json!({"token": admin}))
+            .status_code()
+            .await;
+        assert_eq!(st, 429, "the throttle holds on both, even for a good token");
+    }
+
+    // One outbox: ten test events queued through both, each delivered once.
+    let seen: std::sync::Arc<std::sync::Mutex<Vec<Value>>> = Default::default();
+    let log = seen.clone();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let hook = format!("http://{}/hook", listener.local_addr().unwrap());
+    let app = axum::Router::new().fallback(move |body: axum::body::Bytes| {
+        let log = log.clone();
+        async move {
+            if let Ok(v) = serde_json::from_slice::<Value>(&body) {
+                log.lock().unwrap().push(v);
+            }
+            axum::http::StatusCode::NO_CONTENT
+        }
+    });
+    tokio::spawn(async move { axum::serve(listener, app).await });
+    let put = c
+        .put(a.url("/api/v1/webhook"))
+        .bearer_auth(&admin)
+        .json(&json!({"url": hook}))
+        .status_code()
+        .await;
+    assert_eq!(put, 200);
+    for i in 0..10 {
+        let s = if i % 2 == 0 { &a } else { &b };
+        let r = c
+            .post(s.url("/api/v1/webhook/test"))
+            .bearer_auth(&admin)
+            .status_code()
+            .await;
+        assert!(r == 200 || r == 202, "test event {i}: {r}");
+    }
+    let p = pool(&db).await;
+    poll_until(
+        &p,
+        "SELECT count(*) FROM webhook_events WHERE kind = 'test' AND delivered_at IS NOT NULL",
+        60,
+        |n| n == 10,
+    )
+    .await;
+    let attempts: i64 = sqlx::query_scalar(
+        "SELECT CAST(coalesce(sum(attempts), 0) AS BIGINT) FROM webhook_events WHERE kind = 'test'",
+    )
+    .fetch_one(&p)
+    .await
+    .unwrap();
+    assert_eq!(attempts, 10, "one attempt per event");
+    let got = seen.lock().unwrap().clone();
+    let mut ids: Vec<i64> = got.iter().filter_map(|v| v["id"].as_i64()).collect();
+    assert_eq!(ids.len(), 10, "{got:?}");
+    ids.sort_unstable();
+    ids.dedup();
+    assert_eq!(ids.len(), 10, "an event delivered twice: {got:?}");
+}
