@@ -426,3 +426,79 @@ async fn two_instances_share_sessions_the_login_throttle_and_the_outbox() {
     ids.dedup();
     assert_eq!(ids.len(), 10, "an event delivered twice: {got:?}");
 }
+
+/// SiDS frames of one pass posted to two instances in turn become one pass (issue 26 item 4):
+/// the live pass is found in the database, not in an instance's memory. The six real frames
+/// of SatNOGS observation 219992, alternately to A and B, by one station.
+#[tokio::test(flavor = "multi_thread")]
+async fn sids_frames_posted_to_two_instances_make_one_pass() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("sids.db");
+    let admin = token(&db, "admin", "admin");
+    // The frames are of 2018: any reception time is taken.
+    let flags = ["--no-demo", "--sids-time-window-h", "0"];
+    let (a, b) = (Server::start(&db, &flags), Server::start(&db, &flags));
+    let c = client();
+    preset(&c, &a, &admin).await;
+    let st: Value = c
+        .post(a.url("/api/v1/stations"))
+        .bearer_auth(&admin)
+        .json(&json!({"name": "Samara SSAU", "lat_deg": 53.2123, "lon_deg": 50.1785, "alt_m": 140.0, "min_elevation_deg": 10.0, "callsign": "R2TST"}))
+        .json_value()
+        .await;
+    let issued: Value = c
+        .post(a.url(&format!("/api/v1/stations/{}/tokens", st["id"])))
+        .bearer_auth(&admin)
+        .json(&json!({"label": "receiver"}))
+        .json_value()
+        .await;
+    let station = issued["token"].as_str().unwrap().to_string();
+    let folder = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/satnogs-219992");
+    let mut files: Vec<_> = std::fs::read_dir(folder)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    let mut passes = Vec::new();
+    for (k, f) in files.iter().enumerate() {
+        // `data_219992_2018-08-22T13-46-52`: its reception time.
+        let stamp = f
+            .file_name()
+            .unwrap()
+            .to_str()
+            .unwrap()
+            .rsplit('_')
+            .next()
+            .unwrap();
+        let (date, time) = stamp.split_once('T').unwrap();
+        let s = if k % 2 == 0 { &a } else { &b };
+        let form = [
+            ("noradID", "43595".to_string()),
+            ("source", "R2TST".to_string()),
+            ("timestamp", format!("{date}T{}Z", time.replace('-', ":"))),
+            ("frame", hex::encode_upper(std::fs::read(f).unwrap())),
+        ];
+        let r = c
+            .post(s.url(&format!("/api/v1/sids/{station}/telemetry")))
+            .form(&form)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 201, "frame {k}");
+        let taken: Value = r.json().await.unwrap();
+        assert_eq!(taken["frame_index"], k as i64, "{taken}");
+        passes.push(taken["pass_id"].as_i64().unwrap());
+    }
+    assert!(
+        passes.iter().all(|p| *p == passes[0]),
+        "the frames split into passes {passes:?}"
+    );
+    let frames = get_json(
+        &c,
+        &b,
+        &admin,
+        &format!("/api/v1/passes/{}/frames", passes[0]),
+    )
+    .await;
+    assert_eq!(frames["items"].as_array().unwrap().len(), 6, "{frames}");
+}
