@@ -319,15 +319,7 @@ async fn sigterm_with_a_long_run_in_hand_stops_within_ten_seconds() {
         .json_value()
         .await;
     let long = long["id"].as_i64().unwrap();
-    let deadline = Instant::now() + Duration::from_secs(120);
-    loop {
-        let r = get_json(&c, &s, &admin, &format!("/api/v1/runs/{long}")).await;
-        if r["status"] == "running" {
-            break;
-        }
-        assert!(Instant::now() < deadline, "the long run never started: {r}");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    run_reaches(&c, &s, &admin, long, "running", 120).await;
     let pid = s.child.as_ref().unwrap().id().to_string();
     let asked = Instant::now();
     assert!(std::process::Command::new("kill")
