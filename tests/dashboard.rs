@@ -27,21 +27,36 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// A chromedriver process and the Chromium it started, in a process group of their own: killed
+/// when dropped, so that a test that fails (panics) leaves no browser running either.
+struct Driver(std::process::Child);
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        // The whole group: chromedriver's Chromium and its helpers outlive a killed chromedriver.
+        let _ = std::process::Command::new("kill")
+            .args(["-KILL", "--", &format!("-{}", self.0.id())])
+            .status();
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// chromedriver on a free port and a headless Chromium of `size` through it, with its profile
 /// in `dir`.
-async fn chromium(
-    dir: &std::path::Path,
-    size: (u32, u32),
-) -> (fantoccini::Client, std::process::Child) {
+async fn chromium(dir: &std::path::Path, size: (u32, u32)) -> (fantoccini::Client, Driver) {
+    use std::os::unix::process::CommandExt;
     let port = free_port();
     let driver = std::process::Command::new(
         std::env::var("CHROMEDRIVER").unwrap_or_else(|_| "chromedriver".into()),
     )
     .arg(format!("--port={port}"))
+    .process_group(0)
     .stdout(std::process::Stdio::null())
     .stderr(std::process::Stdio::null())
     .spawn()
     .expect("chromedriver (apt-get install chromium chromium-driver)");
+    let driver = Driver(driver);
     let profile = dir.join("chrome-profile");
     let mut caps = serde_json::Map::new();
     caps.insert(
@@ -192,6 +207,53 @@ async fn plot_area(b: &fantoccini::Client, id: &str) -> (fantoccini::elements::E
     let el = wait_for(b, &css, 20).await;
     let (_, _, w, _) = el.rectangle().await.unwrap();
     (el, w)
+}
+
+/// Drags across the middle 40 % of chart `id` (its plot area `over`, `w` pixels wide) and waits
+/// until its x scale is inside the middle of `whole` (its [`x_scale`] before): the zoomed scale.
+async fn drag_to_zoom(
+    b: &fantoccini::Client,
+    id: &str,
+    over: fantoccini::elements::Element,
+    w: f64,
+    whole: &[f64],
+) -> Vec<f64> {
+    use fantoccini::actions::{InputSource, MouseActions, PointerAction, MOUSE_BUTTON_LEFT};
+    b.perform_actions(
+        MouseActions::new("mouse".into())
+            .then(PointerAction::MoveToElement {
+                element: over,
+                duration: None,
+                x: -0.3 * w,
+                y: 0.0,
+            })
+            .then(PointerAction::Down {
+                button: MOUSE_BUTTON_LEFT,
+            })
+            .then(PointerAction::MoveBy {
+                duration: Some(Duration::from_millis(300)),
+                x: 0.4 * w,
+                y: 5.0,
+            })
+            .then(PointerAction::Up {
+                button: MOUSE_BUTTON_LEFT,
+            }),
+    )
+    .await
+    .unwrap();
+    let span = whole[3] - whole[2];
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let z = x_scale(b, id).await;
+        if z[0] > whole[2] + 0.1 * span && z[1] < whole[3] - 0.1 * span {
+            return z;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the drag did not zoom {id}: {z:?} of {whole:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(150)).await;
+    }
 }
 
 /// Clears the field at `css` and types `text` into it.

@@ -192,26 +192,6 @@ async fn runs_are_cancelled_and_a_run_that_kills_the_process_is_given_up() {
     assert_eq!(r["status"], "running", "a live lease is not taken");
 }
 
-/// Polls run `id` until its status is `want`, within `secs`; the run.
-async fn run_reaches(
-    c: &reqwest::Client,
-    s: &Server,
-    token: &str,
-    id: i64,
-    want: &str,
-    secs: u64,
-) -> Value {
-    let deadline = Instant::now() + Duration::from_secs(secs);
-    loop {
-        let r = get_json(c, s, token, &format!("/api/v1/runs/{id}")).await;
-        if r["status"] == want {
-            return r;
-        }
-        assert!(Instant::now() < deadline, "run {id} never {want}: {r}");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-}
-
 /// A running run is stopped by its cancel within the worker's tick (0.5 s, docs/api.md; 3 s
 /// allowed on a loaded machine) and failed "cancelled by" its canceller. Then SIGTERM while a
 /// long run is in hand: the process exits within 10 s, and the run is back in the queue (not

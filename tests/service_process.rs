@@ -542,15 +542,7 @@ async fn sigterm_shuts_down_gracefully() {
         .json_value()
         .await;
     let run = up["run_id"].as_i64().unwrap();
-    let deadline = Instant::now() + Duration::from_secs(60);
-    loop {
-        let r = get_json(&c, &s, &admin, &format!("/api/v1/runs/{run}")).await;
-        if r["status"] == "running" {
-            break;
-        }
-        assert!(Instant::now() < deadline, "the run never started: {r}");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    run_reaches(&c, &s, &admin, run, "running", 60).await;
     let pid = s.child.as_ref().unwrap().id().to_string();
     assert!(std::process::Command::new("kill")
         .args(["-TERM", &pid])

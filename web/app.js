@@ -41,12 +41,16 @@ console.error = (...args) => {
   consoleError(...args);
 };
 
-const login = (message) =>
-  loginPage(message, async () => {
+// The login form is a new address too: a page's reads still on their way (say, the overview's,
+// when its Log out was clicked before it finished) must not draw over the form.
+const login = (message) => {
+  navigated();
+  return loginPage(message, async () => {
     await loadMeta();
     renderWho();
     route();
   });
+};
 
 function renderWho() {
   const me = session.me;

@@ -605,16 +605,25 @@ mod tests {
             );
             assert!((a.r_km - b.r_km).norm() < 1e-6, "{minutes}: {a:?} {b:?}");
         }
+        let six = Tle::from_omm(&big.elements).expect_err("six digits do not fit a TLE");
         assert!(
-            Tle::from_omm(&big.elements).is_err(),
-            "six digits do not fit a TLE"
+            six.to_string().contains("NORAD_CAT_ID 123456 does not fit"),
+            "{six}"
         );
         let mut bad = t.elements.clone();
         bad.eccentricity = 1.2;
-        assert!(Tle::from_elements(bad).is_err());
+        let error = Tle::from_elements(bad).expect_err("e = 1.2").to_string();
+        assert!(
+            error.contains("ECCENTRICITY 1.2 is not in [0, 1)"),
+            "{error}"
+        );
         let mut bad = t.elements.clone();
         bad.mean_motion = f64::NAN;
-        assert!(Tle::from_elements(bad).is_err());
+        let error = Tle::from_elements(bad).expect_err("NaN").to_string();
+        assert!(
+            error.contains("MEAN_MOTION NaN is not a finite number"),
+            "{error}"
+        );
     }
 
     #[test]

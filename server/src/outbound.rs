@@ -332,17 +332,25 @@ mod tests {
     #[test]
     fn literal_addresses_in_any_spelling_are_refused_unless_allowed() {
         let strict = Outbound::new(false);
-        for bad in [
-            "http://127.0.0.1:8080/hook",
-            "http://2130706433/",
-            "http://0x7f.1/",
-            "http://[::1]/",
-            "http://[::ffff:7f00:1]/",
-            "http://169.254.169.254/latest/meta-data/",
-            "https://10.0.0.1/",
-            "http://0/",
+        // Each spelling is refused as the address it is, named in its canonical form.
+        for (bad, why) in [
+            ("http://127.0.0.1:8080/hook", "127.0.0.1 is loopback"),
+            ("http://2130706433/", "127.0.0.1 is loopback"),
+            ("http://0x7f.1/", "127.0.0.1 is loopback"),
+            ("http://[::1]/", "::1 is loopback (::1)"),
+            ("http://[::ffff:7f00:1]/", "is loopback (127.0.0.0/8)"),
+            (
+                "http://169.254.169.254/latest/meta-data/",
+                "169.254.169.254 is link-local",
+            ),
+            ("https://10.0.0.1/", "10.0.0.1 is private (10.0.0.0/8)"),
+            ("http://0/", "0.0.0.0 is unspecified"),
         ] {
-            assert!(strict.check(bad).is_err(), "{bad} let through");
+            let error = strict.check(bad).expect_err(bad);
+            assert!(
+                error.contains(why) && error.contains("MagOps reaches only public addresses"),
+                "{bad}: {error}"
+            );
         }
         assert!(strict.check("https://hooks.example.org/x?y=1").is_ok());
         assert_eq!(

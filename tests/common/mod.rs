@@ -326,6 +326,26 @@ pub fn client() -> reqwest::Client {
         .unwrap()
 }
 
+/// Polls run `id` until its status is `want`, within `secs`; the run.
+pub async fn run_reaches(
+    c: &reqwest::Client,
+    s: &Server,
+    token: &str,
+    id: i64,
+    want: &str,
+    secs: u64,
+) -> serde_json::Value {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    loop {
+        let r = get_json(c, s, token, &format!("/api/v1/runs/{id}")).await;
+        if r["status"] == want {
+            return r;
+        }
+        assert!(Instant::now() < deadline, "run {id} never {want}: {r}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 /// GET `path` as JSON with the token.
 pub async fn get_json(
     c: &reqwest::Client,

@@ -32,7 +32,7 @@ async fn console_walk_alarms_housekeeping_schedule() {
         .collect();
     let hk_file = dir.path().join("housekeeping.txt");
     std::fs::write(&hk_file, lines).unwrap();
-    let (b, mut driver) = chromium(dir.path(), (1280, 1400)).await;
+    let (b, driver) = chromium(dir.path(), (1280, 1400)).await;
     let base = s.base.clone();
 
     console_operator_uploads_and_acknowledges(&b, &base, &operator, &hk_file).await;
@@ -59,7 +59,7 @@ async fn console_walk_alarms_housekeeping_schedule() {
     let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
     assert_eq!(errors, json!([]), "console errors");
     b.close().await.unwrap();
-    let _ = driver.kill();
+    drop(driver);
 }
 
 /// The console walk's operator: uploads the housekeeping beacons from the Upload page as AX.25
@@ -150,7 +150,7 @@ async fn console_schedule_sorted_with_a_track(b: &fantoccini::Client) {
 /// Housekeeping: the battery against UTC; hover reads a value, a drag zooms; the limits table
 /// shows the defaults.
 async fn console_housekeeping_hover_and_zoom(b: &fantoccini::Client, base: &str) {
-    use fantoccini::actions::{InputSource, MouseActions, PointerAction, MOUSE_BUTTON_LEFT};
+    use fantoccini::actions::{InputSource, MouseActions, PointerAction};
     // Housekeeping: the battery against UTC; hover reads a value, a drag zooms.
     b.goto(&format!("{base}/#/housekeeping/1")).await.unwrap();
     let x = poll_js(
@@ -181,38 +181,7 @@ async fn console_housekeeping_hover_and_zoom(b: &fantoccini::Client, base: &str)
     .await;
     assert_eq!(readout[0].as_str().unwrap().len(), 12, "{readout}");
     let whole = x_scale(b, "hk_mV").await;
-    b.perform_actions(
-        MouseActions::new("mouse".into())
-            .then(PointerAction::MoveToElement {
-                element: over,
-                duration: None,
-                x: -0.3 * w,
-                y: 0.0,
-            })
-            .then(PointerAction::Down {
-                button: MOUSE_BUTTON_LEFT,
-            })
-            .then(PointerAction::MoveBy {
-                duration: Some(Duration::from_millis(300)),
-                x: 0.4 * w,
-                y: 5.0,
-            })
-            .then(PointerAction::Up {
-                button: MOUSE_BUTTON_LEFT,
-            }),
-    )
-    .await
-    .unwrap();
-    let span = whole[3] - whole[2];
-    let deadline = Instant::now() + Duration::from_secs(20);
-    loop {
-        let z = x_scale(b, "hk_mV").await;
-        if z[0] > whole[2] + 0.1 * span && z[1] < whole[3] - 0.1 * span {
-            break;
-        }
-        assert!(Instant::now() < deadline, "the drag did not zoom: {z:?}");
-        tokio::time::sleep(Duration::from_millis(150)).await;
-    }
+    drag_to_zoom(b, "hk_mV", over, w, &whole).await;
     // The limits, as the admin edits them: the defaults until saved.
     poll_js(
         b,

@@ -84,7 +84,7 @@ async fn integrations_in_chromium() {
         200
     );
 
-    let (b, mut driver) = chromium(dir.path(), (1600, 1400)).await;
+    let (b, driver) = chromium(dir.path(), (1600, 1400)).await;
     let base = s.base.clone();
 
     // (1) The admin makes the station's receiver token: the page gives the whole URL.
@@ -152,8 +152,7 @@ async fn integrations_in_chromium() {
     let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
     assert_eq!(errors, json!([]), "console errors");
     b.close().await.unwrap();
-    let _ = driver.kill();
-    let _ = driver.wait();
+    drop(driver);
 }
 
 /// (3) The admin sets the TLE feed on the Settings page: a refused URL names its field, a local
@@ -254,7 +253,7 @@ async fn webhook_settings_in_chromium() {
     let s = Server::start(&db, &["--no-demo", "--allow-private-targets"]);
     let c = client();
     let (port, seen) = hook_receiver().await;
-    let (b, mut driver) = chromium(dir.path(), (1600, 1400)).await;
+    let (b, driver) = chromium(dir.path(), (1600, 1400)).await;
     let base = s.base.clone();
 
     login(&b, &base, &admin).await;
@@ -355,6 +354,5 @@ async fn webhook_settings_in_chromium() {
     b.goto(&format!("{base}/#/settings")).await.unwrap();
     wait_text(&b, "#wh-current", "Only an admin", 20).await;
     b.close().await.unwrap();
-    let _ = driver.kill();
-    let _ = driver.wait();
+    drop(driver);
 }

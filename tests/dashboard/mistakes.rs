@@ -45,7 +45,7 @@ async fn fewer_ways_to_err_in_chromium() {
     let (_, sim) = simulated(300.0);
     let csv_path = dir.path().join("pass.csv");
     std::fs::write(&csv_path, sim.telemetry.to_csv()).unwrap();
-    let (b, mut driver) = chromium(dir.path(), (1400, 1200)).await;
+    let (b, driver) = chromium(dir.path(), (1400, 1200)).await;
     let base = s.base.clone();
 
     // (1) Upload from the menu: no satellite chosen, and the form does not go without one.
@@ -128,8 +128,7 @@ async fn fewer_ways_to_err_in_chromium() {
     let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
     assert_eq!(errors, json!([]), "console errors");
     b.close().await.unwrap();
-    let _ = driver.kill();
-    let _ = driver.wait();
+    drop(driver);
 }
 
 /// (3) Approve asks first, naming the package and its satellite, and so does Mark sent: a
@@ -280,7 +279,7 @@ async fn tables_fit_at_1280_and_reflow_at_800_in_chromium() {
         wait_run(&c, &mut s, &admin, 1, 120).await["status"],
         "succeeded"
     );
-    let (b, mut driver) = chromium(dir.path(), (1280, 1000)).await;
+    let (b, driver) = chromium(dir.path(), (1280, 1000)).await;
     let base = s.base.clone();
     login(&b, &base, &admin).await;
     for width in [1280u32, 800] {
@@ -310,8 +309,7 @@ async fn tables_fit_at_1280_and_reflow_at_800_in_chromium() {
     let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
     assert_eq!(errors, json!([]), "console errors");
     b.close().await.unwrap();
-    let _ = driver.kill();
-    let _ = driver.wait();
+    drop(driver);
 }
 
 /// Issue 24 item 4: with an empty database (no satellite, no station), every page shows a clean
@@ -324,7 +322,7 @@ async fn every_page_is_clean_on_an_empty_database_in_chromium() {
     let db = dir.path().join("e.db");
     let admin = token(&db, "ada", "admin");
     let s = Server::start(&db, &["--no-demo"]);
-    let (b, mut driver) = chromium(dir.path(), (1400, 1000)).await;
+    let (b, driver) = chromium(dir.path(), (1400, 1000)).await;
     let base = s.base.clone();
     login(&b, &base, &admin).await;
     for (page, ready, says) in [
@@ -377,8 +375,7 @@ async fn every_page_is_clean_on_an_empty_database_in_chromium() {
         assert_eq!(errors, json!([]), "{page}: console errors");
     }
     b.close().await.unwrap();
-    let _ = driver.kill();
-    let _ = driver.wait();
+    drop(driver);
 }
 
 /// Issue 24 item 5: a new user spends the enrolment code an admin made on the login page's
@@ -399,7 +396,7 @@ async fn enrol_with_a_code_in_chromium() {
         .json_value()
         .await;
     let code = made["enrolment_code"].as_str().expect("a code").to_string();
-    let (b, mut driver) = chromium(dir.path(), (1400, 1000)).await;
+    let (b, driver) = chromium(dir.path(), (1400, 1000)).await;
     let base = s.base.clone();
     b.goto(&format!("{base}/#/")).await.unwrap();
     fill_in(&b, "#enrol-code", "not-a-code").await;
@@ -426,8 +423,7 @@ async fn enrol_with_a_code_in_chromium() {
     let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
     assert_eq!(errors, json!([]), "console errors");
     b.close().await.unwrap();
-    let _ = driver.kill();
-    let _ = driver.wait();
+    drop(driver);
 }
 
 /// Issue 24 item 5: the audit page's objects are links to their pages (a satellite to its page,
@@ -454,7 +450,7 @@ async fn audit_objects_are_links_and_actions_a_list_in_chromium() {
         up["run_id"].as_i64().expect("a run"),
     );
     wait_run(&c, &mut s, &admin, run, 120).await;
-    let (b, mut driver) = chromium(dir.path(), (1400, 1000)).await;
+    let (b, driver) = chromium(dir.path(), (1400, 1000)).await;
     let base = s.base.clone();
     login(&b, &base, &admin).await;
     b.goto(&format!("{base}/#/audit")).await.unwrap();
@@ -520,6 +516,5 @@ async fn audit_objects_are_links_and_actions_a_list_in_chromium() {
     let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
     assert_eq!(errors, json!([]), "console errors");
     b.close().await.unwrap();
-    let _ = driver.kill();
-    let _ = driver.wait();
+    drop(driver);
 }

@@ -7,7 +7,7 @@ use super::*;
 /// follow the window; and the raw telemetry of a pass that has no run.
 #[tokio::test(flavor = "multi_thread")]
 async fn plots_in_chromium() {
-    use fantoccini::actions::{InputSource, MouseActions, PointerAction, MOUSE_BUTTON_LEFT};
+    use fantoccini::actions::{InputSource, MouseActions, PointerAction};
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("p.db");
     let (mut s, admin) = Server::start_demo(&db);
@@ -36,7 +36,7 @@ async fn plots_in_chromium() {
         wait_run(&c, &mut s, &admin, 1, 120).await["status"],
         "succeeded"
     );
-    let (b, mut driver) = chromium(dir.path(), (1600, 1400)).await;
+    let (b, driver) = chromium(dir.path(), (1600, 1400)).await;
     let base = s.base.clone();
     login(&b, &base, &admin).await;
     b.goto(&format!("{base}/#/pass/1")).await.unwrap();
@@ -99,41 +99,8 @@ async fn plots_in_chromium() {
     assert_eq!(here[0], there[0], "one time cursor: {here:?} {there:?}");
 
     // A drag across the middle zooms this chart and every other to the same window.
-    b.perform_actions(
-        MouseActions::new("mouse".into())
-            .then(PointerAction::MoveToElement {
-                element: over.clone(),
-                duration: None,
-                x: -0.3 * w,
-                y: 0.0,
-            })
-            .then(PointerAction::Down {
-                button: MOUSE_BUTTON_LEFT,
-            })
-            .then(PointerAction::MoveBy {
-                duration: Some(Duration::from_millis(300)),
-                x: 0.4 * w,
-                y: 5.0,
-            })
-            .then(PointerAction::Up {
-                button: MOUSE_BUTTON_LEFT,
-            }),
-    )
-    .await
-    .unwrap();
+    let zoomed = drag_to_zoom(&b, "field_components", over.clone(), w, &whole).await;
     let span = whole[3] - whole[2];
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let zoomed = loop {
-        let z = x_scale(&b, "field_components").await;
-        if z[0] > whole[2] + 0.1 * span && z[1] < whole[3] - 0.1 * span {
-            break z;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "the drag did not zoom: {z:?} of {whole:?}"
-        );
-        tokio::time::sleep(Duration::from_millis(150)).await;
-    };
     assert!(zoomed[1] - zoomed[0] < 0.6 * span, "{zoomed:?}");
     let other = x_scale(&b, "angular_velocity").await;
     assert!(
@@ -148,8 +115,7 @@ async fn plots_in_chromium() {
     let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
     assert_eq!(errors, json!([]), "console errors");
     b.close().await.unwrap();
-    let _ = driver.kill();
-    let _ = driver.wait();
+    drop(driver);
 }
 
 /// Seconds from the pass start on request (the same window, on the other axis), then a

@@ -11,7 +11,7 @@ async fn browser_walkthrough_in_chromium() {
     let c = client();
     assert_eq!(c.post(s.url("/api/v1/stations")).bearer_auth(&admin).json(&json!({"name": "Moscow", "lat_deg": 55.75, "lon_deg": 37.62, "alt_m": 150.0, "min_elevation_deg": 10.0, "callsign": "R2ANF"})).status_code().await, 201);
 
-    let (b, mut driver) = chromium(dir.path(), (1600, 2200)).await;
+    let (b, driver) = chromium(dir.path(), (1600, 2200)).await;
     let base = s.base.clone();
 
     // The operator logs in, uploads a pass from a file, and waits for its run and its plots.
@@ -124,8 +124,7 @@ async fn browser_walkthrough_in_chromium() {
 
     a_stored_script_runs_nothing(&w).await;
     b.close().await.unwrap();
-    let _ = driver.kill();
-    let _ = driver.wait();
+    drop(driver);
 }
 
 /// The walkthrough's browser, service and users, for its steps.
@@ -508,7 +507,7 @@ async fn hostile_names_are_shown_as_text() {
     let station = json!({"name": NAME, "lat_deg": 55.75, "lon_deg": 37.62, "alt_m": 150.0, "min_elevation_deg": 10.0});
     let r = c.post(s.url("/api/v1/stations")).bearer_auth(&admin);
     assert_eq!(r.json(&station).status_code().await, 201);
-    let (b, mut driver) = chromium(dir.path(), (1400, 1000)).await;
+    let (b, driver) = chromium(dir.path(), (1400, 1000)).await;
     let base = s.base.clone();
     login(&b, &base, &admin).await;
     // Each page, and what on it must carry the name as text: the overview's table and its
@@ -533,6 +532,5 @@ async fn hostile_names_are_shown_as_text() {
     let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
     assert_eq!(errors, json!([]), "console errors");
     b.close().await.unwrap();
-    let _ = driver.kill();
-    let _ = driver.wait();
+    drop(driver);
 }

@@ -13,15 +13,17 @@ pub async fn limits_of(
     pool: &Pool,
     satellite_id: i64,
 ) -> AppResult<(AlarmLimits, Option<db::alarms::LimitsRow>)> {
-    match db::alarms::limits(pool, satellite_id).await? {
-        Some(row) => Ok((parse(&row.limits)?, Some(row))),
-        None => Ok((AlarmLimits::siriussat_defaults(), None)),
-    }
+    let row = db::alarms::limits(pool, satellite_id).await?;
+    Ok((in_force(row.as_ref().map(|r| r.limits.as_str()))?, row))
 }
 
-fn parse(text: &str) -> AppResult<AlarmLimits> {
-    serde_json::from_str(text)
-        .map_err(|e| RuleError::corrupt(format!("stored alarm limits: {e}")).into())
+/// The limits in force from a satellite's stored set (JSON), or the defaults without one.
+fn in_force(stored: Option<&str>) -> AppResult<AlarmLimits> {
+    match stored {
+        Some(text) => serde_json::from_str(text)
+            .map_err(|e| RuleError::corrupt(format!("stored alarm limits: {e}")).into()),
+        None => Ok(AlarmLimits::siriussat_defaults()),
+    }
 }
 
 /// Whether a name is a field the beacon decoder gives.
@@ -75,10 +77,7 @@ pub async fn check_frames(
     pass_id: i64,
     frames: &[Checked<'_>],
 ) -> AppResult<Vec<i64>> {
-    let limits = match db::alarms::limits_in(tx, satellite_id).await? {
-        Some(text) => parse(&text)?,
-        None => AlarmLimits::siriussat_defaults(),
-    };
+    let limits = in_force(db::alarms::limits_in(tx, satellite_id).await?.as_deref())?;
     let mut opened = Vec::new();
     for f in frames {
         let Some(fields) = f.decoded.get("fields").and_then(Value::as_object) else {

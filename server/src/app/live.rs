@@ -582,7 +582,11 @@ mod tests {
             assert_eq!(format_utc(&reception_time(text).unwrap()), utc, "{text}");
         }
         for bad in ["yesterday", "2018-08-22", "2018-13-22T13:48:22", ""] {
-            assert!(reception_time(bad).is_err(), "{bad}");
+            let error = reception_time(bad).expect_err(bad);
+            assert_eq!(
+                error,
+                format!("`timestamp` `{bad}` is not a time: RFC 3339, or `YYYY-MM-DDTHH:MM:SS[.fff]` in UTC")
+            );
         }
     }
 

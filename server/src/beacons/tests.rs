@@ -618,8 +618,16 @@ fn header_validation_errors() {
 fn every_truncation_of_a_real_frame_is_an_error() {
     for frame in real_frames() {
         for len in 0..frame.len() {
-            let result = decode_frame(&frame[..len]);
-            assert!(result.is_err(), "prefix {len} decoded: {result:?}");
+            // Refused at a byte inside what was given, or at its end (where one was missing).
+            let error =
+                decode_frame(&frame[..len]).expect_err(&format!("a prefix of {len} bytes decoded"));
+            assert!(error.byte <= len, "prefix {len}: {error}");
+            assert!(
+                error
+                    .to_string()
+                    .starts_with(&format!("byte {}: ", error.byte)),
+                "{error}"
+            );
         }
         assert!(decode_frame(&frame).is_ok());
     }

@@ -436,6 +436,14 @@ mod tests {
                 .rows
                 > 100
         );
-        assert!(copy(&a, &b).await.is_err(), "the target is no longer empty");
+        let again = copy(&a, &b)
+            .await
+            .expect_err("the target is no longer empty");
+        assert!(
+            again
+                .to_string()
+                .contains("the target already holds a mission"),
+            "{again}"
+        );
     }
 }

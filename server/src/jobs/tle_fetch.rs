@@ -270,14 +270,27 @@ mod tests {
             url_for(ok, 123456),
             "https://celestrak.org/NORAD/elements/gp.php?CATNR=123456&FORMAT=json"
         );
-        for bad in [
-            "https://celestrak.org/NORAD/elements/gp.php?CATNR=25544",
-            "ftp://celestrak.org/{norad}",
-            "http://127.0.0.1:8080/gp?CATNR={norad}",
-            "http://169.254.169.254/{norad}",
-            "https://celestrak.org/ {norad}",
+        for (bad, why) in [
+            (
+                "https://celestrak.org/NORAD/elements/gp.php?CATNR=25544",
+                "has no `{norad}`",
+            ),
+            (
+                "ftp://celestrak.org/{norad}",
+                "is not an http:// or https:// URL",
+            ),
+            (
+                "http://127.0.0.1:8080/gp?CATNR={norad}",
+                "127.0.0.1 is loopback",
+            ),
+            (
+                "http://169.254.169.254/{norad}",
+                "169.254.169.254 is link-local",
+            ),
+            ("https://celestrak.org/ {norad}", "the URL is malformed"),
         ] {
-            assert!(check_url(bad, &out).is_err(), "{bad}");
+            let error = check_url(bad, &out).expect_err(bad);
+            assert!(error.contains(why), "{bad}: {error}");
         }
         assert!(check_url(
             "http://127.0.0.1:8080/gp?CATNR={norad}",

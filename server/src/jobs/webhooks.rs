@@ -417,15 +417,19 @@ mod tests {
         assert_eq!(s(30), 3600);
         let out = crate::outbound::Outbound::new(false);
         assert!(super::check_url("https://ops.example/hook", &out).is_ok());
-        for bad in [
-            "ftp://x",
-            "http://",
-            "http:///x",
-            "javascript:alert(1)",
-            "http://a b",
-            "http://127.0.0.1:8080/x",
+        for (bad, why) in [
+            ("ftp://x", "is not an http:// or https:// URL"),
+            ("http://", "has no host or is malformed"),
+            ("http:///x", "has no host or is malformed"),
+            ("javascript:alert(1)", "is not an http:// or https:// URL"),
+            ("http://a b", "is malformed"),
+            (
+                "http://127.0.0.1:8080/x",
+                "MagOps reaches only public addresses",
+            ),
         ] {
-            assert!(super::check_url(bad, &out).is_err(), "{bad}");
+            let error = super::check_url(bad, &out).expect_err(bad);
+            assert!(error.contains(why), "{bad}: {error}");
         }
     }
 }

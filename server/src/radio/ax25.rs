@@ -181,10 +181,21 @@ mod tests {
             assert_eq!(Callsign::decode(&bytes, 0, true).unwrap(), c);
         }
         assert_eq!(Callsign::parse("rs13s-1").unwrap().to_string(), "RS13S-1");
-        for bad in ["", "TOOLONG", "R2-16", "R2-x", "R2 AN", "R2.AN", "-3"] {
-            assert!(Callsign::parse(bad).is_err(), "{bad}");
+        let letters = " must be 1–6 letters or digits, with an optional -SSID";
+        let ssid = ": the SSID must be 0–15";
+        for (bad, why) in [
+            ("", letters),
+            ("TOOLONG", letters),
+            ("R2-16", ssid),
+            ("R2-x", ssid),
+            ("R2 AN", letters),
+            ("R2.AN", letters),
+            ("-3", letters),
+            // The uplink encoder used to take SSID 17 as 1; now it is refused.
+            ("R2ANF-17", ssid),
+        ] {
+            let error = Callsign::parse(bad).expect_err(bad);
+            assert_eq!(error, format!("callsign `{bad}`{why}"));
         }
-        // The uplink encoder used to take SSID 17 as 1; now it is refused.
-        assert!(Callsign::parse("R2ANF-17").is_err());
     }
 }
