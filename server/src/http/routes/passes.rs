@@ -1,5 +1,5 @@
 //! Passes: uploads, their samples, frames and original bodies.
-use super::{created, json_column};
+use super::created;
 use crate::db::{self, passes::PassRow};
 use crate::domain::clock::{self, ClockOffset};
 use crate::domain::runs::RunStatus;
@@ -201,8 +201,8 @@ pub struct PassOut {
     pub samples: i64,
     pub has_gyro: bool,
     pub has_dipole: bool,
-    #[schema(value_type = Object)]
-    pub extra_columns: Value,
+    /// The columns beyond the conventions' ones, in the file's order (kept, not used).
+    pub extra_columns: Vec<String>,
     pub created_at: String,
     /// A pass still taking frames live (SiDS) closes at this time, 10 minutes after its last
     /// frame; then its samples are assembled and a run queued.
@@ -260,7 +260,7 @@ impl PassOut {
             samples: r.samples,
             has_gyro: r.has_gyro != 0,
             has_dipole: r.has_dipole != 0,
-            extra_columns: json_column(Some(&r.extra_columns)),
+            extra_columns: serde_json::from_str(&r.extra_columns).unwrap_or_default(),
             created_at: r.created_at,
             live_until: r.live_until,
             frames: serde_json::from_str(&r.frame_kinds).unwrap_or_default(),
@@ -384,7 +384,7 @@ pub struct FrameOut {
     pub received_utc: Option<String>,
     pub kind: String,
     pub error: Option<String>,
-    #[schema(value_type = Object)]
+    #[schema(value_type = Option<Object>)]
     pub decoded: Option<Value>,
     pub hex: String,
 }

@@ -42,7 +42,8 @@ pub struct UplinkOut {
     pub downloadable: bool,
     pub source: String,
     pub destination: String,
-    #[schema(value_type = Object)]
+    /// The gain design's figures, when the gains were its proposal; null otherwise.
+    #[schema(value_type = Option<Object>)]
     pub design: Option<Value>,
     pub created_by: String,
     /// The author's user id (the two-person rule compares ids).
