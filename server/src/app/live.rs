@@ -21,7 +21,6 @@ use crate::radio::containers::FrameFormat;
 use crate::radio::Callsign;
 use chrono::{DateTime, Utc};
 use estimator::time::{format_utc, parse_utc};
-use serde::Deserialize;
 
 /// A pass closes this long after its last frame (and a later frame opens a new one).
 pub const PASS_GAP: chrono::Duration = chrono::Duration::minutes(10);
@@ -35,35 +34,24 @@ pub const MAX_SOURCE_CHARS: usize = 64;
 /// all-zero one, say) repeats it tens of seconds later, and each repeat is a beacon of its own.
 pub const SAME_FRAME_WITHIN: chrono::Duration = chrono::Duration::seconds(5);
 
-/// The SiDS form. The schema states what [`SidsForm::validated`] takes.
-#[derive(Debug, Deserialize, utoipa::ToSchema)]
-#[serde(rename_all = "camelCase")]
+/// The SiDS form's fields as received; [`SidsForm::validated`] checks them.
+#[derive(Debug, Clone)]
 pub struct SidsForm {
     /// 1–999999999.
-    #[serde(rename = "noradID")]
-    #[schema(pattern = r"^\s*0*[1-9][0-9]{0,8}\s*$")]
     pub norad_id: String,
     /// The receiving station: its callsign (1–6 letters or digits, optional -SSID 0–15, as
     /// gr-satellites sends it) or a station's name (as the SatNOGS network sends it), at most
     /// [`MAX_SOURCE_CHARS`] printable characters.
-    #[schema(min_length = 1, max_length = 64)]
     pub source: String,
     /// When the frame was received: RFC 3339, or without a zone (read as UTC).
     pub timestamp: String,
     /// The frame as hex (1–512 bytes).
-    #[schema(pattern = r"^([0-9A-Fa-f]{2}){1,512}$")]
     pub frame: String,
     /// Only `longLat` (then `longitude` and `latitude`).
-    #[serde(default)]
-    #[schema(value_type = String, pattern = "^longLat$")]
     pub locator: Option<String>,
     /// Degrees: `12.3456E`, `12.3456W` or signed decimal, at most 180.
-    #[serde(default)]
-    #[schema(value_type = String, pattern = r"^(-?(180(\.0+)?|(1[0-7][0-9]|[0-9]{1,2})(\.[0-9]+)?)|(180(\.0+)?|(1[0-7][0-9]|[0-9]{1,2})(\.[0-9]+)?)[EWew])$")]
     pub longitude: Option<String>,
     /// Degrees: `12.3456N`, `12.3456S` or signed decimal, at most 90.
-    #[serde(default)]
-    #[schema(value_type = String, pattern = r"^(-?(90(\.0+)?|[0-8]?[0-9](\.[0-9]+)?)|(90(\.0+)?|[0-8]?[0-9](\.[0-9]+)?)[NSns])$")]
     pub latitude: Option<String>,
 }
 
@@ -195,7 +183,7 @@ impl SidsForm {
 }
 
 /// What taking a frame did.
-#[derive(Debug, serde::Serialize, utoipa::ToSchema)]
+#[derive(Debug)]
 pub struct Taken {
     pub pass_id: i64,
     pub frame_index: i64,

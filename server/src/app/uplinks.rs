@@ -16,7 +16,6 @@ use crate::domain::RuleError;
 use crate::radio::package::{Fields, Physical};
 use crate::radio::Callsign;
 use estimator::control::GainFigures;
-use serde::Deserialize;
 use serde_json::Value;
 
 /// The gain design from a run: the proposal and, where the satellite has gains on board (the
@@ -113,30 +112,20 @@ async fn design_of(
 }
 
 /// A draft request.
-#[derive(Deserialize, utoipa::ToSchema)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone)]
 pub struct UplinkIn {
     pub run_id: i64,
     /// Gains to send; both absent: the gain design's proposal. At most the satellite's
     /// `limits.max_k_omega` / `max_k_a`.
-    #[serde(default)]
-    #[schema(minimum = 0.0)]
     pub k_omega: Option<f64>,
-    #[serde(default)]
-    #[schema(minimum = 0.0)]
     pub k_a: Option<f64>,
     /// Validity window from now [h] (default 24).
-    #[serde(default)]
-    #[schema(exclusive_minimum = 0.0, maximum = 720.0)]
     pub valid_hours: Option<f64>,
     /// The station whose callsign sends it (default: the first with a callsign).
-    #[serde(default)]
     pub station_id: Option<i64>,
     /// A succeeded multi-pass calibration of this satellite (docs/calibrations.md) whose pooled
     /// bias the package carries instead of the run's (`source = "multi_pass"`); the run still
     /// gives the gyro bias (or keeps the one on board) and the gain design's inputs.
-    #[serde(default)]
-    #[schema(minimum = 1)]
     pub calibration_id: Option<i64>,
 }
 

@@ -7,7 +7,7 @@ use crate::domain::uplinks::Holder;
 use serde::Serialize;
 
 /// The authenticated caller.
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema, sqlx::FromRow)]
+#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
 pub struct User {
     pub id: i64,
     pub name: String,
@@ -15,7 +15,7 @@ pub struct User {
 }
 
 /// A user as listed.
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema, sqlx::FromRow)]
+#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
 pub struct UserRow {
     pub id: i64,
     pub name: String,

@@ -5,10 +5,9 @@
 use crate::domain::{RuleError, RuleResult};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
-use utoipa::ToSchema;
 
 /// How bad a violation is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Severity {
     Warning,
@@ -33,7 +32,7 @@ impl Severity {
 }
 
 /// A range a numeric field must stay in (`min ≤ value ≤ max`; either bound may be left out).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Limit {
     /// A decoded beacon field (`docs/siriussat-beacons.md`), e.g. `battery_voltage_mV`.
@@ -48,7 +47,7 @@ pub struct Limit {
 }
 
 /// A flag field that alarms when it is set (non-zero), e.g. `uab_crit`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Flag {
     pub field: String,
@@ -56,7 +55,7 @@ pub struct Flag {
 }
 
 /// A satellite's limit set (`PUT /api/v1/satellites/{id}/alarm-limits` replaces it whole).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AlarmLimits {
     #[serde(default)]
@@ -240,7 +239,7 @@ impl AlarmLimits {
 }
 
 /// An alarm's state: open until acknowledged.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AlarmState {
     Open,

@@ -7,7 +7,6 @@
 //! §5). Where frames carry both an on-board time and a reception time, the offset is the median
 //! over the frames of (reception − on-board), and the samples are timed on-board + offset.
 use crate::domain::{RuleError, RuleResult};
-use serde::Serialize;
 
 /// Largest spread of (reception − on-board) over a pass, about its median [s], for which the
 /// offset is taken as constant. The on-board times are whole seconds (up to 1 s below the true
@@ -21,7 +20,7 @@ pub const MAX_CLOCK_SPREAD_S: f64 = 5.0;
 pub const MAX_TLE_AGE_DAYS: f64 = 7.0;
 
 /// The on-board clock's offset over a pass.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ClockOffset {
     /// Median over the frames of (reception − on-board) [s]: added to the on-board times.
     pub offset_s: f64,

@@ -4,17 +4,7 @@ use std::str::FromStr;
 
 /// Roles, each with the rights of those before it.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    PartialOrd,
-    Ord,
-    Serialize,
-    Deserialize,
-    utoipa::ToSchema,
-    clap::ValueEnum,
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, clap::ValueEnum,
 )]
 #[serde(rename_all = "lowercase")]
 pub enum Role {
@@ -26,7 +16,7 @@ pub enum Role {
 
 /// What a role may do, for the dashboard (which hides what the caller cannot use; the server
 /// checks every call on its own).
-#[derive(Debug, Clone, Copy, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Copy)]
 pub struct Permissions {
     /// Read everything.
     pub view: bool,

@@ -5,31 +5,24 @@ use estimator::orbit::Tle;
 use estimator::pipeline::Satellite;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use utoipa::ToSchema;
 
 /// A satellite as created: the keys of `SAT.json`.
-#[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 pub struct SatelliteIn {
     /// Not blank; no control characters.
-    #[schema(pattern = r"\S")]
     pub name: String,
     #[serde(default)]
     pub norad_id: Option<u64>,
     /// AX.25 callsign (1–6 letters or digits, optional -SSID 0–15).
     #[serde(default)]
-    #[schema(pattern = r"^\s*[A-Za-z0-9]{1,6}(-([0-9]|1[0-5]))?\s*$")]
     pub callsign: Option<String>,
     /// 3×3, symmetric positive definite [kg·m²].
-    #[schema(schema_with = matrix3_schema)]
     pub inertia_kgm2: [[f64; 3]; 3],
     #[serde(rename = "dipole_max_Am2")]
-    #[schema(exclusive_minimum = 0.0)]
     pub dipole_max_am2: f64,
     #[serde(default = "default_mag_noise_nt", rename = "mag_noise_nT")]
-    #[schema(exclusive_minimum = 0.0)]
     pub mag_noise_nt: f64,
     #[serde(default = "default_gyro_noise_dps")]
-    #[schema(exclusive_minimum = 0.0)]
     pub gyro_noise_dps: f64,
     /// The gains on board, the baseline a reviewer compares a proposal against: set by an
     /// admin or by marking a package sent (an operator may leave them only as they are).
@@ -43,14 +36,12 @@ pub struct SatelliteIn {
 
 /// The control gains on board (`CONVENTIONS.md`, Control): what design comparisons take as
 /// the current state.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Gains {
     /// k_ω [A·m²·s/T].
-    #[schema(exclusive_minimum = 0.0)]
     pub k_omega: f64,
     /// k_a [A·m²/T].
-    #[schema(exclusive_minimum = 0.0)]
     pub k_a: f64,
 }
 
@@ -158,26 +149,11 @@ pub fn member_of(change: &GuardedChange) -> &str {
     change.field.split('.').next().unwrap_or(&change.field)
 }
 
-/// A 3×3 matrix as three rows of three numbers: both levels' lengths in the schema (utoipa's
-/// `min_items` reaches only the outer array).
-fn matrix3_schema() -> utoipa::openapi::schema::Array {
-    use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Type};
-    let row = ArrayBuilder::new()
-        .items(ObjectBuilder::new().schema_type(Type::Number))
-        .min_items(Some(3))
-        .max_items(Some(3));
-    ArrayBuilder::new()
-        .items(row)
-        .min_items(Some(3))
-        .max_items(Some(3))
-        .description(Some("3×3, symmetric positive definite [kg·m²]"))
-        .build()
-}
-
-fn default_mag_noise_nt() -> f64 {
+/// The defaults of [`SatelliteIn`]'s noise figures (also those of the API's document of it).
+pub fn default_mag_noise_nt() -> f64 {
     Satellite::siriussat1().mag_noise_nt
 }
-fn default_gyro_noise_dps() -> f64 {
+pub fn default_gyro_noise_dps() -> f64 {
     Satellite::siriussat1().gyro_noise_dps
 }
 

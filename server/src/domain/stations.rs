@@ -11,27 +11,20 @@ pub fn check_token_label(label: Option<&str>) -> RuleResult<()> {
     Ok(())
 }
 use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
-#[derive(Deserialize, Serialize, ToSchema, Clone)]
+#[derive(Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct StationIn {
     /// Not blank; no control characters.
-    #[schema(pattern = r"\S")]
     pub name: String,
-    #[schema(minimum = -90.0, maximum = 90.0)]
     pub lat_deg: f64,
-    #[schema(minimum = -180.0, maximum = 360.0)]
     pub lon_deg: f64,
     #[serde(default)]
-    #[schema(minimum = -500.0, maximum = 10000.0)]
     pub alt_m: f64,
     #[serde(default)]
-    #[schema(minimum = -5.0, maximum = 90.0)]
     pub min_elevation_deg: f64,
     /// AX.25 callsign the station sends uplinks from (1–6 letters or digits, optional -SSID).
     #[serde(default)]
-    #[schema(pattern = r"^\s*[A-Za-z0-9]{1,6}(-([0-9]|1[0-5]))?\s*$")]
     pub callsign: Option<String>,
 }
 

@@ -7,42 +7,45 @@ use crate::radio::package::Fields;
 use estimator::pipeline::Mode;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
-use utoipa::ToSchema;
 
 /// What an uplink must respect for a satellite (`limits` of the satellite; these defaults
 /// otherwise).
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Limits {
-    #[serde(default = "d100", rename = "max_mag_bias_sigma_nT")]
+    #[serde(
+        default = "default_max_mag_bias_sigma_nt",
+        rename = "max_mag_bias_sigma_nT"
+    )]
     pub max_mag_bias_sigma_nt: f64,
-    #[serde(default = "d005")]
+    #[serde(default = "default_max_gyro_bias_sigma_dps")]
     pub max_gyro_bias_sigma_dps: f64,
-    #[serde(default = "d1e6")]
+    #[serde(default = "default_max_k_omega")]
     pub max_k_omega: f64,
-    #[serde(default = "d1e4")]
+    #[serde(default = "default_max_k_a")]
     pub max_k_a: f64,
-    #[serde(default = "d2e4", rename = "max_mag_bias_nT")]
+    #[serde(default = "default_max_mag_bias_nt", rename = "max_mag_bias_nT")]
     pub max_mag_bias_nt: f64,
-    #[serde(default = "d20")]
+    #[serde(default = "default_max_gyro_bias_dps")]
     pub max_gyro_bias_dps: f64,
 }
-fn d100() -> f64 {
+/// The defaults of [`Limits`]' members (also those of the API's document of them).
+pub fn default_max_mag_bias_sigma_nt() -> f64 {
     100.0
 }
-fn d005() -> f64 {
+pub fn default_max_gyro_bias_sigma_dps() -> f64 {
     0.05
 }
-fn d1e6() -> f64 {
+pub fn default_max_k_omega() -> f64 {
     1e6
 }
-fn d1e4() -> f64 {
+pub fn default_max_k_a() -> f64 {
     1e4
 }
-fn d2e4() -> f64 {
+pub fn default_max_mag_bias_nt() -> f64 {
     2e4
 }
-fn d20() -> f64 {
+pub fn default_max_gyro_bias_dps() -> f64 {
     20.0
 }
 impl Default for Limits {
@@ -57,7 +60,7 @@ pub const DEFAULT_VALID_HOURS: f64 = 24.0;
 pub const MAX_VALID_HOURS: f64 = 24.0 * 30.0;
 
 /// Where an uplink is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum UplinkState {
     Draft,
@@ -266,8 +269,7 @@ pub fn may_approve(
 }
 
 /// The bytes a download gives.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DownloadFormat {
     /// The package.
     Raw,

@@ -1,6 +1,7 @@
 //! Housekeeping limits and alarms (`docs/housekeeping.md`).
 use crate::db::{self, alarms::AlarmFilter, alarms::AlarmRow};
-use crate::domain::alarms::{AlarmLimits, AlarmState, Severity};
+use crate::domain::alarms::{AlarmState, Severity};
+use crate::http::dto::{AlarmLimits, Flag, Limit};
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, Require, Viewer};
 use crate::http::page::{self, enum_param, id_param, List, PageQuery};
@@ -17,9 +18,9 @@ use utoipa::{IntoParams, ToSchema};
 pub struct AlarmLimitsOut {
     pub satellite_id: i64,
     /// Ranges: a value below `min` or above `max` violates.
-    pub limits: Vec<crate::domain::alarms::Limit>,
+    pub limits: Vec<Limit>,
     /// Flags: a value other than 0 violates.
-    pub flags: Vec<crate::domain::alarms::Flag>,
+    pub flags: Vec<Flag>,
     /// `true`: no set of its own, these are the SiriusSat defaults.
     pub defaults: bool,
     pub updated_at: Option<String>,
@@ -33,8 +34,8 @@ async fn limits_out(s: &AppState, id: i64) -> ApiResult<AlarmLimitsOut> {
     let (set, row) = crate::app::alarms::limits_of(&s.pool, id).await?;
     Ok(AlarmLimitsOut {
         satellite_id: id,
-        limits: set.limits,
-        flags: set.flags,
+        limits: set.limits.into_iter().map(Into::into).collect(),
+        flags: set.flags.into_iter().map(Into::into).collect(),
         defaults: row.is_none(),
         updated_at: row.as_ref().map(|r| r.updated_at.clone()),
         updated_by: row.and_then(|r| r.updated_by),
@@ -64,7 +65,7 @@ pub async fn put_alarm_limits(
     JsonBody(input): JsonBody<AlarmLimits>,
 ) -> ApiResult<Json<AlarmLimitsOut>> {
     let mut tx = db::begin_write(&s.pool).await?;
-    crate::app::alarms::set_limits(&mut tx, user.id, id, input).await?;
+    crate::app::alarms::set_limits(&mut tx, user.id, id, input.into()).await?;
     tx.commit().await?;
     Ok(Json(limits_out(&s, id).await?))
 }

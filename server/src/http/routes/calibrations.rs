@@ -3,7 +3,6 @@
 use super::json_column;
 use crate::db::{self, audit, calibrations::CalibrationRow};
 use crate::domain::calibrations::span;
-use crate::domain::runs::RunStatus;
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{JsonBody, Operator, Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
@@ -37,7 +36,7 @@ pub struct CalibrationOut {
     pub satellite_id: i64,
     pub from: String,
     pub to: String,
-    pub status: RunStatus,
+    pub status: crate::http::dto::RunStatus,
     pub attempts: i64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
@@ -59,7 +58,7 @@ impl From<CalibrationRow> for CalibrationOut {
             satellite_id: r.satellite_id,
             from: r.from_utc,
             to: r.to_utc,
-            status: r.status,
+            status: r.status.into(),
             attempts: r.attempts,
             error: r.error,
             result: r.result.as_deref().map(|t| json_column(Some(t))),

@@ -2,7 +2,7 @@
 use super::{created, json_column};
 use crate::db::{self, passes::PassRow};
 use crate::domain::clock::{self, ClockOffset};
-use crate::domain::runs::RunStatus;
+use crate::http::dto;
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Operator, RawBody, Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
@@ -72,7 +72,7 @@ pub struct UploadOut {
     pub run_id: Option<i64>,
     /// The on-board clock's offset, where the frames carry reception times (the samples are
     /// stored at on-board time + `offset_s`); `null` otherwise.
-    pub clock: Option<ClockOffset>,
+    pub clock: Option<dto::ClockOffset>,
     /// What to look at: no samples, no run queued and why, an unsteady on-board clock, a TLE
     /// more than 7 days from the pass start.
     pub warnings: Vec<String>,
@@ -176,7 +176,7 @@ pub async fn upload_pass(
         format: parsed.format.into(),
         frames: parsed.frames,
         run_id,
-        clock: parsed.clock,
+        clock: parsed.clock.map(Into::into),
         warnings,
     };
     Ok(created(format!("/api/v1/passes/{pass_id}"), out))
@@ -186,7 +186,7 @@ pub async fn upload_pass(
 #[derive(Serialize, ToSchema)]
 pub struct LatestRun {
     pub id: i64,
-    pub status: RunStatus,
+    pub status: dto::RunStatus,
 }
 
 /// A pass: its span, sample count, frames by kind and latest run.
@@ -213,7 +213,7 @@ pub struct PassOut {
     pub latest_run: Option<LatestRun>,
     /// The on-board clock's offset, where the frames carried reception times (the samples
     /// are at on-board time + `offset_s`); `null` otherwise, and while a live pass is open.
-    pub clock: Option<ClockOffset>,
+    pub clock: Option<dto::ClockOffset>,
     /// The TLE the pass's orbit comes from: its latest run's, or the one a run would take (the
     /// satellite's nearest the pass start).
     pub tle_id: Option<i64>,
@@ -235,7 +235,10 @@ impl PassOut {
     /// The pass of a row, `tles` the satellite's (id, epoch) for a pass without a run.
     fn of(r: PassRow, tles: &[(i64, String)]) -> Self {
         let latest_run = match (r.latest_run_id, r.latest_run_status) {
-            (Some(id), Some(status)) => Some(LatestRun { id, status }),
+            (Some(id), Some(status)) => Some(LatestRun {
+                id,
+                status: status.into(),
+            }),
             _ => None,
         };
         let clock = r.clock();
@@ -265,7 +268,7 @@ impl PassOut {
             live_until: r.live_until,
             frames: serde_json::from_str(&r.frame_kinds).unwrap_or_default(),
             latest_run,
-            clock,
+            clock: clock.map(Into::into),
             tle_id: tle.map(|(id, _)| id),
             tle_age_days: age.map(|(_, days)| days),
             warnings,

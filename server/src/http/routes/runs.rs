@@ -55,7 +55,7 @@ pub struct RunOut {
     pub id: i64,
     pub pass_id: i64,
     pub tle_id: i64,
-    pub status: RunStatus,
+    pub status: crate::http::dto::RunStatus,
     pub progress: f64,
     pub attempts: i64,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -79,7 +79,7 @@ impl From<RunRow> for RunOut {
             id: r.id,
             pass_id: r.pass_id,
             tle_id: r.tle_id,
-            status: r.status,
+            status: r.status.into(),
             progress: r.progress,
             attempts: r.attempts,
             error: r.error,

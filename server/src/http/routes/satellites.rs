@@ -5,6 +5,7 @@ use crate::domain::satellites::{
     is_xml, omm_orbits, preset, xml_refused, Gains, SatelliteIn, PRESETS,
 };
 use crate::domain::uplinks::Limits;
+use crate::http::dto;
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, RawBody, Require, Viewer, DOCUMENT_JSON};
 use crate::http::page::{self, List, PageQuery};
@@ -31,9 +32,9 @@ pub struct SatelliteOut {
     #[schema(value_type = Object)]
     pub params: Value,
     /// The gains on board (the baseline of the gain design's comparison); none when unknown.
-    pub gains: Option<Gains>,
+    pub gains: Option<dto::Gains>,
     /// The uplink limits in force (admin-set; the defaults where none were set).
-    pub limits: Limits,
+    pub limits: dto::Limits,
     /// Whether `limits` are the defaults (none set, or set to the defaults).
     pub limits_default: bool,
     pub created_at: String,
@@ -52,11 +53,11 @@ impl From<SatelliteRow> for SatelliteOut {
             norad_id: r.norad_id,
             callsign: r.callsign,
             params: json_column(Some(&r.params)),
-            gains: Gains::from_column(r.gains.as_deref()),
+            gains: Gains::from_column(r.gains.as_deref()).map(Into::into),
             limits_default: limits.as_ref().is_none_or(|l| {
                 serde_json::to_value(l).ok() == serde_json::to_value(Limits::default()).ok()
             }),
-            limits: limits.unwrap_or_default(),
+            limits: limits.unwrap_or_default().into(),
             created_at: r.created_at,
         }
     }
@@ -97,13 +98,13 @@ async fn insert(
 /// Creates a satellite (operator). The uplink `limits`, the noise figures (`mag_noise_nT`,
 /// `gyro_noise_dps`) and the on-board `gains` need an admin unless left at their defaults
 /// (403 naming the member); the callsign is unique among satellites (409 naming `callsign`).
-#[utoipa::path(post, path = "/api/v1/satellites", request_body = SatelliteIn, responses((status = 201, body = SatelliteOut), (status = 403, body = Problem), (status = 409, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
+#[utoipa::path(post, path = "/api/v1/satellites", request_body = dto::SatelliteIn, responses((status = 201, body = SatelliteOut), (status = 403, body = Problem), (status = 409, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn create_satellite(
     State(s): State<AppState>,
     user: Require<Operator>,
-    JsonBody(input): JsonBody<SatelliteIn, DOCUMENT_JSON>,
+    JsonBody(input): JsonBody<dto::SatelliteIn, DOCUMENT_JSON>,
 ) -> ApiResult<Response> {
-    insert(&s, &user, input, &[]).await
+    insert(&s, &user, input.into(), &[]).await
 }
 
 /// Creates SiriusSat-1 or -2 from the built-in preset, with its TLE (operator).

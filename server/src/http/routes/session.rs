@@ -1,7 +1,7 @@
 //! Logging in and out, and who the caller is with what they may do.
-use crate::db::{self, Role, User};
-use crate::domain::roles::Permissions;
+use crate::db::{self, Role};
 use crate::domain::uplinks::DownloadFormat;
+use crate::http::dto;
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{session_cookie, Caller, JsonBody, SESSION_COOKIE};
 use crate::http::limits::ClientAddr;
@@ -28,7 +28,7 @@ pub struct LoginIn {
 /// `--public-url` is https) for the dashboard's login; the session ends with the token.
 /// Attempts are throttled per client (429): each is counted before the token is looked at,
 /// and a right one is given back.
-#[utoipa::path(post, path = "/api/v1/login", security(()), request_body = LoginIn, responses((status = 200, body = User), (status = 401, body = Problem), (status = 429, body = Problem)), extensions(("x-min-role" = json!("none"))))]
+#[utoipa::path(post, path = "/api/v1/login", security(()), request_body = LoginIn, responses((status = 200, body = dto::User), (status = 401, body = Problem), (status = 429, body = Problem)), extensions(("x-min-role" = json!("none"))))]
 pub async fn login(
     State(s): State<AppState>,
     client: ClientAddr,
@@ -54,7 +54,7 @@ pub async fn login(
         "{SESSION_COOKIE}={cookie}; HttpOnly; SameSite=Strict; Path=/; Max-Age={max_age}{}",
         secure(&s)
     );
-    Ok(([(header::SET_COOKIE, set)], Json(user)).into_response())
+    Ok(([(header::SET_COOKIE, set)], Json(dto::User::from(user))).into_response())
 }
 
 /// `; Secure` when browsers reach the service over https, which `--public-url` says. MagOps
@@ -87,26 +87,26 @@ pub async fn logout(State(s): State<AppState>, headers: HeaderMap) -> ApiResult<
 }
 
 /// The caller.
-#[utoipa::path(get, path = "/api/v1/me", responses((status = 200, body = User), (status = 401, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
-pub async fn me(caller: Caller) -> Json<User> {
-    Json(caller.0)
+#[utoipa::path(get, path = "/api/v1/me", responses((status = 200, body = dto::User), (status = 401, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
+pub async fn me(caller: Caller) -> Json<dto::User> {
+    Json(caller.0.into())
 }
 
 /// What the dashboard needs to know of the server instead of keeping its own copy.
 #[derive(Serialize, ToSchema)]
 pub struct MetaOut {
     /// The caller.
-    pub me: User,
+    pub me: dto::User,
     /// What the caller's role may do.
-    pub permissions: Permissions,
+    pub permissions: dto::Permissions,
     /// Every role, lowest first.
-    pub roles: Vec<Role>,
+    pub roles: Vec<dto::Role>,
     /// The roles whose rights the caller has (its own and those below it).
-    pub acts_as: Vec<Role>,
+    pub acts_as: Vec<dto::Role>,
     /// The plots of `/api/v1/runs/{id}/plots/{name}.svg`, in display order.
     pub plots: Vec<PlotName>,
     /// The formats of `/api/v1/uplinks/{id}/download`.
-    pub download_formats: Vec<DownloadFormat>,
+    pub download_formats: Vec<dto::DownloadFormat>,
     /// The default number of attitude starts of a run.
     pub default_attitude_starts: usize,
 }
@@ -116,12 +116,16 @@ pub struct MetaOut {
 pub async fn meta(caller: Caller) -> Json<MetaOut> {
     let me = caller.0;
     Json(MetaOut {
-        permissions: me.role.permissions(),
-        roles: Role::ALL.to_vec(),
-        acts_as: Role::ALL.into_iter().filter(|r| *r <= me.role).collect(),
+        permissions: me.role.permissions().into(),
+        roles: Role::ALL.into_iter().map(Into::into).collect(),
+        acts_as: Role::ALL
+            .into_iter()
+            .filter(|r| *r <= me.role)
+            .map(Into::into)
+            .collect(),
         plots: PlotName::ALL.to_vec(),
-        download_formats: DownloadFormat::ALL.to_vec(),
+        download_formats: DownloadFormat::ALL.into_iter().map(Into::into).collect(),
         default_attitude_starts: estimator::pipeline::Options::default().attitude_starts,
-        me,
+        me: me.into(),
     })
 }

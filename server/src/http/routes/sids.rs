@@ -1,8 +1,9 @@
 //! The SiDS intake (see `crate::sids`): with a token in the `Authorization` header, or with the
 //! station's token in the path, for the stock clients (gr-satellites, the SatNOGS network) that
 //! cannot add a header. docs/sids.md says what each takes.
-use crate::app::live::{names_station, station_named, SidsForm, Taken};
+use crate::app::live::{names_station, station_named};
 use crate::db::{self, users::StationToken, Role};
+use crate::http::dto::{SidsForm, Taken};
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{body_bytes, FrameSender, SMALL_JSON};
 use crate::http::AppState;
@@ -92,7 +93,7 @@ async fn take(
     station: Option<&StationToken>,
     form: SidsForm,
 ) -> ApiResult<(StatusCode, Json<Taken>)> {
-    let mut frame = form.validated()?;
+    let mut frame = crate::app::live::SidsForm::from(form).validated()?;
     let call = Callsign::parse(&frame.source);
     match station {
         Some(t) => {
@@ -128,7 +129,7 @@ async fn take(
     };
     let limits = crate::app::live::LiveLimits::of(&s.config);
     let taken = crate::app::live::take(&s.pool, who, &frame, &limits).await?;
-    Ok((StatusCode::CREATED, Json(taken)))
+    Ok((StatusCode::CREATED, Json(taken.into())))
 }
 
 /// The SiDS form from the query string and the body (`application/x-www-form-urlencoded`, at

@@ -2,6 +2,7 @@
 use super::created;
 use crate::db::{self, stations::StationRow};
 use crate::domain::stations::StationIn;
+use crate::http::dto;
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, OptionalJsonBody, Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
@@ -13,13 +14,13 @@ use axum::Json;
 use serde_json::Value;
 
 /// Creates a ground station (operator).
-#[utoipa::path(post, path = "/api/v1/stations", request_body = StationIn, responses((status = 201, body = StationRow), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
+#[utoipa::path(post, path = "/api/v1/stations", request_body = dto::StationIn, responses((status = 201, body = StationRow), (status = 422, body = Problem)), extensions(("x-min-role" = json!("operator"))))]
 pub async fn create_station(
     State(s): State<AppState>,
     user: Require<Operator>,
-    JsonBody(input): JsonBody<StationIn>,
+    JsonBody(input): JsonBody<dto::StationIn>,
 ) -> ApiResult<Response> {
-    let i = input.validated()?;
+    let i = StationIn::from(input).validated()?;
     let mut tx = db::begin_write(&s.pool).await?;
     let id = crate::app::stations::store_station(&mut tx, user.id, &i).await?;
     tx.commit().await?;

@@ -1,11 +1,9 @@
 //! Uplink packages over the API: build from a run (proposed or edited gains), two-person
 //! approval, sending, cancelling, downloads, decoding — every action in the audit log.
 use super::created;
-use crate::app::uplinks::UplinkIn;
 use crate::db::{self, uplinks::UplinkRow, User};
-use crate::domain::uplinks::{
-    expired, may_approve, physical, DownloadFormat, Holder, Transition, UplinkState,
-};
+use crate::domain::uplinks::{expired, may_approve, physical, DownloadFormat, Holder, Transition};
+use crate::http::dto::{self, UplinkIn};
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{
     Approver, JsonBody, NeedsRole, Operator, RawBody, Require, Viewer, DOCUMENT_JSON,
@@ -32,7 +30,7 @@ pub struct UplinkOut {
     pub satellite_id: i64,
     pub run_id: i64,
     pub sequence: i64,
-    pub state: UplinkState,
+    pub state: dto::UplinkState,
     /// The fields in physical units.
     #[schema(value_type = Object)]
     pub fields: Value,
@@ -109,7 +107,7 @@ impl<'a> Chains<'a> {
             satellite_id: r.satellite_id,
             run_id: r.run_id,
             sequence: r.sequence,
-            state: r.state,
+            state: r.state.into(),
             fields: physical(&fields),
             encoded: fields,
             downloadable,
@@ -150,8 +148,14 @@ pub async fn create_uplink(
     Path(sat_id): Path<i64>,
     JsonBody(input): JsonBody<UplinkIn, DOCUMENT_JSON>,
 ) -> ApiResult<Response> {
-    let id = crate::app::uplinks::draft_uplink(&s.pool, &s.design_permits, user.id, sat_id, &input)
-        .await?;
+    let id = crate::app::uplinks::draft_uplink(
+        &s.pool,
+        &s.design_permits,
+        user.id,
+        sat_id,
+        &input.into(),
+    )
+    .await?;
     Ok(created(
         format!("/api/v1/uplinks/{id}"),
         uplink(&s, &user, id).await?,

@@ -4,12 +4,9 @@
 use super::created;
 use crate::app::users as app;
 use crate::config::ENROLMENT_HOURS;
-use crate::db::{
-    self,
-    users::{TokenRow, UserRow},
-    Role, User,
-};
+use crate::db::{self, users::TokenRow};
 use crate::domain::users::self_or_admin;
+use crate::http::dto::{Role, User, UserRow};
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, Caller, JsonBody, Require};
 use crate::http::page::{self, List, PageQuery};
@@ -50,12 +47,18 @@ pub async fn create_user(
     admin: Require<Admin>,
     JsonBody(input): JsonBody<UserIn>,
 ) -> ApiResult<Response> {
-    let (user, enrolment_code, expires_at) =
-        app::create(&s.pool, &admin, &input.name, input.role, ENROLMENT_HOURS).await?;
+    let (user, enrolment_code, expires_at) = app::create(
+        &s.pool,
+        &admin,
+        &input.name,
+        input.role.into(),
+        ENROLMENT_HOURS,
+    )
+    .await?;
     Ok(created(
         format!("/api/v1/users/{}", user.id),
         EnrolmentOut {
-            user,
+            user: user.into(),
             enrolment_code,
             expires_at,
         },
@@ -72,7 +75,11 @@ pub async fn list_users(
     uri: Uri,
 ) -> ApiResult<Response> {
     let page = q.checked()?;
-    let rows = db::users::list(&s.pool, &page).await?;
+    let rows: Vec<UserRow> = db::users::list(&s.pool, &page)
+        .await?
+        .into_iter()
+        .map(Into::into)
+        .collect();
     Ok(page::respond(&uri, &page, rows, |x: &UserRow| x.id))
 }
 
@@ -121,7 +128,10 @@ pub async fn enrol(
     };
     Ok(created(
         format!("/api/v1/users/{}/tokens", user.id),
-        TokenOut { user, token },
+        TokenOut {
+            user: user.into(),
+            token,
+        },
     ))
 }
 
@@ -171,6 +181,13 @@ pub async fn patch_user(
     Path(id): Path<i64>,
     JsonBody(input): JsonBody<UserPatch>,
 ) -> ApiResult<Response> {
-    app::change(&s.pool, &admin, id, input.disabled, input.role).await?;
+    app::change(
+        &s.pool,
+        &admin,
+        id,
+        input.disabled,
+        input.role.map(Into::into),
+    )
+    .await?;
     Ok(StatusCode::NO_CONTENT.into_response())
 }
