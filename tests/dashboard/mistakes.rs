@@ -518,3 +518,60 @@ async fn audit_objects_are_links_and_actions_a_list_in_chromium() {
     b.close().await.unwrap();
     drop(driver);
 }
+
+/// A Log out clicked while a page is still loading leaves the login form: the page's reads
+/// that answer after it are dropped. CI failed on this race once (the overview, answered just
+/// before the log-out, drew over the form). Here every read's answer is handed to the page
+/// 1 s late, so the race happens every time.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_log_out_while_a_page_loads_leaves_the_login_form_in_chromium() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("a.db");
+    let admin = token(&db, "ada", "admin");
+    let s = Server::start(&db, &["--no-demo"]);
+    let (b, driver) = chromium(dir.path(), (1400, 1000)).await;
+    let base = s.base.clone();
+    login(&b, &base, &admin).await;
+    b.goto(&format!("{base}/#/audit")).await.unwrap();
+    wait_for(&b, "#alist", 20).await;
+    b.execute(
+        "window.__held = 0; const real = window.fetch; window.fetch = (u, o) => { if (o && o.method && o.method !== 'GET') return real(u, o); window.__held += 1; return real(u, o).then((r) => new Promise((done) => setTimeout(() => { window.__held -= 1; done(r); }, 1000))); };",
+        vec![],
+    )
+    .await
+    .unwrap();
+    b.execute("location.hash = '#/'", vec![]).await.unwrap();
+    poll_js(&b, "return window.__held > 0", 10, "the overview asked nothing").await;
+    click(&b, "#logout").await;
+    wait_for(&b, "#token", 10).await;
+    // From the form on: did anything of the overview appear, even for a moment?
+    b.execute(
+        "window.__drew = false; new MutationObserver(() => { if (document.getElementById('next')) window.__drew = true; }).observe(document.body, { childList: true, subtree: true });",
+        vec![],
+    )
+    .await
+    .unwrap();
+    poll_js(&b, "return window.__held === 0", 20, "the held answers never came").await;
+    // Past the last held answer, and a moment for whatever it would draw.
+    b.execute_async("setTimeout(arguments[0], 300)", vec![])
+        .await
+        .unwrap();
+    let page: Value = b
+        .execute(
+            "return [!!document.getElementById('token'), window.__drew, !!document.getElementById('logout'), document.getElementById('main').innerText.includes('session has ended')]",
+            vec![],
+        )
+        .await
+        .unwrap();
+    // The old page drew the overview over the form, then met a 401 and drew the form again
+    // with "Your session has ended".
+    assert_eq!(
+        page,
+        json!([true, false, false, false]),
+        "form, overview drawn, logout, session ended"
+    );
+    let errors: Value = b.execute("return window.__errors", vec![]).await.unwrap();
+    assert_eq!(errors, json!([]), "console errors");
+    b.close().await.unwrap();
+    drop(driver);
+}
