@@ -1,7 +1,7 @@
 //! Server-side ingest of one 3601-row CSV pass: parse, then store samples and the raw body in one
 //! transaction on an on-disk SQLite file (WAL, full sync). `cargo bench -p magops --bench ingest`.
 use criterion::{criterion_group, criterion_main, Criterion};
-use magops::app::passes::store_pass;
+use magops::app::passes::{upload, Upload};
 use magops::ingest::parse_upload;
 
 fn bench(c: &mut Criterion) {
@@ -38,11 +38,16 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             rt.block_on(async {
                 let parsed = parse_upload("text/csv", None, csv.as_bytes()).unwrap();
-                let mut tx = pool.begin().await.unwrap();
-                store_pass(&mut tx, sat, None, admin.id, csv.as_bytes(), &parsed)
-                    .await
-                    .unwrap();
-                tx.commit().await.unwrap();
+                // The upload's own write transaction; `allow`: the same bytes each iteration.
+                let up = Upload {
+                    satellite_id: sat,
+                    station_id: None,
+                    user_id: admin.id,
+                    body: csv.as_bytes(),
+                    parsed: &parsed,
+                    duplicate: Some("allow"),
+                };
+                upload(&pool, up, i64::MAX).await.unwrap();
             })
         })
     });

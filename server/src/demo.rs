@@ -5,7 +5,6 @@ use crate::db::{self, Role};
 use crate::domain::satellites::preset;
 use crate::domain::stations::StationIn;
 use crate::ingest;
-use estimator::pipeline::Options;
 use estimator::sim::{simulate, Scenario};
 
 const SCENARIO: &str = include_str!("../../examples/tumble.json");
@@ -74,24 +73,9 @@ pub async fn seed(pool: &Pool, token_days: u32) -> anyhow::Result<Option<String>
         frames: Vec::new(),
         clock: None,
     };
-    let mut tx = db::begin_write(pool).await?;
-    let sat_id = crate::app::satellites::store_satellite(&mut tx, admin.id, sat, &[tle]).await?;
     let station = station().validated()?;
-    // As seeded before: the demo station is not in the audit log.
-    let station = db::stations::insert(&mut tx, &station).await?;
-    let (user, body) = (admin.id, csv.as_bytes());
-    let pass =
-        crate::app::passes::store_pass(&mut tx, sat_id, Some(station), user, body, &parsed).await?;
-    crate::app::runs::create_run(
-        &mut tx,
-        pass,
-        None,
-        Options::default(),
-        Some(admin.id),
-        i64::MAX,
-    )
-    .await?;
-    tx.commit().await?;
+    let body = csv.as_bytes();
+    crate::app::passes::seed_demo(pool, admin.id, sat, tle, &station, body, &parsed).await?;
     Ok(Some(token))
 }
 

@@ -32,13 +32,15 @@ pub fn is_decoded_field(name: &str) -> bool {
 }
 
 /// Replaces a satellite's limit set (the caller checks the admin role), audited with its
-/// size. 404 without the satellite, 422 naming the entry at fault.
+/// size, in one write transaction. 404 without the satellite, 422 naming the entry at fault.
 pub async fn set_limits(
-    tx: &mut Tx<'_>,
+    pool: &Pool,
     user: i64,
     satellite_id: i64,
     input: AlarmLimits,
 ) -> AppResult<AlarmLimits> {
+    let mut write = db::begin_write(pool).await?;
+    let tx = &mut write;
     let limits = input.validated(&is_decoded_field)?;
     if db::satellites::by_id_in(tx, satellite_id).await?.is_none() {
         return Err(RuleError::not_found(&format!("satellite {satellite_id}")).into());
@@ -57,6 +59,7 @@ pub async fn set_limits(
         )),
     )
     .await?;
+    write.commit().await?;
     Ok(limits)
 }
 
@@ -71,7 +74,7 @@ pub struct Checked<'a> {
 /// Checks a pass's newly stored frames against the satellite's limits, in the transaction
 /// that stores them: each violation opens an alarm (audited `alarm.open`, webhook
 /// `telemetry.limit`) or counts on the open one of its field and severity. The alarms opened.
-pub async fn check_frames(
+pub(super) async fn check_frames(
     tx: &mut Tx<'_>,
     satellite_id: i64,
     pass_id: i64,

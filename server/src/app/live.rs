@@ -541,7 +541,7 @@ async fn queue_run(
         }
     }
     let requested_by = if station.is_some() { None } else { user };
-    let queued = crate::app::runs::create_run(
+    let queued = crate::app::runs::create_run_in(
         tx,
         pass,
         None,

@@ -1,6 +1,6 @@
 //! Satellites: created by the API, the demo seed and the CLI alike, edited as JSON merge
 //! patches (RFC 7396) over the document their creation accepted, deleted where nothing depends.
-//! Each change is audited in its transaction.
+//! Each change is audited in its write transaction, which the use case owns.
 use crate::app::tles::add_tle;
 use crate::app::AppError;
 use crate::app::AppResult;
@@ -8,8 +8,8 @@ use crate::db;
 use crate::db::audit;
 use crate::db::satellites::SatelliteRow;
 use crate::db::Role;
-use crate::db::Tx;
 use crate::db::User;
+use crate::db::{Pool, Tx};
 use crate::domain::patched;
 use crate::domain::satellites;
 use crate::domain::satellites::guarded_changes;
@@ -24,13 +24,15 @@ use serde_json::Value;
 
 /// Creates a satellite for `actor`: below admin, what only an admin sets (the uplink
 /// `limits`, the noise figures the run gates scale with, the on-board `gains`) may only be
-/// left at its defaults (403 naming the member otherwise), then [`store_satellite`].
+/// left at its defaults (403 naming the member otherwise), then [`store_satellite`], in one
+/// write transaction.
 pub async fn create_satellite(
-    tx: &mut Tx<'_>,
+    pool: &Pool,
     actor: &User,
     input: SatelliteIn,
     tles: &[&str],
 ) -> AppResult<i64> {
+    let mut tx = db::begin_write(pool).await?;
     let input = input.validated()?;
     if actor.role < db::Role::Admin {
         let changes = satellites::guarded_changes(&input.with_guarded_defaults(), &input);
@@ -42,16 +44,14 @@ pub async fn create_satellite(
             .field(member).into());
         }
     }
-    store_satellite(tx, actor.id, input, tles).await
+    let id = store_satellite(&mut tx, actor.id, input, tles).await?;
+    tx.commit().await?;
+    Ok(id)
 }
 
 /// 409 naming `callsign` when another satellite than `except` has this callsign: a package is
 /// addressed by it, so two satellites sharing one would let a twin's package reach the real one.
-pub async fn callsign_free(
-    tx: &mut Tx<'_>,
-    call: Option<&str>,
-    except: Option<i64>,
-) -> AppResult<()> {
+async fn callsign_free(tx: &mut Tx<'_>, call: Option<&str>, except: Option<i64>) -> AppResult<()> {
     let Some(call) = call else { return Ok(()) };
     if let Some(other) = db::satellites::with_callsign(tx, call, except).await? {
         return Err(RuleError::conflict(format!(
@@ -66,7 +66,7 @@ pub async fn callsign_free(
 
 /// 409 naming `norad_id` and the satellite that has it when another satellite than `except`
 /// has this NORAD id (the database would refuse it too, but in words that cannot name which).
-pub async fn norad_free(tx: &mut Tx<'_>, norad: Option<u64>, except: Option<i64>) -> AppResult<()> {
+async fn norad_free(tx: &mut Tx<'_>, norad: Option<u64>, except: Option<i64>) -> AppResult<()> {
     let Some(norad) = norad else { return Ok(()) };
     if let Some(other) = db::satellites::with_norad(tx, norad as i64, except).await? {
         return Err(RuleError::conflict(format!(
@@ -102,10 +102,10 @@ pub fn stored_satellite(input: &SatelliteIn) -> AppResult<db::satellites::NewSat
 }
 
 /// Validates and stores a satellite with its TLEs in the caller's transaction; returns its id.
-/// No role check: the HTTP path goes through [`create_satellite`]; the demo seed calls this as
-/// its admin. The audit names the satellite and every admin-only value set away from its
-/// default (`limits.max_k_omega: 1000000.0 → 5.0`, …).
-pub async fn store_satellite(
+/// No role check: the HTTP path goes through [`create_satellite`]; the demo seed
+/// (`app::passes::seed_demo`) calls this as its admin. The audit names the satellite and every
+/// admin-only value set away from its default (`limits.max_k_omega: 1000000.0 → 5.0`, …).
+pub(super) async fn store_satellite(
     tx: &mut Tx<'_>,
     user: i64,
     input: SatelliteIn,
@@ -163,13 +163,15 @@ pub(crate) fn members(patch: &Value) -> String {
 /// lower role would change one; a patch that leaves them as they are is an operator's). The
 /// NORAD id is fixed once TLEs are stored (they are checked against it); the callsign is
 /// unique among satellites (409 naming `callsign`). The audit says which members the patch
-/// held and every guarded value's old → new.
+/// held and every guarded value's old → new. One write transaction.
 pub async fn patch_satellite(
-    tx: &mut Tx<'_>,
+    pool: &Pool,
     user: &db::User,
     id: i64,
     patch: &Value,
 ) -> AppResult<()> {
+    let mut write = db::begin_write(pool).await?;
+    let tx = &mut write;
     let row = db::satellites::by_id_in(tx, id)
         .await?
         .ok_or_else(|| RuleError::not_found(&format!("satellite {id}")))?;
@@ -206,11 +208,14 @@ pub async fn patch_satellite(
         detail.push_str(&format!("; {c}"));
     }
     audit(tx, Some(user.id), "satellite.edit", &object, Some(&detail)).await?;
+    write.commit().await?;
     Ok(())
 }
 
-/// Deletes a satellite that has no TLEs, passes or packages.
-pub async fn delete_satellite(tx: &mut Tx<'_>, user: i64, id: i64) -> AppResult<()> {
+/// Deletes a satellite that has no TLEs, passes or packages, in one write transaction.
+pub async fn delete_satellite(pool: &Pool, user: i64, id: i64) -> AppResult<()> {
+    let mut write = db::begin_write(pool).await?;
+    let tx = &mut write;
     let (tles, passes, uplinks) = db::satellites::dependents(tx, id).await?;
     if tles + passes + uplinks > 0 {
         return Err(RuleError::conflict(format!(
@@ -228,5 +233,6 @@ pub async fn delete_satellite(tx: &mut Tx<'_>, user: i64, id: i64) -> AppResult<
         None,
     )
     .await?;
+    write.commit().await?;
     Ok(())
 }

@@ -1,29 +1,30 @@
-//! Ground stations: created, edited as JSON merge patches, deleted where nothing depends.
+//! Ground stations: created, edited as JSON merge patches, deleted where nothing depends; each
+//! in one write transaction of its own, audited in it.
 use crate::app::satellites::members;
 use crate::app::AppResult;
 use crate::db;
 use crate::db::audit;
-use crate::db::Tx;
+use crate::db::Pool;
 use crate::domain::patched;
 use crate::domain::stations::StationIn;
 use crate::domain::RuleError;
 use serde_json::Value;
 
-/// Validates and stores a ground station in the caller's transaction.
-pub async fn store_station(tx: &mut Tx<'_>, user: i64, input: &StationIn) -> AppResult<i64> {
+/// Stores a validated ground station, audited, in one write transaction.
+pub async fn store_station(pool: &Pool, user: i64, input: &StationIn) -> AppResult<i64> {
+    let mut write = db::begin_write(pool).await?;
+    let tx = &mut write;
     let id = db::stations::insert(tx, input).await?;
     let object = format!("station/{id}");
     audit(tx, Some(user), "station.create", &object, Some(&input.name)).await?;
+    write.commit().await?;
     Ok(id)
 }
 
 /// Edits a station.
-pub async fn patch_station(
-    tx: &mut Tx<'_>,
-    user: i64,
-    id: i64,
-    patch: &Value,
-) -> AppResult<StationIn> {
+pub async fn patch_station(pool: &Pool, user: i64, id: i64, patch: &Value) -> AppResult<StationIn> {
+    let mut write = db::begin_write(pool).await?;
+    let tx = &mut write;
     let row = db::stations::by_id_in(tx, id)
         .await?
         .ok_or_else(|| RuleError::not_found(&format!("station {id}")))?;
@@ -45,11 +46,14 @@ pub async fn patch_station(
         Some(&members(patch)),
     )
     .await?;
+    write.commit().await?;
     Ok(new)
 }
 
 /// Deletes a station no pass was received by.
-pub async fn delete_station(tx: &mut Tx<'_>, user: i64, id: i64) -> AppResult<()> {
+pub async fn delete_station(pool: &Pool, user: i64, id: i64) -> AppResult<()> {
+    let mut write = db::begin_write(pool).await?;
+    let tx = &mut write;
     let passes = db::stations::passes_of(tx, id).await?;
     if passes > 0 {
         return Err(RuleError::conflict(format!(
@@ -79,5 +83,6 @@ pub async fn delete_station(tx: &mut Tx<'_>, user: i64, id: i64) -> AppResult<()
         None,
     )
     .await?;
+    write.commit().await?;
     Ok(())
 }

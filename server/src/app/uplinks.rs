@@ -372,3 +372,14 @@ pub async fn transition(pool: &Pool, user: &User, id: i64, t: Transition) -> App
     tx.commit().await?;
     Ok(())
 }
+
+/// Audits what was done with package `id` outside the database (`uplink.download`,
+/// `uplink.transmit`, `uplink.transmit_failed`) as `user`, with `detail`, in a write
+/// transaction of its own.
+pub async fn record(pool: &Pool, user: i64, action: &str, id: i64, detail: &str) -> AppResult<()> {
+    let mut tx = db::begin_write(pool).await?;
+    let object = format!("uplink/{id}");
+    audit(&mut tx, Some(user), action, &object, Some(detail)).await?;
+    tx.commit().await?;
+    Ok(())
+}

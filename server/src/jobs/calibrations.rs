@@ -4,7 +4,7 @@
 //! samples, and the satellite's TLE nearest its start), turned into calibration pairs, and all
 //! are pooled by `estimator::calibration::calibrate_passes` (docs/calibrations.md).
 use super::WorkerSetup;
-use crate::db::{self, audit, DbResult, Pool};
+use crate::db::{self, DbResult, Pool};
 use crate::domain::calibrations::{self as domain, BatchRun, NoOrbit, PassMeta};
 use estimator::calibration::{calibrate_passes, PassPairs};
 use estimator::reconstruction::Pass;
@@ -266,7 +266,7 @@ pub async fn run_next_within(pool: &Pool, limits: &mut WorkerSetup) -> DbResult<
     };
     let mut attempt = 0;
     loop {
-        match finish(pool, c.id, &limits.owner, &outcome).await {
+        match crate::app::calibrations::finish(pool, c.id, &limits.owner, &outcome).await {
             Err(e) if e.is_busy() && attempt < 5 => {
                 attempt += 1;
                 tracing::warn!(
@@ -282,41 +282,4 @@ pub async fn run_next_within(pool: &Pool, limits: &mut WorkerSetup) -> DbResult<
 /// Claims and completes one queued calibration with the default limits.
 pub async fn run_next(pool: &Pool) -> DbResult<bool> {
     run_next_within(pool, &mut WorkerSetup::standalone()).await
-}
-
-async fn finish(
-    pool: &Pool,
-    id: i64,
-    owner: &str,
-    outcome: &Result<serde_json::Value, String>,
-) -> DbResult<()> {
-    let mut tx = db::begin_write(pool).await?;
-    let object = format!("calibration/{id}");
-    match outcome {
-        Ok(result) => {
-            if !db::calibrations::succeed(&mut tx, id, owner, &result.to_string()).await? {
-                return Ok(());
-            }
-            let detail = format!(
-                "{} passes used, {} set aside",
-                result["passes_used"].as_array().map_or(0, Vec::len),
-                result["passes_set_aside"].as_array().map_or(0, Vec::len)
-            );
-            audit(
-                &mut tx,
-                None,
-                "calibration.succeeded",
-                &object,
-                Some(&detail),
-            )
-            .await?;
-        }
-        Err(e) => {
-            if !db::calibrations::fail(&mut tx, id, owner, e).await? {
-                return Ok(());
-            }
-            audit(&mut tx, None, "calibration.failed", &object, Some(e)).await?;
-        }
-    }
-    Ok(tx.commit().await?)
 }

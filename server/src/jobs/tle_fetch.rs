@@ -13,7 +13,6 @@ use crate::outbound::{get_capped, redacted, Outbound};
 use chrono::{DateTime, Utc};
 use estimator::time::format_utc;
 use serde::Serialize;
-use serde_json::json;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::watch;
@@ -132,56 +131,26 @@ async fn fetch_one(
     let answer = get_capped(outbound, &url, MAX_ANSWER_BYTES, FETCH_TIMEOUT).await;
     let parsed = elements_of(answer, norad);
     let source = redacted(template);
-    let object = format!("satellite/{satellite_id}");
-    let mut out = SatelliteFetch {
+    let fed = crate::app::tles::Fed {
+        satellite_id,
+        name: &name,
+        norad,
+        source: &source,
+        user,
+    };
+    let out = crate::app::tles::store_fed(pool, &fed, parsed, || {
+        if let Some(m) = metrics {
+            m.tle_fetch_failed();
+        }
+    })
+    .await?;
+    Ok(SatelliteFetch {
         satellite_id,
         norad_id: norad,
-        stored: Vec::new(),
-        already_stored: 0,
-        error: None,
-    };
-    let mut tx = db::begin_write(pool).await?;
-    match parsed {
-        Ok(orbits) => {
-            for t in &orbits {
-                let epoch = format_utc(&t.epoch());
-                // An epoch the satellite has (from the feed, an upload or a paste) is not
-                // stored again, whatever the provider changed in its text.
-                if db::tles::has_epoch(&mut tx, satellite_id, &epoch).await? {
-                    out.already_stored += 1;
-                    continue;
-                }
-                match db::tles::insert_as(&mut tx, satellite_id, t, true).await? {
-                    Some(id) => {
-                        let detail =
-                            format!("TLE {id}, epoch {epoch}, NORAD {norad} from {source}");
-                        db::audit(&mut tx, user, "tle.fetch", &object, Some(&detail)).await?;
-                        out.stored.push(epoch);
-                    }
-                    None => out.already_stored += 1,
-                }
-            }
-        }
-        Err(why) => {
-            tracing::warn!("TLE feed, satellite {satellite_id} (NORAD {norad}): {why}");
-            let detail = format!("NORAD {norad} from {source}: {why}");
-            db::audit(&mut tx, user, "tle.fetch_failed", &object, Some(&detail)).await?;
-            let event = json!({"satellite_id": satellite_id, "satellite": name, "norad_id": norad, "source": source, "error": why});
-            // Once per satellite and minute: an operator pressing fetch again and again, or
-            // several instances, do not flood the channel.
-            let key = format!(
-                "tle.fetch_failed/{satellite_id}/{}",
-                Utc::now().format("%Y-%m-%dT%H:%M")
-            );
-            db::webhooks::enqueue(&mut tx, "tle.fetch_failed", &object, Some(&key), &event).await?;
-            if let Some(m) = metrics {
-                m.tle_fetch_failed();
-            }
-            out.error = Some(why);
-        }
-    }
-    tx.commit().await?;
-    Ok(out)
+        stored: out.stored,
+        already_stored: out.already_stored,
+        error: out.error,
+    })
 }
 
 /// Fetches the feed `template` for every satellite with a NORAD id, one after the other, as
@@ -199,9 +168,7 @@ pub async fn fetch_all(
     for sat in db::tles::fed_satellites(pool).await? {
         satellites.push(fetch_one(pool, outbound, template, sat, user, metrics).await?);
     }
-    let mut tx = db::begin_write(pool).await?;
-    db::tles::fetched(&mut tx, &at).await?;
-    tx.commit().await?;
+    crate::app::tles::mark_fetched(pool, &at).await?;
     Ok(FetchReport {
         source: redacted(template),
         fetched_at: at,

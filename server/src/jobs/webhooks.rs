@@ -5,8 +5,9 @@
 //! every delivery, failure and give-up is in the audit log. Each delivery is signed
 //! (HMAC-SHA256 over `t.body`), carries a severity, a one-line summary and the dashboard page,
 //! and goes out under the outbound rule of `crate::outbound` (docs/webhooks.md).
+use crate::app::webhooks::Delivery;
 use crate::db::Pool;
-use crate::db::{self, audit, DbResult};
+use crate::db::{self, DbResult};
 use crate::outbound::Outbound;
 use chrono::{DateTime, Utc};
 use estimator::passes::{predict_passes, Station};
@@ -230,9 +231,7 @@ pub async fn deliver_due(pool: &Pool, via: &Deliverer, now: DateTime<Utc>) -> Db
             break;
         };
         if !wanted(hook.events.as_deref(), &e.kind) {
-            let mut tx = db::begin_write(pool).await?;
-            db::webhooks::skipped(&mut tx, e.id, &at).await?;
-            tx.commit().await?;
+            crate::app::webhooks::skip(pool, e.id, &at).await?;
             continue;
         }
         let payload: Value = serde_json::from_str(&e.payload).unwrap_or(Value::Null);
@@ -254,32 +253,27 @@ pub async fn deliver_due(pool: &Pool, via: &Deliverer, now: DateTime<Utc>) -> Db
         if let Err(why) = &outcome {
             tracing::warn!("webhook event {} ({}): {why}", e.id, e.kind);
         }
-        let mut tx = db::begin_write(pool).await?;
-        let object = format!("webhook_event/{}", e.id);
-        match outcome {
+        let next;
+        let record = match outcome {
             Ok(()) => {
-                db::webhooks::delivered(&mut tx, e.id, &at).await?;
-                audit(&mut tx, None, "webhook.delivered", &object, Some(&e.kind)).await?;
                 delivered += 1;
+                Delivery::Delivered
             }
             Err(_) => {
                 let attempt = e.attempts + 1;
-                let next = (attempt < MAX_ATTEMPTS).then(|| {
+                next = (attempt < MAX_ATTEMPTS).then(|| {
                     format_utc(
                         &(now + chrono::Duration::from_std(backoff(attempt)).unwrap_or_default()),
                     )
                 });
-                db::webhooks::failed(&mut tx, e.id, FAILED, next.as_deref(), &at).await?;
-                let action = if next.is_some() {
-                    "webhook.failed"
-                } else {
-                    "webhook.gave_up"
-                };
-                let detail = format!("{} (attempt {attempt}): {FAILED}", e.kind);
-                audit(&mut tx, None, action, &object, Some(&detail)).await?;
+                Delivery::Failed {
+                    attempt,
+                    next: next.as_deref(),
+                    error: FAILED,
+                }
             }
-        }
-        tx.commit().await?;
+        };
+        crate::app::webhooks::record(pool, e.id, &e.kind, &at, record).await?;
     }
     Ok(delivered)
 }
@@ -383,14 +377,7 @@ pub async fn check(pool: &Pool, now: DateTime<Utc>) -> DbResult<usize> {
     if events.is_empty() {
         return Ok(0);
     }
-    let mut tx = db::begin_write(pool).await?;
-    let mut queued = 0;
-    for (kind, object, key, event) in &events {
-        queued +=
-            usize::from(db::webhooks::enqueue(&mut tx, kind, object, Some(key), event).await?);
-    }
-    tx.commit().await?;
-    Ok(queued)
+    crate::app::webhooks::enqueue_all(pool, &events).await
 }
 
 #[cfg(test)]

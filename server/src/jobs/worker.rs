@@ -4,7 +4,7 @@
 //! instance looks at the queue next, so start-up requeues nothing.
 use super::setup::{lease_until, WorkerSetup};
 use crate::db::Pool;
-use crate::db::{self, audit, DbResult};
+use crate::db::{self, DbResult};
 use crate::domain::runs::RunParams;
 use estimator::pipeline;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -209,7 +209,7 @@ pub async fn run_next_within(pool: &Pool, limits: &mut WorkerSetup) -> DbResult<
     // taken beyond the busy timeout, try again rather than leave the run `running`.
     let mut attempt = 0;
     loop {
-        match finish(pool, c.id, &limits.owner, &outcome).await {
+        match crate::app::runs::finish(pool, c.id, &limits.owner, &outcome).await {
             Err(e) if e.is_busy() && attempt < FINISH_RETRIES => {
                 attempt += 1;
                 tracing::warn!("worker: storing run {} waits for the database: {e}", c.id);
@@ -217,48 +217,6 @@ pub async fn run_next_within(pool: &Pool, limits: &mut WorkerSetup) -> DbResult<
             other => return other.map(|()| true),
         }
     }
-}
-
-/// Stores a run's outcome and its audit entry in one write transaction, if this worker still
-/// holds the run's lease (else nothing: the run belongs to another instance now).
-async fn finish(
-    pool: &Pool,
-    id: i64,
-    owner: &str,
-    outcome: &Result<serde_json::Value, String>,
-) -> DbResult<()> {
-    let mut tx = db::begin_write(pool).await?;
-    match outcome {
-        Ok(result) => {
-            // The summary is the document without its series (what `GET /runs/{id}` serves).
-            let summary = match result {
-                serde_json::Value::Object(m) => serde_json::Value::Object(
-                    m.iter()
-                        .filter(|(k, _)| k.as_str() != "series")
-                        .map(|(k, v)| (k.clone(), v.clone()))
-                        .collect(),
-                )
-                .to_string(),
-                other => other.to_string(),
-            };
-            if !db::runs::succeed(&mut tx, id, owner, &result.to_string(), &summary).await? {
-                tracing::warn!("run {id}: the lease was lost before the result was stored");
-                return Ok(());
-            }
-            audit(&mut tx, None, "run.succeeded", &format!("run/{}", id), None).await?;
-        }
-        Err(e) => {
-            if !db::runs::fail(&mut tx, id, owner, e).await? {
-                tracing::warn!("run {id}: the lease was lost before the failure was stored");
-                return Ok(());
-            }
-            audit(&mut tx, None, "run.failed", &format!("run/{}", id), Some(e)).await?;
-            let event = serde_json::json!({"run_id": id, "error": e});
-            db::webhooks::enqueue(&mut tx, "run.failed", &format!("run/{id}"), None, &event)
-                .await?;
-        }
-    }
-    Ok(tx.commit().await?)
 }
 
 /// Starts `n` workers (none for 0). They wake on `notify` (new runs) or every few seconds, and

@@ -64,9 +64,7 @@ pub async fn put_alarm_limits(
     Path(id): Path<i64>,
     JsonBody(input): JsonBody<AlarmLimits>,
 ) -> ApiResult<Json<AlarmLimitsOut>> {
-    let mut tx = db::begin_write(&s.pool).await?;
-    crate::app::alarms::set_limits(&mut tx, user.id, id, input.into()).await?;
-    tx.commit().await?;
+    crate::app::alarms::set_limits(&s.pool, user.id, id, input.into()).await?;
     Ok(Json(limits_out(&s, id).await?))
 }
 

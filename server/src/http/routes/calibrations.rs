@@ -1,7 +1,7 @@
 //! Multi-pass calibrations (docs/calibrations.md): a satellite's magnetometer bias from all its
 //! passes of a span, queued like a run and worked by the same workers.
 use super::json_column;
-use crate::db::{self, audit, calibrations::CalibrationRow};
+use crate::db::{self, calibrations::CalibrationRow};
 use crate::domain::calibrations::span;
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{JsonBody, Operator, Require, Viewer};
@@ -90,32 +90,7 @@ pub async fn create_calibration(
     };
     let (from, to) = span(&required(input.from, "from")?, &required(input.to, "to")?)?;
     require_satellite(&s, id).await?;
-    let mut tx = db::begin_write(&s.pool).await?;
-    let passes = db::calibrations::passes_in_span(&mut tx, id, &from, &to).await?;
-    if passes == 0 {
-        return Err(ApiError::unprocessable(format!(
-            "satellite {id} has no pass with samples starting in [{from}, {to}): widen `from`/`to`"
-        ))
-        .field("from"));
-    }
-    let cal = db::calibrations::insert(
-        &mut tx,
-        id,
-        &from,
-        &to,
-        estimator::pipeline::ESTIMATOR_VERSION,
-        Some(user.id),
-    )
-    .await?;
-    audit(
-        &mut tx,
-        Some(user.id),
-        "calibration.queue",
-        &format!("calibration/{cal}"),
-        Some(&format!("satellite {id}, [{from}, {to}), {passes} passes")),
-    )
-    .await?;
-    tx.commit().await?;
+    let cal = crate::app::calibrations::queue(&s.pool, user.id, id, &from, &to).await?;
     s.notify.notify_waiters();
     let out = calibration(&s, cal).await?;
     let location = [(header::LOCATION, format!("/api/v1/calibrations/{cal}"))];

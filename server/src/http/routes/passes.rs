@@ -8,15 +8,13 @@ use crate::http::extract::{Operator, RawBody, Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
 use crate::http::routes::satellites::require_satellite;
 use crate::http::AppState;
-use crate::ingest::{self, FrameReport, Parsed};
+use crate::ingest::{self, FrameReport};
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, Uri};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use estimator::pipeline::Options;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
-use sha2::Digest;
 use utoipa::{IntoParams, ToSchema};
 
 #[derive(Deserialize, IntoParams)]
@@ -30,34 +28,6 @@ pub struct UploadQuery {
     /// `allow` stores bytes already stored for the satellite as one more pass (otherwise 409).
     #[param(pattern = "^allow$")]
     pub duplicate: Option<String>,
-}
-
-/// 409 naming the pass when the satellite already has an upload of these bytes, unless
-/// `?duplicate=allow` (in the upload's transaction, so that two equal uploads cannot race).
-async fn refuse_duplicate(
-    tx: &mut db::Tx<'_>,
-    satellite_id: i64,
-    body: &[u8],
-    duplicate: Option<&str>,
-) -> ApiResult<()> {
-    match duplicate {
-        Some("allow") => return Ok(()),
-        Some(other) => {
-            return Err(ApiError::unprocessable(format!(
-                "`duplicate` may only be `allow`, not `{other}`"
-            ))
-            .field("duplicate"))
-        }
-        None => {}
-    }
-    let sha = hex::encode(sha2::Sha256::digest(body));
-    match db::passes::by_upload_sha256(tx, satellite_id, &sha).await? {
-        Some(existing) => Err(ApiError::conflict(format!(
-            "these bytes (SHA-256 {sha}) are already stored for satellite {satellite_id} as pass {existing} (/api/v1/passes/{existing}); add ?duplicate=allow to store them again"
-        ))
-        .existing_id(existing)),
-        None => Ok(()),
-    }
 }
 
 #[derive(Serialize, ToSchema)]
@@ -76,45 +46,6 @@ pub struct UploadOut {
     /// What to look at: no samples, no run queued and why, an unsteady on-board clock, a TLE
     /// more than 7 days from the pass start.
     pub warnings: Vec<String>,
-}
-
-/// Queues the first run of a new pass, or says why there is none.
-async fn first_run(
-    tx: &mut db::Tx<'_>,
-    pass_id: i64,
-    parsed: &Parsed,
-    user: i64,
-    max_pending: i64,
-    warnings: &mut Vec<String>,
-) -> ApiResult<Option<i64>> {
-    if parsed.telemetry.samples.is_empty() {
-        warnings.push("no magnetometer samples: nothing to reconstruct".to_string());
-        return Ok(None);
-    }
-    // A clock that did not hold still mis-times the samples: stored, not reconstructed.
-    if let Some(w) = parsed.clock.as_ref().and_then(ClockOffset::warning) {
-        warnings.push(w);
-        return Ok(None);
-    }
-    match crate::app::runs::create_run(
-        tx,
-        pass_id,
-        None,
-        Options::default(),
-        Some(user),
-        max_pending,
-    )
-    .await
-    {
-        Ok(r) => Ok(Some(r)),
-        // The pass is stored either way: without a TLE, or with the user's queue full, it
-        // waits for a run queued later.
-        Err(e) if e.is_for_later() => {
-            warnings.push(e.to_string());
-            Ok(None)
-        }
-        Err(e) => Err(e.into()),
-    }
 }
 
 /// Uploads one pass's telemetry: `text/csv`, `application/json`, or `application/octet-stream`
@@ -142,21 +73,16 @@ pub async fn upload_pass(
             .await
             .map_err(ApiError::internal)??;
     ingest::check_limits(&parsed, s.config.max_pass_span_s)?;
-    let mut tx = db::begin_write(&s.pool).await?;
-    refuse_duplicate(&mut tx, id, &bytes, q.duplicate.as_deref()).await?;
-    let pass_id =
-        crate::app::passes::store_pass(&mut tx, id, q.station_id, user.id, &bytes, &parsed).await?;
-    let mut warnings = Vec::new();
-    let run_id = first_run(
-        &mut tx,
-        pass_id,
-        &parsed,
-        user.id,
-        s.config.max_queued_runs,
-        &mut warnings,
-    )
-    .await?;
-    tx.commit().await?;
+    let upload = crate::app::passes::Upload {
+        satellite_id: id,
+        station_id: q.station_id,
+        user_id: user.id,
+        body: &bytes,
+        parsed: &parsed,
+        duplicate: q.duplicate.as_deref(),
+    };
+    let up = crate::app::passes::upload(&s.pool, upload, s.config.max_queued_runs).await?;
+    let (pass_id, run_id, mut warnings) = (up.pass_id, up.run_id, up.warnings);
     if run_id.is_some() {
         s.notify.notify_waiters();
     }

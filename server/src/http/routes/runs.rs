@@ -116,12 +116,8 @@ pub async fn create_run(
             .map_err(|e| ApiError::unprocessable(e.to_string()).field("options.attitude_starts"))?;
     }
     let options = input.options.unwrap_or_default();
-    let mut tx = db::begin_write(&s.pool).await?;
-    // A pass whose on-board clock did not hold still has mis-timed samples: 422 naming it.
-    let clock = db::passes::clock(&mut tx, id).await?;
-    crate::domain::clock::check_run(id, clock.as_ref())?;
     let run_id = crate::app::runs::create_run(
-        &mut tx,
+        &s.pool,
         id,
         input.tle_id,
         options,
@@ -129,7 +125,6 @@ pub async fn create_run(
         s.config.max_queued_runs,
     )
     .await?;
-    tx.commit().await?;
     s.notify.notify_waiters();
     let mut out = run(&s, run_id).await?;
     out.result = None;
@@ -536,25 +531,7 @@ pub async fn cancel_run(
     user: Require<Operator>,
     Path(id): Path<i64>,
 ) -> ApiResult<Response> {
-    let mut tx = db::begin_write(&s.pool).await?;
-    let reason = format!("cancelled by {}", user.name);
-    let status = db::runs::cancel(&mut tx, id, user.id, &reason)
-        .await?
-        .ok_or_else(|| ApiError::not_found(&format!("run {id}")))?;
-    if !matches!(status, RunStatus::Queued | RunStatus::Running) {
-        return Err(ApiError::conflict(format!(
-            "run {id} is {status}: only a queued or running run can be cancelled"
-        )));
-    }
-    db::audit(
-        &mut tx,
-        Some(user.id),
-        "run.cancel",
-        &format!("run/{id}"),
-        Some(status.as_str()),
-    )
-    .await?;
-    tx.commit().await?;
+    crate::app::runs::cancel(&s.pool, user.id, &user.name, id).await?;
     let mut out = run(&s, id).await?;
     out.result = None;
     Ok((StatusCode::ACCEPTED, Json(out)).into_response())

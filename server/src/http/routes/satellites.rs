@@ -86,9 +86,7 @@ async fn insert(
     input: SatelliteIn,
     tles: &[&str],
 ) -> ApiResult<Response> {
-    let mut tx = db::begin_write(&s.pool).await?;
-    let id = crate::app::satellites::create_satellite(&mut tx, user, input, tles).await?;
-    tx.commit().await?;
+    let id = crate::app::satellites::create_satellite(&s.pool, user, input, tles).await?;
     Ok(created(
         format!("/api/v1/satellites/{id}"),
         satellite(s, id).await?,
@@ -242,9 +240,7 @@ pub async fn patch_satellite(
     Path(id): Path<i64>,
     JsonBody(patch): JsonBody<Value, DOCUMENT_JSON>,
 ) -> ApiResult<Json<SatelliteOut>> {
-    let mut tx = db::begin_write(&s.pool).await?;
-    crate::app::satellites::patch_satellite(&mut tx, &user, id, &patch).await?;
-    tx.commit().await?;
+    crate::app::satellites::patch_satellite(&s.pool, &user, id, &patch).await?;
     Ok(Json(satellite(&s, id).await?))
 }
 
@@ -255,9 +251,7 @@ pub async fn delete_satellite(
     user: Require<Admin>,
     Path(id): Path<i64>,
 ) -> ApiResult<StatusCode> {
-    let mut tx = db::begin_write(&s.pool).await?;
-    crate::app::satellites::delete_satellite(&mut tx, user.id, id).await?;
-    tx.commit().await?;
+    crate::app::satellites::delete_satellite(&s.pool, user.id, id).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -268,9 +262,7 @@ pub async fn delete_tle(
     user: Require<Operator>,
     Path(id): Path<i64>,
 ) -> ApiResult<StatusCode> {
-    let mut tx = db::begin_write(&s.pool).await?;
-    crate::app::tles::delete_tle(&mut tx, user.id, id).await?;
-    tx.commit().await?;
+    crate::app::tles::delete_tle(&s.pool, user.id, id).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 

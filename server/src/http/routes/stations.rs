@@ -21,9 +21,7 @@ pub async fn create_station(
     JsonBody(input): JsonBody<dto::StationIn>,
 ) -> ApiResult<Response> {
     let i = StationIn::from(input).validated()?;
-    let mut tx = db::begin_write(&s.pool).await?;
-    let id = crate::app::stations::store_station(&mut tx, user.id, &i).await?;
-    tx.commit().await?;
+    let id = crate::app::stations::store_station(&s.pool, user.id, &i).await?;
     let out = StationRow {
         id,
         name: i.name,
@@ -71,9 +69,7 @@ pub async fn patch_station(
     Path(id): Path<i64>,
     JsonBody(patch): JsonBody<Value>,
 ) -> ApiResult<Json<StationRow>> {
-    let mut tx = db::begin_write(&s.pool).await?;
-    crate::app::stations::patch_station(&mut tx, user.id, id, &patch).await?;
-    tx.commit().await?;
+    crate::app::stations::patch_station(&s.pool, user.id, id, &patch).await?;
     db::stations::by_id(&s.pool, id)
         .await?
         .map(Json)
@@ -87,9 +83,7 @@ pub async fn delete_station(
     user: Require<Admin>,
     Path(id): Path<i64>,
 ) -> ApiResult<StatusCode> {
-    let mut tx = db::begin_write(&s.pool).await?;
-    crate::app::stations::delete_station(&mut tx, user.id, id).await?;
-    tx.commit().await?;
+    crate::app::stations::delete_station(&s.pool, user.id, id).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 

@@ -62,17 +62,7 @@ pub async fn put_tle_source(
         }
         None => "removed".into(),
     };
-    let mut tx = db::begin_write(&s.pool).await?;
-    db::tles::set_source(&mut tx, input.url.as_deref(), admin.id).await?;
-    db::audit(
-        &mut tx,
-        Some(admin.id),
-        "tle_source.set",
-        "tle_source",
-        Some(&detail),
-    )
-    .await?;
-    tx.commit().await?;
+    crate::app::tles::set_source(&s.pool, admin.id, input.url.as_deref(), &detail).await?;
     Ok(Json(db::tles::source(&s.pool).await?))
 }
 

@@ -315,18 +315,8 @@ pub async fn transmit(
     };
     let frame = frame_of(&r);
     let bytes = kiss::wrap(&frame);
-    let object = format!("uplink/{id}");
-    let mut tx = db::begin_write(&s.pool).await?;
     let detail = format!("kiss, {} bytes to {tnc}", bytes.len());
-    db::audit(
-        &mut tx,
-        Some(user.id),
-        "uplink.transmit",
-        &object,
-        Some(detail.as_str()),
-    )
-    .await?;
-    tx.commit().await?;
+    crate::app::uplinks::record(&s.pool, user.id, "uplink.transmit", id, &detail).await?;
     match crate::radio::tnc::send(&tnc, &bytes).await {
         Ok(n) => Ok(Json(TransmitOut {
             uplink_id: id,
@@ -338,17 +328,9 @@ pub async fn transmit(
         })),
         Err(e) => {
             tracing::warn!("uplink {id}: the TNC at {tnc} did not take the frame: {e}");
-            let mut tx = db::begin_write(&s.pool).await?;
             let detail = format!("{tnc}: {e}");
-            db::audit(
-                &mut tx,
-                Some(user.id),
-                "uplink.transmit_failed",
-                &object,
-                Some(detail.as_str()),
-            )
-            .await?;
-            tx.commit().await?;
+            let action = "uplink.transmit_failed";
+            crate::app::uplinks::record(&s.pool, user.id, action, id, &detail).await?;
             Err(ApiError::unavailable(
                 format!("the TNC at {tnc} did not take uplink {id}'s frame: {e}; the package is unchanged (still approved)"),
                 30,
@@ -379,17 +361,7 @@ pub async fn download(
     let r = sendable(&s, id, "downloaded").await?;
     let format = DownloadFormat::parse(q.format.as_deref())?;
     let bytes = download_bytes(&r, format);
-    let mut tx = db::begin_write(&s.pool).await?;
-    let object = format!("uplink/{id}");
-    db::audit(
-        &mut tx,
-        Some(user.id),
-        "uplink.download",
-        &object,
-        Some(format.as_str()),
-    )
-    .await?;
-    tx.commit().await?;
+    crate::app::uplinks::record(&s.pool, user.id, "uplink.download", id, format.as_str()).await?;
     let (ct, ext) = format.media();
     let name = format!("attachment; filename=\"uplink-{id}-{}.{ext}\"", r.sequence);
     let headers = [

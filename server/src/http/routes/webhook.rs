@@ -70,17 +70,7 @@ pub async fn put_webhook(
             )
             .field("url"));
         }
-        let mut tx = db::begin_write(&s.pool).await?;
-        db::webhooks::set(&mut tx, None, admin.id).await?;
-        db::audit(
-            &mut tx,
-            Some(admin.id),
-            "webhook.set",
-            "webhook",
-            Some("removed"),
-        )
-        .await?;
-        tx.commit().await?;
+        crate::app::webhooks::set(&s.pool, admin.id, None, "removed").await?;
         return Ok(Json(None));
     };
     let outbound = Outbound::new(s.config.allow_private_targets);
@@ -134,8 +124,6 @@ pub async fn put_webhook(
         secret: Some(secret.clone()),
         events: input.events.clone(),
     };
-    let mut tx = db::begin_write(&s.pool).await?;
-    db::webhooks::set(&mut tx, Some(&target), admin.id).await?;
     // Only the scheme and host: a URL's user, path or query may be the receiver's secret.
     let mut detail = format!(
         "{} (secret {})",
@@ -145,15 +133,7 @@ pub async fn put_webhook(
     if let Some(events) = &input.events {
         detail += &format!(", events {}", events.join(" "));
     }
-    db::audit(
-        &mut tx,
-        Some(admin.id),
-        "webhook.set",
-        "webhook",
-        Some(&detail),
-    )
-    .await?;
-    tx.commit().await?;
+    crate::app::webhooks::set(&s.pool, admin.id, Some(&target), &detail).await?;
     let mut row = db::webhooks::get(&s.pool).await?;
     if let Some(r) = row.as_mut().filter(|_| generated) {
         r.secret = Some(secret);
@@ -176,22 +156,6 @@ pub async fn test_webhook(
     State(s): State<AppState>,
     admin: Require<Admin>,
 ) -> ApiResult<(StatusCode, Json<TestQueued>)> {
-    let mut tx = db::begin_write(&s.pool).await?;
-    if !db::webhooks::is_set(&mut tx).await? {
-        return Err(ApiError::conflict(
-            "no webhook is set: PUT /api/v1/webhook {\"url\"} first",
-        ));
-    }
-    let event = serde_json::json!({"requested_by": admin.name});
-    let id = db::webhooks::enqueue_one(&mut tx, "test", "webhook", &event).await?;
-    db::audit(
-        &mut tx,
-        Some(admin.id),
-        "webhook.test",
-        &format!("webhook_event/{id}"),
-        None,
-    )
-    .await?;
-    tx.commit().await?;
+    let id = crate::app::webhooks::test(&s.pool, admin.id, &admin.name).await?;
     Ok((StatusCode::ACCEPTED, Json(TestQueued { event_id: id })))
 }
