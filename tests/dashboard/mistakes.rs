@@ -541,7 +541,13 @@ async fn a_log_out_while_a_page_loads_leaves_the_login_form_in_chromium() {
     .await
     .unwrap();
     b.execute("location.hash = '#/'", vec![]).await.unwrap();
-    poll_js(&b, "return window.__held > 0", 10, "the overview asked nothing").await;
+    poll_js(
+        &b,
+        "return window.__held > 0",
+        10,
+        "the overview asked nothing",
+    )
+    .await;
     click(&b, "#logout").await;
     wait_for(&b, "#token", 10).await;
     // From the form on: did anything of the overview appear, even for a moment?
@@ -551,7 +557,13 @@ async fn a_log_out_while_a_page_loads_leaves_the_login_form_in_chromium() {
     )
     .await
     .unwrap();
-    poll_js(&b, "return window.__held === 0", 20, "the held answers never came").await;
+    poll_js(
+        &b,
+        "return window.__held === 0",
+        20,
+        "the held answers never came",
+    )
+    .await;
     // Past the last held answer, and a moment for whatever it would draw.
     b.execute_async("setTimeout(arguments[0], 300)", vec![])
         .await
