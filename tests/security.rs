@@ -52,6 +52,14 @@ pub(crate) async fn counts(s: &Server) -> Vec<i64> {
     out
 }
 
+/// A simulated 120 s pass uploaded as the operator: the upload's answer (its `id`, `run_id`).
+pub(crate) async fn short_pass(c: &reqwest::Client, w: &World) -> Value {
+    let (_, sim) = simulated(120.0);
+    let r = upload_csv(c, w, sim.telemetry.to_csv()).await;
+    assert!(r.status().is_success(), "{}", r.status());
+    r.json().await.unwrap()
+}
+
 pub(crate) async fn upload_csv(c: &reqwest::Client, w: &World, csv: String) -> reqwest::Response {
     // The same simulated pass more than once: duplicates are meant.
     c.post(w.s.url(&format!(
@@ -440,12 +448,7 @@ async fn a_cookie_write_from_another_origin_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let w = World::new(dir.path()).await;
     let c = client();
-    let (_, sim) = simulated(120.0);
-    let up: Value = upload_csv(&c, &w, sim.telemetry.to_csv())
-        .await
-        .json()
-        .await
-        .unwrap();
+    let up = short_pass(&c, &w).await;
     let pass = up["id"].as_i64().unwrap();
     let cookie = session(&c, &w.s, &w.operator.token).await;
     let rerun = |origin: Option<&str>, fetch_site: Option<&str>| {

@@ -80,12 +80,7 @@ async fn passes_no_run_can_bound_are_refused_and_run_options_are_bounded() {
         "nothing of a refused upload is stored"
     );
     // Run options are bounded.
-    let (_, sim) = simulated(120.0);
-    let up: Value = upload_csv(&c, &w, sim.telemetry.to_csv())
-        .await
-        .json()
-        .await
-        .unwrap();
+    let up = short_pass(&c, &w).await;
     let pass = up["id"].as_i64().unwrap();
     for starts in [65.0, 1e9, 0.0] {
         let r = c
@@ -123,12 +118,7 @@ async fn runs_are_cancelled_and_a_run_that_kills_the_process_is_given_up() {
     let dir = tempfile::tempdir().unwrap();
     let w = World::new(dir.path()).await;
     let c = client();
-    let (_, sim) = simulated(120.0);
-    let up: Value = upload_csv(&c, &w, sim.telemetry.to_csv())
-        .await
-        .json()
-        .await
-        .unwrap();
+    let up = short_pass(&c, &w).await;
     let run = up["run_id"].as_i64().unwrap();
     let cancel = |who: String, run: i64| {
         let (c, url) = (c.clone(), w.s.url(&format!("/api/v1/runs/{run}/cancel")));

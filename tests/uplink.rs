@@ -525,7 +525,11 @@ async fn the_gain_proposal(w: &World, run: i64, other_run: i64) {
 async fn count_drafts(w: &World) -> usize {
     let path = format!("/api/v1/satellites/{}/uplinks", w.sat());
     let (_, v) = w.get(&path, &w.operator).await;
-    v["items"].as_array().map_or(0, Vec::len)
+    // An error answer is not "no packages": it fails here.
+    v["items"]
+        .as_array()
+        .unwrap_or_else(|| panic!("not a list of packages: {v}"))
+        .len()
 }
 
 /// The design is bounded: with no permit free (an instance configured with none), both ask
