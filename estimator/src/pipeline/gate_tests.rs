@@ -289,3 +289,107 @@ fn estimates_agree_up_to_three_combined_sigma_on_every_axis() {
         assert_eq!(over.disagreeing, vec!["a vs b (3.0σ)".to_string()]);
     }
 }
+
+/// With a drift, each estimate is compared at its own epoch, and every σ is as written in
+/// `compare_drifting`: the batch's mean over the pass `m·(b + r·t̄)` with
+/// `Σ = P_bb + t̄(P_br + P_rb) + t̄²·P_rr` (its drift columns found by name), against the
+/// calibration; and each batch σ widened by the line's misfit, here a constant offset `δ` of the
+/// smoother from the batch's line, whose RMS is `|m·δ|`. Written out here with distinct drift
+/// variances per axis and cross-covariances, so that each index, sign and product counts.
+/// Catches: the drift columns not found (`==` → `!=`), `da + r` → `da − r` or `da · r`, `m·Σ·mᵀ`
+/// → `m + Σ…`, the misfit's `−` → `+`, and its mean `/ n` → `% n`.
+#[test]
+fn a_drifting_bias_is_compared_at_each_estimates_own_epoch() {
+    let c = seeded();
+    let mut batch = c.batch.clone();
+    let n = c.pass.len();
+    let p = batch.covariance.nrows();
+    let mut cov = nalgebra::DMatrix::zeros(p + 3, p + 3);
+    cov.view_mut((0, 0), (p, p)).copy_from(&batch.covariance);
+    let rate_var = [1.0e4, 4.0e4, 9.0e4];
+    let cross = [50.0, -80.0, 120.0];
+    for i in 0..3 {
+        cov[(p + i, p + i)] = rate_var[i];
+        cov[(6 + i, p + i)] = cross[i];
+        cov[(p + i, 6 + i)] = cross[i];
+    }
+    batch.covariance = cov;
+    for axis in ["x", "y", "z"] {
+        batch
+            .parameter_names
+            .push(format!("bias_drift_{axis}_nT_per_h"));
+    }
+    let rate = Vector3::new(120.0, -60.0, 30.0);
+    let hours: Vec<f64> = c.pass.t_s.iter().map(|t| t / 3600.0).collect();
+    batch.bias_drift = Some(BiasDriftEstimate {
+        rate_nt_per_h: rate,
+        covariance: Matrix3::from_diagonal(&Vector3::from(rate_var)),
+        sample_hours: hours.clone(),
+    });
+    let delta = Vector3::new(30.0, -40.0, 50.0);
+    let mut ekf = c.ekf.clone();
+    for (k, st) in ekf.smoothed.iter_mut().enumerate() {
+        st.mag_bias_nt = batch.bias_at_nt(k) + delta;
+    }
+    let r = gate(&batch, &ekf, c.ekf_gyro.as_ref());
+    let pair = |a: &str, b: &str| {
+        let found = r.consistency.pairs.iter().find(|x| x.a == a && x.b == b);
+        let found = found.unwrap_or_else(|| panic!("no pair {a} vs {b}"));
+        (found.difference_nt, found.sigma_nt)
+    };
+    let m = c.m;
+    let misfit = (m * delta).abs();
+    let close = |got: [f64; 3], want: Vector3<f64>, what: &str| {
+        for i in 0..3 {
+            assert!(
+                (got[i] - want[i]).abs() <= 1e-9 * want[i].abs().max(1.0),
+                "{what}[{i}]: {got:?} against {want:?}"
+            );
+        }
+    };
+    // The mean over the pass, against the calibration.
+    let t_mean = hours.iter().sum::<f64>() / n as f64;
+    let block = |r0: usize, c0: usize| batch.covariance.fixed_view::<3, 3>(r0, c0).clone_owned();
+    let sigma =
+        block(6, 6) + (block(6, p) + block(p, 6)) * t_mean + block(p, p) * (t_mean * t_mean);
+    let mean_cov = m * sigma * m.transpose();
+    let estimates = consistency::BiasEstimates::of(&Solution {
+        batch: &batch,
+        ekf: &ekf,
+        ..c.solution()
+    });
+    let with_calibration = pair("calibration", "batch_mean");
+    close(
+        with_calibration.0,
+        m * (batch.mag_bias_nt + rate * t_mean) - estimates.calibration,
+        "batch_mean − calibration",
+    );
+    close(
+        with_calibration.1,
+        Vector3::from_fn(|i, _| {
+            estimates.calibration_sigma[i].hypot(mean_cov[(i, i)].sqrt().hypot(misfit[i]))
+        }),
+        "σ of batch_mean and calibration",
+    );
+    // The first sample: the batch's start, widened, against the smoother there.
+    close(
+        pair("batch_initial", "smoother_initial").1,
+        Vector3::from_fn(|i, _| {
+            estimates.batch_sigma[i]
+                .hypot(misfit[i])
+                .hypot(ekf.smoothed[0].mag_bias_sigma_nt[i])
+        }),
+        "σ at the first sample",
+    );
+    // The last: the batch's end, widened, against the filter there.
+    let last = c.ekf.filtered.last().unwrap().mag_bias_sigma_nt;
+    close(
+        pair("batch_final", "ekf_final").1,
+        Vector3::from_fn(|i, _| {
+            estimates.batch_final_sigma[i]
+                .hypot(misfit[i])
+                .hypot(last[i])
+        }),
+        "σ at the last sample",
+    );
+}
