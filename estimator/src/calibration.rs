@@ -564,6 +564,28 @@ mod tests {
     /// The start leaves the spikes out: with 2 % of the readings 78 µT off, TWOSTEP over all
     /// of them lands thousands of nT away, over the plausible ones within tens of nT of the
     /// bias; when too few are plausible, all are used.
+    /// The plausibility window is open: a reading exactly 25 % above its model's magnitude is
+    /// left out of the start (`< 0.25`, not `≤`). Here it is the one reading that does not fit,
+    /// so the start is exact without it and off with it.
+    #[test]
+    fn a_reading_exactly_a_quarter_off_is_left_out_of_the_start() {
+        let bias = Vector3::new(4980.0, -560.0, -4710.0);
+        let (mut meas, mut refs) = data(bias, Matrix3::zeros(), 0.0);
+        meas.truncate(200);
+        refs.truncate(200);
+        // |m| / r − 1 is exactly 0.25 in floating point: 50 000 / 40 000.
+        meas.push(Vector3::new(50_000.0, 0.0, 0.0));
+        refs.push(40_000.0);
+        assert_eq!(meas[200].norm() / refs[200] - 1.0, 0.25);
+        let start = linear_start(&meas, &refs, MIN_SAMPLES_BIAS).unwrap();
+        assert!((start - bias).amax() < 1e-6, "{start} vs {bias}");
+        let with_it = twostep_centered(&meas, &refs).unwrap();
+        assert!(
+            (with_it - bias).amax() > 1.0,
+            "the reading moves the start: {with_it}"
+        );
+    }
+
     #[test]
     fn the_linear_start_leaves_spikes_out() {
         let bias = Vector3::new(4980.0, -560.0, -4710.0);

@@ -393,3 +393,32 @@ fn a_drifting_bias_is_compared_at_each_estimates_own_epoch() {
         "σ at the last sample",
     );
 }
+
+/// Too few magnetometer readings for the attitude: the reason names how many, over which
+/// span and how far apart, in numbers. Ten readings 30 s apart from the 101st sample (not the
+/// first, so that the span is a difference of two times). Catches: the span or the spacing as
+/// a sum or a ratio of the times.
+#[test]
+fn too_few_readings_are_named_with_their_span_and_spacing() {
+    let mut pass = seeded().pass.clone();
+    let kept: Vec<usize> = (0..10).map(|i| 100 + 30 * i).collect();
+    for (k, reading) in pass.mag_nt.iter_mut().enumerate() {
+        if !kept.contains(&k) {
+            *reading = None;
+        }
+    }
+    assert_eq!(
+        pass.t_s[100] - pass.t_s[0],
+        100.0,
+        "1 Hz from the first sample"
+    );
+    assert_eq!(
+        attitude_unobservable(&pass).as_deref(),
+        Some(
+            format!(
+                "10 magnetometer samples over 270 s, 30 s apart: the attitude motion needs at least {MIN_ATTITUDE_SAMPLES}"
+            )
+            .as_str()
+        )
+    );
+}
