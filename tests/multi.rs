@@ -435,8 +435,10 @@ async fn sids_frames_posted_to_two_instances_make_one_pass() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("sids.db");
     let admin = token(&db, "admin", "admin");
-    // The frames are of 2018: any reception time is taken.
-    let flags = ["--no-demo", "--sids-time-window-h", "0"];
+    // Heard now (their 2018 spacing kept): a live pass stays open until its last frame's
+    // reception time plus the gap, so frames heard in 2018 would make a pass already due to
+    // close, which either instance's scheduler may close between two posts.
+    let flags = ["--no-demo"];
     let (a, b) = (Server::start(&db, &flags), Server::start(&db, &flags));
     let c = client();
     preset(&c, &a, &admin).await;
@@ -459,23 +461,22 @@ async fn sids_frames_posted_to_two_instances_make_one_pass() {
         .map(|e| e.unwrap().path())
         .collect();
     files.sort();
+    // `data_219992_2018-08-22T13-46-52`: its reception time.
+    let heard = |f: &std::path::PathBuf| {
+        let stamp = f.file_name().unwrap().to_str().unwrap().rsplit('_').next();
+        chrono::NaiveDateTime::parse_from_str(stamp.unwrap(), "%Y-%m-%dT%H-%M-%S")
+            .unwrap()
+            .and_utc()
+    };
+    let shift = chrono::Utc::now() - chrono::Duration::minutes(5) - heard(&files[0]);
     let mut passes = Vec::new();
     for (k, f) in files.iter().enumerate() {
-        // `data_219992_2018-08-22T13-46-52`: its reception time.
-        let stamp = f
-            .file_name()
-            .unwrap()
-            .to_str()
-            .unwrap()
-            .rsplit('_')
-            .next()
-            .unwrap();
-        let (date, time) = stamp.split_once('T').unwrap();
         let s = if k % 2 == 0 { &a } else { &b };
+        let at = (heard(f) + shift).format("%Y-%m-%dT%H:%M:%S%.3fZ");
         let form = [
             ("noradID", "43595".to_string()),
             ("source", "R2TST".to_string()),
-            ("timestamp", format!("{date}T{}Z", time.replace('-', ":"))),
+            ("timestamp", at.to_string()),
             ("frame", hex::encode_upper(std::fs::read(f).unwrap())),
         ];
         let r = c
