@@ -446,6 +446,43 @@ pub fn calibrate_robust(
     })
 }
 
+/// The bias covariance [nT²] that an unestimated residual scale `D` adds to a bias-only
+/// calibration at `bias_nt`, `D`'s three diagonal elements (scale) of a priori 1σ
+/// `sigma_d[0]` and its three off-diagonal ones (non-orthogonality) of `sigma_d[1]`
+/// (dimensionless): the consider covariance `S·Σ_D·Sᵀ`, `S = (H_bᵀ·H_b)⁻¹·H_bᵀ·H_D` the
+/// sensitivity of the least-squares bias to `D`, with `H_b` and `H_D` the partials of
+/// `|B_meas − ΔB| − |B_IGRF|` with respect to `ΔB` (`−uᵀ`) and to `D` at `D = 0` (`−uᵀ·E_ij·c`,
+/// `c = B_meas − ΔB`, `u = c/|c|`), over the readings `used` (Tapley, Schutz & Born,
+/// *Statistical Orbit Determination*, ch. 6, consider covariance analysis). `None` where the
+/// readings do not determine the bias.
+pub fn scale_consider_covariance(
+    meas_nt: &[Vector3<f64>],
+    used: &[bool],
+    bias_nt: &Vector3<f64>,
+    sigma_d: [f64; 2],
+) -> Option<Matrix3<f64>> {
+    let mut hb_hb = Matrix3::<f64>::zeros();
+    let mut hb_hd = nalgebra::Matrix3x6::<f64>::zeros();
+    for (m, _) in meas_nt.iter().zip(used).filter(|(_, u)| **u) {
+        let c = m - bias_nt;
+        let u = c.normalize();
+        let hd = nalgebra::RowVector6::new(
+            u.x * c.x,
+            u.y * c.y,
+            u.z * c.z,
+            u.x * c.y + u.y * c.x,
+            u.x * c.z + u.z * c.x,
+            u.y * c.z + u.z * c.y,
+        );
+        hb_hb += u * u.transpose();
+        hb_hd += u * hd;
+    }
+    let s = hb_hb.cholesky()?.solve(&hb_hd);
+    let sd = nalgebra::Vector6::from_fn(|i, _| sigma_d[i / 3]);
+    let s = s * nalgebra::Matrix6::from_diagonal(&sd);
+    Some(s * s.transpose())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -462,6 +499,67 @@ mod tests {
                 c.bias_sigma_nt[i]
             );
         }
+    }
+
+    /// The consider covariance against what it predicts: 400 beacon-like passes (15 noiseless
+    /// readings) whose magnetometer has a random scale (uniform ±1 %) and non-orthogonality
+    /// (±0.5 %), each fitted by the nonlinear bias-only calibration; the scatter of the biases
+    /// found must match `S·Σ_D·Sᵀ` (per axis within 15 %, the sampling error of a variance from
+    /// 400 draws being 7 %).
+    #[test]
+    fn the_scale_consider_covariance_is_the_scatter_an_unestimated_scale_puts_in_the_bias() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+        let bias = Vector3::new(800.0, -1500.0, 300.0);
+        let dirs: Vec<Vector3<f64>> = (0..15)
+            .map(|k| {
+                let t = k as f64 * 30.0;
+                Vector3::new(
+                    (0.09 * t).cos() * (0.031 * t + 0.4).sin(),
+                    (0.09 * t).sin() * (0.031 * t + 0.4).sin(),
+                    (0.031 * t + 0.4).cos(),
+                )
+            })
+            .collect();
+        let refs: Vec<f64> = (0..15).map(|k| 38_000.0 + 300.0 * k as f64).collect();
+        let clean: Vec<Vector3<f64>> = dirs.iter().zip(&refs).map(|(d, r)| d * *r + bias).collect();
+        let used = vec![true; 15];
+        let bounds = [0.01, 0.005];
+        let sigma = bounds.map(|b| b / 3f64.sqrt());
+        let predicted = scale_consider_covariance(&clean, &used, &bias, sigma).unwrap();
+        let u = |b: f64| rand_distr::Uniform::new(-b, b).unwrap();
+        let mut sum = Matrix3::zeros();
+        let draws = 400;
+        for _ in 0..draws {
+            let mut d = Matrix3::zeros();
+            for i in 0..3 {
+                d[(i, i)] = u(bounds[0]).sample(&mut rng);
+            }
+            for (r, c) in [(0, 1), (0, 2), (1, 2)] {
+                let v = u(bounds[1]).sample(&mut rng);
+                d[(r, c)] = v;
+                d[(c, r)] = v;
+            }
+            let meas: Vec<Vector3<f64>> = dirs
+                .iter()
+                .zip(&refs)
+                .map(|(dir, r)| (Matrix3::identity() + d) * (dir * *r) + bias)
+                .collect();
+            let e = calibrate(&meas, &refs, false).unwrap().bias_nt - bias;
+            sum += e * e.transpose();
+        }
+        let found = sum / draws as f64;
+        for i in 0..3 {
+            let ratio = (found[(i, i)] / predicted[(i, i)]).sqrt();
+            assert!(
+                (0.85..1.15).contains(&ratio),
+                "axis {i}: scatter {:.0} nT, predicted {:.0} nT",
+                found[(i, i)].sqrt(),
+                predicted[(i, i)].sqrt()
+            );
+        }
+        // Zero where the scale is known exactly.
+        let none = scale_consider_covariance(&clean, &used, &bias, [0.0, 0.0]).unwrap();
+        assert!(none.abs().max() < 1e-9);
     }
 
     /// Field vectors of constant-ish magnitude seen from a tumbling body.

@@ -645,6 +645,15 @@ fn smooth<const N: usize>(steps: &[Step<N>], filtered: &[Estimate]) -> Result<Ve
     Ok(smoothed)
 }
 
+/// The attitude's 1σ [rad] from the error-state covariance: `√(P₀₀ + P₁₁ + P₂₂)`, the root of
+/// the trace of its rotation-vector block (rows 0–2 of `[δθ, δΩ, δΔB, …]`), what the step
+/// detector waits on before it trusts the innovations: the usual scalar attitude uncertainty,
+/// the root of the trace of the error angles' covariance (what the smoother and the bench
+/// report as `attitude_sigma_rad`).
+fn attitude_sigma_rad<const N: usize>(p: &SMatrix<f64, N, N>) -> f64 {
+    (p[(0, 0)] + p[(1, 1)] + p[(2, 2)]).sqrt()
+}
+
 /// The filter over the pass (predict, step test, magnetometer and gyro updates per sample; a
 /// detected step replays from its onset), then the smoother.
 fn run<const N: usize>(
@@ -661,7 +670,7 @@ fn run<const N: usize>(
         }
         if let Some(z) = pass.mag_nt[k] {
             let inn = f.mag_innovation(pass, k, &z);
-            let attitude_sigma = (f.p[(0, 0)] + f.p[(1, 1)] + f.p[(2, 2)]).sqrt();
+            let attitude_sigma = attitude_sigma_rad(&f.p);
             if let Some(onset) = f.detector.test(&inn, attitude_sigma, tuning) {
                 f.rewind(onset);
                 k = onset;
@@ -812,6 +821,24 @@ mod tests {
     /// (magnetic torque, gravity gradient, gyroscopic term) for `h` grows by `F·δx·h` to first
     /// order (to 0.5 %; measured 0.03–0.13 %, the O(h·|F|) of the difference itself). Checks
     /// `dynamics_matrix`, `torque_jacobians`, `Nominal::apply` and `::minus` together.
+    #[test]
+    fn the_attitude_sigma_is_the_root_of_the_trace_of_the_rotation_block_only() {
+        // Anisotropic (1, 4, 9 rad²), with cross terms and a large rest that must not count:
+        // √14, where a sum with a sign wrong (√6, √−4) or a product (√13, √9.25) differs.
+        let mut p = SMatrix::<f64, 12, 12>::from_diagonal_element(100.0);
+        p[(0, 0)] = 1.0;
+        p[(1, 1)] = 4.0;
+        p[(2, 2)] = 9.0;
+        p[(0, 1)] = 0.5;
+        p[(1, 0)] = 0.5;
+        p[(2, 3)] = 7.0;
+        assert!((attitude_sigma_rad(&p) - 14f64.sqrt()).abs() < 1e-12);
+        let p9 = SMatrix::<f64, 9, 9>::from_diagonal(&SVector::<f64, 9>::from_fn(|i, _| {
+            [0.25, 0.01, 1e-4, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0][i]
+        }));
+        assert!((attitude_sigma_rad(&p9) - 0.2601f64.sqrt()).abs() < 1e-12);
+    }
+
     #[test]
     fn the_error_dynamics_are_the_derivative_of_the_motion() {
         let (inertia, env, dipole, x) = case();

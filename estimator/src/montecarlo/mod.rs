@@ -121,9 +121,12 @@ pub struct Plan {
     /// Pass length [s].
     pub duration_s: f64,
     pub seed: u64,
-    /// Sparse logs per cadence (2, 5, 10, 30 and 60 s) under model errors, and as many exact-model
-    /// ones per cadence at 2–30 s ([`sparse::cadence_run`], [`sparse::cadence_exact_run`]).
+    /// Sparse logs per cadence (2, 5, 10, 30 and 60 s) under model errors
+    /// ([`sparse::cadence_run`]).
     pub cadence_runs: usize,
+    /// Exact-model sparse logs per cadence at 2–30 s ([`sparse::cadence_exact_run`]): cheap, so
+    /// that a reduced run still has enough of them for a ratio to the Cramér–Rao bound.
+    pub exact_cadence_runs: usize,
     /// Ground passes of 10–25 beacons ([`sparse::beacon_run`]).
     pub beacon_runs: usize,
     /// Days of beacon passes pooled by the multi-pass calibration ([`sparse::day_run`]).
@@ -299,6 +302,7 @@ pub fn run_all(plan: &Plan, workers: usize, now_s: &(dyn Fn() -> f64 + Sync)) ->
     let sparse = sparse::run_sparse(
         plan.seed,
         plan.cadence_runs,
+        plan.exact_cadence_runs,
         plan.beacon_runs,
         plan.day_runs,
         workers,

@@ -6,8 +6,9 @@ use super::report::{
 };
 use super::solution::{a3, time_of};
 use super::{Options, Satellite, ESTIMATOR_VERSION, MODEL_FITS_NOISE_RATIO};
-use crate::calibration::calibrate_robust;
+use crate::calibration::{calibrate_robust, scale_consider_covariance};
 use crate::error::{Error, Result};
+use crate::priors::MAG_SCALE_CONSIDER;
 use crate::reconstruction::Pass;
 use nalgebra::Vector3;
 use std::collections::BTreeMap;
@@ -75,6 +76,20 @@ pub(super) fn calibration_only(
         ),
         None => (cal.bias_nt, cal.bias_sigma_nt),
     };
+    let sigma = sigma * noise_floor_factor(&cal, satellite.mag_noise_nt);
+    // A bias-only fit absorbs part of the magnetometer's unestimated scale into the bias: on a
+    // beacon pass (10–25 readings) that is a systematic error of the order of the noise's own
+    // share, which its σ must carry (a consider parameter).
+    let sigma = if scale_applied {
+        sigma
+    } else {
+        let used: Vec<bool> = (0..meas.len())
+            .map(|i| !cal.outliers.contains(&i))
+            .collect();
+        scale_consider_covariance(&meas, &used, &bias, MAG_SCALE_CONSIDER).map_or(sigma, |c| {
+            Vector3::from_fn(|i, _| (sigma[i] * sigma[i] + c[(i, i)].max(0.0)).sqrt())
+        })
+    };
     unobservable.insert("attitude".into(), reason);
     unobservable.insert(
         "gyro_bias".into(),
@@ -130,4 +145,22 @@ pub(super) fn calibration_only(
             ..Series::default()
         },
     })
+}
+
+/// The factor `max(1, σ_noise/σ̂)` that floors a calibration's bias σ at the magnetometer's
+/// known noise: the fit scales its covariance by the a posteriori variance `σ̂² = cost/(n − p)`,
+/// which over the 7–22 degrees of freedom of a beacon pass scatters so much that `e/σ` follows
+/// Student's t, whose tails beyond 3σ hold ten times the normal's (1.5 % at 7 degrees of
+/// freedom against 0.27 %). The larger of the a priori and a posteriori variance factors is the
+/// geodetic rule (e.g. Koch, *Parameter Estimation and Hypothesis Testing in Linear Models*,
+/// §4.2); a residual above the noise (model errors) still widens σ.
+fn noise_floor_factor(cal: &crate::calibration::Calibration, noise_nt: f64) -> f64 {
+    let n = cal.samples as f64;
+    let p = cal.covariance.nrows() as f64;
+    let posterior_nt = cal.residual_rms_nt * (n / (n - p).max(1.0)).sqrt();
+    if posterior_nt > 0.0 {
+        (noise_nt / posterior_nt).max(1.0)
+    } else {
+        1.0
+    }
 }

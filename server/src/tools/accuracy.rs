@@ -26,9 +26,12 @@ pub struct AccuracyArgs {
     #[arg(long, default_value_t = 20)]
     pub trust_runs: usize,
     /// Sparse logs per cadence (2, 5, 10, 30, 60 s; one and two orbits, 0.5–6 deg/s, with and
-    /// without gyro) under model errors, and as many exact-model ones per cadence at 2–30 s.
+    /// without gyro) under model errors.
     #[arg(long, default_value_t = 20)]
     pub cadence_runs: usize,
+    /// Exact-model sparse logs per cadence at 2–30 s (their ratios to the Cramér–Rao bound).
+    #[arg(long, default_value_t = 20)]
+    pub exact_cadence_runs: usize,
     /// Ground passes of 10–25 beacons 30 s apart (calibration-only).
     #[arg(long, default_value_t = 20)]
     pub beacon_runs: usize,
@@ -62,6 +65,7 @@ pub fn accuracy(a: &AccuracyArgs) -> Result<()> {
         duration_s: a.duration_s,
         seed: a.seed,
         cadence_runs: a.cadence_runs,
+        exact_cadence_runs: a.exact_cadence_runs,
         beacon_runs: a.beacon_runs,
         day_runs: a.day_runs,
     };

@@ -436,11 +436,13 @@ fn seed_of(seed: u64, kind: u64, c: usize, i: usize) -> u64 {
     seed * SEED_STRIDE + kind * KIND_STRIDE + c as u64 * CADENCE_STRIDE + i as u64
 }
 
-/// Runs `cadence_runs` sparse-log runs and exact sparse-log runs per cadence (the exact ones at
-/// 2–30 s only), `beacon_runs` beacon passes and `day_runs` days, on `workers` threads.
+/// Runs `cadence_runs` sparse-log runs and `exact_runs` exact sparse-log runs per cadence (the
+/// exact ones at 2–30 s only), `beacon_runs` beacon passes and `day_runs` days, on `workers`
+/// threads.
 pub fn run_sparse(
     seed: u64,
     cadence_runs: usize,
+    exact_runs: usize,
     beacon_runs: usize,
     day_runs: usize,
     workers: usize,
@@ -467,8 +469,8 @@ pub fn run_sparse(
     });
     let t1 = now_s();
     let exact_cadences = CADENCES_S.iter().filter(|c| **c < SPARSEST_S).count();
-    let cadence_exact = parallel(workers, exact_cadences * cadence_runs, |j| {
-        let (c, i) = (j / cadence_runs, j % cadence_runs);
+    let cadence_exact = parallel(workers, exact_cadences * exact_runs, |j| {
+        let (c, i) = (j / exact_runs, j % exact_runs);
         let (sc, gyro, _) = scenario(6, c, i);
         cadence_exact_run(&sc, gyro, now_s)
     });
