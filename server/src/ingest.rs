@@ -10,7 +10,7 @@ use estimator::time::{format_utc, parse_utc};
 use serde::Deserialize;
 
 /// One frame of a raw-frame upload and what became of it.
-#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, serde::Serialize)]
 pub struct FrameReport {
     pub index: usize,
     /// `extended_beacon` (a sample), `all_zero_sensors`, `beacon` (housekeeping) or `error`.

@@ -107,7 +107,7 @@ pub async fn count_on(tx: &mut Tx<'_>, id: i64, limit: &str, seen: &Seen<'_>) ->
 }
 
 /// An alarm, with its satellite's name and who acknowledged it.
-#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
 pub struct AlarmRow {
     pub id: i64,
     pub satellite_id: i64,

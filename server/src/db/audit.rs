@@ -25,7 +25,7 @@ pub async fn insert(
 }
 
 /// One entry, with the user's name.
-#[derive(Debug, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Serialize, sqlx::FromRow)]
 pub struct AuditRow {
     pub id: i64,
     pub at: String,

@@ -297,7 +297,7 @@ pub async fn frames(pool: &Pool, pass_id: i64, page: &Page) -> DbResult<Vec<Fram
 }
 
 /// One reception of a frame: which station heard it, when, and where it said it was.
-#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
 pub struct ReceptionRow {
     /// The list's cursor: the SiDS reception's id, or a file frame's index + 1.
     #[serde(skip)]

@@ -4,7 +4,7 @@ use crate::db::Pool;
 use crate::domain::stations::StationIn;
 use serde::Serialize;
 
-#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
 pub struct StationRow {
     pub id: i64,
     pub name: String,

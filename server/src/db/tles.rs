@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 /// The columns of a [`TleRow`].
 pub const COLUMNS: &str = "id, name, line1, line2, epoch_utc, omm";
 
-#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
 pub struct TleRow {
     pub id: i64,
     pub name: Option<String>,
@@ -21,12 +21,11 @@ pub struct TleRow {
     /// The OMM (CelesTrak JSON keywords, full precision) when the elements came as OMM: the
     /// orbit is propagated from it, `line1`/`line2` are then its rounded TLE layout.
     #[serde(serialize_with = "omm_object")]
-    #[schema(value_type = Option<Object>)]
     pub omm: Option<String>,
 }
 
 /// The stored OMM text as the JSON object it is.
-fn omm_object<S: Serializer>(omm: &Option<String>, s: S) -> Result<S::Ok, S::Error> {
+pub fn omm_object<S: Serializer>(omm: &Option<String>, s: S) -> Result<S::Ok, S::Error> {
     let raw = omm
         .as_deref()
         .and_then(|t| serde_json::value::RawValue::from_string(t.to_string()).ok());
@@ -121,7 +120,7 @@ pub async fn has_epoch(tx: &mut Tx<'_>, satellite_id: i64, epoch_utc: &str) -> D
 }
 
 /// The mission's TLE feed: a URL with `{norad}`, and when it is fetched.
-#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
 pub struct TleSourceRow {
     /// `{norad}` stands for each satellite's NORAD id.
     pub url: String,

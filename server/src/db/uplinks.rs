@@ -136,7 +136,7 @@ pub async fn set_state(
 }
 
 /// One entry of a satellite's on-board history.
-#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
 pub struct OnboardRow {
     pub id: i64,
     pub uplink_id: i64,

@@ -30,7 +30,7 @@ pub struct UserRow {
 }
 
 /// A token as listed (never its secret).
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema, sqlx::FromRow)]
+#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
 pub struct TokenRow {
     pub id: i64,
     pub user_id: i64,

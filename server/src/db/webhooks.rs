@@ -4,7 +4,7 @@ use crate::db::Pool;
 use serde::Serialize;
 
 /// The webhook as configured (its secret is never read back into it).
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Serialize)]
 pub struct WebhookRow {
     pub url: String,
     pub set_by: Option<String>,

@@ -151,7 +151,7 @@ pub fn api(upload_limit: usize) -> OpenApiRouter<AppState> {
 #[openapi(
     info(title = "MagOps API", description = "Mission control for magnetically controlled satellites: satellites, TLEs, ground stations, pass telemetry, reconstruction runs. Every call but /healthz needs `Authorization: Bearer TOKEN` (or the dashboard's session cookie). Errors are application/problem+json. Each operation's `x-min-role` extension names the least role that may call it: `none` (no credentials), `viewer`, `operator`, `approver` or `admin`."),
     components(schemas(Problem, dto::UplinkIn, dto::Limits, dto::SatelliteIn, satellites::SatelliteOut,
-        dto::StationIn, crate::db::stations::StationRow, stations::StationTokenIn, stations::StationTokenOut, crate::db::tles::TleRow, passes::UploadOut, crate::ingest::FrameReport, runs::RunIn, runs::RunOut, calibrations::CalibrationIn, calibrations::CalibrationOut,
+        dto::StationIn, dto::StationRow, stations::StationTokenIn, stations::StationTokenOut, dto::TleRow, passes::UploadOut, dto::FrameReport, runs::RunIn, runs::RunOut, calibrations::CalibrationIn, calibrations::CalibrationOut,
         users::UserIn, session::LoginIn, dto::User, dto::Role)),
     modifiers(&BearerAuth)
 )]

@@ -16,7 +16,6 @@ use serde::Serialize;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::watch;
-use utoipa::ToSchema;
 
 /// The placeholder of the NORAD id in the feed's URL.
 pub const PLACEHOLDER: &str = "{norad}";
@@ -35,7 +34,7 @@ const LOOK_EVERY: Duration = Duration::from_secs(60);
 static RUNNING: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 /// What a fetch did for one satellite.
-#[derive(Debug, Serialize, ToSchema)]
+#[derive(Debug, Serialize)]
 pub struct SatelliteFetch {
     pub satellite_id: i64,
     pub norad_id: i64,
@@ -48,7 +47,7 @@ pub struct SatelliteFetch {
 }
 
 /// What a fetch did.
-#[derive(Debug, Serialize, ToSchema)]
+#[derive(Debug, Serialize)]
 pub struct FetchReport {
     /// The feed's scheme and host (its path and query are not repeated).
     pub source: String,

@@ -40,9 +40,7 @@ type Labels = (&'static str, &'static str);
 
 /// The plots of `GET /api/v1/runs/{id}/plots/{name}.svg`, in the dashboard's order. The one
 /// list: the route, the renderer and the dashboard (through `/api/v1/meta`) all take it from here.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PlotName {
     FieldMagnitude,

@@ -1,4 +1,5 @@
-//! Housekeeping limits.
+//! Housekeeping limits and alarms.
+use crate::db;
 use crate::domain::alarms;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -107,6 +108,83 @@ impl From<AlarmLimits> for alarms::AlarmLimits {
         Self {
             limits: a.limits.into_iter().map(Into::into).collect(),
             flags: a.flags.into_iter().map(Into::into).collect(),
+        }
+    }
+}
+
+/// An alarm, with its satellite's name and who acknowledged it.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct AlarmRow {
+    pub id: i64,
+    pub satellite_id: i64,
+    pub satellite: String,
+    /// The decoded beacon field.
+    pub field: String,
+    /// `warning` or `critical`.
+    pub severity: String,
+    /// `open` or `acknowledged`.
+    pub state: String,
+    /// The limit broken, e.g. `7000 ≤ battery_voltage_mV ≤ 8400` or `uab_crit set`.
+    pub limit: String,
+    /// Frames that broke it while the alarm was open.
+    pub violations: i64,
+    pub first_pass_id: i64,
+    pub first_frame: i64,
+    /// The first violating frame's time (reception, else corrected on-board), when known.
+    pub first_utc: Option<String>,
+    pub first_value: f64,
+    pub last_pass_id: i64,
+    pub last_frame: i64,
+    pub last_utc: Option<String>,
+    pub last_value: f64,
+    pub opened_at: String,
+    pub acked_at: Option<String>,
+    pub acked_by: Option<String>,
+}
+
+impl From<db::alarms::AlarmRow> for AlarmRow {
+    fn from(a: db::alarms::AlarmRow) -> Self {
+        let db::alarms::AlarmRow {
+            id,
+            satellite_id,
+            satellite,
+            field,
+            severity,
+            state,
+            limit,
+            violations,
+            first_pass_id,
+            first_frame,
+            first_utc,
+            first_value,
+            last_pass_id,
+            last_frame,
+            last_utc,
+            last_value,
+            opened_at,
+            acked_at,
+            acked_by,
+        } = a;
+        Self {
+            id,
+            satellite_id,
+            satellite,
+            field,
+            severity,
+            state,
+            limit,
+            violations,
+            first_pass_id,
+            first_frame,
+            first_utc,
+            first_value,
+            last_pass_id,
+            last_frame,
+            last_utc,
+            last_value,
+            opened_at,
+            acked_at,
+            acked_by,
         }
     }
 }

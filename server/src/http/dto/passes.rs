@@ -1,5 +1,6 @@
 //! Passes, runs and SiDS frames: the on-board clock's offset, a run's status, the SiDS form
-//! and what taking a frame did.
+//! and what taking a frame did, an upload's frames and a frame's receptions.
+use crate::db;
 use crate::domain::{clock, runs};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -130,6 +131,93 @@ impl From<crate::app::live::Taken> for Taken {
             frame_index: t.frame_index,
             duplicate: t.duplicate,
             kind: t.kind,
+        }
+    }
+}
+
+/// One frame of a raw-frame upload and what became of it.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct FrameReport {
+    pub index: usize,
+    /// `extended_beacon` (a sample), `all_zero_sensors`, `beacon` (housekeeping) or `error`.
+    pub kind: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub received_utc: Option<String>,
+    /// The on-board time the frame carries (an extended beacon's `telemetry_time_s`, a
+    /// housekeeping beacon's `uhf_time_s`), uncorrected.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub onboard_utc: Option<String>,
+}
+
+impl From<crate::ingest::FrameReport> for FrameReport {
+    fn from(f: crate::ingest::FrameReport) -> Self {
+        let crate::ingest::FrameReport {
+            index,
+            kind,
+            error,
+            received_utc,
+            onboard_utc,
+            // Never in the answer (`#[serde(skip)]` there): what is stored.
+            decoded: _,
+            raw: _,
+        } = f;
+        Self {
+            index,
+            kind,
+            error,
+            received_utc,
+            onboard_utc,
+        }
+    }
+}
+
+/// One reception of a frame: which station heard it, when, and where it said it was.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ReceptionRow {
+    /// The list's cursor: the SiDS reception's id, or a file frame's index + 1.
+    #[serde(skip)]
+    pub key: i64,
+    /// The frame's index in the pass.
+    pub frame: i64,
+    pub station_id: Option<i64>,
+    /// The station's name, where the reception names a known station.
+    pub station: Option<String>,
+    /// The SiDS `source` (the station's callsign or name as it reported); `null` for a file.
+    pub source: Option<String>,
+    /// When the station received the frame (its own clock).
+    pub received_utc: Option<String>,
+    /// Where the station said it was (SiDS), degrees.
+    pub latitude: Option<f64>,
+    pub longitude: Option<f64>,
+    /// When MagOps took the report (SiDS).
+    pub reported_at: Option<String>,
+}
+
+impl From<db::passes::ReceptionRow> for ReceptionRow {
+    fn from(r: db::passes::ReceptionRow) -> Self {
+        let db::passes::ReceptionRow {
+            key,
+            frame,
+            station_id,
+            station,
+            source,
+            received_utc,
+            latitude,
+            longitude,
+            reported_at,
+        } = r;
+        Self {
+            key,
+            frame,
+            station_id,
+            station,
+            source,
+            received_utc,
+            latitude,
+            longitude,
+            reported_at,
         }
     }
 }

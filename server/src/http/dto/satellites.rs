@@ -1,4 +1,5 @@
 //! Satellites and ground stations as the API accepts and shows them.
+use crate::db;
 use crate::domain::{satellites, stations, uplinks};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -182,6 +183,40 @@ impl From<StationIn> for stations::StationIn {
             alt_m: s.alt_m,
             min_elevation_deg: s.min_elevation_deg,
             callsign: s.callsign,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct StationRow {
+    pub id: i64,
+    pub name: String,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    pub alt_m: f64,
+    pub min_elevation_deg: f64,
+    pub callsign: Option<String>,
+}
+
+impl From<db::stations::StationRow> for StationRow {
+    fn from(s: db::stations::StationRow) -> Self {
+        let db::stations::StationRow {
+            id,
+            name,
+            lat_deg,
+            lon_deg,
+            alt_m,
+            min_elevation_deg,
+            callsign,
+        } = s;
+        Self {
+            id,
+            name,
+            lat_deg,
+            lon_deg,
+            alt_m,
+            min_elevation_deg,
+            callsign,
         }
     }
 }

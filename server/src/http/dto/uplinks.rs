@@ -1,5 +1,6 @@
-//! Uplinks: the draft request, the state, the download formats.
+//! Uplinks: the draft request, the state, the download formats, a package's fields.
 use crate::domain::uplinks;
+use crate::radio::package;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -86,6 +87,57 @@ impl From<uplinks::DownloadFormat> for DownloadFormat {
             uplinks::DownloadFormat::Ax25 => DownloadFormat::Ax25,
             uplinks::DownloadFormat::Kiss => DownloadFormat::Kiss,
             uplinks::DownloadFormat::Hex => DownloadFormat::Hex,
+        }
+    }
+}
+
+/// What a package carries, in physical units.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct Fields {
+    pub version: u8,
+    pub norad_id: u32,
+    /// Per-satellite sequence number.
+    pub sequence: u32,
+    /// Unix seconds.
+    pub created_unix_s: u32,
+    pub valid_from_unix_s: u32,
+    pub valid_until_unix_s: u32,
+    /// `k_ω` [A·m²·s/T] (float32).
+    pub k_omega: f32,
+    /// `k_a` [A·m²/T] (float32).
+    pub k_a: f32,
+    /// Magnetometer bias to subtract [nT], 1 nT steps.
+    #[serde(rename = "mag_bias_nT")]
+    pub mag_bias_nt: [i16; 3],
+    /// Gyro bias to subtract [deg/s], stored in 0.001 deg/s steps.
+    pub gyro_bias_mdps: [i16; 3],
+}
+
+impl From<package::Fields> for Fields {
+    fn from(f: package::Fields) -> Self {
+        let package::Fields {
+            version,
+            norad_id,
+            sequence,
+            created_unix_s,
+            valid_from_unix_s,
+            valid_until_unix_s,
+            k_omega,
+            k_a,
+            mag_bias_nt,
+            gyro_bias_mdps,
+        } = f;
+        Self {
+            version,
+            norad_id,
+            sequence,
+            created_unix_s,
+            valid_from_unix_s,
+            valid_until_unix_s,
+            k_omega,
+            k_a,
+            mag_bias_nt,
+            gyro_bias_mdps,
         }
     }
 }

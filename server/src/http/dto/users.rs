@@ -1,4 +1,4 @@
-//! Roles, permissions and users as the API shows them.
+//! Roles, permissions, users and their tokens as the API shows them.
 use crate::db;
 use crate::domain::roles;
 use serde::{Deserialize, Serialize};
@@ -71,10 +71,11 @@ pub struct User {
 
 impl From<db::User> for User {
     fn from(u: db::User) -> Self {
+        let db::User { id, name, role } = u;
         Self {
-            id: u.id,
-            name: u.name,
-            role: u.role.into(),
+            id,
+            name,
+            role: role.into(),
         }
     }
 }
@@ -96,14 +97,59 @@ pub struct UserRow {
 
 impl From<db::users::UserRow> for UserRow {
     fn from(u: db::users::UserRow) -> Self {
+        let db::users::UserRow {
+            id,
+            name,
+            role,
+            created_at,
+            created_by,
+            root,
+            disabled_at,
+        } = u;
         Self {
-            id: u.id,
-            name: u.name,
-            role: u.role.into(),
-            created_at: u.created_at,
-            created_by: u.created_by,
-            root: u.root,
-            disabled_at: u.disabled_at,
+            id,
+            name,
+            role: role.into(),
+            created_at,
+            created_by,
+            root,
+            disabled_at,
+        }
+    }
+}
+
+/// A token as listed (never its secret).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct TokenRow {
+    pub id: i64,
+    pub user_id: i64,
+    pub label: Option<String>,
+    pub created_at: String,
+    pub expires_at: Option<String>,
+    pub revoked_at: Option<String>,
+    /// The station a per-station token posts SiDS telemetry for (it may do nothing else).
+    pub station_id: Option<i64>,
+}
+
+impl From<db::users::TokenRow> for TokenRow {
+    fn from(t: db::users::TokenRow) -> Self {
+        let db::users::TokenRow {
+            id,
+            user_id,
+            label,
+            created_at,
+            expires_at,
+            revoked_at,
+            station_id,
+        } = t;
+        Self {
+            id,
+            user_id,
+            label,
+            created_at,
+            expires_at,
+            revoked_at,
+            station_id,
         }
     }
 }

@@ -1,7 +1,7 @@
 //! Housekeeping limits and alarms (`docs/housekeeping.md`).
-use crate::db::{self, alarms::AlarmFilter, alarms::AlarmRow};
+use crate::db::{self, alarms::AlarmFilter};
 use crate::domain::alarms::{AlarmState, Severity};
-use crate::http::dto::{AlarmLimits, Flag, Limit};
+use crate::http::dto::{AlarmLimits, AlarmRow, Flag, Limit};
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, Require, Viewer};
 use crate::http::page::{self, enum_param, id_param, List, PageQuery};
@@ -114,7 +114,11 @@ pub async fn list_alarms(
         severity: severity.map(Severity::as_str),
         satellite_id: id_param(q.satellite_id.as_deref(), "satellite_id")?,
     };
-    let rows = db::alarms::list(&s.pool, &filter, &page).await?;
+    let rows: Vec<AlarmRow> = db::alarms::list(&s.pool, &filter, &page)
+        .await?
+        .into_iter()
+        .map(Into::into)
+        .collect();
     Ok(page::respond(&uri, &page, rows, |a: &AlarmRow| a.id))
 }
 
@@ -127,7 +131,7 @@ pub async fn get_alarm(
 ) -> ApiResult<Json<AlarmRow>> {
     db::alarms::by_id(&s.pool, id)
         .await?
-        .map(Json)
+        .map(|a| Json(AlarmRow::from(a)))
         .ok_or_else(|| ApiError::not_found(&format!("alarm {id}")))
 }
 
@@ -142,6 +146,6 @@ pub async fn ack_alarm(
     crate::app::alarms::acknowledge(&s.pool, user.id, id).await?;
     db::alarms::by_id(&s.pool, id)
         .await?
-        .map(Json)
+        .map(|a| Json(AlarmRow::from(a)))
         .ok_or_else(|| ApiError::not_found(&format!("alarm {id}")))
 }

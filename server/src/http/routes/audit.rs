@@ -1,5 +1,6 @@
 //! The audit log.
-use crate::db::{self, audit::AuditFilter, audit::AuditRow};
+use crate::db::{self, audit::AuditFilter};
+use crate::http::dto::AuditRow;
 use crate::http::error::{ApiResult, Problem};
 use crate::http::extract::{Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
@@ -37,6 +38,10 @@ pub async fn list_audit(
         action: q.action.as_deref(),
         object: q.object.as_deref(),
     };
-    let rows = db::audit::list(&s.pool, &filter, &page).await?;
+    let rows: Vec<AuditRow> = db::audit::list(&s.pool, &filter, &page)
+        .await?
+        .into_iter()
+        .map(Into::into)
+        .collect();
     Ok(page::respond(&uri, &page, rows, |r: &AuditRow| r.id))
 }

@@ -8,7 +8,7 @@ use crate::http::extract::{Operator, RawBody, Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
 use crate::http::routes::satellites::require_satellite;
 use crate::http::AppState;
-use crate::ingest::{self, FrameReport};
+use crate::ingest;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, Uri};
 use axum::response::{IntoResponse, Response};
@@ -36,7 +36,7 @@ pub struct UploadOut {
     pub samples: usize,
     pub format: String,
     /// Per-frame outcome of a raw-frame upload.
-    pub frames: Vec<FrameReport>,
+    pub frames: Vec<dto::FrameReport>,
     /// The run queued for the pass, if it has samples, the satellite has a TLE and the
     /// on-board clock held steady.
     pub run_id: Option<i64>,
@@ -100,7 +100,7 @@ pub async fn upload_pass(
         id: pass_id,
         samples: parsed.telemetry.samples.len(),
         format: parsed.format.into(),
-        frames: parsed.frames,
+        frames: parsed.frames.into_iter().map(Into::into).collect(),
         run_id,
         clock: parsed.clock.map(Into::into),
         warnings,
@@ -349,7 +349,7 @@ pub async fn get_frames(
 /// A page of the pass's receptions: which station heard each frame, when, and where it said it
 /// was (a SiDS frame heard by two stations has two receptions; a file upload has one per frame,
 /// by the pass's station). No source MagOps takes carries a ground RSSI, so none is given.
-#[utoipa::path(get, path = "/api/v1/passes/{id}/receptions", params(("id" = i64, Path), PageQuery), responses((status = 200, body = List<db::passes::ReceptionRow>), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
+#[utoipa::path(get, path = "/api/v1/passes/{id}/receptions", params(("id" = i64, Path), PageQuery), responses((status = 200, body = List<dto::ReceptionRow>), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn get_receptions(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -359,13 +359,14 @@ pub async fn get_receptions(
 ) -> ApiResult<Response> {
     require_pass(&s, id).await?;
     let page = q.checked()?;
-    let rows = db::passes::receptions(&s.pool, id, &page).await?;
-    Ok(page::respond(
-        &uri,
-        &page,
-        rows,
-        |r: &db::passes::ReceptionRow| r.key,
-    ))
+    let rows: Vec<dto::ReceptionRow> = db::passes::receptions(&s.pool, id, &page)
+        .await?
+        .into_iter()
+        .map(Into::into)
+        .collect();
+    Ok(page::respond(&uri, &page, rows, |r: &dto::ReceptionRow| {
+        r.key
+    }))
 }
 
 /// The upload exactly as it was received, as a download (`application/octet-stream`,

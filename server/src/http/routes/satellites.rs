@@ -1,6 +1,6 @@
 //! Satellites, their presets and their TLEs.
 use super::{created, json_column};
-use crate::db::{self, satellites::SatelliteRow, tles::TleRow};
+use crate::db::{self, satellites::SatelliteRow};
 use crate::domain::satellites::{
     is_xml, omm_orbits, preset, xml_refused, Gains, SatelliteIn, PRESETS,
 };
@@ -213,7 +213,7 @@ pub async fn upload_tles(
 
 /// A page of the satellite's TLE history, newest epoch first; `from`/`to` on the epoch (one
 /// query).
-#[utoipa::path(get, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path), PageQuery), responses((status = 200, body = List<TleRow>), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
+#[utoipa::path(get, path = "/api/v1/satellites/{id}/tles", params(("id" = i64, Path), PageQuery), responses((status = 200, body = List<dto::TleRow>), (status = 404, body = Problem), (status = 422, body = Problem)), extensions(("x-min-role" = json!("viewer"))))]
 pub async fn list_tles(
     State(s): State<AppState>,
     _user: Require<Viewer>,
@@ -223,8 +223,12 @@ pub async fn list_tles(
 ) -> ApiResult<Response> {
     let page = q.checked()?;
     require_satellite(&s, id).await?;
-    let rows = db::tles::list(&s.pool, id, &page).await?;
-    Ok(page::respond(&uri, &page, rows, |t: &TleRow| {
+    let rows: Vec<dto::TleRow> = db::tles::list(&s.pool, id, &page)
+        .await?
+        .into_iter()
+        .map(Into::into)
+        .collect();
+    Ok(page::respond(&uri, &page, rows, |t: &dto::TleRow| {
         (t.epoch_utc.clone(), t.id)
     }))
 }

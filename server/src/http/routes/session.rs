@@ -104,7 +104,7 @@ pub struct MetaOut {
     /// The roles whose rights the caller has (its own and those below it).
     pub acts_as: Vec<dto::Role>,
     /// The plots of `/api/v1/runs/{id}/plots/{name}.svg`, in display order.
-    pub plots: Vec<PlotName>,
+    pub plots: Vec<dto::PlotName>,
     /// The formats of `/api/v1/uplinks/{id}/download`.
     pub download_formats: Vec<dto::DownloadFormat>,
     /// The default number of attitude starts of a run.
@@ -123,7 +123,7 @@ pub async fn meta(caller: Caller) -> Json<MetaOut> {
             .filter(|r| *r <= me.role)
             .map(Into::into)
             .collect(),
-        plots: PlotName::ALL.to_vec(),
+        plots: PlotName::ALL.into_iter().map(Into::into).collect(),
         download_formats: DownloadFormat::ALL.into_iter().map(Into::into).collect(),
         default_attitude_starts: estimator::pipeline::Options::default().attitude_starts,
         me: me.into(),

@@ -1,8 +1,8 @@
 //! Ground stations.
 use super::created;
-use crate::db::{self, stations::StationRow};
+use crate::db;
 use crate::domain::stations::StationIn;
-use crate::http::dto;
+use crate::http::dto::{self, StationRow};
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, OptionalJsonBody, Require, Viewer};
 use crate::http::page::{self, List, PageQuery};
@@ -43,7 +43,11 @@ pub async fn list_stations(
     uri: Uri,
 ) -> ApiResult<Response> {
     let page = q.checked()?;
-    let rows = db::stations::list(&s.pool, &page).await?;
+    let rows: Vec<StationRow> = db::stations::list(&s.pool, &page)
+        .await?
+        .into_iter()
+        .map(Into::into)
+        .collect();
     Ok(page::respond(&uri, &page, rows, |x: &StationRow| x.id))
 }
 
@@ -56,7 +60,7 @@ pub async fn get_station(
 ) -> ApiResult<Json<StationRow>> {
     db::stations::by_id(&s.pool, id)
         .await?
-        .map(Json)
+        .map(|r| Json(StationRow::from(r)))
         .ok_or_else(|| ApiError::not_found(&format!("station {id}")))
 }
 
@@ -72,7 +76,7 @@ pub async fn patch_station(
     crate::app::stations::patch_station(&s.pool, user.id, id, &patch).await?;
     db::stations::by_id(&s.pool, id)
         .await?
-        .map(Json)
+        .map(|r| Json(StationRow::from(r)))
         .ok_or_else(|| ApiError::not_found(&format!("station {id}")))
 }
 

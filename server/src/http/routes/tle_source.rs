@@ -2,11 +2,12 @@
 //! URL, since it decides where MagOps connects to; an operator may see it and fetch it now (a
 //! fetch only adds element sets of the satellites' own NORAD ids, each epoch once), as a
 //! SatNOGS station owner refreshes TLEs or a Yamcs operator reloads a data link.
-use crate::db::{self, tles::TleSourceRow};
+use crate::db;
+use crate::http::dto::{FetchReport, TleSourceRow};
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Operator, Require};
 use crate::http::AppState;
-use crate::jobs::tle_fetch::{self, FetchReport};
+use crate::jobs::tle_fetch;
 use crate::outbound::{redacted, Outbound};
 use axum::extract::State;
 use axum::Json;
@@ -34,7 +35,7 @@ pub async fn get_tle_source(
     State(s): State<AppState>,
     _user: Require<Operator>,
 ) -> ApiResult<Json<Option<TleSourceRow>>> {
-    Ok(Json(db::tles::source(&s.pool).await?))
+    Ok(Json(db::tles::source(&s.pool).await?.map(Into::into)))
 }
 
 /// Sets or removes the TLE feed (admin): the URL with `{norad}` is fetched for every satellite
@@ -63,7 +64,7 @@ pub async fn put_tle_source(
         None => "removed".into(),
     };
     crate::app::tles::set_source(&s.pool, admin.id, input.url.as_deref(), &detail).await?;
-    Ok(Json(db::tles::source(&s.pool).await?))
+    Ok(Json(db::tles::source(&s.pool).await?.map(Into::into)))
 }
 
 /// Fetches the TLE feed now for every satellite with a NORAD id (operator), and answers what
@@ -90,5 +91,5 @@ pub async fn fetch_tle_source(
         Some(&s.metrics),
     )
     .await?;
-    Ok(Json(report))
+    Ok(Json(report.into()))
 }

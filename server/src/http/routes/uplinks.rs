@@ -35,7 +35,7 @@ pub struct UplinkOut {
     #[schema(value_type = Object)]
     pub fields: Value,
     /// The fields as encoded.
-    pub encoded: Fields,
+    pub encoded: dto::Fields,
     /// Whether `/download` gives its bytes now (approved and not past `valid_until`).
     pub downloadable: bool,
     pub source: String,
@@ -110,7 +110,7 @@ impl<'a> Chains<'a> {
             sequence: r.sequence,
             state: r.state.into(),
             fields: physical(&fields),
-            encoded: fields,
+            encoded: fields.into(),
             downloadable,
             source: r.station_call,
             destination: r.satellite_call,
@@ -380,7 +380,7 @@ pub struct DecodedOut {
     pub destination: Option<String>,
     #[schema(value_type = Object)]
     pub fields: Value,
-    pub encoded: Fields,
+    pub encoded: dto::Fields,
 }
 
 /// Decodes the raw bytes of a package, of its AX.25 frame (with FCS) or of its KISS frame, and
@@ -411,7 +411,7 @@ pub async fn decode(
         source: d.source,
         destination: d.destination,
         fields: physical(&d.fields),
-        encoded: d.fields,
+        encoded: d.fields.into(),
     }))
 }
 

@@ -4,9 +4,9 @@
 use super::created;
 use crate::app::users as app;
 use crate::config::ENROLMENT_HOURS;
-use crate::db::{self, users::TokenRow};
+use crate::db;
 use crate::domain::users::self_or_admin;
-use crate::http::dto::{Role, User, UserRow};
+use crate::http::dto::{Role, TokenRow, User, UserRow};
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, Caller, JsonBody, Require};
 use crate::http::page::{self, List, PageQuery};
@@ -147,7 +147,11 @@ pub async fn list_tokens(
 ) -> ApiResult<Response> {
     self_or_admin(caller.0.id, caller.0.role, id)?;
     let page = q.checked()?;
-    let rows = db::users::tokens_of(&s.pool, id, &page).await?;
+    let rows: Vec<TokenRow> = db::users::tokens_of(&s.pool, id, &page)
+        .await?
+        .into_iter()
+        .map(Into::into)
+        .collect();
     Ok(page::respond(&uri, &page, rows, |t: &TokenRow| t.id))
 }
 

@@ -1,6 +1,7 @@
 //! The mission's webhook (admin): where events go, the secret they are signed with, and which
 //! kinds (see `crate::webhooks`, docs/webhooks.md).
-use crate::db::{self, webhooks::WebhookRow};
+use crate::db;
+use crate::http::dto::WebhookRow;
 use crate::http::error::{ApiError, ApiResult, Problem};
 use crate::http::extract::{Admin, JsonBody, Require};
 use crate::http::AppState;
@@ -47,7 +48,7 @@ pub async fn get_webhook(
     State(s): State<AppState>,
     _admin: Require<Admin>,
 ) -> ApiResult<Json<Option<WebhookRow>>> {
-    Ok(Json(db::webhooks::get(&s.pool).await?))
+    Ok(Json(db::webhooks::get(&s.pool).await?.map(Into::into)))
 }
 
 /// Sets or removes the webhook (admin): events (a package waiting for approval, a run failed, a
@@ -138,7 +139,7 @@ pub async fn put_webhook(
     if let Some(r) = row.as_mut().filter(|_| generated) {
         r.secret = Some(secret);
     }
-    Ok(Json(row))
+    Ok(Json(row.map(Into::into)))
 }
 
 /// The test event queued.
