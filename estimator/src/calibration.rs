@@ -501,6 +501,95 @@ mod tests {
         }
     }
 
+    /// The residual's gradient and the normal equations against central finite differences of
+    /// the residual alone (`residual_only`, no gradient code), with every parameter block in
+    /// play: bias, `D`, `C`, a bias step, a reading left out and the coupling prior.
+    #[test]
+    fn the_scalar_gradient_and_normal_equations_match_finite_differences() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(29);
+        let u = |b: f64| rand_distr::Uniform::new(-b, b).unwrap();
+        let n = 40;
+        let meas: Vec<Vector3<f64>> = (0..n)
+            .map(|_| Vector3::from_fn(|_, _| u(40_000.0).sample(&mut rng)))
+            .collect();
+        let refs: Vec<f64> = meas.iter().map(|m| m.norm() * 0.97).collect();
+        let dip: Vec<Vector3<f64>> = (0..n)
+            .map(|_| Vector3::from_fn(|_, _| u(0.2).sample(&mut rng)))
+            .collect();
+        let mut used = vec![true; n];
+        used[5] = false;
+        let steps = [20usize];
+        let mut p = Scalar {
+            meas: &meas,
+            reference: &refs,
+            dipole: Some(&dip),
+            used: &used,
+            full: true,
+            coupling_weight: 0.5,
+            steps: &steps,
+        };
+        // bias, D (6), C (9), the step (3).
+        let typical = |i: usize| match i {
+            0..=2 | 18..=20 => 1000.0,
+            3..=8 => 0.02,
+            _ => 2000.0,
+        };
+        let x = DVector::from_fn(21, |i, _| u(typical(i)).sample(&mut rng));
+        let r_at = |x: &DVector<f64>, k: usize| {
+            let sh = p.shared(x);
+            p.residual_only(&sh, x, k).unwrap()
+        };
+        let fd = |k: usize, i: usize| {
+            let h = 1e-4 * typical(i);
+            let (mut a, mut b) = (x.clone(), x.clone());
+            a[i] += h;
+            b[i] -= h;
+            (r_at(&a, k) - r_at(&b, k)) / (2.0 * h)
+        };
+        let sh = p.shared(&x);
+        let mut jtj = DMatrix::<f64>::zeros(21, 21);
+        let mut jtr = DVector::<f64>::zeros(21);
+        let mut cost = 0.0;
+        for k in 0..n {
+            let (r, g) = p.residual_with(&sh, &x, k).unwrap();
+            assert!((r - r_at(&x, k)).abs() < 1e-9, "sample {k}: residual");
+            let d = DVector::from_fn(21, |i, _| fd(k, i));
+            for i in 0..21 {
+                assert!(
+                    (g[i] - d[i]).abs() < 1e-6 * d[i].abs().max(1e-3 / typical(i)),
+                    "sample {k}, parameter {i}: {} vs {}",
+                    g[i],
+                    d[i]
+                );
+            }
+            assert!(g[21..].iter().all(|v| *v == 0.0));
+            if used[k] {
+                jtj += &d * d.transpose();
+                jtr += &d * r;
+                cost += r * r;
+            }
+        }
+        for i in 9..18 {
+            jtj[(i, i)] += 0.5;
+            jtr[i] += 0.5 * x[i];
+            cost += 0.5 * x[i] * x[i];
+        }
+        let normal = p.linearize(&x).unwrap();
+        assert_eq!(normal.residuals, n - 1);
+        assert!((normal.cost - cost).abs() < 1e-9 * cost);
+        assert!((p.cost(&x).unwrap() - cost).abs() < 1e-9 * cost);
+        assert!(
+            (&normal.jtj - &jtj).abs().max() < 1e-5 * jtj.abs().max(),
+            "JᵀJ differs by {}",
+            (&normal.jtj - &jtj).abs().max()
+        );
+        assert!(
+            (&normal.jtr - &jtr).abs().max() < 1e-5 * jtr.abs().max(),
+            "Jᵀr differs by {}",
+            (&normal.jtr - &jtr).abs().max()
+        );
+    }
+
     /// The consider covariance against what it predicts: 400 beacon-like passes (15 noiseless
     /// readings) whose magnetometer has a random scale (uniform ±1 %) and non-orthogonality
     /// (±0.5 %), each fitted by the nonlinear bias-only calibration; the scatter of the biases

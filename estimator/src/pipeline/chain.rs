@@ -92,13 +92,28 @@ pub(super) fn chain(
         None => pass,
     };
     let m = Matrix3::identity() + scale.unwrap_or_else(Matrix3::zeros);
+    // The batch takes its noise level (the weight of its residuals, its Huber threshold and
+    // what counts as "at the noise" in its search) from the calibration's residual. On the
+    // corrected readings that is the 9-parameter fit's: the bias-only residual also holds the
+    // scale error just removed (370 against 300 nT on a log with 1 % scale error, so that a
+    // wrong motion at 1.46× the noise passed for one at the noise).
+    let search_cal = match (&scale, &full) {
+        (Some(_), Some(f)) => Calibration {
+            residual_rms_nt: f.residual_rms_nt.min(cal.residual_rms_nt),
+            ..cal.clone()
+        },
+        _ => cal.clone(),
+    };
     let extras = Extras {
         residual_dipole: options.estimate_residual_dipole,
         inertia: options.estimate_inertia,
         inertia_scale: options.estimate_inertia && pass.has_dipole(),
         coupling: coupling_wanted,
         // With the torquers' field on the magnetometer the scalar calibration trades `D`
-        // against `C`; the batch's vector residual sees `D·B` apart from `C·m`.
+        // against `C`; the batch's vector residual sees `D·B` apart from `C·m`. (Estimating
+        // what an applied scalar `D` left, as well, halved the worst bias of the 1 Hz trust
+        // passes, but on a drifting bias `D` took part of the drift: EKF 26 → 50 nT off at the
+        // end in `tests/trust.rs`; left for a batch that decides `D` and the drift together.)
         mag_scale: coupling_wanted && options.full_calibration,
         bias_steps: 0,
         bias_drift: false,
@@ -109,7 +124,7 @@ pub(super) fn chain(
             let searched = reconstruct(
                 &pass,
                 &inertia_nominal,
-                &cal,
+                &search_cal,
                 &BatchOptions {
                     attitude_starts: options.attitude_starts,
                     extras,

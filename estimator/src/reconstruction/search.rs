@@ -161,13 +161,23 @@ pub(super) fn search(
             ..Extras::default()
         },
     ];
-    let rounds = if options.extras.residual_dipole { 2 } else { 1 };
-    let tries = first_extras[..rounds]
+    // A third round, where both lost the motion, fits a first window of half the length with
+    // the dipole: a tumble under a few mA·m² turns off its torque-free path as
+    // `½·|m×B|/|J|·t²` (39° in 150 s at 3 mA·m² for SiriusSat), so halving the window quarters
+    // what the first fit must follow. Gained a 30 s log of the bench (4 deg/s, no gyro).
+    let rounds = if options.extras.residual_dipole { 3 } else { 1 };
+    let round_list = [
+        (first_extras[0], 1),
+        (first_extras[1], 1),
+        (first_extras[1], 2),
+    ];
+    let tries = round_list[..rounds]
         .iter()
-        .flat_map(|e| rates.iter().map(move |w| (*e, *w)));
+        .flat_map(|e| rates.iter().map(move |w| (e.0, e.1, *w)));
     let mut found: Option<(Stage, Search)> = None;
     let mut last_err = None;
-    for (first_extras, omega0) in tries {
+    for (first_extras, divisor, omega0) in tries {
+        let window = first_window(pass, options, &omega0);
         let s = Search {
             pass,
             inertia: &inertia,
@@ -176,7 +186,9 @@ pub(super) fn search(
             steps_at: &steps_at,
             c0,
             noise_nt,
-            first_window: first_window(pass, options, &omega0),
+            first_window: (window / divisor)
+                .max(FIRST_WINDOW_FLOOR_SAMPLES)
+                .min(window),
             first_extras,
             omega0,
             bias0,
