@@ -312,3 +312,23 @@ fn a_fast_30_s_log_takes_its_gyro_bias_from_the_invariants() {
 fn a_fast_30_s_log_without_gyro_finds_its_rate_on_a_grid() {
     assert_at_global_minimum("sparse_30s_rate_grid.json");
 }
+
+/// A slow 5 s log without gyro (two orbits, 0.83 deg/s, a 1 % scale error among the model
+/// errors): the search took its noise level from the bias-only calibration's residual (370 nT,
+/// the scale error it held included), so a wrong motion at 542 nT passed for one at the noise
+/// and the chain ended calibration-only at 690 nT (bench run 21 at fde328d,
+/// tests/data/sparse_5s_noise_of_the_scale_fit.json). With the noise of the 9-parameter fit
+/// whose scale was applied (299 nT), the first start reaches 301 nT.
+#[test]
+fn a_log_with_a_scale_error_is_searched_at_the_noise_of_the_scale_fit() {
+    assert_at_global_minimum("sparse_5s_noise_of_the_scale_fit.json");
+}
+
+/// A 30 s log at 4.0 deg/s without gyro (two orbits, model errors): every start of the two
+/// search rounds lost the motion, with the right noise level too (calibration-only, 1.6–1.7 µT;
+/// bench run 61 at fde328d, tests/data/sparse_30s_half_first_window.json). The third round,
+/// the residual dipole in a first window of half the length, reaches 286 nT.
+#[test]
+fn a_30_s_log_needs_a_shorter_first_window_with_the_dipole() {
+    assert_at_global_minimum("sparse_30s_half_first_window.json");
+}
