@@ -550,7 +550,7 @@ mod tests {
         let mut jtj = DMatrix::<f64>::zeros(21, 21);
         let mut jtr = DVector::<f64>::zeros(21);
         let mut cost = 0.0;
-        for k in 0..n {
+        for (k, in_use) in used.iter().enumerate() {
             let (r, g) = p.residual_with(&sh, &x, k).unwrap();
             assert!((r - r_at(&x, k)).abs() < 1e-9, "sample {k}: residual");
             let d = DVector::from_fn(21, |i, _| fd(k, i));
@@ -563,7 +563,7 @@ mod tests {
                 );
             }
             assert!(g[21..].iter().all(|v| *v == 0.0));
-            if used[k] {
+            if *in_use {
                 jtj += &d * d.transpose();
                 jtr += &d * r;
                 cost += r * r;
