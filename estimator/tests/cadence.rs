@@ -110,6 +110,19 @@ fn a_beacon_pass_is_a_calibration_only_result() {
         .mag_bias_sigma_nt
         .iter()
         .all(|s| *s > 20.0 && *s < 600.0));
+    // What the dashboard plots for it: the times and |B_IGRF| of every sample, nothing else.
+    assert_eq!(r.series.time_utc.len(), 15);
+    assert_eq!(
+        r.series.time_utc[0],
+        estimator::time::format_utc(&sim.telemetry.samples[0].time)
+    );
+    assert_eq!(r.series.igrf_total_nt.len(), 15);
+    assert!(r
+        .series
+        .igrf_total_nt
+        .iter()
+        .all(|b| (20_000.0..65_000.0).contains(b)));
+    assert!(r.series.batch_q.is_empty() && r.series.ekf_q.is_empty());
 }
 
 /// The same pass against the wrong orbit (another satellite's TLE): the calibration does not

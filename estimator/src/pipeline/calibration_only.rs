@@ -164,3 +164,43 @@ fn noise_floor_factor(cal: &crate::calibration::Calibration, noise_nt: f64) -> f
         1.0
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::noise_floor_factor;
+    use crate::calibration::Calibration;
+    use nalgebra::{DMatrix, Matrix3, Vector3};
+
+    fn fit(samples: usize, residual_rms_nt: f64) -> Calibration {
+        Calibration {
+            bias_nt: Vector3::zeros(),
+            bias_sigma_nt: Vector3::repeat(100.0),
+            scale: Matrix3::zeros(),
+            scale_sigma: None,
+            coupling: None,
+            covariance: DMatrix::identity(3, 3),
+            residual_rms_nt,
+            iterations: 3,
+            samples,
+            outliers: Vec::new(),
+        }
+    }
+
+    /// 15 readings, 3 parameters: `σ̂ = rms·√(15/12)`. Below the noise the σ is scaled up to it,
+    /// above it (model errors) it is left as the fit gave it.
+    #[test]
+    fn the_noise_floor_scales_a_fit_below_the_noise_up_to_it_and_no_other() {
+        let below = noise_floor_factor(&fit(15, 200.0), 300.0);
+        assert!(
+            (below - 300.0 / (200.0 * 1.25f64.sqrt())).abs() < 1e-12,
+            "{below}"
+        );
+        assert_eq!(noise_floor_factor(&fit(15, 400.0), 300.0), 1.0);
+        // Exactly at the noise, and a fit with no residual at all (nothing to scale by).
+        assert_eq!(
+            noise_floor_factor(&fit(15, 300.0 / 1.25f64.sqrt()), 300.0),
+            1.0
+        );
+        assert_eq!(noise_floor_factor(&fit(15, 0.0), 300.0), 1.0);
+    }
+}
