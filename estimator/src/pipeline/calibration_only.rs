@@ -150,10 +150,10 @@ pub(super) fn calibration_only(
 /// The factor `max(1, σ_noise/σ̂)` that floors a calibration's bias σ at the magnetometer's
 /// known noise: the fit scales its covariance by the a posteriori variance `σ̂² = cost/(n − p)`,
 /// which over the 7–22 degrees of freedom of a beacon pass scatters so much that `e/σ` follows
-/// Student's t, whose tails beyond 3σ hold ten times the normal's (1.5 % at 7 degrees of
-/// freedom against 0.27 %). The larger of the a priori and a posteriori variance factors is the
-/// geodetic rule (e.g. Koch, *Parameter Estimation and Hypothesis Testing in Linear Models*,
-/// §4.2); a residual above the noise (model errors) still widens σ.
+/// Student's t, whose tails beyond 3σ hold up to seven times the normal's (2.0 % at 7 degrees
+/// of freedom, 0.66 % at 22, against 0.27 %). Taking the larger of the a priori and the a
+/// posteriori variance factor is the usual rule where the sensor's noise is known; a residual
+/// above the noise (model errors) still widens σ.
 fn noise_floor_factor(cal: &crate::calibration::Calibration, noise_nt: f64) -> f64 {
     let n = cal.samples as f64;
     let p = cal.covariance.nrows() as f64;
