@@ -503,7 +503,7 @@ mod tests {
 
     /// The residual's gradient and the normal equations against central finite differences of
     /// the residual alone (`residual_only`, no gradient code), with every parameter block in
-    /// play: bias, `D`, `C`, a bias step, a reading left out and the coupling prior.
+    /// play: bias, `D`, `C`, two bias steps, a reading left out and the coupling prior.
     #[test]
     fn the_scalar_gradient_and_normal_equations_match_finite_differences() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(29);
@@ -518,7 +518,7 @@ mod tests {
             .collect();
         let mut used = vec![true; n];
         used[5] = false;
-        let steps = [20usize];
+        let steps = [12usize, 28];
         let mut p = Scalar {
             meas: &meas,
             reference: &refs,
@@ -528,13 +528,13 @@ mod tests {
             coupling_weight: 0.5,
             steps: &steps,
         };
-        // bias, D (6), C (9), the step (3).
+        // bias, D (6), C (9), the two steps (3 each).
         let typical = |i: usize| match i {
-            0..=2 | 18..=20 => 1000.0,
+            0..=2 | 18..=23 => 1000.0,
             3..=8 => 0.02,
             _ => 2000.0,
         };
-        let x = DVector::from_fn(21, |i, _| u(typical(i)).sample(&mut rng));
+        let x = DVector::from_fn(24, |i, _| u(typical(i)).sample(&mut rng));
         let r_at = |x: &DVector<f64>, k: usize| {
             let sh = p.shared(x);
             p.residual_only(&sh, x, k).unwrap()
@@ -547,14 +547,14 @@ mod tests {
             (r_at(&a, k) - r_at(&b, k)) / (2.0 * h)
         };
         let sh = p.shared(&x);
-        let mut jtj = DMatrix::<f64>::zeros(21, 21);
-        let mut jtr = DVector::<f64>::zeros(21);
+        let mut jtj = DMatrix::<f64>::zeros(24, 24);
+        let mut jtr = DVector::<f64>::zeros(24);
         let mut cost = 0.0;
         for (k, in_use) in used.iter().enumerate() {
             let (r, g) = p.residual_with(&sh, &x, k).unwrap();
             assert!((r - r_at(&x, k)).abs() < 1e-9, "sample {k}: residual");
-            let d = DVector::from_fn(21, |i, _| fd(k, i));
-            for i in 0..21 {
+            let d = DVector::from_fn(24, |i, _| fd(k, i));
+            for i in 0..24 {
                 assert!(
                     (g[i] - d[i]).abs() < 1e-6 * d[i].abs().max(1e-3 / typical(i)),
                     "sample {k}, parameter {i}: {} vs {}",
@@ -562,7 +562,6 @@ mod tests {
                     d[i]
                 );
             }
-            assert!(g[21..].iter().all(|v| *v == 0.0));
             if *in_use {
                 jtj += &d * d.transpose();
                 jtr += &d * r;
