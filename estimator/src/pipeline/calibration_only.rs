@@ -69,26 +69,26 @@ pub(super) fn calibration_only(
             ),
         );
     }
+    // The σ of the fit whose bias is sent, floored at the magnetometer's noise by that fit's
+    // own residual; a bias-only fit also carries the scale it did not estimate (on a beacon
+    // pass a systematic error of the order of the noise's own share), as a consider parameter.
     let (bias, sigma) = match full.as_ref().filter(|_| scale_applied) {
         Some(f) => (
             f.bias_nt,
-            Vector3::from_fn(|i, _| f.covariance[(i, i)].max(0.0).sqrt()),
+            Vector3::from_fn(|i, _| f.covariance[(i, i)].max(0.0).sqrt())
+                * noise_floor_factor(f, satellite.mag_noise_nt),
         ),
-        None => (cal.bias_nt, cal.bias_sigma_nt),
-    };
-    let sigma = sigma * noise_floor_factor(&cal, satellite.mag_noise_nt);
-    // A bias-only fit absorbs part of the magnetometer's unestimated scale into the bias: on a
-    // beacon pass (10–25 readings) that is a systematic error of the order of the noise's own
-    // share, which its σ must carry (a consider parameter).
-    let sigma = if scale_applied {
-        sigma
-    } else {
-        let used: Vec<bool> = (0..meas.len())
-            .map(|i| !cal.outliers.contains(&i))
-            .collect();
-        scale_consider_covariance(&meas, &used, &bias, MAG_SCALE_CONSIDER).map_or(sigma, |c| {
-            Vector3::from_fn(|i, _| (sigma[i] * sigma[i] + c[(i, i)].max(0.0)).sqrt())
-        })
+        None => {
+            let sigma = cal.bias_sigma_nt * noise_floor_factor(&cal, satellite.mag_noise_nt);
+            let used: Vec<bool> = (0..meas.len())
+                .map(|i| !cal.outliers.contains(&i))
+                .collect();
+            let sigma = scale_consider_covariance(&meas, &used, &cal.bias_nt, MAG_SCALE_CONSIDER)
+                .map_or(sigma, |c| {
+                    Vector3::from_fn(|i, _| (sigma[i] * sigma[i] + c[(i, i)].max(0.0)).sqrt())
+                });
+            (cal.bias_nt, sigma)
+        }
     };
     unobservable.insert("attitude".into(), reason);
     unobservable.insert(
