@@ -385,9 +385,10 @@ async fn live_passes_get_the_clock_offset_when_they_close() {
         "an open pass has no offset yet: {open}"
     );
     let pool = crate::common::pool(&db).await;
+    // Heard in 2019, posted now: both close 10 minutes after their last arrival.
     let mut closed = magops::app::live::close_due(
         &pool,
-        t1 + Duration::hours(1),
+        Utc::now() + magops::app::live::PASS_GAP + Duration::minutes(1),
         32,
         magops::config::DEFAULT_MAX_PASS_HOURS * 3600.0,
     )

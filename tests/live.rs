@@ -95,7 +95,7 @@ async fn sids_frames_become_passes_that_close_into_runs() {
         open["live_until"].is_string(),
         "an open pass says until when: {open}"
     );
-    the_quiet_pass_closes_into_a_run(&w, pass, later).await;
+    the_quiet_pass_closes_into_a_run(&w, pass, second, later).await;
 }
 
 /// Thirty frames 10 s apart from one station: one pass, while frames keep coming; its id.
@@ -215,21 +215,39 @@ async fn bad_forms_and_roles_are_refused(w: &World) {
 }
 
 /// Closing: the first pass (quiet for more than 10 minutes) gets its 30 samples and a run;
-/// the second is still open.
+/// the second is still open. Its frames were heard in 2019 but posted just now: 10 minutes after
+/// the last one's reception it stays open (it closes 10 minutes after the later of reception
+/// and arrival, so that frames posted late are not split into passes), and it closes once
+/// its `live_until`, 10 minutes after its last arrival, is past.
 async fn the_quiet_pass_closes_into_a_run(
     w: &World,
     pass: i64,
+    second: i64,
     later: chrono::DateTime<chrono::Utc>,
 ) {
     let pool = w.pool().await;
-    let closed = magops::app::live::close_due(
-        &pool,
-        later + chrono::Duration::minutes(1),
-        32,
-        magops::config::DEFAULT_MAX_PASS_HOURS * 3600.0,
-    )
-    .await
-    .unwrap();
+    let span = magops::config::DEFAULT_MAX_PASS_HOURS * 3600.0;
+    let closed =
+        magops::app::live::close_due(&pool, later + chrono::Duration::minutes(1), 32, span)
+            .await
+            .unwrap();
+    assert_eq!(closed, Vec::<i64>::new(), "closed by reception time alone");
+    let until = |p: &Value| estimator::time::parse_utc(p["live_until"].as_str().unwrap()).unwrap();
+    let (_, first) = w.get(&format!("/api/v1/passes/{pass}"), &w.operator).await;
+    let (_, next) = w
+        .get(&format!("/api/v1/passes/{second}"), &w.operator)
+        .await;
+    let (first, next) = (until(&first), until(&next));
+    let posted = chrono::Utc::now();
+    assert!(
+        first > posted + chrono::Duration::minutes(9)
+            && next > first + chrono::Duration::milliseconds(1),
+        "open 10 minutes after their last arrival: {first} and {next}, now {posted}"
+    );
+    let closed =
+        magops::app::live::close_due(&pool, first + chrono::Duration::milliseconds(1), 32, span)
+            .await
+            .unwrap();
     assert_eq!(closed, vec![pass]);
     let (_, p) = w.get(&format!("/api/v1/passes/{pass}"), &w.operator).await;
     assert_eq!(p["samples"], 30, "{p}");
@@ -250,6 +268,45 @@ async fn the_quiet_pass_closes_into_a_run(
             .await
             .unwrap();
     assert_eq!(receptions, 40);
+}
+
+/// A backfill: frames heard in 2019, posted one by one now while the closer keeps running (as
+/// every instance's scheduler does each minute). They stay one pass; closing by reception time
+/// alone (as before) closed the pass after its first frame and split the rest, one pass each.
+#[tokio::test(flavor = "multi_thread")]
+async fn frames_posted_late_stay_one_pass_while_the_closer_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = live_world(dir.path()).await;
+    let pool = w.pool().await;
+    let span = magops::config::DEFAULT_MAX_PASS_HOURS * 3600.0;
+    let mut passes = Vec::new();
+    for k in 0..5 {
+        let t = t0() + chrono::Duration::seconds(10 * i64::from(k));
+        let (st, body) = post_form(
+            &w,
+            &form("43595", "R2ANF", t, &beacon(k)),
+            &w.operator.token,
+        )
+        .await;
+        assert_eq!(st, 201, "{body}");
+        passes.push(body["pass_id"].as_i64().unwrap());
+        let closed = magops::app::live::close_due(&pool, chrono::Utc::now(), 32, span)
+            .await
+            .unwrap();
+        assert_eq!(closed, Vec::<i64>::new(), "after frame {k}");
+    }
+    passes.sort_unstable();
+    passes.dedup();
+    assert_eq!(passes.len(), 1, "one pass: {passes:?}");
+    let later = chrono::Utc::now() + magops::app::live::PASS_GAP + chrono::Duration::seconds(1);
+    let closed = magops::app::live::close_due(&pool, later, 32, span)
+        .await
+        .unwrap();
+    assert_eq!(closed, passes);
+    let (_, p) = w
+        .get(&format!("/api/v1/passes/{}", passes[0]), &w.operator)
+        .await;
+    assert_eq!(p["samples"], 5, "{p}");
 }
 
 /// Frames that never stop (one every 9 minutes for 25 hours) still make passes of at most the

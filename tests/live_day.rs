@@ -4,9 +4,10 @@
 //! the reception times are right. Each pass closes into a calibration-only run that reports the
 //! clock offset, none fails, and the day's multi-pass calibration finds the simulated bias.
 //!
-//! Time is simulated: the in-process service runs no closer on the wall clock (webhooks off), so
-//! the test closes each pass with `sids::close_due` at the simulated instant the closer would,
-//! 11 minutes after the pass's last frame, before the next pass is heard.
+//! The in-process service runs no closer on the wall clock (webhooks off), so the test closes
+//! each pass with `live::close_due` at the instant the closer would, 11 minutes after the later
+//! of the pass's last reception (simulated, in 2019) and its last frame's arrival (now), before
+//! the next pass is heard.
 use crate::common::*;
 use chrono::{DateTime, Duration, Utc};
 use estimator::passes::{look_angles, predict_passes, Station};
@@ -306,6 +307,7 @@ async fn a_day_of_sids_beacons_from_two_stations_calibrates_through_the_live_pat
     for (p, w) in windows(&tle, &rxs[0].site).into_iter().enumerate() {
         let b = beaconed(lines, w, p as u64);
         let (pass, last, heard) = post_pass(&c, s, &rxs, &tle, p as u64, &b).await;
+        let arrived = Utc::now();
         let open = get_json(&c, s, &admin, &format!("/api/v1/passes/{pass}")).await;
         assert!(
             open["live_until"].is_string() && open["clock"].is_null(),
@@ -314,7 +316,7 @@ async fn a_day_of_sids_beacons_from_two_stations_calibrates_through_the_live_pat
         // The closer's check 5 minutes after the last frame leaves it open, 11 minutes after
         // closes it.
         for (after, want) in [(5, vec![]), (11, vec![pass])] {
-            let now = last + Duration::minutes(after);
+            let now = last.max(arrived) + Duration::minutes(after);
             let closed = magops::app::live::close_due(
                 &pool,
                 now,

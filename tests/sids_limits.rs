@@ -50,6 +50,12 @@ async fn station(
     (id, issued["token"].as_str().unwrap().to_string())
 }
 
+/// When the closer closes a pass whose last frame arrived by now: 10 minutes after the later
+/// of its reception and its arrival, and these frames were heard hours ago.
+fn after_the_gap() -> chrono::DateTime<Utc> {
+    Utc::now() + magops::app::live::PASS_GAP + Duration::minutes(1)
+}
+
 /// Posts one frame: (status, Retry-After, body).
 async fn post(
     c: &reqwest::Client,
@@ -277,9 +283,9 @@ async fn a_station_holds_at_most_its_cap_of_open_passes() {
     )
     .await;
     assert_eq!(status, 201, "{body}");
-    // Once the closer has closed them (their last frames are hours old), it opens more.
+    // Once the closer has closed them (10 minutes after their frames arrived), it opens more.
     let pool = pool(&db).await;
-    let closed = magops::app::live::close_due(&pool, Utc::now(), 32, SPAN)
+    let closed = magops::app::live::close_due(&pool, after_the_gap(), 32, SPAN)
         .await
         .unwrap();
     assert_eq!(closed.len(), 3, "{closed:?}");
@@ -334,7 +340,7 @@ async fn station_runs_do_not_spend_the_issuers_quota() {
         passes.push(id);
     }
     let pool = pool(&db).await;
-    let mut closed = magops::app::live::close_due(&pool, Utc::now(), 2, SPAN)
+    let mut closed = magops::app::live::close_due(&pool, after_the_gap(), 2, SPAN)
         .await
         .unwrap();
     closed.sort();
@@ -455,7 +461,7 @@ async fn absurd_readings_are_refused_at_intake_and_never_become_samples() {
     .await
     .unwrap();
     tx.commit().await.unwrap();
-    let closed = magops::app::live::close_due(&pool, Utc::now(), 32, SPAN)
+    let closed = magops::app::live::close_due(&pool, after_the_gap(), 32, SPAN)
         .await
         .unwrap();
     assert_eq!(closed, vec![pass]);

@@ -4,8 +4,9 @@
 //! its satellite's open pass, or opens a new one after a gap of more than [`PASS_GAP`]; a frame
 //! heard by several stations is stored once, with every reception, when received within
 //! [`SAME_FRAME_WITHIN`] of its first reception (equal bytes further apart are two beacons).
-//! A pass closes [`PASS_GAP`] after its last frame: its extended beacons become samples and a
-//! run is queued.
+//! A pass closes [`PASS_GAP`] after its last frame, counted from the later of its reception and
+//! its arrival here (so a station that posts its frames late, or a backfill posted frame by
+//! frame, is not split into passes): its extended beacons become samples and a run is queued.
 //!
 //! A station's token is the least trusted credential, on a remote receiver, so what it can
 //! cost is bounded ([`LiveLimits`]): reception times within a window of now, a rate per station,
@@ -22,7 +23,8 @@ use crate::radio::Callsign;
 use chrono::{DateTime, Utc};
 use estimator::time::{format_utc, parse_utc};
 
-/// A pass closes this long after its last frame (and a later frame opens a new one).
+/// A pass closes this long after its last frame, in reception or arrival time, whichever is
+/// later; a frame heard (reception time) further than this from a pass's frames opens a new one.
 pub const PASS_GAP: chrono::Duration = chrono::Duration::minutes(10);
 /// Longest frame taken [bytes] (an AX.25 frame of SiriusSat is at most 256).
 pub const MAX_FRAME_BYTES: usize = 512;
@@ -406,11 +408,17 @@ async fn open_pass(
     limits: &LiveLimits,
 ) -> AppResult<i64> {
     let user = who.user;
-    let (at, from) = (format_utc(time), format_utc(&(*time - PASS_GAP)));
-    let until = format_utc(&(*time + PASS_GAP));
+    let at = format_utc(time);
+    // Which pass: by reception time alone, the frames within PASS_GAP of this one.
+    let (from, to) = (
+        format_utc(&(*time - PASS_GAP)),
+        format_utc(&(*time + PASS_GAP)),
+    );
+    // When it closes: by the later clock, so that frames posted late keep it open while they come.
+    let until = format_utc(&((*time).max(now) + PASS_GAP));
     let span = chrono::Duration::milliseconds((limits.max_span_s * 1e3) as i64);
     let (earliest, latest) = (format_utc(&(*time - span)), format_utc(&(*time + span)));
-    let open = db::live::open_pass_near(tx, sat, (&from, &until), (&earliest, &latest)).await?;
+    let open = db::live::open_pass_near(tx, sat, (&from, &to), (&earliest, &latest)).await?;
     if let Some(id) = open {
         db::live::extend_pass(tx, id, &at, &until).await?;
         return Ok(id);

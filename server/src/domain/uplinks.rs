@@ -587,6 +587,16 @@ mod tests {
             );
         }
         assert_eq!(Transition::parse("sent").unwrap(), Transition::Send);
+        // Only an approved package downloads: not a draft, and never again once sent or
+        // cancelled.
+        for (state, downloads) in [
+            (UplinkState::Draft, false),
+            (UplinkState::Approved, true),
+            (UplinkState::Sent, false),
+            (UplinkState::Cancelled, false),
+        ] {
+            assert_eq!(state.downloadable(), downloads, "{state}");
+        }
     }
 
     /// Each limit holds at its value and refuses just above it (or NaN), on every axis, naming
@@ -676,6 +686,7 @@ mod tests {
         let admin = chain(&[(1, "admin")]);
         let puppet = chain(&[(2, "puppet"), (1, "admin")]);
         let m2 = chain(&[(4, "m2"), (3, "m1"), (1, "admin")]);
+        let m3 = chain(&[(8, "m3"), (3, "m1"), (1, "admin")]);
         let sibling = chain(&[(5, "sib"), (1, "admin")]);
         let other_root = chain(&[(6, "root2")]);
         let under_other = chain(&[(7, "ann"), (6, "root2")]);
@@ -705,6 +716,13 @@ mod tests {
                 &m2,
                 &sibling,
                 "sib and m2, who built uplink 9, both descend from admin",
+            ),
+            // Two accounts in both chains: the nearer (m1, depths 1 + 1) is named, not the
+            // root (2 + 2) whose id is lower.
+            (
+                &m2,
+                &m3,
+                "m3 and m2, who built uplink 9, both descend from m1,",
             ),
         ] {
             let e = two_person(9, author, approver).expect_err(says);
@@ -750,10 +768,17 @@ mod tests {
                 "{t:?} at valid_until"
             );
         }
-        for t in [Transition::Approve, Transition::Send] {
+        for (t, verb) in [
+            (Transition::Approve, "cannot be approved:"),
+            (Transition::Send, "cannot be marked sent:"),
+        ] {
             let e = t.check_validity(1, &f, 2001).unwrap_err();
             assert_eq!(e.kind, crate::domain::RuleKind::Conflict);
-            assert!(e.detail.contains("expired at"), "{}", e.detail);
+            assert!(
+                e.detail.contains("expired at") && e.detail.contains(verb),
+                "{}",
+                e.detail
+            );
         }
         assert!(Transition::Cancel.check_validity(1, &f, 2001).is_ok());
         let (a, p) = (chain(&[(1, "a")]), chain(&[(2, "p")]));

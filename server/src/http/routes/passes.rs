@@ -131,7 +131,8 @@ pub struct PassOut {
     pub extra_columns: Vec<String>,
     pub created_at: String,
     /// A pass still taking frames live (SiDS) closes at this time, 10 minutes after its last
-    /// frame; then its samples are assembled and a run queued.
+    /// frame's reception or its arrival, whichever is later; then its samples are assembled
+    /// and a run queued.
     pub live_until: Option<String>,
     /// Frames by kind: `{"extended_beacon": 120, "beacon": 3}`.
     #[schema(value_type = Object)]
