@@ -577,16 +577,27 @@ mod tests {
         assert_eq!(normal.residuals, n - 1);
         assert!((normal.cost - cost).abs() < 1e-9 * cost);
         assert!((p.cost(&x).unwrap() - cost).abs() < 1e-9 * cost);
-        assert!(
-            (&normal.jtj - &jtj).abs().max() < 1e-5 * jtj.abs().max(),
-            "JᵀJ differs by {}",
-            (&normal.jtj - &jtj).abs().max()
-        );
-        assert!(
-            (&normal.jtr - &jtr).abs().max() < 1e-5 * jtr.abs().max(),
-            "Jᵀr differs by {}",
-            (&normal.jtr - &jtr).abs().max()
-        );
+        // Entry by entry, each on its own scale (Cauchy–Schwarz: |JᵀJᵢⱼ| ≤ √(JᵀJᵢᵢ·JᵀJⱼⱼ),
+        // |Jᵀrᵢ| ≤ √(JᵀJᵢᵢ·cost)): against the matrix's largest entry, the prior's 0.5 on the
+        // coupling's diagonal would hide under the scale factors' 10¹⁰.
+        for i in 0..24 {
+            let tol = 1e-5 * (jtj[(i, i)] * cost).sqrt();
+            assert!(
+                (normal.jtr[i] - jtr[i]).abs() < tol,
+                "Jᵀr[{i}]: {} vs {}",
+                normal.jtr[i],
+                jtr[i]
+            );
+            for j in 0..24 {
+                let tol = 1e-5 * (jtj[(i, i)] * jtj[(j, j)]).sqrt();
+                assert!(
+                    (normal.jtj[(i, j)] - jtj[(i, j)]).abs() < tol,
+                    "JᵀJ[{i}, {j}]: {} vs {}",
+                    normal.jtj[(i, j)],
+                    jtj[(i, j)]
+                );
+            }
+        }
     }
 
     /// The consider covariance against what it predicts: 400 beacon-like passes (15 noiseless
