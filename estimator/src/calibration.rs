@@ -661,6 +661,64 @@ mod tests {
         assert!(none.abs().max() < 1e-9);
     }
 
+    /// The consider covariance, element by element, against the sensitivities of the nonlinear
+    /// bias-only fit itself: each of `D`'s six elements moved by ±10⁻³ alone (an off-diagonal
+    /// one on both sides), the bias refitted, `s_j = Δb/Δd_j` by central differences; then
+    /// `S·Σ_D·Sᵀ` must be `σ²·Σ s_j·s_jᵀ` over the scale elements, and over the
+    /// non-orthogonal ones, each alone (the scatter test above cannot see one element's share).
+    #[test]
+    fn the_scale_consider_covariance_is_the_fits_own_sensitivity_to_each_element() {
+        let bias = Vector3::new(800.0, -1500.0, 300.0);
+        let dirs: Vec<Vector3<f64>> = (0..15)
+            .map(|k| {
+                let t = k as f64 * 30.0;
+                Vector3::new(
+                    (0.09 * t).cos() * (0.031 * t + 0.4).sin(),
+                    (0.09 * t).sin() * (0.031 * t + 0.4).sin(),
+                    (0.031 * t + 0.4).cos(),
+                )
+            })
+            .collect();
+        let refs: Vec<f64> = (0..15).map(|k| 38_000.0 + 300.0 * k as f64).collect();
+        let fit = |d: &Matrix3<f64>| {
+            let meas: Vec<Vector3<f64>> = dirs
+                .iter()
+                .zip(&refs)
+                .map(|(dir, r)| (Matrix3::identity() + d) * (dir * *r) + bias)
+                .collect();
+            calibrate(&meas, &refs, false).unwrap().bias_nt
+        };
+        let elements = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+        let step = 1e-3;
+        let s: Vec<Vector3<f64>> = elements
+            .iter()
+            .map(|&(r, c)| {
+                let mut e = Matrix3::zeros();
+                e[(r, c)] = step;
+                e[(c, r)] = step;
+                (fit(&e) - fit(&-e)) / (2.0 * step)
+            })
+            .collect();
+        let clean: Vec<Vector3<f64>> = dirs.iter().zip(&refs).map(|(d, r)| d * *r + bias).collect();
+        let used = vec![true; 15];
+        for (sigma, of) in [([0.004, 0.0], 0..3), ([0.0, 0.002], 3..6)] {
+            let got = scale_consider_covariance(&clean, &used, &bias, sigma).unwrap();
+            let sd = if of.start == 0 { sigma[0] } else { sigma[1] };
+            let want: Matrix3<f64> = s[of].iter().map(|v| v * v.transpose() * sd * sd).sum();
+            for i in 0..3 {
+                for j in 0..3 {
+                    let scale = (want[(i, i)] * want[(j, j)]).sqrt();
+                    assert!(
+                        (got[(i, j)] - want[(i, j)]).abs() < 1e-3 * scale,
+                        "σ_D {sigma:?}, [{i}, {j}]: {} vs {} nT²",
+                        got[(i, j)],
+                        want[(i, j)]
+                    );
+                }
+            }
+        }
+    }
+
     /// Field vectors of constant-ish magnitude seen from a tumbling body.
     fn data(bias: Vector3<f64>, d: Matrix3<f64>, noise: f64) -> (Vec<Vector3<f64>>, Vec<f64>) {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
