@@ -600,16 +600,10 @@ mod tests {
         }
     }
 
-    /// The consider covariance against what it predicts: 400 beacon-like passes (15 noiseless
-    /// readings) whose magnetometer has a random scale (uniform ±1 %) and non-orthogonality
-    /// (±0.5 %), each fitted by the nonlinear bias-only calibration; the scatter of the biases
-    /// found must match `S·Σ_D·Sᵀ` (per axis within 15 %, the sampling error of a variance from
-    /// 400 draws being 7 %).
-    #[test]
-    fn the_scale_consider_covariance_is_the_scatter_an_unestimated_scale_puts_in_the_bias() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
-        let bias = Vector3::new(800.0, -1500.0, 300.0);
-        let dirs: Vec<Vector3<f64>> = (0..15)
+    /// A beacon pass's geometry: 15 field directions 30 s apart on a slow tumble, and their
+    /// magnitudes [nT].
+    fn beacon_like_pass() -> (Vec<Vector3<f64>>, Vec<f64>) {
+        let dirs = (0..15)
             .map(|k| {
                 let t = k as f64 * 30.0;
                 Vector3::new(
@@ -619,7 +613,20 @@ mod tests {
                 )
             })
             .collect();
-        let refs: Vec<f64> = (0..15).map(|k| 38_000.0 + 300.0 * k as f64).collect();
+        let refs = (0..15).map(|k| 38_000.0 + 300.0 * k as f64).collect();
+        (dirs, refs)
+    }
+
+    /// The consider covariance against what it predicts: 400 beacon-like passes (15 noiseless
+    /// readings) whose magnetometer has a random scale (uniform ±1 %) and non-orthogonality
+    /// (±0.5 %), each fitted by the nonlinear bias-only calibration; the scatter of the biases
+    /// found must match `S·Σ_D·Sᵀ` (per axis within 15 %, the sampling error of a variance from
+    /// 400 draws being 7 %).
+    #[test]
+    fn the_scale_consider_covariance_is_the_scatter_an_unestimated_scale_puts_in_the_bias() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+        let bias = Vector3::new(800.0, -1500.0, 300.0);
+        let (dirs, refs) = beacon_like_pass();
         let clean: Vec<Vector3<f64>> = dirs.iter().zip(&refs).map(|(d, r)| d * *r + bias).collect();
         let used = vec![true; 15];
         let bounds = [0.01, 0.005];
@@ -669,17 +676,7 @@ mod tests {
     #[test]
     fn the_scale_consider_covariance_is_the_fits_own_sensitivity_to_each_element() {
         let bias = Vector3::new(800.0, -1500.0, 300.0);
-        let dirs: Vec<Vector3<f64>> = (0..15)
-            .map(|k| {
-                let t = k as f64 * 30.0;
-                Vector3::new(
-                    (0.09 * t).cos() * (0.031 * t + 0.4).sin(),
-                    (0.09 * t).sin() * (0.031 * t + 0.4).sin(),
-                    (0.031 * t + 0.4).cos(),
-                )
-            })
-            .collect();
-        let refs: Vec<f64> = (0..15).map(|k| 38_000.0 + 300.0 * k as f64).collect();
+        let (dirs, refs) = beacon_like_pass();
         let fit = |d: &Matrix3<f64>| {
             let meas: Vec<Vector3<f64>> = dirs
                 .iter()
