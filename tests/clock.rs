@@ -388,7 +388,7 @@ async fn live_passes_get_the_clock_offset_when_they_close() {
     // Heard in 2019, posted now: both close 10 minutes after their last arrival.
     let mut closed = magops::app::live::close_due(
         &pool,
-        Utc::now() + magops::app::live::PASS_GAP + Duration::minutes(1),
+        after_the_gap(),
         32,
         magops::config::DEFAULT_MAX_PASS_HOURS * 3600.0,
     )

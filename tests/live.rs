@@ -298,8 +298,7 @@ async fn frames_posted_late_stay_one_pass_while_the_closer_runs() {
     passes.sort_unstable();
     passes.dedup();
     assert_eq!(passes.len(), 1, "one pass: {passes:?}");
-    let later = chrono::Utc::now() + magops::app::live::PASS_GAP + chrono::Duration::seconds(1);
-    let closed = magops::app::live::close_due(&pool, later, 32, span)
+    let closed = magops::app::live::close_due(&pool, after_the_gap(), 32, span)
         .await
         .unwrap();
     assert_eq!(closed, passes);
@@ -307,6 +306,53 @@ async fn frames_posted_late_stay_one_pass_while_the_closer_runs() {
         .get(&format!("/api/v1/passes/{}", passes[0]), &w.operator)
         .await;
     assert_eq!(p["samples"], 5, "{p}");
+}
+
+/// With no reception-time window (as here), a station could re-date frames into an open pass's
+/// span and post one every 9 minutes: arrivals extend a pass only within the longest span
+/// (`max_span_s`) of its opening, so that it cannot be held open, and its run held back, forever.
+#[tokio::test(flavor = "multi_thread")]
+async fn late_frames_extend_a_live_pass_only_within_its_span_of_its_opening() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = live_world(dir.path()).await;
+    let pool = w.pool().await;
+    let span = magops::config::DEFAULT_MAX_PASS_HOURS * 3600.0;
+    let post = |k: i32| {
+        let f = form("43595", "R2ANF", t0(), &beacon(k));
+        let w = &w;
+        async move {
+            let (st, body) = post_form(w, &f, &w.operator.token).await;
+            assert_eq!(st, 201, "{body}");
+            body["pass_id"].as_i64().unwrap()
+        }
+    };
+    let pass = post(0).await;
+    // As if it had been opened longer ago than the longest span, its last extension 5 minutes
+    // from now.
+    let fmt = |t: chrono::DateTime<chrono::Utc>| estimator::time::format_utc(&t);
+    let now = chrono::Utc::now();
+    let opened = now - chrono::Duration::seconds(span as i64) - chrono::Duration::hours(1);
+    let until = now + chrono::Duration::minutes(5);
+    sqlx::query("UPDATE passes SET created_at = $1, live_until = $2 WHERE id = $3")
+        .bind(fmt(opened))
+        .bind(fmt(until))
+        .bind(pass)
+        .execute(&pool)
+        .await
+        .unwrap();
+    assert_eq!(post(1).await, pass, "the same pass by reception time");
+    let (_, p) = w.get(&format!("/api/v1/passes/{pass}"), &w.operator).await;
+    let stored = estimator::time::parse_utc(p["live_until"].as_str().unwrap()).unwrap();
+    assert_eq!(
+        stored,
+        estimator::time::parse_utc(&fmt(until)).unwrap(),
+        "not extended: {p}"
+    );
+    let closed =
+        magops::app::live::close_due(&pool, until + chrono::Duration::milliseconds(1), 32, span)
+            .await
+            .unwrap();
+    assert_eq!(closed, vec![pass]);
 }
 
 /// Frames that never stop (one every 9 minutes for 25 hours) still make passes of at most the

@@ -50,12 +50,6 @@ async fn station(
     (id, issued["token"].as_str().unwrap().to_string())
 }
 
-/// When the closer closes a pass whose last frame arrived by now: 10 minutes after the later
-/// of its reception and its arrival, and these frames were heard hours ago.
-fn after_the_gap() -> chrono::DateTime<Utc> {
-    Utc::now() + magops::app::live::PASS_GAP + Duration::minutes(1)
-}
-
 /// Posts one frame: (status, Retry-After, body).
 async fn post(
     c: &reqwest::Client,

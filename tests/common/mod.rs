@@ -472,3 +472,10 @@ impl Drop for Killed {
         let _ = self.0.wait();
     }
 }
+
+/// When the closer closes a live pass whose last frame arrived by now, whenever it was heard:
+/// 10 minutes after the later of its reception and its arrival ([`magops::app::live::PASS_GAP`]),
+/// and a minute more.
+pub fn after_the_gap() -> chrono::DateTime<chrono::Utc> {
+    chrono::Utc::now() + magops::app::live::PASS_GAP + chrono::Duration::minutes(1)
+}

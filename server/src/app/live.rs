@@ -6,7 +6,8 @@
 //! [`SAME_FRAME_WITHIN`] of its first reception (equal bytes further apart are two beacons).
 //! A pass closes [`PASS_GAP`] after its last frame, counted from the later of its reception and
 //! its arrival here (so a station that posts its frames late, or a backfill posted frame by
-//! frame, is not split into passes): its extended beacons become samples and a run is queued.
+//! frame, is not split into passes), arrivals counting only within `max_span_s` of the pass's
+//! opening: its extended beacons become samples and a run is queued.
 //!
 //! A station's token is the least trusted credential, on a remote receiver, so what it can
 //! cost is bounded ([`LiveLimits`]): reception times within a window of now, a rate per station,
@@ -414,15 +415,19 @@ async fn open_pass(
         format_utc(&(*time - PASS_GAP)),
         format_utc(&(*time + PASS_GAP)),
     );
-    // When it closes: by the later clock, so that frames posted late keep it open while they come.
-    let until = format_utc(&((*time).max(now) + PASS_GAP));
     let span = chrono::Duration::milliseconds((limits.max_span_s * 1e3) as i64);
     let (earliest, latest) = (format_utc(&(*time - span)), format_utc(&(*time + span)));
     let open = db::live::open_pass_near(tx, sat, (&from, &to), (&earliest, &latest)).await?;
-    if let Some(id) = open {
-        db::live::extend_pass(tx, id, &at, &until).await?;
+    if let Some((id, created_at)) = open {
+        // When it closes: by the later clock, so that frames posted late keep it open while
+        // they come; but arrivals extend it only within `max_span_s` of its opening, or frames
+        // re-dated into its span (no time window) would hold it open, and its run back, forever.
+        let opened = parse_utc(&created_at).unwrap_or(now);
+        let until = (*time + PASS_GAP).max(now.min(opened + span) + PASS_GAP);
+        db::live::extend_pass(tx, id, &at, &format_utc(&until)).await?;
         return Ok(id);
     }
+    let until = format_utc(&((*time).max(now) + PASS_GAP));
     check_open_passes(tx, sat, who, time, now, limits).await?;
     let id = db::live::insert_pass(tx, sat, &at, user, &until).await?;
     audit(

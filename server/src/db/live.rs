@@ -131,8 +131,8 @@ pub async fn open_pass_near(
     sat: i64,
     (from, until): (&str, &str),
     (earliest, latest): (&str, &str),
-) -> DbResult<Option<i64>> {
-    sqlx::query_scalar("SELECT id FROM passes WHERE satellite_id = $1 AND format = 'sids' AND live_until IS NOT NULL AND end_utc >= $2 AND start_utc <= $3 AND start_utc >= $4 AND end_utc <= $5 ORDER BY id DESC LIMIT 1")
+) -> DbResult<Option<(i64, String)>> {
+    sqlx::query_as("SELECT id, created_at FROM passes WHERE satellite_id = $1 AND format = 'sids' AND live_until IS NOT NULL AND end_utc >= $2 AND start_utc <= $3 AND start_utc >= $4 AND end_utc <= $5 ORDER BY id DESC LIMIT 1")
         .bind(sat)
         .bind(from)
         .bind(until)
