@@ -203,6 +203,7 @@ impl Context<'_> {
             huber_k,
             step_at,
             coupling_fixed: self.coupling_fixed,
+            cost_states: None,
         }
     }
 }
@@ -435,6 +436,7 @@ pub fn refit_with_bias_steps(
             huber_k: HUBER_K,
             step_at: &at,
             coupling_fixed: previous.coupling_fixed,
+            cost_states: None,
         };
         let sol = solve(&mut problem, x.clone(), &settings)?;
         last_fit = Some((sol.termination, sol.iterations));
@@ -581,6 +583,7 @@ pub fn refit_with_drift(pass: &Pass, previous: &BatchResult) -> Result<BatchResu
         huber_k: HUBER_K,
         step_at: &at,
         coupling_fixed: previous.coupling_fixed,
+        cost_states: None,
     };
     let sol = solve(&mut problem, x.clone(), &FIT_SETTINGS)?;
     let q_ref = problem.decode(&sol.x).q0;
@@ -659,6 +662,7 @@ pub fn fisher_information(
         huber_k: f64::INFINITY,
         step_at: &[],
         coupling_fixed: Matrix3::zeros(),
+        cost_states: None,
     };
     let x = DVector::from_vec(vec![
         0.0,

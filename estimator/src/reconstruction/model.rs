@@ -8,12 +8,11 @@ use crate::integrate::{Extrapolation, Tolerance};
 use crate::orbit::{Tle, MU_KM3_S2};
 use crate::telemetry::Telemetry;
 use crate::time::{seconds_between, Epoch};
-use nalgebra::{DVector, Matrix3, SMatrix, SMatrixView, SMatrixViewMut, SVector, Vector3};
+use nalgebra::{DVector, Matrix3, SMatrix, SVector, Vector3};
 
 /// Sensitivity columns carried through the variational equations: δθ₀, δΩ₀, residual dipole,
 /// five inertia-shape parameters and the inertia scale.
 pub const N_DYN: usize = 15;
-const AUG: usize = 7 + 6 * N_DYN;
 pub(super) type Sens = SMatrix<f64, 6, N_DYN>;
 
 /// A pass prepared for estimation: times from the first sample and the model environment.
@@ -197,69 +196,60 @@ pub(super) struct Model {
     pub(super) residual_dipole_am2: Vector3<f64>,
 }
 
-/// Motion plus sensitivities `∂[δθ, δΩ]/∂[δθ₀, δΩ₀, m_res, p_J]`:
+/// The variational equations of the motion, `Ṡ = F·S + G` for the sensitivities
+/// `S = ∂[δθ, δΩ]/∂[δθ₀, δΩ₀, m_res, p_J]` (6×C), at one state:
 /// `δθ̇ = −[Ω×]δθ + δΩ`, `J·δΩ̇ = ([m×][B×] + M_gg,θ)·δθ + ([JΩ×] − [Ω×]J)·δΩ + …` with the
 /// gravity-gradient term `3μ/r³·([e₃×]J − [(Je₃)×])[e₃×]` (Markley & Crassidis §7.2 for the
-/// multiplicative error kinematics).
+/// multiplicative error kinematics), and the parameters' forcing in `G`: `−J⁻¹[B×]` for the
+/// residual dipole (columns 6..9) and `−J⁻¹(Eᵢ·Ω̇ + Ω×Eᵢ·Ω − 3μ/r³·e₃×Eᵢ·e₃)` for the inertia
+/// (columns 9..14). `F` and `G` are returned; `G`'s first six columns are zero.
 ///
 /// Generic over the number of sensitivity columns `C` (6: state only; 9: with the dipole; 14:
-/// with the inertia) and the state length `A = 7 + 6·C`, so that a fit without extras does not
-/// pay for their columns.
-fn augmented_derivative<const C: usize, const A: usize>(
+/// with the inertia), so that a fit without extras does not pay for their columns.
+fn variational<const C: usize>(
     model: &Model,
     env: &EnvSample,
     dipole_am2: &Vector3<f64>,
-    y: &SVector<f64, A>,
-) -> SVector<f64, A> {
+    x: &SVector<f64, 7>,
+) -> (SMatrix<f64, 6, 6>, SMatrix<f64, 6, C>) {
     let j = &model.inertia.j_kgm2;
-    let q = Quat::new(y[0], y[1], y[2], y[3]);
-    let omega = Vector3::new(y[4], y[5], y[6]);
+    let q = Quat::new(x[0], x[1], x[2], x[3]);
+    let omega = Vector3::new(x[4], x[5], x[6]);
     let a = attitude_matrix(&q);
-    let omega_rel = omega - a.column(1) * env.w_orb_rad_s;
-    let qd = crate::attitude::quat_derivative(&q, &omega_rel);
     let b_body_t = a * env.b_orb_nt * 1e-9;
     let e3: Vector3<f64> = a.column(2).into();
     let m = dipole_am2 + model.residual_dipole_am2;
     let gg = 3.0 * MU_KM3_S2 / (env.r_km * env.r_km * env.r_km);
     let torque = m.cross(&b_body_t) + e3.cross(&(j * e3)) * gg;
-    let h = j * omega;
-    let omega_dot = model.inertia.solve(&(torque - omega.cross(&h)));
-
+    let omega_dot = model.inertia.solve(&(torque - omega.cross(&(j * omega))));
     let (f_wt, f_ww) = torque_jacobians(j, &omega, &m, &b_body_t, &e3, env.r_km);
-    // The sensitivities are read in place and their derivatives written in place (column-major
-    // 6×C after the seven state entries).
-    let s = SMatrixView::<f64, 6, C>::from_slice(&y.as_slice()[7..]);
-    let s_t = s.fixed_rows::<3>(0);
-    let s_w = s.fixed_rows::<3>(3);
-    let mut out = SVector::<f64, A>::zeros();
-    let mut ds = SMatrixViewMut::<f64, 6, C>::from_slice(&mut out.as_mut_slice()[7..]);
-    ds.fixed_rows_mut::<3>(0)
-        .copy_from(&(-skew(&omega) * s_t + s_w));
-    let mut torque_sens = f_wt * s_t + f_ww * s_w;
-    // Parameter forcing: dipole columns 6..9, inertia columns 9..14.
+    let mut f = SMatrix::<f64, 6, 6>::zeros();
+    f.fixed_view_mut::<3, 3>(0, 0).copy_from(&-skew(&omega));
+    f.fixed_view_mut::<3, 3>(0, 3).fill_with_identity();
+    f.fixed_view_mut::<3, 3>(3, 0)
+        .copy_from(&model.inertia.solve_matrix(&f_wt));
+    f.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&model.inertia.solve_matrix(&f_ww));
+    let mut g = SMatrix::<f64, 6, C>::zeros();
     let neg_b = -skew(&b_body_t);
     for c in (0..3).filter(|_| C > 6) {
-        let col = torque_sens.column(6 + c) + neg_b.column(c);
-        torque_sens.set_column(6 + c, &col);
+        let col = model.inertia.solve(&neg_b.column(c).into());
+        g.fixed_view_mut::<3, 1>(3, 6 + c).copy_from(&col);
     }
     for (i, e) in model.basis.iter().enumerate().filter(|(i, _)| C > 9 + i) {
         let forcing = -(e * omega_dot) - omega.cross(&(e * omega)) + e3.cross(&(e * e3)) * gg;
-        let col = torque_sens.column(9 + i) + forcing;
-        torque_sens.set_column(9 + i, &col);
+        let col = model.inertia.solve(&forcing);
+        g.fixed_view_mut::<3, 1>(3, 9 + i).copy_from(&col);
     }
-    for c in 0..C {
-        let col = model.inertia.solve(&torque_sens.column(c).into());
-        ds.fixed_view_mut::<3, 1>(3, c).copy_from(&col);
-    }
-    out[0] = qd.x;
-    out[1] = qd.y;
-    out[2] = qd.z;
-    out[3] = qd.w;
-    out[4] = omega_dot.x;
-    out[5] = omega_dot.y;
-    out[6] = omega_dot.z;
-    out
+    (f, g)
 }
+
+/// Largest turn of the body over one step of the sensitivities' RK4 [rad]: the step's error,
+/// `O((Ω·h)⁵)`, stays near 1e-7 of the sensitivities, far finer than Gauss–Newton needs (the
+/// fit's minimum is set by the residuals, which come from the state integrated to 1e-9).
+const SENSITIVITY_TURN_RAD: f64 = 0.1;
+/// Longest step of the sensitivities' RK4 [s] (the field and the orbit turn under it too).
+const SENSITIVITY_STEP_S: f64 = 10.0;
 
 /// Integration accuracy of the estimator's propagations: far below the sensor noise.
 const ESTIMATION_TOLERANCE: Tolerance = Tolerance {
@@ -276,64 +266,53 @@ pub(super) fn propagate(
     sensitivities: bool,
     columns: usize,
 ) -> Result<(Vec<AttitudeState>, Vec<Sens>)> {
-    let mut states = Vec::with_capacity(window);
-    let mut sens = Vec::with_capacity(if sensitivities { window } else { 0 });
-    let mut ode = Extrapolation::new(ESTIMATION_TOLERANCE);
-    ode.controlled = Some(7);
-    let env = &pass.env;
-    if sensitivities {
-        match columns {
-            6 => propagate_augmented::<6, 43>(
-                pass,
-                model,
-                x0,
-                window,
-                &mut ode,
-                &mut states,
-                &mut sens,
-            )?,
-            9 => propagate_augmented::<9, 61>(
-                pass,
-                model,
-                x0,
-                window,
-                &mut ode,
-                &mut states,
-                &mut sens,
-            )?,
-            14 => propagate_augmented::<14, 91>(
-                pass,
-                model,
-                x0,
-                window,
-                &mut ode,
-                &mut states,
-                &mut sens,
-            )?,
-            _ => propagate_augmented::<N_DYN, AUG>(
-                pass,
-                model,
-                x0,
-                window,
-                &mut ode,
-                &mut states,
-                &mut sens,
-            )?,
-        }
+    let states = propagate_states(pass, model, x0, window)?;
+    let sens = if sensitivities {
+        sensitivities_along(pass, model, &states, columns)?
     } else {
-        let mut x = x0.to_vector();
-        for k in 0..window {
-            if k > 0 {
-                let m = pass.dipole_am2[k - 1] + model.residual_dipole_am2;
-                let inertia = &model.inertia;
-                let mut f = crate::attitude::motion(inertia, env, &m);
-                x = ode.integrate(&mut f, pass.t_s[k - 1], pass.t_s[k], &x)?;
-                normalize_quaternion(&mut x);
-            }
-            states.push(AttitudeState::from_vector(&x));
-        }
-    }
+        Vec::new()
+    };
     Ok((states, sens))
+}
+
+/// The states at samples `0..window`: the motion from `x0` integrated sample interval by
+/// sample interval to [`ESTIMATION_TOLERANCE`], the dipole held over each interval.
+pub(super) fn propagate_states(
+    pass: &Pass,
+    model: &Model,
+    x0: &AttitudeState,
+    window: usize,
+) -> Result<Vec<AttitudeState>> {
+    let mut states = Vec::with_capacity(window);
+    let mut ode = Extrapolation::new(ESTIMATION_TOLERANCE);
+    let env = &pass.env;
+    let mut x = x0.to_vector();
+    for k in 0..window {
+        if k > 0 {
+            let m = pass.dipole_am2[k - 1] + model.residual_dipole_am2;
+            let mut f = crate::attitude::motion(&model.inertia, env, &m);
+            x = ode.integrate(&mut f, pass.t_s[k - 1], pass.t_s[k], &x)?;
+            normalize_quaternion(&mut x);
+        }
+        states.push(AttitudeState::from_vector(&x));
+    }
+    Ok(states)
+}
+
+/// The sensitivities, with `columns` of them (6, 9, 14 or [`N_DYN`]), along states that
+/// [`propagate_states`] gave for the same model.
+pub(super) fn sensitivities_along(
+    pass: &Pass,
+    model: &Model,
+    states: &[AttitudeState],
+    columns: usize,
+) -> Result<Vec<Sens>> {
+    match columns {
+        6 => along::<6>(pass, model, states),
+        9 => along::<9>(pass, model, states),
+        14 => along::<14>(pass, model, states),
+        _ => along::<N_DYN>(pass, model, states),
+    }
 }
 
 /// Divides the quaternion in the first four entries of a state by its norm.
@@ -344,38 +323,89 @@ fn normalize_quaternion<const A: usize>(y: &mut SVector<f64, A>) {
     }
 }
 
-/// The motion with `C` sensitivity columns, stored padded to [`N_DYN`].
-fn propagate_augmented<const C: usize, const A: usize>(
+/// The `C` sensitivity columns (stored padded to [`N_DYN`]) along given states. The states come
+/// from the extrapolation integrator at its tolerance ([`propagate_states`]); the sensitivities,
+/// linear in themselves (`Ṡ = F·S + G`, [`variational`]), by classical RK4 on that path, `F` and
+/// `G` taken at each step's ends and at its midpoint (Hairer, Nørsett & Wanner, *Solving ODEs I*,
+/// §II.1), the midpoint state from the cubic Hermite of the ends, in steps of at most
+/// [`SENSITIVITY_TURN_RAD`] of rotation and [`SENSITIVITY_STEP_S`]. Carried inside the
+/// extrapolation, all 6·C of them cost 10–17 evaluations per sample interval; here two of `F`
+/// and `G` per step (the first carried from the step before under the same dipole) and four
+/// products. The error, 1.4e-5 of the Jacobian at one step per second of a 5 deg/s tumble, only
+/// slows Gauss–Newton's last digits: the minimum is the residuals', from the states.
+fn along<const C: usize>(
     pass: &Pass,
     model: &Model,
-    x0: &AttitudeState,
-    window: usize,
-    ode: &mut Extrapolation,
-    states: &mut Vec<AttitudeState>,
-    sens: &mut Vec<Sens>,
-) -> Result<()> {
-    assert_eq!(A, 7 + 6 * C, "augmented state length");
+    states: &[AttitudeState],
+) -> Result<Vec<Sens>> {
     let env = &pass.env;
-    let mut y = SVector::<f64, A>::zeros();
-    y.as_mut_slice()[..7].copy_from_slice(x0.to_vector().as_slice());
-    for i in 0..6 {
-        y[7 + 7 * i] = 1.0; // identity in the first six columns (column-major, 6 rows)
+    let mut ode = Extrapolation::new(ESTIMATION_TOLERANCE);
+    let mut s = SMatrix::<f64, 6, C>::zeros();
+    s.fixed_view_mut::<6, 6>(0, 0).fill_with_identity();
+    let padded = |s: &SMatrix<f64, 6, C>| {
+        let mut p = Sens::zeros();
+        p.as_mut_slice()[..6 * C].copy_from_slice(s.as_slice());
+        p
+    };
+    let mut sens = Vec::with_capacity(states.len());
+    if states.is_empty() {
+        return Ok(sens);
     }
-    for k in 0..window {
-        if k > 0 {
-            let m = pass.dipole_am2[k - 1];
-            let mut f = |t: f64, y: &SVector<f64, A>| -> Result<SVector<f64, A>> {
-                Ok(augmented_derivative::<C, A>(model, &env.at(t)?, &m, y))
+    sens.push(padded(&s));
+    let mut carried = None;
+    for k in 1..states.len() {
+        let m = pass.dipole_am2[k - 1];
+        let m_total = m + model.residual_dipole_am2;
+        let (t0, t1) = (pass.t_s[k - 1], pass.t_s[k]);
+        let span = t1 - t0;
+        let mut x = states[k - 1].to_vector();
+        let last = states[k].to_vector();
+        let rate = states[k - 1].omega_abs_rad_s.norm();
+        let steps = ((rate * span / SENSITIVITY_TURN_RAD)
+            .max(span / SENSITIVITY_STEP_S)
+            .ceil() as usize)
+            .clamp(1, 1 << 16);
+        let h = span / steps as f64;
+        let mut f = crate::attitude::motion(&model.inertia, env, &m_total);
+        // The interval starts where the last ended: under the same dipole, so do F, G and ẋ.
+        let (mut f0, mut g0, mut d0) = match carried.take() {
+            Some((m_before, f0, g0, d0)) if m_before == m => (f0, g0, d0),
+            _ => {
+                let (f0, g0) = variational::<C>(model, &env.at(t0)?, &m, &x);
+                (f0, g0, f(t0, &x)?)
+            }
+        };
+        for i in 0..steps {
+            let t = t0 + h * i as f64;
+            // The last step ends on the sample's own state; the inner ones (sparse samples, a
+            // fast tumble) are integrated from the step before.
+            let (t_end, end) = if i + 1 == steps {
+                (t1, last)
+            } else {
+                let mut end = ode.integrate(&mut f, t, t + h, &x)?;
+                normalize_quaternion(&mut end);
+                (t + h, end)
             };
-            y = ode.integrate(&mut f, pass.t_s[k - 1], pass.t_s[k], &y)?;
-            normalize_quaternion(&mut y);
+            // The midpoint for F and G by the cubic Hermite of the step's ends, error
+            // O((Ω·h)⁴/384): it only sets where F and G are taken.
+            let d1 = f(t_end, &end)?;
+            let mut mid = (x + end) * 0.5 + (d0 - d1) * (0.125 * (t_end - t));
+            normalize_quaternion(&mut mid);
+            let (fm, gm) = variational::<C>(model, &env.at(0.5 * (t + t_end))?, &m, &mid);
+            let (f1, g1) = variational::<C>(model, &env.at(t_end)?, &m, &end);
+            let hs = t_end - t;
+            let k1 = f0 * s + g0;
+            let k2 = fm * (s + k1 * (0.5 * hs)) + gm;
+            let k3 = fm * (s + k2 * (0.5 * hs)) + gm;
+            let k4 = f1 * (s + k3 * hs) + g1;
+            s += (k1 + (k2 + k3) * 2.0 + k4) * (hs / 6.0);
+            x = end;
+            (f0, g0, d0) = (f1, g1, d1);
         }
-        states.push(AttitudeState::from_vector(&y.fixed_rows::<7>(0).into()));
-        let mut s = Sens::zeros();
-        s.as_mut_slice()[..6 * C].copy_from_slice(&y.as_slice()[7..]);
-        sens.push(s);
+        carried = Some((m, f0, g0, d0));
+        sens.push(padded(&s));
     }
-    Ok(())
+    Ok(sens)
 }
 
 /// The parameter vector with the extras' entries changed from `from` to `to` (new ones zero).

@@ -284,6 +284,7 @@ impl Search<'_> {
             huber_k: HUBER_K,
             step_at: &self.steps_at[..extras.bias_steps],
             coupling_fixed: self.c0,
+            cost_states: None,
         }
     }
 
