@@ -339,7 +339,6 @@ fn along<const C: usize>(
     states: &[AttitudeState],
 ) -> Result<Vec<Sens>> {
     let env = &pass.env;
-    let mut ode = Extrapolation::new(ESTIMATION_TOLERANCE);
     let mut s = SMatrix::<f64, 6, C>::zeros();
     s.fixed_view_mut::<6, 6>(0, 0).fill_with_identity();
     let padded = |s: &SMatrix<f64, 6, C>| {
@@ -378,11 +377,15 @@ fn along<const C: usize>(
         for i in 0..steps {
             let t = t0 + h * i as f64;
             // The last step ends on the sample's own state; the inner ones (sparse samples, a
-            // fast tumble) are integrated from the step before.
+            // fast tumble) by one RK4 step of the motion from the step before: they only set
+            // where F and G are taken, and the chain rejoins the states at every sample.
             let (t_end, end) = if i + 1 == steps {
                 (t1, last)
             } else {
-                let mut end = ode.integrate(&mut f, t, t + h, &x)?;
+                let k2 = f(t + 0.5 * h, &(x + d0 * (0.5 * h)))?;
+                let k3 = f(t + 0.5 * h, &(x + k2 * (0.5 * h)))?;
+                let k4 = f(t + h, &(x + k3 * h))?;
+                let mut end = x + (d0 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
                 normalize_quaternion(&mut end);
                 (t + h, end)
             };
