@@ -131,6 +131,9 @@ pub struct Plan {
     pub beacon_runs: usize,
     /// Days of beacon passes pooled by the multi-pass calibration ([`sparse::day_run`]).
     pub day_runs: usize,
+    /// With each sparse log, its 1 Hz twin (the same scenario sampled every second) through
+    /// the same chain, timed: a sparse log should cost no more than the 1 Hz pass of its span.
+    pub twin_1hz: bool,
 }
 
 /// A random unit vector (uniform on the sphere, by rejection from the cube).
@@ -299,15 +302,7 @@ pub fn run_all(plan: &Plan, workers: usize, now_s: &(dyn Fn() -> f64 + Sync)) ->
             ..TrustRun::default()
         })
     });
-    let sparse = sparse::run_sparse(
-        plan.seed,
-        plan.cadence_runs,
-        plan.exact_cadence_runs,
-        plan.beacon_runs,
-        plan.day_runs,
-        workers,
-        now_s,
-    );
+    let sparse = sparse::run_sparse(plan, workers, now_s);
     Runs {
         exact,
         model_errors,

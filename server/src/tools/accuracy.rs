@@ -38,6 +38,10 @@ pub struct AccuracyArgs {
     /// Days of 4–8 beacon passes pooled by the multi-pass calibration.
     #[arg(long, default_value_t = 10)]
     pub day_runs: usize,
+    /// With each sparse log, time its 1 Hz twin (the same scenario, model errors and noise,
+    /// sampled every second) and report the logs slower than their twin.
+    #[arg(long)]
+    pub twin_1hz: bool,
     /// Exit with an error when a target is not met.
     #[arg(long)]
     pub check: bool,
@@ -68,6 +72,7 @@ pub fn accuracy(a: &AccuracyArgs) -> Result<()> {
         exact_cadence_runs: a.exact_cadence_runs,
         beacon_runs: a.beacon_runs,
         day_runs: a.day_runs,
+        twin_1hz: a.twin_1hz,
     };
     let workers = std::thread::available_parallelism()
         .map(|n| n.get())
@@ -437,7 +442,8 @@ fn sparse_text(
     }
     let secs = |v: Vec<f64>| {
         let worst = v.iter().copied().fold(0.0, f64::max);
-        let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        // `+ 0.0`: the sum of no terms is −0.0, printed "-0.00".
+        let mean = v.iter().sum::<f64>() / v.len().max(1) as f64 + 0.0;
         format!("mean {mean:.2} s, worst {worst:.2} s")
     };
     lines.push(format!(
@@ -463,6 +469,33 @@ fn sparse_text(
                 .collect()
         ),
     ));
+    let twins: Vec<(&montecarlo::sparse::CadenceRun, f64)> = c
+        .iter()
+        .filter(|r| r.error.is_none())
+        .filter_map(|r| r.twin_1hz_seconds.map(|t| (r, t)))
+        .collect();
+    if let Some((worst, t)) = twins
+        .iter()
+        .max_by(|a, b| (a.0.seconds / a.1).total_cmp(&(b.0.seconds / b.1)))
+    {
+        let slower = twins.iter().filter(|(r, t)| r.seconds > *t).count();
+        let total = |f: &dyn Fn(&(&montecarlo::sparse::CadenceRun, f64)) -> f64| {
+            twins.iter().map(f).sum::<f64>()
+        };
+        lines.push(format!(
+            "- logs slower than their 1 Hz twin (the same scenario sampled every second): {slower} of {}; all logs {:.1} s, their twins {:.1} s; worst {:.1}× ({} s, {} orbit(s), {:.1} deg/s, gyro {}: {:.2} s against {:.2} s)",
+            twins.len(),
+            total(&|p| p.0.seconds),
+            total(&|p| p.1),
+            worst.seconds / t,
+            worst.sample_s,
+            worst.orbits,
+            worst.rate_dps,
+            worst.gyro,
+            worst.seconds,
+            t
+        ));
+    }
     let w = runs.wall_s;
     lines.push(format!(
         "- wall time (all cores): logs {:.1} s, exact-model logs {:.1} s, beacon passes {:.1} s, days {:.1} s",

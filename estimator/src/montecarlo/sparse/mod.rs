@@ -75,6 +75,10 @@ pub struct CadenceRun {
     pub uplink_bias_z: f64,
     pub uplink_source: String,
     pub seconds: f64,
+    /// The chain's time on the log's 1 Hz twin (the same scenario sampled every second), when
+    /// asked for ([`super::Plan::twin_1hz`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub twin_1hz_seconds: Option<f64>,
     pub error: Option<String>,
     /// The scenario of a run that missed the global minimum, to replay it.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -436,18 +440,23 @@ fn seed_of(seed: u64, kind: u64, c: usize, i: usize) -> u64 {
     seed * SEED_STRIDE + kind * KIND_STRIDE + c as u64 * CADENCE_STRIDE + i as u64
 }
 
-/// Runs `cadence_runs` sparse-log runs and `exact_runs` exact sparse-log runs per cadence (the
-/// exact ones at 2–30 s only), `beacon_runs` beacon passes and `day_runs` days, on `workers`
-/// threads.
+/// Runs the plan's sparse cases on `workers` threads: `cadence_runs` sparse-log runs (each with
+/// its 1 Hz twin timed when `twin_1hz`) and `exact_cadence_runs` exact sparse-log runs per
+/// cadence (the exact ones at 2–30 s only), `beacon_runs` beacon passes and `day_runs` days.
 pub fn run_sparse(
-    seed: u64,
-    cadence_runs: usize,
-    exact_runs: usize,
-    beacon_runs: usize,
-    day_runs: usize,
+    plan: &super::Plan,
     workers: usize,
     now_s: &(dyn Fn() -> f64 + Sync),
 ) -> SparseRuns {
+    let super::Plan {
+        seed,
+        cadence_runs,
+        exact_cadence_runs: exact_runs,
+        beacon_runs,
+        day_runs,
+        twin_1hz,
+        ..
+    } = *plan;
     let scenario = |kind: u64, c: usize, i: usize| {
         let s = seed_of(seed, kind, c, i);
         let mut rng = ChaCha8Rng::seed_from_u64(s);
@@ -459,13 +468,22 @@ pub fn run_sparse(
         let (c, i) = (j / cadence_runs, j % cadence_runs);
         let (sc, gyro, mut rng) = scenario(5, c, i);
         let (sample_s, orbits) = (sc.sample_s, 1 + i % 2);
-        cadence_run(sc, gyro, &mut rng, now_s).unwrap_or_else(|e| CadenceRun {
+        let mut run = cadence_run(sc, gyro, &mut rng, now_s).unwrap_or_else(|e| CadenceRun {
             sample_s,
             orbits,
             gyro,
             error: Some(e.to_string()),
             ..CadenceRun::default()
-        })
+        });
+        if twin_1hz {
+            // The same draws (scenario, model errors, noise), only sampled every second.
+            let (mut sc, gyro, mut rng) = scenario(5, c, i);
+            sc.sample_s = 1.0;
+            run.twin_1hz_seconds = cadence_run(sc, gyro, &mut rng, now_s)
+                .ok()
+                .map(|r| r.seconds);
+        }
+        run
     });
     let t1 = now_s();
     let exact_cadences = CADENCES_S.iter().filter(|c| **c < SPARSEST_S).count();
