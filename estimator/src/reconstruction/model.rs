@@ -1,7 +1,9 @@
 //! The pass model of the batch: the pass prepared for estimation, the inertia model, the
 //! model-error parameters (`Extras`) and their layout in the parameter vector, and the
 //! propagation of the motion with its variational equations.
-use crate::attitude::{attitude_matrix, skew, torque_jacobians, AttitudeState, Inertia, Quat};
+use crate::attitude::{
+    attitude_matrix, skew, state_derivative, torque_jacobians, AttitudeState, Inertia, Quat,
+};
 use crate::environment::{EnvSample, Environment, SampledEnvironment, DEFAULT_TABLE_STEP_S};
 use crate::error::{Error, Result};
 use crate::integrate::{Extrapolation, Tolerance};
@@ -370,8 +372,9 @@ fn along<const C: usize>(
         let (mut f0, mut g0, mut d0) = match carried.take() {
             Some((m_before, f0, g0, d0)) if m_before == m => (f0, g0, d0),
             _ => {
-                let (f0, g0) = variational::<C>(model, &env.at(t0)?, &m, &x);
-                (f0, g0, f(t0, &x)?)
+                let e0 = env.at(t0)?;
+                let (f0, g0) = variational::<C>(model, &e0, &m, &x);
+                (f0, g0, state_derivative(&model.inertia, &e0, &m_total, &x))
             }
         };
         for i in 0..steps {
@@ -391,11 +394,12 @@ fn along<const C: usize>(
             };
             // The midpoint for F and G by the cubic Hermite of the step's ends, error
             // O((Ω·h)⁴/384): it only sets where F and G are taken.
-            let d1 = f(t_end, &end)?;
+            let e1 = env.at(t_end)?;
+            let d1 = state_derivative(&model.inertia, &e1, &m_total, &end);
             let mut mid = (x + end) * 0.5 + (d0 - d1) * (0.125 * (t_end - t));
             normalize_quaternion(&mut mid);
             let (fm, gm) = variational::<C>(model, &env.at(0.5 * (t + t_end))?, &m, &mid);
-            let (f1, g1) = variational::<C>(model, &env.at(t_end)?, &m, &end);
+            let (f1, g1) = variational::<C>(model, &e1, &m, &end);
             let hs = t_end - t;
             let k1 = f0 * s + g0;
             let k2 = fm * (s + k1 * (0.5 * hs)) + gm;

@@ -560,9 +560,19 @@ mod tests {
     /// A 300-s tumble of `examples/tumble.json`, free or under the torquers (then the log has
     /// the dipole, for the coupling and the inertia scale), with the true initial state.
     fn pass(controlled: bool) -> (Scenario, Pass, AttitudeState) {
+        pass_sampled(controlled, 1.0, 300.0)
+    }
+
+    /// [`pass`] over `duration_s`, read every `sample_s`.
+    fn pass_sampled(
+        controlled: bool,
+        sample_s: f64,
+        duration_s: f64,
+    ) -> (Scenario, Pass, AttitudeState) {
         let mut sc: Scenario =
             serde_json::from_str(include_str!("../../../examples/tumble.json")).unwrap();
-        sc.duration_s = 300.0;
+        sc.duration_s = duration_s;
+        sc.sample_s = sample_s;
         if controlled {
             sc.k_omega = Some(2.32e4);
             sc.k_a = Some(13.4);
@@ -663,9 +673,11 @@ mod tests {
     /// residual dipole and the inertia shape, and every extra (inertia scale, the coupling
     /// `C`, the residual scale `D`, a bias step and a drift: 39 columns) agree with central
     /// differences to 5e-5 relative per column (measured worst: 1.4e-5 in every set, in the
-    /// attitude column: the sensitivities' RK4 at one step per sample second). Fails on a
-    /// sensitivity block scaled or signed wrong (∂/∂Ω₀ off by a step factor, a transposed
-    /// `[B×]`), a Jacobian missing `(I + D)`, or a step column switched on a sample early.
+    /// attitude column: the sensitivities' RK4 at one step per sample second); the 17 on a 30 s
+    /// log of 30 min (2.8 rad between readings: 29 inner RK4 steps an interval, their states
+    /// from RK4 of the motion) to 2e-4 (measured 6.5e-5). Fails on a sensitivity block scaled or signed wrong
+    /// (∂/∂Ω₀ off by a step factor, a transposed `[B×]`), a Jacobian missing `(I + D)`, or a
+    /// step column switched on a sample early.
     #[test]
     fn the_batch_jacobian_is_the_derivative_of_its_residuals() {
         let all = Extras {
@@ -682,12 +694,13 @@ mod tests {
             inertia: true,
             ..Extras::default()
         };
-        for (controlled, extras, steps_at, n) in [
-            (false, Extras::default(), vec![], 9),
-            (false, some, vec![], 17),
-            (true, all, vec![150], 39),
+        for (controlled, extras, steps_at, n, sample_s, duration_s, bound) in [
+            (false, Extras::default(), vec![], 9, 1.0, 300.0, 5e-5),
+            (false, some, vec![], 17, 1.0, 300.0, 5e-5),
+            (true, all, vec![150], 39, 1.0, 300.0, 5e-5),
+            (false, some, vec![], 17, 30.0, 1800.0, 2e-4),
         ] {
-            let (sc, pass, truth) = pass(controlled);
+            let (sc, pass, truth) = pass_sampled(controlled, sample_s, duration_s);
             let inertia = InertiaModel::new(Matrix3::from_fn(|i, j| sc.inertia_kgm2[i][j]));
             let mask = vec![[true; 3]; pass.len()];
             let b = batch(&pass, &inertia, truth.q, extras, &mask, &steps_at);
@@ -709,12 +722,58 @@ mod tests {
             let j = analytic(&b, &x);
             let fd = numeric(&b, &x);
             let (c, err) = worst_column(&fd, &j);
-            eprintln!("{n} parameters: worst column {c}, relative error {err:.2e}");
+            eprintln!("{n} parameters, {sample_s} s: worst column {c}, relative error {err:.2e}");
             assert!(
-                err < 5e-5,
+                err < bound,
                 "{n} parameters: column {c} off by {err:.2e} relative"
             );
         }
+    }
+
+    /// Linearising right after `cost` at the same point reuses its states and gives the very
+    /// normal equations of a fresh linearisation; after a cost at another rate, or with the
+    /// reference moved, it integrates the motion again (and gives the fresh result there too).
+    #[test]
+    fn a_linearisation_after_the_cost_at_its_point_is_a_fresh_one() {
+        let (sc, pass, truth) = pass(false);
+        let inertia = InertiaModel::new(Matrix3::from_fn(|i, j| sc.inertia_kgm2[i][j]));
+        let mask = vec![[true; 3]; pass.len()];
+        let problem = || batch(&pass, &inertia, truth.q, Extras::default(), &mask, &[]);
+        let x0 = DVector::from_fn(9, |i, _| match i {
+            0..=2 => 0.01,
+            3..=5 => truth.omega_abs_rad_s[i - 3],
+            _ => sc.mag_bias_nt[i - 6],
+        });
+        let mut x1 = x0.clone();
+        x1[3] += 1e-3;
+        let fresh = |x: &DVector<f64>| problem().linearize(x).unwrap();
+        let same = |a: &Normal, b: &Normal| a.jtj == b.jtj && a.jtr == b.jtr && a.cost == b.cost;
+        let mut b = problem();
+        b.cost(&x1).unwrap();
+        assert!(b.cost_states.is_some());
+        assert!(
+            same(&b.linearize(&x1).unwrap(), &fresh(&x1)),
+            "after its own cost"
+        );
+        assert!(b.cost_states.is_none(), "the states are used once");
+        b.cost(&x1).unwrap();
+        assert!(
+            same(&b.linearize(&x0).unwrap(), &fresh(&x0)),
+            "after another point's cost"
+        );
+        b.cost(&x0).unwrap();
+        let q_moved = quat_mul(&quat_exp(&Vector3::new(0.0, 0.05, 0.0)), &truth.q);
+        let mut moved = Batch {
+            q_ref: q_moved,
+            ..b
+        };
+        let fresh_moved = batch(&pass, &inertia, q_moved, Extras::default(), &mask, &[])
+            .linearize(&x0)
+            .unwrap();
+        assert!(
+            same(&moved.linearize(&x0).unwrap(), &fresh_moved),
+            "after a cost about another reference"
+        );
     }
 
     /// The Cramér–Rao bound of the nine state-and-bias parameters from `fisher_information`
