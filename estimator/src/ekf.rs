@@ -15,7 +15,7 @@ use crate::environment::{EnvSample, Environment};
 use crate::error::{Error, Result};
 use crate::integrate::{Extrapolation, Tolerance};
 use crate::reconstruction::Pass;
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3};
 use std::collections::VecDeque;
 
 /// Filter tuning. Spectral densities are per second.
@@ -237,19 +237,21 @@ impl Nominal {
     }
 }
 
-/// The error-state dynamics matrix `F` at a nominal state.
-fn dynamics_matrix<const N: usize>(
+/// The error-state dynamics matrix at a nominal state: its only non-zero block, the 6×6 of
+/// `[δθ, δΩ]` (the biases are constant in the model, so their rows and columns of `F` are
+/// zero and `Φ = diag(A, I)`).
+fn dynamics_matrix(
     inertia: &Inertia,
     env: &EnvSample,
     dipole: &Vector3<f64>,
     x: &Nominal,
-) -> SMatrix<f64, N, N> {
+) -> Matrix6<f64> {
     let a = attitude_matrix(&x.q);
     let b_t = a * env.b_orb_nt * 1e-9;
     let e3: Vector3<f64> = a.column(2).into();
     let (m_theta, m_omega) =
         torque_jacobians(&inertia.j_kgm2, &x.omega, dipole, &b_t, &e3, env.r_km);
-    let mut f = SMatrix::<f64, N, N>::zeros();
+    let mut f = Matrix6::<f64>::zeros();
     f.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&x.omega)));
     f.fixed_view_mut::<3, 3>(0, 3)
         .copy_from(&Matrix3::identity());
@@ -260,13 +262,30 @@ fn dynamics_matrix<const N: usize>(
     f
 }
 
+/// `Φ·M` for `Φ = diag(A, I)`: only the first six rows change (36·N products, not N³).
+fn phi_times<const N: usize>(a: &Matrix6<f64>, m: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
+    let mut out = *m;
+    let top = a * m.fixed_view::<6, N>(0, 0);
+    out.fixed_view_mut::<6, N>(0, 0).copy_from(&top);
+    out
+}
+
+/// `Φ·P·Φᵀ` for `Φ = diag(A, I)`, symmetric by construction.
+fn phi_p_phi_t<const N: usize>(a: &Matrix6<f64>, p: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
+    let mut out = phi_times(a, p);
+    let left = out.fixed_view::<N, 6>(0, 0) * a.transpose();
+    out.fixed_view_mut::<N, 6>(0, 0).copy_from(&left);
+    out
+}
+
 /// The nominal state propagated from `t0` to `t1` through the full motion, and the error-state
-/// transition over the interval: `Φ = Π (I + F̄_i·h + (F̄_i·h)²/2)` over substeps of at most
+/// transition over the interval, `Φ = diag(A, I)` returned as its block
+/// `A = Π (I + F̄_i·h + (F̄_i·h)²/2)` over substeps of at most
 /// [`MAX_TRANSITION_SUBSTEP_S`], with `F̄_i` the mean of [`dynamics_matrix`] at the nominal
 /// states that begin and end substep `i` (trapezoidal, second order in `h`, for `Φ̇ = F·Φ`;
 /// Markley & Crassidis §6.2). Over a gap of many seconds each substep is linearised where the
 /// satellite then is, not at either end of the gap.
-fn transition<const N: usize, E: Environment>(
+fn transition<E: Environment>(
     ode: &mut Extrapolation,
     inertia: &Inertia,
     env: &E,
@@ -274,12 +293,12 @@ fn transition<const N: usize, E: Environment>(
     x: &Nominal,
     t0: f64,
     t1: f64,
-) -> Result<(Nominal, SMatrix<f64, N, N>)> {
+) -> Result<(Nominal, Matrix6<f64>)> {
     let subs = ((t1 - t0) / MAX_TRANSITION_SUBSTEP_S).ceil().max(1.0) as usize;
     let h = (t1 - t0) / subs as f64;
-    let mut phi = SMatrix::<f64, N, N>::identity();
+    let mut phi = Matrix6::<f64>::identity();
     let mut xi = *x;
-    let mut f_start = dynamics_matrix::<N>(inertia, &env.at(t0)?, dipole_am2, &xi);
+    let mut f_start = dynamics_matrix(inertia, &env.at(t0)?, dipole_am2, &xi);
     let mut motion = crate::attitude::motion(inertia, env, dipole_am2);
     for i in 0..subs {
         let ta = t0 + i as f64 * h;
@@ -300,9 +319,9 @@ fn transition<const N: usize, E: Environment>(
             omega: s.omega_abs_rad_s,
             ..xi
         };
-        let f_end = dynamics_matrix::<N>(inertia, &env.at(tb)?, dipole_am2, &xi);
+        let f_end = dynamics_matrix(inertia, &env.at(tb)?, dipole_am2, &xi);
         let fm = (f_start + f_end) * (0.5 * h);
-        phi = (SMatrix::<f64, N, N>::identity() + fm + fm * fm * 0.5) * phi;
+        phi = (Matrix6::<f64>::identity() + fm + fm * fm * 0.5) * phi;
         f_start = f_end;
     }
     Ok((xi, phi))
@@ -311,8 +330,8 @@ fn transition<const N: usize, E: Environment>(
 struct Step<const N: usize> {
     filtered: Nominal,
     p: SMatrix<f64, N, N>,
-    /// Prediction to the next sample and its covariance, with the transition used.
-    predicted: Option<(Nominal, SMatrix<f64, N, N>, SMatrix<f64, N, N>)>,
+    /// Prediction to the next sample and its covariance, with the transition's block `A`.
+    predicted: Option<(Nominal, SMatrix<f64, N, N>, Matrix6<f64>)>,
 }
 
 /// One magnetometer reading against the prediction: `ν = z − ((I + D)·A·B_O + ΔB + C·m)`,
@@ -499,7 +518,7 @@ impl<'a, const N: usize> Filter<'a, N> {
     fn predict(&mut self, pass: &Pass, k: usize) -> Result<()> {
         let (t0, t1) = (pass.t_s[k - 1], pass.t_s[k]);
         let m = pass.dipole_am2[k - 1] + self.model.residual_dipole_am2;
-        let (x_next, phi) = transition::<N, _>(
+        let (x_next, phi) = transition(
             &mut self.ode,
             &self.model.inertia,
             &pass.env,
@@ -509,7 +528,7 @@ impl<'a, const N: usize> Filter<'a, N> {
             t1,
         )?;
         let qd = SMatrix::<f64, N, N>::from_diagonal(&(self.q_density * (t1 - t0)));
-        let mut p_pred = phi * self.p * phi.transpose() + qd;
+        let mut p_pred = phi_p_phi_t(&phi, &self.p) + qd;
         if self.reopen_at == Some(k) {
             for i in 6..9 {
                 p_pred[(i, i)] += self.tuning.step_sigma_nt.powi(2);
@@ -595,26 +614,24 @@ impl<'a, const N: usize> Filter<'a, N> {
         Ok(())
     }
 
-    /// Gyro update `ν = ω_meas − (Ω + Δω)`, `H = [0, I, 0, I]`, `K = P·Hᵀ·S⁻¹` (Joseph form).
+    /// Gyro update `ν = ω_meas − (Ω + Δω)`, `H = [0, I, 0, I]`, one axis at a time as the
+    /// magnetometer's (R = r·I is diagonal, so this equals the vector update with the optimal
+    /// gain): `hᵢ·x = δΩᵢ + δΔωᵢ`, so `P·hᵢᵀ` is the sum of two columns of `P`.
     fn update_gyro(&mut self, g_dps: &Vector3<f64>) {
         let innovation = g_dps.map(f64::to_radians) - (self.x.omega + self.x.gyro_bias);
-        let mut h = SMatrix::<f64, 3, N>::zeros();
-        h.fixed_view_mut::<3, 3>(0, 3)
-            .copy_from(&Matrix3::identity());
-        h.fixed_view_mut::<3, 3>(0, 9)
-            .copy_from(&Matrix3::identity());
-        let s = h * self.p * h.transpose() + Matrix3::identity() * self.r_gyro;
-        if let Some(chol) = s.cholesky() {
-            let k_gain = chol.solve(&(h * self.p)).transpose();
-            update(
-                &mut self.x,
-                &mut self.p,
-                &k_gain,
-                &h,
-                &innovation,
-                self.r_gyro,
-            );
+        let mut dx = SVector::<f64, N>::zeros();
+        for i in 0..3 {
+            let (w, b) = (3 + i, 9 + i);
+            let ph: SVector<f64, N> = self.p.column(w) + self.p.column(b);
+            let si = ph[w] + ph[b] + self.r_gyro;
+            if !(si.is_finite() && si > 0.0) {
+                continue;
+            }
+            let nu = innovation[i] - (dx[w] + dx[b]);
+            dx += ph * (nu / si);
+            self.p -= ph * ph.transpose() / si;
         }
+        self.x = self.x.apply(&dx);
     }
 }
 
@@ -636,7 +653,7 @@ fn smooth<const N: usize>(steps: &[Step<N>], filtered: &[Estimate]) -> Result<Ve
                 reason: format!("predicted covariance singular at sample {k}"),
             });
         };
-        let c = chol.solve(&(phi * st.p)).transpose();
+        let c = chol.solve(&phi_times(phi, &st.p)).transpose();
         let dx: SVector<f64, N> = c * xs.minus::<N>(x_pred);
         xs = st.filtered.apply(&dx);
         ps = st.p + c * (ps - p_pred) * c.transpose();
@@ -701,21 +718,6 @@ fn run<const N: usize>(
         outliers: f.outliers,
         mean_nis: nis_log.iter().map(|(_, v)| v).sum::<f64>() / nis_log.len().max(1) as f64,
     })
-}
-
-fn update<const N: usize>(
-    x: &mut Nominal,
-    p: &mut SMatrix<f64, N, N>,
-    k: &SMatrix<f64, N, 3>,
-    h: &SMatrix<f64, 3, N>,
-    innovation: &Vector3<f64>,
-    r: f64,
-) {
-    let dx = k * innovation;
-    *x = x.apply(&dx);
-    // Joseph form keeps P symmetric and positive.
-    let ikh = SMatrix::<f64, N, N>::identity() - k * h;
-    *p = ikh * *p * ikh.transpose() + k * k.transpose() * r;
 }
 
 /// The magnetometer-only filter and smoother, state `[q, Ω, ΔB]` (9 error states).
@@ -842,20 +844,34 @@ mod tests {
     #[test]
     fn the_error_dynamics_are_the_derivative_of_the_motion() {
         let (inertia, env, dipole, x) = case();
-        let f = dynamics_matrix::<12>(&inertia, &env.0, &dipole, &x);
+        let f = dynamics_matrix(&inertia, &env.0, &dipole, &x);
         let h = 0.01;
         let x1 = propagate(&inertia, &env, &dipole, &x, (0.0, h));
         for axis in 0..6 {
             let dx = nudge::<12>(axis);
             let moved = propagate(&inertia, &env, &dipole, &x.apply(&dx), (0.0, h));
             let growth = (moved.minus::<12>(&x1) - dx) / h;
-            let want = f * dx;
+            let want = f * dx.fixed_rows::<6>(0);
+            let moving = growth.fixed_rows::<6>(0).into_owned();
             assert!(
-                (growth - want).norm() < 0.005 * want.norm() + 1e-12,
-                "error axis {axis}: {growth:?} vs F·δx {want:?}"
+                (moving - want).norm() < 0.005 * want.norm() + 1e-12,
+                "error axis {axis}: {moving:?} vs F·δx {want:?}"
             );
             assert!(growth.rows(6, 6).norm() == 0.0, "biases move: {growth:?}");
         }
+    }
+
+    /// The block products equal the full `Φ·P` and `Φ·P·Φᵀ` with `Φ = diag(A, I)`.
+    #[test]
+    fn the_block_products_are_the_full_ones() {
+        let a = Matrix6::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 * 0.1 - 0.4);
+        let l = SMatrix::<f64, 12, 12>::from_fn(|i, j| ((i * 5 + j * 13) % 17) as f64 - 8.0);
+        let p = l * l.transpose();
+        let mut phi = SMatrix::<f64, 12, 12>::identity();
+        phi.fixed_view_mut::<6, 6>(0, 0).copy_from(&a);
+        let scale = p.amax();
+        assert!((phi_times(&a, &p) - phi * p).amax() < 1e-12 * scale);
+        assert!((phi_p_phi_t(&a, &p) - phi * p * phi.transpose()).amax() < 1e-12 * scale);
     }
 
     /// Over a gap of 20 s (beacons are seconds apart), the transition follows the satellite:
@@ -867,8 +883,8 @@ mod tests {
         let (inertia, env, dipole, x) = case();
         let gap = (3.0, 23.0);
         let mut ode = Extrapolation::new(FILTER_TOLERANCE);
-        let (x1, phi) =
-            transition::<9, _>(&mut ode, &inertia, &env, &dipole, &x, gap.0, gap.1).unwrap();
+        let (x1, a) = transition(&mut ode, &inertia, &env, &dipole, &x, gap.0, gap.1).unwrap();
+        let phi = phi_times(&a, &SMatrix::<f64, 9, 9>::identity());
         let truth = propagate(&inertia, &env, &dipole, &x, gap);
         let off = x1.minus::<9>(&truth);
         assert!(off.norm() < 1e-7, "nominal {off:?}");

@@ -83,8 +83,13 @@ pub struct Solution {
 #[derive(Debug, Clone, Copy)]
 pub struct Settings {
     pub max_iterations: usize,
+    /// Converged when a step lowers the cost by at most this fraction of it…
     pub cost_tolerance: f64,
+    /// …or by at most this much in the cost's own units (0: the relative test alone).
+    pub cost_floor: f64,
     pub step_tolerance: f64,
+    /// The damping `μ` of the first step, relative to `diag(JᵀJ)`.
+    pub initial_damping: f64,
 }
 
 impl Default for Settings {
@@ -92,7 +97,9 @@ impl Default for Settings {
         Self {
             max_iterations: 50,
             cost_tolerance: 1e-10,
+            cost_floor: 0.0,
             step_tolerance: 1e-10,
+            initial_damping: 1e-4,
         }
     }
 }
@@ -114,7 +121,7 @@ pub fn solve<P: Problem>(
 ) -> Result<Solution> {
     let mut x = x0;
     let mut normal = problem.linearize(&x)?;
-    let mut mu = 1e-4;
+    let mut mu = settings.initial_damping;
     let mut nu = 2.0;
     for iteration in 1..=settings.max_iterations {
         let grad = normal.jtr.amax();
@@ -141,7 +148,8 @@ pub fn solve<P: Problem>(
             if cost.is_finite() && cost < normal.cost {
                 let step_small =
                     dx.norm() <= settings.step_tolerance * (x.norm() + settings.step_tolerance);
-                let cost_small = (normal.cost - cost) <= settings.cost_tolerance * normal.cost;
+                let cost_small = (normal.cost - cost)
+                    <= (settings.cost_tolerance * normal.cost).max(settings.cost_floor);
                 x = trial;
                 normal = problem.linearize(&x)?;
                 mu *= (1.0 / 3.0f64).max(1.0 - (2.0 * rho - 1.0).powi(3));

@@ -37,7 +37,7 @@ use crate::error::{Error, Result};
 use crate::least_squares::{covariance, solve, Problem, Settings, Termination};
 use model::{names, resize_extras};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
-use problem::{torque_noise_density, Batch, FIT_SETTINGS};
+use problem::{fit_settings, torque_noise_density, Batch};
 
 /// Fewer magnetometer samples than this are not a pass to reconstruct.
 const MIN_USABLE_SAMPLES: usize = 30;
@@ -159,7 +159,7 @@ pub fn reconstruct(
             pass,
             inertia: &found.inertia,
             noise_nt: found.noise_nt,
-            settings: FIT_SETTINGS,
+            settings: fit_settings(found.noise_nt),
             coupling_fixed: found.coupling_fixed,
             converged: found.full_fit,
         },
@@ -420,7 +420,7 @@ pub fn refit_with_bias_steps(
             extras,
         )
     };
-    let settings = FIT_SETTINGS;
+    let settings = fit_settings(previous.noise_nt);
     let mask = pass.mag_inlier.clone();
     let mut q_ref = previous.q0;
     let mut last_fit = None;
@@ -585,7 +585,7 @@ pub fn refit_with_drift(pass: &Pass, previous: &BatchResult) -> Result<BatchResu
         coupling_fixed: previous.coupling_fixed,
         cost_states: None,
     };
-    let sol = solve(&mut problem, x.clone(), &FIT_SETTINGS)?;
+    let sol = solve(&mut problem, x.clone(), &fit_settings(previous.noise_nt))?;
     let q_ref = problem.decode(&sol.x).q0;
     x = sol.x.clone();
     x.rows_mut(0, 3).fill(0.0);
@@ -594,7 +594,7 @@ pub fn refit_with_drift(pass: &Pass, previous: &BatchResult) -> Result<BatchResu
             pass,
             inertia: &inertia,
             noise_nt: previous.noise_nt,
-            settings: FIT_SETTINGS,
+            settings: fit_settings(previous.noise_nt),
             coupling_fixed: previous.coupling_fixed,
             converged: Some((sol.termination, sol.iterations)),
         },

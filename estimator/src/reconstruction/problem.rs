@@ -56,13 +56,33 @@ pub const DRIFT_PRIOR_NT_PER_H: f64 = 3000.0;
 /// and excluded from the final fit [σ].
 pub const HUBER_K: f64 = 3.0;
 pub const OUTLIER_SIGMA: f64 = 5.0;
+/// A fit has converged once a step lowers χ² (the cost in units of the noise variance) by at
+/// most this: the step moved the parameters by at most 0.03 of their σ (`Δχ² = |δ/σ|²`), and
+/// near the minimum the steps shrink by a factor of 10 or more each. The relative test alone
+/// (1e-8 of a χ² of 10⁴) asks for 10⁻⁴, one or two whole-pass iterations more for nothing the
+/// σ can see. (At 0.01 one 1 Hz trust row moved by 0.3 nT, 0.01σ; at 0.001 none does.)
+pub(super) const CHI2_TOLERANCE: f64 = 0.001;
+
 /// Levenberg–Marquardt settings of the fits that matter (the search's first windows, the
-/// whole pass, the refits): 40 iterations, relative cost change 1e-8, step 1e-9.
-pub(super) const FIT_SETTINGS: Settings = Settings {
-    max_iterations: 40,
-    cost_tolerance: 1e-8,
-    step_tolerance: 1e-9,
-};
+/// whole pass, the refits) at the noise `noise_nt` [nT]: 40 iterations, a cost change of
+/// 1e-8 of the cost or [`CHI2_TOLERANCE`] of χ², step 1e-9.
+pub(super) fn fit_settings(noise_nt: f64) -> Settings {
+    Settings {
+        max_iterations: 40,
+        cost_tolerance: 1e-8,
+        cost_floor: CHI2_TOLERANCE * noise_nt * noise_nt,
+        step_tolerance: 1e-9,
+        initial_damping: INITIAL_DAMPING,
+    }
+}
+
+/// The first Levenberg–Marquardt damping of the batch's fits, relative to `diag(JᵀJ)`. Each
+/// fit starts from a good point (a start's first window, or the window before it grown): at
+/// the usual 1e-4 the damping held back the weakly observed directions (the inertia, the
+/// dipole), so that χ² fell by only about a third per iteration while μ shrank by three each
+/// time; six whole-pass iterations where Gauss–Newton needs two. A step that fails still
+/// raises μ as before.
+pub(super) const INITIAL_DAMPING: f64 = 1e-7;
 
 /// Decoded parameter vector.
 pub(super) struct Params {

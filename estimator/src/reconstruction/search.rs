@@ -4,7 +4,7 @@
 use super::inertia_guess::inertia_guess;
 use super::model::{resize_extras, Extras, InertiaModel, Pass};
 use super::problem::{
-    Batch, COUPLING_PRIOR_NT_PER_AM2, DIPOLE_PRIOR_AM2, FIT_SETTINGS, HUBER_K, INERTIA_PRIOR,
+    fit_settings, Batch, COUPLING_PRIOR_NT_PER_AM2, DIPOLE_PRIOR_AM2, HUBER_K, INERTIA_PRIOR,
     MAG_SCALE_PRIOR,
 };
 use super::starts::{attitude_starts, rate_guess, rate_unobservable_reason};
@@ -299,7 +299,7 @@ impl Search<'_> {
             0.0, 0.0, 0.0, omega0.x, omega0.y, omega0.z, bias0.x, bias0.y, bias0.z,
         ]);
         let x0 = resize_extras(&x0, Extras::default(), extras);
-        let sol = solve(&mut problem, x0, &FIT_SETTINGS).ok()?;
+        let sol = solve(&mut problem, x0, &fit_settings(self.noise_nt)).ok()?;
         let q0 = problem.decode(&sol.x).q0;
         let rms = problem.inlier_rms(&sol.x);
         let mut x = resize_extras(&sol.x, extras, Extras::default());
@@ -456,13 +456,13 @@ impl Search<'_> {
         // A start that needs more than this many iterations to follow a longer window has lost
         // the motion; the whole-pass fit gets the full budget.
         let budget = if window == pass.len() {
-            FIT_SETTINGS
+            fit_settings(self.noise_nt)
         } else {
             // Intermediate windows only need to be near their minimum for the next to start.
             Settings {
                 max_iterations: INTERMEDIATE_MAX_ITERATIONS,
                 cost_tolerance: INTERMEDIATE_COST_TOLERANCE,
-                ..FIT_SETTINGS
+                ..fit_settings(self.noise_nt)
             }
         };
         let Ok(sol) = solve(&mut problem, x.clone(), &budget) else {
@@ -580,7 +580,7 @@ impl Search<'_> {
             x = resize_extras(&x, extras, keep);
             extras = keep;
             let mut problem = full(q_ref, extras);
-            let sol = solve(&mut problem, x.clone(), &FIT_SETTINGS)?;
+            let sol = solve(&mut problem, x.clone(), &fit_settings(self.noise_nt))?;
             full_fit = Some((sol.termination, sol.iterations));
             q_ref = problem.decode(&sol.x).q0;
             x = sol.x.clone();
