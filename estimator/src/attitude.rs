@@ -148,6 +148,8 @@ pub struct Inertia {
     pub j_kgm2: Matrix3<f64>,
     /// The lower Cholesky factor `L` (`J = L·Lᵀ`), row by row: `[L00, L10, L11, L20, L21, L22]`.
     l: [f64; 6],
+    /// The reciprocals of `L`'s diagonal, `[1/L00, 1/L11, 1/L22]`.
+    l_diag_inv: [f64; 3],
 }
 
 impl Inertia {
@@ -174,7 +176,12 @@ impl Inertia {
             l[(2, 1)],
             l[(2, 2)],
         ];
-        Ok(Self { j_kgm2, l })
+        let l_diag_inv = [1.0 / l[0], 1.0 / l[2], 1.0 / l[5]];
+        Ok(Self {
+            j_kgm2,
+            l,
+            l_diag_inv,
+        })
     }
 
     /// From a row-major 3×3 array.
@@ -192,23 +199,21 @@ impl Inertia {
         .expect("SPD")
     }
 
-    /// `J⁻¹·x` by the Cholesky factor: `L·z = x`, then `Lᵀ·y = z`. Written out for 3×3 (it
-    /// runs in every evaluation of the batch's variational equations) with the operations in
-    /// nalgebra's `Cholesky::solve` order, so that the result is bit for bit the same.
+    /// `J⁻¹·x` by the Cholesky factor: `L·z = x`, then `Lᵀ·y = z`, written out for 3×3 with
+    /// the pivots' reciprocals: it runs in every evaluation of the motion and of its
+    /// variational equations (14 times in one with the inertia's columns), where six
+    /// dependent divisions were a sixth of the batch's time. Equal to nalgebra's
+    /// `Cholesky::solve` to a few units of the last place.
     #[inline]
     pub fn solve(&self, x: &Vector3<f64>) -> Vector3<f64> {
-        let [l00, l10, l11, l20, l21, l22] = self.l;
-        // Forward substitution (nalgebra: `b[j] = -c·L[j,i] + b[j]` below each pivot).
-        let z0 = x.x / l00;
-        let b1 = -z0 * l10 + x.y;
-        let b2 = -z0 * l20 + x.z;
-        let z1 = b1 / l11;
-        let b2 = -z1 * l21 + b2;
-        let z2 = b2 / l22;
-        // Back substitution with Lᵀ (nalgebra's dot products start from zero).
-        let y2 = (z2 - 0.0) / l22;
-        let y1 = (z1 - (0.0 + l21 * y2)) / l11;
-        let y0 = (z0 - ((0.0 + l10 * y1) + l20 * y2)) / l00;
+        let [_, l10, _, l20, l21, _] = self.l;
+        let [i00, i11, i22] = self.l_diag_inv;
+        let z0 = x.x * i00;
+        let z1 = (x.y - l10 * z0) * i11;
+        let z2 = (x.z - l20 * z0 - l21 * z1) * i22;
+        let y2 = z2 * i22;
+        let y1 = (z1 - l21 * y2) * i11;
+        let y0 = (z0 - l10 * y1 - l20 * y2) * i00;
         Vector3::new(y0, y1, y2)
     }
 
@@ -434,7 +439,7 @@ mod tests {
     }
 
     #[test]
-    fn inertia_solve_is_bit_for_bit_nalgebras_cholesky() {
+    fn inertia_solve_is_nalgebras_cholesky_to_the_last_places() {
         let tensors = [
             Inertia::siriussat().j_kgm2,
             Matrix3::new(
@@ -454,9 +459,11 @@ mod tests {
                 );
                 let mine = inertia.solve(&x);
                 let theirs = chol.solve(&x);
-                for i in 0..3 {
-                    assert_eq!(mine[i].to_bits(), theirs[i].to_bits(), "{j} {x}");
-                }
+                assert!(
+                    (mine - theirs).amax() <= 1e-14 * theirs.amax(),
+                    "{j} {x}: {mine} against {theirs}"
+                );
+                assert!((j * mine - x).amax() <= 1e-13 * x.amax(), "{j} {x}");
             }
         }
     }

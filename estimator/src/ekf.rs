@@ -463,11 +463,19 @@ struct Filter<'a, const N: usize> {
     /// Where a detected step is replayed from: its bias covariance is reopened as process
     /// noise of the interval ending at that sample.
     reopen_at: Option<usize>,
+    /// Whether the predictions are kept for the smoother.
+    smoothing: bool,
 }
 
 impl<'a, const N: usize> Filter<'a, N> {
     /// `P₀ = diag(σ²)` from `initial` and `Q = diag(q²) + model rate density` from `tuning`.
-    fn new(model: &'a FilterModel, initial: &Initial, tuning: &'a Tuning, samples: usize) -> Self {
+    fn new(
+        model: &'a FilterModel,
+        initial: &Initial,
+        tuning: &'a Tuning,
+        samples: usize,
+        smoothing: bool,
+    ) -> Self {
         let mut p = SMatrix::<f64, N, N>::zeros();
         let sig = [
             initial.attitude_sigma_rad,
@@ -510,6 +518,7 @@ impl<'a, const N: usize> Filter<'a, N> {
             outliers: Vec::new(),
             nis_log: Vec::new(),
             reopen_at: None,
+            smoothing,
         }
     }
 
@@ -535,7 +544,7 @@ impl<'a, const N: usize> Filter<'a, N> {
             }
             self.reopen_at = None;
         }
-        if let Some(last) = self.steps.last_mut() {
+        if let Some(last) = self.steps.last_mut().filter(|_| self.smoothing) {
             last.predicted = Some((x_next, p_pred, phi));
         }
         self.x = x_next;
@@ -672,14 +681,15 @@ fn attitude_sigma_rad<const N: usize>(p: &SMatrix<f64, N, N>) -> f64 {
 }
 
 /// The filter over the pass (predict, step test, magnetometer and gyro updates per sample; a
-/// detected step replays from its onset), then the smoother.
+/// detected step replays from its onset), then, with `smoothing`, the smoother.
 fn run<const N: usize>(
     pass: &Pass,
     model: &FilterModel,
     initial: &Initial,
     tuning: &Tuning,
+    smoothing: bool,
 ) -> Result<Output> {
-    let mut f = Filter::<N>::new(model, initial, tuning, pass.len());
+    let mut f = Filter::<N>::new(model, initial, tuning, pass.len(), smoothing);
     let mut k = 0;
     while k < pass.len() {
         if k > 0 {
@@ -708,7 +718,11 @@ fn run<const N: usize>(
         k += 1;
     }
     let filtered: Vec<Estimate> = f.steps.iter().map(|s| s.filtered.estimate(&s.p)).collect();
-    let smoothed = smooth(&f.steps, &filtered)?;
+    let smoothed = if smoothing {
+        smooth(&f.steps, &filtered)?
+    } else {
+        Vec::new()
+    };
     let nis_log = &f.nis_log;
     Ok(Output {
         filtered,
@@ -727,15 +741,38 @@ pub fn filter_magnetometer(
     initial: &Initial,
     tuning: &Tuning,
 ) -> Result<Output> {
-    run::<9>(pass, model, initial, tuning)
+    run::<9>(pass, model, initial, tuning, true)
 }
 
-/// The variant that also uses the gyro, state `[q, Ω, ΔB, Δω]` (12 error states).
+/// The variant that also uses the gyro, state `[q, Ω, ΔB, Δω]` (12 error states), and its
+/// smoother.
 pub fn filter_with_gyro(
     pass: &Pass,
     model: &FilterModel,
     initial: &Initial,
     tuning: &Tuning,
+) -> Result<Output> {
+    gyro_variant(pass, model, initial, tuning, true)
+}
+
+/// [`filter_with_gyro`]'s forward filter alone (`smoothed` is empty): what the chain reads of
+/// the gyro variant is its final estimate and the steps it found, and the smoother of 12
+/// states costs as much as the filter.
+pub fn filter_with_gyro_forward(
+    pass: &Pass,
+    model: &FilterModel,
+    initial: &Initial,
+    tuning: &Tuning,
+) -> Result<Output> {
+    gyro_variant(pass, model, initial, tuning, false)
+}
+
+fn gyro_variant(
+    pass: &Pass,
+    model: &FilterModel,
+    initial: &Initial,
+    tuning: &Tuning,
+    smoothing: bool,
 ) -> Result<Output> {
     if pass.gyro_dps.iter().all(Option::is_none) {
         return Err(Error::NotObservable {
@@ -743,7 +780,7 @@ pub fn filter_with_gyro(
             reason: "the pass has no gyro readings".into(),
         });
     }
-    run::<12>(pass, model, initial, tuning)
+    run::<12>(pass, model, initial, tuning, smoothing)
 }
 
 #[cfg(test)]

@@ -9,7 +9,9 @@ use super::{
 };
 use crate::attitude::{attitude_matrix, Inertia};
 use crate::calibration::{calibrate_robust, Calibration};
-use crate::ekf::{filter_magnetometer, filter_with_gyro, FilterModel, Initial, Output, Tuning};
+use crate::ekf::{
+    filter_magnetometer, filter_with_gyro_forward, FilterModel, Initial, Output, Tuning,
+};
 use crate::error::{Error, Result};
 use crate::reconstruction::{
     gyro_bias, reconstruct, refit_with_bias_steps, refit_with_drift, BatchOptions, BatchResult,
@@ -276,11 +278,12 @@ fn filters(
             .max(FILTER_START_MIN_BIAS_SIGMA_NT),
         gyro_bias_sigma_rad_s: FILTER_START_GYRO_BIAS_SIGMA_DPS.to_radians(),
     };
-    // The two filter variants are independent: one thread each.
+    // The two filter variants are independent: one thread each. Of the gyro variant the report
+    // reads the final estimate and the steps only, so it runs without its smoother.
     let (ekf, ekf_gyro) = std::thread::scope(|s| {
-        let with_gyro = gyro
-            .is_some()
-            .then(|| s.spawn(|| filter_with_gyro(&filter_pass, &model, &initial, &tuning).ok()));
+        let with_gyro = gyro.is_some().then(|| {
+            s.spawn(|| filter_with_gyro_forward(&filter_pass, &model, &initial, &tuning).ok())
+        });
         let ekf = filter_magnetometer(&filter_pass, &model, &initial, &tuning);
         let g = with_gyro.and_then(|h| h.join().ok().flatten());
         (ekf, g)

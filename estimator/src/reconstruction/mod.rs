@@ -277,11 +277,15 @@ fn finish(
     // Outliers: readings beyond OUTLIER_SIGMA·σ of the robust fit are excluded, and the
     // final fit is plain least squares on the rest, so that its covariance is the Gaussian one.
     let mut outliers = Vec::new();
-    let robust = ctx.batch(q_ref, &mask, extras, step_at, HUBER_K);
+    let mut robust = ctx.batch(q_ref, &mask, extras, step_at, HUBER_K);
+    // The states at `x` once, for the screen and (where no refit moves `x`) the final
+    // linearisation: they depend on neither the mask nor the loss.
+    robust.cost(&x)?;
     let residuals = robust.residuals(&x)?;
     let sigma_fit = robust
         .inlier_rms_of(&residuals)
         .min(noise_nt * MAX_SCREEN_NOISE_RATIO);
+    let states_at_x = robust.cost_states.take();
     // Every reading is judged again against the final model, axis by axis, including those
     // set aside upstream (a scalar test cannot tell which axis was hit).
     let searched = mask.clone();
@@ -309,7 +313,8 @@ fn finish(
         (sol.termination, sol.iterations)
     };
     // Final linearisation at the solution for covariances and series.
-    let problem = plain(q_ref);
+    let mut problem = plain(q_ref);
+    problem.cost_states = states_at_x;
     let (normal, p, states, sens) = problem.linearize_with_trajectory(&x)?;
     let n = problem.n_params();
     let dof = (normal.residuals as f64 - n as f64).max(1.0);

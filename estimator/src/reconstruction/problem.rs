@@ -292,12 +292,38 @@ impl Batch<'_> {
             .sum()
     }
 
-    /// Residuals of every reading at `x` [nT] (None where the sample has none).
+    /// Residuals of every reading at `x` [nT] (None where the sample has none), along the
+    /// states of the last cost or linearisation where they are this point's.
     pub(super) fn residuals(&self, x: &DVector<f64>) -> Result<Vec<Option<Vector3<f64>>>> {
-        let (p, states, _) = self.trajectory(x, false)?;
+        let p = self.decode(x);
+        let fresh;
+        let states = match self.cached_states(x) {
+            Some(states) => states,
+            None => {
+                fresh = self.trajectory(x, false)?.1;
+                &fresh
+            }
+        };
         Ok((0..self.window)
             .map(|k| self.pass.mag_nt[k].map(|m| m - self.predicted(&p, &states[k], k)))
             .collect())
+    }
+
+    /// The states of the last cost or linearisation, where they are those of `x` (same
+    /// point, reference attitude and window; the states depend on nothing else).
+    fn cached_states(&self, x: &DVector<f64>) -> Option<&Vec<AttitudeState>> {
+        self.cost_states
+            .as_ref()
+            .filter(|(at, q_ref, window, _)| {
+                at == x && *q_ref == self.q_ref && *window == self.window
+            })
+            .map(|c| &c.3)
+    }
+
+    /// Takes the states of the last cost or linearisation where they are those of `x`.
+    fn take_cached_states(&mut self, x: &DVector<f64>) -> Option<Vec<AttitudeState>> {
+        self.cached_states(x)?;
+        self.cost_states.take().map(|c| c.3)
     }
 
     /// RMS of the used residuals within [`OUTLIER_SIGMA`]·σ: the fit's noise level, which
@@ -382,10 +408,11 @@ impl Batch<'_> {
 impl Batch<'_> {
     /// The normal equations at `x`, with the trajectory and sensitivities they came from.
     pub(super) fn linearize_with_trajectory(
-        &self,
+        &mut self,
         x: &DVector<f64>,
     ) -> Result<(Normal, Params, Vec<AttitudeState>, Vec<Sens>)> {
-        let (p, states, sens) = self.trajectory(x, true)?;
+        let cached = self.take_cached_states(x);
+        let (p, states, sens) = self.trajectory_with(x, true, cached)?;
         let normal = self.normal_from(x, &p, &states, &sens);
         Ok((normal, p, states, sens))
     }
@@ -450,15 +477,12 @@ impl Batch<'_> {
 
 impl Problem for Batch<'_> {
     fn linearize(&mut self, x: &DVector<f64>) -> Result<Normal> {
-        let cached = self
-            .cost_states
-            .take()
-            .filter(|(at, q_ref, window, _)| {
-                at == x && *q_ref == self.q_ref && *window == self.window
-            })
-            .map(|c| c.3);
+        let cached = self.take_cached_states(x);
         let (p, states, sens) = self.trajectory_with(x, true, cached)?;
-        Ok(self.normal_from(x, &p, &states, &sens))
+        let normal = self.normal_from(x, &p, &states, &sens);
+        // Kept for the residuals at the solution, which is the last point linearised.
+        self.cost_states = Some((x.clone(), self.q_ref, self.window, states));
+        Ok(normal)
     }
 
     fn cost(&mut self, x: &DVector<f64>) -> Result<f64> {
@@ -775,7 +799,15 @@ mod tests {
             same(&b.linearize(&x1).unwrap(), &fresh(&x1)),
             "after its own cost"
         );
-        assert!(b.cost_states.is_none(), "the states are used once");
+        assert!(
+            b.cached_states(&x1).is_some() && b.cached_states(&x0).is_none(),
+            "the states are kept for their point only"
+        );
+        let res = b.residuals(&x1).unwrap();
+        assert!(
+            res == problem().residuals(&x1).unwrap(),
+            "residuals along the kept states"
+        );
         b.cost(&x1).unwrap();
         assert!(
             same(&b.linearize(&x0).unwrap(), &fresh(&x0)),
