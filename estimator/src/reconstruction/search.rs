@@ -68,6 +68,14 @@ struct Stage {
     solution: Option<Solution>,
 }
 
+/// How one round of the search ended: the best start that reached the end of the pass (at
+/// the noise, or the best above it), and where none is at the noise, the furthest lost start
+/// (not yet carried to the end).
+struct Round {
+    complete: Option<Stage>,
+    lost: Option<Stage>,
+}
+
 /// A short-window fit from one start: its cost, attitude, parameters, solution and RMS.
 type Candidate = (f64, Quat, DVector<f64>, Solution, f64);
 
@@ -175,6 +183,7 @@ pub(super) fn search(
         .iter()
         .flat_map(|e| rates.iter().map(move |w| (e.0, e.1, *w)));
     let mut found: Option<(Stage, Search)> = None;
+    let mut short = Vec::new();
     let mut last_err = None;
     for (first_extras, divisor, omega0) in tries {
         let window = first_window(pass, options, &omega0);
@@ -193,17 +202,45 @@ pub(super) fn search(
             omega0,
             bias0,
         };
-        match s.best(&starts) {
-            Ok(stage) => {
-                let at_noise = stage.rms_nt < ON_MOTION_SIGMA * noise_nt;
-                if found.as_ref().is_none_or(|(b, _)| stage.rms_nt < b.rms_nt) {
-                    found = Some((stage, s));
-                }
-                if at_noise {
-                    break;
+        let Round { complete, lost } = s.best(&starts);
+        match complete {
+            Some(c) if c.rms_nt < ON_MOTION_SIGMA * noise_nt => {
+                found = Some((c, s));
+                break;
+            }
+            complete => short.push((complete, lost, s)),
+        }
+    }
+    // No round reached the noise: the start that went furthest over all rounds (with the
+    // smallest residual) is carried to the end regardless, against the best that reached the
+    // end above the noise. A carry is a whole-pass fit of up to 40 iterations: done once, and
+    // only once every round has been tried (the next round's rate often finds the motion at a
+    // tenth of the cost).
+    if found.is_none() {
+        let mut complete: Option<Stage> = None;
+        let mut lost: Option<(Stage, usize)> = None;
+        for (i, (c, l, _)) in short.iter_mut().enumerate() {
+            if let Some(c) = c.take() {
+                if complete.as_ref().is_none_or(|b| c.rms_nt < b.rms_nt) {
+                    complete = Some(c);
                 }
             }
-            Err(e) => last_err = Some(e),
+            if let Some(l) = l.take() {
+                let further = |b: &Stage| {
+                    l.window > b.window || (l.window == b.window && l.rms_nt < b.rms_nt)
+                };
+                if lost.as_ref().is_none_or(|(b, _)| further(b)) {
+                    lost = Some((l, i));
+                }
+            }
+        }
+        // Any round's search serves: they differ only in their first windows.
+        let round = lost.as_ref().map_or(0, |(_, i)| *i);
+        if let Some((_, _, s)) = short.into_iter().nth(round) {
+            match s.finish_short(complete, lost.map(|(l, _)| l)) {
+                Ok(stage) => found = Some((stage, s)),
+                Err(e) => last_err = Some(e),
+            }
         }
     }
     let Some((best, s)) = found else {
@@ -309,7 +346,7 @@ impl Search<'_> {
 
     /// Short-window fits from every start, ranked by cost, then the window grown from the best
     /// to the whole pass.
-    fn best(&self, starts: &[Quat]) -> Result<Stage> {
+    fn best(&self, starts: &[Quat]) -> Round {
         let pass = self.pass;
         let noise_nt = self.noise_nt;
         let mut candidates: Vec<Candidate> = Vec::new();
@@ -391,27 +428,36 @@ impl Search<'_> {
             }
         }
         drop(pending);
-        // No start reached the end at the noise level: carry the one that went furthest with the
-        // smallest residual to the end regardless, and report what it gives.
-        Ok(match complete {
-            Some(c) if c.rms_nt < ON_MOTION_SIGMA * noise_nt => c,
-            other => {
-                lost.sort_by(|a, b| b.window.cmp(&a.window).then(a.rms_nt.total_cmp(&b.rms_nt)));
-                let carried = lost.into_iter().next().map(|s| self.grow(s, false));
-                match (other, carried) {
-                    (Some(c), Some(l)) if l.solution.is_some() && l.rms_nt < c.rms_nt => l,
-                    (Some(c), _) => c,
-                    (None, Some(l)) if l.solution.is_some() => l,
-                    _ => {
-                        return Err(Error::NotConverged {
-                            iterations: 0,
-                            rms_nt: f64::NAN,
-                            termination: "no start converged",
-                        })
-                    }
-                }
-            }
-        })
+        if complete
+            .as_ref()
+            .is_some_and(|c| c.rms_nt < ON_MOTION_SIGMA * noise_nt)
+        {
+            return Round {
+                complete,
+                lost: None,
+            };
+        }
+        lost.sort_by(|a, b| b.window.cmp(&a.window).then(a.rms_nt.total_cmp(&b.rms_nt)));
+        Round {
+            complete,
+            lost: lost.into_iter().next(),
+        }
+    }
+
+    /// Where no start reached the end at the noise level: the one that went furthest with the
+    /// smallest residual carried to the end regardless, against the best that did reach it.
+    fn finish_short(&self, complete: Option<Stage>, lost: Option<Stage>) -> Result<Stage> {
+        let carried = lost.map(|s| self.grow(s, false));
+        match (complete, carried) {
+            (Some(c), Some(l)) if l.solution.is_some() && l.rms_nt < c.rms_nt => Ok(l),
+            (Some(c), _) => Ok(c),
+            (None, Some(l)) if l.solution.is_some() => Ok(l),
+            _ => Err(Error::NotConverged {
+                iterations: 0,
+                rms_nt: f64::NAN,
+                termination: "no start converged",
+            }),
+        }
     }
 
     /// One step of the growth: the fit over `window` samples from the stage before.
