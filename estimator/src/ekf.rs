@@ -898,6 +898,72 @@ mod tests {
         }
     }
 
+    /// The gyro update, one axis at a time, is the vector Kalman update: `K = P·Hᵀ·S⁻¹`,
+    /// `S = H·P·Hᵀ + r·I`, `δx = K·ν`, `P⁺ = (I − K·H)·P` with `H = [0, I, 0, I]`, on a
+    /// covariance whose rate and gyro-bias axes are correlated with each other and with the
+    /// rest (where a wrong sequential correction of the later axes' innovations shows).
+    #[test]
+    fn the_gyro_update_one_axis_at_a_time_is_the_vector_update() {
+        let (inertia, _, _, x) = case();
+        let model = FilterModel::nominal(inertia);
+        let tuning = Tuning {
+            gyro_noise_dps: 0.05,
+            ..Tuning::default()
+        };
+        let initial = Initial {
+            q: x.q,
+            omega_abs_rad_s: x.omega,
+            mag_bias_nt: x.bias,
+            gyro_bias_rad_s: x.gyro_bias,
+            attitude_sigma_rad: 0.1,
+            rate_sigma_rad_s: 0.01,
+            bias_sigma_nt: 100.0,
+            gyro_bias_sigma_rad_s: 0.01,
+        };
+        let mut f = Filter::<12>::new(&model, &initial, &tuning, 1, false);
+        // Correlated, with each block at its own scale (rad, rad/s, nT, rad/s).
+        let scale = [0.05, 0.01, 100.0, 0.01];
+        let l = SMatrix::<f64, 12, 12>::from_fn(|i, j| {
+            let v = ((i * 7 + j * 11) % 13) as f64 / 13.0 - 0.4 + if i == j { 1.0 } else { 0.0 };
+            v * scale[i / 3] * 0.5
+        });
+        let p0 = l * l.transpose();
+        f.p = p0;
+        let g_dps = Vector3::new(3.1, -5.2, 7.3);
+        f.update_gyro(&g_dps);
+
+        let mut h = SMatrix::<f64, 3, 12>::zeros();
+        h.fixed_view_mut::<3, 3>(0, 3).fill_with_identity();
+        h.fixed_view_mut::<3, 3>(0, 9).fill_with_identity();
+        let r = tuning.gyro_noise_dps.to_radians().powi(2);
+        let s = h * p0 * h.transpose() + Matrix3::identity() * r;
+        let k = s.cholesky().unwrap().solve(&(h * p0)).transpose();
+        let nu = g_dps.map(f64::to_radians) - (x.omega + x.gyro_bias);
+        let want_x = x.apply(&(k * nu));
+        let want_p = (SMatrix::<f64, 12, 12>::identity() - k * h) * p0;
+        let close = |a: &Vector3<f64>, b: &Vector3<f64>| (a - b).amax() <= 1e-12 * b.amax();
+        assert!(
+            close(&f.x.omega, &want_x.omega),
+            "{} {}",
+            f.x.omega,
+            want_x.omega
+        );
+        assert!(close(&f.x.gyro_bias, &want_x.gyro_bias));
+        assert!(close(&f.x.bias, &want_x.bias));
+        assert!(crate::attitude::attitude_error_rad(&f.x.q, &want_x.q) < 1e-12);
+        for i in 0..12 {
+            for j in 0..12 {
+                let unit = (p0[(i, i)] * p0[(j, j)]).sqrt();
+                assert!(
+                    (f.p[(i, j)] - want_p[(i, j)]).abs() <= 1e-9 * unit,
+                    "P[{i},{j}] {} against {}",
+                    f.p[(i, j)],
+                    want_p[(i, j)]
+                );
+            }
+        }
+    }
+
     /// The block products equal the full `Φ·P` and `Φ·P·Φᵀ` with `Φ = diag(A, I)`.
     #[test]
     fn the_block_products_are_the_full_ones() {
