@@ -76,6 +76,11 @@ struct Round {
     lost: Option<Stage>,
 }
 
+/// Orders lost starts by how far they went: the longer window first, then the smaller residual.
+fn further(a: &Stage, b: &Stage) -> std::cmp::Ordering {
+    b.window.cmp(&a.window).then(a.rms_nt.total_cmp(&b.rms_nt))
+}
+
 /// A short-window fit from one start: its cost, attitude, parameters, solution and RMS.
 type Candidate = (f64, Quat, DVector<f64>, Solution, f64);
 
@@ -226,10 +231,7 @@ pub(super) fn search(
                 }
             }
             if let Some(l) = l.take() {
-                let further = |b: &Stage| {
-                    l.window > b.window || (l.window == b.window && l.rms_nt < b.rms_nt)
-                };
-                if lost.as_ref().is_none_or(|(b, _)| further(b)) {
+                if lost.as_ref().is_none_or(|(b, _)| further(&l, b).is_lt()) {
                     lost = Some((l, i));
                 }
             }
@@ -437,7 +439,7 @@ impl Search<'_> {
                 lost: None,
             };
         }
-        lost.sort_by(|a, b| b.window.cmp(&a.window).then(a.rms_nt.total_cmp(&b.rms_nt)));
+        lost.sort_by(further);
         Round {
             complete,
             lost: lost.into_iter().next(),
